@@ -1,0 +1,114 @@
+//! Deterministic f32 arithmetic: the CPU twin of `shaders/det_math.wgsl`.
+//!
+//! Only `+ - *`, `floor`, `clamp`, comparisons and bit casts are used, so the result is fixed by
+//! IEEE-754 round-to-nearest alone (`numerics.md` §3). Library `exp`, division and `mul_add` are
+//! avoided on purpose: their precision differs between platforms and between CPU and GPU.
+
+/// Identity on a product. The shader ORs the product's bits with a zero it reads from a buffer so
+/// the driver can neither fuse `a*b+c` into an FMA nor reassociate across it (`numerics.md` §3.4);
+/// Rust never contracts, so here it is a no-op that keeps the two texts line-for-line comparable.
+#[inline(always)]
+pub fn opaque(x: f32) -> f32 {
+    x
+}
+
+/// log2(e), rounded to f32.
+pub const LOG2_E: f32 = std::f32::consts::LOG2_E;
+/// High part of ln 2 with 9 trailing zero bits, so `k * LN2_HI` is exact for |k| ≤ 2^9.
+pub const LN2_HI: f32 = 0.693_145_751_953_125;
+/// ln 2 − LN2_HI.
+pub const LN2_LO: f32 = 1.428_606_77e-6;
+/// Arguments are clamped to ±EXP_LIMIT so the result stays a normal f32 and 1 + e^x < 2^126.
+pub const EXP_LIMIT: f32 = 87.0;
+
+// Taylor coefficients 1/n! for n = 2..6 (the constant and linear terms are 1).
+const P6: f32 = 1.0 / 720.0;
+const P5: f32 = 1.0 / 120.0;
+const P4: f32 = 1.0 / 24.0;
+const P3: f32 = 1.0 / 6.0;
+const P2: f32 = 0.5;
+
+/// e^x by Cody–Waite range reduction and a degree-6 polynomial (`numerics.md` §3.2):
+/// ≤ 3 ULP from the true value for |x| ≤ 87; x is clamped to ±87 first.
+#[inline(always)]
+pub fn exp(x: f32) -> f32 {
+    let x = x.clamp(-EXP_LIMIT, EXP_LIMIT);
+    let k = (opaque(x * LOG2_E) + 0.5).floor();
+    let r = (x - opaque(k * LN2_HI)) - opaque(k * LN2_LO);
+    let mut p = P6;
+    p = opaque(p * r) + P5;
+    p = opaque(p * r) + P4;
+    p = opaque(p * r) + P3;
+    p = opaque(p * r) + P2;
+    p = opaque(p * r) + 1.0;
+    p = opaque(p * r) + 1.0;
+    // 2^k built from the exponent bits: exact, k ∈ [-126, 126] after the clamp.
+    let scale = f32::from_bits(((k as i32 + 127) as u32) << 23);
+    opaque(p * scale)
+}
+
+/// Magic constant for the reciprocal's first guess (`numerics.md` §3.3).
+pub const RCP_MAGIC: u32 = 0x7EF3_11C3;
+
+/// 1/d by a bit-trick seed and three Newton steps y ← y(2 − dy); valid for d ∈ [1, 2^126).
+#[inline(always)]
+pub fn rcp(d: f32) -> f32 {
+    let mut y = f32::from_bits(RCP_MAGIC.wrapping_sub(d.to_bits()));
+    y = opaque(y * (2.0 - opaque(d * y)));
+    y = opaque(y * (2.0 - opaque(d * y)));
+    y = opaque(y * (2.0 - opaque(d * y)));
+    y
+}
+
+/// Logistic sigmoid with gain λ: 1/(1 + e^(−λv)), the hidden activation of the paper's eq. (3).
+/// Always in [0, 1]; ≤ 4 ULP from the exact value.
+#[inline(always)]
+pub fn sigmoid(gain: f32, v: f32) -> f32 {
+    rcp(1.0 + exp(-opaque(gain * v)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ulp_gap(a: f32, b: f32) -> u32 {
+        (a.to_bits() as i64 - b.to_bits() as i64).unsigned_abs() as u32
+    }
+
+    #[test]
+    fn exp_is_within_three_ulp_of_f64_exp() {
+        let mut worst = 0;
+        for i in 0..200_000 {
+            let x = -87.0 + 174.0 * (i as f32) / 200_000.0;
+            let exact = (x as f64).exp() as f32;
+            worst = worst.max(ulp_gap(exp(x), exact));
+        }
+        assert!(worst <= 3, "worst gap {worst} ULP");
+    }
+
+    #[test]
+    fn exp_clamps_instead_of_overflowing() {
+        assert!(exp(1e30).is_finite());
+        assert!(exp(-1e30) > 0.0);
+        assert_eq!(exp(1e30), exp(87.0));
+    }
+
+    #[test]
+    fn rcp_is_within_two_ulp_of_division_on_its_domain() {
+        let mut worst = 0;
+        for i in 0..100_000 {
+            let d = 1.0 + (i as f32) * 37.7;
+            worst = worst.max(ulp_gap(rcp(d), 1.0 / d));
+        }
+        assert!(worst <= 2, "worst gap {worst} ULP");
+    }
+
+    #[test]
+    fn sigmoid_stays_in_unit_interval_when_saturated() {
+        for v in [-1e6, -500.0, -50.0, 0.0, 50.0, 500.0, 1e6] {
+            let s = sigmoid(1.0, v);
+            assert!((0.0..=1.0).contains(&s), "sigmoid({v}) = {s}");
+        }
+        assert!((sigmoid(1.0, 0.0) - 0.5).abs() < 1e-7);
+    }
+}

@@ -1,0 +1,27 @@
+//! # psonn-fallback: the CPU backend of psonn
+//!
+//! The CPU twin of every WGSL shader in `shaders/`, written to mirror the shader's arithmetic
+//! order line for line so the two backends agree bit for bit on a driver that neither fuses nor
+//! reassociates (lavapipe), and the resident swarm engine that drives them on all cores.
+//! No wgpu here: this crate is what runs when there is no GPU.
+//!
+//! | shader | twin |
+//! |---|---|
+//! | `det_math.wgsl` | [`det_math`] |
+//! | `philox.wgsl` | [`philox`] |
+//! | `mlp_eval.wgsl` | [`mlp_eval`] (with [`reduce`]) |
+//! | `pso_update.wgsl` | [`pso_update`] |
+
+pub mod det_math;
+pub mod inertia;
+pub mod layout;
+pub mod mlp_eval;
+pub mod philox;
+pub mod pso_update;
+pub mod reduce;
+pub mod swarm;
+
+pub use inertia::Inertia;
+pub use layout::{MlpLayout, OutputActivation};
+pub use mlp_eval::SampleBlocks;
+pub use swarm::{CpuSwarm, MlpObjective, Objective, SwarmParams, SwarmState, Topology};

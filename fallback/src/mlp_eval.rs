@@ -1,0 +1,320 @@
+//! Network fitness of a swarm over a dataset: the CPU twin of `shaders/mlp_eval.wgsl`.
+//!
+//! The shader runs one workgroup of [`LANES`] invocations per particle; invocation t evaluates
+//! samples t, t + LANES, … and the lanes are tree-summed. Here one call handles a block of LANES
+//! consecutive samples at once (`[f32; LANES]` rows that LLVM vectorises), so sample `b·LANES + t`
+//! lands in lane t exactly as on the GPU, and every arithmetic step below has its line in the
+//! shader in the same order.
+
+use crate::det_math::{opaque, sigmoid};
+use crate::layout::{MlpLayout, OutputActivation};
+use crate::reduce::{tree_sum, LANES};
+
+/// One row of a block: a quantity for LANES consecutive samples.
+pub type Row = [f32; LANES];
+
+/// A dataset laid out for block evaluation: blocks of LANES samples, each block holding one row
+/// per input and one per target. Samples past the end are zero and masked out of every sum.
+#[derive(Clone, Debug)]
+pub struct SampleBlocks {
+    samples: usize,
+    inputs: usize,
+    outputs: usize,
+    /// blocks × inputs rows.
+    x: Vec<Row>,
+    /// blocks × outputs rows.
+    y: Vec<Row>,
+}
+
+impl SampleBlocks {
+    /// From sample-major rows: `x` is samples × inputs, `y` samples × outputs (row-major).
+    pub fn new(inputs: usize, outputs: usize, x: &[f32], y: &[f32]) -> Self {
+        let samples = if inputs == 0 { 0 } else { x.len() / inputs };
+        assert_eq!(x.len(), samples * inputs, "x is not samples × inputs");
+        assert_eq!(y.len(), samples * outputs, "y is not samples × outputs");
+        let blocks = samples.div_ceil(LANES);
+        let mut bx = vec![[0.0; LANES]; blocks * inputs];
+        let mut by = vec![[0.0; LANES]; blocks * outputs];
+        for s in 0..samples {
+            let (b, t) = (s / LANES, s % LANES);
+            for i in 0..inputs {
+                bx[b * inputs + i][t] = x[s * inputs + i];
+            }
+            for k in 0..outputs {
+                by[b * outputs + k][t] = y[s * outputs + k];
+            }
+        }
+        Self {
+            samples,
+            inputs,
+            outputs,
+            x: bx,
+            y: by,
+        }
+    }
+
+    /// Number of real samples.
+    pub fn samples(&self) -> usize {
+        self.samples
+    }
+
+    /// Number of blocks of LANES samples.
+    pub fn blocks(&self) -> usize {
+        self.samples.div_ceil(LANES)
+    }
+
+    /// Number of inputs per sample.
+    pub fn inputs(&self) -> usize {
+        self.inputs
+    }
+
+    /// Number of targets per sample.
+    pub fn outputs(&self) -> usize {
+        self.outputs
+    }
+
+    fn block_inputs(&self, b: usize) -> &[Row] {
+        &self.x[b * self.inputs..(b + 1) * self.inputs]
+    }
+
+    fn block_targets(&self, b: usize) -> &[Row] {
+        &self.y[b * self.outputs..(b + 1) * self.outputs]
+    }
+
+    fn valid_lanes(&self, b: usize) -> usize {
+        (self.samples - b * LANES).min(LANES)
+    }
+}
+
+/// Per-thread scratch: two rows per neuron of the widest layer.
+#[derive(Clone, Debug, Default)]
+pub struct Scratch {
+    a: Vec<Row>,
+    b: Vec<Row>,
+}
+
+impl Scratch {
+    /// Scratch for `layout`.
+    pub fn new(layout: &MlpLayout) -> Self {
+        let w = layout.max_width();
+        Self {
+            a: vec![[0.0; LANES]; w],
+            b: vec![[0.0; LANES]; w],
+        }
+    }
+}
+
+/// One layer for a block: `out[j] = act(Σ_i w[j,i]·inp[i] − θ_j)`, eqs. (3)–(4).
+#[inline(always)]
+#[expect(clippy::needless_range_loop, reason = "mirrors the shader's loops")]
+fn layer_block(w: &[f32], inp: &[Row], out: &mut [Row], gain: Option<f32>) {
+    let n_in = inp.len();
+    for j in 0..out.len() {
+        let row = &w[j * (n_in + 1)..(j + 1) * (n_in + 1)];
+        let mut v = [0.0f32; LANES];
+        for t in 0..LANES {
+            v[t] = opaque(row[0] * inp[0][t]);
+        }
+        for i in 1..n_in {
+            for t in 0..LANES {
+                v[t] = v[t] + opaque(row[i] * inp[i][t]);
+            }
+        }
+        let theta = row[n_in];
+        let o = &mut out[j];
+        match gain {
+            Some(g) => {
+                for t in 0..LANES {
+                    o[t] = sigmoid(g, v[t] - theta);
+                }
+            }
+            None => {
+                for t in 0..LANES {
+                    o[t] = v[t] - theta;
+                }
+            }
+        }
+    }
+}
+
+/// Forward pass of one block; returns the output rows (inside `scratch`).
+#[inline(always)]
+fn forward_block<'s>(
+    layout: &MlpLayout,
+    params: &[f32],
+    inputs: &[Row],
+    scratch: &'s mut Scratch,
+) -> &'s [Row] {
+    let n_layers = layout.layers.len() - 1;
+    let mut offset = 0;
+    let (mut cur, mut next) = (&mut scratch.a, &mut scratch.b);
+    for l in 0..n_layers {
+        let (n_in, n_out) = (layout.layers[l], layout.layers[l + 1]);
+        let w = &params[offset..offset + (n_in + 1) * n_out];
+        offset += (n_in + 1) * n_out;
+        let gain = if l + 1 == n_layers && layout.output == OutputActivation::Linear {
+            None
+        } else {
+            Some(layout.gain)
+        };
+        if l == 0 {
+            layer_block(w, inputs, &mut next[..n_out], gain);
+        } else {
+            layer_block(w, &cur[..n_in], &mut next[..n_out], gain);
+        }
+        std::mem::swap(&mut cur, &mut next);
+    }
+    &cur[..layout.outputs()]
+}
+
+/// E_T = ½ ΣΣ (d_actual − d_desired)² over all samples and outputs, eqs. (5)–(6), in the
+/// canonical order of [`crate::reduce`].
+#[inline(always)]
+#[expect(clippy::needless_range_loop, reason = "mirrors the shader's loops")]
+fn particle_fitness(
+    layout: &MlpLayout,
+    params: &[f32],
+    data: &SampleBlocks,
+    scratch: &mut Scratch,
+) -> f32 {
+    let mut partial = [0.0f32; LANES];
+    for b in 0..data.blocks() {
+        let out = forward_block(layout, params, data.block_inputs(b), scratch);
+        let target = data.block_targets(b);
+        let valid = data.valid_lanes(b);
+        for t in 0..LANES {
+            let e = out[0][t] - target[0][t];
+            let mut e2 = opaque(e * e);
+            for k in 1..out.len() {
+                let e = out[k][t] - target[k][t];
+                e2 = e2 + opaque(e * e);
+            }
+            // A lane past the end adds +0.0, which leaves a non-negative partial unchanged, as
+            // the shader's idle invocation adds nothing.
+            partial[t] = partial[t] + if t < valid { e2 } else { 0.0 };
+        }
+    }
+    opaque(0.5 * tree_sum(&mut partial))
+}
+
+#[inline(always)]
+fn fitness_chunk_impl(
+    layout: &MlpLayout,
+    positions: &[f32],
+    data: &SampleBlocks,
+    fitness: &mut [f32],
+) {
+    let dims = layout.params();
+    let mut scratch = Scratch::new(layout);
+    for (p, f) in positions.chunks_exact(dims).zip(fitness.iter_mut()) {
+        *f = particle_fitness(layout, p, data, &mut scratch);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
+fn fitness_chunk_avx512(
+    layout: &MlpLayout,
+    positions: &[f32],
+    data: &SampleBlocks,
+    fitness: &mut [f32],
+) {
+    fitness_chunk_impl(layout, positions, data, fitness)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn fitness_chunk_avx2(
+    layout: &MlpLayout,
+    positions: &[f32],
+    data: &SampleBlocks,
+    fitness: &mut [f32],
+) {
+    fitness_chunk_impl(layout, positions, data, fitness)
+}
+
+/// Fitness of each particle in `positions` (particles × dims, row-major) into `fitness`.
+///
+/// Picks the widest vector unit the processor has at run time. The wider units change speed,
+/// not results: Rust never contracts `a*b + c`, so every path rounds identically.
+pub fn fitness_chunk(
+    layout: &MlpLayout,
+    positions: &[f32],
+    data: &SampleBlocks,
+    fitness: &mut [f32],
+) {
+    assert_eq!(positions.len(), fitness.len() * layout.params());
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512vl")
+        {
+            // SAFETY: the features were just detected on this processor.
+            return unsafe { fitness_chunk_avx512(layout, positions, data, fitness) };
+        }
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            // SAFETY: as above.
+            return unsafe { fitness_chunk_avx2(layout, positions, data, fitness) };
+        }
+    }
+    fitness_chunk_impl(layout, positions, data, fitness)
+}
+
+/// Network outputs for every sample (samples × outputs, row-major), computed with the same
+/// arithmetic as the fitness.
+pub fn predict(layout: &MlpLayout, params: &[f32], data: &SampleBlocks) -> Vec<f32> {
+    let n_out = layout.outputs();
+    let mut out = vec![0.0; data.samples() * n_out];
+    let mut scratch = Scratch::new(layout);
+    for b in 0..data.blocks() {
+        let rows = forward_block(layout, params, data.block_inputs(b), &mut scratch);
+        for t in 0..data.valid_lanes(b) {
+            for (k, row) in rows.iter().enumerate() {
+                out[(b * LANES + t) * n_out + k] = row[t];
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn net(layers: &[usize], output: OutputActivation) -> MlpLayout {
+        MlpLayout {
+            layers: layers.to_vec(),
+            gain: 1.0,
+            output,
+        }
+    }
+
+    #[test]
+    fn forward_pass_matches_hand_computed_values() {
+        // 1-1-1: hidden f = σ(0.5·2 − 0) = σ(1), output d = 2·f − 0.5.
+        let layout = net(&[1, 1, 1], OutputActivation::Linear);
+        let data = SampleBlocks::new(1, 1, &[2.0], &[0.0]);
+        let d = predict(&layout, &[0.5, 0.0, 2.0, 0.5], &data)[0] as f64;
+        let want = 2.0 / (1.0 + (-1.0f64).exp()) - 0.5;
+        assert!((d - want).abs() < 1e-6, "{d} vs {want}");
+    }
+
+    #[test]
+    fn fitness_is_half_the_sum_of_squared_errors() {
+        let layout = net(&[1, 1, 1], OutputActivation::Linear);
+        // Output weight 0, threshold −c: the net outputs c everywhere.
+        let params = [0.3, 0.1, 0.0, -1.5];
+        let x: Vec<f32> = (0..130).map(|i| i as f32 * 0.01).collect();
+        let y: Vec<f32> = (0..130).map(|i| (i % 3) as f32).collect();
+        let data = SampleBlocks::new(1, 1, &x, &y);
+        let mut f = [0.0];
+        fitness_chunk(&layout, &params, &data, &mut f);
+        let want: f64 = y.iter().map(|&t| 0.5 * (1.5 - t as f64).powi(2)).sum();
+        assert!(
+            (f[0] as f64 - want).abs() < 1e-4 * want,
+            "{} vs {want}",
+            f[0]
+        );
+    }
+}

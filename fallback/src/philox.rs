@@ -1,0 +1,93 @@
+//! Philox4x32-10 counter-based random numbers: the CPU twin of `shaders/philox.wgsl`.
+//!
+//! Every random number psonn draws is a pure function of (seed, iteration, particle, dimension),
+//! so a run is the same whatever the thread count or backend, and a resumed run draws what an
+//! uninterrupted one would (`numerics.md` §3.6). Salmon et al., "Parallel random numbers: as easy
+//! as 1, 2, 3", SC 2011.
+
+const M0: u32 = 0xD251_1F53;
+const M1: u32 = 0xCD9E_8D57;
+const W0: u32 = 0x9E37_79B9;
+const W1: u32 = 0xBB67_AE85;
+
+/// 32×32 → 64-bit product as (hi, lo). The shader builds it from 16-bit halves; the result is the
+/// same integer.
+#[inline(always)]
+fn mul_hi_lo(a: u32, b: u32) -> (u32, u32) {
+    let p = (a as u64) * (b as u64);
+    ((p >> 32) as u32, p as u32)
+}
+
+/// Ten Philox rounds on counter `ctr` under key `key`.
+#[inline(always)]
+pub fn philox4x32_10(ctr: [u32; 4], key: [u32; 2]) -> [u32; 4] {
+    let mut c = ctr;
+    let mut k = key;
+    for round in 0..10 {
+        if round > 0 {
+            k = [k[0].wrapping_add(W0), k[1].wrapping_add(W1)];
+        }
+        let (hi0, lo0) = mul_hi_lo(M0, c[0]);
+        let (hi1, lo1) = mul_hi_lo(M1, c[2]);
+        c = [hi1 ^ c[1] ^ k[0], lo1, hi0 ^ c[3] ^ k[1], lo0];
+    }
+    c
+}
+
+/// u32 → [0, 1) exactly: the top 24 bits times 2^-24 (never 1.0).
+#[inline(always)]
+pub fn unit_f32(x: u32) -> f32 {
+    (x >> 8) as f32 * (1.0 / 16_777_216.0)
+}
+
+/// The stream a draw belongs to: the counter's last word, so streams never overlap.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u32)]
+pub enum Stream {
+    /// Initial positions: (dimension, particle, 0).
+    Init = 0,
+    /// r1, r2 of the velocity update: (dimension, particle, iteration).
+    Update = 1,
+}
+
+/// The Philox key for a 64-bit seed.
+#[inline(always)]
+pub fn key(seed: u64) -> [u32; 2] {
+    [seed as u32, (seed >> 32) as u32]
+}
+
+/// Four uniform u32 for (stream, iteration, particle, dimension).
+#[inline(always)]
+pub fn draw(key: [u32; 2], stream: Stream, iteration: u32, particle: u32, dim: u32) -> [u32; 4] {
+    philox4x32_10([dim, particle, iteration, stream as u32], key)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn matches_random123_known_answers() {
+        assert_eq!(
+            philox4x32_10([0, 0, 0, 0], [0, 0]),
+            [0x6627_e8d5, 0xe169_c58d, 0xbc57_ac4c, 0x9b00_dbd8]
+        );
+        assert_eq!(
+            philox4x32_10([u32::MAX; 4], [u32::MAX; 2]),
+            [0x408f_276d, 0x41c8_3b0e, 0xa20b_c7c6, 0x6d54_51fd]
+        );
+        assert_eq!(
+            philox4x32_10(
+                [0x243f_6a88, 0x85a3_08d3, 0x1319_8a2e, 0x0370_7344],
+                [0xa409_3822, 0x299f_31d0]
+            ),
+            [0xd16c_fe09, 0x94fd_cceb, 0x5001_e420, 0x2412_6ea1]
+        );
+    }
+
+    #[test]
+    fn unit_f32_never_reaches_one() {
+        assert_eq!(unit_f32(0), 0.0);
+        assert!(unit_f32(u32::MAX) < 1.0);
+    }
+}

@@ -1,0 +1,113 @@
+//! The particle update of eqs. (1)–(2): the CPU twin of `shaders/pso_update.wgsl`.
+
+use crate::det_math::opaque;
+use crate::philox::{self, Stream};
+
+/// Per-iteration constants of the update, as the shader's uniform block holds them.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct UpdateCoefficients {
+    /// Inertia weight w of this iteration.
+    pub inertia: f32,
+    /// Cognitive acceleration c1.
+    pub c1: f32,
+    /// Social acceleration c2.
+    pub c2: f32,
+    /// Velocity clamp: |v| ≤ v_max per dimension.
+    pub v_max: f32,
+    /// Lower position bound (−∞ for none).
+    pub x_min: f32,
+    /// Upper position bound (+∞ for none).
+    pub x_max: f32,
+}
+
+/// One dimension of one particle.
+///
+/// eq. (1): v ← w·v + c1·r1·(pbest − x) + c2·r2·(social − x), clamped to ±v_max;
+/// eq. (2): x ← x + v, clamped to the bounds; a component stopped by a bound loses its velocity
+/// (absorbing walls).
+#[inline(always)]
+#[expect(clippy::too_many_arguments, reason = "mirrors the shader function")]
+pub fn update_dimension(
+    k: &UpdateCoefficients,
+    x: f32,
+    v: f32,
+    pbest: f32,
+    social: f32,
+    r1: f32,
+    r2: f32,
+) -> (f32, f32) {
+    let cognitive = opaque(opaque(k.c1 * r1) * (pbest - x));
+    let social = opaque(opaque(k.c2 * r2) * (social - x));
+    let v_new = ((opaque(k.inertia * v) + cognitive) + social).clamp(-k.v_max, k.v_max);
+    let x_free = x + v_new;
+    let x_new = x_free.clamp(k.x_min, k.x_max);
+    let v_new = if x_new == x_free { v_new } else { 0.0 };
+    (x_new, v_new)
+}
+
+/// Moves one particle (`x`, `v`: dims values) towards its personal best and its social best
+/// (global or neighbourhood) at `iteration` (1-based).
+#[inline(always)]
+pub fn update_particle(
+    k: &UpdateCoefficients,
+    key: [u32; 2],
+    iteration: u32,
+    particle: u32,
+    x: &mut [f32],
+    v: &mut [f32],
+    pbest: &[f32],
+    social: &[f32],
+) {
+    for d in 0..x.len() {
+        let r = philox::draw(key, Stream::Update, iteration, particle, d as u32);
+        let (r1, r2) = (philox::unit_f32(r[0]), philox::unit_f32(r[1]));
+        (x[d], v[d]) = update_dimension(k, x[d], v[d], pbest[d], social[d], r1, r2);
+    }
+}
+
+/// Initial position of one particle: uniform in [lo, hi) per dimension.
+#[inline(always)]
+pub fn initial_position(key: [u32; 2], particle: u32, lo: f32, hi: f32, x: &mut [f32]) {
+    for (d, xd) in x.iter_mut().enumerate() {
+        let r = philox::draw(key, Stream::Init, 0, particle, d as u32);
+        *xd = lo + opaque((hi - lo) * philox::unit_f32(r[0]));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn coefficients() -> UpdateCoefficients {
+        UpdateCoefficients {
+            inertia: 0.5,
+            c1: 2.0,
+            c2: 2.0,
+            v_max: 1.0,
+            x_min: f32::NEG_INFINITY,
+            x_max: f32::INFINITY,
+        }
+    }
+
+    #[test]
+    fn velocity_is_clamped_to_v_max() {
+        let (x, v) = update_dimension(&coefficients(), 0.0, 0.0, 100.0, 100.0, 1.0, 1.0);
+        assert_eq!((x, v), (1.0, 1.0));
+    }
+
+    #[test]
+    fn a_bound_stops_the_particle() {
+        let k = UpdateCoefficients {
+            x_max: 0.25,
+            ..coefficients()
+        };
+        let (x, v) = update_dimension(&k, 0.0, 0.0, 100.0, 100.0, 1.0, 1.0);
+        assert_eq!((x, v), (0.25, 0.0));
+    }
+
+    #[test]
+    fn a_particle_at_both_bests_keeps_only_its_inertia() {
+        let (x, v) = update_dimension(&coefficients(), 0.5, 0.2, 0.5, 0.5, 0.9, 0.1);
+        assert_eq!((x, v), (0.6, 0.1));
+    }
+}

@@ -1,0 +1,129 @@
+//! The backend seam: where a swarm lives and is evaluated.
+//!
+//! A [`Backend`] holds a whole swarm resident ([`ResidentSwarm`]): positions, velocities,
+//! personal bests and the training data stay in its memory for the run, and the caller only asks
+//! for k more iterations and the global best. Scoring given positions is offered too (tests,
+//! prediction). The optimiser, the experiments and the CLI use nothing but these traits.
+
+pub mod cpu;
+
+use serde::Serialize;
+
+use crate::data::Samples;
+use crate::error::{BackendError, ConfigError};
+use crate::net::MlpLayout;
+pub use psonn_fallback::{SwarmParams, SwarmState};
+
+/// What ran a job, for `summary.json`.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct BackendInfo {
+    /// `cpu` or `gpu`.
+    pub kind: String,
+    /// Human-readable description: the adapter's name, or the CPU's threads and vector unit.
+    pub name: String,
+    /// The adapter's driver, if a GPU.
+    pub driver: Option<String>,
+    /// The graphics API under wgpu (Vulkan, Metal, …), if a GPU.
+    pub graphics_backend: Option<String>,
+}
+
+/// A swarm on a network's E_T, resident in a backend.
+pub struct SwarmJob<'a> {
+    /// The network whose parameters the particles are.
+    pub layout: &'a MlpLayout,
+    /// Normalised training samples.
+    pub train: &'a Samples,
+    /// The run.
+    pub params: SwarmParams,
+    /// Continue from this state instead of initialising.
+    pub resume: Option<SwarmState>,
+}
+
+/// A swarm held by a backend between calls.
+pub trait ResidentSwarm {
+    /// Runs up to `max_iterations` more iterations, fewer when the iteration limit or the target
+    /// error is reached; returns the global best E_T after each iteration run.
+    fn run(&mut self, max_iterations: u32) -> Result<Vec<f32>, BackendError>;
+    /// Iterations done so far.
+    fn iteration(&self) -> u32;
+    /// True once the iteration limit or the target error is reached.
+    fn finished(&self) -> bool;
+    /// The initial global best (before any iteration) is `history[0]` of a run; this is now.
+    fn gbest_fitness(&self) -> f32;
+    /// The whole state, copied out of the backend.
+    fn state(&mut self) -> Result<SwarmState, BackendError>;
+}
+
+/// A place to run swarms.
+pub trait Backend {
+    /// What this backend is.
+    fn info(&self) -> BackendInfo;
+    /// E_T of each particle of `positions` (particles × params, row-major) on `data`.
+    fn evaluate(
+        &self,
+        layout: &MlpLayout,
+        data: &Samples,
+        positions: &[f32],
+    ) -> Result<Vec<f32>, BackendError>;
+    /// Creates (or resumes) a resident swarm.
+    fn start_swarm<'a>(
+        &'a self,
+        job: SwarmJob<'a>,
+    ) -> Result<Box<dyn ResidentSwarm + 'a>, BackendError>;
+}
+
+/// The `--backend` choice.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BackendChoice {
+    /// A GPU when one exists, else the CPU with a notice.
+    Auto,
+    /// The CPU backend.
+    Cpu,
+    /// The GPU backend; an error when there is no adapter.
+    Gpu,
+}
+
+impl BackendChoice {
+    /// Parses `auto`, `cpu` or `gpu`.
+    pub fn parse(text: &str) -> Result<Self, ConfigError> {
+        match text {
+            "auto" => Ok(Self::Auto),
+            "cpu" => Ok(Self::Cpu),
+            "gpu" => Ok(Self::Gpu),
+            other => Err(ConfigError::new(
+                "backend",
+                format!("expected auto, cpu or gpu, got '{other}'"),
+            )),
+        }
+    }
+}
+
+/// Options for creating a backend.
+#[derive(Clone, Debug, Default)]
+pub struct BackendOptions {
+    /// CPU threads; 0 = all cores.
+    pub threads: usize,
+    /// Only adapters whose name contains this (case-insensitive).
+    pub adapter: Option<String>,
+}
+
+/// A backend for `choice`, and a one-line notice when `auto` had to fall back.
+pub fn select(
+    choice: BackendChoice,
+    options: &BackendOptions,
+) -> Result<(Box<dyn Backend>, Option<String>), BackendError> {
+    let cpu = || -> Result<Box<dyn Backend>, BackendError> {
+        Ok(Box::new(cpu::CpuBackend::new(options.threads)?))
+    };
+    match choice {
+        BackendChoice::Cpu => Ok((cpu()?, None)),
+        BackendChoice::Gpu => Err(BackendError::Unavailable(
+            "this build of psonn has no GPU backend yet; use --backend cpu".into(),
+        )),
+        BackendChoice::Auto => Ok((
+            cpu()?,
+            Some("notice: no GPU backend available, using the CPU".into()),
+        )),
+    }
+}

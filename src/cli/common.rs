@@ -1,0 +1,55 @@
+//! Flags every command takes.
+
+use std::path::PathBuf;
+
+use clap::Args;
+
+use psonn::backend::{self, Backend, BackendChoice, BackendOptions};
+use psonn::Error;
+
+/// `--out`, `--json`, `--quiet`, `--seed`, `--backend`, `--adapter`, `--threads`.
+#[derive(Args, Debug, Clone)]
+pub struct CommonArgs {
+    /// The results folder.
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Print the summary as JSON on stdout.
+    #[arg(long)]
+    pub json: bool,
+    /// No progress bar and no report lines.
+    #[arg(long, short)]
+    pub quiet: bool,
+    /// Seed of every random number (same seed, same run, whatever the thread count).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Where swarms run: auto (a GPU if one exists, else the CPU), cpu or gpu.
+    #[arg(long, default_value = "auto", value_name = "auto|cpu|gpu")]
+    pub backend: String,
+    /// With a GPU backend: only adapters whose name contains this.
+    #[arg(long, value_name = "SUBSTRING")]
+    pub adapter: Option<String>,
+    /// CPU threads (0 = every core).
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
+}
+
+impl CommonArgs {
+    /// The results folder, or `default` under the working directory.
+    pub fn out_dir(&self, default: &str) -> PathBuf {
+        self.out.clone().unwrap_or_else(|| PathBuf::from(default))
+    }
+
+    /// The backend the flags ask for; prints the fallback notice unless quiet.
+    pub fn backend(&self) -> Result<Box<dyn Backend>, Error> {
+        let choice = BackendChoice::parse(&self.backend)?;
+        let options = BackendOptions {
+            threads: self.threads,
+            adapter: self.adapter.clone(),
+        };
+        let (backend, notice) = backend::select(choice, &options)?;
+        if let (Some(n), false) = (notice, self.quiet) {
+            eprintln!("{n}");
+        }
+        Ok(backend)
+    }
+}

@@ -1,0 +1,52 @@
+//! Commands and the conventions they share (`--out`, `--json`, `--quiet`, `--seed`, `--backend`).
+
+mod common;
+mod predict;
+mod progress;
+mod train;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+use psonn::Error;
+
+/// psonn: particle-swarm training of feed-forward networks (PSO-NN) and its BP-NN baseline.
+#[derive(Parser, Debug)]
+#[command(name = "psonn", version, about, propagate_version = true)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Train a network by PSO (PSO-NN) or back-propagation (BP-NN); writes a run folder.
+    Train(Box<train::TrainArgs>),
+    /// Predict with a saved model; writes predictions in physical units.
+    Predict(predict::PredictArgs),
+}
+
+/// Parses the command line, runs the command, reports an error once.
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Train(args) => train::run(*args),
+        Command::Predict(args) => predict::run(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("psonn: {}", describe(&e));
+            ExitCode::from(if e.is_bad_input() { 2 } else { 1 })
+        }
+    }
+}
+
+/// The one-line message for an error; configuration errors name the flag.
+fn describe(e: &Error) -> String {
+    match e {
+        Error::Config(c) => format!("--{}: {}", c.field, c.reason),
+        other => other.to_string(),
+    }
+}

@@ -1,0 +1,41 @@
+//! A progress bar with ETA on stderr, only when stderr is a terminal and not `--quiet`.
+
+use std::io::IsTerminal;
+
+use indicatif::{ProgressBar, ProgressStyle};
+
+use psonn::train::Progress;
+
+/// Shows training progress.
+pub struct Bar {
+    bar: Option<ProgressBar>,
+}
+
+impl Bar {
+    /// A bar for `total` iterations, hidden when quiet or not on a terminal.
+    pub fn new(total: u32, quiet: bool) -> Self {
+        let bar = (!quiet && std::io::stderr().is_terminal()).then(|| {
+            let b = ProgressBar::new(total as u64);
+            let style = ProgressStyle::with_template("{bar:40} {pos}/{len} it  {msg}  ETA {eta}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar());
+            b.set_style(style);
+            b
+        });
+        Self { bar }
+    }
+
+    /// Records a report.
+    pub fn update(&self, p: Progress) {
+        if let Some(b) = &self.bar {
+            b.set_position(p.iteration as u64);
+            b.set_message(format!("E_T {:.6}", p.best));
+        }
+    }
+
+    /// Removes the bar.
+    pub fn finish(&self) {
+        if let Some(b) = &self.bar {
+            b.finish_and_clear();
+        }
+    }
+}

@@ -1,0 +1,252 @@
+//! `psonn train`.
+
+use std::path::PathBuf;
+
+use clap::Args;
+
+use psonn::data::normalise::parse_named_range;
+use psonn::data::{embedded, DatasetSpec, Split};
+use psonn::optim::pso::parse_interval;
+use psonn::optim::{BpConfig, BpMode, InertiaConfig, PsoConfig, TopologyConfig};
+use psonn::train::{DataSource, Method, TrainJob, TrainResult};
+use psonn::{net, ConfigError, Error};
+
+use super::common::CommonArgs;
+use super::progress::Bar;
+
+/// Flags of `psonn train`. Defaults are the paper's (2-20-2, 45 particles, 5000 iterations,
+/// c1 = c2 = 2, initial weights in [−1, 1]).
+#[derive(Args, Debug)]
+pub struct TrainArgs {
+    #[command(flatten)]
+    common: CommonArgs,
+    /// CSV file with a header; without it the embedded data set is used.
+    #[arg(long, value_name = "FILE")]
+    data: Option<PathBuf>,
+    /// Input columns by name (default with the embedded data: theta2_ref,l2_ref).
+    #[arg(long, value_delimiter = ',', value_name = "A,B")]
+    inputs: Vec<String>,
+    /// Output columns by name (default with the embedded data: theta2,l2).
+    #[arg(long, value_delimiter = ',', value_name = "C,D")]
+    outputs: Vec<String>,
+    /// Fixed normalisation range of a column, eq. (8); repeatable. Unset columns use the
+    /// training data's min and max.
+    #[arg(long = "range", value_name = "NAME=MIN:MAX")]
+    ranges: Vec<String>,
+    /// interleaved (even rows train), halves (first half trains) or column (a `split` column
+    /// says train/test).
+    #[arg(long, default_value = "interleaved")]
+    split: String,
+    /// Layer sizes, inputs first.
+    #[arg(long, default_value = "2,20,2")]
+    layers: String,
+    /// Sigmoid gain λ of eq. (3).
+    #[arg(long, default_value_t = 1.0)]
+    gain: f32,
+    /// Output layer: linear (eq. 4) or sigmoid.
+    #[arg(long, default_value = "linear")]
+    output_activation: String,
+    /// pso (PSO-NN) or bp (BP-NN from the initial swarm's best particle).
+    #[arg(long, default_value = "pso")]
+    method: String,
+    /// Swarm size (for bp: the initial swarm BP starts from).
+    #[arg(long, default_value_t = 45)]
+    particles: usize,
+    /// PSO iterations or BP epochs.
+    #[arg(long, default_value_t = 5000)]
+    iterations: u32,
+    /// Inertia weight: W (constant) or START:END (linearly decreasing).
+    #[arg(long, default_value = "0.9:0.4")]
+    inertia: String,
+    /// Cognitive acceleration c1.
+    #[arg(long, default_value_t = 2.0)]
+    c1: f32,
+    /// Social acceleration c2.
+    #[arg(long, default_value_t = 2.0)]
+    c2: f32,
+    /// Velocity clamp per dimension.
+    #[arg(long, default_value_t = 0.5)]
+    v_max: f32,
+    /// Position bounds LO:HI (none by default).
+    #[arg(long, value_name = "LO:HI")]
+    bounds: Option<String>,
+    /// Initial positions uniform in LO:HI.
+    #[arg(
+        long,
+        default_value = "-1:1",
+        value_name = "LO:HI",
+        allow_hyphen_values = true
+    )]
+    init_range: String,
+    /// global (gbest) or ring (lbest).
+    #[arg(long, default_value = "global")]
+    topology: String,
+    /// Neighbours on each side for --topology ring.
+    #[arg(long, default_value_t = 1)]
+    ring_radius: u32,
+    /// Stop once the training E_T is at or below this.
+    #[arg(long)]
+    target_error: Option<f32>,
+    /// BP learning rate η.
+    #[arg(long, default_value_t = 0.05)]
+    learning_rate: f64,
+    /// BP momentum α.
+    #[arg(long, default_value_t = 0.9)]
+    momentum: f64,
+    /// BP updates: batch or online (per sample).
+    #[arg(long, default_value = "batch")]
+    bp_mode: String,
+}
+
+impl TrainArgs {
+    /// The library job these flags describe (every value checked by the library).
+    fn job(&self) -> Result<TrainJob, Error> {
+        let (source, mut spec) = match &self.data {
+            None => {
+                let mut spec = embedded::spec();
+                if !self.inputs.is_empty() {
+                    spec.inputs = self.inputs.clone();
+                }
+                if !self.outputs.is_empty() {
+                    spec.outputs = self.outputs.clone();
+                }
+                (DataSource::Embedded, spec)
+            }
+            Some(path) => {
+                if self.inputs.is_empty() || self.outputs.is_empty() {
+                    return Err(ConfigError::new(
+                        "data",
+                        "a CSV file needs --inputs and --outputs naming its columns",
+                    )
+                    .into());
+                }
+                let spec = DatasetSpec {
+                    inputs: self.inputs.clone(),
+                    outputs: self.outputs.clone(),
+                    ranges: Default::default(),
+                    split: Split::Interleaved,
+                };
+                (DataSource::Csv(path.clone()), spec)
+            }
+        };
+        spec.split = Split::parse(&self.split)?;
+        for r in &self.ranges {
+            let (name, range) = parse_named_range(r)?;
+            spec.ranges.insert(name, range);
+        }
+        // Embedded defaults for columns the user replaced are dropped rather than refused.
+        let used = spec.numeric_columns();
+        spec.ranges.retain(|name, _| {
+            used.contains(name)
+                || self
+                    .ranges
+                    .iter()
+                    .any(|r| r.starts_with(&format!("{name}=")))
+        });
+        let topology = match self.topology.as_str() {
+            "global" => TopologyConfig::Global,
+            "ring" => TopologyConfig::Ring {
+                radius: self.ring_radius,
+            },
+            other => {
+                return Err(ConfigError::new(
+                    "topology",
+                    format!("expected global or ring, got '{other}'"),
+                )
+                .into())
+            }
+        };
+        let pso = PsoConfig {
+            particles: self.particles,
+            iterations: self.iterations,
+            inertia: InertiaConfig::parse(&self.inertia)?,
+            c1: self.c1,
+            c2: self.c2,
+            v_max: self.v_max,
+            bounds: self
+                .bounds
+                .as_deref()
+                .map(|b| parse_interval("bounds", b))
+                .transpose()?,
+            init_range: parse_interval("init-range", &self.init_range)?,
+            topology,
+            target_error: self.target_error,
+        };
+        let bp = BpConfig {
+            epochs: self.iterations,
+            learning_rate: self.learning_rate,
+            momentum: self.momentum,
+            mode: BpMode::parse(&self.bp_mode)?,
+            target_error: self.target_error.map(f64::from),
+        };
+        Ok(TrainJob {
+            source,
+            spec,
+            layers: net::parse_layers(&self.layers)?,
+            gain: self.gain,
+            output: net::parse_output_activation(&self.output_activation)?,
+            method: Method::parse(&self.method)?,
+            pso,
+            bp,
+            seed: self.common.seed,
+        })
+    }
+}
+
+/// Runs `psonn train`.
+pub fn run(args: TrainArgs) -> Result<(), Error> {
+    let job = args.job()?;
+    job.prepare()?;
+    let backend = args.common.backend()?;
+    let bar = Bar::new(job.pso.iterations, args.common.quiet);
+    let result = job.run(backend.as_ref(), &mut |p| bar.update(p));
+    bar.finish();
+    let result = result?;
+    let out = args.common.out_dir("runs/train");
+    result.write(&out)?;
+    if args.common.json {
+        println!("{}", psonn::output::json(&result.summary));
+    } else if !args.common.quiet {
+        report(&result, &out);
+    }
+    Ok(())
+}
+
+fn report(r: &TrainResult, out: &std::path::Path) {
+    let s = &r.summary;
+    let name = match s.method {
+        Method::Pso => "PSO-NN",
+        Method::Bp => "BP-NN",
+    };
+    println!(
+        "{name} {:?} on {}: E_T {:.6} after {} iterations in {:.3} s ({:.3e} forward passes/s, {})",
+        s.layers,
+        s.data_source,
+        s.final_e_t,
+        s.iterations,
+        s.wall_time_s,
+        s.forward_passes_per_s,
+        s.backend.name
+    );
+    for (part, m) in [("train", Some(&s.train)), ("test", s.test.as_ref())] {
+        if let Some(m) = m {
+            let outs: Vec<String> = m
+                .outputs
+                .iter()
+                .map(|o| {
+                    format!(
+                        "{} CR {:.2} % MSE {:.3e}",
+                        o.output, o.correction_rate, o.mse
+                    )
+                })
+                .collect();
+            println!(
+                "  {part:5} ({} samples): E_T {:.6}; {}",
+                m.samples,
+                m.e_t,
+                outs.join("; ")
+            );
+        }
+    }
+    println!("  results in {}", out.display());
+}

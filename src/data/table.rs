@@ -1,0 +1,204 @@
+//! A CSV file read into the columns a job needs.
+
+use std::io::Read;
+use std::path::Path;
+
+use crate::error::DataError;
+
+/// Numeric columns picked by name from a CSV file with a header, plus an optional text column
+/// (the train/test label).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Table {
+    /// Where the data came from: a path or `<embedded: …>`.
+    pub source: String,
+    /// The numeric columns, in the order asked for: (name, values).
+    pub columns: Vec<(String, Vec<f64>)>,
+    /// The label column's cells, if one was asked for.
+    pub labels: Option<Vec<String>>,
+    /// 1-based file line of each row (for error messages after reading).
+    pub lines: Vec<u64>,
+}
+
+impl Table {
+    /// Number of rows.
+    pub fn rows(&self) -> usize {
+        self.lines.len()
+    }
+
+    /// The values of the numeric column `name`.
+    pub fn column(&self, name: &str) -> Option<&[f64]> {
+        self.columns
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, v)| v.as_slice())
+    }
+
+    /// Reads `path`, keeping the numeric columns `numeric` and the text column `label`.
+    pub fn read_csv(
+        path: &Path,
+        numeric: &[String],
+        label: Option<&str>,
+    ) -> Result<Self, DataError> {
+        let file = std::fs::File::open(path).map_err(|source| DataError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::from_reader(&path.display().to_string(), file, numeric, label)
+    }
+
+    /// As [`Table::read_csv`] from any reader; `source` names it in errors.
+    pub fn from_reader(
+        source: &str,
+        reader: impl Read,
+        numeric: &[String],
+        label: Option<&str>,
+    ) -> Result<Self, DataError> {
+        let whole = |message: String| DataError::Whole {
+            path: source.to_string(),
+            message,
+        };
+        let at = |line: u64, column: Option<usize>, message: String| DataError::At {
+            path: source.to_string(),
+            line,
+            column,
+            message,
+        };
+        let mut rdr = csv::ReaderBuilder::new()
+            .has_headers(true)
+            .trim(csv::Trim::All)
+            .from_reader(reader);
+        let header = rdr.headers().map_err(|e| csv_error(source, e))?.clone();
+        if header.is_empty() || header.iter().all(str::is_empty) {
+            return Err(whole(
+                "empty file: expected a header line naming the columns".into(),
+            ));
+        }
+        let names: Vec<&str> = header.iter().collect();
+        let find = |name: &str| {
+            names.iter().position(|n| *n == name).ok_or_else(|| {
+                at(
+                    1,
+                    None,
+                    format!(
+                        "no column '{name}' in the header (columns: {})",
+                        names.join(", ")
+                    ),
+                )
+            })
+        };
+        let picked: Vec<usize> = numeric.iter().map(|n| find(n)).collect::<Result<_, _>>()?;
+        let label_index = label.map(find).transpose()?;
+
+        let mut columns: Vec<(String, Vec<f64>)> =
+            numeric.iter().map(|n| (n.clone(), Vec::new())).collect();
+        let mut labels = label_index.map(|_| Vec::new());
+        let mut lines = Vec::new();
+        for record in rdr.records() {
+            let record = record.map_err(|e| csv_error(source, e))?;
+            let line = record.position().map_or(0, |p| p.line());
+            if record.iter().all(str::is_empty) {
+                continue;
+            }
+            for (slot, &c) in columns.iter_mut().zip(&picked) {
+                let cell = &record[c];
+                let value: f64 = cell.parse().map_err(|_| {
+                    at(
+                        line,
+                        Some(c + 1),
+                        format!("column '{}': '{cell}' is not a number", slot.0),
+                    )
+                })?;
+                if !value.is_finite() {
+                    return Err(at(
+                        line,
+                        Some(c + 1),
+                        format!("column '{}': {cell} is not a finite number", slot.0),
+                    ));
+                }
+                slot.1.push(value);
+            }
+            if let (Some(labels), Some(c)) = (labels.as_mut(), label_index) {
+                labels.push(record[c].to_string());
+            }
+            lines.push(line);
+        }
+        Ok(Self {
+            source: source.to_string(),
+            columns,
+            labels,
+            lines,
+        })
+    }
+}
+
+fn csv_error(source: &str, e: csv::Error) -> DataError {
+    let line = e.position().map_or(0, |p| p.line());
+    let message = match e.kind() {
+        csv::ErrorKind::UnequalLengths {
+            expected_len, len, ..
+        } => {
+            format!("ragged row: {len} fields where the header has {expected_len}")
+        }
+        csv::ErrorKind::Utf8 { .. } => "not valid UTF-8 text".to_string(),
+        csv::ErrorKind::Io(io) => format!("read error: {io}"),
+        _ => e.to_string(),
+    };
+    DataError::At {
+        path: source.to_string(),
+        line,
+        column: None,
+        message,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn read(text: &str) -> Result<Table, DataError> {
+        Table::from_reader("t.csv", text.as_bytes(), &["a".into(), "b".into()], None)
+    }
+
+    #[test]
+    fn picks_columns_by_name_in_the_order_asked() {
+        let t = read("b,x,a\n1,hello,2\n3,world,4\n").unwrap();
+        assert_eq!(t.column("a").unwrap(), &[2.0, 4.0]);
+        assert_eq!(t.column("b").unwrap(), &[1.0, 3.0]);
+        assert_eq!(t.lines, vec![2, 3]);
+    }
+
+    #[test]
+    fn a_non_numeric_cell_names_line_and_column() {
+        let e = read("a,b\n1,2\n3,oops\n").unwrap_err().to_string();
+        assert_eq!(e, "t.csv:3:2: column 'b': 'oops' is not a number");
+    }
+
+    #[test]
+    fn a_ragged_row_names_its_line() {
+        let e = read("a,b\n1,2\n3\n").unwrap_err().to_string();
+        assert!(e.starts_with("t.csv:3: ragged row"), "{e}");
+    }
+
+    #[test]
+    fn an_unknown_column_lists_the_header() {
+        let e = read("a,c\n1,2\n").unwrap_err().to_string();
+        assert_eq!(e, "t.csv:1: no column 'b' in the header (columns: a, c)");
+    }
+
+    #[test]
+    fn nan_and_infinity_are_refused() {
+        assert!(read("a,b\n1,NaN\n")
+            .unwrap_err()
+            .to_string()
+            .contains("not a finite number"));
+        assert!(read("a,b\ninf,1\n")
+            .unwrap_err()
+            .to_string()
+            .contains("not a finite number"));
+    }
+
+    #[test]
+    fn an_empty_file_has_no_header() {
+        assert!(read("").unwrap_err().to_string().contains("empty file"));
+    }
+}

@@ -1,0 +1,135 @@
+//! The library's error types, one per layer, gathered in [`Error`] for callers that run whole
+//! jobs. Each message names what is wrong and where; the CLI and the service print it once.
+
+use std::path::PathBuf;
+
+/// A configuration value outside what psonn accepts (a flag, a config field, a request field).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("invalid {field}: {reason}")]
+pub struct ConfigError {
+    /// The flag or field, spelled as on the command line without dashes (`particles`).
+    pub field: String,
+    /// Why it is refused, with the value and the accepted range.
+    pub reason: String,
+}
+
+impl ConfigError {
+    /// A refusal of `field` for `reason`.
+    pub fn new(field: impl Into<String>, reason: impl Into<String>) -> Self {
+        Self {
+            field: field.into(),
+            reason: reason.into(),
+        }
+    }
+}
+
+/// Bad input data: files, columns, cells, ranges.
+#[derive(Debug, thiserror::Error)]
+pub enum DataError {
+    /// The file could not be opened or read.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The operating system's reason.
+        source: std::io::Error,
+    },
+    /// Something wrong at a place in a file: `line` is 1-based and counts the header.
+    #[error("{path}:{line}{}: {message}", column.map(|c| format!(":{c}")).unwrap_or_default())]
+    At {
+        /// The file (or `<embedded>`).
+        path: String,
+        /// 1-based line.
+        line: u64,
+        /// 1-based column, where one is known.
+        column: Option<usize>,
+        /// What is wrong.
+        message: String,
+    },
+    /// Something wrong with the data as a whole.
+    #[error("{path}: {message}")]
+    Whole {
+        /// The file (or `<embedded>`).
+        path: String,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+/// A saved model that cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    /// Not readable or not a psonn model.
+    #[error("{path}: not a psonn model: {reason}")]
+    Invalid {
+        /// The model file.
+        path: PathBuf,
+        /// Why.
+        reason: String,
+    },
+    /// The model's layout does not fit the data it is asked to predict.
+    #[error("model {path} does not match the data: {reason}")]
+    Mismatch {
+        /// The model file.
+        path: PathBuf,
+        /// What differs.
+        reason: String,
+    },
+}
+
+/// A backend failure: no adapter, a shader or device error, a job too large for the device.
+#[derive(Debug, thiserror::Error)]
+pub enum BackendError {
+    /// The requested backend is not available here.
+    #[error("backend unavailable: {0}")]
+    Unavailable(String),
+    /// The job does not fit the backend's memory.
+    #[error("the job needs {needed} bytes of {what} but {available} are available")]
+    TooLarge {
+        /// Which memory.
+        what: String,
+        /// Bytes needed.
+        needed: u64,
+        /// Bytes available.
+        available: u64,
+    },
+    /// A failure inside the backend (thread pool, device).
+    #[error("backend failure: {0}")]
+    Internal(String),
+}
+
+/// Any error of a psonn job.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// A configuration value was refused.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// The input data were refused.
+    #[error(transparent)]
+    Data(#[from] DataError),
+    /// A model was refused.
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    /// The backend failed.
+    #[error(transparent)]
+    Backend(#[from] BackendError),
+    /// Writing results failed.
+    #[error("writing {path}: {source}")]
+    Output {
+        /// The file.
+        path: PathBuf,
+        /// The operating system's reason.
+        source: std::io::Error,
+    },
+}
+
+impl Error {
+    /// True when the error is the user's input (exit code 2), false for internal failures (1).
+    pub fn is_bad_input(&self) -> bool {
+        match self {
+            Error::Config(_) | Error::Data(_) | Error::Model(_) => true,
+            Error::Backend(BackendError::TooLarge { .. } | BackendError::Unavailable(_)) => true,
+            Error::Backend(BackendError::Internal(_)) | Error::Output { .. } => false,
+        }
+    }
+}

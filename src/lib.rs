@@ -1,0 +1,37 @@
+//! # psonn: particle-swarm training of feed-forward networks
+//!
+//! psonn trains a feed-forward network (for example the 2-20-2 net that identifies an
+//! electro-hydraulic robot in Daş, Dülger & Kapucu 2011) by particle swarm optimisation (PSO-NN)
+//! or by back-propagation (BP-NN) from the same initial weights.
+//!
+//! A tour:
+//! * [`net`]: the network layout and the order of its parameters in a particle (eqs. 3–4);
+//! * [`data`]: CSV tables, the embedded default data, normalisation (eq. 8), the split;
+//! * [`optim`]: PSO (eqs. 1–2) and BP configurations; [`metrics`]: E_T (eqs. 5–6), MSE, CR;
+//! * [`backend`]: the seam. A [`backend::Backend`] holds a whole swarm resident and runs k
+//!   iterations at a time; the CPU backend is `psonn-fallback`, the twin of every shader;
+//! * [`train`]: the train job shared by the CLI and the service; [`model`]: `model.json`.
+//!
+//! ```
+//! use psonn::backend::{cpu::CpuBackend, Backend};
+//! use psonn::train::{DataSource, Method, TrainJob};
+//! # fn main() -> Result<(), psonn::Error> {
+//! let mut job = TrainJob::embedded_default(Method::Pso, 7);
+//! job.pso.iterations = 20;
+//! let backend = CpuBackend::new(1)?;
+//! let result = job.run(&backend, &mut |_| {})?;
+//! assert!(result.summary.final_e_t <= result.convergence[0]);
+//! # Ok(()) }
+//! ```
+
+pub mod backend;
+pub mod data;
+pub mod error;
+pub mod metrics;
+pub mod model;
+pub mod net;
+pub mod optim;
+pub mod output;
+pub mod train;
+
+pub use error::{BackendError, ConfigError, DataError, Error, ModelError};

@@ -1,0 +1,282 @@
+//! PSO configuration, its validation (shared by library, CLI and service) and its translation to
+//! the backends' swarm parameters.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::ConfigError;
+use psonn_fallback::{Inertia, SwarmParams, Topology};
+
+/// Most particles in one swarm.
+pub const MAX_PARTICLES: usize = 100_000_000;
+/// Most iterations in one run.
+pub const MAX_ITERATIONS: u32 = 100_000_000;
+/// Most bytes of swarm state (positions, velocities, personal bests) psonn will allocate.
+pub const MAX_SWARM_BYTES: u64 = 16 << 30;
+
+/// The inertia weight of eq. (1).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase")]
+pub enum InertiaConfig {
+    /// A fixed w.
+    Constant {
+        /// w.
+        w: f32,
+    },
+    /// Linearly from `start` to `end` over the run (Shi & Eberhart 1998).
+    Linear {
+        /// w at the first iteration.
+        start: f32,
+        /// w at the last iteration.
+        end: f32,
+    },
+}
+
+impl InertiaConfig {
+    /// Parses `0.9:0.4` (linear) or `0.7` (constant).
+    pub fn parse(text: &str) -> Result<Self, ConfigError> {
+        let bad = || {
+            ConfigError::new(
+                "inertia",
+                format!("expected W or START:END such as 0.9:0.4, got '{text}'"),
+            )
+        };
+        let num = |s: &str| s.trim().parse::<f32>().map_err(|_| bad());
+        match text.split_once(':') {
+            Some((a, b)) => Ok(Self::Linear {
+                start: num(a)?,
+                end: num(b)?,
+            }),
+            None => Ok(Self::Constant { w: num(text)? }),
+        }
+    }
+}
+
+/// Who a particle follows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase")]
+pub enum TopologyConfig {
+    /// gbest: the whole swarm's best.
+    Global,
+    /// lbest on a ring of particle indices.
+    Ring {
+        /// Neighbours on each side.
+        radius: u32,
+    },
+}
+
+/// A PSO run. Defaults are the paper's: 45 particles, 5000 iterations, c1 = c2 = 2, initial
+/// weights uniform in [−1, 1]; inertia 0.9 → 0.4 (Shi & Eberhart 1998).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PsoConfig {
+    /// Swarm size.
+    pub particles: usize,
+    /// Iteration limit.
+    pub iterations: u32,
+    /// Inertia schedule.
+    pub inertia: InertiaConfig,
+    /// Cognitive acceleration c1.
+    pub c1: f32,
+    /// Social acceleration c2.
+    pub c2: f32,
+    /// Velocity clamp per dimension.
+    pub v_max: f32,
+    /// Optional position bounds [lo, hi].
+    pub bounds: Option<(f32, f32)>,
+    /// Initial positions uniform in [lo, hi).
+    pub init_range: (f32, f32),
+    /// gbest or ring lbest.
+    pub topology: TopologyConfig,
+    /// Stop once the global best E_T is at or below this.
+    pub target_error: Option<f32>,
+}
+
+impl Default for PsoConfig {
+    fn default() -> Self {
+        Self {
+            particles: 45,
+            iterations: 5000,
+            inertia: InertiaConfig::Linear {
+                start: 0.9,
+                end: 0.4,
+            },
+            c1: 2.0,
+            c2: 2.0,
+            v_max: 0.5,
+            bounds: None,
+            init_range: (-1.0, 1.0),
+            topology: TopologyConfig::Global,
+            target_error: None,
+        }
+    }
+}
+
+fn in_range(field: &str, v: f32, lo: f32, hi: f32, what: &str) -> Result<(), ConfigError> {
+    if v.is_finite() && v >= lo && v <= hi {
+        Ok(())
+    } else {
+        Err(ConfigError::new(
+            field,
+            format!("{what} must be in [{lo}, {hi}], got {v}"),
+        ))
+    }
+}
+
+fn interval(field: &str, (lo, hi): (f32, f32)) -> Result<(), ConfigError> {
+    if lo.is_finite() && hi.is_finite() && lo < hi {
+        Ok(())
+    } else {
+        Err(ConfigError::new(
+            field,
+            format!("needs finite LO < HI, got {lo}:{hi}"),
+        ))
+    }
+}
+
+/// Parses `LO:HI`.
+pub fn parse_interval(field: &str, text: &str) -> Result<(f32, f32), ConfigError> {
+    let bad = || ConfigError::new(field, format!("expected LO:HI such as -1:1, got '{text}'"));
+    let (a, b) = text.split_once(':').ok_or_else(bad)?;
+    Ok((
+        a.trim().parse().map_err(|_| bad())?,
+        b.trim().parse().map_err(|_| bad())?,
+    ))
+}
+
+impl PsoConfig {
+    /// Checks every value, and that a swarm of particles of `dims` parameters fits in memory.
+    pub fn validate(&self, dims: usize) -> Result<(), ConfigError> {
+        if self.particles == 0 || self.particles > MAX_PARTICLES {
+            return Err(ConfigError::new(
+                "particles",
+                format!("must be 1 to {MAX_PARTICLES}, got {}", self.particles),
+            ));
+        }
+        if self.iterations == 0 || self.iterations > MAX_ITERATIONS {
+            return Err(ConfigError::new(
+                "iterations",
+                format!("must be 1 to {MAX_ITERATIONS}, got {}", self.iterations),
+            ));
+        }
+        match self.inertia {
+            InertiaConfig::Constant { w } => in_range("inertia", w, 0.0, 1.2, "w")?,
+            InertiaConfig::Linear { start, end } => {
+                in_range("inertia", start, 0.0, 1.2, "the start weight")?;
+                in_range("inertia", end, 0.0, 1.2, "the end weight")?;
+            }
+        }
+        // Beyond c1 + c2 = 4 with w < 1 the swarm is outside the usual stability region
+        // (Clerc & Kennedy 2002); allow some room but refuse nonsense.
+        in_range("c1", self.c1, 0.0, 4.0, "c1")?;
+        in_range("c2", self.c2, 0.0, 4.0, "c2")?;
+        if self.c1 + self.c2 == 0.0 {
+            return Err(ConfigError::new(
+                "c1",
+                "c1 and c2 are both 0: the particles would never learn",
+            ));
+        }
+        if !(self.v_max.is_finite() && self.v_max > 0.0 && self.v_max <= 1e6) {
+            return Err(ConfigError::new(
+                "v-max",
+                format!("must be in (0, 1e6], got {}", self.v_max),
+            ));
+        }
+        if let Some(b) = self.bounds {
+            interval("bounds", b)?;
+        }
+        interval("init-range", self.init_range)?;
+        if let TopologyConfig::Ring { radius } = self.topology {
+            if radius == 0 || (radius as usize) * 2 >= self.particles.max(2) {
+                return Err(ConfigError::new(
+                    "ring-radius",
+                    format!("must be at least 1 and less than half the swarm ({} particles), got {radius}", self.particles),
+                ));
+            }
+        }
+        if let Some(t) = self.target_error {
+            if !(t.is_finite() && t >= 0.0) {
+                return Err(ConfigError::new(
+                    "target-error",
+                    format!("must be a finite number ≥ 0, got {t}"),
+                ));
+            }
+        }
+        let bytes = self.particles as u64 * dims as u64 * 4 * 3 + self.particles as u64 * 8;
+        if bytes > MAX_SWARM_BYTES {
+            return Err(ConfigError::new(
+                "particles",
+                format!(
+                    "{} particles × {dims} parameters need {bytes} bytes of swarm state, more than the {MAX_SWARM_BYTES} allowed",
+                    self.particles
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The backends' parameters for a run from `seed`.
+    pub fn swarm_params(&self, seed: u64) -> SwarmParams {
+        let (x_min, x_max) = self.bounds.unwrap_or((f32::NEG_INFINITY, f32::INFINITY));
+        SwarmParams {
+            particles: self.particles,
+            iterations: self.iterations,
+            seed,
+            inertia: match self.inertia {
+                InertiaConfig::Constant { w } => Inertia::Constant(w),
+                InertiaConfig::Linear { start, end } => Inertia::Linear { start, end },
+            },
+            c1: self.c1,
+            c2: self.c2,
+            v_max: self.v_max,
+            x_min,
+            x_max,
+            init_min: self.init_range.0,
+            init_max: self.init_range.1,
+            topology: match self.topology {
+                TopologyConfig::Global => Topology::Global,
+                TopologyConfig::Ring { radius } => Topology::Ring { radius },
+            },
+            target_fitness: self.target_error,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid() {
+        PsoConfig::default().validate(102).unwrap();
+    }
+
+    #[test]
+    fn absurd_swarms_are_refused_with_the_reason() {
+        let zero = PsoConfig {
+            particles: 0,
+            ..Default::default()
+        };
+        assert_eq!(zero.validate(102).unwrap_err().field, "particles");
+        let huge = PsoConfig {
+            particles: 50_000_000,
+            ..Default::default()
+        };
+        assert!(huge.validate(102).unwrap_err().reason.contains("bytes"));
+    }
+
+    #[test]
+    fn inertia_parses_both_forms() {
+        assert_eq!(
+            InertiaConfig::parse("0.7").unwrap(),
+            InertiaConfig::Constant { w: 0.7 }
+        );
+        assert_eq!(
+            InertiaConfig::parse("0.9:0.4").unwrap(),
+            InertiaConfig::Linear {
+                start: 0.9,
+                end: 0.4
+            }
+        );
+        assert!(InertiaConfig::parse("fast").is_err());
+    }
+}

@@ -1,0 +1,399 @@
+//! The train job: data → network → PSO-NN or BP-NN → model, convergence and summary.
+//! The CLI and the service both run jobs through here, so they share one validation.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use serde::Serialize;
+
+use crate::backend::{Backend, BackendInfo, SwarmJob};
+use crate::data::{embedded, Column, Dataset, DatasetSpec, Samples, Table};
+use crate::error::{ConfigError, Error};
+use crate::metrics::Metrics;
+use crate::model::{Model, MODEL_FORMAT};
+use crate::net::{self, MlpLayout, OutputActivation};
+use crate::optim::{bp, BpConfig, PsoConfig};
+use crate::output::{json, write_atomic};
+
+/// Where the samples come from.
+#[derive(Clone, Debug, PartialEq)]
+pub enum DataSource {
+    /// The built-in data set ([`embedded`]).
+    Embedded,
+    /// A CSV file with a header.
+    Csv(PathBuf),
+}
+
+impl DataSource {
+    /// Reads the columns `spec` needs.
+    pub fn load(&self, spec: &DatasetSpec) -> Result<Table, Error> {
+        Ok(match self {
+            DataSource::Embedded => embedded::table(),
+            DataSource::Csv(path) => {
+                Table::read_csv(path, &spec.numeric_columns(), spec.label_column())?
+            }
+        })
+    }
+}
+
+/// The training method.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// Particle swarm optimisation of the weights (PSO-NN).
+    Pso,
+    /// Back-propagation (BP-NN) from the initial swarm's best particle.
+    Bp,
+}
+
+impl Method {
+    /// Parses `pso` or `bp`.
+    pub fn parse(text: &str) -> Result<Self, ConfigError> {
+        match text {
+            "pso" => Ok(Self::Pso),
+            "bp" => Ok(Self::Bp),
+            other => Err(ConfigError::new(
+                "method",
+                format!("expected pso or bp, got '{other}'"),
+            )),
+        }
+    }
+}
+
+/// Everything that defines a training run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrainJob {
+    /// The data.
+    pub source: DataSource,
+    /// Columns, ranges, split.
+    pub spec: DatasetSpec,
+    /// Layer sizes, inputs first.
+    pub layers: Vec<usize>,
+    /// Sigmoid gain λ.
+    pub gain: f32,
+    /// Output activation.
+    pub output: OutputActivation,
+    /// PSO-NN or BP-NN.
+    pub method: Method,
+    /// The swarm (for BP-NN: the initial swarm whose best particle is BP's starting point).
+    pub pso: PsoConfig,
+    /// BP-NN settings.
+    pub bp: BpConfig,
+    /// Seed of every random number.
+    pub seed: u64,
+}
+
+/// A progress report.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Progress {
+    /// Iterations (epochs) done.
+    pub iteration: u32,
+    /// The iteration limit.
+    pub total: u32,
+    /// Best E_T so far.
+    pub best: f64,
+}
+
+/// Metrics of one output column.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct OutputMetrics {
+    /// The column.
+    pub output: String,
+    /// Mean squared error, normalised scale.
+    pub mse: f64,
+    /// Correction rate CR = 100·(1 − mean |error|), percent (psonn's definition).
+    pub correction_rate: f64,
+}
+
+/// Fit on one part of the data.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct PartMetrics {
+    /// Samples.
+    pub samples: usize,
+    /// E_T = ½ ΣΣ e² on this part.
+    pub e_t: f64,
+    /// Per output.
+    pub outputs: Vec<OutputMetrics>,
+}
+
+/// `summary.json`.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Summary {
+    /// psonn's version.
+    pub psonn_version: String,
+    /// `pso` or `bp`.
+    pub method: Method,
+    /// The run's seed.
+    pub seed: u64,
+    /// What ran it.
+    pub backend: BackendInfo,
+    /// Where the data came from.
+    pub data_source: String,
+    /// Input columns and ranges.
+    pub inputs: Vec<Column>,
+    /// Output columns and ranges.
+    pub outputs: Vec<Column>,
+    /// Layer sizes.
+    pub layers: Vec<usize>,
+    /// Parameters per network.
+    pub params: usize,
+    /// Final training E_T (the global best for PSO-NN).
+    pub final_e_t: f64,
+    /// Iterations (epochs) run.
+    pub iterations: u32,
+    /// Network evaluations over the training set (particles × (iterations + 1) for PSO-NN).
+    pub evaluations: u64,
+    /// Forward passes: evaluations × training samples.
+    pub forward_passes: u64,
+    /// Wall time of the optimisation, seconds.
+    pub wall_time_s: f64,
+    /// Forward passes per second of wall time.
+    pub forward_passes_per_s: f64,
+    /// Fit on the training samples.
+    pub train: PartMetrics,
+    /// Fit on the test samples (absent if there are none).
+    pub test: Option<PartMetrics>,
+    /// The full configuration.
+    pub config: ConfigRecord,
+}
+
+/// The configuration as recorded in the summary.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ConfigRecord {
+    /// Gain λ.
+    pub gain: f32,
+    /// Output activation.
+    pub output_activation: String,
+    /// Split and ranges.
+    pub dataset: DatasetSpec,
+    /// The swarm settings (for BP-NN: the initial swarm).
+    pub pso: PsoConfig,
+    /// BP-NN settings (BP-NN runs only).
+    pub bp: Option<BpConfig>,
+}
+
+/// What a run produces.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrainResult {
+    /// The trained network.
+    pub model: Model,
+    /// Best E_T per iteration (epoch), index 0 = before the first.
+    pub convergence: Vec<f64>,
+    /// The summary.
+    pub summary: Summary,
+}
+
+impl TrainResult {
+    /// Writes `model.json`, `convergence.csv` and, last, `summary.json` into `dir`.
+    pub fn write(&self, dir: &Path) -> Result<(), Error> {
+        crate::output::create_dir(dir)?;
+        write_atomic(&dir.join("model.json"), json(&self.model).as_bytes())?;
+        let mut csv = String::from("iteration,e_t\n");
+        for (i, e) in self.convergence.iter().enumerate() {
+            csv.push_str(&format!("{i},{e}\n"));
+        }
+        write_atomic(&dir.join("convergence.csv"), csv.as_bytes())?;
+        write_atomic(&dir.join("summary.json"), json(&self.summary).as_bytes())
+    }
+}
+
+impl TrainJob {
+    /// The paper's job on the embedded data: 2-20-2, λ = 1, linear outputs, default PSO and BP.
+    pub fn embedded_default(method: Method, seed: u64) -> Self {
+        Self {
+            source: DataSource::Embedded,
+            spec: embedded::spec(),
+            layers: vec![2, 20, 2],
+            gain: 1.0,
+            output: OutputActivation::Linear,
+            method,
+            pso: PsoConfig::default(),
+            bp: BpConfig::default(),
+            seed,
+        }
+    }
+
+    /// Loads the data and checks every setting; returns the data set and the network.
+    pub fn prepare(&self) -> Result<(Dataset, MlpLayout), Error> {
+        let layout = net::layout(&self.layers, self.gain, self.output)?;
+        let (n_in, n_out) = (self.spec.inputs.len(), self.spec.outputs.len());
+        if layout.inputs() != n_in || layout.outputs() != n_out {
+            return Err(ConfigError::new(
+                "layers",
+                format!(
+                    "{} has {} inputs and {} outputs but the data give {n_in} input and {n_out} output columns",
+                    self.layers.iter().map(|n| n.to_string()).collect::<Vec<_>>().join(","),
+                    layout.inputs(),
+                    layout.outputs()
+                ),
+            )
+            .into());
+        }
+        self.pso.validate(layout.params())?;
+        if self.method == Method::Bp {
+            self.bp.validate()?;
+        }
+        let table = self.source.load(&self.spec)?;
+        let data = Dataset::build(&table, &self.spec)?;
+        Ok((data, layout))
+    }
+
+    /// Runs the job on `backend`, reporting progress now and then.
+    pub fn run(
+        &self,
+        backend: &dyn Backend,
+        progress: &mut dyn FnMut(Progress),
+    ) -> Result<TrainResult, Error> {
+        let (data, layout) = self.prepare()?;
+        let start = Instant::now();
+        let (weights, convergence, evaluations) = match self.method {
+            Method::Pso => self.run_pso(backend, &layout, &data.train, progress)?,
+            Method::Bp => self.run_bp(backend, &layout, &data.train, progress)?,
+        };
+        let wall = start.elapsed().as_secs_f64();
+        let iterations = (convergence.len() - 1) as u32;
+        let forward_passes = evaluations * data.train.len as u64;
+        let part = |s: &Samples| -> PartMetrics {
+            let blocks = crate::backend::cpu::blocks(&layout, s);
+            let pred = psonn_fallback::mlp_eval::predict(&layout, &weights, &blocks);
+            let m = Metrics::of(&pred, &s.y, layout.outputs());
+            PartMetrics {
+                samples: s.len,
+                e_t: m.e_t,
+                outputs: data
+                    .outputs
+                    .iter()
+                    .zip(m.mse.iter().zip(&m.correction_rate))
+                    .map(|(c, (&mse, &cr))| OutputMetrics {
+                        output: c.name.clone(),
+                        mse,
+                        correction_rate: cr,
+                    })
+                    .collect(),
+            }
+        };
+        let output_activation = net::output_activation_name(self.output).to_string();
+        let method_name = match self.method {
+            Method::Pso => "pso",
+            Method::Bp => "bp",
+        };
+        let summary = Summary {
+            psonn_version: env!("CARGO_PKG_VERSION").to_string(),
+            method: self.method,
+            seed: self.seed,
+            backend: backend.info(),
+            data_source: data.source.clone(),
+            inputs: data.inputs.clone(),
+            outputs: data.outputs.clone(),
+            layers: self.layers.clone(),
+            params: layout.params(),
+            final_e_t: *convergence.last().unwrap_or(&f64::NAN),
+            iterations,
+            evaluations,
+            forward_passes,
+            wall_time_s: wall,
+            forward_passes_per_s: forward_passes as f64 / wall.max(1e-9),
+            train: part(&data.train),
+            test: (data.test.len > 0).then(|| part(&data.test)),
+            config: ConfigRecord {
+                gain: self.gain,
+                output_activation: output_activation.clone(),
+                dataset: self.spec.clone(),
+                pso: self.pso.clone(),
+                bp: (self.method == Method::Bp).then(|| self.bp.clone()),
+            },
+        };
+        let model = Model {
+            format: MODEL_FORMAT.to_string(),
+            method: method_name.to_string(),
+            layers: self.layers.clone(),
+            gain: self.gain,
+            output_activation,
+            inputs: data.inputs,
+            outputs: data.outputs,
+            weights,
+        };
+        Ok(TrainResult {
+            model,
+            convergence,
+            summary,
+        })
+    }
+
+    /// Iterations per backend call: often enough for a live progress bar and the target check.
+    const REPORT_EVERY: u32 = 50;
+
+    fn run_pso(
+        &self,
+        backend: &dyn Backend,
+        layout: &MlpLayout,
+        train: &Samples,
+        progress: &mut dyn FnMut(Progress),
+    ) -> Result<(Vec<f32>, Vec<f64>, u64), Error> {
+        let params = self.pso.swarm_params(self.seed);
+        let mut swarm = backend.start_swarm(SwarmJob {
+            layout,
+            train,
+            params,
+            resume: None,
+        })?;
+        let mut history = vec![swarm.gbest_fitness() as f64];
+        while !swarm.finished() {
+            let chunk = swarm.run(Self::REPORT_EVERY)?;
+            if chunk.is_empty() {
+                break;
+            }
+            history.extend(chunk.iter().map(|&f| f as f64));
+            progress(Progress {
+                iteration: swarm.iteration(),
+                total: self.pso.iterations,
+                best: *history.last().unwrap_or(&f64::NAN),
+            });
+        }
+        let state = swarm.state()?;
+        let evaluations = self.pso.particles as u64 * (state.iteration as u64 + 1);
+        Ok((
+            state.gbest_position(layout.params()).to_vec(),
+            history,
+            evaluations,
+        ))
+    }
+
+    fn run_bp(
+        &self,
+        backend: &dyn Backend,
+        layout: &MlpLayout,
+        train: &Samples,
+        progress: &mut dyn FnMut(Progress),
+    ) -> Result<(Vec<f32>, Vec<f64>, u64), Error> {
+        let init = initial_best(backend, layout, train, &self.pso, self.seed)?;
+        let total = self.bp.epochs;
+        let run = bp::train(layout, train, &init, &self.bp, &mut |epoch, e| {
+            progress(Progress {
+                iteration: epoch,
+                total,
+                best: e,
+            })
+        });
+        let evaluations = run.history.len() as u64;
+        Ok((run.weights, run.history, evaluations))
+    }
+}
+
+/// The best particle of the initial swarm of a PSO run from `seed`: the paper's protocol starts
+/// BP-NN from the same initial weights as PSO-NN, so both curves start at the same E_T.
+pub fn initial_best(
+    backend: &dyn Backend,
+    layout: &MlpLayout,
+    train: &Samples,
+    pso: &PsoConfig,
+    seed: u64,
+) -> Result<Vec<f32>, Error> {
+    let mut swarm = backend.start_swarm(SwarmJob {
+        layout,
+        train,
+        params: pso.swarm_params(seed),
+        resume: None,
+    })?;
+    Ok(swarm.state()?.gbest_position(layout.params()).to_vec())
+}
