@@ -53,11 +53,11 @@ mod tests {
 
     #[test]
     fn errors_are_reported_per_output() {
-        // Output 0 off by 0.1 on both samples, output 1 exact.
+        // Output 0 off by 0.1 on both samples, output 1 exact (f32 inputs: 1e-6 tolerance).
         let m = Metrics::of(&[0.6, 0.0, 0.4, 1.0], &[0.5, 0.0, 0.5, 1.0], 2);
-        assert!((m.mse[0] - 0.01).abs() < 1e-9);
+        assert!((m.mse[0] - 0.01).abs() < 1e-6);
         assert_eq!(m.mse[1], 0.0);
         assert!((m.correction_rate[0] - 90.0).abs() < 1e-6);
-        assert!((m.e_t - 0.01).abs() < 1e-9);
+        assert!((m.e_t - 0.01).abs() < 1e-6);
     }
 }

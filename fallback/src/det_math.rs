@@ -21,6 +21,11 @@ pub const LN2_LO: f32 = 1.428_606_77e-6;
 /// Arguments are clamped to ±EXP_LIMIT so the result stays a normal f32 and 1 + e^x < 2^126.
 pub const EXP_LIMIT: f32 = 87.0;
 
+/// 2^23 + 127: adding it to an integer-valued k ∈ [-126, 126] leaves k + 127 in the mantissa.
+pub const EXPONENT_MAGIC: f32 = 8_388_735.0;
+/// Bits of 2^23.
+pub const MAGIC_BITS: u32 = 0x4B00_0000;
+
 // Taylor coefficients 1/n! for n = 2..6 (the constant and linear terms are 1).
 const P6: f32 = 1.0 / 720.0;
 const P5: f32 = 1.0 / 120.0;
@@ -42,8 +47,11 @@ pub fn exp(x: f32) -> f32 {
     p = opaque(p * r) + P2;
     p = opaque(p * r) + 1.0;
     p = opaque(p * r) + 1.0;
-    // 2^k built from the exponent bits: exact, k ∈ [-126, 126] after the clamp.
-    let scale = f32::from_bits(((k as i32 + 127) as u32) << 23);
+    // 2^k built from the exponent bits, exact: k ∈ [-126, 126] after the clamp, so k + 127 + 2^23
+    // is an integer in [2^23, 2^24) whose low mantissa bits are k + 127 (no float → int
+    // conversion, which neither side can vectorise or round identically for free).
+    let biased = (k + EXPONENT_MAGIC).to_bits() - MAGIC_BITS;
+    let scale = f32::from_bits(biased << 23);
     opaque(p * scale)
 }
 

@@ -34,6 +34,30 @@ pub fn philox4x32_10(ctr: [u32; 4], key: [u32; 2]) -> [u32; 4] {
     c
 }
 
+/// [`philox4x32_10`] on `L` counters that differ only in their first word, lane by lane: the
+/// same integers, laid out so the compiler vectorises the rounds.
+#[inline(always)]
+pub fn philox4x32_10_lanes<const L: usize>(c0: &[u32; L], c1: u32, c2: u32, c3: u32, key: [u32; 2]) -> [[u32; L]; 4] {
+    let mut c = [*c0, [c1; L], [c2; L], [c3; L]];
+    let mut k = key;
+    for round in 0..10 {
+        if round > 0 {
+            k = [k[0].wrapping_add(W0), k[1].wrapping_add(W1)];
+        }
+        let mut next = [[0u32; L]; 4];
+        for t in 0..L {
+            let (hi0, lo0) = mul_hi_lo(M0, c[0][t]);
+            let (hi1, lo1) = mul_hi_lo(M1, c[2][t]);
+            next[0][t] = hi1 ^ c[1][t] ^ k[0];
+            next[1][t] = lo1;
+            next[2][t] = hi0 ^ c[3][t] ^ k[1];
+            next[3][t] = lo0;
+        }
+        c = next;
+    }
+    c
+}
+
 /// u32 → [0, 1) exactly: the top 24 bits times 2^-24 (never 1.0).
 #[inline(always)]
 pub fn unit_f32(x: u32) -> f32 {
@@ -41,12 +65,16 @@ pub fn unit_f32(x: u32) -> f32 {
 }
 
 /// The stream a draw belongs to: the counter's last word, so streams never overlap.
+///
+/// Counters: (dimension pair d/2, particle, iteration, stream). One draw gives four words; the
+/// update takes (r1, r2) of dimension d from words 2·(d mod 2) and 2·(d mod 2) + 1, so one
+/// Philox call serves two dimensions.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[repr(u32)]
 pub enum Stream {
-    /// Initial positions: (dimension, particle, 0).
+    /// Initial positions: words 2·(d mod 2) at iteration 0.
     Init = 0,
-    /// r1, r2 of the velocity update: (dimension, particle, iteration).
+    /// r1, r2 of the velocity update.
     Update = 1,
 }
 
@@ -56,10 +84,10 @@ pub fn key(seed: u64) -> [u32; 2] {
     [seed as u32, (seed >> 32) as u32]
 }
 
-/// Four uniform u32 for (stream, iteration, particle, dimension).
+/// Four uniform u32 for (stream, iteration, particle, dimension pair).
 #[inline(always)]
-pub fn draw(key: [u32; 2], stream: Stream, iteration: u32, particle: u32, dim: u32) -> [u32; 4] {
-    philox4x32_10([dim, particle, iteration, stream as u32], key)
+pub fn draw(key: [u32; 2], stream: Stream, iteration: u32, particle: u32, pair: u32) -> [u32; 4] {
+    philox4x32_10([pair, particle, iteration, stream as u32], key)
 }
 
 #[cfg(test)]
@@ -83,6 +111,16 @@ mod tests {
             ),
             [0xd16c_fe09, 0x94fd_cceb, 0x5001_e420, 0x2412_6ea1]
         );
+    }
+
+    #[test]
+    fn lanes_agree_with_the_scalar_generator() {
+        let c0: [u32; 8] = std::array::from_fn(|t| 1000 + 3 * t as u32);
+        let lanes = philox4x32_10_lanes(&c0, 7, 9, 1, [5, 6]);
+        for t in 0..8 {
+            let one = philox4x32_10([c0[t], 7, 9, 1], [5, 6]);
+            assert_eq!([lanes[0][t], lanes[1][t], lanes[2][t], lanes[3][t]], one);
+        }
     }
 
     #[test]

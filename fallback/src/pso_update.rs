@@ -45,9 +45,72 @@ pub fn update_dimension(
     (x_new, v_new)
 }
 
-/// Moves one particle (`x`, `v`: dims values) towards its personal best and its social best
-/// (global or neighbourhood) at `iteration` (1-based).
+/// Dimension pairs per Philox batch: one vector of counters.
+const PAIRS: usize = 16;
+
+/// The update of one particle. r1, r2 of dimension d come from the Philox draw of pair d/2
+/// (see [`philox::Stream`]).
 #[inline(always)]
+#[expect(clippy::too_many_arguments, reason = "mirrors the shader's bindings")]
+fn update_particle_impl(
+    k: &UpdateCoefficients,
+    key: [u32; 2],
+    iteration: u32,
+    particle: u32,
+    x: &mut [f32],
+    v: &mut [f32],
+    pbest: &[f32],
+    social: &[f32],
+) {
+    let dims = x.len();
+    for first in (0..dims.div_ceil(2)).step_by(PAIRS) {
+        let pairs: [u32; PAIRS] = std::array::from_fn(|t| (first + t) as u32);
+        let r = philox::philox4x32_10_lanes(&pairs, particle, iteration, Stream::Update as u32, key);
+        let mut r1 = [0.0f32; 2 * PAIRS];
+        let mut r2 = [0.0f32; 2 * PAIRS];
+        for t in 0..PAIRS {
+            r1[2 * t] = philox::unit_f32(r[0][t]);
+            r2[2 * t] = philox::unit_f32(r[1][t]);
+            r1[2 * t + 1] = philox::unit_f32(r[2][t]);
+            r2[2 * t + 1] = philox::unit_f32(r[3][t]);
+        }
+        let base = 2 * first;
+        let end = dims.min(base + 2 * PAIRS);
+        for d in base..end {
+            (x[d], v[d]) = update_dimension(k, x[d], v[d], pbest[d], social[d], r1[d - base], r2[d - base]);
+        }
+    }
+}
+
+/// Initial position of one particle: uniform in [lo, hi) per dimension.
+#[inline(always)]
+pub fn initial_position(key: [u32; 2], particle: u32, lo: f32, hi: f32, x: &mut [f32]) {
+    for (d, xd) in x.iter_mut().enumerate() {
+        let r = philox::draw(key, Stream::Init, 0, particle, (d / 2) as u32);
+        *xd = lo + opaque((hi - lo) * philox::unit_f32(r[2 * (d % 2)]));
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512vl,avx512dq,avx2,fma")]
+#[expect(clippy::too_many_arguments, reason = "forwards update_particle_impl")]
+fn update_particle_avx512(
+    k: &UpdateCoefficients,
+    key: [u32; 2],
+    iteration: u32,
+    particle: u32,
+    x: &mut [f32],
+    v: &mut [f32],
+    pbest: &[f32],
+    social: &[f32],
+) {
+    update_particle_impl(k, key, iteration, particle, x, v, pbest, social)
+}
+
+/// Moves one particle (`x`, `v`: dims values) towards its personal best and its social best
+/// (global or neighbourhood) at `iteration` (1-based), on the widest vector unit the processor
+/// has; every path computes the same numbers.
+#[expect(clippy::too_many_arguments, reason = "mirrors the shader's bindings")]
 pub fn update_particle(
     k: &UpdateCoefficients,
     key: [u32; 2],
@@ -58,20 +121,17 @@ pub fn update_particle(
     pbest: &[f32],
     social: &[f32],
 ) {
-    for d in 0..x.len() {
-        let r = philox::draw(key, Stream::Update, iteration, particle, d as u32);
-        let (r1, r2) = (philox::unit_f32(r[0]), philox::unit_f32(r[1]));
-        (x[d], v[d]) = update_dimension(k, x[d], v[d], pbest[d], social[d], r1, r2);
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512vl")
+            && std::arch::is_x86_feature_detected!("avx512dq")
+        {
+            // SAFETY: the features were just detected on this processor.
+            return unsafe { update_particle_avx512(k, key, iteration, particle, x, v, pbest, social) };
+        }
     }
-}
-
-/// Initial position of one particle: uniform in [lo, hi) per dimension.
-#[inline(always)]
-pub fn initial_position(key: [u32; 2], particle: u32, lo: f32, hi: f32, x: &mut [f32]) {
-    for (d, xd) in x.iter_mut().enumerate() {
-        let r = philox::draw(key, Stream::Init, 0, particle, d as u32);
-        *xd = lo + opaque((hi - lo) * philox::unit_f32(r[0]));
-    }
+    update_particle_impl(k, key, iteration, particle, x, v, pbest, social)
 }
 
 #[cfg(test)]

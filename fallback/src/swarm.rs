@@ -1,7 +1,8 @@
 //! The CPU-resident swarm: the state a backend keeps between iterations and the loop that drives
 //! the update and fitness kernels over it, in parallel and deterministically.
 
-use rayon::prelude::*;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{RwLock, RwLockReadGuard};
 
 use crate::inertia::Inertia;
 use crate::mlp_eval::{fitness_chunk, SampleBlocks};
@@ -123,37 +124,72 @@ impl SwarmState {
 }
 
 /// Lowest fitness, ties to the lowest index; NaN never wins over a number.
-fn argmin(values: &[f32]) -> (usize, f32) {
-    let mut best = (0, values[0]);
-    for (i, &f) in values.iter().enumerate().skip(1) {
-        if f < best.1 || (best.1.is_nan() && !f.is_nan()) {
+fn argmin(values: impl Iterator<Item = (usize, f32)>) -> (usize, f32) {
+    let mut best = (usize::MAX, f32::NAN);
+    for (i, f) in values {
+        if best.0 == usize::MAX || f < best.1 || (best.1.is_nan() && !f.is_nan()) || (f == best.1 && i < best.0) {
             best = (i, f);
         }
     }
     best
 }
 
-/// Below this many values the personal-best pass runs on one thread: spawning costs more.
-const PARALLEL_PBEST_MIN: usize = 1 << 16;
+/// A barrier that spins briefly before yielding: an iteration of a small swarm takes
+/// microseconds, less than a sleeping barrier's wake-up.
+struct SpinBarrier {
+    parties: usize,
+    arrived: AtomicUsize,
+    generation: AtomicUsize,
+}
 
-/// A swarm resident in host memory.
+impl SpinBarrier {
+    fn new(parties: usize) -> Self {
+        Self {
+            parties,
+            arrived: AtomicUsize::new(0),
+            generation: AtomicUsize::new(0),
+        }
+    }
+
+    fn wait(&self) {
+        let generation = self.generation.load(Ordering::Acquire);
+        if self.arrived.fetch_add(1, Ordering::AcqRel) + 1 == self.parties {
+            self.arrived.store(0, Ordering::Relaxed);
+            self.generation.fetch_add(1, Ordering::Release);
+            return;
+        }
+        let mut spins = 0u32;
+        while self.generation.load(Ordering::Acquire) == generation {
+            if spins < 1 << 14 {
+                std::hint::spin_loop();
+                spins += 1;
+            } else {
+                std::thread::yield_now();
+            }
+        }
+    }
+}
+
+/// One worker's personal bests: a contiguous run of particles.
+struct BestChunk<'a> {
+    positions: &'a mut [f32],
+    fitness: &'a mut [f32],
+}
+
+/// A swarm resident in host memory, run by `threads` workers that each own a contiguous range
+/// of particles for the whole call. Every particle's numbers depend on its index only, so the
+/// result is the same for any thread count.
 pub struct CpuSwarm<O: Objective> {
     params: SwarmParams,
     objective: O,
     state: SwarmState,
-    fitness: Vec<f32>,
-    social: Vec<u32>,
-    pool: rayon::ThreadPool,
+    threads: usize,
 }
 
 impl<O: Objective> CpuSwarm<O> {
     /// Initialises the swarm (positions uniform in the initial range, zero velocities), evaluates
-    /// it and finds the first bests. `threads` = 0 takes every core.
-    pub fn new(
-        objective: O,
-        params: SwarmParams,
-        threads: usize,
-    ) -> Result<Self, rayon::ThreadPoolBuildError> {
+    /// it and finds the first global best. `threads` = 0 takes every core.
+    pub fn new(objective: O, params: SwarmParams, threads: usize) -> Self {
         let dims = objective.dims();
         let n = params.particles;
         let key = philox::key(params.seed);
@@ -161,62 +197,47 @@ impl<O: Objective> CpuSwarm<O> {
         for (i, x) in positions.chunks_exact_mut(dims).enumerate() {
             initial_position(key, i as u32, params.init_min, params.init_max, x);
         }
+        let mut fitness = vec![0.0; n];
+        let threads = worker_count(threads, n);
+        let per = n.div_ceil(threads);
+        std::thread::scope(|scope| {
+            for (x, f) in positions.chunks(per * dims).zip(fitness.chunks_mut(per)) {
+                let objective = &objective;
+                scope.spawn(move || objective.evaluate(x, f));
+            }
+        });
+        let (g, gf) = argmin(fitness.iter().copied().enumerate());
         let state = SwarmState {
             iteration: 0,
             velocities: vec![0.0; n * dims],
             pbest_positions: positions.clone(),
             positions,
-            pbest_fitness: vec![0.0; n],
-            gbest_index: 0,
-            gbest_fitness: f32::INFINITY,
+            pbest_fitness: fitness,
+            gbest_index: g as u32,
+            gbest_fitness: gf,
         };
-        let mut swarm = Self::assemble(objective, params, state, threads)?;
-        swarm.evaluate_positions();
-        swarm.state.pbest_fitness.copy_from_slice(&swarm.fitness);
-        swarm.update_social();
-        Ok(swarm)
-    }
-
-    /// Continues from a saved state (checked by the caller to belong to these parameters).
-    pub fn from_state(
-        objective: O,
-        params: SwarmParams,
-        state: SwarmState,
-        threads: usize,
-    ) -> Result<Self, rayon::ThreadPoolBuildError> {
-        let mut swarm = Self::assemble(objective, params, state, threads)?;
-        swarm.update_social();
-        Ok(swarm)
-    }
-
-    fn assemble(
-        objective: O,
-        params: SwarmParams,
-        state: SwarmState,
-        threads: usize,
-    ) -> Result<Self, rayon::ThreadPoolBuildError> {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()?;
-        let n = params.particles;
-        Ok(Self {
+        Self {
             params,
             objective,
             state,
-            fitness: vec![0.0; n],
-            social: vec![0; n],
-            pool,
-        })
+            threads,
+        }
+    }
+
+    /// Continues from a saved state (checked by the caller to belong to these parameters).
+    pub fn from_state(objective: O, params: SwarmParams, state: SwarmState, threads: usize) -> Self {
+        let threads = worker_count(threads, params.particles);
+        Self {
+            params,
+            objective,
+            state,
+            threads,
+        }
     }
 
     /// The run's parameters.
     pub fn params(&self) -> &SwarmParams {
         &self.params
-    }
-
-    /// The objective (for the dataset it holds, say).
-    pub fn objective(&self) -> &O {
-        &self.objective
     }
 
     /// The current state.
@@ -226,142 +247,181 @@ impl<O: Objective> CpuSwarm<O> {
 
     /// True when the iteration limit or the target fitness is reached.
     pub fn finished(&self) -> bool {
-        self.state.iteration >= self.params.iterations
-            || self
-                .params
-                .target_fitness
-                .is_some_and(|t| self.state.gbest_fitness <= t)
+        finished(&self.params, self.state.iteration, self.state.gbest_fitness)
     }
 
     /// Runs up to `max_iterations` more iterations (fewer if the run finishes) and returns the
     /// global best fitness after each.
+    ///
+    /// Each iteration is synchronous PSO: (A) every particle moves (eqs. 1–2) and is evaluated;
+    /// (B) personal bests are updated; (C) every worker finds the same global best and each
+    /// particle's social best. Barriers separate the phases, so no particle sees another's move
+    /// of the same iteration, as on the GPU.
     pub fn run(&mut self, max_iterations: u32) -> Vec<f32> {
-        let mut history = Vec::new();
-        while (history.len() as u32) < max_iterations && !self.finished() {
-            self.step();
-            history.push(self.state.gbest_fitness);
+        if self.finished() || max_iterations == 0 {
+            return Vec::new();
         }
-        history
-    }
-
-    fn chunk_particles(&self) -> usize {
-        self.params
-            .particles
-            .div_ceil(4 * self.pool.current_num_threads())
-            .max(1)
-    }
-
-    fn evaluate_positions(&mut self) {
         let dims = self.objective.dims();
-        let chunk = self.chunk_particles();
-        let (objective, positions, fitness) =
-            (&self.objective, &self.state.positions, &mut self.fitness);
-        self.pool.install(|| {
-            positions
-                .par_chunks(chunk * dims)
-                .zip(fitness.par_chunks_mut(chunk))
-                .for_each(|(x, f)| objective.evaluate(x, f));
-        });
-    }
-
-    /// One iteration: every particle moves (eqs. 1–2) and is evaluated, in parallel; then the
-    /// personal and social bests are updated, so no particle sees another's move of this
-    /// iteration (synchronous PSO, identical on every backend).
-    fn step(&mut self) {
-        let iteration = self.state.iteration + 1;
-        let dims = self.objective.dims();
-        let chunk = self.chunk_particles();
-        let k = self.params.coefficients(iteration);
-        let key = philox::key(self.params.seed);
-        let objective = &self.objective;
-        let social = &self.social;
+        let n = self.params.particles;
+        let per = n.div_ceil(self.threads);
+        let workers = n.div_ceil(per);
+        let (params, objective) = (&self.params, &self.objective);
         let s = &mut self.state;
-        let pbest = &s.pbest_positions;
-        self.pool.install(|| {
-            s.positions
-                .par_chunks_mut(chunk * dims)
-                .zip(s.velocities.par_chunks_mut(chunk * dims))
-                .zip(self.fitness.par_chunks_mut(chunk))
+        let start = s.iteration;
+        let gbest0 = (s.gbest_index as usize, s.gbest_fitness);
+        let chunks: Vec<RwLock<BestChunk>> = s
+            .pbest_positions
+            .chunks_mut(per * dims)
+            .zip(s.pbest_fitness.chunks_mut(per))
+            .map(|(positions, fitness)| RwLock::new(BestChunk { positions, fitness }))
+            .collect();
+        let barrier = SpinBarrier::new(workers);
+        let mut results: Vec<(Vec<f32>, (usize, f32))> = Vec::new();
+        std::thread::scope(|scope| {
+            let handles: Vec<_> = s
+                .positions
+                .chunks_mut(per * dims)
+                .zip(s.velocities.chunks_mut(per * dims))
                 .enumerate()
-                .for_each(|(c, ((x, v), f))| {
-                    for (j, (xi, vi)) in x
-                        .chunks_exact_mut(dims)
-                        .zip(v.chunks_exact_mut(dims))
-                        .enumerate()
-                    {
-                        let i = c * chunk + j;
-                        let p = &pbest[i * dims..(i + 1) * dims];
-                        let g = social[i] as usize;
-                        let sb = &pbest[g * dims..(g + 1) * dims];
-                        update_particle(&k, key, iteration, i as u32, xi, vi, p, sb);
+                .map(|(w, (x, v))| {
+                    let (chunks, barrier) = (&chunks, &barrier);
+                    let work = move || {
+                        let worker = Worker {
+                            params,
+                            objective,
+                            chunks,
+                            barrier,
+                            first: w * per,
+                            per,
+                            dims,
+                        };
+                        worker.run(start, max_iterations, gbest0, x, v)
+                    };
+                    if w + 1 == workers {
+                        Err(work)
+                    } else {
+                        Ok(scope.spawn(work))
                     }
-                    objective.evaluate(x, f);
-                });
-        });
-        self.update_personal_bests();
-        self.state.iteration = iteration;
-        self.update_social();
-    }
-
-    fn update_personal_bests(&mut self) {
-        let dims = self.objective.dims();
-        let s = &mut self.state;
-        let body = |((pp, pf), (x, f)): ((&mut [f32], &mut [f32]), (&[f32], &[f32]))| {
-            for (j, (&fj, pfj)) in f.iter().zip(pf.iter_mut()).enumerate() {
-                if fj < *pfj {
-                    *pfj = fj;
-                    pp[j * dims..(j + 1) * dims].copy_from_slice(&x[j * dims..(j + 1) * dims]);
+                })
+                .collect();
+            // The last worker runs here; the spawned ones are joined after it (joining first
+            // would leave the barrier one party short).
+            let mut inline = None;
+            let mut spawned = Vec::new();
+            for h in handles {
+                match h {
+                    Ok(handle) => spawned.push(handle),
+                    Err(work) => inline = Some(work),
                 }
             }
-        };
-        if s.positions.len() < PARALLEL_PBEST_MIN {
-            body((
-                (&mut s.pbest_positions, &mut s.pbest_fitness),
-                (&s.positions, &self.fitness),
-            ));
-        } else {
-            let chunk = self
-                .params
-                .particles
-                .div_ceil(4 * self.pool.current_num_threads())
-                .max(1);
-            let fitness = &self.fitness;
-            self.pool.install(|| {
-                s.pbest_positions
-                    .par_chunks_mut(chunk * dims)
-                    .zip(s.pbest_fitness.par_chunks_mut(chunk))
-                    .zip(
-                        s.positions
-                            .par_chunks(chunk * dims)
-                            .zip(fitness.par_chunks(chunk)),
-                    )
-                    .for_each(body);
-            });
-        }
-    }
+            let last = inline.map(|mut work| work());
+            for handle in spawned {
+                results.push(handle.join().unwrap_or_else(|p| std::panic::resume_unwind(p)));
+            }
+            results.extend(last);
+        });
 
-    fn update_social(&mut self) {
-        let s = &mut self.state;
-        let (g, gf) = argmin(&s.pbest_fitness);
+        let (history, (g, gf)) = results.swap_remove(0);
+        s.iteration = start + history.len() as u32;
         s.gbest_index = g as u32;
         s.gbest_fitness = gf;
-        let n = self.params.particles;
+        history
+    }
+}
+
+fn finished(params: &SwarmParams, iteration: u32, gbest: f32) -> bool {
+    iteration >= params.iterations || params.target_fitness.is_some_and(|t| gbest <= t)
+}
+
+fn worker_count(threads: usize, particles: usize) -> usize {
+    let threads = if threads == 0 {
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    } else {
+        threads
+    };
+    threads.clamp(1, particles.max(1))
+}
+
+/// One worker of [`CpuSwarm::run`]: particles `first .. first + per`.
+struct Worker<'a, O> {
+    params: &'a SwarmParams,
+    objective: &'a O,
+    chunks: &'a [RwLock<BestChunk<'a>>],
+    barrier: &'a SpinBarrier,
+    first: usize,
+    per: usize,
+    dims: usize,
+}
+
+impl<O: Objective> Worker<'_, O> {
+    fn read(&self) -> Vec<RwLockReadGuard<'_, BestChunk<'_>>> {
+        self.chunks.iter().map(|c| c.read().unwrap_or_else(|p| p.into_inner())).collect()
+    }
+
+    fn social_best(&self, guards: &[RwLockReadGuard<'_, BestChunk<'_>>], i: usize, gbest: (usize, f32)) -> usize {
         match self.params.topology {
-            Topology::Global => self.social.fill(g as u32),
+            Topology::Global => gbest.0,
             Topology::Ring { radius } => {
+                let n = self.params.particles;
                 let r = (radius as usize).min(n / 2);
-                for (i, social) in self.social.iter_mut().enumerate() {
-                    // Ties go to the lowest index, whatever the neighbour's offset.
-                    let mut best = (i, s.pbest_fitness[i]);
-                    for j in (0..=2 * r).map(|o| (i + n - r + o) % n) {
-                        let f = s.pbest_fitness[j];
-                        if f < best.1 || (f == best.1 && j < best.0) {
-                            best = (j, f);
-                        }
-                    }
-                    *social = best.0 as u32;
-                }
+                let fit = |j: usize| guards[j / self.per].fitness[j % self.per];
+                argmin((0..=2 * r).map(|o| (i + n - r + o) % n).map(|j| (j, fit(j)))).0
             }
         }
+    }
+
+    fn run(&self, start: u32, max_iterations: u32, mut gbest: (usize, f32), x: &mut [f32], v: &mut [f32]) -> (Vec<f32>, (usize, f32)) {
+        let (dims, per, first) = (self.dims, self.per, self.first);
+        let mine = x.len() / dims;
+        let key = philox::key(self.params.seed);
+        let mut fitness = vec![0.0f32; mine];
+        let mut social = vec![0u32; mine];
+        let mut history = Vec::new();
+        {
+            let guards = self.read();
+            for (j, s) in social.iter_mut().enumerate() {
+                *s = self.social_best(&guards, first + j, gbest) as u32;
+            }
+        }
+        let mut iteration = start;
+        while (history.len() as u32) < max_iterations && !finished(self.params, iteration, gbest.1) {
+            iteration += 1;
+            let k = self.params.coefficients(iteration);
+            {
+                // (A) move and evaluate.
+                let guards = self.read();
+                for (j, (xi, vi)) in x.chunks_exact_mut(dims).zip(v.chunks_exact_mut(dims)).enumerate() {
+                    let i = first + j;
+                    let g = social[j] as usize;
+                    let own = &guards[i / per].positions[(i % per) * dims..(i % per + 1) * dims];
+                    let sb = &guards[g / per].positions[(g % per) * dims..(g % per + 1) * dims];
+                    update_particle(&k, key, iteration, i as u32, xi, vi, own, sb);
+                }
+                self.objective.evaluate(x, &mut fitness);
+            }
+            self.barrier.wait();
+            {
+                // (B) personal bests of my particles.
+                let mut chunk = self.chunks[first / per].write().unwrap_or_else(|p| p.into_inner());
+                let BestChunk { positions, fitness: best } = &mut *chunk;
+                for (j, &f) in fitness.iter().enumerate() {
+                    if f < best[j] {
+                        best[j] = f;
+                        positions[j * dims..(j + 1) * dims].copy_from_slice(&x[j * dims..(j + 1) * dims]);
+                    }
+                }
+            }
+            self.barrier.wait();
+            {
+                // (C) the global best (every worker computes the same) and my social bests.
+                let guards = self.read();
+                gbest = argmin(guards.iter().enumerate().flat_map(|(c, g)| g.fitness.iter().enumerate().map(move |(j, &f)| (c * per + j, f))));
+                for (j, s) in social.iter_mut().enumerate() {
+                    *s = self.social_best(&guards, first + j, gbest) as u32;
+                }
+            }
+            history.push(gbest.1);
+        }
+        (history, gbest)
     }
 }

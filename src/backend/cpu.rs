@@ -122,11 +122,9 @@ impl Backend for CpuBackend {
             layout: job.layout.clone(),
             data: blocks(job.layout, job.train),
         };
-        let internal = |e: rayon::ThreadPoolBuildError| BackendError::Internal(e.to_string());
         let swarm = match job.resume {
-            None => CpuSwarm::new(objective, job.params, self.threads).map_err(internal)?,
-            Some(state) => CpuSwarm::from_state(objective, job.params, state, self.threads)
-                .map_err(internal)?,
+            None => CpuSwarm::new(objective, job.params, self.threads),
+            Some(state) => CpuSwarm::from_state(objective, job.params, state, self.threads),
         };
         Ok(Box::new(CpuResident { swarm }))
     }

@@ -88,7 +88,7 @@ pub struct TrainArgs {
     #[arg(long)]
     target_error: Option<f32>,
     /// BP learning rate η.
-    #[arg(long, default_value_t = 0.05)]
+    #[arg(long, default_value_t = 0.005)]
     learning_rate: f64,
     /// BP momentum α.
     #[arg(long, default_value_t = 0.9)]

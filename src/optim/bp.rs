@@ -34,8 +34,9 @@ impl BpMode {
     }
 }
 
-/// A BP-NN run. The defaults (η = 0.05, α = 0.9, batch) were chosen on the embedded data set
-/// among η ∈ {0.01, 0.05, 0.1, 0.3}, α ∈ {0.5, 0.9}: the fastest that never diverged.
+/// A BP-NN run. The defaults (η = 0.005, α = 0.9, batch; the gradient is of the summed E_T,
+/// so η·N ≈ 0.3 for 60 samples) were chosen on the embedded data set from η ∈ {0.001, 0.005,
+/// 0.01, 0.02} × α ∈ {0.5, 0.9}: the lowest final E_T; η ≥ 0.01 with α = 0.9 diverged.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BpConfig {
@@ -55,7 +56,7 @@ impl Default for BpConfig {
     fn default() -> Self {
         Self {
             epochs: 5000,
-            learning_rate: 0.05,
+            learning_rate: 0.005,
             momentum: 0.9,
             mode: BpMode::Batch,
             target_error: None,

@@ -1,0 +1,185 @@
+//! The CPU swarm as a specification: determinism, monotone gbest, convergence on test functions.
+
+use psonn::backend::cpu::CpuBackend;
+use psonn::backend::{Backend, SwarmJob};
+use psonn::optim::{PsoConfig, TopologyConfig};
+use psonn::train::{Method, TrainJob};
+use psonn_fallback::{CpuSwarm, Objective};
+
+struct Sphere(usize);
+
+impl Objective for Sphere {
+    fn dims(&self) -> usize {
+        self.0
+    }
+    fn evaluate(&self, positions: &[f32], fitness: &mut [f32]) {
+        for (x, f) in positions.chunks_exact(self.0).zip(fitness) {
+            *f = x.iter().map(|v| v * v).sum();
+        }
+    }
+}
+
+struct Rosenbrock(usize);
+
+impl Objective for Rosenbrock {
+    fn dims(&self) -> usize {
+        self.0
+    }
+    fn evaluate(&self, positions: &[f32], fitness: &mut [f32]) {
+        for (x, f) in positions.chunks_exact(self.0).zip(fitness) {
+            *f = x
+                .windows(2)
+                .map(|w| 100.0 * (w[1] - w[0] * w[0]).powi(2) + (1.0 - w[0]).powi(2))
+                .sum();
+        }
+    }
+}
+
+fn pso(particles: usize, iterations: u32) -> PsoConfig {
+    PsoConfig {
+        particles,
+        iterations,
+        v_max: 1.0,
+        ..Default::default()
+    }
+}
+
+#[test]
+fn pso_converges_on_the_sphere() {
+    let cfg = PsoConfig {
+        init_range: (-5.0, 5.0),
+        ..pso(30, 500)
+    };
+    let mut swarm = CpuSwarm::new(Sphere(10), cfg.swarm_params(3), 2);
+    let start = swarm.state().gbest_fitness;
+    let history = swarm.run(500);
+    assert!(start > 1.0);
+    assert!(*history.last().unwrap() < 1e-4, "sphere best {}", history.last().unwrap());
+}
+
+#[test]
+fn pso_converges_on_rosenbrock() {
+    let cfg = PsoConfig {
+        init_range: (-2.0, 2.0),
+        ..pso(40, 3000)
+    };
+    let mut swarm = CpuSwarm::new(Rosenbrock(4), cfg.swarm_params(5), 2);
+    let history = swarm.run(3000);
+    assert!(*history.last().unwrap() < 0.1, "rosenbrock best {}", history.last().unwrap());
+}
+
+#[test]
+fn gbest_history_never_increases() {
+    let mut swarm = CpuSwarm::new(Rosenbrock(6), pso(25, 400).swarm_params(11), 2);
+    let history = swarm.run(400);
+    assert_eq!(history.len(), 400);
+    assert!(history.windows(2).all(|w| w[1] <= w[0]), "history went up");
+}
+
+#[test]
+fn ring_topology_also_never_increases_and_converges() {
+    let cfg = PsoConfig {
+        topology: TopologyConfig::Ring { radius: 2 },
+        init_range: (-5.0, 5.0),
+        ..pso(30, 800)
+    };
+    let mut swarm = CpuSwarm::new(Sphere(5), cfg.swarm_params(2), 2);
+    let history = swarm.run(800);
+    assert!(history.windows(2).all(|w| w[1] <= w[0]));
+    assert!(*history.last().unwrap() < 1e-3);
+}
+
+#[test]
+fn target_error_stops_the_run_early() {
+    let cfg = PsoConfig {
+        target_error: Some(1e-2),
+        init_range: (-5.0, 5.0),
+        ..pso(30, 5000)
+    };
+    let mut swarm = CpuSwarm::new(Sphere(3), cfg.swarm_params(4), 1);
+    let history = swarm.run(5000);
+    assert!(history.len() < 5000);
+    assert!(*history.last().unwrap() <= 1e-2);
+    assert!(history[..history.len() - 1].iter().all(|&f| f > 1e-2));
+    assert!(swarm.finished());
+}
+
+fn network_run(threads: usize, topology: TopologyConfig) -> (Vec<f32>, psonn::backend::SwarmState) {
+    let job = TrainJob::embedded_default(Method::Pso, 42);
+    let (data, layout) = job.prepare().unwrap();
+    let backend = CpuBackend::new(threads).unwrap();
+    let cfg = PsoConfig {
+        particles: 37,
+        topology,
+        ..pso(37, 60)
+    };
+    let mut swarm = backend
+        .start_swarm(SwarmJob {
+            layout: &layout,
+            train: &data.train,
+            params: cfg.swarm_params(42),
+            resume: None,
+        })
+        .unwrap();
+    let mut history = swarm.run(25).unwrap();
+    history.extend(swarm.run(100).unwrap());
+    (history, swarm.state().unwrap())
+}
+
+#[test]
+fn same_seed_gives_a_bit_identical_run_whatever_the_thread_count() {
+    for topology in [TopologyConfig::Global, TopologyConfig::Ring { radius: 1 }] {
+        let (h1, s1) = network_run(1, topology);
+        let (h2, s2) = network_run(2, topology);
+        let (h5, s5) = network_run(5, topology);
+        assert_eq!(h1.len(), 60);
+        let bits = |h: &[f32]| h.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&h1), bits(&h2), "{topology:?}: 1 vs 2 threads");
+        assert_eq!(bits(&h1), bits(&h5), "{topology:?}: 1 vs 5 threads");
+        assert_eq!(s1, s2);
+        assert_eq!(s1, s5);
+    }
+}
+
+#[test]
+fn a_resumed_swarm_ends_where_an_uninterrupted_one_does() {
+    let job = TrainJob::embedded_default(Method::Pso, 9);
+    let (data, layout) = job.prepare().unwrap();
+    let backend = CpuBackend::new(2).unwrap();
+    let params = pso(20, 80).swarm_params(9);
+    let start = |resume| {
+        backend
+            .start_swarm(SwarmJob {
+                layout: &layout,
+                train: &data.train,
+                params: params.clone(),
+                resume,
+            })
+            .unwrap()
+    };
+    let mut whole = start(None);
+    whole.run(80).unwrap();
+    let mut first = start(None);
+    first.run(33).unwrap();
+    let mut second = start(Some(first.state().unwrap()));
+    second.run(80).unwrap();
+    assert_eq!(whole.state().unwrap(), second.state().unwrap());
+}
+
+#[test]
+fn backend_evaluation_agrees_with_the_swarm_fitness() {
+    let job = TrainJob::embedded_default(Method::Pso, 3);
+    let (data, layout) = job.prepare().unwrap();
+    let backend = CpuBackend::new(2).unwrap();
+    let mut swarm = backend
+        .start_swarm(SwarmJob {
+            layout: &layout,
+            train: &data.train,
+            params: pso(10, 5).swarm_params(3),
+            resume: None,
+        })
+        .unwrap();
+    let state = swarm.state().unwrap();
+    let fitness = backend.evaluate(&layout, &data.train, &state.positions).unwrap();
+    assert_eq!(fitness, state.pbest_fitness);
+}
