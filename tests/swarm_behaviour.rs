@@ -54,7 +54,11 @@ fn pso_converges_on_the_sphere() {
     let start = swarm.state().gbest_fitness;
     let history = swarm.run(500);
     assert!(start > 1.0);
-    assert!(*history.last().unwrap() < 1e-4, "sphere best {}", history.last().unwrap());
+    assert!(
+        *history.last().unwrap() < 1e-4,
+        "sphere best {}",
+        history.last().unwrap()
+    );
 }
 
 #[test]
@@ -65,7 +69,11 @@ fn pso_converges_on_rosenbrock() {
     };
     let mut swarm = CpuSwarm::new(Rosenbrock(4), cfg.swarm_params(5), 2);
     let history = swarm.run(3000);
-    assert!(*history.last().unwrap() < 0.1, "rosenbrock best {}", history.last().unwrap());
+    assert!(
+        *history.last().unwrap() < 0.1,
+        "rosenbrock best {}",
+        history.last().unwrap()
+    );
 }
 
 #[test]
@@ -180,6 +188,8 @@ fn backend_evaluation_agrees_with_the_swarm_fitness() {
         })
         .unwrap();
     let state = swarm.state().unwrap();
-    let fitness = backend.evaluate(&layout, &data.train, &state.positions).unwrap();
+    let fitness = backend
+        .evaluate(&layout, &data.train, &state.positions)
+        .unwrap();
     assert_eq!(fitness, state.pbest_fitness);
 }

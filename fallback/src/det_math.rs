@@ -15,9 +15,9 @@ pub fn opaque(x: f32) -> f32 {
 /// log2(e), rounded to f32.
 pub const LOG2_E: f32 = std::f32::consts::LOG2_E;
 /// High part of ln 2 with 9 trailing zero bits, so `k * LN2_HI` is exact for |k| ≤ 2^9.
-pub const LN2_HI: f32 = 0.693_145_751_953_125;
+pub const LN2_HI: f32 = f32::from_bits(0x3F31_7200); // 0.693145751953125
 /// ln 2 − LN2_HI.
-pub const LN2_LO: f32 = 1.428_606_77e-6;
+pub const LN2_LO: f32 = 1.428_606_8e-6;
 /// Arguments are clamped to ±EXP_LIMIT so the result stays a normal f32 and 1 + e^x < 2^126.
 pub const EXP_LIMIT: f32 = 87.0;
 

@@ -29,7 +29,7 @@ pub struct SampleBlocks {
 impl SampleBlocks {
     /// From sample-major rows: `x` is samples × inputs, `y` samples × outputs (row-major).
     pub fn new(inputs: usize, outputs: usize, x: &[f32], y: &[f32]) -> Self {
-        let samples = if inputs == 0 { 0 } else { x.len() / inputs };
+        let samples = x.len().checked_div(inputs).unwrap_or(0);
         assert_eq!(x.len(), samples * inputs, "x is not samples × inputs");
         assert_eq!(y.len(), samples * outputs, "y is not samples × outputs");
         let blocks = samples.div_ceil(LANES);
@@ -106,7 +106,6 @@ impl Scratch {
 
 /// One layer for a block: `out[j] = act(Σ_i w[j,i]·inp[i] − θ_j)`, eqs. (3)–(4).
 #[inline(always)]
-#[expect(clippy::needless_range_loop, reason = "mirrors the shader's loops")]
 fn layer_block(w: &[f32], inp: &[Row], out: &mut [Row], gain: Option<f32>) {
     let n_in = inp.len();
     for j in 0..out.len() {
@@ -117,7 +116,7 @@ fn layer_block(w: &[f32], inp: &[Row], out: &mut [Row], gain: Option<f32>) {
         }
         for i in 1..n_in {
             for t in 0..LANES {
-                v[t] = v[t] + opaque(row[i] * inp[i][t]);
+                v[t] += opaque(row[i] * inp[i][t]);
             }
         }
         let theta = row[n_in];
@@ -170,7 +169,6 @@ fn forward_block<'s>(
 /// E_T = ½ ΣΣ (d_actual − d_desired)² over all samples and outputs, eqs. (5)–(6), in the
 /// canonical order of [`crate::reduce`].
 #[inline(always)]
-#[expect(clippy::needless_range_loop, reason = "mirrors the shader's loops")]
 fn particle_fitness(
     layout: &MlpLayout,
     params: &[f32],
@@ -187,11 +185,11 @@ fn particle_fitness(
             let mut e2 = opaque(e * e);
             for k in 1..out.len() {
                 let e = out[k][t] - target[k][t];
-                e2 = e2 + opaque(e * e);
+                e2 += opaque(e * e);
             }
             // A lane past the end adds +0.0, which leaves a non-negative partial unchanged, as
             // the shader's idle invocation adds nothing.
-            partial[t] = partial[t] + if t < valid { e2 } else { 0.0 };
+            partial[t] += if t < valid { e2 } else { 0.0 };
         }
     }
     opaque(0.5 * tree_sum(&mut partial))

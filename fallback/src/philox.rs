@@ -37,7 +37,13 @@ pub fn philox4x32_10(ctr: [u32; 4], key: [u32; 2]) -> [u32; 4] {
 /// [`philox4x32_10`] on `L` counters that differ only in their first word, lane by lane: the
 /// same integers, laid out so the compiler vectorises the rounds.
 #[inline(always)]
-pub fn philox4x32_10_lanes<const L: usize>(c0: &[u32; L], c1: u32, c2: u32, c3: u32, key: [u32; 2]) -> [[u32; L]; 4] {
+pub fn philox4x32_10_lanes<const L: usize>(
+    c0: &[u32; L],
+    c1: u32,
+    c2: u32,
+    c3: u32,
+    key: [u32; 2],
+) -> [[u32; L]; 4] {
     let mut c = [*c0, [c1; L], [c2; L], [c3; L]];
     let mut k = key;
     for round in 0..10 {

@@ -26,7 +26,6 @@ pub struct UpdateCoefficients {
 /// eq. (2): x ← x + v, clamped to the bounds; a component stopped by a bound loses its velocity
 /// (absorbing walls).
 #[inline(always)]
-#[expect(clippy::too_many_arguments, reason = "mirrors the shader function")]
 pub fn update_dimension(
     k: &UpdateCoefficients,
     x: f32,
@@ -65,7 +64,8 @@ fn update_particle_impl(
     let dims = x.len();
     for first in (0..dims.div_ceil(2)).step_by(PAIRS) {
         let pairs: [u32; PAIRS] = std::array::from_fn(|t| (first + t) as u32);
-        let r = philox::philox4x32_10_lanes(&pairs, particle, iteration, Stream::Update as u32, key);
+        let r =
+            philox::philox4x32_10_lanes(&pairs, particle, iteration, Stream::Update as u32, key);
         let mut r1 = [0.0f32; 2 * PAIRS];
         let mut r2 = [0.0f32; 2 * PAIRS];
         for t in 0..PAIRS {
@@ -77,7 +77,15 @@ fn update_particle_impl(
         let base = 2 * first;
         let end = dims.min(base + 2 * PAIRS);
         for d in base..end {
-            (x[d], v[d]) = update_dimension(k, x[d], v[d], pbest[d], social[d], r1[d - base], r2[d - base]);
+            (x[d], v[d]) = update_dimension(
+                k,
+                x[d],
+                v[d],
+                pbest[d],
+                social[d],
+                r1[d - base],
+                r2[d - base],
+            );
         }
     }
 }
@@ -128,7 +136,9 @@ pub fn update_particle(
             && std::arch::is_x86_feature_detected!("avx512dq")
         {
             // SAFETY: the features were just detected on this processor.
-            return unsafe { update_particle_avx512(k, key, iteration, particle, x, v, pbest, social) };
+            return unsafe {
+                update_particle_avx512(k, key, iteration, particle, x, v, pbest, social)
+            };
         }
     }
     update_particle_impl(k, key, iteration, particle, x, v, pbest, social)

@@ -14,7 +14,7 @@ pub fn tree_sum(partial: &mut [f32; LANES]) -> f32 {
     let mut stride = LANES / 2;
     while stride > 0 {
         for t in 0..stride {
-            partial[t] = partial[t] + partial[t + stride];
+            partial[t] += partial[t + stride];
         }
         stride /= 2;
     }

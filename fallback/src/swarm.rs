@@ -127,7 +127,11 @@ impl SwarmState {
 fn argmin(values: impl Iterator<Item = (usize, f32)>) -> (usize, f32) {
     let mut best = (usize::MAX, f32::NAN);
     for (i, f) in values {
-        if best.0 == usize::MAX || f < best.1 || (best.1.is_nan() && !f.is_nan()) || (f == best.1 && i < best.0) {
+        if best.0 == usize::MAX
+            || f < best.1
+            || (best.1.is_nan() && !f.is_nan())
+            || (f == best.1 && i < best.0)
+        {
             best = (i, f);
         }
     }
@@ -225,7 +229,12 @@ impl<O: Objective> CpuSwarm<O> {
     }
 
     /// Continues from a saved state (checked by the caller to belong to these parameters).
-    pub fn from_state(objective: O, params: SwarmParams, state: SwarmState, threads: usize) -> Self {
+    pub fn from_state(
+        objective: O,
+        params: SwarmParams,
+        state: SwarmState,
+        threads: usize,
+    ) -> Self {
         let threads = worker_count(threads, params.particles);
         Self {
             params,
@@ -316,7 +325,11 @@ impl<O: Objective> CpuSwarm<O> {
             }
             let last = inline.map(|mut work| work());
             for handle in spawned {
-                results.push(handle.join().unwrap_or_else(|p| std::panic::resume_unwind(p)));
+                results.push(
+                    handle
+                        .join()
+                        .unwrap_or_else(|p| std::panic::resume_unwind(p)),
+                );
             }
             results.extend(last);
         });
@@ -355,22 +368,42 @@ struct Worker<'a, O> {
 
 impl<O: Objective> Worker<'_, O> {
     fn read(&self) -> Vec<RwLockReadGuard<'_, BestChunk<'_>>> {
-        self.chunks.iter().map(|c| c.read().unwrap_or_else(|p| p.into_inner())).collect()
+        self.chunks
+            .iter()
+            .map(|c| c.read().unwrap_or_else(|p| p.into_inner()))
+            .collect()
     }
 
-    fn social_best(&self, guards: &[RwLockReadGuard<'_, BestChunk<'_>>], i: usize, gbest: (usize, f32)) -> usize {
+    fn social_best(
+        &self,
+        guards: &[RwLockReadGuard<'_, BestChunk<'_>>],
+        i: usize,
+        gbest: (usize, f32),
+    ) -> usize {
         match self.params.topology {
             Topology::Global => gbest.0,
             Topology::Ring { radius } => {
                 let n = self.params.particles;
                 let r = (radius as usize).min(n / 2);
                 let fit = |j: usize| guards[j / self.per].fitness[j % self.per];
-                argmin((0..=2 * r).map(|o| (i + n - r + o) % n).map(|j| (j, fit(j)))).0
+                argmin(
+                    (0..=2 * r)
+                        .map(|o| (i + n - r + o) % n)
+                        .map(|j| (j, fit(j))),
+                )
+                .0
             }
         }
     }
 
-    fn run(&self, start: u32, max_iterations: u32, mut gbest: (usize, f32), x: &mut [f32], v: &mut [f32]) -> (Vec<f32>, (usize, f32)) {
+    fn run(
+        &self,
+        start: u32,
+        max_iterations: u32,
+        mut gbest: (usize, f32),
+        x: &mut [f32],
+        v: &mut [f32],
+    ) -> (Vec<f32>, (usize, f32)) {
         let (dims, per, first) = (self.dims, self.per, self.first);
         let mine = x.len() / dims;
         let key = philox::key(self.params.seed);
@@ -384,13 +417,18 @@ impl<O: Objective> Worker<'_, O> {
             }
         }
         let mut iteration = start;
-        while (history.len() as u32) < max_iterations && !finished(self.params, iteration, gbest.1) {
+        while (history.len() as u32) < max_iterations && !finished(self.params, iteration, gbest.1)
+        {
             iteration += 1;
             let k = self.params.coefficients(iteration);
             {
                 // (A) move and evaluate.
                 let guards = self.read();
-                for (j, (xi, vi)) in x.chunks_exact_mut(dims).zip(v.chunks_exact_mut(dims)).enumerate() {
+                for (j, (xi, vi)) in x
+                    .chunks_exact_mut(dims)
+                    .zip(v.chunks_exact_mut(dims))
+                    .enumerate()
+                {
                     let i = first + j;
                     let g = social[j] as usize;
                     let own = &guards[i / per].positions[(i % per) * dims..(i % per + 1) * dims];
@@ -402,12 +440,18 @@ impl<O: Objective> Worker<'_, O> {
             self.barrier.wait();
             {
                 // (B) personal bests of my particles.
-                let mut chunk = self.chunks[first / per].write().unwrap_or_else(|p| p.into_inner());
-                let BestChunk { positions, fitness: best } = &mut *chunk;
+                let mut chunk = self.chunks[first / per]
+                    .write()
+                    .unwrap_or_else(|p| p.into_inner());
+                let BestChunk {
+                    positions,
+                    fitness: best,
+                } = &mut *chunk;
                 for (j, &f) in fitness.iter().enumerate() {
                     if f < best[j] {
                         best[j] = f;
-                        positions[j * dims..(j + 1) * dims].copy_from_slice(&x[j * dims..(j + 1) * dims]);
+                        positions[j * dims..(j + 1) * dims]
+                            .copy_from_slice(&x[j * dims..(j + 1) * dims]);
                     }
                 }
             }
@@ -415,7 +459,12 @@ impl<O: Objective> Worker<'_, O> {
             {
                 // (C) the global best (every worker computes the same) and my social bests.
                 let guards = self.read();
-                gbest = argmin(guards.iter().enumerate().flat_map(|(c, g)| g.fitness.iter().enumerate().map(move |(j, &f)| (c * per + j, f))));
+                gbest = argmin(guards.iter().enumerate().flat_map(|(c, g)| {
+                    g.fitness
+                        .iter()
+                        .enumerate()
+                        .map(move |(j, &f)| (c * per + j, f))
+                }));
                 for (j, s) in social.iter_mut().enumerate() {
                     *s = self.social_best(&guards, first + j, gbest) as u32;
                 }

@@ -11,6 +11,7 @@ use crate::net::MlpLayout;
 /// Evaluates and runs swarms on the host's cores.
 pub struct CpuBackend {
     threads: usize,
+    pool: rayon::ThreadPool,
 }
 
 impl CpuBackend {
@@ -21,7 +22,12 @@ impl CpuBackend {
         } else {
             threads
         };
-        Ok(Self { threads })
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .thread_name(|i| format!("psonn-cpu-{i}"))
+            .build()
+            .map_err(|e| BackendError::Internal(format!("CPU thread pool: {e}")))?;
+        Ok(Self { threads, pool })
     }
 
     /// Threads in use.
@@ -99,11 +105,7 @@ impl Backend for CpuBackend {
         }
         let blocks = blocks(layout, data);
         let mut fitness = vec![0.0; positions.len() / dims];
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(self.threads)
-            .build()
-            .map_err(|e| BackendError::Internal(e.to_string()))?;
-        pool.install(|| {
+        self.pool.install(|| {
             use rayon::prelude::*;
             let chunk = fitness.len().div_ceil(4 * self.threads).max(1);
             positions

@@ -13,7 +13,13 @@ use psonn::Error;
 
 /// psonn: particle-swarm training of feed-forward networks (PSO-NN) and its BP-NN baseline.
 #[derive(Parser, Debug)]
-#[command(name = "psonn", version, about, propagate_version = true)]
+#[command(
+    name = "psonn",
+    version,
+    about,
+    propagate_version = true,
+    args_override_self = true
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

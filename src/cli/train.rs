@@ -41,7 +41,7 @@ pub struct TrainArgs {
     #[arg(long, default_value = "2,20,2")]
     layers: String,
     /// Sigmoid gain λ of eq. (3).
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     gain: f32,
     /// Output layer: linear (eq. 4) or sigmoid.
     #[arg(long, default_value = "linear")]
@@ -59,13 +59,13 @@ pub struct TrainArgs {
     #[arg(long, default_value = "0.9:0.4")]
     inertia: String,
     /// Cognitive acceleration c1.
-    #[arg(long, default_value_t = 2.0)]
+    #[arg(long, default_value_t = 2.0, allow_negative_numbers = true)]
     c1: f32,
     /// Social acceleration c2.
-    #[arg(long, default_value_t = 2.0)]
+    #[arg(long, default_value_t = 2.0, allow_negative_numbers = true)]
     c2: f32,
     /// Velocity clamp per dimension.
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, default_value_t = 0.5, allow_negative_numbers = true)]
     v_max: f32,
     /// Position bounds LO:HI (none by default).
     #[arg(long, value_name = "LO:HI")]
@@ -85,13 +85,13 @@ pub struct TrainArgs {
     #[arg(long, default_value_t = 1)]
     ring_radius: u32,
     /// Stop once the training E_T is at or below this.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     target_error: Option<f32>,
     /// BP learning rate η.
-    #[arg(long, default_value_t = 0.005)]
+    #[arg(long, default_value_t = 0.005, allow_negative_numbers = true)]
     learning_rate: f64,
     /// BP momentum α.
-    #[arg(long, default_value_t = 0.9)]
+    #[arg(long, default_value_t = 0.9, allow_negative_numbers = true)]
     momentum: f64,
     /// BP updates: batch or online (per sample).
     #[arg(long, default_value = "batch")]

@@ -159,14 +159,15 @@ impl<'a> Trainer<'a> {
     pub fn backward(&mut self, y: &[f32], grad: &mut [f64]) {
         let last = self.layout.layers.len() - 1;
         let gain = self.layout.gain as f64;
-        for k in 0..self.layout.layers[last] {
-            let d = self.acts[last][k];
-            let slope = if self.sigmoid_layer(last - 1) {
+        let output_sigmoid = self.sigmoid_layer(last - 1);
+        let (acts, deltas) = (&self.acts[last], &mut self.deltas[last]);
+        for ((delta, &d), &t) in deltas.iter_mut().zip(acts).zip(y) {
+            let slope = if output_sigmoid {
                 gain * d * (1.0 - d)
             } else {
                 1.0
             };
-            self.deltas[last][k] = (d - y[k] as f64) * slope;
+            *delta = (d - t as f64) * slope;
         }
         for l in (0..last).rev() {
             let (n_in, n_out) = (self.layout.layers[l], self.layout.layers[l + 1]);
@@ -299,7 +300,7 @@ mod tests {
         let mut net = Trainer::new(&layout, &init);
         let mut grad = vec![0.0; layout.params()];
         net.error_and_gradient(&data, Some(&mut grad));
-        for p in 0..layout.params() {
+        for (p, &analytic) in grad.iter().enumerate() {
             let h = 1e-6;
             let w0 = net.weights[p];
             net.weights[p] = w0 + h;
@@ -308,11 +309,10 @@ mod tests {
             let down = net.error_and_gradient(&data, None);
             net.weights[p] = w0;
             let numeric = (up - down) / (2.0 * h);
-            let scale = numeric.abs().max(grad[p].abs()).max(1e-3);
+            let scale = numeric.abs().max(analytic.abs()).max(1e-3);
             assert!(
-                (numeric - grad[p]).abs() / scale < 1e-5,
-                "parameter {p}: analytic {} vs finite difference {numeric}",
-                grad[p]
+                (numeric - analytic).abs() / scale < 1e-5,
+                "parameter {p}: analytic {analytic} vs finite difference {numeric}"
             );
         }
     }

@@ -1,0 +1,379 @@
+//! The real `psonn` binary: outputs of `train` and `predict`, and every bad input refused with
+//! exit code 2, a one-line message and no summary left behind.
+
+use std::path::Path;
+
+use assert_cmd::Command;
+
+fn psonn() -> Command {
+    Command::cargo_bin("psonn").unwrap()
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> String {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p.display().to_string()
+}
+
+fn csv_data(rows: usize) -> String {
+    let mut s = String::from("a,b,y\n");
+    for i in 0..rows {
+        let (a, b) = (
+            i as f64 / rows as f64,
+            ((i * 7) % rows) as f64 / rows as f64,
+        );
+        s.push_str(&format!("{a},{b},{}\n", 0.3 * a + 0.6 * b));
+    }
+    s
+}
+
+/// Runs `psonn train` with `args` into a fresh folder and expects exit 2 and `message` on
+/// stderr, and no summary.json.
+fn refuses(args: &[&str], message: &str) {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let output = psonn()
+        .args([
+            "train",
+            "--backend",
+            "cpu",
+            "--quiet",
+            "--iterations",
+            "5",
+            "--out",
+        ])
+        .arg(&out)
+        .args(args)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(2), "{args:?}: stderr {stderr}");
+    assert!(
+        stderr.contains(message),
+        "{args:?}: expected '{message}' in: {stderr}"
+    );
+    assert_eq!(
+        stderr.trim().lines().count(),
+        1,
+        "{args:?}: not one line: {stderr}"
+    );
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(!out.join("summary.json").exists());
+}
+
+#[test]
+fn train_on_embedded_data_writes_a_complete_run_folder() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let output = psonn()
+        .args([
+            "train",
+            "--backend",
+            "cpu",
+            "--iterations",
+            "30",
+            "--json",
+            "--seed",
+            "5",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let summary: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    assert_eq!(summary["iterations"], 30);
+    assert_eq!(summary["seed"], 5);
+    assert_eq!(summary["backend"]["kind"], "cpu");
+    assert_eq!(summary["train"]["samples"], 60);
+    assert_eq!(summary["test"]["samples"], 60);
+    assert_eq!(summary["evaluations"], 45 * 31);
+    let written: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(written, summary);
+    let convergence = std::fs::read_to_string(out.join("convergence.csv")).unwrap();
+    assert_eq!(
+        convergence.lines().count(),
+        32,
+        "header + iterations 0..=30"
+    );
+    let model: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("model.json")).unwrap()).unwrap();
+    assert_eq!(model["weights"].as_array().unwrap().len(), 102);
+}
+
+#[test]
+fn the_same_seed_reproduces_the_summary_numbers() {
+    let run = |threads: &str| {
+        let dir = tempfile::tempdir().unwrap();
+        let output = psonn()
+            .args([
+                "train",
+                "--backend",
+                "cpu",
+                "--iterations",
+                "40",
+                "--json",
+                "--threads",
+                threads,
+                "--out",
+            ])
+            .arg(dir.path())
+            .output()
+            .unwrap();
+        let s: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+        (s["final_e_t"].clone(), s["test"].clone())
+    };
+    assert_eq!(run("1"), run("2"));
+}
+
+#[test]
+fn bp_training_starts_where_pso_starts() {
+    let dir = tempfile::tempdir().unwrap();
+    let first_error = |method: &str| {
+        let out = dir.path().join(method);
+        psonn()
+            .args([
+                "train",
+                "--backend",
+                "cpu",
+                "--quiet",
+                "--iterations",
+                "20",
+                "--method",
+                method,
+                "--out",
+            ])
+            .arg(&out)
+            .assert()
+            .success();
+        let c = std::fs::read_to_string(out.join("convergence.csv")).unwrap();
+        c.lines()
+            .nth(1)
+            .unwrap()
+            .split(',')
+            .nth(1)
+            .unwrap()
+            .parse::<f64>()
+            .unwrap()
+    };
+    let (pso, bp) = (first_error("pso"), first_error("bp"));
+    assert!(
+        (pso - bp).abs() < 1e-5 * pso,
+        "PSO starts at {pso}, BP at {bp}"
+    );
+}
+
+#[test]
+fn train_and_predict_on_a_csv_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = write(dir.path(), "d.csv", &csv_data(40));
+    let run = dir.path().join("run");
+    psonn()
+        .args([
+            "train",
+            "--backend",
+            "cpu",
+            "--quiet",
+            "--layers",
+            "2,5,1",
+            "--iterations",
+            "50",
+        ])
+        .args([
+            "--data",
+            &data,
+            "--inputs",
+            "a,b",
+            "--outputs",
+            "y",
+            "--range",
+            "y=0:1",
+            "--out",
+        ])
+        .arg(&run)
+        .assert()
+        .success();
+    let pred = dir.path().join("pred");
+    let model = run.join("model.json").display().to_string();
+    let output = psonn()
+        .args([
+            "predict", "--model", &model, "--data", &data, "--json", "--out",
+        ])
+        .arg(&pred)
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let text = std::fs::read_to_string(pred.join("predictions.csv")).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some("a,b,y_pred"));
+    assert_eq!(lines.count(), 40);
+}
+
+#[test]
+fn predict_refuses_a_model_whose_inputs_the_data_lack() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    psonn()
+        .args([
+            "train",
+            "--backend",
+            "cpu",
+            "--quiet",
+            "--iterations",
+            "3",
+            "--out",
+        ])
+        .arg(&run)
+        .assert()
+        .success();
+    let data = write(dir.path(), "other.csv", &csv_data(5));
+    let model = run.join("model.json").display().to_string();
+    let output = psonn()
+        .args(["predict", "--model", &model, "--data", &data, "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert_eq!(output.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&output.stderr).contains("no column 'theta2_ref'"));
+}
+
+#[test]
+fn predict_refuses_a_file_that_is_not_a_model() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = write(dir.path(), "model.json", "{\"format\": \"something-else\"}");
+    let data = write(dir.path(), "d.csv", &csv_data(5));
+    let output = psonn()
+        .args(["predict", "--model", &model, "--data", &data, "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert_eq!(output.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&output.stderr).contains("not a psonn model"));
+}
+
+#[test]
+fn bad_files_are_refused_naming_file_and_place() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let cols = ["--inputs", "a,b", "--outputs", "y", "--layers", "2,3,1"];
+    let cases: Vec<(String, &str)> = vec![
+        (
+            d.join("missing.csv").display().to_string(),
+            "missing.csv: No such file",
+        ),
+        (write(d, "empty.csv", ""), "empty file"),
+        (
+            write(d, "noheader.csv", "1,2,3\n4,5,6\n"),
+            "no column 'a' in the header",
+        ),
+        (
+            write(d, "text.csv", "a,b,y\n1,2,3\n4,x,6\n"),
+            "text.csv:3:2: column 'b': 'x' is not a number",
+        ),
+        (
+            write(d, "nan.csv", "a,b,y\n1,2,3\n4,NaN,6\n"),
+            "text.csv:3:2".replace("text", "nan").leak(),
+        ),
+        (
+            write(d, "inf.csv", "a,b,y\n1,2,inf\n4,5,6\n"),
+            "not a finite number",
+        ),
+        (
+            write(d, "ragged.csv", "a,b,y\n1,2,3\n4,5\n"),
+            "ragged.csv:3: ragged row",
+        ),
+        (
+            write(d, "one.csv", "a,b,y\n1,2,3\n"),
+            "1 data rows; at least 2",
+        ),
+    ];
+    for (file, message) in cases {
+        let mut args = vec!["--data", &file];
+        args.extend(cols);
+        refuses(&args, message);
+    }
+}
+
+#[test]
+fn unparsable_numbers_are_refused_by_the_parser_with_exit_2() {
+    let output = psonn()
+        .args(["train", "--iterations", "-3"])
+        .output()
+        .unwrap();
+    assert_eq!(output.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&output.stderr).contains("'-3'"));
+    let output = psonn()
+        .args(["train", "--particles", "many"])
+        .output()
+        .unwrap();
+    assert_eq!(output.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&output.stderr).contains("--particles"));
+}
+
+#[test]
+fn bad_flags_are_refused_naming_the_flag() {
+    refuses(&["--layers", "3,20,2"], "--layers: 3,20,2 has 3 inputs");
+    refuses(&["--layers", "2"], "--layers: needs 2 to 16 layers");
+    refuses(&["--layers", ""], "--layers");
+    refuses(&["--layers", "2,0,2"], "layer sizes must be 1 to 4096");
+    refuses(&["--particles", "0"], "--particles: must be 1 to");
+    refuses(
+        &["--particles", "1000000000000"],
+        "--particles: must be 1 to",
+    );
+    refuses(&["--particles", "40000000"], "bytes of swarm state");
+    refuses(&["--iterations", "0"], "--iterations: must be 1 to");
+    refuses(
+        &["--range", "theta2=5:5"],
+        "--range: theta2: needs finite min < max",
+    );
+    refuses(&["--range", "theta2=9:1"], "needs finite min < max");
+    refuses(
+        &["--range", "nosuch=0:1"],
+        "'nosuch' is neither an input nor an output",
+    );
+    refuses(&["--c1", "9"], "--c1: c1 must be in [0, 4]");
+    refuses(&["--c2", "NaN"], "--c2");
+    refuses(
+        &["--inertia", "2:0.4"],
+        "--inertia: the start weight must be in [0, 1.2]",
+    );
+    refuses(&["--v-max", "0"], "--v-max: must be in (0, 1e6]");
+    refuses(&["--gain", "-1"], "--gain");
+    refuses(&["--method", "ga"], "--method: expected pso or bp");
+    refuses(
+        &["--backend", "tpu"],
+        "--backend: expected auto, cpu or gpu",
+    );
+    refuses(
+        &["--split", "random"],
+        "--split: expected interleaved, halves or column",
+    );
+    refuses(&["--split", "column"], "needs a column named 'split'");
+    refuses(
+        &["--method", "bp", "--learning-rate", "50"],
+        "--learning-rate: must be in (0, 10]",
+    );
+    refuses(
+        &["--method", "bp", "--momentum", "1"],
+        "--momentum: must be in [0, 1)",
+    );
+    refuses(
+        &["--topology", "ring", "--ring-radius", "30"],
+        "--ring-radius",
+    );
+    refuses(&["--target-error", "-1"], "--target-error");
+    refuses(
+        &["--data", "x.csv"],
+        "--data: a CSV file needs --inputs and --outputs",
+    );
+}
