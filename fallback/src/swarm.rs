@@ -123,15 +123,24 @@ impl SwarmState {
     }
 }
 
+/// (fitness, index) order of the argmin: NaN never wins over a number, then lower fitness, then
+/// lower index. A total order, so every reduction order finds the same minimum (the shader's
+/// `before` in `pso_bests.wgsl`).
+fn before(a: (f32, usize), b: (f32, usize)) -> bool {
+    if a.0.is_nan() != b.0.is_nan() {
+        return b.0.is_nan();
+    }
+    if !a.0.is_nan() && a.0 != b.0 {
+        return a.0 < b.0;
+    }
+    a.1 < b.1
+}
+
 /// Lowest fitness, ties to the lowest index; NaN never wins over a number.
 fn argmin(values: impl Iterator<Item = (usize, f32)>) -> (usize, f32) {
     let mut best = (usize::MAX, f32::NAN);
     for (i, f) in values {
-        if best.0 == usize::MAX
-            || f < best.1
-            || (best.1.is_nan() && !f.is_nan())
-            || (f == best.1 && i < best.0)
-        {
+        if best.0 == usize::MAX || before((f, i), (best.1, best.0)) {
             best = (i, f);
         }
     }

@@ -6,6 +6,7 @@
 //! prediction). The optimiser, the experiments and the CLI use nothing but these traits.
 
 pub mod cpu;
+pub mod gpu;
 
 use serde::Serialize;
 
@@ -108,22 +109,18 @@ pub struct BackendOptions {
     pub adapter: Option<String>,
 }
 
-/// A backend for `choice`, and a one-line notice when `auto` had to fall back.
-pub fn select(
-    choice: BackendChoice,
-    options: &BackendOptions,
-) -> Result<(Box<dyn Backend>, Option<String>), BackendError> {
-    let cpu = || -> Result<Box<dyn Backend>, BackendError> {
-        Ok(Box::new(cpu::CpuBackend::new(options.threads)?))
-    };
+/// A backend for `choice`, and a one-line notice when `auto` had to fall back. `auto` takes
+/// hardware GPUs only (a CPU Vulkan driver such as lavapipe is slower than the CPU backend);
+/// `gpu` takes any adapter, lavapipe included.
+pub fn select(choice: BackendChoice, options: &BackendOptions) -> Result<(Box<dyn Backend>, Option<String>), BackendError> {
+    let cpu = || -> Result<Box<dyn Backend>, BackendError> { Ok(Box::new(cpu::CpuBackend::new(options.threads)?)) };
+    let filter = options.adapter.as_deref();
     match choice {
         BackendChoice::Cpu => Ok((cpu()?, None)),
-        BackendChoice::Gpu => Err(BackendError::Unavailable(
-            "this build of psonn has no GPU backend yet; use --backend cpu".into(),
-        )),
-        BackendChoice::Auto => Ok((
-            cpu()?,
-            Some("notice: no GPU backend available, using the CPU".into()),
-        )),
+        BackendChoice::Gpu => Ok((Box::new(gpu::GpuBackend::new(filter, false)?), None)),
+        BackendChoice::Auto => match gpu::GpuBackend::new(filter, filter.is_none()) {
+            Ok(g) => Ok((Box::new(g), None)),
+            Err(e) => Ok((cpu()?, Some(format!("notice: using the CPU backend ({e})")))),
+        },
     }
 }

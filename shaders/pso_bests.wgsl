@@ -1,0 +1,139 @@
+// pso_bests.wgsl: the iteration counter, personal bests, the global best by a deterministic
+// reduction, and ring (lbest) social bests. CPU twin: the phases (B) and (C) of
+// fallback/src/swarm.rs (Worker::run) and its argmin.
+//
+// Bindings (group 0):
+//   0 uniform  BestsParams
+//   1 storage  positions: particles x dims (read)
+//   2 storage  fitness: this iteration's E_T per particle (read)
+//   3 storage  pbest: personal best positions (read_write)
+//   4 storage  pbest_fitness (read_write)
+//   5 storage  control: Control (read_write)
+//   6 storage  history: global best after iteration i at [i % history_slots] (read_write)
+//   7 storage  social: ring social best per particle (read_write)
+// Invariants: the global best is the minimum of (fitness, index) in a total order (NaN last,
+// ties to the lowest index), so any reduction tree gives the CPU's answer; no float atomics.
+
+const REDUCE_LANES: u32 = 256u;
+
+struct BestsParams {
+    particles: u32,
+    dims: u32,
+    total_iterations: u32,
+    history_slots: u32,
+    radius: u32,
+    has_target: u32,
+    target_fitness: f32,
+    pad0: u32,
+}
+
+struct Control {
+    iteration: u32,
+    done: u32,
+    gbest_index: u32,
+    gbest_fitness: f32,
+}
+
+@group(0) @binding(0) var<uniform> params: BestsParams;
+@group(0) @binding(1) var<storage, read> positions: array<f32>;
+@group(0) @binding(2) var<storage, read> fitness: array<f32>;
+@group(0) @binding(3) var<storage, read_write> pbest: array<f32>;
+@group(0) @binding(4) var<storage, read_write> pbest_fitness: array<f32>;
+@group(0) @binding(5) var<storage, read_write> control: Control;
+@group(0) @binding(6) var<storage, read_write> history: array<f32>;
+@group(0) @binding(7) var<storage, read_write> social: array<u32>;
+
+var<workgroup> best_f: array<f32, REDUCE_LANES>;
+var<workgroup> best_i: array<u32, REDUCE_LANES>;
+var<workgroup> wg_done: u32;
+
+// (fa, ia) before (fb, ib): NaN never wins over a number, then lower fitness, then lower index.
+fn before(fa: f32, ia: u32, fb: f32, ib: u32) -> bool {
+    let a_nan = fa != fa;
+    let b_nan = fb != fb;
+    if a_nan != b_nan {
+        return b_nan;
+    }
+    if !a_nan && fa != fb {
+        return fa < fb;
+    }
+    return ia < ib;
+}
+
+@compute @workgroup_size(1)
+fn begin_iteration() {
+    if control.done == 0u {
+        control.iteration = control.iteration + 1u;
+    }
+}
+
+@compute @workgroup_size(64)
+fn pbest_update(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = gid.x + gid.y * nwg.x * 64u;
+    if control.done != 0u || i >= params.particles {
+        return;
+    }
+    let f = fitness[i];
+    if f < pbest_fitness[i] {
+        pbest_fitness[i] = f;
+        for (var d = 0u; d < params.dims; d++) {
+            pbest[i * params.dims + d] = positions[i * params.dims + d];
+        }
+    }
+}
+
+@compute @workgroup_size(256)
+fn gbest_reduce(@builtin(local_invocation_index) lane: u32) {
+    if lane == 0u {
+        wg_done = control.done;
+    }
+    if workgroupUniformLoad(&wg_done) != 0u {
+        return;
+    }
+    var f = pbest_fitness[0];
+    var idx = 0u;
+    for (var i = lane; i < params.particles; i += REDUCE_LANES) {
+        let fi = pbest_fitness[i];
+        if before(fi, i, f, idx) {
+            f = fi;
+            idx = i;
+        }
+    }
+    best_f[lane] = f;
+    best_i[lane] = idx;
+    workgroupBarrier();
+    for (var stride = REDUCE_LANES / 2u; stride > 0u; stride = stride / 2u) {
+        if lane < stride && before(best_f[lane + stride], best_i[lane + stride], best_f[lane], best_i[lane]) {
+            best_f[lane] = best_f[lane + stride];
+            best_i[lane] = best_i[lane + stride];
+        }
+        workgroupBarrier();
+    }
+    if lane == 0u {
+        let it = control.iteration;
+        control.gbest_index = best_i[0];
+        control.gbest_fitness = best_f[0];
+        history[it % params.history_slots] = best_f[0];
+        if it >= params.total_iterations || (params.has_target != 0u && best_f[0] <= params.target_fitness) {
+            control.done = 1u;
+        }
+    }
+}
+
+@compute @workgroup_size(64)
+fn ring_social(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = gid.x + gid.y * nwg.x * 64u;
+    if i >= params.particles {
+        return;
+    }
+    let n = params.particles;
+    let r = min(params.radius, n / 2u);
+    var best = (i + n - r) % n;
+    for (var o = 1u; o <= 2u * r; o++) {
+        let j = (i + n - r + o) % n;
+        if before(pbest_fitness[j], j, pbest_fitness[best], best) {
+            best = j;
+        }
+    }
+    social[i] = best;
+}

@@ -1,0 +1,97 @@
+// pso_update.wgsl: eqs. (1)-(2), velocity and position of every particle.
+// CPU twin: fallback/src/pso_update.rs. Prepended: det_math.wgsl, philox.wgsl.
+//
+// Bindings (group 0):
+//   0 uniform  UpdateParams
+//   1 storage  positions: particles x dims (read_write)
+//   2 storage  velocities: particles x dims (read_write)
+//   3 storage  pbest: personal best positions, particles x dims (read)
+//   4 storage  social: index of each particle's social best (ring topology) (read)
+//   5 storage  control: Control (iteration already advanced; skipped when done) (read)
+//   6 storage  inertia: w of iteration i at [i % INERTIA_SLOTS] (read)
+// Shape: one invocation per (particle, dimension pair), 64 per workgroup, 2-D grid.
+// Invariants: (r1, r2) of dimension d are words 2(d mod 2), 2(d mod 2)+1 of the Philox draw
+// (pair d/2, particle, iteration, STREAM_UPDATE) under the seed.
+
+struct UpdateParams {
+    particles: u32,
+    dims: u32,
+    pairs: u32,
+    global_topology: u32,
+    seed_lo: u32,
+    seed_hi: u32,
+    zero: u32,
+    inertia_slots: u32,
+    c1: f32,
+    c2: f32,
+    v_max: f32,
+    x_min: f32,
+    x_max: f32,
+    pad0: u32,
+    pad1: u32,
+    pad2: u32,
+}
+
+struct Control {
+    iteration: u32,
+    done: u32,
+    gbest_index: u32,
+    gbest_fitness: f32,
+}
+
+@group(0) @binding(0) var<uniform> params: UpdateParams;
+@group(0) @binding(1) var<storage, read_write> positions: array<f32>;
+@group(0) @binding(2) var<storage, read_write> velocities: array<f32>;
+@group(0) @binding(3) var<storage, read> pbest: array<f32>;
+@group(0) @binding(4) var<storage, read> social: array<u32>;
+@group(0) @binding(5) var<storage, read> control: Control;
+@group(0) @binding(6) var<storage, read> inertia: array<f32>;
+
+fn opaque_zero() -> u32 {
+    return params.zero;
+}
+
+// eq. (1) clamped to +-v_max, eq. (2) clamped to the bounds; a wall absorbs the velocity.
+fn update_dimension(w: f32, x: f32, v: f32, p: f32, g: f32, r1: f32, r2: f32) -> vec2<f32> {
+    let cognitive = opaque(opaque(params.c1 * r1) * (p - x));
+    let social_pull = opaque(opaque(params.c2 * r2) * (g - x));
+    let v_new = clamp((opaque(w * v) + cognitive) + social_pull, -params.v_max, params.v_max);
+    let x_free = x + v_new;
+    let x_new = clamp(x_free, params.x_min, params.x_max);
+    return vec2<f32>(x_new, select(0.0, v_new, x_new == x_free));
+}
+
+@compute @workgroup_size(64)
+fn pso_update(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    if control.done != 0u {
+        return;
+    }
+    let index = gid.x + gid.y * nwg.x * 64u;
+    let particle = index / params.pairs;
+    let pair = index % params.pairs;
+    if particle >= params.particles {
+        return;
+    }
+    let iteration = control.iteration;
+    let w = inertia[iteration % params.inertia_slots];
+    let r = philox4x32_10(vec4<u32>(pair, particle, iteration, STREAM_UPDATE), vec2<u32>(params.seed_lo, params.seed_hi));
+    let words = array<u32, 4>(r.x, r.y, r.z, r.w);
+    let g = select(social[particle], control.gbest_index, params.global_topology != 0u);
+    for (var half = 0u; half < 2u; half++) {
+        let d = 2u * pair + half;
+        if d < params.dims {
+            let at = particle * params.dims + d;
+            let xv = update_dimension(
+                w,
+                positions[at],
+                velocities[at],
+                pbest[at],
+                pbest[g * params.dims + d],
+                unit_f32(words[2u * half]),
+                unit_f32(words[2u * half + 1u]),
+            );
+            positions[at] = xv.x;
+            velocities[at] = xv.y;
+        }
+    }
+}

@@ -1,0 +1,110 @@
+//! Adapter choice and device creation; errors captured instead of wgpu's panicking default.
+
+use std::sync::{Arc, Mutex};
+
+use crate::error::BackendError;
+
+/// A device and queue with the adapter they came from. Uncaptured validation errors and device
+/// loss are recorded here and turned into [`BackendError`]s by [`GpuContext::check`].
+pub struct GpuContext {
+    /// The device.
+    pub device: wgpu::Device,
+    /// Its queue.
+    pub queue: wgpu::Queue,
+    /// The adapter's description.
+    pub adapter: wgpu::AdapterInfo,
+    errors: Arc<Mutex<Vec<String>>>,
+    lost: Arc<Mutex<Option<String>>>,
+}
+
+fn rank(t: wgpu::DeviceType) -> u8 {
+    match t {
+        wgpu::DeviceType::DiscreteGpu => 0,
+        wgpu::DeviceType::IntegratedGpu => 1,
+        wgpu::DeviceType::VirtualGpu => 2,
+        wgpu::DeviceType::Other => 3,
+        wgpu::DeviceType::Cpu => 4,
+    }
+}
+
+/// True for adapters that are real GPUs (not lavapipe or another CPU driver).
+pub fn is_hardware(t: wgpu::DeviceType) -> bool {
+    rank(t) <= 2
+}
+
+impl GpuContext {
+    /// Opens the best adapter whose name contains `filter` (case-insensitive); with
+    /// `hardware_only`, CPU drivers such as lavapipe are skipped. Backends follow `WGPU_BACKEND`
+    /// (CI sets `vulkan`).
+    pub fn open(filter: Option<&str>, hardware_only: bool) -> Result<Self, BackendError> {
+        let desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+        let backends = desc.backends;
+        let instance = wgpu::Instance::new(desc);
+        let mut adapters = pollster::block_on(instance.enumerate_adapters(backends));
+        let names: Vec<String> = adapters
+            .iter()
+            .map(|a| {
+                let i = a.get_info();
+                format!("{} ({:?}, {:?})", i.name, i.backend, i.device_type)
+            })
+            .collect();
+        adapters.retain(|a| {
+            let info = a.get_info();
+            let name_ok = filter.is_none_or(|f| info.name.to_lowercase().contains(&f.to_lowercase()));
+            name_ok && (!hardware_only || is_hardware(info.device_type))
+        });
+        adapters.sort_by_key(|a| rank(a.get_info().device_type));
+        let Some(adapter) = adapters.into_iter().next() else {
+            let seen = if names.is_empty() { "none".to_string() } else { names.join("; ") };
+            let wanted = match (filter, hardware_only) {
+                (Some(f), _) => format!("an adapter named like '{f}'"),
+                (None, true) => "a hardware GPU adapter".to_string(),
+                (None, false) => "a GPU adapter".to_string(),
+            };
+            return Err(BackendError::Unavailable(format!(
+                "no {wanted} found (adapters seen: {seen}); a Vulkan driver is needed, e.g. mesa-vulkan-drivers for lavapipe"
+            )));
+        };
+        let info = adapter.get_info();
+        // The adapter's own limits: a large swarm needs bindings beyond the 128 MiB default.
+        let limits = adapter.limits();
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("psonn"),
+            required_limits: limits,
+            ..Default::default()
+        }))
+        .map_err(|e| BackendError::Unavailable(format!("{}: cannot open the device: {e}", info.name)))?;
+        let errors = Arc::new(Mutex::new(Vec::new()));
+        let lost = Arc::new(Mutex::new(None));
+        let sink = errors.clone();
+        device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
+            if let Ok(mut v) = sink.lock() {
+                v.push(e.to_string());
+            }
+        }));
+        let lost_sink = lost.clone();
+        device.set_device_lost_callback(move |reason, message| {
+            if let Ok(mut l) = lost_sink.lock() {
+                *l = Some(format!("{reason:?}: {message}"));
+            }
+        });
+        Ok(Self {
+            device,
+            queue,
+            adapter: info,
+            errors,
+            lost,
+        })
+    }
+
+    /// The first recorded device loss or uncaptured error, as an error naming it.
+    pub fn check(&self) -> Result<(), BackendError> {
+        if let Some(l) = self.lost.lock().ok().and_then(|l| l.clone()) {
+            return Err(BackendError::Internal(format!("GPU device lost ({}): {l}", self.adapter.name)));
+        }
+        if let Some(e) = self.errors.lock().ok().and_then(|mut v| (!v.is_empty()).then(|| v.remove(0))) {
+            return Err(BackendError::Internal(format!("GPU error on {}: {e}", self.adapter.name)));
+        }
+        Ok(())
+    }
+}

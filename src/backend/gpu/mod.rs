@@ -1,0 +1,164 @@
+//! The GPU backend: WGSL compute shaders through wgpu, the whole swarm resident on the device.
+//!
+//! Kernel shape: one workgroup of 64 invocations per particle for the network evaluation
+//! (samples strided over lanes, fixed-order tree sum), one invocation per (particle, dimension
+//! pair) for the update; personal bests one invocation per particle; the global best one
+//! workgroup of 256. Nothing outside this module sees a wgpu type.
+
+mod buffers;
+mod context;
+mod kernels;
+mod resident;
+mod uniforms;
+
+pub use context::GpuContext;
+pub use kernels::{MLP_EVAL_WGSL, PSO_BESTS_WGSL, PSO_UPDATE_WGSL};
+
+use super::{Backend, BackendInfo, ResidentSwarm, SwarmJob};
+use crate::data::Samples;
+use crate::error::BackendError;
+use crate::net::{MlpLayout, OutputActivation};
+use buffers::{bind, grid, read_back, storage, uniform};
+use kernels::Kernels;
+use uniforms::{Control, EvalParams};
+
+/// Widest layer the GPU kernels take (their per-invocation activation arrays).
+pub const MAX_GPU_WIDTH: usize = 64;
+/// Most layers (input and output included) the GPU kernels take.
+pub const MAX_GPU_LAYERS: usize = 16;
+
+/// A device with its compiled pipelines.
+pub struct GpuBackend {
+    ctx: GpuContext,
+    kernels: Kernels,
+    /// Largest storage binding used, in bytes (the device's limit unless lowered for tests).
+    max_binding: u64,
+}
+
+impl GpuBackend {
+    /// Opens an adapter (see [`GpuContext::open`]) and compiles the shaders.
+    pub fn new(filter: Option<&str>, hardware_only: bool) -> Result<Self, BackendError> {
+        let ctx = GpuContext::open(filter, hardware_only)?;
+        let kernels = Kernels::build(&ctx.device)?;
+        let limits = ctx.device.limits();
+        let max_binding = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size);
+        Ok(Self { ctx, kernels, max_binding })
+    }
+
+    /// Lowers the largest storage binding psonn plans with, so tests can force the chunked path.
+    pub fn with_max_binding(mut self, bytes: u64) -> Self {
+        self.max_binding = bytes.min(self.max_binding);
+        self
+    }
+
+    /// The adapter's name.
+    pub fn adapter_name(&self) -> &str {
+        &self.ctx.adapter.name
+    }
+
+    fn check_layout(layout: &MlpLayout) -> Result<(), BackendError> {
+        if layout.layers.len() > MAX_GPU_LAYERS || layout.layers.iter().any(|&w| w > MAX_GPU_WIDTH) {
+            return Err(BackendError::Unavailable(format!(
+                "the GPU kernels take up to {MAX_GPU_LAYERS} layers of at most {MAX_GPU_WIDTH} neurons, got {:?}; use --backend cpu",
+                layout.layers
+            )));
+        }
+        Ok(())
+    }
+
+    fn fits(&self, what: &str, bytes: u64) -> Result<(), BackendError> {
+        if bytes > self.max_binding {
+            return Err(BackendError::TooLarge {
+                what: format!("{what} (one GPU storage binding on {})", self.ctx.adapter.name),
+                needed: bytes,
+                available: self.max_binding,
+            });
+        }
+        Ok(())
+    }
+
+    fn eval_params(layout: &MlpLayout, particles: u32, first: u32, samples: usize) -> EvalParams {
+        let mut layers = [0u32; 16];
+        for (slot, &n) in layers.iter_mut().zip(&layout.layers) {
+            *slot = n as u32;
+        }
+        EvalParams {
+            particles,
+            first_particle: first,
+            dims: layout.params() as u32,
+            samples: samples as u32,
+            weight_layers: (layout.layers.len() - 1) as u32,
+            out_sigmoid: (layout.output == OutputActivation::Sigmoid) as u32,
+            gain: layout.gain,
+            zero: 0,
+            layers,
+        }
+    }
+}
+
+fn bytes_of(values: &[f32]) -> &[u8] {
+    bytemuck::cast_slice(values)
+}
+
+/// A non-empty byte slice (wgpu refuses zero-sized bindings).
+fn padded(values: &[f32]) -> Vec<u8> {
+    if values.is_empty() {
+        vec![0; 4]
+    } else {
+        bytes_of(values).to_vec()
+    }
+}
+
+impl Backend for GpuBackend {
+    fn info(&self) -> BackendInfo {
+        let a = &self.ctx.adapter;
+        BackendInfo {
+            kind: "gpu".into(),
+            name: a.name.clone(),
+            driver: Some(format!("{} {}", a.driver, a.driver_info).trim().to_string()),
+            graphics_backend: Some(format!("{:?}", a.backend)),
+        }
+    }
+
+    /// Evaluates in chunks of particles small enough for one storage binding each.
+    fn evaluate(&self, layout: &MlpLayout, data: &Samples, positions: &[f32]) -> Result<Vec<f32>, BackendError> {
+        Self::check_layout(layout)?;
+        let dims = layout.params();
+        let particles = positions.len() / dims;
+        self.fits("the training inputs", (data.x.len() * 4) as u64)?;
+        self.fits("the training targets", (data.y.len() * 4) as u64)?;
+        let per_chunk = ((self.max_binding / (dims as u64 * 4)) as usize).max(1);
+        self.fits("one particle", dims as u64 * 4)?;
+        let ctx = &self.ctx;
+        let xs = storage(ctx, "xs", &padded(&data.x));
+        let ys = storage(ctx, "ys", &padded(&data.y));
+        let control = storage(ctx, "control", bytemuck::bytes_of(&Control::default()));
+        let max_groups = ctx.device.limits().max_compute_workgroups_per_dimension;
+        let mut fitness = Vec::with_capacity(particles);
+        for first in (0..particles).step_by(per_chunk) {
+            let n = per_chunk.min(particles - first);
+            let chunk = &positions[first * dims..(first + n) * dims];
+            let params = Self::eval_params(layout, n as u32, 0, data.len);
+            let params = uniform(ctx, "eval-params", bytemuck::bytes_of(&params));
+            let pos = storage(ctx, "positions", bytes_of(chunk));
+            let fit = storage(ctx, "fitness", &vec![0u8; n * 4]);
+            let group = bind(ctx, "mlp-eval", &self.kernels.mlp_eval, &[(0, &params), (1, &pos), (2, &xs), (3, &ys), (4, &fit), (5, &control)]);
+            let mut encoder = ctx.device.create_command_encoder(&Default::default());
+            {
+                let mut pass = encoder.begin_compute_pass(&Default::default());
+                pass.set_pipeline(&self.kernels.mlp_eval);
+                pass.set_bind_group(0, &group, &[]);
+                let (gx, gy) = grid(n as u32, max_groups);
+                pass.dispatch_workgroups(gx, gy, 1);
+            }
+            let out = read_back(ctx, encoder, &[(&fit, (n * 4) as u64)])?;
+            fitness.extend_from_slice(bytemuck::cast_slice::<u8, f32>(&out[0]));
+        }
+        Ok(fitness)
+    }
+
+    fn start_swarm<'a>(&'a self, job: SwarmJob<'a>) -> Result<Box<dyn ResidentSwarm + 'a>, BackendError> {
+        Self::check_layout(job.layout)?;
+        Ok(Box::new(resident::GpuSwarm::new(self, job)?))
+    }
+}

@@ -1,0 +1,63 @@
+//! Host mirrors of the shaders' uniform blocks and of the resident swarm's control word.
+//! Field order and padding match the WGSL structs (16-byte aligned sizes).
+
+use bytemuck::{Pod, Zeroable};
+
+/// `EvalParams` of `mlp_eval.wgsl`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct EvalParams {
+    pub particles: u32,
+    pub first_particle: u32,
+    pub dims: u32,
+    pub samples: u32,
+    pub weight_layers: u32,
+    pub out_sigmoid: u32,
+    pub gain: f32,
+    pub zero: u32,
+    pub layers: [u32; 16],
+}
+
+/// `UpdateParams` of `pso_update.wgsl`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct UpdateParams {
+    pub particles: u32,
+    pub dims: u32,
+    pub pairs: u32,
+    pub global_topology: u32,
+    pub seed_lo: u32,
+    pub seed_hi: u32,
+    pub zero: u32,
+    pub inertia_slots: u32,
+    pub c1: f32,
+    pub c2: f32,
+    pub v_max: f32,
+    pub x_min: f32,
+    pub x_max: f32,
+    pub pad: [u32; 3],
+}
+
+/// `BestsParams` of `pso_bests.wgsl`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct BestsParams {
+    pub particles: u32,
+    pub dims: u32,
+    pub total_iterations: u32,
+    pub history_slots: u32,
+    pub radius: u32,
+    pub has_target: u32,
+    pub target: f32,
+    pub pad: u32,
+}
+
+/// `Control` of the shaders: the resident swarm's iteration, stop flag and global best.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, Pod, Zeroable)]
+pub struct Control {
+    pub iteration: u32,
+    pub done: u32,
+    pub gbest_index: u32,
+    pub gbest_fitness: f32,
+}
