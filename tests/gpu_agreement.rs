@@ -1,0 +1,240 @@
+//! CPU and GPU agree. On lavapipe (the CI adapter) every particle's fitness and whole PSO runs
+//! are bit-identical; on other adapters fitness must agree within [`HARDWARE_ULP`] ULP or
+//! [`HARDWARE_REL`] relative (real GPUs may evaluate the same operations with other rounding).
+//!
+//! Without an adapter these tests print a notice and pass, unless `PSONN_REQUIRE_GPU=1`, under
+//! which a missing adapter fails them. One device per test process; tests take it in turn.
+
+use std::sync::{Mutex, MutexGuard, OnceLock};
+
+use rand::{rngs::StdRng, Rng, SeedableRng};
+
+use psonn::backend::cpu::CpuBackend;
+use psonn::backend::gpu::GpuBackend;
+use psonn::backend::{Backend, SwarmJob, SwarmState};
+use psonn::data::Samples;
+use psonn::net::{self, MlpLayout, OutputActivation};
+use psonn::optim::{PsoConfig, TopologyConfig};
+use psonn::BackendError;
+
+/// Real-GPU bound: ULP distance allowed per particle fitness…
+const HARDWARE_ULP: u32 = 4;
+/// …or relative difference, whichever is looser (fused multiply-adds and other rounding).
+const HARDWARE_REL: f32 = 1e-6;
+
+fn gpu() -> Option<MutexGuard<'static, GpuBackend>> {
+    static GPU: OnceLock<Option<Mutex<GpuBackend>>> = OnceLock::new();
+    let slot = GPU.get_or_init(|| match GpuBackend::new(None, false) {
+        Ok(g) => {
+            if std::env::var("PSONN_REQUIRE_GPU").as_deref() == Ok("1") && std::env::var("WGPU_BACKEND").as_deref() == Ok("vulkan") {
+                let backend = g.info().graphics_backend.unwrap_or_default();
+                assert_eq!(backend, "Vulkan", "CI must run the shaders on Vulkan, got {backend}");
+            }
+            Some(Mutex::new(g))
+        }
+        Err(e) => {
+            assert!(std::env::var("PSONN_REQUIRE_GPU").as_deref() != Ok("1"), "PSONN_REQUIRE_GPU=1 but no adapter: {e}");
+            eprintln!("notice: GPU tests skipped, no adapter: {e}");
+            None
+        }
+    });
+    slot.as_ref().map(|m| m.lock().unwrap_or_else(|p| p.into_inner()))
+}
+
+fn is_lavapipe(g: &GpuBackend) -> bool {
+    g.adapter_name().contains("llvmpipe")
+}
+
+fn ulp_gap(a: f32, b: f32) -> u32 {
+    (a.to_bits() as i64 - b.to_bits() as i64).unsigned_abs() as u32
+}
+
+fn assert_fitness_agrees(g: &GpuBackend, cpu: &[f32], gpu: &[f32], what: &str) {
+    assert_eq!(cpu.len(), gpu.len());
+    for (i, (&c, &d)) in cpu.iter().zip(gpu).enumerate() {
+        if is_lavapipe(g) {
+            assert_eq!(c.to_bits(), d.to_bits(), "{what}: particle {i}: cpu {c:e} gpu {d:e} ({} ULP)", ulp_gap(c, d));
+        } else {
+            let rel = (c - d).abs() / c.abs().max(f32::MIN_POSITIVE);
+            assert!(
+                ulp_gap(c, d) <= HARDWARE_ULP || rel <= HARDWARE_REL,
+                "{what}: particle {i}: cpu {c:e} gpu {d:e} ({} ULP, {rel:e} relative)",
+                ulp_gap(c, d)
+            );
+        }
+    }
+}
+
+fn random_case(rng: &mut StdRng, layers: &[usize], samples: usize, particles: usize, scale: f32) -> (Samples, Vec<f32>) {
+    let (n_in, n_out) = (layers[0], layers[layers.len() - 1]);
+    let data = Samples {
+        x: (0..samples * n_in).map(|_| rng.random::<f32>()).collect(),
+        y: (0..samples * n_out).map(|_| rng.random::<f32>()).collect(),
+        len: samples,
+    };
+    let dims: usize = layers.windows(2).map(|w| (w[0] + 1) * w[1]).sum();
+    let positions = (0..particles * dims).map(|_| rng.random_range(-scale..scale)).collect();
+    (data, positions)
+}
+
+fn layout(layers: &[usize], gain: f32, output: OutputActivation) -> MlpLayout {
+    net::layout(layers, gain, output).unwrap()
+}
+
+#[test]
+fn fitness_agrees_for_random_networks_gains_and_sizes() {
+    let Some(g) = gpu() else { return };
+    let cpu = CpuBackend::new(2).unwrap();
+    let mut rng = StdRng::seed_from_u64(7);
+    let cases: &[(&[usize], f32, OutputActivation, usize, usize, f32)] = &[
+        (&[2, 20, 2], 1.0, OutputActivation::Linear, 60, 45, 1.0),
+        (&[2, 20, 2], 1.0, OutputActivation::Linear, 130, 333, 50.0),
+        (&[2, 20, 2], 0.3, OutputActivation::Sigmoid, 1, 7, 5.0),
+        (&[2, 20, 2], 4.0, OutputActivation::Linear, 37, 100, 2.0),
+        (&[2, 20, 20, 2], 1.5, OutputActivation::Linear, 100, 65, 3.0),
+        (&[3, 7, 5, 1], 2.0, OutputActivation::Sigmoid, 200, 129, 50.0),
+        (&[1, 64, 1], 1.0, OutputActivation::Linear, 64, 1, 1.0),
+    ];
+    for &(layers, gain, output, samples, particles, scale) in cases {
+        let net = layout(layers, gain, output);
+        let (data, positions) = random_case(&mut rng, layers, samples, particles, scale);
+        let c = cpu.evaluate(&net, &data, &positions).unwrap();
+        let d = g.evaluate(&net, &data, &positions).unwrap();
+        assert_fitness_agrees(&g, &c, &d, &format!("{layers:?} λ={gain} {output:?} {samples} samples ±{scale}"));
+    }
+}
+
+#[test]
+fn chunked_evaluation_equals_one_dispatch() {
+    let Some(g) = gpu() else { return };
+    let net = layout(&[2, 20, 2], 1.0, OutputActivation::Linear);
+    let (data, positions) = random_case(&mut StdRng::seed_from_u64(3), &[2, 20, 2], 90, 50, 2.0);
+    let whole = g.evaluate(&net, &data, &positions).unwrap();
+    // A binding of 7 particles forces 8 chunks.
+    let small = GpuBackend::new(None, false).unwrap().with_max_binding(7 * 102 * 4 + 4);
+    let chunked = small.evaluate(&net, &data, &positions).unwrap();
+    assert_eq!(whole, chunked);
+    drop(g);
+}
+
+#[test]
+fn a_swarm_too_large_for_a_binding_is_refused_before_any_work() {
+    let Some(g) = gpu() else { return };
+    drop(g);
+    let small = GpuBackend::new(None, false).unwrap().with_max_binding(4096);
+    let net = layout(&[2, 20, 2], 1.0, OutputActivation::Linear);
+    let (data, _) = random_case(&mut StdRng::seed_from_u64(1), &[2, 20, 2], 10, 0, 1.0);
+    let job = SwarmJob {
+        layout: &net,
+        train: &data,
+        params: PsoConfig::default().swarm_params(1),
+        resume: None,
+    };
+    let result = small.start_swarm(job).map(|_| ());
+    match result {
+        Err(BackendError::TooLarge { needed, available, .. }) => {
+            assert_eq!(needed, 45 * 102 * 4);
+            assert_eq!(available, 4096);
+        }
+        Err(e) => panic!("expected TooLarge, got {e}"),
+        Ok(()) => panic!("expected TooLarge, got a swarm"),
+    }
+}
+
+#[test]
+fn layers_wider_than_the_kernels_are_refused_clearly() {
+    let Some(g) = gpu() else { return };
+    let net = layout(&[2, 65, 2], 1.0, OutputActivation::Linear);
+    let (data, positions) = random_case(&mut StdRng::seed_from_u64(1), &[2, 65, 2], 10, 2, 1.0);
+    let e = g.evaluate(&net, &data, &positions).unwrap_err().to_string();
+    assert!(e.contains("at most 64 neurons") && e.contains("--backend cpu"), "{e}");
+}
+
+fn run(backend: &dyn Backend, net: &MlpLayout, data: &Samples, cfg: &PsoConfig, resume: Option<SwarmState>, chunks: &[u32]) -> (Vec<f32>, SwarmState) {
+    let mut swarm = backend
+        .start_swarm(SwarmJob {
+            layout: net,
+            train: data,
+            params: cfg.swarm_params(2024),
+            resume,
+        })
+        .unwrap();
+    let mut history = Vec::new();
+    for &k in chunks {
+        history.extend(swarm.run(k).unwrap());
+    }
+    (history, swarm.state().unwrap())
+}
+
+fn bits(h: &[f32]) -> Vec<u32> {
+    h.iter().map(|f| f.to_bits()).collect()
+}
+
+#[test]
+fn pso_runs_are_bit_identical_on_lavapipe() {
+    let Some(g) = gpu() else { return };
+    if !is_lavapipe(&g) {
+        eprintln!("notice: whole-run bit identity is a lavapipe property; {} skipped", g.adapter_name());
+        return;
+    }
+    let cpu = CpuBackend::new(2).unwrap();
+    let net = layout(&[2, 20, 2], 1.0, OutputActivation::Linear);
+    let (data, _) = random_case(&mut StdRng::seed_from_u64(11), &[2, 20, 2], 60, 0, 1.0);
+    for topology in [TopologyConfig::Global, TopologyConfig::Ring { radius: 2 }] {
+        let cfg = PsoConfig {
+            particles: 45,
+            iterations: 50,
+            topology,
+            bounds: Some((-3.0, 3.0)),
+            ..Default::default()
+        };
+        let (hc, sc) = run(&cpu, &net, &data, &cfg, None, &[50]);
+        let (hg, sg) = run(&*g, &net, &data, &cfg, None, &[17, 33]);
+        assert_eq!(hc.len(), 50);
+        assert_eq!(bits(&hc), bits(&hg), "{topology:?}: gbest histories differ");
+        assert_eq!(sc, sg, "{topology:?}: final states differ");
+    }
+}
+
+#[test]
+fn target_error_stops_both_backends_at_the_same_iteration() {
+    let Some(g) = gpu() else { return };
+    if !is_lavapipe(&g) {
+        return;
+    }
+    let cpu = CpuBackend::new(1).unwrap();
+    let net = layout(&[2, 6, 1], 1.0, OutputActivation::Linear);
+    let (data, _) = random_case(&mut StdRng::seed_from_u64(5), &[2, 6, 1], 40, 0, 1.0);
+    let (start, _) = run(&cpu, &net, &data, &PsoConfig { iterations: 1, ..Default::default() }, None, &[1]);
+    let cfg = PsoConfig {
+        iterations: 300,
+        target_error: Some(start[0] * 0.9),
+        ..Default::default()
+    };
+    let (hc, sc) = run(&cpu, &net, &data, &cfg, None, &[300]);
+    let (hg, sg) = run(&*g, &net, &data, &cfg, None, &[300]);
+    assert!(hc.len() < 300, "the target was not reached");
+    assert_eq!(bits(&hc), bits(&hg));
+    assert_eq!(sc.iteration, sg.iteration);
+}
+
+#[test]
+fn a_cpu_state_resumes_on_the_gpu_bit_identically() {
+    let Some(g) = gpu() else { return };
+    if !is_lavapipe(&g) {
+        return;
+    }
+    let cpu = CpuBackend::new(2).unwrap();
+    let net = layout(&[2, 20, 2], 1.0, OutputActivation::Linear);
+    let (data, _) = random_case(&mut StdRng::seed_from_u64(13), &[2, 20, 2], 60, 0, 1.0);
+    let cfg = PsoConfig {
+        particles: 30,
+        iterations: 40,
+        ..Default::default()
+    };
+    let (whole, end) = run(&cpu, &net, &data, &cfg, None, &[40]);
+    let (first, mid) = run(&cpu, &net, &data, &cfg, None, &[15]);
+    let (second, resumed_end) = run(&*g, &net, &data, &cfg, Some(mid), &[40]);
+    assert_eq!(bits(&whole), bits(&[first, second].concat()));
+    assert_eq!(end, resumed_end);
+}

@@ -1,0 +1,26 @@
+//! Every shader, as the GPU backend composes it, parses and validates with naga: no adapter
+//! needed, so this runs everywhere.
+
+use psonn::backend::gpu::{MLP_EVAL_WGSL, PSO_BESTS_WGSL, PSO_UPDATE_WGSL};
+
+fn validate(name: &str, source: &str) {
+    let module = naga::front::wgsl::parse_str(source).unwrap_or_else(|e| panic!("{name}: {}", e.emit_to_string(source)));
+    naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::all())
+        .validate(&module)
+        .unwrap_or_else(|e| panic!("{name}: {e:?}"));
+}
+
+#[test]
+fn mlp_eval_shader_validates() {
+    validate("mlp_eval (det_math + mlp_eval)", MLP_EVAL_WGSL);
+}
+
+#[test]
+fn pso_update_shader_validates() {
+    validate("pso_update (det_math + philox + pso_update)", PSO_UPDATE_WGSL);
+}
+
+#[test]
+fn pso_bests_shader_validates() {
+    validate("pso_bests", PSO_BESTS_WGSL);
+}
