@@ -7,6 +7,7 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Through
 use rand::{rngs::StdRng, Rng, SeedableRng};
 
 use psonn::backend::cpu::CpuBackend;
+use psonn::backend::gpu::GpuBackend;
 use psonn::backend::{Backend, SwarmJob};
 use psonn::data::Samples;
 use psonn::net::{self, MlpLayout, OutputActivation};
@@ -24,8 +25,22 @@ fn samples(n: usize, rng: &mut StdRng) -> Samples {
     }
 }
 
+/// The CPU backend, and the GPU backend when a hardware adapter exists (id `gpu`). Lavapipe is
+/// measured only with `PSONN_BENCH_LAVAPIPE=1`, under the id `lavapipe`: a CPU driver's figure.
 fn backends() -> Vec<(&'static str, Box<dyn Backend>)> {
-    vec![("cpu", Box::new(CpuBackend::new(0).expect("CPU backend")))]
+    let mut list: Vec<(&'static str, Box<dyn Backend>)> =
+        vec![("cpu", Box::new(CpuBackend::new(0).expect("CPU backend")))];
+    match GpuBackend::new(None, true) {
+        Ok(g) => list.push(("gpu", Box::new(g))),
+        Err(e) if std::env::var("PSONN_BENCH_LAVAPIPE").as_deref() == Ok("1") => {
+            eprintln!("no hardware GPU ({e}); measuring lavapipe");
+            if let Ok(g) = GpuBackend::new(Some("llvmpipe"), false) {
+                list.push(("lavapipe", Box::new(g)));
+            }
+        }
+        Err(e) => eprintln!("GPU group skipped: {e}"),
+    }
+    list
 }
 
 fn evaluate(c: &mut Criterion) {

@@ -26,19 +26,28 @@ fn gpu() -> Option<MutexGuard<'static, GpuBackend>> {
     static GPU: OnceLock<Option<Mutex<GpuBackend>>> = OnceLock::new();
     let slot = GPU.get_or_init(|| match GpuBackend::new(None, false) {
         Ok(g) => {
-            if std::env::var("PSONN_REQUIRE_GPU").as_deref() == Ok("1") && std::env::var("WGPU_BACKEND").as_deref() == Ok("vulkan") {
+            if std::env::var("PSONN_REQUIRE_GPU").as_deref() == Ok("1")
+                && std::env::var("WGPU_BACKEND").as_deref() == Ok("vulkan")
+            {
                 let backend = g.info().graphics_backend.unwrap_or_default();
-                assert_eq!(backend, "Vulkan", "CI must run the shaders on Vulkan, got {backend}");
+                assert_eq!(
+                    backend, "Vulkan",
+                    "CI must run the shaders on Vulkan, got {backend}"
+                );
             }
             Some(Mutex::new(g))
         }
         Err(e) => {
-            assert!(std::env::var("PSONN_REQUIRE_GPU").as_deref() != Ok("1"), "PSONN_REQUIRE_GPU=1 but no adapter: {e}");
+            assert!(
+                std::env::var("PSONN_REQUIRE_GPU").as_deref() != Ok("1"),
+                "PSONN_REQUIRE_GPU=1 but no adapter: {e}"
+            );
             eprintln!("notice: GPU tests skipped, no adapter: {e}");
             None
         }
     });
-    slot.as_ref().map(|m| m.lock().unwrap_or_else(|p| p.into_inner()))
+    slot.as_ref()
+        .map(|m| m.lock().unwrap_or_else(|p| p.into_inner()))
 }
 
 fn is_lavapipe(g: &GpuBackend) -> bool {
@@ -53,7 +62,12 @@ fn assert_fitness_agrees(g: &GpuBackend, cpu: &[f32], gpu: &[f32], what: &str) {
     assert_eq!(cpu.len(), gpu.len());
     for (i, (&c, &d)) in cpu.iter().zip(gpu).enumerate() {
         if is_lavapipe(g) {
-            assert_eq!(c.to_bits(), d.to_bits(), "{what}: particle {i}: cpu {c:e} gpu {d:e} ({} ULP)", ulp_gap(c, d));
+            assert_eq!(
+                c.to_bits(),
+                d.to_bits(),
+                "{what}: particle {i}: cpu {c:e} gpu {d:e} ({} ULP)",
+                ulp_gap(c, d)
+            );
         } else {
             let rel = (c - d).abs() / c.abs().max(f32::MIN_POSITIVE);
             assert!(
@@ -65,7 +79,13 @@ fn assert_fitness_agrees(g: &GpuBackend, cpu: &[f32], gpu: &[f32], what: &str) {
     }
 }
 
-fn random_case(rng: &mut StdRng, layers: &[usize], samples: usize, particles: usize, scale: f32) -> (Samples, Vec<f32>) {
+fn random_case(
+    rng: &mut StdRng,
+    layers: &[usize],
+    samples: usize,
+    particles: usize,
+    scale: f32,
+) -> (Samples, Vec<f32>) {
     let (n_in, n_out) = (layers[0], layers[layers.len() - 1]);
     let data = Samples {
         x: (0..samples * n_in).map(|_| rng.random::<f32>()).collect(),
@@ -73,7 +93,9 @@ fn random_case(rng: &mut StdRng, layers: &[usize], samples: usize, particles: us
         len: samples,
     };
     let dims: usize = layers.windows(2).map(|w| (w[0] + 1) * w[1]).sum();
-    let positions = (0..particles * dims).map(|_| rng.random_range(-scale..scale)).collect();
+    let positions = (0..particles * dims)
+        .map(|_| rng.random_range(-scale..scale))
+        .collect();
     (data, positions)
 }
 
@@ -81,18 +103,29 @@ fn layout(layers: &[usize], gain: f32, output: OutputActivation) -> MlpLayout {
     net::layout(layers, gain, output).unwrap()
 }
 
+/// (layers, gain λ, output activation, samples, particles, weight scale).
+type Case = (&'static [usize], f32, OutputActivation, usize, usize, f32);
+
 #[test]
 fn fitness_agrees_for_random_networks_gains_and_sizes() {
     let Some(g) = gpu() else { return };
     let cpu = CpuBackend::new(2).unwrap();
     let mut rng = StdRng::seed_from_u64(7);
-    let cases: &[(&[usize], f32, OutputActivation, usize, usize, f32)] = &[
+    // (layers, gain λ, output, samples, particles, weight scale)
+    let cases: &[Case] = &[
         (&[2, 20, 2], 1.0, OutputActivation::Linear, 60, 45, 1.0),
         (&[2, 20, 2], 1.0, OutputActivation::Linear, 130, 333, 50.0),
         (&[2, 20, 2], 0.3, OutputActivation::Sigmoid, 1, 7, 5.0),
         (&[2, 20, 2], 4.0, OutputActivation::Linear, 37, 100, 2.0),
         (&[2, 20, 20, 2], 1.5, OutputActivation::Linear, 100, 65, 3.0),
-        (&[3, 7, 5, 1], 2.0, OutputActivation::Sigmoid, 200, 129, 50.0),
+        (
+            &[3, 7, 5, 1],
+            2.0,
+            OutputActivation::Sigmoid,
+            200,
+            129,
+            50.0,
+        ),
         (&[1, 64, 1], 1.0, OutputActivation::Linear, 64, 1, 1.0),
     ];
     for &(layers, gain, output, samples, particles, scale) in cases {
@@ -100,7 +133,12 @@ fn fitness_agrees_for_random_networks_gains_and_sizes() {
         let (data, positions) = random_case(&mut rng, layers, samples, particles, scale);
         let c = cpu.evaluate(&net, &data, &positions).unwrap();
         let d = g.evaluate(&net, &data, &positions).unwrap();
-        assert_fitness_agrees(&g, &c, &d, &format!("{layers:?} λ={gain} {output:?} {samples} samples ±{scale}"));
+        assert_fitness_agrees(
+            &g,
+            &c,
+            &d,
+            &format!("{layers:?} λ={gain} {output:?} {samples} samples ±{scale}"),
+        );
     }
 }
 
@@ -111,7 +149,9 @@ fn chunked_evaluation_equals_one_dispatch() {
     let (data, positions) = random_case(&mut StdRng::seed_from_u64(3), &[2, 20, 2], 90, 50, 2.0);
     let whole = g.evaluate(&net, &data, &positions).unwrap();
     // A binding of 7 particles forces 8 chunks.
-    let small = GpuBackend::new(None, false).unwrap().with_max_binding(7 * 102 * 4 + 4);
+    let small = GpuBackend::new(None, false)
+        .unwrap()
+        .with_max_binding(7 * 102 * 4 + 4);
     let chunked = small.evaluate(&net, &data, &positions).unwrap();
     assert_eq!(whole, chunked);
     drop(g);
@@ -132,7 +172,9 @@ fn a_swarm_too_large_for_a_binding_is_refused_before_any_work() {
     };
     let result = small.start_swarm(job).map(|_| ());
     match result {
-        Err(BackendError::TooLarge { needed, available, .. }) => {
+        Err(BackendError::TooLarge {
+            needed, available, ..
+        }) => {
             assert_eq!(needed, 45 * 102 * 4);
             assert_eq!(available, 4096);
         }
@@ -147,10 +189,20 @@ fn layers_wider_than_the_kernels_are_refused_clearly() {
     let net = layout(&[2, 65, 2], 1.0, OutputActivation::Linear);
     let (data, positions) = random_case(&mut StdRng::seed_from_u64(1), &[2, 65, 2], 10, 2, 1.0);
     let e = g.evaluate(&net, &data, &positions).unwrap_err().to_string();
-    assert!(e.contains("at most 64 neurons") && e.contains("--backend cpu"), "{e}");
+    assert!(
+        e.contains("at most 64 neurons") && e.contains("--backend cpu"),
+        "{e}"
+    );
 }
 
-fn run(backend: &dyn Backend, net: &MlpLayout, data: &Samples, cfg: &PsoConfig, resume: Option<SwarmState>, chunks: &[u32]) -> (Vec<f32>, SwarmState) {
+fn run(
+    backend: &dyn Backend,
+    net: &MlpLayout,
+    data: &Samples,
+    cfg: &PsoConfig,
+    resume: Option<SwarmState>,
+    chunks: &[u32],
+) -> (Vec<f32>, SwarmState) {
     let mut swarm = backend
         .start_swarm(SwarmJob {
             layout: net,
@@ -174,7 +226,10 @@ fn bits(h: &[f32]) -> Vec<u32> {
 fn pso_runs_are_bit_identical_on_lavapipe() {
     let Some(g) = gpu() else { return };
     if !is_lavapipe(&g) {
-        eprintln!("notice: whole-run bit identity is a lavapipe property; {} skipped", g.adapter_name());
+        eprintln!(
+            "notice: whole-run bit identity is a lavapipe property; {} skipped",
+            g.adapter_name()
+        );
         return;
     }
     let cpu = CpuBackend::new(2).unwrap();
@@ -205,7 +260,17 @@ fn target_error_stops_both_backends_at_the_same_iteration() {
     let cpu = CpuBackend::new(1).unwrap();
     let net = layout(&[2, 6, 1], 1.0, OutputActivation::Linear);
     let (data, _) = random_case(&mut StdRng::seed_from_u64(5), &[2, 6, 1], 40, 0, 1.0);
-    let (start, _) = run(&cpu, &net, &data, &PsoConfig { iterations: 1, ..Default::default() }, None, &[1]);
+    let (start, _) = run(
+        &cpu,
+        &net,
+        &data,
+        &PsoConfig {
+            iterations: 1,
+            ..Default::default()
+        },
+        None,
+        &[1],
+    );
     let cfg = PsoConfig {
         iterations: 300,
         target_error: Some(start[0] * 0.9),

@@ -4,10 +4,14 @@
 use psonn::backend::gpu::{MLP_EVAL_WGSL, PSO_BESTS_WGSL, PSO_UPDATE_WGSL};
 
 fn validate(name: &str, source: &str) {
-    let module = naga::front::wgsl::parse_str(source).unwrap_or_else(|e| panic!("{name}: {}", e.emit_to_string(source)));
-    naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::all())
-        .validate(&module)
-        .unwrap_or_else(|e| panic!("{name}: {e:?}"));
+    let module = naga::front::wgsl::parse_str(source)
+        .unwrap_or_else(|e| panic!("{name}: {}", e.emit_to_string(source)));
+    naga::valid::Validator::new(
+        naga::valid::ValidationFlags::all(),
+        naga::valid::Capabilities::all(),
+    )
+    .validate(&module)
+    .unwrap_or_else(|e| panic!("{name}: {e:?}"));
 }
 
 #[test]
@@ -17,7 +21,10 @@ fn mlp_eval_shader_validates() {
 
 #[test]
 fn pso_update_shader_validates() {
-    validate("pso_update (det_math + philox + pso_update)", PSO_UPDATE_WGSL);
+    validate(
+        "pso_update (det_math + philox + pso_update)",
+        PSO_UPDATE_WGSL,
+    );
 }
 
 #[test]

@@ -18,7 +18,8 @@ pub use psonn_fallback::{SwarmParams, SwarmState};
 /// What ran a job, for `summary.json`.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct BackendInfo {
-    /// `cpu` or `gpu`.
+    /// `cpu` (the CPU backend), `gpu` (a hardware adapter) or `software-gpu` (the shaders on a
+    /// CPU driver such as lavapipe).
     pub kind: String,
     /// Human-readable description: the adapter's name, or the CPU's threads and vector unit.
     pub name: String,
@@ -112,8 +113,13 @@ pub struct BackendOptions {
 /// A backend for `choice`, and a one-line notice when `auto` had to fall back. `auto` takes
 /// hardware GPUs only (a CPU Vulkan driver such as lavapipe is slower than the CPU backend);
 /// `gpu` takes any adapter, lavapipe included.
-pub fn select(choice: BackendChoice, options: &BackendOptions) -> Result<(Box<dyn Backend>, Option<String>), BackendError> {
-    let cpu = || -> Result<Box<dyn Backend>, BackendError> { Ok(Box::new(cpu::CpuBackend::new(options.threads)?)) };
+pub fn select(
+    choice: BackendChoice,
+    options: &BackendOptions,
+) -> Result<(Box<dyn Backend>, Option<String>), BackendError> {
+    let cpu = || -> Result<Box<dyn Backend>, BackendError> {
+        Ok(Box::new(cpu::CpuBackend::new(options.threads)?))
+    };
     let filter = options.adapter.as_deref();
     match choice {
         BackendChoice::Cpu => Ok((cpu()?, None)),

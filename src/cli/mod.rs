@@ -1,5 +1,6 @@
 //! Commands and the conventions they share (`--out`, `--json`, `--quiet`, `--seed`, `--backend`).
 
+mod bench;
 mod common;
 mod predict;
 mod progress;
@@ -31,6 +32,8 @@ enum Command {
     Train(Box<train::TrainArgs>),
     /// Predict with a saved model; writes predictions in physical units.
     Predict(predict::PredictArgs),
+    /// Measure forward passes per second and time per PSO iteration, per backend and size.
+    Bench(bench::BenchArgs),
 }
 
 /// Parses the command line, runs the command, reports an error once.
@@ -39,6 +42,7 @@ pub fn main() -> ExitCode {
     let result = match cli.command {
         Command::Train(args) => train::run(*args),
         Command::Predict(args) => predict::run(args),
+        Command::Bench(args) => bench::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -7,24 +7,33 @@ use crate::error::BackendError;
 
 /// A storage buffer holding `data`.
 pub fn storage(ctx: &GpuContext, label: &str, data: &[u8]) -> wgpu::Buffer {
-    ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-        label: Some(label),
-        contents: data,
-        usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
-    })
+    ctx.device
+        .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some(label),
+            contents: data,
+            usage: wgpu::BufferUsages::STORAGE
+                | wgpu::BufferUsages::COPY_SRC
+                | wgpu::BufferUsages::COPY_DST,
+        })
 }
 
 /// A uniform buffer holding `data`.
 pub fn uniform(ctx: &GpuContext, label: &str, data: &[u8]) -> wgpu::Buffer {
-    ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-        label: Some(label),
-        contents: data,
-        usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-    })
+    ctx.device
+        .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some(label),
+            contents: data,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+        })
 }
 
 /// A bind group of `buffers` at bindings 0, 1, … for `pipeline`'s group 0.
-pub fn bind(ctx: &GpuContext, label: &str, pipeline: &wgpu::ComputePipeline, buffers: &[(u32, &wgpu::Buffer)]) -> wgpu::BindGroup {
+pub fn bind(
+    ctx: &GpuContext,
+    label: &str,
+    pipeline: &wgpu::ComputePipeline,
+    buffers: &[(u32, &wgpu::Buffer)],
+) -> wgpu::BindGroup {
     let entries: Vec<wgpu::BindGroupEntry> = buffers
         .iter()
         .map(|&(binding, b)| wgpu::BindGroupEntry {
@@ -49,7 +58,11 @@ pub fn grid(groups: u32, max_per_dim: u32) -> (u32, u32) {
 }
 
 /// Copies `bytes` bytes of `src` from offset 0 into host memory.
-pub fn read_back(ctx: &GpuContext, encoder: wgpu::CommandEncoder, copies: &[(&wgpu::Buffer, u64)]) -> Result<Vec<Vec<u8>>, BackendError> {
+pub fn read_back(
+    ctx: &GpuContext,
+    encoder: wgpu::CommandEncoder,
+    copies: &[(&wgpu::Buffer, u64)],
+) -> Result<Vec<Vec<u8>>, BackendError> {
     let mut encoder = encoder;
     let mut staging = Vec::new();
     for &(src, bytes) in copies {
@@ -75,7 +88,9 @@ pub fn read_back(ctx: &GpuContext, encoder: wgpu::CommandEncoder, copies: &[(&wg
         .map_err(|e| BackendError::Internal(format!("waiting for the GPU: {e}")))?;
     ctx.check()?;
     for _ in 0..staging.len() {
-        let (i, r) = rx.recv().map_err(|_| BackendError::Internal("a read-back never completed".into()))?;
+        let (i, r) = rx
+            .recv()
+            .map_err(|_| BackendError::Internal("a read-back never completed".into()))?;
         r.map_err(|e| BackendError::Internal(format!("mapping read-back buffer {i}: {e}")))?;
     }
     staging

@@ -50,12 +50,17 @@ impl GpuContext {
             .collect();
         adapters.retain(|a| {
             let info = a.get_info();
-            let name_ok = filter.is_none_or(|f| info.name.to_lowercase().contains(&f.to_lowercase()));
+            let name_ok =
+                filter.is_none_or(|f| info.name.to_lowercase().contains(&f.to_lowercase()));
             name_ok && (!hardware_only || is_hardware(info.device_type))
         });
         adapters.sort_by_key(|a| rank(a.get_info().device_type));
         let Some(adapter) = adapters.into_iter().next() else {
-            let seen = if names.is_empty() { "none".to_string() } else { names.join("; ") };
+            let seen = if names.is_empty() {
+                "none".to_string()
+            } else {
+                names.join("; ")
+            };
             let wanted = match (filter, hardware_only) {
                 (Some(f), _) => format!("an adapter named like '{f}'"),
                 (None, true) => "a hardware GPU adapter".to_string(),
@@ -73,7 +78,9 @@ impl GpuContext {
             required_limits: limits,
             ..Default::default()
         }))
-        .map_err(|e| BackendError::Unavailable(format!("{}: cannot open the device: {e}", info.name)))?;
+        .map_err(|e| {
+            BackendError::Unavailable(format!("{}: cannot open the device: {e}", info.name))
+        })?;
         let errors = Arc::new(Mutex::new(Vec::new()));
         let lost = Arc::new(Mutex::new(None));
         let sink = errors.clone();
@@ -100,10 +107,21 @@ impl GpuContext {
     /// The first recorded device loss or uncaptured error, as an error naming it.
     pub fn check(&self) -> Result<(), BackendError> {
         if let Some(l) = self.lost.lock().ok().and_then(|l| l.clone()) {
-            return Err(BackendError::Internal(format!("GPU device lost ({}): {l}", self.adapter.name)));
+            return Err(BackendError::Internal(format!(
+                "GPU device lost ({}): {l}",
+                self.adapter.name
+            )));
         }
-        if let Some(e) = self.errors.lock().ok().and_then(|mut v| (!v.is_empty()).then(|| v.remove(0))) {
-            return Err(BackendError::Internal(format!("GPU error on {}: {e}", self.adapter.name)));
+        if let Some(e) = self
+            .errors
+            .lock()
+            .ok()
+            .and_then(|mut v| (!v.is_empty()).then(|| v.remove(0)))
+        {
+            return Err(BackendError::Internal(format!(
+                "GPU error on {}: {e}",
+                self.adapter.name
+            )));
         }
         Ok(())
     }

@@ -3,7 +3,10 @@
 use crate::error::BackendError;
 
 /// `shaders/mlp_eval.wgsl` with its math prepended.
-pub const MLP_EVAL_WGSL: &str = concat!(include_str!("../../../shaders/det_math.wgsl"), include_str!("../../../shaders/mlp_eval.wgsl"));
+pub const MLP_EVAL_WGSL: &str = concat!(
+    include_str!("../../../shaders/det_math.wgsl"),
+    include_str!("../../../shaders/mlp_eval.wgsl")
+);
 /// `shaders/pso_update.wgsl` with its math and random numbers prepended.
 pub const PSO_UPDATE_WGSL: &str = concat!(
     include_str!("../../../shaders/det_math.wgsl"),
@@ -61,7 +64,9 @@ impl Kernels {
             ring_social: pipeline("ring-social", &bests, "ring_social"),
         };
         if let Some(e) = pollster::block_on(scope.pop()) {
-            return Err(BackendError::Internal(format!("shader or pipeline error: {e}")));
+            return Err(BackendError::Internal(format!(
+                "shader or pipeline error: {e}"
+            )));
         }
         Ok(kernels)
     }

@@ -41,8 +41,14 @@ impl GpuBackend {
         let ctx = GpuContext::open(filter, hardware_only)?;
         let kernels = Kernels::build(&ctx.device)?;
         let limits = ctx.device.limits();
-        let max_binding = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size);
-        Ok(Self { ctx, kernels, max_binding })
+        let max_binding = limits
+            .max_storage_buffer_binding_size
+            .min(limits.max_buffer_size);
+        Ok(Self {
+            ctx,
+            kernels,
+            max_binding,
+        })
     }
 
     /// Lowers the largest storage binding psonn plans with, so tests can force the chunked path.
@@ -57,7 +63,8 @@ impl GpuBackend {
     }
 
     fn check_layout(layout: &MlpLayout) -> Result<(), BackendError> {
-        if layout.layers.len() > MAX_GPU_LAYERS || layout.layers.iter().any(|&w| w > MAX_GPU_WIDTH) {
+        if layout.layers.len() > MAX_GPU_LAYERS || layout.layers.iter().any(|&w| w > MAX_GPU_WIDTH)
+        {
             return Err(BackendError::Unavailable(format!(
                 "the GPU kernels take up to {MAX_GPU_LAYERS} layers of at most {MAX_GPU_WIDTH} neurons, got {:?}; use --backend cpu",
                 layout.layers
@@ -69,7 +76,10 @@ impl GpuBackend {
     fn fits(&self, what: &str, bytes: u64) -> Result<(), BackendError> {
         if bytes > self.max_binding {
             return Err(BackendError::TooLarge {
-                what: format!("{what} (one GPU storage binding on {})", self.ctx.adapter.name),
+                what: format!(
+                    "{what} (one GPU storage binding on {})",
+                    self.ctx.adapter.name
+                ),
                 needed: bytes,
                 available: self.max_binding,
             });
@@ -113,7 +123,13 @@ impl Backend for GpuBackend {
     fn info(&self) -> BackendInfo {
         let a = &self.ctx.adapter;
         BackendInfo {
-            kind: "gpu".into(),
+            // A CPU Vulkan driver (lavapipe) runs the shaders, but its figures are not a GPU's.
+            kind: if context::is_hardware(a.device_type) {
+                "gpu"
+            } else {
+                "software-gpu"
+            }
+            .into(),
             name: a.name.clone(),
             driver: Some(format!("{} {}", a.driver, a.driver_info).trim().to_string()),
             graphics_backend: Some(format!("{:?}", a.backend)),
@@ -121,7 +137,12 @@ impl Backend for GpuBackend {
     }
 
     /// Evaluates in chunks of particles small enough for one storage binding each.
-    fn evaluate(&self, layout: &MlpLayout, data: &Samples, positions: &[f32]) -> Result<Vec<f32>, BackendError> {
+    fn evaluate(
+        &self,
+        layout: &MlpLayout,
+        data: &Samples,
+        positions: &[f32],
+    ) -> Result<Vec<f32>, BackendError> {
         Self::check_layout(layout)?;
         let dims = layout.params();
         let particles = positions.len() / dims;
@@ -142,7 +163,19 @@ impl Backend for GpuBackend {
             let params = uniform(ctx, "eval-params", bytemuck::bytes_of(&params));
             let pos = storage(ctx, "positions", bytes_of(chunk));
             let fit = storage(ctx, "fitness", &vec![0u8; n * 4]);
-            let group = bind(ctx, "mlp-eval", &self.kernels.mlp_eval, &[(0, &params), (1, &pos), (2, &xs), (3, &ys), (4, &fit), (5, &control)]);
+            let group = bind(
+                ctx,
+                "mlp-eval",
+                &self.kernels.mlp_eval,
+                &[
+                    (0, &params),
+                    (1, &pos),
+                    (2, &xs),
+                    (3, &ys),
+                    (4, &fit),
+                    (5, &control),
+                ],
+            );
             let mut encoder = ctx.device.create_command_encoder(&Default::default());
             {
                 let mut pass = encoder.begin_compute_pass(&Default::default());
@@ -157,7 +190,10 @@ impl Backend for GpuBackend {
         Ok(fitness)
     }
 
-    fn start_swarm<'a>(&'a self, job: SwarmJob<'a>) -> Result<Box<dyn ResidentSwarm + 'a>, BackendError> {
+    fn start_swarm<'a>(
+        &'a self,
+        job: SwarmJob<'a>,
+    ) -> Result<Box<dyn ResidentSwarm + 'a>, BackendError> {
         Self::check_layout(job.layout)?;
         Ok(Box::new(resident::GpuSwarm::new(self, job)?))
     }

@@ -70,7 +70,10 @@ impl<'a> GpuSwarm<'a> {
                 }
             }
         };
-        let done = state.iteration >= params.iterations || params.target_fitness.is_some_and(|t| state.gbest_fitness <= t);
+        let done = state.iteration >= params.iterations
+            || params
+                .target_fitness
+                .is_some_and(|t| state.gbest_fitness <= t);
         let control_init = Control {
             iteration: state.iteration,
             done: (resumed && done) as u32,
@@ -88,7 +91,11 @@ impl<'a> GpuSwarm<'a> {
         let inertia = storage(ctx, "inertia", &vec![0u8; HISTORY_SLOTS as usize * 4]);
         let xs = storage(ctx, "xs", &padded(&data.x));
         let ys = storage(ctx, "ys", &padded(&data.y));
-        let eval_params = uniform(ctx, "eval-params", bytemuck::bytes_of(&GpuBackend::eval_params(layout, n as u32, 0, data.len)));
+        let eval_params = uniform(
+            ctx,
+            "eval-params",
+            bytemuck::bytes_of(&GpuBackend::eval_params(layout, n as u32, 0, data.len)),
+        );
         let (global, radius) = match params.topology {
             Topology::Global => (1, 0),
             Topology::Ring { radius } => (0, radius),
@@ -128,17 +135,59 @@ impl<'a> GpuSwarm<'a> {
                 ctx,
                 "pso-update",
                 &k.pso_update,
-                &[(0, &update_params), (1, &positions), (2, &velocities), (3, &pbest), (4, &social), (5, &control), (6, &inertia)],
+                &[
+                    (0, &update_params),
+                    (1, &positions),
+                    (2, &velocities),
+                    (3, &pbest),
+                    (4, &social),
+                    (5, &control),
+                    (6, &inertia),
+                ],
             ),
-            eval: bind(ctx, "mlp-eval", &k.mlp_eval, &[(0, &eval_params), (1, &positions), (2, &xs), (3, &ys), (4, &fitness), (5, &control)]),
+            eval: bind(
+                ctx,
+                "mlp-eval",
+                &k.mlp_eval,
+                &[
+                    (0, &eval_params),
+                    (1, &positions),
+                    (2, &xs),
+                    (3, &ys),
+                    (4, &fitness),
+                    (5, &control),
+                ],
+            ),
             bests: bind(
                 ctx,
                 "pbest-gbest",
                 &k.pbest_update,
-                &[(0, &bests_params), (1, &positions), (2, &fitness), (3, &pbest), (4, &pbest_fitness), (5, &control)],
+                &[
+                    (0, &bests_params),
+                    (1, &positions),
+                    (2, &fitness),
+                    (3, &pbest),
+                    (4, &pbest_fitness),
+                    (5, &control),
+                ],
             ),
-            gbest: bind(ctx, "gbest-reduce", &k.gbest_reduce, &[(0, &bests_params), (4, &pbest_fitness), (5, &control), (6, &history)]),
-            ring: bind(ctx, "ring-social", &k.ring_social, &[(0, &bests_params), (4, &pbest_fitness), (7, &social)]),
+            gbest: bind(
+                ctx,
+                "gbest-reduce",
+                &k.gbest_reduce,
+                &[
+                    (0, &bests_params),
+                    (4, &pbest_fitness),
+                    (5, &control),
+                    (6, &history),
+                ],
+            ),
+            ring: bind(
+                ctx,
+                "ring-social",
+                &k.ring_social,
+                &[(0, &bests_params), (4, &pbest_fitness), (7, &social)],
+            ),
         };
         let mut swarm = Self {
             backend,
@@ -180,7 +229,11 @@ impl GpuSwarm<'_> {
     }
 
     fn max_groups(&self) -> u32 {
-        self.backend.ctx.device.limits().max_compute_workgroups_per_dimension
+        self.backend
+            .ctx
+            .device
+            .limits()
+            .max_compute_workgroups_per_dimension
     }
 
     fn dispatch_eval(&self, pass: &mut wgpu::ComputePass<'_>) {
@@ -238,7 +291,9 @@ impl ResidentSwarm for GpuSwarm<'_> {
             return Ok(Vec::new());
         }
         let start = self.host.iteration;
-        let k = max_iterations.min(HISTORY_SLOTS).min(self.params.iterations - start);
+        let k = max_iterations
+            .min(HISTORY_SLOTS)
+            .min(self.params.iterations - start);
         // The inertia of the next k iterations, computed on the host as on the CPU backend.
         let mut slots = vec![0.0f32; HISTORY_SLOTS as usize];
         for i in start + 1..=start + k {
@@ -246,7 +301,11 @@ impl ResidentSwarm for GpuSwarm<'_> {
         }
         let ctx = &self.backend.ctx;
         ctx.queue.write_buffer(&self.inertia, 0, bytes_of(&slots));
-        let mut encoder = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("pso-iterations") });
+        let mut encoder = ctx
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("pso-iterations"),
+            });
         {
             let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
                 label: Some("pso-iterations"),
@@ -256,7 +315,14 @@ impl ResidentSwarm for GpuSwarm<'_> {
                 self.encode_iteration(&mut pass);
             }
         }
-        let out = read_back(ctx, encoder, &[(&self.control, 16), (&self.history, (HISTORY_SLOTS * 4) as u64)])?;
+        let out = read_back(
+            ctx,
+            encoder,
+            &[
+                (&self.control, 16),
+                (&self.history, (HISTORY_SLOTS * 4) as u64),
+            ],
+        )?;
         let control: Control = bytemuck::pod_read_unaligned(&out[0]);
         let history: &[f32] = bytemuck::cast_slice(&out[1]);
         let done_now = control.iteration.saturating_sub(start);
@@ -267,7 +333,9 @@ impl ResidentSwarm for GpuSwarm<'_> {
             )));
         }
         self.host = control;
-        Ok((start + 1..=control.iteration).map(|i| history[(i % HISTORY_SLOTS) as usize]).collect())
+        Ok((start + 1..=control.iteration)
+            .map(|i| history[(i % HISTORY_SLOTS) as usize])
+            .collect())
     }
 
     fn iteration(&self) -> u32 {
@@ -277,7 +345,10 @@ impl ResidentSwarm for GpuSwarm<'_> {
     fn finished(&self) -> bool {
         self.host.done != 0
             || self.host.iteration >= self.params.iterations
-            || self.params.target_fitness.is_some_and(|t| self.host.gbest_fitness <= t)
+            || self
+                .params
+                .target_fitness
+                .is_some_and(|t| self.host.gbest_fitness <= t)
     }
 
     fn gbest_fitness(&self) -> f32 {

@@ -1,0 +1,43 @@
+#!/usr/bin/env bash
+# Device check for a session lent the GPU machine (no Rust toolchain there): runs a release
+# binary built here, checks CPU/GPU agreement through the CLI and benchmarks the real GPU.
+#
+# Here:   cargo build --release && mkdir -p .devbin && cp target/release/psonn .devbin/
+#         (and the Vulkan loader in .gl/, see the device tool's README)
+# There:  bash scripts/device-check.sh .devbin/psonn "$OUT"     (about 3-5 minutes)
+set -uo pipefail
+bin=${1:?usage: device-check.sh PSONN_BINARY OUT_DIR}
+out=${2:?usage: device-check.sh PSONN_BINARY OUT_DIR}
+mkdir -p "$out"
+if [ -d .gl ]; then for f in .gl/*.deb; do dpkg -x "$f" /; done; ldconfig; fi
+export WGPU_BACKEND=vulkan
+nvidia-smi >"$out/nvidia-smi.txt" 2>&1 || true
+
+# Agreement: the paper's run and a 2-20-20-2 run on both backends; the summaries and
+# convergence curves are compared afterwards (bit-identical is a lavapipe property; on a real
+# GPU the per-iteration global best is expected within a few ULP early and may drift later).
+for backend in cpu gpu; do
+  "$bin" train --backend "$backend" --quiet --out "$out/paper-$backend" --seed 1 || echo "train $backend failed" >>"$out/errors.txt"
+  "$bin" train --backend "$backend" --quiet --layers 2,20,20,2 --iterations 300 --out "$out/deep-$backend" --seed 2 || echo "deep $backend failed" >>"$out/errors.txt"
+done
+python3 - "$out" >"$out/agreement.txt" 2>&1 <<'PY'
+import csv, json, struct, sys
+out = sys.argv[1]
+def ulp(a, b):
+    ia = struct.unpack('<i', struct.pack('<f', a))[0]; ib = struct.unpack('<i', struct.pack('<f', b))[0]
+    return abs(ia - ib)
+for case in ("paper", "deep"):
+    try:
+        c = [float(r["e_t"]) for r in csv.DictReader(open(f"{out}/{case}-cpu/convergence.csv"))]
+        g = [float(r["e_t"]) for r in csv.DictReader(open(f"{out}/{case}-gpu/convergence.csv"))]
+    except OSError as e:
+        print(case, "missing:", e); continue
+    gaps = [ulp(a, b) for a, b in zip(c, g)]
+    first = next((i for i, x in enumerate(gaps) if x > 4), None)
+    print(f"{case}: iterations {len(c)-1}; initial gap {gaps[0]} ULP; max gap {max(gaps)} ULP; first > 4 ULP at {first}; final cpu {c[-1]:.9g} gpu {g[-1]:.9g}")
+PY
+
+# Speed: resident PSO loop, CPU vs GPU in one run.
+timeout 300 "$bin" bench --json --particles 45,1000,10000,100000,1000000 --samples 120 --iterations 20 --out "$out/bench" >"$out/bench.json" 2>"$out/bench.err"
+timeout 120 "$bin" bench --json --backend gpu --particles 45 --samples 60 --iterations 500 --out "$out/bench-paper" >"$out/bench-paper.json" 2>>"$out/bench.err"
+ls -R "$out" >"$out/files.txt"
