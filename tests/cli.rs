@@ -377,3 +377,24 @@ fn bad_flags_are_refused_naming_the_flag() {
         "--data: a CSV file needs --inputs and --outputs",
     );
 }
+
+#[test]
+fn auto_backend_runs_everywhere_and_says_what_it_used() {
+    let dir = tempfile::tempdir().unwrap();
+    let output = psonn()
+        .args(["train", "--iterations", "5", "--json", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let s: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    let kind = s["backend"]["kind"].as_str().unwrap().to_string();
+    assert!(kind == "cpu" || kind == "gpu", "auto chose {kind}");
+    if kind == "cpu" {
+        assert!(String::from_utf8_lossy(&output.stderr).contains("notice: using the CPU backend"));
+    }
+}

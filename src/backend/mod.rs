@@ -126,7 +126,11 @@ pub fn select(
         BackendChoice::Gpu => Ok((Box::new(gpu::GpuBackend::new(filter, false)?), None)),
         BackendChoice::Auto => match gpu::GpuBackend::new(filter, filter.is_none()) {
             Ok(g) => Ok((Box::new(g), None)),
-            Err(e) => Ok((cpu()?, Some(format!("notice: using the CPU backend ({e})")))),
+            Err(BackendError::Unavailable(why)) => Ok((
+                cpu()?,
+                Some(format!("notice: using the CPU backend: {why}")),
+            )),
+            Err(e) => Err(e),
         },
     }
 }

@@ -56,18 +56,18 @@ impl GpuContext {
         });
         adapters.sort_by_key(|a| rank(a.get_info().device_type));
         let Some(adapter) = adapters.into_iter().next() else {
+            let wanted = match (filter, hardware_only) {
+                (Some(f), _) => format!("no adapter named like '{f}'"),
+                (None, true) => "no hardware GPU adapter".to_string(),
+                (None, false) => "no GPU adapter".to_string(),
+            };
             let seen = if names.is_empty() {
-                "none".to_string()
+                "none; a Vulkan driver is needed, e.g. mesa-vulkan-drivers for lavapipe".to_string()
             } else {
                 names.join("; ")
             };
-            let wanted = match (filter, hardware_only) {
-                (Some(f), _) => format!("an adapter named like '{f}'"),
-                (None, true) => "a hardware GPU adapter".to_string(),
-                (None, false) => "a GPU adapter".to_string(),
-            };
             return Err(BackendError::Unavailable(format!(
-                "no {wanted} found (adapters seen: {seen}); a Vulkan driver is needed, e.g. mesa-vulkan-drivers for lavapipe"
+                "{wanted} found (adapters seen: {seen})"
             )));
         };
         let info = adapter.get_info();
