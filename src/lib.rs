@@ -33,6 +33,7 @@ pub mod model;
 pub mod net;
 pub mod optim;
 pub mod output;
+pub mod plants;
 pub mod train;
 
 pub use error::{BackendError, ConfigError, DataError, Error, ModelError};
