@@ -37,7 +37,7 @@ pub enum DataError {
     /// Something wrong at a place in a file: `line` is 1-based and counts the header.
     #[error("{path}:{line}{}: {message}", column.map(|c| format!(":{c}")).unwrap_or_default())]
     At {
-        /// The file (or `<embedded>`).
+        /// The file (or `<built-in: …>`).
         path: String,
         /// 1-based line.
         line: u64,
@@ -49,7 +49,7 @@ pub enum DataError {
     /// Something wrong with the data as a whole.
     #[error("{path}: {message}")]
     Whole {
-        /// The file (or `<embedded>`).
+        /// The file (or `<built-in: …>`).
         path: String,
         /// What is wrong.
         message: String,

@@ -6,7 +6,8 @@
 //!
 //! A tour:
 //! * [`net`]: the network layout and the order of its parameters in a particle (eqs. 3–4);
-//! * [`data`]: CSV tables, the embedded default data, normalisation (eq. 8), the split;
+//! * [`data`]: CSV tables, the built-in data sets, normalisation (eq. 8), the split;
+//! * [`plants`]: the simulated ARTISAN robot that records them;
 //! * [`optim`]: PSO (eqs. 1–2) and BP configurations; [`metrics`]: E_T (eqs. 5–6), MSE, CR;
 //! * [`backend`]: the seam. A [`backend::Backend`] holds a whole swarm resident and runs k
 //!   iterations at a time; the CPU backend is `psonn-fallback`, the twin of every shader;
@@ -14,9 +15,10 @@
 //!
 //! ```
 //! use psonn::backend::{cpu::CpuBackend, Backend};
-//! use psonn::train::{DataSource, Method, TrainJob};
+//! use psonn::data::builtin::Builtin;
+//! use psonn::train::{Method, TrainJob};
 //! # fn main() -> Result<(), psonn::Error> {
-//! let mut job = TrainJob::embedded_default(Method::Pso, 7);
+//! let mut job = TrainJob::paper(Builtin::Arbitrary, Method::Pso, 7);
 //! job.pso.iterations = 20;
 //! let backend = CpuBackend::new(1)?;
 //! let result = job.run(&backend, &mut |_| {})?;
@@ -34,6 +36,8 @@ pub mod net;
 pub mod optim;
 pub mod output;
 pub mod plants;
+pub mod plot;
+pub mod reproduce;
 pub mod train;
 
 pub use error::{BackendError, ConfigError, DataError, Error, ModelError};

@@ -7,7 +7,8 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::backend::{Backend, BackendInfo, SwarmJob};
-use crate::data::{embedded, Column, Dataset, DatasetSpec, Samples, Table};
+use crate::data::builtin::{self, Builtin};
+use crate::data::{Column, Dataset, DatasetSpec, Samples, Table};
 use crate::error::{ConfigError, Error};
 use crate::metrics::Metrics;
 use crate::model::{Model, MODEL_FORMAT};
@@ -18,8 +19,8 @@ use crate::output::{json, write_atomic};
 /// Where the samples come from.
 #[derive(Clone, Debug, PartialEq)]
 pub enum DataSource {
-    /// The built-in data set ([`embedded`]).
-    Embedded,
+    /// A built-in data set ([`builtin`]).
+    Builtin(Builtin),
     /// A CSV file with a header.
     Csv(PathBuf),
 }
@@ -28,7 +29,7 @@ impl DataSource {
     /// Reads the columns `spec` needs.
     pub fn load(&self, spec: &DatasetSpec) -> Result<Table, Error> {
         Ok(match self {
-            DataSource::Embedded => embedded::table(),
+            DataSource::Builtin(b) => b.table(),
             DataSource::Csv(path) => {
                 Table::read_csv(path, &spec.numeric_columns(), spec.label_column())?
             }
@@ -198,11 +199,11 @@ impl TrainResult {
 }
 
 impl TrainJob {
-    /// The paper's job on the embedded data: 2-20-2, λ = 1, linear outputs, default PSO and BP.
-    pub fn embedded_default(method: Method, seed: u64) -> Self {
+    /// The paper's job on a built-in data set: 2-20-2, λ = 1, linear outputs, default PSO and BP.
+    pub fn paper(dataset: Builtin, method: Method, seed: u64) -> Self {
         Self {
-            source: DataSource::Embedded,
-            spec: embedded::spec(),
+            source: DataSource::Builtin(dataset),
+            spec: builtin::spec(),
             layers: vec![2, 20, 2],
             gain: 1.0,
             output: OutputActivation::Linear,

@@ -62,7 +62,7 @@ fn refuses(args: &[&str], message: &str) {
 }
 
 #[test]
-fn train_on_embedded_data_writes_a_complete_run_folder() {
+fn train_on_builtin_data_writes_a_complete_run_folder() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
     let output = psonn()

@@ -2,6 +2,7 @@
 
 use psonn::backend::cpu::CpuBackend;
 use psonn::backend::{Backend, SwarmJob};
+use psonn::data::builtin::Builtin;
 use psonn::optim::{PsoConfig, TopologyConfig};
 use psonn::train::{Method, TrainJob};
 use psonn_fallback::{CpuSwarm, Objective};
@@ -113,7 +114,7 @@ fn target_error_stops_the_run_early() {
 }
 
 fn network_run(threads: usize, topology: TopologyConfig) -> (Vec<f32>, psonn::backend::SwarmState) {
-    let job = TrainJob::embedded_default(Method::Pso, 42);
+    let job = TrainJob::paper(Builtin::Arbitrary, Method::Pso, 42);
     let (data, layout) = job.prepare().unwrap();
     let backend = CpuBackend::new(threads).unwrap();
     let cfg = PsoConfig {
@@ -151,7 +152,7 @@ fn same_seed_gives_a_bit_identical_run_whatever_the_thread_count() {
 
 #[test]
 fn a_resumed_swarm_ends_where_an_uninterrupted_one_does() {
-    let job = TrainJob::embedded_default(Method::Pso, 9);
+    let job = TrainJob::paper(Builtin::Arbitrary, Method::Pso, 9);
     let (data, layout) = job.prepare().unwrap();
     let backend = CpuBackend::new(2).unwrap();
     let params = pso(20, 80).swarm_params(9);
@@ -176,7 +177,7 @@ fn a_resumed_swarm_ends_where_an_uninterrupted_one_does() {
 
 #[test]
 fn backend_evaluation_agrees_with_the_swarm_fitness() {
-    let job = TrainJob::embedded_default(Method::Pso, 3);
+    let job = TrainJob::paper(Builtin::Arbitrary, Method::Pso, 3);
     let (data, layout) = job.prepare().unwrap();
     let backend = CpuBackend::new(2).unwrap();
     let mut swarm = backend

@@ -52,7 +52,7 @@ pub fn run(args: BenchArgs) -> Result<(), Error> {
         particles: args.particles.clone(),
         samples: args.samples.clone(),
         iterations: args.iterations,
-        seed: args.common.seed,
+        seed: args.common.seed_or(1),
     };
     plan.validate()?;
     let choice = BackendChoice::parse(&args.common.backend)?;

@@ -19,9 +19,10 @@ pub struct CommonArgs {
     /// No progress bar and no report lines.
     #[arg(long, short)]
     pub quiet: bool,
-    /// Seed of every random number (same seed, same run, whatever the thread count).
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
+    /// Seed of every random number (same seed, same run, whatever the thread count); the
+    /// default is 1, for `simulate` the built-in data's seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
     /// Where swarms run: auto (a GPU if one exists, else the CPU), cpu or gpu.
     #[arg(long, default_value = "auto", value_name = "auto|cpu|gpu")]
     pub backend: String,
@@ -34,6 +35,11 @@ pub struct CommonArgs {
 }
 
 impl CommonArgs {
+    /// The seed, or `default`.
+    pub fn seed_or(&self, default: u64) -> u64 {
+        self.seed.unwrap_or(default)
+    }
+
     /// The results folder, or `default` under the working directory.
     pub fn out_dir(&self, default: &str) -> PathBuf {
         self.out.clone().unwrap_or_else(|| PathBuf::from(default))

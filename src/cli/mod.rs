@@ -4,6 +4,8 @@ mod bench;
 mod common;
 mod predict;
 mod progress;
+mod reproduce;
+mod simulate;
 mod train;
 
 use std::process::ExitCode;
@@ -32,6 +34,11 @@ enum Command {
     Train(Box<train::TrainArgs>),
     /// Predict with a saved model; writes predictions in physical units.
     Predict(predict::PredictArgs),
+    /// Reproduce the PSO-NN paper on the simulated robot: report, tables, Figures 7–9.
+    Reproduce(reproduce::ReproduceArgs),
+    /// Record a simulated plant to CSV.
+    #[command(subcommand)]
+    Simulate(simulate::SimulateCommand),
     /// Measure forward passes per second and time per PSO iteration, per backend and size.
     Bench(bench::BenchArgs),
 }
@@ -43,6 +50,8 @@ pub fn main() -> ExitCode {
         Command::Train(args) => train::run(*args),
         Command::Predict(args) => predict::run(args),
         Command::Bench(args) => bench::run(args),
+        Command::Reproduce(args) => reproduce::run(args),
+        Command::Simulate(command) => simulate::run(command),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

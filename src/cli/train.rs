@@ -4,8 +4,9 @@ use std::path::PathBuf;
 
 use clap::Args;
 
+use psonn::data::builtin::{self, Builtin};
 use psonn::data::normalise::parse_named_range;
-use psonn::data::{embedded, DatasetSpec, Split};
+use psonn::data::{DatasetSpec, Split};
 use psonn::optim::pso::parse_interval;
 use psonn::optim::{BpConfig, BpMode, InertiaConfig, PsoConfig, TopologyConfig};
 use psonn::train::{DataSource, Method, TrainJob, TrainResult};
@@ -20,13 +21,16 @@ use super::progress::Bar;
 pub struct TrainArgs {
     #[command(flatten)]
     common: CommonArgs,
-    /// CSV file with a header; without it the embedded data set is used.
+    /// CSV file with a header; without it a built-in data set is used.
     #[arg(long, value_name = "FILE")]
     data: Option<PathBuf>,
-    /// Input columns by name (default with the embedded data: theta2_ref,l2_ref).
+    /// The built-in data set used without --data: arbitrary (120 samples) or circle (240).
+    #[arg(long, default_value = "arbitrary")]
+    dataset: String,
+    /// Input columns by name (default with the built-in data: theta2_ref,l2_ref).
     #[arg(long, value_delimiter = ',', value_name = "A,B")]
     inputs: Vec<String>,
-    /// Output columns by name (default with the embedded data: theta2,l2).
+    /// Output columns by name (default with the built-in data: theta2,l2).
     #[arg(long, value_delimiter = ',', value_name = "C,D")]
     outputs: Vec<String>,
     /// Fixed normalisation range of a column, eq. (8); repeatable. Unset columns use the
@@ -88,7 +92,7 @@ pub struct TrainArgs {
     #[arg(long, allow_negative_numbers = true)]
     target_error: Option<f32>,
     /// BP learning rate η.
-    #[arg(long, default_value_t = 0.005, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = 0.003, allow_negative_numbers = true)]
     learning_rate: f64,
     /// BP momentum α.
     #[arg(long, default_value_t = 0.9, allow_negative_numbers = true)]
@@ -103,14 +107,14 @@ impl TrainArgs {
     fn job(&self) -> Result<TrainJob, Error> {
         let (source, mut spec) = match &self.data {
             None => {
-                let mut spec = embedded::spec();
+                let mut spec = builtin::spec();
                 if !self.inputs.is_empty() {
                     spec.inputs = self.inputs.clone();
                 }
                 if !self.outputs.is_empty() {
                     spec.outputs = self.outputs.clone();
                 }
-                (DataSource::Embedded, spec)
+                (DataSource::Builtin(Builtin::parse(&self.dataset)?), spec)
             }
             Some(path) => {
                 if self.inputs.is_empty() || self.outputs.is_empty() {
@@ -134,7 +138,7 @@ impl TrainArgs {
             let (name, range) = parse_named_range(r)?;
             spec.ranges.insert(name, range);
         }
-        // Embedded defaults for columns the user replaced are dropped rather than refused.
+        // Built-in defaults for columns the user replaced are dropped rather than refused.
         let used = spec.numeric_columns();
         spec.ranges.retain(|name, _| {
             used.contains(name)
@@ -188,7 +192,7 @@ impl TrainArgs {
             method: Method::parse(&self.method)?,
             pso,
             bp,
-            seed: self.common.seed,
+            seed: self.common.seed_or(1),
         })
     }
 }

@@ -262,7 +262,6 @@ fn split_rows(table: &Table, split: Split) -> Result<Vec<bool>, DataError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::data::embedded;
 
     fn spec(split: Split) -> DatasetSpec {
         DatasetSpec {
@@ -309,18 +308,5 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("--range a=MIN:MAX"), "{e}");
-    }
-
-    #[test]
-    fn embedded_data_splits_sixty_sixty_inside_unit_interval() {
-        let spec = embedded::spec();
-        let d = Dataset::build(&embedded::table(), &spec).unwrap();
-        assert_eq!((d.train.len, d.test.len), (60, 60));
-        assert!(d
-            .train
-            .x
-            .iter()
-            .chain(&d.train.y)
-            .all(|v| (0.0..=1.0).contains(v)));
     }
 }

@@ -1,8 +1,8 @@
-//! Data: CSV tables, the embedded default data set, normalisation (eq. 8) and the train/test
+//! Data: CSV tables, the built-in data sets (simulated ARTISAN recordings), normalisation (eq. 8) and the train/test
 //! split.
 
+pub mod builtin;
 pub mod dataset;
-pub mod embedded;
 pub mod normalise;
 pub mod table;
 

@@ -9,7 +9,7 @@ use crate::error::DataError;
 /// (the train/test label).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Table {
-    /// Where the data came from: a path or `<embedded: …>`.
+    /// Where the data came from: a path or `<built-in: …>`.
     pub source: String,
     /// The numeric columns, in the order asked for: (name, values).
     pub columns: Vec<(String, Vec<f64>)>,

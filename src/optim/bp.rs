@@ -34,9 +34,10 @@ impl BpMode {
     }
 }
 
-/// A BP-NN run. The defaults (η = 0.005, α = 0.9, batch; the gradient is of the summed E_T,
-/// so η·N ≈ 0.3 for 60 samples) were chosen on the embedded data set from η ∈ {0.001, 0.005,
-/// 0.01, 0.02} × α ∈ {0.5, 0.9}: the lowest final E_T; η ≥ 0.01 with α = 0.9 diverged.
+/// A BP-NN run. The defaults (η = 0.003, α = 0.9, batch) were chosen on the built-in data sets
+/// from η ∈ {0.001, 0.002, 0.003, 0.005} with α = 0.9: the lowest final E_T on both. The gradient
+/// is of the summed E_T, so the step grows with the sample count: η = 0.005 diverged on the
+/// 120 training samples of the circle.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BpConfig {
@@ -56,7 +57,7 @@ impl Default for BpConfig {
     fn default() -> Self {
         Self {
             epochs: 5000,
-            learning_rate: 0.005,
+            learning_rate: 0.003,
             momentum: 0.9,
             mode: BpMode::Batch,
             target_error: None,

@@ -108,12 +108,16 @@ pub type State = [f64; 8];
 impl ArtisanParams {
     /// Elevation inertia M11(d) = J1 + M1(R1² + S1²) + J2 + M2(d − S2)², kg m².
     pub fn m11(&self, d: f64) -> f64 {
-        self.j1 + self.m1 * (self.r1 * self.r1 + self.s1 * self.s1) + self.j2 + self.m2 * (d - self.s2).powi(2)
+        self.j1
+            + self.m1 * (self.r1 * self.r1 + self.s1 * self.s1)
+            + self.j2
+            + self.m2 * (d - self.s2).powi(2)
     }
 
     /// Gravity torque on the elevation axis, N m.
     pub fn g1(&self, theta: f64, d: f64) -> f64 {
-        G * (self.m1 * (self.r1 * theta.cos() - self.s1 * theta.sin()) + self.m2 * (d - self.s2) * theta.cos())
+        G * (self.m1 * (self.r1 * theta.cos() - self.s1 * theta.sin())
+            + self.m2 * (d - self.s2) * theta.cos())
     }
 
     /// Gravity force along the boom, N.
@@ -123,17 +127,29 @@ impl ArtisanParams {
 
     /// Potential energy V, J.
     pub fn potential(&self, theta: f64, d: f64) -> f64 {
-        G * (self.m1 * (self.r1 * theta.sin() + self.s1 * theta.cos()) + self.m2 * (d - self.s2) * theta.sin())
+        G * (self.m1 * (self.r1 * theta.sin() + self.s1 * theta.cos())
+            + self.m2 * (d - self.s2) * theta.sin())
     }
 
     /// Kinetic plus potential energy of the arm, J.
     pub fn mechanical_energy(&self, x: &State) -> f64 {
-        0.5 * self.m11(x[2]) * x[1] * x[1] + 0.5 * self.m2 * x[3] * x[3] + self.potential(x[0], x[2])
+        0.5 * self.m11(x[2]) * x[1] * x[1]
+            + 0.5 * self.m2 * x[3] * x[3]
+            + self.potential(x[0], x[2])
     }
 
     /// Rest at (θ, d) with the static-equilibrium load pressures (§2.5).
     pub fn at_rest(&self, theta: f64, d: f64) -> State {
-        [theta, 0.0, d, 0.0, self.g1(theta, d) / self.d_m, self.g2(theta) / self.a_p, 0.0, 0.0]
+        [
+            theta,
+            0.0,
+            d,
+            0.0,
+            self.g1(theta, d) / self.d_m,
+            self.g2(theta) / self.a_p,
+            0.0,
+            0.0,
+        ]
     }
 
     /// Arm dynamics for actuator torque and force (Lagrangian, §2.3): (θ̈, d̈).
@@ -141,7 +157,9 @@ impl ArtisanParams {
         let [theta, w, d, v, ..] = *x;
         let friction1 = self.b1 * w + self.t_c1 * (w / self.v_eps).tanh();
         let friction2 = self.b2 * v + self.f_c2 * (v / self.v_eps).tanh();
-        let theta_dd = (torque - friction1 - 2.0 * self.m2 * (d - self.s2) * v * w - self.g1(theta, d)) / self.m11(d);
+        let theta_dd =
+            (torque - friction1 - 2.0 * self.m2 * (d - self.s2) * v * w - self.g1(theta, d))
+                / self.m11(d);
         let d_dd = (force - friction2 + self.m2 * (d - self.s2) * w * w - self.g2(theta)) / self.m2;
         (theta_dd, d_dd)
     }
@@ -166,7 +184,10 @@ impl ArtisanParams {
 
     /// The proportional position loops of §2.4: valve commands for references (rad, m).
     pub fn controller(&self, reference: (f64, f64), x: &State) -> [f64; 2] {
-        [self.k_theta * (reference.0 - x[0]), self.k_l * (reference.1 - x[2])]
+        [
+            self.k_theta * (reference.0 - x[0]),
+            self.k_l * (reference.1 - x[2]),
+        ]
     }
 
     /// Closed-form steady droop of the elevation loop at (θ, d) under P control with leakage,
@@ -194,7 +215,13 @@ mod tests {
     use crate::plants::hydraulics::natural_frequency;
     use crate::plants::rk4;
 
-    fn run(p: &ArtisanParams, mut x: State, u: impl Fn(&State) -> [f64; 2], seconds: f64, dt: f64) -> State {
+    fn run(
+        p: &ArtisanParams,
+        mut x: State,
+        u: impl Fn(&State) -> [f64; 2],
+        seconds: f64,
+        dt: f64,
+    ) -> State {
         for _ in 0..(seconds / dt).round() as usize {
             let ui = u(&x);
             x = rk4::step(|s| p.derivative(s, ui), &x, dt);
@@ -231,7 +258,11 @@ mod tests {
         // §8 check 6: τ = G1, F = G2 at rest keeps the state at rest.
         let p = ArtisanParams::default();
         let (t0, d0) = (0.15, 1.2);
-        let (a, b) = p.arm_acceleration(&[t0, 0.0, d0, 0.0, 0.0, 0.0, 0.0, 0.0], p.g1(t0, d0), p.g2(t0));
+        let (a, b) = p.arm_acceleration(
+            &[t0, 0.0, d0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            p.g1(t0, d0),
+            p.g2(t0),
+        );
         assert!(a.abs() < 1e-12 && b.abs() < 1e-12, "{a} {b}");
     }
 
@@ -288,7 +319,10 @@ mod tests {
         }
         let period = (last_t - first_t) / (crossings - 1) as f64;
         let measured = 2.0 * std::f64::consts::PI / period;
-        assert!((measured - omega).abs() / omega < 0.01, "measured {measured} vs {omega}");
+        assert!(
+            (measured - omega).abs() / omega < 0.01,
+            "measured {measured} vs {omega}"
+        );
     }
 
     #[test]
@@ -312,7 +346,11 @@ mod tests {
         }
         let mean = tail.iter().sum::<f64>() / tail.len() as f64;
         let std = (tail.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / tail.len() as f64).sqrt();
-        assert!(((-mean) - want).abs() / want < 0.02, "droop {} vs {want}", -mean);
+        assert!(
+            ((-mean) - want).abs() / want < 0.02,
+            "droop {} vs {want}",
+            -mean
+        );
         assert!(std < 1e-6, "limit cycle: std {std}°");
     }
 

@@ -57,11 +57,20 @@ impl RecordingConfig {
     /// Checks sizes and noise levels.
     pub fn validate(&self) -> Result<(), ConfigError> {
         if self.samples < 2 || self.samples > 1_000_000 {
-            return Err(ConfigError::new("samples", format!("must be 2 to 1000000, got {}", self.samples)));
+            return Err(ConfigError::new(
+                "samples",
+                format!("must be 2 to 1000000, got {}", self.samples),
+            ));
         }
-        for (field, v) in [("noise-theta-deg", self.noise_theta_deg), ("noise-l-mm", self.noise_l_mm)] {
+        for (field, v) in [
+            ("noise-theta-deg", self.noise_theta_deg),
+            ("noise-l-mm", self.noise_l_mm),
+        ] {
             if !(v.is_finite() && (0.0..=100.0).contains(&v)) {
-                return Err(ConfigError::new(field, format!("must be in [0, 100], got {v}")));
+                return Err(ConfigError::new(
+                    field,
+                    format!("must be in [0, 100], got {v}"),
+                ));
             }
         }
         Ok(())
@@ -154,8 +163,16 @@ pub fn record(cfg: &RecordingConfig) -> Recording {
 /// L RMS mm, L max mm).
 pub fn tracking_error(r: &Recording) -> (f64, f64, f64, f64) {
     let n = r.samples.len().max(1) as f64;
-    let et: Vec<f64> = r.samples.iter().map(|s| s.theta_true - s.theta_ref).collect();
-    let el: Vec<f64> = r.samples.iter().map(|s| (s.l_true - s.l_ref) * 10.0).collect();
+    let et: Vec<f64> = r
+        .samples
+        .iter()
+        .map(|s| s.theta_true - s.theta_ref)
+        .collect();
+    let el: Vec<f64> = r
+        .samples
+        .iter()
+        .map(|s| (s.l_true - s.l_ref) * 10.0)
+        .collect();
     let rms = |e: &[f64]| (e.iter().map(|v| v * v).sum::<f64>() / n).sqrt();
     let max = |e: &[f64]| e.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     (rms(&et), max(&et), rms(&el), max(&el))
@@ -168,17 +185,32 @@ mod tests {
     #[test]
     fn data_sets_have_the_papers_sizes() {
         // §8 check 8 (sizes; the split is checked with the data set).
-        assert_eq!(record(&RecordingConfig::new(Trajectory::arbitrary(), 120, 1)).samples.len(), 120);
-        assert_eq!(record(&RecordingConfig::new(Trajectory::circle(), 240, 1)).samples.len(), 240);
+        assert_eq!(
+            record(&RecordingConfig::new(Trajectory::arbitrary(), 120, 1))
+                .samples
+                .len(),
+            120
+        );
+        assert_eq!(
+            record(&RecordingConfig::new(Trajectory::circle(), 240, 1))
+                .samples
+                .len(),
+            240
+        );
     }
 
     #[test]
     fn tracking_errors_fall_in_the_spec_bands() {
         // §8 check 12.
-        let (t_rms, _, l_rms, _) = tracking_error(&record(&RecordingConfig::new(Trajectory::circle(), 240, 1)));
+        let (t_rms, _, l_rms, _) =
+            tracking_error(&record(&RecordingConfig::new(Trajectory::circle(), 240, 1)));
         assert!((0.2..=1.5).contains(&t_rms), "circle θ RMS {t_rms}°");
         assert!((0.5..=10.0).contains(&l_rms), "circle L RMS {l_rms} mm");
-        let (t_rms, _, l_rms, _) = tracking_error(&record(&RecordingConfig::new(Trajectory::arbitrary(), 120, 1)));
+        let (t_rms, _, l_rms, _) = tracking_error(&record(&RecordingConfig::new(
+            Trajectory::arbitrary(),
+            120,
+            1,
+        )));
         assert!((0.5..=3.0).contains(&t_rms), "arbitrary θ RMS {t_rms}°");
         assert!((2.0..=30.0).contains(&l_rms), "arbitrary L RMS {l_rms} mm");
     }

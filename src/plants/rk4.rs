@@ -2,7 +2,9 @@
 
 /// One step of x' = f(x) from `x` over `dt`.
 pub fn step<const N: usize>(f: impl Fn(&[f64; N]) -> [f64; N], x: &[f64; N], dt: f64) -> [f64; N] {
-    let add = |a: &[f64; N], k: &[f64; N], h: f64| -> [f64; N] { std::array::from_fn(|i| a[i] + h * k[i]) };
+    let add = |a: &[f64; N], k: &[f64; N], h: f64| -> [f64; N] {
+        std::array::from_fn(|i| a[i] + h * k[i])
+    };
     let k1 = f(x);
     let k2 = f(&add(x, &k1, dt / 2.0));
     let k3 = f(&add(x, &k2, dt / 2.0));

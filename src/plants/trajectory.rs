@@ -39,7 +39,12 @@ impl Trajectory {
             (10.0, -12.0, 0.80),
             (12.0, -3.0, 1.20),
         ];
-        Self::Waypoints(table.iter().map(|&(t, deg, l)| (t, f64::to_radians(deg), l)).collect())
+        Self::Waypoints(
+            table
+                .iter()
+                .map(|&(t, deg, l)| (t, f64::to_radians(deg), l))
+                .collect(),
+        )
     }
 
     /// The paper's circle, §2.5(b): centre (1.10, 0) m, radius 0.25 m, one revolution in 24 s.
@@ -65,7 +70,11 @@ impl Trajectory {
             }
             .into());
         }
-        let (t, th, l) = (table.column("t").unwrap_or(&[]), table.column("theta2").unwrap_or(&[]), table.column("l2").unwrap_or(&[]));
+        let (t, th, l) = (
+            table.column("t").unwrap_or(&[]),
+            table.column("theta2").unwrap_or(&[]),
+            table.column("l2").unwrap_or(&[]),
+        );
         let mut points = Vec::with_capacity(table.rows());
         for r in 0..table.rows() {
             let at = |message: String| DataError::At {
@@ -114,7 +123,12 @@ impl Trajectory {
                 let last = p[p.len() - 1];
                 (last.1, last.2)
             }
-            Self::Circle { x_c, z_c, radius, period } => {
+            Self::Circle {
+                x_c,
+                z_c,
+                radius,
+                period,
+            } => {
                 let phi = 2.0 * std::f64::consts::PI * t.max(0.0) / period;
                 let (x, z) = (x_c + radius * phi.cos(), z_c + radius * phi.sin());
                 super::artisan::inverse_kinematics(x, z)
