@@ -1,0 +1,176 @@
+//! `psonn simulate hydraulic` and `psonn reproduce` end to end through the real binary, with
+//! small iteration counts.
+
+use assert_cmd::Command;
+
+fn psonn() -> Command {
+    Command::cargo_bin("psonn").unwrap()
+}
+
+#[test]
+fn simulate_writes_the_papers_columns_and_sizes() {
+    let dir = tempfile::tempdir().unwrap();
+    for (trajectory, rows) in [("arbitrary", 120), ("circle", 240)] {
+        let output = psonn()
+            .args([
+                "simulate",
+                "hydraulic",
+                "--trajectory",
+                trajectory,
+                "--json",
+                "--out",
+            ])
+            .arg(dir.path())
+            .output()
+            .unwrap();
+        assert!(
+            output.status.success(),
+            "{}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+        let text = std::fs::read_to_string(dir.path().join(format!("{trajectory}.csv"))).unwrap();
+        let mut lines = text.lines();
+        assert_eq!(
+            lines.next(),
+            Some("k,t,theta2_ref,l2_ref,theta2,l2,in1,in2,out1,out2,split")
+        );
+        assert_eq!(lines.count(), rows);
+        let s: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+        assert_eq!(s["samples"], rows);
+    }
+}
+
+#[test]
+fn a_simulated_file_trains_like_the_builtin_set() {
+    let dir = tempfile::tempdir().unwrap();
+    psonn()
+        .args(["simulate", "hydraulic", "--quiet", "--out"])
+        .arg(dir.path())
+        .assert()
+        .success();
+    let data = dir.path().join("arbitrary.csv").display().to_string();
+    let summary = |args: &[&str]| -> serde_json::Value {
+        let out = tempfile::tempdir().unwrap();
+        let o = psonn()
+            .args([
+                "train",
+                "--backend",
+                "cpu",
+                "--iterations",
+                "20",
+                "--json",
+                "--out",
+            ])
+            .arg(out.path())
+            .args(args)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        serde_json::from_slice(&o.stdout).unwrap()
+    };
+    let from_file = summary(&[
+        "--data",
+        &data,
+        "--inputs",
+        "theta2_ref,l2_ref",
+        "--outputs",
+        "theta2,l2",
+        "--range",
+        "theta2_ref=-18:18",
+        "--range",
+        "theta2=-18:18",
+        "--range",
+        "l2_ref=69:154",
+        "--range",
+        "l2=69:154",
+    ]);
+    let builtin = summary(&[]);
+    let (a, b) = (
+        from_file["final_e_t"].as_f64().unwrap(),
+        builtin["final_e_t"].as_f64().unwrap(),
+    );
+    // The CSV holds decimal text of the same numbers; the fit agrees to a few ULP of the data.
+    assert!((a - b).abs() < 1e-4 * b, "file {a} vs built-in {b}");
+}
+
+#[test]
+fn simulate_refuses_bad_waypoints() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("w.csv");
+    std::fs::write(&file, "t,theta2,l2\n0,0,100\n1,30,100\n").unwrap();
+    let o = psonn()
+        .args(["simulate", "hydraulic", "--trajectory"])
+        .arg(&file)
+        .arg("--out")
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("w.csv:3: theta2 = 30° is outside ±18°"));
+    let o = psonn()
+        .args(["simulate", "hydraulic", "--noise-l-mm", "-1", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--noise-l-mm"));
+}
+
+#[test]
+fn reproduce_writes_report_summary_and_figures() {
+    let dir = tempfile::tempdir().unwrap();
+    let output = psonn()
+        .args([
+            "reproduce",
+            "--backend",
+            "cpu",
+            "--seeds",
+            "2",
+            "--iterations",
+            "60",
+            "--json",
+            "--out",
+        ])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let s: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    assert_eq!(s.as_array().unwrap().len(), 2);
+    assert_eq!(s[0]["experiment"], "arbitrary");
+    assert_eq!(s[1]["samples"], 240);
+    assert_eq!(s[0]["crossing"].as_array().unwrap().len(), 2);
+    let report = std::fs::read_to_string(dir.path().join("report.md")).unwrap();
+    assert!(report.contains("Table 2") && report.contains("0.010995") && report.contains("388"));
+    for e in ["arbitrary", "circle"] {
+        for fig in ["fig7", "fig8", "fig9"] {
+            let svg = std::fs::read_to_string(dir.path().join(format!("{fig}-{e}.svg"))).unwrap();
+            assert!(
+                svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"),
+                "{fig}-{e}.svg"
+            );
+            assert!(
+                svg.contains("PSO-NN") && svg.contains("BP-NN"),
+                "{fig}-{e}.svg lacks a series"
+            );
+            let png = std::fs::read(dir.path().join(format!("{fig}-{e}.png"))).unwrap();
+            assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n", "{fig}-{e}.png");
+            let img = image::load_from_memory(&png).unwrap();
+            assert_eq!((img.width(), img.height()), (900, 500));
+        }
+    }
+}
+
+#[test]
+fn reproduce_refuses_zero_seeds() {
+    let o = psonn()
+        .args(["reproduce", "--seeds", "0"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--seeds: must be 1 to 1000"));
+}
