@@ -32,6 +32,7 @@ pub mod data;
 pub mod error;
 pub mod metrics;
 pub mod model;
+pub mod narx;
 pub mod net;
 pub mod optim;
 pub mod output;

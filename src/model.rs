@@ -32,6 +32,20 @@ pub struct Model {
     pub outputs: Vec<Column>,
     /// Parameters in the particle order (see [`MlpLayout`]).
     pub weights: Vec<f32>,
+    /// For a NARX model: its lags and the series' input columns (`inputs` then holds the
+    /// regressors).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub narx: Option<NarxSpec>,
+}
+
+/// The time-series side of a NARX model.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NarxSpec {
+    /// The lags.
+    pub lags: crate::narx::Lags,
+    /// Input columns of the recorded series.
+    pub inputs: Vec<String>,
 }
 
 impl Model {

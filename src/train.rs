@@ -11,7 +11,8 @@ use crate::data::builtin::{self, Builtin};
 use crate::data::{Column, Dataset, DatasetSpec, Samples, Table};
 use crate::error::{ConfigError, Error};
 use crate::metrics::Metrics;
-use crate::model::{Model, MODEL_FORMAT};
+use crate::model::{Model, NarxSpec, MODEL_FORMAT};
+use crate::narx::{self, Arx, Lags, NarxReport, NetPredictor};
 use crate::net::{self, MlpLayout, OutputActivation};
 use crate::optim::{bp, BpConfig, PsoConfig};
 use crate::output::{json, write_atomic};
@@ -82,6 +83,16 @@ pub struct TrainJob {
     pub bp: BpConfig,
     /// Seed of every random number.
     pub seed: u64,
+    /// NARX regressors from past inputs and outputs (time series in file order).
+    pub lags: Option<Lags>,
+}
+
+/// What `prepare` produces: the data set and network, the original series and the lagged one.
+struct Prepared {
+    data: Dataset,
+    layout: MlpLayout,
+    table: Table,
+    series: Table,
 }
 
 /// A progress report.
@@ -156,6 +167,9 @@ pub struct Summary {
     pub test: Option<PartMetrics>,
     /// The full configuration.
     pub config: ConfigRecord,
+    /// One-step and free-run fits of the network and of the ARX baseline on the test rows
+    /// (NARX runs only).
+    pub narx: Option<NarxReport>,
 }
 
 /// The configuration as recorded in the summary.
@@ -211,18 +225,37 @@ impl TrainJob {
             pso: PsoConfig::default(),
             bp: BpConfig::default(),
             seed,
+            lags: None,
         }
     }
 
     /// Loads the data and checks every setting; returns the data set and the network.
     pub fn prepare(&self) -> Result<(Dataset, MlpLayout), Error> {
+        let p = self.prepare_series()?;
+        Ok((p.data, p.layout))
+    }
+
+    /// As [`TrainJob::prepare`], keeping the original series and the lagged spec for NARX.
+    fn prepare_series(&self) -> Result<Prepared, Error> {
         let layout = net::layout(&self.layers, self.gain, self.output)?;
-        let (n_in, n_out) = (self.spec.inputs.len(), self.spec.outputs.len());
+        if let Some(l) = &self.lags {
+            l.validate()?;
+        }
+        let lagged_inputs = match &self.lags {
+            Some(l) => l.regressors(&self.spec.inputs, &self.spec.outputs).len(),
+            None => self.spec.inputs.len(),
+        };
+        let (n_in, n_out) = (lagged_inputs, self.spec.outputs.len());
         if layout.inputs() != n_in || layout.outputs() != n_out {
+            let what = if self.lags.is_some() {
+                "NARX regressors"
+            } else {
+                "input columns"
+            };
             return Err(ConfigError::new(
                 "layers",
                 format!(
-                    "{} has {} inputs and {} outputs but the data give {n_in} input and {n_out} output columns",
+                    "{} has {} inputs and {} outputs but the data give {n_in} {what} and {n_out} output columns",
                     self.layers.iter().map(|n| n.to_string()).collect::<Vec<_>>().join(","),
                     layout.inputs(),
                     layout.outputs()
@@ -235,8 +268,17 @@ impl TrainJob {
             self.bp.validate()?;
         }
         let table = self.source.load(&self.spec)?;
-        let data = Dataset::build(&table, &self.spec)?;
-        Ok((data, layout))
+        let (series, spec) = match &self.lags {
+            Some(l) => narx::lagged(&table, &self.spec, l)?,
+            None => (table.clone(), self.spec.clone()),
+        };
+        let data = Dataset::build(&series, &spec)?;
+        Ok(Prepared {
+            data,
+            layout,
+            table,
+            series,
+        })
     }
 
     /// Runs the job on `backend`, reporting progress now and then.
@@ -245,7 +287,12 @@ impl TrainJob {
         backend: &dyn Backend,
         progress: &mut dyn FnMut(Progress),
     ) -> Result<TrainResult, Error> {
-        let (data, layout) = self.prepare()?;
+        let Prepared {
+            data,
+            layout,
+            table,
+            series,
+        } = self.prepare_series()?;
         let start = Instant::now();
         let (weights, convergence, evaluations) = match self.method {
             Method::Pso => self.run_pso(backend, &layout, &data.train, progress)?,
@@ -296,6 +343,7 @@ impl TrainJob {
             forward_passes_per_s: forward_passes as f64 / wall.max(1e-9),
             train: part(&data.train),
             test: (data.test.len > 0).then(|| part(&data.test)),
+            narx: None,
             config: ConfigRecord {
                 gain: self.gain,
                 output_activation: output_activation.clone(),
@@ -304,6 +352,40 @@ impl TrainJob {
                 bp: (self.method == Method::Bp).then(|| self.bp.clone()),
             },
         };
+        let narx = match &self.lags {
+            Some(lags) => {
+                let is_train = crate::data::dataset::split_rows(&series, self.spec.split)?;
+                let score: Vec<bool> = is_train.iter().map(|t| !t).collect();
+                let arx = Arx::fit(
+                    &data.train.x,
+                    &data.train.y,
+                    layout.inputs(),
+                    layout.outputs(),
+                )?;
+                let net = NetPredictor {
+                    layout: &layout,
+                    weights: &weights,
+                };
+                let eval = |m: &dyn narx::Predictor| {
+                    narx::evaluate(
+                        m,
+                        &table,
+                        &self.spec,
+                        lags,
+                        &data.inputs,
+                        &data.outputs,
+                        &score,
+                    )
+                };
+                Some(NarxReport {
+                    lags: *lags,
+                    network: eval(&net),
+                    arx: eval(&arx),
+                })
+            }
+            None => None,
+        };
+        let summary = Summary { narx, ..summary };
         let model = Model {
             format: MODEL_FORMAT.to_string(),
             method: method_name.to_string(),
@@ -313,6 +395,10 @@ impl TrainJob {
             inputs: data.inputs,
             outputs: data.outputs,
             weights,
+            narx: self.lags.map(|lags| NarxSpec {
+                lags,
+                inputs: self.spec.inputs.clone(),
+            }),
         };
         Ok(TrainResult {
             model,

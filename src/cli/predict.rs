@@ -37,6 +37,9 @@ struct PredictSummary {
 /// `<name>_pred`, physical units).
 pub fn run(args: PredictArgs) -> Result<(), Error> {
     let (model, layout) = Model::load(&args.model)?;
+    if let Some(narx) = &model.narx {
+        return run_narx(&args, &model, &layout, narx);
+    }
     let inputs: Vec<String> = model.inputs.iter().map(|c| c.name.clone()).collect();
     let table = Table::read_csv(&args.data, &inputs, None)?;
     let predicted = model.predict(&layout, &table);
@@ -79,6 +82,90 @@ pub fn run(args: PredictArgs) -> Result<(), Error> {
             args.model.display(),
             file.display()
         );
+    }
+    Ok(())
+}
+
+/// A NARX model needs the recorded outputs as its past: writes, per time step from the first
+/// with every regressor, the one-step-ahead prediction `<y>_pred` and the free-run simulation
+/// `<y>_sim`, with the fits in `summary.json`.
+fn run_narx(
+    args: &PredictArgs,
+    model: &Model,
+    layout: &psonn::net::MlpLayout,
+    narx: &psonn::model::NarxSpec,
+) -> Result<(), Error> {
+    use psonn::data::{DatasetSpec, Split};
+    use psonn::narx::{evaluate, NetPredictor};
+    let outputs: Vec<String> = model.outputs.iter().map(|c| c.name.clone()).collect();
+    let spec = DatasetSpec {
+        inputs: narx.inputs.clone(),
+        outputs: outputs.clone(),
+        ranges: Default::default(),
+        split: Split::Interleaved,
+    };
+    let table = Table::read_csv(&args.data, &spec.numeric_columns(), None)?;
+    let start = narx.lags.start();
+    if table.rows() <= start {
+        return Err(psonn::DataError::Whole {
+            path: args.data.display().to_string(),
+            message: format!(
+                "{} rows; the model's lags need more than {start}",
+                table.rows()
+            ),
+        }
+        .into());
+    }
+    let net = NetPredictor {
+        layout,
+        weights: &model.weights,
+    };
+    let all = vec![true; table.rows() - start];
+    let fits = evaluate(
+        &net,
+        &table,
+        &spec,
+        &narx.lags,
+        &model.inputs,
+        &model.outputs,
+        &all,
+    );
+    let (one, free) = psonn::narx::predictions(
+        &net,
+        &table,
+        &spec,
+        &narx.lags,
+        &model.inputs,
+        &model.outputs,
+    );
+    let mut csv = String::from("row");
+    for y in &outputs {
+        csv.push_str(&format!(",{y},{y}_pred,{y}_sim"));
+    }
+    csv.push('\n');
+    for (i, t) in (start..table.rows()).enumerate() {
+        csv.push_str(&t.to_string());
+        for (k, y) in outputs.iter().enumerate() {
+            let actual = table.column(y).map_or(f64::NAN, |c| c[t]);
+            csv.push_str(&format!(",{actual},{},{}", one[i][k], free[i][k]));
+        }
+        csv.push('\n');
+    }
+    let out = create_dir(&args.common.out_dir("runs/predict"))?;
+    let file = out.join("predictions.csv");
+    write_atomic(&file, csv.as_bytes())?;
+    write_atomic(&out.join("summary.json"), json(&fits).as_bytes())?;
+    if args.common.json {
+        println!("{}", json(&fits));
+    } else if !args.common.quiet {
+        for (label, f) in [("one-step", &fits.one_step), ("free-run", &fits.free_run)] {
+            let text: Vec<String> = f
+                .iter()
+                .map(|f| format!("{} RMS {:.4} fit {:.1} %", f.output, f.rms, f.fit_percent))
+                .collect();
+            println!("{label}: {}", text.join("; "));
+        }
+        println!("predictions written to {}", file.display());
     }
     Ok(())
 }

@@ -7,6 +7,7 @@ use clap::Args;
 use psonn::data::builtin::{self, Builtin};
 use psonn::data::normalise::parse_named_range;
 use psonn::data::{DatasetSpec, Split};
+use psonn::narx::Lags;
 use psonn::optim::pso::parse_interval;
 use psonn::optim::{BpConfig, BpMode, InertiaConfig, PsoConfig, TopologyConfig};
 use psonn::train::{DataSource, Method, TrainJob, TrainResult};
@@ -91,6 +92,11 @@ pub struct TrainArgs {
     /// Stop once the training E_T is at or below this.
     #[arg(long, allow_negative_numbers = true)]
     target_error: Option<f32>,
+    /// NARX regressors for a recorded time series (rows in time order): NU,NY[,NK] uses
+    /// u(t−NK … t−NK−NU+1) and y(t−1 … t−NY), NK = 1 by default; --layers' first size must be
+    /// NU·inputs + NY·outputs.
+    #[arg(long, value_name = "NU,NY[,NK]")]
+    lags: Option<String>,
     /// BP learning rate η.
     #[arg(long, default_value_t = 0.003, allow_negative_numbers = true)]
     learning_rate: f64,
@@ -193,6 +199,7 @@ impl TrainArgs {
             pso,
             bp,
             seed: self.common.seed_or(1),
+            lags: self.lags.as_deref().map(Lags::parse).transpose()?,
         })
     }
 }
@@ -250,6 +257,18 @@ fn report(r: &TrainResult, out: &std::path::Path) {
                 m.e_t,
                 outs.join("; ")
             );
+        }
+    }
+    if let Some(n) = &s.narx {
+        for (label, e) in [("network", &n.network), ("ARX", &n.arx)] {
+            let f = |fits: &[psonn::narx::Fit]| {
+                fits.iter()
+                    .map(|f| format!("{} RMS {:.4} fit {:.1} %", f.output, f.rms, f.fit_percent))
+                    .collect::<Vec<_>>()
+                    .join("; ")
+            };
+            println!("  {label:7} test one-step: {}", f(&e.one_step));
+            println!("  {label:7} test free-run: {}", f(&e.free_run));
         }
     }
     println!("  results in {}", out.display());

@@ -229,7 +229,8 @@ pub fn normalise_rows(table: &Table, cols: &[Column]) -> Vec<f32> {
         .collect()
 }
 
-fn split_rows(table: &Table, split: Split) -> Result<Vec<bool>, DataError> {
+/// Which rows of `table` train (true) and test (false) under `split`.
+pub fn split_rows(table: &Table, split: Split) -> Result<Vec<bool>, DataError> {
     let n = table.rows();
     Ok(match split {
         Split::Interleaved => (0..n).map(|r| r % 2 == 0).collect(),

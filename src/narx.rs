@@ -1,0 +1,500 @@
+//! Dynamic models of recorded time series: NARX regressors, one-step-ahead and free-run
+//! (simulation) errors, and the linear ARX baseline fitted by least squares on the same
+//! regressors.
+//!
+//! With lags (n_u, n_y) and input delay n_k the model is
+//! y(t) = f(u(t−n_k), …, u(t−n_k−n_u+1), y(t−1), …, y(t−n_y)); rows are the file's order.
+
+use nalgebra::{DMatrix, DVector};
+use serde::{Deserialize, Serialize};
+
+use crate::data::{Column, DatasetSpec, Table};
+use crate::error::{ConfigError, DataError, Error};
+use crate::net::MlpLayout;
+
+/// Lag structure of a NARX model.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Lags {
+    /// Past inputs per input column (n_u).
+    pub inputs: usize,
+    /// Past outputs per output column (n_y).
+    pub outputs: usize,
+    /// Input delay n_k (1: the newest input used is u(t−1)).
+    pub delay: usize,
+}
+
+impl Lags {
+    /// Parses `NU,NY` (delay 1) or `NU,NY,NK`.
+    pub fn parse(text: &str) -> Result<Self, ConfigError> {
+        let bad = || {
+            ConfigError::new(
+                "lags",
+                format!("expected NU,NY or NU,NY,NK such as 2,3, got '{text}'"),
+            )
+        };
+        let v: Vec<usize> = text
+            .split(',')
+            .map(|s| s.trim().parse().map_err(|_| bad()))
+            .collect::<Result<_, _>>()?;
+        let lags = match v[..] {
+            [inputs, outputs] => Self {
+                inputs,
+                outputs,
+                delay: 1,
+            },
+            [inputs, outputs, delay] => Self {
+                inputs,
+                outputs,
+                delay,
+            },
+            _ => return Err(bad()),
+        };
+        lags.validate()?;
+        Ok(lags)
+    }
+
+    /// At least one regressor, at most 100 lags each.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.inputs + self.outputs == 0 {
+            return Err(ConfigError::new(
+                "lags",
+                "needs at least one past input or output",
+            ));
+        }
+        if self.inputs > 100 || self.outputs > 100 || self.delay > 100 {
+            return Err(ConfigError::new(
+                "lags",
+                format!("lags and delay must be at most 100, got {self:?}"),
+            ));
+        }
+        Ok(())
+    }
+
+    /// First row that has every regressor.
+    pub fn start(&self) -> usize {
+        self.outputs.max(if self.inputs > 0 {
+            self.delay + self.inputs - 1
+        } else {
+            0
+        })
+    }
+
+    /// Regressor names in order: `u@t-k` for the inputs, then `y@t-j` for the outputs.
+    pub fn regressors(
+        &self,
+        inputs: &[String],
+        outputs: &[String],
+    ) -> Vec<(String, String, usize)> {
+        let mut r = Vec::new();
+        for u in inputs {
+            for j in 0..self.inputs {
+                let lag = self.delay + j;
+                r.push((format!("{u}@t-{lag}"), u.clone(), lag));
+            }
+        }
+        for y in outputs {
+            for lag in 1..=self.outputs {
+                r.push((format!("{y}@t-{lag}"), y.clone(), lag));
+            }
+        }
+        r
+    }
+}
+
+/// The regressor table: one row per time step from [`Lags::start`], columns the regressors and
+/// the current outputs; and the spec that trains on it (base ranges carried to lagged columns).
+pub fn lagged(
+    table: &Table,
+    spec: &DatasetSpec,
+    lags: &Lags,
+) -> Result<(Table, DatasetSpec), Error> {
+    let start = lags.start();
+    if table.rows() < start + 2 {
+        return Err(DataError::Whole {
+            path: table.source.clone(),
+            message: format!(
+                "{} rows are too few for lags {},{} (delay {}): at least {} are needed",
+                table.rows(),
+                lags.inputs,
+                lags.outputs,
+                lags.delay,
+                start + 2
+            ),
+        }
+        .into());
+    }
+    let col = |name: &str| table.column(name).unwrap_or(&[]);
+    let regs = lags.regressors(&spec.inputs, &spec.outputs);
+    let mut columns: Vec<(String, Vec<f64>)> = regs
+        .iter()
+        .map(|(name, base, lag)| {
+            (
+                name.clone(),
+                col(base)[start - lag..table.rows() - lag].to_vec(),
+            )
+        })
+        .collect();
+    for y in &spec.outputs {
+        columns.push((y.clone(), col(y)[start..].to_vec()));
+    }
+    let mut ranges = spec.ranges.clone();
+    for (name, base, _) in &regs {
+        if let Some(r) = spec.ranges.get(base) {
+            ranges.insert(name.clone(), *r);
+        }
+    }
+    ranges.retain(|n, _| regs.iter().any(|(r, _, _)| r == n) || spec.outputs.contains(n));
+    let out = Table {
+        source: table.source.clone(),
+        columns,
+        labels: table.labels.as_ref().map(|l| l[start..].to_vec()),
+        lines: table.lines[start..].to_vec(),
+    };
+    let new_spec = DatasetSpec {
+        inputs: regs.into_iter().map(|(n, _, _)| n).collect(),
+        outputs: spec.outputs.clone(),
+        ranges,
+        split: spec.split,
+    };
+    Ok((out, new_spec))
+}
+
+/// A one-step predictor on normalised regressors: the network or the ARX baseline.
+pub trait Predictor {
+    /// Normalised outputs for one normalised regressor vector.
+    fn predict(&self, phi: &[f32]) -> Vec<f64>;
+}
+
+/// The trained network as a predictor.
+pub struct NetPredictor<'a> {
+    /// Its layout.
+    pub layout: &'a MlpLayout,
+    /// Its weights.
+    pub weights: &'a [f32],
+}
+
+impl Predictor for NetPredictor<'_> {
+    fn predict(&self, phi: &[f32]) -> Vec<f64> {
+        let y = vec![0.0; self.layout.outputs()];
+        let block =
+            psonn_fallback::SampleBlocks::new(self.layout.inputs(), self.layout.outputs(), phi, &y);
+        psonn_fallback::mlp_eval::predict(self.layout, self.weights, &block)
+            .iter()
+            .map(|&v| v as f64)
+            .collect()
+    }
+}
+
+/// A linear ARX model y = Θᵀ [φ; 1] on the normalised scale.
+pub struct Arx {
+    /// (regressors + 1) × outputs.
+    pub theta: DMatrix<f64>,
+}
+
+impl Arx {
+    /// Least squares (SVD) on rows `x` (samples × regressors) and `y` (samples × outputs).
+    pub fn fit(x: &[f32], y: &[f32], regressors: usize, outputs: usize) -> Result<Self, Error> {
+        let n = y.len() / outputs.max(1);
+        let a = DMatrix::from_fn(n, regressors + 1, |r, c| {
+            if c < regressors {
+                x[r * regressors + c] as f64
+            } else {
+                1.0
+            }
+        });
+        let b = DMatrix::from_fn(n, outputs, |r, c| y[r * outputs + c] as f64);
+        let theta = a
+            .svd(true, true)
+            .solve(&b, 1e-12)
+            .map_err(|e| DataError::Whole {
+                path: "ARX baseline".into(),
+                message: format!("least squares failed: {e}"),
+            })?;
+        Ok(Self { theta })
+    }
+}
+
+impl Predictor for Arx {
+    fn predict(&self, phi: &[f32]) -> Vec<f64> {
+        let mut v: Vec<f64> = phi.iter().map(|&p| p as f64).collect();
+        v.push(1.0);
+        let phi = DVector::from_vec(v);
+        (self.theta.transpose() * phi).iter().copied().collect()
+    }
+}
+
+/// Fit of one output: RMS in physical units and 100·(1 − ‖y − ŷ‖/‖y − ȳ‖).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Fit {
+    /// The output column.
+    pub output: String,
+    /// Root-mean-square error, physical units.
+    pub rms: f64,
+    /// Fit percentage.
+    pub fit_percent: f64,
+}
+
+fn fits(outputs: &[Column], truth: &[Vec<f64>], predicted: &[Vec<f64>]) -> Vec<Fit> {
+    outputs
+        .iter()
+        .enumerate()
+        .map(|(k, c)| {
+            let y: Vec<f64> = truth.iter().map(|r| r[k]).collect();
+            let e: f64 = truth
+                .iter()
+                .zip(predicted)
+                .map(|(t, p)| (t[k] - p[k]).powi(2))
+                .sum();
+            let mean = y.iter().sum::<f64>() / y.len().max(1) as f64;
+            let spread: f64 = y.iter().map(|v| (v - mean).powi(2)).sum();
+            Fit {
+                output: c.name.clone(),
+                rms: (e / y.len().max(1) as f64).sqrt(),
+                fit_percent: 100.0 * (1.0 - (e / spread.max(f64::MIN_POSITIVE)).sqrt()),
+            }
+        })
+        .collect()
+}
+
+/// One-step-ahead and free-run fits of a predictor on the rows `rows` of the lagged series.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Evaluation {
+    /// Each output's one-step-ahead fit (true past outputs in the regressors).
+    pub one_step: Vec<Fit>,
+    /// Each output's free-run fit (the model fed its own past outputs from the first lagged
+    /// row on; the true outputs only as initial conditions).
+    pub free_run: Vec<Fit>,
+}
+
+/// One-step-ahead and free-run predictions (physical units, one row per time step from
+/// [`Lags::start`]) of `model` on the series `table`.
+pub fn predictions(
+    model: &dyn Predictor,
+    table: &Table,
+    spec: &DatasetSpec,
+    lags: &Lags,
+    inputs: &[Column],
+    outputs: &[Column],
+) -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
+    let start = lags.start();
+    let col = |name: &str| table.column(name).unwrap_or(&[]).to_vec();
+    let u: Vec<Vec<f64>> = spec.inputs.iter().map(|n| col(n)).collect();
+    let y: Vec<Vec<f64>> = spec.outputs.iter().map(|n| col(n)).collect();
+    let mut simulated = y.clone();
+    let (mut one, mut free) = (Vec::new(), Vec::new());
+    for t in start..table.rows() {
+        let phi = |ys: &[Vec<f64>]| -> Vec<f32> {
+            let mut phi = Vec::with_capacity(inputs.len());
+            for series in &u {
+                for j in 0..lags.inputs {
+                    phi.push(series[t - lags.delay - j]);
+                }
+            }
+            for series in ys {
+                for lag in 1..=lags.outputs {
+                    phi.push(series[t - lag]);
+                }
+            }
+            phi.iter()
+                .zip(inputs)
+                .map(|(&v, c)| c.range.normalise(v) as f32)
+                .collect()
+        };
+        let physical = |n: Vec<f64>| -> Vec<f64> {
+            n.iter()
+                .zip(outputs)
+                .map(|(&v, c)| c.range.denormalise(v))
+                .collect()
+        };
+        let step = physical(model.predict(&phi(&y)));
+        let sim = physical(model.predict(&phi(&simulated)));
+        for (k, s) in sim.iter().enumerate() {
+            simulated[k][t] = *s;
+        }
+        one.push(step);
+        free.push(sim);
+    }
+    (one, free)
+}
+
+/// Evaluates `model` on the original series `table` (the spec's columns), scoring the lagged rows
+/// for which `score[row]` is true.
+pub fn evaluate(
+    model: &dyn Predictor,
+    table: &Table,
+    spec: &DatasetSpec,
+    lags: &Lags,
+    inputs: &[Column],
+    outputs: &[Column],
+    score: &[bool],
+) -> Evaluation {
+    let start = lags.start();
+    let (one, free) = predictions(model, table, spec, lags, inputs, outputs);
+    let pick = |v: &[Vec<f64>]| -> Vec<Vec<f64>> {
+        v.iter()
+            .zip(score)
+            .filter(|(_, &s)| s)
+            .map(|(r, _)| r.clone())
+            .collect()
+    };
+    let truth: Vec<Vec<f64>> = (start..table.rows())
+        .zip(score)
+        .filter(|(_, &s)| s)
+        .map(|(t, _)| {
+            spec.outputs
+                .iter()
+                .map(|n| table.column(n).map_or(f64::NAN, |c| c[t]))
+                .collect()
+        })
+        .collect();
+    Evaluation {
+        one_step: fits(outputs, &truth, &pick(&one)),
+        free_run: fits(outputs, &truth, &pick(&free)),
+    }
+}
+
+/// The NARX part of `summary.json`.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct NarxReport {
+    /// The lags.
+    pub lags: Lags,
+    /// The trained network on the test rows.
+    pub network: Evaluation,
+    /// The ARX baseline (least squares on the same regressors) on the test rows.
+    pub arx: Evaluation,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::data::{Range, Split};
+
+    fn series(n: usize) -> Table {
+        let u: Vec<f64> = (0..n)
+            .map(|t| ((t as f64) * 0.37).sin() + 0.5 * ((t as f64) * 0.11).cos())
+            .collect();
+        let mut y = vec![0.0; n];
+        for t in 2..n {
+            // A known nonlinear system.
+            y[t] =
+                0.6 * y[t - 1] - 0.1 * y[t - 2] + 0.4 * u[t - 1].tanh() + 0.1 * u[t - 2] * u[t - 2];
+        }
+        Table {
+            source: "test".into(),
+            columns: vec![("u".into(), u), ("y".into(), y)],
+            labels: None,
+            lines: (2..n as u64 + 2).collect(),
+        }
+    }
+
+    fn spec() -> DatasetSpec {
+        DatasetSpec {
+            inputs: vec!["u".into()],
+            outputs: vec!["y".into()],
+            ranges: [
+                (
+                    "u".to_string(),
+                    Range {
+                        min: -2.0,
+                        max: 2.0,
+                    },
+                ),
+                (
+                    "y".to_string(),
+                    Range {
+                        min: -1.0,
+                        max: 1.0,
+                    },
+                ),
+            ]
+            .into_iter()
+            .collect(),
+            split: Split::Halves,
+        }
+    }
+
+    #[test]
+    fn regressors_hold_the_right_past_values() {
+        let t = series(20);
+        let lags = Lags::parse("2,3").unwrap();
+        let (l, s) = lagged(&t, &spec(), &lags).unwrap();
+        assert_eq!(s.inputs, ["u@t-1", "u@t-2", "y@t-1", "y@t-2", "y@t-3"]);
+        assert_eq!(l.rows(), 17);
+        let (u, y) = (t.column("u").unwrap(), t.column("y").unwrap());
+        assert_eq!(l.column("u@t-2").unwrap()[0], u[1]);
+        assert_eq!(l.column("y@t-3").unwrap()[0], y[0]);
+        assert_eq!(l.column("y").unwrap()[0], y[3]);
+        assert_eq!(
+            s.ranges["u@t-1"],
+            Range {
+                min: -2.0,
+                max: 2.0
+            }
+        );
+    }
+
+    #[test]
+    fn an_exact_linear_system_is_fitted_exactly_by_arx_in_free_run() {
+        let n = 200;
+        let u: Vec<f64> = (0..n).map(|t| ((t as f64) * 0.3).sin()).collect();
+        let mut y = vec![0.0; n];
+        for t in 1..n {
+            y[t] = 0.5 * y[t - 1] + 0.3 * u[t - 1];
+        }
+        let table = Table {
+            source: "lin".into(),
+            columns: vec![("u".into(), u), ("y".into(), y)],
+            labels: None,
+            lines: (2..n as u64 + 2).collect(),
+        };
+        let lags = Lags::parse("1,1").unwrap();
+        let (l, s) = lagged(&table, &spec(), &lags).unwrap();
+        let d = crate::data::Dataset::build(&l, &s).unwrap();
+        let arx = Arx::fit(&d.train.x, &d.train.y, 2, 1).unwrap();
+        let score: Vec<bool> = (0..l.rows()).map(|r| r >= l.rows().div_ceil(2)).collect();
+        let e = evaluate(&arx, &table, &spec(), &lags, &d.inputs, &d.outputs, &score);
+        assert!(e.free_run[0].fit_percent > 99.9, "{:?}", e.free_run);
+        assert!(e.one_step[0].rms < 1e-5);
+    }
+
+    #[test]
+    fn free_run_of_the_nonlinear_system_is_worse_for_a_poor_model() {
+        // A model that predicts y(t) = y(t−1): fine one step ahead, useless in free run.
+        struct Persistence;
+        impl Predictor for Persistence {
+            fn predict(&self, phi: &[f32]) -> Vec<f64> {
+                vec![phi[2] as f64]
+            }
+        }
+        let t = series(300);
+        let lags = Lags::parse("2,1").unwrap();
+        let (l, s) = lagged(&t, &spec(), &lags).unwrap();
+        let d = crate::data::Dataset::build(&l, &s).unwrap();
+        let score = vec![true; l.rows()];
+        let e = evaluate(
+            &Persistence,
+            &t,
+            &spec(),
+            &lags,
+            &d.inputs,
+            &d.outputs,
+            &score,
+        );
+        assert!(e.free_run[0].fit_percent < e.one_step[0].fit_percent);
+    }
+
+    #[test]
+    fn lag_flags_are_validated() {
+        assert!(Lags::parse("0,0").is_err());
+        assert!(Lags::parse("2").is_err());
+        assert!(Lags::parse("2,x").is_err());
+        assert_eq!(
+            Lags::parse("1,2,0").unwrap(),
+            Lags {
+                inputs: 1,
+                outputs: 2,
+                delay: 0
+            }
+        );
+    }
+}
