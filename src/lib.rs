@@ -28,6 +28,7 @@
 
 pub mod backend;
 pub mod bench;
+pub mod control;
 pub mod data;
 pub mod error;
 pub mod metrics;

@@ -9,6 +9,7 @@ use std::path::Path;
 use serde::Serialize;
 
 use crate::backend::Backend;
+use crate::control::{self, CompensatorConfig, TrackingComparison};
 use crate::data::builtin::Builtin;
 use crate::data::{Dataset, Samples};
 use crate::error::{ConfigError, Error};
@@ -100,6 +101,8 @@ pub struct ExperimentSummary {
     pub crossing: Vec<Option<u32>>,
     /// Seeds where PSO-NN ended below BP-NN.
     pub pso_wins: u32,
+    /// The PSO-trained reference correction on seed 1's PSO-NN model, run on the simulator.
+    pub control: Option<TrackingComparison>,
 }
 
 /// The iteration from which `a` stays strictly below `b` to the end, if any.
@@ -201,6 +204,7 @@ pub fn summary(runs: &ExperimentRuns) -> ExperimentSummary {
             .filter(|(p, b)| p.summary.final_e_t < b.summary.final_e_t)
             .count() as u32,
         crossing,
+        control: None,
     }
 }
 
@@ -374,6 +378,34 @@ from the best particle of the same initial swarm. Seeds 1…{}; mean ± std over
         r,
         "| paper | {PAPER_PSO_E_T} | {PAPER_BP_E_T} | | {PAPER_CROSSING} |\n"
     );
+    let _ = writeln!(
+        r,
+        "## Control: a PSO-trained correction on the identified model (the paper's Figure 2)\n"
+    );
+    let _ = writeln!(
+        r,
+        "Seed 1's PSO-NN model M stands in for the plant; PSO (30 particles, 600 iterations) trains a reference correction \
+c = r + δ(r), δ a 2-10-2 network, so that M(c) follows r on the training references. The position loops of the simulator are \
+then commanded c(t) instead of r(t). Tracking error of the noise-free response against the desired trajectory, RMS:\n"
+    );
+    let _ = writeln!(r, "| trajectory | θ2 without [°] | θ2 with [°] | L2 without [mm] | L2 with [mm] | model E_T without | with |");
+    let _ = writeln!(r, "|---|---|---|---|---|---|---|");
+    for s in summaries {
+        if let Some(c) = &s.control {
+            let _ = writeln!(
+                r,
+                "| {} | {:.3} | {:.3} | {:.2} | {:.2} | {:.5} | {:.5} |",
+                c.trajectory,
+                c.theta_rms_deg_without,
+                c.theta_rms_deg_with,
+                c.l_rms_mm_without,
+                c.l_rms_mm_with,
+                c.model_error_without,
+                c.model_error_with
+            );
+        }
+    }
+    let _ = writeln!(r, "\nThe correction is static, like the model: it can remove the static part of the error (droop, gain), not the loops' lag.\n");
     let _ = writeln!(r, "## Figures (seed 1)\n");
     for s in summaries {
         let e = &s.experiment;
@@ -394,7 +426,15 @@ pub fn reproduce(
 ) -> Result<Vec<ExperimentSummary>, Error> {
     let runs = run(cfg, backend, progress)?;
     create_dir(dir)?;
-    let summaries: Vec<ExperimentSummary> = runs.iter().map(summary).collect();
+    let mut summaries: Vec<ExperimentSummary> = runs.iter().map(summary).collect();
+    for (s, r) in summaries.iter_mut().zip(&runs) {
+        s.control = Some(control::compare(
+            r.experiment,
+            &r.pso[0].model,
+            &r.layout,
+            &CompensatorConfig::default(),
+        )?);
+    }
     for r in &runs {
         write_figures(r, dir)?;
     }

@@ -144,8 +144,21 @@ fn reproduce_writes_report_summary_and_figures() {
     assert_eq!(s[0]["experiment"], "arbitrary");
     assert_eq!(s[1]["samples"], 240);
     assert_eq!(s[0]["crossing"].as_array().unwrap().len(), 2);
+    for e in 0..2 {
+        let c = &s[e]["control"];
+        let (without, with) = (
+            c["model_error_without"].as_f64().unwrap(),
+            c["model_error_with"].as_f64().unwrap(),
+        );
+        assert!(
+            with < without,
+            "the correction should lower the model's error: {with} vs {without}"
+        );
+        assert!(c["theta_rms_deg_with"].as_f64().unwrap() > 0.0);
+    }
     let report = std::fs::read_to_string(dir.path().join("report.md")).unwrap();
     assert!(report.contains("Table 2") && report.contains("0.010995") && report.contains("388"));
+    assert!(report.contains("## Control"));
     for e in ["arbitrary", "circle"] {
         for fig in ["fig7", "fig8", "fig9"] {
             let svg = std::fs::read_to_string(dir.path().join(format!("{fig}-{e}.svg"))).unwrap();

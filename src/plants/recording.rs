@@ -111,6 +111,16 @@ pub struct Recording {
 
 /// Runs the closed loop and records it.
 pub fn record(cfg: &RecordingConfig) -> Recording {
+    record_with(cfg, &|_, r| r)
+}
+
+/// As [`record`], with the loops commanded `command(t, reference(t))` instead of the reference
+/// itself (a feed-forward correction of the reference); the recorded reference columns stay the
+/// desired trajectory, so the tracking error is against what was wanted.
+pub fn record_with(
+    cfg: &RecordingConfig,
+    command: &dyn Fn(f64, (f64, f64)) -> (f64, f64),
+) -> Recording {
     let p = &cfg.plant;
     let steps_per_sample = (cfg.ts / cfg.dt).round() as usize;
     let pre_steps = (cfg.pre_roll / cfg.dt).round() as usize;
@@ -127,7 +137,7 @@ pub fn record(cfg: &RecordingConfig) -> Recording {
     for i in 0..=total {
         let t = t0 - cfg.pre_roll + i as f64 * cfg.dt;
         if i % cfg.control_every == 0 {
-            u = p.controller(cfg.trajectory.at(t), &x);
+            u = p.controller(command(t, cfg.trajectory.at(t)), &x);
             max_command = max_command.max(u[0].abs()).max(u[1].abs());
         }
         if i >= pre_steps && (i - pre_steps) % steps_per_sample == 0 {
