@@ -1,7 +1,7 @@
 //! Every shader, as the GPU backend composes it, parses and validates with naga: no adapter
 //! needed, so this runs everywhere.
 
-use psonn::backend::gpu::{MLP_EVAL_WGSL, PSO_BESTS_WGSL, PSO_UPDATE_WGSL};
+use psonn::backend::gpu::{MLP_EVAL_WGSL, PSO_BESTS_WGSL, PSO_UPDATE_WGSL, SCARA_PID_WGSL};
 
 fn validate(name: &str, source: &str) {
     let module = naga::front::wgsl::parse_str(source)
@@ -30,4 +30,9 @@ fn pso_update_shader_validates() {
 #[test]
 fn pso_bests_shader_validates() {
     validate("pso_bests", PSO_BESTS_WGSL);
+}
+
+#[test]
+fn scara_pid_shader_validates() {
+    validate("scara_pid (det_math + scara_pid)", SCARA_PID_WGSL);
 }

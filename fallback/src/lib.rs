@@ -19,6 +19,7 @@ pub mod mlp_eval;
 pub mod philox;
 pub mod pso_update;
 pub mod reduce;
+pub mod scara_pid;
 pub mod swarm;
 
 pub use inertia::Inertia;

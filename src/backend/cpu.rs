@@ -116,6 +116,23 @@ impl Backend for CpuBackend {
         Ok(fitness)
     }
 
+    fn evaluate_pid(
+        &self,
+        problem: &super::PidProblem,
+        positions: &[f32],
+    ) -> Result<Vec<f32>, BackendError> {
+        use rayon::prelude::*;
+        let mut w = vec![0.0; positions.len() / 3];
+        // Chunks of 16 particles: the twin's lane width.
+        self.pool.install(|| {
+            positions
+                .par_chunks(3 * 16)
+                .zip(w.par_chunks_mut(16))
+                .for_each(|(x, out)| psonn_fallback::scara_pid::w_chunk(problem, x, out));
+        });
+        Ok(w)
+    }
+
     fn start_swarm<'a>(
         &'a self,
         job: SwarmJob<'a>,

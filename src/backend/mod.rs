@@ -13,6 +13,7 @@ use serde::Serialize;
 use crate::data::Samples;
 use crate::error::{BackendError, ConfigError};
 use crate::net::MlpLayout;
+pub use psonn_fallback::scara_pid::PidProblem;
 pub use psonn_fallback::{SwarmParams, SwarmState};
 
 /// What ran a job, for `summary.json`.
@@ -57,7 +58,7 @@ pub trait ResidentSwarm {
 }
 
 /// A place to run swarms.
-pub trait Backend {
+pub trait Backend: Sync {
     /// What this backend is.
     fn info(&self) -> BackendInfo;
     /// E_T of each particle of `positions` (particles × params, row-major) on `data`.
@@ -65,6 +66,13 @@ pub trait Backend {
         &self,
         layout: &MlpLayout,
         data: &Samples,
+        positions: &[f32],
+    ) -> Result<Vec<f32>, BackendError>;
+    /// Gaing's W(K) of each particle of `positions` (particles × 3, gains scaled into the
+    /// problem's box) from a closed-loop SCARA joint simulation.
+    fn evaluate_pid(
+        &self,
+        problem: &PidProblem,
         positions: &[f32],
     ) -> Result<Vec<f32>, BackendError>;
     /// Creates (or resumes) a resident swarm.

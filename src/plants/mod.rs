@@ -8,4 +8,5 @@ pub mod artisan;
 pub mod hydraulics;
 pub mod recording;
 pub mod rk4;
+pub mod scara;
 pub mod trajectory;

@@ -13,6 +13,11 @@ pub const PSO_UPDATE_WGSL: &str = concat!(
     include_str!("../../../shaders/philox.wgsl"),
     include_str!("../../../shaders/pso_update.wgsl")
 );
+/// `shaders/scara_pid.wgsl` with its math prepended.
+pub const SCARA_PID_WGSL: &str = concat!(
+    include_str!("../../../shaders/det_math.wgsl"),
+    include_str!("../../../shaders/scara_pid.wgsl")
+);
 /// `shaders/pso_bests.wgsl`.
 pub const PSO_BESTS_WGSL: &str = include_str!("../../../shaders/pso_bests.wgsl");
 
@@ -30,6 +35,8 @@ pub struct Kernels {
     pub gbest_reduce: wgpu::ComputePipeline,
     /// Ring social bests.
     pub ring_social: wgpu::ComputePipeline,
+    /// SCARA joint step response and W(K): one invocation per particle.
+    pub scara_pid: wgpu::ComputePipeline,
 }
 
 impl Kernels {
@@ -45,6 +52,7 @@ impl Kernels {
         let eval = module("mlp-eval", MLP_EVAL_WGSL);
         let update = module("pso-update", PSO_UPDATE_WGSL);
         let bests = module("pso-bests", PSO_BESTS_WGSL);
+        let pid = module("scara-pid", SCARA_PID_WGSL);
         let pipeline = |label: &str, module: &wgpu::ShaderModule, entry: &str| {
             device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
                 label: Some(label),
@@ -62,6 +70,7 @@ impl Kernels {
             pbest_update: pipeline("pbest-update", &bests, "pbest_update"),
             gbest_reduce: pipeline("gbest-reduce", &bests, "gbest_reduce"),
             ring_social: pipeline("ring-social", &bests, "ring_social"),
+            scara_pid: pipeline("scara-pid", &pid, "scara_pid"),
         };
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(BackendError::Internal(format!(

@@ -12,7 +12,7 @@ mod resident;
 mod uniforms;
 
 pub use context::GpuContext;
-pub use kernels::{MLP_EVAL_WGSL, PSO_BESTS_WGSL, PSO_UPDATE_WGSL};
+pub use kernels::{MLP_EVAL_WGSL, PSO_BESTS_WGSL, PSO_UPDATE_WGSL, SCARA_PID_WGSL};
 
 use super::{Backend, BackendInfo, ResidentSwarm, SwarmJob};
 use crate::data::Samples;
@@ -20,7 +20,8 @@ use crate::error::BackendError;
 use crate::net::{MlpLayout, OutputActivation};
 use buffers::{bind, grid, read_back, storage, uniform};
 use kernels::Kernels;
-use uniforms::{Control, EvalParams};
+use psonn_fallback::scara_pid::PidProblem;
+use uniforms::{Control, EvalParams, PidParams};
 
 /// Widest layer the GPU kernels take (their per-invocation activation arrays).
 pub const MAX_GPU_WIDTH: usize = 64;
@@ -188,6 +189,69 @@ impl Backend for GpuBackend {
             fitness.extend_from_slice(bytemuck::cast_slice::<u8, f32>(&out[0]));
         }
         Ok(fitness)
+    }
+
+    /// One invocation per particle; the response samples live in a device scratch buffer.
+    fn evaluate_pid(
+        &self,
+        problem: &PidProblem,
+        positions: &[f32],
+    ) -> Result<Vec<f32>, BackendError> {
+        let particles = positions.len() / 3;
+        let n = problem.periods as u64 + 1;
+        self.fits("the PID step responses", particles as u64 * n * 4)?;
+        let ctx = &self.ctx;
+        let p = problem;
+        let params = PidParams {
+            particles: particles as u32,
+            control_every: p.control_every,
+            periods: p.periods,
+            zero: 0,
+            inv_inertia: p.inv_inertia,
+            torque_constant: p.torque_constant,
+            damping: p.damping,
+            back_emf: p.back_emf,
+            resistance: p.resistance,
+            inv_inductance: p.inv_inductance,
+            v_max: p.v_max,
+            step: p.step,
+            dt: p.dt,
+            dtc: p.dtc,
+            inv_dtc: p.inv_dtc,
+            w_overshoot: p.w_overshoot,
+            w_time: p.w_time,
+            pad: [0.0; 3],
+            gain_min: [p.gain_min[0], p.gain_min[1], p.gain_min[2], 0.0],
+            gain_span: [p.gain_span[0], p.gain_span[1], p.gain_span[2], 0.0],
+        };
+        let params = uniform(ctx, "pid-params", bytemuck::bytes_of(&params));
+        let pos = storage(ctx, "pid-positions", &padded(positions));
+        let samples = ctx.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("pid-samples"),
+            size: (particles as u64 * n * 4).max(4),
+            usage: wgpu::BufferUsages::STORAGE,
+            mapped_at_creation: false,
+        });
+        let w = storage(ctx, "pid-w", &vec![0u8; particles.max(1) * 4]);
+        let group = bind(
+            ctx,
+            "scara-pid",
+            &self.kernels.scara_pid,
+            &[(0, &params), (1, &pos), (2, &samples), (3, &w)],
+        );
+        let mut encoder = ctx.device.create_command_encoder(&Default::default());
+        {
+            let mut pass = encoder.begin_compute_pass(&Default::default());
+            pass.set_pipeline(&self.kernels.scara_pid);
+            pass.set_bind_group(0, &group, &[]);
+            let (gx, gy) = grid(
+                (particles as u32).div_ceil(64),
+                ctx.device.limits().max_compute_workgroups_per_dimension,
+            );
+            pass.dispatch_workgroups(gx, gy, 1);
+        }
+        let out = read_back(ctx, encoder, &[(&w, (particles * 4) as u64)])?;
+        Ok(bytemuck::cast_slice::<u8, f32>(&out[0]).to_vec())
     }
 
     fn start_swarm<'a>(

@@ -61,3 +61,29 @@ pub struct Control {
     pub gbest_index: u32,
     pub gbest_fitness: f32,
 }
+
+/// `PidParams` of `scara_pid.wgsl`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct PidParams {
+    pub particles: u32,
+    pub control_every: u32,
+    pub periods: u32,
+    pub zero: u32,
+    pub inv_inertia: f32,
+    pub torque_constant: f32,
+    pub damping: f32,
+    pub back_emf: f32,
+    pub resistance: f32,
+    pub inv_inductance: f32,
+    pub v_max: f32,
+    pub step: f32,
+    pub dt: f32,
+    pub dtc: f32,
+    pub inv_dtc: f32,
+    pub w_overshoot: f32,
+    pub w_time: f32,
+    pub pad: [f32; 3],
+    pub gain_min: [f32; 4],
+    pub gain_span: [f32; 4],
+}
