@@ -41,5 +41,6 @@ pub mod plants;
 pub mod plot;
 pub mod reproduce;
 pub mod train;
+pub mod tune;
 
 pub use error::{BackendError, ConfigError, DataError, Error, ModelError};

@@ -187,3 +187,46 @@ fn reproduce_refuses_zero_seeds() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--seeds: must be 1 to 1000"));
 }
+
+#[test]
+fn tune_scara_writes_gains_metrics_and_plots() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = psonn()
+        .args([
+            "tune",
+            "scara",
+            "--backend",
+            "cpu",
+            "--joint",
+            "2",
+            "--coupled",
+            "--particles",
+            "8",
+            "--iterations",
+            "10",
+            "--json",
+            "--out",
+        ])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(s[0]["joint"], 2);
+    assert_eq!(s[0]["iterations"], 10);
+    assert!(s[0]["pso"]["w"].as_f64().unwrap() > 0.0);
+    for f in [
+        "convergence-joint2.svg",
+        "convergence-joint2.png",
+        "step-joint2.svg",
+        "step-joint2.png",
+    ] {
+        assert!(dir.path().join(f).exists(), "{f}");
+    }
+    let o = psonn()
+        .args(["tune", "scara", "--joint", "3"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--joint: expected 1, 2 or both"));
+}

@@ -110,3 +110,43 @@ fn the_twin_simulation_matches_the_f64_decoupled_model() {
         .fold(0.0, f64::max);
     assert!(worst < 1e-4, "f32 twin vs f64 model: {worst} rad");
 }
+
+fn small_tune(seed: u64) -> Vec<psonn::tune::JointTuning> {
+    let mut cfg = psonn::tune::TuneConfig {
+        seed,
+        ..Default::default()
+    };
+    cfg.pso.particles = 12;
+    cfg.pso.iterations = 25;
+    let backend = psonn::backend::cpu::CpuBackend::new(2).unwrap();
+    psonn::tune::tune(&cfg, &backend, &mut |_, _, _| {}).unwrap()
+}
+
+#[test]
+fn a_small_pso_reaches_the_specs_w_bands_with_monotone_history() {
+    // §8 check 19: W_best,1 < 0.2 and W_best,2 < 0.4 (12 particles, 25 iterations).
+    let r = small_tune(1);
+    assert!(r[0].w_tuning < 0.2, "joint 1 W {}", r[0].w_tuning);
+    assert!(r[1].w_tuning < 0.4, "joint 2 W {}", r[1].w_tuning);
+    for j in &r {
+        assert!(
+            j.history.windows(2).all(|w| w[1] <= w[0]),
+            "joint {} history rose",
+            j.joint
+        );
+        assert!(
+            j.pso.w < j.baseline.w,
+            "joint {}: PSO {} vs hand-tuned {}",
+            j.joint,
+            j.pso.w,
+            j.baseline.w
+        );
+    }
+}
+
+#[test]
+fn the_same_seed_tunes_the_same_gains() {
+    let (a, b) = (small_tune(4), small_tune(4));
+    assert_eq!(a[0].gains, b[0].gains);
+    assert_eq!(a[1].history, b[1].history);
+}

@@ -149,7 +149,8 @@ pub fn step_metrics(p: &PidProblem, y: impl Fn(usize) -> f32, n: usize) -> StepM
     // Mirror a negative step so the measures below see a rising one.
     let sign = if amplitude < 0.0 { -1.0f32 } else { 1.0 };
     let a = opaque(sign * amplitude);
-    if !(a > 1e-6) {
+    // The shader writes !(a > 1e-6) and !(|v| <= limit): the same tests, NaN included.
+    if a.is_nan() || a <= 1e-6 {
         return degenerate;
     }
     let limit = opaque(100.0 * a);
@@ -160,7 +161,7 @@ pub fn step_metrics(p: &PidProblem, y: impl Fn(usize) -> f32, n: usize) -> StepM
     let mut prev = 0.0f32;
     for s in 0..n {
         let v = opaque(sign * y(s));
-        if !(v.abs() <= limit) {
+        if v.is_nan() || v.abs() > limit {
             return degenerate;
         }
         peak = peak.max(v);

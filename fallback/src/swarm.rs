@@ -258,6 +258,11 @@ impl<O: Objective> CpuSwarm<O> {
         &self.params
     }
 
+    /// The objective.
+    pub fn objective(&self) -> &O {
+        &self.objective
+    }
+
     /// The current state.
     pub fn state(&self) -> &SwarmState {
         &self.state

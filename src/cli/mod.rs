@@ -7,6 +7,7 @@ mod progress;
 mod reproduce;
 mod simulate;
 mod train;
+mod tune;
 
 use std::process::ExitCode;
 
@@ -39,6 +40,9 @@ enum Command {
     /// Record a simulated plant to CSV.
     #[command(subcommand)]
     Simulate(simulate::SimulateCommand),
+    /// Tune controllers by PSO (SCARA PID gains with Gaing's W(K)).
+    #[command(subcommand)]
+    Tune(tune::TuneCommand),
     /// Measure forward passes per second and time per PSO iteration, per backend and size.
     Bench(bench::BenchArgs),
 }
@@ -52,6 +56,7 @@ pub fn main() -> ExitCode {
         Command::Bench(args) => bench::run(args),
         Command::Reproduce(args) => reproduce::run(args),
         Command::Simulate(command) => simulate::run(command),
+        Command::Tune(command) => tune::run(command),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

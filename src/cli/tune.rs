@@ -1,0 +1,172 @@
+//! `psonn tune`.
+
+use clap::{Args, Subcommand};
+
+use psonn::output::{create_dir, json, write_atomic};
+use psonn::plot::{self, Chart, Series};
+use psonn::tune::{self, TuneConfig};
+use psonn::{ConfigError, Error};
+
+use super::common::CommonArgs;
+
+/// What to tune.
+#[derive(Subcommand, Debug)]
+pub enum TuneCommand {
+    /// PID gains of the SCARA joints by PSO with Gaing's W(K).
+    Scara(ScaraArgs),
+}
+
+/// Flags of `psonn tune scara`.
+#[derive(Args, Debug)]
+pub struct ScaraArgs {
+    #[command(flatten)]
+    common: CommonArgs,
+    /// 1, 2 or both.
+    #[arg(long, default_value = "both")]
+    joint: String,
+    /// Validate on the coupled model with both joints stepping (tuning always uses the
+    /// decoupled model at worst-case inertia).
+    #[arg(long)]
+    coupled: bool,
+    /// Step amplitude, rad.
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
+    step: f64,
+    /// Swarm size.
+    #[arg(long, default_value_t = 45)]
+    particles: usize,
+    /// PSO iterations.
+    #[arg(long, default_value_t = 1000)]
+    iterations: u32,
+}
+
+/// Runs `psonn tune scara`: gains, metrics beside the hand-tuned baseline, W, the convergence
+/// and the step responses (SVG and PNG), `summary.json`.
+pub fn run(command: TuneCommand) -> Result<(), Error> {
+    let TuneCommand::Scara(args) = command;
+    let joints = match args.joint.as_str() {
+        "1" => vec![0],
+        "2" => vec![1],
+        "both" => vec![0, 1],
+        other => {
+            return Err(
+                ConfigError::new("joint", format!("expected 1, 2 or both, got '{other}'")).into(),
+            )
+        }
+    };
+    let mut cfg = TuneConfig {
+        joints,
+        coupled: args.coupled,
+        step: args.step,
+        seed: args.common.seed_or(1),
+        ..Default::default()
+    };
+    cfg.pso.particles = args.particles;
+    cfg.pso.iterations = args.iterations;
+    cfg.validate()?;
+    let backend = args.common.backend()?;
+    let quiet = args.common.quiet || args.common.json;
+    let results = tune::tune(&cfg, backend.as_ref(), &mut |joint, it, w| {
+        if !quiet && it % 250 == 0 {
+            eprintln!("joint {joint}: iteration {it}, best W {w:.4}");
+        }
+    })?;
+    let out = create_dir(&args.common.out_dir("runs/tune-scara"))?;
+    for r in &results {
+        let j = r.joint;
+        let curve: Vec<(f64, f64)> = r
+            .history
+            .iter()
+            .enumerate()
+            .map(|(i, &w)| (i as f64, w))
+            .collect();
+        let title = format!("SCARA joint {j}: PSO-PID global best W(K)");
+        plot::write(
+            &out.join(format!("convergence-joint{j}")),
+            &Chart {
+                title: &title,
+                x_label: "iteration",
+                y_label: "W(K)",
+                series: &[Series {
+                    name: "PSO gbest".into(),
+                    points: curve,
+                }],
+                log_y: true,
+            },
+        )?;
+        let reference: Vec<(f64, f64)> =
+            r.response.iter().map(|&(t, _, _)| (t, cfg.step)).collect();
+        let series = [
+            Series {
+                name: "reference".into(),
+                points: reference,
+            },
+            Series {
+                name: format!(
+                    "PSO-PID ({:.1}, {:.1}, {:.2})",
+                    r.gains[0], r.gains[1], r.gains[2]
+                ),
+                points: r.response.iter().map(|&(t, q, _)| (t, q)).collect(),
+            },
+            Series {
+                name: format!(
+                    "hand-tuned ({}, {}, {})",
+                    r.baseline_gains[0], r.baseline_gains[1], r.baseline_gains[2]
+                ),
+                points: r.response.iter().map(|&(t, _, q)| (t, q)).collect(),
+            },
+        ];
+        let model = if cfg.coupled { "coupled" } else { "decoupled" };
+        let title = format!("SCARA joint {j}: step response ({model} model)");
+        plot::write(
+            &out.join(format!("step-joint{j}")),
+            &Chart {
+                title: &title,
+                x_label: "t [s]",
+                y_label: "q [rad]",
+                series: &series,
+                log_y: false,
+            },
+        )?;
+    }
+    let summary: Vec<serde_json::Value> = results
+        .iter()
+        .map(|r| {
+            serde_json::json!({
+                "joint": r.joint, "gains": r.gains, "w_tuning": r.w_tuning, "pso": r.pso,
+                "baseline_gains": r.baseline_gains, "baseline": r.baseline,
+                "iterations": r.history.len() - 1, "backend": backend.info(), "seed": cfg.seed, "coupled_validation": cfg.coupled,
+            })
+        })
+        .collect();
+    write_atomic(&out.join("summary.json"), json(&summary).as_bytes())?;
+    if args.common.json {
+        println!("{}", json(&summary));
+    } else if !args.common.quiet {
+        println!(
+            "{:<6} {:<10} {:>8} {:>8} {:>8} {:>7} {:>7} {:>7} {:>8} {:>7}",
+            "joint", "method", "Kp", "Ki", "Kd", "Mp", "tr [s]", "ts [s]", "Ess", "W"
+        );
+        for r in &results {
+            for (name, g, m) in [
+                ("PSO", r.gains, r.pso),
+                ("hand", r.baseline_gains, r.baseline),
+            ] {
+                println!(
+                    "{:<6} {:<10} {:>8.2} {:>8.2} {:>8.3} {:>7.4} {:>7.4} {:>7.4} {:>8.5} {:>7.4}",
+                    r.joint,
+                    name,
+                    g[0],
+                    g[1],
+                    g[2],
+                    m.overshoot,
+                    m.rise_time,
+                    m.settling_time,
+                    m.steady_state_error,
+                    m.w
+                );
+            }
+        }
+        println!("results in {}", out.display());
+    }
+    Ok(())
+}
