@@ -30,9 +30,9 @@ struct PidParams {
     inv_dtc: f32,
     w_overshoot: f32,
     w_time: f32,
-    pad0: f32,
-    pad1: f32,
-    pad2: f32,
+    filter_alpha: f32,
+    anti_windup: u32,
+    pad0: u32,
     gain_min: vec4<f32>,
     gain_span: vec4<f32>,
 }
@@ -80,13 +80,21 @@ fn scara_pid(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgro
     var i = 0.0;
     var e_prev = params.step - q;
     var integral = 0.0;
+    var d_prev = 0.0;
     for (var period = 0u; period < params.periods; period++) {
         samples[base + period] = q;
         let e = params.step - q;
         integral = integral + e;
-        let u = (opaque(kp * e) + opaque(opaque(ki * params.dtc) * integral)) + opaque(opaque(kd * params.inv_dtc) * (e - e_prev));
+        let raw = opaque(opaque(kd * params.inv_dtc) * (e - e_prev));
+        let d = opaque(params.filter_alpha * d_prev) + opaque((1.0 - params.filter_alpha) * raw);
+        var u = (opaque(kp * e) + opaque(opaque(ki * params.dtc) * integral)) + d;
+        if params.anti_windup != 0u && abs(u) > params.v_max && opaque(e * u) > 0.0 {
+            integral = integral - e;
+            u = (opaque(kp * e) + opaque(opaque(ki * params.dtc) * integral)) + d;
+        }
         let v = clamp(u, -params.v_max, params.v_max);
         e_prev = e;
+        d_prev = d;
         for (var s = 0u; s < params.control_every; s++) {
             let k1 = derivative(qd, i, v);
             let k2 = derivative(qd + opaque(half * k1.y), i + opaque(half * k1.z), v);

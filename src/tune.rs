@@ -12,7 +12,7 @@ use psonn_fallback::{CpuSwarm, Objective};
 use crate::backend::Backend;
 use crate::error::{BackendError, ConfigError, Error};
 use crate::optim::PsoConfig;
-use crate::plants::scara::{step_response, Gains, ScaraParams};
+use crate::plants::scara::{step_response, Gains, PidOptions, ScaraParams};
 
 /// The documented hand-tuned baseline (plants.md §3.3 reference gains): joint 1 (150, 5, 5),
 /// joint 2 (300, 10, 10).
@@ -35,6 +35,8 @@ pub struct TuneConfig {
     pub dtc: f64,
     /// Gaing's β.
     pub beta: f64,
+    /// Derivative filter and anti-windup.
+    pub options: PidOptions,
     /// The swarm over the normalised box [0, 1]³ (45 particles, 1000 iterations, inertia
     /// 0.9 → 0.4, c1 = c2 = 2, v_max = 0.2 of the box, positions clamped).
     pub pso: PsoConfig,
@@ -52,6 +54,7 @@ impl Default for TuneConfig {
             dt: 1e-4,
             dtc: 1e-3,
             beta: 0.7,
+            options: PidOptions::default(),
             pso: PsoConfig {
                 particles: 45,
                 iterations: 1000,
@@ -83,11 +86,27 @@ impl TuneConfig {
                 format!("must be in (0, 60] s, got {}", self.horizon),
             ));
         }
+        if let Some(n) = self.options.derivative_filter {
+            if !(n.is_finite() && n > 0.0) {
+                return Err(ConfigError::new(
+                    "derivative-filter",
+                    format!("N must be a positive number of rad/s, got {n}"),
+                ));
+            }
+        }
         self.pso.validate(3)
     }
 
     fn problem(&self, p: &ScaraParams, joint: usize) -> PidProblem {
-        p.pid_problem(joint, self.step, self.horizon, self.dt, self.dtc, self.beta)
+        p.pid_problem(
+            joint,
+            self.step,
+            self.horizon,
+            self.dt,
+            self.dtc,
+            self.beta,
+            self.options,
+        )
     }
 }
 
@@ -209,7 +228,16 @@ pub fn tune(
             step = [cfg.step; 2];
         }
         let run = |g: [Gains; 2]| {
-            step_response(&plant, g, step, cfg.coupled, cfg.horizon, cfg.dt, cfg.dtc)
+            step_response(
+                &plant,
+                g,
+                step,
+                cfg.coupled,
+                cfg.horizon,
+                cfg.dt,
+                cfg.dtc,
+                cfg.options,
+            )
         };
         let (y_pso, y_base) = (run(both), run(HAND_TUNED));
         let measure = |y: &[[f64; 2]]| {

@@ -311,18 +311,29 @@ const HARDWARE_W_REL: f32 = 1e-3;
 #[test]
 fn scara_pid_w_agrees_for_random_and_extreme_gains() {
     let Some(g) = gpu() else { return };
-    let cpu = CpuBackend::new(2).unwrap();
-    let problem =
-        psonn::plants::scara::ScaraParams::default().pid_problem(0, 1.0, 0.6, 1e-4, 1e-3, 0.7);
+    let plain = psonn::plants::scara::PidOptions::default();
+    let filtered = psonn::plants::scara::PidOptions {
+        derivative_filter: Some(100.0),
+        anti_windup: true,
+    };
+    for options in [plain, filtered] {
+        let problem = psonn::plants::scara::ScaraParams::default()
+            .pid_problem(0, 1.0, 0.6, 1e-4, 1e-3, 0.7, options);
+        check_pid(&g, &problem);
+    }
+}
+
+fn check_pid(g: &GpuBackend, problem: &psonn_fallback::scara_pid::PidProblem) {
     let mut rng = StdRng::seed_from_u64(17);
     let mut positions: Vec<f32> = (0..37 * 3).map(|_| rng.random::<f32>()).collect();
     // Zero gains (never moves: degenerate), the box's corner, a gain exactly on a bound.
     positions.extend_from_slice(&[0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 0.3, 0.0, 1.0]);
-    let c = cpu.evaluate_pid(&problem, &positions).unwrap();
-    let d = g.evaluate_pid(&problem, &positions).unwrap();
+    let cpu = CpuBackend::new(2).unwrap();
+    let c = cpu.evaluate_pid(problem, &positions).unwrap();
+    let d = g.evaluate_pid(problem, &positions).unwrap();
     assert_eq!(c[37], psonn_fallback::scara_pid::W_DEGENERATE);
     for (i, (&a, &b)) in c.iter().zip(&d).enumerate() {
-        if is_lavapipe(&g) {
+        if is_lavapipe(g) {
             assert_eq!(
                 a.to_bits(),
                 b.to_bits(),

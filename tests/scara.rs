@@ -1,11 +1,11 @@
 //! SCARA PID tuning as a specification: step metrics on analytic fixtures, W of the spec's
 //! reference gains on the coupled model, and PSO reaching the spec's W bands.
 
-use psonn::plants::scara::{step_response, ScaraParams};
+use psonn::plants::scara::{step_response, PidOptions, ScaraParams};
 use psonn_fallback::scara_pid::{step_metrics, PidProblem};
 
 fn problem(dtc: f64, horizon: f64) -> PidProblem {
-    ScaraParams::default().pid_problem(0, 1.0, horizon, 1e-4, dtc, 0.7)
+    ScaraParams::default().pid_problem(0, 1.0, horizon, 1e-4, dtc, 0.7, PidOptions::default())
 }
 
 #[test]
@@ -70,6 +70,7 @@ fn reference_gains_on_the_coupled_model_score_the_specs_w() {
         3.0,
         1e-4,
         1e-3,
+        PidOptions::default(),
     );
     let pr = problem(1e-3, 3.0);
     let m = step_metrics(&pr, |s| y[s][0] as f32, y.len());
@@ -82,7 +83,7 @@ fn reference_gains_on_the_coupled_model_score_the_specs_w() {
     );
     assert!((m.w - 0.674).abs() < 0.02, "W {}", m.w);
     let m2 = step_metrics(
-        &ScaraParams::default().pid_problem(1, 1.0, 3.0, 1e-4, 1e-3, 0.7),
+        &ScaraParams::default().pid_problem(1, 1.0, 3.0, 1e-4, 1e-3, 0.7, PidOptions::default()),
         |s| y[s][1] as f32,
         y.len(),
     );
@@ -92,7 +93,7 @@ fn reference_gains_on_the_coupled_model_score_the_specs_w() {
 #[test]
 fn the_twin_simulation_matches_the_f64_decoupled_model() {
     let p = ScaraParams::default();
-    let pr = p.pid_problem(0, 1.0, 1.0, 1e-4, 1e-3, 0.7);
+    let pr = p.pid_problem(0, 1.0, 1.0, 1e-4, 1e-3, 0.7, PidOptions::default());
     let lanes = psonn_fallback::scara_pid::simulate::<1>(&pr, &[[150.0, 5.0, 5.0]]);
     let y = step_response(
         &p,
@@ -102,6 +103,7 @@ fn the_twin_simulation_matches_the_f64_decoupled_model() {
         1.0,
         1e-4,
         1e-3,
+        PidOptions::default(),
     );
     let worst = lanes
         .iter()

@@ -41,6 +41,10 @@ pub struct PidProblem {
     pub w_overshoot: f32,
     /// e^−β, the weight of ts − tr.
     pub w_time: f32,
+    /// Derivative filter: D_k = α·D_(k−1) + (1 − α)·Kd·Δe/dtc, α = 1/(1 + N·dtc); 0 = off.
+    pub filter_alpha: f32,
+    /// 1: conditional integration (anti-windup); 0: none.
+    pub anti_windup: u32,
     /// Lower bounds of (Kp, Ki, Kd); a particle is in [0, 1]³ and maps to lb + x·(ub − lb).
     pub gain_min: [f32; 3],
     /// ub − lb.
@@ -99,6 +103,7 @@ pub fn simulate<const L: usize>(p: &PidProblem, k: &[[f32; 3]; L]) -> Vec<[f32; 
     let (mut q, mut qd, mut i) = ([0.0f32; L], [0.0f32; L], [0.0f32; L]);
     let mut e_prev = [0.0f32; L];
     let mut integral = [0.0f32; L];
+    let mut d_prev = [0.0f32; L];
     let mut v = [0.0f32; L];
     let mut samples = Vec::with_capacity(p.periods as usize + 1);
     for t in 0..L {
@@ -110,10 +115,19 @@ pub fn simulate<const L: usize>(p: &PidProblem, k: &[[f32; 3]; L]) -> Vec<[f32; 
         for t in 0..L {
             let e = p.step - q[t];
             integral[t] += e;
-            let u = (opaque(k[t][0] * e) + opaque(opaque(k[t][1] * p.dtc) * integral[t]))
-                + opaque(opaque(k[t][2] * p.inv_dtc) * (e - e_prev[t]));
+            // Derivative, low-pass filtered when filter_alpha > 0 (0: the raw difference).
+            let raw = opaque(opaque(k[t][2] * p.inv_dtc) * (e - e_prev[t]));
+            let d = opaque(p.filter_alpha * d_prev[t]) + opaque((1.0 - p.filter_alpha) * raw);
+            let mut u = (opaque(k[t][0] * e) + opaque(opaque(k[t][1] * p.dtc) * integral[t])) + d;
+            // Conditional integration: a saturated output pushing the same way as the error
+            // keeps the integral where it was.
+            if p.anti_windup != 0 && u.abs() > p.v_max && opaque(e * u) > 0.0 {
+                integral[t] -= e;
+                u = (opaque(k[t][0] * e) + opaque(opaque(k[t][1] * p.dtc) * integral[t])) + d;
+            }
             v[t] = u.clamp(-p.v_max, p.v_max);
             e_prev[t] = e;
+            d_prev[t] = d;
         }
         for _ in 0..p.control_every {
             for t in 0..L {

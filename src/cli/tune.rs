@@ -3,6 +3,7 @@
 use clap::{Args, Subcommand};
 
 use psonn::output::{create_dir, json, write_atomic};
+use psonn::plants::scara::PidOptions;
 use psonn::plot::{self, Chart, Series};
 use psonn::tune::{self, TuneConfig};
 use psonn::{ConfigError, Error};
@@ -37,6 +38,12 @@ pub struct ScaraArgs {
     /// PSO iterations.
     #[arg(long, default_value_t = 1000)]
     iterations: u32,
+    /// Low-pass the derivative term with bandwidth N rad/s (e.g. 100).
+    #[arg(long, value_name = "N", allow_negative_numbers = true)]
+    derivative_filter: Option<f64>,
+    /// Conditional integration while the amplifier saturates.
+    #[arg(long)]
+    anti_windup: bool,
 }
 
 /// Runs `psonn tune scara`: gains, metrics beside the hand-tuned baseline, W, the convergence
@@ -58,6 +65,10 @@ pub fn run(command: TuneCommand) -> Result<(), Error> {
         coupled: args.coupled,
         step: args.step,
         seed: args.common.seed_or(1),
+        options: PidOptions {
+            derivative_filter: args.derivative_filter,
+            anti_windup: args.anti_windup,
+        },
         ..Default::default()
     };
     cfg.pso.particles = args.particles;

@@ -56,6 +56,23 @@ impl Default for ScaraParams {
 /// PID gains (Kp V/rad, Ki V/(rad s), Kd V s/rad).
 pub type Gains = [f64; 3];
 
+/// PID options (plants.md §3.3): none by default.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PidOptions {
+    /// Derivative filter bandwidth N, rad/s (D low-passed with α = 1/(1 + N·dtc)).
+    pub derivative_filter: Option<f64>,
+    /// Conditional integration while the amplifier saturates in the error's direction.
+    pub anti_windup: bool,
+}
+
+impl PidOptions {
+    /// The filter coefficient α at controller period `dtc` (0: no filter).
+    pub fn alpha(&self, dtc: f64) -> f64 {
+        self.derivative_filter
+            .map_or(0.0, |n| 1.0 / (1.0 + n * dtc))
+    }
+}
+
 /// Plant state, see the module docs.
 pub type State = [f64; 6];
 
@@ -134,6 +151,10 @@ impl ScaraParams {
 
     /// The PSO-PID problem for joint k (decoupled): a step of `step` rad over `horizon` s, RK4 at
     /// `dt`, PID at `dtc`, W with β, gains in [0, 500] × [0, 500] × [0, 50] (plants.md §3.3).
+    #[expect(
+        clippy::too_many_arguments,
+        reason = "the test's every setting, each documented"
+    )]
     pub fn pid_problem(
         &self,
         k: usize,
@@ -142,6 +163,7 @@ impl ScaraParams {
         dt: f64,
         dtc: f64,
         beta: f64,
+        options: PidOptions,
     ) -> PidProblem {
         let control_every = (dtc / dt).round() as u32;
         PidProblem {
@@ -160,6 +182,8 @@ impl ScaraParams {
             inv_dtc: (1.0 / dtc) as f32,
             w_overshoot: (1.0 - (-beta).exp()) as f32,
             w_time: (-beta).exp() as f32,
+            filter_alpha: options.alpha(dtc) as f32,
+            anti_windup: options.anti_windup as u32,
             gain_min: [0.0, 0.0, 0.0],
             gain_span: [500.0, 500.0, 50.0],
         }
@@ -168,6 +192,10 @@ impl ScaraParams {
 
 /// Step responses of both joints (steps `step[k]` from 0) under PID `gains[k]`, RK4 at `dt`, PID
 /// at `dtc` (ZOH, no derivative kick, saturated ±V_max): q1, q2 every dtc.
+#[expect(
+    clippy::too_many_arguments,
+    reason = "the test's every setting, each documented"
+)]
 pub fn step_response(
     p: &ScaraParams,
     gains: [Gains; 2],
@@ -176,12 +204,15 @@ pub fn step_response(
     horizon: f64,
     dt: f64,
     dtc: f64,
+    options: PidOptions,
 ) -> Vec<[f64; 2]> {
     let every = (dtc / dt).round() as usize;
     let periods = (horizon / dtc).round() as usize;
     let mut x: State = [0.0; 6];
     let mut e_prev = step;
     let mut integral = [0.0; 2];
+    let mut d_prev = [0.0; 2];
+    let alpha = options.alpha(dtc);
     let mut out = Vec::with_capacity(periods + 1);
     for _ in 0..periods {
         out.push([x[0], x[1]]);
@@ -190,9 +221,15 @@ pub fn step_response(
             let e = step[k] - x[k];
             integral[k] += e;
             let g = gains[k];
-            v[k] = (g[0] * e + g[1] * dtc * integral[k] + g[2] * (e - e_prev[k]) / dtc)
-                .clamp(-p.v_max, p.v_max);
+            let d = alpha * d_prev[k] + (1.0 - alpha) * g[2] * (e - e_prev[k]) / dtc;
+            let mut u = g[0] * e + g[1] * dtc * integral[k] + d;
+            if options.anti_windup && u.abs() > p.v_max && e * u > 0.0 {
+                integral[k] -= e;
+                u = g[0] * e + g[1] * dtc * integral[k] + d;
+            }
+            v[k] = u.clamp(-p.v_max, p.v_max);
             e_prev[k] = e;
+            d_prev[k] = d;
         }
         for _ in 0..every {
             x = super::rk4::step(|s| p.derivative(s, v, coupled), &x, dt);

@@ -220,7 +220,9 @@ impl Backend for GpuBackend {
             inv_dtc: p.inv_dtc,
             w_overshoot: p.w_overshoot,
             w_time: p.w_time,
-            pad: [0.0; 3],
+            filter_alpha: p.filter_alpha,
+            anti_windup: p.anti_windup,
+            pad: 0,
             gain_min: [p.gain_min[0], p.gain_min[1], p.gain_min[2], 0.0],
             gain_span: [p.gain_span[0], p.gain_span[1], p.gain_span[2], 0.0],
         };

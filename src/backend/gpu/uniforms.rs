@@ -83,7 +83,9 @@ pub struct PidParams {
     pub inv_dtc: f32,
     pub w_overshoot: f32,
     pub w_time: f32,
-    pub pad: [f32; 3],
+    pub filter_alpha: f32,
+    pub anti_windup: u32,
+    pub pad: u32,
     pub gain_min: [f32; 4],
     pub gain_span: [f32; 4],
 }
