@@ -42,5 +42,6 @@ pub mod plot;
 pub mod reproduce;
 pub mod train;
 pub mod tune;
+pub mod tune_press;
 
 pub use error::{BackendError, ConfigError, DataError, Error, ModelError};

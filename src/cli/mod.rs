@@ -3,6 +3,7 @@
 mod bench;
 mod common;
 mod predict;
+mod press;
 mod progress;
 mod reproduce;
 mod simulate;

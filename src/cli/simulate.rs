@@ -16,6 +16,8 @@ use super::common::CommonArgs;
 pub enum SimulateCommand {
     /// The ARTISAN electro-hydraulic robot (RP): a closed-loop recording for identification.
     Hydraulic(HydraulicArgs),
+    /// The servo crank press under cascade (feed-forward) control.
+    Press(super::press::PressArgs),
 }
 
 /// Flags of `psonn simulate hydraulic`.
@@ -54,7 +56,10 @@ struct SimulateSummary {
 
 /// Runs `psonn simulate`.
 pub fn run(command: SimulateCommand) -> Result<(), Error> {
-    let SimulateCommand::Hydraulic(args) = command;
+    let args = match command {
+        SimulateCommand::Hydraulic(args) => args,
+        SimulateCommand::Press(args) => return super::press::run(args),
+    };
     let (name, trajectory, default_samples) = match args.trajectory.as_str() {
         "arbitrary" | "circle" => {
             let b = Builtin::parse(&args.trajectory)?;

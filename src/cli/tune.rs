@@ -15,6 +15,107 @@ use super::common::CommonArgs;
 pub enum TuneCommand {
     /// PID gains of the SCARA joints by PSO with Gaing's W(K).
     Scara(ScaraArgs),
+    /// Cascade gains of the servo press (position P, velocity PI) by PSO on the ram error.
+    Press(PressTuneArgs),
+}
+
+/// Flags of `psonn tune press`.
+#[derive(Args, Debug)]
+pub struct PressTuneArgs {
+    #[command(flatten)]
+    common: CommonArgs,
+    /// conventional, pendulum, ram or a CSV of ram knots (see `simulate press`).
+    #[arg(long, default_value = "pendulum")]
+    profile: String,
+    /// casff or cascade: the controller whose gains are tuned.
+    #[arg(long, default_value = "cascade")]
+    control: String,
+    /// Forming load, metric tons.
+    #[arg(long, default_value_t = 50.0, allow_negative_numbers = true)]
+    load_tons: f64,
+    /// Strokes per minute of the conventional profile.
+    #[arg(long, default_value_t = 30.0, allow_negative_numbers = true)]
+    spm: f64,
+    /// Period of the pendulum profile, s.
+    #[arg(long, default_value_t = 2.0, allow_negative_numbers = true)]
+    period: f64,
+    /// Swarm size.
+    #[arg(long, default_value_t = 20)]
+    particles: usize,
+    /// PSO iterations.
+    #[arg(long, default_value_t = 30)]
+    iterations: u32,
+}
+
+fn run_press(args: PressTuneArgs) -> Result<(), Error> {
+    use psonn::plants::casff::Control;
+    let (motion, press) =
+        super::press::setup(&args.profile, args.load_tons, args.spm, args.period)?;
+    let control = match args.control.as_str() {
+        "casff" => Control::Casff,
+        "cascade" => Control::Cascade,
+        other => {
+            return Err(ConfigError::new(
+                "control",
+                format!("expected casff or cascade, got '{other}'"),
+            )
+            .into())
+        }
+    };
+    if args.common.backend == "gpu" {
+        return Err(ConfigError::new(
+            "backend",
+            "the press simulation has no GPU shader; tune press runs on the CPU (use auto or cpu)",
+        )
+        .into());
+    }
+    let mut cfg = psonn::tune_press::PressTuneConfig::new(motion, control, args.common.seed_or(1));
+    cfg.pso.particles = args.particles;
+    cfg.pso.iterations = args.iterations;
+    let quiet = args.common.quiet || args.common.json;
+    let result = psonn::tune_press::tune(&press, &cfg, &mut |it, best| {
+        if !quiet {
+            eprintln!("iteration {it}: best ram RMS error {best:.4} mm");
+        }
+    })?;
+    let out = create_dir(&args.common.out_dir("runs/tune-press"))?;
+    let curve: Vec<(f64, f64)> = result
+        .history
+        .iter()
+        .enumerate()
+        .map(|(i, &e)| (i as f64, e))
+        .collect();
+    plot::write(
+        &out.join("convergence"),
+        &Chart {
+            title: "servo press: PSO global best RMS ram error",
+            x_label: "iteration",
+            y_label: "RMS ram error [mm]",
+            series: &[Series {
+                name: "PSO gbest".into(),
+                points: curve,
+            }],
+            log_y: true,
+        },
+    )?;
+    write_atomic(&out.join("summary.json"), json(&result).as_bytes())?;
+    if args.common.json {
+        println!("{}", json(&result));
+    } else if !args.common.quiet {
+        for (label, g) in [("hand-tuned", result.hand_tuned), ("PSO", result.tuned)] {
+            println!("{label:<11} K_pp {:8.2}  K_pv {:7.3}  K_iv {:8.1}  (current loop K_pi {:.2}, K_ii {:.0})", g.k_pp, g.k_pv, g.k_iv, g.k_pi, g.k_ii);
+        }
+        super::press::print_table(&[
+            result.hand_tuned_result.clone(),
+            result.tuned_result.clone(),
+        ]);
+        println!(
+            "(first row: hand-tuned, second: PSO; {} control)",
+            args.control
+        );
+        println!("results in {}", out.display());
+    }
+    Ok(())
 }
 
 /// Flags of `psonn tune scara`.
@@ -49,7 +150,10 @@ pub struct ScaraArgs {
 /// Runs `psonn tune scara`: gains, metrics beside the hand-tuned baseline, W, the convergence
 /// and the step responses (SVG and PNG), `summary.json`.
 pub fn run(command: TuneCommand) -> Result<(), Error> {
-    let TuneCommand::Scara(args) = command;
+    let args = match command {
+        TuneCommand::Scara(args) => args,
+        TuneCommand::Press(args) => return run_press(args),
+    };
     let joints = match args.joint.as_str() {
         "1" => vec![0],
         "2" => vec![1],

@@ -5,7 +5,10 @@
 //!   [`recording`] for the closed-loop runs that produce the identification data sets.
 
 pub mod artisan;
+pub mod casff;
 pub mod hydraulics;
+pub mod press;
+pub mod press_motion;
 pub mod recording;
 pub mod rk4;
 pub mod scara;
