@@ -77,6 +77,16 @@ pub enum ModelError {
     },
 }
 
+/// A checkpoint that cannot be used; never half-loaded.
+#[derive(Debug, thiserror::Error)]
+#[error("checkpoint {path}: {reason}")]
+pub struct CheckpointError {
+    /// The file.
+    pub path: PathBuf,
+    /// Why it is refused.
+    pub reason: String,
+}
+
 /// A backend failure: no adapter, a shader or device error, a job too large for the device.
 #[derive(Debug, thiserror::Error)]
 pub enum BackendError {
@@ -113,6 +123,9 @@ pub enum Error {
     /// The backend failed.
     #[error(transparent)]
     Backend(#[from] BackendError),
+    /// A checkpoint was refused.
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
     /// Writing results failed.
     #[error("writing {path}: {source}")]
     Output {
@@ -127,7 +140,7 @@ impl Error {
     /// True when the error is the user's input (exit code 2), false for internal failures (1).
     pub fn is_bad_input(&self) -> bool {
         match self {
-            Error::Config(_) | Error::Data(_) | Error::Model(_) => true,
+            Error::Config(_) | Error::Data(_) | Error::Model(_) | Error::Checkpoint(_) => true,
             Error::Backend(BackendError::TooLarge { .. } | BackendError::Unavailable(_)) => true,
             Error::Backend(BackendError::Internal(_)) | Error::Output { .. } => false,
         }

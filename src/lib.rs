@@ -28,6 +28,7 @@
 
 pub mod backend;
 pub mod bench;
+pub mod checkpoint;
 pub mod control;
 pub mod data;
 pub mod error;
@@ -44,4 +45,4 @@ pub mod train;
 pub mod tune;
 pub mod tune_press;
 
-pub use error::{BackendError, ConfigError, DataError, Error, ModelError};
+pub use error::{BackendError, CheckpointError, ConfigError, DataError, Error, ModelError};

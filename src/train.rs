@@ -7,6 +7,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::backend::{Backend, BackendInfo, SwarmJob};
+use crate::checkpoint::Checkpoint;
 use crate::data::builtin::{self, Builtin};
 use crate::data::{Column, Dataset, DatasetSpec, Samples, Table};
 use crate::error::{ConfigError, Error};
@@ -85,6 +86,35 @@ pub struct TrainJob {
     pub seed: u64,
     /// NARX regressors from past inputs and outputs (time series in file order).
     pub lags: Option<Lags>,
+    /// Run control: checkpoints, resume, time slices (not part of the job's identity).
+    pub control: RunControl,
+}
+
+/// How a PSO run is checkpointed, resumed or sliced.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RunControl {
+    /// Write `checkpoint.bin` into this folder every `checkpoint_every` iterations.
+    pub checkpoint_dir: Option<PathBuf>,
+    /// Iterations between checkpoints.
+    pub checkpoint_every: Option<u32>,
+    /// Continue from `checkpoint.bin` in this folder.
+    pub resume: Option<PathBuf>,
+    /// Stop after this many more iterations (leaving a checkpoint) instead of finishing.
+    pub stop_after: Option<u32>,
+}
+
+/// What a run ended with: a finished result, or a checkpoint to continue from.
+#[derive(Clone, Debug, PartialEq)]
+pub enum RunOutcome {
+    /// The run finished.
+    Finished(Box<TrainResult>),
+    /// `stop_after` iterations ran; the checkpoint holds the rest.
+    Stopped {
+        /// Iterations done so far.
+        iteration: u32,
+        /// The checkpoint written.
+        checkpoint: PathBuf,
+    },
 }
 
 /// What `prepare` produces: the data set and network, the original series and the lagged one.
@@ -226,6 +256,7 @@ impl TrainJob {
             bp: BpConfig::default(),
             seed,
             lags: None,
+            control: RunControl::default(),
         }
     }
 
@@ -267,6 +298,26 @@ impl TrainJob {
         if self.method == Method::Bp {
             self.bp.validate()?;
         }
+        let c = &self.control;
+        if self.method == Method::Bp
+            && (c.checkpoint_every.is_some() || c.resume.is_some() || c.stop_after.is_some())
+        {
+            return Err(ConfigError::new(
+                "checkpoint-every",
+                "checkpoints, --resume and --stop-after are for PSO runs",
+            )
+            .into());
+        }
+        if c.checkpoint_every == Some(0) || c.stop_after == Some(0) {
+            return Err(ConfigError::new(
+                "checkpoint-every",
+                "--checkpoint-every and --stop-after need a positive number of iterations",
+            )
+            .into());
+        }
+        if c.stop_after.is_some() && c.checkpoint_dir.is_none() {
+            return Err(ConfigError::new("stop-after", "needs a folder for its checkpoint").into());
+        }
         let table = self.source.load(&self.spec)?;
         let (series, spec) = match &self.lags {
             Some(l) => narx::lagged(&table, &self.spec, l)?,
@@ -281,12 +332,50 @@ impl TrainJob {
         })
     }
 
-    /// Runs the job on `backend`, reporting progress now and then.
+    /// Runs the job on `backend` to the end, reporting progress now and then.
     pub fn run(
         &self,
         backend: &dyn Backend,
         progress: &mut dyn FnMut(Progress),
     ) -> Result<TrainResult, Error> {
+        match self.run_controlled(backend, progress)? {
+            RunOutcome::Finished(r) => Ok(*r),
+            RunOutcome::Stopped { iteration, .. } => Err(ConfigError::new(
+                "stop-after",
+                format!("the run stopped at iteration {iteration}"),
+            )
+            .into()),
+        }
+    }
+
+    /// Identifies the job's configuration and training data (checkpoints must match it).
+    pub fn fingerprint(&self, train: &Samples) -> u32 {
+        let mut h = crc32fast::Hasher::new();
+        let config = format!(
+            "{:?}",
+            (
+                &self.spec,
+                &self.layers,
+                self.gain,
+                self.output,
+                self.method,
+                &self.pso,
+                self.seed,
+                &self.lags
+            )
+        );
+        h.update(config.as_bytes());
+        h.update(bytemuck::cast_slice(&train.x));
+        h.update(bytemuck::cast_slice(&train.y));
+        h.finalize()
+    }
+
+    /// Runs the job under its [`RunControl`]: checkpoints, resume, time slices.
+    pub fn run_controlled(
+        &self,
+        backend: &dyn Backend,
+        progress: &mut dyn FnMut(Progress),
+    ) -> Result<RunOutcome, Error> {
         let Prepared {
             data,
             layout,
@@ -295,7 +384,24 @@ impl TrainJob {
         } = self.prepare_series()?;
         let start = Instant::now();
         let (weights, convergence, evaluations) = match self.method {
-            Method::Pso => self.run_pso(backend, &layout, &data.train, progress)?,
+            Method::Pso => match self.run_pso(backend, &layout, &data.train, progress)? {
+                Some(done) => done,
+                None => {
+                    let checkpoint = self
+                        .control
+                        .checkpoint_dir
+                        .clone()
+                        .unwrap_or_default()
+                        .join(crate::checkpoint::FILE);
+                    let iteration = Checkpoint::read(&checkpoint, self.fingerprint(&data.train))?
+                        .state
+                        .iteration;
+                    return Ok(RunOutcome::Stopped {
+                        iteration,
+                        checkpoint,
+                    });
+                }
+            },
             Method::Bp => self.run_bp(backend, &layout, &data.train, progress)?,
         };
         let wall = start.elapsed().as_secs_f64();
@@ -400,37 +506,85 @@ impl TrainJob {
                 inputs: self.spec.inputs.clone(),
             }),
         };
-        Ok(TrainResult {
+        Ok(RunOutcome::Finished(Box::new(TrainResult {
             model,
             convergence,
             summary,
-        })
+        })))
     }
 
     /// Iterations per backend call: often enough for a live progress bar and the target check.
     const REPORT_EVERY: u32 = 50;
 
+    /// The PSO-NN run; `None` when it stopped early (`stop_after`) leaving a checkpoint.
+    #[expect(clippy::type_complexity, reason = "weights, history, evaluations")]
     fn run_pso(
         &self,
         backend: &dyn Backend,
         layout: &MlpLayout,
         train: &Samples,
         progress: &mut dyn FnMut(Progress),
-    ) -> Result<(Vec<f32>, Vec<f64>, u64), Error> {
+    ) -> Result<Option<(Vec<f32>, Vec<f64>, u64)>, Error> {
         let params = self.pso.swarm_params(self.seed);
+        let fingerprint = self.fingerprint(train);
+        let (resume, mut history) = match &self.control.resume {
+            Some(dir) => {
+                let c = Checkpoint::read(&dir.join(crate::checkpoint::FILE), fingerprint)?;
+                (Some(c.state), c.history)
+            }
+            None => (None, Vec::new()),
+        };
         let mut swarm = backend.start_swarm(SwarmJob {
             layout,
             train,
             params,
-            resume: None,
+            resume,
         })?;
-        let mut history = vec![swarm.gbest_fitness() as f64];
+        if history.is_empty() {
+            history.push(swarm.gbest_fitness() as f64);
+        }
+        let every = self
+            .control
+            .checkpoint_every
+            .or(self.control.stop_after)
+            .filter(|_| self.control.checkpoint_dir.is_some());
+        let stop_at = self
+            .control
+            .stop_after
+            .map(|n| swarm.iteration().saturating_add(n));
+        let save = |swarm: &mut Box<dyn crate::backend::ResidentSwarm + '_>,
+                    history: &[f64]|
+         -> Result<(), Error> {
+            let dir = self.control.checkpoint_dir.clone().unwrap_or_default();
+            crate::output::create_dir(&dir)?;
+            Checkpoint {
+                fingerprint,
+                state: swarm.state()?,
+                history: history.to_vec(),
+            }
+            .write(&dir.join(crate::checkpoint::FILE))
+        };
         while !swarm.finished() {
-            let chunk = swarm.run(Self::REPORT_EVERY)?;
+            let it = swarm.iteration();
+            if stop_at.is_some_and(|s| it >= s) {
+                save(&mut swarm, &history)?;
+                return Ok(None);
+            }
+            let mut step = Self::REPORT_EVERY;
+            if let Some(e) = every {
+                step = step.min(e - it % e);
+            }
+            if let Some(s) = stop_at {
+                step = step.min(s - it);
+            }
+            let chunk = swarm.run(step)?;
             if chunk.is_empty() {
                 break;
             }
             history.extend(chunk.iter().map(|&f| f as f64));
+            if every.is_some_and(|e| swarm.iteration() % e == 0) {
+                save(&mut swarm, &history)?;
+            }
             progress(Progress {
                 iteration: swarm.iteration(),
                 total: self.pso.iterations,
@@ -439,11 +593,11 @@ impl TrainJob {
         }
         let state = swarm.state()?;
         let evaluations = self.pso.particles as u64 * (state.iteration as u64 + 1);
-        Ok((
+        Ok(Some((
             state.gbest_position(layout.params()).to_vec(),
             history,
             evaluations,
-        ))
+        )))
     }
 
     fn run_bp(

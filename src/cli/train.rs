@@ -10,7 +10,7 @@ use psonn::data::{DatasetSpec, Split};
 use psonn::narx::Lags;
 use psonn::optim::pso::parse_interval;
 use psonn::optim::{BpConfig, BpMode, InertiaConfig, PsoConfig, TopologyConfig};
-use psonn::train::{DataSource, Method, TrainJob, TrainResult};
+use psonn::train::{DataSource, Method, RunControl, RunOutcome, TrainJob, TrainResult};
 use psonn::{net, ConfigError, Error};
 
 use super::common::CommonArgs;
@@ -97,6 +97,16 @@ pub struct TrainArgs {
     /// NU·inputs + NY·outputs.
     #[arg(long, value_name = "NU,NY[,NK]")]
     lags: Option<String>,
+    /// Write the swarm state to DIR/checkpoint.bin every N iterations (PSO).
+    #[arg(long, value_name = "N")]
+    checkpoint_every: Option<u32>,
+    /// Continue the run whose checkpoint is in DIR (same flags; --out defaults to DIR); ends
+    /// bit-identical to an uninterrupted run.
+    #[arg(long, value_name = "DIR")]
+    resume: Option<PathBuf>,
+    /// Stop after N more iterations, leaving a checkpoint (a time slice on a cluster).
+    #[arg(long, value_name = "N")]
+    stop_after: Option<u32>,
     /// BP learning rate η.
     #[arg(long, default_value_t = 0.003, allow_negative_numbers = true)]
     learning_rate: f64,
@@ -109,6 +119,15 @@ pub struct TrainArgs {
 }
 
 impl TrainArgs {
+    /// The results folder: `--out`, else the resumed run's folder, else `runs/train`.
+    fn out_dir(&self) -> PathBuf {
+        self.common
+            .out
+            .clone()
+            .or_else(|| self.resume.clone())
+            .unwrap_or_else(|| PathBuf::from("runs/train"))
+    }
+
     /// The library job these flags describe (every value checked by the library).
     fn job(&self) -> Result<TrainJob, Error> {
         let (source, mut spec) = match &self.data {
@@ -200,6 +219,13 @@ impl TrainArgs {
             bp,
             seed: self.common.seed_or(1),
             lags: self.lags.as_deref().map(Lags::parse).transpose()?,
+            control: RunControl {
+                checkpoint_dir: (self.checkpoint_every.is_some() || self.stop_after.is_some())
+                    .then(|| self.out_dir()),
+                checkpoint_every: self.checkpoint_every,
+                resume: self.resume.clone(),
+                stop_after: self.stop_after,
+            },
         })
     }
 }
@@ -210,10 +236,21 @@ pub fn run(args: TrainArgs) -> Result<(), Error> {
     job.prepare()?;
     let backend = args.common.backend()?;
     let bar = Bar::new(job.pso.iterations, args.common.quiet);
-    let result = job.run(backend.as_ref(), &mut |p| bar.update(p));
+    let outcome = job.run_controlled(backend.as_ref(), &mut |p| bar.update(p));
     bar.finish();
-    let result = result?;
-    let out = args.common.out_dir("runs/train");
+    let result = match outcome? {
+        RunOutcome::Finished(r) => *r,
+        RunOutcome::Stopped {
+            iteration,
+            checkpoint,
+        } => {
+            if !args.common.quiet {
+                println!("stopped at iteration {iteration}; checkpoint {}; continue with the same flags and --resume {}", checkpoint.display(), args.out_dir().display());
+            }
+            return Ok(());
+        }
+    };
+    let out = args.out_dir();
     result.write(&out)?;
     if args.common.json {
         println!("{}", psonn::output::json(&result.summary));
