@@ -165,3 +165,116 @@ fn image_png(rgb: &[u8], w: u32, h: u32, out: &mut Vec<u8>) -> Result<(), String
         .write_image(rgb, w, h, image::ColorType::Rgb8)
         .map_err(|e| e.to_string())
 }
+
+/// A heatmap of `values[row][column]` (None: no data), rows `y_labels`, columns `x_labels`, as
+/// `<stem>.svg` and `<stem>.png`; darker is larger, each cell labelled with its value.
+pub fn heatmap(
+    stem: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    x_labels: &[String],
+    y_labels: &[String],
+    values: &[Vec<Option<f64>>],
+) -> Result<(), Error> {
+    register_font();
+    let failed = |path: &Path, message: String| Error::Output {
+        path: path.to_path_buf(),
+        source: std::io::Error::other(message),
+    };
+    fn draw_map<DB: DrawingBackend>(
+        root: DrawingArea<DB, plotters::coord::Shift>,
+        title: &str,
+        x_label: &str,
+        y_label: &str,
+        xl: &[String],
+        yl: &[String],
+        v: &[Vec<Option<f64>>],
+    ) -> Result<(), String>
+    where
+        DB::ErrorType: 'static,
+    {
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let all: Vec<f64> = v
+            .iter()
+            .flatten()
+            .flatten()
+            .copied()
+            .filter(|x| x.is_finite())
+            .collect();
+        let (lo, hi) = all
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+                (a.min(x), b.max(x))
+            });
+        let (nx, ny) = (xl.len().max(1), yl.len().max(1));
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 22))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0..nx, 0..ny)
+            .map_err(|e| e.to_string())?;
+        chart
+            .configure_mesh()
+            .disable_mesh()
+            .x_desc(x_label)
+            .y_desc(y_label)
+            .x_labels(nx)
+            .y_labels(ny)
+            .x_label_formatter(&|i| xl.get(*i).cloned().unwrap_or_default())
+            .y_label_formatter(&|i| yl.get(*i).cloned().unwrap_or_default())
+            .label_style(("sans-serif", 14))
+            .draw()
+            .map_err(|e| e.to_string())?;
+        for (r, row) in v.iter().enumerate() {
+            for (c, cell) in row.iter().enumerate() {
+                let Some(x) = cell else { continue };
+                let f = if hi > lo { (x - lo) / (hi - lo) } else { 0.5 };
+                let shade = (230.0 - 180.0 * f) as u8;
+                chart
+                    .draw_series(std::iter::once(Rectangle::new(
+                        [(c, r), (c + 1, r + 1)],
+                        RGBColor(shade, shade, 255).filled(),
+                    )))
+                    .map_err(|e| e.to_string())?;
+                chart
+                    .draw_series(std::iter::once(Text::new(
+                        format!("{x:.4}"),
+                        (c, r),
+                        ("sans-serif", 14),
+                    )))
+                    .map_err(|e| e.to_string())?;
+            }
+        }
+        root.present().map_err(|e| e.to_string())
+    }
+    let svg = stem.with_extension("svg");
+    let mut text = String::new();
+    draw_map(
+        SVGBackend::with_string(&mut text, (900, 500)).into_drawing_area(),
+        title,
+        x_label,
+        y_label,
+        x_labels,
+        y_labels,
+        values,
+    )
+    .map_err(|e| failed(&svg, e))?;
+    crate::output::write_atomic(&svg, text.as_bytes())?;
+    let png = stem.with_extension("png");
+    let mut pixels = vec![0u8; 900 * 500 * 3];
+    draw_map(
+        BitMapBackend::with_buffer(&mut pixels, (900, 500)).into_drawing_area(),
+        title,
+        x_label,
+        y_label,
+        x_labels,
+        y_labels,
+        values,
+    )
+    .map_err(|e| failed(&png, e))?;
+    let mut encoded = Vec::new();
+    image_png(&pixels, 900, 500, &mut encoded).map_err(|e| failed(&png, e))?;
+    crate::output::write_atomic(&png, &encoded)
+}

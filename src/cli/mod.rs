@@ -7,6 +7,7 @@ mod press;
 mod progress;
 mod reproduce;
 mod simulate;
+mod sweep;
 mod train;
 mod tune;
 
@@ -44,6 +45,10 @@ enum Command {
     /// Tune controllers by PSO (SCARA PID gains with Gaing's W(K)).
     #[command(subcommand)]
     Tune(tune::TuneCommand),
+    /// Run a grid of PSO-NN trainings (swarm sizes × hidden sizes × seeds × data sets).
+    Sweep(Box<sweep::SweepArgs>),
+    /// Combine the folders of a sharded sweep.
+    Merge(sweep::MergeArgs),
     /// Measure forward passes per second and time per PSO iteration, per backend and size.
     Bench(bench::BenchArgs),
 }
@@ -58,6 +63,8 @@ pub fn main() -> ExitCode {
         Command::Reproduce(args) => reproduce::run(args),
         Command::Simulate(command) => simulate::run(command),
         Command::Tune(command) => tune::run(command),
+        Command::Sweep(args) => sweep::run(*args),
+        Command::Merge(args) => sweep::merge(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

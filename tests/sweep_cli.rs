@@ -1,0 +1,278 @@
+//! `psonn sweep` and `psonn merge` through the real binary: grid validation, resume after a
+//! kill, shards merged equal to the full sweep.
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use assert_cmd::Command;
+
+fn psonn() -> Command {
+    Command::cargo_bin("psonn").unwrap()
+}
+
+const GRID: [&str; 10] = [
+    "sweep",
+    "--quiet",
+    "--backend",
+    "cpu",
+    "--particles",
+    "8,20",
+    "--hidden",
+    "3,6",
+    "--iterations",
+    "60",
+];
+
+/// The numbers of results.json (wall times and speeds differ between runs by nature).
+fn numbers(dir: &Path) -> Vec<(String, f64, Vec<f64>, Vec<f64>)> {
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("results.json")).unwrap()).unwrap();
+    let floats = |x: &serde_json::Value| {
+        x.as_array()
+            .unwrap()
+            .iter()
+            .map(|f| f.as_f64().unwrap())
+            .collect::<Vec<_>>()
+    };
+    v["cells"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| {
+            (
+                format!("{}", c["cell"]),
+                c["train_e_t"].as_f64().unwrap(),
+                floats(&c["test_mse"]),
+                floats(&c["test_correction_rate"]),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn shards_merged_equal_the_full_sweep() {
+    let dir = tempfile::tempdir().unwrap();
+    let full = dir.path().join("full");
+    assert!(psonn()
+        .args(GRID)
+        .args(["--seeds", "2", "--out"])
+        .arg(&full)
+        .output()
+        .unwrap()
+        .status
+        .success());
+    for i in 0..3 {
+        let shard = dir.path().join(format!("shard{i}"));
+        let o = psonn()
+            .args(GRID)
+            .args(["--seeds", "2", "--shard", &format!("{i}/3"), "--out"])
+            .arg(&shard)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let merged = dir.path().join("merged");
+    let o = psonn()
+        .args(["merge", "--quiet", "--out"])
+        .arg(&merged)
+        .args((0..3).map(|i| dir.path().join(format!("shard{i}"))))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(numbers(&full).len(), 8);
+    assert_eq!(numbers(&full), numbers(&merged));
+    for f in [
+        "results.csv",
+        "cr-vs-particles.svg",
+        "time-vs-particles.png",
+        "e_t-heatmap.svg",
+    ] {
+        assert!(merged.join(f).exists(), "{f}");
+    }
+    // A shard of another sweep is refused.
+    let other = dir.path().join("other");
+    assert!(psonn()
+        .args(GRID)
+        .args(["--seeds", "1", "--out"])
+        .arg(&other)
+        .output()
+        .unwrap()
+        .status
+        .success());
+    let o = psonn()
+        .args(["merge", "--out"])
+        .arg(dir.path().join("m2"))
+        .arg(&full)
+        .arg(&other)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("is another sweep"));
+}
+
+#[test]
+fn a_killed_sweep_resumes_and_skips_finished_cells() {
+    let dir = tempfile::tempdir().unwrap();
+    let (full, killed) = (dir.path().join("full"), dir.path().join("killed"));
+    let grid = [
+        "sweep",
+        "--quiet",
+        "--backend",
+        "cpu",
+        "--particles",
+        "30,60",
+        "--hidden",
+        "10,20",
+        "--iterations",
+        "3000",
+        "--seeds",
+        "2",
+        "--out",
+    ];
+    let bin = assert_cmd::cargo::cargo_bin("psonn");
+    let mut child = std::process::Command::new(&bin)
+        .args(grid)
+        .arg(&killed)
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    let count = |d: &Path| {
+        std::fs::read_dir(d.join("cells"))
+            .map(|r| r.count())
+            .unwrap_or(0)
+    };
+    while count(&killed) < 2 && start.elapsed() < Duration::from_secs(60) {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let before = count(&killed);
+    assert!(
+        (2..8).contains(&before),
+        "{before} cells finished before the kill"
+    );
+    let o = std::process::Command::new(&bin)
+        .args(&grid[..grid.len() - 1])
+        .args(["--out"])
+        .arg(&killed)
+        .arg("--quiet")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = std::process::Command::new(&bin)
+        .args(&grid[..grid.len() - 1])
+        .arg("--out")
+        .arg(&full)
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    assert_eq!(numbers(&full), numbers(&killed));
+    // Re-running a finished sweep skips every cell and says so.
+    let o = psonn()
+        .args([
+            "sweep",
+            "--backend",
+            "cpu",
+            "--particles",
+            "30,60",
+            "--hidden",
+            "10,20",
+            "--iterations",
+            "3000",
+            "--seeds",
+            "2",
+            "--out",
+        ])
+        .arg(&killed)
+        .output()
+        .unwrap();
+    assert!(String::from_utf8_lossy(&o.stderr).contains("8 of 8 cells already finished"));
+}
+
+#[test]
+fn a_folder_of_another_sweep_is_not_reused() {
+    let dir = tempfile::tempdir().unwrap();
+    assert!(psonn()
+        .args(GRID)
+        .args(["--seeds", "1", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap()
+        .status
+        .success());
+    let o = psonn()
+        .args(GRID)
+        .args(["--seeds", "2", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("holds another sweep"));
+}
+
+#[test]
+fn bad_grids_are_refused_with_the_reason() {
+    let refuse = |args: &[&str], message: &str| {
+        let o = psonn()
+            .args(["sweep", "--backend", "cpu"])
+            .args(args)
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert!(e.contains(message), "{args:?}: {e}");
+    };
+    refuse(&["--hidden", "5"], "--particles: the list is empty");
+    refuse(
+        &["--particles", "0,5", "--hidden", "5"],
+        "--particles: sizes must be positive",
+    );
+    refuse(
+        &["--particles", "5,5", "--hidden", "5"],
+        "--particles: 5 is listed twice",
+    );
+    refuse(
+        &[
+            "--particles",
+            "5",
+            "--hidden",
+            "5",
+            "--layers-template",
+            "2,20,2",
+        ],
+        "has no H",
+    );
+    refuse(
+        &["--particles", "5", "--hidden", "5", "--shard", "3/3"],
+        "--shard: expected I/N",
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let toml = dir.path().join("grid.toml");
+    std::fs::write(&toml, "particles = [45, 450]\nhidden = [5,\n").unwrap();
+    refuse(&["--config", toml.to_str().unwrap()], "grid.toml");
+    std::fs::write(
+        &toml,
+        "particles = [45]\nhidden = [5]\nseeds = 1\ncolour = 3\n",
+    )
+    .unwrap();
+    refuse(&["--config", toml.to_str().unwrap()], "unknown field");
+    std::fs::write(
+        &toml,
+        "particles = [12]\nhidden = [4]\nseeds = 1\niterations = 10\n",
+    )
+    .unwrap();
+    let o = psonn()
+        .args([
+            "sweep",
+            "--quiet",
+            "--backend",
+            "cpu",
+            "--config",
+            toml.to_str().unwrap(),
+            "--out",
+        ])
+        .arg(dir.path().join("ok"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
