@@ -266,23 +266,31 @@ pub struct Evaluation {
     pub free_run: Vec<Fit>,
 }
 
+/// A recorded series with its NARX structure: what predictions are made on.
+pub struct Series<'a> {
+    /// The series, rows in time order.
+    pub table: &'a Table,
+    /// Its input and output columns.
+    pub spec: &'a DatasetSpec,
+    /// The lags.
+    pub lags: &'a Lags,
+    /// The regressor columns with their ranges (the network's inputs).
+    pub inputs: &'a [Column],
+    /// The output columns with their ranges.
+    pub outputs: &'a [Column],
+}
+
 /// One-step-ahead and free-run predictions (physical units, one row per time step from
-/// [`Lags::start`]) of `model` on the series `table`.
-pub fn predictions(
-    model: &dyn Predictor,
-    table: &Table,
-    spec: &DatasetSpec,
-    lags: &Lags,
-    inputs: &[Column],
-    outputs: &[Column],
-) -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
+/// [`Lags::start`]) of `model` on the series.
+pub fn predictions(model: &dyn Predictor, s: &Series) -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
+    let (lags, inputs, outputs) = (s.lags, s.inputs, s.outputs);
     let start = lags.start();
-    let col = |name: &str| table.column(name).unwrap_or(&[]).to_vec();
-    let u: Vec<Vec<f64>> = spec.inputs.iter().map(|n| col(n)).collect();
-    let y: Vec<Vec<f64>> = spec.outputs.iter().map(|n| col(n)).collect();
+    let col = |name: &str| s.table.column(name).unwrap_or(&[]).to_vec();
+    let u: Vec<Vec<f64>> = s.spec.inputs.iter().map(|n| col(n)).collect();
+    let y: Vec<Vec<f64>> = s.spec.outputs.iter().map(|n| col(n)).collect();
     let mut simulated = y.clone();
     let (mut one, mut free) = (Vec::new(), Vec::new());
-    for t in start..table.rows() {
+    for t in start..s.table.rows() {
         let phi = |ys: &[Vec<f64>]| -> Vec<f32> {
             let mut phi = Vec::with_capacity(inputs.len());
             for series in &u {
@@ -308,8 +316,8 @@ pub fn predictions(
         };
         let step = physical(model.predict(&phi(&y)));
         let sim = physical(model.predict(&phi(&simulated)));
-        for (k, s) in sim.iter().enumerate() {
-            simulated[k][t] = *s;
+        for (k, v) in sim.iter().enumerate() {
+            simulated[k][t] = *v;
         }
         one.push(step);
         free.push(sim);
@@ -317,40 +325,37 @@ pub fn predictions(
     (one, free)
 }
 
-/// Evaluates `model` on the original series `table` (the spec's columns), scoring the lagged rows
-/// for which `score[row]` is true.
-pub fn evaluate(
-    model: &dyn Predictor,
-    table: &Table,
-    spec: &DatasetSpec,
-    lags: &Lags,
-    inputs: &[Column],
-    outputs: &[Column],
-    score: &[bool],
-) -> Evaluation {
-    let start = lags.start();
-    let (one, free) = predictions(model, table, spec, lags, inputs, outputs);
+/// The fits of predictions (from [`predictions`]) on the rows for which `score[row]` is true.
+pub fn score(s: &Series, one: &[Vec<f64>], free: &[Vec<f64>], score: &[bool]) -> Evaluation {
+    let start = s.lags.start();
     let pick = |v: &[Vec<f64>]| -> Vec<Vec<f64>> {
         v.iter()
             .zip(score)
-            .filter(|(_, &s)| s)
+            .filter(|(_, &k)| k)
             .map(|(r, _)| r.clone())
             .collect()
     };
-    let truth: Vec<Vec<f64>> = (start..table.rows())
+    let truth: Vec<Vec<f64>> = (start..s.table.rows())
         .zip(score)
-        .filter(|(_, &s)| s)
+        .filter(|(_, &k)| k)
         .map(|(t, _)| {
-            spec.outputs
+            s.spec
+                .outputs
                 .iter()
-                .map(|n| table.column(n).map_or(f64::NAN, |c| c[t]))
+                .map(|n| s.table.column(n).map_or(f64::NAN, |c| c[t]))
                 .collect()
         })
         .collect();
     Evaluation {
-        one_step: fits(outputs, &truth, &pick(&one)),
-        free_run: fits(outputs, &truth, &pick(&free)),
+        one_step: fits(s.outputs, &truth, &pick(one)),
+        free_run: fits(s.outputs, &truth, &pick(free)),
     }
+}
+
+/// Predictions and their fits on the scored rows.
+pub fn evaluate(model: &dyn Predictor, s: &Series, scored: &[bool]) -> Evaluation {
+    let (one, free) = predictions(model, s);
+    score(s, &one, &free, scored)
 }
 
 /// The NARX part of `summary.json`.
@@ -452,7 +457,18 @@ mod tests {
         let d = crate::data::Dataset::build(&l, &s).unwrap();
         let arx = Arx::fit(&d.train.x, &d.train.y, 2, 1).unwrap();
         let score: Vec<bool> = (0..l.rows()).map(|r| r >= l.rows().div_ceil(2)).collect();
-        let e = evaluate(&arx, &table, &spec(), &lags, &d.inputs, &d.outputs, &score);
+        let spec = spec();
+        let e = evaluate(
+            &arx,
+            &Series {
+                table: &table,
+                spec: &spec,
+                lags: &lags,
+                inputs: &d.inputs,
+                outputs: &d.outputs,
+            },
+            &score,
+        );
         assert!(e.free_run[0].fit_percent > 99.9, "{:?}", e.free_run);
         assert!(e.one_step[0].rms < 1e-5);
     }
@@ -471,15 +487,15 @@ mod tests {
         let (l, s) = lagged(&t, &spec(), &lags).unwrap();
         let d = crate::data::Dataset::build(&l, &s).unwrap();
         let score = vec![true; l.rows()];
-        let e = evaluate(
-            &Persistence,
-            &t,
-            &spec(),
-            &lags,
-            &d.inputs,
-            &d.outputs,
-            &score,
-        );
+        let spec = spec();
+        let series = Series {
+            table: &t,
+            spec: &spec,
+            lags: &lags,
+            inputs: &d.inputs,
+            outputs: &d.outputs,
+        };
+        let e = evaluate(&Persistence, &series, &score);
         assert!(e.free_run[0].fit_percent < e.one_step[0].fit_percent);
     }
 

@@ -132,31 +132,34 @@ where
     root.present().map_err(|e| e.to_string())
 }
 
+/// Draws with `$draw(root)` on an SVG and a bitmap canvas of 900 × 500 and writes
+/// `<stem>.svg` and `<stem>.png`; `$draw` is generic over the backend, hence a macro.
+macro_rules! write_svg_and_png {
+    ($stem:expr, $draw:expr) => {{
+        register_font();
+        let stem: &Path = $stem;
+        let failed = |path: &Path, message: String| Error::Output {
+            path: path.to_path_buf(),
+            source: std::io::Error::other(message),
+        };
+        let svg = stem.with_extension("svg");
+        let mut text = String::new();
+        $draw(SVGBackend::with_string(&mut text, (900, 500)).into_drawing_area())
+            .map_err(|e| failed(&svg, e))?;
+        crate::output::write_atomic(&svg, text.as_bytes())?;
+        let png = stem.with_extension("png");
+        let mut pixels = vec![0u8; 900 * 500 * 3];
+        $draw(BitMapBackend::with_buffer(&mut pixels, (900, 500)).into_drawing_area())
+            .map_err(|e| failed(&png, e))?;
+        let mut encoded = Vec::new();
+        image_png(&pixels, 900, 500, &mut encoded).map_err(|e| failed(&png, e))?;
+        crate::output::write_atomic(&png, &encoded)
+    }};
+}
+
 /// Writes `<stem>.svg` and `<stem>.png` (900 × 500).
 pub fn write(stem: &Path, chart: &Chart) -> Result<(), Error> {
-    register_font();
-    let failed = |path: &Path, message: String| Error::Output {
-        path: path.to_path_buf(),
-        source: std::io::Error::other(message),
-    };
-    let svg = stem.with_extension("svg");
-    let mut text = String::new();
-    draw(
-        SVGBackend::with_string(&mut text, (900, 500)).into_drawing_area(),
-        chart,
-    )
-    .map_err(|e| failed(&svg, e))?;
-    crate::output::write_atomic(&svg, text.as_bytes())?;
-    let png = stem.with_extension("png");
-    let mut pixels = vec![0u8; 900 * 500 * 3];
-    draw(
-        BitMapBackend::with_buffer(&mut pixels, (900, 500)).into_drawing_area(),
-        chart,
-    )
-    .map_err(|e| failed(&png, e))?;
-    let mut encoded = Vec::new();
-    image_png(&pixels, 900, 500, &mut encoded).map_err(|e| failed(&png, e))?;
-    crate::output::write_atomic(&png, &encoded)
+    write_svg_and_png!(stem, |root| draw(root, chart))
 }
 
 fn image_png(rgb: &[u8], w: u32, h: u32, out: &mut Vec<u8>) -> Result<(), String> {
@@ -177,11 +180,6 @@ pub fn heatmap(
     y_labels: &[String],
     values: &[Vec<Option<f64>>],
 ) -> Result<(), Error> {
-    register_font();
-    let failed = |path: &Path, message: String| Error::Output {
-        path: path.to_path_buf(),
-        source: std::io::Error::other(message),
-    };
     fn draw_map<DB: DrawingBackend>(
         root: DrawingArea<DB, plotters::coord::Shift>,
         title: &str,
@@ -249,32 +247,7 @@ pub fn heatmap(
         }
         root.present().map_err(|e| e.to_string())
     }
-    let svg = stem.with_extension("svg");
-    let mut text = String::new();
-    draw_map(
-        SVGBackend::with_string(&mut text, (900, 500)).into_drawing_area(),
-        title,
-        x_label,
-        y_label,
-        x_labels,
-        y_labels,
-        values,
-    )
-    .map_err(|e| failed(&svg, e))?;
-    crate::output::write_atomic(&svg, text.as_bytes())?;
-    let png = stem.with_extension("png");
-    let mut pixels = vec![0u8; 900 * 500 * 3];
-    draw_map(
-        BitMapBackend::with_buffer(&mut pixels, (900, 500)).into_drawing_area(),
-        title,
-        x_label,
-        y_label,
-        x_labels,
-        y_labels,
-        values,
-    )
-    .map_err(|e| failed(&png, e))?;
-    let mut encoded = Vec::new();
-    image_png(&pixels, 900, 500, &mut encoded).map_err(|e| failed(&png, e))?;
-    crate::output::write_atomic(&png, &encoded)
+    write_svg_and_png!(stem, |root| draw_map(
+        root, title, x_label, y_label, x_labels, y_labels, values
+    ))
 }

@@ -472,17 +472,14 @@ impl TrainJob {
                     layout: &layout,
                     weights: &weights,
                 };
-                let eval = |m: &dyn narx::Predictor| {
-                    narx::evaluate(
-                        m,
-                        &table,
-                        &self.spec,
-                        lags,
-                        &data.inputs,
-                        &data.outputs,
-                        &score,
-                    )
+                let series = narx::Series {
+                    table: &table,
+                    spec: &self.spec,
+                    lags,
+                    inputs: &data.inputs,
+                    outputs: &data.outputs,
                 };
+                let eval = |m: &dyn narx::Predictor| narx::evaluate(m, &series, &score);
                 Some(NarxReport {
                     lags: *lags,
                     network: eval(&net),

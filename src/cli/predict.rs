@@ -96,7 +96,7 @@ fn run_narx(
     narx: &psonn::model::NarxSpec,
 ) -> Result<(), Error> {
     use psonn::data::{DatasetSpec, Split};
-    use psonn::narx::{evaluate, NetPredictor};
+    use psonn::narx::{predictions, score, NetPredictor, Series};
     let outputs: Vec<String> = model.outputs.iter().map(|c| c.name.clone()).collect();
     let spec = DatasetSpec {
         inputs: narx.inputs.clone(),
@@ -121,23 +121,15 @@ fn run_narx(
         weights: &model.weights,
     };
     let all = vec![true; table.rows() - start];
-    let fits = evaluate(
-        &net,
-        &table,
-        &spec,
-        &narx.lags,
-        &model.inputs,
-        &model.outputs,
-        &all,
-    );
-    let (one, free) = psonn::narx::predictions(
-        &net,
-        &table,
-        &spec,
-        &narx.lags,
-        &model.inputs,
-        &model.outputs,
-    );
+    let series = Series {
+        table: &table,
+        spec: &spec,
+        lags: &narx.lags,
+        inputs: &model.inputs,
+        outputs: &model.outputs,
+    };
+    let (one, free) = predictions(&net, &series);
+    let fits = score(&series, &one, &free, &all);
     let mut csv = String::from("row");
     for y in &outputs {
         csv.push_str(&format!(",{y},{y}_pred,{y}_sim"));

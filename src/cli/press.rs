@@ -11,18 +11,13 @@ use psonn::{ConfigError, Error};
 
 use super::common::CommonArgs;
 
-/// Flags of `psonn simulate press`.
+/// The press, its load and the motion: shared by `simulate press` and `tune press`.
 #[derive(Args, Debug)]
-pub struct PressArgs {
-    #[command(flatten)]
-    common: CommonArgs,
+pub struct MotionArgs {
     /// conventional (constant crank speed), pendulum, ram (the built-in ram profile) or a CSV of
     /// ram knots (columns t [s], x [mm]).
     #[arg(long, default_value = "pendulum")]
     profile: String,
-    /// casff, cascade (no feed-forward), or both side by side.
-    #[arg(long, default_value = "both")]
-    control: String,
     /// Forming load near bottom dead centre, metric tons.
     #[arg(long, default_value_t = 50.0, allow_negative_numbers = true)]
     load_tons: f64,
@@ -32,13 +27,31 @@ pub struct PressArgs {
     /// Period of the pendulum profile, s.
     #[arg(long, default_value_t = 2.0, allow_negative_numbers = true)]
     period: f64,
+}
+
+impl MotionArgs {
+    /// The motion and the plant these flags describe.
+    pub fn setup(&self) -> Result<(Motion, PressParams), Error> {
+        setup(&self.profile, self.load_tons, self.spm, self.period)
+    }
+}
+
+/// Flags of `psonn simulate press`.
+#[derive(Args, Debug)]
+pub struct PressArgs {
+    #[command(flatten)]
+    common: CommonArgs,
+    #[command(flatten)]
+    motion: MotionArgs,
+    /// casff, cascade (no feed-forward), or both side by side.
+    #[arg(long, default_value = "both")]
+    control: String,
     /// Simulated time, s (default: two strokes, after 1 s of start-up for conventional).
     #[arg(long)]
     horizon: Option<f64>,
 }
 
-/// The motion, plant and runs these flags describe (shared with `tune press`).
-pub fn setup(
+fn setup(
     profile: &str,
     load_tons: f64,
     spm: f64,
@@ -127,7 +140,7 @@ pub fn print_table(results: &[PressResult]) {
 
 /// Runs `psonn simulate press`.
 pub fn run(args: PressArgs) -> Result<(), Error> {
-    let (motion, press) = setup(&args.profile, args.load_tons, args.spm, args.period)?;
+    let (motion, press) = args.motion.setup()?;
     let which = controls(&args.control)?;
     // The conventional profile starts with a speed step; it is measured from 1 s on, over whole
     // strokes by default (energy per stroke needs them: the ram's potential energy returns).

@@ -24,21 +24,11 @@ pub enum TuneCommand {
 pub struct PressTuneArgs {
     #[command(flatten)]
     common: CommonArgs,
-    /// conventional, pendulum, ram or a CSV of ram knots (see `simulate press`).
-    #[arg(long, default_value = "pendulum")]
-    profile: String,
+    #[command(flatten)]
+    motion: super::press::MotionArgs,
     /// casff or cascade: the controller whose gains are tuned.
     #[arg(long, default_value = "cascade")]
     control: String,
-    /// Forming load, metric tons.
-    #[arg(long, default_value_t = 50.0, allow_negative_numbers = true)]
-    load_tons: f64,
-    /// Strokes per minute of the conventional profile.
-    #[arg(long, default_value_t = 30.0, allow_negative_numbers = true)]
-    spm: f64,
-    /// Period of the pendulum profile, s.
-    #[arg(long, default_value_t = 2.0, allow_negative_numbers = true)]
-    period: f64,
     /// Swarm size.
     #[arg(long, default_value_t = 20)]
     particles: usize,
@@ -49,8 +39,7 @@ pub struct PressTuneArgs {
 
 fn run_press(args: PressTuneArgs) -> Result<(), Error> {
     use psonn::plants::casff::Control;
-    let (motion, press) =
-        super::press::setup(&args.profile, args.load_tons, args.spm, args.period)?;
+    let (motion, press) = args.motion.setup()?;
     let control = match args.control.as_str() {
         "casff" => Control::Casff,
         "cascade" => Control::Cascade,
