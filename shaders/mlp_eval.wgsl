@@ -8,7 +8,8 @@
 //   3 storage  ys: samples x outputs, normalised (read)
 //   4 storage  fitness: one per particle (read_write)
 //   5 storage  control: Control of the resident swarm; skipped when done (read)
-// Shape: one workgroup of LANES invocations per particle, 2-D grid (x + y * num_workgroups.x).
+// Shapes: mlp_eval, one workgroup of LANES invocations per particle (2-D grid, x + y * nwg.x);
+// mlp_eval_thread, one invocation per particle (64 per workgroup), for large swarms.
 // Invariants: lane t sums samples t, t + LANES, ... in order; lanes are tree-summed (t, t + s),
 // s = LANES/2 .. 1; no float atomics. Layers at most MAX_WIDTH wide (checked by the host).
 
@@ -52,6 +53,51 @@ fn layer_size(i: u32) -> u32 {
     return params.layers[i / 4u][i % 4u];
 }
 
+// Squared error of sample s, summed over the outputs in order (eqs. 3-6), for the particle
+// whose parameters start at `base`.
+fn sample_error(base: u32, s: u32) -> f32 {
+    let n_in0 = layer_size(0u);
+    let n_out_last = layer_size(params.weight_layers);
+    var a: array<f32, MAX_WIDTH>;
+    var b: array<f32, MAX_WIDTH>;
+    for (var i = 0u; i < n_in0; i++) {
+        a[i] = xs[s * n_in0 + i];
+    }
+    var offset = base;
+    for (var l = 0u; l < params.weight_layers; l++) {
+        let n_in = layer_size(l);
+        let n_out = layer_size(l + 1u);
+        let sigmoid = l + 1u < params.weight_layers || params.out_sigmoid != 0u;
+        for (var j = 0u; j < n_out; j++) {
+            let row = offset + j * (n_in + 1u);
+            var v = opaque(positions[row] * a[0]);
+            for (var i = 1u; i < n_in; i++) {
+                v = v + opaque(positions[row + i] * a[i]);
+            }
+            let net = v - positions[row + n_in];
+            // eq. (3) hidden, eq. (4) linear output.
+            if sigmoid {
+                b[j] = det_sigmoid(params.gain, net);
+            } else {
+                b[j] = net;
+            }
+        }
+        for (var j = 0u; j < n_out; j++) {
+            a[j] = b[j];
+        }
+        offset += (n_in + 1u) * n_out;
+    }
+    let e0 = a[0] - ys[s * n_out_last];
+    var e2 = opaque(e0 * e0);
+    for (var k = 1u; k < n_out_last; k++) {
+        let e = a[k] - ys[s * n_out_last + k];
+        e2 = e2 + opaque(e * e);
+    }
+    return e2;
+}
+
+// Workgroup per particle: lane t sums samples t, t + LANES, ...; a shared-memory tree of pairs
+// (t, t + s), s = LANES/2 .. 1, combines the lanes.
 @compute @workgroup_size(64)
 fn mlp_eval(
     @builtin(workgroup_id) wid: vec3<u32>,
@@ -68,47 +114,9 @@ fn mlp_eval(
     }
     let particle = params.first_particle + local;
     let base = particle * params.dims;
-    let n_in0 = layer_size(0u);
-    let n_out_last = layer_size(params.weight_layers);
-    var a: array<f32, MAX_WIDTH>;
-    var b: array<f32, MAX_WIDTH>;
     var acc = 0.0;
     for (var s = lane; s < params.samples; s += LANES) {
-        for (var i = 0u; i < n_in0; i++) {
-            a[i] = xs[s * n_in0 + i];
-        }
-        var offset = base;
-        for (var l = 0u; l < params.weight_layers; l++) {
-            let n_in = layer_size(l);
-            let n_out = layer_size(l + 1u);
-            let sigmoid = l + 1u < params.weight_layers || params.out_sigmoid != 0u;
-            for (var j = 0u; j < n_out; j++) {
-                let row = offset + j * (n_in + 1u);
-                var v = opaque(positions[row] * a[0]);
-                for (var i = 1u; i < n_in; i++) {
-                    v = v + opaque(positions[row + i] * a[i]);
-                }
-                let net = v - positions[row + n_in];
-                // eq. (3) hidden, eq. (4) linear output.
-                if sigmoid {
-                    b[j] = det_sigmoid(params.gain, net);
-                } else {
-                    b[j] = net;
-                }
-            }
-            for (var j = 0u; j < n_out; j++) {
-                a[j] = b[j];
-            }
-            offset += (n_in + 1u) * n_out;
-        }
-        // eqs. (5)-(6): squared errors over the outputs in order.
-        let e0 = a[0] - ys[s * n_out_last];
-        var e2 = opaque(e0 * e0);
-        for (var k = 1u; k < n_out_last; k++) {
-            let e = a[k] - ys[s * n_out_last + k];
-            e2 = e2 + opaque(e * e);
-        }
-        acc = acc + e2;
+        acc = acc + sample_error(base, s);
     }
     partial[lane] = acc;
     workgroupBarrier();
@@ -121,4 +129,32 @@ fn mlp_eval(
     if lane == 0u {
         fitness[particle] = opaque(0.5 * partial[0]);
     }
+}
+
+// Thread per particle (large swarms): the same lane partials, visited in the tree's in-order
+// leaf order (bit-reversed lane index), folded with a stack of pending subtrees so every sum is
+// the one the workgroup tree makes. Same numbers, no shared memory, no barriers.
+@compute @workgroup_size(64)
+fn mlp_eval_thread(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let local = gid.x + gid.y * nwg.x * 64u;
+    if control.done != 0u || local >= params.particles {
+        return;
+    }
+    let particle = params.first_particle + local;
+    let base = particle * params.dims;
+    var stack: array<f32, 7>;
+    for (var i = 0u; i < LANES; i++) {
+        let lane = reverseBits(i) >> 26u;
+        var v = 0.0;
+        for (var s = lane; s < params.samples; s += LANES) {
+            v = v + sample_error(base, s);
+        }
+        var level = 0u;
+        while ((i >> level) & 1u) == 1u {
+            v = stack[level] + v;
+            level++;
+        }
+        stack[level] = v;
+    }
+    fitness[particle] = opaque(0.5 * stack[6]);
 }

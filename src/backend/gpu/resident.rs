@@ -148,7 +148,7 @@ impl<'a> GpuSwarm<'a> {
             eval: bind(
                 ctx,
                 "mlp-eval",
-                &k.mlp_eval,
+                backend.eval_kernel(n).1,
                 &[
                     (0, &eval_params),
                     (1, &positions),
@@ -237,9 +237,10 @@ impl GpuSwarm<'_> {
     }
 
     fn dispatch_eval(&self, pass: &mut wgpu::ComputePass<'_>) {
-        pass.set_pipeline(&self.backend.kernels.mlp_eval);
+        let (shape, pipeline) = self.backend.eval_kernel(self.params.particles);
+        pass.set_pipeline(pipeline);
         pass.set_bind_group(0, &self.groups.eval, &[]);
-        let (x, y) = grid(self.particles(), self.max_groups());
+        let (x, y) = self.backend.eval_grid(shape, self.particles());
         pass.dispatch_workgroups(x, y, 1);
     }
 
