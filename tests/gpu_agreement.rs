@@ -359,3 +359,32 @@ fn check_pid(g: &GpuBackend, problem: &psonn_fallback::scara_pid::PidProblem) {
         }
     }
 }
+
+#[test]
+fn losing_the_device_mid_run_ends_the_run_with_an_error_naming_it() {
+    let Some(g) = gpu() else { return };
+    drop(g);
+    let own = GpuBackend::new(None, false).unwrap();
+    let net = layout(&[2, 20, 2], 1.0, OutputActivation::Linear);
+    let (data, _) = random_case(&mut StdRng::seed_from_u64(21), &[2, 20, 2], 60, 0, 1.0);
+    let cfg = PsoConfig {
+        particles: 20,
+        iterations: 100,
+        ..Default::default()
+    };
+    let mut swarm = own
+        .start_swarm(SwarmJob {
+            layout: &net,
+            train: &data,
+            params: cfg.swarm_params(1),
+            resume: None,
+        })
+        .unwrap();
+    swarm.run(5).unwrap();
+    own.destroy();
+    let e = swarm.run(5).unwrap_err().to_string();
+    assert!(
+        e.to_lowercase().contains("lost") || e.to_lowercase().contains("destroy"),
+        "{e}"
+    );
+}

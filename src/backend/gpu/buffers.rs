@@ -83,10 +83,9 @@ pub fn read_back(
             let _ = tx.send((i, r));
         });
     }
-    ctx.device
-        .poll(wgpu::PollType::wait_indefinitely())
-        .map_err(|e| BackendError::Internal(format!("waiting for the GPU: {e}")))?;
+    let polled = ctx.device.poll(wgpu::PollType::wait_indefinitely());
     ctx.check()?;
+    polled.map_err(|e| BackendError::Internal(format!("waiting for the GPU: {e}")))?;
     for _ in 0..staging.len() {
         let (i, r) = rx
             .recv()

@@ -118,6 +118,12 @@ impl GpuBackend {
         )
     }
 
+    /// Destroys the device now: every later call on it, and every swarm on it, ends with an error
+    /// that names the loss (a service shutting down a device, or a test of that path).
+    pub fn destroy(&self) {
+        self.ctx.device.destroy();
+    }
+
     /// The adapter's name.
     pub fn adapter_name(&self) -> &str {
         &self.ctx.adapter.name
