@@ -398,3 +398,51 @@ fn auto_backend_runs_everywhere_and_says_what_it_used() {
         assert!(String::from_utf8_lossy(&output.stderr).contains("notice: using the CPU backend"));
     }
 }
+
+#[test]
+fn bench_honours_budgets_and_reports_break_even() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = psonn()
+        .args([
+            "bench",
+            "--backend",
+            "cpu",
+            "--particles",
+            "10,40",
+            "--samples",
+            "30",
+            "--hidden",
+            "3,6",
+            "--budget-evaluations",
+            "400",
+            "--json",
+            "--out",
+        ])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let iterations: Vec<u64> = s["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["iterations"].as_u64().unwrap())
+        .collect();
+    assert_eq!(
+        iterations,
+        vec![40, 10, 40, 10],
+        "400 evaluations = 40 × 10 = 10 × 40"
+    );
+    assert_eq!(s["budget"]["kind"], "evaluations");
+    assert!(
+        s["break_even"].as_array().unwrap().is_empty(),
+        "no GPU row, no break-even"
+    );
+    let o = psonn()
+        .args(["bench", "--budget-seconds", "0"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--budget-seconds"));
+}

@@ -5,7 +5,7 @@ use clap::Args;
 use psonn::backend::cpu::CpuBackend;
 use psonn::backend::gpu::GpuBackend;
 use psonn::backend::{Backend, BackendChoice};
-use psonn::bench::{self, BenchPlan, BenchRow};
+use psonn::bench::{self, BenchPlan, BenchRow, Budget};
 use psonn::output::{create_dir, json, write_atomic};
 use psonn::{net, ConfigError, Error};
 
@@ -28,13 +28,37 @@ pub struct BenchArgs {
     /// Timed PSO iterations per case.
     #[arg(long, default_value_t = 20)]
     iterations: u32,
+    /// Instead of --iterations: as many iterations as fit in this many seconds per case.
+    #[arg(
+        long,
+        value_name = "S",
+        conflicts_with = "budget_evaluations",
+        allow_negative_numbers = true
+    )]
+    budget_seconds: Option<f64>,
+    /// Instead of --iterations: about this many network evaluations per case.
+    #[arg(long, value_name = "E")]
+    budget_evaluations: Option<u64>,
+    /// Hidden sizes for the template --layers-template (instead of --layers).
+    #[arg(long, value_delimiter = ',', value_name = "H,H,...")]
+    hidden: Vec<usize>,
+    /// Layer list with H, used with --hidden.
+    #[arg(long, default_value = "2,H,2")]
+    layers_template: String,
 }
 
 fn print_row(r: &BenchRow) {
+    let layers = r
+        .layers
+        .iter()
+        .map(|n| n.to_string())
+        .collect::<Vec<_>>()
+        .join("-");
     println!(
-        "{:<12} {:<34} {:>9} {:>8} {:>14.4e} {:>14.3e} {:>9}",
+        "{:<12} {:<34} {:<9} {:>9} {:>8} {:>14.4e} {:>14.3e} {:>9}",
         r.backend,
         r.adapter,
+        layers,
         r.particles,
         r.samples,
         r.forward_passes_per_s,
@@ -47,11 +71,24 @@ fn print_row(r: &BenchRow) {
 /// Runs `psonn bench`: `--backend auto` measures the CPU and, where an adapter exists, the GPU;
 /// `cpu` or `gpu` one of them. Writes `bench.json` into `--out`.
 pub fn run(args: BenchArgs) -> Result<(), Error> {
+    let networks = if args.hidden.is_empty() {
+        vec![net::parse_layers(&args.layers)?]
+    } else {
+        args.hidden
+            .iter()
+            .map(|h| net::parse_layers(&args.layers_template.replace('H', &h.to_string())))
+            .collect::<Result<_, _>>()?
+    };
+    let budget = match (args.budget_seconds, args.budget_evaluations) {
+        (Some(s), _) => Budget::Seconds(s),
+        (None, Some(e)) => Budget::Evaluations(e),
+        (None, None) => Budget::Iterations(args.iterations),
+    };
     let plan = BenchPlan {
-        layers: net::parse_layers(&args.layers)?,
+        networks,
         particles: args.particles.clone(),
         samples: args.samples.clone(),
-        iterations: args.iterations,
+        budget,
         seed: args.common.seed_or(1),
     };
     plan.validate()?;
@@ -78,8 +115,15 @@ pub fn run(args: BenchArgs) -> Result<(), Error> {
     let human = !args.common.json && !args.common.quiet;
     if human {
         println!(
-            "{:<12} {:<34} {:>9} {:>8} {:>14} {:>14} {:>9}",
-            "kind", "adapter", "particles", "samples", "fwd passes/s", "s/iteration", "vs cpu"
+            "{:<12} {:<34} {:<9} {:>9} {:>8} {:>14} {:>14} {:>9}",
+            "kind",
+            "adapter",
+            "network",
+            "particles",
+            "samples",
+            "fwd passes/s",
+            "s/iteration",
+            "vs cpu"
         );
     }
     let rows = bench::run(&plan, &backends, &mut |r| {
@@ -87,10 +131,26 @@ pub fn run(args: BenchArgs) -> Result<(), Error> {
             print_row(r)
         }
     })?;
+    let even = bench::break_even(&rows);
+    if human {
+        for b in &even {
+            match b.particles {
+                Some(p) => println!(
+                    "break-even {:?} × {} samples: the GPU is faster from {p} particles",
+                    b.layers, b.samples
+                ),
+                None => println!(
+                    "break-even {:?} × {} samples: the GPU was faster at no measured size",
+                    b.layers, b.samples
+                ),
+            }
+        }
+    }
+    let report = serde_json::json!({ "budget": plan.budget, "rows": rows, "break_even": even });
     let out = create_dir(&args.common.out_dir("runs/bench"))?;
-    write_atomic(&out.join("bench.json"), json(&rows).as_bytes())?;
+    write_atomic(&out.join("bench.json"), json(&report).as_bytes())?;
     if args.common.json {
-        println!("{}", json(&rows));
+        println!("{}", json(&report));
     }
     Ok(())
 }
