@@ -65,7 +65,7 @@ impl BenchPlan {
             Budget::Seconds(s) if !(s.is_finite() && s > 0.0 && s <= 3600.0) => Err(
                 ConfigError::new("budget-seconds", format!("must be in (0, 3600], got {s}")),
             ),
-            Budget::Evaluations(e) if e == 0 => {
+            Budget::Evaluations(0) => {
                 Err(ConfigError::new("budget-evaluations", "must be positive"))
             }
             _ => Ok(()),
