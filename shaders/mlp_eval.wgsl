@@ -7,7 +7,8 @@
 //   2 storage  xs: samples x inputs, normalised (read)
 //   3 storage  ys: samples x outputs, normalised (read)
 //   4 storage  fitness: one per particle (read_write)
-//   5 storage  control: Control of the resident swarm; skipped when done (read)
+//   5 storage  control: one Control per swarm of the batch; a done swarm is skipped (read)
+//   6 storage  swarm_of: the swarm of each particle (read)
 // Shapes: mlp_eval, one workgroup of LANES invocations per particle (2-D grid, x + y * nwg.x);
 // mlp_eval_thread, one invocation per particle (64 per workgroup), for large swarms.
 // Invariants: lane t sums samples t, t + LANES, ... in order; lanes are tree-summed (t, t + s),
@@ -40,7 +41,8 @@ struct Control {
 @group(0) @binding(2) var<storage, read> xs: array<f32>;
 @group(0) @binding(3) var<storage, read> ys: array<f32>;
 @group(0) @binding(4) var<storage, read_write> fitness: array<f32>;
-@group(0) @binding(5) var<storage, read> control: Control;
+@group(0) @binding(5) var<storage, read> control: array<Control>;
+@group(0) @binding(6) var<storage, read> swarm_of: array<u32>;
 
 var<workgroup> partial: array<f32, LANES>;
 var<workgroup> wg_done: u32;
@@ -104,12 +106,15 @@ fn mlp_eval(
     @builtin(num_workgroups) nwg: vec3<u32>,
     @builtin(local_invocation_index) lane: u32,
 ) {
-    if lane == 0u {
-        wg_done = control.done;
-    }
-    let done = workgroupUniformLoad(&wg_done);
     let local = wid.x + wid.y * nwg.x;
-    if done != 0u || local >= params.particles {
+    if lane == 0u {
+        var done = 1u;
+        if local < params.particles {
+            done = control[swarm_of[params.first_particle + local]].done;
+        }
+        wg_done = done;
+    }
+    if workgroupUniformLoad(&wg_done) != 0u {
         return;
     }
     let particle = params.first_particle + local;
@@ -137,10 +142,13 @@ fn mlp_eval(
 @compute @workgroup_size(64)
 fn mlp_eval_thread(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let local = gid.x + gid.y * nwg.x * 64u;
-    if control.done != 0u || local >= params.particles {
+    if local >= params.particles {
         return;
     }
     let particle = params.first_particle + local;
+    if control[swarm_of[particle]].done != 0u {
+        return;
+    }
     let base = particle * params.dims;
     var stack: array<f32, 7>;
     for (var i = 0u; i < LANES; i++) {

@@ -8,13 +8,19 @@
 //   2 storage  fitness: this iteration's E_T per particle (read)
 //   3 storage  pbest: personal best positions (read_write)
 //   4 storage  pbest_fitness (read_write)
-//   5 storage  control: Control (read_write)
-//   6 storage  history: global best after iteration i at [i % history_slots] (read_write)
-//   7 storage  social: ring social best per particle (read_write)
+//   5 storage  control: one Control per swarm of the batch (read_write)
+//   6 storage  history: swarm s's global best after iteration i at [s * slots + i % slots]
+//   7 storage  social: ring social best per particle, a global index (read_write)
+//   8 storage  swarm_of: the swarm of each particle (read)
+//   9 uniform  Swarms: per swarm (first particle, particles, seed low, seed high)
+// Shapes: begin_iteration one invocation per swarm; gbest_reduce one workgroup per swarm;
+// pbest_update and ring_social one invocation per particle. Indices in Control are local to
+// the swarm.
 // Invariants: the global best is the minimum of (fitness, index) in a total order (NaN last,
 // ties to the lowest index), so any reduction tree gives the CPU's answer; no float atomics.
 
 const REDUCE_LANES: u32 = 256u;
+const MAX_SWARMS: u32 = 256u;
 
 struct BestsParams {
     particles: u32,
@@ -24,7 +30,11 @@ struct BestsParams {
     radius: u32,
     has_target: u32,
     target_fitness: f32,
-    pad0: u32,
+    swarms: u32,
+}
+
+struct Swarms {
+    info: array<vec4<u32>, MAX_SWARMS>,
 }
 
 struct Control {
@@ -39,9 +49,11 @@ struct Control {
 @group(0) @binding(2) var<storage, read> fitness: array<f32>;
 @group(0) @binding(3) var<storage, read_write> pbest: array<f32>;
 @group(0) @binding(4) var<storage, read_write> pbest_fitness: array<f32>;
-@group(0) @binding(5) var<storage, read_write> control: Control;
+@group(0) @binding(5) var<storage, read_write> control: array<Control>;
 @group(0) @binding(6) var<storage, read_write> history: array<f32>;
 @group(0) @binding(7) var<storage, read_write> social: array<u32>;
+@group(0) @binding(8) var<storage, read> swarm_of: array<u32>;
+@group(0) @binding(9) var<uniform> swarms: Swarms;
 
 var<workgroup> best_f: array<f32, REDUCE_LANES>;
 var<workgroup> best_i: array<u32, REDUCE_LANES>;
@@ -60,17 +72,21 @@ fn before(fa: f32, ia: u32, fb: f32, ib: u32) -> bool {
     return ia < ib;
 }
 
-@compute @workgroup_size(1)
-fn begin_iteration() {
-    if control.done == 0u {
-        control.iteration = control.iteration + 1u;
+@compute @workgroup_size(64)
+fn begin_iteration(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let s = gid.x;
+    if s < params.swarms && control[s].done == 0u {
+        control[s].iteration = control[s].iteration + 1u;
     }
 }
 
 @compute @workgroup_size(64)
 fn pbest_update(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let i = gid.x + gid.y * nwg.x * 64u;
-    if control.done != 0u || i >= params.particles {
+    if i >= params.particles {
+        return;
+    }
+    if control[swarm_of[i]].done != 0u {
         return;
     }
     let f = fitness[i];
@@ -83,17 +99,24 @@ fn pbest_update(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_work
 }
 
 @compute @workgroup_size(256)
-fn gbest_reduce(@builtin(local_invocation_index) lane: u32) {
+fn gbest_reduce(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lane: u32) {
+    let s = wid.x;
     if lane == 0u {
-        wg_done = control.done;
+        var done = 1u;
+        if s < params.swarms {
+            done = control[s].done;
+        }
+        wg_done = done;
     }
     if workgroupUniformLoad(&wg_done) != 0u {
         return;
     }
-    var f = pbest_fitness[0];
+    let first = swarms.info[s].x;
+    let count = swarms.info[s].y;
+    var f = pbest_fitness[first];
     var idx = 0u;
-    for (var i = lane; i < params.particles; i += REDUCE_LANES) {
-        let fi = pbest_fitness[i];
+    for (var i = lane; i < count; i += REDUCE_LANES) {
+        let fi = pbest_fitness[first + i];
         if before(fi, i, f, idx) {
             f = fi;
             idx = i;
@@ -110,30 +133,33 @@ fn gbest_reduce(@builtin(local_invocation_index) lane: u32) {
         workgroupBarrier();
     }
     if lane == 0u {
-        let it = control.iteration;
-        control.gbest_index = best_i[0];
-        control.gbest_fitness = best_f[0];
-        history[it % params.history_slots] = best_f[0];
+        let it = control[s].iteration;
+        control[s].gbest_index = best_i[0];
+        control[s].gbest_fitness = best_f[0];
+        history[s * params.history_slots + it % params.history_slots] = best_f[0];
         if it >= params.total_iterations || (params.has_target != 0u && best_f[0] <= params.target_fitness) {
-            control.done = 1u;
+            control[s].done = 1u;
         }
     }
 }
 
 @compute @workgroup_size(64)
 fn ring_social(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    let i = gid.x + gid.y * nwg.x * 64u;
-    if i >= params.particles {
+    let g = gid.x + gid.y * nwg.x * 64u;
+    if g >= params.particles {
         return;
     }
-    let n = params.particles;
+    let info = swarms.info[swarm_of[g]];
+    let first = info.x;
+    let n = info.y;
+    let i = g - first;
     let r = min(params.radius, n / 2u);
     var best = (i + n - r) % n;
     for (var o = 1u; o <= 2u * r; o++) {
         let j = (i + n - r + o) % n;
-        if before(pbest_fitness[j], j, pbest_fitness[best], best) {
+        if before(pbest_fitness[first + j], j, pbest_fitness[first + best], best) {
             best = j;
         }
     }
-    social[i] = best;
+    social[g] = first + best;
 }

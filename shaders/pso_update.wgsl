@@ -7,19 +7,24 @@
 //   2 storage  velocities: particles x dims (read_write)
 //   3 storage  pbest: personal best positions, particles x dims (read)
 //   4 storage  social: index of each particle's social best (ring topology) (read)
-//   5 storage  control: Control (iteration already advanced; skipped when done) (read)
+//   5 storage  control: one Control per swarm (iteration already advanced; done: skipped) (read)
 //   6 storage  inertia: w of iteration i at [i % INERTIA_SLOTS] (read)
+//   7 storage  swarm_of: the swarm of each particle (read)
+//   8 uniform  Swarms: per swarm (first particle, particles, seed low, seed high)
 // Shape: one invocation per (particle, dimension pair), 64 per workgroup, 2-D grid.
 // Invariants: (r1, r2) of dimension d are words 2(d mod 2), 2(d mod 2)+1 of the Philox draw
-// (pair d/2, particle, iteration, STREAM_UPDATE) under the seed.
+// (pair d/2, particle index within its swarm, iteration, STREAM_UPDATE) under the swarm's seed,
+// so a swarm in a batch moves exactly as it would alone.
+
+const MAX_SWARMS: u32 = 256u;
 
 struct UpdateParams {
     particles: u32,
     dims: u32,
     pairs: u32,
     global_topology: u32,
-    seed_lo: u32,
-    seed_hi: u32,
+    pad_a: u32,
+    pad_b: u32,
     zero: u32,
     inertia_slots: u32,
     c1: f32,
@@ -44,8 +49,14 @@ struct Control {
 @group(0) @binding(2) var<storage, read_write> velocities: array<f32>;
 @group(0) @binding(3) var<storage, read> pbest: array<f32>;
 @group(0) @binding(4) var<storage, read> social: array<u32>;
-@group(0) @binding(5) var<storage, read> control: Control;
+struct Swarms {
+    info: array<vec4<u32>, MAX_SWARMS>,
+}
+
+@group(0) @binding(5) var<storage, read> control: array<Control>;
 @group(0) @binding(6) var<storage, read> inertia: array<f32>;
+@group(0) @binding(7) var<storage, read> swarm_of: array<u32>;
+@group(0) @binding(8) var<uniform> swarms: Swarms;
 
 fn opaque_zero() -> u32 {
     return params.zero;
@@ -63,20 +74,23 @@ fn update_dimension(w: f32, x: f32, v: f32, p: f32, g: f32, r1: f32, r2: f32) ->
 
 @compute @workgroup_size(64)
 fn pso_update(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    if control.done != 0u {
-        return;
-    }
     let index = gid.x + gid.y * nwg.x * 64u;
     let particle = index / params.pairs;
     let pair = index % params.pairs;
     if particle >= params.particles {
         return;
     }
-    let iteration = control.iteration;
+    let swarm = swarm_of[particle];
+    let c = control[swarm];
+    if c.done != 0u {
+        return;
+    }
+    let info = swarms.info[swarm];
+    let iteration = c.iteration;
     let w = inertia[iteration % params.inertia_slots];
-    let r = philox4x32_10(vec4<u32>(pair, particle, iteration, STREAM_UPDATE), vec2<u32>(params.seed_lo, params.seed_hi));
+    let r = philox4x32_10(vec4<u32>(pair, particle - info.x, iteration, STREAM_UPDATE), vec2<u32>(info.z, info.w));
     let words = array<u32, 4>(r.x, r.y, r.z, r.w);
-    let g = select(social[particle], control.gbest_index, params.global_topology != 0u);
+    let g = select(social[particle], info.x + c.gbest_index, params.global_topology != 0u);
     for (var half = 0u; half < 2u; half++) {
         let d = 2u * pair + half;
         if d < params.dims {

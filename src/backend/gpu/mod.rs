@@ -230,6 +230,8 @@ impl Backend for GpuBackend {
             let params = uniform(ctx, "eval-params", bytemuck::bytes_of(&params));
             let pos = storage(ctx, "positions", bytes_of(chunk));
             let fit = storage(ctx, "fitness", &vec![0u8; n * 4]);
+            // One pseudo-swarm that is never done.
+            let swarm_of = storage(ctx, "swarm-of", &vec![0u8; n * 4]);
             let group = bind(
                 ctx,
                 "mlp-eval",
@@ -241,6 +243,7 @@ impl Backend for GpuBackend {
                     (3, &ys),
                     (4, &fit),
                     (5, &control),
+                    (6, &swarm_of),
                 ],
             );
             let mut encoder = ctx.device.create_command_encoder(&Default::default());

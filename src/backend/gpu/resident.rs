@@ -1,15 +1,22 @@
-//! A swarm resident on the device: positions, velocities, personal bests, the data and the
-//! control word stay in device memory; the host submits up to [`HISTORY_SLOTS`] iterations per
-//! command buffer and reads back only the control word and the global-best history.
+//! Swarms resident on the device: positions, velocities, personal bests, the data and one
+//! control word per swarm stay in device memory; the host submits up to [`HISTORY_SLOTS`]
+//! iterations per command buffer and reads back only the control words and the global-best
+//! histories.
+//!
+//! A batch holds several swarms that share a network, data and settings but not necessarily
+//! seeds or sizes: their particles are laid end to end and every kernel looks up its particle's
+//! swarm, so one dispatch serves them all and each swarm moves exactly as it would alone.
 
 use psonn_fallback::pso_update::initial_position;
 use psonn_fallback::{philox, SwarmParams, SwarmState, Topology};
 
 use super::buffers::{bind, grid, read_back, storage, uniform};
-use super::uniforms::{BestsParams, Control, UpdateParams};
+use super::uniforms::{BestsParams, Control, SwarmsUniform, UpdateParams, MAX_SWARMS};
 use super::{bytes_of, padded, GpuBackend};
 use crate::backend::{ResidentSwarm, SwarmJob};
+use crate::data::Samples;
 use crate::error::BackendError;
+use crate::net::MlpLayout;
 
 /// Iterations per submission; also the size of the history and inertia rings.
 pub const HISTORY_SLOTS: u32 = 256;
@@ -23,10 +30,15 @@ struct Groups {
     ring: wgpu::BindGroup,
 }
 
-/// The device-resident swarm.
-pub struct GpuSwarm<'a> {
+/// Swarms on the device, run together.
+pub struct GpuBatch<'a> {
     backend: &'a GpuBackend,
+    /// The shared settings (of the first swarm; seeds and sizes are per swarm).
     params: SwarmParams,
+    /// Particles of each swarm.
+    sizes: Vec<usize>,
+    /// First particle of each swarm.
+    firsts: Vec<usize>,
     dims: usize,
     positions: wgpu::Buffer,
     velocities: wgpu::Buffer,
@@ -36,101 +48,186 @@ pub struct GpuSwarm<'a> {
     history: wgpu::Buffer,
     inertia: wgpu::Buffer,
     groups: Groups,
-    host: Control,
+    host: Vec<Control>,
 }
 
-impl<'a> GpuSwarm<'a> {
-    /// Uploads (or initialises) the swarm and evaluates it.
-    pub fn new(backend: &'a GpuBackend, job: SwarmJob<'a>) -> Result<Self, BackendError> {
-        let (layout, data, params) = (job.layout, job.train, job.params);
+/// True when two swarms can share a batch: all settings equal but seed and size.
+fn compatible(a: &SwarmParams, b: &SwarmParams) -> bool {
+    SwarmParams {
+        seed: 0,
+        particles: 0,
+        ..a.clone()
+    } == SwarmParams {
+        seed: 0,
+        particles: 0,
+        ..b.clone()
+    }
+}
+
+fn initial_state(p: &SwarmParams, dims: usize) -> SwarmState {
+    let key = philox::key(p.seed);
+    let n = p.particles;
+    let mut positions = vec![0.0; n * dims];
+    for (i, x) in positions.chunks_exact_mut(dims).enumerate() {
+        initial_position(key, i as u32, p.init_min, p.init_max, x);
+    }
+    SwarmState {
+        iteration: 0,
+        velocities: vec![0.0; n * dims],
+        pbest_positions: positions.clone(),
+        positions,
+        pbest_fitness: vec![f32::INFINITY; n],
+        gbest_index: 0,
+        gbest_fitness: f32::INFINITY,
+    }
+}
+
+impl<'a> GpuBatch<'a> {
+    /// Uploads (or initialises) the swarms of `params` (with `resume` states where given) on
+    /// one network and data set, and evaluates the new ones.
+    pub fn new(
+        backend: &'a GpuBackend,
+        layout: &MlpLayout,
+        data: &Samples,
+        params: &[SwarmParams],
+        resume: Vec<Option<SwarmState>>,
+    ) -> Result<Self, BackendError> {
+        let first = params
+            .first()
+            .ok_or_else(|| BackendError::Internal("an empty batch".into()))?;
+        if params.len() > MAX_SWARMS {
+            return Err(BackendError::Internal(format!(
+                "{} swarms in one batch; at most {MAX_SWARMS}",
+                params.len()
+            )));
+        }
+        if let Some(p) = params.iter().find(|p| !compatible(first, p)) {
+            return Err(BackendError::Internal(format!("swarms of one batch must share every setting but seed and size: {p:?} vs {first:?}")));
+        }
         let dims = layout.params();
-        let n = params.particles;
-        let swarm_bytes = (n * dims * 4) as u64;
-        backend.fits("the swarm's positions", swarm_bytes)?;
+        let sizes: Vec<usize> = params.iter().map(|p| p.particles).collect();
+        let firsts: Vec<usize> = sizes
+            .iter()
+            .scan(0, |acc, &n| {
+                let f = *acc;
+                *acc += n;
+                Some(f)
+            })
+            .collect();
+        let total: usize = sizes.iter().sum();
+        backend.fits("the swarms' positions", (total * dims * 4) as u64)?;
         backend.fits("the training inputs", (data.x.len() * 4) as u64)?;
         backend.fits("the training targets", (data.y.len() * 4) as u64)?;
         let ctx = &backend.ctx;
-        let resumed = job.resume.is_some();
-        let state = match job.resume {
-            Some(s) => s,
-            None => {
-                let key = philox::key(params.seed);
-                let mut positions = vec![0.0; n * dims];
-                for (i, x) in positions.chunks_exact_mut(dims).enumerate() {
-                    initial_position(key, i as u32, params.init_min, params.init_max, x);
+        let mut resumed = vec![false; params.len()];
+        let states: Vec<SwarmState> = params
+            .iter()
+            .zip(resume)
+            .enumerate()
+            .map(|(k, (p, r))| match r {
+                Some(s) => {
+                    resumed[k] = true;
+                    s
                 }
-                SwarmState {
-                    iteration: 0,
-                    velocities: vec![0.0; n * dims],
-                    pbest_positions: positions.clone(),
-                    positions,
-                    pbest_fitness: vec![f32::INFINITY; n],
-                    gbest_index: 0,
-                    gbest_fitness: f32::INFINITY,
+                None => initial_state(p, dims),
+            })
+            .collect();
+        let cat = |f: &dyn Fn(&SwarmState) -> &Vec<f32>| -> Vec<f32> {
+            states.iter().flat_map(|s| f(s).iter().copied()).collect()
+        };
+        let host: Vec<Control> = states
+            .iter()
+            .zip(params)
+            .zip(&resumed)
+            .map(|((s, p), &r)| {
+                let done = s.iteration >= p.iterations
+                    || p.target_fitness.is_some_and(|t| s.gbest_fitness <= t);
+                Control {
+                    iteration: s.iteration,
+                    done: (r && done) as u32,
+                    gbest_index: s.gbest_index,
+                    gbest_fitness: s.gbest_fitness,
                 }
-            }
+            })
+            .collect();
+        let swarm_of: Vec<u32> = sizes
+            .iter()
+            .enumerate()
+            .flat_map(|(k, &n)| std::iter::repeat_n(k as u32, n))
+            .collect();
+        let mut info = SwarmsUniform {
+            info: [[0; 4]; MAX_SWARMS],
         };
-        let done = state.iteration >= params.iterations
-            || params
-                .target_fitness
-                .is_some_and(|t| state.gbest_fitness <= t);
-        let control_init = Control {
-            iteration: state.iteration,
-            done: (resumed && done) as u32,
-            gbest_index: state.gbest_index,
-            gbest_fitness: state.gbest_fitness,
-        };
-        let positions = storage(ctx, "positions", bytes_of(&state.positions));
-        let velocities = storage(ctx, "velocities", bytes_of(&state.velocities));
-        let pbest = storage(ctx, "pbest", bytes_of(&state.pbest_positions));
-        let pbest_fitness = storage(ctx, "pbest-fitness", bytes_of(&state.pbest_fitness));
-        let fitness = storage(ctx, "fitness", &vec![0u8; n * 4]);
-        let social = storage(ctx, "social", &vec![0u8; n * 4]);
-        let control = storage(ctx, "control", bytemuck::bytes_of(&control_init));
-        let history = storage(ctx, "history", &vec![0u8; HISTORY_SLOTS as usize * 4]);
+        for (k, p) in params.iter().enumerate() {
+            info.info[k] = [
+                firsts[k] as u32,
+                sizes[k] as u32,
+                p.seed as u32,
+                (p.seed >> 32) as u32,
+            ];
+        }
+        let positions = storage(ctx, "positions", bytes_of(&cat(&|s| &s.positions)));
+        let velocities = storage(ctx, "velocities", bytes_of(&cat(&|s| &s.velocities)));
+        let pbest = storage(ctx, "pbest", bytes_of(&cat(&|s| &s.pbest_positions)));
+        let pbest_fitness = storage(ctx, "pbest-fitness", bytes_of(&cat(&|s| &s.pbest_fitness)));
+        let fitness = storage(ctx, "fitness", &vec![0u8; total * 4]);
+        let social = storage(ctx, "social", &vec![0u8; total * 4]);
+        let control = storage(ctx, "control", bytemuck::cast_slice(&host));
+        let swarm_of = storage(ctx, "swarm-of", bytemuck::cast_slice(&swarm_of));
+        let swarms = uniform(ctx, "swarms", bytemuck::bytes_of(&info));
+        let history = storage(
+            ctx,
+            "history",
+            &vec![0u8; params.len() * HISTORY_SLOTS as usize * 4],
+        );
         let inertia = storage(ctx, "inertia", &vec![0u8; HISTORY_SLOTS as usize * 4]);
         let xs = storage(ctx, "xs", &padded(&data.x));
         let ys = storage(ctx, "ys", &padded(&data.y));
         let eval_params = uniform(
             ctx,
             "eval-params",
-            bytemuck::bytes_of(&GpuBackend::eval_params(layout, n as u32, 0, data.len)),
+            bytemuck::bytes_of(&GpuBackend::eval_params(layout, total as u32, 0, data.len)),
         );
-        let (global, radius) = match params.topology {
+        let (global, radius) = match first.topology {
             Topology::Global => (1, 0),
             Topology::Ring { radius } => (0, radius),
         };
         let update_params = UpdateParams {
-            particles: n as u32,
+            particles: total as u32,
             dims: dims as u32,
             pairs: dims.div_ceil(2) as u32,
             global_topology: global,
-            seed_lo: params.seed as u32,
-            seed_hi: (params.seed >> 32) as u32,
+            pad_a: 0,
+            pad_b: 0,
             zero: 0,
             inertia_slots: HISTORY_SLOTS,
-            c1: params.c1,
-            c2: params.c2,
-            v_max: params.v_max,
-            x_min: params.x_min,
-            x_max: params.x_max,
+            c1: first.c1,
+            c2: first.c2,
+            v_max: first.v_max,
+            x_min: first.x_min,
+            x_max: first.x_max,
             pad: [0; 3],
         };
         let update_params = uniform(ctx, "update-params", bytemuck::bytes_of(&update_params));
         let bests_params = BestsParams {
-            particles: n as u32,
+            particles: total as u32,
             dims: dims as u32,
-            total_iterations: params.iterations,
+            total_iterations: first.iterations,
             history_slots: HISTORY_SLOTS,
             radius,
-            has_target: params.target_fitness.is_some() as u32,
-            target: params.target_fitness.unwrap_or(0.0),
-            pad: 0,
+            has_target: first.target_fitness.is_some() as u32,
+            target: first.target_fitness.unwrap_or(0.0),
+            swarms: params.len() as u32,
         };
         let bests_params = uniform(ctx, "bests-params", bytemuck::bytes_of(&bests_params));
         let k = &backend.kernels;
         let groups = Groups {
-            begin: bind(ctx, "begin-iteration", &k.begin_iteration, &[(5, &control)]),
+            begin: bind(
+                ctx,
+                "begin-iteration",
+                &k.begin_iteration,
+                &[(0, &bests_params), (5, &control)],
+            ),
             update: bind(
                 ctx,
                 "pso-update",
@@ -143,12 +240,14 @@ impl<'a> GpuSwarm<'a> {
                     (4, &social),
                     (5, &control),
                     (6, &inertia),
+                    (7, &swarm_of),
+                    (8, &swarms),
                 ],
             ),
             eval: bind(
                 ctx,
                 "mlp-eval",
-                backend.eval_kernel(n).1,
+                backend.eval_kernel(total).1,
                 &[
                     (0, &eval_params),
                     (1, &positions),
@@ -156,11 +255,12 @@ impl<'a> GpuSwarm<'a> {
                     (3, &ys),
                     (4, &fitness),
                     (5, &control),
+                    (6, &swarm_of),
                 ],
             ),
             bests: bind(
                 ctx,
-                "pbest-gbest",
+                "pbest-update",
                 &k.pbest_update,
                 &[
                     (0, &bests_params),
@@ -169,6 +269,7 @@ impl<'a> GpuSwarm<'a> {
                     (3, &pbest),
                     (4, &pbest_fitness),
                     (5, &control),
+                    (8, &swarm_of),
                 ],
             ),
             gbest: bind(
@@ -180,18 +281,27 @@ impl<'a> GpuSwarm<'a> {
                     (4, &pbest_fitness),
                     (5, &control),
                     (6, &history),
+                    (9, &swarms),
                 ],
             ),
             ring: bind(
                 ctx,
                 "ring-social",
                 &k.ring_social,
-                &[(0, &bests_params), (4, &pbest_fitness), (7, &social)],
+                &[
+                    (0, &bests_params),
+                    (4, &pbest_fitness),
+                    (7, &social),
+                    (8, &swarm_of),
+                    (9, &swarms),
+                ],
             ),
         };
-        let mut swarm = Self {
+        let mut batch = Self {
             backend,
-            params,
+            params: first.clone(),
+            sizes,
+            firsts,
             dims,
             positions,
             velocities,
@@ -201,31 +311,32 @@ impl<'a> GpuSwarm<'a> {
             history,
             inertia,
             groups,
-            host: control_init,
+            host,
         };
         let mut encoder = ctx.device.create_command_encoder(&Default::default());
-        if !resumed {
-            // Iteration 0: evaluate the initial swarm; the personal bests are the positions.
+        if resumed.iter().any(|r| !r) {
+            // Iteration 0 of the new swarms: evaluate; their personal bests are their positions.
             {
                 let mut pass = encoder.begin_compute_pass(&Default::default());
-                swarm.dispatch_eval(&mut pass);
+                batch.dispatch_eval(&mut pass);
             }
-            encoder.copy_buffer_to_buffer(&fitness, 0, &swarm.pbest_fitness, 0, (n * 4) as u64);
+            for (k, _) in resumed.iter().enumerate().filter(|(_, r)| !**r) {
+                let (off, n) = ((batch.firsts[k] * 4) as u64, (batch.sizes[k] * 4) as u64);
+                encoder.copy_buffer_to_buffer(&fitness, off, &batch.pbest_fitness, off, n);
+            }
             let mut pass = encoder.begin_compute_pass(&Default::default());
-            swarm.dispatch_gbest(&mut pass);
+            batch.dispatch_gbest(&mut pass);
         }
         if global == 0 {
             let mut pass = encoder.begin_compute_pass(&Default::default());
-            swarm.dispatch_ring(&mut pass);
+            batch.dispatch_ring(&mut pass);
         }
-        swarm.host = swarm.read_control(encoder)?;
-        Ok(swarm)
+        batch.host = batch.read_control(encoder)?;
+        Ok(batch)
     }
-}
 
-impl GpuSwarm<'_> {
-    fn particles(&self) -> u32 {
-        self.params.particles as u32
+    fn total(&self) -> u32 {
+        self.sizes.iter().sum::<usize>() as u32
     }
 
     fn max_groups(&self) -> u32 {
@@ -237,42 +348,42 @@ impl GpuSwarm<'_> {
     }
 
     fn dispatch_eval(&self, pass: &mut wgpu::ComputePass<'_>) {
-        let (shape, pipeline) = self.backend.eval_kernel(self.params.particles);
+        let (shape, pipeline) = self.backend.eval_kernel(self.total() as usize);
         pass.set_pipeline(pipeline);
         pass.set_bind_group(0, &self.groups.eval, &[]);
-        let (x, y) = self.backend.eval_grid(shape, self.particles());
+        let (x, y) = self.backend.eval_grid(shape, self.total());
         pass.dispatch_workgroups(x, y, 1);
     }
 
     fn dispatch_gbest(&self, pass: &mut wgpu::ComputePass<'_>) {
         pass.set_pipeline(&self.backend.kernels.gbest_reduce);
         pass.set_bind_group(0, &self.groups.gbest, &[]);
-        pass.dispatch_workgroups(1, 1, 1);
+        pass.dispatch_workgroups(self.sizes.len() as u32, 1, 1);
     }
 
     fn dispatch_ring(&self, pass: &mut wgpu::ComputePass<'_>) {
         pass.set_pipeline(&self.backend.kernels.ring_social);
         pass.set_bind_group(0, &self.groups.ring, &[]);
-        let (x, y) = grid(self.particles().div_ceil(64), self.max_groups());
+        let (x, y) = grid(self.total().div_ceil(64), self.max_groups());
         pass.dispatch_workgroups(x, y, 1);
     }
 
-    /// One synchronous iteration: advance the counter, move, evaluate, personal bests, global
-    /// best, ring social bests. Each kernel is a no-op once the control word says done.
+    /// One synchronous iteration of every swarm: advance the counters, move, evaluate, personal
+    /// bests, global bests, ring social bests. A swarm whose control word says done is skipped.
     fn encode_iteration(&self, pass: &mut wgpu::ComputePass<'_>) {
         let k = &self.backend.kernels;
         pass.set_pipeline(&k.begin_iteration);
         pass.set_bind_group(0, &self.groups.begin, &[]);
-        pass.dispatch_workgroups(1, 1, 1);
+        pass.dispatch_workgroups((self.sizes.len() as u32).div_ceil(64), 1, 1);
         pass.set_pipeline(&k.pso_update);
         pass.set_bind_group(0, &self.groups.update, &[]);
         let pairs = self.dims.div_ceil(2) as u32;
-        let (x, y) = grid((self.particles() * pairs).div_ceil(64), self.max_groups());
+        let (x, y) = grid((self.total() * pairs).div_ceil(64), self.max_groups());
         pass.dispatch_workgroups(x, y, 1);
         self.dispatch_eval(pass);
         pass.set_pipeline(&k.pbest_update);
         pass.set_bind_group(0, &self.groups.bests, &[]);
-        let (x, y) = grid(self.particles().div_ceil(64), self.max_groups());
+        let (x, y) = grid(self.total().div_ceil(64), self.max_groups());
         pass.dispatch_workgroups(x, y, 1);
         self.dispatch_gbest(pass);
         if matches!(self.params.topology, Topology::Ring { .. }) {
@@ -280,24 +391,52 @@ impl GpuSwarm<'_> {
         }
     }
 
-    fn read_control(&self, encoder: wgpu::CommandEncoder) -> Result<Control, BackendError> {
-        let out = read_back(&self.backend.ctx, encoder, &[(&self.control, 16)])?;
-        Ok(bytemuck::pod_read_unaligned(&out[0]))
+    fn read_control(&self, encoder: wgpu::CommandEncoder) -> Result<Vec<Control>, BackendError> {
+        let out = read_back(
+            &self.backend.ctx,
+            encoder,
+            &[(&self.control, (self.sizes.len() * 16) as u64)],
+        )?;
+        Ok(bytemuck::pod_collect_to_vec(&out[0]))
     }
-}
 
-impl ResidentSwarm for GpuSwarm<'_> {
-    fn run(&mut self, max_iterations: u32) -> Result<Vec<f32>, BackendError> {
-        if self.finished() || max_iterations == 0 {
-            return Ok(Vec::new());
-        }
-        let start = self.host.iteration;
+    fn finished(&self, k: usize) -> bool {
+        let c = &self.host[k];
+        c.done != 0
+            || c.iteration >= self.params.iterations
+            || self
+                .params
+                .target_fitness
+                .is_some_and(|t| c.gbest_fitness <= t)
+    }
+
+    /// True when every swarm is done.
+    pub fn all_finished(&self) -> bool {
+        (0..self.sizes.len()).all(|k| self.finished(k))
+    }
+
+    /// Runs up to `max_iterations` more iterations of every unfinished swarm; returns each
+    /// swarm's global best after each iteration it ran.
+    pub fn run(&mut self, max_iterations: u32) -> Result<Vec<Vec<f32>>, BackendError> {
+        let starts: Vec<u32> = self.host.iter().map(|c| c.iteration).collect();
+        let lowest = (0..self.sizes.len())
+            .filter(|&k| !self.finished(k))
+            .map(|k| starts[k])
+            .min();
+        let Some(lowest) = lowest.filter(|_| max_iterations > 0) else {
+            return Ok(vec![Vec::new(); self.sizes.len()]);
+        };
+        let highest = (0..self.sizes.len())
+            .filter(|&k| !self.finished(k))
+            .map(|k| starts[k])
+            .max()
+            .unwrap_or(lowest);
+        // Every swarm's next k iterations must fit the inertia and history rings.
         let k = max_iterations
-            .min(HISTORY_SLOTS)
-            .min(self.params.iterations - start);
-        // The inertia of the next k iterations, computed on the host as on the CPU backend.
+            .min(HISTORY_SLOTS - (highest - lowest))
+            .min(self.params.iterations - lowest);
         let mut slots = vec![0.0f32; HISTORY_SLOTS as usize];
-        for i in start + 1..=start + k {
+        for i in lowest + 1..=highest + k {
             slots[(i % HISTORY_SLOTS) as usize] = self.params.inertia.at(i, self.params.iterations);
         }
         let ctx = &self.backend.ctx;
@@ -316,49 +455,41 @@ impl ResidentSwarm for GpuSwarm<'_> {
                 self.encode_iteration(&mut pass);
             }
         }
+        let n = self.sizes.len();
         let out = read_back(
             ctx,
             encoder,
             &[
-                (&self.control, 16),
-                (&self.history, (HISTORY_SLOTS * 4) as u64),
+                (&self.control, (n * 16) as u64),
+                (&self.history, (n as u64) * HISTORY_SLOTS as u64 * 4),
             ],
         )?;
-        let control: Control = bytemuck::pod_read_unaligned(&out[0]);
-        let history: &[f32] = bytemuck::cast_slice(&out[1]);
-        let done_now = control.iteration.saturating_sub(start);
-        if done_now > k {
-            return Err(BackendError::Internal(format!(
-                "the device reports iteration {} after {k} iterations from {start}",
-                control.iteration
-            )));
+        let control: Vec<Control> = bytemuck::pod_collect_to_vec(&out[0]);
+        let history: Vec<f32> = bytemuck::pod_collect_to_vec(&out[1]);
+        let mut histories = Vec::with_capacity(n);
+        for (s, c) in control.iter().enumerate() {
+            if c.iteration < starts[s] || c.iteration - starts[s] > k {
+                return Err(BackendError::Internal(format!(
+                    "swarm {s}: the device reports iteration {} after {k} iterations from {}",
+                    c.iteration, starts[s]
+                )));
+            }
+            let base = s * HISTORY_SLOTS as usize;
+            histories.push(
+                (starts[s] + 1..=c.iteration)
+                    .map(|i| history[base + (i % HISTORY_SLOTS) as usize])
+                    .collect(),
+            );
         }
         self.host = control;
-        Ok((start + 1..=control.iteration)
-            .map(|i| history[(i % HISTORY_SLOTS) as usize])
-            .collect())
+        Ok(histories)
     }
 
-    fn iteration(&self) -> u32 {
-        self.host.iteration
-    }
-
-    fn finished(&self) -> bool {
-        self.host.done != 0
-            || self.host.iteration >= self.params.iterations
-            || self
-                .params
-                .target_fitness
-                .is_some_and(|t| self.host.gbest_fitness <= t)
-    }
-
-    fn gbest_fitness(&self) -> f32 {
-        self.host.gbest_fitness
-    }
-
-    fn state(&mut self) -> Result<SwarmState, BackendError> {
+    /// Every swarm's state, copied out of the device.
+    pub fn states(&mut self) -> Result<Vec<SwarmState>, BackendError> {
         let ctx = &self.backend.ctx;
-        let bytes = (self.params.particles * self.dims * 4) as u64;
+        let total = self.total() as usize;
+        let bytes = (total * self.dims * 4) as u64;
         let encoder = ctx.device.create_command_encoder(&Default::default());
         let out = read_back(
             ctx,
@@ -367,20 +498,74 @@ impl ResidentSwarm for GpuSwarm<'_> {
                 (&self.positions, bytes),
                 (&self.velocities, bytes),
                 (&self.pbest, bytes),
-                (&self.pbest_fitness, (self.params.particles * 4) as u64),
-                (&self.control, 16),
+                (&self.pbest_fitness, (total * 4) as u64),
+                (&self.control, (self.sizes.len() * 16) as u64),
             ],
         )?;
-        let floats = |b: &[u8]| bytemuck::cast_slice::<u8, f32>(b).to_vec();
-        let control: Control = bytemuck::pod_read_unaligned(&out[4]);
-        Ok(SwarmState {
-            iteration: control.iteration,
-            positions: floats(&out[0]),
-            velocities: floats(&out[1]),
-            pbest_positions: floats(&out[2]),
-            pbest_fitness: floats(&out[3]),
-            gbest_index: control.gbest_index,
-            gbest_fitness: control.gbest_fitness,
+        let floats = |b: &[u8]| -> Vec<f32> { bytemuck::pod_collect_to_vec(b) };
+        let (pos, vel, pb, pf) = (
+            floats(&out[0]),
+            floats(&out[1]),
+            floats(&out[2]),
+            floats(&out[3]),
+        );
+        let control: Vec<Control> = bytemuck::pod_collect_to_vec(&out[4]);
+        let d = self.dims;
+        Ok((0..self.sizes.len())
+            .map(|k| {
+                let (f, n) = (self.firsts[k], self.sizes[k]);
+                SwarmState {
+                    iteration: control[k].iteration,
+                    positions: pos[f * d..(f + n) * d].to_vec(),
+                    velocities: vel[f * d..(f + n) * d].to_vec(),
+                    pbest_positions: pb[f * d..(f + n) * d].to_vec(),
+                    pbest_fitness: pf[f..f + n].to_vec(),
+                    gbest_index: control[k].gbest_index,
+                    gbest_fitness: control[k].gbest_fitness,
+                }
+            })
+            .collect())
+    }
+}
+
+/// One swarm: a batch of one behind the [`ResidentSwarm`] trait.
+pub struct GpuSwarm<'a> {
+    batch: GpuBatch<'a>,
+}
+
+impl<'a> GpuSwarm<'a> {
+    /// Uploads (or initialises) the swarm and evaluates it.
+    pub fn new(backend: &'a GpuBackend, job: SwarmJob<'a>) -> Result<Self, BackendError> {
+        Ok(Self {
+            batch: GpuBatch::new(
+                backend,
+                job.layout,
+                job.train,
+                &[job.params],
+                vec![job.resume],
+            )?,
         })
+    }
+}
+
+impl ResidentSwarm for GpuSwarm<'_> {
+    fn run(&mut self, max_iterations: u32) -> Result<Vec<f32>, BackendError> {
+        Ok(self.batch.run(max_iterations)?.swap_remove(0))
+    }
+
+    fn iteration(&self) -> u32 {
+        self.batch.host[0].iteration
+    }
+
+    fn finished(&self) -> bool {
+        self.batch.finished(0)
+    }
+
+    fn gbest_fitness(&self) -> f32 {
+        self.batch.host[0].gbest_fitness
+    }
+
+    fn state(&mut self) -> Result<SwarmState, BackendError> {
+        Ok(self.batch.states()?.swap_remove(0))
     }
 }

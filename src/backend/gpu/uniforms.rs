@@ -26,8 +26,8 @@ pub struct UpdateParams {
     pub dims: u32,
     pub pairs: u32,
     pub global_topology: u32,
-    pub seed_lo: u32,
-    pub seed_hi: u32,
+    pub pad_a: u32,
+    pub pad_b: u32,
     pub zero: u32,
     pub inertia_slots: u32,
     pub c1: f32,
@@ -49,7 +49,18 @@ pub struct BestsParams {
     pub radius: u32,
     pub has_target: u32,
     pub target: f32,
-    pub pad: u32,
+    pub swarms: u32,
+}
+
+/// Most swarms in one batch (the `Swarms` uniform's array length in the shaders).
+pub const MAX_SWARMS: usize = 256;
+
+/// `Swarms` of `pso_update.wgsl` and `pso_bests.wgsl`: per swarm (first particle, particles,
+/// seed low word, seed high word).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct SwarmsUniform {
+    pub info: [[u32; 4]; MAX_SWARMS],
 }
 
 /// `Control` of the shaders: the resident swarm's iteration, stop flag and global best.
