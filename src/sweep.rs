@@ -103,6 +103,9 @@ pub struct CellResult {
     pub forward_passes_per_s: f64,
     /// Backend kind.
     pub backend: String,
+    /// Cells run in the same dispatches as this one (1: alone); its wall time is the batch's
+    /// divided among them.
+    pub batch: usize,
     /// Adapter or CPU description.
     pub adapter: String,
 }
@@ -321,11 +324,15 @@ pub fn finished(dir: &Path) -> Result<BTreeMap<String, CellResult>, Error> {
 }
 
 /// Runs the cells of `shard` not yet finished in `dir`; `report(done, total, result)` after each.
+/// With `batch` on a GPU backend, the cells of one network and data set (all seeds and swarm
+/// sizes) run together in the same dispatches ([`TrainJob::run_batch`]); the CPU backend runs
+/// cells one by one (its workers already fill every core).
 pub fn run(
     plan: &SweepPlan,
     shard: Option<Shard>,
     backend: &dyn Backend,
     dir: &Path,
+    batch: bool,
     report: &mut dyn FnMut(usize, usize, Option<&CellResult>),
 ) -> Result<usize, Error> {
     plan.validate()?;
@@ -344,31 +351,57 @@ pub fn run(
         .collect();
     let skipped = mine.len() - todo.len();
     report(skipped, mine.len(), None);
-    for (k, cell) in todo.iter().enumerate() {
-        let job = plan.job(cell)?;
+    let batching = batch && backend.info().kind != "cpu";
+    let groups: Vec<Vec<&Cell>> = if batching {
+        let mut by_net: BTreeMap<(&str, usize), Vec<&Cell>> = BTreeMap::new();
+        for cell in todo {
+            by_net
+                .entry((cell.dataset.as_str(), cell.hidden))
+                .or_default()
+                .push(cell);
+        }
+        by_net.into_values().collect()
+    } else {
+        todo.into_iter().map(|c| vec![c]).collect()
+    };
+    let mut finished_now = skipped;
+    for group in groups {
+        let jobs: Vec<TrainJob> = group
+            .iter()
+            .map(|c| plan.job(c))
+            .collect::<Result<_, _>>()?;
         let start = Instant::now();
-        let r = job.run(backend, &mut |_| {})?;
-        let s = &r.summary;
-        let test = s.test.as_ref();
-        let result = CellResult {
-            cell: (*cell).clone(),
-            train_e_t: s.final_e_t,
-            test_mse: test
-                .map(|t| t.outputs.iter().map(|o| o.mse).collect())
-                .unwrap_or_default(),
-            test_correction_rate: test
-                .map(|t| t.outputs.iter().map(|o| o.correction_rate).collect())
-                .unwrap_or_default(),
-            wall_time_s: start.elapsed().as_secs_f64(),
-            forward_passes_per_s: s.forward_passes_per_s,
-            backend: s.backend.kind.clone(),
-            adapter: s.backend.name.clone(),
+        let results = if jobs.len() > 1 {
+            TrainJob::run_batch(&jobs, backend)?
+        } else {
+            vec![jobs[0].run(backend, &mut |_| {})?]
         };
-        write_atomic(
-            &dir.join("cells").join(format!("{}.json", cell.id())),
-            json(&result).as_bytes(),
-        )?;
-        report(skipped + k + 1, mine.len(), Some(&result));
+        let wall = start.elapsed().as_secs_f64() / group.len() as f64;
+        for (cell, r) in group.iter().zip(results) {
+            let s = &r.summary;
+            let test = s.test.as_ref();
+            let result = CellResult {
+                cell: (*cell).clone(),
+                train_e_t: s.final_e_t,
+                test_mse: test
+                    .map(|t| t.outputs.iter().map(|o| o.mse).collect())
+                    .unwrap_or_default(),
+                test_correction_rate: test
+                    .map(|t| t.outputs.iter().map(|o| o.correction_rate).collect())
+                    .unwrap_or_default(),
+                wall_time_s: wall,
+                forward_passes_per_s: s.forward_passes as f64 / wall.max(1e-9),
+                backend: s.backend.kind.clone(),
+                batch: group.len(),
+                adapter: s.backend.name.clone(),
+            };
+            write_atomic(
+                &dir.join("cells").join(format!("{}.json", cell.id())),
+                json(&result).as_bytes(),
+            )?;
+            finished_now += 1;
+            report(finished_now, mine.len(), Some(&result));
+        }
     }
     Ok(skipped)
 }

@@ -405,6 +405,85 @@ impl TrainJob {
             Method::Bp => self.run_bp(backend, &layout, &data.train, progress)?,
         };
         let wall = start.elapsed().as_secs_f64();
+        let prepared = Prepared {
+            data,
+            layout,
+            table,
+            series,
+        };
+        Ok(RunOutcome::Finished(Box::new(self.result(
+            backend,
+            prepared,
+            weights,
+            convergence,
+            evaluations,
+            wall,
+        )?)))
+    }
+
+    /// Runs PSO jobs that differ only in seed and swarm size (a sweep's cells of one network
+    /// and data set) through [`Backend::run_batch`]: on the GPU in shared dispatches. Each
+    /// result equals the job's own run; the wall time is the batch's.
+    pub fn run_batch(jobs: &[TrainJob], backend: &dyn Backend) -> Result<Vec<TrainResult>, Error> {
+        let Some(first) = jobs.first() else {
+            return Ok(Vec::new());
+        };
+        let same = |j: &TrainJob| {
+            let mut a = j.clone();
+            a.seed = first.seed;
+            a.pso.particles = first.pso.particles;
+            a == *first
+        };
+        if first.method != Method::Pso || !jobs.iter().all(same) {
+            return Err(ConfigError::new(
+                "sweep",
+                "a batch needs PSO jobs that differ only in seed and swarm size",
+            )
+            .into());
+        }
+        let prepared: Vec<Prepared> = jobs
+            .iter()
+            .map(|j| j.prepare_series())
+            .collect::<Result<_, _>>()?;
+        let p0 = &prepared[0];
+        let params: Vec<_> = jobs.iter().map(|j| j.pso.swarm_params(j.seed)).collect();
+        let start = Instant::now();
+        let runs = backend.run_batch(&p0.layout, &p0.data.train, &params)?;
+        let wall = start.elapsed().as_secs_f64();
+        jobs.iter()
+            .zip(prepared)
+            .zip(runs)
+            .map(|((job, p), (history, state))| {
+                let weights = state.gbest_position(p.layout.params()).to_vec();
+                let evaluations = job.pso.particles as u64 * (state.iteration as u64 + 1);
+                job.result(
+                    backend,
+                    p,
+                    weights,
+                    history.iter().map(|&f| f as f64).collect(),
+                    evaluations,
+                    wall,
+                )
+            })
+            .collect()
+    }
+
+    /// The model, metrics and summary of trained `weights`.
+    fn result(
+        &self,
+        backend: &dyn Backend,
+        prepared: Prepared,
+        weights: Vec<f32>,
+        convergence: Vec<f64>,
+        evaluations: u64,
+        wall: f64,
+    ) -> Result<TrainResult, Error> {
+        let Prepared {
+            data,
+            layout,
+            table,
+            series,
+        } = prepared;
         let iterations = (convergence.len() - 1) as u32;
         let forward_passes = evaluations * data.train.len as u64;
         let part = |s: &Samples| -> PartMetrics {
@@ -503,11 +582,11 @@ impl TrainJob {
                 inputs: self.spec.inputs.clone(),
             }),
         };
-        Ok(RunOutcome::Finished(Box::new(TrainResult {
+        Ok(TrainResult {
             model,
             convergence,
             summary,
-        })))
+        })
     }
 
     /// Iterations per backend call: often enough for a live progress bar and the target check.

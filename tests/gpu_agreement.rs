@@ -388,3 +388,35 @@ fn losing_the_device_mid_run_ends_the_run_with_an_error_naming_it() {
         "{e}"
     );
 }
+
+#[test]
+fn a_batch_of_swarms_moves_as_each_would_alone() {
+    let Some(g) = gpu() else { return };
+    if !is_lavapipe(&g) {
+        return;
+    }
+    let cpu = CpuBackend::new(2).unwrap();
+    let net = layout(&[2, 8, 2], 1.0, OutputActivation::Linear);
+    let (data, _) = random_case(&mut StdRng::seed_from_u64(31), &[2, 8, 2], 50, 0, 1.0);
+    for topology in [TopologyConfig::Global, TopologyConfig::Ring { radius: 1 }] {
+        let params: Vec<_> = [(7usize, 1u64), (30, 2), (13, 3), (30, 4)]
+            .iter()
+            .map(|&(particles, seed)| {
+                PsoConfig {
+                    particles,
+                    iterations: 40,
+                    topology,
+                    ..Default::default()
+                }
+                .swarm_params(seed)
+            })
+            .collect();
+        let batched = g.run_batch(&net, &data, &params).unwrap();
+        let alone = cpu.run_batch(&net, &data, &params).unwrap();
+        for (k, ((hb, sb), (ha, sa))) in batched.iter().zip(&alone).enumerate() {
+            assert_eq!(hb.len(), 41, "swarm {k}");
+            assert_eq!(bits(hb), bits(ha), "{topology:?} swarm {k}: history");
+            assert_eq!(sb, sa, "{topology:?} swarm {k}: state");
+        }
+    }
+}

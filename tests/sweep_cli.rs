@@ -276,3 +276,56 @@ fn bad_grids_are_refused_with_the_reason() {
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
+
+#[test]
+fn gpu_batched_cells_equal_cells_run_alone() {
+    if psonn::backend::gpu::GpuBackend::new(None, false).is_err() {
+        assert!(
+            std::env::var("PSONN_REQUIRE_GPU").as_deref() != Ok("1"),
+            "PSONN_REQUIRE_GPU=1 but no adapter"
+        );
+        eprintln!("notice: no adapter, batched sweep skipped");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let grid = [
+        "sweep",
+        "--quiet",
+        "--backend",
+        "gpu",
+        "--particles",
+        "5,12",
+        "--hidden",
+        "3",
+        "--seeds",
+        "2",
+        "--iterations",
+        "30",
+        "--out",
+    ];
+    let (batched, alone) = (dir.path().join("batched"), dir.path().join("alone"));
+    let o = psonn().args(grid).arg(&batched).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = psonn()
+        .args(grid)
+        .arg(&alone)
+        .arg("--no-batch")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(batched.join("results.json")).unwrap())
+            .unwrap();
+    assert_eq!(
+        v["cells"][0]["batch"], 4,
+        "all four cells of the one network share the dispatches"
+    );
+    // Bit-identical on lavapipe; within the hardware bound elsewhere is not asserted here.
+    if psonn::backend::gpu::GpuBackend::new(None, false)
+        .unwrap()
+        .adapter_name()
+        .contains("llvmpipe")
+    {
+        assert_eq!(numbers(&batched), numbers(&alone));
+    }
+}

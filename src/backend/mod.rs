@@ -75,6 +75,37 @@ pub trait Backend: Sync {
         problem: &PidProblem,
         positions: &[f32],
     ) -> Result<Vec<f32>, BackendError>;
+    /// Runs swarms that share a network, data and every setting but seed and size to the end;
+    /// returns each one's global-best history (index 0: the initial swarm) and final state,
+    /// bit-identical to running them one by one. The default runs them one by one; the GPU
+    /// backend runs them in the same dispatches.
+    fn run_batch(
+        &self,
+        layout: &MlpLayout,
+        train: &Samples,
+        params: &[SwarmParams],
+    ) -> Result<Vec<(Vec<f32>, SwarmState)>, BackendError> {
+        params
+            .iter()
+            .map(|p| {
+                let mut swarm = self.start_swarm(SwarmJob {
+                    layout,
+                    train,
+                    params: p.clone(),
+                    resume: None,
+                })?;
+                let mut history = vec![swarm.gbest_fitness()];
+                while !swarm.finished() {
+                    let chunk = swarm.run(256)?;
+                    if chunk.is_empty() {
+                        break;
+                    }
+                    history.extend(chunk);
+                }
+                Ok((history, swarm.state()?))
+            })
+            .collect()
+    }
     /// Creates (or resumes) a resident swarm.
     fn start_swarm<'a>(
         &'a self,

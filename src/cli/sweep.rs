@@ -43,6 +43,10 @@ pub struct SweepArgs {
     /// The grid from a TOML file instead of the flags above.
     #[arg(long, value_name = "FILE", conflicts_with_all = ["particles", "hidden"])]
     config: Option<PathBuf>,
+    /// Run every cell alone even on a GPU (by default a GPU runs the cells of one network and
+    /// data set together in the same dispatches).
+    #[arg(long)]
+    no_batch: bool,
     /// Run only cells i, i+N, … of the sorted grid (0-based I/N), e.g. a Slurm array task.
     #[arg(long, value_name = "I/N")]
     shard: Option<String>,
@@ -77,6 +81,7 @@ pub fn run(args: SweepArgs) -> Result<(), Error> {
         shard,
         backend.as_ref(),
         &out,
+        !args.no_batch,
         &mut |done, total, result| {
             bar.cells(done, total);
             match result {

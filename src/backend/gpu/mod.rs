@@ -14,7 +14,7 @@ mod uniforms;
 pub use context::GpuContext;
 pub use kernels::{MLP_EVAL_WGSL, PSO_BESTS_WGSL, PSO_UPDATE_WGSL, SCARA_PID_WGSL};
 
-use super::{Backend, BackendInfo, ResidentSwarm, SwarmJob};
+use super::{Backend, BackendInfo, ResidentSwarm, SwarmJob, SwarmParams, SwarmState};
 use crate::data::Samples;
 use crate::error::BackendError;
 use crate::net::{MlpLayout, OutputActivation};
@@ -323,6 +323,34 @@ impl Backend for GpuBackend {
         }
         let out = read_back(ctx, encoder, &[(&w, (particles * 4) as u64)])?;
         Ok(bytemuck::cast_slice::<u8, f32>(&out[0]).to_vec())
+    }
+
+    /// Batches of up to 256 swarms share every dispatch.
+    fn run_batch(
+        &self,
+        layout: &MlpLayout,
+        train: &Samples,
+        params: &[SwarmParams],
+    ) -> Result<Vec<(Vec<f32>, SwarmState)>, BackendError> {
+        Self::check_layout(layout)?;
+        let mut out = Vec::with_capacity(params.len());
+        for group in params.chunks(uniforms::MAX_SWARMS) {
+            let mut batch =
+                resident::GpuBatch::new(self, layout, train, group, vec![None; group.len()])?;
+            let mut histories: Vec<Vec<f32>> =
+                batch.initial_bests().into_iter().map(|g| vec![g]).collect();
+            while !batch.all_finished() {
+                let chunks = batch.run(resident::HISTORY_SLOTS)?;
+                if chunks.iter().all(|c| c.is_empty()) {
+                    break;
+                }
+                for (h, c) in histories.iter_mut().zip(chunks) {
+                    h.extend(c);
+                }
+            }
+            out.extend(histories.into_iter().zip(batch.states()?));
+        }
+        Ok(out)
     }
 
     fn start_swarm<'a>(

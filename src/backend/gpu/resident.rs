@@ -410,6 +410,11 @@ impl<'a> GpuBatch<'a> {
                 .is_some_and(|t| c.gbest_fitness <= t)
     }
 
+    /// Each swarm's current global best (after initialisation: the initial swarm's).
+    pub fn initial_bests(&self) -> Vec<f32> {
+        self.host.iter().map(|c| c.gbest_fitness).collect()
+    }
+
     /// True when every swarm is done.
     pub fn all_finished(&self) -> bool {
         (0..self.sizes.len()).all(|k| self.finished(k))
