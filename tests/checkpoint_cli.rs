@@ -4,11 +4,9 @@
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use assert_cmd::Command;
+mod common;
 
-fn psonn() -> Command {
-    Command::cargo_bin("psonn").unwrap()
-}
+use common::{psonn, refused};
 
 fn train(out: &Path, extra: &[&str]) -> std::process::Output {
     psonn()
@@ -223,23 +221,22 @@ fn damaged_and_foreign_checkpoints_are_refused() {
     .status
     .success());
     // Another seed is another run.
-    let o = psonn()
-        .args([
-            "train",
-            "--quiet",
-            "--backend",
-            "cpu",
-            "--iterations",
-            "300",
-            "--seed",
-            "4",
-            "--resume",
-        ])
-        .arg(&run)
-        .output()
-        .unwrap();
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("belongs to another run"));
+    refused(
+        psonn()
+            .args([
+                "train",
+                "--quiet",
+                "--backend",
+                "cpu",
+                "--iterations",
+                "300",
+                "--seed",
+                "4",
+                "--resume",
+            ])
+            .arg(&run),
+        "belongs to another run",
+    );
     let ck = run.join("checkpoint.bin");
     let mut bytes = std::fs::read(&ck).unwrap();
     let n = bytes.len();

@@ -3,11 +3,9 @@
 
 use std::path::Path;
 
-use assert_cmd::Command;
+mod common;
 
-fn psonn() -> Command {
-    Command::cargo_bin("psonn").unwrap()
-}
+use common::{psonn, refused};
 
 fn write(dir: &Path, name: &str, text: &str) -> String {
     let p = dir.join(name);
@@ -237,13 +235,12 @@ fn predict_refuses_a_model_whose_inputs_the_data_lack() {
         .success();
     let data = write(dir.path(), "other.csv", &csv_data(5));
     let model = run.join("model.json").display().to_string();
-    let output = psonn()
-        .args(["predict", "--model", &model, "--data", &data, "--out"])
-        .arg(dir.path())
-        .output()
-        .unwrap();
-    assert_eq!(output.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&output.stderr).contains("no column 'theta2_ref'"));
+    refused(
+        psonn()
+            .args(["predict", "--model", &model, "--data", &data, "--out"])
+            .arg(dir.path()),
+        "no column 'theta2_ref'",
+    );
 }
 
 #[test]
@@ -251,13 +248,12 @@ fn predict_refuses_a_file_that_is_not_a_model() {
     let dir = tempfile::tempdir().unwrap();
     let model = write(dir.path(), "model.json", "{\"format\": \"something-else\"}");
     let data = write(dir.path(), "d.csv", &csv_data(5));
-    let output = psonn()
-        .args(["predict", "--model", &model, "--data", &data, "--out"])
-        .arg(dir.path())
-        .output()
-        .unwrap();
-    assert_eq!(output.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&output.stderr).contains("not a psonn model"));
+    refused(
+        psonn()
+            .args(["predict", "--model", &model, "--data", &data, "--out"])
+            .arg(dir.path()),
+        "not a psonn model",
+    );
 }
 
 #[test]
@@ -305,18 +301,11 @@ fn bad_files_are_refused_naming_file_and_place() {
 
 #[test]
 fn unparsable_numbers_are_refused_by_the_parser_with_exit_2() {
-    let output = psonn()
-        .args(["train", "--iterations", "-3"])
-        .output()
-        .unwrap();
-    assert_eq!(output.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&output.stderr).contains("'-3'"));
-    let output = psonn()
-        .args(["train", "--particles", "many"])
-        .output()
-        .unwrap();
-    assert_eq!(output.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&output.stderr).contains("--particles"));
+    refused(psonn().args(["train", "--iterations", "-3"]), "'-3'");
+    refused(
+        psonn().args(["train", "--particles", "many"]),
+        "--particles",
+    );
 }
 
 #[test]
@@ -439,10 +428,8 @@ fn bench_honours_budgets_and_reports_break_even() {
         s["break_even"].as_array().unwrap().is_empty(),
         "no GPU row, no break-even"
     );
-    let o = psonn()
-        .args(["bench", "--budget-seconds", "0"])
-        .output()
-        .unwrap();
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("--budget-seconds"));
+    refused(
+        psonn().args(["bench", "--budget-seconds", "0"]),
+        "--budget-seconds",
+    );
 }

@@ -1,6 +1,8 @@
 //! NARX identification through the real binary on a known nonlinear difference equation.
 
-use assert_cmd::Command;
+mod common;
+
+use common::psonn;
 
 /// y(t) = 0.6 y(t−1) − 0.1 y(t−2) + 0.4 tanh(u(t−1)) + 0.1 u(t−2)², u a sum of sines.
 fn known_system(n: usize) -> String {
@@ -24,8 +26,7 @@ fn narx_reports_one_step_and_free_run_fits_beside_arx() {
     let data = dir.path().join("system.csv");
     std::fs::write(&data, known_system(300)).unwrap();
     let out = dir.path().join("run");
-    let o = Command::cargo_bin("psonn")
-        .unwrap()
+    let o = psonn()
         .args([
             "train",
             "--backend",
@@ -73,8 +74,7 @@ fn narx_reports_one_step_and_free_run_fits_beside_arx() {
     assert!(fit("arx", "one_step") > 50.0 && fit("arx", "one_step") < 99.99);
 
     let pred = dir.path().join("pred");
-    let o = Command::cargo_bin("psonn")
-        .unwrap()
+    let o = psonn()
         .args(["predict", "--model"])
         .arg(out.join("model.json"))
         .arg("--data")
@@ -94,8 +94,7 @@ fn narx_layers_must_match_the_regressors() {
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("system.csv");
     std::fs::write(&data, known_system(50)).unwrap();
-    let o = Command::cargo_bin("psonn")
-        .unwrap()
+    let o = psonn()
         .args([
             "train",
             "--backend",

@@ -1,10 +1,8 @@
 //! `psonn simulate press` and `psonn tune press` through the real binary.
 
-use assert_cmd::Command;
+mod common;
 
-fn psonn() -> Command {
-    Command::cargo_bin("psonn").unwrap()
-}
+use common::{psonn, refused};
 
 #[test]
 fn simulate_press_compares_casff_with_the_bare_cascade() {
@@ -64,12 +62,10 @@ fn simulate_press_refuses_bad_profiles_and_loads() {
     assert!(
         String::from_utf8_lossy(&o.stderr).contains("ram.csv:3: x = 250 mm is outside the stroke")
     );
-    let o = psonn()
-        .args(["simulate", "press", "--load-tons", "-5"])
-        .output()
-        .unwrap();
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("--load-tons"));
+    refused(
+        psonn().args(["simulate", "press", "--load-tons", "-5"]),
+        "--load-tons",
+    );
 }
 
 #[test]

@@ -1,11 +1,9 @@
 //! `psonn simulate hydraulic` and `psonn reproduce` end to end through the real binary, with
 //! small iteration counts.
 
-use assert_cmd::Command;
+mod common;
 
-fn psonn() -> Command {
-    Command::cargo_bin("psonn").unwrap()
-}
+use common::{psonn, refused};
 
 #[test]
 fn simulate_writes_the_papers_columns_and_sizes() {
@@ -98,22 +96,20 @@ fn simulate_refuses_bad_waypoints() {
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("w.csv");
     std::fs::write(&file, "t,theta2,l2\n0,0,100\n1,30,100\n").unwrap();
-    let o = psonn()
-        .args(["simulate", "hydraulic", "--trajectory"])
-        .arg(&file)
-        .arg("--out")
-        .arg(dir.path())
-        .output()
-        .unwrap();
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("w.csv:3: theta2 = 30° is outside ±18°"));
-    let o = psonn()
-        .args(["simulate", "hydraulic", "--noise-l-mm", "-1", "--out"])
-        .arg(dir.path())
-        .output()
-        .unwrap();
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("--noise-l-mm"));
+    refused(
+        psonn()
+            .args(["simulate", "hydraulic", "--trajectory"])
+            .arg(&file)
+            .arg("--out")
+            .arg(dir.path()),
+        "w.csv:3: theta2 = 30° is outside ±18°",
+    );
+    refused(
+        psonn()
+            .args(["simulate", "hydraulic", "--noise-l-mm", "-1", "--out"])
+            .arg(dir.path()),
+        "--noise-l-mm",
+    );
 }
 
 #[test]
@@ -180,12 +176,10 @@ fn reproduce_writes_report_summary_and_figures() {
 
 #[test]
 fn reproduce_refuses_zero_seeds() {
-    let o = psonn()
-        .args(["reproduce", "--seeds", "0"])
-        .output()
-        .unwrap();
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("--seeds: must be 1 to 1000"));
+    refused(
+        psonn().args(["reproduce", "--seeds", "0"]),
+        "--seeds: must be 1 to 1000",
+    );
 }
 
 #[test]
@@ -223,10 +217,8 @@ fn tune_scara_writes_gains_metrics_and_plots() {
     ] {
         assert!(dir.path().join(f).exists(), "{f}");
     }
-    let o = psonn()
-        .args(["tune", "scara", "--joint", "3"])
-        .output()
-        .unwrap();
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("--joint: expected 1, 2 or both"));
+    refused(
+        psonn().args(["tune", "scara", "--joint", "3"]),
+        "--joint: expected 1, 2 or both",
+    );
 }

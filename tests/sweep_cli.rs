@@ -4,11 +4,9 @@
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use assert_cmd::Command;
+mod common;
 
-fn psonn() -> Command {
-    Command::cargo_bin("psonn").unwrap()
-}
+use common::{psonn, refused};
 
 const GRID: [&str; 10] = [
     "sweep",
@@ -99,15 +97,14 @@ fn shards_merged_equal_the_full_sweep() {
         .unwrap()
         .status
         .success());
-    let o = psonn()
-        .args(["merge", "--out"])
-        .arg(dir.path().join("m2"))
-        .arg(&full)
-        .arg(&other)
-        .output()
-        .unwrap();
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("is another sweep"));
+    refused(
+        psonn()
+            .args(["merge", "--out"])
+            .arg(dir.path().join("m2"))
+            .arg(&full)
+            .arg(&other),
+        "is another sweep",
+    );
 }
 
 #[test]
@@ -200,14 +197,13 @@ fn a_folder_of_another_sweep_is_not_reused() {
         .unwrap()
         .status
         .success());
-    let o = psonn()
-        .args(GRID)
-        .args(["--seeds", "2", "--out"])
-        .arg(dir.path())
-        .output()
-        .unwrap();
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("holds another sweep"));
+    refused(
+        psonn()
+            .args(GRID)
+            .args(["--seeds", "2", "--out"])
+            .arg(dir.path()),
+        "holds another sweep",
+    );
 }
 
 #[test]
