@@ -1,6 +1,6 @@
 //! Helpers shared by the CLI test files: the real binary, and the two ways a run ends.
 
-#![allow(dead_code, reason = "each test file uses the helpers it needs")]
+#![allow(dead_code, reason = "each test file uses the helpers it needs, not all of them")]
 
 use assert_cmd::Command;
 
@@ -23,11 +23,4 @@ pub fn refused(cmd: &mut Command, message: &str) {
         "expected '{message}' in: {stderr}"
     );
     assert!(!stderr.contains("panicked"), "{stderr}");
-}
-
-/// Runs `cmd` (which asks for `--json`), expects success and returns the JSON on stdout.
-pub fn json_of(cmd: &mut Command) -> serde_json::Value {
-    let o = cmd.output().unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    serde_json::from_slice(&o.stdout).unwrap()
 }
