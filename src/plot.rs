@@ -211,8 +211,12 @@ pub fn heatmap(
             .margin(12)
             .x_label_area_size(40)
             .y_label_area_size(60)
-            .build_cartesian_2d(0..nx, 0..ny)
+            .build_cartesian_2d((0..nx - 1).into_segmented(), (0..ny - 1).into_segmented())
             .map_err(|e| e.to_string())?;
+        let label = |names: &[String], v: &SegmentValue<usize>| match v {
+            SegmentValue::CenterOf(i) => names.get(*i).cloned().unwrap_or_default(),
+            _ => String::new(),
+        };
         chart
             .configure_mesh()
             .disable_mesh()
@@ -220,8 +224,8 @@ pub fn heatmap(
             .y_desc(y_label)
             .x_labels(nx)
             .y_labels(ny)
-            .x_label_formatter(&|i| xl.get(*i).cloned().unwrap_or_default())
-            .y_label_formatter(&|i| yl.get(*i).cloned().unwrap_or_default())
+            .x_label_formatter(&|v| label(xl, v))
+            .y_label_formatter(&|v| label(yl, v))
             .label_style(("sans-serif", 14))
             .draw()
             .map_err(|e| e.to_string())?;
@@ -232,14 +236,17 @@ pub fn heatmap(
                 let shade = (230.0 - 180.0 * f) as u8;
                 chart
                     .draw_series(std::iter::once(Rectangle::new(
-                        [(c, r), (c + 1, r + 1)],
+                        [
+                            (SegmentValue::Exact(c), SegmentValue::Exact(r)),
+                            (SegmentValue::Exact(c + 1), SegmentValue::Exact(r + 1)),
+                        ],
                         RGBColor(shade, shade, 255).filled(),
                     )))
                     .map_err(|e| e.to_string())?;
                 chart
                     .draw_series(std::iter::once(Text::new(
                         format!("{x:.4}"),
-                        (c, r),
+                        (SegmentValue::CenterOf(c), SegmentValue::CenterOf(r)),
                         ("sans-serif", 14),
                     )))
                     .map_err(|e| e.to_string())?;

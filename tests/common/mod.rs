@@ -1,6 +1,9 @@
 //! Helpers shared by the CLI test files: the real binary, and the two ways a run ends.
 
-#![allow(dead_code, reason = "each test file uses the helpers it needs, not all of them")]
+#![allow(
+    dead_code,
+    reason = "each test file uses the helpers it needs, not all of them"
+)]
 
 use assert_cmd::Command;
 
