@@ -37,7 +37,14 @@ for case in ("paper", "deep"):
     print(f"{case}: iterations {len(c)-1}; initial gap {gaps[0]} ULP; max gap {max(gaps)} ULP; first > 4 ULP at {first}; final cpu {c[-1]:.9g} gpu {g[-1]:.9g}")
 PY
 
+# Shaders on hardware: SCARA W(K) through the GPU vs the CPU twin, and a batched sweep.
+"$bin" tune scara --backend gpu --joint 1 --particles 45 --iterations 50 --json --out "$out/scara-gpu" >"$out/scara-gpu.json" 2>>"$out/errors.txt"
+"$bin" tune scara --backend cpu --joint 1 --particles 45 --iterations 50 --json --out "$out/scara-cpu" >"$out/scara-cpu.json" 2>>"$out/errors.txt"
+( time "$bin" sweep --backend gpu --quiet --particles 45,450,4500 --hidden 10,20 --seeds 4 --iterations 500 --out "$out/sweep-batched" ) 2>"$out/sweep-batched.time"
+( time "$bin" sweep --backend gpu --quiet --no-batch --particles 45,450,4500 --hidden 10,20 --seeds 4 --iterations 500 --out "$out/sweep-alone" ) 2>"$out/sweep-alone.time"
+
 # Speed: resident PSO loop, CPU vs GPU in one run.
-timeout 300 "$bin" bench --json --particles 45,1000,10000,100000,1000000 --samples 120 --iterations 20 --out "$out/bench" >"$out/bench.json" 2>"$out/bench.err"
+timeout 300 "$bin" bench --json --particles 45,1000,10000,100000,1000000 --samples 120 --budget-seconds 3 --out "$out/bench" >"$out/bench.json" 2>"$out/bench.err"
+timeout 120 "$bin" bench --json --particles 45,450,4500,45000 --samples 60 --hidden 5,10,20,40 --budget-seconds 1 --out "$out/bench-break-even" >"$out/bench-break-even.json" 2>>"$out/bench.err"
 timeout 120 "$bin" bench --json --backend gpu --particles 45 --samples 60 --iterations 500 --out "$out/bench-paper" >"$out/bench-paper.json" 2>>"$out/bench.err"
 ls -R "$out" >"$out/files.txt"
