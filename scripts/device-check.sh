@@ -7,8 +7,11 @@
 # There:  bash scripts/device-check.sh .devbin/psonn "$OUT"     (about 3-5 minutes)
 set -uo pipefail
 bin=${1:?usage: device-check.sh PSONN_BINARY OUT_DIR}
-out=${2:?usage: device-check.sh PSONN_BINARY OUT_DIR}
-mkdir -p "$out"
+dest=${2:?usage: device-check.sh PSONN_BINARY OUT_DIR}
+mkdir -p "$dest"
+# Everything goes to a work folder, packed into one archive at the end (the device tool returns
+# at most 8 files); the headline files are copied beside it.
+out=$(mktemp -d)
 if [ -d .gl ]; then for f in .gl/*.deb; do dpkg -x "$f" /; done; ldconfig; fi
 export WGPU_BACKEND=vulkan
 nvidia-smi >"$out/nvidia-smi.txt" 2>&1 || true
@@ -48,3 +51,5 @@ timeout 300 "$bin" bench --json --particles 45,1000,10000,100000,1000000 --sampl
 timeout 120 "$bin" bench --json --particles 45,450,4500,45000 --samples 60 --hidden 5,10,20,40 --budget-seconds 1 --out "$out/bench-break-even" >"$out/bench-break-even.json" 2>>"$out/bench.err"
 timeout 120 "$bin" bench --json --backend gpu --particles 45 --samples 60 --iterations 500 --out "$out/bench-paper" >"$out/bench-paper.json" 2>>"$out/bench.err"
 ls -R "$out" >"$out/files.txt"
+tar czf "$dest/device-check.tgz" -C "$out" .
+cp "$out/agreement.txt" "$out/bench.json" "$out/bench-break-even.json" "$out/files.txt" "$dest/" 2>/dev/null || true
