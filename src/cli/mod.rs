@@ -42,7 +42,7 @@ enum Command {
     /// Record a simulated plant to CSV.
     #[command(subcommand)]
     Simulate(simulate::SimulateCommand),
-    /// Tune controllers by PSO (SCARA PID gains with Gaing's W(K)).
+    /// Tune controllers by PSO: SCARA PID gains (Gaing's W(K)), servo-press cascade gains.
     #[command(subcommand)]
     Tune(tune::TuneCommand),
     /// Run a grid of PSO-NN trainings (swarm sizes × hidden sizes × seeds × data sets).
