@@ -9,8 +9,7 @@
 //   4 storage  fitness: one per particle (read_write)
 //   5 storage  control: one Control per swarm of the batch; a done swarm is skipped (read)
 //   6 storage  swarm_of: the swarm of each particle (read)
-// Shapes: mlp_eval, one workgroup of LANES invocations per particle (2-D grid, x + y * nwg.x);
-// mlp_eval_thread, one invocation per particle (64 per workgroup), for large swarms.
+// Shape: one workgroup of LANES invocations per particle, 2-D grid (x + y * num_workgroups.x).
 // Invariants: lane t sums samples t, t + LANES, ... in order; lanes are tree-summed (t, t + s),
 // s = LANES/2 .. 1; no float atomics. Layers at most MAX_WIDTH wide (checked by the host).
 
@@ -134,35 +133,4 @@ fn mlp_eval(
     if lane == 0u {
         fitness[particle] = opaque(0.5 * partial[0]);
     }
-}
-
-// Thread per particle (large swarms): the same lane partials, visited in the tree's in-order
-// leaf order (bit-reversed lane index), folded with a stack of pending subtrees so every sum is
-// the one the workgroup tree makes. Same numbers, no shared memory, no barriers.
-@compute @workgroup_size(64)
-fn mlp_eval_thread(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    let local = gid.x + gid.y * nwg.x * 64u;
-    if local >= params.particles {
-        return;
-    }
-    let particle = params.first_particle + local;
-    if control[swarm_of[particle]].done != 0u {
-        return;
-    }
-    let base = particle * params.dims;
-    var stack: array<f32, 7>;
-    for (var i = 0u; i < LANES; i++) {
-        let lane = reverseBits(i) >> 26u;
-        var v = 0.0;
-        for (var s = lane; s < params.samples; s += LANES) {
-            v = v + sample_error(base, s);
-        }
-        var level = 0u;
-        while ((i >> level) & 1u) == 1u {
-            v = stack[level] + v;
-            level++;
-        }
-        stack[level] = v;
-    }
-    fitness[particle] = opaque(0.5 * stack[6]);
 }

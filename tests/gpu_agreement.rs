@@ -10,7 +10,7 @@ use std::sync::{Mutex, MutexGuard, OnceLock};
 use rand::{rngs::StdRng, Rng, SeedableRng};
 
 use psonn::backend::cpu::CpuBackend;
-use psonn::backend::gpu::{GpuBackend, KernelShape};
+use psonn::backend::gpu::GpuBackend;
 use psonn::backend::{Backend, SwarmJob, SwarmState};
 use psonn::data::Samples;
 use psonn::net::{self, MlpLayout, OutputActivation};
@@ -48,13 +48,6 @@ fn gpu() -> Option<MutexGuard<'static, GpuBackend>> {
     });
     slot.as_ref()
         .map(|m| m.lock().unwrap_or_else(|p| p.into_inner()))
-}
-
-/// A second device forced to the thread-per-particle kernel (the shared one picks by size).
-fn thread_shape() -> GpuBackend {
-    GpuBackend::new(None, false)
-        .unwrap()
-        .with_kernel_shape(KernelShape::ThreadPerParticle)
 }
 
 fn is_lavapipe(g: &GpuBackend) -> bool {
@@ -134,6 +127,16 @@ fn fitness_agrees_for_random_networks_gains_and_sizes() {
             50.0,
         ),
         (&[1, 64, 1], 1.0, OutputActivation::Linear, 64, 1, 1.0),
+        (&[2, 64, 64, 1], 1.0, OutputActivation::Linear, 64, 3, 2.0),
+        (&[2, 40, 40, 2], 0.7, OutputActivation::Sigmoid, 100, 5, 3.0),
+        (
+            &[2, 64, 64, 64, 2],
+            1.0,
+            OutputActivation::Linear,
+            130,
+            2,
+            1.0,
+        ),
     ];
     for &(layers, gain, output, samples, particles, scale) in cases {
         let net = layout(layers, gain, output);
@@ -255,13 +258,6 @@ fn pso_runs_are_bit_identical_on_lavapipe() {
         assert_eq!(hc.len(), 50);
         assert_eq!(bits(&hc), bits(&hg), "{topology:?}: gbest histories differ");
         assert_eq!(sc, sg, "{topology:?}: final states differ");
-        let (ht, st) = run(&thread_shape(), &net, &data, &cfg, None, &[50]);
-        assert_eq!(
-            bits(&hc),
-            bits(&ht),
-            "{topology:?}: thread-per-particle history differs"
-        );
-        assert_eq!(sc, st, "{topology:?}: thread-per-particle state differs");
     }
 }
 

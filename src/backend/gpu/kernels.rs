@@ -25,8 +25,6 @@ pub const PSO_BESTS_WGSL: &str = include_str!("../../../shaders/pso_bests.wgsl")
 pub struct Kernels {
     /// E_T of every particle: one workgroup per particle.
     pub mlp_eval: wgpu::ComputePipeline,
-    /// The same numbers, one invocation per particle.
-    pub mlp_eval_thread: wgpu::ComputePipeline,
     /// eqs. (1)–(2): one invocation per (particle, dimension pair).
     pub pso_update: wgpu::ComputePipeline,
     /// Advances the iteration counter unless the run is done.
@@ -67,7 +65,6 @@ impl Kernels {
         };
         let kernels = Self {
             mlp_eval: pipeline("mlp-eval", &eval, "mlp_eval"),
-            mlp_eval_thread: pipeline("mlp-eval-thread", &eval, "mlp_eval_thread"),
             pso_update: pipeline("pso-update", &update, "pso_update"),
             begin_iteration: pipeline("begin-iteration", &bests, "begin_iteration"),
             pbest_update: pipeline("pbest-update", &bests, "pbest_update"),

@@ -28,38 +28,10 @@ pub const MAX_GPU_WIDTH: usize = 64;
 /// Most layers (input and output included) the GPU kernels take.
 pub const MAX_GPU_LAYERS: usize = 16;
 
-/// How the network evaluation is laid out on the device. Both shapes compute the same numbers
-/// (the canonical 64-lane reduction of `fallback/src/reduce.rs`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum KernelShape {
-    /// One workgroup of 64 invocations per particle, samples over the lanes: small and medium
-    /// swarms, where a particle's samples are the parallelism.
-    WorkgroupPerParticle,
-    /// One invocation per particle looping over its samples: large swarms, where particles are
-    /// parallelism enough and the workgroup tree's barriers would dominate.
-    ThreadPerParticle,
-}
-
-/// Swarms at least this large are evaluated thread-per-particle.
-pub const THREAD_PER_PARTICLE_MIN: usize = 16_384;
-
-impl KernelShape {
-    /// The shape psonn picks for `particles`.
-    pub fn for_particles(particles: usize) -> Self {
-        if particles >= THREAD_PER_PARTICLE_MIN {
-            Self::ThreadPerParticle
-        } else {
-            Self::WorkgroupPerParticle
-        }
-    }
-}
-
 /// A device with its compiled pipelines.
 pub struct GpuBackend {
     ctx: GpuContext,
     kernels: Kernels,
-    /// A forced kernel shape (tests); None picks by swarm size.
-    shape: Option<KernelShape>,
     /// Largest storage binding used, in bytes (the device's limit unless lowered for tests).
     max_binding: u64,
 }
@@ -76,7 +48,6 @@ impl GpuBackend {
         Ok(Self {
             ctx,
             kernels,
-            shape: None,
             max_binding,
         })
     }
@@ -87,30 +58,10 @@ impl GpuBackend {
         self
     }
 
-    /// Forces one kernel shape whatever the swarm size (tests compare both with the CPU).
-    pub fn with_kernel_shape(mut self, shape: KernelShape) -> Self {
-        self.shape = Some(shape);
-        self
-    }
-
-    /// The shape used for a swarm of `particles`, and its pipeline.
-    fn eval_kernel(&self, particles: usize) -> (KernelShape, &wgpu::ComputePipeline) {
-        let shape = self.shape.unwrap_or(KernelShape::for_particles(particles));
-        let pipeline = match shape {
-            KernelShape::WorkgroupPerParticle => &self.kernels.mlp_eval,
-            KernelShape::ThreadPerParticle => &self.kernels.mlp_eval_thread,
-        };
-        (shape, pipeline)
-    }
-
-    /// Workgroups for evaluating `particles` with `shape`, as a 2-D grid.
-    fn eval_grid(&self, shape: KernelShape, particles: u32) -> (u32, u32) {
-        let groups = match shape {
-            KernelShape::WorkgroupPerParticle => particles,
-            KernelShape::ThreadPerParticle => particles.div_ceil(64),
-        };
+    /// Workgroups for evaluating `particles` (one workgroup each), as a 2-D grid.
+    fn eval_grid(&self, particles: u32) -> (u32, u32) {
         grid(
-            groups,
+            particles,
             self.ctx
                 .device
                 .limits()
@@ -221,7 +172,7 @@ impl Backend for GpuBackend {
         let xs = storage(ctx, "xs", &padded(&data.x));
         let ys = storage(ctx, "ys", &padded(&data.y));
         let control = storage(ctx, "control", bytemuck::bytes_of(&Control::default()));
-        let (shape, pipeline) = self.eval_kernel(particles);
+        let pipeline = &self.kernels.mlp_eval;
         let mut fitness = Vec::with_capacity(particles);
         for first in (0..particles).step_by(per_chunk) {
             let n = per_chunk.min(particles - first);
@@ -251,7 +202,7 @@ impl Backend for GpuBackend {
                 let mut pass = encoder.begin_compute_pass(&Default::default());
                 pass.set_pipeline(pipeline);
                 pass.set_bind_group(0, &group, &[]);
-                let (gx, gy) = self.eval_grid(shape, n as u32);
+                let (gx, gy) = self.eval_grid(n as u32);
                 pass.dispatch_workgroups(gx, gy, 1);
             }
             let out = read_back(ctx, encoder, &[(&fit, (n * 4) as u64)])?;

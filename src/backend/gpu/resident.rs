@@ -247,7 +247,7 @@ impl<'a> GpuBatch<'a> {
             eval: bind(
                 ctx,
                 "mlp-eval",
-                backend.eval_kernel(total).1,
+                &k.mlp_eval,
                 &[
                     (0, &eval_params),
                     (1, &positions),
@@ -348,10 +348,9 @@ impl<'a> GpuBatch<'a> {
     }
 
     fn dispatch_eval(&self, pass: &mut wgpu::ComputePass<'_>) {
-        let (shape, pipeline) = self.backend.eval_kernel(self.total() as usize);
-        pass.set_pipeline(pipeline);
+        pass.set_pipeline(&self.backend.kernels.mlp_eval);
         pass.set_bind_group(0, &self.groups.eval, &[]);
-        let (x, y) = self.backend.eval_grid(shape, self.total());
+        let (x, y) = self.backend.eval_grid(self.total());
         pass.dispatch_workgroups(x, y, 1);
     }
 
