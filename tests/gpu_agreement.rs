@@ -416,3 +416,49 @@ fn a_batch_of_swarms_moves_as_each_would_alone() {
         }
     }
 }
+
+#[test]
+fn jobs_past_a_cpu_drivers_loop_cap_are_refused_not_miscomputed() {
+    let Some(g) = gpu() else { return };
+    if !is_lavapipe(&g) {
+        return;
+    }
+    // A 6 s SCARA step is ~72,000 loop iterations per invocation: llvmpipe would cut it short.
+    let long = psonn::plants::scara::ScaraParams::default().pid_problem(
+        0,
+        1.0,
+        6.0,
+        1e-4,
+        1e-3,
+        0.7,
+        Default::default(),
+    );
+    let e = g
+        .evaluate_pid(&long, &[0.3, 0.0, 0.6])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("ends shader loops after 65535") && e.contains("--backend cpu"),
+        "{e}"
+    );
+    let net = layout(&[2, 64, 64, 1], 1.0, OutputActivation::Linear);
+    let (data, positions) =
+        random_case(&mut StdRng::seed_from_u64(2), &[2, 64, 64, 1], 5000, 2, 1.0);
+    let e = g.evaluate(&net, &data, &positions).unwrap_err().to_string();
+    assert!(e.contains("ends shader loops"), "{e}");
+    // Just under the cap the answers are still the CPU's.
+    let short = psonn::plants::scara::ScaraParams::default().pid_problem(
+        0,
+        1.0,
+        3.0,
+        1e-4,
+        1e-3,
+        0.7,
+        Default::default(),
+    );
+    let cpu = CpuBackend::new(1).unwrap();
+    assert_eq!(
+        g.evaluate_pid(&short, &[0.3, 0.0, 0.6]).unwrap(),
+        cpu.evaluate_pid(&short, &[0.3, 0.0, 0.6]).unwrap()
+    );
+}

@@ -25,6 +25,8 @@ use uniforms::{Control, EvalParams, PidParams};
 
 /// Widest layer the GPU kernels take (their per-invocation activation arrays).
 pub const MAX_GPU_WIDTH: usize = 64;
+/// Loop iterations after which Mesa's llvmpipe ends a shader loop (its gallivm safety limit).
+pub const CPU_DRIVER_LOOP_CAP: u64 = 65_535;
 /// Most layers (input and output included) the GPU kernels take.
 pub const MAX_GPU_LAYERS: usize = 16;
 
@@ -89,6 +91,43 @@ impl GpuBackend {
             )));
         }
         Ok(())
+    }
+
+    /// CPU Vulkan drivers (Mesa's llvmpipe) end any shader loop after [`CPU_DRIVER_LOOP_CAP`]
+    /// iterations in one invocation and carry on with wrong numbers, reporting nothing (measured:
+    /// a SCARA step response of 72,000 loop iterations came back as garbage, one of 36,000 was
+    /// bit-identical to the CPU). On such an adapter a job whose invocation would loop more is
+    /// refused; hardware GPUs have no such cap.
+    fn loop_budget(&self, what: &str, iterations: u64) -> Result<(), BackendError> {
+        if !context::is_hardware(self.ctx.adapter.device_type) && iterations > CPU_DRIVER_LOOP_CAP {
+            return Err(BackendError::Unavailable(format!(
+                "{what} needs about {iterations} loop iterations per shader invocation, but {} ends shader loops after {CPU_DRIVER_LOOP_CAP}; use --backend cpu",
+                self.ctx.adapter.name
+            )));
+        }
+        Ok(())
+    }
+
+    /// Loop iterations of one `mlp_eval` invocation: its samples (one in 64) times the loops of a
+    /// forward pass, plus the tree.
+    fn mlp_loop_iterations(layout: &MlpLayout, samples: usize) -> u64 {
+        let per_sample: usize = layout.inputs()
+            + layout
+                .layers
+                .windows(2)
+                .map(|w| w[1] * w[0].saturating_sub(1) + 2 * w[1])
+                .sum::<usize>()
+            + layout.outputs()
+            + 1;
+        (samples.div_ceil(64) * per_sample + 8) as u64
+    }
+
+    /// Checks a network job against the adapter's loop cap.
+    fn check_mlp_loops(&self, layout: &MlpLayout, samples: usize) -> Result<(), BackendError> {
+        self.loop_budget(
+            "this network and data set",
+            Self::mlp_loop_iterations(layout, samples),
+        )
     }
 
     fn fits(&self, what: &str, bytes: u64) -> Result<(), BackendError> {
@@ -162,6 +201,7 @@ impl Backend for GpuBackend {
         positions: &[f32],
     ) -> Result<Vec<f32>, BackendError> {
         Self::check_layout(layout)?;
+        self.check_mlp_loops(layout, data.len)?;
         let dims = layout.params();
         let particles = positions.len() / dims;
         self.fits("the training inputs", (data.x.len() * 4) as u64)?;
@@ -219,6 +259,8 @@ impl Backend for GpuBackend {
     ) -> Result<Vec<f32>, BackendError> {
         let particles = positions.len() / 3;
         let n = problem.periods as u64 + 1;
+        let loops = problem.periods as u64 * (problem.control_every as u64 + 1) + 2 * n;
+        self.loop_budget("this step response", loops)?;
         self.fits("the PID step responses", particles as u64 * n * 4)?;
         let ctx = &self.ctx;
         let p = problem;
@@ -284,6 +326,7 @@ impl Backend for GpuBackend {
         params: &[SwarmParams],
     ) -> Result<Vec<(Vec<f32>, SwarmState)>, BackendError> {
         Self::check_layout(layout)?;
+        self.check_mlp_loops(layout, train.len)?;
         let mut out = Vec::with_capacity(params.len());
         for group in params.chunks(uniforms::MAX_SWARMS) {
             let mut batch =
@@ -309,6 +352,7 @@ impl Backend for GpuBackend {
         job: SwarmJob<'a>,
     ) -> Result<Box<dyn ResidentSwarm + 'a>, BackendError> {
         Self::check_layout(job.layout)?;
+        self.check_mlp_loops(job.layout, job.train.len)?;
         Ok(Box::new(resident::GpuSwarm::new(self, job)?))
     }
 }
