@@ -125,6 +125,12 @@ struct Prepared {
     series: Table,
 }
 
+/// How `run_pso` ended: (weights, history, evaluations), or stopped at an iteration.
+enum PsoOutcome {
+    Finished((Vec<f32>, Vec<f64>, u64)),
+    Stopped(u32),
+}
+
 /// A progress report.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Progress {
@@ -385,17 +391,14 @@ impl TrainJob {
         let start = Instant::now();
         let (weights, convergence, evaluations) = match self.method {
             Method::Pso => match self.run_pso(backend, &layout, &data.train, progress)? {
-                Some(done) => done,
-                None => {
+                PsoOutcome::Finished(done) => done,
+                PsoOutcome::Stopped(iteration) => {
                     let checkpoint = self
                         .control
                         .checkpoint_dir
                         .clone()
                         .unwrap_or_default()
                         .join(crate::checkpoint::FILE);
-                    let iteration = Checkpoint::read(&checkpoint, self.fingerprint(&data.train))?
-                        .state
-                        .iteration;
                     return Ok(RunOutcome::Stopped {
                         iteration,
                         checkpoint,
@@ -413,7 +416,7 @@ impl TrainJob {
         };
         Ok(RunOutcome::Finished(Box::new(self.result(
             backend,
-            prepared,
+            &prepared,
             weights,
             convergence,
             evaluations,
@@ -441,19 +444,19 @@ impl TrainJob {
             )
             .into());
         }
-        let prepared: Vec<Prepared> = jobs
-            .iter()
-            .map(|j| j.prepare_series())
-            .collect::<Result<_, _>>()?;
-        let p0 = &prepared[0];
+        // The jobs share data and network: load and check them once, each swarm size apart.
+        let p0 = first.prepare_series()?;
+        for j in jobs {
+            j.pso.validate(p0.layout.params())?;
+        }
         let params: Vec<_> = jobs.iter().map(|j| j.pso.swarm_params(j.seed)).collect();
         let start = Instant::now();
         let runs = backend.run_batch(&p0.layout, &p0.data.train, &params)?;
         let wall = start.elapsed().as_secs_f64();
         jobs.iter()
-            .zip(prepared)
             .zip(runs)
-            .map(|((job, p), (history, state))| {
+            .map(|(job, (history, state))| {
+                let p = &p0;
                 let weights = state.gbest_position(p.layout.params()).to_vec();
                 let evaluations = job.pso.particles as u64 * (state.iteration as u64 + 1);
                 job.result(
@@ -472,7 +475,7 @@ impl TrainJob {
     fn result(
         &self,
         backend: &dyn Backend,
-        prepared: Prepared,
+        prepared: &Prepared,
         weights: Vec<f32>,
         convergence: Vec<f64>,
         evaluations: u64,
@@ -487,8 +490,8 @@ impl TrainJob {
         let iterations = (convergence.len() - 1) as u32;
         let forward_passes = evaluations * data.train.len as u64;
         let part = |s: &Samples| -> PartMetrics {
-            let blocks = crate::backend::cpu::blocks(&layout, s);
-            let pred = psonn_fallback::mlp_eval::predict(&layout, &weights, &blocks);
+            let blocks = crate::backend::cpu::blocks(layout, s);
+            let pred = psonn_fallback::mlp_eval::predict(layout, &weights, &blocks);
             let m = Metrics::of(&pred, &s.y, layout.outputs());
             PartMetrics {
                 samples: s.len,
@@ -539,7 +542,7 @@ impl TrainJob {
         };
         let narx = match &self.lags {
             Some(lags) => {
-                let is_train = crate::data::dataset::split_rows(&series, self.spec.split)?;
+                let is_train = crate::data::dataset::split_rows(series, self.spec.split)?;
                 let score: Vec<bool> = is_train.iter().map(|t| !t).collect();
                 let arx = Arx::fit(
                     &data.train.x,
@@ -548,11 +551,11 @@ impl TrainJob {
                     layout.outputs(),
                 )?;
                 let net = NetPredictor {
-                    layout: &layout,
+                    layout,
                     weights: &weights,
                 };
                 let series = narx::Series {
-                    table: &table,
+                    table,
                     spec: &self.spec,
                     lags,
                     inputs: &data.inputs,
@@ -574,8 +577,8 @@ impl TrainJob {
             layers: self.layers.clone(),
             gain: self.gain,
             output_activation,
-            inputs: data.inputs,
-            outputs: data.outputs,
+            inputs: data.inputs.clone(),
+            outputs: data.outputs.clone(),
             weights,
             narx: self.lags.map(|lags| NarxSpec {
                 lags,
@@ -592,15 +595,15 @@ impl TrainJob {
     /// Iterations per backend call: often enough for a live progress bar and the target check.
     const REPORT_EVERY: u32 = 50;
 
-    /// The PSO-NN run; `None` when it stopped early (`stop_after`) leaving a checkpoint.
-    #[expect(clippy::type_complexity, reason = "weights, history, evaluations")]
+    /// The PSO-NN run, or the iteration where it stopped early (`stop_after`) leaving a
+    /// checkpoint.
     fn run_pso(
         &self,
         backend: &dyn Backend,
         layout: &MlpLayout,
         train: &Samples,
         progress: &mut dyn FnMut(Progress),
-    ) -> Result<Option<(Vec<f32>, Vec<f64>, u64)>, Error> {
+    ) -> Result<PsoOutcome, Error> {
         let params = self.pso.swarm_params(self.seed);
         let fingerprint = self.fingerprint(train);
         let (resume, mut history) = match &self.control.resume {
@@ -644,7 +647,7 @@ impl TrainJob {
             let it = swarm.iteration();
             if stop_at.is_some_and(|s| it >= s) {
                 save(&mut swarm, &history)?;
-                return Ok(None);
+                return Ok(PsoOutcome::Stopped(it));
             }
             let mut step = Self::REPORT_EVERY;
             if let Some(e) = every {
@@ -669,7 +672,7 @@ impl TrainJob {
         }
         let state = swarm.state()?;
         let evaluations = self.pso.particles as u64 * (state.iteration as u64 + 1);
-        Ok(Some((
+        Ok(PsoOutcome::Finished((
             state.gbest_position(layout.params()).to_vec(),
             history,
             evaluations,

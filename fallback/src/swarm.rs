@@ -253,11 +253,6 @@ impl<O: Objective> CpuSwarm<O> {
         }
     }
 
-    /// The run's parameters.
-    pub fn params(&self) -> &SwarmParams {
-        &self.params
-    }
-
     /// The objective.
     pub fn objective(&self) -> &O {
         &self.objective

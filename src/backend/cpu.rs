@@ -29,11 +29,6 @@ impl CpuBackend {
             .map_err(|e| BackendError::Internal(format!("CPU thread pool: {e}")))?;
         Ok(Self { threads, pool })
     }
-
-    /// Threads in use.
-    pub fn threads(&self) -> usize {
-        self.threads
-    }
 }
 
 fn vector_unit() -> &'static str {

@@ -233,7 +233,7 @@ impl TrainArgs {
 /// Runs `psonn train`.
 pub fn run(args: TrainArgs) -> Result<(), Error> {
     let job = args.job()?;
-    job.prepare()?;
+    // The job loads and checks its data itself, before any optimisation.
     let backend = args.common.backend()?;
     let bar = Bar::new(job.pso.iterations, args.common.quiet);
     let outcome = job.run_controlled(backend.as_ref(), &mut |p| bar.update(p));

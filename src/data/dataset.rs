@@ -207,11 +207,6 @@ impl Dataset {
             outputs,
         })
     }
-
-    /// Normalises the spec's columns of another table with this data set's ranges (prediction).
-    pub fn normalise_inputs(&self, table: &Table) -> Vec<f32> {
-        normalise_rows(table, &self.inputs)
-    }
 }
 
 /// Normalised values of `cols` for every row of `table`, sample-major.

@@ -21,6 +21,16 @@ use crate::net::MlpLayout;
 /// Iterations per submission; also the size of the history and inertia rings.
 pub const HISTORY_SLOTS: u32 = 256;
 
+/// Dispatch grids, fixed for the batch's life.
+struct Grids {
+    /// One invocation per (particle, dimension pair).
+    update: (u32, u32),
+    /// One workgroup per particle.
+    eval: (u32, u32),
+    /// One invocation per particle.
+    particles: (u32, u32),
+}
+
 struct Groups {
     begin: wgpu::BindGroup,
     update: wgpu::BindGroup,
@@ -48,6 +58,7 @@ pub struct GpuBatch<'a> {
     history: wgpu::Buffer,
     inertia: wgpu::Buffer,
     groups: Groups,
+    grids: Grids,
     host: Vec<Control>,
 }
 
@@ -311,6 +322,15 @@ impl<'a> GpuBatch<'a> {
             history,
             inertia,
             groups,
+            grids: {
+                let max = ctx.device.limits().max_compute_workgroups_per_dimension;
+                let total = total as u32;
+                Grids {
+                    update: grid((total * dims.div_ceil(2) as u32).div_ceil(64), max),
+                    eval: grid(total, max),
+                    particles: grid(total.div_ceil(64), max),
+                }
+            },
             host,
         };
         let mut encoder = ctx.device.create_command_encoder(&Default::default());
@@ -339,18 +359,10 @@ impl<'a> GpuBatch<'a> {
         self.sizes.iter().sum::<usize>() as u32
     }
 
-    fn max_groups(&self) -> u32 {
-        self.backend
-            .ctx
-            .device
-            .limits()
-            .max_compute_workgroups_per_dimension
-    }
-
     fn dispatch_eval(&self, pass: &mut wgpu::ComputePass<'_>) {
         pass.set_pipeline(&self.backend.kernels.mlp_eval);
         pass.set_bind_group(0, &self.groups.eval, &[]);
-        let (x, y) = self.backend.eval_grid(self.total());
+        let (x, y) = self.grids.eval;
         pass.dispatch_workgroups(x, y, 1);
     }
 
@@ -363,7 +375,7 @@ impl<'a> GpuBatch<'a> {
     fn dispatch_ring(&self, pass: &mut wgpu::ComputePass<'_>) {
         pass.set_pipeline(&self.backend.kernels.ring_social);
         pass.set_bind_group(0, &self.groups.ring, &[]);
-        let (x, y) = grid(self.total().div_ceil(64), self.max_groups());
+        let (x, y) = self.grids.particles;
         pass.dispatch_workgroups(x, y, 1);
     }
 
@@ -376,13 +388,12 @@ impl<'a> GpuBatch<'a> {
         pass.dispatch_workgroups((self.sizes.len() as u32).div_ceil(64), 1, 1);
         pass.set_pipeline(&k.pso_update);
         pass.set_bind_group(0, &self.groups.update, &[]);
-        let pairs = self.dims.div_ceil(2) as u32;
-        let (x, y) = grid((self.total() * pairs).div_ceil(64), self.max_groups());
+        let (x, y) = self.grids.update;
         pass.dispatch_workgroups(x, y, 1);
         self.dispatch_eval(pass);
         pass.set_pipeline(&k.pbest_update);
         pass.set_bind_group(0, &self.groups.bests, &[]);
-        let (x, y) = grid(self.total().div_ceil(64), self.max_groups());
+        let (x, y) = self.grids.particles;
         pass.dispatch_workgroups(x, y, 1);
         self.dispatch_gbest(pass);
         if matches!(self.params.topology, Topology::Ring { .. }) {
