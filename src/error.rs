@@ -134,6 +134,9 @@ pub enum Error {
         /// The operating system's reason.
         source: std::io::Error,
     },
+    /// A stop was requested (cancel, shutdown) before the job finished.
+    #[error("the job was stopped before it finished")]
+    Stopped,
 }
 
 impl Error {
@@ -142,7 +145,9 @@ impl Error {
         match self {
             Error::Config(_) | Error::Data(_) | Error::Model(_) | Error::Checkpoint(_) => true,
             Error::Backend(BackendError::TooLarge { .. } | BackendError::Unavailable(_)) => true,
-            Error::Backend(BackendError::Internal(_)) | Error::Output { .. } => false,
+            Error::Backend(BackendError::Internal(_)) | Error::Output { .. } | Error::Stopped => {
+                false
+            }
         }
     }
 }

@@ -41,6 +41,7 @@ pub mod output;
 pub mod plants;
 pub mod plot;
 pub mod reproduce;
+pub mod stop;
 pub mod sweep;
 pub mod train;
 pub mod tune;

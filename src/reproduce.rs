@@ -8,6 +8,7 @@ use std::path::Path;
 
 use serde::Serialize;
 
+use crate::stop::StopSignal;
 use crate::backend::Backend;
 use crate::control::{self, CompensatorConfig, TrackingComparison};
 use crate::data::builtin::Builtin;
@@ -35,6 +36,8 @@ pub struct ReproduceConfig {
     pub pso: PsoConfig,
     /// BP-NN (5000 epochs).
     pub bp: BpConfig,
+    /// Ends the runs early when raised.
+    pub stop: StopSignal,
 }
 
 impl ReproduceConfig {
@@ -164,6 +167,7 @@ pub fn run(
         let mut job = TrainJob::paper(experiment, Method::Pso, 1);
         job.pso = cfg.pso.clone();
         job.bp = cfg.bp.clone();
+        job.control.stop = cfg.stop.clone();
         let (data, layout) = job.prepare()?;
         let (mut pso, mut bp) = (Vec::new(), Vec::new());
         for seed in 1..=cfg.seeds as u64 {

@@ -13,6 +13,7 @@ use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
+use crate::stop::StopSignal;
 use crate::backend::Backend;
 use crate::data::builtin::{self, Builtin};
 use crate::data::{DatasetSpec, Split};
@@ -324,6 +325,8 @@ pub fn finished(dir: &Path) -> Result<BTreeMap<String, CellResult>, Error> {
 }
 
 /// Runs the cells of `shard` not yet finished in `dir`; `report(done, total, result)` after each.
+/// A raised `stop` ends the sweep between cells (and inside a cell run alone); the finished
+/// cells stay in `dir`, so running again continues.
 /// With `batch` on a GPU backend, the cells of one network and data set (all seeds and swarm
 /// sizes) run together in the same dispatches ([`TrainJob::run_batch`]); the CPU backend runs
 /// cells one by one (its workers already fill every core).
@@ -333,6 +336,7 @@ pub fn run(
     backend: &dyn Backend,
     dir: &Path,
     batch: bool,
+    stop: &StopSignal,
     report: &mut dyn FnMut(usize, usize, Option<&CellResult>),
 ) -> Result<usize, Error> {
     plan.validate()?;
@@ -366,10 +370,15 @@ pub fn run(
     };
     let mut finished_now = skipped;
     for group in groups {
+        stop.check()?;
         let jobs: Vec<TrainJob> = group
             .iter()
-            .map(|c| plan.job(c))
-            .collect::<Result<_, _>>()?;
+            .map(|c| {
+                let mut job = plan.job(c)?;
+                job.control.stop = stop.clone();
+                Ok(job)
+            })
+            .collect::<Result<_, Error>>()?;
         let start = Instant::now();
         let results = if jobs.len() > 1 {
             TrainJob::run_batch(&jobs, backend)?

@@ -17,6 +17,7 @@ use crate::narx::{self, Arx, Lags, NarxReport, NetPredictor};
 use crate::net::{self, MlpLayout, OutputActivation};
 use crate::optim::{bp, BpConfig, PsoConfig};
 use crate::output::{json, write_atomic};
+use crate::stop::StopSignal;
 
 /// Where the samples come from.
 #[derive(Clone, Debug, PartialEq)]
@@ -101,6 +102,9 @@ pub struct RunControl {
     pub resume: Option<PathBuf>,
     /// Stop after this many more iterations (leaving a checkpoint) instead of finishing.
     pub stop_after: Option<u32>,
+    /// Stop when raised (checked every chunk of iterations): with a checkpoint folder the run
+    /// saves and ends as [`RunOutcome::Stopped`], without one with [`Error::Stopped`].
+    pub stop: StopSignal,
 }
 
 /// What a run ended with: a finished result, or a checkpoint to continue from.
@@ -346,6 +350,7 @@ impl TrainJob {
     ) -> Result<TrainResult, Error> {
         match self.run_controlled(backend, progress)? {
             RunOutcome::Finished(r) => Ok(*r),
+            RunOutcome::Stopped { .. } if self.control.stop.is_raised() => Err(Error::Stopped),
             RunOutcome::Stopped { iteration, .. } => Err(ConfigError::new(
                 "stop-after",
                 format!("the run stopped at iteration {iteration}"),
@@ -645,6 +650,13 @@ impl TrainJob {
         };
         while !swarm.finished() {
             let it = swarm.iteration();
+            if self.control.stop.is_raised() {
+                if self.control.checkpoint_dir.is_none() {
+                    return Err(Error::Stopped);
+                }
+                save(&mut swarm, &history)?;
+                return Ok(PsoOutcome::Stopped(it));
+            }
             if stop_at.is_some_and(|s| it >= s) {
                 save(&mut swarm, &history)?;
                 return Ok(PsoOutcome::Stopped(it));
@@ -695,6 +707,8 @@ impl TrainJob {
                 best: e,
             })
         });
+        // BP is not interruptible mid-run (a few ms per 1000 epochs); a stop is honoured after it.
+        self.control.stop.check()?;
         let evaluations = run.history.len() as u64;
         Ok((run.weights, run.history, evaluations))
     }

@@ -9,6 +9,7 @@ use serde::Serialize;
 use psonn_fallback::scara_pid::{gains, step_metrics, PidProblem, StepMetrics};
 use psonn_fallback::{CpuSwarm, Objective};
 
+use crate::stop::StopSignal;
 use crate::backend::Backend;
 use crate::error::{BackendError, ConfigError, Error};
 use crate::optim::PsoConfig;
@@ -42,6 +43,8 @@ pub struct TuneConfig {
     pub pso: PsoConfig,
     /// Seed.
     pub seed: u64,
+    /// Ends the tuning early when raised.
+    pub stop: StopSignal,
 }
 
 impl Default for TuneConfig {
@@ -64,6 +67,7 @@ impl Default for TuneConfig {
                 ..Default::default()
             },
             seed: 1,
+            stop: StopSignal::new(),
         }
     }
 }
@@ -204,6 +208,7 @@ pub fn tune(
         let mut swarm = CpuSwarm::new(objective, cfg.pso.swarm_params(cfg.seed + joint as u64), 1);
         let mut history = vec![swarm.state().gbest_fitness as f64];
         while !swarm.finished() {
+            cfg.stop.check()?;
             let chunk = swarm.run(50);
             if chunk.is_empty() {
                 break;

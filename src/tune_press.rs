@@ -6,6 +6,7 @@ use serde::Serialize;
 
 use psonn_fallback::{CpuSwarm, Objective};
 
+use crate::stop::StopSignal;
 use crate::error::{ConfigError, Error};
 use crate::optim::PsoConfig;
 use crate::plants::casff::{simulate, CascadeGains, Control, PressResult, PressRun};
@@ -28,6 +29,8 @@ pub struct PressTuneConfig {
     pub pso: PsoConfig,
     /// Seed.
     pub seed: u64,
+    /// Ends the tuning early when raised.
+    pub stop: StopSignal,
 }
 
 impl PressTuneConfig {
@@ -45,6 +48,7 @@ impl PressTuneConfig {
                 ..Default::default()
             },
             seed,
+            stop: StopSignal::new(),
         }
     }
 
@@ -130,6 +134,7 @@ pub fn tune(
     let mut swarm = CpuSwarm::new(objective, cfg.pso.swarm_params(cfg.seed), 0);
     let mut history = vec![swarm.state().gbest_fitness as f64];
     while !swarm.finished() {
+        cfg.stop.check()?;
         let chunk = swarm.run(10);
         if chunk.is_empty() {
             break;

@@ -6,6 +6,7 @@ mod predict;
 mod press;
 mod progress;
 mod reproduce;
+mod session;
 mod simulate;
 mod sweep;
 mod train;

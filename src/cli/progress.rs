@@ -4,11 +4,12 @@ use std::io::IsTerminal;
 
 use indicatif::{ProgressBar, ProgressStyle};
 
-use psonn::train::Progress;
+use super::session::Reporter;
 
 /// Shows training progress.
 pub struct Bar {
     bar: Option<ProgressBar>,
+    quiet: bool,
 }
 
 impl Bar {
@@ -21,37 +22,32 @@ impl Bar {
             b.set_style(style);
             b
         });
-        Self { bar }
-    }
-
-    /// Records a report.
-    pub fn update(&self, p: Progress) {
-        if let Some(b) = &self.bar {
-            b.set_position(p.iteration as u64);
-            b.set_message(format!("E_T {:.6}", p.best));
-        }
-    }
-
-    /// Shows `done` of `total` grid cells.
-    pub fn cells(&self, done: usize, total: usize) {
-        if let Some(b) = &self.bar {
-            b.set_length(total as u64);
-            b.set_position(done as u64);
-        }
-    }
-
-    /// A line above the bar (or on stdout without one).
-    pub fn println(&self, line: &str) {
-        match &self.bar {
-            Some(b) => b.println(line),
-            None => println!("{line}"),
-        }
+        Self { bar, quiet }
     }
 
     /// Removes the bar.
     pub fn finish(&self) {
         if let Some(b) = &self.bar {
             b.finish_and_clear();
+        }
+    }
+}
+
+impl Reporter for Bar {
+    fn progress(&self, done: u32, total: u32, best: f64) {
+        if let Some(b) = &self.bar {
+            b.set_length(total as u64);
+            b.set_position(done as u64);
+            b.set_message(format!("best {best:.6}"));
+        }
+    }
+
+    /// A line above the bar, or on stderr without one; nothing when quiet.
+    fn note(&self, line: &str) {
+        match &self.bar {
+            Some(b) => b.println(line),
+            None if !self.quiet => eprintln!("{line}"),
+            None => {}
         }
     }
 }

@@ -4,10 +4,13 @@ use clap::Args;
 
 use psonn::optim::{BpConfig, PsoConfig};
 use psonn::output::json;
-use psonn::reproduce::{self, ReproduceConfig};
+use psonn::reproduce::{self, ExperimentSummary, ReproduceConfig};
+use psonn::stop::StopSignal;
 use psonn::Error;
 
 use super::common::CommonArgs;
+use super::progress::Bar;
+use super::session::{Session, Workload};
 
 /// Flags of `psonn reproduce`.
 #[derive(Args, Debug)]
@@ -25,34 +28,76 @@ pub struct ReproduceArgs {
     particles: usize,
 }
 
+impl ReproduceArgs {
+    /// The experiment these flags describe, checked.
+    fn config(&self) -> Result<ReproduceConfig, Error> {
+        let cfg = ReproduceConfig {
+            seeds: self.seeds,
+            pso: PsoConfig {
+                particles: self.particles,
+                iterations: self.iterations,
+                ..Default::default()
+            },
+            bp: BpConfig {
+                epochs: self.iterations,
+                ..Default::default()
+            },
+            stop: StopSignal::new(),
+        };
+        cfg.validate()?;
+        cfg.pso.validate(PAPER_PARAMS)?;
+        cfg.bp.validate()?;
+        Ok(cfg)
+    }
+}
+
+/// The paper's 2-20-2 network.
+const PAPER_PARAMS: usize = 102;
+
+/// Checks the flags: the size of the largest run (the circle's 120 training samples).
+pub fn check(args: &ReproduceArgs) -> Result<Workload, Error> {
+    let cfg = args.config()?;
+    Ok(Workload {
+        particles: cfg.pso.particles as u64,
+        params: PAPER_PARAMS as u64,
+        samples: 120,
+        iterations: cfg.pso.iterations as u64,
+        columns: 4,
+    })
+}
+
+/// Runs both experiments in the session; writes `report.md`, `summary.json`, Figures 7–9.
+pub fn execute(args: &ReproduceArgs, session: &Session) -> Result<Vec<ExperimentSummary>, Error> {
+    let mut cfg = args.config()?;
+    cfg.stop = session.stop.clone();
+    let total = 2 * cfg.seeds;
+    let mut done = 0;
+    reproduce::reproduce(&cfg, session.backend, &session.out, &mut |experiment, seed| {
+        done += 1;
+        session.reporter.progress(done, total, f64::NAN);
+        session
+            .reporter
+            .note(&format!("{experiment}: seed {seed}/{} done", cfg.seeds));
+    })
+}
+
 /// Runs `psonn reproduce`: both experiments, both methods, `--seeds` seeds; writes `report.md`,
 /// `summary.json`, Figures 7–9 (SVG and PNG) into `--out`.
 pub fn run(args: ReproduceArgs) -> Result<(), Error> {
-    let pso = PsoConfig {
-        particles: args.particles,
-        iterations: args.iterations,
-        ..Default::default()
-    };
-    let bp = BpConfig {
-        epochs: args.iterations,
-        ..Default::default()
-    };
-    let cfg = ReproduceConfig {
-        seeds: args.seeds,
-        pso,
-        bp,
-    };
-    cfg.validate()?;
-    cfg.pso.validate(102)?;
-    cfg.bp.validate()?;
+    let cfg = args.config()?;
     let backend = args.common.backend()?;
     let out = args.common.out_dir("runs/reproduce");
     let quiet = args.common.quiet || args.common.json;
-    let summaries = reproduce::reproduce(&cfg, backend.as_ref(), &out, &mut |experiment, seed| {
-        if !quiet {
-            eprintln!("{experiment}: seed {seed}/{} done", cfg.seeds);
-        }
-    })?;
+    let bar = Bar::new(2 * cfg.seeds, quiet);
+    let session = Session {
+        backend: backend.as_ref(),
+        out: out.clone(),
+        reporter: &bar,
+        stop: StopSignal::new(),
+    };
+    let summaries = execute(&args, &session);
+    bar.finish();
+    let summaries = summaries?;
     if args.common.json {
         println!("{}", json(&summaries));
     } else if !args.common.quiet {

@@ -5,11 +5,13 @@ use std::path::PathBuf;
 use clap::Args;
 
 use psonn::output::json;
-use psonn::sweep::{self, Shard, SweepPlan};
-use psonn::{ConfigError, Error};
+use psonn::stop::StopSignal;
+use psonn::sweep::{self, GroupSummary, Shard, SweepPlan};
+use psonn::{net, ConfigError, Error};
 
 use super::common::CommonArgs;
 use super::progress::Bar;
+use super::session::{Session, Workload};
 
 /// Flags of `psonn sweep`.
 #[derive(Args, Debug)]
@@ -52,56 +54,120 @@ pub struct SweepArgs {
     shard: Option<String>,
 }
 
-/// Runs `psonn sweep`.
-pub fn run(args: SweepArgs) -> Result<(), Error> {
-    let plan = match &args.config {
-        Some(path) => SweepPlan::from_toml(path)?,
-        None => SweepPlan {
-            particles: args.particles.clone(),
-            hidden: args.hidden.clone(),
-            seeds: args.seeds,
-            datasets: args.dataset.clone(),
-            inputs: args.inputs.clone(),
-            outputs: args.outputs.clone(),
-            layers_template: args.layers_template.clone(),
-            iterations: args.iterations,
-        },
-    };
-    plan.validate()?;
+impl SweepArgs {
+    /// The grid these flags (or `--config`) describe.
+    fn plan(&self) -> Result<SweepPlan, Error> {
+        let plan = match &self.config {
+            Some(path) => SweepPlan::from_toml(path)?,
+            None => SweepPlan {
+                particles: self.particles.clone(),
+                hidden: self.hidden.clone(),
+                seeds: self.seeds,
+                datasets: self.dataset.clone(),
+                inputs: self.inputs.clone(),
+                outputs: self.outputs.clone(),
+                layers_template: self.layers_template.clone(),
+                iterations: self.iterations,
+            },
+        };
+        plan.validate()?;
+        Ok(plan)
+    }
+
+    /// The data sets named, for a service that reads no server files.
+    pub fn datasets(&self) -> &[String] {
+        &self.dataset
+    }
+}
+
+/// Checks the grid and every data set without training: the plan's largest cell.
+pub fn check(args: &SweepArgs) -> Result<Workload, Error> {
+    let plan = args.plan()?;
+    args.shard.as_deref().map(Shard::parse).transpose()?;
+    let mut workload = Workload::default();
+    let cells = plan.cells();
+    for dataset in &plan.datasets {
+        let Some(cell) = cells.iter().find(|c| &c.dataset == dataset) else {
+            continue;
+        };
+        let (data, _) = plan.job(cell)?.prepare()?;
+        workload.samples = workload.samples.max(data.train.len as u64);
+    }
+    for cell in &cells {
+        let job = plan.job(cell)?;
+        let layout = net::layout(&job.layers, job.gain, job.output)?;
+        workload.particles = workload.particles.max(cell.particles as u64);
+        workload.params = workload.params.max(layout.params() as u64);
+        workload.columns = workload
+            .columns
+            .max((layout.inputs() + layout.outputs()) as u64);
+    }
+    workload.iterations = plan.iterations as u64;
+    Ok(workload)
+}
+
+/// Runs the sweep's cells not yet finished in the session's folder; the cell groups.
+pub fn execute(args: &SweepArgs, session: &Session) -> Result<Vec<GroupSummary>, Error> {
+    let plan = args.plan()?;
     for cell in plan.cells().iter().take(1) {
         plan.job(cell)?.prepare()?;
     }
     let shard = args.shard.as_deref().map(Shard::parse).transpose()?;
-    let backend = args.common.backend()?;
-    let out = args.common.out_dir("runs/sweep");
-    let quiet = args.common.quiet || args.common.json;
-    let bar = Bar::new(0, quiet);
+    let out = &session.out;
+    let reporter = session.reporter;
     sweep::run(
         &plan,
         shard,
-        backend.as_ref(),
-        &out,
+        session.backend,
+        out,
         !args.no_batch,
+        &session.stop,
         &mut |done, total, result| {
-            bar.cells(done, total);
+            reporter.progress(
+                done as u32,
+                total as u32,
+                result.map_or(f64::NAN, |r| r.train_e_t),
+            );
             match result {
-            None if done > 0 && !quiet => eprintln!("{done} of {total} cells already finished in {}: skipped", out.display()),
-            Some(r) if !quiet => bar.println(&format!(
-                "[{done}/{total}] {} particles {} hidden {} seed {}: E_T {:.6}, test CR {:?}, {:.2} s",
-                r.cell.dataset,
-                r.cell.particles,
-                r.cell.hidden,
-                r.cell.seed,
-                r.train_e_t,
-                r.test_correction_rate.iter().map(|c| format!("{c:.2}")).collect::<Vec<_>>(),
-                r.wall_time_s
-            )),
-            _ => {}
-        }
+                None if done > 0 => reporter.note(&format!(
+                    "{done} of {total} cells already finished in {}: skipped",
+                    out.display()
+                )),
+                Some(r) => reporter.note(&format!(
+                    "[{done}/{total}] {} particles {} hidden {} seed {}: E_T {:.6}, test CR {:?}, {:.2} s",
+                    r.cell.dataset,
+                    r.cell.particles,
+                    r.cell.hidden,
+                    r.cell.seed,
+                    r.train_e_t,
+                    r.test_correction_rate
+                        .iter()
+                        .map(|c| format!("{c:.2}"))
+                        .collect::<Vec<_>>(),
+                    r.wall_time_s
+                )),
+                None => {}
+            }
         },
     )?;
+    sweep::aggregate(out)
+}
+
+/// Runs `psonn sweep`.
+pub fn run(args: SweepArgs) -> Result<(), Error> {
+    args.plan()?;
+    let backend = args.common.backend()?;
+    let out = args.common.out_dir("runs/sweep");
+    let bar = Bar::new(0, args.common.quiet || args.common.json);
+    let session = Session {
+        backend: backend.as_ref(),
+        out: out.clone(),
+        reporter: &bar,
+        stop: StopSignal::new(),
+    };
+    let summary = execute(&args, &session);
     bar.finish();
-    let summary = sweep::aggregate(&out)?;
+    let summary = summary?;
     if args.common.json {
         println!("{}", json(&summary));
     } else if !args.common.quiet {

@@ -13,8 +13,11 @@ use psonn::optim::{BpConfig, BpMode, InertiaConfig, PsoConfig, TopologyConfig};
 use psonn::train::{DataSource, Method, RunControl, RunOutcome, TrainJob, TrainResult};
 use psonn::{net, ConfigError, Error};
 
+use psonn::stop::StopSignal;
+
 use super::common::CommonArgs;
 use super::progress::Bar;
+use super::session::{Session, Workload};
 
 /// Flags of `psonn train`. Defaults are the paper's (2-20-2, 45 particles, 5000 iterations,
 /// c1 = c2 = 2, initial weights in [−1, 1]).
@@ -129,7 +132,7 @@ impl TrainArgs {
     }
 
     /// The library job these flags describe (every value checked by the library).
-    fn job(&self) -> Result<TrainJob, Error> {
+    pub fn job(&self) -> Result<TrainJob, Error> {
         let (source, mut spec) = match &self.data {
             None => {
                 let mut spec = builtin::spec();
@@ -225,33 +228,86 @@ impl TrainArgs {
                 checkpoint_every: self.checkpoint_every,
                 resume: self.resume.clone(),
                 stop_after: self.stop_after,
+                stop: StopSignal::new(),
             },
         })
     }
 }
 
+/// What `train` ended with.
+pub enum Trained {
+    /// Finished: the result, written to the session's folder.
+    Finished(Box<TrainResult>),
+    /// Stopped (`--stop-after` or a stop request) with a checkpoint at this iteration.
+    Stopped(u32),
+}
+
+/// Checks the flags and the data without training: the job and its size.
+pub fn check(args: &TrainArgs) -> Result<(TrainJob, Workload), Error> {
+    let job = args.job()?;
+    let (data, layout) = job.prepare()?;
+    let iterations = match job.method {
+        Method::Pso => job.pso.iterations,
+        Method::Bp => job.bp.epochs,
+    };
+    let workload = Workload {
+        particles: job.pso.particles as u64,
+        params: layout.params() as u64,
+        samples: data.train.len as u64,
+        iterations: iterations as u64,
+        columns: (layout.inputs() + layout.outputs()) as u64,
+    };
+    Ok((job, workload))
+}
+
+/// Trains in `session`: its backend, its folder (for results and checkpoints), its stop.
+pub fn execute(args: &TrainArgs, session: &Session) -> Result<Trained, Error> {
+    let mut job = args.job()?;
+    job.control.stop = session.stop.clone();
+    if job.control.checkpoint_dir.is_some() {
+        job.control.checkpoint_dir = Some(session.out.clone());
+    }
+    let total = job.pso.iterations;
+    let outcome = job.run_controlled(session.backend, &mut |p| {
+        session.reporter.progress(p.iteration, total.max(p.total), p.best)
+    })?;
+    match outcome {
+        RunOutcome::Finished(r) => {
+            r.write(&session.out)?;
+            Ok(Trained::Finished(r))
+        }
+        RunOutcome::Stopped { iteration, .. } => Ok(Trained::Stopped(iteration)),
+    }
+}
+
 /// Runs `psonn train`.
 pub fn run(args: TrainArgs) -> Result<(), Error> {
-    let job = args.job()?;
     // The job loads and checks its data itself, before any optimisation.
+    let job = args.job()?;
     let backend = args.common.backend()?;
     let bar = Bar::new(job.pso.iterations, args.common.quiet);
-    let outcome = job.run_controlled(backend.as_ref(), &mut |p| bar.update(p));
+    let out = args.out_dir();
+    let session = Session {
+        backend: backend.as_ref(),
+        out: out.clone(),
+        reporter: &bar,
+        stop: StopSignal::new(),
+    };
+    let outcome = execute(&args, &session);
     bar.finish();
     let result = match outcome? {
-        RunOutcome::Finished(r) => *r,
-        RunOutcome::Stopped {
-            iteration,
-            checkpoint,
-        } => {
+        Trained::Finished(r) => r,
+        Trained::Stopped(iteration) => {
             if !args.common.quiet {
-                println!("stopped at iteration {iteration}; checkpoint {}; continue with the same flags and --resume {}", checkpoint.display(), args.out_dir().display());
+                println!(
+                    "stopped at iteration {iteration}; checkpoint {}; continue with the same flags and --resume {}",
+                    out.join(psonn::checkpoint::FILE).display(),
+                    out.display()
+                );
             }
             return Ok(());
         }
     };
-    let out = args.out_dir();
-    result.write(&out)?;
     if args.common.json {
         println!("{}", psonn::output::json(&result.summary));
     } else if !args.common.quiet {

@@ -4,11 +4,17 @@ use clap::{Args, Subcommand};
 
 use psonn::output::{create_dir, json, write_atomic};
 use psonn::plants::scara::PidOptions;
+use psonn::plants::casff::Control;
+use psonn::plants::press::PressParams;
 use psonn::plot::{self, Chart, Series};
-use psonn::tune::{self, TuneConfig};
+use psonn::stop::StopSignal;
+use psonn::tune::{self, JointTuning, TuneConfig};
+use psonn::tune_press::{PressTuneConfig, PressTuning};
 use psonn::{ConfigError, Error};
 
 use super::common::CommonArgs;
+use super::progress::Bar;
+use super::session::{Session, Workload};
 
 /// What to tune.
 #[derive(Subcommand, Debug)]
@@ -37,37 +43,64 @@ pub struct PressTuneArgs {
     iterations: u32,
 }
 
-fn run_press(args: PressTuneArgs) -> Result<(), Error> {
-    use psonn::plants::casff::Control;
-    let (motion, press) = args.motion.setup()?;
-    let control = match args.control.as_str() {
-        "casff" => Control::Casff,
-        "cascade" => Control::Cascade,
-        other => {
+impl PressTuneArgs {
+    /// The tuning these flags describe, checked, and the press it runs on.
+    fn config(&self) -> Result<(PressTuneConfig, PressParams), Error> {
+        let (motion, press) = self.motion.setup()?;
+        let control = match self.control.as_str() {
+            "casff" => Control::Casff,
+            "cascade" => Control::Cascade,
+            other => {
+                return Err(ConfigError::new(
+                    "control",
+                    format!("expected casff or cascade, got '{other}'"),
+                )
+                .into())
+            }
+        };
+        if self.common.backend == "gpu" {
             return Err(ConfigError::new(
-                "control",
-                format!("expected casff or cascade, got '{other}'"),
+                "backend",
+                "the press simulation has no GPU shader; tune press runs on the CPU (use auto or cpu)",
             )
-            .into())
+            .into());
         }
-    };
-    if args.common.backend == "gpu" {
-        return Err(ConfigError::new(
-            "backend",
-            "the press simulation has no GPU shader; tune press runs on the CPU (use auto or cpu)",
-        )
-        .into());
+        let mut cfg = PressTuneConfig::new(motion, control, self.common.seed_or(1));
+        cfg.pso.particles = self.particles;
+        cfg.pso.iterations = self.iterations;
+        cfg.validate()?;
+        Ok((cfg, press))
     }
-    let mut cfg = psonn::tune_press::PressTuneConfig::new(motion, control, args.common.seed_or(1));
-    cfg.pso.particles = args.particles;
-    cfg.pso.iterations = args.iterations;
-    let quiet = args.common.quiet || args.common.json;
+}
+
+/// The press integrates at 50 µs: one stroke's steps are an evaluation's "samples".
+const PRESS_DT: f64 = 5e-5;
+
+/// Checks the flags: one evaluation is a simulated stroke.
+pub fn check_press(args: &PressTuneArgs) -> Result<Workload, Error> {
+    let (cfg, _) = args.config()?;
+    Ok(Workload {
+        particles: cfg.pso.particles as u64,
+        params: 3,
+        samples: (cfg.motion.stroke_time() / PRESS_DT).ceil() as u64,
+        iterations: cfg.pso.iterations as u64,
+        columns: 0,
+    })
+}
+
+/// Tunes the press in the session (always on the CPU: the press has no shader); writes the
+/// convergence picture and `summary.json`.
+pub fn execute_press(args: &PressTuneArgs, session: &Session) -> Result<PressTuning, Error> {
+    let (mut cfg, press) = args.config()?;
+    cfg.stop = session.stop.clone();
+    let total = cfg.pso.iterations;
     let result = psonn::tune_press::tune(&press, &cfg, &mut |it, best| {
-        if !quiet {
-            eprintln!("iteration {it}: best ram RMS error {best:.4} mm");
-        }
+        session.reporter.progress(it, total, best);
+        session
+            .reporter
+            .note(&format!("iteration {it}: best ram RMS error {best:.4} mm"));
     })?;
-    let out = create_dir(&args.common.out_dir("runs/tune-press"))?;
+    let out = create_dir(&session.out)?;
     let curve: Vec<(f64, f64)> = result
         .history
         .iter()
@@ -88,6 +121,23 @@ fn run_press(args: PressTuneArgs) -> Result<(), Error> {
         },
     )?;
     write_atomic(&out.join("summary.json"), json(&result).as_bytes())?;
+    Ok(result)
+}
+
+fn run_press(args: PressTuneArgs) -> Result<(), Error> {
+    args.config()?;
+    let out = args.common.out_dir("runs/tune-press");
+    let bar = Bar::new(args.iterations, args.common.quiet || args.common.json);
+    let backend = psonn::backend::cpu::CpuBackend::new(args.common.threads)?;
+    let session = Session {
+        backend: &backend,
+        out: out.clone(),
+        reporter: &bar,
+        stop: StopSignal::new(),
+    };
+    let result = execute_press(&args, &session);
+    bar.finish();
+    let result = result?;
     if args.common.json {
         println!("{}", json(&result));
     } else if !args.common.quiet {
@@ -136,45 +186,74 @@ pub struct ScaraArgs {
     anti_windup: bool,
 }
 
-/// Runs `psonn tune scara`: gains, metrics beside the hand-tuned baseline, W, the convergence
-/// and the step responses (SVG and PNG), `summary.json`.
-pub fn run(command: TuneCommand) -> Result<(), Error> {
-    let args = match command {
-        TuneCommand::Scara(args) => args,
-        TuneCommand::Press(args) => return run_press(args),
-    };
-    let joints = match args.joint.as_str() {
-        "1" => vec![0],
-        "2" => vec![1],
-        "both" => vec![0, 1],
-        other => {
-            return Err(
-                ConfigError::new("joint", format!("expected 1, 2 or both, got '{other}'")).into(),
-            )
-        }
-    };
-    let mut cfg = TuneConfig {
-        joints,
-        coupled: args.coupled,
-        step: args.step,
-        seed: args.common.seed_or(1),
-        options: PidOptions {
-            derivative_filter: args.derivative_filter,
-            anti_windup: args.anti_windup,
-        },
-        ..Default::default()
-    };
-    cfg.pso.particles = args.particles;
-    cfg.pso.iterations = args.iterations;
-    cfg.validate()?;
-    let backend = args.common.backend()?;
-    let quiet = args.common.quiet || args.common.json;
-    let results = tune::tune(&cfg, backend.as_ref(), &mut |joint, it, w| {
-        if !quiet && it % 250 == 0 {
-            eprintln!("joint {joint}: iteration {it}, best W {w:.4}");
+impl ScaraArgs {
+    /// The tuning these flags describe, checked.
+    fn config(&self) -> Result<TuneConfig, Error> {
+        let joints = match self.joint.as_str() {
+            "1" => vec![0],
+            "2" => vec![1],
+            "both" => vec![0, 1],
+            other => {
+                return Err(ConfigError::new(
+                    "joint",
+                    format!("expected 1, 2 or both, got '{other}'"),
+                )
+                .into())
+            }
+        };
+        let mut cfg = TuneConfig {
+            joints,
+            coupled: self.coupled,
+            step: self.step,
+            seed: self.common.seed_or(1),
+            options: PidOptions {
+                derivative_filter: self.derivative_filter,
+                anti_windup: self.anti_windup,
+            },
+            ..Default::default()
+        };
+        cfg.pso.particles = self.particles;
+        cfg.pso.iterations = self.iterations;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+}
+
+/// Checks the flags: one evaluation is a closed-loop step simulation.
+pub fn check_scara(args: &ScaraArgs) -> Result<Workload, Error> {
+    let cfg = args.config()?;
+    Ok(Workload {
+        particles: cfg.pso.particles as u64,
+        params: 3,
+        samples: (cfg.horizon / cfg.dt).ceil() as u64,
+        iterations: cfg.pso.iterations as u64 * cfg.joints.len() as u64,
+        columns: 0,
+    })
+}
+
+/// What `tune scara` found: each joint's tuning and the summary written.
+pub struct ScaraTuned {
+    /// Per joint.
+    pub joints: Vec<JointTuning>,
+    /// `summary.json`.
+    pub summary: Vec<serde_json::Value>,
+}
+
+/// Tunes the SCARA joints in the session; writes the pictures and `summary.json`.
+pub fn execute_scara(args: &ScaraArgs, session: &Session) -> Result<ScaraTuned, Error> {
+    let mut cfg = args.config()?;
+    cfg.stop = session.stop.clone();
+    let total = cfg.pso.iterations;
+    let backend = session.backend;
+    let results = tune::tune(&cfg, backend, &mut |joint, it, w| {
+        session.reporter.progress(it, total, w);
+        if it % 250 == 0 {
+            session
+                .reporter
+                .note(&format!("joint {joint}: iteration {it}, best W {w:.4}"));
         }
     })?;
-    let out = create_dir(&args.common.out_dir("runs/tune-scara"))?;
+    let out = create_dir(&session.out)?;
     for r in &results {
         let j = r.joint;
         let curve: Vec<(f64, f64)> = r
@@ -243,6 +322,35 @@ pub fn run(command: TuneCommand) -> Result<(), Error> {
         })
         .collect();
     write_atomic(&out.join("summary.json"), json(&summary).as_bytes())?;
+    Ok(ScaraTuned {
+        joints: results,
+        summary,
+    })
+}
+
+/// Runs `psonn tune scara`: gains, metrics beside the hand-tuned baseline, W, the convergence
+/// and the step responses (SVG and PNG), `summary.json`.
+pub fn run(command: TuneCommand) -> Result<(), Error> {
+    let args = match command {
+        TuneCommand::Scara(args) => args,
+        TuneCommand::Press(args) => return run_press(args),
+    };
+    args.config()?;
+    let backend = args.common.backend()?;
+    let out = args.common.out_dir("runs/tune-scara");
+    let bar = Bar::new(args.iterations, args.common.quiet || args.common.json);
+    let session = Session {
+        backend: backend.as_ref(),
+        out: out.clone(),
+        reporter: &bar,
+        stop: StopSignal::new(),
+    };
+    let tuned = execute_scara(&args, &session);
+    bar.finish();
+    let ScaraTuned {
+        joints: results,
+        summary,
+    } = tuned?;
     if args.common.json {
         println!("{}", json(&summary));
     } else if !args.common.quiet {
