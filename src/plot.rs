@@ -162,6 +162,21 @@ pub fn write(stem: &Path, chart: &Chart) -> Result<(), Error> {
     write_svg_and_png!(stem, |root| draw(root, chart))
 }
 
+/// The chart as SVG text (900 × 500), for a page that draws it live.
+pub fn svg(chart: &Chart) -> Result<String, Error> {
+    register_font();
+    let mut text = String::new();
+    draw(
+        SVGBackend::with_string(&mut text, (900, 500)).into_drawing_area(),
+        chart,
+    )
+    .map_err(|e| Error::Output {
+        path: "<svg>".into(),
+        source: std::io::Error::other(e),
+    })?;
+    Ok(text)
+}
+
 fn image_png(rgb: &[u8], w: u32, h: u32, out: &mut Vec<u8>) -> Result<(), String> {
     use image::ImageEncoder;
     image::codecs::png::PngEncoder::new(out)

@@ -8,7 +8,6 @@ use std::path::Path;
 
 use serde::Serialize;
 
-use crate::stop::StopSignal;
 use crate::backend::Backend;
 use crate::control::{self, CompensatorConfig, TrackingComparison};
 use crate::data::builtin::Builtin;
@@ -18,6 +17,7 @@ use crate::net::MlpLayout;
 use crate::optim::{BpConfig, BpMode, InertiaConfig, PsoConfig};
 use crate::output::{create_dir, json, write_atomic};
 use crate::plot::{self, Chart, Series};
+use crate::stop::StopSignal;
 use crate::train::{Method, TrainJob, TrainResult};
 
 /// The paper's figures (Daş, Dülger & Kapucu 2011): E_T after 5000 iterations and the crossing.

@@ -13,7 +13,6 @@ use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
-use crate::stop::StopSignal;
 use crate::backend::Backend;
 use crate::data::builtin::{self, Builtin};
 use crate::data::{DatasetSpec, Split};
@@ -21,6 +20,7 @@ use crate::error::{ConfigError, DataError, Error};
 use crate::net::OutputActivation;
 use crate::optim::{BpConfig, PsoConfig};
 use crate::output::{create_dir, json, write_atomic};
+use crate::stop::StopSignal;
 use crate::train::{DataSource, Method, RunControl, TrainJob};
 
 /// The grid, as a TOML file or flags give it.

@@ -9,11 +9,11 @@ use serde::Serialize;
 use psonn_fallback::scara_pid::{gains, step_metrics, PidProblem, StepMetrics};
 use psonn_fallback::{CpuSwarm, Objective};
 
-use crate::stop::StopSignal;
 use crate::backend::Backend;
 use crate::error::{BackendError, ConfigError, Error};
 use crate::optim::PsoConfig;
 use crate::plants::scara::{step_response, Gains, PidOptions, ScaraParams};
+use crate::stop::StopSignal;
 
 /// The documented hand-tuned baseline (plants.md §3.3 reference gains): joint 1 (150, 5, 5),
 /// joint 2 (300, 10, 10).

@@ -6,12 +6,12 @@ use serde::Serialize;
 
 use psonn_fallback::{CpuSwarm, Objective};
 
-use crate::stop::StopSignal;
 use crate::error::{ConfigError, Error};
 use crate::optim::PsoConfig;
 use crate::plants::casff::{simulate, CascadeGains, Control, PressResult, PressRun};
 use crate::plants::press::PressParams;
 use crate::plants::press_motion::Motion;
+use crate::stop::StopSignal;
 
 /// Search box of (K_pp 1/s, K_pv A s/rad, K_iv A/rad).
 pub const GAIN_MIN: [f64; 3] = [5.0, 0.5, 0.0];

@@ -1,16 +1,16 @@
 //! Commands and the conventions they share (`--out`, `--json`, `--quiet`, `--seed`, `--backend`).
 
 mod bench;
-mod common;
+pub mod common;
 mod predict;
 mod press;
 mod progress;
-mod reproduce;
-mod session;
+pub mod reproduce;
+pub mod session;
 mod simulate;
-mod sweep;
-mod train;
-mod tune;
+pub mod sweep;
+pub mod train;
+pub mod tune;
 
 use std::process::ExitCode;
 
@@ -52,6 +52,8 @@ enum Command {
     Merge(sweep::MergeArgs),
     /// Measure forward passes per second and time per PSO iteration, per backend and size.
     Bench(bench::BenchArgs),
+    /// Run the training service: a JSON HTTP API with a job queue, event streams, a status page.
+    Serve(Box<crate::service::ServeArgs>),
 }
 
 /// Parses the command line, runs the command, reports an error once.
@@ -66,6 +68,7 @@ pub fn main() -> ExitCode {
         Command::Tune(command) => tune::run(command),
         Command::Sweep(args) => sweep::run(*args),
         Command::Merge(args) => sweep::merge(args),
+        Command::Serve(args) => crate::service::run(*args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -77,7 +80,7 @@ pub fn main() -> ExitCode {
 }
 
 /// The one-line message for an error; configuration errors name the flag.
-fn describe(e: &Error) -> String {
+pub fn describe(e: &Error) -> String {
     match e {
         Error::Config(c) => format!("--{}: {}", c.field, c.reason),
         other => other.to_string(),

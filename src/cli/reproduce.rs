@@ -72,13 +72,18 @@ pub fn execute(args: &ReproduceArgs, session: &Session) -> Result<Vec<Experiment
     cfg.stop = session.stop.clone();
     let total = 2 * cfg.seeds;
     let mut done = 0;
-    reproduce::reproduce(&cfg, session.backend, &session.out, &mut |experiment, seed| {
-        done += 1;
-        session.reporter.progress(done, total, f64::NAN);
-        session
-            .reporter
-            .note(&format!("{experiment}: seed {seed}/{} done", cfg.seeds));
-    })
+    reproduce::reproduce(
+        &cfg,
+        session.backend,
+        &session.out,
+        &mut |experiment, seed| {
+            done += 1;
+            session.reporter.progress(done, total, f64::NAN);
+            session
+                .reporter
+                .note(&format!("{experiment}: seed {seed}/{} done", cfg.seeds));
+        },
+    )
 }
 
 /// Runs `psonn reproduce`: both experiments, both methods, `--seeds` seeds; writes `report.md`,

@@ -73,11 +73,6 @@ impl SweepArgs {
         plan.validate()?;
         Ok(plan)
     }
-
-    /// The data sets named, for a service that reads no server files.
-    pub fn datasets(&self) -> &[String] {
-        &self.dataset
-    }
 }
 
 /// Checks the grid and every data set without training: the plan's largest cell.

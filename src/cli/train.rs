@@ -269,7 +269,9 @@ pub fn execute(args: &TrainArgs, session: &Session) -> Result<Trained, Error> {
     }
     let total = job.pso.iterations;
     let outcome = job.run_controlled(session.backend, &mut |p| {
-        session.reporter.progress(p.iteration, total.max(p.total), p.best)
+        session
+            .reporter
+            .progress(p.iteration, total.max(p.total), p.best)
     })?;
     match outcome {
         RunOutcome::Finished(r) => {

@@ -3,9 +3,9 @@
 use clap::{Args, Subcommand};
 
 use psonn::output::{create_dir, json, write_atomic};
-use psonn::plants::scara::PidOptions;
 use psonn::plants::casff::Control;
 use psonn::plants::press::PressParams;
+use psonn::plants::scara::PidOptions;
 use psonn::plot::{self, Chart, Series};
 use psonn::stop::StopSignal;
 use psonn::tune::{self, JointTuning, TuneConfig};

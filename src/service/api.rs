@@ -1,0 +1,452 @@
+//! The HTTP API: routes, the token check, JSON errors with the CLI's messages.
+
+use std::convert::Infallible;
+use std::sync::Arc;
+
+use axum::body::Bytes;
+use axum::extract::rejection::BytesRejection;
+use axum::extract::{DefaultBodyLimit, Path, Query, Request, State};
+use axum::http::{header, HeaderMap, StatusCode};
+use axum::middleware::{self, Next};
+use axum::response::sse::{Event, KeepAlive, Sse};
+use axum::response::{Html, IntoResponse, Response};
+use axum::routing::get;
+use axum::{Json, Router};
+use futures_util::stream::{self, Stream};
+use futures_util::StreamExt;
+use serde_json::{json, Value};
+use tokio::sync::broadcast::error::RecvError;
+
+use psonn::backend::BackendInfo;
+
+use super::page;
+use super::request::{JobRequest, Refusal};
+use super::store::{JobRecord, JobState};
+use super::worker::Shared;
+
+/// Per-job limits: a job over one is refused (413) with the reason.
+#[derive(Clone, Copy, Debug)]
+pub struct Limits {
+    /// Largest request body, bytes.
+    pub body_bytes: usize,
+    /// Largest particles × parameters × samples.
+    pub size: u64,
+    /// Most iterations.
+    pub iterations: u64,
+    /// Most bytes a job may hold (swarm and data).
+    pub memory_bytes: u64,
+}
+
+/// What the handlers share.
+pub struct Api {
+    /// Queue, events, folders.
+    pub shared: Arc<Shared>,
+    /// What runs the jobs.
+    pub backend: BackendInfo,
+    /// Workers.
+    pub workers: usize,
+    /// Job limits.
+    pub limits: Limits,
+    /// The bearer token, when one is required.
+    pub token: Option<String>,
+}
+
+/// An error answer: `{"error": message}` with its status.
+pub struct ApiError {
+    status: StatusCode,
+    message: String,
+}
+
+impl ApiError {
+    fn new(status: StatusCode, message: impl Into<String>) -> Self {
+        Self {
+            status,
+            message: message.into(),
+        }
+    }
+
+    fn not_found(id: i64) -> Self {
+        Self::new(StatusCode::NOT_FOUND, format!("no job {id}"))
+    }
+
+    fn storage(e: rusqlite::Error) -> Self {
+        eprintln!("psonn serve: database: {e}");
+        Self::new(StatusCode::INTERNAL_SERVER_ERROR, format!("database: {e}"))
+    }
+}
+
+impl From<Refusal> for ApiError {
+    fn from(r: Refusal) -> Self {
+        Self::new(
+            StatusCode::from_u16(r.status).unwrap_or(StatusCode::BAD_REQUEST),
+            r.message,
+        )
+    }
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        (self.status, Json(json!({"error": self.message}))).into_response()
+    }
+}
+
+type ApiState = State<Arc<Api>>;
+type ApiResult<T> = Result<T, ApiError>;
+
+/// Every route.
+pub fn router(api: Arc<Api>) -> Router {
+    let body_limit = api.limits.body_bytes;
+    let v1 = Router::new()
+        .route("/health", get(health))
+        .route("/jobs", get(list).post(submit))
+        .route("/jobs/{id}", get(job).delete(cancel))
+        .route("/jobs/{id}/events", get(events))
+        .route("/jobs/{id}/result", get(result))
+        .route("/jobs/{id}/files/{name}", get(file))
+        .route("/jobs/{id}/convergence.svg", get(convergence))
+        .layer(middleware::from_fn_with_state(api.clone(), authorise))
+        .layer(DefaultBodyLimit::max(body_limit));
+    Router::new()
+        .route("/", get(|| async { Html(page::STATUS_PAGE) }))
+        .nest("/v1", v1)
+        .fallback(|| async { ApiError::new(StatusCode::NOT_FOUND, "no such route") })
+        .with_state(api)
+}
+
+/// Bearer token check (or `?token=` for the page's event streams, which cannot set headers).
+async fn authorise(
+    State(api): ApiState,
+    Query(query): Query<std::collections::HashMap<String, String>>,
+    headers: HeaderMap,
+    request: Request,
+    next: Next,
+) -> Response {
+    let Some(token) = &api.token else {
+        return next.run(request).await;
+    };
+    let given = headers
+        .get(header::AUTHORIZATION)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.strip_prefix("Bearer "))
+        .or(query.get("token").map(String::as_str));
+    match given {
+        Some(g) if same(g.as_bytes(), token.as_bytes()) => next.run(request).await,
+        Some(_) => unauthorised("wrong token"),
+        None => unauthorised("this service needs a bearer token (Authorization: Bearer …)"),
+    }
+}
+
+fn unauthorised(message: &str) -> Response {
+    let mut r = ApiError::new(StatusCode::UNAUTHORIZED, message).into_response();
+    r.headers_mut().insert(
+        header::WWW_AUTHENTICATE,
+        header::HeaderValue::from_static("Bearer"),
+    );
+    r
+}
+
+/// Compares in time independent of where the first difference is.
+fn same(a: &[u8], b: &[u8]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
+}
+
+async fn health(State(api): ApiState) -> Json<Value> {
+    Json(json!({
+        "version": env!("CARGO_PKG_VERSION"),
+        "backend": api.backend,
+        "workers": api.workers,
+    }))
+}
+
+async fn list(State(api): ApiState) -> ApiResult<Json<Vec<JobRecord>>> {
+    let shared = api.shared.clone();
+    blocking(move || shared.store.list().map_err(ApiError::storage))
+        .await
+        .map(Json)
+}
+
+async fn job(State(api): ApiState, Path(id): Path<i64>) -> ApiResult<Json<JobRecord>> {
+    let shared = api.shared.clone();
+    blocking(move || find(&shared, id)).await.map(Json)
+}
+
+fn find(shared: &Shared, id: i64) -> ApiResult<JobRecord> {
+    shared
+        .store
+        .get(id)
+        .map_err(ApiError::storage)?
+        .ok_or_else(|| ApiError::not_found(id))
+}
+
+async fn blocking<T: Send + 'static>(
+    f: impl FnOnce() -> ApiResult<T> + Send + 'static,
+) -> ApiResult<T> {
+    tokio::task::spawn_blocking(f).await.unwrap_or_else(|e| {
+        Err(ApiError::new(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            format!("handler failed: {e}"),
+        ))
+    })
+}
+
+async fn submit(
+    State(api): ApiState,
+    body: Result<Bytes, BytesRejection>,
+) -> ApiResult<(StatusCode, Json<JobRecord>)> {
+    let body = body.map_err(|r| {
+        let status = r.status();
+        let message = if status == StatusCode::PAYLOAD_TOO_LARGE {
+            format!(
+                "request body over the service's limit of {} bytes (psonn serve --max-body)",
+                api.limits.body_bytes
+            )
+        } else {
+            r.body_text()
+        };
+        ApiError::new(status, message)
+    })?;
+    let request = JobRequest::parse(&body)?;
+    let api2 = api.clone();
+    let record = blocking(move || queue(&api2, request)).await?;
+    api.shared.ring();
+    Ok((StatusCode::CREATED, Json(record)))
+}
+
+/// Checks a request as the CLI would (its data loaded, every value validated), against the
+/// limits, then queues it.
+fn queue(api: &Api, request: JobRequest) -> ApiResult<JobRecord> {
+    let store = &api.shared.store;
+    let id = store
+        .reserve(&request.kind, &request.stored())
+        .map_err(ApiError::storage)?;
+    let dir = api.shared.job_dir(id);
+    let checked = (|| -> ApiResult<()> {
+        std::fs::create_dir_all(&dir).map_err(|e| {
+            ApiError::new(
+                StatusCode::INTERNAL_SERVER_ERROR,
+                format!("{}: {e}", dir.display()),
+            )
+        })?;
+        if let Some(csv) = &request.data_csv {
+            psonn::output::write_atomic(&dir.join("data.csv"), csv.as_bytes())
+                .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?;
+        }
+        let command = request.command(&dir, &[])?;
+        let workload = command.check().map_err(|e| {
+            let status = if e.is_bad_input() {
+                StatusCode::BAD_REQUEST
+            } else {
+                StatusCode::INTERNAL_SERVER_ERROR
+            };
+            ApiError::new(status, crate::cli::describe(&e))
+        })?;
+        within_limits(&api.limits, &workload)
+    })();
+    if let Err(e) = checked {
+        let _ = std::fs::remove_dir_all(&dir);
+        store.release(id).map_err(ApiError::storage)?;
+        return Err(e);
+    }
+    store.enqueue(id).map_err(ApiError::storage)?;
+    api.shared
+        .hub
+        .send(id, "state", json!({"state": JobState::Queued}));
+    find(&api.shared, id)
+}
+
+fn within_limits(limits: &Limits, w: &crate::cli::session::Workload) -> ApiResult<()> {
+    let too_large = |m: String| ApiError::new(StatusCode::PAYLOAD_TOO_LARGE, m);
+    if w.size() > limits.size {
+        return Err(too_large(format!(
+            "the job's size, particles × parameters × samples = {} × {} × {} = {}, is over the service's limit of {} (psonn serve --max-size)",
+            w.particles, w.params, w.samples, w.size(), limits.size
+        )));
+    }
+    if w.iterations > limits.iterations {
+        return Err(too_large(format!(
+            "the job runs {} iterations, over the service's limit of {} (psonn serve --max-iterations)",
+            w.iterations, limits.iterations
+        )));
+    }
+    if w.bytes() > limits.memory_bytes {
+        return Err(too_large(format!(
+            "the job needs {} bytes of memory but the service allows {} per job (psonn serve --max-memory)",
+            w.bytes(),
+            limits.memory_bytes
+        )));
+    }
+    Ok(())
+}
+
+async fn cancel(State(api): ApiState, Path(id): Path<i64>) -> ApiResult<(StatusCode, Json<Value>)> {
+    let shared = api.shared.clone();
+    blocking(move || {
+        let job = find(&shared, id)?;
+        match shared.store.cancel(id).map_err(ApiError::storage)? {
+            Some(true) => {
+                shared
+                    .hub
+                    .send(id, "state", json!({"state": JobState::Cancelled}));
+                Ok((
+                    StatusCode::OK,
+                    Json(json!({"id": id, "state": "cancelled"})),
+                ))
+            }
+            Some(false) => {
+                shared.stop(id);
+                Ok((
+                    StatusCode::ACCEPTED,
+                    Json(json!({"id": id, "state": "running", "cancel_requested": true})),
+                ))
+            }
+            None => Err(ApiError::new(
+                StatusCode::CONFLICT,
+                format!("job {id} is already {}", state_name(job.state)),
+            )),
+        }
+    })
+    .await
+}
+
+fn state_name(s: JobState) -> String {
+    serde_json::to_value(s)
+        .ok()
+        .and_then(|v| v.as_str().map(str::to_string))
+        .unwrap_or_default()
+}
+
+async fn result(State(api): ApiState, Path(id): Path<i64>) -> ApiResult<Json<Value>> {
+    let shared = api.shared.clone();
+    blocking(move || {
+        let job = find(&shared, id)?;
+        if job.state != JobState::Finished {
+            return Err(ApiError::new(
+                StatusCode::CONFLICT,
+                format!(
+                    "job {id} is {}; a result exists once it has finished",
+                    state_name(job.state)
+                ),
+            ));
+        }
+        let summary = shared.store.summary(id).map_err(ApiError::storage)?;
+        let dir = shared.job_dir(id);
+        let model = std::fs::read_to_string(dir.join("model.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str::<Value>(&t).ok());
+        Ok(Json(json!({
+            "id": id,
+            "summary": summary,
+            "model": model,
+            "files": files_of(&dir),
+        })))
+    })
+    .await
+}
+
+/// The plain files of a job's folder (its results and pictures), sorted.
+fn files_of(dir: &std::path::Path) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter(|e| e.file_type().is_ok_and(|t| t.is_file()))
+        .filter_map(|e| e.file_name().into_string().ok())
+        .filter(|n| !n.starts_with('.'))
+        .collect();
+    names.sort();
+    names
+}
+
+/// A file of the job's folder, by a name in its listing: nothing outside it is reachable.
+async fn file(State(api): ApiState, Path((id, name)): Path<(i64, String)>) -> ApiResult<Response> {
+    let shared = api.shared.clone();
+    blocking(move || {
+        find(&shared, id)?;
+        let dir = shared.job_dir(id);
+        if !files_of(&dir).contains(&name) {
+            return Err(ApiError::new(
+                StatusCode::NOT_FOUND,
+                format!("job {id} has no file '{name}'"),
+            ));
+        }
+        let bytes = std::fs::read(dir.join(&name)).map_err(|e| {
+            ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, format!("{name}: {e}"))
+        })?;
+        let kind = match name.rsplit('.').next() {
+            Some("svg") => "image/svg+xml",
+            Some("png") => "image/png",
+            Some("json") => "application/json",
+            Some("csv") => "text/csv",
+            Some("md") => "text/markdown; charset=utf-8",
+            _ => "application/octet-stream",
+        };
+        Ok(([(header::CONTENT_TYPE, kind)], bytes).into_response())
+    })
+    .await
+}
+
+/// The job's convergence curve so far, as SVG.
+async fn convergence(State(api): ApiState, Path(id): Path<i64>) -> ApiResult<Response> {
+    let shared = api.shared.clone();
+    blocking(move || {
+        let job = find(&shared, id)?;
+        let points = shared.store.curve(id).map_err(ApiError::storage)?;
+        let svg = page::convergence_svg(&job, points).ok_or_else(|| {
+            ApiError::new(
+                StatusCode::NOT_FOUND,
+                format!("job {id} has no progress to draw yet"),
+            )
+        })?;
+        Ok(([(header::CONTENT_TYPE, "image/svg+xml")], svg).into_response())
+    })
+    .await
+}
+
+/// Server-sent events of one job: its state now, then `progress`, `note`, `error` and
+/// `state` events until it ends.
+async fn events(
+    State(api): ApiState,
+    Path(id): Path<i64>,
+) -> ApiResult<Sse<impl Stream<Item = Result<Event, Infallible>>>> {
+    // Subscribe before reading the state, so nothing between the two is missed.
+    let receiver = api.shared.hub.subscribe();
+    let shared = api.shared.clone();
+    let job = blocking(move || find(&shared, id)).await?;
+    let first = Event::default()
+        .event("state")
+        .json_data(json!({"state": job.state, "progress": job.progress}))
+        .unwrap_or_default();
+    let done = job.state.is_terminal();
+    let live = stream::unfold((receiver, done), move |(mut rx, done)| async move {
+        if done {
+            return None;
+        }
+        loop {
+            match rx.recv().await {
+                Ok(e) if e.event == "shutdown" => return None,
+                Ok(e) if e.job == id => {
+                    let ended = e.event == "state"
+                        && e.data["state"]
+                            .as_str()
+                            .is_some_and(|s| matches!(s, "finished" | "failed" | "cancelled"));
+                    let event = Event::default()
+                        .event(e.event)
+                        .json_data(&e.data)
+                        .unwrap_or_default();
+                    return Some((Ok(event), (rx, ended)));
+                }
+                Ok(_) => continue,
+                Err(RecvError::Lagged(n)) => {
+                    let event = Event::default()
+                        .event("lagged")
+                        .json_data(json!({"missed": n}))
+                        .unwrap_or_default();
+                    return Some((Ok(event), (rx, false)));
+                }
+                Err(RecvError::Closed) => return None,
+            }
+        }
+    });
+    let all = stream::once(async move { Ok(first) }).chain(live);
+    Ok(Sse::new(all).keep_alive(KeepAlive::default()))
+}

@@ -1,0 +1,255 @@
+//! `psonn serve`: the training service. One process owns the backend (GPU context and compiled
+//! pipelines, or the CPU workers), created once and reused by every job; jobs come in over a
+//! JSON HTTP API, wait in an SQLite queue and run in submission order.
+//!
+//! * [`api`]: routes, token check, JSON errors; [`page`]: the status page;
+//! * [`request`]: a request is the CLI's flags of a command, parsed and checked by the CLI's
+//!   own parser and the library's validation;
+//! * [`store`]: the persistent queue; [`worker`]: runs jobs, resumes them after a restart;
+//! * [`events`]: progress fanned out to server-sent event streams.
+//!
+//! axum (on tokio) serves HTTP: it is the maintained Rust server with server-sent events and
+//! body limits built in; rusqlite with its bundled SQLite keeps the queue in one file with no
+//! server to run. Jobs themselves run on plain threads: they are CPU- or GPU-bound, not async.
+
+mod api;
+mod events;
+mod page;
+mod request;
+mod store;
+mod worker;
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use clap::Args;
+
+use psonn::backend::{self, Backend, BackendChoice, BackendOptions};
+use psonn::{ConfigError, Error};
+
+use crate::cli::common::CommonArgs;
+use api::{Api, Limits};
+use store::Store;
+use worker::Shared;
+
+/// Flags of `psonn serve`.
+#[derive(Args, Debug)]
+pub struct ServeArgs {
+    #[command(flatten)]
+    common: CommonArgs,
+    /// Address to listen on; anything but loopback needs --token-file. Port 0 picks a free one.
+    #[arg(long, default_value = "127.0.0.1:7878")]
+    listen: String,
+    /// The queue database and the jobs' folders (default: --out, else psonn-data).
+    #[arg(long, value_name = "DIR")]
+    data_dir: Option<PathBuf>,
+    /// A file holding the bearer token every /v1 request must carry.
+    #[arg(long, value_name = "FILE")]
+    token_file: Option<PathBuf>,
+    /// Jobs run at once (CPU backend only; a GPU runs one job at a time). Each worker gets
+    /// --threads threads, by default the cores divided among the workers.
+    #[arg(long, default_value_t = 1)]
+    workers: usize,
+    /// Largest request body in bytes (inline CSV data included).
+    #[arg(long, default_value_t = 16 << 20)]
+    max_body: usize,
+    /// Largest job: particles × parameters × samples.
+    #[arg(long, default_value_t = 100_000_000_000)]
+    max_size: u64,
+    /// Most iterations a job may run.
+    #[arg(long, default_value_t = 1_000_000)]
+    max_iterations: u64,
+    /// Most memory a job may hold (swarm and data), bytes.
+    #[arg(long, default_value_t = 8 << 30)]
+    max_memory: u64,
+}
+
+impl ServeArgs {
+    fn listen(&self) -> Result<SocketAddr, ConfigError> {
+        self.listen.parse().map_err(|_| {
+            ConfigError::new(
+                "listen",
+                format!(
+                    "expected IP:PORT such as 127.0.0.1:7878, got '{}'",
+                    self.listen
+                ),
+            )
+        })
+    }
+
+    fn token(&self, addr: SocketAddr) -> Result<Option<String>, ConfigError> {
+        let token = match &self.token_file {
+            None => None,
+            Some(path) => {
+                let text = std::fs::read_to_string(path).map_err(|e| {
+                    ConfigError::new("token-file", format!("{}: {e}", path.display()))
+                })?;
+                let token = text.trim().to_string();
+                if token.len() < 16 {
+                    return Err(ConfigError::new(
+                        "token-file",
+                        format!(
+                            "{}: the token must be at least 16 characters, got {}",
+                            path.display(),
+                            token.len()
+                        ),
+                    ));
+                }
+                Some(token)
+            }
+        };
+        if token.is_none() && !addr.ip().is_loopback() {
+            return Err(ConfigError::new(
+                "listen",
+                format!("{addr} is not a loopback address; serving beyond this machine needs --token-file"),
+            ));
+        }
+        Ok(token)
+    }
+
+    /// One backend per worker: the CPU's cores divided among them, or the one GPU.
+    fn backends(&self) -> Result<Vec<Box<dyn Backend>>, Error> {
+        if self.workers == 0 || self.workers > 64 {
+            return Err(ConfigError::new(
+                "workers",
+                format!("must be 1 to 64, got {}", self.workers),
+            )
+            .into());
+        }
+        let choice = BackendChoice::parse(&self.common.backend)?;
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let threads = match self.common.threads {
+            0 => (cores / self.workers).max(1),
+            n => n,
+        };
+        let options = BackendOptions {
+            threads,
+            adapter: self.common.adapter.clone(),
+        };
+        let (first, notice) = backend::select(choice, &options)?;
+        if let (Some(n), false) = (notice, self.common.quiet) {
+            eprintln!("{n}");
+        }
+        if first.info().kind != "cpu" {
+            if self.workers > 1 {
+                return Err(ConfigError::new(
+                    "workers",
+                    "a GPU runs one job at a time; --workers above 1 needs --backend cpu",
+                )
+                .into());
+            }
+            return Ok(vec![first]);
+        }
+        let mut all = vec![first];
+        for _ in 1..self.workers {
+            all.push(backend::select(BackendChoice::Cpu, &options)?.0);
+        }
+        Ok(all)
+    }
+}
+
+/// Runs `psonn serve` until SIGINT or SIGTERM; running jobs then stop at their next check
+/// (a train job leaving a checkpoint) and resume at the next start.
+pub fn run(args: ServeArgs) -> Result<(), Error> {
+    if args.common.seed.is_some() {
+        return Err(ConfigError::new("seed", "each job takes its seed from its request").into());
+    }
+    let addr = args.listen()?;
+    let token = args.token(addr)?;
+    if args.max_body < 1024 {
+        return Err(ConfigError::new(
+            "max-body",
+            format!("must be at least 1024 bytes, got {}", args.max_body),
+        )
+        .into());
+    }
+    let data_dir = args
+        .data_dir
+        .clone()
+        .or_else(|| args.common.out.clone())
+        .unwrap_or_else(|| PathBuf::from("psonn-data"));
+    psonn::output::create_dir(&data_dir)?;
+    let store = Store::open(&data_dir).map_err(|e| Error::Output {
+        path: data_dir.join("psonn.sqlite"),
+        source: std::io::Error::other(e),
+    })?;
+    let backends = args.backends()?;
+    let shared = Arc::new(Shared::new(store, data_dir.clone()));
+    let api = Arc::new(Api {
+        shared: shared.clone(),
+        backend: backends[0].info(),
+        workers: backends.len(),
+        limits: Limits {
+            body_bytes: args.max_body,
+            size: args.max_size,
+            iterations: args.max_iterations,
+            memory_bytes: args.max_memory,
+        },
+        token,
+    });
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .map_err(|e| psonn::BackendError::Internal(format!("async runtime: {e}")))?;
+    let listener = runtime
+        .block_on(tokio::net::TcpListener::bind(addr))
+        .map_err(|e| ConfigError::new("listen", format!("{addr}: {e}")))?;
+    let bound = listener
+        .local_addr()
+        .map_err(|e| ConfigError::new("listen", format!("{addr}: {e}")))?;
+    let info = backends[0].info();
+    if args.common.json {
+        println!(
+            "{}",
+            serde_json::json!({"listen": format!("http://{bound}"), "backend": info, "workers": backends.len(), "data_dir": data_dir})
+        );
+    } else {
+        println!(
+            "psonn serve: listening on http://{bound} ({}, {} worker(s), data in {})",
+            info.name,
+            backends.len(),
+            data_dir.display()
+        );
+    }
+    let served = std::thread::scope(|scope| {
+        for backend in &backends {
+            let shared = &shared;
+            scope.spawn(move || worker::work(shared, backend.as_ref()));
+        }
+        let app = api::router(api);
+        let stopping = shared.clone();
+        let served = runtime.block_on(async move {
+            axum::serve(listener, app)
+                .with_graceful_shutdown(async move {
+                    shutdown_signal().await;
+                    stopping.shut_down();
+                })
+                .await
+        });
+        shared.shut_down();
+        served
+    });
+    served.map_err(|e| psonn::BackendError::Internal(format!("HTTP server: {e}")).into())
+}
+
+async fn shutdown_signal() {
+    let interrupt = tokio::signal::ctrl_c();
+    #[cfg(unix)]
+    {
+        let mut term =
+            match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+                Ok(t) => t,
+                Err(_) => return interrupt.await.unwrap_or_default(),
+            };
+        tokio::select! {
+            _ = interrupt => {}
+            _ = term.recv() => {}
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = interrupt.await;
+    }
+}

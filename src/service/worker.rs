@@ -1,0 +1,229 @@
+//! Workers: each takes the oldest queued job, runs it on its backend (created once, reused by
+//! every job) and records the outcome. A train job checkpoints into its folder, so after a
+//! restart it resumes there and ends bit-identical to an uninterrupted run; a sweep skips the
+//! cells already in its folder; reproduce and tune jobs run again from the start (deterministic
+//! from their seeds, so their results are the same too).
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::{Condvar, Mutex};
+use std::time::{Duration, Instant};
+
+use serde_json::json;
+
+use psonn::backend::Backend;
+use psonn::stop::StopSignal;
+use psonn::Error;
+
+use super::events::Hub;
+use super::request::JobRequest;
+use super::store::{JobProgress, JobRecord, JobState, Store};
+use crate::cli::session::{Reporter, Session};
+
+/// Iterations between a train job's checkpoints unless the request says.
+pub const CHECKPOINT_EVERY: u32 = 100;
+
+/// What the workers share: the queue, the events, the stop signals of running jobs.
+pub struct Shared {
+    /// The database.
+    pub store: Store,
+    /// The events.
+    pub hub: Hub,
+    /// `jobs/<id>/` folders live here.
+    pub data_dir: PathBuf,
+    running: Mutex<HashMap<i64, StopSignal>>,
+    bell: (Mutex<bool>, Condvar),
+}
+
+impl Shared {
+    /// Shared state over an open store.
+    pub fn new(store: Store, data_dir: PathBuf) -> Self {
+        Self {
+            store,
+            hub: Hub::new(),
+            data_dir,
+            running: Mutex::new(HashMap::new()),
+            bell: (Mutex::new(false), Condvar::new()),
+        }
+    }
+
+    /// A job's folder.
+    pub fn job_dir(&self, id: i64) -> PathBuf {
+        self.data_dir.join("jobs").join(id.to_string())
+    }
+
+    /// Wakes the workers (a job was queued).
+    pub fn ring(&self) {
+        self.bell.1.notify_all();
+    }
+
+    /// Asks the workers to end: running jobs stop at their next check (a train job leaving a
+    /// checkpoint) and go back to the queue.
+    pub fn shut_down(&self) {
+        *lock(&self.bell.0) = true;
+        // Ends every event stream, so the HTTP server's graceful shutdown can finish.
+        self.hub.send(0, "shutdown", json!({}));
+        for stop in lock(&self.running).values() {
+            stop.raise();
+        }
+        self.bell.1.notify_all();
+    }
+
+    fn shutting_down(&self) -> bool {
+        *lock(&self.bell.0)
+    }
+
+    /// Raises a running job's stop signal (a cancel).
+    pub fn stop(&self, id: i64) {
+        if let Some(stop) = lock(&self.running).get(&id) {
+            stop.raise();
+        }
+    }
+
+    fn wait(&self) {
+        let guard = lock(&self.bell.0);
+        if !*guard {
+            let _ = self.bell.1.wait_timeout(guard, Duration::from_millis(500));
+        }
+    }
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+/// Runs jobs until shutdown.
+pub fn work(shared: &Shared, backend: &dyn Backend) {
+    while !shared.shutting_down() {
+        match shared.store.claim_next() {
+            Ok(Some(job)) => run_job(shared, backend, job),
+            Ok(None) => shared.wait(),
+            Err(e) => {
+                eprintln!("psonn serve: database: {e}");
+                shared.wait();
+            }
+        }
+    }
+}
+
+fn run_job(shared: &Shared, backend: &dyn Backend, job: JobRecord) {
+    let id = job.id;
+    let stop = StopSignal::new();
+    lock(&shared.running).insert(id, stop.clone());
+    if job.cancel_requested {
+        stop.raise();
+    }
+    shared
+        .hub
+        .send(id, "state", json!({"state": JobState::Running}));
+    let dir = shared.job_dir(id);
+    let outcome = execute(shared, backend, &job, &dir, stop);
+    lock(&shared.running).remove(&id);
+    let cancelled = shared
+        .store
+        .get(id)
+        .ok()
+        .flatten()
+        .is_some_and(|j| j.cancel_requested);
+    let (state, summary, error) = match outcome {
+        Ok(Some(summary)) => (JobState::Finished, Some(summary), None),
+        Ok(None) | Err(Error::Stopped) if cancelled => (JobState::Cancelled, None, None),
+        Ok(None) | Err(Error::Stopped) => {
+            // Shutdown: back to the queue, to resume at the next start.
+            if let Err(e) = shared.store.requeue(id) {
+                eprintln!("psonn serve: job {id}: database: {e}");
+            }
+            shared
+                .hub
+                .send(id, "state", json!({"state": JobState::Queued}));
+            return;
+        }
+        Err(e) => (JobState::Failed, None, Some(crate::cli::describe(&e))),
+    };
+    if let Some(message) = &error {
+        shared.hub.send(id, "error", json!({"message": message}));
+    }
+    if let Err(e) = shared
+        .store
+        .finish(id, state, summary.as_ref(), error.as_deref())
+    {
+        eprintln!("psonn serve: job {id}: database: {e}");
+    }
+    shared.hub.send(id, "state", json!({"state": state}));
+}
+
+fn execute(
+    shared: &Shared,
+    backend: &dyn Backend,
+    job: &JobRecord,
+    dir: &Path,
+    stop: StopSignal,
+) -> Result<Option<serde_json::Value>, Error> {
+    let request = JobRequest::from_stored(&job.request).map_err(internal)?;
+    let mut extra = Vec::new();
+    if request.kind == "train" {
+        if !request.has_field("checkpoint_every") {
+            extra.push(format!("--checkpoint-every={CHECKPOINT_EVERY}"));
+        }
+        if dir.join(psonn::checkpoint::FILE).exists() {
+            extra.push(format!("--resume={}", dir.display()));
+        }
+    }
+    // A resumed train job keeps its curve (it continues from its checkpoint); others start over.
+    if !extra.iter().any(|f| f.starts_with("--resume")) {
+        shared.store.restart_curve(job.id).map_err(internal)?;
+    }
+    let command = request
+        .command(dir, &extra)
+        .map_err(|r| psonn::Error::from(psonn::ConfigError::new("request", r.message)))?;
+    let reporter = JobReporter {
+        shared,
+        id: job.id,
+        last: Mutex::new(None),
+    };
+    let session = Session {
+        backend,
+        out: dir.to_path_buf(),
+        reporter: &reporter,
+        stop,
+    };
+    command.execute(&session)
+}
+
+fn internal(e: impl std::fmt::Display) -> Error {
+    psonn::BackendError::Internal(e.to_string()).into()
+}
+
+/// Progress into the database (at most every 50 ms, and every last step) and onto the hub.
+struct JobReporter<'a> {
+    shared: &'a Shared,
+    id: i64,
+    last: Mutex<Option<Instant>>,
+}
+
+impl Reporter for JobReporter<'_> {
+    fn progress(&self, done: u32, total: u32, best: f64) {
+        let best = best.is_finite().then_some(best);
+        let p = JobProgress { done, total, best };
+        {
+            let mut last = lock(&self.last);
+            let due = last.is_none_or(|t| t.elapsed() >= Duration::from_millis(50));
+            if !(due || done >= total) {
+                return;
+            }
+            *last = Some(Instant::now());
+        }
+        if let Err(e) = self.shared.store.progress(self.id, p) {
+            eprintln!("psonn serve: job {}: database: {e}", self.id);
+        }
+        self.shared.hub.send(
+            self.id,
+            "progress",
+            json!({"done": done, "total": total, "best": best}),
+        );
+    }
+
+    fn note(&self, line: &str) {
+        self.shared.hub.send(self.id, "note", json!({"line": line}));
+    }
+}

@@ -1,0 +1,156 @@
+//! A real `psonn serve` on a random loopback port, and a small JSON client for it.
+
+#![allow(
+    dead_code,
+    reason = "each test file uses the helpers it needs, not all of them"
+)]
+
+use std::io::{BufRead, BufReader};
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+/// A running server; killed (SIGKILL) when dropped.
+pub struct Server {
+    child: Child,
+    /// `http://127.0.0.1:PORT`.
+    pub url: String,
+    /// The bearer token it was started with.
+    pub token: Option<String>,
+}
+
+impl Server {
+    /// Starts `psonn serve --listen 127.0.0.1:0 --data-dir DIR --backend cpu` with `extra`
+    /// flags and waits for its address.
+    pub fn start(data_dir: &Path, extra: &[&str]) -> Self {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_psonn"))
+            .args(["serve", "--listen", "127.0.0.1:0", "--backend", "cpu"])
+            .arg("--data-dir")
+            .arg(data_dir)
+            .args(extra)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .expect("start psonn serve");
+        let stdout = child.stdout.take().expect("stdout");
+        let mut line = String::new();
+        BufReader::new(stdout)
+            .read_line(&mut line)
+            .expect("read the listening line");
+        let url = line
+            .split_whitespace()
+            .find(|w| w.starts_with("http://"))
+            .unwrap_or_else(|| panic!("no address in {line:?}"))
+            .to_string();
+        Self {
+            child,
+            url,
+            token: None,
+        }
+    }
+
+    /// The same, with a token file.
+    pub fn start_with_token(data_dir: &Path, token: &str) -> Self {
+        let file = data_dir.with_extension("token");
+        std::fs::write(&file, format!("{token}\n")).unwrap();
+        let mut s = Self::start(data_dir, &["--token-file", file.to_str().unwrap()]);
+        s.token = Some(token.to_string());
+        s
+    }
+
+    /// Kills the process at once (no shutdown: as a crash).
+    pub fn kill(mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+
+    /// `METHOD /path` with an optional JSON body: (status, JSON body).
+    pub fn call(&self, method: &str, path: &str, body: Option<&str>) -> (u16, Value) {
+        let mut req =
+            ureq::request(method, &format!("{}{path}", self.url)).timeout(Duration::from_secs(60));
+        if let Some(t) = &self.token {
+            req = req.set("Authorization", &format!("Bearer {t}"));
+        }
+        let result = match body {
+            Some(b) => req.set("Content-Type", "application/json").send_string(b),
+            None => req.call(),
+        };
+        let response = match result {
+            Ok(r) => r,
+            Err(ureq::Error::Status(_, r)) => r,
+            Err(e) => panic!("{method} {path}: {e}"),
+        };
+        let status = response.status();
+        let text = response.into_string().unwrap_or_default();
+        let value = serde_json::from_str(&text).unwrap_or(Value::String(text));
+        (status, value)
+    }
+
+    /// `GET path`, expecting 200.
+    pub fn get(&self, path: &str) -> Value {
+        let (status, v) = self.call("GET", path, None);
+        assert_eq!(status, 200, "GET {path}: {v}");
+        v
+    }
+
+    /// Submits a job, expecting 201; its id.
+    pub fn submit(&self, body: &str) -> i64 {
+        let (status, v) = self.call("POST", "/v1/jobs", Some(body));
+        assert_eq!(status, 201, "POST {body}: {v}");
+        v["id"].as_i64().unwrap()
+    }
+
+    /// Polls a job until `done(job)` or the timeout.
+    pub fn wait_for(&self, id: i64, timeout_s: u64, done: impl Fn(&Value) -> bool) -> Value {
+        let start = Instant::now();
+        loop {
+            let job = self.get(&format!("/v1/jobs/{id}"));
+            if done(&job) {
+                return job;
+            }
+            assert!(
+                start.elapsed() < Duration::from_secs(timeout_s),
+                "job {id} still {job} after {timeout_s} s"
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    /// Polls until the job has ended (finished, failed, cancelled).
+    pub fn wait_end(&self, id: i64, timeout_s: u64) -> Value {
+        self.wait_for(id, timeout_s, |j| {
+            matches!(
+                j["state"].as_str(),
+                Some("finished" | "failed" | "cancelled")
+            )
+        })
+    }
+
+    /// The server-sent events of a job until the stream ends: (event, data).
+    pub fn events(&self, id: i64) -> Vec<(String, Value)> {
+        let response = ureq::get(&format!("{}/v1/jobs/{id}/events", self.url))
+            .timeout(Duration::from_secs(120))
+            .call()
+            .expect("events");
+        let mut out = Vec::new();
+        let mut event = String::new();
+        for line in BufReader::new(response.into_reader()).lines() {
+            let line = line.expect("event line");
+            if let Some(e) = line.strip_prefix("event: ") {
+                event = e.to_string();
+            } else if let Some(d) = line.strip_prefix("data: ") {
+                out.push((event.clone(), serde_json::from_str(d).expect("event JSON")));
+            }
+        }
+        out
+    }
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}

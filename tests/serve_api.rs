@@ -1,0 +1,338 @@
+//! `psonn serve` against a real server on a random loopback port: submit, poll, stream, result,
+//! cancel, restart mid-job, refusals with the CLI's messages, the token, a bounded load test.
+
+mod common;
+mod serve;
+
+use serde_json::Value;
+
+use common::psonn;
+use serve::Server;
+
+/// The weights of a finished train job.
+fn weights(result: &Value) -> Vec<f64> {
+    result["model"]["weights"]
+        .as_array()
+        .expect("model weights")
+        .iter()
+        .map(|w| w.as_f64().unwrap())
+        .collect()
+}
+
+/// The weights of the same training run by the CLI.
+fn cli_weights(args: &[&str]) -> Vec<f64> {
+    let dir = tempfile::tempdir().unwrap();
+    let o = psonn()
+        .args(["train", "--backend", "cpu", "--quiet", "--out"])
+        .arg(dir.path())
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let model: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("model.json")).unwrap())
+            .unwrap();
+    model["weights"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|w| w.as_f64().unwrap())
+        .collect()
+}
+
+#[test]
+fn a_train_job_streams_progress_and_ends_with_the_cli_result() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), &[]);
+    let id = server.submit(r#"{"kind": "train", "iterations": 400, "seed": 9}"#);
+    let events = server.events(id);
+    assert_eq!(events[0].0, "state", "the stream opens with the state");
+    assert!(events.iter().any(|(e, _)| e == "progress"), "{events:?}");
+    let (last, data) = events.last().unwrap();
+    assert_eq!(
+        (last.as_str(), data["state"].as_str()),
+        ("state", Some("finished"))
+    );
+    let job = server.get(&format!("/v1/jobs/{id}"));
+    assert_eq!(job["progress"]["done"], 400);
+    let result = server.get(&format!("/v1/jobs/{id}/result"));
+    assert_eq!(result["summary"]["iterations"], 400);
+    assert_eq!(
+        weights(&result),
+        cli_weights(&["--iterations", "400", "--seed", "9"])
+    );
+    let files = result["files"].as_array().unwrap();
+    assert!(files.iter().any(|f| f == "convergence.csv"), "{files:?}");
+}
+
+#[test]
+fn every_job_kind_runs_through_the_service() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), &[]);
+    let jobs = [
+        r#"{"kind": "sweep", "particles": [10, 20], "hidden": "4", "seeds": 1, "iterations": 30}"#,
+        r#"{"kind": "reproduce", "seeds": 1, "iterations": 20, "particles": 8}"#,
+        r#"{"kind": "tune", "plant": "scara", "joint": "1", "iterations": 20, "particles": 8}"#,
+        r#"{"kind": "tune", "plant": "press", "iterations": 2, "particles": 4}"#,
+    ];
+    let ids: Vec<i64> = jobs.iter().map(|j| server.submit(j)).collect();
+    for (id, body) in ids.iter().zip(jobs) {
+        let job = server.wait_end(*id, 300);
+        assert_eq!(job["state"], "finished", "{body}: {job}");
+        let result = server.get(&format!("/v1/jobs/{id}/result"));
+        assert!(!result["summary"].is_null(), "{body}: {result}");
+    }
+}
+
+#[test]
+fn inline_csv_data_trains_a_model_in_physical_units() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), &[]);
+    let mut csv = String::from("u,y\n");
+    for i in 0..40 {
+        let u = i as f64 / 4.0;
+        csv.push_str(&format!("{u},{}\n", 3.0 + 2.0 * u));
+    }
+    let body = serde_json::json!({
+        "kind": "train", "data_csv": csv, "inputs": "u", "outputs": "y",
+        "layers": "1,4,1", "iterations": 100,
+    });
+    let id = server.submit(&body.to_string());
+    assert_eq!(server.wait_end(id, 60)["state"], "finished");
+    let result = server.get(&format!("/v1/jobs/{id}/result"));
+    assert_eq!(result["model"]["inputs"][0]["name"], "u");
+    let job = server.get(&format!("/v1/jobs/{id}"));
+    assert_eq!(job["request"]["data_csv"], "<inline, data.csv>");
+}
+
+#[test]
+fn a_running_job_is_cancelled_and_then_refuses_a_second_cancel() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), &[]);
+    let id = server.submit(r#"{"kind": "train", "particles": 2000, "iterations": 100000}"#);
+    let queued = server.submit(r#"{"kind": "train", "iterations": 100}"#);
+    server.wait_for(id, 60, |j| j["progress"]["done"].as_u64() > Some(0));
+    let (status, body) = server.call("DELETE", &format!("/v1/jobs/{queued}"), None);
+    assert_eq!((status, body["state"].as_str()), (200, Some("cancelled")));
+    let (status, _) = server.call("DELETE", &format!("/v1/jobs/{id}"), None);
+    assert_eq!(status, 202);
+    assert_eq!(server.wait_end(id, 60)["state"], "cancelled");
+    let (status, body) = server.call("DELETE", &format!("/v1/jobs/{id}"), None);
+    assert_eq!(status, 409, "{body}");
+    assert!(body["error"]
+        .as_str()
+        .unwrap()
+        .contains("already cancelled"));
+    let (status, _) = server.call("GET", &format!("/v1/jobs/{id}/result"), None);
+    assert_eq!(status, 409);
+}
+
+#[test]
+fn a_job_killed_with_the_server_resumes_and_ends_with_the_uninterrupted_result() {
+    let dir = tempfile::tempdir().unwrap();
+    let body = r#"{"kind": "train", "particles": 600, "iterations": 3000, "seed": 4}"#;
+    let server = Server::start(dir.path(), &[]);
+    let id = server.submit(body);
+    let queued = server.submit(r#"{"kind": "train", "iterations": 50, "seed": 2}"#);
+    server.wait_for(id, 120, |j| j["progress"]["done"].as_u64() >= Some(400));
+    let checkpoint = dir.path().join(format!("jobs/{id}/checkpoint.bin"));
+    assert!(checkpoint.exists(), "a checkpoint by iteration 400");
+    server.kill();
+
+    let server = Server::start(dir.path(), &[]);
+    let job = server.wait_end(id, 300);
+    assert_eq!(job["state"], "finished", "{job}");
+    assert_eq!(server.wait_end(queued, 60)["state"], "finished");
+    let result = server.get(&format!("/v1/jobs/{id}/result"));
+    let expected = cli_weights(&["--particles", "600", "--iterations", "3000", "--seed", "4"]);
+    assert_eq!(weights(&result), expected);
+}
+
+/// Each bad request: its body, the status and words of the answer.
+#[test]
+fn bad_requests_are_refused_with_the_cli_message_and_status() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), &["--max-body", "4096", "--max-size", "1000000"]);
+    let cases: &[(&str, u16, &str)] = &[
+        (r#"{"kind": "train""#, 400, "malformed JSON"),
+        (r#"[1, 2]"#, 400, "JSON object"),
+        (r#"{"particles": 3}"#, 400, "needs \"kind\""),
+        (r#"{"kind": "bake"}"#, 400, "kind: expected one of"),
+        (
+            r#"{"kind": "train", "particlez": 3}"#,
+            400,
+            "unknown field 'particlez'",
+        ),
+        (
+            r#"{"kind": "train", "particles": 0}"#,
+            400,
+            "--particles: must be 1 to",
+        ),
+        (r#"{"kind": "train", "layers": "2,20,3"}"#, 400, "layers"),
+        (
+            r#"{"kind": "train", "particles": "many"}"#,
+            400,
+            "invalid value 'many'",
+        ),
+        (
+            r#"{"kind": "train", "out": "/tmp/x"}"#,
+            400,
+            "out: not accepted here",
+        ),
+        (
+            r#"{"kind": "train", "data": "/etc/passwd"}"#,
+            400,
+            "data_csv",
+        ),
+        (
+            r#"{"kind": "sweep", "particles": "10", "hidden": "4", "dataset": "/etc/passwd"}"#,
+            400,
+            "built-in data sets",
+        ),
+        (r#"{"kind": "tune", "iterations": 5}"#, 400, "plant"),
+        (
+            r#"{"kind": "train", "gain": {"a": 1}}"#,
+            400,
+            "expected a string",
+        ),
+        (
+            r#"{"kind": "train", "particles": 100000}"#,
+            413,
+            "--max-size",
+        ),
+    ];
+    for (body, status, words) in cases {
+        let (got, answer) = server.call("POST", "/v1/jobs", Some(body));
+        let message = answer["error"].as_str().unwrap_or_default();
+        assert_eq!(got, *status, "{body}: {answer}");
+        assert!(
+            message.contains(words),
+            "{body}: expected '{words}' in '{message}'"
+        );
+    }
+    let big = format!(
+        r#"{{"kind": "train", "seed": 1, "x": "{}"}}"#,
+        "a".repeat(5000)
+    );
+    let (status, answer) = server.call("POST", "/v1/jobs", Some(&big));
+    assert_eq!(status, 413, "{answer}");
+    assert!(answer["error"].as_str().unwrap().contains("--max-body"));
+    assert_eq!(
+        server.get("/v1/jobs"),
+        serde_json::json!([]),
+        "nothing queued"
+    );
+}
+
+#[test]
+fn the_cli_and_the_service_refuse_a_bad_value_with_the_same_message() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), &[]);
+    let o = psonn()
+        .args(["train", "--backend", "cpu", "--c1", "9"])
+        .output()
+        .unwrap();
+    let cli = String::from_utf8_lossy(&o.stderr);
+    let (status, answer) = server.call("POST", "/v1/jobs", Some(r#"{"kind": "train", "c1": 9}"#));
+    assert_eq!(status, 400);
+    let message = answer["error"].as_str().unwrap();
+    assert_eq!(cli.trim(), format!("psonn: {message}"));
+}
+
+#[test]
+fn unknown_jobs_routes_and_files_are_404() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), &[]);
+    let id = server.submit(r#"{"kind": "train", "iterations": 20}"#);
+    server.wait_end(id, 60);
+    for path in [
+        "/v1/jobs/999".to_string(),
+        "/v1/nothing".to_string(),
+        format!("/v1/jobs/{id}/files/..%2Fpsonn.sqlite"),
+        format!("/v1/jobs/{id}/files/%2Fetc%2Fpasswd"),
+        format!("/v1/jobs/{id}/files/absent.svg"),
+    ] {
+        let (status, answer) = server.call("GET", &path, None);
+        assert_eq!(status, 404, "{path}: {answer}");
+        assert!(answer["error"].is_string(), "{path}: {answer}");
+    }
+    let (status, model) = server.call("GET", &format!("/v1/jobs/{id}/files/model.json"), None);
+    assert_eq!(status, 200);
+    assert_eq!(model["format"], "psonn-model/1");
+    let (status, svg) = server.call("GET", &format!("/v1/jobs/{id}/convergence.svg"), None);
+    assert_eq!(status, 200);
+    assert!(svg.as_str().unwrap().starts_with("<svg"));
+}
+
+#[test]
+fn a_token_is_required_when_one_is_configured() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut server =
+        Server::start_with_token(&dir.path().join("data"), "correct-horse-battery-staple");
+    assert_eq!(server.call("GET", "/v1/health", None).0, 200);
+    server.token = Some("wrong-horse-battery-staple!".into());
+    let (status, answer) = server.call("GET", "/v1/jobs", None);
+    assert_eq!(
+        (status, answer["error"].as_str()),
+        (401, Some("wrong token"))
+    );
+    server.token = None;
+    let (status, answer) = server.call("POST", "/v1/jobs", Some(r#"{"kind": "train"}"#));
+    assert_eq!(status, 401, "{answer}");
+    assert!(answer["error"].as_str().unwrap().contains("bearer token"));
+}
+
+#[test]
+fn serving_beyond_loopback_without_a_token_is_refused_at_start() {
+    let dir = tempfile::tempdir().unwrap();
+    common::refused(
+        psonn()
+            .args(["serve", "--listen", "0.0.0.0:0", "--data-dir"])
+            .arg(dir.path()),
+        "--listen: 0.0.0.0:0 is not a loopback address; serving beyond this machine needs --token-file",
+    );
+    let short = dir.path().join("short.token");
+    std::fs::write(&short, "abc").unwrap();
+    common::refused(
+        psonn()
+            .args(["serve", "--listen", "127.0.0.1:0", "--token-file"])
+            .arg(&short),
+        "at least 16 characters",
+    );
+}
+
+#[test]
+fn two_hundred_status_requests_and_twenty_submissions_during_a_job_all_succeed() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), &[]);
+    let running = server.submit(r#"{"kind": "train", "particles": 500, "iterations": 2000}"#);
+    let failures = std::sync::atomic::AtomicUsize::new(0);
+    let submitted = std::sync::Mutex::new(Vec::new());
+    std::thread::scope(|s| {
+        for i in 0..220 {
+            let (server, failures, submitted) = (&server, &failures, &submitted);
+            s.spawn(move || {
+                let ok = if i % 11 == 0 {
+                    let body = format!(r#"{{"kind": "train", "iterations": 30, "seed": {i}}}"#);
+                    let (status, v) = server.call("POST", "/v1/jobs", Some(&body));
+                    if status == 201 {
+                        submitted.lock().unwrap().push(v["id"].as_i64().unwrap());
+                    }
+                    status == 201
+                } else {
+                    server.call("GET", &format!("/v1/jobs/{running}"), None).0 == 200
+                };
+                if !ok {
+                    failures.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                }
+            });
+        }
+    });
+    assert_eq!(failures.into_inner(), 0);
+    let submitted = submitted.into_inner().unwrap();
+    assert_eq!(submitted.len(), 20);
+    for id in submitted.iter().chain([&running]) {
+        assert_eq!(server.wait_end(*id, 300)["state"], "finished", "job {id}");
+    }
+    assert_eq!(server.get("/v1/jobs").as_array().unwrap().len(), 21);
+}
