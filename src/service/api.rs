@@ -390,7 +390,11 @@ async fn convergence(State(api): ApiState, Path(id): Path<i64>) -> ApiResult<Res
     let shared = api.shared.clone();
     blocking(move || {
         let job = find(&shared, id)?;
-        let points = shared.store.curve(id).map_err(ApiError::storage)?;
+        // A finished train job has its whole curve on disk; live ones have the reports so far.
+        let points = match page::curve_file(&shared.job_dir(id).join("convergence.csv")) {
+            Some(points) if job.state == JobState::Finished => points,
+            _ => shared.store.curve(id).map_err(ApiError::storage)?,
+        };
         let svg = page::convergence_svg(&job, points).ok_or_else(|| {
             ApiError::new(
                 StatusCode::NOT_FOUND,
