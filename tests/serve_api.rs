@@ -148,6 +148,33 @@ fn a_job_killed_with_the_server_resumes_and_ends_with_the_uninterrupted_result()
     assert_eq!(weights(&result), expected);
 }
 
+#[test]
+fn a_shutdown_requeues_the_running_job_which_resumes_at_the_next_start() {
+    let dir = tempfile::tempdir().unwrap();
+    let body = r#"{"kind": "train", "particles": 500, "iterations": 2500, "seed": 6, "checkpoint_every": 250}"#;
+    let server = Server::start(dir.path(), &[]);
+    let id = server.submit(body);
+    server.wait_for(id, 120, |j| j["progress"]["done"].as_u64() >= Some(300));
+    let url = server.url.clone();
+    let listener = std::thread::spawn(move || serve::events(&url, id));
+    std::thread::sleep(std::time::Duration::from_millis(200));
+    assert_eq!(server.terminate(), Some(0), "a clean exit");
+    let events = listener.join().unwrap();
+    assert_eq!(
+        events
+            .last()
+            .map(|(e, d)| (e.as_str(), d["state"].as_str())),
+        Some(("state", Some("queued"))),
+        "the stream ends with the job back in the queue: {events:?}"
+    );
+
+    let server = Server::start(dir.path(), &[]);
+    assert_eq!(server.wait_end(id, 300)["state"], "finished");
+    let result = server.get(&format!("/v1/jobs/{id}/result"));
+    let expected = cli_weights(&["--particles", "500", "--iterations", "2500", "--seed", "6"]);
+    assert_eq!(weights(&result), expected);
+}
+
 /// Each bad request: its body, the status and words of the answer.
 #[test]
 fn bad_requests_are_refused_with_the_cli_message_and_status() {

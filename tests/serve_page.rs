@@ -9,32 +9,29 @@ use std::process::Command;
 
 use serve::Server;
 
-fn chromium() -> Option<PathBuf> {
-    let path = std::env::var_os("PSONN_CHROMIUM")
+/// The page test's folder, when Chromium and playwright-core are installed.
+fn page_tools() -> Option<PathBuf> {
+    let browser = std::env::var_os("PSONN_CHROMIUM")
         .map(PathBuf::from)
         .unwrap_or_else(|| PathBuf::from("/usr/bin/chromium"));
-    if path.exists() {
-        return Some(path);
-    }
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/page");
+    let missing = if !browser.exists() {
+        format!("{} not found", browser.display())
+    } else if !dir.join("node_modules/playwright-core").exists() {
+        "playwright-core not installed (npm ci --prefix tests/page)".to_string()
+    } else {
+        return Some(dir);
+    };
     assert!(
         std::env::var("PSONN_REQUIRE_CHROMIUM").as_deref() != Ok("1"),
-        "PSONN_REQUIRE_CHROMIUM=1 but {} is missing",
-        path.display()
+        "PSONN_REQUIRE_CHROMIUM=1 but {missing}"
     );
-    eprintln!(
-        "notice: {} not found: status page test skipped",
-        path.display()
-    );
+    eprintln!("notice: {missing}: status page test skipped");
     None
 }
 
 /// Runs `tests/page/status-page.mjs` (Playwright driving Chromium): its JSON report.
-fn drive_page(url: &str, finished: i64, running: i64) -> serde_json::Value {
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/page");
-    assert!(
-        dir.join("node_modules/playwright-core").exists(),
-        "tests/page needs `npm ci --prefix tests/page` (playwright-core)"
-    );
+fn drive_page(dir: &std::path::Path, url: &str, finished: i64, running: i64) -> serde_json::Value {
     let o = Command::new("node")
         .arg(dir.join("status-page.mjs"))
         .args([url, &finished.to_string(), &running.to_string()])
@@ -51,7 +48,7 @@ fn drive_page(url: &str, finished: i64, running: i64) -> serde_json::Value {
 
 #[test]
 fn the_status_page_shows_jobs_and_curves_and_follows_progress_live() {
-    let Some(_) = chromium() else { return };
+    let Some(tools) = page_tools() else { return };
     let dir = tempfile::tempdir().unwrap();
     let server = Server::start(dir.path(), &[]);
     let finished = server.submit(r#"{"kind": "train", "iterations": 300, "seed": 3}"#);
@@ -59,7 +56,7 @@ fn the_status_page_shows_jobs_and_curves_and_follows_progress_live() {
     let running = server.submit(r#"{"kind": "train", "particles": 3000, "iterations": 1000000}"#);
     server.wait_for(running, 60, |j| j["progress"]["done"].as_u64() > Some(0));
 
-    let seen = drive_page(&format!("{}/", server.url), finished, running);
+    let seen = drive_page(&tools, &format!("{}/", server.url), finished, running);
     assert_ne!(seen["before"], seen["after"], "{seen}");
     assert_eq!(seen["finishedSteps"], "300/300", "{seen}");
     assert!(

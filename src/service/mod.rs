@@ -149,6 +149,9 @@ impl ServeArgs {
     }
 }
 
+/// How long a shutdown waits for running jobs to reach a check and go back to the queue.
+const SHUTDOWN_WAIT: std::time::Duration = std::time::Duration::from_secs(60);
+
 /// Runs `psonn serve` until SIGINT or SIGTERM; running jobs then stop at their next check
 /// (a train job leaving a checkpoint) and resume at the next start.
 pub fn run(args: ServeArgs) -> Result<(), Error> {
@@ -225,6 +228,13 @@ pub fn run(args: ServeArgs) -> Result<(), Error> {
                 .with_graceful_shutdown(async move {
                     shutdown_signal().await;
                     stopping.shut_down();
+                    // Running jobs stop at their next check (a train job within 50
+                    // iterations) and go back to the queue; their streams hear it, then end.
+                    let deadline = tokio::time::Instant::now() + SHUTDOWN_WAIT;
+                    while !stopping.idle() && tokio::time::Instant::now() < deadline {
+                        tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+                    }
+                    stopping.close_streams();
                 })
                 .await
         });

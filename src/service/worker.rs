@@ -61,12 +61,20 @@ impl Shared {
     /// checkpoint) and go back to the queue.
     pub fn shut_down(&self) {
         *lock(&self.bell.0) = true;
-        // Ends every event stream, so the HTTP server's graceful shutdown can finish.
-        self.hub.send(0, "shutdown", json!({}));
         for stop in lock(&self.running).values() {
             stop.raise();
         }
         self.bell.1.notify_all();
+    }
+
+    /// True when no job is running (after a shutdown: every job is back in the queue).
+    pub fn idle(&self) -> bool {
+        lock(&self.running).is_empty()
+    }
+
+    /// Ends every event stream, so the HTTP server's graceful shutdown can finish.
+    pub fn close_streams(&self) {
+        self.hub.send(0, "shutdown", json!({}));
     }
 
     fn shutting_down(&self) -> bool {
@@ -110,7 +118,8 @@ fn run_job(shared: &Shared, backend: &dyn Backend, job: JobRecord) {
     let id = job.id;
     let stop = StopSignal::new();
     lock(&shared.running).insert(id, stop.clone());
-    if job.cancel_requested {
+    // A shutdown that began after this job was claimed did not see its signal.
+    if job.cancel_requested || shared.shutting_down() {
         stop.raise();
     }
     shared
@@ -118,7 +127,12 @@ fn run_job(shared: &Shared, backend: &dyn Backend, job: JobRecord) {
         .send(id, "state", json!({"state": JobState::Running}));
     let dir = shared.job_dir(id);
     let outcome = execute(shared, backend, &job, &dir, stop);
+    end_job(shared, id, outcome);
     lock(&shared.running).remove(&id);
+}
+
+/// Records how a job ended and tells its listeners.
+fn end_job(shared: &Shared, id: i64, outcome: Result<Option<serde_json::Value>, Error>) {
     let cancelled = shared
         .store
         .get(id)

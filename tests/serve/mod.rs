@@ -66,6 +66,24 @@ impl Server {
         let _ = self.child.wait();
     }
 
+    /// Sends SIGTERM and waits for the process to end: its exit code.
+    pub fn terminate(mut self) -> Option<i32> {
+        let pid = self.child.id().to_string();
+        let sent = Command::new("kill").args(["-TERM", &pid]).status();
+        assert!(sent.is_ok_and(|s| s.success()), "kill -TERM {pid}");
+        let start = Instant::now();
+        loop {
+            if let Some(status) = self.child.try_wait().expect("wait") {
+                return status.code();
+            }
+            assert!(
+                start.elapsed() < Duration::from_secs(30),
+                "no exit 30 s after SIGTERM"
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
     /// `METHOD /path` with an optional JSON body: (status, JSON body).
     pub fn call(&self, method: &str, path: &str, body: Option<&str>) -> (u16, Value) {
         let mut req =
@@ -130,7 +148,14 @@ impl Server {
 
     /// The server-sent events of a job until the stream ends: (event, data).
     pub fn events(&self, id: i64) -> Vec<(String, Value)> {
-        let response = ureq::get(&format!("{}/v1/jobs/{id}/events", self.url))
+        events(&self.url, id)
+    }
+}
+
+/// The server-sent events of job `id` at `url` until the stream ends: (event, data).
+pub fn events(url: &str, id: i64) -> Vec<(String, Value)> {
+    {
+        let response = ureq::get(&format!("{url}/v1/jobs/{id}/events"))
             .timeout(Duration::from_secs(120))
             .call()
             .expect("events");
