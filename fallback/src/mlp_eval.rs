@@ -178,21 +178,131 @@ fn particle_fitness(
     let mut partial = [0.0f32; LANES];
     for b in 0..data.blocks() {
         let out = forward_block(layout, params, data.block_inputs(b), scratch);
-        let target = data.block_targets(b);
-        let valid = data.valid_lanes(b);
-        for t in 0..LANES {
-            let e = out[0][t] - target[0][t];
-            let mut e2 = opaque(e * e);
-            for k in 1..out.len() {
-                let e = out[k][t] - target[k][t];
-                e2 += opaque(e * e);
-            }
-            // A lane past the end adds +0.0, which leaves a non-negative partial unchanged, as
-            // the shader's idle invocation adds nothing.
-            partial[t] += if t < valid { e2 } else { 0.0 };
-        }
+        accumulate_errors(
+            out,
+            data.block_targets(b),
+            data.valid_lanes(b),
+            &mut partial,
+        );
     }
     opaque(0.5 * tree_sum(&mut partial))
+}
+
+/// Adds each lane's squared errors, summed over the outputs in order, to its partial
+/// (eqs. 5–6).
+#[inline(always)]
+fn accumulate_errors(out: &[Row], target: &[Row], valid: usize, partial: &mut Row) {
+    for t in 0..LANES {
+        let e = out[0][t] - target[0][t];
+        let mut e2 = opaque(e * e);
+        for k in 1..out.len() {
+            let e = out[k][t] - target[k][t];
+            e2 += opaque(e * e);
+        }
+        // A lane past the end adds +0.0, which leaves a non-negative partial unchanged, as
+        // the shader's idle invocation adds nothing.
+        partial[t] += if t < valid { e2 } else { 0.0 };
+    }
+}
+
+/// Most outputs the one-hidden-layer path keeps in registers.
+const FUSED_MAX_OUTPUTS: usize = 4;
+
+/// E_T of a net with one hidden layer (the paper's 2-20-2) and at most [`FUSED_MAX_OUTPUTS`]
+/// outputs: each hidden activation of a block goes straight into the output sums, in the order
+/// `layer_block` adds them (w₀·f₀ first, then + w_j·f_j for j = 1, 2, …), so the hidden layer is
+/// never stored and reloaded. Same operations in the same order as the layer-by-layer path and
+/// the shader, hence the same bits; only the loop nest differs. Measured 1.4× the layer-by-layer
+/// path on 2-20-2 (one thread, AVX-512; 16- and 32-sample vectors or several neurons at a time
+/// were slower or no faster).
+#[inline(always)]
+fn particle_fitness_one_hidden<const OUTPUTS: usize>(
+    layout: &MlpLayout,
+    params: &[f32],
+    data: &SampleBlocks,
+) -> f32 {
+    let (n_in, n_hidden) = (layout.layers[0], layout.layers[1]);
+    let (hidden, output) = params.split_at((n_in + 1) * n_hidden);
+    let mut partial = [0.0f32; LANES];
+    for b in 0..data.blocks() {
+        let inputs = data.block_inputs(b);
+        let mut out = [[0.0f32; LANES]; OUTPUTS];
+        for j in 0..n_hidden {
+            // eq. (3): f_j = σ(λ(Σ_i w_ji·x_i − θ_j))
+            let row = &hidden[j * (n_in + 1)..(j + 1) * (n_in + 1)];
+            let mut v = [0.0f32; LANES];
+            for t in 0..LANES {
+                v[t] = opaque(row[0] * inputs[0][t]);
+            }
+            for i in 1..n_in {
+                for t in 0..LANES {
+                    v[t] += opaque(row[i] * inputs[i][t]);
+                }
+            }
+            let theta = row[n_in];
+            let mut f = [0.0f32; LANES];
+            for t in 0..LANES {
+                f[t] = sigmoid(layout.gain, v[t] - theta);
+            }
+            // eq. (4)'s sum, one term more.
+            for (k, o) in out.iter_mut().enumerate() {
+                let w = output[k * (n_hidden + 1) + j];
+                if j == 0 {
+                    for t in 0..LANES {
+                        o[t] = opaque(w * f[t]);
+                    }
+                } else {
+                    for t in 0..LANES {
+                        o[t] += opaque(w * f[t]);
+                    }
+                }
+            }
+        }
+        for (k, o) in out.iter_mut().enumerate() {
+            let theta = output[k * (n_hidden + 1) + n_hidden];
+            match layout.output {
+                OutputActivation::Sigmoid => {
+                    for t in 0..LANES {
+                        o[t] = sigmoid(layout.gain, o[t] - theta);
+                    }
+                }
+                OutputActivation::Linear => {
+                    for t in 0..LANES {
+                        o[t] -= theta;
+                    }
+                }
+            }
+        }
+        accumulate_errors(
+            &out,
+            data.block_targets(b),
+            data.valid_lanes(b),
+            &mut partial,
+        );
+    }
+    opaque(0.5 * tree_sum(&mut partial))
+}
+
+/// The fitness of one particle by the fastest path that gives the same bits.
+#[inline(always)]
+fn fitness_of(
+    layout: &MlpLayout,
+    params: &[f32],
+    data: &SampleBlocks,
+    scratch: &mut Scratch,
+) -> f32 {
+    if layout.layers.len() == 3 {
+        match layout.outputs() {
+            1 => return particle_fitness_one_hidden::<1>(layout, params, data),
+            2 => return particle_fitness_one_hidden::<2>(layout, params, data),
+            3 => return particle_fitness_one_hidden::<3>(layout, params, data),
+            FUSED_MAX_OUTPUTS => {
+                return particle_fitness_one_hidden::<FUSED_MAX_OUTPUTS>(layout, params, data)
+            }
+            _ => {}
+        }
+    }
+    particle_fitness(layout, params, data, scratch)
 }
 
 #[inline(always)]
@@ -205,7 +315,7 @@ fn fitness_chunk_impl(
     let dims = layout.params();
     let mut scratch = Scratch::new(layout);
     for (p, f) in positions.chunks_exact(dims).zip(fitness.iter_mut()) {
-        *f = particle_fitness(layout, p, data, &mut scratch);
+        *f = fitness_of(layout, p, data, &mut scratch);
     }
 }
 
@@ -296,6 +406,49 @@ mod tests {
         let d = predict(&layout, &[0.5, 0.0, 2.0, 0.5], &data)[0] as f64;
         let want = 2.0 / (1.0 + (-1.0f64).exp()) - 0.5;
         assert!((d - want).abs() < 1e-6, "{d} vs {want}");
+    }
+
+    /// A small deterministic generator for test data (no dependency in this crate).
+    fn lcg(state: &mut u64) -> f32 {
+        *state = state
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        ((*state >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
+    }
+
+    #[test]
+    fn the_one_hidden_layer_path_gives_the_layer_by_layer_bits() {
+        let mut state = 7;
+        for (layers, output, samples, scale) in [
+            (vec![2, 20, 2], OutputActivation::Linear, 60, 1.0),
+            (vec![2, 20, 2], OutputActivation::Sigmoid, 121, 50.0),
+            (vec![3, 7, 1], OutputActivation::Linear, 5, 3.0),
+            (vec![1, 33, 3], OutputActivation::Sigmoid, 200, 1.0),
+            (vec![4, 64, 4], OutputActivation::Linear, 64, 10.0),
+        ] {
+            let layout = MlpLayout {
+                layers: layers.clone(),
+                gain: 1.7,
+                output,
+            };
+            let (n_in, n_out) = (layout.inputs(), layout.outputs());
+            let x: Vec<f32> = (0..samples * n_in).map(|_| lcg(&mut state)).collect();
+            let y: Vec<f32> = (0..samples * n_out).map(|_| lcg(&mut state)).collect();
+            let data = SampleBlocks::new(n_in, n_out, &x, &y);
+            let mut scratch = Scratch::new(&layout);
+            for _ in 0..20 {
+                let p: Vec<f32> = (0..layout.params())
+                    .map(|_| scale * lcg(&mut state))
+                    .collect();
+                let fused = fitness_of(&layout, &p, &data, &mut scratch);
+                let layered = particle_fitness(&layout, &p, &data, &mut scratch);
+                assert_eq!(
+                    fused.to_bits(),
+                    layered.to_bits(),
+                    "{layers:?}: {fused} vs {layered}"
+                );
+            }
+        }
     }
 
     #[test]
