@@ -262,13 +262,13 @@ fn particle_fitness_one_hidden<const OUTPUTS: usize>(
             let theta = output[k * (n_hidden + 1) + n_hidden];
             match layout.output {
                 OutputActivation::Sigmoid => {
-                    for t in 0..LANES {
-                        o[t] = sigmoid(layout.gain, o[t] - theta);
+                    for d in o.iter_mut() {
+                        *d = sigmoid(layout.gain, *d - theta);
                     }
                 }
                 OutputActivation::Linear => {
-                    for t in 0..LANES {
-                        o[t] -= theta;
+                    for d in o.iter_mut() {
+                        *d -= theta;
                     }
                 }
             }
