@@ -25,8 +25,13 @@ impl Server {
     /// Starts `psonn serve --listen 127.0.0.1:0 --data-dir DIR --backend cpu` with `extra`
     /// flags and waits for its address.
     pub fn start(data_dir: &Path, extra: &[&str]) -> Self {
+        Self::try_start(data_dir, "cpu", extra).expect("psonn serve started")
+    }
+
+    /// Starts on `backend`; None when the server ended before listening (no such backend here).
+    pub fn try_start(data_dir: &Path, backend: &str, extra: &[&str]) -> Option<Self> {
         let mut child = Command::new(env!("CARGO_BIN_EXE_psonn"))
-            .args(["serve", "--listen", "127.0.0.1:0", "--backend", "cpu"])
+            .args(["serve", "--listen", "127.0.0.1:0", "--backend", backend])
             .arg("--data-dir")
             .arg(data_dir)
             .args(extra)
@@ -39,16 +44,20 @@ impl Server {
         BufReader::new(stdout)
             .read_line(&mut line)
             .expect("read the listening line");
+        if line.is_empty() {
+            let _ = child.wait();
+            return None;
+        }
         let url = line
             .split_whitespace()
             .find(|w| w.starts_with("http://"))
             .unwrap_or_else(|| panic!("no address in {line:?}"))
             .to_string();
-        Self {
+        Some(Self {
             child,
             url,
             token: None,
-        }
+        })
     }
 
     /// The same, with a token file.
