@@ -278,6 +278,24 @@ impl TrainJob {
 
     /// As [`TrainJob::prepare`], keeping the original series and the lagged spec for NARX.
     fn prepare_series(&self) -> Result<Prepared, Error> {
+        let layout = self.validate()?;
+        let table = self.source.load(&self.spec)?;
+        let (series, spec) = match &self.lags {
+            Some(l) => narx::lagged(&table, &self.spec, l)?,
+            None => (table.clone(), self.spec.clone()),
+        };
+        let data = Dataset::build(&series, &spec)?;
+        Ok(Prepared {
+            data,
+            layout,
+            table,
+            series,
+        })
+    }
+
+    /// Checks every setting that needs no data (network, swarm, BP, run control) and returns the
+    /// network; cheap, so a caller can refuse a job before it creates a backend.
+    pub fn validate(&self) -> Result<MlpLayout, Error> {
         let layout = net::layout(&self.layers, self.gain, self.output)?;
         if let Some(l) = &self.lags {
             l.validate()?;
@@ -328,18 +346,7 @@ impl TrainJob {
         if c.stop_after.is_some() && c.checkpoint_dir.is_none() {
             return Err(ConfigError::new("stop-after", "needs a folder for its checkpoint").into());
         }
-        let table = self.source.load(&self.spec)?;
-        let (series, spec) = match &self.lags {
-            Some(l) => narx::lagged(&table, &self.spec, l)?,
-            None => (table.clone(), self.spec.clone()),
-        };
-        let data = Dataset::build(&series, &spec)?;
-        Ok(Prepared {
-            data,
-            layout,
-            table,
-            series,
-        })
+        Ok(layout)
     }
 
     /// Runs the job on `backend` to the end, reporting progress now and then.

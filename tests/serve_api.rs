@@ -255,10 +255,7 @@ fn bad_requests_are_refused_with_the_cli_message_and_status() {
 fn the_cli_and_the_service_refuse_a_bad_value_with_the_same_message() {
     let dir = tempfile::tempdir().unwrap();
     let server = Server::start(dir.path(), &[]);
-    let o = psonn()
-        .args(["train", "--backend", "cpu", "--c1", "9"])
-        .output()
-        .unwrap();
+    let o = psonn().args(["train", "--c1", "9"]).output().unwrap();
     let cli = String::from_utf8_lossy(&o.stderr);
     let (status, answer) = server.call("POST", "/v1/jobs", Some(r#"{"kind": "train", "c1": 9}"#));
     assert_eq!(status, 400);

@@ -284,8 +284,10 @@ pub fn execute(args: &TrainArgs, session: &Session) -> Result<Trained, Error> {
 
 /// Runs `psonn train`.
 pub fn run(args: TrainArgs) -> Result<(), Error> {
-    // The job loads and checks its data itself, before any optimisation.
+    // Settings are refused before a backend is created; the job loads and checks its data
+    // itself, before any optimisation.
     let job = args.job()?;
+    job.validate()?;
     let backend = args.common.backend()?;
     let bar = Bar::new(job.pso.iterations, args.common.quiet);
     let out = args.out_dir();
