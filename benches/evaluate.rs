@@ -1,5 +1,6 @@
 //! Backend speed: swarm evaluation (`evaluate/<backend>/<particles>x<samples>`, throughput in
-//! forward passes) and the paper's full PSO-NN run (`pso_paper/<backend>/45x5000x60`).
+//! forward passes) and the paper's full PSO-NN run (`pso_paper/<backend>/45x5000x60`), each in
+//! the exact numerics (`<backend>` = cpu, gpu, lavapipe) and the fast ones (`cpu-fast`, …).
 //!
 //! `cargo bench --bench evaluate`; fixed-seed data, 2-20-2 network.
 
@@ -10,12 +11,17 @@ use psonn::backend::cpu::CpuBackend;
 use psonn::backend::gpu::GpuBackend;
 use psonn::backend::{Backend, SwarmJob};
 use psonn::data::Samples;
-use psonn::net::{self, MlpLayout, OutputActivation};
+use psonn::net::{self, MlpLayout, Numerics, OutputActivation};
 use psonn::optim::PsoConfig;
 
-fn layout() -> MlpLayout {
-    net::layout(&[2, 20, 2], 1.0, OutputActivation::Linear).expect("2-20-2 is valid")
+fn layout(numerics: Numerics) -> MlpLayout {
+    net::layout(&[2, 20, 2], 1.0, OutputActivation::Linear)
+        .expect("2-20-2 is valid")
+        .with_numerics(numerics)
 }
+
+/// Both numerics, with the id suffix of each.
+const NUMERICS: [(Numerics, &str); 2] = [(Numerics::Exact, ""), (Numerics::Fast, "-fast")];
 
 fn samples(n: usize, rng: &mut StdRng) -> Samples {
     Samples {
@@ -44,29 +50,31 @@ fn backends() -> Vec<(&'static str, Box<dyn Backend>)> {
 }
 
 fn evaluate(c: &mut Criterion) {
-    let layout = layout();
     let mut rng = StdRng::seed_from_u64(1);
     let mut group = c.benchmark_group("evaluate");
     group.sample_size(10);
     for (name, backend) in backends() {
-        for particles in [45usize, 1_000, 10_000, 100_000] {
-            let positions: Vec<f32> = (0..particles * layout.params())
-                .map(|_| rng.random_range(-1.0..1.0))
-                .collect();
-            for n in [60usize, 120] {
-                let data = samples(n, &mut rng);
-                group.throughput(Throughput::Elements((particles * n) as u64));
-                group.bench_with_input(
-                    BenchmarkId::new(name, format!("{particles}x{n}")),
-                    &(),
-                    |b, _| {
-                        b.iter(|| {
-                            backend
-                                .evaluate(&layout, &data, &positions)
-                                .expect("evaluate")
-                        })
-                    },
-                );
+        for (numerics, suffix) in NUMERICS {
+            let layout = layout(numerics);
+            for particles in [45usize, 1_000, 10_000, 100_000] {
+                let positions: Vec<f32> = (0..particles * layout.params())
+                    .map(|_| rng.random_range(-1.0..1.0))
+                    .collect();
+                for n in [60usize, 120] {
+                    let data = samples(n, &mut rng);
+                    group.throughput(Throughput::Elements((particles * n) as u64));
+                    group.bench_with_input(
+                        BenchmarkId::new(format!("{name}{suffix}"), format!("{particles}x{n}")),
+                        &(),
+                        |b, _| {
+                            b.iter(|| {
+                                backend
+                                    .evaluate(&layout, &data, &positions)
+                                    .expect("evaluate")
+                            })
+                        },
+                    );
+                }
             }
         }
     }
@@ -74,25 +82,30 @@ fn evaluate(c: &mut Criterion) {
 }
 
 fn pso_paper(c: &mut Criterion) {
-    let layout = layout();
     let data = samples(60, &mut StdRng::seed_from_u64(2));
     let params = PsoConfig::default().swarm_params(1);
     let mut group = c.benchmark_group("pso_paper");
     group.sample_size(10);
     group.throughput(Throughput::Elements(45 * 5001 * 60));
     for (name, backend) in backends() {
-        group.bench_function(BenchmarkId::new(name, "45x5000x60"), |b| {
-            b.iter(|| {
-                let job = SwarmJob {
-                    layout: &layout,
-                    train: &data,
-                    params: params.clone(),
-                    resume: None,
-                };
-                let mut swarm = backend.start_swarm(job).expect("swarm");
-                swarm.run(5000).expect("run")
-            })
-        });
+        for (numerics, suffix) in NUMERICS {
+            let layout = layout(numerics);
+            group.bench_function(
+                BenchmarkId::new(format!("{name}{suffix}"), "45x5000x60"),
+                |b| {
+                    b.iter(|| {
+                        let job = SwarmJob {
+                            layout: &layout,
+                            train: &data,
+                            params: params.clone(),
+                            resume: None,
+                        };
+                        let mut swarm = backend.start_swarm(job).expect("swarm");
+                        swarm.run(5000).expect("run")
+                    })
+                },
+            );
+        }
     }
     group.finish();
 }

@@ -73,7 +73,7 @@ fn sample_error(base: u32, s: u32) -> f32 {
             let row = offset + j * (n_in + 1u);
             var v = opaque(positions[row] * a[0]);
             for (var i = 1u; i < n_in; i++) {
-                v = v + opaque(positions[row + i] * a[i]);
+                v = madd(positions[row + i], a[i], v);
             }
             let net = v - positions[row + n_in];
             // eq. (3) hidden, eq. (4) linear output.
@@ -92,7 +92,7 @@ fn sample_error(base: u32, s: u32) -> f32 {
     var e2 = opaque(e0 * e0);
     for (var k = 1u; k < n_out_last; k++) {
         let e = a[k] - ys[s * n_out_last + k];
-        e2 = e2 + opaque(e * e);
+        e2 = madd(e, e, e2);
     }
     return e2;
 }

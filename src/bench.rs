@@ -12,7 +12,7 @@ use serde::Serialize;
 use crate::backend::{Backend, SwarmJob};
 use crate::data::Samples;
 use crate::error::{ConfigError, Error};
-use crate::net::{self, OutputActivation};
+use crate::net::{self, Numerics, OutputActivation};
 use crate::optim::PsoConfig;
 
 /// How much work each case gets.
@@ -40,6 +40,8 @@ pub struct BenchPlan {
     pub budget: Budget,
     /// Seed of the synthetic data and swarm.
     pub seed: u64,
+    /// Arithmetic of the evaluation.
+    pub numerics: Numerics,
 }
 
 impl BenchPlan {
@@ -80,6 +82,8 @@ pub struct BenchRow {
     pub backend: String,
     /// The adapter (or CPU description); a lavapipe figure is a CPU driver's, not a GPU's.
     pub adapter: String,
+    /// `exact` or `fast`.
+    pub numerics: String,
     /// The network.
     pub layers: Vec<usize>,
     /// Swarm size.
@@ -143,7 +147,8 @@ pub fn run(
     let mut rng = StdRng::seed_from_u64(plan.seed);
     let mut rows: Vec<BenchRow> = Vec::new();
     for layers in &plan.networks {
-        let layout = net::layout(layers, 1.0, OutputActivation::Linear)?;
+        let layout =
+            net::layout(layers, 1.0, OutputActivation::Linear)?.with_numerics(plan.numerics);
         for &n in &plan.samples {
             let (n_in, n_out) = (layout.inputs(), layout.outputs());
             let data = Samples {
@@ -196,6 +201,7 @@ pub fn run(
                     let row = BenchRow {
                         backend: info.kind.clone(),
                         adapter: info.name,
+                        numerics: plan.numerics.name().into(),
                         layers: layers.clone(),
                         particles,
                         samples: n,
@@ -221,6 +227,7 @@ mod tests {
         BenchRow {
             backend: backend.into(),
             adapter: "x".into(),
+            numerics: "exact".into(),
             layers: vec![2, 5, 2],
             particles,
             samples: 60,

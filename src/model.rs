@@ -26,6 +26,10 @@ pub struct Model {
     pub gain: f32,
     /// `linear` or `sigmoid`.
     pub output_activation: String,
+    /// `exact` or `fast`: the arithmetic the model was trained with, and predicts with (absent
+    /// in older files: exact).
+    #[serde(default = "exact_numerics")]
+    pub numerics: String,
     /// Input columns and ranges.
     pub inputs: Vec<Column>,
     /// Output columns and ranges.
@@ -48,12 +52,19 @@ pub struct NarxSpec {
     pub inputs: Vec<String>,
 }
 
+fn exact_numerics() -> String {
+    net::Numerics::Exact.name().to_string()
+}
+
 impl Model {
     /// The network layout, validated.
     pub fn layout(&self) -> Result<MlpLayout, String> {
         let output =
             net::parse_output_activation(&self.output_activation).map_err(|e| e.to_string())?;
-        let layout = net::layout(&self.layers, self.gain, output).map_err(|e| e.to_string())?;
+        let numerics = net::parse_numerics(&self.numerics).map_err(|e| e.to_string())?;
+        let layout = net::layout(&self.layers, self.gain, output)
+            .map_err(|e| e.to_string())?
+            .with_numerics(numerics);
         if self.weights.len() != layout.params() {
             return Err(format!(
                 "{} weights for a {}-parameter network",

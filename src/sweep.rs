@@ -17,7 +17,7 @@ use crate::backend::Backend;
 use crate::data::builtin::{self, Builtin};
 use crate::data::{DatasetSpec, Split};
 use crate::error::{ConfigError, DataError, Error};
-use crate::net::OutputActivation;
+use crate::net::{Numerics, OutputActivation};
 use crate::optim::{BpConfig, PsoConfig};
 use crate::output::{create_dir, json, write_atomic};
 use crate::stop::StopSignal;
@@ -48,6 +48,9 @@ pub struct SweepPlan {
     /// PSO iterations per cell.
     #[serde(default = "default_iterations")]
     pub iterations: u32,
+    /// `exact` or `fast` arithmetic for every cell.
+    #[serde(default = "default_numerics")]
+    pub numerics: String,
 }
 
 fn default_datasets() -> Vec<String> {
@@ -60,6 +63,10 @@ fn default_template() -> String {
 
 fn default_iterations() -> u32 {
     1000
+}
+
+fn default_numerics() -> String {
+    Numerics::Exact.name().into()
 }
 
 /// One cell of the grid.
@@ -188,6 +195,7 @@ impl SweepPlan {
                 format!("'{}' has no H for the hidden size", self.layers_template),
             ));
         }
+        crate::net::parse_numerics(&self.numerics)?;
         Ok(())
     }
 
@@ -257,6 +265,7 @@ impl SweepPlan {
             layers,
             gain: 1.0,
             output: OutputActivation::Linear,
+            numerics: crate::net::parse_numerics(&self.numerics)?,
             method: Method::Pso,
             pso: PsoConfig {
                 particles: cell.particles,

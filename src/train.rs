@@ -14,7 +14,7 @@ use crate::error::{ConfigError, Error};
 use crate::metrics::Metrics;
 use crate::model::{Model, NarxSpec, MODEL_FORMAT};
 use crate::narx::{self, Arx, Lags, NarxReport, NetPredictor};
-use crate::net::{self, MlpLayout, OutputActivation};
+use crate::net::{self, MlpLayout, Numerics, OutputActivation};
 use crate::optim::{bp, BpConfig, PsoConfig};
 use crate::output::{json, write_atomic};
 use crate::stop::StopSignal;
@@ -77,6 +77,8 @@ pub struct TrainJob {
     pub gain: f32,
     /// Output activation.
     pub output: OutputActivation,
+    /// Arithmetic of the network evaluation.
+    pub numerics: Numerics,
     /// PSO-NN or BP-NN.
     pub method: Method,
     /// The swarm (for BP-NN: the initial swarm whose best particle is BP's starting point).
@@ -219,6 +221,8 @@ pub struct ConfigRecord {
     pub gain: f32,
     /// Output activation.
     pub output_activation: String,
+    /// `exact` or `fast`.
+    pub numerics: String,
     /// Split and ranges.
     pub dataset: DatasetSpec,
     /// The swarm settings (for BP-NN: the initial swarm).
@@ -261,6 +265,7 @@ impl TrainJob {
             layers: vec![2, 20, 2],
             gain: 1.0,
             output: OutputActivation::Linear,
+            numerics: Numerics::Exact,
             method,
             pso: PsoConfig::default(),
             bp: BpConfig::default(),
@@ -296,7 +301,8 @@ impl TrainJob {
     /// Checks every setting that needs no data (network, swarm, BP, run control) and returns the
     /// network; cheap, so a caller can refuse a job before it creates a backend.
     pub fn validate(&self) -> Result<MlpLayout, Error> {
-        let layout = net::layout(&self.layers, self.gain, self.output)?;
+        let layout =
+            net::layout(&self.layers, self.gain, self.output)?.with_numerics(self.numerics);
         if let Some(l) = &self.lags {
             l.validate()?;
         }
@@ -383,6 +389,10 @@ impl TrainJob {
             )
         );
         h.update(config.as_bytes());
+        // Only when not the default, so checkpoints written before numerics existed still match.
+        if self.numerics != Numerics::Exact {
+            h.update(self.numerics.name().as_bytes());
+        }
         h.update(bytemuck::cast_slice(&train.x));
         h.update(bytemuck::cast_slice(&train.y));
         h.finalize()
@@ -547,6 +557,7 @@ impl TrainJob {
             config: ConfigRecord {
                 gain: self.gain,
                 output_activation: output_activation.clone(),
+                numerics: self.numerics.name().to_string(),
                 dataset: self.spec.clone(),
                 pso: self.pso.clone(),
                 bp: (self.method == Method::Bp).then(|| self.bp.clone()),
@@ -589,6 +600,7 @@ impl TrainJob {
             layers: self.layers.clone(),
             gain: self.gain,
             output_activation,
+            numerics: self.numerics.name().to_string(),
             inputs: data.inputs.clone(),
             outputs: data.outputs.clone(),
             weights,

@@ -217,6 +217,45 @@ fn train_and_predict_on_a_csv_file() {
 }
 
 #[test]
+fn fast_numerics_are_recorded_and_the_model_predicts_with_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    psonn()
+        .args(["train", "--backend", "cpu", "--quiet", "--numerics", "fast"])
+        .args(["--iterations", "100", "--out"])
+        .arg(&run)
+        .assert()
+        .success();
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["config"]["numerics"], "fast");
+    let text = std::fs::read_to_string(run.join("model.json")).unwrap();
+    let model: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(model["numerics"], "fast");
+    // The same weights predicted with the exact numerics give other bits (same values to
+    // rounding): the model file decides, so predictions repeat training's arithmetic.
+    let data = write(dir.path(), "d.csv", &csv_data(40));
+    let mut outputs = Vec::new();
+    for numerics in ["fast", "exact"] {
+        let mut m = model.clone();
+        m["numerics"] = numerics.into();
+        m["inputs"][0]["name"] = "a".into();
+        m["inputs"][1]["name"] = "b".into();
+        let path = write(dir.path(), &format!("{numerics}.json"), &m.to_string());
+        let out = dir.path().join(numerics);
+        psonn()
+            .args([
+                "predict", "--model", &path, "--data", &data, "--quiet", "--out",
+            ])
+            .arg(&out)
+            .assert()
+            .success();
+        outputs.push(std::fs::read_to_string(out.join("predictions.csv")).unwrap());
+    }
+    assert_ne!(outputs[0], outputs[1]);
+}
+
+#[test]
 fn predict_refuses_a_model_whose_inputs_the_data_lack() {
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("run");
@@ -314,6 +353,10 @@ fn bad_flags_are_refused_naming_the_flag() {
     refuses(&["--layers", "2"], "--layers: needs 2 to 16 layers");
     refuses(&["--layers", ""], "--layers");
     refuses(&["--layers", "2,0,2"], "layer sizes must be 1 to 4096");
+    refuses(
+        &["--numerics", "quick"],
+        "--numerics: expected exact or fast",
+    );
     refuses(&["--particles", "0"], "--particles: must be 1 to");
     refuses(
         &["--particles", "1000000000000"],

@@ -13,7 +13,7 @@ use psonn::backend::cpu::CpuBackend;
 use psonn::backend::gpu::GpuBackend;
 use psonn::backend::{Backend, SwarmJob, SwarmState};
 use psonn::data::Samples;
-use psonn::net::{self, MlpLayout, OutputActivation};
+use psonn::net::{self, MlpLayout, Numerics, OutputActivation};
 use psonn::optim::{PsoConfig, TopologyConfig};
 use psonn::BackendError;
 
@@ -21,6 +21,14 @@ use psonn::BackendError;
 const HARDWARE_ULP: u32 = 4;
 /// …or relative difference, whichever is looser (fused multiply-adds and other rounding).
 const HARDWARE_REL: f32 = 1e-6;
+/// Fast numerics (FMA), on any adapter and on the CPU against the exact numerics: relative
+/// difference of a particle's fitness (measured on lavapipe and this CPU: ≤ 2.9e-7 for linear
+/// outputs, ≤ 6.7e-7 for sigmoid outputs)…
+const FAST_REL: f32 = 2e-6;
+/// …or, for a near-perfect fit whose small E_T comes from cancellation (errors of ±1e-3 on the
+/// normalised scale), the absolute difference per sample and output (measured ≤ 8.7e-11; the
+/// relative difference there reached 4.5e-4).
+const FAST_ABS_PER_TERM: f32 = 1e-9;
 
 fn gpu() -> Option<MutexGuard<'static, GpuBackend>> {
     static GPU: OnceLock<Option<Mutex<GpuBackend>>> = OnceLock::new();
@@ -461,4 +469,65 @@ fn jobs_past_a_cpu_drivers_loop_cap_are_refused_not_miscomputed() {
         g.evaluate_pid(&short, &[0.3, 0.0, 0.6]).unwrap(),
         cpu.evaluate_pid(&short, &[0.3, 0.0, 0.6]).unwrap()
     );
+}
+
+/// Targets that `positions`' first particle nearly fits (errors of ±1e-3): E_T is then small and
+/// dominated by cancellation, the hardest case for a relative bound.
+fn nearly_fitted(net: &MlpLayout, data: &mut Samples, positions: &[f32], rng: &mut StdRng) {
+    let blocks = psonn_fallback::SampleBlocks::new(net.inputs(), net.outputs(), &data.x, &data.y);
+    let out = psonn_fallback::mlp_eval::predict(net, &positions[..net.params()], &blocks);
+    data.y = out
+        .iter()
+        .map(|d| d + rng.random_range(-1e-3..1e-3))
+        .collect();
+}
+
+fn assert_within_fast_bound(exact: &[f32], fast: &[f32], terms: usize, what: &str) {
+    for (i, (&e, &f)) in exact.iter().zip(fast).enumerate() {
+        let diff = (e - f).abs();
+        assert!(
+            diff <= FAST_REL * e.abs() || diff <= FAST_ABS_PER_TERM * terms as f32,
+            "{what}: particle {i}: {e:e} vs {f:e} ({diff:e} apart, {} ULP)",
+            ulp_gap(e, f)
+        );
+    }
+}
+
+#[test]
+fn fast_numerics_stay_within_their_bound_on_cpu_and_gpu() {
+    let Some(g) = gpu() else { return };
+    let cpu = CpuBackend::new(2).unwrap();
+    let mut rng = StdRng::seed_from_u64(11);
+    let cases: &[Case] = &[
+        (&[2, 20, 2], 1.0, OutputActivation::Linear, 60, 450, 1.0),
+        (&[2, 20, 2], 1.0, OutputActivation::Linear, 130, 333, 50.0),
+        (&[2, 20, 2], 0.3, OutputActivation::Sigmoid, 1, 7, 5.0),
+        (&[2, 20, 20, 2], 1.5, OutputActivation::Linear, 100, 65, 3.0),
+        (
+            &[3, 7, 5, 1],
+            2.0,
+            OutputActivation::Sigmoid,
+            200,
+            129,
+            50.0,
+        ),
+        (&[2, 64, 64, 1], 1.0, OutputActivation::Linear, 64, 3, 2.0),
+    ];
+    for &(layers, gain, output, samples, particles, scale) in cases {
+        let exact = layout(layers, gain, output);
+        let fast = exact.clone().with_numerics(Numerics::Fast);
+        let (mut data, positions) = random_case(&mut rng, layers, samples, particles, scale);
+        for fitted in [false, true] {
+            if fitted {
+                nearly_fitted(&exact, &mut data, &positions, &mut rng);
+            }
+            let what = format!("{layers:?} λ={gain} {output:?} fitted={fitted}");
+            let terms = samples * exact.outputs();
+            let e = cpu.evaluate(&exact, &data, &positions).unwrap();
+            let c = cpu.evaluate(&fast, &data, &positions).unwrap();
+            let d = g.evaluate(&fast, &data, &positions).unwrap();
+            assert_within_fast_bound(&e, &c, terms, &format!("cpu fast vs exact, {what}"));
+            assert_within_fast_bound(&c, &d, terms, &format!("gpu fast vs cpu fast, {what}"));
+        }
+    }
 }

@@ -3,6 +3,7 @@
 use psonn::backend::cpu::CpuBackend;
 use psonn::backend::{Backend, SwarmJob};
 use psonn::data::builtin::Builtin;
+use psonn::net::Numerics;
 use psonn::optim::{PsoConfig, TopologyConfig};
 use psonn::train::{Method, TrainJob};
 use psonn_fallback::{CpuSwarm, Objective};
@@ -113,8 +114,15 @@ fn target_error_stops_the_run_early() {
     assert!(swarm.finished());
 }
 
-fn network_run(threads: usize, topology: TopologyConfig) -> (Vec<f32>, psonn::backend::SwarmState) {
-    let job = TrainJob::paper(Builtin::Arbitrary, Method::Pso, 42);
+fn network_run(
+    threads: usize,
+    topology: TopologyConfig,
+    numerics: Numerics,
+) -> (Vec<f32>, psonn::backend::SwarmState) {
+    let job = TrainJob {
+        numerics,
+        ..TrainJob::paper(Builtin::Arbitrary, Method::Pso, 42)
+    };
     let (data, layout) = job.prepare().unwrap();
     let backend = CpuBackend::new(threads).unwrap();
     let cfg = PsoConfig {
@@ -137,17 +145,40 @@ fn network_run(threads: usize, topology: TopologyConfig) -> (Vec<f32>, psonn::ba
 
 #[test]
 fn same_seed_gives_a_bit_identical_run_whatever_the_thread_count() {
-    for topology in [TopologyConfig::Global, TopologyConfig::Ring { radius: 1 }] {
-        let (h1, s1) = network_run(1, topology);
-        let (h2, s2) = network_run(2, topology);
-        let (h5, s5) = network_run(5, topology);
-        assert_eq!(h1.len(), 60);
-        let bits = |h: &[f32]| h.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
-        assert_eq!(bits(&h1), bits(&h2), "{topology:?}: 1 vs 2 threads");
-        assert_eq!(bits(&h1), bits(&h5), "{topology:?}: 1 vs 5 threads");
-        assert_eq!(s1, s2);
-        assert_eq!(s1, s5);
+    for numerics in [Numerics::Exact, Numerics::Fast] {
+        for topology in [TopologyConfig::Global, TopologyConfig::Ring { radius: 1 }] {
+            let (h1, s1) = network_run(1, topology, numerics);
+            let (h2, s2) = network_run(2, topology, numerics);
+            let (h5, s5) = network_run(5, topology, numerics);
+            assert_eq!(h1.len(), 60);
+            let bits = |h: &[f32]| h.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+            let what = format!("{numerics:?} {topology:?}");
+            assert_eq!(bits(&h1), bits(&h2), "{what}: 1 vs 2 threads");
+            assert_eq!(bits(&h1), bits(&h5), "{what}: 1 vs 5 threads");
+            assert_eq!(s1, s2);
+            assert_eq!(s1, s5);
+        }
     }
+}
+
+#[test]
+fn fast_numerics_train_the_paper_network_as_well_as_exact_ones() {
+    let (exact, _) = network_run(2, TopologyConfig::Global, Numerics::Exact);
+    let (fast, _) = network_run(2, TopologyConfig::Global, Numerics::Fast);
+    // The first evaluation differs only by rounding; the runs then part ways (PSO amplifies
+    // differences) but must end at errors of the same size.
+    let rel0 = (exact[0] - fast[0]).abs() / exact[0];
+    assert!(rel0 < 2e-6, "initial gbest {} vs {}", exact[0], fast[0]);
+    let (e, f) = (exact[exact.len() - 1], fast[fast.len() - 1]);
+    assert!(
+        f < 0.5 * fast[0],
+        "fast run did not descend: {} → {f}",
+        fast[0]
+    );
+    assert!(
+        f < 2.0 * e && e < 2.0 * f,
+        "final gbest {e} (exact) vs {f} (fast)"
+    );
 }
 
 #[test]

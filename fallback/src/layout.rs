@@ -10,6 +10,29 @@ pub enum OutputActivation {
     Sigmoid,
 }
 
+/// The arithmetic of a network evaluation.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Numerics {
+    /// Every product rounded before it is added (`numerics.md` §3): the CPU backend and lavapipe
+    /// agree bit for bit, real GPUs within the stated bound. The default and the reference.
+    #[default]
+    Exact,
+    /// Each a·b + c of the evaluation fused into one FMA: fewer instructions and one rounding
+    /// fewer (faster on the CPU, about as accurate), deterministic on every CPU and thread
+    /// count, but the GPU backend only agrees within the stated bound, never bit for bit.
+    Fast,
+}
+
+impl Numerics {
+    /// The name used by the CLI and in files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Numerics::Exact => "exact",
+            Numerics::Fast => "fast",
+        }
+    }
+}
+
 /// A fully connected network: `layers[0]` inputs, `layers[last]` outputs, sigmoid hidden layers
 /// with gain λ (eq. 3).
 ///
@@ -24,9 +47,16 @@ pub struct MlpLayout {
     pub gain: f32,
     /// Activation of the last layer.
     pub output: OutputActivation,
+    /// Arithmetic of the evaluation.
+    pub numerics: Numerics,
 }
 
 impl MlpLayout {
+    /// The same network evaluated with `numerics`.
+    pub fn with_numerics(self, numerics: Numerics) -> Self {
+        Self { numerics, ..self }
+    }
+
     /// Number of network inputs.
     pub fn inputs(&self) -> usize {
         self.layers[0]
@@ -67,6 +97,7 @@ mod tests {
             layers: vec![2, 20, 2],
             gain: 1.0,
             output: OutputActivation::Linear,
+            numerics: Numerics::Exact,
         };
         assert_eq!(net.params(), 102);
         assert_eq!(net.layer_offset(1), 60);

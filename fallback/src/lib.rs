@@ -23,6 +23,6 @@ pub mod scara_pid;
 pub mod swarm;
 
 pub use inertia::Inertia;
-pub use layout::{MlpLayout, OutputActivation};
+pub use layout::{MlpLayout, Numerics, OutputActivation};
 pub use mlp_eval::SampleBlocks;
 pub use swarm::{CpuSwarm, MlpObjective, Objective, SwarmParams, SwarmState, Topology};

@@ -5,9 +5,12 @@
 //! consecutive samples at once (`[f32; LANES]` rows that LLVM vectorises), so sample `b·LANES + t`
 //! lands in lane t exactly as on the GPU, and every arithmetic step below has its line in the
 //! shader in the same order.
+//!
+//! Every function is generic over `FUSED` ([`Numerics`]): each a·b + c is a [`madd`], rounded
+//! twice for the exact numerics, once (FMA) for the fast ones; the text is the same.
 
-use crate::det_math::{opaque, sigmoid};
-use crate::layout::{MlpLayout, OutputActivation};
+use crate::det_math::{madd, opaque, sigmoid};
+use crate::layout::{MlpLayout, Numerics, OutputActivation};
 use crate::reduce::{tree_sum, LANES};
 
 /// One row of a block: a quantity for LANES consecutive samples.
@@ -106,7 +109,7 @@ impl Scratch {
 
 /// One layer for a block: `out[j] = act(Σ_i w[j,i]·inp[i] − θ_j)`, eqs. (3)–(4).
 #[inline(always)]
-fn layer_block(w: &[f32], inp: &[Row], out: &mut [Row], gain: Option<f32>) {
+fn layer_block<const FUSED: bool>(w: &[f32], inp: &[Row], out: &mut [Row], gain: Option<f32>) {
     let n_in = inp.len();
     for j in 0..out.len() {
         let row = &w[j * (n_in + 1)..(j + 1) * (n_in + 1)];
@@ -116,7 +119,7 @@ fn layer_block(w: &[f32], inp: &[Row], out: &mut [Row], gain: Option<f32>) {
         }
         for i in 1..n_in {
             for t in 0..LANES {
-                v[t] += opaque(row[i] * inp[i][t]);
+                v[t] = madd::<FUSED>(row[i], inp[i][t], v[t]);
             }
         }
         let theta = row[n_in];
@@ -124,7 +127,7 @@ fn layer_block(w: &[f32], inp: &[Row], out: &mut [Row], gain: Option<f32>) {
         match gain {
             Some(g) => {
                 for t in 0..LANES {
-                    o[t] = sigmoid(g, v[t] - theta);
+                    o[t] = sigmoid::<FUSED>(g, v[t] - theta);
                 }
             }
             None => {
@@ -138,7 +141,7 @@ fn layer_block(w: &[f32], inp: &[Row], out: &mut [Row], gain: Option<f32>) {
 
 /// Forward pass of one block; returns the output rows (inside `scratch`).
 #[inline(always)]
-fn forward_block<'s>(
+fn forward_block<'s, const FUSED: bool>(
     layout: &MlpLayout,
     params: &[f32],
     inputs: &[Row],
@@ -157,9 +160,9 @@ fn forward_block<'s>(
             Some(layout.gain)
         };
         if l == 0 {
-            layer_block(w, inputs, &mut next[..n_out], gain);
+            layer_block::<FUSED>(w, inputs, &mut next[..n_out], gain);
         } else {
-            layer_block(w, &cur[..n_in], &mut next[..n_out], gain);
+            layer_block::<FUSED>(w, &cur[..n_in], &mut next[..n_out], gain);
         }
         std::mem::swap(&mut cur, &mut next);
     }
@@ -169,7 +172,7 @@ fn forward_block<'s>(
 /// E_T = ½ ΣΣ (d_actual − d_desired)² over all samples and outputs, eqs. (5)–(6), in the
 /// canonical order of [`crate::reduce`].
 #[inline(always)]
-fn particle_fitness(
+fn particle_fitness<const FUSED: bool>(
     layout: &MlpLayout,
     params: &[f32],
     data: &SampleBlocks,
@@ -177,8 +180,8 @@ fn particle_fitness(
 ) -> f32 {
     let mut partial = [0.0f32; LANES];
     for b in 0..data.blocks() {
-        let out = forward_block(layout, params, data.block_inputs(b), scratch);
-        accumulate_errors(
+        let out = forward_block::<FUSED>(layout, params, data.block_inputs(b), scratch);
+        accumulate_errors::<FUSED>(
             out,
             data.block_targets(b),
             data.valid_lanes(b),
@@ -191,13 +194,18 @@ fn particle_fitness(
 /// Adds each lane's squared errors, summed over the outputs in order, to its partial
 /// (eqs. 5–6).
 #[inline(always)]
-fn accumulate_errors(out: &[Row], target: &[Row], valid: usize, partial: &mut Row) {
+fn accumulate_errors<const FUSED: bool>(
+    out: &[Row],
+    target: &[Row],
+    valid: usize,
+    partial: &mut Row,
+) {
     for t in 0..LANES {
         let e = out[0][t] - target[0][t];
         let mut e2 = opaque(e * e);
         for k in 1..out.len() {
             let e = out[k][t] - target[k][t];
-            e2 += opaque(e * e);
+            e2 = madd::<FUSED>(e, e, e2);
         }
         // A lane past the end adds +0.0, which leaves a non-negative partial unchanged, as
         // the shader's idle invocation adds nothing.
@@ -216,7 +224,7 @@ const FUSED_MAX_OUTPUTS: usize = 4;
 /// path on 2-20-2 (one thread, AVX-512; 16- and 32-sample vectors or several neurons at a time
 /// were slower or no faster).
 #[inline(always)]
-fn particle_fitness_one_hidden<const OUTPUTS: usize>(
+fn particle_fitness_one_hidden<const OUTPUTS: usize, const FUSED: bool>(
     layout: &MlpLayout,
     params: &[f32],
     data: &SampleBlocks,
@@ -236,13 +244,13 @@ fn particle_fitness_one_hidden<const OUTPUTS: usize>(
             }
             for i in 1..n_in {
                 for t in 0..LANES {
-                    v[t] += opaque(row[i] * inputs[i][t]);
+                    v[t] = madd::<FUSED>(row[i], inputs[i][t], v[t]);
                 }
             }
             let theta = row[n_in];
             let mut f = [0.0f32; LANES];
             for t in 0..LANES {
-                f[t] = sigmoid(layout.gain, v[t] - theta);
+                f[t] = sigmoid::<FUSED>(layout.gain, v[t] - theta);
             }
             // eq. (4)'s sum, one term more.
             for (k, o) in out.iter_mut().enumerate() {
@@ -253,7 +261,7 @@ fn particle_fitness_one_hidden<const OUTPUTS: usize>(
                     }
                 } else {
                     for t in 0..LANES {
-                        o[t] += opaque(w * f[t]);
+                        o[t] = madd::<FUSED>(w, f[t], o[t]);
                     }
                 }
             }
@@ -263,7 +271,7 @@ fn particle_fitness_one_hidden<const OUTPUTS: usize>(
             match layout.output {
                 OutputActivation::Sigmoid => {
                     for d in o.iter_mut() {
-                        *d = sigmoid(layout.gain, *d - theta);
+                        *d = sigmoid::<FUSED>(layout.gain, *d - theta);
                     }
                 }
                 OutputActivation::Linear => {
@@ -273,7 +281,7 @@ fn particle_fitness_one_hidden<const OUTPUTS: usize>(
                 }
             }
         }
-        accumulate_errors(
+        accumulate_errors::<FUSED>(
             &out,
             data.block_targets(b),
             data.valid_lanes(b),
@@ -285,7 +293,7 @@ fn particle_fitness_one_hidden<const OUTPUTS: usize>(
 
 /// The fitness of one particle by the fastest path that gives the same bits.
 #[inline(always)]
-fn fitness_of(
+fn fitness_of<const FUSED: bool>(
     layout: &MlpLayout,
     params: &[f32],
     data: &SampleBlocks,
@@ -293,16 +301,18 @@ fn fitness_of(
 ) -> f32 {
     if layout.layers.len() == 3 {
         match layout.outputs() {
-            1 => return particle_fitness_one_hidden::<1>(layout, params, data),
-            2 => return particle_fitness_one_hidden::<2>(layout, params, data),
-            3 => return particle_fitness_one_hidden::<3>(layout, params, data),
+            1 => return particle_fitness_one_hidden::<1, FUSED>(layout, params, data),
+            2 => return particle_fitness_one_hidden::<2, FUSED>(layout, params, data),
+            3 => return particle_fitness_one_hidden::<3, FUSED>(layout, params, data),
             FUSED_MAX_OUTPUTS => {
-                return particle_fitness_one_hidden::<FUSED_MAX_OUTPUTS>(layout, params, data)
+                return particle_fitness_one_hidden::<FUSED_MAX_OUTPUTS, FUSED>(
+                    layout, params, data,
+                )
             }
             _ => {}
         }
     }
-    particle_fitness(layout, params, data, scratch)
+    particle_fitness::<FUSED>(layout, params, data, scratch)
 }
 
 #[inline(always)]
@@ -314,8 +324,18 @@ fn fitness_chunk_impl(
 ) {
     let dims = layout.params();
     let mut scratch = Scratch::new(layout);
-    for (p, f) in positions.chunks_exact(dims).zip(fitness.iter_mut()) {
-        *f = fitness_of(layout, p, data, &mut scratch);
+    let particles = positions.chunks_exact(dims).zip(fitness.iter_mut());
+    match layout.numerics {
+        Numerics::Exact => {
+            for (p, f) in particles {
+                *f = fitness_of::<false>(layout, p, data, &mut scratch);
+            }
+        }
+        Numerics::Fast => {
+            for (p, f) in particles {
+                *f = fitness_of::<true>(layout, p, data, &mut scratch);
+            }
+        }
     }
 }
 
@@ -344,7 +364,9 @@ fn fitness_chunk_avx2(
 /// Fitness of each particle in `positions` (particles × dims, row-major) into `fitness`.
 ///
 /// Picks the widest vector unit the processor has at run time. The wider units change speed,
-/// not results: Rust never contracts `a*b + c`, so every path rounds identically.
+/// not results: Rust never contracts `a*b + c` and `mul_add` is always one correctly rounded
+/// FMA (an instruction here, a library routine on a processor without one), so every path
+/// rounds identically.
 pub fn fitness_chunk(
     layout: &MlpLayout,
     positions: &[f32],
@@ -376,7 +398,11 @@ pub fn predict(layout: &MlpLayout, params: &[f32], data: &SampleBlocks) -> Vec<f
     let mut out = vec![0.0; data.samples() * n_out];
     let mut scratch = Scratch::new(layout);
     for b in 0..data.blocks() {
-        let rows = forward_block(layout, params, data.block_inputs(b), &mut scratch);
+        let inputs = data.block_inputs(b);
+        let rows = match layout.numerics {
+            Numerics::Exact => forward_block::<false>(layout, params, inputs, &mut scratch),
+            Numerics::Fast => forward_block::<true>(layout, params, inputs, &mut scratch),
+        };
         for t in 0..data.valid_lanes(b) {
             for (k, row) in rows.iter().enumerate() {
                 out[(b * LANES + t) * n_out + k] = row[t];
@@ -395,6 +421,7 @@ mod tests {
             layers: layers.to_vec(),
             gain: 1.0,
             output,
+            numerics: Numerics::Exact,
         }
     }
 
@@ -417,7 +444,7 @@ mod tests {
     }
 
     #[test]
-    fn the_one_hidden_layer_path_gives_the_layer_by_layer_bits() {
+    fn the_one_hidden_layer_path_gives_the_layer_by_layer_bits_in_both_numerics() {
         let mut state = 7;
         for (layers, output, samples, scale) in [
             (vec![2, 20, 2], OutputActivation::Linear, 60, 1.0),
@@ -430,6 +457,7 @@ mod tests {
                 layers: layers.clone(),
                 gain: 1.7,
                 output,
+                numerics: Numerics::Exact,
             };
             let (n_in, n_out) = (layout.inputs(), layout.outputs());
             let x: Vec<f32> = (0..samples * n_in).map(|_| lcg(&mut state)).collect();
@@ -440,12 +468,19 @@ mod tests {
                 let p: Vec<f32> = (0..layout.params())
                     .map(|_| scale * lcg(&mut state))
                     .collect();
-                let fused = fitness_of(&layout, &p, &data, &mut scratch);
-                let layered = particle_fitness(&layout, &p, &data, &mut scratch);
+                let fused = fitness_of::<false>(&layout, &p, &data, &mut scratch);
+                let layered = particle_fitness::<false>(&layout, &p, &data, &mut scratch);
                 assert_eq!(
                     fused.to_bits(),
                     layered.to_bits(),
                     "{layers:?}: {fused} vs {layered}"
+                );
+                let fused = fitness_of::<true>(&layout, &p, &data, &mut scratch);
+                let layered = particle_fitness::<true>(&layout, &p, &data, &mut scratch);
+                assert_eq!(
+                    fused.to_bits(),
+                    layered.to_bits(),
+                    "{layers:?} fast: {fused} vs {layered}"
                 );
             }
         }

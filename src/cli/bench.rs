@@ -45,6 +45,9 @@ pub struct BenchArgs {
     /// Layer list with H, used with --hidden.
     #[arg(long, default_value = "2,H,2")]
     layers_template: String,
+    /// exact or fast arithmetic (see `psonn train --help`).
+    #[arg(long, default_value = "exact")]
+    numerics: String,
 }
 
 fn print_row(r: &BenchRow) {
@@ -55,9 +58,10 @@ fn print_row(r: &BenchRow) {
         .collect::<Vec<_>>()
         .join("-");
     println!(
-        "{:<12} {:<34} {:<9} {:>9} {:>8} {:>14.4e} {:>14.3e} {:>9}",
+        "{:<12} {:<34} {:<8} {:<9} {:>9} {:>8} {:>14.4e} {:>14.3e} {:>9}",
         r.backend,
         r.adapter,
+        r.numerics,
         layers,
         r.particles,
         r.samples,
@@ -90,6 +94,7 @@ pub fn run(args: BenchArgs) -> Result<(), Error> {
         samples: args.samples.clone(),
         budget,
         seed: args.common.seed_or(1),
+        numerics: net::parse_numerics(&args.numerics)?,
     };
     plan.validate()?;
     let choice = BackendChoice::parse(&args.common.backend)?;
@@ -115,9 +120,10 @@ pub fn run(args: BenchArgs) -> Result<(), Error> {
     let human = !args.common.json && !args.common.quiet;
     if human {
         println!(
-            "{:<12} {:<34} {:<9} {:>9} {:>8} {:>14} {:>14} {:>9}",
+            "{:<12} {:<34} {:<8} {:<9} {:>9} {:>8} {:>14} {:>14} {:>9}",
             "kind",
             "adapter",
+            "numerics",
             "network",
             "particles",
             "samples",

@@ -42,6 +42,9 @@ pub struct SweepArgs {
     /// PSO iterations per run.
     #[arg(long, default_value_t = 1000)]
     iterations: u32,
+    /// exact or fast arithmetic (see `psonn train --help`).
+    #[arg(long, default_value = "exact")]
+    numerics: String,
     /// The grid from a TOML file instead of the flags above.
     #[arg(long, value_name = "FILE", conflicts_with_all = ["particles", "hidden"])]
     config: Option<PathBuf>,
@@ -68,6 +71,7 @@ impl SweepArgs {
                 outputs: self.outputs.clone(),
                 layers_template: self.layers_template.clone(),
                 iterations: self.iterations,
+                numerics: self.numerics.clone(),
             },
         };
         plan.validate()?;

@@ -54,6 +54,10 @@ pub struct TrainArgs {
     /// Output layer: linear (eq. 4) or sigmoid.
     #[arg(long, default_value = "linear")]
     output_activation: String,
+    /// Arithmetic of the evaluation: exact (bit-identical CPU and lavapipe; the reference) or
+    /// fast (fused multiply-adds: faster, within a stated bound of exact, still deterministic).
+    #[arg(long, default_value = "exact")]
+    numerics: String,
     /// pso (PSO-NN) or bp (BP-NN from the initial swarm's best particle).
     #[arg(long, default_value = "pso")]
     method: String,
@@ -217,6 +221,7 @@ impl TrainArgs {
             layers: net::parse_layers(&self.layers)?,
             gain: self.gain,
             output: net::parse_output_activation(&self.output_activation)?,
+            numerics: net::parse_numerics(&self.numerics)?,
             method: Method::parse(&self.method)?,
             pso,
             bp,

@@ -1,6 +1,6 @@
 //! The feed-forward network: its layout (eqs. 3–4), parsing and validation.
 
-pub use psonn_fallback::{MlpLayout, OutputActivation};
+pub use psonn_fallback::{MlpLayout, Numerics, OutputActivation};
 
 use crate::error::ConfigError;
 
@@ -56,6 +56,7 @@ pub fn layout(
         layers: layers.to_vec(),
         gain,
         output,
+        numerics: Numerics::Exact,
     };
     if net.params() > MAX_PARAMS {
         return Err(ConfigError::new(
@@ -67,6 +68,18 @@ pub fn layout(
         ));
     }
     Ok(net)
+}
+
+/// Parses `exact` or `fast` (the arithmetic of the evaluation, see [`Numerics`]).
+pub fn parse_numerics(text: &str) -> Result<Numerics, ConfigError> {
+    match text {
+        "exact" => Ok(Numerics::Exact),
+        "fast" => Ok(Numerics::Fast),
+        other => Err(ConfigError::new(
+            "numerics",
+            format!("expected exact or fast, got '{other}'"),
+        )),
+    }
 }
 
 /// Parses `linear` or `sigmoid`.

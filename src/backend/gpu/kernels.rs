@@ -1,6 +1,7 @@
 //! The compute pipelines, compiled once per device inside an error scope.
 
 use crate::error::BackendError;
+use crate::net::Numerics;
 
 /// `shaders/mlp_eval.wgsl` with its math prepended.
 pub const MLP_EVAL_WGSL: &str = concat!(
@@ -23,8 +24,10 @@ pub const PSO_BESTS_WGSL: &str = include_str!("../../../shaders/pso_bests.wgsl")
 
 /// Every pipeline of a PSO-NN run.
 pub struct Kernels {
-    /// E_T of every particle: one workgroup per particle.
-    pub mlp_eval: wgpu::ComputePipeline,
+    /// E_T of every particle: one workgroup per particle; exact numerics.
+    mlp_eval_exact: wgpu::ComputePipeline,
+    /// The same with FUSED = true: the fast numerics.
+    mlp_eval_fast: wgpu::ComputePipeline,
     /// eqs. (1)–(2): one invocation per (particle, dimension pair).
     pub pso_update: wgpu::ComputePipeline,
     /// Advances the iteration counter unless the run is done.
@@ -53,18 +56,24 @@ impl Kernels {
         let update = module("pso-update", PSO_UPDATE_WGSL);
         let bests = module("pso-bests", PSO_BESTS_WGSL);
         let pid = module("scara-pid", SCARA_PID_WGSL);
-        let pipeline = |label: &str, module: &wgpu::ShaderModule, entry: &str| {
+        let with = |label: &str, module: &wgpu::ShaderModule, entry: &str, constants| {
             device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
                 label: Some(label),
                 layout: None,
                 module,
                 entry_point: Some(entry),
-                compilation_options: Default::default(),
+                compilation_options: wgpu::PipelineCompilationOptions {
+                    constants,
+                    ..Default::default()
+                },
                 cache: None,
             })
         };
+        let pipeline =
+            |label: &str, module: &wgpu::ShaderModule, entry: &str| with(label, module, entry, &[]);
         let kernels = Self {
-            mlp_eval: pipeline("mlp-eval", &eval, "mlp_eval"),
+            mlp_eval_exact: pipeline("mlp-eval", &eval, "mlp_eval"),
+            mlp_eval_fast: with("mlp-eval-fast", &eval, "mlp_eval", &[("FUSED", 1.0)]),
             pso_update: pipeline("pso-update", &update, "pso_update"),
             begin_iteration: pipeline("begin-iteration", &bests, "begin_iteration"),
             pbest_update: pipeline("pbest-update", &bests, "pbest_update"),
@@ -78,5 +87,14 @@ impl Kernels {
             )));
         }
         Ok(kernels)
+    }
+
+    /// The evaluation pipeline for `numerics` (bind groups must come from the same one: their
+    /// layouts are derived per pipeline).
+    pub fn mlp_eval(&self, numerics: Numerics) -> &wgpu::ComputePipeline {
+        match numerics {
+            Numerics::Exact => &self.mlp_eval_exact,
+            Numerics::Fast => &self.mlp_eval_fast,
+        }
     }
 }

@@ -212,7 +212,7 @@ impl Backend for GpuBackend {
         let xs = storage(ctx, "xs", &padded(&data.x));
         let ys = storage(ctx, "ys", &padded(&data.y));
         let control = storage(ctx, "control", bytemuck::bytes_of(&Control::default()));
-        let pipeline = &self.kernels.mlp_eval;
+        let pipeline = self.kernels.mlp_eval(layout.numerics);
         let mut fitness = Vec::with_capacity(particles);
         for first in (0..particles).step_by(per_chunk) {
             let n = per_chunk.min(particles - first);

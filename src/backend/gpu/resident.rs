@@ -16,7 +16,7 @@ use super::{bytes_of, padded, GpuBackend};
 use crate::backend::{ResidentSwarm, SwarmJob};
 use crate::data::Samples;
 use crate::error::BackendError;
-use crate::net::MlpLayout;
+use crate::net::{MlpLayout, Numerics};
 
 /// Iterations per submission; also the size of the history and inertia rings.
 pub const HISTORY_SLOTS: u32 = 256;
@@ -50,6 +50,8 @@ pub struct GpuBatch<'a> {
     /// First particle of each swarm.
     firsts: Vec<usize>,
     dims: usize,
+    /// Arithmetic of the evaluation (picks the pipeline).
+    numerics: Numerics,
     positions: wgpu::Buffer,
     velocities: wgpu::Buffer,
     pbest: wgpu::Buffer,
@@ -258,7 +260,7 @@ impl<'a> GpuBatch<'a> {
             eval: bind(
                 ctx,
                 "mlp-eval",
-                &k.mlp_eval,
+                k.mlp_eval(layout.numerics),
                 &[
                     (0, &eval_params),
                     (1, &positions),
@@ -314,6 +316,7 @@ impl<'a> GpuBatch<'a> {
             sizes,
             firsts,
             dims,
+            numerics: layout.numerics,
             positions,
             velocities,
             pbest,
@@ -360,7 +363,7 @@ impl<'a> GpuBatch<'a> {
     }
 
     fn dispatch_eval(&self, pass: &mut wgpu::ComputePass<'_>) {
-        pass.set_pipeline(&self.backend.kernels.mlp_eval);
+        pass.set_pipeline(self.backend.kernels.mlp_eval(self.numerics));
         pass.set_bind_group(0, &self.groups.eval, &[]);
         let (x, y) = self.grids.eval;
         pass.dispatch_workgroups(x, y, 1);
