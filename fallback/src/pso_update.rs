@@ -47,6 +47,30 @@ pub fn update_dimension(
 /// Dimension pairs per Philox batch: one vector of counters.
 const PAIRS: usize = 16;
 
+/// One block of the update in a fixed-size row, so it vectorises like the random numbers; a
+/// last, partial block is padded with zeros (computed, then dropped by [`store`]). Whole blocks
+/// are copied with a constant length, which the compiler inlines.
+#[inline(always)]
+fn load(src: &[f32], base: usize, n: usize) -> [f32; 2 * PAIRS] {
+    let mut row = [0.0; 2 * PAIRS];
+    if n == 2 * PAIRS {
+        row.copy_from_slice(&src[base..base + 2 * PAIRS]);
+    } else {
+        row[..n].copy_from_slice(&src[base..base + n]);
+    }
+    row
+}
+
+/// Writes the first `n` values of a block back.
+#[inline(always)]
+fn store(row: &[f32; 2 * PAIRS], dst: &mut [f32], base: usize, n: usize) {
+    if n == 2 * PAIRS {
+        dst[base..base + 2 * PAIRS].copy_from_slice(row);
+    } else {
+        dst[base..base + n].copy_from_slice(&row[..n]);
+    }
+}
+
 /// The update of one particle. r1, r2 of dimension d come from the Philox draw of pair d/2
 /// (see [`philox::Stream`]).
 #[inline(always)]
@@ -76,17 +100,16 @@ fn update_particle_impl(
         }
         let base = 2 * first;
         let end = dims.min(base + 2 * PAIRS);
-        for d in base..end {
-            (x[d], v[d]) = update_dimension(
-                k,
-                x[d],
-                v[d],
-                pbest[d],
-                social[d],
-                r1[d - base],
-                r2[d - base],
-            );
+        let n = end - base;
+        // Whole blocks in fixed-size rows so the update vectorises like the random numbers; the
+        // padding of a last, partial block is computed and dropped.
+        let (mut xs, mut vs) = (load(x, base, n), load(v, base, n));
+        let (ps, ss) = (load(pbest, base, n), load(social, base, n));
+        for t in 0..2 * PAIRS {
+            (xs[t], vs[t]) = update_dimension(k, xs[t], vs[t], ps[t], ss[t], r1[t], r2[t]);
         }
+        store(&xs, x, base, n);
+        store(&vs, v, base, n);
     }
 }
 
