@@ -114,39 +114,41 @@ fn layout(layers: &[usize], gain: f32, output: OutputActivation) -> MlpLayout {
 /// (layers, gain λ, output activation, samples, particles, weight scale).
 type Case = (&'static [usize], f32, OutputActivation, usize, usize, f32);
 
+/// Random swarms for the agreement tests: saturating weights, several λ, deeper nets, sizes
+/// that are not multiples of the workgroup.
+const CASES: &[Case] = &[
+    (&[2, 20, 2], 1.0, OutputActivation::Linear, 60, 45, 1.0),
+    (&[2, 20, 2], 1.0, OutputActivation::Linear, 130, 333, 50.0),
+    (&[2, 20, 2], 0.3, OutputActivation::Sigmoid, 1, 7, 5.0),
+    (&[2, 20, 2], 4.0, OutputActivation::Linear, 37, 100, 2.0),
+    (&[2, 20, 20, 2], 1.5, OutputActivation::Linear, 100, 65, 3.0),
+    (
+        &[3, 7, 5, 1],
+        2.0,
+        OutputActivation::Sigmoid,
+        200,
+        129,
+        50.0,
+    ),
+    (&[1, 64, 1], 1.0, OutputActivation::Linear, 64, 1, 1.0),
+    (&[2, 64, 64, 1], 1.0, OutputActivation::Linear, 64, 3, 2.0),
+    (&[2, 40, 40, 2], 0.7, OutputActivation::Sigmoid, 100, 5, 3.0),
+    (
+        &[2, 64, 64, 64, 2],
+        1.0,
+        OutputActivation::Linear,
+        130,
+        2,
+        1.0,
+    ),
+];
+
 #[test]
 fn fitness_agrees_for_random_networks_gains_and_sizes() {
     let Some(g) = gpu() else { return };
     let cpu = CpuBackend::new(2).unwrap();
     let mut rng = StdRng::seed_from_u64(7);
-    // (layers, gain λ, output, samples, particles, weight scale)
-    let cases: &[Case] = &[
-        (&[2, 20, 2], 1.0, OutputActivation::Linear, 60, 45, 1.0),
-        (&[2, 20, 2], 1.0, OutputActivation::Linear, 130, 333, 50.0),
-        (&[2, 20, 2], 0.3, OutputActivation::Sigmoid, 1, 7, 5.0),
-        (&[2, 20, 2], 4.0, OutputActivation::Linear, 37, 100, 2.0),
-        (&[2, 20, 20, 2], 1.5, OutputActivation::Linear, 100, 65, 3.0),
-        (
-            &[3, 7, 5, 1],
-            2.0,
-            OutputActivation::Sigmoid,
-            200,
-            129,
-            50.0,
-        ),
-        (&[1, 64, 1], 1.0, OutputActivation::Linear, 64, 1, 1.0),
-        (&[2, 64, 64, 1], 1.0, OutputActivation::Linear, 64, 3, 2.0),
-        (&[2, 40, 40, 2], 0.7, OutputActivation::Sigmoid, 100, 5, 3.0),
-        (
-            &[2, 64, 64, 64, 2],
-            1.0,
-            OutputActivation::Linear,
-            130,
-            2,
-            1.0,
-        ),
-    ];
-    for &(layers, gain, output, samples, particles, scale) in cases {
+    for &(layers, gain, output, samples, particles, scale) in CASES {
         let net = layout(layers, gain, output);
         let (data, positions) = random_case(&mut rng, layers, samples, particles, scale);
         let c = cpu.evaluate(&net, &data, &positions).unwrap();
@@ -498,22 +500,7 @@ fn fast_numerics_stay_within_their_bound_on_cpu_and_gpu() {
     let Some(g) = gpu() else { return };
     let cpu = CpuBackend::new(2).unwrap();
     let mut rng = StdRng::seed_from_u64(11);
-    let cases: &[Case] = &[
-        (&[2, 20, 2], 1.0, OutputActivation::Linear, 60, 450, 1.0),
-        (&[2, 20, 2], 1.0, OutputActivation::Linear, 130, 333, 50.0),
-        (&[2, 20, 2], 0.3, OutputActivation::Sigmoid, 1, 7, 5.0),
-        (&[2, 20, 20, 2], 1.5, OutputActivation::Linear, 100, 65, 3.0),
-        (
-            &[3, 7, 5, 1],
-            2.0,
-            OutputActivation::Sigmoid,
-            200,
-            129,
-            50.0,
-        ),
-        (&[2, 64, 64, 1], 1.0, OutputActivation::Linear, 64, 3, 2.0),
-    ];
-    for &(layers, gain, output, samples, particles, scale) in cases {
+    for &(layers, gain, output, samples, particles, scale) in CASES {
         let exact = layout(layers, gain, output);
         let fast = exact.clone().with_numerics(Numerics::Fast);
         let (mut data, positions) = random_case(&mut rng, layers, samples, particles, scale);

@@ -105,25 +105,16 @@ mod tests {
     }
 
     #[test]
-    fn exp_is_within_three_ulp_of_f64_exp() {
-        let mut worst = 0;
+    fn exp_is_within_three_ulp_of_f64_exp_in_both_numerics() {
+        let (mut worst, mut worst_fused) = (0, 0);
         for i in 0..200_000 {
             let x = -87.0 + 174.0 * (i as f32) / 200_000.0;
             let exact = (x as f64).exp() as f32;
             worst = worst.max(ulp_gap(exp::<false>(x), exact));
+            worst_fused = worst_fused.max(ulp_gap(exp::<true>(x), exact));
         }
         assert!(worst <= 3, "worst gap {worst} ULP");
-    }
-
-    #[test]
-    fn fused_exp_is_within_three_ulp_of_f64_exp() {
-        let mut worst = 0;
-        for i in 0..200_000 {
-            let x = -87.0 + 174.0 * (i as f32) / 200_000.0;
-            let exact = (x as f64).exp() as f32;
-            worst = worst.max(ulp_gap(exp::<true>(x), exact));
-        }
-        assert!(worst <= 3, "worst gap {worst} ULP");
+        assert!(worst_fused <= 3, "worst gap {worst_fused} ULP fused");
     }
 
     #[test]

@@ -468,20 +468,23 @@ mod tests {
                 let p: Vec<f32> = (0..layout.params())
                     .map(|_| scale * lcg(&mut state))
                     .collect();
-                let fused = fitness_of::<false>(&layout, &p, &data, &mut scratch);
-                let layered = particle_fitness::<false>(&layout, &p, &data, &mut scratch);
-                assert_eq!(
-                    fused.to_bits(),
-                    layered.to_bits(),
-                    "{layers:?}: {fused} vs {layered}"
-                );
-                let fused = fitness_of::<true>(&layout, &p, &data, &mut scratch);
-                let layered = particle_fitness::<true>(&layout, &p, &data, &mut scratch);
-                assert_eq!(
-                    fused.to_bits(),
-                    layered.to_bits(),
-                    "{layers:?} fast: {fused} vs {layered}"
-                );
+                let pairs = [
+                    (
+                        fitness_of::<false>(&layout, &p, &data, &mut scratch),
+                        particle_fitness::<false>(&layout, &p, &data, &mut scratch),
+                    ),
+                    (
+                        fitness_of::<true>(&layout, &p, &data, &mut scratch),
+                        particle_fitness::<true>(&layout, &p, &data, &mut scratch),
+                    ),
+                ];
+                for (fused, layered) in pairs {
+                    assert_eq!(
+                        fused.to_bits(),
+                        layered.to_bits(),
+                        "{layers:?}: {fused} vs {layered}"
+                    );
+                }
             }
         }
     }
