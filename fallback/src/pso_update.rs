@@ -44,17 +44,18 @@ pub fn update_dimension(
     (x_new, v_new)
 }
 
-/// Dimension pairs per Philox batch: one vector of counters.
+/// Dimension pairs per Philox batch: one vector of counters. A particle's last block takes half
+/// a batch when that covers it (51 pairs at 102 dimensions: 3 × 16 + 8, not 4 × 16).
 const PAIRS: usize = 16;
 
-/// One block of the update in a fixed-size row, so it vectorises like the random numbers; a
-/// last, partial block is padded with zeros (computed, then dropped by [`store`]). Whole blocks
-/// are copied with a constant length, which the compiler inlines.
+/// One block of the update in a fixed-size row of `D` dimensions, so it vectorises like the
+/// random numbers; a last, partial block is padded with zeros (computed, then dropped by
+/// [`store`]). Whole blocks are copied with a constant length, which the compiler inlines.
 #[inline(always)]
-fn load(src: &[f32], base: usize, n: usize) -> [f32; 2 * PAIRS] {
-    let mut row = [0.0; 2 * PAIRS];
-    if n == 2 * PAIRS {
-        row.copy_from_slice(&src[base..base + 2 * PAIRS]);
+fn load<const D: usize>(src: &[f32], base: usize, n: usize) -> [f32; D] {
+    let mut row = [0.0; D];
+    if n == D {
+        row.copy_from_slice(&src[base..base + D]);
     } else {
         row[..n].copy_from_slice(&src[base..base + n]);
     }
@@ -63,16 +64,59 @@ fn load(src: &[f32], base: usize, n: usize) -> [f32; 2 * PAIRS] {
 
 /// Writes the first `n` values of a block back.
 #[inline(always)]
-fn store(row: &[f32; 2 * PAIRS], dst: &mut [f32], base: usize, n: usize) {
-    if n == 2 * PAIRS {
-        dst[base..base + 2 * PAIRS].copy_from_slice(row);
+fn store<const D: usize>(row: &[f32; D], dst: &mut [f32], base: usize, n: usize) {
+    if n == D {
+        dst[base..base + D].copy_from_slice(row);
     } else {
         dst[base..base + n].copy_from_slice(&row[..n]);
     }
 }
 
+/// Where a particle's update runs: its coefficients, key and counters, and its rows.
+struct ParticleRows<'a> {
+    k: &'a UpdateCoefficients,
+    key: [u32; 2],
+    iteration: u32,
+    particle: u32,
+    x: &'a mut [f32],
+    v: &'a mut [f32],
+    pbest: &'a [f32],
+    social: &'a [f32],
+}
+
+/// Pairs `first .. first + P` (dimensions `2·first ..`, `D` = 2P of them): one Philox batch of
+/// P counters, then the update of eqs. (1)–(2) over the block.
+#[inline(always)]
+fn update_block<const P: usize, const D: usize>(p: &mut ParticleRows<'_>, first: usize) {
+    let pairs: [u32; P] = std::array::from_fn(|t| (first + t) as u32);
+    let r = philox::philox4x32_10_lanes(
+        &pairs,
+        p.particle,
+        p.iteration,
+        Stream::Update as u32,
+        p.key,
+    );
+    let mut r1 = [0.0f32; D];
+    let mut r2 = [0.0f32; D];
+    for t in 0..P {
+        r1[2 * t] = philox::unit_f32(r[0][t]);
+        r2[2 * t] = philox::unit_f32(r[1][t]);
+        r1[2 * t + 1] = philox::unit_f32(r[2][t]);
+        r2[2 * t + 1] = philox::unit_f32(r[3][t]);
+    }
+    let base = 2 * first;
+    let n = p.x.len().min(base + D) - base;
+    let (mut xs, mut vs) = (load::<D>(p.x, base, n), load::<D>(p.v, base, n));
+    let (ps, ss) = (load::<D>(p.pbest, base, n), load::<D>(p.social, base, n));
+    for t in 0..D {
+        (xs[t], vs[t]) = update_dimension(p.k, xs[t], vs[t], ps[t], ss[t], r1[t], r2[t]);
+    }
+    store(&xs, p.x, base, n);
+    store(&vs, p.v, base, n);
+}
+
 /// The update of one particle. r1, r2 of dimension d come from the Philox draw of pair d/2
-/// (see [`philox::Stream`]).
+/// (see [`philox::Stream`]), whatever the block sizes.
 #[inline(always)]
 #[expect(clippy::too_many_arguments, reason = "mirrors the shader's bindings")]
 fn update_particle_impl(
@@ -85,31 +129,26 @@ fn update_particle_impl(
     pbest: &[f32],
     social: &[f32],
 ) {
-    let dims = x.len();
-    for first in (0..dims.div_ceil(2)).step_by(PAIRS) {
-        let pairs: [u32; PAIRS] = std::array::from_fn(|t| (first + t) as u32);
-        let r =
-            philox::philox4x32_10_lanes(&pairs, particle, iteration, Stream::Update as u32, key);
-        let mut r1 = [0.0f32; 2 * PAIRS];
-        let mut r2 = [0.0f32; 2 * PAIRS];
-        for t in 0..PAIRS {
-            r1[2 * t] = philox::unit_f32(r[0][t]);
-            r2[2 * t] = philox::unit_f32(r[1][t]);
-            r1[2 * t + 1] = philox::unit_f32(r[2][t]);
-            r2[2 * t + 1] = philox::unit_f32(r[3][t]);
+    let total = x.len().div_ceil(2);
+    let mut rows = ParticleRows {
+        k,
+        key,
+        iteration,
+        particle,
+        x,
+        v,
+        pbest,
+        social,
+    };
+    let mut first = 0;
+    while first < total {
+        if total - first > PAIRS / 2 {
+            update_block::<PAIRS, { 2 * PAIRS }>(&mut rows, first);
+            first += PAIRS;
+        } else {
+            update_block::<{ PAIRS / 2 }, PAIRS>(&mut rows, first);
+            first += PAIRS / 2;
         }
-        let base = 2 * first;
-        let end = dims.min(base + 2 * PAIRS);
-        let n = end - base;
-        // Whole blocks in fixed-size rows so the update vectorises like the random numbers; the
-        // padding of a last, partial block is computed and dropped.
-        let (mut xs, mut vs) = (load(x, base, n), load(v, base, n));
-        let (ps, ss) = (load(pbest, base, n), load(social, base, n));
-        for t in 0..2 * PAIRS {
-            (xs[t], vs[t]) = update_dimension(k, xs[t], vs[t], ps[t], ss[t], r1[t], r2[t]);
-        }
-        store(&xs, x, base, n);
-        store(&vs, v, base, n);
     }
 }
 
