@@ -4,7 +4,7 @@
 #
 # Here:   cargo build --release && mkdir -p .devbin && cp target/release/psonn .devbin/
 #         (and the Vulkan loader in .gl/, see the device tool's README)
-# There:  bash scripts/device-check.sh .devbin/psonn "$OUT"     (about 3-5 minutes)
+# There:  bash scripts/device-check.sh .devbin/psonn "$OUT"     (about 4-6 minutes)
 set -uo pipefail
 bin=${1:?usage: device-check.sh PSONN_BINARY OUT_DIR}
 dest=${2:?usage: device-check.sh PSONN_BINARY OUT_DIR}
@@ -22,6 +22,8 @@ nvidia-smi >"$out/nvidia-smi.txt" 2>&1 || true
 for backend in cpu gpu; do
   "$bin" train --backend "$backend" --quiet --out "$out/paper-$backend" --seed 1 || echo "train $backend failed" >>"$out/errors.txt"
   "$bin" train --backend "$backend" --quiet --layers 2,20,20,2 --iterations 300 --out "$out/deep-$backend" --seed 2 || echo "deep $backend failed" >>"$out/errors.txt"
+  # Fast numerics (FMA): the initial gap is the fitness bound (2e-6 relative) on hardware.
+  "$bin" train --backend "$backend" --quiet --numerics fast --iterations 300 --out "$out/paper-fast-$backend" --seed 1 || echo "fast $backend failed" >>"$out/errors.txt"
 done
 python3 - "$out" >"$out/agreement.txt" 2>&1 <<'PY'
 import csv, json, struct, sys
@@ -29,7 +31,7 @@ out = sys.argv[1]
 def ulp(a, b):
     ia = struct.unpack('<i', struct.pack('<f', a))[0]; ib = struct.unpack('<i', struct.pack('<f', b))[0]
     return abs(ia - ib)
-for case in ("paper", "deep"):
+for case in ("paper", "deep", "paper-fast"):
     try:
         c = [float(r["e_t"]) for r in csv.DictReader(open(f"{out}/{case}-cpu/convergence.csv"))]
         g = [float(r["e_t"]) for r in csv.DictReader(open(f"{out}/{case}-gpu/convergence.csv"))]
@@ -50,6 +52,7 @@ PY
 timeout 300 "$bin" bench --json --particles 45,1000,10000,100000,1000000 --samples 120 --budget-seconds 3 --out "$out/bench" >"$out/bench.json" 2>"$out/bench.err"
 timeout 120 "$bin" bench --json --particles 45,450,4500,45000 --samples 60 --hidden 5,10,20,40 --budget-seconds 1 --out "$out/bench-break-even" >"$out/bench-break-even.json" 2>>"$out/bench.err"
 timeout 120 "$bin" bench --json --backend gpu --particles 45 --samples 60 --iterations 500 --out "$out/bench-paper" >"$out/bench-paper.json" 2>>"$out/bench.err"
+timeout 120 "$bin" bench --json --numerics fast --particles 45,100000,1000000 --samples 120 --budget-seconds 2 --out "$out/bench-fast" >"$out/bench-fast.json" 2>>"$out/bench.err"
 ls -R "$out" >"$out/files.txt"
 tar czf "$dest/device-check.tgz" -C "$out" .
-cp "$out/agreement.txt" "$out/bench.json" "$out/bench-break-even.json" "$out/files.txt" "$dest/" 2>/dev/null || true
+cp "$out/agreement.txt" "$out/bench.json" "$out/bench-break-even.json" "$out/bench-fast.json" "$out/files.txt" "$dest/" 2>/dev/null || true
