@@ -22,7 +22,8 @@ nvidia-smi >"$out/nvidia-smi.txt" 2>&1 || true
 for backend in cpu gpu; do
   "$bin" train --backend "$backend" --quiet --out "$out/paper-$backend" --seed 1 || echo "train $backend failed" >>"$out/errors.txt"
   "$bin" train --backend "$backend" --quiet --layers 2,20,20,2 --iterations 300 --out "$out/deep-$backend" --seed 2 || echo "deep $backend failed" >>"$out/errors.txt"
-  # Fast numerics (FMA): the initial gap is the fitness bound (2e-6 relative) on hardware.
+  # Fast numerics (FMA): row 0 (the initial swarm's best) checks the fitness bound on hardware,
+  # 2e-6 relative, i.e. up to about 17-34 ULP; later rows drift apart as PSO amplifies it.
   "$bin" train --backend "$backend" --quiet --numerics fast --iterations 300 --out "$out/paper-fast-$backend" --seed 1 || echo "fast $backend failed" >>"$out/errors.txt"
 done
 python3 - "$out" >"$out/agreement.txt" 2>&1 <<'PY'

@@ -28,7 +28,7 @@ pub struct Model {
     pub output_activation: String,
     /// `exact` or `fast`: the arithmetic the model was trained with, and predicts with (absent
     /// in older files: exact).
-    #[serde(default = "exact_numerics")]
+    #[serde(default = "net::default_numerics_name")]
     pub numerics: String,
     /// Input columns and ranges.
     pub inputs: Vec<Column>,
@@ -50,10 +50,6 @@ pub struct NarxSpec {
     pub lags: crate::narx::Lags,
     /// Input columns of the recorded series.
     pub inputs: Vec<String>,
-}
-
-fn exact_numerics() -> String {
-    net::Numerics::Exact.name().to_string()
 }
 
 impl Model {

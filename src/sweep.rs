@@ -17,7 +17,7 @@ use crate::backend::Backend;
 use crate::data::builtin::{self, Builtin};
 use crate::data::{DatasetSpec, Split};
 use crate::error::{ConfigError, DataError, Error};
-use crate::net::{Numerics, OutputActivation};
+use crate::net::OutputActivation;
 use crate::optim::{BpConfig, PsoConfig};
 use crate::output::{create_dir, json, write_atomic};
 use crate::stop::StopSignal;
@@ -49,7 +49,7 @@ pub struct SweepPlan {
     #[serde(default = "default_iterations")]
     pub iterations: u32,
     /// `exact` or `fast` arithmetic for every cell.
-    #[serde(default = "default_numerics")]
+    #[serde(default = "crate::net::default_numerics_name")]
     pub numerics: String,
 }
 
@@ -63,10 +63,6 @@ fn default_template() -> String {
 
 fn default_iterations() -> u32 {
     1000
-}
-
-fn default_numerics() -> String {
-    Numerics::Exact.name().into()
 }
 
 /// One cell of the grid.

@@ -22,12 +22,13 @@ const HARDWARE_ULP: u32 = 4;
 /// …or relative difference, whichever is looser (fused multiply-adds and other rounding).
 const HARDWARE_REL: f32 = 1e-6;
 /// Fast numerics (FMA), on any adapter and on the CPU against the exact numerics: relative
-/// difference of a particle's fitness (measured on lavapipe and this CPU: ≤ 2.9e-7 for linear
-/// outputs, ≤ 6.7e-7 for sigmoid outputs)…
+/// difference of a particle's fitness (measured on lavapipe and this CPU over [`CASES`]:
+/// ≤ 2.3e-7 for linear outputs, ≤ 3.0e-7 for sigmoid outputs; an earlier table reached 6.7e-7)…
 const FAST_REL: f32 = 2e-6;
 /// …or, for a near-perfect fit whose small E_T comes from cancellation (errors of ±1e-3 on the
-/// normalised scale), the absolute difference per sample and output (measured ≤ 8.7e-11; the
-/// relative difference there reached 4.5e-4).
+/// normalised scale), the absolute difference per sample and output (measured ≤ 4.2e-11, except
+/// 6.7e-10 on 2-64-64-64-2, whose wide sums round more; the relative difference there reached
+/// 3.8e-3). The margin on the deep net is thin: a real GPU may need this bound revisited.
 const FAST_ABS_PER_TERM: f32 = 1e-9;
 
 fn gpu() -> Option<MutexGuard<'static, GpuBackend>> {

@@ -7,8 +7,8 @@
 //! Division: `numerics.md` §3.1 avoids `/` because WGSL allows it 2.5 ULP, but lavapipe divides
 //! correctly rounded (§2: 100 % bit-equal), so the sigmoid's one division stays bit-exact in CI
 //! and is within the stated hardware bound elsewhere; it replaces a 10-operation Newton
-//! reciprocal and made the CPU evaluation 1.3–1.4× faster (README, Speed). [`rcp`] remains for
-//! the SCARA criteria, whose denominators are not in [1, 2^126).
+//! reciprocal and made the CPU evaluation 1.3–1.6× faster single-threaded (README, Speed).
+//! [`rcp`] remains for the SCARA criteria, whose denominators are not in [1, 2^126).
 
 /// Identity on a product. The shader ORs the product's bits with a zero it reads from a buffer so
 /// the driver can neither fuse `a*b+c` into an FMA nor reassociate across it (`numerics.md` §3.4);

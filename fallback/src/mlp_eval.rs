@@ -478,11 +478,11 @@ mod tests {
                         particle_fitness::<true>(&layout, &p, &data, &mut scratch),
                     ),
                 ];
-                for (fused, layered) in pairs {
+                for (one_hidden, layered) in pairs {
                     assert_eq!(
-                        fused.to_bits(),
+                        one_hidden.to_bits(),
                         layered.to_bits(),
-                        "{layers:?}: {fused} vs {layered}"
+                        "{layers:?}: {one_hidden} vs {layered}"
                     );
                 }
             }

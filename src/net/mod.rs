@@ -70,6 +70,11 @@ pub fn layout(
     Ok(net)
 }
 
+/// The name of the default numerics, for files written before the field existed (serde default).
+pub fn default_numerics_name() -> String {
+    Numerics::Exact.name().to_string()
+}
+
 /// Parses `exact` or `fast` (the arithmetic of the evaluation, see [`Numerics`]).
 pub fn parse_numerics(text: &str) -> Result<Numerics, ConfigError> {
     match text {
