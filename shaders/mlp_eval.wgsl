@@ -6,15 +6,24 @@
 //   1 storage  positions: particles x dims, row-major (read)
 //   2 storage  xs: samples x inputs, normalised (read)
 //   3 storage  ys: samples x outputs, normalised (read)
-//   4 storage  fitness: one per particle (read_write)
+//   4 storage  fitness: one per particle (read_write; mlp_eval_split: unused)
 //   5 storage  control: one Control per swarm of the batch; a done swarm is skipped (read)
 //   6 storage  swarm_of: the swarm of each particle (read)
-// Shape: one workgroup of LANES invocations per particle, 2-D grid (x + y * num_workgroups.x).
-// Invariants: lane t sums samples t, t + LANES, ... in order; lanes are tree-summed (t, t + s),
-// s = LANES/2 .. 1; no float atomics. Layers at most MAX_WIDTH wide (checked by the host).
+//   7 storage  segment_sums: particles x segments (mlp_eval_split writes, mlp_eval_combine reads)
+// Shapes (the host picks one by size; all give the same bits):
+//   mlp_eval          one workgroup of LANES invocations per particle, looping over the segments
+//   mlp_eval_threads  one invocation per particle, the lanes in a private array
+//   mlp_eval_split    one workgroup per (particle, segment), then mlp_eval_combine, one
+//                     invocation per particle, adds the segment sums
+// Grids are 2-D (x + y * num_workgroups.x).
+// Invariants (the canonical order of reduce.rs): samples are cut into segments of SEGMENT; in a
+// segment lane t sums samples t, t + LANES, ... in order; the lanes are tree-summed (t, t + s),
+// s = LANES/2 .. 1; segment sums are added in order from 0. No float atomics. Layers at most
+// MAX_WIDTH wide (checked by the host).
 
 const LANES: u32 = 64u;
 const MAX_WIDTH: u32 = 64u;
+const SEGMENT: u32 = 1024u;
 
 struct EvalParams {
     particles: u32,
@@ -42,6 +51,7 @@ struct Control {
 @group(0) @binding(4) var<storage, read_write> fitness: array<f32>;
 @group(0) @binding(5) var<storage, read> control: array<Control>;
 @group(0) @binding(6) var<storage, read> swarm_of: array<u32>;
+@group(0) @binding(7) var<storage, read_write> segment_sums: array<f32>;
 
 var<workgroup> partial: array<f32, LANES>;
 var<workgroup> wg_done: u32;
@@ -97,32 +107,31 @@ fn sample_error(base: u32, s: u32) -> f32 {
     return e2;
 }
 
-// Workgroup per particle: lane t sums samples t, t + LANES, ...; a shared-memory tree of pairs
-// (t, t + s), s = LANES/2 .. 1, combines the lanes.
-@compute @workgroup_size(64)
-fn mlp_eval(
-    @builtin(workgroup_id) wid: vec3<u32>,
-    @builtin(num_workgroups) nwg: vec3<u32>,
-    @builtin(local_invocation_index) lane: u32,
-) {
-    let local = wid.x + wid.y * nwg.x;
-    if lane == 0u {
-        var done = 1u;
-        if local < params.particles {
-            done = control[swarm_of[params.first_particle + local]].done;
-        }
-        wg_done = done;
+fn segments() -> u32 {
+    return (params.samples + SEGMENT - 1u) / SEGMENT;
+}
+
+// True when the particle's swarm is done, or the index is past the last particle.
+fn skipped(local: u32) -> bool {
+    if local >= params.particles {
+        return true;
     }
-    if workgroupUniformLoad(&wg_done) != 0u {
-        return;
-    }
-    let particle = params.first_particle + local;
-    let base = particle * params.dims;
+    return control[swarm_of[params.first_particle + local]].done != 0u;
+}
+
+// Lane `lane`'s sum over segment `seg`: samples seg*SEGMENT + lane, + LANES, ... in order.
+fn lane_sum(base: u32, seg: u32, lane: u32) -> f32 {
+    let end = min(params.samples, (seg + 1u) * SEGMENT);
     var acc = 0.0;
-    for (var s = lane; s < params.samples; s += LANES) {
+    for (var s = seg * SEGMENT + lane; s < end; s += LANES) {
         acc = acc + sample_error(base, s);
     }
-    partial[lane] = acc;
+    return acc;
+}
+
+// The workgroup's tree over `partial`: pairs (t, t + s), s = LANES/2 .. 1; the sum ends in
+// partial[0], visible to lane 0.
+fn workgroup_tree(lane: u32) {
     workgroupBarrier();
     for (var stride = LANES / 2u; stride > 0u; stride = stride / 2u) {
         if lane < stride {
@@ -130,7 +139,110 @@ fn mlp_eval(
         }
         workgroupBarrier();
     }
+}
+
+// Lane 0 of a workgroup decides for all whether the workgroup's particle is skipped.
+fn workgroup_skipped(local: u32, lane: u32) -> bool {
     if lane == 0u {
-        fitness[particle] = opaque(0.5 * partial[0]);
+        wg_done = u32(skipped(local));
     }
+    return workgroupUniformLoad(&wg_done) != 0u;
+}
+
+// Workgroup per particle: each segment's lanes are summed and tree-combined in shared memory;
+// lane 0 adds the segment sums in order.
+@compute @workgroup_size(64)
+fn mlp_eval(
+    @builtin(workgroup_id) wid: vec3<u32>,
+    @builtin(num_workgroups) nwg: vec3<u32>,
+    @builtin(local_invocation_index) lane: u32,
+) {
+    let local = wid.x + wid.y * nwg.x;
+    if workgroup_skipped(local, lane) {
+        return;
+    }
+    let particle = params.first_particle + local;
+    let base = particle * params.dims;
+    var total = 0.0;
+    for (var seg = 0u; seg < segments(); seg++) {
+        partial[lane] = lane_sum(base, seg, lane);
+        workgroup_tree(lane);
+        // Lane 0 alone reads the sum: the next segment's writes race no other lane's read.
+        if lane == 0u {
+            total = total + partial[0];
+        }
+    }
+    if lane == 0u {
+        fitness[particle] = opaque(0.5 * total);
+    }
+}
+
+// Invocation per particle: the samples in order, each into its lane of a private copy of the
+// partials, whose tree is the workgroup's, written out.
+@compute @workgroup_size(64)
+fn mlp_eval_threads(
+    @builtin(global_invocation_id) gid: vec3<u32>,
+    @builtin(num_workgroups) nwg: vec3<u32>,
+) {
+    let local = gid.x + gid.y * nwg.x * 64u;
+    if skipped(local) {
+        return;
+    }
+    let particle = params.first_particle + local;
+    let base = particle * params.dims;
+    var total = 0.0;
+    var lanes: array<f32, LANES>;
+    for (var seg = 0u; seg < segments(); seg++) {
+        lanes = array<f32, LANES>();
+        let end = min(params.samples, (seg + 1u) * SEGMENT);
+        for (var s = seg * SEGMENT; s < end; s++) {
+            lanes[s % LANES] = lanes[s % LANES] + sample_error(base, s);
+        }
+        for (var stride = LANES / 2u; stride > 0u; stride = stride / 2u) {
+            for (var t = 0u; t < stride; t++) {
+                lanes[t] = lanes[t] + lanes[t + stride];
+            }
+        }
+        total = total + lanes[0];
+    }
+    fitness[particle] = opaque(0.5 * total);
+}
+
+// Workgroup per (particle, segment): one segment's lanes and tree, as mlp_eval does it.
+@compute @workgroup_size(64)
+fn mlp_eval_split(
+    @builtin(workgroup_id) wid: vec3<u32>,
+    @builtin(num_workgroups) nwg: vec3<u32>,
+    @builtin(local_invocation_index) lane: u32,
+) {
+    let index = wid.x + wid.y * nwg.x;
+    let local = index / segments();
+    let seg = index % segments();
+    if workgroup_skipped(local, lane) {
+        return;
+    }
+    let base = (params.first_particle + local) * params.dims;
+    partial[lane] = lane_sum(base, seg, lane);
+    workgroup_tree(lane);
+    if lane == 0u {
+        segment_sums[index] = partial[0];
+    }
+}
+
+// Invocation per particle: the segment sums of mlp_eval_split, added in order.
+@compute @workgroup_size(64)
+fn mlp_eval_combine(
+    @builtin(global_invocation_id) gid: vec3<u32>,
+    @builtin(num_workgroups) nwg: vec3<u32>,
+) {
+    let local = gid.x + gid.y * nwg.x * 64u;
+    if skipped(local) {
+        return;
+    }
+    let n = segments();
+    var total = 0.0;
+    for (var seg = 0u; seg < n; seg++) {
+        total = total + segment_sums[local * n + seg];
+    }
+    fitness[params.first_particle + local] = opaque(0.5 * total);
 }

@@ -10,7 +10,7 @@ use std::sync::{Mutex, MutexGuard, OnceLock};
 use rand::{rngs::StdRng, Rng, SeedableRng};
 
 use psonn::backend::cpu::CpuBackend;
-use psonn::backend::gpu::GpuBackend;
+use psonn::backend::gpu::{EvalShape, GpuBackend};
 use psonn::backend::{Backend, SwarmJob, SwarmState};
 use psonn::data::Samples;
 use psonn::net::{self, MlpLayout, Numerics, OutputActivation};
@@ -160,6 +160,90 @@ fn fitness_agrees_for_random_networks_gains_and_sizes() {
             &d,
             &format!("{layers:?} λ={gain} {output:?} {samples} samples ±{scale}"),
         );
+    }
+}
+
+/// Data sets of several 1024-sample segments (the unit the split shape divides by), on nets small
+/// enough that one invocation per particle stays under lavapipe's loop cap.
+const SEGMENTED_CASES: &[Case] = &[
+    (&[2, 5, 1], 1.0, OutputActivation::Linear, 2300, 9, 3.0),
+    (&[1, 3, 2], 2.0, OutputActivation::Sigmoid, 1025, 70, 50.0),
+    (&[1, 1, 1], 0.5, OutputActivation::Linear, 2500, 3, 1.0),
+];
+
+/// Runs `check` with the shared device fixed to each kernel shape in turn, then back to auto.
+fn in_every_shape(g: &mut GpuBackend, mut check: impl FnMut(&GpuBackend, EvalShape)) {
+    for shape in EvalShape::ALL {
+        g.set_eval_shape(Some(shape));
+        check(g, shape);
+    }
+    g.set_eval_shape(None);
+}
+
+#[test]
+fn every_kernel_shape_gives_the_same_fitness() {
+    let Some(mut g) = gpu() else { return };
+    let cpu = CpuBackend::new(2).unwrap();
+    let mut rng = StdRng::seed_from_u64(8);
+    let cases: Vec<_> = CASES
+        .iter()
+        .chain(SEGMENTED_CASES)
+        .map(|&(layers, gain, output, samples, particles, scale)| {
+            let net = layout(layers, gain, output);
+            let (data, positions) = random_case(&mut rng, layers, samples, particles, scale);
+            let c = cpu.evaluate(&net, &data, &positions).unwrap();
+            (net, data, positions, c)
+        })
+        .collect();
+    in_every_shape(&mut g, |g, shape| {
+        let mut ran = 0;
+        for (net, data, positions, c) in &cases {
+            let what = format!("{shape:?}: {:?} on {} samples", net.layers, data.len);
+            match g.evaluate(net, data, positions) {
+                Ok(d) => {
+                    assert_fitness_agrees(g, c, &d, &what);
+                    ran += 1;
+                }
+                // A CPU driver refuses a shape whose invocation would loop past its cap.
+                Err(e) if is_lavapipe(g) && e.to_string().contains("ends shader loops") => {}
+                Err(e) => panic!("{what}: {e}"),
+            }
+        }
+        // On lavapipe one invocation per particle loops too long for the widest nets.
+        assert!(ran >= 9, "{shape:?}: only {ran} cases ran");
+    });
+}
+
+#[test]
+fn pso_runs_are_bit_identical_in_every_kernel_shape() {
+    let Some(mut g) = gpu() else { return };
+    if !is_lavapipe(&g) {
+        return;
+    }
+    let cpu = CpuBackend::new(2).unwrap();
+    // The paper's net on one segment, and a small net on three.
+    let jobs = [
+        (&[2, 20, 2][..], 60, 45, 30),
+        (&[1, 2, 1][..], 2100, 20, 12),
+    ];
+    for (layers, samples, particles, iterations) in jobs {
+        let net = layout(layers, 1.0, OutputActivation::Linear);
+        let (data, _) = random_case(&mut StdRng::seed_from_u64(12), layers, samples, 0, 1.0);
+        let cfg = PsoConfig {
+            particles,
+            iterations,
+            ..Default::default()
+        };
+        let (hc, sc) = run(&cpu, &net, &data, &cfg, None, &[iterations]);
+        in_every_shape(&mut g, |g, shape| {
+            let (hg, sg) = run(g, &net, &data, &cfg, None, &[iterations]);
+            assert_eq!(
+                bits(&hc),
+                bits(&hg),
+                "{shape:?} {layers:?}: histories differ"
+            );
+            assert_eq!(sc, sg, "{shape:?} {layers:?}: final states differ");
+        });
     }
 }
 
@@ -472,6 +556,30 @@ fn jobs_past_a_cpu_drivers_loop_cap_are_refused_not_miscomputed() {
         g.evaluate_pid(&short, &[0.3, 0.0, 0.6]).unwrap(),
         cpu.evaluate_pid(&short, &[0.3, 0.0, 0.6]).unwrap()
     );
+}
+
+#[test]
+fn a_data_set_too_long_for_one_workgroup_on_lavapipe_is_split_and_agrees() {
+    let Some(mut g) = gpu() else { return };
+    if !is_lavapipe(&g) {
+        return;
+    }
+    // 2-20-2 on 40,000 samples: 625 per lane, past llvmpipe's loop cap in one workgroup (the
+    // old, uncalibrated loop count let up to ~39,000 through and got wrong sums past ~29,000).
+    let net = layout(&[2, 20, 2], 1.0, OutputActivation::Linear);
+    let (data, positions) = random_case(&mut StdRng::seed_from_u64(4), &[2, 20, 2], 40_000, 3, 1.0);
+    g.set_eval_shape(Some(EvalShape::WorkgroupPerParticle));
+    let refused = g.evaluate(&net, &data, &positions);
+    g.set_eval_shape(None);
+    let e = refused.unwrap_err().to_string();
+    assert!(
+        e.contains("workgroup kernel") && e.contains("ends shader loops"),
+        "{e}"
+    );
+    let cpu = CpuBackend::new(2).unwrap();
+    let c = cpu.evaluate(&net, &data, &positions).unwrap();
+    let d = g.evaluate(&net, &data, &positions).unwrap();
+    assert_eq!(bits(&c), bits(&d));
 }
 
 /// Targets that `positions`' first particle nearly fits (errors of ±1e-3): E_T is then small and

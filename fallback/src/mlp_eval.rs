@@ -11,7 +11,7 @@
 
 use crate::det_math::{madd, opaque, sigmoid};
 use crate::layout::{MlpLayout, Numerics, OutputActivation};
-use crate::reduce::{tree_sum, LANES};
+use crate::reduce::{SegmentedSum, LANES};
 
 /// One row of a block: a quantity for LANES consecutive samples.
 pub type Row = [f32; LANES];
@@ -170,7 +170,7 @@ fn forward_block<'s, const FUSED: bool>(
 }
 
 /// E_T = ½ ΣΣ (d_actual − d_desired)² over all samples and outputs, eqs. (5)–(6), in the
-/// canonical order of [`crate::reduce`].
+/// canonical order of [`crate::reduce`] (lanes, segment trees, segments in order).
 #[inline(always)]
 fn particle_fitness<const FUSED: bool>(
     layout: &MlpLayout,
@@ -178,17 +178,13 @@ fn particle_fitness<const FUSED: bool>(
     data: &SampleBlocks,
     scratch: &mut Scratch,
 ) -> f32 {
-    let mut partial = [0.0f32; LANES];
+    let mut sum = SegmentedSum::new();
     for b in 0..data.blocks() {
         let out = forward_block::<FUSED>(layout, params, data.block_inputs(b), scratch);
-        accumulate_errors::<FUSED>(
-            out,
-            data.block_targets(b),
-            data.valid_lanes(b),
-            &mut partial,
-        );
+        accumulate_errors::<FUSED>(out, data.block_targets(b), data.valid_lanes(b), sum.lanes());
+        sum.end_block();
     }
-    opaque(0.5 * tree_sum(&mut partial))
+    opaque(0.5 * sum.finish())
 }
 
 /// Adds each lane's squared errors, summed over the outputs in order, to its partial
@@ -231,7 +227,7 @@ fn particle_fitness_one_hidden<const OUTPUTS: usize, const FUSED: bool>(
 ) -> f32 {
     let (n_in, n_hidden) = (layout.layers[0], layout.layers[1]);
     let (hidden, output) = params.split_at((n_in + 1) * n_hidden);
-    let mut partial = [0.0f32; LANES];
+    let mut sum = SegmentedSum::new();
     for b in 0..data.blocks() {
         let inputs = data.block_inputs(b);
         let mut out = [[0.0f32; LANES]; OUTPUTS];
@@ -285,10 +281,11 @@ fn particle_fitness_one_hidden<const OUTPUTS: usize, const FUSED: bool>(
             &out,
             data.block_targets(b),
             data.valid_lanes(b),
-            &mut partial,
+            sum.lanes(),
         );
+        sum.end_block();
     }
-    opaque(0.5 * tree_sum(&mut partial))
+    opaque(0.5 * sum.finish())
 }
 
 /// The fitness of one particle by the fastest path that gives the same bits.

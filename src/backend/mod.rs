@@ -147,6 +147,8 @@ pub struct BackendOptions {
     pub threads: usize,
     /// Only adapters whose name contains this (case-insensitive).
     pub adapter: Option<String>,
+    /// The GPU evaluation's kernel shape; `None`: chosen by size.
+    pub gpu_kernel: Option<gpu::EvalShape>,
 }
 
 /// A backend for `choice`, and a one-line notice when `auto` had to fall back. `auto` takes
@@ -160,10 +162,16 @@ pub fn select(
         Ok(Box::new(cpu::CpuBackend::new(options.threads)?))
     };
     let filter = options.adapter.as_deref();
+    let gpu = |hardware_only| {
+        gpu::GpuBackend::new(filter, hardware_only).map(|mut g| {
+            g.set_eval_shape(options.gpu_kernel);
+            g
+        })
+    };
     match choice {
         BackendChoice::Cpu => Ok((cpu()?, None)),
-        BackendChoice::Gpu => Ok((Box::new(gpu::GpuBackend::new(filter, false)?), None)),
-        BackendChoice::Auto => match gpu::GpuBackend::new(filter, filter.is_none()) {
+        BackendChoice::Gpu => Ok((Box::new(gpu(false)?), None)),
+        BackendChoice::Auto => match gpu(filter.is_none()) {
             Ok(g) => Ok((Box::new(g), None)),
             Err(BackendError::Unavailable(why)) => Ok((
                 cpu()?,

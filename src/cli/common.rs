@@ -4,10 +4,12 @@ use std::path::PathBuf;
 
 use clap::Args;
 
+use psonn::backend::gpu::EvalShape;
 use psonn::backend::{self, Backend, BackendChoice, BackendOptions};
 use psonn::Error;
 
-/// `--out`, `--json`, `--quiet`, `--seed`, `--backend`, `--adapter`, `--threads`.
+/// `--out`, `--json`, `--quiet`, `--seed`, `--backend`, `--adapter`, `--gpu-kernel`,
+/// `--threads`.
 #[derive(Args, Debug, Clone)]
 pub struct CommonArgs {
     /// The results folder.
@@ -29,6 +31,14 @@ pub struct CommonArgs {
     /// With a GPU backend: only adapters whose name contains this.
     #[arg(long, value_name = "SUBSTRING")]
     pub adapter: Option<String>,
+    /// With a GPU backend: the network evaluation's kernel shape (auto: by size; the results are
+    /// the same bits in every shape, only the speed differs).
+    #[arg(
+        long,
+        default_value = "auto",
+        value_name = "auto|workgroup|thread|split"
+    )]
+    pub gpu_kernel: String,
     /// CPU threads (0 = every core).
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
@@ -48,14 +58,20 @@ impl CommonArgs {
     /// The backend the flags ask for; prints the fallback notice unless quiet.
     pub fn backend(&self) -> Result<Box<dyn Backend>, Error> {
         let choice = BackendChoice::parse(&self.backend)?;
-        let options = BackendOptions {
-            threads: self.threads,
-            adapter: self.adapter.clone(),
-        };
+        let options = self.backend_options(self.threads)?;
         let (backend, notice) = backend::select(choice, &options)?;
         if let (Some(n), false) = (notice, self.quiet) {
             eprintln!("{n}");
         }
         Ok(backend)
+    }
+
+    /// The backend options of the flags, with `threads` CPU threads.
+    pub fn backend_options(&self, threads: usize) -> Result<BackendOptions, Error> {
+        Ok(BackendOptions {
+            threads,
+            adapter: self.adapter.clone(),
+            gpu_kernel: EvalShape::parse(&self.gpu_kernel)?,
+        })
     }
 }

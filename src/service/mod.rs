@@ -25,7 +25,7 @@ use std::sync::Arc;
 
 use clap::Args;
 
-use psonn::backend::{self, Backend, BackendChoice, BackendOptions};
+use psonn::backend::{self, Backend, BackendChoice};
 use psonn::{ConfigError, Error};
 
 use crate::cli::common::CommonArgs;
@@ -123,10 +123,7 @@ impl ServeArgs {
             0 => (cores / self.workers).max(1),
             n => n,
         };
-        let options = BackendOptions {
-            threads,
-            adapter: self.common.adapter.clone(),
-        };
+        let options = self.common.backend_options(threads)?;
         let (first, notice) = backend::select(choice, &options)?;
         if let (Some(n), false) = (notice, self.common.quiet) {
             eprintln!("{n}");

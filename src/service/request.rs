@@ -38,7 +38,7 @@ pub enum JobCommand {
 pub const KINDS: [&str; 4] = ["train", "sweep", "reproduce", "tune"];
 
 /// Fields of every command that the service sets itself.
-const OWNED: [(&str, &str); 6] = [
+const OWNED: [(&str, &str); 7] = [
     ("out", "the service writes each job into its own folder"),
     ("json", "the service always answers in JSON"),
     ("quiet", "the service reports progress as events"),
@@ -48,6 +48,10 @@ const OWNED: [(&str, &str); 6] = [
     ),
     (
         "adapter",
+        "the service runs every job on its own backend (see GET /v1/health)",
+    ),
+    (
+        "gpu_kernel",
         "the service runs every job on its own backend (see GET /v1/health)",
     ),
     (

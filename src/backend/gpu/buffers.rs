@@ -17,6 +17,16 @@ pub fn storage(ctx: &GpuContext, label: &str, data: &[u8]) -> wgpu::Buffer {
         })
 }
 
+/// A storage buffer of `bytes` zeros, written only by shaders.
+pub fn storage_empty(ctx: &GpuContext, label: &str, bytes: u64) -> wgpu::Buffer {
+    ctx.device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some(label),
+        size: bytes.max(4),
+        usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+        mapped_at_creation: false,
+    })
+}
+
 /// A uniform buffer holding `data`.
 pub fn uniform(ctx: &GpuContext, label: &str, data: &[u8]) -> wgpu::Buffer {
     ctx.device

@@ -1,4 +1,8 @@
-//! The compute pipelines, compiled once per device inside an error scope.
+//! The compute pipelines, compiled once per device inside an error scope. The evaluation's
+//! pipelines (one per kernel shape and numerics) are compiled when a job first needs them.
+
+use std::collections::HashMap;
+use std::sync::Mutex;
 
 use crate::error::BackendError;
 use crate::net::Numerics;
@@ -22,12 +26,37 @@ pub const SCARA_PID_WGSL: &str = concat!(
 /// `shaders/pso_bests.wgsl`.
 pub const PSO_BESTS_WGSL: &str = include_str!("../../../shaders/pso_bests.wgsl");
 
+/// An entry point of `mlp_eval.wgsl`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum EvalEntry {
+    /// One workgroup per particle.
+    Workgroups,
+    /// One invocation per particle.
+    Threads,
+    /// One workgroup per (particle, segment).
+    Split,
+    /// Adds the segment sums of `Split`.
+    Combine,
+}
+
+impl EvalEntry {
+    fn name(self) -> &'static str {
+        match self {
+            Self::Workgroups => "mlp_eval",
+            Self::Threads => "mlp_eval_threads",
+            Self::Split => "mlp_eval_split",
+            Self::Combine => "mlp_eval_combine",
+        }
+    }
+}
+
 /// Every pipeline of a PSO-NN run.
 pub struct Kernels {
-    /// E_T of every particle: one workgroup per particle; exact numerics.
-    mlp_eval_exact: wgpu::ComputePipeline,
-    /// The same with FUSED = true: the fast numerics.
-    mlp_eval_fast: wgpu::ComputePipeline,
+    /// `mlp_eval.wgsl`, compiled.
+    eval_module: wgpu::ShaderModule,
+    /// Its pipelines by entry point and numerics (FUSED = true for the fast ones), built on first
+    /// use.
+    eval_pipelines: Mutex<HashMap<(EvalEntry, Numerics), wgpu::ComputePipeline>>,
     /// eqs. (1)–(2): one invocation per (particle, dimension pair).
     pub pso_update: wgpu::ComputePipeline,
     /// Advances the iteration counter unless the run is done.
@@ -56,30 +85,25 @@ impl Kernels {
         let update = module("pso-update", PSO_UPDATE_WGSL);
         let bests = module("pso-bests", PSO_BESTS_WGSL);
         let pid = module("scara-pid", SCARA_PID_WGSL);
-        let with = |label: &str, module: &wgpu::ShaderModule, entry: &str, constants| {
+        let pipeline = |label: &str, module: &wgpu::ShaderModule, entry: &str| {
             device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
                 label: Some(label),
                 layout: None,
                 module,
                 entry_point: Some(entry),
-                compilation_options: wgpu::PipelineCompilationOptions {
-                    constants,
-                    ..Default::default()
-                },
+                compilation_options: Default::default(),
                 cache: None,
             })
         };
-        let pipeline =
-            |label: &str, module: &wgpu::ShaderModule, entry: &str| with(label, module, entry, &[]);
         let kernels = Self {
-            mlp_eval_exact: pipeline("mlp-eval", &eval, "mlp_eval"),
-            mlp_eval_fast: with("mlp-eval-fast", &eval, "mlp_eval", &[("FUSED", 1.0)]),
+            eval_pipelines: Mutex::new(HashMap::new()),
             pso_update: pipeline("pso-update", &update, "pso_update"),
             begin_iteration: pipeline("begin-iteration", &bests, "begin_iteration"),
             pbest_update: pipeline("pbest-update", &bests, "pbest_update"),
             gbest_reduce: pipeline("gbest-reduce", &bests, "gbest_reduce"),
             ring_social: pipeline("ring-social", &bests, "ring_social"),
             scara_pid: pipeline("scara-pid", &pid, "scara_pid"),
+            eval_module: eval,
         };
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(BackendError::Internal(format!(
@@ -89,12 +113,45 @@ impl Kernels {
         Ok(kernels)
     }
 
-    /// The evaluation pipeline for `numerics` (bind groups must come from the same one: their
-    /// layouts are derived per pipeline).
-    pub fn mlp_eval(&self, numerics: Numerics) -> &wgpu::ComputePipeline {
-        match numerics {
-            Numerics::Exact => &self.mlp_eval_exact,
-            Numerics::Fast => &self.mlp_eval_fast,
+    /// The evaluation pipeline of `entry` for `numerics`, compiled on first use (bind groups
+    /// must come from the same pipeline: their layouts are derived per pipeline).
+    pub fn mlp_eval(
+        &self,
+        device: &wgpu::Device,
+        entry: EvalEntry,
+        numerics: Numerics,
+    ) -> Result<wgpu::ComputePipeline, BackendError> {
+        let key = (entry, numerics);
+        let mut cache = self
+            .eval_pipelines
+            .lock()
+            .map_err(|_| BackendError::Internal("the pipeline cache was poisoned".into()))?;
+        if let Some(p) = cache.get(&key) {
+            return Ok(p.clone());
         }
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let fused = [("FUSED", 1.0)];
+        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some(entry.name()),
+            layout: None,
+            module: &self.eval_module,
+            entry_point: Some(entry.name()),
+            compilation_options: wgpu::PipelineCompilationOptions {
+                constants: match numerics {
+                    Numerics::Exact => &[],
+                    Numerics::Fast => &fused,
+                },
+                ..Default::default()
+            },
+            cache: None,
+        });
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(BackendError::Internal(format!(
+                "shader or pipeline error ({}): {e}",
+                entry.name()
+            )));
+        }
+        cache.insert(key, pipeline.clone());
+        Ok(pipeline)
     }
 }

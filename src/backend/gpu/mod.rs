@@ -1,24 +1,28 @@
 //! The GPU backend: WGSL compute shaders through wgpu, the whole swarm resident on the device.
 //!
-//! Kernel shape: one workgroup of 64 invocations per particle for the network evaluation
-//! (samples strided over lanes, fixed-order tree sum), one invocation per (particle, dimension
-//! pair) for the update; personal bests one invocation per particle; the global best one
-//! workgroup of 256. Nothing outside this module sees a wgpu type.
+//! Kernel shapes: the network evaluation in one of three shapes chosen by size ([`EvalShape`]:
+//! a workgroup per particle, a thread per particle, or samples split over workgroups), one
+//! invocation per (particle, dimension pair) for the update; personal bests one invocation per
+//! particle; the global best one workgroup of 256. Nothing outside this module sees a wgpu type.
 
 mod buffers;
 mod context;
+mod eval_pass;
 mod kernels;
 mod resident;
+mod shape;
 mod uniforms;
 
 pub use context::GpuContext;
 pub use kernels::{MLP_EVAL_WGSL, PSO_BESTS_WGSL, PSO_UPDATE_WGSL, SCARA_PID_WGSL};
+pub use shape::{EvalShape, SPLIT_SHAPE_MAX_PARTICLES, THREAD_SHAPE_MIN_PARTICLES};
 
 use super::{Backend, BackendInfo, ResidentSwarm, SwarmJob, SwarmParams, SwarmState};
 use crate::data::Samples;
 use crate::error::BackendError;
 use crate::net::{MlpLayout, OutputActivation};
 use buffers::{bind, grid, read_back, storage, uniform};
+use eval_pass::{EvalBuffers, EvalPass};
 use kernels::Kernels;
 use psonn_fallback::scara_pid::PidProblem;
 use uniforms::{Control, EvalParams, PidParams};
@@ -36,6 +40,8 @@ pub struct GpuBackend {
     kernels: Kernels,
     /// Largest storage binding used, in bytes (the device's limit unless lowered for tests).
     max_binding: u64,
+    /// The evaluation's kernel shape; `None`: by size.
+    shape: Option<EvalShape>,
 }
 
 impl GpuBackend {
@@ -51,24 +57,19 @@ impl GpuBackend {
             ctx,
             kernels,
             max_binding,
+            shape: None,
         })
+    }
+
+    /// Fixes the evaluation's kernel shape (`None`: chosen by size), for benches and tests.
+    pub fn set_eval_shape(&mut self, shape: Option<EvalShape>) {
+        self.shape = shape;
     }
 
     /// Lowers the largest storage binding psonn plans with, so tests can force the chunked path.
     pub fn with_max_binding(mut self, bytes: u64) -> Self {
         self.max_binding = bytes.min(self.max_binding);
         self
-    }
-
-    /// Workgroups for evaluating `particles` (one workgroup each), as a 2-D grid.
-    fn eval_grid(&self, particles: u32) -> (u32, u32) {
-        grid(
-            particles,
-            self.ctx
-                .device
-                .limits()
-                .max_compute_workgroups_per_dimension,
-        )
     }
 
     /// Destroys the device now: every later call on it, and every swarm on it, ends with an error
@@ -108,26 +109,52 @@ impl GpuBackend {
         Ok(())
     }
 
-    /// Loop iterations of one `mlp_eval` invocation: its samples (one in 64) times the loops of a
-    /// forward pass, plus the tree.
-    fn mlp_loop_iterations(layout: &MlpLayout, samples: usize) -> u64 {
-        let per_sample: usize = layout.inputs()
+    /// What one sample's forward pass and squared error in `mlp_eval.wgsl` counts against a CPU
+    /// driver's loop cap: 6 + n₀ + Σ_layers (n_out·(n_in − 1) + 3·n_out + 4) + n_last. Fitted to
+    /// where llvmpipe's answers went wrong (one invocation per particle, 1-1-1, 2-1-1, 1-2-1, 1-1-2,
+    /// 1-1-1-1, 2-5-1 and 2-20-2 nets: exact for all seven; a loop entry costs about as much as
+    /// an iteration).
+    fn loops_per_sample(layout: &MlpLayout) -> usize {
+        6 + layout.inputs()
             + layout
                 .layers
                 .windows(2)
-                .map(|w| w[1] * w[0].saturating_sub(1) + 2 * w[1])
+                .map(|w| w[1] * w[0].saturating_sub(1) + 3 * w[1] + 4)
                 .sum::<usize>()
             + layout.outputs()
-            + 1;
-        (samples.div_ceil(64) * per_sample + 8) as u64
     }
 
-    /// Checks a network job against the adapter's loop cap.
-    fn check_mlp_loops(&self, layout: &MlpLayout, samples: usize) -> Result<(), BackendError> {
+    /// The evaluation's kernel shape for `particles` particles on `samples` samples: the fixed
+    /// one if set, else by size ([`EvalShape::by_size`]). On a CPU driver a shape whose busiest
+    /// invocation would pass the driver's loop cap gives way to the one that loops least, and a
+    /// job that no shape can run is refused.
+    pub fn eval_shape(
+        &self,
+        layout: &MlpLayout,
+        particles: usize,
+        samples: usize,
+    ) -> Result<EvalShape, BackendError> {
+        let per_sample = Self::loops_per_sample(layout);
+        let preferred = self
+            .shape
+            .unwrap_or_else(|| EvalShape::by_size(particles, samples));
+        if context::is_hardware(self.ctx.adapter.device_type) {
+            return Ok(preferred);
+        }
+        let loops = |s: EvalShape| s.loop_iterations(samples, per_sample);
+        let shape = match self.shape {
+            Some(fixed) => fixed,
+            None if loops(preferred) <= CPU_DRIVER_LOOP_CAP => preferred,
+            None => EvalShape::ALL
+                .into_iter()
+                .min_by_key(|&s| loops(s))
+                .unwrap_or(preferred),
+        };
         self.loop_budget(
-            "this network and data set",
-            Self::mlp_loop_iterations(layout, samples),
-        )
+            &format!("this network and data set ({} kernel)", shape.name()),
+            loops(shape),
+        )?;
+        Ok(shape)
     }
 
     fn fits(&self, what: &str, bytes: u64) -> Result<(), BackendError> {
@@ -201,18 +228,17 @@ impl Backend for GpuBackend {
         positions: &[f32],
     ) -> Result<Vec<f32>, BackendError> {
         Self::check_layout(layout)?;
-        self.check_mlp_loops(layout, data.len)?;
         let dims = layout.params();
         let particles = positions.len() / dims;
         self.fits("the training inputs", (data.x.len() * 4) as u64)?;
         self.fits("the training targets", (data.y.len() * 4) as u64)?;
         let per_chunk = ((self.max_binding / (dims as u64 * 4)) as usize).max(1);
         self.fits("one particle", dims as u64 * 4)?;
+        let shape = self.eval_shape(layout, particles.min(per_chunk), data.len)?;
         let ctx = &self.ctx;
         let xs = storage(ctx, "xs", &padded(&data.x));
         let ys = storage(ctx, "ys", &padded(&data.y));
         let control = storage(ctx, "control", bytemuck::bytes_of(&Control::default()));
-        let pipeline = self.kernels.mlp_eval(layout.numerics);
         let mut fitness = Vec::with_capacity(particles);
         for first in (0..particles).step_by(per_chunk) {
             let n = per_chunk.min(particles - first);
@@ -223,27 +249,26 @@ impl Backend for GpuBackend {
             let fit = storage(ctx, "fitness", &vec![0u8; n * 4]);
             // One pseudo-swarm that is never done.
             let swarm_of = storage(ctx, "swarm-of", &vec![0u8; n * 4]);
-            let group = bind(
-                ctx,
-                "mlp-eval",
-                pipeline,
-                &[
-                    (0, &params),
-                    (1, &pos),
-                    (2, &xs),
-                    (3, &ys),
-                    (4, &fit),
-                    (5, &control),
-                    (6, &swarm_of),
-                ],
-            );
+            let eval = EvalPass::new(
+                self,
+                shape,
+                layout.numerics,
+                n as u32,
+                data.len,
+                &EvalBuffers {
+                    params: &params,
+                    positions: &pos,
+                    xs: &xs,
+                    ys: &ys,
+                    fitness: &fit,
+                    control: &control,
+                    swarm_of: &swarm_of,
+                },
+            )?;
             let mut encoder = ctx.device.create_command_encoder(&Default::default());
             {
                 let mut pass = encoder.begin_compute_pass(&Default::default());
-                pass.set_pipeline(pipeline);
-                pass.set_bind_group(0, &group, &[]);
-                let (gx, gy) = self.eval_grid(n as u32);
-                pass.dispatch_workgroups(gx, gy, 1);
+                eval.encode(&mut pass);
             }
             let out = read_back(ctx, encoder, &[(&fit, (n * 4) as u64)])?;
             fitness.extend_from_slice(bytemuck::cast_slice::<u8, f32>(&out[0]));
@@ -326,7 +351,6 @@ impl Backend for GpuBackend {
         params: &[SwarmParams],
     ) -> Result<Vec<(Vec<f32>, SwarmState)>, BackendError> {
         Self::check_layout(layout)?;
-        self.check_mlp_loops(layout, train.len)?;
         let mut out = Vec::with_capacity(params.len());
         for group in params.chunks(uniforms::MAX_SWARMS) {
             let mut batch =
@@ -352,7 +376,6 @@ impl Backend for GpuBackend {
         job: SwarmJob<'a>,
     ) -> Result<Box<dyn ResidentSwarm + 'a>, BackendError> {
         Self::check_layout(job.layout)?;
-        self.check_mlp_loops(job.layout, job.train.len)?;
         Ok(Box::new(resident::GpuSwarm::new(self, job)?))
     }
 }

@@ -11,12 +11,13 @@ use psonn_fallback::pso_update::initial_position;
 use psonn_fallback::{philox, SwarmParams, SwarmState, Topology};
 
 use super::buffers::{bind, grid, read_back, storage, uniform};
+use super::eval_pass::{EvalBuffers, EvalPass};
 use super::uniforms::{BestsParams, Control, SwarmsUniform, UpdateParams, MAX_SWARMS};
 use super::{bytes_of, padded, GpuBackend};
 use crate::backend::{ResidentSwarm, SwarmJob};
 use crate::data::Samples;
 use crate::error::BackendError;
-use crate::net::{MlpLayout, Numerics};
+use crate::net::MlpLayout;
 
 /// Iterations per submission; also the size of the history and inertia rings.
 pub const HISTORY_SLOTS: u32 = 256;
@@ -25,8 +26,6 @@ pub const HISTORY_SLOTS: u32 = 256;
 struct Grids {
     /// One invocation per (particle, dimension pair).
     update: (u32, u32),
-    /// One workgroup per particle.
-    eval: (u32, u32),
     /// One invocation per particle.
     particles: (u32, u32),
 }
@@ -34,7 +33,6 @@ struct Grids {
 struct Groups {
     begin: wgpu::BindGroup,
     update: wgpu::BindGroup,
-    eval: wgpu::BindGroup,
     bests: wgpu::BindGroup,
     gbest: wgpu::BindGroup,
     ring: wgpu::BindGroup,
@@ -50,8 +48,8 @@ pub struct GpuBatch<'a> {
     /// First particle of each swarm.
     firsts: Vec<usize>,
     dims: usize,
-    /// Arithmetic of the evaluation (picks the pipeline).
-    numerics: Numerics,
+    /// The network evaluation, in the kernel shape chosen for the batch's size.
+    eval: EvalPass,
     positions: wgpu::Buffer,
     velocities: wgpu::Buffer,
     pbest: wgpu::Buffer,
@@ -131,6 +129,7 @@ impl<'a> GpuBatch<'a> {
         backend.fits("the swarms' positions", (total * dims * 4) as u64)?;
         backend.fits("the training inputs", (data.x.len() * 4) as u64)?;
         backend.fits("the training targets", (data.y.len() * 4) as u64)?;
+        let shape = backend.eval_shape(layout, total, data.len)?;
         let ctx = &backend.ctx;
         let mut resumed = vec![false; params.len()];
         let states: Vec<SwarmState> = params
@@ -233,6 +232,22 @@ impl<'a> GpuBatch<'a> {
             swarms: params.len() as u32,
         };
         let bests_params = uniform(ctx, "bests-params", bytemuck::bytes_of(&bests_params));
+        let eval = EvalPass::new(
+            backend,
+            shape,
+            layout.numerics,
+            total as u32,
+            data.len,
+            &EvalBuffers {
+                params: &eval_params,
+                positions: &positions,
+                xs: &xs,
+                ys: &ys,
+                fitness: &fitness,
+                control: &control,
+                swarm_of: &swarm_of,
+            },
+        )?;
         let k = &backend.kernels;
         let groups = Groups {
             begin: bind(
@@ -255,20 +270,6 @@ impl<'a> GpuBatch<'a> {
                     (6, &inertia),
                     (7, &swarm_of),
                     (8, &swarms),
-                ],
-            ),
-            eval: bind(
-                ctx,
-                "mlp-eval",
-                k.mlp_eval(layout.numerics),
-                &[
-                    (0, &eval_params),
-                    (1, &positions),
-                    (2, &xs),
-                    (3, &ys),
-                    (4, &fitness),
-                    (5, &control),
-                    (6, &swarm_of),
                 ],
             ),
             bests: bind(
@@ -316,7 +317,7 @@ impl<'a> GpuBatch<'a> {
             sizes,
             firsts,
             dims,
-            numerics: layout.numerics,
+            eval,
             positions,
             velocities,
             pbest,
@@ -330,7 +331,6 @@ impl<'a> GpuBatch<'a> {
                 let total = total as u32;
                 Grids {
                     update: grid((total * dims.div_ceil(2) as u32).div_ceil(64), max),
-                    eval: grid(total, max),
                     particles: grid(total.div_ceil(64), max),
                 }
             },
@@ -363,10 +363,7 @@ impl<'a> GpuBatch<'a> {
     }
 
     fn dispatch_eval(&self, pass: &mut wgpu::ComputePass<'_>) {
-        pass.set_pipeline(self.backend.kernels.mlp_eval(self.numerics));
-        pass.set_bind_group(0, &self.groups.eval, &[]);
-        let (x, y) = self.grids.eval;
-        pass.dispatch_workgroups(x, y, 1);
+        self.eval.encode(pass);
     }
 
     fn dispatch_gbest(&self, pass: &mut wgpu::ComputePass<'_>) {

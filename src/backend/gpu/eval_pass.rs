@@ -1,0 +1,119 @@
+//! One evaluation of a range of particles in the chosen kernel shape: its pipelines, bind groups
+//! and grids, built once and encoded as often as needed (every iteration of a resident run).
+
+use psonn_fallback::reduce::SEGMENT;
+
+use super::buffers::{bind, grid, storage_empty};
+use super::kernels::EvalEntry;
+use super::shape::EvalShape;
+use super::GpuBackend;
+use crate::error::BackendError;
+use crate::net::Numerics;
+
+/// The buffers an evaluation reads and writes (bindings 0–6 of `mlp_eval.wgsl`).
+pub struct EvalBuffers<'b> {
+    /// `EvalParams`.
+    pub params: &'b wgpu::Buffer,
+    /// Particles × dims.
+    pub positions: &'b wgpu::Buffer,
+    /// Samples × inputs.
+    pub xs: &'b wgpu::Buffer,
+    /// Samples × outputs.
+    pub ys: &'b wgpu::Buffer,
+    /// One E_T per particle.
+    pub fitness: &'b wgpu::Buffer,
+    /// One control word per swarm.
+    pub control: &'b wgpu::Buffer,
+    /// The swarm of each particle.
+    pub swarm_of: &'b wgpu::Buffer,
+}
+
+struct Step {
+    pipeline: wgpu::ComputePipeline,
+    group: wgpu::BindGroup,
+    grid: (u32, u32),
+}
+
+/// An encodable evaluation.
+pub struct EvalPass {
+    steps: Vec<Step>,
+}
+
+impl EvalPass {
+    /// The evaluation of `particles` particles on `samples` samples in `shape`.
+    pub fn new(
+        backend: &GpuBackend,
+        shape: EvalShape,
+        numerics: Numerics,
+        particles: u32,
+        samples: usize,
+        b: &EvalBuffers<'_>,
+    ) -> Result<Self, BackendError> {
+        let ctx = &backend.ctx;
+        let max = ctx.device.limits().max_compute_workgroups_per_dimension;
+        let pipeline = |entry| backend.kernels.mlp_eval(&ctx.device, entry, numerics);
+        // The bindings every entry but the combining one reads.
+        let network = [
+            (0, b.params),
+            (1, b.positions),
+            (2, b.xs),
+            (3, b.ys),
+            (5, b.control),
+            (6, b.swarm_of),
+        ];
+        let step =
+            |entry, extra: &[(u32, &wgpu::Buffer)], groups: u32| -> Result<Step, BackendError> {
+                let pipeline = pipeline(entry)?;
+                let mut entries = match entry {
+                    EvalEntry::Combine => vec![(0, b.params), (5, b.control), (6, b.swarm_of)],
+                    _ => network.to_vec(),
+                };
+                entries.extend_from_slice(extra);
+                let group = bind(ctx, "mlp-eval", &pipeline, &entries);
+                Ok(Step {
+                    pipeline,
+                    group,
+                    grid: grid(groups, max),
+                })
+            };
+        let steps = match shape {
+            EvalShape::WorkgroupPerParticle => {
+                vec![step(EvalEntry::Workgroups, &[(4, b.fitness)], particles)?]
+            }
+            EvalShape::ThreadPerParticle => vec![step(
+                EvalEntry::Threads,
+                &[(4, b.fitness)],
+                particles.div_ceil(64),
+            )?],
+            EvalShape::SplitSamples => {
+                let segments = samples.div_ceil(SEGMENT).max(1) as u64;
+                let bytes = particles as u64 * segments * 4;
+                backend.fits("the segment sums of a split evaluation", bytes)?;
+                let sums = storage_empty(ctx, "segment-sums", bytes);
+                let workgroups = u32::try_from(particles as u64 * segments).map_err(|_| {
+                    BackendError::Internal(format!(
+                        "{particles} particles × {segments} segments are too many workgroups"
+                    ))
+                })?;
+                vec![
+                    step(EvalEntry::Split, &[(7, &sums)], workgroups)?,
+                    step(
+                        EvalEntry::Combine,
+                        &[(4, b.fitness), (7, &sums)],
+                        particles.div_ceil(64),
+                    )?,
+                ]
+            }
+        };
+        Ok(Self { steps })
+    }
+
+    /// Encodes the evaluation into `pass`.
+    pub fn encode(&self, pass: &mut wgpu::ComputePass<'_>) {
+        for s in &self.steps {
+            pass.set_pipeline(&s.pipeline);
+            pass.set_bind_group(0, &s.group, &[]);
+            pass.dispatch_workgroups(s.grid.0, s.grid.1, 1);
+        }
+    }
+}
