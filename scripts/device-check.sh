@@ -26,16 +26,25 @@ for backend in cpu gpu; do
   # 2e-6 relative, i.e. up to about 17-34 ULP; later rows drift apart as PSO amplifies it.
   "$bin" train --backend "$backend" --quiet --numerics fast --iterations 300 --out "$out/paper-fast-$backend" --seed 1 || echo "fast $backend failed" >>"$out/errors.txt"
 done
+# Kernel shapes: the same 300-iteration run in each (bit-identical on lavapipe; on hardware the
+# compiler may round each kernel differently, so this measures how close they stay).
+for kernel in workgroup thread split; do
+  "$bin" train --backend gpu --gpu-kernel "$kernel" --quiet --iterations 300 --out "$out/shape-$kernel-gpu" --seed 1 || echo "shape $kernel failed" >>"$out/errors.txt"
+done
+"$bin" train --backend cpu --quiet --iterations 300 --out "$out/shape-cpu-cpu" --seed 1 || echo "shape cpu failed" >>"$out/errors.txt"
 python3 - "$out" >"$out/agreement.txt" 2>&1 <<'PY'
 import csv, json, struct, sys
 out = sys.argv[1]
 def ulp(a, b):
     ia = struct.unpack('<i', struct.pack('<f', a))[0]; ib = struct.unpack('<i', struct.pack('<f', b))[0]
     return abs(ia - ib)
-for case in ("paper", "deep", "paper-fast"):
+pairs = [(f"{c}-cpu", f"{c}-gpu") for c in ("paper", "deep", "paper-fast")]
+pairs += [("shape-cpu-cpu", f"shape-{k}-gpu") for k in ("workgroup", "thread", "split")]
+for cpu, gpu in pairs:
+    case = gpu
     try:
-        c = [float(r["e_t"]) for r in csv.DictReader(open(f"{out}/{case}-cpu/convergence.csv"))]
-        g = [float(r["e_t"]) for r in csv.DictReader(open(f"{out}/{case}-gpu/convergence.csv"))]
+        c = [float(r["e_t"]) for r in csv.DictReader(open(f"{out}/{cpu}/convergence.csv"))]
+        g = [float(r["e_t"]) for r in csv.DictReader(open(f"{out}/{gpu}/convergence.csv"))]
     except OSError as e:
         print(case, "missing:", e); continue
     gaps = [ulp(a, b) for a, b in zip(c, g)]
@@ -54,6 +63,24 @@ timeout 300 "$bin" bench --json --particles 45,1000,10000,100000,1000000 --sampl
 timeout 120 "$bin" bench --json --particles 45,450,4500,45000 --samples 60 --hidden 5,10,20,40 --budget-seconds 1 --out "$out/bench-break-even" >"$out/bench-break-even.json" 2>>"$out/bench.err"
 timeout 120 "$bin" bench --json --backend gpu --particles 45 --samples 60 --iterations 500 --out "$out/bench-paper" >"$out/bench-paper.json" 2>>"$out/bench.err"
 timeout 120 "$bin" bench --json --numerics fast --particles 45,100000,1000000 --samples 120 --budget-seconds 2 --out "$out/bench-fast" >"$out/bench-fast.json" 2>>"$out/bench.err"
+# Kernel shapes by size (to set THREAD_SHAPE_MIN_PARTICLES and SPLIT_SHAPE_MAX_PARTICLES from
+# data): each shape at swarm sizes around the thresholds, and a small swarm on 100,000 samples.
+for kernel in workgroup thread split; do
+  timeout 60 "$bin" bench --json --backend gpu --gpu-kernel "$kernel" --particles 45,4096,65536,1000000 --samples 120 --budget-seconds 1 --out "$out/bench-$kernel" >"$out/bench-$kernel.json" 2>>"$out/bench.err"
+  timeout 40 "$bin" bench --json --backend gpu --gpu-kernel "$kernel" --particles 45,1000 --samples 100000 --budget-seconds 2 --out "$out/bench-$kernel-long" >"$out/bench-$kernel-long.json" 2>>"$out/bench.err"
+done
+python3 - "$out" >"$out/shapes.txt" 2>&1 <<'PY'
+import json, sys
+out = sys.argv[1]
+for kernel in ("workgroup", "thread", "split"):
+    for suffix in ("", "-long"):
+        try:
+            rows = json.load(open(f"{out}/bench-{kernel}{suffix}.json"))["rows"]
+        except (OSError, ValueError, KeyError) as e:
+            print(kernel, suffix, "missing:", e); continue
+        for r in rows:
+            print(f"{kernel:<10} {r['particles']:>8} x {r['samples']:>6}: {r['forward_passes_per_s']:.3e} fwd/s, {r['seconds_per_iteration']:.3e} s/iteration")
+PY
 ls -R "$out" >"$out/files.txt"
 tar czf "$dest/device-check.tgz" -C "$out" .
-cp "$out/agreement.txt" "$out/bench.json" "$out/bench-break-even.json" "$out/bench-fast.json" "$out/files.txt" "$dest/" 2>/dev/null || true
+cp "$out/agreement.txt" "$out/shapes.txt" "$out/bench.json" "$out/bench-break-even.json" "$out/bench-fast.json" "$out/files.txt" "$dest/" 2>/dev/null || true

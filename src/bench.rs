@@ -84,6 +84,8 @@ pub struct BenchRow {
     pub adapter: String,
     /// `exact` or `fast`.
     pub numerics: String,
+    /// The GPU evaluation's kernel shape (`workgroup`, `thread`, `split`); `None` on the CPU.
+    pub kernel: Option<String>,
     /// The network.
     pub layers: Vec<usize>,
     /// Swarm size.
@@ -202,6 +204,7 @@ pub fn run(
                         backend: info.kind.clone(),
                         adapter: info.name,
                         numerics: plan.numerics.name().into(),
+                        kernel: backend.eval_kernel(&layout, particles, n),
                         layers: layers.clone(),
                         particles,
                         samples: n,
@@ -228,6 +231,7 @@ mod tests {
             backend: backend.into(),
             adapter: "x".into(),
             numerics: "exact".into(),
+            kernel: None,
             layers: vec![2, 5, 2],
             particles,
             samples: 60,

@@ -106,6 +106,12 @@ pub trait Backend: Sync {
             })
             .collect()
     }
+    /// The kernel that would evaluate `particles` particles of `layout` on `samples` samples
+    /// (`None`: a backend with one way to evaluate, the CPU's).
+    fn eval_kernel(&self, layout: &MlpLayout, particles: usize, samples: usize) -> Option<String> {
+        let _ = (layout, particles, samples);
+        None
+    }
     /// Creates (or resumes) a resident swarm.
     fn start_swarm<'a>(
         &'a self,

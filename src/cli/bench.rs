@@ -58,10 +58,11 @@ fn print_row(r: &BenchRow) {
         .collect::<Vec<_>>()
         .join("-");
     println!(
-        "{:<12} {:<34} {:<8} {:<9} {:>9} {:>8} {:>14.4e} {:>14.3e} {:>9}",
+        "{:<12} {:<34} {:<8} {:<9} {:<9} {:>9} {:>8} {:>14.4e} {:>14.3e} {:>9}",
         r.backend,
         r.adapter,
         r.numerics,
+        r.kernel.as_deref().unwrap_or("-"),
         layers,
         r.particles,
         r.samples,
@@ -98,13 +99,17 @@ pub fn run(args: BenchArgs) -> Result<(), Error> {
     };
     plan.validate()?;
     let choice = BackendChoice::parse(&args.common.backend)?;
+    let options = args.common.backend_options(args.common.threads)?;
     let mut owned: Vec<Box<dyn Backend>> = Vec::new();
     if choice != BackendChoice::Gpu {
         owned.push(Box::new(CpuBackend::new(args.common.threads)?));
     }
     if choice != BackendChoice::Cpu {
-        match GpuBackend::new(args.common.adapter.as_deref(), false) {
-            Ok(g) => owned.push(Box::new(g)),
+        match GpuBackend::new(options.adapter.as_deref(), false) {
+            Ok(mut g) => {
+                g.set_eval_shape(options.gpu_kernel);
+                owned.push(Box::new(g))
+            }
             Err(e) if choice == BackendChoice::Auto => {
                 if !args.common.quiet {
                     eprintln!("notice: GPU not measured ({e})");
@@ -120,10 +125,11 @@ pub fn run(args: BenchArgs) -> Result<(), Error> {
     let human = !args.common.json && !args.common.quiet;
     if human {
         println!(
-            "{:<12} {:<34} {:<8} {:<9} {:>9} {:>8} {:>14} {:>14} {:>9}",
+            "{:<12} {:<34} {:<8} {:<9} {:<9} {:>9} {:>8} {:>14} {:>14} {:>9}",
             "kind",
             "adapter",
             "numerics",
+            "kernel",
             "network",
             "particles",
             "samples",

@@ -371,6 +371,12 @@ impl Backend for GpuBackend {
         Ok(out)
     }
 
+    fn eval_kernel(&self, layout: &MlpLayout, particles: usize, samples: usize) -> Option<String> {
+        self.eval_shape(layout, particles, samples)
+            .ok()
+            .map(|s| s.name().to_string())
+    }
+
     fn start_swarm<'a>(
         &'a self,
         job: SwarmJob<'a>,
