@@ -3,13 +3,16 @@
 //
 // Bindings (group 0):
 //   0 uniform  EvalParams
-//   1 storage  positions: particles x dims, row-major (read)
+//   1 storage  positions: this chunk's particles x dims, row-major (read)
 //   2 storage  xs: samples x inputs, normalised (read)
 //   3 storage  ys: samples x outputs, normalised (read)
-//   4 storage  fitness: one per particle (read_write; mlp_eval_split: unused)
+//   4 storage  fitness: one per particle of the batch (read_write; mlp_eval_split: unused)
 //   5 storage  control: one Control per swarm of the batch; a done swarm is skipped (read)
-//   6 storage  swarm_of: the swarm of each particle (read)
-//   7 storage  segment_sums: particles x segments (mlp_eval_split writes, mlp_eval_combine reads)
+//   6 storage  swarm_of: the swarm of each particle of the batch (read)
+//   7 storage  segment_sums: chunk particles x segments (mlp_eval_split writes, mlp_eval_combine
+//              reads)
+// A chunk is particles first_particle .. first_particle + particles of the batch: positions are
+// indexed within the chunk, fitness and swarm_of by the batch-wide index.
 // Shapes (the host picks one by size; all give the same bits):
 //   mlp_eval          one workgroup of LANES invocations per particle, looping over the segments
 //   mlp_eval_threads  one invocation per particle, the lanes in a private array
@@ -161,8 +164,7 @@ fn mlp_eval(
     if workgroup_skipped(local, lane) {
         return;
     }
-    let particle = params.first_particle + local;
-    let base = particle * params.dims;
+    let base = local * params.dims;
     var total = 0.0;
     for (var seg = 0u; seg < segments(); seg++) {
         partial[lane] = lane_sum(base, seg, lane);
@@ -173,7 +175,7 @@ fn mlp_eval(
         }
     }
     if lane == 0u {
-        fitness[particle] = opaque(0.5 * total);
+        fitness[params.first_particle + local] = opaque(0.5 * total);
     }
 }
 
@@ -188,8 +190,7 @@ fn mlp_eval_threads(
     if skipped(local) {
         return;
     }
-    let particle = params.first_particle + local;
-    let base = particle * params.dims;
+    let base = local * params.dims;
     var total = 0.0;
     var lanes: array<f32, LANES>;
     for (var seg = 0u; seg < segments(); seg++) {
@@ -205,7 +206,7 @@ fn mlp_eval_threads(
         }
         total = total + lanes[0];
     }
-    fitness[particle] = opaque(0.5 * total);
+    fitness[params.first_particle + local] = opaque(0.5 * total);
 }
 
 // Workgroup per (particle, segment): one segment's lanes and tree, as mlp_eval does it.
@@ -221,7 +222,7 @@ fn mlp_eval_split(
     if workgroup_skipped(local, lane) {
         return;
     }
-    let base = (params.first_particle + local) * params.dims;
+    let base = local * params.dims;
     partial[lane] = lane_sum(base, seg, lane);
     workgroup_tree(lane);
     if lane == 0u {

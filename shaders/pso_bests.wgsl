@@ -4,18 +4,21 @@
 //
 // Bindings (group 0):
 //   0 uniform  BestsParams
-//   1 storage  positions: particles x dims (read)
+//   1 storage  positions: this chunk's particles x dims (read)
 //   2 storage  fitness: this iteration's E_T per particle (read)
-//   3 storage  pbest: personal best positions (read_write)
+//   3 storage  pbest: this chunk's personal best positions (read_write)
 //   4 storage  pbest_fitness (read_write)
 //   5 storage  control: one Control per swarm of the batch (read_write)
 //   6 storage  history: swarm s's global best after iteration i at [s * slots + i % slots]
 //   7 storage  social: ring social best per particle, a global index (read_write)
 //   8 storage  swarm_of: the swarm of each particle (read)
 //   9 uniform  Swarms: per swarm (first particle, particles, seed low, seed high)
+//  10 storage  gbest_rows: each swarm's global best position, swarms x dims (read_write)
 // Shapes: begin_iteration one invocation per swarm; gbest_reduce one workgroup per swarm;
-// pbest_update and ring_social one invocation per particle. Indices in Control are local to
-// the swarm.
+// pbest_update one invocation per particle of a chunk, ring_social one per particle;
+// gbest_gather one per (swarm, dimension) for each chunk. Indices in Control are local to the
+// swarm; positions and pbest are indexed within the chunk (particles first_particle ..
+// first_particle + particles), the other arrays batch-wide.
 // Invariants: the global best is the minimum of (fitness, index) in a total order (NaN last,
 // ties to the lowest index), so any reduction tree gives the CPU's answer; no float atomics.
 
@@ -31,6 +34,10 @@ struct BestsParams {
     has_target: u32,
     target_fitness: f32,
     swarms: u32,
+    first_particle: u32,
+    pad0: u32,
+    pad1: u32,
+    pad2: u32,
 }
 
 struct Swarms {
@@ -54,6 +61,7 @@ struct Control {
 @group(0) @binding(7) var<storage, read_write> social: array<u32>;
 @group(0) @binding(8) var<storage, read> swarm_of: array<u32>;
 @group(0) @binding(9) var<uniform> swarms: Swarms;
+@group(0) @binding(10) var<storage, read_write> gbest_rows: array<f32>;
 
 var<workgroup> best_f: array<f32, REDUCE_LANES>;
 var<workgroup> best_i: array<u32, REDUCE_LANES>;
@@ -82,10 +90,11 @@ fn begin_iteration(@builtin(global_invocation_id) gid: vec3<u32>) {
 
 @compute @workgroup_size(64)
 fn pbest_update(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    let i = gid.x + gid.y * nwg.x * 64u;
-    if i >= params.particles {
+    let local = gid.x + gid.y * nwg.x * 64u;
+    if local >= params.particles {
         return;
     }
+    let i = params.first_particle + local;
     if control[swarm_of[i]].done != 0u {
         return;
     }
@@ -93,8 +102,23 @@ fn pbest_update(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_work
     if f < pbest_fitness[i] {
         pbest_fitness[i] = f;
         for (var d = 0u; d < params.dims; d++) {
-            pbest[i * params.dims + d] = positions[i * params.dims + d];
+            pbest[local * params.dims + d] = positions[local * params.dims + d];
         }
+    }
+}
+
+// Copies each swarm's global best position into gbest_rows when it lies in this chunk.
+@compute @workgroup_size(64)
+fn gbest_gather(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let index = gid.x + gid.y * nwg.x * 64u;
+    let s = index / params.dims;
+    let d = index % params.dims;
+    if s >= params.swarms {
+        return;
+    }
+    let g = swarms.info[s].x + control[s].gbest_index;
+    if g >= params.first_particle && g < params.first_particle + params.particles {
+        gbest_rows[s * params.dims + d] = pbest[(g - params.first_particle) * params.dims + d];
     }
 }
 

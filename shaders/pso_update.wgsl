@@ -3,15 +3,20 @@
 //
 // Bindings (group 0):
 //   0 uniform  UpdateParams
-//   1 storage  positions: particles x dims (read_write)
-//   2 storage  velocities: particles x dims (read_write)
-//   3 storage  pbest: personal best positions, particles x dims (read)
+//   1 storage  positions: this chunk's particles x dims (read_write)
+//   2 storage  velocities: this chunk's particles x dims (read_write)
+//   3 storage  pbest: this chunk's personal best positions, particles x dims (read)
 //   4 storage  social: index of each particle's social best (ring topology) (read)
 //   5 storage  control: one Control per swarm (iteration already advanced; done: skipped) (read)
 //   6 storage  inertia: w of iteration i at [i % INERTIA_SLOTS] (read)
 //   7 storage  swarm_of: the swarm of each particle (read)
 //   8 uniform  Swarms: per swarm (first particle, particles, seed low, seed high)
-// Shape: one invocation per (particle, dimension pair), 64 per workgroup, 2-D grid.
+//   9 storage  gbest_rows: each swarm's global best position, swarms x dims (read; used when
+//              `gathered`, i.e. when the batch is cut into chunks and the global best's row may
+//              lie in another chunk's buffer; otherwise it is read from pbest directly)
+// Shape: one invocation per (particle, dimension pair) of the chunk, 64 per workgroup, 2-D grid.
+// Indices: positions, velocities and pbest within the chunk (particles first_particle ..
+// first_particle + particles of the batch); swarm_of and social batch-wide.
 // Invariants: (r1, r2) of dimension d are words 2(d mod 2), 2(d mod 2)+1 of the Philox draw
 // (pair d/2, particle index within its swarm, iteration, STREAM_UPDATE) under the swarm's seed,
 // so a swarm in a batch moves exactly as it would alone.
@@ -23,8 +28,8 @@ struct UpdateParams {
     dims: u32,
     pairs: u32,
     global_topology: u32,
-    pad_a: u32,
-    pad_b: u32,
+    first_particle: u32,
+    gathered: u32,
     zero: u32,
     inertia_slots: u32,
     c1: f32,
@@ -57,6 +62,7 @@ struct Swarms {
 @group(0) @binding(6) var<storage, read> inertia: array<f32>;
 @group(0) @binding(7) var<storage, read> swarm_of: array<u32>;
 @group(0) @binding(8) var<uniform> swarms: Swarms;
+@group(0) @binding(9) var<storage, read> gbest_rows: array<f32>;
 
 fn opaque_zero() -> u32 {
     return params.zero;
@@ -75,11 +81,12 @@ fn update_dimension(w: f32, x: f32, v: f32, p: f32, g: f32, r1: f32, r2: f32) ->
 @compute @workgroup_size(64)
 fn pso_update(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let index = gid.x + gid.y * nwg.x * 64u;
-    let particle = index / params.pairs;
+    let local = index / params.pairs;
     let pair = index % params.pairs;
-    if particle >= params.particles {
+    if local >= params.particles {
         return;
     }
+    let particle = params.first_particle + local;
     let swarm = swarm_of[particle];
     let c = control[swarm];
     if c.done != 0u {
@@ -94,13 +101,19 @@ fn pso_update(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgr
     for (var half = 0u; half < 2u; half++) {
         let d = 2u * pair + half;
         if d < params.dims {
-            let at = particle * params.dims + d;
+            let at = local * params.dims + d;
+            var social_best: f32;
+            if params.gathered != 0u {
+                social_best = gbest_rows[swarm * params.dims + d];
+            } else {
+                social_best = pbest[(g - params.first_particle) * params.dims + d];
+            }
             let xv = update_dimension(
                 w,
                 positions[at],
                 velocities[at],
                 pbest[at],
-                pbest[g * params.dims + d],
+                social_best,
                 unit_f32(words[2u * half]),
                 unit_f32(words[2u * half + 1u]),
             );

@@ -254,38 +254,101 @@ fn chunked_evaluation_equals_one_dispatch() {
     let (data, positions) = random_case(&mut StdRng::seed_from_u64(3), &[2, 20, 2], 90, 50, 2.0);
     let whole = g.evaluate(&net, &data, &positions).unwrap();
     // A binding of 7 particles forces 8 chunks.
-    let small = GpuBackend::new(None, false)
-        .unwrap()
-        .with_max_binding(7 * 102 * 4 + 4);
+    let small = tiny_bindings(7);
     let chunked = small.evaluate(&net, &data, &positions).unwrap();
     assert_eq!(whole, chunked);
     drop(g);
 }
 
+/// A backend of its own whose storage bindings hold `particles` particles of 2-20-2 at most.
+fn tiny_bindings(particles: u64) -> GpuBackend {
+    GpuBackend::new(None, false)
+        .unwrap()
+        .with_max_binding(particles * 102 * 4 + 4)
+}
+
 #[test]
-fn a_swarm_too_large_for_a_binding_is_refused_before_any_work() {
+fn a_swarm_larger_than_one_binding_runs_in_chunks_with_the_same_bits() {
     let Some(g) = gpu() else { return };
+    if !is_lavapipe(&g) {
+        return;
+    }
     drop(g);
-    let small = GpuBackend::new(None, false).unwrap().with_max_binding(4096);
+    // 45 particles in chunks of 7, and a batch of four swarms whose chunks cut across swarms.
+    let small = tiny_bindings(7);
+    let cpu = CpuBackend::new(2).unwrap();
+    let net = layout(&[2, 20, 2], 1.0, OutputActivation::Linear);
+    let (data, _) = random_case(&mut StdRng::seed_from_u64(14), &[2, 20, 2], 60, 0, 1.0);
+    let cfg = PsoConfig {
+        particles: 45,
+        iterations: 30,
+        bounds: Some((-3.0, 3.0)),
+        ..Default::default()
+    };
+    let (hc, sc) = run(&cpu, &net, &data, &cfg, None, &[30]);
+    let (hg, sg) = run(&small, &net, &data, &cfg, None, &[11, 19]);
+    assert_eq!(bits(&hc), bits(&hg), "histories differ");
+    assert_eq!(sc, sg, "final states differ");
+    let params: Vec<_> = [(5usize, 1u64), (12, 2), (9, 3), (20, 4)]
+        .iter()
+        .map(|&(particles, seed)| {
+            PsoConfig {
+                particles,
+                iterations: 20,
+                ..Default::default()
+            }
+            .swarm_params(seed)
+        })
+        .collect();
+    let batched = small.run_batch(&net, &data, &params).unwrap();
+    let alone = cpu.run_batch(&net, &data, &params).unwrap();
+    for (k, ((hb, sb), (ha, sa))) in batched.iter().zip(&alone).enumerate() {
+        assert_eq!(bits(hb), bits(ha), "swarm {k}: history");
+        assert_eq!(sb, sa, "swarm {k}: state");
+    }
+}
+
+fn expect_too_large(backend: &GpuBackend, cfg: &PsoConfig) -> (String, u64, u64) {
     let net = layout(&[2, 20, 2], 1.0, OutputActivation::Linear);
     let (data, _) = random_case(&mut StdRng::seed_from_u64(1), &[2, 20, 2], 10, 0, 1.0);
     let job = SwarmJob {
         layout: &net,
         train: &data,
-        params: PsoConfig::default().swarm_params(1),
+        params: cfg.swarm_params(1),
         resume: None,
     };
-    let result = small.start_swarm(job).map(|_| ());
-    match result {
+    match backend.start_swarm(job).map(|_| ()) {
         Err(BackendError::TooLarge {
-            needed, available, ..
-        }) => {
-            assert_eq!(needed, 45 * 102 * 4);
-            assert_eq!(available, 4096);
-        }
+            what,
+            needed,
+            available,
+        }) => (what, needed, available),
         Err(e) => panic!("expected TooLarge, got {e}"),
         Ok(()) => panic!("expected TooLarge, got a swarm"),
     }
+}
+
+#[test]
+fn a_particle_too_large_for_a_binding_is_refused_before_any_work() {
+    let Some(g) = gpu() else { return };
+    drop(g);
+    let small = GpuBackend::new(None, false).unwrap().with_max_binding(256);
+    let (what, needed, available) = expect_too_large(&small, &PsoConfig::default());
+    assert!(what.contains("one particle"), "{what}");
+    assert_eq!((needed, available), (102 * 4, 256));
+}
+
+#[test]
+fn a_ring_swarm_past_one_binding_is_refused_before_any_work() {
+    let Some(g) = gpu() else { return };
+    drop(g);
+    let cfg = PsoConfig {
+        topology: TopologyConfig::Ring { radius: 1 },
+        ..Default::default()
+    };
+    let (what, needed, available) = expect_too_large(&tiny_bindings(7), &cfg);
+    assert!(what.contains("ring topology"), "{what}");
+    assert_eq!((needed, available), (45 * 102 * 4, 7 * 102 * 4 + 4));
 }
 
 #[test]

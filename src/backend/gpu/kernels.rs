@@ -67,6 +67,8 @@ pub struct Kernels {
     pub gbest_reduce: wgpu::ComputePipeline,
     /// Ring social bests.
     pub ring_social: wgpu::ComputePipeline,
+    /// Each swarm's global-best row, out of the chunk that holds it.
+    pub gbest_gather: wgpu::ComputePipeline,
     /// SCARA joint step response and W(K): one invocation per particle.
     pub scara_pid: wgpu::ComputePipeline,
 }
@@ -102,6 +104,7 @@ impl Kernels {
             pbest_update: pipeline("pbest-update", &bests, "pbest_update"),
             gbest_reduce: pipeline("gbest-reduce", &bests, "gbest_reduce"),
             ring_social: pipeline("ring-social", &bests, "ring_social"),
+            gbest_gather: pipeline("gbest-gather", &bests, "gbest_gather"),
             scara_pid: pipeline("scara-pid", &pid, "scara_pid"),
             eval_module: eval,
         };

@@ -6,6 +6,11 @@
 //! A batch holds several swarms that share a network, data and settings but not necessarily
 //! seeds or sizes: their particles are laid end to end and every kernel looks up its particle's
 //! swarm, so one dispatch serves them all and each swarm moves exactly as it would alone.
+//!
+//! Positions, velocities and personal bests larger than one storage binding are cut into chunks
+//! of whole particles, a buffer each; the per-particle kernels run once per chunk, and each
+//! swarm's global-best row is gathered into a small buffer after every reduction, since the
+//! update of one chunk may need a row that lies in another.
 
 use psonn_fallback::pso_update::initial_position;
 use psonn_fallback::{philox, SwarmParams, SwarmState, Topology};
@@ -22,18 +27,26 @@ use crate::net::MlpLayout;
 /// Iterations per submission; also the size of the history and inertia rings.
 pub const HISTORY_SLOTS: u32 = 256;
 
-/// Dispatch grids, fixed for the batch's life.
-struct Grids {
-    /// One invocation per (particle, dimension pair).
-    update: (u32, u32),
-    /// One invocation per particle.
-    particles: (u32, u32),
-}
-
-struct Groups {
-    begin: wgpu::BindGroup,
+/// Particles `first .. first + len` of the batch, with their own buffers and bind groups.
+struct Chunk {
+    len: usize,
+    positions: wgpu::Buffer,
+    velocities: wgpu::Buffer,
+    pbest: wgpu::Buffer,
+    eval: EvalPass,
     update: wgpu::BindGroup,
     bests: wgpu::BindGroup,
+    /// Copies the global-best rows out of this chunk (only when the batch has several chunks).
+    gather: Option<wgpu::BindGroup>,
+    /// One invocation per (particle, dimension pair).
+    update_grid: (u32, u32),
+    /// One invocation per particle.
+    particles_grid: (u32, u32),
+}
+
+/// Bind groups of the batch-wide kernels.
+struct Groups {
+    begin: wgpu::BindGroup,
     gbest: wgpu::BindGroup,
     ring: wgpu::BindGroup,
 }
@@ -48,17 +61,16 @@ pub struct GpuBatch<'a> {
     /// First particle of each swarm.
     firsts: Vec<usize>,
     dims: usize,
-    /// The network evaluation, in the kernel shape chosen for the batch's size.
-    eval: EvalPass,
-    positions: wgpu::Buffer,
-    velocities: wgpu::Buffer,
-    pbest: wgpu::Buffer,
+    chunks: Vec<Chunk>,
     pbest_fitness: wgpu::Buffer,
     control: wgpu::Buffer,
     history: wgpu::Buffer,
     inertia: wgpu::Buffer,
     groups: Groups,
-    grids: Grids,
+    /// One invocation per particle of the batch.
+    particles_grid: (u32, u32),
+    /// One invocation per (swarm, dimension).
+    gather_grid: (u32, u32),
     host: Vec<Control>,
 }
 
@@ -126,10 +138,27 @@ impl<'a> GpuBatch<'a> {
             })
             .collect();
         let total: usize = sizes.iter().sum();
-        backend.fits("the swarms' positions", (total * dims * 4) as u64)?;
+        let (global, radius) = match first.topology {
+            Topology::Global => (1, 0),
+            Topology::Ring { radius } => (0, radius),
+        };
+        let row_bytes = (dims * 4) as u64;
+        backend.fits("one particle's position", row_bytes)?;
+        let per_chunk = ((backend.max_binding / row_bytes) as usize).max(1);
+        if total > per_chunk && global == 0 {
+            return Err(BackendError::TooLarge {
+                what: format!(
+                    "the swarms' positions with the ring topology, whose neighbours are read across the whole swarm (one GPU storage binding on {}; the global topology is cut into chunks)",
+                    backend.ctx.adapter.name
+                ),
+                needed: total as u64 * row_bytes,
+                available: backend.max_binding,
+            });
+        }
+        backend.fits("the swarms' fitness values", (total * 4) as u64)?;
         backend.fits("the training inputs", (data.x.len() * 4) as u64)?;
         backend.fits("the training targets", (data.y.len() * 4) as u64)?;
-        let shape = backend.eval_shape(layout, total, data.len)?;
+        let shape = backend.eval_shape(layout, total.min(per_chunk), data.len)?;
         let ctx = &backend.ctx;
         let mut resumed = vec![false; params.len()];
         let states: Vec<SwarmState> = params
@@ -178,9 +207,9 @@ impl<'a> GpuBatch<'a> {
                 (p.seed >> 32) as u32,
             ];
         }
-        let positions = storage(ctx, "positions", bytes_of(&cat(&|s| &s.positions)));
-        let velocities = storage(ctx, "velocities", bytes_of(&cat(&|s| &s.velocities)));
-        let pbest = storage(ctx, "pbest", bytes_of(&cat(&|s| &s.pbest_positions)));
+        let all_positions = cat(&|s| &s.positions);
+        let all_velocities = cat(&|s| &s.velocities);
+        let all_pbest = cat(&|s| &s.pbest_positions);
         let pbest_fitness = storage(ctx, "pbest-fitness", bytes_of(&cat(&|s| &s.pbest_fitness)));
         let fitness = storage(ctx, "fitness", &vec![0u8; total * 4]);
         let social = storage(ctx, "social", &vec![0u8; total * 4]);
@@ -193,36 +222,12 @@ impl<'a> GpuBatch<'a> {
             &vec![0u8; params.len() * HISTORY_SLOTS as usize * 4],
         );
         let inertia = storage(ctx, "inertia", &vec![0u8; HISTORY_SLOTS as usize * 4]);
+        let gbest_rows = storage(ctx, "gbest-rows", &vec![0u8; params.len() * dims * 4]);
         let xs = storage(ctx, "xs", &padded(&data.x));
         let ys = storage(ctx, "ys", &padded(&data.y));
-        let eval_params = uniform(
-            ctx,
-            "eval-params",
-            bytemuck::bytes_of(&GpuBackend::eval_params(layout, total as u32, 0, data.len)),
-        );
-        let (global, radius) = match first.topology {
-            Topology::Global => (1, 0),
-            Topology::Ring { radius } => (0, radius),
-        };
-        let update_params = UpdateParams {
-            particles: total as u32,
-            dims: dims as u32,
-            pairs: dims.div_ceil(2) as u32,
-            global_topology: global,
-            pad_a: 0,
-            pad_b: 0,
-            zero: 0,
-            inertia_slots: HISTORY_SLOTS,
-            c1: first.c1,
-            c2: first.c2,
-            v_max: first.v_max,
-            x_min: first.x_min,
-            x_max: first.x_max,
-            pad: [0; 3],
-        };
-        let update_params = uniform(ctx, "update-params", bytemuck::bytes_of(&update_params));
-        let bests_params = BestsParams {
-            particles: total as u32,
+        let gathered = total > per_chunk;
+        let bests_params = |first_particle: usize, particles: usize| BestsParams {
+            particles: particles as u32,
             dims: dims as u32,
             total_iterations: first.iterations,
             history_slots: HISTORY_SLOTS,
@@ -230,33 +235,72 @@ impl<'a> GpuBatch<'a> {
             has_target: first.target_fitness.is_some() as u32,
             target: first.target_fitness.unwrap_or(0.0),
             swarms: params.len() as u32,
+            first_particle: first_particle as u32,
+            pad: [0; 3],
         };
-        let bests_params = uniform(ctx, "bests-params", bytemuck::bytes_of(&bests_params));
-        let eval = EvalPass::new(
-            backend,
-            shape,
-            layout.numerics,
-            total as u32,
-            data.len,
-            &EvalBuffers {
-                params: &eval_params,
-                positions: &positions,
-                xs: &xs,
-                ys: &ys,
-                fitness: &fitness,
-                control: &control,
-                swarm_of: &swarm_of,
-            },
-        )?;
+        let batch_bests = uniform(
+            ctx,
+            "bests-params",
+            bytemuck::bytes_of(&bests_params(0, total)),
+        );
         let k = &backend.kernels;
-        let groups = Groups {
-            begin: bind(
+        let max = ctx.device.limits().max_compute_workgroups_per_dimension;
+        let mut chunks = Vec::new();
+        for start in (0..total).step_by(per_chunk) {
+            let len = per_chunk.min(total - start);
+            let rows = start * dims..(start + len) * dims;
+            let positions = storage(ctx, "positions", bytes_of(&all_positions[rows.clone()]));
+            let velocities = storage(ctx, "velocities", bytes_of(&all_velocities[rows.clone()]));
+            let pbest = storage(ctx, "pbest", bytes_of(&all_pbest[rows]));
+            let eval_params = uniform(
                 ctx,
-                "begin-iteration",
-                &k.begin_iteration,
-                &[(0, &bests_params), (5, &control)],
-            ),
-            update: bind(
+                "eval-params",
+                bytemuck::bytes_of(&GpuBackend::eval_params(
+                    layout,
+                    len as u32,
+                    start as u32,
+                    data.len,
+                )),
+            );
+            let eval = EvalPass::new(
+                backend,
+                shape,
+                layout.numerics,
+                len as u32,
+                data.len,
+                &EvalBuffers {
+                    params: &eval_params,
+                    positions: &positions,
+                    xs: &xs,
+                    ys: &ys,
+                    fitness: &fitness,
+                    control: &control,
+                    swarm_of: &swarm_of,
+                },
+            )?;
+            let update_params = UpdateParams {
+                particles: len as u32,
+                dims: dims as u32,
+                pairs: dims.div_ceil(2) as u32,
+                global_topology: global,
+                first_particle: start as u32,
+                gathered: gathered as u32,
+                zero: 0,
+                inertia_slots: HISTORY_SLOTS,
+                c1: first.c1,
+                c2: first.c2,
+                v_max: first.v_max,
+                x_min: first.x_min,
+                x_max: first.x_max,
+                pad: [0; 3],
+            };
+            let update_params = uniform(ctx, "update-params", bytemuck::bytes_of(&update_params));
+            let chunk_bests = uniform(
+                ctx,
+                "bests-params",
+                bytemuck::bytes_of(&bests_params(start, len)),
+            );
+            let update = bind(
                 ctx,
                 "pso-update",
                 &k.pso_update,
@@ -270,14 +314,15 @@ impl<'a> GpuBatch<'a> {
                     (6, &inertia),
                     (7, &swarm_of),
                     (8, &swarms),
+                    (9, &gbest_rows),
                 ],
-            ),
-            bests: bind(
+            );
+            let bests = bind(
                 ctx,
                 "pbest-update",
                 &k.pbest_update,
                 &[
-                    (0, &bests_params),
+                    (0, &chunk_bests),
                     (1, &positions),
                     (2, &fitness),
                     (3, &pbest),
@@ -285,13 +330,48 @@ impl<'a> GpuBatch<'a> {
                     (5, &control),
                     (8, &swarm_of),
                 ],
+            );
+            let gather = gathered.then(|| {
+                bind(
+                    ctx,
+                    "gbest-gather",
+                    &k.gbest_gather,
+                    &[
+                        (0, &chunk_bests),
+                        (3, &pbest),
+                        (5, &control),
+                        (9, &swarms),
+                        (10, &gbest_rows),
+                    ],
+                )
+            });
+            let n = len as u32;
+            chunks.push(Chunk {
+                len,
+                positions,
+                velocities,
+                pbest,
+                eval,
+                update,
+                bests,
+                gather,
+                update_grid: grid((n * dims.div_ceil(2) as u32).div_ceil(64), max),
+                particles_grid: grid(n.div_ceil(64), max),
+            });
+        }
+        let groups = Groups {
+            begin: bind(
+                ctx,
+                "begin-iteration",
+                &k.begin_iteration,
+                &[(0, &batch_bests), (5, &control)],
             ),
             gbest: bind(
                 ctx,
                 "gbest-reduce",
                 &k.gbest_reduce,
                 &[
-                    (0, &bests_params),
+                    (0, &batch_bests),
                     (4, &pbest_fitness),
                     (5, &control),
                     (6, &history),
@@ -303,7 +383,7 @@ impl<'a> GpuBatch<'a> {
                 "ring-social",
                 &k.ring_social,
                 &[
-                    (0, &bests_params),
+                    (0, &batch_bests),
                     (4, &pbest_fitness),
                     (7, &social),
                     (8, &swarm_of),
@@ -317,23 +397,14 @@ impl<'a> GpuBatch<'a> {
             sizes,
             firsts,
             dims,
-            eval,
-            positions,
-            velocities,
-            pbest,
+            chunks,
             pbest_fitness,
             control,
             history,
             inertia,
             groups,
-            grids: {
-                let max = ctx.device.limits().max_compute_workgroups_per_dimension;
-                let total = total as u32;
-                Grids {
-                    update: grid((total * dims.div_ceil(2) as u32).div_ceil(64), max),
-                    particles: grid(total.div_ceil(64), max),
-                }
-            },
+            particles_grid: grid((total as u32).div_ceil(64), max),
+            gather_grid: grid(((params.len() * dims) as u32).div_ceil(64), max),
             host,
         };
         let mut encoder = ctx.device.create_command_encoder(&Default::default());
@@ -350,9 +421,10 @@ impl<'a> GpuBatch<'a> {
             let mut pass = encoder.begin_compute_pass(&Default::default());
             batch.dispatch_gbest(&mut pass);
         }
-        if global == 0 {
+        {
+            // Resumed swarms too: their rows and ring neighbours are not on the device yet.
             let mut pass = encoder.begin_compute_pass(&Default::default());
-            batch.dispatch_ring(&mut pass);
+            batch.dispatch_social(&mut pass);
         }
         batch.host = batch.read_control(encoder)?;
         Ok(batch)
@@ -363,7 +435,9 @@ impl<'a> GpuBatch<'a> {
     }
 
     fn dispatch_eval(&self, pass: &mut wgpu::ComputePass<'_>) {
-        self.eval.encode(pass);
+        for c in &self.chunks {
+            c.eval.encode(pass);
+        }
     }
 
     fn dispatch_gbest(&self, pass: &mut wgpu::ComputePass<'_>) {
@@ -372,33 +446,46 @@ impl<'a> GpuBatch<'a> {
         pass.dispatch_workgroups(self.sizes.len() as u32, 1, 1);
     }
 
-    fn dispatch_ring(&self, pass: &mut wgpu::ComputePass<'_>) {
-        pass.set_pipeline(&self.backend.kernels.ring_social);
-        pass.set_bind_group(0, &self.groups.ring, &[]);
-        let (x, y) = self.grids.particles;
-        pass.dispatch_workgroups(x, y, 1);
+    /// What the next update reads of the other particles: the ring social bests, or (with
+    /// several chunks) each swarm's global-best row.
+    fn dispatch_social(&self, pass: &mut wgpu::ComputePass<'_>) {
+        let k = &self.backend.kernels;
+        if matches!(self.params.topology, Topology::Ring { .. }) {
+            pass.set_pipeline(&k.ring_social);
+            pass.set_bind_group(0, &self.groups.ring, &[]);
+            let (x, y) = self.particles_grid;
+            pass.dispatch_workgroups(x, y, 1);
+        }
+        for c in &self.chunks {
+            if let Some(gather) = &c.gather {
+                pass.set_pipeline(&k.gbest_gather);
+                pass.set_bind_group(0, gather, &[]);
+                let (x, y) = self.gather_grid;
+                pass.dispatch_workgroups(x, y, 1);
+            }
+        }
     }
 
     /// One synchronous iteration of every swarm: advance the counters, move, evaluate, personal
-    /// bests, global bests, ring social bests. A swarm whose control word says done is skipped.
+    /// bests, global bests, social bests. A swarm whose control word says done is skipped.
     fn encode_iteration(&self, pass: &mut wgpu::ComputePass<'_>) {
         let k = &self.backend.kernels;
         pass.set_pipeline(&k.begin_iteration);
         pass.set_bind_group(0, &self.groups.begin, &[]);
         pass.dispatch_workgroups((self.sizes.len() as u32).div_ceil(64), 1, 1);
         pass.set_pipeline(&k.pso_update);
-        pass.set_bind_group(0, &self.groups.update, &[]);
-        let (x, y) = self.grids.update;
-        pass.dispatch_workgroups(x, y, 1);
+        for c in &self.chunks {
+            pass.set_bind_group(0, &c.update, &[]);
+            pass.dispatch_workgroups(c.update_grid.0, c.update_grid.1, 1);
+        }
         self.dispatch_eval(pass);
         pass.set_pipeline(&k.pbest_update);
-        pass.set_bind_group(0, &self.groups.bests, &[]);
-        let (x, y) = self.grids.particles;
-        pass.dispatch_workgroups(x, y, 1);
-        self.dispatch_gbest(pass);
-        if matches!(self.params.topology, Topology::Ring { .. }) {
-            self.dispatch_ring(pass);
+        for c in &self.chunks {
+            pass.set_bind_group(0, &c.bests, &[]);
+            pass.dispatch_workgroups(c.particles_grid.0, c.particles_grid.1, 1);
         }
+        self.dispatch_gbest(pass);
+        self.dispatch_social(pass);
     }
 
     fn read_control(&self, encoder: wgpu::CommandEncoder) -> Result<Vec<Control>, BackendError> {
@@ -504,27 +591,30 @@ impl<'a> GpuBatch<'a> {
     pub fn states(&mut self) -> Result<Vec<SwarmState>, BackendError> {
         let ctx = &self.backend.ctx;
         let total = self.total() as usize;
-        let bytes = (total * self.dims * 4) as u64;
+        let mut copies: Vec<(&wgpu::Buffer, u64)> = vec![
+            (&self.pbest_fitness, (total * 4) as u64),
+            (&self.control, (self.sizes.len() * 16) as u64),
+        ];
+        for c in &self.chunks {
+            let bytes = (c.len * self.dims * 4) as u64;
+            copies.extend([
+                (&c.positions, bytes),
+                (&c.velocities, bytes),
+                (&c.pbest, bytes),
+            ]);
+        }
         let encoder = ctx.device.create_command_encoder(&Default::default());
-        let out = read_back(
-            ctx,
-            encoder,
-            &[
-                (&self.positions, bytes),
-                (&self.velocities, bytes),
-                (&self.pbest, bytes),
-                (&self.pbest_fitness, (total * 4) as u64),
-                (&self.control, (self.sizes.len() * 16) as u64),
-            ],
-        )?;
+        let out = read_back(ctx, encoder, &copies)?;
         let floats = |b: &[u8]| -> Vec<f32> { bytemuck::pod_collect_to_vec(b) };
-        let (pos, vel, pb, pf) = (
-            floats(&out[0]),
-            floats(&out[1]),
-            floats(&out[2]),
-            floats(&out[3]),
-        );
-        let control: Vec<Control> = bytemuck::pod_collect_to_vec(&out[4]);
+        let pf = floats(&out[0]);
+        let control: Vec<Control> = bytemuck::pod_collect_to_vec(&out[1]);
+        // The chunks laid end to end again: whole-batch positions, velocities, personal bests.
+        let (mut pos, mut vel, mut pb) = (Vec::new(), Vec::new(), Vec::new());
+        for arrays in out[2..].chunks_exact(3) {
+            pos.extend(floats(&arrays[0]));
+            vel.extend(floats(&arrays[1]));
+            pb.extend(floats(&arrays[2]));
+        }
         let d = self.dims;
         Ok((0..self.sizes.len())
             .map(|k| {

@@ -26,8 +26,8 @@ pub struct UpdateParams {
     pub dims: u32,
     pub pairs: u32,
     pub global_topology: u32,
-    pub pad_a: u32,
-    pub pad_b: u32,
+    pub first_particle: u32,
+    pub gathered: u32,
     pub zero: u32,
     pub inertia_slots: u32,
     pub c1: f32,
@@ -50,6 +50,8 @@ pub struct BestsParams {
     pub has_target: u32,
     pub target: f32,
     pub swarms: u32,
+    pub first_particle: u32,
+    pub pad: [u32; 3],
 }
 
 /// Most swarms in one batch (the `Swarms` uniform's array length in the shaders).
