@@ -18,6 +18,10 @@
 //   mlp_eval_threads  one invocation per particle, the lanes in a private array
 //   mlp_eval_split    one workgroup per (particle, segment), then mlp_eval_combine, one
 //                     invocation per particle, adds the segment sums
+//   mlp_eval_wide     one workgroup per particle, the samples one after another, each layer's
+//                     neurons spread over the lanes, activations in workgroup memory (layers
+//                     wider than MAX_WIDTH; the host sizes WIDE_EVEN and WIDE_ODD, the widest
+//                     layer at an even and at an odd position, by rewriting their lines)
 // Grids are 2-D (x + y * num_workgroups.x).
 // Invariants (the canonical order of reduce.rs): samples are cut into segments of SEGMENT; in a
 // segment lane t sums samples t, t + LANES, ... in order; the lanes are tree-summed (t, t + s),
@@ -27,6 +31,8 @@
 const LANES: u32 = 64u;
 const MAX_WIDTH: u32 = 64u;
 const SEGMENT: u32 = 1024u;
+const WIDE_EVEN: u32 = 64u;
+const WIDE_ODD: u32 = 64u;
 
 struct EvalParams {
     particles: u32,
@@ -58,6 +64,9 @@ struct Control {
 
 var<workgroup> partial: array<f32, LANES>;
 var<workgroup> wg_done: u32;
+// mlp_eval_wide's activations: layer l's outputs in act_odd when l is odd (inputs: l = 0).
+var<workgroup> act_even: array<f32, WIDE_EVEN>;
+var<workgroup> act_odd: array<f32, WIDE_ODD>;
 
 fn opaque_zero() -> u32 {
     return params.zero;
@@ -246,4 +255,93 @@ fn mlp_eval_combine(
         total = total + segment_sums[local * n + seg];
     }
     fitness[params.first_particle + local] = opaque(0.5 * total);
+}
+
+fn wide_load(odd: bool, i: u32) -> f32 {
+    if odd {
+        return act_odd[i];
+    }
+    return act_even[i];
+}
+
+fn wide_store(odd: bool, i: u32, v: f32) {
+    if odd {
+        act_odd[i] = v;
+    } else {
+        act_even[i] = v;
+    }
+}
+
+// Workgroup per particle for wide layers: for each sample in order, layer by layer, lane t
+// computes neurons t, t + LANES, ... with sample_error's arithmetic, reading the previous
+// layer from workgroup memory; the lane that owns the sample's slot (s mod LANES) adds its
+// squared error, so the lanes and the tree are the canonical sum's.
+@compute @workgroup_size(64)
+fn mlp_eval_wide(
+    @builtin(workgroup_id) wid: vec3<u32>,
+    @builtin(num_workgroups) nwg: vec3<u32>,
+    @builtin(local_invocation_index) lane: u32,
+) {
+    let local = wid.x + wid.y * nwg.x;
+    if workgroup_skipped(local, lane) {
+        return;
+    }
+    let base = local * params.dims;
+    let n_in0 = layer_size(0u);
+    let last = params.weight_layers;
+    let n_out_last = layer_size(last);
+    var total = 0.0;
+    for (var seg = 0u; seg < segments(); seg++) {
+        var acc = 0.0;
+        let end = min(params.samples, (seg + 1u) * SEGMENT);
+        for (var s = seg * SEGMENT; s < end; s++) {
+            for (var i = lane; i < n_in0; i += LANES) {
+                act_even[i] = xs[s * n_in0 + i];
+            }
+            workgroupBarrier();
+            var offset = base;
+            for (var l = 0u; l < last; l++) {
+                let n_in = layer_size(l);
+                let n_out = layer_size(l + 1u);
+                let sigmoid = l + 1u < last || params.out_sigmoid != 0u;
+                let odd_in = l % 2u == 1u;
+                for (var j = lane; j < n_out; j += LANES) {
+                    let row = offset + j * (n_in + 1u);
+                    var v = opaque(positions[row] * wide_load(odd_in, 0u));
+                    for (var i = 1u; i < n_in; i++) {
+                        v = madd(positions[row + i], wide_load(odd_in, i), v);
+                    }
+                    let net = v - positions[row + n_in];
+                    // eq. (3) hidden, eq. (4) linear output.
+                    if sigmoid {
+                        wide_store(!odd_in, j, det_sigmoid(params.gain, net));
+                    } else {
+                        wide_store(!odd_in, j, net);
+                    }
+                }
+                workgroupBarrier();
+                offset += (n_in + 1u) * n_out;
+            }
+            if lane == s % LANES {
+                let odd_out = last % 2u == 1u;
+                let e0 = wide_load(odd_out, 0u) - ys[s * n_out_last];
+                var e2 = opaque(e0 * e0);
+                for (var k = 1u; k < n_out_last; k++) {
+                    let e = wide_load(odd_out, k) - ys[s * n_out_last + k];
+                    e2 = madd(e, e, e2);
+                }
+                acc = acc + e2;
+            }
+            // The next sample's inputs overwrite what this one's error read.
+            workgroupBarrier();
+        }
+        partial[lane] = acc;
+        workgroup_tree(lane);
+        if lane == 0u {
+            total = total + partial[0];
+        }
+    }
+    if lane == 0u {
+        fitness[params.first_particle + local] = opaque(0.5 * total);
+    }
 }

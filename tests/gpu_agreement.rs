@@ -352,15 +352,25 @@ fn a_ring_swarm_past_one_binding_is_refused_before_any_work() {
 }
 
 #[test]
-fn layers_wider_than_the_kernels_are_refused_clearly() {
+fn layers_of_every_width_the_cpu_takes_agree() {
     let Some(g) = gpu() else { return };
-    let net = layout(&[2, 65, 2], 1.0, OutputActivation::Linear);
-    let (data, positions) = random_case(&mut StdRng::seed_from_u64(1), &[2, 65, 2], 10, 2, 1.0);
-    let e = g.evaluate(&net, &data, &positions).unwrap_err().to_string();
-    assert!(
-        e.contains("at most 64 neurons") && e.contains("--backend cpu"),
-        "{e}"
-    );
+    let cpu = CpuBackend::new(2).unwrap();
+    let mut rng = StdRng::seed_from_u64(9);
+    // One case per compiled width (64, 256, 1024, 4096), each just past the narrower one; few
+    // samples, so one invocation stays under lavapipe's loop cap.
+    let cases: [(&[usize], usize); 4] = [
+        (&[2, 65, 2], 70),
+        (&[1, 300, 1], 5),
+        (&[2, 1025, 1], 3),
+        (&[3, 4096, 2], 2),
+    ];
+    for (layers, samples) in cases {
+        let net = layout(layers, 1.0, OutputActivation::Sigmoid);
+        let (data, positions) = random_case(&mut rng, layers, samples, 3, 2.0);
+        let c = cpu.evaluate(&net, &data, &positions).unwrap();
+        let d = g.evaluate(&net, &data, &positions).unwrap();
+        assert_fitness_agrees(&g, &c, &d, &format!("{layers:?}"));
+    }
 }
 
 fn run(

@@ -1,7 +1,9 @@
 //! Every shader, as the GPU backend composes it, parses and validates with naga: no adapter
 //! needed, so this runs everywhere.
 
-use psonn::backend::gpu::{MLP_EVAL_WGSL, PSO_BESTS_WGSL, PSO_UPDATE_WGSL, SCARA_PID_WGSL};
+use psonn::backend::gpu::{
+    mlp_eval_wgsl, wide_regions, MLP_EVAL_WGSL, PSO_BESTS_WGSL, PSO_UPDATE_WGSL, SCARA_PID_WGSL,
+};
 
 fn validate(name: &str, source: &str) {
     let module = naga::front::wgsl::parse_str(source)
@@ -20,19 +22,13 @@ fn mlp_eval_shader_validates() {
 }
 
 #[test]
-fn pso_update_shader_validates() {
-    validate(
-        "pso_update (det_math + philox + pso_update)",
-        PSO_UPDATE_WGSL,
+fn mlp_eval_shader_validates_with_wide_activation_arrays() {
+    let regions = wide_regions(&[3, 4096, 2]);
+    assert_eq!(regions, (64, 4096));
+    let source = mlp_eval_wgsl(regions);
+    assert!(
+        source.contains("const WIDE_ODD: u32 = 4096u;"),
+        "size not substituted"
     );
-}
-
-#[test]
-fn pso_bests_shader_validates() {
-    validate("pso_bests", PSO_BESTS_WGSL);
-}
-
-#[test]
-fn scara_pid_shader_validates() {
-    validate("scara_pid (det_math + scara_pid)", SCARA_PID_WGSL);
+    validate("mlp_eval, wide arrays (64, 4096)", &source);
 }

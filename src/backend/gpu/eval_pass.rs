@@ -4,11 +4,11 @@
 use psonn_fallback::reduce::SEGMENT;
 
 use super::buffers::{bind, grid, storage_empty};
-use super::kernels::EvalEntry;
+use super::kernels::{wide_regions, EvalEntry};
 use super::shape::EvalShape;
 use super::GpuBackend;
 use crate::error::BackendError;
-use crate::net::Numerics;
+use crate::net::MlpLayout;
 
 /// The buffers an evaluation reads and writes (bindings 0–6 of `mlp_eval.wgsl`).
 pub struct EvalBuffers<'b> {
@@ -40,18 +40,27 @@ pub struct EvalPass {
 }
 
 impl EvalPass {
-    /// The evaluation of `particles` particles on `samples` samples in `shape`.
+    /// The evaluation of `particles` particles of `layout` on `samples` samples in `shape`.
     pub fn new(
         backend: &GpuBackend,
         shape: EvalShape,
-        numerics: Numerics,
+        layout: &MlpLayout,
         particles: u32,
         samples: usize,
         b: &EvalBuffers<'_>,
     ) -> Result<Self, BackendError> {
         let ctx = &backend.ctx;
         let max = ctx.device.limits().max_compute_workgroups_per_dimension;
-        let pipeline = |entry| backend.kernels.mlp_eval(&ctx.device, entry, numerics);
+        // Only the wide kernel's module depends on the widths.
+        let regions = match shape {
+            EvalShape::Wide => wide_regions(&layout.layers),
+            _ => (64, 64),
+        };
+        let pipeline = |entry| {
+            backend
+                .kernels
+                .mlp_eval(&ctx.device, entry, layout.numerics, regions)
+        };
         // The bindings every entry but the combining one reads.
         let network = [
             (0, b.params),
@@ -80,6 +89,7 @@ impl EvalPass {
             EvalShape::WorkgroupPerParticle => {
                 vec![step(EvalEntry::Workgroups, &[(4, b.fitness)], particles)?]
             }
+            EvalShape::Wide => vec![step(EvalEntry::Wide, &[(4, b.fitness)], particles)?],
             EvalShape::ThreadPerParticle => vec![step(
                 EvalEntry::Threads,
                 &[(4, b.fitness)],

@@ -7,11 +7,49 @@ use std::sync::Mutex;
 use crate::error::BackendError;
 use crate::net::Numerics;
 
-/// `shaders/mlp_eval.wgsl` with its math prepended.
+/// `shaders/mlp_eval.wgsl` with its math prepended, its wide kernel's workgroup arrays at their
+/// smallest.
 pub const MLP_EVAL_WGSL: &str = concat!(
     include_str!("../../../shaders/det_math.wgsl"),
     include_str!("../../../shaders/mlp_eval.wgsl")
 );
+
+/// The widest layer the per-invocation kernels (`workgroup`, `thread`, `split`) take: their
+/// activations are private arrays of this size (`MAX_WIDTH` in the shader). Wider nets take the
+/// `wide` kernel, whose activations live in workgroup memory. (Private arrays of 1,024 took
+/// lavapipe 8 s to compile, of 4,096 minutes.)
+pub const MAX_PRIVATE_WIDTH: usize = 64;
+
+/// The sizes of the wide kernel's two activation arrays for `layers`: the widest layer at an even
+/// position (inputs included) and at an odd one, rounded up to a multiple of 64 so that nearby
+/// sizes share a compiled module.
+pub fn wide_regions(layers: &[usize]) -> (usize, usize) {
+    let widest = |parity: usize| {
+        let w = layers
+            .iter()
+            .skip(parity)
+            .step_by(2)
+            .copied()
+            .max()
+            .unwrap_or(1);
+        w.div_ceil(64).max(1) * 64
+    };
+    (widest(0), widest(1))
+}
+
+/// `mlp_eval.wgsl` with the wide kernel's activation arrays of `regions` (even, odd) floats.
+pub fn mlp_eval_wgsl(regions: (usize, usize)) -> String {
+    MLP_EVAL_WGSL
+        .replace(
+            "const WIDE_EVEN: u32 = 64u;",
+            &format!("const WIDE_EVEN: u32 = {}u;", regions.0),
+        )
+        .replace(
+            "const WIDE_ODD: u32 = 64u;",
+            &format!("const WIDE_ODD: u32 = {}u;", regions.1),
+        )
+}
+
 /// `shaders/pso_update.wgsl` with its math and random numbers prepended.
 pub const PSO_UPDATE_WGSL: &str = concat!(
     include_str!("../../../shaders/det_math.wgsl"),
@@ -37,6 +75,8 @@ pub enum EvalEntry {
     Split,
     /// Adds the segment sums of `Split`.
     Combine,
+    /// One workgroup per particle, neurons over the lanes.
+    Wide,
 }
 
 impl EvalEntry {
@@ -46,17 +86,22 @@ impl EvalEntry {
             Self::Threads => "mlp_eval_threads",
             Self::Split => "mlp_eval_split",
             Self::Combine => "mlp_eval_combine",
+            Self::Wide => "mlp_eval_wide",
         }
     }
 }
 
+#[derive(Default)]
+struct EvalCache {
+    modules: HashMap<(usize, usize), wgpu::ShaderModule>,
+    pipelines: HashMap<(EvalEntry, Numerics, (usize, usize)), wgpu::ComputePipeline>,
+}
+
 /// Every pipeline of a PSO-NN run.
 pub struct Kernels {
-    /// `mlp_eval.wgsl`, compiled.
-    eval_module: wgpu::ShaderModule,
-    /// Its pipelines by entry point and numerics (FUSED = true for the fast ones), built on first
-    /// use.
-    eval_pipelines: Mutex<HashMap<(EvalEntry, Numerics), wgpu::ComputePipeline>>,
+    /// `mlp_eval.wgsl` compiled per size of the wide kernel's arrays, and its pipelines by entry
+    /// point, numerics (FUSED = true for the fast ones) and those sizes, all built on first use.
+    eval: Mutex<EvalCache>,
     /// eqs. (1)–(2): one invocation per (particle, dimension pair).
     pub pso_update: wgpu::ComputePipeline,
     /// Advances the iteration counter unless the run is done.
@@ -83,7 +128,6 @@ impl Kernels {
                 source: wgpu::ShaderSource::Wgsl(source.into()),
             })
         };
-        let eval = module("mlp-eval", MLP_EVAL_WGSL);
         let update = module("pso-update", PSO_UPDATE_WGSL);
         let bests = module("pso-bests", PSO_BESTS_WGSL);
         let pid = module("scara-pid", SCARA_PID_WGSL);
@@ -98,7 +142,7 @@ impl Kernels {
             })
         };
         let kernels = Self {
-            eval_pipelines: Mutex::new(HashMap::new()),
+            eval: Mutex::new(EvalCache::default()),
             pso_update: pipeline("pso-update", &update, "pso_update"),
             begin_iteration: pipeline("begin-iteration", &bests, "begin_iteration"),
             pbest_update: pipeline("pbest-update", &bests, "pbest_update"),
@@ -106,7 +150,6 @@ impl Kernels {
             ring_social: pipeline("ring-social", &bests, "ring_social"),
             gbest_gather: pipeline("gbest-gather", &bests, "gbest_gather"),
             scara_pid: pipeline("scara-pid", &pid, "scara_pid"),
-            eval_module: eval,
         };
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(BackendError::Internal(format!(
@@ -116,28 +159,41 @@ impl Kernels {
         Ok(kernels)
     }
 
-    /// The evaluation pipeline of `entry` for `numerics`, compiled on first use (bind groups
-    /// must come from the same pipeline: their layouts are derived per pipeline).
+    /// The evaluation pipeline of `entry` for `numerics` with the wide kernel's arrays of
+    /// `regions` floats (see [`wide_regions`]; (64, 64) for the other entries), compiled on first
+    /// use (bind groups must come from the same pipeline: their layouts are derived per
+    /// pipeline).
     pub fn mlp_eval(
         &self,
         device: &wgpu::Device,
         entry: EvalEntry,
         numerics: Numerics,
+        regions: (usize, usize),
     ) -> Result<wgpu::ComputePipeline, BackendError> {
-        let key = (entry, numerics);
+        let key = (entry, numerics, regions);
         let mut cache = self
-            .eval_pipelines
+            .eval
             .lock()
             .map_err(|_| BackendError::Internal("the pipeline cache was poisoned".into()))?;
-        if let Some(p) = cache.get(&key) {
+        if let Some(p) = cache.pipelines.get(&key) {
             return Ok(p.clone());
         }
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let module = cache
+            .modules
+            .entry(regions)
+            .or_insert_with(|| {
+                device.create_shader_module(wgpu::ShaderModuleDescriptor {
+                    label: Some("mlp-eval"),
+                    source: wgpu::ShaderSource::Wgsl(mlp_eval_wgsl(regions).into()),
+                })
+            })
+            .clone();
         let fused = [("FUSED", 1.0)];
         let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
             label: Some(entry.name()),
             layout: None,
-            module: &self.eval_module,
+            module: &module,
             entry_point: Some(entry.name()),
             compilation_options: wgpu::PipelineCompilationOptions {
                 constants: match numerics {
@@ -150,11 +206,11 @@ impl Kernels {
         });
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(BackendError::Internal(format!(
-                "shader or pipeline error ({}): {e}",
+                "shader or pipeline error ({}, wide arrays {regions:?}): {e}",
                 entry.name()
             )));
         }
-        cache.insert(key, pipeline.clone());
+        cache.pipelines.insert(key, pipeline.clone());
         Ok(pipeline)
     }
 }

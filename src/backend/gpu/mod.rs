@@ -14,7 +14,10 @@ mod shape;
 mod uniforms;
 
 pub use context::GpuContext;
-pub use kernels::{MLP_EVAL_WGSL, PSO_BESTS_WGSL, PSO_UPDATE_WGSL, SCARA_PID_WGSL};
+pub use kernels::{
+    mlp_eval_wgsl, wide_regions, MAX_PRIVATE_WIDTH, MLP_EVAL_WGSL, PSO_BESTS_WGSL, PSO_UPDATE_WGSL,
+    SCARA_PID_WGSL,
+};
 pub use shape::{EvalShape, SPLIT_SHAPE_MAX_PARTICLES, THREAD_SHAPE_MIN_PARTICLES};
 
 use super::{Backend, BackendInfo, ResidentSwarm, SwarmJob, SwarmParams, SwarmState};
@@ -27,8 +30,6 @@ use kernels::Kernels;
 use psonn_fallback::scara_pid::PidProblem;
 use uniforms::{Control, EvalParams, PidParams};
 
-/// Widest layer the GPU kernels take (their per-invocation activation arrays).
-pub const MAX_GPU_WIDTH: usize = 64;
 /// Loop iterations after which Mesa's llvmpipe ends a shader loop (its gallivm safety limit).
 pub const CPU_DRIVER_LOOP_CAP: u64 = 65_535;
 /// Most layers (input and output included) the GPU kernels take.
@@ -83,13 +84,33 @@ impl GpuBackend {
         &self.ctx.adapter.name
     }
 
+    /// Every layout the CPU backend takes has a kernel (depths up to `net::MAX_LAYERS`, the
+    /// uniform's 16 layer slots; any width, wide ones in workgroup memory, see
+    /// [`Self::wide_fits`]).
     fn check_layout(layout: &MlpLayout) -> Result<(), BackendError> {
-        if layout.layers.len() > MAX_GPU_LAYERS || layout.layers.iter().any(|&w| w > MAX_GPU_WIDTH)
-        {
+        if layout.layers.len() > MAX_GPU_LAYERS {
             return Err(BackendError::Unavailable(format!(
-                "the GPU kernels take up to {MAX_GPU_LAYERS} layers of at most {MAX_GPU_WIDTH} neurons, got {:?}; use --backend cpu",
+                "the GPU kernels take up to {MAX_GPU_LAYERS} layers, got {:?}; use --backend cpu",
                 layout.layers
             )));
+        }
+        Ok(())
+    }
+
+    /// The wide kernel keeps two layers' activations and the 64 lane sums in workgroup memory.
+    fn wide_fits(&self, layout: &MlpLayout) -> Result<(), BackendError> {
+        let (even, odd) = wide_regions(&layout.layers);
+        let needed = ((even + odd + 65) * 4) as u64;
+        let available = self.ctx.device.limits().max_compute_workgroup_storage_size as u64;
+        if needed > available {
+            return Err(BackendError::TooLarge {
+                what: format!(
+                    "the activations of {:?} (workgroup memory on {})",
+                    layout.layers, self.ctx.adapter.name
+                ),
+                needed,
+                available,
+            });
         }
         Ok(())
     }
@@ -124,10 +145,23 @@ impl GpuBackend {
             + layout.outputs()
     }
 
-    /// The evaluation's kernel shape for `particles` particles on `samples` samples: the fixed
-    /// one if set, else by size ([`EvalShape::by_size`]). On a CPU driver a shape whose busiest
-    /// invocation would pass the driver's loop cap gives way to the one that loops least, and a
-    /// job that no shape can run is refused.
+    /// What one sample costs the wide kernel's busiest lane: its share of each layer's neurons.
+    fn wide_loops_per_sample(layout: &MlpLayout) -> usize {
+        let lanes = psonn_fallback::reduce::LANES;
+        6 + layout.inputs().div_ceil(lanes)
+            + layout
+                .layers
+                .windows(2)
+                .map(|w| w[1].div_ceil(lanes) * (w[0] + 2) + 4)
+                .sum::<usize>()
+            + layout.outputs()
+    }
+
+    /// The evaluation's kernel shape for `particles` particles on `samples` samples: `wide` for a
+    /// net with a layer wider than [`MAX_PRIVATE_WIDTH`], else the fixed one if set, else by
+    /// size ([`EvalShape::by_size`]). On a CPU driver a shape whose busiest invocation would pass
+    /// the driver's loop cap gives way to the one that loops least, and a job that no shape can
+    /// run is refused.
     pub fn eval_shape(
         &self,
         layout: &MlpLayout,
@@ -135,18 +169,27 @@ impl GpuBackend {
         samples: usize,
     ) -> Result<EvalShape, BackendError> {
         let per_sample = Self::loops_per_sample(layout);
-        let preferred = self
-            .shape
-            .unwrap_or_else(|| EvalShape::by_size(particles, samples));
+        let wide_per_sample = Self::wide_loops_per_sample(layout);
+        let wide = layout.layers.iter().any(|&w| w > MAX_PRIVATE_WIDTH);
+        let fixed = if wide {
+            Some(EvalShape::Wide)
+        } else {
+            self.shape
+        };
+        let preferred = fixed.unwrap_or_else(|| EvalShape::by_size(particles, samples));
+        if preferred == EvalShape::Wide {
+            self.wide_fits(layout)?;
+        }
         if context::is_hardware(self.ctx.adapter.device_type) {
             return Ok(preferred);
         }
-        let loops = |s: EvalShape| s.loop_iterations(samples, per_sample);
-        let shape = match self.shape {
+        let loops = |s: EvalShape| s.loop_iterations(samples, per_sample, wide_per_sample);
+        let shape = match fixed {
             Some(fixed) => fixed,
             None if loops(preferred) <= CPU_DRIVER_LOOP_CAP => preferred,
             None => EvalShape::ALL
                 .into_iter()
+                .filter(|&s| s != EvalShape::Wide)
                 .min_by_key(|&s| loops(s))
                 .unwrap_or(preferred),
         };
@@ -252,7 +295,7 @@ impl Backend for GpuBackend {
             let eval = EvalPass::new(
                 self,
                 shape,
-                layout.numerics,
+                layout,
                 n as u32,
                 data.len,
                 &EvalBuffers {

@@ -265,7 +265,7 @@ impl<'a> GpuBatch<'a> {
             let eval = EvalPass::new(
                 backend,
                 shape,
-                layout.numerics,
+                layout,
                 len as u32,
                 data.len,
                 &EvalBuffers {

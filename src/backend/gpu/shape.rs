@@ -20,6 +20,10 @@ pub enum EvalShape {
     /// One workgroup per (particle, segment of 1024 samples), then one invocation per particle
     /// adding the segment sums: few particles on a large data set.
     SplitSamples,
+    /// One workgroup per particle, the samples in turn, each layer's neurons spread over the 64
+    /// lanes, activations in workgroup memory: nets with a layer wider than 64, whatever their
+    /// size (the other shapes keep a sample's activations in private arrays of 64).
+    Wide,
 }
 
 /// From this many particles (all swarms of a batch together) the evaluation is one invocation per
@@ -34,10 +38,11 @@ pub const SPLIT_SHAPE_MAX_PARTICLES: usize = 2_048;
 
 impl EvalShape {
     /// Every shape, for tests and benches.
-    pub const ALL: [EvalShape; 3] = [
+    pub const ALL: [EvalShape; 4] = [
         EvalShape::WorkgroupPerParticle,
         EvalShape::ThreadPerParticle,
         EvalShape::SplitSamples,
+        EvalShape::Wide,
     ];
 
     /// Parses a `--gpu-kernel` value: `auto` (by size) or a shape's name.
@@ -47,9 +52,10 @@ impl EvalShape {
             "workgroup" => Ok(Some(Self::WorkgroupPerParticle)),
             "thread" => Ok(Some(Self::ThreadPerParticle)),
             "split" => Ok(Some(Self::SplitSamples)),
+            "wide" => Ok(Some(Self::Wide)),
             other => Err(ConfigError::new(
                 "gpu-kernel",
-                format!("expected auto, workgroup, thread or split, got '{other}'"),
+                format!("expected auto, workgroup, thread, split or wide, got '{other}'"),
             )),
         }
     }
@@ -60,6 +66,7 @@ impl EvalShape {
             Self::WorkgroupPerParticle => "workgroup",
             Self::ThreadPerParticle => "thread",
             Self::SplitSamples => "split",
+            Self::Wide => "wide",
         }
     }
 
@@ -75,9 +82,10 @@ impl EvalShape {
     }
 
     /// Loop iterations (entries counted as iterations) of the busiest invocation, for a forward
-    /// pass of `per_sample` (the CPU drivers' loop cap, see `GpuBackend::loop_budget`), with a
-    /// margin of 1/64 for what the per-sample fit leaves out.
-    pub fn loop_iterations(self, samples: usize, per_sample: usize) -> u64 {
+    /// pass of `per_sample` in one invocation, or `wide_per_sample` with the neurons over the
+    /// lanes (the CPU drivers' loop cap, see `GpuBackend::loop_budget`), with a margin of 1/64
+    /// for what the per-sample fit leaves out.
+    pub fn loop_iterations(self, samples: usize, per_sample: usize, wide_per_sample: usize) -> u64 {
         let segments = samples.div_ceil(SEGMENT).max(1);
         // A tree: its stride loop, entered once; the private one also loops over each stride.
         let tree = 2 * LANES.trailing_zeros() as usize + 1;
@@ -87,6 +95,7 @@ impl EvalShape {
             }
             Self::ThreadPerParticle => samples * per_sample + segments * (LANES + 2 * tree + 4),
             Self::SplitSamples => samples.min(SEGMENT).div_ceil(LANES) * per_sample + tree + 4,
+            Self::Wide => samples * wide_per_sample + segments * (tree + 4),
         };
         (iterations + iterations / 64) as u64
     }
@@ -116,6 +125,16 @@ mod tests {
             EvalShape::by_size(45, SEGMENT),
             EvalShape::WorkgroupPerParticle
         );
+    }
+
+    #[test]
+    fn every_shape_loops_less_per_invocation_than_the_whole_data_set_costs() {
+        for shape in EvalShape::ALL {
+            assert!(
+                shape.loop_iterations(5000, 100, 30) < 5000 * 100 * 2,
+                "{shape:?}"
+            );
+        }
     }
 
     #[test]
