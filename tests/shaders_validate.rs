@@ -32,3 +32,21 @@ fn mlp_eval_shader_validates_with_wide_activation_arrays() {
     );
     validate("mlp_eval, wide arrays (64, 4096)", &source);
 }
+
+#[test]
+fn pso_update_shader_validates() {
+    validate(
+        "pso_update (det_math + philox + pso_update)",
+        PSO_UPDATE_WGSL,
+    );
+}
+
+#[test]
+fn pso_bests_shader_validates() {
+    validate("pso_bests", PSO_BESTS_WGSL);
+}
+
+#[test]
+fn scara_pid_shader_validates() {
+    validate("scara_pid (det_math + scara_pid)", SCARA_PID_WGSL);
+}
