@@ -1,5 +1,5 @@
-// pso_bests.wgsl: the iteration counter, personal bests, the global best by a deterministic
-// reduction, and ring (lbest) social bests. CPU twin: the phases (B) and (C) of
+// pso_bests.wgsl: personal bests, the global best by a deterministic reduction (which also
+// advances the iteration counter), and ring (lbest) social bests. CPU twin: the phases (B) and (C) of
 // fallback/src/swarm.rs (Worker::run) and its argmin.
 //
 // Bindings (group 0):
@@ -14,7 +14,7 @@
 //   8 storage  swarm_of: the swarm of each particle (read)
 //   9 uniform  Swarms: per swarm (first particle, particles, seed low, seed high)
 //  10 storage  gbest_rows: each swarm's global best position, swarms x dims (read_write)
-// Shapes: begin_iteration one invocation per swarm; gbest_reduce one workgroup per swarm;
+// Shapes: gbest_reduce one workgroup per swarm;
 // pbest_update one invocation per particle of a chunk, ring_social one per particle;
 // gbest_gather one per (swarm, dimension) for each chunk. Indices in Control are local to the
 // swarm; positions and pbest are indexed within the chunk (particles first_particle ..
@@ -35,7 +35,8 @@ struct BestsParams {
     target_fitness: f32,
     swarms: u32,
     first_particle: u32,
-    pad0: u32,
+    // 1: the reduction ends an iteration and advances the counter; 0: the initial swarm's.
+    advance: u32,
     pad1: u32,
     pad2: u32,
 }
@@ -78,14 +79,6 @@ fn before(fa: f32, ia: u32, fb: f32, ib: u32) -> bool {
         return fa < fb;
     }
     return ia < ib;
-}
-
-@compute @workgroup_size(64)
-fn begin_iteration(@builtin(global_invocation_id) gid: vec3<u32>) {
-    let s = gid.x;
-    if s < params.swarms && control[s].done == 0u {
-        control[s].iteration = control[s].iteration + 1u;
-    }
 }
 
 @compute @workgroup_size(64)
@@ -157,7 +150,10 @@ fn gbest_reduce(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation
         workgroupBarrier();
     }
     if lane == 0u {
-        let it = control[s].iteration;
+        // The iteration this reduction ends: the update, evaluation and personal bests before it
+        // ran as iteration control.iteration + 1, so one dispatch fewer per iteration.
+        let it = control[s].iteration + params.advance;
+        control[s].iteration = it;
         control[s].gbest_index = best_i[0];
         control[s].gbest_fitness = best_f[0];
         history[s * params.history_slots + it % params.history_slots] = best_f[0];

@@ -7,7 +7,8 @@
 //   2 storage  velocities: this chunk's particles x dims (read_write)
 //   3 storage  pbest: this chunk's personal best positions, particles x dims (read)
 //   4 storage  social: index of each particle's social best (ring topology) (read)
-//   5 storage  control: one Control per swarm (iteration already advanced; done: skipped) (read)
+//   5 storage  control: one Control per swarm (iterations done so far: this update belongs to
+//              the next; done: skipped) (read)
 //   6 storage  inertia: w of iteration i at [i % INERTIA_SLOTS] (read)
 //   7 storage  swarm_of: the swarm of each particle (read)
 //   8 uniform  Swarms: per swarm (first particle, particles, seed low, seed high)
@@ -93,7 +94,7 @@ fn pso_update(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgr
         return;
     }
     let info = swarms.info[swarm];
-    let iteration = c.iteration;
+    let iteration = c.iteration + 1u;
     let w = inertia[iteration % params.inertia_slots];
     let r = philox4x32_10(vec4<u32>(pair, particle - info.x, iteration, STREAM_UPDATE), vec2<u32>(info.z, info.w));
     let words = array<u32, 4>(r.x, r.y, r.z, r.w);

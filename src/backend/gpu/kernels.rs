@@ -104,11 +104,9 @@ pub struct Kernels {
     eval: Mutex<EvalCache>,
     /// eqs. (1)–(2): one invocation per (particle, dimension pair).
     pub pso_update: wgpu::ComputePipeline,
-    /// Advances the iteration counter unless the run is done.
-    pub begin_iteration: wgpu::ComputePipeline,
     /// Personal bests.
     pub pbest_update: wgpu::ComputePipeline,
-    /// Global best by a fixed-order reduction, history, stop flag.
+    /// Global best by a fixed-order reduction, history, stop flag, iteration counter.
     pub gbest_reduce: wgpu::ComputePipeline,
     /// Ring social bests.
     pub ring_social: wgpu::ComputePipeline,
@@ -144,7 +142,6 @@ impl Kernels {
         let kernels = Self {
             eval: Mutex::new(EvalCache::default()),
             pso_update: pipeline("pso-update", &update, "pso_update"),
-            begin_iteration: pipeline("begin-iteration", &bests, "begin_iteration"),
             pbest_update: pipeline("pbest-update", &bests, "pbest_update"),
             gbest_reduce: pipeline("gbest-reduce", &bests, "gbest_reduce"),
             ring_social: pipeline("ring-social", &bests, "ring_social"),

@@ -46,7 +46,9 @@ struct Chunk {
 
 /// Bind groups of the batch-wide kernels.
 struct Groups {
-    begin: wgpu::BindGroup,
+    /// The reduction over the initial swarm (iteration 0: the counter stays).
+    gbest_initial: wgpu::BindGroup,
+    /// The reduction that ends an iteration and advances the counter.
     gbest: wgpu::BindGroup,
     ring: wgpu::BindGroup,
 }
@@ -226,7 +228,7 @@ impl<'a> GpuBatch<'a> {
         let xs = storage(ctx, "xs", &padded(&data.x));
         let ys = storage(ctx, "ys", &padded(&data.y));
         let gathered = total > per_chunk;
-        let bests_params = |first_particle: usize, particles: usize| BestsParams {
+        let bests_params = |first_particle: usize, particles: usize, advance: u32| BestsParams {
             particles: particles as u32,
             dims: dims as u32,
             total_iterations: first.iterations,
@@ -236,12 +238,18 @@ impl<'a> GpuBatch<'a> {
             target: first.target_fitness.unwrap_or(0.0),
             swarms: params.len() as u32,
             first_particle: first_particle as u32,
-            pad: [0; 3],
+            advance,
+            pad: [0; 2],
         };
         let batch_bests = uniform(
             ctx,
             "bests-params",
-            bytemuck::bytes_of(&bests_params(0, total)),
+            bytemuck::bytes_of(&bests_params(0, total, 1)),
+        );
+        let initial_bests = uniform(
+            ctx,
+            "bests-params-initial",
+            bytemuck::bytes_of(&bests_params(0, total, 0)),
         );
         let k = &backend.kernels;
         let max = ctx.device.limits().max_compute_workgroups_per_dimension;
@@ -298,7 +306,7 @@ impl<'a> GpuBatch<'a> {
             let chunk_bests = uniform(
                 ctx,
                 "bests-params",
-                bytemuck::bytes_of(&bests_params(start, len)),
+                bytemuck::bytes_of(&bests_params(start, len, 1)),
             );
             let update = bind(
                 ctx,
@@ -360,11 +368,17 @@ impl<'a> GpuBatch<'a> {
             });
         }
         let groups = Groups {
-            begin: bind(
+            gbest_initial: bind(
                 ctx,
-                "begin-iteration",
-                &k.begin_iteration,
-                &[(0, &batch_bests), (5, &control)],
+                "gbest-reduce-initial",
+                &k.gbest_reduce,
+                &[
+                    (0, &initial_bests),
+                    (4, &pbest_fitness),
+                    (5, &control),
+                    (6, &history),
+                    (9, &swarms),
+                ],
             ),
             gbest: bind(
                 ctx,
@@ -419,7 +433,7 @@ impl<'a> GpuBatch<'a> {
                 encoder.copy_buffer_to_buffer(&fitness, off, &batch.pbest_fitness, off, n);
             }
             let mut pass = encoder.begin_compute_pass(&Default::default());
-            batch.dispatch_gbest(&mut pass);
+            batch.dispatch_gbest(&mut pass, &batch.groups.gbest_initial);
         }
         {
             // Resumed swarms too: their rows and ring neighbours are not on the device yet.
@@ -440,9 +454,9 @@ impl<'a> GpuBatch<'a> {
         }
     }
 
-    fn dispatch_gbest(&self, pass: &mut wgpu::ComputePass<'_>) {
+    fn dispatch_gbest(&self, pass: &mut wgpu::ComputePass<'_>, group: &wgpu::BindGroup) {
         pass.set_pipeline(&self.backend.kernels.gbest_reduce);
-        pass.set_bind_group(0, &self.groups.gbest, &[]);
+        pass.set_bind_group(0, group, &[]);
         pass.dispatch_workgroups(self.sizes.len() as u32, 1, 1);
     }
 
@@ -466,13 +480,11 @@ impl<'a> GpuBatch<'a> {
         }
     }
 
-    /// One synchronous iteration of every swarm: advance the counters, move, evaluate, personal
-    /// bests, global bests, social bests. A swarm whose control word says done is skipped.
+    /// One synchronous iteration of every swarm: move, evaluate, personal bests, global bests
+    /// (whose reduction advances the counters), social bests. A swarm whose control word says
+    /// done is skipped.
     fn encode_iteration(&self, pass: &mut wgpu::ComputePass<'_>) {
         let k = &self.backend.kernels;
-        pass.set_pipeline(&k.begin_iteration);
-        pass.set_bind_group(0, &self.groups.begin, &[]);
-        pass.dispatch_workgroups((self.sizes.len() as u32).div_ceil(64), 1, 1);
         pass.set_pipeline(&k.pso_update);
         for c in &self.chunks {
             pass.set_bind_group(0, &c.update, &[]);
@@ -484,7 +496,7 @@ impl<'a> GpuBatch<'a> {
             pass.set_bind_group(0, &c.bests, &[]);
             pass.dispatch_workgroups(c.particles_grid.0, c.particles_grid.1, 1);
         }
-        self.dispatch_gbest(pass);
+        self.dispatch_gbest(pass, &self.groups.gbest);
         self.dispatch_social(pass);
     }
 

@@ -51,7 +51,8 @@ pub struct BestsParams {
     pub target: f32,
     pub swarms: u32,
     pub first_particle: u32,
-    pub pad: [u32; 3],
+    pub advance: u32,
+    pub pad: [u32; 2],
 }
 
 /// Most swarms in one batch (the `Swarms` uniform's array length in the shaders).
