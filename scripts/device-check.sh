@@ -69,17 +69,20 @@ for kernel in workgroup thread split; do
   timeout 60 "$bin" bench --json --backend gpu --gpu-kernel "$kernel" --particles 45,4096,65536,1000000 --samples 120 --budget-seconds 1 --out "$out/bench-$kernel" >"$out/bench-$kernel.json" 2>>"$out/bench.err"
   timeout 40 "$bin" bench --json --backend gpu --gpu-kernel "$kernel" --particles 45,1000 --samples 100000 --budget-seconds 2 --out "$out/bench-$kernel-long" >"$out/bench-$kernel-long.json" 2>>"$out/bench.err"
 done
+# Wide nets (neurons over the lanes, activations in workgroup memory) beside a 64-wide one.
+timeout 60 "$bin" bench --json --backend gpu --particles 45,4096 --samples 120 --hidden 64,128,512 --budget-seconds 1 --out "$out/bench-wide" >"$out/bench-wide.json" 2>>"$out/bench.err"
 python3 - "$out" >"$out/shapes.txt" 2>&1 <<'PY'
 import json, sys
 out = sys.argv[1]
-for kernel in ("workgroup", "thread", "split"):
-    for suffix in ("", "-long"):
-        try:
-            rows = json.load(open(f"{out}/bench-{kernel}{suffix}.json"))["rows"]
-        except (OSError, ValueError, KeyError) as e:
-            print(kernel, suffix, "missing:", e); continue
-        for r in rows:
-            print(f"{kernel:<10} {r['particles']:>8} x {r['samples']:>6}: {r['forward_passes_per_s']:.3e} fwd/s, {r['seconds_per_iteration']:.3e} s/iteration")
+files = [f"bench-{k}{s}" for k in ("workgroup", "thread", "split") for s in ("", "-long")]
+for name in files + ["bench-wide"]:
+    try:
+        rows = json.load(open(f"{out}/{name}.json"))["rows"]
+    except (OSError, ValueError, KeyError) as e:
+        print(name, "missing:", e); continue
+    for r in rows:
+        net = "-".join(map(str, r["layers"]))
+        print(f"{r['kernel']:<10} {net:<9} {r['particles']:>8} x {r['samples']:>6}: {r['forward_passes_per_s']:.3e} fwd/s, {r['seconds_per_iteration']:.3e} s/iteration")
 PY
 ls -R "$out" >"$out/files.txt"
 tar czf "$dest/device-check.tgz" -C "$out" .

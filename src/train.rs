@@ -181,6 +181,10 @@ pub struct Summary {
     pub seed: u64,
     /// What ran it.
     pub backend: BackendInfo,
+    /// The GPU evaluation's kernel shape (`workgroup`, `thread`, `split`, `wide`); absent on the
+    /// CPU and for BP-NN.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gpu_kernel: Option<String>,
     /// Where the data came from.
     pub data_source: String,
     /// Input columns and ranges.
@@ -540,6 +544,10 @@ impl TrainJob {
             method: self.method,
             seed: self.seed,
             backend: backend.info(),
+            gpu_kernel: match self.method {
+                Method::Pso => backend.eval_kernel(layout, self.pso.particles, data.train.len),
+                Method::Bp => None,
+            },
             data_source: data.source.clone(),
             inputs: data.inputs.clone(),
             outputs: data.outputs.clone(),

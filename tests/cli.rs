@@ -387,6 +387,10 @@ fn bad_flags_are_refused_naming_the_flag() {
         "--backend: expected auto, cpu or gpu",
     );
     refuses(
+        &["--gpu-kernel", "warp"],
+        "--gpu-kernel: expected auto, workgroup, thread, split or wide, got 'warp'",
+    );
+    refuses(
         &["--split", "random"],
         "--split: expected interleaved, halves or column",
     );
@@ -429,6 +433,46 @@ fn auto_backend_runs_everywhere_and_says_what_it_used() {
     if kind == "cpu" {
         assert!(String::from_utf8_lossy(&output.stderr).contains("notice: using the CPU backend"));
     }
+}
+
+#[test]
+fn a_gpu_run_records_its_adapter_and_kernel_shape() {
+    if psonn::backend::gpu::GpuBackend::new(None, false).is_err() {
+        assert_ne!(
+            std::env::var("PSONN_REQUIRE_GPU").as_deref(),
+            Ok("1"),
+            "PSONN_REQUIRE_GPU=1 but no adapter"
+        );
+        eprintln!("notice: no GPU adapter, skipped");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let output = psonn()
+        .args([
+            "train",
+            "--backend",
+            "gpu",
+            "--gpu-kernel",
+            "split",
+            "--iterations",
+            "5",
+            "--json",
+            "--out",
+        ])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let s: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    let b = &s["backend"];
+    assert!(b["name"].as_str().is_some_and(|n| !n.is_empty()), "{b}");
+    assert!(b["driver"].as_str().is_some(), "{b}");
+    assert!(b["graphics_backend"].as_str().is_some(), "{b}");
+    assert_eq!(s["gpu_kernel"], "split");
 }
 
 #[test]

@@ -1,9 +1,10 @@
 //! The GPU backend: WGSL compute shaders through wgpu, the whole swarm resident on the device.
 //!
-//! Kernel shapes: the network evaluation in one of three shapes chosen by size ([`EvalShape`]:
-//! a workgroup per particle, a thread per particle, or samples split over workgroups), one
-//! invocation per (particle, dimension pair) for the update; personal bests one invocation per
-//! particle; the global best one workgroup of 256. Nothing outside this module sees a wgpu type.
+//! Kernel shapes: the network evaluation in one of four shapes chosen by size and width
+//! ([`EvalShape`]: a workgroup per particle, a thread per particle, samples split over
+//! workgroups, or neurons over the lanes for wide layers), one invocation per (particle,
+//! dimension pair) for the update; personal bests one invocation per particle; the global best
+//! one workgroup of 256. Nothing outside this module sees a wgpu type.
 
 mod buffers;
 mod context;
