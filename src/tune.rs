@@ -2,15 +2,12 @@
 //! paper's first case study). Each particle's fitness is a closed-loop simulation, run for the
 //! whole swarm at once by the backend (the CPU twin or the `scara_pid` shader).
 
-use std::sync::Mutex;
-
 use serde::Serialize;
 
 use psonn_fallback::scara_pid::{gains, step_metrics, PidProblem, StepMetrics};
-use psonn_fallback::{CpuSwarm, Objective};
 
 use crate::backend::Backend;
-use crate::error::{BackendError, ConfigError, Error};
+use crate::error::{ConfigError, Error};
 use crate::optim::PsoConfig;
 use crate::plants::scara::{step_response, Gains, PidOptions, ScaraParams};
 use crate::stop::StopSignal;
@@ -162,32 +159,6 @@ impl From<StepMetrics> for Measures {
     }
 }
 
-/// W(K) of a swarm through a backend; the first backend failure is kept and reported after the
-/// run (the swarm engine's objectives cannot fail).
-struct PidObjective<'a> {
-    backend: &'a dyn Backend,
-    problem: PidProblem,
-    failure: Mutex<Option<BackendError>>,
-}
-
-impl Objective for PidObjective<'_> {
-    fn dims(&self) -> usize {
-        3
-    }
-
-    fn evaluate(&self, positions: &[f32], fitness: &mut [f32]) {
-        match self.backend.evaluate_pid(&self.problem, positions) {
-            Ok(w) => fitness.copy_from_slice(&w),
-            Err(e) => {
-                fitness.fill(f32::NAN);
-                if let Ok(mut f) = self.failure.lock() {
-                    f.get_or_insert(e);
-                }
-            }
-        }
-    }
-}
-
 /// Tunes every joint of `cfg`; `progress(joint, iteration, best W)` now and then.
 pub fn tune(
     cfg: &TuneConfig,
@@ -199,31 +170,26 @@ pub fn tune(
     let mut out = Vec::new();
     for &joint in &cfg.joints {
         let problem = cfg.problem(&plant, joint);
-        let objective = PidObjective {
-            backend,
-            problem,
-            failure: Mutex::new(None),
-        };
-        // One worker: the backend parallelises the swarm's simulations itself.
-        let mut swarm = CpuSwarm::new(objective, cfg.pso.swarm_params(cfg.seed + joint as u64), 1);
-        let mut history = vec![swarm.state().gbest_fitness as f64];
+        // Resident in the backend: on a GPU the gains, the responses and the swarm stay on the
+        // device, with no host round trip per iteration.
+        let mut swarm =
+            backend.start_pid_swarm(&problem, cfg.pso.swarm_params(cfg.seed + joint as u64))?;
+        let mut history = vec![swarm.gbest_fitness() as f64];
         while !swarm.finished() {
             cfg.stop.check()?;
-            let chunk = swarm.run(50);
+            let chunk = swarm.run(50)?;
             if chunk.is_empty() {
                 break;
             }
             history.extend(chunk.iter().map(|&w| w as f64));
             progress(
                 joint + 1,
-                swarm.state().iteration,
+                swarm.iteration(),
                 *history.last().unwrap_or(&f64::NAN),
             );
         }
-        if let Some(e) = swarm_failure(&swarm) {
-            return Err(e.into());
-        }
-        let k = gains(&problem, swarm.state().gbest_position(3));
+        let state = swarm.state()?;
+        let k = gains(&problem, state.gbest_position(3));
         let best: Gains = k.map(|v| v as f64);
         let mut both = HAND_TUNED;
         both[joint] = best;
@@ -251,7 +217,7 @@ pub fn tune(
         out.push(JointTuning {
             joint: joint + 1,
             gains: best,
-            w_tuning: swarm.state().gbest_fitness as f64,
+            w_tuning: state.gbest_fitness as f64,
             pso: measure(&y_pso),
             baseline: measure(&y_base),
             baseline_gains: HAND_TUNED[joint],
@@ -265,13 +231,4 @@ pub fn tune(
         });
     }
     Ok(out)
-}
-
-fn swarm_failure(swarm: &CpuSwarm<PidObjective<'_>>) -> Option<BackendError> {
-    swarm
-        .objective()
-        .failure
-        .lock()
-        .ok()
-        .and_then(|mut f| f.take())
 }

@@ -525,6 +525,41 @@ fn check_pid(g: &GpuBackend, problem: &psonn_fallback::scara_pid::PidProblem) {
 }
 
 #[test]
+fn a_resident_pid_swarm_moves_on_the_gpu_as_on_the_cpu() {
+    let Some(g) = gpu() else { return };
+    if !is_lavapipe(&g) {
+        return;
+    }
+    let problem = psonn::plants::scara::ScaraParams::default().pid_problem(
+        1,
+        1.0,
+        0.6,
+        1e-4,
+        1e-3,
+        0.7,
+        Default::default(),
+    );
+    let params = PsoConfig {
+        particles: 21,
+        iterations: 15,
+        ..Default::default()
+    }
+    .swarm_params(5);
+    let cpu = CpuBackend::new(2).unwrap();
+    let mut runs = Vec::new();
+    for backend in [&cpu as &dyn Backend, &*g] {
+        let mut swarm = backend.start_pid_swarm(&problem, params.clone()).unwrap();
+        let mut history = vec![swarm.gbest_fitness()];
+        history.extend(swarm.run(6).unwrap());
+        history.extend(swarm.run(20).unwrap());
+        assert!(swarm.finished());
+        runs.push((bits(&history), swarm.state().unwrap()));
+    }
+    assert_eq!(runs[0].0.len(), 16);
+    assert_eq!(runs[0], runs[1]);
+}
+
+#[test]
 fn losing_the_device_mid_run_ends_the_run_with_an_error_naming_it() {
     let Some(g) = gpu() else { return };
     drop(g);

@@ -25,4 +25,6 @@ pub mod swarm;
 pub use inertia::Inertia;
 pub use layout::{MlpLayout, Numerics, OutputActivation};
 pub use mlp_eval::SampleBlocks;
-pub use swarm::{CpuSwarm, MlpObjective, Objective, SwarmParams, SwarmState, Topology};
+pub use swarm::{
+    CpuSwarm, MlpObjective, Objective, PidObjective, SwarmParams, SwarmState, Topology,
+};

@@ -38,6 +38,24 @@ impl Objective for MlpObjective {
     }
 }
 
+/// Gaing's W(K) of a closed-loop SCARA joint step response (the CPU twin of `scara_pid.wgsl`):
+/// each particle is 3 gains in [0, 1], scaled into the problem's box.
+#[derive(Clone, Copy, Debug)]
+pub struct PidObjective {
+    /// The joint, its controller and the weights of W(K).
+    pub problem: crate::scara_pid::PidProblem,
+}
+
+impl Objective for PidObjective {
+    fn dims(&self) -> usize {
+        3
+    }
+
+    fn evaluate(&self, positions: &[f32], fitness: &mut [f32]) {
+        crate::scara_pid::w_chunk(&self.problem, positions, fitness);
+    }
+}
+
 /// Who a particle learns from socially.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Topology {

@@ -1,9 +1,9 @@
 //! The CPU backend: psonn-fallback's resident swarm behind the [`Backend`] trait.
 
 use psonn_fallback::mlp_eval::fitness_chunk;
-use psonn_fallback::{CpuSwarm, MlpObjective, SampleBlocks};
+use psonn_fallback::{CpuSwarm, MlpObjective, Objective, PidObjective, SampleBlocks};
 
-use super::{Backend, BackendInfo, ResidentSwarm, SwarmJob, SwarmState};
+use super::{Backend, BackendInfo, PidProblem, ResidentSwarm, SwarmJob, SwarmParams, SwarmState};
 use crate::data::Samples;
 use crate::error::BackendError;
 use crate::net::MlpLayout;
@@ -49,11 +49,11 @@ pub fn blocks(layout: &MlpLayout, data: &Samples) -> SampleBlocks {
     SampleBlocks::new(layout.inputs(), layout.outputs(), &data.x, &data.y)
 }
 
-struct CpuResident {
-    swarm: CpuSwarm<MlpObjective>,
+struct CpuResident<O: Objective> {
+    swarm: CpuSwarm<O>,
 }
 
-impl ResidentSwarm for CpuResident {
+impl<O: Objective> ResidentSwarm for CpuResident<O> {
     fn run(&mut self, max_iterations: u32) -> Result<Vec<f32>, BackendError> {
         Ok(self.swarm.run(max_iterations))
     }
@@ -113,7 +113,7 @@ impl Backend for CpuBackend {
 
     fn evaluate_pid(
         &self,
-        problem: &super::PidProblem,
+        problem: &PidProblem,
         positions: &[f32],
     ) -> Result<Vec<f32>, BackendError> {
         use rayon::prelude::*;
@@ -141,5 +141,16 @@ impl Backend for CpuBackend {
             Some(state) => CpuSwarm::from_state(objective, job.params, state, self.threads),
         };
         Ok(Box::new(CpuResident { swarm }))
+    }
+
+    fn start_pid_swarm<'a>(
+        &'a self,
+        problem: &PidProblem,
+        params: SwarmParams,
+    ) -> Result<Box<dyn ResidentSwarm + 'a>, BackendError> {
+        let objective = PidObjective { problem: *problem };
+        Ok(Box::new(CpuResident {
+            swarm: CpuSwarm::new(objective, params, self.threads),
+        }))
     }
 }

@@ -117,6 +117,14 @@ pub trait Backend: Sync {
         &'a self,
         job: SwarmJob<'a>,
     ) -> Result<Box<dyn ResidentSwarm + 'a>, BackendError>;
+    /// Creates a resident swarm on Gaing's W(K) of `problem` (each particle: 3 gains in
+    /// [0, 1], scaled into the problem's box), the same run [`Backend::evaluate_pid`] would
+    /// give iteration by iteration.
+    fn start_pid_swarm<'a>(
+        &'a self,
+        problem: &PidProblem,
+        params: SwarmParams,
+    ) -> Result<Box<dyn ResidentSwarm + 'a>, BackendError>;
 }
 
 /// The `--backend` choice.

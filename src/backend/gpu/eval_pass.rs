@@ -3,12 +3,14 @@
 
 use psonn_fallback::reduce::SEGMENT;
 
-use super::buffers::{bind, grid, storage_empty};
+use super::buffers::{bind, grid, storage_empty, uniform};
 use super::kernels::{wide_regions, EvalEntry};
 use super::shape::EvalShape;
+use super::uniforms::PidParams;
 use super::GpuBackend;
 use crate::error::BackendError;
 use crate::net::MlpLayout;
+use psonn_fallback::scara_pid::PidProblem;
 
 /// The buffers an evaluation reads and writes (bindings 0–6 of `mlp_eval.wgsl`).
 pub struct EvalBuffers<'b> {
@@ -116,6 +118,46 @@ impl EvalPass {
             }
         };
         Ok(Self { steps })
+    }
+
+    /// Gaing's W(K) of `particles` particles (3 gains each in `positions`) into `fitness`: one
+    /// invocation per particle simulating its step response (`scara_pid.wgsl`), the response in
+    /// a device scratch buffer. No skipping of finished swarms: a finished swarm's W is written
+    /// but never read, since its personal and global bests no longer move.
+    pub fn pid(
+        backend: &GpuBackend,
+        problem: &PidProblem,
+        particles: usize,
+        positions: &wgpu::Buffer,
+        fitness: &wgpu::Buffer,
+    ) -> Result<Self, BackendError> {
+        let n = problem.periods as u64 + 1;
+        let loops = problem.periods as u64 * (problem.control_every as u64 + 1) + 2 * n;
+        backend.loop_budget("this step response", loops)?;
+        let bytes = particles as u64 * n * 4;
+        backend.fits("the PID step responses", bytes)?;
+        let ctx = &backend.ctx;
+        let params = uniform(
+            ctx,
+            "pid-params",
+            bytemuck::bytes_of(&PidParams::of(problem, particles)),
+        );
+        let samples = storage_empty(ctx, "pid-samples", bytes);
+        let pipeline = backend.kernels.scara_pid.clone();
+        let group = bind(
+            ctx,
+            "scara-pid",
+            &pipeline,
+            &[(0, &params), (1, positions), (2, &samples), (3, fitness)],
+        );
+        let max = ctx.device.limits().max_compute_workgroups_per_dimension;
+        Ok(Self {
+            steps: vec![Step {
+                pipeline,
+                group,
+                grid: grid((particles as u32).div_ceil(64), max),
+            }],
+        })
     }
 
     /// Encodes the evaluation into `pass`.

@@ -25,11 +25,11 @@ use super::{Backend, BackendInfo, ResidentSwarm, SwarmJob, SwarmParams, SwarmSta
 use crate::data::Samples;
 use crate::error::BackendError;
 use crate::net::{MlpLayout, OutputActivation};
-use buffers::{bind, grid, read_back, storage, uniform};
+use buffers::{read_back, storage, uniform};
 use eval_pass::{EvalBuffers, EvalPass};
 use kernels::Kernels;
 use psonn_fallback::scara_pid::PidProblem;
-use uniforms::{Control, EvalParams, PidParams};
+use uniforms::{Control, EvalParams};
 
 /// Loop iterations after which Mesa's llvmpipe ends a shader loop (its gallivm safety limit).
 pub const CPU_DRIVER_LOOP_CAP: u64 = 65_535;
@@ -327,61 +327,14 @@ impl Backend for GpuBackend {
         positions: &[f32],
     ) -> Result<Vec<f32>, BackendError> {
         let particles = positions.len() / 3;
-        let n = problem.periods as u64 + 1;
-        let loops = problem.periods as u64 * (problem.control_every as u64 + 1) + 2 * n;
-        self.loop_budget("this step response", loops)?;
-        self.fits("the PID step responses", particles as u64 * n * 4)?;
         let ctx = &self.ctx;
-        let p = problem;
-        let params = PidParams {
-            particles: particles as u32,
-            control_every: p.control_every,
-            periods: p.periods,
-            zero: 0,
-            inv_inertia: p.inv_inertia,
-            torque_constant: p.torque_constant,
-            damping: p.damping,
-            back_emf: p.back_emf,
-            resistance: p.resistance,
-            inv_inductance: p.inv_inductance,
-            v_max: p.v_max,
-            step: p.step,
-            dt: p.dt,
-            dtc: p.dtc,
-            inv_dtc: p.inv_dtc,
-            w_overshoot: p.w_overshoot,
-            w_time: p.w_time,
-            filter_alpha: p.filter_alpha,
-            anti_windup: p.anti_windup,
-            pad: 0,
-            gain_min: [p.gain_min[0], p.gain_min[1], p.gain_min[2], 0.0],
-            gain_span: [p.gain_span[0], p.gain_span[1], p.gain_span[2], 0.0],
-        };
-        let params = uniform(ctx, "pid-params", bytemuck::bytes_of(&params));
         let pos = storage(ctx, "pid-positions", &padded(positions));
-        let samples = ctx.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("pid-samples"),
-            size: (particles as u64 * n * 4).max(4),
-            usage: wgpu::BufferUsages::STORAGE,
-            mapped_at_creation: false,
-        });
         let w = storage(ctx, "pid-w", &vec![0u8; particles.max(1) * 4]);
-        let group = bind(
-            ctx,
-            "scara-pid",
-            &self.kernels.scara_pid,
-            &[(0, &params), (1, &pos), (2, &samples), (3, &w)],
-        );
+        let eval = EvalPass::pid(self, problem, particles, &pos, &w)?;
         let mut encoder = ctx.device.create_command_encoder(&Default::default());
         {
             let mut pass = encoder.begin_compute_pass(&Default::default());
-            pass.set_pipeline(&self.kernels.scara_pid);
-            pass.set_bind_group(0, &group, &[]);
-            let (gx, gy) = grid(
-                (particles as u32).div_ceil(64),
-                ctx.device.limits().max_compute_workgroups_per_dimension,
-            );
-            pass.dispatch_workgroups(gx, gy, 1);
+            eval.encode(&mut pass);
         }
         let out = read_back(ctx, encoder, &[(&w, (particles * 4) as u64)])?;
         Ok(bytemuck::cast_slice::<u8, f32>(&out[0]).to_vec())
@@ -397,8 +350,12 @@ impl Backend for GpuBackend {
         Self::check_layout(layout)?;
         let mut out = Vec::with_capacity(params.len());
         for group in params.chunks(uniforms::MAX_SWARMS) {
+            let objective = resident::BatchObjective::Network {
+                layout,
+                data: train,
+            };
             let mut batch =
-                resident::GpuBatch::new(self, layout, train, group, vec![None; group.len()])?;
+                resident::GpuBatch::new(self, objective, group, vec![None; group.len()])?;
             let mut histories: Vec<Vec<f32>> =
                 batch.initial_bests().into_iter().map(|g| vec![g]).collect();
             while !batch.all_finished() {
@@ -427,5 +384,13 @@ impl Backend for GpuBackend {
     ) -> Result<Box<dyn ResidentSwarm + 'a>, BackendError> {
         Self::check_layout(job.layout)?;
         Ok(Box::new(resident::GpuSwarm::new(self, job)?))
+    }
+
+    fn start_pid_swarm<'a>(
+        &'a self,
+        problem: &PidProblem,
+        params: SwarmParams,
+    ) -> Result<Box<dyn ResidentSwarm + 'a>, BackendError> {
+        Ok(Box::new(resident::GpuSwarm::pid(self, problem, params)?))
     }
 }

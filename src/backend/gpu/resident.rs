@@ -13,6 +13,7 @@
 //! update of one chunk may need a row that lies in another.
 
 use psonn_fallback::pso_update::initial_position;
+use psonn_fallback::scara_pid::PidProblem;
 use psonn_fallback::{philox, SwarmParams, SwarmState, Topology};
 
 use super::buffers::{bind, grid, read_back, storage, uniform};
@@ -107,13 +108,35 @@ fn initial_state(p: &SwarmParams, dims: usize) -> SwarmState {
     }
 }
 
+/// What a batch's particles are scored on.
+#[derive(Clone, Copy)]
+pub enum BatchObjective<'o> {
+    /// E_T of a network on a data set.
+    Network {
+        /// The network whose parameters the particles are.
+        layout: &'o MlpLayout,
+        /// Normalised training samples.
+        data: &'o Samples,
+    },
+    /// Gaing's W(K) of a SCARA joint's step response: 3 gains a particle.
+    Pid(&'o PidProblem),
+}
+
+impl BatchObjective<'_> {
+    fn dims(&self) -> usize {
+        match self {
+            Self::Network { layout, .. } => layout.params(),
+            Self::Pid(_) => 3,
+        }
+    }
+}
+
 impl<'a> GpuBatch<'a> {
     /// Uploads (or initialises) the swarms of `params` (with `resume` states where given) on
-    /// one network and data set, and evaluates the new ones.
+    /// one objective, and evaluates the new ones.
     pub fn new(
         backend: &'a GpuBackend,
-        layout: &MlpLayout,
-        data: &Samples,
+        objective: BatchObjective<'_>,
         params: &[SwarmParams],
         resume: Vec<Option<SwarmState>>,
     ) -> Result<Self, BackendError> {
@@ -129,7 +152,7 @@ impl<'a> GpuBatch<'a> {
         if let Some(p) = params.iter().find(|p| !compatible(first, p)) {
             return Err(BackendError::Internal(format!("swarms of one batch must share every setting but seed and size: {p:?} vs {first:?}")));
         }
-        let dims = layout.params();
+        let dims = objective.dims();
         let sizes: Vec<usize> = params.iter().map(|p| p.particles).collect();
         let firsts: Vec<usize> = sizes
             .iter()
@@ -158,9 +181,20 @@ impl<'a> GpuBatch<'a> {
             });
         }
         backend.fits("the swarms' fitness values", (total * 4) as u64)?;
-        backend.fits("the training inputs", (data.x.len() * 4) as u64)?;
-        backend.fits("the training targets", (data.y.len() * 4) as u64)?;
-        let shape = backend.eval_shape(layout, total.min(per_chunk), data.len)?;
+        // The network's data and kernel shape; the PID kernel takes one chunk (3 gains a
+        // particle: millions of particles to a binding).
+        let network = match objective {
+            BatchObjective::Network { layout, data } => {
+                backend.fits("the training inputs", (data.x.len() * 4) as u64)?;
+                backend.fits("the training targets", (data.y.len() * 4) as u64)?;
+                let shape = backend.eval_shape(layout, total.min(per_chunk), data.len)?;
+                Some((layout, data, shape))
+            }
+            BatchObjective::Pid(_) => {
+                backend.fits("the PID swarms' gains", total as u64 * row_bytes)?;
+                None
+            }
+        };
         let ctx = &backend.ctx;
         let mut resumed = vec![false; params.len()];
         let states: Vec<SwarmState> = params
@@ -225,8 +259,12 @@ impl<'a> GpuBatch<'a> {
         );
         let inertia = storage(ctx, "inertia", &vec![0u8; HISTORY_SLOTS as usize * 4]);
         let gbest_rows = storage(ctx, "gbest-rows", &vec![0u8; params.len() * dims * 4]);
-        let xs = storage(ctx, "xs", &padded(&data.x));
-        let ys = storage(ctx, "ys", &padded(&data.y));
+        let samples = network.map(|(_, data, _)| {
+            (
+                storage(ctx, "xs", &padded(&data.x)),
+                storage(ctx, "ys", &padded(&data.y)),
+            )
+        });
         let gathered = total > per_chunk;
         let bests_params = |first_particle: usize, particles: usize, advance: u32| BestsParams {
             particles: particles as u32,
@@ -260,32 +298,44 @@ impl<'a> GpuBatch<'a> {
             let positions = storage(ctx, "positions", bytes_of(&all_positions[rows.clone()]));
             let velocities = storage(ctx, "velocities", bytes_of(&all_velocities[rows.clone()]));
             let pbest = storage(ctx, "pbest", bytes_of(&all_pbest[rows]));
-            let eval_params = uniform(
-                ctx,
-                "eval-params",
-                bytemuck::bytes_of(&GpuBackend::eval_params(
-                    layout,
-                    len as u32,
-                    start as u32,
-                    data.len,
-                )),
-            );
-            let eval = EvalPass::new(
-                backend,
-                shape,
-                layout,
-                len as u32,
-                data.len,
-                &EvalBuffers {
-                    params: &eval_params,
-                    positions: &positions,
-                    xs: &xs,
-                    ys: &ys,
-                    fitness: &fitness,
-                    control: &control,
-                    swarm_of: &swarm_of,
-                },
-            )?;
+            let eval = match (network, &samples, objective) {
+                (Some((layout, data, shape)), Some((xs, ys)), _) => {
+                    let eval_params = uniform(
+                        ctx,
+                        "eval-params",
+                        bytemuck::bytes_of(&GpuBackend::eval_params(
+                            layout,
+                            len as u32,
+                            start as u32,
+                            data.len,
+                        )),
+                    );
+                    EvalPass::new(
+                        backend,
+                        shape,
+                        layout,
+                        len as u32,
+                        data.len,
+                        &EvalBuffers {
+                            params: &eval_params,
+                            positions: &positions,
+                            xs,
+                            ys,
+                            fitness: &fitness,
+                            control: &control,
+                            swarm_of: &swarm_of,
+                        },
+                    )?
+                }
+                (_, _, BatchObjective::Pid(problem)) => {
+                    EvalPass::pid(backend, problem, len, &positions, &fitness)?
+                }
+                _ => {
+                    return Err(BackendError::Internal(
+                        "a network batch without data".into(),
+                    ))
+                }
+            };
             let update_params = UpdateParams {
                 particles: len as u32,
                 dims: dims as u32,
@@ -653,14 +703,23 @@ pub struct GpuSwarm<'a> {
 impl<'a> GpuSwarm<'a> {
     /// Uploads (or initialises) the swarm and evaluates it.
     pub fn new(backend: &'a GpuBackend, job: SwarmJob<'a>) -> Result<Self, BackendError> {
+        let objective = BatchObjective::Network {
+            layout: job.layout,
+            data: job.train,
+        };
         Ok(Self {
-            batch: GpuBatch::new(
-                backend,
-                job.layout,
-                job.train,
-                &[job.params],
-                vec![job.resume],
-            )?,
+            batch: GpuBatch::new(backend, objective, &[job.params], vec![job.resume])?,
+        })
+    }
+
+    /// A new swarm on Gaing's W(K) of `problem`.
+    pub fn pid(
+        backend: &'a GpuBackend,
+        problem: &PidProblem,
+        params: SwarmParams,
+    ) -> Result<Self, BackendError> {
+        Ok(Self {
+            batch: GpuBatch::new(backend, BatchObjective::Pid(problem), &[params], vec![None])?,
         })
     }
 }

@@ -103,3 +103,33 @@ pub struct PidParams {
     pub gain_min: [f32; 4],
     pub gain_span: [f32; 4],
 }
+
+impl PidParams {
+    /// The uniform of `problem` for `particles` particles.
+    pub fn of(p: &psonn_fallback::scara_pid::PidProblem, particles: usize) -> Self {
+        Self {
+            particles: particles as u32,
+            control_every: p.control_every,
+            periods: p.periods,
+            zero: 0,
+            inv_inertia: p.inv_inertia,
+            torque_constant: p.torque_constant,
+            damping: p.damping,
+            back_emf: p.back_emf,
+            resistance: p.resistance,
+            inv_inductance: p.inv_inductance,
+            v_max: p.v_max,
+            step: p.step,
+            dt: p.dt,
+            dtc: p.dtc,
+            inv_dtc: p.inv_dtc,
+            w_overshoot: p.w_overshoot,
+            w_time: p.w_time,
+            filter_alpha: p.filter_alpha,
+            anti_windup: p.anti_windup,
+            pad: 0,
+            gain_min: [p.gain_min[0], p.gain_min[1], p.gain_min[2], 0.0],
+            gain_span: [p.gain_span[0], p.gain_span[1], p.gain_span[2], 0.0],
+        }
+    }
+}
