@@ -153,6 +153,18 @@ fn workgroup_tree(lane: u32) {
     }
 }
 
+// One segment's lane sums, tree-combined and added to lane 0's running total (the other lanes'
+// totals are not used). Lane 0 alone reads the sum: the next segment's writes race no other
+// lane's read.
+fn add_segment(lane: u32, acc: f32, total: f32) -> f32 {
+    partial[lane] = acc;
+    workgroup_tree(lane);
+    if lane == 0u {
+        return total + partial[0];
+    }
+    return total;
+}
+
 // Lane 0 of a workgroup decides for all whether the workgroup's particle is skipped.
 fn workgroup_skipped(local: u32, lane: u32) -> bool {
     if lane == 0u {
@@ -176,12 +188,7 @@ fn mlp_eval(
     let base = local * params.dims;
     var total = 0.0;
     for (var seg = 0u; seg < segments(); seg++) {
-        partial[lane] = lane_sum(base, seg, lane);
-        workgroup_tree(lane);
-        // Lane 0 alone reads the sum: the next segment's writes race no other lane's read.
-        if lane == 0u {
-            total = total + partial[0];
-        }
+        total = add_segment(lane, lane_sum(base, seg, lane), total);
     }
     if lane == 0u {
         fitness[params.first_particle + local] = opaque(0.5 * total);
@@ -335,11 +342,7 @@ fn mlp_eval_wide(
             // The next sample's inputs overwrite what this one's error read.
             workgroupBarrier();
         }
-        partial[lane] = acc;
-        workgroup_tree(lane);
-        if lane == 0u {
-            total = total + partial[0];
-        }
+        total = add_segment(lane, acc, total);
     }
     if lane == 0u {
         fitness[params.first_particle + local] = opaque(0.5 * total);

@@ -181,8 +181,9 @@ pub struct Summary {
     pub seed: u64,
     /// What ran it.
     pub backend: BackendInfo,
-    /// The GPU evaluation's kernel shape (`workgroup`, `thread`, `split`, `wide`); absent on the
-    /// CPU and for BP-NN.
+    /// The GPU evaluation's kernel shape (`workgroup`, `thread`, `split`, `wide`) for this job's
+    /// swarm alone (a batched sweep's cells share dispatches sized by the whole batch; every
+    /// shape gives the same bits); absent on the CPU and for BP-NN.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub gpu_kernel: Option<String>,
     /// Where the data came from.

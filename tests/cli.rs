@@ -5,7 +5,7 @@ use std::path::Path;
 
 mod common;
 
-use common::{psonn, refused};
+use common::{json_of, psonn, refused};
 
 fn write(dir: &Path, name: &str, text: &str) -> String {
     let p = dir.join(name);
@@ -447,27 +447,12 @@ fn a_gpu_run_records_its_adapter_and_kernel_shape() {
         return;
     }
     let dir = tempfile::tempdir().unwrap();
-    let output = psonn()
-        .args([
-            "train",
-            "--backend",
-            "gpu",
-            "--gpu-kernel",
-            "split",
-            "--iterations",
-            "5",
-            "--json",
-            "--out",
-        ])
-        .arg(dir.path())
-        .output()
-        .unwrap();
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
+    let s = json_of(
+        psonn()
+            .args(["train", "--backend", "gpu", "--gpu-kernel", "split"])
+            .args(["--iterations", "5", "--json", "--out"])
+            .arg(dir.path()),
     );
-    let s: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
     let b = &s["backend"];
     assert!(b["name"].as_str().is_some_and(|n| !n.is_empty()), "{b}");
     assert!(b["driver"].as_str().is_some(), "{b}");

@@ -27,3 +27,10 @@ pub fn refused(cmd: &mut Command, message: &str) {
     );
     assert!(!stderr.contains("panicked"), "{stderr}");
 }
+
+/// Runs `cmd`, expects success, and parses its stdout as JSON.
+pub fn json_of(cmd: &mut Command) -> serde_json::Value {
+    let o = cmd.output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_slice(&o.stdout).unwrap()
+}
