@@ -308,6 +308,42 @@ fn a_swarm_larger_than_one_binding_runs_in_chunks_with_the_same_bits() {
     }
 }
 
+#[test]
+fn dispatches_on_two_dimensional_grids_give_the_same_bits() {
+    let Some(g) = gpu() else { return };
+    if !is_lavapipe(&g) {
+        return;
+    }
+    drop(g);
+    // Three workgroups per dimension: every grid of more than three is 2-D, with idle
+    // workgroups past the end.
+    let mut narrow = GpuBackend::new(None, false).unwrap().with_max_workgroups(3);
+    let cpu = CpuBackend::new(2).unwrap();
+    let mut rng = StdRng::seed_from_u64(15);
+    let net = layout(&[2, 20, 2], 1.0, OutputActivation::Linear);
+    let (data, positions) = random_case(&mut rng, &[2, 20, 2], 1100, 333, 2.0);
+    let expected = cpu.evaluate(&net, &data, &positions).unwrap();
+    let cfg = PsoConfig {
+        particles: 45,
+        iterations: 10,
+        ..Default::default()
+    };
+    let (short, _) = random_case(&mut rng, &[2, 20, 2], 60, 0, 1.0);
+    let (hc, sc) = run(&cpu, &net, &short, &cfg, None, &[10]);
+    in_every_shape(&mut narrow, |g, shape| {
+        match g.evaluate(&net, &data, &positions) {
+            Ok(d) => assert_eq!(bits(&expected), bits(&d), "{shape:?}: fitness"),
+            Err(e) => assert!(
+                e.to_string().contains("ends shader loops"),
+                "{shape:?}: {e}"
+            ),
+        }
+        let (hg, sg) = run(g, &net, &short, &cfg, None, &[10]);
+        assert_eq!(bits(&hc), bits(&hg), "{shape:?}: history");
+        assert_eq!(sc, sg, "{shape:?}: state");
+    });
+}
+
 fn expect_too_large(backend: &GpuBackend, cfg: &PsoConfig) -> (String, u64, u64) {
     let net = layout(&[2, 20, 2], 1.0, OutputActivation::Linear);
     let (data, _) = random_case(&mut StdRng::seed_from_u64(1), &[2, 20, 2], 10, 0, 1.0);

@@ -52,7 +52,7 @@ impl EvalPass {
         b: &EvalBuffers<'_>,
     ) -> Result<Self, BackendError> {
         let ctx = &backend.ctx;
-        let max = ctx.device.limits().max_compute_workgroups_per_dimension;
+        let max = backend.max_workgroups;
         // Only the wide kernel's module depends on the widths.
         let regions = match shape {
             EvalShape::Wide => wide_regions(&layout.layers),
@@ -150,7 +150,7 @@ impl EvalPass {
             &pipeline,
             &[(0, &params), (1, positions), (2, &samples), (3, fitness)],
         );
-        let max = ctx.device.limits().max_compute_workgroups_per_dimension;
+        let max = backend.max_workgroups;
         Ok(Self {
             steps: vec![Step {
                 pipeline,

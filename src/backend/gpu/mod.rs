@@ -44,6 +44,8 @@ pub struct GpuBackend {
     max_binding: u64,
     /// The evaluation's kernel shape; `None`: by size.
     shape: Option<EvalShape>,
+    /// Most workgroups per grid dimension (the device's limit unless lowered for tests).
+    max_workgroups: u32,
 }
 
 impl GpuBackend {
@@ -60,7 +62,15 @@ impl GpuBackend {
             kernels,
             max_binding,
             shape: None,
+            max_workgroups: limits.max_compute_workgroups_per_dimension,
         })
+    }
+
+    /// Lowers the workgroups per grid dimension psonn plans with, so tests can force every
+    /// dispatch onto a 2-D grid.
+    pub fn with_max_workgroups(mut self, per_dimension: u32) -> Self {
+        self.max_workgroups = per_dimension.clamp(1, self.max_workgroups);
+        self
     }
 
     /// Fixes the evaluation's kernel shape (`None`: chosen by size), for benches and tests.

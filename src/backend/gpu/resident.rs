@@ -290,7 +290,7 @@ impl<'a> GpuBatch<'a> {
             bytemuck::bytes_of(&bests_params(0, total, 0)),
         );
         let k = &backend.kernels;
-        let max = ctx.device.limits().max_compute_workgroups_per_dimension;
+        let max = backend.max_workgroups;
         let mut chunks = Vec::new();
         for start in (0..total).step_by(per_chunk) {
             let len = per_chunk.min(total - start);
