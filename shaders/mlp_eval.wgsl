@@ -11,11 +11,14 @@
 //   6 storage  swarm_of: the swarm of each particle of the batch (read)
 //   7 storage  segment_sums: chunk particles x segments (mlp_eval_split writes, mlp_eval_combine
 //              reads)
+//   8 storage  positions_t: the chunk's positions particle-interleaved, dims x particles
+//              (transpose_positions writes; mlp_eval_threads reads them through binding 1)
 // A chunk is particles first_particle .. first_particle + particles of the batch: positions are
 // indexed within the chunk, fitness and swarm_of by the batch-wide index.
 // Shapes (the host picks one by size; all give the same bits):
 //   mlp_eval          one workgroup of LANES invocations per particle, looping over the segments
-//   mlp_eval_threads  one invocation per particle, the lanes in a private array
+//   mlp_eval_threads  one invocation per particle, the lanes in a private array, after
+//                     transpose_positions has interleaved the particles' parameters
 //   mlp_eval_split    one workgroup per (particle, segment), then mlp_eval_combine, one
 //                     invocation per particle, adds the segment sums
 //   mlp_eval_wide     one workgroup per particle, the samples one after another, each layer's
@@ -61,12 +64,15 @@ struct Control {
 @group(0) @binding(5) var<storage, read> control: array<Control>;
 @group(0) @binding(6) var<storage, read> swarm_of: array<u32>;
 @group(0) @binding(7) var<storage, read_write> segment_sums: array<f32>;
+@group(0) @binding(8) var<storage, read_write> positions_t: array<f32>;
 
 var<workgroup> partial: array<f32, LANES>;
 var<workgroup> wg_done: u32;
 // mlp_eval_wide's activations: layer l's outputs in act_odd when l is odd (inputs: l = 0).
 var<workgroup> act_even: array<f32, WIDE_EVEN>;
 var<workgroup> act_odd: array<f32, WIDE_ODD>;
+// transpose_positions' tile, one column of padding against bank conflicts.
+var<workgroup> tile: array<f32, 1056>;
 
 fn opaque_zero() -> u32 {
     return params.zero;
@@ -77,8 +83,9 @@ fn layer_size(i: u32) -> u32 {
 }
 
 // Squared error of sample s, summed over the outputs in order (eqs. 3-6), for the particle
-// whose parameters start at `base`.
-fn sample_error(base: u32, s: u32) -> f32 {
+// whose parameter k is positions[base + k * stride] (row-major: its row's start and 1;
+// particle-interleaved: its index and the particle count).
+fn sample_error(base: u32, stride: u32, s: u32) -> f32 {
     let n_in0 = layer_size(0u);
     let n_out_last = layer_size(params.weight_layers);
     var a: array<f32, MAX_WIDTH>;
@@ -86,18 +93,18 @@ fn sample_error(base: u32, s: u32) -> f32 {
     for (var i = 0u; i < n_in0; i++) {
         a[i] = xs[s * n_in0 + i];
     }
-    var offset = base;
+    var offset = 0u;
     for (var l = 0u; l < params.weight_layers; l++) {
         let n_in = layer_size(l);
         let n_out = layer_size(l + 1u);
         let sigmoid = l + 1u < params.weight_layers || params.out_sigmoid != 0u;
         for (var j = 0u; j < n_out; j++) {
             let row = offset + j * (n_in + 1u);
-            var v = opaque(positions[row] * a[0]);
+            var v = opaque(positions[base + row * stride] * a[0]);
             for (var i = 1u; i < n_in; i++) {
-                v = madd(positions[row + i], a[i], v);
+                v = madd(positions[base + (row + i) * stride], a[i], v);
             }
-            let net = v - positions[row + n_in];
+            let net = v - positions[base + (row + n_in) * stride];
             // eq. (3) hidden, eq. (4) linear output.
             if sigmoid {
                 b[j] = det_sigmoid(params.gain, net);
@@ -136,7 +143,7 @@ fn lane_sum(base: u32, seg: u32, lane: u32) -> f32 {
     let end = min(params.samples, (seg + 1u) * SEGMENT);
     var acc = 0.0;
     for (var s = seg * SEGMENT + lane; s < end; s += LANES) {
-        acc = acc + sample_error(base, s);
+        acc = acc + sample_error(base, 1u, s);
     }
     return acc;
 }
@@ -196,7 +203,9 @@ fn mlp_eval(
 }
 
 // Invocation per particle: the samples in order, each into its lane of a private copy of the
-// partials, whose tree is the workgroup's, written out.
+// partials, whose tree is the workgroup's, written out. Binding 1 holds the positions
+// particle-interleaved (transpose_positions), so the invocations of a subgroup read one
+// parameter of consecutive particles from consecutive addresses.
 @compute @workgroup_size(64)
 fn mlp_eval_threads(
     @builtin(global_invocation_id) gid: vec3<u32>,
@@ -206,14 +215,13 @@ fn mlp_eval_threads(
     if skipped(local) {
         return;
     }
-    let base = local * params.dims;
     var total = 0.0;
     var lanes: array<f32, LANES>;
     for (var seg = 0u; seg < segments(); seg++) {
         lanes = array<f32, LANES>();
         let end = min(params.samples, (seg + 1u) * SEGMENT);
         for (var s = seg * SEGMENT; s < end; s++) {
-            lanes[s % LANES] = lanes[s % LANES] + sample_error(base, s);
+            lanes[s % LANES] = lanes[s % LANES] + sample_error(local, params.particles, s);
         }
         for (var stride = LANES / 2u; stride > 0u; stride = stride / 2u) {
             for (var t = 0u; t < stride; t++) {
@@ -346,5 +354,34 @@ fn mlp_eval_wide(
     }
     if lane == 0u {
         fitness[params.first_particle + local] = opaque(0.5 * total);
+    }
+}
+
+// positions (particles x dims) into positions_t (dims x particles), one 32 x 32 tile a workgroup
+// through workgroup memory, so both the reads and the writes are of consecutive addresses.
+@compute @workgroup_size(32, 8)
+fn transpose_positions(
+    @builtin(workgroup_id) wid: vec3<u32>,
+    @builtin(num_workgroups) nwg: vec3<u32>,
+    @builtin(local_invocation_id) lid: vec3<u32>,
+) {
+    let tiles_across = (params.dims + 31u) / 32u;
+    let t = wid.x + wid.y * nwg.x;
+    let p0 = (t / tiles_across) * 32u;
+    let d0 = (t % tiles_across) * 32u;
+    for (var r = lid.y; r < 32u; r += 8u) {
+        let p = p0 + r;
+        let d = d0 + lid.x;
+        if p < params.particles && d < params.dims {
+            tile[r * 33u + lid.x] = positions[p * params.dims + d];
+        }
+    }
+    workgroupBarrier();
+    for (var r = lid.y; r < 32u; r += 8u) {
+        let d = d0 + r;
+        let p = p0 + lid.x;
+        if p < params.particles && d < params.dims {
+            positions_t[d * params.particles + p] = tile[lid.x * 33u + r];
+        }
     }
 }

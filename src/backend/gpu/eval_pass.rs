@@ -63,7 +63,7 @@ impl EvalPass {
                 .kernels
                 .mlp_eval(&ctx.device, entry, layout.numerics, regions)
         };
-        // The bindings every entry but the combining one reads.
+        // The bindings the network entries read (the combining and transposing ones fewer).
         let network = [
             (0, b.params),
             (1, b.positions),
@@ -77,6 +77,13 @@ impl EvalPass {
                 let pipeline = pipeline(entry)?;
                 let mut entries = match entry {
                     EvalEntry::Combine => vec![(0, b.params), (5, b.control), (6, b.swarm_of)],
+                    EvalEntry::Transpose => vec![(0, b.params), (1, b.positions)],
+                    // Its positions binding is the interleaved copy, given in `extra`.
+                    EvalEntry::Threads => network
+                        .iter()
+                        .copied()
+                        .filter(|&(binding, _)| binding != 1)
+                        .collect(),
                     _ => network.to_vec(),
                 };
                 entries.extend_from_slice(extra);
@@ -92,11 +99,24 @@ impl EvalPass {
                 vec![step(EvalEntry::Workgroups, &[(4, b.fitness)], particles)?]
             }
             EvalShape::Wide => vec![step(EvalEntry::Wide, &[(4, b.fitness)], particles)?],
-            EvalShape::ThreadPerParticle => vec![step(
-                EvalEntry::Threads,
-                &[(4, b.fitness)],
-                particles.div_ceil(64),
-            )?],
+            EvalShape::ThreadPerParticle => {
+                // The kernel reads the interleaved copy through its positions binding.
+                let dims = layout.params() as u64;
+                let bytes = particles as u64 * dims * 4;
+                let interleaved = storage_empty(ctx, "positions-interleaved", bytes);
+                let tiles = (particles as u64).div_ceil(32) * dims.div_ceil(32);
+                let tiles = u32::try_from(tiles).map_err(|_| {
+                    BackendError::Internal(format!("{tiles} transpose tiles are too many"))
+                })?;
+                vec![
+                    step(EvalEntry::Transpose, &[(8, &interleaved)], tiles)?,
+                    step(
+                        EvalEntry::Threads,
+                        &[(1, &interleaved), (4, b.fitness)],
+                        particles.div_ceil(64),
+                    )?,
+                ]
+            }
             EvalShape::SplitSamples => {
                 let segments = samples.div_ceil(SEGMENT).max(1) as u64;
                 let bytes = particles as u64 * segments * 4;

@@ -77,6 +77,8 @@ pub enum EvalEntry {
     Combine,
     /// One workgroup per particle, neurons over the lanes.
     Wide,
+    /// The positions particle-interleaved, for `Threads`.
+    Transpose,
 }
 
 impl EvalEntry {
@@ -87,6 +89,7 @@ impl EvalEntry {
             Self::Split => "mlp_eval_split",
             Self::Combine => "mlp_eval_combine",
             Self::Wide => "mlp_eval_wide",
+            Self::Transpose => "transpose_positions",
         }
     }
 }
