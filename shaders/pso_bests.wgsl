@@ -1,6 +1,6 @@
 // pso_bests.wgsl: personal bests, the global best by a deterministic reduction (which also
-// advances the iteration counter), and ring (lbest) social bests. CPU twin: the phases (B) and (C) of
-// fallback/src/swarm.rs (Worker::run) and its argmin.
+// lowers the personal bests' E_T and advances the iteration counter), and ring (lbest) social
+// bests. CPU twin: the phases (B) and (C) of fallback/src/swarm.rs (Worker::run) and its argmin.
 //
 // Bindings (group 0):
 //   0 uniform  BestsParams
@@ -15,7 +15,7 @@
 //   9 uniform  Swarms: per swarm (first particle, particles, seed low, seed high)
 //  10 storage  gbest_rows: each swarm's global best position, swarms x dims (read_write)
 // Shapes: gbest_reduce one workgroup per swarm;
-// pbest_update one invocation per particle of a chunk, ring_social one per particle;
+// pbest_update one invocation per (particle of a chunk, dimension), ring_social one per particle;
 // gbest_gather one per (swarm, dimension) for each chunk. Indices in Control are local to the
 // swarm; positions and pbest are indexed within the chunk (particles first_particle ..
 // first_particle + particles), the other arrays batch-wide.
@@ -23,6 +23,7 @@
 // ties to the lowest index), so any reduction tree gives the CPU's answer; no float atomics.
 
 const REDUCE_LANES: u32 = 256u;
+const NO_PARTICLE: u32 = 0xFFFFFFFFu;
 const MAX_SWARMS: u32 = 256u;
 
 struct BestsParams {
@@ -35,7 +36,9 @@ struct BestsParams {
     target_fitness: f32,
     swarms: u32,
     first_particle: u32,
-    // 1: the reduction ends an iteration and advances the counter; 0: the initial swarm's.
+    // 1: the reduction ends an iteration: it lowers the personal bests' E_T to the iteration's
+    // where lower and advances the counter; 0: the initial swarm's, over the personal bests as
+    // they are (resumed swarms have no fresh E_T).
     advance: u32,
     pad1: u32,
     pad2: u32,
@@ -81,9 +84,14 @@ fn before(fa: f32, ia: u32, fb: f32, ib: u32) -> bool {
     return ia < ib;
 }
 
+// Personal best positions, one invocation per (particle of the chunk, dimension): a particle
+// whose new E_T is below its personal best's copies its position. The personal best's E_T is
+// lowered afterwards by gbest_reduce, so every invocation of a particle compares against the
+// same, old value.
 @compute @workgroup_size(64)
 fn pbest_update(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    let local = gid.x + gid.y * nwg.x * 64u;
+    let index = gid.x + gid.y * nwg.x * 64u;
+    let local = index / params.dims;
     if local >= params.particles {
         return;
     }
@@ -91,12 +99,8 @@ fn pbest_update(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_work
     if control[swarm_of[i]].done != 0u {
         return;
     }
-    let f = fitness[i];
-    if f < pbest_fitness[i] {
-        pbest_fitness[i] = f;
-        for (var d = 0u; d < params.dims; d++) {
-            pbest[local * params.dims + d] = positions[local * params.dims + d];
-        }
+    if fitness[i] < pbest_fitness[i] {
+        pbest[index] = positions[index];
     }
 }
 
@@ -130,11 +134,22 @@ fn gbest_reduce(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation
     }
     let first = swarms.info[s].x;
     let count = swarms.info[s].y;
-    var f = pbest_fitness[first];
-    var idx = 0u;
+    // A lane starts empty (NO_PARTICLE), so it reads only its own particles' personal bests,
+    // which it alone may have just lowered.
+    var f = 0.0;
+    var idx = NO_PARTICLE;
     for (var i = lane; i < count; i += REDUCE_LANES) {
-        let fi = pbest_fitness[first + i];
-        if before(fi, i, f, idx) {
+        var fi = pbest_fitness[first + i];
+        // End of an iteration: the personal best's E_T takes the new one where it is lower
+        // (pbest_update has copied those positions); each particle is this lane's alone.
+        if params.advance != 0u {
+            let fresh = fitness[first + i];
+            if fresh < fi {
+                fi = fresh;
+                pbest_fitness[first + i] = fi;
+            }
+        }
+        if idx == NO_PARTICLE || before(fi, i, f, idx) {
             f = fi;
             idx = i;
         }
@@ -143,9 +158,14 @@ fn gbest_reduce(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation
     best_i[lane] = idx;
     workgroupBarrier();
     for (var stride = REDUCE_LANES / 2u; stride > 0u; stride = stride / 2u) {
-        if lane < stride && before(best_f[lane + stride], best_i[lane + stride], best_f[lane], best_i[lane]) {
-            best_f[lane] = best_f[lane + stride];
-            best_i[lane] = best_i[lane + stride];
+        if lane < stride {
+            let right = best_i[lane + stride];
+            let left = best_i[lane];
+            if right != NO_PARTICLE
+                && (left == NO_PARTICLE || before(best_f[lane + stride], right, best_f[lane], left)) {
+                best_f[lane] = best_f[lane + stride];
+                best_i[lane] = right;
+            }
         }
         workgroupBarrier();
     }

@@ -41,8 +41,8 @@ struct Chunk {
     gather: Option<wgpu::BindGroup>,
     /// One invocation per (particle, dimension pair).
     update_grid: (u32, u32),
-    /// One invocation per particle.
-    particles_grid: (u32, u32),
+    /// One invocation per (particle, dimension).
+    elements_grid: (u32, u32),
 }
 
 /// Bind groups of the batch-wide kernels.
@@ -414,7 +414,7 @@ impl<'a> GpuBatch<'a> {
                 bests,
                 gather,
                 update_grid: grid((n * dims.div_ceil(2) as u32).div_ceil(64), max),
-                particles_grid: grid(n.div_ceil(64), max),
+                elements_grid: grid((n * dims as u32).div_ceil(64), max),
             });
         }
         let groups = Groups {
@@ -424,6 +424,7 @@ impl<'a> GpuBatch<'a> {
                 &k.gbest_reduce,
                 &[
                     (0, &initial_bests),
+                    (2, &fitness),
                     (4, &pbest_fitness),
                     (5, &control),
                     (6, &history),
@@ -436,6 +437,7 @@ impl<'a> GpuBatch<'a> {
                 &k.gbest_reduce,
                 &[
                     (0, &batch_bests),
+                    (2, &fitness),
                     (4, &pbest_fitness),
                     (5, &control),
                     (6, &history),
@@ -544,7 +546,7 @@ impl<'a> GpuBatch<'a> {
         pass.set_pipeline(&k.pbest_update);
         for c in &self.chunks {
             pass.set_bind_group(0, &c.bests, &[]);
-            pass.dispatch_workgroups(c.particles_grid.0, c.particles_grid.1, 1);
+            pass.dispatch_workgroups(c.elements_grid.0, c.elements_grid.1, 1);
         }
         self.dispatch_gbest(pass, &self.groups.gbest);
         self.dispatch_social(pass);
