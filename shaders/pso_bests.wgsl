@@ -14,7 +14,11 @@
 //   8 storage  swarm_of: the swarm of each particle (read)
 //   9 uniform  Swarms: per swarm (first particle, particles, seed low, seed high)
 //  10 storage  gbest_rows: each swarm's global best position, swarms x dims (read_write)
-// Shapes: gbest_reduce one workgroup per swarm;
+//  11 storage  block_table: per block (swarm, first index in the swarm, particles, 0) (read)
+//  12 storage  block_best: per block its best (E_T bits, index in the swarm) (read_write)
+//  13 storage  swarm_blocks: per swarm (first block, blocks) (read)
+// Shapes: gbest_reduce one workgroup per swarm, after gbest_blocks, one workgroup per block of
+// BLOCK particles, when a swarm has more than BLOCK;
 // pbest_update one invocation per (particle of a chunk, dimension), ring_social one per particle;
 // gbest_gather one per (swarm, dimension) for each chunk. Indices in Control are local to the
 // swarm; positions and pbest are indexed within the chunk (particles first_particle ..
@@ -40,8 +44,10 @@ struct BestsParams {
     // where lower and advances the counter; 0: the initial swarm's, over the personal bests as
     // they are (resumed swarms have no fresh E_T).
     advance: u32,
-    pad1: u32,
-    pad2: u32,
+    // 1: swarms larger than one block reduce in two levels (gbest_blocks, then gbest_reduce).
+    blocked: u32,
+    // Entries of block_table.
+    blocks: u32,
 }
 
 struct Swarms {
@@ -66,6 +72,9 @@ struct Control {
 @group(0) @binding(8) var<storage, read> swarm_of: array<u32>;
 @group(0) @binding(9) var<uniform> swarms: Swarms;
 @group(0) @binding(10) var<storage, read_write> gbest_rows: array<f32>;
+@group(0) @binding(11) var<storage, read> block_table: array<vec4<u32>>;
+@group(0) @binding(12) var<storage, read_write> block_best: array<vec2<u32>>;
+@group(0) @binding(13) var<storage, read> swarm_blocks: array<vec2<u32>>;
 
 var<workgroup> best_f: array<f32, REDUCE_LANES>;
 var<workgroup> best_i: array<u32, REDUCE_LANES>;
@@ -119,29 +128,15 @@ fn gbest_gather(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_work
     }
 }
 
-@compute @workgroup_size(256)
-fn gbest_reduce(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lane: u32) {
-    let s = wid.x;
-    if lane == 0u {
-        var done = 1u;
-        if s < params.swarms {
-            done = control[s].done;
-        }
-        wg_done = done;
-    }
-    if workgroupUniformLoad(&wg_done) != 0u {
-        return;
-    }
-    let first = swarms.info[s].x;
-    let count = swarms.info[s].y;
-    // A lane starts empty (NO_PARTICLE), so it reads only its own particles' personal bests,
-    // which it alone may have just lowered.
+// A lane's candidate for its swarm's best over the particles first + i, i = i0 + lane,
+// i0 + lane + REDUCE_LANES, ... < end (indices local to the swarm). At the end of an iteration
+// the personal bests' E_T first take the new ones where lower (pbest_update has copied those
+// positions); each particle is this lane's alone. A lane starts empty (NO_PARTICLE).
+fn lane_best_of_particles(first: u32, i0: u32, end: u32, lane: u32) -> vec2<u32> {
     var f = 0.0;
     var idx = NO_PARTICLE;
-    for (var i = lane; i < count; i += REDUCE_LANES) {
+    for (var i = i0 + lane; i < end; i += REDUCE_LANES) {
         var fi = pbest_fitness[first + i];
-        // End of an iteration: the personal best's E_T takes the new one where it is lower
-        // (pbest_update has copied those positions); each particle is this lane's alone.
         if params.advance != 0u {
             let fresh = fitness[first + i];
             if fresh < fi {
@@ -154,8 +149,13 @@ fn gbest_reduce(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation
             idx = i;
         }
     }
-    best_f[lane] = f;
-    best_i[lane] = idx;
+    return vec2<u32>(bitcast<u32>(f), idx);
+}
+
+// The workgroup's minimum of the lanes' candidates (f bits, index), left in best_f[0], best_i[0].
+fn workgroup_min(lane: u32, candidate: vec2<u32>) {
+    best_f[lane] = bitcast<f32>(candidate.x);
+    best_i[lane] = candidate.y;
     workgroupBarrier();
     for (var stride = REDUCE_LANES / 2u; stride > 0u; stride = stride / 2u) {
         if lane < stride {
@@ -169,6 +169,68 @@ fn gbest_reduce(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation
         }
         workgroupBarrier();
     }
+}
+
+// Lane 0 decides for the workgroup whether swarm s is done (or past the last).
+fn swarm_skipped(s: u32, lane: u32) -> bool {
+    if lane == 0u {
+        var done = 1u;
+        if s < params.swarms {
+            done = control[s].done;
+        }
+        wg_done = done;
+    }
+    return workgroupUniformLoad(&wg_done) != 0u;
+}
+
+// First level for large swarms (params.blocked): one workgroup per block of at most BLOCK
+// particles of one swarm (block_table: swarm, first index in the swarm, count), its best into
+// block_best.
+@compute @workgroup_size(256)
+fn gbest_blocks(
+    @builtin(workgroup_id) wid: vec3<u32>,
+    @builtin(num_workgroups) nwg: vec3<u32>,
+    @builtin(local_invocation_index) lane: u32,
+) {
+    let b = wid.x + wid.y * nwg.x;
+    var s = params.swarms;
+    if b < params.blocks {
+        s = block_table[b].x;
+    }
+    if swarm_skipped(s, lane) {
+        return;
+    }
+    let entry = block_table[b];
+    let first = swarms.info[s].x;
+    workgroup_min(lane, lane_best_of_particles(first, entry.y, entry.y + entry.z, lane));
+    if lane == 0u {
+        block_best[b] = vec2<u32>(bitcast<u32>(best_f[0]), best_i[0]);
+    }
+}
+
+// The global best of swarm s: over its particles, or (params.blocked) over its blocks' bests;
+// then the history, the stop flag and the iteration counter.
+@compute @workgroup_size(256)
+fn gbest_reduce(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lane: u32) {
+    let s = wid.x;
+    if swarm_skipped(s, lane) {
+        return;
+    }
+    var candidate: vec2<u32>;
+    if params.blocked != 0u {
+        let range = swarm_blocks[s];
+        candidate = vec2<u32>(0u, NO_PARTICLE);
+        for (var k = lane; k < range.y; k += REDUCE_LANES) {
+            let c = block_best[range.x + k];
+            if candidate.y == NO_PARTICLE
+                || before(bitcast<f32>(c.x), c.y, bitcast<f32>(candidate.x), candidate.y) {
+                candidate = c;
+            }
+        }
+    } else {
+        candidate = lane_best_of_particles(swarms.info[s].x, 0u, swarms.info[s].y, lane);
+    }
+    workgroup_min(lane, candidate);
     if lane == 0u {
         // The iteration this reduction ends: the update, evaluation and personal bests before it
         // ran as iteration control.iteration + 1, so one dispatch fewer per iteration.

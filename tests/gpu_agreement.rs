@@ -344,6 +344,36 @@ fn dispatches_on_two_dimensional_grids_give_the_same_bits() {
     });
 }
 
+#[test]
+fn swarms_past_one_reduction_block_find_the_cpus_global_best() {
+    let Some(g) = gpu() else { return };
+    if !is_lavapipe(&g) {
+        return;
+    }
+    // 4,096 particles to a reduction block: 9,000 is three blocks, the last partial; a batch
+    // mixes one-block and several-block swarms.
+    let cpu = CpuBackend::new(2).unwrap();
+    let net = layout(&[2, 3, 1], 1.0, OutputActivation::Linear);
+    let (data, _) = random_case(&mut StdRng::seed_from_u64(16), &[2, 3, 1], 20, 0, 1.0);
+    let params: Vec<_> = [(9000usize, 1u64), (300, 2), (5000, 3)]
+        .iter()
+        .map(|&(particles, seed)| {
+            PsoConfig {
+                particles,
+                iterations: 6,
+                ..Default::default()
+            }
+            .swarm_params(seed)
+        })
+        .collect();
+    let batched = g.run_batch(&net, &data, &params).unwrap();
+    let alone = cpu.run_batch(&net, &data, &params).unwrap();
+    for (k, ((hb, sb), (ha, sa))) in batched.iter().zip(&alone).enumerate() {
+        assert_eq!(bits(hb), bits(ha), "swarm {k}: history");
+        assert_eq!(sb, sa, "swarm {k}: state");
+    }
+}
+
 fn expect_too_large(backend: &GpuBackend, cfg: &PsoConfig) -> (String, u64, u64) {
     let net = layout(&[2, 20, 2], 1.0, OutputActivation::Linear);
     let (data, _) = random_case(&mut StdRng::seed_from_u64(1), &[2, 20, 2], 10, 0, 1.0);

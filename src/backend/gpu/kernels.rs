@@ -111,6 +111,8 @@ pub struct Kernels {
     pub pbest_update: wgpu::ComputePipeline,
     /// Global best by a fixed-order reduction, history, stop flag, iteration counter.
     pub gbest_reduce: wgpu::ComputePipeline,
+    /// The first level of the global best for swarms of more than one block.
+    pub gbest_blocks: wgpu::ComputePipeline,
     /// Ring social bests.
     pub ring_social: wgpu::ComputePipeline,
     /// Each swarm's global-best row, out of the chunk that holds it.
@@ -147,6 +149,7 @@ impl Kernels {
             pso_update: pipeline("pso-update", &update, "pso_update"),
             pbest_update: pipeline("pbest-update", &bests, "pbest_update"),
             gbest_reduce: pipeline("gbest-reduce", &bests, "gbest_reduce"),
+            gbest_blocks: pipeline("gbest-blocks", &bests, "gbest_blocks"),
             ring_social: pipeline("ring-social", &bests, "ring_social"),
             gbest_gather: pipeline("gbest-gather", &bests, "gbest_gather"),
             scara_pid: pipeline("scara-pid", &pid, "scara_pid"),

@@ -28,6 +28,10 @@ use crate::net::MlpLayout;
 /// Iterations per submission; also the size of the history and inertia rings.
 pub const HISTORY_SLOTS: u32 = 256;
 
+/// Particles one workgroup of the global-best reduction takes (256 lanes × 16); a larger swarm
+/// reduces in two levels, so no single workgroup walks a million particles.
+const GBEST_BLOCK: usize = 4096;
+
 /// Particles `first .. first + len` of the batch, with their own buffers and bind groups.
 struct Chunk {
     len: usize,
@@ -47,6 +51,8 @@ struct Chunk {
 
 /// Bind groups of the batch-wide kernels.
 struct Groups {
+    /// The first level of the two reductions below, when a swarm has more than one block.
+    blocks: Option<(wgpu::BindGroup, wgpu::BindGroup)>,
     /// The reduction over the initial swarm (iteration 0: the counter stays).
     gbest_initial: wgpu::BindGroup,
     /// The reduction that ends an iteration and advances the counter.
@@ -74,6 +80,8 @@ pub struct GpuBatch<'a> {
     particles_grid: (u32, u32),
     /// One invocation per (swarm, dimension).
     gather_grid: (u32, u32),
+    /// One workgroup per block of the global-best reduction.
+    blocks_grid: (u32, u32),
     host: Vec<Control>,
 }
 
@@ -266,6 +274,26 @@ impl<'a> GpuBatch<'a> {
             )
         });
         let gathered = total > per_chunk;
+        // Blocks of the two-level global-best reduction: (swarm, first index, particles, 0).
+        let mut block_table: Vec<[u32; 4]> = Vec::new();
+        let mut swarm_blocks: Vec<[u32; 2]> = Vec::new();
+        for (k, &n) in sizes.iter().enumerate() {
+            let first_block = block_table.len() as u32;
+            for start in (0..n).step_by(GBEST_BLOCK) {
+                let count = GBEST_BLOCK.min(n - start);
+                block_table.push([k as u32, start as u32, count as u32, 0]);
+            }
+            swarm_blocks.push([first_block, block_table.len() as u32 - first_block]);
+        }
+        let blocked = sizes.iter().any(|&n| n > GBEST_BLOCK);
+        let blocks = block_table.len();
+        let block_table = storage(ctx, "gbest-block-table", bytemuck::cast_slice(&block_table));
+        let block_best = storage(ctx, "gbest-block-best", &vec![0u8; blocks * 8]);
+        let swarm_blocks = storage(
+            ctx,
+            "gbest-swarm-blocks",
+            bytemuck::cast_slice(&swarm_blocks),
+        );
         let bests_params = |first_particle: usize, particles: usize, advance: u32| BestsParams {
             particles: particles as u32,
             dims: dims as u32,
@@ -277,7 +305,8 @@ impl<'a> GpuBatch<'a> {
             swarms: params.len() as u32,
             first_particle: first_particle as u32,
             advance,
-            pad: [0; 2],
+            blocked: blocked as u32,
+            blocks: blocks as u32,
         };
         let batch_bests = uniform(
             ctx,
@@ -417,7 +446,24 @@ impl<'a> GpuBatch<'a> {
                 elements_grid: grid((n * dims as u32).div_ceil(64), max),
             });
         }
+        let blocks_group = |params: &wgpu::Buffer| {
+            bind(
+                ctx,
+                "gbest-blocks",
+                &k.gbest_blocks,
+                &[
+                    (0, params),
+                    (2, &fitness),
+                    (4, &pbest_fitness),
+                    (5, &control),
+                    (9, &swarms),
+                    (11, &block_table),
+                    (12, &block_best),
+                ],
+            )
+        };
         let groups = Groups {
+            blocks: blocked.then(|| (blocks_group(&initial_bests), blocks_group(&batch_bests))),
             gbest_initial: bind(
                 ctx,
                 "gbest-reduce-initial",
@@ -429,6 +475,8 @@ impl<'a> GpuBatch<'a> {
                     (5, &control),
                     (6, &history),
                     (9, &swarms),
+                    (12, &block_best),
+                    (13, &swarm_blocks),
                 ],
             ),
             gbest: bind(
@@ -442,6 +490,8 @@ impl<'a> GpuBatch<'a> {
                     (5, &control),
                     (6, &history),
                     (9, &swarms),
+                    (12, &block_best),
+                    (13, &swarm_blocks),
                 ],
             ),
             ring: bind(
@@ -471,6 +521,7 @@ impl<'a> GpuBatch<'a> {
             groups,
             particles_grid: grid((total as u32).div_ceil(64), max),
             gather_grid: grid(((params.len() * dims) as u32).div_ceil(64), max),
+            blocks_grid: grid(blocks as u32, max),
             host,
         };
         let mut encoder = ctx.device.create_command_encoder(&Default::default());
@@ -485,7 +536,7 @@ impl<'a> GpuBatch<'a> {
                 encoder.copy_buffer_to_buffer(&fitness, off, &batch.pbest_fitness, off, n);
             }
             let mut pass = encoder.begin_compute_pass(&Default::default());
-            batch.dispatch_gbest(&mut pass, &batch.groups.gbest_initial);
+            batch.dispatch_gbest(&mut pass, true);
         }
         {
             // Resumed swarms too: their rows and ring neighbours are not on the device yet.
@@ -506,8 +557,20 @@ impl<'a> GpuBatch<'a> {
         }
     }
 
-    fn dispatch_gbest(&self, pass: &mut wgpu::ComputePass<'_>, group: &wgpu::BindGroup) {
-        pass.set_pipeline(&self.backend.kernels.gbest_reduce);
+    /// The global-best reduction: of the initial swarm, or ending an iteration.
+    fn dispatch_gbest(&self, pass: &mut wgpu::ComputePass<'_>, initial: bool) {
+        let k = &self.backend.kernels;
+        if let Some((first, ending)) = &self.groups.blocks {
+            pass.set_pipeline(&k.gbest_blocks);
+            pass.set_bind_group(0, if initial { first } else { ending }, &[]);
+            pass.dispatch_workgroups(self.blocks_grid.0, self.blocks_grid.1, 1);
+        }
+        pass.set_pipeline(&k.gbest_reduce);
+        let group = if initial {
+            &self.groups.gbest_initial
+        } else {
+            &self.groups.gbest
+        };
         pass.set_bind_group(0, group, &[]);
         pass.dispatch_workgroups(self.sizes.len() as u32, 1, 1);
     }
@@ -548,7 +611,7 @@ impl<'a> GpuBatch<'a> {
             pass.set_bind_group(0, &c.bests, &[]);
             pass.dispatch_workgroups(c.elements_grid.0, c.elements_grid.1, 1);
         }
-        self.dispatch_gbest(pass, &self.groups.gbest);
+        self.dispatch_gbest(pass, false);
         self.dispatch_social(pass);
     }
 

@@ -52,7 +52,8 @@ pub struct BestsParams {
     pub swarms: u32,
     pub first_particle: u32,
     pub advance: u32,
-    pub pad: [u32; 2],
+    pub blocked: u32,
+    pub blocks: u32,
 }
 
 /// Most swarms in one batch (the `Swarms` uniform's array length in the shaders).
