@@ -3,8 +3,9 @@
 //! Kernel shapes: the network evaluation in one of four shapes chosen by size and width
 //! ([`EvalShape`]: a workgroup per particle, a thread per particle, samples split over
 //! workgroups, or neurons over the lanes for wide layers), one invocation per (particle,
-//! dimension pair) for the update; personal bests one invocation per particle; the global best
-//! one workgroup of 256. Nothing outside this module sees a wgpu type.
+//! dimension pair) for the update; personal bests one invocation per (particle, dimension); the
+//! global best one workgroup of 256 per swarm (after one per block of 4,096 particles for larger
+//! swarms). Nothing outside this module sees a wgpu type.
 
 mod buffers;
 mod context;
