@@ -24,7 +24,8 @@
 //   mlp_eval_wide     one workgroup per particle, the samples one after another, each layer's
 //                     neurons spread over the lanes, activations in workgroup memory (layers
 //                     wider than MAX_WIDTH; the host sizes WIDE_EVEN and WIDE_ODD, the widest
-//                     layer at an even and at an odd position, by rewriting their lines)
+//                     layer at an even and at an odd position, and WIDE_SAMPLES, the samples
+//                     taken at once, by rewriting their lines)
 // Grids are 2-D (x + y * num_workgroups.x).
 // Invariants (the canonical order of reduce.rs): samples are cut into segments of SEGMENT; in a
 // segment lane t sums samples t, t + LANES, ... in order; the lanes are tree-summed (t, t + s),
@@ -36,6 +37,7 @@ const MAX_WIDTH: u32 = 64u;
 const SEGMENT: u32 = 1024u;
 const WIDE_EVEN: u32 = 64u;
 const WIDE_ODD: u32 = 64u;
+const WIDE_SAMPLES: u32 = 1u;
 
 struct EvalParams {
     particles: u32,
@@ -69,8 +71,8 @@ struct Control {
 var<workgroup> partial: array<f32, LANES>;
 var<workgroup> wg_done: u32;
 // mlp_eval_wide's activations: layer l's outputs in act_odd when l is odd (inputs: l = 0).
-var<workgroup> act_even: array<f32, WIDE_EVEN>;
-var<workgroup> act_odd: array<f32, WIDE_ODD>;
+var<workgroup> act_even: array<f32, WIDE_EVEN * WIDE_SAMPLES>;
+var<workgroup> act_odd: array<f32, WIDE_ODD * WIDE_SAMPLES>;
 // transpose_positions' tile, one column of padding against bank conflicts.
 var<workgroup> tile: array<f32, 1056>;
 
@@ -272,25 +274,27 @@ fn mlp_eval_combine(
     fitness[params.first_particle + local] = opaque(0.5 * total);
 }
 
-fn wide_load(odd: bool, i: u32) -> f32 {
+// Activation i of sample q of the group in the even or odd array.
+fn wide_load(odd: bool, q: u32, i: u32) -> f32 {
     if odd {
-        return act_odd[i];
+        return act_odd[q * WIDE_ODD + i];
     }
-    return act_even[i];
+    return act_even[q * WIDE_EVEN + i];
 }
 
-fn wide_store(odd: bool, i: u32, v: f32) {
+fn wide_store(odd: bool, q: u32, i: u32, v: f32) {
     if odd {
-        act_odd[i] = v;
+        act_odd[q * WIDE_ODD + i] = v;
     } else {
-        act_even[i] = v;
+        act_even[q * WIDE_EVEN + i] = v;
     }
 }
 
-// Workgroup per particle for wide layers: for each sample in order, layer by layer, lane t
-// computes neurons t, t + LANES, ... with sample_error's arithmetic, reading the previous
-// layer from workgroup memory; the lane that owns the sample's slot (s mod LANES) adds its
-// squared error, so the lanes and the tree are the canonical sum's.
+// Workgroup per particle for wide layers: the samples in groups of up to WIDE_SAMPLES, in order;
+// layer by layer, lane t computes neurons t, t + LANES, ... of every sample of the group with
+// sample_error's arithmetic (one weight read serves the group), reading the previous layer from
+// workgroup memory; the lane that owns a sample's slot (s mod LANES) adds its squared error, so
+// each lane still adds its samples in order and the lanes and the tree are the canonical sum's.
 @compute @workgroup_size(64)
 fn mlp_eval_wide(
     @builtin(workgroup_id) wid: vec3<u32>,
@@ -309,9 +313,12 @@ fn mlp_eval_wide(
     for (var seg = 0u; seg < segments(); seg++) {
         var acc = 0.0;
         let end = min(params.samples, (seg + 1u) * SEGMENT);
-        for (var s = seg * SEGMENT; s < end; s++) {
-            for (var i = lane; i < n_in0; i += LANES) {
-                act_even[i] = xs[s * n_in0 + i];
+        for (var s0 = seg * SEGMENT; s0 < end; s0 += WIDE_SAMPLES) {
+            let count = min(WIDE_SAMPLES, end - s0);
+            for (var k = lane; k < count * n_in0; k += LANES) {
+                let q = k / n_in0;
+                let i = k % n_in0;
+                act_even[q * WIDE_EVEN + i] = xs[(s0 + q) * n_in0 + i];
             }
             workgroupBarrier();
             var offset = base;
@@ -322,32 +329,44 @@ fn mlp_eval_wide(
                 let odd_in = l % 2u == 1u;
                 for (var j = lane; j < n_out; j += LANES) {
                     let row = offset + j * (n_in + 1u);
-                    var v = opaque(positions[row] * wide_load(odd_in, 0u));
-                    for (var i = 1u; i < n_in; i++) {
-                        v = madd(positions[row + i], wide_load(odd_in, i), v);
+                    var v: array<f32, WIDE_SAMPLES>;
+                    for (var q = 0u; q < count; q++) {
+                        v[q] = opaque(positions[row] * wide_load(odd_in, q, 0u));
                     }
-                    let net = v - positions[row + n_in];
-                    // eq. (3) hidden, eq. (4) linear output.
-                    if sigmoid {
-                        wide_store(!odd_in, j, det_sigmoid(params.gain, net));
-                    } else {
-                        wide_store(!odd_in, j, net);
+                    for (var i = 1u; i < n_in; i++) {
+                        let w = positions[row + i];
+                        for (var q = 0u; q < count; q++) {
+                            v[q] = madd(w, wide_load(odd_in, q, i), v[q]);
+                        }
+                    }
+                    let theta = positions[row + n_in];
+                    for (var q = 0u; q < count; q++) {
+                        let net = v[q] - theta;
+                        // eq. (3) hidden, eq. (4) linear output.
+                        if sigmoid {
+                            wide_store(!odd_in, q, j, det_sigmoid(params.gain, net));
+                        } else {
+                            wide_store(!odd_in, q, j, net);
+                        }
                     }
                 }
                 workgroupBarrier();
                 offset += (n_in + 1u) * n_out;
             }
-            if lane == s % LANES {
-                let odd_out = last % 2u == 1u;
-                let e0 = wide_load(odd_out, 0u) - ys[s * n_out_last];
-                var e2 = opaque(e0 * e0);
-                for (var k = 1u; k < n_out_last; k++) {
-                    let e = wide_load(odd_out, k) - ys[s * n_out_last + k];
-                    e2 = madd(e, e, e2);
+            let odd_out = last % 2u == 1u;
+            for (var q = 0u; q < count; q++) {
+                let s = s0 + q;
+                if lane == s % LANES {
+                    let e0 = wide_load(odd_out, q, 0u) - ys[s * n_out_last];
+                    var e2 = opaque(e0 * e0);
+                    for (var k = 1u; k < n_out_last; k++) {
+                        let e = wide_load(odd_out, q, k) - ys[s * n_out_last + k];
+                        e2 = madd(e, e, e2);
+                    }
+                    acc = acc + e2;
                 }
-                acc = acc + e2;
             }
-            // The next sample's inputs overwrite what this one's error read.
+            // The next group's inputs overwrite what this one's errors read.
             workgroupBarrier();
         }
         total = add_segment(lane, acc, total);

@@ -25,12 +25,13 @@ fn mlp_eval_shader_validates() {
 fn mlp_eval_shader_validates_with_wide_activation_arrays() {
     let regions = wide_regions(&[3, 4096, 2]);
     assert_eq!(regions, (64, 4096));
-    let source = mlp_eval_wgsl(regions);
+    let source = mlp_eval_wgsl((regions.0, regions.1, 4));
     assert!(
-        source.contains("const WIDE_ODD: u32 = 4096u;"),
-        "size not substituted"
+        source.contains("const WIDE_ODD: u32 = 4096u;")
+            && source.contains("const WIDE_SAMPLES: u32 = 4u;"),
+        "sizes not substituted"
     );
-    validate("mlp_eval, wide arrays (64, 4096)", &source);
+    validate("mlp_eval, wide arrays (64, 4096) x 4 samples", &source);
 }
 
 #[test]

@@ -4,7 +4,7 @@
 use psonn_fallback::reduce::SEGMENT;
 
 use super::buffers::{bind, grid, storage_empty, uniform};
-use super::kernels::{wide_regions, EvalEntry};
+use super::kernels::EvalEntry;
 use super::shape::EvalShape;
 use super::uniforms::PidParams;
 use super::GpuBackend;
@@ -54,14 +54,14 @@ impl EvalPass {
         let ctx = &backend.ctx;
         let max = backend.max_workgroups;
         // Only the wide kernel's module depends on the widths.
-        let regions = match shape {
-            EvalShape::Wide => wide_regions(&layout.layers),
-            _ => (64, 64),
+        let sizes = match shape {
+            EvalShape::Wide => backend.wide_sizes(layout)?,
+            _ => (64, 64, 1),
         };
         let pipeline = |entry| {
             backend
                 .kernels
-                .mlp_eval(&ctx.device, entry, layout.numerics, regions)
+                .mlp_eval(&ctx.device, entry, layout.numerics, sizes)
         };
         // The bindings the network entries read (the combining and transposing ones fewer).
         let network = [

@@ -37,16 +37,26 @@ pub fn wide_regions(layers: &[usize]) -> (usize, usize) {
     (widest(0), widest(1))
 }
 
-/// `mlp_eval.wgsl` with the wide kernel's activation arrays of `regions` (even, odd) floats.
-pub fn mlp_eval_wgsl(regions: (usize, usize)) -> String {
+/// The wide kernel's compiled sizes: floats per sample of its even- and odd-position activation
+/// arrays (see [`wide_regions`]), and the samples it takes at once. (64, 64, 1) for the other
+/// kernels, whose module does not depend on them.
+pub type WideSizes = (usize, usize, usize);
+
+/// `mlp_eval.wgsl` with the wide kernel's arrays of `sizes`.
+pub fn mlp_eval_wgsl(sizes: WideSizes) -> String {
+    let (even, odd, samples) = sizes;
     MLP_EVAL_WGSL
         .replace(
             "const WIDE_EVEN: u32 = 64u;",
-            &format!("const WIDE_EVEN: u32 = {}u;", regions.0),
+            &format!("const WIDE_EVEN: u32 = {even}u;"),
         )
         .replace(
             "const WIDE_ODD: u32 = 64u;",
-            &format!("const WIDE_ODD: u32 = {}u;", regions.1),
+            &format!("const WIDE_ODD: u32 = {odd}u;"),
+        )
+        .replace(
+            "const WIDE_SAMPLES: u32 = 1u;",
+            &format!("const WIDE_SAMPLES: u32 = {samples}u;"),
         )
 }
 
@@ -96,8 +106,8 @@ impl EvalEntry {
 
 #[derive(Default)]
 struct EvalCache {
-    modules: HashMap<(usize, usize), wgpu::ShaderModule>,
-    pipelines: HashMap<(EvalEntry, Numerics, (usize, usize)), wgpu::ComputePipeline>,
+    modules: HashMap<WideSizes, wgpu::ShaderModule>,
+    pipelines: HashMap<(EvalEntry, Numerics, WideSizes), wgpu::ComputePipeline>,
 }
 
 /// Every pipeline of a PSO-NN run.
@@ -162,18 +172,17 @@ impl Kernels {
         Ok(kernels)
     }
 
-    /// The evaluation pipeline of `entry` for `numerics` with the wide kernel's arrays of
-    /// `regions` floats (see [`wide_regions`]; (64, 64) for the other entries), compiled on first
-    /// use (bind groups must come from the same pipeline: their layouts are derived per
+    /// The evaluation pipeline of `entry` for `numerics` with the wide kernel's `sizes`, compiled
+    /// on first use (bind groups must come from the same pipeline: their layouts are derived per
     /// pipeline).
     pub fn mlp_eval(
         &self,
         device: &wgpu::Device,
         entry: EvalEntry,
         numerics: Numerics,
-        regions: (usize, usize),
+        sizes: WideSizes,
     ) -> Result<wgpu::ComputePipeline, BackendError> {
-        let key = (entry, numerics, regions);
+        let key = (entry, numerics, sizes);
         let mut cache = self
             .eval
             .lock()
@@ -184,11 +193,11 @@ impl Kernels {
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let module = cache
             .modules
-            .entry(regions)
+            .entry(sizes)
             .or_insert_with(|| {
                 device.create_shader_module(wgpu::ShaderModuleDescriptor {
                     label: Some("mlp-eval"),
-                    source: wgpu::ShaderSource::Wgsl(mlp_eval_wgsl(regions).into()),
+                    source: wgpu::ShaderSource::Wgsl(mlp_eval_wgsl(sizes).into()),
                 })
             })
             .clone();
@@ -209,7 +218,7 @@ impl Kernels {
         });
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(BackendError::Internal(format!(
-                "shader or pipeline error ({}, wide arrays {regions:?}): {e}",
+                "shader or pipeline error ({}, wide arrays {sizes:?}): {e}",
                 entry.name()
             )));
         }

@@ -17,8 +17,8 @@ mod uniforms;
 
 pub use context::GpuContext;
 pub use kernels::{
-    mlp_eval_wgsl, wide_regions, MAX_PRIVATE_WIDTH, MLP_EVAL_WGSL, PSO_BESTS_WGSL, PSO_UPDATE_WGSL,
-    SCARA_PID_WGSL,
+    mlp_eval_wgsl, wide_regions, WideSizes, MAX_PRIVATE_WIDTH, MLP_EVAL_WGSL, PSO_BESTS_WGSL,
+    PSO_UPDATE_WGSL, SCARA_PID_WGSL,
 };
 pub use shape::{EvalShape, SPLIT_SHAPE_MAX_PARTICLES, THREAD_SHAPE_MIN_PARTICLES};
 
@@ -98,7 +98,7 @@ impl GpuBackend {
 
     /// Every layout the CPU backend takes has a kernel (depths up to `net::MAX_LAYERS`, the
     /// uniform's 16 layer slots; any width, wide ones in workgroup memory, see
-    /// [`Self::wide_fits`]).
+    /// [`Self::wide_sizes`]).
     fn check_layout(layout: &MlpLayout) -> Result<(), BackendError> {
         if layout.layers.len() > MAX_GPU_LAYERS {
             return Err(BackendError::Unavailable(format!(
@@ -109,22 +109,24 @@ impl GpuBackend {
         Ok(())
     }
 
-    /// The wide kernel keeps two layers' activations and the 64 lane sums in workgroup memory.
-    fn wide_fits(&self, layout: &MlpLayout) -> Result<(), BackendError> {
+    /// The wide kernel's sizes for `layout`: it keeps two layers' activations of up to 8 samples
+    /// at once (as many as fit) and the 64 lane sums in workgroup memory; refused when even one
+    /// sample's do not fit.
+    fn wide_sizes(&self, layout: &MlpLayout) -> Result<WideSizes, BackendError> {
         let (even, odd) = wide_regions(&layout.layers);
-        let needed = ((even + odd + 65) * 4) as u64;
+        let bytes = |samples: usize| (((even + odd) * samples + 65) * 4) as u64;
         let available = self.ctx.device.limits().max_compute_workgroup_storage_size as u64;
-        if needed > available {
-            return Err(BackendError::TooLarge {
+        match [8, 4, 2, 1].into_iter().find(|&n| bytes(n) <= available) {
+            Some(samples) => Ok((even, odd, samples)),
+            None => Err(BackendError::TooLarge {
                 what: format!(
                     "the activations of {:?} (workgroup memory on {})",
                     layout.layers, self.ctx.adapter.name
                 ),
-                needed,
+                needed: bytes(1),
                 available,
-            });
+            }),
         }
-        Ok(())
     }
 
     /// CPU Vulkan drivers (Mesa's llvmpipe) end any shader loop after [`CPU_DRIVER_LOOP_CAP`]
@@ -157,16 +159,25 @@ impl GpuBackend {
             + layout.outputs()
     }
 
-    /// What one sample costs the wide kernel's busiest lane: its share of each layer's neurons.
-    fn wide_loops_per_sample(layout: &MlpLayout) -> usize {
+    /// What one sample costs the wide kernel's busiest lane, counting a loop entry as an
+    /// iteration (as measured for the others): a group of `at_once` samples per pass, per layer
+    /// its share of the neurons, each a loop over the inputs with a loop over the group inside.
+    /// The count alone came out 3–10 % under where llvmpipe's sums went wrong (six nets from
+    /// 1-1-1 to 3-2000-2, 2 or 8 samples at once), hence 1/8 and 6 a sample more: the limit
+    /// then lies 12–45 % inside the measured one for those nets.
+    fn wide_loops_per_sample(layout: &MlpLayout, at_once: usize) -> usize {
         let lanes = psonn_fallback::reduce::LANES;
-        6 + layout.inputs().div_ceil(lanes)
+        let s = at_once.max(1);
+        let per_group = 8
+            + (s * layout.inputs()).div_ceil(lanes)
             + layout
                 .layers
                 .windows(2)
-                .map(|w| w[1].div_ceil(lanes) * (w[0] + 2) + 4)
+                .map(|w| w[1].div_ceil(lanes) * (2 * (s + 1) + 1 + (w[0] - 1) * (s + 2)) + 2)
                 .sum::<usize>()
-            + layout.outputs()
+            + (s + 1)
+            + layout.outputs();
+        (per_group + per_group / 8).div_ceil(s) + 6
     }
 
     /// The evaluation's kernel shape for `particles` particles on `samples` samples: `wide` for a
@@ -181,7 +192,6 @@ impl GpuBackend {
         samples: usize,
     ) -> Result<EvalShape, BackendError> {
         let per_sample = Self::loops_per_sample(layout);
-        let wide_per_sample = Self::wide_loops_per_sample(layout);
         let wide = layout.layers.iter().any(|&w| w > MAX_PRIVATE_WIDTH);
         let fixed = if wide {
             Some(EvalShape::Wide)
@@ -189,9 +199,11 @@ impl GpuBackend {
             self.shape
         };
         let preferred = fixed.unwrap_or_else(|| EvalShape::by_size(particles, samples));
-        if preferred == EvalShape::Wide {
-            self.wide_fits(layout)?;
-        }
+        let at_once = match preferred {
+            EvalShape::Wide => self.wide_sizes(layout)?.2,
+            _ => 1,
+        };
+        let wide_per_sample = Self::wide_loops_per_sample(layout, at_once);
         if context::is_hardware(self.ctx.adapter.device_type) {
             return Ok(preferred);
         }
