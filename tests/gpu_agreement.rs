@@ -267,6 +267,40 @@ fn tiny_bindings(particles: u64) -> GpuBackend {
         .with_max_binding(particles * 102 * 4 + 4)
 }
 
+/// Runs swarms of (particles, seed) as one batch on `g` and one by one on the CPU: each must
+/// move exactly as it would alone.
+fn assert_batch_moves_as_alone(
+    g: &GpuBackend,
+    net: &MlpLayout,
+    data: &Samples,
+    swarms: &[(usize, u64)],
+    iterations: u32,
+    topology: TopologyConfig,
+) {
+    let params: Vec<_> = swarms
+        .iter()
+        .map(|&(particles, seed)| {
+            PsoConfig {
+                particles,
+                iterations,
+                topology,
+                ..Default::default()
+            }
+            .swarm_params(seed)
+        })
+        .collect();
+    let batched = g.run_batch(net, data, &params).unwrap();
+    let alone = CpuBackend::new(2)
+        .unwrap()
+        .run_batch(net, data, &params)
+        .unwrap();
+    for (k, ((hb, sb), (ha, sa))) in batched.iter().zip(&alone).enumerate() {
+        assert_eq!(hb.len(), iterations as usize + 1, "swarm {k}");
+        assert_eq!(bits(hb), bits(ha), "{topology:?} swarm {k}: history");
+        assert_eq!(sb, sa, "{topology:?} swarm {k}: state");
+    }
+}
+
 #[test]
 fn a_swarm_larger_than_one_binding_runs_in_chunks_with_the_same_bits() {
     let Some(g) = gpu() else { return };
@@ -289,23 +323,8 @@ fn a_swarm_larger_than_one_binding_runs_in_chunks_with_the_same_bits() {
     let (hg, sg) = run(&small, &net, &data, &cfg, None, &[11, 19]);
     assert_eq!(bits(&hc), bits(&hg), "histories differ");
     assert_eq!(sc, sg, "final states differ");
-    let params: Vec<_> = [(5usize, 1u64), (12, 2), (9, 3), (20, 4)]
-        .iter()
-        .map(|&(particles, seed)| {
-            PsoConfig {
-                particles,
-                iterations: 20,
-                ..Default::default()
-            }
-            .swarm_params(seed)
-        })
-        .collect();
-    let batched = small.run_batch(&net, &data, &params).unwrap();
-    let alone = cpu.run_batch(&net, &data, &params).unwrap();
-    for (k, ((hb, sb), (ha, sa))) in batched.iter().zip(&alone).enumerate() {
-        assert_eq!(bits(hb), bits(ha), "swarm {k}: history");
-        assert_eq!(sb, sa, "swarm {k}: state");
-    }
+    let swarms = [(5, 1), (12, 2), (9, 3), (20, 4)];
+    assert_batch_moves_as_alone(&small, &net, &data, &swarms, 20, TopologyConfig::Global);
 }
 
 #[test]
@@ -352,26 +371,10 @@ fn swarms_past_one_reduction_block_find_the_cpus_global_best() {
     }
     // 4,096 particles to a reduction block: 9,000 is three blocks, the last partial; a batch
     // mixes one-block and several-block swarms.
-    let cpu = CpuBackend::new(2).unwrap();
     let net = layout(&[2, 3, 1], 1.0, OutputActivation::Linear);
     let (data, _) = random_case(&mut StdRng::seed_from_u64(16), &[2, 3, 1], 20, 0, 1.0);
-    let params: Vec<_> = [(9000usize, 1u64), (300, 2), (5000, 3)]
-        .iter()
-        .map(|&(particles, seed)| {
-            PsoConfig {
-                particles,
-                iterations: 6,
-                ..Default::default()
-            }
-            .swarm_params(seed)
-        })
-        .collect();
-    let batched = g.run_batch(&net, &data, &params).unwrap();
-    let alone = cpu.run_batch(&net, &data, &params).unwrap();
-    for (k, ((hb, sb), (ha, sa))) in batched.iter().zip(&alone).enumerate() {
-        assert_eq!(bits(hb), bits(ha), "swarm {k}: history");
-        assert_eq!(sb, sa, "swarm {k}: state");
-    }
+    let swarms = [(9000, 1), (300, 2), (5000, 3)];
+    assert_batch_moves_as_alone(&g, &net, &data, &swarms, 6, TopologyConfig::Global);
 }
 
 fn expect_too_large(backend: &GpuBackend, cfg: &PsoConfig) -> (String, u64, u64) {
@@ -660,29 +663,11 @@ fn a_batch_of_swarms_moves_as_each_would_alone() {
     if !is_lavapipe(&g) {
         return;
     }
-    let cpu = CpuBackend::new(2).unwrap();
     let net = layout(&[2, 8, 2], 1.0, OutputActivation::Linear);
     let (data, _) = random_case(&mut StdRng::seed_from_u64(31), &[2, 8, 2], 50, 0, 1.0);
     for topology in [TopologyConfig::Global, TopologyConfig::Ring { radius: 1 }] {
-        let params: Vec<_> = [(7usize, 1u64), (30, 2), (13, 3), (30, 4)]
-            .iter()
-            .map(|&(particles, seed)| {
-                PsoConfig {
-                    particles,
-                    iterations: 40,
-                    topology,
-                    ..Default::default()
-                }
-                .swarm_params(seed)
-            })
-            .collect();
-        let batched = g.run_batch(&net, &data, &params).unwrap();
-        let alone = cpu.run_batch(&net, &data, &params).unwrap();
-        for (k, ((hb, sb), (ha, sa))) in batched.iter().zip(&alone).enumerate() {
-            assert_eq!(hb.len(), 41, "swarm {k}");
-            assert_eq!(bits(hb), bits(ha), "{topology:?} swarm {k}: history");
-            assert_eq!(sb, sa, "{topology:?} swarm {k}: state");
-        }
+        let swarms = [(7, 1), (30, 2), (13, 3), (30, 4)];
+        assert_batch_moves_as_alone(&g, &net, &data, &swarms, 40, topology);
     }
 }
 

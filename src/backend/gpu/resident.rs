@@ -462,29 +462,13 @@ impl<'a> GpuBatch<'a> {
                 ],
             )
         };
-        let groups = Groups {
-            blocks: blocked.then(|| (blocks_group(&initial_bests), blocks_group(&batch_bests))),
-            gbest_initial: bind(
-                ctx,
-                "gbest-reduce-initial",
-                &k.gbest_reduce,
-                &[
-                    (0, &initial_bests),
-                    (2, &fitness),
-                    (4, &pbest_fitness),
-                    (5, &control),
-                    (6, &history),
-                    (9, &swarms),
-                    (12, &block_best),
-                    (13, &swarm_blocks),
-                ],
-            ),
-            gbest: bind(
+        let reduce_group = |params: &wgpu::Buffer| {
+            bind(
                 ctx,
                 "gbest-reduce",
                 &k.gbest_reduce,
                 &[
-                    (0, &batch_bests),
+                    (0, params),
                     (2, &fitness),
                     (4, &pbest_fitness),
                     (5, &control),
@@ -493,7 +477,12 @@ impl<'a> GpuBatch<'a> {
                     (12, &block_best),
                     (13, &swarm_blocks),
                 ],
-            ),
+            )
+        };
+        let groups = Groups {
+            blocks: blocked.then(|| (blocks_group(&initial_bests), blocks_group(&batch_bests))),
+            gbest_initial: reduce_group(&initial_bests),
+            gbest: reduce_group(&batch_bests),
             ring: bind(
                 ctx,
                 "ring-social",
