@@ -4,7 +4,7 @@
 #
 # Here:   cargo build --release && mkdir -p .devbin && cp target/release/psonn .devbin/
 #         (and the Vulkan loader in .gl/, see the device tool's README)
-# There:  bash scripts/device-check.sh .devbin/psonn "$OUT"     (about 4-6 minutes)
+# There:  bash scripts/device-check.sh .devbin/psonn "$OUT"     (estimated 4-6 minutes; never run)
 set -uo pipefail
 bin=${1:?usage: device-check.sh PSONN_BINARY OUT_DIR}
 dest=${2:?usage: device-check.sh PSONN_BINARY OUT_DIR}
@@ -15,23 +15,29 @@ out=$(mktemp -d)
 if [ -d .gl ]; then for f in .gl/*.deb; do dpkg -x "$f" /; done; ldconfig; fi
 export WGPU_BACKEND=vulkan
 nvidia-smi >"$out/nvidia-smi.txt" 2>&1 || true
+# Where the time goes: a line per step, seconds since the start (timings.txt); every command has
+# a timeout so one hung step cannot take the whole lease.
+start=$(date +%s)
+step() { echo "$(( $(date +%s) - start ))s $*" >>"$out/timings.txt"; }
+step start
 
 # Agreement: the paper's run and a 2-20-20-2 run on both backends; the summaries and
 # convergence curves are compared afterwards (bit-identical is a lavapipe property; on a real
 # GPU the per-iteration global best is expected within a few ULP early and may drift later).
 for backend in cpu gpu; do
-  "$bin" train --backend "$backend" --quiet --out "$out/paper-$backend" --seed 1 || echo "train $backend failed" >>"$out/errors.txt"
-  "$bin" train --backend "$backend" --quiet --layers 2,20,20,2 --iterations 300 --out "$out/deep-$backend" --seed 2 || echo "deep $backend failed" >>"$out/errors.txt"
+  timeout 120 "$bin" train --backend "$backend" --quiet --out "$out/paper-$backend" --seed 1 || echo "train $backend failed" >>"$out/errors.txt"
+  timeout 120 "$bin" train --backend "$backend" --quiet --layers 2,20,20,2 --iterations 300 --out "$out/deep-$backend" --seed 2 || echo "deep $backend failed" >>"$out/errors.txt"
   # Fast numerics (FMA): row 0 (the initial swarm's best) checks the fitness bound on hardware,
   # 2e-6 relative, i.e. up to about 17-34 ULP; later rows drift apart as PSO amplifies it.
-  "$bin" train --backend "$backend" --quiet --numerics fast --iterations 300 --out "$out/paper-fast-$backend" --seed 1 || echo "fast $backend failed" >>"$out/errors.txt"
+  timeout 120 "$bin" train --backend "$backend" --quiet --numerics fast --iterations 300 --out "$out/paper-fast-$backend" --seed 1 || echo "fast $backend failed" >>"$out/errors.txt"
 done
+step agreement runs done
 # Kernel shapes: the same 300-iteration run in each (bit-identical on lavapipe; on hardware the
 # compiler may round each kernel differently, so this measures how close they stay).
 for kernel in workgroup thread split; do
-  "$bin" train --backend gpu --gpu-kernel "$kernel" --quiet --iterations 300 --out "$out/shape-$kernel-gpu" --seed 1 || echo "shape $kernel failed" >>"$out/errors.txt"
+  timeout 120 "$bin" train --backend gpu --gpu-kernel "$kernel" --quiet --iterations 300 --out "$out/shape-$kernel-gpu" --seed 1 || echo "shape $kernel failed" >>"$out/errors.txt"
 done
-"$bin" train --backend cpu --quiet --iterations 300 --out "$out/shape-cpu-cpu" --seed 1 || echo "shape cpu failed" >>"$out/errors.txt"
+timeout 120 "$bin" train --backend cpu --quiet --iterations 300 --out "$out/shape-cpu-cpu" --seed 1 || echo "shape cpu failed" >>"$out/errors.txt"
 python3 - "$out" >"$out/agreement.txt" 2>&1 <<'PY'
 import csv, json, struct, sys
 out = sys.argv[1]
@@ -52,17 +58,20 @@ for cpu, gpu in pairs:
     print(f"{case}: iterations {len(c)-1}; initial gap {gaps[0]} ULP; max gap {max(gaps)} ULP; first > 4 ULP at {first}; final cpu {c[-1]:.9g} gpu {g[-1]:.9g}")
 PY
 
+step shape runs done
 # Shaders on hardware: SCARA W(K) through the GPU vs the CPU twin, and a batched sweep.
-"$bin" tune scara --backend gpu --joint 1 --particles 45 --iterations 50 --json --out "$out/scara-gpu" >"$out/scara-gpu.json" 2>>"$out/errors.txt"
-"$bin" tune scara --backend cpu --joint 1 --particles 45 --iterations 50 --json --out "$out/scara-cpu" >"$out/scara-cpu.json" 2>>"$out/errors.txt"
-( time "$bin" sweep --backend gpu --quiet --particles 45,450,4500 --hidden 10,20 --seeds 4 --iterations 500 --out "$out/sweep-batched" ) 2>"$out/sweep-batched.time"
-( time "$bin" sweep --backend gpu --quiet --no-batch --particles 45,450,4500 --hidden 10,20 --seeds 4 --iterations 500 --out "$out/sweep-alone" ) 2>"$out/sweep-alone.time"
+timeout 120 "$bin" tune scara --backend gpu --joint 1 --particles 45 --iterations 50 --json --out "$out/scara-gpu" >"$out/scara-gpu.json" 2>>"$out/errors.txt"
+timeout 120 "$bin" tune scara --backend cpu --joint 1 --particles 45 --iterations 50 --json --out "$out/scara-cpu" >"$out/scara-cpu.json" 2>>"$out/errors.txt"
+( time timeout 150 "$bin" sweep --backend gpu --quiet --particles 45,450,4500 --hidden 10,20 --seeds 4 --iterations 500 --out "$out/sweep-batched" ) 2>"$out/sweep-batched.time"
+( time timeout 150 "$bin" sweep --backend gpu --quiet --no-batch --particles 45,450,4500 --hidden 10,20 --seeds 4 --iterations 500 --out "$out/sweep-alone" ) 2>"$out/sweep-alone.time"
 
+step scara and sweeps done
 # Speed: resident PSO loop, CPU vs GPU in one run.
 timeout 300 "$bin" bench --json --particles 45,1000,10000,100000,1000000 --samples 120 --budget-seconds 3 --out "$out/bench" >"$out/bench.json" 2>"$out/bench.err"
 timeout 120 "$bin" bench --json --particles 45,450,4500,45000 --samples 60 --hidden 5,10,20,40 --budget-seconds 1 --out "$out/bench-break-even" >"$out/bench-break-even.json" 2>>"$out/bench.err"
 timeout 120 "$bin" bench --json --backend gpu --particles 45 --samples 60 --iterations 500 --out "$out/bench-paper" >"$out/bench-paper.json" 2>>"$out/bench.err"
 timeout 120 "$bin" bench --json --numerics fast --particles 45,100000,1000000 --samples 120 --budget-seconds 2 --out "$out/bench-fast" >"$out/bench-fast.json" 2>>"$out/bench.err"
+step benches done
 # Kernel shapes by size (to set THREAD_SHAPE_MIN_PARTICLES and SPLIT_SHAPE_MAX_PARTICLES from
 # data): each shape at swarm sizes around the thresholds, and a small swarm on 100,000 samples.
 for kernel in workgroup thread split; do
@@ -84,6 +93,7 @@ for name in files + ["bench-wide"]:
         net = "-".join(map(str, r["layers"]))
         print(f"{r['kernel']:<10} {net:<9} {r['particles']:>8} x {r['samples']:>6}: {r['forward_passes_per_s']:.3e} fwd/s, {r['seconds_per_iteration']:.3e} s/iteration")
 PY
+step shape benches done
 ls -R "$out" >"$out/files.txt"
 tar czf "$dest/device-check.tgz" -C "$out" .
-cp "$out/agreement.txt" "$out/shapes.txt" "$out/bench.json" "$out/bench-break-even.json" "$out/bench-fast.json" "$out/files.txt" "$dest/" 2>/dev/null || true
+cp "$out/agreement.txt" "$out/shapes.txt" "$out/timings.txt" "$out/bench.json" "$out/bench-break-even.json" "$out/bench-fast.json" "$out/files.txt" "$dest/" 2>/dev/null || true
