@@ -4,9 +4,11 @@
 //
 // Bindings (group 0):
 //   0 uniform  PidParams (PidProblem of the twin)
-//   1 storage  positions: particles x 3 in [0, 1], gains = gain_min + x * gain_span (read)
-//   2 storage  samples: particles x (periods + 1) joint angles at every dtc (read_write)
-//   3 storage  w: W(K) per particle (read_write)
+//   1 storage  positions: this chunk's particles x 3 in [0, 1], gains = gain_min + x * gain_span
+//              (read)
+//   2 storage  samples: this chunk's particles x (periods + 1) joint angles at every dtc
+//              (read_write)
+//   3 storage  w: W(K) per particle of the batch, this chunk's from first_particle (read_write)
 // Shape: one invocation per particle, 64 per workgroup, 2-D grid.
 // Invariants: the twin's operations in the twin's order; division only by rcp_any.
 
@@ -32,7 +34,7 @@ struct PidParams {
     w_time: f32,
     filter_alpha: f32,
     anti_windup: u32,
-    pad0: u32,
+    first_particle: u32,
     gain_min: vec4<f32>,
     gain_span: vec4<f32>,
 }
@@ -113,7 +115,7 @@ fn scara_pid(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgro
     let sign = select(1.0, -1.0, y_f < 0.0);
     let a = opaque(sign * y_f);
     if !(a > 1e-6) {
-        w[particle] = W_DEGENERATE;
+        w[params.first_particle + particle] = W_DEGENERATE;
         return;
     }
     let limit = opaque(100.0 * a);
@@ -128,7 +130,7 @@ fn scara_pid(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgro
     for (var s = 0u; s < n; s++) {
         let v = opaque(sign * samples[base + s]);
         if !(abs(v) <= limit) {
-            w[particle] = W_DEGENERATE;
+            w[params.first_particle + particle] = W_DEGENERATE;
             return;
         }
         peak = max(peak, v);
@@ -161,5 +163,5 @@ fn scara_pid(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgro
     }
     let overshoot = max(opaque((peak - a) * rcp_any(a)), 0.0);
     let ess = opaque(abs(params.step - y_f) * rcp_any(abs(params.step)));
-    w[particle] = opaque(params.w_overshoot * (overshoot + ess)) + opaque(params.w_time * (settle - rise));
+    w[params.first_particle + particle] = opaque(params.w_overshoot * (overshoot + ess)) + opaque(params.w_time * (settle - rise));
 }

@@ -551,6 +551,21 @@ fn a_cpu_state_resumes_on_the_gpu_bit_identically() {
     assert_eq!(end, resumed_end);
 }
 
+/// The SCARA case study's PID problem for `joint` (0 or 1) on a 1 rad step over `seconds`
+/// (RK4 at 0.1 ms, control at 1 ms, β = 0.7).
+fn scara_step(joint: usize, seconds: f64) -> psonn_fallback::scara_pid::PidProblem {
+    scara_step_with(joint, seconds, Default::default())
+}
+
+fn scara_step_with(
+    joint: usize,
+    seconds: f64,
+    options: psonn::plants::scara::PidOptions,
+) -> psonn_fallback::scara_pid::PidProblem {
+    psonn::plants::scara::ScaraParams::default()
+        .pid_problem(joint, 1.0, seconds, 1e-4, 1e-3, 0.7, options)
+}
+
 /// Real-GPU bound on W(K): a response is thousands of RK4 steps, so rounding differences grow;
 /// relative 1e-3, or 2·dtc·e^(−β) absolute (a threshold crossing moving by a sample).
 const HARDWARE_W_REL: f32 = 1e-3;
@@ -564,9 +579,7 @@ fn scara_pid_w_agrees_for_random_and_extreme_gains() {
         anti_windup: true,
     };
     for options in [plain, filtered] {
-        let problem = psonn::plants::scara::ScaraParams::default()
-            .pid_problem(0, 1.0, 0.6, 1e-4, 1e-3, 0.7, options);
-        check_pid(&g, &problem);
+        check_pid(&g, &scara_step_with(0, 0.6, options));
     }
 }
 
@@ -599,24 +612,20 @@ fn a_resident_pid_swarm_moves_on_the_gpu_as_on_the_cpu() {
     if !is_lavapipe(&g) {
         return;
     }
-    let problem = psonn::plants::scara::ScaraParams::default().pid_problem(
-        1,
-        1.0,
-        0.6,
-        1e-4,
-        1e-3,
-        0.7,
-        Default::default(),
-    );
+    let problem = scara_step(1, 0.6);
     let params = PsoConfig {
         particles: 21,
         iterations: 15,
         ..Default::default()
     }
     .swarm_params(5);
+    // Also in chunks of 7 particles: bindings just holding 7 step responses (601 samples each).
+    let chunked = GpuBackend::new(None, false)
+        .unwrap()
+        .with_max_binding(7 * 601 * 4 + 4);
     let cpu = CpuBackend::new(2).unwrap();
     let mut runs = Vec::new();
-    for backend in [&cpu as &dyn Backend, &*g] {
+    for backend in [&cpu as &dyn Backend, &*g, &chunked] {
         let mut swarm = backend.start_pid_swarm(&problem, params.clone()).unwrap();
         let mut history = vec![swarm.gbest_fitness()];
         history.extend(swarm.run(6).unwrap());
@@ -625,7 +634,8 @@ fn a_resident_pid_swarm_moves_on_the_gpu_as_on_the_cpu() {
         runs.push((bits(&history), swarm.state().unwrap()));
     }
     assert_eq!(runs[0].0.len(), 16);
-    assert_eq!(runs[0], runs[1]);
+    assert_eq!(runs[0], runs[1], "resident on the GPU");
+    assert_eq!(runs[0], runs[2], "in chunks");
 }
 
 #[test]
@@ -678,15 +688,7 @@ fn jobs_past_a_cpu_drivers_loop_cap_are_refused_not_miscomputed() {
         return;
     }
     // A 6 s SCARA step is ~72,000 loop iterations per invocation: llvmpipe would cut it short.
-    let long = psonn::plants::scara::ScaraParams::default().pid_problem(
-        0,
-        1.0,
-        6.0,
-        1e-4,
-        1e-3,
-        0.7,
-        Default::default(),
-    );
+    let long = scara_step(0, 6.0);
     let e = g
         .evaluate_pid(&long, &[0.3, 0.0, 0.6])
         .unwrap_err()
@@ -701,15 +703,7 @@ fn jobs_past_a_cpu_drivers_loop_cap_are_refused_not_miscomputed() {
     let e = g.evaluate(&net, &data, &positions).unwrap_err().to_string();
     assert!(e.contains("ends shader loops"), "{e}");
     // Just under the cap the answers are still the CPU's.
-    let short = psonn::plants::scara::ScaraParams::default().pid_problem(
-        0,
-        1.0,
-        3.0,
-        1e-4,
-        1e-3,
-        0.7,
-        Default::default(),
-    );
+    let short = scara_step(0, 3.0);
     let cpu = CpuBackend::new(1).unwrap();
     assert_eq!(
         g.evaluate_pid(&short, &[0.3, 0.0, 0.6]).unwrap(),

@@ -140,13 +140,15 @@ impl EvalPass {
         Ok(Self { steps })
     }
 
-    /// Gaing's W(K) of `particles` particles (3 gains each in `positions`) into `fitness`: one
-    /// invocation per particle simulating its step response (`scara_pid.wgsl`), the response in
-    /// a device scratch buffer. No skipping of finished swarms: a finished swarm's W is written
-    /// but never read, since its personal and global bests no longer move.
+    /// Gaing's W(K) of the `particles` particles of a chunk starting at batch index `first` (3
+    /// gains each in `positions`) into `fitness` from `first` on: one invocation per particle
+    /// simulating its step response (`scara_pid.wgsl`), the response in a device scratch buffer.
+    /// No skipping of finished swarms: a finished swarm's W is written but never read, since its
+    /// personal and global bests no longer move.
     pub fn pid(
         backend: &GpuBackend,
         problem: &PidProblem,
+        first: usize,
         particles: usize,
         positions: &wgpu::Buffer,
         fitness: &wgpu::Buffer,
@@ -160,7 +162,7 @@ impl EvalPass {
         let params = uniform(
             ctx,
             "pid-params",
-            bytemuck::bytes_of(&PidParams::of(problem, particles)),
+            bytemuck::bytes_of(&PidParams::of(problem, particles, first)),
         );
         let samples = storage_empty(ctx, "pid-samples", bytes);
         let pipeline = backend.kernels.scara_pid.clone();

@@ -353,7 +353,7 @@ impl Backend for GpuBackend {
         let ctx = &self.ctx;
         let pos = storage(ctx, "pid-positions", &padded(positions));
         let w = storage(ctx, "pid-w", &vec![0u8; particles.max(1) * 4]);
-        let eval = EvalPass::pid(self, problem, particles, &pos, &w)?;
+        let eval = EvalPass::pid(self, problem, 0, particles, &pos, &w)?;
         let mut encoder = ctx.device.create_command_encoder(&Default::default());
         {
             let mut pass = encoder.begin_compute_pass(&Default::default());

@@ -13,11 +13,13 @@
 //! update of one chunk may need a row that lies in another.
 
 use psonn_fallback::pso_update::initial_position;
+use psonn_fallback::reduce::SEGMENT;
 use psonn_fallback::scara_pid::PidProblem;
 use psonn_fallback::{philox, SwarmParams, SwarmState, Topology};
 
 use super::buffers::{bind, grid, read_back, storage, uniform};
 use super::eval_pass::{EvalBuffers, EvalPass};
+use super::shape::EvalShape;
 use super::uniforms::{BestsParams, Control, SwarmsUniform, UpdateParams, MAX_SWARMS};
 use super::{bytes_of, padded, GpuBackend};
 use crate::backend::{ResidentSwarm, SwarmJob};
@@ -32,7 +34,7 @@ pub const HISTORY_SLOTS: u32 = 256;
 /// reduces in two levels, so no single workgroup walks a million particles.
 const GBEST_BLOCK: usize = 4096;
 
-/// Particles `first .. first + len` of the batch, with their own buffers and bind groups.
+/// `len` consecutive particles of the batch, with their own buffers and bind groups.
 struct Chunk {
     len: usize,
     positions: wgpu::Buffer,
@@ -130,6 +132,20 @@ pub enum BatchObjective<'o> {
     Pid(&'o PidProblem),
 }
 
+/// A batch's objective as the device scores it, prepared once for every chunk.
+enum Scorer<'o> {
+    /// The network, its data on the device and the evaluation's kernel shape.
+    Network {
+        layout: &'o MlpLayout,
+        samples: usize,
+        shape: EvalShape,
+        xs: wgpu::Buffer,
+        ys: wgpu::Buffer,
+    },
+    /// The SCARA step-response kernel.
+    Pid(&'o PidProblem),
+}
+
 impl BatchObjective<'_> {
     fn dims(&self) -> usize {
         match self {
@@ -177,7 +193,13 @@ impl<'a> GpuBatch<'a> {
         };
         let row_bytes = (dims * 4) as u64;
         backend.fits("one particle's position", row_bytes)?;
-        let per_chunk = ((backend.max_binding / row_bytes) as usize).max(1);
+        // A chunk's largest array per particle: its position row, or the evaluation's scratch
+        // (a split evaluation's segment sums, a step response's samples).
+        let scratch_bytes = match objective {
+            BatchObjective::Network { data, .. } => data.len.div_ceil(SEGMENT) as u64 * 4,
+            BatchObjective::Pid(problem) => (problem.periods as u64 + 1) * 4,
+        };
+        let per_chunk = ((backend.max_binding / row_bytes.max(scratch_bytes)) as usize).max(1);
         if total > per_chunk && global == 0 {
             return Err(BackendError::TooLarge {
                 what: format!(
@@ -189,21 +211,21 @@ impl<'a> GpuBatch<'a> {
             });
         }
         backend.fits("the swarms' fitness values", (total * 4) as u64)?;
-        // The network's data and kernel shape; the PID kernel takes one chunk (3 gains a
-        // particle: millions of particles to a binding).
-        let network = match objective {
+        let ctx = &backend.ctx;
+        let scorer = match objective {
             BatchObjective::Network { layout, data } => {
                 backend.fits("the training inputs", (data.x.len() * 4) as u64)?;
                 backend.fits("the training targets", (data.y.len() * 4) as u64)?;
-                let shape = backend.eval_shape(layout, total.min(per_chunk), data.len)?;
-                Some((layout, data, shape))
+                Scorer::Network {
+                    layout,
+                    samples: data.len,
+                    shape: backend.eval_shape(layout, total.min(per_chunk), data.len)?,
+                    xs: storage(ctx, "xs", &padded(&data.x)),
+                    ys: storage(ctx, "ys", &padded(&data.y)),
+                }
             }
-            BatchObjective::Pid(_) => {
-                backend.fits("the PID swarms' gains", total as u64 * row_bytes)?;
-                None
-            }
+            BatchObjective::Pid(problem) => Scorer::Pid(problem),
         };
-        let ctx = &backend.ctx;
         let mut resumed = vec![false; params.len()];
         let states: Vec<SwarmState> = params
             .iter()
@@ -267,12 +289,6 @@ impl<'a> GpuBatch<'a> {
         );
         let inertia = storage(ctx, "inertia", &vec![0u8; HISTORY_SLOTS as usize * 4]);
         let gbest_rows = storage(ctx, "gbest-rows", &vec![0u8; params.len() * dims * 4]);
-        let samples = network.map(|(_, data, _)| {
-            (
-                storage(ctx, "xs", &padded(&data.x)),
-                storage(ctx, "ys", &padded(&data.y)),
-            )
-        });
         let gathered = total > per_chunk;
         // Blocks of the two-level global-best reduction: (swarm, first index, particles, 0).
         let mut block_table: Vec<[u32; 4]> = Vec::new();
@@ -327,24 +343,23 @@ impl<'a> GpuBatch<'a> {
             let positions = storage(ctx, "positions", bytes_of(&all_positions[rows.clone()]));
             let velocities = storage(ctx, "velocities", bytes_of(&all_velocities[rows.clone()]));
             let pbest = storage(ctx, "pbest", bytes_of(&all_pbest[rows]));
-            let eval = match (network, &samples, objective) {
-                (Some((layout, data, shape)), Some((xs, ys)), _) => {
-                    let eval_params = uniform(
-                        ctx,
-                        "eval-params",
-                        bytemuck::bytes_of(&GpuBackend::eval_params(
-                            layout,
-                            len as u32,
-                            start as u32,
-                            data.len,
-                        )),
-                    );
+            let eval = match &scorer {
+                Scorer::Network {
+                    layout,
+                    samples,
+                    shape,
+                    xs,
+                    ys,
+                } => {
+                    let eval_params =
+                        GpuBackend::eval_params(layout, len as u32, start as u32, *samples);
+                    let eval_params = uniform(ctx, "eval-params", bytemuck::bytes_of(&eval_params));
                     EvalPass::new(
                         backend,
-                        shape,
+                        *shape,
                         layout,
                         len as u32,
-                        data.len,
+                        *samples,
                         &EvalBuffers {
                             params: &eval_params,
                             positions: &positions,
@@ -356,13 +371,8 @@ impl<'a> GpuBatch<'a> {
                         },
                     )?
                 }
-                (_, _, BatchObjective::Pid(problem)) => {
-                    EvalPass::pid(backend, problem, len, &positions, &fitness)?
-                }
-                _ => {
-                    return Err(BackendError::Internal(
-                        "a network batch without data".into(),
-                    ))
+                Scorer::Pid(problem) => {
+                    EvalPass::pid(backend, problem, start, len, &positions, &fitness)?
                 }
             };
             let update_params = UpdateParams {

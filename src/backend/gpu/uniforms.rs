@@ -100,14 +100,15 @@ pub struct PidParams {
     pub w_time: f32,
     pub filter_alpha: f32,
     pub anti_windup: u32,
-    pub pad: u32,
+    pub first_particle: u32,
     pub gain_min: [f32; 4],
     pub gain_span: [f32; 4],
 }
 
 impl PidParams {
-    /// The uniform of `problem` for `particles` particles.
-    pub fn of(p: &psonn_fallback::scara_pid::PidProblem, particles: usize) -> Self {
+    /// The uniform of `problem` for the `particles` particles of a chunk starting at batch
+    /// index `first`.
+    pub fn of(p: &psonn_fallback::scara_pid::PidProblem, particles: usize, first: usize) -> Self {
         Self {
             particles: particles as u32,
             control_every: p.control_every,
@@ -128,7 +129,7 @@ impl PidParams {
             w_time: p.w_time,
             filter_alpha: p.filter_alpha,
             anti_windup: p.anti_windup,
-            pad: 0,
+            first_particle: first as u32,
             gain_min: [p.gain_min[0], p.gain_min[1], p.gain_min[2], 0.0],
             gain_span: [p.gain_span[0], p.gain_span[1], p.gain_span[2], 0.0],
         }
