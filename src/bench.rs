@@ -84,7 +84,7 @@ pub struct BenchRow {
     pub adapter: String,
     /// `exact` or `fast`.
     pub numerics: String,
-    /// The GPU evaluation's kernel shape (`workgroup`, `thread`, `split`); `None` on the CPU.
+    /// The GPU evaluation's kernel shape (`workgroup`, `thread`, `split`, `wide`); `None` on the CPU.
     pub kernel: Option<String>,
     /// The network.
     pub layers: Vec<usize>,

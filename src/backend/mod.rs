@@ -165,6 +165,17 @@ pub struct BackendOptions {
     pub gpu_kernel: Option<gpu::EvalShape>,
 }
 
+/// The GPU backend of `options` (adapter filter, kernel shape); with `hardware_only`, CPU
+/// drivers such as lavapipe are skipped.
+pub fn open_gpu(
+    options: &BackendOptions,
+    hardware_only: bool,
+) -> Result<gpu::GpuBackend, BackendError> {
+    let mut g = gpu::GpuBackend::new(options.adapter.as_deref(), hardware_only)?;
+    g.set_eval_shape(options.gpu_kernel);
+    Ok(g)
+}
+
 /// A backend for `choice`, and a one-line notice when `auto` had to fall back. `auto` takes
 /// hardware GPUs only (a CPU Vulkan driver such as lavapipe is slower than the CPU backend);
 /// `gpu` takes any adapter, lavapipe included.
@@ -176,12 +187,7 @@ pub fn select(
         Ok(Box::new(cpu::CpuBackend::new(options.threads)?))
     };
     let filter = options.adapter.as_deref();
-    let gpu = |hardware_only| {
-        gpu::GpuBackend::new(filter, hardware_only).map(|mut g| {
-            g.set_eval_shape(options.gpu_kernel);
-            g
-        })
-    };
+    let gpu = |hardware_only| open_gpu(options, hardware_only);
     match choice {
         BackendChoice::Cpu => Ok((cpu()?, None)),
         BackendChoice::Gpu => Ok((Box::new(gpu(false)?), None)),

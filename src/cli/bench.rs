@@ -3,8 +3,7 @@
 use clap::Args;
 
 use psonn::backend::cpu::CpuBackend;
-use psonn::backend::gpu::GpuBackend;
-use psonn::backend::{Backend, BackendChoice};
+use psonn::backend::{self, Backend, BackendChoice};
 use psonn::bench::{self, BenchPlan, BenchRow, Budget};
 use psonn::output::{create_dir, json, write_atomic};
 use psonn::{net, ConfigError, Error};
@@ -102,14 +101,11 @@ pub fn run(args: BenchArgs) -> Result<(), Error> {
     let options = args.common.backend_options(args.common.threads)?;
     let mut owned: Vec<Box<dyn Backend>> = Vec::new();
     if choice != BackendChoice::Gpu {
-        owned.push(Box::new(CpuBackend::new(args.common.threads)?));
+        owned.push(Box::new(CpuBackend::new(options.threads)?));
     }
     if choice != BackendChoice::Cpu {
-        match GpuBackend::new(options.adapter.as_deref(), false) {
-            Ok(mut g) => {
-                g.set_eval_shape(options.gpu_kernel);
-                owned.push(Box::new(g))
-            }
+        match backend::open_gpu(&options, false) {
+            Ok(g) => owned.push(Box::new(g)),
             Err(e) if choice == BackendChoice::Auto => {
                 if !args.common.quiet {
                     eprintln!("notice: GPU not measured ({e})");

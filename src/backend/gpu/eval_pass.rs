@@ -4,7 +4,7 @@
 use psonn_fallback::reduce::SEGMENT;
 
 use super::buffers::{bind, grid, storage_empty, uniform};
-use super::kernels::EvalEntry;
+use super::kernels::{EvalEntry, NARROW_MODULE};
 use super::shape::EvalShape;
 use super::uniforms::PidParams;
 use super::GpuBackend;
@@ -56,7 +56,7 @@ impl EvalPass {
         // Only the wide kernel's module depends on the widths.
         let sizes = match shape {
             EvalShape::Wide => backend.wide_sizes(layout)?,
-            _ => (64, 64, 1),
+            _ => NARROW_MODULE,
         };
         let pipeline = |entry| {
             backend

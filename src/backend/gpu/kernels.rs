@@ -38,9 +38,11 @@ pub fn wide_regions(layers: &[usize]) -> (usize, usize) {
 }
 
 /// The wide kernel's compiled sizes: floats per sample of its even- and odd-position activation
-/// arrays (see [`wide_regions`]), and the samples it takes at once. (64, 64, 1) for the other
-/// kernels, whose module does not depend on them.
+/// arrays (see [`wide_regions`]), and the samples it takes at once.
 pub type WideSizes = (usize, usize, usize);
+
+/// The sizes the other kernels' module is compiled with (their entry points do not use them).
+pub const NARROW_MODULE: WideSizes = (64, 64, 1);
 
 /// `mlp_eval.wgsl` with the wide kernel's arrays of `sizes`.
 pub fn mlp_eval_wgsl(sizes: WideSizes) -> String {

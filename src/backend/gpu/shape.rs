@@ -128,13 +128,21 @@ mod tests {
     }
 
     #[test]
-    fn every_shape_loops_less_per_invocation_than_the_whole_data_set_costs() {
-        for shape in EvalShape::ALL {
-            assert!(
-                shape.loop_iterations(5000, 100, 30) < 5000 * 100 * 2,
-                "{shape:?}"
-            );
-        }
+    fn a_split_invocation_loops_over_one_segment_whatever_the_data_size() {
+        let split = |samples| EvalShape::SplitSamples.loop_iterations(samples, 100, 30);
+        assert_eq!(split(100_000), split(SEGMENT));
+        let workgroup = |samples| EvalShape::WorkgroupPerParticle.loop_iterations(samples, 100, 30);
+        assert!(workgroup(100_000) > 90 * workgroup(SEGMENT));
+    }
+
+    #[test]
+    fn one_invocation_per_particle_loops_over_every_sample() {
+        let thread = EvalShape::ThreadPerParticle.loop_iterations(640, 100, 30);
+        let workgroup = EvalShape::WorkgroupPerParticle.loop_iterations(640, 100, 30);
+        assert!(
+            thread >= 640 * 100 && thread > 60 * workgroup,
+            "{thread} vs {workgroup}"
+        );
     }
 
     #[test]
