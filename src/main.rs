@@ -3,6 +3,7 @@
 
 mod cli;
 mod service;
+mod terminal;
 
 use std::process::ExitCode;
 

@@ -153,14 +153,9 @@ fn a_killed_run_resumes_to_the_same_result() {
 
 #[test]
 fn a_cpu_checkpoint_resumes_on_the_gpu_when_there_is_one() {
-    if psonn::backend::gpu::GpuBackend::new(None, false).is_err() {
-        assert!(
-            std::env::var("PSONN_REQUIRE_GPU").as_deref() != Ok("1"),
-            "PSONN_REQUIRE_GPU=1 but no adapter"
-        );
-        eprintln!("notice: no adapter, cross-backend resume skipped");
+    let Some(agreement) = common::skips::gpu_adapter("cross-backend resume") else {
         return;
-    }
+    };
     let dir = tempfile::tempdir().unwrap();
     let (full, mixed) = (dir.path().join("full"), dir.path().join("mixed"));
     assert!(train(&full, &["--backend", "cpu", "--iterations", "120"])
@@ -193,12 +188,7 @@ fn a_cpu_checkpoint_resumes_on_the_gpu_when_there_is_one() {
         ],
     );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    // Bit-identical on lavapipe; a real GPU would be compared within a bound instead.
-    let adapter = psonn::backend::gpu::GpuBackend::new(None, false)
-        .unwrap()
-        .adapter_name()
-        .to_string();
-    if adapter.contains("llvmpipe") {
+    if common::skips::bit_identical(agreement, "CPU checkpoint resumed on the GPU") {
         same_run(&full, &mixed);
     }
 }

@@ -437,15 +437,9 @@ fn auto_backend_runs_everywhere_and_says_what_it_used() {
 
 #[test]
 fn a_gpu_run_records_its_adapter_and_kernel_shape() {
-    if psonn::backend::gpu::GpuBackend::new(None, false).is_err() {
-        assert_ne!(
-            std::env::var("PSONN_REQUIRE_GPU").as_deref(),
-            Ok("1"),
-            "PSONN_REQUIRE_GPU=1 but no adapter"
-        );
-        eprintln!("notice: no GPU adapter, skipped");
+    let Some(agreement) = common::skips::gpu_adapter("GPU run summary") else {
         return;
-    }
+    };
     let dir = tempfile::tempdir().unwrap();
     let s = json_of(
         psonn()
@@ -458,6 +452,7 @@ fn a_gpu_run_records_its_adapter_and_kernel_shape() {
     assert!(b["driver"].as_str().is_some(), "{b}");
     assert!(b["graphics_backend"].as_str().is_some(), "{b}");
     assert_eq!(s["gpu_kernel"], "split");
+    assert_eq!(b["agreement"], serde_json::json!(agreement), "{b}");
 }
 
 #[test]
@@ -503,5 +498,36 @@ fn bench_honours_budgets_and_reports_break_even() {
     refused(
         psonn().args(["bench", "--budget-seconds", "0"]),
         "--budget-seconds",
+    );
+}
+
+#[test]
+fn a_reader_that_closes_the_pipe_early_ends_the_run_quietly() {
+    let dir = tempfile::tempdir().unwrap();
+    let bin = assert_cmd::cargo::cargo_bin("psonn");
+    let mut child = std::process::Command::new(bin)
+        .args(["train", "--backend", "cpu", "--iterations", "20", "--json"])
+        .arg("--out")
+        .arg(dir.path())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // `| head -c 0`: the reader is gone before psonn writes its summary.
+    drop(child.stdout.take());
+    let o = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        matches!(o.status.code(), Some(0)),
+        "{:?}: {stderr}",
+        o.status
+    );
+    assert!(
+        !stderr.contains("panicked") && !stderr.contains("Broken pipe"),
+        "{stderr}"
+    );
+    assert!(
+        dir.path().join("summary.json").exists(),
+        "the results are on disk"
     );
 }

@@ -1,9 +1,14 @@
-//! CPU and GPU agree. On lavapipe (the CI adapter) every particle's fitness and whole PSO runs
-//! are bit-identical; on other adapters fitness must agree within [`HARDWARE_ULP`] ULP or
-//! [`HARDWARE_REL`] relative (real GPUs may evaluate the same operations with other rounding).
+//! CPU and GPU agree. On Vulkan lavapipe (the CI adapter, [`Agreement::BitIdentical`]) every
+//! particle's fitness and whole PSO runs are bit-identical; on other adapters (hardware GPUs,
+//! Mesa's GL driver) fitness must agree within [`HARDWARE_ULP`] ULP or [`HARDWARE_REL`]
+//! relative, and the whole-run checks do not apply.
 //!
-//! Without an adapter these tests print a notice and pass, unless `PSONN_REQUIRE_GPU=1`, under
-//! which a missing adapter fails them. One device per test process; tests take it in turn.
+//! Without an adapter these tests skip, counted in one notice on stderr when the binary exits,
+//! unless `PSONN_REQUIRE_GPU=1`, under which a missing adapter fails them. The widest layers
+//! (slow to compile on Mesa's GL driver) run under `PSONN_HEAVY_TESTS=1`. One device per test
+//! process; tests take it in turn.
+
+mod common;
 
 use std::sync::{Mutex, MutexGuard, OnceLock};
 
@@ -11,11 +16,13 @@ use rand::{rngs::StdRng, Rng, SeedableRng};
 
 use psonn::backend::cpu::CpuBackend;
 use psonn::backend::gpu::{EvalShape, GpuBackend};
-use psonn::backend::{Backend, SwarmJob, SwarmState};
+use psonn::backend::{Agreement, Backend, SwarmJob, SwarmState};
 use psonn::data::Samples;
 use psonn::net::{self, MlpLayout, Numerics, OutputActivation};
 use psonn::optim::{PsoConfig, TopologyConfig};
 use psonn::BackendError;
+
+use common::skips;
 
 /// Real-GPU bound: ULP distance allowed per particle fitness…
 const HARDWARE_ULP: u32 = 4;
@@ -35,32 +42,54 @@ fn gpu() -> Option<MutexGuard<'static, GpuBackend>> {
     static GPU: OnceLock<Option<Mutex<GpuBackend>>> = OnceLock::new();
     let slot = GPU.get_or_init(|| match GpuBackend::new(None, false) {
         Ok(g) => {
-            if std::env::var("PSONN_REQUIRE_GPU").as_deref() == Ok("1")
-                && std::env::var("WGPU_BACKEND").as_deref() == Ok("vulkan")
-            {
+            // CI names the API it means to test; the adapter must be on it.
+            if let (true, Ok(wanted)) = (skips::gpu_required(), std::env::var("WGPU_BACKEND")) {
                 let backend = g.info().graphics_backend.unwrap_or_default();
-                assert_eq!(
-                    backend, "Vulkan",
-                    "CI must run the shaders on Vulkan, got {backend}"
+                assert!(
+                    backend.eq_ignore_ascii_case(&wanted),
+                    "WGPU_BACKEND={wanted} but the adapter is on {backend}"
                 );
             }
             Some(Mutex::new(g))
         }
         Err(e) => {
             assert!(
-                std::env::var("PSONN_REQUIRE_GPU").as_deref() != Ok("1"),
+                !skips::gpu_required(),
                 "PSONN_REQUIRE_GPU=1 but no adapter: {e}"
             );
-            eprintln!("notice: GPU tests skipped, no adapter: {e}");
             None
         }
     });
-    slot.as_ref()
-        .map(|m| m.lock().unwrap_or_else(|p| p.into_inner()))
+    let guard = slot
+        .as_ref()
+        .map(|m| m.lock().unwrap_or_else(|p| p.into_inner()));
+    if guard.is_none() {
+        skips::no_adapter("the CPU-GPU agreement checks", "GpuBackend::new found none");
+    }
+    guard
 }
 
-fn is_lavapipe(g: &GpuBackend) -> bool {
-    g.adapter_name().contains("llvmpipe")
+/// The shared device when it promises bit identity with the CPU (Vulkan lavapipe); otherwise the
+/// check is counted as not applying here.
+fn bit_identical_gpu() -> Option<MutexGuard<'static, GpuBackend>> {
+    let g = gpu()?;
+    if is_bit_identical(&g) {
+        return Some(g);
+    }
+    skips::not_here(&format!(
+        "whole-run bit identity is promised on Vulkan lavapipe only, not on {} ({})",
+        g.adapter_name(),
+        g.info().graphics_backend.unwrap_or_default()
+    ));
+    None
+}
+
+fn is_cpu_driver(g: &GpuBackend) -> bool {
+    g.info().kind == "software-gpu"
+}
+
+fn is_bit_identical(g: &GpuBackend) -> bool {
+    g.agreement() == Agreement::BitIdentical
 }
 
 fn ulp_gap(a: f32, b: f32) -> u32 {
@@ -70,7 +99,7 @@ fn ulp_gap(a: f32, b: f32) -> u32 {
 fn assert_fitness_agrees(g: &GpuBackend, cpu: &[f32], gpu: &[f32], what: &str) {
     assert_eq!(cpu.len(), gpu.len());
     for (i, (&c, &d)) in cpu.iter().zip(gpu).enumerate() {
-        if is_lavapipe(g) {
+        if is_bit_identical(g) {
             assert_eq!(
                 c.to_bits(),
                 d.to_bits(),
@@ -205,7 +234,7 @@ fn every_kernel_shape_gives_the_same_fitness() {
                     ran += 1;
                 }
                 // A CPU driver refuses a shape whose invocation would loop past its cap.
-                Err(e) if is_lavapipe(g) && e.to_string().contains("ends shader loops") => {}
+                Err(e) if is_cpu_driver(g) && e.to_string().contains("ends shader loops") => {}
                 Err(e) => panic!("{what}: {e}"),
             }
         }
@@ -216,10 +245,9 @@ fn every_kernel_shape_gives_the_same_fitness() {
 
 #[test]
 fn pso_runs_are_bit_identical_in_every_kernel_shape() {
-    let Some(mut g) = gpu() else { return };
-    if !is_lavapipe(&g) {
+    let Some(mut g) = bit_identical_gpu() else {
         return;
-    }
+    };
     let cpu = CpuBackend::new(2).unwrap();
     // The paper's net on one segment, and a small net on three.
     let jobs = [
@@ -303,10 +331,7 @@ fn assert_batch_moves_as_alone(
 
 #[test]
 fn a_swarm_larger_than_one_binding_runs_in_chunks_with_the_same_bits() {
-    let Some(g) = gpu() else { return };
-    if !is_lavapipe(&g) {
-        return;
-    }
+    let Some(g) = bit_identical_gpu() else { return };
     drop(g);
     // 45 particles in chunks of 7, and a batch of four swarms whose chunks cut across swarms.
     let small = tiny_bindings(7);
@@ -329,10 +354,7 @@ fn a_swarm_larger_than_one_binding_runs_in_chunks_with_the_same_bits() {
 
 #[test]
 fn dispatches_on_two_dimensional_grids_give_the_same_bits() {
-    let Some(g) = gpu() else { return };
-    if !is_lavapipe(&g) {
-        return;
-    }
+    let Some(g) = bit_identical_gpu() else { return };
     drop(g);
     // Three workgroups per dimension: every grid of more than three is 2-D, with idle
     // workgroups past the end.
@@ -365,10 +387,7 @@ fn dispatches_on_two_dimensional_grids_give_the_same_bits() {
 
 #[test]
 fn swarms_past_one_reduction_block_find_the_cpus_global_best() {
-    let Some(g) = gpu() else { return };
-    if !is_lavapipe(&g) {
-        return;
-    }
+    let Some(g) = bit_identical_gpu() else { return };
     // 4,096 particles to a reduction block: 9,000 is three blocks, the last partial; a batch
     // mixes one-block and several-block swarms.
     let net = layout(&[2, 3, 1], 1.0, OutputActivation::Linear);
@@ -434,6 +453,13 @@ fn layers_of_every_width_the_cpu_takes_agree() {
         (&[3, 4096, 2], 2),
     ];
     for (layers, samples) in cases {
+        // Mesa's GL driver takes minutes to compile the two widest kernels.
+        if layers[1] > 1024 && !skips::heavy() {
+            skips::not_here(&format!(
+                "{layers:?} runs under PSONN_HEAVY_TESTS=1 (slow to compile on some drivers)"
+            ));
+            continue;
+        }
         let net = layout(layers, 1.0, OutputActivation::Sigmoid);
         let (data, positions) = random_case(&mut rng, layers, samples, 3, 2.0);
         let c = cpu.evaluate(&net, &data, &positions).unwrap();
@@ -471,14 +497,7 @@ fn bits(h: &[f32]) -> Vec<u32> {
 
 #[test]
 fn pso_runs_are_bit_identical_on_lavapipe() {
-    let Some(g) = gpu() else { return };
-    if !is_lavapipe(&g) {
-        eprintln!(
-            "notice: whole-run bit identity is a lavapipe property; {} skipped",
-            g.adapter_name()
-        );
-        return;
-    }
+    let Some(g) = bit_identical_gpu() else { return };
     let cpu = CpuBackend::new(2).unwrap();
     let net = layout(&[2, 20, 2], 1.0, OutputActivation::Linear);
     let (data, _) = random_case(&mut StdRng::seed_from_u64(11), &[2, 20, 2], 60, 0, 1.0);
@@ -500,10 +519,7 @@ fn pso_runs_are_bit_identical_on_lavapipe() {
 
 #[test]
 fn target_error_stops_both_backends_at_the_same_iteration() {
-    let Some(g) = gpu() else { return };
-    if !is_lavapipe(&g) {
-        return;
-    }
+    let Some(g) = bit_identical_gpu() else { return };
     let cpu = CpuBackend::new(1).unwrap();
     let net = layout(&[2, 6, 1], 1.0, OutputActivation::Linear);
     let (data, _) = random_case(&mut StdRng::seed_from_u64(5), &[2, 6, 1], 40, 0, 1.0);
@@ -532,10 +548,7 @@ fn target_error_stops_both_backends_at_the_same_iteration() {
 
 #[test]
 fn a_cpu_state_resumes_on_the_gpu_bit_identically() {
-    let Some(g) = gpu() else { return };
-    if !is_lavapipe(&g) {
-        return;
-    }
+    let Some(g) = bit_identical_gpu() else { return };
     let cpu = CpuBackend::new(2).unwrap();
     let net = layout(&[2, 20, 2], 1.0, OutputActivation::Linear);
     let (data, _) = random_case(&mut StdRng::seed_from_u64(13), &[2, 20, 2], 60, 0, 1.0);
@@ -593,7 +606,7 @@ fn check_pid(g: &GpuBackend, problem: &psonn_fallback::scara_pid::PidProblem) {
     let d = g.evaluate_pid(problem, &positions).unwrap();
     assert_eq!(c[37], psonn_fallback::scara_pid::W_DEGENERATE);
     for (i, (&a, &b)) in c.iter().zip(&d).enumerate() {
-        if is_lavapipe(g) {
+        if is_bit_identical(g) {
             assert_eq!(
                 a.to_bits(),
                 b.to_bits(),
@@ -608,10 +621,7 @@ fn check_pid(g: &GpuBackend, problem: &psonn_fallback::scara_pid::PidProblem) {
 
 #[test]
 fn a_resident_pid_swarm_moves_on_the_gpu_as_on_the_cpu() {
-    let Some(g) = gpu() else { return };
-    if !is_lavapipe(&g) {
-        return;
-    }
+    let Some(g) = bit_identical_gpu() else { return };
     let problem = scara_step(1, 0.6);
     let params = PsoConfig {
         particles: 21,
@@ -669,10 +679,7 @@ fn losing_the_device_mid_run_ends_the_run_with_an_error_naming_it() {
 
 #[test]
 fn a_batch_of_swarms_moves_as_each_would_alone() {
-    let Some(g) = gpu() else { return };
-    if !is_lavapipe(&g) {
-        return;
-    }
+    let Some(g) = bit_identical_gpu() else { return };
     let net = layout(&[2, 8, 2], 1.0, OutputActivation::Linear);
     let (data, _) = random_case(&mut StdRng::seed_from_u64(31), &[2, 8, 2], 50, 0, 1.0);
     for topology in [TopologyConfig::Global, TopologyConfig::Ring { radius: 1 }] {
@@ -683,10 +690,7 @@ fn a_batch_of_swarms_moves_as_each_would_alone() {
 
 #[test]
 fn jobs_past_a_cpu_drivers_loop_cap_are_refused_not_miscomputed() {
-    let Some(g) = gpu() else { return };
-    if !is_lavapipe(&g) {
-        return;
-    }
+    let Some(g) = bit_identical_gpu() else { return };
     // A 6 s SCARA step is ~72,000 loop iterations per invocation: llvmpipe would cut it short.
     let long = scara_step(0, 6.0);
     let e = g
@@ -713,10 +717,9 @@ fn jobs_past_a_cpu_drivers_loop_cap_are_refused_not_miscomputed() {
 
 #[test]
 fn a_data_set_too_long_for_one_workgroup_on_lavapipe_is_split_and_agrees() {
-    let Some(mut g) = gpu() else { return };
-    if !is_lavapipe(&g) {
+    let Some(mut g) = bit_identical_gpu() else {
         return;
-    }
+    };
     // 2-20-2 on 40,000 samples: 625 per lane, past llvmpipe's loop cap in one workgroup (the
     // old, uncalibrated loop count let up to ~39,000 through and got wrong sums past ~29,000).
     let net = layout(&[2, 20, 2], 1.0, OutputActivation::Linear);

@@ -1,5 +1,5 @@
 //! The service on the GPU backend: its warm device runs a job to the same weights as the CPU
-//! CLI (bit-identical on lavapipe, the CI adapter). Skipped without an adapter, unless
+//! CLI (bit-identical on Vulkan lavapipe, the CI adapter). Skipped without an adapter, unless
 //! PSONN_REQUIRE_GPU=1.
 
 mod common;
@@ -11,11 +11,10 @@ use serve::Server;
 fn a_job_on_the_gpu_service_ends_with_the_cpu_weights() {
     let dir = tempfile::tempdir().unwrap();
     let Some(server) = Server::try_start(dir.path(), "gpu", &[]) else {
-        assert!(
-            std::env::var("PSONN_REQUIRE_GPU").as_deref() != Ok("1"),
-            "PSONN_REQUIRE_GPU=1 but psonn serve --backend gpu did not start"
+        common::skips::no_adapter(
+            "the service on the GPU backend",
+            "psonn serve --backend gpu did not start",
         );
-        eprintln!("notice: no GPU adapter: service GPU test skipped");
         return;
     };
     let health = server.get("/v1/health");
@@ -28,8 +27,17 @@ fn a_job_on_the_gpu_service_ends_with_the_cpu_weights() {
             ))
         })
         .collect();
+    let bit_identical = health["backend"]["agreement"] == "bit-identical";
+    if !bit_identical {
+        common::skips::not_here(
+            "the CPU's weights: bit identity is promised on Vulkan lavapipe only",
+        );
+    }
     for (id, seed) in ids.iter().zip([5, 6]) {
         assert_eq!(server.wait_end(*id, 300)["state"], "finished");
+        if !bit_identical {
+            continue;
+        }
         let result = server.get(&format!("/v1/jobs/{id}/result"));
         let out = tempfile::tempdir().unwrap();
         let o = common::psonn()

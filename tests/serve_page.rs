@@ -2,6 +2,7 @@
 //! state and progress, and each job's convergence curve as inline SVG. Skipped with a notice
 //! where Chromium is not installed, unless PSONN_REQUIRE_CHROMIUM=1 (CI), where that fails.
 
+mod common;
 mod serve;
 
 use std::path::PathBuf;
@@ -26,7 +27,7 @@ fn page_tools() -> Option<PathBuf> {
         std::env::var("PSONN_REQUIRE_CHROMIUM").as_deref() != Ok("1"),
         "PSONN_REQUIRE_CHROMIUM=1 but {missing}"
     );
-    eprintln!("notice: {missing}: status page test skipped");
+    common::skips::not_here(&format!("the status page in Chromium: {missing}"));
     None
 }
 

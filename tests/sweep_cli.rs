@@ -275,14 +275,9 @@ fn bad_grids_are_refused_with_the_reason() {
 
 #[test]
 fn gpu_batched_cells_equal_cells_run_alone() {
-    if psonn::backend::gpu::GpuBackend::new(None, false).is_err() {
-        assert!(
-            std::env::var("PSONN_REQUIRE_GPU").as_deref() != Ok("1"),
-            "PSONN_REQUIRE_GPU=1 but no adapter"
-        );
-        eprintln!("notice: no adapter, batched sweep skipped");
+    let Some(agreement) = common::skips::gpu_adapter("batched GPU sweep") else {
         return;
-    }
+    };
     let dir = tempfile::tempdir().unwrap();
     let grid = [
         "sweep",
@@ -316,12 +311,7 @@ fn gpu_batched_cells_equal_cells_run_alone() {
         v["cells"][0]["batch"], 4,
         "all four cells of the one network share the dispatches"
     );
-    // Bit-identical on lavapipe; within the hardware bound elsewhere is not asserted here.
-    if psonn::backend::gpu::GpuBackend::new(None, false)
-        .unwrap()
-        .adapter_name()
-        .contains("llvmpipe")
-    {
+    if common::skips::bit_identical(agreement, "batched cells against cells alone") {
         assert_eq!(numbers(&batched), numbers(&alone));
     }
 }

@@ -3,7 +3,9 @@
 use psonn_fallback::mlp_eval::fitness_chunk;
 use psonn_fallback::{CpuSwarm, MlpObjective, Objective, PidObjective, SampleBlocks};
 
-use super::{Backend, BackendInfo, PidProblem, ResidentSwarm, SwarmJob, SwarmParams, SwarmState};
+use super::{
+    Agreement, Backend, BackendInfo, PidProblem, ResidentSwarm, SwarmJob, SwarmParams, SwarmState,
+};
 use crate::data::Samples;
 use crate::error::BackendError;
 use crate::net::MlpLayout;
@@ -82,6 +84,7 @@ impl Backend for CpuBackend {
             name: format!("cpu ({} threads, {})", self.threads, vector_unit()),
             driver: None,
             graphics_backend: None,
+            agreement: Agreement::BitIdentical,
         }
     }
 

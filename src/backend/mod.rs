@@ -28,6 +28,20 @@ pub struct BackendInfo {
     pub driver: Option<String>,
     /// The graphics API under wgpu (Vulkan, Metal, …), if a GPU.
     pub graphics_backend: Option<String>,
+    /// How its results compare with the CPU backend's.
+    pub agreement: Agreement,
+}
+
+/// What a backend promises about its results against the CPU backend's (`docs/numerics.md`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Agreement {
+    /// The same bits for every fitness and every whole run: the CPU backend itself, and the
+    /// shaders on Vulkan lavapipe.
+    BitIdentical,
+    /// Each fitness within 4 ULP or 1e-6 relative, each W(K) within 1e-3 relative (or a sample's
+    /// worth of time weight); whole runs may part once a comparison of two bests flips.
+    Bounded,
 }
 
 /// A swarm on a network's E_T, resident in a backend.

@@ -1,4 +1,5 @@
 //! `psonn bench`.
+use crate::terminal::{note, say};
 
 use clap::Args;
 
@@ -56,7 +57,7 @@ fn print_row(r: &BenchRow) {
         .map(|n| n.to_string())
         .collect::<Vec<_>>()
         .join("-");
-    println!(
+    say!(
         "{:<12} {:<34} {:<8} {:<9} {:<9} {:>9} {:>8} {:>14.4e} {:>14.3e} {:>9}",
         r.backend,
         r.adapter,
@@ -108,7 +109,7 @@ pub fn run(args: BenchArgs) -> Result<(), Error> {
             Ok(g) => owned.push(Box::new(g)),
             Err(e) if choice == BackendChoice::Auto => {
                 if !args.common.quiet {
-                    eprintln!("notice: GPU not measured ({e})");
+                    note!("notice: GPU not measured ({e})");
                 }
             }
             Err(e) => return Err(e.into()),
@@ -120,7 +121,7 @@ pub fn run(args: BenchArgs) -> Result<(), Error> {
     let backends: Vec<&dyn Backend> = owned.iter().map(|b| b.as_ref()).collect();
     let human = !args.common.json && !args.common.quiet;
     if human {
-        println!(
+        say!(
             "{:<12} {:<34} {:<8} {:<9} {:<9} {:>9} {:>8} {:>14} {:>14} {:>9}",
             "kind",
             "adapter",
@@ -143,13 +144,15 @@ pub fn run(args: BenchArgs) -> Result<(), Error> {
     if human {
         for b in &even {
             match b.particles {
-                Some(p) => println!(
+                Some(p) => say!(
                     "break-even {:?} × {} samples: the GPU is faster from {p} particles",
-                    b.layers, b.samples
+                    b.layers,
+                    b.samples
                 ),
-                None => println!(
+                None => say!(
                     "break-even {:?} × {} samples: the GPU was faster at no measured size",
-                    b.layers, b.samples
+                    b.layers,
+                    b.samples
                 ),
             }
         }
@@ -158,7 +161,7 @@ pub fn run(args: BenchArgs) -> Result<(), Error> {
     let out = create_dir(&args.common.out_dir("runs/bench"))?;
     write_atomic(&out.join("bench.json"), json(&report).as_bytes())?;
     if args.common.json {
-        println!("{}", json(&report));
+        say!("{}", json(&report));
     }
     Ok(())
 }

@@ -1,4 +1,5 @@
 //! Flags every command takes.
+use crate::terminal::note;
 
 use std::path::PathBuf;
 
@@ -61,7 +62,7 @@ impl CommonArgs {
         let options = self.backend_options(self.threads)?;
         let (backend, notice) = backend::select(choice, &options)?;
         if let (Some(n), false) = (notice, self.quiet) {
-            eprintln!("{n}");
+            note!("{n}");
         }
         Ok(backend)
     }

@@ -1,4 +1,5 @@
 //! Commands and the conventions they share (`--out`, `--json`, `--quiet`, `--seed`, `--backend`).
+use crate::terminal::note;
 
 mod bench;
 pub mod common;
@@ -73,7 +74,7 @@ pub fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("psonn: {}", describe(&e));
+            note!("psonn: {}", describe(&e));
             ExitCode::from(if e.is_bad_input() { 2 } else { 1 })
         }
     }

@@ -1,4 +1,5 @@
 //! `psonn predict`.
+use crate::terminal::say;
 
 use std::path::PathBuf;
 
@@ -74,9 +75,9 @@ pub fn run(args: PredictArgs) -> Result<(), Error> {
     };
     write_atomic(&out.join("summary.json"), json(&summary).as_bytes())?;
     if args.common.json {
-        println!("{}", json(&summary));
+        say!("{}", json(&summary));
     } else if !args.common.quiet {
-        println!(
+        say!(
             "{} predictions from {} written to {}",
             table.rows(),
             args.model.display(),
@@ -148,16 +149,16 @@ fn run_narx(
     write_atomic(&file, csv.as_bytes())?;
     write_atomic(&out.join("summary.json"), json(&fits).as_bytes())?;
     if args.common.json {
-        println!("{}", json(&fits));
+        say!("{}", json(&fits));
     } else if !args.common.quiet {
         for (label, f) in [("one-step", &fits.one_step), ("free-run", &fits.free_run)] {
             let text: Vec<String> = f
                 .iter()
                 .map(|f| format!("{} RMS {:.4} fit {:.1} %", f.output, f.rms, f.fit_percent))
                 .collect();
-            println!("{label}: {}", text.join("; "));
+            say!("{label}: {}", text.join("; "));
         }
-        println!("predictions written to {}", file.display());
+        say!("predictions written to {}", file.display());
     }
     Ok(())
 }

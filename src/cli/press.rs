@@ -1,4 +1,5 @@
 //! `psonn simulate press`.
+use crate::terminal::say;
 
 use clap::Args;
 
@@ -112,7 +113,7 @@ fn name(c: Control) -> &'static str {
 
 /// The results table.
 pub fn print_table(results: &[PressResult]) {
-    println!(
+    say!(
         "{:<8} {:>12} {:>12} {:>14} {:>14} {:>9} {:>9} {:>12}",
         "control",
         "ram RMS mm",
@@ -124,7 +125,7 @@ pub fn print_table(results: &[PressResult]) {
         "J/stroke"
     );
     for r in results {
-        println!(
+        say!(
             "{:<8} {:>12.4} {:>12.4} {:>14.3e} {:>14.3e} {:>9.2} {:>9.1} {:>12.1}",
             name(r.control),
             r.ram_error_rms_mm,
@@ -244,10 +245,10 @@ pub fn run(args: PressArgs) -> Result<(), Error> {
     }
     write_atomic(&out.join("summary.json"), json(&results).as_bytes())?;
     if args.common.json {
-        println!("{}", json(&results));
+        say!("{}", json(&results));
     } else if !args.common.quiet {
         print_table(&results);
-        println!("results in {}", out.display());
+        say!("results in {}", out.display());
     }
     Ok(())
 }

@@ -1,4 +1,5 @@
 //! A progress bar with ETA on stderr, only when stderr is a terminal and not `--quiet`.
+use crate::terminal::note;
 
 use std::io::IsTerminal;
 
@@ -46,7 +47,7 @@ impl Reporter for Bar {
     fn note(&self, line: &str) {
         match &self.bar {
             Some(b) => b.println(line),
-            None if !self.quiet => eprintln!("{line}"),
+            None if !self.quiet => note!("{line}"),
             None => {}
         }
     }

@@ -1,4 +1,5 @@
 //! `psonn reproduce`.
+use crate::terminal::say;
 
 use clap::Args;
 
@@ -104,10 +105,10 @@ pub fn run(args: ReproduceArgs) -> Result<(), Error> {
     bar.finish();
     let summaries = summaries?;
     if args.common.json {
-        println!("{}", json(&summaries));
+        say!("{}", json(&summaries));
     } else if !args.common.quiet {
         for s in &summaries {
-            println!(
+            say!(
                 "{:9}  E_T PSO-NN {:.6} ± {:.6}  BP-NN {:.6} ± {:.6}  (PSO-NN lower in {}/{} seeds)  test CR PSO-NN θ2 {:.2} % L2 {:.2} %, BP-NN θ2 {:.2} % L2 {:.2} %",
                 s.experiment,
                 s.pso.e_t.mean,
@@ -122,13 +123,13 @@ pub fn run(args: ReproduceArgs) -> Result<(), Error> {
                 s.bp.test_correction_rate[1].mean
             );
         }
-        println!(
+        say!(
             "paper: E_T PSO-NN {} BP-NN {}, crossing at iteration {}",
             reproduce::PAPER_PSO_E_T,
             reproduce::PAPER_BP_E_T,
             reproduce::PAPER_CROSSING
         );
-        println!("report: {}", out.join("report.md").display());
+        say!("report: {}", out.join("report.md").display());
     }
     Ok(())
 }

@@ -1,4 +1,5 @@
 //! `psonn simulate`: record a simulated plant.
+use crate::terminal::say;
 
 use clap::{Args, Subcommand};
 use serde::Serialize;
@@ -125,9 +126,9 @@ pub fn run(command: SimulateCommand) -> Result<(), Error> {
     };
     write_atomic(&out.join("summary.json"), json(&summary).as_bytes())?;
     if args.common.json {
-        println!("{}", json(&summary));
+        say!("{}", json(&summary));
     } else if !args.common.quiet {
-        println!(
+        say!(
             "{} samples of the {} trajectory in {}: tracking error θ2 RMS {:.3}° (max {:.3}°), L2 RMS {:.2} mm (max {:.2} mm); max |u| {:.2}, max |P_L| {:.2} MPa",
             summary.samples,
             summary.trajectory,

@@ -1,4 +1,5 @@
 //! `psonn sweep` and `psonn merge`.
+use crate::terminal::say;
 
 use std::path::PathBuf;
 
@@ -168,9 +169,9 @@ pub fn run(args: SweepArgs) -> Result<(), Error> {
     bar.finish();
     let summary = summary?;
     if args.common.json {
-        println!("{}", json(&summary));
+        say!("{}", json(&summary));
     } else if !args.common.quiet {
-        println!(
+        say!(
             "{} cell groups in {} (results.csv, results.json, pictures)",
             summary.len(),
             out.display()
@@ -197,9 +198,9 @@ pub fn merge(args: MergeArgs) -> Result<(), Error> {
         })?;
     let summary = sweep::merge(&args.dirs, &out)?;
     if args.common.json {
-        println!("{}", json(&summary));
+        say!("{}", json(&summary));
     } else if !args.common.quiet {
-        println!(
+        say!(
             "merged {} folders: {} cell groups in {}",
             args.dirs.len(),
             summary.len(),

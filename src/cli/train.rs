@@ -1,4 +1,5 @@
 //! `psonn train`.
+use crate::terminal::say;
 
 use std::path::PathBuf;
 
@@ -308,7 +309,7 @@ pub fn run(args: TrainArgs) -> Result<(), Error> {
         Trained::Finished(r) => r,
         Trained::Stopped(iteration) => {
             if !args.common.quiet {
-                println!(
+                say!(
                     "stopped at iteration {iteration}; checkpoint {}; continue with the same flags and --resume {}",
                     out.join(psonn::checkpoint::FILE).display(),
                     out.display()
@@ -318,7 +319,7 @@ pub fn run(args: TrainArgs) -> Result<(), Error> {
         }
     };
     if args.common.json {
-        println!("{}", psonn::output::json(&result.summary));
+        say!("{}", psonn::output::json(&result.summary));
     } else if !args.common.quiet {
         report(&result, &out);
     }
@@ -331,7 +332,7 @@ fn report(r: &TrainResult, out: &std::path::Path) {
         Method::Pso => "PSO-NN",
         Method::Bp => "BP-NN",
     };
-    println!(
+    say!(
         "{name} {:?} on {}: E_T {:.6} after {} iterations in {:.3} s ({:.3e} forward passes/s, {})",
         s.layers,
         s.data_source,
@@ -353,7 +354,7 @@ fn report(r: &TrainResult, out: &std::path::Path) {
                     )
                 })
                 .collect();
-            println!(
+            say!(
                 "  {part:5} ({} samples): E_T {:.6}; {}",
                 m.samples,
                 m.e_t,
@@ -369,9 +370,9 @@ fn report(r: &TrainResult, out: &std::path::Path) {
                     .collect::<Vec<_>>()
                     .join("; ")
             };
-            println!("  {label:7} test one-step: {}", f(&e.one_step));
-            println!("  {label:7} test free-run: {}", f(&e.free_run));
+            say!("  {label:7} test one-step: {}", f(&e.one_step));
+            say!("  {label:7} test free-run: {}", f(&e.free_run));
         }
     }
-    println!("  results in {}", out.display());
+    say!("  results in {}", out.display());
 }

@@ -1,4 +1,5 @@
 //! `psonn tune`.
+use crate::terminal::say;
 
 use clap::{Args, Subcommand};
 
@@ -139,20 +140,20 @@ fn run_press(args: PressTuneArgs) -> Result<(), Error> {
     bar.finish();
     let result = result?;
     if args.common.json {
-        println!("{}", json(&result));
+        say!("{}", json(&result));
     } else if !args.common.quiet {
         for (label, g) in [("hand-tuned", result.hand_tuned), ("PSO", result.tuned)] {
-            println!("{label:<11} K_pp {:8.2}  K_pv {:7.3}  K_iv {:8.1}  (current loop K_pi {:.2}, K_ii {:.0})", g.k_pp, g.k_pv, g.k_iv, g.k_pi, g.k_ii);
+            say!("{label:<11} K_pp {:8.2}  K_pv {:7.3}  K_iv {:8.1}  (current loop K_pi {:.2}, K_ii {:.0})", g.k_pp, g.k_pv, g.k_iv, g.k_pi, g.k_ii);
         }
         super::press::print_table(&[
             result.hand_tuned_result.clone(),
             result.tuned_result.clone(),
         ]);
-        println!(
+        say!(
             "(first row: hand-tuned, second: PSO; {} control)",
             args.control
         );
-        println!("results in {}", out.display());
+        say!("results in {}", out.display());
     }
     Ok(())
 }
@@ -352,18 +353,27 @@ pub fn run(command: TuneCommand) -> Result<(), Error> {
         summary,
     } = tuned?;
     if args.common.json {
-        println!("{}", json(&summary));
+        say!("{}", json(&summary));
     } else if !args.common.quiet {
-        println!(
+        say!(
             "{:<6} {:<10} {:>8} {:>8} {:>8} {:>7} {:>7} {:>7} {:>8} {:>7}",
-            "joint", "method", "Kp", "Ki", "Kd", "Mp", "tr [s]", "ts [s]", "Ess", "W"
+            "joint",
+            "method",
+            "Kp",
+            "Ki",
+            "Kd",
+            "Mp",
+            "tr [s]",
+            "ts [s]",
+            "Ess",
+            "W"
         );
         for r in &results {
             for (name, g, m) in [
                 ("PSO", r.gains, r.pso),
                 ("hand", r.baseline_gains, r.baseline),
             ] {
-                println!(
+                say!(
                     "{:<6} {:<10} {:>8.2} {:>8.2} {:>8.3} {:>7.4} {:>7.4} {:>7.4} {:>8.5} {:>7.4}",
                     r.joint,
                     name,
@@ -378,7 +388,7 @@ pub fn run(command: TuneCommand) -> Result<(), Error> {
                 );
             }
         }
-        println!("results in {}", out.display());
+        say!("results in {}", out.display());
     }
     Ok(())
 }

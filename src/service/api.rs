@@ -1,4 +1,5 @@
 //! The HTTP API: routes, the token check, JSON errors with the CLI's messages.
+use crate::terminal::note;
 
 use std::convert::Infallible;
 use std::sync::Arc;
@@ -70,7 +71,7 @@ impl ApiError {
     }
 
     fn storage(e: rusqlite::Error) -> Self {
-        eprintln!("psonn serve: database: {e}");
+        note!("psonn serve: database: {e}");
         Self::new(StatusCode::INTERNAL_SERVER_ERROR, format!("database: {e}"))
     }
 }

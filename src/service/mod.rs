@@ -11,6 +11,7 @@
 //! axum (on tokio) serves HTTP: it is the maintained Rust server with server-sent events and
 //! body limits built in; rusqlite with its bundled SQLite keeps the queue in one file with no
 //! server to run. Jobs themselves run on plain threads: they are CPU- or GPU-bound, not async.
+use crate::terminal::{note, say};
 
 mod api;
 mod events;
@@ -126,7 +127,7 @@ impl ServeArgs {
         let options = self.common.backend_options(threads)?;
         let (first, notice) = backend::select(choice, &options)?;
         if let (Some(n), false) = (notice, self.common.quiet) {
-            eprintln!("{n}");
+            note!("{n}");
         }
         if first.info().kind != "cpu" {
             if self.workers > 1 {
@@ -201,12 +202,12 @@ pub fn run(args: ServeArgs) -> Result<(), Error> {
         .map_err(|e| ConfigError::new("listen", format!("{addr}: {e}")))?;
     let info = backends[0].info();
     if args.common.json {
-        println!(
+        say!(
             "{}",
             serde_json::json!({"listen": format!("http://{bound}"), "backend": info, "workers": backends.len(), "data_dir": data_dir})
         );
     } else {
-        println!(
+        say!(
             "psonn serve: listening on http://{bound} ({}, {} worker(s), data in {})",
             info.name,
             backends.len(),

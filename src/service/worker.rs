@@ -3,6 +3,7 @@
 //! restart it resumes there and ends bit-identical to an uninterrupted run; a sweep skips the
 //! cells already in its folder; reproduce and tune jobs run again from the start (deterministic
 //! from their seeds, so their results are the same too).
+use crate::terminal::note;
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -107,7 +108,7 @@ pub fn work(shared: &Shared, backend: &dyn Backend) {
             Ok(Some(job)) => run_job(shared, backend, job),
             Ok(None) => shared.wait(),
             Err(e) => {
-                eprintln!("psonn serve: database: {e}");
+                note!("psonn serve: database: {e}");
                 shared.wait();
             }
         }
@@ -145,7 +146,7 @@ fn end_job(shared: &Shared, id: i64, outcome: Result<Option<serde_json::Value>, 
         Ok(None) | Err(Error::Stopped) => {
             // Shutdown: back to the queue, to resume at the next start.
             if let Err(e) = shared.store.requeue(id) {
-                eprintln!("psonn serve: job {id}: database: {e}");
+                note!("psonn serve: job {id}: database: {e}");
             }
             shared
                 .hub
@@ -161,7 +162,7 @@ fn end_job(shared: &Shared, id: i64, outcome: Result<Option<serde_json::Value>, 
         .store
         .finish(id, state, summary.as_ref(), error.as_deref())
     {
-        eprintln!("psonn serve: job {id}: database: {e}");
+        note!("psonn serve: job {id}: database: {e}");
     }
     shared.hub.send(id, "state", json!({"state": state}));
 }
@@ -228,7 +229,7 @@ impl Reporter for JobReporter<'_> {
             *last = Some(Instant::now());
         }
         if let Err(e) = self.shared.store.progress(self.id, p) {
-            eprintln!("psonn serve: job {}: database: {e}", self.id);
+            note!("psonn serve: job {}: database: {e}", self.id);
         }
         self.shared.hub.send(
             self.id,

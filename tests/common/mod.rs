@@ -34,3 +34,5 @@ pub fn json_of(cmd: &mut Command) -> serde_json::Value {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     serde_json::from_slice(&o.stdout).unwrap()
 }
+
+pub mod skips;

@@ -32,6 +32,18 @@ pub fn is_hardware(t: wgpu::DeviceType) -> bool {
     rank(t) <= 2
 }
 
+/// Mesa's vendor id on Vulkan (`VK_VENDOR_ID_MESA`), which lavapipe reports.
+const MESA_VULKAN_VENDOR: u32 = 0x10005;
+
+/// True for Mesa's lavapipe on Vulkan, the adapter the shaders match bit for bit: identified by
+/// API, device type and driver, not by name (Mesa's GL driver is also called llvmpipe, but naga's
+/// GLSL through it is another compiler and rounds differently).
+pub fn is_lavapipe(info: &wgpu::AdapterInfo) -> bool {
+    info.backend == wgpu::Backend::Vulkan
+        && info.device_type == wgpu::DeviceType::Cpu
+        && (info.driver.eq_ignore_ascii_case("llvmpipe") || info.vendor == MESA_VULKAN_VENDOR)
+}
+
 impl GpuContext {
     /// Opens the best adapter whose name contains `filter` (case-insensitive); with
     /// `hardware_only`, CPU drivers such as lavapipe are skipped. Backends follow `WGPU_BACKEND`
@@ -54,7 +66,15 @@ impl GpuContext {
                 filter.is_none_or(|f| info.name.to_lowercase().contains(&f.to_lowercase()));
             name_ok && (!hardware_only || is_hardware(info.device_type))
         });
-        adapters.sort_by_key(|a| rank(a.get_info().device_type));
+        // Among adapters of one kind, lavapipe (bit-identical) and then the native APIs before GL.
+        adapters.sort_by_key(|a| {
+            let info = a.get_info();
+            (
+                rank(info.device_type),
+                !is_lavapipe(&info),
+                info.backend == wgpu::Backend::Gl,
+            )
+        });
         let Some(adapter) = adapters.into_iter().next() else {
             let wanted = match (filter, hardware_only) {
                 (Some(f), _) => format!("no adapter named like '{f}'"),

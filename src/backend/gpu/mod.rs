@@ -22,7 +22,7 @@ pub use kernels::{
 };
 pub use shape::{EvalShape, SPLIT_SHAPE_MAX_PARTICLES, THREAD_SHAPE_MIN_PARTICLES};
 
-use super::{Backend, BackendInfo, ResidentSwarm, SwarmJob, SwarmParams, SwarmState};
+use super::{Agreement, Backend, BackendInfo, ResidentSwarm, SwarmJob, SwarmParams, SwarmState};
 use crate::data::Samples;
 use crate::error::BackendError;
 use crate::net::{MlpLayout, OutputActivation};
@@ -94,6 +94,15 @@ impl GpuBackend {
     /// The adapter's name.
     pub fn adapter_name(&self) -> &str {
         &self.ctx.adapter.name
+    }
+
+    /// Bit-identical to the CPU backend on Vulkan lavapipe; within the stated bounds elsewhere.
+    pub fn agreement(&self) -> Agreement {
+        if context::is_lavapipe(&self.ctx.adapter) {
+            Agreement::BitIdentical
+        } else {
+            Agreement::Bounded
+        }
     }
 
     /// Every layout the CPU backend takes has a kernel (depths up to `net::MAX_LAYERS`, the
@@ -284,6 +293,7 @@ impl Backend for GpuBackend {
             name: a.name.clone(),
             driver: Some(format!("{} {}", a.driver, a.driver_info).trim().to_string()),
             graphics_backend: Some(format!("{:?}", a.backend)),
+            agreement: self.agreement(),
         }
     }
 
