@@ -9,7 +9,7 @@ use rand::{rngs::StdRng, Rng, SeedableRng};
 
 use psonn::backend::cpu::CpuBackend;
 use psonn::backend::gpu::GpuBackend;
-use psonn::backend::{Backend, SwarmJob};
+use psonn::backend::{Backend, Objective, SwarmJob};
 use psonn::data::Samples;
 use psonn::net::{self, MlpLayout, Numerics, OutputActivation};
 use psonn::optim::PsoConfig;
@@ -69,7 +69,7 @@ fn evaluate(c: &mut Criterion) {
                         |b, _| {
                             b.iter(|| {
                                 backend
-                                    .evaluate(&layout, &data, &positions)
+                                    .evaluate(&Objective::network(&layout, &data), &positions)
                                     .expect("evaluate")
                             })
                         },
@@ -95,8 +95,7 @@ fn pso_paper(c: &mut Criterion) {
                 |b| {
                     b.iter(|| {
                         let job = SwarmJob {
-                            layout: &layout,
-                            train: &data,
+                            objective: Objective::network(&layout, &data),
                             params: params.clone(),
                             resume: None,
                         };

@@ -4,19 +4,24 @@
 //! electro-hydraulic robot in Daş, Dülger & Kapucu 2011) by particle swarm optimisation (PSO-NN)
 //! or by back-propagation (BP-NN) from the same initial weights.
 //!
-//! A tour:
+//! A tour, one folder a concept:
 //! * [`net`]: the network layout and the order of its parameters in a particle (eqs. 3–4);
 //! * [`data`]: CSV tables, the built-in data sets, normalisation (eq. 8), the split;
-//! * [`plants`]: the simulated ARTISAN robot that records them;
-//! * [`optim`]: PSO (eqs. 1–2) and BP configurations; [`metrics`]: E_T (eqs. 5–6), MSE, CR;
-//! * [`backend`]: the seam. A [`backend::Backend`] holds a whole swarm resident and runs k
-//!   iterations at a time; the CPU backend is `psonn-fallback`, the twin of every shader;
-//! * [`train`]: the train job shared by the CLI and the service; [`model`]: `model.json`.
+//! * [`plants`]: the simulated plants (the hydraulic robot, the SCARA arm, the servo press);
+//! * [`backend`]: the seam. A [`backend::Backend`] holds swarms resident on an
+//!   [`backend::Objective`] and runs k iterations at a time; the CPU backend is `psonn-fallback`,
+//!   the twin of every shader, and the GPU backend runs the WGSL kernels;
+//! * [`optim`]: PSO (eqs. 1–2) and BP configurations, the run driver every swarm goes through
+//!   ([`optim::Driver`]), checkpoints and the stop signal;
+//! * [`identification`]: the saved model, E_T (eqs. 5–6), MSE, CR, NARX models and ARX;
+//! * [`jobs`]: training, sweeps and the bench, shared by the CLI and the service;
+//! * [`studies`]: the papers' studies (the reproduction, the controller, SCARA and press tuning);
+//! * [`report`]: atomic output files and plots.
 //!
 //! ```
 //! use psonn::backend::{cpu::CpuBackend, Backend};
 //! use psonn::data::builtin::Builtin;
-//! use psonn::train::{Method, TrainJob};
+//! use psonn::jobs::train::{Method, TrainJob};
 //! # fn main() -> Result<(), psonn::Error> {
 //! let mut job = TrainJob::paper(Builtin::Arbitrary, Method::Pso, 7);
 //! job.pso.iterations = 20;
@@ -27,24 +32,14 @@
 //! ```
 
 pub mod backend;
-pub mod bench;
-pub mod checkpoint;
-pub mod control;
 pub mod data;
 pub mod error;
-pub mod metrics;
-pub mod model;
-pub mod narx;
+pub mod identification;
+pub mod jobs;
 pub mod net;
 pub mod optim;
-pub mod output;
 pub mod plants;
-pub mod plot;
-pub mod reproduce;
-pub mod stop;
-pub mod sweep;
-pub mod train;
-pub mod tune;
-pub mod tune_press;
+pub mod report;
+pub mod studies;
 
 pub use error::{BackendError, CheckpointError, ConfigError, DataError, Error, ModelError};

@@ -2,6 +2,7 @@
 //! Exit codes: 0 success, 2 bad input (flags, files, configs), 1 internal failure.
 
 mod cli;
+mod commands;
 mod service;
 mod terminal;
 

@@ -16,10 +16,10 @@ use rand::{rngs::StdRng, Rng, SeedableRng};
 
 use psonn::backend::cpu::CpuBackend;
 use psonn::backend::gpu::{EvalShape, GpuBackend};
-use psonn::backend::{Agreement, Backend, SwarmJob, SwarmState};
+use psonn::backend::{Agreement, Backend, Objective, SwarmJob, SwarmState};
 use psonn::data::Samples;
 use psonn::net::{self, MlpLayout, Numerics, OutputActivation};
-use psonn::optim::{PsoConfig, TopologyConfig};
+use psonn::optim::{Driver, PsoConfig, Schedule, TopologyConfig};
 use psonn::BackendError;
 
 use common::skips;
@@ -181,8 +181,12 @@ fn fitness_agrees_for_random_networks_gains_and_sizes() {
     for &(layers, gain, output, samples, particles, scale) in CASES {
         let net = layout(layers, gain, output);
         let (data, positions) = random_case(&mut rng, layers, samples, particles, scale);
-        let c = cpu.evaluate(&net, &data, &positions).unwrap();
-        let d = g.evaluate(&net, &data, &positions).unwrap();
+        let c = cpu
+            .evaluate(&Objective::network(&net, &data), &positions)
+            .unwrap();
+        let d = g
+            .evaluate(&Objective::network(&net, &data), &positions)
+            .unwrap();
         assert_fitness_agrees(
             &g,
             &c,
@@ -220,7 +224,9 @@ fn every_kernel_shape_gives_the_same_fitness() {
         .map(|&(layers, gain, output, samples, particles, scale)| {
             let net = layout(layers, gain, output);
             let (data, positions) = random_case(&mut rng, layers, samples, particles, scale);
-            let c = cpu.evaluate(&net, &data, &positions).unwrap();
+            let c = cpu
+                .evaluate(&Objective::network(&net, &data), &positions)
+                .unwrap();
             (net, data, positions, c)
         })
         .collect();
@@ -228,7 +234,7 @@ fn every_kernel_shape_gives_the_same_fitness() {
         let mut ran = 0;
         for (net, data, positions, c) in &cases {
             let what = format!("{shape:?}: {:?} on {} samples", net.layers, data.len);
-            match g.evaluate(net, data, positions) {
+            match g.evaluate(&Objective::network(net, data), positions) {
                 Ok(d) => {
                     assert_fitness_agrees(g, c, &d, &what);
                     ran += 1;
@@ -280,10 +286,14 @@ fn chunked_evaluation_equals_one_dispatch() {
     let Some(g) = gpu() else { return };
     let net = layout(&[2, 20, 2], 1.0, OutputActivation::Linear);
     let (data, positions) = random_case(&mut StdRng::seed_from_u64(3), &[2, 20, 2], 90, 50, 2.0);
-    let whole = g.evaluate(&net, &data, &positions).unwrap();
+    let whole = g
+        .evaluate(&Objective::network(&net, &data), &positions)
+        .unwrap();
     // A binding of 7 particles forces 8 chunks.
     let small = tiny_bindings(7);
-    let chunked = small.evaluate(&net, &data, &positions).unwrap();
+    let chunked = small
+        .evaluate(&Objective::network(&net, &data), &positions)
+        .unwrap();
     assert_eq!(whole, chunked);
     drop(g);
 }
@@ -293,6 +303,26 @@ fn tiny_bindings(particles: u64) -> GpuBackend {
     GpuBackend::new(None, false)
         .unwrap()
         .with_max_binding(particles * 102 * 4 + 4)
+}
+
+/// Runs `params` as one batch to the end through the run driver: each swarm's history (as the
+/// backend's f32 values) and final state.
+fn run_batch(
+    backend: &dyn Backend,
+    net: &MlpLayout,
+    data: &Samples,
+    params: &[psonn::backend::SwarmParams],
+) -> Vec<(Vec<f32>, SwarmState)> {
+    let mut batch = backend
+        .start_batch(Objective::network(net, data), params)
+        .unwrap();
+    let stop = psonn::optim::stop::StopSignal::new();
+    Driver::new(Schedule::every(u32::MAX, 256), &stop)
+        .run_batch(&mut *batch, &mut |_| {})
+        .unwrap()
+        .into_iter()
+        .map(|(h, s)| (h.iter().map(|&f| f as f32).collect(), s))
+        .collect()
 }
 
 /// Runs swarms of (particles, seed) as one batch on `g` and one by one on the CPU: each must
@@ -317,11 +347,8 @@ fn assert_batch_moves_as_alone(
             .swarm_params(seed)
         })
         .collect();
-    let batched = g.run_batch(net, data, &params).unwrap();
-    let alone = CpuBackend::new(2)
-        .unwrap()
-        .run_batch(net, data, &params)
-        .unwrap();
+    let batched = run_batch(g, net, data, &params);
+    let alone = run_batch(&CpuBackend::new(2).unwrap(), net, data, &params);
     for (k, ((hb, sb), (ha, sa))) in batched.iter().zip(&alone).enumerate() {
         assert_eq!(hb.len(), iterations as usize + 1, "swarm {k}");
         assert_eq!(bits(hb), bits(ha), "{topology:?} swarm {k}: history");
@@ -363,7 +390,9 @@ fn dispatches_on_two_dimensional_grids_give_the_same_bits() {
     let mut rng = StdRng::seed_from_u64(15);
     let net = layout(&[2, 20, 2], 1.0, OutputActivation::Linear);
     let (data, positions) = random_case(&mut rng, &[2, 20, 2], 1100, 333, 2.0);
-    let expected = cpu.evaluate(&net, &data, &positions).unwrap();
+    let expected = cpu
+        .evaluate(&Objective::network(&net, &data), &positions)
+        .unwrap();
     let cfg = PsoConfig {
         particles: 45,
         iterations: 10,
@@ -372,7 +401,7 @@ fn dispatches_on_two_dimensional_grids_give_the_same_bits() {
     let (short, _) = random_case(&mut rng, &[2, 20, 2], 60, 0, 1.0);
     let (hc, sc) = run(&cpu, &net, &short, &cfg, None, &[10]);
     in_every_shape(&mut narrow, |g, shape| {
-        match g.evaluate(&net, &data, &positions) {
+        match g.evaluate(&Objective::network(&net, &data), &positions) {
             Ok(d) => assert_eq!(bits(&expected), bits(&d), "{shape:?}: fitness"),
             Err(e) => assert!(
                 e.to_string().contains("ends shader loops"),
@@ -400,8 +429,7 @@ fn expect_too_large(backend: &GpuBackend, cfg: &PsoConfig) -> (String, u64, u64)
     let net = layout(&[2, 20, 2], 1.0, OutputActivation::Linear);
     let (data, _) = random_case(&mut StdRng::seed_from_u64(1), &[2, 20, 2], 10, 0, 1.0);
     let job = SwarmJob {
-        layout: &net,
-        train: &data,
+        objective: Objective::network(&net, &data),
         params: cfg.swarm_params(1),
         resume: None,
     };
@@ -462,8 +490,12 @@ fn layers_of_every_width_the_cpu_takes_agree() {
         }
         let net = layout(layers, 1.0, OutputActivation::Sigmoid);
         let (data, positions) = random_case(&mut rng, layers, samples, 3, 2.0);
-        let c = cpu.evaluate(&net, &data, &positions).unwrap();
-        let d = g.evaluate(&net, &data, &positions).unwrap();
+        let c = cpu
+            .evaluate(&Objective::network(&net, &data), &positions)
+            .unwrap();
+        let d = g
+            .evaluate(&Objective::network(&net, &data), &positions)
+            .unwrap();
         assert_fitness_agrees(&g, &c, &d, &format!("{layers:?}"));
     }
 }
@@ -478,8 +510,7 @@ fn run(
 ) -> (Vec<f32>, SwarmState) {
     let mut swarm = backend
         .start_swarm(SwarmJob {
-            layout: net,
-            train: data,
+            objective: Objective::network(net, data),
             params: cfg.swarm_params(2024),
             resume,
         })
@@ -602,8 +633,12 @@ fn check_pid(g: &GpuBackend, problem: &psonn_fallback::scara_pid::PidProblem) {
     // Zero gains (never moves: degenerate), the box's corner, a gain exactly on a bound.
     positions.extend_from_slice(&[0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 0.3, 0.0, 1.0]);
     let cpu = CpuBackend::new(2).unwrap();
-    let c = cpu.evaluate_pid(problem, &positions).unwrap();
-    let d = g.evaluate_pid(problem, &positions).unwrap();
+    let c = cpu
+        .evaluate(&Objective::ScaraPid(problem), &positions)
+        .unwrap();
+    let d = g
+        .evaluate(&Objective::ScaraPid(problem), &positions)
+        .unwrap();
     assert_eq!(c[37], psonn_fallback::scara_pid::W_DEGENERATE);
     for (i, (&a, &b)) in c.iter().zip(&d).enumerate() {
         if is_bit_identical(g) {
@@ -636,7 +671,13 @@ fn a_resident_pid_swarm_moves_on_the_gpu_as_on_the_cpu() {
     let cpu = CpuBackend::new(2).unwrap();
     let mut runs = Vec::new();
     for backend in [&cpu as &dyn Backend, &*g, &chunked] {
-        let mut swarm = backend.start_pid_swarm(&problem, params.clone()).unwrap();
+        let mut swarm = backend
+            .start_swarm(SwarmJob {
+                objective: Objective::ScaraPid(&problem),
+                params: params.clone(),
+                resume: None,
+            })
+            .unwrap();
         let mut history = vec![swarm.gbest_fitness()];
         history.extend(swarm.run(6).unwrap());
         history.extend(swarm.run(20).unwrap());
@@ -662,8 +703,7 @@ fn losing_the_device_mid_run_ends_the_run_with_an_error_naming_it() {
     };
     let mut swarm = own
         .start_swarm(SwarmJob {
-            layout: &net,
-            train: &data,
+            objective: Objective::network(&net, &data),
             params: cfg.swarm_params(1),
             resume: None,
         })
@@ -694,7 +734,7 @@ fn jobs_past_a_cpu_drivers_loop_cap_are_refused_not_miscomputed() {
     // A 6 s SCARA step is ~72,000 loop iterations per invocation: llvmpipe would cut it short.
     let long = scara_step(0, 6.0);
     let e = g
-        .evaluate_pid(&long, &[0.3, 0.0, 0.6])
+        .evaluate(&Objective::ScaraPid(&long), &[0.3, 0.0, 0.6])
         .unwrap_err()
         .to_string();
     assert!(
@@ -704,14 +744,19 @@ fn jobs_past_a_cpu_drivers_loop_cap_are_refused_not_miscomputed() {
     let net = layout(&[2, 64, 64, 1], 1.0, OutputActivation::Linear);
     let (data, positions) =
         random_case(&mut StdRng::seed_from_u64(2), &[2, 64, 64, 1], 5000, 2, 1.0);
-    let e = g.evaluate(&net, &data, &positions).unwrap_err().to_string();
+    let e = g
+        .evaluate(&Objective::network(&net, &data), &positions)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("ends shader loops"), "{e}");
     // Just under the cap the answers are still the CPU's.
     let short = scara_step(0, 3.0);
     let cpu = CpuBackend::new(1).unwrap();
     assert_eq!(
-        g.evaluate_pid(&short, &[0.3, 0.0, 0.6]).unwrap(),
-        cpu.evaluate_pid(&short, &[0.3, 0.0, 0.6]).unwrap()
+        g.evaluate(&Objective::ScaraPid(&short), &[0.3, 0.0, 0.6])
+            .unwrap(),
+        cpu.evaluate(&Objective::ScaraPid(&short), &[0.3, 0.0, 0.6])
+            .unwrap()
     );
 }
 
@@ -725,7 +770,7 @@ fn a_data_set_too_long_for_one_workgroup_on_lavapipe_is_split_and_agrees() {
     let net = layout(&[2, 20, 2], 1.0, OutputActivation::Linear);
     let (data, positions) = random_case(&mut StdRng::seed_from_u64(4), &[2, 20, 2], 40_000, 3, 1.0);
     g.set_eval_shape(Some(EvalShape::WorkgroupPerParticle));
-    let refused = g.evaluate(&net, &data, &positions);
+    let refused = g.evaluate(&Objective::network(&net, &data), &positions);
     g.set_eval_shape(None);
     let e = refused.unwrap_err().to_string();
     assert!(
@@ -733,8 +778,12 @@ fn a_data_set_too_long_for_one_workgroup_on_lavapipe_is_split_and_agrees() {
         "{e}"
     );
     let cpu = CpuBackend::new(2).unwrap();
-    let c = cpu.evaluate(&net, &data, &positions).unwrap();
-    let d = g.evaluate(&net, &data, &positions).unwrap();
+    let c = cpu
+        .evaluate(&Objective::network(&net, &data), &positions)
+        .unwrap();
+    let d = g
+        .evaluate(&Objective::network(&net, &data), &positions)
+        .unwrap();
     assert_eq!(bits(&c), bits(&d));
 }
 
@@ -775,9 +824,15 @@ fn fast_numerics_stay_within_their_bound_on_cpu_and_gpu() {
             }
             let what = format!("{layers:?} λ={gain} {output:?} fitted={fitted}");
             let terms = samples * exact.outputs();
-            let e = cpu.evaluate(&exact, &data, &positions).unwrap();
-            let c = cpu.evaluate(&fast, &data, &positions).unwrap();
-            let d = g.evaluate(&fast, &data, &positions).unwrap();
+            let e = cpu
+                .evaluate(&Objective::network(&exact, &data), &positions)
+                .unwrap();
+            let c = cpu
+                .evaluate(&Objective::network(&fast, &data), &positions)
+                .unwrap();
+            let d = g
+                .evaluate(&Objective::network(&fast, &data), &positions)
+                .unwrap();
             assert_within_fast_bound(&e, &c, terms, &format!("cpu fast vs exact, {what}"));
             assert_within_fast_bound(&c, &d, terms, &format!("gpu fast vs cpu fast, {what}"));
         }

@@ -91,9 +91,24 @@ fn tune_press_improves_on_the_hand_tuned_cascade() {
     assert_eq!(history.len(), 5);
     assert!(history.windows(2).all(|w| w[1].as_f64() <= w[0].as_f64()));
     assert!(dir.path().join("convergence.svg").exists());
+}
+
+#[test]
+fn a_press_tune_on_a_gpu_backend_runs_on_the_cpu_and_says_so() {
+    let Some(_) = common::skips::gpu_adapter("press tune on a GPU backend") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
     let o = psonn()
-        .args(["tune", "press", "--backend", "gpu"])
+        .args(["tune", "press", "--backend", "gpu", "--particles", "6"])
+        .args(["--iterations", "4", "--out"])
+        .arg(dir.path())
         .output()
         .unwrap();
-    assert_eq!(o.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("servo-press cascade has no GPU kernel; its swarm runs on the CPU backend"),
+        "{stderr}"
+    );
 }

@@ -113,15 +113,15 @@ fn the_twin_simulation_matches_the_f64_decoupled_model() {
     assert!(worst < 1e-4, "f32 twin vs f64 model: {worst} rad");
 }
 
-fn small_tune(seed: u64) -> Vec<psonn::tune::JointTuning> {
-    let mut cfg = psonn::tune::TuneConfig {
+fn small_tune(seed: u64) -> Vec<psonn::studies::scara_tuning::JointTuning> {
+    let mut cfg = psonn::studies::scara_tuning::TuneConfig {
         seed,
         ..Default::default()
     };
     cfg.pso.particles = 12;
     cfg.pso.iterations = 25;
     let backend = psonn::backend::cpu::CpuBackend::new(2).unwrap();
-    psonn::tune::tune(&cfg, &backend, &mut |_, _, _| {}).unwrap()
+    psonn::studies::scara_tuning::tune(&cfg, &backend, &mut |_, _, _| {}).unwrap()
 }
 
 #[test]

@@ -1,16 +1,16 @@
 //! The CPU swarm as a specification: determinism, monotone gbest, convergence on test functions.
 
 use psonn::backend::cpu::CpuBackend;
-use psonn::backend::{Backend, SwarmJob};
+use psonn::backend::{Backend, Objective, SwarmJob};
 use psonn::data::builtin::Builtin;
+use psonn::jobs::train::{Method, TrainJob};
 use psonn::net::Numerics;
 use psonn::optim::{PsoConfig, TopologyConfig};
-use psonn::train::{Method, TrainJob};
-use psonn_fallback::{CpuSwarm, Objective};
+use psonn_fallback::{CpuSwarm, Objective as HostObjective};
 
 struct Sphere(usize);
 
-impl Objective for Sphere {
+impl HostObjective for Sphere {
     fn dims(&self) -> usize {
         self.0
     }
@@ -23,7 +23,7 @@ impl Objective for Sphere {
 
 struct Rosenbrock(usize);
 
-impl Objective for Rosenbrock {
+impl HostObjective for Rosenbrock {
     fn dims(&self) -> usize {
         self.0
     }
@@ -132,8 +132,7 @@ fn network_run(
     };
     let mut swarm = backend
         .start_swarm(SwarmJob {
-            layout: &layout,
-            train: &data.train,
+            objective: Objective::network(&layout, &data.train),
             params: cfg.swarm_params(42),
             resume: None,
         })
@@ -190,8 +189,7 @@ fn a_resumed_swarm_ends_where_an_uninterrupted_one_does() {
     let start = |resume| {
         backend
             .start_swarm(SwarmJob {
-                layout: &layout,
-                train: &data.train,
+                objective: Objective::network(&layout, &data.train),
                 params: params.clone(),
                 resume,
             })
@@ -213,15 +211,14 @@ fn backend_evaluation_agrees_with_the_swarm_fitness() {
     let backend = CpuBackend::new(2).unwrap();
     let mut swarm = backend
         .start_swarm(SwarmJob {
-            layout: &layout,
-            train: &data.train,
+            objective: Objective::network(&layout, &data.train),
             params: pso(10, 5).swarm_params(3),
             resume: None,
         })
         .unwrap();
     let state = swarm.state().unwrap();
     let fitness = backend
-        .evaluate(&layout, &data.train, &state.positions)
+        .evaluate(&Objective::network(&layout, &data.train), &state.positions)
         .unwrap();
     assert_eq!(fitness, state.pbest_fitness);
 }

@@ -509,3 +509,14 @@ impl<O: Objective> Worker<'_, O> {
         (history, gbest)
     }
 }
+
+/// A borrowed objective is one too (a backend running a caller's host-side fitness).
+impl<T: Objective + ?Sized> Objective for &T {
+    fn dims(&self) -> usize {
+        (**self).dims()
+    }
+
+    fn evaluate(&self, positions: &[f32], fitness: &mut [f32]) {
+        (**self).evaluate(positions, fitness)
+    }
+}

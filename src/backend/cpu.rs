@@ -1,10 +1,11 @@
 //! The CPU backend: psonn-fallback's resident swarm behind the [`Backend`] trait.
 
 use psonn_fallback::mlp_eval::fitness_chunk;
-use psonn_fallback::{CpuSwarm, MlpObjective, Objective, PidObjective, SampleBlocks};
+use psonn_fallback::{CpuSwarm, MlpObjective, PidObjective, SampleBlocks};
 
 use super::{
-    Agreement, Backend, BackendInfo, PidProblem, ResidentSwarm, SwarmJob, SwarmParams, SwarmState,
+    Agreement, Backend, BackendInfo, HostObjective, Objective, ResidentSwarm, SwarmJob,
+    SwarmParams, SwarmState,
 };
 use crate::data::Samples;
 use crate::error::BackendError;
@@ -51,11 +52,11 @@ pub fn blocks(layout: &MlpLayout, data: &Samples) -> SampleBlocks {
     SampleBlocks::new(layout.inputs(), layout.outputs(), &data.x, &data.y)
 }
 
-struct CpuResident<O: Objective> {
+struct CpuResident<O: HostObjective> {
     swarm: CpuSwarm<O>,
 }
 
-impl<O: Objective> ResidentSwarm for CpuResident<O> {
+impl<O: HostObjective> ResidentSwarm for CpuResident<O> {
     fn run(&mut self, max_iterations: u32) -> Result<Vec<f32>, BackendError> {
         Ok(self.swarm.run(max_iterations))
     }
@@ -77,6 +78,57 @@ impl<O: Objective> ResidentSwarm for CpuResident<O> {
     }
 }
 
+impl CpuBackend {
+    /// A resident swarm of this backend on `objective` (any objective: the CPU is the twin of
+    /// every kernel, and the host objectives have nothing else).
+    pub fn swarm<'a>(
+        &self,
+        job: SwarmJob<'a>,
+    ) -> Result<Box<dyn ResidentSwarm + 'a>, BackendError> {
+        let threads = self.threads;
+        fn boxed<'a, O: HostObjective + 'a>(
+            objective: O,
+            params: SwarmParams,
+            resume: Option<SwarmState>,
+            threads: usize,
+        ) -> Box<dyn ResidentSwarm + 'a> {
+            let swarm = match resume {
+                None => CpuSwarm::new(objective, params, threads),
+                Some(state) => CpuSwarm::from_state(objective, params, state, threads),
+            };
+            Box::new(CpuResident { swarm })
+        }
+        Ok(match job.objective {
+            Objective::Network { layout, train } => {
+                check_particles(job.resume.as_ref(), layout.params())?;
+                let objective = MlpObjective {
+                    layout: layout.clone(),
+                    data: blocks(layout, train),
+                };
+                boxed(objective, job.params, job.resume, threads)
+            }
+            Objective::ScaraPid(problem) => boxed(
+                PidObjective { problem: *problem },
+                job.params,
+                job.resume,
+                threads,
+            ),
+            Objective::Host { objective, .. } => boxed(objective, job.params, job.resume, threads),
+        })
+    }
+}
+
+/// A resumed state must be of particles of this objective's size.
+fn check_particles(state: Option<&SwarmState>, dims: usize) -> Result<(), BackendError> {
+    match state {
+        Some(s) if s.positions.len() % dims.max(1) != 0 => Err(BackendError::Internal(format!(
+            "a saved state of {} position values is not a whole number of {dims}-parameter particles",
+            s.positions.len()
+        ))),
+        _ => Ok(()),
+    }
+}
+
 impl Backend for CpuBackend {
     fn info(&self) -> BackendInfo {
         BackendInfo {
@@ -90,70 +142,50 @@ impl Backend for CpuBackend {
 
     fn evaluate(
         &self,
-        layout: &MlpLayout,
-        data: &Samples,
+        objective: &Objective<'_>,
         positions: &[f32],
     ) -> Result<Vec<f32>, BackendError> {
-        let dims = layout.params();
-        if positions.len() % dims != 0 {
+        use rayon::prelude::*;
+        let dims = objective.dims();
+        if dims == 0 || positions.len() % dims != 0 {
             return Err(BackendError::Internal(format!(
                 "{} position values are not a whole number of {dims}-parameter particles",
                 positions.len()
             )));
         }
-        let blocks = blocks(layout, data);
         let mut fitness = vec![0.0; positions.len() / dims];
-        self.pool.install(|| {
-            use rayon::prelude::*;
-            let chunk = fitness.len().div_ceil(4 * self.threads).max(1);
-            positions
-                .par_chunks(chunk * dims)
-                .zip(fitness.par_chunks_mut(chunk))
-                .for_each(|(x, f)| fitness_chunk(layout, x, &blocks, f));
-        });
+        match *objective {
+            Objective::Network { layout, train } => {
+                let blocks = blocks(layout, train);
+                self.pool.install(|| {
+                    let chunk = fitness.len().div_ceil(4 * self.threads).max(1);
+                    positions
+                        .par_chunks(chunk * dims)
+                        .zip(fitness.par_chunks_mut(chunk))
+                        .for_each(|(x, f)| fitness_chunk(layout, x, &blocks, f));
+                });
+            }
+            // Chunks of 16 particles: the twin's lane width.
+            Objective::ScaraPid(problem) => self.pool.install(|| {
+                positions
+                    .par_chunks(3 * 16)
+                    .zip(fitness.par_chunks_mut(16))
+                    .for_each(|(x, out)| psonn_fallback::scara_pid::w_chunk(problem, x, out));
+            }),
+            Objective::Host { objective, .. } => self.pool.install(|| {
+                positions
+                    .par_chunks(dims)
+                    .zip(fitness.par_chunks_mut(1))
+                    .for_each(|(x, out)| objective.evaluate(x, out));
+            }),
+        }
         Ok(fitness)
-    }
-
-    fn evaluate_pid(
-        &self,
-        problem: &PidProblem,
-        positions: &[f32],
-    ) -> Result<Vec<f32>, BackendError> {
-        use rayon::prelude::*;
-        let mut w = vec![0.0; positions.len() / 3];
-        // Chunks of 16 particles: the twin's lane width.
-        self.pool.install(|| {
-            positions
-                .par_chunks(3 * 16)
-                .zip(w.par_chunks_mut(16))
-                .for_each(|(x, out)| psonn_fallback::scara_pid::w_chunk(problem, x, out));
-        });
-        Ok(w)
     }
 
     fn start_swarm<'a>(
         &'a self,
         job: SwarmJob<'a>,
     ) -> Result<Box<dyn ResidentSwarm + 'a>, BackendError> {
-        let objective = MlpObjective {
-            layout: job.layout.clone(),
-            data: blocks(job.layout, job.train),
-        };
-        let swarm = match job.resume {
-            None => CpuSwarm::new(objective, job.params, self.threads),
-            Some(state) => CpuSwarm::from_state(objective, job.params, state, self.threads),
-        };
-        Ok(Box::new(CpuResident { swarm }))
-    }
-
-    fn start_pid_swarm<'a>(
-        &'a self,
-        problem: &PidProblem,
-        params: SwarmParams,
-    ) -> Result<Box<dyn ResidentSwarm + 'a>, BackendError> {
-        let objective = PidObjective { problem: *problem };
-        Ok(Box::new(CpuResident {
-            swarm: CpuSwarm::new(objective, params, self.threads),
-        }))
+        self.swarm(job)
     }
 }

@@ -7,13 +7,13 @@
 
 pub mod cpu;
 pub mod gpu;
+mod objective;
 
 use serde::Serialize;
 
-use crate::data::Samples;
 use crate::error::{BackendError, ConfigError};
 use crate::net::MlpLayout;
-pub use psonn_fallback::scara_pid::PidProblem;
+pub use objective::{HostObjective, Objective, PidProblem};
 pub use psonn_fallback::{SwarmParams, SwarmState};
 
 /// What ran a job, for `summary.json`.
@@ -44,12 +44,10 @@ pub enum Agreement {
     Bounded,
 }
 
-/// A swarm on a network's E_T, resident in a backend.
+/// A swarm to start, or to resume, on an objective.
 pub struct SwarmJob<'a> {
-    /// The network whose parameters the particles are.
-    pub layout: &'a MlpLayout,
-    /// Normalised training samples.
-    pub train: &'a Samples,
+    /// What the particles are scored on.
+    pub objective: Objective<'a>,
     /// The run.
     pub params: SwarmParams,
     /// Continue from this state instead of initialising.
@@ -59,7 +57,7 @@ pub struct SwarmJob<'a> {
 /// A swarm held by a backend between calls.
 pub trait ResidentSwarm {
     /// Runs up to `max_iterations` more iterations, fewer when the iteration limit or the target
-    /// error is reached; returns the global best E_T after each iteration run.
+    /// error is reached; returns the global best fitness after each iteration run.
     fn run(&mut self, max_iterations: u32) -> Result<Vec<f32>, BackendError>;
     /// Iterations done so far.
     fn iteration(&self) -> u32;
@@ -69,56 +67,113 @@ pub trait ResidentSwarm {
     fn gbest_fitness(&self) -> f32;
     /// The whole state, copied out of the backend.
     fn state(&mut self) -> Result<SwarmState, BackendError>;
+    /// A line for the user about where this swarm runs, when it is not where they asked
+    /// (an objective without a GPU kernel on a GPU backend).
+    fn notice(&self) -> Option<String> {
+        None
+    }
+}
+
+/// Swarms on one objective run together (the GPU shares every dispatch among them); each moves
+/// exactly as it would alone.
+pub trait ResidentBatch {
+    /// Runs up to `max_iterations` more iterations of every unfinished swarm; returns each
+    /// swarm's global best after each iteration it ran.
+    fn run(&mut self, max_iterations: u32) -> Result<Vec<Vec<f32>>, BackendError>;
+    /// The swarms' global bests now (before any iteration: the initial ones).
+    fn gbest_fitness(&self) -> Vec<f32>;
+    /// Iterations done by the swarm furthest along.
+    fn iteration(&self) -> u32;
+    /// True once every swarm has reached its iteration limit or target.
+    fn finished(&self) -> bool;
+    /// Every swarm's state, copied out of the backend.
+    fn states(&mut self) -> Result<Vec<SwarmState>, BackendError>;
+    /// See [`ResidentSwarm::notice`].
+    fn notice(&self) -> Option<String> {
+        None
+    }
+}
+
+/// Swarms held one by one, run in turn: a batch for a backend without shared dispatches, and a
+/// single swarm seen as a batch of one.
+pub struct SwarmsInTurn<'a> {
+    swarms: Vec<Box<dyn ResidentSwarm + 'a>>,
+}
+
+impl<'a> SwarmsInTurn<'a> {
+    /// The batch of `swarms`.
+    pub fn new(swarms: Vec<Box<dyn ResidentSwarm + 'a>>) -> Self {
+        Self { swarms }
+    }
+}
+
+impl ResidentBatch for SwarmsInTurn<'_> {
+    fn run(&mut self, max_iterations: u32) -> Result<Vec<Vec<f32>>, BackendError> {
+        self.swarms
+            .iter_mut()
+            .map(|s| s.run(max_iterations))
+            .collect()
+    }
+
+    fn gbest_fitness(&self) -> Vec<f32> {
+        self.swarms.iter().map(|s| s.gbest_fitness()).collect()
+    }
+
+    fn iteration(&self) -> u32 {
+        self.swarms.iter().map(|s| s.iteration()).max().unwrap_or(0)
+    }
+
+    fn finished(&self) -> bool {
+        self.swarms.iter().all(|s| s.finished())
+    }
+
+    fn states(&mut self) -> Result<Vec<SwarmState>, BackendError> {
+        self.swarms.iter_mut().map(|s| s.state()).collect()
+    }
+
+    fn notice(&self) -> Option<String> {
+        self.swarms.iter().find_map(|s| s.notice())
+    }
 }
 
 /// A place to run swarms.
 pub trait Backend: Sync {
     /// What this backend is.
     fn info(&self) -> BackendInfo;
-    /// E_T of each particle of `positions` (particles × params, row-major) on `data`.
+    /// The fitness of each particle of `positions` (particles × dims, row-major) on `objective`.
     fn evaluate(
         &self,
-        layout: &MlpLayout,
-        data: &Samples,
+        objective: &Objective<'_>,
         positions: &[f32],
     ) -> Result<Vec<f32>, BackendError>;
-    /// Gaing's W(K) of each particle of `positions` (particles × 3, gains scaled into the
-    /// problem's box) from a closed-loop SCARA joint simulation.
-    fn evaluate_pid(
-        &self,
-        problem: &PidProblem,
-        positions: &[f32],
-    ) -> Result<Vec<f32>, BackendError>;
-    /// Runs swarms that share a network, data and every setting but seed and size to the end;
-    /// returns each one's global-best history (index 0: the initial swarm) and final state,
-    /// bit-identical to running them one by one. The default runs them one by one; the GPU
-    /// backend runs them in the same dispatches.
-    fn run_batch(
-        &self,
-        layout: &MlpLayout,
-        train: &Samples,
+    /// Creates (or resumes) a resident swarm.
+    fn start_swarm<'a>(
+        &'a self,
+        job: SwarmJob<'a>,
+    ) -> Result<Box<dyn ResidentSwarm + 'a>, BackendError>;
+    /// Starts swarms that share an objective and every setting but seed and size, to run
+    /// together, each bit-identical to running it alone. The default holds them one by one; the
+    /// GPU backend runs them in the same dispatches.
+    fn start_batch<'a>(
+        &'a self,
+        objective: Objective<'a>,
         params: &[SwarmParams],
-    ) -> Result<Vec<(Vec<f32>, SwarmState)>, BackendError> {
-        params
+    ) -> Result<Box<dyn ResidentBatch + 'a>, BackendError> {
+        let swarms = params
             .iter()
             .map(|p| {
-                let mut swarm = self.start_swarm(SwarmJob {
-                    layout,
-                    train,
+                self.start_swarm(SwarmJob {
+                    objective,
                     params: p.clone(),
                     resume: None,
-                })?;
-                let mut history = vec![swarm.gbest_fitness()];
-                while !swarm.finished() {
-                    let chunk = swarm.run(256)?;
-                    if chunk.is_empty() {
-                        break;
-                    }
-                    history.extend(chunk);
-                }
-                Ok((history, swarm.state()?))
+                })
             })
-            .collect()
+            .collect::<Result<_, _>>()?;
+        Ok(Box::new(SwarmsInTurn::new(swarms)))
+    }
+    /// Most swarms one batch takes (the rest go in further batches).
+    fn max_batch(&self) -> usize {
+        usize::MAX
     }
     /// The kernel that would evaluate `particles` particles of `layout` on `samples` samples
     /// (`None`: a backend with one way to evaluate, the CPU's).
@@ -126,19 +181,6 @@ pub trait Backend: Sync {
         let _ = (layout, particles, samples);
         None
     }
-    /// Creates (or resumes) a resident swarm.
-    fn start_swarm<'a>(
-        &'a self,
-        job: SwarmJob<'a>,
-    ) -> Result<Box<dyn ResidentSwarm + 'a>, BackendError>;
-    /// Creates a resident swarm on Gaing's W(K) of `problem` (each particle: 3 gains in
-    /// [0, 1], scaled into the problem's box), the same run [`Backend::evaluate_pid`] would
-    /// give iteration by iteration.
-    fn start_pid_swarm<'a>(
-        &'a self,
-        problem: &PidProblem,
-        params: SwarmParams,
-    ) -> Result<Box<dyn ResidentSwarm + 'a>, BackendError>;
 }
 
 /// The `--backend` choice.

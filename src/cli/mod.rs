@@ -1,23 +1,12 @@
-//! Commands and the conventions they share (`--out`, `--json`, `--quiet`, `--seed`, `--backend`).
-use crate::terminal::note;
-
-mod bench;
-pub mod common;
-mod predict;
-mod press;
-mod progress;
-pub mod reproduce;
-pub mod session;
-mod simulate;
-pub mod sweep;
-pub mod train;
-pub mod tune;
+//! The command line: the parser and the dispatch to each command (`crate::commands`), and the
+//! exit codes: 0 success, 2 bad input, 1 internal failure.
 
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-use psonn::Error;
+use crate::commands::{bench, describe, predict, reproduce, simulate, sweep, train, tune};
+use crate::terminal::note;
 
 /// psonn: particle-swarm training of feed-forward networks (PSO-NN) and its BP-NN baseline.
 #[derive(Parser, Debug)]
@@ -77,13 +66,5 @@ pub fn main() -> ExitCode {
             note!("psonn: {}", describe(&e));
             ExitCode::from(if e.is_bad_input() { 2 } else { 1 })
         }
-    }
-}
-
-/// The one-line message for an error; configuration errors name the flag.
-pub fn describe(e: &Error) -> String {
-    match e {
-        Error::Config(c) => format!("--{}: {}", c.field, c.reason),
-        other => other.to_string(),
     }
 }

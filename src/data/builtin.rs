@@ -10,8 +10,8 @@
 
 use super::{DatasetSpec, Range, Split, Table};
 use crate::error::ConfigError;
-use crate::plants::recording::{record, Recording, RecordingConfig};
-use crate::plants::trajectory::Trajectory;
+use crate::plants::hydraulic::recording::{record, Recording, RecordingConfig};
+use crate::plants::hydraulic::trajectory::Trajectory;
 
 /// Noise seed of the built-in recordings (fixed, so the data do not change with `--seed`).
 pub const DATA_SEED: u64 = 2011;
@@ -83,7 +83,7 @@ impl Builtin {
 /// A recording as a table with columns `k, t, theta2_ref, l2_ref, theta2, l2`.
 pub fn recording_table(source: &str, r: &Recording) -> Table {
     let s = &r.samples;
-    let col = |name: &str, f: &dyn Fn(&crate::plants::recording::Sample) -> f64| {
+    let col = |name: &str, f: &dyn Fn(&crate::plants::hydraulic::recording::Sample) -> f64| {
         (name.to_string(), s.iter().map(f).collect::<Vec<f64>>())
     };
     Table {

@@ -1,15 +1,13 @@
-//! Simulated plants standing in for the papers' rigs (`../shared/design/plants.md`).
+//! Simulated plants standing in for the papers' rigs (equations and parameters: `docs/plants.md`).
 //!
-//! * [`artisan`]: the ARTISAN electro-hydraulic robot in RP mode (elevation θ2, reach L2), with
-//!   [`hydraulics`] for its valves and actuators, [`trajectory`] for the references and
-//!   [`recording`] for the closed-loop runs that produce the identification data sets.
+//! * [`hydraulic`]: the ARTISAN electro-hydraulic robot in RP mode (elevation θ2, reach L2), with
+//!   its valves and actuators, the reference trajectories and the closed-loop recordings that
+//!   produce the identification data sets;
+//! * [`scara`]: the SCARA arm with DC servo motors whose PID gains the first case study tunes;
+//! * [`press`]: the servo crank press with its motions and its cascade (CasFF) controllers;
+//! * [`rk4`]: the integrator they share.
 
-pub mod artisan;
-pub mod casff;
-pub mod hydraulics;
+pub mod hydraulic;
 pub mod press;
-pub mod press_motion;
-pub mod recording;
 pub mod rk4;
 pub mod scara;
-pub mod trajectory;

@@ -1,5 +1,4 @@
 //! The HTTP API: routes, the token check, JSON errors with the CLI's messages.
-use crate::terminal::note;
 
 use std::convert::Infallible;
 use std::sync::Arc;
@@ -24,6 +23,7 @@ use super::page;
 use super::request::{JobRequest, Refusal};
 use super::store::{JobRecord, JobState};
 use super::worker::Shared;
+use crate::terminal::note;
 
 /// Per-job limits: a job over one is refused (413) with the reason.
 #[derive(Clone, Copy, Debug)]
@@ -229,7 +229,7 @@ fn queue(api: &Api, request: JobRequest) -> ApiResult<JobRecord> {
             )
         })?;
         if let Some(csv) = &request.data_csv {
-            psonn::output::write_atomic(&dir.join("data.csv"), csv.as_bytes())
+            psonn::report::output::write_atomic(&dir.join("data.csv"), csv.as_bytes())
                 .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?;
         }
         let command = request.command(&dir, &[])?;
@@ -239,7 +239,7 @@ fn queue(api: &Api, request: JobRequest) -> ApiResult<JobRecord> {
             } else {
                 StatusCode::INTERNAL_SERVER_ERROR
             };
-            ApiError::new(status, crate::cli::describe(&e))
+            ApiError::new(status, crate::commands::describe(&e))
         })?;
         within_limits(&api.limits, &workload)
     })();
@@ -255,7 +255,7 @@ fn queue(api: &Api, request: JobRequest) -> ApiResult<JobRecord> {
     find(&api.shared, id)
 }
 
-fn within_limits(limits: &Limits, w: &crate::cli::session::Workload) -> ApiResult<()> {
+fn within_limits(limits: &Limits, w: &crate::commands::session::Workload) -> ApiResult<()> {
     let too_large = |m: String| ApiError::new(StatusCode::PAYLOAD_TOO_LARGE, m);
     if w.size() > limits.size {
         return Err(too_large(format!(

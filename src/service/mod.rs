@@ -11,7 +11,6 @@
 //! axum (on tokio) serves HTTP: it is the maintained Rust server with server-sent events and
 //! body limits built in; rusqlite with its bundled SQLite keeps the queue in one file with no
 //! server to run. Jobs themselves run on plain threads: they are CPU- or GPU-bound, not async.
-use crate::terminal::{note, say};
 
 mod api;
 mod events;
@@ -29,7 +28,8 @@ use clap::Args;
 use psonn::backend::{self, Backend, BackendChoice};
 use psonn::{ConfigError, Error};
 
-use crate::cli::common::CommonArgs;
+use crate::commands::common::CommonArgs;
+use crate::terminal::{note, say};
 use api::{Api, Limits};
 use store::Store;
 use worker::Shared;
@@ -170,7 +170,7 @@ pub fn run(args: ServeArgs) -> Result<(), Error> {
         .clone()
         .or_else(|| args.common.out.clone())
         .unwrap_or_else(|| PathBuf::from("psonn-data"));
-    psonn::output::create_dir(&data_dir)?;
+    psonn::report::output::create_dir(&data_dir)?;
     let store = Store::open(&data_dir).map_err(|e| Error::Output {
         path: data_dir.join("psonn.sqlite"),
         source: std::io::Error::other(e),

@@ -1,6 +1,6 @@
 //! The status page at `/` and the convergence curves it shows.
 
-use psonn::plot::{self, Chart, Series};
+use psonn::report::plot::{self, Chart, Series};
 
 use super::store::JobRecord;
 

@@ -12,11 +12,11 @@ use std::path::Path;
 use clap::{CommandFactory, Parser};
 use serde_json::{Map, Value};
 
-use crate::cli::reproduce::{self, ReproduceArgs};
-use crate::cli::session::{Session, Workload};
-use crate::cli::sweep::{self, SweepArgs};
-use crate::cli::train::{self, TrainArgs, Trained};
-use crate::cli::tune::{self, TuneCommand};
+use crate::commands::reproduce::{self, ReproduceArgs};
+use crate::commands::session::{Session, Workload};
+use crate::commands::sweep::{self, SweepArgs};
+use crate::commands::train::{self, TrainArgs, Trained};
+use crate::commands::tune::{self, TuneCommand};
 use psonn::Error;
 
 /// The commands the service runs, parsed exactly as the CLI parses them.

@@ -3,7 +3,6 @@
 //! restart it resumes there and ends bit-identical to an uninterrupted run; a sweep skips the
 //! cells already in its folder; reproduce and tune jobs run again from the start (deterministic
 //! from their seeds, so their results are the same too).
-use crate::terminal::note;
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -13,13 +12,14 @@ use std::time::{Duration, Instant};
 use serde_json::json;
 
 use psonn::backend::Backend;
-use psonn::stop::StopSignal;
+use psonn::optim::stop::StopSignal;
 use psonn::Error;
 
 use super::events::Hub;
 use super::request::JobRequest;
 use super::store::{JobProgress, JobRecord, JobState, Store};
-use crate::cli::session::{Reporter, Session};
+use crate::commands::session::{Reporter, Session};
+use crate::terminal::note;
 
 /// Iterations between a train job's checkpoints unless the request says.
 pub const CHECKPOINT_EVERY: u32 = 100;
@@ -153,7 +153,7 @@ fn end_job(shared: &Shared, id: i64, outcome: Result<Option<serde_json::Value>, 
                 .send(id, "state", json!({"state": JobState::Queued}));
             return;
         }
-        Err(e) => (JobState::Failed, None, Some(crate::cli::describe(&e))),
+        Err(e) => (JobState::Failed, None, Some(crate::commands::describe(&e))),
     };
     if let Some(message) = &error {
         shared.hub.send(id, "error", json!({"message": message}));
@@ -180,7 +180,7 @@ fn execute(
         if !request.has_field("checkpoint_every") {
             extra.push(format!("--checkpoint-every={CHECKPOINT_EVERY}"));
         }
-        if dir.join(psonn::checkpoint::FILE).exists() {
+        if dir.join(psonn::optim::checkpoint::FILE).exists() {
             extra.push(format!("--resume={}", dir.display()));
         }
     }

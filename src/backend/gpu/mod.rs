@@ -22,7 +22,11 @@ pub use kernels::{
 };
 pub use shape::{EvalShape, SPLIT_SHAPE_MAX_PARTICLES, THREAD_SHAPE_MIN_PARTICLES};
 
-use super::{Agreement, Backend, BackendInfo, ResidentSwarm, SwarmJob, SwarmParams, SwarmState};
+use super::cpu::CpuBackend;
+use super::{
+    Agreement, Backend, BackendInfo, Objective, ResidentBatch, ResidentSwarm, SwarmJob,
+    SwarmParams, SwarmState, SwarmsInTurn,
+};
 use crate::data::Samples;
 use crate::error::BackendError;
 use crate::net::{MlpLayout, OutputActivation};
@@ -30,6 +34,7 @@ use buffers::{read_back, storage, uniform};
 use eval_pass::{EvalBuffers, EvalPass};
 use kernels::Kernels;
 use psonn_fallback::scara_pid::PidProblem;
+use resident::KernelObjective;
 use uniforms::{Control, EvalParams};
 
 /// Loop iterations after which Mesa's llvmpipe ends a shader loop (its gallivm safety limit).
@@ -47,6 +52,8 @@ pub struct GpuBackend {
     shape: Option<EvalShape>,
     /// Most workgroups per grid dimension (the device's limit unless lowered for tests).
     max_workgroups: u32,
+    /// Where the objectives without a kernel run.
+    host: CpuBackend,
 }
 
 impl GpuBackend {
@@ -64,6 +71,7 @@ impl GpuBackend {
             max_binding,
             shape: None,
             max_workgroups: limits.max_compute_workgroups_per_dimension,
+            host: CpuBackend::new(0)?,
         })
     }
 
@@ -233,72 +241,8 @@ impl GpuBackend {
         Ok(shape)
     }
 
-    fn fits(&self, what: &str, bytes: u64) -> Result<(), BackendError> {
-        if bytes > self.max_binding {
-            return Err(BackendError::TooLarge {
-                what: format!(
-                    "{what} (one GPU storage binding on {})",
-                    self.ctx.adapter.name
-                ),
-                needed: bytes,
-                available: self.max_binding,
-            });
-        }
-        Ok(())
-    }
-
-    fn eval_params(layout: &MlpLayout, particles: u32, first: u32, samples: usize) -> EvalParams {
-        let mut layers = [0u32; 16];
-        for (slot, &n) in layers.iter_mut().zip(&layout.layers) {
-            *slot = n as u32;
-        }
-        EvalParams {
-            particles,
-            first_particle: first,
-            dims: layout.params() as u32,
-            samples: samples as u32,
-            weight_layers: (layout.layers.len() - 1) as u32,
-            out_sigmoid: (layout.output == OutputActivation::Sigmoid) as u32,
-            gain: layout.gain,
-            zero: 0,
-            layers,
-        }
-    }
-}
-
-fn bytes_of(values: &[f32]) -> &[u8] {
-    bytemuck::cast_slice(values)
-}
-
-/// A non-empty byte slice (wgpu refuses zero-sized bindings).
-fn padded(values: &[f32]) -> Vec<u8> {
-    if values.is_empty() {
-        vec![0; 4]
-    } else {
-        bytes_of(values).to_vec()
-    }
-}
-
-impl Backend for GpuBackend {
-    fn info(&self) -> BackendInfo {
-        let a = &self.ctx.adapter;
-        BackendInfo {
-            // A CPU Vulkan driver (lavapipe) runs the shaders, but its figures are not a GPU's.
-            kind: if context::is_hardware(a.device_type) {
-                "gpu"
-            } else {
-                "software-gpu"
-            }
-            .into(),
-            name: a.name.clone(),
-            driver: Some(format!("{} {}", a.driver, a.driver_info).trim().to_string()),
-            graphics_backend: Some(format!("{:?}", a.backend)),
-            agreement: self.agreement(),
-        }
-    }
-
     /// Evaluates in chunks of particles small enough for one storage binding each.
-    fn evaluate(
+    fn evaluate_network(
         &self,
         layout: &MlpLayout,
         data: &Samples,
@@ -373,36 +317,130 @@ impl Backend for GpuBackend {
         Ok(bytemuck::cast_slice::<u8, f32>(&out[0]).to_vec())
     }
 
-    /// Batches of up to 256 swarms share every dispatch.
-    fn run_batch(
-        &self,
-        layout: &MlpLayout,
-        train: &Samples,
-        params: &[SwarmParams],
-    ) -> Result<Vec<(Vec<f32>, SwarmState)>, BackendError> {
-        Self::check_layout(layout)?;
-        let mut out = Vec::with_capacity(params.len());
-        for group in params.chunks(uniforms::MAX_SWARMS) {
-            let objective = resident::BatchObjective::Network {
-                layout,
-                data: train,
-            };
-            let mut batch =
-                resident::GpuBatch::new(self, objective, group, vec![None; group.len()])?;
-            let mut histories: Vec<Vec<f32>> =
-                batch.initial_bests().into_iter().map(|g| vec![g]).collect();
-            while !batch.all_finished() {
-                let chunks = batch.run(resident::HISTORY_SLOTS)?;
-                if chunks.iter().all(|c| c.is_empty()) {
-                    break;
-                }
-                for (h, c) in histories.iter_mut().zip(chunks) {
-                    h.extend(c);
-                }
-            }
-            out.extend(histories.into_iter().zip(batch.states()?));
+    fn fits(&self, what: &str, bytes: u64) -> Result<(), BackendError> {
+        if bytes > self.max_binding {
+            return Err(BackendError::TooLarge {
+                what: format!(
+                    "{what} (one GPU storage binding on {})",
+                    self.ctx.adapter.name
+                ),
+                needed: bytes,
+                available: self.max_binding,
+            });
         }
-        Ok(out)
+        Ok(())
+    }
+
+    fn eval_params(layout: &MlpLayout, particles: u32, first: u32, samples: usize) -> EvalParams {
+        let mut layers = [0u32; 16];
+        for (slot, &n) in layers.iter_mut().zip(&layout.layers) {
+            *slot = n as u32;
+        }
+        EvalParams {
+            particles,
+            first_particle: first,
+            dims: layout.params() as u32,
+            samples: samples as u32,
+            weight_layers: (layout.layers.len() - 1) as u32,
+            out_sigmoid: (layout.output == OutputActivation::Sigmoid) as u32,
+            gain: layout.gain,
+            zero: 0,
+            layers,
+        }
+    }
+}
+
+fn bytes_of(values: &[f32]) -> &[u8] {
+    bytemuck::cast_slice(values)
+}
+
+/// A non-empty byte slice (wgpu refuses zero-sized bindings).
+fn padded(values: &[f32]) -> Vec<u8> {
+    if values.is_empty() {
+        vec![0; 4]
+    } else {
+        bytes_of(values).to_vec()
+    }
+}
+
+impl Backend for GpuBackend {
+    fn info(&self) -> BackendInfo {
+        let a = &self.ctx.adapter;
+        BackendInfo {
+            // A CPU Vulkan driver (lavapipe) runs the shaders, but its figures are not a GPU's.
+            kind: if context::is_hardware(a.device_type) {
+                "gpu"
+            } else {
+                "software-gpu"
+            }
+            .into(),
+            name: a.name.clone(),
+            driver: Some(format!("{} {}", a.driver, a.driver_info).trim().to_string()),
+            graphics_backend: Some(format!("{:?}", a.backend)),
+            agreement: self.agreement(),
+        }
+    }
+
+    fn evaluate(
+        &self,
+        objective: &Objective<'_>,
+        positions: &[f32],
+    ) -> Result<Vec<f32>, BackendError> {
+        match *objective {
+            Objective::Network { layout, train } => self.evaluate_network(layout, train, positions),
+            Objective::ScaraPid(problem) => self.evaluate_pid(problem, positions),
+            Objective::Host { .. } => self.host.evaluate(objective, positions),
+        }
+    }
+
+    fn start_swarm<'a>(
+        &'a self,
+        job: SwarmJob<'a>,
+    ) -> Result<Box<dyn ResidentSwarm + 'a>, BackendError> {
+        match kernel_objective(job.objective)? {
+            Some(kernel) => Ok(Box::new(resident::GpuSwarm::new(
+                self, kernel, job.params, job.resume,
+            )?)),
+            None => {
+                let objective = job.objective;
+                Ok(Box::new(OnTheHost::new(self.host.swarm(job)?, &objective)))
+            }
+        }
+    }
+
+    /// Batches of up to 256 swarms share every dispatch.
+    fn start_batch<'a>(
+        &'a self,
+        objective: Objective<'a>,
+        params: &[SwarmParams],
+    ) -> Result<Box<dyn ResidentBatch + 'a>, BackendError> {
+        match kernel_objective(objective)? {
+            Some(kernel) => Ok(Box::new(resident::GpuBatch::new(
+                self,
+                kernel,
+                params,
+                vec![None; params.len()],
+            )?)),
+            None => {
+                let swarms = params
+                    .iter()
+                    .map(|p| {
+                        let job = SwarmJob {
+                            objective,
+                            params: p.clone(),
+                            resume: None,
+                        };
+                        let swarm = self.host.swarm(job)?;
+                        Ok(Box::new(OnTheHost::new(swarm, &objective)) as Box<dyn ResidentSwarm>)
+                    })
+                    .collect::<Result<_, BackendError>>()?;
+                Ok(Box::new(SwarmsInTurn::new(swarms)))
+            }
+        }
+    }
+
+    fn max_batch(&self) -> usize {
+        uniforms::MAX_SWARMS
     }
 
     fn eval_kernel(&self, layout: &MlpLayout, particles: usize, samples: usize) -> Option<String> {
@@ -410,20 +448,65 @@ impl Backend for GpuBackend {
             .ok()
             .map(|s| s.name().to_string())
     }
+}
 
-    fn start_swarm<'a>(
-        &'a self,
-        job: SwarmJob<'a>,
-    ) -> Result<Box<dyn ResidentSwarm + 'a>, BackendError> {
-        Self::check_layout(job.layout)?;
-        Ok(Box::new(resident::GpuSwarm::new(self, job)?))
+/// The kernel for `objective`, `None` for an objective the host computes; a network deeper than
+/// the kernels take is refused.
+fn kernel_objective(objective: Objective<'_>) -> Result<Option<KernelObjective<'_>>, BackendError> {
+    Ok(match objective {
+        Objective::Network { layout, train } => {
+            GpuBackend::check_layout(layout)?;
+            Some(KernelObjective::Network {
+                layout,
+                data: train,
+            })
+        }
+        Objective::ScaraPid(problem) => Some(KernelObjective::Pid(problem)),
+        Objective::Host { .. } => None,
+    })
+}
+
+/// A swarm on an objective without a GPU kernel: the CPU backend runs it, and says so.
+struct OnTheHost<'a> {
+    swarm: Box<dyn ResidentSwarm + 'a>,
+    notice: String,
+}
+
+impl<'a> OnTheHost<'a> {
+    fn new(swarm: Box<dyn ResidentSwarm + 'a>, objective: &Objective<'_>) -> Self {
+        let name = match objective {
+            Objective::Host { name, .. } => name,
+            _ => "this objective",
+        };
+        Self {
+            swarm,
+            notice: format!("notice: {name} has no GPU kernel; its swarm runs on the CPU backend"),
+        }
+    }
+}
+
+impl ResidentSwarm for OnTheHost<'_> {
+    fn run(&mut self, max_iterations: u32) -> Result<Vec<f32>, BackendError> {
+        self.swarm.run(max_iterations)
     }
 
-    fn start_pid_swarm<'a>(
-        &'a self,
-        problem: &PidProblem,
-        params: SwarmParams,
-    ) -> Result<Box<dyn ResidentSwarm + 'a>, BackendError> {
-        Ok(Box::new(resident::GpuSwarm::pid(self, problem, params)?))
+    fn iteration(&self) -> u32 {
+        self.swarm.iteration()
+    }
+
+    fn finished(&self) -> bool {
+        self.swarm.finished()
+    }
+
+    fn gbest_fitness(&self) -> f32 {
+        self.swarm.gbest_fitness()
+    }
+
+    fn state(&mut self) -> Result<SwarmState, BackendError> {
+        self.swarm.state()
+    }
+
+    fn notice(&self) -> Option<String> {
+        Some(self.notice.clone())
     }
 }

@@ -22,7 +22,7 @@ use super::eval_pass::{EvalBuffers, EvalPass};
 use super::shape::EvalShape;
 use super::uniforms::{BestsParams, Control, SwarmsUniform, UpdateParams, MAX_SWARMS};
 use super::{bytes_of, padded, GpuBackend};
-use crate::backend::{ResidentSwarm, SwarmJob};
+use crate::backend::{ResidentBatch, ResidentSwarm};
 use crate::data::Samples;
 use crate::error::BackendError;
 use crate::net::MlpLayout;
@@ -118,9 +118,9 @@ fn initial_state(p: &SwarmParams, dims: usize) -> SwarmState {
     }
 }
 
-/// What a batch's particles are scored on.
+/// What a batch's particles are scored on: the objectives with a kernel.
 #[derive(Clone, Copy)]
-pub enum BatchObjective<'o> {
+pub enum KernelObjective<'o> {
     /// E_T of a network on a data set.
     Network {
         /// The network whose parameters the particles are.
@@ -146,7 +146,7 @@ enum Scorer<'o> {
     Pid(&'o PidProblem),
 }
 
-impl BatchObjective<'_> {
+impl KernelObjective<'_> {
     fn dims(&self) -> usize {
         match self {
             Self::Network { layout, .. } => layout.params(),
@@ -160,7 +160,7 @@ impl<'a> GpuBatch<'a> {
     /// one objective, and evaluates the new ones.
     pub fn new(
         backend: &'a GpuBackend,
-        objective: BatchObjective<'_>,
+        objective: KernelObjective<'_>,
         params: &[SwarmParams],
         resume: Vec<Option<SwarmState>>,
     ) -> Result<Self, BackendError> {
@@ -196,8 +196,8 @@ impl<'a> GpuBatch<'a> {
         // A chunk's largest array per particle: its position row, or the evaluation's scratch
         // (a split evaluation's segment sums, a step response's samples).
         let scratch_bytes = match objective {
-            BatchObjective::Network { data, .. } => data.len.div_ceil(SEGMENT) as u64 * 4,
-            BatchObjective::Pid(problem) => (problem.periods as u64 + 1) * 4,
+            KernelObjective::Network { data, .. } => data.len.div_ceil(SEGMENT) as u64 * 4,
+            KernelObjective::Pid(problem) => (problem.periods as u64 + 1) * 4,
         };
         let per_chunk = ((backend.max_binding / row_bytes.max(scratch_bytes)) as usize).max(1);
         if total > per_chunk && global == 0 {
@@ -213,7 +213,7 @@ impl<'a> GpuBatch<'a> {
         backend.fits("the swarms' fitness values", (total * 4) as u64)?;
         let ctx = &backend.ctx;
         let scorer = match objective {
-            BatchObjective::Network { layout, data } => {
+            KernelObjective::Network { layout, data } => {
                 backend.fits("the training inputs", (data.x.len() * 4) as u64)?;
                 backend.fits("the training targets", (data.y.len() * 4) as u64)?;
                 Scorer::Network {
@@ -224,7 +224,7 @@ impl<'a> GpuBatch<'a> {
                     ys: storage(ctx, "ys", &padded(&data.y)),
                 }
             }
-            BatchObjective::Pid(problem) => Scorer::Pid(problem),
+            KernelObjective::Pid(problem) => Scorer::Pid(problem),
         };
         let mut resumed = vec![false; params.len()];
         let states: Vec<SwarmState> = params
@@ -623,7 +623,7 @@ impl<'a> GpuBatch<'a> {
         Ok(bytemuck::pod_collect_to_vec(&out[0]))
     }
 
-    fn finished(&self, k: usize) -> bool {
+    fn swarm_finished(&self, k: usize) -> bool {
         let c = &self.host[k];
         c.done != 0
             || c.iteration >= self.params.iterations
@@ -632,30 +632,32 @@ impl<'a> GpuBatch<'a> {
                 .target_fitness
                 .is_some_and(|t| c.gbest_fitness <= t)
     }
+}
 
-    /// Each swarm's current global best (after initialisation: the initial swarm's).
-    pub fn initial_bests(&self) -> Vec<f32> {
+impl ResidentBatch for GpuBatch<'_> {
+    fn gbest_fitness(&self) -> Vec<f32> {
         self.host.iter().map(|c| c.gbest_fitness).collect()
     }
 
-    /// True when every swarm is done.
-    pub fn all_finished(&self) -> bool {
-        (0..self.sizes.len()).all(|k| self.finished(k))
+    fn iteration(&self) -> u32 {
+        self.host.iter().map(|c| c.iteration).max().unwrap_or(0)
     }
 
-    /// Runs up to `max_iterations` more iterations of every unfinished swarm; returns each
-    /// swarm's global best after each iteration it ran.
-    pub fn run(&mut self, max_iterations: u32) -> Result<Vec<Vec<f32>>, BackendError> {
+    fn finished(&self) -> bool {
+        (0..self.sizes.len()).all(|k| self.swarm_finished(k))
+    }
+
+    fn run(&mut self, max_iterations: u32) -> Result<Vec<Vec<f32>>, BackendError> {
         let starts: Vec<u32> = self.host.iter().map(|c| c.iteration).collect();
         let lowest = (0..self.sizes.len())
-            .filter(|&k| !self.finished(k))
+            .filter(|&k| !self.swarm_finished(k))
             .map(|k| starts[k])
             .min();
         let Some(lowest) = lowest.filter(|_| max_iterations > 0) else {
             return Ok(vec![Vec::new(); self.sizes.len()]);
         };
         let highest = (0..self.sizes.len())
-            .filter(|&k| !self.finished(k))
+            .filter(|&k| !self.swarm_finished(k))
             .map(|k| starts[k])
             .max()
             .unwrap_or(lowest);
@@ -713,8 +715,7 @@ impl<'a> GpuBatch<'a> {
         Ok(histories)
     }
 
-    /// Every swarm's state, copied out of the device.
-    pub fn states(&mut self) -> Result<Vec<SwarmState>, BackendError> {
+    fn states(&mut self) -> Result<Vec<SwarmState>, BackendError> {
         let ctx = &self.backend.ctx;
         let total = self.total() as usize;
         let mut copies: Vec<(&wgpu::Buffer, u64)> = vec![
@@ -766,24 +767,14 @@ pub struct GpuSwarm<'a> {
 
 impl<'a> GpuSwarm<'a> {
     /// Uploads (or initialises) the swarm and evaluates it.
-    pub fn new(backend: &'a GpuBackend, job: SwarmJob<'a>) -> Result<Self, BackendError> {
-        let objective = BatchObjective::Network {
-            layout: job.layout,
-            data: job.train,
-        };
-        Ok(Self {
-            batch: GpuBatch::new(backend, objective, &[job.params], vec![job.resume])?,
-        })
-    }
-
-    /// A new swarm on Gaing's W(K) of `problem`.
-    pub fn pid(
+    pub fn new(
         backend: &'a GpuBackend,
-        problem: &PidProblem,
+        objective: KernelObjective<'_>,
         params: SwarmParams,
+        resume: Option<SwarmState>,
     ) -> Result<Self, BackendError> {
         Ok(Self {
-            batch: GpuBatch::new(backend, BatchObjective::Pid(problem), &[params], vec![None])?,
+            batch: GpuBatch::new(backend, objective, &[params], vec![resume])?,
         })
     }
 }
@@ -798,7 +789,7 @@ impl ResidentSwarm for GpuSwarm<'_> {
     }
 
     fn finished(&self) -> bool {
-        self.batch.finished(0)
+        self.batch.swarm_finished(0)
     }
 
     fn gbest_fitness(&self) -> f32 {

@@ -1,0 +1,26 @@
+//! Every command, as the CLI and the service both run it: its flags (which are also the
+//! service's request fields), its validation and its execution in a [`session::Session`]. The
+//! conventions they share (`--out`, `--json`, `--quiet`, `--seed`, `--backend`) are in
+//! [`common`].
+
+pub mod bench;
+pub mod common;
+pub mod predict;
+pub mod press;
+pub mod progress;
+pub mod reproduce;
+pub mod session;
+pub mod simulate;
+pub mod sweep;
+pub mod train;
+pub mod tune;
+
+use psonn::Error;
+
+/// The one-line message for an error; configuration errors name the flag.
+pub fn describe(e: &Error) -> String {
+    match e {
+        Error::Config(c) => format!("--{}: {}", c.field, c.reason),
+        other => other.to_string(),
+    }
+}

@@ -1,0 +1,164 @@
+//! `psonn predict`.
+
+use std::path::PathBuf;
+
+use clap::Args;
+use serde::Serialize;
+
+use psonn::data::Table;
+use psonn::identification::model::Model;
+use psonn::report::output::{create_dir, json, write_atomic};
+use psonn::Error;
+
+use super::common::CommonArgs;
+use crate::terminal::say;
+
+/// Flags of `psonn predict`.
+#[derive(Args, Debug)]
+pub struct PredictArgs {
+    #[command(flatten)]
+    common: CommonArgs,
+    /// A `model.json` written by `psonn train`.
+    #[arg(long, value_name = "FILE")]
+    model: PathBuf,
+    /// CSV file holding the model's input columns.
+    #[arg(long, value_name = "FILE")]
+    data: PathBuf,
+}
+
+#[derive(Serialize)]
+struct PredictSummary {
+    model: String,
+    data: String,
+    rows: usize,
+    predictions: String,
+}
+
+/// Runs `psonn predict`: writes `predictions.csv` (the inputs, then each output as
+/// `<name>_pred`, physical units).
+pub fn run(args: PredictArgs) -> Result<(), Error> {
+    let (model, layout) = Model::load(&args.model)?;
+    if let Some(narx) = &model.narx {
+        return run_narx(&args, &model, &layout, narx);
+    }
+    let inputs: Vec<String> = model.inputs.iter().map(|c| c.name.clone()).collect();
+    let table = Table::read_csv(&args.data, &inputs, None)?;
+    let predicted = model.predict(&layout, &table);
+    let mut csv = inputs.join(",");
+    for c in &model.outputs {
+        csv.push_str(&format!(",{}_pred", c.name));
+    }
+    csv.push('\n');
+    let n_out = layout.outputs();
+    for r in 0..table.rows() {
+        let mut cells: Vec<String> = table
+            .columns
+            .iter()
+            .map(|(_, v)| v[r].to_string())
+            .collect();
+        cells.extend(
+            predicted[r * n_out..(r + 1) * n_out]
+                .iter()
+                .map(|v| v.to_string()),
+        );
+        csv.push_str(&cells.join(","));
+        csv.push('\n');
+    }
+    let out = create_dir(&args.common.out_dir("runs/predict"))?;
+    let file = out.join("predictions.csv");
+    write_atomic(&file, csv.as_bytes())?;
+    let summary = PredictSummary {
+        model: args.model.display().to_string(),
+        data: args.data.display().to_string(),
+        rows: table.rows(),
+        predictions: file.display().to_string(),
+    };
+    write_atomic(&out.join("summary.json"), json(&summary).as_bytes())?;
+    if args.common.json {
+        say!("{}", json(&summary));
+    } else if !args.common.quiet {
+        say!(
+            "{} predictions from {} written to {}",
+            table.rows(),
+            args.model.display(),
+            file.display()
+        );
+    }
+    Ok(())
+}
+
+/// A NARX model needs the recorded outputs as its past: writes, per time step from the first
+/// with every regressor, the one-step-ahead prediction `<y>_pred` and the free-run simulation
+/// `<y>_sim`, with the fits in `summary.json`.
+fn run_narx(
+    args: &PredictArgs,
+    model: &Model,
+    layout: &psonn::net::MlpLayout,
+    narx: &psonn::identification::model::NarxSpec,
+) -> Result<(), Error> {
+    use psonn::data::{DatasetSpec, Split};
+    use psonn::identification::narx::{predictions, score, NetPredictor, Series};
+    let outputs: Vec<String> = model.outputs.iter().map(|c| c.name.clone()).collect();
+    let spec = DatasetSpec {
+        inputs: narx.inputs.clone(),
+        outputs: outputs.clone(),
+        ranges: Default::default(),
+        split: Split::Interleaved,
+    };
+    let table = Table::read_csv(&args.data, &spec.numeric_columns(), None)?;
+    let start = narx.lags.start();
+    if table.rows() <= start {
+        return Err(psonn::DataError::Whole {
+            path: args.data.display().to_string(),
+            message: format!(
+                "{} rows; the model's lags need more than {start}",
+                table.rows()
+            ),
+        }
+        .into());
+    }
+    let net = NetPredictor {
+        layout,
+        weights: &model.weights,
+    };
+    let all = vec![true; table.rows() - start];
+    let series = Series {
+        table: &table,
+        spec: &spec,
+        lags: &narx.lags,
+        inputs: &model.inputs,
+        outputs: &model.outputs,
+    };
+    let (one, free) = predictions(&net, &series);
+    let fits = score(&series, &one, &free, &all);
+    let mut csv = String::from("row");
+    for y in &outputs {
+        csv.push_str(&format!(",{y},{y}_pred,{y}_sim"));
+    }
+    csv.push('\n');
+    for (i, t) in (start..table.rows()).enumerate() {
+        csv.push_str(&t.to_string());
+        for (k, y) in outputs.iter().enumerate() {
+            let actual = table.column(y).map_or(f64::NAN, |c| c[t]);
+            csv.push_str(&format!(",{actual},{},{}", one[i][k], free[i][k]));
+        }
+        csv.push('\n');
+    }
+    let out = create_dir(&args.common.out_dir("runs/predict"))?;
+    let file = out.join("predictions.csv");
+    write_atomic(&file, csv.as_bytes())?;
+    write_atomic(&out.join("summary.json"), json(&fits).as_bytes())?;
+    if args.common.json {
+        say!("{}", json(&fits));
+    } else if !args.common.quiet {
+        for (label, f) in [("one-step", &fits.one_step), ("free-run", &fits.free_run)] {
+            let text: Vec<String> = f
+                .iter()
+                .map(|f| format!("{} RMS {:.4} fit {:.1} %", f.output, f.rms, f.fit_percent))
+                .collect();
+            say!("{label}: {}", text.join("; "));
+        }
+        say!("predictions written to {}", file.display());
+    }
+    Ok(())
+}

@@ -1,0 +1,136 @@
+//! `psonn reproduce`.
+
+use clap::Args;
+
+use psonn::optim::stop::StopSignal;
+use psonn::optim::{BpConfig, PsoConfig};
+use psonn::report::output::json;
+use psonn::studies::reproduce::{self, ExperimentSummary, ReproduceConfig};
+use psonn::Error;
+
+use super::common::CommonArgs;
+use super::progress::Bar;
+use super::session::{NotesOf, Session, Workload};
+use crate::terminal::say;
+
+/// Flags of `psonn reproduce`.
+#[derive(Args, Debug)]
+pub struct ReproduceArgs {
+    #[command(flatten)]
+    common: CommonArgs,
+    /// Seeds 1..=N per experiment and method.
+    #[arg(long, default_value_t = 10)]
+    seeds: u32,
+    /// PSO iterations and BP epochs (paper: 5000).
+    #[arg(long, default_value_t = 5000)]
+    iterations: u32,
+    /// Swarm size (paper: 45).
+    #[arg(long, default_value_t = 45)]
+    particles: usize,
+}
+
+impl ReproduceArgs {
+    /// The experiment these flags describe, checked.
+    fn config(&self) -> Result<ReproduceConfig, Error> {
+        let cfg = ReproduceConfig {
+            seeds: self.seeds,
+            pso: PsoConfig {
+                particles: self.particles,
+                iterations: self.iterations,
+                ..Default::default()
+            },
+            bp: BpConfig {
+                epochs: self.iterations,
+                ..Default::default()
+            },
+            stop: StopSignal::new(),
+        };
+        cfg.validate()?;
+        cfg.pso.validate(PAPER_PARAMS)?;
+        cfg.bp.validate()?;
+        Ok(cfg)
+    }
+}
+
+/// The paper's 2-20-2 network.
+const PAPER_PARAMS: usize = 102;
+
+/// Checks the flags: the size of the largest run (the circle's 120 training samples).
+pub fn check(args: &ReproduceArgs) -> Result<Workload, Error> {
+    let cfg = args.config()?;
+    Ok(Workload {
+        particles: cfg.pso.particles as u64,
+        params: PAPER_PARAMS as u64,
+        samples: 120,
+        iterations: cfg.pso.iterations as u64,
+        columns: 4,
+    })
+}
+
+/// Runs both experiments in the session; writes `report.md`, `summary.json`, Figures 7–9.
+pub fn execute(args: &ReproduceArgs, session: &Session) -> Result<Vec<ExperimentSummary>, Error> {
+    let mut cfg = args.config()?;
+    cfg.stop = session.stop.clone();
+    let total = 2 * cfg.seeds;
+    let mut done = 0;
+    reproduce::reproduce(
+        &cfg,
+        session.backend,
+        &session.out,
+        &mut |experiment, seed| {
+            done += 1;
+            session.reporter.progress(done, total, f64::NAN);
+            session
+                .reporter
+                .note(&format!("{experiment}: seed {seed}/{} done", cfg.seeds));
+        },
+        &mut NotesOf(session.reporter),
+    )
+}
+
+/// Runs `psonn reproduce`: both experiments, both methods, `--seeds` seeds; writes `report.md`,
+/// `summary.json`, Figures 7–9 (SVG and PNG) into `--out`.
+pub fn run(args: ReproduceArgs) -> Result<(), Error> {
+    let cfg = args.config()?;
+    let backend = args.common.backend()?;
+    let out = args.common.out_dir("runs/reproduce");
+    let quiet = args.common.quiet || args.common.json;
+    let bar = Bar::new(2 * cfg.seeds, quiet);
+    let session = Session {
+        backend: backend.as_ref(),
+        out: out.clone(),
+        reporter: &bar,
+        stop: StopSignal::new(),
+    };
+    let summaries = execute(&args, &session);
+    bar.finish();
+    let summaries = summaries?;
+    if args.common.json {
+        say!("{}", json(&summaries));
+    } else if !args.common.quiet {
+        for s in &summaries {
+            say!(
+                "{:9}  E_T PSO-NN {:.6} ± {:.6}  BP-NN {:.6} ± {:.6}  (PSO-NN lower in {}/{} seeds)  test CR PSO-NN θ2 {:.2} % L2 {:.2} %, BP-NN θ2 {:.2} % L2 {:.2} %",
+                s.experiment,
+                s.pso.e_t.mean,
+                s.pso.e_t.std,
+                s.bp.e_t.mean,
+                s.bp.e_t.std,
+                s.pso_wins,
+                s.crossing.len(),
+                s.pso.test_correction_rate[0].mean,
+                s.pso.test_correction_rate[1].mean,
+                s.bp.test_correction_rate[0].mean,
+                s.bp.test_correction_rate[1].mean
+            );
+        }
+        say!(
+            "paper: E_T PSO-NN {} BP-NN {}, crossing at iteration {}",
+            reproduce::PAPER_PSO_E_T,
+            reproduce::PAPER_BP_E_T,
+            reproduce::PAPER_CROSSING
+        );
+        say!("report: {}", out.join("report.md").display());
+    }
+    Ok(())
+}

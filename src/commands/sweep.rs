@@ -1,0 +1,211 @@
+//! `psonn sweep` and `psonn merge`.
+
+use std::path::PathBuf;
+
+use clap::Args;
+
+use psonn::jobs::sweep::{self, GroupSummary, Shard, SweepPlan};
+use psonn::optim::stop::StopSignal;
+use psonn::report::output::json;
+use psonn::{net, ConfigError, Error};
+
+use super::common::CommonArgs;
+use super::progress::Bar;
+use super::session::{Session, Workload};
+use crate::terminal::say;
+
+/// Flags of `psonn sweep`.
+#[derive(Args, Debug)]
+pub struct SweepArgs {
+    #[command(flatten)]
+    common: CommonArgs,
+    /// Swarm sizes.
+    #[arg(long, value_delimiter = ',', value_name = "N,N,...")]
+    particles: Vec<usize>,
+    /// Hidden-layer sizes (for H in --layers-template).
+    #[arg(long, value_delimiter = ',', value_name = "H,H,...")]
+    hidden: Vec<usize>,
+    /// Seeds 1..=N per (particles, hidden).
+    #[arg(long, default_value_t = 5)]
+    seeds: u32,
+    /// Data sets: arbitrary, circle or CSV files (with --inputs/--outputs).
+    #[arg(long, value_delimiter = ',', default_value = "arbitrary")]
+    dataset: Vec<String>,
+    /// Input columns of CSV data sets.
+    #[arg(long, value_delimiter = ',')]
+    inputs: Vec<String>,
+    /// Output columns of CSV data sets.
+    #[arg(long, value_delimiter = ',')]
+    outputs: Vec<String>,
+    /// Layer list with H for the hidden size.
+    #[arg(long, default_value = "2,H,2")]
+    layers_template: String,
+    /// PSO iterations per run.
+    #[arg(long, default_value_t = 1000)]
+    iterations: u32,
+    /// exact or fast arithmetic (see `psonn train --help`).
+    #[arg(long, default_value = "exact")]
+    numerics: String,
+    /// The grid from a TOML file instead of the flags above.
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["particles", "hidden"])]
+    config: Option<PathBuf>,
+    /// Run every cell alone even on a GPU (by default a GPU runs the cells of one network and
+    /// data set together in the same dispatches).
+    #[arg(long)]
+    no_batch: bool,
+    /// Run only cells i, i+N, … of the sorted grid (0-based I/N), e.g. a Slurm array task.
+    #[arg(long, value_name = "I/N")]
+    shard: Option<String>,
+}
+
+impl SweepArgs {
+    /// The grid these flags (or `--config`) describe.
+    fn plan(&self) -> Result<SweepPlan, Error> {
+        let plan = match &self.config {
+            Some(path) => SweepPlan::from_toml(path)?,
+            None => SweepPlan {
+                particles: self.particles.clone(),
+                hidden: self.hidden.clone(),
+                seeds: self.seeds,
+                datasets: self.dataset.clone(),
+                inputs: self.inputs.clone(),
+                outputs: self.outputs.clone(),
+                layers_template: self.layers_template.clone(),
+                iterations: self.iterations,
+                numerics: self.numerics.clone(),
+            },
+        };
+        plan.validate()?;
+        Ok(plan)
+    }
+}
+
+/// Checks the grid and every data set without training: the plan's largest cell.
+pub fn check(args: &SweepArgs) -> Result<Workload, Error> {
+    let plan = args.plan()?;
+    args.shard.as_deref().map(Shard::parse).transpose()?;
+    let mut workload = Workload::default();
+    let cells = plan.cells();
+    for dataset in &plan.datasets {
+        let Some(cell) = cells.iter().find(|c| &c.dataset == dataset) else {
+            continue;
+        };
+        let (data, _) = plan.job(cell)?.prepare()?;
+        workload.samples = workload.samples.max(data.train.len as u64);
+    }
+    for cell in &cells {
+        let job = plan.job(cell)?;
+        let layout = net::layout(&job.layers, job.gain, job.output)?;
+        workload.particles = workload.particles.max(cell.particles as u64);
+        workload.params = workload.params.max(layout.params() as u64);
+        workload.columns = workload
+            .columns
+            .max((layout.inputs() + layout.outputs()) as u64);
+    }
+    workload.iterations = plan.iterations as u64;
+    Ok(workload)
+}
+
+/// Runs the sweep's cells not yet finished in the session's folder; the cell groups.
+pub fn execute(args: &SweepArgs, session: &Session) -> Result<Vec<GroupSummary>, Error> {
+    let plan = args.plan()?;
+    for cell in plan.cells().iter().take(1) {
+        plan.job(cell)?.prepare()?;
+    }
+    let shard = args.shard.as_deref().map(Shard::parse).transpose()?;
+    let out = &session.out;
+    let reporter = session.reporter;
+    sweep::run(
+        &plan,
+        shard,
+        session.backend,
+        out,
+        !args.no_batch,
+        &session.stop,
+        &mut |done, total, result| {
+            reporter.progress(
+                done as u32,
+                total as u32,
+                result.map_or(f64::NAN, |r| r.train_e_t),
+            );
+            match result {
+                None if done > 0 => reporter.note(&format!(
+                    "{done} of {total} cells already finished in {}: skipped",
+                    out.display()
+                )),
+                Some(r) => reporter.note(&format!(
+                    "[{done}/{total}] {} particles {} hidden {} seed {}: E_T {:.6}, test CR {:?}, {:.2} s",
+                    r.cell.dataset,
+                    r.cell.particles,
+                    r.cell.hidden,
+                    r.cell.seed,
+                    r.train_e_t,
+                    r.test_correction_rate
+                        .iter()
+                        .map(|c| format!("{c:.2}"))
+                        .collect::<Vec<_>>(),
+                    r.wall_time_s
+                )),
+                None => {}
+            }
+        },
+    )?;
+    sweep::aggregate(out)
+}
+
+/// Runs `psonn sweep`.
+pub fn run(args: SweepArgs) -> Result<(), Error> {
+    args.plan()?;
+    let backend = args.common.backend()?;
+    let out = args.common.out_dir("runs/sweep");
+    let bar = Bar::new(0, args.common.quiet || args.common.json);
+    let session = Session {
+        backend: backend.as_ref(),
+        out: out.clone(),
+        reporter: &bar,
+        stop: StopSignal::new(),
+    };
+    let summary = execute(&args, &session);
+    bar.finish();
+    let summary = summary?;
+    if args.common.json {
+        say!("{}", json(&summary));
+    } else if !args.common.quiet {
+        say!(
+            "{} cell groups in {} (results.csv, results.json, pictures)",
+            summary.len(),
+            out.display()
+        );
+    }
+    Ok(())
+}
+
+/// Flags of `psonn merge`.
+#[derive(Args, Debug)]
+pub struct MergeArgs {
+    #[command(flatten)]
+    common: CommonArgs,
+    /// Shard folders of one sweep.
+    #[arg(required = true, value_name = "DIR")]
+    dirs: Vec<PathBuf>,
+}
+
+/// Runs `psonn merge`.
+pub fn merge(args: MergeArgs) -> Result<(), Error> {
+    let out =
+        args.common.out.clone().ok_or_else(|| {
+            ConfigError::new("out", "merge needs --out DIR for the combined results")
+        })?;
+    let summary = sweep::merge(&args.dirs, &out)?;
+    if args.common.json {
+        say!("{}", json(&summary));
+    } else if !args.common.quiet {
+        say!(
+            "merged {} folders: {} cell groups in {}",
+            args.dirs.len(),
+            summary.len(),
+            out.display()
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,378 @@
+//! `psonn train`.
+
+use std::path::PathBuf;
+
+use clap::Args;
+
+use psonn::data::builtin::{self, Builtin};
+use psonn::data::normalise::parse_named_range;
+use psonn::data::{DatasetSpec, Split};
+use psonn::identification::narx::Lags;
+use psonn::jobs::train::{DataSource, Method, RunControl, RunOutcome, TrainJob, TrainResult};
+use psonn::optim::pso::parse_interval;
+use psonn::optim::{BpConfig, BpMode, InertiaConfig, PsoConfig, TopologyConfig};
+use psonn::{net, ConfigError, Error};
+
+use psonn::optim::stop::StopSignal;
+
+use super::common::CommonArgs;
+use super::progress::Bar;
+use super::session::{Session, Workload};
+use crate::terminal::say;
+
+/// Flags of `psonn train`. Defaults are the paper's (2-20-2, 45 particles, 5000 iterations,
+/// c1 = c2 = 2, initial weights in [−1, 1]).
+#[derive(Args, Debug)]
+pub struct TrainArgs {
+    #[command(flatten)]
+    common: CommonArgs,
+    /// CSV file with a header; without it a built-in data set is used.
+    #[arg(long, value_name = "FILE")]
+    data: Option<PathBuf>,
+    /// The built-in data set used without --data: arbitrary (120 samples) or circle (240).
+    #[arg(long, default_value = "arbitrary")]
+    dataset: String,
+    /// Input columns by name (default with the built-in data: theta2_ref,l2_ref).
+    #[arg(long, value_delimiter = ',', value_name = "A,B")]
+    inputs: Vec<String>,
+    /// Output columns by name (default with the built-in data: theta2,l2).
+    #[arg(long, value_delimiter = ',', value_name = "C,D")]
+    outputs: Vec<String>,
+    /// Fixed normalisation range of a column, eq. (8); repeatable. Unset columns use the
+    /// training data's min and max.
+    #[arg(long = "range", value_name = "NAME=MIN:MAX")]
+    ranges: Vec<String>,
+    /// interleaved (even rows train), halves (first half trains) or column (a `split` column
+    /// says train/test).
+    #[arg(long, default_value = "interleaved")]
+    split: String,
+    /// Layer sizes, inputs first.
+    #[arg(long, default_value = "2,20,2")]
+    layers: String,
+    /// Sigmoid gain λ of eq. (3).
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
+    gain: f32,
+    /// Output layer: linear (eq. 4) or sigmoid.
+    #[arg(long, default_value = "linear")]
+    output_activation: String,
+    /// Arithmetic of the evaluation: exact (bit-identical CPU and lavapipe; the reference) or
+    /// fast (fused multiply-adds: faster, within a stated bound of exact, still deterministic).
+    #[arg(long, default_value = "exact")]
+    numerics: String,
+    /// pso (PSO-NN) or bp (BP-NN from the initial swarm's best particle).
+    #[arg(long, default_value = "pso")]
+    method: String,
+    /// Swarm size (for bp: the initial swarm BP starts from).
+    #[arg(long, default_value_t = 45)]
+    particles: usize,
+    /// PSO iterations or BP epochs.
+    #[arg(long, default_value_t = 5000)]
+    iterations: u32,
+    /// Inertia weight: W (constant) or START:END (linearly decreasing).
+    #[arg(long, default_value = "0.9:0.4")]
+    inertia: String,
+    /// Cognitive acceleration c1.
+    #[arg(long, default_value_t = 2.0, allow_negative_numbers = true)]
+    c1: f32,
+    /// Social acceleration c2.
+    #[arg(long, default_value_t = 2.0, allow_negative_numbers = true)]
+    c2: f32,
+    /// Velocity clamp per dimension.
+    #[arg(long, default_value_t = 0.5, allow_negative_numbers = true)]
+    v_max: f32,
+    /// Position bounds LO:HI (none by default).
+    #[arg(long, value_name = "LO:HI")]
+    bounds: Option<String>,
+    /// Initial positions uniform in LO:HI.
+    #[arg(
+        long,
+        default_value = "-1:1",
+        value_name = "LO:HI",
+        allow_hyphen_values = true
+    )]
+    init_range: String,
+    /// global (gbest) or ring (lbest).
+    #[arg(long, default_value = "global")]
+    topology: String,
+    /// Neighbours on each side for --topology ring.
+    #[arg(long, default_value_t = 1)]
+    ring_radius: u32,
+    /// Stop once the training E_T is at or below this.
+    #[arg(long, allow_negative_numbers = true)]
+    target_error: Option<f32>,
+    /// NARX regressors for a recorded time series (rows in time order): NU,NY[,NK] uses
+    /// u(t−NK … t−NK−NU+1) and y(t−1 … t−NY), NK = 1 by default; --layers' first size must be
+    /// NU·inputs + NY·outputs.
+    #[arg(long, value_name = "NU,NY[,NK]")]
+    lags: Option<String>,
+    /// Write the swarm state to DIR/checkpoint.bin every N iterations (PSO).
+    #[arg(long, value_name = "N")]
+    checkpoint_every: Option<u32>,
+    /// Continue the run whose checkpoint is in DIR (same flags; --out defaults to DIR); ends
+    /// bit-identical to an uninterrupted run.
+    #[arg(long, value_name = "DIR")]
+    resume: Option<PathBuf>,
+    /// Stop after N more iterations, leaving a checkpoint (a time slice on a cluster).
+    #[arg(long, value_name = "N")]
+    stop_after: Option<u32>,
+    /// BP learning rate η.
+    #[arg(long, default_value_t = 0.003, allow_negative_numbers = true)]
+    learning_rate: f64,
+    /// BP momentum α.
+    #[arg(long, default_value_t = 0.9, allow_negative_numbers = true)]
+    momentum: f64,
+    /// BP updates: batch or online (per sample).
+    #[arg(long, default_value = "batch")]
+    bp_mode: String,
+}
+
+impl TrainArgs {
+    /// The results folder: `--out`, else the resumed run's folder, else `runs/train`.
+    fn out_dir(&self) -> PathBuf {
+        self.common
+            .out
+            .clone()
+            .or_else(|| self.resume.clone())
+            .unwrap_or_else(|| PathBuf::from("runs/train"))
+    }
+
+    /// The library job these flags describe (every value checked by the library).
+    pub fn job(&self) -> Result<TrainJob, Error> {
+        let (source, mut spec) = match &self.data {
+            None => {
+                let mut spec = builtin::spec();
+                if !self.inputs.is_empty() {
+                    spec.inputs = self.inputs.clone();
+                }
+                if !self.outputs.is_empty() {
+                    spec.outputs = self.outputs.clone();
+                }
+                (DataSource::Builtin(Builtin::parse(&self.dataset)?), spec)
+            }
+            Some(path) => {
+                if self.inputs.is_empty() || self.outputs.is_empty() {
+                    return Err(ConfigError::new(
+                        "data",
+                        "a CSV file needs --inputs and --outputs naming its columns",
+                    )
+                    .into());
+                }
+                let spec = DatasetSpec {
+                    inputs: self.inputs.clone(),
+                    outputs: self.outputs.clone(),
+                    ranges: Default::default(),
+                    split: Split::Interleaved,
+                };
+                (DataSource::Csv(path.clone()), spec)
+            }
+        };
+        spec.split = Split::parse(&self.split)?;
+        for r in &self.ranges {
+            let (name, range) = parse_named_range(r)?;
+            spec.ranges.insert(name, range);
+        }
+        // Built-in defaults for columns the user replaced are dropped rather than refused.
+        let used = spec.numeric_columns();
+        spec.ranges.retain(|name, _| {
+            used.contains(name)
+                || self
+                    .ranges
+                    .iter()
+                    .any(|r| r.starts_with(&format!("{name}=")))
+        });
+        let topology = match self.topology.as_str() {
+            "global" => TopologyConfig::Global,
+            "ring" => TopologyConfig::Ring {
+                radius: self.ring_radius,
+            },
+            other => {
+                return Err(ConfigError::new(
+                    "topology",
+                    format!("expected global or ring, got '{other}'"),
+                )
+                .into())
+            }
+        };
+        let pso = PsoConfig {
+            particles: self.particles,
+            iterations: self.iterations,
+            inertia: InertiaConfig::parse(&self.inertia)?,
+            c1: self.c1,
+            c2: self.c2,
+            v_max: self.v_max,
+            bounds: self
+                .bounds
+                .as_deref()
+                .map(|b| parse_interval("bounds", b))
+                .transpose()?,
+            init_range: parse_interval("init-range", &self.init_range)?,
+            topology,
+            target_error: self.target_error,
+        };
+        let bp = BpConfig {
+            epochs: self.iterations,
+            learning_rate: self.learning_rate,
+            momentum: self.momentum,
+            mode: BpMode::parse(&self.bp_mode)?,
+            target_error: self.target_error.map(f64::from),
+        };
+        Ok(TrainJob {
+            source,
+            spec,
+            layers: net::parse_layers(&self.layers)?,
+            gain: self.gain,
+            output: net::parse_output_activation(&self.output_activation)?,
+            numerics: net::parse_numerics(&self.numerics)?,
+            method: Method::parse(&self.method)?,
+            pso,
+            bp,
+            seed: self.common.seed_or(1),
+            lags: self.lags.as_deref().map(Lags::parse).transpose()?,
+            control: RunControl {
+                checkpoint_dir: (self.checkpoint_every.is_some() || self.stop_after.is_some())
+                    .then(|| self.out_dir()),
+                checkpoint_every: self.checkpoint_every,
+                resume: self.resume.clone(),
+                stop_after: self.stop_after,
+                stop: StopSignal::new(),
+            },
+        })
+    }
+}
+
+/// What `train` ended with.
+pub enum Trained {
+    /// Finished: the result, written to the session's folder.
+    Finished(Box<TrainResult>),
+    /// Stopped (`--stop-after` or a stop request) with a checkpoint at this iteration.
+    Stopped(u32),
+}
+
+/// Checks the flags and the data without training: the job and its size.
+pub fn check(args: &TrainArgs) -> Result<(TrainJob, Workload), Error> {
+    let job = args.job()?;
+    let (data, layout) = job.prepare()?;
+    let iterations = match job.method {
+        Method::Pso => job.pso.iterations,
+        Method::Bp => job.bp.epochs,
+    };
+    let workload = Workload {
+        particles: job.pso.particles as u64,
+        params: layout.params() as u64,
+        samples: data.train.len as u64,
+        iterations: iterations as u64,
+        columns: (layout.inputs() + layout.outputs()) as u64,
+    };
+    Ok((job, workload))
+}
+
+/// Trains in `session`: its backend, its folder (for results and checkpoints), its stop.
+pub fn execute(args: &TrainArgs, session: &Session) -> Result<Trained, Error> {
+    let mut job = args.job()?;
+    job.control.stop = session.stop.clone();
+    if job.control.checkpoint_dir.is_some() {
+        job.control.checkpoint_dir = Some(session.out.clone());
+    }
+    let total = job.pso.iterations;
+    let outcome = job.run_controlled(session.backend, &mut |p| {
+        session
+            .reporter
+            .progress(p.iteration, total.max(p.total), p.best)
+    })?;
+    match outcome {
+        RunOutcome::Finished(r) => {
+            r.write(&session.out)?;
+            Ok(Trained::Finished(r))
+        }
+        RunOutcome::Stopped { iteration, .. } => Ok(Trained::Stopped(iteration)),
+    }
+}
+
+/// Runs `psonn train`.
+pub fn run(args: TrainArgs) -> Result<(), Error> {
+    // Settings are refused before a backend is created; the job loads and checks its data
+    // itself, before any optimisation.
+    let job = args.job()?;
+    job.validate()?;
+    let backend = args.common.backend()?;
+    let bar = Bar::new(job.pso.iterations, args.common.quiet);
+    let out = args.out_dir();
+    let session = Session {
+        backend: backend.as_ref(),
+        out: out.clone(),
+        reporter: &bar,
+        stop: StopSignal::new(),
+    };
+    let outcome = execute(&args, &session);
+    bar.finish();
+    let result = match outcome? {
+        Trained::Finished(r) => r,
+        Trained::Stopped(iteration) => {
+            if !args.common.quiet {
+                say!(
+                    "stopped at iteration {iteration}; checkpoint {}; continue with the same flags and --resume {}",
+                    out.join(psonn::optim::checkpoint::FILE).display(),
+                    out.display()
+                );
+            }
+            return Ok(());
+        }
+    };
+    if args.common.json {
+        say!("{}", psonn::report::output::json(&result.summary));
+    } else if !args.common.quiet {
+        report(&result, &out);
+    }
+    Ok(())
+}
+
+fn report(r: &TrainResult, out: &std::path::Path) {
+    let s = &r.summary;
+    let name = match s.method {
+        Method::Pso => "PSO-NN",
+        Method::Bp => "BP-NN",
+    };
+    say!(
+        "{name} {:?} on {}: E_T {:.6} after {} iterations in {:.3} s ({:.3e} forward passes/s, {})",
+        s.layers,
+        s.data_source,
+        s.final_e_t,
+        s.iterations,
+        s.wall_time_s,
+        s.forward_passes_per_s,
+        s.backend.name
+    );
+    for (part, m) in [("train", Some(&s.train)), ("test", s.test.as_ref())] {
+        if let Some(m) = m {
+            let outs: Vec<String> = m
+                .outputs
+                .iter()
+                .map(|o| {
+                    format!(
+                        "{} CR {:.2} % MSE {:.3e}",
+                        o.output, o.correction_rate, o.mse
+                    )
+                })
+                .collect();
+            say!(
+                "  {part:5} ({} samples): E_T {:.6}; {}",
+                m.samples,
+                m.e_t,
+                outs.join("; ")
+            );
+        }
+    }
+    if let Some(n) = &s.narx {
+        for (label, e) in [("network", &n.network), ("ARX", &n.arx)] {
+            let f = |fits: &[psonn::identification::narx::Fit]| {
+                fits.iter()
+                    .map(|f| format!("{} RMS {:.4} fit {:.1} %", f.output, f.rms, f.fit_percent))
+                    .collect::<Vec<_>>()
+                    .join("; ")
+            };
+            say!("  {label:7} test one-step: {}", f(&e.one_step));
+            say!("  {label:7} test free-run: {}", f(&e.free_run));
+        }
+    }
+    say!("  results in {}", out.display());
+}

@@ -1,0 +1,6 @@
+//! Identification on top of the networks: the saved model, error metrics (E_T, MSE, CR) and
+//! time-series (NARX) models with their ARX baseline.
+
+pub mod metrics;
+pub mod model;
+pub mod narx;

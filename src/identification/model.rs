@@ -1,0 +1,117 @@
+//! A trained network with its normalisation: what `model.json` holds and `predict` uses.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::data::dataset::normalise_rows;
+use crate::data::{Column, Table};
+use crate::error::ModelError;
+use crate::net::{self, MlpLayout};
+
+/// The `format` tag of model files this build reads and writes.
+pub const MODEL_FORMAT: &str = "psonn-model/1";
+
+/// A trained network, its columns and their ranges, so predictions come back in physical units.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Model {
+    /// Always [`MODEL_FORMAT`].
+    pub format: String,
+    /// `pso` or `bp`.
+    pub method: String,
+    /// Neurons per layer, inputs first.
+    pub layers: Vec<usize>,
+    /// Sigmoid gain λ.
+    pub gain: f32,
+    /// `linear` or `sigmoid`.
+    pub output_activation: String,
+    /// `exact` or `fast`: the arithmetic the model was trained with, and predicts with (absent
+    /// in older files: exact).
+    #[serde(default = "net::default_numerics_name")]
+    pub numerics: String,
+    /// Input columns and ranges.
+    pub inputs: Vec<Column>,
+    /// Output columns and ranges.
+    pub outputs: Vec<Column>,
+    /// Parameters in the particle order (see [`MlpLayout`]).
+    pub weights: Vec<f32>,
+    /// For a NARX model: its lags and the series' input columns (`inputs` then holds the
+    /// regressors).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub narx: Option<NarxSpec>,
+}
+
+/// The time-series side of a NARX model.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NarxSpec {
+    /// The lags.
+    pub lags: crate::identification::narx::Lags,
+    /// Input columns of the recorded series.
+    pub inputs: Vec<String>,
+}
+
+impl Model {
+    /// The network layout, validated.
+    pub fn layout(&self) -> Result<MlpLayout, String> {
+        let output =
+            net::parse_output_activation(&self.output_activation).map_err(|e| e.to_string())?;
+        let numerics = net::parse_numerics(&self.numerics).map_err(|e| e.to_string())?;
+        let layout = net::layout(&self.layers, self.gain, output)
+            .map_err(|e| e.to_string())?
+            .with_numerics(numerics);
+        if self.weights.len() != layout.params() {
+            return Err(format!(
+                "{} weights for a {}-parameter network",
+                self.weights.len(),
+                layout.params()
+            ));
+        }
+        if self.inputs.len() != layout.inputs() || self.outputs.len() != layout.outputs() {
+            return Err(format!(
+                "{} input and {} output columns for layers {:?}",
+                self.inputs.len(),
+                self.outputs.len(),
+                self.layers
+            ));
+        }
+        if let Some(w) = self.weights.iter().find(|w| !w.is_finite()) {
+            return Err(format!("weight {w} is not finite"));
+        }
+        Ok(layout)
+    }
+
+    /// Reads and checks a model file.
+    pub fn load(path: &Path) -> Result<(Self, MlpLayout), ModelError> {
+        let invalid = |reason: String| ModelError::Invalid {
+            path: path.to_path_buf(),
+            reason,
+        };
+        let text = std::fs::read_to_string(path).map_err(|e| invalid(e.to_string()))?;
+        let model: Model = serde_json::from_str(&text).map_err(|e| invalid(e.to_string()))?;
+        if model.format != MODEL_FORMAT {
+            return Err(invalid(format!(
+                "format '{}', expected '{MODEL_FORMAT}'",
+                model.format
+            )));
+        }
+        let layout = model.layout().map_err(invalid)?;
+        Ok((model, layout))
+    }
+
+    /// Outputs in physical units for every row of `table` (rows × outputs, row-major).
+    pub fn predict(&self, layout: &MlpLayout, table: &Table) -> Vec<f64> {
+        let x = normalise_rows(table, &self.inputs);
+        let y = vec![0.0; table.rows() * layout.outputs()];
+        let blocks = psonn_fallback::SampleBlocks::new(layout.inputs(), layout.outputs(), &x, &y);
+        let out = psonn_fallback::mlp_eval::predict(layout, &self.weights, &blocks);
+        out.chunks_exact(layout.outputs())
+            .flat_map(|row| {
+                row.iter()
+                    .zip(&self.outputs)
+                    .map(|(&v, c)| c.range.denormalise(v as f64))
+            })
+            .collect()
+    }
+}

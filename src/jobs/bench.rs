@@ -1,0 +1,256 @@
+//! `psonn bench`: forward passes per second and time per PSO iteration inside the resident loop,
+//! per backend, network and size, with the GPU/CPU ratio measured in the same run, under a
+//! fixed-iteration, fixed-time or fixed-evaluation budget, and the break-even swarm size where
+//! the GPU overtakes the CPU.
+
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+use rand::{rngs::StdRng, Rng, SeedableRng};
+use serde::Serialize;
+
+use crate::backend::{Backend, Objective, SwarmJob};
+use crate::data::Samples;
+use crate::error::{ConfigError, Error};
+use crate::net::{self, Numerics, OutputActivation};
+use crate::optim::PsoConfig;
+
+/// How much work each case gets.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[serde(tag = "kind", content = "value", rename_all = "lowercase")]
+pub enum Budget {
+    /// This many timed iterations.
+    Iterations(u32),
+    /// As many iterations as fit in this many seconds.
+    Seconds(f64),
+    /// particles × iterations ≈ this many network evaluations.
+    Evaluations(u64),
+}
+
+/// What to measure.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BenchPlan {
+    /// Networks (layer lists).
+    pub networks: Vec<Vec<usize>>,
+    /// Swarm sizes.
+    pub particles: Vec<usize>,
+    /// Training-set sizes.
+    pub samples: Vec<usize>,
+    /// The budget per case (after one untimed warm-up iteration).
+    pub budget: Budget,
+    /// Seed of the synthetic data and swarm.
+    pub seed: u64,
+    /// Arithmetic of the evaluation.
+    pub numerics: Numerics,
+}
+
+impl BenchPlan {
+    /// Checks sizes and the budget.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.particles.is_empty() || self.samples.is_empty() || self.networks.is_empty() {
+            return Err(ConfigError::new(
+                "particles",
+                "give at least one network, swarm size and sample count",
+            ));
+        }
+        if let Some(&s) = self.samples.iter().find(|&&s| s == 0 || s > 10_000_000) {
+            return Err(ConfigError::new(
+                "samples",
+                format!("sample counts must be 1 to 10000000, got {s}"),
+            ));
+        }
+        match self.budget {
+            Budget::Iterations(n) if n == 0 || n > 100_000 => Err(ConfigError::new(
+                "iterations",
+                format!("must be 1 to 100000, got {n}"),
+            )),
+            Budget::Seconds(s) if !(s.is_finite() && s > 0.0 && s <= 3600.0) => Err(
+                ConfigError::new("budget-seconds", format!("must be in (0, 3600], got {s}")),
+            ),
+            Budget::Evaluations(0) => {
+                Err(ConfigError::new("budget-evaluations", "must be positive"))
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
+/// One measured case.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct BenchRow {
+    /// `cpu`, `gpu` or `software-gpu` (see [`crate::backend::BackendInfo`]).
+    pub backend: String,
+    /// The adapter (or CPU description); a lavapipe figure is a CPU driver's, not a GPU's.
+    pub adapter: String,
+    /// `exact` or `fast`.
+    pub numerics: String,
+    /// The GPU evaluation's kernel shape (`workgroup`, `thread`, `split`, `wide`); `None` on the CPU.
+    pub kernel: Option<String>,
+    /// The network.
+    pub layers: Vec<usize>,
+    /// Swarm size.
+    pub particles: usize,
+    /// Training samples.
+    pub samples: usize,
+    /// Timed iterations.
+    pub iterations: u32,
+    /// Forward passes (particles × samples × iterations) per second.
+    pub forward_passes_per_s: f64,
+    /// Wall time per PSO iteration, seconds.
+    pub seconds_per_iteration: f64,
+    /// This row's forward passes per second over the CPU backend's at the same case, if measured.
+    pub speedup_over_cpu: Option<f64>,
+}
+
+/// Per (network, samples): the smallest measured swarm at which the GPU is faster than the CPU.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct BreakEven {
+    /// The network.
+    pub layers: Vec<usize>,
+    /// Training samples.
+    pub samples: usize,
+    /// The smallest measured swarm size where the GPU row beats the CPU row (None: none did).
+    pub particles: Option<usize>,
+}
+
+/// The break-even sizes of `rows` (only where both a CPU and a GPU row exist).
+pub fn break_even(rows: &[BenchRow]) -> Vec<BreakEven> {
+    let mut cases: BTreeMap<(Vec<usize>, usize), Vec<&BenchRow>> = BTreeMap::new();
+    for r in rows.iter().filter(|r| r.backend != "cpu") {
+        cases
+            .entry((r.layers.clone(), r.samples))
+            .or_default()
+            .push(r);
+    }
+    cases
+        .into_iter()
+        .map(|((layers, samples), mut rs)| {
+            rs.sort_by_key(|r| r.particles);
+            let particles = rs
+                .iter()
+                .find(|r| r.speedup_over_cpu.is_some_and(|s| s > 1.0))
+                .map(|r| r.particles);
+            BreakEven {
+                layers,
+                samples,
+                particles,
+            }
+        })
+        .collect()
+}
+
+/// Measures every backend on every case of `plan`.
+pub fn run(
+    plan: &BenchPlan,
+    backends: &[&dyn Backend],
+    progress: &mut dyn FnMut(&BenchRow),
+) -> Result<Vec<BenchRow>, Error> {
+    plan.validate()?;
+    let mut rng = StdRng::seed_from_u64(plan.seed);
+    let mut rows: Vec<BenchRow> = Vec::new();
+    for layers in &plan.networks {
+        let layout =
+            net::layout(layers, 1.0, OutputActivation::Linear)?.with_numerics(plan.numerics);
+        for &n in &plan.samples {
+            let (n_in, n_out) = (layout.inputs(), layout.outputs());
+            let data = Samples {
+                x: (0..n * n_in).map(|_| rng.random::<f32>()).collect(),
+                y: (0..n * n_out).map(|_| rng.random::<f32>()).collect(),
+                len: n,
+            };
+            for &particles in &plan.particles {
+                let limit = match plan.budget {
+                    Budget::Iterations(k) => k,
+                    Budget::Seconds(_) => 100_000,
+                    Budget::Evaluations(e) => (e / particles as u64).clamp(1, 100_000) as u32,
+                };
+                let cfg = PsoConfig {
+                    particles,
+                    iterations: limit + 1,
+                    ..Default::default()
+                };
+                cfg.validate(layout.params())?;
+                let mut cpu_rate = None;
+                for backend in backends {
+                    let mut swarm = backend.start_swarm(SwarmJob {
+                        objective: Objective::network(&layout, &data),
+                        params: cfg.swarm_params(plan.seed),
+                        resume: None,
+                    })?;
+                    swarm.run(1)?;
+                    let start = Instant::now();
+                    let mut done = 0u32;
+                    while done < limit {
+                        let step = match plan.budget {
+                            Budget::Seconds(_) => 16.min(limit - done),
+                            _ => limit - done,
+                        };
+                        let ran = swarm.run(step)?.len() as u32;
+                        done += ran;
+                        if ran == 0
+                            || matches!(plan.budget, Budget::Seconds(s) if start.elapsed().as_secs_f64() >= s)
+                        {
+                            break;
+                        }
+                    }
+                    let secs = start.elapsed().as_secs_f64().max(1e-9);
+                    let info = backend.info();
+                    let rate = (particles * n) as f64 * done as f64 / secs;
+                    if info.kind == "cpu" {
+                        cpu_rate = Some(rate);
+                    }
+                    let row = BenchRow {
+                        backend: info.kind.clone(),
+                        adapter: info.name,
+                        numerics: plan.numerics.name().into(),
+                        kernel: backend.eval_kernel(&layout, particles, n),
+                        layers: layers.clone(),
+                        particles,
+                        samples: n,
+                        iterations: done,
+                        forward_passes_per_s: rate,
+                        seconds_per_iteration: secs / done.max(1) as f64,
+                        speedup_over_cpu: cpu_rate.filter(|_| info.kind != "cpu").map(|c| rate / c),
+                    };
+                    progress(&row);
+                    rows.push(row);
+                }
+            }
+        }
+    }
+    Ok(rows)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(backend: &str, particles: usize, speedup: Option<f64>) -> BenchRow {
+        BenchRow {
+            backend: backend.into(),
+            adapter: "x".into(),
+            numerics: "exact".into(),
+            kernel: None,
+            layers: vec![2, 5, 2],
+            particles,
+            samples: 60,
+            iterations: 1,
+            forward_passes_per_s: 1.0,
+            seconds_per_iteration: 1.0,
+            speedup_over_cpu: speedup,
+        }
+    }
+
+    #[test]
+    fn break_even_is_the_smallest_swarm_where_the_gpu_wins() {
+        let rows = [
+            row("cpu", 10, None),
+            row("gpu", 10, Some(0.5)),
+            row("gpu", 100, Some(1.5)),
+            row("gpu", 1000, Some(9.0)),
+        ];
+        assert_eq!(break_even(&rows)[0].particles, Some(100));
+        let never = [row("gpu", 10, Some(0.2))];
+        assert_eq!(break_even(&never)[0].particles, None);
+    }
+}

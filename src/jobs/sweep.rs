@@ -1,0 +1,643 @@
+//! `psonn sweep`: a grid of PSO-NN runs over swarm sizes, hidden-layer sizes, seeds and data
+//! sets, resumable cell by cell and divisible into shards for a cluster's job array.
+//!
+//! A sweep folder holds `sweep.json` (the plan and its fingerprint), `cells/<id>.json` (one file
+//! per finished cell, written atomically) and the aggregate `results.csv`, `results.json` and
+//! pictures. Re-running the same command skips finished cells; a killed sweep loses only the
+//! cells in flight. Cells are pure functions of their seed, so the numbers of a resumed or
+//! sharded sweep equal an uninterrupted one's (wall times aside).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+
+use crate::backend::Backend;
+use crate::data::builtin::{self, Builtin};
+use crate::data::{DatasetSpec, Split};
+use crate::error::{ConfigError, DataError, Error};
+use crate::jobs::train::{DataSource, Method, RunControl, TrainJob};
+use crate::net::OutputActivation;
+use crate::optim::stop::StopSignal;
+use crate::optim::{BpConfig, PsoConfig};
+use crate::report::output::{create_dir, json, write_atomic};
+
+/// The grid, as a TOML file or flags give it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SweepPlan {
+    /// Swarm sizes.
+    pub particles: Vec<usize>,
+    /// Hidden-layer sizes, substituted for `H` in the template.
+    pub hidden: Vec<usize>,
+    /// Seeds 1..=seeds per cell.
+    pub seeds: u32,
+    /// Data sets: `arbitrary`, `circle` or CSV paths (with `inputs`/`outputs`).
+    #[serde(default = "default_datasets")]
+    pub datasets: Vec<String>,
+    /// Input columns of CSV data sets.
+    #[serde(default)]
+    pub inputs: Vec<String>,
+    /// Output columns of CSV data sets.
+    #[serde(default)]
+    pub outputs: Vec<String>,
+    /// Layer list with `H` for the hidden size.
+    #[serde(default = "default_template")]
+    pub layers_template: String,
+    /// PSO iterations per cell.
+    #[serde(default = "default_iterations")]
+    pub iterations: u32,
+    /// `exact` or `fast` arithmetic for every cell.
+    #[serde(default = "crate::net::default_numerics_name")]
+    pub numerics: String,
+}
+
+fn default_datasets() -> Vec<String> {
+    vec!["arbitrary".into()]
+}
+
+fn default_template() -> String {
+    "2,H,2".into()
+}
+
+fn default_iterations() -> u32 {
+    1000
+}
+
+/// One cell of the grid.
+#[derive(Clone, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+pub struct Cell {
+    /// Data set.
+    pub dataset: String,
+    /// Swarm size.
+    pub particles: usize,
+    /// Hidden size.
+    pub hidden: usize,
+    /// Seed.
+    pub seed: u64,
+}
+
+impl Cell {
+    /// A file-name-safe, unique id.
+    pub fn id(&self) -> String {
+        let name: String = self
+            .dataset
+            .chars()
+            .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
+            .collect();
+        format!("{name}-p{}-h{}-s{}", self.particles, self.hidden, self.seed)
+    }
+}
+
+/// One finished cell.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CellResult {
+    /// The cell.
+    pub cell: Cell,
+    /// Final training E_T.
+    pub train_e_t: f64,
+    /// Test MSE per output.
+    pub test_mse: Vec<f64>,
+    /// Test correction rate per output, percent.
+    pub test_correction_rate: Vec<f64>,
+    /// Wall time, s.
+    pub wall_time_s: f64,
+    /// Forward passes per second.
+    pub forward_passes_per_s: f64,
+    /// Backend kind.
+    pub backend: String,
+    /// Cells run in the same dispatches as this one (1: alone); its wall time is the batch's
+    /// divided among them.
+    pub batch: usize,
+    /// Adapter or CPU description.
+    pub adapter: String,
+}
+
+/// `i/n`: this machine runs cells with index ≡ i (mod n), 0-based.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Shard {
+    /// This shard, 0-based.
+    pub index: usize,
+    /// Shards in all.
+    pub count: usize,
+}
+
+impl Shard {
+    /// Parses `I/N` (0 ≤ I < N).
+    pub fn parse(text: &str) -> Result<Self, ConfigError> {
+        let bad = || {
+            ConfigError::new(
+                "shard",
+                format!("expected I/N with 0 ≤ I < N, such as 0/4, got '{text}'"),
+            )
+        };
+        let (i, n) = text.split_once('/').ok_or_else(bad)?;
+        let (index, count): (usize, usize) = (
+            i.trim().parse().map_err(|_| bad())?,
+            n.trim().parse().map_err(|_| bad())?,
+        );
+        if count == 0 || index >= count {
+            return Err(bad());
+        }
+        Ok(Self { index, count })
+    }
+}
+
+impl SweepPlan {
+    /// Reads a TOML plan.
+    pub fn from_toml(path: &Path) -> Result<Self, Error> {
+        let text = std::fs::read_to_string(path).map_err(|source| DataError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let plan: Self = toml::from_str(&text).map_err(|e| DataError::Whole {
+            path: path.display().to_string(),
+            message: e.to_string().trim().replace('\n', " "),
+        })?;
+        Ok(plan)
+    }
+
+    /// Checks the grid: non-empty lists, no zero or duplicate sizes, a template with `H`.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let list = |field: &str, v: &[usize]| -> Result<(), ConfigError> {
+            if v.is_empty() {
+                return Err(ConfigError::new(field, "the list is empty"));
+            }
+            if v.contains(&0) {
+                return Err(ConfigError::new(field, "sizes must be positive"));
+            }
+            let mut sorted = v.to_vec();
+            sorted.sort_unstable();
+            if let Some(w) = sorted.windows(2).find(|w| w[0] == w[1]) {
+                return Err(ConfigError::new(field, format!("{} is listed twice", w[0])));
+            }
+            Ok(())
+        };
+        list("particles", &self.particles)?;
+        list("hidden", &self.hidden)?;
+        if self.seeds == 0 || self.seeds > 1000 {
+            return Err(ConfigError::new(
+                "seeds",
+                format!("must be 1 to 1000, got {}", self.seeds),
+            ));
+        }
+        if self.datasets.is_empty() {
+            return Err(ConfigError::new("dataset", "the list is empty"));
+        }
+        if !self.layers_template.split(',').any(|s| s.trim() == "H") {
+            return Err(ConfigError::new(
+                "layers-template",
+                format!("'{}' has no H for the hidden size", self.layers_template),
+            ));
+        }
+        crate::net::parse_numerics(&self.numerics)?;
+        Ok(())
+    }
+
+    /// Every cell, sorted.
+    pub fn cells(&self) -> Vec<Cell> {
+        let mut cells = Vec::new();
+        for d in &self.datasets {
+            for &p in &self.particles {
+                for &h in &self.hidden {
+                    for s in 1..=self.seeds as u64 {
+                        cells.push(Cell {
+                            dataset: d.clone(),
+                            particles: p,
+                            hidden: h,
+                            seed: s,
+                        });
+                    }
+                }
+            }
+        }
+        cells.sort();
+        cells
+    }
+
+    /// Identifies the sweep: shards and resumed runs must share it.
+    pub fn fingerprint(&self) -> u32 {
+        crc32fast::hash(json(self).as_bytes())
+    }
+
+    /// The train job of one cell.
+    pub fn job(&self, cell: &Cell) -> Result<TrainJob, Error> {
+        let layers =
+            crate::net::parse_layers(&self.layers_template.replace('H', &cell.hidden.to_string()))
+                .map_err(|_| {
+                    ConfigError::new(
+                        "layers-template",
+                        format!("'{}' is not a layer list with H", self.layers_template),
+                    )
+                })?;
+        let (source, spec) = match cell.dataset.as_str() {
+            "arbitrary" | "circle" => (
+                DataSource::Builtin(Builtin::parse(&cell.dataset)?),
+                builtin::spec(),
+            ),
+            path => {
+                if self.inputs.is_empty() || self.outputs.is_empty() {
+                    return Err(ConfigError::new(
+                        "inputs",
+                        format!("the CSV data set {path} needs inputs and outputs"),
+                    )
+                    .into());
+                }
+                (
+                    DataSource::Csv(PathBuf::from(path)),
+                    DatasetSpec {
+                        inputs: self.inputs.clone(),
+                        outputs: self.outputs.clone(),
+                        ranges: Default::default(),
+                        split: Split::Interleaved,
+                    },
+                )
+            }
+        };
+        Ok(TrainJob {
+            source,
+            spec,
+            layers,
+            gain: 1.0,
+            output: OutputActivation::Linear,
+            numerics: crate::net::parse_numerics(&self.numerics)?,
+            method: Method::Pso,
+            pso: PsoConfig {
+                particles: cell.particles,
+                iterations: self.iterations,
+                ..Default::default()
+            },
+            bp: BpConfig::default(),
+            seed: cell.seed,
+            lags: None,
+            control: RunControl::default(),
+        })
+    }
+}
+
+#[derive(Serialize, Deserialize, PartialEq)]
+struct PlanFile {
+    fingerprint: u32,
+    plan: SweepPlan,
+}
+
+/// Checks (or records) that `dir` holds this sweep.
+pub fn claim(dir: &Path, plan: &SweepPlan) -> Result<(), Error> {
+    create_dir(&dir.join("cells"))?;
+    let path = dir.join("sweep.json");
+    let mine = PlanFile {
+        fingerprint: plan.fingerprint(),
+        plan: plan.clone(),
+    };
+    match std::fs::read_to_string(&path) {
+        Ok(text) => {
+            let theirs: PlanFile = serde_json::from_str(&text).map_err(|e| DataError::Whole {
+                path: path.display().to_string(),
+                message: format!("not a psonn sweep plan: {e}"),
+            })?;
+            if theirs != mine {
+                return Err(ConfigError::new("out", format!("{} holds another sweep (fingerprint {:08x}, this one {:08x}); use another --out", dir.display(), theirs.fingerprint, mine.fingerprint)).into());
+            }
+            Ok(())
+        }
+        Err(_) => write_atomic(&path, json(&mine).as_bytes()),
+    }
+}
+
+/// Finished cells in `dir`.
+pub fn finished(dir: &Path) -> Result<BTreeMap<String, CellResult>, Error> {
+    let mut out = BTreeMap::new();
+    let cells = dir.join("cells");
+    let Ok(entries) = std::fs::read_dir(&cells) else {
+        return Ok(out);
+    };
+    for e in entries.flatten() {
+        let p = e.path();
+        if p.extension().is_some_and(|x| x == "json") {
+            let text = std::fs::read_to_string(&p).map_err(|source| DataError::Io {
+                path: p.clone(),
+                source,
+            })?;
+            let r: CellResult = serde_json::from_str(&text).map_err(|e| DataError::Whole {
+                path: p.display().to_string(),
+                message: format!("not a sweep cell: {e}"),
+            })?;
+            out.insert(r.cell.id(), r);
+        }
+    }
+    Ok(out)
+}
+
+/// Runs the cells of `shard` not yet finished in `dir`; `report(done, total, result)` after each.
+/// A raised `stop` ends the sweep between cells (and inside a cell run alone); the finished
+/// cells stay in `dir`, so running again continues.
+/// With `batch` on a GPU backend, the cells of one network and data set (all seeds and swarm
+/// sizes) run together in the same dispatches ([`TrainJob::run_batch`]); the CPU backend runs
+/// cells one by one (its workers already fill every core).
+pub fn run(
+    plan: &SweepPlan,
+    shard: Option<Shard>,
+    backend: &dyn Backend,
+    dir: &Path,
+    batch: bool,
+    stop: &StopSignal,
+    report: &mut dyn FnMut(usize, usize, Option<&CellResult>),
+) -> Result<usize, Error> {
+    plan.validate()?;
+    claim(dir, plan)?;
+    let done = finished(dir)?;
+    let mine: Vec<Cell> = plan
+        .cells()
+        .into_iter()
+        .enumerate()
+        .filter(|(i, _)| shard.is_none_or(|s| i % s.count == s.index))
+        .map(|(_, c)| c)
+        .collect();
+    let todo: Vec<&Cell> = mine
+        .iter()
+        .filter(|c| !done.contains_key(&c.id()))
+        .collect();
+    let skipped = mine.len() - todo.len();
+    report(skipped, mine.len(), None);
+    let batching = batch && backend.info().kind != "cpu";
+    let groups: Vec<Vec<&Cell>> = if batching {
+        let mut by_net: BTreeMap<(&str, usize), Vec<&Cell>> = BTreeMap::new();
+        for cell in todo {
+            by_net
+                .entry((cell.dataset.as_str(), cell.hidden))
+                .or_default()
+                .push(cell);
+        }
+        by_net.into_values().collect()
+    } else {
+        todo.into_iter().map(|c| vec![c]).collect()
+    };
+    let mut finished_now = skipped;
+    for group in groups {
+        stop.check()?;
+        let jobs: Vec<TrainJob> = group
+            .iter()
+            .map(|c| {
+                let mut job = plan.job(c)?;
+                job.control.stop = stop.clone();
+                Ok(job)
+            })
+            .collect::<Result<_, Error>>()?;
+        let start = Instant::now();
+        let results = if jobs.len() > 1 {
+            TrainJob::run_batch(&jobs, backend)?
+        } else {
+            vec![jobs[0].run(backend, &mut |_| {})?]
+        };
+        let wall = start.elapsed().as_secs_f64() / group.len() as f64;
+        for (cell, r) in group.iter().zip(results) {
+            let s = &r.summary;
+            let test = s.test.as_ref();
+            let result = CellResult {
+                cell: (*cell).clone(),
+                train_e_t: s.final_e_t,
+                test_mse: test
+                    .map(|t| t.outputs.iter().map(|o| o.mse).collect())
+                    .unwrap_or_default(),
+                test_correction_rate: test
+                    .map(|t| t.outputs.iter().map(|o| o.correction_rate).collect())
+                    .unwrap_or_default(),
+                wall_time_s: wall,
+                forward_passes_per_s: s.forward_passes as f64 / wall.max(1e-9),
+                backend: s.backend.kind.clone(),
+                batch: group.len(),
+                adapter: s.backend.name.clone(),
+            };
+            write_atomic(
+                &dir.join("cells").join(format!("{}.json", cell.id())),
+                json(&result).as_bytes(),
+            )?;
+            finished_now += 1;
+            report(finished_now, mine.len(), Some(&result));
+        }
+    }
+    Ok(skipped)
+}
+
+/// Mean ± std of a cell group over its seeds.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct GroupSummary {
+    /// Data set.
+    pub dataset: String,
+    /// Swarm size.
+    pub particles: usize,
+    /// Hidden size.
+    pub hidden: usize,
+    /// Seeds present.
+    pub seeds: usize,
+    /// Final train E_T.
+    pub train_e_t: crate::studies::reproduce::Stat,
+    /// Test MSE per output.
+    pub test_mse: Vec<crate::studies::reproduce::Stat>,
+    /// Test CR per output.
+    pub test_correction_rate: Vec<crate::studies::reproduce::Stat>,
+    /// Wall time, s.
+    pub wall_time_s: crate::studies::reproduce::Stat,
+    /// Forward passes per second.
+    pub forward_passes_per_s: crate::studies::reproduce::Stat,
+    /// Backend and adapter of the first cell.
+    pub backend: String,
+}
+
+/// Writes `results.csv`, `results.json` and the pictures from the cells in `dir`.
+pub fn aggregate(dir: &Path) -> Result<Vec<GroupSummary>, Error> {
+    use crate::studies::reproduce::Stat;
+    let cells = finished(dir)?;
+    let mut groups: BTreeMap<(String, usize, usize), Vec<&CellResult>> = BTreeMap::new();
+    for r in cells.values() {
+        groups
+            .entry((r.cell.dataset.clone(), r.cell.particles, r.cell.hidden))
+            .or_default()
+            .push(r);
+    }
+    let stat = |v: Vec<f64>| Stat::of(&v);
+    let summaries: Vec<GroupSummary> = groups
+        .iter()
+        .map(|((d, p, h), rs)| {
+            let outputs = rs[0].test_mse.len();
+            GroupSummary {
+                dataset: d.clone(),
+                particles: *p,
+                hidden: *h,
+                seeds: rs.len(),
+                train_e_t: stat(rs.iter().map(|r| r.train_e_t).collect()),
+                test_mse: (0..outputs)
+                    .map(|k| stat(rs.iter().map(|r| r.test_mse[k]).collect()))
+                    .collect(),
+                test_correction_rate: (0..outputs)
+                    .map(|k| stat(rs.iter().map(|r| r.test_correction_rate[k]).collect()))
+                    .collect(),
+                wall_time_s: stat(rs.iter().map(|r| r.wall_time_s).collect()),
+                forward_passes_per_s: stat(rs.iter().map(|r| r.forward_passes_per_s).collect()),
+                backend: format!("{} ({})", rs[0].backend, rs[0].adapter),
+            }
+        })
+        .collect();
+    let mut csv = String::from("dataset,particles,hidden,seed,train_e_t,test_mse,test_cr,wall_time_s,forward_passes_per_s,backend,adapter\n");
+    for r in cells.values() {
+        let join = |v: &[f64]| {
+            v.iter()
+                .map(|x| x.to_string())
+                .collect::<Vec<_>>()
+                .join(";")
+        };
+        csv.push_str(&format!(
+            "{},{},{},{},{},{},{},{},{},{},\"{}\"\n",
+            r.cell.dataset,
+            r.cell.particles,
+            r.cell.hidden,
+            r.cell.seed,
+            r.train_e_t,
+            join(&r.test_mse),
+            join(&r.test_correction_rate),
+            r.wall_time_s,
+            r.forward_passes_per_s,
+            r.backend,
+            r.adapter
+        ));
+    }
+    write_atomic(&dir.join("results.csv"), csv.as_bytes())?;
+    let rows: Vec<&CellResult> = cells.values().collect();
+    write_atomic(
+        &dir.join("results.json"),
+        json(&serde_json::json!({ "cells": rows, "summary": summaries })).as_bytes(),
+    )?;
+    pictures(dir, &summaries)?;
+    Ok(summaries)
+}
+
+fn pictures(dir: &Path, groups: &[GroupSummary]) -> Result<(), Error> {
+    use crate::report::plot::{self, Chart, Series};
+    let Some(first) = groups.first() else {
+        return Ok(());
+    };
+    let data: Vec<&GroupSummary> = groups
+        .iter()
+        .filter(|g| g.dataset == first.dataset)
+        .collect();
+    let mut hidden: Vec<usize> = data.iter().map(|g| g.hidden).collect();
+    hidden.dedup();
+    hidden.sort_unstable();
+    hidden.dedup();
+    let line = |h: usize, f: &dyn Fn(&GroupSummary) -> f64| -> Vec<(f64, f64)> {
+        let mut pts: Vec<(f64, f64)> = data
+            .iter()
+            .filter(|g| g.hidden == h)
+            .map(|g| ((g.particles as f64).log10(), f(g)))
+            .collect();
+        pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+        pts
+    };
+    let cr = |g: &GroupSummary| {
+        g.test_correction_rate.iter().map(|s| s.mean).sum::<f64>()
+            / g.test_correction_rate.len().max(1) as f64
+    };
+    let series: Vec<Series> = hidden
+        .iter()
+        .map(|&h| Series {
+            name: format!("H = {h}"),
+            points: line(h, &cr),
+        })
+        .collect();
+    let title = format!("{}: mean test CR vs swarm size", first.dataset);
+    plot::write(
+        &dir.join("cr-vs-particles"),
+        &Chart {
+            title: &title,
+            x_label: "log10 particles",
+            y_label: "test CR [%]",
+            series: &series,
+            log_y: false,
+        },
+    )?;
+    let series: Vec<Series> = hidden
+        .iter()
+        .map(|&h| Series {
+            name: format!("H = {h}, {}", first.backend),
+            points: line(h, &|g| g.wall_time_s.mean),
+        })
+        .collect();
+    plot::write(
+        &dir.join("time-vs-particles"),
+        &Chart {
+            title: "wall time per run vs swarm size",
+            x_label: "log10 particles",
+            y_label: "seconds",
+            series: &series,
+            log_y: true,
+        },
+    )?;
+    let mut particles: Vec<usize> = data.iter().map(|g| g.particles).collect();
+    particles.sort_unstable();
+    particles.dedup();
+    let cell = |p: usize, h: usize| {
+        data.iter()
+            .find(|g| g.particles == p && g.hidden == h)
+            .map(|g| g.train_e_t.mean)
+    };
+    let values: Vec<Vec<Option<f64>>> = hidden
+        .iter()
+        .map(|&h| particles.iter().map(|&p| cell(p, h)).collect())
+        .collect();
+    let title = format!("{}: final training E_T (mean over seeds)", first.dataset);
+    plot::heatmap(
+        &dir.join("e_t-heatmap"),
+        &title,
+        "particles",
+        "hidden",
+        &particles.iter().map(|p| p.to_string()).collect::<Vec<_>>(),
+        &hidden.iter().map(|h| h.to_string()).collect::<Vec<_>>(),
+        &values,
+    )
+}
+
+/// Combines shard folders into `out`, refusing folders of different sweeps.
+pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Vec<GroupSummary>, Error> {
+    let read_plan = |d: &Path| -> Result<PlanFile, Error> {
+        let p = d.join("sweep.json");
+        let text = std::fs::read_to_string(&p).map_err(|source| DataError::Io {
+            path: p.clone(),
+            source,
+        })?;
+        Ok(serde_json::from_str(&text).map_err(|e| DataError::Whole {
+            path: p.display().to_string(),
+            message: format!("not a psonn sweep plan: {e}"),
+        })?)
+    };
+    let Some(first) = dirs.first() else {
+        return Err(ConfigError::new("merge", "give at least one sweep folder").into());
+    };
+    let plan = read_plan(first)?;
+    for d in &dirs[1..] {
+        let other = read_plan(d)?;
+        if other.fingerprint != plan.fingerprint || other.plan != plan.plan {
+            return Err(ConfigError::new(
+                "merge",
+                format!(
+                    "{} is another sweep than {} (fingerprints {:08x} and {:08x})",
+                    d.display(),
+                    first.display(),
+                    other.fingerprint,
+                    plan.fingerprint
+                ),
+            )
+            .into());
+        }
+    }
+    claim(out, &plan.plan)?;
+    for d in dirs {
+        for (id, r) in finished(d)? {
+            write_atomic(
+                &out.join("cells").join(format!("{id}.json")),
+                json(&r).as_bytes(),
+            )?;
+        }
+    }
+    aggregate(out)
+}

@@ -1,0 +1,731 @@
+//! The train job: data → network → PSO-NN or BP-NN → model, convergence and summary.
+//! The CLI and the service both run jobs through here, so they share one validation.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use serde::Serialize;
+
+use crate::backend::{Backend, BackendInfo, Objective, SwarmJob, SwarmState};
+use crate::data::builtin::{self, Builtin};
+use crate::data::{Column, Dataset, DatasetSpec, Samples, Table};
+use crate::error::{ConfigError, Error};
+use crate::identification::metrics::Metrics;
+use crate::identification::model::{Model, NarxSpec, MODEL_FORMAT};
+use crate::identification::narx::{self, Arx, Lags, NarxReport, NetPredictor};
+use crate::net::{self, MlpLayout, Numerics, OutputActivation};
+use crate::optim::checkpoint::Checkpoint;
+use crate::optim::driver::{Checkpointer, Driver, Ended, Schedule};
+use crate::optim::stop::StopSignal;
+use crate::optim::{bp, BpConfig, PsoConfig};
+use crate::report::output::{json, write_atomic};
+
+/// Where the samples come from.
+#[derive(Clone, Debug, PartialEq)]
+pub enum DataSource {
+    /// A built-in data set ([`builtin`]).
+    Builtin(Builtin),
+    /// A CSV file with a header.
+    Csv(PathBuf),
+}
+
+impl DataSource {
+    /// Reads the columns `spec` needs.
+    pub fn load(&self, spec: &DatasetSpec) -> Result<Table, Error> {
+        Ok(match self {
+            DataSource::Builtin(b) => b.table(),
+            DataSource::Csv(path) => {
+                Table::read_csv(path, &spec.numeric_columns(), spec.label_column())?
+            }
+        })
+    }
+}
+
+/// The training method.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// Particle swarm optimisation of the weights (PSO-NN).
+    Pso,
+    /// Back-propagation (BP-NN) from the initial swarm's best particle.
+    Bp,
+}
+
+impl Method {
+    /// Parses `pso` or `bp`.
+    pub fn parse(text: &str) -> Result<Self, ConfigError> {
+        match text {
+            "pso" => Ok(Self::Pso),
+            "bp" => Ok(Self::Bp),
+            other => Err(ConfigError::new(
+                "method",
+                format!("expected pso or bp, got '{other}'"),
+            )),
+        }
+    }
+}
+
+/// Everything that defines a training run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrainJob {
+    /// The data.
+    pub source: DataSource,
+    /// Columns, ranges, split.
+    pub spec: DatasetSpec,
+    /// Layer sizes, inputs first.
+    pub layers: Vec<usize>,
+    /// Sigmoid gain λ.
+    pub gain: f32,
+    /// Output activation.
+    pub output: OutputActivation,
+    /// Arithmetic of the network evaluation.
+    pub numerics: Numerics,
+    /// PSO-NN or BP-NN.
+    pub method: Method,
+    /// The swarm (for BP-NN: the initial swarm whose best particle is BP's starting point).
+    pub pso: PsoConfig,
+    /// BP-NN settings.
+    pub bp: BpConfig,
+    /// Seed of every random number.
+    pub seed: u64,
+    /// NARX regressors from past inputs and outputs (time series in file order).
+    pub lags: Option<Lags>,
+    /// Run control: checkpoints, resume, time slices (not part of the job's identity).
+    pub control: RunControl,
+}
+
+/// How a PSO run is checkpointed, resumed or sliced.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RunControl {
+    /// Write `checkpoint.bin` into this folder every `checkpoint_every` iterations.
+    pub checkpoint_dir: Option<PathBuf>,
+    /// Iterations between checkpoints.
+    pub checkpoint_every: Option<u32>,
+    /// Continue from `checkpoint.bin` in this folder.
+    pub resume: Option<PathBuf>,
+    /// Stop after this many more iterations (leaving a checkpoint) instead of finishing.
+    pub stop_after: Option<u32>,
+    /// Stop when raised (checked every chunk of iterations): with a checkpoint folder the run
+    /// saves and ends as [`RunOutcome::Stopped`], without one with [`Error::Stopped`].
+    pub stop: StopSignal,
+}
+
+/// What a run ended with: a finished result, or a checkpoint to continue from.
+#[derive(Clone, Debug, PartialEq)]
+pub enum RunOutcome {
+    /// The run finished.
+    Finished(Box<TrainResult>),
+    /// `stop_after` iterations ran; the checkpoint holds the rest.
+    Stopped {
+        /// Iterations done so far.
+        iteration: u32,
+        /// The checkpoint written.
+        checkpoint: PathBuf,
+    },
+}
+
+/// What `prepare` produces: the data set and network, the original series and the lagged one.
+struct Prepared {
+    data: Dataset,
+    layout: MlpLayout,
+    table: Table,
+    series: Table,
+}
+
+/// How `run_pso` ended: (weights, history, evaluations), or stopped at an iteration.
+enum PsoOutcome {
+    Finished((Vec<f32>, Vec<f64>, u64)),
+    Stopped(u32),
+}
+
+pub use crate::optim::driver::Progress;
+
+/// Metrics of one output column.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct OutputMetrics {
+    /// The column.
+    pub output: String,
+    /// Mean squared error, normalised scale.
+    pub mse: f64,
+    /// Correction rate CR = 100·(1 − mean |error|), percent (psonn's definition).
+    pub correction_rate: f64,
+}
+
+/// Fit on one part of the data.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct PartMetrics {
+    /// Samples.
+    pub samples: usize,
+    /// E_T = ½ ΣΣ e² on this part.
+    pub e_t: f64,
+    /// Per output.
+    pub outputs: Vec<OutputMetrics>,
+}
+
+/// `summary.json`.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Summary {
+    /// psonn's version.
+    pub psonn_version: String,
+    /// `pso` or `bp`.
+    pub method: Method,
+    /// The run's seed.
+    pub seed: u64,
+    /// What ran it.
+    pub backend: BackendInfo,
+    /// The GPU evaluation's kernel shape (`workgroup`, `thread`, `split`, `wide`) for this job's
+    /// swarm alone (a batched sweep's cells share dispatches sized by the whole batch; every
+    /// shape gives the same bits); absent on the CPU and for BP-NN.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gpu_kernel: Option<String>,
+    /// Where the data came from.
+    pub data_source: String,
+    /// Input columns and ranges.
+    pub inputs: Vec<Column>,
+    /// Output columns and ranges.
+    pub outputs: Vec<Column>,
+    /// Layer sizes.
+    pub layers: Vec<usize>,
+    /// Parameters per network.
+    pub params: usize,
+    /// Final training E_T (the global best for PSO-NN).
+    pub final_e_t: f64,
+    /// Iterations (epochs) run.
+    pub iterations: u32,
+    /// Network evaluations over the training set (particles × (iterations + 1) for PSO-NN).
+    pub evaluations: u64,
+    /// Forward passes: evaluations × training samples.
+    pub forward_passes: u64,
+    /// Wall time of the optimisation, seconds.
+    pub wall_time_s: f64,
+    /// Forward passes per second of wall time.
+    pub forward_passes_per_s: f64,
+    /// Fit on the training samples.
+    pub train: PartMetrics,
+    /// Fit on the test samples (absent if there are none).
+    pub test: Option<PartMetrics>,
+    /// The full configuration.
+    pub config: ConfigRecord,
+    /// One-step and free-run fits of the network and of the ARX baseline on the test rows
+    /// (NARX runs only).
+    pub narx: Option<NarxReport>,
+}
+
+/// The configuration as recorded in the summary.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ConfigRecord {
+    /// Gain λ.
+    pub gain: f32,
+    /// Output activation.
+    pub output_activation: String,
+    /// `exact` or `fast`.
+    pub numerics: String,
+    /// Split and ranges.
+    pub dataset: DatasetSpec,
+    /// The swarm settings (for BP-NN: the initial swarm).
+    pub pso: PsoConfig,
+    /// BP-NN settings (BP-NN runs only).
+    pub bp: Option<BpConfig>,
+}
+
+/// What a run produces.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrainResult {
+    /// The trained network.
+    pub model: Model,
+    /// Best E_T per iteration (epoch), index 0 = before the first.
+    pub convergence: Vec<f64>,
+    /// The summary.
+    pub summary: Summary,
+}
+
+impl TrainResult {
+    /// Writes `model.json`, `convergence.csv` and, last, `summary.json` into `dir`.
+    pub fn write(&self, dir: &Path) -> Result<(), Error> {
+        crate::report::output::create_dir(dir)?;
+        write_atomic(&dir.join("model.json"), json(&self.model).as_bytes())?;
+        let mut csv = String::from("iteration,e_t\n");
+        for (i, e) in self.convergence.iter().enumerate() {
+            csv.push_str(&format!("{i},{e}\n"));
+        }
+        write_atomic(&dir.join("convergence.csv"), csv.as_bytes())?;
+        write_atomic(&dir.join("summary.json"), json(&self.summary).as_bytes())
+    }
+}
+
+impl TrainJob {
+    /// The paper's job on a built-in data set: 2-20-2, λ = 1, linear outputs, default PSO and BP.
+    pub fn paper(dataset: Builtin, method: Method, seed: u64) -> Self {
+        Self {
+            source: DataSource::Builtin(dataset),
+            spec: builtin::spec(),
+            layers: vec![2, 20, 2],
+            gain: 1.0,
+            output: OutputActivation::Linear,
+            numerics: Numerics::Exact,
+            method,
+            pso: PsoConfig::default(),
+            bp: BpConfig::default(),
+            seed,
+            lags: None,
+            control: RunControl::default(),
+        }
+    }
+
+    /// Loads the data and checks every setting; returns the data set and the network.
+    pub fn prepare(&self) -> Result<(Dataset, MlpLayout), Error> {
+        let p = self.prepare_series()?;
+        Ok((p.data, p.layout))
+    }
+
+    /// As [`TrainJob::prepare`], keeping the original series and the lagged spec for NARX.
+    fn prepare_series(&self) -> Result<Prepared, Error> {
+        let layout = self.validate()?;
+        let table = self.source.load(&self.spec)?;
+        let (series, spec) = match &self.lags {
+            Some(l) => narx::lagged(&table, &self.spec, l)?,
+            None => (table.clone(), self.spec.clone()),
+        };
+        let data = Dataset::build(&series, &spec)?;
+        Ok(Prepared {
+            data,
+            layout,
+            table,
+            series,
+        })
+    }
+
+    /// Checks every setting that needs no data (network, swarm, BP, run control) and returns the
+    /// network; cheap, so a caller can refuse a job before it creates a backend.
+    pub fn validate(&self) -> Result<MlpLayout, Error> {
+        let layout =
+            net::layout(&self.layers, self.gain, self.output)?.with_numerics(self.numerics);
+        if let Some(l) = &self.lags {
+            l.validate()?;
+        }
+        let lagged_inputs = match &self.lags {
+            Some(l) => l.regressors(&self.spec.inputs, &self.spec.outputs).len(),
+            None => self.spec.inputs.len(),
+        };
+        let (n_in, n_out) = (lagged_inputs, self.spec.outputs.len());
+        if layout.inputs() != n_in || layout.outputs() != n_out {
+            let what = if self.lags.is_some() {
+                "NARX regressors"
+            } else {
+                "input columns"
+            };
+            return Err(ConfigError::new(
+                "layers",
+                format!(
+                    "{} has {} inputs and {} outputs but the data give {n_in} {what} and {n_out} output columns",
+                    self.layers.iter().map(|n| n.to_string()).collect::<Vec<_>>().join(","),
+                    layout.inputs(),
+                    layout.outputs()
+                ),
+            )
+            .into());
+        }
+        self.pso.validate(layout.params())?;
+        if self.method == Method::Bp {
+            self.bp.validate()?;
+        }
+        let c = &self.control;
+        if self.method == Method::Bp
+            && (c.checkpoint_every.is_some() || c.resume.is_some() || c.stop_after.is_some())
+        {
+            return Err(ConfigError::new(
+                "checkpoint-every",
+                "checkpoints, --resume and --stop-after are for PSO runs",
+            )
+            .into());
+        }
+        if c.checkpoint_every == Some(0) || c.stop_after == Some(0) {
+            return Err(ConfigError::new(
+                "checkpoint-every",
+                "--checkpoint-every and --stop-after need a positive number of iterations",
+            )
+            .into());
+        }
+        if c.stop_after.is_some() && c.checkpoint_dir.is_none() {
+            return Err(ConfigError::new("stop-after", "needs a folder for its checkpoint").into());
+        }
+        Ok(layout)
+    }
+
+    /// Runs the job on `backend` to the end, reporting progress now and then.
+    pub fn run(
+        &self,
+        backend: &dyn Backend,
+        progress: &mut dyn FnMut(Progress),
+    ) -> Result<TrainResult, Error> {
+        match self.run_controlled(backend, progress)? {
+            RunOutcome::Finished(r) => Ok(*r),
+            RunOutcome::Stopped { .. } if self.control.stop.is_raised() => Err(Error::Stopped),
+            RunOutcome::Stopped { iteration, .. } => Err(ConfigError::new(
+                "stop-after",
+                format!("the run stopped at iteration {iteration}"),
+            )
+            .into()),
+        }
+    }
+
+    /// Identifies the job's configuration and training data (checkpoints must match it).
+    pub fn fingerprint(&self, train: &Samples) -> u32 {
+        let mut h = crc32fast::Hasher::new();
+        let config = format!(
+            "{:?}",
+            (
+                &self.spec,
+                &self.layers,
+                self.gain,
+                self.output,
+                self.method,
+                &self.pso,
+                self.seed,
+                &self.lags
+            )
+        );
+        h.update(config.as_bytes());
+        // Only when not the default, so checkpoints written before numerics existed still match.
+        if self.numerics != Numerics::Exact {
+            h.update(self.numerics.name().as_bytes());
+        }
+        h.update(bytemuck::cast_slice(&train.x));
+        h.update(bytemuck::cast_slice(&train.y));
+        h.finalize()
+    }
+
+    /// Runs the job under its [`RunControl`]: checkpoints, resume, time slices.
+    pub fn run_controlled(
+        &self,
+        backend: &dyn Backend,
+        progress: &mut dyn FnMut(Progress),
+    ) -> Result<RunOutcome, Error> {
+        let Prepared {
+            data,
+            layout,
+            table,
+            series,
+        } = self.prepare_series()?;
+        let start = Instant::now();
+        let (weights, convergence, evaluations) = match self.method {
+            Method::Pso => match self.run_pso(backend, &layout, &data.train, progress)? {
+                PsoOutcome::Finished(done) => done,
+                PsoOutcome::Stopped(iteration) => {
+                    let checkpoint = self
+                        .control
+                        .checkpoint_dir
+                        .clone()
+                        .unwrap_or_default()
+                        .join(crate::optim::checkpoint::FILE);
+                    return Ok(RunOutcome::Stopped {
+                        iteration,
+                        checkpoint,
+                    });
+                }
+            },
+            Method::Bp => self.run_bp(backend, &layout, &data.train, progress)?,
+        };
+        let wall = start.elapsed().as_secs_f64();
+        let prepared = Prepared {
+            data,
+            layout,
+            table,
+            series,
+        };
+        Ok(RunOutcome::Finished(Box::new(self.result(
+            backend,
+            &prepared,
+            weights,
+            convergence,
+            evaluations,
+            wall,
+        )?)))
+    }
+
+    /// Runs PSO jobs that differ only in seed and swarm size (a sweep's cells of one network
+    /// and data set) as batches ([`Backend::start_batch`]): on the GPU in shared dispatches. Each
+    /// result equals the job's own run; the wall time is the batch's.
+    pub fn run_batch(jobs: &[TrainJob], backend: &dyn Backend) -> Result<Vec<TrainResult>, Error> {
+        let Some(first) = jobs.first() else {
+            return Ok(Vec::new());
+        };
+        let same = |j: &TrainJob| {
+            let mut a = j.clone();
+            a.seed = first.seed;
+            a.pso.particles = first.pso.particles;
+            a == *first
+        };
+        if first.method != Method::Pso || !jobs.iter().all(same) {
+            return Err(ConfigError::new(
+                "sweep",
+                "a batch needs PSO jobs that differ only in seed and swarm size",
+            )
+            .into());
+        }
+        // The jobs share data and network: load and check them once, each swarm size apart.
+        let p0 = first.prepare_series()?;
+        for j in jobs {
+            j.pso.validate(p0.layout.params())?;
+        }
+        let params: Vec<_> = jobs.iter().map(|j| j.pso.swarm_params(j.seed)).collect();
+        let start = Instant::now();
+        let objective = Objective::network(&p0.layout, &p0.data.train);
+        let total = jobs.iter().map(|j| j.pso.iterations).max().unwrap_or(0);
+        let driver = Driver::new(
+            Schedule::every(total, Self::REPORT_EVERY),
+            &first.control.stop,
+        );
+        let mut runs = Vec::with_capacity(params.len());
+        for group in params.chunks(backend.max_batch().max(1)) {
+            let mut batch = backend.start_batch(objective, group)?;
+            runs.extend(driver.run_batch(&mut *batch, &mut |_| {})?);
+        }
+        let wall = start.elapsed().as_secs_f64();
+        jobs.iter()
+            .zip(runs)
+            .map(|(job, (history, state))| {
+                let p = &p0;
+                let weights = state.gbest_position(p.layout.params()).to_vec();
+                let evaluations = job.pso.particles as u64 * (state.iteration as u64 + 1);
+                job.result(backend, p, weights, history, evaluations, wall)
+            })
+            .collect()
+    }
+
+    /// The model, metrics and summary of trained `weights`.
+    fn result(
+        &self,
+        backend: &dyn Backend,
+        prepared: &Prepared,
+        weights: Vec<f32>,
+        convergence: Vec<f64>,
+        evaluations: u64,
+        wall: f64,
+    ) -> Result<TrainResult, Error> {
+        let Prepared {
+            data,
+            layout,
+            table,
+            series,
+        } = prepared;
+        let iterations = (convergence.len() - 1) as u32;
+        let forward_passes = evaluations * data.train.len as u64;
+        let part = |s: &Samples| -> PartMetrics {
+            let blocks = crate::backend::cpu::blocks(layout, s);
+            let pred = psonn_fallback::mlp_eval::predict(layout, &weights, &blocks);
+            let m = Metrics::of(&pred, &s.y, layout.outputs());
+            PartMetrics {
+                samples: s.len,
+                e_t: m.e_t,
+                outputs: data
+                    .outputs
+                    .iter()
+                    .zip(m.mse.iter().zip(&m.correction_rate))
+                    .map(|(c, (&mse, &cr))| OutputMetrics {
+                        output: c.name.clone(),
+                        mse,
+                        correction_rate: cr,
+                    })
+                    .collect(),
+            }
+        };
+        let output_activation = net::output_activation_name(self.output).to_string();
+        let method_name = match self.method {
+            Method::Pso => "pso",
+            Method::Bp => "bp",
+        };
+        let summary = Summary {
+            psonn_version: env!("CARGO_PKG_VERSION").to_string(),
+            method: self.method,
+            seed: self.seed,
+            backend: backend.info(),
+            gpu_kernel: match self.method {
+                Method::Pso => backend.eval_kernel(layout, self.pso.particles, data.train.len),
+                Method::Bp => None,
+            },
+            data_source: data.source.clone(),
+            inputs: data.inputs.clone(),
+            outputs: data.outputs.clone(),
+            layers: self.layers.clone(),
+            params: layout.params(),
+            final_e_t: *convergence.last().unwrap_or(&f64::NAN),
+            iterations,
+            evaluations,
+            forward_passes,
+            wall_time_s: wall,
+            forward_passes_per_s: forward_passes as f64 / wall.max(1e-9),
+            train: part(&data.train),
+            test: (data.test.len > 0).then(|| part(&data.test)),
+            narx: None,
+            config: ConfigRecord {
+                gain: self.gain,
+                output_activation: output_activation.clone(),
+                numerics: self.numerics.name().to_string(),
+                dataset: self.spec.clone(),
+                pso: self.pso.clone(),
+                bp: (self.method == Method::Bp).then(|| self.bp.clone()),
+            },
+        };
+        let narx = match &self.lags {
+            Some(lags) => {
+                let is_train = crate::data::dataset::split_rows(series, self.spec.split)?;
+                let score: Vec<bool> = is_train.iter().map(|t| !t).collect();
+                let arx = Arx::fit(
+                    &data.train.x,
+                    &data.train.y,
+                    layout.inputs(),
+                    layout.outputs(),
+                )?;
+                let net = NetPredictor {
+                    layout,
+                    weights: &weights,
+                };
+                let series = narx::Series {
+                    table,
+                    spec: &self.spec,
+                    lags,
+                    inputs: &data.inputs,
+                    outputs: &data.outputs,
+                };
+                let eval = |m: &dyn narx::Predictor| narx::evaluate(m, &series, &score);
+                Some(NarxReport {
+                    lags: *lags,
+                    network: eval(&net),
+                    arx: eval(&arx),
+                })
+            }
+            None => None,
+        };
+        let summary = Summary { narx, ..summary };
+        let model = Model {
+            format: MODEL_FORMAT.to_string(),
+            method: method_name.to_string(),
+            layers: self.layers.clone(),
+            gain: self.gain,
+            output_activation,
+            numerics: self.numerics.name().to_string(),
+            inputs: data.inputs.clone(),
+            outputs: data.outputs.clone(),
+            weights,
+            narx: self.lags.map(|lags| NarxSpec {
+                lags,
+                inputs: self.spec.inputs.clone(),
+            }),
+        };
+        Ok(TrainResult {
+            model,
+            convergence,
+            summary,
+        })
+    }
+
+    /// Iterations per backend call: often enough for a live progress bar and the target check.
+    const REPORT_EVERY: u32 = 50;
+
+    /// The PSO-NN run, or the iteration where it stopped early (`stop_after`) leaving a
+    /// checkpoint.
+    fn run_pso(
+        &self,
+        backend: &dyn Backend,
+        layout: &MlpLayout,
+        train: &Samples,
+        progress: &mut dyn FnMut(Progress),
+    ) -> Result<PsoOutcome, Error> {
+        let params = self.pso.swarm_params(self.seed);
+        let fingerprint = self.fingerprint(train);
+        let (resume, history) = match &self.control.resume {
+            Some(dir) => {
+                let c = Checkpoint::read(&dir.join(crate::optim::checkpoint::FILE), fingerprint)?;
+                (Some(c.state), c.history)
+            }
+            None => (None, Vec::new()),
+        };
+        let swarm = backend.start_swarm(SwarmJob {
+            objective: Objective::network(layout, train),
+            params,
+            resume,
+        })?;
+        let schedule = Schedule {
+            total: self.pso.iterations,
+            report_every: Self::REPORT_EVERY,
+            checkpoint_every: self.control.checkpoint_every,
+            stop_after: self.control.stop_after,
+        };
+        let mut saver = self
+            .control
+            .checkpoint_dir
+            .clone()
+            .map(|dir| CheckpointFile { dir, fingerprint });
+        let driver = Driver::new(schedule, &self.control.stop);
+        let observer = &mut |p: Progress| progress(p);
+        let checkpointer = saver.as_mut().map(|s| s as &mut dyn Checkpointer);
+        let (ended, history, state) = driver.run_swarm(swarm, history, observer, checkpointer)?;
+        if let Ended::Paused(at) = ended {
+            return Ok(PsoOutcome::Stopped(at));
+        }
+        let evaluations = self.pso.particles as u64 * (state.iteration as u64 + 1);
+        Ok(PsoOutcome::Finished((
+            state.gbest_position(layout.params()).to_vec(),
+            history,
+            evaluations,
+        )))
+    }
+
+    fn run_bp(
+        &self,
+        backend: &dyn Backend,
+        layout: &MlpLayout,
+        train: &Samples,
+        progress: &mut dyn FnMut(Progress),
+    ) -> Result<(Vec<f32>, Vec<f64>, u64), Error> {
+        let init = initial_best(backend, layout, train, &self.pso, self.seed)?;
+        let total = self.bp.epochs;
+        let run = bp::train(layout, train, &init, &self.bp, &mut |epoch, e| {
+            progress(Progress {
+                iteration: epoch,
+                total,
+                best: e,
+            })
+        });
+        // BP is not interruptible mid-run (a few ms per 1000 epochs); a stop is honoured after it.
+        self.control.stop.check()?;
+        let evaluations = run.history.len() as u64;
+        Ok((run.weights, run.history, evaluations))
+    }
+}
+
+/// The best particle of the initial swarm of a PSO run from `seed`: the paper's protocol starts
+/// BP-NN from the same initial weights as PSO-NN, so both curves start at the same E_T.
+pub fn initial_best(
+    backend: &dyn Backend,
+    layout: &MlpLayout,
+    train: &Samples,
+    pso: &PsoConfig,
+    seed: u64,
+) -> Result<Vec<f32>, Error> {
+    let mut swarm = backend.start_swarm(SwarmJob {
+        objective: Objective::network(layout, train),
+        params: pso.swarm_params(seed),
+        resume: None,
+    })?;
+    Ok(swarm.state()?.gbest_position(layout.params()).to_vec())
+}
+
+/// A training's checkpoint file in its folder.
+struct CheckpointFile {
+    dir: PathBuf,
+    fingerprint: u32,
+}
+
+impl Checkpointer for CheckpointFile {
+    fn save(&mut self, mut states: Vec<SwarmState>, histories: &[Vec<f64>]) -> Result<(), Error> {
+        crate::report::output::create_dir(&self.dir)?;
+        Checkpoint {
+            fingerprint: self.fingerprint,
+            state: states.swap_remove(0),
+            history: histories.first().cloned().unwrap_or_default(),
+        }
+        .write(&self.dir.join(crate::optim::checkpoint::FILE))
+    }
+}

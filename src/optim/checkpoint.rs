@@ -1,0 +1,216 @@
+//! Swarm checkpoints: the whole state (positions, velocities, personal and global bests,
+//! iteration) plus the global-best history, in a checksummed binary file written atomically.
+//! Counter-based random numbers make nothing else necessary: a resumed run draws what an
+//! uninterrupted one would, on either backend.
+//!
+//! Layout: `PSONNCK1`, u32 header length, JSON header, then little-endian arrays (positions,
+//! velocities, personal-best positions: particles × dims f32; personal-best fitness: particles
+//! f32; history: f64), then the CRC-32 of everything before it.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::backend::SwarmState;
+use crate::error::{CheckpointError, Error};
+use crate::report::output::write_atomic;
+
+const MAGIC: &[u8; 8] = b"PSONNCK1";
+
+/// The file name inside a run folder.
+pub const FILE: &str = "checkpoint.bin";
+
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Header {
+    fingerprint: u32,
+    particles: usize,
+    dims: usize,
+    iteration: u32,
+    gbest_index: u32,
+    gbest_fitness_bits: u32,
+    history: usize,
+}
+
+/// A saved run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Checkpoint {
+    /// Identifies the job (configuration and data) it belongs to.
+    pub fingerprint: u32,
+    /// The swarm.
+    pub state: SwarmState,
+    /// Global best E_T per iteration so far (index 0: initial).
+    pub history: Vec<f64>,
+}
+
+fn f32s(v: &[f32], out: &mut Vec<u8>) {
+    for x in v {
+        out.extend_from_slice(&x.to_le_bytes());
+    }
+}
+
+impl Checkpoint {
+    /// Writes `path` atomically.
+    pub fn write(&self, path: &Path) -> Result<(), Error> {
+        let s = &self.state;
+        let particles = s.pbest_fitness.len();
+        let header = Header {
+            fingerprint: self.fingerprint,
+            particles,
+            dims: s.positions.len() / particles.max(1),
+            iteration: s.iteration,
+            gbest_index: s.gbest_index,
+            gbest_fitness_bits: s.gbest_fitness.to_bits(),
+            history: self.history.len(),
+        };
+        let header = crate::report::output::json(&header).into_bytes();
+        let mut out = Vec::with_capacity(
+            16 + header.len() + 4 * (3 * s.positions.len() + particles) + 8 * self.history.len(),
+        );
+        out.extend_from_slice(MAGIC);
+        out.extend_from_slice(&(header.len() as u32).to_le_bytes());
+        out.extend_from_slice(&header);
+        f32s(&s.positions, &mut out);
+        f32s(&s.velocities, &mut out);
+        f32s(&s.pbest_positions, &mut out);
+        f32s(&s.pbest_fitness, &mut out);
+        for h in &self.history {
+            out.extend_from_slice(&h.to_le_bytes());
+        }
+        let crc = crc32fast::hash(&out);
+        out.extend_from_slice(&crc.to_le_bytes());
+        write_atomic(path, &out)
+    }
+
+    /// Reads and checks `path`; refuses it whole unless it is intact and belongs to the job
+    /// with `fingerprint`.
+    pub fn read(path: &Path, fingerprint: u32) -> Result<Self, Error> {
+        let bad = |reason: String| -> Error {
+            CheckpointError {
+                path: path.to_path_buf(),
+                reason,
+            }
+            .into()
+        };
+        let bytes = std::fs::read(path).map_err(|e| bad(e.to_string()))?;
+        if bytes.len() < 16 || &bytes[..8] != MAGIC {
+            return Err(bad("not a psonn checkpoint".into()));
+        }
+        let (body, crc) = bytes.split_at(bytes.len() - 4);
+        if crc32fast::hash(body) != u32::from_le_bytes([crc[0], crc[1], crc[2], crc[3]]) {
+            return Err(bad(
+                "checksum mismatch: the file is damaged or truncated".into()
+            ));
+        }
+        let header_len = u32::from_le_bytes([body[8], body[9], body[10], body[11]]) as usize;
+        let header_end = 12usize
+            .checked_add(header_len)
+            .filter(|&e| e <= body.len())
+            .ok_or_else(|| bad("header past the end".into()))?;
+        let h: Header = serde_json::from_slice(&body[12..header_end])
+            .map_err(|e| bad(format!("header: {e}")))?;
+        if h.fingerprint != fingerprint {
+            return Err(bad(format!(
+                "it belongs to another run (fingerprint {:08x}, this job {:08x}): same flags and data are needed to resume",
+                h.fingerprint, fingerprint
+            )));
+        }
+        let (n, d) = (h.particles, h.dims);
+        let expected = n
+            .checked_mul(d)
+            .and_then(|nd| nd.checked_mul(12))
+            .and_then(|a| a.checked_add(4 * n))
+            .and_then(|a| a.checked_add(8 * h.history));
+        if expected != Some(body.len() - header_end) {
+            return Err(bad("array sizes do not match the header".into()));
+        }
+        let mut at = header_end;
+        let mut take = |count: usize| -> Vec<f32> {
+            let v = body[at..at + 4 * count]
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                .collect();
+            at += 4 * count;
+            v
+        };
+        let positions = take(n * d);
+        let velocities = take(n * d);
+        let pbest_positions = take(n * d);
+        let pbest_fitness = take(n);
+        let history = body[at..]
+            .chunks_exact(8)
+            .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
+            .collect();
+        if h.gbest_index as usize >= n.max(1) {
+            return Err(bad("global best index out of range".into()));
+        }
+        Ok(Self {
+            fingerprint,
+            state: SwarmState {
+                iteration: h.iteration,
+                positions,
+                velocities,
+                pbest_positions,
+                pbest_fitness,
+                gbest_index: h.gbest_index,
+                gbest_fitness: f32::from_bits(h.gbest_fitness_bits),
+            },
+            history,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample() -> Checkpoint {
+        Checkpoint {
+            fingerprint: 0xabcd,
+            state: SwarmState {
+                iteration: 7,
+                positions: vec![1.0, 2.0, 3.0, 4.0],
+                velocities: vec![0.1, 0.2, 0.3, 0.4],
+                pbest_positions: vec![1.5, 2.5, 3.5, 4.5],
+                pbest_fitness: vec![0.5, 0.25],
+                gbest_index: 1,
+                gbest_fitness: 0.25,
+            },
+            history: vec![1.0, 0.5, 0.25],
+        }
+    }
+
+    #[test]
+    fn a_checkpoint_round_trips() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join(FILE);
+        sample().write(&p).unwrap();
+        assert_eq!(Checkpoint::read(&p, 0xabcd).unwrap(), sample());
+    }
+
+    #[test]
+    fn a_damaged_or_foreign_checkpoint_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join(FILE);
+        sample().write(&p).unwrap();
+        assert!(Checkpoint::read(&p, 0x1234)
+            .unwrap_err()
+            .to_string()
+            .contains("another run"));
+        let mut bytes = std::fs::read(&p).unwrap();
+        let mid = bytes.len() / 2;
+        bytes[mid] ^= 1;
+        std::fs::write(&p, &bytes).unwrap();
+        assert!(Checkpoint::read(&p, 0xabcd)
+            .unwrap_err()
+            .to_string()
+            .contains("checksum"));
+        std::fs::write(&p, &bytes[..20]).unwrap();
+        assert!(Checkpoint::read(&p, 0xabcd).is_err());
+        std::fs::write(&p, b"hello").unwrap();
+        assert!(Checkpoint::read(&p, 0xabcd)
+            .unwrap_err()
+            .to_string()
+            .contains("not a psonn checkpoint"));
+    }
+}

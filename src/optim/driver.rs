@@ -1,0 +1,192 @@
+//! The run driver: every swarm in psonn runs through [`Driver::run`], whatever its objective or
+//! backend (a training, a sweep's batch of cells, both tunes, the controller, a service job).
+//! The driver owns the iteration loop, the stop signal, the checkpoint cadence, progress and
+//! the history; the caller configures it with a [`Schedule`] and gets back each swarm's
+//! global-best history and how the run ended.
+
+use crate::backend::{ResidentBatch, ResidentSwarm, SwarmState, SwarmsInTurn};
+use crate::error::Error;
+use crate::optim::stop::StopSignal;
+
+/// Where a run stands, for a progress bar or an event stream.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Progress {
+    /// Iterations (epochs) done.
+    pub iteration: u32,
+    /// The iteration limit.
+    pub total: u32,
+    /// Best fitness so far (of the first swarm of a batch).
+    pub best: f64,
+}
+
+/// Who watches a run: progress after every chunk of iterations, and one-line notices.
+pub trait Observer {
+    /// Called after every chunk of iterations.
+    fn progress(&mut self, progress: Progress);
+    /// A line for the user (where a swarm runs, when not where asked).
+    fn notice(&mut self, line: &str) {
+        let _ = line;
+    }
+}
+
+/// A closure is an observer of progress that drops notices.
+impl<F: FnMut(Progress)> Observer for F {
+    fn progress(&mut self, progress: Progress) {
+        self(progress)
+    }
+}
+
+/// Keeps a run's state where it can be resumed from.
+pub trait Checkpointer {
+    /// Saves every swarm's state and history (a checkpointed run is one swarm).
+    fn save(&mut self, states: Vec<SwarmState>, histories: &[Vec<f64>]) -> Result<(), Error>;
+}
+
+/// How a run is cut into chunks, and when it saves and pauses.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Schedule {
+    /// The iteration limit, for progress.
+    pub total: u32,
+    /// Iterations per backend call: how often progress is reported and the stop signal seen.
+    pub report_every: u32,
+    /// With a checkpointer: save every this many iterations.
+    pub checkpoint_every: Option<u32>,
+    /// With a checkpointer: save and pause after this many more iterations (a time slice).
+    pub stop_after: Option<u32>,
+}
+
+impl Schedule {
+    /// Chunks of `report_every` up to `total`, no checkpoints.
+    pub fn every(total: u32, report_every: u32) -> Self {
+        Self {
+            total,
+            report_every: report_every.max(1),
+            checkpoint_every: None,
+            stop_after: None,
+        }
+    }
+}
+
+/// How a run ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Ended {
+    /// Every swarm reached its iteration limit or target.
+    Finished,
+    /// Paused at this iteration, its state saved by the checkpointer (a stop request or the end
+    /// of a time slice).
+    Paused(u32),
+}
+
+/// Drives resident swarms to the end of their schedule.
+pub struct Driver<'s> {
+    schedule: Schedule,
+    stop: &'s StopSignal,
+}
+
+impl<'s> Driver<'s> {
+    /// A driver of `schedule` that ends early when `stop` is raised.
+    pub fn new(schedule: Schedule, stop: &'s StopSignal) -> Self {
+        Self { schedule, stop }
+    }
+
+    /// Runs one swarm; `history` continues a resumed one (empty: starts from the swarm's
+    /// initial global best).
+    pub fn run_swarm<'a>(
+        &self,
+        swarm: Box<dyn ResidentSwarm + 'a>,
+        history: Vec<f64>,
+        observer: &mut dyn Observer,
+        checkpointer: Option<&mut dyn Checkpointer>,
+    ) -> Result<(Ended, Vec<f64>, SwarmState), Error> {
+        let mut batch = SwarmsInTurn::new(vec![swarm]);
+        let mut histories = if history.is_empty() {
+            Vec::new()
+        } else {
+            vec![history]
+        };
+        let ended = self.run(&mut batch, &mut histories, observer, checkpointer)?;
+        let state = batch.states()?.swap_remove(0);
+        Ok((ended, histories.swap_remove(0), state))
+    }
+
+    /// Runs a batch of swarms to the end: each one's history (index 0: the initial global best)
+    /// and final state.
+    pub fn run_batch(
+        &self,
+        batch: &mut dyn ResidentBatch,
+        observer: &mut dyn Observer,
+    ) -> Result<Vec<(Vec<f64>, SwarmState)>, Error> {
+        let mut histories = Vec::new();
+        self.run(batch, &mut histories, observer, None)?;
+        Ok(histories.into_iter().zip(batch.states()?).collect())
+    }
+
+    /// The loop. A raised stop saves and pauses where there is a checkpointer, else ends the
+    /// run with [`Error::Stopped`]; `stop_after` and `checkpoint_every` apply with a
+    /// checkpointer only.
+    pub fn run(
+        &self,
+        batch: &mut dyn ResidentBatch,
+        histories: &mut Vec<Vec<f64>>,
+        observer: &mut dyn Observer,
+        mut checkpointer: Option<&mut dyn Checkpointer>,
+    ) -> Result<Ended, Error> {
+        if let Some(line) = batch.notice() {
+            observer.notice(&line);
+        }
+        if histories.is_empty() {
+            *histories = batch
+                .gbest_fitness()
+                .into_iter()
+                .map(|f| vec![f as f64])
+                .collect();
+        }
+        let s = &self.schedule;
+        let saving = checkpointer.is_some();
+        let every = s.checkpoint_every.or(s.stop_after).filter(|_| saving);
+        let stop_at = s
+            .stop_after
+            .filter(|_| saving)
+            .map(|n| batch.iteration().saturating_add(n));
+        while !batch.finished() {
+            let it = batch.iteration();
+            let pause = self.stop.is_raised() || stop_at.is_some_and(|at| it >= at);
+            if pause {
+                let Some(c) = checkpointer.as_deref_mut() else {
+                    return Err(Error::Stopped);
+                };
+                c.save(batch.states()?, histories)?;
+                return Ok(Ended::Paused(it));
+            }
+            let mut step = s.report_every.max(1);
+            if let Some(e) = every {
+                step = step.min(e - it % e);
+            }
+            if let Some(at) = stop_at {
+                step = step.min(at - it);
+            }
+            let chunks = batch.run(step)?;
+            if chunks.iter().all(|c| c.is_empty()) {
+                break;
+            }
+            for (h, c) in histories.iter_mut().zip(chunks) {
+                h.extend(c.iter().map(|&f| f as f64));
+            }
+            if let (Some(e), Some(c)) = (every, checkpointer.as_deref_mut()) {
+                if batch.iteration() % e == 0 {
+                    c.save(batch.states()?, histories)?;
+                }
+            }
+            observer.progress(Progress {
+                iteration: batch.iteration(),
+                total: s.total,
+                best: histories
+                    .first()
+                    .and_then(|h| h.last())
+                    .copied()
+                    .unwrap_or(f64::NAN),
+            });
+        }
+        Ok(Ended::Finished)
+    }
+}

@@ -1,0 +1,4 @@
+//! Results on disk: files written atomically, JSON, and the plots.
+
+pub mod output;
+pub mod plot;

@@ -1,0 +1,275 @@
+//! Line charts as SVG and PNG (plotters), with an embedded font so PNG text renders on machines
+//! without fonts.
+
+use std::path::Path;
+use std::sync::Once;
+
+use plotters::prelude::*;
+
+use crate::error::Error;
+
+/// DejaVu Sans (Bitstream Vera licence, `assets/fonts/LICENSE-DejaVu.txt`).
+static FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+
+fn register_font() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        // The bytes are a valid TrueType font shipped with psonn; a failure would leave text out.
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
+    });
+}
+
+/// A named series of (x, y) points.
+pub struct Series {
+    /// Legend label.
+    pub name: String,
+    /// Points.
+    pub points: Vec<(f64, f64)>,
+}
+
+/// A chart to draw.
+pub struct Chart<'a> {
+    /// Title.
+    pub title: &'a str,
+    /// x-axis label.
+    pub x_label: &'a str,
+    /// y-axis label.
+    pub y_label: &'a str,
+    /// The lines.
+    pub series: &'a [Series],
+    /// Logarithmic y axis.
+    pub log_y: bool,
+}
+
+const COLOURS: [RGBColor; 4] = [
+    RGBColor(0, 0, 0),
+    RGBColor(214, 39, 40),
+    RGBColor(31, 119, 180),
+    RGBColor(44, 160, 44),
+];
+
+fn draw<DB: DrawingBackend>(
+    root: DrawingArea<DB, plotters::coord::Shift>,
+    chart: &Chart,
+) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let points = chart.series.iter().flat_map(|s| s.points.iter());
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for &(x, y) in points {
+        if chart.log_y && y <= 0.0 {
+            continue;
+        }
+        (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
+    }
+    if !(x0.is_finite() && y0.is_finite()) {
+        return Err("nothing to plot".into());
+    }
+    if x1 <= x0 {
+        x1 = x0 + 1.0;
+    }
+    let pad = if chart.log_y {
+        0.0
+    } else {
+        0.05 * (y1 - y0).max(1e-12)
+    };
+    let (y0, y1) = if chart.log_y {
+        (y0 * 0.8, y1 * 1.25)
+    } else {
+        (y0 - pad, y1 + pad)
+    };
+    let mut builder = ChartBuilder::on(&root);
+    builder
+        .caption(chart.title, ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(70);
+    let style = |i: usize| COLOURS[i % COLOURS.len()].stroke_width(2);
+    macro_rules! body {
+        ($ctx:expr) => {{
+            let mut ctx = $ctx;
+            ctx.configure_mesh()
+                .x_desc(chart.x_label)
+                .y_desc(chart.y_label)
+                .label_style(("sans-serif", 14))
+                .draw()
+                .map_err(|e| e.to_string())?;
+            for (i, s) in chart.series.iter().enumerate() {
+                let pts = s
+                    .points
+                    .iter()
+                    .copied()
+                    .filter(|&(_, y)| !chart.log_y || y > 0.0);
+                ctx.draw_series(LineSeries::new(pts, style(i)))
+                    .map_err(|e| e.to_string())?
+                    .label(s.name.clone())
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style(i)));
+            }
+            ctx.configure_series_labels()
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .label_font(("sans-serif", 14))
+                .draw()
+                .map_err(|e| e.to_string())?;
+        }};
+    }
+    if chart.log_y {
+        body!(builder
+            .build_cartesian_2d(x0..x1, (y0..y1).log_scale())
+            .map_err(|e| e.to_string())?);
+    } else {
+        body!(builder
+            .build_cartesian_2d(x0..x1, y0..y1)
+            .map_err(|e| e.to_string())?);
+    }
+    root.present().map_err(|e| e.to_string())
+}
+
+/// Draws with `$draw(root)` on an SVG and a bitmap canvas of 900 × 500 and writes
+/// `<stem>.svg` and `<stem>.png`; `$draw` is generic over the backend, hence a macro.
+macro_rules! write_svg_and_png {
+    ($stem:expr, $draw:expr) => {{
+        register_font();
+        let stem: &Path = $stem;
+        let failed = |path: &Path, message: String| Error::Output {
+            path: path.to_path_buf(),
+            source: std::io::Error::other(message),
+        };
+        let svg = stem.with_extension("svg");
+        let mut text = String::new();
+        $draw(SVGBackend::with_string(&mut text, (900, 500)).into_drawing_area())
+            .map_err(|e| failed(&svg, e))?;
+        crate::report::output::write_atomic(&svg, text.as_bytes())?;
+        let png = stem.with_extension("png");
+        let mut pixels = vec![0u8; 900 * 500 * 3];
+        $draw(BitMapBackend::with_buffer(&mut pixels, (900, 500)).into_drawing_area())
+            .map_err(|e| failed(&png, e))?;
+        let mut encoded = Vec::new();
+        image_png(&pixels, 900, 500, &mut encoded).map_err(|e| failed(&png, e))?;
+        crate::report::output::write_atomic(&png, &encoded)
+    }};
+}
+
+/// Writes `<stem>.svg` and `<stem>.png` (900 × 500).
+pub fn write(stem: &Path, chart: &Chart) -> Result<(), Error> {
+    write_svg_and_png!(stem, |root| draw(root, chart))
+}
+
+/// The chart as SVG text (900 × 500), for a page that draws it live.
+pub fn svg(chart: &Chart) -> Result<String, Error> {
+    register_font();
+    let mut text = String::new();
+    draw(
+        SVGBackend::with_string(&mut text, (900, 500)).into_drawing_area(),
+        chart,
+    )
+    .map_err(|e| Error::Output {
+        path: "<svg>".into(),
+        source: std::io::Error::other(e),
+    })?;
+    Ok(text)
+}
+
+fn image_png(rgb: &[u8], w: u32, h: u32, out: &mut Vec<u8>) -> Result<(), String> {
+    use image::ImageEncoder;
+    image::codecs::png::PngEncoder::new(out)
+        .write_image(rgb, w, h, image::ColorType::Rgb8)
+        .map_err(|e| e.to_string())
+}
+
+/// A heatmap of `values[row][column]` (None: no data), rows `y_labels`, columns `x_labels`, as
+/// `<stem>.svg` and `<stem>.png`; darker is larger, each cell labelled with its value.
+pub fn heatmap(
+    stem: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    x_labels: &[String],
+    y_labels: &[String],
+    values: &[Vec<Option<f64>>],
+) -> Result<(), Error> {
+    fn draw_map<DB: DrawingBackend>(
+        root: DrawingArea<DB, plotters::coord::Shift>,
+        title: &str,
+        x_label: &str,
+        y_label: &str,
+        xl: &[String],
+        yl: &[String],
+        v: &[Vec<Option<f64>>],
+    ) -> Result<(), String>
+    where
+        DB::ErrorType: 'static,
+    {
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let all: Vec<f64> = v
+            .iter()
+            .flatten()
+            .flatten()
+            .copied()
+            .filter(|x| x.is_finite())
+            .collect();
+        let (lo, hi) = all
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+                (a.min(x), b.max(x))
+            });
+        let (nx, ny) = (xl.len().max(1), yl.len().max(1));
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 22))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(60)
+            .build_cartesian_2d((0..nx - 1).into_segmented(), (0..ny - 1).into_segmented())
+            .map_err(|e| e.to_string())?;
+        let label = |names: &[String], v: &SegmentValue<usize>| match v {
+            SegmentValue::CenterOf(i) => names.get(*i).cloned().unwrap_or_default(),
+            _ => String::new(),
+        };
+        chart
+            .configure_mesh()
+            .disable_mesh()
+            .x_desc(x_label)
+            .y_desc(y_label)
+            .x_labels(nx)
+            .y_labels(ny)
+            .x_label_formatter(&|v| label(xl, v))
+            .y_label_formatter(&|v| label(yl, v))
+            .label_style(("sans-serif", 14))
+            .draw()
+            .map_err(|e| e.to_string())?;
+        for (r, row) in v.iter().enumerate() {
+            for (c, cell) in row.iter().enumerate() {
+                let Some(x) = cell else { continue };
+                let f = if hi > lo { (x - lo) / (hi - lo) } else { 0.5 };
+                let shade = (230.0 - 180.0 * f) as u8;
+                chart
+                    .draw_series(std::iter::once(Rectangle::new(
+                        [
+                            (SegmentValue::Exact(c), SegmentValue::Exact(r)),
+                            (SegmentValue::Exact(c + 1), SegmentValue::Exact(r + 1)),
+                        ],
+                        RGBColor(shade, shade, 255).filled(),
+                    )))
+                    .map_err(|e| e.to_string())?;
+                chart
+                    .draw_series(std::iter::once(Text::new(
+                        format!("{x:.4}"),
+                        (SegmentValue::CenterOf(c), SegmentValue::CenterOf(r)),
+                        ("sans-serif", 14),
+                    )))
+                    .map_err(|e| e.to_string())?;
+            }
+        }
+        root.present().map_err(|e| e.to_string())
+    }
+    write_svg_and_png!(stem, |root| draw_map(
+        root, title, x_label, y_label, x_labels, y_labels, values
+    ))
+}

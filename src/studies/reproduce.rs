@@ -1,0 +1,475 @@
+//! `psonn reproduce`: the first paper end to end on the simulated robot. For both experiments
+//! (arbitrary, circle), PSO-NN and BP-NN from the same initial weights over several seeds; the
+//! Table 2 comparison, E_T after the run, the iteration from which PSO-NN stays below BP-NN, and
+//! Figures 7–9.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use serde::Serialize;
+
+use crate::backend::Backend;
+use crate::data::builtin::Builtin;
+use crate::data::{Dataset, Samples};
+use crate::error::{ConfigError, Error};
+use crate::jobs::train::{Method, TrainJob, TrainResult};
+use crate::net::MlpLayout;
+use crate::optim::stop::StopSignal;
+use crate::optim::{BpConfig, BpMode, InertiaConfig, Observer, PsoConfig};
+use crate::report::output::{create_dir, json, write_atomic};
+use crate::report::plot::{self, Chart, Series};
+use crate::studies::controller::{
+    self as controller, CompensatorConfig, ControllerRun, TrackingComparison,
+};
+
+/// The paper's figures (Daş, Dülger & Kapucu 2011): E_T after 5000 iterations and the crossing.
+pub const PAPER_PSO_E_T: f64 = 0.010995;
+/// BP-NN's E_T after 5000 epochs in the paper.
+pub const PAPER_BP_E_T: f64 = 0.042751;
+/// The iteration from which PSO-NN's error stays below BP-NN's in the paper.
+pub const PAPER_CROSSING: u32 = 388;
+
+/// What to run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ReproduceConfig {
+    /// Seeds 1..=seeds.
+    pub seeds: u32,
+    /// The swarm (paper: 45 particles, 5000 iterations).
+    pub pso: PsoConfig,
+    /// BP-NN (5000 epochs).
+    pub bp: BpConfig,
+    /// Ends the runs early when raised.
+    pub stop: StopSignal,
+}
+
+impl ReproduceConfig {
+    /// Checks the seed count (the optimiser settings are checked by each job).
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.seeds == 0 || self.seeds > 1000 {
+            return Err(ConfigError::new(
+                "seeds",
+                format!("must be 1 to 1000, got {}", self.seeds),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Mean and sample standard deviation.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Stat {
+    /// Mean.
+    pub mean: f64,
+    /// Standard deviation (n − 1; 0 for one value).
+    pub std: f64,
+}
+
+impl Stat {
+    /// Of `values`.
+    pub fn of(values: &[f64]) -> Self {
+        let n = values.len().max(1) as f64;
+        let mean = values.iter().sum::<f64>() / n;
+        let var = if values.len() > 1 {
+            values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0)
+        } else {
+            0.0
+        };
+        Self {
+            mean,
+            std: var.sqrt(),
+        }
+    }
+}
+
+/// One method's figures over the seeds.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct MethodSummary {
+    /// Final training E_T.
+    pub e_t: Stat,
+    /// Test correction rate per output (θ2, L2), percent.
+    pub test_correction_rate: Vec<Stat>,
+    /// Test MSE per output.
+    pub test_mse: Vec<Stat>,
+}
+
+/// One experiment's results.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ExperimentSummary {
+    /// `arbitrary` or `circle`.
+    pub experiment: String,
+    /// Samples (train + test).
+    pub samples: usize,
+    /// PSO-NN.
+    pub pso: MethodSummary,
+    /// BP-NN.
+    pub bp: MethodSummary,
+    /// Per seed: the iteration from which PSO-NN's E_T stays below BP-NN's (None: it does not).
+    pub crossing: Vec<Option<u32>>,
+    /// Seeds where PSO-NN ended below BP-NN.
+    pub pso_wins: u32,
+    /// The PSO-trained reference correction on seed 1's PSO-NN model, run on the simulator.
+    pub control: Option<TrackingComparison>,
+}
+
+/// The iteration from which `a` stays strictly below `b` to the end, if any.
+pub fn stays_below_from(a: &[f64], b: &[f64]) -> Option<u32> {
+    let n = a.len().min(b.len());
+    if n == 0 || a[n - 1] >= b[n - 1] {
+        return None;
+    }
+    let mut from = n - 1;
+    while from > 0 && a[from - 1] < b[from - 1] {
+        from -= 1;
+    }
+    Some(from as u32)
+}
+
+fn summarise(runs: &[TrainResult]) -> MethodSummary {
+    let outputs = runs[0].summary.train.outputs.len();
+    let test = |k: usize, f: fn(&crate::jobs::train::OutputMetrics) -> f64| -> Stat {
+        Stat::of(
+            &runs
+                .iter()
+                .filter_map(|r| r.summary.test.as_ref().map(|t| f(&t.outputs[k])))
+                .collect::<Vec<_>>(),
+        )
+    };
+    MethodSummary {
+        e_t: Stat::of(&runs.iter().map(|r| r.summary.final_e_t).collect::<Vec<_>>()),
+        test_correction_rate: (0..outputs)
+            .map(|k| test(k, |o| o.correction_rate))
+            .collect(),
+        test_mse: (0..outputs).map(|k| test(k, |o| o.mse)).collect(),
+    }
+}
+
+/// Runs of one experiment: PSO-NN and BP-NN for each seed.
+pub struct ExperimentRuns {
+    /// Which.
+    pub experiment: Builtin,
+    /// PSO-NN per seed.
+    pub pso: Vec<TrainResult>,
+    /// BP-NN per seed.
+    pub bp: Vec<TrainResult>,
+    /// Seed 1's data set (for the figures).
+    pub data: Dataset,
+    /// Its network.
+    pub layout: MlpLayout,
+}
+
+/// Runs both experiments; `progress(experiment, seed)` after each seed.
+pub fn run(
+    cfg: &ReproduceConfig,
+    backend: &dyn Backend,
+    progress: &mut dyn FnMut(&str, u32),
+) -> Result<Vec<ExperimentRuns>, Error> {
+    cfg.validate()?;
+    let mut all = Vec::new();
+    for experiment in [Builtin::Arbitrary, Builtin::Circle] {
+        let mut job = TrainJob::paper(experiment, Method::Pso, 1);
+        job.pso = cfg.pso.clone();
+        job.bp = cfg.bp.clone();
+        job.control.stop = cfg.stop.clone();
+        let (data, layout) = job.prepare()?;
+        let (mut pso, mut bp) = (Vec::new(), Vec::new());
+        for seed in 1..=cfg.seeds as u64 {
+            job.seed = seed;
+            job.method = Method::Pso;
+            pso.push(job.run(backend, &mut |_| {})?);
+            job.method = Method::Bp;
+            bp.push(job.run(backend, &mut |_| {})?);
+            progress(experiment.name(), seed as u32);
+        }
+        all.push(ExperimentRuns {
+            experiment,
+            pso,
+            bp,
+            data,
+            layout,
+        });
+    }
+    Ok(all)
+}
+
+/// The summary of one experiment's runs.
+pub fn summary(runs: &ExperimentRuns) -> ExperimentSummary {
+    let crossing: Vec<Option<u32>> = runs
+        .pso
+        .iter()
+        .zip(&runs.bp)
+        .map(|(p, b)| stays_below_from(&p.convergence, &b.convergence))
+        .collect();
+    ExperimentSummary {
+        experiment: runs.experiment.name().to_string(),
+        samples: runs.data.train.len + runs.data.test.len,
+        pso: summarise(&runs.pso),
+        bp: summarise(&runs.bp),
+        pso_wins: runs
+            .pso
+            .iter()
+            .zip(&runs.bp)
+            .filter(|(p, b)| p.summary.final_e_t < b.summary.final_e_t)
+            .count() as u32,
+        crossing,
+        control: None,
+    }
+}
+
+/// Network outputs in physical units for `samples` (samples × outputs).
+fn physical(run: &TrainResult, layout: &MlpLayout, samples: &Samples) -> Vec<f64> {
+    let blocks = crate::backend::cpu::blocks(layout, samples);
+    let out = psonn_fallback::mlp_eval::predict(layout, &run.model.weights, &blocks);
+    let n_out = layout.outputs();
+    out.iter()
+        .enumerate()
+        .map(|(i, &v)| run.model.outputs[i % n_out].range.denormalise(v as f64))
+        .collect()
+}
+
+/// Figures 7 (θ2) and 8 (L2): measured response vs PSO-NN vs BP-NN on the test samples (seed 1),
+/// and Figure 9: both convergence curves (seed 1), log scale.
+pub fn write_figures(runs: &ExperimentRuns, dir: &Path) -> Result<(), Error> {
+    let name = runs.experiment.name();
+    let test = &runs.data.test;
+    let (pso, bp) = (&runs.pso[0], &runs.bp[0]);
+    let (p, b) = (
+        physical(pso, &runs.layout, test),
+        physical(bp, &runs.layout, test),
+    );
+    let n_out = runs.layout.outputs();
+    for (k, (fig, unit)) in [("fig7", "θ2 [deg]"), ("fig8", "L2 [cm]")]
+        .into_iter()
+        .enumerate()
+        .take(n_out)
+    {
+        let range = runs.data.outputs[k].range;
+        let measured: Vec<(f64, f64)> = (0..test.len)
+            .map(|s| (s as f64, range.denormalise(test.y[s * n_out + k] as f64)))
+            .collect();
+        let series = [
+            Series {
+                name: "measured (simulated robot)".into(),
+                points: measured,
+            },
+            Series {
+                name: "PSO-NN".into(),
+                points: (0..test.len)
+                    .map(|s| (s as f64, p[s * n_out + k]))
+                    .collect(),
+            },
+            Series {
+                name: "BP-NN".into(),
+                points: (0..test.len)
+                    .map(|s| (s as f64, b[s * n_out + k]))
+                    .collect(),
+            },
+        ];
+        let title = format!(
+            "{} trajectory, test samples: {}",
+            name,
+            unit.split(' ').next().unwrap_or(unit)
+        );
+        plot::write(
+            &dir.join(format!("{fig}-{name}")),
+            &Chart {
+                title: &title,
+                x_label: "test sample",
+                y_label: unit,
+                series: &series,
+                log_y: false,
+            },
+        )?;
+    }
+    let curve = |c: &[f64]| {
+        c.iter()
+            .enumerate()
+            .map(|(i, &e)| (i as f64, e))
+            .collect::<Vec<_>>()
+    };
+    let series = [
+        Series {
+            name: "PSO-NN (global best)".into(),
+            points: curve(&pso.convergence),
+        },
+        Series {
+            name: "BP-NN".into(),
+            points: curve(&bp.convergence),
+        },
+    ];
+    let title = format!("{name} trajectory: training error E_T");
+    plot::write(
+        &dir.join(format!("fig9-{name}")),
+        &Chart {
+            title: &title,
+            x_label: "iteration / epoch",
+            y_label: "E_T",
+            series: &series,
+            log_y: true,
+        },
+    )
+}
+
+fn pm(s: Stat, digits: usize) -> String {
+    format!("{:.*} ± {:.*}", digits, s.mean, digits, s.std)
+}
+
+/// `report.md`.
+pub fn report(cfg: &ReproduceConfig, summaries: &[ExperimentSummary], backend: &str) -> String {
+    let mut r = String::new();
+    let _ = writeln!(r, "# PSO-NN vs BP-NN on the simulated ARTISAN robot\n");
+    let _ = writeln!(
+        r,
+        "Reproduction of Daş, Dülger & Kapucu (2011) by `psonn reproduce` on {backend}: 2-20-2 network, λ = 1, linear outputs; \
+PSO-NN with {} particles, {} iterations, c1 = {}, c2 = {}, inertia {}, v_max = {}; BP-NN {} epochs, η = {}, α = {}, {} updates, \
+from the best particle of the same initial swarm. Seeds 1…{}; mean ± std over seeds. Data: the simulator's recordings \
+(plants.md §2.5), interleaved split, the paper's ranges. CR = 100·(1 − mean |error|) on the normalised scale \
+(psonn's definition; the paper does not define it).\n",
+        cfg.pso.particles,
+        cfg.pso.iterations,
+        cfg.pso.c1,
+        cfg.pso.c2,
+        match cfg.pso.inertia {
+            InertiaConfig::Constant { w } => format!("w = {w}"),
+            InertiaConfig::Linear { start, end } => format!("{start} → {end}"),
+        },
+        cfg.pso.v_max,
+        cfg.bp.epochs,
+        cfg.bp.learning_rate,
+        cfg.bp.momentum,
+        match cfg.bp.mode {
+            BpMode::Batch => "batch",
+            BpMode::Online => "per-sample",
+        },
+        cfg.seeds
+    );
+    let _ = writeln!(r, "## Table 2: test correction rates [%]\n");
+    let _ = writeln!(
+        r,
+        "| experiment | output | PSO-NN (psonn) | BP-NN (psonn) | PSO-NN (paper) | BP-NN (paper) |"
+    );
+    let _ = writeln!(r, "|---|---|---|---|---|---|");
+    for s in summaries {
+        for (k, out) in ["θ2", "L2"].iter().enumerate() {
+            let _ = writeln!(
+                r,
+                "| {} ({} samples) | {out} | {} | {} | n/a | n/a |",
+                s.experiment,
+                s.samples,
+                pm(s.pso.test_correction_rate[k], 2),
+                pm(s.bp.test_correction_rate[k], 2)
+            );
+        }
+    }
+    let _ = writeln!(r, "\nThe paper's Table 2 values are not in psonn's design notes, so they are not quoted here (n/a).\n");
+    let _ = writeln!(r, "## Training error E_T after the run\n");
+    let _ = writeln!(r, "| experiment | PSO-NN | BP-NN | PSO-NN lower in | PSO-NN stays below BP-NN from iteration (per seed) |");
+    let _ = writeln!(r, "|---|---|---|---|---|");
+    for s in summaries {
+        let crossing: Vec<String> = s
+            .crossing
+            .iter()
+            .map(|c| c.map_or("never".to_string(), |i| i.to_string()))
+            .collect();
+        let _ = writeln!(
+            r,
+            "| {} | {} | {} | {}/{} seeds | {} |",
+            s.experiment,
+            pm(s.pso.e_t, 6),
+            pm(s.bp.e_t, 6),
+            s.pso_wins,
+            s.crossing.len(),
+            crossing.join(", ")
+        );
+    }
+    let _ = writeln!(
+        r,
+        "| paper | {PAPER_PSO_E_T} | {PAPER_BP_E_T} | | {PAPER_CROSSING} |\n"
+    );
+    let _ = writeln!(
+        r,
+        "## Control: a PSO-trained correction on the identified model (the paper's Figure 2)\n"
+    );
+    let _ = writeln!(
+        r,
+        "Seed 1's PSO-NN model M stands in for the plant; PSO (30 particles, 600 iterations) trains a reference correction \
+c = r + δ(r), δ a 2-10-2 network, so that M(c) follows r on the training references. The position loops of the simulator are \
+then commanded c(t) instead of r(t). Tracking error of the noise-free response against the desired trajectory, RMS:\n"
+    );
+    let _ = writeln!(r, "| trajectory | θ2 without [°] | θ2 with [°] | L2 without [mm] | L2 with [mm] | model E_T without | with |");
+    let _ = writeln!(r, "|---|---|---|---|---|---|---|");
+    for s in summaries {
+        if let Some(c) = &s.control {
+            let _ = writeln!(
+                r,
+                "| {} | {:.3} | {:.3} | {:.2} | {:.2} | {:.5} | {:.5} |",
+                c.trajectory,
+                c.theta_rms_deg_without,
+                c.theta_rms_deg_with,
+                c.l_rms_mm_without,
+                c.l_rms_mm_with,
+                c.model_error_without,
+                c.model_error_with
+            );
+        }
+    }
+    let _ = writeln!(r, "\nThe correction is static, like the model: it can remove the static part of the error (droop, gain), not the loops' lag.\n");
+    let _ = writeln!(r, "## Figures (seed 1)\n");
+    for s in summaries {
+        let e = &s.experiment;
+        let _ = writeln!(
+            r,
+            "* {e}: ![Figure 7](fig7-{e}.svg) ![Figure 8](fig8-{e}.svg) ![Figure 9](fig9-{e}.svg)"
+        );
+    }
+    r
+}
+
+/// Runs everything and writes `report.md`, `summary.json` and the figures into `dir`.
+pub fn reproduce(
+    cfg: &ReproduceConfig,
+    backend: &dyn Backend,
+    dir: &Path,
+    progress: &mut dyn FnMut(&str, u32),
+    controller: &mut dyn Observer,
+) -> Result<Vec<ExperimentSummary>, Error> {
+    let runs = run(cfg, backend, progress)?;
+    create_dir(dir)?;
+    let mut summaries: Vec<ExperimentSummary> = runs.iter().map(summary).collect();
+    for (s, r) in summaries.iter_mut().zip(&runs) {
+        s.control = Some(controller::compare(
+            r.experiment,
+            &r.pso[0].model,
+            &r.layout,
+            &CompensatorConfig::default(),
+            &mut ControllerRun {
+                backend,
+                stop: &cfg.stop,
+                observer: controller,
+            },
+        )?);
+    }
+    for r in &runs {
+        write_figures(r, dir)?;
+    }
+    write_atomic(&dir.join("summary.json"), json(&summaries).as_bytes())?;
+    write_atomic(
+        &dir.join("report.md"),
+        report(cfg, &summaries, &backend.info().name).as_bytes(),
+    )?;
+    Ok(summaries)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn crossing_is_where_the_first_curve_stays_below() {
+        assert_eq!(
+            stays_below_from(&[5.0, 3.0, 1.0, 0.5], &[4.0, 2.0, 2.0, 1.0]),
+            Some(2)
+        );
+        assert_eq!(stays_below_from(&[1.0, 1.0], &[2.0, 2.0]), Some(0));
+        assert_eq!(stays_below_from(&[1.0, 3.0], &[2.0, 2.0]), None);
+    }
+}
