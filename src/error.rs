@@ -103,9 +103,20 @@ pub enum BackendError {
         /// Bytes available.
         available: u64,
     },
-    /// A failure inside the backend (thread pool, device).
+    /// A failure inside the backend (thread pool, a batch it was handed).
     #[error("backend failure: {0}")]
     Internal(String),
+    /// The GPU or its driver failed (validation, memory, a read-back); `source` is wgpu's own
+    /// error.
+    #[error("GPU error on {adapter}: {what}: {source}")]
+    Device {
+        /// The adapter's name.
+        adapter: String,
+        /// What psonn was doing.
+        what: String,
+        /// wgpu's error.
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
 }
 
 /// Any error of a psonn job.
@@ -134,6 +145,14 @@ pub enum Error {
         /// The operating system's reason.
         source: std::io::Error,
     },
+    /// A result could not be written as JSON.
+    #[error("cannot write {what} as JSON: {source}")]
+    Serialise {
+        /// The type of the value.
+        what: String,
+        /// serde_json's reason.
+        source: serde_json::Error,
+    },
     /// A stop was requested (cancel, shutdown) before the job finished.
     #[error("the job was stopped before it finished")]
     Stopped,
@@ -145,9 +164,10 @@ impl Error {
         match self {
             Error::Config(_) | Error::Data(_) | Error::Model(_) | Error::Checkpoint(_) => true,
             Error::Backend(BackendError::TooLarge { .. } | BackendError::Unavailable(_)) => true,
-            Error::Backend(BackendError::Internal(_)) | Error::Output { .. } | Error::Stopped => {
-                false
-            }
+            Error::Backend(BackendError::Internal(_) | BackendError::Device { .. })
+            | Error::Output { .. }
+            | Error::Serialise { .. }
+            | Error::Stopped => false,
         }
     }
 }

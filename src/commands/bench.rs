@@ -159,9 +159,9 @@ pub fn run(args: BenchArgs) -> Result<(), Error> {
     }
     let report = serde_json::json!({ "budget": plan.budget, "rows": rows, "break_even": even });
     let out = create_dir(&args.common.out_dir("runs/bench"))?;
-    write_atomic(&out.join("bench.json"), json(&report).as_bytes())?;
+    write_atomic(&out.join("bench.json"), json(&report)?.as_bytes())?;
     if args.common.json {
-        say!("{}", json(&report));
+        say!("{}", json(&report)?);
     }
     Ok(())
 }

@@ -73,9 +73,9 @@ pub fn run(args: PredictArgs) -> Result<(), Error> {
         rows: table.rows(),
         predictions: file.display().to_string(),
     };
-    write_atomic(&out.join("summary.json"), json(&summary).as_bytes())?;
+    write_atomic(&out.join("summary.json"), json(&summary)?.as_bytes())?;
     if args.common.json {
-        say!("{}", json(&summary));
+        say!("{}", json(&summary)?);
     } else if !args.common.quiet {
         say!(
             "{} predictions from {} written to {}",
@@ -147,9 +147,9 @@ fn run_narx(
     let out = create_dir(&args.common.out_dir("runs/predict"))?;
     let file = out.join("predictions.csv");
     write_atomic(&file, csv.as_bytes())?;
-    write_atomic(&out.join("summary.json"), json(&fits).as_bytes())?;
+    write_atomic(&out.join("summary.json"), json(&fits)?.as_bytes())?;
     if args.common.json {
-        say!("{}", json(&fits));
+        say!("{}", json(&fits)?);
     } else if !args.common.quiet {
         for (label, f) in [("one-step", &fits.one_step), ("free-run", &fits.free_run)] {
             let text: Vec<String> = f

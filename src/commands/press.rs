@@ -243,9 +243,9 @@ pub fn run(args: PressArgs) -> Result<(), Error> {
             },
         )?;
     }
-    write_atomic(&out.join("summary.json"), json(&results).as_bytes())?;
+    write_atomic(&out.join("summary.json"), json(&results)?.as_bytes())?;
     if args.common.json {
-        say!("{}", json(&results));
+        say!("{}", json(&results)?);
     } else if !args.common.quiet {
         print_table(&results);
         say!("results in {}", out.display());

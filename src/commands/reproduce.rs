@@ -106,7 +106,7 @@ pub fn run(args: ReproduceArgs) -> Result<(), Error> {
     bar.finish();
     let summaries = summaries?;
     if args.common.json {
-        say!("{}", json(&summaries));
+        say!("{}", json(&summaries)?);
     } else if !args.common.quiet {
         for s in &summaries {
             say!(

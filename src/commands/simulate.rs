@@ -124,9 +124,9 @@ pub fn run(command: SimulateCommand) -> Result<(), Error> {
         max_valve_command: recording.max_command,
         max_load_pressure_pa: recording.max_pressure,
     };
-    write_atomic(&out.join("summary.json"), json(&summary).as_bytes())?;
+    write_atomic(&out.join("summary.json"), json(&summary)?.as_bytes())?;
     if args.common.json {
-        say!("{}", json(&summary));
+        say!("{}", json(&summary)?);
     } else if !args.common.quiet {
         say!(
             "{} samples of the {} trajectory in {}: tracking error θ2 RMS {:.3}° (max {:.3}°), L2 RMS {:.2} mm (max {:.2} mm); max |u| {:.2}, max |P_L| {:.2} MPa",

@@ -169,7 +169,7 @@ pub fn run(args: SweepArgs) -> Result<(), Error> {
     bar.finish();
     let summary = summary?;
     if args.common.json {
-        say!("{}", json(&summary));
+        say!("{}", json(&summary)?);
     } else if !args.common.quiet {
         say!(
             "{} cell groups in {} (results.csv, results.json, pictures)",
@@ -198,7 +198,7 @@ pub fn merge(args: MergeArgs) -> Result<(), Error> {
         })?;
     let summary = sweep::merge(&args.dirs, &out)?;
     if args.common.json {
-        say!("{}", json(&summary));
+        say!("{}", json(&summary)?);
     } else if !args.common.quiet {
         say!(
             "merged {} folders: {} cell groups in {}",

@@ -319,7 +319,7 @@ pub fn run(args: TrainArgs) -> Result<(), Error> {
         }
     };
     if args.common.json {
-        say!("{}", psonn::report::output::json(&result.summary));
+        say!("{}", psonn::report::output::json(&result.summary)?);
     } else if !args.common.quiet {
         report(&result, &out);
     }

@@ -138,7 +138,7 @@ pub fn execute_press(args: &PressTuneArgs, session: &Session) -> Result<PressTun
             log_y: true,
         },
     )?;
-    write_atomic(&out.join("summary.json"), json(&result).as_bytes())?;
+    write_atomic(&out.join("summary.json"), json(&result)?.as_bytes())?;
     Ok(result)
 }
 
@@ -157,7 +157,7 @@ fn run_press(args: PressTuneArgs) -> Result<(), Error> {
     bar.finish();
     let result = result?;
     if args.common.json {
-        say!("{}", json(&result));
+        say!("{}", json(&result)?);
     } else if !args.common.quiet {
         for (label, g) in [("hand-tuned", result.hand_tuned), ("PSO", result.tuned)] {
             say!("{label:<11} K_pp {:8.2}  K_pv {:7.3}  K_iv {:8.1}  (current loop K_pi {:.2}, K_ii {:.0})", g.k_pp, g.k_pv, g.k_iv, g.k_pi, g.k_ii);
@@ -339,7 +339,7 @@ pub fn execute_scara(args: &ScaraArgs, session: &Session) -> Result<ScaraTuned, 
             })
         })
         .collect();
-    write_atomic(&out.join("summary.json"), json(&summary).as_bytes())?;
+    write_atomic(&out.join("summary.json"), json(&summary)?.as_bytes())?;
     Ok(ScaraTuned {
         joints: results,
         summary,
@@ -370,7 +370,7 @@ pub fn run(command: TuneCommand) -> Result<(), Error> {
         summary,
     } = tuned?;
     if args.common.json {
-        say!("{}", json(&summary));
+        say!("{}", json(&summary)?);
     } else if !args.common.quiet {
         say!(
             "{:<6} {:<10} {:>8} {:>8} {:>8} {:>7} {:>7} {:>7} {:>8} {:>7}",

@@ -217,8 +217,8 @@ impl SweepPlan {
     }
 
     /// Identifies the sweep: shards and resumed runs must share it.
-    pub fn fingerprint(&self) -> u32 {
-        crc32fast::hash(json(self).as_bytes())
+    pub fn fingerprint(&self) -> Result<u32, Error> {
+        Ok(crc32fast::hash(json(self)?.as_bytes()))
     }
 
     /// The train job of one cell.
@@ -287,7 +287,7 @@ pub fn claim(dir: &Path, plan: &SweepPlan) -> Result<(), Error> {
     create_dir(&dir.join("cells"))?;
     let path = dir.join("sweep.json");
     let mine = PlanFile {
-        fingerprint: plan.fingerprint(),
+        fingerprint: plan.fingerprint()?,
         plan: plan.clone(),
     };
     match std::fs::read_to_string(&path) {
@@ -301,7 +301,7 @@ pub fn claim(dir: &Path, plan: &SweepPlan) -> Result<(), Error> {
             }
             Ok(())
         }
-        Err(_) => write_atomic(&path, json(&mine).as_bytes()),
+        Err(_) => write_atomic(&path, json(&mine)?.as_bytes()),
     }
 }
 
@@ -411,7 +411,7 @@ pub fn run(
             };
             write_atomic(
                 &dir.join("cells").join(format!("{}.json", cell.id())),
-                json(&result).as_bytes(),
+                json(&result)?.as_bytes(),
             )?;
             finished_now += 1;
             report(finished_now, mine.len(), Some(&result));
@@ -506,7 +506,7 @@ pub fn aggregate(dir: &Path) -> Result<Vec<GroupSummary>, Error> {
     let rows: Vec<&CellResult> = cells.values().collect();
     write_atomic(
         &dir.join("results.json"),
-        json(&serde_json::json!({ "cells": rows, "summary": summaries })).as_bytes(),
+        json(&serde_json::json!({ "cells": rows, "summary": summaries }))?.as_bytes(),
     )?;
     pictures(dir, &summaries)?;
     Ok(summaries)
@@ -635,7 +635,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Vec<GroupSummary>, Error> {
         for (id, r) in finished(d)? {
             write_atomic(
                 &out.join("cells").join(format!("{id}.json")),
-                json(&r).as_bytes(),
+                json(&r)?.as_bytes(),
             )?;
         }
     }

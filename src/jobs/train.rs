@@ -243,13 +243,13 @@ impl TrainResult {
     /// Writes `model.json`, `convergence.csv` and, last, `summary.json` into `dir`.
     pub fn write(&self, dir: &Path) -> Result<(), Error> {
         crate::report::output::create_dir(dir)?;
-        write_atomic(&dir.join("model.json"), json(&self.model).as_bytes())?;
+        write_atomic(&dir.join("model.json"), json(&self.model)?.as_bytes())?;
         let mut csv = String::from("iteration,e_t\n");
         for (i, e) in self.convergence.iter().enumerate() {
             csv.push_str(&format!("{i},{e}\n"));
         }
         write_atomic(&dir.join("convergence.csv"), csv.as_bytes())?;
-        write_atomic(&dir.join("summary.json"), json(&self.summary).as_bytes())
+        write_atomic(&dir.join("summary.json"), json(&self.summary)?.as_bytes())
     }
 }
 

@@ -63,7 +63,7 @@ impl Checkpoint {
             gbest_fitness_bits: s.gbest_fitness.to_bits(),
             history: self.history.len(),
         };
-        let header = crate::report::output::json(&header).into_bytes();
+        let header = crate::report::output::json(&header)?.into_bytes();
         let mut out = Vec::with_capacity(
             16 + header.len() + 4 * (3 * s.positions.len() + particles) + 8 * self.history.len(),
         );

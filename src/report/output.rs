@@ -31,8 +31,11 @@ pub fn create_dir(dir: &Path) -> Result<PathBuf, Error> {
     Ok(dir.to_path_buf())
 }
 
-/// JSON text of `value`, pretty-printed.
-pub fn json<T: serde::Serialize>(value: &T) -> String {
-    // Serialising plain data structs cannot fail; a failure would be a bug in a Serialize impl.
-    serde_json::to_string_pretty(value).unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"))
+/// JSON text of `value`, pretty-printed; a value JSON cannot hold (a map with non-string keys)
+/// is an error, never text in a results file.
+pub fn json<T: serde::Serialize>(value: &T) -> Result<String, Error> {
+    serde_json::to_string_pretty(value).map_err(|source| Error::Serialise {
+        what: std::any::type_name::<T>().to_string(),
+        source,
+    })
 }

@@ -325,7 +325,10 @@ impl JobCommand {
     /// early on a stop request.
     pub fn execute(&self, session: &Session) -> Result<Option<Value>, Error> {
         let value = |v: Result<Value, serde_json::Error>| {
-            v.map_err(|e| psonn::BackendError::Internal(format!("summary: {e}")).into())
+            v.map_err(|source| Error::Serialise {
+                what: "the job's summary".to_string(),
+                source,
+            })
         };
         match self {
             JobCommand::Train(a) => match train::execute(a, session)? {

@@ -451,7 +451,7 @@ pub fn reproduce(
     for r in &runs {
         write_figures(r, dir)?;
     }
-    write_atomic(&dir.join("summary.json"), json(&summaries).as_bytes())?;
+    write_atomic(&dir.join("summary.json"), json(&summaries)?.as_bytes())?;
     write_atomic(
         &dir.join("report.md"),
         report(cfg, &summaries, &backend.info().name).as_bytes(),

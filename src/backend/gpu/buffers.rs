@@ -95,19 +95,19 @@ pub fn read_back(
     }
     let polled = ctx.device.poll(wgpu::PollType::wait_indefinitely());
     ctx.check()?;
-    polled.map_err(|e| BackendError::Internal(format!("waiting for the GPU: {e}")))?;
+    polled.map_err(|e| ctx.failed("waiting for the GPU", e))?;
     for _ in 0..staging.len() {
         let (i, r) = rx
             .recv()
             .map_err(|_| BackendError::Internal("a read-back never completed".into()))?;
-        r.map_err(|e| BackendError::Internal(format!("mapping read-back buffer {i}: {e}")))?;
+        r.map_err(|e| ctx.failed(&format!("mapping read-back buffer {i}"), e))?;
     }
     staging
         .iter()
         .map(|(dst, bytes)| {
             let view = dst
                 .get_mapped_range(..*bytes)
-                .map_err(|e| BackendError::Internal(format!("reading back: {e}")))?;
+                .map_err(|e| ctx.failed("reading back", e))?;
             let out = view.to_vec();
             drop(view);
             dst.unmap();

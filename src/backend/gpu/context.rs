@@ -13,7 +13,7 @@ pub struct GpuContext {
     pub queue: wgpu::Queue,
     /// The adapter's description.
     pub adapter: wgpu::AdapterInfo,
-    errors: Arc<Mutex<Vec<String>>>,
+    errors: Arc<Mutex<Vec<wgpu::Error>>>,
     lost: Arc<Mutex<Option<String>>>,
 }
 
@@ -106,7 +106,7 @@ impl GpuContext {
         let sink = errors.clone();
         device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
             if let Ok(mut v) = sink.lock() {
-                v.push(e.to_string());
+                v.push(e);
             }
         }));
         let lost_sink = lost.clone();
@@ -124,6 +124,19 @@ impl GpuContext {
         })
     }
 
+    /// wgpu's `source` while doing `what`, as an error naming the adapter.
+    pub fn failed(
+        &self,
+        what: &str,
+        source: impl std::error::Error + Send + Sync + 'static,
+    ) -> BackendError {
+        BackendError::Device {
+            adapter: self.adapter.name.clone(),
+            what: what.to_string(),
+            source: Box::new(source),
+        }
+    }
+
     /// The first recorded device loss or uncaptured error, as an error naming it.
     pub fn check(&self) -> Result<(), BackendError> {
         if let Some(l) = self.lost.lock().ok().and_then(|l| l.clone()) {
@@ -138,10 +151,7 @@ impl GpuContext {
             .ok()
             .and_then(|mut v| (!v.is_empty()).then(|| v.remove(0)))
         {
-            return Err(BackendError::Internal(format!(
-                "GPU error on {}: {e}",
-                self.adapter.name
-            )));
+            return Err(self.failed("running the shaders", e));
         }
         Ok(())
     }
