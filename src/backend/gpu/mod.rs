@@ -11,6 +11,7 @@ mod buffers;
 mod context;
 mod eval_pass;
 mod kernels;
+mod plan;
 mod resident;
 mod shape;
 mod uniforms;
@@ -318,6 +319,15 @@ impl GpuBackend {
         }
         let out = read_back(ctx, encoder, &[(&w, (particles * 4) as u64)])?;
         Ok(bytemuck::cast_slice::<u8, f32>(&out[0]).to_vec())
+    }
+
+    /// What a batch's plan needs of the device.
+    fn limits(&self) -> plan::DeviceLimits {
+        plan::DeviceLimits {
+            adapter: self.ctx.adapter.name.clone(),
+            max_binding: self.max_binding,
+            max_workgroups: self.max_workgroups,
+        }
     }
 
     fn fits(&self, what: &str, bytes: u64) -> Result<(), BackendError> {

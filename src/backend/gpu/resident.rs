@@ -17,22 +17,17 @@ use psonn_fallback::reduce::SEGMENT;
 use psonn_fallback::scara_pid::PidProblem;
 use psonn_fallback::{philox, SwarmParams, SwarmState, Topology};
 
-use super::buffers::{bind, grid, read_back, storage, uniform};
+use super::buffers::{bind, read_back, storage, uniform};
 use super::eval_pass::{EvalBuffers, EvalPass};
+use super::plan::{BatchPlan, DeviceLimits, HISTORY_SLOTS};
 use super::shape::EvalShape;
-use super::uniforms::{BestsParams, Control, SwarmsUniform, UpdateParams, MAX_SWARMS};
+use super::uniforms::Control;
+use super::GpuContext;
 use super::{bytes_of, padded, GpuBackend};
 use crate::backend::{ResidentBatch, ResidentSwarm};
 use crate::data::Samples;
 use crate::error::BackendError;
 use crate::net::MlpLayout;
-
-/// Iterations per submission; also the size of the history and inertia rings.
-pub const HISTORY_SLOTS: u32 = 256;
-
-/// Particles one workgroup of the global-best reduction takes (256 lanes × 16); a larger swarm
-/// reduces in two levels, so no single workgroup walks a million particles.
-const GBEST_BLOCK: usize = 4096;
 
 /// `len` consecutive particles of the batch, with their own buffers and bind groups.
 struct Chunk {
@@ -65,13 +60,8 @@ struct Groups {
 /// Swarms on the device, run together.
 pub struct GpuBatch<'a> {
     backend: &'a GpuBackend,
-    /// The shared settings (of the first swarm; seeds and sizes are per swarm).
-    params: SwarmParams,
-    /// Particles of each swarm.
-    sizes: Vec<usize>,
-    /// First particle of each swarm.
-    firsts: Vec<usize>,
-    dims: usize,
+    /// The swarms' layout, chunks and settings.
+    plan: BatchPlan,
     chunks: Vec<Chunk>,
     pbest_fitness: wgpu::Buffer,
     control: wgpu::Buffer,
@@ -85,19 +75,6 @@ pub struct GpuBatch<'a> {
     /// One workgroup per block of the global-best reduction.
     blocks_grid: (u32, u32),
     host: Vec<Control>,
-}
-
-/// True when two swarms can share a batch: all settings equal but seed and size.
-fn compatible(a: &SwarmParams, b: &SwarmParams) -> bool {
-    SwarmParams {
-        seed: 0,
-        particles: 0,
-        ..a.clone()
-    } == SwarmParams {
-        seed: 0,
-        particles: 0,
-        ..b.clone()
-    }
 }
 
 fn initial_state(p: &SwarmParams, dims: usize) -> SwarmState {
@@ -155,307 +132,297 @@ impl KernelObjective<'_> {
     }
 }
 
-impl<'a> GpuBatch<'a> {
-    /// Uploads (or initialises) the swarms of `params` (with `resume` states where given) on
-    /// one objective, and evaluates the new ones.
-    pub fn new(
-        backend: &'a GpuBackend,
-        objective: KernelObjective<'_>,
+/// Device buffers the whole batch shares.
+struct Shared {
+    pbest_fitness: wgpu::Buffer,
+    fitness: wgpu::Buffer,
+    social: wgpu::Buffer,
+    control: wgpu::Buffer,
+    swarm_of: wgpu::Buffer,
+    swarms: wgpu::Buffer,
+    history: wgpu::Buffer,
+    inertia: wgpu::Buffer,
+    gbest_rows: wgpu::Buffer,
+    block_table: wgpu::Buffer,
+    block_best: wgpu::Buffer,
+    swarm_blocks: wgpu::Buffer,
+    /// The bests kernels' uniform over the whole batch, ending an iteration…
+    batch_bests: wgpu::Buffer,
+    /// …and scoring the initial swarm.
+    initial_bests: wgpu::Buffer,
+}
+
+impl Shared {
+    fn allocate(
+        ctx: &GpuContext,
+        plan: &BatchPlan,
         params: &[SwarmParams],
-        resume: Vec<Option<SwarmState>>,
-    ) -> Result<Self, BackendError> {
-        let first = params
-            .first()
-            .ok_or_else(|| BackendError::Internal("an empty batch".into()))?;
-        if params.len() > MAX_SWARMS {
-            return Err(BackendError::Internal(format!(
-                "{} swarms in one batch; at most {MAX_SWARMS}",
-                params.len()
-            )));
-        }
-        if let Some(p) = params.iter().find(|p| !compatible(first, p)) {
-            return Err(BackendError::Internal(format!("swarms of one batch must share every setting but seed and size: {p:?} vs {first:?}")));
-        }
-        let dims = objective.dims();
-        let sizes: Vec<usize> = params.iter().map(|p| p.particles).collect();
-        let firsts: Vec<usize> = sizes
+        states: &[SwarmState],
+        host: &[Control],
+    ) -> Self {
+        let pbest: Vec<f32> = states
             .iter()
-            .scan(0, |acc, &n| {
-                let f = *acc;
-                *acc += n;
-                Some(f)
-            })
+            .flat_map(|s| s.pbest_fitness.iter().copied())
             .collect();
-        let total: usize = sizes.iter().sum();
-        let (global, radius) = match first.topology {
-            Topology::Global => (1, 0),
-            Topology::Ring { radius } => (0, radius),
-        };
-        let row_bytes = (dims * 4) as u64;
-        backend.fits("one particle's position", row_bytes)?;
-        // A chunk's largest array per particle: its position row, or the evaluation's scratch
-        // (a split evaluation's segment sums, a step response's samples).
-        let scratch_bytes = match objective {
-            KernelObjective::Network { data, .. } => data.len.div_ceil(SEGMENT) as u64 * 4,
-            KernelObjective::Pid(problem) => (problem.periods as u64 + 1) * 4,
-        };
-        let per_chunk = ((backend.max_binding / row_bytes.max(scratch_bytes)) as usize).max(1);
-        if total > per_chunk && global == 0 {
-            return Err(BackendError::TooLarge {
-                what: format!(
-                    "the swarms' positions with the ring topology, whose neighbours are read across the whole swarm (one GPU storage binding on {}; the global topology is cut into chunks)",
-                    backend.ctx.adapter.name
-                ),
-                needed: total as u64 * row_bytes,
-                available: backend.max_binding,
-            });
+        let (total, swarms) = (plan.total, params.len());
+        Self {
+            pbest_fitness: storage(ctx, "pbest-fitness", bytes_of(&pbest)),
+            fitness: storage(ctx, "fitness", &vec![0u8; total * 4]),
+            social: storage(ctx, "social", &vec![0u8; total * 4]),
+            control: storage(ctx, "control", bytemuck::cast_slice(host)),
+            swarm_of: storage(ctx, "swarm-of", bytemuck::cast_slice(&plan.swarm_of)),
+            swarms: uniform(
+                ctx,
+                "swarms",
+                bytemuck::bytes_of(&plan.swarms_uniform(params)),
+            ),
+            history: storage(
+                ctx,
+                "history",
+                &vec![0u8; swarms * HISTORY_SLOTS as usize * 4],
+            ),
+            inertia: storage(ctx, "inertia", &vec![0u8; HISTORY_SLOTS as usize * 4]),
+            gbest_rows: storage(ctx, "gbest-rows", &vec![0u8; swarms * plan.dims * 4]),
+            block_table: storage(
+                ctx,
+                "gbest-block-table",
+                bytemuck::cast_slice(&plan.block_table),
+            ),
+            block_best: storage(
+                ctx,
+                "gbest-block-best",
+                &vec![0u8; plan.block_table.len() * 8],
+            ),
+            swarm_blocks: storage(
+                ctx,
+                "gbest-swarm-blocks",
+                bytemuck::cast_slice(&plan.swarm_blocks),
+            ),
+            batch_bests: uniform(
+                ctx,
+                "bests-params",
+                bytemuck::bytes_of(&plan.bests_params(0, total, 1)),
+            ),
+            initial_bests: uniform(
+                ctx,
+                "bests-params-initial",
+                bytemuck::bytes_of(&plan.bests_params(0, total, 0)),
+            ),
         }
-        backend.fits("the swarms' fitness values", (total * 4) as u64)?;
+    }
+}
+
+/// Each swarm's starting state (its resumed one, or a fresh one) and whether it was resumed.
+fn starting_states(
+    params: &[SwarmParams],
+    resume: Vec<Option<SwarmState>>,
+    dims: usize,
+) -> (Vec<SwarmState>, Vec<bool>) {
+    params
+        .iter()
+        .zip(resume)
+        .map(|(p, r)| match r {
+            Some(s) => (s, true),
+            None => (initial_state(p, dims), false),
+        })
+        .unzip()
+}
+
+/// The control word of each swarm: a resumed swarm already at its end is done.
+fn control_words(states: &[SwarmState], params: &[SwarmParams], resumed: &[bool]) -> Vec<Control> {
+    states
+        .iter()
+        .zip(params)
+        .zip(resumed)
+        .map(|((s, p), &r)| {
+            let done = s.iteration >= p.iterations
+                || p.target_fitness.is_some_and(|t| s.gbest_fitness <= t);
+            Control {
+                iteration: s.iteration,
+                done: (r && done) as u32,
+                gbest_index: s.gbest_index,
+                gbest_fitness: s.gbest_fitness,
+            }
+        })
+        .collect()
+}
+
+impl<'o> Scorer<'o> {
+    /// The objective's evaluation, with its data on the device.
+    fn prepare(
+        backend: &GpuBackend,
+        objective: KernelObjective<'o>,
+        plan: &BatchPlan,
+        limits: &DeviceLimits,
+    ) -> Result<Self, BackendError> {
         let ctx = &backend.ctx;
-        let scorer = match objective {
+        Ok(match objective {
             KernelObjective::Network { layout, data } => {
-                backend.fits("the training inputs", (data.x.len() * 4) as u64)?;
-                backend.fits("the training targets", (data.y.len() * 4) as u64)?;
+                limits.fits("the training inputs", (data.x.len() * 4) as u64)?;
+                limits.fits("the training targets", (data.y.len() * 4) as u64)?;
                 Scorer::Network {
                     layout,
                     samples: data.len,
-                    shape: backend.eval_shape(layout, total.min(per_chunk), data.len)?,
+                    shape: backend.eval_shape(layout, plan.total.min(plan.per_chunk), data.len)?,
                     xs: storage(ctx, "xs", &padded(&data.x)),
                     ys: storage(ctx, "ys", &padded(&data.y)),
                 }
             }
             KernelObjective::Pid(problem) => Scorer::Pid(problem),
-        };
-        let mut resumed = vec![false; params.len()];
-        let states: Vec<SwarmState> = params
-            .iter()
-            .zip(resume)
-            .enumerate()
-            .map(|(k, (p, r))| match r {
-                Some(s) => {
-                    resumed[k] = true;
-                    s
-                }
-                None => initial_state(p, dims),
-            })
-            .collect();
+        })
+    }
+
+    /// The evaluation pass of the chunk of `len` particles from `start`.
+    fn pass(
+        &self,
+        backend: &GpuBackend,
+        shared: &Shared,
+        positions: &wgpu::Buffer,
+        (start, len): (usize, usize),
+    ) -> Result<EvalPass, BackendError> {
+        let ctx = &backend.ctx;
+        match self {
+            Scorer::Network {
+                layout,
+                samples,
+                shape,
+                xs,
+                ys,
+            } => {
+                let eval_params =
+                    GpuBackend::eval_params(layout, len as u32, start as u32, *samples);
+                let eval_params = uniform(ctx, "eval-params", bytemuck::bytes_of(&eval_params));
+                EvalPass::new(
+                    backend,
+                    *shape,
+                    layout,
+                    len as u32,
+                    *samples,
+                    &EvalBuffers {
+                        params: &eval_params,
+                        positions,
+                        xs,
+                        ys,
+                        fitness: &shared.fitness,
+                        control: &shared.control,
+                        swarm_of: &shared.swarm_of,
+                    },
+                )
+            }
+            Scorer::Pid(problem) => {
+                EvalPass::pid(backend, problem, start, len, positions, &shared.fitness)
+            }
+        }
+    }
+}
+
+/// The swarms' positions, velocities and personal bests, laid end to end.
+struct Rows {
+    positions: Vec<f32>,
+    velocities: Vec<f32>,
+    pbest: Vec<f32>,
+}
+
+impl Rows {
+    fn of(states: &[SwarmState]) -> Self {
         let cat = |f: &dyn Fn(&SwarmState) -> &Vec<f32>| -> Vec<f32> {
             states.iter().flat_map(|s| f(s).iter().copied()).collect()
         };
-        let host: Vec<Control> = states
-            .iter()
-            .zip(params)
-            .zip(&resumed)
-            .map(|((s, p), &r)| {
-                let done = s.iteration >= p.iterations
-                    || p.target_fitness.is_some_and(|t| s.gbest_fitness <= t);
-                Control {
-                    iteration: s.iteration,
-                    done: (r && done) as u32,
-                    gbest_index: s.gbest_index,
-                    gbest_fitness: s.gbest_fitness,
-                }
-            })
-            .collect();
-        let swarm_of: Vec<u32> = sizes
-            .iter()
-            .enumerate()
-            .flat_map(|(k, &n)| std::iter::repeat_n(k as u32, n))
-            .collect();
-        let mut info = SwarmsUniform {
-            info: [[0; 4]; MAX_SWARMS],
-        };
-        for (k, p) in params.iter().enumerate() {
-            info.info[k] = [
-                firsts[k] as u32,
-                sizes[k] as u32,
-                p.seed as u32,
-                (p.seed >> 32) as u32,
-            ];
+        Self {
+            positions: cat(&|s| &s.positions),
+            velocities: cat(&|s| &s.velocities),
+            pbest: cat(&|s| &s.pbest_positions),
         }
-        let all_positions = cat(&|s| &s.positions);
-        let all_velocities = cat(&|s| &s.velocities);
-        let all_pbest = cat(&|s| &s.pbest_positions);
-        let pbest_fitness = storage(ctx, "pbest-fitness", bytes_of(&cat(&|s| &s.pbest_fitness)));
-        let fitness = storage(ctx, "fitness", &vec![0u8; total * 4]);
-        let social = storage(ctx, "social", &vec![0u8; total * 4]);
-        let control = storage(ctx, "control", bytemuck::cast_slice(&host));
-        let swarm_of = storage(ctx, "swarm-of", bytemuck::cast_slice(&swarm_of));
-        let swarms = uniform(ctx, "swarms", bytemuck::bytes_of(&info));
-        let history = storage(
-            ctx,
-            "history",
-            &vec![0u8; params.len() * HISTORY_SLOTS as usize * 4],
-        );
-        let inertia = storage(ctx, "inertia", &vec![0u8; HISTORY_SLOTS as usize * 4]);
-        let gbest_rows = storage(ctx, "gbest-rows", &vec![0u8; params.len() * dims * 4]);
-        let gathered = total > per_chunk;
-        // Blocks of the two-level global-best reduction: (swarm, first index, particles, 0).
-        let mut block_table: Vec<[u32; 4]> = Vec::new();
-        let mut swarm_blocks: Vec<[u32; 2]> = Vec::new();
-        for (k, &n) in sizes.iter().enumerate() {
-            let first_block = block_table.len() as u32;
-            for start in (0..n).step_by(GBEST_BLOCK) {
-                let count = GBEST_BLOCK.min(n - start);
-                block_table.push([k as u32, start as u32, count as u32, 0]);
-            }
-            swarm_blocks.push([first_block, block_table.len() as u32 - first_block]);
-        }
-        let blocked = sizes.iter().any(|&n| n > GBEST_BLOCK);
-        let blocks = block_table.len();
-        let block_table = storage(ctx, "gbest-block-table", bytemuck::cast_slice(&block_table));
-        let block_best = storage(ctx, "gbest-block-best", &vec![0u8; blocks * 8]);
-        let swarm_blocks = storage(
-            ctx,
-            "gbest-swarm-blocks",
-            bytemuck::cast_slice(&swarm_blocks),
-        );
-        let bests_params = |first_particle: usize, particles: usize, advance: u32| BestsParams {
-            particles: particles as u32,
-            dims: dims as u32,
-            total_iterations: first.iterations,
-            history_slots: HISTORY_SLOTS,
-            radius,
-            has_target: first.target_fitness.is_some() as u32,
-            target: first.target_fitness.unwrap_or(0.0),
-            swarms: params.len() as u32,
-            first_particle: first_particle as u32,
-            advance,
-            blocked: blocked as u32,
-            blocks: blocks as u32,
-        };
-        let batch_bests = uniform(
+    }
+}
+
+impl Chunk {
+    /// Uploads the chunk of `len` particles from `start` and binds its kernels.
+    fn bind(
+        backend: &GpuBackend,
+        plan: &BatchPlan,
+        scorer: &Scorer<'_>,
+        shared: &Shared,
+        rows: &Rows,
+        (start, len): (usize, usize),
+    ) -> Result<Self, BackendError> {
+        let (ctx, k, dims) = (&backend.ctx, &backend.kernels, plan.dims);
+        let range = start * dims..(start + len) * dims;
+        let positions = storage(ctx, "positions", bytes_of(&rows.positions[range.clone()]));
+        let velocities = storage(ctx, "velocities", bytes_of(&rows.velocities[range.clone()]));
+        let pbest = storage(ctx, "pbest", bytes_of(&rows.pbest[range]));
+        let eval = scorer.pass(backend, shared, &positions, (start, len))?;
+        let update_params = plan.update_params(start, len);
+        let update_params = uniform(ctx, "update-params", bytemuck::bytes_of(&update_params));
+        let chunk_bests = uniform(
             ctx,
             "bests-params",
-            bytemuck::bytes_of(&bests_params(0, total, 1)),
+            bytemuck::bytes_of(&plan.bests_params(start, len, 1)),
         );
-        let initial_bests = uniform(
+        let update = bind(
             ctx,
-            "bests-params-initial",
-            bytemuck::bytes_of(&bests_params(0, total, 0)),
+            "pso-update",
+            &k.pso_update,
+            &[
+                (0, &update_params),
+                (1, &positions),
+                (2, &velocities),
+                (3, &pbest),
+                (4, &shared.social),
+                (5, &shared.control),
+                (6, &shared.inertia),
+                (7, &shared.swarm_of),
+                (8, &shared.swarms),
+                (9, &shared.gbest_rows),
+            ],
         );
-        let k = &backend.kernels;
-        let max = backend.max_workgroups;
-        let mut chunks = Vec::new();
-        for start in (0..total).step_by(per_chunk) {
-            let len = per_chunk.min(total - start);
-            let rows = start * dims..(start + len) * dims;
-            let positions = storage(ctx, "positions", bytes_of(&all_positions[rows.clone()]));
-            let velocities = storage(ctx, "velocities", bytes_of(&all_velocities[rows.clone()]));
-            let pbest = storage(ctx, "pbest", bytes_of(&all_pbest[rows]));
-            let eval = match &scorer {
-                Scorer::Network {
-                    layout,
-                    samples,
-                    shape,
-                    xs,
-                    ys,
-                } => {
-                    let eval_params =
-                        GpuBackend::eval_params(layout, len as u32, start as u32, *samples);
-                    let eval_params = uniform(ctx, "eval-params", bytemuck::bytes_of(&eval_params));
-                    EvalPass::new(
-                        backend,
-                        *shape,
-                        layout,
-                        len as u32,
-                        *samples,
-                        &EvalBuffers {
-                            params: &eval_params,
-                            positions: &positions,
-                            xs,
-                            ys,
-                            fitness: &fitness,
-                            control: &control,
-                            swarm_of: &swarm_of,
-                        },
-                    )?
-                }
-                Scorer::Pid(problem) => {
-                    EvalPass::pid(backend, problem, start, len, &positions, &fitness)?
-                }
-            };
-            let update_params = UpdateParams {
-                particles: len as u32,
-                dims: dims as u32,
-                pairs: dims.div_ceil(2) as u32,
-                global_topology: global,
-                first_particle: start as u32,
-                gathered: gathered as u32,
-                zero: 0,
-                inertia_slots: HISTORY_SLOTS,
-                c1: first.c1,
-                c2: first.c2,
-                v_max: first.v_max,
-                x_min: first.x_min,
-                x_max: first.x_max,
-                pad: [0; 3],
-            };
-            let update_params = uniform(ctx, "update-params", bytemuck::bytes_of(&update_params));
-            let chunk_bests = uniform(
+        let bests = bind(
+            ctx,
+            "pbest-update",
+            &k.pbest_update,
+            &[
+                (0, &chunk_bests),
+                (1, &positions),
+                (2, &shared.fitness),
+                (3, &pbest),
+                (4, &shared.pbest_fitness),
+                (5, &shared.control),
+                (8, &shared.swarm_of),
+            ],
+        );
+        let gather = plan.gathered.then(|| {
+            bind(
                 ctx,
-                "bests-params",
-                bytemuck::bytes_of(&bests_params(start, len, 1)),
-            );
-            let update = bind(
-                ctx,
-                "pso-update",
-                &k.pso_update,
-                &[
-                    (0, &update_params),
-                    (1, &positions),
-                    (2, &velocities),
-                    (3, &pbest),
-                    (4, &social),
-                    (5, &control),
-                    (6, &inertia),
-                    (7, &swarm_of),
-                    (8, &swarms),
-                    (9, &gbest_rows),
-                ],
-            );
-            let bests = bind(
-                ctx,
-                "pbest-update",
-                &k.pbest_update,
+                "gbest-gather",
+                &k.gbest_gather,
                 &[
                     (0, &chunk_bests),
-                    (1, &positions),
-                    (2, &fitness),
                     (3, &pbest),
-                    (4, &pbest_fitness),
-                    (5, &control),
-                    (8, &swarm_of),
+                    (5, &shared.control),
+                    (9, &shared.swarms),
+                    (10, &shared.gbest_rows),
                 ],
-            );
-            let gather = gathered.then(|| {
-                bind(
-                    ctx,
-                    "gbest-gather",
-                    &k.gbest_gather,
-                    &[
-                        (0, &chunk_bests),
-                        (3, &pbest),
-                        (5, &control),
-                        (9, &swarms),
-                        (10, &gbest_rows),
-                    ],
-                )
-            });
-            let n = len as u32;
-            chunks.push(Chunk {
-                len,
-                positions,
-                velocities,
-                pbest,
-                eval,
-                update,
-                bests,
-                gather,
-                update_grid: grid((n * dims.div_ceil(2) as u32).div_ceil(64), max),
-                elements_grid: grid((n * dims as u32).div_ceil(64), max),
-            });
-        }
+            )
+        });
+        Ok(Chunk {
+            len,
+            positions,
+            velocities,
+            pbest,
+            eval,
+            update,
+            bests,
+            gather,
+            update_grid: plan.grid_of(len * dims.div_ceil(2)),
+            elements_grid: plan.grid_of(len * dims),
+        })
+    }
+}
+
+impl Groups {
+    /// Binds the batch-wide kernels: the reductions and the ring's social bests.
+    fn bind(backend: &GpuBackend, plan: &BatchPlan, shared: &Shared) -> Self {
+        let (ctx, k) = (&backend.ctx, &backend.kernels);
         let blocks_group = |params: &wgpu::Buffer| {
             bind(
                 ctx,
@@ -463,12 +430,12 @@ impl<'a> GpuBatch<'a> {
                 &k.gbest_blocks,
                 &[
                     (0, params),
-                    (2, &fitness),
-                    (4, &pbest_fitness),
-                    (5, &control),
-                    (9, &swarms),
-                    (11, &block_table),
-                    (12, &block_best),
+                    (2, &shared.fitness),
+                    (4, &shared.pbest_fitness),
+                    (5, &shared.control),
+                    (9, &shared.swarms),
+                    (11, &shared.block_table),
+                    (12, &shared.block_best),
                 ],
             )
         };
@@ -479,75 +446,119 @@ impl<'a> GpuBatch<'a> {
                 &k.gbest_reduce,
                 &[
                     (0, params),
-                    (2, &fitness),
-                    (4, &pbest_fitness),
-                    (5, &control),
-                    (6, &history),
-                    (9, &swarms),
-                    (12, &block_best),
-                    (13, &swarm_blocks),
+                    (2, &shared.fitness),
+                    (4, &shared.pbest_fitness),
+                    (5, &shared.control),
+                    (6, &shared.history),
+                    (9, &shared.swarms),
+                    (12, &shared.block_best),
+                    (13, &shared.swarm_blocks),
                 ],
             )
         };
-        let groups = Groups {
-            blocks: blocked.then(|| (blocks_group(&initial_bests), blocks_group(&batch_bests))),
-            gbest_initial: reduce_group(&initial_bests),
-            gbest: reduce_group(&batch_bests),
+        Groups {
+            blocks: plan.blocked.then(|| {
+                (
+                    blocks_group(&shared.initial_bests),
+                    blocks_group(&shared.batch_bests),
+                )
+            }),
+            gbest_initial: reduce_group(&shared.initial_bests),
+            gbest: reduce_group(&shared.batch_bests),
             ring: bind(
                 ctx,
                 "ring-social",
                 &k.ring_social,
                 &[
-                    (0, &batch_bests),
-                    (4, &pbest_fitness),
-                    (7, &social),
-                    (8, &swarm_of),
-                    (9, &swarms),
+                    (0, &shared.batch_bests),
+                    (4, &shared.pbest_fitness),
+                    (7, &shared.social),
+                    (8, &shared.swarm_of),
+                    (9, &shared.swarms),
                 ],
             ),
+        }
+    }
+}
+
+impl<'a> GpuBatch<'a> {
+    /// Uploads (or initialises) the swarms of `params` (with `resume` states where given) on
+    /// one objective, and evaluates the new ones: the plan first (every refusal before any
+    /// allocation), then the buffers, the bind groups and the initial dispatch.
+    pub fn new(
+        backend: &'a GpuBackend,
+        objective: KernelObjective<'_>,
+        params: &[SwarmParams],
+        resume: Vec<Option<SwarmState>>,
+    ) -> Result<Self, BackendError> {
+        let limits = backend.limits();
+        // A chunk's evaluation scratch per particle: a split evaluation's segment sums, a step
+        // response's samples.
+        let scratch_bytes = match objective {
+            KernelObjective::Network { data, .. } => data.len.div_ceil(SEGMENT) as u64 * 4,
+            KernelObjective::Pid(problem) => (problem.periods as u64 + 1) * 4,
         };
+        let plan = BatchPlan::new(params, objective.dims(), scratch_bytes, &limits)?;
+        let scorer = Scorer::prepare(backend, objective, &plan, &limits)?;
+        let (states, resumed) = starting_states(params, resume, plan.dims);
+        let host = control_words(&states, params, &resumed);
+        let shared = Shared::allocate(&backend.ctx, &plan, params, &states, &host);
+        let rows = Rows::of(&states);
+        let chunks = plan
+            .chunks()
+            .into_iter()
+            .map(|chunk| Chunk::bind(backend, &plan, &scorer, &shared, &rows, chunk))
+            .collect::<Result<Vec<_>, _>>()?;
+        let groups = Groups::bind(backend, &plan, &shared);
         let mut batch = Self {
             backend,
-            params: first.clone(),
-            sizes,
-            firsts,
-            dims,
+            particles_grid: plan.grid_of(plan.total),
+            gather_grid: plan.grid_of(params.len() * plan.dims),
+            blocks_grid: plan.grid_of_groups(plan.block_table.len()),
+            plan,
             chunks,
-            pbest_fitness,
-            control,
-            history,
-            inertia,
+            pbest_fitness: shared.pbest_fitness,
+            control: shared.control,
+            history: shared.history,
+            inertia: shared.inertia,
             groups,
-            particles_grid: grid((total as u32).div_ceil(64), max),
-            gather_grid: grid(((params.len() * dims) as u32).div_ceil(64), max),
-            blocks_grid: grid(blocks as u32, max),
             host,
         };
-        let mut encoder = ctx.device.create_command_encoder(&Default::default());
-        if resumed.iter().any(|r| !r) {
-            // Iteration 0 of the new swarms: evaluate; their personal bests are their positions.
-            {
-                let mut pass = encoder.begin_compute_pass(&Default::default());
-                batch.dispatch_eval(&mut pass);
-            }
-            for (k, _) in resumed.iter().enumerate().filter(|(_, r)| !**r) {
-                let (off, n) = ((batch.firsts[k] * 4) as u64, (batch.sizes[k] * 4) as u64);
-                encoder.copy_buffer_to_buffer(&fitness, off, &batch.pbest_fitness, off, n);
-            }
-            let mut pass = encoder.begin_compute_pass(&Default::default());
-            batch.dispatch_gbest(&mut pass, true);
-        }
-        {
-            // Resumed swarms too: their rows and ring neighbours are not on the device yet.
-            let mut pass = encoder.begin_compute_pass(&Default::default());
-            batch.dispatch_social(&mut pass);
-        }
-        batch.host = batch.read_control(encoder)?;
+        batch.initialise(&resumed, &shared.fitness)?;
         Ok(batch)
     }
 
+    /// Iteration 0 of the new swarms (evaluate; their personal bests are their positions; the
+    /// global bests), and every swarm's social inputs, since resumed swarms' rows and ring
+    /// neighbours are not on the device yet.
+    fn initialise(&mut self, resumed: &[bool], fitness: &wgpu::Buffer) -> Result<(), BackendError> {
+        let ctx = &self.backend.ctx;
+        let mut encoder = ctx.device.create_command_encoder(&Default::default());
+        if resumed.iter().any(|r| !r) {
+            {
+                let mut pass = encoder.begin_compute_pass(&Default::default());
+                self.dispatch_eval(&mut pass);
+            }
+            for (k, _) in resumed.iter().enumerate().filter(|(_, r)| !**r) {
+                let (off, n) = (
+                    (self.plan.firsts[k] * 4) as u64,
+                    (self.plan.sizes[k] * 4) as u64,
+                );
+                encoder.copy_buffer_to_buffer(fitness, off, &self.pbest_fitness, off, n);
+            }
+            let mut pass = encoder.begin_compute_pass(&Default::default());
+            self.dispatch_gbest(&mut pass, true);
+        }
+        {
+            let mut pass = encoder.begin_compute_pass(&Default::default());
+            self.dispatch_social(&mut pass);
+        }
+        self.host = self.read_control(encoder)?;
+        Ok(())
+    }
+
     fn total(&self) -> u32 {
-        self.sizes.iter().sum::<usize>() as u32
+        self.plan.sizes.iter().sum::<usize>() as u32
     }
 
     fn dispatch_eval(&self, pass: &mut wgpu::ComputePass<'_>) {
@@ -571,14 +582,14 @@ impl<'a> GpuBatch<'a> {
             &self.groups.gbest
         };
         pass.set_bind_group(0, group, &[]);
-        pass.dispatch_workgroups(self.sizes.len() as u32, 1, 1);
+        pass.dispatch_workgroups(self.plan.sizes.len() as u32, 1, 1);
     }
 
     /// What the next update reads of the other particles: the ring social bests, or (with
     /// several chunks) each swarm's global-best row.
     fn dispatch_social(&self, pass: &mut wgpu::ComputePass<'_>) {
         let k = &self.backend.kernels;
-        if matches!(self.params.topology, Topology::Ring { .. }) {
+        if matches!(self.plan.params.topology, Topology::Ring { .. }) {
             pass.set_pipeline(&k.ring_social);
             pass.set_bind_group(0, &self.groups.ring, &[]);
             let (x, y) = self.particles_grid;
@@ -618,7 +629,7 @@ impl<'a> GpuBatch<'a> {
         let out = read_back(
             &self.backend.ctx,
             encoder,
-            &[(&self.control, (self.sizes.len() * 16) as u64)],
+            &[(&self.control, (self.plan.sizes.len() * 16) as u64)],
         )?;
         Ok(bytemuck::pod_collect_to_vec(&out[0]))
     }
@@ -626,8 +637,9 @@ impl<'a> GpuBatch<'a> {
     fn swarm_finished(&self, k: usize) -> bool {
         let c = &self.host[k];
         c.done != 0
-            || c.iteration >= self.params.iterations
+            || c.iteration >= self.plan.params.iterations
             || self
+                .plan
                 .params
                 .target_fitness
                 .is_some_and(|t| c.gbest_fitness <= t)
@@ -644,19 +656,19 @@ impl ResidentBatch for GpuBatch<'_> {
     }
 
     fn finished(&self) -> bool {
-        (0..self.sizes.len()).all(|k| self.swarm_finished(k))
+        (0..self.plan.sizes.len()).all(|k| self.swarm_finished(k))
     }
 
     fn run(&mut self, max_iterations: u32) -> Result<Vec<Vec<f32>>, BackendError> {
         let starts: Vec<u32> = self.host.iter().map(|c| c.iteration).collect();
-        let lowest = (0..self.sizes.len())
+        let lowest = (0..self.plan.sizes.len())
             .filter(|&k| !self.swarm_finished(k))
             .map(|k| starts[k])
             .min();
         let Some(lowest) = lowest.filter(|_| max_iterations > 0) else {
-            return Ok(vec![Vec::new(); self.sizes.len()]);
+            return Ok(vec![Vec::new(); self.plan.sizes.len()]);
         };
-        let highest = (0..self.sizes.len())
+        let highest = (0..self.plan.sizes.len())
             .filter(|&k| !self.swarm_finished(k))
             .map(|k| starts[k])
             .max()
@@ -664,10 +676,11 @@ impl ResidentBatch for GpuBatch<'_> {
         // Every swarm's next k iterations must fit the inertia and history rings.
         let k = max_iterations
             .min(HISTORY_SLOTS - (highest - lowest))
-            .min(self.params.iterations - lowest);
+            .min(self.plan.params.iterations - lowest);
         let mut slots = vec![0.0f32; HISTORY_SLOTS as usize];
         for i in lowest + 1..=highest + k {
-            slots[(i % HISTORY_SLOTS) as usize] = self.params.inertia.at(i, self.params.iterations);
+            slots[(i % HISTORY_SLOTS) as usize] =
+                self.plan.params.inertia.at(i, self.plan.params.iterations);
         }
         let ctx = &self.backend.ctx;
         ctx.queue.write_buffer(&self.inertia, 0, bytes_of(&slots));
@@ -685,7 +698,7 @@ impl ResidentBatch for GpuBatch<'_> {
                 self.encode_iteration(&mut pass);
             }
         }
-        let n = self.sizes.len();
+        let n = self.plan.sizes.len();
         let out = read_back(
             ctx,
             encoder,
@@ -720,10 +733,10 @@ impl ResidentBatch for GpuBatch<'_> {
         let total = self.total() as usize;
         let mut copies: Vec<(&wgpu::Buffer, u64)> = vec![
             (&self.pbest_fitness, (total * 4) as u64),
-            (&self.control, (self.sizes.len() * 16) as u64),
+            (&self.control, (self.plan.sizes.len() * 16) as u64),
         ];
         for c in &self.chunks {
-            let bytes = (c.len * self.dims * 4) as u64;
+            let bytes = (c.len * self.plan.dims * 4) as u64;
             copies.extend([
                 (&c.positions, bytes),
                 (&c.velocities, bytes),
@@ -742,10 +755,10 @@ impl ResidentBatch for GpuBatch<'_> {
             vel.extend(floats(&arrays[1]));
             pb.extend(floats(&arrays[2]));
         }
-        let d = self.dims;
-        Ok((0..self.sizes.len())
+        let d = self.plan.dims;
+        Ok((0..self.plan.sizes.len())
             .map(|k| {
-                let (f, n) = (self.firsts[k], self.sizes[k]);
+                let (f, n) = (self.plan.firsts[k], self.plan.sizes[k]);
                 SwarmState {
                     iteration: control[k].iteration,
                     positions: pos[f * d..(f + n) * d].to_vec(),
