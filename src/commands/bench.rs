@@ -74,6 +74,31 @@ fn print_row(r: &BenchRow) {
 }
 
 /// Runs `psonn bench`: `--backend auto` measures the CPU and, where an adapter exists, the GPU;
+/// The backends `--backend` asks to measure: `auto` is the CPU and, when there is one, a GPU.
+fn measured_backends(args: &BenchArgs) -> Result<Vec<Box<dyn Backend>>, Error> {
+    let choice = BackendChoice::parse(&args.common.backend)?;
+    let options = args.common.backend_options(args.common.threads)?;
+    let mut owned: Vec<Box<dyn Backend>> = Vec::new();
+    if choice != BackendChoice::Gpu {
+        owned.push(Box::new(CpuBackend::new(options.threads)?));
+    }
+    if choice != BackendChoice::Cpu {
+        match backend::open_gpu(&options, false) {
+            Ok(g) => owned.push(Box::new(g)),
+            Err(e) if choice == BackendChoice::Auto => {
+                if !args.common.quiet {
+                    note!("notice: GPU not measured ({e})");
+                }
+            }
+            Err(e) => return Err(e.into()),
+        }
+    }
+    if owned.is_empty() {
+        return Err(ConfigError::new("backend", "nothing to measure").into());
+    }
+    Ok(owned)
+}
+
 /// `cpu` or `gpu` one of them. Writes `bench.json` into `--out`.
 pub fn run(args: BenchArgs) -> Result<(), Error> {
     let networks = if args.hidden.is_empty() {
@@ -98,26 +123,7 @@ pub fn run(args: BenchArgs) -> Result<(), Error> {
         numerics: net::parse_numerics(&args.numerics)?,
     };
     plan.validate()?;
-    let choice = BackendChoice::parse(&args.common.backend)?;
-    let options = args.common.backend_options(args.common.threads)?;
-    let mut owned: Vec<Box<dyn Backend>> = Vec::new();
-    if choice != BackendChoice::Gpu {
-        owned.push(Box::new(CpuBackend::new(options.threads)?));
-    }
-    if choice != BackendChoice::Cpu {
-        match backend::open_gpu(&options, false) {
-            Ok(g) => owned.push(Box::new(g)),
-            Err(e) if choice == BackendChoice::Auto => {
-                if !args.common.quiet {
-                    note!("notice: GPU not measured ({e})");
-                }
-            }
-            Err(e) => return Err(e.into()),
-        }
-    }
-    if owned.is_empty() {
-        return Err(ConfigError::new("backend", "nothing to measure").into());
-    }
+    let owned = measured_backends(&args)?;
     let backends: Vec<&dyn Backend> = owned.iter().map(|b| b.as_ref()).collect();
     let human = !args.common.json && !args.common.quiet;
     if human {

@@ -139,6 +139,68 @@ pub fn print_table(results: &[PressResult]) {
     }
 }
 
+/// One controller's time series (`press-<control>.csv`) and its position, velocity and current
+/// plots.
+fn write_run(out: &std::path::Path, r: &PressResult) -> Result<(), Error> {
+    let c = name(r.control);
+    let mut csv =
+        String::from("t,x_ref_mm,x_mm,v_ref_mm_s,v_mm_s,theta_ref,theta,current_a,voltage_v\n");
+    for s in &r.samples {
+        csv.push_str(&format!(
+            "{},{},{},{},{},{},{},{},{}\n",
+            s.t, s.x_ref, s.x, s.v_ref, s.v, s.theta_ref, s.theta, s.current, s.voltage
+        ));
+    }
+    write_atomic(&out.join(format!("press-{c}.csv")), csv.as_bytes())?;
+    let series = |f: fn(&psonn::plants::press::casff::PressSample) -> f64| {
+        r.samples.iter().map(|s| (s.t, f(s))).collect::<Vec<_>>()
+    };
+    let line = |name: &str, points| Series {
+        name: name.into(),
+        points,
+    };
+    let charts = [
+        (
+            "position",
+            "ram position",
+            "x [mm]",
+            vec![
+                line("reference", series(|s| s.x_ref)),
+                line("actual", series(|s| s.x)),
+            ],
+        ),
+        (
+            "velocity",
+            "ram velocity",
+            "v [mm/s]",
+            vec![
+                line("reference", series(|s| s.v_ref)),
+                line("actual", series(|s| s.v)),
+            ],
+        ),
+        (
+            "current",
+            "motor current",
+            "i [A]",
+            vec![line("current", series(|s| s.current))],
+        ),
+    ];
+    for (stem, title, unit, lines) in charts {
+        let t = format!("servo press, {c}: {title}");
+        plot::write(
+            &out.join(format!("{stem}-{c}")),
+            &Chart {
+                title: &t,
+                x_label: "t [s]",
+                y_label: unit,
+                series: &lines,
+                log_y: false,
+            },
+        )?;
+    }
+    Ok(())
+}
+
 /// Runs `psonn simulate press`.
 pub fn run(args: PressArgs) -> Result<(), Error> {
     let (motion, press) = args.motion.setup()?;
@@ -178,70 +240,7 @@ pub fn run(args: PressArgs) -> Result<(), Error> {
         .collect();
     let out = create_dir(&args.common.out_dir("runs/simulate-press"))?;
     for r in &results {
-        let c = name(r.control);
-        let mut csv =
-            String::from("t,x_ref_mm,x_mm,v_ref_mm_s,v_mm_s,theta_ref,theta,current_a,voltage_v\n");
-        for s in &r.samples {
-            csv.push_str(&format!(
-                "{},{},{},{},{},{},{},{},{}\n",
-                s.t, s.x_ref, s.x, s.v_ref, s.v, s.theta_ref, s.theta, s.current, s.voltage
-            ));
-        }
-        write_atomic(&out.join(format!("press-{c}.csv")), csv.as_bytes())?;
-        let series = |f: fn(&psonn::plants::press::casff::PressSample) -> f64| {
-            r.samples.iter().map(|s| (s.t, f(s))).collect::<Vec<_>>()
-        };
-        for (stem, title, unit, reference, actual) in [
-            (
-                "position",
-                "ram position",
-                "x [mm]",
-                series(|s| s.x_ref),
-                series(|s| s.x),
-            ),
-            (
-                "velocity",
-                "ram velocity",
-                "v [mm/s]",
-                series(|s| s.v_ref),
-                series(|s| s.v),
-            ),
-        ] {
-            let t = format!("servo press, {c}: {title}");
-            plot::write(
-                &out.join(format!("{stem}-{c}")),
-                &Chart {
-                    title: &t,
-                    x_label: "t [s]",
-                    y_label: unit,
-                    series: &[
-                        Series {
-                            name: "reference".into(),
-                            points: reference,
-                        },
-                        Series {
-                            name: "actual".into(),
-                            points: actual,
-                        },
-                    ],
-                    log_y: false,
-                },
-            )?;
-        }
-        let t = format!("servo press, {c}: motor current");
-        plot::write(
-            &out.join(format!("current-{c}")),
-            &Chart {
-                title: &t,
-                x_label: "t [s]",
-                y_label: "i [A]",
-                series: &[Series {
-                    name: "current".into(),
-                    points: series(|s| s.current),
-                }],
-                log_y: false,
-            },
-        )?;
+        write_run(&out, r)?;
     }
     write_atomic(&out.join("summary.json"), json(&results)?.as_bytes())?;
     if args.common.json {

@@ -4,7 +4,7 @@ use clap::{Args, Subcommand};
 use serde::Serialize;
 
 use psonn::data::builtin::{self, Builtin};
-use psonn::plants::hydraulic::recording::{record, tracking_error, RecordingConfig};
+use psonn::plants::hydraulic::recording::{record, tracking_error, Recording, RecordingConfig};
 use psonn::plants::hydraulic::trajectory::Trajectory;
 use psonn::report::output::{create_dir, json, write_atomic};
 use psonn::Error;
@@ -55,15 +55,12 @@ struct SimulateSummary {
     max_load_pressure_pa: f64,
 }
 
-/// Runs `psonn simulate`.
-pub fn run(command: SimulateCommand) -> Result<(), Error> {
-    let args = match command {
-        SimulateCommand::Hydraulic(args) => args,
-        SimulateCommand::Press(args) => return super::press::run(args),
-    };
-    let (name, trajectory, default_samples) = match args.trajectory.as_str() {
+/// The trajectory named on the command line (a built-in one or a waypoint file), its name and
+/// its default sample count (one every 0.1 s).
+fn trajectory_of(arg: &str) -> Result<(String, Trajectory, usize), Error> {
+    Ok(match arg {
         "arbitrary" | "circle" => {
-            let b = Builtin::parse(&args.trajectory)?;
+            let b = Builtin::parse(arg)?;
             (b.name().to_string(), b.trajectory(), b.samples())
         }
         path => {
@@ -78,16 +75,11 @@ pub fn run(command: SimulateCommand) -> Result<(), Error> {
                 (span / 0.1).floor() as usize + 1,
             )
         }
-    };
-    let mut cfg = RecordingConfig::new(
-        trajectory,
-        args.samples.unwrap_or(default_samples),
-        args.common.seed_or(builtin::DATA_SEED),
-    );
-    cfg.noise_theta_deg = args.noise_theta_deg;
-    cfg.noise_l_mm = args.noise_l_mm;
-    cfg.validate()?;
-    let recording = record(&cfg);
+    })
+}
+
+/// The recording as CSV: physical columns, the normalised ones, the interleaved split.
+fn recording_csv(recording: &Recording) -> String {
     let mut csv = String::from("k,t,theta2_ref,l2_ref,theta2,l2,in1,in2,out1,out2,split\n");
     let [(_, t_lo, t_hi), (_, l_lo, l_hi), ..] = builtin::ranges();
     let n_theta = |v: f64| (v - t_lo) / (t_hi - t_lo);
@@ -108,6 +100,26 @@ pub fn run(command: SimulateCommand) -> Result<(), Error> {
             if s.k % 2 == 0 { "train" } else { "test" }
         ));
     }
+    csv
+}
+
+/// Runs `psonn simulate`.
+pub fn run(command: SimulateCommand) -> Result<(), Error> {
+    let args = match command {
+        SimulateCommand::Hydraulic(args) => args,
+        SimulateCommand::Press(args) => return super::press::run(args),
+    };
+    let (name, trajectory, default_samples) = trajectory_of(&args.trajectory)?;
+    let mut cfg = RecordingConfig::new(
+        trajectory,
+        args.samples.unwrap_or(default_samples),
+        args.common.seed_or(builtin::DATA_SEED),
+    );
+    cfg.noise_theta_deg = args.noise_theta_deg;
+    cfg.noise_l_mm = args.noise_l_mm;
+    cfg.validate()?;
+    let recording = record(&cfg);
+    let csv = recording_csv(&recording);
     let out = create_dir(&args.common.out_dir("runs/simulate"))?;
     let file = out.join(format!("{name}.csv"));
     write_atomic(&file, csv.as_bytes())?;

@@ -136,8 +136,8 @@ impl TrainArgs {
             .unwrap_or_else(|| PathBuf::from("runs/train"))
     }
 
-    /// The library job these flags describe (every value checked by the library).
-    pub fn job(&self) -> Result<TrainJob, Error> {
+    /// Where the data come from and how they are read: columns, ranges, split.
+    fn data_spec(&self) -> Result<(DataSource, DatasetSpec), Error> {
         let (source, mut spec) = match &self.data {
             None => {
                 let mut spec = builtin::spec();
@@ -180,6 +180,11 @@ impl TrainArgs {
                     .iter()
                     .any(|r| r.starts_with(&format!("{name}=")))
         });
+        Ok((source, spec))
+    }
+
+    /// The swarm's settings.
+    fn pso(&self) -> Result<PsoConfig, Error> {
         let topology = match self.topology.as_str() {
             "global" => TopologyConfig::Global,
             "ring" => TopologyConfig::Ring {
@@ -193,7 +198,7 @@ impl TrainArgs {
                 .into())
             }
         };
-        let pso = PsoConfig {
+        Ok(PsoConfig {
             particles: self.particles,
             iterations: self.iterations,
             inertia: InertiaConfig::parse(&self.inertia)?,
@@ -208,7 +213,13 @@ impl TrainArgs {
             init_range: parse_interval("init-range", &self.init_range)?,
             topology,
             target_error: self.target_error,
-        };
+        })
+    }
+
+    /// The library job these flags describe (every value checked by the library).
+    pub fn job(&self) -> Result<TrainJob, Error> {
+        let (source, spec) = self.data_spec()?;
+        let pso = self.pso()?;
         let bp = BpConfig {
             epochs: self.iterations,
             learning_rate: self.learning_rate,

@@ -257,6 +257,70 @@ pub struct ScaraTuned {
     pub summary: Vec<serde_json::Value>,
 }
 
+/// One joint's convergence curve and step response (PSO-PID beside the hand-tuned gains).
+fn write_joint_plots(
+    out: &std::path::Path,
+    r: &JointTuning,
+    step: f64,
+    coupled: bool,
+) -> Result<(), Error> {
+    let j = r.joint;
+    let curve: Vec<(f64, f64)> = r
+        .history
+        .iter()
+        .enumerate()
+        .map(|(i, &w)| (i as f64, w))
+        .collect();
+    let title = format!("SCARA joint {j}: PSO-PID global best W(K)");
+    plot::write(
+        &out.join(format!("convergence-joint{j}")),
+        &Chart {
+            title: &title,
+            x_label: "iteration",
+            y_label: "W(K)",
+            series: &[Series {
+                name: "PSO gbest".into(),
+                points: curve,
+            }],
+            log_y: true,
+        },
+    )?;
+    let reference: Vec<(f64, f64)> = r.response.iter().map(|&(t, _, _)| (t, step)).collect();
+    let series = [
+        Series {
+            name: "reference".into(),
+            points: reference,
+        },
+        Series {
+            name: format!(
+                "PSO-PID ({:.1}, {:.1}, {:.2})",
+                r.gains[0], r.gains[1], r.gains[2]
+            ),
+            points: r.response.iter().map(|&(t, q, _)| (t, q)).collect(),
+        },
+        Series {
+            name: format!(
+                "hand-tuned ({}, {}, {})",
+                r.baseline_gains[0], r.baseline_gains[1], r.baseline_gains[2]
+            ),
+            points: r.response.iter().map(|&(t, _, q)| (t, q)).collect(),
+        },
+    ];
+    let model = if coupled { "coupled" } else { "decoupled" };
+    let title = format!("SCARA joint {j}: step response ({model} model)");
+    plot::write(
+        &out.join(format!("step-joint{j}")),
+        &Chart {
+            title: &title,
+            x_label: "t [s]",
+            y_label: "q [rad]",
+            series: &series,
+            log_y: false,
+        },
+    )?;
+    Ok(())
+}
+
 /// Tunes the SCARA joints in the session; writes the pictures and `summary.json`.
 pub fn execute_scara(args: &ScaraArgs, session: &Session) -> Result<ScaraTuned, Error> {
     let mut cfg = args.config()?;
@@ -273,61 +337,7 @@ pub fn execute_scara(args: &ScaraArgs, session: &Session) -> Result<ScaraTuned, 
     })?;
     let out = create_dir(&session.out)?;
     for r in &results {
-        let j = r.joint;
-        let curve: Vec<(f64, f64)> = r
-            .history
-            .iter()
-            .enumerate()
-            .map(|(i, &w)| (i as f64, w))
-            .collect();
-        let title = format!("SCARA joint {j}: PSO-PID global best W(K)");
-        plot::write(
-            &out.join(format!("convergence-joint{j}")),
-            &Chart {
-                title: &title,
-                x_label: "iteration",
-                y_label: "W(K)",
-                series: &[Series {
-                    name: "PSO gbest".into(),
-                    points: curve,
-                }],
-                log_y: true,
-            },
-        )?;
-        let reference: Vec<(f64, f64)> =
-            r.response.iter().map(|&(t, _, _)| (t, cfg.step)).collect();
-        let series = [
-            Series {
-                name: "reference".into(),
-                points: reference,
-            },
-            Series {
-                name: format!(
-                    "PSO-PID ({:.1}, {:.1}, {:.2})",
-                    r.gains[0], r.gains[1], r.gains[2]
-                ),
-                points: r.response.iter().map(|&(t, q, _)| (t, q)).collect(),
-            },
-            Series {
-                name: format!(
-                    "hand-tuned ({}, {}, {})",
-                    r.baseline_gains[0], r.baseline_gains[1], r.baseline_gains[2]
-                ),
-                points: r.response.iter().map(|&(t, _, q)| (t, q)).collect(),
-            },
-        ];
-        let model = if cfg.coupled { "coupled" } else { "decoupled" };
-        let title = format!("SCARA joint {j}: step response ({model} model)");
-        plot::write(
-            &out.join(format!("step-joint{j}")),
-            &Chart {
-                title: &title,
-                x_label: "t [s]",
-                y_label: "q [rad]",
-                series: &series,
-                log_y: false,
-            },
-        )?;
+        write_joint_plots(&out, r, cfg.step, cfg.coupled)?;
     }
     let summary: Vec<serde_json::Value> = results
         .iter()

@@ -503,38 +503,11 @@ impl TrainJob {
         evaluations: u64,
         wall: f64,
     ) -> Result<TrainResult, Error> {
-        let Prepared {
-            data,
-            layout,
-            table,
-            series,
-        } = prepared;
+        let Prepared { data, layout, .. } = prepared;
         let iterations = (convergence.len() - 1) as u32;
         let forward_passes = evaluations * data.train.len as u64;
-        let part = |s: &Samples| -> PartMetrics {
-            let blocks = crate::backend::cpu::blocks(layout, s);
-            let pred = psonn_fallback::mlp_eval::predict(layout, &weights, &blocks);
-            let m = Metrics::of(&pred, &s.y, layout.outputs());
-            PartMetrics {
-                samples: s.len,
-                e_t: m.e_t,
-                outputs: data
-                    .outputs
-                    .iter()
-                    .zip(m.mse.iter().zip(&m.correction_rate))
-                    .map(|(c, (&mse, &cr))| OutputMetrics {
-                        output: c.name.clone(),
-                        mse,
-                        correction_rate: cr,
-                    })
-                    .collect(),
-            }
-        };
+        let part = |s: &Samples| part_metrics(layout, &weights, s, &data.outputs);
         let output_activation = net::output_activation_name(self.output).to_string();
-        let method_name = match self.method {
-            Method::Pso => "pso",
-            Method::Bp => "bp",
-        };
         let summary = Summary {
             psonn_version: env!("CARGO_PKG_VERSION").to_string(),
             method: self.method,
@@ -568,42 +541,67 @@ impl TrainJob {
             },
         };
         let narx = match &self.lags {
-            Some(lags) => {
-                let is_train = crate::data::dataset::split_rows(series, self.spec.split)?;
-                let score: Vec<bool> = is_train.iter().map(|t| !t).collect();
-                let arx = Arx::fit(
-                    &data.train.x,
-                    &data.train.y,
-                    layout.inputs(),
-                    layout.outputs(),
-                )?;
-                let net = NetPredictor {
-                    layout,
-                    weights: &weights,
-                };
-                let series = narx::Series {
-                    table,
-                    spec: &self.spec,
-                    lags,
-                    inputs: &data.inputs,
-                    outputs: &data.outputs,
-                };
-                let eval = |m: &dyn narx::Predictor| narx::evaluate(m, &series, &score);
-                Some(NarxReport {
-                    lags: *lags,
-                    network: eval(&net),
-                    arx: eval(&arx),
-                })
-            }
+            Some(lags) => Some(self.narx_report(prepared, lags, &weights)?),
             None => None,
         };
         let summary = Summary { narx, ..summary };
-        let model = Model {
+        let model = self.model(data, weights);
+        Ok(TrainResult {
+            model,
+            convergence,
+            summary,
+        })
+    }
+
+    /// The NARX fits (one step and free run) of the network and of ARX on the test rows.
+    fn narx_report(
+        &self,
+        prepared: &Prepared,
+        lags: &Lags,
+        weights: &[f32],
+    ) -> Result<NarxReport, Error> {
+        let Prepared {
+            data,
+            layout,
+            table,
+            series,
+        } = prepared;
+        let is_train = crate::data::dataset::split_rows(series, self.spec.split)?;
+        let score: Vec<bool> = is_train.iter().map(|t| !t).collect();
+        let arx = Arx::fit(
+            &data.train.x,
+            &data.train.y,
+            layout.inputs(),
+            layout.outputs(),
+        )?;
+        let net = NetPredictor { layout, weights };
+        let series = narx::Series {
+            table,
+            spec: &self.spec,
+            lags,
+            inputs: &data.inputs,
+            outputs: &data.outputs,
+        };
+        let eval = |m: &dyn narx::Predictor| narx::evaluate(m, &series, &score);
+        Ok(NarxReport {
+            lags: *lags,
+            network: eval(&net),
+            arx: eval(&arx),
+        })
+    }
+
+    /// `model.json` of trained `weights`.
+    fn model(&self, data: &Dataset, weights: Vec<f32>) -> Model {
+        Model {
             format: MODEL_FORMAT.to_string(),
-            method: method_name.to_string(),
+            method: match self.method {
+                Method::Pso => "pso",
+                Method::Bp => "bp",
+            }
+            .to_string(),
             layers: self.layers.clone(),
             gain: self.gain,
-            output_activation,
+            output_activation: net::output_activation_name(self.output).to_string(),
             numerics: self.numerics.name().to_string(),
             inputs: data.inputs.clone(),
             outputs: data.outputs.clone(),
@@ -612,12 +610,7 @@ impl TrainJob {
                 lags,
                 inputs: self.spec.inputs.clone(),
             }),
-        };
-        Ok(TrainResult {
-            model,
-            convergence,
-            summary,
-        })
+        }
     }
 
     /// Iterations per backend call: often enough for a live progress bar and the target check.
@@ -710,6 +703,31 @@ pub fn initial_best(
         resume: None,
     })?;
     Ok(swarm.state()?.gbest_position(layout.params()).to_vec())
+}
+
+/// E_T, MSE and CR per output of `weights` on `samples`.
+fn part_metrics(
+    layout: &MlpLayout,
+    weights: &[f32],
+    samples: &Samples,
+    outputs: &[Column],
+) -> PartMetrics {
+    let blocks = crate::backend::cpu::blocks(layout, samples);
+    let pred = psonn_fallback::mlp_eval::predict(layout, weights, &blocks);
+    let m = Metrics::of(&pred, &samples.y, layout.outputs());
+    PartMetrics {
+        samples: samples.len,
+        e_t: m.e_t,
+        outputs: outputs
+            .iter()
+            .zip(m.mse.iter().zip(&m.correction_rate))
+            .map(|(c, (&mse, &cr))| OutputMetrics {
+                output: c.name.clone(),
+                mse,
+                correction_rate: cr,
+            })
+            .collect(),
+    }
 }
 
 /// A training's checkpoint file in its folder.

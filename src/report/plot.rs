@@ -186,6 +186,9 @@ fn image_png(rgb: &[u8], w: u32, h: u32, out: &mut Vec<u8>) -> Result<(), String
 
 /// A heatmap of `values[row][column]` (None: no data), rows `y_labels`, columns `x_labels`, as
 /// `<stem>.svg` and `<stem>.png`; darker is larger, each cell labelled with its value.
+///
+/// One drawing in plotters' builder style, for both back ends in one closure: split, it would
+/// pass the chart's coordinate system and style between functions for no gain in clarity.
 pub fn heatmap(
     stem: &Path,
     title: &str,

@@ -150,26 +150,59 @@ impl ServeArgs {
 /// How long a shutdown waits for running jobs to reach a check and go back to the queue.
 const SHUTDOWN_WAIT: std::time::Duration = std::time::Duration::from_secs(60);
 
+impl ServeArgs {
+    /// The address, token and data folder of the flags, checked.
+    fn settings(&self) -> Result<(SocketAddr, Option<String>, PathBuf), Error> {
+        if self.common.seed.is_some() {
+            return Err(
+                ConfigError::new("seed", "each job takes its seed from its request").into(),
+            );
+        }
+        let addr = self.listen()?;
+        let token = self.token(addr)?;
+        if self.max_body < 1024 {
+            return Err(ConfigError::new(
+                "max-body",
+                format!("must be at least 1024 bytes, got {}", self.max_body),
+            )
+            .into());
+        }
+        let data_dir = self
+            .data_dir
+            .clone()
+            .or_else(|| self.common.out.clone())
+            .unwrap_or_else(|| PathBuf::from("psonn-data"));
+        Ok((addr, token, data_dir))
+    }
+}
+
+/// The first line: where the service listens, on what, with how many workers.
+fn announce(
+    args: &ServeArgs,
+    bound: SocketAddr,
+    info: &psonn::backend::BackendInfo,
+    workers: usize,
+    data_dir: &std::path::Path,
+) {
+    if args.common.json {
+        say!(
+            "{}",
+            serde_json::json!({"listen": format!("http://{bound}"), "backend": info, "workers": workers, "data_dir": data_dir})
+        );
+    } else {
+        say!(
+            "psonn serve: listening on http://{bound} ({}, {} worker(s), data in {})",
+            info.name,
+            workers,
+            data_dir.display()
+        );
+    }
+}
+
 /// Runs `psonn serve` until SIGINT or SIGTERM; running jobs then stop at their next check
 /// (a train job leaving a checkpoint) and resume at the next start.
 pub fn run(args: ServeArgs) -> Result<(), Error> {
-    if args.common.seed.is_some() {
-        return Err(ConfigError::new("seed", "each job takes its seed from its request").into());
-    }
-    let addr = args.listen()?;
-    let token = args.token(addr)?;
-    if args.max_body < 1024 {
-        return Err(ConfigError::new(
-            "max-body",
-            format!("must be at least 1024 bytes, got {}", args.max_body),
-        )
-        .into());
-    }
-    let data_dir = args
-        .data_dir
-        .clone()
-        .or_else(|| args.common.out.clone())
-        .unwrap_or_else(|| PathBuf::from("psonn-data"));
+    let (addr, token, data_dir) = args.settings()?;
     psonn::report::output::create_dir(&data_dir)?;
     let store = Store::open(&data_dir).map_err(|e| Error::Output {
         path: data_dir.join("psonn.sqlite"),
@@ -200,20 +233,7 @@ pub fn run(args: ServeArgs) -> Result<(), Error> {
     let bound = listener
         .local_addr()
         .map_err(|e| ConfigError::new("listen", format!("{addr}: {e}")))?;
-    let info = backends[0].info();
-    if args.common.json {
-        say!(
-            "{}",
-            serde_json::json!({"listen": format!("http://{bound}"), "backend": info, "workers": backends.len(), "data_dir": data_dir})
-        );
-    } else {
-        say!(
-            "psonn serve: listening on http://{bound} ({}, {} worker(s), data in {})",
-            info.name,
-            backends.len(),
-            data_dir.display()
-        );
-    }
+    announce(&args, bound, &backends[0].info(), backends.len(), &data_dir);
     let served = std::thread::scope(|scope| {
         for backend in &backends {
             let shared = &shared;

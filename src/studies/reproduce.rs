@@ -316,6 +316,16 @@ fn pm(s: Stat, digits: usize) -> String {
 /// `report.md`.
 pub fn report(cfg: &ReproduceConfig, summaries: &[ExperimentSummary], backend: &str) -> String {
     let mut r = String::new();
+    report_intro(&mut r, cfg, backend);
+    table_2(&mut r, summaries);
+    error_table(&mut r, summaries);
+    control_table(&mut r, summaries);
+    figures(&mut r, summaries);
+    r
+}
+
+/// The report's heading and the set-up it ran.
+fn report_intro(r: &mut String, cfg: &ReproduceConfig, backend: &str) {
     let _ = writeln!(r, "# PSO-NN vs BP-NN on the simulated ARTISAN robot\n");
     let _ = writeln!(
         r,
@@ -342,6 +352,10 @@ from the best particle of the same initial swarm. Seeds 1…{}; mean ± std over
         },
         cfg.seeds
     );
+}
+
+/// Table 2: test correction rates per output, psonn's beside the paper's.
+fn table_2(r: &mut String, summaries: &[ExperimentSummary]) {
     let _ = writeln!(r, "## Table 2: test correction rates [%]\n");
     let _ = writeln!(
         r,
@@ -361,6 +375,10 @@ from the best particle of the same initial swarm. Seeds 1…{}; mean ± std over
         }
     }
     let _ = writeln!(r, "\nThe paper's Table 2 values are not in psonn's design notes, so they are not quoted here (n/a).\n");
+}
+
+/// E_T after the run, and the iteration from which PSO-NN stays below BP-NN.
+fn error_table(r: &mut String, summaries: &[ExperimentSummary]) {
     let _ = writeln!(r, "## Training error E_T after the run\n");
     let _ = writeln!(r, "| experiment | PSO-NN | BP-NN | PSO-NN lower in | PSO-NN stays below BP-NN from iteration (per seed) |");
     let _ = writeln!(r, "|---|---|---|---|---|");
@@ -385,6 +403,10 @@ from the best particle of the same initial swarm. Seeds 1…{}; mean ± std over
         r,
         "| paper | {PAPER_PSO_E_T} | {PAPER_BP_E_T} | | {PAPER_CROSSING} |\n"
     );
+}
+
+/// The controller trained on the identified model, in closed loop on the simulator.
+fn control_table(r: &mut String, summaries: &[ExperimentSummary]) {
     let _ = writeln!(
         r,
         "## Control: a PSO-trained correction on the identified model (the paper's Figure 2)\n"
@@ -413,6 +435,10 @@ then commanded c(t) instead of r(t). Tracking error of the noise-free response a
         }
     }
     let _ = writeln!(r, "\nThe correction is static, like the model: it can remove the static part of the error (droop, gain), not the loops' lag.\n");
+}
+
+/// Links to Figures 7–9 of seed 1.
+fn figures(r: &mut String, summaries: &[ExperimentSummary]) {
     let _ = writeln!(r, "## Figures (seed 1)\n");
     for s in summaries {
         let e = &s.experiment;
@@ -421,7 +447,6 @@ then commanded c(t) instead of r(t). Tracking error of the noise-free response a
             "* {e}: ![Figure 7](fig7-{e}.svg) ![Figure 8](fig8-{e}.svg) ![Figure 9](fig9-{e}.svg)"
         );
     }
-    r
 }
 
 /// Runs everything and writes `report.md`, `summary.json` and the figures into `dir`.

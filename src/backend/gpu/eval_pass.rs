@@ -43,6 +43,9 @@ pub struct EvalPass {
 
 impl EvalPass {
     /// The evaluation of `particles` particles of `layout` on `samples` samples in `shape`.
+    ///
+    /// One function, one match arm per kernel shape (its scratch buffers and its one or two
+    /// dispatches), so the four shapes' dispatches read side by side.
     pub fn new(
         backend: &GpuBackend,
         shape: EvalShape,

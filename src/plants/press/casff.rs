@@ -119,6 +119,10 @@ pub struct PressResult {
 }
 
 /// Runs the press under `run` and measures it.
+///
+/// One multi-rate loop (RK4 steps, the controller at its period, the recorder at its own, the
+/// measures accumulated on the way, `docs/plants.md` §0.1 and §4.4): its integer step counters
+/// and the controller's state are shared by every part, so it stays one function.
 pub fn simulate(p: &PressParams, run: &PressRun) -> PressResult {
     let g = run.gains;
     let ff = run.control == Control::Casff;
