@@ -137,6 +137,21 @@ fn random_case(
     (data, positions)
 }
 
+/// The fitness of `positions` of `net` on `data` on the CPU and on the GPU.
+fn on_both(
+    cpu: &CpuBackend,
+    g: &GpuBackend,
+    net: &MlpLayout,
+    data: &Samples,
+    positions: &[f32],
+) -> (Vec<f32>, Vec<f32>) {
+    let objective = Objective::network(net, data);
+    (
+        cpu.evaluate(&objective, positions).unwrap(),
+        g.evaluate(&objective, positions).unwrap(),
+    )
+}
+
 fn layout(layers: &[usize], gain: f32, output: OutputActivation) -> MlpLayout {
     net::layout(layers, gain, output).unwrap()
 }
@@ -181,12 +196,7 @@ fn fitness_agrees_for_random_networks_gains_and_sizes() {
     for &(layers, gain, output, samples, particles, scale) in CASES {
         let net = layout(layers, gain, output);
         let (data, positions) = random_case(&mut rng, layers, samples, particles, scale);
-        let c = cpu
-            .evaluate(&Objective::network(&net, &data), &positions)
-            .unwrap();
-        let d = g
-            .evaluate(&Objective::network(&net, &data), &positions)
-            .unwrap();
+        let (c, d) = on_both(&cpu, &g, &net, &data, &positions);
         assert_fitness_agrees(
             &g,
             &c,
@@ -490,12 +500,7 @@ fn layers_of_every_width_the_cpu_takes_agree() {
         }
         let net = layout(layers, 1.0, OutputActivation::Sigmoid);
         let (data, positions) = random_case(&mut rng, layers, samples, 3, 2.0);
-        let c = cpu
-            .evaluate(&Objective::network(&net, &data), &positions)
-            .unwrap();
-        let d = g
-            .evaluate(&Objective::network(&net, &data), &positions)
-            .unwrap();
+        let (c, d) = on_both(&cpu, &g, &net, &data, &positions);
         assert_fitness_agrees(&g, &c, &d, &format!("{layers:?}"));
     }
 }
@@ -778,12 +783,7 @@ fn a_data_set_too_long_for_one_workgroup_on_lavapipe_is_split_and_agrees() {
         "{e}"
     );
     let cpu = CpuBackend::new(2).unwrap();
-    let c = cpu
-        .evaluate(&Objective::network(&net, &data), &positions)
-        .unwrap();
-    let d = g
-        .evaluate(&Objective::network(&net, &data), &positions)
-        .unwrap();
+    let (c, d) = on_both(&cpu, &g, &net, &data, &positions);
     assert_eq!(bits(&c), bits(&d));
 }
 
@@ -827,12 +827,7 @@ fn fast_numerics_stay_within_their_bound_on_cpu_and_gpu() {
             let e = cpu
                 .evaluate(&Objective::network(&exact, &data), &positions)
                 .unwrap();
-            let c = cpu
-                .evaluate(&Objective::network(&fast, &data), &positions)
-                .unwrap();
-            let d = g
-                .evaluate(&Objective::network(&fast, &data), &positions)
-                .unwrap();
+            let (c, d) = on_both(&cpu, &g, &fast, &data, &positions);
             assert_within_fast_bound(&e, &c, terms, &format!("cpu fast vs exact, {what}"));
             assert_within_fast_bound(&c, &d, terms, &format!("gpu fast vs cpu fast, {what}"));
         }
