@@ -6,8 +6,9 @@
 //!
 //! A tour, one folder a concept:
 //! * [`net`]: the network layout and the order of its parameters in a particle (eqs. 3–4);
-//! * [`data`]: CSV tables, the built-in data sets, normalisation (eq. 8), the split;
-//! * [`plants`]: the simulated plants (the hydraulic robot, the SCARA arm, the servo press);
+//! * [`data`]: CSV tables, normalisation (eq. 8), the split;
+//! * [`plants`]: the simulated plants (the hydraulic robot, whose recordings are the built-in
+//!   data sets, the SCARA arm, the servo press);
 //! * [`backend`]: the seam. A [`backend::Backend`] holds swarms resident on an
 //!   [`backend::Objective`] and runs k iterations at a time; the CPU backend is `psonn-fallback`,
 //!   the twin of every shader, and the GPU backend runs the WGSL kernels;
@@ -20,7 +21,7 @@
 //!
 //! ```
 //! use psonn::backend::{cpu::CpuBackend, Backend};
-//! use psonn::data::builtin::Builtin;
+//! use psonn::plants::hydraulic::datasets::Builtin;
 //! use psonn::jobs::train::{Method, TrainJob};
 //! # fn main() -> Result<(), psonn::Error> {
 //! let mut job = TrainJob::paper(Builtin::Arbitrary, Method::Pso, 7);

@@ -2,10 +2,10 @@
 
 use psonn::backend::cpu::CpuBackend;
 use psonn::backend::{Backend, Objective, SwarmJob};
-use psonn::data::builtin::Builtin;
 use psonn::jobs::train::{Method, TrainJob};
 use psonn::net::Numerics;
 use psonn::optim::{PsoConfig, TopologyConfig};
+use psonn::plants::hydraulic::datasets::Builtin;
 use psonn_fallback::{CpuSwarm, Objective as HostObjective};
 
 struct Sphere(usize);

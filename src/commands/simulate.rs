@@ -3,7 +3,7 @@
 use clap::{Args, Subcommand};
 use serde::Serialize;
 
-use psonn::data::builtin::{self, Builtin};
+use psonn::plants::hydraulic::datasets::{self, Builtin};
 use psonn::plants::hydraulic::recording::{record, tracking_error, Recording, RecordingConfig};
 use psonn::plants::hydraulic::trajectory::Trajectory;
 use psonn::report::output::{create_dir, json, write_atomic};
@@ -81,7 +81,7 @@ fn trajectory_of(arg: &str) -> Result<(String, Trajectory, usize), Error> {
 /// The recording as CSV: physical columns, the normalised ones, the interleaved split.
 fn recording_csv(recording: &Recording) -> String {
     let mut csv = String::from("k,t,theta2_ref,l2_ref,theta2,l2,in1,in2,out1,out2,split\n");
-    let [(_, t_lo, t_hi), (_, l_lo, l_hi), ..] = builtin::ranges();
+    let [(_, t_lo, t_hi), (_, l_lo, l_hi), ..] = datasets::ranges();
     let n_theta = |v: f64| (v - t_lo) / (t_hi - t_lo);
     let n_l = |v: f64| (v - l_lo) / (l_hi - l_lo);
     for s in &recording.samples {
@@ -113,7 +113,7 @@ pub fn run(command: SimulateCommand) -> Result<(), Error> {
     let mut cfg = RecordingConfig::new(
         trajectory,
         args.samples.unwrap_or(default_samples),
-        args.common.seed_or(builtin::DATA_SEED),
+        args.common.seed_or(datasets::DATA_SEED),
     );
     cfg.noise_theta_deg = args.noise_theta_deg;
     cfg.noise_l_mm = args.noise_l_mm;

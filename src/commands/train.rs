@@ -4,13 +4,13 @@ use std::path::PathBuf;
 
 use clap::Args;
 
-use psonn::data::builtin::{self, Builtin};
 use psonn::data::normalise::parse_named_range;
 use psonn::data::{DatasetSpec, Split};
 use psonn::identification::narx::Lags;
 use psonn::jobs::train::{DataSource, Method, RunControl, RunOutcome, TrainJob, TrainResult};
 use psonn::optim::pso::parse_interval;
 use psonn::optim::{BpConfig, BpMode, InertiaConfig, PsoConfig, TopologyConfig};
+use psonn::plants::hydraulic::datasets::{self, Builtin};
 use psonn::{net, ConfigError, Error};
 
 use psonn::optim::stop::StopSignal;
@@ -140,7 +140,7 @@ impl TrainArgs {
     fn data_spec(&self) -> Result<(DataSource, DatasetSpec), Error> {
         let (source, mut spec) = match &self.data {
             None => {
-                let mut spec = builtin::spec();
+                let mut spec = datasets::spec();
                 if !self.inputs.is_empty() {
                     spec.inputs = self.inputs.clone();
                 }

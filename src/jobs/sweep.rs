@@ -14,13 +14,13 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use crate::backend::Backend;
-use crate::data::builtin::{self, Builtin};
 use crate::data::{DatasetSpec, Split};
 use crate::error::{ConfigError, DataError, Error};
 use crate::jobs::train::{DataSource, Method, RunControl, TrainJob};
 use crate::net::OutputActivation;
 use crate::optim::stop::StopSignal;
 use crate::optim::{BpConfig, PsoConfig};
+use crate::plants::hydraulic::datasets::{self, Builtin};
 use crate::report::output::{create_dir, json, write_atomic};
 
 /// The grid, as a TOML file or flags give it.
@@ -234,7 +234,7 @@ impl SweepPlan {
         let (source, spec) = match cell.dataset.as_str() {
             "arbitrary" | "circle" => (
                 DataSource::Builtin(Builtin::parse(&cell.dataset)?),
-                builtin::spec(),
+                datasets::spec(),
             ),
             path => {
                 if self.inputs.is_empty() || self.outputs.is_empty() {
@@ -432,22 +432,22 @@ pub struct GroupSummary {
     /// Seeds present.
     pub seeds: usize,
     /// Final train E_T.
-    pub train_e_t: crate::studies::reproduce::Stat,
+    pub train_e_t: crate::identification::metrics::Stat,
     /// Test MSE per output.
-    pub test_mse: Vec<crate::studies::reproduce::Stat>,
+    pub test_mse: Vec<crate::identification::metrics::Stat>,
     /// Test CR per output.
-    pub test_correction_rate: Vec<crate::studies::reproduce::Stat>,
+    pub test_correction_rate: Vec<crate::identification::metrics::Stat>,
     /// Wall time, s.
-    pub wall_time_s: crate::studies::reproduce::Stat,
+    pub wall_time_s: crate::identification::metrics::Stat,
     /// Forward passes per second.
-    pub forward_passes_per_s: crate::studies::reproduce::Stat,
+    pub forward_passes_per_s: crate::identification::metrics::Stat,
     /// Backend and adapter of the first cell.
     pub backend: String,
 }
 
 /// Writes `results.csv`, `results.json` and the pictures from the cells in `dir`.
 pub fn aggregate(dir: &Path) -> Result<Vec<GroupSummary>, Error> {
-    use crate::studies::reproduce::Stat;
+    use crate::identification::metrics::Stat;
     let cells = finished(dir)?;
     let mut groups: BTreeMap<(String, usize, usize), Vec<&CellResult>> = BTreeMap::new();
     for r in cells.values() {

@@ -7,7 +7,6 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::backend::{Backend, BackendInfo, Objective, SwarmJob, SwarmState};
-use crate::data::builtin::{self, Builtin};
 use crate::data::{Column, Dataset, DatasetSpec, Samples, Table};
 use crate::error::{ConfigError, Error};
 use crate::identification::metrics::Metrics;
@@ -18,6 +17,7 @@ use crate::optim::checkpoint::Checkpoint;
 use crate::optim::driver::{Checkpointer, Driver, Ended, Schedule};
 use crate::optim::stop::StopSignal;
 use crate::optim::{bp, BpConfig, PsoConfig};
+use crate::plants::hydraulic::datasets::{self, Builtin};
 use crate::report::output::{json, write_atomic};
 
 /// Where the samples come from.
@@ -258,7 +258,7 @@ impl TrainJob {
     pub fn paper(dataset: Builtin, method: Method, seed: u64) -> Self {
         Self {
             source: DataSource::Builtin(dataset),
-            spec: builtin::spec(),
+            spec: datasets::spec(),
             layers: vec![2, 20, 2],
             gain: 1.0,
             output: OutputActivation::Linear,

@@ -14,13 +14,13 @@ use psonn_fallback::mlp_eval::predict;
 use psonn_fallback::SampleBlocks;
 
 use crate::backend::{Backend, HostObjective, Objective, SwarmJob};
-use crate::data::builtin::Builtin;
 use crate::data::Column;
 use crate::error::Error;
 use crate::identification::model::Model;
 use crate::net::{self, MlpLayout, OutputActivation};
 use crate::optim::stop::StopSignal;
 use crate::optim::{Driver, Observer, PsoConfig, Schedule};
+use crate::plants::hydraulic::datasets::Builtin;
 use crate::plants::hydraulic::recording::{record, record_with, tracking_error};
 
 /// How to train the correction.

@@ -9,13 +9,14 @@ use std::path::Path;
 use serde::Serialize;
 
 use crate::backend::Backend;
-use crate::data::builtin::Builtin;
 use crate::data::{Dataset, Samples};
 use crate::error::{ConfigError, Error};
+use crate::identification::metrics::Stat;
 use crate::jobs::train::{Method, TrainJob, TrainResult};
 use crate::net::MlpLayout;
 use crate::optim::stop::StopSignal;
 use crate::optim::{BpConfig, BpMode, InertiaConfig, Observer, PsoConfig};
+use crate::plants::hydraulic::datasets::Builtin;
 use crate::report::output::{create_dir, json, write_atomic};
 use crate::report::plot::{self, Chart, Series};
 use crate::studies::controller::{
@@ -52,32 +53,6 @@ impl ReproduceConfig {
             ));
         }
         Ok(())
-    }
-}
-
-/// Mean and sample standard deviation.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
-pub struct Stat {
-    /// Mean.
-    pub mean: f64,
-    /// Standard deviation (n − 1; 0 for one value).
-    pub std: f64,
-}
-
-impl Stat {
-    /// Of `values`.
-    pub fn of(values: &[f64]) -> Self {
-        let n = values.len().max(1) as f64;
-        let mean = values.iter().sum::<f64>() / n;
-        let var = if values.len() > 1 {
-            values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0)
-        } else {
-            0.0
-        };
-        Self {
-            mean,
-            std: var.sqrt(),
-        }
     }
 }
 

@@ -260,9 +260,21 @@ mod tests {
     fn swarm(particles: usize, seed: u64, topology: Topology) -> SwarmParams {
         SwarmParams {
             particles,
+            iterations: 100,
             seed,
+            inertia: psonn_fallback::Inertia::Linear {
+                start: 0.9,
+                end: 0.4,
+            },
+            c1: 2.0,
+            c2: 2.0,
+            v_max: 0.5,
+            x_min: f32::NEG_INFINITY,
+            x_max: f32::INFINITY,
+            init_min: -1.0,
+            init_max: 1.0,
             topology,
-            ..crate::optim::PsoConfig::default().swarm_params(seed)
+            target_fitness: None,
         }
     }
 

@@ -6,6 +6,7 @@
 //! State x = [θ, θ̇, d, ḋ, P_L1, P_L2, x_v1, x_v2] (rad, rad/s, m, m/s, Pa, Pa, –, –).
 
 pub mod actuators;
+pub mod datasets;
 pub mod recording;
 pub mod trajectory;
 

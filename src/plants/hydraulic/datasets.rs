@@ -8,10 +8,10 @@
 //! outputs the measured responses (with the spec's sensor noise, seed [`DATA_SEED`]); ranges the
 //! paper's θ2 ±18°, L2 69…154 cm; split interleaved (60/60 and 120/120).
 
-use super::{DatasetSpec, Range, Split, Table};
+use super::recording::{record, Recording, RecordingConfig};
+use super::trajectory::Trajectory;
+use crate::data::{DatasetSpec, Range, Split, Table};
 use crate::error::ConfigError;
-use crate::plants::hydraulic::recording::{record, Recording, RecordingConfig};
-use crate::plants::hydraulic::trajectory::Trajectory;
 
 /// Noise seed of the built-in recordings (fixed, so the data do not change with `--seed`).
 pub const DATA_SEED: u64 = 2011;
