@@ -190,3 +190,189 @@ impl<'s> Driver<'s> {
         Ok(Ended::Finished)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::backend::cpu::CpuBackend;
+    use crate::backend::{Backend, HostObjective, Objective, SwarmJob};
+    use crate::optim::PsoConfig;
+
+    /// Σ x²: a host objective with its minimum at the origin.
+    struct Sphere;
+
+    impl HostObjective for Sphere {
+        fn dims(&self) -> usize {
+            4
+        }
+
+        fn evaluate(&self, positions: &[f32], fitness: &mut [f32]) {
+            for (x, f) in positions.chunks_exact(4).zip(fitness) {
+                *f = x.iter().map(|v| v * v).sum();
+            }
+        }
+    }
+
+    fn swarm<'a>(backend: &'a CpuBackend, iterations: u32) -> Box<dyn ResidentSwarm + 'a> {
+        let cfg = PsoConfig {
+            particles: 12,
+            iterations,
+            ..Default::default()
+        };
+        backend
+            .start_swarm(SwarmJob {
+                objective: Objective::Host {
+                    name: "the sphere",
+                    objective: &Sphere,
+                },
+                params: cfg.swarm_params(3),
+                resume: None,
+            })
+            .unwrap()
+    }
+
+    /// Keeps every save: the iteration and the history's length.
+    #[derive(Default)]
+    struct Saves(Vec<(u32, usize)>);
+
+    impl Checkpointer for Saves {
+        fn save(&mut self, states: Vec<SwarmState>, histories: &[Vec<f64>]) -> Result<(), Error> {
+            self.0.push((states[0].iteration, histories[0].len()));
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn a_run_reports_progress_after_every_call_and_keeps_the_whole_history() {
+        let cpu = CpuBackend::new(1).unwrap();
+        let stop = StopSignal::new();
+        let mut seen = Vec::new();
+        let (ended, history, state) = Driver::new(Schedule::every(25, 10), &stop)
+            .run_swarm(
+                swarm(&cpu, 25),
+                Vec::new(),
+                &mut |p: Progress| seen.push(p.iteration),
+                None,
+            )
+            .unwrap();
+        assert_eq!(ended, Ended::Finished);
+        assert_eq!(seen, [10, 20, 25]);
+        assert_eq!(history.len(), 26, "the initial best and one per iteration");
+        assert_eq!(state.iteration, 25);
+        assert!(history.windows(2).all(|w| w[1] <= w[0]));
+    }
+
+    #[test]
+    fn chunking_does_not_change_the_run() {
+        let cpu = CpuBackend::new(1).unwrap();
+        let stop = StopSignal::new();
+        let run = |every| {
+            Driver::new(Schedule::every(40, every), &stop)
+                .run_swarm(swarm(&cpu, 40), Vec::new(), &mut |_| {}, None)
+                .unwrap()
+        };
+        let (a, b) = (run(7), run(40));
+        assert_eq!(a.1, b.1);
+        assert_eq!(a.2, b.2);
+    }
+
+    #[test]
+    fn a_raised_stop_without_a_checkpointer_ends_the_run_with_stopped() {
+        let cpu = CpuBackend::new(1).unwrap();
+        let stop = StopSignal::new();
+        stop.raise();
+        let r = Driver::new(Schedule::every(30, 10), &stop).run_swarm(
+            swarm(&cpu, 30),
+            Vec::new(),
+            &mut |_| {},
+            None,
+        );
+        assert!(matches!(r, Err(Error::Stopped)));
+    }
+
+    #[test]
+    fn a_raised_stop_with_a_checkpointer_saves_and_pauses() {
+        let cpu = CpuBackend::new(1).unwrap();
+        let stop = StopSignal::new();
+        let mut saves = Saves::default();
+        let stop_after_first = &mut |p: Progress| {
+            if p.iteration >= 10 {
+                stop.raise();
+            }
+        };
+        let (ended, _, state) = Driver::new(Schedule::every(30, 10), &stop)
+            .run_swarm(
+                swarm(&cpu, 30),
+                Vec::new(),
+                stop_after_first,
+                Some(&mut saves),
+            )
+            .unwrap();
+        assert_eq!(ended, Ended::Paused(10));
+        assert_eq!(state.iteration, 10);
+        assert_eq!(saves.0, [(10, 11)]);
+    }
+
+    #[test]
+    fn a_time_slice_saves_on_the_cadence_and_pauses_at_its_end() {
+        let cpu = CpuBackend::new(1).unwrap();
+        let stop = StopSignal::new();
+        let mut saves = Saves::default();
+        let schedule = Schedule {
+            total: 100,
+            report_every: 50,
+            checkpoint_every: Some(8),
+            stop_after: Some(20),
+        };
+        let (ended, history, _) = Driver::new(schedule, &stop)
+            .run_swarm(swarm(&cpu, 100), Vec::new(), &mut |_| {}, Some(&mut saves))
+            .unwrap();
+        assert_eq!(ended, Ended::Paused(20));
+        assert_eq!(history.len(), 21);
+        assert_eq!(saves.0, [(8, 9), (16, 17), (20, 21)]);
+    }
+
+    #[test]
+    fn a_swarm_that_runs_elsewhere_than_asked_tells_the_observer() {
+        struct Notes(Vec<String>);
+        impl Observer for Notes {
+            fn progress(&mut self, _: Progress) {}
+            fn notice(&mut self, line: &str) {
+                self.0.push(line.to_string());
+            }
+        }
+        struct Elsewhere<'a>(Box<dyn ResidentSwarm + 'a>);
+        impl ResidentSwarm for Elsewhere<'_> {
+            fn run(&mut self, k: u32) -> Result<Vec<f32>, crate::BackendError> {
+                self.0.run(k)
+            }
+            fn iteration(&self) -> u32 {
+                self.0.iteration()
+            }
+            fn finished(&self) -> bool {
+                self.0.finished()
+            }
+            fn gbest_fitness(&self) -> f32 {
+                self.0.gbest_fitness()
+            }
+            fn state(&mut self) -> Result<SwarmState, crate::BackendError> {
+                self.0.state()
+            }
+            fn notice(&self) -> Option<String> {
+                Some("notice: on the host".into())
+            }
+        }
+        let cpu = CpuBackend::new(1).unwrap();
+        let stop = StopSignal::new();
+        let mut notes = Notes(Vec::new());
+        Driver::new(Schedule::every(5, 5), &stop)
+            .run_swarm(
+                Box::new(Elsewhere(swarm(&cpu, 5))),
+                Vec::new(),
+                &mut notes,
+                None,
+            )
+            .unwrap();
+        assert_eq!(notes.0, ["notice: on the host"]);
+    }
+}
