@@ -307,6 +307,107 @@ fn a_token_is_required_when_one_is_configured() {
 }
 
 #[test]
+fn without_a_token_a_request_addressed_to_another_host_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(&dir.path().join("data"), &[]);
+    let (status, body) = server.raw("GET", "/v1/jobs", &["Host: attacker.example"], "");
+    assert_eq!(status, 403, "{body}");
+    assert!(
+        body.contains("Host 'attacker.example' is not a loopback name"),
+        "{body}"
+    );
+    let own = format!("Host: {}", server.host());
+    assert_eq!(server.raw("GET", "/v1/jobs", &[&own], "").0, 200);
+    assert_eq!(
+        server.raw("GET", "/v1/health", &["Host: localhost"], "").0,
+        200
+    );
+}
+
+#[test]
+fn without_a_token_a_submission_from_another_site_is_refused_and_queues_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(&dir.path().join("data"), &[]);
+    let own = format!("Host: {}", server.host());
+    let job = r#"{"kind":"train","particles":5,"iterations":5}"#;
+    let (status, body) = server.raw(
+        "POST",
+        "/v1/jobs",
+        &[
+            &own,
+            "Origin: http://evil.example",
+            "Content-Type: text/plain",
+        ],
+        job,
+    );
+    assert_eq!(status, 403, "{body}");
+    assert!(
+        body.contains("Origin 'http://evil.example' is not this service's own"),
+        "{body}"
+    );
+    assert_eq!(server.get("/v1/jobs").as_array().map(Vec::len), Some(0));
+    // The service's own page, same origin, may submit.
+    let same = format!("Origin: http://{}", server.host());
+    let (status, body) = server.raw("POST", "/v1/jobs", &[&own, &same], job);
+    assert_eq!(status, 201, "{body}");
+}
+
+#[test]
+fn a_token_is_taken_in_a_query_only_on_event_streams_and_the_scheme_in_any_case() {
+    let dir = tempfile::tempdir().unwrap();
+    let token = "correct-horse-battery-staple";
+    let server = Server::start_with_token(&dir.path().join("data"), token);
+    let own = format!("Host: {}", server.host());
+    let (status, _) = server.raw("GET", &format!("/v1/jobs?token={token}"), &[&own], "");
+    assert_eq!(status, 401);
+    // Past the token check, an event stream of no job is not found.
+    let (status, _) = server.raw(
+        "GET",
+        &format!("/v1/jobs/99/events?token={token}"),
+        &[&own],
+        "",
+    );
+    assert_eq!(status, 404);
+    let lower = format!("Authorization: bearer {token}");
+    assert_eq!(server.raw("GET", "/v1/jobs", &[&own, &lower], "").0, 200);
+}
+
+#[test]
+fn a_sweep_of_a_billion_cells_is_refused_by_its_numbers_and_the_server_lives_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(&dir.path().join("data"), &[]);
+    let sizes: Vec<String> = (1..=1000).map(|n| n.to_string()).collect();
+    let sizes = sizes.join(",");
+    let body = format!(
+        r#"{{"kind":"sweep","particles":[{sizes}],"hidden":[{sizes}],"seeds":1000,"iterations":10}}"#
+    );
+    assert!(body.len() < 10_000);
+    let (status, answer) = server.call("POST", "/v1/jobs", Some(&body));
+    assert_eq!(status, 413, "{answer}");
+    let error = answer["error"].as_str().unwrap();
+    assert!(
+        error.contains("1000000000 cells") && error.contains("--max-cells"),
+        "{error}"
+    );
+    assert_eq!(server.call("GET", "/v1/health", None).0, 200);
+    // Within the cell count, the whole sweep's work is bounded too.
+    let (status, answer) = server.call(
+        "POST",
+        "/v1/jobs",
+        Some(r#"{"kind":"sweep","particles":[100000],"hidden":[1000],"seeds":1000,"iterations":1000000}"#),
+    );
+    assert_eq!(status, 413, "{answer}");
+    assert!(
+        answer["error"]
+            .as_str()
+            .unwrap()
+            .contains("over all its runs"),
+        "{answer}"
+    );
+    assert_eq!(server.get("/v1/jobs").as_array().map(Vec::len), Some(0));
+}
+
+#[test]
 fn serving_beyond_loopback_without_a_token_is_refused_at_start() {
     let dir = tempfile::tempdir().unwrap();
     common::refused(

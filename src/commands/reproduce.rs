@@ -58,12 +58,20 @@ const PAPER_PARAMS: usize = 102;
 /// Checks the flags: the size of the largest run (the circle's 120 training samples).
 pub fn check(args: &ReproduceArgs) -> Result<Workload, Error> {
     let cfg = args.config()?;
-    Ok(Workload {
+    let one = Workload {
         particles: cfg.pso.particles as u64,
         params: PAPER_PARAMS as u64,
         samples: 120,
         iterations: cfg.pso.iterations as u64,
         columns: 4,
+        ..Workload::default()
+    };
+    // Both experiments, PSO-NN and the controller per seed: counted as two runs of the largest.
+    let runs = 2 * cfg.seeds as u64;
+    Ok(Workload {
+        runs,
+        work: one.total_work().saturating_mul(runs),
+        ..one
     })
 }
 

@@ -53,6 +53,11 @@ pub struct Workload {
     pub iterations: u64,
     /// Values per sample held for the run (inputs + outputs).
     pub columns: u64,
+    /// Runs in the job (a sweep's cells; 0 counts as one).
+    pub runs: u64,
+    /// The whole job's work, particles × parameters × samples × iterations summed over its
+    /// runs (0: one run of [`Workload::size`] × iterations).
+    pub work: u64,
 }
 
 impl Workload {
@@ -61,6 +66,15 @@ impl Workload {
         self.particles
             .saturating_mul(self.params)
             .saturating_mul(self.samples)
+    }
+
+    /// The whole job's work (see [`Workload::work`]).
+    pub fn total_work(&self) -> u64 {
+        if self.work > 0 {
+            self.work
+        } else {
+            self.size().saturating_mul(self.iterations)
+        }
     }
 
     /// Bytes the run holds: position, velocity, personal best (f32) and fitness per particle,

@@ -80,29 +80,50 @@ impl SweepArgs {
     }
 }
 
-/// Checks the grid and every data set without training: the plan's largest cell.
+/// Checks the grid and every data set without training: the largest cell, the number of cells
+/// and the whole sweep's work, by arithmetic on the grid's lists (a grid is not built to be
+/// measured: one of 10^9 cells is refused by its numbers, not by exhausting memory).
 pub fn check(args: &SweepArgs) -> Result<Workload, Error> {
     let plan = args.plan()?;
     args.shard.as_deref().map(Shard::parse).transpose()?;
+    let cell = |dataset: &str, hidden: usize| psonn::jobs::sweep::Cell {
+        dataset: dataset.to_string(),
+        particles: plan.particles[0],
+        hidden,
+        seed: 1,
+    };
     let mut workload = Workload::default();
-    let cells = plan.cells();
+    let mut samples_sum = 0u64;
     for dataset in &plan.datasets {
-        let Some(cell) = cells.iter().find(|c| &c.dataset == dataset) else {
-            continue;
-        };
-        let (data, _) = plan.job(cell)?.prepare()?;
+        let (data, _) = plan.job(&cell(dataset, plan.hidden[0]))?.prepare()?;
         workload.samples = workload.samples.max(data.train.len as u64);
+        samples_sum = samples_sum.saturating_add(data.train.len as u64);
     }
-    for cell in &cells {
-        let job = plan.job(cell)?;
+    let mut params_sum = 0u64;
+    for &hidden in &plan.hidden {
+        let job = plan.job(&cell(&plan.datasets[0], hidden))?;
         let layout = net::layout(&job.layers, job.gain, job.output)?;
-        workload.particles = workload.particles.max(cell.particles as u64);
         workload.params = workload.params.max(layout.params() as u64);
+        params_sum = params_sum.saturating_add(layout.params() as u64);
         workload.columns = workload
             .columns
             .max((layout.inputs() + layout.outputs()) as u64);
     }
+    let particles_sum = plan
+        .particles
+        .iter()
+        .fold(0u64, |acc, &p| acc.saturating_add(p as u64));
+    workload.particles = plan.particles.iter().max().copied().unwrap_or(0) as u64;
     workload.iterations = plan.iterations as u64;
+    let seeds = plan.seeds as u64;
+    workload.runs = [plan.particles.len(), plan.hidden.len()]
+        .iter()
+        .fold(plan.datasets.len() as u64 * seeds, |acc, &n| {
+            acc.saturating_mul(n as u64)
+        });
+    workload.work = [particles_sum, params_sum, seeds, workload.iterations]
+        .iter()
+        .fold(samples_sum, |acc, &n| acc.saturating_mul(n));
     Ok(workload)
 }
 

@@ -80,6 +80,7 @@ pub fn check_press(args: &PressTuneArgs) -> Result<Workload, Error> {
         samples: (cfg.motion.stroke_time() / PRESS_DT).ceil() as u64,
         iterations: cfg.pso.iterations as u64,
         columns: 0,
+        ..Workload::default()
     })
 }
 
@@ -246,6 +247,7 @@ pub fn check_scara(args: &ScaraArgs) -> Result<Workload, Error> {
         samples: (cfg.horizon / cfg.dt).ceil() as u64,
         iterations: cfg.pso.iterations as u64 * cfg.joints.len() as u64,
         columns: 0,
+        ..Workload::default()
     })
 }
 

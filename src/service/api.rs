@@ -36,6 +36,8 @@ pub struct Limits {
     pub iterations: u64,
     /// Most bytes a job may hold (swarm and data).
     pub memory_bytes: u64,
+    /// Most runs in one job (a sweep's cells).
+    pub cells: u64,
 }
 
 /// What the handlers share.
@@ -114,7 +116,11 @@ pub fn router(api: Arc<Api>) -> Router {
         .with_state(api)
 }
 
-/// Bearer token check (or `?token=` for the page's event streams, which cannot set headers).
+/// Who may call the API. With a token: whoever presents it (`Authorization: Bearer …`, the
+/// scheme in any case; `?token=` only on the event streams, which a page cannot give headers).
+/// Without one the service is loopback-only, and trusts only its own machine's clients: a
+/// loopback `Host` (a DNS-rebinding page names another) and, when a browser sends one, an
+/// `Origin` of that same host (a page of another site submitting jobs).
 async fn authorise(
     State(api): ApiState,
     Query(query): Query<std::collections::HashMap<String, String>>,
@@ -123,18 +129,73 @@ async fn authorise(
     next: Next,
 ) -> Response {
     let Some(token) = &api.token else {
-        return next.run(request).await;
+        return match same_machine(&headers) {
+            Ok(()) => next.run(request).await,
+            Err(why) => ApiError::new(StatusCode::FORBIDDEN, why).into_response(),
+        };
     };
+    let stream = request.uri().path().ends_with("/events");
     let given = headers
         .get(header::AUTHORIZATION)
         .and_then(|v| v.to_str().ok())
-        .and_then(|v| v.strip_prefix("Bearer "))
-        .or(query.get("token").map(String::as_str));
+        .and_then(|v| v.split_once(' '))
+        .filter(|(scheme, _)| scheme.eq_ignore_ascii_case("bearer"))
+        .map(|(_, t)| t.trim())
+        .or(query.get("token").filter(|_| stream).map(String::as_str));
     match given {
         Some(g) if same(g.as_bytes(), token.as_bytes()) => next.run(request).await,
         Some(_) => unauthorised("wrong token"),
         None => unauthorised("this service needs a bearer token (Authorization: Bearer …)"),
     }
+}
+
+/// At most `n` characters of what a client sent, for an error message.
+fn excerpt(text: &str, n: usize) -> String {
+    let mut out: String = text.chars().take(n).collect();
+    if text.chars().count() > n {
+        out.push('…');
+    }
+    out
+}
+
+/// True for `localhost`, a loopback IP address, with or without a port.
+fn is_loopback_host(host: &str) -> bool {
+    let name = match host.strip_prefix('[') {
+        Some(rest) => rest.split(']').next().unwrap_or(""),
+        None => match host.rsplit_once(':') {
+            Some((name, port)) if port.bytes().all(|b| b.is_ascii_digit()) => name,
+            _ => host,
+        },
+    };
+    name.eq_ignore_ascii_case("localhost")
+        || name
+            .parse::<std::net::IpAddr>()
+            .is_ok_and(|ip| ip.is_loopback())
+}
+
+/// A request from this machine to this service: a loopback `Host`, and an `Origin`, if any, of
+/// the same host.
+fn same_machine(headers: &HeaderMap) -> Result<(), String> {
+    let host = headers
+        .get(header::HOST)
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or("");
+    if !is_loopback_host(host) {
+        return Err(format!(
+            "Host '{}' is not a loopback name; without --token-file the service answers only requests addressed to localhost, 127.0.0.1 or [::1]",
+            excerpt(host, 80)
+        ));
+    }
+    if let Some(origin) = headers.get(header::ORIGIN) {
+        let origin = origin.to_str().unwrap_or("");
+        if origin != format!("http://{host}") {
+            return Err(format!(
+                "Origin '{}' is not this service's own (http://{host}); requests from other sites are refused",
+                excerpt(origin, 80)
+            ));
+        }
+    }
+    Ok(())
 }
 
 fn unauthorised(message: &str) -> Response {
@@ -261,6 +322,21 @@ fn within_limits(limits: &Limits, w: &crate::commands::session::Workload) -> Api
         return Err(too_large(format!(
             "the job's size, particles × parameters × samples = {} × {} × {} = {}, is over the service's limit of {} (psonn serve --max-size)",
             w.particles, w.params, w.samples, w.size(), limits.size
+        )));
+    }
+    if w.runs > limits.cells {
+        return Err(too_large(format!(
+            "the sweep has {} cells, over the service's limit of {} (psonn serve --max-cells)",
+            w.runs, limits.cells
+        )));
+    }
+    // A whole job may do what one job of the largest size may do over the most iterations.
+    let most_work = limits.size.saturating_mul(limits.iterations);
+    if w.total_work() > most_work {
+        return Err(too_large(format!(
+            "the job's work, particles × parameters × samples × iterations over all its runs = {}, is over the service's limit of {} (--max-size × --max-iterations)",
+            w.total_work(),
+            most_work
         )));
     }
     if w.iterations > limits.iterations {

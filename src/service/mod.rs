@@ -64,6 +64,9 @@ pub struct ServeArgs {
     /// Most memory a job may hold (swarm and data), bytes.
     #[arg(long, default_value_t = 8 << 30)]
     max_memory: u64,
+    /// Most runs in one job (a sweep's cells).
+    #[arg(long, default_value_t = 10_000)]
+    max_cells: u64,
 }
 
 impl ServeArgs {
@@ -219,6 +222,7 @@ pub fn run(args: ServeArgs) -> Result<(), Error> {
             size: args.max_size,
             iterations: args.max_iterations,
             memory_bytes: args.max_memory,
+            cells: args.max_cells,
         },
         token,
     });

@@ -69,6 +69,43 @@ impl Server {
         s
     }
 
+    /// Sends one request as raw HTTP/1.1 with exactly `headers` (a client may set `Host` and
+    /// `Origin` to anything): the status and the body.
+    pub fn raw(&self, method: &str, path: &str, headers: &[&str], body: &str) -> (u16, String) {
+        use std::io::{Read, Write};
+        let addr = self.url.trim_start_matches("http://");
+        let mut stream = std::net::TcpStream::connect(addr).expect("connect");
+        stream
+            .set_read_timeout(Some(Duration::from_secs(30)))
+            .unwrap();
+        let mut request = format!("{method} {path} HTTP/1.1\r\n");
+        for h in headers {
+            request.push_str(&format!("{h}\r\n"));
+        }
+        request.push_str(&format!(
+            "Content-Length: {}\r\nConnection: close\r\n\r\n{body}",
+            body.len()
+        ));
+        stream.write_all(request.as_bytes()).expect("send");
+        let mut reply = String::new();
+        stream.read_to_string(&mut reply).expect("read the reply");
+        let status = reply
+            .split_whitespace()
+            .nth(1)
+            .and_then(|s| s.parse().ok())
+            .unwrap_or_else(|| panic!("no status in {reply:?}"));
+        let body = reply
+            .split_once("\r\n\r\n")
+            .map_or("", |(_, b)| b)
+            .to_string();
+        (status, body)
+    }
+
+    /// The server's `host:port`.
+    pub fn host(&self) -> String {
+        self.url.trim_start_matches("http://").to_string()
+    }
+
     /// Kills the process at once (no shutdown: as a crash).
     pub fn kill(mut self) {
         let _ = self.child.kill();
