@@ -408,6 +408,26 @@ fn a_sweep_of_a_billion_cells_is_refused_by_its_numbers_and_the_server_lives_on(
 }
 
 #[test]
+fn every_error_is_json_with_its_code_the_frameworks_rejections_included() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(&dir.path().join("data"), &[]);
+    for (method, path, status) in [
+        ("GET", "/v1/jobs/abc", 400),
+        ("PUT", "/v1/jobs", 405),
+        ("GET", "/v1/nothing", 404),
+    ] {
+        let (got, answer) = server.call(method, path, None);
+        assert_eq!(got, status, "{method} {path}: {answer}");
+        assert_eq!(answer["code"], status, "{method} {path}: {answer}");
+        let error = answer["error"].as_str().unwrap_or_default();
+        assert!(
+            !error.is_empty() && error.len() <= 210,
+            "{method} {path}: {answer}"
+        );
+    }
+}
+
+#[test]
 fn serving_beyond_loopback_without_a_token_is_refused_at_start() {
     let dir = tempfile::tempdir().unwrap();
     common::refused(

@@ -89,7 +89,8 @@ impl From<Refusal> for ApiError {
 
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
-        (self.status, Json(json!({"error": self.message}))).into_response()
+        let body = json!({"error": self.message, "code": self.status.as_u16()});
+        (self.status, Json(body)).into_response()
     }
 }
 
@@ -113,7 +114,35 @@ pub fn router(api: Arc<Api>) -> Router {
         .route("/", get(|| async { Html(page::STATUS_PAGE) }))
         .nest("/v1", v1)
         .fallback(|| async { ApiError::new(StatusCode::NOT_FOUND, "no such route") })
+        .layer(middleware::map_response(json_errors))
         .with_state(api)
+}
+
+/// Every error reply in one shape, `{"error": …, "code": …}`, the framework's own rejections
+/// included (a path that does not parse, a method a route does not take, a body over the
+/// limit), their text cut to a short excerpt.
+async fn json_errors(response: Response) -> Response {
+    let status = response.status();
+    let is_json = response
+        .headers()
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .is_some_and(|v| v.starts_with("application/json"));
+    if !(status.is_client_error() || status.is_server_error()) || is_json {
+        return response;
+    }
+    let (parts, body) = response.into_parts();
+    let bytes = axum::body::to_bytes(body, 4096).await.unwrap_or_default();
+    let text = String::from_utf8_lossy(&bytes);
+    let message = match text.trim() {
+        "" => status.canonical_reason().unwrap_or("error").to_lowercase(),
+        text => excerpt(text, 200),
+    };
+    let mut reply = ApiError::new(status, message).into_response();
+    if let Some(allow) = parts.headers.get(header::ALLOW) {
+        reply.headers_mut().insert(header::ALLOW, allow.clone());
+    }
+    reply
 }
 
 /// Who may call the API. With a token: whoever presents it (`Authorization: Bearer …`, the
