@@ -370,6 +370,32 @@ fn a_token_is_taken_in_a_query_only_on_event_streams_and_the_scheme_in_any_case(
     assert_eq!(status, 404);
     let lower = format!("Authorization: bearer {token}");
     assert_eq!(server.raw("GET", "/v1/jobs", &[&own, &lower], "").0, 200);
+    // Health answers a monitor without credentials.
+    assert_eq!(server.raw("GET", "/v1/health", &[&own], "").0, 200);
+}
+
+#[test]
+fn every_reply_carries_the_security_headers_and_the_page_its_policy() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(&dir.path().join("data"), &[]);
+    let get = |path: &str| ureq::get(&format!("{}{path}", server.url)).call().unwrap();
+    for path in ["/", "/v1/health", "/v1/jobs"] {
+        let r = get(path);
+        assert_eq!(
+            r.header("x-content-type-options"),
+            Some("nosniff"),
+            "{path}"
+        );
+        assert_eq!(r.header("referrer-policy"), Some("no-referrer"), "{path}");
+    }
+    let csp = get("/")
+        .header("content-security-policy")
+        .map(str::to_string);
+    assert!(
+        csp.as_deref()
+            .is_some_and(|c| c.contains("frame-ancestors 'none'")),
+        "{csp:?}"
+    );
 }
 
 #[test]

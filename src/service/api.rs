@@ -111,11 +111,40 @@ pub fn router(api: Arc<Api>) -> Router {
         .layer(middleware::from_fn_with_state(api.clone(), authorise))
         .layer(DefaultBodyLimit::max(body_limit));
     Router::new()
-        .route("/", get(|| async { Html(page::STATUS_PAGE) }))
+        .route("/", get(status_page))
         .nest("/v1", v1)
         .fallback(|| async { ApiError::new(StatusCode::NOT_FOUND, "no such route") })
         .layer(middleware::map_response(json_errors))
+        .layer(middleware::map_response(security_headers))
         .with_state(api)
+}
+
+/// The status page, allowed to run its own inline script and to reach this service only, and
+/// not to be framed by another site.
+async fn status_page() -> Response {
+    let mut page = Html(page::STATUS_PAGE).into_response();
+    page.headers_mut().insert(
+        header::CONTENT_SECURITY_POLICY,
+        header::HeaderValue::from_static(
+            "default-src 'self'; script-src 'unsafe-inline'; style-src 'unsafe-inline'; frame-ancestors 'none'; base-uri 'none'; form-action 'none'",
+        ),
+    );
+    page
+}
+
+/// On every reply: no content-type sniffing, no referrer (a token in a page's address stays
+/// on this machine).
+async fn security_headers(mut response: Response) -> Response {
+    let headers = response.headers_mut();
+    headers.insert(
+        header::X_CONTENT_TYPE_OPTIONS,
+        header::HeaderValue::from_static("nosniff"),
+    );
+    headers.insert(
+        header::REFERRER_POLICY,
+        header::HeaderValue::from_static("no-referrer"),
+    );
+    response
 }
 
 /// Every error reply in one shape, `{"error": …, "code": …}`, the framework's own rejections
@@ -163,7 +192,12 @@ async fn authorise(
             Err(why) => ApiError::new(StatusCode::FORBIDDEN, why).into_response(),
         };
     };
-    let stream = request.uri().path().ends_with("/events");
+    let path = request.uri().path();
+    // Health is public: a load balancer or a monitor asks it without credentials.
+    if path == "/health" || path == "/v1/health" {
+        return next.run(request).await;
+    }
+    let stream = is_event_stream(path);
     let given = headers
         .get(header::AUTHORIZATION)
         .and_then(|v| v.to_str().ok())
@@ -176,6 +210,12 @@ async fn authorise(
         Some(_) => unauthorised("wrong token"),
         None => unauthorised("this service needs a bearer token (Authorization: Bearer …)"),
     }
+}
+
+/// True for `/jobs/{id}/events` (under `/v1` or as the nested router sees it).
+fn is_event_stream(path: &str) -> bool {
+    let parts: Vec<&str> = path.trim_start_matches("/v1").split('/').collect();
+    matches!(parts.as_slice(), ["", "jobs", id, "events"] if id.parse::<i64>().is_ok())
 }
 
 /// At most `n` characters of what a client sent, for an error message.
