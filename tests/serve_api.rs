@@ -454,6 +454,51 @@ fn every_error_is_json_with_its_code_the_frameworks_rejections_included() {
 }
 
 #[test]
+fn an_error_about_a_huge_input_quotes_only_an_excerpt_of_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(&dir.path().join("data"), &[]);
+    let name = "x".repeat(100_000);
+    let body = format!(r#"{{"kind":"train","{name}":1}}"#);
+    let (status, answer) = server.call("POST", "/v1/jobs", Some(&body));
+    assert_eq!(status, 400, "{}", &answer.to_string()[..200]);
+    let error = answer["error"].as_str().unwrap();
+    assert!(error.chars().count() <= 501, "{} characters", error.len());
+    // The name cut short, the known fields still listed.
+    assert!(
+        error.contains("…' for a train job (fields: out,"),
+        "{}",
+        &error[..200]
+    );
+}
+
+#[test]
+fn a_submission_past_the_queue_limit_is_refused_and_the_queue_keeps_its_jobs() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(&dir.path().join("data"), &["--max-queued", "1"]);
+    let long = r#"{"kind": "train", "iterations": 1000000}"#;
+    let running = server.submit(long);
+    server.wait_for(running, 60, |j| j["state"] == "running");
+    let waiting = server.submit(long);
+    let (status, answer) = server.call("POST", "/v1/jobs", Some(long));
+    assert_eq!(status, 413, "{answer}");
+    assert!(
+        answer["error"].as_str().unwrap().contains("--max-queued"),
+        "{answer}"
+    );
+    let states: Vec<Value> = server
+        .get("/v1/jobs")
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|j| j["state"].clone())
+        .collect();
+    assert_eq!(states, ["running", "queued"]);
+    for id in [waiting, running] {
+        server.call("DELETE", &format!("/v1/jobs/{id}"), None);
+    }
+}
+
+#[test]
 fn serving_beyond_loopback_without_a_token_is_refused_at_start() {
     let dir = tempfile::tempdir().unwrap();
     common::refused(

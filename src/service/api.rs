@@ -19,6 +19,7 @@ use tokio::sync::broadcast::error::RecvError;
 
 use psonn::backend::BackendInfo;
 
+use super::excerpt;
 use super::page;
 use super::request::{JobRequest, Refusal};
 use super::store::{JobRecord, JobState};
@@ -38,6 +39,8 @@ pub struct Limits {
     pub memory_bytes: u64,
     /// Most runs in one job (a sweep's cells).
     pub cells: u64,
+    /// Most jobs waiting in the queue.
+    pub queued: u64,
 }
 
 /// What the handlers share.
@@ -60,11 +63,15 @@ pub struct ApiError {
     message: String,
 }
 
+/// Longest error message in characters: a message that quotes a client's input (a field name,
+/// a CSV header) never sends back more than an excerpt of it.
+const MAX_ERROR_CHARS: usize = 500;
+
 impl ApiError {
     fn new(status: StatusCode, message: impl Into<String>) -> Self {
         Self {
             status,
-            message: message.into(),
+            message: excerpt(&message.into(), MAX_ERROR_CHARS),
         }
     }
 
@@ -218,15 +225,6 @@ fn is_event_stream(path: &str) -> bool {
     matches!(parts.as_slice(), ["", "jobs", id, "events"] if id.parse::<i64>().is_ok())
 }
 
-/// At most `n` characters of what a client sent, for an error message.
-fn excerpt(text: &str, n: usize) -> String {
-    let mut out: String = text.chars().take(n).collect();
-    if text.chars().count() > n {
-        out.push('…');
-    }
-    out
-}
-
 /// True for `localhost`, a loopback IP address, with or without a port.
 fn is_loopback_host(host: &str) -> bool {
     let name = match host.strip_prefix('[') {
@@ -347,6 +345,15 @@ async fn submit(
 /// limits, then queues it.
 fn queue(api: &Api, request: JobRequest) -> ApiResult<JobRecord> {
     let store = &api.shared.store;
+    let waiting = store.queued().map_err(ApiError::storage)?;
+    if waiting >= api.limits.queued {
+        return Err(ApiError::new(
+            StatusCode::PAYLOAD_TOO_LARGE,
+            format!(
+                "{waiting} jobs are waiting, the service's limit (psonn serve --max-queued); submit again when some have run"
+            ),
+        ));
+    }
     let id = store
         .reserve(&request.kind, &request.stored())
         .map_err(ApiError::storage)?;

@@ -67,6 +67,9 @@ pub struct ServeArgs {
     /// Most runs in one job (a sweep's cells).
     #[arg(long, default_value_t = 10_000)]
     max_cells: u64,
+    /// Most jobs waiting in the queue; a submission past it is refused.
+    #[arg(long, default_value_t = 1_000)]
+    max_queued: u64,
 }
 
 impl ServeArgs {
@@ -150,6 +153,15 @@ impl ServeArgs {
     }
 }
 
+/// At most `n` characters of what a client sent, for an error message.
+pub(crate) fn excerpt(text: &str, n: usize) -> String {
+    let mut out: String = text.chars().take(n).collect();
+    if text.chars().count() > n {
+        out.push('…');
+    }
+    out
+}
+
 /// How long a shutdown waits for running jobs to reach a check and go back to the queue.
 const SHUTDOWN_WAIT: std::time::Duration = std::time::Duration::from_secs(60);
 
@@ -223,6 +235,7 @@ pub fn run(args: ServeArgs) -> Result<(), Error> {
             iterations: args.max_iterations,
             memory_bytes: args.max_memory,
             cells: args.max_cells,
+            queued: args.max_queued,
         },
         token,
     });

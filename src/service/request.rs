@@ -215,7 +215,8 @@ impl JobRequest {
             }
             if !known.contains(&flag) {
                 return Err(Refusal::bad(format!(
-                    "unknown field '{name}' for a {} job (fields: {})",
+                    "unknown field '{}' for a {} job (fields: {})",
+                    super::excerpt(name, 80),
                     argv.join(" "),
                     known.join(", ")
                 )));

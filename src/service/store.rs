@@ -196,6 +196,17 @@ impl Store {
         Ok(())
     }
 
+    /// Jobs waiting in the queue.
+    pub fn queued(&self) -> StoreResult<u64> {
+        self.db()
+            .query_row(
+                "SELECT COUNT(*) FROM jobs WHERE state = 'queued'",
+                [],
+                |r| r.get::<_, i64>(0),
+            )
+            .map(|n| n.max(0) as u64)
+    }
+
     /// Forgets a reserved job whose request was refused.
     pub fn release(&self, id: i64) -> StoreResult<()> {
         self.db().execute(
