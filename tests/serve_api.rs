@@ -499,6 +499,36 @@ fn a_submission_past_the_queue_limit_is_refused_and_the_queue_keeps_its_jobs() {
 }
 
 #[test]
+fn slow_clients_are_dropped_at_the_header_deadline_and_others_are_served_meanwhile() {
+    use std::io::{Read, Write};
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(&dir.path().join("data"), &["--header-timeout", "1"]);
+    let addr = server.host();
+    // Half a request line, and a connection that sends nothing at all.
+    let mut slow: Vec<std::net::TcpStream> = (0..100)
+        .map(|k| {
+            let mut c = std::net::TcpStream::connect(&addr).unwrap();
+            if k % 2 == 0 {
+                c.write_all(b"GET / HTTP/1.1\r\n").unwrap();
+            }
+            c
+        })
+        .collect();
+    let start = std::time::Instant::now();
+    assert_eq!(server.call("GET", "/v1/health", None).0, 200);
+    assert!(start.elapsed() < std::time::Duration::from_millis(900));
+    for c in &mut slow {
+        c.set_read_timeout(Some(std::time::Duration::from_secs(10)))
+            .unwrap();
+        let mut buf = Vec::new();
+        // Closed by the server (an error reply, or none), not left open.
+        let read = c.read_to_end(&mut buf);
+        assert!(read.is_ok(), "still open after 10 s: {read:?}");
+    }
+    assert!(start.elapsed() < std::time::Duration::from_secs(5));
+}
+
+#[test]
 fn serving_beyond_loopback_without_a_token_is_refused_at_start() {
     let dir = tempfile::tempdir().unwrap();
     common::refused(

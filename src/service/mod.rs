@@ -14,6 +14,7 @@
 
 mod api;
 mod events;
+mod http;
 mod page;
 mod request;
 mod store;
@@ -70,6 +71,9 @@ pub struct ServeArgs {
     /// Most jobs waiting in the queue; a submission past it is refused.
     #[arg(long, default_value_t = 1_000)]
     max_queued: u64,
+    /// Seconds a client may take to send a request's headers before its connection is closed.
+    #[arg(long, default_value_t = 10.0, value_name = "SECONDS")]
+    header_timeout: f64,
 }
 
 impl ServeArgs {
@@ -175,6 +179,13 @@ impl ServeArgs {
         }
         let addr = self.listen()?;
         let token = self.token(addr)?;
+        if !(self.header_timeout.is_finite() && (0.1..=3600.0).contains(&self.header_timeout)) {
+            return Err(ConfigError::new(
+                "header-timeout",
+                format!("must be 0.1 to 3600 s, got {}", self.header_timeout),
+            )
+            .into());
+        }
         if self.max_body < 1024 {
             return Err(ConfigError::new(
                 "max-body",
@@ -251,32 +262,28 @@ pub fn run(args: ServeArgs) -> Result<(), Error> {
         .local_addr()
         .map_err(|e| ConfigError::new("listen", format!("{addr}: {e}")))?;
     announce(&args, bound, &backends[0].info(), backends.len(), &data_dir);
-    let served = std::thread::scope(|scope| {
+    std::thread::scope(|scope| {
         for backend in &backends {
             let shared = &shared;
             scope.spawn(move || worker::work(shared, backend.as_ref()));
         }
         let app = api::router(api);
         let stopping = shared.clone();
-        let served = runtime.block_on(async move {
-            axum::serve(listener, app)
-                .with_graceful_shutdown(async move {
-                    shutdown_signal().await;
-                    stopping.shut_down();
-                    // Running jobs stop at their next check (a train job within 50
-                    // iterations) and go back to the queue; their streams hear it, then end.
-                    let deadline = tokio::time::Instant::now() + SHUTDOWN_WAIT;
-                    while !stopping.idle() && tokio::time::Instant::now() < deadline {
-                        tokio::time::sleep(std::time::Duration::from_millis(20)).await;
-                    }
-                    stopping.close_streams();
-                })
-                .await
-        });
+        let header_timeout = std::time::Duration::from_secs_f64(args.header_timeout);
+        runtime.block_on(http::serve(listener, app, header_timeout, async move {
+            shutdown_signal().await;
+            stopping.shut_down();
+            // Running jobs stop at their next check (a train job within 50 iterations) and go
+            // back to the queue; their streams hear it, then end.
+            let deadline = tokio::time::Instant::now() + SHUTDOWN_WAIT;
+            while !stopping.idle() && tokio::time::Instant::now() < deadline {
+                tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+            }
+            stopping.close_streams();
+        }));
         shared.shut_down();
-        served
     });
-    served.map_err(|e| psonn::BackendError::Internal(format!("HTTP server: {e}")).into())
+    Ok(())
 }
 
 async fn shutdown_signal() {
