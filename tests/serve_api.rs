@@ -529,6 +529,57 @@ fn slow_clients_are_dropped_at_the_header_deadline_and_others_are_served_meanwhi
 }
 
 #[test]
+fn listings_come_in_pages_and_filters_and_an_ended_job_can_be_purged() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let server = Server::start(&data, &[]);
+    let ids: Vec<i64> = (0..3)
+        .map(|_| server.submit(r#"{"kind": "train", "iterations": 20}"#))
+        .collect();
+    for &id in &ids {
+        server.wait_end(id, 120);
+    }
+    let list = |query: &str| -> Vec<i64> {
+        server
+            .get(&format!("/v1/jobs{query}"))
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|j| j["id"].as_i64().unwrap())
+            .collect()
+    };
+    assert_eq!(list(""), ids);
+    assert_eq!(list("?limit=2"), ids[..2]);
+    assert_eq!(list(&format!("?limit=2&after={}", ids[1])), ids[2..]);
+    assert_eq!(list("?state=finished&kind=train"), ids);
+    assert!(list("?state=running").is_empty());
+    for bad in ["?limit=0", "?limit=5000", "?state=sleeping", "?colour=red"] {
+        let (status, answer) = server.call("GET", &format!("/v1/jobs{bad}"), None);
+        assert_eq!(status, 400, "{bad}: {answer}");
+    }
+    let folder = data.join("jobs").join(ids[0].to_string());
+    assert!(folder.exists());
+    let (status, answer) = server.call("DELETE", &format!("/v1/jobs/{}?purge=true", ids[0]), None);
+    assert_eq!(
+        (status, &answer["purged"]),
+        (200, &Value::Bool(true)),
+        "{answer}"
+    );
+    assert!(!folder.exists());
+    assert_eq!(list(""), ids[1..]);
+    assert_eq!(
+        server.call("GET", &format!("/v1/jobs/{}", ids[0]), None).0,
+        404
+    );
+    // A running job is not purged.
+    let running = server.submit(r#"{"kind": "train", "iterations": 1000000}"#);
+    server.wait_for(running, 60, |j| j["state"] == "running");
+    let (status, _) = server.call("DELETE", &format!("/v1/jobs/{running}?purge=true"), None);
+    assert_eq!(status, 409);
+    server.call("DELETE", &format!("/v1/jobs/{running}"), None);
+}
+
+#[test]
 fn serving_beyond_loopback_without_a_token_is_refused_at_start() {
     let dir = tempfile::tempdir().unwrap();
     common::refused(

@@ -22,7 +22,7 @@ use psonn::backend::BackendInfo;
 use super::excerpt;
 use super::page;
 use super::request::{JobRequest, Refusal};
-use super::store::{JobRecord, JobState};
+use super::store::{JobPage, JobRecord, JobState};
 use super::worker::Shared;
 use crate::terminal::note;
 
@@ -287,9 +287,86 @@ async fn health(State(api): ApiState) -> Json<Value> {
     }))
 }
 
-async fn list(State(api): ApiState) -> ApiResult<Json<Vec<JobRecord>>> {
+/// Jobs in a page when no `limit` is given…
+const DEFAULT_PAGE: usize = 100;
+/// …and at most.
+const MAX_PAGE: usize = 1000;
+
+/// `?state=&kind=&after=&limit=`: which jobs a listing shows.
+fn job_page(query: &std::collections::HashMap<String, String>) -> ApiResult<JobPage> {
+    let bad = |m: String| ApiError::new(StatusCode::BAD_REQUEST, m);
+    let mut page = JobPage {
+        limit: DEFAULT_PAGE,
+        ..JobPage::default()
+    };
+    for (name, value) in query {
+        match name.as_str() {
+            "state" => {
+                const STATES: [&str; 5] = ["queued", "running", "finished", "failed", "cancelled"];
+                if !STATES.contains(&value.as_str()) {
+                    return Err(bad(format!(
+                        "state: expected one of {}, got '{}'",
+                        STATES.join(", "),
+                        excerpt(value, 40)
+                    )));
+                }
+                page.state = Some(value.clone());
+            }
+            "kind" => {
+                const KINDS: [&str; 4] = ["train", "sweep", "reproduce", "tune"];
+                if !KINDS.contains(&value.as_str()) {
+                    return Err(bad(format!(
+                        "kind: expected one of {}, got '{}'",
+                        KINDS.join(", "),
+                        excerpt(value, 40)
+                    )));
+                }
+                page.kind = Some(value.clone());
+            }
+            "after" => {
+                page.after = value
+                    .parse()
+                    .ok()
+                    .filter(|a: &i64| *a >= 0)
+                    .ok_or_else(|| {
+                        bad(format!(
+                            "after: expected a job id, got '{}'",
+                            excerpt(value, 40)
+                        ))
+                    })?;
+            }
+            "limit" => {
+                page.limit = value
+                    .parse()
+                    .ok()
+                    .filter(|l| (1..=MAX_PAGE).contains(l))
+                    .ok_or_else(|| {
+                        bad(format!(
+                            "limit: expected 1 to {MAX_PAGE}, got '{}'",
+                            excerpt(value, 40)
+                        ))
+                    })?;
+            }
+            // The page's event streams and listings may carry the token in the address.
+            "token" => {}
+            other => {
+                return Err(bad(format!(
+                    "unknown query parameter '{}' (state, kind, after, limit)",
+                    excerpt(other, 40)
+                )))
+            }
+        }
+    }
+    Ok(page)
+}
+
+async fn list(
+    State(api): ApiState,
+    Query(query): Query<std::collections::HashMap<String, String>>,
+) -> ApiResult<Json<Vec<JobRecord>>> {
+    let page = job_page(&query)?;
     let shared = api.shared.clone();
-    blocking(move || shared.store.list().map_err(ApiError::storage))
+    blocking(move || shared.store.list(&page).map_err(ApiError::storage))
         .await
         .map(Json)
 }
@@ -297,6 +374,29 @@ async fn list(State(api): ApiState) -> ApiResult<Json<Vec<JobRecord>>> {
 async fn job(State(api): ApiState, Path(id): Path<i64>) -> ApiResult<Json<JobRecord>> {
     let shared = api.shared.clone();
     blocking(move || find(&shared, id)).await.map(Json)
+}
+
+/// Removes an ended job: its rows, then its folder.
+fn purge_job(shared: &Shared, id: i64, state: JobState) -> ApiResult<(StatusCode, Json<Value>)> {
+    if !shared.store.purge(id).map_err(ApiError::storage)? {
+        return Err(ApiError::new(
+            StatusCode::CONFLICT,
+            format!(
+                "job {id} is {}; only an ended job can be purged (cancel it first)",
+                state_name(state)
+            ),
+        ));
+    }
+    let dir = shared.job_dir(id);
+    if dir.exists() {
+        std::fs::remove_dir_all(&dir).map_err(|e| {
+            ApiError::new(
+                StatusCode::INTERNAL_SERVER_ERROR,
+                format!("{}: {e}", dir.display()),
+            )
+        })?;
+    }
+    Ok((StatusCode::OK, Json(json!({"id": id, "purged": true}))))
 }
 
 fn find(shared: &Shared, id: i64) -> ApiResult<JobRecord> {
@@ -431,10 +531,32 @@ fn within_limits(limits: &Limits, w: &crate::commands::session::Workload) -> Api
     Ok(())
 }
 
-async fn cancel(State(api): ApiState, Path(id): Path<i64>) -> ApiResult<(StatusCode, Json<Value>)> {
+/// `DELETE /v1/jobs/{id}`: cancels a queued or running job; with `?purge=true`, removes an
+/// ended job's rows and folder.
+async fn cancel(
+    State(api): ApiState,
+    Path(id): Path<i64>,
+    Query(query): Query<std::collections::HashMap<String, String>>,
+) -> ApiResult<(StatusCode, Json<Value>)> {
+    let purge = match query.get("purge").map(String::as_str) {
+        None | Some("false") => false,
+        Some("true") => true,
+        Some(other) => {
+            return Err(ApiError::new(
+                StatusCode::BAD_REQUEST,
+                format!(
+                    "purge: expected true or false, got '{}'",
+                    excerpt(other, 40)
+                ),
+            ))
+        }
+    };
     let shared = api.shared.clone();
     blocking(move || {
         let job = find(&shared, id)?;
+        if purge {
+            return purge_job(&shared, id, job.state);
+        }
         match shared.store.cancel(id).map_err(ApiError::storage)? {
             Some(true) => {
                 shared

@@ -9,6 +9,19 @@ use std::time::{SystemTime, UNIX_EPOCH};
 use rusqlite::{params, Connection, OptionalExtension};
 use serde::Serialize;
 
+/// Which jobs a listing shows.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct JobPage {
+    /// Only jobs in this state.
+    pub state: Option<String>,
+    /// Only jobs of this kind.
+    pub kind: Option<String>,
+    /// Only ids above this one (the last id of the previous page).
+    pub after: i64,
+    /// At most this many.
+    pub limit: usize,
+}
+
 /// A job's place in its life.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
@@ -248,14 +261,40 @@ impl Store {
         Self::get_in(&self.db(), id)
     }
 
-    /// Every job, oldest first.
-    pub fn list(&self) -> StoreResult<Vec<JobRecord>> {
+    /// A page of jobs, oldest first: of `state` and `kind` where given, ids after `after`, at
+    /// most `limit`.
+    pub fn list(&self, page: &JobPage) -> StoreResult<Vec<JobRecord>> {
         let db = self.db();
         let mut st = db.prepare(&format!(
-            "SELECT {COLUMNS} FROM jobs WHERE state != 'submitting' ORDER BY id"
+            "SELECT {COLUMNS} FROM jobs WHERE state != 'submitting'
+               AND (?1 IS NULL OR state = ?1) AND (?2 IS NULL OR kind = ?2) AND id > ?3
+             ORDER BY id LIMIT ?4"
         ))?;
-        let rows = st.query_map([], record)?;
+        let rows = st.query_map(
+            params![page.state, page.kind, page.after, page.limit as i64],
+            record,
+        )?;
         rows.collect()
+    }
+
+    /// Removes an ended job's rows; false when it has not ended (or does not exist).
+    pub fn purge(&self, id: i64) -> StoreResult<bool> {
+        let db = self.db();
+        // Under the lock no worker can change an ended job; its curve goes first (it refers to
+        // the job's row).
+        let ended: bool = db
+            .query_row(
+                "SELECT state IN ('finished', 'failed', 'cancelled') FROM jobs WHERE id = ?1",
+                params![id],
+                |r| r.get(0),
+            )
+            .optional()?
+            .unwrap_or(false);
+        if ended {
+            db.execute("DELETE FROM progress WHERE job = ?1", params![id])?;
+            db.execute("DELETE FROM jobs WHERE id = ?1", params![id])?;
+        }
+        Ok(ended)
     }
 
     /// Records a progress report (and a point of the convergence curve).
