@@ -580,6 +580,30 @@ fn listings_come_in_pages_and_filters_and_an_ended_job_can_be_purged() {
 }
 
 #[test]
+fn a_result_carries_the_summary_and_model_as_written_every_number_intact() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let server = Server::start(&data, &[]);
+    let id = server.submit(r#"{"kind": "train", "iterations": 30, "inertia": "0.9:0.4"}"#);
+    server.wait_end(id, 120);
+    let folder = data.join("jobs").join(id.to_string());
+    let summary = std::fs::read_to_string(folder.join("summary.json")).unwrap();
+    let model = std::fs::read_to_string(folder.join("model.json")).unwrap();
+    let own = format!("Host: {}", server.host());
+    let (status, body) = server.raw("GET", &format!("/v1/jobs/{id}/result"), &[&own], "");
+    assert_eq!(status, 200, "{body}");
+    assert!(
+        body.contains(summary.trim()),
+        "the summary's text is not in the result"
+    );
+    assert!(
+        body.contains(model.trim()),
+        "the model's text is not in the result"
+    );
+    assert!(summary.contains("\"start\": 0.9,"), "{summary}");
+}
+
+#[test]
 fn serving_beyond_loopback_without_a_token_is_refused_at_start() {
     let dir = tempfile::tempdir().unwrap();
     common::refused(

@@ -14,6 +14,8 @@ use axum::routing::get;
 use axum::{Json, Router};
 use futures_util::stream::{self, Stream};
 use futures_util::StreamExt;
+use serde::Serialize;
+use serde_json::value::RawValue;
 use serde_json::{json, Value};
 use tokio::sync::broadcast::error::RecvError;
 
@@ -590,7 +592,17 @@ fn state_name(s: JobState) -> String {
         .unwrap_or_default()
 }
 
-async fn result(State(api): ApiState, Path(id): Path<i64>) -> ApiResult<Json<Value>> {
+/// `GET /v1/jobs/{id}/result`: the summary and the model as the job wrote them (the same text,
+/// every number as in `summary.json` and `model.json`), and the folder's files.
+#[derive(Serialize)]
+struct JobResult {
+    id: i64,
+    summary: Option<Box<RawValue>>,
+    model: Option<Box<RawValue>>,
+    files: Vec<String>,
+}
+
+async fn result(State(api): ApiState, Path(id): Path<i64>) -> ApiResult<Json<JobResult>> {
     let shared = api.shared.clone();
     blocking(move || {
         let job = find(&shared, id)?;
@@ -603,17 +615,16 @@ async fn result(State(api): ApiState, Path(id): Path<i64>) -> ApiResult<Json<Val
                 ),
             ));
         }
+        let raw = |text: String| RawValue::from_string(text).ok();
         let summary = shared.store.summary(id).map_err(ApiError::storage)?;
         let dir = shared.job_dir(id);
-        let model = std::fs::read_to_string(dir.join("model.json"))
-            .ok()
-            .and_then(|t| serde_json::from_str::<Value>(&t).ok());
-        Ok(Json(json!({
-            "id": id,
-            "summary": summary,
-            "model": model,
-            "files": files_of(&dir),
-        })))
+        let model = std::fs::read_to_string(dir.join("model.json")).ok();
+        Ok(Json(JobResult {
+            id,
+            summary: summary.and_then(raw),
+            model: model.and_then(raw),
+            files: files_of(&dir),
+        }))
     })
     .await
 }

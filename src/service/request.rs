@@ -324,30 +324,22 @@ impl JobCommand {
 
     /// Runs the job in `session`; its summary (what `--json` prints), or None when it stopped
     /// early on a stop request.
-    pub fn execute(&self, session: &Session) -> Result<Option<Value>, Error> {
-        let value = |v: Result<Value, serde_json::Error>| {
-            v.map_err(|source| Error::Serialise {
-                what: "the job's summary".to_string(),
-                source,
-            })
-        };
+    pub fn execute(&self, session: &Session) -> Result<Option<String>, Error> {
+        // The summary as the CLI writes it (`summary.json`, `--json`): the same text, every
+        // number as written, not re-parsed.
+        use psonn::report::output::json;
         match self {
             JobCommand::Train(a) => match train::execute(a, session)? {
-                Trained::Finished(r) => value(serde_json::to_value(&r.summary)).map(Some),
+                Trained::Finished(r) => json(&r.summary).map(Some),
                 Trained::Stopped(_) => Ok(None),
             },
-            JobCommand::Sweep(a) => {
-                value(serde_json::to_value(sweep::execute(a, session)?)).map(Some)
+            JobCommand::Sweep(a) => json(&sweep::execute(a, session)?).map(Some),
+            JobCommand::Reproduce(a) => json(&reproduce::execute(a, session)?).map(Some),
+            JobCommand::Tune(TuneCommand::Scara(a)) => {
+                json(&tune::execute_scara(a, session)?.summary).map(Some)
             }
-            JobCommand::Reproduce(a) => {
-                value(serde_json::to_value(reproduce::execute(a, session)?)).map(Some)
-            }
-            JobCommand::Tune(TuneCommand::Scara(a)) => value(serde_json::to_value(
-                tune::execute_scara(a, session)?.summary,
-            ))
-            .map(Some),
             JobCommand::Tune(TuneCommand::Press(a)) => {
-                value(serde_json::to_value(tune::execute_press(a, session)?)).map(Some)
+                json(&tune::execute_press(a, session)?).map(Some)
             }
         }
     }

@@ -334,18 +334,12 @@ impl Store {
         &self,
         id: i64,
         state: JobState,
-        summary: Option<&serde_json::Value>,
+        summary: Option<&str>,
         error: Option<&str>,
     ) -> StoreResult<()> {
         self.db().execute(
             "UPDATE jobs SET state = ?2, finished_at = ?3, summary = ?4, error = ?5 WHERE id = ?1",
-            params![
-                id,
-                state.as_str(),
-                now(),
-                summary.map(|s| s.to_string()),
-                error
-            ],
+            params![id, state.as_str(), now(), summary, error],
         )?;
         Ok(())
     }
@@ -378,14 +372,14 @@ impl Store {
         Ok((running > 0).then_some(false))
     }
 
-    /// A finished job's summary.
-    pub fn summary(&self, id: i64) -> StoreResult<Option<serde_json::Value>> {
+    /// A finished job's summary, the JSON text as the job wrote it.
+    pub fn summary(&self, id: i64) -> StoreResult<Option<String>> {
         let text: Option<Option<String>> = self
             .db()
             .query_row("SELECT summary FROM jobs WHERE id = ?1", params![id], |r| {
                 r.get(0)
             })
             .optional()?;
-        Ok(text.flatten().and_then(|t| serde_json::from_str(&t).ok()))
+        Ok(text.flatten())
     }
 }

@@ -133,7 +133,7 @@ fn run_job(shared: &Shared, backend: &dyn Backend, job: JobRecord) {
 }
 
 /// Records how a job ended and tells its listeners.
-fn end_job(shared: &Shared, id: i64, outcome: Result<Option<serde_json::Value>, Error>) {
+fn end_job(shared: &Shared, id: i64, outcome: Result<Option<String>, Error>) {
     let cancelled = shared
         .store
         .get(id)
@@ -160,7 +160,7 @@ fn end_job(shared: &Shared, id: i64, outcome: Result<Option<serde_json::Value>, 
     }
     if let Err(e) = shared
         .store
-        .finish(id, state, summary.as_ref(), error.as_deref())
+        .finish(id, state, summary.as_deref(), error.as_deref())
     {
         note!("psonn serve: job {id}: database: {e}");
     }
@@ -173,7 +173,7 @@ fn execute(
     job: &JobRecord,
     dir: &Path,
     stop: StopSignal,
-) -> Result<Option<serde_json::Value>, Error> {
+) -> Result<Option<String>, Error> {
     let request = JobRequest::from_stored(&job.request).map_err(internal)?;
     let mut extra = Vec::new();
     if request.kind == "train" {
