@@ -604,6 +604,55 @@ fn a_result_carries_the_summary_and_model_as_written_every_number_intact() {
 }
 
 #[test]
+fn metrics_count_jobs_by_state_in_the_prometheus_format() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(&dir.path().join("data"), &[]);
+    let id = server.submit(r#"{"kind": "train", "iterations": 20}"#);
+    server.wait_end(id, 120);
+    let reply = ureq::get(&format!("{}/v1/metrics", server.url))
+        .call()
+        .unwrap();
+    assert!(reply.content_type().starts_with("text/plain"));
+    let text = reply.into_string().unwrap();
+    for line in [
+        "psonn_jobs{state=\"finished\"} 1",
+        "psonn_jobs{state=\"queued\"} 0",
+        "psonn_job_run_seconds_count 1",
+        "psonn_workers 1",
+    ] {
+        assert!(text.lines().any(|l| l == line), "no '{line}' in:\n{text}");
+    }
+    assert!(text.contains("psonn_backend_info{kind=\"cpu\""), "{text}");
+}
+
+#[test]
+fn every_request_is_logged_on_stderr_without_its_token() {
+    let dir = tempfile::tempdir().unwrap();
+    let token = "correct-horse-battery-staple";
+    let file = dir.path().join("token");
+    std::fs::write(&file, token).unwrap();
+    let server = Server::spawn(
+        &dir.path().join("data"),
+        "cpu",
+        &["--token-file", file.to_str().unwrap()],
+        std::process::Stdio::piped(),
+    )
+    .unwrap();
+    let own = format!("Host: {}", server.host());
+    server.raw(
+        "GET",
+        &format!("/v1/jobs/7/events?token={token}"),
+        &[&own],
+        "",
+    );
+    server.raw("GET", "/v1/health", &[&own], "");
+    let log = server.kill_and_read_stderr();
+    assert!(log.contains("GET /v1/jobs/7/events 404"), "{log}");
+    assert!(log.contains("GET /v1/health 200"), "{log}");
+    assert!(!log.contains(token), "{log}");
+}
+
+#[test]
 fn serving_beyond_loopback_without_a_token_is_refused_at_start() {
     let dir = tempfile::tempdir().unwrap();
     common::refused(

@@ -24,7 +24,7 @@ use psonn::backend::BackendInfo;
 use super::excerpt;
 use super::page;
 use super::request::{JobRequest, Refusal};
-use super::store::{JobPage, JobRecord, JobState};
+use super::store::{JobPage, JobRecord, JobState, Tallies};
 use super::worker::Shared;
 use crate::terminal::note;
 
@@ -57,6 +57,8 @@ pub struct Api {
     pub limits: Limits,
     /// The bearer token, when one is required.
     pub token: Option<String>,
+    /// No access log.
+    pub quiet: bool,
 }
 
 /// An error answer: `{"error": message}` with its status.
@@ -111,6 +113,7 @@ pub fn router(api: Arc<Api>) -> Router {
     let body_limit = api.limits.body_bytes;
     let v1 = Router::new()
         .route("/health", get(health))
+        .route("/metrics", get(metrics))
         .route("/jobs", get(list).post(submit))
         .route("/jobs/{id}", get(job).delete(cancel))
         .route("/jobs/{id}/events", get(events))
@@ -125,7 +128,75 @@ pub fn router(api: Arc<Api>) -> Router {
         .fallback(|| async { ApiError::new(StatusCode::NOT_FOUND, "no such route") })
         .layer(middleware::map_response(json_errors))
         .layer(middleware::map_response(security_headers))
+        .layer(middleware::from_fn_with_state(api.clone(), access_log))
         .with_state(api)
+}
+
+/// One line per request on stderr: method, path (never the query, where a token may be),
+/// status and time taken; none under `--quiet`.
+async fn access_log(State(api): ApiState, request: Request, next: Next) -> Response {
+    if api.quiet {
+        return next.run(request).await;
+    }
+    let (method, path) = (request.method().clone(), request.uri().path().to_string());
+    let start = std::time::Instant::now();
+    let response = next.run(request).await;
+    note!(
+        "psonn serve: {method} {} {} {:.1} ms",
+        excerpt(&path, 200),
+        response.status().as_u16(),
+        start.elapsed().as_secs_f64() * 1e3
+    );
+    response
+}
+
+/// `GET /v1/metrics` in the Prometheus text format: jobs by state, the queue, finished jobs'
+/// run time, the backend.
+async fn metrics(State(api): ApiState) -> ApiResult<Response> {
+    let shared = api.shared.clone();
+    let Tallies {
+        states,
+        finished: runs,
+        run_seconds: seconds,
+    } = blocking(move || shared.store.tallies().map_err(ApiError::storage)).await?;
+    let mut text = String::new();
+    let mut line = |s: String| {
+        text.push_str(&s);
+        text.push('\n');
+    };
+    line("# HELP psonn_jobs Jobs by state.".into());
+    line("# TYPE psonn_jobs gauge".into());
+    for state in ["queued", "running", "finished", "failed", "cancelled"] {
+        let n = states
+            .iter()
+            .find(|(s, _)| s == state)
+            .map_or(0, |(_, n)| *n);
+        line(format!("psonn_jobs{{state=\"{state}\"}} {n}"));
+    }
+    line("# HELP psonn_queue_limit Most jobs that may wait (--max-queued).".into());
+    line("# TYPE psonn_queue_limit gauge".into());
+    line(format!("psonn_queue_limit {}", api.limits.queued));
+    line("# HELP psonn_job_run_seconds Run time of finished jobs.".into());
+    line("# TYPE psonn_job_run_seconds summary".into());
+    line(format!("psonn_job_run_seconds_sum {seconds}"));
+    line(format!("psonn_job_run_seconds_count {runs}"));
+    line("# HELP psonn_workers Jobs run at once.".into());
+    line("# TYPE psonn_workers gauge".into());
+    line(format!("psonn_workers {}", api.workers));
+    line("# HELP psonn_backend_info What runs the jobs.".into());
+    line("# TYPE psonn_backend_info gauge".into());
+    let label = |v: &str| v.replace('\\', "\\\\").replace('"', "\\\"");
+    line(format!(
+        "psonn_backend_info{{kind=\"{}\",name=\"{}\"}} 1",
+        label(&api.backend.kind),
+        label(&api.backend.name)
+    ));
+    let mut reply = text.into_response();
+    reply.headers_mut().insert(
+        header::CONTENT_TYPE,
+        header::HeaderValue::from_static("text/plain; version=0.0.4"),
+    );
+    Ok(reply)
 }
 
 /// The status page, allowed to run its own inline script and to reach this service only, and

@@ -249,6 +249,7 @@ pub fn run(args: ServeArgs) -> Result<(), Error> {
             queued: args.max_queued,
         },
         token,
+        quiet: args.common.quiet,
     });
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)

@@ -9,6 +9,17 @@ use std::time::{SystemTime, UNIX_EPOCH};
 use rusqlite::{params, Connection, OptionalExtension};
 use serde::Serialize;
 
+/// Counts for the metrics.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Tallies {
+    /// Jobs per state.
+    pub states: Vec<(String, u64)>,
+    /// Finished jobs…
+    pub finished: u64,
+    /// …and their summed run time, s.
+    pub run_seconds: f64,
+}
+
 /// Which jobs a listing shows.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct JobPage {
@@ -207,6 +218,30 @@ impl Store {
             params![id, now()],
         )?;
         Ok(())
+    }
+
+    /// Jobs per state, and the finished jobs' count and summed run time, for metrics.
+    pub fn tallies(&self) -> StoreResult<Tallies> {
+        let db = self.db();
+        let mut st = db.prepare(
+            "SELECT state, COUNT(*) FROM jobs WHERE state != 'submitting' GROUP BY state ORDER BY state",
+        )?;
+        let states = st
+            .query_map([], |r| {
+                Ok((r.get::<_, String>(0)?, r.get::<_, i64>(1)?.max(0) as u64))
+            })?
+            .collect::<StoreResult<Vec<_>>>()?;
+        let (runs, seconds) = db.query_row(
+            "SELECT COUNT(*), COALESCE(SUM(finished_at - started_at), 0) FROM jobs
+             WHERE state = 'finished' AND started_at IS NOT NULL",
+            [],
+            |r| Ok((r.get::<_, i64>(0)?.max(0) as u64, r.get::<_, f64>(1)?)),
+        )?;
+        Ok(Tallies {
+            states,
+            finished: runs,
+            run_seconds: seconds,
+        })
     }
 
     /// Jobs waiting in the queue.

@@ -28,15 +28,26 @@ impl Server {
         Self::try_start(data_dir, "cpu", extra).expect("psonn serve started")
     }
 
-    /// Starts on `backend`; None when the server ended before listening (no such backend here).
+    /// Starts on `backend` (quiet: no access log); None when the server ended before listening
+    /// (no such backend here).
     pub fn try_start(data_dir: &Path, backend: &str, extra: &[&str]) -> Option<Self> {
+        Self::spawn(
+            data_dir,
+            backend,
+            &[&["--quiet"], extra].concat(),
+            Stdio::inherit(),
+        )
+    }
+
+    /// Starts with `extra` flags and `stderr` as given.
+    pub fn spawn(data_dir: &Path, backend: &str, extra: &[&str], stderr: Stdio) -> Option<Self> {
         let mut child = Command::new(env!("CARGO_BIN_EXE_psonn"))
             .args(["serve", "--listen", "127.0.0.1:0", "--backend", backend])
             .arg("--data-dir")
             .arg(data_dir)
             .args(extra)
             .stdout(Stdio::piped())
-            .stderr(Stdio::inherit())
+            .stderr(stderr)
             .spawn()
             .expect("start psonn serve");
         let stdout = child.stdout.take().expect("stdout");
@@ -104,6 +115,18 @@ impl Server {
     /// The server's `host:port`.
     pub fn host(&self) -> String {
         self.url.trim_start_matches("http://").to_string()
+    }
+
+    /// Kills the process and returns what it wrote on stderr (when started with a pipe there).
+    pub fn kill_and_read_stderr(mut self) -> String {
+        use std::io::Read;
+        let _ = self.child.kill();
+        let mut text = String::new();
+        if let Some(mut e) = self.child.stderr.take() {
+            let _ = e.read_to_string(&mut text);
+        }
+        let _ = self.child.wait();
+        text
     }
 
     /// Kills the process at once (no shutdown: as a crash).
