@@ -146,6 +146,9 @@ fn a_job_killed_with_the_server_resumes_and_ends_with_the_uninterrupted_result()
     let result = server.get(&format!("/v1/jobs/{id}/result"));
     let expected = cli_weights(&["--particles", "600", "--iterations", "3000", "--seed", "4"]);
     assert_eq!(weights(&result), expected);
+    // The resume point is the service's own, not one of the job's results.
+    let files = result["files"].as_array().unwrap();
+    assert!(!files.iter().any(|f| f == "checkpoint.bin"), "{files:?}");
 }
 
 #[test]
@@ -650,6 +653,24 @@ fn every_request_is_logged_on_stderr_without_its_token() {
     assert!(log.contains("GET /v1/jobs/7/events 404"), "{log}");
     assert!(log.contains("GET /v1/health 200"), "{log}");
     assert!(!log.contains(token), "{log}");
+}
+
+#[test]
+fn a_host_name_of_this_machine_is_a_listen_address() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::spawn(
+        &dir.path().join("data"),
+        "cpu",
+        &["--quiet", "--listen", "localhost:0"],
+        std::process::Stdio::inherit(),
+    )
+    .unwrap();
+    assert!(
+        server.url.starts_with("http://127.0.0.1:"),
+        "{}",
+        server.url
+    );
+    assert_eq!(server.call("GET", "/v1/health", None).0, 200);
 }
 
 #[test]

@@ -136,6 +136,7 @@ pub fn execute(args: &SweepArgs, session: &Session) -> Result<Vec<GroupSummary>,
     let shard = args.shard.as_deref().map(Shard::parse).transpose()?;
     let out = &session.out;
     let reporter = session.reporter;
+    let mut best = f64::INFINITY;
     sweep::run(
         &plan,
         shard,
@@ -144,11 +145,12 @@ pub fn execute(args: &SweepArgs, session: &Session) -> Result<Vec<GroupSummary>,
         !args.no_batch,
         &session.stop,
         &mut |done, total, result| {
-            reporter.progress(
-                done as u32,
-                total as u32,
-                result.map_or(f64::NAN, |r| r.train_e_t),
-            );
+            // The best cell so far (the cells are different networks: their E_T is compared,
+            // not followed as a curve).
+            if let Some(r) = result {
+                best = best.min(r.train_e_t);
+            }
+            reporter.progress(done as u32, total as u32, best);
             match result {
                 None if done > 0 => reporter.note(&format!(
                     "{done} of {total} cells already finished in {}: skipped",

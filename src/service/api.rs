@@ -709,6 +709,8 @@ fn files_of(dir: &std::path::Path) -> Vec<String> {
         .filter(|e| e.file_type().is_ok_and(|t| t.is_file()))
         .filter_map(|e| e.file_name().into_string().ok())
         .filter(|n| !n.starts_with('.'))
+        // The service's own resume point, not a result.
+        .filter(|n| n != "checkpoint.bin")
         .collect();
     names.sort();
     names

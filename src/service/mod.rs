@@ -77,16 +77,30 @@ pub struct ServeArgs {
 }
 
 impl ServeArgs {
+    /// The address to listen on: `IP:PORT`, or a host name (`localhost:7878`) resolved to its
+    /// first address.
     fn listen(&self) -> Result<SocketAddr, ConfigError> {
-        self.listen.parse().map_err(|_| {
+        use std::net::ToSocketAddrs;
+        let refused = || {
             ConfigError::new(
                 "listen",
                 format!(
-                    "expected IP:PORT such as 127.0.0.1:7878, got '{}'",
+                    "expected IP:PORT or HOST:PORT such as 127.0.0.1:7878, got '{}'",
                     self.listen
                 ),
             )
-        })
+        };
+        if let Ok(addr) = self.listen.parse() {
+            return Ok(addr);
+        }
+        let mut addrs = self.listen.to_socket_addrs().map_err(|_| refused())?;
+        // A name that means this machine is served on its IPv4 loopback first.
+        let all: Vec<SocketAddr> = addrs.by_ref().collect();
+        all.iter()
+            .find(|a| a.is_ipv4())
+            .or(all.first())
+            .copied()
+            .ok_or_else(refused)
     }
 
     fn token(&self, addr: SocketAddr) -> Result<Option<String>, ConfigError> {
