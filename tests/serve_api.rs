@@ -674,6 +674,43 @@ fn a_host_name_of_this_machine_is_a_listen_address() {
 }
 
 #[test]
+fn keep_finished_removes_the_older_ended_jobs_and_their_folders() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let server = Server::start(&data, &["--keep-finished", "1"]);
+    let ids: Vec<i64> = (0..3)
+        .map(|_| {
+            let id = server.submit(r#"{"kind": "train", "iterations": 10}"#);
+            server.wait_end(id, 120);
+            id
+        })
+        .collect();
+    // Retention runs after each job has been recorded: wait for the last pass.
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);
+    let listed = loop {
+        let listed: Vec<i64> = server
+            .get("/v1/jobs")
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|j| j["id"].as_i64().unwrap())
+            .collect();
+        if listed.len() == 1 || std::time::Instant::now() > deadline {
+            break listed;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    };
+    assert_eq!(listed, [ids[2]]);
+    for &gone in &ids[..2] {
+        assert!(
+            !data.join("jobs").join(gone.to_string()).exists(),
+            "job {gone}"
+        );
+    }
+    assert!(data.join("jobs").join(ids[2].to_string()).exists());
+}
+
+#[test]
 fn serving_beyond_loopback_without_a_token_is_refused_at_start() {
     let dir = tempfile::tempdir().unwrap();
     common::refused(

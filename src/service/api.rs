@@ -449,9 +449,12 @@ async fn job(State(api): ApiState, Path(id): Path<i64>) -> ApiResult<Json<JobRec
     blocking(move || find(&shared, id)).await.map(Json)
 }
 
-/// Removes an ended job: its rows, then its folder.
+/// Removes an ended job (`?purge=true`).
 fn purge_job(shared: &Shared, id: i64, state: JobState) -> ApiResult<(StatusCode, Json<Value>)> {
-    if !shared.store.purge(id).map_err(ApiError::storage)? {
+    let purged = shared
+        .purge(id)
+        .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e))?;
+    if !purged {
         return Err(ApiError::new(
             StatusCode::CONFLICT,
             format!(
@@ -459,15 +462,6 @@ fn purge_job(shared: &Shared, id: i64, state: JobState) -> ApiResult<(StatusCode
                 state_name(state)
             ),
         ));
-    }
-    let dir = shared.job_dir(id);
-    if dir.exists() {
-        std::fs::remove_dir_all(&dir).map_err(|e| {
-            ApiError::new(
-                StatusCode::INTERNAL_SERVER_ERROR,
-                format!("{}: {e}", dir.display()),
-            )
-        })?;
     }
     Ok((StatusCode::OK, Json(json!({"id": id, "purged": true}))))
 }

@@ -71,6 +71,10 @@ pub struct ServeArgs {
     /// Most jobs waiting in the queue; a submission past it is refused.
     #[arg(long, default_value_t = 1_000)]
     max_queued: u64,
+    /// Keep only the newest N ended jobs (rows and folders); older ones are removed at start and
+    /// after each job. Without it every job is kept.
+    #[arg(long, value_name = "N")]
+    keep_finished: Option<u64>,
     /// Seconds a client may take to send a request's headers before its connection is closed.
     #[arg(long, default_value_t = 10.0, value_name = "SECONDS")]
     header_timeout: f64,
@@ -249,7 +253,8 @@ pub fn run(args: ServeArgs) -> Result<(), Error> {
         source: std::io::Error::other(e),
     })?;
     let backends = args.backends()?;
-    let shared = Arc::new(Shared::new(store, data_dir.clone()));
+    let shared = Arc::new(Shared::new(store, data_dir.clone(), args.keep_finished));
+    shared.retain();
     let api = Arc::new(Api {
         shared: shared.clone(),
         backend: backends[0].info(),

@@ -312,6 +312,20 @@ impl Store {
         rows.collect()
     }
 
+    /// Ended jobs past the newest `keep` of them, oldest first.
+    pub fn ended_beyond(&self, keep: u64) -> StoreResult<Vec<i64>> {
+        let db = self.db();
+        let mut st = db.prepare(
+            "SELECT id FROM jobs WHERE state IN ('finished', 'failed', 'cancelled')
+             ORDER BY id DESC LIMIT -1 OFFSET ?1",
+        )?;
+        let mut ids = st
+            .query_map(params![keep as i64], |r| r.get::<_, i64>(0))?
+            .collect::<StoreResult<Vec<_>>>()?;
+        ids.reverse();
+        Ok(ids)
+    }
+
     /// Removes an ended job's rows; false when it has not ended (or does not exist).
     pub fn purge(&self, id: i64) -> StoreResult<bool> {
         let db = self.db();

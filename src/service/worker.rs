@@ -32,17 +32,20 @@ pub struct Shared {
     pub hub: Hub,
     /// `jobs/<id>/` folders live here.
     pub data_dir: PathBuf,
+    /// Ended jobs kept (the newest); older ones are purged. `None`: all.
+    pub keep_finished: Option<u64>,
     running: Mutex<HashMap<i64, StopSignal>>,
     bell: (Mutex<bool>, Condvar),
 }
 
 impl Shared {
     /// Shared state over an open store.
-    pub fn new(store: Store, data_dir: PathBuf) -> Self {
+    pub fn new(store: Store, data_dir: PathBuf, keep_finished: Option<u64>) -> Self {
         Self {
             store,
             hub: Hub::new(),
             data_dir,
+            keep_finished,
             running: Mutex::new(HashMap::new()),
             bell: (Mutex::new(false), Condvar::new()),
         }
@@ -51,6 +54,37 @@ impl Shared {
     /// A job's folder.
     pub fn job_dir(&self, id: i64) -> PathBuf {
         self.data_dir.join("jobs").join(id.to_string())
+    }
+
+    /// Removes an ended job: its rows, then its folder. `Ok(false)`: it has not ended.
+    pub fn purge(&self, id: i64) -> Result<bool, String> {
+        if !self.store.purge(id).map_err(|e| format!("database: {e}"))? {
+            return Ok(false);
+        }
+        let dir = self.job_dir(id);
+        match std::fs::remove_dir_all(&dir) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                Err(format!("{}: {e}", dir.display()))
+            }
+            _ => Ok(true),
+        }
+    }
+
+    /// Purges the ended jobs past `--keep-finished` (at start and after each job).
+    pub fn retain(&self) {
+        let Some(keep) = self.keep_finished else {
+            return;
+        };
+        match self.store.ended_beyond(keep) {
+            Ok(ids) => {
+                for id in ids {
+                    if let Err(e) = self.purge(id) {
+                        note!("psonn serve: job {id}: {e}");
+                    }
+                }
+            }
+            Err(e) => note!("psonn serve: database: {e}"),
+        }
     }
 
     /// Wakes the workers (a job was queued).
@@ -165,6 +199,7 @@ fn end_job(shared: &Shared, id: i64, outcome: Result<Option<String>, Error>) {
         note!("psonn serve: job {id}: database: {e}");
     }
     shared.hub.send(id, "state", json!({"state": state}));
+    shared.retain();
 }
 
 fn execute(
