@@ -365,6 +365,25 @@ const DEFAULT_PAGE: usize = 100;
 /// …and at most.
 const MAX_PAGE: usize = 1000;
 
+/// The states a job passes through, and the kinds of job.
+const JOB_STATES: [&str; 5] = ["queued", "running", "finished", "failed", "cancelled"];
+const JOB_KINDS: [&str; 4] = ["train", "sweep", "reproduce", "tune"];
+
+/// `value` of the query parameter `name` when it is one of `allowed`.
+fn one_of(name: &str, value: &str, allowed: &[&str]) -> ApiResult<String> {
+    if allowed.contains(&value) {
+        return Ok(value.to_string());
+    }
+    Err(ApiError::new(
+        StatusCode::BAD_REQUEST,
+        format!(
+            "{name}: expected one of {}, got '{}'",
+            allowed.join(", "),
+            excerpt(value, 40)
+        ),
+    ))
+}
+
 /// `?state=&kind=&after=&limit=`: which jobs a listing shows.
 fn job_page(query: &std::collections::HashMap<String, String>) -> ApiResult<JobPage> {
     let bad = |m: String| ApiError::new(StatusCode::BAD_REQUEST, m);
@@ -375,26 +394,10 @@ fn job_page(query: &std::collections::HashMap<String, String>) -> ApiResult<JobP
     for (name, value) in query {
         match name.as_str() {
             "state" => {
-                const STATES: [&str; 5] = ["queued", "running", "finished", "failed", "cancelled"];
-                if !STATES.contains(&value.as_str()) {
-                    return Err(bad(format!(
-                        "state: expected one of {}, got '{}'",
-                        STATES.join(", "),
-                        excerpt(value, 40)
-                    )));
-                }
-                page.state = Some(value.clone());
+                page.state = Some(one_of("state", value, &JOB_STATES)?);
             }
             "kind" => {
-                const KINDS: [&str; 4] = ["train", "sweep", "reproduce", "tune"];
-                if !KINDS.contains(&value.as_str()) {
-                    return Err(bad(format!(
-                        "kind: expected one of {}, got '{}'",
-                        KINDS.join(", "),
-                        excerpt(value, 40)
-                    )));
-                }
-                page.kind = Some(value.clone());
+                page.kind = Some(one_of("kind", value, &JOB_KINDS)?);
             }
             "after" => {
                 page.after = value
