@@ -710,6 +710,153 @@ fn keep_finished_removes_the_older_ended_jobs_and_their_folders() {
     assert!(data.join("jobs").join(ids[2].to_string()).exists());
 }
 
+/// Whether `value` conforms to `schema` of the OpenAPI document `doc` (the subset of JSON Schema
+/// its generator emits: `type` or a list of types, `required`, `properties`, `items`, `enum`,
+/// `$ref`, `oneOf`); the first mismatch, with its path.
+fn conforms(value: &Value, schema: &Value, doc: &Value, at: &str) -> Result<(), String> {
+    if let Some(r) = schema["$ref"].as_str() {
+        let name = r.trim_start_matches("#/components/schemas/");
+        return conforms(value, &doc["components"]["schemas"][name], doc, at);
+    }
+    if let Some(options) = schema["oneOf"].as_array() {
+        return options
+            .iter()
+            .any(|o| conforms(value, o, doc, at).is_ok())
+            .then_some(())
+            .ok_or(format!("{at}: {value} matches none of {schema}"));
+    }
+    let kind = match value {
+        Value::Null => "null",
+        Value::Bool(_) => "boolean",
+        Value::Number(n) if n.is_i64() || n.is_u64() => "integer",
+        Value::Number(_) => "number",
+        Value::String(_) => "string",
+        Value::Array(_) => "array",
+        Value::Object(_) => "object",
+    };
+    let allowed: Vec<&str> = match &schema["type"] {
+        Value::String(t) => vec![t.as_str()],
+        Value::Array(ts) => ts.iter().filter_map(Value::as_str).collect(),
+        _ => vec![],
+    };
+    let fits = |t: &&str| *t == kind || (*t == "number" && kind == "integer");
+    if !allowed.is_empty() && !allowed.iter().any(fits) {
+        return Err(format!("{at}: {kind} where the schema says {allowed:?}"));
+    }
+    if let Some(options) = schema["enum"].as_array() {
+        if !options.contains(value) {
+            return Err(format!("{at}: {value} is not one of {options:?}"));
+        }
+    }
+    if let (Value::Object(map), Some(props)) = (value, schema["properties"].as_object()) {
+        for name in schema["required"].as_array().into_iter().flatten() {
+            let name = name.as_str().unwrap_or_default();
+            if !map.contains_key(name) {
+                return Err(format!("{at}: '{name}' missing"));
+            }
+        }
+        for (name, v) in map {
+            let Some(p) = props.get(name) else {
+                return Err(format!("{at}: '{name}' is not in the schema"));
+            };
+            conforms(v, p, doc, &format!("{at}.{name}"))?;
+        }
+    }
+    if let (Value::Array(items), Some(item)) = (value, schema.get("items")) {
+        for (k, v) in items.iter().enumerate() {
+            conforms(v, item, doc, &format!("{at}[{k}]"))?;
+        }
+    }
+    Ok(())
+}
+
+#[test]
+fn the_openapi_document_lists_every_route_and_real_replies_conform_to_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(&dir.path().join("data"), &[]);
+    let doc = server.get("/v1/openapi.json");
+    assert!(
+        doc["openapi"].as_str().unwrap().starts_with("3."),
+        "{}",
+        doc["openapi"]
+    );
+    let paths = doc["paths"].as_object().unwrap();
+    for route in [
+        "/v1/jobs",
+        "/v1/jobs/{id}",
+        "/v1/jobs/{id}/events",
+        "/v1/jobs/{id}/result",
+        "/v1/jobs/{id}/files/{name}",
+        "/v1/jobs/{id}/convergence.svg",
+        "/v1/health",
+        "/v1/metrics",
+        "/v1/openapi.json",
+    ] {
+        assert!(paths.contains_key(route), "{route} is not documented");
+    }
+    let schema = |path: &str, method: &str, status: &str| {
+        doc["paths"][path][method]["responses"][status]["content"]["application/json"]["schema"]
+            .clone()
+    };
+    let check = |value: &Value, schema: Value, what: &str| {
+        assert!(schema.is_object(), "{what}: no schema");
+        if let Err(e) = conforms(value, &schema, &doc, what) {
+            panic!("{e}\n{value}");
+        }
+    };
+    let (status, created) = server.call(
+        "POST",
+        "/v1/jobs",
+        Some(r#"{"kind": "train", "iterations": 10}"#),
+    );
+    assert_eq!(status, 201);
+    check(&created, schema("/v1/jobs", "post", "201"), "POST /v1/jobs");
+    let id = created["id"].as_i64().unwrap();
+    let ended = server.wait_end(id, 120);
+    check(
+        &ended,
+        schema("/v1/jobs/{id}", "get", "200"),
+        "GET /v1/jobs/{id}",
+    );
+    check(
+        &server.get("/v1/jobs"),
+        schema("/v1/jobs", "get", "200"),
+        "GET /v1/jobs",
+    );
+    check(
+        &server.get("/v1/health"),
+        schema("/v1/health", "get", "200"),
+        "GET /v1/health",
+    );
+    let result = server.get(&format!("/v1/jobs/{id}/result"));
+    check(
+        &result,
+        schema("/v1/jobs/{id}/result", "get", "200"),
+        "GET /v1/jobs/{id}/result",
+    );
+    let (status, missing) = server.call("GET", "/v1/jobs/999", None);
+    assert_eq!(status, 404);
+    check(
+        &missing,
+        schema("/v1/jobs/{id}", "get", "404"),
+        "GET /v1/jobs/999",
+    );
+    // The check can fail: a record with a wrong type, an unknown state, an extra field.
+    let job_schema = schema("/v1/jobs/{id}", "get", "200");
+    for (field, bad) in [
+        ("id", Value::from("one")),
+        ("state", Value::from("sleeping")),
+        ("colour", Value::from("red")),
+    ] {
+        let mut wrong = ended.clone();
+        wrong[field] = bad;
+        assert!(
+            conforms(&wrong, &job_schema, &doc, "wrong").is_err(),
+            "{field}"
+        );
+    }
+}
+
 #[test]
 fn serving_beyond_loopback_without_a_token_is_refused_at_start() {
     let dir = tempfile::tempdir().unwrap();

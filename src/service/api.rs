@@ -24,7 +24,7 @@ use psonn::backend::BackendInfo;
 use super::excerpt;
 use super::page;
 use super::request::{JobRequest, Refusal};
-use super::store::{JobPage, JobRecord, JobState, Tallies};
+use super::store::{JobPage, JobProgress, JobRecord, JobState, Tallies};
 use super::worker::Shared;
 use crate::terminal::note;
 
@@ -114,6 +114,7 @@ pub fn router(api: Arc<Api>) -> Router {
     let v1 = Router::new()
         .route("/health", get(health))
         .route("/metrics", get(metrics))
+        .route("/openapi.json", get(openapi))
         .route("/jobs", get(list).post(submit))
         .route("/jobs/{id}", get(job).delete(cancel))
         .route("/jobs/{id}/events", get(events))
@@ -152,6 +153,8 @@ async fn access_log(State(api): ApiState, request: Request, next: Next) -> Respo
 
 /// `GET /v1/metrics` in the Prometheus text format: jobs by state, the queue, finished jobs'
 /// run time, the backend.
+#[utoipa::path(get, path = "/v1/metrics",
+    responses((status = 200, content_type = "text/plain", body = String)))]
 async fn metrics(State(api): ApiState) -> ApiResult<Response> {
     let shared = api.shared.clone();
     let Tallies {
@@ -352,12 +355,64 @@ fn same(a: &[u8], b: &[u8]) -> bool {
     a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
 }
 
-async fn health(State(api): ApiState) -> Json<Value> {
-    Json(json!({
-        "version": env!("CARGO_PKG_VERSION"),
-        "backend": api.backend,
-        "workers": api.workers,
-    }))
+/// `GET /v1/health`.
+#[derive(Serialize, utoipa::ToSchema)]
+pub struct Health {
+    /// psonn's version.
+    version: &'static str,
+    /// What runs the jobs: kind, name, driver, graphics API, agreement with the CPU.
+    #[schema(value_type = Object)]
+    backend: BackendInfo,
+    /// Jobs run at once.
+    workers: usize,
+}
+
+/// The API's OpenAPI document, generated from the handlers and types themselves.
+#[derive(utoipa::OpenApi)]
+#[openapi(
+    info(
+        title = "psonn serve",
+        description = "PSO-NN training jobs: queue, events, results"
+    ),
+    paths(
+        submit,
+        list,
+        job,
+        cancel,
+        events,
+        result,
+        file,
+        convergence,
+        health,
+        metrics,
+        openapi
+    ),
+    components(schemas(JobRecord, JobState, JobProgress, JobResult, Health, ErrorBody))
+)]
+pub struct ApiDoc;
+
+/// `GET /v1/openapi.json`: this API's OpenAPI 3 document.
+#[utoipa::path(get, path = "/v1/openapi.json", responses((status = 200, body = Object)))]
+async fn openapi() -> Json<utoipa::openapi::OpenApi> {
+    Json(<ApiDoc as utoipa::OpenApi>::openapi())
+}
+
+/// An error reply.
+#[derive(Serialize, utoipa::ToSchema)]
+pub struct ErrorBody {
+    /// What is wrong, naming the field or limit.
+    error: String,
+    /// The HTTP status.
+    code: u16,
+}
+
+#[utoipa::path(get, path = "/v1/health", responses((status = 200, body = Health)))]
+async fn health(State(api): ApiState) -> Json<Health> {
+    Json(Health {
+        version: env!("CARGO_PKG_VERSION"),
+        backend: api.backend.clone(),
+        workers: api.workers,
+    })
 }
 
 /// Jobs in a page when no `limit` is given…
@@ -436,6 +491,14 @@ fn job_page(query: &std::collections::HashMap<String, String>) -> ApiResult<JobP
     Ok(page)
 }
 
+#[utoipa::path(get, path = "/v1/jobs",
+    params(
+        ("state" = Option<String>, Query, description = "queued, running, finished, failed or cancelled"),
+        ("kind" = Option<String>, Query, description = "train, sweep, reproduce or tune"),
+        ("after" = Option<i64>, Query, description = "only ids above this one"),
+        ("limit" = Option<usize>, Query, description = "at most this many, 1 to 1000 (default 100)"),
+    ),
+    responses((status = 200, body = [JobRecord]), (status = 400, body = ErrorBody)))]
 async fn list(
     State(api): ApiState,
     Query(query): Query<std::collections::HashMap<String, String>>,
@@ -447,6 +510,8 @@ async fn list(
         .map(Json)
 }
 
+#[utoipa::path(get, path = "/v1/jobs/{id}", params(("id" = i64, Path)),
+    responses((status = 200, body = JobRecord), (status = 404, body = ErrorBody)))]
 async fn job(State(api): ApiState, Path(id): Path<i64>) -> ApiResult<Json<JobRecord>> {
     let shared = api.shared.clone();
     blocking(move || find(&shared, id)).await.map(Json)
@@ -488,6 +553,10 @@ async fn blocking<T: Send + 'static>(
     })
 }
 
+#[utoipa::path(post, path = "/v1/jobs",
+    request_body(content = Object, description = "{\"kind\": train|sweep|reproduce|tune, …the command's flags}"),
+    responses((status = 201, body = JobRecord), (status = 400, body = ErrorBody),
+        (status = 403, body = ErrorBody), (status = 413, body = ErrorBody)))]
 async fn submit(
     State(api): ApiState,
     body: Result<Bytes, BytesRejection>,
@@ -603,6 +672,10 @@ fn within_limits(limits: &Limits, w: &crate::commands::session::Workload) -> Api
 
 /// `DELETE /v1/jobs/{id}`: cancels a queued or running job; with `?purge=true`, removes an
 /// ended job's rows and folder.
+#[utoipa::path(delete, path = "/v1/jobs/{id}",
+    params(("id" = i64, Path), ("purge" = Option<bool>, Query, description = "remove an ended job")),
+    responses((status = 200, body = Object), (status = 202, body = Object),
+        (status = 404, body = ErrorBody), (status = 409, body = ErrorBody)))]
 async fn cancel(
     State(api): ApiState,
     Path(id): Path<i64>,
@@ -662,14 +735,23 @@ fn state_name(s: JobState) -> String {
 
 /// `GET /v1/jobs/{id}/result`: the summary and the model as the job wrote them (the same text,
 /// every number as in `summary.json` and `model.json`), and the folder's files.
-#[derive(Serialize)]
-struct JobResult {
+#[derive(Serialize, utoipa::ToSchema)]
+pub struct JobResult {
+    /// The job.
     id: i64,
+    /// `summary.json` as written.
+    #[schema(value_type = Option<Object>)]
     summary: Option<Box<RawValue>>,
+    /// `model.json` as written (train jobs).
+    #[schema(value_type = Option<Object>)]
     model: Option<Box<RawValue>>,
+    /// The files of the job's folder.
     files: Vec<String>,
 }
 
+#[utoipa::path(get, path = "/v1/jobs/{id}/result", params(("id" = i64, Path)),
+    responses((status = 200, body = JobResult), (status = 404, body = ErrorBody),
+        (status = 409, body = ErrorBody)))]
 async fn result(State(api): ApiState, Path(id): Path<i64>) -> ApiResult<Json<JobResult>> {
     let shared = api.shared.clone();
     blocking(move || {
@@ -714,6 +796,9 @@ fn files_of(dir: &std::path::Path) -> Vec<String> {
 }
 
 /// A file of the job's folder, by a name in its listing: nothing outside it is reachable.
+#[utoipa::path(get, path = "/v1/jobs/{id}/files/{name}", params(("id" = i64, Path), ("name" = String, Path)),
+    responses((status = 200, content_type = "application/octet-stream", body = Vec<u8>),
+        (status = 404, body = ErrorBody)))]
 async fn file(State(api): ApiState, Path((id, name)): Path<(i64, String)>) -> ApiResult<Response> {
     let shared = api.shared.clone();
     blocking(move || {
@@ -742,6 +827,9 @@ async fn file(State(api): ApiState, Path((id, name)): Path<(i64, String)>) -> Ap
 }
 
 /// The job's convergence curve so far, as SVG.
+#[utoipa::path(get, path = "/v1/jobs/{id}/convergence.svg", params(("id" = i64, Path)),
+    responses((status = 200, content_type = "image/svg+xml", body = String),
+        (status = 404, body = ErrorBody)))]
 async fn convergence(State(api): ApiState, Path(id): Path<i64>) -> ApiResult<Response> {
     let shared = api.shared.clone();
     blocking(move || {
@@ -764,6 +852,9 @@ async fn convergence(State(api): ApiState, Path(id): Path<i64>) -> ApiResult<Res
 
 /// Server-sent events of one job: its state now, then `progress`, `note`, `error` and
 /// `state` events until it ends.
+#[utoipa::path(get, path = "/v1/jobs/{id}/events", params(("id" = i64, Path)),
+    responses((status = 200, content_type = "text/event-stream", body = String),
+        (status = 404, body = ErrorBody)))]
 async fn events(
     State(api): ApiState,
     Path(id): Path<i64>,

@@ -34,7 +34,7 @@ pub struct JobPage {
 }
 
 /// A job's place in its life.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, utoipa::ToSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum JobState {
     /// Waiting for a worker.
@@ -87,7 +87,7 @@ impl JobState {
 }
 
 /// Iterations (cells, seeds) done of the total, and the best fitness so far.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, utoipa::ToSchema)]
 pub struct JobProgress {
     /// Steps done.
     pub done: u32,
@@ -98,7 +98,7 @@ pub struct JobProgress {
 }
 
 /// A job as the API shows it.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, utoipa::ToSchema)]
 pub struct JobRecord {
     /// Its number.
     pub id: i64,
@@ -107,6 +107,7 @@ pub struct JobRecord {
     /// Where it is.
     pub state: JobState,
     /// The request as submitted (inline data left out).
+    #[schema(value_type = Object)]
     pub request: serde_json::Value,
     /// Unix seconds.
     pub submitted_at: f64,
