@@ -858,6 +858,29 @@ fn the_openapi_document_lists_every_route_and_real_replies_conform_to_it() {
 }
 
 #[test]
+fn a_body_that_arrives_too_slowly_is_refused_with_408() {
+    use std::io::{Read, Write};
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(&dir.path().join("data"), &["--body-timeout", "1"]);
+    let mut c = std::net::TcpStream::connect(server.host()).unwrap();
+    let head = format!(
+        "POST /v1/jobs HTTP/1.1\r\nHost: {}\r\nContent-Length: 200\r\n\r\n{{\"kind\":",
+        server.host()
+    );
+    c.write_all(head.as_bytes()).unwrap();
+    c.set_read_timeout(Some(std::time::Duration::from_secs(10)))
+        .unwrap();
+    let start = std::time::Instant::now();
+    let mut reply = [0u8; 512];
+    let n = c.read(&mut reply).unwrap();
+    let reply = String::from_utf8_lossy(&reply[..n]);
+    assert!(reply.starts_with("HTTP/1.1 408"), "{reply}");
+    assert!(reply.contains("--body-timeout"), "{reply}");
+    assert!(start.elapsed() < std::time::Duration::from_secs(5));
+    assert_eq!(server.get("/v1/jobs").as_array().map(Vec::len), Some(0));
+}
+
+#[test]
 fn serving_beyond_loopback_without_a_token_is_refused_at_start() {
     let dir = tempfile::tempdir().unwrap();
     common::refused(

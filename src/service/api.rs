@@ -5,7 +5,7 @@ use std::sync::Arc;
 
 use axum::body::Bytes;
 use axum::extract::rejection::BytesRejection;
-use axum::extract::{DefaultBodyLimit, Path, Query, Request, State};
+use axum::extract::{DefaultBodyLimit, FromRequest, Path, Query, Request, State};
 use axum::http::{header, HeaderMap, StatusCode};
 use axum::middleware::{self, Next};
 use axum::response::sse::{Event, KeepAlive, Sse};
@@ -59,6 +59,8 @@ pub struct Api {
     pub token: Option<String>,
     /// No access log.
     pub quiet: bool,
+    /// How long a request body may take to arrive.
+    pub body_timeout: std::time::Duration,
 }
 
 /// An error answer: `{"error": message}` with its status.
@@ -559,8 +561,19 @@ async fn blocking<T: Send + 'static>(
         (status = 403, body = ErrorBody), (status = 413, body = ErrorBody)))]
 async fn submit(
     State(api): ApiState,
-    body: Result<Bytes, BytesRejection>,
+    request: Request,
 ) -> ApiResult<(StatusCode, Json<JobRecord>)> {
+    // A client that announces a body and sends it slowly is cut off, not waited for.
+    let read = tokio::time::timeout(api.body_timeout, Bytes::from_request(request, &())).await;
+    let body: Result<Bytes, BytesRejection> = read.map_err(|_| {
+        ApiError::new(
+            StatusCode::REQUEST_TIMEOUT,
+            format!(
+                "the request body did not arrive within {} s (psonn serve --body-timeout)",
+                api.body_timeout.as_secs_f64()
+            ),
+        )
+    })?;
     let body = body.map_err(|r| {
         let status = r.status();
         let message = if status == StatusCode::PAYLOAD_TOO_LARGE {

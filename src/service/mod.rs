@@ -78,6 +78,9 @@ pub struct ServeArgs {
     /// Seconds a client may take to send a request's headers before its connection is closed.
     #[arg(long, default_value_t = 10.0, value_name = "SECONDS")]
     header_timeout: f64,
+    /// Seconds a client may take to send a request's body (408 past it).
+    #[arg(long, default_value_t = 30.0, value_name = "SECONDS")]
+    body_timeout: f64,
 }
 
 impl ServeArgs {
@@ -197,12 +200,17 @@ impl ServeArgs {
         }
         let addr = self.listen()?;
         let token = self.token(addr)?;
-        if !(self.header_timeout.is_finite() && (0.1..=3600.0).contains(&self.header_timeout)) {
-            return Err(ConfigError::new(
-                "header-timeout",
-                format!("must be 0.1 to 3600 s, got {}", self.header_timeout),
-            )
-            .into());
+        for (flag, seconds) in [
+            ("header-timeout", self.header_timeout),
+            ("body-timeout", self.body_timeout),
+        ] {
+            if !(seconds.is_finite() && (0.1..=3600.0).contains(&seconds)) {
+                return Err(ConfigError::new(
+                    flag,
+                    format!("must be 0.1 to 3600 s, got {seconds}"),
+                )
+                .into());
+            }
         }
         if self.max_body < 1024 {
             return Err(ConfigError::new(
@@ -269,6 +277,7 @@ pub fn run(args: ServeArgs) -> Result<(), Error> {
         },
         token,
         quiet: args.common.quiet,
+        body_timeout: std::time::Duration::from_secs_f64(args.body_timeout),
     });
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
