@@ -21,7 +21,7 @@ pub struct Progress {
 
 /// Who watches a run: progress after every chunk of iterations, and one-line notices.
 pub trait Observer {
-    /// Called after every chunk of iterations.
+    /// Called when the run starts and after every chunk of iterations.
     fn progress(&mut self, progress: Progress);
     /// A line for the user (where a swarm runs, when not where asked).
     fn notice(&mut self, line: &str) {
@@ -142,6 +142,17 @@ impl<'s> Driver<'s> {
                 .collect();
         }
         let s = &self.schedule;
+        // Where the run starts, before the first (possibly long) call: a watcher sees the total
+        // at once.
+        observer.progress(Progress {
+            iteration: batch.iteration(),
+            total: s.total,
+            best: histories
+                .first()
+                .and_then(|h| h.last())
+                .copied()
+                .unwrap_or(f64::NAN),
+        });
         let saving = checkpointer.is_some();
         let every = s.checkpoint_every.or(s.stop_after).filter(|_| saving);
         let stop_at = s
@@ -243,7 +254,7 @@ mod tests {
     }
 
     #[test]
-    fn a_run_reports_progress_after_every_call_and_keeps_the_whole_history() {
+    fn a_run_reports_progress_at_its_start_and_after_every_call_and_keeps_the_whole_history() {
         let cpu = CpuBackend::new(1).unwrap();
         let stop = StopSignal::new();
         let mut seen = Vec::new();
@@ -256,7 +267,7 @@ mod tests {
             )
             .unwrap();
         assert_eq!(ended, Ended::Finished);
-        assert_eq!(seen, [10, 20, 25]);
+        assert_eq!(seen, [0, 10, 20, 25]);
         assert_eq!(history.len(), 26, "the initial best and one per iteration");
         assert_eq!(state.iteration, 25);
         assert!(history.windows(2).all(|w| w[1] <= w[0]));
