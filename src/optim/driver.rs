@@ -77,6 +77,19 @@ pub enum Ended {
     Paused(u32),
 }
 
+/// Where `batch` stands: its iteration and the first swarm's best so far.
+fn progress(batch: &dyn ResidentBatch, histories: &[Vec<f64>], total: u32) -> Progress {
+    Progress {
+        iteration: batch.iteration(),
+        total,
+        best: histories
+            .first()
+            .and_then(|h| h.last())
+            .copied()
+            .unwrap_or(f64::NAN),
+    }
+}
+
 /// Drives resident swarms to the end of their schedule.
 pub struct Driver<'s> {
     schedule: Schedule,
@@ -144,15 +157,7 @@ impl<'s> Driver<'s> {
         let s = &self.schedule;
         // Where the run starts, before the first (possibly long) call: a watcher sees the total
         // at once.
-        observer.progress(Progress {
-            iteration: batch.iteration(),
-            total: s.total,
-            best: histories
-                .first()
-                .and_then(|h| h.last())
-                .copied()
-                .unwrap_or(f64::NAN),
-        });
+        observer.progress(progress(batch, histories, s.total));
         let saving = checkpointer.is_some();
         let every = s.checkpoint_every.or(s.stop_after).filter(|_| saving);
         let stop_at = s
@@ -188,15 +193,7 @@ impl<'s> Driver<'s> {
                     c.save(batch.states()?, histories)?;
                 }
             }
-            observer.progress(Progress {
-                iteration: batch.iteration(),
-                total: s.total,
-                best: histories
-                    .first()
-                    .and_then(|h| h.last())
-                    .copied()
-                    .unwrap_or(f64::NAN),
-            });
+            observer.progress(progress(batch, histories, s.total));
         }
         Ok(Ended::Finished)
     }
