@@ -82,7 +82,7 @@ impl GpuContext {
                 (None, false) => "no GPU adapter".to_string(),
             };
             let seen = if names.is_empty() {
-                "none; a Vulkan driver is needed, e.g. mesa-vulkan-drivers for lavapipe".to_string()
+                "none; a GPU driver is needed, e.g. Mesa's mesa-vulkan-drivers (lavapipe, Vulkan on the CPU) or libgl1-mesa-dri and libegl-mesa0 (GL)".to_string()
             } else {
                 names.join("; ")
             };
