@@ -100,7 +100,6 @@ impl CpuBackend {
         }
         Ok(match job.objective {
             Objective::Network { layout, train } => {
-                check_particles(job.resume.as_ref(), layout.params())?;
                 let objective = MlpObjective {
                     layout: layout.clone(),
                     data: blocks(layout, train),
@@ -115,17 +114,6 @@ impl CpuBackend {
             ),
             Objective::Host { objective, .. } => boxed(objective, job.params, job.resume, threads),
         })
-    }
-}
-
-/// A resumed state must be of particles of this objective's size.
-fn check_particles(state: Option<&SwarmState>, dims: usize) -> Result<(), BackendError> {
-    match state {
-        Some(s) if s.positions.len() % dims.max(1) != 0 => Err(BackendError::Internal(format!(
-            "a saved state of {} position values is not a whole number of {dims}-parameter particles",
-            s.positions.len()
-        ))),
-        _ => Ok(()),
     }
 }
 

@@ -136,6 +136,25 @@ impl ResidentBatch for SwarmsInTurn<'_> {
     }
 }
 
+/// The swarms of `params` on `backend`, each made by its `start_swarm`, run in turn.
+pub fn swarms_in_turn<'a, B: Backend + ?Sized>(
+    backend: &'a B,
+    objective: Objective<'a>,
+    params: &[SwarmParams],
+) -> Result<Box<dyn ResidentBatch + 'a>, BackendError> {
+    let swarms = params
+        .iter()
+        .map(|p| {
+            backend.start_swarm(SwarmJob {
+                objective,
+                params: p.clone(),
+                resume: None,
+            })
+        })
+        .collect::<Result<_, _>>()?;
+    Ok(Box::new(SwarmsInTurn::new(swarms)))
+}
+
 /// A place to run swarms.
 pub trait Backend: Sync {
     /// What this backend is.
@@ -159,17 +178,7 @@ pub trait Backend: Sync {
         objective: Objective<'a>,
         params: &[SwarmParams],
     ) -> Result<Box<dyn ResidentBatch + 'a>, BackendError> {
-        let swarms = params
-            .iter()
-            .map(|p| {
-                self.start_swarm(SwarmJob {
-                    objective,
-                    params: p.clone(),
-                    resume: None,
-                })
-            })
-            .collect::<Result<_, _>>()?;
-        Ok(Box::new(SwarmsInTurn::new(swarms)))
+        swarms_in_turn(self, objective, params)
     }
     /// Most swarms one batch takes (the rest go in further batches).
     fn max_batch(&self) -> usize {

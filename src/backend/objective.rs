@@ -37,6 +37,15 @@ impl<'a> Objective<'a> {
         Self::Network { layout, train }
     }
 
+    /// What it is, for notices.
+    pub fn name(&self) -> &str {
+        match self {
+            Self::Network { .. } => "a network's E_T",
+            Self::ScaraPid(_) => "a SCARA joint's W(K)",
+            Self::Host { name, .. } => name,
+        }
+    }
+
     /// The parameters of one particle.
     pub fn dims(&self) -> usize {
         match self {

@@ -480,7 +480,8 @@ fn job_page(query: &std::collections::HashMap<String, String>) -> ApiResult<JobP
                         ))
                     })?;
             }
-            // The page's event streams and listings may carry the token in the address.
+            // A token in the address is the authorisation's business (refused here with a token
+            // configured, ignored without one), not a filter.
             "token" => {}
             other => {
                 return Err(bad(format!(

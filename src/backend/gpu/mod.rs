@@ -25,8 +25,8 @@ pub use shape::{EvalShape, SPLIT_SHAPE_MAX_PARTICLES, THREAD_SHAPE_MIN_PARTICLES
 
 use super::cpu::CpuBackend;
 use super::{
-    Agreement, Backend, BackendInfo, Objective, ResidentBatch, ResidentSwarm, SwarmJob,
-    SwarmParams, SwarmState, SwarmsInTurn,
+    swarms_in_turn, Agreement, Backend, BackendInfo, Objective, ResidentBatch, ResidentSwarm,
+    SwarmJob, SwarmParams, SwarmState,
 };
 use crate::data::Samples;
 use crate::error::BackendError;
@@ -53,8 +53,9 @@ pub struct GpuBackend {
     shape: Option<EvalShape>,
     /// Most workgroups per grid dimension (the device's limit unless lowered for tests).
     max_workgroups: u32,
-    /// Where the objectives without a kernel run.
-    host: CpuBackend,
+    /// Where the objectives without a kernel run, made on first use (a thread pool on every
+    /// core that most GPU runs never need).
+    host: std::sync::OnceLock<CpuBackend>,
 }
 
 impl GpuBackend {
@@ -72,7 +73,7 @@ impl GpuBackend {
             max_binding,
             shape: None,
             max_workgroups: limits.max_compute_workgroups_per_dimension,
-            host: CpuBackend::new(0)?,
+            host: std::sync::OnceLock::new(),
         })
     }
 
@@ -321,6 +322,15 @@ impl GpuBackend {
         Ok(bytemuck::cast_slice::<u8, f32>(&out[0]).to_vec())
     }
 
+    /// The CPU backend that runs the objectives without a kernel.
+    fn host(&self) -> Result<&CpuBackend, BackendError> {
+        if let Some(host) = self.host.get() {
+            return Ok(host);
+        }
+        let made = CpuBackend::new(0)?;
+        Ok(self.host.get_or_init(|| made))
+    }
+
     /// What a batch's plan needs of the device.
     fn limits(&self) -> plan::DeviceLimits {
         plan::DeviceLimits {
@@ -331,17 +341,7 @@ impl GpuBackend {
     }
 
     fn fits(&self, what: &str, bytes: u64) -> Result<(), BackendError> {
-        if bytes > self.max_binding {
-            return Err(BackendError::TooLarge {
-                what: format!(
-                    "{what} (one GPU storage binding on {})",
-                    self.ctx.adapter.name
-                ),
-                needed: bytes,
-                available: self.max_binding,
-            });
-        }
-        Ok(())
+        self.limits().fits(what, bytes)
     }
 
     fn eval_params(layout: &MlpLayout, particles: u32, first: u32, samples: usize) -> EvalParams {
@@ -402,7 +402,7 @@ impl Backend for GpuBackend {
         match *objective {
             Objective::Network { layout, train } => self.evaluate_network(layout, train, positions),
             Objective::ScaraPid(problem) => self.evaluate_pid(problem, positions),
-            Objective::Host { .. } => self.host.evaluate(objective, positions),
+            Objective::Host { .. } => self.host()?.evaluate(objective, positions),
         }
     }
 
@@ -415,8 +415,11 @@ impl Backend for GpuBackend {
                 self, kernel, job.params, job.resume,
             )?)),
             None => {
-                let objective = job.objective;
-                Ok(Box::new(OnTheHost::new(self.host.swarm(job)?, &objective)))
+                let notice = no_kernel_notice(&job.objective);
+                Ok(Box::new(OnTheHost {
+                    swarm: self.host()?.swarm(job)?,
+                    notice,
+                }))
             }
         }
     }
@@ -434,21 +437,8 @@ impl Backend for GpuBackend {
                 params,
                 vec![None; params.len()],
             )?)),
-            None => {
-                let swarms = params
-                    .iter()
-                    .map(|p| {
-                        let job = SwarmJob {
-                            objective,
-                            params: p.clone(),
-                            resume: None,
-                        };
-                        let swarm = self.host.swarm(job)?;
-                        Ok(Box::new(OnTheHost::new(swarm, &objective)) as Box<dyn ResidentSwarm>)
-                    })
-                    .collect::<Result<_, BackendError>>()?;
-                Ok(Box::new(SwarmsInTurn::new(swarms)))
-            }
+            // Each swarm on the host, one by one, as `start_swarm` makes them.
+            None => swarms_in_turn(self, objective, params),
         }
     }
 
@@ -485,17 +475,12 @@ struct OnTheHost<'a> {
     notice: String,
 }
 
-impl<'a> OnTheHost<'a> {
-    fn new(swarm: Box<dyn ResidentSwarm + 'a>, objective: &Objective<'_>) -> Self {
-        let name = match objective {
-            Objective::Host { name, .. } => name,
-            _ => "this objective",
-        };
-        Self {
-            swarm,
-            notice: format!("notice: {name} has no GPU kernel; its swarm runs on the CPU backend"),
-        }
-    }
+/// What a swarm on the host says on a GPU backend.
+fn no_kernel_notice(objective: &Objective<'_>) -> String {
+    format!(
+        "notice: {} has no GPU kernel; its swarm runs on the CPU backend",
+        objective.name()
+    )
 }
 
 impl ResidentSwarm for OnTheHost<'_> {
