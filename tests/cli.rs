@@ -381,7 +381,7 @@ fn bad_flags_are_refused_naming_the_flag() {
     );
     refuses(&["--v-max", "0"], "--v-max: must be in (0, 1e6]");
     refuses(&["--gain", "-1"], "--gain");
-    refuses(&["--method", "ga"], "--method: expected pso or bp");
+    refuses(&["--method", "ga"], "--method: expected pso, bp or lm");
     refuses(
         &["--backend", "tpu"],
         "--backend: expected auto, cpu or gpu",
@@ -396,8 +396,22 @@ fn bad_flags_are_refused_naming_the_flag() {
     );
     refuses(&["--split", "column"], "needs a column named 'split'");
     refuses(
-        &["--method", "bp", "--learning-rate", "50"],
-        "--learning-rate: must be in (0, 10]",
+        &["--method", "bp", "--learning-rate", "5000"],
+        "--learning-rate: must be in (0, 1000]",
+    );
+    refuses(
+        &["--method", "bp", "--bp-step", "bold"],
+        "--bp-step: expected adaptive or fixed, got 'bold'",
+    );
+    refuses(&["--method", "lm", "--mu", "0"], "--mu: must be a finite number > 0");
+    refuses(
+        &["--method", "lm", "--mu", "1", "--mu-max", "0.5"],
+        "--mu-max: must be finite and at least --mu",
+    );
+    refuses(&["--method", "lm", "--min-gradient", "-1"], "--min-gradient");
+    refuses(
+        &["--method", "lm", "--layers", "2,100,100,2"],
+        "--layers: LM takes networks of up to 4096 weights",
     );
     refuses(
         &["--method", "bp", "--momentum", "1"],

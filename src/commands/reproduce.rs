@@ -3,7 +3,7 @@
 use clap::Args;
 
 use psonn::optim::stop::StopSignal;
-use psonn::optim::{BpConfig, PsoConfig};
+use psonn::optim::{BpConfig, LmConfig, PsoConfig};
 use psonn::report::output::json;
 use psonn::studies::reproduce::{self, ExperimentSummary, ReproduceConfig};
 use psonn::Error;
@@ -43,11 +43,16 @@ impl ReproduceArgs {
                 epochs: self.iterations,
                 ..Default::default()
             },
+            lm: LmConfig {
+                epochs: self.iterations,
+                ..Default::default()
+            },
             stop: StopSignal::new(),
         };
         cfg.validate()?;
         cfg.pso.validate(PAPER_PARAMS)?;
         cfg.bp.validate()?;
+        cfg.lm.validate(PAPER_PARAMS)?;
         Ok(cfg)
     }
 }
@@ -117,19 +122,32 @@ pub fn run(args: ReproduceArgs) -> Result<(), Error> {
         say!("{}", json(&summaries)?);
     } else if !args.common.quiet {
         for s in &summaries {
+            let cr = |m: &psonn::studies::reproduce::MethodSummary| {
+                format!(
+                    "θ2 {:.2} % L2 {:.2} %",
+                    m.test_correction_rate[0].mean, m.test_correction_rate[1].mean
+                )
+            };
             say!(
-                "{:9}  E_T PSO-NN {:.6} ± {:.6}  BP-NN {:.6} ± {:.6}  (PSO-NN lower in {}/{} seeds)  test CR PSO-NN θ2 {:.2} % L2 {:.2} %, BP-NN θ2 {:.2} % L2 {:.2} %",
+                "{:9}  E_T PSO-NN {:.6} ± {:.6}  BP-NN {:.6} ± {:.6}  LM-NN {:.6} ± {:.6}  (PSO-NN lower than BP-NN in {}/{} seeds, than LM-NN in {}/{})",
                 s.experiment,
                 s.pso.e_t.mean,
                 s.pso.e_t.std,
                 s.bp.e_t.mean,
                 s.bp.e_t.std,
+                s.lm.e_t.mean,
+                s.lm.e_t.std,
                 s.pso_wins,
                 s.crossing.len(),
-                s.pso.test_correction_rate[0].mean,
-                s.pso.test_correction_rate[1].mean,
-                s.bp.test_correction_rate[0].mean,
-                s.bp.test_correction_rate[1].mean
+                s.pso_wins_over_lm,
+                s.crossing_lm.len()
+            );
+            say!(
+                "{:9}  test CR PSO-NN {}, BP-NN {}, LM-NN {}",
+                "",
+                cr(&s.pso),
+                cr(&s.bp),
+                cr(&s.lm)
             );
         }
         say!(

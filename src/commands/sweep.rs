@@ -40,9 +40,13 @@ pub struct SweepArgs {
     /// Layer list with H for the hidden size.
     #[arg(long, default_value = "2,H,2")]
     layers_template: String,
-    /// PSO iterations per run.
+    /// PSO iterations (BP/LM epochs) per run.
     #[arg(long, default_value_t = 1000)]
     iterations: u32,
+    /// pso, bp or lm in every cell (bp and lm start from the best particle of the cell's
+    /// initial swarm).
+    #[arg(long, default_value = "pso")]
+    method: String,
     /// exact or fast arithmetic (see `psonn train --help`).
     #[arg(long, default_value = "exact")]
     numerics: String,
@@ -73,6 +77,7 @@ impl SweepArgs {
                 layers_template: self.layers_template.clone(),
                 iterations: self.iterations,
                 numerics: self.numerics.clone(),
+                method: self.method.clone(),
             },
         };
         plan.validate()?;

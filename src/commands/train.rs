@@ -9,7 +9,7 @@ use psonn::data::{DatasetSpec, Split};
 use psonn::identification::narx::Lags;
 use psonn::jobs::train::{DataSource, Method, RunControl, RunOutcome, TrainJob, TrainResult};
 use psonn::optim::pso::parse_interval;
-use psonn::optim::{BpConfig, BpMode, InertiaConfig, PsoConfig, TopologyConfig};
+use psonn::optim::{BpConfig, BpMode, BpStep, InertiaConfig, LmConfig, PsoConfig, TopologyConfig};
 use psonn::plants::hydraulic::datasets::{self, Builtin};
 use psonn::{net, ConfigError, Error};
 
@@ -59,13 +59,14 @@ pub struct TrainArgs {
     /// fast (fused multiply-adds: faster, within a stated bound of exact, still deterministic).
     #[arg(long, default_value = "exact")]
     numerics: String,
-    /// pso (PSO-NN) or bp (BP-NN from the initial swarm's best particle).
+    /// pso (PSO-NN), bp (BP-NN) or lm (Levenberg–Marquardt, LM-NN); bp and lm start from the
+    /// initial swarm's best particle.
     #[arg(long, default_value = "pso")]
     method: String,
-    /// Swarm size (for bp: the initial swarm BP starts from).
+    /// Swarm size (for bp and lm: the initial swarm they start from).
     #[arg(long, default_value_t = 45)]
     particles: usize,
-    /// PSO iterations or BP epochs.
+    /// PSO iterations, BP or LM epochs.
     #[arg(long, default_value_t = 5000)]
     iterations: u32,
     /// Inertia weight: W (constant) or START:END (linearly decreasing).
@@ -115,8 +116,9 @@ pub struct TrainArgs {
     /// Stop after N more iterations, leaving a checkpoint (a time slice on a cluster).
     #[arg(long, value_name = "N")]
     stop_after: Option<u32>,
-    /// BP learning rate η.
-    #[arg(long, default_value_t = 0.003, allow_negative_numbers = true)]
+    /// BP learning rate η on the gradient of the mean error E_T / N (with --bp-step adaptive:
+    /// the starting rate).
+    #[arg(long, default_value_t = psonn::optim::bp::DEFAULT_LEARNING_RATE, allow_negative_numbers = true)]
     learning_rate: f64,
     /// BP momentum α.
     #[arg(long, default_value_t = 0.9, allow_negative_numbers = true)]
@@ -124,6 +126,19 @@ pub struct TrainArgs {
     /// BP updates: batch or online (per sample).
     #[arg(long, default_value = "batch")]
     bp_mode: String,
+    /// BP rate: adaptive (bold driver: grows after a better epoch, halves and undoes a worse
+    /// one) or fixed (under the divergence guard).
+    #[arg(long, default_value = "adaptive")]
+    bp_step: String,
+    /// LM's initial damping μ.
+    #[arg(long, default_value_t = 1e-3, allow_negative_numbers = true)]
+    mu: f64,
+    /// LM ends when μ passes this without a lower E_T.
+    #[arg(long, default_value_t = 1e10, allow_negative_numbers = true)]
+    mu_max: f64,
+    /// LM ends when the gradient's norm ‖∇E_T‖ / N falls below this.
+    #[arg(long, default_value_t = 1e-7, allow_negative_numbers = true)]
+    min_gradient: f64,
 }
 
 impl TrainArgs {
@@ -225,6 +240,14 @@ impl TrainArgs {
             learning_rate: self.learning_rate,
             momentum: self.momentum,
             mode: BpMode::parse(&self.bp_mode)?,
+            step: BpStep::parse(&self.bp_step)?,
+            target_error: self.target_error.map(f64::from),
+        };
+        let lm = LmConfig {
+            epochs: self.iterations,
+            mu: self.mu,
+            mu_max: self.mu_max,
+            min_gradient: self.min_gradient,
             target_error: self.target_error.map(f64::from),
         };
         Ok(TrainJob {
@@ -237,6 +260,7 @@ impl TrainArgs {
             method: Method::parse(&self.method)?,
             pso,
             bp,
+            lm,
             seed: self.common.seed_or(1),
             lags: self.lags.as_deref().map(Lags::parse).transpose()?,
             control: RunControl {
@@ -263,10 +287,7 @@ pub enum Trained {
 pub fn check(args: &TrainArgs) -> Result<(TrainJob, Workload), Error> {
     let job = args.job()?;
     let (data, layout) = job.prepare()?;
-    let iterations = match job.method {
-        Method::Pso => job.pso.iterations,
-        Method::Bp => job.bp.epochs,
-    };
+    let iterations = job.iterations();
     let workload = Workload {
         particles: job.pso.particles as u64,
         params: layout.params() as u64,
@@ -285,7 +306,7 @@ pub fn execute(args: &TrainArgs, session: &Session) -> Result<Trained, Error> {
     if job.control.checkpoint_dir.is_some() {
         job.control.checkpoint_dir = Some(session.out.clone());
     }
-    let total = job.pso.iterations;
+    let total = job.iterations();
     let outcome = job.run_controlled(session.backend, &mut |p| {
         session
             .reporter
@@ -293,6 +314,11 @@ pub fn execute(args: &TrainArgs, session: &Session) -> Result<Trained, Error> {
     })?;
     match outcome {
         RunOutcome::Finished(r) => {
+            if let Some(halt) = &r.summary.halt {
+                session
+                    .reporter
+                    .note(&format!("{}: {halt}", r.summary.method.label()));
+            }
             r.write(&session.out)?;
             Ok(Trained::Finished(r))
         }
@@ -307,7 +333,7 @@ pub fn run(args: TrainArgs) -> Result<(), Error> {
     let job = args.job()?;
     job.validate()?;
     let backend = args.common.backend()?;
-    let bar = Bar::new(job.pso.iterations, args.common.quiet);
+    let bar = Bar::new(job.iterations(), args.common.quiet);
     let out = args.out_dir();
     let session = Session {
         backend: backend.as_ref(),
@@ -340,10 +366,7 @@ pub fn run(args: TrainArgs) -> Result<(), Error> {
 
 fn report(r: &TrainResult, out: &std::path::Path) {
     let s = &r.summary;
-    let name = match s.method {
-        Method::Pso => "PSO-NN",
-        Method::Bp => "BP-NN",
-    };
+    let name = s.method.label();
     say!(
         "{name} {:?} on {}: E_T {:.6} after {} iterations in {:.3} s ({:.3e} forward passes/s, {})",
         s.layers,

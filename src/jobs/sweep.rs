@@ -19,7 +19,7 @@ use crate::error::{ConfigError, DataError, Error};
 use crate::jobs::train::{DataSource, Method, RunControl, TrainJob};
 use crate::net::OutputActivation;
 use crate::optim::stop::StopSignal;
-use crate::optim::{BpConfig, PsoConfig};
+use crate::optim::{BpConfig, LmConfig, PsoConfig};
 use crate::plants::hydraulic::datasets::{self, Builtin};
 use crate::report::output::{create_dir, json, write_atomic};
 
@@ -51,6 +51,19 @@ pub struct SweepPlan {
     /// `exact` or `fast` arithmetic for every cell.
     #[serde(default = "crate::net::default_numerics_name")]
     pub numerics: String,
+    /// `pso`, `bp` or `lm` for every cell (the gradient methods start from the best particle of
+    /// the cell's initial swarm). Left out of the plan file when `pso`, so a PSO sweep's
+    /// fingerprint does not depend on it.
+    #[serde(default = "default_method", skip_serializing_if = "is_pso")]
+    pub method: String,
+}
+
+fn default_method() -> String {
+    "pso".into()
+}
+
+fn is_pso(method: &str) -> bool {
+    method == "pso"
 }
 
 fn default_datasets() -> Vec<String> {
@@ -192,6 +205,7 @@ impl SweepPlan {
             ));
         }
         crate::net::parse_numerics(&self.numerics)?;
+        Method::parse(&self.method)?;
         Ok(())
     }
 
@@ -262,13 +276,20 @@ impl SweepPlan {
             gain: 1.0,
             output: OutputActivation::Linear,
             numerics: crate::net::parse_numerics(&self.numerics)?,
-            method: Method::Pso,
+            method: Method::parse(&self.method)?,
             pso: PsoConfig {
                 particles: cell.particles,
                 iterations: self.iterations,
                 ..Default::default()
             },
-            bp: BpConfig::default(),
+            bp: BpConfig {
+                epochs: self.iterations,
+                ..Default::default()
+            },
+            lm: LmConfig {
+                epochs: self.iterations,
+                ..Default::default()
+            },
             seed: cell.seed,
             lags: None,
             control: RunControl::default(),
@@ -360,7 +381,8 @@ pub fn run(
         .collect();
     let skipped = mine.len() - todo.len();
     report(skipped, mine.len(), None);
-    let batching = batch && backend.info().kind != "cpu";
+    // Only swarms share dispatches; a gradient method trains one network on the host.
+    let batching = batch && backend.info().kind != "cpu" && is_pso(&plan.method);
     let groups: Vec<Vec<&Cell>> = if batching {
         let mut by_net: BTreeMap<(&str, usize), Vec<&Cell>> = BTreeMap::new();
         for cell in todo {

@@ -1,4 +1,4 @@
-//! The train job: data → network → PSO-NN or BP-NN → model, convergence and summary.
+//! The train job: data → network → PSO-NN, BP-NN or LM-NN → model, convergence and summary.
 //! The CLI and the service both run jobs through here, so they share one validation.
 
 use std::path::{Path, PathBuf};
@@ -13,10 +13,12 @@ use crate::identification::metrics::Metrics;
 use crate::identification::model::{Model, NarxSpec, MODEL_FORMAT};
 use crate::identification::narx::{self, Arx, Lags, NarxReport, NetPredictor};
 use crate::net::{self, MlpLayout, Numerics, OutputActivation};
+use crate::optim::bp::Bp;
 use crate::optim::checkpoint::Checkpoint;
 use crate::optim::driver::{Checkpointer, Driver, Ended, Schedule};
+use crate::optim::lm::Lm;
 use crate::optim::stop::StopSignal;
-use crate::optim::{bp, BpConfig, PsoConfig};
+use crate::optim::{BpConfig, Descent, Halt, LmConfig, PsoConfig};
 use crate::plants::hydraulic::datasets::{self, Builtin};
 use crate::report::output::{json, write_atomic};
 
@@ -49,19 +51,45 @@ pub enum Method {
     Pso,
     /// Back-propagation (BP-NN) from the initial swarm's best particle.
     Bp,
+    /// Levenberg–Marquardt (LM-NN) from the initial swarm's best particle.
+    Lm,
 }
 
 impl Method {
-    /// Parses `pso` or `bp`.
+    /// Parses `pso`, `bp` or `lm`.
     pub fn parse(text: &str) -> Result<Self, ConfigError> {
         match text {
             "pso" => Ok(Self::Pso),
             "bp" => Ok(Self::Bp),
+            "lm" => Ok(Self::Lm),
             other => Err(ConfigError::new(
                 "method",
-                format!("expected pso or bp, got '{other}'"),
+                format!("expected pso, bp or lm, got '{other}'"),
             )),
         }
+    }
+
+    /// `pso`, `bp` or `lm`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Pso => "pso",
+            Self::Bp => "bp",
+            Self::Lm => "lm",
+        }
+    }
+
+    /// The paper's label: PSO-NN, BP-NN, LM-NN.
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::Pso => "PSO-NN",
+            Self::Bp => "BP-NN",
+            Self::Lm => "LM-NN",
+        }
+    }
+
+    /// True for the gradient baselines, which start from the initial swarm's best particle.
+    pub fn is_gradient(self) -> bool {
+        self != Self::Pso
     }
 }
 
@@ -80,12 +108,15 @@ pub struct TrainJob {
     pub output: OutputActivation,
     /// Arithmetic of the network evaluation.
     pub numerics: Numerics,
-    /// PSO-NN or BP-NN.
+    /// PSO-NN, BP-NN or LM-NN.
     pub method: Method,
-    /// The swarm (for BP-NN: the initial swarm whose best particle is BP's starting point).
+    /// The swarm (for BP-NN and LM-NN: the initial swarm whose best particle is their starting
+    /// point).
     pub pso: PsoConfig,
     /// BP-NN settings.
     pub bp: BpConfig,
+    /// LM-NN settings.
+    pub lm: LmConfig,
     /// Seed of every random number.
     pub seed: u64,
     /// NARX regressors from past inputs and outputs (time series in file order).
@@ -132,9 +163,18 @@ struct Prepared {
     series: Table,
 }
 
-/// How `run_pso` ended: (weights, history, evaluations), or stopped at an iteration.
+/// A finished optimisation: the weights to keep, the E_T history, the evaluations and, for a
+/// gradient method, why it stopped early.
+struct Trained {
+    weights: Vec<f32>,
+    convergence: Vec<f64>,
+    evaluations: u64,
+    halt: Option<Halt>,
+}
+
+/// How `run_pso` ended: finished, or stopped at an iteration.
 enum PsoOutcome {
-    Finished((Vec<f32>, Vec<f64>, u64)),
+    Finished(Trained),
     Stopped(u32),
 }
 
@@ -167,8 +207,11 @@ pub struct PartMetrics {
 pub struct Summary {
     /// psonn's version.
     pub psonn_version: String,
-    /// `pso` or `bp`.
+    /// `pso`, `bp` or `lm`.
     pub method: Method,
+    /// Why a gradient method stopped before its epoch limit (absent: it ran them all).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub halt: Option<Halt>,
     /// The run's seed.
     pub seed: u64,
     /// What ran it.
@@ -188,7 +231,7 @@ pub struct Summary {
     pub layers: Vec<usize>,
     /// Parameters per network.
     pub params: usize,
-    /// Final training E_T (the global best for PSO-NN).
+    /// Final training E_T (the global best for PSO-NN; after a divergence, the best epoch's).
     pub final_e_t: f64,
     /// Iterations (epochs) run.
     pub iterations: u32,
@@ -226,6 +269,9 @@ pub struct ConfigRecord {
     pub pso: PsoConfig,
     /// BP-NN settings (BP-NN runs only).
     pub bp: Option<BpConfig>,
+    /// LM-NN settings (LM-NN runs only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lm: Option<LmConfig>,
 }
 
 /// What a run produces.
@@ -266,9 +312,19 @@ impl TrainJob {
             method,
             pso: PsoConfig::default(),
             bp: BpConfig::default(),
+            lm: LmConfig::default(),
             seed,
             lags: None,
             control: RunControl::default(),
+        }
+    }
+
+    /// The iteration (epoch) limit of the job's method.
+    pub fn iterations(&self) -> u32 {
+        match self.method {
+            Method::Pso => self.pso.iterations,
+            Method::Bp => self.bp.epochs,
+            Method::Lm => self.lm.epochs,
         }
     }
 
@@ -326,11 +382,13 @@ impl TrainJob {
             .into());
         }
         self.pso.validate(layout.params())?;
-        if self.method == Method::Bp {
-            self.bp.validate()?;
+        match self.method {
+            Method::Pso => {}
+            Method::Bp => self.bp.validate()?,
+            Method::Lm => self.lm.validate(layout.params())?,
         }
         let c = &self.control;
-        if self.method == Method::Bp
+        if self.method.is_gradient()
             && (c.checkpoint_every.is_some() || c.resume.is_some() || c.stop_after.is_some())
         {
             return Err(ConfigError::new(
@@ -408,7 +466,7 @@ impl TrainJob {
             series,
         } = self.prepare_series()?;
         let start = Instant::now();
-        let (weights, convergence, evaluations) = match self.method {
+        let trained = match self.method {
             Method::Pso => match self.run_pso(backend, &layout, &data.train, progress)? {
                 PsoOutcome::Finished(done) => done,
                 PsoOutcome::Stopped(iteration) => {
@@ -424,7 +482,7 @@ impl TrainJob {
                     });
                 }
             },
-            Method::Bp => self.run_bp(backend, &layout, &data.train, progress)?,
+            Method::Bp | Method::Lm => self.run_descent(backend, &layout, &data.train, progress)?,
         };
         let wall = start.elapsed().as_secs_f64();
         let prepared = Prepared {
@@ -433,14 +491,9 @@ impl TrainJob {
             table,
             series,
         };
-        Ok(RunOutcome::Finished(Box::new(self.result(
-            backend,
-            &prepared,
-            weights,
-            convergence,
-            evaluations,
-            wall,
-        )?)))
+        Ok(RunOutcome::Finished(Box::new(
+            self.result(backend, &prepared, trained, wall)?,
+        )))
     }
 
     /// Runs PSO jobs that differ only in seed and swarm size (a sweep's cells of one network
@@ -486,9 +539,13 @@ impl TrainJob {
             .zip(runs)
             .map(|(job, (history, state))| {
                 let p = &p0;
-                let weights = state.gbest_position(p.layout.params()).to_vec();
-                let evaluations = job.pso.particles as u64 * (state.iteration as u64 + 1);
-                job.result(backend, p, weights, history, evaluations, wall)
+                let trained = Trained {
+                    weights: state.gbest_position(p.layout.params()).to_vec(),
+                    evaluations: job.pso.particles as u64 * (state.iteration as u64 + 1),
+                    convergence: history,
+                    halt: None,
+                };
+                job.result(backend, p, trained, wall)
             })
             .collect()
     }
@@ -498,12 +555,22 @@ impl TrainJob {
         &self,
         backend: &dyn Backend,
         prepared: &Prepared,
-        weights: Vec<f32>,
-        convergence: Vec<f64>,
-        evaluations: u64,
+        trained: Trained,
         wall: f64,
     ) -> Result<TrainResult, Error> {
+        let Trained {
+            weights,
+            convergence,
+            evaluations,
+            halt,
+        } = trained;
         let Prepared { data, layout, .. } = prepared;
+        // After a divergence the kept weights are the best epoch's, not the last one's.
+        let final_e_t = if halt.as_ref().is_some_and(Halt::is_divergence) {
+            convergence.iter().copied().fold(f64::INFINITY, f64::min)
+        } else {
+            *convergence.last().unwrap_or(&f64::NAN)
+        };
         let iterations = (convergence.len() - 1) as u32;
         let forward_passes = evaluations * data.train.len as u64;
         let part = |s: &Samples| part_metrics(layout, &weights, s, &data.outputs);
@@ -511,18 +578,19 @@ impl TrainJob {
         let summary = Summary {
             psonn_version: env!("CARGO_PKG_VERSION").to_string(),
             method: self.method,
+            halt,
             seed: self.seed,
             backend: backend.info(),
             gpu_kernel: match self.method {
                 Method::Pso => backend.eval_kernel(layout, self.pso.particles, data.train.len),
-                Method::Bp => None,
+                Method::Bp | Method::Lm => None,
             },
             data_source: data.source.clone(),
             inputs: data.inputs.clone(),
             outputs: data.outputs.clone(),
             layers: self.layers.clone(),
             params: layout.params(),
-            final_e_t: *convergence.last().unwrap_or(&f64::NAN),
+            final_e_t,
             iterations,
             evaluations,
             forward_passes,
@@ -538,6 +606,7 @@ impl TrainJob {
                 dataset: self.spec.clone(),
                 pso: self.pso.clone(),
                 bp: (self.method == Method::Bp).then(|| self.bp.clone()),
+                lm: (self.method == Method::Lm).then(|| self.lm.clone()),
             },
         };
         let narx = match &self.lags {
@@ -594,11 +663,7 @@ impl TrainJob {
     fn model(&self, data: &Dataset, weights: Vec<f32>) -> Model {
         Model {
             format: MODEL_FORMAT.to_string(),
-            method: match self.method {
-                Method::Pso => "pso",
-                Method::Bp => "bp",
-            }
-            .to_string(),
+            method: self.method.name().to_string(),
             layers: self.layers.clone(),
             gain: self.gain,
             output_activation: net::output_activation_name(self.output).to_string(),
@@ -657,34 +722,44 @@ impl TrainJob {
         if let Ended::Paused(at) = ended {
             return Ok(PsoOutcome::Stopped(at));
         }
-        let evaluations = self.pso.particles as u64 * (state.iteration as u64 + 1);
-        Ok(PsoOutcome::Finished((
-            state.gbest_position(layout.params()).to_vec(),
-            history,
-            evaluations,
-        )))
+        Ok(PsoOutcome::Finished(Trained {
+            weights: state.gbest_position(layout.params()).to_vec(),
+            convergence: history,
+            evaluations: self.pso.particles as u64 * (state.iteration as u64 + 1),
+            halt: None,
+        }))
     }
 
-    fn run_bp(
+    /// BP-NN or LM-NN from the initial swarm's best particle, through the run driver.
+    fn run_descent(
         &self,
         backend: &dyn Backend,
         layout: &MlpLayout,
         train: &Samples,
         progress: &mut dyn FnMut(Progress),
-    ) -> Result<(Vec<f32>, Vec<f64>, u64), Error> {
+    ) -> Result<Trained, Error> {
         let init = initial_best(backend, layout, train, &self.pso, self.seed)?;
-        let total = self.bp.epochs;
-        let run = bp::train(layout, train, &init, &self.bp, &mut |epoch, e| {
-            progress(Progress {
-                iteration: epoch,
-                total,
-                best: e,
-            })
-        });
-        // BP is not interruptible mid-run (a few ms per 1000 epochs); a stop is honoured after it.
-        self.control.stop.check()?;
-        let evaluations = run.history.len() as u64;
-        Ok((run.weights, run.history, evaluations))
+        let (mut descent, epochs): (Box<dyn Descent>, u32) = match self.method {
+            Method::Lm => (
+                Box::new(Lm::new(layout, train, &init, &self.lm)),
+                self.lm.epochs,
+            ),
+            _ => (
+                Box::new(Bp::new(layout, train, &init, &self.bp)),
+                self.bp.epochs,
+            ),
+        };
+        let driver = Driver::new(
+            Schedule::every(epochs, Self::REPORT_EVERY),
+            &self.control.stop,
+        );
+        let (convergence, halt) = driver.run_descent(&mut *descent, &mut |p| progress(p))?;
+        Ok(Trained {
+            weights: descent.weights(),
+            convergence,
+            evaluations: descent.evaluations(),
+            halt,
+        })
     }
 }
 

@@ -1,20 +1,26 @@
 //! BP-NN: back-propagation by the generalised delta rule (Rumelhart, Hinton & Williams 1986) with
 //! momentum, batch or per-sample, on the same network and E_T as the swarm.
 //!
-//! Training runs in f64 with the library exp (BP is a single network on the CPU and has no GPU
-//! twin); the reported errors are recomputed with the same f32 evaluator as PSO-NN's.
+//! The step follows the gradient of the *mean* error E_T / N, so a learning rate means the same
+//! on 60 samples as on 90,000 (a per-sample step is an unbiased estimate of the same gradient).
+//! The adaptive step is Battiti's "bold driver" (Battiti 1989, *Accelerated backpropagation
+//! learning: two optimization methods*): after an epoch that lowered E_T the rate grows by
+//! [`BOLD_GROWTH`]; an epoch that raised it is undone, the momentum cleared and the rate halved.
+//! A fixed step runs under the divergence guard ([`super::descent::diverges`]).
 
 use serde::{Deserialize, Serialize};
 
+use super::backprop::Net;
+use super::descent::{diverges, Descent, Epoch, Halt};
 use crate::data::Samples;
 use crate::error::ConfigError;
-use crate::net::{MlpLayout, OutputActivation};
+use crate::net::MlpLayout;
 
 /// When the weights change.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum BpMode {
-    /// Once per epoch, by the gradient of E_T over all training samples.
+    /// Once per epoch, by the gradient of E_T / N over all training samples.
     Batch,
     /// After every sample, in file order (per-sample, "online" descent).
     Online,
@@ -34,21 +40,53 @@ impl BpMode {
     }
 }
 
-/// A BP-NN run. The defaults (η = 0.003, α = 0.9, batch) were chosen on the built-in data sets
-/// from η ∈ {0.001, 0.002, 0.003, 0.005} with α = 0.9: the lowest final E_T on both. The gradient
-/// is of the summed E_T, so the step grows with the sample count: η = 0.005 diverged on the
-/// 120 training samples of the circle.
+/// How the learning rate moves.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BpStep {
+    /// The bold driver: the rate grows after a better epoch, halves after a worse one (undone).
+    #[default]
+    Adaptive,
+    /// The learning rate stays as given (the paper's generalised delta rule).
+    Fixed,
+}
+
+impl BpStep {
+    /// Parses `adaptive` or `fixed`.
+    pub fn parse(text: &str) -> Result<Self, ConfigError> {
+        match text {
+            "adaptive" => Ok(Self::Adaptive),
+            "fixed" => Ok(Self::Fixed),
+            other => Err(ConfigError::new(
+                "bp-step",
+                format!("expected adaptive or fixed, got '{other}'"),
+            )),
+        }
+    }
+}
+
+/// The bold driver's growth of the rate after an epoch that lowered E_T (Battiti's ρ).
+pub const BOLD_GROWTH: f64 = 1.01;
+/// The bold driver's cut of the rate after an epoch that raised E_T (Battiti's σ).
+pub const BOLD_CUT: f64 = 0.5;
+
+/// A BP-NN run. The defaults (η = 0.5 on the mean-error scale, α = 0.9, batch, adaptive) reach a
+/// lower E_T than a fixed rate on the built-in data sets and converge on every record in
+/// `data/sysid/` (see docs/baselines.md).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BpConfig {
     /// Epochs (passes over the training set).
     pub epochs: u32,
-    /// Learning rate η.
+    /// Learning rate η on the gradient of E_T / N (the adaptive step's starting rate).
     pub learning_rate: f64,
     /// Momentum α.
     pub momentum: f64,
     /// Batch or per-sample updates.
     pub mode: BpMode,
+    /// Adaptive (bold driver) or fixed rate.
+    #[serde(default)]
+    pub step: BpStep,
     /// Stop once E_T is at or below this.
     pub target_error: Option<f64>,
 }
@@ -57,13 +95,17 @@ impl Default for BpConfig {
     fn default() -> Self {
         Self {
             epochs: 5000,
-            learning_rate: 0.003,
+            learning_rate: DEFAULT_LEARNING_RATE,
             momentum: 0.9,
             mode: BpMode::Batch,
+            step: BpStep::Adaptive,
             target_error: None,
         }
     }
 }
+
+/// The default learning rate η (mean-error scale).
+pub const DEFAULT_LEARNING_RATE: f64 = 0.3;
 
 impl BpConfig {
     /// Checks every value.
@@ -80,11 +122,11 @@ impl BpConfig {
         }
         if !(self.learning_rate.is_finite()
             && self.learning_rate > 0.0
-            && self.learning_rate <= 10.0)
+            && self.learning_rate <= 1000.0)
         {
             return Err(ConfigError::new(
                 "learning-rate",
-                format!("must be in (0, 10], got {}", self.learning_rate),
+                format!("must be in (0, 1000], got {}", self.learning_rate),
             ));
         }
         if !(self.momentum.is_finite() && (0.0..1.0).contains(&self.momentum)) {
@@ -93,193 +135,163 @@ impl BpConfig {
                 format!("must be in [0, 1), got {}", self.momentum),
             ));
         }
-        if let Some(t) = self.target_error {
-            if !(t.is_finite() && t >= 0.0) {
-                return Err(ConfigError::new(
-                    "target-error",
-                    format!("must be a finite number ≥ 0, got {t}"),
-                ));
-            }
-        }
-        Ok(())
+        check_target(self.target_error)
     }
 }
 
-/// A network in f64 with its forward activations and gradient buffers.
-pub struct Trainer<'a> {
-    layout: &'a MlpLayout,
-    /// Parameters in the particle order.
-    pub weights: Vec<f64>,
-    /// Activations per layer (layer 0 = inputs).
-    acts: Vec<Vec<f64>>,
-    deltas: Vec<Vec<f64>>,
+/// A target error is finite and ≥ 0.
+pub fn check_target(target: Option<f64>) -> Result<(), ConfigError> {
+    match target {
+        Some(t) if !(t.is_finite() && t >= 0.0) => Err(ConfigError::new(
+            "target-error",
+            format!("must be a finite number ≥ 0, got {t}"),
+        )),
+        _ => Ok(()),
+    }
 }
 
-impl<'a> Trainer<'a> {
-    /// A trainer starting from `weights` (particle order).
-    pub fn new(layout: &'a MlpLayout, weights: &[f32]) -> Self {
+/// A BP-NN run in progress.
+pub struct Bp<'a> {
+    net: Net<'a>,
+    data: &'a Samples,
+    cfg: BpConfig,
+    /// ∂E_T/∂w at the current weights (batch mode).
+    grad: Vec<f64>,
+    /// The last weight change (momentum).
+    velocity: Vec<f64>,
+    rate: f64,
+    e_t: f64,
+    initial: f64,
+    best: (Vec<f64>, f64),
+    epoch: u32,
+    evaluations: u64,
+}
+
+impl<'a> Bp<'a> {
+    /// BP from `init` (particle order) on `data`.
+    pub fn new(layout: &'a MlpLayout, data: &'a Samples, init: &[f32], cfg: &BpConfig) -> Self {
+        let mut net = Net::new(layout, init);
+        let mut grad = vec![0.0; layout.params()];
+        let e_t = net.error_and_gradient(data, Some(&mut grad));
         Self {
-            layout,
-            weights: weights.iter().map(|&w| w as f64).collect(),
-            acts: layout.layers.iter().map(|&n| vec![0.0; n]).collect(),
-            deltas: layout.layers.iter().map(|&n| vec![0.0; n]).collect(),
+            best: (net.weights.clone(), e_t),
+            net,
+            data,
+            cfg: cfg.clone(),
+            velocity: vec![0.0; grad.len()],
+            grad,
+            rate: cfg.learning_rate,
+            e_t,
+            initial: e_t,
+            epoch: 0,
+            evaluations: 1,
         }
     }
 
-    fn sigmoid_layer(&self, l: usize) -> bool {
-        l + 2 < self.layout.layers.len() || self.layout.output == OutputActivation::Sigmoid
+    /// The learning rate now (the adaptive step moves it).
+    pub fn learning_rate(&self) -> f64 {
+        self.rate
     }
 
-    /// Forward pass of one sample; returns the outputs.
-    pub fn forward(&mut self, x: &[f32]) -> &[f64] {
-        for (a, &v) in self.acts[0].iter_mut().zip(x) {
-            *a = v as f64;
-        }
-        let gain = self.layout.gain as f64;
-        for l in 0..self.layout.layers.len() - 1 {
-            let (n_in, n_out) = (self.layout.layers[l], self.layout.layers[l + 1]);
-            let off = self.layout.layer_offset(l);
-            let sigmoid = self.sigmoid_layer(l);
-            let (before, after) = self.acts.split_at_mut(l + 1);
-            let (inp, out) = (&before[l], &mut after[0]);
-            for (j, o) in out.iter_mut().enumerate().take(n_out) {
-                let row = &self.weights[off + j * (n_in + 1)..off + (j + 1) * (n_in + 1)];
-                let net = row[..n_in].iter().zip(inp).map(|(w, a)| w * a).sum::<f64>() - row[n_in];
-                // eq. (3) hidden, eq. (4) linear output.
-                *o = if sigmoid {
-                    1.0 / (1.0 + (-gain * net).exp())
-                } else {
-                    net
-                };
-            }
-        }
-        &self.acts[self.layout.layers.len() - 1]
-    }
-
-    /// Adds ∂E/∂w of one sample, E = ½ Σ (d − y)², to `grad` (after a `forward` of that sample).
-    pub fn backward(&mut self, y: &[f32], grad: &mut [f64]) {
-        let last = self.layout.layers.len() - 1;
-        let gain = self.layout.gain as f64;
-        let output_sigmoid = self.sigmoid_layer(last - 1);
-        let (acts, deltas) = (&self.acts[last], &mut self.deltas[last]);
-        for ((delta, &d), &t) in deltas.iter_mut().zip(acts).zip(y) {
-            let slope = if output_sigmoid {
-                gain * d * (1.0 - d)
-            } else {
-                1.0
-            };
-            *delta = (d - t as f64) * slope;
-        }
-        for l in (0..last).rev() {
-            let (n_in, n_out) = (self.layout.layers[l], self.layout.layers[l + 1]);
-            let off = self.layout.layer_offset(l);
-            for j in 0..n_out {
-                let delta = self.deltas[l + 1][j];
-                let base = off + j * (n_in + 1);
-                for i in 0..n_in {
-                    grad[base + i] += delta * self.acts[l][i];
-                }
-                grad[base + n_in] -= delta;
-            }
-            if l > 0 {
-                let sigmoid = self.sigmoid_layer(l - 1);
-                for i in 0..n_in {
-                    let back: f64 = (0..n_out)
-                        .map(|j| self.weights[off + j * (n_in + 1) + i] * self.deltas[l + 1][j])
-                        .sum();
-                    let a = self.acts[l][i];
-                    self.deltas[l][i] = back * if sigmoid { gain * a * (1.0 - a) } else { 1.0 };
-                }
-            }
+    /// Generalised delta rule with momentum: Δw(t) = −η ∂(E/N)/∂w + α Δw(t−1).
+    fn apply(&mut self, grad: &[f64], scale: f64) {
+        let (eta, alpha) = (self.rate * scale, self.cfg.momentum);
+        for ((w, v), g) in self
+            .net
+            .weights
+            .iter_mut()
+            .zip(&mut self.velocity)
+            .zip(grad)
+        {
+            *v = -eta * g + alpha * *v;
+            *w += *v;
         }
     }
 
-    /// E_T over `data` and, when `grad` is given, its gradient (overwritten).
-    pub fn error_and_gradient(&mut self, data: &Samples, mut grad: Option<&mut [f64]>) -> f64 {
-        if let Some(g) = grad.as_deref_mut() {
-            g.fill(0.0);
-        }
-        let (n_in, n_out) = (self.layout.inputs(), self.layout.outputs());
-        let mut e = 0.0;
-        for s in 0..data.len {
-            let y = &data.y[s * n_out..(s + 1) * n_out];
-            let out = self.forward(&data.x[s * n_in..(s + 1) * n_in]);
-            e += out
-                .iter()
-                .zip(y)
-                .map(|(d, &t)| (d - t as f64).powi(2))
-                .sum::<f64>();
-            if let Some(g) = grad.as_deref_mut() {
-                self.backward(y, g);
-            }
-        }
-        0.5 * e
-    }
-}
-
-/// Result of a BP-NN run.
-#[derive(Clone, Debug, PartialEq)]
-pub struct BpRun {
-    /// Final weights, particle order.
-    pub weights: Vec<f32>,
-    /// E_T before training (index 0) and after each epoch.
-    pub history: Vec<f64>,
-}
-
-/// Trains from `init` for `cfg.epochs` epochs; `progress(epoch, E_T)` is called now and then.
-pub fn train(
-    layout: &MlpLayout,
-    data: &Samples,
-    init: &[f32],
-    cfg: &BpConfig,
-    progress: &mut dyn FnMut(u32, f64),
-) -> BpRun {
-    let mut net = Trainer::new(layout, init);
-    let dims = layout.params();
-    let mut grad = vec![0.0; dims];
-    let mut step = vec![0.0; dims];
-    let (n_in, n_out) = (layout.inputs(), layout.outputs());
-    let mut history = vec![net.error_and_gradient(data, Some(&mut grad))];
-    let apply = |w: &mut [f64], step: &mut [f64], g: &[f64]| {
-        for ((w, s), g) in w.iter_mut().zip(step.iter_mut()).zip(g) {
-            // Generalised delta rule with momentum: Δw(t) = −η ∂E/∂w + α Δw(t−1).
-            *s = -cfg.learning_rate * g + cfg.momentum * *s;
-            *w += *s;
-        }
-    };
-    for epoch in 1..=cfg.epochs {
-        let e = match cfg.mode {
+    /// One epoch of weight changes; returns E_T after it (and, batch, its gradient in `next`).
+    fn pass(&mut self, next: &mut [f64]) -> f64 {
+        let data = self.data;
+        let n = data.len.max(1) as f64;
+        self.evaluations += 1;
+        match self.cfg.mode {
             BpMode::Batch => {
-                apply(&mut net.weights, &mut step, &grad);
-                net.error_and_gradient(data, Some(&mut grad))
+                let grad = std::mem::take(&mut self.grad);
+                self.apply(&grad, 1.0 / n);
+                self.grad = grad;
+                self.net.error_and_gradient(data, Some(next))
             }
             BpMode::Online => {
+                let (n_in, n_out) = (self.net.layout().inputs(), self.net.layout().outputs());
                 for s in 0..data.len {
-                    grad.fill(0.0);
-                    net.forward(&data.x[s * n_in..(s + 1) * n_in]);
-                    net.backward(&data.y[s * n_out..(s + 1) * n_out], &mut grad);
-                    apply(&mut net.weights, &mut step, &grad);
+                    next.fill(0.0);
+                    self.net.forward(&data.x[s * n_in..(s + 1) * n_in]);
+                    self.net.backward(&data.y[s * n_out..(s + 1) * n_out], next);
+                    self.apply(next, 1.0);
                 }
-                net.error_and_gradient(data, None)
+                self.net.error_and_gradient(data, None)
             }
-        };
-        history.push(e);
-        if epoch % 100 == 0 || epoch == cfg.epochs {
-            progress(epoch, e);
-        }
-        if !e.is_finite() || cfg.target_error.is_some_and(|t| e <= t) {
-            break;
         }
     }
-    BpRun {
-        weights: net.weights.iter().map(|&w| w as f32).collect(),
-        history,
+}
+
+impl Descent for Bp<'_> {
+    fn error(&self) -> f64 {
+        self.e_t
+    }
+
+    fn epoch(&mut self) -> Epoch {
+        self.epoch += 1;
+        let before = (self.net.weights.clone(), self.velocity.clone());
+        let mut next = vec![0.0; self.grad.len()];
+        let e = self.pass(&mut next);
+        let worse = e.is_nan() || e > self.e_t;
+        match self.cfg.step {
+            BpStep::Adaptive if worse => {
+                // Undo the epoch, forget the momentum, halve the rate.
+                (self.net.weights, self.velocity) = before;
+                self.velocity.fill(0.0);
+                self.rate *= BOLD_CUT;
+                return Epoch::ran(self.e_t);
+            }
+            BpStep::Adaptive => self.rate *= BOLD_GROWTH,
+            BpStep::Fixed if diverges(e, self.initial) => {
+                self.net.weights = self.best.0.clone();
+                return Epoch::halted(Halt::Diverged {
+                    epoch: self.epoch,
+                    e_t: e,
+                    initial_e_t: self.initial,
+                    learning_rate: self.rate,
+                    suggested_learning_rate: self.rate / 10.0,
+                });
+            }
+            BpStep::Fixed => {}
+        }
+        self.e_t = e;
+        self.grad = next;
+        if e < self.best.1 {
+            self.best = (self.net.weights.clone(), e);
+        }
+        let halt = self
+            .cfg
+            .target_error
+            .filter(|&t| e <= t)
+            .map(|_| Halt::TargetError { epoch: self.epoch });
+        Epoch { e_t: Some(e), halt }
+    }
+
+    fn weights(&self) -> Vec<f32> {
+        self.net.weights_f32()
+    }
+
+    fn evaluations(&self) -> u64 {
+        self.evaluations
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::net::OutputActivation;
 
     fn samples() -> Samples {
         let x: Vec<f32> = (0..20)
@@ -292,80 +304,120 @@ mod tests {
         Samples { x, y, len: 20 }
     }
 
-    fn check_gradient(layers: &[usize], output: OutputActivation) {
-        let layout = crate::net::layout(layers, 1.3, output).unwrap();
-        let init: Vec<f32> = (0..layout.params())
-            .map(|i| ((i * 37 % 17) as f32 / 8.5) - 1.0)
-            .collect();
+    fn init(layout: &MlpLayout) -> Vec<f32> {
+        (0..layout.params())
+            .map(|i| ((i * 13 % 11) as f32 / 5.5) - 1.0)
+            .collect()
+    }
+
+    fn run(cfg: &BpConfig) -> (Vec<f64>, Option<Halt>) {
+        let layout = crate::net::layout(&[2, 6, 2], 1.0, OutputActivation::Linear).unwrap();
         let data = samples();
-        let mut net = Trainer::new(&layout, &init);
-        let mut grad = vec![0.0; layout.params()];
-        net.error_and_gradient(&data, Some(&mut grad));
-        for (p, &analytic) in grad.iter().enumerate() {
-            let h = 1e-6;
-            let w0 = net.weights[p];
-            net.weights[p] = w0 + h;
-            let up = net.error_and_gradient(&data, None);
-            net.weights[p] = w0 - h;
-            let down = net.error_and_gradient(&data, None);
-            net.weights[p] = w0;
-            let numeric = (up - down) / (2.0 * h);
-            let scale = numeric.abs().max(analytic.abs()).max(1e-3);
-            assert!(
-                (numeric - analytic).abs() / scale < 1e-5,
-                "parameter {p}: analytic {analytic} vs finite difference {numeric}"
-            );
+        let mut bp = Bp::new(&layout, &data, &init(&layout), cfg);
+        let mut history = vec![bp.error()];
+        for _ in 0..cfg.epochs {
+            let e = bp.epoch();
+            history.extend(e.e_t);
+            if e.halt.is_some() {
+                return (history, e.halt);
+            }
         }
-    }
-
-    #[test]
-    fn gradient_matches_finite_differences_for_the_paper_net() {
-        check_gradient(&[2, 20, 2], OutputActivation::Linear);
-    }
-
-    #[test]
-    fn gradient_matches_finite_differences_for_a_deep_sigmoid_net() {
-        check_gradient(&[2, 5, 4, 2], OutputActivation::Sigmoid);
+        (history, None)
     }
 
     #[test]
     fn batch_descent_lowers_the_error() {
-        let layout = crate::net::layout(&[2, 6, 2], 1.0, OutputActivation::Linear).unwrap();
-        let init: Vec<f32> = (0..layout.params())
-            .map(|i| ((i * 13 % 11) as f32 / 5.5) - 1.0)
-            .collect();
-        let cfg = BpConfig {
-            epochs: 300,
-            ..Default::default()
-        };
-        let run = train(&layout, &samples(), &init, &cfg, &mut |_, _| {});
-        assert_eq!(run.history.len(), 301);
-        assert!(
-            run.history[300] < 0.2 * run.history[0],
-            "{} → {}",
-            run.history[0],
-            run.history[300]
-        );
+        for step in [BpStep::Adaptive, BpStep::Fixed] {
+            let (h, halt) = run(&BpConfig {
+                epochs: 300,
+                step,
+                ..Default::default()
+            });
+            assert_eq!((h.len(), halt), (301, None));
+            assert!(h[300] < 0.2 * h[0], "{step:?}: {} → {}", h[0], h[300]);
+        }
     }
 
     #[test]
     fn online_descent_lowers_the_error() {
-        let layout = crate::net::layout(&[2, 6, 2], 1.0, OutputActivation::Linear).unwrap();
-        let init: Vec<f32> = (0..layout.params())
-            .map(|i| ((i * 13 % 11) as f32 / 5.5) - 1.0)
-            .collect();
-        let cfg = BpConfig {
+        let (h, _) = run(&BpConfig {
             epochs: 100,
             mode: BpMode::Online,
-            learning_rate: 0.02,
+            learning_rate: 0.05,
+            ..Default::default()
+        });
+        assert!(h[100] < 0.5 * h[0], "{} → {}", h[0], h[100]);
+    }
+
+    #[test]
+    fn the_adaptive_step_never_raises_the_error() {
+        let (h, halt) = run(&BpConfig {
+            epochs: 200,
+            learning_rate: 50.0,
+            ..Default::default()
+        });
+        assert_eq!(halt, None);
+        assert!(h.windows(2).all(|w| w[1] <= w[0]), "{h:?}");
+        assert!(h[200] < h[0]);
+    }
+
+    #[test]
+    fn a_fixed_rate_far_too_large_is_stopped_as_divergence_keeping_the_best_weights() {
+        let (h, halt) = run(&BpConfig {
+            epochs: 200,
+            learning_rate: 200.0,
+            step: BpStep::Fixed,
+            ..Default::default()
+        });
+        let Some(Halt::Diverged {
+            epoch,
+            learning_rate,
+            suggested_learning_rate,
+            ..
+        }) = halt
+        else {
+            panic!("expected divergence, got {halt:?} after {h:?}");
+        };
+        assert_eq!(
+            h.len() as u32,
+            epoch,
+            "every epoch before the refused one is recorded"
+        );
+        assert_eq!((learning_rate, suggested_learning_rate), (200.0, 20.0));
+    }
+
+    #[test]
+    fn the_weights_after_a_divergence_are_the_best_seen() {
+        let layout = crate::net::layout(&[2, 6, 2], 1.0, OutputActivation::Linear).unwrap();
+        let data = samples();
+        let cfg = BpConfig {
+            learning_rate: 200.0,
+            step: BpStep::Fixed,
             ..Default::default()
         };
-        let run = train(&layout, &samples(), &init, &cfg, &mut |_, _| {});
-        assert!(
-            run.history[100] < 0.5 * run.history[0],
-            "{} → {}",
-            run.history[0],
-            run.history[100]
+        let mut bp = Bp::new(&layout, &data, &init(&layout), &cfg);
+        let mut best = bp.error();
+        while let Epoch { e_t, halt: None } = bp.epoch() {
+            best = best.min(e_t.unwrap());
+        }
+        let mut net = Net::new(&layout, &bp.weights());
+        let kept = net.error_and_gradient(&data, None);
+        assert!((kept - best).abs() <= 1e-4 * best, "{kept} vs {best}");
+    }
+
+    #[test]
+    fn the_target_error_ends_the_run() {
+        let (h, halt) = run(&BpConfig {
+            epochs: 5000,
+            target_error: Some(0.05),
+            ..Default::default()
+        });
+        assert_eq!(
+            halt,
+            Some(Halt::TargetError {
+                epoch: h.len() as u32 - 1
+            })
         );
+        assert!(*h.last().unwrap() <= 0.05);
     }
 }

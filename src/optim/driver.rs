@@ -1,11 +1,13 @@
 //! The run driver: every swarm in psonn runs through [`Driver::run`], whatever its objective or
-//! backend (a training, a sweep's batch of cells, both tunes, the controller, a service job).
+//! backend (a training, a sweep's batch of cells, both tunes, the controller, a service job),
+//! and every gradient baseline (BP-NN, LM-NN) through [`Driver::run_descent`].
 //! The driver owns the iteration loop, the stop signal, the checkpoint cadence, progress and
 //! the history; the caller configures it with a [`Schedule`] and gets back each swarm's
 //! global-best history and how the run ended.
 
 use crate::backend::{ResidentBatch, ResidentSwarm, SwarmState, SwarmsInTurn};
 use crate::error::Error;
+use crate::optim::descent::{Descent, Halt};
 use crate::optim::stop::StopSignal;
 
 /// Where a run stands, for a progress bar or an event stream.
@@ -132,6 +134,42 @@ impl<'s> Driver<'s> {
         let mut histories = Vec::new();
         self.run(batch, &mut histories, observer, None)?;
         Ok(histories.into_iter().zip(batch.states()?).collect())
+    }
+
+    /// Runs a gradient method for up to the schedule's total epochs: its E_T history (index 0:
+    /// before the first epoch) and why it stopped early, if it did. A raised stop ends it with
+    /// [`Error::Stopped`] (a gradient run has no checkpoint: it is short, and a rerun repeats it).
+    pub fn run_descent(
+        &self,
+        descent: &mut dyn Descent,
+        observer: &mut dyn Observer,
+    ) -> Result<(Vec<f64>, Option<Halt>), Error> {
+        let total = self.schedule.total;
+        let mut history = vec![descent.error()];
+        let report = |history: &[f64], observer: &mut dyn Observer| {
+            observer.progress(Progress {
+                iteration: history.len() as u32 - 1,
+                total,
+                best: history.iter().copied().fold(f64::INFINITY, f64::min),
+            })
+        };
+        report(&history, observer);
+        let mut epoch = 0;
+        while epoch < total {
+            self.stop.check()?;
+            let chunk = self.schedule.report_every.max(1).min(total - epoch);
+            for _ in 0..chunk {
+                epoch += 1;
+                let e = descent.epoch();
+                history.extend(e.e_t);
+                if let Some(halt) = e.halt {
+                    report(&history, observer);
+                    return Ok((history, Some(halt)));
+                }
+            }
+            report(&history, observer);
+        }
+        Ok((history, None))
     }
 
     /// The loop. A raised stop saves and pauses where there is a checkpointer, else ends the

@@ -1,11 +1,17 @@
-//! The optimisers: particle swarm (eqs. 1–2) and back-propagation (generalised delta rule).
+//! The optimisers: particle swarm (eqs. 1–2) and the gradient baselines, back-propagation
+//! (generalised delta rule) and Levenberg–Marquardt, all run by one driver.
 
+pub mod backprop;
 pub mod bp;
 pub mod checkpoint;
+pub mod descent;
 pub mod driver;
+pub mod lm;
 pub mod pso;
 pub mod stop;
 
-pub use bp::{BpConfig, BpMode};
+pub use bp::{BpConfig, BpMode, BpStep};
+pub use descent::{Descent, Halt};
 pub use driver::{Driver, Ended, Observer, Progress, Schedule};
+pub use lm::LmConfig;
 pub use pso::{InertiaConfig, PsoConfig, TopologyConfig};

@@ -1,7 +1,7 @@
 //! `psonn reproduce`: the first paper end to end on the simulated robot. For both experiments
-//! (arbitrary, circle), PSO-NN and BP-NN from the same initial weights over several seeds; the
-//! Table 2 comparison, E_T after the run, the iteration from which PSO-NN stays below BP-NN, and
-//! Figures 7–9.
+//! (arbitrary, circle), PSO-NN, BP-NN and LM-NN from the same initial weights over several
+//! seeds; the Table 2 comparison beside the paper's values, E_T after the run, wall times, the
+//! iteration from which PSO-NN stays below each gradient method, and Figures 7–9.
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -15,7 +15,7 @@ use crate::identification::metrics::Stat;
 use crate::jobs::train::{Method, TrainJob, TrainResult};
 use crate::net::MlpLayout;
 use crate::optim::stop::StopSignal;
-use crate::optim::{BpConfig, BpMode, InertiaConfig, Observer, PsoConfig};
+use crate::optim::{BpConfig, BpMode, BpStep, InertiaConfig, LmConfig, Observer, PsoConfig};
 use crate::plants::hydraulic::datasets::Builtin;
 use crate::report::output::{create_dir, json, write_atomic};
 use crate::report::plot::{self, Chart, Series};
@@ -30,6 +30,13 @@ pub const PAPER_BP_E_T: f64 = 0.042751;
 /// The iteration from which PSO-NN's error stays below BP-NN's in the paper.
 pub const PAPER_CROSSING: u32 = 388;
 
+/// The paper's Table 2: test correction rates [%] per experiment (arbitrary, circle) and output
+/// (θ2, L2), PSO-NN then BP-NN.
+pub const PAPER_TABLE_2: [[(f64, f64); 2]; 2] = [
+    [(96.425, 93.0746), (90.2669, 88.1498)],
+    [(96.407, 89.321), (95.574, 86.4)],
+];
+
 /// What to run.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ReproduceConfig {
@@ -39,6 +46,8 @@ pub struct ReproduceConfig {
     pub pso: PsoConfig,
     /// BP-NN (5000 epochs).
     pub bp: BpConfig,
+    /// LM-NN (up to 5000 epochs).
+    pub lm: LmConfig,
     /// Ends the runs early when raised.
     pub stop: StopSignal,
 }
@@ -65,6 +74,10 @@ pub struct MethodSummary {
     pub test_correction_rate: Vec<Stat>,
     /// Test MSE per output.
     pub test_mse: Vec<Stat>,
+    /// Wall time of one run, s.
+    pub wall_time_s: Stat,
+    /// Epochs run (a gradient method may stop early).
+    pub iterations: Stat,
 }
 
 /// One experiment's results.
@@ -78,25 +91,53 @@ pub struct ExperimentSummary {
     pub pso: MethodSummary,
     /// BP-NN.
     pub bp: MethodSummary,
+    /// LM-NN.
+    pub lm: MethodSummary,
     /// Per seed: the iteration from which PSO-NN's E_T stays below BP-NN's (None: it does not).
     pub crossing: Vec<Option<u32>>,
+    /// Per seed: the same against LM-NN (a curve that stopped early holds its last value).
+    pub crossing_lm: Vec<Option<u32>>,
     /// Seeds where PSO-NN ended below BP-NN.
     pub pso_wins: u32,
+    /// Seeds where PSO-NN ended below LM-NN.
+    pub pso_wins_over_lm: u32,
     /// The PSO-trained reference correction on seed 1's PSO-NN model, run on the simulator.
     pub control: Option<TrackingComparison>,
 }
 
-/// The iteration from which `a` stays strictly below `b` to the end, if any.
+/// The iteration from which `a` stays strictly below `b` to the end, if any; a curve shorter
+/// than the other (a run that stopped early) holds its last value.
 pub fn stays_below_from(a: &[f64], b: &[f64]) -> Option<u32> {
-    let n = a.len().min(b.len());
-    if n == 0 || a[n - 1] >= b[n - 1] {
+    let n = a.len().max(b.len());
+    if a.is_empty() || b.is_empty() {
+        return None;
+    }
+    let at = |c: &[f64], i: usize| c[i.min(c.len() - 1)];
+    let below = |i: usize| at(a, i) < at(b, i);
+    if !below(n - 1) {
         return None;
     }
     let mut from = n - 1;
-    while from > 0 && a[from - 1] < b[from - 1] {
+    while from > 0 && below(from - 1) {
         from -= 1;
     }
     Some(from as u32)
+}
+
+/// Seeds where `a` ended with a lower E_T than `b`.
+fn wins(a: &[TrainResult], b: &[TrainResult]) -> u32 {
+    a.iter()
+        .zip(b)
+        .filter(|(p, q)| p.summary.final_e_t < q.summary.final_e_t)
+        .count() as u32
+}
+
+/// Per seed, where `a`'s curve stays below `b`'s.
+fn crossings(a: &[TrainResult], b: &[TrainResult]) -> Vec<Option<u32>> {
+    a.iter()
+        .zip(b)
+        .map(|(p, q)| stays_below_from(&p.convergence, &q.convergence))
+        .collect()
 }
 
 fn summarise(runs: &[TrainResult]) -> MethodSummary {
@@ -115,10 +156,22 @@ fn summarise(runs: &[TrainResult]) -> MethodSummary {
             .map(|k| test(k, |o| o.correction_rate))
             .collect(),
         test_mse: (0..outputs).map(|k| test(k, |o| o.mse)).collect(),
+        wall_time_s: Stat::of(
+            &runs
+                .iter()
+                .map(|r| r.summary.wall_time_s)
+                .collect::<Vec<_>>(),
+        ),
+        iterations: Stat::of(
+            &runs
+                .iter()
+                .map(|r| r.summary.iterations as f64)
+                .collect::<Vec<_>>(),
+        ),
     }
 }
 
-/// Runs of one experiment: PSO-NN and BP-NN for each seed.
+/// Runs of one experiment: PSO-NN, BP-NN and LM-NN for each seed.
 pub struct ExperimentRuns {
     /// Which.
     pub experiment: Builtin,
@@ -126,6 +179,8 @@ pub struct ExperimentRuns {
     pub pso: Vec<TrainResult>,
     /// BP-NN per seed.
     pub bp: Vec<TrainResult>,
+    /// LM-NN per seed.
+    pub lm: Vec<TrainResult>,
     /// Seed 1's data set (for the figures).
     pub data: Dataset,
     /// Its network.
@@ -144,21 +199,27 @@ pub fn run(
         let mut job = TrainJob::paper(experiment, Method::Pso, 1);
         job.pso = cfg.pso.clone();
         job.bp = cfg.bp.clone();
+        job.lm = cfg.lm.clone();
         job.control.stop = cfg.stop.clone();
         let (data, layout) = job.prepare()?;
-        let (mut pso, mut bp) = (Vec::new(), Vec::new());
+        let (mut pso, mut bp, mut lm) = (Vec::new(), Vec::new(), Vec::new());
         for seed in 1..=cfg.seeds as u64 {
             job.seed = seed;
-            job.method = Method::Pso;
-            pso.push(job.run(backend, &mut |_| {})?);
-            job.method = Method::Bp;
-            bp.push(job.run(backend, &mut |_| {})?);
+            for (method, runs) in [
+                (Method::Pso, &mut pso),
+                (Method::Bp, &mut bp),
+                (Method::Lm, &mut lm),
+            ] {
+                job.method = method;
+                runs.push(job.run(backend, &mut |_| {})?);
+            }
             progress(experiment.name(), seed as u32);
         }
         all.push(ExperimentRuns {
             experiment,
             pso,
             bp,
+            lm,
             data,
             layout,
         });
@@ -168,24 +229,16 @@ pub fn run(
 
 /// The summary of one experiment's runs.
 pub fn summary(runs: &ExperimentRuns) -> ExperimentSummary {
-    let crossing: Vec<Option<u32>> = runs
-        .pso
-        .iter()
-        .zip(&runs.bp)
-        .map(|(p, b)| stays_below_from(&p.convergence, &b.convergence))
-        .collect();
     ExperimentSummary {
         experiment: runs.experiment.name().to_string(),
         samples: runs.data.train.len + runs.data.test.len,
         pso: summarise(&runs.pso),
         bp: summarise(&runs.bp),
-        pso_wins: runs
-            .pso
-            .iter()
-            .zip(&runs.bp)
-            .filter(|(p, b)| p.summary.final_e_t < b.summary.final_e_t)
-            .count() as u32,
-        crossing,
+        lm: summarise(&runs.lm),
+        crossing: crossings(&runs.pso, &runs.bp),
+        crossing_lm: crossings(&runs.pso, &runs.lm),
+        pso_wins: wins(&runs.pso, &runs.bp),
+        pso_wins_over_lm: wins(&runs.pso, &runs.lm),
         control: None,
     }
 }
@@ -201,16 +254,25 @@ fn physical(run: &TrainResult, layout: &MlpLayout, samples: &Samples) -> Vec<f64
         .collect()
 }
 
-/// Figures 7 (θ2) and 8 (L2): measured response vs PSO-NN vs BP-NN on the test samples (seed 1),
-/// and Figure 9: both convergence curves (seed 1), log scale.
+/// The three methods' seed-1 runs with their labels, in the order the figures draw them.
+fn seed_one(runs: &ExperimentRuns) -> [(&'static str, &TrainResult); 3] {
+    [
+        ("PSO-NN (global best)", &runs.pso[0]),
+        ("BP-NN", &runs.bp[0]),
+        ("LM-NN", &runs.lm[0]),
+    ]
+}
+
+/// Figures 7 (θ2) and 8 (L2): measured response vs PSO-NN, BP-NN and LM-NN on the test samples
+/// (seed 1), and Figure 9: the three convergence curves (seed 1), log scale.
 pub fn write_figures(runs: &ExperimentRuns, dir: &Path) -> Result<(), Error> {
     let name = runs.experiment.name();
     let test = &runs.data.test;
-    let (pso, bp) = (&runs.pso[0], &runs.bp[0]);
-    let (p, b) = (
-        physical(pso, &runs.layout, test),
-        physical(bp, &runs.layout, test),
-    );
+    let methods = seed_one(runs);
+    let predicted: Vec<Vec<f64>> = methods
+        .iter()
+        .map(|(_, r)| physical(r, &runs.layout, test))
+        .collect();
     let n_out = runs.layout.outputs();
     for (k, (fig, unit)) in [("fig7", "θ2 [deg]"), ("fig8", "L2 [cm]")]
         .into_iter()
@@ -221,24 +283,18 @@ pub fn write_figures(runs: &ExperimentRuns, dir: &Path) -> Result<(), Error> {
         let measured: Vec<(f64, f64)> = (0..test.len)
             .map(|s| (s as f64, range.denormalise(test.y[s * n_out + k] as f64)))
             .collect();
-        let series = [
-            Series {
-                name: "measured (simulated robot)".into(),
-                points: measured,
-            },
-            Series {
-                name: "PSO-NN".into(),
+        let mut series = vec![Series {
+            name: "measured (simulated robot)".into(),
+            points: measured,
+        }];
+        for ((label, _), p) in methods.iter().zip(&predicted) {
+            series.push(Series {
+                name: label.split(' ').next().unwrap_or(label).into(),
                 points: (0..test.len)
                     .map(|s| (s as f64, p[s * n_out + k]))
                     .collect(),
-            },
-            Series {
-                name: "BP-NN".into(),
-                points: (0..test.len)
-                    .map(|s| (s as f64, b[s * n_out + k]))
-                    .collect(),
-            },
-        ];
+            });
+        }
         let title = format!(
             "{} trajectory, test samples: {}",
             name,
@@ -255,22 +311,18 @@ pub fn write_figures(runs: &ExperimentRuns, dir: &Path) -> Result<(), Error> {
             },
         )?;
     }
-    let curve = |c: &[f64]| {
-        c.iter()
-            .enumerate()
-            .map(|(i, &e)| (i as f64, e))
-            .collect::<Vec<_>>()
-    };
-    let series = [
-        Series {
-            name: "PSO-NN (global best)".into(),
-            points: curve(&pso.convergence),
-        },
-        Series {
-            name: "BP-NN".into(),
-            points: curve(&bp.convergence),
-        },
-    ];
+    let series: Vec<Series> = methods
+        .iter()
+        .map(|(label, r)| Series {
+            name: (*label).into(),
+            points: r
+                .convergence
+                .iter()
+                .enumerate()
+                .map(|(i, &e)| (i as f64, e))
+                .collect(),
+        })
+        .collect();
     let title = format!("{name} trajectory: training error E_T");
     plot::write(
         &dir.join(format!("fig9-{name}")),
@@ -301,14 +353,18 @@ pub fn report(cfg: &ReproduceConfig, summaries: &[ExperimentSummary], backend: &
 
 /// The report's heading and the set-up it ran.
 fn report_intro(r: &mut String, cfg: &ReproduceConfig, backend: &str) {
-    let _ = writeln!(r, "# PSO-NN vs BP-NN on the simulated ARTISAN robot\n");
+    let _ = writeln!(
+        r,
+        "# PSO-NN vs BP-NN vs LM-NN on the simulated ARTISAN robot\n"
+    );
     let _ = writeln!(
         r,
         "Reproduction of Daş, Dülger & Kapucu (2011) by `psonn reproduce` on {backend}: 2-20-2 network, λ = 1, linear outputs; \
-PSO-NN with {} particles, {} iterations, c1 = {}, c2 = {}, inertia {}, v_max = {}; BP-NN {} epochs, η = {}, α = {}, {} updates, \
-from the best particle of the same initial swarm. Seeds 1…{}; mean ± std over seeds. Data: the simulator's recordings \
+PSO-NN with {} particles, {} iterations, c1 = {}, c2 = {}, inertia {}, v_max = {}; BP-NN {} epochs, η = {} ({}) on the mean error \
+E_T / N, α = {}, {} updates; LM-NN (Levenberg–Marquardt, trainlm's μ schedule from μ = {}) up to {} epochs; both gradient \
+methods from the best particle of the same initial swarm. Seeds 1…{}; mean ± std over seeds. Data: the simulator's recordings \
 (plants.md §2.5), interleaved split, the paper's ranges. CR = 100·(1 − mean |error|) on the normalised scale \
-(psonn's definition; the paper does not define it).\n",
+(psonn's definition; the paper does not define CR).\n",
         cfg.pso.particles,
         cfg.pso.iterations,
         cfg.pso.c1,
@@ -320,64 +376,120 @@ from the best particle of the same initial swarm. Seeds 1…{}; mean ± std over
         cfg.pso.v_max,
         cfg.bp.epochs,
         cfg.bp.learning_rate,
+        match cfg.bp.step {
+            BpStep::Adaptive => "bold-driver start",
+            BpStep::Fixed => "fixed",
+        },
         cfg.bp.momentum,
         match cfg.bp.mode {
             BpMode::Batch => "batch",
             BpMode::Online => "per-sample",
         },
+        cfg.lm.mu,
+        cfg.lm.epochs,
         cfg.seeds
     );
 }
 
-/// Table 2: test correction rates per output, psonn's beside the paper's.
+/// Table 2: test correction rates per output, psonn's three methods beside the paper's two.
 fn table_2(r: &mut String, summaries: &[ExperimentSummary]) {
     let _ = writeln!(r, "## Table 2: test correction rates [%]\n");
     let _ = writeln!(
         r,
-        "| experiment | output | PSO-NN (psonn) | BP-NN (psonn) | PSO-NN (paper) | BP-NN (paper) |"
+        "| experiment | output | PSO-NN (psonn) | BP-NN (psonn) | LM-NN (psonn) | PSO-NN (paper) | BP-NN (paper) |"
     );
-    let _ = writeln!(r, "|---|---|---|---|---|---|");
+    let _ = writeln!(r, "|---|---|---|---|---|---|---|");
     for s in summaries {
+        let paper = match s.experiment.as_str() {
+            "arbitrary" => Some(PAPER_TABLE_2[0]),
+            "circle" => Some(PAPER_TABLE_2[1]),
+            _ => None,
+        };
         for (k, out) in ["θ2", "L2"].iter().enumerate() {
+            let (p, b) = paper.map_or(("n/a".into(), "n/a".into()), |t| {
+                (t[k].0.to_string(), t[k].1.to_string())
+            });
             let _ = writeln!(
                 r,
-                "| {} ({} samples) | {out} | {} | {} | n/a | n/a |",
+                "| {} ({} samples) | {out} | {} | {} | {} | {p} | {b} |",
                 s.experiment,
                 s.samples,
                 pm(s.pso.test_correction_rate[k], 2),
-                pm(s.bp.test_correction_rate[k], 2)
+                pm(s.bp.test_correction_rate[k], 2),
+                pm(s.lm.test_correction_rate[k], 2)
             );
         }
     }
-    let _ = writeln!(r, "\nThe paper's Table 2 values are not in psonn's design notes, so they are not quoted here (n/a).\n");
+    let _ = writeln!(
+        r,
+        "\nThe paper's values are from its real rig, psonn's from its simulated one: compare which method wins and by how \
+much, not the digits. The paper does not define CR; psonn's definition is stated above.\n"
+    );
 }
 
-/// E_T after the run, and the iteration from which PSO-NN stays below BP-NN.
+/// E_T after the run, wall times, and the iterations from which PSO-NN stays below each
+/// gradient method.
 fn error_table(r: &mut String, summaries: &[ExperimentSummary]) {
     let _ = writeln!(r, "## Training error E_T after the run\n");
-    let _ = writeln!(r, "| experiment | PSO-NN | BP-NN | PSO-NN lower in | PSO-NN stays below BP-NN from iteration (per seed) |");
+    let _ = writeln!(
+        r,
+        "| experiment | PSO-NN | BP-NN | LM-NN | PSO-NN lower than BP-NN / LM-NN in |"
+    );
     let _ = writeln!(r, "|---|---|---|---|---|");
     for s in summaries {
-        let crossing: Vec<String> = s
-            .crossing
-            .iter()
-            .map(|c| c.map_or("never".to_string(), |i| i.to_string()))
-            .collect();
         let _ = writeln!(
             r,
-            "| {} | {} | {} | {}/{} seeds | {} |",
+            "| {} | {} | {} | {} | {}/{} / {}/{} seeds |",
             s.experiment,
             pm(s.pso.e_t, 6),
             pm(s.bp.e_t, 6),
+            pm(s.lm.e_t, 6),
             s.pso_wins,
             s.crossing.len(),
-            crossing.join(", ")
+            s.pso_wins_over_lm,
+            s.crossing_lm.len(),
         );
     }
     let _ = writeln!(
         r,
-        "| paper | {PAPER_PSO_E_T} | {PAPER_BP_E_T} | | {PAPER_CROSSING} |\n"
+        "| paper | {PAPER_PSO_E_T} | {PAPER_BP_E_T} | | PSO-NN stays below BP-NN from iteration {PAPER_CROSSING} |\n"
     );
+    let _ = writeln!(r, "## Wall time per run [s] and epochs run\n");
+    let _ = writeln!(r, "| experiment | PSO-NN | BP-NN | LM-NN | LM-NN epochs |");
+    let _ = writeln!(r, "|---|---|---|---|---|");
+    for s in summaries {
+        let _ = writeln!(
+            r,
+            "| {} | {} | {} | {} | {} |",
+            s.experiment,
+            pm(s.pso.wall_time_s, 3),
+            pm(s.bp.wall_time_s, 3),
+            pm(s.lm.wall_time_s, 3),
+            pm(s.lm.iterations, 0),
+        );
+    }
+    let _ = writeln!(
+        r,
+        "\n## The iteration from which PSO-NN stays below (per seed; never: it does not)\n"
+    );
+    let _ = writeln!(r, "| experiment | under BP-NN | under LM-NN |");
+    let _ = writeln!(r, "|---|---|---|");
+    let list = |c: &[Option<u32>]| {
+        c.iter()
+            .map(|c| c.map_or("never".to_string(), |i| i.to_string()))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    for s in summaries {
+        let _ = writeln!(
+            r,
+            "| {} | {} | {} |",
+            s.experiment,
+            list(&s.crossing),
+            list(&s.crossing_lm)
+        );
+    }
+    let _ = writeln!(r, "| paper | {PAPER_CROSSING} | |\n");
 }
 
 /// The controller trained on the identified model, in closed loop on the simulator.
@@ -471,5 +583,14 @@ mod tests {
         );
         assert_eq!(stays_below_from(&[1.0, 1.0], &[2.0, 2.0]), Some(0));
         assert_eq!(stays_below_from(&[1.0, 3.0], &[2.0, 2.0]), None);
+    }
+
+    #[test]
+    fn a_curve_that_stopped_early_holds_its_last_value() {
+        assert_eq!(
+            stays_below_from(&[5.0, 3.0, 1.0, 0.5], &[4.0, 0.8]),
+            Some(3)
+        );
+        assert_eq!(stays_below_from(&[5.0, 0.5], &[4.0, 2.0, 1.0, 0.4]), None);
     }
 }
