@@ -403,12 +403,18 @@ fn bad_flags_are_refused_naming_the_flag() {
         &["--method", "bp", "--bp-step", "bold"],
         "--bp-step: expected adaptive or fixed, got 'bold'",
     );
-    refuses(&["--method", "lm", "--mu", "0"], "--mu: must be a finite number > 0");
+    refuses(
+        &["--method", "lm", "--mu", "0"],
+        "--mu: must be a finite number > 0",
+    );
     refuses(
         &["--method", "lm", "--mu", "1", "--mu-max", "0.5"],
         "--mu-max: must be finite and at least --mu",
     );
-    refuses(&["--method", "lm", "--min-gradient", "-1"], "--min-gradient");
+    refuses(
+        &["--method", "lm", "--min-gradient", "-1"],
+        "--min-gradient",
+    );
     refuses(
         &["--method", "lm", "--layers", "2,100,100,2"],
         "--layers: LM takes networks of up to 4096 weights",

@@ -140,6 +140,14 @@ fn reproduce_writes_report_summary_and_figures() {
     assert_eq!(s[0]["experiment"], "arbitrary");
     assert_eq!(s[1]["samples"], 240);
     assert_eq!(s[0]["crossing"].as_array().unwrap().len(), 2);
+    assert_eq!(s[0]["crossing_lm"].as_array().unwrap().len(), 2);
+    for method in ["pso", "bp", "lm"] {
+        assert!(
+            s[1][method]["e_t"]["mean"].as_f64().unwrap() > 0.0,
+            "{method}"
+        );
+        assert!(s[1][method]["wall_time_s"]["mean"].as_f64().unwrap() > 0.0);
+    }
     for e in 0..2 {
         let c = &s[e]["control"];
         let (without, with) = (
@@ -154,6 +162,8 @@ fn reproduce_writes_report_summary_and_figures() {
     }
     let report = std::fs::read_to_string(dir.path().join("report.md")).unwrap();
     assert!(report.contains("Table 2") && report.contains("0.010995") && report.contains("388"));
+    assert!(report.contains("LM-NN (psonn)") && report.contains("| 96.425 | 93.0746 |"));
+    assert!(!report.contains("n/a"), "every paper value is quoted");
     assert!(report.contains("## Control"));
     for e in ["arbitrary", "circle"] {
         for fig in ["fig7", "fig8", "fig9"] {
