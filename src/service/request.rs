@@ -272,6 +272,16 @@ impl JobRequest {
         })
     }
 
+    /// A train job of the swarm (the default method): the kind that checkpoints and resumes.
+    /// The gradient methods train one network on the host in seconds and start over instead.
+    pub fn is_swarm_training(&self) -> bool {
+        self.kind == "train"
+            && self
+                .fields
+                .get("method")
+                .is_none_or(|m| m.as_str() == Some("pso"))
+    }
+
     /// Whether the user chose the checkpoint interval.
     pub fn has_field(&self, name: &str) -> bool {
         self.fields

@@ -211,7 +211,7 @@ fn execute(
 ) -> Result<Option<String>, Error> {
     let request = JobRequest::from_stored(&job.request).map_err(internal)?;
     let mut extra = Vec::new();
-    if request.kind == "train" {
+    if request.is_swarm_training() {
         if !request.has_field("checkpoint_every") {
             extra.push(format!("--checkpoint-every={CHECKPOINT_EVERY}"));
         }
