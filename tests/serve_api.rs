@@ -106,6 +106,39 @@ fn inline_csv_data_trains_a_model_in_physical_units() {
     assert_eq!(result["model"]["inputs"][0]["name"], "u");
     let job = server.get(&format!("/v1/jobs/{id}"));
     assert_eq!(job["request"]["data_csv"], "<inline, data.csv>");
+    assert_eq!(
+        result["summary"]["data_source"], "data.csv",
+        "the server's folders stay private"
+    );
+}
+
+#[test]
+fn a_refused_request_names_its_data_without_the_servers_paths_and_takes_no_job_number() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(&dir.path().join("data"), &[]);
+    let body = serde_json::json!({
+        "kind": "train", "data_csv": "u,y\n1,2\n3,x\n", "inputs": "u", "outputs": "y",
+        "layers": "1,4,1",
+    });
+    let (status, answer) = server.call("POST", "/v1/jobs", Some(&body.to_string()));
+    assert_eq!(status, 400, "{answer}");
+    let error = answer["error"].as_str().unwrap();
+    assert!(error.starts_with("data.csv"), "{error}");
+    let root = dir.path().display().to_string();
+    assert!(!error.contains(&root), "{error}");
+    for _ in 0..3 {
+        server.call(
+            "POST",
+            "/v1/jobs",
+            Some(r#"{"kind":"train","particles":0}"#),
+        );
+    }
+    let id = server.submit(r#"{"kind":"train","particles":5,"iterations":5}"#);
+    assert_eq!(id, 1, "refused requests took no job numbers");
+    assert!(
+        !dir.path().join("data/incoming/0").exists(),
+        "a refused request's staging folder is removed"
+    );
 }
 
 #[test]
@@ -936,4 +969,46 @@ fn two_hundred_status_requests_and_twenty_submissions_during_a_job_all_succeed()
         assert_eq!(server.wait_end(*id, 300)["state"], "finished", "job {id}");
     }
     assert_eq!(server.get("/v1/jobs").as_array().unwrap().len(), 21);
+}
+
+#[test]
+fn a_scalar_field_given_as_a_list_is_refused_like_a_repeated_flag_on_the_cli() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(&dir.path().join("data"), &[]);
+    let (status, answer) = server.call(
+        "POST",
+        "/v1/jobs",
+        Some(r#"{"kind":"train","particles":[90,5],"iterations":5}"#),
+    );
+    assert_eq!(status, 400, "{answer}");
+    assert_eq!(
+        answer["error"], "particles: takes one value, got a list of 2",
+        "{answer}"
+    );
+    // A repeatable flag takes a list, and a one-item list is the value itself.
+    let id = server.submit(
+        r#"{"kind":"train","particles":[6],"iterations":5,"range":["theta2=-18:18","l2=69:154"]}"#,
+    );
+    assert_eq!(server.wait_end(id, 60)["state"], "finished");
+}
+
+#[test]
+fn over_long_strings_and_lists_are_refused_naming_the_limit() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(&dir.path().join("data"), &[]);
+    let long = "x".repeat(5000);
+    let body = format!(r#"{{"kind":"train","layers":"{long}"}}"#);
+    let (status, answer) = server.call("POST", "/v1/jobs", Some(&body));
+    assert_eq!(status, 413, "{answer}");
+    let error = answer["error"].as_str().unwrap();
+    assert_eq!(
+        error,
+        "layers: a string of 5000 characters, over the limit of 4096"
+    );
+    let ranges: Vec<String> = (0..1001).map(|_| "\"a=0:1\"".to_string()).collect();
+    let body = format!(r#"{{"kind":"train","range":[{}]}}"#, ranges.join(","));
+    let (status, answer) = server.call("POST", "/v1/jobs", Some(&body));
+    assert_eq!(status, 413, "{answer}");
+    assert_eq!(answer["error"], "range: 1001 items, over the limit of 1000");
+    assert_eq!(server.get("/v1/jobs").as_array().map(Vec::len), Some(0));
 }

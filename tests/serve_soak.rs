@@ -1,7 +1,8 @@
 //! A bounded soak of `psonn serve`: a mixed load (submissions, listings, status reads, event
-//! streams, cancels) for two phases around one restart, then every submitted job must be
-//! there once, ended, and replies must have been quick. `PSONN_SOAK_SECONDS` sets the length of
-//! each phase: 5 s by default, 25 s in CI (about a minute in all).
+//! streams, cancels) for three phases, with a graceful restart after the first and a crash
+//! (kill -9) after the second; then every submitted job must be there once, ended, and replies
+//! must have been quick. `PSONN_SOAK_SECONDS` sets the length of each phase: 5 s by default,
+//! 20 s in CI (a minute in all).
 
 mod common;
 mod serve;
@@ -111,8 +112,16 @@ fn load(server: &Server, seen: &Arc<Mutex<Seen>>, stop: &Arc<AtomicBool>) {
     });
 }
 
+/// How the server goes down between two phases of load.
+enum Restart {
+    /// SIGTERM: a graceful shutdown.
+    Graceful,
+    /// SIGKILL: a crash.
+    Crash,
+}
+
 #[test]
-fn a_minute_of_mixed_load_around_a_restart_loses_no_job_and_answers_quickly() {
+fn a_minute_of_mixed_load_around_a_restart_and_a_crash_loses_no_job_and_answers_quickly() {
     let phase = Duration::from_secs_f64(
         std::env::var("PSONN_SOAK_SECONDS")
             .ok()
@@ -123,7 +132,8 @@ fn a_minute_of_mixed_load_around_a_restart_loses_no_job_and_answers_quickly() {
     let data = dir.path().join("data");
     let seen = Arc::new(Mutex::new(Seen::default()));
     let mut server = Server::start(&data, &[]);
-    for restart in [true, false] {
+    // Three phases: a graceful restart after the first, a crash (kill -9) after the second.
+    for restart in [Some(Restart::Graceful), Some(Restart::Crash), None] {
         let stop = Arc::new(AtomicBool::new(false));
         let stopper = {
             let stop = stop.clone();
@@ -134,11 +144,13 @@ fn a_minute_of_mixed_load_around_a_restart_loses_no_job_and_answers_quickly() {
         };
         load(&server, &seen, &stop);
         stopper.join().unwrap();
-        if restart {
-            // A graceful restart mid-load: running jobs go back to the queue and resume.
-            assert_eq!(server.terminate(), Some(0));
-            server = Server::start(&data, &[]);
+        match restart {
+            // Running jobs go back to the queue and resume from their checkpoints.
+            Some(Restart::Graceful) => assert_eq!(server.terminate(), Some(0)),
+            Some(Restart::Crash) => server.kill(),
+            None => continue,
         }
+        server = Server::start(&data, &[]);
     }
     let seen = seen.lock().unwrap();
     assert!(seen.failures.is_empty(), "{:#?}", seen.failures);

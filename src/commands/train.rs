@@ -29,6 +29,9 @@ pub struct TrainArgs {
     /// CSV file with a header; without it a built-in data set is used.
     #[arg(long, value_name = "FILE")]
     data: Option<PathBuf>,
+    /// What summary.json and messages call the --data file (default: its path).
+    #[arg(long, value_name = "NAME", requires = "data")]
+    data_name: Option<String>,
     /// The built-in data set used without --data: arbitrary (120 samples) or circle (240).
     #[arg(long, default_value = "arbitrary")]
     dataset: String,
@@ -178,7 +181,14 @@ impl TrainArgs {
                     ranges: Default::default(),
                     split: Split::Interleaved,
                 };
-                (DataSource::Csv(path.clone()), spec)
+                let source = match &self.data_name {
+                    Some(name) => DataSource::Csv {
+                        path: path.clone(),
+                        name: name.clone(),
+                    },
+                    None => DataSource::csv(path.clone()),
+                };
+                (source, spec)
             }
         };
         spec.split = Split::parse(&self.split)?;

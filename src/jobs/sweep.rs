@@ -259,7 +259,7 @@ impl SweepPlan {
                     .into());
                 }
                 (
-                    DataSource::Csv(PathBuf::from(path)),
+                    DataSource::csv(PathBuf::from(path)),
                     DatasetSpec {
                         inputs: self.inputs.clone(),
                         outputs: self.outputs.clone(),

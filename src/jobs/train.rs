@@ -8,7 +8,7 @@ use serde::Serialize;
 
 use crate::backend::{Backend, BackendInfo, Objective, SwarmJob, SwarmState};
 use crate::data::{Column, Dataset, DatasetSpec, Samples, Table};
-use crate::error::{ConfigError, Error};
+use crate::error::{ConfigError, DataError, Error};
 use crate::identification::metrics::Metrics;
 use crate::identification::model::{Model, NarxSpec, MODEL_FORMAT};
 use crate::identification::narx::{self, Arx, Lags, NarxReport, NetPredictor};
@@ -28,16 +28,31 @@ pub enum DataSource {
     /// A built-in data set ([`builtin`]).
     Builtin(Builtin),
     /// A CSV file with a header.
-    Csv(PathBuf),
+    Csv {
+        /// Where it is.
+        path: PathBuf,
+        /// What summaries and messages call it (by default the path).
+        name: String,
+    },
 }
 
 impl DataSource {
+    /// The CSV file at `path`, named by its path.
+    pub fn csv(path: PathBuf) -> Self {
+        let name = path.display().to_string();
+        Self::Csv { path, name }
+    }
+
     /// Reads the columns `spec` needs.
     pub fn load(&self, spec: &DatasetSpec) -> Result<Table, Error> {
         Ok(match self {
             DataSource::Builtin(b) => b.table(),
-            DataSource::Csv(path) => {
-                Table::read_csv(path, &spec.numeric_columns(), spec.label_column())?
+            DataSource::Csv { path, name } => {
+                let file = std::fs::File::open(path).map_err(|source| DataError::Io {
+                    path: PathBuf::from(name),
+                    source,
+                })?;
+                Table::from_reader(name, file, &spec.numeric_columns(), spec.label_column())?
             }
         })
     }

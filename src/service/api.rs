@@ -74,6 +74,19 @@ pub struct ApiError {
 const MAX_ERROR_CHARS: usize = 500;
 
 impl ApiError {
+    /// The error with the server's folder `dir` taken out of its message: a client sees
+    /// `data.csv`, not where the server keeps it.
+    fn without_path(self, dir: &std::path::Path) -> Self {
+        let shown = dir.display().to_string();
+        Self {
+            message: self
+                .message
+                .replace(&format!("{shown}/"), "")
+                .replace(&shown, "."),
+            ..self
+        }
+    }
+
     fn new(status: StatusCode, message: impl Into<String>) -> Self {
         Self {
             status,
@@ -607,10 +620,8 @@ fn queue(api: &Api, request: JobRequest) -> ApiResult<JobRecord> {
             ),
         ));
     }
-    let id = store
-        .reserve(&request.kind, &request.stored())
-        .map_err(ApiError::storage)?;
-    let dir = api.shared.job_dir(id);
+    // Checked in a staging folder first, so a refused request takes no job number.
+    let dir = api.shared.staging_dir();
     let checked = (|| -> ApiResult<()> {
         std::fs::create_dir_all(&dir).map_err(|e| {
             ApiError::new(
@@ -635,8 +646,23 @@ fn queue(api: &Api, request: JobRequest) -> ApiResult<JobRecord> {
     })();
     if let Err(e) = checked {
         let _ = std::fs::remove_dir_all(&dir);
+        return Err(e.without_path(&dir));
+    }
+    let id = store
+        .reserve(&request.kind, &request.stored())
+        .map_err(ApiError::storage)?;
+    let job_dir = api.shared.job_dir(id);
+    let moved = job_dir
+        .parent()
+        .map_or(Ok(()), std::fs::create_dir_all)
+        .and_then(|()| std::fs::rename(&dir, &job_dir));
+    if let Err(e) = moved {
+        let _ = std::fs::remove_dir_all(&dir);
         store.release(id).map_err(ApiError::storage)?;
-        return Err(e);
+        return Err(ApiError::new(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            format!("{}: {e}", job_dir.display()),
+        ));
     }
     store.enqueue(id).map_err(ApiError::storage)?;
     api.shared

@@ -261,6 +261,8 @@ pub fn run(args: ServeArgs) -> Result<(), Error> {
         source: std::io::Error::other(e),
     })?;
     let backends = args.backends()?;
+    // Requests a previous run was checking when it stopped were never accepted.
+    let _ = std::fs::remove_dir_all(data_dir.join("incoming"));
     let shared = Arc::new(Shared::new(store, data_dir.clone(), args.keep_finished));
     shared.retain();
     let api = Arc::new(Api {

@@ -34,6 +34,11 @@ pub enum JobCommand {
     Tune(TuneCommand),
 }
 
+/// The longest string a field takes (inline data aside: the body limit bounds it).
+pub const MAX_FIELD_CHARS: usize = 4096;
+/// The most items a list field takes.
+pub const MAX_LIST_ITEMS: usize = 1000;
+
 /// The job kinds, as `kind` in a request.
 pub const KINDS: [&str; 4] = ["train", "sweep", "reproduce", "tune"];
 
@@ -65,6 +70,7 @@ fn owned_by_kind(kind: &str) -> &'static [(&'static str, &'static str)] {
     match kind {
         "train" => &[
             ("data", "files on the server are not readable through the service; send the CSV text as data_csv"),
+            ("data_name", "the service names inline data data.csv"),
             ("resume", "the service resumes its own jobs after a restart"),
             ("stop_after", "the service runs jobs to the end (cancel with DELETE)"),
         ],
@@ -95,6 +101,13 @@ impl Refusal {
     fn bad(message: impl Into<String>) -> Self {
         Self {
             status: 400,
+            message: message.into(),
+        }
+    }
+
+    fn too_large(message: impl Into<String>) -> Self {
+        Self {
+            status: 413,
             message: message.into(),
         }
     }
@@ -200,7 +213,7 @@ impl JobRequest {
                 }
             }
         }
-        let known = known_flags(&argv);
+        let (known, repeatable) = known_flags(&argv);
         for (name, value) in &self.fields {
             if name == "kind" || (self.kind == "tune" && name == "plant") {
                 continue;
@@ -225,7 +238,28 @@ impl JobRequest {
                 Value::Array(items) => items.iter().collect(),
                 one => vec![one],
             };
+            if values.len() > MAX_LIST_ITEMS {
+                return Err(Refusal::too_large(format!(
+                    "{name}: {} items, over the limit of {MAX_LIST_ITEMS}",
+                    values.len()
+                )));
+            }
+            // Like the CLI, which refuses a flag given twice unless it repeats.
+            if values.len() > 1 && !repeatable.contains(&flag) {
+                return Err(Refusal::bad(format!(
+                    "{name}: takes one value, got a list of {}",
+                    values.len()
+                )));
+            }
             for v in values {
+                if let Value::String(text) = v {
+                    let chars = text.chars().count();
+                    if chars > MAX_FIELD_CHARS {
+                        return Err(Refusal::too_large(format!(
+                            "{name}: a string of {chars} characters, over the limit of {MAX_FIELD_CHARS}"
+                        )));
+                    }
+                }
                 match v {
                     Value::Null | Value::Bool(false) => {}
                     Value::Bool(true) => argv.push(format!("--{flag}")),
@@ -252,6 +286,7 @@ impl JobRequest {
         if self.data_csv.is_some() {
             let path = dir.map_or_else(|| "data.csv".into(), |d| d.join("data.csv"));
             argv.push(format!("--data={}", path.display()));
+            argv.push("--data-name=data.csv".to_string());
         }
         argv.push(format!(
             "--out={}",
@@ -306,7 +341,8 @@ fn dataset_names(value: Option<&Value>) -> Vec<String> {
 }
 
 /// The long flags of the command `argv` names.
-fn known_flags(argv: &[String]) -> Vec<String> {
+/// The long flags of the command `argv` names, and those of them that may repeat.
+fn known_flags(argv: &[String]) -> (Vec<String>, Vec<String>) {
     let mut cmd = JobCommand::command();
     for name in argv {
         match cmd.find_subcommand(name) {
@@ -314,9 +350,14 @@ fn known_flags(argv: &[String]) -> Vec<String> {
             None => break,
         }
     }
-    cmd.get_arguments()
-        .filter_map(|a| a.get_long().map(str::to_string))
-        .collect()
+    let long = |a: &clap::Arg| a.get_long().map(str::to_string);
+    let known = cmd.get_arguments().filter_map(long).collect();
+    let repeatable = cmd
+        .get_arguments()
+        .filter(|a| matches!(a.get_action(), clap::ArgAction::Append))
+        .filter_map(long)
+        .collect();
+    (known, repeatable)
 }
 
 impl JobCommand {

@@ -56,6 +56,13 @@ impl Shared {
         self.data_dir.join("jobs").join(id.to_string())
     }
 
+    /// A fresh folder name for a request being checked (under `incoming/`, emptied at start).
+    pub fn staging_dir(&self) -> PathBuf {
+        static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+        let n = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        self.data_dir.join("incoming").join(n.to_string())
+    }
+
     /// Removes an ended job: its rows, then its folder. `Ok(false)`: it has not ended.
     pub fn purge(&self, id: i64) -> Result<bool, String> {
         if !self.store.purge(id).map_err(|e| format!("database: {e}"))? {
