@@ -315,3 +315,44 @@ fn gpu_batched_cells_equal_cells_run_alone() {
         assert_eq!(numbers(&batched), numbers(&alone));
     }
 }
+
+#[test]
+fn a_half_written_shard_merges_its_finished_cells_and_the_missing_ones_are_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let shards: Vec<_> = (0..2)
+        .map(|i| dir.path().join(format!("shard{i}")))
+        .collect();
+    for (i, shard) in shards.iter().enumerate() {
+        let o = psonn()
+            .args(GRID)
+            .args(["--seeds", "1", "--shard", &format!("{i}/2"), "--out"])
+            .arg(shard)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    // The task of shard 1 was killed after its first cell: remove the other one's file.
+    let mut cells: Vec<_> = std::fs::read_dir(shards[1].join("cells"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    cells.sort();
+    assert_eq!(cells.len(), 2);
+    std::fs::remove_file(&cells[1]).unwrap();
+    let lost = cells[1].file_stem().unwrap().to_string_lossy().to_string();
+    let merged = dir.path().join("merged");
+    let o = psonn()
+        .args(["merge", "--out"])
+        .arg(&merged)
+        .args(&shards)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("warning: 1 cell(s) of the sweep are in none of the folders")
+            && stderr.contains(&lost),
+        "{stderr}"
+    );
+    assert_eq!(numbers(&merged).len(), 3);
+}

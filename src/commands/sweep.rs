@@ -12,7 +12,7 @@ use psonn::{net, ConfigError, Error};
 use super::common::CommonArgs;
 use super::progress::Bar;
 use super::session::{Session, Workload};
-use crate::terminal::say;
+use crate::terminal::{note, say};
 
 /// Flags of `psonn sweep`.
 #[derive(Args, Debug)]
@@ -224,14 +224,24 @@ pub fn merge(args: MergeArgs) -> Result<(), Error> {
         args.common.out.clone().ok_or_else(|| {
             ConfigError::new("out", "merge needs --out DIR for the combined results")
         })?;
-    let summary = sweep::merge(&args.dirs, &out)?;
+    let merged = sweep::merge(&args.dirs, &out)?;
+    if !merged.missing.is_empty() && !args.common.quiet {
+        let shown: Vec<&str> = merged.missing.iter().take(10).map(String::as_str).collect();
+        let more = merged.missing.len() - shown.len();
+        note!(
+            "warning: {} cell(s) of the sweep are in none of the folders (a shard that did not finish?): {}{}",
+            merged.missing.len(),
+            shown.join(", "),
+            if more > 0 { format!(" and {more} more") } else { String::new() }
+        );
+    }
     if args.common.json {
-        say!("{}", json(&summary)?);
+        say!("{}", json(&merged.groups)?);
     } else if !args.common.quiet {
         say!(
             "merged {} folders: {} cell groups in {}",
             args.dirs.len(),
-            summary.len(),
+            merged.groups.len(),
             out.display()
         );
     }

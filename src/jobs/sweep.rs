@@ -620,7 +620,7 @@ fn pictures(dir: &Path, groups: &[GroupSummary]) -> Result<(), Error> {
 }
 
 /// Combines shard folders into `out`, refusing folders of different sweeps.
-pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Vec<GroupSummary>, Error> {
+pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Merged, Error> {
     let read_plan = |d: &Path| -> Result<PlanFile, Error> {
         let p = d.join("sweep.json");
         let text = std::fs::read_to_string(&p).map_err(|source| DataError::Io {
@@ -661,5 +661,25 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Vec<GroupSummary>, Error> {
             )?;
         }
     }
-    aggregate(out)
+    let done = finished(out)?;
+    let missing = plan
+        .plan
+        .cells()
+        .iter()
+        .map(Cell::id)
+        .filter(|id| !done.contains_key(id))
+        .collect();
+    Ok(Merged {
+        groups: aggregate(out)?,
+        missing,
+    })
+}
+
+/// What [`merge`] combined.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Merged {
+    /// The aggregate per (data set, particles, hidden).
+    pub groups: Vec<GroupSummary>,
+    /// Ids of the plan's cells no folder had finished (a shard killed before its end).
+    pub missing: Vec<String>,
 }
