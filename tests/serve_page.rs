@@ -32,10 +32,10 @@ fn page_tools() -> Option<PathBuf> {
 }
 
 /// Runs `tests/page/status-page.mjs` (Playwright driving Chromium): its JSON report.
-fn drive_page(dir: &std::path::Path, url: &str, finished: i64, running: i64) -> serde_json::Value {
+fn drive_page(dir: &std::path::Path, url: &str, jobs: &serde_json::Value) -> serde_json::Value {
     let o = Command::new("node")
         .arg(dir.join("status-page.mjs"))
-        .args([url, &finished.to_string(), &running.to_string()])
+        .args([url, &jobs.to_string()])
         .output()
         .expect("run node");
     assert!(
@@ -48,21 +48,88 @@ fn drive_page(dir: &std::path::Path, url: &str, finished: i64, running: i64) -> 
 }
 
 #[test]
-fn the_status_page_shows_jobs_and_curves_and_follows_progress_live() {
+fn the_status_page_lists_follows_shows_cancels_and_compares_jobs() {
     let Some(tools) = page_tools() else { return };
     let dir = tempfile::tempdir().unwrap();
     let server = Server::start(dir.path(), &[]);
-    let finished = server.submit(r#"{"kind": "train", "iterations": 300, "seed": 3}"#);
-    server.wait_end(finished, 60);
+    let train = server.submit(r#"{"kind": "train", "iterations": 3000, "seed": 3}"#);
+    let bp = server.submit(r#"{"kind": "train", "method": "bp", "iterations": 3000, "seed": 3}"#);
+    let sweep = server.submit(
+        r#"{"kind": "sweep", "particles": "10,20", "hidden": "3,4", "seeds": 1, "iterations": 50}"#,
+    );
+    let scara = server.submit(
+        r#"{"kind": "tune", "plant": "scara", "joint": "both", "iterations": 100, "particles": 8}"#,
+    );
+    for id in [train, bp, sweep, scara] {
+        assert_eq!(server.wait_end(id, 120)["state"], "finished");
+    }
     let running = server.submit(r#"{"kind": "train", "particles": 3000, "iterations": 1000000}"#);
     server.wait_for(running, 60, |j| j["progress"]["done"].as_u64() > Some(0));
+    let jobs = serde_json::json!({
+        "train": train, "bp": bp, "sweep": sweep, "scara": scara, "running": running,
+    });
 
-    let seen = drive_page(&tools, &format!("{}/", server.url), finished, running);
-    assert_ne!(seen["before"], seen["after"], "{seen}");
-    assert_eq!(seen["finishedSteps"], "300/300", "{seen}");
+    let seen = drive_page(&tools, &format!("{}/", server.url), &jobs);
+    assert_ne!(seen["before"], seen["after"], "live progress: {seen}");
+    assert_eq!(seen["trainSteps"], "3000/3000", "{seen}");
+    assert_eq!(
+        seen["rowOrder"],
+        serde_json::json!([running, scara, sweep, bp, train]),
+        "newest first"
+    );
+    assert_eq!(
+        seen["sweepRows"],
+        serde_json::json!([sweep]),
+        "the kind filter"
+    );
     assert!(
         seen["health"].as_str().unwrap().starts_with("psonn "),
         "{seen}"
     );
-    server.call("DELETE", &format!("/v1/jobs/{running}"), None);
+    assert_eq!(seen["compared"], 2, "{seen}");
+    let legend = seen["compareLegend"].to_string();
+    assert!(
+        legend.contains(&format!("job {train}")) && legend.contains("bp"),
+        "{legend}"
+    );
+    // Tick labels stay short, and iteration ticks are integers.
+    for tick in seen["trainTicks"].as_array().unwrap() {
+        let t = tick.as_str().unwrap();
+        assert!(t.len() <= 24, "a long label: {t}");
+        assert!(!t.contains("0000000"), "an unrounded tick: {t}");
+    }
+    assert!(
+        seen["trainTicks"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|t| t == "3000"),
+        "{seen}"
+    );
+    assert!(
+        seen["summary"].as_str().unwrap().contains("final_e_t"),
+        "{seen}"
+    );
+    assert_eq!(seen["gridCells"], 4, "a 2 × 2 grid: {seen}");
+    assert!(
+        seen["sweepPictures"]
+            .to_string()
+            .contains("e_t-heatmap.svg"),
+        "{seen}"
+    );
+    assert_eq!(
+        seen["scaraLegend"],
+        serde_json::json!(["joint 1", "joint 2"]),
+        "{seen}"
+    );
+    assert_eq!(seen["cancelled"], true, "{seen}");
+    assert_eq!(
+        seen["errors"],
+        serde_json::json!([]),
+        "script errors: {seen}"
+    );
+    assert_eq!(
+        server.get(&format!("/v1/jobs/{running}"))["state"],
+        "cancelled"
+    );
 }

@@ -72,25 +72,28 @@ where
     if !(x0.is_finite() && y0.is_finite()) {
         return Err("nothing to plot".into());
     }
+    // A log axis over less than a decade has one tick label or none: linear reads better there.
+    let log_y = chart.log_y && y1 >= 10.0 * y0;
     if x1 <= x0 {
         x1 = x0 + 1.0;
     }
-    let pad = if chart.log_y {
+    let pad = if log_y {
         0.0
     } else {
         0.05 * (y1 - y0).max(1e-12)
     };
-    let (y0, y1) = if chart.log_y {
+    let (y0, y1) = if log_y {
         (y0 * 0.8, y1 * 1.25)
     } else {
         (y0 - pad, y1 + pad)
     };
     let mut builder = ChartBuilder::on(&root);
     builder
-        .caption(chart.title, ("sans-serif", 22))
+        .caption(chart.title, ("sans-serif", 24))
         .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(70);
+        .margin_right(36)
+        .x_label_area_size(50)
+        .y_label_area_size(90);
     let style = |i: usize| COLOURS[i % COLOURS.len()].stroke_width(2);
     macro_rules! body {
         ($ctx:expr) => {{
@@ -98,7 +101,12 @@ where
             ctx.configure_mesh()
                 .x_desc(chart.x_label)
                 .y_desc(chart.y_label)
-                .label_style(("sans-serif", 14))
+                .x_labels(8)
+                .y_labels(8)
+                .x_label_formatter(&|v| tick_label(*v))
+                .y_label_formatter(&|v| tick_label(*v))
+                .label_style(("sans-serif", 18))
+                .axis_desc_style(("sans-serif", 18))
                 .draw()
                 .map_err(|e| e.to_string())?;
             for (i, s) in chart.series.iter().enumerate() {
@@ -115,12 +123,12 @@ where
             ctx.configure_series_labels()
                 .background_style(WHITE.mix(0.8))
                 .border_style(BLACK)
-                .label_font(("sans-serif", 14))
+                .label_font(("sans-serif", 16))
                 .draw()
                 .map_err(|e| e.to_string())?;
         }};
     }
-    if chart.log_y {
+    if log_y {
         body!(builder
             .build_cartesian_2d(x0..x1, (y0..y1).log_scale())
             .map_err(|e| e.to_string())?);
@@ -130,6 +138,29 @@ where
             .map_err(|e| e.to_string())?);
     }
     root.present().map_err(|e| e.to_string())
+}
+
+/// A tick's label: integers without a decimal point, other values to four significant digits
+/// without trailing zeros (`0.3`, not `0.30000000000000004`), very small or large ones as
+/// `2e-5`.
+pub fn tick_label(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() {
+        return format!("{v}");
+    }
+    if v.fract() == 0.0 && v.abs() < 1e7 {
+        return format!("{}", v as i64);
+    }
+    let magnitude = v.abs().log10().floor();
+    if (-3.0..7.0).contains(&magnitude) {
+        let decimals = (3.0 - magnitude).max(0.0) as usize;
+        let text = format!("{v:.decimals$}");
+        let text = text.trim_end_matches('0').trim_end_matches('.');
+        return text.to_string();
+    }
+    let text = format!("{v:.3e}");
+    let (mantissa, exponent) = text.split_once('e').unwrap_or((&text, "0"));
+    let mantissa = mantissa.trim_end_matches('0').trim_end_matches('.');
+    format!("{mantissa}e{exponent}")
 }
 
 /// Draws with `$draw(root)` on an SVG and a bitmap canvas of 900 × 500 and writes
@@ -275,4 +306,21 @@ pub fn heatmap(
     write_svg_and_png!(stem, |root| draw_map(
         root, title, x_label, y_label, x_labels, y_labels, values
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::tick_label;
+
+    #[test]
+    fn tick_labels_are_short_and_integers_have_no_decimal_point() {
+        assert_eq!(tick_label(0.30000000000000004), "0.3");
+        assert_eq!(tick_label(20000.0), "20000");
+        assert_eq!(tick_label(500.0), "500");
+        assert_eq!(tick_label(0.001), "0.001");
+        assert_eq!(tick_label(0.0002), "2e-4");
+        assert_eq!(tick_label(1.25), "1.25");
+        assert_eq!(tick_label(3.0e-7), "3e-7");
+        assert_eq!(tick_label(0.0), "0");
+    }
 }

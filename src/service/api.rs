@@ -136,6 +136,7 @@ pub fn router(api: Arc<Api>) -> Router {
         .route("/jobs/{id}/result", get(result))
         .route("/jobs/{id}/files/{name}", get(file))
         .route("/jobs/{id}/convergence.svg", get(convergence))
+        .route("/jobs/{id}/curves", get(curves))
         .layer(middleware::from_fn_with_state(api.clone(), authorise))
         .layer(DefaultBodyLimit::max(body_limit));
     Router::new()
@@ -224,7 +225,7 @@ async fn status_page() -> Response {
     page.headers_mut().insert(
         header::CONTENT_SECURITY_POLICY,
         header::HeaderValue::from_static(
-            "default-src 'self'; script-src 'unsafe-inline'; style-src 'unsafe-inline'; frame-ancestors 'none'; base-uri 'none'; form-action 'none'",
+            "default-src 'self'; img-src 'self' blob:; script-src 'unsafe-inline'; style-src 'unsafe-inline'; frame-ancestors 'none'; base-uri 'none'; form-action 'none'",
         ),
     );
     page
@@ -398,11 +399,22 @@ pub struct Health {
         result,
         file,
         convergence,
+        curves,
         health,
         metrics,
         openapi
     ),
-    components(schemas(JobRecord, JobState, JobProgress, JobResult, Health, ErrorBody))
+    components(schemas(
+        JobRecord,
+        JobState,
+        JobProgress,
+        JobResult,
+        Health,
+        ErrorBody,
+        page::Curves,
+        page::CurveSeries,
+        page::CellPoint
+    ))
 )]
 pub struct ApiDoc;
 
@@ -874,18 +886,30 @@ async fn convergence(State(api): ApiState, Path(id): Path<i64>) -> ApiResult<Res
     let shared = api.shared.clone();
     blocking(move || {
         let job = find(&shared, id)?;
-        // A finished train job has its whole curve on disk; live ones have the reports so far.
-        let points = match page::curve_file(&shared.job_dir(id).join("convergence.csv")) {
-            Some(points) if job.state == JobState::Finished => points,
-            _ => shared.store.curve(id).map_err(ApiError::storage)?,
-        };
-        let svg = page::convergence_svg(&job, points).ok_or_else(|| {
+        let reported = shared.store.curve(id).map_err(ApiError::storage)?;
+        let curves = page::curves(&job, &shared.job_dir(id), reported);
+        let svg = page::convergence_svg(&job, &curves).ok_or_else(|| {
             ApiError::new(
                 StatusCode::NOT_FOUND,
                 format!("job {id} has no progress to draw yet"),
             )
         })?;
         Ok(([(header::CONTENT_TYPE, "image/svg+xml")], svg).into_response())
+    })
+    .await
+}
+
+/// The job's curves so far, ready to draw: per kind, what its progress means (a training's
+/// E_T per iteration, a SCARA tune's W per joint, a press tune's error, a sweep's best cell so
+/// far and its finished cells).
+#[utoipa::path(get, path = "/v1/jobs/{id}/curves", params(("id" = i64, Path)),
+    responses((status = 200, body = page::Curves), (status = 404, body = ErrorBody)))]
+async fn curves(State(api): ApiState, Path(id): Path<i64>) -> ApiResult<Json<page::Curves>> {
+    let shared = api.shared.clone();
+    blocking(move || {
+        let job = find(&shared, id)?;
+        let reported = shared.store.curve(id).map_err(ApiError::storage)?;
+        Ok(Json(page::curves(&job, &shared.job_dir(id), reported)))
     })
     .await
 }

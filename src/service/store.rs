@@ -363,11 +363,11 @@ impl Store {
         Ok(())
     }
 
-    /// The convergence curve so far: (step, best).
+    /// The reports so far, (step, best), in the order they came (a SCARA tune's joints one
+    /// after the other).
     pub fn curve(&self, id: i64) -> StoreResult<Vec<(f64, f64)>> {
         let db = self.db();
-        let mut st =
-            db.prepare("SELECT done, best FROM progress WHERE job = ?1 ORDER BY done, rowid")?;
+        let mut st = db.prepare("SELECT done, best FROM progress WHERE job = ?1 ORDER BY rowid")?;
         let rows = st.query_map(params![id], |r| Ok((r.get::<_, f64>(0)?, r.get(1)?)))?;
         rows.collect()
     }

@@ -255,7 +255,8 @@ fn internal(e: impl std::fmt::Display) -> Error {
 struct JobReporter<'a> {
     shared: &'a Shared,
     id: i64,
-    last: Mutex<Option<Instant>>,
+    /// When the last report was passed on, and its step count.
+    last: Mutex<Option<(Instant, u32)>>,
 }
 
 impl Reporter for JobReporter<'_> {
@@ -264,11 +265,14 @@ impl Reporter for JobReporter<'_> {
         let p = JobProgress { done, total, best };
         {
             let mut last = lock(&self.last);
-            let due = last.is_none_or(|t| t.elapsed() >= Duration::from_millis(50));
+            // Reports come at most every 50 ms, but never drop the last one of a run, or the
+            // first of a run that starts again (a SCARA tune's next joint): curves need both.
+            let due = last
+                .is_none_or(|(t, step)| t.elapsed() >= Duration::from_millis(50) || done < step);
             if !(due || done >= total) {
                 return;
             }
-            *last = Some(Instant::now());
+            *last = Some((Instant::now(), done));
         }
         if let Err(e) = self.shared.store.progress(self.id, p) {
             note!("psonn serve: job {}: database: {e}", self.id);

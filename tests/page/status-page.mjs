@@ -1,32 +1,82 @@
-// Opens psonn serve's status page in Debian's chromium and checks what a person would see:
-// the finished job's row and curve, and the running job's progress moving without a reload
-// (the page's own refresh is every 5 s; a change within 4 s of loading comes from its events).
-// Usage: node status-page.mjs URL FINISHED_ID RUNNING_ID
+// Opens psonn serve's status page in Debian's chromium and checks what a person would see and
+// do: the list newest first with a curve per row, the running job's progress moving without a
+// reload (the page's own poll is every 5 s; a change within 4 s of loading comes from its
+// events), filters, a job's view (readable ticks, a summary, pictures, a sweep's grid, one curve
+// per SCARA joint), cancelling, and comparing two runs.
+// Usage: node status-page.mjs URL JOBS_JSON   (JOBS_JSON: {"train":…, "bp":…, "sweep":…,
+// "scara":…, "running":…})
 import { chromium } from "playwright-core";
 
-const [url, finished, running] = process.argv.slice(2);
+const [url, ids] = [process.argv[2], JSON.parse(process.argv[3])];
 const browser = await chromium.launch({
   executablePath: process.env.PSONN_CHROMIUM || "/usr/bin/chromium",
   args: ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
          "--disable-background-networking", "--disable-component-update", "--disable-sync"],
 });
+const seen = {};
 try {
-  const page = await browser.newPage();
+  const page = await browser.newPage({ viewport: { width: 1400, height: 1600 } });
+  const errors = [];
+  page.on("pageerror", (e) => errors.push(String(e)));
   await page.goto(url);
   const loaded = Date.now();
-  await page.waitForSelector(`#job-${running}[data-state="running"]`, { timeout: 2000 });
+  const running = ids.running;
+  await page.waitForSelector(`#job-${running}[data-state="running"]`, { timeout: 3000 });
   const before = await page.textContent(`#job-${running} .steps`);
   await page.waitForFunction(
-    ([id, text]) => document.querySelector(`#job-${id} .steps`).textContent !== text,
+    ([id, text]) => document.querySelector(`#job-${id} .steps`)?.textContent !== text,
     [running, before],
     { timeout: Math.max(500, 4000 - (Date.now() - loaded)) },
   );
-  const after = await page.textContent(`#job-${running} .steps`);
-  await page.waitForSelector(`#job-${finished}[data-state="finished"]`, { timeout: 5000 });
-  await page.waitForSelector(`#curve-${finished} svg`, { timeout: 5000 });
-  const finishedSteps = await page.textContent(`#job-${finished} .steps`);
-  const health = await page.textContent("#health");
-  console.log(JSON.stringify({ before, after, finishedSteps, health }));
+  seen.before = before;
+  seen.after = await page.textContent(`#job-${running} .steps`);
+  await page.waitForSelector(`#curve-${ids.train} svg polyline`, { timeout: 5000 });
+  seen.trainSteps = await page.textContent(`#job-${ids.train} .steps`);
+  seen.rowOrder = await page.$$eval("#jobs tr", (rows) => rows.map((r) => Number(r.id.slice(4))));
+  seen.health = await page.textContent("#health");
+
+  await page.selectOption("#filter-kind", "sweep");
+  seen.sweepRows = await page.$$eval("#jobs tr", (rows) => rows.map((r) => Number(r.id.slice(4))));
+  await page.selectOption("#filter-kind", "");
+
+  // Compare the two finished training runs.
+  await page.check(`#job-${ids.train} input[type=checkbox]`);
+  await page.check(`#job-${ids.bp} input[type=checkbox]`);
+  await page.click("#compare");
+  await page.waitForSelector("#compare-chart svg polyline.series", { timeout: 5000 });
+  seen.compared = await page.$$eval("#compare-chart svg polyline.series", (l) => l.length);
+  seen.compareLegend = await page.$$eval("#compare-chart .legend text", (t) => t.map((x) => x.textContent));
+
+  // A finished training's view: its curve with readable ticks, and its summary.
+  await page.goto(url + `#/jobs/${ids.train}`);
+  await page.waitForSelector(`#job-chart[data-job="${ids.train}"] svg polyline.series`, { timeout: 5000 });
+  await page.waitForSelector("#summary table", { timeout: 5000 });
+  seen.trainTicks = await page.$$eval("#job-chart svg > text", (t) => t.map((x) => x.textContent));
+  seen.summary = await page.textContent("#summary");
+
+  // A sweep: the grid of its cells and its pictures.
+  await page.goto(url + `#/jobs/${ids.sweep}`);
+  await page.waitForSelector(`#job-grid[data-job="${ids.sweep}"] svg rect.cell`, { timeout: 5000 });
+  seen.gridCells = await page.$$eval("#job-grid svg rect.cell", (c) => c.length);
+  await page.waitForSelector("#pictures img", { timeout: 5000 });
+  seen.sweepPictures = await page.$$eval("#pictures img", (i) => i.map((x) => x.alt));
+
+  // A SCARA tune of both joints: one curve each.
+  await page.goto(url + `#/jobs/${ids.scara}`);
+  await page.waitForSelector(`#job-chart[data-job="${ids.scara}"] svg polyline.series`, { timeout: 5000 });
+  seen.scaraLegend = await page.$$eval("#job-chart .legend text", (t) => t.map((x) => x.textContent));
+
+  // Cancel the running job from its view.
+  await page.goto(url + `#/jobs/${running}`);
+  await page.waitForSelector("#cancel", { timeout: 5000 });
+  await page.click("#cancel");
+  await page.waitForSelector('#job-state[data-state="cancelled"]', { timeout: 15000 });
+  seen.cancelled = true;
+  seen.errors = errors;
+  console.log(JSON.stringify(seen));
+} catch (e) {
+  console.log(JSON.stringify(Object.assign(seen, { failure: String(e) })));
+  process.exitCode = 1;
 } finally {
   await browser.close();
 }
