@@ -1,6 +1,7 @@
 // pso_bests.wgsl: personal bests, the global best by a deterministic reduction (which also
-// lowers the personal bests' E_T and advances the iteration counter), and ring (lbest) social
-// bests. CPU twin: the phases (B) and (C) of fallback/src/swarm.rs (Worker::run) and its argmin.
+// lowers the personal bests' E_T and advances the iteration counter), and local (ring or von
+// Neumann lbest) social bests. CPU twin: the phases (B) and (C) of fallback/src/swarm.rs
+// (Worker::run) and its argmin.
 //
 // Bindings (group 0):
 //   0 uniform  BestsParams
@@ -10,7 +11,8 @@
 //   4 storage  pbest_fitness (read_write)
 //   5 storage  control: one Control per swarm of the batch (read_write)
 //   6 storage  history: swarm s's global best after iteration i at [s * slots + i % slots]
-//   7 storage  social: ring social best per particle, a global index (read_write)
+//   7 storage  social: local (ring or von Neumann) social best per particle, a global index
+//              (read_write)
 //   8 storage  swarm_of: the swarm of each particle (read)
 //   9 uniform  Swarms: per swarm (first particle, particles, seed low, seed high)
 //  10 storage  gbest_rows: each swarm's global best position, swarms x dims (read_write)
@@ -255,6 +257,20 @@ fn ring_social(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workg
     let first = info.x;
     let n = info.y;
     let i = g - first;
+    if params.radius == 0u {
+        // radius 0: the von Neumann neighbourhood, i, i -+ 1 and i -+ floor(sqrt(n)) (mod n).
+        let c = von_neumann_width(n) % n;
+        let candidates = array<u32, 5>(i, (i + n - 1u) % n, (i + 1u) % n, (i + n - c) % n, (i + c) % n);
+        var best = i;
+        for (var k = 1u; k < 5u; k++) {
+            let j = candidates[k];
+            if before(pbest_fitness[first + j], j, pbest_fitness[first + best], best) {
+                best = j;
+            }
+        }
+        social[g] = first + best;
+        return;
+    }
     let r = min(params.radius, n / 2u);
     var best = (i + n - r) % n;
     for (var o = 1u; o <= 2u * r; o++) {
@@ -264,4 +280,16 @@ fn ring_social(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workg
         }
     }
     social[g] = first + best;
+}
+
+// floor(sqrt(n)), at least 1, exact in integers (the float root only starts the search).
+fn von_neumann_width(n: u32) -> u32 {
+    var c = u32(sqrt(f32(n)));
+    while c > 0u && c * c > n {
+        c--;
+    }
+    while (c + 1u) * (c + 1u) <= n {
+        c++;
+    }
+    return max(c, 1u);
 }

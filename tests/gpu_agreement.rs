@@ -19,7 +19,7 @@ use psonn::backend::gpu::{EvalShape, GpuBackend};
 use psonn::backend::{Agreement, Backend, Objective, SwarmJob, SwarmState};
 use psonn::data::Samples;
 use psonn::net::{self, MlpLayout, Numerics, OutputActivation};
-use psonn::optim::{Driver, PsoConfig, Schedule, TopologyConfig};
+use psonn::optim::{Driver, InertiaConfig, PsoConfig, Schedule, TopologyConfig};
 use psonn::BackendError;
 
 use common::skips;
@@ -473,7 +473,10 @@ fn a_ring_swarm_past_one_binding_is_refused_before_any_work() {
         ..Default::default()
     };
     let (what, needed, available) = expect_too_large(&tiny_bindings(7), &cfg);
-    assert!(what.contains("ring topology"), "{what}");
+    assert!(
+        what.contains("local (ring or von Neumann) topology"),
+        "{what}"
+    );
     assert_eq!((needed, available), (45 * 102 * 4, 7 * 102 * 4 + 4));
 }
 
@@ -537,14 +540,26 @@ fn pso_runs_are_bit_identical_on_lavapipe() {
     let cpu = CpuBackend::new(2).unwrap();
     let net = layout(&[2, 20, 2], 1.0, OutputActivation::Linear);
     let (data, _) = random_case(&mut StdRng::seed_from_u64(11), &[2, 20, 2], 60, 0, 1.0);
-    for topology in [TopologyConfig::Global, TopologyConfig::Ring { radius: 2 }] {
-        let cfg = PsoConfig {
+    let chi = psonn::optim::pso::constriction_factor(2.05, 2.05);
+    for (topology, inertia) in [
+        (TopologyConfig::Global, None),
+        (TopologyConfig::Ring { radius: 2 }, None),
+        (TopologyConfig::VonNeumann, None),
+        (
+            TopologyConfig::Global,
+            Some(InertiaConfig::Constriction { chi }),
+        ),
+    ] {
+        let mut cfg = PsoConfig {
             particles: 45,
             iterations: 50,
             topology,
             bounds: Some((-3.0, 3.0)),
             ..Default::default()
         };
+        if let Some(inertia) = inertia {
+            (cfg.inertia, cfg.c1, cfg.c2) = (inertia, 2.05, 2.05);
+        }
         let (hc, sc) = run(&cpu, &net, &data, &cfg, None, &[50]);
         let (hg, sg) = run(&*g, &net, &data, &cfg, None, &[17, 33]);
         assert_eq!(hc.len(), 50);
@@ -727,7 +742,11 @@ fn a_batch_of_swarms_moves_as_each_would_alone() {
     let Some(g) = bit_identical_gpu() else { return };
     let net = layout(&[2, 8, 2], 1.0, OutputActivation::Linear);
     let (data, _) = random_case(&mut StdRng::seed_from_u64(31), &[2, 8, 2], 50, 0, 1.0);
-    for topology in [TopologyConfig::Global, TopologyConfig::Ring { radius: 1 }] {
+    for topology in [
+        TopologyConfig::Global,
+        TopologyConfig::Ring { radius: 1 },
+        TopologyConfig::VonNeumann,
+    ] {
         let swarms = [(7, 1), (30, 2), (13, 3), (30, 4)];
         assert_batch_moves_as_alone(&g, &net, &data, &swarms, 40, topology);
     }

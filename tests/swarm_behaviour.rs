@@ -222,3 +222,48 @@ fn backend_evaluation_agrees_with_the_swarm_fitness() {
         .unwrap();
     assert_eq!(fitness, state.pbest_fitness);
 }
+
+#[test]
+fn von_neumann_topology_never_increases_and_converges_on_the_sphere() {
+    let cfg = PsoConfig {
+        topology: TopologyConfig::VonNeumann,
+        init_range: (-5.0, 5.0),
+        ..pso(49, 800)
+    };
+    let history = CpuSwarm::new(Sphere(10), cfg.swarm_params(5), 2).run(800);
+    assert!(history.windows(2).all(|w| w[1] <= w[0]));
+    assert!(*history.last().unwrap() < 1e-4, "{:?}", history.last());
+}
+
+#[test]
+fn von_neumann_neighbours_are_the_grid_around_each_particle() {
+    // 49 particles: a 7-wide grid; particle 10's neighbours are 9, 11, 3 and 17.
+    assert_eq!(psonn_fallback::swarm::von_neumann_width(49), 7);
+    assert_eq!(psonn_fallback::swarm::von_neumann_width(48), 6);
+    assert_eq!(
+        psonn_fallback::swarm::von_neumann_neighbours(10, 49),
+        [10, 9, 11, 3, 17]
+    );
+    assert_eq!(
+        psonn_fallback::swarm::von_neumann_neighbours(0, 49),
+        [0, 48, 1, 42, 7],
+        "indices wrap around"
+    );
+}
+
+#[test]
+fn constriction_converges_on_the_sphere_without_a_velocity_clamp() {
+    // Clerc & Kennedy's point: χ keeps the swarm stable with no v_max to lean on.
+    let chi = psonn::optim::pso::constriction_factor(2.05, 2.05);
+    let cfg = PsoConfig {
+        inertia: psonn::optim::InertiaConfig::Constriction { chi },
+        c1: 2.05,
+        c2: 2.05,
+        v_max: 1e6,
+        init_range: (-5.0, 5.0),
+        ..pso(30, 600)
+    };
+    cfg.validate(10).unwrap();
+    let history = CpuSwarm::new(Sphere(10), cfg.swarm_params(7), 2).run(600);
+    assert!(*history.last().unwrap() < 1e-6, "{:?}", history.last());
+}

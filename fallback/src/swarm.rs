@@ -66,6 +66,34 @@ pub enum Topology {
         /// Neighbours on each side.
         radius: u32,
     },
+    /// Particle i follows the best of i, i ± 1 and i ± ⌊√n⌋ (indices mod n): the von Neumann
+    /// neighbourhood of a ⌊√n⌋-wide grid laid along the indices.
+    VonNeumann,
+}
+
+/// ⌊√n⌋, at least 1: the von Neumann grid's width (exact in integers, so the shader's twin
+/// gets the same).
+pub fn von_neumann_width(n: usize) -> usize {
+    let mut c = (n as f64).sqrt() as usize;
+    while c * c > n {
+        c -= 1;
+    }
+    while (c + 1) * (c + 1) <= n {
+        c += 1;
+    }
+    c.max(1)
+}
+
+/// The von Neumann neighbours of particle `i` of `n` (itself first).
+pub fn von_neumann_neighbours(i: usize, n: usize) -> [usize; 5] {
+    let c = von_neumann_width(n) % n.max(1);
+    [
+        i,
+        (i + n - 1) % n,
+        (i + 1) % n,
+        (i + n - c) % n,
+        (i + c) % n,
+    ]
 }
 
 /// Everything that fixes a PSO run. Validated by the caller (`psonn::optim::PsoConfig`).
@@ -93,7 +121,7 @@ pub struct SwarmParams {
     pub init_min: f32,
     /// Upper end of the initial range.
     pub init_max: f32,
-    /// gbest or ring lbest.
+    /// gbest, ring or von Neumann lbest.
     pub topology: Topology,
     /// Stop as soon as the global best fitness is ≤ this.
     pub target_fitness: Option<f32>,
@@ -424,6 +452,15 @@ impl<O: Objective> Worker<'_, O> {
                 argmin(
                     (0..=2 * r)
                         .map(|o| (i + n - r + o) % n)
+                        .map(|j| (j, fit(j))),
+                )
+                .0
+            }
+            Topology::VonNeumann => {
+                let fit = |j: usize| guards[j / self.per].fitness[j % self.per];
+                argmin(
+                    von_neumann_neighbours(i, self.params.particles)
+                        .into_iter()
                         .map(|j| (j, fit(j))),
                 )
                 .0

@@ -72,15 +72,19 @@ pub struct TrainArgs {
     /// PSO iterations, BP or LM epochs.
     #[arg(long, default_value_t = 5000)]
     iterations: u32,
-    /// Inertia weight: W (constant) or START:END (linearly decreasing).
-    #[arg(long, default_value = "0.9:0.4")]
-    inertia: String,
-    /// Cognitive acceleration c1.
-    #[arg(long, default_value_t = 2.0, allow_negative_numbers = true)]
-    c1: f32,
-    /// Social acceleration c2.
-    #[arg(long, default_value_t = 2.0, allow_negative_numbers = true)]
-    c2: f32,
+    /// Inertia weight: W (constant) or START:END (linearly decreasing); default 0.9:0.4.
+    #[arg(long)]
+    inertia: Option<String>,
+    /// Velocity rule: inertia (eq. 1 with --inertia) or constriction (Clerc & Kennedy's χ from
+    /// c1 + c2 > 4, in place of the inertia weight).
+    #[arg(long, default_value = "inertia")]
+    velocity: String,
+    /// Cognitive acceleration c1 (default 2; 2.05 with --velocity constriction).
+    #[arg(long, allow_negative_numbers = true)]
+    c1: Option<f32>,
+    /// Social acceleration c2 (default 2; 2.05 with --velocity constriction).
+    #[arg(long, allow_negative_numbers = true)]
+    c2: Option<f32>,
     /// Velocity clamp per dimension.
     #[arg(long, default_value_t = 0.5, allow_negative_numbers = true)]
     v_max: f32,
@@ -95,7 +99,7 @@ pub struct TrainArgs {
         allow_hyphen_values = true
     )]
     init_range: String,
-    /// global (gbest) or ring (lbest).
+    /// global (gbest), ring or von-neumann (lbest).
     #[arg(long, default_value = "global")]
     topology: String,
     /// Neighbours on each side for --topology ring.
@@ -215,10 +219,37 @@ impl TrainArgs {
             "ring" => TopologyConfig::Ring {
                 radius: self.ring_radius,
             },
+            "von-neumann" => TopologyConfig::VonNeumann,
             other => {
                 return Err(ConfigError::new(
                     "topology",
-                    format!("expected global or ring, got '{other}'"),
+                    format!("expected global, ring or von-neumann, got '{other}'"),
+                )
+                .into())
+            }
+        };
+        let (inertia, c1, c2) = match self.velocity.as_str() {
+            "inertia" => (
+                InertiaConfig::parse(self.inertia.as_deref().unwrap_or("0.9:0.4"))?,
+                self.c1.unwrap_or(2.0),
+                self.c2.unwrap_or(2.0),
+            ),
+            "constriction" => {
+                if self.inertia.is_some() {
+                    return Err(ConfigError::new(
+                        "inertia",
+                        "--velocity constriction replaces the inertia weight with χ; leave --inertia out",
+                    )
+                    .into());
+                }
+                let (c1, c2) = (self.c1.unwrap_or(2.05), self.c2.unwrap_or(2.05));
+                let chi = psonn::optim::pso::constriction_factor(c1, c2);
+                (InertiaConfig::Constriction { chi }, c1, c2)
+            }
+            other => {
+                return Err(ConfigError::new(
+                    "velocity",
+                    format!("expected inertia or constriction, got '{other}'"),
                 )
                 .into())
             }
@@ -226,9 +257,9 @@ impl TrainArgs {
         Ok(PsoConfig {
             particles: self.particles,
             iterations: self.iterations,
-            inertia: InertiaConfig::parse(&self.inertia)?,
-            c1: self.c1,
-            c2: self.c2,
+            inertia,
+            c1,
+            c2,
             v_max: self.v_max,
             bounds: self
                 .bounds

@@ -29,6 +29,19 @@ pub enum InertiaConfig {
         /// w at the last iteration.
         end: f32,
     },
+    /// Clerc & Kennedy's constriction (2002, type 1″): v ← χ (v + c1 r1 (p − x) + c2 r2 (g − x))
+    /// with χ = 2 / (φ − 2 + √(φ² − 4φ)), φ = c1 + c2 > 4 (χ ≈ 0.7298 for c1 = c2 = 2.05). The
+    /// update kernel runs it as w = χ with the accelerations multiplied by χ.
+    Constriction {
+        /// χ, from c1 + c2.
+        chi: f32,
+    },
+}
+
+/// Clerc & Kennedy's constriction factor χ for φ = c1 + c2 (> 4).
+pub fn constriction_factor(c1: f32, c2: f32) -> f32 {
+    let phi = (c1 + c2) as f64;
+    (2.0 / (phi - 2.0 + (phi * phi - 4.0 * phi).sqrt())) as f32
 }
 
 impl InertiaConfig {
@@ -62,6 +75,10 @@ pub enum TopologyConfig {
         /// Neighbours on each side.
         radius: u32,
     },
+    /// lbest on a torus of particle indices: itself, i ± 1 and i ± ⌊√n⌋ (mod n), the von Neumann
+    /// neighbourhood of a ⌊√n⌋-wide grid laid along the indices (Kennedy & Mendes 2002).
+    #[serde(rename = "von-neumann")]
+    VonNeumann,
 }
 
 /// A PSO run. Defaults are the paper's: 45 particles, 5000 iterations, c1 = c2 = 2, initial
@@ -73,7 +90,7 @@ pub struct PsoConfig {
     pub particles: usize,
     /// Iteration limit.
     pub iterations: u32,
-    /// Inertia schedule.
+    /// Inertia schedule, or the constriction factor.
     pub inertia: InertiaConfig,
     /// Cognitive acceleration c1.
     pub c1: f32,
@@ -85,7 +102,7 @@ pub struct PsoConfig {
     pub bounds: Option<(f32, f32)>,
     /// Initial positions uniform in [lo, hi).
     pub init_range: (f32, f32),
-    /// gbest or ring lbest.
+    /// gbest, ring or von Neumann lbest.
     pub topology: TopologyConfig,
     /// Stop once the global best E_T is at or below this.
     pub target_error: Option<f32>,
@@ -164,6 +181,19 @@ impl PsoConfig {
                 in_range("inertia", start, 0.0, 1.2, "the start weight")?;
                 in_range("inertia", end, 0.0, 1.2, "the end weight")?;
             }
+            InertiaConfig::Constriction { chi } => {
+                let phi = self.c1 + self.c2;
+                if phi.is_nan() || phi <= 4.0 {
+                    return Err(ConfigError::new(
+                        "velocity",
+                        format!(
+                            "constriction needs c1 + c2 > 4 (Clerc & Kennedy: 2.05 + 2.05), got {} + {}",
+                            self.c1, self.c2
+                        ),
+                    ));
+                }
+                in_range("velocity", chi, 0.0, 1.0, "the constriction factor χ")?;
+            }
         }
         // Beyond c1 + c2 = 4 with w < 1 the swarm is outside the usual stability region
         // (Clerc & Kennedy 2002); allow some room but refuse nonsense.
@@ -214,6 +244,14 @@ impl PsoConfig {
         Ok(())
     }
 
+    /// χ under constriction (the accelerations' factor), else 1.
+    fn constriction(&self) -> f32 {
+        match self.inertia {
+            InertiaConfig::Constriction { chi } => chi,
+            _ => 1.0,
+        }
+    }
+
     /// The backends' parameters for a run from `seed`.
     pub fn swarm_params(&self, seed: u64) -> SwarmParams {
         let (x_min, x_max) = self.bounds.unwrap_or((f32::NEG_INFINITY, f32::INFINITY));
@@ -224,9 +262,10 @@ impl PsoConfig {
             inertia: match self.inertia {
                 InertiaConfig::Constant { w } => Inertia::Constant(w),
                 InertiaConfig::Linear { start, end } => Inertia::Linear { start, end },
+                InertiaConfig::Constriction { chi } => Inertia::Constant(chi),
             },
-            c1: self.c1,
-            c2: self.c2,
+            c1: self.c1 * self.constriction(),
+            c2: self.c2 * self.constriction(),
             v_max: self.v_max,
             x_min,
             x_max,
@@ -235,6 +274,7 @@ impl PsoConfig {
             topology: match self.topology {
                 TopologyConfig::Global => Topology::Global,
                 TopologyConfig::Ring { radius } => Topology::Ring { radius },
+                TopologyConfig::VonNeumann => Topology::VonNeumann,
             },
             target_fitness: self.target_error,
         }
@@ -248,6 +288,32 @@ mod tests {
     #[test]
     fn defaults_are_valid() {
         PsoConfig::default().validate(102).unwrap();
+    }
+
+    #[test]
+    fn the_constriction_factor_is_clerc_and_kennedys() {
+        assert!((constriction_factor(2.05, 2.05) - 0.729_843_8).abs() < 1e-6);
+        let cfg = PsoConfig {
+            inertia: InertiaConfig::Constriction {
+                chi: constriction_factor(2.05, 2.05),
+            },
+            c1: 2.05,
+            c2: 2.05,
+            ..Default::default()
+        };
+        cfg.validate(102).unwrap();
+        let p = cfg.swarm_params(1);
+        assert_eq!(
+            p.inertia,
+            Inertia::Constant(constriction_factor(2.05, 2.05))
+        );
+        assert!((p.c1 - 1.496_18).abs() < 1e-4, "χ·c1 = {}", p.c1);
+        let weak = PsoConfig {
+            c1: 2.0,
+            c2: 2.0,
+            ..cfg
+        };
+        assert_eq!(weak.validate(102).unwrap_err().field, "velocity");
     }
 
     #[test]

@@ -372,6 +372,7 @@ methods from the best particle of the same initial swarm. Seeds 1…{}; mean ± 
         match cfg.pso.inertia {
             InertiaConfig::Constant { w } => format!("w = {w}"),
             InertiaConfig::Linear { start, end } => format!("{start} → {end}"),
+            InertiaConfig::Constriction { chi } => format!("constriction χ = {chi}"),
         },
         cfg.pso.v_max,
         cfg.bp.epochs,

@@ -119,10 +119,10 @@ impl BatchPlan {
         limits.fits("one particle's position", row_bytes)?;
         // A chunk's largest array per particle: its position row, or the evaluation's scratch.
         let per_chunk = ((limits.max_binding / row_bytes.max(scratch_bytes)) as usize).max(1);
-        if total > per_chunk && matches!(first.topology, Topology::Ring { .. }) {
+        if total > per_chunk && !matches!(first.topology, Topology::Global) {
             return Err(BackendError::TooLarge {
                 what: format!(
-                    "the swarms' positions with the ring topology, whose neighbours are read across the whole swarm (one GPU storage binding on {}; the global topology is cut into chunks)",
+                    "the swarms' positions with a local (ring or von Neumann) topology, whose neighbours are read across the whole swarm (one GPU storage binding on {}; the global topology is cut into chunks)",
                     limits.adapter
                 ),
                 needed: total as u64 * row_bytes,
@@ -199,8 +199,9 @@ impl BatchPlan {
             dims: self.dims as u32,
             total_iterations: p.iterations,
             history_slots: HISTORY_SLOTS,
+            // 0 with the local kernel: the von Neumann neighbourhood (a ring's radius is ≥ 1).
             radius: match p.topology {
-                Topology::Global => 0,
+                Topology::Global | Topology::VonNeumann => 0,
                 Topology::Ring { radius } => radius,
             },
             has_target: p.target_fitness.is_some() as u32,

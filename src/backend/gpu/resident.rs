@@ -585,11 +585,11 @@ impl<'a> GpuBatch<'a> {
         pass.dispatch_workgroups(self.plan.sizes.len() as u32, 1, 1);
     }
 
-    /// What the next update reads of the other particles: the ring social bests, or (with
-    /// several chunks) each swarm's global-best row.
+    /// What the next update reads of the other particles: the local (ring or von Neumann)
+    /// social bests, or (with several chunks) each swarm's global-best row.
     fn dispatch_social(&self, pass: &mut wgpu::ComputePass<'_>) {
         let k = &self.backend.kernels;
-        if matches!(self.plan.params.topology, Topology::Ring { .. }) {
+        if !matches!(self.plan.params.topology, Topology::Global) {
             pass.set_pipeline(&k.ring_social);
             pass.set_bind_group(0, &self.groups.ring, &[]);
             let (x, y) = self.particles_grid;
