@@ -356,3 +356,45 @@ fn a_half_written_shard_merges_its_finished_cells_and_the_missing_ones_are_named
     );
     assert_eq!(numbers(&merged).len(), 3);
 }
+
+#[test]
+fn a_sweep_runs_a_swarm_variant_in_every_cell_and_its_plan_says_which() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("vn");
+    let o = psonn()
+        .args(GRID)
+        .args([
+            "--seeds",
+            "1",
+            "--topology",
+            "von-neumann",
+            "--velocity",
+            "constriction",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let plan = std::fs::read_to_string(out.join("sweep.json")).unwrap();
+    assert!(
+        plan.contains("\"topology\": \"von-neumann\"")
+            && plan.contains("\"velocity\": \"constriction\""),
+        "{plan}"
+    );
+    // The paper's swarm gives other numbers on the same grid.
+    let paper = dir.path().join("paper");
+    assert!(psonn()
+        .args(GRID)
+        .args(["--seeds", "1", "--out"])
+        .arg(&paper)
+        .output()
+        .unwrap()
+        .status
+        .success());
+    assert_ne!(numbers(&out), numbers(&paper));
+    refused(
+        psonn().args(GRID).args(["--topology", "star"]),
+        "--topology: expected global, ring or von-neumann, got 'star'",
+    );
+}

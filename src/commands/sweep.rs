@@ -47,6 +47,13 @@ pub struct SweepArgs {
     /// initial swarm).
     #[arg(long, default_value = "pso")]
     method: String,
+    /// The swarm's topology in every cell: global, ring (radius 1) or von-neumann.
+    #[arg(long, default_value = "global")]
+    topology: String,
+    /// The velocity rule in every cell: inertia (0.9 → 0.4, c1 = c2 = 2) or constriction
+    /// (χ with c1 = c2 = 2.05).
+    #[arg(long, default_value = "inertia")]
+    velocity: String,
     /// exact or fast arithmetic (see `psonn train --help`).
     #[arg(long, default_value = "exact")]
     numerics: String,
@@ -78,6 +85,8 @@ impl SweepArgs {
                 iterations: self.iterations,
                 numerics: self.numerics.clone(),
                 method: self.method.clone(),
+                topology: self.topology.clone(),
+                velocity: self.velocity.clone(),
             },
         };
         plan.validate()?;

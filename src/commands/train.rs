@@ -8,8 +8,8 @@ use psonn::data::normalise::parse_named_range;
 use psonn::data::{DatasetSpec, Split};
 use psonn::identification::narx::Lags;
 use psonn::jobs::train::{DataSource, Method, RunControl, RunOutcome, TrainJob, TrainResult};
-use psonn::optim::pso::parse_interval;
-use psonn::optim::{BpConfig, BpMode, BpStep, InertiaConfig, LmConfig, PsoConfig, TopologyConfig};
+use psonn::optim::pso::{parse_interval, velocity_rule};
+use psonn::optim::{BpConfig, BpMode, BpStep, LmConfig, PsoConfig, TopologyConfig};
 use psonn::plants::hydraulic::datasets::{self, Builtin};
 use psonn::{net, ConfigError, Error};
 
@@ -214,46 +214,9 @@ impl TrainArgs {
 
     /// The swarm's settings.
     fn pso(&self) -> Result<PsoConfig, Error> {
-        let topology = match self.topology.as_str() {
-            "global" => TopologyConfig::Global,
-            "ring" => TopologyConfig::Ring {
-                radius: self.ring_radius,
-            },
-            "von-neumann" => TopologyConfig::VonNeumann,
-            other => {
-                return Err(ConfigError::new(
-                    "topology",
-                    format!("expected global, ring or von-neumann, got '{other}'"),
-                )
-                .into())
-            }
-        };
-        let (inertia, c1, c2) = match self.velocity.as_str() {
-            "inertia" => (
-                InertiaConfig::parse(self.inertia.as_deref().unwrap_or("0.9:0.4"))?,
-                self.c1.unwrap_or(2.0),
-                self.c2.unwrap_or(2.0),
-            ),
-            "constriction" => {
-                if self.inertia.is_some() {
-                    return Err(ConfigError::new(
-                        "inertia",
-                        "--velocity constriction replaces the inertia weight with χ; leave --inertia out",
-                    )
-                    .into());
-                }
-                let (c1, c2) = (self.c1.unwrap_or(2.05), self.c2.unwrap_or(2.05));
-                let chi = psonn::optim::pso::constriction_factor(c1, c2);
-                (InertiaConfig::Constriction { chi }, c1, c2)
-            }
-            other => {
-                return Err(ConfigError::new(
-                    "velocity",
-                    format!("expected inertia or constriction, got '{other}'"),
-                )
-                .into())
-            }
-        };
+        let topology = TopologyConfig::parse(&self.topology, self.ring_radius)?;
+        let (inertia, c1, c2) =
+            velocity_rule(&self.velocity, self.inertia.as_deref(), self.c1, self.c2)?;
         Ok(PsoConfig {
             particles: self.particles,
             iterations: self.iterations,

@@ -18,8 +18,9 @@ use crate::data::{DatasetSpec, Split};
 use crate::error::{ConfigError, DataError, Error};
 use crate::jobs::train::{DataSource, Method, RunControl, TrainJob};
 use crate::net::OutputActivation;
+use crate::optim::pso::velocity_rule;
 use crate::optim::stop::StopSignal;
-use crate::optim::{BpConfig, LmConfig, PsoConfig};
+use crate::optim::{BpConfig, LmConfig, PsoConfig, TopologyConfig};
 use crate::plants::hydraulic::datasets::{self, Builtin};
 use crate::report::output::{create_dir, json, write_atomic};
 
@@ -56,6 +57,30 @@ pub struct SweepPlan {
     /// fingerprint does not depend on it.
     #[serde(default = "default_method", skip_serializing_if = "is_pso")]
     pub method: String,
+    /// The swarm's topology in every cell: `global`, `ring` (radius 1) or `von-neumann`.
+    /// Left out of the plan file when global.
+    #[serde(default = "default_topology", skip_serializing_if = "is_global")]
+    pub topology: String,
+    /// The velocity rule in every cell: `inertia` (the paper's) or `constriction`. Left out
+    /// of the plan file when inertia.
+    #[serde(default = "default_velocity", skip_serializing_if = "is_inertia")]
+    pub velocity: String,
+}
+
+fn default_topology() -> String {
+    "global".into()
+}
+
+fn is_global(topology: &str) -> bool {
+    topology == "global"
+}
+
+fn default_velocity() -> String {
+    "inertia".into()
+}
+
+fn is_inertia(velocity: &str) -> bool {
+    velocity == "inertia"
 }
 
 fn default_method() -> String {
@@ -206,6 +231,8 @@ impl SweepPlan {
         }
         crate::net::parse_numerics(&self.numerics)?;
         Method::parse(&self.method)?;
+        TopologyConfig::parse(&self.topology, 1)?;
+        velocity_rule(&self.velocity, None, None, None)?;
         Ok(())
     }
 
@@ -277,10 +304,17 @@ impl SweepPlan {
             output: OutputActivation::Linear,
             numerics: crate::net::parse_numerics(&self.numerics)?,
             method: Method::parse(&self.method)?,
-            pso: PsoConfig {
-                particles: cell.particles,
-                iterations: self.iterations,
-                ..Default::default()
+            pso: {
+                let (inertia, c1, c2) = velocity_rule(&self.velocity, None, None, None)?;
+                PsoConfig {
+                    particles: cell.particles,
+                    iterations: self.iterations,
+                    topology: TopologyConfig::parse(&self.topology, 1)?,
+                    inertia,
+                    c1,
+                    c2,
+                    ..Default::default()
+                }
             },
             bp: BpConfig {
                 epochs: self.iterations,

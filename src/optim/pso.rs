@@ -81,6 +81,56 @@ pub enum TopologyConfig {
     VonNeumann,
 }
 
+impl TopologyConfig {
+    /// Parses `global`, `ring` (with `ring_radius` neighbours a side) or `von-neumann`.
+    pub fn parse(text: &str, ring_radius: u32) -> Result<Self, ConfigError> {
+        match text {
+            "global" => Ok(Self::Global),
+            "ring" => Ok(Self::Ring {
+                radius: ring_radius,
+            }),
+            "von-neumann" => Ok(Self::VonNeumann),
+            other => Err(ConfigError::new(
+                "topology",
+                format!("expected global, ring or von-neumann, got '{other}'"),
+            )),
+        }
+    }
+}
+
+/// The velocity rule `rule` (`inertia`: eq. (1) with `inertia`, default 0.9:0.4; or
+/// `constriction`: Clerc & Kennedy's χ) with its accelerations (default 2, or 2.05 under
+/// constriction): the inertia setting, c1 and c2.
+pub fn velocity_rule(
+    rule: &str,
+    inertia: Option<&str>,
+    c1: Option<f32>,
+    c2: Option<f32>,
+) -> Result<(InertiaConfig, f32, f32), ConfigError> {
+    match rule {
+        "inertia" => Ok((
+            InertiaConfig::parse(inertia.unwrap_or("0.9:0.4"))?,
+            c1.unwrap_or(2.0),
+            c2.unwrap_or(2.0),
+        )),
+        "constriction" => {
+            if inertia.is_some() {
+                return Err(ConfigError::new(
+                    "inertia",
+                    "--velocity constriction replaces the inertia weight with χ; leave --inertia out",
+                ));
+            }
+            let (c1, c2) = (c1.unwrap_or(2.05), c2.unwrap_or(2.05));
+            let chi = constriction_factor(c1, c2);
+            Ok((InertiaConfig::Constriction { chi }, c1, c2))
+        }
+        other => Err(ConfigError::new(
+            "velocity",
+            format!("expected inertia or constriction, got '{other}'"),
+        )),
+    }
+}
+
 /// A PSO run. Defaults are the paper's: 45 particles, 5000 iterations, c1 = c2 = 2, initial
 /// weights uniform in [−1, 1]; inertia 0.9 → 0.4 (Shi & Eberhart 1998).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
