@@ -151,9 +151,10 @@ impl<'a> Net<'a> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
+    /// 20 samples of two smooth functions of two inputs, for the gradient methods' tests.
     pub(crate) fn samples() -> Samples {
         let x: Vec<f32> = (0..20)
             .flat_map(|i| [i as f32 / 20.0, (i * 7 % 20) as f32 / 20.0])

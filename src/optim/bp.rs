@@ -292,17 +292,7 @@ impl Descent for Bp<'_> {
 mod tests {
     use super::*;
     use crate::net::OutputActivation;
-
-    fn samples() -> Samples {
-        let x: Vec<f32> = (0..20)
-            .flat_map(|i| [i as f32 / 20.0, (i * 7 % 20) as f32 / 20.0])
-            .collect();
-        let y: Vec<f32> = x
-            .chunks(2)
-            .flat_map(|p| [0.3 * p[0] + 0.5 * p[1], (p[0] * p[1]).sqrt()])
-            .collect();
-        Samples { x, y, len: 20 }
-    }
+    use crate::optim::backprop::tests::samples;
 
     fn init(layout: &MlpLayout) -> Vec<f32> {
         (0..layout.params())
