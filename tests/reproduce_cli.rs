@@ -185,6 +185,59 @@ fn reproduce_writes_report_summary_and_figures() {
 }
 
 #[test]
+fn reproduce_runs_the_best_swarm_beside_the_papers_and_labels_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let output = psonn()
+        .args([
+            "reproduce",
+            "--backend",
+            "cpu",
+            "--seeds",
+            "1",
+            "--iterations",
+            "30",
+            "--swarm",
+            "best",
+            "--json",
+            "--out",
+        ])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let s: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    for e in 0..2 {
+        let v = &s[e]["variant"];
+        assert_eq!(v["label"], "PSO-NN, constriction, 450 particles", "{v}");
+        assert!(v["summary"]["e_t"]["mean"].as_f64().unwrap() > 0.0);
+        assert_ne!(
+            v["summary"]["e_t"], s[e]["pso"]["e_t"],
+            "another swarm than the paper's"
+        );
+    }
+    let report = std::fs::read_to_string(dir.path().join("report.md")).unwrap();
+    assert!(report.contains("## Beside the paper's swarm: PSO-NN, constriction, 450 particles"));
+    assert!(report.contains("Not the paper's method"));
+    let fig9 = std::fs::read_to_string(dir.path().join("fig9-circle.svg")).unwrap();
+    assert!(
+        fig9.contains("constriction, 450 particles"),
+        "the variant's curve in Figure 9"
+    );
+}
+
+#[test]
+fn reproduce_refuses_an_unknown_swarm() {
+    refused(
+        psonn().args(["reproduce", "--swarm", "fastest"]),
+        "--swarm: expected paper or best, got 'fastest'",
+    );
+}
+
+#[test]
 fn reproduce_refuses_zero_seeds() {
     refused(
         psonn().args(["reproduce", "--seeds", "0"]),

@@ -27,6 +27,11 @@ pub struct ReproduceArgs {
     /// Swarm size (paper: 45).
     #[arg(long, default_value_t = 45)]
     particles: usize,
+    /// paper (the paper's swarm only) or best: also the best pure swarm measured on this
+    /// protocol (global best with constriction, 450 particles; docs/swarms.md), labelled beside
+    /// it.
+    #[arg(long, default_value = "paper")]
+    swarm: String,
 }
 
 impl ReproduceArgs {
@@ -47,12 +52,26 @@ impl ReproduceArgs {
                 epochs: self.iterations,
                 ..Default::default()
             },
+            variant: match self.swarm.as_str() {
+                "paper" => None,
+                "best" => Some(reproduce::best_swarm(self.iterations)),
+                other => {
+                    return Err(psonn::ConfigError::new(
+                        "swarm",
+                        format!("expected paper or best, got '{other}'"),
+                    )
+                    .into())
+                }
+            },
             stop: StopSignal::new(),
         };
         cfg.validate()?;
         cfg.pso.validate(PAPER_PARAMS)?;
         cfg.bp.validate()?;
         cfg.lm.validate(PAPER_PARAMS)?;
+        if let Some(v) = &cfg.variant {
+            v.pso.validate(PAPER_PARAMS)?;
+        }
         Ok(cfg)
     }
 }
@@ -71,11 +90,18 @@ pub fn check(args: &ReproduceArgs) -> Result<Workload, Error> {
         columns: 4,
         ..Workload::default()
     };
-    // Both experiments, PSO-NN and the controller per seed: counted as two runs of the largest.
+    // Both experiments, PSO-NN and the controller per seed: counted as two runs of the largest,
+    // and the variant's swarm beside them.
     let runs = 2 * cfg.seeds as u64;
+    let variant = cfg.variant.as_ref().map_or(0, |v| {
+        v.pso.particles as u64 / cfg.pso.particles.max(1) as u64
+    });
     Ok(Workload {
         runs,
-        work: one.total_work().saturating_mul(runs),
+        work: one
+            .total_work()
+            .saturating_mul(runs)
+            .saturating_mul(1 + variant),
         ..one
     })
 }
@@ -149,6 +175,20 @@ pub fn run(args: ReproduceArgs) -> Result<(), Error> {
                 cr(&s.bp),
                 cr(&s.lm)
             );
+            if let Some(v) = &s.variant {
+                say!(
+                    "{:9}  beside it, {}: E_T {:.6} ± {:.6}, lower than BP-NN in {}/{} seeds, than LM-NN in {}/{}; test CR {}",
+                    "",
+                    v.label,
+                    v.summary.e_t.mean,
+                    v.summary.e_t.std,
+                    v.wins_over_bp,
+                    s.crossing.len(),
+                    v.wins_over_lm,
+                    s.crossing.len(),
+                    cr(&v.summary)
+                );
+            }
         }
         say!(
             "paper: E_T PSO-NN {} BP-NN {}, crossing at iteration {}",

@@ -48,6 +48,8 @@ pub struct ReproduceConfig {
     pub bp: BpConfig,
     /// LM-NN (up to 5000 epochs).
     pub lm: LmConfig,
+    /// A swarm run beside the paper's, from the same seeds (see [`best_swarm`]).
+    pub variant: Option<SwarmVariant>,
     /// Ends the runs early when raised.
     pub stop: StopSignal,
 }
@@ -63,6 +65,47 @@ impl ReproduceConfig {
         }
         Ok(())
     }
+}
+
+/// A swarm configuration other than the paper's, run beside it and labelled.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SwarmVariant {
+    /// How reports name it.
+    pub label: String,
+    /// Its settings (iterations as the paper's run).
+    pub pso: PsoConfig,
+}
+
+/// The best pure swarm measured on the paper's protocol (docs/swarms.md): global best with
+/// Clerc & Kennedy's constriction (c1 = c2 = 2.05), 450 particles.
+pub fn best_swarm(iterations: u32) -> SwarmVariant {
+    let (c1, c2) = (2.05, 2.05);
+    SwarmVariant {
+        label: "PSO-NN, constriction, 450 particles".into(),
+        pso: PsoConfig {
+            particles: 450,
+            iterations,
+            inertia: InertiaConfig::Constriction {
+                chi: crate::optim::pso::constriction_factor(c1, c2),
+            },
+            c1,
+            c2,
+            ..Default::default()
+        },
+    }
+}
+
+/// The variant's figures beside the paper's methods.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct VariantSummary {
+    /// Its label.
+    pub label: String,
+    /// Its figures over the seeds.
+    pub summary: MethodSummary,
+    /// Seeds where it ended below BP-NN.
+    pub wins_over_bp: u32,
+    /// Seeds where it ended below LM-NN.
+    pub wins_over_lm: u32,
 }
 
 /// One method's figures over the seeds.
@@ -101,6 +144,9 @@ pub struct ExperimentSummary {
     pub pso_wins: u32,
     /// Seeds where PSO-NN ended below LM-NN.
     pub pso_wins_over_lm: u32,
+    /// The swarm run beside the paper's, when one was asked for.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub variant: Option<VariantSummary>,
     /// The PSO-trained reference correction on seed 1's PSO-NN model, run on the simulator.
     pub control: Option<TrackingComparison>,
 }
@@ -181,6 +227,8 @@ pub struct ExperimentRuns {
     pub bp: Vec<TrainResult>,
     /// LM-NN per seed.
     pub lm: Vec<TrainResult>,
+    /// The variant per seed (empty without one).
+    pub variant: Vec<TrainResult>,
     /// Seed 1's data set (for the figures).
     pub data: Dataset,
     /// Its network.
@@ -202,7 +250,8 @@ pub fn run(
         job.lm = cfg.lm.clone();
         job.control.stop = cfg.stop.clone();
         let (data, layout) = job.prepare()?;
-        let (mut pso, mut bp, mut lm) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut pso, mut bp, mut lm, mut variant) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         for seed in 1..=cfg.seeds as u64 {
             job.seed = seed;
             for (method, runs) in [
@@ -213,6 +262,12 @@ pub fn run(
                 job.method = method;
                 runs.push(job.run(backend, &mut |_| {})?);
             }
+            if let Some(v) = &cfg.variant {
+                let mut other = job.clone();
+                other.method = Method::Pso;
+                other.pso = v.pso.clone();
+                variant.push(other.run(backend, &mut |_| {})?);
+            }
             progress(experiment.name(), seed as u32);
         }
         all.push(ExperimentRuns {
@@ -220,6 +275,7 @@ pub fn run(
             pso,
             bp,
             lm,
+            variant,
             data,
             layout,
         });
@@ -228,7 +284,7 @@ pub fn run(
 }
 
 /// The summary of one experiment's runs.
-pub fn summary(runs: &ExperimentRuns) -> ExperimentSummary {
+pub fn summary(runs: &ExperimentRuns, variant: Option<&SwarmVariant>) -> ExperimentSummary {
     ExperimentSummary {
         experiment: runs.experiment.name().to_string(),
         samples: runs.data.train.len + runs.data.test.len,
@@ -239,6 +295,14 @@ pub fn summary(runs: &ExperimentRuns) -> ExperimentSummary {
         crossing_lm: crossings(&runs.pso, &runs.lm),
         pso_wins: wins(&runs.pso, &runs.bp),
         pso_wins_over_lm: wins(&runs.pso, &runs.lm),
+        variant: variant
+            .filter(|_| !runs.variant.is_empty())
+            .map(|v| VariantSummary {
+                label: v.label.clone(),
+                summary: summarise(&runs.variant),
+                wins_over_bp: wins(&runs.variant, &runs.bp),
+                wins_over_lm: wins(&runs.variant, &runs.lm),
+            }),
         control: None,
     }
 }
@@ -265,7 +329,11 @@ fn seed_one(runs: &ExperimentRuns) -> [(&'static str, &TrainResult); 3] {
 
 /// Figures 7 (θ2) and 8 (L2): measured response vs PSO-NN, BP-NN and LM-NN on the test samples
 /// (seed 1), and Figure 9: the three convergence curves (seed 1), log scale.
-pub fn write_figures(runs: &ExperimentRuns, dir: &Path) -> Result<(), Error> {
+pub fn write_figures(
+    runs: &ExperimentRuns,
+    dir: &Path,
+    variant: Option<&SwarmVariant>,
+) -> Result<(), Error> {
     let name = runs.experiment.name();
     let test = &runs.data.test;
     let methods = seed_one(runs);
@@ -311,18 +379,19 @@ pub fn write_figures(runs: &ExperimentRuns, dir: &Path) -> Result<(), Error> {
             },
         )?;
     }
-    let series: Vec<Series> = methods
-        .iter()
-        .map(|(label, r)| Series {
-            name: (*label).into(),
-            points: r
-                .convergence
-                .iter()
-                .enumerate()
-                .map(|(i, &e)| (i as f64, e))
-                .collect(),
-        })
-        .collect();
+    let curve = |name: &str, r: &TrainResult| Series {
+        name: name.into(),
+        points: r
+            .convergence
+            .iter()
+            .enumerate()
+            .map(|(i, &e)| (i as f64, e))
+            .collect(),
+    };
+    let mut series: Vec<Series> = methods.iter().map(|(label, r)| curve(label, r)).collect();
+    if let (Some(v), Some(r)) = (variant, runs.variant.first()) {
+        series.push(curve(&v.label, r));
+    }
     let title = format!("{name} trajectory: training error E_T");
     plot::write(
         &dir.join(format!("fig9-{name}")),
@@ -346,6 +415,7 @@ pub fn report(cfg: &ReproduceConfig, summaries: &[ExperimentSummary], backend: &
     report_intro(&mut r, cfg, backend);
     table_2(&mut r, summaries);
     error_table(&mut r, summaries);
+    variant_table(&mut r, summaries);
     control_table(&mut r, summaries);
     figures(&mut r, summaries);
     r
@@ -493,6 +563,45 @@ fn error_table(r: &mut String, summaries: &[ExperimentSummary]) {
     let _ = writeln!(r, "| paper | {PAPER_CROSSING} | |\n");
 }
 
+/// The swarm run beside the paper's, when there is one.
+fn variant_table(r: &mut String, summaries: &[ExperimentSummary]) {
+    let Some(label) = summaries
+        .iter()
+        .find_map(|s| s.variant.as_ref().map(|v| v.label.clone()))
+    else {
+        return;
+    };
+    let _ = writeln!(
+        r,
+        "## Beside the paper's swarm: {label}\n\nNot the paper's method: the best pure swarm measured on this protocol \
+(docs/swarms.md), from the same seeds; BP-NN and LM-NN as above.\n"
+    );
+    let _ = writeln!(
+        r,
+        "| experiment | E_T | lower than BP-NN / LM-NN in | test CR θ2 / L2 [%] | wall per run [s] |"
+    );
+    let _ = writeln!(r, "|---|---|---|---|---|");
+    for s in summaries {
+        if let Some(v) = &s.variant {
+            let m = &v.summary;
+            let _ = writeln!(
+                r,
+                "| {} | {} | {}/{} / {}/{} seeds | {} / {} | {} |",
+                s.experiment,
+                pm(m.e_t, 6),
+                v.wins_over_bp,
+                s.crossing.len(),
+                v.wins_over_lm,
+                s.crossing.len(),
+                pm(m.test_correction_rate[0], 2),
+                pm(m.test_correction_rate[1], 2),
+                pm(m.wall_time_s, 3)
+            );
+        }
+    }
+    let _ = writeln!(r);
+}
+
 /// The controller trained on the identified model, in closed loop on the simulator.
 fn control_table(r: &mut String, summaries: &[ExperimentSummary]) {
     let _ = writeln!(
@@ -547,7 +656,10 @@ pub fn reproduce(
 ) -> Result<Vec<ExperimentSummary>, Error> {
     let runs = run(cfg, backend, progress)?;
     create_dir(dir)?;
-    let mut summaries: Vec<ExperimentSummary> = runs.iter().map(summary).collect();
+    let mut summaries: Vec<ExperimentSummary> = runs
+        .iter()
+        .map(|r| summary(r, cfg.variant.as_ref()))
+        .collect();
     for (s, r) in summaries.iter_mut().zip(&runs) {
         s.control = Some(controller::compare(
             r.experiment,
@@ -562,7 +674,7 @@ pub fn reproduce(
         )?);
     }
     for r in &runs {
-        write_figures(r, dir)?;
+        write_figures(r, dir, cfg.variant.as_ref())?;
     }
     write_atomic(&dir.join("summary.json"), json(&summaries)?.as_bytes())?;
     write_atomic(
