@@ -44,14 +44,8 @@ impl ReproduceArgs {
                 iterations: self.iterations,
                 ..Default::default()
             },
-            bp: BpConfig {
-                epochs: self.iterations,
-                ..Default::default()
-            },
-            lm: LmConfig {
-                epochs: self.iterations,
-                ..Default::default()
-            },
+            bp: BpConfig::with_epochs(self.iterations),
+            lm: LmConfig::with_epochs(self.iterations),
             variant: match self.swarm.as_str() {
                 "paper" => None,
                 "best" => Some(reproduce::best_swarm(self.iterations)),

@@ -316,14 +316,8 @@ impl SweepPlan {
                     ..Default::default()
                 }
             },
-            bp: BpConfig {
-                epochs: self.iterations,
-                ..Default::default()
-            },
-            lm: LmConfig {
-                epochs: self.iterations,
-                ..Default::default()
-            },
+            bp: BpConfig::with_epochs(self.iterations),
+            lm: LmConfig::with_epochs(self.iterations),
             seed: cell.seed,
             lags: None,
             control: RunControl::default(),

@@ -104,6 +104,16 @@ impl Default for BpConfig {
     }
 }
 
+impl BpConfig {
+    /// The defaults with `epochs` epochs.
+    pub fn with_epochs(epochs: u32) -> Self {
+        Self {
+            epochs,
+            ..Default::default()
+        }
+    }
+}
+
 /// The default learning rate η (mean-error scale).
 pub const DEFAULT_LEARNING_RATE: f64 = 0.3;
 

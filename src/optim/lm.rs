@@ -51,6 +51,16 @@ impl Default for LmConfig {
     }
 }
 
+impl LmConfig {
+    /// The defaults with `epochs` epochs.
+    pub fn with_epochs(epochs: u32) -> Self {
+        Self {
+            epochs,
+            ..Default::default()
+        }
+    }
+}
+
 /// The most parameters LM takes: JᵀJ is params² in f64 and is factorised every step.
 pub const MAX_PARAMS: usize = 4096;
 
