@@ -119,3 +119,192 @@ fn narx_layers_must_match_the_regressors() {
         String::from_utf8_lossy(&o.stderr)
     );
 }
+
+/// `psonn train` on the known system with `args`; the summary.
+fn train_known(dir: &std::path::Path, args: &[&str]) -> serde_json::Value {
+    let data = dir.join("system.csv");
+    if !data.exists() {
+        std::fs::write(&data, known_system(300)).unwrap();
+    }
+    let o = psonn()
+        .args([
+            "train",
+            "--backend",
+            "cpu",
+            "--json",
+            "--lags",
+            "2,2",
+            "--layers",
+            "4,6,1",
+        ])
+        .args([
+            "--inputs",
+            "u",
+            "--outputs",
+            "y",
+            "--split",
+            "halves",
+            "--data",
+        ])
+        .arg(&data)
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+#[test]
+fn a_simulation_fit_is_recorded_and_the_same_on_every_thread_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |threads: &str, out: &str| {
+        train_known(
+            dir.path(),
+            &[
+                "--fit",
+                "simulation",
+                "--horizon",
+                "40",
+                "--particles",
+                "20",
+                "--iterations",
+                "60",
+                "--threads",
+                threads,
+                "--out",
+                &dir.path().join(out).display().to_string(),
+            ],
+        )
+    };
+    let (one, two) = (run("1", "a"), run("2", "b"));
+    assert_eq!(
+        one["final_e_t"], two["final_e_t"],
+        "the same bits on 1 and 2 threads"
+    );
+    assert_eq!(one["config"]["fit"]["mode"], "simulation");
+    assert_eq!(one["config"]["fit"]["horizon"], 40);
+    let one_step = train_known(
+        dir.path(),
+        &[
+            "--particles",
+            "20",
+            "--iterations",
+            "60",
+            "--out",
+            &dir.path().join("c").display().to_string(),
+        ],
+    );
+    assert_eq!(one_step["config"]["fit"]["mode"], "one-step");
+    assert_ne!(one_step["final_e_t"], one["final_e_t"], "another objective");
+}
+
+#[test]
+fn a_simulation_fit_resumes_to_the_uninterrupted_result() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = |name: &str| dir.path().join(name).display().to_string();
+    let flags = [
+        "--fit",
+        "simulation",
+        "--particles",
+        "12",
+        "--iterations",
+        "80",
+        "--seed",
+        "5",
+    ];
+    let whole = train_known(
+        dir.path(),
+        &[&flags[..], &["--out", &out("whole")]].concat(),
+    );
+    let o = psonn()
+        .args([
+            "train",
+            "--backend",
+            "cpu",
+            "--quiet",
+            "--lags",
+            "2,2",
+            "--layers",
+            "4,6,1",
+        ])
+        .args([
+            "--inputs",
+            "u",
+            "--outputs",
+            "y",
+            "--split",
+            "halves",
+            "--data",
+        ])
+        .arg(dir.path().join("system.csv"))
+        .args(flags)
+        .args(["--stop-after", "30", "--out", &out("sliced")])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let resumed = train_known(
+        dir.path(),
+        &[&flags[..], &["--resume", &out("sliced")]].concat(),
+    );
+    assert_eq!(resumed["final_e_t"], whole["final_e_t"]);
+}
+
+#[test]
+fn a_simulation_fit_is_refused_where_it_has_no_meaning() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("system.csv");
+    std::fs::write(&data, known_system(100)).unwrap();
+    let base = |extra: &[&str]| {
+        let mut c = psonn();
+        c.args([
+            "train",
+            "--quiet",
+            "--inputs",
+            "u",
+            "--outputs",
+            "y",
+            "--data",
+        ])
+        .arg(&data)
+        .args(extra);
+        c
+    };
+    common::refused(
+        &mut base(&[
+            "--layers",
+            "1,4,1",
+            "--fit",
+            "simulation",
+            "--split",
+            "halves",
+        ]),
+        "--fit: --fit simulation needs --lags",
+    );
+    common::refused(
+        &mut base(&[
+            "--lags",
+            "2,2",
+            "--layers",
+            "4,4,1",
+            "--fit",
+            "simulation",
+            "--split",
+            "halves",
+            "--method",
+            "lm",
+        ]),
+        "--fit: --fit simulation is for PSO",
+    );
+    common::refused(
+        &mut base(&["--lags", "2,2", "--layers", "4,4,1", "--fit", "simulation"]),
+        "--fit: --fit simulation needs contiguous training rows",
+    );
+    common::refused(
+        &mut base(&["--lags", "2,2", "--layers", "4,4,1", "--horizon", "10"]),
+        "--horizon: a horizon is for --fit simulation",
+    );
+}

@@ -7,6 +7,7 @@ use clap::Args;
 use psonn::data::normalise::parse_named_range;
 use psonn::data::{DatasetSpec, Split};
 use psonn::identification::narx::Lags;
+use psonn::identification::simulation::Fit;
 use psonn::jobs::train::{DataSource, Method, RunControl, RunOutcome, TrainJob, TrainResult};
 use psonn::optim::pso::{parse_interval, velocity_rule};
 use psonn::optim::{BpConfig, BpMode, BpStep, LmConfig, PsoConfig, TopologyConfig};
@@ -108,6 +109,14 @@ pub struct TrainArgs {
     /// Stop once the training E_T is at or below this.
     #[arg(long, allow_negative_numbers = true)]
     target_error: Option<f32>,
+    /// With --lags: fit the one-step-ahead error (measured past outputs in the regressors) or
+    /// the simulation error (the model fed its own past outputs), PSO only.
+    #[arg(long, default_value = "one-step")]
+    fit: String,
+    /// With --fit simulation: steps per window, each started from the measured outputs before
+    /// it (multiple shooting); without it, whole training segments.
+    #[arg(long, value_name = "H")]
+    horizon: Option<usize>,
     /// NARX regressors for a recorded time series (rows in time order): NU,NY[,NK] uses
     /// u(t−NK … t−NK−NU+1) and y(t−1 … t−NY), NK = 1 by default; --layers' first size must be
     /// NU·inputs + NY·outputs.
@@ -267,6 +276,7 @@ impl TrainArgs {
             lm,
             seed: self.common.seed_or(1),
             lags: self.lags.as_deref().map(Lags::parse).transpose()?,
+            fit: Fit::parse(&self.fit, self.horizon)?,
             control: RunControl {
                 checkpoint_dir: (self.checkpoint_every.is_some() || self.stop_after.is_some())
                     .then(|| self.out_dir()),
@@ -318,6 +328,9 @@ pub fn execute(args: &TrainArgs, session: &Session) -> Result<Trained, Error> {
     })?;
     match outcome {
         RunOutcome::Finished(r) => {
+            if let Some(notice) = &r.summary.notice {
+                session.reporter.note(notice);
+            }
             if let Some(halt) = &r.summary.halt {
                 session
                     .reporter
@@ -371,8 +384,12 @@ pub fn run(args: TrainArgs) -> Result<(), Error> {
 fn report(r: &TrainResult, out: &std::path::Path) {
     let s = &r.summary;
     let name = s.method.label();
+    let fitted = match s.config.fit {
+        psonn::identification::simulation::Fit::OneStep => "E_T",
+        psonn::identification::simulation::Fit::Simulation { .. } => "simulation error",
+    };
     say!(
-        "{name} {:?} on {}: E_T {:.6} after {} iterations in {:.3} s ({:.3e} forward passes/s, {})",
+        "{name} {:?} on {}: {fitted} {:.6} after {} iterations in {:.3} s ({:.3e} forward passes/s, {})",
         s.layers,
         s.data_source,
         s.final_e_t,

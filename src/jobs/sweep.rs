@@ -320,6 +320,7 @@ impl SweepPlan {
             lm: LmConfig::with_epochs(self.iterations),
             seed: cell.seed,
             lags: None,
+            fit: crate::identification::simulation::Fit::OneStep,
             control: RunControl::default(),
         })
     }

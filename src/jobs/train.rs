@@ -12,6 +12,7 @@ use crate::error::{ConfigError, DataError, Error};
 use crate::identification::metrics::Metrics;
 use crate::identification::model::{Model, NarxSpec, MODEL_FORMAT};
 use crate::identification::narx::{self, Arx, Lags, NarxReport, NetPredictor};
+use crate::identification::simulation::{self, Fit, SimulationObjective};
 use crate::net::{self, MlpLayout, Numerics, OutputActivation};
 use crate::optim::bp::Bp;
 use crate::optim::checkpoint::Checkpoint;
@@ -136,6 +137,8 @@ pub struct TrainJob {
     pub seed: u64,
     /// NARX regressors from past inputs and outputs (time series in file order).
     pub lags: Option<Lags>,
+    /// One-step or simulation error (NARX PSO runs).
+    pub fit: Fit,
     /// Run control: checkpoints, resume, time slices (not part of the job's identity).
     pub control: RunControl,
 }
@@ -185,6 +188,8 @@ struct Trained {
     convergence: Vec<f64>,
     evaluations: u64,
     halt: Option<Halt>,
+    /// Where the swarm ran, when not where asked (a host objective on a GPU backend).
+    notice: Option<String>,
 }
 
 /// How `run_pso` ended: finished, or stopped at an iteration.
@@ -227,6 +232,10 @@ pub struct Summary {
     /// Why a gradient method stopped before its epoch limit (absent: it ran them all).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub halt: Option<Halt>,
+    /// Where the swarm ran when not on the backend asked for (the simulation error has no GPU
+    /// kernel: on a GPU backend it runs on the CPU).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub notice: Option<String>,
     /// The run's seed.
     pub seed: u64,
     /// What ran it.
@@ -287,6 +296,8 @@ pub struct ConfigRecord {
     /// LM-NN settings (LM-NN runs only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub lm: Option<LmConfig>,
+    /// What the network was fitted on (`one-step` or `simulation` with its horizon).
+    pub fit: Fit,
 }
 
 /// What a run produces.
@@ -330,6 +341,7 @@ impl TrainJob {
             lm: LmConfig::default(),
             seed,
             lags: None,
+            fit: Fit::OneStep,
             control: RunControl::default(),
         }
     }
@@ -412,6 +424,20 @@ impl TrainJob {
             )
             .into());
         }
+        if self.fit != Fit::OneStep {
+            let why = if self.lags.is_none() {
+                Some("--fit simulation needs --lags (a time series)")
+            } else if self.method != Method::Pso {
+                Some("--fit simulation is for PSO: the gradient methods fit the one-step error")
+            } else if self.spec.split == crate::data::Split::Interleaved {
+                Some("--fit simulation needs contiguous training rows: --split halves or column")
+            } else {
+                None
+            };
+            if let Some(why) = why {
+                return Err(ConfigError::new("fit", why).into());
+            }
+        }
         if c.checkpoint_every == Some(0) || c.stop_after == Some(0) {
             return Err(ConfigError::new(
                 "checkpoint-every",
@@ -463,6 +489,9 @@ impl TrainJob {
         if self.numerics != Numerics::Exact {
             h.update(self.numerics.name().as_bytes());
         }
+        if self.fit != Fit::OneStep {
+            h.update(format!("{:?}", self.fit).as_bytes());
+        }
         h.update(bytemuck::cast_slice(&train.x));
         h.update(bytemuck::cast_slice(&train.y));
         h.finalize()
@@ -482,7 +511,14 @@ impl TrainJob {
         } = self.prepare_series()?;
         let start = Instant::now();
         let trained = match self.method {
-            Method::Pso => match self.run_pso(backend, &layout, &data.train, progress)? {
+            Method::Pso => match self.run_pso(
+                backend,
+                &layout,
+                &data.train,
+                self.simulation_objective(&data, &layout, &table, &series)?
+                    .as_ref(),
+                progress,
+            )? {
                 PsoOutcome::Finished(done) => done,
                 PsoOutcome::Stopped(iteration) => {
                     let checkpoint = self
@@ -559,6 +595,7 @@ impl TrainJob {
                     evaluations: job.pso.particles as u64 * (state.iteration as u64 + 1),
                     convergence: history,
                     halt: None,
+                    notice: None,
                 };
                 job.result(backend, p, trained, wall)
             })
@@ -578,6 +615,7 @@ impl TrainJob {
             convergence,
             evaluations,
             halt,
+            notice,
         } = trained;
         let Prepared { data, layout, .. } = prepared;
         // After a divergence the kept weights are the best epoch's, not the last one's.
@@ -594,6 +632,7 @@ impl TrainJob {
             psonn_version: env!("CARGO_PKG_VERSION").to_string(),
             method: self.method,
             halt,
+            notice,
             seed: self.seed,
             backend: backend.info(),
             gpu_kernel: match self.method {
@@ -622,6 +661,7 @@ impl TrainJob {
                 pso: self.pso.clone(),
                 bp: (self.method == Method::Bp).then(|| self.bp.clone()),
                 lm: (self.method == Method::Lm).then(|| self.lm.clone()),
+                fit: self.fit,
             },
         };
         let narx = match &self.lags {
@@ -693,6 +733,38 @@ impl TrainJob {
         }
     }
 
+    /// The simulation error over the training rows' windows, for `--fit simulation`.
+    fn simulation_objective(
+        &self,
+        data: &Dataset,
+        layout: &MlpLayout,
+        table: &Table,
+        series: &Table,
+    ) -> Result<Option<SimulationObjective>, Error> {
+        let (Fit::Simulation { horizon }, Some(lags)) = (self.fit, self.lags) else {
+            return Ok(None);
+        };
+        // Rows of the lagged series are time steps from `lags.start()` of the original one.
+        let start = lags.start();
+        let lagged_train = crate::data::dataset::split_rows(series, self.spec.split)?;
+        let mut train = vec![false; table.rows()];
+        train[start..start + lagged_train.len()].copy_from_slice(&lagged_train);
+        let column = |name: &str| table.column(name).unwrap_or(&[]);
+        let u: Vec<&[f64]> = self.spec.inputs.iter().map(|n| column(n)).collect();
+        let y: Vec<&[f64]> = self.spec.outputs.iter().map(|n| column(n)).collect();
+        // Each base input's range is its first regressor's (lagged columns keep their base's).
+        let inputs: Vec<Column> = (0..u.len())
+            .map(|i| data.inputs[i * lags.inputs].clone())
+            .collect();
+        Ok(Some(SimulationObjective::new(
+            layout,
+            lags,
+            (&u, &inputs),
+            (&y, &data.outputs),
+            simulation::windows(&train, start, horizon),
+        )))
+    }
+
     /// Iterations per backend call: often enough for a live progress bar and the target check.
     const REPORT_EVERY: u32 = 50;
 
@@ -703,6 +775,7 @@ impl TrainJob {
         backend: &dyn Backend,
         layout: &MlpLayout,
         train: &Samples,
+        simulation: Option<&SimulationObjective>,
         progress: &mut dyn FnMut(Progress),
     ) -> Result<PsoOutcome, Error> {
         let params = self.pso.swarm_params(self.seed);
@@ -714,11 +787,19 @@ impl TrainJob {
             }
             None => (None, Vec::new()),
         };
+        let objective = match simulation {
+            Some(sim) => Objective::Host {
+                name: "the simulation error",
+                objective: sim,
+            },
+            None => Objective::network(layout, train),
+        };
         let swarm = backend.start_swarm(SwarmJob {
-            objective: Objective::network(layout, train),
+            objective,
             params,
             resume,
         })?;
+        let notice = swarm.notice();
         let schedule = Schedule {
             total: self.pso.iterations,
             report_every: Self::REPORT_EVERY,
@@ -742,6 +823,7 @@ impl TrainJob {
             convergence: history,
             evaluations: self.pso.particles as u64 * (state.iteration as u64 + 1),
             halt: None,
+            notice,
         }))
     }
 
@@ -774,6 +856,7 @@ impl TrainJob {
             convergence,
             evaluations: descent.evaluations(),
             halt,
+            notice: None,
         })
     }
 }
