@@ -308,3 +308,60 @@ fn a_simulation_fit_is_refused_where_it_has_no_meaning() {
         "--horizon: a horizon is for --fit simulation",
     );
 }
+
+/// A record of y(t) = 0.5 y(t−1) + 0.3 u(t−1) from y(0) = `y0`.
+fn linear_record(n: usize, y0: f64, phase: f64) -> String {
+    let u: Vec<f64> = (0..n).map(|t| (t as f64 * 0.21 + phase).sin()).collect();
+    let mut y = vec![y0; n];
+    for t in 1..n {
+        y[t] = 0.5 * y[t - 1] + 0.3 * u[t - 1];
+    }
+    let mut s = String::from("u,y\n");
+    for t in 0..n {
+        s.push_str(&format!("{},{}\n", u[t], y[t]));
+    }
+    s
+}
+
+#[test]
+fn a_separate_test_record_is_simulated_from_its_own_first_outputs() {
+    let dir = tempfile::tempdir().unwrap();
+    let (train, test) = (dir.path().join("train.csv"), dir.path().join("test.csv"));
+    std::fs::write(&train, linear_record(200, 0.0, 0.0)).unwrap();
+    // Another experiment: it starts far from where the training record ends.
+    std::fs::write(&test, linear_record(120, 2.0, 1.3)).unwrap();
+    let o = psonn()
+        .args([
+            "train",
+            "--backend",
+            "cpu",
+            "--json",
+            "--lags",
+            "1,1",
+            "--layers",
+            "2,3,1",
+        ])
+        .args([
+            "--inputs",
+            "u",
+            "--outputs",
+            "y",
+            "--iterations",
+            "20",
+            "--data",
+        ])
+        .arg(&train)
+        .arg("--test-data")
+        .arg(&test)
+        .args(["--out", &dir.path().join("run").display().to_string()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(s["train"]["samples"], 199, "every row of --data trains");
+    assert_eq!(s["test"]["samples"], 119, "every row of --test-data tests");
+    // ARX is exact for this system: its free run matches only if it starts from the test
+    // record's own measured output, not from where the training record ended.
+    let arx = s["narx"]["arx"]["free_run"][0]["rms"].as_f64().unwrap();
+    assert!(arx < 1e-4, "ARX free-run RMS {arx}");
+}

@@ -30,6 +30,11 @@ pub struct TrainArgs {
     /// CSV file with a header; without it a built-in data set is used.
     #[arg(long, value_name = "FILE")]
     data: Option<PathBuf>,
+    /// A separate test record with the same columns: every row of --data then trains and
+    /// every row of this file tests (--split is not used); with --lags it is simulated from its
+    /// own first measured outputs.
+    #[arg(long, value_name = "FILE", requires = "data")]
+    test_data: Option<PathBuf>,
     /// What summary.json and messages call the --data file (default: its path).
     #[arg(long, value_name = "NAME", requires = "data")]
     data_name: Option<String>,
@@ -265,6 +270,7 @@ impl TrainArgs {
         };
         Ok(TrainJob {
             source,
+            test_source: self.test_data.clone().map(DataSource::csv),
             spec,
             layers: net::parse_layers(&self.layers)?,
             gain: self.gain,

@@ -298,6 +298,7 @@ impl SweepPlan {
         };
         Ok(TrainJob {
             source,
+            test_source: None,
             spec,
             layers,
             gain: 1.0,

@@ -114,6 +114,9 @@ impl Method {
 pub struct TrainJob {
     /// The data.
     pub source: DataSource,
+    /// A separate test record (same columns): every row of `source` then trains, every row
+    /// of this tests, and NARX fits simulate it from its own first measured outputs.
+    pub test_source: Option<DataSource>,
     /// Columns, ranges, split.
     pub spec: DatasetSpec,
     /// Layer sizes, inputs first.
@@ -173,12 +176,15 @@ pub enum RunOutcome {
     },
 }
 
-/// What `prepare` produces: the data set and network, the original series and the lagged one.
+/// What `prepare` produces: the data set and network, the original series and the lagged one
+/// (with a separate test record: the training record's, the test record's, and both lagged and
+/// stacked).
 struct Prepared {
     data: Dataset,
     layout: MlpLayout,
     table: Table,
     series: Table,
+    test_table: Option<Table>,
 }
 
 /// A finished optimisation: the weights to keep, the E_T history, the evaluations and, for a
@@ -330,6 +336,7 @@ impl TrainJob {
     pub fn paper(dataset: Builtin, method: Method, seed: u64) -> Self {
         Self {
             source: DataSource::Builtin(dataset),
+            test_source: None,
             spec: datasets::spec(),
             layers: vec![2, 20, 2],
             gain: 1.0,
@@ -364,17 +371,46 @@ impl TrainJob {
     /// As [`TrainJob::prepare`], keeping the original series and the lagged spec for NARX.
     fn prepare_series(&self) -> Result<Prepared, Error> {
         let layout = self.validate()?;
-        let table = self.source.load(&self.spec)?;
-        let (series, spec) = match &self.lags {
-            Some(l) => narx::lagged(&table, &self.spec, l)?,
-            None => (table.clone(), self.spec.clone()),
+        let Some(test_source) = &self.test_source else {
+            let table = self.source.load(&self.spec)?;
+            let (series, spec) = match &self.lags {
+                Some(l) => narx::lagged(&table, &self.spec, l)?,
+                None => (table.clone(), self.spec.clone()),
+            };
+            let data = Dataset::build(&series, &spec)?;
+            return Ok(Prepared {
+                data,
+                layout,
+                table,
+                series,
+                test_table: None,
+            });
         };
+        // Two records: each lagged on its own (no regressor reaches across), then stacked.
+        let plain = DatasetSpec {
+            split: crate::data::Split::Interleaved,
+            ..self.spec.clone()
+        };
+        let (table, test_table) = (self.source.load(&plain)?, test_source.load(&plain)?);
+        let (train, test, spec) = match &self.lags {
+            Some(l) => {
+                let (train, spec) = narx::lagged(&table, &plain, l)?;
+                (train, narx::lagged(&test_table, &plain, l)?.0, spec)
+            }
+            None => (table.clone(), test_table.clone(), plain),
+        };
+        let spec = DatasetSpec {
+            split: crate::data::Split::Column,
+            ..spec
+        };
+        let series = Table::stacked(&train, &test);
         let data = Dataset::build(&series, &spec)?;
         Ok(Prepared {
             data,
             layout,
             table,
             series,
+            test_table: Some(test_table),
         })
     }
 
@@ -429,7 +465,9 @@ impl TrainJob {
                 Some("--fit simulation needs --lags (a time series)")
             } else if self.method != Method::Pso {
                 Some("--fit simulation is for PSO: the gradient methods fit the one-step error")
-            } else if self.spec.split == crate::data::Split::Interleaved {
+            } else if self.test_source.is_none()
+                && self.spec.split == crate::data::Split::Interleaved
+            {
                 Some("--fit simulation needs contiguous training rows: --split halves or column")
             } else {
                 None
@@ -508,6 +546,7 @@ impl TrainJob {
             layout,
             table,
             series,
+            test_table,
         } = self.prepare_series()?;
         let start = Instant::now();
         let trained = match self.method {
@@ -515,7 +554,7 @@ impl TrainJob {
                 backend,
                 &layout,
                 &data.train,
-                self.simulation_objective(&data, &layout, &table, &series)?
+                self.simulation_objective(&data, &layout, &table, &series, test_table.is_some())?
                     .as_ref(),
                 progress,
             )? {
@@ -541,6 +580,7 @@ impl TrainJob {
             layout,
             table,
             series,
+            test_table,
         };
         Ok(RunOutcome::Finished(Box::new(
             self.result(backend, &prepared, trained, wall)?,
@@ -689,9 +729,17 @@ impl TrainJob {
             layout,
             table,
             series,
+            test_table,
         } = prepared;
-        let is_train = crate::data::dataset::split_rows(series, self.spec.split)?;
-        let score: Vec<bool> = is_train.iter().map(|t| !t).collect();
+        // A separate test record is simulated on its own, from its own first measured outputs,
+        // and scored whole; otherwise the record runs from its start and its test rows score.
+        let (table, score) = match test_table {
+            Some(test) => (test, vec![true; test.rows() - lags.start()]),
+            None => {
+                let is_train = crate::data::dataset::split_rows(series, self.spec.split)?;
+                (table, is_train.iter().map(|t| !t).collect())
+            }
+        };
         let arx = Arx::fit(
             &data.train.x,
             &data.train.y,
@@ -740,15 +788,21 @@ impl TrainJob {
         layout: &MlpLayout,
         table: &Table,
         series: &Table,
+        separate_test: bool,
     ) -> Result<Option<SimulationObjective>, Error> {
         let (Fit::Simulation { horizon }, Some(lags)) = (self.fit, self.lags) else {
             return Ok(None);
         };
-        // Rows of the lagged series are time steps from `lags.start()` of the original one.
+        // Rows of the lagged series are time steps from `lags.start()` of the original one;
+        // with a separate test record, the whole training record trains.
         let start = lags.start();
-        let lagged_train = crate::data::dataset::split_rows(series, self.spec.split)?;
         let mut train = vec![false; table.rows()];
-        train[start..start + lagged_train.len()].copy_from_slice(&lagged_train);
+        if separate_test {
+            train[start..].fill(true);
+        } else {
+            let lagged_train = crate::data::dataset::split_rows(series, self.spec.split)?;
+            train[start..start + lagged_train.len()].copy_from_slice(&lagged_train);
+        }
         let column = |name: &str| table.column(name).unwrap_or(&[]);
         let u: Vec<&[f64]> = self.spec.inputs.iter().map(|n| column(n)).collect();
         let y: Vec<&[f64]> = self.spec.outputs.iter().map(|n| column(n)).collect();
