@@ -365,3 +365,87 @@ fn a_separate_test_record_is_simulated_from_its_own_first_outputs() {
     let arx = s["narx"]["arx"]["free_run"][0]["rms"].as_f64().unwrap();
     assert!(arx < 1e-4, "ARX free-run RMS {arx}");
 }
+
+#[test]
+fn a_warm_started_simulation_fit_searches_around_the_start_model() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = |name: &str| dir.path().join(name).display().to_string();
+    train_known(
+        dir.path(),
+        &[
+            "--particles",
+            "20",
+            "--iterations",
+            "200",
+            "--out",
+            &out("start"),
+        ],
+    );
+    let start_model = out("start") + "/model.json";
+    let warm = train_known(
+        dir.path(),
+        &[
+            "--fit",
+            "simulation",
+            "--init-from",
+            &start_model,
+            "--init-range=-0.001:0.001",
+            "--v-max",
+            "0.001",
+            "--particles",
+            "8",
+            "--iterations",
+            "5",
+            "--out",
+            &out("warm"),
+        ],
+    );
+    assert_eq!(warm["config"]["fit"]["mode"], "simulation");
+    let weights = |path: &str| -> Vec<f64> {
+        let m: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+        m["weights"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|w| w.as_f64().unwrap())
+            .collect()
+    };
+    let (a, b) = (
+        weights(&start_model),
+        weights(&(out("warm") + "/model.json")),
+    );
+    let moved = a
+        .iter()
+        .zip(&b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max);
+    assert!(
+        moved <= 0.001 * 6.0 + 1e-6,
+        "at most the spread and 5 steps of v_max: {moved}"
+    );
+
+    // A model of another network is refused, naming the flag.
+    common::refused(
+        psonn()
+            .args([
+                "train", "--quiet", "--lags", "2,2", "--layers", "4,7,1", "--inputs", "u",
+            ])
+            .args([
+                "--outputs",
+                "y",
+                "--split",
+                "halves",
+                "--fit",
+                "simulation",
+                "--data",
+            ])
+            .arg(dir.path().join("system.csv"))
+            .args(["--init-from", &start_model, "--out", &out("other")]),
+        "--init-from:",
+    );
+    common::refused(
+        psonn().args(["train", "--quiet", "--init-from", &start_model]),
+        "--init-from: a warm start is for --fit simulation",
+    );
+}

@@ -122,6 +122,10 @@ pub struct TrainArgs {
     /// it (multiple shooting); without it, whole training segments.
     #[arg(long, value_name = "H")]
     horizon: Option<usize>,
+    /// With --fit simulation: start the swarm around this model.json's weights (a run on the
+    /// same columns and ranges, e.g. the one-step fit); --init-range is then the spread.
+    #[arg(long, value_name = "MODEL")]
+    init_from: Option<PathBuf>,
     /// NARX regressors for a recorded time series (rows in time order): NU,NY[,NK] uses
     /// u(t−NK … t−NK−NU+1) and y(t−1 … t−NY), NK = 1 by default; --layers' first size must be
     /// NU·inputs + NY·outputs.
@@ -283,6 +287,7 @@ impl TrainArgs {
             seed: self.common.seed_or(1),
             lags: self.lags.as_deref().map(Lags::parse).transpose()?,
             fit: Fit::parse(&self.fit, self.horizon)?,
+            init_from: self.init_from.clone(),
             control: RunControl {
                 checkpoint_dir: (self.checkpoint_every.is_some() || self.stop_after.is_some())
                     .then(|| self.out_dir()),

@@ -96,6 +96,8 @@ pub struct SimulationObjective {
     /// Normalised measured output series, one per output column.
     y: Vec<Vec<f32>>,
     windows: Vec<Window>,
+    /// A particle's position is its offset from these weights (a warm start); zeros otherwise.
+    origin: Vec<f32>,
 }
 
 impl SimulationObjective {
@@ -122,7 +124,23 @@ impl SimulationObjective {
             u: norm(u, inputs),
             y: norm(y, outputs),
             windows,
+            origin: vec![0.0; layout.params()],
         }
+    }
+
+    /// The same objective with particles as offsets from `origin` (a trained model's weights):
+    /// the swarm's initial range is then a spread around the model.
+    pub fn around(self, origin: Vec<f32>) -> Self {
+        Self { origin, ..self }
+    }
+
+    /// The network weights of a particle's `position`: origin + position.
+    pub fn weights_of(&self, position: &[f32]) -> Vec<f32> {
+        self.origin
+            .iter()
+            .zip(position)
+            .map(|(o, x)| o + x)
+            .collect()
     }
 
     /// Simulated steps per evaluation of one particle.
@@ -231,8 +249,12 @@ impl psonn_fallback::Objective for SimulationObjective {
 
     fn evaluate(&self, positions: &[f32], fitness: &mut [f32]) {
         let mut scratch = self.scratch();
+        let mut weights = vec![0.0; self.dims()];
         for (p, f) in positions.chunks_exact(self.dims()).zip(fitness) {
-            *f = self.error(p, &mut scratch);
+            for ((w, o), x) in weights.iter_mut().zip(&self.origin).zip(p) {
+                *w = o + x;
+            }
+            *f = self.error(&weights, &mut scratch);
         }
     }
 }

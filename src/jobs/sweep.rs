@@ -322,6 +322,7 @@ impl SweepPlan {
             seed: cell.seed,
             lags: None,
             fit: crate::identification::simulation::Fit::OneStep,
+            init_from: None,
             control: RunControl::default(),
         })
     }

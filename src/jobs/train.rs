@@ -142,6 +142,9 @@ pub struct TrainJob {
     pub lags: Option<Lags>,
     /// One-step or simulation error (NARX PSO runs).
     pub fit: Fit,
+    /// With a simulation fit: start the swarm around this model's weights (`model.json` of a
+    /// run on the same columns and ranges), `pso.init_range` being the spread.
+    pub init_from: Option<PathBuf>,
     /// Run control: checkpoints, resume, time slices (not part of the job's identity).
     pub control: RunControl,
 }
@@ -349,6 +352,7 @@ impl TrainJob {
             seed,
             lags: None,
             fit: Fit::OneStep,
+            init_from: None,
             control: RunControl::default(),
         }
     }
@@ -476,6 +480,11 @@ impl TrainJob {
                 return Err(ConfigError::new("fit", why).into());
             }
         }
+        if self.init_from.is_some() && self.fit == Fit::OneStep {
+            return Err(
+                ConfigError::new("init-from", "a warm start is for --fit simulation").into(),
+            );
+        }
         if c.checkpoint_every == Some(0) || c.stop_after == Some(0) {
             return Err(ConfigError::new(
                 "checkpoint-every",
@@ -530,6 +539,9 @@ impl TrainJob {
         if self.fit != Fit::OneStep {
             h.update(format!("{:?}", self.fit).as_bytes());
         }
+        if let Some(path) = &self.init_from {
+            h.update(path.display().to_string().as_bytes());
+        }
         h.update(bytemuck::cast_slice(&train.x));
         h.update(bytemuck::cast_slice(&train.y));
         h.finalize()
@@ -548,30 +560,34 @@ impl TrainJob {
             series,
             test_table,
         } = self.prepare_series()?;
+        let simulation =
+            self.simulation_objective(&data, &layout, &table, &series, test_table.is_some())?;
         let start = Instant::now();
         let trained = match self.method {
-            Method::Pso => match self.run_pso(
-                backend,
-                &layout,
-                &data.train,
-                self.simulation_objective(&data, &layout, &table, &series, test_table.is_some())?
-                    .as_ref(),
-                progress,
-            )? {
-                PsoOutcome::Finished(done) => done,
-                PsoOutcome::Stopped(iteration) => {
-                    let checkpoint = self
-                        .control
-                        .checkpoint_dir
-                        .clone()
-                        .unwrap_or_default()
-                        .join(crate::optim::checkpoint::FILE);
-                    return Ok(RunOutcome::Stopped {
-                        iteration,
-                        checkpoint,
-                    });
+            Method::Pso => {
+                match self.run_pso(backend, &layout, &data.train, simulation.as_ref(), progress)? {
+                    // A warm-started swarm's positions are offsets from the model it started from.
+                    PsoOutcome::Finished(done) => match &simulation {
+                        Some(sim) => Trained {
+                            weights: sim.weights_of(&done.weights),
+                            ..done
+                        },
+                        None => done,
+                    },
+                    PsoOutcome::Stopped(iteration) => {
+                        let checkpoint = self
+                            .control
+                            .checkpoint_dir
+                            .clone()
+                            .unwrap_or_default()
+                            .join(crate::optim::checkpoint::FILE);
+                        return Ok(RunOutcome::Stopped {
+                            iteration,
+                            checkpoint,
+                        });
+                    }
                 }
-            },
+            }
             Method::Bp | Method::Lm => self.run_descent(backend, &layout, &data.train, progress)?,
         };
         let wall = start.elapsed().as_secs_f64();
@@ -810,13 +826,43 @@ impl TrainJob {
         let inputs: Vec<Column> = (0..u.len())
             .map(|i| data.inputs[i * lags.inputs].clone())
             .collect();
-        Ok(Some(SimulationObjective::new(
+        let objective = SimulationObjective::new(
             layout,
             lags,
             (&u, &inputs),
             (&y, &data.outputs),
             simulation::windows(&train, start, horizon),
-        )))
+        );
+        let Some(path) = &self.init_from else {
+            return Ok(Some(objective));
+        };
+        let (model, _) = Model::load(path)?;
+        // Ranges read back from JSON may differ in the last digit: the same to 1e-12.
+        let same = |a: &[Column], b: &[Column]| {
+            let close = |x: f64, y: f64| (x - y).abs() <= 1e-12 * x.abs().max(y.abs()).max(1.0);
+            a.len() == b.len()
+                && a.iter().zip(b).all(|(a, b)| {
+                    a.name == b.name
+                        && close(a.range.min, b.range.min)
+                        && close(a.range.max, b.range.max)
+                })
+        };
+        if model.layers != self.layers
+            || !same(&model.inputs, &data.inputs)
+            || !same(&model.outputs, &data.outputs)
+        {
+            return Err(ConfigError::new(
+                "init-from",
+                format!(
+                    "{} is a model of other layers, columns or ranges than this job's (layers {:?} against {:?}); train the start model on the same data and ranges",
+                    path.display(),
+                    model.layers,
+                    self.layers
+                ),
+            )
+            .into());
+        }
+        Ok(Some(objective.around(model.weights)))
     }
 
     /// Iterations per backend call: often enough for a live progress bar and the target check.

@@ -72,6 +72,7 @@ fn owned_by_kind(kind: &str) -> &'static [(&'static str, &'static str)] {
             ("data", "files on the server are not readable through the service; send the CSV text as data_csv"),
             ("data_name", "the service names inline data data.csv"),
             ("test_data", "files on the server are not readable through the service; send one CSV with a split column"),
+            ("init_from", "files on the server are not readable through the service"),
             ("resume", "the service resumes its own jobs after a restart"),
             ("stop_after", "the service runs jobs to the end (cancel with DELETE)"),
         ],
