@@ -242,19 +242,112 @@ fn forward(layout: &MlpLayout, weights: &[f32], s: &mut Scratch) {
     s.out.copy_from_slice(&s.acts[last]);
 }
 
+/// Particles simulated side by side: each lane is one particle, with the arithmetic of
+/// [`SimulationObjective::error`] step for step, so a lane's result has its bits.
+const LANES: usize = 16;
+type Lanes = [f32; LANES];
+
+impl SimulationObjective {
+    /// [`SimulationObjective::error`] of up to [`LANES`] particles at once; `weights[p][l]` is
+    /// parameter p of lane l.
+    fn error_lanes(&self, weights: &[Lanes]) -> [f64; LANES] {
+        let (layout, lags) = (&self.layout, self.lags);
+        let n_out = self.y.len();
+        let last = layout.layers.len() - 1;
+        let mut acts: Vec<Vec<Lanes>> = layout
+            .layers
+            .iter()
+            .map(|&n| vec![[0.0; LANES]; n])
+            .collect();
+        let mut sim: Vec<Vec<Lanes>> = vec![Vec::new(); n_out];
+        let mut total = [0.0f64; LANES];
+        for w in &self.windows {
+            sim.iter_mut().for_each(Vec::clear);
+            for t in w.start..w.start + w.len {
+                let mut r = 0;
+                for series in &self.u {
+                    for j in 0..lags.inputs {
+                        acts[0][r] = [series[t - lags.delay - j]; LANES];
+                        r += 1;
+                    }
+                }
+                for k in 0..n_out {
+                    for lag in 1..=lags.outputs {
+                        let back = t - lag;
+                        acts[0][r] = if back >= w.start {
+                            sim[k][back - w.start]
+                        } else {
+                            [self.y[k][back]; LANES]
+                        };
+                        r += 1;
+                    }
+                }
+                for l in 0..last {
+                    let (n_in, n_next) = (layout.layers[l], layout.layers[l + 1]);
+                    let off = layout.layer_offset(l);
+                    let sigmoid_layer = l + 1 < last || layout.output == OutputActivation::Sigmoid;
+                    let (before, after) = acts.split_at_mut(l + 1);
+                    for (j, o) in after[0].iter_mut().enumerate().take(n_next) {
+                        let row = &weights[off + j * (n_in + 1)..off + (j + 1) * (n_in + 1)];
+                        let mut net = [0.0f32; LANES];
+                        for (wi, a) in row[..n_in].iter().zip(&before[l]) {
+                            for q in 0..LANES {
+                                net[q] += wi[q] * a[q];
+                            }
+                        }
+                        for q in 0..LANES {
+                            net[q] -= row[n_in][q];
+                            o[q] = if sigmoid_layer {
+                                sigmoid::<false>(layout.gain, net[q])
+                            } else {
+                                net[q]
+                            };
+                        }
+                    }
+                }
+                for k in 0..n_out {
+                    let d = acts[last][k];
+                    let mut held = [0.0f32; LANES];
+                    for q in 0..LANES {
+                        held[q] = if d[q].is_nan() {
+                            BAND.1
+                        } else {
+                            d[q].clamp(BAND.0, BAND.1)
+                        };
+                        let e = (held[q] - self.y[k][t]) as f64;
+                        total[q] += e * e;
+                    }
+                    sim[k].push(held);
+                }
+            }
+        }
+        total
+    }
+}
+
 impl psonn_fallback::Objective for SimulationObjective {
     fn dims(&self) -> usize {
         self.layout.params()
     }
 
     fn evaluate(&self, positions: &[f32], fitness: &mut [f32]) {
-        let mut scratch = self.scratch();
-        let mut weights = vec![0.0; self.dims()];
-        for (p, f) in positions.chunks_exact(self.dims()).zip(fitness) {
-            for ((w, o), x) in weights.iter_mut().zip(&self.origin).zip(p) {
-                *w = o + x;
+        let dims = self.dims();
+        let mut weights = vec![[0.0f32; LANES]; dims];
+        for (group, out) in positions
+            .chunks(dims * LANES)
+            .zip(fitness.chunks_mut(LANES))
+        {
+            // Lanes past the last particle repeat the first one; their results are dropped.
+            for (p, w) in weights.iter_mut().enumerate() {
+                for (q, lane) in w.iter_mut().enumerate() {
+                    let particle = if q * dims < group.len() { q } else { 0 };
+                    *lane = self.origin[p] + group[particle * dims + p];
+                }
             }
-            *f = self.error(&weights, &mut scratch);
+            let total = self.error_lanes(&weights);
+            for (f, t) in out.iter_mut().zip(total) {
+                *f = (0.5 * t) as f32;
+            }
         }
     }
 }
@@ -313,6 +406,23 @@ mod tests {
             .map(|i| weights_scale * (((i * 7 % 5) as f32) - 2.0))
             .collect();
         (sim, w)
+    }
+
+    #[test]
+    fn particles_side_by_side_give_each_particle_its_own_bits() {
+        use psonn_fallback::Objective as _;
+        let (sim, _) = objective(0.0);
+        let dims = sim.dims();
+        // 19 particles: one full group of lanes and a partial one.
+        let positions: Vec<f32> = (0..19 * dims)
+            .map(|i| ((i * 7919 % 1013) as f32 / 1013.0 - 0.5) * 3.0)
+            .collect();
+        let mut fitness = vec![0.0; 19];
+        sim.evaluate(&positions, &mut fitness);
+        let mut scratch = sim.scratch();
+        for (p, f) in positions.chunks_exact(dims).zip(&fitness) {
+            assert_eq!(sim.error(p, &mut scratch).to_bits(), f.to_bits());
+        }
     }
 
     #[test]
