@@ -271,13 +271,13 @@ impl SimulationObjective {
                         r += 1;
                     }
                 }
-                for k in 0..n_out {
+                for (simulated, measured) in sim.iter().zip(&self.y) {
                     for lag in 1..=lags.outputs {
                         let back = t - lag;
                         acts[0][r] = if back >= w.start {
-                            sim[k][back - w.start]
+                            simulated[back - w.start]
                         } else {
-                            [self.y[k][back]; LANES]
+                            [measured[back]; LANES]
                         };
                         r += 1;
                     }
