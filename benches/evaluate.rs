@@ -1,6 +1,8 @@
 //! Backend speed: swarm evaluation (`evaluate/<backend>/<particles>x<samples>`, throughput in
 //! forward passes) and the paper's full PSO-NN run (`pso_paper/<backend>/45x5000x60`), each in
-//! the exact numerics (`<backend>` = cpu, gpu, lavapipe) and the fast ones (`cpu-fast`, …).
+//! the exact numerics (`<backend>` = cpu, gpu, lavapipe) and the fast ones (`cpu-fast`, …); and
+//! the NARX simulation error (`simulation/cpu/10000x1000`: a 6-10-1 net, one window of 1,000
+//! steps, throughput in particle·steps; host-only, so the CPU backend).
 //!
 //! `cargo bench --bench evaluate`; fixed-seed data, 2-20-2 network.
 
@@ -109,5 +111,50 @@ fn pso_paper(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, evaluate, pso_paper);
+fn simulation(c: &mut Criterion) {
+    use psonn::data::{normalise::Range, Column};
+    use psonn::identification::narx::Lags;
+    use psonn::identification::simulation::{windows, SimulationObjective};
+    let mut rng = StdRng::seed_from_u64(3);
+    let n = 1003;
+    let u: Vec<f64> = (0..n).map(|_| rng.random::<f64>()).collect();
+    let mut y = vec![0.5; n];
+    for t in 1..n {
+        y[t] = 0.7 * y[t - 1] + 0.3 * u[t - 1] * u[t - 1];
+    }
+    let column = |name: &str| Column {
+        name: name.into(),
+        range: Range { min: 0.0, max: 1.0 },
+    };
+    let layout = net::layout(&[6, 10, 1], 1.0, OutputActivation::Linear).expect("6-10-1");
+    let lags = Lags::parse("3,3").expect("lags");
+    let train = vec![true; n];
+    let objective = SimulationObjective::new(
+        &layout,
+        lags,
+        (&[&u], &[column("u")]),
+        (&[&y], &[column("y")]),
+        windows(&train, lags.start(), None),
+    );
+    let particles = 10_000;
+    let positions: Vec<f32> = (0..particles * layout.params())
+        .map(|_| rng.random_range(-1.0..1.0))
+        .collect();
+    let backend = CpuBackend::new(0).expect("CPU backend");
+    let mut group = c.benchmark_group("simulation");
+    group.sample_size(10);
+    group.throughput(Throughput::Elements((particles * objective.steps()) as u64));
+    group.bench_function(BenchmarkId::new("cpu", "10000x1000"), |b| {
+        b.iter(|| {
+            let host = Objective::Host {
+                name: "the simulation error",
+                objective: &objective,
+            };
+            backend.evaluate(&host, &positions).expect("evaluate")
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, evaluate, pso_paper, simulation);
 criterion_main!(benches);

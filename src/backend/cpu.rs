@@ -160,10 +160,12 @@ impl Backend for CpuBackend {
                     .zip(fitness.par_chunks_mut(16))
                     .for_each(|(x, out)| psonn_fallback::scara_pid::w_chunk(problem, x, out));
             }),
+            // Chunks of 16 particles too: a host objective may evaluate several side by side
+            // (the simulation error does).
             Objective::Host { objective, .. } => self.pool.install(|| {
                 positions
-                    .par_chunks(dims)
-                    .zip(fitness.par_chunks_mut(1))
+                    .par_chunks(dims * 16)
+                    .zip(fitness.par_chunks_mut(16))
                     .for_each(|(x, out)| objective.evaluate(x, out));
             }),
         }
