@@ -318,6 +318,62 @@ pub struct TrainResult {
     pub convergence: Vec<f64>,
     /// The summary.
     pub summary: Summary,
+    /// A NARX run's test rows in simulation, for its picture.
+    pub free_run: Option<FreeRunTrace>,
+}
+
+/// A NARX run's scored test rows: measured outputs and the free runs of the network and of ARX
+/// (physical units), one row per time step.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FreeRunTrace {
+    /// Output columns.
+    pub outputs: Vec<String>,
+    /// Time steps (rows of the record).
+    pub steps: Vec<usize>,
+    /// Measured, per step and output.
+    pub measured: Vec<Vec<f64>>,
+    /// The network's free run.
+    pub network: Vec<Vec<f64>>,
+    /// ARX's free run.
+    pub arx: Vec<Vec<f64>>,
+}
+
+impl FreeRunTrace {
+    /// `free-run-<output>.svg` and `.png`: measured against both simulations.
+    fn write(&self, dir: &Path) -> Result<(), Error> {
+        use crate::report::plot::{self, Chart, Series};
+        for (k, name) in self.outputs.iter().enumerate() {
+            let line = |label: &str, rows: &[Vec<f64>]| Series {
+                name: label.into(),
+                points: self
+                    .steps
+                    .iter()
+                    .zip(rows)
+                    .map(|(&t, r)| (t as f64, r[k]))
+                    .collect(),
+            };
+            let series = [
+                line("measured", &self.measured),
+                line("network, free run", &self.network),
+                line("ARX, free run", &self.arx),
+            ];
+            let safe: String = name
+                .chars()
+                .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
+                .collect();
+            plot::write(
+                &dir.join(format!("free-run-{safe}")),
+                &Chart {
+                    title: &format!("test record in simulation: {name}"),
+                    x_label: "time step",
+                    y_label: name,
+                    series: &series,
+                    log_y: false,
+                },
+            )?;
+        }
+        Ok(())
+    }
 }
 
 impl TrainResult {
@@ -330,6 +386,9 @@ impl TrainResult {
             csv.push_str(&format!("{i},{e}\n"));
         }
         write_atomic(&dir.join("convergence.csv"), csv.as_bytes())?;
+        if let Some(trace) = &self.free_run {
+            trace.write(dir)?;
+        }
         write_atomic(&dir.join("summary.json"), json(&self.summary)?.as_bytes())
     }
 }
@@ -720,9 +779,12 @@ impl TrainJob {
                 fit: self.fit,
             },
         };
-        let narx = match &self.lags {
-            Some(lags) => Some(self.narx_report(prepared, lags, &weights)?),
-            None => None,
+        let (narx, free_run) = match &self.lags {
+            Some(lags) => {
+                let (report, trace) = self.narx_report(prepared, lags, &weights)?;
+                (Some(report), Some(trace))
+            }
+            None => (None, None),
         };
         let summary = Summary { narx, ..summary };
         let model = self.model(data, weights);
@@ -730,6 +792,7 @@ impl TrainJob {
             model,
             convergence,
             summary,
+            free_run,
         })
     }
 
@@ -739,7 +802,7 @@ impl TrainJob {
         prepared: &Prepared,
         lags: &Lags,
         weights: &[f32],
-    ) -> Result<NarxReport, Error> {
+    ) -> Result<(NarxReport, FreeRunTrace), Error> {
         let Prepared {
             data,
             layout,
@@ -770,12 +833,32 @@ impl TrainJob {
             inputs: &data.inputs,
             outputs: &data.outputs,
         };
-        let eval = |m: &dyn narx::Predictor| narx::evaluate(m, &series, &score);
-        Ok(NarxReport {
-            lags: *lags,
-            network: eval(&net),
-            arx: eval(&arx),
-        })
+        let (net_one, net_free) = narx::predictions(&net, &series);
+        let (arx_one, arx_free) = narx::predictions(&arx, &series);
+        let start = lags.start();
+        let rows: Vec<usize> = (0..score.len()).filter(|&r| score[r]).collect();
+        let measured_at = |t: usize| -> Vec<f64> {
+            self.spec
+                .outputs
+                .iter()
+                .map(|n| table.column(n).map_or(f64::NAN, |c| c[t]))
+                .collect()
+        };
+        let trace = FreeRunTrace {
+            outputs: self.spec.outputs.clone(),
+            steps: rows.iter().map(|&r| r + start).collect(),
+            measured: rows.iter().map(|&r| measured_at(r + start)).collect(),
+            network: rows.iter().map(|&r| net_free[r].clone()).collect(),
+            arx: rows.iter().map(|&r| arx_free[r].clone()).collect(),
+        };
+        Ok((
+            NarxReport {
+                lags: *lags,
+                network: narx::score(&series, &net_one, &net_free, &score),
+                arx: narx::score(&series, &arx_one, &arx_free, &score),
+            },
+            trace,
+        ))
     }
 
     /// `model.json` of trained `weights`.
