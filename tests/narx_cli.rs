@@ -120,33 +120,40 @@ fn narx_layers_must_match_the_regressors() {
     );
 }
 
-/// `psonn train` on the known system with `args`; the summary.
-fn train_known(dir: &std::path::Path, args: &[&str]) -> serde_json::Value {
+/// `psonn train` of a 4-6-1 NARX net (lags 2,2) on the known system in `dir` (written on first
+/// use), first half training.
+fn known_command(dir: &std::path::Path) -> assert_cmd::Command {
     let data = dir.join("system.csv");
     if !data.exists() {
         std::fs::write(&data, known_system(300)).unwrap();
     }
-    let o = psonn()
-        .args([
-            "train",
-            "--backend",
-            "cpu",
-            "--json",
-            "--lags",
-            "2,2",
-            "--layers",
-            "4,6,1",
-        ])
-        .args([
-            "--inputs",
-            "u",
-            "--outputs",
-            "y",
-            "--split",
-            "halves",
-            "--data",
-        ])
-        .arg(&data)
+    let mut cmd = psonn();
+    cmd.args([
+        "train",
+        "--backend",
+        "cpu",
+        "--lags",
+        "2,2",
+        "--layers",
+        "4,6,1",
+    ])
+    .args([
+        "--inputs",
+        "u",
+        "--outputs",
+        "y",
+        "--split",
+        "halves",
+        "--data",
+    ])
+    .arg(&data);
+    cmd
+}
+
+/// [`known_command`] with `args`: the summary.
+fn train_known(dir: &std::path::Path, args: &[&str]) -> serde_json::Value {
+    let o = known_command(dir)
+        .arg("--json")
         .args(args)
         .output()
         .unwrap();
@@ -220,27 +227,8 @@ fn a_simulation_fit_resumes_to_the_uninterrupted_result() {
         dir.path(),
         &[&flags[..], &["--out", &out("whole")]].concat(),
     );
-    let o = psonn()
-        .args([
-            "train",
-            "--backend",
-            "cpu",
-            "--quiet",
-            "--lags",
-            "2,2",
-            "--layers",
-            "4,6,1",
-        ])
-        .args([
-            "--inputs",
-            "u",
-            "--outputs",
-            "y",
-            "--split",
-            "halves",
-            "--data",
-        ])
-        .arg(dir.path().join("system.csv"))
+    let o = known_command(dir.path())
+        .arg("--quiet")
         .args(flags)
         .args(["--stop-after", "30", "--out", &out("sliced")])
         .output()
