@@ -104,6 +104,9 @@ impl Default for BpConfig {
     }
 }
 
+/// The default learning rate η (mean-error scale).
+pub const DEFAULT_LEARNING_RATE: f64 = 0.3;
+
 impl BpConfig {
     /// The defaults with `epochs` epochs.
     pub fn with_epochs(epochs: u32) -> Self {
@@ -112,24 +115,10 @@ impl BpConfig {
             ..Default::default()
         }
     }
-}
 
-/// The default learning rate η (mean-error scale).
-pub const DEFAULT_LEARNING_RATE: f64 = 0.3;
-
-impl BpConfig {
     /// Checks every value.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        if self.epochs == 0 || self.epochs > crate::optim::pso::MAX_ITERATIONS {
-            return Err(ConfigError::new(
-                "iterations",
-                format!(
-                    "epochs must be 1 to {}, got {}",
-                    crate::optim::pso::MAX_ITERATIONS,
-                    self.epochs
-                ),
-            ));
-        }
+        check_epochs(self.epochs)?;
         if !(self.learning_rate.is_finite()
             && self.learning_rate > 0.0
             && self.learning_rate <= 1000.0)
@@ -147,6 +136,18 @@ impl BpConfig {
         }
         check_target(self.target_error)
     }
+}
+
+/// A gradient method's epoch limit is 1 to the swarm's iteration limit (`--iterations`).
+pub fn check_epochs(epochs: u32) -> Result<(), ConfigError> {
+    let most = crate::optim::pso::MAX_ITERATIONS;
+    if epochs == 0 || epochs > most {
+        return Err(ConfigError::new(
+            "iterations",
+            format!("epochs must be 1 to {most}, got {epochs}"),
+        ));
+    }
+    Ok(())
 }
 
 /// A target error is finite and ≥ 0.

@@ -10,7 +10,7 @@ use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
 use super::backprop::Net;
-use super::bp::check_target;
+use super::bp::{check_epochs, check_target};
 use super::descent::{Descent, Epoch, Halt};
 use crate::data::Samples;
 use crate::error::ConfigError;
@@ -51,6 +51,9 @@ impl Default for LmConfig {
     }
 }
 
+/// The most parameters LM takes: JᵀJ is params² in f64 and is factorised every step.
+pub const MAX_PARAMS: usize = 4096;
+
 impl LmConfig {
     /// The defaults with `epochs` epochs.
     pub fn with_epochs(epochs: u32) -> Self {
@@ -59,24 +62,10 @@ impl LmConfig {
             ..Default::default()
         }
     }
-}
 
-/// The most parameters LM takes: JᵀJ is params² in f64 and is factorised every step.
-pub const MAX_PARAMS: usize = 4096;
-
-impl LmConfig {
     /// Checks every value; `params` is the network's size.
     pub fn validate(&self, params: usize) -> Result<(), ConfigError> {
-        if self.epochs == 0 || self.epochs > crate::optim::pso::MAX_ITERATIONS {
-            return Err(ConfigError::new(
-                "iterations",
-                format!(
-                    "epochs must be 1 to {}, got {}",
-                    crate::optim::pso::MAX_ITERATIONS,
-                    self.epochs
-                ),
-            ));
-        }
+        check_epochs(self.epochs)?;
         if params > MAX_PARAMS {
             return Err(ConfigError::new(
                 "layers",
