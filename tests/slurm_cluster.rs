@@ -101,8 +101,9 @@ impl Cluster {
             std::fs::create_dir(dir.join(sub)).unwrap();
         }
         let d = |name: &str| dir.join(name).display().to_string();
+        // Addresses given, so the cluster needs no name resolution of this host.
         let conf = format!(
-            "ClusterName=psonntest\nSlurmctldHost={host}\nSlurmctldPort={}\nSlurmdPort={}\n\
+            "ClusterName=psonntest\nSlurmctldHost={host}(127.0.0.1)\nSlurmctldPort={}\nSlurmdPort={}\n\
              SlurmUser=root\nSlurmdUser=root\nAuthType=auth/munge\nAuthInfo=socket={}\n\
              CredType=cred/munge\nStateSaveLocation={}\nSlurmdSpoolDir={}\n\
              SlurmctldPidFile={}\nSlurmdPidFile={}\nSlurmctldLogFile={}\nSlurmdLogFile={}\n\
@@ -110,7 +111,7 @@ impl Cluster {
              SelectTypeParameters=CR_CPU\nSchedulerType=sched/backfill\nReturnToService=2\n\
              MpiDefault=none\nJobAcctGatherType=jobacct_gather/none\n\
              AccountingStorageType=accounting_storage/none\n\
-             NodeName={host} CPUs=2 State=UNKNOWN\n\
+             NodeName={host} NodeAddr=127.0.0.1 CPUs=2 State=UNKNOWN\n\
              PartitionName=test Nodes={host} Default=YES MaxTime=INFINITE State=UP\n",
             free_port(),
             free_port(),
