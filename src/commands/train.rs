@@ -10,7 +10,9 @@ use psonn::identification::narx::Lags;
 use psonn::identification::simulation::Fit;
 use psonn::jobs::train::{DataSource, Method, RunControl, RunOutcome, TrainJob, TrainResult};
 use psonn::optim::pso::{parse_interval, velocity_rule};
-use psonn::optim::{BpConfig, BpMode, BpStep, LmConfig, PsoConfig, TopologyConfig};
+use psonn::optim::{
+    BpConfig, BpMode, BpStep, LmConfig, Observer, Progress, PsoConfig, TopologyConfig,
+};
 use psonn::plants::hydraulic::datasets::{self, Builtin};
 use psonn::{net, ConfigError, Error};
 
@@ -324,6 +326,23 @@ pub fn check(args: &TrainArgs) -> Result<(TrainJob, Workload), Error> {
     Ok((job, workload))
 }
 
+/// A training's progress on the session's bar, and its notices as lines.
+struct TrainProgress<'a> {
+    reporter: &'a dyn super::session::Reporter,
+    total: u32,
+}
+
+impl Observer for TrainProgress<'_> {
+    fn progress(&mut self, p: Progress) {
+        self.reporter
+            .progress(p.iteration, self.total.max(p.total), p.best);
+    }
+
+    fn notice(&mut self, line: &str) {
+        self.reporter.note(line);
+    }
+}
+
 /// Trains in `session`: its backend, its folder (for results and checkpoints), its stop.
 pub fn execute(args: &TrainArgs, session: &Session) -> Result<Trained, Error> {
     let mut job = args.job()?;
@@ -331,17 +350,15 @@ pub fn execute(args: &TrainArgs, session: &Session) -> Result<Trained, Error> {
     if job.control.checkpoint_dir.is_some() {
         job.control.checkpoint_dir = Some(session.out.clone());
     }
-    let total = job.iterations();
-    let outcome = job.run_controlled(session.backend, &mut |p| {
-        session
-            .reporter
-            .progress(p.iteration, total.max(p.total), p.best)
-    })?;
+    let outcome = job.run_controlled(
+        session.backend,
+        &mut TrainProgress {
+            reporter: session.reporter,
+            total: job.iterations(),
+        },
+    )?;
     match outcome {
         RunOutcome::Finished(r) => {
-            if let Some(notice) = &r.summary.notice {
-                session.reporter.note(notice);
-            }
             if let Some(halt) = &r.summary.halt {
                 session
                     .reporter

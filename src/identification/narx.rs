@@ -352,12 +352,6 @@ pub fn score(s: &Series, one: &[Vec<f64>], free: &[Vec<f64>], score: &[bool]) ->
     }
 }
 
-/// Predictions and their fits on the scored rows.
-pub fn evaluate(model: &dyn Predictor, s: &Series, scored: &[bool]) -> Evaluation {
-    let (one, free) = predictions(model, s);
-    score(s, &one, &free, scored)
-}
-
 /// The NARX part of `summary.json`.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct NarxReport {
@@ -372,6 +366,12 @@ pub struct NarxReport {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Predictions and their fits on the scored rows.
+    fn evaluate(model: &dyn Predictor, s: &Series, scored: &[bool]) -> Evaluation {
+        let (one, free) = predictions(model, s);
+        score(s, &one, &free, scored)
+    }
     use crate::data::{Range, Split};
 
     fn series(n: usize) -> Table {

@@ -147,109 +147,16 @@ impl SimulationObjective {
     pub fn steps(&self) -> usize {
         self.windows.iter().map(|w| w.len).sum()
     }
-
-    /// The windows simulated.
-    pub fn windows(&self) -> &[Window] {
-        &self.windows
-    }
-
-    /// ½ Σ squared simulation error of one particle's `weights`.
-    pub fn error(&self, weights: &[f32], scratch: &mut Scratch) -> f32 {
-        let (n_out, lags) = (self.y.len(), self.lags);
-        let mut total = 0.0f64;
-        for w in &self.windows {
-            // The simulated outputs of this window; before it, the measured ones.
-            for k in 0..n_out {
-                scratch.sim[k].clear();
-            }
-            for t in w.start..w.start + w.len {
-                scratch.phi.clear();
-                for series in &self.u {
-                    for j in 0..lags.inputs {
-                        scratch.phi.push(series[t - lags.delay - j]);
-                    }
-                }
-                for k in 0..n_out {
-                    for lag in 1..=lags.outputs {
-                        let back = t - lag;
-                        scratch.phi.push(if back >= w.start {
-                            scratch.sim[k][back - w.start]
-                        } else {
-                            self.y[k][back]
-                        });
-                    }
-                }
-                forward(&self.layout, weights, scratch);
-                for k in 0..n_out {
-                    let d = scratch.out[k];
-                    let held = if d.is_nan() {
-                        BAND.1
-                    } else {
-                        d.clamp(BAND.0, BAND.1)
-                    };
-                    let e = (held - self.y[k][t]) as f64;
-                    total += e * e;
-                    scratch.sim[k].push(held);
-                }
-            }
-        }
-        (0.5 * total) as f32
-    }
-
-    /// Working memory for [`SimulationObjective::error`].
-    pub fn scratch(&self) -> Scratch {
-        Scratch {
-            phi: Vec::with_capacity(self.layout.inputs()),
-            acts: self.layout.layers.iter().map(|&n| vec![0.0; n]).collect(),
-            out: vec![0.0; self.layout.outputs()],
-            sim: vec![Vec::new(); self.y.len()],
-        }
-    }
 }
 
-/// Working memory of one evaluation.
-pub struct Scratch {
-    phi: Vec<f32>,
-    acts: Vec<Vec<f32>>,
-    out: Vec<f32>,
-    sim: Vec<Vec<f32>>,
-}
-
-/// One forward pass of `scratch.phi` in f32 (eq. 3 hidden, eq. 4 or sigmoid output, exact
-/// arithmetic: no fused products).
-fn forward(layout: &MlpLayout, weights: &[f32], s: &mut Scratch) {
-    let last = layout.layers.len() - 1;
-    s.acts[0].copy_from_slice(&s.phi);
-    for l in 0..last {
-        let (n_in, n_out) = (layout.layers[l], layout.layers[l + 1]);
-        let off = layout.layer_offset(l);
-        let sigmoid_layer = l + 1 < last || layout.output == OutputActivation::Sigmoid;
-        let (before, after) = s.acts.split_at_mut(l + 1);
-        for (j, o) in after[0].iter_mut().enumerate().take(n_out) {
-            let row = &weights[off + j * (n_in + 1)..off + (j + 1) * (n_in + 1)];
-            let mut net = 0.0f32;
-            for (w, a) in row[..n_in].iter().zip(&before[l]) {
-                net += w * a;
-            }
-            net -= row[n_in];
-            *o = if sigmoid_layer {
-                sigmoid::<false>(layout.gain, net)
-            } else {
-                net
-            };
-        }
-    }
-    s.out.copy_from_slice(&s.acts[last]);
-}
-
-/// Particles simulated side by side: each lane is one particle, with the arithmetic of
-/// [`SimulationObjective::error`] step for step, so a lane's result has its bits.
+/// Particles simulated side by side: each lane is one particle, with the scalar reference's
+/// arithmetic step for step (the tests' `error`), so a lane's result has its bits.
 const LANES: usize = 16;
 type Lanes = [f32; LANES];
 
 impl SimulationObjective {
-    /// [`SimulationObjective::error`] of up to [`LANES`] particles at once; `weights[p][l]` is
-    /// parameter p of lane l.
+    /// ½ Σ squared simulation error of up to [`LANES`] particles at once (before the ½);
+    /// `weights[p][l]` is parameter p of lane l.
     fn error_lanes(&self, weights: &[Lanes]) -> [f64; LANES] {
         let (layout, lags) = (&self.layout, self.lags);
         let n_out = self.y.len();
@@ -357,6 +264,98 @@ mod tests {
     use super::*;
     use crate::data::normalise::Range;
 
+    /// The scalar reference: one particle at a time, the arithmetic every lane of
+    /// [`SimulationObjective::error_lanes`] repeats.
+    impl SimulationObjective {
+        /// ½ Σ squared simulation error of one particle's `weights`.
+        pub fn error(&self, weights: &[f32], scratch: &mut Scratch) -> f32 {
+            let (n_out, lags) = (self.y.len(), self.lags);
+            let mut total = 0.0f64;
+            for w in &self.windows {
+                // The simulated outputs of this window; before it, the measured ones.
+                for k in 0..n_out {
+                    scratch.sim[k].clear();
+                }
+                for t in w.start..w.start + w.len {
+                    scratch.phi.clear();
+                    for series in &self.u {
+                        for j in 0..lags.inputs {
+                            scratch.phi.push(series[t - lags.delay - j]);
+                        }
+                    }
+                    for k in 0..n_out {
+                        for lag in 1..=lags.outputs {
+                            let back = t - lag;
+                            scratch.phi.push(if back >= w.start {
+                                scratch.sim[k][back - w.start]
+                            } else {
+                                self.y[k][back]
+                            });
+                        }
+                    }
+                    forward(&self.layout, weights, scratch);
+                    for k in 0..n_out {
+                        let d = scratch.out[k];
+                        let held = if d.is_nan() {
+                            BAND.1
+                        } else {
+                            d.clamp(BAND.0, BAND.1)
+                        };
+                        let e = (held - self.y[k][t]) as f64;
+                        total += e * e;
+                        scratch.sim[k].push(held);
+                    }
+                }
+            }
+            (0.5 * total) as f32
+        }
+
+        /// Working memory for [`SimulationObjective::error`].
+        pub fn scratch(&self) -> Scratch {
+            Scratch {
+                phi: Vec::with_capacity(self.layout.inputs()),
+                acts: self.layout.layers.iter().map(|&n| vec![0.0; n]).collect(),
+                out: vec![0.0; self.layout.outputs()],
+                sim: vec![Vec::new(); self.y.len()],
+            }
+        }
+    }
+
+    /// Working memory of one evaluation.
+    pub struct Scratch {
+        phi: Vec<f32>,
+        acts: Vec<Vec<f32>>,
+        out: Vec<f32>,
+        sim: Vec<Vec<f32>>,
+    }
+
+    /// One forward pass of `scratch.phi` in f32 (eq. 3 hidden, eq. 4 or sigmoid output, exact
+    /// arithmetic: no fused products).
+    fn forward(layout: &MlpLayout, weights: &[f32], s: &mut Scratch) {
+        let last = layout.layers.len() - 1;
+        s.acts[0].copy_from_slice(&s.phi);
+        for l in 0..last {
+            let (n_in, n_out) = (layout.layers[l], layout.layers[l + 1]);
+            let off = layout.layer_offset(l);
+            let sigmoid_layer = l + 1 < last || layout.output == OutputActivation::Sigmoid;
+            let (before, after) = s.acts.split_at_mut(l + 1);
+            for (j, o) in after[0].iter_mut().enumerate().take(n_out) {
+                let row = &weights[off + j * (n_in + 1)..off + (j + 1) * (n_in + 1)];
+                let mut net = 0.0f32;
+                for (w, a) in row[..n_in].iter().zip(&before[l]) {
+                    net += w * a;
+                }
+                net -= row[n_in];
+                *o = if sigmoid_layer {
+                    sigmoid::<false>(layout.gain, net)
+                } else {
+                    net
+                };
+            }
+        }
+        s.out.copy_from_slice(&s.acts[last]);
+    }
+
     #[test]
     fn windows_stay_inside_training_segments_and_are_cut_at_the_horizon() {
         let train = [
@@ -437,7 +436,7 @@ mod tests {
         let (sim, w) = objective(0.0);
         // Zero weights: every simulated output is 0, so the error is ½ Σ y² over the windows.
         let expected: f64 = sim
-            .windows()
+            .windows
             .iter()
             .flat_map(|w| w.start..w.start + w.len)
             .map(|t| (sim.y[0][t] as f64).powi(2))

@@ -119,11 +119,7 @@ pub struct Cell {
 impl Cell {
     /// A file-name-safe, unique id.
     pub fn id(&self) -> String {
-        let name: String = self
-            .dataset
-            .chars()
-            .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
-            .collect();
+        let name = crate::report::output::file_safe(&self.dataset);
         format!("{name}-p{}-h{}-s{}", self.particles, self.hidden, self.seed)
     }
 }

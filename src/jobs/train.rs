@@ -16,7 +16,7 @@ use crate::identification::simulation::{self, Fit, SimulationObjective};
 use crate::net::{self, MlpLayout, Numerics, OutputActivation};
 use crate::optim::bp::Bp;
 use crate::optim::checkpoint::Checkpoint;
-use crate::optim::driver::{Checkpointer, Driver, Ended, Schedule};
+use crate::optim::driver::{Checkpointer, Driver, Ended, Observer, Schedule};
 use crate::optim::lm::Lm;
 use crate::optim::stop::StopSignal;
 use crate::optim::{BpConfig, Descent, Halt, LmConfig, PsoConfig};
@@ -357,12 +357,11 @@ impl FreeRunTrace {
                 line("network, free run", &self.network),
                 line("ARX, free run", &self.arx),
             ];
-            let safe: String = name
-                .chars()
-                .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
-                .collect();
             plot::write(
-                &dir.join(format!("free-run-{safe}")),
+                &dir.join(format!(
+                    "free-run-{}",
+                    crate::report::output::file_safe(name)
+                )),
                 &Chart {
                     title: &format!("test record in simulation: {name}"),
                     x_label: "time step",
@@ -557,13 +556,14 @@ impl TrainJob {
         Ok(layout)
     }
 
-    /// Runs the job on `backend` to the end, reporting progress now and then.
+    /// Runs the job on `backend` to the end, reporting progress now and then (and where its
+    /// swarm runs, when not where asked) to `observer`.
     pub fn run(
         &self,
         backend: &dyn Backend,
-        progress: &mut dyn FnMut(Progress),
+        observer: &mut dyn Observer,
     ) -> Result<TrainResult, Error> {
-        match self.run_controlled(backend, progress)? {
+        match self.run_controlled(backend, observer)? {
             RunOutcome::Finished(r) => Ok(*r),
             RunOutcome::Stopped { .. } if self.control.stop.is_raised() => Err(Error::Stopped),
             RunOutcome::Stopped { iteration, .. } => Err(ConfigError::new(
@@ -610,7 +610,7 @@ impl TrainJob {
     pub fn run_controlled(
         &self,
         backend: &dyn Backend,
-        progress: &mut dyn FnMut(Progress),
+        observer: &mut dyn Observer,
     ) -> Result<RunOutcome, Error> {
         let Prepared {
             data,
@@ -624,7 +624,7 @@ impl TrainJob {
         let start = Instant::now();
         let trained = match self.method {
             Method::Pso => {
-                match self.run_pso(backend, &layout, &data.train, simulation.as_ref(), progress)? {
+                match self.run_pso(backend, &layout, &data.train, simulation.as_ref(), observer)? {
                     // A warm-started swarm's positions are offsets from the model it started from.
                     PsoOutcome::Finished(done) => match &simulation {
                         Some(sim) => Trained {
@@ -647,7 +647,7 @@ impl TrainJob {
                     }
                 }
             }
-            Method::Bp | Method::Lm => self.run_descent(backend, &layout, &data.train, progress)?,
+            Method::Bp | Method::Lm => self.run_descent(backend, &layout, &data.train, observer)?,
         };
         let wall = start.elapsed().as_secs_f64();
         let prepared = Prepared {
@@ -959,7 +959,7 @@ impl TrainJob {
         layout: &MlpLayout,
         train: &Samples,
         simulation: Option<&SimulationObjective>,
-        progress: &mut dyn FnMut(Progress),
+        observer: &mut dyn Observer,
     ) -> Result<PsoOutcome, Error> {
         let params = self.pso.swarm_params(self.seed);
         let fingerprint = self.fingerprint(train);
@@ -995,7 +995,6 @@ impl TrainJob {
             .clone()
             .map(|dir| CheckpointFile { dir, fingerprint });
         let driver = Driver::new(schedule, &self.control.stop);
-        let observer = &mut |p: Progress| progress(p);
         let checkpointer = saver.as_mut().map(|s| s as &mut dyn Checkpointer);
         let (ended, history, state) = driver.run_swarm(swarm, history, observer, checkpointer)?;
         if let Ended::Paused(at) = ended {
@@ -1016,7 +1015,7 @@ impl TrainJob {
         backend: &dyn Backend,
         layout: &MlpLayout,
         train: &Samples,
-        progress: &mut dyn FnMut(Progress),
+        observer: &mut dyn Observer,
     ) -> Result<Trained, Error> {
         let init = initial_best(backend, layout, train, &self.pso, self.seed)?;
         let (mut descent, epochs): (Box<dyn Descent>, u32) = match self.method {
@@ -1033,7 +1032,7 @@ impl TrainJob {
             Schedule::every(epochs, Self::REPORT_EVERY),
             &self.control.stop,
         );
-        let (convergence, halt) = driver.run_descent(&mut *descent, &mut |p| progress(p))?;
+        let (convergence, halt) = driver.run_descent(&mut *descent, observer)?;
         Ok(Trained {
             weights: descent.weights(),
             convergence,

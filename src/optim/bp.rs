@@ -168,12 +168,18 @@ pub struct Bp<'a> {
     cfg: BpConfig,
     /// ∂E_T/∂w at the current weights (batch mode).
     grad: Vec<f64>,
+    /// The gradient an epoch produces, kept once the epoch is.
+    next: Vec<f64>,
     /// The last weight change (momentum).
     velocity: Vec<f64>,
+    /// The weights before this epoch (adaptive step: an epoch that raised E_T is undone), or the
+    /// best ones seen (fixed step: a divergence keeps them).
+    kept: Vec<f64>,
+    /// E_T of the best weights seen (fixed step).
+    best: f64,
     rate: f64,
     e_t: f64,
     initial: f64,
-    best: (Vec<f64>, f64),
     epoch: u32,
     evaluations: u64,
 }
@@ -185,11 +191,13 @@ impl<'a> Bp<'a> {
         let mut grad = vec![0.0; layout.params()];
         let e_t = net.error_and_gradient(data, Some(&mut grad));
         Self {
-            best: (net.weights.clone(), e_t),
+            kept: net.weights.clone(),
+            best: e_t,
             net,
             data,
             cfg: cfg.clone(),
             velocity: vec![0.0; grad.len()],
+            next: vec![0.0; grad.len()],
             grad,
             rate: cfg.learning_rate,
             e_t,
@@ -197,11 +205,6 @@ impl<'a> Bp<'a> {
             epoch: 0,
             evaluations: 1,
         }
-    }
-
-    /// The learning rate now (the adaptive step moves it).
-    pub fn learning_rate(&self) -> f64 {
-        self.rate
     }
 
     /// Generalised delta rule with momentum: Δw(t) = −η ∂(E/N)/∂w + α Δw(t−1).
@@ -252,21 +255,25 @@ impl Descent for Bp<'_> {
 
     fn epoch(&mut self) -> Epoch {
         self.epoch += 1;
-        let before = (self.net.weights.clone(), self.velocity.clone());
-        let mut next = vec![0.0; self.grad.len()];
+        let adaptive = self.cfg.step == BpStep::Adaptive;
+        if adaptive {
+            self.kept.copy_from_slice(&self.net.weights);
+        }
+        let mut next = std::mem::take(&mut self.next);
         let e = self.pass(&mut next);
+        self.next = next;
         let worse = e.is_nan() || e > self.e_t;
         match self.cfg.step {
             BpStep::Adaptive if worse => {
                 // Undo the epoch, forget the momentum, halve the rate.
-                (self.net.weights, self.velocity) = before;
+                self.net.weights.copy_from_slice(&self.kept);
                 self.velocity.fill(0.0);
                 self.rate *= BOLD_CUT;
                 return Epoch::ran(self.e_t);
             }
             BpStep::Adaptive => self.rate *= BOLD_GROWTH,
             BpStep::Fixed if diverges(e, self.initial) => {
-                self.net.weights = self.best.0.clone();
+                self.net.weights.copy_from_slice(&self.kept);
                 return Epoch::halted(Halt::Diverged {
                     epoch: self.epoch,
                     e_t: e,
@@ -275,19 +282,16 @@ impl Descent for Bp<'_> {
                     suggested_learning_rate: self.rate / 10.0,
                 });
             }
-            BpStep::Fixed => {}
+            BpStep::Fixed => {
+                if e < self.best {
+                    self.best = e;
+                    self.kept.copy_from_slice(&self.net.weights);
+                }
+            }
         }
         self.e_t = e;
-        self.grad = next;
-        if e < self.best.1 {
-            self.best = (self.net.weights.clone(), e);
-        }
-        let halt = self
-            .cfg
-            .target_error
-            .filter(|&t| e <= t)
-            .map(|_| Halt::TargetError { epoch: self.epoch });
-        Epoch { e_t: Some(e), halt }
+        std::mem::swap(&mut self.grad, &mut self.next);
+        Epoch::reached(e, self.cfg.target_error, self.epoch)
     }
 
     fn weights(&self) -> Vec<f32> {
@@ -403,7 +407,7 @@ mod tests {
         }
         let mut net = Net::new(&layout, &bp.weights());
         let kept = net.error_and_gradient(&data, None);
-        assert!((kept - best).abs() <= 1e-4 * best, "{kept} vs {best}");
+        assert!((kept - best).abs() <= 1e-6 * best, "{kept} vs {best}");
     }
 
     #[test]

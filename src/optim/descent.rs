@@ -96,6 +96,16 @@ impl Epoch {
         }
     }
 
+    /// An epoch that reached `e_t`, ending the run when that is at or below `target`.
+    pub fn reached(e_t: f64, target: Option<f64>, epoch: u32) -> Self {
+        Self {
+            e_t: Some(e_t),
+            halt: target
+                .filter(|&t| e_t <= t)
+                .map(|_| Halt::TargetError { epoch }),
+        }
+    }
+
     /// An epoch that ends the run without a new E_T.
     pub fn halted(halt: Halt) -> Self {
         Self {

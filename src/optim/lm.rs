@@ -125,11 +125,6 @@ impl<'a> Lm<'a> {
         }
     }
 
-    /// μ now.
-    pub fn mu(&self) -> f64 {
-        self.mu
-    }
-
     /// JᵀJ and Jᵀe at the current weights, e = d − y, so that ∇E_T = Jᵀe.
     fn normal_equations(&mut self) -> (DMatrix<f64>, DVector<f64>) {
         let layout = self.net.layout();
@@ -197,12 +192,7 @@ impl Descent for Lm<'_> {
                 if e < self.e_t {
                     self.e_t = e;
                     self.mu *= MU_DECREASE;
-                    let halt = self
-                        .cfg
-                        .target_error
-                        .filter(|&t| e <= t)
-                        .map(|_| Halt::TargetError { epoch });
-                    return Epoch { e_t: Some(e), halt };
+                    return Epoch::reached(e, self.cfg.target_error, epoch);
                 }
             }
             self.mu *= MU_INCREASE;

@@ -39,3 +39,10 @@ pub fn json<T: serde::Serialize>(value: &T) -> Result<String, Error> {
         source,
     })
 }
+
+/// `name` as a file-name part: ASCII letters and digits kept, everything else `_`.
+pub fn file_safe(name: &str) -> String {
+    name.chars()
+        .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
+        .collect()
+}
