@@ -32,12 +32,9 @@ pub const EXPONENT_MAGIC: f32 = 8_388_735.0;
 /// Bits of 2^23.
 pub const MAGIC_BITS: u32 = 0x4B00_0000;
 
-// Taylor coefficients 1/n! for n = 2..6 (the constant and linear terms are 1).
-const P6: f32 = 1.0 / 720.0;
-const P5: f32 = 1.0 / 120.0;
-const P4: f32 = 1.0 / 24.0;
-const P3: f32 = 1.0 / 6.0;
-const P2: f32 = 0.5;
+/// Taylor coefficients 1/n! for n = 6, 5, …, 2, in Horner order (the constant and linear terms
+/// are 1).
+pub const EXP_TAYLOR: [f32; 5] = [1.0 / 720.0, 1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0, 0.5];
 
 /// a·b + c. Unfused (`FUSED = false`): the product is rounded, then the sum, through [`opaque`]
 /// as the exact recipe needs. Fused: one rounding (FMA), the fast numerics' step; IEEE-754 fixes
@@ -60,11 +57,12 @@ pub fn exp<const FUSED: bool>(x: f32) -> f32 {
     let k = madd::<FUSED>(x, LOG2_E, 0.5).floor();
     // x − k·ln2_hi − k·ln2_lo, as (−k·ln2_hi + x) and so on: the same IEEE result unfused.
     let r = madd::<FUSED>(k, -LN2_LO, madd::<FUSED>(k, -LN2_HI, x));
-    let mut p = P6;
-    p = madd::<FUSED>(p, r, P5);
-    p = madd::<FUSED>(p, r, P4);
-    p = madd::<FUSED>(p, r, P3);
-    p = madd::<FUSED>(p, r, P2);
+    let [p6, p5, p4, p3, p2] = EXP_TAYLOR;
+    let mut p = p6;
+    p = madd::<FUSED>(p, r, p5);
+    p = madd::<FUSED>(p, r, p4);
+    p = madd::<FUSED>(p, r, p3);
+    p = madd::<FUSED>(p, r, p2);
     p = madd::<FUSED>(p, r, 1.0);
     p = madd::<FUSED>(p, r, 1.0);
     // 2^k built from the exponent bits, exact: k ∈ [-126, 126] after the clamp, so k + 127 + 2^23

@@ -19,6 +19,8 @@ pub mod inertia;
 pub mod layout;
 pub mod mlp_eval;
 pub mod narx_sim;
+#[cfg(target_arch = "x86_64")]
+mod one_hidden_avx512;
 pub mod permutation;
 pub mod philox;
 pub mod pso_update;

@@ -212,56 +212,87 @@ fn accumulate_errors<const FUSED: bool>(
 /// Most outputs the one-hidden-layer path keeps in registers.
 const FUSED_MAX_OUTPUTS: usize = 4;
 
-/// E_T of a net with one hidden layer (the paper's 2-20-2) and at most [`FUSED_MAX_OUTPUTS`]
-/// outputs: each hidden activation of a block goes straight into the output sums, in the order
+/// `out[k] = Σ_j w_kj·f_j` of one block (eq. 4 before its threshold), f_j = σ(λ(Σ_i w_ji·x_i −
+/// θ_j)) (eq. 3): each hidden activation goes straight into the output sums, in the order
 /// `layer_block` adds them (w₀·f₀ first, then + w_j·f_j for j = 1, 2, …), so the hidden layer is
-/// never stored and reloaded. Same operations in the same order as the layer-by-layer path and
-/// the shader, hence the same bits; only the loop nest differs. Measured 1.4× the layer-by-layer
-/// path on 2-20-2 (one thread, AVX-512; 16- and 32-sample vectors or several neurons at a time
-/// were slower or no faster).
+/// never stored and reloaded.
 #[inline(always)]
-fn particle_fitness_one_hidden<const OUTPUTS: usize, const FUSED: bool>(
+fn output_sums<const OUTPUTS: usize, const FUSED: bool>(
+    (hidden, output): (&[f32], &[f32]),
+    gain: f32,
+    inputs: &[Row],
+    out: &mut [Row; OUTPUTS],
+) {
+    let n_in = inputs.len();
+    let n_hidden = hidden.len() / (n_in + 1);
+    for (j, row) in hidden.chunks_exact(n_in + 1).enumerate() {
+        // eq. (3): f_j = σ(λ(Σ_i w_ji·x_i − θ_j))
+        let mut v = [0.0f32; LANES];
+        for t in 0..LANES {
+            v[t] = opaque(row[0] * inputs[0][t]);
+        }
+        for i in 1..n_in {
+            for t in 0..LANES {
+                v[t] = madd::<FUSED>(row[i], inputs[i][t], v[t]);
+            }
+        }
+        let theta = row[n_in];
+        let mut f = [0.0f32; LANES];
+        for t in 0..LANES {
+            f[t] = sigmoid::<FUSED>(gain, v[t] - theta);
+        }
+        // eq. (4)'s sum, one term more.
+        for (k, o) in out.iter_mut().enumerate() {
+            let w = output[k * (n_hidden + 1) + j];
+            if j == 0 {
+                for t in 0..LANES {
+                    o[t] = opaque(w * f[t]);
+                }
+            } else {
+                for t in 0..LANES {
+                    o[t] = madd::<FUSED>(w, f[t], o[t]);
+                }
+            }
+        }
+    }
+}
+
+/// E_T of a net with one hidden layer (the paper's 2-20-2) and at most [`FUSED_MAX_OUTPUTS`]
+/// outputs, block by block through [`output_sums`] or, with `AVX512`, its intrinsics spelling
+/// ([`crate::one_hidden_avx512`]). Same operations in the same order as the layer-by-layer path
+/// and the shader, hence the same bits; only the loop nest differs. The portable text measured
+/// 1.4× the layer-by-layer path on 2-20-2 (one thread, AVX-512); the intrinsics, which apply
+/// exp's 2^k in one instruction, are faster again (docs/performance.md).
+#[inline(always)]
+fn particle_fitness_one_hidden<const OUTPUTS: usize, const FUSED: bool, const AVX512: bool>(
     layout: &MlpLayout,
     params: &[f32],
     data: &SampleBlocks,
 ) -> f32 {
     let (n_in, n_hidden) = (layout.layers[0], layout.layers[1]);
-    let (hidden, output) = params.split_at((n_in + 1) * n_hidden);
+    let weights = params.split_at((n_in + 1) * n_hidden);
     let mut sum = SegmentedSum::new();
     for b in 0..data.blocks() {
         let inputs = data.block_inputs(b);
         let mut out = [[0.0f32; LANES]; OUTPUTS];
-        for j in 0..n_hidden {
-            // eq. (3): f_j = σ(λ(Σ_i w_ji·x_i − θ_j))
-            let row = &hidden[j * (n_in + 1)..(j + 1) * (n_in + 1)];
-            let mut v = [0.0f32; LANES];
-            for t in 0..LANES {
-                v[t] = opaque(row[0] * inputs[0][t]);
-            }
-            for i in 1..n_in {
-                for t in 0..LANES {
-                    v[t] = madd::<FUSED>(row[i], inputs[i][t], v[t]);
-                }
-            }
-            let theta = row[n_in];
-            let mut f = [0.0f32; LANES];
-            for t in 0..LANES {
-                f[t] = sigmoid::<FUSED>(layout.gain, v[t] - theta);
-            }
-            // eq. (4)'s sum, one term more.
-            for (k, o) in out.iter_mut().enumerate() {
-                let w = output[k * (n_hidden + 1) + j];
-                if j == 0 {
-                    for t in 0..LANES {
-                        o[t] = opaque(w * f[t]);
-                    }
-                } else {
-                    for t in 0..LANES {
-                        o[t] = madd::<FUSED>(w, f[t], o[t]);
-                    }
-                }
-            }
+        #[cfg(target_arch = "x86_64")]
+        if AVX512 {
+            // SAFETY: AVX512 is true only under `fitness_chunk_avx512`, which runs after the
+            // processor was found to have AVX-512.
+            unsafe {
+                crate::one_hidden_avx512::output_sums::<OUTPUTS, FUSED>(
+                    weights,
+                    layout.gain,
+                    inputs,
+                    &mut out,
+                )
+            };
+        } else {
+            output_sums::<OUTPUTS, FUSED>(weights, layout.gain, inputs, &mut out);
         }
+        #[cfg(not(target_arch = "x86_64"))]
+        output_sums::<OUTPUTS, FUSED>(weights, layout.gain, inputs, &mut out);
+        let output = weights.1;
         for (k, o) in out.iter_mut().enumerate() {
             let theta = output[k * (n_hidden + 1) + n_hidden];
             match layout.output {
@@ -290,7 +321,7 @@ fn particle_fitness_one_hidden<const OUTPUTS: usize, const FUSED: bool>(
 
 /// The fitness of one particle by the fastest path that gives the same bits.
 #[inline(always)]
-fn fitness_of<const FUSED: bool>(
+fn fitness_of<const FUSED: bool, const AVX512: bool>(
     layout: &MlpLayout,
     params: &[f32],
     data: &SampleBlocks,
@@ -298,11 +329,11 @@ fn fitness_of<const FUSED: bool>(
 ) -> f32 {
     if layout.layers.len() == 3 {
         match layout.outputs() {
-            1 => return particle_fitness_one_hidden::<1, FUSED>(layout, params, data),
-            2 => return particle_fitness_one_hidden::<2, FUSED>(layout, params, data),
-            3 => return particle_fitness_one_hidden::<3, FUSED>(layout, params, data),
+            1 => return particle_fitness_one_hidden::<1, FUSED, AVX512>(layout, params, data),
+            2 => return particle_fitness_one_hidden::<2, FUSED, AVX512>(layout, params, data),
+            3 => return particle_fitness_one_hidden::<3, FUSED, AVX512>(layout, params, data),
             FUSED_MAX_OUTPUTS => {
-                return particle_fitness_one_hidden::<FUSED_MAX_OUTPUTS, FUSED>(
+                return particle_fitness_one_hidden::<FUSED_MAX_OUTPUTS, FUSED, AVX512>(
                     layout, params, data,
                 )
             }
@@ -313,7 +344,7 @@ fn fitness_of<const FUSED: bool>(
 }
 
 #[inline(always)]
-fn fitness_chunk_impl(
+fn fitness_chunk_impl<const AVX512: bool>(
     layout: &MlpLayout,
     positions: &[f32],
     data: &SampleBlocks,
@@ -325,12 +356,12 @@ fn fitness_chunk_impl(
     match layout.numerics {
         Numerics::Exact => {
             for (p, f) in particles {
-                *f = fitness_of::<false>(layout, p, data, &mut scratch);
+                *f = fitness_of::<false, AVX512>(layout, p, data, &mut scratch);
             }
         }
         Numerics::Fast => {
             for (p, f) in particles {
-                *f = fitness_of::<true>(layout, p, data, &mut scratch);
+                *f = fitness_of::<true, AVX512>(layout, p, data, &mut scratch);
             }
         }
     }
@@ -344,7 +375,7 @@ fn fitness_chunk_avx512(
     data: &SampleBlocks,
     fitness: &mut [f32],
 ) {
-    fitness_chunk_impl(layout, positions, data, fitness)
+    fitness_chunk_impl::<true>(layout, positions, data, fitness)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -355,7 +386,7 @@ fn fitness_chunk_avx2(
     data: &SampleBlocks,
     fitness: &mut [f32],
 ) {
-    fitness_chunk_impl(layout, positions, data, fitness)
+    fitness_chunk_impl::<false>(layout, positions, data, fitness)
 }
 
 /// Fitness of each particle in `positions` (particles × dims, row-major) into `fitness`.
@@ -385,7 +416,7 @@ pub fn fitness_chunk(
             return unsafe { fitness_chunk_avx2(layout, positions, data, fitness) };
         }
     }
-    fitness_chunk_impl(layout, positions, data, fitness)
+    fitness_chunk_impl::<false>(layout, positions, data, fitness)
 }
 
 /// Network outputs for every sample (samples × outputs, row-major), computed with the same
@@ -441,46 +472,63 @@ mod tests {
     }
 
     #[test]
-    fn the_one_hidden_layer_path_gives_the_layer_by_layer_bits_in_both_numerics() {
+    fn the_one_hidden_layer_paths_give_the_layer_by_layer_bits_in_both_numerics() {
+        let avx512 = cfg!(target_arch = "x86_64")
+            && std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512vl");
+        if !avx512 {
+            eprintln!("NOT TESTED here: the AVX-512 one-hidden-layer kernel (no AVX-512)");
+        }
         let mut state = 7;
+        // Scales up to 1e3 saturate the sigmoids: clamped exponents and subnormal products.
         for (layers, output, samples, scale) in [
             (vec![2, 20, 2], OutputActivation::Linear, 60, 1.0),
             (vec![2, 20, 2], OutputActivation::Sigmoid, 121, 50.0),
+            (vec![2, 20, 2], OutputActivation::Linear, 130, 1e3),
             (vec![3, 7, 1], OutputActivation::Linear, 5, 3.0),
             (vec![1, 33, 3], OutputActivation::Sigmoid, 200, 1.0),
             (vec![4, 64, 4], OutputActivation::Linear, 64, 10.0),
         ] {
-            let layout = MlpLayout {
+            let exact = MlpLayout {
                 layers: layers.clone(),
                 gain: 1.7,
                 output,
                 numerics: Numerics::Exact,
             };
-            let (n_in, n_out) = (layout.inputs(), layout.outputs());
+            let (n_in, n_out) = (exact.inputs(), exact.outputs());
             let x: Vec<f32> = (0..samples * n_in).map(|_| lcg(&mut state)).collect();
             let y: Vec<f32> = (0..samples * n_out).map(|_| lcg(&mut state)).collect();
             let data = SampleBlocks::new(n_in, n_out, &x, &y);
-            let mut scratch = Scratch::new(&layout);
+            let mut scratch = Scratch::new(&exact);
             for _ in 0..20 {
-                let p: Vec<f32> = (0..layout.params())
+                let p: Vec<f32> = (0..exact.params())
                     .map(|_| scale * lcg(&mut state))
                     .collect();
-                let pairs = [
-                    (
-                        fitness_of::<false>(&layout, &p, &data, &mut scratch),
-                        particle_fitness::<false>(&layout, &p, &data, &mut scratch),
-                    ),
-                    (
-                        fitness_of::<true>(&layout, &p, &data, &mut scratch),
-                        particle_fitness::<true>(&layout, &p, &data, &mut scratch),
-                    ),
-                ];
-                for (one_hidden, layered) in pairs {
-                    assert_eq!(
-                        one_hidden.to_bits(),
-                        layered.to_bits(),
-                        "{layers:?}: {one_hidden} vs {layered}"
-                    );
+                for numerics in [Numerics::Exact, Numerics::Fast] {
+                    let layout = MlpLayout {
+                        numerics,
+                        ..exact.clone()
+                    };
+                    let (layered, portable) = match numerics {
+                        Numerics::Exact => (
+                            particle_fitness::<false>(&layout, &p, &data, &mut scratch),
+                            fitness_of::<false, false>(&layout, &p, &data, &mut scratch),
+                        ),
+                        Numerics::Fast => (
+                            particle_fitness::<true>(&layout, &p, &data, &mut scratch),
+                            fitness_of::<true, false>(&layout, &p, &data, &mut scratch),
+                        ),
+                    };
+                    // On this processor's widest unit (the intrinsics with AVX-512).
+                    let mut dispatched = [0.0];
+                    fitness_chunk(&layout, &p, &data, &mut dispatched);
+                    for (path, value) in [("portable", portable), ("dispatched", dispatched[0])] {
+                        assert_eq!(
+                            value.to_bits(),
+                            layered.to_bits(),
+                            "{layers:?} {numerics:?} {path}: {value} vs {layered}"
+                        );
+                    }
                 }
             }
         }
