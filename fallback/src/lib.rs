@@ -23,6 +23,8 @@ pub mod narx_sim;
 mod one_hidden_avx512;
 pub mod permutation;
 pub mod philox;
+#[cfg(target_arch = "x86_64")]
+mod philox_avx512;
 pub mod pso_update;
 pub mod reduce;
 pub mod scara_pid;

@@ -368,7 +368,7 @@ fn fitness_chunk_impl<const AVX512: bool>(
 }
 
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
+#[target_feature(enable = "avx512f,avx512vl,avx512dq,avx2,fma")]
 fn fitness_chunk_avx512(
     layout: &MlpLayout,
     positions: &[f32],
@@ -406,6 +406,7 @@ pub fn fitness_chunk(
     {
         if std::arch::is_x86_feature_detected!("avx512f")
             && std::arch::is_x86_feature_detected!("avx512vl")
+            && std::arch::is_x86_feature_detected!("avx512dq")
         {
             // SAFETY: the features were just detected on this processor.
             return unsafe { fitness_chunk_avx512(layout, positions, data, fitness) };
@@ -475,7 +476,8 @@ mod tests {
     fn the_one_hidden_layer_paths_give_the_layer_by_layer_bits_in_both_numerics() {
         let avx512 = cfg!(target_arch = "x86_64")
             && std::arch::is_x86_feature_detected!("avx512f")
-            && std::arch::is_x86_feature_detected!("avx512vl");
+            && std::arch::is_x86_feature_detected!("avx512vl")
+            && std::arch::is_x86_feature_detected!("avx512dq");
         if !avx512 {
             eprintln!("NOT TESTED here: the AVX-512 one-hidden-layer kernel (no AVX-512)");
         }
@@ -489,9 +491,11 @@ mod tests {
             (vec![1, 33, 3], OutputActivation::Sigmoid, 200, 1.0),
             (vec![4, 64, 4], OutputActivation::Linear, 64, 10.0),
         ] {
+            // λ = 1 takes a path of its own in the intrinsics.
+            let gain = if samples % 2 == 0 { 1.0 } else { 1.7 };
             let exact = MlpLayout {
                 layers: layers.clone(),
-                gain: 1.7,
+                gain,
                 output,
                 numerics: Numerics::Exact,
             };

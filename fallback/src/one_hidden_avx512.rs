@@ -6,15 +6,19 @@
 //!   its exponent bits and multiplying (4 operations). k ∈ [−126, 126] after the clamp, so 2^k
 //!   is a normal number and both are the correctly rounded p · 2^k: the same bits, subnormal
 //!   results included (the CPU runs with denormals on).
-//! * −(λ·v) is computed as (−λ)·v: round-to-nearest is symmetric in sign.
+//! * −(λ·(v − θ)) is computed as λ·(θ − v), and as θ − v when λ = 1: round-to-nearest is
+//!   symmetric in sign, so a − b = −(b − a) and λ·(−a) = −(λ·a) exactly.
+//! * The clamp to ±87 is one `vrangeps` (the smaller magnitude of x and 87, with x's sign).
+//! * x − k·ln2_hi is one FMA in both numerics: k·ln2_hi is exact (`det_math::LN2_HI`), so
+//!   rounding it first changes nothing.
 //!
 //! The sigmoid's division stays a division, so the shader's twin is still line for line
 //! comparable. Each vector holds 16 consecutive samples of a block (lanes t … t + 15).
 
 use std::arch::x86_64::{
-    __m512, _mm512_add_ps, _mm512_div_ps, _mm512_fmadd_ps, _mm512_loadu_ps, _mm512_max_ps,
-    _mm512_min_ps, _mm512_mul_ps, _mm512_roundscale_ps, _mm512_scalef_ps, _mm512_set1_ps,
-    _mm512_setzero_ps, _mm512_storeu_ps, _mm512_sub_ps, _MM_FROUND_NO_EXC, _MM_FROUND_TO_NEG_INF,
+    __m512, _mm512_add_ps, _mm512_div_ps, _mm512_fmadd_ps, _mm512_loadu_ps, _mm512_mul_ps,
+    _mm512_range_ps, _mm512_roundscale_ps, _mm512_scalef_ps, _mm512_set1_ps, _mm512_setzero_ps,
+    _mm512_storeu_ps, _mm512_sub_ps, _MM_FROUND_NO_EXC, _MM_FROUND_TO_NEG_INF,
 };
 
 use crate::det_math::{EXP_LIMIT, EXP_TAYLOR, LN2_HI, LN2_LO, LOG2_E};
@@ -37,14 +41,12 @@ fn madd<const FUSED: bool>(a: __m512, b: __m512, c: __m512) -> __m512 {
 }
 
 /// `det_math::exp`, 16 lanes at a time (see the module text for the 2^k step).
-#[target_feature(enable = "avx512f")]
+#[target_feature(enable = "avx512f,avx512dq")]
 #[inline]
 fn exp<const FUSED: bool>(x: __m512) -> __m512 {
-    // f32::clamp: the constant is the first operand, so a NaN lane stays NaN.
-    let x = _mm512_min_ps(
-        _mm512_set1_ps(EXP_LIMIT),
-        _mm512_max_ps(_mm512_set1_ps(-EXP_LIMIT), x),
-    );
+    // f32::clamp(x, −87, 87): min(|x|, 87) with the sign of x (imm: sign of a 0b00, absolute
+    // minimum 0b10).
+    let x = _mm512_range_ps::<0b0010>(x, _mm512_set1_ps(EXP_LIMIT));
     let k = _mm512_roundscale_ps::<{ _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC }>(madd::<FUSED>(
         x,
         _mm512_set1_ps(LOG2_E),
@@ -53,7 +55,7 @@ fn exp<const FUSED: bool>(x: __m512) -> __m512 {
     let r = madd::<FUSED>(
         k,
         _mm512_set1_ps(-LN2_LO),
-        madd::<FUSED>(k, _mm512_set1_ps(-LN2_HI), x),
+        _mm512_fmadd_ps(k, _mm512_set1_ps(-LN2_HI), x),
     );
     let [p6, p5, p4, p3, p2] = EXP_TAYLOR;
     let mut p = _mm512_set1_ps(p6);
@@ -75,8 +77,24 @@ fn load(r: &Row, q: usize) -> __m512 {
 /// `out[k] = Σ_j w_kj·f_j` in the order w_k0·f_0, then + w_kj·f_j for j = 1, 2, … (eq. 4
 /// before its threshold), where f_j = σ(λ(Σ_i w_ji·x_i − θ_j)) (eq. 3) on the block's `inputs`.
 /// `hidden` holds the hidden rows (n_in weights, then θ_j), `output` the output rows.
-#[target_feature(enable = "avx512f")]
+#[target_feature(enable = "avx512f,avx512dq")]
 pub fn output_sums<const OUTPUTS: usize, const FUSED: bool>(
+    weights: (&[f32], &[f32]),
+    gain: f32,
+    inputs: &[Row],
+    out: &mut [Row; OUTPUTS],
+) {
+    if gain == 1.0 {
+        output_sums_with::<OUTPUTS, FUSED, true>(weights, gain, inputs, out)
+    } else {
+        output_sums_with::<OUTPUTS, FUSED, false>(weights, gain, inputs, out)
+    }
+}
+
+/// [`output_sums`], with λ = 1 known at compile time when `UNIT_GAIN`.
+#[target_feature(enable = "avx512f,avx512dq")]
+#[inline]
+fn output_sums_with<const OUTPUTS: usize, const FUSED: bool, const UNIT_GAIN: bool>(
     (hidden, output): (&[f32], &[f32]),
     gain: f32,
     inputs: &[Row],
@@ -85,7 +103,7 @@ pub fn output_sums<const OUTPUTS: usize, const FUSED: bool>(
     let n_in = inputs.len();
     let n_hidden = hidden.len() / (n_in + 1);
     let one = _mm512_set1_ps(1.0);
-    let neg_gain = _mm512_set1_ps(-gain);
+    let gain = _mm512_set1_ps(gain);
     let mut sums = [[_mm512_setzero_ps(); VECTORS]; OUTPUTS];
     for (j, row) in hidden.chunks_exact(n_in + 1).enumerate() {
         let theta = _mm512_set1_ps(row[n_in]);
@@ -95,8 +113,9 @@ pub fn output_sums<const OUTPUTS: usize, const FUSED: bool>(
             for i in 1..n_in {
                 v = madd::<FUSED>(_mm512_set1_ps(row[i]), load(&inputs[i], q), v);
             }
-            // eq. (3): σ(λ(v − θ)) = 1 / (1 + e^(−λ(v − θ))).
-            let z = _mm512_mul_ps(neg_gain, _mm512_sub_ps(v, theta));
+            // eq. (3): σ(λ(v − θ)) = 1 / (1 + e^(−λ(v − θ))), −λ(v − θ) = λ(θ − v).
+            let z = _mm512_sub_ps(theta, v);
+            let z = if UNIT_GAIN { z } else { _mm512_mul_ps(gain, z) };
             *fq = _mm512_div_ps(one, _mm512_add_ps(one, exp::<FUSED>(z)));
         }
         for (k, sum) in sums.iter_mut().enumerate() {

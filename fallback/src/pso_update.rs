@@ -84,18 +84,62 @@ struct ParticleRows<'a> {
     social: &'a [f32],
 }
 
-/// Pairs `first .. first + P` (dimensions `2·first ..`, `D` = 2P of them): one Philox batch of
-/// P counters, then the update of eqs. (1)–(2) over the block.
+/// The Philox words of pairs `first .. first + P` of particle `p` (`AVX512`: by the intrinsics
+/// of [`crate::philox_avx512`], 16 counters at a time, the same words).
 #[inline(always)]
-fn update_block<const P: usize, const D: usize>(p: &mut ParticleRows<'_>, first: usize) {
+fn update_words<const P: usize, const AVX512: bool>(
+    p: &ParticleRows<'_>,
+    first: usize,
+) -> [[u32; P]; 4] {
+    #[cfg(target_arch = "x86_64")]
+    if AVX512 && P <= 16 {
+        use std::arch::x86_64::{_mm512_add_epi32, _mm512_set1_epi32, _mm512_setr_epi32};
+        // SAFETY: AVX512 is true only under `update_particle_avx512`, which runs after the
+        // processor was found to have AVX-512.
+        let words = unsafe {
+            let pairs = _mm512_add_epi32(
+                _mm512_set1_epi32(first as i32),
+                _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15),
+            );
+            crate::philox_avx512::philox4x32_10_x16(
+                pairs,
+                p.particle,
+                p.iteration,
+                Stream::Update as u32,
+                p.key,
+            )
+        };
+        return words.map(|w| {
+            let lanes: [u32; 16] = lanes_of(w);
+            std::array::from_fn(|t| lanes[t])
+        });
+    }
     let pairs: [u32; P] = std::array::from_fn(|t| (first + t) as u32);
-    let r = philox::philox4x32_10_lanes(
+    philox::philox4x32_10_lanes(
         &pairs,
         p.particle,
         p.iteration,
         Stream::Update as u32,
         p.key,
-    );
+    )
+}
+
+/// The 16 lanes of a vector of 32-bit words.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn lanes_of(w: std::arch::x86_64::__m512i) -> [u32; 16] {
+    // SAFETY: both are 64 plain bytes; every bit pattern is a valid [u32; 16].
+    unsafe { std::mem::transmute(w) }
+}
+
+/// Pairs `first .. first + P` (dimensions `2·first ..`, `D` = 2P of them): one Philox batch of
+/// P counters, then the update of eqs. (1)–(2) over the block.
+#[inline(always)]
+fn update_block<const P: usize, const D: usize, const AVX512: bool>(
+    p: &mut ParticleRows<'_>,
+    first: usize,
+) {
+    let r = update_words::<P, AVX512>(p, first);
     let mut r1 = [0.0f32; D];
     let mut r2 = [0.0f32; D];
     for t in 0..P {
@@ -119,7 +163,7 @@ fn update_block<const P: usize, const D: usize>(p: &mut ParticleRows<'_>, first:
 /// (see [`philox::Stream`]), whatever the block sizes.
 #[inline(always)]
 #[expect(clippy::too_many_arguments, reason = "mirrors the shader's bindings")]
-fn update_particle_impl(
+fn update_particle_impl<const AVX512: bool>(
     k: &UpdateCoefficients,
     key: [u32; 2],
     iteration: u32,
@@ -143,10 +187,10 @@ fn update_particle_impl(
     let mut first = 0;
     while first < total {
         if total - first > PAIRS / 2 {
-            update_block::<PAIRS, { 2 * PAIRS }>(&mut rows, first);
+            update_block::<PAIRS, { 2 * PAIRS }, AVX512>(&mut rows, first);
             first += PAIRS;
         } else {
-            update_block::<{ PAIRS / 2 }, PAIRS>(&mut rows, first);
+            update_block::<{ PAIRS / 2 }, PAIRS, AVX512>(&mut rows, first);
             first += PAIRS / 2;
         }
     }
@@ -252,7 +296,7 @@ fn update_particle_avx512(
     pbest: &[f32],
     social: &[f32],
 ) {
-    update_particle_impl(k, key, iteration, particle, x, v, pbest, social)
+    update_particle_impl::<true>(k, key, iteration, particle, x, v, pbest, social)
 }
 
 /// Moves one particle (`x`, `v`: dims values) towards its personal best and its social best
@@ -281,7 +325,7 @@ pub fn update_particle(
             };
         }
     }
-    update_particle_impl(k, key, iteration, particle, x, v, pbest, social)
+    update_particle_impl::<false>(k, key, iteration, particle, x, v, pbest, social)
 }
 
 #[cfg(test)]
@@ -313,6 +357,32 @@ mod tests {
         };
         let (x, v) = update_dimension(&k, 0.0, 0.0, 100.0, 100.0, 1.0, 1.0);
         assert_eq!((x, v), (0.25, 0.0));
+    }
+
+    #[test]
+    fn every_vector_unit_moves_a_particle_to_the_same_bits() {
+        let k = UpdateCoefficients {
+            inertia: 0.7,
+            v_max: 0.5,
+            x_min: -1.0,
+            x_max: 1.0,
+            ..coefficients()
+        };
+        for dims in [1, 7, 32, 33, 102, 250] {
+            let row =
+                |s: f32| -> Vec<f32> { (0..dims).map(|d| ((d as f32 + s) * 0.37).sin()).collect() };
+            let (pbest, social) = (row(1.0), row(2.0));
+            let (mut x, mut v) = (row(3.0), row(4.0));
+            let (mut xp, mut vp) = (x.clone(), v.clone());
+            update_particle(&k, [9, 1], 17, 44, &mut x, &mut v, &pbest, &social);
+            update_particle_impl::<false>(&k, [9, 1], 17, 44, &mut xp, &mut vp, &pbest, &social);
+            let bits = |r: &[f32]| r.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+            assert_eq!(
+                (bits(&x), bits(&v)),
+                (bits(&xp), bits(&vp)),
+                "{dims} dimensions"
+            );
+        }
     }
 
     #[test]

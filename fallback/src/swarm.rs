@@ -388,16 +388,22 @@ impl<O: Objective> CpuSwarm<O> {
             .map(|(positions, fitness)| RwLock::new(BestChunk { positions, fitness }))
             .collect();
         let barrier = SpinBarrier::new(workers);
+        let cores = pinned_cores(workers);
         let mut results: Vec<RunResult> = Vec::new();
         std::thread::scope(|scope| {
-            let handles: Vec<_> = s
+            let works = s
                 .positions
                 .chunks_mut(per * dims)
                 .zip(s.velocities.chunks_mut(per * dims))
                 .enumerate()
                 .map(|(w, (x, v))| {
                     let (chunks, barrier) = (&chunks, &barrier);
-                    let work = move || {
+                    let core = cores.as_ref().map(|c| c[w]);
+                    move || {
+                        if let Some(core) = core {
+                            // Best effort: an unpinned worker computes the same numbers.
+                            core_affinity::set_for_current(core);
+                        }
                         let worker = Worker {
                             params,
                             key: philox::key(params.seed),
@@ -409,33 +415,20 @@ impl<O: Objective> CpuSwarm<O> {
                             dims,
                         };
                         worker.run(start, max_iterations, (gbest0, links0), x, v)
-                    };
-                    if w + 1 == workers {
-                        Err(work)
-                    } else {
-                        Ok(scope.spawn(work))
                     }
-                })
-                .collect();
-            // The last worker runs here; the spawned ones are joined after it (joining first
-            // would leave the barrier one party short).
-            let mut inline = None;
-            let mut spawned = Vec::new();
-            for h in handles {
-                match h {
-                    Ok(handle) => spawned.push(handle),
-                    Err(work) => inline = Some(work),
+                });
+            if workers == 1 {
+                results.extend(works.map(|mut work| work()));
+            } else {
+                let spawned: Vec<_> = works.map(|work| scope.spawn(work)).collect();
+                for handle in spawned {
+                    results.push(
+                        handle
+                            .join()
+                            .unwrap_or_else(|p| std::panic::resume_unwind(p)),
+                    );
                 }
             }
-            let last = inline.map(|mut work| work());
-            for handle in spawned {
-                results.push(
-                    handle
-                        .join()
-                        .unwrap_or_else(|p| std::panic::resume_unwind(p)),
-                );
-            }
-            results.extend(last);
         });
 
         let (history, ((g, gf), links)) = results.swap_remove(0);
@@ -449,6 +442,16 @@ impl<O: Objective> CpuSwarm<O> {
 
 fn finished(params: &SwarmParams, iteration: u32, gbest: f32) -> bool {
     iteration >= params.iterations || params.target_fitness.is_some_and(|t| gbest <= t)
+}
+
+/// One core per worker when the workers are several and the cores at least as many: a worker
+/// that shares a core with another makes the whole swarm wait for it at every barrier, which
+/// the scheduler, placing a new thread beside its parent, does for the first milliseconds.
+fn pinned_cores(workers: usize) -> Option<Vec<core_affinity::CoreId>> {
+    if workers < 2 {
+        return None;
+    }
+    core_affinity::get_core_ids().filter(|cores| cores.len() >= workers)
 }
 
 fn worker_count(threads: usize, particles: usize) -> usize {
