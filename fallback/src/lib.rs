@@ -14,6 +14,7 @@
 //! | `permutation.wgsl` | [`permutation`] |
 //! | `pso_update.wgsl` | [`pso_update`] |
 
+pub mod claims;
 pub mod det_math;
 pub mod inertia;
 pub mod layout;

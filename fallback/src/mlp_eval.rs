@@ -351,7 +351,14 @@ fn fitness_chunk_impl<const AVX512: bool>(
     fitness: &mut [f32],
 ) {
     let dims = layout.params();
-    let mut scratch = Scratch::new(layout);
+    // The one-hidden-layer path needs no scratch: no allocation per call (the swarm calls this
+    // for single particles).
+    let one_hidden = layout.layers.len() == 3 && layout.outputs() <= FUSED_MAX_OUTPUTS;
+    let mut scratch = if one_hidden {
+        Scratch::default()
+    } else {
+        Scratch::new(layout)
+    };
     let particles = positions.chunks_exact(dims).zip(fitness.iter_mut());
     match layout.numerics {
         Numerics::Exact => {

@@ -172,4 +172,9 @@ impl Objective for NarxSimulation {
             }
         }
     }
+
+    /// A call simulates [`LANES`] particles at once.
+    fn grain(&self) -> usize {
+        LANES
+    }
 }

@@ -1,9 +1,11 @@
 //! The CPU-resident swarm: the state a backend keeps between iterations and the loop that drives
 //! the update and fitness kernels over it, in parallel and deterministically.
 
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::ops::Range;
+use std::sync::atomic::{AtomicU32, AtomicUsize, Ordering};
 use std::sync::{RwLock, RwLockReadGuard};
 
+use crate::claims::{ClaimRange, SwarmRows};
 use crate::inertia::Inertia;
 use crate::mlp_eval::{fitness_chunk, SampleBlocks};
 use crate::permutation::{Permutation, Purpose};
@@ -20,6 +22,11 @@ pub trait Objective: Sync {
     fn dims(&self) -> usize;
     /// `fitness[i]` for the particle at `positions[i·dims .. (i+1)·dims]`.
     fn evaluate(&self, positions: &[f32], fitness: &mut [f32]);
+    /// Particles per call that cost about as little each as in a larger call (the swarm hands
+    /// out work in such grains).
+    fn grain(&self) -> usize {
+        1
+    }
 }
 
 /// E_T of a network (eqs. 5–6) on a dataset held by the swarm for the whole run.
@@ -281,8 +288,8 @@ struct BestChunk<'a> {
     fitness: &'a mut [f32],
 }
 
-/// A swarm resident in host memory, run by `threads` workers that each own a contiguous range
-/// of particles for the whole call. Every particle's numbers depend on its index only, so the
+/// A swarm resident in host memory, run by `threads` workers that each own the personal bests of
+/// a contiguous range of particles for the whole call. Every particle's numbers depend on its index only, so the
 /// result is the same for any thread count.
 pub struct CpuSwarm<O: Objective> {
     params: SwarmParams,
@@ -364,10 +371,11 @@ impl<O: Objective> CpuSwarm<O> {
     /// Runs up to `max_iterations` more iterations (fewer if the run finishes) and returns the
     /// global best fitness after each.
     ///
-    /// Each iteration is synchronous PSO: (A) every particle moves (eqs. 1–2) and is evaluated;
-    /// (B) personal bests are updated; (C) every worker finds the same global best and each
-    /// particle's social best. Barriers separate the phases, so no particle sees another's move
-    /// of the same iteration, as on the GPU.
+    /// Each iteration is synchronous PSO: (A) every particle finds its social best, moves
+    /// (eqs. 1–2) and is evaluated, by its owner or by a worker whose own particles are done
+    /// ([`crate::claims`]); (B) each owner updates its personal bests; (C) every worker finds
+    /// the same global best. Barriers separate the phases, so no particle sees another's move of
+    /// the same iteration, as on the GPU.
     pub fn run(&mut self, max_iterations: u32) -> Vec<f32> {
         if self.finished() || max_iterations == 0 {
             return Vec::new();
@@ -387,38 +395,43 @@ impl<O: Objective> CpuSwarm<O> {
             .zip(s.pbest_fitness.chunks_mut(per))
             .map(|(positions, fitness)| RwLock::new(BestChunk { positions, fitness }))
             .collect();
+        let own = |w: usize| w * per..((w + 1) * per).min(n);
+        let ranges: Vec<ClaimRange> = (0..workers).map(|w| ClaimRange::new(own(w))).collect();
+        let fitness: Vec<AtomicU32> = (0..n).map(|_| AtomicU32::new(0)).collect();
+        let rows = SwarmRows::new(&mut s.positions, &mut s.velocities, dims);
         let barrier = SpinBarrier::new(workers);
         let cores = pinned_cores(workers);
         let mut results: Vec<RunResult> = Vec::new();
         std::thread::scope(|scope| {
-            let works = s
-                .positions
-                .chunks_mut(per * dims)
-                .zip(s.velocities.chunks_mut(per * dims))
-                .enumerate()
-                .map(|(w, (x, v))| {
-                    let (chunks, barrier) = (&chunks, &barrier);
-                    let core = cores.as_ref().map(|c| c[w]);
-                    move || {
-                        if let Some(core) = core {
-                            // Best effort: an unpinned worker computes the same numbers.
-                            core_affinity::set_for_current(core);
-                        }
-                        let worker = Worker {
-                            params,
-                            key: philox::key(params.seed),
-                            objective,
-                            chunks,
-                            barrier,
-                            first: w * per,
-                            per,
-                            dims,
-                        };
-                        worker.run(start, max_iterations, (gbest0, links0), x, v)
+            let works = (0..workers).map(|w| {
+                let shared = Shared {
+                    chunks: &chunks,
+                    ranges: &ranges,
+                    fitness: &fitness,
+                    rows: &rows,
+                    barrier: &barrier,
+                };
+                let core = cores.as_ref().map(|c| c[w]);
+                move || {
+                    if let Some(core) = core {
+                        // Best effort: an unpinned worker computes the same numbers.
+                        core_affinity::set_for_current(core);
                     }
-                });
+                    let worker = Worker {
+                        params,
+                        key: philox::key(params.seed),
+                        objective,
+                        shared,
+                        index: w,
+                        own: own(w),
+                        per,
+                        dims,
+                    };
+                    worker.run(start, max_iterations, (gbest0, links0))
+                }
+            });
             if workers == 1 {
-                results.extend(works.map(|mut work| work()));
+                results.extend(works.map(|work| work()));
             } else {
                 let spawned: Vec<_> = works.map(|work| scope.spawn(work)).collect();
                 for handle in spawned {
@@ -463,27 +476,43 @@ fn worker_count(threads: usize, particles: usize) -> usize {
     threads.clamp(1, particles.max(1))
 }
 
-/// One worker of [`CpuSwarm::run`]: particles `first .. first + per`.
+/// What the workers of [`CpuSwarm::run`] share.
+#[derive(Clone, Copy)]
+struct Shared<'a> {
+    /// Personal bests, one chunk per worker.
+    chunks: &'a [RwLock<BestChunk<'a>>],
+    /// Per worker, its particles not yet moved in this iteration.
+    ranges: &'a [ClaimRange],
+    /// This iteration's E_T per particle (f32 bits).
+    fitness: &'a [AtomicU32],
+    /// Positions and velocities.
+    rows: &'a SwarmRows<'a>,
+    barrier: &'a SpinBarrier,
+}
+
+/// One worker of [`CpuSwarm::run`]: it owns the personal bests of particles `own` and moves
+/// them, and any other particles left when its own are done ([`crate::claims`]).
 struct Worker<'a, O> {
     params: &'a SwarmParams,
     key: [u32; 2],
     objective: &'a O,
-    chunks: &'a [RwLock<BestChunk<'a>>],
-    barrier: &'a SpinBarrier,
-    first: usize,
+    shared: Shared<'a>,
+    index: usize,
+    own: Range<usize>,
     per: usize,
     dims: usize,
 }
 
 impl<O: Objective> Worker<'_, O> {
     fn read(&self) -> Vec<RwLockReadGuard<'_, BestChunk<'_>>> {
-        self.chunks
+        self.shared
+            .chunks
             .iter()
             .map(|c| c.read().unwrap_or_else(|p| p.into_inner()))
             .collect()
     }
 
-    /// The social best of particle `i` after an iteration (for the next): `links` is the
+    /// The social best of particle `i` in the iteration after the one that left `guards`: `links` is the
     /// random topology's link epoch, `groups` a dynamic multi-swarm's regrouping (`None` in the
     /// run's last tenth, which is global-best).
     fn social_best(
@@ -515,49 +544,63 @@ impl<O: Objective> Worker<'_, O> {
         start: u32,
         max_iterations: u32,
         (mut gbest, mut links): ((usize, f32), u32),
-        x: &mut [f32],
-        v: &mut [f32],
     ) -> RunResult {
-        let (dims, per, first) = (self.dims, self.per, self.first);
-        let mine = x.len() / dims;
+        let (dims, per) = (self.dims, self.per);
+        let Shared {
+            fitness,
+            ranges,
+            rows,
+            barrier,
+            ..
+        } = self.shared;
         let key = self.key;
-        let mut fitness = vec![0.0f32; mine];
-        let mut social = vec![0u32; mine];
+        let grain = self.objective.grain().max(1);
         let mut history = Vec::new();
-        {
-            let guards = self.read();
-            let groups = regrouping(key, self.params, start);
-            for (j, s) in social.iter_mut().enumerate() {
-                *s = self.social_best(&guards, first + j, (gbest, links, groups.as_ref())) as u32;
-            }
-        }
         let mut iteration = start;
         while (history.len() as u32) < max_iterations && !finished(self.params, iteration, gbest.1)
         {
             iteration += 1;
             let k = self.params.coefficients(iteration);
             if let UpdateRule::Competitive { phi } = self.params.update {
-                self.compete(iteration, (phi, &k), x, v, &mut fitness);
+                self.compete(iteration, (phi, &k));
             } else {
-                // (A) move and evaluate.
+                // (A) move and evaluate: my particles, then what the others have left.
                 let guards = self.read();
-                for (j, (xi, vi)) in x
-                    .chunks_exact_mut(dims)
-                    .zip(v.chunks_exact_mut(dims))
-                    .enumerate()
-                {
-                    let i = first + j;
-                    let g = social[j] as usize;
-                    let own = &guards[i / per].positions[(i % per) * dims..(i % per + 1) * dims];
-                    let sb = &guards[g / per].positions[(g % per) * dims..(g % per + 1) * dims];
-                    update_particle(&k, key, iteration, i as u32, xi, vi, own, sb);
+                let groups = regrouping(key, self.params, iteration - 1);
+                let social = (gbest, links, groups.as_ref());
+                let row = |j: usize| &guards[j / per].positions[(j % per) * dims..][..dims];
+                let mut scores = Vec::with_capacity(grain);
+                let mut step = |claimed: Range<usize>| {
+                    // SAFETY: `claimed` came from a claim of this iteration, so no other worker
+                    // touches these rows before the barrier.
+                    let (x, v) = unsafe { rows.rows_mut(claimed.clone()) };
+                    for (i, (xi, vi)) in claimed
+                        .clone()
+                        .zip(x.chunks_exact_mut(dims).zip(v.chunks_exact_mut(dims)))
+                    {
+                        let g = self.social_best(&guards, i, social);
+                        update_particle(&k, key, iteration, i as u32, xi, vi, row(i), row(g));
+                    }
+                    scores.resize(claimed.len(), 0.0);
+                    self.objective.evaluate(x, &mut scores);
+                    for (i, f) in claimed.zip(&scores) {
+                        fitness[i].store(f.to_bits(), Ordering::Relaxed);
+                    }
+                };
+                while let Some(claimed) = ranges[self.index].claim_front(grain) {
+                    step(claimed);
                 }
-                self.objective.evaluate(x, &mut fitness);
+                for other in 1..ranges.len() {
+                    let r = &ranges[(self.index + other) % ranges.len()];
+                    while let Some(claimed) = r.claim_back(grain) {
+                        step(claimed);
+                    }
+                }
             }
-            self.barrier.wait();
+            barrier.wait();
             {
-                // (B) personal bests of my particles.
-                let mut chunk = self.chunks[first / per]
+                // (B) personal bests of my particles; my range opens again for the next moves.
+                let mut chunk = self.shared.chunks[self.index]
                     .write()
                     .unwrap_or_else(|p| p.into_inner());
                 let BestChunk {
@@ -565,17 +608,20 @@ impl<O: Objective> Worker<'_, O> {
                     fitness: best,
                 } = &mut *chunk;
                 let always = matches!(self.params.update, UpdateRule::Competitive { .. });
-                for (j, &f) in fitness.iter().enumerate() {
+                for (j, i) in self.own.clone().enumerate() {
+                    let f = f32::from_bits(fitness[i].load(Ordering::Relaxed));
                     if always || f < best[j] {
                         best[j] = f;
-                        positions[j * dims..(j + 1) * dims]
-                            .copy_from_slice(&x[j * dims..(j + 1) * dims]);
+                        // SAFETY: the moves ended at the barrier; nobody writes rows now.
+                        let x = unsafe { rows.positions(i..i + 1) };
+                        positions[j * dims..(j + 1) * dims].copy_from_slice(x);
                     }
                 }
+                ranges[self.index].reset(self.own.clone());
             }
-            self.barrier.wait();
+            barrier.wait();
             {
-                // (C) the global best (every worker computes the same) and my social bests.
+                // (C) the global best (every worker computes the same).
                 let guards = self.read();
                 let previous = gbest;
                 gbest = argmin(guards.iter().enumerate().flat_map(|(c, g)| {
@@ -589,11 +635,6 @@ impl<O: Objective> Worker<'_, O> {
                 if !improved {
                     links = iteration;
                 }
-                let groups = regrouping(key, self.params, iteration);
-                for (j, s) in social.iter_mut().enumerate() {
-                    *s = self.social_best(&guards, first + j, (gbest, links, groups.as_ref()))
-                        as u32;
-                }
             }
             history.push(gbest.1);
         }
@@ -603,15 +644,11 @@ impl<O: Objective> Worker<'_, O> {
     /// (A) of a competitive swarm at `iteration`: every worker finds the swarm's mean position
     /// (personal bests are positions here) and the pairs; the losers among my particles learn
     /// and only they are evaluated, the winners keeping their E_T.
-    fn compete(
-        &self,
-        iteration: u32,
-        (phi, k): (f32, &UpdateCoefficients),
-        x: &mut [f32],
-        v: &mut [f32],
-        fitness: &mut [f32],
-    ) {
-        let (dims, per, first, n) = (self.dims, self.per, self.first, self.params.particles);
+    fn compete(&self, iteration: u32, (phi, k): (f32, &UpdateCoefficients)) {
+        let (dims, per, first, n) = (self.dims, self.per, self.own.start, self.params.particles);
+        let fitness = self.shared.fitness;
+        // SAFETY: a competitive swarm makes no claims; a worker moves its own particles only.
+        let (x, v) = unsafe { self.shared.rows.rows_mut(self.own.clone()) };
         let guards = self.read();
         let row = |j: usize| &guards[j / per].positions[(j % per) * dims..(j % per + 1) * dims];
         let fit = |j: usize| guards[j / per].fitness[j % per];
@@ -636,7 +673,7 @@ impl<O: Objective> Worker<'_, O> {
                     rule.learn(self.key, iteration, i as u32, xi, vi, row(o), &mean);
                     losers.push(j);
                 }
-                _ => fitness[j] = fit(i),
+                _ => fitness[i].store(fit(i).to_bits(), Ordering::Relaxed),
             }
         }
         let mut moved = Vec::with_capacity(losers.len() * dims);
@@ -646,7 +683,7 @@ impl<O: Objective> Worker<'_, O> {
         let mut scores = vec![0.0f32; losers.len()];
         self.objective.evaluate(&moved, &mut scores);
         for (&j, f) in losers.iter().zip(scores) {
-            fitness[j] = f;
+            fitness[first + j].store(f.to_bits(), Ordering::Relaxed);
         }
     }
 }
@@ -712,5 +749,9 @@ impl<T: Objective + ?Sized> Objective for &T {
 
     fn evaluate(&self, positions: &[f32], fitness: &mut [f32]) {
         (**self).evaluate(positions, fitness)
+    }
+
+    fn grain(&self) -> usize {
+        (**self).grain()
     }
 }

@@ -137,7 +137,7 @@ impl Backend for CpuBackend {
     ) -> Result<Vec<f32>, BackendError> {
         use rayon::prelude::*;
         let dims = objective.dims();
-        if dims == 0 || positions.len() % dims != 0 {
+        if dims == 0 || !positions.len().is_multiple_of(dims) {
             return Err(BackendError::Internal(format!(
                 "{} position values are not a whole number of {dims}-parameter particles",
                 positions.len()

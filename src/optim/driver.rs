@@ -227,7 +227,7 @@ impl<'s> Driver<'s> {
                 h.extend(c.iter().map(|&f| f as f64));
             }
             if let (Some(e), Some(c)) = (every, checkpointer.as_deref_mut()) {
-                if batch.iteration() % e == 0 {
+                if batch.iteration().is_multiple_of(e) {
                     c.save(batch.states()?, histories)?;
                 }
             }

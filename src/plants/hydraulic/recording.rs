@@ -140,7 +140,7 @@ pub fn record_with(
             u = p.controller(command(t, cfg.trajectory.at(t)), &x);
             max_command = max_command.max(u[0].abs()).max(u[1].abs());
         }
-        if i >= pre_steps && (i - pre_steps) % steps_per_sample == 0 {
+        if i >= pre_steps && (i - pre_steps).is_multiple_of(steps_per_sample) {
             let k = (i - pre_steps) / steps_per_sample;
             let t_k = t0 + k as f64 * cfg.ts;
             let (rt, rl) = cfg.trajectory.at(t_k);
