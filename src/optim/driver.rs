@@ -5,6 +5,8 @@
 //! the history; the caller configures it with a [`Schedule`] and gets back each swarm's
 //! global-best history and how the run ended.
 
+use std::time::Instant;
+
 use crate::backend::{ResidentBatch, ResidentSwarm, SwarmState, SwarmsInTurn};
 use crate::error::Error;
 use crate::optim::descent::{Descent, Halt};
@@ -55,6 +57,10 @@ pub struct Schedule {
     pub checkpoint_every: Option<u32>,
     /// With a checkpointer: save and pause after this many more iterations (a time slice).
     pub stop_after: Option<u32>,
+    /// Lengthen a call (doubling it, from `report_every`) while calls take less than this
+    /// many seconds: a fast swarm then starts its workers a few times a run, not every
+    /// `report_every` iterations, and progress still comes about this often.
+    pub min_call_seconds: Option<f64>,
 }
 
 impl Schedule {
@@ -65,6 +71,7 @@ impl Schedule {
             report_every: report_every.max(1),
             checkpoint_every: None,
             stop_after: None,
+            min_call_seconds: None,
         }
     }
 }
@@ -202,6 +209,7 @@ impl<'s> Driver<'s> {
             .stop_after
             .filter(|_| saving)
             .map(|n| batch.iteration().saturating_add(n));
+        let mut call = s.report_every.max(1);
         while !batch.finished() {
             let it = batch.iteration();
             let pause = self.stop.is_raised() || stop_at.is_some_and(|at| it >= at);
@@ -212,16 +220,20 @@ impl<'s> Driver<'s> {
                 c.save(batch.states()?, histories)?;
                 return Ok(Ended::Paused(it));
             }
-            let mut step = s.report_every.max(1);
+            let mut step = call;
             if let Some(e) = every {
                 step = step.min(e - it % e);
             }
             if let Some(at) = stop_at {
                 step = step.min(at - it);
             }
+            let began = Instant::now();
             let chunks = batch.run(step)?;
             if chunks.iter().all(|c| c.is_empty()) {
                 break;
+            }
+            if s.min_call_seconds.is_some_and(|t| began.elapsed().as_secs_f64() < t) {
+                call = call.saturating_mul(2);
             }
             for (h, c) in histories.iter_mut().zip(chunks) {
                 h.extend(c.iter().map(|&f| f as f64));
@@ -360,6 +372,27 @@ mod tests {
     }
 
     #[test]
+    fn calls_shorter_than_the_minimum_double_and_the_history_stays_whole() {
+        let cpu = CpuBackend::new(1).unwrap();
+        let stop = StopSignal::new();
+        let mut seen = Vec::new();
+        let schedule = Schedule {
+            min_call_seconds: Some(3600.0),
+            ..Schedule::every(100, 10)
+        };
+        let (_, history, state) = Driver::new(schedule, &stop)
+            .run_swarm(
+                swarm(&cpu, 100),
+                Vec::new(),
+                &mut |p: Progress| seen.push(p.iteration),
+                None,
+            )
+            .unwrap();
+        assert_eq!(seen, [0, 10, 30, 70, 100]);
+        assert_eq!((history.len(), state.iteration), (101, 100));
+    }
+
+    #[test]
     fn a_time_slice_saves_on_the_cadence_and_pauses_at_its_end() {
         let cpu = CpuBackend::new(1).unwrap();
         let stop = StopSignal::new();
@@ -369,6 +402,7 @@ mod tests {
             report_every: 50,
             checkpoint_every: Some(8),
             stop_after: Some(20),
+            min_call_seconds: None,
         };
         let (ended, history, _) = Driver::new(schedule, &stop)
             .run_swarm(swarm(&cpu, 100), Vec::new(), &mut |_| {}, Some(&mut saves))
