@@ -12,10 +12,12 @@ use std::sync::atomic::{AtomicU64, Ordering};
 /// from the back. Front and end share one atomic word, so every index is claimed exactly once.
 pub struct ClaimRange(AtomicU64);
 
+#[inline]
 fn pack(r: Range<usize>) -> u64 {
     r.start as u64 | (r.end as u64) << 32
 }
 
+#[inline]
 fn unpack(word: u64) -> Range<usize> {
     (word & 0xFFFF_FFFF) as usize..(word >> 32) as usize
 }
@@ -33,6 +35,7 @@ impl ClaimRange {
     }
 
     /// Up to `grain` indices from the front; `None` when the range is empty.
+    #[inline]
     pub fn claim_front(&self, grain: usize) -> Option<Range<usize>> {
         self.claim(|r| {
             let take = r.start..(r.start + grain).min(r.end);
@@ -41,6 +44,7 @@ impl ClaimRange {
     }
 
     /// Up to `grain` indices from the back; `None` when the range is empty.
+    #[inline]
     pub fn claim_back(&self, grain: usize) -> Option<Range<usize>> {
         self.claim(|r| {
             let take = r.end.saturating_sub(grain).max(r.start)..r.end;
@@ -48,6 +52,7 @@ impl ClaimRange {
         })
     }
 
+    #[inline]
     fn claim(
         &self,
         split: impl Fn(Range<usize>) -> (Range<usize>, Range<usize>),
