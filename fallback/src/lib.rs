@@ -13,6 +13,11 @@
 //! | `narx_sim.wgsl` | [`narx_sim`] |
 //! | `permutation.wgsl` | [`permutation`] |
 //! | `pso_update.wgsl` | [`pso_update`] |
+//!
+//! On a processor with AVX-512 two hot paths run as intrinsics that spell the same operations in
+//! the same order (with exact substitutions each module lists): `one_hidden_avx512` for
+//! [`mlp_eval`]'s one-hidden-layer nets and `philox_avx512` for the update's random numbers.
+//! [`claims`] shares an iteration's moves among the swarm's workers.
 
 pub mod claims;
 pub mod det_math;
