@@ -230,9 +230,12 @@ pub fn step_metrics(p: &PidProblem, y: impl Fn(usize) -> f32, n: usize) -> StepM
     }
 }
 
+/// Particles whose step responses [`w_chunk`] simulates at once.
+pub const LANES: usize = 16;
+
 /// W of each particle (rows of 3 values in [0, 1]) into `w`, L lanes at a time.
 pub fn w_chunk(p: &PidProblem, positions: &[f32], w: &mut [f32]) {
-    const L: usize = 16;
+    const L: usize = LANES;
     for (xs, ws) in positions.chunks(3 * L).zip(w.chunks_mut(L)) {
         let mut k = [[0.0f32; 3]; L];
         for (lane, x) in xs.chunks_exact(3).enumerate() {

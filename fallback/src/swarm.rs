@@ -64,6 +64,11 @@ impl Objective for PidObjective {
     fn evaluate(&self, positions: &[f32], fitness: &mut [f32]) {
         crate::scara_pid::w_chunk(&self.problem, positions, fitness);
     }
+
+    /// A call simulates [`crate::scara_pid::LANES`] closed loops at once.
+    fn grain(&self) -> usize {
+        crate::scara_pid::LANES
+    }
 }
 
 /// Who a particle learns from socially.

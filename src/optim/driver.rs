@@ -232,7 +232,9 @@ impl<'s> Driver<'s> {
             if chunks.iter().all(|c| c.is_empty()) {
                 break;
             }
-            if s.min_call_seconds.is_some_and(|t| began.elapsed().as_secs_f64() < t) {
+            if s.min_call_seconds
+                .is_some_and(|t| began.elapsed().as_secs_f64() < t)
+            {
                 call = call.saturating_mul(2);
             }
             for (h, c) in histories.iter_mut().zip(chunks) {
