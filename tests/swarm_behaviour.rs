@@ -433,3 +433,44 @@ fn a_competitive_iteration_moves_only_the_loser_of_each_pair() {
         "no memory: bests are positions"
     );
 }
+
+/// The sphere, made slow on the first thread that evaluates on it: a worker on a busy core.
+#[derive(Default)]
+struct SlowOnOneThread {
+    slow: std::sync::Mutex<Option<std::thread::ThreadId>>,
+    calls: std::sync::Mutex<std::collections::HashMap<std::thread::ThreadId, usize>>,
+}
+
+impl HostObjective for SlowOnOneThread {
+    fn dims(&self) -> usize {
+        4
+    }
+    fn evaluate(&self, positions: &[f32], fitness: &mut [f32]) {
+        let me = std::thread::current().id();
+        let slow = *self.slow.lock().unwrap().get_or_insert(me) == me;
+        if slow {
+            std::thread::sleep(std::time::Duration::from_micros(300));
+        }
+        *self.calls.lock().unwrap().entry(me).or_default() += fitness.len();
+        Sphere(4).evaluate(positions, fitness);
+    }
+}
+
+#[test]
+fn a_slow_worker_leaves_its_particles_to_the_others_and_the_run_keeps_its_bits() {
+    let cfg = pso(20, 30);
+    let mut alone = CpuSwarm::new(Sphere(4), cfg.swarm_params(6), 1);
+    let expected = alone.run(30);
+    let mut shared = CpuSwarm::new(SlowOnOneThread::default(), cfg.swarm_params(6), 2);
+    // Only the run's moves count: the first evaluating thread from here on is the slow one.
+    *shared.objective().slow.lock().unwrap() = None;
+    shared.objective().calls.lock().unwrap().clear();
+    let history = shared.run(30);
+    let bits = |h: &[f32]| h.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(&history), bits(&expected));
+    assert_eq!(shared.state(), alone.state());
+    let calls = shared.objective().calls.lock().unwrap();
+    let most = calls.values().copied().max().unwrap();
+    // Without sharing each worker would move its own 10 particles every iteration.
+    assert!(most > 10 * 30 + 100, "the fast worker moved {most} of 600");
+}
