@@ -462,14 +462,15 @@ fn finished(params: &SwarmParams, iteration: u32, gbest: f32) -> bool {
     iteration >= params.iterations || params.target_fitness.is_some_and(|t| gbest <= t)
 }
 
-/// One core per worker when the workers are several and the cores at least as many: a worker
-/// that shares a core with another makes the whole swarm wait for it at every barrier, which
-/// the scheduler, placing a new thread beside its parent, does for the first milliseconds.
+/// One core per worker when the workers are several and exactly as many as the cores: a worker
+/// that shares a core with another slows the whole iteration, which the scheduler, placing a
+/// new thread beside its parent, does for the first milliseconds. Fewer workers than cores stay
+/// unpinned, so that swarms running side by side (the service's jobs) spread over the cores.
 fn pinned_cores(workers: usize) -> Option<Vec<core_affinity::CoreId>> {
     if workers < 2 {
         return None;
     }
-    core_affinity::get_core_ids().filter(|cores| cores.len() >= workers)
+    core_affinity::get_core_ids().filter(|cores| cores.len() == workers)
 }
 
 fn worker_count(threads: usize, particles: usize) -> usize {
