@@ -524,29 +524,21 @@ fn bench_honours_budgets_and_reports_break_even() {
 #[test]
 fn bench_measures_the_simulation_error_in_particle_steps() {
     let dir = tempfile::tempdir().unwrap();
-    let o = psonn()
-        .args([
-            "bench",
-            "--backend",
-            "cpu",
-            "--fit",
-            "simulation",
-            "--lags",
-            "2,2",
-            "--particles",
-            "20",
-            "--samples",
-            "50",
-            "--iterations",
-            "2",
-            "--json",
-            "--out",
-        ])
-        .arg(dir.path())
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let s = json_of(
+        psonn()
+            .args([
+                "bench",
+                "--backend",
+                "cpu",
+                "--fit",
+                "simulation",
+                "--lags",
+                "2,2",
+            ])
+            .args(["--particles", "20", "--samples", "50", "--iterations", "2"])
+            .args(["--json", "--out"])
+            .arg(dir.path()),
+    );
     let row = &s["rows"][0];
     assert_eq!(row["fit"], "simulation");
     assert_eq!(

@@ -2,7 +2,7 @@
 
 mod common;
 
-use common::psonn;
+use common::{json_of, psonn};
 
 /// y(t) = 0.6 y(t−1) − 0.1 y(t−2) + 0.4 tanh(u(t−1)) + 0.1 u(t−2)², u a sum of sines.
 fn known_system(n: usize) -> String {
@@ -297,6 +297,28 @@ fn a_simulation_fit_is_refused_where_it_has_no_meaning() {
     );
 }
 
+/// `psonn train` of a 2-3-1 NARX net with lags 1,1 on the u, y columns of [`linear_record`]
+/// files, into `dir/run`, its summary on stdout.
+fn train_linear(dir: &std::path::Path) -> assert_cmd::Command {
+    let mut cmd = psonn();
+    cmd.args(["train", "--backend", "cpu", "--json", "--lags", "1,1"])
+        .args(["--layers", "2,3,1", "--inputs", "u", "--outputs", "y"])
+        .args(["--out", &dir.join("run").display().to_string()]);
+    cmd
+}
+
+/// A simulation fit started at the exact ARX model: a spread of 1e-6, one iteration.
+const AT_ARX: [&str; 8] = [
+    "--fit",
+    "simulation",
+    "--init-from-arx",
+    "--init-range=-0.000001:0.000001",
+    "--particles",
+    "4",
+    "--iterations",
+    "1",
+];
+
 /// A record of y(t) = 0.5 y(t−1) + 0.3 u(t−1) from y(0) = `y0`.
 fn linear_record(n: usize, y0: f64, phase: f64) -> String {
     let u: Vec<f64> = (0..n).map(|t| (t as f64 * 0.21 + phase).sin()).collect();
@@ -318,34 +340,13 @@ fn a_separate_test_record_is_simulated_from_its_own_first_outputs() {
     std::fs::write(&train, linear_record(200, 0.0, 0.0)).unwrap();
     // Another experiment: it starts far from where the training record ends.
     std::fs::write(&test, linear_record(120, 2.0, 1.3)).unwrap();
-    let o = psonn()
-        .args([
-            "train",
-            "--backend",
-            "cpu",
-            "--json",
-            "--lags",
-            "1,1",
-            "--layers",
-            "2,3,1",
-        ])
-        .args([
-            "--inputs",
-            "u",
-            "--outputs",
-            "y",
-            "--iterations",
-            "20",
-            "--data",
-        ])
-        .arg(&train)
-        .arg("--test-data")
-        .arg(&test)
-        .args(["--out", &dir.path().join("run").display().to_string()])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let s = json_of(
+        train_linear(dir.path())
+            .args(["--iterations", "20", "--data"])
+            .arg(&train)
+            .arg("--test-data")
+            .arg(&test),
+    );
     assert_eq!(s["train"]["samples"], 199, "every row of --data trains");
     assert_eq!(s["test"]["samples"], 119, "every row of --test-data tests");
     // ARX is exact for this system: its free run matches only if it starts from the test
@@ -464,31 +465,11 @@ fn train_records(
     data: &std::path::Path,
     extra: &[&str],
 ) -> std::process::Output {
-    psonn()
-        .args([
-            "train",
-            "--backend",
-            "cpu",
-            "--json",
-            "--lags",
-            "1,1",
-            "--layers",
-            "2,3,1",
-        ])
-        .args([
-            "--inputs",
-            "u",
-            "--outputs",
-            "y",
-            "--iterations",
-            "20",
-            "--split",
-            "halves",
-        ])
+    train_linear(dir)
+        .args(["--iterations", "20", "--split", "halves"])
         .args(extra)
         .arg("--data")
         .arg(data)
-        .args(["--out", &dir.join("run").display().to_string()])
         .output()
         .unwrap()
 }
@@ -538,20 +519,9 @@ fn simulation_windows_never_cross_a_record_boundary() {
     // Started at the exact ARX model (a spread of 1e-6, one iteration), the simulation error
     // over the training windows is nearly zero unless a window runs from one experiment into
     // the next, where the model is fed the other record's outputs.
-    let at_arx = [
-        "--fit",
-        "simulation",
-        "--horizon",
-        "10",
-        "--init-from-arx",
-        "--init-range=-0.000001:0.000001",
-        "--particles",
-        "4",
-        "--iterations",
-        "1",
-    ];
     let e_t = |extra: &[&str]| {
-        let o = train_records(dir.path(), &data, &[&at_arx[..], extra].concat());
+        let at_arx = [&AT_ARX[..], &["--horizon", "10"], extra].concat();
+        let o = train_records(dir.path(), &data, &at_arx);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
         assert_eq!(s["config"]["fit"]["mode"], "simulation");
@@ -603,38 +573,18 @@ fn an_arx_warm_start_begins_at_the_arx_model() {
     std::fs::write(&train, linear_record(200, 0.0, 0.0)).unwrap();
     std::fs::write(&test, linear_record(120, 2.0, 1.3)).unwrap();
     let run = |extra: &[&str]| {
-        psonn()
-            .args([
-                "train",
-                "--backend",
-                "cpu",
-                "--json",
-                "--lags",
-                "1,1",
-                "--layers",
-                "2,3,1",
-            ])
-            .args(["--inputs", "u", "--outputs", "y", "--data"])
+        train_linear(dir.path())
+            .arg("--data")
             .arg(&train)
             .arg("--test-data")
             .arg(&test)
             .args(extra)
-            .args(["--out", &dir.path().join("run").display().to_string()])
             .output()
             .unwrap()
     };
     // One iteration from a spread of 1e-6: the network is ARX, up to the sigmoid's curvature
     // (measured 1.1e-3 free run and 6.3e-4 one step here, against an output of amplitude ~0.6).
-    let o = run(&[
-        "--fit",
-        "simulation",
-        "--init-from-arx",
-        "--init-range=-0.000001:0.000001",
-        "--particles",
-        "4",
-        "--iterations",
-        "1",
-    ]);
+    let o = run(&AT_ARX);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let rms = |model: &str, part: &str| s["narx"][model][part][0]["rms"].as_f64().unwrap();

@@ -417,13 +417,12 @@ fn a_narx_sweep_fits_the_simulation_error_in_every_cell_as_train_does() {
     let data = dir.path().join("series.csv");
     std::fs::write(&data, series_csv(120)).unwrap();
     let out = dir.path().join("narx");
+    // The NARX settings of every cell and of the `psonn train` it is compared with.
     let narx = [
         "--inputs",
         "u",
         "--outputs",
         "y",
-        "--layers-template",
-        "4,H,1",
         "--lags",
         "2,2",
         "--split",
@@ -438,6 +437,7 @@ fn a_narx_sweep_fits_the_simulation_error_in_every_cell_as_train_does() {
         .args(["--seeds", "1", "--dataset"])
         .arg(&data)
         .args(narx)
+        .args(["--layers-template", "4,H,1"])
         .arg("--out")
         .arg(&out)
         .output()
@@ -470,25 +470,8 @@ fn a_narx_sweep_fits_the_simulation_error_in_every_cell_as_train_does() {
                 "--iterations",
                 "60",
             ])
-            .args([
-                "--layers",
-                "4,3,1",
-                "--inputs",
-                "u",
-                "--outputs",
-                "y",
-                "--lags",
-                "2,2",
-            ])
-            .args([
-                "--split",
-                "halves",
-                "--fit",
-                "simulation",
-                "--horizon",
-                "15",
-                "--data",
-            ])
+            .args(narx)
+            .args(["--layers", "4,3,1", "--data"])
             .arg(&data)
             .arg("--out")
             .arg(dir.path().join("train")),

@@ -99,10 +99,17 @@ pub struct Scratch {
 impl Scratch {
     /// Scratch for `layout`.
     pub fn new(layout: &MlpLayout) -> Self {
+        let mut s = Self::default();
+        s.fit(layout);
+        s
+    }
+
+    /// Grows the rows to `layout`'s widest layer (never shrinks them).
+    fn fit(&mut self, layout: &MlpLayout) {
         let w = layout.max_width();
-        Self {
-            a: vec![[0.0; LANES]; w],
-            b: vec![[0.0; LANES]; w],
+        if self.a.len() < w {
+            self.a.resize(w, [0.0; LANES]);
+            self.b.resize(w, [0.0; LANES]);
         }
     }
 }
@@ -351,14 +358,11 @@ fn fitness_chunk_impl<const AVX512: bool>(
     fitness: &mut [f32],
 ) {
     let dims = layout.params();
-    // The one-hidden-layer path needs no scratch: no allocation per call (the swarm calls this
-    // for single particles).
-    let one_hidden = layout.layers.len() == 3 && layout.outputs() <= FUSED_MAX_OUTPUTS;
-    let mut scratch = if one_hidden {
-        Scratch::default()
-    } else {
-        Scratch::new(layout)
-    };
+    // The swarm calls this for single particles: the scratch rows are the thread's, grown once.
+    // Taken and put back: borrowing it in a `with_borrow_mut` closure measured 4× slower on a
+    // 2-10-10-2 net (`psonn bench --layers 2,10,10,2`).
+    let mut scratch = SCRATCH.take();
+    scratch.fit(layout);
     let particles = positions.chunks_exact(dims).zip(fitness.iter_mut());
     match layout.numerics {
         Numerics::Exact => {
@@ -372,6 +376,12 @@ fn fitness_chunk_impl<const AVX512: bool>(
             }
         }
     }
+    SCRATCH.set(scratch);
+}
+
+thread_local! {
+    /// Each thread's scratch rows for [`fitness_chunk`].
+    static SCRATCH: std::cell::RefCell<Scratch> = std::cell::RefCell::default();
 }
 
 #[cfg(target_arch = "x86_64")]

@@ -561,6 +561,7 @@ impl<O: Objective> Worker<'_, O> {
         } = self.shared;
         let key = self.key;
         let grain = self.objective.grain().max(1);
+        let mut scores = Vec::with_capacity(grain);
         let mut history = Vec::new();
         let mut iteration = start;
         while (history.len() as u32) < max_iterations && !finished(self.params, iteration, gbest.1)
@@ -575,7 +576,6 @@ impl<O: Objective> Worker<'_, O> {
                 let groups = regrouping(key, self.params, iteration - 1);
                 let social = (gbest, links, groups.as_ref());
                 let row = |j: usize| &guards[j / per].positions[(j % per) * dims..][..dims];
-                let mut scores = Vec::with_capacity(grain);
                 let mut step = |claimed: Range<usize>| {
                     // SAFETY: `claimed` came from a claim of this iteration, so no other worker
                     // touches these rows before the barrier.

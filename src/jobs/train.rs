@@ -1131,8 +1131,6 @@ impl TrainJob {
 
     /// Iterations per backend call: often enough for a live progress bar and the target check.
     const REPORT_EVERY: u32 = 50;
-    /// A swarm call shorter than this is lengthened (progress about every 50–100 ms).
-    const MIN_CALL_SECONDS: f64 = 0.05;
 
     /// The PSO-NN run, or the iteration where it stopped early (`stop_after`) leaving a
     /// checkpoint.
@@ -1164,11 +1162,9 @@ impl TrainJob {
         })?;
         let notice = swarm.notice();
         let schedule = Schedule {
-            total: self.pso.iterations,
-            report_every: Self::REPORT_EVERY,
             checkpoint_every: self.control.checkpoint_every,
             stop_after: self.control.stop_after,
-            min_call_seconds: Some(Self::MIN_CALL_SECONDS),
+            ..Schedule::every(self.pso.iterations, Self::REPORT_EVERY)
         };
         let mut saver = self
             .control

@@ -63,15 +63,20 @@ pub struct Schedule {
     pub min_call_seconds: Option<f64>,
 }
 
+/// The shortest swarm call a [`Schedule::every`] keeps before lengthening the next one: progress
+/// about every 50–100 ms.
+pub const MIN_CALL_SECONDS: f64 = 0.05;
+
 impl Schedule {
-    /// Chunks of `report_every` up to `total`, no checkpoints.
+    /// Chunks of `report_every` (longer while a call takes under [`MIN_CALL_SECONDS`]) up to
+    /// `total`, no checkpoints.
     pub fn every(total: u32, report_every: u32) -> Self {
         Self {
             total,
             report_every: report_every.max(1),
             checkpoint_every: None,
             stop_after: None,
-            min_call_seconds: None,
+            min_call_seconds: Some(MIN_CALL_SECONDS),
         }
     }
 }
@@ -307,7 +312,11 @@ mod tests {
         let cpu = CpuBackend::new(1).unwrap();
         let stop = StopSignal::new();
         let mut seen = Vec::new();
-        let (ended, history, state) = Driver::new(Schedule::every(25, 10), &stop)
+        let cadence = Schedule {
+            min_call_seconds: None,
+            ..Schedule::every(25, 10)
+        };
+        let (ended, history, state) = Driver::new(cadence, &stop)
             .run_swarm(
                 swarm(&cpu, 25),
                 Vec::new(),
