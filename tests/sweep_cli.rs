@@ -357,26 +357,32 @@ fn a_half_written_shard_merges_its_finished_cells_and_the_missing_ones_are_named
     assert_eq!(numbers(&merged).len(), 3);
 }
 
+/// Runs the sweep `cmd` into `out`, expects success, and returns its `sweep.json`.
+fn planned(cmd: &mut assert_cmd::Command, out: &std::path::Path) -> String {
+    let o = cmd.output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    std::fs::read_to_string(out.join("sweep.json")).unwrap()
+}
+
 #[test]
 fn a_sweep_runs_a_swarm_variant_in_every_cell_and_its_plan_says_which() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("vn");
-    let o = psonn()
-        .args(GRID)
-        .args([
-            "--seeds",
-            "1",
-            "--topology",
-            "von-neumann",
-            "--velocity",
-            "constriction",
-            "--out",
-        ])
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let plan = std::fs::read_to_string(out.join("sweep.json")).unwrap();
+    let plan = planned(
+        psonn()
+            .args(GRID)
+            .args([
+                "--seeds",
+                "1",
+                "--topology",
+                "von-neumann",
+                "--velocity",
+                "constriction",
+                "--out",
+            ])
+            .arg(&out),
+        &out,
+    );
     assert!(
         plan.contains("\"topology\": \"von-neumann\"")
             && plan.contains("\"velocity\": \"constriction\""),
@@ -432,18 +438,17 @@ fn a_narx_sweep_fits_the_simulation_error_in_every_cell_as_train_does() {
         "--horizon",
         "15",
     ];
-    let o = psonn()
-        .args(GRID)
-        .args(["--seeds", "1", "--dataset"])
-        .arg(&data)
-        .args(narx)
-        .args(["--layers-template", "4,H,1"])
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let plan = std::fs::read_to_string(out.join("sweep.json")).unwrap();
+    let plan = planned(
+        psonn()
+            .args(GRID)
+            .args(["--seeds", "1", "--dataset"])
+            .arg(&data)
+            .args(narx)
+            .args(["--layers-template", "4,H,1"])
+            .arg("--out")
+            .arg(&out),
+        &out,
+    );
     assert!(
         plan.contains("\"fit\": \"simulation\"") && plan.contains("\"horizon\": 15"),
         "{plan}"
