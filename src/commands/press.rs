@@ -1,6 +1,6 @@
 //! `psonn simulate press`.
 
-use clap::Args;
+use clap::{Args, ValueHint};
 
 use psonn::plants::press::casff::{simulate, CascadeGains, Control, PressResult, PressRun};
 use psonn::plants::press::motion::Motion;
@@ -17,7 +17,7 @@ use crate::terminal::say;
 pub struct MotionArgs {
     /// conventional (constant crank speed), pendulum, ram (the built-in ram profile) or a CSV of
     /// ram knots (columns t [s], x [mm]).
-    #[arg(long, default_value = "pendulum")]
+    #[arg(long, default_value = "pendulum", value_hint = ValueHint::FilePath)]
     profile: String,
     /// Forming load near bottom dead centre, metric tons.
     #[arg(long, default_value_t = 50.0, allow_negative_numbers = true)]
@@ -51,6 +51,9 @@ pub struct PressArgs {
     #[arg(long)]
     horizon: Option<f64>,
 }
+
+/// The motions `--profile` names; any other value is a CSV file of ram knots.
+pub const BUILT_IN_PROFILES: [&str; 3] = ["conventional", "pendulum", "ram"];
 
 fn setup(
     profile: &str,

@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use clap::Args;
+use clap::{Args, ValueHint};
 
 use psonn::jobs::sweep::{self, GroupSummary, Shard, SweepPlan};
 use psonn::optim::stop::StopSignal;
@@ -29,7 +29,7 @@ pub struct SweepArgs {
     #[arg(long, default_value_t = 5)]
     seeds: u32,
     /// Data sets: arbitrary, circle or CSV files (with --inputs/--outputs).
-    #[arg(long, value_delimiter = ',', default_value = "arbitrary")]
+    #[arg(long, value_delimiter = ',', default_value = "arbitrary", value_hint = ValueHint::FilePath)]
     dataset: Vec<String>,
     /// Input columns of CSV data sets.
     #[arg(long, value_delimiter = ',')]

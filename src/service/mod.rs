@@ -187,6 +187,15 @@ pub(crate) fn excerpt(text: &str, n: usize) -> String {
     out
 }
 
+/// `message` with the server's folder `dir` taken out: a client sees `data.csv`, not where
+/// the server keeps it.
+pub(crate) fn without_path(message: &str, dir: &std::path::Path) -> String {
+    let shown = dir.display().to_string();
+    message
+        .replace(&format!("{shown}/"), "")
+        .replace(&shown, ".")
+}
+
 /// How long a shutdown waits for running jobs to reach a check and go back to the queue.
 const SHUTDOWN_WAIT: std::time::Duration = std::time::Duration::from_secs(60);
 

@@ -5,11 +5,12 @@
 //! `{"kind": "train", "particles": 90, "range": ["theta2=-18:18", "l2=69:154"]}` is
 //! `psonn train --particles=90 --range=theta2=-18:18 --range=l2=69:154`. Strings and numbers
 //! are a flag's value, `true` a switch, arrays repeat the flag, `null` leaves it out. Fields the
-//! service owns (the results folder, the backend, files on the server) are refused by name.
+//! service owns (the results folder, the backend) are refused by name, and every flag whose
+//! value is a path by its type: files come inline ([`INLINE_FILES`]), stored in the job's folder.
 
 use std::path::Path;
 
-use clap::{CommandFactory, Parser};
+use clap::{CommandFactory, Parser, ValueHint};
 use serde_json::{Map, Value};
 
 use crate::commands::reproduce::{self, ReproduceArgs};
@@ -69,10 +70,7 @@ const OWNED: [(&str, &str); 7] = [
 fn owned_by_kind(kind: &str) -> &'static [(&'static str, &'static str)] {
     match kind {
         "train" => &[
-            ("data", "files on the server are not readable through the service; send the CSV text as data_csv"),
             ("data_name", "the service names inline data data.csv"),
-            ("test_data", "files on the server are not readable through the service; send one CSV with a split column"),
-            ("init_from", "files on the server are not readable through the service"),
             ("resume", "the service resumes its own jobs after a restart"),
             ("stop_after", "the service runs jobs to the end (cancel with DELETE)"),
         ],
@@ -80,6 +78,54 @@ fn owned_by_kind(kind: &str) -> &'static [(&'static str, &'static str)] {
             ("config", "send the grid's fields (particles, hidden, seeds, …) in the request"),
             ("shard", "the service runs whole sweeps"),
         ],
+        _ => &[],
+    }
+}
+
+/// A file a client sends as text in place of a path flag: the request's field that carries
+/// it, the flag it stands for, and its name in the job's folder. Nothing the service reads is
+/// named by the client: every path flag is refused (see [`JobRequest::parse`]), these
+/// are the ones a client can fill with content of its own.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct InlineFile {
+    /// The request's field (`data_csv`).
+    pub field: &'static str,
+    /// The flag it fills (`data`).
+    pub flag: &'static str,
+    /// Its name in the job's folder (`data.csv`).
+    pub file: &'static str,
+}
+
+/// Every path flag that takes inline content, by its field.
+pub const INLINE_FILES: [InlineFile; 4] = [
+    InlineFile {
+        field: "data_csv",
+        flag: "data",
+        file: "data.csv",
+    },
+    InlineFile {
+        field: "test_data_csv",
+        flag: "test-data",
+        file: "test-data.csv",
+    },
+    InlineFile {
+        field: "init_from_json",
+        flag: "init-from",
+        file: "init-from.json",
+    },
+    InlineFile {
+        field: "profile_csv",
+        flag: "profile",
+        file: "profile.csv",
+    },
+];
+
+/// The values of a path flag that name something built in, not a file (`--profile ram`,
+/// `--dataset circle`): the only values the service passes to a path flag.
+fn built_in_values(flag: &str) -> &'static [&'static str] {
+    match flag {
+        "profile" => &crate::commands::press::BUILT_IN_PROFILES,
+        "dataset" => &psonn::plants::hydraulic::datasets::Builtin::NAMES,
         _ => &[],
     }
 }
@@ -115,15 +161,15 @@ impl Refusal {
     }
 }
 
-/// A request taken apart: its kind, its fields, and inline CSV data if any.
+/// A request taken apart: its kind, its fields, and the files it sends inline.
 #[derive(Debug)]
 pub struct JobRequest {
     /// train, sweep, reproduce or tune.
     pub kind: String,
-    /// The fields, as stored (without the inline data).
+    /// The fields, as stored (without the inline files).
     pub fields: Map<String, Value>,
-    /// `data_csv`: a train job's data, written into the job's folder as `data.csv`.
-    pub data_csv: Option<String>,
+    /// The inline files it brings, with their text (None once stored in the job's folder).
+    pub inline: Vec<(InlineFile, Option<String>)>,
 }
 
 impl JobRequest {
@@ -132,7 +178,7 @@ impl JobRequest {
     pub fn parse(body: &[u8]) -> Result<Self, Refusal> {
         let value: Value = serde_json::from_slice(body)
             .map_err(|e| Refusal::bad(format!("malformed JSON: {e}")))?;
-        let Value::Object(mut fields) = value else {
+        let Value::Object(fields) = value else {
             return Err(Refusal::bad(
                 "a job request is a JSON object with a \"kind\"",
             ));
@@ -152,32 +198,45 @@ impl JobRequest {
                 )))
             }
         };
-        let data_csv = match fields.remove("data_csv") {
-            None | Some(Value::Null) => None,
-            Some(Value::String(text)) if kind == "train" => Some(text),
-            Some(Value::String(_)) => {
-                return Err(Refusal::bad(format!(
-                    "data_csv: only train jobs take inline data, not {kind}"
-                )))
-            }
-            Some(_) => return Err(Refusal::bad("data_csv: expected the CSV text as a string")),
-        };
-        let request = Self {
+        let mut request = Self {
             kind,
             fields,
-            data_csv,
+            inline: Vec::new(),
         };
+        let flags = Flags::of(&request.command_path()?);
+        for file in INLINE_FILES {
+            match request.fields.remove(file.field) {
+                None | Some(Value::Null) => {}
+                Some(Value::String(text)) if flags.paths.iter().any(|p| p == file.flag) => {
+                    request.inline.push((file, Some(text)));
+                }
+                Some(Value::String(_)) => {
+                    return Err(Refusal::bad(format!(
+                        "{}: a {} job has no --{}",
+                        file.field,
+                        request.kind,
+                        file.flag
+                    )))
+                }
+                Some(_) => {
+                    return Err(Refusal::bad(format!(
+                        "{}: expected the file's text as a string",
+                        file.field
+                    )))
+                }
+            }
+        }
         request.argv(None)?;
         Ok(request)
     }
 
-    /// The request as stored: the fields, and whether it brought data.
+    /// The request as stored: the fields, and which files it brought.
     pub fn stored(&self) -> Value {
         let mut fields = self.fields.clone();
-        if self.data_csv.is_some() {
+        for (file, _) in &self.inline {
             fields.insert(
-                "data_csv".into(),
-                Value::String("<inline, data.csv>".into()),
+                file.field.into(),
+                Value::String(format!("<inline, {}>", file.file)),
             );
         }
         Value::Object(fields)
@@ -189,7 +248,11 @@ impl JobRequest {
             return Err(Refusal::bad("stored request is not an object"));
         };
         let mut fields = fields.clone();
-        let has_data = fields.remove("data_csv").is_some();
+        let inline = INLINE_FILES
+            .into_iter()
+            .filter(|file| fields.remove(file.field).is_some())
+            .map(|file| (file, None))
+            .collect();
         let kind = fields
             .get("kind")
             .and_then(Value::as_str)
@@ -198,16 +261,16 @@ impl JobRequest {
         Ok(Self {
             kind,
             fields,
-            data_csv: has_data.then(String::new),
+            inline,
         })
     }
 
-    /// The command line this request stands for; `dir` is the job's folder (for its data).
-    fn argv(&self, dir: Option<&Path>) -> Result<Vec<String>, Refusal> {
-        let mut argv = vec![self.kind.clone()];
+    /// The command and subcommand the request names (`tune press`).
+    fn command_path(&self) -> Result<Vec<String>, Refusal> {
+        let mut path = vec![self.kind.clone()];
         if self.kind == "tune" {
             match self.fields.get("plant").and_then(Value::as_str) {
-                Some(p @ ("scara" | "press")) => argv.push(p.to_string()),
+                Some(p @ ("scara" | "press")) => path.push(p.to_string()),
                 _ => {
                     return Err(Refusal::bad(
                         "plant: a tune job needs \"plant\": \"scara\" or \"press\"",
@@ -215,7 +278,14 @@ impl JobRequest {
                 }
             }
         }
-        let (known, repeatable) = known_flags(&argv);
+        Ok(path)
+    }
+
+    /// The command line this request stands for; `dir` is the job's folder (for its inline
+    /// files).
+    fn argv(&self, dir: Option<&Path>) -> Result<Vec<String>, Refusal> {
+        let mut argv = self.command_path()?;
+        let flags = Flags::of(&argv);
         for (name, value) in &self.fields {
             if name == "kind" || (self.kind == "tune" && name == "plant") {
                 continue;
@@ -228,13 +298,16 @@ impl JobRequest {
             {
                 return Err(Refusal::bad(format!("{name}: not accepted here: {why}")));
             }
-            if !known.contains(&flag) {
+            if !flags.known.contains(&flag) {
                 return Err(Refusal::bad(format!(
                     "unknown field '{}' for a {} job (fields: {})",
                     super::excerpt(name, 80),
                     argv.join(" "),
-                    known.join(", ")
+                    flags.known.join(", ")
                 )));
+            }
+            if flags.paths.contains(&flag) {
+                refuse_a_path(name, &flag, value)?;
             }
             let values: Vec<&Value> = match value {
                 Value::Array(items) => items.iter().collect(),
@@ -247,7 +320,7 @@ impl JobRequest {
                 )));
             }
             // Like the CLI, which refuses a flag given twice unless it repeats.
-            if values.len() > 1 && !repeatable.contains(&flag) {
+            if values.len() > 1 && !flags.repeatable.contains(&flag) {
                 return Err(Refusal::bad(format!(
                     "{name}: takes one value, got a list of {}",
                     values.len()
@@ -275,20 +348,12 @@ impl JobRequest {
                 }
             }
         }
-        if self.kind == "sweep" {
-            if let Some(path) = dataset_names(self.fields.get("dataset"))
-                .into_iter()
-                .find(|n| !matches!(n.as_str(), "arbitrary" | "circle"))
-            {
-                return Err(Refusal::bad(format!(
-                    "dataset: '{path}': the service sweeps the built-in data sets (arbitrary, circle) only; files on the server are not readable through it"
-                )));
+        for (file, _) in &self.inline {
+            let path = dir.map_or_else(|| file.file.into(), |d| d.join(file.file));
+            argv.push(format!("--{}={}", file.flag, path.display()));
+            if file.flag == "data" {
+                argv.push(format!("--data-name={}", file.file));
             }
-        }
-        if self.data_csv.is_some() {
-            let path = dir.map_or_else(|| "data.csv".into(), |d| d.join("data.csv"));
-            argv.push(format!("--data={}", path.display()));
-            argv.push("--data-name=data.csv".to_string());
         }
         argv.push(format!(
             "--out={}",
@@ -327,39 +392,78 @@ impl JobRequest {
     }
 }
 
-/// The data sets a sweep request names (a string with commas, or an array of them).
-fn dataset_names(value: Option<&Value>) -> Vec<String> {
+/// Refuses a path flag's value unless it names something built in, exactly as spelled
+/// (`" arbitrary"` is a file name to the CLI, so it is refused here). The value is never
+/// quoted: what the client names on the server is not answered about.
+fn refuse_a_path(name: &str, flag: &str, value: &Value) -> Result<(), Refusal> {
+    let built_in = built_in_values(flag);
     let items: Vec<&Value> = match value {
-        Some(Value::Array(items)) => items.iter().collect(),
-        Some(one) => vec![one],
-        None => Vec::new(),
+        Value::Array(items) => items.iter().collect(),
+        one => vec![one],
     };
-    items
-        .iter()
-        .filter_map(|v| v.as_str())
-        .flat_map(|s| s.split(','))
-        .map(|s| s.trim().to_string())
-        .collect()
+    let names_a_file = items.iter().any(|v| match v {
+        Value::Null | Value::Bool(false) => false,
+        // A list flag (`dataset`) takes commas as well as arrays.
+        Value::String(text) => text.split(',').any(|item| !built_in.contains(&item)),
+        _ => true,
+    });
+    if !names_a_file {
+        return Ok(());
+    }
+    let mut message = format!("{name}: names a file on the server, and the service reads no file a client names");
+    if let Some(file) = INLINE_FILES.iter().find(|f| f.flag == flag) {
+        message.push_str(&format!("; send the file's text as {}", file.field));
+    }
+    if !built_in.is_empty() {
+        message.push_str(&format!(
+            "{} one of the built-in values: {}",
+            if message.contains("; send") { ", or" } else { "; use" },
+            built_in.join(", ")
+        ));
+    }
+    Err(Refusal::bad(message))
 }
 
-/// The long flags of the command `argv` names.
-/// The long flags of the command `argv` names, and those of them that may repeat.
-fn known_flags(argv: &[String]) -> (Vec<String>, Vec<String>) {
-    let mut cmd = JobCommand::command();
-    for name in argv {
-        match cmd.find_subcommand(name) {
-            Some(sub) => cmd = sub.clone(),
-            None => break,
+/// What a command's flag definitions say: its long flags, those that repeat, and those whose
+/// value is a path (a `PathBuf` value or a path hint), found from the definitions so that a
+/// path flag added later is refused without anyone listing it.
+struct Flags {
+    known: Vec<String>,
+    repeatable: Vec<String>,
+    paths: Vec<String>,
+}
+
+impl Flags {
+    /// The flags of the command `argv` names.
+    fn of(argv: &[String]) -> Self {
+        let mut cmd = JobCommand::command();
+        for name in argv {
+            match cmd.find_subcommand(name) {
+                Some(sub) => cmd = sub.clone(),
+                None => break,
+            }
+        }
+        let long = |a: &clap::Arg| a.get_long().map(str::to_string);
+        let names = |keep: &dyn Fn(&clap::Arg) -> bool| {
+            cmd.get_arguments()
+                .filter(|a| keep(a))
+                .filter_map(long)
+                .collect()
+        };
+        Self {
+            known: names(&|_| true),
+            repeatable: names(&|a| matches!(a.get_action(), clap::ArgAction::Append)),
+            paths: names(&|a| {
+                matches!(
+                    a.get_value_hint(),
+                    ValueHint::AnyPath
+                        | ValueHint::FilePath
+                        | ValueHint::DirPath
+                        | ValueHint::ExecutablePath
+                )
+            }),
         }
     }
-    let long = |a: &clap::Arg| a.get_long().map(str::to_string);
-    let known = cmd.get_arguments().filter_map(long).collect();
-    let repeatable = cmd
-        .get_arguments()
-        .filter(|a| matches!(a.get_action(), clap::ArgAction::Append))
-        .filter_map(long)
-        .collect();
-    (known, repeatable)
 }
 
 impl JobCommand {
@@ -395,5 +499,134 @@ impl JobCommand {
                 json(&tune::execute_press(a, session)?).map(Some)
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    /// Every command a request can name.
+    const COMMANDS: [&[&str]; 5] = [
+        &["train"],
+        &["sweep"],
+        &["reproduce"],
+        &["tune", "scara"],
+        &["tune", "press"],
+    ];
+
+    fn path_flags(command: &[&str]) -> Vec<String> {
+        let argv: Vec<String> = command.iter().map(|s| s.to_string()).collect();
+        Flags::of(&argv).paths
+    }
+
+    /// A request of `command` with `field` set to `value`.
+    fn request(command: &[&str], field: &str, value: Value) -> Result<JobRequest, Refusal> {
+        let mut body = json!({"kind": command[0]});
+        if let Some(plant) = command.get(1) {
+            body["plant"] = json!(plant);
+        }
+        body[field] = value;
+        JobRequest::parse(body.to_string().as_bytes())
+    }
+
+    #[test]
+    fn the_path_flags_are_found_from_the_flag_definitions() {
+        for (command, expected) in [
+            (&["train"][..], &["data", "test-data", "init-from", "resume", "out"][..]),
+            (&["sweep"], &["dataset", "config", "out"]),
+            (&["reproduce"], &["out"]),
+            (&["tune", "scara"], &["out"]),
+            (&["tune", "press"], &["profile", "out"]),
+        ] {
+            let found = path_flags(command);
+            for flag in expected {
+                assert!(found.iter().any(|f| f == flag), "{command:?}: {found:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn every_path_flag_of_every_kind_is_refused_whatever_path_it_names() {
+        let dir = tempfile::tempdir().unwrap();
+        let link = dir.path().join("hostname.csv");
+        std::os::unix::fs::symlink("/etc/hostname", &link).unwrap();
+        let values = [
+            json!("/etc/hostname"),
+            json!("data.csv"),
+            json!("../../etc/passwd"),
+            json!("/proc/self/environ"),
+            json!("/dev/zero"),
+            json!(link.display().to_string()),
+            json!(["arbitrary", "/etc/hostname"]),
+            json!(" arbitrary"),
+            json!("circle,/etc/hostname"),
+            json!(7),
+        ];
+        let mut checked = 0;
+        for command in COMMANDS {
+            for flag in path_flags(command) {
+                for value in &values {
+                    for field in [flag.clone(), flag.replace('-', "_")] {
+                        let refused = request(command, &field, value.clone())
+                            .expect_err(&format!("{command:?} {field}={value}"));
+                        assert_eq!(refused.status, 400, "{command:?} {field}={value}");
+                        for named in ["/etc", "../", "/proc", "/dev", "hostname"] {
+                            assert!(
+                                !refused.message.contains(named),
+                                "the refusal quotes the path: {}",
+                                refused.message
+                            );
+                        }
+                        checked += 1;
+                    }
+                }
+            }
+        }
+        assert!(checked >= 200, "{checked} cases");
+    }
+
+    #[test]
+    fn a_path_flags_built_in_value_passes_exactly_as_spelled() {
+        assert!(request(&["tune", "press"], "profile", json!("ram")).is_ok());
+        assert!(request(&["sweep"], "dataset", json!("arbitrary,circle")).is_ok());
+        assert!(request(&["sweep"], "dataset", json!(["circle", "arbitrary"])).is_ok());
+        for spelled in [" arbitrary", "arbitrary, circle", "Circle", ""] {
+            let refused = request(&["sweep"], "dataset", json!(spelled)).unwrap_err();
+            assert!(refused.message.contains("arbitrary, circle"), "{refused}");
+        }
+    }
+
+    #[test]
+    fn a_refused_path_flag_names_its_inline_twin() {
+        for (command, field, twin) in [
+            (&["train"][..], "data", "data_csv"),
+            (&["train"], "test_data", "test_data_csv"),
+            (&["train"], "init_from", "init_from_json"),
+            (&["tune", "press"], "profile", "profile_csv"),
+        ] {
+            let refused = request(command, field, json!("/etc/hostname")).unwrap_err();
+            assert!(refused.message.contains(twin), "{refused}");
+        }
+    }
+
+    #[test]
+    fn an_inline_file_fills_its_flag_from_the_jobs_folder() {
+        let r = request(&["tune", "press"], "profile_csv", json!("t,x\n0,0\n")).unwrap();
+        let dir = Path::new("/srv/jobs/7");
+        let argv = r.argv(Some(dir)).unwrap();
+        assert!(argv.contains(&"--profile=/srv/jobs/7/profile.csv".to_string()), "{argv:?}");
+        assert_eq!(r.stored()["profile_csv"], "<inline, profile.csv>");
+        let again = JobRequest::from_stored(&r.stored()).unwrap();
+        assert_eq!(again.argv(Some(dir)).unwrap(), argv);
+    }
+
+    #[test]
+    fn an_inline_file_for_a_flag_the_kind_lacks_is_refused() {
+        let refused = request(&["sweep"], "profile_csv", json!("t,x\n")).unwrap_err();
+        assert!(refused.message.contains("has no --profile"), "{refused}");
+        let refused = request(&["train"], "data_csv", json!(5)).unwrap_err();
+        assert!(refused.message.contains("as a string"), "{refused}");
     }
 }

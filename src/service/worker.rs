@@ -194,7 +194,11 @@ fn end_job(shared: &Shared, id: i64, outcome: Result<Option<String>, Error>) {
                 .send(id, "state", json!({"state": JobState::Queued}));
             return;
         }
-        Err(e) => (JobState::Failed, None, Some(crate::commands::describe(&e))),
+        Err(e) => {
+            let message = crate::commands::describe(&e);
+            let message = super::without_path(&message, &shared.job_dir(id));
+            (JobState::Failed, None, Some(message))
+        }
     };
     if let Some(message) = &error {
         shared.hub.send(id, "error", json!({"message": message}));

@@ -30,6 +30,9 @@ pub enum Builtin {
 }
 
 impl Builtin {
+    /// Their names, as `--dataset` takes them.
+    pub const NAMES: [&str; 2] = ["arbitrary", "circle"];
+
     /// Parses `arbitrary` or `circle`.
     pub fn parse(text: &str) -> Result<Self, ConfigError> {
         match text {

@@ -1,6 +1,7 @@
 //! The HTTP API: routes, the token check, JSON errors with the CLI's messages.
 
-use std::convert::Infallible;
+mod streams;
+
 use std::sync::Arc;
 
 use axum::body::Bytes;
@@ -8,16 +9,12 @@ use axum::extract::rejection::BytesRejection;
 use axum::extract::{DefaultBodyLimit, FromRequest, Path, Query, Request, State};
 use axum::http::{header, HeaderMap, StatusCode};
 use axum::middleware::{self, Next};
-use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::response::{Html, IntoResponse, Response};
 use axum::routing::get;
 use axum::{Json, Router};
-use futures_util::stream::{self, Stream};
-use futures_util::StreamExt;
 use serde::Serialize;
 use serde_json::value::RawValue;
 use serde_json::{json, Value};
-use tokio::sync::broadcast::error::RecvError;
 
 use psonn::backend::BackendInfo;
 
@@ -77,12 +74,8 @@ impl ApiError {
     /// The error with the server's folder `dir` taken out of its message: a client sees
     /// `data.csv`, not where the server keeps it.
     fn without_path(self, dir: &std::path::Path) -> Self {
-        let shown = dir.display().to_string();
         Self {
-            message: self
-                .message
-                .replace(&format!("{shown}/"), "")
-                .replace(&shown, "."),
+            message: super::without_path(&self.message, dir),
             ..self
         }
     }
@@ -132,7 +125,8 @@ pub fn router(api: Arc<Api>) -> Router {
         .route("/openapi.json", get(openapi))
         .route("/jobs", get(list).post(submit))
         .route("/jobs/{id}", get(job).delete(cancel))
-        .route("/jobs/{id}/events", get(events))
+        .route("/events", get(streams::jobs_events))
+        .route("/jobs/{id}/events", get(streams::job_events))
         .route("/jobs/{id}/result", get(result))
         .route("/jobs/{id}/files/{name}", get(file))
         .route("/jobs/{id}/convergence.svg", get(convergence))
@@ -311,10 +305,11 @@ async fn authorise(
     }
 }
 
-/// True for `/jobs/{id}/events` (under `/v1` or as the nested router sees it).
+/// True for `/events` and `/jobs/{id}/events` (under `/v1` or as the nested router sees it).
 fn is_event_stream(path: &str) -> bool {
     let parts: Vec<&str> = path.trim_start_matches("/v1").split('/').collect();
-    matches!(parts.as_slice(), ["", "jobs", id, "events"] if id.parse::<i64>().is_ok())
+    matches!(parts.as_slice(), ["", "events"])
+        || matches!(parts.as_slice(), ["", "jobs", id, "events"] if id.parse::<i64>().is_ok())
 }
 
 /// True for `localhost`, a loopback IP address, with or without a port.
@@ -395,7 +390,8 @@ pub struct Health {
         list,
         job,
         cancel,
-        events,
+        streams::job_events,
+        streams::jobs_events,
         result,
         file,
         convergence,
@@ -466,6 +462,32 @@ fn one_of(name: &str, value: &str, allowed: &[&str]) -> ApiResult<String> {
     ))
 }
 
+/// A query's parameters by name: each of `known` (or `token`, the authorisation's business) at
+/// most once. A repeated parameter is refused rather than one of its values kept.
+fn unique_query(
+    pairs: Vec<(String, String)>,
+    known: &[&str],
+) -> ApiResult<std::collections::HashMap<String, String>> {
+    let bad = |m: String| ApiError::new(StatusCode::BAD_REQUEST, m);
+    let mut query = std::collections::HashMap::new();
+    for (name, value) in pairs {
+        if name != "token" && !known.contains(&name.as_str()) {
+            return Err(bad(format!(
+                "unknown query parameter '{}' ({})",
+                excerpt(&name, 40),
+                known.join(", ")
+            )));
+        }
+        if query.contains_key(&name) {
+            return Err(bad(format!(
+                "query parameter '{name}' given more than once"
+            )));
+        }
+        query.insert(name, value);
+    }
+    Ok(query)
+}
+
 /// `?state=&kind=&after=&limit=`: which jobs a listing shows.
 fn job_page(query: &std::collections::HashMap<String, String>) -> ApiResult<JobPage> {
     let bad = |m: String| ApiError::new(StatusCode::BAD_REQUEST, m);
@@ -506,14 +528,9 @@ fn job_page(query: &std::collections::HashMap<String, String>) -> ApiResult<JobP
                     })?;
             }
             // A token in the address is the authorisation's business (refused here with a token
-            // configured, ignored without one), not a filter.
-            "token" => {}
-            other => {
-                return Err(bad(format!(
-                    "unknown query parameter '{}' (state, kind, after, limit)",
-                    excerpt(other, 40)
-                )))
-            }
+            // configured, ignored without one), not a filter; other names are refused by
+            // `unique_query`.
+            _ => {}
         }
     }
     Ok(page)
@@ -529,9 +546,9 @@ fn job_page(query: &std::collections::HashMap<String, String>) -> ApiResult<JobP
     responses((status = 200, body = [JobRecord]), (status = 400, body = ErrorBody)))]
 async fn list(
     State(api): ApiState,
-    Query(query): Query<std::collections::HashMap<String, String>>,
+    Query(query): Query<Vec<(String, String)>>,
 ) -> ApiResult<Json<Vec<JobRecord>>> {
-    let page = job_page(&query)?;
+    let page = job_page(&unique_query(query, &["state", "kind", "after", "limit"])?)?;
     let shared = api.shared.clone();
     blocking(move || shared.store.list(&page).map_err(ApiError::storage))
         .await
@@ -641,8 +658,9 @@ fn queue(api: &Api, request: JobRequest) -> ApiResult<JobRecord> {
                 format!("{}: {e}", dir.display()),
             )
         })?;
-        if let Some(csv) = &request.data_csv {
-            psonn::report::output::write_atomic(&dir.join("data.csv"), csv.as_bytes())
+        for (file, text) in &request.inline {
+            let text = text.as_deref().unwrap_or_default();
+            psonn::report::output::write_atomic(&dir.join(file.file), text.as_bytes())
                 .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?;
         }
         let command = request.command(&dir, &[])?;
@@ -731,8 +749,9 @@ fn within_limits(limits: &Limits, w: &crate::commands::session::Workload) -> Api
 async fn cancel(
     State(api): ApiState,
     Path(id): Path<i64>,
-    Query(query): Query<std::collections::HashMap<String, String>>,
+    Query(query): Query<Vec<(String, String)>>,
 ) -> ApiResult<(StatusCode, Json<Value>)> {
+    let query = unique_query(query, &["purge"])?;
     let purge = match query.get("purge").map(String::as_str) {
         None | Some("false") => false,
         Some("true") => true,
@@ -912,56 +931,4 @@ async fn curves(State(api): ApiState, Path(id): Path<i64>) -> ApiResult<Json<pag
         Ok(Json(page::curves(&job, &shared.job_dir(id), reported)))
     })
     .await
-}
-
-/// Server-sent events of one job: its state now, then `progress`, `note`, `error` and
-/// `state` events until it ends.
-#[utoipa::path(get, path = "/v1/jobs/{id}/events", params(("id" = i64, Path)),
-    responses((status = 200, content_type = "text/event-stream", body = String),
-        (status = 404, body = ErrorBody)))]
-async fn events(
-    State(api): ApiState,
-    Path(id): Path<i64>,
-) -> ApiResult<Sse<impl Stream<Item = Result<Event, Infallible>>>> {
-    // Subscribe before reading the state, so nothing between the two is missed.
-    let receiver = api.shared.hub.subscribe();
-    let shared = api.shared.clone();
-    let job = blocking(move || find(&shared, id)).await?;
-    let first = Event::default()
-        .event("state")
-        .json_data(json!({"state": job.state, "progress": job.progress}))
-        .unwrap_or_default();
-    let done = job.state.is_terminal();
-    let live = stream::unfold((receiver, done), move |(mut rx, done)| async move {
-        if done {
-            return None;
-        }
-        loop {
-            match rx.recv().await {
-                Ok(e) if e.event == "shutdown" => return None,
-                Ok(e) if e.job == id => {
-                    let ended = e.event == "state"
-                        && e.data["state"]
-                            .as_str()
-                            .is_some_and(|s| matches!(s, "finished" | "failed" | "cancelled"));
-                    let event = Event::default()
-                        .event(e.event)
-                        .json_data(&e.data)
-                        .unwrap_or_default();
-                    return Some((Ok(event), (rx, ended)));
-                }
-                Ok(_) => continue,
-                Err(RecvError::Lagged(n)) => {
-                    let event = Event::default()
-                        .event("lagged")
-                        .json_data(json!({"missed": n}))
-                        .unwrap_or_default();
-                    return Some((Ok(event), (rx, false)));
-                }
-                Err(RecvError::Closed) => return None,
-            }
-        }
-    });
-    let all = stream::once(async move { Ok(first) }).chain(live);
-    Ok(Sse::new(all).keep_alive(KeepAlive::default()))
 }
