@@ -141,6 +141,249 @@ fn a_refused_request_names_its_data_without_the_servers_paths_and_takes_no_job_n
     );
 }
 
+/// A named pipe in `dir`: opening it for reading blocks until a writer comes, so a server that
+/// tried to read it would not answer.
+fn fifo(dir: &std::path::Path) -> std::path::PathBuf {
+    let path = dir.join("pipe.csv");
+    let c = std::ffi::CString::new(path.display().to_string()).unwrap();
+    // SAFETY: `c` is a valid NUL-terminated path for the call's duration.
+    assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0, "mkfifo");
+    path
+}
+
+/// Whether some process holds the pipe open for reading (a non-blocking writer's open fails
+/// with ENXIO when none does).
+fn pipe_has_a_reader(path: &std::path::Path) -> bool {
+    use std::os::unix::fs::OpenOptionsExt;
+    std::fs::OpenOptions::new()
+        .write(true)
+        .custom_flags(libc::O_NONBLOCK)
+        .open(path)
+        .is_ok()
+}
+
+#[test]
+fn no_file_a_client_names_is_read_by_the_service() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(&dir.path().join("data"), &[]);
+    let pipe = fifo(dir.path());
+    let link = dir.path().join("link.csv");
+    std::os::unix::fs::symlink("/etc/hostname", &link).unwrap();
+    let targets = [
+        pipe.display().to_string(),
+        "/dev/zero".into(),
+        "/proc/self/environ".into(),
+        "/etc/hostname".into(),
+        "../../../etc/hostname".into(),
+        "data/psonn.sqlite".into(),
+        link.display().to_string(),
+    ];
+    let requests = [
+        (
+            r#"{"kind":"tune","plant":"press","iterations":2,"particles":3}"#,
+            "profile",
+        ),
+        (r#"{"kind":"train","iterations":2}"#, "data"),
+        (
+            r#"{"kind":"train","iterations":2,"data_csv":"u,y\n1,2\n"}"#,
+            "test_data",
+        ),
+        (r#"{"kind":"train","iterations":2}"#, "init_from"),
+        (
+            r#"{"kind":"sweep","particles":"10","hidden":"4"}"#,
+            "dataset",
+        ),
+        (
+            r#"{"kind":"sweep","particles":"10","hidden":"4"}"#,
+            "config",
+        ),
+    ];
+    for (base, field) in requests {
+        for target in &targets {
+            let mut body: Value = serde_json::from_str(base).unwrap();
+            body[field] = Value::String(target.clone());
+            let started = std::time::Instant::now();
+            let (status, answer) = server.call("POST", "/v1/jobs", Some(&body.to_string()));
+            assert_eq!(status, 400, "{body}: {answer}");
+            let error = answer["error"].as_str().unwrap();
+            assert!(error.starts_with(field), "{body}: {error}");
+            assert!(
+                !error.contains(target.as_str()),
+                "the path is quoted: {error}"
+            );
+            assert!(
+                !error.contains("No such file") && !error.contains("column"),
+                "the answer tells about the file: {error}"
+            );
+            assert!(started.elapsed().as_secs() < 10, "{body}: slow refusal");
+            assert!(!pipe_has_a_reader(&pipe), "{body}: the pipe was opened");
+        }
+    }
+    assert_eq!(
+        server.get("/v1/jobs"),
+        serde_json::json!([]),
+        "nothing queued"
+    );
+    let (status, health) = server.call("GET", "/v1/health", None);
+    assert_eq!(status, 200, "the service lives on: {health}");
+}
+
+/// y(t) = 0.5 y(t−1) + 0.3 u(t−1) from y(0) = `y0`, as CSV text.
+fn linear_record(n: usize, y0: f64, phase: f64) -> String {
+    let u: Vec<f64> = (0..n).map(|t| (t as f64 * 0.21 + phase).sin()).collect();
+    let mut y = vec![y0; n];
+    for t in 1..n {
+        y[t] = 0.5 * y[t - 1] + 0.3 * u[t - 1];
+    }
+    let mut s = String::from("u,y\n");
+    for t in 0..n {
+        s.push_str(&format!("{},{}\n", u[t], y[t]));
+    }
+    s
+}
+
+#[test]
+fn a_narx_simulation_fit_takes_its_test_record_and_start_model_inline() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(&dir.path().join("data"), &[]);
+    let narx = serde_json::json!({
+        "kind": "train", "lags": "1,1", "layers": "2,3,1", "inputs": "u", "outputs": "y",
+        "iterations": 20, "particles": 10,
+        "data_csv": linear_record(200, 0.0, 0.0), "test_data_csv": linear_record(120, 2.0, 1.3),
+    });
+    let first = server.submit(&narx.to_string());
+    assert_eq!(server.wait_end(first, 120)["state"], "finished");
+    let result = server.get(&format!("/v1/jobs/{first}/result"));
+    assert_eq!(
+        result["summary"]["test"]["samples"], 119,
+        "every row of the test record tests"
+    );
+    let mut warm = narx.clone();
+    warm["fit"] = "simulation".into();
+    warm["init_from_json"] = Value::String(result["model"].to_string());
+    let second = server.submit(&warm.to_string());
+    let job = server.wait_end(second, 120);
+    assert_eq!(job["state"], "finished", "{job}");
+    assert_eq!(job["request"]["init_from_json"], "<inline, init-from.json>");
+    assert_eq!(job["request"]["test_data_csv"], "<inline, test-data.csv>");
+    let root = dir.path().display().to_string();
+    let summary = server.get(&format!("/v1/jobs/{second}/result"))["summary"].to_string();
+    assert!(
+        !summary.contains(&root),
+        "the server's folders stay private: {summary}"
+    );
+    // The CLI on the same files gives the same model.
+    let files = dir.path().join("cli");
+    std::fs::create_dir(&files).unwrap();
+    for (name, text) in [
+        ("train.csv", narx["data_csv"].as_str().unwrap().to_string()),
+        (
+            "test.csv",
+            narx["test_data_csv"].as_str().unwrap().to_string(),
+        ),
+        ("start.json", result["model"].to_string()),
+    ] {
+        std::fs::write(files.join(name), text).unwrap();
+    }
+    let path = |n: &str| files.join(n).display().to_string();
+    let cli = cli_weights(&[
+        "--lags",
+        "1,1",
+        "--layers",
+        "2,3,1",
+        "--inputs",
+        "u",
+        "--outputs",
+        "y",
+        "--iterations",
+        "20",
+        "--particles",
+        "10",
+        "--fit",
+        "simulation",
+        "--data",
+        &path("train.csv"),
+        "--test-data",
+        &path("test.csv"),
+        "--init-from",
+        &path("start.json"),
+    ]);
+    let service = weights(&server.get(&format!("/v1/jobs/{second}/result")));
+    assert_eq!(service, cli);
+}
+
+#[test]
+fn a_press_tune_takes_its_ram_profile_inline_and_refuses_a_bad_one_by_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(&dir.path().join("data"), &[]);
+    let profile = "t,x\n0,0\n1,170\n2.5,200\n2.7,200\n4,0\n";
+    let body = serde_json::json!({"kind": "tune", "plant": "press", "iterations": 2,
+        "particles": 3, "profile_csv": profile});
+    let id = server.submit(&body.to_string());
+    assert_eq!(server.wait_end(id, 120)["state"], "finished");
+    let bad = serde_json::json!({"kind": "tune", "plant": "press", "iterations": 2,
+        "particles": 3, "profile_csv": "t,x\n0,0\n0,10\n"});
+    let (status, answer) = server.call("POST", "/v1/jobs", Some(&bad.to_string()));
+    assert_eq!(status, 400, "{answer}");
+    let error = answer["error"].as_str().unwrap();
+    assert!(error.starts_with("profile.csv:3"), "{error}");
+    let both = serde_json::json!({"kind": "tune", "plant": "press", "profile": "ram",
+        "profile_csv": profile});
+    let (status, answer) = server.call("POST", "/v1/jobs", Some(&both.to_string()));
+    assert_eq!(status, 400, "{answer}");
+}
+
+#[test]
+fn one_stream_follows_many_jobs_each_event_naming_its_job() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), &[]);
+    let ids: Vec<i64> = (1..=3)
+        .map(|seed| {
+            server.submit(&format!(
+                r#"{{"kind":"train","iterations":200,"particles":8,"seed":{seed}}}"#
+            ))
+        })
+        .collect();
+    let events = server.stream(&format!("/v1/events?jobs={},{},{}", ids[0], ids[1], ids[2]));
+    for id in &ids {
+        let of_job: Vec<&(String, Value)> =
+            events.iter().filter(|(_, d)| d["job"] == *id).collect();
+        assert_eq!(of_job[0].0, "state", "job {id} opens with its state");
+        let (last, data) = of_job.last().unwrap();
+        assert_eq!(
+            (last.as_str(), data["state"].as_str()),
+            ("state", Some("finished"))
+        );
+    }
+    assert!(events.iter().all(|(_, d)| d["job"].is_i64()), "{events:?}");
+    let (status, answer) = server.call("GET", "/v1/events?jobs=1,x", None);
+    assert_eq!(status, 400, "{answer}");
+    let (status, _) = server.call("GET", "/v1/events?jobs=99", None);
+    assert_eq!(status, 404);
+}
+
+#[test]
+fn a_query_parameter_given_twice_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), &[]);
+    for path in ["/v1/jobs?kind=train&kind=sweep", "/v1/events?jobs=1&jobs=2"] {
+        let (status, answer) = server.call("GET", path, None);
+        assert_eq!(status, 400, "{path}: {answer}");
+        assert!(
+            answer["error"].as_str().unwrap().contains("more than once"),
+            "{answer}"
+        );
+    }
+    let id = server.submit(r#"{"kind":"train","iterations":5,"particles":4}"#);
+    server.wait_end(id, 60);
+    let (status, _) = server.call(
+        "DELETE",
+        &format!("/v1/jobs/{id}?purge=true&purge=false"),
+        None,
+    );
+    assert_eq!(status, 400);
+}
+
 #[test]
 fn a_running_job_is_cancelled_and_then_refuses_a_second_cancel() {
     let dir = tempfile::tempdir().unwrap();
@@ -253,7 +496,7 @@ fn bad_requests_are_refused_with_the_cli_message_and_status() {
         (
             r#"{"kind": "sweep", "particles": "10", "hidden": "4", "dataset": "/etc/passwd"}"#,
             400,
-            "built-in data sets",
+            "arbitrary, circle",
         ),
         (r#"{"kind": "tune", "iterations": 5}"#, 400, "plant"),
         (

@@ -72,10 +72,16 @@ fn owned_by_kind(kind: &str) -> &'static [(&'static str, &'static str)] {
         "train" => &[
             ("data_name", "the service names inline data data.csv"),
             ("resume", "the service resumes its own jobs after a restart"),
-            ("stop_after", "the service runs jobs to the end (cancel with DELETE)"),
+            (
+                "stop_after",
+                "the service runs jobs to the end (cancel with DELETE)",
+            ),
         ],
         "sweep" => &[
-            ("config", "send the grid's fields (particles, hidden, seeds, …) in the request"),
+            (
+                "config",
+                "send the grid's fields (particles, hidden, seeds, …) in the request",
+            ),
             ("shard", "the service runs whole sweeps"),
         ],
         _ => &[],
@@ -208,14 +214,19 @@ impl JobRequest {
             match request.fields.remove(file.field) {
                 None | Some(Value::Null) => {}
                 Some(Value::String(text)) if flags.paths.iter().any(|p| p == file.flag) => {
+                    if request.has_field(file.flag) {
+                        return Err(Refusal::bad(format!(
+                            "{}: given with {}; send one of them",
+                            file.field,
+                            file.flag.replace('-', "_")
+                        )));
+                    }
                     request.inline.push((file, Some(text)));
                 }
                 Some(Value::String(_)) => {
                     return Err(Refusal::bad(format!(
                         "{}: a {} job has no --{}",
-                        file.field,
-                        request.kind,
-                        file.flag
+                        file.field, request.kind, file.flag
                     )))
                 }
                 Some(_) => {
@@ -410,14 +421,19 @@ fn refuse_a_path(name: &str, flag: &str, value: &Value) -> Result<(), Refusal> {
     if !names_a_file {
         return Ok(());
     }
-    let mut message = format!("{name}: names a file on the server, and the service reads no file a client names");
+    let mut message =
+        format!("{name}: names a file on the server, and the service reads no file a client names");
     if let Some(file) = INLINE_FILES.iter().find(|f| f.flag == flag) {
         message.push_str(&format!("; send the file's text as {}", file.field));
     }
     if !built_in.is_empty() {
         message.push_str(&format!(
             "{} one of the built-in values: {}",
-            if message.contains("; send") { ", or" } else { "; use" },
+            if message.contains("; send") {
+                ", or"
+            } else {
+                "; use"
+            },
             built_in.join(", ")
         ));
     }
@@ -534,7 +550,10 @@ mod tests {
     #[test]
     fn the_path_flags_are_found_from_the_flag_definitions() {
         for (command, expected) in [
-            (&["train"][..], &["data", "test-data", "init-from", "resume", "out"][..]),
+            (
+                &["train"][..],
+                &["data", "test-data", "init-from", "resume", "out"][..],
+            ),
             (&["sweep"], &["dataset", "config", "out"]),
             (&["reproduce"], &["out"]),
             (&["tune", "scara"], &["out"]),
@@ -616,7 +635,10 @@ mod tests {
         let r = request(&["tune", "press"], "profile_csv", json!("t,x\n0,0\n")).unwrap();
         let dir = Path::new("/srv/jobs/7");
         let argv = r.argv(Some(dir)).unwrap();
-        assert!(argv.contains(&"--profile=/srv/jobs/7/profile.csv".to_string()), "{argv:?}");
+        assert!(
+            argv.contains(&"--profile=/srv/jobs/7/profile.csv".to_string()),
+            "{argv:?}"
+        );
         assert_eq!(r.stored()["profile_csv"], "<inline, profile.csv>");
         let again = JobRequest::from_stored(&r.stored()).unwrap();
         assert_eq!(again.argv(Some(dir)).unwrap(), argv);

@@ -219,12 +219,22 @@ impl Server {
     pub fn events(&self, id: i64) -> Vec<(String, Value)> {
         events(&self.url, id)
     }
+
+    /// The server-sent events of the stream at `path` until it ends: (event, data).
+    pub fn stream(&self, path: &str) -> Vec<(String, Value)> {
+        stream(&format!("{}{path}", self.url))
+    }
 }
 
 /// The server-sent events of job `id` at `url` until the stream ends: (event, data).
 pub fn events(url: &str, id: i64) -> Vec<(String, Value)> {
+    stream(&format!("{url}/v1/jobs/{id}/events"))
+}
+
+/// The server-sent events of the stream at `address` until it ends: (event, data).
+pub fn stream(address: &str) -> Vec<(String, Value)> {
     {
-        let response = ureq::get(&format!("{url}/v1/jobs/{id}/events"))
+        let response = ureq::get(address)
             .timeout(Duration::from_secs(120))
             .call()
             .expect("events");

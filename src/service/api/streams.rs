@@ -111,11 +111,8 @@ pub(super) async fn job_events(
     } else {
         BTreeSet::from([id])
     };
-    let all = stream::once(async move { Ok(first) }).chain(live(
-        receiver,
-        Following::Jobs(open),
-        false,
-    ));
+    let all =
+        stream::once(async move { Ok(first) }).chain(live(receiver, Following::Jobs(open), false));
     Ok(Sse::new(all).keep_alive(KeepAlive::default()))
 }
 
