@@ -31,11 +31,11 @@ fn page_tools() -> Option<PathBuf> {
     None
 }
 
-/// Runs `tests/page/status-page.mjs` (Playwright driving Chromium): its JSON report.
-fn drive_page(dir: &std::path::Path, url: &str, jobs: &serde_json::Value) -> serde_json::Value {
+/// Runs `tests/page/<script>` (Playwright driving Chromium) with `args`: its JSON report.
+fn drive_page(dir: &std::path::Path, script: &str, args: &[&str]) -> serde_json::Value {
     let o = Command::new("node")
-        .arg(dir.join("status-page.mjs"))
-        .args([url, &jobs.to_string()])
+        .arg(dir.join(script))
+        .args(args)
         .output()
         .expect("run node");
     assert!(
@@ -69,7 +69,11 @@ fn the_status_page_lists_follows_shows_cancels_and_compares_jobs() {
         "train": train, "bp": bp, "sweep": sweep, "scara": scara, "running": running,
     });
 
-    let seen = drive_page(&tools, &format!("{}/", server.url), &jobs);
+    let seen = drive_page(
+        &tools,
+        "status-page.mjs",
+        &[&format!("{}/", server.url), &jobs.to_string()],
+    );
     assert_ne!(seen["before"], seen["after"], "live progress: {seen}");
     assert_eq!(seen["trainSteps"], "3000/3000", "{seen}");
     assert_eq!(
@@ -131,5 +135,69 @@ fn the_status_page_lists_follows_shows_cancels_and_compares_jobs() {
     assert_eq!(
         server.get(&format!("/v1/jobs/{running}"))["state"],
         "cancelled"
+    );
+}
+
+#[test]
+fn with_twenty_unfinished_jobs_every_view_loads_within_a_second_and_a_tune_is_drawn_as_steps() {
+    let Some(tools) = page_tools() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), &[]);
+    let tune = server.submit(
+        r#"{"kind": "tune", "plant": "scara", "joint": "1", "iterations": 15, "particles": 8}"#,
+    );
+    let train = server.submit(r#"{"kind": "train", "iterations": 300, "seed": 2}"#);
+    for id in [tune, train] {
+        assert_eq!(server.wait_end(id, 120)["state"], "finished");
+    }
+    // One running job and nineteen waiting behind it on the one worker.
+    let unfinished: Vec<i64> = (0..20)
+        .map(|seed| {
+            server.submit(&format!(
+                r#"{{"kind": "train", "particles": 2000, "iterations": 1000000, "seed": {seed}}}"#
+            ))
+        })
+        .collect();
+    let running = unfinished[0];
+    server.wait_for(running, 60, |j| j["progress"]["done"].as_u64() > Some(0));
+    let jobs = serde_json::json!({
+        "unfinished": unfinished, "running": running, "tune": tune, "train": train,
+    });
+    let picture = dir.path().join("many-jobs.png");
+    let seen = drive_page(
+        &tools,
+        "many-jobs.mjs",
+        &[
+            &format!("{}/", server.url),
+            &jobs.to_string(),
+            &picture.display().to_string(),
+        ],
+    );
+    assert!(seen["listMs"].as_f64().unwrap() < 1000.0, "{seen}");
+    assert!(seen["healthMs"].as_f64().unwrap() < 1000.0, "{seen}");
+    for (view, ms) in seen["views"].as_object().unwrap() {
+        assert!(
+            ms.as_f64().unwrap() < 1000.0,
+            "the {view} view took {ms} ms: {seen}"
+        );
+    }
+    assert_eq!(seen["views"].as_object().unwrap().len(), 4, "{seen}");
+    let segments = &seen["tuneSegments"][0];
+    assert!(
+        segments["points"].as_u64().unwrap() >= 16,
+        "the whole history: {seen}"
+    );
+    assert_eq!(
+        segments["sloped"], 0,
+        "a best so far is drawn as steps: {seen}"
+    );
+    assert!(
+        std::fs::metadata(&picture).unwrap().len() > 10_000,
+        "a screenshot"
+    );
+    assert_eq!(
+        seen["errors"],
+        serde_json::json!([]),
+        "script errors: {seen}"
     );
 }

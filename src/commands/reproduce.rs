@@ -104,18 +104,16 @@ pub fn check(args: &ReproduceArgs) -> Result<Workload, Error> {
 pub fn execute(args: &ReproduceArgs, session: &Session) -> Result<Vec<ExperimentSummary>, Error> {
     let mut cfg = args.config()?;
     cfg.stop = session.stop.clone();
-    let total = 2 * cfg.seeds;
+    let total = reproduce::phases(&cfg);
     let mut done = 0;
     reproduce::reproduce(
         &cfg,
         session.backend,
         &session.out,
-        &mut |experiment, seed| {
+        &mut |what| {
             done += 1;
             session.reporter.progress(done, total, f64::NAN);
-            session
-                .reporter
-                .note(&format!("{experiment}: seed {seed}/{} done", cfg.seeds));
+            session.reporter.note(what);
         },
         &mut NotesOf(session.reporter),
     )
@@ -128,7 +126,7 @@ pub fn run(args: ReproduceArgs) -> Result<(), Error> {
     let backend = args.common.backend()?;
     let out = args.common.out_dir("runs/reproduce");
     let quiet = args.common.quiet || args.common.json;
-    let bar = Bar::new(2 * cfg.seeds, quiet);
+    let bar = Bar::new(reproduce::phases(&cfg), quiet);
     let session = Session {
         backend: backend.as_ref(),
         out: out.clone(),

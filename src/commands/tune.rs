@@ -7,7 +7,7 @@ use psonn::optim::{Observer, Progress};
 use psonn::plants::press::casff::Control;
 use psonn::plants::press::PressParams;
 use psonn::plants::scara::PidOptions;
-use psonn::report::output::{create_dir, json, write_atomic};
+use psonn::report::output::{create_dir, json, write_atomic, write_curves_csv};
 use psonn::report::plot::{self, Chart, Series};
 use psonn::studies::press_tuning::{PressTuneConfig, PressTuning};
 use psonn::studies::scara_tuning::{self, JointTuning, TuneConfig};
@@ -138,6 +138,10 @@ pub fn execute_press(args: &PressTuneArgs, session: &Session) -> Result<PressTun
             }],
             log_y: true,
         },
+    )?;
+    write_curves_csv(
+        &out.join("convergence.csv"),
+        &[("rms_error_mm", &result.history)],
     )?;
     write_atomic(&out.join("summary.json"), json(&result)?.as_bytes())?;
     Ok(result)
@@ -341,6 +345,16 @@ pub fn execute_scara(args: &ScaraArgs, session: &Session) -> Result<ScaraTuned, 
     for r in &results {
         write_joint_plots(&out, r, cfg.step, cfg.coupled)?;
     }
+    let names: Vec<String> = results
+        .iter()
+        .map(|r| format!("joint_{}", r.joint))
+        .collect();
+    let curves: Vec<(&str, &[f64])> = names
+        .iter()
+        .zip(&results)
+        .map(|(n, r)| (n.as_str(), r.history.as_slice()))
+        .collect();
+    write_curves_csv(&out.join("convergence.csv"), &curves)?;
     let summary: Vec<serde_json::Value> = results
         .iter()
         .map(|r| {

@@ -436,11 +436,10 @@ impl TrainResult {
     pub fn write(&self, dir: &Path) -> Result<(), Error> {
         crate::report::output::create_dir(dir)?;
         write_atomic(&dir.join("model.json"), json(&self.model)?.as_bytes())?;
-        let mut csv = String::from("iteration,e_t\n");
-        for (i, e) in self.convergence.iter().enumerate() {
-            csv.push_str(&format!("{i},{e}\n"));
-        }
-        write_atomic(&dir.join("convergence.csv"), csv.as_bytes())?;
+        crate::report::output::write_curves_csv(
+            &dir.join("convergence.csv"),
+            &[("e_t", &self.convergence)],
+        )?;
         if let Some(trace) = &self.free_run {
             trace.write(dir)?;
         }

@@ -40,6 +40,30 @@ pub fn json<T: serde::Serialize>(value: &T) -> Result<String, Error> {
     })
 }
 
+/// Writes per-iteration curves as CSV: a header `iteration,<name>,…`, then one row per
+/// iteration, a curve shorter than the others leaving its cells empty. Every value is written
+/// in full (Rust's shortest round-trip form), so the file holds the run's exact history.
+pub fn write_curves_csv(path: &Path, curves: &[(&str, &[f64])]) -> Result<(), Error> {
+    let mut text = String::from("iteration");
+    for (name, _) in curves {
+        text.push(',');
+        text.push_str(name);
+    }
+    text.push('\n');
+    let rows = curves.iter().map(|(_, c)| c.len()).max().unwrap_or(0);
+    for i in 0..rows {
+        text.push_str(&i.to_string());
+        for (_, c) in curves {
+            text.push(',');
+            if let Some(v) = c.get(i) {
+                text.push_str(&v.to_string());
+            }
+        }
+        text.push('\n');
+    }
+    write_atomic(path, text.as_bytes())
+}
+
 /// `name` as a file-name part: ASCII letters and digits kept, everything else `_`.
 pub fn file_safe(name: &str) -> String {
     name.chars()

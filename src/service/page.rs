@@ -48,22 +48,78 @@ pub struct Curves {
     pub integer_x: bool,
     /// A logarithmic y axis suits it (every value positive).
     pub log_y: bool,
+    /// The lines are a best so far (they only fall, and hold between the points reported):
+    /// drawn as steps, never as slopes between reports.
+    pub step: bool,
     /// The lines.
     pub series: Vec<CurveSeries>,
     /// A sweep's finished cells.
     pub cells: Vec<CellPoint>,
 }
 
-/// The (iteration, E_T) points of a train run's `convergence.csv`, if it has one.
-pub fn curve_file(path: &Path) -> Option<Vec<(f64, f64)>> {
+/// The curves of a finished run's `convergence.csv` (`iteration,<name>,…`), by column name;
+/// None when the file is missing or unreadable.
+pub fn curve_file(path: &Path) -> Option<Vec<(String, Vec<(f64, f64)>)>> {
     let mut reader = csv::Reader::from_path(path).ok()?;
-    reader
-        .records()
-        .map(|r| {
-            let r = r.ok()?;
-            Some((r.get(0)?.parse().ok()?, r.get(1)?.parse().ok()?))
-        })
-        .collect()
+    let names: Vec<String> = reader
+        .headers()
+        .ok()?
+        .iter()
+        .skip(1)
+        .map(str::to_string)
+        .collect();
+    let mut curves: Vec<(String, Vec<(f64, f64)>)> =
+        names.into_iter().map(|n| (n, Vec::new())).collect();
+    for record in reader.records() {
+        let record = record.ok()?;
+        let x: f64 = record.get(0)?.parse().ok()?;
+        for (cell, (_, points)) in record.iter().skip(1).zip(curves.iter_mut()) {
+            if !cell.is_empty() {
+                points.push((x, cell.parse().ok()?));
+            }
+        }
+    }
+    Some(curves)
+}
+
+/// Points a chart is drawn from at most: a longer curve keeps, per column of
+/// [`DRAWN_COLUMNS`], its first point and its lowest and highest, so no step or spike is lost.
+pub const DRAWN_COLUMNS: usize = 1000;
+
+/// `points` (x increasing) reduced to the first, lowest and highest point of each of
+/// [`DRAWN_COLUMNS`] equal x ranges, in order, and the last point.
+pub fn decimate(points: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
+    if points.len() <= 3 * DRAWN_COLUMNS {
+        return points;
+    }
+    let (x0, x1) = (points[0].0, points[points.len() - 1].0);
+    let width = (x1 - x0) / DRAWN_COLUMNS as f64;
+    let column = |x: f64| (((x - x0) / width) as usize).min(DRAWN_COLUMNS - 1);
+    let mut out = Vec::with_capacity(3 * DRAWN_COLUMNS + 1);
+    let mut i = 0;
+    while i < points.len() {
+        let c = column(points[i].0);
+        let mut j = i;
+        let (mut lo, mut hi) = (i, i);
+        while j < points.len() && column(points[j].0) == c {
+            if points[j].1 < points[lo].1 {
+                lo = j;
+            }
+            if points[j].1 > points[hi].1 {
+                hi = j;
+            }
+            j += 1;
+        }
+        let mut kept = vec![i, lo, hi];
+        kept.sort_unstable();
+        kept.dedup();
+        out.extend(kept.into_iter().map(|k| points[k]));
+        i = j;
+    }
+    if out.last() != points.last() {
+        out.push(points[points.len() - 1]);
+    }
+    out
 }
 
 fn field<'a>(job: &'a JobRecord, name: &str) -> Option<&'a str> {
@@ -83,36 +139,49 @@ fn runs_of(points: Vec<(f64, f64)>) -> Vec<Vec<(f64, f64)>> {
     runs
 }
 
-/// A job's curves from its reports so far (`reported`, in order) and its folder `dir` (a
-/// finished training's `convergence.csv`, a sweep's cells).
+/// A job's curves: a finished run's whole history (its `convergence.csv`), otherwise every
+/// point reported so far (`reported`, in order); a sweep's finished cells from its folder `dir`.
 pub fn curves(job: &JobRecord, dir: &Path, reported: Vec<(f64, f64)>) -> Curves {
     let finite: Vec<(f64, f64)> = reported.into_iter().filter(|p| p.1.is_finite()).collect();
+    let finished = (job.state == super::store::JobState::Finished)
+        .then(|| curve_file(&dir.join("convergence.csv")))
+        .flatten();
     let one = |name: &str, points: Vec<(f64, f64)>| {
         vec![CurveSeries {
             name: name.to_string(),
             points,
         }]
     };
+    // The finished file's curves under `name(column)`, or `live` while there is none.
+    let whole = |name: &dyn Fn(&str) -> String, live: Vec<CurveSeries>| match &finished {
+        Some(curves) => curves
+            .iter()
+            .map(|(column, points)| CurveSeries {
+                name: name(column),
+                points: points.clone(),
+            })
+            .collect(),
+        None => live,
+    };
+    let gradient = matches!(field(job, "method"), Some("bp" | "lm"));
+    let step = !(job.kind == "train" && gradient);
     let (x_label, y_label, series, cells) = match (job.kind.as_str(), field(job, "plant")) {
         ("train", _) => {
             let method = field(job, "method").unwrap_or("pso");
-            let points = match curve_file(&dir.join("convergence.csv")) {
-                Some(p) if job.state == super::store::JobState::Finished => p,
-                _ => finite,
-            };
             let (x, name) = match method {
                 "bp" => ("epoch", "BP-NN E_T"),
                 "lm" => ("epoch", "LM-NN E_T"),
                 _ => ("iteration", "PSO-NN global best E_T"),
             };
-            (x, "E_T", one(name, points), Vec::new())
+            let series = whole(&|_| name.to_string(), one(name, finite));
+            (x, "E_T", series, Vec::new())
         }
         ("tune", Some("scara")) => {
             let first = match field(job, "joint") {
                 Some("2") => 2,
                 _ => 1,
             };
-            let series = runs_of(finite)
+            let live = runs_of(finite)
                 .into_iter()
                 .enumerate()
                 .map(|(i, points)| CurveSeries {
@@ -120,14 +189,13 @@ pub fn curves(job: &JobRecord, dir: &Path, reported: Vec<(f64, f64)>) -> Curves 
                     points,
                 })
                 .collect();
+            let series = whole(&|column| column.replace('_', " "), live);
             ("iteration", "global best W(K)", series, Vec::new())
         }
-        ("tune", _) => (
-            "iteration",
-            "best ram RMS error [mm]",
-            one("press", finite),
-            Vec::new(),
-        ),
+        ("tune", _) => {
+            let series = whole(&|_| "press".to_string(), one("press", finite));
+            ("iteration", "best ram RMS error [mm]", series, Vec::new())
+        }
         ("sweep", _) => {
             let cells = psonn::jobs::sweep::finished(dir)
                 .map(|done| {
@@ -142,15 +210,23 @@ pub fn curves(job: &JobRecord, dir: &Path, reported: Vec<(f64, f64)>) -> Curves 
                         .collect()
                 })
                 .unwrap_or_default();
+            // One run's value (a seed of one cell), not the grid's means: said so on the axis.
             (
-                "cells done",
-                "best cell's E_T so far",
-                one("best so far", finite),
+                "runs done",
+                "lowest final E_T of a single run",
+                one("lowest single run so far", finite),
                 cells,
             )
         }
         _ => ("step", "best", one("best", finite), Vec::new()),
     };
+    let series: Vec<CurveSeries> = series
+        .into_iter()
+        .map(|s| CurveSeries {
+            points: decimate(s.points),
+            ..s
+        })
+        .collect();
     let log_y = series
         .iter()
         .flat_map(|s| s.points.iter())
@@ -160,6 +236,7 @@ pub fn curves(job: &JobRecord, dir: &Path, reported: Vec<(f64, f64)>) -> Curves 
         y_label: y_label.to_string(),
         integer_x: true,
         log_y,
+        step,
         series: series
             .into_iter()
             .filter(|s| !s.points.is_empty())
@@ -195,6 +272,44 @@ pub fn convergence_svg(job: &JobRecord, curves: &Curves) -> Option<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_long_curve_keeps_each_columns_first_lowest_and_highest_point() {
+        let mut points: Vec<(f64, f64)> = (0..100_000).map(|i| (i as f64, 1.0)).collect();
+        points[54_321].1 = 0.25;
+        points[77_777].1 = 9.0;
+        let drawn = decimate(points.clone());
+        assert!(drawn.len() <= 3 * DRAWN_COLUMNS + 1, "{}", drawn.len());
+        assert!(drawn.contains(&(54_321.0, 0.25)) && drawn.contains(&(77_777.0, 9.0)));
+        assert_eq!(
+            (drawn[0], *drawn.last().unwrap()),
+            (points[0], points[99_999])
+        );
+        assert!(drawn.windows(2).all(|w| w[0].0 < w[1].0), "in order");
+        let short: Vec<(f64, f64)> = (0..16).map(|i| (i as f64, 16.0 - i as f64)).collect();
+        assert_eq!(
+            decimate(short.clone()),
+            short,
+            "a short curve is drawn whole"
+        );
+    }
+
+    #[test]
+    fn a_finished_runs_curves_come_from_its_whole_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("convergence.csv");
+        psonn::report::output::write_curves_csv(
+            &path,
+            &[("joint_1", &[3.0, 3.0, 1.0]), ("joint_2", &[5.0, 2.0])],
+        )
+        .unwrap();
+        let curves = curve_file(&path).unwrap();
+        assert_eq!(
+            curves[0],
+            ("joint_1".into(), vec![(0.0, 3.0), (1.0, 3.0), (2.0, 1.0)])
+        );
+        assert_eq!(curves[1], ("joint_2".into(), vec![(0.0, 5.0), (1.0, 2.0)]));
+    }
 
     #[test]
     fn a_restarted_step_count_begins_a_new_run() {

@@ -238,11 +238,17 @@ pub struct ExperimentRuns {
     pub layout: MlpLayout,
 }
 
-/// Runs both experiments; `progress(experiment, seed)` after each seed.
+/// The phases [`reproduce`] reports: every seed of both experiments, then the two controller
+/// studies of each.
+pub fn phases(cfg: &ReproduceConfig) -> u32 {
+    2 * cfg.seeds + 4
+}
+
+/// Runs both experiments; `progress(what)` after each seed, naming it.
 pub fn run(
     cfg: &ReproduceConfig,
     backend: &dyn Backend,
-    progress: &mut dyn FnMut(&str, u32),
+    progress: &mut dyn FnMut(&str),
 ) -> Result<Vec<ExperimentRuns>, Error> {
     cfg.validate()?;
     let mut all = Vec::new();
@@ -271,7 +277,11 @@ pub fn run(
                 other.pso = v.pso.clone();
                 variant.push(other.run(backend, &mut |_| {})?);
             }
-            progress(experiment.name(), seed as u32);
+            progress(&format!(
+                "{}: seed {seed}/{} done",
+                experiment.name(),
+                cfg.seeds
+            ));
         }
         all.push(ExperimentRuns {
             experiment,
@@ -676,12 +686,13 @@ fn figures(r: &mut String, summaries: &[ExperimentSummary]) {
     }
 }
 
-/// Runs everything and writes `report.md`, `summary.json` and the figures into `dir`.
+/// Runs everything and writes `report.md`, `summary.json` and the figures into `dir`;
+/// `progress(what)` after each of the [`phases`].
 pub fn reproduce(
     cfg: &ReproduceConfig,
     backend: &dyn Backend,
     dir: &Path,
-    progress: &mut dyn FnMut(&str, u32),
+    progress: &mut dyn FnMut(&str),
     controller: &mut dyn Observer,
 ) -> Result<Vec<ExperimentSummary>, Error> {
     let runs = run(cfg, backend, progress)?;
@@ -703,11 +714,19 @@ pub fn reproduce(
             &CompensatorConfig::default(),
             &mut run,
         )?);
+        progress(&format!(
+            "{}: controller through the static model done",
+            r.experiment.name()
+        ));
         s.control_dynamic = Some(dynamic_controller::compare(
             r.experiment,
             &CompensatorConfig::default(),
             &mut run,
         )?);
+        progress(&format!(
+            "{}: controller through the dynamic model done",
+            r.experiment.name()
+        ));
     }
     for r in &runs {
         write_figures(r, dir, cfg.variant.as_ref())?;

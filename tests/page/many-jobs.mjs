@@ -1,0 +1,59 @@
+// Opens psonn serve's status page with many unfinished jobs and checks that the page still
+// loads everything at once (one event stream, not one connection a job: a browser allows six a
+// host), and that a finished tune's curve is drawn from its whole history as steps.
+// Usage: node many-jobs.mjs URL JOBS_JSON SCREENSHOT   (JOBS_JSON: {"unfinished": [ids…],
+// "running": id, "tune": id, "train": id})
+import { chromium } from "playwright-core";
+
+const [url, ids, screenshot] = [process.argv[2], JSON.parse(process.argv[3]), process.argv[4]];
+const browser = await chromium.launch({
+  executablePath: process.env.PSONN_CHROMIUM || "/usr/bin/chromium",
+  args: ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+         "--disable-background-networking", "--disable-component-update", "--disable-sync"],
+});
+const seen = { views: {} };
+try {
+  const page = await browser.newPage({ viewport: { width: 1400, height: 1600 } });
+  const errors = [];
+  page.on("pageerror", (e) => errors.push(String(e)));
+  let t = Date.now();
+  await page.goto(url);
+  await page.waitForFunction((n) => document.querySelectorAll("#jobs tr").length >= n,
+    Math.min(25, ids.unfinished.length + 2), { timeout: 5000 });
+  seen.listMs = Date.now() - t;
+  // What the page's own script can still reach while it follows every unfinished job.
+  seen.healthMs = await page.evaluate(async () => {
+    const t0 = performance.now();
+    await fetch("/v1/health");
+    return performance.now() - t0;
+  });
+  for (const [name, id, ready] of [
+    ["tune", ids.tune, `#job-chart[data-job="${ids.tune}"] svg polyline.series`],
+    ["train", ids.train, "#summary table"],
+    ["running", ids.running, `#job-state[data-state="running"]`],
+    ["queued", ids.unfinished[ids.unfinished.length - 1], `#job-state[data-state="queued"]`],
+  ]) {
+    t = Date.now();
+    await page.goto(url + `#/jobs/${id}`);
+    await page.waitForSelector(ready, { timeout: 5000 });
+    seen.views[name] = Date.now() - t;
+  }
+  // The tune's curve: every segment horizontal or vertical (a best so far held between
+  // iterations), none a slope between two reports.
+  await page.goto(url + `#/jobs/${ids.tune}`);
+  await page.waitForSelector(`#job-chart[data-job="${ids.tune}"] svg polyline.series`, { timeout: 5000 });
+  seen.tuneSegments = await page.$$eval(`#job-chart polyline.series`, (lines) => lines.map((l) => {
+    const p = l.getAttribute("points").trim().split(/\s+/).map((xy) => xy.split(",").map(Number));
+    let sloped = 0;
+    for (let k = 1; k < p.length; k++) if (p[k][0] !== p[k - 1][0] && p[k][1] !== p[k - 1][1]) sloped++;
+    return { points: p.length, sloped };
+  }));
+  await page.screenshot({ path: screenshot });
+  seen.errors = errors;
+  console.log(JSON.stringify(seen));
+} catch (e) {
+  console.log(JSON.stringify(Object.assign(seen, { failure: String(e) })));
+  process.exitCode = 1;
+} finally {
+  await browser.close();
+}
