@@ -781,6 +781,32 @@ fn a_submission_past_the_queue_limit_is_refused_and_the_queue_keeps_its_jobs() {
 }
 
 #[test]
+fn more_slow_sockets_than_the_connection_cap_leave_health_and_the_page_answering_at_once() {
+    use std::io::Write;
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(&dir.path().join("data"), &[]);
+    let addr = server.host();
+    // Past the cap of 512, each holding its slot for the whole 10 s header deadline.
+    let _slow: Vec<std::net::TcpStream> = (0..600)
+        .map(|k| {
+            let mut c = std::net::TcpStream::connect(&addr).unwrap();
+            if k % 2 == 0 {
+                c.write_all(b"GET / HTTP/1.1\r\n").unwrap();
+            }
+            c
+        })
+        .collect();
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    for path in ["/v1/health", "/"] {
+        let start = std::time::Instant::now();
+        let (status, _) = server.raw("GET", path, &[&format!("Host: {addr}")], "");
+        assert_eq!(status, 200, "{path}");
+        let took = start.elapsed();
+        assert!(took < std::time::Duration::from_secs(1), "{path}: {took:?}");
+    }
+}
+
+#[test]
 fn slow_clients_are_dropped_at_the_header_deadline_and_others_are_served_meanwhile() {
     use std::io::{Read, Write};
     let dir = tempfile::tempdir().unwrap();
@@ -1067,6 +1093,8 @@ fn the_openapi_document_lists_every_route_and_real_replies_conform_to_it() {
         "/v1/jobs/{id}/result",
         "/v1/jobs/{id}/files/{name}",
         "/v1/jobs/{id}/convergence.svg",
+        "/v1/jobs/{id}/curves",
+        "/v1/events",
         "/v1/health",
         "/v1/metrics",
         "/v1/openapi.json",
@@ -1120,6 +1148,53 @@ fn the_openapi_document_lists_every_route_and_real_replies_conform_to_it() {
         schema("/v1/jobs/{id}", "get", "404"),
         "GET /v1/jobs/999",
     );
+    for (method, path, documented) in [
+        (
+            "GET",
+            "/v1/jobs/abc".to_string(),
+            ("/v1/jobs/{id}", "get", "400"),
+        ),
+        (
+            "DELETE",
+            format!("/v1/jobs/{id}?purge=maybe"),
+            ("/v1/jobs/{id}", "delete", "400"),
+        ),
+        (
+            "GET",
+            "/v1/events?jobs=x".to_string(),
+            ("/v1/events", "get", "400"),
+        ),
+    ] {
+        let (status, answer) = server.call(method, &path, None);
+        assert_eq!(
+            status.to_string(),
+            documented.2,
+            "{method} {path}: {answer}"
+        );
+        check(
+            &answer,
+            schema(documented.0, documented.1, documented.2),
+            &format!("{method} {path}"),
+        );
+    }
+    assert_eq!(
+        doc["components"]["securitySchemes"]["bearer"]["scheme"], "bearer",
+        "the bearer scheme"
+    );
+    for (path, item) in paths {
+        for (method, operation) in item.as_object().unwrap() {
+            let responses = operation["responses"].as_object().unwrap();
+            assert!(responses.contains_key("403"), "{method} {path}: no 403");
+            if path != "/v1/health" {
+                assert!(responses.contains_key("401"), "{method} {path}: no 401");
+                assert!(
+                    operation["security"].is_array(),
+                    "{method} {path}: no security"
+                );
+            }
+        }
+    }
+    assert!(paths["/v1/jobs"]["post"]["responses"]["408"].is_object());
     // The check can fail: a record with a wrong type, an unknown state, an extra field.
     let job_schema = schema("/v1/jobs/{id}", "get", "200");
     for (field, bad) in [
