@@ -1,12 +1,15 @@
-//! `deploy/k8s/sweep-job.yaml` parsed and checked for what psonn relies on: an indexed Job whose
-//! pods pass the controller's completion index to `--shard` with the Job's completion count,
-//! the plan from the ConfigMap it mounts, and a results volume. (Not run on a real Kubernetes
-//! here; docs/sweeps.md says so.)
+//! `deploy/k8s/` read against the Kubernetes Job API's rules and what psonn relies on: an
+//! indexed Job whose pods pass the completion index to `--shard` with the Job's completion
+//! count, retried per index with `restartPolicy: Never` (which `backoffLimitPerIndex` and
+//! `podFailurePolicy` require), one thread per requested CPU, a ReadWriteMany claim that the
+//! manifest defines, and a merge Job over the same claim; and the `Containerfile`'s shape.
+//! Nothing here runs Kubernetes or pulls a base image (no registry is reachable from these
+//! machines), so docs/sweeps.md says the manifests and the image are checked, not run.
 
 use yaml_rust2::{Yaml, YamlLoader};
 
-fn manifest() -> Vec<Yaml> {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/deploy/k8s/sweep-job.yaml");
+fn manifest(name: &str) -> Vec<Yaml> {
+    let path = format!("{}/deploy/k8s/{name}", env!("CARGO_MANIFEST_DIR"));
     YamlLoader::load_from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
 
@@ -16,36 +19,63 @@ fn of_kind<'a>(docs: &'a [Yaml], kind: &str) -> &'a Yaml {
         .unwrap_or_else(|| panic!("no {kind} in the manifest"))
 }
 
+/// The text of a container's `sh -c` command.
+fn command(container: &Yaml) -> String {
+    let words: Vec<&str> = container["args"]
+        .as_vec()
+        .unwrap()
+        .iter()
+        .map(|a| a.as_str().unwrap())
+        .collect();
+    words.join(" ")
+}
+
+/// A container's environment variable.
+fn env<'a>(container: &'a Yaml, name: &str) -> &'a Yaml {
+    container["env"]
+        .as_vec()
+        .unwrap()
+        .iter()
+        .find(|e| e["name"].as_str() == Some(name))
+        .unwrap_or_else(|| panic!("no {name} in the container's env"))
+}
+
+/// The claim a pod mounts as `results`.
+fn results_claim(pod: &Yaml) -> String {
+    pod["volumes"]
+        .as_vec()
+        .unwrap()
+        .iter()
+        .find(|v| v["name"].as_str() == Some("results"))
+        .and_then(|v| v["persistentVolumeClaim"]["claimName"].as_str())
+        .expect("a results claim")
+        .to_string()
+}
+
 #[test]
 fn the_job_is_indexed_and_each_pod_runs_the_shard_of_its_completion_index() {
-    let docs = manifest();
+    let docs = manifest("sweep-job.yaml");
     let job = of_kind(&docs, "Job");
     assert_eq!(job["apiVersion"].as_str(), Some("batch/v1"));
     let spec = &job["spec"];
     assert_eq!(spec["completionMode"].as_str(), Some("Indexed"));
     let completions = spec["completions"].as_i64().unwrap();
     assert!(completions > 0);
-    let pod = &spec["template"]["spec"];
-    assert_eq!(
-        pod["restartPolicy"].as_str(),
-        Some("OnFailure"),
-        "a failed pod re-runs its shard"
-    );
-    let container = &pod["containers"][0];
-    let command: Vec<&str> = container["args"]
-        .as_vec()
-        .unwrap()
-        .iter()
-        .map(|a| a.as_str().unwrap())
-        .collect();
-    let command = command.join(" ");
+    assert_eq!(spec["parallelism"].as_i64(), Some(completions));
+    let container = &spec["template"]["spec"]["containers"][0];
+    let command = command(container);
     assert!(
         command.starts_with("psonn sweep --config /config/sweep.toml"),
         "{command}"
     );
     assert!(
-        command.contains(&format!("--shard \"$JOB_COMPLETION_INDEX/{completions}\"")),
-        "the shard count equals completions: {command}"
+        command.contains("--shard \"$JOB_COMPLETION_INDEX/$PSONN_SHARDS\""),
+        "{command}"
+    );
+    assert_eq!(
+        env(container, "PSONN_SHARDS")["value"].as_str(),
+        Some(completions.to_string().as_str()),
+        "the shard count equals completions"
     );
     assert!(
         command.contains("--out \"/results/shards/$JOB_COMPLETION_INDEX\""),
@@ -63,30 +93,113 @@ fn the_job_is_indexed_and_each_pod_runs_the_shard_of_its_completion_index() {
         })
         .collect();
     assert!(mounts.contains(&("config", "/config")) && mounts.contains(&("results", "/results")));
-    let volumes = pod["volumes"].as_vec().unwrap();
-    let config = volumes
+    let pod = &spec["template"]["spec"];
+    let config = pod["volumes"]
+        .as_vec()
+        .unwrap()
         .iter()
         .find(|v| v["name"].as_str() == Some("config"))
         .unwrap();
-    let map_name = config["configMap"]["name"].as_str().unwrap();
-    let results = volumes
-        .iter()
-        .find(|v| v["name"].as_str() == Some("results"))
-        .unwrap();
-    assert!(results["persistentVolumeClaim"]["claimName"]
-        .as_str()
-        .is_some());
-
     let map = of_kind(&docs, "ConfigMap");
-    assert_eq!(map["metadata"]["name"].as_str(), Some(map_name));
+    assert_eq!(
+        map["metadata"]["name"].as_str(),
+        config["configMap"]["name"].as_str()
+    );
     let plan = map["data"]["sweep.toml"].as_str().unwrap();
     let parsed: toml::Value = toml::from_str(plan).expect("the plan is TOML");
     assert!(parsed.get("particles").is_some() && parsed.get("hidden").is_some());
 }
 
 #[test]
+fn per_index_retries_follow_the_job_apis_rules() {
+    let docs = manifest("sweep-job.yaml");
+    let spec = &of_kind(&docs, "Job")["spec"];
+    let completions = spec["completions"].as_i64().unwrap();
+    let pod = &spec["template"]["spec"];
+    // backoffLimitPerIndex: only for Indexed Jobs, only with restartPolicy Never; so is a
+    // podFailurePolicy. (With OnFailure a shard that always exits 2 restarts in place forever.)
+    assert!(spec["backoffLimitPerIndex"].as_i64().unwrap() >= 0);
+    assert_eq!(pod["restartPolicy"].as_str(), Some("Never"));
+    // maxFailedIndexes needs backoffLimitPerIndex and is at most completions.
+    let max_failed = spec["maxFailedIndexes"].as_i64().unwrap();
+    assert!((0..=completions).contains(&max_failed));
+    // FailIndex needs backoffLimitPerIndex; an exit-code rule names a container of the pod and
+    // the In operator takes non-zero codes. Bad input (exit 2) fails its index at once.
+    let container = pod["containers"][0]["name"].as_str().unwrap();
+    let rules = spec["podFailurePolicy"]["rules"].as_vec().unwrap();
+    let fail_index = rules
+        .iter()
+        .find(|r| r["action"].as_str() == Some("FailIndex"))
+        .expect("a FailIndex rule");
+    let codes = &fail_index["onExitCodes"];
+    assert_eq!(codes["containerName"].as_str(), Some(container));
+    assert_eq!(codes["operator"].as_str(), Some("In"));
+    let values: Vec<i64> = codes["values"]
+        .as_vec()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_i64().unwrap())
+        .collect();
+    assert_eq!(values, vec![2], "psonn's exit code for bad input");
+}
+
+#[test]
+fn each_pod_starts_one_thread_per_cpu_it_requests() {
+    let docs = manifest("sweep-job.yaml");
+    let container = &of_kind(&docs, "Job")["spec"]["template"]["spec"]["containers"][0];
+    assert!(command(container).contains("--threads \"$PSONN_THREADS\""));
+    let field = &env(container, "PSONN_THREADS")["valueFrom"]["resourceFieldRef"];
+    assert_eq!(field["resource"].as_str(), Some("requests.cpu"));
+    assert_eq!(field["containerName"].as_str(), container["name"].as_str());
+    assert_eq!(field["divisor"].as_str(), Some("1"), "whole CPUs");
+    assert!(container["resources"]["requests"]["cpu"].as_str().is_some());
+}
+
+#[test]
+fn the_results_claim_is_defined_read_write_many_and_the_merge_job_reads_it() {
+    let docs = manifest("sweep-job.yaml");
+    let claim = of_kind(&docs, "PersistentVolumeClaim");
+    let pod = &of_kind(&docs, "Job")["spec"]["template"]["spec"];
+    assert_eq!(
+        claim["metadata"]["name"].as_str(),
+        Some(results_claim(pod).as_str())
+    );
+    let modes: Vec<&str> = claim["spec"]["accessModes"]
+        .as_vec()
+        .unwrap()
+        .iter()
+        .map(|m| m.as_str().unwrap())
+        .collect();
+    assert_eq!(
+        modes,
+        vec!["ReadWriteMany"],
+        "pods on several nodes write to it"
+    );
+    assert!(claim["spec"]["resources"]["requests"]["storage"]
+        .as_str()
+        .is_some());
+
+    let merge = manifest("merge-job.yaml");
+    let job = of_kind(&merge, "Job");
+    let merge_pod = &job["spec"]["template"]["spec"];
+    assert_eq!(results_claim(merge_pod), results_claim(pod));
+    assert_eq!(merge_pod["restartPolicy"].as_str(), Some("Never"));
+    let command = command(&merge_pod["containers"][0]);
+    assert!(
+        command.starts_with("psonn merge")
+            && command.contains("--out /results/merged /results/shards/*"),
+        "{command}"
+    );
+    let run =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/deploy/k8s/run.sh")).unwrap();
+    let merge_name = job["metadata"]["name"].as_str().unwrap();
+    assert!(run.contains("sweep-job.yaml") && run.contains("merge-job.yaml"));
+    assert!(run.contains(&format!("job/{merge_name}")));
+}
+
+#[test]
 fn the_configmaps_plan_is_a_valid_sweep() {
-    let docs = manifest();
+    let docs = manifest("sweep-job.yaml");
     let plan = of_kind(&docs, "ConfigMap")["data"]["sweep.toml"]
         .as_str()
         .unwrap()
@@ -104,4 +217,36 @@ fn the_configmaps_plan_is_a_valid_sweep() {
         "every shard gets a cell: {} cells, {completions} shards",
         plan.cells().len()
     );
+}
+
+#[test]
+fn the_image_is_built_in_two_stages_and_ships_a_release_binary_without_debug_information() {
+    let text =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/Containerfile")).unwrap();
+    let froms: Vec<&str> = text.lines().filter(|l| l.starts_with("FROM ")).collect();
+    assert_eq!(
+        froms.len(),
+        2,
+        "a build stage and a runtime stage: {froms:?}"
+    );
+    assert!(froms[0].contains(" AS build"), "{froms:?}");
+    assert!(
+        froms[1].contains("-slim"),
+        "a small runtime base: {froms:?}"
+    );
+    assert!(text.contains("cargo build --release --locked --bin psonn"));
+    assert!(text.contains("CARGO_PROFILE_RELEASE_DEBUG=false"));
+    assert!(text.contains("CARGO_PROFILE_RELEASE_STRIP=symbols"));
+    assert!(text.contains("COPY --from=build /src/target/release/psonn"));
+    for manifest_name in ["sweep-job.yaml", "merge-job.yaml"] {
+        let docs = manifest(manifest_name);
+        let image = of_kind(&docs, "Job")["spec"]["template"]["spec"]["containers"][0]["image"]
+            .as_str()
+            .unwrap()
+            .to_string();
+        assert!(
+            text.contains(&format!("-t {image}")),
+            "{manifest_name} runs the image the Containerfile's build line makes ({image})"
+        );
+    }
 }

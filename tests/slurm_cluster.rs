@@ -1,16 +1,16 @@
-//! `deploy/slurm/` on a real Slurm cluster: a one-node cluster (munged, slurmctld, slurmd with a
-//! generated `slurm.conf`, everything in a temporary folder, stopped at the end) runs the job
-//! array and its dependent merge, and the merged results equal an unsharded sweep's; then one
+//! `deploy/slurm/` on a real Slurm cluster: a one-node cluster brought up by
+//! `deploy/slurm/local-cluster.sh` (munged, slurmctld, slurmd with a generated `slurm.conf`,
+//! everything in a temporary folder, stopped at the end) runs the job array and its dependent
+//! merge with a site's partition and account, and the merged results equal an unsharded sweep's;
+//! a request for more CPUs than any node has is refused; one shard re-runs by hand; then one
 //! array task is requeued mid-run (`scontrol requeue`) and its second attempt skips the cells
 //! it had finished.
 //!
 //! Needs Slurm and MUNGE (Debian: `slurm-wlm munge`) and root (slurmd starts jobs as their
 //! users). Without them the test says it skipped; `PSONN_REQUIRE_SLURM=1` (CI) fails instead.
 
-use std::net::TcpListener;
-use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
@@ -47,89 +47,41 @@ fn which(tool: &str) -> Option<PathBuf> {
         .find(|p| p.is_file())
 }
 
-fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
-/// A one-node Slurm cluster in a temporary folder; stopped when dropped.
+/// A one-node Slurm cluster in a temporary folder, brought up and down by
+/// `deploy/slurm/local-cluster.sh` (the recipe docs/sweeps.md gives users); stopped when dropped.
 struct Cluster {
     root: tempfile::TempDir,
-    daemons: Vec<Child>,
+}
+
+/// `deploy/slurm/local-cluster.sh ACTION DIR`.
+fn recipe(action: &str, dir: &Path) -> std::process::Output {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/slurm/local-cluster.sh");
+    Command::new("bash")
+        .arg(script)
+        .arg(action)
+        .arg(dir)
+        .stdin(Stdio::null())
+        .output()
+        .unwrap()
 }
 
 impl Cluster {
     fn start() -> Self {
         let root = tempfile::tempdir().unwrap();
-        let dir = root.path().to_path_buf();
-        let dir = dir.as_path();
-        let host = String::from_utf8(Command::new("hostname").arg("-s").output().unwrap().stdout)
-            .unwrap()
-            .trim()
-            .to_string();
-        let key = dir.join("munge.key");
-        std::fs::write(
-            &key,
-            (0..1024).map(|i| (i * 131 % 251) as u8).collect::<Vec<_>>(),
-        )
-        .unwrap();
-        set_mode(&key, 0o400);
-        let socket = dir.join("munge.socket");
-        let mut cluster = Self {
-            daemons: Vec::new(),
-            root,
-        };
-        cluster.spawn(
-            "munged",
-            &[
-                "--foreground",
-                "--force",
-                &format!("--key-file={}", key.display()),
-                &format!("--socket={}", socket.display()),
-                &format!("--pid-file={}", dir.join("munged.pid").display()),
-                &format!("--log-file={}", dir.join("munged.log").display()),
-                &format!("--seed-file={}", dir.join("munged.seed").display()),
-            ],
+        let o = recipe("start", &root.path().join("cluster"));
+        assert!(
+            o.status.success(),
+            "local-cluster.sh start: {}{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
         );
-        wait_until(Duration::from_secs(10), "munged's socket", || {
-            socket.exists()
-        });
-        for sub in ["state", "spool"] {
-            std::fs::create_dir(dir.join(sub)).unwrap();
-        }
-        let d = |name: &str| dir.join(name).display().to_string();
-        // Addresses given, so the cluster needs no name resolution of this host.
-        let conf = format!(
-            "ClusterName=psonntest\nSlurmctldHost={host}(127.0.0.1)\nSlurmctldPort={}\nSlurmdPort={}\n\
-             SlurmUser=root\nSlurmdUser=root\nAuthType=auth/munge\nAuthInfo=socket={}\n\
-             CredType=cred/munge\nStateSaveLocation={}\nSlurmdSpoolDir={}\n\
-             SlurmctldPidFile={}\nSlurmdPidFile={}\nSlurmctldLogFile={}\nSlurmdLogFile={}\n\
-             ProctrackType=proctrack/linuxproc\nTaskPlugin=task/none\nSelectType=select/cons_tres\n\
-             SelectTypeParameters=CR_CPU\nSchedulerType=sched/backfill\nReturnToService=2\n\
-             MpiDefault=none\nJobAcctGatherType=jobacct_gather/none\n\
-             AccountingStorageType=accounting_storage/none\n\
-             NodeName={host} NodeAddr=127.0.0.1 CPUs=2 State=UNKNOWN\n\
-             PartitionName=test Nodes={host} Default=YES MaxTime=INFINITE State=UP\n",
-            free_port(),
-            free_port(),
-            socket.display(),
-            d("state"),
-            d("spool"),
-            d("slurmctld.pid"),
-            d("slurmd.pid"),
-            d("slurmctld.log"),
-            d("slurmd.log"),
+        let cluster = Self { root };
+        let status = recipe("status", &cluster.dir().join("cluster"));
+        assert!(
+            status.status.success(),
+            "{}",
+            String::from_utf8_lossy(&status.stdout)
         );
-        std::fs::write(dir.join("slurm.conf"), conf).unwrap();
-        let conf = d("slurm.conf");
-        cluster.spawn("slurmctld", &["-D", "-f", &conf]);
-        cluster.spawn("slurmd", &["-D", "-f", &conf]);
-        wait_until(Duration::from_secs(60), "the node to be idle", || {
-            cluster.output("sinfo", &["-h", "-o", "%t"]).trim() == "idle"
-        });
         cluster
     }
 
@@ -137,23 +89,10 @@ impl Cluster {
         self.root.path()
     }
 
-    fn spawn(&mut self, daemon: &str, args: &[&str]) {
-        let log = std::fs::File::create(self.dir().join(format!("{daemon}.out"))).unwrap();
-        let child = Command::new(which(daemon).unwrap())
-            .args(args)
-            .process_group(0)
-            .stdout(log.try_clone().unwrap())
-            .stderr(log)
-            .stdin(Stdio::null())
-            .spawn()
-            .unwrap_or_else(|e| panic!("{daemon}: {e}"));
-        self.daemons.push(child);
-    }
-
     /// A Slurm client command against this cluster.
     fn client(&self, tool: &str) -> Command {
         let mut cmd = Command::new(which(tool).unwrap_or_else(|| tool.into()));
-        cmd.env("SLURM_CONF", self.dir().join("slurm.conf"));
+        cmd.env("SLURM_CONF", self.dir().join("cluster/slurm.conf"));
         cmd
     }
 
@@ -162,20 +101,36 @@ impl Cluster {
         String::from_utf8_lossy(&o.stdout).to_string()
     }
 
-    /// Runs `deploy/slurm/submit.sh` in `work`: the array job's and the merge job's ids.
-    fn submit(&self, work: &Path, config: &str, results: &str, args: &[&str]) -> (String, String) {
-        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/slurm/submit.sh");
-        let o = self
-            .client("bash")
-            .arg(script)
-            .args(args)
-            .current_dir(work)
+    /// A command in `work` with the sweep's environment.
+    fn in_work(&self, tool: &str, work: &Path, config: &str, results: &str) -> Command {
+        let mut cmd = self.client(tool);
+        cmd.current_dir(work)
             .env("PSONN", env!("CARGO_BIN_EXE_psonn"))
             .env("PSONN_CONFIG", config)
             .env("PSONN_RESULTS", results)
-            .env("PSONN_BACKEND", "cpu")
+            .env("PSONN_BACKEND", "cpu");
+        cmd
+    }
+
+    /// Runs `deploy/slurm/submit.sh` in `work`.
+    fn try_submit(
+        &self,
+        work: &Path,
+        config: &str,
+        results: &str,
+        args: &[&str],
+    ) -> std::process::Output {
+        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/slurm/submit.sh");
+        self.in_work("bash", work, config, results)
+            .arg(script)
+            .args(args)
             .output()
-            .unwrap();
+            .unwrap()
+    }
+
+    /// Runs `deploy/slurm/submit.sh` in `work`: the array job's and the merge job's ids.
+    fn submit(&self, work: &Path, config: &str, results: &str, args: &[&str]) -> (String, String) {
+        let o = self.try_submit(work, config, results, args);
         let stdout = String::from_utf8_lossy(&o.stdout).to_string();
         assert!(
             o.status.success(),
@@ -200,62 +155,14 @@ impl Cluster {
 
 impl Drop for Cluster {
     fn drop(&mut self) {
-        // Jobs first (their step daemons end with them), then the daemons, each with the
-        // processes it started (its process group), last started first; the folder goes with
-        // `root`.
-        let _ = self.client("scancel").args(["--partition=test"]).status();
-        let start = Instant::now();
-        while start.elapsed() < Duration::from_secs(10)
-            && !self.output("squeue", &["-h"]).trim().is_empty()
-        {
-            std::thread::sleep(Duration::from_millis(200));
-        }
-        for child in self.daemons.iter_mut().rev() {
-            let pid = child.id() as i32;
-            // A daemon's helpers (slurmctld's slurmscriptd) may leave its process group.
-            for helper in children_of(pid) {
-                // SAFETY: kill(2) on a process id; it touches no memory.
-                unsafe {
-                    libc::kill(helper, libc::SIGKILL);
-                }
-            }
-            // SAFETY: as above, the negative pid names the group the daemon leads (spawned
-            // with its own).
-            unsafe {
-                libc::kill(-pid, libc::SIGKILL);
-            }
-            let _ = child.wait();
-            let start = Instant::now();
-            // SAFETY: signal 0 only asks whether the group still has a process.
-            while unsafe { libc::kill(-pid, 0) } == 0 && start.elapsed() < Duration::from_secs(5) {
-                std::thread::sleep(Duration::from_millis(50));
-            }
+        let o = recipe("stop", &self.dir().join("cluster"));
+        if !o.status.success() {
+            eprintln!(
+                "local-cluster.sh stop: {}",
+                String::from_utf8_lossy(&o.stderr)
+            );
         }
     }
-}
-
-/// The processes whose parent is `pid` (from /proc).
-fn children_of(pid: i32) -> Vec<i32> {
-    let Ok(entries) = std::fs::read_dir("/proc") else {
-        return Vec::new();
-    };
-    entries
-        .flatten()
-        .filter_map(|e| e.file_name().to_str()?.parse::<i32>().ok())
-        .filter(|p| {
-            std::fs::read_to_string(format!("/proc/{p}/stat")).is_ok_and(|stat| {
-                // pid (comm) state ppid …; comm may hold spaces, so split after the last ')'.
-                stat.rsplit_once(')')
-                    .and_then(|(_, rest)| rest.split_whitespace().nth(1)?.parse::<i32>().ok())
-                    == Some(pid)
-            })
-        })
-        .collect()
-}
-
-fn set_mode(path: &Path, mode: u32) {
-    use std::os::unix::fs::PermissionsExt;
-    std::fs::set_permissions(path, std::fs::Permissions::from_mode(mode)).unwrap();
 }
 
 fn wait_until(timeout: Duration, what: &str, mut done: impl FnMut() -> bool) {
@@ -327,12 +234,43 @@ fn the_slurm_array_and_its_merge_equal_an_unsharded_sweep_and_a_requeued_task_re
     let cluster = Cluster::start();
     let work = cluster.dir().join("work");
     std::fs::create_dir(&work).unwrap();
-    let one_cpu = "--cpus-per-task=1";
+    // The recipe's partition is not a default and the site wants an account: every option must
+    // reach both jobs.
+    let site = ["--partition=local", "--account=psonn", "--cpus-per-task=1"];
+
+    // A request larger than every node is refused before anything is queued.
+    std::fs::write(work.join("small.toml"), format!("{GRID}iterations = 300\n")).unwrap();
+    let o = cluster.try_submit(
+        &work,
+        "small.toml",
+        "small",
+        &["4", "--partition=local", "--cpus-per-task=4096"],
+    );
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("no node in partition 'local' has more than")
+    );
+    assert!(
+        cluster.output("squeue", &["-h"]).trim().is_empty(),
+        "nothing queued"
+    );
 
     // 8 cells over 4 shards, then the merge once all have succeeded.
-    std::fs::write(work.join("small.toml"), format!("{GRID}iterations = 300\n")).unwrap();
     let started = Instant::now();
-    let (array, merge) = cluster.submit(&work, "small.toml", "small", &["4", one_cpu]);
+    let (array, merge) =
+        cluster.submit(&work, "small.toml", "small", &[&["4"][..], &site].concat());
+    for job in [&array, &merge] {
+        let shown = cluster.output("scontrol", &["show", "job", job]);
+        assert!(
+            shown.contains("Account=psonn") && shown.contains("Partition=local"),
+            "job {job} lacks the site's options: {shown}"
+        );
+    }
     cluster.wait_done(&[&array, &merge], Duration::from_secs(240));
     let took = started.elapsed();
     assert_eq!(
@@ -347,6 +285,29 @@ fn the_slurm_array_and_its_merge_equal_an_unsharded_sweep_and_a_requeued_task_re
     }
     eprintln!("slurm: 4 shards of 8 cells and the merge in {took:.1?}");
 
+    // One shard again, by hand, with the shard count given explicitly.
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/slurm/sweep.sbatch");
+    let o = cluster
+        .in_work("sbatch", &work, "small.toml", "small")
+        .env("PSONN_SHARDS", "4")
+        .args([
+            "--parsable",
+            "--array=3",
+            "--partition=local",
+            "--cpus-per-task=1",
+        ])
+        .arg(&script)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let again = String::from_utf8_lossy(&o.stdout).trim().to_string();
+    cluster.wait_done(&[&again], Duration::from_secs(120));
+    let log = std::fs::read_to_string(work.join(format!("psonn-sweep-{again}_3.log"))).unwrap();
+    assert!(
+        log.contains("psonn shard 3/4") && log.contains("already finished"),
+        "{log}"
+    );
+
     // Cells of about a second over 2 shards; shard 0 is requeued after its first cell.
     std::fs::write(
         work.join("long.toml"),
@@ -354,7 +315,7 @@ fn the_slurm_array_and_its_merge_equal_an_unsharded_sweep_and_a_requeued_task_re
     )
     .unwrap();
     let started = Instant::now();
-    let (array, merge) = cluster.submit(&work, "long.toml", "long", &["2", one_cpu]);
+    let (array, merge) = cluster.submit(&work, "long.toml", "long", &[&["2"][..], &site].concat());
     let cells = work.join("long/shards/0/cells");
     wait_until(Duration::from_secs(120), "shard 0's first cell", || {
         std::fs::read_dir(&cells).is_ok_and(|d| d.count() > 0)

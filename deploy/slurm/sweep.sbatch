@@ -1,34 +1,39 @@
 #!/bin/bash
-# One shard of a psonn sweep per array task. Submit with submit.sh (which sets the array size and
-# queues the merge after it), or by hand:
-#   sbatch --array=0-15 deploy/slurm/sweep.sbatch
+# One shard of a psonn sweep per array task. Submit with submit.sh (which sets the array size,
+# the CPUs per task and the shard count, and queues the merge after it), or by hand with the
+# shard count in PSONN_SHARDS:
+#   PSONN_SHARDS=16 sbatch --array=0-15 --cpus-per-task=8 deploy/slurm/sweep.sbatch
+#   PSONN_SHARDS=16 sbatch --array=3 --cpus-per-task=8 deploy/slurm/sweep.sbatch   # shard 3 again
 #
 # A task that is cancelled, preempted or requeued (`scontrol requeue`) runs again in the same
 # folder and skips the cells it had finished; its log is appended to, not overwritten.
 #
-# GPU nodes: add `#SBATCH --gres=gpu:1` below and submit with PSONN_BACKEND=gpu; the cells of one
-# network then run as one batch on the task's GPU.
+# GPU nodes: submit with --gres=gpu:1 and PSONN_BACKEND=gpu; the cells of one network then run as
+# one batch on the task's GPU.
 #
 # Environment (export before sbatch; sbatch passes the environment on):
+#   PSONN_SHARDS   the sweep's shard count     (required: submit.sh sets it)
 #   PSONN          the psonn binary            (default: psonn on PATH)
 #   PSONN_CONFIG   the sweep's TOML plan       (default: sweep.toml)
 #   PSONN_RESULTS  the results folder, on storage every node sees (default: results)
 #   PSONN_BACKEND  auto, cpu or gpu            (default: auto)
 #SBATCH --job-name=psonn-sweep
-#SBATCH --array=0-15
-#SBATCH --cpus-per-task=8
 #SBATCH --time=02:00:00
 #SBATCH --requeue
 #SBATCH --open-mode=append
 #SBATCH --output=psonn-sweep-%A_%a.log
 set -euo pipefail
 
+if [[ ! ${PSONN_SHARDS:-} =~ ^[1-9][0-9]*$ ]]; then
+  echo "PSONN_SHARDS must be the sweep's shard count (e.g. PSONN_SHARDS=16 sbatch --array=0-15 ...), got '${PSONN_SHARDS:-}'" >&2
+  exit 2
+fi
 psonn=${PSONN:-psonn}
 config=${PSONN_CONFIG:-sweep.toml}
 results=${PSONN_RESULTS:-results}
 backend=${PSONN_BACKEND:-auto}
-shard="$SLURM_ARRAY_TASK_ID/$SLURM_ARRAY_TASK_COUNT"
+shard="$SLURM_ARRAY_TASK_ID/$PSONN_SHARDS"
 
 echo "psonn shard $shard, attempt $((${SLURM_RESTART_COUNT:-0} + 1)), on $(hostname), $(date -u +%FT%TZ)"
-"$psonn" sweep --config "$config" --backend "$backend" --threads "${SLURM_CPUS_PER_TASK:-0}" \
+"$psonn" sweep --config "$config" --backend "$backend" --threads "${SLURM_CPUS_PER_TASK:-1}" \
   --shard "$shard" --out "$results/shards/$SLURM_ARRAY_TASK_ID"

@@ -1,0 +1,20 @@
+# The psonn image: a release binary without debug information on a small Debian runtime.
+#   podman build -t psonn:latest -f Containerfile .      (or: docker build -t psonn:latest .)
+# The runtime has the Vulkan loader, so `--backend gpu` finds a GPU whose driver the container
+# runtime mounts (the NVIDIA container toolkit on GPU nodes); without one psonn runs on the CPU.
+FROM docker.io/library/rust:1.89-slim-bookworm AS build
+WORKDIR /src
+COPY . .
+# No debug information, symbols stripped: the binary the image ships.
+ENV CARGO_PROFILE_RELEASE_DEBUG=false CARGO_PROFILE_RELEASE_STRIP=symbols
+RUN cargo build --release --locked --bin psonn
+
+FROM docker.io/library/debian:bookworm-slim
+RUN apt-get update \
+    && apt-get install -y --no-install-recommends libvulkan1 ca-certificates \
+    && rm -rf /var/lib/apt/lists/*
+COPY --from=build /src/target/release/psonn /usr/local/bin/psonn
+RUN useradd --create-home --uid 10001 psonn
+USER psonn
+WORKDIR /home/psonn
+ENTRYPOINT ["psonn"]
