@@ -589,3 +589,123 @@ fn a_reader_that_closes_the_pipe_early_ends_the_run_quietly() {
         "the results are on disk"
     );
 }
+
+#[test]
+fn a_bench_case_one_backend_refuses_keeps_the_other_rows_and_says_why() {
+    let Some(_) = common::skips::gpu_adapter("bench with a refused GPU case") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    // 1,000 steps of a 6-10-1 simulation: past a CPU driver's shader-loop cap, within a GPU's.
+    let o = psonn()
+        .args([
+            "bench",
+            "--fit",
+            "simulation",
+            "--particles",
+            "100",
+            "--samples",
+            "1000",
+        ])
+        .args(["--iterations", "2", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("bench.json")).unwrap())
+            .unwrap();
+    let rows = report["rows"].as_array().unwrap();
+    assert_eq!(rows[0]["backend"], "cpu", "{report}");
+    let refused = report["refused"].as_array().unwrap();
+    match rows.get(1) {
+        Some(gpu) => assert_eq!(gpu["kernel"], "narx-sim", "the simulation kernel: {gpu}"),
+        None => {
+            assert_eq!(refused.len(), 1, "{report}");
+            assert_eq!(refused[0]["backend"], "software-gpu");
+            let reason = refused[0]["reason"].as_str().unwrap();
+            assert!(reason.contains("loop"), "{reason}");
+            assert!(String::from_utf8_lossy(&o.stderr).contains("refused"));
+        }
+    }
+}
+
+#[test]
+fn a_gpu_bench_alone_says_it_has_no_cpu_figure_to_compare_with() {
+    let Some(_) = common::skips::gpu_adapter("bench on the GPU alone") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let o = psonn()
+        .args([
+            "bench",
+            "--backend",
+            "gpu",
+            "--particles",
+            "45",
+            "--samples",
+            "60",
+        ])
+        .args(["--iterations", "3", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("no CPU figure"), "{stdout}");
+    assert!(!stdout.contains("faster at no measured size"), "{stdout}");
+    assert!(
+        stdout.contains("(Vulkan)") || stdout.contains("(Gl)"),
+        "the graphics API: {stdout}"
+    );
+}
+
+#[test]
+fn a_fast_run_on_a_gpu_promises_bounded_agreement_only() {
+    let Some(_) = common::skips::gpu_adapter("agreement of a fast run") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let s = json_of(
+        psonn()
+            .args([
+                "train",
+                "--backend",
+                "gpu",
+                "--numerics",
+                "fast",
+                "--iterations",
+                "5",
+            ])
+            .args(["--json", "--out"])
+            .arg(dir.path()),
+    );
+    assert_eq!(s["backend"]["agreement"], "bounded", "{}", s["backend"]);
+}
+
+#[test]
+fn results_csv_lists_hidden_sizes_by_number() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = psonn()
+        .args(["sweep", "--backend", "cpu", "--quiet", "--particles", "6"])
+        .args([
+            "--hidden",
+            "10,5",
+            "--seeds",
+            "1",
+            "--iterations",
+            "3",
+            "--out",
+        ])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let csv = std::fs::read_to_string(dir.path().join("results.csv")).unwrap();
+    let hidden: Vec<&str> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(2).unwrap())
+        .collect();
+    assert_eq!(hidden, vec!["5", "10"], "{csv}");
+}

@@ -32,6 +32,27 @@ pub struct BackendInfo {
     pub agreement: Agreement,
 }
 
+impl BackendInfo {
+    /// The description for a console line: a GPU's adapter with the graphics API it ran
+    /// through (`llvmpipe (LLVM 15.0.6, 256 bits) (Gl)`), the CPU's threads and vector unit.
+    pub fn label(&self) -> String {
+        match &self.graphics_backend {
+            Some(api) => format!("{} ({api})", self.name),
+            None => self.name.clone(),
+        }
+    }
+
+    /// What this backend promises for a run in `numerics`: fused arithmetic (`fast`) on a GPU
+    /// adapter is within the stated bounds, never bit for bit, lavapipe included (the shader
+    /// compiler fuses where the CPU twin's FMAs do not line up).
+    pub fn for_numerics(mut self, numerics: psonn_fallback::layout::Numerics) -> Self {
+        if numerics == psonn_fallback::layout::Numerics::Fast && self.kind != "cpu" {
+            self.agreement = Agreement::Bounded;
+        }
+        self
+    }
+}
+
 /// What a backend promises about its results against the CPU backend's (`docs/numerics.md`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "kebab-case")]

@@ -180,29 +180,51 @@ pub fn run(args: BenchArgs) -> Result<(), Error> {
             "vs cpu"
         );
     }
-    let rows = bench::run(&plan, &backends, &mut |r| {
+    let measured = bench::run(&plan, &backends, &mut |r| {
         if human {
             print_row(r)
         }
     })?;
-    let even = bench::break_even(&rows);
+    let even = bench::break_even(&measured.rows);
+    if !args.common.json {
+        for r in &measured.refused {
+            note!(
+                "psonn bench: {} refused {:?} × {} particles × {}: {}",
+                r.backend,
+                r.layers,
+                r.particles,
+                r.samples,
+                r.reason
+            );
+        }
+    }
     if human {
         for b in &even {
-            match b.particles {
-                Some(p) => say!(
+            match (b.compared, b.particles) {
+                (true, Some(p)) => say!(
                     "break-even {:?} × {} samples: the GPU is faster from {p} particles",
                     b.layers,
                     b.samples
                 ),
-                None => say!(
+                (true, None) => say!(
                     "break-even {:?} × {} samples: the GPU was faster at no measured size",
+                    b.layers,
+                    b.samples
+                ),
+                (false, _) => say!(
+                    "break-even {:?} × {} samples: no CPU figure to compare with (measure both with --backend auto)",
                     b.layers,
                     b.samples
                 ),
             }
         }
     }
-    let report = serde_json::json!({ "budget": plan.budget, "rows": rows, "break_even": even });
+    let report = serde_json::json!({
+        "budget": plan.budget,
+        "rows": measured.rows,
+        "refused": measured.refused,
+        "break_even": even,
+    });
     let out = create_dir(&args.common.out_dir("runs/bench"))?;
     write_atomic(&out.join("bench.json"), json(&report)?.as_bytes())?;
     if args.common.json {

@@ -438,7 +438,7 @@ fn report(r: &TrainResult, out: &std::path::Path) {
         s.iterations,
         s.wall_time_s,
         s.forward_passes_per_s,
-        s.backend.name
+        s.backend.label()
     );
     for (part, m) in [("train", Some(&s.train)), ("test", s.test.as_ref())] {
         if let Some(m) = m {

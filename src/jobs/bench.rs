@@ -106,12 +106,13 @@ impl BenchPlan {
 pub struct BenchRow {
     /// `cpu`, `gpu` or `software-gpu` (see [`crate::backend::BackendInfo`]).
     pub backend: String,
-    /// The adapter (or CPU description); a lavapipe figure is a CPU driver's, not a GPU's.
+    /// The adapter and its graphics API (or the CPU's description); a lavapipe figure is a CPU
+    /// driver's, not a GPU's.
     pub adapter: String,
     /// `exact` or `fast`.
     pub numerics: String,
-    /// The GPU evaluation's kernel shape (`workgroup`, `thread`, `split`, `wide`, or `host` for
-    /// an objective without a kernel); `None` on the CPU.
+    /// The GPU evaluation's kernel: the network's shape (`workgroup`, `thread`, `split`,
+    /// `wide`), or `narx-sim` for the simulation objective; `None` on the CPU.
     pub kernel: Option<String>,
     /// `one-step` (E_T over `samples` samples) or `simulation` (one window of `samples` steps).
     pub fit: String,
@@ -132,6 +133,30 @@ pub struct BenchRow {
     pub speedup_over_cpu: Option<f64>,
 }
 
+/// A case a backend refused or failed (a CPU driver's loop cap, memory): the others still run.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Refused {
+    /// `cpu`, `gpu` or `software-gpu`.
+    pub backend: String,
+    /// The network.
+    pub layers: Vec<usize>,
+    /// Swarm size.
+    pub particles: usize,
+    /// Training samples (steps under the simulation fit).
+    pub samples: usize,
+    /// Why.
+    pub reason: String,
+}
+
+/// What a bench measured, and what it could not.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Measured {
+    /// One row per backend and case measured.
+    pub rows: Vec<BenchRow>,
+    /// The cases a backend refused.
+    pub refused: Vec<Refused>,
+}
+
 /// Per (network, samples): the smallest measured swarm at which the GPU is faster than the CPU.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct BreakEven {
@@ -139,11 +164,15 @@ pub struct BreakEven {
     pub layers: Vec<usize>,
     /// Training samples.
     pub samples: usize,
-    /// The smallest measured swarm size where the GPU row beats the CPU row (None: none did).
+    /// Whether a CPU row exists to compare with at some size of this case.
+    pub compared: bool,
+    /// The smallest measured swarm size where the GPU row beats the CPU row (None: none did, or
+    /// nothing was compared).
     pub particles: Option<usize>,
 }
 
-/// The break-even sizes of `rows` (only where both a CPU and a GPU row exist).
+/// The break-even sizes of `rows`, per case with a GPU row (`compared` false where no CPU row
+/// was measured beside it).
 pub fn break_even(rows: &[BenchRow]) -> Vec<BreakEven> {
     let mut cases: BTreeMap<(Vec<usize>, usize), Vec<&BenchRow>> = BTreeMap::new();
     for r in rows.iter().filter(|r| r.backend != "cpu") {
@@ -163,21 +192,25 @@ pub fn break_even(rows: &[BenchRow]) -> Vec<BreakEven> {
             BreakEven {
                 layers,
                 samples,
+                compared: rs.iter().any(|r| r.speedup_over_cpu.is_some()),
                 particles,
             }
         })
         .collect()
 }
 
-/// Measures every backend on every case of `plan`.
+/// Measures every backend on every case of `plan`. A case a backend refuses (a CPU driver's
+/// loop cap) is recorded and the others still run; an error only when nothing was measured.
 pub fn run(
     plan: &BenchPlan,
     backends: &[&dyn Backend],
     progress: &mut dyn FnMut(&BenchRow),
-) -> Result<Vec<BenchRow>, Error> {
+) -> Result<Measured, Error> {
     plan.validate()?;
     let mut rng = StdRng::seed_from_u64(plan.seed);
     let mut rows: Vec<BenchRow> = Vec::new();
+    let mut refused: Vec<Refused> = Vec::new();
+    let mut first_error: Option<Error> = None;
     for layers in &plan.networks {
         let layout =
             net::layout(layers, 1.0, OutputActivation::Linear)?.with_numerics(plan.numerics);
@@ -209,41 +242,58 @@ pub fn run(
                         Some(s) => Objective::Simulation(s.problem()),
                         None => Objective::network(&layout, &data),
                     };
-                    let mut swarm = backend.start_swarm(SwarmJob {
-                        objective,
-                        params: cfg.swarm_params(plan.seed),
-                        resume: None,
-                    })?;
-                    swarm.run(1)?;
-                    let start = Instant::now();
-                    let mut done = 0u32;
-                    while done < limit {
-                        let step = match plan.budget {
-                            Budget::Seconds(_) => 16.min(limit - done),
-                            _ => limit - done,
-                        };
-                        let ran = swarm.run(step)?.len() as u32;
-                        done += ran;
-                        if ran == 0
-                            || matches!(plan.budget, Budget::Seconds(s) if start.elapsed().as_secs_f64() >= s)
-                        {
-                            break;
+                    let timed = (|| -> Result<(u32, f64), Error> {
+                        let mut swarm = backend.start_swarm(SwarmJob {
+                            objective,
+                            params: cfg.swarm_params(plan.seed),
+                            resume: None,
+                        })?;
+                        swarm.run(1)?;
+                        let start = Instant::now();
+                        let mut done = 0u32;
+                        while done < limit {
+                            let step = match plan.budget {
+                                Budget::Seconds(_) => 16.min(limit - done),
+                                _ => limit - done,
+                            };
+                            let ran = swarm.run(step)?.len() as u32;
+                            done += ran;
+                            if ran == 0
+                                || matches!(plan.budget, Budget::Seconds(s) if start.elapsed().as_secs_f64() >= s)
+                            {
+                                break;
+                            }
                         }
-                    }
-                    let secs = start.elapsed().as_secs_f64().max(1e-9);
+                        Ok((done, start.elapsed().as_secs_f64().max(1e-9)))
+                    })();
                     let info = backend.info();
+                    let (done, secs) = match timed {
+                        Ok(t) => t,
+                        Err(e) => {
+                            refused.push(Refused {
+                                backend: info.kind.clone(),
+                                layers: layers.clone(),
+                                particles,
+                                samples: n,
+                                reason: e.to_string(),
+                            });
+                            first_error.get_or_insert(e);
+                            continue;
+                        }
+                    };
                     let rate = (particles * n) as f64 * done as f64 / secs;
                     if info.kind == "cpu" {
                         cpu_rate = Some(rate);
                     }
                     let row = BenchRow {
                         backend: info.kind.clone(),
-                        adapter: info.name,
+                        adapter: info.label(),
                         numerics: plan.numerics.name().into(),
                         kernel: match (&simulated, info.kind.as_str()) {
                             (None, _) => backend.eval_kernel(&layout, particles, n),
                             (Some(_), "cpu") => None,
-                            (Some(_), _) => Some("host".into()),
+                            // The simulation objective's kernel: one invocation per particle.
+                            (Some(_), _) => Some("narx-sim".into()),
                         },
                         fit: if simulated.is_some() {
                             "simulation"
@@ -265,7 +315,10 @@ pub fn run(
             }
         }
     }
-    Ok(rows)
+    match first_error {
+        Some(e) if rows.is_empty() => Err(e),
+        _ => Ok(Measured { rows, refused }),
+    }
 }
 
 /// A simulation case: `layout` (lags.inputs + lags.outputs inputs, one output) simulated over one

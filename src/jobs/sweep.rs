@@ -586,7 +586,20 @@ pub fn aggregate(dir: &Path) -> Result<Vec<GroupSummary>, Error> {
         })
         .collect();
     let mut csv = String::from("dataset,particles,hidden,seed,train_e_t,test_mse,test_cr,wall_time_s,forward_passes_per_s,backend,adapter\n");
-    for r in cells.values() {
+    // In the grid's order by number (the cells are kept by name, where 10 sorts before 5).
+    let mut rows: Vec<&CellResult> = cells.values().collect();
+    rows.sort_by(|a, b| {
+        let key = |r: &CellResult| {
+            (
+                r.cell.dataset.clone(),
+                r.cell.particles,
+                r.cell.hidden,
+                r.cell.seed,
+            )
+        };
+        key(a).cmp(&key(b))
+    });
+    for r in rows {
         let join = |v: &[f64]| {
             v.iter()
                 .map(|x| x.to_string())

@@ -852,7 +852,7 @@ impl TrainJob {
             halt,
             notice,
             seed: self.seed,
-            backend: backend.info(),
+            backend: backend.info().for_numerics(self.numerics),
             gpu_kernel: match self.method {
                 Method::Pso => backend.eval_kernel(layout, self.pso.particles, data.train.len),
                 Method::Bp | Method::Lm => None,
