@@ -107,7 +107,7 @@ mod tests {
     #[test]
     fn segmented_sum_adds_segment_trees_in_order() {
         let blocks = 2 * SEGMENT_BLOCKS + SEGMENT_BLOCKS / 2;
-        let term = |s: usize| 1.0 + (s as f32) * 1e-3 + if s % 7 == 0 { 3e4 } else { 0.0 };
+        let term = |s: usize| 1.0 + (s as f32) * 1e-3 + if s.is_multiple_of(7) { 3e4 } else { 0.0 };
         let mut sum = SegmentedSum::new();
         for b in 0..blocks {
             for (t, lane) in sum.lanes().iter_mut().enumerate() {

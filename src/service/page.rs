@@ -57,9 +57,12 @@ pub struct Curves {
     pub cells: Vec<CellPoint>,
 }
 
+/// A named curve: (x, y) points.
+pub type NamedCurve = (String, Vec<(f64, f64)>);
+
 /// The curves of a finished run's `convergence.csv` (`iteration,<name>,…`), by column name;
 /// None when the file is missing or unreadable.
-pub fn curve_file(path: &Path) -> Option<Vec<(String, Vec<(f64, f64)>)>> {
+pub fn curve_file(path: &Path) -> Option<Vec<NamedCurve>> {
     let mut reader = csv::Reader::from_path(path).ok()?;
     let names: Vec<String> = reader
         .headers()
@@ -68,8 +71,7 @@ pub fn curve_file(path: &Path) -> Option<Vec<(String, Vec<(f64, f64)>)>> {
         .skip(1)
         .map(str::to_string)
         .collect();
-    let mut curves: Vec<(String, Vec<(f64, f64)>)> =
-        names.into_iter().map(|n| (n, Vec::new())).collect();
+    let mut curves: Vec<NamedCurve> = names.into_iter().map(|n| (n, Vec::new())).collect();
     for record in reader.records() {
         let record = record.ok()?;
         let x: f64 = record.get(0)?.parse().ok()?;
