@@ -295,6 +295,21 @@ fn a_simulation_fit_is_refused_where_it_has_no_meaning() {
         &mut base(&["--lags", "2,2", "--layers", "4,4,1", "--horizon", "10"]),
         "--horizon: a horizon is for --fit simulation",
     );
+    common::refused(
+        &mut base(&[
+            "--lags",
+            "2,2",
+            "--layers",
+            "4,4,1",
+            "--fit",
+            "simulation",
+            "--split",
+            "halves",
+            "--numerics",
+            "fast",
+        ]),
+        "--fit: --numerics fast is not implemented for --fit simulation",
+    );
 }
 
 /// `psonn train` of a 2-3-1 NARX net with lags 1,1 on the u, y columns of [`linear_record`]

@@ -474,3 +474,17 @@ fn a_slow_worker_leaves_its_particles_to_the_others_and_the_run_keeps_its_bits()
     // Without sharing each worker would move its own 10 particles every iteration.
     assert!(most > 10 * 30 + 100, "the fast worker moved {most} of 600");
 }
+
+#[test]
+fn a_run_paused_at_stop_after_ends_as_a_stop_not_as_bad_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut job = TrainJob::paper(Builtin::Arbitrary, Method::Pso, 5);
+    job.pso = pso(10, 50);
+    job.control.checkpoint_dir = Some(dir.path().to_path_buf());
+    job.control.stop_after = Some(20);
+    let backend = CpuBackend::new(1).unwrap();
+    let ended = job.run(&backend, &mut |_| {}).unwrap_err();
+    assert!(matches!(ended, psonn::Error::Stopped), "{ended}");
+    assert!(!ended.is_bad_input());
+    assert!(dir.path().join(psonn::optim::checkpoint::FILE).exists());
+}

@@ -1,17 +1,19 @@
 //! Deterministic f32 arithmetic: the CPU twin of `shaders/det_math.wgsl`.
 //!
 //! Only `+ - * /`, `floor`, `clamp`, comparisons and bit casts are used, so the result is fixed by
-//! IEEE-754 round-to-nearest alone (`numerics.md` §3). Library `exp` and `mul_add` are avoided on
-//! purpose: their precision differs between platforms and between CPU and GPU.
+//! IEEE-754 round-to-nearest alone (docs/numerics.md, "The arithmetic"). Library `exp` is avoided
+//! on purpose: its precision differs between platforms and between CPU and GPU. `mul_add` appears
+//! only in the fused numerics (`madd::<true>`), where one rounding per a·b + c is the point and
+//! agreement with a GPU is bounded, not bit for bit.
 //!
-//! Division: `numerics.md` §3.1 avoids `/` because WGSL allows it 2.5 ULP, but lavapipe divides
-//! correctly rounded (§2: 100 % bit-equal), so the sigmoid's one division stays bit-exact in CI
+//! Division: WGSL allows `/` 2.5 ULP, but lavapipe divides correctly rounded (docs/numerics.md,
+//! "What the WGSL and Vulkan specs allow"), so the sigmoid's one division stays bit-exact in CI
 //! and is within the stated hardware bound elsewhere; it replaces a 10-operation Newton
-//! reciprocal and made the CPU evaluation 1.3–1.6× faster single-threaded (README, Speed).
+//! reciprocal and made the CPU evaluation 1.3–1.6× faster single-threaded (docs/performance.md).
 //! [`rcp`] remains for the SCARA criteria, whose denominators are not in [1, 2^126).
 
 /// Identity on a product. The shader ORs the product's bits with a zero it reads from a buffer so
-/// the driver can neither fuse `a*b+c` into an FMA nor reassociate across it (`numerics.md` §3.4);
+/// the driver can neither fuse `a*b+c` into an FMA nor reassociate across it (docs/numerics.md, "The arithmetic");
 /// Rust never contracts, so here it is a no-op that keeps the two texts line-for-line comparable.
 #[inline(always)]
 pub fn opaque(x: f32) -> f32 {
@@ -48,7 +50,7 @@ pub fn madd<const FUSED: bool>(a: f32, b: f32, c: f32) -> f32 {
     }
 }
 
-/// e^x by Cody–Waite range reduction and a degree-6 polynomial (`numerics.md` §3.2):
+/// e^x by Cody–Waite range reduction and a degree-6 polynomial (docs/numerics.md, "The arithmetic"):
 /// ≤ 3 ULP from the true value for |x| ≤ 87; x is clamped to ±87 first. Every a·b + c goes
 /// through [`madd`], so the exact and the fused variant are one text.
 #[inline(always)]
@@ -73,7 +75,7 @@ pub fn exp<const FUSED: bool>(x: f32) -> f32 {
     opaque(p * scale)
 }
 
-/// Magic constant for the reciprocal's first guess (`numerics.md` §3.3).
+/// Magic constant for the reciprocal's first guess, refined by three Newton steps.
 pub const RCP_MAGIC: u32 = 0x7EF3_11C3;
 
 /// 1/d by a bit-trick seed and three Newton steps y ← y(2 − dy); valid for d ∈ [1, 2^126).

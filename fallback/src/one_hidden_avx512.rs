@@ -1,6 +1,6 @@
 //! The hidden layer of a one-hidden-layer net over one block, in AVX-512 intrinsics: the
 //! operations of `mlp_eval`'s portable text (and so of `mlp_eval.wgsl`) in the same order, with
-//! two exact substitutions the portable text cannot spell:
+//! four exact substitutions the portable text cannot spell:
 //!
 //! * `exp`'s 2^k is applied by `vscalefps` (p · 2^k, rounded once) instead of building 2^k from
 //!   its exponent bits and multiplying (4 operations). k ∈ [−126, 126] after the clamp, so 2^k

@@ -2,7 +2,7 @@
 //!
 //! Every random number psonn draws is a pure function of (seed, iteration, particle, dimension),
 //! so a run is the same whatever the thread count or backend, and a resumed run draws what an
-//! uninterrupted one would (`numerics.md` §3.6). Salmon et al., "Parallel random numbers: as easy
+//! uninterrupted one would (docs/numerics.md, "Random numbers"). Salmon et al., "Parallel random numbers: as easy
 //! as 1, 2, 3", SC 2011.
 
 pub(crate) const M0: u32 = 0xD251_1F53;

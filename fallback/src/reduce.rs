@@ -1,4 +1,4 @@
-//! The canonical fixed-order sum shared by every backend (`numerics.md` §3.5).
+//! The canonical fixed-order sum shared by every backend (docs/numerics.md, "Sums in one order").
 //!
 //! The samples are cut into segments of [`SEGMENT`] consecutive samples. Within a segment,
 //! sample s contributes to lane s mod [`LANES`]; each lane sums its samples in increasing order;

@@ -606,6 +606,8 @@ impl TrainJob {
                 Some("--fit simulation needs --lags (a time series)")
             } else if self.method != Method::Pso {
                 Some("--fit simulation is for PSO: the gradient methods fit the one-step error")
+            } else if self.numerics == Numerics::Fast {
+                Some("--numerics fast is not implemented for --fit simulation (its kernels compute exact arithmetic on both backends); use --numerics exact")
             } else if self.test_source.is_none()
                 && self.spec.split == crate::data::Split::Interleaved
             {
@@ -678,12 +680,9 @@ impl TrainJob {
     ) -> Result<TrainResult, Error> {
         match self.run_controlled(backend, observer)? {
             RunOutcome::Finished(r) => Ok(*r),
-            RunOutcome::Stopped { .. } if self.control.stop.is_raised() => Err(Error::Stopped),
-            RunOutcome::Stopped { iteration, .. } => Err(ConfigError::new(
-                "stop-after",
-                format!("the run stopped at iteration {iteration}"),
-            )
-            .into()),
+            // A pause at `stop_after` ends this call as a stop request does: nothing was wrong
+            // with the input, and the checkpoint holds the rest.
+            RunOutcome::Stopped { .. } => Err(Error::Stopped),
         }
     }
 
