@@ -3,8 +3,9 @@
 // Needs, from the including shader: a uniform `zero: u32` reachable as `opaque_zero()`.
 // Invariants: only + - *, floor, clamp, comparisons and bitcasts in the numeric path, and every
 // product routed through opaque(), so no driver can fuse a*b+c or reassociate across it
-// (docs/numerics.md, "The arithmetic"); the one exception is the sigmoid's division, which lavapipe rounds
-// correctly (bit-exact in CI) and hardware within 2.5 ULP (the twin's comment says why).
+// (docs/numerics.md, "The arithmetic"); the one exception is the sigmoid's division, which
+// lavapipe rounds correctly (bit-exact in CI) and hardware within 2.5 ULP (the twin's comment
+// says why).
 // exp: <= 3 ULP on [-87, 87]; rcp: d in [1, 2^126); sigmoid in [0, 1].
 
 const LOG2_E: f32 = 1.44269504;

@@ -13,8 +13,9 @@ pub enum OutputActivation {
 /// The arithmetic of a network evaluation.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
 pub enum Numerics {
-    /// Every product rounded before it is added (docs/numerics.md, "The arithmetic"): the CPU backend and lavapipe
-    /// agree bit for bit, real GPUs within the stated bound. The default and the reference.
+    /// Every product rounded before it is added (docs/numerics.md, "The arithmetic"): the CPU
+    /// backend and lavapipe agree bit for bit, real GPUs within the stated bound. The default
+    /// and the reference.
     #[default]
     Exact,
     /// Each a·b + c of the evaluation fused into one FMA: fewer instructions and one rounding
