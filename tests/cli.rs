@@ -709,3 +709,80 @@ fn results_csv_lists_hidden_sizes_by_number() {
         .collect();
     assert_eq!(hidden, vec!["5", "10"], "{csv}");
 }
+
+/// The weights of `model.json` in `dir`.
+fn model_weights(dir: &std::path::Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(dir.join("model.json")).unwrap();
+    serde_json::from_str::<serde_json::Value>(&text).unwrap()["weights"].clone()
+}
+
+#[test]
+fn every_forced_vector_unit_trains_to_the_same_bits_and_the_summary_says_which_ran() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |level: Option<&str>, extra: &[&str]| {
+        let out = dir
+            .path()
+            .join(format!("{}-{}", level.unwrap_or("widest"), extra.len()));
+        let mut cmd = psonn();
+        cmd.args([
+            "train",
+            "--backend",
+            "cpu",
+            "--iterations",
+            "60",
+            "--particles",
+            "20",
+        ])
+        .args(extra)
+        .args(["--json", "--out"])
+        .arg(&out);
+        if let Some(level) = level {
+            cmd.env("PSONN_CPU_LEVEL", level);
+        }
+        let summary = json_of(&mut cmd);
+        (model_weights(&out), summary["backend"]["name"].clone())
+    };
+    // The paper's net (the one-hidden-layer path and the update), and a NARX simulation fit
+    // (the simulation lanes).
+    let csv = dir.path().join("series.csv");
+    let mut text = String::from("u,y\n");
+    let mut y = 0.0f64;
+    for t in 0..120 {
+        let u = (t as f64 * 0.3).sin();
+        y = 0.6 * y + 0.3 * u.tanh();
+        text.push_str(&format!("{u},{y}\n"));
+    }
+    std::fs::write(&csv, text).unwrap();
+    let narx = [
+        "--data",
+        csv.to_str().unwrap(),
+        "--inputs",
+        "u",
+        "--outputs",
+        "y",
+        "--lags",
+        "2,2",
+        "--layers",
+        "4,6,1",
+        "--fit",
+        "simulation",
+        "--split",
+        "halves",
+    ];
+    for extra in [&[][..], &narx[..]] {
+        let (widest, _) = run(None, extra);
+        for level in ["scalar", "avx2", "avx512"] {
+            let (weights, name) = run(Some(level), extra);
+            assert_eq!(weights, widest, "{level} {extra:?}");
+            if level == "scalar" {
+                assert!(name.as_str().unwrap().contains("scalar"), "{name}");
+            }
+        }
+    }
+    refused(
+        psonn()
+            .args(["train", "--backend", "cpu", "--iterations", "2"])
+            .env("PSONN_CPU_LEVEL", "sse9"),
+        "PSONN_CPU_LEVEL: expected scalar, avx2 or avx512, got 'sse9'",
+    );
+}

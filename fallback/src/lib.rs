@@ -14,9 +14,11 @@
 //! | `permutation.wgsl` | [`permutation`] |
 //! | `pso_update.wgsl` | [`pso_update`] |
 //!
-//! On a processor with AVX-512 two hot paths run as intrinsics that spell the same operations in
-//! the same order (with exact substitutions each module lists): `one_hidden_avx512` for
-//! [`mlp_eval`]'s one-hidden-layer nets and `philox_avx512` for the update's random numbers.
+//! [`vector_unit`] detects the processor's vector unit once (or takes a lower one from
+//! `PSONN_CPU_LEVEL`) and hands out the proofs the vector paths need. On a processor with
+//! AVX-512 two hot paths run as intrinsics that spell the same operations in the same order
+//! (with exact substitutions each module lists): `one_hidden_avx512` for [`mlp_eval`]'s
+//! one-hidden-layer nets and `philox_avx512` for the update's random numbers.
 //! [`claims`] shares an iteration's moves among the swarm's workers.
 
 pub mod claims;
@@ -35,6 +37,7 @@ pub mod pso_update;
 pub mod reduce;
 pub mod scara_pid;
 pub mod swarm;
+pub mod vector_unit;
 
 pub use inertia::Inertia;
 pub use layout::{MlpLayout, Numerics, OutputActivation};

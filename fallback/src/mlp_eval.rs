@@ -12,6 +12,7 @@
 use crate::det_math::{madd, opaque, sigmoid};
 use crate::layout::{MlpLayout, Numerics, OutputActivation};
 use crate::reduce::{SegmentedSum, LANES};
+use crate::vector_unit::{self, Avx512, Portable, Spelling, Unit};
 
 /// One row of a block: a quantity for LANES consecutive samples.
 pub type Row = [f32; LANES];
@@ -265,13 +266,14 @@ fn output_sums<const OUTPUTS: usize, const FUSED: bool>(
 }
 
 /// E_T of a net with one hidden layer (the paper's 2-20-2) and at most [`FUSED_MAX_OUTPUTS`]
-/// outputs, block by block through [`output_sums`] or, with `AVX512`, its intrinsics spelling
+/// outputs, block by block through [`output_sums`] or, under an AVX-512 spelling, its intrinsics
 /// ([`crate::one_hidden_avx512`]). Same operations in the same order as the layer-by-layer path
 /// and the shader, hence the same bits; only the loop nest differs. The portable text measured
 /// 1.4× the layer-by-layer path on 2-20-2 (one thread, AVX-512); the intrinsics, which apply
 /// exp's 2^k in one instruction, are faster again (docs/performance.md).
 #[inline(always)]
-fn particle_fitness_one_hidden<const OUTPUTS: usize, const FUSED: bool, const AVX512: bool>(
+fn particle_fitness_one_hidden<const OUTPUTS: usize, const FUSED: bool, S: Spelling>(
+    spelling: S,
     layout: &MlpLayout,
     params: &[f32],
     data: &SampleBlocks,
@@ -282,23 +284,17 @@ fn particle_fitness_one_hidden<const OUTPUTS: usize, const FUSED: bool, const AV
     for b in 0..data.blocks() {
         let inputs = data.block_inputs(b);
         let mut out = [[0.0f32; LANES]; OUTPUTS];
-        #[cfg(target_arch = "x86_64")]
-        if AVX512 {
-            // SAFETY: AVX512 is true only under `fitness_chunk_avx512`, which runs after the
-            // processor was found to have AVX-512.
-            unsafe {
-                crate::one_hidden_avx512::output_sums::<OUTPUTS, FUSED>(
-                    weights,
-                    layout.gain,
-                    inputs,
-                    &mut out,
-                )
-            };
-        } else {
-            output_sums::<OUTPUTS, FUSED>(weights, layout.gain, inputs, &mut out);
+        match spelling.avx512() {
+            #[cfg(target_arch = "x86_64")]
+            Some(proof) => crate::one_hidden_avx512::output_sums::<OUTPUTS, FUSED>(
+                proof,
+                weights,
+                layout.gain,
+                inputs,
+                &mut out,
+            ),
+            _ => output_sums::<OUTPUTS, FUSED>(weights, layout.gain, inputs, &mut out),
         }
-        #[cfg(not(target_arch = "x86_64"))]
-        output_sums::<OUTPUTS, FUSED>(weights, layout.gain, inputs, &mut out);
         let output = weights.1;
         for (k, o) in out.iter_mut().enumerate() {
             let theta = output[k * (n_hidden + 1) + n_hidden];
@@ -328,7 +324,8 @@ fn particle_fitness_one_hidden<const OUTPUTS: usize, const FUSED: bool, const AV
 
 /// The fitness of one particle by the fastest path that gives the same bits.
 #[inline(always)]
-fn fitness_of<const FUSED: bool, const AVX512: bool>(
+fn fitness_of<const FUSED: bool, S: Spelling>(
+    spelling: S,
     layout: &MlpLayout,
     params: &[f32],
     data: &SampleBlocks,
@@ -336,12 +333,12 @@ fn fitness_of<const FUSED: bool, const AVX512: bool>(
 ) -> f32 {
     if layout.layers.len() == 3 {
         match layout.outputs() {
-            1 => return particle_fitness_one_hidden::<1, FUSED, AVX512>(layout, params, data),
-            2 => return particle_fitness_one_hidden::<2, FUSED, AVX512>(layout, params, data),
-            3 => return particle_fitness_one_hidden::<3, FUSED, AVX512>(layout, params, data),
+            1 => return particle_fitness_one_hidden::<1, FUSED, S>(spelling, layout, params, data),
+            2 => return particle_fitness_one_hidden::<2, FUSED, S>(spelling, layout, params, data),
+            3 => return particle_fitness_one_hidden::<3, FUSED, S>(spelling, layout, params, data),
             FUSED_MAX_OUTPUTS => {
-                return particle_fitness_one_hidden::<FUSED_MAX_OUTPUTS, FUSED, AVX512>(
-                    layout, params, data,
+                return particle_fitness_one_hidden::<FUSED_MAX_OUTPUTS, FUSED, S>(
+                    spelling, layout, params, data,
                 )
             }
             _ => {}
@@ -351,7 +348,8 @@ fn fitness_of<const FUSED: bool, const AVX512: bool>(
 }
 
 #[inline(always)]
-fn fitness_chunk_impl<const AVX512: bool>(
+fn fitness_chunk_impl<S: Spelling>(
+    spelling: S,
     layout: &MlpLayout,
     positions: &[f32],
     data: &SampleBlocks,
@@ -367,12 +365,12 @@ fn fitness_chunk_impl<const AVX512: bool>(
     match layout.numerics {
         Numerics::Exact => {
             for (p, f) in particles {
-                *f = fitness_of::<false, AVX512>(layout, p, data, &mut scratch);
+                *f = fitness_of::<false, S>(spelling, layout, p, data, &mut scratch);
             }
         }
         Numerics::Fast => {
             for (p, f) in particles {
-                *f = fitness_of::<true, AVX512>(layout, p, data, &mut scratch);
+                *f = fitness_of::<true, S>(spelling, layout, p, data, &mut scratch);
             }
         }
     }
@@ -387,12 +385,13 @@ thread_local! {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx2,fma")]
 fn fitness_chunk_avx512(
+    proof: Avx512,
     layout: &MlpLayout,
     positions: &[f32],
     data: &SampleBlocks,
     fitness: &mut [f32],
 ) {
-    fitness_chunk_impl::<true>(layout, positions, data, fitness)
+    fitness_chunk_impl(proof, layout, positions, data, fitness)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -403,38 +402,42 @@ fn fitness_chunk_avx2(
     data: &SampleBlocks,
     fitness: &mut [f32],
 ) {
-    fitness_chunk_impl::<false>(layout, positions, data, fitness)
+    fitness_chunk_impl(Portable, layout, positions, data, fitness)
 }
 
-/// Fitness of each particle in `positions` (particles × dims, row-major) into `fitness`.
-///
-/// Picks the widest vector unit the processor has at run time. The wider units change speed,
-/// not results: Rust never contracts `a*b + c` and `mul_add` is always one correctly rounded
-/// FMA (an instruction here, a library routine on a processor without one), so every path
-/// rounds identically.
+/// Fitness of each particle in `positions` (particles × dims, row-major) into `fitness`, on
+/// the process's vector unit ([`vector_unit::active`]).
 pub fn fitness_chunk(
     layout: &MlpLayout,
     positions: &[f32],
     data: &SampleBlocks,
     fitness: &mut [f32],
 ) {
+    fitness_chunk_on(vector_unit::active(), layout, positions, data, fitness)
+}
+
+/// [`fitness_chunk`] on `unit`. The wider units change speed, not results: Rust never
+/// contracts `a*b + c` and `mul_add` is always one correctly rounded FMA (an instruction here,
+/// a library routine on a processor without one), so every unit rounds identically.
+pub fn fitness_chunk_on(
+    unit: Unit,
+    layout: &MlpLayout,
+    positions: &[f32],
+    data: &SampleBlocks,
+    fitness: &mut [f32],
+) {
     assert_eq!(positions.len(), fitness.len() * layout.params());
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx512f")
-            && std::arch::is_x86_feature_detected!("avx512vl")
-            && std::arch::is_x86_feature_detected!("avx512dq")
-        {
-            // SAFETY: the features were just detected on this processor.
-            return unsafe { fitness_chunk_avx512(layout, positions, data, fitness) };
-        }
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
-        {
-            // SAFETY: as above.
-            return unsafe { fitness_chunk_avx2(layout, positions, data, fitness) };
-        }
+    match unit {
+        // SAFETY: a unit's proof exists only where the processor has its features.
+        #[cfg(target_arch = "x86_64")]
+        Unit::Avx512(proof) => unsafe {
+            fitness_chunk_avx512(proof, layout, positions, data, fitness)
+        },
+        // SAFETY: as above.
+        #[cfg(target_arch = "x86_64")]
+        Unit::Avx2(_) => unsafe { fitness_chunk_avx2(layout, positions, data, fitness) },
+        _ => fitness_chunk_impl(Portable, layout, positions, data, fitness),
     }
-    fitness_chunk_impl::<false>(layout, positions, data, fitness)
 }
 
 /// Network outputs for every sample (samples × outputs, row-major), computed with the same
@@ -490,13 +493,13 @@ mod tests {
     }
 
     #[test]
-    fn the_one_hidden_layer_paths_give_the_layer_by_layer_bits_in_both_numerics() {
-        let avx512 = cfg!(target_arch = "x86_64")
-            && std::arch::is_x86_feature_detected!("avx512f")
-            && std::arch::is_x86_feature_detected!("avx512vl")
-            && std::arch::is_x86_feature_detected!("avx512dq");
-        if !avx512 {
-            eprintln!("NOT TESTED here: the AVX-512 one-hidden-layer kernel (no AVX-512)");
+    fn the_one_hidden_layer_paths_give_the_layer_by_layer_bits_in_both_numerics_on_every_unit() {
+        let units = vector_unit::available();
+        if units.len() < 3 {
+            eprintln!(
+                "NOT TESTED here: the vector units this processor lacks (it has {:?})",
+                units.iter().map(|u| u.level().name()).collect::<Vec<_>>()
+            );
         }
         let mut state = 7;
         // Scales up to 1e3 saturate the sigmoids: clamped exponents and subnormal products.
@@ -533,21 +536,28 @@ mod tests {
                     let (layered, portable) = match numerics {
                         Numerics::Exact => (
                             particle_fitness::<false>(&layout, &p, &data, &mut scratch),
-                            fitness_of::<false, false>(&layout, &p, &data, &mut scratch),
+                            fitness_of::<false, _>(Portable, &layout, &p, &data, &mut scratch),
                         ),
                         Numerics::Fast => (
                             particle_fitness::<true>(&layout, &p, &data, &mut scratch),
-                            fitness_of::<true, false>(&layout, &p, &data, &mut scratch),
+                            fitness_of::<true, _>(Portable, &layout, &p, &data, &mut scratch),
                         ),
                     };
-                    // On this processor's widest unit (the intrinsics with AVX-512).
-                    let mut dispatched = [0.0];
-                    fitness_chunk(&layout, &p, &data, &mut dispatched);
-                    for (path, value) in [("portable", portable), ("dispatched", dispatched[0])] {
+                    assert_eq!(
+                        portable.to_bits(),
+                        layered.to_bits(),
+                        "{layers:?} {numerics:?}"
+                    );
+                    // On every unit this processor has (the intrinsics with AVX-512).
+                    for &unit in &units {
+                        let mut on_unit = [0.0];
+                        fitness_chunk_on(unit, &layout, &p, &data, &mut on_unit);
                         assert_eq!(
-                            value.to_bits(),
+                            on_unit[0].to_bits(),
                             layered.to_bits(),
-                            "{layers:?} {numerics:?} {path}: {value} vs {layered}"
+                            "{layers:?} {numerics:?} {:?}: {} vs {layered}",
+                            unit.level(),
+                            on_unit[0]
                         );
                     }
                 }

@@ -10,6 +10,7 @@
 use crate::det_math::sigmoid;
 use crate::layout::{MlpLayout, OutputActivation};
 use crate::swarm::Objective;
+use crate::vector_unit::{self, Unit};
 
 /// The normalised band a simulated output is held in before it is fed back.
 pub const BAND: (f32, f32) = (-1.0, 2.0);
@@ -48,25 +49,29 @@ impl NarxSimulation {
     }
 
     /// ½ Σ squared simulation error of up to [`LANES`] particles (`weights[p][l]`: parameter p
-    /// of lane l), on the widest vector unit the processor has; every path computes the same
-    /// numbers (Rust never fuses a multiply and an add).
-    fn error_lanes(&self, weights: &[Lanes]) -> Lanes {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx512f")
-                && std::arch::is_x86_feature_detected!("avx512vl")
-                && std::arch::is_x86_feature_detected!("avx512dq")
-            {
-                // SAFETY: the features were just detected on this processor.
-                return unsafe { self.error_lanes_avx512(weights) };
-            }
+    /// of lane l), on `unit`; every unit computes the same numbers (Rust never fuses a multiply
+    /// and an add).
+    fn error_lanes_on(&self, unit: Unit, weights: &[Lanes]) -> Lanes {
+        match unit {
+            // SAFETY: a unit's proof exists only where the processor has its features.
+            #[cfg(target_arch = "x86_64")]
+            Unit::Avx512(_) => unsafe { self.error_lanes_avx512(weights) },
+            // SAFETY: as above.
+            #[cfg(target_arch = "x86_64")]
+            Unit::Avx2(_) => unsafe { self.error_lanes_avx2(weights) },
+            _ => self.error_lanes_impl(weights),
         }
-        self.error_lanes_impl(weights)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx2")]
     fn error_lanes_avx512(&self, weights: &[Lanes]) -> Lanes {
+        self.error_lanes_impl(weights)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    fn error_lanes_avx2(&self, weights: &[Lanes]) -> Lanes {
         self.error_lanes_impl(weights)
     }
 
@@ -166,7 +171,7 @@ impl Objective for NarxSimulation {
                     *lane = self.origin[p] + group[particle * dims + p];
                 }
             }
-            let total = self.error_lanes(&weights);
+            let total = self.error_lanes_on(vector_unit::active(), &weights);
             for (f, t) in out.iter_mut().zip(total) {
                 *f = 0.5 * t;
             }
@@ -176,5 +181,62 @@ impl Objective for NarxSimulation {
     /// A call simulates [`LANES`] particles at once.
     fn grain(&self) -> usize {
         LANES
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::layout::Numerics;
+
+    #[test]
+    fn every_vector_unit_simulates_sixteen_particles_to_the_same_bits() {
+        // A 4-6-1 net (lags 2,2) over two windows of a made-up series.
+        let n = 90;
+        let u: Vec<f32> = (0..n)
+            .map(|t| (t as f32 * 0.37).sin() * 0.5 + 0.5)
+            .collect();
+        let y: Vec<f32> = (0..n)
+            .map(|t| (t as f32 * 0.11).cos() * 0.4 + 0.5)
+            .collect();
+        let layout = MlpLayout {
+            layers: vec![4, 6, 1],
+            gain: 1.0,
+            output: OutputActivation::Linear,
+            numerics: Numerics::Exact,
+        };
+        let dims = layout.params();
+        let sim = NarxSimulation {
+            layout,
+            nu: 2,
+            ny: 2,
+            delay: 1,
+            u: vec![u],
+            y: vec![y],
+            windows: vec![[2, 40], [50, 38]],
+            origin: vec![0.0; dims],
+        };
+        // Weights large enough to saturate some sigmoids and push outputs into the band's clamp.
+        let weights: Vec<Lanes> = (0..dims)
+            .map(|p| std::array::from_fn(|l| ((p * 16 + l) as f32 * 0.731).sin() * 3.0))
+            .collect();
+        let scalar = sim.error_lanes_on(Unit::Scalar, &weights);
+        let units = vector_unit::available();
+        if units.len() < 3 {
+            eprintln!(
+                "NOT TESTED here: the vector units this processor lacks (it has {:?})",
+                units.iter().map(|u| u.level().name()).collect::<Vec<_>>()
+            );
+        }
+        for unit in units {
+            let lanes = sim.error_lanes_on(unit, &weights);
+            assert_eq!(
+                lanes.map(f32::to_bits),
+                scalar.map(f32::to_bits),
+                "{:?}",
+                unit.level()
+            );
+        }
+        assert!(scalar.iter().all(|e| e.is_finite() && *e > 0.0));
     }
 }

@@ -24,6 +24,7 @@ use std::arch::x86_64::{
 use crate::det_math::{EXP_LIMIT, EXP_TAYLOR, LN2_HI, LN2_LO, LOG2_E};
 use crate::mlp_eval::Row;
 use crate::reduce::LANES;
+use crate::vector_unit::Avx512;
 
 /// Vectors of 16 samples in a block.
 const VECTORS: usize = LANES / 16;
@@ -77,8 +78,23 @@ fn load(r: &Row, q: usize) -> __m512 {
 /// `out[k] = Σ_j w_kj·f_j` in the order w_k0·f_0, then + w_kj·f_j for j = 1, 2, … (eq. 4
 /// before its threshold), where f_j = σ(λ(Σ_i w_ji·x_i − θ_j)) (eq. 3) on the block's `inputs`.
 /// `hidden` holds the hidden rows (n_in weights, then θ_j), `output` the output rows.
-#[target_feature(enable = "avx512f,avx512dq")]
+/// `proof` shows the processor has the instructions.
+#[inline(always)]
 pub fn output_sums<const OUTPUTS: usize, const FUSED: bool>(
+    proof: Avx512,
+    weights: (&[f32], &[f32]),
+    gain: f32,
+    inputs: &[Row],
+    out: &mut [Row; OUTPUTS],
+) {
+    let _ = proof;
+    // SAFETY: an `Avx512` exists only where the processor has AVX-512 F, VL and DQ.
+    unsafe { output_sums_detected::<OUTPUTS, FUSED>(weights, gain, inputs, out) }
+}
+
+#[target_feature(enable = "avx512f,avx512dq")]
+#[inline]
+fn output_sums_detected<const OUTPUTS: usize, const FUSED: bool>(
     weights: (&[f32], &[f32]),
     gain: f32,
     inputs: &[Row],

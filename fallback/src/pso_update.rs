@@ -2,6 +2,7 @@
 
 use crate::det_math::{self, opaque};
 use crate::philox::{self, Stream};
+use crate::vector_unit::{self, Avx512, Portable, Spelling, Unit};
 
 /// Per-iteration constants of the update, as the shader's uniform block holds them.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -84,35 +85,25 @@ struct ParticleRows<'a> {
     social: &'a [f32],
 }
 
-/// The Philox words of pairs `first .. first + P` of particle `p` (`AVX512`: by the intrinsics
-/// of [`crate::philox_avx512`], 16 counters at a time, the same words).
+/// The Philox words of pairs `first .. first + P` of particle `p` (under an AVX-512 spelling by
+/// the intrinsics of [`crate::philox_avx512`], 16 counters at a time, the same words).
 #[inline(always)]
-fn update_words<const P: usize, const AVX512: bool>(
+fn update_words<const P: usize, S: Spelling>(
+    spelling: S,
     p: &ParticleRows<'_>,
     first: usize,
 ) -> [[u32; P]; 4] {
     #[cfg(target_arch = "x86_64")]
-    if AVX512 && P <= 16 {
-        use std::arch::x86_64::{_mm512_add_epi32, _mm512_set1_epi32, _mm512_setr_epi32};
-        // SAFETY: AVX512 is true only under `update_particle_avx512`, which runs after the
-        // processor was found to have AVX-512.
-        let words = unsafe {
-            let pairs = _mm512_add_epi32(
-                _mm512_set1_epi32(first as i32),
-                _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15),
-            );
-            crate::philox_avx512::philox4x32_10_x16(
-                pairs,
-                p.particle,
-                p.iteration,
-                Stream::Update as u32,
-                p.key,
-            )
-        };
-        return words.map(|w| {
-            let lanes: [u32; 16] = lanes_of(w);
-            std::array::from_fn(|t| lanes[t])
-        });
+    if let Some(proof) = spelling.avx512().filter(|_| P <= 16) {
+        let words = crate::philox_avx512::philox4x32_10_x16(
+            proof,
+            first as u32,
+            p.particle,
+            p.iteration,
+            Stream::Update as u32,
+            p.key,
+        );
+        return words.map(|lanes| std::array::from_fn(|t| lanes[t]));
     }
     let pairs: [u32; P] = std::array::from_fn(|t| (first + t) as u32);
     philox::philox4x32_10_lanes(
@@ -124,22 +115,15 @@ fn update_words<const P: usize, const AVX512: bool>(
     )
 }
 
-/// The 16 lanes of a vector of 32-bit words.
-#[cfg(target_arch = "x86_64")]
-#[inline(always)]
-fn lanes_of(w: std::arch::x86_64::__m512i) -> [u32; 16] {
-    // SAFETY: both are 64 plain bytes; every bit pattern is a valid [u32; 16].
-    unsafe { std::mem::transmute(w) }
-}
-
 /// Pairs `first .. first + P` (dimensions `2·first ..`, `D` = 2P of them): one Philox batch of
 /// P counters, then the update of eqs. (1)–(2) over the block.
 #[inline(always)]
-fn update_block<const P: usize, const D: usize, const AVX512: bool>(
+fn update_block<const P: usize, const D: usize, S: Spelling>(
+    spelling: S,
     p: &mut ParticleRows<'_>,
     first: usize,
 ) {
-    let r = update_words::<P, AVX512>(p, first);
+    let r = update_words::<P, S>(spelling, p, first);
     let mut r1 = [0.0f32; D];
     let mut r2 = [0.0f32; D];
     for t in 0..P {
@@ -163,7 +147,8 @@ fn update_block<const P: usize, const D: usize, const AVX512: bool>(
 /// (see [`philox::Stream`]), whatever the block sizes.
 #[inline(always)]
 #[expect(clippy::too_many_arguments, reason = "mirrors the shader's bindings")]
-fn update_particle_impl<const AVX512: bool>(
+fn update_particle_impl<S: Spelling>(
+    spelling: S,
     k: &UpdateCoefficients,
     key: [u32; 2],
     iteration: u32,
@@ -187,10 +172,10 @@ fn update_particle_impl<const AVX512: bool>(
     let mut first = 0;
     while first < total {
         if total - first > PAIRS / 2 {
-            update_block::<PAIRS, { 2 * PAIRS }, AVX512>(&mut rows, first);
+            update_block::<PAIRS, { 2 * PAIRS }, S>(spelling, &mut rows, first);
             first += PAIRS;
         } else {
-            update_block::<{ PAIRS / 2 }, PAIRS, AVX512>(&mut rows, first);
+            update_block::<{ PAIRS / 2 }, PAIRS, S>(spelling, &mut rows, first);
             first += PAIRS / 2;
         }
     }
@@ -287,6 +272,7 @@ pub fn initial_position(key: [u32; 2], particle: u32, lo: f32, hi: f32, x: &mut 
 #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx2,fma")]
 #[expect(clippy::too_many_arguments, reason = "forwards update_particle_impl")]
 fn update_particle_avx512(
+    proof: Avx512,
     k: &UpdateCoefficients,
     key: [u32; 2],
     iteration: u32,
@@ -296,12 +282,28 @@ fn update_particle_avx512(
     pbest: &[f32],
     social: &[f32],
 ) {
-    update_particle_impl::<true>(k, key, iteration, particle, x, v, pbest, social)
+    update_particle_impl(proof, k, key, iteration, particle, x, v, pbest, social)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[expect(clippy::too_many_arguments, reason = "forwards update_particle_impl")]
+fn update_particle_avx2(
+    k: &UpdateCoefficients,
+    key: [u32; 2],
+    iteration: u32,
+    particle: u32,
+    x: &mut [f32],
+    v: &mut [f32],
+    pbest: &[f32],
+    social: &[f32],
+) {
+    update_particle_impl(Portable, k, key, iteration, particle, x, v, pbest, social)
 }
 
 /// Moves one particle (`x`, `v`: dims values) towards its personal best and its social best
-/// (global or neighbourhood) at `iteration` (1-based), on the widest vector unit the processor
-/// has; every path computes the same numbers.
+/// (global or neighbourhood) at `iteration` (1-based), on the process's vector unit
+/// ([`vector_unit::active`]).
 #[expect(clippy::too_many_arguments, reason = "mirrors the shader's bindings")]
 pub fn update_particle(
     k: &UpdateCoefficients,
@@ -313,19 +315,36 @@ pub fn update_particle(
     pbest: &[f32],
     social: &[f32],
 ) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx512f")
-            && std::arch::is_x86_feature_detected!("avx512vl")
-            && std::arch::is_x86_feature_detected!("avx512dq")
-        {
-            // SAFETY: the features were just detected on this processor.
-            return unsafe {
-                update_particle_avx512(k, key, iteration, particle, x, v, pbest, social)
-            };
-        }
+    let unit = vector_unit::active();
+    update_particle_on(unit, k, key, iteration, particle, x, v, pbest, social)
+}
+
+/// [`update_particle`] on `unit`; every unit computes the same numbers.
+#[expect(clippy::too_many_arguments, reason = "mirrors the shader's bindings")]
+pub fn update_particle_on(
+    unit: Unit,
+    k: &UpdateCoefficients,
+    key: [u32; 2],
+    iteration: u32,
+    particle: u32,
+    x: &mut [f32],
+    v: &mut [f32],
+    pbest: &[f32],
+    social: &[f32],
+) {
+    match unit {
+        // SAFETY: a unit's proof exists only where the processor has its features.
+        #[cfg(target_arch = "x86_64")]
+        Unit::Avx512(proof) => unsafe {
+            update_particle_avx512(proof, k, key, iteration, particle, x, v, pbest, social)
+        },
+        // SAFETY: as above.
+        #[cfg(target_arch = "x86_64")]
+        Unit::Avx2(_) => unsafe {
+            update_particle_avx2(k, key, iteration, particle, x, v, pbest, social)
+        },
+        _ => update_particle_impl(Portable, k, key, iteration, particle, x, v, pbest, social),
     }
-    update_particle_impl::<false>(k, key, iteration, particle, x, v, pbest, social)
 }
 
 #[cfg(test)]
@@ -373,15 +392,29 @@ mod tests {
                 |s: f32| -> Vec<f32> { (0..dims).map(|d| ((d as f32 + s) * 0.37).sin()).collect() };
             let (pbest, social) = (row(1.0), row(2.0));
             let (mut x, mut v) = (row(3.0), row(4.0));
-            let (mut xp, mut vp) = (x.clone(), v.clone());
-            update_particle(&k, [9, 1], 17, 44, &mut x, &mut v, &pbest, &social);
-            update_particle_impl::<false>(&k, [9, 1], 17, 44, &mut xp, &mut vp, &pbest, &social);
-            let bits = |r: &[f32]| r.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
-            assert_eq!(
-                (bits(&x), bits(&v)),
-                (bits(&xp), bits(&vp)),
-                "{dims} dimensions"
+            let (xp, vp) = (x.clone(), v.clone());
+            update_particle_impl(
+                Portable,
+                &k,
+                [9, 1],
+                17,
+                44,
+                &mut x,
+                &mut v,
+                &pbest,
+                &social,
             );
+            let bits = |r: &[f32]| r.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+            for unit in vector_unit::available() {
+                let (mut xu, mut vu) = (xp.clone(), vp.clone());
+                update_particle_on(unit, &k, [9, 1], 17, 44, &mut xu, &mut vu, &pbest, &social);
+                assert_eq!(
+                    (bits(&xu), bits(&vu)),
+                    (bits(&x), bits(&v)),
+                    "{dims} dimensions on {:?}",
+                    unit.level()
+                );
+            }
         }
     }
 

@@ -2,7 +2,7 @@
 
 use psonn_fallback::mlp_eval::fitness_chunk;
 use psonn_fallback::narx_sim::LANES;
-use psonn_fallback::{CpuSwarm, MlpObjective, PidObjective, SampleBlocks};
+use psonn_fallback::{vector_unit, CpuSwarm, MlpObjective, PidObjective, SampleBlocks};
 
 use super::{
     Agreement, Backend, BackendInfo, HostObjective, Objective, ResidentSwarm, SwarmJob,
@@ -21,6 +21,8 @@ pub struct CpuBackend {
 impl CpuBackend {
     /// A backend on `threads` threads (0 = every core).
     pub fn new(threads: usize) -> Result<Self, BackendError> {
+        // An override the CPU paths cannot follow is refused here, not ignored.
+        vector_unit::requested().map_err(BackendError::Unavailable)?;
         let threads = if threads == 0 {
             std::thread::available_parallelism().map_or(1, |n| n.get())
         } else {
@@ -35,17 +37,18 @@ impl CpuBackend {
     }
 }
 
-fn vector_unit() -> &'static str {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            return "avx512";
-        }
-        if std::arch::is_x86_feature_detected!("avx2") {
-            return "avx2";
-        }
+/// The vector unit the CPU paths run on, as the backend's description says it: `avx2`, or
+/// `scalar, forced by PSONN_CPU_LEVEL` when the override chose a lower one than the widest.
+fn vector_unit() -> String {
+    let active = vector_unit::active().level();
+    let widest = vector_unit::available()
+        .last()
+        .map_or(active, |u| u.level());
+    if active < widest {
+        format!("{}, forced by {}", active.name(), vector_unit::OVERRIDE)
+    } else {
+        active.name().to_string()
     }
-    "scalar"
 }
 
 /// The data in the CPU evaluator's block layout.

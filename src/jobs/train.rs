@@ -26,7 +26,7 @@ use crate::report::output::{json, write_atomic};
 /// Where the samples come from.
 #[derive(Clone, Debug, PartialEq)]
 pub enum DataSource {
-    /// A built-in data set ([`builtin`]).
+    /// A built-in data set ([`Builtin`]).
     Builtin(Builtin),
     /// A CSV file with a header.
     Csv {

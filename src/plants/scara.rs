@@ -5,32 +5,32 @@
 
 use psonn_fallback::scara_pid::PidProblem;
 
-/// Table I of the SCARA paper plus the choices of plants.md §3.1 ([C] marked there).
+/// Table I of the SCARA paper plus the choices of plants.md §3.1 (\[C\] marked there).
 #[derive(Clone, Debug, PartialEq)]
 pub struct ScaraParams {
-    /// Link masses, kg [P].
+    /// Link masses, kg \[P\].
     pub m: [f64; 2],
     /// Link inertias about their proximal joint axes, kg m² [P value, C reading].
     pub j: [f64; 2],
-    /// Link lengths, m [C].
+    /// Link lengths, m \[C\].
     pub r: [f64; 2],
     /// Centre-of-mass distances, m [C: half the lengths].
     pub lc: [f64; 2],
-    /// Back-EMF constant, V s/rad [P].
+    /// Back-EMF constant, V s/rad \[P\].
     pub ke: f64,
-    /// Torque constant, N m/A [P].
+    /// Torque constant, N m/A \[P\].
     pub kt: f64,
-    /// Armature resistance, Ω [P].
+    /// Armature resistance, Ω \[P\].
     pub ra: f64,
-    /// Armature inductance, H [P].
+    /// Armature inductance, H \[P\].
     pub la: f64,
-    /// Gear ratios [P].
+    /// Gear ratios \[P\].
     pub n: [f64; 2],
     /// Motor-side inertias (rotor included), kg m² [P value, C reading].
     pub jg: [f64; 2],
-    /// Motor-side viscous friction, N m s/rad [C].
+    /// Motor-side viscous friction, N m s/rad \[C\].
     pub bm: [f64; 2],
-    /// Amplifier saturation, V [C].
+    /// Amplifier saturation, V \[C\].
     pub v_max: f64,
 }
 

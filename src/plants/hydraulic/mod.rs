@@ -15,11 +15,11 @@ use actuators::{load_flow, sat, ssqrt, valve_coefficient};
 /// Gravity, m/s².
 pub const G: f64 = 9.81;
 
-/// Every parameter of the plant. Defaults are plants.md §2.2 ([P] values from the paper's
-/// Table II; [C] choices where the papers are silent, each a field so it can be changed).
+/// Every parameter of the plant. Defaults are plants.md §2.2 (\[P\] values from the paper's
+/// Table II; \[C\] choices where the papers are silent, each a field so it can be changed).
 #[derive(Clone, Debug, PartialEq)]
 pub struct ArtisanParams {
-    /// Link-1 (elevation body) mass, kg [P].
+    /// Link-1 (elevation body) mass, kg \[P\].
     pub m1: f64,
     /// Link-1 CoM distance along the arm, m [P value, C reading].
     pub r1: f64,
@@ -27,7 +27,7 @@ pub struct ArtisanParams {
     pub s1: f64,
     /// Link-1 centroidal inertia, kg m² [P value, C reading].
     pub j1: f64,
-    /// Boom mass, kg [P].
+    /// Boom mass, kg \[P\].
     pub m2: f64,
     /// Tool point to boom CoM, m [P value, C reading].
     pub s2: f64,
@@ -35,39 +35,39 @@ pub struct ArtisanParams {
     pub j2: f64,
     /// Supply pressure, Pa [C: 0.85 × 22 kW / 95 l/min].
     pub p_s: f64,
-    /// Effective bulk modulus, Pa [C].
+    /// Effective bulk modulus, Pa \[C\].
     pub beta_e: f64,
     /// Valve coefficient of each valve, m³/(s·√Pa) [C: 30 l/min at 70 bar].
     pub k_v: f64,
-    /// Spool time constant, s [C].
+    /// Spool time constant, s \[C\].
     pub tau_v: f64,
-    /// Regularisation δ of the orifice root, Pa [C].
+    /// Regularisation δ of the orifice root, Pa \[C\].
     pub delta: f64,
-    /// Vane displacement, m³/rad [C].
+    /// Vane displacement, m³/rad \[C\].
     pub d_m: f64,
-    /// Elevation trapped volume, m³ [C].
+    /// Elevation trapped volume, m³ \[C\].
     pub v_t1: f64,
-    /// Elevation leakage, m³/(s·Pa) [C].
+    /// Elevation leakage, m³/(s·Pa) \[C\].
     pub c_tm: f64,
-    /// Elevation viscous friction, N m s/rad [C].
+    /// Elevation viscous friction, N m s/rad \[C\].
     pub b1: f64,
     /// Elevation Coulomb friction, N m [C, 0 by default].
     pub t_c1: f64,
     /// Piston area, m² [C: 50/28 mm bore/rod].
     pub a_p: f64,
-    /// Reach trapped volume, m³ [C].
+    /// Reach trapped volume, m³ \[C\].
     pub v_t2: f64,
-    /// Reach leakage, m³/(s·Pa) [C].
+    /// Reach leakage, m³/(s·Pa) \[C\].
     pub c_tp: f64,
-    /// Reach viscous friction, N s/m [C].
+    /// Reach viscous friction, N s/m \[C\].
     pub b2: f64,
     /// Reach Coulomb friction, N [C, 0 by default].
     pub f_c2: f64,
-    /// Velocity scale of the smooth Coulomb friction, m/s or rad/s [C].
+    /// Velocity scale of the smooth Coulomb friction, m/s or rad/s \[C\].
     pub v_eps: f64,
-    /// Elevation loop gain, per rad (6 s⁻¹ loop gain) [C].
+    /// Elevation loop gain, per rad (6 s⁻¹ loop gain) \[C\].
     pub k_theta: f64,
-    /// Reach loop gain, per m (20 s⁻¹ loop gain) [C].
+    /// Reach loop gain, per m (20 s⁻¹ loop gain) \[C\].
     pub k_l: f64,
 }
 

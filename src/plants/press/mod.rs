@@ -13,56 +13,56 @@ pub const G: f64 = 9.81;
 /// Newtons per metric ton-force.
 pub const TON: f64 = 9806.65;
 
-/// Table III and the choices of plants.md §4.1 ([C] marked there).
+/// Table III and the choices of plants.md §4.1 (\[C\] marked there).
 #[derive(Clone, Debug, PartialEq)]
 pub struct PressParams {
-    /// Crank mass, kg [P].
+    /// Crank mass, kg \[P\].
     pub m_c: f64,
     /// Crank inertia about its CoM, kg m² [P value, C reading].
     pub j_c: f64,
-    /// Crank radius, m [P].
+    /// Crank radius, m \[P\].
     pub r: f64,
-    /// Crank CoM offset (pin side), m [P].
+    /// Crank CoM offset (pin side), m \[P\].
     pub r_c: f64,
-    /// Rod mass, kg [P].
+    /// Rod mass, kg \[P\].
     pub m_r: f64,
-    /// Rod inertia about its CoM, kg m² [P].
+    /// Rod inertia about its CoM, kg m² \[P\].
     pub j_r: f64,
-    /// Rod length, m [P].
+    /// Rod length, m \[P\].
     pub l: f64,
     /// Rod CoM from the crank-pin end, m [P / C].
     pub l_c: f64,
-    /// Ram mass, kg [P].
+    /// Ram mass, kg \[P\].
     pub m_s: f64,
-    /// Pinion shaft inertia, kg m² [P].
+    /// Pinion shaft inertia, kg m² \[P\].
     pub j_p: f64,
-    /// Motor rotor inertia, kg m² [P].
+    /// Motor rotor inertia, kg m² \[P\].
     pub j_mot: f64,
-    /// Gear unit inertia (motor side), kg m² [P].
+    /// Gear unit inertia (motor side), kg m² \[P\].
     pub j_gu: f64,
-    /// Total ratio n (ω_m = n·θ̇) [P].
+    /// Total ratio n (ω_m = n·θ̇) \[P\].
     pub n: f64,
     /// Pinion-to-crank ratio n2 [C: 52 = 10 × 5.2].
     pub n2: f64,
-    /// Torque and back-EMF constant, N m/A = V s/rad [C].
+    /// Torque and back-EMF constant, N m/A = V s/rad \[C\].
     pub k_t: f64,
-    /// Winding resistance, Ω [C].
+    /// Winding resistance, Ω \[C\].
     pub resistance: f64,
-    /// Winding inductance, H [C].
+    /// Winding inductance, H \[C\].
     pub inductance: f64,
-    /// Current limit, A [C].
+    /// Current limit, A \[C\].
     pub i_max: f64,
-    /// Voltage limit, V [C].
+    /// Voltage limit, V \[C\].
     pub v_max: f64,
-    /// Crank viscous friction, N m s/rad [C].
+    /// Crank viscous friction, N m s/rad \[C\].
     pub b_c: f64,
-    /// Drive efficiency [C].
+    /// Drive efficiency \[C\].
     pub eta: f64,
-    /// Forming load, N (50 t) [P].
+    /// Forming load, N (50 t) \[P\].
     pub load: f64,
-    /// Ram position where the load starts rising, m [C].
+    /// Ram position where the load starts rising, m \[C\].
     pub load_start: f64,
-    /// Distance over which it rises to full, m [C].
+    /// Distance over which it rises to full, m \[C\].
     pub load_rise: f64,
 }
 
