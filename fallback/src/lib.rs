@@ -5,14 +5,9 @@
 //! reassociates (lavapipe), and the resident swarm engine that drives them on all cores.
 //! No wgpu here: this crate is what runs when there is no GPU.
 //!
-//! | shader | twin |
-//! |---|---|
-//! | `det_math.wgsl` | [`det_math`] |
-//! | `philox.wgsl` | [`philox`] |
-//! | `mlp_eval.wgsl` | [`mlp_eval`] (with [`reduce`]) |
-//! | `narx_sim.wgsl` | [`narx_sim`] |
-//! | `permutation.wgsl` | [`permutation`] |
-//! | `pso_update.wgsl` | [`pso_update`] |
+//! The table of every shader and its twin is `psonn::backend::gpu::twins::TWINS` (in the main
+//! crate, beside the shaders' Rust side); its tests check each shader's constants and uniform
+//! layouts against this crate's.
 //!
 //! [`vector_unit`] detects the processor's vector unit once (or takes a lower one from
 //! `PSONN_CPU_LEVEL`) and hands out the proofs the vector paths need. On a processor with

@@ -2,13 +2,17 @@
 //!
 //! Every random number psonn draws is a pure function of (seed, iteration, particle, dimension),
 //! so a run is the same whatever the thread count or backend, and a resumed run draws what an
-//! uninterrupted one would (docs/numerics.md, "Random numbers"). Salmon et al., "Parallel random numbers: as easy
-//! as 1, 2, 3", SC 2011.
+//! uninterrupted one would (docs/numerics.md, "Random numbers"). Salmon et al., "Parallel random
+//! numbers: as easy as 1, 2, 3", SC 2011.
 
-pub(crate) const M0: u32 = 0xD251_1F53;
-pub(crate) const M1: u32 = 0xCD9E_8D57;
-pub(crate) const W0: u32 = 0x9E37_79B9;
-pub(crate) const W1: u32 = 0xBB67_AE85;
+/// Philox4x32's first multiplier.
+pub const M0: u32 = 0xD251_1F53;
+/// Its second multiplier.
+pub const M1: u32 = 0xCD9E_8D57;
+/// The key's first Weyl increment.
+pub const W0: u32 = 0x9E37_79B9;
+/// The key's second Weyl increment.
+pub const W1: u32 = 0xBB67_AE85;
 
 /// 32×32 → 64-bit product as (hi, lo). The shader builds it from 16-bit halves; the result is the
 /// same integer.

@@ -56,7 +56,7 @@ impl SimSeries {
 
 /// `MAX_HISTORY` of `narx_sim.wgsl` (its `MAX_WIDTH` is the other per-invocation kernels'
 /// [`MAX_PRIVATE_WIDTH`]).
-const SIM_MAX_HISTORY: usize = 64;
+pub(super) const SIM_MAX_HISTORY: usize = 64;
 
 /// What one invocation of `narx_sim.wgsl` counts against a CPU driver's loop cap: per step its
 /// regressor loops, each layer's neurons and products and the outputs, a loop entry counted as

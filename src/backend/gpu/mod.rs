@@ -14,6 +14,7 @@ mod kernels;
 mod plan;
 mod resident;
 mod shape;
+pub mod twins;
 mod uniforms;
 
 pub use context::GpuContext;

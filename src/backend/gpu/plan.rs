@@ -12,9 +12,23 @@ use crate::error::BackendError;
 /// Iterations per submission; also the size of the history and inertia rings.
 pub const HISTORY_SLOTS: u32 = 256;
 
+/// Lanes of the global-best reduction's workgroup (`REDUCE_LANES` of `pso_bests.wgsl`).
+pub const GBEST_LANES: usize = 256;
+
 /// Particles one workgroup of the global-best reduction takes (256 lanes × 16); a larger swarm
 /// reduces in two levels, so no single workgroup walks a million particles.
-pub const GBEST_BLOCK: usize = 4096;
+pub const GBEST_BLOCK: usize = GBEST_LANES * 16;
+
+/// The topology codes of `pso_bests.wgsl` (`TOPOLOGY_*`; global is 0).
+pub const TOPOLOGY_GLOBAL: u32 = 0;
+/// A ring of `radius` neighbours a side.
+pub const TOPOLOGY_RING: u32 = 1;
+/// The von Neumann grid.
+pub const TOPOLOGY_VON_NEUMANN: u32 = 2;
+/// Random informants.
+pub const TOPOLOGY_RANDOM: u32 = 3;
+/// A dynamic multi-swarm.
+pub const TOPOLOGY_DMS: u32 = 4;
 
 /// What the plan needs to know of the device.
 #[derive(Clone, Debug, PartialEq)]
@@ -198,11 +212,11 @@ impl BatchPlan {
         let p = &self.params;
         // The shader's topology code (pso_bests.wgsl's TOPOLOGY_*) with its parameters.
         let (topology, radius, group, regroup) = match p.topology {
-            Topology::Global => (0, 0, 0, 0),
-            Topology::Ring { radius } => (1, radius, 0, 0),
-            Topology::VonNeumann => (2, 0, 0, 0),
-            Topology::Random => (3, 0, 0, 0),
-            Topology::DynamicMultiSwarm { group, regroup } => (4, 0, group, regroup),
+            Topology::Global => (TOPOLOGY_GLOBAL, 0, 0, 0),
+            Topology::Ring { radius } => (TOPOLOGY_RING, radius, 0, 0),
+            Topology::VonNeumann => (TOPOLOGY_VON_NEUMANN, 0, 0, 0),
+            Topology::Random => (TOPOLOGY_RANDOM, 0, 0, 0),
+            Topology::DynamicMultiSwarm { group, regroup } => (TOPOLOGY_DMS, 0, group, regroup),
         };
         BestsParams {
             particles: particles as u32,
@@ -211,7 +225,7 @@ impl BatchPlan {
             history_slots: HISTORY_SLOTS,
             radius,
             has_target: p.target_fitness.is_some() as u32,
-            target: p.target_fitness.unwrap_or(0.0),
+            target_fitness: p.target_fitness.unwrap_or(0.0),
             swarms: self.sizes.len() as u32,
             first_particle: first_particle as u32,
             advance,

@@ -50,7 +50,7 @@ pub struct BestsParams {
     pub history_slots: u32,
     pub radius: u32,
     pub has_target: u32,
-    pub target: f32,
+    pub target_fitness: f32,
     pub swarms: u32,
     pub first_particle: u32,
     pub advance: u32,
@@ -106,7 +106,8 @@ pub struct SimParams {
     pub outputs: u32,
     pub windows: u32,
     pub len: u32,
-    pub pad: [u32; 2],
+    pub pad0: u32,
+    pub pad1: u32,
     pub layers: [u32; 16],
 }
 
@@ -137,7 +138,8 @@ impl SimParams {
             outputs: p.y.len() as u32,
             windows: p.windows.len() as u32,
             len: p.y.first().map_or(0, |s| s.len()) as u32,
-            pad: [0; 2],
+            pad0: 0,
+            pad1: 0,
             layers,
         }
     }
