@@ -143,12 +143,17 @@ impl Cluster {
     }
 
     /// Waits until none of `jobs` is in the queue.
+    /// Waits until none of `jobs` is in the queue. An `squeue` that fails (slurmctld busy on a
+    /// loaded machine) says nothing; only an answered, empty listing ends the wait.
     fn wait_done(&self, jobs: &[&str], timeout: Duration) {
         let list = jobs.join(",");
         wait_until(timeout, "the jobs to end", || {
-            self.output("squeue", &["-h", "-j", &list, "-o", "%i %T"])
-                .trim()
-                .is_empty()
+            let o = self
+                .client("squeue")
+                .args(["-h", "-j", &list, "-o", "%i %T"])
+                .output()
+                .unwrap();
+            o.status.success() && String::from_utf8_lossy(&o.stdout).trim().is_empty()
         });
     }
 }
@@ -338,6 +343,30 @@ fn the_slurm_array_and_its_merge_equal_an_unsharded_sweep_and_a_requeued_task_re
                 == "PENDING"
         },
     );
+    // Released before the node has cleaned up after the first attempt, the task would start
+    // and be killed at once ("Job credential revoked"): wait until nothing is completing.
+    wait_until(
+        Duration::from_secs(60),
+        "the node to finish the first attempt",
+        || {
+            let node = cluster
+                .client("scontrol")
+                .args(["show", "node"])
+                .output()
+                .unwrap();
+            let completing = cluster
+                .client("squeue")
+                .args(["-h", "-t", "CG"])
+                .output()
+                .unwrap();
+            node.status.success()
+                && completing.status.success()
+                && !String::from_utf8_lossy(&node.stdout).contains("COMPLETING")
+                && String::from_utf8_lossy(&completing.stdout)
+                    .trim()
+                    .is_empty()
+        },
+    );
     let release = cluster
         .client("scontrol")
         .args(["update", &format!("jobid={task}"), "StartTime=now"])
@@ -362,9 +391,13 @@ fn the_slurm_array_and_its_merge_equal_an_unsharded_sweep_and_a_requeued_task_re
         eprintln!("slurm: shard {shard}/2 cells' wall time {seconds:.2} s");
     }
     let log = std::fs::read_to_string(work.join(format!("psonn-sweep-{array}_0.log"))).unwrap();
+    let ctld =
+        std::fs::read_to_string(cluster.dir().join("cluster/slurmctld.log")).unwrap_or_default();
+    let ctld_tail: Vec<&str> = ctld.lines().rev().take(40).collect();
     assert!(
         log.contains("psonn shard 0/2, attempt 1") && log.contains("psonn shard 0/2, attempt 2"),
-        "{log}"
+        "{log}\nslurmctld, newest first:\n{}",
+        ctld_tail.join("\n")
     );
     assert!(
         log.contains("cells already finished"),

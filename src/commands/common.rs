@@ -37,7 +37,7 @@ pub struct CommonArgs {
     #[arg(
         long,
         default_value = "auto",
-        value_name = "auto|workgroup|thread|split"
+        value_name = "auto|workgroup|thread|split|wide"
     )]
     pub gpu_kernel: String,
     /// CPU threads (0 = every core).
