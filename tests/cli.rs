@@ -745,14 +745,7 @@ fn every_forced_vector_unit_trains_to_the_same_bits_and_the_summary_says_which_r
     // The paper's net (the one-hidden-layer path and the update), and a NARX simulation fit
     // (the simulation lanes).
     let csv = dir.path().join("series.csv");
-    let mut text = String::from("u,y\n");
-    let mut y = 0.0f64;
-    for t in 0..120 {
-        let u = (t as f64 * 0.3).sin();
-        y = 0.6 * y + 0.3 * u.tanh();
-        text.push_str(&format!("{u},{y}\n"));
-    }
-    std::fs::write(&csv, text).unwrap();
+    std::fs::write(&csv, common::series_csv(120)).unwrap();
     let narx = [
         "--data",
         csv.to_str().unwrap(),

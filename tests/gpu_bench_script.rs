@@ -10,22 +10,27 @@ use std::process::Command;
 
 use serde_json::Value;
 
+/// Runs `scripts/gpu-bench.sh` with small sizes into `out`, with `env` besides.
+fn gpu_bench(out: &Path, env: &[(&str, &str)]) -> std::process::Output {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/gpu-bench.sh");
+    Command::new("bash")
+        .arg(script)
+        .arg(env!("CARGO_BIN_EXE_psonn"))
+        .arg(out)
+        .env("PSONN_BENCH_SIZES", "small")
+        .env("PSONN_BENCH_BUDGET", "400")
+        .envs(env.iter().copied())
+        .output()
+        .unwrap()
+}
+
 #[test]
 fn the_gpu_bench_script_returns_every_figure_written_as_it_goes() {
     let Some(_) = common::skips::gpu_adapter("scripts/gpu-bench.sh") else {
         return;
     };
     let out = tempfile::tempdir().unwrap();
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/gpu-bench.sh");
-    let o = Command::new("bash")
-        .arg(script)
-        .arg(env!("CARGO_BIN_EXE_psonn"))
-        .arg(out.path())
-        .env("PSONN_BENCH_SIZES", "small")
-        .env("PSONN_BENCH_SOFTWARE_OK", "1")
-        .env("PSONN_BENCH_BUDGET", "400")
-        .output()
-        .unwrap();
+    let o = gpu_bench(out.path(), &[("PSONN_BENCH_SOFTWARE_OK", "1")]);
     let file = |name: &str| std::fs::read_to_string(out.path().join(name)).unwrap_or_default();
     assert!(
         o.status.success(),
@@ -86,15 +91,7 @@ fn the_gpu_bench_script_returns_every_figure_written_as_it_goes() {
 #[test]
 fn the_gpu_bench_script_stops_at_once_without_a_hardware_adapter() {
     let out = tempfile::tempdir().unwrap();
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/gpu-bench.sh");
-    let o = Command::new("bash")
-        .arg(script)
-        .arg(env!("CARGO_BIN_EXE_psonn"))
-        .arg(out.path())
-        .env("PSONN_BENCH_SIZES", "small")
-        .env("PSONN_BENCH_BUDGET", "400")
-        .output()
-        .unwrap();
+    let o = gpu_bench(out.path(), &[]);
     if o.status.success() {
         common::skips::not_here("gpu-bench.sh without a hardware adapter: this machine has one");
         return;

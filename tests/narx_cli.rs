@@ -2,7 +2,7 @@
 
 mod common;
 
-use common::{json_of, psonn};
+use common::{json_of, linear_record, psonn};
 
 /// y(t) = 0.6 y(t−1) − 0.1 y(t−2) + 0.4 tanh(u(t−1)) + 0.1 u(t−2)², u a sum of sines.
 fn known_system(n: usize) -> String {
@@ -333,20 +333,6 @@ const AT_ARX: [&str; 8] = [
     "--iterations",
     "1",
 ];
-
-/// A record of y(t) = 0.5 y(t−1) + 0.3 u(t−1) from y(0) = `y0`.
-fn linear_record(n: usize, y0: f64, phase: f64) -> String {
-    let u: Vec<f64> = (0..n).map(|t| (t as f64 * 0.21 + phase).sin()).collect();
-    let mut y = vec![y0; n];
-    for t in 1..n {
-        y[t] = 0.5 * y[t - 1] + 0.3 * u[t - 1];
-    }
-    let mut s = String::from("u,y\n");
-    for t in 0..n {
-        s.push_str(&format!("{},{}\n", u[t], y[t]));
-    }
-    s
-}
 
 #[test]
 fn a_separate_test_record_is_simulated_from_its_own_first_outputs() {

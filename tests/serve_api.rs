@@ -6,7 +6,7 @@ mod serve;
 
 use serde_json::Value;
 
-use common::psonn;
+use common::{linear_record, psonn};
 use serve::Server;
 
 /// The weights of a finished train job.
@@ -226,20 +226,6 @@ fn no_file_a_client_names_is_read_by_the_service() {
     );
     let (status, health) = server.call("GET", "/v1/health", None);
     assert_eq!(status, 200, "the service lives on: {health}");
-}
-
-/// y(t) = 0.5 y(t−1) + 0.3 u(t−1) from y(0) = `y0`, as CSV text.
-fn linear_record(n: usize, y0: f64, phase: f64) -> String {
-    let u: Vec<f64> = (0..n).map(|t| (t as f64 * 0.21 + phase).sin()).collect();
-    let mut y = vec![y0; n];
-    for t in 1..n {
-        y[t] = 0.5 * y[t - 1] + 0.3 * u[t - 1];
-    }
-    let mut s = String::from("u,y\n");
-    for t in 0..n {
-        s.push_str(&format!("{},{}\n", u[t], y[t]));
-    }
-    s
 }
 
 #[test]

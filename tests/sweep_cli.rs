@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 
 mod common;
 
-use common::{psonn, refused};
+use common::{psonn, refused, series_csv};
 
 const GRID: [&str; 10] = [
     "sweep",
@@ -403,18 +403,6 @@ fn a_sweep_runs_a_swarm_variant_in_every_cell_and_its_plan_says_which() {
         psonn().args(GRID).args(["--topology", "star"]),
         "--topology: expected global, ring, von-neumann, random or dms[:GROUP:REGROUP] (such as dms:3:5), got 'star'",
     );
-}
-
-/// y(t) = 0.5 y(t−1) + 0.3 u(t−1)², u a sum of sines: a short recorded series.
-fn series_csv(n: usize) -> String {
-    let mut s = String::from("u,y\n");
-    let mut y = 0.0;
-    for t in 0..n {
-        let u = (t as f64 * 0.37).sin() + 0.5 * (t as f64 * 0.11).cos();
-        s.push_str(&format!("{u},{y}\n"));
-        y = 0.5 * y + 0.3 * u * u;
-    }
-    s
 }
 
 #[test]

@@ -35,4 +35,31 @@ pub fn json_of(cmd: &mut Command) -> serde_json::Value {
     serde_json::from_slice(&o.stdout).unwrap()
 }
 
+/// A record of y(t) = 0.5 y(t−1) + 0.3 u(t−1) from y(0) = `y0`, u a sine of phase `phase`, as CSV
+/// text with columns u, y.
+pub fn linear_record(n: usize, y0: f64, phase: f64) -> String {
+    let u: Vec<f64> = (0..n).map(|t| (t as f64 * 0.21 + phase).sin()).collect();
+    let mut y = vec![y0; n];
+    for t in 1..n {
+        y[t] = 0.5 * y[t - 1] + 0.3 * u[t - 1];
+    }
+    let mut s = String::from("u,y\n");
+    for t in 0..n {
+        s.push_str(&format!("{},{}\n", u[t], y[t]));
+    }
+    s
+}
+
+/// A nonlinear series y(t) = 0.5 y(t−1) + 0.3 u(t−1)², u a sum of sines, as CSV text (u, y).
+pub fn series_csv(n: usize) -> String {
+    let mut s = String::from("u,y\n");
+    let mut y = 0.0;
+    for t in 0..n {
+        let u = (t as f64 * 0.37).sin() + 0.5 * (t as f64 * 0.11).cos();
+        s.push_str(&format!("{u},{y}\n"));
+        y = 0.5 * y + 0.3 * u * u;
+    }
+    s
+}
+
 pub mod skips;

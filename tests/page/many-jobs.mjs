@@ -1,6 +1,7 @@
 // Opens psonn serve's status page with many unfinished jobs and checks that the page still
 // loads everything at once (one event stream, not one connection a job: a browser allows six a
-// host), and that a finished tune's curve is drawn from its whole history as steps.
+// host): the page's own requests answer, and every view (a job's, the list) loads; and that a
+// finished tune's curve is drawn from its whole history as steps.
 // Usage: node many-jobs.mjs URL JOBS_JSON SCREENSHOT   (JOBS_JSON: {"unfinished": [ids…],
 // "running": id, "tune": id, "train": id})
 import { chromium } from "playwright-core";
@@ -18,24 +19,28 @@ try {
   page.on("pageerror", (e) => errors.push(String(e)));
   let t = Date.now();
   await page.goto(url);
+  seen.gotoMs = Date.now() - t;
   await page.waitForFunction((n) => document.querySelectorAll("#jobs tr").length >= n,
-    Math.min(25, ids.unfinished.length + 2), { timeout: 5000 });
-  seen.listMs = Date.now() - t;
+    Math.min(25, ids.unfinished.length + 2), { timeout: 15000 });
+  seen.firstLoadMs = Date.now() - t;
   // What the page's own script can still reach while it follows every unfinished job.
   seen.healthMs = await page.evaluate(async () => {
     const t0 = performance.now();
     await fetch("/v1/health");
     return performance.now() - t0;
   });
-  for (const [name, id, ready] of [
-    ["tune", ids.tune, `#job-chart[data-job="${ids.tune}"] svg polyline.series`],
-    ["train", ids.train, "#summary table"],
-    ["running", ids.running, `#job-state[data-state="running"]`],
-    ["queued", ids.unfinished[ids.unfinished.length - 1], `#job-state[data-state="queued"]`],
+  const rows = Math.min(25, ids.unfinished.length + 2);
+  for (const [name, hash, ready] of [
+    ["tune", `#/jobs/${ids.tune}`, `#job-chart[data-job="${ids.tune}"] svg polyline.series`],
+    ["train", `#/jobs/${ids.train}`, "#summary table"],
+    ["running", `#/jobs/${ids.running}`, `#job-state[data-state="running"]`],
+    ["queued", `#/jobs/${ids.unfinished[ids.unfinished.length - 1]}`, `#job-state[data-state="queued"]`],
+    ["list", "#/", null],
   ]) {
     t = Date.now();
-    await page.goto(url + `#/jobs/${id}`);
-    await page.waitForSelector(ready, { timeout: 5000 });
+    await page.goto(url + hash);
+    if (ready) await page.waitForSelector(ready, { timeout: 5000 });
+    else await page.waitForFunction((n) => document.querySelectorAll("#jobs tr").length >= n, rows, { timeout: 5000 });
     seen.views[name] = Date.now() - t;
   }
   // The tune's curve: every segment horizontal or vertical (a best so far held between
