@@ -123,6 +123,10 @@ impl CpuBackend {
 }
 
 impl Backend for CpuBackend {
+    fn host(&self) -> Result<&CpuBackend, BackendError> {
+        Ok(self)
+    }
+
     fn info(&self) -> BackendInfo {
         BackendInfo {
             kind: "cpu".into(),

@@ -211,6 +211,10 @@ pub trait Backend: Sync {
         let _ = (layout, particles, samples);
         None
     }
+    /// The CPU backend for work done on the host beside this backend's (a baseline's swarm, an
+    /// objective without a kernel): the CPU backend itself, on its own threads; a GPU backend's
+    /// host threads.
+    fn host(&self) -> Result<&cpu::CpuBackend, BackendError>;
 }
 
 /// The `--backend` choice.

@@ -883,7 +883,7 @@ impl TrainJob {
         };
         let (narx, free_run) = match &self.lags {
             Some(lags) => {
-                let (report, trace) = self.narx_report(prepared, lags, &weights)?;
+                let (report, trace) = self.narx_report(backend, prepared, lags, &weights)?;
                 (Some(report), Some(trace))
             }
             None => (None, None),
@@ -901,6 +901,7 @@ impl TrainJob {
     /// The NARX fits (one step and free run) of the network and of ARX on the test rows.
     fn narx_report(
         &self,
+        backend: &dyn Backend,
         prepared: &Prepared,
         lags: &Lags,
         weights: &[f32],
@@ -928,7 +929,7 @@ impl TrainJob {
             }
         };
         let arx = arx_of(data)?;
-        let (oe_layout, oe_weights) = self.output_error(prepared, &arx)?;
+        let (oe_layout, oe_weights) = self.output_error(backend, prepared, &arx)?;
         let oe = NetPredictor {
             layout: &oe_layout,
             weights: &oe_weights,
@@ -1033,7 +1034,12 @@ impl TrainJob {
     /// Clerc–Kennedy constriction, [`OE_SWARM`] particles and iterations, starting within
     /// ±[`OE_SPREAD`] of ARX, the job's seed, on the CPU backend (deterministic, and a small
     /// problem). Returns the linear network and its weights.
-    fn output_error(&self, prepared: &Prepared, arx: &Arx) -> Result<(MlpLayout, Vec<f32>), Error> {
+    fn output_error(
+        &self,
+        backend: &dyn Backend,
+        prepared: &Prepared,
+        arx: &Arx,
+    ) -> Result<(MlpLayout, Vec<f32>), Error> {
         let data = &prepared.data;
         let layout = net::layout(
             &[data.inputs.len(), data.outputs.len()],
@@ -1057,8 +1063,8 @@ impl TrainJob {
             init_range: (-OE_SPREAD, OE_SPREAD),
             ..PsoConfig::default()
         };
-        let backend = crate::backend::cpu::CpuBackend::new(0)?;
-        let swarm = backend.start_swarm(SwarmJob {
+        // On the host, with the run's own threads (a service worker's share, `--threads`).
+        let swarm = backend.host()?.start_swarm(SwarmJob {
             objective: Objective::Simulation(simulation.problem()),
             params: cfg.swarm_params(self.seed),
             resume: None,

@@ -370,7 +370,7 @@ impl GpuBackend {
     }
 
     /// The CPU backend that runs the objectives without a kernel.
-    fn host(&self) -> Result<&CpuBackend, BackendError> {
+    fn host_backend(&self) -> Result<&CpuBackend, BackendError> {
         if let Some(host) = self.host.get() {
             return Ok(host);
         }
@@ -424,6 +424,10 @@ fn padded<T: bytemuck::Pod>(values: &[T]) -> Vec<u8> {
 }
 
 impl Backend for GpuBackend {
+    fn host(&self) -> Result<&CpuBackend, BackendError> {
+        self.host_backend()
+    }
+
     fn info(&self) -> BackendInfo {
         let a = &self.ctx.adapter;
         BackendInfo {
