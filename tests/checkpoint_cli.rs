@@ -229,6 +229,18 @@ fn damaged_and_foreign_checkpoints_are_refused() {
     );
     let ck = run.join("checkpoint.bin");
     let mut bytes = std::fs::read(&ck).unwrap();
+    // A checkpoint of another format is refused with both versions, not misread.
+    let mut older = bytes.clone();
+    older[7] = b'1';
+    std::fs::write(&ck, &older).unwrap();
+    let o = resume(&run, &["--backend", "cpu"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&o.stderr)
+            .contains("a checkpoint of format 1 (this psonn reads format 2)"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let n = bytes.len();
     bytes[n / 2] ^= 0x40;
     std::fs::write(&ck, &bytes).unwrap();

@@ -688,34 +688,25 @@ impl TrainJob {
 
     /// Identifies the job's configuration and training data (checkpoints must match it).
     pub fn fingerprint(&self, train: &Samples) -> u32 {
+        // Every setting that shapes the run, by name (JSON of the settings themselves, not their
+        // debug text), then the training data's bits. The checkpoint's format version
+        // (`optim::checkpoint`) covers what this hashes: a change here is a new format.
+        let config = serde_json::json!({
+            "dataset": &self.spec,
+            "layers": &self.layers,
+            "gain": self.gain,
+            "output": net::output_activation_name(self.output),
+            "method": self.method,
+            "pso": &self.pso,
+            "seed": self.seed,
+            "lags": &self.lags,
+            "numerics": self.numerics.name(),
+            "fit": self.fit,
+            "init_from": self.init_from.as_ref().map(|p| p.display().to_string()),
+            "init_from_arx": self.init_from_arx,
+        });
         let mut h = crc32fast::Hasher::new();
-        let config = format!(
-            "{:?}",
-            (
-                &self.spec,
-                &self.layers,
-                self.gain,
-                self.output,
-                self.method,
-                &self.pso,
-                self.seed,
-                &self.lags
-            )
-        );
-        h.update(config.as_bytes());
-        // Only when not the default, so checkpoints written before numerics existed still match.
-        if self.numerics != Numerics::Exact {
-            h.update(self.numerics.name().as_bytes());
-        }
-        if self.fit != Fit::OneStep {
-            h.update(format!("{:?}", self.fit).as_bytes());
-        }
-        if let Some(path) = &self.init_from {
-            h.update(path.display().to_string().as_bytes());
-        }
-        if self.init_from_arx {
-            h.update(b"init-from-arx");
-        }
+        h.update(config.to_string().as_bytes());
         h.update(bytemuck::cast_slice(&train.x));
         h.update(bytemuck::cast_slice(&train.y));
         h.finalize()

@@ -3,7 +3,8 @@
 //! Counter-based random numbers make nothing else necessary: a resumed run draws what an
 //! uninterrupted one would, on either backend.
 //!
-//! Layout: `PSONNCK1`, u32 header length, JSON header, then little-endian arrays (positions,
+//! Layout: `PSONNCK2` (the format's version), u32 header length, JSON header, then
+//! little-endian arrays (positions,
 //! velocities, personal-best positions: particles × dims f32; personal-best fitness: particles
 //! f32; history: f64), then the CRC-32 of everything before it.
 
@@ -15,7 +16,11 @@ use crate::backend::SwarmState;
 use crate::error::{CheckpointError, Error};
 use crate::report::output::write_atomic;
 
-const MAGIC: &[u8; 8] = b"PSONNCK1";
+/// The format this psonn writes and reads; a checkpoint of another format is refused with its
+/// version (no older format is read: the run starts again).
+const MAGIC: &[u8; 8] = b"PSONNCK2";
+/// What every format's magic starts with.
+const MAGIC_STEM: &[u8; 7] = b"PSONNCK";
 
 /// The file name inside a run folder.
 pub const FILE: &str = "checkpoint.bin";
@@ -30,7 +35,6 @@ struct Header {
     gbest_index: u32,
     gbest_fitness_bits: u32,
     /// The random topology's link epoch (0 for every other topology).
-    #[serde(default)]
     links: u32,
     history: usize,
 }
@@ -97,8 +101,15 @@ impl Checkpoint {
             .into()
         };
         let bytes = std::fs::read(path).map_err(|e| bad(e.to_string()))?;
-        if bytes.len() < 16 || &bytes[..8] != MAGIC {
+        if bytes.len() < 16 || &bytes[..7] != MAGIC_STEM {
             return Err(bad("not a psonn checkpoint".into()));
+        }
+        if &bytes[..8] != MAGIC {
+            return Err(bad(format!(
+                "a checkpoint of format {} (this psonn reads format {}): start the run again",
+                char::from(bytes[7]),
+                char::from(MAGIC[7])
+            )));
         }
         let (body, crc) = bytes.split_at(bytes.len() - 4);
         if crc32fast::hash(body) != u32::from_le_bytes([crc[0], crc[1], crc[2], crc[3]]) {
