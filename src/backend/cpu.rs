@@ -39,7 +39,7 @@ impl CpuBackend {
 
 /// The vector unit the CPU paths run on, as the backend's description says it: `avx2`, or
 /// `scalar, forced by PSONN_CPU_LEVEL` when the override chose a lower one than the widest.
-fn vector_unit() -> String {
+fn unit_description() -> String {
     let active = vector_unit::active().level();
     let widest = vector_unit::available()
         .last()
@@ -130,7 +130,7 @@ impl Backend for CpuBackend {
     fn info(&self) -> BackendInfo {
         BackendInfo {
             kind: "cpu".into(),
-            name: format!("cpu ({} threads, {})", self.threads, vector_unit()),
+            name: format!("cpu ({} threads, {})", self.threads, unit_description()),
             driver: None,
             graphics_backend: None,
             agreement: Agreement::BitIdentical,

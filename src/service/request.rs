@@ -421,22 +421,20 @@ fn refuse_a_path(name: &str, flag: &str, value: &Value) -> Result<(), Refusal> {
     if !names_a_file {
         return Ok(());
     }
-    let mut message =
-        format!("{name}: names a file on the server, and the service reads no file a client names");
-    if let Some(file) = INLINE_FILES.iter().find(|f| f.flag == flag) {
-        message.push_str(&format!("; send the file's text as {}", file.field));
-    }
-    if !built_in.is_empty() {
-        message.push_str(&format!(
-            "{} one of the built-in values: {}",
-            if message.contains("; send") {
-                ", or"
-            } else {
-                "; use"
-            },
+    let twin = INLINE_FILES.iter().find(|f| f.flag == flag);
+    let instead = match (twin, built_in.is_empty()) {
+        (Some(f), true) => format!("; send the file's text as {}", f.field),
+        (Some(f), false) => format!(
+            "; send the file's text as {}, or one of the built-in values: {}",
+            f.field,
             built_in.join(", ")
-        ));
-    }
+        ),
+        (None, false) => format!("; use one of the built-in values: {}", built_in.join(", ")),
+        (None, true) => String::new(),
+    };
+    let message = format!(
+        "{name}: names a file on the server, and the service reads no file a client names{instead}"
+    );
     Err(Refusal::bad(message))
 }
 

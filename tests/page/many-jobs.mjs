@@ -4,19 +4,11 @@
 // finished tune's curve is drawn from its whole history as steps.
 // Usage: node many-jobs.mjs URL JOBS_JSON SCREENSHOT   (JOBS_JSON: {"unfinished": [ids…],
 // "running": id, "tune": id, "train": id})
-import { chromium } from "playwright-core";
+import { check } from "./check.mjs";
 
 const [url, ids, screenshot] = [process.argv[2], JSON.parse(process.argv[3]), process.argv[4]];
-const browser = await chromium.launch({
-  executablePath: process.env.PSONN_CHROMIUM || "/usr/bin/chromium",
-  args: ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-         "--disable-background-networking", "--disable-component-update", "--disable-sync"],
-});
 const seen = { views: {} };
-try {
-  const page = await browser.newPage({ viewport: { width: 1400, height: 1600 } });
-  const errors = [];
-  page.on("pageerror", (e) => errors.push(String(e)));
+await check(seen, async (page) => {
   let t = Date.now();
   await page.goto(url);
   seen.gotoMs = Date.now() - t;
@@ -54,11 +46,4 @@ try {
     return { points: p.length, sloped };
   }));
   await page.screenshot({ path: screenshot });
-  seen.errors = errors;
-  console.log(JSON.stringify(seen));
-} catch (e) {
-  console.log(JSON.stringify(Object.assign(seen, { failure: String(e) })));
-  process.exitCode = 1;
-} finally {
-  await browser.close();
-}
+});

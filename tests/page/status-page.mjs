@@ -5,19 +5,11 @@
 // per SCARA joint), cancelling, and comparing two runs.
 // Usage: node status-page.mjs URL JOBS_JSON   (JOBS_JSON: {"train":…, "bp":…, "sweep":…,
 // "scara":…, "running":…})
-import { chromium } from "playwright-core";
+import { check } from "./check.mjs";
 
 const [url, ids] = [process.argv[2], JSON.parse(process.argv[3])];
-const browser = await chromium.launch({
-  executablePath: process.env.PSONN_CHROMIUM || "/usr/bin/chromium",
-  args: ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-         "--disable-background-networking", "--disable-component-update", "--disable-sync"],
-});
 const seen = {};
-try {
-  const page = await browser.newPage({ viewport: { width: 1400, height: 1600 } });
-  const errors = [];
-  page.on("pageerror", (e) => errors.push(String(e)));
+await check(seen, async (page) => {
   await page.goto(url);
   const loaded = Date.now();
   const running = ids.running;
@@ -72,11 +64,4 @@ try {
   await page.click("#cancel");
   await page.waitForSelector('#job-state[data-state="cancelled"]', { timeout: 15000 });
   seen.cancelled = true;
-  seen.errors = errors;
-  console.log(JSON.stringify(seen));
-} catch (e) {
-  console.log(JSON.stringify(Object.assign(seen, { failure: String(e) })));
-  process.exitCode = 1;
-} finally {
-  await browser.close();
-}
+});

@@ -159,8 +159,8 @@ pub(super) async fn jobs_events(
     let ids = job_ids(text)?;
     let shared = api.shared.clone();
     let named = ids.clone();
-    let jobs = blocking(move || named.iter().map(|id| find(&shared, *id)).collect()).await?;
-    let jobs: Vec<_> = jobs;
+    let jobs: Vec<_> =
+        blocking(move || named.iter().map(|id| find(&shared, *id)).collect()).await?;
     let firsts: Vec<Result<Event, Infallible>> = jobs
         .iter()
         .map(|job| {
