@@ -73,16 +73,25 @@ fn store<const D: usize>(row: &[f32; D], dst: &mut [f32], base: usize, n: usize)
     }
 }
 
-/// Where a particle's update runs: its coefficients, key and counters, and its rows.
-struct ParticleRows<'a> {
-    k: &'a UpdateCoefficients,
-    key: [u32; 2],
-    iteration: u32,
-    particle: u32,
-    x: &'a mut [f32],
-    v: &'a mut [f32],
-    pbest: &'a [f32],
-    social: &'a [f32],
+/// One particle's move: its coefficients, key and counters, and its rows (`x`, `v`: dims values,
+/// moved in place, towards its personal best and its social best, global or neighbourhood).
+pub struct ParticleRows<'a> {
+    /// The update's coefficients.
+    pub k: &'a UpdateCoefficients,
+    /// The run's Philox key.
+    pub key: [u32; 2],
+    /// The iteration (1-based).
+    pub iteration: u32,
+    /// The particle's index.
+    pub particle: u32,
+    /// Its position.
+    pub x: &'a mut [f32],
+    /// Its velocity.
+    pub v: &'a mut [f32],
+    /// Its personal best position.
+    pub pbest: &'a [f32],
+    /// Its social best position.
+    pub social: &'a [f32],
 }
 
 /// The Philox words of pairs `first .. first + P` of particle `p` (under an AVX-512 spelling by
@@ -146,29 +155,8 @@ fn update_block<const P: usize, const D: usize, S: Spelling>(
 /// The update of one particle. r1, r2 of dimension d come from the Philox draw of pair d/2
 /// (see [`philox::Stream`]), whatever the block sizes.
 #[inline(always)]
-#[expect(clippy::too_many_arguments, reason = "mirrors the shader's bindings")]
-fn update_particle_impl<S: Spelling>(
-    spelling: S,
-    k: &UpdateCoefficients,
-    key: [u32; 2],
-    iteration: u32,
-    particle: u32,
-    x: &mut [f32],
-    v: &mut [f32],
-    pbest: &[f32],
-    social: &[f32],
-) {
-    let total = x.len().div_ceil(2);
-    let mut rows = ParticleRows {
-        k,
-        key,
-        iteration,
-        particle,
-        x,
-        v,
-        pbest,
-        social,
-    };
+fn update_particle_impl<S: Spelling>(spelling: S, mut rows: ParticleRows<'_>) {
+    let total = rows.x.len().div_ceil(2);
     let mut first = 0;
     while first < total {
         if total - first > PAIRS / 2 {
@@ -270,80 +258,31 @@ pub fn initial_position(key: [u32; 2], particle: u32, lo: f32, hi: f32, x: &mut 
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx2,fma")]
-#[expect(clippy::too_many_arguments, reason = "forwards update_particle_impl")]
-fn update_particle_avx512(
-    proof: Avx512,
-    k: &UpdateCoefficients,
-    key: [u32; 2],
-    iteration: u32,
-    particle: u32,
-    x: &mut [f32],
-    v: &mut [f32],
-    pbest: &[f32],
-    social: &[f32],
-) {
-    update_particle_impl(proof, k, key, iteration, particle, x, v, pbest, social)
+fn update_particle_avx512(proof: Avx512, rows: ParticleRows<'_>) {
+    update_particle_impl(proof, rows)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-#[expect(clippy::too_many_arguments, reason = "forwards update_particle_impl")]
-fn update_particle_avx2(
-    k: &UpdateCoefficients,
-    key: [u32; 2],
-    iteration: u32,
-    particle: u32,
-    x: &mut [f32],
-    v: &mut [f32],
-    pbest: &[f32],
-    social: &[f32],
-) {
-    update_particle_impl(Portable, k, key, iteration, particle, x, v, pbest, social)
+fn update_particle_avx2(rows: ParticleRows<'_>) {
+    update_particle_impl(Portable, rows)
 }
 
-/// Moves one particle (`x`, `v`: dims values) towards its personal best and its social best
-/// (global or neighbourhood) at `iteration` (1-based), on the process's vector unit
-/// ([`vector_unit::active`]).
-#[expect(clippy::too_many_arguments, reason = "mirrors the shader's bindings")]
-pub fn update_particle(
-    k: &UpdateCoefficients,
-    key: [u32; 2],
-    iteration: u32,
-    particle: u32,
-    x: &mut [f32],
-    v: &mut [f32],
-    pbest: &[f32],
-    social: &[f32],
-) {
-    let unit = vector_unit::active();
-    update_particle_on(unit, k, key, iteration, particle, x, v, pbest, social)
+/// Moves one particle on the process's vector unit ([`vector_unit::active`]).
+pub fn update_particle(rows: ParticleRows<'_>) {
+    update_particle_on(vector_unit::active(), rows)
 }
 
 /// [`update_particle`] on `unit`; every unit computes the same numbers.
-#[expect(clippy::too_many_arguments, reason = "mirrors the shader's bindings")]
-pub fn update_particle_on(
-    unit: Unit,
-    k: &UpdateCoefficients,
-    key: [u32; 2],
-    iteration: u32,
-    particle: u32,
-    x: &mut [f32],
-    v: &mut [f32],
-    pbest: &[f32],
-    social: &[f32],
-) {
+pub fn update_particle_on(unit: Unit, rows: ParticleRows<'_>) {
     match unit {
         // SAFETY: a unit's proof exists only where the processor has its features.
         #[cfg(target_arch = "x86_64")]
-        Unit::Avx512(proof) => unsafe {
-            update_particle_avx512(proof, k, key, iteration, particle, x, v, pbest, social)
-        },
+        Unit::Avx512(proof) => unsafe { update_particle_avx512(proof, rows) },
         // SAFETY: as above.
         #[cfg(target_arch = "x86_64")]
-        Unit::Avx2(_) => unsafe {
-            update_particle_avx2(k, key, iteration, particle, x, v, pbest, social)
-        },
-        _ => update_particle_impl(Portable, k, key, iteration, particle, x, v, pbest, social),
+        Unit::Avx2(_) => unsafe { update_particle_avx2(rows) },
+        _ => update_particle_impl(Portable, rows),
     }
 }
 
@@ -393,21 +332,29 @@ mod tests {
             let (pbest, social) = (row(1.0), row(2.0));
             let (mut x, mut v) = (row(3.0), row(4.0));
             let (xp, vp) = (x.clone(), v.clone());
-            update_particle_impl(
-                Portable,
-                &k,
-                [9, 1],
-                17,
-                44,
-                &mut x,
-                &mut v,
-                &pbest,
-                &social,
-            );
+            fn rows<'a>(
+                k: &'a UpdateCoefficients,
+                x: &'a mut [f32],
+                v: &'a mut [f32],
+                pbest: &'a [f32],
+                social: &'a [f32],
+            ) -> ParticleRows<'a> {
+                ParticleRows {
+                    k,
+                    key: [9, 1],
+                    iteration: 17,
+                    particle: 44,
+                    x,
+                    v,
+                    pbest,
+                    social,
+                }
+            }
+            update_particle_impl(Portable, rows(&k, &mut x, &mut v, &pbest, &social));
             let bits = |r: &[f32]| r.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
             for unit in vector_unit::available() {
                 let (mut xu, mut vu) = (xp.clone(), vp.clone());
-                update_particle_on(unit, &k, [9, 1], 17, 44, &mut xu, &mut vu, &pbest, &social);
+                update_particle_on(unit, rows(&k, &mut xu, &mut vu, &pbest, &social));
                 assert_eq!(
                     (bits(&xu), bits(&vu)),
                     (bits(&x), bits(&v)),

@@ -11,7 +11,7 @@ use crate::mlp_eval::{fitness_chunk, SampleBlocks};
 use crate::permutation::{Permutation, Purpose};
 use crate::philox::{self, Stream};
 use crate::pso_update::{
-    initial_position, mean_position, update_particle, Competition, UpdateCoefficients,
+    initial_position, mean_position, update_particle, Competition, ParticleRows, UpdateCoefficients,
 };
 use crate::MlpLayout;
 
@@ -585,7 +585,16 @@ impl<O: Objective> Worker<'_, O> {
                         .zip(x.chunks_exact_mut(dims).zip(v.chunks_exact_mut(dims)))
                     {
                         let g = self.social_best(&guards, i, social);
-                        update_particle(&k, key, iteration, i as u32, xi, vi, row(i), row(g));
+                        update_particle(ParticleRows {
+                            k: &k,
+                            key,
+                            iteration,
+                            particle: i as u32,
+                            x: xi,
+                            v: vi,
+                            pbest: row(i),
+                            social: row(g),
+                        });
                     }
                     scores.resize(claimed.len(), 0.0);
                     self.objective.evaluate(x, &mut scores);
