@@ -128,7 +128,7 @@ fn simulation(c: &mut Criterion) {
     group.throughput(Throughput::Elements((particles * objective.steps()) as u64));
     group.bench_function(BenchmarkId::new("cpu", "10000x1000"), |b| {
         b.iter(|| {
-            let simulation = Objective::Simulation(objective.problem());
+            let simulation = Objective::simulation(objective.problem());
             backend.evaluate(&simulation, &positions).expect("evaluate")
         })
     });

@@ -552,49 +552,221 @@ fn bits(h: &[f32]) -> Vec<u32> {
     h.iter().map(|f| f.to_bits()).collect()
 }
 
+/// A swarm of `particles` for `iterations` under every topology and velocity rule, positions
+/// clamped to [-3, 3].
+fn every_rule(particles: usize, iterations: u32) -> Vec<PsoConfig> {
+    let chi = psonn::optim::pso::constriction_factor(2.05, 2.05);
+    let base = PsoConfig {
+        particles,
+        iterations,
+        bounds: Some((-3.0, 3.0)),
+        ..Default::default()
+    };
+    let topologies = [
+        TopologyConfig::Global,
+        TopologyConfig::Ring { radius: 2 },
+        TopologyConfig::VonNeumann,
+        TopologyConfig::Random,
+        // Regrouped every 5 iterations, global-best from iteration 45 on.
+        TopologyConfig::Dms {
+            group: 3,
+            regroup: 5,
+        },
+    ];
+    let mut all: Vec<PsoConfig> = topologies
+        .into_iter()
+        .map(|topology| PsoConfig {
+            topology,
+            ..base.clone()
+        })
+        .collect();
+    all.push(PsoConfig {
+        inertia: InertiaConfig::Constriction { chi },
+        c1: 2.05,
+        c2: 2.05,
+        ..base.clone()
+    });
+    all.push(PsoConfig {
+        inertia: InertiaConfig::Competitive { phi: 0.1 },
+        ..base
+    });
+    all
+}
+
+/// The first particle whose `rows` (`dims` values each) differ, and the first dimension.
+fn first_difference(a: &[f32], b: &[f32], dims: usize) -> Option<(usize, usize)> {
+    let i = a
+        .iter()
+        .zip(b)
+        .position(|(x, y)| x.to_bits() != y.to_bits())?;
+    Some((i / dims, i % dims))
+}
+
+#[test]
+fn one_iteration_agrees_kernel_by_kernel_under_every_rule() {
+    let Some(g) = bit_identical_gpu() else { return };
+    let cpu = CpuBackend::new(2).unwrap();
+    let net = layout(&[2, 20, 2], 1.0, OutputActivation::Linear);
+    let dims = net.params();
+    let (data, _) = random_case(&mut StdRng::seed_from_u64(21), &[2, 20, 2], 60, 0, 1.0);
+    for cfg in every_rule(45, 50) {
+        cfg.validate(dims).unwrap();
+        let rule = format!("{:?} / {:?}", cfg.topology, cfg.inertia);
+        // Both start from the same mid-run state, so one step tests one step.
+        let (_, mid) = run(&cpu, &net, &data, &cfg, None, &[10]);
+        let (_, c) = run(&cpu, &net, &data, &cfg, Some(mid.clone()), &[1]);
+        let (_, d) = run(&*g, &net, &data, &cfg, Some(mid), &[1]);
+        // pso_update.wgsl against fallback/src/pso_update.rs (eqs. 1–2).
+        let update = first_difference(&c.velocities, &d.velocities, dims).or(first_difference(
+            &c.positions,
+            &d.positions,
+            dims,
+        ));
+        assert_eq!(
+            update, None,
+            "{rule}: the update kernel moved (particle, dim) apart"
+        );
+        // pbest_update of pso_bests.wgsl against the CPU swarm's phase (B).
+        assert_eq!(
+            bits(&c.pbest_fitness),
+            bits(&d.pbest_fitness),
+            "{rule}: the personal-best fitness differs"
+        );
+        let bests = first_difference(&c.pbest_positions, &d.pbest_positions, dims);
+        assert_eq!(
+            bests, None,
+            "{rule}: the personal-best kernel kept other rows"
+        );
+        // gbest_reduce against phase (C).
+        assert_eq!(
+            (c.gbest_index, c.gbest_fitness.to_bits(), c.links),
+            (d.gbest_index, d.gbest_fitness.to_bits(), d.links),
+            "{rule}: the global-best reduction differs"
+        );
+        assert_eq!((c.iteration, d.iteration), (11, 11), "{rule}");
+    }
+}
+
+/// Runs `cfg` on `backend` for 5 iterations, replaces particle 3 (by a point next to the global
+/// best) and particle 40 (by its personal best moved away), and runs 10 more: the state after
+/// the replacement and at the end.
+fn replaced_run(
+    backend: &dyn Backend,
+    cpu: &CpuBackend,
+    (net, data): (&MlpLayout, &Samples),
+    cfg: &PsoConfig,
+) -> (SwarmState, SwarmState) {
+    let objective = Objective::network(net, data);
+    let mut swarm = backend
+        .start_swarm(SwarmJob {
+            objective: objective.clone(),
+            params: cfg.swarm_params(77),
+            resume: None,
+        })
+        .unwrap();
+    swarm.run(5).unwrap();
+    let before = swarm.state().unwrap();
+    let dims = net.params();
+    let best = before.gbest_position(dims).to_vec();
+    // A small step from the global best, and particle 40's personal best moved further.
+    let near: Vec<f32> = best.iter().map(|w| w * 0.999).collect();
+    let far: Vec<f32> = before.pbest_positions[40 * dims..41 * dims]
+        .iter()
+        .map(|w| w + 0.5)
+        .collect();
+    let fitness = cpu
+        .evaluate(&objective, &[near.clone(), far.clone()].concat())
+        .unwrap();
+    let replacements = [
+        psonn::backend::Replacement {
+            index: 3,
+            position: near,
+            fitness: fitness[0],
+        },
+        psonn::backend::Replacement {
+            index: 40,
+            position: far,
+            fitness: fitness[1],
+        },
+    ];
+    swarm.replace(&replacements).unwrap();
+    let replaced = swarm.state().unwrap();
+    swarm.run(10).unwrap();
+    (replaced, swarm.state().unwrap())
+}
+
+#[test]
+fn a_replaced_particle_moves_on_as_on_the_cpu_under_every_rule() {
+    let Some(g) = bit_identical_gpu() else { return };
+    let cpu = CpuBackend::new(2).unwrap();
+    let net = layout(&[2, 20, 2], 1.0, OutputActivation::Linear);
+    let (data, _) = random_case(&mut StdRng::seed_from_u64(22), &[2, 20, 2], 60, 0, 1.0);
+    for cfg in every_rule(45, 50) {
+        let rule = format!("{:?} / {:?}", cfg.topology, cfg.inertia);
+        let (cpu_replaced, cpu_end) = replaced_run(&cpu, &cpu, (&net, &data), &cfg);
+        let (gpu_replaced, gpu_end) = replaced_run(&*g, &cpu, (&net, &data), &cfg);
+        assert_eq!(cpu_replaced, gpu_replaced, "{rule}: after the replacement");
+        assert_eq!(cpu_end, gpu_end, "{rule}: 10 iterations later");
+        let dims = net.params();
+        assert_eq!(
+            &cpu_replaced.positions[3 * dims..4 * dims],
+            &cpu_replaced.pbest_positions[3 * dims..4 * dims],
+            "{rule}: the new position is the personal best"
+        );
+    }
+    // Across chunks: particle 40 lies in the sixth of eight, and the global best is gathered.
+    drop(g);
+    let cfg = PsoConfig {
+        particles: 45,
+        iterations: 50,
+        ..Default::default()
+    };
+    let chunked = replaced_run(&tiny_bindings(7), &cpu, (&net, &data), &cfg);
+    assert_eq!(chunked, replaced_run(&cpu, &cpu, (&net, &data), &cfg));
+}
+
+#[test]
+fn a_replacement_a_swarm_does_not_have_is_refused() {
+    let net = layout(&[2, 3, 1], 1.0, OutputActivation::Linear);
+    let (data, _) = random_case(&mut StdRng::seed_from_u64(23), &[2, 3, 1], 10, 0, 1.0);
+    let mut backends: Vec<Box<dyn Backend>> = vec![Box::new(CpuBackend::new(1).unwrap())];
+    if let Some(g) = gpu() {
+        drop(g);
+        backends.push(Box::new(GpuBackend::new(None, false).unwrap()));
+    }
+    for backend in &backends {
+        let mut swarm = backend
+            .start_swarm(SwarmJob {
+                objective: Objective::network(&net, &data),
+                params: PsoConfig::default().swarm_params(1),
+                resume: None,
+            })
+            .unwrap();
+        let before = swarm.state().unwrap();
+        for (index, len) in [(45, net.params()), (0, net.params() - 1)] {
+            let r = psonn::backend::Replacement {
+                index,
+                position: vec![0.0; len],
+                fitness: 0.0,
+            };
+            let err = swarm.replace(&[r]).unwrap_err().to_string();
+            assert!(
+                err.contains(&format!("particle {index} with {len} values")),
+                "{err}"
+            );
+        }
+        assert_eq!(swarm.state().unwrap(), before, "{}", backend.info().name);
+    }
+}
+
 #[test]
 fn pso_runs_are_bit_identical_on_lavapipe() {
     let Some(g) = bit_identical_gpu() else { return };
     let cpu = CpuBackend::new(2).unwrap();
     let net = layout(&[2, 20, 2], 1.0, OutputActivation::Linear);
     let (data, _) = random_case(&mut StdRng::seed_from_u64(11), &[2, 20, 2], 60, 0, 1.0);
-    let chi = psonn::optim::pso::constriction_factor(2.05, 2.05);
-    for (topology, inertia) in [
-        (TopologyConfig::Global, None),
-        (TopologyConfig::Ring { radius: 2 }, None),
-        (TopologyConfig::VonNeumann, None),
-        (TopologyConfig::Random, None),
-        // Regrouped every 5 iterations, global-best from iteration 45 on.
-        (
-            TopologyConfig::Dms {
-                group: 3,
-                regroup: 5,
-            },
-            None,
-        ),
-        (
-            TopologyConfig::Global,
-            Some(InertiaConfig::Constriction { chi }),
-        ),
-        (
-            TopologyConfig::Global,
-            Some(InertiaConfig::Competitive { phi: 0.1 }),
-        ),
-    ] {
-        let mut cfg = PsoConfig {
-            particles: 45,
-            iterations: 50,
-            topology,
-            bounds: Some((-3.0, 3.0)),
-            ..Default::default()
-        };
-        match inertia {
-            Some(InertiaConfig::Constriction { chi }) => {
-                (cfg.inertia, cfg.c1, cfg.c2) = (InertiaConfig::Constriction { chi }, 2.05, 2.05)
-            }
-            Some(other) => cfg.inertia = other,
-            None => {}
-        }
+    for cfg in every_rule(45, 50) {
+        let topology = cfg.topology;
         cfg.validate(net.params()).unwrap();
         let (hc, sc) = run(&cpu, &net, &data, &cfg, None, &[50]);
         let (hg, sg) = run(&*g, &net, &data, &cfg, None, &[17, 33]);
@@ -702,10 +874,10 @@ fn check_pid(g: &GpuBackend, problem: &psonn_fallback::scara_pid::PidProblem) {
     positions.extend_from_slice(&[0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 0.3, 0.0, 1.0]);
     let cpu = CpuBackend::new(2).unwrap();
     let c = cpu
-        .evaluate(&Objective::ScaraPid(problem), &positions)
+        .evaluate(&Objective::scara_pid(problem), &positions)
         .unwrap();
     let d = g
-        .evaluate(&Objective::ScaraPid(problem), &positions)
+        .evaluate(&Objective::scara_pid(problem), &positions)
         .unwrap();
     assert_eq!(c[37], psonn_fallback::scara_pid::W_DEGENERATE);
     for (i, (&a, &b)) in c.iter().zip(&d).enumerate() {
@@ -741,7 +913,7 @@ fn a_resident_pid_swarm_moves_on_the_gpu_as_on_the_cpu() {
     for backend in [&cpu as &dyn Backend, &*g, &chunked] {
         let mut swarm = backend
             .start_swarm(SwarmJob {
-                objective: Objective::ScaraPid(&problem),
+                objective: Objective::scara_pid(&problem),
                 params: params.clone(),
                 resume: None,
             })
@@ -819,7 +991,7 @@ fn jobs_past_a_cpu_drivers_loop_cap_are_refused_not_miscomputed() {
     // A 6 s SCARA step is ~72,000 loop iterations per invocation: llvmpipe would cut it short.
     let long = scara_step(0, 6.0);
     let e = g
-        .evaluate(&Objective::ScaraPid(&long), &[0.3, 0.0, 0.6])
+        .evaluate(&Objective::scara_pid(&long), &[0.3, 0.0, 0.6])
         .unwrap_err()
         .to_string();
     assert!(
@@ -838,9 +1010,9 @@ fn jobs_past_a_cpu_drivers_loop_cap_are_refused_not_miscomputed() {
     let short = scara_step(0, 3.0);
     let cpu = CpuBackend::new(1).unwrap();
     assert_eq!(
-        g.evaluate(&Objective::ScaraPid(&short), &[0.3, 0.0, 0.6])
+        g.evaluate(&Objective::scara_pid(&short), &[0.3, 0.0, 0.6])
             .unwrap(),
-        cpu.evaluate(&Objective::ScaraPid(&short), &[0.3, 0.0, 0.6])
+        cpu.evaluate(&Objective::scara_pid(&short), &[0.3, 0.0, 0.6])
             .unwrap()
     );
 }
@@ -981,7 +1153,7 @@ fn the_simulation_error_agrees_for_random_networks_lags_and_windows() {
         for scale in [0.5, 5.0, 1e20] {
             let (problem, positions) =
                 narx_case(&mut rng, (layers, output), lags, (90, horizon), (37, scale));
-            let objective = Objective::Simulation(&problem);
+            let objective = Objective::simulation(&problem);
             let c = cpu.evaluate(&objective, &positions).unwrap();
             let d = g.evaluate(&objective, &positions).unwrap();
             assert!(
@@ -1013,7 +1185,7 @@ fn a_simulation_fit_runs_bit_identically_alone_and_in_a_batch_on_lavapipe() {
     let alone = |backend: &dyn Backend| {
         let mut swarm = backend
             .start_swarm(SwarmJob {
-                objective: Objective::Simulation(&problem),
+                objective: Objective::simulation(&problem),
                 params: cfg.swarm_params(5),
                 resume: None,
             })
@@ -1038,7 +1210,7 @@ fn a_simulation_fit_runs_bit_identically_alone_and_in_a_batch_on_lavapipe() {
         .collect();
     let batch = |backend: &dyn Backend| {
         let mut batch = backend
-            .start_batch(Objective::Simulation(&problem), &params)
+            .start_batch(Objective::simulation(&problem), &params)
             .unwrap();
         let stop = psonn::optim::stop::StopSignal::new();
         Driver::new(Schedule::every(u32::MAX, 256), &stop)
@@ -1065,7 +1237,7 @@ fn a_simulation_past_a_cpu_drivers_loop_cap_is_refused_not_miscomputed() {
         (3, 1.0),
     );
     let e = g
-        .evaluate(&Objective::Simulation(&problem), &positions)
+        .evaluate(&Objective::simulation(&problem), &positions)
         .unwrap_err()
         .to_string();
     assert!(

@@ -2,9 +2,9 @@
 //! needed, so this runs everywhere.
 
 use psonn::backend::gpu::{
-    mlp_eval_wgsl, wide_regions, MLP_EVAL_WGSL, NARX_SIM_WGSL, PSO_BESTS_WGSL, PSO_UPDATE_WGSL,
-    SCARA_PID_WGSL,
+    mlp_eval_wgsl, wide_regions, MLP_EVAL_WGSL, PSO_BESTS_WGSL, PSO_UPDATE_WGSL,
 };
+use psonn::backend::{NARX_SIM_WGSL, SCARA_PID_WGSL};
 
 fn validate(name: &str, source: &str) {
     let module = naga::front::wgsl::parse_str(source)

@@ -488,3 +488,48 @@ fn a_run_paused_at_stop_after_ends_as_a_stop_not_as_bad_input() {
     assert!(!ended.is_bad_input());
     assert!(dir.path().join(psonn::optim::checkpoint::FILE).exists());
 }
+
+#[test]
+fn a_replaced_particle_becomes_the_global_best_when_it_is_better() {
+    let cfg = PsoConfig {
+        init_range: (-5.0, 5.0),
+        ..pso(20, 100)
+    };
+    let mut swarm = CpuSwarm::new(Sphere(4), cfg.swarm_params(9), 2);
+    swarm.run(3);
+    let velocities = swarm.state().velocities.clone();
+    swarm.replace(&[psonn_fallback::Replacement {
+        index: 7,
+        position: vec![0.0; 4],
+        fitness: 0.0,
+    }]);
+    let s = swarm.state();
+    assert_eq!((s.gbest_index, s.gbest_fitness), (7, 0.0));
+    assert_eq!(&s.positions[28..32], &[0.0; 4]);
+    assert_eq!(&s.pbest_positions[28..32], &[0.0; 4]);
+    assert_eq!(s.velocities, velocities, "velocities are kept");
+    assert_eq!(s.iteration, 3, "a replacement is not an iteration");
+}
+
+#[test]
+fn replacing_the_global_best_by_a_worse_point_hands_the_lead_on() {
+    let mut swarm = CpuSwarm::new(Sphere(4), pso(20, 100).swarm_params(9), 1);
+    swarm.run(3);
+    let s = swarm.state().clone();
+    let leader = s.gbest_index as usize;
+    swarm.replace(&[psonn_fallback::Replacement {
+        index: leader,
+        position: vec![9.0; 4],
+        fitness: 324.0,
+    }]);
+    let mut rest = s.pbest_fitness.clone();
+    rest[leader] = 324.0;
+    let (next, f) =
+        rest.iter().enumerate().fold(
+            (0, f32::INFINITY),
+            |b, (i, &f)| if f < b.1 { (i, f) } else { b },
+        );
+    let after = swarm.state();
+    assert_eq!((after.gbest_index as usize, after.gbest_fitness), (next, f));
+    assert_ne!(next, leader);
+}

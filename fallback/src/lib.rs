@@ -38,5 +38,6 @@ pub use inertia::Inertia;
 pub use layout::{MlpLayout, Numerics, OutputActivation};
 pub use mlp_eval::SampleBlocks;
 pub use swarm::{
-    CpuSwarm, MlpObjective, Objective, PidObjective, SwarmParams, SwarmState, Topology, UpdateRule,
+    CpuSwarm, MlpObjective, Objective, PidObjective, Replacement, SwarmParams, SwarmState,
+    Topology, UpdateRule,
 };

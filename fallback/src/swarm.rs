@@ -211,7 +211,41 @@ pub struct SwarmState {
     pub links: u32,
 }
 
+/// A particle put somewhere new between iterations (a hybrid's polish): `position` becomes its
+/// position and its personal best, `fitness` the objective's value there.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Replacement {
+    /// The particle, in the swarm.
+    pub index: usize,
+    /// Its new position, `dims` values.
+    pub position: Vec<f32>,
+    /// The objective at `position`, as the caller evaluated it.
+    pub fitness: f32,
+}
+
+/// The global best over personal bests, as every iteration ends: the lowest fitness, ties to the
+/// lowest index, NaN never winning over a number.
+pub fn global_best(pbest_fitness: &[f32]) -> (usize, f32) {
+    argmin(pbest_fitness.iter().copied().enumerate())
+}
+
 impl SwarmState {
+    /// Applies `replacements` (checked by the caller: indices in the swarm, `dims` values each):
+    /// each particle's position and personal best become the new position, its velocity stays
+    /// (the swarm's momentum is kept; the next move starts from the new place), and the global
+    /// best is chosen again over every personal best. The link epoch stays: a replacement is
+    /// not an iteration.
+    pub fn replace(&mut self, dims: usize, replacements: &[Replacement]) {
+        for r in replacements {
+            let row = r.index * dims..(r.index + 1) * dims;
+            self.positions[row.clone()].copy_from_slice(&r.position);
+            self.pbest_positions[row].copy_from_slice(&r.position);
+            self.pbest_fitness[r.index] = r.fitness;
+        }
+        let (g, gf) = global_best(&self.pbest_fitness);
+        (self.gbest_index, self.gbest_fitness) = (g as u32, gf);
+    }
+
     /// The global best position.
     pub fn gbest_position(&self, dims: usize) -> &[f32] {
         let g = self.gbest_index as usize;
@@ -366,6 +400,11 @@ impl<O: Objective> CpuSwarm<O> {
     /// The current state.
     pub fn state(&self) -> &SwarmState {
         &self.state
+    }
+
+    /// Puts particles somewhere new between calls ([`SwarmState::replace`]).
+    pub fn replace(&mut self, replacements: &[Replacement]) {
+        self.state.replace(self.objective.dims(), replacements);
     }
 
     /// True when the iteration limit or the target fitness is reached.

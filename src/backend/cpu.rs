@@ -1,12 +1,10 @@
 //! The CPU backend: psonn-fallback's resident swarm behind the [`Backend`] trait.
 
-use psonn_fallback::mlp_eval::fitness_chunk;
-use psonn_fallback::narx_sim::LANES;
-use psonn_fallback::{vector_unit, CpuSwarm, MlpObjective, PidObjective, SampleBlocks};
+use psonn_fallback::{vector_unit, CpuSwarm, SampleBlocks};
 
 use super::{
-    Agreement, Backend, BackendInfo, HostObjective, Objective, ResidentSwarm, SwarmJob,
-    SwarmParams, SwarmState,
+    check_replacements, Agreement, Backend, BackendInfo, HostObjective, Objective, Replacement,
+    ResidentSwarm, SwarmJob, SwarmParams, SwarmState, TwinOf,
 };
 use crate::data::Samples;
 use crate::error::BackendError;
@@ -80,6 +78,14 @@ impl<O: HostObjective> ResidentSwarm for CpuResident<O> {
     fn state(&mut self) -> Result<SwarmState, BackendError> {
         Ok(self.swarm.state().clone())
     }
+
+    fn replace(&mut self, replacements: &[Replacement]) -> Result<(), BackendError> {
+        let s = self.swarm.state();
+        let dims = self.swarm.objective().dims();
+        check_replacements(s.pbest_fitness.len(), dims, replacements)?;
+        self.swarm.replace(replacements);
+        Ok(())
+    }
 }
 
 impl CpuBackend {
@@ -103,20 +109,7 @@ impl CpuBackend {
             Box::new(CpuResident { swarm })
         }
         Ok(match job.objective {
-            Objective::Network { layout, train } => {
-                let objective = MlpObjective {
-                    layout: layout.clone(),
-                    data: blocks(layout, train),
-                };
-                boxed(objective, job.params, job.resume, threads)
-            }
-            Objective::ScaraPid(problem) => boxed(
-                PidObjective { problem: *problem },
-                job.params,
-                job.resume,
-                threads,
-            ),
-            Objective::Simulation(problem) => boxed(problem, job.params, job.resume, threads),
+            Objective::Kernel(kernel) => boxed(TwinOf(kernel), job.params, job.resume, threads),
             Objective::Host { objective, .. } => boxed(objective, job.params, job.resume, threads),
         })
     }
@@ -143,47 +136,25 @@ impl Backend for CpuBackend {
         positions: &[f32],
     ) -> Result<Vec<f32>, BackendError> {
         use rayon::prelude::*;
-        let dims = objective.dims();
-        if dims == 0 || !positions.len().is_multiple_of(dims) {
-            return Err(BackendError::Internal(format!(
-                "{} position values are not a whole number of {dims}-parameter particles",
-                positions.len()
-            )));
-        }
+        super::check_positions(objective, positions)?;
+        let host = objective.on_host();
+        let (dims, grain) = (host.dims(), host.grain().max(1));
         let mut fitness = vec![0.0; positions.len() / dims];
-        match *objective {
-            Objective::Network { layout, train } => {
-                let blocks = blocks(layout, train);
-                self.pool.install(|| {
-                    let chunk = fitness.len().div_ceil(4 * self.threads).max(1);
-                    positions
-                        .par_chunks(chunk * dims)
-                        .zip(fitness.par_chunks_mut(chunk))
-                        .for_each(|(x, f)| fitness_chunk(layout, x, &blocks, f));
-                });
-            }
-            // Chunks of 16 particles: the twin's lane width.
-            Objective::ScaraPid(problem) => self.pool.install(|| {
-                positions
-                    .par_chunks(3 * 16)
-                    .zip(fitness.par_chunks_mut(16))
-                    .for_each(|(x, out)| psonn_fallback::scara_pid::w_chunk(problem, x, out));
-            }),
-            // Chunks of its lane width: the twin simulates that many particles side by side.
-            Objective::Simulation(problem) => self.pool.install(|| {
-                positions
-                    .par_chunks(dims * LANES)
-                    .zip(fitness.par_chunks_mut(LANES))
-                    .for_each(|(x, out)| problem.evaluate(x, out));
-            }),
-            // Chunks of 16 particles: a host objective may evaluate several side by side.
-            Objective::Host { objective, .. } => self.pool.install(|| {
-                positions
-                    .par_chunks(dims * 16)
-                    .zip(fitness.par_chunks_mut(16))
-                    .for_each(|(x, out)| objective.evaluate(x, out));
-            }),
-        }
+        // About four chunks a thread, each a whole number of the objective's grain (the
+        // particles its twin evaluates side by side); each particle's fitness is its own, so the
+        // chunking never changes a bit.
+        let chunk = fitness
+            .len()
+            .div_ceil(4 * self.threads)
+            .div_ceil(grain)
+            .max(1)
+            * grain;
+        self.pool.install(|| {
+            positions
+                .par_chunks(chunk * dims)
+                .zip(fitness.par_chunks_mut(chunk))
+                .for_each(|(x, f)| host.evaluate(x, f));
+        });
         Ok(fitness)
     }
 

@@ -13,8 +13,11 @@ use serde::Serialize;
 
 use crate::error::{BackendError, ConfigError};
 use crate::net::MlpLayout;
-pub use objective::{HostObjective, NarxSimulation, Objective, PidProblem};
-pub use psonn_fallback::{SwarmParams, SwarmState};
+pub use objective::{
+    HostObjective, KernelObjective, NarxSimulation, Objective, PidProblem, TwinOf, KERNEL_TWINS,
+    NARX_SIM_WGSL, SCARA_PID_WGSL,
+};
+pub use psonn_fallback::{Replacement, SwarmParams, SwarmState};
 
 /// What ran a job, for `summary.json`.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -88,6 +91,11 @@ pub trait ResidentSwarm {
     fn gbest_fitness(&self) -> f32;
     /// The whole state, copied out of the backend.
     fn state(&mut self) -> Result<SwarmState, BackendError>;
+    /// Puts particles somewhere new between calls, as [`SwarmState::replace`] does (position
+    /// and personal best replaced, velocity kept, the global best chosen again), without
+    /// restarting the swarm; what crosses to a device is the replaced rows, the swarm's personal
+    /// best fitness and its control word.
+    fn replace(&mut self, replacements: &[Replacement]) -> Result<(), BackendError>;
     /// A line for the user about where this swarm runs, when it is not where they asked
     /// (an objective without a GPU kernel on a GPU backend).
     fn notice(&self) -> Option<String> {
@@ -167,13 +175,44 @@ pub fn swarms_in_turn<'a, B: Backend + ?Sized>(
         .iter()
         .map(|p| {
             backend.start_swarm(SwarmJob {
-                objective,
+                objective: objective.clone(),
                 params: p.clone(),
                 resume: None,
             })
         })
         .collect::<Result<_, _>>()?;
     Ok(Box::new(SwarmsInTurn::new(swarms)))
+}
+
+/// Refuses `positions` that are not a whole number of `objective`'s particles.
+fn check_positions(objective: &Objective<'_>, positions: &[f32]) -> Result<(), BackendError> {
+    let dims = objective.dims();
+    if dims == 0 || !positions.len().is_multiple_of(dims) {
+        return Err(BackendError::Internal(format!(
+            "{} position values are not a whole number of {dims}-parameter particles",
+            positions.len()
+        )));
+    }
+    Ok(())
+}
+
+/// Refuses replacements of particles a swarm of `particles` × `dims` does not have, or of
+/// positions of another length.
+pub fn check_replacements(
+    particles: usize,
+    dims: usize,
+    replacements: &[Replacement],
+) -> Result<(), BackendError> {
+    for r in replacements {
+        if r.index >= particles || r.position.len() != dims {
+            return Err(BackendError::Internal(format!(
+                "a replacement of particle {} with {} values, in a swarm of {particles} particles of {dims}",
+                r.index,
+                r.position.len()
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// A place to run swarms.

@@ -239,7 +239,7 @@ pub fn run(
                 let mut cpu_rate = None;
                 for backend in backends {
                     let objective = match &simulated {
-                        Some(s) => Objective::Simulation(s.problem()),
+                        Some(s) => Objective::simulation(s.problem()),
                         None => Objective::network(&layout, &data),
                     };
                     let timed = (|| -> Result<(u32, f64), Error> {

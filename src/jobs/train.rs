@@ -790,7 +790,7 @@ impl TrainJob {
         );
         let mut runs = Vec::with_capacity(params.len());
         for group in params.chunks(backend.max_batch().max(1)) {
-            let mut batch = backend.start_batch(objective, group)?;
+            let mut batch = backend.start_batch(objective.clone(), group)?;
             runs.extend(driver.run_batch(&mut *batch, &mut |_| {})?);
         }
         let wall = start.elapsed().as_secs_f64();
@@ -1056,7 +1056,7 @@ impl TrainJob {
         };
         // On the host, with the run's own threads (a service worker's share, `--threads`).
         let swarm = backend.host()?.start_swarm(SwarmJob {
-            objective: Objective::Simulation(simulation.problem()),
+            objective: Objective::simulation(simulation.problem()),
             params: cfg.swarm_params(self.seed),
             resume: None,
         })?;
@@ -1147,7 +1147,7 @@ impl TrainJob {
             None => (None, Vec::new()),
         };
         let objective = match simulation {
-            Some(sim) => Objective::Simulation(sim.problem()),
+            Some(sim) => Objective::simulation(sim.problem()),
             None => Objective::network(layout, train),
         };
         let swarm = backend.start_swarm(SwarmJob {

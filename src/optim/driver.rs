@@ -449,6 +449,12 @@ mod tests {
             fn state(&mut self) -> Result<SwarmState, crate::BackendError> {
                 self.0.state()
             }
+            fn replace(
+                &mut self,
+                replacements: &[crate::backend::Replacement],
+            ) -> Result<(), crate::BackendError> {
+                self.0.replace(replacements)
+            }
             fn notice(&self) -> Option<String> {
                 Some("notice: on the host".into())
             }

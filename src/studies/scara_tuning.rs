@@ -173,7 +173,7 @@ pub fn tune(
         // Resident in the backend: on a GPU the gains, the responses and the swarm stay on the
         // device, with no host round trip per iteration.
         let swarm = backend.start_swarm(SwarmJob {
-            objective: Objective::ScaraPid(&problem),
+            objective: Objective::scara_pid(&problem),
             params: cfg.pso.swarm_params(cfg.seed + joint as u64),
             resume: None,
         })?;

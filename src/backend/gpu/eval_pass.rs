@@ -1,78 +1,37 @@
-//! One evaluation of a range of particles in the chosen kernel shape: its pipelines, bind groups
-//! and grids, built once and encoded as often as needed (every iteration of a resident run).
+//! One evaluation of a range of particles: its pipelines, bind groups and grids, built once and
+//! encoded as often as needed (every iteration of a resident run), and the seam through which an
+//! objective's device half builds it ([`DeviceScorer`]).
 
 use psonn_fallback::reduce::SEGMENT;
 
-use super::buffers::{bind, grid, storage, storage_empty, uniform};
-use super::kernels::MAX_PRIVATE_WIDTH;
+use super::buffers::{bind, grid, storage_empty};
 use super::kernels::{EvalEntry, NARROW_MODULE};
 use super::shape::EvalShape;
-use super::uniforms::{PidParams, SimParams};
-use super::{padded, GpuBackend};
+use super::GpuBackend;
 use crate::error::BackendError;
 use crate::net::MlpLayout;
-use psonn_fallback::narx_sim::NarxSimulation;
-use psonn_fallback::scara_pid::PidProblem;
 
-/// A simulation problem's series, windows and origin on the device (bindings 2–5 of
-/// `narx_sim.wgsl`), uploaded once for every chunk and iteration.
-pub struct SimSeries {
-    u: wgpu::Buffer,
-    y: wgpu::Buffer,
-    windows: wgpu::Buffer,
-    origin: wgpu::Buffer,
+/// An objective on the device: its data uploaded once for a batch (or one evaluation), and the
+/// evaluation pass of each chunk of particles built from it.
+pub trait DeviceScorer {
+    /// The evaluation of the chunk's particles into its fitness buffer.
+    fn pass(&self, gpu: &GpuBackend, chunk: &ChunkBindings<'_>) -> Result<EvalPass, BackendError>;
 }
 
-impl SimSeries {
-    /// Checks that `problem` fits the kernel and the device, then uploads it.
-    pub fn upload(backend: &GpuBackend, problem: &NarxSimulation) -> Result<Self, BackendError> {
-        GpuBackend::check_layout(&problem.layout)?;
-        let widest = problem.layout.max_width();
-        let history = problem.ny * problem.y.len();
-        if widest > MAX_PRIVATE_WIDTH || history > SIM_MAX_HISTORY {
-            return Err(BackendError::Unavailable(format!(
-                "the simulation kernel takes layers of up to {MAX_PRIVATE_WIDTH} and up to {SIM_MAX_HISTORY} fed-back outputs (n_y × outputs), got {:?} and {history}; use --backend cpu",
-                problem.layout.layers
-            )));
-        }
-        backend.loop_budget(
-            "this simulation (every window, every step)",
-            sim_loops(problem),
-        )?;
-        let flat = |series: &[Vec<f32>]| -> Vec<f32> { series.concat() };
-        let (u, y) = (flat(&problem.u), flat(&problem.y));
-        backend.fits("the input series", (u.len() * 4) as u64)?;
-        backend.fits("the output series", (y.len() * 4) as u64)?;
-        backend.fits("the windows", (problem.windows.len() * 8) as u64)?;
-        let ctx = &backend.ctx;
-        Ok(Self {
-            u: storage(ctx, "sim-u", &padded(&u)),
-            y: storage(ctx, "sim-y", &padded(&y)),
-            windows: storage(ctx, "sim-windows", &padded(&problem.windows)),
-            origin: storage(ctx, "sim-origin", &padded(&problem.origin)),
-        })
-    }
-}
-
-/// `MAX_HISTORY` of `narx_sim.wgsl` (its `MAX_WIDTH` is the other per-invocation kernels'
-/// [`MAX_PRIVATE_WIDTH`]).
-pub(super) const SIM_MAX_HISTORY: usize = 64;
-
-/// What one invocation of `narx_sim.wgsl` counts against a CPU driver's loop cap: per step its
-/// regressor loops, each layer's neurons and products and the outputs, a loop entry counted as
-/// an iteration (as [`GpuBackend::loops_per_sample`] is fitted), with a quarter more as margin;
-/// an estimate, not fitted to llvmpipe's limit.
-fn sim_loops(p: &NarxSimulation) -> u64 {
-    let (inputs, outputs) = (p.u.len(), p.y.len());
-    let layers: usize = p
-        .layout
-        .layers
-        .windows(2)
-        .map(|w| w[1] * (w[0] + 2) + 1)
-        .sum();
-    let per_step = inputs * (p.nu + 1) + outputs * (p.ny + 1) + layers + 2 * outputs + 4;
-    let loops = p.steps() as u64 * per_step as u64 + 2 * p.windows.len() as u64 + 4;
-    loops + loops / 4
+/// What a chunk's evaluation reads and writes besides the objective's own data.
+pub struct ChunkBindings<'b> {
+    /// Batch index of the chunk's first particle (the fitness buffer's index of it).
+    pub first: usize,
+    /// Particles of the chunk.
+    pub particles: usize,
+    /// The chunk's positions, particles × dims.
+    pub positions: &'b wgpu::Buffer,
+    /// One fitness per particle of the batch, written from `first` on.
+    pub fitness: &'b wgpu::Buffer,
+    /// One control word per swarm (a kernel may skip the particles of a finished swarm).
+    pub control: &'b wgpu::Buffer,
+    /// The swarm of each particle of the batch.
+    pub swarm_of: &'b wgpu::Buffer,
 }
 
 /// The buffers an evaluation reads and writes (bindings 0–6 of `mlp_eval.wgsl`).
@@ -105,11 +64,12 @@ pub struct EvalPass {
 }
 
 impl EvalPass {
-    /// The evaluation of `particles` particles of `layout` on `samples` samples in `shape`.
+    /// A network's E_T: the evaluation of `particles` particles of `layout` on `samples`
+    /// samples in `shape`.
     ///
     /// One function, one match arm per kernel shape (its scratch buffers and its one or two
     /// dispatches), so the four shapes' dispatches read side by side.
-    pub fn new(
+    pub fn network(
         backend: &GpuBackend,
         shape: EvalShape,
         layout: &MlpLayout,
@@ -206,85 +166,21 @@ impl EvalPass {
         Ok(Self { steps })
     }
 
-    /// Gaing's W(K) of the `particles` particles of a chunk starting at batch index `first` (3
-    /// gains each in `positions`) into `fitness` from `first` on: one invocation per particle
-    /// simulating its step response (`scara_pid.wgsl`), the response in a device scratch buffer.
-    /// No skipping of finished swarms: a finished swarm's W is written but never read, since its
-    /// personal and global bests no longer move.
-    pub fn pid(
-        backend: &GpuBackend,
-        problem: &PidProblem,
-        first: usize,
+    /// One dispatch of `pipeline` (the objective's kernel) with `buffers` bound at their
+    /// bindings, one invocation per particle of the chunk in workgroups of 64.
+    pub fn per_particle(
+        gpu: &GpuBackend,
+        label: &str,
+        pipeline: wgpu::ComputePipeline,
+        buffers: &[(u32, &wgpu::Buffer)],
         particles: usize,
-        positions: &wgpu::Buffer,
-        fitness: &wgpu::Buffer,
-    ) -> Result<Self, BackendError> {
-        let n = problem.periods as u64 + 1;
-        let loops = problem.periods as u64 * (problem.control_every as u64 + 1) + 2 * n;
-        backend.loop_budget("this step response", loops)?;
-        let bytes = particles as u64 * n * 4;
-        backend.fits("the PID step responses", bytes)?;
-        let ctx = &backend.ctx;
-        let params = uniform(
-            ctx,
-            "pid-params",
-            bytemuck::bytes_of(&PidParams::of(problem, particles, first)),
-        );
-        let samples = storage_empty(ctx, "pid-samples", bytes);
-        let pipeline = backend.kernels.scara_pid.clone();
-        let group = bind(
-            ctx,
-            "scara-pid",
-            &pipeline,
-            &[(0, &params), (1, positions), (2, &samples), (3, fitness)],
-        );
-        let max = backend.max_workgroups;
-        Ok(Self {
-            steps: vec![Step {
-                pipeline,
-                group,
-                grid: grid((particles as u32).div_ceil(64), max),
-            }],
-        })
-    }
-
-    /// The simulation error of the `particles` particles of a chunk starting at batch index
-    /// `first` into `fitness` from `first` on: one invocation per particle running its network's
-    /// recurrence over every window (`narx_sim.wgsl`), on the problem's `series` buffers.
-    pub fn simulation(
-        backend: &GpuBackend,
-        problem: &NarxSimulation,
-        series: &SimSeries,
-        (first, particles): (usize, usize),
-        positions: &wgpu::Buffer,
-        fitness: &wgpu::Buffer,
     ) -> Self {
-        let ctx = &backend.ctx;
-        let params = uniform(
-            ctx,
-            "sim-params",
-            bytemuck::bytes_of(&SimParams::of(problem, particles, first)),
-        );
-        let pipeline = backend.kernels.narx_sim.clone();
-        let group = bind(
-            ctx,
-            "narx-sim",
-            &pipeline,
-            &[
-                (0, &params),
-                (1, positions),
-                (2, &series.u),
-                (3, &series.y),
-                (4, &series.windows),
-                (5, &series.origin),
-                (6, fitness),
-            ],
-        );
+        let group = bind(&gpu.ctx, label, &pipeline, buffers);
         Self {
             steps: vec![Step {
                 pipeline,
                 group,
-                grid: grid((particles as u32).div_ceil(64), backend.max_workgroups),
+                grid: grid((particles as u32).div_ceil(64), gpu.max_workgroups),
             }],
         }
     }

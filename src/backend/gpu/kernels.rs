@@ -70,16 +70,6 @@ pub const PSO_UPDATE_WGSL: &str = concat!(
     include_str!("../../../shaders/order.wgsl"),
     include_str!("../../../shaders/pso_update.wgsl")
 );
-/// `shaders/scara_pid.wgsl` with its math prepended.
-pub const SCARA_PID_WGSL: &str = concat!(
-    include_str!("../../../shaders/det_math.wgsl"),
-    include_str!("../../../shaders/scara_pid.wgsl")
-);
-/// `shaders/narx_sim.wgsl` with its math prepended.
-pub const NARX_SIM_WGSL: &str = concat!(
-    include_str!("../../../shaders/det_math.wgsl"),
-    include_str!("../../../shaders/narx_sim.wgsl")
-);
 /// `shaders/pso_bests.wgsl` with its random numbers, permutations and order prepended.
 pub const PSO_BESTS_WGSL: &str = concat!(
     include_str!("../../../shaders/philox.wgsl"),
@@ -126,6 +116,8 @@ struct EvalCache {
 
 /// Every pipeline of a PSO-NN run.
 pub struct Kernels {
+    /// The kernel objectives' pipelines (but the network's), by label, built on first use.
+    objectives: Mutex<HashMap<&'static str, wgpu::ComputePipeline>>,
     /// `mlp_eval.wgsl` compiled per size of the wide kernel's arrays, and its pipelines by entry
     /// point, numerics (FUSED = true for the fast ones) and those sizes, all built on first use.
     eval: Mutex<EvalCache>,
@@ -143,10 +135,6 @@ pub struct Kernels {
     pub swarm_sum: wgpu::ComputePipeline,
     /// Each swarm's global-best row, out of the chunk that holds it.
     pub gbest_gather: wgpu::ComputePipeline,
-    /// SCARA joint step response and W(K): one invocation per particle.
-    pub scara_pid: wgpu::ComputePipeline,
-    /// A NARX network's simulation error: one invocation per particle.
-    pub narx_sim: wgpu::ComputePipeline,
 }
 
 impl Kernels {
@@ -161,8 +149,6 @@ impl Kernels {
         };
         let update = module("pso-update", PSO_UPDATE_WGSL);
         let bests = module("pso-bests", PSO_BESTS_WGSL);
-        let pid = module("scara-pid", SCARA_PID_WGSL);
-        let sim = module("narx-sim", NARX_SIM_WGSL);
         let pipeline = |label: &str, module: &wgpu::ShaderModule, entry: &str| {
             device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
                 label: Some(label),
@@ -174,6 +160,7 @@ impl Kernels {
             })
         };
         let kernels = Self {
+            objectives: Mutex::new(HashMap::new()),
             eval: Mutex::new(EvalCache::default()),
             pso_update: pipeline("pso-update", &update, "pso_update"),
             pbest_update: pipeline("pbest-update", &bests, "pbest_update"),
@@ -182,8 +169,6 @@ impl Kernels {
             local_social: pipeline("local-social", &bests, "local_social"),
             swarm_sum: pipeline("swarm-sum", &bests, "swarm_sum"),
             gbest_gather: pipeline("gbest-gather", &bests, "gbest_gather"),
-            scara_pid: pipeline("scara-pid", &pid, "scara_pid"),
-            narx_sim: pipeline("narx-sim", &sim, "narx_sim"),
         };
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(BackendError::Internal(format!(
@@ -191,6 +176,43 @@ impl Kernels {
             )));
         }
         Ok(kernels)
+    }
+
+    /// The pipeline of `entry` in `source` under `label`, compiled on first use.
+    pub fn objective(
+        &self,
+        device: &wgpu::Device,
+        label: &'static str,
+        source: &str,
+        entry: &str,
+    ) -> Result<wgpu::ComputePipeline, BackendError> {
+        let mut cache = self
+            .objectives
+            .lock()
+            .map_err(|_| BackendError::Internal("the pipeline cache was poisoned".into()))?;
+        if let Some(p) = cache.get(label) {
+            return Ok(p.clone());
+        }
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some(label),
+            source: wgpu::ShaderSource::Wgsl(source.into()),
+        });
+        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some(label),
+            layout: None,
+            module: &module,
+            entry_point: Some(entry),
+            compilation_options: Default::default(),
+            cache: None,
+        });
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(BackendError::Internal(format!(
+                "shader or pipeline error ({label}): {e}"
+            )));
+        }
+        cache.insert(label, pipeline.clone());
+        Ok(pipeline)
     }
 
     /// The evaluation pipeline of `entry` for `numerics` with the wide kernel's `sizes`, compiled

@@ -5,7 +5,8 @@
 //! workgroups, or neurons over the lanes for wide layers), one invocation per (particle,
 //! dimension pair) for the update; personal bests one invocation per (particle, dimension); the
 //! global best one workgroup of 256 per swarm (after one per block of 4,096 particles for larger
-//! swarms). Nothing outside this module sees a wgpu type.
+//! swarms). Nothing outside the backend sees a wgpu type: the kernel objectives'
+//! device halves (`backend::objective`) build their passes through [`DeviceScorer`].
 
 mod buffers;
 mod context;
@@ -18,27 +19,23 @@ pub mod twins;
 mod uniforms;
 
 pub use context::GpuContext;
+pub use eval_pass::{ChunkBindings, DeviceScorer, EvalBuffers, EvalPass};
 pub use kernels::{
-    mlp_eval_wgsl, wide_regions, WideSizes, MAX_PRIVATE_WIDTH, MLP_EVAL_WGSL, NARX_SIM_WGSL,
-    PSO_BESTS_WGSL, PSO_UPDATE_WGSL, SCARA_PID_WGSL,
+    mlp_eval_wgsl, wide_regions, WideSizes, MAX_PRIVATE_WIDTH, MLP_EVAL_WGSL, PSO_BESTS_WGSL,
+    PSO_UPDATE_WGSL,
 };
 pub use shape::{EvalShape, SPLIT_SHAPE_MAX_PARTICLES, THREAD_SHAPE_MIN_PARTICLES};
+pub use twins::Twin;
 
 use super::cpu::CpuBackend;
 use super::{
-    swarms_in_turn, Agreement, Backend, BackendInfo, Objective, ResidentBatch, ResidentSwarm,
-    SwarmJob, SwarmParams, SwarmState,
+    swarms_in_turn, Agreement, Backend, BackendInfo, KernelObjective, Objective, ResidentBatch,
+    ResidentSwarm, SwarmJob, SwarmParams, SwarmState,
 };
-use crate::data::Samples;
 use crate::error::BackendError;
 use crate::net::{MlpLayout, OutputActivation};
-use buffers::{read_back, storage, uniform};
-use eval_pass::SimSeries;
-use eval_pass::{EvalBuffers, EvalPass};
+use buffers::read_back;
 use kernels::Kernels;
-use psonn_fallback::narx_sim::NarxSimulation;
-use psonn_fallback::scara_pid::PidProblem;
-use resident::KernelObjective;
 use uniforms::{Control, EvalParams};
 
 /// Loop iterations after which Mesa's llvmpipe ends a shader loop (its gallivm safety limit).
@@ -124,7 +121,7 @@ impl GpuBackend {
     /// Every layout the CPU backend takes has a kernel (depths up to `net::MAX_LAYERS`, the
     /// uniform's 16 layer slots; any width, wide ones in workgroup memory, see
     /// [`Self::wide_sizes`]).
-    fn check_layout(layout: &MlpLayout) -> Result<(), BackendError> {
+    pub fn check_layout(&self, layout: &MlpLayout) -> Result<(), BackendError> {
         if layout.layers.len() > MAX_GPU_LAYERS {
             return Err(BackendError::Unavailable(format!(
                 "the GPU kernels take up to {MAX_GPU_LAYERS} layers, got {:?}; use --backend cpu",
@@ -159,7 +156,7 @@ impl GpuBackend {
     /// a SCARA step response of 72,000 loop iterations came back as garbage, one of 36,000 was
     /// bit-identical to the CPU). On such an adapter a job whose invocation would loop more is
     /// refused; hardware GPUs have no such cap.
-    fn loop_budget(&self, what: &str, iterations: u64) -> Result<(), BackendError> {
+    pub fn loop_budget(&self, what: &str, iterations: u64) -> Result<(), BackendError> {
         if !context::is_hardware(self.ctx.adapter.device_type) && iterations > CPU_DRIVER_LOOP_CAP {
             return Err(BackendError::Unavailable(format!(
                 "{what} needs about {iterations} loop iterations per shader invocation, but {} ends shader loops after {CPU_DRIVER_LOOP_CAP}; use --backend cpu",
@@ -249,76 +246,37 @@ impl GpuBackend {
         Ok(shape)
     }
 
-    /// Evaluates in chunks of particles small enough for one storage binding each.
-    fn evaluate_network(
+    /// The fitness of `positions` on a kernel objective, in chunks of particles small enough
+    /// for one storage binding each (their positions and their evaluation's scratch).
+    fn evaluate_kernel(
         &self,
-        layout: &MlpLayout,
-        data: &Samples,
+        kernel: &dyn KernelObjective,
         positions: &[f32],
     ) -> Result<Vec<f32>, BackendError> {
-        Self::check_layout(layout)?;
-        let dims = layout.params();
+        let dims = kernel.twin().dims();
+        let per_chunk = self.particles_per_binding(dims, kernel.scratch_per_particle())?;
         let particles = positions.len() / dims;
-        self.fits("the training inputs", (data.x.len() * 4) as u64)?;
-        self.fits("the training targets", (data.y.len() * 4) as u64)?;
-        let per_chunk = self.particles_per_binding(dims)?;
-        let shape = self.eval_shape(layout, particles.min(per_chunk), data.len)?;
-        let ctx = &self.ctx;
-        let xs = storage(ctx, "xs", &padded(&data.x));
-        let ys = storage(ctx, "ys", &padded(&data.y));
-        let control = storage(ctx, "control", bytemuck::bytes_of(&Control::default()));
-        self.evaluate_in_chunks(positions, dims, |pos, fit, n| {
-            let params = Self::eval_params(layout, n as u32, 0, data.len);
-            let params = uniform(ctx, "eval-params", bytemuck::bytes_of(&params));
-            // One pseudo-swarm that is never done.
-            let swarm_of = storage(ctx, "swarm-of", &vec![0u8; n * 4]);
-            EvalPass::new(
-                self,
-                shape,
-                layout,
-                n as u32,
-                data.len,
-                &EvalBuffers {
-                    params: &params,
-                    positions: pos,
-                    xs: &xs,
-                    ys: &ys,
-                    fitness: fit,
-                    control: &control,
-                    swarm_of: &swarm_of,
-                },
-            )
-        })
-    }
-
-    /// Particles of `dims` parameters that one storage binding holds.
-    fn particles_per_binding(&self, dims: usize) -> Result<usize, BackendError> {
-        self.fits("one particle", dims as u64 * 4)?;
-        Ok(((self.max_binding / (dims as u64 * 4)) as usize).max(1))
-    }
-
-    /// The fitness of `positions` (particles of `dims` parameters), one chunk of at most one
-    /// binding at a time: `pass` builds a chunk's evaluation from its positions, its fitness
-    /// buffer and its particle count.
-    fn evaluate_in_chunks(
-        &self,
-        positions: &[f32],
-        dims: usize,
-        mut pass: impl FnMut(&wgpu::Buffer, &wgpu::Buffer, usize) -> Result<EvalPass, BackendError>,
-    ) -> Result<Vec<f32>, BackendError> {
-        let particles = positions.len() / dims;
-        let per_chunk = self.particles_per_binding(dims)?;
+        let scorer = kernel.upload(self, particles.min(per_chunk).max(1))?;
+        // One pseudo-swarm that is never done.
+        let control = self.storage("control", std::slice::from_ref(&Control::default()));
         let ctx = &self.ctx;
         let mut fitness = Vec::with_capacity(particles);
         for first in (0..particles).step_by(per_chunk) {
             let n = per_chunk.min(particles - first);
-            let pos = storage(
-                ctx,
-                "positions",
-                bytes_of(&positions[first * dims..(first + n) * dims]),
-            );
-            let fit = storage(ctx, "fitness", &vec![0u8; n * 4]);
-            let eval = pass(&pos, &fit, n)?;
+            let pos = self.storage("positions", &positions[first * dims..(first + n) * dims]);
+            let fit = self.scratch("fitness", (n * 4) as u64);
+            let swarm_of = self.scratch("swarm-of", (n * 4) as u64);
+            let eval = scorer.pass(
+                self,
+                &ChunkBindings {
+                    first: 0,
+                    particles: n,
+                    positions: &pos,
+                    fitness: &fit,
+                    control: &control,
+                    swarm_of: &swarm_of,
+                },
+            )?;
             let mut encoder = ctx.device.create_command_encoder(&Default::default());
             {
                 let mut pass = encoder.begin_compute_pass(&Default::default());
@@ -330,43 +288,39 @@ impl GpuBackend {
         Ok(fitness)
     }
 
-    /// One invocation per particle; the response samples live in a device scratch buffer.
-    fn evaluate_pid(
-        &self,
-        problem: &PidProblem,
-        positions: &[f32],
-    ) -> Result<Vec<f32>, BackendError> {
-        let particles = positions.len() / 3;
-        let ctx = &self.ctx;
-        let pos = storage(ctx, "pid-positions", &padded(positions));
-        let w = storage(ctx, "pid-w", &vec![0u8; particles.max(1) * 4]);
-        let eval = EvalPass::pid(self, problem, 0, particles, &pos, &w)?;
-        let mut encoder = ctx.device.create_command_encoder(&Default::default());
-        {
-            let mut pass = encoder.begin_compute_pass(&Default::default());
-            eval.encode(&mut pass);
-        }
-        let out = read_back(ctx, encoder, &[(&w, (particles * 4) as u64)])?;
-        Ok(bytemuck::cast_slice::<u8, f32>(&out[0]).to_vec())
+    /// A storage buffer of `values` (never empty: wgpu refuses zero-sized bindings).
+    pub fn storage<T: bytemuck::Pod>(&self, label: &str, values: &[T]) -> wgpu::Buffer {
+        buffers::storage(&self.ctx, label, &padded(values))
     }
 
-    /// One invocation per particle, in chunks of particles small enough for one binding each.
-    fn evaluate_simulation(
+    /// A storage buffer of `bytes` that only shaders write.
+    pub fn scratch(&self, label: &str, bytes: u64) -> wgpu::Buffer {
+        buffers::storage_empty(&self.ctx, label, bytes)
+    }
+
+    /// A uniform buffer holding `bytes`.
+    pub fn uniform(&self, label: &str, bytes: &[u8]) -> wgpu::Buffer {
+        buffers::uniform(&self.ctx, label, bytes)
+    }
+
+    /// The pipeline of `entry` in the WGSL `source`, compiled on first use and kept under
+    /// `label` for every later job on this device.
+    pub fn pipeline(
         &self,
-        problem: &NarxSimulation,
-        positions: &[f32],
-    ) -> Result<Vec<f32>, BackendError> {
-        let series = SimSeries::upload(self, problem)?;
-        self.evaluate_in_chunks(positions, problem.layout.params(), |pos, fit, n| {
-            Ok(EvalPass::simulation(
-                self,
-                problem,
-                &series,
-                (0, n),
-                pos,
-                fit,
-            ))
-        })
+        label: &'static str,
+        source: &str,
+        entry: &str,
+    ) -> Result<wgpu::ComputePipeline, BackendError> {
+        self.kernels
+            .objective(&self.ctx.device, label, source, entry)
+    }
+
+    /// Particles of `dims` parameters (and `scratch` bytes of evaluation scratch each) that one
+    /// storage binding holds.
+    fn particles_per_binding(&self, dims: usize, scratch: u64) -> Result<usize, BackendError> {
+        let row = (dims as u64 * 4).max(scratch);
+        self.fits("one particle", row)?;
+        Ok(((self.max_binding / row) as usize).max(1))
     }
 
     /// The CPU backend that runs the objectives without a kernel.
@@ -387,11 +341,18 @@ impl GpuBackend {
         }
     }
 
-    fn fits(&self, what: &str, bytes: u64) -> Result<(), BackendError> {
+    /// Refuses `bytes` of `what` past one storage binding.
+    pub fn fits(&self, what: &str, bytes: u64) -> Result<(), BackendError> {
         self.limits().fits(what, bytes)
     }
 
-    fn eval_params(layout: &MlpLayout, particles: u32, first: u32, samples: usize) -> EvalParams {
+    /// The network kernel's uniform for `particles` particles from batch index `first`.
+    pub fn eval_params(
+        layout: &MlpLayout,
+        particles: u32,
+        first: u32,
+        samples: usize,
+    ) -> EvalParams {
         let mut layers = [0u32; 16];
         for (slot, &n) in layers.iter_mut().zip(&layout.layers) {
             *slot = n as u32;
@@ -450,10 +411,9 @@ impl Backend for GpuBackend {
         objective: &Objective<'_>,
         positions: &[f32],
     ) -> Result<Vec<f32>, BackendError> {
-        match *objective {
-            Objective::Network { layout, train } => self.evaluate_network(layout, train, positions),
-            Objective::ScaraPid(problem) => self.evaluate_pid(problem, positions),
-            Objective::Simulation(problem) => self.evaluate_simulation(problem, positions),
+        super::check_positions(objective, positions)?;
+        match objective {
+            Objective::Kernel(kernel) => self.evaluate_kernel(kernel.as_ref(), positions),
             Objective::Host { .. } => self.host()?.evaluate(objective, positions),
         }
     }
@@ -462,11 +422,14 @@ impl Backend for GpuBackend {
         &'a self,
         job: SwarmJob<'a>,
     ) -> Result<Box<dyn ResidentSwarm + 'a>, BackendError> {
-        match kernel_objective(job.objective)? {
-            Some(kernel) => Ok(Box::new(resident::GpuSwarm::new(
-                self, kernel, job.params, job.resume,
+        match &job.objective {
+            Objective::Kernel(kernel) => Ok(Box::new(resident::GpuSwarm::new(
+                self,
+                kernel.as_ref(),
+                job.params,
+                job.resume,
             )?)),
-            None => {
+            Objective::Host { .. } => {
                 let notice = no_kernel_notice(&job.objective);
                 Ok(Box::new(OnTheHost {
                     swarm: self.host()?.swarm(job)?,
@@ -482,15 +445,15 @@ impl Backend for GpuBackend {
         objective: Objective<'a>,
         params: &[SwarmParams],
     ) -> Result<Box<dyn ResidentBatch + 'a>, BackendError> {
-        match kernel_objective(objective)? {
-            Some(kernel) => Ok(Box::new(resident::GpuBatch::new(
+        match &objective {
+            Objective::Kernel(kernel) => Ok(Box::new(resident::GpuBatch::new(
                 self,
-                kernel,
+                kernel.as_ref(),
                 params,
                 vec![None; params.len()],
             )?)),
             // Each swarm on the host, one by one, as `start_swarm` makes them.
-            None => swarms_in_turn(self, objective, params),
+            Objective::Host { .. } => swarms_in_turn(self, objective, params),
         }
     }
 
@@ -503,23 +466,6 @@ impl Backend for GpuBackend {
             .ok()
             .map(|s| s.name().to_string())
     }
-}
-
-/// The kernel for `objective`, `None` for an objective the host computes; a network deeper than
-/// the kernels take is refused.
-fn kernel_objective(objective: Objective<'_>) -> Result<Option<KernelObjective<'_>>, BackendError> {
-    Ok(match objective {
-        Objective::Network { layout, train } => {
-            GpuBackend::check_layout(layout)?;
-            Some(KernelObjective::Network {
-                layout,
-                data: train,
-            })
-        }
-        Objective::ScaraPid(problem) => Some(KernelObjective::Pid(problem)),
-        Objective::Simulation(problem) => Some(KernelObjective::Simulation(problem)),
-        Objective::Host { .. } => None,
-    })
 }
 
 /// A swarm on an objective without a GPU kernel: the CPU backend runs it, and says so.
@@ -555,6 +501,10 @@ impl ResidentSwarm for OnTheHost<'_> {
 
     fn state(&mut self) -> Result<SwarmState, BackendError> {
         self.swarm.state()
+    }
+
+    fn replace(&mut self, replacements: &[super::Replacement]) -> Result<(), BackendError> {
+        self.swarm.replace(replacements)
     }
 
     fn notice(&self) -> Option<String> {

@@ -13,23 +13,17 @@
 //! update of one chunk may need a row that lies in another.
 
 use psonn_fallback::pso_update::initial_position;
-use psonn_fallback::reduce::SEGMENT;
-use psonn_fallback::scara_pid::PidProblem;
-use psonn_fallback::{philox, SwarmParams, SwarmState, Topology, UpdateRule};
+use psonn_fallback::swarm::global_best;
+use psonn_fallback::{philox, Replacement, SwarmParams, SwarmState, Topology, UpdateRule};
 
 use super::buffers::{bind, read_back, storage, uniform};
-use super::eval_pass::SimSeries;
-use super::eval_pass::{EvalBuffers, EvalPass};
-use super::plan::{BatchPlan, DeviceLimits, HISTORY_SLOTS};
-use super::shape::EvalShape;
+use super::eval_pass::{ChunkBindings, DeviceScorer, EvalPass};
+use super::plan::{BatchPlan, HISTORY_SLOTS};
 use super::uniforms::{Control, CONTROL_BYTES};
 use super::GpuContext;
-use super::{bytes_of, padded, GpuBackend};
-use crate::backend::{ResidentBatch, ResidentSwarm};
-use crate::data::Samples;
+use super::{bytes_of, GpuBackend};
+use crate::backend::{check_replacements, KernelObjective, ResidentBatch, ResidentSwarm};
 use crate::error::BackendError;
-use crate::net::MlpLayout;
-use psonn_fallback::narx_sim::NarxSimulation;
 
 /// `len` consecutive particles of the batch, with their own buffers and bind groups.
 struct Chunk {
@@ -98,48 +92,6 @@ fn initial_state(p: &SwarmParams, dims: usize) -> SwarmState {
         gbest_index: 0,
         gbest_fitness: f32::INFINITY,
         links: 0,
-    }
-}
-
-/// What a batch's particles are scored on: the objectives with a kernel.
-#[derive(Clone, Copy)]
-pub enum KernelObjective<'o> {
-    /// E_T of a network on a data set.
-    Network {
-        /// The network whose parameters the particles are.
-        layout: &'o MlpLayout,
-        /// Normalised training samples.
-        data: &'o Samples,
-    },
-    /// Gaing's W(K) of a SCARA joint's step response: 3 gains a particle.
-    Pid(&'o PidProblem),
-    /// A NARX network's simulation error over windows of a record.
-    Simulation(&'o NarxSimulation),
-}
-
-/// A batch's objective as the device scores it, prepared once for every chunk.
-enum Scorer<'o> {
-    /// The network, its data on the device and the evaluation's kernel shape.
-    Network {
-        layout: &'o MlpLayout,
-        samples: usize,
-        shape: EvalShape,
-        xs: wgpu::Buffer,
-        ys: wgpu::Buffer,
-    },
-    /// The SCARA step-response kernel.
-    Pid(&'o PidProblem),
-    /// The simulation kernel and its series on the device.
-    Simulation(&'o NarxSimulation, SimSeries),
-}
-
-impl KernelObjective<'_> {
-    fn dims(&self) -> usize {
-        match self {
-            Self::Network { layout, .. } => layout.params(),
-            Self::Pid(_) => 3,
-            Self::Simulation(problem) => problem.layout.params(),
-        }
     }
 }
 
@@ -259,86 +211,6 @@ fn control_words(states: &[SwarmState], params: &[SwarmParams], resumed: &[bool]
         .collect()
 }
 
-impl<'o> Scorer<'o> {
-    /// The objective's evaluation, with its data on the device.
-    fn prepare(
-        backend: &GpuBackend,
-        objective: KernelObjective<'o>,
-        plan: &BatchPlan,
-        limits: &DeviceLimits,
-    ) -> Result<Self, BackendError> {
-        let ctx = &backend.ctx;
-        Ok(match objective {
-            KernelObjective::Network { layout, data } => {
-                limits.fits("the training inputs", (data.x.len() * 4) as u64)?;
-                limits.fits("the training targets", (data.y.len() * 4) as u64)?;
-                Scorer::Network {
-                    layout,
-                    samples: data.len,
-                    shape: backend.eval_shape(layout, plan.total.min(plan.per_chunk), data.len)?,
-                    xs: storage(ctx, "xs", &padded(&data.x)),
-                    ys: storage(ctx, "ys", &padded(&data.y)),
-                }
-            }
-            KernelObjective::Pid(problem) => Scorer::Pid(problem),
-            KernelObjective::Simulation(problem) => {
-                Scorer::Simulation(problem, SimSeries::upload(backend, problem)?)
-            }
-        })
-    }
-
-    /// The evaluation pass of the chunk of `len` particles from `start`.
-    fn pass(
-        &self,
-        backend: &GpuBackend,
-        shared: &Shared,
-        positions: &wgpu::Buffer,
-        (start, len): (usize, usize),
-    ) -> Result<EvalPass, BackendError> {
-        let ctx = &backend.ctx;
-        match self {
-            Scorer::Network {
-                layout,
-                samples,
-                shape,
-                xs,
-                ys,
-            } => {
-                let eval_params =
-                    GpuBackend::eval_params(layout, len as u32, start as u32, *samples);
-                let eval_params = uniform(ctx, "eval-params", bytemuck::bytes_of(&eval_params));
-                EvalPass::new(
-                    backend,
-                    *shape,
-                    layout,
-                    len as u32,
-                    *samples,
-                    &EvalBuffers {
-                        params: &eval_params,
-                        positions,
-                        xs,
-                        ys,
-                        fitness: &shared.fitness,
-                        control: &shared.control,
-                        swarm_of: &shared.swarm_of,
-                    },
-                )
-            }
-            Scorer::Pid(problem) => {
-                EvalPass::pid(backend, problem, start, len, positions, &shared.fitness)
-            }
-            Scorer::Simulation(problem, series) => Ok(EvalPass::simulation(
-                backend,
-                problem,
-                series,
-                (start, len),
-                positions,
-                &shared.fitness,
-            )),
-        }
-    }
-}
-
 /// The swarms' positions, velocities and personal bests, laid end to end.
 struct Rows {
     positions: Vec<f32>,
@@ -364,7 +236,7 @@ impl Chunk {
     fn bind(
         backend: &GpuBackend,
         plan: &BatchPlan,
-        scorer: &Scorer<'_>,
+        scorer: &dyn DeviceScorer,
         shared: &Shared,
         rows: &Rows,
         (start, len): (usize, usize),
@@ -374,7 +246,17 @@ impl Chunk {
         let positions = storage(ctx, "positions", bytes_of(&rows.positions[range.clone()]));
         let velocities = storage(ctx, "velocities", bytes_of(&rows.velocities[range.clone()]));
         let pbest = storage(ctx, "pbest", bytes_of(&rows.pbest[range]));
-        let eval = scorer.pass(backend, shared, &positions, (start, len))?;
+        let eval = scorer.pass(
+            backend,
+            &ChunkBindings {
+                first: start,
+                particles: len,
+                positions: &positions,
+                fitness: &shared.fitness,
+                control: &shared.control,
+                swarm_of: &shared.swarm_of,
+            },
+        )?;
         let update_params = plan.update_params(start, len);
         let update_params = uniform(ctx, "update-params", bytemuck::bytes_of(&update_params));
         let chunk_bests = uniform(
@@ -526,19 +408,17 @@ impl<'a> GpuBatch<'a> {
     /// allocation), then the buffers, the bind groups and the initial dispatch.
     pub fn new(
         backend: &'a GpuBackend,
-        objective: KernelObjective<'_>,
+        objective: &dyn KernelObjective,
         params: &[SwarmParams],
         resume: Vec<Option<SwarmState>>,
     ) -> Result<Self, BackendError> {
         let limits = backend.limits();
-        // A chunk's evaluation scratch per particle: a split evaluation's segment sums, a step
-        // response's samples.
-        let scratch_bytes = match objective {
-            KernelObjective::Network { data, .. } => data.len.div_ceil(SEGMENT) as u64 * 4,
-            KernelObjective::Pid(problem) => (problem.periods as u64 + 1) * 4,
-            KernelObjective::Simulation(_) => 0,
-        };
-        let plan = BatchPlan::new(params, objective.dims(), scratch_bytes, &limits)?;
+        let plan = BatchPlan::new(
+            params,
+            objective.twin().dims(),
+            objective.scratch_per_particle(),
+            &limits,
+        )?;
         if matches!(plan.params.update, UpdateRule::Competitive { .. }) {
             // swarm_sum adds a swarm's particles in one loop per (swarm, dimension).
             let largest = plan.sizes.iter().copied().max().unwrap_or(0);
@@ -547,7 +427,7 @@ impl<'a> GpuBatch<'a> {
                 largest as u64 + 2,
             )?;
         }
-        let scorer = Scorer::prepare(backend, objective, &plan, &limits)?;
+        let scorer = objective.upload(backend, plan.total.min(plan.per_chunk))?;
         let (states, resumed) = starting_states(params, resume, plan.dims);
         let host = control_words(&states, params, &resumed);
         let shared = Shared::allocate(&backend.ctx, &plan, params, &states, &host);
@@ -555,7 +435,7 @@ impl<'a> GpuBatch<'a> {
         let chunks = plan
             .chunks()
             .into_iter()
-            .map(|chunk| Chunk::bind(backend, &plan, &scorer, &shared, &rows, chunk))
+            .map(|chunk| Chunk::bind(backend, &plan, scorer.as_ref(), &shared, &rows, chunk))
             .collect::<Result<Vec<_>, _>>()?;
         let groups = Groups::bind(backend, &plan, &shared);
         let mut batch = Self {
@@ -689,6 +569,51 @@ impl<'a> GpuBatch<'a> {
             )],
         )?;
         Ok(bytemuck::pod_collect_to_vec(&out[0]))
+    }
+
+    /// Puts particles of swarm `k` somewhere new between calls ([`SwarmState::replace`]):
+    /// writes their position and personal-best rows and fitness, reads back the swarm's
+    /// personal-best fitness to choose its global best again as the reduction would, writes its
+    /// control word, and recomputes what the next update reads of the others.
+    fn replace(&mut self, k: usize, replacements: &[Replacement]) -> Result<(), BackendError> {
+        let (first, n, dims) = (self.plan.firsts[k], self.plan.sizes[k], self.plan.dims);
+        check_replacements(n, dims, replacements)?;
+        let ctx = &self.backend.ctx;
+        for r in replacements {
+            let at = first + r.index;
+            let chunk = &self.chunks[at / self.plan.per_chunk];
+            let row = ((at % self.plan.per_chunk) * dims * 4) as u64;
+            ctx.queue
+                .write_buffer(&chunk.positions, row, bytes_of(&r.position));
+            ctx.queue
+                .write_buffer(&chunk.pbest, row, bytes_of(&r.position));
+            ctx.queue
+                .write_buffer(&self.pbest_fitness, (at * 4) as u64, bytes_of(&[r.fitness]));
+        }
+        let encoder = ctx.device.create_command_encoder(&Default::default());
+        let pbest = read_back(
+            ctx,
+            encoder,
+            &[(&self.pbest_fitness, ((first + n) * 4) as u64)],
+        )?;
+        let pbest: Vec<f32> = bytemuck::pod_collect_to_vec(&pbest[0]);
+        let (g, gf) = global_best(&pbest[first..first + n]);
+        let c = &mut self.host[k];
+        (c.gbest_index, c.gbest_fitness) = (g as u32, gf);
+        let target = self.plan.params.target_fitness;
+        c.done = (c.done != 0 || target.is_some_and(|t| gf <= t)) as u32;
+        ctx.queue.write_buffer(
+            &self.control,
+            (k * CONTROL_BYTES) as u64,
+            bytemuck::bytes_of(&self.host[k]),
+        );
+        let mut encoder = ctx.device.create_command_encoder(&Default::default());
+        {
+            let mut pass = encoder.begin_compute_pass(&Default::default());
+            self.dispatch_social(&mut pass);
+        }
+        self.host = self.read_control(encoder)?;
+        Ok(())
     }
 
     fn swarm_finished(&self, k: usize) -> bool {
@@ -843,7 +768,7 @@ impl<'a> GpuSwarm<'a> {
     /// Uploads (or initialises) the swarm and evaluates it.
     pub fn new(
         backend: &'a GpuBackend,
-        objective: KernelObjective<'_>,
+        objective: &dyn KernelObjective,
         params: SwarmParams,
         resume: Option<SwarmState>,
     ) -> Result<Self, BackendError> {
@@ -872,5 +797,9 @@ impl ResidentSwarm for GpuSwarm<'_> {
 
     fn state(&mut self) -> Result<SwarmState, BackendError> {
         Ok(self.batch.states()?.swap_remove(0))
+    }
+
+    fn replace(&mut self, replacements: &[Replacement]) -> Result<(), BackendError> {
+        self.batch.replace(0, replacements)
     }
 }

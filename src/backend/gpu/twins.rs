@@ -1,5 +1,6 @@
-//! Every shader in `shaders/` and its CPU twin, in one table. The tests below check the table
-//! against the folder and, with naga and no adapter, each composed module's constants and uniform
+//! Every shader in `shaders/` and its CPU twin, in one table: the infrastructure's here, the
+//! kernel objectives' from their modules ([`crate::backend::KERNEL_TWINS`]). The tests below
+//! check the tables against the folder and, with naga and no adapter, each composed module's constants and uniform
 //! structs against the Rust side, so drift between a shader and its twin fails on any machine.
 
 /// A shader and the CPU code that mirrors its arithmetic.
@@ -14,8 +15,9 @@ pub struct Twin {
     pub role: &'static str,
 }
 
-/// Every shader, with its twin.
-pub const TWINS: [Twin; 9] = [
+/// The shaders every objective shares (the math, the random numbers, the update and the bests),
+/// with their twins.
+pub const TWINS: [Twin; 6] = [
     Twin {
         shader: "det_math.wgsl",
         twin: "fallback/src/det_math.rs",
@@ -37,21 +39,6 @@ pub const TWINS: [Twin; 9] = [
         role: "the total order of (fitness, index) every argmin uses",
     },
     Twin {
-        shader: "mlp_eval.wgsl",
-        twin: "fallback/src/mlp_eval.rs (with fallback/src/reduce.rs)",
-        role: "each particle's E_T over the data, every kernel shape",
-    },
-    Twin {
-        shader: "narx_sim.wgsl",
-        twin: "fallback/src/narx_sim.rs",
-        role: "each particle's NARX simulation error over its windows",
-    },
-    Twin {
-        shader: "scara_pid.wgsl",
-        twin: "fallback/src/scara_pid.rs",
-        role: "each particle's SCARA PID criterion W(K)",
-    },
-    Twin {
         shader: "pso_update.wgsl",
         twin: "fallback/src/pso_update.rs",
         role: "eqs. (1)–(2): velocity and position update",
@@ -70,14 +57,14 @@ mod tests {
 
     use naga::{Expression, Literal, TypeInner};
 
-    use super::super::eval_pass::SIM_MAX_HISTORY;
     use super::super::kernels::{
-        MAX_PRIVATE_WIDTH, MLP_EVAL_WGSL, NARX_SIM_WGSL, PSO_BESTS_WGSL, PSO_UPDATE_WGSL,
-        SCARA_PID_WGSL,
+        MAX_PRIVATE_WIDTH, MLP_EVAL_WGSL, PSO_BESTS_WGSL, PSO_UPDATE_WGSL,
     };
     use super::super::plan;
     use super::super::uniforms;
     use super::TWINS;
+    use crate::backend::objective::{PidParams, SimParams, SIM_MAX_HISTORY};
+    use crate::backend::{KERNEL_TWINS, NARX_SIM_WGSL, SCARA_PID_WGSL};
     use psonn_fallback::{det_math, narx_sim, permutation::Purpose, philox, reduce, scara_pid};
 
     /// A constant's value, as the shader and the Rust side both spell it.
@@ -338,10 +325,11 @@ mod tests {
             .filter(|n| n.ends_with(".wgsl"))
             .collect();
         on_disk.sort();
-        let mut listed: Vec<String> = TWINS.iter().map(|t| t.shader.to_string()).collect();
+        let every = TWINS.iter().chain(&KERNEL_TWINS);
+        let mut listed: Vec<String> = every.clone().map(|t| t.shader.to_string()).collect();
         listed.sort();
-        assert_eq!(listed, on_disk, "the table and shaders/ differ");
-        for t in TWINS {
+        assert_eq!(listed, on_disk, "the tables and shaders/ differ");
+        for t in every {
             let file = t.twin.split_whitespace().next().unwrap();
             assert!(root.join(file).is_file(), "{}: no twin {file}", t.shader);
             let text = std::fs::read_to_string(root.join("shaders").join(t.shader)).unwrap();

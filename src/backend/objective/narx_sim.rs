@@ -1,0 +1,186 @@
+//! A NARX network's simulation (free-run) error over windows of a record: `narx_sim.wgsl`, one
+//! invocation per particle running its network's recurrence over every window, and its twin
+//! `fallback/src/narx_sim.rs`.
+
+use bytemuck::{Pod, Zeroable};
+
+use super::{HostObjective, KernelObjective, NarxSimulation};
+use crate::backend::gpu::{
+    ChunkBindings, DeviceScorer, EvalPass, GpuBackend, Twin, MAX_PRIVATE_WIDTH,
+};
+use crate::error::BackendError;
+
+/// The shader and its twin.
+pub const TWIN: Twin = Twin {
+    shader: "narx_sim.wgsl",
+    twin: "fallback/src/narx_sim.rs",
+    role: "each particle's NARX simulation error over its windows",
+};
+
+/// `shaders/narx_sim.wgsl` with its math prepended.
+pub const NARX_SIM_WGSL: &str = concat!(
+    include_str!("../../../shaders/det_math.wgsl"),
+    include_str!("../../../shaders/narx_sim.wgsl")
+);
+
+/// `MAX_HISTORY` of `narx_sim.wgsl` (its `MAX_WIDTH` is the other per-invocation kernels'
+/// [`MAX_PRIVATE_WIDTH`]).
+pub const SIM_MAX_HISTORY: usize = 64;
+
+/// The simulation error of a problem's network.
+pub struct SimulationError<'a>(pub &'a NarxSimulation);
+
+/// What one invocation of `narx_sim.wgsl` counts against a CPU driver's loop cap: per step its
+/// regressor loops, each layer's neurons and products and the outputs, a loop entry counted as
+/// an iteration (as the network kernel's count is fitted), with a quarter more as margin; an
+/// estimate, not fitted to llvmpipe's limit.
+fn sim_loops(p: &NarxSimulation) -> u64 {
+    let (inputs, outputs) = (p.u.len(), p.y.len());
+    let layers: usize = p
+        .layout
+        .layers
+        .windows(2)
+        .map(|w| w[1] * (w[0] + 2) + 1)
+        .sum();
+    let per_step = inputs * (p.nu + 1) + outputs * (p.ny + 1) + layers + 2 * outputs + 4;
+    let loops = p.steps() as u64 * per_step as u64 + 2 * p.windows.len() as u64 + 4;
+    loops + loops / 4
+}
+
+impl KernelObjective for SimulationError<'_> {
+    fn name(&self) -> &str {
+        "the simulation error"
+    }
+
+    fn twin(&self) -> &dyn HostObjective {
+        self.0
+    }
+
+    /// The recurrence lives in each invocation's registers.
+    fn scratch_per_particle(&self) -> u64 {
+        0
+    }
+
+    /// Checks that the problem fits the kernel and the device, then uploads its series,
+    /// windows and origin (bindings 2–5), once for every chunk and iteration.
+    fn upload<'o>(
+        &'o self,
+        gpu: &GpuBackend,
+        _particles_per_chunk: usize,
+    ) -> Result<Box<dyn DeviceScorer + 'o>, BackendError> {
+        let problem = self.0;
+        gpu.check_layout(&problem.layout)?;
+        let widest = problem.layout.max_width();
+        let history = problem.ny * problem.y.len();
+        if widest > MAX_PRIVATE_WIDTH || history > SIM_MAX_HISTORY {
+            return Err(BackendError::Unavailable(format!(
+                "the simulation kernel takes layers of up to {MAX_PRIVATE_WIDTH} and up to {SIM_MAX_HISTORY} fed-back outputs (n_y × outputs), got {:?} and {history}; use --backend cpu",
+                problem.layout.layers
+            )));
+        }
+        gpu.loop_budget(
+            "this simulation (every window, every step)",
+            sim_loops(problem),
+        )?;
+        let (u, y) = (problem.u.concat(), problem.y.concat());
+        gpu.fits("the input series", (u.len() * 4) as u64)?;
+        gpu.fits("the output series", (y.len() * 4) as u64)?;
+        gpu.fits("the windows", (problem.windows.len() * 8) as u64)?;
+        Ok(Box::new(OnDevice {
+            problem,
+            u: gpu.storage("sim-u", &u),
+            y: gpu.storage("sim-y", &y),
+            windows: gpu.storage("sim-windows", &problem.windows),
+            origin: gpu.storage("sim-origin", &problem.origin),
+        }))
+    }
+}
+
+/// The problem's series, windows and origin on the device.
+struct OnDevice<'o> {
+    problem: &'o NarxSimulation,
+    u: wgpu::Buffer,
+    y: wgpu::Buffer,
+    windows: wgpu::Buffer,
+    origin: wgpu::Buffer,
+}
+
+impl DeviceScorer for OnDevice<'_> {
+    fn pass(&self, gpu: &GpuBackend, c: &ChunkBindings<'_>) -> Result<EvalPass, BackendError> {
+        let params = SimParams::of(self.problem, c.particles, c.first);
+        let params = gpu.uniform("sim-params", bytemuck::bytes_of(&params));
+        let pipeline = gpu.pipeline("narx-sim", NARX_SIM_WGSL, "narx_sim")?;
+        Ok(EvalPass::per_particle(
+            gpu,
+            "narx-sim",
+            pipeline,
+            &[
+                (0, &params),
+                (1, c.positions),
+                (2, &self.u),
+                (3, &self.y),
+                (4, &self.windows),
+                (5, &self.origin),
+                (6, c.fitness),
+            ],
+            c.particles,
+        ))
+    }
+}
+
+/// `SimParams` of `narx_sim.wgsl`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct SimParams {
+    pub particles: u32,
+    pub first_particle: u32,
+    pub dims: u32,
+    pub weight_layers: u32,
+    pub out_sigmoid: u32,
+    pub gain: f32,
+    pub zero: u32,
+    pub nu: u32,
+    pub ny: u32,
+    pub delay: u32,
+    pub inputs: u32,
+    pub outputs: u32,
+    pub windows: u32,
+    pub len: u32,
+    pub pad0: u32,
+    pub pad1: u32,
+    pub layers: [u32; 16],
+}
+
+impl SimParams {
+    /// The uniform of `problem` for the `particles` particles of a chunk starting at batch
+    /// index `first`.
+    pub fn of(
+        p: &psonn_fallback::narx_sim::NarxSimulation,
+        particles: usize,
+        first: usize,
+    ) -> Self {
+        let mut layers = [0u32; 16];
+        for (slot, &n) in layers.iter_mut().zip(&p.layout.layers) {
+            *slot = n as u32;
+        }
+        Self {
+            particles: particles as u32,
+            first_particle: first as u32,
+            dims: p.layout.params() as u32,
+            weight_layers: (p.layout.layers.len() - 1) as u32,
+            out_sigmoid: (p.layout.output == psonn_fallback::OutputActivation::Sigmoid) as u32,
+            gain: p.layout.gain,
+            zero: 0,
+            nu: p.nu as u32,
+            ny: p.ny as u32,
+            delay: p.delay as u32,
+            inputs: p.u.len() as u32,
+            outputs: p.y.len() as u32,
+            windows: p.windows.len() as u32,
+            len: p.y.first().map_or(0, |s| s.len()) as u32,
+            pad0: 0,
+            pad1: 0,
+            layers,
+        }
+    }
+}
