@@ -8,11 +8,12 @@ use psonn::data::normalise::parse_named_range;
 use psonn::data::{DatasetSpec, Split};
 use psonn::identification::narx::Lags;
 use psonn::identification::simulation::Fit;
-use psonn::jobs::train::{DataSource, Method, RunControl, RunOutcome, TrainJob, TrainResult};
+use psonn::jobs::train::{DataSource, Method, RunControl, TrainJob, TrainResult};
 use psonn::optim::pso::{parse_interval, velocity_rule};
 use psonn::optim::{
     BpConfig, BpMode, BpStep, LmConfig, Observer, Progress, PsoConfig, TopologyConfig,
 };
+use psonn::optim::{Outcome, Pause};
 use psonn::plants::hydraulic::datasets::{self, Builtin};
 use psonn::{net, ConfigError, Error};
 
@@ -316,14 +317,6 @@ impl TrainArgs {
     }
 }
 
-/// What `train` ended with.
-pub enum Trained {
-    /// Finished: the result, written to the session's folder.
-    Finished(Box<TrainResult>),
-    /// Stopped (`--stop-after` or a stop request) with a checkpoint at this iteration.
-    Stopped(u32),
-}
-
 /// Checks the flags and the data without training: the job and its size.
 pub fn check(args: &TrainArgs) -> Result<(TrainJob, Workload), Error> {
     let job = args.job()?;
@@ -358,7 +351,7 @@ impl Observer for TrainProgress<'_> {
 }
 
 /// Trains in `session`: its backend, its folder (for results and checkpoints), its stop.
-pub fn execute(args: &TrainArgs, session: &Session) -> Result<Trained, Error> {
+pub fn execute(args: &TrainArgs, session: &Session) -> Result<Outcome<Box<TrainResult>>, Error> {
     let mut job = args.job()?;
     job.control.stop = session.stop.clone();
     if job.control.checkpoint_dir.is_some() {
@@ -371,18 +364,15 @@ pub fn execute(args: &TrainArgs, session: &Session) -> Result<Trained, Error> {
             total: job.iterations(),
         },
     )?;
-    match outcome {
-        RunOutcome::Finished(r) => {
-            if let Some(halt) = &r.summary.halt {
-                session
-                    .reporter
-                    .note(&format!("{}: {halt}", r.summary.method.label()));
-            }
-            r.write(&session.out)?;
-            Ok(Trained::Finished(r))
+    if let Outcome::Finished(r) = &outcome {
+        if let Some(halt) = &r.summary.halt {
+            session
+                .reporter
+                .note(&format!("{}: {halt}", r.summary.method.label()));
         }
-        RunOutcome::Stopped { iteration, .. } => Ok(Trained::Stopped(iteration)),
+        r.write(&session.out)?;
     }
+    Ok(outcome)
 }
 
 /// Runs `psonn train`.
@@ -403,8 +393,8 @@ pub fn run(args: TrainArgs) -> Result<(), Error> {
     let outcome = execute(&args, &session);
     bar.finish();
     let result = match outcome? {
-        Trained::Finished(r) => r,
-        Trained::Stopped(iteration) => {
+        Outcome::Finished(r) => r,
+        Outcome::Paused(Pause { iteration, .. }) => {
             if !args.common.quiet {
                 say!(
                     "stopped at iteration {iteration}; checkpoint {}; continue with the same flags and --resume {}",

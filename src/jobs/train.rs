@@ -16,8 +16,9 @@ use crate::identification::simulation::{self, Fit, SimulationObjective};
 use crate::net::{self, MlpLayout, Numerics, OutputActivation};
 use crate::optim::bp::Bp;
 use crate::optim::checkpoint::Checkpoint;
-use crate::optim::driver::{Checkpointer, Driver, Ended, Observer, Schedule};
+use crate::optim::driver::{Checkpointer, Driver, Observer, Schedule};
 use crate::optim::lm::Lm;
+use crate::optim::outcome::Outcome;
 use crate::optim::stop::StopSignal;
 use crate::optim::{BpConfig, Descent, Halt, LmConfig, PsoConfig};
 use crate::plants::hydraulic::datasets::{self, Builtin};
@@ -192,22 +193,8 @@ pub struct RunControl {
     /// Stop after this many more iterations (leaving a checkpoint) instead of finishing.
     pub stop_after: Option<u32>,
     /// Stop when raised (checked every chunk of iterations): with a checkpoint folder the run
-    /// saves and ends as [`RunOutcome::Stopped`], without one with [`Error::Stopped`].
+    /// saves and ends as [`Outcome::Paused`], without one with [`Error::Stopped`].
     pub stop: StopSignal,
-}
-
-/// What a run ended with: a finished result, or a checkpoint to continue from.
-#[derive(Clone, Debug, PartialEq)]
-pub enum RunOutcome {
-    /// The run finished.
-    Finished(Box<TrainResult>),
-    /// `stop_after` iterations ran; the checkpoint holds the rest.
-    Stopped {
-        /// Iterations done so far.
-        iteration: u32,
-        /// The checkpoint written.
-        checkpoint: PathBuf,
-    },
 }
 
 /// Particles and iterations of the output-error baseline's swarm.
@@ -245,19 +232,13 @@ struct Prepared {
 
 /// A finished optimisation: the weights to keep, the E_T history, the evaluations and, for a
 /// gradient method, why it stopped early.
-struct Trained {
+struct Optimised {
     weights: Vec<f32>,
     convergence: Vec<f64>,
     evaluations: u64,
     halt: Option<Halt>,
     /// Where the swarm ran, when not where asked (a host objective on a GPU backend).
     notice: Option<String>,
-}
-
-/// How `run_pso` ended: finished, or stopped at an iteration.
-enum PsoOutcome {
-    Finished(Trained),
-    Stopped(u32),
 }
 
 pub use crate::optim::driver::Progress;
@@ -679,10 +660,10 @@ impl TrainJob {
         observer: &mut dyn Observer,
     ) -> Result<TrainResult, Error> {
         match self.run_controlled(backend, observer)? {
-            RunOutcome::Finished(r) => Ok(*r),
+            Outcome::Finished(r) => Ok(*r),
             // A pause at `stop_after` ends this call as a stop request does: nothing was wrong
             // with the input, and the checkpoint holds the rest.
-            RunOutcome::Stopped { .. } => Err(Error::Stopped),
+            Outcome::Paused(_) => Err(Error::Stopped),
         }
     }
 
@@ -717,7 +698,7 @@ impl TrainJob {
         &self,
         backend: &dyn Backend,
         observer: &mut dyn Observer,
-    ) -> Result<RunOutcome, Error> {
+    ) -> Result<Outcome<Box<TrainResult>>, Error> {
         let prepared = self.prepare_series()?;
         let simulation = self.simulation_objective(&prepared)?;
         let (data, layout) = (&prepared.data, &prepared.layout);
@@ -726,31 +707,20 @@ impl TrainJob {
             Method::Pso => {
                 match self.run_pso(backend, layout, &data.train, simulation.as_ref(), observer)? {
                     // A warm-started swarm's positions are offsets from the model it started from.
-                    PsoOutcome::Finished(done) => match &simulation {
-                        Some(sim) => Trained {
+                    Outcome::Finished(done) => match &simulation {
+                        Some(sim) => Optimised {
                             weights: sim.weights_of(&done.weights),
                             ..done
                         },
                         None => done,
                     },
-                    PsoOutcome::Stopped(iteration) => {
-                        let checkpoint = self
-                            .control
-                            .checkpoint_dir
-                            .clone()
-                            .unwrap_or_default()
-                            .join(crate::optim::checkpoint::FILE);
-                        return Ok(RunOutcome::Stopped {
-                            iteration,
-                            checkpoint,
-                        });
-                    }
+                    Outcome::Paused(pause) => return Ok(Outcome::Paused(pause)),
                 }
             }
             Method::Bp | Method::Lm => self.run_descent(backend, layout, &data.train, observer)?,
         };
         let wall = start.elapsed().as_secs_f64();
-        Ok(RunOutcome::Finished(Box::new(
+        Ok(Outcome::Finished(Box::new(
             self.result(backend, &prepared, trained, wall)?,
         )))
     }
@@ -798,7 +768,7 @@ impl TrainJob {
             .zip(runs)
             .map(|(job, (history, state))| {
                 let p = &p0;
-                let trained = Trained {
+                let trained = Optimised {
                     weights: state.gbest_position(p.layout.params()).to_vec(),
                     evaluations: job.pso.particles as u64 * (state.iteration as u64 + 1),
                     convergence: history,
@@ -815,10 +785,10 @@ impl TrainJob {
         &self,
         backend: &dyn Backend,
         prepared: &Prepared,
-        trained: Trained,
+        trained: Optimised,
         wall: f64,
     ) -> Result<TrainResult, Error> {
-        let Trained {
+        let Optimised {
             weights,
             convergence,
             evaluations,
@@ -1066,7 +1036,7 @@ impl TrainJob {
             &self.control.stop,
         );
         let (ended, _, state) = driver.run_swarm(swarm, Vec::new(), &mut |_: Progress| {}, None)?;
-        if ended != Ended::Finished {
+        if !ended.is_finished() {
             return Err(Error::Stopped);
         }
         let weights = simulation.weights_of(state.gbest_position(layout.params()));
@@ -1136,7 +1106,7 @@ impl TrainJob {
         train: &Samples,
         simulation: Option<&SimulationObjective>,
         observer: &mut dyn Observer,
-    ) -> Result<PsoOutcome, Error> {
+    ) -> Result<Outcome<Optimised>, Error> {
         let params = self.pso.swarm_params(self.seed);
         let fingerprint = self.fingerprint(train);
         let (resume, history) = match &self.control.resume {
@@ -1169,10 +1139,7 @@ impl TrainJob {
         let driver = Driver::new(schedule, &self.control.stop);
         let checkpointer = saver.as_mut().map(|s| s as &mut dyn Checkpointer);
         let (ended, history, state) = driver.run_swarm(swarm, history, observer, checkpointer)?;
-        if let Ended::Paused(at) = ended {
-            return Ok(PsoOutcome::Stopped(at));
-        }
-        Ok(PsoOutcome::Finished(Trained {
+        Ok(ended.map(|()| Optimised {
             weights: state.gbest_position(layout.params()).to_vec(),
             convergence: history,
             evaluations: self.pso.particles as u64 * (state.iteration as u64 + 1),
@@ -1188,7 +1155,7 @@ impl TrainJob {
         layout: &MlpLayout,
         train: &Samples,
         observer: &mut dyn Observer,
-    ) -> Result<Trained, Error> {
+    ) -> Result<Optimised, Error> {
         let init = initial_best(backend, layout, train, &self.pso, self.seed)?;
         let (mut descent, epochs): (Box<dyn Descent>, u32) = match self.method {
             Method::Lm => (
@@ -1205,7 +1172,7 @@ impl TrainJob {
             &self.control.stop,
         );
         let (convergence, halt) = driver.run_descent(&mut *descent, observer)?;
-        Ok(Trained {
+        Ok(Optimised {
             weights: descent.weights(),
             convergence,
             evaluations: descent.evaluations(),
@@ -1264,13 +1231,19 @@ struct CheckpointFile {
 }
 
 impl Checkpointer for CheckpointFile {
-    fn save(&mut self, mut states: Vec<SwarmState>, histories: &[Vec<f64>]) -> Result<(), Error> {
+    fn save(
+        &mut self,
+        mut states: Vec<SwarmState>,
+        histories: &[Vec<f64>],
+    ) -> Result<PathBuf, Error> {
         crate::report::output::create_dir(&self.dir)?;
+        let path = self.dir.join(crate::optim::checkpoint::FILE);
         Checkpoint {
             fingerprint: self.fingerprint,
             state: states.swap_remove(0),
             history: histories.first().cloned().unwrap_or_default(),
         }
-        .write(&self.dir.join(crate::optim::checkpoint::FILE))
+        .write(&path)?;
+        Ok(path)
     }
 }

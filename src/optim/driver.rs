@@ -7,9 +7,12 @@
 
 use std::time::Instant;
 
-use crate::backend::{ResidentBatch, ResidentSwarm, SwarmState, SwarmsInTurn};
-use crate::error::Error;
+use std::path::PathBuf;
+
+use crate::backend::{ResidentBatch, ResidentSwarm, SwarmState};
+use crate::error::{BackendError, Error};
 use crate::optim::descent::{Descent, Halt};
+use crate::optim::outcome::{Outcome, Pause};
 use crate::optim::stop::StopSignal;
 
 /// Where a run stands, for a progress bar or an event stream.
@@ -42,8 +45,8 @@ impl<F: FnMut(Progress)> Observer for F {
 
 /// Keeps a run's state where it can be resumed from.
 pub trait Checkpointer {
-    /// Saves every swarm's state and history (a checkpointed run is one swarm).
-    fn save(&mut self, states: Vec<SwarmState>, histories: &[Vec<f64>]) -> Result<(), Error>;
+    /// Saves every swarm's state and history (a checkpointed run is one swarm); returns where.
+    fn save(&mut self, states: Vec<SwarmState>, histories: &[Vec<f64>]) -> Result<PathBuf, Error>;
 }
 
 /// How a run is cut into chunks, and when it saves and pauses.
@@ -81,14 +84,33 @@ impl Schedule {
     }
 }
 
-/// How a run ended.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Ended {
-    /// Every swarm reached its iteration limit or target.
-    Finished,
-    /// Paused at this iteration, its state saved by the checkpointer (a stop request or the end
-    /// of a time slice).
-    Paused(u32),
+/// One borrowed swarm seen as a batch of one, so the caller keeps it between runs.
+struct One<'s, 'a>(&'s mut (dyn ResidentSwarm + 'a));
+
+impl ResidentBatch for One<'_, '_> {
+    fn run(&mut self, max_iterations: u32) -> Result<Vec<Vec<f32>>, BackendError> {
+        Ok(vec![self.0.run(max_iterations)?])
+    }
+
+    fn gbest_fitness(&self) -> Vec<f32> {
+        vec![self.0.gbest_fitness()]
+    }
+
+    fn iteration(&self) -> u32 {
+        self.0.iteration()
+    }
+
+    fn finished(&self) -> bool {
+        self.0.finished()
+    }
+
+    fn states(&mut self) -> Result<Vec<SwarmState>, BackendError> {
+        Ok(vec![self.0.state()?])
+    }
+
+    fn notice(&self) -> Option<String> {
+        self.0.notice()
+    }
 }
 
 /// Where `batch` stands: its iteration and the first swarm's best so far.
@@ -120,20 +142,33 @@ impl<'s> Driver<'s> {
     /// initial global best).
     pub fn run_swarm<'a>(
         &self,
-        swarm: Box<dyn ResidentSwarm + 'a>,
-        history: Vec<f64>,
+        mut swarm: Box<dyn ResidentSwarm + 'a>,
+        mut history: Vec<f64>,
         observer: &mut dyn Observer,
         checkpointer: Option<&mut dyn Checkpointer>,
-    ) -> Result<(Ended, Vec<f64>, SwarmState), Error> {
-        let mut batch = SwarmsInTurn::new(vec![swarm]);
-        let mut histories = if history.is_empty() {
-            Vec::new()
-        } else {
-            vec![history]
-        };
-        let ended = self.run(&mut batch, &mut histories, observer, checkpointer)?;
-        let state = batch.states()?.swap_remove(0);
-        Ok((ended, histories.swap_remove(0), state))
+    ) -> Result<(Outcome<()>, Vec<f64>, SwarmState), Error> {
+        let outcome = self.run_one(&mut *swarm, &mut history, observer, checkpointer)?;
+        let state = swarm.state()?;
+        Ok((outcome, history, state))
+    }
+
+    /// Runs a swarm the caller keeps, extending `history` (empty: it starts with the swarm's
+    /// global best now). A schedule's `stop_after` pauses it for the caller to work on the
+    /// swarm (replace particles) and run it again, checkpointer or not.
+    pub fn run_one(
+        &self,
+        swarm: &mut dyn ResidentSwarm,
+        history: &mut Vec<f64>,
+        observer: &mut dyn Observer,
+        checkpointer: Option<&mut dyn Checkpointer>,
+    ) -> Result<Outcome<()>, Error> {
+        let mut histories = vec![std::mem::take(history)];
+        if histories[0].is_empty() {
+            histories.clear();
+        }
+        let outcome = self.run(&mut One(swarm), &mut histories, observer, checkpointer);
+        *history = histories.pop().unwrap_or_default();
+        outcome
     }
 
     /// Runs a batch of swarms to the end: each one's history (index 0: the initial global best)
@@ -185,15 +220,15 @@ impl<'s> Driver<'s> {
     }
 
     /// The loop. A raised stop saves and pauses where there is a checkpointer, else ends the
-    /// run with [`Error::Stopped`]; `stop_after` and `checkpoint_every` apply with a
-    /// checkpointer only.
+    /// run with [`Error::Stopped`]; `stop_after` pauses (saving first where there is a
+    /// checkpointer); `checkpoint_every` applies with a checkpointer only.
     pub fn run(
         &self,
         batch: &mut dyn ResidentBatch,
         histories: &mut Vec<Vec<f64>>,
         observer: &mut dyn Observer,
         mut checkpointer: Option<&mut dyn Checkpointer>,
-    ) -> Result<Ended, Error> {
+    ) -> Result<Outcome<()>, Error> {
         if let Some(line) = batch.notice() {
             observer.notice(&line);
         }
@@ -210,20 +245,21 @@ impl<'s> Driver<'s> {
         observer.progress(progress(batch, histories, s.total));
         let saving = checkpointer.is_some();
         let every = s.checkpoint_every.or(s.stop_after).filter(|_| saving);
-        let stop_at = s
-            .stop_after
-            .filter(|_| saving)
-            .map(|n| batch.iteration().saturating_add(n));
+        let stop_at = s.stop_after.map(|n| batch.iteration().saturating_add(n));
         let mut call = s.report_every.max(1);
         while !batch.finished() {
             let it = batch.iteration();
-            let pause = self.stop.is_raised() || stop_at.is_some_and(|at| it >= at);
-            if pause {
-                let Some(c) = checkpointer.as_deref_mut() else {
-                    return Err(Error::Stopped);
+            let requested = self.stop.is_raised();
+            if requested || stop_at.is_some_and(|at| it >= at) {
+                let checkpoint = match checkpointer.as_deref_mut() {
+                    Some(c) => Some(c.save(batch.states()?, histories)?),
+                    None if requested => return Err(Error::Stopped),
+                    None => None,
                 };
-                c.save(batch.states()?, histories)?;
-                return Ok(Ended::Paused(it));
+                return Ok(Outcome::Paused(Pause {
+                    iteration: it,
+                    checkpoint,
+                }));
             }
             let mut step = call;
             if let Some(e) = every {
@@ -252,7 +288,7 @@ impl<'s> Driver<'s> {
             }
             observer.progress(progress(batch, histories, s.total));
         }
-        Ok(Ended::Finished)
+        Ok(Outcome::Finished(()))
     }
 }
 
@@ -301,10 +337,50 @@ mod tests {
     struct Saves(Vec<(u32, usize)>);
 
     impl Checkpointer for Saves {
-        fn save(&mut self, states: Vec<SwarmState>, histories: &[Vec<f64>]) -> Result<(), Error> {
+        fn save(
+            &mut self,
+            states: Vec<SwarmState>,
+            histories: &[Vec<f64>],
+        ) -> Result<PathBuf, Error> {
             self.0.push((states[0].iteration, histories[0].len()));
-            Ok(())
+            Ok(PathBuf::from("saved"))
         }
+    }
+
+    fn paused(iteration: u32, checkpoint: Option<&str>) -> Outcome<()> {
+        Outcome::Paused(Pause {
+            iteration,
+            checkpoint: checkpoint.map(PathBuf::from),
+        })
+    }
+
+    #[test]
+    fn stop_after_without_a_checkpointer_pauses_and_the_kept_swarm_runs_on_unchanged() {
+        let cpu = CpuBackend::new(1).unwrap();
+        let stop = StopSignal::new();
+        let schedule = Schedule {
+            stop_after: Some(12),
+            ..Schedule::every(40, 5)
+        };
+        let driver = Driver::new(schedule, &stop);
+        let mut kept = swarm(&cpu, 40);
+        let mut history = Vec::new();
+        let mut outcomes = Vec::new();
+        for _ in 0..4 {
+            outcomes.push(
+                driver
+                    .run_one(&mut *kept, &mut history, &mut |_| {}, None)
+                    .unwrap(),
+            );
+        }
+        let paused_at: Vec<_> = [12, 24, 36].map(|i| paused(i, None)).into();
+        assert_eq!(outcomes[..3], paused_at[..]);
+        assert_eq!(outcomes[3], Outcome::Finished(()));
+        let whole = Driver::new(Schedule::every(40, 5), &stop)
+            .run_swarm(swarm(&cpu, 40), Vec::new(), &mut |_| {}, None)
+            .unwrap();
+        assert_eq!(history, whole.1);
+        assert_eq!(kept.state().unwrap(), whole.2);
     }
 
     #[test]
@@ -324,7 +400,7 @@ mod tests {
                 None,
             )
             .unwrap();
-        assert_eq!(ended, Ended::Finished);
+        assert_eq!(ended, Outcome::Finished(()));
         assert_eq!(seen, [0, 10, 20, 25]);
         assert_eq!(history.len(), 26, "the initial best and one per iteration");
         assert_eq!(state.iteration, 25);
@@ -377,7 +453,7 @@ mod tests {
                 Some(&mut saves),
             )
             .unwrap();
-        assert_eq!(ended, Ended::Paused(10));
+        assert_eq!(ended, paused(10, Some("saved")));
         assert_eq!(state.iteration, 10);
         assert_eq!(saves.0, [(10, 11)]);
     }
@@ -418,7 +494,7 @@ mod tests {
         let (ended, history, _) = Driver::new(schedule, &stop)
             .run_swarm(swarm(&cpu, 100), Vec::new(), &mut |_| {}, Some(&mut saves))
             .unwrap();
-        assert_eq!(ended, Ended::Paused(20));
+        assert_eq!(ended, paused(20, Some("saved")));
         assert_eq!(history.len(), 21);
         assert_eq!(saves.0, [(8, 9), (16, 17), (20, 21)]);
     }

@@ -7,11 +7,13 @@ pub mod checkpoint;
 pub mod descent;
 pub mod driver;
 pub mod lm;
+pub mod outcome;
 pub mod pso;
 pub mod stop;
 
 pub use bp::{BpConfig, BpMode, BpStep};
 pub use descent::{Descent, Halt};
-pub use driver::{Driver, Ended, Observer, Progress, Schedule};
+pub use driver::{Driver, Observer, Progress, Schedule};
 pub use lm::LmConfig;
+pub use outcome::{Outcome, Pause};
 pub use pso::{InertiaConfig, PsoConfig, TopologyConfig};

@@ -16,8 +16,9 @@ use serde_json::{Map, Value};
 use crate::commands::reproduce::{self, ReproduceArgs};
 use crate::commands::session::{Session, Workload};
 use crate::commands::sweep::{self, SweepArgs};
-use crate::commands::train::{self, TrainArgs, Trained};
+use crate::commands::train::{self, TrainArgs};
 use crate::commands::tune::{self, TuneCommand};
+use psonn::optim::Outcome;
 use psonn::Error;
 
 /// The commands the service runs, parsed exactly as the CLI parses them.
@@ -501,8 +502,8 @@ impl JobCommand {
         use psonn::report::output::json;
         match self {
             JobCommand::Train(a) => match train::execute(a, session)? {
-                Trained::Finished(r) => json(&r.summary).map(Some),
-                Trained::Stopped(_) => Ok(None),
+                Outcome::Finished(r) => json(&r.summary).map(Some),
+                Outcome::Paused(_) => Ok(None),
             },
             JobCommand::Sweep(a) => json(&sweep::execute(a, session)?).map(Some),
             JobCommand::Reproduce(a) => json(&reproduce::execute(a, session)?).map(Some),
