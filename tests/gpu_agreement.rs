@@ -19,7 +19,7 @@ use psonn::backend::gpu::{EvalShape, GpuBackend};
 use psonn::backend::{Agreement, Backend, Objective, SwarmJob, SwarmState};
 use psonn::data::Samples;
 use psonn::net::{self, MlpLayout, Numerics, OutputActivation};
-use psonn::optim::{Driver, InertiaConfig, PsoConfig, Schedule, TopologyConfig};
+use psonn::optim::{Driver, PsoConfig, Schedule, TopologyConfig, VelocityRule};
 use psonn::BackendError;
 
 use common::skips;
@@ -343,7 +343,7 @@ fn assert_batch_moves_as_alone(
     data: &Samples,
     swarms: &[(usize, u64)],
     iterations: u32,
-    (topology, inertia): (TopologyConfig, InertiaConfig),
+    (topology, inertia): (TopologyConfig, VelocityRule),
 ) {
     let params: Vec<_> = swarms
         .iter()
@@ -491,7 +491,7 @@ fn a_local_or_competitive_swarm_past_one_binding_is_refused_before_any_work() {
     assert!(what.contains("local topology"), "{what}");
     assert_eq!((needed, available), (45 * 102 * 4, 7 * 102 * 4 + 4));
     let competitive = PsoConfig {
-        inertia: InertiaConfig::Competitive { phi: 0.1 },
+        inertia: VelocityRule::Competitive { phi: 0.1 },
         ..Default::default()
     };
     let (what, _, _) = expect_too_large(&tiny_bindings(7), &competitive);
@@ -581,13 +581,13 @@ fn every_rule(particles: usize, iterations: u32) -> Vec<PsoConfig> {
         })
         .collect();
     all.push(PsoConfig {
-        inertia: InertiaConfig::Constriction { chi },
+        inertia: VelocityRule::Constriction { chi },
         c1: 2.05,
         c2: 2.05,
         ..base.clone()
     });
     all.push(PsoConfig {
-        inertia: InertiaConfig::Competitive { phi: 0.1 },
+        inertia: VelocityRule::Competitive { phi: 0.1 },
         ..base
     });
     all
@@ -817,7 +817,7 @@ fn a_cpu_state_resumes_on_the_gpu_bit_identically() {
         (TopologyConfig::Random, PsoConfig::default().inertia),
         (
             TopologyConfig::Global,
-            InertiaConfig::Competitive { phi: 0.1 },
+            VelocityRule::Competitive { phi: 0.1 },
         ),
     ] {
         let cfg = PsoConfig {
@@ -977,7 +977,7 @@ fn a_batch_of_swarms_moves_as_each_would_alone() {
         ),
         (
             TopologyConfig::Global,
-            InertiaConfig::Competitive { phi: 0.2 },
+            VelocityRule::Competitive { phi: 0.2 },
         ),
     ] {
         let swarms = [(7, 1), (30, 2), (13, 3), (30, 4)];
@@ -1259,7 +1259,7 @@ fn a_competitive_swarm_past_a_cpu_drivers_loop_cap_is_refused_not_miscomputed() 
     let cfg = PsoConfig {
         particles: 70_000,
         iterations: 2,
-        inertia: InertiaConfig::Competitive { phi: 0.1 },
+        inertia: VelocityRule::Competitive { phi: 0.1 },
         ..Default::default()
     };
     let e = g

@@ -516,7 +516,9 @@ fn records_are_lagged_and_simulated_each_from_its_own_start() {
 fn simulation_windows_never_cross_a_record_boundary() {
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("records.csv");
-    std::fs::write(&data, records_file(&[(80, 0.0, 0.0), (80, 2.0, 1.3)])).unwrap();
+    // The training half (the file's first 80 rows) holds the boundary, at row 40; both records
+    // start at rest, inside the range where the network started at ARX reproduces it.
+    std::fs::write(&data, records_file(&[(40, 0.0, 0.0), (120, 0.0, 1.3)])).unwrap();
     // Started at the exact ARX model (a spread of 1e-6, one iteration), the simulation error
     // over the training windows is nearly zero unless a window runs from one experiment into
     // the next, where the model is fed the other record's outputs.
@@ -621,4 +623,50 @@ fn an_arx_warm_start_begins_at_the_arx_model() {
         let e = String::from_utf8_lossy(&o.stderr);
         assert!(e.contains("--init-from-arx") && e.contains(why), "{e}");
     }
+}
+
+#[test]
+fn halves_split_the_record_before_its_parts_are_lagged() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("linear.csv");
+    std::fs::write(&data, linear_record(1024, 0.0, 0.0)).unwrap();
+    let o = train_linear(dir.path())
+        .args(["--lags", "3,3", "--layers", "6,3,1", "--iterations", "5"])
+        .args(["--split", "halves", "--data"])
+        .arg(&data)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    // Rows 0–511 train and 512–1023 test, each part losing its own first three steps to the
+    // lags: no test sample is a training target or regressor.
+    assert_eq!(s["train"]["samples"], 512 - 3);
+    assert_eq!(s["test"]["samples"], 512 - 3);
+    // ARX is exact here, and so is its free run of the test half from that half's own start.
+    let arx = s["narx"]["arx"]["free_run"][0]["rms"].as_f64().unwrap();
+    assert!(arx < 1e-6, "ARX free-run RMS {arx}");
+}
+
+#[test]
+fn a_dynamic_models_report_leads_with_its_free_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("linear.csv");
+    std::fs::write(&data, linear_record(200, 0.0, 0.0)).unwrap();
+    let mut cmd = psonn();
+    let o = cmd
+        .args(["train", "--backend", "cpu", "--lags", "1,1", "--layers", "2,3,1"])
+        .args(["--inputs", "u", "--outputs", "y", "--iterations", "5", "--split", "halves"])
+        .args(["--out", &dir.path().join("run").display().to_string(), "--data"])
+        .arg(&data)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8_lossy(&o.stdout);
+    let at = |needle: &str| {
+        text.find(needle)
+            .unwrap_or_else(|| panic!("no '{needle}' in:\n{text}"))
+    };
+    assert!(at("network test free-run") < at("test one-step"), "{text}");
+    assert!(at("test one-step") < at("CR "), "{text}");
+    assert!(text.contains("samples) one-step: E_T"), "{text}");
 }

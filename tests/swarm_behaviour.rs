@@ -4,7 +4,7 @@ use psonn::backend::cpu::CpuBackend;
 use psonn::backend::{Backend, Objective, SwarmJob};
 use psonn::jobs::train::{Method, TrainJob};
 use psonn::net::Numerics;
-use psonn::optim::{InertiaConfig, PsoConfig, TopologyConfig};
+use psonn::optim::{PsoConfig, TopologyConfig, VelocityRule};
 use psonn::plants::hydraulic::datasets::Builtin;
 use psonn_fallback::{CpuSwarm, Objective as HostObjective};
 
@@ -124,7 +124,7 @@ fn network_run(
 
 fn variant_run(
     threads: usize,
-    (topology, inertia): (TopologyConfig, InertiaConfig),
+    (topology, inertia): (TopologyConfig, VelocityRule),
     numerics: Numerics,
 ) -> (Vec<f32>, psonn::backend::SwarmState) {
     let job = TrainJob {
@@ -184,7 +184,7 @@ fn every_swarm_variant_gives_the_same_run_whatever_the_thread_count() {
         ),
         (
             TopologyConfig::Global,
-            InertiaConfig::Competitive { phi: 0.1 },
+            VelocityRule::Competitive { phi: 0.1 },
         ),
     ] {
         let (h1, s1) = variant_run(1, variant, Numerics::Exact);
@@ -291,7 +291,7 @@ fn constriction_converges_on_the_sphere_without_a_velocity_clamp() {
     // Clerc & Kennedy's point: χ keeps the swarm stable with no v_max to lean on.
     let chi = psonn::optim::pso::constriction_factor(2.05, 2.05);
     let cfg = PsoConfig {
-        inertia: psonn::optim::InertiaConfig::Constriction { chi },
+        inertia: psonn::optim::VelocityRule::Constriction { chi },
         c1: 2.05,
         c2: 2.05,
         v_max: 1e6,
@@ -305,7 +305,7 @@ fn constriction_converges_on_the_sphere_without_a_velocity_clamp() {
 
 fn variant(
     topology: TopologyConfig,
-    inertia: Option<InertiaConfig>,
+    inertia: Option<VelocityRule>,
     n: usize,
     it: u32,
 ) -> PsoConfig {
@@ -393,7 +393,7 @@ fn dynamic_sub_swarms_partition_the_swarm_in_every_epoch() {
 
 #[test]
 fn competitive_swarm_converges_on_the_sphere() {
-    let cso = Some(InertiaConfig::Competitive { phi: 0.1 });
+    let cso = Some(VelocityRule::Competitive { phi: 0.1 });
     let (history, _) = sphere_run(&variant(TopologyConfig::Global, cso, 60, 1500), 5);
     assert!(history.windows(2).all(|w| w[1] <= w[0]));
     assert!(*history.last().unwrap() < 1e-4, "{:?}", history.last());
@@ -401,7 +401,7 @@ fn competitive_swarm_converges_on_the_sphere() {
 
 #[test]
 fn a_competitive_iteration_moves_only_the_loser_of_each_pair() {
-    let cso = Some(InertiaConfig::Competitive { phi: 0.1 });
+    let cso = Some(VelocityRule::Competitive { phi: 0.1 });
     let cfg = variant(TopologyConfig::Global, cso, 45, 10);
     cfg.validate(10).unwrap();
     let mut swarm = CpuSwarm::new(Sphere(10), cfg.swarm_params(4), 1);

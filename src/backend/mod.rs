@@ -302,6 +302,7 @@ pub fn open_gpu(
 ) -> Result<gpu::GpuBackend, BackendError> {
     let mut g = gpu::GpuBackend::new(options.adapter.as_deref(), hardware_only)?;
     g.set_eval_shape(options.gpu_kernel);
+    g.set_host_threads(options.threads);
     Ok(g)
 }
 

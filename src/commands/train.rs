@@ -430,6 +430,26 @@ fn report(r: &TrainResult, out: &std::path::Path) {
         s.forward_passes_per_s,
         s.backend.label()
     );
+    // A dynamic model is judged by its free run: those lines first, the one-step figures and
+    // the correction rates (computed on measured regressors) after.
+    if let Some(n) = &s.narx {
+        let models = [("network", &n.network), ("ARX", &n.arx), ("OE", &n.oe)];
+        let f = |fits: &[psonn::identification::narx::Fit]| {
+            fits.iter()
+                .map(|f| match f.diverged {
+                    true => format!("{} diverged (RMS {:.3e})", f.output, f.rms),
+                    false => format!("{} RMS {:.4} fit {:.1} %", f.output, f.rms, f.fit_percent),
+                })
+                .collect::<Vec<_>>()
+                .join("; ")
+        };
+        for (label, e) in models {
+            say!("  {label:7} test free-run: {}", f(&e.free_run));
+        }
+        for (label, e) in models {
+            say!("  {label:7} test one-step: {}", f(&e.one_step));
+        }
+    }
     for (part, m) in [("train", Some(&s.train)), ("test", s.test.as_ref())] {
         if let Some(m) = m {
             let outs: Vec<String> = m
@@ -442,24 +462,13 @@ fn report(r: &TrainResult, out: &std::path::Path) {
                     )
                 })
                 .collect();
+            let one_step = if s.narx.is_some() { " one-step" } else { "" };
             say!(
-                "  {part:5} ({} samples): E_T {:.6}; {}",
+                "  {part:5} ({} samples){one_step}: E_T {:.6}; {}",
                 m.samples,
                 m.e_t,
                 outs.join("; ")
             );
-        }
-    }
-    if let Some(n) = &s.narx {
-        for (label, e) in [("network", &n.network), ("ARX", &n.arx), ("OE", &n.oe)] {
-            let f = |fits: &[psonn::identification::narx::Fit]| {
-                fits.iter()
-                    .map(|f| format!("{} RMS {:.4} fit {:.1} %", f.output, f.rms, f.fit_percent))
-                    .collect::<Vec<_>>()
-                    .join("; ")
-            };
-            say!("  {label:7} test one-step: {}", f(&e.one_step));
-            say!("  {label:7} test free-run: {}", f(&e.free_run));
         }
     }
     say!("  results in {}", out.display());

@@ -270,6 +270,22 @@ pub struct Fit {
     pub rms: f64,
     /// Fit percentage.
     pub fit_percent: f64,
+    /// The prediction left the output's range by more than [`DIVERGED_SPANS`] of its span, or
+    /// stopped being a number: its RMS and fit say how far, not how good.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub diverged: bool,
+}
+
+/// How far outside an output's range (in spans of it) a prediction counts as diverged: a stable
+/// model's free run stays near the data; an unstable one's grows without bound.
+pub const DIVERGED_SPANS: f64 = 100.0;
+
+/// True when `value` of output `c` is not a number or lies more than [`DIVERGED_SPANS`] spans
+/// outside its range.
+pub fn diverged(c: &Column, value: f64) -> bool {
+    let span = (c.range.max - c.range.min).abs().max(f64::MIN_POSITIVE);
+    let (lo, hi) = (c.range.min.min(c.range.max), c.range.min.max(c.range.max));
+    !value.is_finite() || value < lo - DIVERGED_SPANS * span || value > hi + DIVERGED_SPANS * span
 }
 
 fn fits(outputs: &[Column], truth: &[Vec<f64>], predicted: &[Vec<f64>]) -> Vec<Fit> {
@@ -289,6 +305,7 @@ fn fits(outputs: &[Column], truth: &[Vec<f64>], predicted: &[Vec<f64>]) -> Vec<F
                 output: c.name.clone(),
                 rms: (e / y.len().max(1) as f64).sqrt(),
                 fit_percent: 100.0 * (1.0 - (e / spread.max(f64::MIN_POSITIVE)).sqrt()),
+                diverged: predicted.iter().any(|p| diverged(c, p[k])),
             }
         })
         .collect()
@@ -442,6 +459,20 @@ pub struct NarxReport {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_prediction_far_outside_its_range_or_not_a_number_is_diverged() {
+        let c = Column {
+            name: "y".into(),
+            range: Range { min: -1.0, max: 1.0 },
+        };
+        let truth = vec![vec![0.5], vec![-0.5]];
+        assert!(!fits(std::slice::from_ref(&c), &truth, &[vec![0.4], vec![150.0]])[0].diverged);
+        for bad in [250.0, -1e77, f64::INFINITY, f64::NAN] {
+            let f = &fits(std::slice::from_ref(&c), &truth, &[vec![0.4], vec![bad]])[0];
+            assert!(f.diverged, "{bad}");
+        }
+    }
 
     /// Predictions and their fits on the scored rows.
     fn evaluate(model: &dyn Predictor, s: &Series, scored: &[bool]) -> Evaluation {

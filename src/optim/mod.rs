@@ -16,4 +16,4 @@ pub use descent::{Descent, Halt};
 pub use driver::{Driver, Observer, Progress, Schedule};
 pub use lm::LmConfig;
 pub use outcome::{Outcome, Pause};
-pub use pso::{InertiaConfig, PsoConfig, TopologyConfig};
+pub use pso::{PsoConfig, TopologyConfig, VelocityRule};

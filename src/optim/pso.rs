@@ -13,10 +13,12 @@ pub const MAX_ITERATIONS: u32 = 100_000_000;
 /// Most bytes of swarm state (positions, velocities, personal bests) psonn will allocate.
 pub const MAX_SWARM_BYTES: u64 = 16 << 30;
 
-/// The inertia weight of eq. (1).
+/// How eq. (1) moves a particle (`--velocity`): an inertia weight (fixed or linear), Clerc &
+/// Kennedy's constriction, or the competitive swarm optimiser's pairwise rule. Settings and
+/// summaries keep calling it `inertia`, their established key.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "lowercase")]
-pub enum InertiaConfig {
+pub enum VelocityRule {
     /// A fixed w.
     Constant {
         /// w.
@@ -57,7 +59,7 @@ pub fn constriction_factor(c1: f32, c2: f32) -> f32 {
     (2.0 / (phi - 2.0 + (phi * phi - 4.0 * phi).sqrt())) as f32
 }
 
-impl InertiaConfig {
+impl VelocityRule {
     /// Parses `0.9:0.4` (linear) or `0.7` (constant).
     pub fn parse(text: &str) -> Result<Self, ConfigError> {
         let bad = || {
@@ -146,10 +148,10 @@ pub fn velocity_rule(
     inertia: Option<&str>,
     c1: Option<f32>,
     c2: Option<f32>,
-) -> Result<(InertiaConfig, f32, f32), ConfigError> {
+) -> Result<(VelocityRule, f32, f32), ConfigError> {
     match rule {
         "inertia" => Ok((
-            InertiaConfig::parse(inertia.unwrap_or("0.9:0.4"))?,
+            VelocityRule::parse(inertia.unwrap_or("0.9:0.4"))?,
             c1.unwrap_or(2.0),
             c2.unwrap_or(2.0),
         )),
@@ -162,7 +164,7 @@ pub fn velocity_rule(
             }
             let (c1, c2) = (c1.unwrap_or(2.05), c2.unwrap_or(2.05));
             let chi = constriction_factor(c1, c2);
-            Ok((InertiaConfig::Constriction { chi }, c1, c2))
+            Ok((VelocityRule::Constriction { chi }, c1, c2))
         }
         other => {
             let phi = match other.strip_prefix("competitive") {
@@ -195,7 +197,7 @@ pub fn velocity_rule(
                     ));
                 }
             }
-            Ok((InertiaConfig::Competitive { phi }, 2.0, 2.0))
+            Ok((VelocityRule::Competitive { phi }, 2.0, 2.0))
         }
     }
 }
@@ -210,7 +212,7 @@ pub struct PsoConfig {
     /// Iteration limit.
     pub iterations: u32,
     /// Inertia schedule, or the constriction factor.
-    pub inertia: InertiaConfig,
+    pub inertia: VelocityRule,
     /// Cognitive acceleration c1.
     pub c1: f32,
     /// Social acceleration c2.
@@ -232,7 +234,7 @@ impl Default for PsoConfig {
         Self {
             particles: 45,
             iterations: 5000,
-            inertia: InertiaConfig::Linear {
+            inertia: VelocityRule::Linear {
                 start: 0.9,
                 end: 0.4,
             },
@@ -295,12 +297,12 @@ impl PsoConfig {
             ));
         }
         match self.inertia {
-            InertiaConfig::Constant { w } => in_range("inertia", w, 0.0, 1.2, "w")?,
-            InertiaConfig::Linear { start, end } => {
+            VelocityRule::Constant { w } => in_range("inertia", w, 0.0, 1.2, "w")?,
+            VelocityRule::Linear { start, end } => {
                 in_range("inertia", start, 0.0, 1.2, "the start weight")?;
                 in_range("inertia", end, 0.0, 1.2, "the end weight")?;
             }
-            InertiaConfig::Constriction { chi } => {
+            VelocityRule::Constriction { chi } => {
                 let phi = self.c1 + self.c2;
                 if phi.is_nan() || phi <= 4.0 {
                     return Err(ConfigError::new(
@@ -313,7 +315,7 @@ impl PsoConfig {
                 }
                 in_range("velocity", chi, 0.0, 1.0, "the constriction factor χ")?;
             }
-            InertiaConfig::Competitive { phi } => {
+            VelocityRule::Competitive { phi } => {
                 in_range("velocity", phi, 0.0, 1.0, "φ of the competitive rule")?;
                 if self.topology != TopologyConfig::Global {
                     return Err(ConfigError::new(
@@ -398,7 +400,7 @@ impl PsoConfig {
     /// χ under constriction (the accelerations' factor), else 1.
     fn constriction(&self) -> f32 {
         match self.inertia {
-            InertiaConfig::Constriction { chi } => chi,
+            VelocityRule::Constriction { chi } => chi,
             _ => 1.0,
         }
     }
@@ -411,10 +413,10 @@ impl PsoConfig {
             iterations: self.iterations,
             seed,
             inertia: match self.inertia {
-                InertiaConfig::Constant { w } => Inertia::Constant(w),
-                InertiaConfig::Linear { start, end } => Inertia::Linear { start, end },
-                InertiaConfig::Constriction { chi } => Inertia::Constant(chi),
-                InertiaConfig::Competitive { .. } => Inertia::Constant(0.0),
+                VelocityRule::Constant { w } => Inertia::Constant(w),
+                VelocityRule::Linear { start, end } => Inertia::Linear { start, end },
+                VelocityRule::Constriction { chi } => Inertia::Constant(chi),
+                VelocityRule::Competitive { .. } => Inertia::Constant(0.0),
             },
             c1: self.c1 * self.constriction(),
             c2: self.c2 * self.constriction(),
@@ -433,7 +435,7 @@ impl PsoConfig {
                 }
             },
             update: match self.inertia {
-                InertiaConfig::Competitive { phi } => UpdateRule::Competitive { phi },
+                VelocityRule::Competitive { phi } => UpdateRule::Competitive { phi },
                 _ => UpdateRule::Pso,
             },
             target_fitness: self.target_error,
@@ -454,7 +456,7 @@ mod tests {
     fn the_constriction_factor_is_clerc_and_kennedys() {
         assert!((constriction_factor(2.05, 2.05) - 0.729_843_8).abs() < 1e-6);
         let cfg = PsoConfig {
-            inertia: InertiaConfig::Constriction {
+            inertia: VelocityRule::Constriction {
                 chi: constriction_factor(2.05, 2.05),
             },
             c1: 2.05,
@@ -532,12 +534,12 @@ mod tests {
         let (rule, _, _) = velocity_rule("competitive", None, None, None).unwrap();
         assert_eq!(
             rule,
-            InertiaConfig::Competitive {
+            VelocityRule::Competitive {
                 phi: DEFAULT_CSO_PHI
             }
         );
         let (rule, _, _) = velocity_rule("competitive:0.25", None, None, None).unwrap();
-        assert_eq!(rule, InertiaConfig::Competitive { phi: 0.25 });
+        assert_eq!(rule, VelocityRule::Competitive { phi: 0.25 });
         assert_eq!(
             velocity_rule("competitive:much", None, None, None)
                 .unwrap_err()
@@ -557,7 +559,7 @@ mod tests {
         };
         assert_eq!(ring.validate(102).unwrap_err().field, "topology");
         let wild = PsoConfig {
-            inertia: InertiaConfig::Competitive { phi: 3.0 },
+            inertia: VelocityRule::Competitive { phi: 3.0 },
             ..Default::default()
         };
         assert_eq!(wild.validate(102).unwrap_err().field, "velocity");
@@ -572,16 +574,16 @@ mod tests {
     #[test]
     fn inertia_parses_both_forms() {
         assert_eq!(
-            InertiaConfig::parse("0.7").unwrap(),
-            InertiaConfig::Constant { w: 0.7 }
+            VelocityRule::parse("0.7").unwrap(),
+            VelocityRule::Constant { w: 0.7 }
         );
         assert_eq!(
-            InertiaConfig::parse("0.9:0.4").unwrap(),
-            InertiaConfig::Linear {
+            VelocityRule::parse("0.9:0.4").unwrap(),
+            VelocityRule::Linear {
                 start: 0.9,
                 end: 0.4
             }
         );
-        assert!(InertiaConfig::parse("fast").is_err());
+        assert!(VelocityRule::parse("fast").is_err());
     }
 }

@@ -48,6 +48,11 @@ const COLOURS: [RGBColor; 4] = [
     RGBColor(44, 160, 44),
 ];
 
+/// A point the axes can hold: finite, and positive on a log axis.
+fn drawable((x, y): (f64, f64), log_y: bool) -> bool {
+    x.is_finite() && y.is_finite() && (!log_y || y > 0.0)
+}
+
 fn draw<DB: DrawingBackend>(
     root: DrawingArea<DB, plotters::coord::Shift>,
     chart: &Chart,
@@ -63,10 +68,8 @@ where
         f64::INFINITY,
         f64::NEG_INFINITY,
     );
-    for &(x, y) in points {
-        if chart.log_y && y <= 0.0 {
-            continue;
-        }
+    // Points that are not numbers (a diverged run) are left out of the axes and the lines.
+    for &(x, y) in points.filter(|p| drawable(**p, chart.log_y)) {
         (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
     }
     if !(x0.is_finite() && y0.is_finite()) {
@@ -114,7 +117,7 @@ where
                     .points
                     .iter()
                     .copied()
-                    .filter(|&(_, y)| !chart.log_y || y > 0.0);
+                    .filter(|&p| drawable(p, chart.log_y));
                 ctx.draw_series(LineSeries::new(pts, style(i)))
                     .map_err(|e| e.to_string())?
                     .label(s.name.clone())

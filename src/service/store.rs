@@ -50,7 +50,17 @@ pub enum JobState {
 }
 
 impl JobState {
-    fn as_str(self) -> &'static str {
+    /// Every state, in the order of a job's life.
+    pub const ALL: [JobState; 5] = [
+        JobState::Queued,
+        JobState::Running,
+        JobState::Finished,
+        JobState::Failed,
+        JobState::Cancelled,
+    ];
+
+    /// The state's name, as the API and the database spell it.
+    pub fn as_str(self) -> &'static str {
         match self {
             JobState::Queued => "queued",
             JobState::Running => "running",
@@ -60,20 +70,18 @@ impl JobState {
         }
     }
 
+    /// The state named `text`.
+    pub fn named(text: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|s| s.as_str() == text)
+    }
+
     fn parse(text: &str) -> rusqlite::Result<Self> {
-        Ok(match text {
-            "queued" => JobState::Queued,
-            "running" => JobState::Running,
-            "finished" => JobState::Finished,
-            "failed" => JobState::Failed,
-            "cancelled" => JobState::Cancelled,
-            other => {
-                return Err(rusqlite::Error::FromSqlConversionFailure(
-                    0,
-                    rusqlite::types::Type::Text,
-                    format!("unknown job state '{other}'").into(),
-                ))
-            }
+        Self::named(text).ok_or_else(|| {
+            rusqlite::Error::FromSqlConversionFailure(
+                0,
+                rusqlite::types::Type::Text,
+                format!("unknown job state '{text}'").into(),
+            )
         })
     }
 

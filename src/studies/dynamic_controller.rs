@@ -13,7 +13,7 @@ use crate::identification::narx::{Lags, NetPredictor, Predictor};
 use crate::identification::simulation::Fit;
 use crate::jobs::train::{Method, TrainJob};
 use crate::net::{self, MlpLayout, OutputActivation};
-use crate::optim::{InertiaConfig, PsoConfig};
+use crate::optim::{PsoConfig, VelocityRule};
 use crate::plants::hydraulic::datasets::Builtin;
 use crate::plants::hydraulic::recording::{record_with, tracking_error};
 use crate::studies::controller::{
@@ -51,7 +51,7 @@ fn identify(trajectory: Builtin, run: &mut ControllerRun<'_>) -> Result<(Model, 
     job.pso = PsoConfig {
         particles: 200,
         iterations: 1000,
-        inertia: InertiaConfig::Constriction { chi },
+        inertia: VelocityRule::Constriction { chi },
         c1: 2.05,
         c2: 2.05,
         ..PsoConfig::default()

@@ -15,7 +15,7 @@ use crate::identification::metrics::Stat;
 use crate::jobs::train::{Method, TrainJob, TrainResult};
 use crate::net::MlpLayout;
 use crate::optim::stop::StopSignal;
-use crate::optim::{BpConfig, BpMode, BpStep, InertiaConfig, LmConfig, Observer, PsoConfig};
+use crate::optim::{BpConfig, BpMode, BpStep, LmConfig, Observer, PsoConfig, VelocityRule};
 use crate::plants::hydraulic::datasets::Builtin;
 use crate::report::output::{create_dir, json, write_atomic};
 use crate::report::plot::{self, Chart, Series};
@@ -86,7 +86,7 @@ pub fn best_swarm(iterations: u32) -> SwarmVariant {
         pso: PsoConfig {
             particles: 450,
             iterations,
-            inertia: InertiaConfig::Constriction {
+            inertia: VelocityRule::Constriction {
                 chi: crate::optim::pso::constriction_factor(c1, c2),
             },
             c1,
@@ -454,10 +454,10 @@ methods from the best particle of the same initial swarm. Seeds 1…{}; mean ± 
         cfg.pso.c1,
         cfg.pso.c2,
         match cfg.pso.inertia {
-            InertiaConfig::Constant { w } => format!("w = {w}"),
-            InertiaConfig::Linear { start, end } => format!("{start} → {end}"),
-            InertiaConfig::Constriction { chi } => format!("constriction χ = {chi}"),
-            InertiaConfig::Competitive { phi } => format!("competitive φ = {phi}"),
+            VelocityRule::Constant { w } => format!("w = {w}"),
+            VelocityRule::Linear { start, end } => format!("{start} → {end}"),
+            VelocityRule::Constriction { chi } => format!("constriction χ = {chi}"),
+            VelocityRule::Competitive { phi } => format!("competitive φ = {phi}"),
         },
         cfg.pso.v_max,
         cfg.bp.epochs,

@@ -40,8 +40,9 @@ use uniforms::{Control, EvalParams};
 
 /// Loop iterations after which Mesa's llvmpipe ends a shader loop (its gallivm safety limit).
 pub const CPU_DRIVER_LOOP_CAP: u64 = 65_535;
-/// Most layers (input and output included) the GPU kernels take.
-pub const MAX_GPU_LAYERS: usize = 16;
+/// Most layers (input and output included) the GPU kernels take: every depth a layout may have
+/// (the uniforms' layer arrays are this long).
+pub const MAX_GPU_LAYERS: usize = crate::net::MAX_LAYERS;
 
 /// A device with its compiled pipelines.
 pub struct GpuBackend {
@@ -53,9 +54,11 @@ pub struct GpuBackend {
     shape: Option<EvalShape>,
     /// Most workgroups per grid dimension (the device's limit unless lowered for tests).
     max_workgroups: u32,
-    /// Where the objectives without a kernel run, made on first use (a thread pool on every
-    /// core that most GPU runs never need).
+    /// Where the objectives without a kernel run, made on first use (a thread pool that most
+    /// GPU runs never need)…
     host: std::sync::OnceLock<CpuBackend>,
+    /// …on this many threads (0: every core; a service worker's share, `--threads`).
+    host_threads: usize,
 }
 
 impl GpuBackend {
@@ -74,6 +77,7 @@ impl GpuBackend {
             shape: None,
             max_workgroups: limits.max_compute_workgroups_per_dimension,
             host: std::sync::OnceLock::new(),
+            host_threads: 0,
         })
     }
 
@@ -83,6 +87,11 @@ impl GpuBackend {
     pub fn with_max_workgroups(mut self, per_dimension: u32) -> Self {
         self.max_workgroups = per_dimension.clamp(1, self.max_workgroups);
         self
+    }
+
+    /// The CPU threads of the host work beside this device's (0: every core).
+    pub fn set_host_threads(&mut self, threads: usize) {
+        self.host_threads = threads;
     }
 
     /// Fixes the evaluation's kernel shape (`None`: chosen by size), for benches and tests.
@@ -328,7 +337,7 @@ impl GpuBackend {
         if let Some(host) = self.host.get() {
             return Ok(host);
         }
-        let made = CpuBackend::new(0)?;
+        let made = CpuBackend::new(self.host_threads)?;
         Ok(self.host.get_or_init(|| made))
     }
 
@@ -353,7 +362,7 @@ impl GpuBackend {
         first: u32,
         samples: usize,
     ) -> EvalParams {
-        let mut layers = [0u32; 16];
+        let mut layers = [0u32; crate::net::MAX_LAYERS];
         for (slot, &n) in layers.iter_mut().zip(&layout.layers) {
             *slot = n as u32;
         }

@@ -15,7 +15,7 @@ pub struct EvalParams {
     pub out_sigmoid: u32,
     pub gain: f32,
     pub zero: u32,
-    pub layers: [u32; 16],
+    pub layers: [u32; crate::net::MAX_LAYERS],
 }
 
 /// `UpdateParams` of `pso_update.wgsl`.

@@ -148,7 +148,7 @@ pub struct SimParams {
     pub len: u32,
     pub pad0: u32,
     pub pad1: u32,
-    pub layers: [u32; 16],
+    pub layers: [u32; crate::net::MAX_LAYERS],
 }
 
 impl SimParams {
@@ -159,7 +159,7 @@ impl SimParams {
         particles: usize,
         first: usize,
     ) -> Self {
-        let mut layers = [0u32; 16];
+        let mut layers = [0u32; crate::net::MAX_LAYERS];
         for (slot, &n) in layers.iter_mut().zip(&p.layout.layers) {
             *slot = n as u32;
         }

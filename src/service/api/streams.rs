@@ -15,6 +15,7 @@ use tokio::sync::broadcast::error::RecvError;
 use tokio::sync::broadcast::Receiver;
 
 use super::super::events::JobEvent;
+use super::super::store::JobState;
 use super::{blocking, excerpt, find, unique_query, ApiError, ApiResult, ApiState, ErrorBody};
 
 /// Most jobs one `/v1/events?jobs=` stream names.
@@ -25,7 +26,8 @@ fn ends_its_job(e: &JobEvent) -> bool {
     e.event == "state"
         && e.data["state"]
             .as_str()
-            .is_some_and(|s| matches!(s, "finished" | "failed" | "cancelled"))
+            .and_then(JobState::named)
+            .is_some_and(JobState::is_terminal)
 }
 
 fn sse(name: &str, data: &Value) -> Event {

@@ -1,0 +1,249 @@
+//! A NARX job's identification parts: the simulation objective of `--fit simulation`, the
+//! ARX and output-error baselines, and the report comparing them with the network.
+
+use super::{one_record, FreeRunTrace, Prepared, TrainJob};
+
+use crate::backend::{Backend, Objective, SwarmJob};
+use crate::data::{Column, Dataset};
+use crate::error::{ConfigError, Error};
+use crate::identification::model::Model;
+use crate::identification::narx::{self, Arx, Lags, NarxReport, NetPredictor, RecordPredictions};
+use crate::identification::simulation::{self, Fit, SimulationObjective};
+use crate::net::{self, MlpLayout, OutputActivation};
+use crate::optim::driver::{Driver, Schedule};
+use crate::optim::PsoConfig;
+
+/// Particles and iterations of the output-error baseline's swarm.
+const OE_SWARM: (usize, u32) = (50, 500);
+
+/// Its initial spread around ARX's coefficients (normalised scale).
+const OE_SPREAD: f32 = 0.05;
+
+/// The ARX baseline: least squares on the training regressors.
+fn arx_of(data: &Dataset) -> Result<Arx, Error> {
+    Arx::fit(
+        &data.train.x,
+        &data.train.y,
+        data.inputs.len(),
+        data.outputs.len(),
+    )
+}
+
+impl TrainJob {
+    /// The NARX fits (one step and free run) of the network and of ARX on the test rows.
+    pub(super) fn narx_report(
+        &self,
+        backend: &dyn Backend,
+        prepared: &Prepared,
+        lags: &Lags,
+        weights: &[f32],
+    ) -> Result<(NarxReport, FreeRunTrace), Error> {
+        let Prepared {
+            data,
+            layout,
+            table,
+            series,
+            test_table,
+            ..
+        } = prepared;
+        // A separate test record is simulated on its own, from its own first measured outputs,
+        // and scored whole; otherwise the record runs from its start and its test rows score.
+        let (table, records, score) = match test_table {
+            Some(test) => (
+                test,
+                one_record(test.rows()),
+                vec![true; test.rows() - lags.start()],
+            ),
+            None => {
+                let is_train = crate::data::dataset::split_rows(series, prepared.split)?;
+                let score = is_train.iter().map(|t| !t).collect();
+                (table, prepared.records.clone(), score)
+            }
+        };
+        let arx = arx_of(data)?;
+        let (oe_layout, oe_weights) = self.output_error(backend, prepared, &arx)?;
+        let oe = NetPredictor {
+            layout: &oe_layout,
+            weights: &oe_weights,
+        };
+        let net = NetPredictor { layout, weights };
+        let series = narx::Series {
+            table,
+            spec: &self.spec,
+            lags,
+            inputs: &data.inputs,
+            outputs: &data.outputs,
+        };
+        let net_runs = RecordPredictions::of(&net, &series, &records);
+        let arx_runs = RecordPredictions::of(&arx, &series, &records);
+        let oe_runs = RecordPredictions::of(&oe, &series, &records);
+        let scored: Vec<usize> = (0..score.len()).filter(|&k| score[k]).collect();
+        let trace = FreeRunTrace {
+            outputs: self.spec.outputs.clone(),
+            steps: scored.iter().map(|&k| net_runs.rows[k]).collect(),
+            measured: scored.iter().map(|&k| net_runs.truth[k].clone()).collect(),
+            network: scored.iter().map(|&k| net_runs.free[k].clone()).collect(),
+            arx: scored.iter().map(|&k| arx_runs.free[k].clone()).collect(),
+            oe: scored.iter().map(|&k| oe_runs.free[k].clone()).collect(),
+        };
+        Ok((
+            NarxReport {
+                lags: *lags,
+                network: net_runs.score(&data.outputs, &score),
+                arx: arx_runs.score(&data.outputs, &score),
+                oe: oe_runs.score(&data.outputs, &score),
+            },
+            trace,
+        ))
+    }
+
+    /// The simulation error over the training rows' windows, for `--fit simulation`.
+    pub(super) fn simulation_objective(
+        &self,
+        prepared: &Prepared,
+    ) -> Result<Option<SimulationObjective>, Error> {
+        let Fit::Simulation { horizon } = self.fit else {
+            return Ok(None);
+        };
+        let (data, layout) = (&prepared.data, &prepared.layout);
+        let objective = self.simulation_of(prepared, layout, horizon)?;
+        if self.init_from_arx {
+            return Ok(Some(objective.around(arx_of(data)?.as_network(layout))));
+        }
+        let Some(path) = &self.init_from else {
+            return Ok(Some(objective));
+        };
+        let (model, _) = Model::load(path)?;
+        // Ranges read back from JSON may differ in the last digit: the same to 1e-12.
+        let same = |a: &[Column], b: &[Column]| {
+            let close = |x: f64, y: f64| (x - y).abs() <= 1e-12 * x.abs().max(y.abs()).max(1.0);
+            a.len() == b.len()
+                && a.iter().zip(b).all(|(a, b)| {
+                    a.name == b.name
+                        && close(a.range.min, b.range.min)
+                        && close(a.range.max, b.range.max)
+                })
+        };
+        if model.layers != self.layers
+            || !same(&model.inputs, &data.inputs)
+            || !same(&model.outputs, &data.outputs)
+        {
+            return Err(ConfigError::new(
+                "init-from",
+                format!(
+                    "{} is a model of other layers, columns or ranges than this job's (layers {:?} against {:?}); train the start model on the same data and ranges",
+                    path.display(),
+                    model.layers,
+                    self.layers
+                ),
+            )
+            .into());
+        }
+        Ok(Some(objective.around(model.weights)))
+    }
+
+    /// The output-error baseline: ARX's coefficients refined by PSO on the simulation error over
+    /// the training windows (the job's horizon under `--fit simulation`, else whole segments):
+    /// Clerc–Kennedy constriction, [`OE_SWARM`] particles and iterations, starting within
+    /// ±[`OE_SPREAD`] of ARX, the job's seed, on the CPU backend (deterministic, and a small
+    /// problem). Returns the linear network and its weights.
+    pub(super) fn output_error(
+        &self,
+        backend: &dyn Backend,
+        prepared: &Prepared,
+        arx: &Arx,
+    ) -> Result<(MlpLayout, Vec<f32>), Error> {
+        let data = &prepared.data;
+        let layout = net::layout(
+            &[data.inputs.len(), data.outputs.len()],
+            1.0,
+            OutputActivation::Linear,
+        )?;
+        let horizon = match self.fit {
+            Fit::Simulation { horizon } => horizon,
+            Fit::OneStep => None,
+        };
+        let simulation = self
+            .simulation_of(prepared, &layout, horizon)?
+            .around(arx.as_weights());
+        let chi = crate::optim::pso::constriction_factor(2.05, 2.05);
+        let cfg = PsoConfig {
+            particles: OE_SWARM.0,
+            iterations: OE_SWARM.1,
+            inertia: crate::optim::VelocityRule::Constriction { chi },
+            c1: 2.05,
+            c2: 2.05,
+            init_range: (-OE_SPREAD, OE_SPREAD),
+            ..PsoConfig::default()
+        };
+        // On the host, with the run's own threads (a service worker's share, `--threads`).
+        let swarm = backend.host()?.start_swarm(SwarmJob {
+            objective: Objective::simulation(simulation.problem()),
+            params: cfg.swarm_params(self.seed),
+            resume: None,
+        })?;
+        // Through the driver, so a stopped job stops here too.
+        let driver = Driver::new(
+            Schedule::every(cfg.iterations, Self::REPORT_EVERY),
+            &self.control.stop,
+        );
+        let (ended, _, state) =
+            driver.run_swarm(swarm, Vec::new(), &mut |_: super::Progress| {}, None)?;
+        if !ended.is_finished() {
+            return Err(Error::Stopped);
+        }
+        let weights = simulation.weights_of(state.gbest_position(layout.params()));
+        Ok((layout, weights))
+    }
+
+    /// A NARX simulation objective of `layout` over the training windows of `horizon` steps.
+    pub(super) fn simulation_of(
+        &self,
+        prepared: &Prepared,
+        layout: &MlpLayout,
+        horizon: Option<usize>,
+    ) -> Result<SimulationObjective, Error> {
+        let Prepared {
+            data,
+            table,
+            records,
+            series,
+            test_table,
+            ..
+        } = prepared;
+        let separate_test = test_table.is_some();
+        let Some(lags) = self.lags else {
+            return Err(ConfigError::new("fit", "a simulation needs --lags").into());
+        };
+        // Rows of the lagged series are each record's time steps from `lags.start()` on; with a
+        // separate test record, the whole training record trains. A record's first steps never
+        // train, so no window reaches across a record boundary.
+        let start = lags.start();
+        let mut train = vec![false; table.rows()];
+        if separate_test {
+            train[start..].fill(true);
+        } else {
+            let lagged_train = crate::data::dataset::split_rows(series, prepared.split)?;
+            let mut lagged = lagged_train.iter();
+            for r in records {
+                for (t, &is_train) in train[r.start + start..r.end].iter_mut().zip(&mut lagged) {
+                    *t = is_train;
+                }
+            }
+        }
+        let column = |name: &str| table.column(name).unwrap_or(&[]);
+        let u: Vec<&[f64]> = self.spec.inputs.iter().map(|n| column(n)).collect();
+        let y: Vec<&[f64]> = self.spec.outputs.iter().map(|n| column(n)).collect();
+        // Each base input's range is its first regressor's (lagged columns keep their base's).
+        let inputs: Vec<Column> = (0..u.len())
+            .map(|i| data.inputs[i * lags.inputs].clone())
+            .collect();
+        Ok(SimulationObjective::new(
+            layout,
+            lags,
+            (&u, &inputs),
+            (&y, &data.outputs),
+            simulation::windows(&train, start, horizon),
+        ))
+    }
+}

@@ -1,0 +1,234 @@
+//! Loading a job's data and checking every setting before any work.
+
+use super::{one_record, Method, Prepared, TrainJob};
+
+use crate::data::{Dataset, DatasetSpec, Split, Table};
+use crate::error::{ConfigError, Error};
+use crate::identification::narx::{self};
+use crate::identification::simulation::Fit;
+use crate::net::{self, MlpLayout, Numerics, OutputActivation};
+
+impl TrainJob {
+    /// Loads the data and checks every setting; returns the data set and the network.
+    pub fn prepare(&self) -> Result<(Dataset, MlpLayout), Error> {
+        let p = self.prepare_series()?;
+        Ok((p.data, p.layout))
+    }
+
+    /// As [`TrainJob::prepare`], keeping the original series and the lagged spec for NARX.
+    pub(super) fn prepare_series(&self) -> Result<Prepared, Error> {
+        let layout = self.validate()?;
+        let Some(test_source) = &self.test_source else {
+            let (table, records) = match &self.record {
+                Some(column) => self.source.load_records(&self.spec, column)?,
+                None => {
+                    let table = self.source.load(&self.spec)?;
+                    let rows = table.rows();
+                    (table, one_record(rows))
+                }
+            };
+            // A time series split in halves is cut as a record: each part is lagged from its own
+            // samples, so no test sample is a training target or regressor, and the test half
+            // is simulated from its own first samples.
+            let cut = self.lags.is_some() && self.spec.split == Split::Halves;
+            let half = table.rows().div_ceil(2);
+            let records = if cut {
+                cut_at(&records, half)
+            } else {
+                records
+            };
+            let (series, spec) = match &self.lags {
+                Some(l) if self.record.is_none() && !cut => narx::lagged(&table, &self.spec, l)?,
+                // Each record lagged on its own (no regressor reaches into another), end to end.
+                Some(l) => {
+                    let mut parts = Vec::with_capacity(records.len());
+                    let mut spec = self.spec.clone();
+                    for r in &records {
+                        let (mut part, lagged_spec) =
+                            narx::lagged(&table.slice(r.clone()), &self.spec, l)?;
+                        if cut {
+                            let label = if r.start < half { "train" } else { "test" };
+                            part.labels = Some(vec![label.to_string(); part.rows()]);
+                        }
+                        parts.push(part);
+                        spec = lagged_spec;
+                    }
+                    if cut {
+                        spec.split = Split::Column;
+                    }
+                    (Table::concat(&parts), spec)
+                }
+                None => (table.clone(), self.spec.clone()),
+            };
+            let data = Dataset::build(&series, &spec)?;
+            return Ok(Prepared {
+                data,
+                layout,
+                table,
+                records,
+                split: spec.split,
+                series,
+                test_table: None,
+            });
+        };
+        // Two records: each lagged on its own (no regressor reaches across), then stacked.
+        let plain = DatasetSpec {
+            split: crate::data::Split::Interleaved,
+            ..self.spec.clone()
+        };
+        let (table, test_table) = (self.source.load(&plain)?, test_source.load(&plain)?);
+        let (train, test, spec) = match &self.lags {
+            Some(l) => {
+                let (train, spec) = narx::lagged(&table, &plain, l)?;
+                (train, narx::lagged(&test_table, &plain, l)?.0, spec)
+            }
+            None => (table.clone(), test_table.clone(), plain),
+        };
+        let spec = DatasetSpec {
+            split: crate::data::Split::Column,
+            ..spec
+        };
+        let series = Table::stacked(&train, &test);
+        let data = Dataset::build(&series, &spec)?;
+        let rows = table.rows();
+        Ok(Prepared {
+            data,
+            layout,
+            table,
+            records: one_record(rows),
+            split: Split::Column,
+            series,
+            test_table: Some(test_table),
+        })
+    }
+
+    /// Checks every setting that needs no data (network, swarm, BP, run control) and returns the
+    /// network; cheap, so a caller can refuse a job before it creates a backend.
+    pub fn validate(&self) -> Result<MlpLayout, Error> {
+        let layout =
+            net::layout(&self.layers, self.gain, self.output)?.with_numerics(self.numerics);
+        if let Some(l) = &self.lags {
+            l.validate()?;
+        }
+        let lagged_inputs = match &self.lags {
+            Some(l) => l.regressors(&self.spec.inputs, &self.spec.outputs).len(),
+            None => self.spec.inputs.len(),
+        };
+        let (n_in, n_out) = (lagged_inputs, self.spec.outputs.len());
+        if layout.inputs() != n_in || layout.outputs() != n_out {
+            let what = if self.lags.is_some() {
+                "NARX regressors"
+            } else {
+                "input columns"
+            };
+            return Err(ConfigError::new(
+                "layers",
+                format!(
+                    "{} has {} inputs and {} outputs but the data give {n_in} {what} and {n_out} output columns",
+                    self.layers.iter().map(|n| n.to_string()).collect::<Vec<_>>().join(","),
+                    layout.inputs(),
+                    layout.outputs()
+                ),
+            )
+            .into());
+        }
+        self.pso.validate(layout.params())?;
+        match self.method {
+            Method::Pso => {}
+            Method::Bp => self.bp.validate()?,
+            Method::Lm => self.lm.validate(layout.params())?,
+        }
+        let c = &self.control;
+        if self.method.is_gradient()
+            && (c.checkpoint_every.is_some() || c.resume.is_some() || c.stop_after.is_some())
+        {
+            return Err(ConfigError::new(
+                "checkpoint-every",
+                "checkpoints, --resume and --stop-after are for PSO runs",
+            )
+            .into());
+        }
+        if self.fit != Fit::OneStep {
+            let why = if self.lags.is_none() {
+                Some("--fit simulation needs --lags (a time series)")
+            } else if self.method != Method::Pso {
+                Some("--fit simulation is for PSO: the gradient methods fit the one-step error")
+            } else if self.numerics == Numerics::Fast {
+                Some("--numerics fast is not implemented for --fit simulation (its kernels compute exact arithmetic on both backends); use --numerics exact")
+            } else if self.test_source.is_none()
+                && self.spec.split == crate::data::Split::Interleaved
+            {
+                Some("--fit simulation needs contiguous training rows: --split halves or column")
+            } else {
+                None
+            };
+            if let Some(why) = why {
+                return Err(ConfigError::new("fit", why).into());
+            }
+        }
+        if let Some(column) = &self.record {
+            let why = if self.lags.is_none() {
+                Some("--record separates the experiments of a time series: it needs --lags")
+            } else if self.test_source.is_some() {
+                Some("--record is for one file holding every record; with --test-data give the test rows in that file (--split column) instead")
+            } else if self.spec.numeric_columns().contains(column) {
+                Some("the record column cannot also be an input or output")
+            } else {
+                None
+            };
+            if let Some(why) = why {
+                return Err(ConfigError::new("record", why).into());
+            }
+        }
+        if self.init_from.is_some() && self.fit == Fit::OneStep {
+            return Err(
+                ConfigError::new("init-from", "a warm start is for --fit simulation").into(),
+            );
+        }
+        if self.init_from_arx {
+            let why = if self.fit == Fit::OneStep {
+                Some("a warm start is for --fit simulation".to_string())
+            } else if self.init_from.is_some() {
+                Some("give --init-from or --init-from-arx, not both".to_string())
+            } else if self.layers.len() != 3
+                || self.layers[1] < self.layers[2]
+                || self.output != OutputActivation::Linear
+            {
+                Some(format!(
+                    "the ARX start needs one hidden layer at least as wide as the outputs and linear outputs, got {:?}",
+                    self.layers
+                ))
+            } else {
+                None
+            };
+            if let Some(why) = why {
+                return Err(ConfigError::new("init-from-arx", why).into());
+            }
+        }
+        if c.checkpoint_every == Some(0) || c.stop_after == Some(0) {
+            return Err(ConfigError::new(
+                "checkpoint-every",
+                "--checkpoint-every and --stop-after need a positive number of iterations",
+            )
+            .into());
+        }
+        if c.stop_after.is_some() && c.checkpoint_dir.is_none() {
+            return Err(ConfigError::new("stop-after", "needs a folder for its checkpoint").into());
+        }
+        Ok(layout)
+    }
+}
+
+/// `records` with the one that spans row `at` cut there in two.
+fn cut_at(records: &[std::ops::Range<usize>], at: usize) -> Vec<std::ops::Range<usize>> {
+    records
+        .iter()
+        .flat_map(|r| {
+            if r.start < at && at < r.end {
+                vec![r.start..at, at..r.end]
+            } else {
+                vec![r.clone()]
+            }
+        })
+        .collect()
+}

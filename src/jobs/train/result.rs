@@ -1,0 +1,383 @@
+//! What a finished job writes: the model, the metrics of each part and the summary.
+
+use super::{Method, Optimised, Prepared, TrainJob};
+use std::path::Path;
+
+use serde::Serialize;
+
+use crate::backend::{Backend, BackendInfo};
+use crate::data::{Column, Dataset, DatasetSpec, Samples};
+use crate::error::Error;
+use crate::identification::metrics::Metrics;
+use crate::identification::model::{Model, NarxSpec, MODEL_FORMAT};
+use crate::identification::narx::NarxReport;
+use crate::identification::simulation::Fit;
+use crate::net::{self, MlpLayout};
+use crate::optim::{BpConfig, Halt, LmConfig, PsoConfig};
+use crate::report::output::{json, write_atomic};
+
+/// Metrics of one output column.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct OutputMetrics {
+    /// The column.
+    pub output: String,
+    /// Mean squared error, normalised scale.
+    pub mse: f64,
+    /// Correction rate CR = 100·(1 − mean |error|), percent (psonn's definition).
+    pub correction_rate: f64,
+}
+
+/// Fit on one part of the data.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct PartMetrics {
+    /// Samples.
+    pub samples: usize,
+    /// E_T = ½ ΣΣ e² on this part.
+    pub e_t: f64,
+    /// Per output.
+    pub outputs: Vec<OutputMetrics>,
+}
+
+/// `summary.json`.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Summary {
+    /// psonn's version.
+    pub psonn_version: String,
+    /// `pso`, `bp` or `lm`.
+    pub method: Method,
+    /// Why a gradient method stopped before its epoch limit (absent: it ran them all).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub halt: Option<Halt>,
+    /// Where the swarm ran when not on the backend asked for (the simulation error has no GPU
+    /// kernel: on a GPU backend it runs on the CPU).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub notice: Option<String>,
+    /// The run's seed.
+    pub seed: u64,
+    /// What ran it.
+    pub backend: BackendInfo,
+    /// The GPU evaluation's kernel shape (`workgroup`, `thread`, `split`, `wide`) for this job's
+    /// swarm alone (a batched sweep's cells share dispatches sized by the whole batch; every
+    /// shape gives the same bits); absent on the CPU and for BP-NN.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gpu_kernel: Option<String>,
+    /// Where the data came from.
+    pub data_source: String,
+    /// Input columns and ranges.
+    pub inputs: Vec<Column>,
+    /// Output columns and ranges.
+    pub outputs: Vec<Column>,
+    /// Layer sizes.
+    pub layers: Vec<usize>,
+    /// Parameters per network.
+    pub params: usize,
+    /// Final training E_T (the global best for PSO-NN; after a divergence, the best epoch's).
+    pub final_e_t: f64,
+    /// Iterations (epochs) run.
+    pub iterations: u32,
+    /// Network evaluations over the training set (particles × (iterations + 1) for PSO-NN).
+    pub evaluations: u64,
+    /// Forward passes: evaluations × training samples.
+    pub forward_passes: u64,
+    /// Wall time of the optimisation, seconds.
+    pub wall_time_s: f64,
+    /// Forward passes per second of wall time.
+    pub forward_passes_per_s: f64,
+    /// Fit on the training samples.
+    pub train: PartMetrics,
+    /// Fit on the test samples (absent if there are none).
+    pub test: Option<PartMetrics>,
+    /// The full configuration.
+    pub config: ConfigRecord,
+    /// One-step and free-run fits of the network and of the ARX baseline on the test rows
+    /// (NARX runs only).
+    pub narx: Option<NarxReport>,
+}
+
+/// The configuration as recorded in the summary.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ConfigRecord {
+    /// Gain λ.
+    pub gain: f32,
+    /// Output activation.
+    pub output_activation: String,
+    /// `exact` or `fast`.
+    pub numerics: String,
+    /// Split and ranges.
+    pub dataset: DatasetSpec,
+    /// The swarm settings (for BP-NN: the initial swarm).
+    pub pso: PsoConfig,
+    /// BP-NN settings (BP-NN runs only).
+    pub bp: Option<BpConfig>,
+    /// LM-NN settings (LM-NN runs only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lm: Option<LmConfig>,
+    /// What the network was fitted on (`one-step` or `simulation` with its horizon).
+    pub fit: Fit,
+}
+
+/// What a run produces.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrainResult {
+    /// The trained network.
+    pub model: Model,
+    /// Best E_T per iteration (epoch), index 0 = before the first.
+    pub convergence: Vec<f64>,
+    /// The summary.
+    pub summary: Summary,
+    /// A NARX run's test rows in simulation, for its picture.
+    pub free_run: Option<FreeRunTrace>,
+}
+
+/// A NARX run's scored test rows: measured outputs and the free runs of the network and of ARX
+/// (physical units), one row per time step.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FreeRunTrace {
+    /// Output columns.
+    pub outputs: Vec<String>,
+    /// Time steps (rows of the record).
+    pub steps: Vec<usize>,
+    /// Measured, per step and output.
+    pub measured: Vec<Vec<f64>>,
+    /// The network's free run.
+    pub network: Vec<Vec<f64>>,
+    /// ARX's free run.
+    pub arx: Vec<Vec<f64>>,
+    /// The output-error model's free run.
+    pub oe: Vec<Vec<f64>>,
+}
+
+impl FreeRunTrace {
+    /// `free-run-<output>.svg` and `.png`: measured against both simulations.
+    fn write(&self, dir: &Path) -> Result<(), Error> {
+        use crate::report::plot::{self, Chart, Series};
+        for (k, name) in self.outputs.iter().enumerate() {
+            // The axis spans the measured output and as much again each side; a model's free
+            // run beyond that (a diverged baseline) is drawn clipped to the border and says so.
+            let measured = self.measured.iter().map(|r| r[k]).filter(|v| v.is_finite());
+            let (lo, hi) = measured.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+                (a.min(v), b.max(v))
+            });
+            let margin = (hi - lo).max(f64::MIN_POSITIVE);
+            let (lo, hi) = (lo - margin, hi + margin);
+            let line = |label: &str, rows: &[Vec<f64>]| {
+                let clip = lo.is_finite() && label != "measured";
+                let mut clipped = false;
+                let points = self
+                    .steps
+                    .iter()
+                    .zip(rows)
+                    .filter(|(_, r)| !r[k].is_nan())
+                    .map(|(&t, r)| {
+                        let y = if clip { r[k].clamp(lo, hi) } else { r[k] };
+                        clipped |= y != r[k];
+                        (t as f64, y)
+                    })
+                    .collect();
+                Series {
+                    name: if clipped {
+                        format!("{label} (diverged, clipped)")
+                    } else {
+                        label.into()
+                    },
+                    points,
+                }
+            };
+            let series = [
+                line("measured", &self.measured),
+                line("network, free run", &self.network),
+                line("ARX, free run", &self.arx),
+                line("OE, free run", &self.oe),
+            ];
+            plot::write(
+                &dir.join(format!(
+                    "free-run-{}",
+                    crate::report::output::file_safe(name)
+                )),
+                &Chart {
+                    title: &format!("test record in simulation: {name}"),
+                    x_label: "time step",
+                    y_label: name,
+                    series: &series,
+                    log_y: false,
+                },
+            )?;
+        }
+        Ok(())
+    }
+}
+
+impl TrainResult {
+    /// Writes `model.json`, `convergence.csv` and, last, `summary.json` into `dir`.
+    pub fn write(&self, dir: &Path) -> Result<(), Error> {
+        crate::report::output::create_dir(dir)?;
+        write_atomic(&dir.join("model.json"), json(&self.model)?.as_bytes())?;
+        crate::report::output::write_curves_csv(
+            &dir.join("convergence.csv"),
+            &[("e_t", &self.convergence)],
+        )?;
+        if let Some(trace) = &self.free_run {
+            trace.write(dir)?;
+        }
+        write_atomic(&dir.join("summary.json"), json(&self.summary)?.as_bytes())
+    }
+}
+
+/// E_T, MSE and CR per output of `weights` on `samples`.
+fn part_metrics(
+    layout: &MlpLayout,
+    weights: &[f32],
+    samples: &Samples,
+    outputs: &[Column],
+) -> PartMetrics {
+    let blocks = crate::backend::cpu::blocks(layout, samples);
+    let pred = psonn_fallback::mlp_eval::predict(layout, weights, &blocks);
+    let m = Metrics::of(&pred, &samples.y, layout.outputs());
+    PartMetrics {
+        samples: samples.len,
+        e_t: m.e_t,
+        outputs: outputs
+            .iter()
+            .zip(m.mse.iter().zip(&m.correction_rate))
+            .map(|(c, (&mse, &cr))| OutputMetrics {
+                output: c.name.clone(),
+                mse,
+                correction_rate: cr,
+            })
+            .collect(),
+    }
+}
+
+impl TrainJob {
+    /// The model, metrics and summary of trained `weights`.
+    pub(super) fn result(
+        &self,
+        backend: &dyn Backend,
+        prepared: &Prepared,
+        trained: Optimised,
+        wall: f64,
+    ) -> Result<TrainResult, Error> {
+        let Optimised {
+            weights,
+            convergence,
+            evaluations,
+            halt,
+            notice,
+        } = trained;
+        let Prepared { data, layout, .. } = prepared;
+        // After a divergence the kept weights are the best epoch's, not the last one's.
+        let final_e_t = if halt.as_ref().is_some_and(Halt::is_divergence) {
+            convergence.iter().copied().fold(f64::INFINITY, f64::min)
+        } else {
+            *convergence.last().unwrap_or(&f64::NAN)
+        };
+        let iterations = (convergence.len() - 1) as u32;
+        let forward_passes = evaluations * data.train.len as u64;
+        let part = |s: &Samples| part_metrics(layout, &weights, s, &data.outputs);
+        let output_activation = net::output_activation_name(self.output).to_string();
+        let summary = Summary {
+            psonn_version: env!("CARGO_PKG_VERSION").to_string(),
+            method: self.method,
+            halt,
+            notice,
+            seed: self.seed,
+            backend: backend.info().for_numerics(self.numerics),
+            gpu_kernel: match self.method {
+                Method::Pso => backend.eval_kernel(layout, self.pso.particles, data.train.len),
+                Method::Bp | Method::Lm => None,
+            },
+            data_source: data.source.clone(),
+            inputs: data.inputs.clone(),
+            outputs: data.outputs.clone(),
+            layers: self.layers.clone(),
+            params: layout.params(),
+            final_e_t,
+            iterations,
+            evaluations,
+            forward_passes,
+            wall_time_s: wall,
+            forward_passes_per_s: forward_passes as f64 / wall.max(1e-9),
+            train: part(&data.train),
+            test: (data.test.len > 0).then(|| part(&data.test)),
+            narx: None,
+            config: ConfigRecord {
+                gain: self.gain,
+                output_activation: output_activation.clone(),
+                numerics: self.numerics.name().to_string(),
+                dataset: self.spec.clone(),
+                pso: self.pso.clone(),
+                bp: (self.method == Method::Bp).then(|| self.bp.clone()),
+                lm: (self.method == Method::Lm).then(|| self.lm.clone()),
+                fit: self.fit,
+            },
+        };
+        let (narx, free_run) = match &self.lags {
+            Some(lags) => {
+                let (report, trace) = self.narx_report(backend, prepared, lags, &weights)?;
+                (Some(report), Some(trace))
+            }
+            None => (None, None),
+        };
+        let summary = Summary { narx, ..summary };
+        let model = self.model(data, weights);
+        Ok(TrainResult {
+            model,
+            convergence,
+            summary,
+            free_run,
+        })
+    }
+
+    /// `model.json` of trained `weights`.
+    pub(super) fn model(&self, data: &Dataset, weights: Vec<f32>) -> Model {
+        Model {
+            format: MODEL_FORMAT.to_string(),
+            method: self.method.name().to_string(),
+            layers: self.layers.clone(),
+            gain: self.gain,
+            output_activation: net::output_activation_name(self.output).to_string(),
+            numerics: self.numerics.name().to_string(),
+            inputs: data.inputs.clone(),
+            outputs: data.outputs.clone(),
+            weights,
+            narx: self.lags.map(|lags| NarxSpec {
+                lags,
+                inputs: self.spec.inputs.clone(),
+            }),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::FreeRunTrace;
+
+    #[test]
+    fn a_diverged_free_run_is_drawn_clipped_and_named_so() {
+        let dir = tempfile::tempdir().unwrap();
+        let steps: Vec<usize> = (0..50).collect();
+        let measured: Vec<Vec<f64>> = steps.iter().map(|&t| vec![(t as f64).sin()]).collect();
+        // An unstable baseline: growing past any axis, then not a number at all.
+        let arx: Vec<Vec<f64>> = steps
+            .iter()
+            .map(|&t| match t {
+                0..40 => vec![10f64.powi(2 * t as i32)],
+                40..45 => vec![f64::INFINITY],
+                _ => vec![f64::NAN],
+            })
+            .collect();
+        let trace = FreeRunTrace {
+            outputs: vec!["y".into()],
+            steps,
+            network: measured.clone(),
+            oe: measured.clone(),
+            measured,
+            arx,
+        };
+        trace.write(dir.path()).unwrap();
+        let svg = std::fs::read_to_string(dir.path().join("free-run-y.svg")).unwrap();
+        assert!(svg.contains("ARX, free run (diverged, clipped)"), "{svg}");
+        assert!(!svg.contains("network, free run (diverged"), "{svg}");
+        assert!(dir.path().join("free-run-y.png").is_file());
+    }
+}
