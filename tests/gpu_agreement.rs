@@ -1276,3 +1276,19 @@ fn a_competitive_swarm_past_a_cpu_drivers_loop_cap_is_refused_not_miscomputed() 
         "{e}"
     );
 }
+
+#[test]
+fn a_pso_lm_run_is_bit_identical_on_lavapipe() {
+    use psonn::jobs::train::{Method, TrainJob};
+    use psonn::plants::hydraulic::datasets::Builtin;
+    let Some(g) = bit_identical_gpu() else { return };
+    let mut job = TrainJob::paper(Builtin::Circle, Method::PsoLm, 3);
+    job.pso.iterations = 200;
+    job.polish.every = 100;
+    job.polish.steps = 10;
+    let cpu = CpuBackend::new(2).unwrap();
+    let on_cpu = job.run(&cpu, &mut |_| {}).unwrap();
+    let on_gpu = job.run(&*g, &mut |_| {}).unwrap();
+    assert_eq!(on_cpu.convergence, on_gpu.convergence);
+    assert_eq!(on_cpu.model.weights, on_gpu.model.weights);
+}

@@ -654,9 +654,30 @@ fn a_dynamic_models_report_leads_with_its_free_run() {
     std::fs::write(&data, linear_record(200, 0.0, 0.0)).unwrap();
     let mut cmd = psonn();
     let o = cmd
-        .args(["train", "--backend", "cpu", "--lags", "1,1", "--layers", "2,3,1"])
-        .args(["--inputs", "u", "--outputs", "y", "--iterations", "5", "--split", "halves"])
-        .args(["--out", &dir.path().join("run").display().to_string(), "--data"])
+        .args([
+            "train",
+            "--backend",
+            "cpu",
+            "--lags",
+            "1,1",
+            "--layers",
+            "2,3,1",
+        ])
+        .args([
+            "--inputs",
+            "u",
+            "--outputs",
+            "y",
+            "--iterations",
+            "5",
+            "--split",
+            "halves",
+        ])
+        .args([
+            "--out",
+            &dir.path().join("run").display().to_string(),
+            "--data",
+        ])
         .arg(&data)
         .output()
         .unwrap();

@@ -11,7 +11,7 @@ use psonn::identification::simulation::Fit;
 use psonn::jobs::train::{DataSource, Method, RunControl, TrainJob, TrainResult};
 use psonn::optim::pso::{parse_interval, velocity_rule};
 use psonn::optim::{
-    BpConfig, BpMode, BpStep, LmConfig, Observer, Progress, PsoConfig, TopologyConfig,
+    BpConfig, BpMode, BpStep, LmConfig, Observer, PolishConfig, Progress, PsoConfig, TopologyConfig,
 };
 use psonn::optim::{Outcome, Pause};
 use psonn::plants::hydraulic::datasets::{self, Builtin};
@@ -71,10 +71,20 @@ pub struct TrainArgs {
     /// fast (fused multiply-adds: faster, within a stated bound of exact, still deterministic).
     #[arg(long, default_value = "exact")]
     numerics: String,
-    /// pso (PSO-NN), bp (BP-NN) or lm (Levenberg–Marquardt, LM-NN); bp and lm start from the
-    /// initial swarm's best particle.
+    /// pso (PSO-NN), bp (BP-NN), lm (Levenberg–Marquardt, LM-NN) or pso-lm (PSO whose best
+    /// particles LM polishes every --polish-every iterations); bp and lm start from the initial
+    /// swarm's best particle.
     #[arg(long, default_value = "pso")]
     method: String,
+    /// pso-lm: iterations between polishes, the run ending with one more (default 1000).
+    #[arg(long, value_name = "K")]
+    polish_every: Option<u32>,
+    /// pso-lm: personal bests polished each time, the global best first (default 2).
+    #[arg(long, value_name = "M")]
+    polish_particles: Option<usize>,
+    /// pso-lm: LM epochs per polished particle, each polish from --mu (default 500).
+    #[arg(long, value_name = "STEPS")]
+    polish_steps: Option<u32>,
     /// Swarm size (for bp and lm: the initial swarm they start from).
     #[arg(long, default_value_t = 45)]
     particles: usize,
@@ -182,6 +192,30 @@ pub struct TrainArgs {
 }
 
 impl TrainArgs {
+    /// PSO–LM's polish settings: the flags over the defaults; refused for other methods.
+    fn polish(&self) -> Result<PolishConfig, Error> {
+        let d = PolishConfig::default();
+        let given = [
+            ("polish-every", self.polish_every.is_some()),
+            ("polish-particles", self.polish_particles.is_some()),
+            ("polish-steps", self.polish_steps.is_some()),
+        ];
+        if let Some((flag, _)) = given.iter().find(|(_, set)| *set) {
+            if self.method != "pso-lm" {
+                return Err(psonn::error::ConfigError::new(
+                    *flag,
+                    "is a setting of --method pso-lm",
+                )
+                .into());
+            }
+        }
+        Ok(PolishConfig {
+            every: self.polish_every.unwrap_or(d.every),
+            particles: self.polish_particles.unwrap_or(d.particles),
+            steps: self.polish_steps.unwrap_or(d.steps),
+        })
+    }
+
     /// The results folder: `--out`, else the resumed run's folder, else `runs/train`.
     fn out_dir(&self) -> PathBuf {
         self.common
@@ -299,6 +333,7 @@ impl TrainArgs {
             pso,
             bp,
             lm,
+            polish: self.polish()?,
             seed: self.common.seed_or(1),
             lags: self.lags.as_deref().map(Lags::parse).transpose()?,
             record: self.record.clone(),

@@ -464,7 +464,10 @@ mod tests {
     fn a_prediction_far_outside_its_range_or_not_a_number_is_diverged() {
         let c = Column {
             name: "y".into(),
-            range: Range { min: -1.0, max: 1.0 },
+            range: Range {
+                min: -1.0,
+                max: 1.0,
+            },
         };
         let truth = vec![vec![0.5], vec![-0.5]];
         assert!(!fits(std::slice::from_ref(&c), &truth, &[vec![0.4], vec![150.0]])[0].diverged);

@@ -370,6 +370,7 @@ impl SweepPlan {
             },
             bp: BpConfig::with_epochs(self.iterations),
             lm: LmConfig::with_epochs(self.iterations),
+            polish: crate::optim::PolishConfig::default(),
             seed: cell.seed,
             lags: self.lags.as_deref().map(Lags::parse).transpose()?,
             record: self.record.clone(),

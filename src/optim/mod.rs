@@ -8,6 +8,7 @@ pub mod descent;
 pub mod driver;
 pub mod lm;
 pub mod outcome;
+pub mod polish;
 pub mod pso;
 pub mod stop;
 
@@ -16,4 +17,5 @@ pub use descent::{Descent, Halt};
 pub use driver::{Driver, Observer, Progress, Schedule};
 pub use lm::LmConfig;
 pub use outcome::{Outcome, Pause};
+pub use polish::PolishConfig;
 pub use pso::{PsoConfig, TopologyConfig, VelocityRule};

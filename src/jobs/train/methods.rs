@@ -1,10 +1,10 @@
-//! The optimisers' runs: PSO-NN through the run driver (checkpoints, resume, pauses), BP-NN
-//! and LM-NN from the initial swarm's best particle.
+//! The optimisers' runs: PSO-NN (and PSO–LM, its polished variant) through the run driver
+//! (checkpoints, resume, pauses), BP-NN and LM-NN from the initial swarm's best particle.
 
 use super::{Method, Optimised, TrainJob};
 use std::path::PathBuf;
 
-use crate::backend::{Backend, Objective, SwarmJob, SwarmState};
+use crate::backend::{Backend, Objective, ResidentSwarm, SwarmJob, SwarmState};
 use crate::data::Samples;
 use crate::error::Error;
 use crate::identification::simulation::SimulationObjective;
@@ -14,11 +14,12 @@ use crate::optim::checkpoint::Checkpoint;
 use crate::optim::driver::{Checkpointer, Driver, Observer, Schedule};
 use crate::optim::lm::Lm;
 use crate::optim::outcome::Outcome;
+use crate::optim::polish::{self, PolishConfig};
 use crate::optim::{Descent, PsoConfig};
 
 impl TrainJob {
-    /// The PSO-NN run, or the iteration where it stopped early (`stop_after`) leaving a
-    /// checkpoint.
+    /// The PSO-NN run (PSO–LM's: polished every `polish.every` iterations), or where it paused
+    /// (`stop_after`, a stop request) leaving a checkpoint.
     pub(super) fn run_pso(
         &self,
         backend: &dyn Backend,
@@ -40,32 +41,91 @@ impl TrainJob {
             Some(sim) => Objective::simulation(sim.problem()),
             None => Objective::network(layout, train),
         };
-        let swarm = backend.start_swarm(SwarmJob {
-            objective,
+        let mut swarm = backend.start_swarm(SwarmJob {
+            objective: objective.clone(),
             params,
             resume,
         })?;
         let notice = swarm.notice();
-        let schedule = Schedule {
-            checkpoint_every: self.control.checkpoint_every,
-            stop_after: self.control.stop_after,
-            ..Schedule::every(self.pso.iterations, Self::REPORT_EVERY)
-        };
         let mut saver = self
             .control
             .checkpoint_dir
             .clone()
             .map(|dir| CheckpointFile { dir, fingerprint });
-        let driver = Driver::new(schedule, &self.control.stop);
-        let checkpointer = saver.as_mut().map(|s| s as &mut dyn Checkpointer);
-        let (ended, history, state) = driver.run_swarm(swarm, history, observer, checkpointer)?;
-        Ok(ended.map(|()| Optimised {
+        let polish = (self.method == Method::PsoLm).then_some(&self.polish);
+        let user_stop = self
+            .control
+            .stop_after
+            .map(|n| swarm.iteration().saturating_add(n));
+        let (mut history, mut polish_evaluations) = (history, 0);
+        loop {
+            let it = swarm.iteration();
+            if let Some(p) = polish.filter(|p| it > 0 && it % p.every == 0) {
+                if !swarm.finished() {
+                    polish_evaluations +=
+                        self.polish_swarm(backend, &objective, &mut *swarm, (layout, train), p)?;
+                }
+            }
+            // Up to the next polish or the time slice's end, whichever comes first.
+            let next_polish = polish.map(|p| (it / p.every + 1) * p.every);
+            let until = next_polish.into_iter().chain(user_stop).min();
+            let schedule = Schedule {
+                checkpoint_every: self.control.checkpoint_every,
+                stop_after: until.map(|u| u.saturating_sub(it)),
+                ..Schedule::every(self.pso.iterations, Self::REPORT_EVERY)
+            };
+            let checkpointer = saver.as_mut().map(|s| s as &mut dyn Checkpointer);
+            let driver = Driver::new(schedule, &self.control.stop);
+            match driver.run_one(&mut *swarm, &mut history, observer, checkpointer)? {
+                Outcome::Finished(()) => break,
+                Outcome::Paused(pause)
+                    if Some(pause.iteration) == user_stop || self.control.stop.is_raised() =>
+                {
+                    return Ok(Outcome::Paused(pause));
+                }
+                // A polish boundary: polish at the top of the loop and go on.
+                Outcome::Paused(_) => {}
+            }
+        }
+        if let Some(p) = polish {
+            // The run ends with a polish of where the swarm ended; the convergence's last entry
+            // is the global best after it.
+            polish_evaluations +=
+                self.polish_swarm(backend, &objective, &mut *swarm, (layout, train), p)?;
+            if let Some(last) = history.last_mut() {
+                *last = swarm.gbest_fitness() as f64;
+            }
+        }
+        let state = swarm.state()?;
+        Ok(Outcome::Finished(Optimised {
             weights: state.gbest_position(layout.params()).to_vec(),
             convergence: history,
-            evaluations: self.pso.particles as u64 * (state.iteration as u64 + 1),
+            evaluations: self.pso.particles as u64 * (state.iteration as u64 + 1)
+                + polish_evaluations,
             halt: None,
             notice,
         }))
+    }
+
+    /// One PSO–LM polish of `swarm` ([`crate::optim::polish`]): LM from its best personal
+    /// bests on the host, the polished positions evaluated by the swarm's backend (so a
+    /// replacement's fitness is what the swarm itself would compute), the better ones handed
+    /// back. What crosses to a device: the swarm's state out, the polished rows in. Returns the
+    /// evaluations spent.
+    fn polish_swarm(
+        &self,
+        backend: &dyn Backend,
+        objective: &Objective<'_>,
+        swarm: &mut dyn ResidentSwarm,
+        (layout, train): (&MlpLayout, &Samples),
+        cfg: &PolishConfig,
+    ) -> Result<u64, Error> {
+        let state = swarm.state()?;
+        let (polished, evaluations) = polish::polish(layout, train, &state, cfg, &self.lm);
+        let positions: Vec<f32> = polished.iter().flat_map(|r| r.position.clone()).collect();
+        let fitness = backend.evaluate(objective, &positions)?;
+        swarm.replace(&polish::improvements(&state, polished, &fitness))?;
+        Ok(evaluations + fitness.len() as u64)
     }
 
     /// BP-NN or LM-NN from the initial swarm's best particle, through the run driver.

@@ -25,7 +25,7 @@ use crate::net::{self, MlpLayout, Numerics, OutputActivation};
 use crate::optim::driver::{Driver, Observer, Schedule};
 use crate::optim::outcome::Outcome;
 use crate::optim::stop::StopSignal;
-use crate::optim::{BpConfig, Halt, LmConfig, PsoConfig};
+use crate::optim::{BpConfig, Halt, LmConfig, PolishConfig, PsoConfig};
 use crate::plants::hydraulic::datasets::{self, Builtin};
 
 pub use crate::optim::driver::Progress;
@@ -43,43 +43,56 @@ pub enum Method {
     Bp,
     /// Levenberg–Marquardt (LM-NN) from the initial swarm's best particle.
     Lm,
+    /// PSO whose best particles are polished by LM every so often (PSO–LM, memetic).
+    #[serde(rename = "pso-lm")]
+    PsoLm,
 }
 
 impl Method {
-    /// Parses `pso`, `bp` or `lm`.
+    /// Every method.
+    pub const ALL: [Method; 4] = [Self::Pso, Self::Bp, Self::Lm, Self::PsoLm];
+
+    /// Parses `pso`, `bp`, `lm` or `pso-lm`.
     pub fn parse(text: &str) -> Result<Self, ConfigError> {
-        match text {
-            "pso" => Ok(Self::Pso),
-            "bp" => Ok(Self::Bp),
-            "lm" => Ok(Self::Lm),
-            other => Err(ConfigError::new(
-                "method",
-                format!("expected pso, bp or lm, got '{other}'"),
-            )),
-        }
+        Self::ALL
+            .into_iter()
+            .find(|m| m.name() == text)
+            .ok_or_else(|| {
+                ConfigError::new(
+                    "method",
+                    format!("expected pso, bp, lm or pso-lm, got '{text}'"),
+                )
+            })
     }
 
-    /// `pso`, `bp` or `lm`.
+    /// `pso`, `bp`, `lm` or `pso-lm`.
     pub fn name(self) -> &'static str {
         match self {
             Self::Pso => "pso",
             Self::Bp => "bp",
             Self::Lm => "lm",
+            Self::PsoLm => "pso-lm",
         }
     }
 
-    /// The paper's label: PSO-NN, BP-NN, LM-NN.
+    /// The paper's label: PSO-NN, BP-NN, LM-NN; PSO-LM-NN for the hybrid.
     pub fn label(self) -> &'static str {
         match self {
             Self::Pso => "PSO-NN",
             Self::Bp => "BP-NN",
             Self::Lm => "LM-NN",
+            Self::PsoLm => "PSO-LM-NN",
         }
     }
 
     /// True for the gradient baselines, which start from the initial swarm's best particle.
     pub fn is_gradient(self) -> bool {
-        self != Self::Pso
+        matches!(self, Self::Bp | Self::Lm)
+    }
+
+    /// True for the methods that run a swarm to the end (checkpoints, resume, time slices).
+    pub fn is_swarm(self) -> bool {
+        !self.is_gradient()
     }
 }
 
@@ -108,8 +121,10 @@ pub struct TrainJob {
     pub pso: PsoConfig,
     /// BP-NN settings.
     pub bp: BpConfig,
-    /// LM-NN settings.
+    /// LM-NN settings (PSO–LM's polish steps too).
     pub lm: LmConfig,
+    /// PSO–LM: when and how much the swarm is polished.
+    pub polish: PolishConfig,
     /// Seed of every random number.
     pub seed: u64,
     /// NARX regressors from past inputs and outputs (time series in file order).
@@ -192,6 +207,7 @@ impl TrainJob {
             pso: PsoConfig::default(),
             bp: BpConfig::default(),
             lm: LmConfig::default(),
+            polish: PolishConfig::default(),
             seed,
             lags: None,
             record: None,
@@ -205,7 +221,7 @@ impl TrainJob {
     /// The iteration (epoch) limit of the job's method.
     pub fn iterations(&self) -> u32 {
         match self.method {
-            Method::Pso => self.pso.iterations,
+            Method::Pso | Method::PsoLm => self.pso.iterations,
             Method::Bp => self.bp.epochs,
             Method::Lm => self.lm.epochs,
         }
@@ -231,7 +247,7 @@ impl TrainJob {
         // Every setting that shapes the run, by name (JSON of the settings themselves, not their
         // debug text), then the training data's bits. The checkpoint's format version
         // (`optim::checkpoint`) covers what this hashes: a change here is a new format.
-        let config = serde_json::json!({
+        let mut config = serde_json::json!({
             "dataset": &self.spec,
             "layers": &self.layers,
             "gain": self.gain,
@@ -245,6 +261,10 @@ impl TrainJob {
             "init_from": self.init_from.as_ref().map(|p| p.display().to_string()),
             "init_from_arx": self.init_from_arx,
         });
+        if self.method == Method::PsoLm {
+            config["polish"] = serde_json::json!(&self.polish);
+            config["lm"] = serde_json::json!(&self.lm);
+        }
         let mut h = crc32fast::Hasher::new();
         h.update(config.to_string().as_bytes());
         h.update(bytemuck::cast_slice(&train.x));
@@ -263,7 +283,7 @@ impl TrainJob {
         let (data, layout) = (&prepared.data, &prepared.layout);
         let start = Instant::now();
         let trained = match self.method {
-            Method::Pso => {
+            Method::Pso | Method::PsoLm => {
                 match self.run_pso(backend, layout, &data.train, simulation.as_ref(), observer)? {
                     // A warm-started swarm's positions are offsets from the model it started from.
                     Outcome::Finished(done) => match &simulation {

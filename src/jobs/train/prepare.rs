@@ -32,11 +32,7 @@ impl TrainJob {
             // is simulated from its own first samples.
             let cut = self.lags.is_some() && self.spec.split == Split::Halves;
             let half = table.rows().div_ceil(2);
-            let records = if cut {
-                cut_at(&records, half)
-            } else {
-                records
-            };
+            let records = if cut { cut_at(&records, half) } else { records };
             let (series, spec) = match &self.lags {
                 Some(l) if self.record.is_none() && !cut => narx::lagged(&table, &self.spec, l)?,
                 // Each record lagged on its own (no regressor reaches into another), end to end.
@@ -137,6 +133,10 @@ impl TrainJob {
             Method::Pso => {}
             Method::Bp => self.bp.validate()?,
             Method::Lm => self.lm.validate(layout.params())?,
+            Method::PsoLm => {
+                self.lm.validate(layout.params())?;
+                self.polish.validate(self.pso.particles)?;
+            }
         }
         let c = &self.control;
         if self.method.is_gradient()
@@ -151,6 +151,8 @@ impl TrainJob {
         if self.fit != Fit::OneStep {
             let why = if self.lags.is_none() {
                 Some("--fit simulation needs --lags (a time series)")
+            } else if self.method == Method::PsoLm {
+                Some("--method pso-lm polishes the one-step error: LM on the simulation error is not implemented; use --method pso for --fit simulation")
             } else if self.method != Method::Pso {
                 Some("--fit simulation is for PSO: the gradient methods fit the one-step error")
             } else if self.numerics == Numerics::Fast {

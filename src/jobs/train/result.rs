@@ -13,6 +13,7 @@ use crate::identification::model::{Model, NarxSpec, MODEL_FORMAT};
 use crate::identification::narx::NarxReport;
 use crate::identification::simulation::Fit;
 use crate::net::{self, MlpLayout};
+use crate::optim::PolishConfig;
 use crate::optim::{BpConfig, Halt, LmConfig, PsoConfig};
 use crate::report::output::{json, write_atomic};
 
@@ -109,9 +110,12 @@ pub struct ConfigRecord {
     pub pso: PsoConfig,
     /// BP-NN settings (BP-NN runs only).
     pub bp: Option<BpConfig>,
-    /// LM-NN settings (LM-NN runs only).
+    /// LM settings (LM-NN and PSO–LM runs only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub lm: Option<LmConfig>,
+    /// PSO–LM's polish settings (PSO–LM runs only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub polish: Option<PolishConfig>,
     /// What the network was fitted on (`one-step` or `simulation` with its horizon).
     pub fit: Fit,
 }
@@ -283,7 +287,9 @@ impl TrainJob {
             seed: self.seed,
             backend: backend.info().for_numerics(self.numerics),
             gpu_kernel: match self.method {
-                Method::Pso => backend.eval_kernel(layout, self.pso.particles, data.train.len),
+                Method::Pso | Method::PsoLm => {
+                    backend.eval_kernel(layout, self.pso.particles, data.train.len)
+                }
                 Method::Bp | Method::Lm => None,
             },
             data_source: data.source.clone(),
@@ -307,7 +313,8 @@ impl TrainJob {
                 dataset: self.spec.clone(),
                 pso: self.pso.clone(),
                 bp: (self.method == Method::Bp).then(|| self.bp.clone()),
-                lm: (self.method == Method::Lm).then(|| self.lm.clone()),
+                lm: matches!(self.method, Method::Lm | Method::PsoLm).then(|| self.lm.clone()),
+                polish: (self.method == Method::PsoLm).then(|| self.polish.clone()),
                 fit: self.fit,
             },
         };
