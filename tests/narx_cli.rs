@@ -691,3 +691,92 @@ fn a_dynamic_models_report_leads_with_its_free_run() {
     assert!(at("test one-step") < at("CR "), "{text}");
     assert!(text.contains("samples) one-step: E_T"), "{text}");
 }
+
+/// LM on the known system with `extra` flags: the summary.
+fn lm_narx(dir: &std::path::Path, extra: &[&str]) -> std::process::Output {
+    let data = dir.join("system.csv");
+    std::fs::write(&data, known_system(400)).unwrap();
+    psonn()
+        .args([
+            "train",
+            "--backend",
+            "cpu",
+            "--json",
+            "--method",
+            "lm",
+            "--lags",
+            "2,2",
+        ])
+        .args([
+            "--layers",
+            "4,8,1",
+            "--iterations",
+            "300",
+            "--split",
+            "halves",
+        ])
+        .args(["--inputs", "u", "--outputs", "y", "--out"])
+        .arg(dir.join("run"))
+        .args(extra)
+        .arg("--data")
+        .arg(&data)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn lm_on_a_time_series_holds_its_latest_samples_out_and_keeps_their_best_epoch() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = lm_narx(dir.path(), &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(s["config"]["early_stopping"]["fraction"], 0.15);
+    assert_eq!(s["config"]["early_stopping"]["patience"], 6);
+    let kept = s["kept_epoch"].as_u64().expect("a kept epoch") as usize;
+    // final_e_t is the fitted samples' E_T at the kept epoch, a point of the convergence.
+    let curve: Vec<f64> = std::fs::read_to_string(dir.path().join("run/convergence.csv"))
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| l.rsplit(',').next().unwrap().parse().unwrap())
+        .collect();
+    assert!(kept < curve.len());
+    assert_eq!(s["final_e_t"].as_f64().unwrap(), curve[kept]);
+    // Off: every epoch on every training sample, the last epoch's weights.
+    let o = lm_narx(dir.path(), &["--validation-split", "0"]);
+    let off: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(off.get("kept_epoch").is_none() && off["config"].get("early_stopping").is_none());
+    assert_eq!(
+        off["train"]["samples"], s["train"]["samples"],
+        "the summary's parts stay"
+    );
+}
+
+#[test]
+fn early_stopping_settings_are_checked() {
+    let dir = tempfile::tempdir().unwrap();
+    for (flags, message) in [
+        (&["--validation-split", "1.5"][..], "--validation-split"),
+        (
+            &["--validation-split", "0", "--patience", "3"][..],
+            "--patience",
+        ),
+        (&["--patience", "0"][..], "--patience"),
+    ] {
+        let o = lm_narx(dir.path(), flags);
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{flags:?}: {stderr}");
+        assert!(stderr.contains(message), "{flags:?}: {stderr}");
+    }
+    let o = psonn()
+        .args(["train", "--quiet", "--validation-split", "0.2", "--out"])
+        .arg(dir.path().join("pso"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("early stopping is for --method bp or lm"),
+        "{stderr}"
+    );
+}

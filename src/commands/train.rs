@@ -11,7 +11,8 @@ use psonn::identification::simulation::Fit;
 use psonn::jobs::train::{DataSource, Method, RunControl, TrainJob, TrainResult};
 use psonn::optim::pso::{parse_interval, velocity_rule};
 use psonn::optim::{
-    BpConfig, BpMode, BpStep, LmConfig, Observer, PolishConfig, Progress, PsoConfig, TopologyConfig,
+    BpConfig, BpMode, BpStep, EarlyStopping, LmConfig, Observer, PolishConfig, Progress, PsoConfig,
+    TopologyConfig,
 };
 use psonn::optim::{Outcome, Pause};
 use psonn::plants::hydraulic::datasets::{self, Builtin};
@@ -85,6 +86,15 @@ pub struct TrainArgs {
     /// pso-lm: LM epochs per polished particle, each polish from --mu (default 500).
     #[arg(long, value_name = "STEPS")]
     polish_steps: Option<u32>,
+    /// bp and lm: hold out this fraction of the training samples (the latest) and keep the
+    /// weights of the epoch where their E_T was lowest; 0 turns it off (default: 0.15 for lm
+    /// with --lags, off otherwise).
+    #[arg(long, value_name = "FRACTION")]
+    validation_split: Option<f64>,
+    /// bp and lm with early stopping: epochs without a lower held-out E_T before the run stops
+    /// (default 6).
+    #[arg(long, value_name = "EPOCHS")]
+    patience: Option<u32>,
     /// Swarm size (for bp and lm: the initial swarm they start from).
     #[arg(long, default_value_t = 45)]
     particles: usize,
@@ -202,11 +212,7 @@ impl TrainArgs {
         ];
         if let Some((flag, _)) = given.iter().find(|(_, set)| *set) {
             if self.method != "pso-lm" {
-                return Err(psonn::error::ConfigError::new(
-                    *flag,
-                    "is a setting of --method pso-lm",
-                )
-                .into());
+                return Err(ConfigError::new(*flag, "is a setting of --method pso-lm").into());
             }
         }
         Ok(PolishConfig {
@@ -214,6 +220,29 @@ impl TrainArgs {
             particles: self.polish_particles.unwrap_or(d.particles),
             steps: self.polish_steps.unwrap_or(d.steps),
         })
+    }
+
+    /// Early stopping: the flags, else the default for the method and data.
+    fn early_stopping(&self) -> Result<Option<EarlyStopping>, Error> {
+        let method = Method::parse(&self.method)?;
+        let default = TrainJob::default_early_stopping(method, self.lags.is_some());
+        let chosen = match self.validation_split {
+            None => default,
+            // 0 turns it off.
+            Some(fraction) => (fraction != 0.0).then_some(EarlyStopping {
+                fraction,
+                patience: EarlyStopping::NARX.patience,
+            }),
+        };
+        match (chosen, self.patience) {
+            (Some(es), Some(patience)) => Ok(Some(EarlyStopping { patience, ..es })),
+            (None, Some(_)) => Err(ConfigError::new(
+                "patience",
+                "needs early stopping (--validation-split, on by default for lm with --lags)",
+            )
+            .into()),
+            (chosen, None) => Ok(chosen),
+        }
     }
 
     /// The results folder: `--out`, else the resumed run's folder, else `runs/train`.
@@ -334,6 +363,7 @@ impl TrainArgs {
             bp,
             lm,
             polish: self.polish()?,
+            early_stopping: self.early_stopping()?,
             seed: self.common.seed_or(1),
             lags: self.lags.as_deref().map(Lags::parse).transpose()?,
             record: self.record.clone(),

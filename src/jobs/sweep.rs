@@ -371,6 +371,10 @@ impl SweepPlan {
             bp: BpConfig::with_epochs(self.iterations),
             lm: LmConfig::with_epochs(self.iterations),
             polish: crate::optim::PolishConfig::default(),
+            early_stopping: TrainJob::default_early_stopping(
+                Method::parse(&self.method)?,
+                self.lags.is_some(),
+            ),
             seed: cell.seed,
             lags: self.lags.as_deref().map(Lags::parse).transpose()?,
             record: self.record.clone(),

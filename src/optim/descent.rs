@@ -28,6 +28,16 @@ pub enum Halt {
         /// The last μ tried.
         mu: f64,
     },
+    /// The held-out samples' E_T stopped falling (early stopping); the weights of its lowest
+    /// epoch are kept.
+    EarlyStop {
+        /// The epoch the run stopped at.
+        epoch: u32,
+        /// The epoch whose weights are kept (0: the start).
+        best_epoch: u32,
+        /// The held-out E_T at that epoch.
+        held_out_e_t: f64,
+    },
     /// E_T became non-finite or rose far above its start; the best weights seen are kept.
     Diverged {
         /// The epoch whose E_T was refused.
@@ -44,6 +54,14 @@ pub enum Halt {
 }
 
 impl Halt {
+    /// The epoch whose weights the run keeps when it is not the last one (early stopping).
+    pub fn kept_epoch(&self) -> Option<u32> {
+        match self {
+            Halt::EarlyStop { best_epoch, .. } => Some(*best_epoch),
+            _ => None,
+        }
+    }
+
     /// True for a run that went wrong (rather than one that converged).
     pub fn is_divergence(&self) -> bool {
         matches!(self, Halt::Diverged { .. })
@@ -53,6 +71,15 @@ impl Halt {
 impl fmt::Display for Halt {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
+            Halt::EarlyStop {
+                epoch,
+                best_epoch,
+                held_out_e_t,
+            } => write!(
+                f,
+                "stopped early at epoch {epoch}: the held-out samples' E_T was lowest at epoch \
+                 {best_epoch} ({held_out_e_t:.4e}), whose weights are kept"
+            ),
             Halt::TargetError { epoch } => write!(f, "reached the target error at epoch {epoch}"),
             Halt::SmallGradient { epoch, norm } => write!(
                 f,

@@ -6,12 +6,13 @@ use std::path::PathBuf;
 
 use crate::backend::{Backend, Objective, ResidentSwarm, SwarmJob, SwarmState};
 use crate::data::Samples;
-use crate::error::Error;
+use crate::error::{ConfigError, Error};
 use crate::identification::simulation::SimulationObjective;
 use crate::net::MlpLayout;
 use crate::optim::bp::Bp;
 use crate::optim::checkpoint::Checkpoint;
 use crate::optim::driver::{Checkpointer, Driver, Observer, Schedule};
+use crate::optim::early_stop::Watched;
 use crate::optim::lm::Lm;
 use crate::optim::outcome::Outcome;
 use crate::optim::polish::{self, PolishConfig};
@@ -104,6 +105,7 @@ impl TrainJob {
                 + polish_evaluations,
             halt: None,
             notice,
+            kept_epoch: None,
         }))
     }
 
@@ -128,7 +130,8 @@ impl TrainJob {
         Ok(evaluations + fitness.len() as u64)
     }
 
-    /// BP-NN or LM-NN from the initial swarm's best particle, through the run driver.
+    /// BP-NN or LM-NN from the initial swarm's best particle, through the run driver; with
+    /// early stopping, on the training samples but the latest ones, which are held out.
     pub(super) fn run_descent(
         &self,
         backend: &dyn Backend,
@@ -136,14 +139,26 @@ impl TrainJob {
         train: &Samples,
         observer: &mut dyn Observer,
     ) -> Result<Optimised, Error> {
-        let init = initial_best(backend, layout, train, &self.pso, self.seed)?;
-        let (mut descent, epochs): (Box<dyn Descent>, u32) = match self.method {
+        if self.early_stopping.is_some() && train.len < 2 {
+            return Err(ConfigError::new(
+                "validation-split",
+                format!(
+                    "holding samples out needs at least 2 training samples, got {}",
+                    train.len
+                ),
+            )
+            .into());
+        }
+        let parts = self.early_stopping.as_ref().map(|es| es.split(train));
+        let fitted = parts.as_ref().map_or(train, |(fit, _)| fit);
+        let init = initial_best(backend, layout, fitted, &self.pso, self.seed)?;
+        let (inner, epochs): (Box<dyn Descent>, u32) = match self.method {
             Method::Lm => (
-                Box::new(Lm::new(layout, train, &init, &self.lm)),
+                Box::new(Lm::new(layout, fitted, &init, &self.lm)),
                 self.lm.epochs,
             ),
             _ => (
-                Box::new(Bp::new(layout, train, &init, &self.bp)),
+                Box::new(Bp::new(layout, fitted, &init, &self.bp)),
                 self.bp.epochs,
             ),
         };
@@ -151,13 +166,27 @@ impl TrainJob {
             Schedule::every(epochs, Self::REPORT_EVERY),
             &self.control.stop,
         );
-        let (convergence, halt) = driver.run_descent(&mut *descent, observer)?;
+        let (Some((_, held_out)), Some(es)) = (&parts, &self.early_stopping) else {
+            let mut descent = inner;
+            let (convergence, halt) = driver.run_descent(&mut *descent, observer)?;
+            return Ok(Optimised {
+                weights: descent.weights(),
+                convergence,
+                evaluations: descent.evaluations(),
+                halt,
+                notice: None,
+                kept_epoch: None,
+            });
+        };
+        let mut watched = Watched::new(inner, layout, held_out, es.patience);
+        let (convergence, halt) = driver.run_descent(&mut watched, observer)?;
         Ok(Optimised {
-            weights: descent.weights(),
+            weights: watched.weights(),
             convergence,
-            evaluations: descent.evaluations(),
+            evaluations: watched.evaluations(),
             halt,
             notice: None,
+            kept_epoch: Some(watched.kept().0),
         })
     }
 }

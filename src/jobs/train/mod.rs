@@ -25,7 +25,7 @@ use crate::net::{self, MlpLayout, Numerics, OutputActivation};
 use crate::optim::driver::{Driver, Observer, Schedule};
 use crate::optim::outcome::Outcome;
 use crate::optim::stop::StopSignal;
-use crate::optim::{BpConfig, Halt, LmConfig, PolishConfig, PsoConfig};
+use crate::optim::{BpConfig, EarlyStopping, Halt, LmConfig, PolishConfig, PsoConfig};
 use crate::plants::hydraulic::datasets::{self, Builtin};
 
 pub use crate::optim::driver::Progress;
@@ -125,6 +125,9 @@ pub struct TrainJob {
     pub lm: LmConfig,
     /// PSO–LM: when and how much the swarm is polished.
     pub polish: PolishConfig,
+    /// BP-NN and LM-NN: hold out the latest training samples and stop when their E_T stops
+    /// falling (`None`: fit every training sample for every epoch).
+    pub early_stopping: Option<EarlyStopping>,
     /// Seed of every random number.
     pub seed: u64,
     /// NARX regressors from past inputs and outputs (time series in file order).
@@ -190,6 +193,8 @@ struct Optimised {
     halt: Option<Halt>,
     /// Where the swarm ran, when not where asked (a host objective on a GPU backend).
     notice: Option<String>,
+    /// With early stopping: the epoch whose weights are kept.
+    kept_epoch: Option<u32>,
 }
 
 impl TrainJob {
@@ -208,6 +213,7 @@ impl TrainJob {
             bp: BpConfig::default(),
             lm: LmConfig::default(),
             polish: PolishConfig::default(),
+            early_stopping: None,
             seed,
             lags: None,
             record: None,
@@ -216,6 +222,14 @@ impl TrainJob {
             init_from_arx: false,
             control: RunControl::default(),
         }
+    }
+
+    /// Early stopping unless asked otherwise: on for LM-NN on a time series (NARX: LM fits the
+    /// estimation data far past where it stops generalising), off elsewhere (the paper's
+    /// protocol trains on every training sample; BP's small noisy epochs need a patience of
+    /// their own, `--patience`, when asked for).
+    pub fn default_early_stopping(method: Method, lags: bool) -> Option<EarlyStopping> {
+        (method == Method::Lm && lags).then_some(EarlyStopping::NARX)
     }
 
     /// The iteration (epoch) limit of the job's method.
@@ -353,6 +367,7 @@ impl TrainJob {
                     convergence: history,
                     halt: None,
                     notice: None,
+                    kept_epoch: None,
                 };
                 job.result(backend, p, trained, wall)
             })

@@ -138,6 +138,16 @@ impl TrainJob {
                 self.polish.validate(self.pso.particles)?;
             }
         }
+        if let Some(es) = &self.early_stopping {
+            if !self.method.is_gradient() {
+                return Err(ConfigError::new(
+                    "validation-split",
+                    "early stopping is for --method bp or lm",
+                )
+                .into());
+            }
+            es.validate()?;
+        }
         let c = &self.control;
         if self.method.is_gradient()
             && (c.checkpoint_every.is_some() || c.resume.is_some() || c.stop_after.is_some())

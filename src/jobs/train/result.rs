@@ -13,8 +13,8 @@ use crate::identification::model::{Model, NarxSpec, MODEL_FORMAT};
 use crate::identification::narx::NarxReport;
 use crate::identification::simulation::Fit;
 use crate::net::{self, MlpLayout};
-use crate::optim::PolishConfig;
 use crate::optim::{BpConfig, Halt, LmConfig, PsoConfig};
+use crate::optim::{EarlyStopping, PolishConfig};
 use crate::report::output::{json, write_atomic};
 
 /// Metrics of one output column.
@@ -44,11 +44,15 @@ pub struct PartMetrics {
 pub struct Summary {
     /// psonn's version.
     pub psonn_version: String,
-    /// `pso`, `bp` or `lm`.
+    /// `pso`, `bp`, `lm` or `pso-lm`.
     pub method: Method,
     /// Why a gradient method stopped before its epoch limit (absent: it ran them all).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub halt: Option<Halt>,
+    /// With early stopping: the epoch whose weights are kept (the held-out samples' lowest E_T;
+    /// `final_e_t` is the fitted samples' E_T there).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub kept_epoch: Option<u32>,
     /// Where the swarm ran when not on the backend asked for (the simulation error has no GPU
     /// kernel: on a GPU backend it runs on the CPU).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -116,6 +120,9 @@ pub struct ConfigRecord {
     /// PSO–LM's polish settings (PSO–LM runs only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub polish: Option<PolishConfig>,
+    /// Early stopping of a gradient method (runs with it only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub early_stopping: Option<EarlyStopping>,
     /// What the network was fitted on (`one-step` or `simulation` with its horizon).
     pub fit: Fit,
 }
@@ -267,11 +274,15 @@ impl TrainJob {
             evaluations,
             halt,
             notice,
+            kept_epoch,
         } = trained;
         let Prepared { data, layout, .. } = prepared;
-        // After a divergence the kept weights are the best epoch's, not the last one's.
+        // After a divergence the kept weights are the best epoch's, after early stopping the
+        // held-out samples' best epoch's, not the last one's.
         let final_e_t = if halt.as_ref().is_some_and(Halt::is_divergence) {
             convergence.iter().copied().fold(f64::INFINITY, f64::min)
+        } else if let Some(k) = kept_epoch {
+            convergence.get(k as usize).copied().unwrap_or(f64::NAN)
         } else {
             *convergence.last().unwrap_or(&f64::NAN)
         };
@@ -283,6 +294,7 @@ impl TrainJob {
             psonn_version: env!("CARGO_PKG_VERSION").to_string(),
             method: self.method,
             halt,
+            kept_epoch,
             notice,
             seed: self.seed,
             backend: backend.info().for_numerics(self.numerics),
@@ -315,6 +327,7 @@ impl TrainJob {
                 bp: (self.method == Method::Bp).then(|| self.bp.clone()),
                 lm: matches!(self.method, Method::Lm | Method::PsoLm).then(|| self.lm.clone()),
                 polish: (self.method == Method::PsoLm).then(|| self.polish.clone()),
+                early_stopping: self.early_stopping.clone(),
                 fit: self.fit,
             },
         };
