@@ -145,7 +145,14 @@ fn lm_trains_a_narx_model_below_bp_from_the_same_start_and_predict_runs_it() {
     let (lm, _, lm_history, dir) = train(&with(
         flags.clone(),
         // Both on every training sample (LM's default on a time series holds some out).
-        &["--method", "lm", "--iterations", "30", "--validation-split", "0"],
+        &[
+            "--method",
+            "lm",
+            "--iterations",
+            "30",
+            "--validation-split",
+            "0",
+        ],
     ));
     let (bp, _, bp_history, _) = train(&with(flags, &["--method", "bp", "--iterations", "30"]));
     assert_eq!(lm["method"], "lm");
