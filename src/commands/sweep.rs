@@ -43,8 +43,8 @@ pub struct SweepArgs {
     /// PSO iterations (BP/LM epochs) per run.
     #[arg(long, default_value_t = 1000)]
     iterations: u32,
-    /// pso, bp or lm in every cell (bp and lm start from the best particle of the cell's
-    /// initial swarm).
+    /// pso, bp, lm or pso-lm in every cell (bp and lm start from the best particle of the cell's
+    /// initial swarm; pso-lm polishes with the train command's defaults).
     #[arg(long, default_value = "pso")]
     method: String,
     /// The swarm's topology in every cell: global, ring (radius 1), von-neumann, random or

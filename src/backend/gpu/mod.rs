@@ -129,7 +129,7 @@ impl GpuBackend {
 
     /// Every layout the CPU backend takes has a kernel (depths up to `net::MAX_LAYERS`, the
     /// uniform's 16 layer slots; any width, wide ones in workgroup memory, see
-    /// [`Self::wide_sizes`]).
+    /// `wide_sizes`).
     pub fn check_layout(&self, layout: &MlpLayout) -> Result<(), BackendError> {
         if layout.layers.len() > MAX_GPU_LAYERS {
             return Err(BackendError::Unavailable(format!(

@@ -141,7 +141,7 @@ pub struct TrainJob {
     /// run on the same columns and ranges), `pso.init_range` being the spread.
     pub init_from: Option<PathBuf>,
     /// With a simulation fit: start the swarm around a network that reproduces the job's ARX
-    /// model (see [`narx::Arx::as_network`]), `pso.init_range` being the spread.
+    /// model (see [`crate::identification::narx::Arx::as_network`]), `pso.init_range` being the spread.
     pub init_from_arx: bool,
     /// Run control: checkpoints, resume, time slices (not part of the job's identity).
     pub control: RunControl,
