@@ -381,7 +381,10 @@ fn bad_flags_are_refused_naming_the_flag() {
     );
     refuses(&["--v-max", "0"], "--v-max: must be in (0, 1e6]");
     refuses(&["--gain", "-1"], "--gain");
-    refuses(&["--method", "ga"], "--method: expected pso, bp, lm or pso-lm");
+    refuses(
+        &["--method", "ga"],
+        "--method: expected pso, bp, lm or pso-lm",
+    );
     refuses(
         &["--backend", "tpu"],
         "--backend: expected auto, cpu or gpu",

@@ -87,11 +87,11 @@ pub struct TrainArgs {
     #[arg(long, value_name = "STEPS")]
     polish_steps: Option<u32>,
     /// bp and lm: hold out this fraction of the training samples (the latest) and keep the
-    /// weights of the epoch where their E_T was lowest; 0 turns it off (default: 0.15 for lm
-    /// with --lags, off otherwise).
+    /// weights of the epoch where their error was lowest (a time series: the held-out segment's
+    /// simulation error); 0 turns it off (default: 0.15 for lm with --lags, off otherwise).
     #[arg(long, value_name = "FRACTION")]
     validation_split: Option<f64>,
-    /// bp and lm with early stopping: epochs without a lower held-out E_T before the run stops
+    /// bp and lm with early stopping: epochs without a lower held-out error before the run stops
     /// (default 6).
     #[arg(long, value_name = "EPOCHS")]
     patience: Option<u32>,

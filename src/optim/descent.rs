@@ -28,14 +28,15 @@ pub enum Halt {
         /// The last μ tried.
         mu: f64,
     },
-    /// The held-out samples' E_T stopped falling (early stopping); the weights of its lowest
+    /// The held-out samples' error stopped falling (early stopping); the weights of its lowest
     /// epoch are kept.
     EarlyStop {
         /// The epoch the run stopped at.
         epoch: u32,
         /// The epoch whose weights are kept (0: the start).
         best_epoch: u32,
-        /// The held-out E_T at that epoch.
+        /// The held-out error at that epoch (one-step E_T, or the held-out segment's simulation
+        /// error on a time series).
         held_out_e_t: f64,
     },
     /// E_T became non-finite or rose far above its start; the best weights seen are kept.
@@ -77,7 +78,7 @@ impl fmt::Display for Halt {
                 held_out_e_t,
             } => write!(
                 f,
-                "stopped early at epoch {epoch}: the held-out samples' E_T was lowest at epoch \
+                "stopped early at epoch {epoch}: the held-out samples' error was lowest at epoch \
                  {best_epoch} ({held_out_e_t:.4e}), whose weights are kept"
             ),
             Halt::TargetError { epoch } => write!(f, "reached the target error at epoch {epoch}"),

@@ -1,8 +1,10 @@
 //! Early stopping for the gradient methods: the last part of the training samples (in time
 //! order, never the test data) is held out, the method fits the rest, and after every epoch the
-//! held-out samples' E_T is computed; when it has not improved for `patience` epochs the run
-//! stops, and the weights of the epoch with the lowest held-out E_T are the ones kept (MATLAB's
-//! `trainlm` with a validation set: `max_fail` = 6).
+//! held-out error is computed (its one-step E_T, or on a time series the simulation error of the
+//! held-out segment, which a model that predicts one step well and simulates badly cannot
+//! pass); when it has not improved for `patience` epochs the run stops, and the weights of the
+//! epoch with the lowest held-out error are the ones kept (MATLAB's `trainlm` with a validation
+//! set: `max_fail` = 6).
 
 use serde::{Deserialize, Serialize};
 
@@ -66,11 +68,18 @@ impl EarlyStopping {
     }
 }
 
+/// The error of weights on the held-out samples.
+pub type HeldOutError<'a> = Box<dyn Fn(&[f32]) -> f64 + 'a>;
+
+/// The held-out samples' one-step E_T, in f64 (the gradient methods' arithmetic).
+pub fn one_step_error<'a>(layout: &'a MlpLayout, held_out: &'a Samples) -> HeldOutError<'a> {
+    Box::new(move |weights| Net::new(layout, weights).error_and_gradient(held_out, None))
+}
+
 /// A gradient method watched on held-out samples.
 pub struct Watched<'a> {
     inner: Box<dyn Descent + 'a>,
-    layout: &'a MlpLayout,
-    held_out: &'a Samples,
+    held_out: HeldOutError<'a>,
     patience: u32,
     epoch: u32,
     /// The lowest held-out E_T so far, its epoch and weights.
@@ -79,18 +88,12 @@ pub struct Watched<'a> {
 }
 
 impl<'a> Watched<'a> {
-    /// `inner` (fitting the samples not held out) watched on `held_out`.
-    pub fn new(
-        inner: Box<dyn Descent + 'a>,
-        layout: &'a MlpLayout,
-        held_out: &'a Samples,
-        patience: u32,
-    ) -> Self {
+    /// `inner` (fitting the samples not held out) watched by `held_out`.
+    pub fn new(inner: Box<dyn Descent + 'a>, held_out: HeldOutError<'a>, patience: u32) -> Self {
         let weights = inner.weights();
-        let start = Net::new(layout, &weights).error_and_gradient(held_out, None);
+        let start = held_out(&weights);
         Self {
             inner,
-            layout,
             held_out,
             patience,
             epoch: 0,
@@ -102,10 +105,6 @@ impl<'a> Watched<'a> {
     /// The epoch whose weights are kept (0: the start) and its held-out E_T.
     pub fn kept(&self) -> (u32, f64) {
         (self.best.1, self.best.0)
-    }
-
-    fn held_out_error(&self, weights: &[f32]) -> f64 {
-        Net::new(self.layout, weights).error_and_gradient(self.held_out, None)
     }
 }
 
@@ -121,7 +120,7 @@ impl Descent for Watched<'_> {
             return e;
         }
         let weights = self.inner.weights();
-        let held_out = self.held_out_error(&weights);
+        let held_out = (self.held_out)(&weights);
         // A held-out E_T that is not a number never counts as an improvement.
         if held_out < self.best.0 {
             self.best = (held_out, self.epoch, weights);

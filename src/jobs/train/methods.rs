@@ -1,10 +1,10 @@
 //! The optimisers' runs: PSO-NN (and PSO–LM, its polished variant) through the run driver
 //! (checkpoints, resume, pauses), BP-NN and LM-NN from the initial swarm's best particle.
 
-use super::{Method, Optimised, TrainJob};
+use super::{Method, Optimised, Prepared, TrainJob};
 use std::path::PathBuf;
 
-use crate::backend::{Backend, Objective, ResidentSwarm, SwarmJob, SwarmState};
+use crate::backend::{Backend, HostObjective, Objective, ResidentSwarm, SwarmJob, SwarmState};
 use crate::data::Samples;
 use crate::error::{ConfigError, Error};
 use crate::identification::simulation::SimulationObjective;
@@ -12,7 +12,7 @@ use crate::net::MlpLayout;
 use crate::optim::bp::Bp;
 use crate::optim::checkpoint::Checkpoint;
 use crate::optim::driver::{Checkpointer, Driver, Observer, Schedule};
-use crate::optim::early_stop::Watched;
+use crate::optim::early_stop::{one_step_error, HeldOutError, Watched};
 use crate::optim::lm::Lm;
 use crate::optim::outcome::Outcome;
 use crate::optim::polish::{self, PolishConfig};
@@ -135,10 +135,10 @@ impl TrainJob {
     pub(super) fn run_descent(
         &self,
         backend: &dyn Backend,
-        layout: &MlpLayout,
-        train: &Samples,
+        prepared: &Prepared,
         observer: &mut dyn Observer,
     ) -> Result<Optimised, Error> {
+        let (layout, train) = (&prepared.layout, &prepared.data.train);
         if self.early_stopping.is_some() && train.len < 2 {
             return Err(ConfigError::new(
                 "validation-split",
@@ -178,7 +178,17 @@ impl TrainJob {
                 kept_epoch: None,
             });
         };
-        let mut watched = Watched::new(inner, layout, held_out, es.patience);
+        // On a time series the held-out segment is simulated; else its one-step E_T.
+        let simulated = self.held_out_simulation(prepared, held_out.len)?;
+        let criterion: HeldOutError = match &simulated {
+            Some(sim) => Box::new(move |w: &[f32]| {
+                let mut e = [0.0f32];
+                sim.problem().evaluate(w, &mut e);
+                e[0] as f64
+            }),
+            None => one_step_error(layout, held_out),
+        };
+        let mut watched = Watched::new(inner, criterion, es.patience);
         let (convergence, halt) = driver.run_descent(&mut watched, observer)?;
         Ok(Optimised {
             weights: watched.weights(),

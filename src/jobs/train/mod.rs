@@ -310,7 +310,7 @@ impl TrainJob {
                     Outcome::Paused(pause) => return Ok(Outcome::Paused(pause)),
                 }
             }
-            Method::Bp | Method::Lm => self.run_descent(backend, layout, &data.train, observer)?,
+            Method::Bp | Method::Lm => self.run_descent(backend, &prepared, observer)?,
         };
         let wall = start.elapsed().as_secs_f64();
         Ok(Outcome::Finished(Box::new(

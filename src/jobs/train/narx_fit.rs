@@ -203,24 +203,33 @@ impl TrainJob {
         layout: &MlpLayout,
         horizon: Option<usize>,
     ) -> Result<SimulationObjective, Error> {
+        let Some(lags) = self.lags else {
+            return Err(ConfigError::new("fit", "a simulation needs --lags").into());
+        };
+        let train = self.training_rows(prepared)?;
+        self.simulation_over(
+            prepared,
+            layout,
+            lags,
+            simulation::windows(&train, lags.start(), horizon),
+        )
+    }
+
+    /// Which rows of the training record train: the rows of the lagged series each record's
+    /// time steps from `lags.start()` on; with a separate test record, the whole training
+    /// record. A record's first steps never train, so no window reaches across a record
+    /// boundary.
+    pub(super) fn training_rows(&self, prepared: &Prepared) -> Result<Vec<bool>, Error> {
         let Prepared {
-            data,
             table,
             records,
             series,
             test_table,
             ..
         } = prepared;
-        let separate_test = test_table.is_some();
-        let Some(lags) = self.lags else {
-            return Err(ConfigError::new("fit", "a simulation needs --lags").into());
-        };
-        // Rows of the lagged series are each record's time steps from `lags.start()` on; with a
-        // separate test record, the whole training record trains. A record's first steps never
-        // train, so no window reaches across a record boundary.
-        let start = lags.start();
+        let start = self.lags.map_or(0, |l| l.start());
         let mut train = vec![false; table.rows()];
-        if separate_test {
+        if test_table.is_some() {
             train[start..].fill(true);
         } else {
             let lagged_train = crate::data::dataset::split_rows(series, prepared.split)?;
@@ -231,6 +240,18 @@ impl TrainJob {
                 }
             }
         }
+        Ok(train)
+    }
+
+    /// The simulation error of `layout` over `windows` of the training record.
+    fn simulation_over(
+        &self,
+        prepared: &Prepared,
+        layout: &MlpLayout,
+        lags: Lags,
+        windows: Vec<simulation::Window>,
+    ) -> Result<SimulationObjective, Error> {
+        let Prepared { data, table, .. } = prepared;
         let column = |name: &str| table.column(name).unwrap_or(&[]);
         let u: Vec<&[f64]> = self.spec.inputs.iter().map(|n| column(n)).collect();
         let y: Vec<&[f64]> = self.spec.outputs.iter().map(|n| column(n)).collect();
@@ -243,7 +264,39 @@ impl TrainJob {
             lags,
             (&u, &inputs),
             (&y, &data.outputs),
-            simulation::windows(&train, start, horizon),
+            windows,
         ))
+    }
+
+    /// The simulation error of the last `held` training rows, simulated as one segment from the
+    /// measured outputs before it: early stopping's held-out error on a time series whose
+    /// training rows are contiguous (`None` otherwise: interleaved rows have no segment).
+    pub(super) fn held_out_simulation(
+        &self,
+        prepared: &Prepared,
+        held: usize,
+    ) -> Result<Option<SimulationObjective>, Error> {
+        let Some(lags) = self.lags else {
+            return Ok(None);
+        };
+        if prepared.test_table.is_none() && prepared.split == crate::data::Split::Interleaved {
+            return Ok(None);
+        }
+        let train = self.training_rows(prepared)?;
+        let mut kept = 0;
+        let mut held_rows = vec![false; train.len()];
+        for (t, h) in train.iter().zip(held_rows.iter_mut()).rev() {
+            if *t && kept < held {
+                *h = true;
+                kept += 1;
+            }
+        }
+        let windows = simulation::windows(&held_rows, lags.start(), None);
+        Ok(Some(self.simulation_over(
+            prepared,
+            &prepared.layout,
+            lags,
+            windows,
+        )?))
     }
 }
