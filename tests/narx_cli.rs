@@ -283,9 +283,9 @@ fn a_simulation_fit_is_refused_where_it_has_no_meaning() {
             "--split",
             "halves",
             "--method",
-            "lm",
+            "bp",
         ]),
-        "--fit: --fit simulation is for PSO",
+        "--fit: --fit simulation is for PSO and LM",
     );
     common::refused(
         &mut base(&["--lags", "2,2", "--layers", "4,4,1", "--fit", "simulation"]),
@@ -779,4 +779,37 @@ fn early_stopping_settings_are_checked() {
         stderr.contains("early stopping is for --method bp or lm"),
         "{stderr}"
     );
+}
+
+#[test]
+fn lm_on_the_simulation_error_lowers_it_and_simulates_better_than_one_step_lm() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |extra: &[&str]| -> serde_json::Value {
+        let o = lm_narx(
+            dir.path(),
+            &[&["--validation-split", "0", "--iterations", "40"], extra].concat(),
+        );
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        serde_json::from_slice(&o.stdout).unwrap()
+    };
+    let one = run(&[]);
+    let sim = run(&["--fit", "simulation"]);
+    assert_eq!(sim["config"]["fit"]["mode"], "simulation");
+    assert_eq!(sim["method"], "lm");
+    let free = |s: &serde_json::Value| s["narx"]["network"]["free_run"][0]["rms"].as_f64().unwrap();
+    assert!(
+        free(&sim) < free(&one),
+        "simulation LM {} against one-step LM {}",
+        free(&sim),
+        free(&one)
+    );
+    let curve: Vec<f64> = std::fs::read_to_string(dir.path().join("run/convergence.csv"))
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| l.rsplit(',').next().unwrap().parse().unwrap())
+        .collect();
+    // The simulation LM's own curve (its run folder is the last written): every epoch lower.
+    assert!(curve.len() > 2);
+    assert!(curve.windows(2).all(|w| w[1] < w[0]), "{curve:?}");
 }

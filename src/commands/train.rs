@@ -141,7 +141,7 @@ pub struct TrainArgs {
     #[arg(long, allow_negative_numbers = true)]
     target_error: Option<f32>,
     /// With --lags: fit the one-step-ahead error (measured past outputs in the regressors) or
-    /// the simulation error (the model fed its own past outputs), PSO only.
+    /// the simulation error (the model fed its own past outputs), PSO and LM.
     #[arg(long, default_value = "one-step")]
     fit: String,
     /// With --fit simulation: steps per window, each started from the measured outputs before

@@ -8,6 +8,7 @@ pub mod descent;
 pub mod driver;
 pub mod early_stop;
 pub mod lm;
+pub mod lm_sim;
 pub mod outcome;
 pub mod polish;
 pub mod pso;

@@ -7,6 +7,7 @@ use std::path::PathBuf;
 use crate::backend::{Backend, HostObjective, Objective, ResidentSwarm, SwarmJob, SwarmState};
 use crate::data::Samples;
 use crate::error::{ConfigError, Error};
+use crate::identification::simulation::Fit;
 use crate::identification::simulation::SimulationObjective;
 use crate::net::MlpLayout;
 use crate::optim::bp::Bp;
@@ -14,6 +15,7 @@ use crate::optim::checkpoint::Checkpoint;
 use crate::optim::driver::{Checkpointer, Driver, Observer, Schedule};
 use crate::optim::early_stop::{one_step_error, HeldOutError, Watched};
 use crate::optim::lm::Lm;
+use crate::optim::lm_sim::LmSimulation;
 use crate::optim::outcome::Outcome;
 use crate::optim::polish::{self, PolishConfig};
 use crate::optim::{Descent, PsoConfig};
@@ -130,8 +132,9 @@ impl TrainJob {
         Ok(evaluations + fitness.len() as u64)
     }
 
-    /// BP-NN or LM-NN from the initial swarm's best particle, through the run driver; with
-    /// early stopping, on the training samples but the latest ones, which are held out.
+    /// BP-NN or LM-NN from the initial swarm's best particle (LM on the simulation error from
+    /// the warm start's model when given), through the run driver; with early stopping, on the
+    /// training samples but the latest ones, which are held out.
     pub(super) fn run_descent(
         &self,
         backend: &dyn Backend,
@@ -151,9 +154,30 @@ impl TrainJob {
         }
         let parts = self.early_stopping.as_ref().map(|es| es.split(train));
         let fitted = parts.as_ref().map_or(train, |(fit, _)| fit);
-        let init = initial_best(backend, layout, fitted, &self.pso, self.seed)?;
-        let (inner, epochs): (Box<dyn Descent>, u32) = match self.method {
-            Method::Lm => (
+        // LM on the simulation error fits the training windows that are not held out, from the
+        // warm start's model when there is one.
+        let simulation = match self.fit {
+            Fit::Simulation { horizon } if self.method == Method::Lm => {
+                Some(self.fitted_simulation(
+                    prepared,
+                    parts.as_ref().map_or(0, |(_, held)| held.len),
+                    horizon,
+                )?)
+            }
+            _ => None,
+        };
+        let init = match self.simulation_objective(prepared)? {
+            Some(warm) if self.init_from.is_some() || self.init_from_arx => {
+                warm.weights_of(&vec![0.0; layout.params()])
+            }
+            _ => initial_best(backend, layout, fitted, &self.pso, self.seed)?,
+        };
+        let (inner, epochs): (Box<dyn Descent>, u32) = match (self.method, &simulation) {
+            (Method::Lm, Some(sim)) => (
+                Box::new(LmSimulation::new(sim.problem(), &init, &self.lm)),
+                self.lm.epochs,
+            ),
+            (Method::Lm, None) => (
                 Box::new(Lm::new(layout, fitted, &init, &self.lm)),
                 self.lm.epochs,
             ),

@@ -268,6 +268,30 @@ impl TrainJob {
         ))
     }
 
+    /// The simulation error over the training windows of `horizon` steps, the last `held`
+    /// training rows left out (early stopping holds them out): what LM on the simulation error
+    /// fits.
+    pub(super) fn fitted_simulation(
+        &self,
+        prepared: &Prepared,
+        held: usize,
+        horizon: Option<usize>,
+    ) -> Result<SimulationObjective, Error> {
+        let Some(lags) = self.lags else {
+            return Err(ConfigError::new("fit", "a simulation needs --lags").into());
+        };
+        let mut train = self.training_rows(prepared)?;
+        let mut left = held;
+        for t in train.iter_mut().rev() {
+            if *t && left > 0 {
+                *t = false;
+                left -= 1;
+            }
+        }
+        let windows = simulation::windows(&train, lags.start(), horizon);
+        self.simulation_over(prepared, &prepared.layout, lags, windows)
+    }
+
     /// The simulation error of the last `held` training rows, simulated as one segment from the
     /// measured outputs before it: early stopping's held-out error on a time series whose
     /// training rows are contiguous (`None` otherwise: interleaved rows have no segment).

@@ -163,8 +163,8 @@ impl TrainJob {
                 Some("--fit simulation needs --lags (a time series)")
             } else if self.method == Method::PsoLm {
                 Some("--method pso-lm polishes the one-step error: LM on the simulation error is not implemented; use --method pso for --fit simulation")
-            } else if self.method != Method::Pso {
-                Some("--fit simulation is for PSO: the gradient methods fit the one-step error")
+            } else if self.method == Method::Bp {
+                Some("--fit simulation is for PSO and LM: BP fits the one-step error")
             } else if self.numerics == Numerics::Fast {
                 Some("--numerics fast is not implemented for --fit simulation (its kernels compute exact arithmetic on both backends); use --numerics exact")
             } else if self.test_source.is_none()

@@ -1,0 +1,360 @@
+//! LM on the simulation error (`--method lm --fit simulation`): Levenberg–Marquardt on
+//! E = ½ Σ (ŷ − y)² of the free run over the same windows as the swarm's simulation objective
+//! ([`NarxSimulation`]), the approach of MATLAB's `nlarx` with `Focus = simulation`. The
+//! Jacobian of the simulated outputs is formed by forward sensitivities through the recurrence:
+//! dŷ(t)/dw = ∂N/∂w + Σ ∂N/∂ŷ(t−j) · dŷ(t−j)/dw over the fed-back outputs, zero where a
+//! window's regressor is a measured output, and zero through an output held at [`BAND`]'s edge
+//! (the clamp's derivative). All in f64; each epoch tries (JᵀJ + μI) δ = −Jᵀe with trainlm's
+//! schedule, and a step whose simulation error is not lower (a diverging one included: the
+//! clamp keeps it finite) is refused and μ raised.
+
+use nalgebra::{DMatrix, DVector};
+
+use super::descent::{Descent, Epoch, Halt};
+use super::lm::{LmConfig, MU_DECREASE, MU_INCREASE};
+use crate::net::OutputActivation;
+use psonn_fallback::narx_sim::{NarxSimulation, BAND};
+
+/// The free run of one set of weights: the error and, when asked, each step's sensitivities.
+struct Run {
+    /// ½ Σ e².
+    error: f64,
+    /// JᵀJ and Jᵀe over every window step and output (with sensitivities only).
+    normal: Option<(DMatrix<f64>, DVector<f64>)>,
+    /// Each (step, output)'s held output and Jacobian row, in order (the tests' check).
+    #[cfg(test)]
+    rows: Vec<(f64, Vec<f64>)>,
+}
+
+/// σ(λz) and its derivative in z.
+fn sigmoid(gain: f64, z: f64) -> (f64, f64) {
+    let s = 1.0 / (1.0 + (-gain * z).exp());
+    (s, gain * s * (1.0 - s))
+}
+
+/// Simulates `p` with `weights` over its windows; with `jacobian`, accumulates JᵀJ and Jᵀe (and
+/// with `keep`, keeps every row).
+fn simulate(p: &NarxSimulation, weights: &[f64], jacobian: bool, keep: bool) -> Run {
+    let layout = &p.layout;
+    let (n_out, params) = (p.y.len(), layout.params());
+    let last = layout.layers.len() - 1;
+    let gain = layout.gain as f64;
+    let output_sigmoid = layout.output == OutputActivation::Sigmoid;
+    // Activations and their derivatives σ' per layer.
+    let mut acts: Vec<Vec<f64>> = layout.layers.iter().map(|&n| vec![0.0; n]).collect();
+    let mut slopes: Vec<Vec<f64>> = layout.layers.iter().map(|&n| vec![0.0; n]).collect();
+    let mut deltas: Vec<Vec<f64>> = layout.layers.iter().map(|&n| vec![0.0; n]).collect();
+    let mut jtj = DMatrix::<f64>::zeros(if jacobian { params } else { 0 }, params);
+    let mut jte = DVector::<f64>::zeros(if jacobian { params } else { 0 });
+    let mut error = 0.0;
+    #[cfg(test)]
+    let mut kept = Vec::new();
+    #[cfg(not(test))]
+    let _ = keep;
+    // Per output: the held simulated outputs of the window and their sensitivities.
+    let mut sim: Vec<Vec<f64>> = vec![Vec::new(); n_out];
+    let mut sens: Vec<Vec<Vec<f64>>> = vec![Vec::new(); n_out];
+    let mut dw = vec![0.0; params];
+    let mut dx = vec![0.0; layout.layers[0]];
+    for &[start, len] in &p.windows {
+        let (start, len) = (start as usize, len as usize);
+        sim.iter_mut().for_each(Vec::clear);
+        sens.iter_mut().for_each(Vec::clear);
+        for t in start..start + len {
+            // Regressors: past inputs, then each output's past values (simulated in the window).
+            let mut r = 0;
+            for series in &p.u {
+                for j in 0..p.nu {
+                    acts[0][r] = series[t - p.delay - j] as f64;
+                    r += 1;
+                }
+            }
+            // (regressor, output, step in window) of each fed-back simulated output.
+            let mut fed: Vec<(usize, usize, usize)> = Vec::new();
+            for (o, measured) in p.y.iter().enumerate() {
+                for lag in 1..=p.ny {
+                    let back = t - lag;
+                    acts[0][r] = if back >= start {
+                        fed.push((r, o, back - start));
+                        sim[o][back - start]
+                    } else {
+                        measured[back] as f64
+                    };
+                    r += 1;
+                }
+            }
+            for l in 0..last {
+                let (n_in, n_next) = (layout.layers[l], layout.layers[l + 1]);
+                let off = layout.layer_offset(l);
+                let sigmoid_layer = l + 1 < last || output_sigmoid;
+                let (before, after) = acts.split_at_mut(l + 1);
+                for j in 0..n_next {
+                    let row = &weights[off + j * (n_in + 1)..off + (j + 1) * (n_in + 1)];
+                    let z: f64 = row[..n_in]
+                        .iter()
+                        .zip(&before[l])
+                        .map(|(w, a)| w * a)
+                        .sum::<f64>()
+                        - row[n_in];
+                    let (a, slope) = if sigmoid_layer {
+                        sigmoid(gain, z)
+                    } else {
+                        (z, 1.0)
+                    };
+                    after[0][j] = a;
+                    slopes[l + 1][j] = slope;
+                }
+            }
+            for k in 0..n_out {
+                let d = acts[last][k];
+                let held = if d.is_nan() {
+                    BAND.1 as f64
+                } else {
+                    d.clamp(BAND.0 as f64, BAND.1 as f64)
+                };
+                let e = held - p.y[k][t] as f64;
+                error += 0.5 * e * e;
+                sim[k].push(held);
+                if !jacobian {
+                    #[cfg(test)]
+                    if keep {
+                        kept.push((held, Vec::new()));
+                    }
+                    continue;
+                }
+                // ∂out_k/∂w and ∂out_k/∂x by back-propagation from output k.
+                let clamped = d.is_nan() || d < BAND.0 as f64 || d > BAND.1 as f64;
+                let mut total = vec![0.0; params];
+                if !clamped {
+                    deltas[last].iter_mut().for_each(|v| *v = 0.0);
+                    deltas[last][k] = slopes[last][k];
+                    for l in (0..last).rev() {
+                        let (n_in, n_next) = (layout.layers[l], layout.layers[l + 1]);
+                        let off = layout.layer_offset(l);
+                        for v in deltas[l].iter_mut() {
+                            *v = 0.0;
+                        }
+                        for j in 0..n_next {
+                            let dj = deltas[l + 1][j];
+                            let row = off + j * (n_in + 1);
+                            for i in 0..n_in {
+                                dw[row + i] = dj * acts[l][i];
+                                deltas[l][i] += weights[row + i] * dj;
+                            }
+                            dw[row + n_in] = -dj;
+                        }
+                        if l > 0 {
+                            for (v, s) in deltas[l].iter_mut().zip(&slopes[l]) {
+                                *v *= s;
+                            }
+                        }
+                    }
+                    dx.copy_from_slice(&deltas[0]);
+                    total.copy_from_slice(&dw);
+                    // Through the fed-back outputs: Σ ∂out/∂x_r · dŷ_o(back)/dw.
+                    for &(reg, o, step) in &fed {
+                        let g = dx[reg];
+                        if g != 0.0 {
+                            for (t_i, s) in total.iter_mut().zip(&sens[o][step]) {
+                                *t_i += g * s;
+                            }
+                        }
+                    }
+                }
+                let row = DVector::from_column_slice(&total);
+                jtj.syger(1.0, &row, &row, 1.0);
+                jte.axpy(e, &row, 1.0);
+                #[cfg(test)]
+                if keep {
+                    kept.push((held, total.clone()));
+                }
+                sens[k].push(total);
+            }
+        }
+    }
+    Run {
+        error,
+        normal: jacobian.then(|| {
+            // syger filled the lower triangle; mirror it.
+            jtj.fill_upper_triangle_with_lower_triangle();
+            (jtj, jte)
+        }),
+        #[cfg(test)]
+        rows: kept,
+    }
+}
+
+/// LM on a NARX network's simulation error.
+pub struct LmSimulation<'a> {
+    problem: &'a NarxSimulation,
+    weights: Vec<f64>,
+    cfg: LmConfig,
+    mu: f64,
+    error: f64,
+    epoch: u32,
+    evaluations: u64,
+}
+
+impl<'a> LmSimulation<'a> {
+    /// LM from `init` (network weights, particle order) on `problem`'s windows.
+    pub fn new(problem: &'a NarxSimulation, init: &[f32], cfg: &LmConfig) -> Self {
+        let weights: Vec<f64> = init.iter().map(|&w| w as f64).collect();
+        let error = simulate(problem, &weights, false, false).error;
+        Self {
+            problem,
+            weights,
+            cfg: cfg.clone(),
+            mu: cfg.mu,
+            error,
+            epoch: 0,
+            evaluations: 1,
+        }
+    }
+}
+
+impl Descent for LmSimulation<'_> {
+    fn error(&self) -> f64 {
+        self.error
+    }
+
+    fn epoch(&mut self) -> Epoch {
+        self.epoch += 1;
+        let epoch = self.epoch;
+        let Some((jtj, jte)) = simulate(self.problem, &self.weights, true, false).normal else {
+            return Epoch::halted(Halt::MuCeiling { epoch, mu: self.mu });
+        };
+        self.evaluations += 1;
+        let steps = self.problem.steps().max(1) as f64;
+        let norm = jte.norm() / steps;
+        if norm < self.cfg.min_gradient {
+            return Epoch::halted(Halt::SmallGradient { epoch, norm });
+        }
+        loop {
+            let mut damped = jtj.clone();
+            for i in 0..damped.nrows() {
+                damped[(i, i)] += self.mu;
+            }
+            if let Some(chol) = damped.cholesky() {
+                let delta = chol.solve(&(-&jte));
+                let trial: Vec<f64> = self
+                    .weights
+                    .iter()
+                    .zip(delta.iter())
+                    .map(|(w, d)| w + d)
+                    .collect();
+                let e = simulate(self.problem, &trial, false, false).error;
+                self.evaluations += 1;
+                // A step that diverges (or does not lower the error) is refused.
+                if e.is_finite() && e < self.error {
+                    self.weights = trial;
+                    self.error = e;
+                    self.mu *= MU_DECREASE;
+                    return Epoch::reached(e, self.cfg.target_error, epoch);
+                }
+            }
+            self.mu *= MU_INCREASE;
+            if self.mu > self.cfg.mu_max {
+                return Epoch::halted(Halt::MuCeiling { epoch, mu: self.mu });
+            }
+        }
+    }
+
+    fn weights(&self) -> Vec<f32> {
+        self.weights.iter().map(|&w| w as f32).collect()
+    }
+
+    fn evaluations(&self) -> u64 {
+        self.evaluations
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::net::{self, OutputActivation};
+
+    /// A 2-input, 1-output NARX problem (n_u = 2, n_y = 2, delay 1) on a deterministic series,
+    /// two windows, and weights small enough that no output reaches the band's edge.
+    fn problem(output: OutputActivation) -> (NarxSimulation, Vec<f64>) {
+        let layout = net::layout(&[4, 3, 1], 1.0, output).unwrap();
+        let n = 60;
+        let u: Vec<f32> = (0..n).map(|t| 0.5 + 0.4 * (t as f32 * 0.3).sin()).collect();
+        let mut y = vec![0.3f32; n];
+        for t in 2..n {
+            y[t] = 0.5 * y[t - 1] - 0.1 * y[t - 2] + 0.4 * u[t - 1] * u[t - 1];
+        }
+        let p = NarxSimulation {
+            layout: layout.clone(),
+            nu: 2,
+            ny: 2,
+            delay: 1,
+            u: vec![u],
+            y: vec![y],
+            windows: vec![[3, 25], [30, 30]],
+            origin: vec![0.0; layout.params()],
+        };
+        let w = (0..layout.params())
+            .map(|i| 0.3 * ((i as f64 * 1.7).sin()))
+            .collect();
+        (p, w)
+    }
+
+    #[test]
+    fn the_sensitivity_jacobian_equals_finite_differences() {
+        for output in [OutputActivation::Linear, OutputActivation::Sigmoid] {
+            let (p, w) = problem(output);
+            let exact = simulate(&p, &w, true, true).rows;
+            let h = 1e-6;
+            for i in 0..w.len() {
+                let at = |d: f64| {
+                    let mut v = w.clone();
+                    v[i] += d;
+                    simulate(&p, &v, false, true).rows
+                };
+                let (up, down) = (at(h), at(-h));
+                for (s, ((row, (hu, _)), (hd, _))) in exact.iter().zip(&up).zip(&down).enumerate() {
+                    let numeric = (hu - hd) / (2.0 * h);
+                    let analytic = row.1[i];
+                    assert!(
+                        (numeric - analytic).abs() <= 1e-6 * analytic.abs().max(1.0),
+                        "{output:?}: step {s}, weight {i}: {analytic} against {numeric}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn its_error_is_the_twins_simulation_error() {
+        use psonn_fallback::Objective;
+        let (p, w) = problem(OutputActivation::Linear);
+        let f32s: Vec<f32> = w.iter().map(|&v| v as f32).collect();
+        let mut twin = [0.0f32];
+        p.evaluate(&f32s, &mut twin);
+        let ours = simulate(
+            &p,
+            &f32s.iter().map(|&v| v as f64).collect::<Vec<_>>(),
+            false,
+            false,
+        );
+        let rel = (ours.error - twin[0] as f64).abs() / ours.error;
+        assert!(rel < 1e-5, "{} against {}", ours.error, twin[0]);
+    }
+
+    #[test]
+    fn lm_lowers_the_simulation_error_and_refuses_worse_steps() {
+        let (p, w) = problem(OutputActivation::Linear);
+        let init: Vec<f32> = w.iter().map(|&v| v as f32).collect();
+        let mut lm = LmSimulation::new(&p, &init, &LmConfig::with_epochs(30));
+        let mut history = vec![lm.error()];
+        for _ in 0..30 {
+            let e = lm.epoch();
+            history.extend(e.e_t);
+            if e.halt.is_some() {
+                break;
+            }
+        }
+        assert!(history.windows(2).all(|w| w[1] < w[0]), "{history:?}");
+        assert!(*history.last().unwrap() < 0.5 * history[0], "{history:?}");
+    }
+}
