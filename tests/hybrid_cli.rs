@@ -144,19 +144,58 @@ fn polish_settings_belong_to_pso_lm_and_are_checked() {
         let o = train(&out, &[flag, value]);
         refused(&o, flag);
     }
-    let o = psonn()
-        .args(["train", "--quiet", "--method", "pso-lm", "--lags", "1,1"])
-        .args([
-            "--layers",
-            "2,3,1",
-            "--fit",
-            "simulation",
-            "--split",
-            "halves",
-        ])
-        .args(["--inputs", "theta2_cmd", "--outputs", "theta2", "--out"])
-        .arg(&out)
-        .output()
-        .unwrap();
-    refused(&o, "LM on the simulation error is not implemented");
+}
+
+#[test]
+fn pso_lm_on_the_simulation_error_polishes_with_lm_on_that_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |out: &Path, extra: &[&str]| {
+        let o = psonn()
+            .args(["train", "--quiet", "--backend", "cpu", "--lags", "1,1"])
+            .args([
+                "--layers",
+                "2,3,1",
+                "--fit",
+                "simulation",
+                "--split",
+                "halves",
+            ])
+            .args([
+                "--inputs",
+                "theta2_ref",
+                "--outputs",
+                "theta2",
+                "--iterations",
+                "200",
+            ])
+            .args(["--seed", "5", "--out"])
+            .arg(out)
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        summary(out)
+    };
+    let polish = [
+        "--method",
+        "pso-lm",
+        "--polish-every",
+        "100",
+        "--polish-steps",
+        "20",
+    ];
+    let one = dir.path().join("one");
+    let hybrid = run(&one, &[&polish[..], &["--threads", "1"]].concat());
+    let two = dir.path().join("two");
+    run(&two, &[&polish[..], &["--threads", "2"]].concat());
+    same_run(&one, &two);
+    let swarm = run(&dir.path().join("swarm"), &[]);
+    let e = |s: &serde_json::Value| s["final_e_t"].as_f64().unwrap();
+    assert_eq!(hybrid["config"]["fit"]["mode"], "simulation");
+    assert!(
+        e(&hybrid) < e(&swarm),
+        "PSO-LM {} against PSO {}",
+        e(&hybrid),
+        e(&swarm)
+    );
 }

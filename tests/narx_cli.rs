@@ -813,3 +813,35 @@ fn lm_on_the_simulation_error_lowers_it_and_simulates_better_than_one_step_lm() 
     assert!(curve.len() > 2);
     assert!(curve.windows(2).all(|w| w[1] < w[0]), "{curve:?}");
 }
+
+#[test]
+fn a_narx_column_the_data_lack_is_refused_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = psonn()
+        .args([
+            "train",
+            "--quiet",
+            "--backend",
+            "cpu",
+            "--lags",
+            "1,1",
+            "--layers",
+            "2,3,1",
+        ])
+        .args([
+            "--inputs",
+            "theta2_cmd",
+            "--outputs",
+            "theta2",
+            "--split",
+            "halves",
+            "--out",
+        ])
+        .arg(dir.path().join("run"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("no column 'theta2_cmd'"), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}

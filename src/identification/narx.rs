@@ -123,6 +123,27 @@ pub fn lagged(
         }
         .into());
     }
+    // A column the table lacks is refused by name (the regressors slice every one).
+    if let Some(missing) = spec
+        .inputs
+        .iter()
+        .chain(&spec.outputs)
+        .find(|name| table.column(name).is_none())
+    {
+        return Err(DataError::Whole {
+            path: table.source.clone(),
+            message: format!(
+                "no column '{missing}' (columns: {})",
+                table
+                    .columns
+                    .iter()
+                    .map(|(n, _)| n.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+        }
+        .into());
+    }
     let col = |name: &str| table.column(name).unwrap_or(&[]);
     let regs = lags.regressors(&spec.inputs, &spec.outputs);
     let mut columns: Vec<(String, Vec<f64>)> = regs

@@ -99,13 +99,25 @@ pub fn polish(
     cfg: &PolishConfig,
     lm: &LmConfig,
 ) -> (Vec<Replacement>, u64) {
-    let dims = layout.params();
+    polish_with(state, cfg, layout.params(), |start| {
+        Box::new(Lm::new(layout, train, start, lm))
+    })
+}
+
+/// As [`polish`], each particle's LM made by `lm_from` from its position (so the polish can
+/// descend another objective of the same parameters: the simulation error).
+pub fn polish_with<'a>(
+    state: &SwarmState,
+    cfg: &PolishConfig,
+    dims: usize,
+    lm_from: impl Fn(&[f32]) -> Box<dyn Descent + 'a>,
+) -> (Vec<Replacement>, u64) {
     let mut evaluations = 0;
     let polished = best_particles(state, cfg.particles)
         .into_iter()
         .map(|i| {
             let start = &state.pbest_positions[i * dims..(i + 1) * dims];
-            let mut descent = Lm::new(layout, train, start, lm);
+            let mut descent = lm_from(start);
             for _ in 0..cfg.steps {
                 if descent.epoch().halt.is_some() {
                     break;

@@ -65,8 +65,13 @@ impl TrainJob {
             let it = swarm.iteration();
             if let Some(p) = polish.filter(|p| it > 0 && it % p.every == 0) {
                 if !swarm.finished() {
-                    polish_evaluations +=
-                        self.polish_swarm(backend, &objective, &mut *swarm, (layout, train), p)?;
+                    polish_evaluations += self.polish_swarm(
+                        backend,
+                        &objective,
+                        &mut *swarm,
+                        (layout, train, simulation),
+                        p,
+                    )?;
                 }
             }
             // Up to the next polish or the time slice's end, whichever comes first.
@@ -93,8 +98,13 @@ impl TrainJob {
         if let Some(p) = polish {
             // The run ends with a polish of where the swarm ended; the convergence's last entry
             // is the global best after it.
-            polish_evaluations +=
-                self.polish_swarm(backend, &objective, &mut *swarm, (layout, train), p)?;
+            polish_evaluations += self.polish_swarm(
+                backend,
+                &objective,
+                &mut *swarm,
+                (layout, train, simulation),
+                p,
+            )?;
             if let Some(last) = history.last_mut() {
                 *last = swarm.gbest_fitness() as f64;
             }
@@ -121,11 +131,30 @@ impl TrainJob {
         backend: &dyn Backend,
         objective: &Objective<'_>,
         swarm: &mut dyn ResidentSwarm,
-        (layout, train): (&MlpLayout, &Samples),
+        (layout, train, simulation): (&MlpLayout, &Samples, Option<&SimulationObjective>),
         cfg: &PolishConfig,
     ) -> Result<u64, Error> {
         let state = swarm.state()?;
-        let (polished, evaluations) = polish::polish(layout, train, &state, cfg, &self.lm);
+        let (polished, evaluations) = match simulation {
+            None => polish::polish(layout, train, &state, cfg, &self.lm),
+            // A simulation fit's positions are offsets from its origin: LM descends the network's
+            // weights (origin + position) on the same simulation error, and hands back offsets.
+            Some(sim) => {
+                let (mut polished, evaluations) =
+                    polish::polish_with(&state, cfg, layout.params(), |position| {
+                        let start = sim.weights_of(position);
+                        Box::new(LmSimulation::new(sim.problem(), &start, &self.lm))
+                            as Box<dyn Descent>
+                    });
+                let origin = sim.weights_of(&vec![0.0; layout.params()]);
+                for r in &mut polished {
+                    for (x, o) in r.position.iter_mut().zip(&origin) {
+                        *x -= o;
+                    }
+                }
+                (polished, evaluations)
+            }
+        };
         let positions: Vec<f32> = polished.iter().flat_map(|r| r.position.clone()).collect();
         let fitness = backend.evaluate(objective, &positions)?;
         swarm.replace(&polish::improvements(&state, polished, &fitness))?;

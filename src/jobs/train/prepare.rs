@@ -161,8 +161,6 @@ impl TrainJob {
         if self.fit != Fit::OneStep {
             let why = if self.lags.is_none() {
                 Some("--fit simulation needs --lags (a time series)")
-            } else if self.method == Method::PsoLm {
-                Some("--method pso-lm polishes the one-step error: LM on the simulation error is not implemented; use --method pso for --fit simulation")
             } else if self.method == Method::Bp {
                 Some("--fit simulation is for PSO and LM: BP fits the one-step error")
             } else if self.numerics == Numerics::Fast {
