@@ -75,6 +75,7 @@ fn every_job_kind_runs_through_the_service() {
         r#"{"kind": "tune", "plant": "scara", "joint": "1", "iterations": 20, "particles": 8}"#,
         r#"{"kind": "tune", "plant": "press", "iterations": 2, "particles": 4}"#,
         r#"{"kind": "train", "method": "lm", "iterations": 20, "mu": 0.01}"#,
+        r#"{"kind": "train", "method": "pso-lm", "iterations": 60, "polish_every": 30, "polish_steps": 5}"#,
         r#"{"kind": "train", "method": "bp", "bp_step": "fixed", "learning_rate": 0.1, "iterations": 50}"#,
         r#"{"kind": "sweep", "method": "bp", "particles": "10", "hidden": "4", "seeds": 1, "iterations": 30}"#,
     ];
