@@ -120,11 +120,7 @@ fn pso_lm_ends_below_pso_nn_from_the_same_seed() {
         e(&swarm)
     );
     // The convergence never rises, polishes included.
-    let curve: Vec<f64> = read(&hybrid, "convergence.csv")
-        .lines()
-        .skip(1)
-        .map(|l| l.rsplit(',').next().unwrap().parse().unwrap())
-        .collect();
+    let curve = common::convergence(&hybrid);
     assert_eq!(curve.len(), 301);
     assert!(curve.windows(2).all(|w| w[1] <= w[0]), "{curve:?}");
     assert_eq!(*curve.last().unwrap(), e(&hybrid));

@@ -734,12 +734,7 @@ fn lm_on_a_time_series_holds_its_latest_samples_out_and_keeps_their_best_epoch()
     assert_eq!(s["config"]["early_stopping"]["patience"], 6);
     let kept = s["kept_epoch"].as_u64().expect("a kept epoch") as usize;
     // final_e_t is the fitted samples' E_T at the kept epoch, a point of the convergence.
-    let curve: Vec<f64> = std::fs::read_to_string(dir.path().join("run/convergence.csv"))
-        .unwrap()
-        .lines()
-        .skip(1)
-        .map(|l| l.rsplit(',').next().unwrap().parse().unwrap())
-        .collect();
+    let curve = common::convergence(&dir.path().join("run"));
     assert!(kept < curve.len());
     assert_eq!(s["final_e_t"].as_f64().unwrap(), curve[kept]);
     // Off: every epoch on every training sample, the last epoch's weights.
@@ -803,12 +798,7 @@ fn lm_on_the_simulation_error_lowers_it_and_simulates_better_than_one_step_lm() 
         free(&sim),
         free(&one)
     );
-    let curve: Vec<f64> = std::fs::read_to_string(dir.path().join("run/convergence.csv"))
-        .unwrap()
-        .lines()
-        .skip(1)
-        .map(|l| l.rsplit(',').next().unwrap().parse().unwrap())
-        .collect();
+    let curve = common::convergence(&dir.path().join("run"));
     // The simulation LM's own curve (its run folder is the last written): every epoch lower.
     assert!(curve.len() > 2);
     assert!(curve.windows(2).all(|w| w[1] < w[0]), "{curve:?}");

@@ -98,6 +98,40 @@ impl LmConfig {
     }
 }
 
+/// Levenberg's damped search of one epoch, shared by every LM in psonn: solves
+/// (JᵀJ + μI) δ = −Jᵀe by Cholesky, `trial(δ)` gives the error after the step (a failed
+/// factorisation counts as a refused step), and a finite error below `current` is accepted
+/// (μ ← μ·[`MU_DECREASE`]); otherwise μ ← μ·[`MU_INCREASE`] and the step is solved again.
+/// Returns the accepted error, or `None` once μ passes `mu_max`; `evaluations` counts the
+/// trials.
+pub fn damped_step(
+    (jtj, jte): (&DMatrix<f64>, &DVector<f64>),
+    mu: &mut f64,
+    mu_max: f64,
+    current: f64,
+    evaluations: &mut u64,
+    mut trial: impl FnMut(&DVector<f64>) -> f64,
+) -> Option<f64> {
+    loop {
+        let mut damped = jtj.clone();
+        for i in 0..damped.nrows() {
+            damped[(i, i)] += *mu;
+        }
+        if let Some(chol) = damped.cholesky() {
+            let e = trial(&chol.solve(&(-jte)));
+            *evaluations += 1;
+            if e.is_finite() && e < current {
+                *mu *= MU_DECREASE;
+                return Some(e);
+            }
+        }
+        *mu *= MU_INCREASE;
+        if *mu > mu_max {
+            return None;
+        }
+    }
+}
+
 /// An LM-NN run in progress.
 pub struct Lm<'a> {
     net: Net<'a>,
@@ -176,29 +210,28 @@ impl Descent for Lm<'_> {
             return Epoch::halted(Halt::SmallGradient { epoch, norm });
         }
         let start = self.net.weights.clone();
-        loop {
-            let mut damped = jtj.clone();
-            for i in 0..damped.nrows() {
-                damped[(i, i)] += self.mu;
-            }
-            // (JᵀJ + μI) δ = −Jᵀe; a failed factorisation counts as a refused step.
-            if let Some(chol) = damped.cholesky() {
-                let delta = chol.solve(&(-&jte));
-                for ((w, w0), d) in self.net.weights.iter_mut().zip(&start).zip(delta.iter()) {
+        let (net, data) = (&mut self.net, self.data);
+        let accepted = damped_step(
+            (&jtj, &jte),
+            &mut self.mu,
+            self.cfg.mu_max,
+            self.e_t,
+            &mut self.evaluations,
+            |delta| {
+                for ((w, w0), d) in net.weights.iter_mut().zip(&start).zip(delta.iter()) {
                     *w = w0 + d;
                 }
-                let e = self.net.error_and_gradient(self.data, None);
-                self.evaluations += 1;
-                if e < self.e_t {
-                    self.e_t = e;
-                    self.mu *= MU_DECREASE;
-                    return Epoch::reached(e, self.cfg.target_error, epoch);
-                }
+                net.error_and_gradient(data, None)
+            },
+        );
+        match accepted {
+            Some(e) => {
+                self.e_t = e;
+                Epoch::reached(e, self.cfg.target_error, epoch)
             }
-            self.mu *= MU_INCREASE;
-            if self.mu > self.cfg.mu_max {
+            None => {
                 self.net.weights = start;
-                return Epoch::halted(Halt::MuCeiling { epoch, mu: self.mu });
+                Epoch::halted(Halt::MuCeiling { epoch, mu: self.mu })
             }
         }
     }

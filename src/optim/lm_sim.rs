@@ -11,7 +11,7 @@
 use nalgebra::{DMatrix, DVector};
 
 use super::descent::{Descent, Epoch, Halt};
-use super::lm::{LmConfig, MU_DECREASE, MU_INCREASE};
+use super::lm::{damped_step, LmConfig};
 use crate::net::OutputActivation;
 use psonn_fallback::narx_sim::{NarxSimulation, BAND};
 
@@ -229,33 +229,33 @@ impl Descent for LmSimulation<'_> {
         if norm < self.cfg.min_gradient {
             return Epoch::halted(Halt::SmallGradient { epoch, norm });
         }
-        loop {
-            let mut damped = jtj.clone();
-            for i in 0..damped.nrows() {
-                damped[(i, i)] += self.mu;
-            }
-            if let Some(chol) = damped.cholesky() {
-                let delta = chol.solve(&(-&jte));
-                let trial: Vec<f64> = self
-                    .weights
+        let (problem, weights) = (self.problem, &self.weights);
+        let mut accepted = None;
+        // A step that diverges (or does not lower the error) is refused.
+        let error = damped_step(
+            (&jtj, &jte),
+            &mut self.mu,
+            self.cfg.mu_max,
+            self.error,
+            &mut self.evaluations,
+            |delta| {
+                let trial: Vec<f64> = weights
                     .iter()
                     .zip(delta.iter())
                     .map(|(w, d)| w + d)
                     .collect();
-                let e = simulate(self.problem, &trial, false, false).error;
-                self.evaluations += 1;
-                // A step that diverges (or does not lower the error) is refused.
-                if e.is_finite() && e < self.error {
-                    self.weights = trial;
-                    self.error = e;
-                    self.mu *= MU_DECREASE;
-                    return Epoch::reached(e, self.cfg.target_error, epoch);
-                }
+                let e = simulate(problem, &trial, false, false).error;
+                accepted = Some(trial);
+                e
+            },
+        );
+        match (error, accepted) {
+            (Some(e), Some(trial)) => {
+                self.weights = trial;
+                self.error = e;
+                Epoch::reached(e, self.cfg.target_error, epoch)
             }
-            self.mu *= MU_INCREASE;
-            if self.mu > self.cfg.mu_max {
-                return Epoch::halted(Halt::MuCeiling { epoch, mu: self.mu });
-            }
+            _ => Epoch::halted(Halt::MuCeiling { epoch, mu: self.mu }),
         }
     }
 

@@ -63,3 +63,14 @@ pub fn series_csv(n: usize) -> String {
 }
 
 pub mod skips;
+
+/// The last column of a run folder's `convergence.csv`: the best error after each iteration.
+#[allow(dead_code)] // each test binary uses part of this module
+pub fn convergence(run: &std::path::Path) -> Vec<f64> {
+    std::fs::read_to_string(run.join("convergence.csv"))
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| l.rsplit(',').next().unwrap().parse().unwrap())
+        .collect()
+}
