@@ -35,6 +35,7 @@
 pub mod backend;
 pub mod data;
 pub mod error;
+pub mod flags;
 pub mod identification;
 pub mod jobs;
 pub mod net;

@@ -38,8 +38,8 @@ struct PredictSummary {
 /// `<name>_pred`, physical units).
 pub fn run(args: PredictArgs) -> Result<(), Error> {
     let (model, layout) = Model::load(&args.model)?;
-    if let Some(narx) = &model.narx {
-        return run_narx(&args, &model, &layout, narx);
+    if model.narx.is_some() {
+        return run_narx(&args, &model, &layout);
     }
     let inputs: Vec<String> = model.inputs.iter().map(|c| c.name.clone()).collect();
     let table = Table::read_csv(&args.data, &inputs, None)?;
@@ -94,43 +94,16 @@ fn run_narx(
     args: &PredictArgs,
     model: &Model,
     layout: &psonn::net::MlpLayout,
-    narx: &psonn::identification::model::NarxSpec,
 ) -> Result<(), Error> {
-    use psonn::data::{DatasetSpec, Split};
-    use psonn::identification::narx::{NetPredictor, RecordPredictions, Series};
-    let outputs: Vec<String> = model.outputs.iter().map(|c| c.name.clone()).collect();
-    let spec = DatasetSpec {
-        inputs: narx.inputs.clone(),
-        outputs: outputs.clone(),
-        ranges: Default::default(),
-        split: Split::Interleaved,
-    };
+    let spec = model
+        .series_spec()
+        .unwrap_or_else(|| unreachable!("a NARX model"));
+    let outputs = spec.outputs.clone();
     let table = Table::read_csv(&args.data, &spec.numeric_columns(), None)?;
-    let start = narx.lags.start();
-    if table.rows() <= start {
-        return Err(psonn::DataError::Whole {
-            path: args.data.display().to_string(),
-            message: format!(
-                "{} rows; the model's lags need more than {start}",
-                table.rows()
-            ),
-        }
-        .into());
-    }
-    let net = NetPredictor {
-        layout,
-        weights: &model.weights,
-    };
-    let all = vec![true; table.rows() - start];
-    let series = Series {
-        table: &table,
-        spec: &spec,
-        lags: &narx.lags,
-        inputs: &model.inputs,
-        outputs: &model.outputs,
-    };
-    let runs = RecordPredictions::of_whole(&net, &series);
-    let fits = runs.score(&model.outputs, &all);
+    let (runs, fits) = model
+        .simulate(layout, &table)?
+        .unwrap_or_else(|| unreachable!("a NARX model"));
+    let start = model.narx.as_ref().map_or(0, |n| n.lags.start());
     let (one, free) = (&runs.one, &runs.free);
     let mut csv = String::from("row");
     for y in &outputs {

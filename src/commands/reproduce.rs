@@ -8,7 +8,7 @@ use psonn::report::output::json;
 use psonn::studies::reproduce::{self, ExperimentSummary, ReproduceConfig};
 use psonn::Error;
 
-use super::common::CommonArgs;
+use super::common::{ChosenBackend, CommonArgs};
 use super::progress::Bar;
 use super::session::{NotesOf, Session, Workload};
 use crate::terminal::say;

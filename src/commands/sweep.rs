@@ -9,7 +9,7 @@ use psonn::optim::stop::StopSignal;
 use psonn::report::output::json;
 use psonn::{net, ConfigError, Error};
 
-use super::common::CommonArgs;
+use super::common::{ChosenBackend, CommonArgs};
 use super::progress::Bar;
 use super::session::{Session, Workload};
 use crate::terminal::{note, say};

@@ -13,7 +13,7 @@ use psonn::studies::press_tuning::{PressTuneConfig, PressTuning};
 use psonn::studies::scara_tuning::{self, JointTuning, TuneConfig};
 use psonn::{ConfigError, Error};
 
-use super::common::CommonArgs;
+use super::common::{ChosenBackend, CommonArgs};
 use super::progress::Bar;
 use super::session::{Session, Workload};
 use crate::terminal::say;

@@ -131,6 +131,66 @@ impl Table {
             .map(|(_, v)| v.as_slice())
     }
 
+    /// A table of columns held in memory (the Python package's arrays): `source` names it in
+    /// errors, and a row's "line" is its 1-based row number. Columns of unequal length and
+    /// values that are not finite are refused, naming the column and the row.
+    pub fn from_columns(source: &str, columns: Vec<(String, Vec<f64>)>) -> Result<Self, DataError> {
+        let rows = columns.first().map_or(0, |(_, v)| v.len());
+        for (name, values) in &columns {
+            if values.len() != rows {
+                return Err(DataError::Whole {
+                    path: source.to_string(),
+                    message: format!(
+                        "column '{name}' has {} rows, the first column {rows}",
+                        values.len()
+                    ),
+                });
+            }
+            if let Some(r) = values.iter().position(|v| !v.is_finite()) {
+                return Err(DataError::At {
+                    path: source.to_string(),
+                    line: r as u64 + 1,
+                    column: None,
+                    message: format!("column '{name}': {} is not a finite number", values[r]),
+                });
+            }
+        }
+        Ok(Self {
+            source: source.to_string(),
+            columns,
+            labels: None,
+            lines: (1..=rows as u64).collect(),
+        })
+    }
+
+    /// The numeric columns `numeric` of this table, in that order (as [`Table::from_reader`]
+    /// picks them from a file's header).
+    pub fn select(&self, numeric: &[String]) -> Result<Self, DataError> {
+        let columns = numeric
+            .iter()
+            .map(|name| {
+                let values = self.column(name).ok_or_else(|| DataError::Whole {
+                    path: self.source.clone(),
+                    message: format!(
+                        "no column '{name}' (columns: {})",
+                        self.columns
+                            .iter()
+                            .map(|(n, _)| n.as_str())
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    ),
+                })?;
+                Ok((name.clone(), values.to_vec()))
+            })
+            .collect::<Result<_, DataError>>()?;
+        Ok(Self {
+            source: self.source.clone(),
+            columns,
+            labels: self.labels.clone(),
+            lines: self.lines.clone(),
+        })
+    }
+
     /// Reads `path`, keeping the numeric columns `numeric` and the text column `label`.
     pub fn read_csv(
         path: &Path,

@@ -5,8 +5,9 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use crate::data::dataset::normalise_rows;
-use crate::data::{Column, Table};
-use crate::error::ModelError;
+use crate::data::{Column, DatasetSpec, Split, Table};
+use crate::error::{DataError, ModelError};
+use crate::identification::narx::{Evaluation, NetPredictor, RecordPredictions, Series};
 use crate::net::{self, MlpLayout};
 
 /// The `format` tag of model files this build reads and writes.
@@ -113,5 +114,56 @@ impl Model {
                     .map(|(&v, c)| c.range.denormalise(v as f64))
             })
             .collect()
+    }
+
+    /// A NARX model over a whole record `table` (its series inputs and measured outputs, rows in
+    /// time order): the one-step-ahead predictions and the free run from the first step with
+    /// every regressor, and their fits. `None` for a static model.
+    pub fn simulate(
+        &self,
+        layout: &MlpLayout,
+        table: &Table,
+    ) -> Result<Option<(RecordPredictions, Evaluation)>, DataError> {
+        let Some(narx) = &self.narx else {
+            return Ok(None);
+        };
+        let start = narx.lags.start();
+        if table.rows() <= start {
+            return Err(DataError::Whole {
+                path: table.source.clone(),
+                message: format!(
+                    "{} rows; the model's lags need more than {start}",
+                    table.rows()
+                ),
+            });
+        }
+        let spec = self
+            .series_spec()
+            .unwrap_or_else(|| unreachable!("a NARX model"));
+        let net = NetPredictor {
+            layout,
+            weights: &self.weights,
+        };
+        let series = Series {
+            table,
+            spec: &spec,
+            lags: &narx.lags,
+            inputs: &self.inputs,
+            outputs: &self.outputs,
+        };
+        let runs = RecordPredictions::of_whole(&net, &series);
+        let fits = runs.score(&self.outputs, &vec![true; table.rows() - start]);
+        Ok(Some((runs, fits)))
+    }
+
+    /// A NARX model's recorded series: its input columns and its outputs (`None` for a static
+    /// model, whose columns are [`Model::inputs`] and [`Model::outputs`]).
+    pub fn series_spec(&self) -> Option<DatasetSpec> {
+        self.narx.as_ref().map(|narx| DatasetSpec {
+            inputs: narx.inputs.clone(),
+            outputs: self.outputs.iter().map(|c| c.name.clone()).collect(),
+            ranges: Default::default(),
+            split: Split::Interleaved,
+        })
     }
 }

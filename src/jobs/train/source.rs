@@ -1,6 +1,7 @@
-//! Where a job's samples come from: a built-in data set or a CSV file.
+//! Where a job's samples come from: a built-in data set, a CSV file or a table in memory.
 
 use std::path::PathBuf;
+use std::sync::Arc;
 
 use crate::data::{DatasetSpec, Table};
 use crate::error::{ConfigError, DataError, Error};
@@ -18,6 +19,8 @@ pub enum DataSource {
         /// What summaries and messages call it (by default the path).
         name: String,
     },
+    /// A table held in memory (the Python package's arrays), named by its `source`.
+    Memory(Arc<Table>),
 }
 
 impl DataSource {
@@ -54,6 +57,20 @@ impl DataSource {
     fn read(&self, spec: &DatasetSpec, extra: Option<&str>) -> Result<Table, Error> {
         Ok(match self {
             DataSource::Builtin(b) => b.table(),
+            DataSource::Memory(table) => {
+                let mut numeric = spec.numeric_columns();
+                numeric.extend(extra.map(str::to_string));
+                if let Some(label) = spec.label_column() {
+                    return Err(ConfigError::new(
+                        "split",
+                        format!(
+                            "column needs a '{label}' column, which arrays do not carry; pass the test part separately"
+                        ),
+                    )
+                    .into());
+                }
+                table.select(&numeric)?
+            }
             DataSource::Csv { path, name } => {
                 let file = std::fs::File::open(path).map_err(|source| DataError::Io {
                     path: PathBuf::from(name),

@@ -1,0 +1,379 @@
+//! The flags of `psonn train` and the job they describe. The CLI, the service (a request's
+//! fields are these flags) and the Python package (keywords) all parse a training through
+//! [`TrainArgs`], so a bad value is refused with one message everywhere.
+
+use std::path::PathBuf;
+
+use clap::Args;
+
+use crate::data::normalise::parse_named_range;
+use crate::data::{DatasetSpec, Split};
+use crate::identification::narx::Lags;
+use crate::identification::simulation::Fit;
+use crate::jobs::train::{DataSource, Method, RunControl, TrainJob};
+use crate::optim::pso::{parse_interval, velocity_rule};
+use crate::optim::stop::StopSignal;
+use crate::optim::{
+    BpConfig, BpMode, BpStep, EarlyStopping, LmConfig, PolishConfig, PsoConfig, TopologyConfig,
+};
+use crate::plants::hydraulic::datasets::{self, Builtin};
+use crate::{net, ConfigError, Error};
+
+use super::CommonArgs;
+
+/// Flags of `psonn train`. Defaults are the paper's (2-20-2, 45 particles, 5000 iterations,
+/// c1 = c2 = 2, initial weights in [−1, 1]).
+#[derive(Args, Debug)]
+pub struct TrainArgs {
+    #[command(flatten)]
+    pub common: CommonArgs,
+    /// CSV file with a header; without it a built-in data set is used.
+    #[arg(long, value_name = "FILE")]
+    pub data: Option<PathBuf>,
+    /// A separate test record with the same columns: every row of --data then trains and
+    /// every row of this file tests (--split is not used); with --lags it is simulated from its
+    /// own first measured outputs.
+    #[arg(long, value_name = "FILE", requires = "data")]
+    pub test_data: Option<PathBuf>,
+    /// What summary.json and messages call the --data file (default: its path).
+    #[arg(long, value_name = "NAME", requires = "data")]
+    pub data_name: Option<String>,
+    /// The built-in data set used without --data: arbitrary (120 samples) or circle (240).
+    #[arg(long, default_value = "arbitrary")]
+    pub dataset: String,
+    /// Input columns by name (default with the built-in data: theta2_ref,l2_ref).
+    #[arg(long, value_delimiter = ',', value_name = "A,B")]
+    pub inputs: Vec<String>,
+    /// Output columns by name (default with the built-in data: theta2,l2).
+    #[arg(long, value_delimiter = ',', value_name = "C,D")]
+    pub outputs: Vec<String>,
+    /// Fixed normalisation range of a column, eq. (8); repeatable. Unset columns use the
+    /// training data's min and max.
+    #[arg(long = "range", value_name = "NAME=MIN:MAX")]
+    pub ranges: Vec<String>,
+    /// interleaved (even rows train), halves (first half trains) or column (a `split` column
+    /// says train/test).
+    #[arg(long, default_value = "interleaved")]
+    pub split: String,
+    /// Layer sizes, inputs first.
+    #[arg(long, default_value = "2,20,2")]
+    pub layers: String,
+    /// Sigmoid gain λ of eq. (3).
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
+    pub gain: f32,
+    /// Output layer: linear (eq. 4) or sigmoid.
+    #[arg(long, default_value = "linear")]
+    pub output_activation: String,
+    /// Arithmetic of the evaluation: exact (bit-identical CPU and lavapipe; the reference) or
+    /// fast (fused multiply-adds: faster, within a stated bound of exact, still deterministic).
+    #[arg(long, default_value = "exact")]
+    pub numerics: String,
+    /// pso (PSO-NN), bp (BP-NN), lm (Levenberg–Marquardt, LM-NN) or pso-lm (PSO whose best
+    /// particles LM polishes every --polish-every iterations); bp and lm start from the initial
+    /// swarm's best particle.
+    #[arg(long, default_value = "pso")]
+    pub method: String,
+    /// pso-lm: iterations between polishes, the run ending with one more (default 1000).
+    #[arg(long, value_name = "K")]
+    pub polish_every: Option<u32>,
+    /// pso-lm: personal bests polished each time, the global best first (default 2).
+    #[arg(long, value_name = "M")]
+    pub polish_particles: Option<usize>,
+    /// pso-lm: LM epochs per polished particle, each polish from --mu (default 500).
+    #[arg(long, value_name = "STEPS")]
+    pub polish_steps: Option<u32>,
+    /// bp and lm: hold out this fraction of the training samples (the latest) and keep the
+    /// weights of the epoch where their error was lowest (a time series: the held-out segment's
+    /// simulation error); 0 turns it off (default: 0.15 for lm with --lags, off otherwise).
+    #[arg(long, value_name = "FRACTION")]
+    pub validation_split: Option<f64>,
+    /// bp and lm with early stopping: epochs without a lower held-out error before the run stops
+    /// (default 6).
+    #[arg(long, value_name = "EPOCHS")]
+    pub patience: Option<u32>,
+    /// Swarm size (for bp and lm: the initial swarm they start from).
+    #[arg(long, default_value_t = 45)]
+    pub particles: usize,
+    /// PSO iterations, BP or LM epochs.
+    #[arg(long, default_value_t = 5000)]
+    pub iterations: u32,
+    /// Inertia weight: W (constant) or START:END (linearly decreasing); default 0.9:0.4.
+    #[arg(long)]
+    pub inertia: Option<String>,
+    /// Velocity rule: inertia (eq. 1 with --inertia), constriction (Clerc & Kennedy's χ from
+    /// c1 + c2 > 4, in place of the inertia weight) or competitive[:PHI] (Cheng & Jin's
+    /// competitive swarm: random pairs, losers learn from winners and, with PHI (default 0.1),
+    /// from the mean position).
+    #[arg(long, default_value = "inertia")]
+    pub velocity: String,
+    /// Cognitive acceleration c1 (default 2; 2.05 with --velocity constriction).
+    #[arg(long, allow_negative_numbers = true)]
+    pub c1: Option<f32>,
+    /// Social acceleration c2 (default 2; 2.05 with --velocity constriction).
+    #[arg(long, allow_negative_numbers = true)]
+    pub c2: Option<f32>,
+    /// Velocity clamp per dimension.
+    #[arg(long, default_value_t = 0.5, allow_negative_numbers = true)]
+    pub v_max: f32,
+    /// Position bounds LO:HI (none by default).
+    #[arg(long, value_name = "LO:HI")]
+    pub bounds: Option<String>,
+    /// Initial positions uniform in LO:HI.
+    #[arg(
+        long,
+        default_value = "-1:1",
+        value_name = "LO:HI",
+        allow_hyphen_values = true
+    )]
+    pub init_range: String,
+    /// global (gbest), ring or von-neumann (lbest), random (3 informants, re-drawn when the
+    /// global best stalls: SPSO 2011) or dms[:GROUP:REGROUP] (dynamic multi-swarm, default 3:5).
+    #[arg(long, default_value = "global")]
+    pub topology: String,
+    /// Neighbours on each side for --topology ring.
+    #[arg(long, default_value_t = 1)]
+    pub ring_radius: u32,
+    /// Stop once the training E_T is at or below this.
+    #[arg(long, allow_negative_numbers = true)]
+    pub target_error: Option<f32>,
+    /// With --lags: fit the one-step-ahead error (measured past outputs in the regressors) or
+    /// the simulation error (the model fed its own past outputs), PSO and LM.
+    #[arg(long, default_value = "one-step")]
+    pub fit: String,
+    /// With --fit simulation: steps per window, each started from the measured outputs before
+    /// it (multiple shooting); without it, whole training segments.
+    #[arg(long, value_name = "H")]
+    pub horizon: Option<usize>,
+    /// With --fit simulation: start the swarm around this model.json's weights (a run on the
+    /// same columns and ranges, e.g. the one-step fit); --init-range is then the spread.
+    #[arg(long, value_name = "MODEL")]
+    pub init_from: Option<PathBuf>,
+    /// With --fit simulation: start the swarm around a network that reproduces the ARX model of
+    /// the same regressors (one hidden layer, linear outputs); --init-range is the spread.
+    #[arg(long)]
+    pub init_from_arx: bool,
+    /// NARX regressors for a recorded time series (rows in time order): NU,NY[,NK] uses
+    /// u(t−NK … t−NK−NU+1) and y(t−1 … t−NY), NK = 1 by default; --layers' first size must be
+    /// NU·inputs + NY·outputs.
+    #[arg(long, value_name = "NU,NY[,NK]")]
+    pub lags: Option<String>,
+    /// With --lags, for a file holding several experiments: the numeric column that numbers
+    /// them. Lags, simulation windows and free runs stay inside a record, each record simulated
+    /// from its own first measured outputs.
+    #[arg(long, value_name = "COLUMN")]
+    pub record: Option<String>,
+    /// Write the swarm state to DIR/checkpoint.bin every N iterations (PSO).
+    #[arg(long, value_name = "N")]
+    pub checkpoint_every: Option<u32>,
+    /// Continue the run whose checkpoint is in DIR (same flags; --out defaults to DIR); ends
+    /// bit-identical to an uninterrupted run.
+    #[arg(long, value_name = "DIR")]
+    pub resume: Option<PathBuf>,
+    /// Stop after N more iterations, leaving a checkpoint (a time slice on a cluster).
+    #[arg(long, value_name = "N")]
+    pub stop_after: Option<u32>,
+    /// BP learning rate η on the gradient of the mean error E_T / N (with --bp-step adaptive:
+    /// the starting rate).
+    #[arg(long, default_value_t = crate::optim::bp::DEFAULT_LEARNING_RATE, allow_negative_numbers = true)]
+    pub learning_rate: f64,
+    /// BP momentum α.
+    #[arg(long, default_value_t = 0.9, allow_negative_numbers = true)]
+    pub momentum: f64,
+    /// BP updates: batch or online (per sample).
+    #[arg(long, default_value = "batch")]
+    pub bp_mode: String,
+    /// BP rate: adaptive (bold driver: grows after a better epoch, halves and undoes a worse
+    /// one) or fixed (under the divergence guard).
+    #[arg(long, default_value = "adaptive")]
+    pub bp_step: String,
+    /// LM's initial damping μ.
+    #[arg(long, default_value_t = 1e-3, allow_negative_numbers = true)]
+    pub mu: f64,
+    /// LM ends when μ passes this without a lower E_T.
+    #[arg(long, default_value_t = 1e10, allow_negative_numbers = true)]
+    pub mu_max: f64,
+    /// LM ends when the gradient's norm ‖∇E_T‖ / N falls below this.
+    #[arg(long, default_value_t = 1e-7, allow_negative_numbers = true)]
+    pub min_gradient: f64,
+}
+
+impl TrainArgs {
+    /// PSO–LM's polish settings: the flags over the defaults; refused for other methods.
+    pub fn polish(&self) -> Result<PolishConfig, Error> {
+        let d = PolishConfig::default();
+        let given = [
+            ("polish-every", self.polish_every.is_some()),
+            ("polish-particles", self.polish_particles.is_some()),
+            ("polish-steps", self.polish_steps.is_some()),
+        ];
+        if let Some((flag, _)) = given.iter().find(|(_, set)| *set) {
+            if self.method != "pso-lm" {
+                return Err(ConfigError::new(*flag, "is a setting of --method pso-lm").into());
+            }
+        }
+        Ok(PolishConfig {
+            every: self.polish_every.unwrap_or(d.every),
+            particles: self.polish_particles.unwrap_or(d.particles),
+            steps: self.polish_steps.unwrap_or(d.steps),
+        })
+    }
+
+    /// Early stopping: the flags, else the default for the method and data.
+    pub fn early_stopping(&self) -> Result<Option<EarlyStopping>, Error> {
+        let method = Method::parse(&self.method)?;
+        let default = TrainJob::default_early_stopping(method, self.lags.is_some());
+        let chosen = match self.validation_split {
+            None => default,
+            // 0 turns it off.
+            Some(fraction) => (fraction != 0.0).then_some(EarlyStopping {
+                fraction,
+                patience: EarlyStopping::NARX.patience,
+            }),
+        };
+        match (chosen, self.patience) {
+            (Some(es), Some(patience)) => Ok(Some(EarlyStopping { patience, ..es })),
+            (None, Some(_)) => Err(ConfigError::new(
+                "patience",
+                "needs early stopping (--validation-split, on by default for lm with --lags)",
+            )
+            .into()),
+            (chosen, None) => Ok(chosen),
+        }
+    }
+
+    /// The results folder: `--out`, else the resumed run's folder, else `runs/train`.
+    pub fn out_dir(&self) -> PathBuf {
+        self.common
+            .out
+            .clone()
+            .or_else(|| self.resume.clone())
+            .unwrap_or_else(|| PathBuf::from("runs/train"))
+    }
+
+    /// Where the data come from and how they are read: columns, ranges, split.
+    pub fn data_spec(&self) -> Result<(DataSource, DatasetSpec), Error> {
+        let (source, mut spec) = match &self.data {
+            None => {
+                let mut spec = datasets::spec();
+                if !self.inputs.is_empty() {
+                    spec.inputs = self.inputs.clone();
+                }
+                if !self.outputs.is_empty() {
+                    spec.outputs = self.outputs.clone();
+                }
+                (DataSource::Builtin(Builtin::parse(&self.dataset)?), spec)
+            }
+            Some(path) => {
+                if self.inputs.is_empty() || self.outputs.is_empty() {
+                    return Err(ConfigError::new(
+                        "data",
+                        "a CSV file needs --inputs and --outputs naming its columns",
+                    )
+                    .into());
+                }
+                let spec = DatasetSpec {
+                    inputs: self.inputs.clone(),
+                    outputs: self.outputs.clone(),
+                    ranges: Default::default(),
+                    split: Split::Interleaved,
+                };
+                let source = match &self.data_name {
+                    Some(name) => DataSource::Csv {
+                        path: path.clone(),
+                        name: name.clone(),
+                    },
+                    None => DataSource::csv(path.clone()),
+                };
+                (source, spec)
+            }
+        };
+        spec.split = Split::parse(&self.split)?;
+        for r in &self.ranges {
+            let (name, range) = parse_named_range(r)?;
+            spec.ranges.insert(name, range);
+        }
+        // Built-in defaults for columns the user replaced are dropped rather than refused.
+        let used = spec.numeric_columns();
+        spec.ranges.retain(|name, _| {
+            used.contains(name)
+                || self
+                    .ranges
+                    .iter()
+                    .any(|r| r.starts_with(&format!("{name}=")))
+        });
+        Ok((source, spec))
+    }
+
+    /// The swarm's settings.
+    pub fn pso(&self) -> Result<PsoConfig, Error> {
+        let topology = TopologyConfig::parse(&self.topology, self.ring_radius)?;
+        let (inertia, c1, c2) =
+            velocity_rule(&self.velocity, self.inertia.as_deref(), self.c1, self.c2)?;
+        Ok(PsoConfig {
+            particles: self.particles,
+            iterations: self.iterations,
+            inertia,
+            c1,
+            c2,
+            v_max: self.v_max,
+            bounds: self
+                .bounds
+                .as_deref()
+                .map(|b| parse_interval("bounds", b))
+                .transpose()?,
+            init_range: parse_interval("init-range", &self.init_range)?,
+            topology,
+            target_error: self.target_error,
+        })
+    }
+
+    /// The library job these flags describe (every value checked by the library).
+    pub fn job(&self) -> Result<TrainJob, Error> {
+        let (source, spec) = self.data_spec()?;
+        let pso = self.pso()?;
+        let bp = BpConfig {
+            epochs: self.iterations,
+            learning_rate: self.learning_rate,
+            momentum: self.momentum,
+            mode: BpMode::parse(&self.bp_mode)?,
+            step: BpStep::parse(&self.bp_step)?,
+            target_error: self.target_error.map(f64::from),
+        };
+        let lm = LmConfig {
+            epochs: self.iterations,
+            mu: self.mu,
+            mu_max: self.mu_max,
+            min_gradient: self.min_gradient,
+            target_error: self.target_error.map(f64::from),
+        };
+        Ok(TrainJob {
+            source,
+            test_source: self.test_data.clone().map(DataSource::csv),
+            spec,
+            layers: net::parse_layers(&self.layers)?,
+            gain: self.gain,
+            output: net::parse_output_activation(&self.output_activation)?,
+            numerics: net::parse_numerics(&self.numerics)?,
+            method: Method::parse(&self.method)?,
+            pso,
+            bp,
+            lm,
+            polish: self.polish()?,
+            early_stopping: self.early_stopping()?,
+            seed: self.common.seed_or(1),
+            lags: self.lags.as_deref().map(Lags::parse).transpose()?,
+            record: self.record.clone(),
+            fit: Fit::parse(&self.fit, self.horizon)?,
+            init_from: self.init_from.clone(),
+            init_from_arx: self.init_from_arx,
+            control: RunControl {
+                checkpoint_dir: (self.checkpoint_every.is_some() || self.stop_after.is_some())
+                    .then(|| self.out_dir()),
+                checkpoint_every: self.checkpoint_every,
+                resume: self.resume.clone(),
+                stop_after: self.stop_after,
+                stop: StopSignal::new(),
+            },
+        })
+    }
+}
