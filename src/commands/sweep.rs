@@ -2,9 +2,11 @@
 
 use std::path::PathBuf;
 
-use clap::{Args, ValueHint};
+use clap::Args;
 
-use psonn::jobs::sweep::{self, GroupSummary, Shard, SweepPlan};
+pub use psonn::flags::SweepArgs;
+
+use psonn::jobs::sweep::{self, GroupSummary, Shard};
 use psonn::optim::stop::StopSignal;
 use psonn::report::output::json;
 use psonn::{net, ConfigError, Error};
@@ -13,107 +15,6 @@ use super::common::{ChosenBackend, CommonArgs};
 use super::progress::Bar;
 use super::session::{Session, Workload};
 use crate::terminal::{note, say};
-
-/// Flags of `psonn sweep`.
-#[derive(Args, Debug)]
-pub struct SweepArgs {
-    #[command(flatten)]
-    common: CommonArgs,
-    /// Swarm sizes.
-    #[arg(long, value_delimiter = ',', value_name = "N,N,...")]
-    particles: Vec<usize>,
-    /// Hidden-layer sizes (for H in --layers-template).
-    #[arg(long, value_delimiter = ',', value_name = "H,H,...")]
-    hidden: Vec<usize>,
-    /// Seeds 1..=N per (particles, hidden).
-    #[arg(long, default_value_t = 5)]
-    seeds: u32,
-    /// Data sets: arbitrary, circle or CSV files (with --inputs/--outputs).
-    #[arg(long, value_delimiter = ',', default_value = "arbitrary", value_hint = ValueHint::FilePath)]
-    dataset: Vec<String>,
-    /// Input columns of CSV data sets.
-    #[arg(long, value_delimiter = ',')]
-    inputs: Vec<String>,
-    /// Output columns of CSV data sets.
-    #[arg(long, value_delimiter = ',')]
-    outputs: Vec<String>,
-    /// Layer list with H for the hidden size.
-    #[arg(long, default_value = "2,H,2")]
-    layers_template: String,
-    /// PSO iterations (BP/LM epochs) per run.
-    #[arg(long, default_value_t = 1000)]
-    iterations: u32,
-    /// pso, bp, lm or pso-lm in every cell (bp and lm start from the best particle of the cell's
-    /// initial swarm; pso-lm polishes with the train command's defaults).
-    #[arg(long, default_value = "pso")]
-    method: String,
-    /// The swarm's topology in every cell: global, ring (radius 1), von-neumann, random or
-    /// dms[:GROUP:REGROUP].
-    #[arg(long, default_value = "global")]
-    topology: String,
-    /// The velocity rule in every cell: inertia (0.9 → 0.4, c1 = c2 = 2), constriction
-    /// (χ with c1 = c2 = 2.05) or competitive[:PHI].
-    #[arg(long, default_value = "inertia")]
-    velocity: String,
-    /// exact or fast arithmetic (see `psonn train --help`).
-    #[arg(long, default_value = "exact")]
-    numerics: String,
-    /// NARX lags NU,NY[,NK] for CSV time series (see `psonn train --help`).
-    #[arg(long, value_name = "NU,NY[,NK]")]
-    lags: Option<String>,
-    /// Train/test split of CSV data sets: interleaved, halves or column.
-    #[arg(long, default_value = "interleaved")]
-    split: String,
-    /// With --lags: one-step or simulation (see `psonn train --help`).
-    #[arg(long, default_value = "one-step")]
-    fit: String,
-    /// With --fit simulation: windows of H steps.
-    #[arg(long, value_name = "H")]
-    horizon: Option<usize>,
-    /// With --lags: the numeric column numbering the records of a CSV data set.
-    #[arg(long, value_name = "COLUMN")]
-    record: Option<String>,
-    /// The grid from a TOML file instead of the flags above.
-    #[arg(long, value_name = "FILE", conflicts_with_all = ["particles", "hidden"])]
-    config: Option<PathBuf>,
-    /// Run every cell alone even on a GPU (by default a GPU runs the cells of one network and
-    /// data set together in the same dispatches).
-    #[arg(long)]
-    no_batch: bool,
-    /// Run only cells i, i+N, … of the sorted grid (0-based I/N), e.g. a Slurm array task.
-    #[arg(long, value_name = "I/N")]
-    shard: Option<String>,
-}
-
-impl SweepArgs {
-    /// The grid these flags (or `--config`) describe.
-    fn plan(&self) -> Result<SweepPlan, Error> {
-        let plan = match &self.config {
-            Some(path) => SweepPlan::from_toml(path)?,
-            None => SweepPlan {
-                particles: self.particles.clone(),
-                hidden: self.hidden.clone(),
-                seeds: self.seeds,
-                datasets: self.dataset.clone(),
-                inputs: self.inputs.clone(),
-                outputs: self.outputs.clone(),
-                layers_template: self.layers_template.clone(),
-                iterations: self.iterations,
-                numerics: self.numerics.clone(),
-                method: self.method.clone(),
-                topology: self.topology.clone(),
-                velocity: self.velocity.clone(),
-                lags: self.lags.clone(),
-                split: self.split.clone(),
-                fit: self.fit.clone(),
-                horizon: self.horizon,
-                record: self.record.clone(),
-            },
-        };
-        plan.validate()?;
-        Ok(plan)
-    }
-}
 
 /// Checks the grid and every data set without training: the largest cell, the number of cells
 /// and the whole sweep's work, by arithmetic on the grid's lists (a grid is not built to be

@@ -1,9 +1,13 @@
 //! The command line's flags, parsed by the library: every command's common flags
-//! ([`CommonArgs`]) and `psonn train`'s ([`TrainArgs`]), which the CLI, the service and the
-//! Python package share, so each refuses a bad setting with the same message.
+//! ([`CommonArgs`]) `psonn train`'s ([`TrainArgs`]), `psonn sweep`'s and `psonn bench`'s, which
+//! the CLI, the service and the Python package share, so each refuses a bad setting with the same message.
 
+mod bench;
 mod common;
+mod sweep;
 mod train;
 
+pub use bench::BenchArgs;
 pub use common::CommonArgs;
+pub use sweep::SweepArgs;
 pub use train::TrainArgs;

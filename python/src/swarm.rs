@@ -1,0 +1,479 @@
+//! `psonn.Swarm`: a swarm on a user's batched objective, ask/tell. The swarm stays resident on
+//! its own thread, inside a backend, between calls; its objective hands each batch of positions
+//! to Python (`ask`) and waits for their fitness (`tell`). The engine runs one worker thread and
+//! asks for the whole batch in one call, so the objective sees every particle at once and the
+//! run is the same bits on any machine for the same fitness values.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{channel, Receiver, Sender};
+use std::sync::Mutex;
+use std::thread::JoinHandle;
+
+use clap::{CommandFactory, FromArgMatches, Parser};
+use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1};
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+
+use psonn::backend::{HostObjective, Objective, SwarmJob, SwarmParams, SwarmState};
+use psonn::flags::{CommonArgs, TrainArgs};
+use psonn::optim::checkpoint::Checkpoint;
+use psonn::optim::PsoConfig;
+use psonn::Error;
+
+use crate::errors::{flag_error, to_py, IntoPy};
+use crate::running::warn;
+
+/// The swarm's flags: `psonn train`'s swarm settings (particles, iterations, inertia, velocity,
+/// c1, c2, v-max, bounds, init-range, topology, ring-radius, target-error, seed, backend).
+#[derive(Parser, Debug)]
+#[command(name = "psonn.Swarm", no_binary_name = true, args_override_self = true)]
+struct SwarmCommand {
+    #[command(flatten)]
+    args: TrainArgs,
+}
+
+/// What Python asks of the swarm's thread.
+enum Command {
+    /// Run one more iteration (its moves, then its evaluation).
+    Step,
+    /// The fitness of the positions last handed out.
+    Tell(Vec<f32>),
+    /// A copy of the whole state.
+    State,
+}
+
+/// What the swarm's thread answers.
+enum Event {
+    /// Positions to evaluate (rows × dims).
+    Ask(Vec<f32>),
+    /// An iteration (or the start) is done: iterations so far, finished, the global best after
+    /// each iteration run (empty for the start).
+    Moved {
+        iteration: u32,
+        finished: bool,
+        gbest: f32,
+        history: Vec<f32>,
+    },
+    /// The state.
+    State(Box<SwarmState>),
+    /// A line for `warnings.warn`.
+    Notice(String),
+    /// The swarm could not start or go on.
+    Failed(Error),
+}
+
+/// The objective the engine sees: each batch goes to Python and back.
+struct Remote {
+    dims: usize,
+    particles: usize,
+    events: Sender<Event>,
+    commands: Mutex<Receiver<Command>>,
+    /// Python has gone (the swarm was closed): every further particle scores +∞ and the thread
+    /// ends after the iteration it is in.
+    closed: AtomicBool,
+}
+
+impl HostObjective for Remote {
+    fn dims(&self) -> usize {
+        self.dims
+    }
+
+    fn evaluate(&self, positions: &[f32], fitness: &mut [f32]) {
+        let answer = match self.closed.load(Ordering::Relaxed) {
+            true => None,
+            false => self
+                .events
+                .send(Event::Ask(positions.to_vec()))
+                .ok()
+                .and_then(|()| self.commands.lock().ok()?.recv().ok()),
+        };
+        match answer {
+            Some(Command::Tell(f)) if f.len() == fitness.len() => fitness.copy_from_slice(&f),
+            _ => {
+                self.closed.store(true, Ordering::Relaxed);
+                fitness.fill(f32::INFINITY);
+            }
+        }
+    }
+
+    fn grain(&self) -> usize {
+        // The whole swarm in one call: one batch for Python per evaluation.
+        self.particles
+    }
+}
+
+/// The swarm's thread: starts (or resumes) the swarm, then serves commands until Python goes.
+fn serve(common: CommonArgs, job: (SwarmParams, Option<SwarmState>), remote: Remote) {
+    let events = remote.events.clone();
+    let failed = |e: Error| {
+        let _ = events.send(Event::Failed(e));
+    };
+    let backend = match common.select_backend() {
+        Ok((backend, notice)) => {
+            if let Some(n) = notice {
+                let _ = events.send(Event::Notice(n));
+            }
+            backend
+        }
+        Err(e) => return failed(e),
+    };
+    let (params, resume) = job;
+    let objective = Objective::Host {
+        name: "the Python objective",
+        objective: &remote,
+    };
+    let mut swarm = match backend.start_swarm(SwarmJob {
+        objective,
+        params,
+        resume,
+    }) {
+        Ok(s) => s,
+        Err(e) => return failed(e.into()),
+    };
+    if let Some(n) = swarm.notice() {
+        let _ = events.send(Event::Notice(n));
+    }
+    let moved = |swarm: &dyn psonn::backend::ResidentSwarm, history: Vec<f32>| Event::Moved {
+        iteration: swarm.iteration(),
+        finished: swarm.finished(),
+        gbest: swarm.gbest_fitness(),
+        history,
+    };
+    let _ = events.send(moved(swarm.as_ref(), Vec::new()));
+    loop {
+        if remote.closed.load(Ordering::Relaxed) {
+            return;
+        }
+        // The lock is released before the iteration runs: its evaluation takes it again.
+        let command = match remote.commands.lock() {
+            Ok(commands) => commands.recv(),
+            Err(_) => return,
+        };
+        let answer = match command {
+            Ok(Command::Step) => match swarm.run(1) {
+                Ok(history) => moved(swarm.as_ref(), history),
+                Err(e) => Event::Failed(e.into()),
+            },
+            Ok(Command::State) => match swarm.state() {
+                Ok(state) => Event::State(Box::new(state)),
+                Err(e) => Event::Failed(e.into()),
+            },
+            Ok(Command::Tell(_)) => Event::Failed(Error::Stopped),
+            Err(_) => return,
+        };
+        if events.send(answer).is_err() {
+            return;
+        }
+    }
+}
+
+/// A swarm on a batched objective of the caller's: `ask()` the positions, `tell()` their
+/// fitness.
+#[pyclass(module = "psonn._psonn")]
+pub struct Swarm {
+    commands: Option<Sender<Command>>,
+    events: Receiver<Event>,
+    worker: Option<JoinHandle<()>>,
+    dims: usize,
+    particles: usize,
+    iterations: u32,
+    fingerprint: u32,
+    /// Positions handed out by `ask` and not yet told.
+    pending: Option<Vec<f32>>,
+    iteration: u32,
+    finished: bool,
+    gbest: f32,
+    /// The global best: index 0 after the initial evaluation, then after each iteration.
+    history: Vec<f32>,
+}
+
+/// Identifies a swarm's settings and dimensions (a checkpoint must match them).
+fn fingerprint(pso: &PsoConfig, seed: u64, dims: usize) -> u32 {
+    let config = serde_json::json!({ "swarm": pso, "seed": seed, "dims": dims, "objective": "python" });
+    crc32fast::hash(config.to_string().as_bytes())
+}
+
+impl Swarm {
+    fn send(&self, command: Command) -> PyResult<()> {
+        self.commands
+            .as_ref()
+            .ok_or_else(|| PyRuntimeError::new_err("the swarm is closed"))?
+            .send(command)
+            .map_err(|_| PyRuntimeError::new_err("the swarm's thread has ended"))
+    }
+
+    /// The next event that is not a notice (notices become warnings).
+    fn next(&mut self, py: Python<'_>) -> PyResult<Event> {
+        loop {
+            let event = py
+                .detach(|| self.events.recv())
+                .map_err(|_| PyRuntimeError::new_err("the swarm's thread has ended"))?;
+            match event {
+                Event::Notice(line) => warn(py, &line)?,
+                Event::Failed(e) => {
+                    self.commands = None;
+                    return Err(to_py(e));
+                }
+                Event::Moved {
+                    iteration,
+                    finished,
+                    gbest,
+                    history,
+                } => {
+                    if self.history.is_empty() {
+                        self.history.push(gbest);
+                    }
+                    self.history.extend(history);
+                    (self.iteration, self.finished, self.gbest) = (iteration, finished, gbest);
+                    return Ok(Event::Moved {
+                        iteration,
+                        finished,
+                        gbest,
+                        history: Vec::new(),
+                    });
+                }
+                other => return Ok(other),
+            }
+        }
+    }
+
+    fn state(&mut self, py: Python<'_>) -> PyResult<SwarmState> {
+        if self.pending.is_some() {
+            return Err(PyRuntimeError::new_err(
+                "positions are out for evaluation: tell() their fitness first",
+            ));
+        }
+        self.send(Command::State)?;
+        match self.next(py)? {
+            Event::State(state) => Ok(*state),
+            _ => Err(PyRuntimeError::new_err("the swarm answered out of turn")),
+        }
+    }
+
+    fn matrix<'py>(&self, py: Python<'py>, rows: &[f32]) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let values: Vec<f64> = rows.iter().map(|&v| f64::from(v)).collect();
+        PyArray1::from_vec(py, values).reshape([rows.len() / self.dims, self.dims])
+    }
+}
+
+#[pymethods]
+impl Swarm {
+    /// A swarm of particles of `dims` dimensions with the swarm flags `argv` (as `psonn
+    /// train`'s), resumed from the checkpoint `resume` when given.
+    #[new]
+    #[pyo3(signature = (dims, argv, resume=None))]
+    fn new(py: Python<'_>, dims: usize, argv: Vec<String>, resume: Option<PathBuf>) -> PyResult<Self> {
+        let matches = SwarmCommand::command()
+            .try_get_matches_from(argv)
+            .map_err(flag_error)?;
+        let args = SwarmCommand::from_arg_matches(&matches)
+            .map_err(flag_error)?
+            .args;
+        if dims == 0 {
+            return Err(PyValueError::new_err("dimensions: must be at least 1"));
+        }
+        let pso = args.pso().py()?;
+        pso.validate(dims).py()?;
+        let seed = args.common.seed_or(1);
+        let fingerprint = fingerprint(&pso, seed, dims);
+        let (state, history) = match &resume {
+            Some(path) => {
+                let saved = Checkpoint::read(path, fingerprint).py()?;
+                let history = saved.history.iter().map(|&h| h as f32).collect();
+                (Some(saved.state), history)
+            }
+            None => (None, Vec::new()),
+        };
+        let mut common = args.common.clone();
+        // One engine thread: the objective is called once per batch, from one thread.
+        common.threads = 1;
+        let (commands, worker_commands) = channel();
+        let (worker_events, events) = channel();
+        let remote = Remote {
+            dims,
+            particles: pso.particles,
+            events: worker_events,
+            commands: Mutex::new(worker_commands),
+            closed: AtomicBool::new(false),
+        };
+        let params = pso.swarm_params(seed);
+        let worker = std::thread::Builder::new()
+            .name("psonn-swarm".into())
+            .spawn(move || serve(common, (params, state), remote))
+            .map_err(|e| PyRuntimeError::new_err(format!("cannot start the swarm's thread: {e}")))?;
+        let mut swarm = Self {
+            commands: Some(commands),
+            events,
+            worker: Some(worker),
+            dims,
+            particles: pso.particles,
+            iterations: pso.iterations,
+            fingerprint,
+            pending: None,
+            iteration: 0,
+            finished: false,
+            gbest: f32::INFINITY,
+            history,
+        };
+        // A new swarm's first event is its initial positions; a resumed one's, its state.
+        match swarm.next(py)? {
+            Event::Ask(positions) => swarm.pending = Some(positions),
+            Event::Moved { .. } => {}
+            _ => return Err(PyRuntimeError::new_err("the swarm answered out of turn")),
+        }
+        Ok(swarm)
+    }
+
+    /// The positions to evaluate next (rows × dims, float64): the initial swarm first, then
+    /// each iteration's moved particles; the same rows again until they are told.
+    fn ask<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        if self.pending.is_none() {
+            if self.finished {
+                return Err(PyRuntimeError::new_err(format!(
+                    "the swarm has run its {} iterations (or reached its target)",
+                    self.iterations
+                )));
+            }
+            self.send(Command::Step)?;
+            match self.next(py)? {
+                Event::Ask(positions) => self.pending = Some(positions),
+                _ => return Err(PyRuntimeError::new_err("the swarm answered out of turn")),
+            }
+        }
+        let rows = self.pending.as_deref().unwrap_or_default();
+        self.matrix(py, rows)
+    }
+
+    /// The fitness of the rows `ask` gave (one finite value each; +inf for an infeasible
+    /// point): personal and global bests are updated, and the iteration ends.
+    fn tell(&mut self, py: Python<'_>, fitness: PyReadonlyArray1<'_, f64>) -> PyResult<()> {
+        let Some(rows) = &self.pending else {
+            return Err(PyRuntimeError::new_err(
+                "tell() without ask(): no positions are out for evaluation",
+            ));
+        };
+        let expected = rows.len() / self.dims;
+        let values = fitness.as_slice()?;
+        if values.len() != expected {
+            return Err(PyValueError::new_err(format!(
+                "fitness: {} values for {expected} positions",
+                values.len()
+            )));
+        }
+        if let Some(i) = values.iter().position(|v| v.is_nan()) {
+            return Err(PyValueError::new_err(format!(
+                "fitness: NaN at row {i} (return inf for a point that cannot be scored)"
+            )));
+        }
+        self.send(Command::Tell(values.iter().map(|&v| v as f32).collect()))?;
+        self.pending = None;
+        match self.next(py)? {
+            Event::Moved { .. } => Ok(()),
+            // A rule that evaluates in two batches in one iteration asks again.
+            Event::Ask(positions) => {
+                self.pending = Some(positions);
+                Ok(())
+            }
+            _ => Err(PyRuntimeError::new_err("the swarm answered out of turn")),
+        }
+    }
+
+    /// Writes the swarm's whole state to `path` (psonn's checkpoint format); `Swarm(...,
+    /// resume=path)` with the same settings continues bit for bit.
+    fn checkpoint(&mut self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
+        let state = self.state(py)?;
+        let saved = Checkpoint {
+            fingerprint: self.fingerprint,
+            state,
+            history: self.history.iter().map(|&h| f64::from(h)).collect(),
+        };
+        py.detach(|| saved.write(&path)).py()
+    }
+
+    /// The global best's position (float64).
+    #[getter]
+    fn best_position<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let s = self.state(py)?;
+        let at = s.gbest_index as usize * self.dims;
+        let row: Vec<f64> = s.pbest_positions[at..at + self.dims]
+            .iter()
+            .map(|&v| f64::from(v))
+            .collect();
+        Ok(PyArray1::from_vec(py, row))
+    }
+
+    /// The global best's fitness (+inf before the first tell).
+    #[getter]
+    fn best_fitness(&self) -> f64 {
+        f64::from(self.gbest)
+    }
+
+    /// The positions now (rows × dims).
+    #[getter]
+    fn positions<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let s = self.state(py)?;
+        self.matrix(py, &s.positions)
+    }
+
+    /// The velocities now (rows × dims).
+    #[getter]
+    fn velocities<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let s = self.state(py)?;
+        self.matrix(py, &s.velocities)
+    }
+
+    /// Personal best fitness per particle.
+    #[getter]
+    fn personal_best_fitness<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let s = self.state(py)?;
+        Ok(PyArray1::from_vec(py, s.pbest_fitness.iter().map(|&v| f64::from(v)).collect()))
+    }
+
+    /// The global best after the initial evaluation (index 0) and after each iteration.
+    #[getter]
+    fn history<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_vec(py, self.history.iter().map(|&v| f64::from(v)).collect())
+    }
+
+    /// Iterations done.
+    #[getter]
+    fn iteration(&self) -> u32 {
+        self.iteration
+    }
+
+    /// True once the iterations are run or the target reached.
+    #[getter]
+    fn finished(&self) -> bool {
+        self.finished
+    }
+
+    /// Particles in the swarm.
+    #[getter]
+    fn particles(&self) -> usize {
+        self.particles
+    }
+
+    /// Dimensions of a particle.
+    #[getter]
+    fn dimensions(&self) -> usize {
+        self.dims
+    }
+
+    /// Ends the swarm's thread (also when the object is collected).
+    fn close(&mut self, py: Python<'_>) {
+        self.commands = None;
+        if let Some(worker) = self.worker.take() {
+            let _ = py.detach(|| worker.join());
+        }
+    }
+}
+
+impl Drop for Swarm {
+    fn drop(&mut self) {
+        self.commands = None;
+        if let Some(worker) = self.worker.take() {
+            let _ = worker.join();
+        }
+    }
+}
