@@ -19,7 +19,7 @@ use pyo3::prelude::*;
 #[pymodule]
 fn _psonn(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(train::train, m)?)?;
-    m.add_function(wrap_pyfunction!(train::train_flags, m)?)?;
+    m.add_function(wrap_pyfunction!(train::flags, m)?)?;
     m.add_function(wrap_pyfunction!(model::load, m)?)?;
     m.add_function(wrap_pyfunction!(sweep::sweep, m)?)?;
     m.add_function(wrap_pyfunction!(bench::bench, m)?)?;

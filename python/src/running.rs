@@ -5,6 +5,7 @@
 //! gets the `KeyboardInterrupt` back.
 
 use std::sync::mpsc::{channel, RecvTimeoutError, Sender};
+use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use pyo3::exceptions::PyRuntimeError;
@@ -51,13 +52,18 @@ pub fn interruptible<R: Send>(
     work: impl FnOnce(&mut dyn Observer) -> R + Send,
 ) -> PyResult<(R, Option<PyErr>)> {
     let (tx, rx) = channel();
+    // Locked by this thread only; the lock makes the receiver shareable with `detach`.
+    let rx = Mutex::new(rx);
     std::thread::scope(|scope| {
         let worker = scope.spawn(move || work(&mut Forward(tx)));
         let mut interrupted: Option<PyErr> = None;
         let mut latest: Option<Progress> = None;
         let mut shown = Instant::now() - TICK;
         loop {
-            let ended = match py.detach(|| rx.recv_timeout(TICK)) {
+            let ended = match py.detach(|| match rx.lock() {
+                Ok(rx) => rx.recv_timeout(TICK),
+                Err(_) => Err(RecvTimeoutError::Disconnected),
+            }) {
                 Ok(Report::Progress(p)) => {
                     latest = Some(p);
                     false

@@ -173,7 +173,8 @@ fn serve(common: CommonArgs, job: (SwarmParams, Option<SwarmState>), remote: Rem
 #[pyclass(module = "psonn._psonn")]
 pub struct Swarm {
     commands: Option<Sender<Command>>,
-    events: Receiver<Event>,
+    /// Locked by the caller's thread only (the lock makes it shareable with `detach`).
+    events: Mutex<Receiver<Event>>,
     worker: Option<JoinHandle<()>>,
     dims: usize,
     particles: usize,
@@ -207,8 +208,8 @@ impl Swarm {
     fn next(&mut self, py: Python<'_>) -> PyResult<Event> {
         loop {
             let event = py
-                .detach(|| self.events.recv())
-                .map_err(|_| PyRuntimeError::new_err("the swarm's thread has ended"))?;
+                .detach(|| self.events.lock().ok()?.recv().ok())
+                .ok_or_else(|| PyRuntimeError::new_err("the swarm's thread has ended"))?;
             match event {
                 Event::Notice(line) => warn(py, &line)?,
                 Event::Failed(e) => {
@@ -304,7 +305,7 @@ impl Swarm {
             .map_err(|e| PyRuntimeError::new_err(format!("cannot start the swarm's thread: {e}")))?;
         let mut swarm = Self {
             commands: Some(commands),
-            events,
+            events: Mutex::new(events),
             worker: Some(worker),
             dims,
             particles: pso.particles,

@@ -24,16 +24,28 @@ struct TrainCommand {
     args: TrainArgs,
 }
 
-/// Every flag of `psonn train`: its long name and whether it is a switch (takes no value).
+/// Every flag of `psonn train`, `sweep`, `bench` or of the swarm (`command`): its long name,
+/// whether it is a switch (takes no value), and its help line.
 #[pyfunction]
-pub fn train_flags() -> Vec<(String, bool)> {
-    TrainCommand::command()
+pub fn flags(command: &str) -> PyResult<Vec<(String, bool, String)>> {
+    let parser = match command {
+        "train" | "swarm" => TrainCommand::command(),
+        "sweep" => crate::sweep::command(),
+        "bench" => crate::bench::command(),
+        other => {
+            return Err(pyo3::exceptions::PyValueError::new_err(format!(
+                "no command '{other}'"
+            )))
+        }
+    };
+    Ok(parser
         .get_arguments()
         .filter_map(|a| {
             let switch = !a.get_action().takes_values();
-            a.get_long().map(|l| (l.to_string(), switch))
+            let help = a.get_help().map(|h| h.to_string()).unwrap_or_default();
+            a.get_long().map(|l| (l.to_string(), switch, help))
         })
-        .collect()
+        .collect())
 }
 
 /// Where a job's `--data`/`--test-data` placeholder goes: the arrays, named as the flag (or

@@ -1,0 +1,1 @@
+"""Drop-ins for other swarm libraries' APIs: :mod:`psonn.compat.pyswarms`."""

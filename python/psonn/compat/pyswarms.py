@@ -1,0 +1,222 @@
+"""A drop-in for pyswarms' ``GlobalBestPSO`` and ``LocalBestPSO``: a pyswarms script runs on
+psonn's swarm by changing its import::
+
+    from psonn.compat.pyswarms import GlobalBestPSO   # was: from pyswarms.single import ...
+
+The constructor and ``optimize(objective_func, iters, **kwargs)`` are pyswarms' (1.3), returning
+``(best_cost, best_pos)`` and filling ``cost_history``, ``pos_history``, ``mean_pbest_history``
+and ``mean_neighbor_history``. The algorithm is the same (eq. 1 with a constant inertia ``w``,
+per-dimension bounds and the velocity clamp), the random numbers are psonn's, so a run's digits
+differ from pyswarms' while its behaviour does not. Where an option has no psonn equivalent the
+constructor raises ``ValueError`` naming it; see docs/python.md for the table.
+"""
+
+from __future__ import annotations
+
+import warnings
+from types import SimpleNamespace
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from .. import Swarm
+
+__all__ = ["GlobalBestPSO", "LocalBestPSO", "ApproximationWarning"]
+
+
+class ApproximationWarning(UserWarning):
+    """A pyswarms setting psonn carries out in a neighbouring way (said in the message)."""
+
+
+def _refuse(option: str, value: Any, why: str) -> ValueError:
+    return ValueError(f"{option}={value!r} has no psonn equivalent: {why}")
+
+
+def _uniform(name: str, values: np.ndarray) -> float:
+    if not np.all(values == values.flat[0]):
+        raise _refuse(name, values.tolist(), "psonn's swarm takes one value for every dimension")
+    return float(values.flat[0])
+
+
+class _Base:
+    _needed: Tuple[str, ...] = ("c1", "c2", "w")
+
+    def __init__(
+        self,
+        n_particles: int,
+        dimensions: int,
+        options: Dict[str, float],
+        bounds: Optional[Tuple[Sequence[float], Sequence[float]]] = None,
+        oh_strategy: Optional[Dict[str, str]] = None,
+        bh_strategy: str = "nearest",
+        velocity_clamp: Optional[Tuple[float, float]] = None,
+        vh_strategy: str = "unmodified",
+        center: Any = 1.00,
+        ftol: float = -np.inf,
+        ftol_iter: int = 1,
+        init_pos: Optional[np.ndarray] = None,
+    ):
+        missing = [k for k in self._needed if k not in options]
+        if missing:
+            raise KeyError(f"options: missing {', '.join(missing)} (pyswarms needs {', '.join(self._needed)})")
+        unknown = sorted(set(options) - set(self._needed))
+        if unknown:
+            raise _refuse("options", unknown, f"{type(self).__name__} takes {', '.join(self._needed)}")
+        if oh_strategy:
+            raise _refuse("oh_strategy", oh_strategy, "psonn keeps c1, c2 and w constant over a run")
+        if bh_strategy != "nearest":
+            raise _refuse(
+                "bh_strategy", bh_strategy, "psonn puts a particle that leaves the bounds on the nearest bound (bh_strategy='nearest')"
+            )
+        if vh_strategy != "unmodified":
+            raise _refuse("vh_strategy", vh_strategy, "psonn clamps velocities and does nothing more (vh_strategy='unmodified')")
+        if np.isfinite(ftol):
+            raise _refuse("ftol", ftol, "psonn stops at a target fitness, not at a relative change; use psonn.Swarm(target_error=...)")
+        if init_pos is not None:
+            raise _refuse("init_pos", "array", "psonn draws the initial positions from its seed (uniform in the bounds)")
+        self.n_particles = int(n_particles)
+        self.dimensions = int(dimensions)
+        self.options = dict(options)
+        self.bounds = bounds
+        self.velocity_clamp = velocity_clamp
+        self.center = center
+        # Per-dimension bounds: the swarm flies in the unit box and the objective sees
+        # lo + (hi - lo)·u, which is the same swarm in the bounds' own units.
+        if bounds is not None:
+            lo, hi = (np.broadcast_to(np.asarray(b, dtype=np.float64), (self.dimensions,)) for b in bounds)
+            if not np.all(hi > lo):
+                raise ValueError("bounds: every upper bound must be above its lower bound")
+            self._lo, self._width = lo, hi - lo
+            box: Optional[Tuple[float, float]] = (0.0, 1.0)
+            init = (0.0, 1.0)
+            scale = self._width
+        else:
+            self._lo, self._width = np.zeros(self.dimensions), np.ones(self.dimensions)
+            box = None
+            c = _uniform("center", np.atleast_1d(np.asarray(center, dtype=np.float64)))
+            init = (0.0, c) if c > 0 else (c, 0.0)
+            scale = np.ones(self.dimensions)
+        if velocity_clamp is None:
+            v_max = 1e6
+        else:
+            v_min, v_hi = (float(v) for v in velocity_clamp)
+            if v_min != -v_hi or v_hi <= 0:
+                raise _refuse("velocity_clamp", velocity_clamp, "psonn clamps every velocity to [-v, v]")
+            v_max = _uniform("velocity_clamp (relative to the bounds' widths)", v_hi / scale)
+        self._settings = dict(bounds=box, init_range=init, v_max=v_max, inertia=float(options["w"]), c1=float(options["c1"]), c2=float(options["c2"]))
+        self.reset()
+
+    def _topology(self) -> Dict[str, Any]:
+        return {"topology": "global"}
+
+    def _neighbour_best(self, pbest: np.ndarray) -> np.ndarray:
+        """Each particle's informants' best: the swarm's best under gbest."""
+        return np.full_like(pbest, pbest.min())
+
+    def reset(self) -> None:
+        """Forgets the histories (as pyswarms' reset)."""
+        self.cost_history: List[float] = []
+        self.mean_pbest_history: List[float] = []
+        self.mean_neighbor_history: List[float] = []
+        self.pos_history: List[np.ndarray] = []
+        self.velocity_history: List[np.ndarray] = []
+        self.swarm = SimpleNamespace(best_cost=np.inf, best_pos=None, position=None, velocity=None, pbest_cost=None)
+
+    def _outside(self, u: np.ndarray) -> np.ndarray:
+        return self._lo + self._width * u
+
+    def optimize(
+        self,
+        objective_func: Callable[..., Any],
+        iters: int,
+        n_processes: Optional[int] = None,
+        verbose: bool = True,
+        **kwargs: Any,
+    ) -> Tuple[float, np.ndarray]:
+        """Evaluates ``objective_func(positions, **kwargs)`` (an (n_particles,) cost for an
+        (n_particles, dimensions) array) ``iters`` times; returns ``(best_cost, best_pos)``."""
+        if n_processes is not None:
+            raise _refuse("n_processes", n_processes, "psonn hands the whole swarm to the objective in one call; vectorise it instead")
+        iters = int(iters)
+        if iters < 1:
+            raise ValueError(f"iters: expected at least 1, got {iters}")
+        # pyswarms evaluates iters times; psonn's initial evaluation is the first of them.
+        seed = int(np.random.randint(0, 2**31 - 1))
+        swarm = Swarm(
+            self.dimensions,
+            self.n_particles,
+            max(iters - 1, 1),
+            seed=seed,
+            **self._settings,
+            **self._topology(),
+        )
+        bar = None
+        if verbose:
+            try:
+                from tqdm.auto import tqdm
+
+                bar = tqdm(total=iters, desc=f"psonn {type(self).__name__}", unit="it")
+            except ImportError:
+                bar = None
+        try:
+            for _ in range(iters):
+                u = swarm.ask()
+                x = self._outside(u)
+                cost = np.asarray(objective_func(x, **kwargs), dtype=np.float64).reshape(-1)
+                swarm.tell(cost)
+                pbest = swarm.personal_best_fitness
+                self.cost_history.append(swarm.best_fitness)
+                self.mean_pbest_history.append(float(np.mean(pbest)))
+                self.mean_neighbor_history.append(float(np.mean(self._neighbour_best(pbest))))
+                self.pos_history.append(x)
+                if bar is not None:
+                    bar.set_postfix(best_cost=f"{swarm.best_fitness:.6g}", refresh=False)
+                    bar.update(1)
+        finally:
+            if bar is not None:
+                bar.close()
+        best_pos = self._outside(swarm.best_position)
+        self.swarm = SimpleNamespace(
+            best_cost=swarm.best_fitness,
+            best_pos=best_pos,
+            position=self._outside(swarm.positions),
+            velocity=swarm.velocities * self._width,
+            pbest_cost=swarm.personal_best_fitness,
+        )
+        swarm.close()
+        return swarm.best_fitness, best_pos
+
+
+class GlobalBestPSO(_Base):
+    """pyswarms' ``GlobalBestPSO``: every particle follows the swarm's best (gbest)."""
+
+
+class LocalBestPSO(_Base):
+    """pyswarms' ``LocalBestPSO`` with ``options={'c1', 'c2', 'w', 'k', 'p'}``. pyswarms picks
+    each particle's ``k`` nearest particles by ``p``-norm distance every iteration; psonn's local
+    best is the ring over particle indices (Kennedy & Eberhart's lbest), ``k // 2`` on each side
+    (at least one), so ``p`` is not used: an ``ApproximationWarning`` says so."""
+
+    _needed = ("c1", "c2", "w", "k", "p")
+
+    def __init__(self, n_particles: int, dimensions: int, options: Dict[str, float], *args: Any, **kw: Any):
+        super().__init__(n_particles, dimensions, options, *args, **kw)
+        k, p = int(options["k"]), options["p"]
+        if not 1 <= k < n_particles:
+            raise ValueError(f"options['k']: expected 1 to n_particles - 1, got {k}")
+        if p not in (1, 2):
+            raise ValueError(f"options['p']: expected 1 (L1) or 2 (L2), got {p!r}")
+        self._radius = max(1, k // 2)
+        warnings.warn(
+            f"LocalBestPSO: psonn's local best is a ring over particle indices with {self._radius} "
+            f"neighbour(s) on each side, not the k={k} nearest by p={p} distance",
+            ApproximationWarning,
+            stacklevel=2,
+        )
+
+    def _topology(self) -> Dict[str, Any]:
+        return {"topology": "ring", "ring_radius": self._radius}
+
+    def _neighbour_best(self, pbest: np.ndarray) -> np.ndarray:
+        """The best of each particle's ring, itself and its neighbours on both sides."""
+        return np.min([np.roll(pbest, s) for s in range(-self._radius, self._radius + 1)], axis=0)
