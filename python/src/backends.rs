@@ -3,7 +3,7 @@
 use pyo3::prelude::*;
 
 use psonn::backend::cpu::CpuBackend;
-use psonn::backend::{self, BackendOptions, BackendInfo};
+use psonn::backend::{self, BackendInfo, BackendOptions};
 
 use crate::errors::IntoPy;
 
@@ -13,8 +13,9 @@ use crate::errors::IntoPy;
 pub fn backends(py: Python<'_>) -> PyResult<String> {
     let options = BackendOptions::default();
     let (cpu, gpu) = py.detach(|| {
-        let cpu: Result<BackendInfo, psonn::Error> =
-            CpuBackend::new(0).map(|b| psonn::backend::Backend::info(&b)).map_err(Into::into);
+        let cpu: Result<BackendInfo, psonn::Error> = CpuBackend::new(0)
+            .map(|b| psonn::backend::Backend::info(&b))
+            .map_err(Into::into);
         let gpu = backend::open_gpu(&options, false).map(|g| psonn::backend::Backend::info(&g));
         (cpu, gpu)
     });

@@ -45,8 +45,8 @@ pub fn bench(
         warn(py, &n)?;
     }
     let backends: Vec<&dyn Backend> = owned.iter().map(|b| b.as_ref()).collect();
-    let cases = (plan.networks.len() * plan.particles.len() * plan.samples.len() * backends.len())
-        as u32;
+    let cases =
+        (plan.networks.len() * plan.particles.len() * plan.samples.len() * backends.len()) as u32;
     let stop = StopSignal::new();
     let (measured, interrupted) = interruptible(py, &stop, progress.as_ref(), |observer| {
         let mut done = 0;

@@ -13,6 +13,9 @@ use psonn::net::MlpLayout;
 use crate::errors::IntoPy;
 use crate::table::table;
 
+/// A NARX record's one-step predictions, free run and fits (JSON).
+type Simulated<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>, String);
+
 /// A trained network: its layout, weights, columns and their ranges.
 #[pyclass(module = "psonn._psonn", frozen)]
 #[derive(Clone)]
@@ -31,7 +34,11 @@ impl Model {
     }
 
     /// Refuses `x` unless it has one column per name in `names`.
-    fn check_columns(argument: &str, x: &PyReadonlyArray2<'_, f64>, names: &[String]) -> PyResult<()> {
+    fn check_columns(
+        argument: &str,
+        x: &PyReadonlyArray2<'_, f64>,
+        names: &[String],
+    ) -> PyResult<()> {
         let columns = x.shape()[1];
         if columns != names.len() {
             return Err(PyValueError::new_err(format!(
@@ -80,7 +87,7 @@ impl Model {
         py: Python<'py>,
         u: PyReadonlyArray2<'py, f64>,
         y: PyReadonlyArray2<'py, f64>,
-    ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>, String)> {
+    ) -> PyResult<Simulated<'py>> {
         let Some(spec) = self.network.series_spec() else {
             return Err(PyValueError::new_err(
                 "a static model has no past to simulate from: use predict(x)",
@@ -95,7 +102,10 @@ impl Model {
                 y.shape()[0]
             )));
         }
-        let record = table("u, y", &[(spec.inputs.clone(), u), (spec.outputs.clone(), y)])?;
+        let record = table(
+            "u, y",
+            &[(spec.inputs.clone(), u), (spec.outputs.clone(), y)],
+        )?;
         let (runs, fits) = py
             .detach(|| self.network.simulate(&self.layout, &record))
             .py()?
@@ -135,7 +145,11 @@ impl Model {
     /// Output column names.
     #[getter]
     fn outputs(&self) -> Vec<String> {
-        self.network.outputs.iter().map(|c| c.name.clone()).collect()
+        self.network
+            .outputs
+            .iter()
+            .map(|c| c.name.clone())
+            .collect()
     }
 
     /// Writes `model.json` to `path`.

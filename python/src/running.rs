@@ -77,7 +77,8 @@ pub fn interruptible<R: Send>(
             };
             if interrupted.is_none() {
                 let due = shown.elapsed() >= TICK || ended;
-                if let (true, Some(p)) = (due, latest.take()) {
+                if let Some(p) = latest.filter(|_| due) {
+                    latest = None;
                     shown = Instant::now();
                     if let Err(e) = call(progress, p) {
                         stop.raise();
@@ -102,6 +103,7 @@ pub fn interruptible<R: Send>(
 
 /// `warnings.warn(line)`.
 pub fn warn(py: Python<'_>, line: &str) -> PyResult<()> {
-    py.import("warnings")?.call_method1("warn", (line.to_string(),))?;
+    py.import("warnings")?
+        .call_method1("warn", (line.to_string(),))?;
     Ok(())
 }

@@ -191,7 +191,8 @@ pub struct Swarm {
 
 /// Identifies a swarm's settings and dimensions (a checkpoint must match them).
 fn fingerprint(pso: &PsoConfig, seed: u64, dims: usize) -> u32 {
-    let config = serde_json::json!({ "swarm": pso, "seed": seed, "dims": dims, "objective": "python" });
+    let config =
+        serde_json::json!({ "swarm": pso, "seed": seed, "dims": dims, "objective": "python" });
     crc32fast::hash(config.to_string().as_bytes())
 }
 
@@ -264,7 +265,12 @@ impl Swarm {
     /// train`'s), resumed from the checkpoint `resume` when given.
     #[new]
     #[pyo3(signature = (dims, argv, resume=None))]
-    fn new(py: Python<'_>, dims: usize, argv: Vec<String>, resume: Option<PathBuf>) -> PyResult<Self> {
+    fn new(
+        py: Python<'_>,
+        dims: usize,
+        argv: Vec<String>,
+        resume: Option<PathBuf>,
+    ) -> PyResult<Self> {
         let matches = SwarmCommand::command()
             .try_get_matches_from(argv)
             .map_err(flag_error)?;
@@ -302,7 +308,9 @@ impl Swarm {
         let worker = std::thread::Builder::new()
             .name("psonn-swarm".into())
             .spawn(move || serve(common, (params, state), remote))
-            .map_err(|e| PyRuntimeError::new_err(format!("cannot start the swarm's thread: {e}")))?;
+            .map_err(|e| {
+                PyRuntimeError::new_err(format!("cannot start the swarm's thread: {e}"))
+            })?;
         let mut swarm = Self {
             commands: Some(commands),
             events: Mutex::new(events),
@@ -426,9 +434,15 @@ impl Swarm {
 
     /// Personal best fitness per particle.
     #[getter]
-    fn personal_best_fitness<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    fn personal_best_fitness<'py>(
+        &mut self,
+        py: Python<'py>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let s = self.state(py)?;
-        Ok(PyArray1::from_vec(py, s.pbest_fitness.iter().map(|&v| f64::from(v)).collect()))
+        Ok(PyArray1::from_vec(
+            py,
+            s.pbest_fitness.iter().map(|&v| f64::from(v)).collect(),
+        ))
     }
 
     /// The global best after the initial evaluation (index 0) and after each iteration.

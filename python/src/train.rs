@@ -97,7 +97,10 @@ pub fn train(
         job.run_controlled(backend.as_ref(), observer)
     })?;
     match (outcome, interrupted) {
-        (Ok(Outcome::Finished(result)), _) => {
+        // The callback's exception (or Ctrl-C) at the very end: the run is whole, but the
+        // caller asked to stop, so it hears of it.
+        (Ok(Outcome::Finished(_)), Some(interrupt)) => Err(interrupt),
+        (Ok(Outcome::Finished(result)), None) => {
             if args.common.out.is_some() {
                 result.write(&out).py()?;
             }

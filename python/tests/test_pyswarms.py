@@ -1,0 +1,102 @@
+"""psonn.compat.pyswarms: pyswarms' own documented examples run by changing the import."""
+
+import numpy as np
+import pytest
+
+from psonn.compat.pyswarms import ApproximationWarning, GlobalBestPSO, LocalBestPSO
+
+
+def sphere(x):
+    # pyswarms.utils.functions.single_obj.sphere
+    return (x**2.0).sum(axis=1)
+
+
+def rastrigin(x):
+    # pyswarms.utils.functions.single_obj.rastrigin
+    d = x.shape[1]
+    return 10.0 * d + (x**2.0 - 10.0 * np.cos(2.0 * np.pi * x)).sum(axis=1)
+
+
+def test_the_basic_optimization_example_global_best_sphere():
+    # pyswarms docs, "Basic Optimization": GlobalBestPSO on the sphere.
+    options = {"c1": 0.5, "c2": 0.3, "w": 0.9}
+    optimizer = GlobalBestPSO(n_particles=10, dimensions=2, options=options)
+    cost, pos = optimizer.optimize(sphere, iters=1000)
+    assert cost < 1e-6 and pos.shape == (2,)
+    assert len(optimizer.cost_history) == 1000
+    assert np.all(np.diff(optimizer.cost_history) <= 0)
+    assert optimizer.swarm.best_cost == cost
+
+
+def test_the_basic_optimization_example_local_best_sphere():
+    options = {"c1": 0.5, "c2": 0.3, "w": 0.9, "k": 2, "p": 2}
+    with pytest.warns(ApproximationWarning, match="ring over particle indices"):
+        optimizer = LocalBestPSO(n_particles=10, dimensions=2, options=options)
+    cost, pos = optimizer.optimize(sphere, iters=1000)
+    assert cost < 1e-6
+    assert len(optimizer.mean_neighbor_history) == 1000
+
+
+def test_the_rastrigin_example_with_bounds():
+    # pyswarms docs: Rastrigin in [-5.12, 5.12]^2.
+    max_bound = 5.12 * np.ones(2)
+    min_bound = -max_bound
+    bounds = (min_bound, max_bound)
+    options = {"c1": 0.5, "c2": 0.3, "w": 0.9}
+    np.random.seed(3)
+    optimizer = GlobalBestPSO(n_particles=10, dimensions=2, options=options, bounds=bounds)
+    cost, pos = optimizer.optimize(rastrigin, iters=1000)
+    assert np.all(np.abs(pos) <= 5.12)
+    assert cost < 2.5  # a local minimum at worst: 10 particles, as in pyswarms' example
+    assert all(np.all(np.abs(p) <= 5.12 + 1e-9) for p in optimizer.pos_history)
+
+
+def test_per_dimension_bounds_are_kept():
+    bounds = (np.array([0.0, -10.0]), np.array([1.0, 10.0]))
+    optimizer = GlobalBestPSO(12, 2, {"c1": 1.5, "c2": 1.5, "w": 0.7}, bounds=bounds)
+    cost, pos = optimizer.optimize(lambda x: (x[:, 0] - 0.25) ** 2 + (x[:, 1] - 7) ** 2, 300, verbose=False)
+    assert cost < 1e-6 and abs(pos[0] - 0.25) < 1e-3 and abs(pos[1] - 7) < 1e-3
+
+
+def test_objective_keywords_are_passed_on():
+    optimizer = GlobalBestPSO(10, 3, {"c1": 0.5, "c2": 0.3, "w": 0.9})
+    cost, pos = optimizer.optimize(lambda x, a: ((x - a) ** 2).sum(1), 500, verbose=False, a=0.3)
+    assert np.allclose(pos, 0.3, atol=1e-3)
+
+
+def test_np_random_seed_makes_a_script_repeatable():
+    runs = []
+    for _ in range(2):
+        np.random.seed(42)
+        runs.append(GlobalBestPSO(10, 2, {"c1": 0.5, "c2": 0.3, "w": 0.9}).optimize(sphere, 50, verbose=False))
+    assert runs[0][0] == runs[1][0] and np.array_equal(runs[0][1], runs[1][1])
+
+
+@pytest.mark.parametrize(
+    "kwargs, option",
+    [
+        (dict(bh_strategy="periodic"), "bh_strategy"),
+        (dict(vh_strategy="zero"), "vh_strategy"),
+        (dict(ftol=1e-8), "ftol"),
+        (dict(init_pos=np.zeros((10, 2))), "init_pos"),
+        (dict(oh_strategy={"w": "exp_decay"}), "oh_strategy"),
+        (dict(velocity_clamp=(-0.1, 0.5)), "velocity_clamp"),
+        (dict(options={"c1": 0.5, "c2": 0.3, "w": 0.9, "z": 1}), "options"),
+    ],
+)
+def test_an_option_psonn_does_not_have_is_refused_by_name(kwargs, option):
+    args = dict(n_particles=10, dimensions=2, options={"c1": 0.5, "c2": 0.3, "w": 0.9})
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=option):
+        GlobalBestPSO(**args)
+
+
+def test_n_processes_is_refused_by_name():
+    optimizer = GlobalBestPSO(10, 2, {"c1": 0.5, "c2": 0.3, "w": 0.9})
+    with pytest.raises(ValueError, match="n_processes"):
+        optimizer.optimize(sphere, 10, n_processes=4)
+
+
+def test_missing_options_are_a_key_error_as_in_pyswarms():
+    with pytest.raises(KeyError, match="w"):
+        GlobalBestPSO(10, 2, {"c1": 0.5, "c2": 0.3})

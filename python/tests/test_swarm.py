@@ -1,0 +1,128 @@
+"""psonn.Swarm: ask/tell on a user's batched objective, resident between calls."""
+
+import numpy as np
+import pytest
+
+import psonn
+
+
+def sphere(x):
+    return (x**2).sum(axis=1)
+
+
+def test_optimize_finds_the_sphere_s_minimum():
+    swarm = psonn.Swarm(4, 30, 300, bounds=(-5, 5), seed=2)
+    best, position = swarm.optimize(sphere, progress=False)
+    assert best < 1e-4 and position.shape == (4,)
+    assert swarm.iteration == 300 and swarm.finished
+    assert len(swarm.history) == 301
+    assert np.all(np.diff(swarm.history) <= 0)
+
+
+def test_ask_gives_every_particle_and_the_same_rows_until_told():
+    swarm = psonn.Swarm(3, 10, 5, bounds=(-1, 1))
+    first = swarm.ask()
+    assert first.shape == (10, 3) and first.dtype == np.float64
+    assert np.all((first >= -1) & (first <= 1))
+    np.testing.assert_array_equal(swarm.ask(), first)
+    swarm.tell(sphere(first))
+    assert swarm.best_fitness == pytest.approx(sphere(first).min(), rel=1e-6)
+
+
+def test_the_same_seed_gives_the_same_run():
+    runs = [psonn.Swarm(5, 20, 50, seed=11, bounds=(-3, 3)) for _ in range(2)]
+    for s in runs:
+        s.optimize(sphere, progress=False)
+    assert runs[0].history.tobytes() == runs[1].history.tobytes()
+    assert runs[0].best_position.tobytes() == runs[1].best_position.tobytes()
+
+
+def test_a_checkpoint_resumes_bit_for_bit(tmp_path):
+    whole = psonn.Swarm(3, 16, 80, seed=5, bounds=(-2, 2), topology="ring")
+    whole.optimize(sphere, progress=False)
+    half = psonn.Swarm(3, 16, 80, seed=5, bounds=(-2, 2), topology="ring")
+    half.optimize(sphere, 40, progress=False)
+    half.checkpoint(tmp_path / "swarm.bin")
+    half.close()
+    resumed = psonn.Swarm(3, 16, 80, seed=5, bounds=(-2, 2), topology="ring", resume=tmp_path / "swarm.bin")
+    assert resumed.iteration == 40
+    resumed.optimize(sphere, progress=False)
+    assert resumed.history.tobytes() == whole.history.tobytes()
+    assert resumed.best_position.tobytes() == whole.best_position.tobytes()
+
+
+def test_a_checkpoint_of_other_settings_is_refused(tmp_path):
+    swarm = psonn.Swarm(3, 16, 80, seed=5)
+    swarm.optimize(sphere, 3, progress=False)
+    swarm.checkpoint(tmp_path / "swarm.bin")
+    with pytest.raises(ValueError, match="checkpoint"):
+        psonn.Swarm(3, 16, 80, seed=6, resume=tmp_path / "swarm.bin")
+
+
+def test_tell_refuses_a_wrong_count_nan_and_a_tell_without_ask():
+    swarm = psonn.Swarm(2, 8, 10)
+    x = swarm.ask()
+    with pytest.raises(ValueError, match="7 values for 8 positions"):
+        swarm.tell(sphere(x)[:7])
+    bad = sphere(x)
+    bad[3] = np.nan
+    with pytest.raises(ValueError, match="NaN at row 3"):
+        swarm.tell(bad)
+    swarm.tell(sphere(x))
+    with pytest.raises(RuntimeError, match="tell\\(\\) without ask\\(\\)"):
+        swarm.tell(sphere(x))
+
+
+def test_infinite_fitness_marks_an_infeasible_point():
+    swarm = psonn.Swarm(2, 8, 20, bounds=(-1, 1), seed=3)
+    best, pos = swarm.optimize(lambda x: np.where(x[:, 0] > 0, sphere(x), np.inf), progress=False)
+    assert np.isfinite(best) and pos[0] > 0
+
+
+def test_the_state_is_refused_while_positions_are_out():
+    swarm = psonn.Swarm(2, 8, 10)
+    swarm.ask()
+    with pytest.raises(RuntimeError, match="tell\\(\\) their fitness first"):
+        swarm.best_position
+
+
+def test_a_finished_swarm_asks_no_more():
+    swarm = psonn.Swarm(2, 4, 2)
+    swarm.optimize(sphere, progress=False)
+    with pytest.raises(RuntimeError, match="has run its 2 iterations"):
+        swarm.ask()
+
+
+def test_an_exception_in_the_objective_leaves_the_swarm_where_it_was():
+    calls = []
+
+    def flaky(x):
+        calls.append(1)
+        if len(calls) == 5:
+            raise KeyboardInterrupt
+        return sphere(x)
+
+    swarm = psonn.Swarm(2, 8, 10, seed=1)
+    with pytest.raises(KeyboardInterrupt):
+        swarm.optimize(flaky, progress=False)
+    swarm.optimize(flaky, progress=False)
+    again = psonn.Swarm(2, 8, 10, seed=1)
+    again.optimize(sphere, progress=False)
+    assert swarm.history.tobytes() == again.history.tobytes()
+
+
+@pytest.mark.parametrize(
+    "kwargs, error, text",
+    [
+        (dict(dimensions=0), ValueError, "dimensions"),
+        (dict(particles=0), ValueError, "particles"),
+        (dict(inertia=3.0), ValueError, "inertia"),
+        (dict(topology="star"), ValueError, "topology"),
+        (dict(layers="2,3"), TypeError, "layers"),
+    ],
+)
+def test_bad_settings_are_refused_by_name(kwargs, error, text):
+    args = dict(dimensions=2, particles=8, iterations=10)
+    args.update(kwargs)
+    with pytest.raises(error, match=text):
+        psonn.Swarm(**args)
