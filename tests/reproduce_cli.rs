@@ -230,10 +230,57 @@ fn reproduce_runs_the_best_swarm_beside_the_papers_and_labels_it() {
 }
 
 #[test]
+fn reproduce_runs_the_hybrid_beside_the_papers_and_labels_it_pso_lm() {
+    let dir = tempfile::tempdir().unwrap();
+    let output = psonn()
+        .args([
+            "reproduce",
+            "--backend",
+            "cpu",
+            "--seeds",
+            "1",
+            "--iterations",
+            "40",
+            "--swarm",
+            "hybrid",
+            "--json",
+            "--out",
+        ])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let s: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    for e in 0..2 {
+        let v = &s[e]["variant"];
+        assert!(
+            v["label"]
+                .as_str()
+                .unwrap()
+                .starts_with("PSO-LM-NN, 45 particles"),
+            "{v}"
+        );
+        // The polish's LM epochs take the swarm below where 40 PSO iterations leave it.
+        assert!(
+            v["summary"]["e_t"]["mean"].as_f64().unwrap()
+                < s[e]["pso"]["e_t"]["mean"].as_f64().unwrap(),
+            "{v}"
+        );
+    }
+    let report = std::fs::read_to_string(dir.path().join("report.md")).unwrap();
+    assert!(report.contains("## Beside the paper's swarm: PSO-LM-NN"));
+    assert!(report.contains("Levenberg–Marquardt polishes"));
+}
+
+#[test]
 fn reproduce_refuses_an_unknown_swarm() {
     refused(
         psonn().args(["reproduce", "--swarm", "fastest"]),
-        "--swarm: expected paper or best, got 'fastest'",
+        "--swarm: expected paper, best or hybrid, got 'fastest'",
     );
 }
 

@@ -61,8 +61,8 @@ def e_t(weights, x, y, gain=1.0):
     w2 = weights[:, at : at + h * o].reshape(n, o, h)
     at += h * o
     b2 = weights[:, at : at + o]
-    hidden = 1.0 / (1.0 + np.exp(-gain * (np.einsum("nhi,si->nsh", w1, x) + b1[:, None, :])))
-    out = np.einsum("noh,nsh->nso", w2, hidden) + b2[:, None, :]
+    hidden = 1.0 / (1.0 + np.exp(-gain * (np.matmul(x[None], w1.transpose(0, 2, 1)) + b1[:, None, :])))
+    out = np.matmul(hidden, w2.transpose(0, 2, 1)) + b2[:, None, :]
     return 0.5 * ((out - y[None]) ** 2).sum(axis=(1, 2))
 
 

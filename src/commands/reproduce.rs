@@ -2,6 +2,7 @@
 
 use clap::Args;
 
+use psonn::jobs::train::Method;
 use psonn::optim::stop::StopSignal;
 use psonn::optim::{BpConfig, LmConfig, PsoConfig};
 use psonn::report::output::json;
@@ -27,9 +28,10 @@ pub struct ReproduceArgs {
     /// Swarm size (paper: 45).
     #[arg(long, default_value_t = 45)]
     particles: usize,
-    /// paper (the paper's swarm only) or best: also the best pure swarm measured on this
-    /// protocol (global best with constriction, 450 particles; docs/swarms.md), labelled beside
-    /// it.
+    /// paper (the paper's swarm only), best (also the best pure swarm measured on this
+    /// protocol: global best with constriction, 450 particles; docs/swarms.md) or hybrid (also
+    /// PSO-LM: the paper's swarm polished by LM with `train --method pso-lm`'s defaults),
+    /// labelled beside it.
     #[arg(long, default_value = "paper")]
     swarm: String,
 }
@@ -49,10 +51,11 @@ impl ReproduceArgs {
             variant: match self.swarm.as_str() {
                 "paper" => None,
                 "best" => Some(reproduce::best_swarm(self.iterations)),
+                "hybrid" => Some(reproduce::hybrid_swarm(self.iterations)),
                 other => {
                     return Err(psonn::ConfigError::new(
                         "swarm",
-                        format!("expected paper or best, got '{other}'"),
+                        format!("expected paper, best or hybrid, got '{other}'"),
                     )
                     .into())
                 }
@@ -65,6 +68,9 @@ impl ReproduceArgs {
         cfg.lm.validate(PAPER_PARAMS)?;
         if let Some(v) = &cfg.variant {
             v.pso.validate(PAPER_PARAMS)?;
+            if v.method == Method::PsoLm {
+                v.polish.validate(v.pso.particles)?;
+            }
         }
         Ok(cfg)
     }

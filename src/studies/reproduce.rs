@@ -15,7 +15,9 @@ use crate::identification::metrics::Stat;
 use crate::jobs::train::{Method, TrainJob, TrainResult};
 use crate::net::MlpLayout;
 use crate::optim::stop::StopSignal;
-use crate::optim::{BpConfig, BpMode, BpStep, LmConfig, Observer, PsoConfig, VelocityRule};
+use crate::optim::{
+    BpConfig, BpMode, BpStep, LmConfig, Observer, PolishConfig, PsoConfig, VelocityRule,
+};
 use crate::plants::hydraulic::datasets::Builtin;
 use crate::report::output::{create_dir, json, write_atomic};
 use crate::report::plot::{self, Chart, Series};
@@ -73,8 +75,14 @@ impl ReproduceConfig {
 pub struct SwarmVariant {
     /// How reports name it.
     pub label: String,
+    /// What it is, for the report's sentence under its table.
+    pub about: String,
+    /// PSO, or PSO–LM (the swarm polished by LM).
+    pub method: Method,
     /// Its settings (iterations as the paper's run).
     pub pso: PsoConfig,
+    /// PSO–LM's polish (unused by PSO).
+    pub polish: PolishConfig,
 }
 
 /// The best pure swarm measured on the paper's protocol (docs/swarms.md): global best with
@@ -83,6 +91,9 @@ pub fn best_swarm(iterations: u32) -> SwarmVariant {
     let (c1, c2) = (2.05, 2.05);
     SwarmVariant {
         label: "PSO-NN, constriction, 450 particles".into(),
+        about: "the best pure swarm measured on this protocol (docs/swarms.md)".into(),
+        method: Method::Pso,
+        polish: PolishConfig::default(),
         pso: PsoConfig {
             particles: 450,
             iterations,
@@ -96,11 +107,35 @@ pub fn best_swarm(iterations: u32) -> SwarmVariant {
     }
 }
 
+/// The hybrid on the paper's swarm: PSO–LM with its defaults (every 1000 iterations the global
+/// best and the next best personal best take 500 LM epochs, and the run ends with one more
+/// polish; docs/baselines.md).
+pub fn hybrid_swarm(iterations: u32) -> SwarmVariant {
+    let polish = PolishConfig::default();
+    SwarmVariant {
+        label: format!(
+            "PSO-LM-NN, 45 particles, {} polished every {} iterations by {} LM epochs",
+            polish.particles, polish.every, polish.steps
+        ),
+        about: "the paper's swarm whose best particles Levenberg–Marquardt polishes (PSO–LM, \
+                a memetic hybrid; docs/baselines.md)"
+            .into(),
+        method: Method::PsoLm,
+        pso: PsoConfig {
+            iterations,
+            ..Default::default()
+        },
+        polish,
+    }
+}
+
 /// The variant's figures beside the paper's methods.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct VariantSummary {
     /// Its label.
     pub label: String,
+    /// What it is.
+    pub about: String,
     /// Its figures over the seeds.
     pub summary: MethodSummary,
     /// Seeds where it ended below BP-NN.
@@ -273,8 +308,9 @@ pub fn run(
             }
             if let Some(v) = &cfg.variant {
                 let mut other = job.clone();
-                other.method = Method::Pso;
+                other.method = v.method;
                 other.pso = v.pso.clone();
+                other.polish = v.polish.clone();
                 variant.push(other.run(backend, &mut |_| {})?);
             }
             progress(&format!(
@@ -312,6 +348,7 @@ pub fn summary(runs: &ExperimentRuns, variant: Option<&SwarmVariant>) -> Experim
             .filter(|_| !runs.variant.is_empty())
             .map(|v| VariantSummary {
                 label: v.label.clone(),
+                about: v.about.clone(),
                 summary: summarise(&runs.variant),
                 wins_over_bp: wins(&runs.variant, &runs.bp),
                 wins_over_lm: wins(&runs.variant, &runs.lm),
@@ -580,16 +617,17 @@ fn error_table(r: &mut String, summaries: &[ExperimentSummary]) {
 
 /// The swarm run beside the paper's, when there is one.
 fn variant_table(r: &mut String, summaries: &[ExperimentSummary]) {
-    let Some(label) = summaries
-        .iter()
-        .find_map(|s| s.variant.as_ref().map(|v| v.label.clone()))
-    else {
+    let Some((label, about)) = summaries.iter().find_map(|s| {
+        s.variant
+            .as_ref()
+            .map(|v| (v.label.clone(), v.about.clone()))
+    }) else {
         return;
     };
     let _ = writeln!(
         r,
-        "## Beside the paper's swarm: {label}\n\nNot the paper's method: the best pure swarm measured on this protocol \
-(docs/swarms.md), from the same seeds; BP-NN and LM-NN as above.\n"
+        "## Beside the paper's swarm: {label}\n\nNot the paper's method: {about}, from the same seeds; \
+BP-NN and LM-NN as above.\n"
     );
     let _ = writeln!(
         r,

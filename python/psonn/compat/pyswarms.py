@@ -158,13 +158,16 @@ class _Base:
                 bar = tqdm(total=iters, desc=f"psonn {type(self).__name__}", unit="it")
             except ImportError:
                 bar = None
+        # Each particle's best cost, kept here from the costs told (the swarm asks for every
+        # particle in order each iteration), so the histories cost no copy of the swarm.
+        pbest = np.full(self.n_particles, np.inf)
         try:
             for _ in range(iters):
                 u = swarm.ask()
                 x = self._outside(u)
                 cost = np.asarray(objective_func(x, **kwargs), dtype=np.float64).reshape(-1)
                 swarm.tell(cost)
-                pbest = swarm.personal_best_fitness
+                pbest = np.minimum(pbest, cost.astype(np.float32))
                 self.cost_history.append(swarm.best_fitness)
                 self.mean_pbest_history.append(float(np.mean(pbest)))
                 self.mean_neighbor_history.append(float(np.mean(self._neighbour_best(pbest))))

@@ -74,12 +74,22 @@ impl Builtin {
         RecordingConfig::new(self.trajectory(), self.samples(), DATA_SEED)
     }
 
-    /// The recorded data as a table.
+    /// The recorded data as a table: simulated once per process (the recording is fixed by
+    /// its seed; simulating it takes tens of milliseconds, more than a short run), then copied.
     pub fn table(self) -> Table {
-        recording_table(
-            &format!("<built-in: {} trajectory, simulated ARTISAN>", self.name()),
-            &record(&self.recording_config()),
-        )
+        static TABLES: [std::sync::OnceLock<Table>; 2] =
+            [std::sync::OnceLock::new(), std::sync::OnceLock::new()];
+        let slot = match self {
+            Builtin::Arbitrary => &TABLES[0],
+            Builtin::Circle => &TABLES[1],
+        };
+        slot.get_or_init(|| {
+            recording_table(
+                &format!("<built-in: {} trajectory, simulated ARTISAN>", self.name()),
+                &record(&self.recording_config()),
+            )
+        })
+        .clone()
     }
 }
 
