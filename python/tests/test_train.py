@@ -31,6 +31,18 @@ def test_the_paper_run_gives_the_cli_s_bits(cli, tmp_path):
     np.testing.assert_array_equal(run.convergence, convergence)
 
 
+@pytest.mark.parametrize("method", ["bp", "lm", "pso-lm"])
+def test_every_method_gives_the_cli_s_bits(cli, tmp_path, method):
+    flags = ["--method", method, "--iterations", 120, "--seed", 2, "--backend", "cpu"]
+    if method == "pso-lm":
+        flags += ["--polish-every", 40, "--polish-steps", 20]
+    weights, convergence = cli_run(cli, tmp_path, *flags)
+    extra = dict(polish_every=40, polish_steps=20) if method == "pso-lm" else {}
+    run = psonn.train(method=method, iterations=120, seed=2, backend="cpu", progress=False, **extra)
+    assert run.weights.tobytes() == weights.tobytes()
+    np.testing.assert_array_equal(run.convergence, convergence)
+
+
 def test_arrays_give_the_bits_of_the_same_numbers_in_a_csv_file(cli, tmp_path):
     rng = np.random.default_rng(5)
     x = rng.uniform(-2, 2, (80, 2))
