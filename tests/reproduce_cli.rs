@@ -184,8 +184,9 @@ fn reproduce_writes_report_summary_and_figures() {
     }
 }
 
-#[test]
-fn reproduce_runs_the_best_swarm_beside_the_papers_and_labels_it() {
+/// `psonn reproduce --swarm SWARM` on one seed of `iterations`: its JSON summary, and report.md
+/// followed by Figure 9 (circle) as SVG text.
+fn reproduce_with(swarm: &str, iterations: &str) -> (serde_json::Value, String) {
     let dir = tempfile::tempdir().unwrap();
     let output = psonn()
         .args([
@@ -195,9 +196,9 @@ fn reproduce_runs_the_best_swarm_beside_the_papers_and_labels_it() {
             "--seeds",
             "1",
             "--iterations",
-            "30",
+            iterations,
             "--swarm",
-            "best",
+            swarm,
             "--json",
             "--out",
         ])
@@ -209,7 +210,17 @@ fn reproduce_runs_the_best_swarm_beside_the_papers_and_labels_it() {
         "{}",
         String::from_utf8_lossy(&output.stderr)
     );
-    let s: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    let report = std::fs::read_to_string(dir.path().join("report.md")).unwrap();
+    let fig9 = std::fs::read_to_string(dir.path().join("fig9-circle.svg")).unwrap();
+    (
+        serde_json::from_slice(&output.stdout).unwrap(),
+        format!("{report}\n{fig9}"),
+    )
+}
+
+#[test]
+fn reproduce_runs_the_best_swarm_beside_the_papers_and_labels_it() {
+    let (s, report) = reproduce_with("best", "30");
     for e in 0..2 {
         let v = &s[e]["variant"];
         assert_eq!(v["label"], "PSO-NN, constriction, 450 particles", "{v}");
@@ -219,10 +230,9 @@ fn reproduce_runs_the_best_swarm_beside_the_papers_and_labels_it() {
             "another swarm than the paper's"
         );
     }
-    let report = std::fs::read_to_string(dir.path().join("report.md")).unwrap();
     assert!(report.contains("## Beside the paper's swarm: PSO-NN, constriction, 450 particles"));
     assert!(report.contains("Not the paper's method"));
-    let fig9 = std::fs::read_to_string(dir.path().join("fig9-circle.svg")).unwrap();
+    let fig9 = report.split("<svg").nth(1).unwrap_or_default();
     assert!(
         fig9.contains("constriction, 450 particles"),
         "the variant's curve in Figure 9"
@@ -231,30 +241,7 @@ fn reproduce_runs_the_best_swarm_beside_the_papers_and_labels_it() {
 
 #[test]
 fn reproduce_runs_the_hybrid_beside_the_papers_and_labels_it_pso_lm() {
-    let dir = tempfile::tempdir().unwrap();
-    let output = psonn()
-        .args([
-            "reproduce",
-            "--backend",
-            "cpu",
-            "--seeds",
-            "1",
-            "--iterations",
-            "40",
-            "--swarm",
-            "hybrid",
-            "--json",
-            "--out",
-        ])
-        .arg(dir.path())
-        .output()
-        .unwrap();
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    let s: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    let (s, report) = reproduce_with("hybrid", "40");
     for e in 0..2 {
         let v = &s[e]["variant"];
         assert!(
@@ -271,7 +258,6 @@ fn reproduce_runs_the_hybrid_beside_the_papers_and_labels_it_pso_lm() {
             "{v}"
         );
     }
-    let report = std::fs::read_to_string(dir.path().join("report.md")).unwrap();
     assert!(report.contains("## Beside the paper's swarm: PSO-LM-NN"));
     assert!(report.contains("Levenberg–Marquardt polishes"));
 }

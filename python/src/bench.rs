@@ -1,6 +1,6 @@
 //! `psonn.bench`: `psonn bench`'s flags as keywords; the rows it measures back.
 
-use clap::{CommandFactory, FromArgMatches, Parser};
+use clap::{CommandFactory, Parser};
 use pyo3::prelude::*;
 
 use psonn::backend::Backend;
@@ -33,12 +33,7 @@ pub fn bench(
     argv: Vec<String>,
     progress: Option<Bound<'_, PyAny>>,
 ) -> PyResult<String> {
-    let matches = BenchCommand::command()
-        .try_get_matches_from(argv)
-        .map_err(flag_error)?;
-    let args = BenchCommand::from_arg_matches(&matches)
-        .map_err(flag_error)?
-        .args;
+    let args = BenchCommand::try_parse_from(argv).map_err(flag_error)?.args;
     let plan = args.plan().py()?;
     let (owned, notice) = args.backends().py()?;
     if let (Some(n), false) = (notice, args.common.quiet) {

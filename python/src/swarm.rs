@@ -10,7 +10,7 @@ use std::sync::mpsc::{channel, Receiver, Sender};
 use std::sync::Mutex;
 use std::thread::JoinHandle;
 
-use clap::{CommandFactory, FromArgMatches, Parser};
+use clap::Parser;
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
@@ -271,12 +271,7 @@ impl Swarm {
         argv: Vec<String>,
         resume: Option<PathBuf>,
     ) -> PyResult<Self> {
-        let matches = SwarmCommand::command()
-            .try_get_matches_from(argv)
-            .map_err(flag_error)?;
-        let args = SwarmCommand::from_arg_matches(&matches)
-            .map_err(flag_error)?
-            .args;
+        let args = SwarmCommand::try_parse_from(argv).map_err(flag_error)?.args;
         if dims == 0 {
             return Err(PyValueError::new_err("dimensions: must be at least 1"));
         }

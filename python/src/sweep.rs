@@ -1,7 +1,7 @@
 //! `psonn.sweep`: `psonn sweep`'s flags as keywords, the grid run into a results folder (cells
 //! already finished there are kept, so a call again continues), every cell's result back.
 
-use clap::{CommandFactory, FromArgMatches, Parser};
+use clap::{CommandFactory, Parser};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
@@ -35,12 +35,7 @@ pub fn sweep(
     argv: Vec<String>,
     progress: Option<Bound<'_, PyAny>>,
 ) -> PyResult<(String, String)> {
-    let matches = SweepCommand::command()
-        .try_get_matches_from(argv)
-        .map_err(flag_error)?;
-    let args = SweepCommand::from_arg_matches(&matches)
-        .map_err(flag_error)?
-        .args;
+    let args = SweepCommand::try_parse_from(argv).map_err(flag_error)?.args;
     let plan = args.plan().py()?;
     if let Some(cell) = plan.cells().first() {
         plan.job(cell).py()?.prepare().py()?;

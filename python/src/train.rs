@@ -1,7 +1,7 @@
 //! `psonn.train`: the keywords arrive as `psonn train`'s flags, parsed by the library's
 //! [`TrainArgs`]; arrays replace `--data`/`--test-data`; the job runs as the CLI runs it.
 
-use clap::{CommandFactory, FromArgMatches, Parser};
+use clap::{CommandFactory, Parser};
 use numpy::{PyArray1, PyReadonlyArray2};
 use pyo3::exceptions::PyKeyboardInterrupt;
 use pyo3::prelude::*;
@@ -70,12 +70,7 @@ pub fn train(
     test: Option<Vec<Columns<'_>>>,
     progress: Option<Bound<'_, PyAny>>,
 ) -> PyResult<Option<Run>> {
-    let matches = TrainCommand::command()
-        .try_get_matches_from(argv)
-        .map_err(flag_error)?;
-    let args = TrainCommand::from_arg_matches(&matches)
-        .map_err(flag_error)?
-        .args;
+    let args = TrainCommand::try_parse_from(argv).map_err(flag_error)?.args;
     let mut job = args.job().py()?;
     if let Some(parts) = &data {
         replace(&mut job.source, parts)?;
