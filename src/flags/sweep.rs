@@ -1,6 +1,10 @@
 //! The flags of `psonn sweep` and the grid they describe (the CLI, the service and the Python
 //! package's `psonn.sweep`).
 
+// The fields' doc comments are the CLI's help text: their `[...]` are optional parts of a
+// value (`NU,NY[,NK]`), not links.
+#![allow(rustdoc::broken_intra_doc_links)]
+
 use std::path::PathBuf;
 
 use clap::{Args, ValueHint};

@@ -2,6 +2,10 @@
 //! fields are these flags) and the Python package (keywords) all parse a training through
 //! [`TrainArgs`], so a bad value is refused with one message everywhere.
 
+// The fields' doc comments are the CLI's help text: their `[...]` are optional parts of a
+// value (`NU,NY[,NK]`), not links.
+#![allow(rustdoc::broken_intra_doc_links)]
+
 use std::path::PathBuf;
 
 use clap::Args;
