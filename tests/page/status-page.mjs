@@ -32,8 +32,8 @@ await check(seen, async (page) => {
   await page.selectOption("#filter-kind", "");
 
   // Compare the two finished training runs.
-  await page.check(`#job-${ids.train} input[type=checkbox]`);
-  await page.check(`#job-${ids.bp} input[type=checkbox]`);
+  await tick(page, `#job-${ids.train} input[type=checkbox]`);
+  await tick(page, `#job-${ids.bp} input[type=checkbox]`);
   await page.click("#compare");
   await page.waitForSelector("#compare-chart svg polyline.series", { timeout: 5000 });
   seen.compared = await page.$$eval("#compare-chart svg polyline.series", (l) => l.length);
@@ -65,3 +65,18 @@ await check(seen, async (page) => {
   await page.waitForSelector('#job-state[data-state="cancelled"]', { timeout: 15000 });
   seen.cancelled = true;
 });
+
+// Ticks a job's compare box. The list re-renders on every event and after a filter change, so a
+// click can land on a row just replaced; the selection lives in the page's state, not in the
+// element, and a second click on the new row is what a user would do.
+async function tick(page, selector) {
+  for (let tries = 1; ; tries++) {
+    try {
+      await page.waitForSelector(`${selector}:not([disabled])`, { timeout: 5000 });
+      await page.check(selector, { timeout: 2000 });
+      return;
+    } catch (e) {
+      if (tries >= 3) throw e;
+    }
+  }
+}
