@@ -19,7 +19,6 @@ Needs pyswarms (``pip install pyswarms``) for parts 1 and 2; prints what it meas
 import argparse
 import json
 import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -61,7 +60,9 @@ def e_t(weights, x, y, gain=1.0):
     w2 = weights[:, at : at + h * o].reshape(n, o, h)
     at += h * o
     b2 = weights[:, at : at + o]
-    hidden = 1.0 / (1.0 + np.exp(-gain * (np.matmul(x[None], w1.transpose(0, 2, 1)) + b1[:, None, :])))
+    hidden = 1.0 / (
+        1.0 + np.exp(-gain * (np.matmul(x[None], w1.transpose(0, 2, 1)) + b1[:, None, :]))
+    )
     out = np.matmul(hidden, w2.transpose(0, 2, 1)) + b2[:, None, :]
     return 0.5 * ((out - y[None]) ** 2).sum(axis=(1, 2))
 
@@ -120,9 +121,18 @@ def drop_in(repeats, results):
     timed = {"pyswarms": [], "psonn.compat.pyswarms": []}
     costs = {"pyswarms": [], "psonn.compat.pyswarms": []}
     for seed in range(1, repeats + 1):
-        for name, cls in (("pyswarms", ps.single.GlobalBestPSO), ("psonn.compat.pyswarms", GlobalBestPSO)):
+        for name, cls in (
+            ("pyswarms", ps.single.GlobalBestPSO),
+            ("psonn.compat.pyswarms", GlobalBestPSO),
+        ):
             np.random.seed(seed)
-            opt = cls(n_particles=100, dimensions=10, options=options, bounds=bounds, bh_strategy="nearest")
+            opt = cls(
+                n_particles=100,
+                dimensions=10,
+                options=options,
+                bounds=bounds,
+                bh_strategy="nearest",
+            )
             t = time.perf_counter()
             cost, _ = opt.optimize(rastrigin, iters=2000, verbose=False)
             timed[name].append(time.perf_counter() - t)
@@ -163,7 +173,11 @@ def main():
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
-    results = {"psonn": psonn.__version__, "numpy": np.__version__, "cpu": psonn.backends()[0]["name"]}
+    results = {
+        "psonn": psonn.__version__,
+        "numpy": np.__version__,
+        "cpu": psonn.backends()[0]["name"],
+    }
     try:
         import pyswarms
 

@@ -122,7 +122,9 @@ def _argv(function: str, known: Dict[str, bool], flags: Dict[str, Any]) -> List[
                 for column, (lo, hi) in items:
                     argv.append(f"--range={column}={_text(lo)}:{_text(hi)}")
             else:
-                argv.extend(f"--range={_text(v)}" for v in ([value] if isinstance(value, str) else value))
+                argv.extend(
+                    f"--range={_text(v)}" for v in ([value] if isinstance(value, str) else value)
+                )
             continue
         if isinstance(value, (list, tuple, np.ndarray)):
             separator = ":" if name in _INTERVALS else ","
@@ -150,7 +152,9 @@ def _matrix(argument: str, values: Any, rows: Optional[int] = None) -> np.ndarra
     if array.ndim == 1:
         array = array.reshape(-1, 1)
     if array.ndim != 2:
-        raise ValueError(f"{argument}: expected a (rows, columns) array, got {array.ndim} dimensions")
+        raise ValueError(
+            f"{argument}: expected a (rows, columns) array, got {array.ndim} dimensions"
+        )
     if array.size == 0:
         raise ValueError(f"{argument}: empty array (shape {array.shape})")
     array = np.ascontiguousarray(array, dtype=np.float64)
@@ -197,7 +201,9 @@ class _Bar:
             self.bar.close()
 
 
-def _with_progress(progress: Any, quiet: bool, description: str, call: Callable[[Optional[Progress]], Any]) -> Any:
+def _with_progress(
+    progress: Any, quiet: bool, description: str, call: Callable[[Optional[Progress]], Any]
+) -> Any:
     if callable(progress):
         return call(progress)
     if progress is False or quiet:
@@ -345,7 +351,9 @@ def train(
         raise TypeError("train(): json= is the CLI's; the summary is Run.summary")
     for owned in ("test_data", "inputs", "outputs"):
         if owned in flags:
-            raise TypeError(f"train(): {owned}= is set from the arrays (use test=, inputs=, outputs=)")
+            raise TypeError(
+                f"train(): {owned}= is set from the arrays (use test=, inputs=, outputs=)"
+            )
     data = None
     test_parts = None
     argv: List[str] = []
@@ -418,7 +426,11 @@ class Swarm:
         resume: "os.PathLike[str] | str | None" = None,
         **settings: Any,
     ):
-        if isinstance(dimensions, bool) or not isinstance(dimensions, (int, np.integer)) or dimensions < 1:
+        if (
+            isinstance(dimensions, bool)
+            or not isinstance(dimensions, (int, np.integer))
+            or dimensions < 1
+        ):
             raise ValueError(f"dimensions: expected a positive integer, got {dimensions!r}")
         if init_range is None and bounds is not None:
             init_range = bounds
@@ -434,7 +446,9 @@ class Swarm:
         )
         argv = _argv("Swarm", _SWARM, flags) + [f"--particles={_text(particles)}"]
         self._iterations = int(iterations)
-        self._inner = _psonn.Swarm(int(dimensions), argv, None if resume is None else os.fspath(resume))
+        self._inner = _psonn.Swarm(
+            int(dimensions), argv, None if resume is None else os.fspath(resume)
+        )
 
     def ask(self) -> np.ndarray:
         """The positions to evaluate next (the same rows again until told)."""
@@ -560,7 +574,13 @@ def _flat(row: Dict[str, Any], prefix: str = "") -> Dict[str, Any]:
     return out
 
 
-def sweep(*, out: "os.PathLike[str] | str | None" = None, progress: Any = None, as_frame: Optional[bool] = None, **flags: Any) -> Any:
+def sweep(
+    *,
+    out: "os.PathLike[str] | str | None" = None,
+    progress: Any = None,
+    as_frame: Optional[bool] = None,
+    **flags: Any,
+) -> Any:
     """Runs ``psonn sweep`` with its flags as keywords (``particles=[45, 90]``, ``hidden=[5,
     20]``, ``seeds=5``, ...) into ``out`` (a new temporary folder by default; cells finished
     there are kept, so calling again continues). Returns one row per cell: a pandas DataFrame
@@ -570,7 +590,9 @@ def sweep(*, out: "os.PathLike[str] | str | None" = None, progress: Any = None, 
     if "json" in flags:
         raise TypeError("sweep(): json= is the CLI's; the rows come back")
     argv = _argv("sweep", _SWEEP, dict(flags, out=out))
-    cells, _groups = _with_progress(progress, bool(flags.get("quiet")), "psonn.sweep", lambda p: _psonn.sweep(argv, p))
+    cells, _groups = _with_progress(
+        progress, bool(flags.get("quiet")), "psonn.sweep", lambda p: _psonn.sweep(argv, p)
+    )
     return _table([_flat(c) for c in json.loads(cells)], as_frame)
 
 
@@ -583,7 +605,11 @@ def bench(*, progress: Any = None, as_frame: Optional[bool] = None, **flags: Any
         if owned in flags:
             raise TypeError(f"bench(): {owned}= is the CLI's; the rows come back")
     argv = _argv("bench", _BENCH, flags)
-    measured = json.loads(_with_progress(progress, bool(flags.get("quiet")), "psonn.bench", lambda p: _psonn.bench(argv, p)))
+    measured = json.loads(
+        _with_progress(
+            progress, bool(flags.get("quiet")), "psonn.bench", lambda p: _psonn.bench(argv, p)
+        )
+    )
     return _table(measured["rows"], as_frame)
 
 

@@ -16,7 +16,9 @@ def cli():
     """Runs the `psonn` binary (PSONN_BIN, else target/release/psonn) and returns its stdout."""
     binary = os.environ.get("PSONN_BIN") or str(ROOT / "target" / "release" / "psonn")
     if not os.path.exists(binary):
-        pytest.fail(f"no psonn binary at {binary}: build it (cargo build --release) or set PSONN_BIN")
+        pytest.fail(
+            f"no psonn binary at {binary}: build it (cargo build --release) or set PSONN_BIN"
+        )
 
     def run(*args):
         done = subprocess.run([binary, *map(str, args)], capture_output=True, text=True)

@@ -54,7 +54,9 @@ def test_the_rastrigin_example_with_bounds():
 def test_per_dimension_bounds_are_kept():
     bounds = (np.array([0.0, -10.0]), np.array([1.0, 10.0]))
     optimizer = GlobalBestPSO(12, 2, {"c1": 1.5, "c2": 1.5, "w": 0.7}, bounds=bounds)
-    cost, pos = optimizer.optimize(lambda x: (x[:, 0] - 0.25) ** 2 + (x[:, 1] - 7) ** 2, 300, verbose=False)
+    cost, pos = optimizer.optimize(
+        lambda x: (x[:, 0] - 0.25) ** 2 + (x[:, 1] - 7) ** 2, 300, verbose=False
+    )
     assert cost < 1e-6 and abs(pos[0] - 0.25) < 1e-3 and abs(pos[1] - 7) < 1e-3
 
 
@@ -68,7 +70,11 @@ def test_np_random_seed_makes_a_script_repeatable():
     runs = []
     for _ in range(2):
         np.random.seed(42)
-        runs.append(GlobalBestPSO(10, 2, {"c1": 0.5, "c2": 0.3, "w": 0.9}).optimize(sphere, 50, verbose=False))
+        runs.append(
+            GlobalBestPSO(10, 2, {"c1": 0.5, "c2": 0.3, "w": 0.9}).optimize(
+                sphere, 50, verbose=False
+            )
+        )
     assert runs[0][0] == runs[1][0] and np.array_equal(runs[0][1], runs[1][1])
 
 

@@ -44,7 +44,9 @@ def test_a_checkpoint_resumes_bit_for_bit(tmp_path):
     half.optimize(sphere, 40, progress=False)
     half.checkpoint(tmp_path / "swarm.bin")
     half.close()
-    resumed = psonn.Swarm(3, 16, 80, seed=5, bounds=(-2, 2), topology="ring", resume=tmp_path / "swarm.bin")
+    resumed = psonn.Swarm(
+        3, 16, 80, seed=5, bounds=(-2, 2), topology="ring", resume=tmp_path / "swarm.bin"
+    )
     assert resumed.iteration == 40
     resumed.optimize(sphere, progress=False)
     assert resumed.history.tobytes() == whole.history.tobytes()
@@ -83,7 +85,7 @@ def test_the_state_is_refused_while_positions_are_out():
     swarm = psonn.Swarm(2, 8, 10)
     swarm.ask()
     with pytest.raises(RuntimeError, match="tell\\(\\) their fitness first"):
-        swarm.best_position
+        _ = swarm.best_position
 
 
 def test_a_finished_swarm_asks_no_more():

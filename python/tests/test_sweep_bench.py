@@ -10,18 +10,44 @@ from psonn import _psonn
 
 
 def test_a_sweep_returns_one_row_per_cell_and_continues_in_its_folder(tmp_path):
-    rows = psonn.sweep(out=tmp_path, particles=[10, 20], hidden=[3], seeds=2, iterations=20, backend="cpu", progress=False, as_frame=False)
+    rows = psonn.sweep(
+        out=tmp_path,
+        particles=[10, 20],
+        hidden=[3],
+        seeds=2,
+        iterations=20,
+        backend="cpu",
+        progress=False,
+        as_frame=False,
+    )
     assert len(rows) == 4
     assert sorted((r["particles"], r["seed"]) for r in rows) == [(10, 1), (10, 2), (20, 1), (20, 2)]
     assert all(r["train_e_t"] > 0 for r in rows)
-    again = psonn.sweep(out=tmp_path, particles=[10, 20], hidden=[3], seeds=2, iterations=20, backend="cpu", progress=False, as_frame=False)
+    again = psonn.sweep(
+        out=tmp_path,
+        particles=[10, 20],
+        hidden=[3],
+        seeds=2,
+        iterations=20,
+        backend="cpu",
+        progress=False,
+        as_frame=False,
+    )
     assert sorted(r["train_e_t"] for r in again) == sorted(r["train_e_t"] for r in rows)
     assert (tmp_path / "results.csv").exists()
 
 
 def test_a_sweep_with_pandas_is_a_data_frame(tmp_path):
     pd = pytest.importorskip("pandas")
-    frame = psonn.sweep(out=tmp_path, particles=[10], hidden=[3], seeds=1, iterations=5, backend="cpu", progress=False)
+    frame = psonn.sweep(
+        out=tmp_path,
+        particles=[10],
+        hidden=[3],
+        seeds=1,
+        iterations=5,
+        backend="cpu",
+        progress=False,
+    )
     assert isinstance(frame, pd.DataFrame) and len(frame) == 1
 
 
@@ -31,7 +57,9 @@ def test_a_bad_sweep_is_refused_by_name(tmp_path):
 
 
 def test_bench_measures_the_cpu():
-    rows = psonn.bench(particles=[45], samples=[60], iterations=3, backend="cpu", progress=False, as_frame=False)
+    rows = psonn.bench(
+        particles=[45], samples=[60], iterations=3, backend="cpu", progress=False, as_frame=False
+    )
     assert len(rows) == 1 and rows[0]["backend"] == "cpu" and rows[0]["forward_passes_per_s"] > 0
 
 

@@ -2,7 +2,6 @@
 
 import csv
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -25,7 +24,9 @@ def cli_run(cli, tmp_path, *flags):
 
 
 def test_the_paper_run_gives_the_cli_s_bits(cli, tmp_path):
-    weights, convergence = cli_run(cli, tmp_path, "--iterations", 300, "--seed", 3, "--backend", "cpu")
+    weights, convergence = cli_run(
+        cli, tmp_path, "--iterations", 300, "--seed", 3, "--backend", "cpu"
+    )
     run = psonn.train(iterations=300, seed=3, backend="cpu", progress=False)
     assert run.weights.tobytes() == weights.tobytes()
     np.testing.assert_array_equal(run.convergence, convergence)
@@ -52,18 +53,41 @@ def test_arrays_give_the_bits_of_the_same_numbers_in_a_csv_file(cli, tmp_path):
         f.write("a,b,p,q\n")
         for row in np.c_[x, y]:
             f.write(",".join(repr(float(v)) for v in row) + "\n")
-    flags = ["--layers", "2,6,2", "--iterations", 150, "--seed", 9, "--backend", "cpu", "--range", "a=-2:2"]
-    weights, convergence = cli_run(cli, tmp_path, "--data", path, "--inputs", "a,b", "--outputs", "p,q", *flags)
+    flags = [
+        "--layers",
+        "2,6,2",
+        "--iterations",
+        150,
+        "--seed",
+        9,
+        "--backend",
+        "cpu",
+        "--range",
+        "a=-2:2",
+    ]
+    weights, convergence = cli_run(
+        cli, tmp_path, "--data", path, "--inputs", "a,b", "--outputs", "p,q", *flags
+    )
     run = psonn.train(
-        x, y, inputs=["a", "b"], outputs=["p", "q"], layers=(2, 6, 2), iterations=150, seed=9,
-        backend="cpu", range={"a": (-2, 2)}, progress=False,
+        x,
+        y,
+        inputs=["a", "b"],
+        outputs=["p", "q"],
+        layers=(2, 6, 2),
+        iterations=150,
+        seed=9,
+        backend="cpu",
+        range={"a": (-2, 2)},
+        progress=False,
     )
     assert run.weights.tobytes() == weights.tobytes()
     np.testing.assert_array_equal(run.convergence, convergence)
 
 
 def test_the_gpu_backend_gives_the_cli_s_bits_on_it(cli, tmp_path, gpu):
-    weights, convergence = cli_run(cli, tmp_path, "--iterations", 100, "--particles", 64, "--backend", "gpu")
+    weights, convergence = cli_run(
+        cli, tmp_path, "--iterations", 100, "--particles", 64, "--backend", "gpu"
+    )
     run = psonn.train(iterations=100, particles=64, backend="gpu", progress=False)
     assert run.weights.tobytes() == weights.tobytes()
     np.testing.assert_array_equal(run.convergence, convergence)
@@ -97,7 +121,16 @@ def test_a_narx_model_simulates_a_record():
     y = np.zeros(400)
     for t in range(1, 400):
         y[t] = 0.8 * y[t - 1] + 0.3 * np.tanh(u[t - 1])
-    run = psonn.train(u, y, lags="2,2", layers=(4, 5, 1), split="halves", iterations=60, backend="cpu", progress=False)
+    run = psonn.train(
+        u,
+        y,
+        lags="2,2",
+        layers=(4, 5, 1),
+        split="halves",
+        iterations=60,
+        backend="cpu",
+        progress=False,
+    )
     sim = run.model.simulate(u, y)
     assert sim["one_step"].shape == sim["free_run"].shape == (398, 1)
     assert sim["fits"]["free_run"][0]["output"] == "y0"
@@ -107,7 +140,9 @@ def test_a_narx_model_simulates_a_record():
 
 def test_progress_reaches_the_last_iteration():
     seen = []
-    psonn.train(iterations=200, backend="cpu", progress=lambda i, total, best: seen.append((i, total, best)))
+    psonn.train(
+        iterations=200, backend="cpu", progress=lambda i, total, best: seen.append((i, total, best))
+    )
     assert seen and seen[-1][0] == 200 and all(t == 200 for _, t, _ in seen)
     assert [i for i, _, _ in seen] == sorted(i for i, _, _ in seen)
 
@@ -149,11 +184,17 @@ def test_an_array_of_text_is_a_type_error():
 
 def test_a_missing_file_is_an_os_error(tmp_path):
     with pytest.raises(OSError, match="nope.csv"):
-        psonn.train(data=tmp_path / "nope.csv", inputs=["a"], outputs=["b"], layers=(1, 3, 1), backend="cpu")
+        psonn.train(
+            data=tmp_path / "nope.csv", inputs=["a"], outputs=["b"], layers=(1, 3, 1), backend="cpu"
+        )
 
 
-def test_an_exception_in_the_progress_callback_stops_the_run_and_resume_finishes_it_bit_for_bit(tmp_path):
-    flags = dict(iterations=20000, seed=4, backend="cpu", checkpoint_every=500, out=tmp_path / "run")
+def test_an_exception_in_the_progress_callback_stops_the_run_and_resume_finishes_it_bit_for_bit(
+    tmp_path,
+):
+    flags = dict(
+        iterations=20000, seed=4, backend="cpu", checkpoint_every=500, out=tmp_path / "run"
+    )
 
     def interrupt(i, total, best):
         if i >= 1000:
@@ -175,7 +216,7 @@ def test_ctrl_c_raises_keyboard_interrupt_promptly_and_leaves_a_checkpoint(tmp_p
         print("ready", flush=True)
         try:
             psonn.train(iterations=2_000_000, particles=400, backend="cpu", progress=lambda *a: None,
-                        checkpoint_every=1000, out={str(tmp_path / 'run')!r})
+                        checkpoint_every=1000, out={str(tmp_path / "run")!r})
         except KeyboardInterrupt as e:
             print("interrupted:", e, flush=True)
             sys.exit(3)

@@ -58,22 +58,42 @@ class _Base:
     ):
         missing = [k for k in self._needed if k not in options]
         if missing:
-            raise KeyError(f"options: missing {', '.join(missing)} (pyswarms needs {', '.join(self._needed)})")
+            raise KeyError(
+                f"options: missing {', '.join(missing)} (pyswarms needs {', '.join(self._needed)})"
+            )
         unknown = sorted(set(options) - set(self._needed))
         if unknown:
-            raise _refuse("options", unknown, f"{type(self).__name__} takes {', '.join(self._needed)}")
+            raise _refuse(
+                "options", unknown, f"{type(self).__name__} takes {', '.join(self._needed)}"
+            )
         if oh_strategy:
-            raise _refuse("oh_strategy", oh_strategy, "psonn keeps c1, c2 and w constant over a run")
+            raise _refuse(
+                "oh_strategy", oh_strategy, "psonn keeps c1, c2 and w constant over a run"
+            )
         if bh_strategy != "nearest":
             raise _refuse(
-                "bh_strategy", bh_strategy, "psonn puts a particle that leaves the bounds on the nearest bound (bh_strategy='nearest')"
+                "bh_strategy",
+                bh_strategy,
+                "psonn puts a particle that leaves the bounds on the nearest bound (bh_strategy='nearest')",
             )
         if vh_strategy != "unmodified":
-            raise _refuse("vh_strategy", vh_strategy, "psonn clamps velocities and does nothing more (vh_strategy='unmodified')")
+            raise _refuse(
+                "vh_strategy",
+                vh_strategy,
+                "psonn clamps velocities and does nothing more (vh_strategy='unmodified')",
+            )
         if np.isfinite(ftol):
-            raise _refuse("ftol", ftol, "psonn stops at a target fitness, not at a relative change; use psonn.Swarm(target_error=...)")
+            raise _refuse(
+                "ftol",
+                ftol,
+                "psonn stops at a target fitness, not at a relative change; use psonn.Swarm(target_error=...)",
+            )
         if init_pos is not None:
-            raise _refuse("init_pos", "array", "psonn draws the initial positions from its seed (uniform in the bounds)")
+            raise _refuse(
+                "init_pos",
+                "array",
+                "psonn draws the initial positions from its seed (uniform in the bounds)",
+            )
         self.n_particles = int(n_particles)
         self.dimensions = int(dimensions)
         self.options = dict(options)
@@ -83,7 +103,9 @@ class _Base:
         # Per-dimension bounds: the swarm flies in the unit box and the objective sees
         # lo + (hi - lo)·u, which is the same swarm in the bounds' own units.
         if bounds is not None:
-            lo, hi = (np.broadcast_to(np.asarray(b, dtype=np.float64), (self.dimensions,)) for b in bounds)
+            lo, hi = (
+                np.broadcast_to(np.asarray(b, dtype=np.float64), (self.dimensions,)) for b in bounds
+            )
             if not np.all(hi > lo):
                 raise ValueError("bounds: every upper bound must be above its lower bound")
             self._lo, self._width = lo, hi - lo
@@ -101,9 +123,18 @@ class _Base:
         else:
             v_min, v_hi = (float(v) for v in velocity_clamp)
             if v_min != -v_hi or v_hi <= 0:
-                raise _refuse("velocity_clamp", velocity_clamp, "psonn clamps every velocity to [-v, v]")
+                raise _refuse(
+                    "velocity_clamp", velocity_clamp, "psonn clamps every velocity to [-v, v]"
+                )
             v_max = _uniform("velocity_clamp (relative to the bounds' widths)", v_hi / scale)
-        self._settings = dict(bounds=box, init_range=init, v_max=v_max, inertia=float(options["w"]), c1=float(options["c1"]), c2=float(options["c2"]))
+        self._settings = dict(
+            bounds=box,
+            init_range=init,
+            v_max=v_max,
+            inertia=float(options["w"]),
+            c1=float(options["c1"]),
+            c2=float(options["c2"]),
+        )
         self.reset()
 
     def _topology(self) -> Dict[str, Any]:
@@ -120,7 +151,9 @@ class _Base:
         self.mean_neighbor_history: List[float] = []
         self.pos_history: List[np.ndarray] = []
         self.velocity_history: List[np.ndarray] = []
-        self.swarm = SimpleNamespace(best_cost=np.inf, best_pos=None, position=None, velocity=None, pbest_cost=None)
+        self.swarm = SimpleNamespace(
+            best_cost=np.inf, best_pos=None, position=None, velocity=None, pbest_cost=None
+        )
 
     def _outside(self, u: np.ndarray) -> np.ndarray:
         return self._lo + self._width * u
@@ -136,7 +169,11 @@ class _Base:
         """Evaluates ``objective_func(positions, **kwargs)`` (an (n_particles,) cost for an
         (n_particles, dimensions) array) ``iters`` times; returns ``(best_cost, best_pos)``."""
         if n_processes is not None:
-            raise _refuse("n_processes", n_processes, "psonn hands the whole swarm to the objective in one call; vectorise it instead")
+            raise _refuse(
+                "n_processes",
+                n_processes,
+                "psonn hands the whole swarm to the objective in one call; vectorise it instead",
+            )
         iters = int(iters)
         if iters < 1:
             raise ValueError(f"iters: expected at least 1, got {iters}")
@@ -202,7 +239,9 @@ class LocalBestPSO(_Base):
 
     _needed = ("c1", "c2", "w", "k", "p")
 
-    def __init__(self, n_particles: int, dimensions: int, options: Dict[str, float], *args: Any, **kw: Any):
+    def __init__(
+        self, n_particles: int, dimensions: int, options: Dict[str, float], *args: Any, **kw: Any
+    ):
         super().__init__(n_particles, dimensions, options, *args, **kw)
         k, p = int(options["k"]), options["p"]
         if not 1 <= k < n_particles:
