@@ -164,16 +164,24 @@ impl FreeRunTrace {
         use crate::report::plot::{self, Chart, Series};
         for (k, name) in self.outputs.iter().enumerate() {
             // The axis spans the measured output and as much again each side; a model's free
-            // run beyond that (a diverged baseline) is drawn clipped to the border and says so.
+            // run beyond that is drawn clipped to the border and says so, and says diverged
+            // where it also leaves the band the summary's `diverged` uses
+            // (`narx::DIVERGED_SPANS` spans of the measured output).
             let measured = self.measured.iter().map(|r| r[k]).filter(|v| v.is_finite());
             let (lo, hi) = measured.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
                 (a.min(v), b.max(v))
             });
             let margin = (hi - lo).max(f64::MIN_POSITIVE);
+            let far = crate::identification::narx::DIVERGED_SPANS * margin;
+            let (band_lo, band_hi) = (lo - far, hi + far);
             let (lo, hi) = (lo - margin, hi + margin);
             let line = |label: &str, rows: &[Vec<f64>]| {
                 let clip = lo.is_finite() && label != "measured";
                 let mut clipped = false;
+                let diverged = clip
+                    && rows
+                        .iter()
+                        .any(|r| !r[k].is_finite() || r[k] < band_lo || r[k] > band_hi);
                 let points = self
                     .steps
                     .iter()
@@ -186,10 +194,10 @@ impl FreeRunTrace {
                     })
                     .collect();
                 Series {
-                    name: if clipped {
-                        format!("{label} (diverged, clipped)")
-                    } else {
-                        label.into()
+                    name: match (diverged, clipped) {
+                        (true, _) => format!("{label} (diverged, clipped)"),
+                        (false, true) => format!("{label} (clipped)"),
+                        (false, false) => label.into(),
                     },
                     points,
                 }
@@ -399,5 +407,29 @@ mod tests {
         assert!(svg.contains("ARX, free run (diverged, clipped)"), "{svg}");
         assert!(!svg.contains("network, free run (diverged"), "{svg}");
         assert!(dir.path().join("free-run-y.png").is_file());
+    }
+
+    #[test]
+    fn a_free_run_off_the_chart_but_near_the_data_is_clipped_not_diverged() {
+        let dir = tempfile::tempdir().unwrap();
+        let steps: Vec<usize> = (0..50).collect();
+        let measured: Vec<Vec<f64>> = steps.iter().map(|&t| vec![(t as f64).sin()]).collect();
+        // An oscillation across five times the measured span: off the axis, not run away.
+        let network: Vec<Vec<f64>> = steps
+            .iter()
+            .map(|&t| vec![if t % 2 == 0 { 10.0 } else { -10.0 }])
+            .collect();
+        let trace = FreeRunTrace {
+            outputs: vec!["y".into()],
+            steps,
+            network,
+            oe: measured.clone(),
+            arx: measured.clone(),
+            measured,
+        };
+        trace.write(dir.path()).unwrap();
+        let svg = std::fs::read_to_string(dir.path().join("free-run-y.svg")).unwrap();
+        assert!(svg.contains("network, free run (clipped)"), "{svg}");
+        assert!(!svg.contains("diverged"), "{svg}");
     }
 }
