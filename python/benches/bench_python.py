@@ -76,15 +76,12 @@ def paper_run(repeats, results):
 
     x, y = paper_samples()
     dims = sum(a * b + b for a, b in zip(LAYERS, LAYERS[1:]))
-    psonn_times = []
-    for seed in range(1, repeats + 1):
-        run = psonn.train(iterations=5000, seed=seed, backend="cpu", progress=False)
-        psonn_times.append(run.summary["wall_time_s"])
-    outer = []
+    psonn_times, outer = [], []
     for seed in range(1, repeats + 1):
         t = time.perf_counter()
-        psonn.train(iterations=5000, seed=seed, backend="cpu", progress=False)
+        run = psonn.train(iterations=5000, seed=seed, backend="cpu", progress=False)
         outer.append(time.perf_counter() - t)
+        psonn_times.append(run.summary["wall_time_s"])
     py_times = []
     for seed in range(1, repeats + 1):
         np.random.seed(seed)

@@ -63,6 +63,27 @@ enum Event {
     Failed(Error),
 }
 
+/// How long a waiting side spins before it sleeps: a hand-off between the two threads is then
+/// a cache line's trip instead of a futex wake (tens of microseconds on a VM), and a wait longer
+/// than this (the user's objective running) costs one spin of it.
+const SPIN: std::time::Duration = std::time::Duration::from_micros(50);
+
+/// The next message on `rx`, spinning up to [`SPIN`] before blocking; `None` once the other
+/// side has gone.
+fn receive<T>(rx: &Receiver<T>) -> Option<T> {
+    let start = std::time::Instant::now();
+    loop {
+        match rx.try_recv() {
+            Ok(message) => return Some(message),
+            Err(std::sync::mpsc::TryRecvError::Disconnected) => return None,
+            Err(std::sync::mpsc::TryRecvError::Empty) if start.elapsed() < SPIN => {
+                std::hint::spin_loop()
+            }
+            Err(std::sync::mpsc::TryRecvError::Empty) => return rx.recv().ok(),
+        }
+    }
+}
+
 /// The objective the engine sees: each batch goes to Python and back.
 struct Remote {
     dims: usize,
@@ -86,7 +107,7 @@ impl HostObjective for Remote {
                 .events
                 .send(Event::Ask(positions.to_vec()))
                 .ok()
-                .and_then(|()| self.commands.lock().ok()?.recv().ok()),
+                .and_then(|()| receive(&*self.commands.lock().ok()?)),
         };
         match answer {
             Some(Command::Tell(f)) if f.len() == fitness.len() => fitness.copy_from_slice(&f),
@@ -147,20 +168,20 @@ fn serve(common: CommonArgs, job: (SwarmParams, Option<SwarmState>), remote: Rem
         }
         // The lock is released before the iteration runs: its evaluation takes it again.
         let command = match remote.commands.lock() {
-            Ok(commands) => commands.recv(),
+            Ok(commands) => receive(&commands),
             Err(_) => return,
         };
         let answer = match command {
-            Ok(Command::Step) => match swarm.run(1) {
+            Some(Command::Step) => match swarm.run(1) {
                 Ok(history) => moved(swarm.as_ref(), history),
                 Err(e) => Event::Failed(e.into()),
             },
-            Ok(Command::State) => match swarm.state() {
+            Some(Command::State) => match swarm.state() {
                 Ok(state) => Event::State(Box::new(state)),
                 Err(e) => Event::Failed(e.into()),
             },
-            Ok(Command::Tell(_)) => Event::Failed(Error::Stopped),
-            Err(_) => return,
+            Some(Command::Tell(_)) => Event::Failed(Error::Stopped),
+            None => return,
         };
         if events.send(answer).is_err() {
             return;
@@ -209,7 +230,7 @@ impl Swarm {
     fn next(&mut self, py: Python<'_>) -> PyResult<Event> {
         loop {
             let event = py
-                .detach(|| self.events.lock().ok()?.recv().ok())
+                .detach(|| receive(&*self.events.lock().ok()?))
                 .ok_or_else(|| PyRuntimeError::new_err("the swarm's thread has ended"))?;
             match event {
                 Event::Notice(line) => warn(py, &line)?,

@@ -140,9 +140,9 @@ class _Base:
     def _topology(self) -> Dict[str, Any]:
         return {"topology": "global"}
 
-    def _neighbour_best(self, pbest: np.ndarray) -> np.ndarray:
-        """Each particle's informants' best: the swarm's best under gbest."""
-        return np.full_like(pbest, pbest.min())
+    def _mean_neighbour_best(self, pbest: np.ndarray) -> float:
+        """The mean of each particle's informants' best: the swarm's best under gbest."""
+        return float(pbest.min())
 
     def reset(self) -> None:
         """Forgets the histories (as pyswarms' reset)."""
@@ -206,8 +206,8 @@ class _Base:
                 swarm.tell(cost)
                 pbest = np.minimum(pbest, cost.astype(np.float32))
                 self.cost_history.append(swarm.best_fitness)
-                self.mean_pbest_history.append(float(np.mean(pbest)))
-                self.mean_neighbor_history.append(float(np.mean(self._neighbour_best(pbest))))
+                self.mean_pbest_history.append(float(pbest.sum()) / self.n_particles)
+                self.mean_neighbor_history.append(self._mean_neighbour_best(pbest))
                 self.pos_history.append(x)
                 if bar is not None:
                     bar.set_postfix(best_cost=f"{swarm.best_fitness:.6g}", refresh=False)
@@ -259,6 +259,7 @@ class LocalBestPSO(_Base):
     def _topology(self) -> Dict[str, Any]:
         return {"topology": "ring", "ring_radius": self._radius}
 
-    def _neighbour_best(self, pbest: np.ndarray) -> np.ndarray:
-        """The best of each particle's ring, itself and its neighbours on both sides."""
-        return np.min([np.roll(pbest, s) for s in range(-self._radius, self._radius + 1)], axis=0)
+    def _mean_neighbour_best(self, pbest: np.ndarray) -> float:
+        """The mean of the best of each particle's ring, itself and its neighbours on both sides."""
+        rolled = [np.roll(pbest, s) for s in range(-self._radius, self._radius + 1)]
+        return float(np.min(rolled, axis=0).mean())
