@@ -10,30 +10,15 @@ from psonn import _psonn
 
 
 def test_a_sweep_returns_one_row_per_cell_and_continues_in_its_folder(tmp_path):
-    rows = psonn.sweep(
-        out=tmp_path,
-        particles=[10, 20],
-        hidden=[3],
-        seeds=2,
-        iterations=20,
-        backend="cpu",
-        progress=False,
-        as_frame=False,
-    )
+    grid = {"particles": [10, 20], "hidden": [3], "seeds": 2, "iterations": 20, "backend": "cpu"}
+    rows = psonn.sweep(out=tmp_path, progress=False, as_frame=False, **grid)
     assert len(rows) == 4
     assert sorted((r["particles"], r["seed"]) for r in rows) == [(10, 1), (10, 2), (20, 1), (20, 2)]
     assert all(r["train_e_t"] > 0 for r in rows)
-    again = psonn.sweep(
-        out=tmp_path,
-        particles=[10, 20],
-        hidden=[3],
-        seeds=2,
-        iterations=20,
-        backend="cpu",
-        progress=False,
-        as_frame=False,
-    )
+    # The finished cells are read back, not run again.
+    again = psonn.sweep(out=tmp_path, progress=False, as_frame=False, **grid)
     assert sorted(r["train_e_t"] for r in again) == sorted(r["train_e_t"] for r in rows)
+    assert sorted(r["wall_time_s"] for r in again) == sorted(r["wall_time_s"] for r in rows)
     assert (tmp_path / "results.csv").exists()
 
 
