@@ -613,7 +613,9 @@ def bench(*, progress: Any = None, as_frame: Optional[bool] = None, **flags: Any
     return _table(measured["rows"], as_frame)
 
 
-def backends() -> List[Dict[str, Any]]:
-    """The CPU backend and the GPU adapter ``backend="gpu"`` would take (or why there is none),
-    with how each agrees with the CPU (``bit-identical`` or ``bounded``)."""
+def backends() -> Dict[str, Any]:
+    """What this machine can run swarms on: ``cpu`` (the CPU backend, the reference),
+    ``adapters`` (every GPU adapter wgpu sees, best first, each with its agreement class with
+    the CPU: ``bit-identical`` on Vulkan lavapipe, ``bounded`` elsewhere) and ``gpu`` (the
+    adapter ``backend="gpu"`` takes, opened, or ``{"available": False, "reason": ...}``)."""
     return json.loads(_psonn.backends())

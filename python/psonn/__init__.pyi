@@ -385,5 +385,6 @@ def bench(
 ) -> Any:
     """Runs ``psonn bench``; one row per backend and case."""
 
-def backends() -> List[Dict[str, Any]]:
-    """The CPU backend and the GPU adapter ``backend="gpu"`` would take, or why there is none."""
+def backends() -> Dict[str, Any]:
+    """``cpu``, every GPU ``adapters`` with its agreement class, and the ``gpu`` ``backend="gpu"``
+    takes (or why there is none)."""

@@ -31,10 +31,9 @@ def cli():
 @pytest.fixture(scope="session")
 def gpu():
     """The GPU adapter's description; skips visibly without one, fails with PSONN_REQUIRE_GPU=1."""
-    found = [b for b in psonn.backends() if b.get("kind") in ("gpu", "software-gpu")]
-    if not found:
-        reason = psonn.backends()[-1].get("reason", "no adapter")
+    gpu = psonn.backends()["gpu"]
+    if gpu.get("available") is False:
         if os.environ.get("PSONN_REQUIRE_GPU") == "1":
-            pytest.fail(f"PSONN_REQUIRE_GPU=1 but no GPU adapter: {reason}")
-        pytest.skip(f"no GPU adapter here ({reason})")
-    return found[0]
+            pytest.fail(f"PSONN_REQUIRE_GPU=1 but no GPU adapter: {gpu['reason']}")
+        pytest.skip(f"no GPU adapter here ({gpu['reason']})")
+    return gpu

@@ -48,9 +48,15 @@ def test_bench_measures_the_cpu():
     assert len(rows) == 1 and rows[0]["backend"] == "cpu" and rows[0]["forward_passes_per_s"] > 0
 
 
-def test_backends_lists_the_cpu_as_the_reference():
-    cpu = psonn.backends()[0]
-    assert cpu["kind"] == "cpu" and cpu["agreement"] == "bit-identical"
+def test_backends_lists_the_cpu_as_the_reference_and_every_adapter():
+    found = psonn.backends()
+    assert found["cpu"]["kind"] == "cpu" and found["cpu"]["agreement"] == "bit-identical"
+    for adapter in found["adapters"]:
+        assert adapter["agreement"] in ("bit-identical", "bounded")
+        lavapipe = adapter["graphics_backend"] == "Vulkan" and adapter["device_type"] == "Cpu"
+        assert (adapter["agreement"] == "bit-identical") == lavapipe, adapter
+    if found["gpu"].get("available") is not False:
+        assert found["adapters"], "the adapter opened is among those listed"
 
 
 STUB = pathlib.Path(psonn.__file__).with_name("__init__.pyi")

@@ -85,6 +85,8 @@ def test_arrays_give_the_bits_of_the_same_numbers_in_a_csv_file(cli, tmp_path):
 
 
 def test_the_gpu_backend_gives_the_cli_s_bits_on_it(cli, tmp_path, gpu):
+    if gpu["agreement"] != "bit-identical":
+        pytest.skip(f"{gpu['name']} is held to the stated bounds, not to the CPU's bits")
     weights, convergence = cli_run(
         cli, tmp_path, "--iterations", 100, "--particles", 64, "--backend", "gpu"
     )

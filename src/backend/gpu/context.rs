@@ -44,6 +44,63 @@ pub fn is_lavapipe(info: &wgpu::AdapterInfo) -> bool {
         && (info.driver.eq_ignore_ascii_case("llvmpipe") || info.vendor == MESA_VULKAN_VENDOR)
 }
 
+/// The order adapters are taken in: real GPUs first, and among adapters of one kind lavapipe
+/// (bit-identical) and then the native APIs before GL.
+fn preference(info: &wgpu::AdapterInfo) -> (u8, bool, bool) {
+    (
+        rank(info.device_type),
+        !is_lavapipe(info),
+        info.backend == wgpu::Backend::Gl,
+    )
+}
+
+/// An adapter wgpu sees, described without opening it (`psonn.backends()`); its agreement is
+/// that of the exact numerics (fast numerics are held to the bounds on every adapter).
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct AdapterSummary {
+    /// The adapter's name.
+    pub name: String,
+    /// Its driver.
+    pub driver: String,
+    /// The graphics API (`Vulkan`, `Gl`, …).
+    pub graphics_backend: String,
+    /// `DiscreteGpu`, `IntegratedGpu`, `Cpu`, …
+    pub device_type: String,
+    /// A real GPU (what `--backend auto` takes).
+    pub hardware: bool,
+    /// How its results compare with the CPU backend's.
+    pub agreement: crate::backend::Agreement,
+}
+
+/// Every adapter of the backends `WGPU_BACKEND` allows, best first (the order
+/// [`GpuContext::open`] takes them in).
+pub fn adapters() -> Vec<AdapterSummary> {
+    let desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+    let backends = desc.backends;
+    let instance = wgpu::Instance::new(desc);
+    let mut infos: Vec<wgpu::AdapterInfo> =
+        pollster::block_on(instance.enumerate_adapters(backends))
+            .iter()
+            .map(|a| a.get_info())
+            .collect();
+    infos.sort_by_key(preference);
+    infos
+        .into_iter()
+        .map(|i| AdapterSummary {
+            agreement: if is_lavapipe(&i) {
+                crate::backend::Agreement::BitIdentical
+            } else {
+                crate::backend::Agreement::Bounded
+            },
+            hardware: is_hardware(i.device_type),
+            device_type: format!("{:?}", i.device_type),
+            graphics_backend: format!("{:?}", i.backend),
+            driver: i.driver,
+            name: i.name,
+        })
+        .collect()
+}
+
 impl GpuContext {
     /// Opens the best adapter whose name contains `filter` (case-insensitive); with
     /// `hardware_only`, CPU drivers such as lavapipe are skipped. Backends follow `WGPU_BACKEND`
@@ -66,15 +123,7 @@ impl GpuContext {
                 filter.is_none_or(|f| info.name.to_lowercase().contains(&f.to_lowercase()));
             name_ok && (!hardware_only || is_hardware(info.device_type))
         });
-        // Among adapters of one kind, lavapipe (bit-identical) and then the native APIs before GL.
-        adapters.sort_by_key(|a| {
-            let info = a.get_info();
-            (
-                rank(info.device_type),
-                !is_lavapipe(&info),
-                info.backend == wgpu::Backend::Gl,
-            )
-        });
+        adapters.sort_by_key(|a| preference(&a.get_info()));
         let Some(adapter) = adapters.into_iter().next() else {
             let wanted = match (filter, hardware_only) {
                 (Some(f), _) => format!("no adapter named like '{f}'"),

@@ -18,7 +18,7 @@ mod shape;
 pub mod twins;
 mod uniforms;
 
-pub use context::GpuContext;
+pub use context::{adapters, AdapterSummary, GpuContext};
 pub use eval_pass::{ChunkBindings, DeviceScorer, EvalBuffers, EvalPass};
 pub use kernels::{
     mlp_eval_wgsl, wide_regions, WideSizes, MAX_PRIVATE_WIDTH, MLP_EVAL_WGSL, PSO_BESTS_WGSL,
