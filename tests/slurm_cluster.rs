@@ -326,6 +326,7 @@ fn the_slurm_array_and_its_merge_equal_an_unsharded_sweep_and_a_requeued_task_re
         std::fs::read_dir(&cells).is_ok_and(|d| d.count() > 0)
     });
     let task = format!("{array}_0");
+    let requeued = Instant::now();
     let requeue = cluster
         .client("scontrol")
         .args(["requeue", &task])
@@ -367,6 +368,10 @@ fn the_slurm_array_and_its_merge_equal_an_unsharded_sweep_and_a_requeued_task_re
                     .is_empty()
         },
     );
+    // slurmd revokes the first attempt's credential at whole-second resolution and refuses a
+    // launch credential made in the same second ("Job credential revoked" again): release the
+    // task at least two seconds after the requeue.
+    std::thread::sleep(Duration::from_secs(2).saturating_sub(requeued.elapsed()));
     let release = cluster
         .client("scontrol")
         .args(["update", &format!("jobid={task}"), "StartTime=now"])
