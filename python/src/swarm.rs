@@ -180,7 +180,10 @@ fn serve(common: CommonArgs, job: (SwarmParams, Option<SwarmState>), remote: Rem
                 Ok(state) => Event::State(Box::new(state)),
                 Err(e) => Event::Failed(e.into()),
             },
-            Some(Command::Tell(_)) => Event::Failed(Error::Stopped),
+            // The caller tracks what is out; a fitness no batch asked for is a broken protocol.
+            Some(Command::Tell(_)) => Event::Failed(
+                psonn::BackendError::Internal("a fitness told with no positions out".into()).into(),
+            ),
             None => return,
         };
         if events.send(answer).is_err() {

@@ -37,9 +37,7 @@ pub fn sweep(
 ) -> PyResult<(String, String)> {
     let args = SweepCommand::try_parse_from(argv).map_err(flag_error)?.args;
     let plan = args.plan().py()?;
-    if let Some(cell) = plan.cells().first() {
-        plan.job(cell).py()?.prepare().py()?;
-    }
+    plan.check_data().py()?;
     let shard = args.shard.as_deref().map(Shard::parse).transpose().py()?;
     let out = args
         .common

@@ -66,9 +66,7 @@ pub fn check(args: &SweepArgs) -> Result<Workload, Error> {
 /// Runs the sweep's cells not yet finished in the session's folder; the cell groups.
 pub fn execute(args: &SweepArgs, session: &Session) -> Result<Vec<GroupSummary>, Error> {
     let plan = args.plan()?;
-    for cell in plan.cells().iter().take(1) {
-        plan.job(cell)?.prepare()?;
-    }
+    plan.check_data()?;
     let shard = args.shard.as_deref().map(Shard::parse).transpose()?;
     let out = &session.out;
     let reporter = session.reporter;

@@ -227,6 +227,15 @@ impl SweepPlan {
         Ok(plan)
     }
 
+    /// Loads and checks the first cell's data (every cell reads the same files, so a missing
+    /// column or a bad row is refused before any training).
+    pub fn check_data(&self) -> Result<(), Error> {
+        if let Some(cell) = self.cells().first() {
+            self.job(cell)?.prepare()?;
+        }
+        Ok(())
+    }
+
     /// Checks the grid: non-empty lists, no zero or duplicate sizes, a template with `H`.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let list = |field: &str, v: &[usize]| -> Result<(), ConfigError> {
