@@ -1220,6 +1220,127 @@ fn a_simulation_fit_runs_bit_identically_alone_and_in_a_batch_on_lavapipe() {
     assert_eq!(batch(&cpu), batch(&*g));
 }
 
+/// A neural state-space problem on random series of `len` steps, windows of `horizon` steps
+/// from the first step the encoder reaches, an origin and positions uniform in ±scale.
+fn ss_case(
+    rng: &mut StdRng,
+    layout: psonn_fallback::ss_sim::StateSpaceLayout,
+    (len, horizon): (usize, usize),
+    (particles, scale): (usize, f32),
+) -> (psonn::backend::StateSpaceSimulation, Vec<f32>) {
+    let windows = (layout.lags..len)
+        .step_by(horizon)
+        .map(|s| [s as u32, horizon.min(len - s) as u32])
+        .collect();
+    let series = |n: usize, rng: &mut StdRng| -> Vec<Vec<f32>> {
+        (0..n)
+            .map(|_| (0..len).map(|_| rng.random::<f32>()).collect())
+            .collect()
+    };
+    let problem = psonn::backend::StateSpaceSimulation {
+        origin: (0..layout.params())
+            .map(|_| rng.random_range(-0.3..0.3))
+            .collect(),
+        u: series(layout.inputs, rng),
+        y: series(layout.outputs, rng),
+        layout,
+        windows,
+    };
+    let positions = (0..particles * layout.params())
+        .map(|_| rng.random_range(-scale..scale))
+        .collect();
+    (problem, positions)
+}
+
+fn ss_layout(
+    (states, inputs, outputs): (usize, usize, usize),
+    hidden: usize,
+    lags: usize,
+) -> psonn_fallback::ss_sim::StateSpaceLayout {
+    psonn_fallback::ss_sim::StateSpaceLayout {
+        states,
+        inputs,
+        outputs,
+        hidden,
+        lags,
+        gain: 1.0,
+    }
+}
+
+#[test]
+fn the_state_space_error_agrees_for_random_models_and_windows() {
+    let Some(g) = gpu() else { return };
+    let cpu = CpuBackend::new(2).unwrap();
+    let mut rng = StdRng::seed_from_u64(31);
+    let cases = [
+        (ss_layout((2, 1, 1), 10, 2), 10),
+        (ss_layout((3, 1, 1), 6, 3), 40),
+        // Two inputs and two outputs, an encoder of one lag.
+        (ss_layout((4, 2, 2), 5, 1), 25),
+        (ss_layout((1, 1, 1), 1, 1), 7),
+    ];
+    for (layout, horizon) in cases {
+        // Parameters from tame to diverging (states and outputs held, NaN included).
+        for scale in [0.3, 5.0, 1e20] {
+            let (problem, positions) = ss_case(&mut rng, layout, (90, horizon), (37, scale));
+            let objective = Objective::state_space(&problem);
+            let c = cpu.evaluate(&objective, &positions).unwrap();
+            let d = g.evaluate(&objective, &positions).unwrap();
+            assert!(
+                c.iter().all(|f| f.is_finite()),
+                "{layout:?} ±{scale}: {c:?}"
+            );
+            assert_fitness_agrees(&g, &c, &d, &format!("state space {layout:?} ±{scale}"));
+        }
+    }
+}
+
+#[test]
+fn a_state_space_fit_runs_bit_identically_alone_and_in_a_batch_on_lavapipe() {
+    let Some(g) = bit_identical_gpu() else { return };
+    let cpu = CpuBackend::new(2).unwrap();
+    let mut rng = StdRng::seed_from_u64(32);
+    let (problem, _) = ss_case(&mut rng, ss_layout((2, 1, 1), 10, 3), (80, 20), (1, 1.0));
+    let cfg = PsoConfig {
+        particles: 30,
+        iterations: 40,
+        ..Default::default()
+    };
+    let alone = |backend: &dyn Backend| {
+        let mut swarm = backend
+            .start_swarm(SwarmJob {
+                objective: Objective::state_space(&problem),
+                params: cfg.swarm_params(5),
+                resume: None,
+            })
+            .unwrap();
+        let history = swarm.run(40).unwrap();
+        assert!(swarm.notice().is_none(), "the model runs where it was asked");
+        (bits(&history), swarm.state().unwrap())
+    };
+    assert_eq!(alone(&cpu), alone(&*g));
+    let params: Vec<_> = [(30, 5), (12, 6)]
+        .iter()
+        .map(|&(particles, seed)| {
+            PsoConfig {
+                particles,
+                ..cfg.clone()
+            }
+            .swarm_params(seed)
+        })
+        .collect();
+    let batch = |backend: &dyn Backend| {
+        let mut batch = backend
+            .start_batch(Objective::state_space(&problem), &params)
+            .unwrap();
+        let stop = psonn::optim::stop::StopSignal::new();
+        Driver::new(Schedule::every(u32::MAX, 256), &stop)
+            .run_batch(&mut *batch, &mut |_| {})
+            .unwrap()
+    };
+    assert_eq!(batch(&cpu), batch(&*g));
+}
+
 #[test]
 fn a_simulation_past_a_cpu_drivers_loop_cap_is_refused_not_miscomputed() {
     let Some(g) = gpu() else { return };

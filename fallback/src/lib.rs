@@ -31,6 +31,7 @@ mod philox_avx512;
 pub mod pso_update;
 pub mod reduce;
 pub mod scara_pid;
+pub mod ss_sim;
 pub mod swarm;
 pub mod vector_unit;
 

@@ -14,8 +14,8 @@ use serde::Serialize;
 use crate::error::{BackendError, ConfigError};
 use crate::net::MlpLayout;
 pub use objective::{
-    HostObjective, KernelObjective, NarxSimulation, Objective, PidProblem, TwinOf, KERNEL_TWINS,
-    NARX_SIM_WGSL, SCARA_PID_WGSL,
+    HostObjective, KernelObjective, NarxSimulation, Objective, PidProblem, StateSpaceSimulation,
+    TwinOf, KERNEL_TWINS, NARX_SIM_WGSL, SCARA_PID_WGSL, SS_SIM_WGSL,
 };
 pub use psonn_fallback::{Replacement, SwarmParams, SwarmState};
 

@@ -63,8 +63,8 @@ mod tests {
     use super::super::plan;
     use super::super::uniforms;
     use super::TWINS;
-    use crate::backend::objective::{PidParams, SimParams, SIM_MAX_HISTORY};
-    use crate::backend::{KERNEL_TWINS, NARX_SIM_WGSL, SCARA_PID_WGSL};
+    use crate::backend::objective::{PidParams, SimParams, SsParams, SIM_MAX_HISTORY};
+    use crate::backend::{KERNEL_TWINS, NARX_SIM_WGSL, SCARA_PID_WGSL, SS_SIM_WGSL};
     use psonn_fallback::{det_math, narx_sim, permutation::Purpose, philox, reduce, scara_pid};
 
     /// A constant's value, as the shader and the Rust side both spell it.
@@ -148,6 +148,7 @@ mod tests {
             ("mlp_eval", MLP_EVAL_WGSL),
             ("narx_sim", NARX_SIM_WGSL),
             ("scara_pid", SCARA_PID_WGSL),
+            ("ss_sim", SS_SIM_WGSL),
             ("pso_update", PSO_UPDATE_WGSL),
         ] {
             for (name, value) in det_math {
@@ -187,6 +188,15 @@ mod tests {
             ("narx_sim", NARX_SIM_WGSL, "MAX_HISTORY", u(SIM_MAX_HISTORY)),
             ("narx_sim", NARX_SIM_WGSL, "BAND_LO", f(narx_sim::BAND.0)),
             ("narx_sim", NARX_SIM_WGSL, "BAND_HI", f(narx_sim::BAND.1)),
+            ("ss_sim", SS_SIM_WGSL, "MAX_WIDTH", u(MAX_PRIVATE_WIDTH)),
+            ("ss_sim", SS_SIM_WGSL, "BAND_LO", f(narx_sim::BAND.0)),
+            ("ss_sim", SS_SIM_WGSL, "BAND_HI", f(narx_sim::BAND.1)),
+            (
+                "ss_sim",
+                SS_SIM_WGSL,
+                "STATE_BOUND",
+                f(psonn_fallback::ss_sim::STATE_BOUND),
+            ),
             (
                 "scara_pid",
                 SCARA_PID_WGSL,
@@ -303,6 +313,13 @@ mod tests {
                 rust_layout!(SimParams; particles, first_particle, dims, weight_layers,
                     out_sigmoid, gain, zero, nu, ny, delay, inputs, outputs, windows, len, pad0,
                     pad1, layers),
+            ),
+            (
+                "ss_sim",
+                SS_SIM_WGSL,
+                "SsParams",
+                rust_layout!(SsParams; particles, first_particle, dims, states, inputs, outputs,
+                    hidden, lags, gain, zero, windows, len, pad0, pad1, pad2, pad3),
             ),
             (
                 "scara_pid",

@@ -11,6 +11,7 @@
 mod narx_sim;
 mod network;
 mod scara_pid;
+mod ss_sim;
 
 use std::sync::Arc;
 
@@ -23,18 +24,24 @@ pub use narx_sim::NARX_SIM_WGSL;
 pub use psonn_fallback::narx_sim::NarxSimulation;
 /// A SCARA joint's PID problem (the CPU twin of `scara_pid.wgsl` computes its W(K)).
 pub use psonn_fallback::scara_pid::PidProblem;
+/// A neural state-space model's simulation error over windows of a record (the CPU twin of
+/// `ss_sim.wgsl`).
+pub use psonn_fallback::ss_sim::StateSpaceSimulation;
 /// A fitness the host computes, particle by particle (psonn-fallback's swarm objective).
 pub use psonn_fallback::Objective as HostObjective;
 pub use scara_pid::SCARA_PID_WGSL;
+pub use ss_sim::SS_SIM_WGSL;
 
 #[cfg(test)]
 pub(crate) use narx_sim::{SimParams, SIM_MAX_HISTORY};
 #[cfg(test)]
 pub(crate) use scara_pid::PidParams;
+#[cfg(test)]
+pub(crate) use ss_sim::SsParams;
 
 /// The kernel objectives' shaders and their twins (the infrastructure's are in
 /// `backend::gpu::twins`).
-pub const KERNEL_TWINS: [Twin; 3] = [network::TWIN, narx_sim::TWIN, scara_pid::TWIN];
+pub const KERNEL_TWINS: [Twin; 4] = [network::TWIN, narx_sim::TWIN, scara_pid::TWIN, ss_sim::TWIN];
 
 /// An objective with a GPU kernel: its CPU twin, which the CPU backend runs and the shader
 /// mirrors, and its device half. Implemented once per objective module.
@@ -84,6 +91,11 @@ impl<'a> Objective<'a> {
     /// The simulation (free-run) error of a NARX network over windows of a record.
     pub fn simulation(problem: &'a NarxSimulation) -> Self {
         Self::Kernel(Arc::new(narx_sim::SimulationError(problem)))
+    }
+
+    /// The simulation (free-run) error of a neural state-space model over windows of a record.
+    pub fn state_space(problem: &'a StateSpaceSimulation) -> Self {
+        Self::Kernel(Arc::new(ss_sim::StateSpaceError(problem)))
     }
 
     /// What it is, for notices.

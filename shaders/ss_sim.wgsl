@@ -1,0 +1,182 @@
+// ss_sim.wgsl: the simulation (free-run) error of a neural state-space model over windows of a
+// record, for every particle. CPU twin: fallback/src/ss_sim.rs (run_lanes; each of its lanes is
+// one invocation here). Prepended: det_math.wgsl.
+//
+// The model: x(t0) = E [z; 1] from the window's past inputs and measured outputs, then per step
+// y(t) = C x + g(x) and x(t+1) = A x + B u(t) + f(x, u(t)), f and g one sigmoid layer each with
+// a linear output neuron (the parameter order: A, B, C, E, f, g).
+//
+// Bindings (group 0):
+//   0 uniform  SsParams
+//   1 storage  positions: this chunk's particles x dims, offsets from origin (read)
+//   2 storage  u: the normalised input series, series after series, len steps each (read)
+//   3 storage  y: the normalised measured output series, likewise (read)
+//   4 storage  windows: (first simulated step, steps) (read)
+//   5 storage  origin: the parameters a position is an offset from (read)
+//   6 storage  fitness: per particle of the batch, this chunk's from first_particle (read_write)
+// Shape: one invocation per particle, 64 per workgroup, 2-D grid.
+// Invariants: the twin's operations in the twin's order: every product through opaque() added
+// to a sum from 0; a layer's threshold subtracted after its products; C x's sum, then g's
+// output neuron added; A x's sum plus f's output neuron, then B u's products; a state held in
+// +-STATE_BOUND (NaN at the top), an output in [BAND_LO, BAND_HI]; one f32 running sum of
+// squared errors. States + inputs, hidden and outputs up to MAX_WIDTH (checked by the host).
+
+const MAX_WIDTH: u32 = 64u;
+const BAND_LO: f32 = -1.0;
+const BAND_HI: f32 = 2.0;
+const STATE_BOUND: f32 = 100.0;
+
+struct SsParams {
+    particles: u32,
+    first_particle: u32,
+    dims: u32,
+    states: u32,
+    inputs: u32,
+    outputs: u32,
+    hidden: u32,
+    lags: u32,
+    gain: f32,
+    zero: u32,
+    windows: u32,
+    len: u32,
+    pad0: u32,
+    pad1: u32,
+    pad2: u32,
+    pad3: u32,
+}
+
+@group(0) @binding(0) var<uniform> params: SsParams;
+@group(0) @binding(1) var<storage, read> positions: array<f32>;
+@group(0) @binding(2) var<storage, read> u: array<f32>;
+@group(0) @binding(3) var<storage, read> y: array<f32>;
+@group(0) @binding(4) var<storage, read> windows: array<vec2<u32>>;
+@group(0) @binding(5) var<storage, read> origin: array<f32>;
+@group(0) @binding(6) var<storage, read_write> fitness: array<f32>;
+
+var<private> x: array<f32, MAX_WIDTH>;
+var<private> next: array<f32, MAX_WIDTH>;
+// f's inputs: the states, then the inputs u(t).
+var<private> v: array<f32, MAX_WIDTH>;
+var<private> h: array<f32, MAX_WIDTH>;
+
+fn opaque_zero() -> u32 {
+    return params.zero;
+}
+
+// One parameter of the particle at base (its row in positions): origin + offset, as the twin.
+fn weight(base: u32, p: u32) -> f32 {
+    return origin[p] + positions[base + p];
+}
+
+fn hold_state(s: f32) -> f32 {
+    return select(clamp(s, -STATE_BOUND, STATE_BOUND), STATE_BOUND, s != s);
+}
+
+// g's hidden layer over the states (from_states) or f's over v, at parameter offset off.
+fn hidden_layer(base: u32, off: u32, n_in: u32, from_states: bool) {
+    for (var j = 0u; j < params.hidden; j++) {
+        let row = off + j * (n_in + 1u);
+        var net = 0.0;
+        for (var i = 0u; i < n_in; i++) {
+            var a: f32;
+            if from_states {
+                a = x[i];
+            } else {
+                a = v[i];
+            }
+            net = net + opaque(weight(base, row + i) * a);
+        }
+        net = net - weight(base, row + n_in);
+        h[j] = det_sigmoid(params.gain, net);
+    }
+}
+
+// Σ m[i] x[i] over the row of a linear part at m_row, plus the output neuron at w_row.
+fn linear_plus_net(base: u32, m_row: u32, w_row: u32) -> f32 {
+    var acc = 0.0;
+    for (var i = 0u; i < params.states; i++) {
+        acc = acc + opaque(weight(base, m_row + i) * x[i]);
+    }
+    var net = 0.0;
+    for (var j = 0u; j < params.hidden; j++) {
+        net = net + opaque(weight(base, w_row + j) * h[j]);
+    }
+    net = net - weight(base, w_row + params.hidden);
+    return acc + net;
+}
+
+@compute @workgroup_size(64)
+fn ss_sim(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let local = gid.x + gid.y * nwg.x * 64u;
+    if local >= params.particles {
+        return;
+    }
+    let base = local * params.dims;
+    let nx = params.states;
+    let nu = params.inputs;
+    let ny = params.outputs;
+    let nh = params.hidden;
+    let nz = params.lags * (nu + ny);
+    let b_off = nx * nx;
+    let c_off = b_off + nx * nu;
+    let e_off = c_off + ny * nx;
+    let f_off = e_off + nx * (nz + 1u);
+    let f_out = f_off + nh * (nx + nu + 1u);
+    let g_off = f_out + nx * (nh + 1u);
+    let g_out = g_off + nh * (nx + 1u);
+    var total = 0.0;
+    for (var w = 0u; w < params.windows; w++) {
+        let start = windows[w].x;
+        let steps = windows[w].y;
+        // The encoder: x(t0) = E [z; 1], z the past inputs, then the past measured outputs.
+        for (var i = 0u; i < nx; i++) {
+            let row = e_off + i * (nz + 1u);
+            var acc = 0.0;
+            var r = 0u;
+            for (var m = 0u; m < nu; m++) {
+                for (var j = 0u; j < params.lags; j++) {
+                    acc = acc + opaque(weight(base, row + r) * u[m * params.len + start - 1u - j]);
+                    r++;
+                }
+            }
+            for (var k = 0u; k < ny; k++) {
+                for (var lag = 1u; lag <= params.lags; lag++) {
+                    acc = acc + opaque(weight(base, row + r) * y[k * params.len + start - lag]);
+                    r++;
+                }
+            }
+            acc = acc + weight(base, row + nz);
+            x[i] = hold_state(acc);
+        }
+        for (var s = 0u; s < steps; s++) {
+            let t = start + s;
+            // y(t) = C x + g(x).
+            hidden_layer(base, g_off, nx, true);
+            for (var k = 0u; k < ny; k++) {
+                let d = linear_plus_net(base, c_off + k * nx, g_out + k * (nh + 1u));
+                let held = select(clamp(d, BAND_LO, BAND_HI), BAND_HI, d != d);
+                let e = held - y[k * params.len + t];
+                total = total + opaque(e * e);
+            }
+            // x(t+1) = A x + B u(t) + f(x, u(t)).
+            for (var i = 0u; i < nx; i++) {
+                v[i] = x[i];
+            }
+            for (var m = 0u; m < nu; m++) {
+                v[nx + m] = u[m * params.len + t];
+            }
+            hidden_layer(base, f_off, nx + nu, false);
+            for (var i = 0u; i < nx; i++) {
+                var acc = linear_plus_net(base, i * nx, f_out + i * (nh + 1u));
+                for (var m = 0u; m < nu; m++) {
+                    acc = acc + opaque(weight(base, b_off + i * nu + m) * v[nx + m]);
+                }
+                next[i] = hold_state(acc);
+            }
+            for (var i = 0u; i < nx; i++) {
+                x[i] = next[i];
+            }
+        }
+    }
+    fitness[params.first_particle + local] = opaque(0.5 * total);
+}

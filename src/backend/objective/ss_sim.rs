@@ -1,0 +1,172 @@
+//! A neural state-space model's simulation (free-run) error over windows of a record:
+//! `ss_sim.wgsl`, one invocation per particle running the model's recurrence over every window,
+//! and its twin `fallback/src/ss_sim.rs`.
+
+use bytemuck::{Pod, Zeroable};
+
+use super::{HostObjective, KernelObjective};
+use crate::backend::gpu::{
+    ChunkBindings, DeviceScorer, EvalPass, GpuBackend, Twin, MAX_PRIVATE_WIDTH,
+};
+use crate::error::BackendError;
+use psonn_fallback::ss_sim::StateSpaceSimulation;
+
+/// The shader and its twin.
+pub const TWIN: Twin = Twin {
+    shader: "ss_sim.wgsl",
+    twin: "fallback/src/ss_sim.rs",
+    role: "each particle's neural state-space simulation error over its windows",
+};
+
+/// `shaders/ss_sim.wgsl` with its math prepended.
+pub const SS_SIM_WGSL: &str = concat!(
+    include_str!("../../../shaders/det_math.wgsl"),
+    include_str!("../../../shaders/ss_sim.wgsl")
+);
+
+/// The simulation error of a state-space problem.
+pub struct StateSpaceError<'a>(pub &'a StateSpaceSimulation);
+
+/// What one invocation of `ss_sim.wgsl` counts against a CPU driver's loop cap: per window the
+/// encoder's loops, per step g's and f's layers, the outputs and the state update, a loop entry
+/// counted as an iteration, with a quarter more as margin (an estimate, as the NARX kernel's).
+fn ss_loops(p: &StateSpaceSimulation) -> u64 {
+    let l = &p.layout;
+    let (nx, nu, ny, nh) = (l.states, l.inputs, l.outputs, l.hidden);
+    let encoder = nx * (l.encoder_inputs() + nu + ny + 2);
+    let per_step = nh * (nx + 2)
+        + ny * (nx + nh + 2)
+        + 2 * nx
+        + nu
+        + nh * (nx + nu + 2)
+        + nx * (nx + nh + nu + 3)
+        + 6;
+    let loops = p.steps() as u64 * per_step as u64 + (p.windows.len() * (encoder + 2)) as u64 + 4;
+    loops + loops / 4
+}
+
+impl KernelObjective for StateSpaceError<'_> {
+    fn name(&self) -> &str {
+        "the state-space simulation error"
+    }
+
+    fn twin(&self) -> &dyn HostObjective {
+        self.0
+    }
+
+    /// The recurrence lives in each invocation's registers.
+    fn scratch_per_particle(&self) -> u64 {
+        0
+    }
+
+    /// Checks that the problem fits the kernel and the device, then uploads its series,
+    /// windows and origin (bindings 2–5), once for every chunk and iteration.
+    fn upload<'o>(
+        &'o self,
+        gpu: &GpuBackend,
+        _particles_per_chunk: usize,
+    ) -> Result<Box<dyn DeviceScorer + 'o>, BackendError> {
+        let problem = self.0;
+        let widest = problem.layout.max_width();
+        if widest > MAX_PRIVATE_WIDTH {
+            return Err(BackendError::Unavailable(format!(
+                "the state-space kernel takes states + inputs, hidden neurons and outputs of up to {MAX_PRIVATE_WIDTH}, got {widest}; use --backend cpu"
+            )));
+        }
+        gpu.loop_budget(
+            "this state-space simulation (every window, every step)",
+            ss_loops(problem),
+        )?;
+        let (u, y) = (problem.u.concat(), problem.y.concat());
+        gpu.fits("the input series", (u.len() * 4) as u64)?;
+        gpu.fits("the output series", (y.len() * 4) as u64)?;
+        gpu.fits("the windows", (problem.windows.len() * 8) as u64)?;
+        Ok(Box::new(OnDevice {
+            problem,
+            u: gpu.storage("ss-u", &u),
+            y: gpu.storage("ss-y", &y),
+            windows: gpu.storage("ss-windows", &problem.windows),
+            origin: gpu.storage("ss-origin", &problem.origin),
+        }))
+    }
+}
+
+/// The problem's series, windows and origin on the device.
+struct OnDevice<'o> {
+    problem: &'o StateSpaceSimulation,
+    u: wgpu::Buffer,
+    y: wgpu::Buffer,
+    windows: wgpu::Buffer,
+    origin: wgpu::Buffer,
+}
+
+impl DeviceScorer for OnDevice<'_> {
+    fn pass(&self, gpu: &GpuBackend, c: &ChunkBindings<'_>) -> Result<EvalPass, BackendError> {
+        let params = SsParams::of(self.problem, c.particles, c.first);
+        let params = gpu.uniform("ss-params", bytemuck::bytes_of(&params));
+        let pipeline = gpu.pipeline("ss-sim", SS_SIM_WGSL, "ss_sim")?;
+        Ok(EvalPass::per_particle(
+            gpu,
+            "ss-sim",
+            pipeline,
+            &[
+                (0, &params),
+                (1, c.positions),
+                (2, &self.u),
+                (3, &self.y),
+                (4, &self.windows),
+                (5, &self.origin),
+                (6, c.fitness),
+            ],
+            c.particles,
+        ))
+    }
+}
+
+/// `SsParams` of `ss_sim.wgsl`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct SsParams {
+    pub particles: u32,
+    pub first_particle: u32,
+    pub dims: u32,
+    pub states: u32,
+    pub inputs: u32,
+    pub outputs: u32,
+    pub hidden: u32,
+    pub lags: u32,
+    pub gain: f32,
+    pub zero: u32,
+    pub windows: u32,
+    pub len: u32,
+    pub pad0: u32,
+    pub pad1: u32,
+    pub pad2: u32,
+    pub pad3: u32,
+}
+
+impl SsParams {
+    /// The uniform of `problem` for the `particles` particles of a chunk starting at batch
+    /// index `first`.
+    pub fn of(p: &StateSpaceSimulation, particles: usize, first: usize) -> Self {
+        let l = &p.layout;
+        Self {
+            particles: particles as u32,
+            first_particle: first as u32,
+            dims: l.params() as u32,
+            states: l.states as u32,
+            inputs: l.inputs as u32,
+            outputs: l.outputs as u32,
+            hidden: l.hidden as u32,
+            lags: l.lags as u32,
+            gain: l.gain,
+            zero: 0,
+            windows: p.windows.len() as u32,
+            len: p.y.first().map_or(0, |s| s.len()) as u32,
+            pad0: 0,
+            pad1: 0,
+            pad2: 0,
+            pad3: 0,
+        }
+    }
+}
