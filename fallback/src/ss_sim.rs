@@ -270,11 +270,8 @@ fn run_lanes(
             for (i, ni) in next.iter_mut().enumerate() {
                 let w = &f[f_out + i * (nh + 1)..f_out + (i + 1) * (nh + 1)];
                 let lin = linear_plus_net(&a[i * nx..(i + 1) * nx], &x, w, &h);
-                let mut acc = [0.0f32; LANES];
+                let mut acc = lin;
                 let row = &b[i * nu..(i + 1) * nu];
-                for q in 0..LANES {
-                    acc[q] = lin[q];
-                }
                 for (bm, um) in row.iter().zip(&v[nx..]) {
                     for q in 0..LANES {
                         acc[q] += bm[q] * um[q];
