@@ -1315,7 +1315,10 @@ fn a_state_space_fit_runs_bit_identically_alone_and_in_a_batch_on_lavapipe() {
             })
             .unwrap();
         let history = swarm.run(40).unwrap();
-        assert!(swarm.notice().is_none(), "the model runs where it was asked");
+        assert!(
+            swarm.notice().is_none(),
+            "the model runs where it was asked"
+        );
         (bits(&history), swarm.state().unwrap())
     };
     assert_eq!(alone(&cpu), alone(&*g));

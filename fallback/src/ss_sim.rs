@@ -198,6 +198,68 @@ fn linear_plus_net(m: &[Lanes], x: &[Lanes], w: &[Lanes], h: &[Lanes]) -> Lanes 
     acc
 }
 
+/// The parameter vector of lanes cut into its parts.
+struct Parts<'w> {
+    a: &'w [Lanes],
+    b: &'w [Lanes],
+    c: &'w [Lanes],
+    e: &'w [Lanes],
+    f: &'w [Lanes],
+    g: &'w [Lanes],
+}
+
+impl<'w> Parts<'w> {
+    #[inline(always)]
+    fn of(layout: &StateSpaceLayout, weights: &'w [Lanes]) -> Self {
+        Self {
+            a: &weights[..layout.b_offset()],
+            b: &weights[layout.b_offset()..layout.c_offset()],
+            c: &weights[layout.c_offset()..layout.e_offset()],
+            e: &weights[layout.e_offset()..layout.f_offset()],
+            f: &weights[layout.f_offset()..layout.g_offset()],
+            g: &weights[layout.g_offset()..layout.params()],
+        }
+    }
+}
+
+/// The encoder: x = E [z; 1], each state held.
+#[inline(always)]
+fn encode(e: &[Lanes], z: &[Lanes], x: &mut [Lanes]) {
+    let nz = z.len();
+    for (i, xi) in x.iter_mut().enumerate() {
+        let row = &e[i * (nz + 1)..(i + 1) * (nz + 1)];
+        let mut acc = [0.0f32; LANES];
+        for (ei, zi) in row[..nz].iter().zip(z) {
+            for q in 0..LANES {
+                acc[q] += ei[q] * zi[q];
+            }
+        }
+        for q in 0..LANES {
+            acc[q] += row[nz][q];
+            xi[q] = hold_state(acc[q]);
+        }
+    }
+}
+
+/// ŷ = C x + g(x), each output held, passed to `emit(k, held)`.
+#[inline(always)]
+fn outputs(
+    layout: &StateSpaceLayout,
+    parts: &Parts<'_>,
+    x: &[Lanes],
+    h: &mut [Lanes],
+    mut emit: impl FnMut(usize, &Lanes),
+) {
+    let (nx, nh) = (layout.states, layout.hidden);
+    let g_out = nh * (nx + 1);
+    hidden_layer(layout.gain, &parts.g[..g_out], x, h);
+    for k in 0..layout.outputs {
+        let w = &parts.g[g_out + k * (nh + 1)..g_out + (k + 1) * (nh + 1)];
+        let d = linear_plus_net(&parts.c[k * nx..(k + 1) * nx], x, w, h);
+        emit(k, &d.map(hold_output));
+    }
+}
+
 /// The model of up to [`LANES`] particles (`weights[p][l]`: parameter p of lane l) run over
 /// `windows` of the series `u`, `y`; `emit(t, k, held)` receives every held output in the
 /// error's order.
@@ -209,23 +271,17 @@ fn run_lanes(
     weights: &[Lanes],
     mut emit: impl FnMut(usize, usize, &Lanes),
 ) {
-    let (nx, nu, ny, nh) = (layout.states, layout.inputs, layout.outputs, layout.hidden);
-    let nz = layout.encoder_inputs();
-    let a = &weights[..layout.b_offset()];
-    let b = &weights[layout.b_offset()..layout.c_offset()];
-    let c = &weights[layout.c_offset()..layout.e_offset()];
-    let e = &weights[layout.e_offset()..layout.f_offset()];
-    let f = &weights[layout.f_offset()..layout.g_offset()];
-    let g = &weights[layout.g_offset()..layout.params()];
-    let (f_out, g_out) = (nh * (nx + nu + 1), nh * (nx + 1));
-    let mut z = vec![[0.0f32; LANES]; nz];
+    let (nx, nu, nh) = (layout.states, layout.inputs, layout.hidden);
+    let parts = Parts::of(layout, weights);
+    let f_out = nh * (nx + nu + 1);
+    let mut z = vec![[0.0f32; LANES]; layout.encoder_inputs()];
     let mut x = vec![[0.0f32; LANES]; nx];
     let mut next = vec![[0.0f32; LANES]; nx];
     let mut v = vec![[0.0f32; LANES]; nx + nu];
     let mut h = vec![[0.0f32; LANES]; nh];
     for &[start, len] in windows {
         let (start, len) = (start as usize, len as usize);
-        // The encoder: x(t0) = E [z; 1], z the past inputs, then the past measured outputs.
+        // The encoder's inputs: the past inputs, then the past measured outputs.
         let mut r = 0;
         for series in u {
             for j in 0..layout.lags {
@@ -239,39 +295,19 @@ fn run_lanes(
                 r += 1;
             }
         }
-        for (i, xi) in x.iter_mut().enumerate() {
-            let row = &e[i * (nz + 1)..(i + 1) * (nz + 1)];
-            let mut acc = [0.0f32; LANES];
-            for (ei, zi) in row[..nz].iter().zip(&z) {
-                for q in 0..LANES {
-                    acc[q] += ei[q] * zi[q];
-                }
-            }
-            for q in 0..LANES {
-                acc[q] += row[nz][q];
-                xi[q] = hold_state(acc[q]);
-            }
-        }
+        encode(parts.e, &z, &mut x);
         for t in start..start + len {
-            // ŷ(t) = C x + g(x).
-            hidden_layer(layout.gain, &g[..g_out], &x, &mut h);
-            for k in 0..ny {
-                let w = &g[g_out + k * (nh + 1)..g_out + (k + 1) * (nh + 1)];
-                let d = linear_plus_net(&c[k * nx..(k + 1) * nx], &x, w, &h);
-                let held = d.map(hold_output);
-                emit(t, k, &held);
-            }
+            outputs(layout, &parts, &x, &mut h, |k, held| emit(t, k, held));
             // x(t+1) = A x + B u(t) + f(x, u(t)).
             v[..nx].copy_from_slice(&x);
             for (m, series) in u.iter().enumerate() {
                 v[nx + m] = [series[t]; LANES];
             }
-            hidden_layer(layout.gain, &f[..f_out], &v, &mut h);
+            hidden_layer(layout.gain, &parts.f[..f_out], &v, &mut h);
             for (i, ni) in next.iter_mut().enumerate() {
-                let w = &f[f_out + i * (nh + 1)..f_out + (i + 1) * (nh + 1)];
-                let lin = linear_plus_net(&a[i * nx..(i + 1) * nx], &x, w, &h);
-                let mut acc = lin;
-                let row = &b[i * nu..(i + 1) * nu];
+                let w = &parts.f[f_out + i * (nh + 1)..f_out + (i + 1) * (nh + 1)];
+                let mut acc = linear_plus_net(&parts.a[i * nx..(i + 1) * nx], &x, w, &h);
+                let row = &parts.b[i * nu..(i + 1) * nu];
                 for (bm, um) in row.iter().zip(&v[nx..]) {
                     for q in 0..LANES {
                         acc[q] += bm[q] * um[q];
@@ -390,6 +426,20 @@ pub fn simulate(
     out
 }
 
+/// One model's one-step-ahead prediction from the encoder's inputs `z` (a NARX regressor of
+/// lags n, n and delay 1): ŷ = C x + g(x) with x = E [z; 1], held as in the error.
+pub fn predict_from(layout: &StateSpaceLayout, weights: &[f32], z: &[f32]) -> Vec<f32> {
+    let lanes: Vec<Lanes> = weights.iter().map(|&w| [w; LANES]).collect();
+    let parts = Parts::of(layout, &lanes);
+    let z: Vec<Lanes> = z.iter().map(|&v| [v; LANES]).collect();
+    let mut x = vec![[0.0f32; LANES]; layout.states];
+    let mut h = vec![[0.0f32; LANES]; layout.hidden];
+    encode(parts.e, &z, &mut x);
+    let mut out = vec![0.0; layout.outputs];
+    outputs(layout, &parts, &x, &mut h, |k, held| out[k] = held[0]);
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -492,5 +542,21 @@ mod tests {
         let mut fitness = [0.0f32];
         sim.evaluate(&w, &mut fitness);
         assert_eq!(fitness[0].to_bits(), (0.5 * total).to_bits());
+    }
+
+    #[test]
+    fn a_one_step_window_is_the_prediction_from_the_encoded_past() {
+        let sim = problem();
+        let dims = sim.layout.params();
+        let w: Vec<f32> = (0..dims).map(|p| (p as f32 * 0.41).sin() * 0.4).collect();
+        let t = 30;
+        let one = simulate(&sim.layout, &w, (&sim.u, &sim.y), &[[t as u32, 1]]);
+        let z = [
+            sim.u[0][t - 1],
+            sim.u[0][t - 2],
+            sim.y[0][t - 1],
+            sim.y[0][t - 2],
+        ];
+        assert_eq!(one, vec![predict_from(&sim.layout, &w, &z)]);
     }
 }

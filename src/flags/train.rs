@@ -14,6 +14,7 @@ use crate::data::normalise::parse_named_range;
 use crate::data::{DatasetSpec, Split};
 use crate::identification::narx::Lags;
 use crate::identification::simulation::Fit;
+use crate::identification::state_space::StateSpaceSpec;
 use crate::jobs::train::{DataSource, Method, RunControl, TrainJob};
 use crate::optim::pso::{parse_interval, velocity_rule};
 use crate::optim::stop::StopSignal;
@@ -141,9 +142,10 @@ pub struct TrainArgs {
     #[arg(long, allow_negative_numbers = true)]
     pub target_error: Option<f32>,
     /// With --lags: fit the one-step-ahead error (measured past outputs in the regressors) or
-    /// the simulation error (the model fed its own past outputs), PSO and LM.
-    #[arg(long, default_value = "one-step")]
-    pub fit: String,
+    /// the simulation error (the model fed its own past outputs), PSO and LM (default:
+    /// one-step for --model net, simulation for --model ss).
+    #[arg(long)]
+    pub fit: Option<String>,
     /// With --fit simulation: steps per window, each started from the measured outputs before
     /// it (multiple shooting); without it, whole training segments.
     #[arg(long, value_name = "H")]
@@ -156,6 +158,18 @@ pub struct TrainArgs {
     /// the same regressors (one hidden layer, linear outputs); --init-range is the spread.
     #[arg(long)]
     pub init_from_arx: bool,
+    /// The model: net (a feed-forward network of --layers; NARX with --lags) or ss (a neural
+    /// state-space model of a time series: x(t+1) = A x + B u + f(x, u), y = C x + g(x), its
+    /// initial state encoded from the past N inputs and outputs of --lags N,N, started from the
+    /// realisation of the ARX model of those lags and fitted by PSO on the simulation error).
+    #[arg(long, default_value = "net")]
+    pub model: String,
+    /// --model ss: states (default: outputs × N, the ARX realisation's; more start at zero).
+    #[arg(long, value_name = "NX")]
+    pub states: Option<usize>,
+    /// --model ss: sigmoid neurons of f and of g (default 10).
+    #[arg(long, value_name = "H")]
+    pub hidden: Option<usize>,
     /// NARX regressors for a recorded time series (rows in time order): NU,NY[,NK] uses
     /// u(t−NK … t−NK−NU+1) and y(t−1 … t−NY), NK = 1 by default; --layers' first size must be
     /// NU·inputs + NY·outputs.
@@ -242,6 +256,44 @@ impl TrainArgs {
             )
             .into()),
             (chosen, None) => Ok(chosen),
+        }
+    }
+
+    /// `--model ss`'s structure (`None` for a network): the states default to the ARX
+    /// realisation's, outputs × the lags' N.
+    pub fn state_space(
+        &self,
+        lags: Option<&Lags>,
+        outputs: usize,
+    ) -> Result<Option<StateSpaceSpec>, Error> {
+        match self.model.as_str() {
+            "net" => {
+                for (flag, given) in [
+                    ("states", self.states.is_some()),
+                    ("hidden", self.hidden.is_some()),
+                ] {
+                    if given {
+                        return Err(ConfigError::new(flag, "is a setting of --model ss").into());
+                    }
+                }
+                Ok(None)
+            }
+            "ss" => {
+                let Some(lags) = lags else {
+                    return Err(ConfigError::new(
+                        "model",
+                        "a state-space model is of a time series: give --lags N,N",
+                    )
+                    .into());
+                };
+                Ok(Some(StateSpaceSpec {
+                    states: self.states.unwrap_or(outputs * lags.inputs),
+                    hidden: self.hidden.unwrap_or(StateSpaceSpec::DEFAULT_HIDDEN),
+                }))
+            }
+            other => {
+                Err(ConfigError::new("model", format!("expected net or ss, got '{other}'")).into())
+            }
         }
     }
 
@@ -350,6 +402,14 @@ impl TrainArgs {
             min_gradient: self.min_gradient,
             target_error: self.target_error.map(f64::from),
         };
+        let lags = self.lags.as_deref().map(Lags::parse).transpose()?;
+        let state_space = self.state_space(lags.as_ref(), spec.outputs.len())?;
+        let fit_default = if state_space.is_some() {
+            "simulation"
+        } else {
+            "one-step"
+        };
+        let fit = Fit::parse(self.fit.as_deref().unwrap_or(fit_default), self.horizon)?;
         Ok(TrainJob {
             source,
             test_source: self.test_data.clone().map(DataSource::csv),
@@ -365,9 +425,10 @@ impl TrainArgs {
             polish: self.polish()?,
             early_stopping: self.early_stopping()?,
             seed: self.common.seed_or(1),
-            lags: self.lags.as_deref().map(Lags::parse).transpose()?,
+            lags,
             record: self.record.clone(),
-            fit: Fit::parse(&self.fit, self.horizon)?,
+            fit,
+            state_space,
             init_from: self.init_from.clone(),
             init_from_arx: self.init_from_arx,
             control: RunControl {

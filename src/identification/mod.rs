@@ -5,3 +5,4 @@ pub mod metrics;
 pub mod model;
 pub mod narx;
 pub mod simulation;
+pub mod state_space;

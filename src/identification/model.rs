@@ -8,6 +8,7 @@ use crate::data::dataset::normalise_rows;
 use crate::data::{Column, DatasetSpec, Split, Table};
 use crate::error::{DataError, ModelError};
 use crate::identification::narx::{Evaluation, NetPredictor, RecordPredictions, Series};
+use crate::identification::state_space::{StateSpacePredictor, StateSpaceSpec};
 use crate::net::{self, MlpLayout};
 
 /// The `format` tag of model files this build reads and writes.
@@ -41,6 +42,11 @@ pub struct Model {
     /// regressors).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub narx: Option<NarxSpec>,
+    /// For a neural state-space model (`--model ss`): its structure; `weights` then holds its
+    /// parameters (A, B, C, E, f, g) and `layers` the regressors, f's and g's hidden neurons
+    /// and the outputs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub state_space: Option<StateSpaceSpec>,
 }
 
 /// The time-series side of a NARX model.
@@ -62,11 +68,19 @@ impl Model {
         let layout = net::layout(&self.layers, self.gain, output)
             .map_err(|e| e.to_string())?
             .with_numerics(numerics);
-        if self.weights.len() != layout.params() {
+        let params = match self.state_space_layout() {
+            Some(ss) => ss?.params(),
+            None => layout.params(),
+        };
+        if self.weights.len() != params {
             return Err(format!(
-                "{} weights for a {}-parameter network",
+                "{} weights for a {params}-parameter {}",
                 self.weights.len(),
-                layout.params()
+                if self.state_space.is_some() {
+                    "state-space model"
+                } else {
+                    "network"
+                }
             ));
         }
         if self.inputs.len() != layout.inputs() || self.outputs.len() != layout.outputs() {
@@ -81,6 +95,23 @@ impl Model {
             return Err(format!("weight {w} is not finite"));
         }
         Ok(layout)
+    }
+
+    /// A state-space model's layout (`None` for a network).
+    pub fn state_space_layout(
+        &self,
+    ) -> Option<Result<psonn_fallback::ss_sim::StateSpaceLayout, String>> {
+        let ss = self.state_space?;
+        Some(match &self.narx {
+            None => Err("a state-space model needs its \"narx\" lags".to_string()),
+            Some(narx) => ss
+                .layout(
+                    &narx.lags,
+                    (narx.inputs.len(), self.outputs.len()),
+                    self.gain,
+                )
+                .map_err(|e| e.to_string()),
+        })
     }
 
     /// Reads and checks a model file.
@@ -144,6 +175,21 @@ impl Model {
             layout,
             weights: &self.weights,
         };
+        let ss = match self.state_space_layout() {
+            Some(ss) => Some(ss.map_err(|message| DataError::Whole {
+                path: table.source.clone(),
+                message,
+            })?),
+            None => None,
+        };
+        let state_space = ss.as_ref().map(|layout| StateSpacePredictor {
+            layout,
+            weights: &self.weights,
+        });
+        let model: &dyn crate::identification::narx::Predictor = match &state_space {
+            Some(ss) => ss,
+            None => &net,
+        };
         let series = Series {
             table,
             spec: &spec,
@@ -151,7 +197,7 @@ impl Model {
             inputs: &self.inputs,
             outputs: &self.outputs,
         };
-        let runs = RecordPredictions::of_whole(&net, &series);
+        let runs = RecordPredictions::of_whole(model, &series);
         let fits = runs.score(&self.outputs, &vec![true; table.rows() - start]);
         Ok(Some((runs, fits)))
     }

@@ -184,6 +184,13 @@ pub fn lagged(
 pub trait Predictor {
     /// Normalised outputs for one normalised regressor vector.
     fn predict(&self, phi: &[f32]) -> Vec<f64>;
+
+    /// A model with states of its own simulates itself: its normalised outputs at every step
+    /// from `start` of the normalised series `u`, `y` (the measured outputs before `start`
+    /// only). `None`: the free run feeds [`Predictor::predict`] its own past outputs.
+    fn free_run(&self, _u: &[Vec<f32>], _y: &[Vec<f32>], _start: usize) -> Option<Vec<Vec<f64>>> {
+        None
+    }
 }
 
 /// The trained network as a predictor.
@@ -364,6 +371,26 @@ pub fn predictions(model: &dyn Predictor, s: &Series) -> (Vec<Vec<f64>>, Vec<Vec
     let col = |name: &str| s.table.column(name).unwrap_or(&[]).to_vec();
     let u: Vec<Vec<f64>> = s.spec.inputs.iter().map(|n| col(n)).collect();
     let y: Vec<Vec<f64>> = s.spec.outputs.iter().map(|n| col(n)).collect();
+    let physical = |n: Vec<f64>| -> Vec<f64> {
+        n.iter()
+            .zip(outputs)
+            .map(|(&v, c)| c.range.denormalise(v))
+            .collect()
+    };
+    // A model with its own states: its free run, on the normalised series.
+    let own = {
+        let norm = |series: &[Vec<f64>], cols: &[&Column]| -> Vec<Vec<f32>> {
+            series
+                .iter()
+                .zip(cols)
+                .map(|(v, c)| v.iter().map(|&x| c.range.normalise(x) as f32).collect())
+                .collect()
+        };
+        // The regressor columns carry the ranges: an input's first lag, an output's first lag.
+        let u_cols: Vec<&Column> = (0..u.len()).map(|m| &inputs[m * lags.inputs]).collect();
+        let y_cols: Vec<&Column> = outputs.iter().collect();
+        model.free_run(&norm(&u, &u_cols), &norm(&y, &y_cols), start)
+    };
     let mut simulated = y.clone();
     let (mut one, mut free) = (Vec::new(), Vec::new());
     for t in start..s.table.rows() {
@@ -384,19 +411,17 @@ pub fn predictions(model: &dyn Predictor, s: &Series) -> (Vec<Vec<f64>>, Vec<Vec
                 .map(|(&v, c)| c.range.normalise(v) as f32)
                 .collect()
         };
-        let physical = |n: Vec<f64>| -> Vec<f64> {
-            n.iter()
-                .zip(outputs)
-                .map(|(&v, c)| c.range.denormalise(v))
-                .collect()
-        };
-        let step = physical(model.predict(&phi(&y)));
-        let sim = physical(model.predict(&phi(&simulated)));
-        for (k, v) in sim.iter().enumerate() {
-            simulated[k][t] = *v;
+        one.push(physical(model.predict(&phi(&y))));
+        if own.is_none() {
+            let sim = physical(model.predict(&phi(&simulated)));
+            for (k, v) in sim.iter().enumerate() {
+                simulated[k][t] = *v;
+            }
+            free.push(sim);
         }
-        one.push(step);
-        free.push(sim);
+    }
+    if let Some(own) = own {
+        free = own.into_iter().map(physical).collect();
     }
     (one, free)
 }

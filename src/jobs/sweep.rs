@@ -388,6 +388,7 @@ impl SweepPlan {
             lags: self.lags.as_deref().map(Lags::parse).transpose()?,
             record: self.record.clone(),
             fit: crate::identification::simulation::Fit::parse(&self.fit, self.horizon)?,
+            state_space: None,
             init_from: None,
             init_from_arx: false,
             control: RunControl::default(),

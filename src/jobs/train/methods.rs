@@ -4,7 +4,9 @@
 use super::{Method, Optimised, Prepared, TrainJob};
 use std::path::PathBuf;
 
-use crate::backend::{Backend, HostObjective, Objective, ResidentSwarm, SwarmJob, SwarmState};
+use crate::backend::{
+    Backend, HostObjective, Objective, ResidentSwarm, StateSpaceSimulation, SwarmJob, SwarmState,
+};
 use crate::data::Samples;
 use crate::error::{ConfigError, Error};
 use crate::identification::simulation::Fit;
@@ -28,7 +30,7 @@ impl TrainJob {
         backend: &dyn Backend,
         layout: &MlpLayout,
         train: &Samples,
-        simulation: Option<&SimulationObjective>,
+        (simulation, state_space): (Option<&SimulationObjective>, Option<&StateSpaceSimulation>),
         observer: &mut dyn Observer,
     ) -> Result<Outcome<Optimised>, Error> {
         let params = self.pso.swarm_params(self.seed);
@@ -40,9 +42,10 @@ impl TrainJob {
             }
             None => (None, Vec::new()),
         };
-        let objective = match simulation {
-            Some(sim) => Objective::simulation(sim.problem()),
-            None => Objective::network(layout, train),
+        let (objective, dims) = match (state_space, simulation) {
+            (Some(ss), _) => (Objective::state_space(ss), ss.layout.params()),
+            (None, Some(sim)) => (Objective::simulation(sim.problem()), layout.params()),
+            (None, None) => (Objective::network(layout, train), layout.params()),
         };
         let mut swarm = backend.start_swarm(SwarmJob {
             objective: objective.clone(),
@@ -111,7 +114,7 @@ impl TrainJob {
         }
         let state = swarm.state()?;
         Ok(Outcome::Finished(Optimised {
-            weights: state.gbest_position(layout.params()).to_vec(),
+            weights: state.gbest_position(dims).to_vec(),
             convergence: history,
             evaluations: self.pso.particles as u64 * (state.iteration as u64 + 1)
                 + polish_evaluations,

@@ -10,6 +10,7 @@ mod narx_fit;
 mod prepare;
 mod result;
 mod source;
+mod state_space_fit;
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -21,6 +22,7 @@ use crate::data::{Dataset, DatasetSpec, Samples, Table};
 use crate::error::{ConfigError, Error};
 use crate::identification::narx::Lags;
 use crate::identification::simulation::Fit;
+use crate::identification::state_space::StateSpaceSpec;
 use crate::net::{self, MlpLayout, Numerics, OutputActivation};
 use crate::optim::driver::{Driver, Observer, Schedule};
 use crate::optim::outcome::Outcome;
@@ -137,6 +139,9 @@ pub struct TrainJob {
     pub record: Option<String>,
     /// One-step or simulation error (NARX PSO runs).
     pub fit: Fit,
+    /// A neural state-space model of this structure in place of the network (`--model ss`):
+    /// the lags are its encoder's, `layers` unused.
+    pub state_space: Option<StateSpaceSpec>,
     /// With a simulation fit: start the swarm around this model's weights (`model.json` of a
     /// run on the same columns and ranges), `pso.init_range` being the spread.
     pub init_from: Option<PathBuf>,
@@ -218,6 +223,7 @@ impl TrainJob {
             lags: None,
             record: None,
             fit: Fit::OneStep,
+            state_space: None,
             init_from: None,
             init_from_arx: false,
             control: RunControl::default(),
@@ -275,6 +281,9 @@ impl TrainJob {
             "init_from": self.init_from.as_ref().map(|p| p.display().to_string()),
             "init_from_arx": self.init_from_arx,
         });
+        if let Some(ss) = &self.state_space {
+            config["state_space"] = serde_json::json!(ss);
+        }
         if self.method == Method::PsoLm {
             config["polish"] = serde_json::json!(&self.polish);
             config["lm"] = serde_json::json!(&self.lm);
@@ -293,12 +302,21 @@ impl TrainJob {
         observer: &mut dyn Observer,
     ) -> Result<Outcome<Box<TrainResult>>, Error> {
         let prepared = self.prepare_series()?;
+        if self.state_space.is_some() {
+            return self.run_state_space(backend, &prepared, observer);
+        }
         let simulation = self.simulation_objective(&prepared)?;
         let (data, layout) = (&prepared.data, &prepared.layout);
         let start = Instant::now();
         let trained = match self.method {
             Method::Pso | Method::PsoLm => {
-                match self.run_pso(backend, layout, &data.train, simulation.as_ref(), observer)? {
+                match self.run_pso(
+                    backend,
+                    layout,
+                    &data.train,
+                    (simulation.as_ref(), None),
+                    observer,
+                )? {
                     // A warm-started swarm's positions are offsets from the model it started from.
                     Outcome::Finished(done) => match &simulation {
                         Some(sim) => Optimised {
@@ -313,9 +331,12 @@ impl TrainJob {
             Method::Bp | Method::Lm => self.run_descent(backend, &prepared, observer)?,
         };
         let wall = start.elapsed().as_secs_f64();
-        Ok(Outcome::Finished(Box::new(
-            self.result(backend, &prepared, trained, wall)?,
-        )))
+        Ok(Outcome::Finished(Box::new(self.result(
+            backend,
+            &prepared,
+            (trained, result::Fitted::Network),
+            wall,
+        )?)))
     }
 
     /// Runs PSO jobs that differ only in seed and swarm size (a sweep's cells of one network
@@ -369,7 +390,7 @@ impl TrainJob {
                     notice: None,
                     kept_epoch: None,
                 };
-                job.result(backend, p, trained, wall)
+                job.result(backend, p, (trained, result::Fitted::Network), wall)
             })
             .collect()
     }

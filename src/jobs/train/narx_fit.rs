@@ -7,7 +7,9 @@ use crate::backend::{Backend, Objective, SwarmJob};
 use crate::data::{Column, Dataset};
 use crate::error::{ConfigError, Error};
 use crate::identification::model::Model;
-use crate::identification::narx::{self, Arx, Lags, NarxReport, NetPredictor, RecordPredictions};
+use crate::identification::narx::{
+    self, Arx, Lags, NarxReport, NetPredictor, Predictor, RecordPredictions,
+};
 use crate::identification::simulation::{self, Fit, SimulationObjective};
 use crate::net::{self, MlpLayout, OutputActivation};
 use crate::optim::driver::{Driver, Schedule};
@@ -20,7 +22,7 @@ const OE_SWARM: (usize, u32) = (50, 500);
 const OE_SPREAD: f32 = 0.05;
 
 /// The ARX baseline: least squares on the training regressors.
-fn arx_of(data: &Dataset) -> Result<Arx, Error> {
+pub(super) fn arx_of(data: &Dataset) -> Result<Arx, Error> {
     Arx::fit(
         &data.train.x,
         &data.train.y,
@@ -36,11 +38,10 @@ impl TrainJob {
         backend: &dyn Backend,
         prepared: &Prepared,
         lags: &Lags,
-        weights: &[f32],
+        (model, label): (&dyn Predictor, &'static str),
     ) -> Result<(NarxReport, FreeRunTrace), Error> {
         let Prepared {
             data,
-            layout,
             table,
             series,
             test_table,
@@ -66,7 +67,6 @@ impl TrainJob {
             layout: &oe_layout,
             weights: &oe_weights,
         };
-        let net = NetPredictor { layout, weights };
         let series = narx::Series {
             table,
             spec: &self.spec,
@@ -74,7 +74,7 @@ impl TrainJob {
             inputs: &data.inputs,
             outputs: &data.outputs,
         };
-        let net_runs = RecordPredictions::of(&net, &series, &records);
+        let net_runs = RecordPredictions::of(model, &series, &records);
         let arx_runs = RecordPredictions::of(&arx, &series, &records);
         let oe_runs = RecordPredictions::of(&oe, &series, &records);
         let scored: Vec<usize> = (0..score.len()).filter(|&k| score[k]).collect();
@@ -85,6 +85,7 @@ impl TrainJob {
             network: scored.iter().map(|&k| net_runs.free[k].clone()).collect(),
             arx: scored.iter().map(|&k| arx_runs.free[k].clone()).collect(),
             oe: scored.iter().map(|&k| oe_runs.free[k].clone()).collect(),
+            model: label,
         };
         Ok((
             NarxReport {

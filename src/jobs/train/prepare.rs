@@ -101,11 +101,20 @@ impl TrainJob {
     /// Checks every setting that needs no data (network, swarm, BP, run control) and returns the
     /// network; cheap, so a caller can refuse a job before it creates a backend.
     pub fn validate(&self) -> Result<MlpLayout, Error> {
-        let layout =
-            net::layout(&self.layers, self.gain, self.output)?.with_numerics(self.numerics);
         if let Some(l) = &self.lags {
             l.validate()?;
         }
+        // A state-space model's checks; its stand-in network has the data's shape, so the
+        // checks below that hold for every model pass it.
+        let (layout, dims) = match &self.state_space {
+            Some(_) => self.validate_state_space()?,
+            None => {
+                let layout =
+                    net::layout(&self.layers, self.gain, self.output)?.with_numerics(self.numerics);
+                let dims = layout.params();
+                (layout, dims)
+            }
+        };
         let lagged_inputs = match &self.lags {
             Some(l) => l.regressors(&self.spec.inputs, &self.spec.outputs).len(),
             None => self.spec.inputs.len(),
@@ -128,7 +137,7 @@ impl TrainJob {
             )
             .into());
         }
-        self.pso.validate(layout.params())?;
+        self.pso.validate(dims)?;
         match self.method {
             Method::Pso => {}
             Method::Bp => self.bp.validate()?,

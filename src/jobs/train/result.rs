@@ -10,12 +10,14 @@ use crate::data::{Column, Dataset, DatasetSpec, Samples};
 use crate::error::Error;
 use crate::identification::metrics::Metrics;
 use crate::identification::model::{Model, NarxSpec, MODEL_FORMAT};
-use crate::identification::narx::NarxReport;
+use crate::identification::narx::{NarxReport, NetPredictor};
 use crate::identification::simulation::Fit;
+use crate::identification::state_space::{StateSpacePredictor, StateSpaceSpec};
 use crate::net::{self, MlpLayout};
 use crate::optim::{BpConfig, Halt, LmConfig, PsoConfig};
 use crate::optim::{EarlyStopping, PolishConfig};
 use crate::report::output::{json, write_atomic};
+use psonn_fallback::ss_sim::StateSpaceLayout;
 
 /// Metrics of one output column.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -97,6 +99,10 @@ pub struct Summary {
     /// One-step and free-run fits of the network and of the ARX baseline on the test rows
     /// (NARX runs only).
     pub narx: Option<NarxReport>,
+    /// A neural state-space model's structure (`--model ss` only; `train` and `test` are then
+    /// its one-step predictions from the encoded state, `narx.network` its fits).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub state_space: Option<StateSpaceSpec>,
 }
 
 /// The configuration as recorded in the summary.
@@ -156,6 +162,8 @@ pub struct FreeRunTrace {
     pub arx: Vec<Vec<f64>>,
     /// The output-error model's free run.
     pub oe: Vec<Vec<f64>>,
+    /// What the trained model is called in the picture (`network`, `state-space model`).
+    pub model: &'static str,
 }
 
 impl FreeRunTrace {
@@ -204,7 +212,7 @@ impl FreeRunTrace {
             };
             let series = [
                 line("measured", &self.measured),
-                line("network, free run", &self.network),
+                line(&format!("{}, free run", self.model), &self.network),
                 line("ARX, free run", &self.arx),
                 line("OE, free run", &self.oe),
             ];
@@ -242,15 +250,34 @@ impl TrainResult {
     }
 }
 
-/// E_T, MSE and CR per output of `weights` on `samples`.
+/// The trained model a result describes: the job's network or a state-space model.
+#[derive(Clone, Copy)]
+pub(super) enum Fitted<'a> {
+    /// The network of `Prepared::layout`.
+    Network,
+    /// A neural state-space model of this layout.
+    StateSpace(&'a StateSpaceLayout),
+}
+
+/// E_T, MSE and CR per output of `weights` on `samples` (a state-space model's: one step from
+/// each sample's encoded regressors).
 fn part_metrics(
-    layout: &MlpLayout,
+    (layout, fitted): (&MlpLayout, Fitted<'_>),
     weights: &[f32],
     samples: &Samples,
     outputs: &[Column],
 ) -> PartMetrics {
-    let blocks = crate::backend::cpu::blocks(layout, samples);
-    let pred = psonn_fallback::mlp_eval::predict(layout, weights, &blocks);
+    let pred = match fitted {
+        Fitted::Network => {
+            let blocks = crate::backend::cpu::blocks(layout, samples);
+            psonn_fallback::mlp_eval::predict(layout, weights, &blocks)
+        }
+        Fitted::StateSpace(ss) => samples
+            .x
+            .chunks_exact(layout.inputs())
+            .flat_map(|z| psonn_fallback::ss_sim::predict_from(ss, weights, z))
+            .collect(),
+    };
     let m = Metrics::of(&pred, &samples.y, layout.outputs());
     PartMetrics {
         samples: samples.len,
@@ -273,7 +300,7 @@ impl TrainJob {
         &self,
         backend: &dyn Backend,
         prepared: &Prepared,
-        trained: Optimised,
+        (trained, fitted): (Optimised, Fitted<'_>),
         wall: f64,
     ) -> Result<TrainResult, Error> {
         let Optimised {
@@ -296,7 +323,7 @@ impl TrainJob {
         };
         let iterations = (convergence.len() - 1) as u32;
         let forward_passes = evaluations * data.train.len as u64;
-        let part = |s: &Samples| part_metrics(layout, &weights, s, &data.outputs);
+        let part = |s: &Samples| part_metrics((layout, fitted), &weights, s, &data.outputs);
         let output_activation = net::output_activation_name(self.output).to_string();
         let summary = Summary {
             psonn_version: env!("CARGO_PKG_VERSION").to_string(),
@@ -307,6 +334,7 @@ impl TrainJob {
             seed: self.seed,
             backend: backend.info().for_numerics(self.numerics),
             gpu_kernel: match self.method {
+                _ if self.state_space.is_some() => None,
                 Method::Pso | Method::PsoLm => {
                     backend.eval_kernel(layout, self.pso.particles, data.train.len)
                 }
@@ -315,8 +343,11 @@ impl TrainJob {
             data_source: data.source.clone(),
             inputs: data.inputs.clone(),
             outputs: data.outputs.clone(),
-            layers: self.layers.clone(),
-            params: layout.params(),
+            layers: self.layers_of(data),
+            params: match fitted {
+                Fitted::Network => layout.params(),
+                Fitted::StateSpace(ss) => ss.params(),
+            },
             final_e_t,
             iterations,
             evaluations,
@@ -326,6 +357,7 @@ impl TrainJob {
             train: part(&data.train),
             test: (data.test.len > 0).then(|| part(&data.test)),
             narx: None,
+            state_space: self.state_space,
             config: ConfigRecord {
                 gain: self.gain,
                 output_activation: output_activation.clone(),
@@ -341,7 +373,22 @@ impl TrainJob {
         };
         let (narx, free_run) = match &self.lags {
             Some(lags) => {
-                let (report, trace) = self.narx_report(backend, prepared, lags, &weights)?;
+                let net = NetPredictor {
+                    layout,
+                    weights: &weights,
+                };
+                let (report, trace) = match fitted {
+                    Fitted::Network => {
+                        self.narx_report(backend, prepared, lags, (&net, "network"))?
+                    }
+                    Fitted::StateSpace(ss) => {
+                        let model = StateSpacePredictor {
+                            layout: ss,
+                            weights: &weights,
+                        };
+                        self.narx_report(backend, prepared, lags, (&model, "state-space model"))?
+                    }
+                };
                 (Some(report), Some(trace))
             }
             None => (None, None),
@@ -356,12 +403,21 @@ impl TrainJob {
         })
     }
 
+    /// The layer sizes a result records: the network's, or for a state-space model its
+    /// regressors, f's and g's hidden neurons and its outputs.
+    fn layers_of(&self, data: &Dataset) -> Vec<usize> {
+        match &self.state_space {
+            Some(ss) => vec![data.inputs.len(), ss.hidden, data.outputs.len()],
+            None => self.layers.clone(),
+        }
+    }
+
     /// `model.json` of trained `weights`.
     pub(super) fn model(&self, data: &Dataset, weights: Vec<f32>) -> Model {
         Model {
             format: MODEL_FORMAT.to_string(),
             method: self.method.name().to_string(),
-            layers: self.layers.clone(),
+            layers: self.layers_of(data),
             gain: self.gain,
             output_activation: net::output_activation_name(self.output).to_string(),
             numerics: self.numerics.name().to_string(),
@@ -372,6 +428,7 @@ impl TrainJob {
                 lags,
                 inputs: self.spec.inputs.clone(),
             }),
+            state_space: self.state_space,
         }
     }
 }

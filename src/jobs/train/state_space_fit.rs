@@ -1,0 +1,129 @@
+//! A neural state-space job (`--model ss`): its checks, its simulation objective over the
+//! training windows, started from the realisation of the job's ARX model, its PSO run and its
+//! result.
+
+use std::time::Instant;
+
+use super::narx_fit::arx_of;
+use super::result::Fitted;
+use super::{Method, Optimised, Prepared, TrainJob, TrainResult};
+
+use crate::backend::{Backend, StateSpaceSimulation};
+use crate::error::{ConfigError, Error};
+use crate::identification::simulation::Fit;
+use crate::identification::state_space::realise;
+use crate::net::{self, MlpLayout, Numerics, OutputActivation};
+use crate::optim::driver::Observer;
+use crate::optim::outcome::Outcome;
+use psonn_fallback::ss_sim::StateSpaceLayout;
+
+impl TrainJob {
+    /// The state-space model's layout on the job's columns.
+    fn state_space_layout(&self) -> Result<StateSpaceLayout, Error> {
+        let (Some(spec), Some(lags)) = (&self.state_space, &self.lags) else {
+            return Err(ConfigError::new(
+                "model",
+                "a state-space model is of a time series: give --lags N,N",
+            )
+            .into());
+        };
+        Ok(spec.layout(
+            lags,
+            (self.spec.inputs.len(), self.spec.outputs.len()),
+            self.gain,
+        )?)
+    }
+
+    /// The checks of a state-space job that differ from a network's; returns a network of the
+    /// data's shape (regressors, f's and g's hidden neurons, outputs: what the checks every
+    /// model shares read, never trained) and the model's parameters per particle.
+    pub(super) fn validate_state_space(&self) -> Result<(MlpLayout, usize), Error> {
+        let layout = self.state_space_layout()?;
+        let refuse = |flag: &'static str, why: &str| Err(ConfigError::new(flag, why).into());
+        if self.method != Method::Pso {
+            return refuse(
+                "method",
+                "a state-space model is fitted by pso (bp's and lm's Jacobians are a network's)",
+            );
+        }
+        if self.numerics == Numerics::Fast {
+            return refuse(
+                "numerics",
+                "a state-space model is simulated in exact arithmetic on both backends; use --numerics exact",
+            );
+        }
+        if self.init_from.is_some() || self.init_from_arx {
+            return refuse(
+                "init-from",
+                "a state-space model always starts from its ARX realisation",
+            );
+        }
+        if self.output != OutputActivation::Linear {
+            return refuse(
+                "output-activation",
+                "a state-space model's outputs are linear (C x + g(x))",
+            );
+        }
+        let regressors = layout.encoder_inputs();
+        let stand_in = net::layout(
+            &[regressors, layout.hidden, layout.outputs],
+            self.gain,
+            OutputActivation::Linear,
+        )?;
+        Ok((stand_in, layout.params()))
+    }
+
+    /// The PSO run of a state-space model and its result: the swarm's positions are offsets
+    /// from the ARX realisation, over windows of the job's horizon (`--fit one-step`: windows
+    /// of one step, the one-step prediction from each encoded state).
+    pub(super) fn run_state_space(
+        &self,
+        backend: &dyn Backend,
+        prepared: &Prepared,
+        observer: &mut dyn Observer,
+    ) -> Result<Outcome<Box<TrainResult>>, Error> {
+        let layout = self.state_space_layout()?;
+        let arx = arx_of(&prepared.data)?;
+        let origin = realise(&arx, &layout, self.seed);
+        let horizon = match self.fit {
+            Fit::OneStep => Some(1),
+            Fit::Simulation { horizon } => horizon,
+        };
+        // The NARX simulation of the same lags holds the normalised series and the windows.
+        let narx = self.simulation_of(prepared, &prepared.layout, horizon)?;
+        let narx = narx.problem();
+        let problem = StateSpaceSimulation {
+            layout,
+            u: narx.u.clone(),
+            y: narx.y.clone(),
+            windows: narx.windows.clone(),
+            origin,
+        };
+        let start = Instant::now();
+        let data = &prepared.data;
+        let done = match self.run_pso(
+            backend,
+            &prepared.layout,
+            &data.train,
+            (None, Some(&problem)),
+            observer,
+        )? {
+            Outcome::Finished(done) => done,
+            Outcome::Paused(pause) => return Ok(Outcome::Paused(pause)),
+        };
+        let weights = problem
+            .origin
+            .iter()
+            .zip(&done.weights)
+            .map(|(o, x)| o + x)
+            .collect();
+        let wall = start.elapsed().as_secs_f64();
+        let trained = Optimised { weights, ..done };
+        Ok(Outcome::Finished(Box::new(self.result(
+            backend,
+            prepared,
+            (trained, Fitted::StateSpace(&layout)),
+            wall,
+        )?)))
+    }
+}
