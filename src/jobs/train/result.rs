@@ -456,6 +456,7 @@ mod tests {
             steps,
             network: measured.clone(),
             oe: measured.clone(),
+            model: "network",
             measured,
             arx,
         };
@@ -481,6 +482,7 @@ mod tests {
             steps,
             network,
             oe: measured.clone(),
+            model: "network",
             arx: measured.clone(),
             measured,
         };
