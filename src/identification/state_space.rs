@@ -225,7 +225,9 @@ mod tests {
             layout: &layout,
             weights: &w,
         };
-        let free = model.free_run(&[u.clone()], &[noisy.clone()], 2).unwrap();
+        let free = model
+            .free_run(std::slice::from_ref(&u), std::slice::from_ref(&noisy), 2)
+            .unwrap();
         // ARX's own free run from the same measured start, in f64.
         let mut sim: Vec<f64> = noisy.iter().map(|&v| v as f64).collect();
         let mut worst = 0.0f64;
