@@ -1,0 +1,210 @@
+//! Neural state-space models (`psonn train --model ss`) through the real binary: the start at
+//! the ARX realisation, the fit, `predict`, determinism, resume, and the settings it refuses.
+
+mod common;
+
+use common::{json_of, linear_record, psonn, refused, series_csv};
+
+/// `psonn train --model ss` on the u, y columns of `train` (and `test`, when given), into
+/// `dir/<out>`, its summary on stdout.
+fn train_ss(
+    dir: &std::path::Path,
+    (train, test): (&std::path::Path, Option<&std::path::Path>),
+    out: &str,
+    args: &[&str],
+) -> assert_cmd::Command {
+    let mut cmd = psonn();
+    cmd.args(["train", "--backend", "cpu", "--json", "--model", "ss"])
+        .args(["--inputs", "u", "--outputs", "y", "--data"])
+        .arg(train)
+        .args(["--out", &dir.join(out).display().to_string()])
+        .args(args);
+    if let Some(test) = test {
+        cmd.arg("--test-data").arg(test);
+    }
+    cmd
+}
+
+fn rms(summary: &serde_json::Value, model: &str, part: &str) -> f64 {
+    summary["narx"][model][part][0]["rms"].as_f64().unwrap()
+}
+
+#[test]
+fn a_state_space_model_at_its_start_simulates_as_the_arx_model() {
+    let dir = tempfile::tempdir().unwrap();
+    let (train, test) = (dir.path().join("train.csv"), dir.path().join("test.csv"));
+    std::fs::write(&train, linear_record(200, 0.0, 0.0)).unwrap();
+    std::fs::write(&test, linear_record(120, 2.0, 1.3)).unwrap();
+    // Every particle within 1e-7 of the realisation, one iteration.
+    let s = json_of(&mut train_ss(
+        dir.path(),
+        (&train, Some(&test)),
+        "run",
+        &[
+            "--lags",
+            "2,2",
+            "--init-range=-0.0000001:0.0000001",
+            "--particles",
+            "4",
+            "--iterations",
+            "1",
+        ],
+    ));
+    assert_eq!(s["state_space"]["states"], 2, "outputs × lags by default");
+    for part in ["free_run", "one_step"] {
+        let (ss, arx) = (rms(&s, "network", part), rms(&s, "arx", part));
+        assert!((ss - arx).abs() < 1e-5, "{part}: {ss} against ARX {arx}");
+    }
+}
+
+#[test]
+fn a_state_space_fit_lowers_its_simulation_error_and_predict_replays_its_free_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let (train, test) = (dir.path().join("train.csv"), dir.path().join("test.csv"));
+    std::fs::write(&train, series_csv(300)).unwrap();
+    std::fs::write(&test, series_csv(160)).unwrap();
+    let s = json_of(&mut train_ss(
+        dir.path(),
+        (&train, Some(&test)),
+        "run",
+        &[
+            "--lags",
+            "2,2",
+            "--hidden",
+            "4",
+            "--velocity",
+            "constriction",
+            "--init-range=-0.05:0.05",
+            "--particles",
+            "30",
+            "--iterations",
+            "150",
+        ],
+    ));
+    let curve = common::convergence(&dir.path().join("run"));
+    assert!(
+        curve.last() < curve.first(),
+        "the simulation error falls: {curve:?}"
+    );
+    assert_eq!(s["config"]["fit"]["mode"], "simulation", "the default fit");
+    assert_eq!(
+        s["params"],
+        4 + 2 + 2 + 2 * 5 + (4 * 4 + 2 * 5) + (4 * 3 + 5)
+    );
+    assert!(dir.path().join("run/free-run-y.svg").exists());
+    let model = dir.path().join("run/model.json");
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&model).unwrap()).unwrap();
+    assert_eq!(m["state_space"]["hidden"], 4);
+    let p = json_of(
+        psonn()
+            .args(["predict", "--json", "--model"])
+            .arg(&model)
+            .arg("--data")
+            .arg(&test)
+            .args(["--out", &dir.path().join("pred").display().to_string()]),
+    );
+    let replayed = p["free_run"][0]["rms"].as_f64().unwrap();
+    assert_eq!(
+        replayed,
+        rms(&s, "network", "free_run"),
+        "predict simulates the test record as the report did"
+    );
+}
+
+#[test]
+fn a_state_space_fit_is_the_same_on_every_thread_count_and_resumes_to_the_same_bits() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("series.csv");
+    std::fs::write(&data, series_csv(300)).unwrap();
+    let flags = [
+        "--lags",
+        "2,2",
+        "--split",
+        "halves",
+        "--horizon",
+        "30",
+        "--particles",
+        "20",
+        "--iterations",
+        "60",
+        "--seed",
+        "5",
+    ];
+    let run = |out: &str, extra: &[&str]| {
+        json_of(&mut train_ss(
+            dir.path(),
+            (&data, None),
+            out,
+            &[&flags[..], extra].concat(),
+        ))
+    };
+    let one = run("one", &["--threads", "1"]);
+    let two = run("two", &["--threads", "2"]);
+    assert_eq!(one["final_e_t"], two["final_e_t"]);
+    assert_eq!(one["narx"], two["narx"]);
+    let o = train_ss(
+        dir.path(),
+        (&data, None),
+        "sliced",
+        &[&flags[..], &["--stop-after", "25", "--quiet"]].concat(),
+    )
+    .output()
+    .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let sliced = dir.path().join("sliced").display().to_string();
+    let resumed = run("sliced", &["--resume", &sliced]);
+    assert_eq!(resumed["final_e_t"], one["final_e_t"]);
+}
+
+#[test]
+fn state_space_settings_are_checked_and_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("series.csv");
+    std::fs::write(&data, series_csv(120)).unwrap();
+    let cases: [(&[&str], &str); 7] = [
+        (&[], "--model: a state-space model is of a time series"),
+        (&["--lags", "3,2"], "--lags: a state-space model's encoder"),
+        (
+            &["--lags", "2,2", "--states", "1"],
+            "--states: the ARX realisation",
+        ),
+        (
+            &["--lags", "2,2", "--hidden", "0"],
+            "--hidden: must be at least 1",
+        ),
+        (
+            &["--lags", "2,2", "--method", "lm"],
+            "--method: a state-space model is fitted by pso",
+        ),
+        (
+            &["--lags", "2,2", "--model", "arx"],
+            "--model: expected net or ss",
+        ),
+        (&["--lags", "2,2", "--init-from-arx"], "--init-from"),
+    ];
+    for (flags, message) in cases {
+        refused(
+            &mut train_ss(dir.path(), (&data, None), "bad", flags).args(["--split", "halves"]),
+            message,
+        );
+    }
+    // The state-space settings on a network.
+    refused(
+        psonn()
+            .args(["train", "--backend", "cpu", "--hidden", "4"])
+            .args([
+                "--lags",
+                "1,1",
+                "--layers",
+                "2,3,1",
+                "--inputs",
+                "u",
+                "--outputs",
+                "y",
+            ])
+            .arg("--data")
+            .arg(&data),
+        "--hidden: is a setting of --model ss",
+    );
+}
