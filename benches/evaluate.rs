@@ -135,5 +135,31 @@ fn simulation(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, evaluate, pso_paper, simulation);
+/// A 2-state neural state-space model (f and g of 10 neurons, an encoder of 3 lags) simulated
+/// for 10,000 particles over 1,000 steps: particle·steps per second.
+fn state_space(c: &mut Criterion) {
+    use psonn::identification::narx::Lags;
+    let mut rng = StdRng::seed_from_u64(4);
+    let layout = net::layout(&[6, 10, 1], 1.0, OutputActivation::Linear).expect("6-10-1");
+    let lags = Lags::parse("3,3").expect("lags");
+    let narx = psonn::jobs::bench::simulation_case(&layout, lags, 1000, &mut rng);
+    let problem = psonn::jobs::bench::state_space_case(&narx, 2, 10, &mut rng);
+    let particles = 10_000;
+    let positions: Vec<f32> = (0..particles * problem.layout.params())
+        .map(|_| rng.random_range(-0.05..0.05))
+        .collect();
+    let backend = CpuBackend::new(0).expect("CPU backend");
+    let mut group = c.benchmark_group("state_space");
+    group.sample_size(10);
+    group.throughput(Throughput::Elements((particles * problem.steps()) as u64));
+    group.bench_function(BenchmarkId::new("cpu", "2x10x10000x1000"), |b| {
+        b.iter(|| {
+            let objective = Objective::state_space(&problem);
+            backend.evaluate(&objective, &positions).expect("evaluate")
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, evaluate, pso_paper, simulation, state_space);
 criterion_main!(benches);

@@ -185,7 +185,7 @@ fn state_space_settings_are_checked_and_named() {
     ];
     for (flags, message) in cases {
         refused(
-            &mut train_ss(dir.path(), (&data, None), "bad", flags).args(["--split", "halves"]),
+            train_ss(dir.path(), (&data, None), "bad", flags).args(["--split", "halves"]),
             message,
         );
     }

@@ -131,8 +131,10 @@ pub struct StateSpaceSimulation {
 }
 
 /// Particles simulated side by side: each lane is one particle, with one particle's arithmetic
-/// step for step, so a lane's result has its bits.
-pub const LANES: usize = 16;
+/// step for step, so a lane's result has its bits. Twice the NARX twin's 16: a step is two
+/// dependent sigmoid layers, and four independent AVX2 vectors a neuron keep the divider busy
+/// (measured 1.2× the 16-lane rate on an AVX2 machine; 64 lanes gain nothing more).
+pub const LANES: usize = 32;
 type Lanes = [f32; LANES];
 
 /// A state held in ±[`STATE_BOUND`], a NaN at the top.
@@ -255,8 +257,11 @@ fn outputs(
     hidden_layer(layout.gain, &parts.g[..g_out], x, h);
     for k in 0..layout.outputs {
         let w = &parts.g[g_out + k * (nh + 1)..g_out + (k + 1) * (nh + 1)];
-        let d = linear_plus_net(&parts.c[k * nx..(k + 1) * nx], x, w, h);
-        emit(k, &d.map(hold_output));
+        let mut d = linear_plus_net(&parts.c[k * nx..(k + 1) * nx], x, w, h);
+        for v in &mut d {
+            *v = hold_output(*v);
+        }
+        emit(k, &d);
     }
 }
 
@@ -313,7 +318,9 @@ fn run_lanes(
                         acc[q] += bm[q] * um[q];
                     }
                 }
-                *ni = acc.map(hold_state);
+                for (n, a) in ni.iter_mut().zip(acc) {
+                    *n = hold_state(a);
+                }
             }
             std::mem::swap(&mut x, &mut next);
         }
@@ -482,7 +489,7 @@ mod tests {
     }
 
     #[test]
-    fn every_vector_unit_simulates_sixteen_particles_to_the_same_bits() {
+    fn every_vector_unit_simulates_a_lane_group_of_particles_to_the_same_bits() {
         let sim = problem();
         let dims = sim.layout.params();
         // Weights large enough to saturate some sigmoids and reach both holds.

@@ -33,9 +33,17 @@ pub struct BenchArgs {
     /// one window: particle·steps per second).
     #[arg(long, default_value = "one-step")]
     pub fit: String,
-    /// NARX lags NU,NY of --fit simulation (one input, one output).
+    /// NARX lags NU,NY of --fit simulation (one input, one output); with --model ss the
+    /// encoder's N,N.
     #[arg(long, default_value = "3,3")]
     pub lags: String,
+    /// With --fit simulation: net (a NARX network of --layers) or ss (a neural state-space
+    /// model of --states states, f and g of --hidden neurons, default 10).
+    #[arg(long, default_value = "net")]
+    pub model: String,
+    /// --model ss: states (default 2).
+    #[arg(long, value_name = "NX")]
+    pub states: Option<usize>,
     /// Timed PSO iterations per case.
     #[arg(long, default_value_t = 20)]
     pub iterations: u32,
@@ -75,18 +83,46 @@ impl BenchArgs {
                 .into())
             }
         };
+        let state_space = match self.model.as_str() {
+            "net" if self.states.is_some() => {
+                return Err(ConfigError::new("states", "is a setting of --model ss").into())
+            }
+            "net" => None,
+            "ss" => Some(self.states.unwrap_or(2)),
+            other => {
+                return Err(
+                    ConfigError::new("model", format!("expected net or ss, got '{other}'")).into(),
+                )
+            }
+        };
+        if state_space.is_some() && self.layers.is_some() {
+            return Err(ConfigError::new(
+                "layers",
+                "a state-space model's f and g are sized by --hidden",
+            )
+            .into());
+        }
         let default_layers = match simulation {
             Some(l) => format!("{},10,1", l.inputs + l.outputs),
             None => "2,20,2".into(),
         };
-        let networks = if self.hidden.is_empty() {
+        // A state-space model's f and g: --hidden's sizes on the encoder's inputs.
+        let template = match (state_space, simulation) {
+            (Some(_), Some(l)) => format!("{},H,1", l.inputs + l.outputs),
+            _ => self.layers_template.clone(),
+        };
+        let hidden = match state_space {
+            Some(_) if self.hidden.is_empty() => vec![10],
+            _ => self.hidden.clone(),
+        };
+        let networks = if hidden.is_empty() {
             vec![net::parse_layers(
                 self.layers.as_deref().unwrap_or(&default_layers),
             )?]
         } else {
-            self.hidden
+            hidden
                 .iter()
-                .map(|h| net::parse_layers(&self.layers_template.replace('H', &h.to_string())))
+                .map(|h| net::parse_layers(&template.replace('H', &h.to_string())))
                 .collect::<Result<_, _>>()?
         };
         let budget = match (self.budget_seconds, self.budget_evaluations) {
@@ -106,6 +142,7 @@ impl BenchArgs {
             seed: self.common.seed_or(1),
             numerics: net::parse_numerics(&self.numerics)?,
             simulation,
+            state_space,
         };
         plan.validate()?;
         Ok(plan)

@@ -123,14 +123,10 @@ pub struct TrainArgs {
     /// Position bounds LO:HI (none by default).
     #[arg(long, value_name = "LO:HI")]
     pub bounds: Option<String>,
-    /// Initial positions uniform in LO:HI.
-    #[arg(
-        long,
-        default_value = "-1:1",
-        value_name = "LO:HI",
-        allow_hyphen_values = true
-    )]
-    pub init_range: String,
+    /// Initial positions uniform in LO:HI (default -1:1; with --model ss, offsets from the ARX
+    /// realisation, -0.01:0.01).
+    #[arg(long, value_name = "LO:HI", allow_hyphen_values = true)]
+    pub init_range: Option<String>,
     /// global (gbest), ring or von-neumann (lbest), random (3 informants, re-drawn when the
     /// global best stalls: SPSO 2011) or dms[:GROUP:REGROUP] (dynamic multi-swarm, default 3:5).
     #[arg(long, default_value = "global")]
@@ -377,7 +373,14 @@ impl TrainArgs {
                 .as_deref()
                 .map(|b| parse_interval("bounds", b))
                 .transpose()?,
-            init_range: parse_interval("init-range", &self.init_range)?,
+            init_range: parse_interval(
+                "init-range",
+                self.init_range.as_deref().unwrap_or(if self.model == "ss" {
+                    "-0.01:0.01"
+                } else {
+                    "-1:1"
+                }),
+            )?,
             topology,
             target_error: self.target_error,
         })

@@ -11,7 +11,7 @@ use std::time::Instant;
 use rand::{rngs::StdRng, Rng, SeedableRng};
 use serde::Serialize;
 
-use crate::backend::{Backend, Objective, SwarmJob};
+use crate::backend::{Backend, Objective, StateSpaceSimulation, SwarmJob};
 use crate::data::Samples;
 use crate::data::{normalise::Range, Column};
 use crate::error::{ConfigError, Error};
@@ -19,6 +19,7 @@ use crate::identification::narx::Lags;
 use crate::identification::simulation::{SimulationObjective, Window};
 use crate::net::{self, MlpLayout, Numerics, OutputActivation};
 use crate::optim::PsoConfig;
+use psonn_fallback::ss_sim::StateSpaceLayout;
 
 /// How much work each case gets.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
@@ -49,6 +50,10 @@ pub struct BenchPlan {
     pub numerics: Numerics,
     /// One-step E_T of a static network, or the simulation error of a NARX one with these lags.
     pub simulation: Option<Lags>,
+    /// With the simulation fit: a neural state-space model of this many states in place of the
+    /// NARX network (its encoder reads the lags' past inputs and outputs, f and g have the
+    /// network's hidden size).
+    pub state_space: Option<usize>,
 }
 
 impl BenchPlan {
@@ -76,6 +81,26 @@ impl BenchPlan {
                 return Err(ConfigError::new(
                     "layers",
                     format!("--fit simulation benches one input and one output: with --lags {},{} the network is {n_in},…,1, got {bad:?}", lags.inputs, lags.outputs),
+                ));
+            }
+        }
+        if let Some(states) = self.state_space {
+            let Some(lags) = self.simulation else {
+                return Err(ConfigError::new(
+                    "model",
+                    "a state-space model is benched on the simulation fit: --fit simulation",
+                ));
+            };
+            if states == 0 || lags.inputs != lags.outputs {
+                return Err(ConfigError::new(
+                    "states",
+                    format!("a state-space bench needs at least one state and --lags N,N, got {states} states and --lags {},{}", lags.inputs, lags.outputs),
+                ));
+            }
+            if let Some(bad) = self.networks.iter().find(|l| l.len() != 3) {
+                return Err(ConfigError::new(
+                    "layers",
+                    format!("a state-space model's f and g have one hidden layer, got {bad:?}"),
                 ));
             }
         }
@@ -224,6 +249,13 @@ pub fn run(
             let simulated = plan
                 .simulation
                 .map(|lags| simulation_case(&layout, lags, n, &mut rng));
+            let state_space = plan
+                .state_space
+                .zip(simulated.as_ref())
+                .map(|(states, narx)| state_space_case(narx, states, layers[1], &mut rng));
+            let dims = state_space
+                .as_ref()
+                .map_or(layout.params(), |ss| ss.layout.params());
             for &particles in &plan.particles {
                 let limit = match plan.budget {
                     Budget::Iterations(k) => k,
@@ -235,12 +267,13 @@ pub fn run(
                     iterations: limit + 1,
                     ..Default::default()
                 };
-                cfg.validate(layout.params())?;
+                cfg.validate(dims)?;
                 let mut cpu_rate = None;
                 for backend in backends {
-                    let objective = match &simulated {
-                        Some(s) => Objective::simulation(s.problem()),
-                        None => Objective::network(&layout, &data),
+                    let objective = match (&state_space, &simulated) {
+                        (Some(ss), _) => Objective::state_space(ss),
+                        (None, Some(s)) => Objective::simulation(s.problem()),
+                        (None, None) => Objective::network(&layout, &data),
                     };
                     let timed = (|| -> Result<(u32, f64), Error> {
                         let mut swarm = backend.start_swarm(SwarmJob {
@@ -292,7 +325,8 @@ pub fn run(
                         kernel: match (&simulated, info.kind.as_str()) {
                             (None, _) => backend.eval_kernel(&layout, particles, n),
                             (Some(_), "cpu") => None,
-                            // The simulation objective's kernel: one invocation per particle.
+                            // The simulation objectives' kernels: one invocation per particle.
+                            (Some(_), _) if state_space.is_some() => Some("ss-sim".into()),
                             (Some(_), _) => Some("narx-sim".into()),
                         },
                         fit: if simulated.is_some() {
@@ -350,6 +384,35 @@ pub fn simulation_case(
             len: steps,
         }],
     )
+}
+
+/// A state-space case on a simulation case's series and window: `states` states, f and g of
+/// `hidden` neurons, an encoder of the case's lags, parameters uniform in ±0.1 (a model that
+/// neither diverges nor sits still, so every step costs what a fit's steps cost).
+pub fn state_space_case(
+    narx: &SimulationObjective,
+    states: usize,
+    hidden: usize,
+    rng: &mut StdRng,
+) -> StateSpaceSimulation {
+    let p = narx.problem();
+    let layout = StateSpaceLayout {
+        states,
+        inputs: p.u.len(),
+        outputs: p.y.len(),
+        hidden,
+        lags: p.nu,
+        gain: 1.0,
+    };
+    StateSpaceSimulation {
+        origin: (0..layout.params())
+            .map(|_| rng.random_range(-0.1..0.1))
+            .collect(),
+        layout,
+        u: p.u.clone(),
+        y: p.y.clone(),
+        windows: p.windows.clone(),
+    }
 }
 
 #[cfg(test)]
