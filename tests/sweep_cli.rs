@@ -475,3 +475,65 @@ fn a_narx_sweep_fits_the_simulation_error_in_every_cell_as_train_does() {
         "--lags: NARX lags are for CSV time series",
     );
 }
+
+#[test]
+fn a_state_space_sweep_gives_each_cell_the_model_train_gives() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("series.csv");
+    std::fs::write(&data, series_csv(120)).unwrap();
+    let out = dir.path().join("ss");
+    let ss = [
+        "--inputs",
+        "u",
+        "--outputs",
+        "y",
+        "--lags",
+        "2,2",
+        "--split",
+        "halves",
+        "--model",
+        "ss",
+        "--fit",
+        "simulation",
+    ];
+    let plan = planned(
+        psonn()
+            .args(GRID)
+            .args(["--seeds", "1", "--dataset"])
+            .arg(&data)
+            .args(ss)
+            .arg("--out")
+            .arg(&out),
+        &out,
+    );
+    assert!(plan.contains("\"model\": \"ss\""), "{plan}");
+    let cells: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    let cell = cells["cells"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["cell"]["particles"] == 20 && c["cell"]["hidden"] == 6)
+        .unwrap()
+        .clone();
+    // The cell of 20 particles, f and g of 6 neurons is `psonn train --model ss --hidden 6`.
+    let trained = common::json_of(
+        psonn()
+            .args(["train", "--backend", "cpu", "--json", "--particles", "20"])
+            .args(["--iterations", "60", "--hidden", "6"])
+            .args(ss)
+            .arg("--data")
+            .arg(&data)
+            .arg("--out")
+            .arg(dir.path().join("train")),
+    );
+    assert_eq!(cell["train_e_t"], trained["final_e_t"], "{cell}");
+    refused(
+        psonn()
+            .args(GRID)
+            .arg("--dataset")
+            .arg(&data)
+            .args(&ss[..10]),
+        "--fit: a state-space sweep fits the simulation error",
+    );
+}

@@ -97,7 +97,8 @@ class TrainFlags(TypedDict, total=False):
     bounds: Union[str, Tuple[float, float]]
     """Position bounds LO:HI (none by default)."""
     init_range: Union[str, Tuple[float, float]]
-    """Initial positions uniform in LO:HI."""
+    """Initial positions uniform in LO:HI (default -1:1; with --model ss, offsets from the ARX
+    realisation, -0.01:0.01)."""
     topology: str
     """global (gbest), ring or von-neumann (lbest), random (3 informants, re-drawn when the
     global best stalls: SPSO 2011) or dms[:GROUP:REGROUP] (dynamic multi-swarm, default 3:5)."""
@@ -107,7 +108,17 @@ class TrainFlags(TypedDict, total=False):
     """Stop once the training E_T is at or below this."""
     fit: str
     """With --lags: fit the one-step-ahead error (measured past outputs in the regressors) or the
-    simulation error (the model fed its own past outputs), PSO and LM."""
+    simulation error (the model fed its own past outputs), PSO and LM (default: one-step for
+    --model net, simulation for --model ss)."""
+    model: str
+    """The model: net (a feed-forward network of --layers; NARX with --lags) or ss (a neural
+    state-space model of a time series: x(t+1) = A x + B u + f(x, u), y = C x + g(x), its initial
+    state encoded from the past N inputs and outputs of --lags N,N, started from the realisation
+    of the ARX model of those lags and fitted by PSO on the simulation error)."""
+    states: int
+    """--model ss: states (default: outputs × N, the ARX realisation's; more start at zero)."""
+    hidden: int
+    """--model ss: sigmoid neurons of f and of g (default 10)."""
     horizon: int
     """With --fit simulation: steps per window, each started from the measured outputs before it
     (multiple shooting); without it, whole training segments."""
@@ -239,7 +250,13 @@ class BenchFlags(TypedDict, total=False):
     """one-step (E_T of a static network) or simulation (a NARX network's free-run error over one
     window: particle·steps per second)."""
     lags: Union[str, Sequence[int]]
-    """NARX lags NU,NY of --fit simulation (one input, one output)."""
+    """NARX lags NU,NY of --fit simulation (one input, one output); with --model ss the encoder's
+    N,N."""
+    model: str
+    """With --fit simulation: net (a NARX network of --layers) or ss (a neural state-space model
+    of --states states, f and g of --hidden neurons, default 10)."""
+    states: int
+    """--model ss: states (default 2)."""
     iterations: int
     """Timed PSO iterations per case."""
     budget_seconds: float
@@ -247,7 +264,8 @@ class BenchFlags(TypedDict, total=False):
     budget_evaluations: int
     """Instead of --iterations: about this many network evaluations per case."""
     hidden: Sequence[int]
-    """Hidden sizes for the template --layers-template (instead of --layers)."""
+    """Hidden sizes for the template --layers-template (instead of --layers); with --model ss, f's
+    and g's (default 10)."""
     layers_template: str
     """Layer list with H, used with --hidden."""
     numerics: str

@@ -58,7 +58,8 @@ pub struct BenchArgs {
     /// Instead of --iterations: about this many network evaluations per case.
     #[arg(long, value_name = "E")]
     pub budget_evaluations: Option<u64>,
-    /// Hidden sizes for the template --layers-template (instead of --layers).
+    /// Hidden sizes for the template --layers-template (instead of --layers); with --model ss,
+    /// f's and g's (default 10).
     #[arg(long, value_delimiter = ',', value_name = "H,H,...")]
     pub hidden: Vec<usize>,
     /// Layer list with H, used with --hidden.

@@ -73,6 +73,13 @@ pub struct SweepArgs {
     /// With --lags: the numeric column numbering the records of a CSV data set.
     #[arg(long, value_name = "COLUMN")]
     pub record: Option<String>,
+    /// net (the template's network) or ss (a neural state-space model whose f and g have each
+    /// cell's hidden size; needs --lags N,N and --fit simulation; see `psonn train --help`).
+    #[arg(long, default_value = "net")]
+    pub model: String,
+    /// --model ss: states (default: outputs × N, the ARX realisation's).
+    #[arg(long, value_name = "NX")]
+    pub states: Option<usize>,
     /// The grid from a TOML file instead of the flags above.
     #[arg(long, value_name = "FILE", conflicts_with_all = ["particles", "hidden"])]
     pub config: Option<PathBuf>,
@@ -108,6 +115,8 @@ impl SweepArgs {
                 fit: self.fit.clone(),
                 horizon: self.horizon,
                 record: self.record.clone(),
+                model: self.model.clone(),
+                states: self.states,
             },
         };
         plan.validate()?;

@@ -373,14 +373,14 @@ impl TrainArgs {
                 .as_deref()
                 .map(|b| parse_interval("bounds", b))
                 .transpose()?,
-            init_range: parse_interval(
-                "init-range",
-                self.init_range.as_deref().unwrap_or(if self.model == "ss" {
-                    "-0.01:0.01"
-                } else {
-                    "-1:1"
-                }),
-            )?,
+            init_range: match (&self.init_range, self.model.as_str()) {
+                (Some(range), _) => parse_interval("init-range", range)?,
+                (None, "ss") => (
+                    -StateSpaceSpec::DEFAULT_SPREAD,
+                    StateSpaceSpec::DEFAULT_SPREAD,
+                ),
+                (None, _) => (-1.0, 1.0),
+            },
             topology,
             target_error: self.target_error,
         })

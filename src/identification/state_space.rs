@@ -38,6 +38,11 @@ impl StateSpaceSpec {
     /// Hidden neurons of f and g unless `--hidden` says otherwise.
     pub const DEFAULT_HIDDEN: usize = 10;
 
+    /// The swarm's initial spread around the realisation unless `--init-range` says otherwise:
+    /// small, because A's and the encoder's entries move every pole and state at once (±0.05
+    /// and ±0.2 simulated the cascaded tanks worse after 2,000 iterations, ±0.003 after 10,000).
+    pub const DEFAULT_SPREAD: f32 = 0.01;
+
     /// The layout of this structure on `inputs` and `outputs` series with the encoder lags of
     /// `lags` (which must be n, n with delay 1: the encoder reads n past inputs and outputs).
     pub fn layout(

@@ -17,6 +17,7 @@ use crate::backend::Backend;
 use crate::data::{DatasetSpec, Split};
 use crate::error::{ConfigError, DataError, Error};
 use crate::identification::narx::Lags;
+use crate::identification::state_space::StateSpaceSpec;
 use crate::jobs::train::{DataSource, Method, RunControl, TrainJob};
 use crate::net::OutputActivation;
 use crate::optim::pso::velocity_rule;
@@ -84,6 +85,21 @@ pub struct SweepPlan {
     /// The numeric column numbering the records of a CSV data set (with lags).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub record: Option<String>,
+    /// `net` or `ss`: a neural state-space model in each cell, f and g of the cell's hidden
+    /// size (with lags N,N and the simulation fit).
+    #[serde(default = "default_model", skip_serializing_if = "is_net")]
+    pub model: String,
+    /// With `model = "ss"`: states (none: outputs × N).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub states: Option<usize>,
+}
+
+fn default_model() -> String {
+    "net".into()
+}
+
+fn is_net(model: &str) -> bool {
+    model == "net"
 }
 
 fn default_split() -> String {
@@ -275,6 +291,25 @@ impl SweepPlan {
         velocity_rule(&self.velocity, None, None, None)?;
         Split::parse(&self.split)?;
         crate::identification::simulation::Fit::parse(&self.fit, self.horizon)?;
+        match (self.model.as_str(), self.states) {
+            ("net", Some(_)) => {
+                return Err(ConfigError::new("states", "is a setting of --model ss"))
+            }
+            ("net", None) => {}
+            ("ss", _) if self.fit != "simulation" => {
+                return Err(ConfigError::new(
+                    "fit",
+                    "a state-space sweep fits the simulation error: give --fit simulation",
+                ))
+            }
+            ("ss", _) => {}
+            (other, _) => {
+                return Err(ConfigError::new(
+                    "model",
+                    format!("expected net or ss, got '{other}'"),
+                ))
+            }
+        }
         if let Some(lags) = &self.lags {
             Lags::parse(lags)?;
             if self
@@ -367,6 +402,7 @@ impl SweepPlan {
             method: Method::parse(&self.method)?,
             pso: {
                 let (inertia, c1, c2) = velocity_rule(&self.velocity, None, None, None)?;
+                let spread = StateSpaceSpec::DEFAULT_SPREAD;
                 PsoConfig {
                     particles: cell.particles,
                     iterations: self.iterations,
@@ -374,6 +410,12 @@ impl SweepPlan {
                     inertia,
                     c1,
                     c2,
+                    // As `psonn train`: a state-space model's swarm starts near its realisation.
+                    init_range: if self.model == "ss" {
+                        (-spread, spread)
+                    } else {
+                        PsoConfig::default().init_range
+                    },
                     ..Default::default()
                 }
             },
@@ -388,7 +430,18 @@ impl SweepPlan {
             lags: self.lags.as_deref().map(Lags::parse).transpose()?,
             record: self.record.clone(),
             fit: crate::identification::simulation::Fit::parse(&self.fit, self.horizon)?,
-            state_space: None,
+            state_space: match self.model.as_str() {
+                "ss" => {
+                    let n = self.lags.as_deref().map(Lags::parse).transpose()?;
+                    Some(StateSpaceSpec {
+                        states: self
+                            .states
+                            .unwrap_or(self.outputs.len() * n.map_or(0, |l| l.inputs)),
+                        hidden: cell.hidden,
+                    })
+                }
+                _ => None,
+            },
             init_from: None,
             init_from_arx: false,
             control: RunControl::default(),
