@@ -9,8 +9,9 @@
 #   1. that a hardware adapter exists (it stops here, exit 3, when there is none);
 #   2. the paper's run (45 particles, 2-20-2, 60 samples) on the CPU and the GPU in one bench:
 #      the ratio of the two;
-#   3. the simulation kernel (narx_sim.wgsl, one invocation per particle over 1,000 steps) beside
-#      the CPU's figure at 1,000 to 100,000 particles: where a GPU's scale should pay most;
+#   3. the simulation kernels (narx_sim.wgsl and ss_sim.wgsl, the 2-state model with f and g of
+#      10 neurons; one invocation per particle over 1,000 steps) beside the CPU's figure at 1,000
+#      to 100,000 particles: where a GPU's scale should pay most;
 #   4. the resident loop from 45 to 1,000,000 particles, CPU and GPU;
 #   5. agreement: the paper's run, a 2-20-20-2 run and a fused (fast) run on both backends,
 #      their per-iteration global bests compared in ULP (agreement.txt);
@@ -103,6 +104,7 @@ fi
 measure paper 120 "$bin" bench --json --particles 45 --samples 60 --iterations "$paper_iterations" --out "$work/paper"
 # 3. The simulation kernel beside the CPU's figure.
 measure simulation 150 "$bin" bench --json --fit simulation --particles "$sim_particles" --samples "$sim_steps" --budget-seconds "$budget_s" --out "$work/simulation"
+measure state-space 150 "$bin" bench --json --fit simulation --model ss --states 2 --particles "$sim_particles" --samples "$sim_steps" --budget-seconds "$budget_s" --out "$work/state-space"
 # 4. The resident loop by swarm size.
 measure loop 200 "$bin" bench --json --particles "$loop_particles" --samples 120 --budget-seconds "$budget_s" --out "$work/loop"
 

@@ -51,6 +51,7 @@ fn the_gpu_bench_script_returns_every_figure_written_as_it_goes() {
         "adapter",
         "paper",
         "simulation",
+        "state-space",
         "loop",
         "agree-paper-gpu",
         "break-even",
@@ -69,7 +70,7 @@ fn the_gpu_bench_script_returns_every_figure_written_as_it_goes() {
     }
     let of = |name: &str| &records[names.iter().position(|n| *n == name).unwrap()]["result"];
     // The paper's ratio and the simulation kernel, each from one bench of both backends.
-    for case in ["paper", "simulation"] {
+    for case in ["paper", "simulation", "state-space"] {
         let rows = of(case)["rows"].as_array().unwrap();
         assert_eq!(rows[0]["backend"], "cpu", "{case}: {rows:?}");
         let gpu = rows
@@ -81,6 +82,7 @@ fn the_gpu_bench_script_returns_every_figure_written_as_it_goes() {
     let gpu = &of("simulation")["rows"][1];
     assert_eq!(gpu["kernel"], "narx-sim", "{gpu}");
     assert_eq!(gpu["fit"], "simulation");
+    assert_eq!(of("state-space")["rows"][1]["kernel"], "ss-sim");
     let agreement = file("agreement.txt");
     assert_eq!(agreement.lines().count(), 3, "{agreement}");
     assert!(!agreement.contains("missing"), "{agreement}");

@@ -140,6 +140,32 @@ def test_a_narx_model_simulates_a_record():
         run.predict(u.reshape(-1, 1))
 
 
+def test_a_state_space_model_trains_from_arrays_and_simulates_as_its_report():
+    rng = np.random.default_rng(2)
+    u = rng.uniform(-1, 1, 300)
+    y = np.zeros(300)
+    for t in range(1, 300):
+        y[t] = 0.8 * y[t - 1] + 0.3 * np.tanh(u[t - 1])
+    run = psonn.train(
+        u,
+        y,
+        model="ss",
+        lags=(2, 2),
+        hidden=4,
+        split="halves",
+        iterations=40,
+        backend="cpu",
+        progress=False,
+    )
+    assert run.summary["state_space"] == {"states": 2, "hidden": 4}
+    assert run.summary["config"]["fit"]["mode"] == "simulation"
+    sim = run.model.simulate(u, y)
+    assert sim["free_run"].shape == (298, 1)
+    assert np.all(np.isfinite(sim["free_run"]))
+    with pytest.raises(ValueError, match="--model ss"):
+        psonn.train(u, y, hidden=4, lags=(2, 2), layers=(4, 5, 1), progress=False)
+
+
 def test_progress_reaches_the_last_iteration():
     seen = []
     psonn.train(
