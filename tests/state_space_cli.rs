@@ -208,3 +208,68 @@ fn state_space_settings_are_checked_and_named() {
         "--hidden: is a setting of --model ss",
     );
 }
+
+#[test]
+fn a_held_out_part_selects_the_model_and_a_resumed_run_keeps_the_same_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("series.csv");
+    std::fs::write(&data, series_csv(300)).unwrap();
+    let flags = [
+        "--lags",
+        "2,2",
+        "--split",
+        "halves",
+        "--validation-split",
+        "0.3",
+        "--init-range=-0.2:0.2",
+        "--particles",
+        "20",
+        "--iterations",
+        "230",
+        "--seed",
+        "3",
+    ];
+    let run = |out: &str, extra: &[&str]| {
+        json_of(&mut train_ss(
+            dir.path(),
+            (&data, None),
+            out,
+            &[&flags[..], extra].concat(),
+        ))
+    };
+    let whole = run("whole", &[]);
+    let kept = whole["kept_epoch"]
+        .as_u64()
+        .expect("the selected iteration");
+    assert!(kept <= 230 && (kept % 50 == 0 || kept == 230), "{kept}");
+    let curve = common::convergence(&dir.path().join("whole"));
+    let e_t = whole["final_e_t"].as_f64().unwrap();
+    assert!(
+        (e_t - curve[kept as usize]).abs() < 1e-12,
+        "the kept model's E_T: {e_t} against {curve:?}"
+    );
+    // Paused past two checks, then resumed: the same model.
+    let o = train_ss(
+        dir.path(),
+        (&data, None),
+        "sliced",
+        &[&flags[..], &["--stop-after", "120", "--quiet"]].concat(),
+    )
+    .output()
+    .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(dir.path().join("sliced/selection.json").exists());
+    let sliced = dir.path().join("sliced").display().to_string();
+    let resumed = run("sliced", &["--resume", &sliced]);
+    assert_eq!(resumed["kept_epoch"], whole["kept_epoch"]);
+    assert_eq!(resumed["narx"], whole["narx"]);
+    refused(
+        &mut train_ss(
+            dir.path(),
+            (&data, None),
+            "bad",
+            &[&flags[..], &["--patience", "3"]].concat(),
+        ),
+        "--patience: a swarm runs every iteration",
+    );
+}

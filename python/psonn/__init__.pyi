@@ -73,7 +73,8 @@ class TrainFlags(TypedDict, total=False):
     validation_split: float
     """bp and lm: hold out this fraction of the training samples (the latest) and keep the
     weights of the epoch where their error was lowest (a time series: the held-out segment's
-    simulation error); 0 turns it off (default: 0.15 for lm with --lags, off otherwise)."""
+    simulation error); --model ss: keep the global best (checked every 50 iterations) that simulates
+    them best; 0 turns it off (default: 0.15 for lm with --lags, off otherwise)."""
     patience: int
     """bp and lm with early stopping: epochs without a lower held-out error before the run stops
     (default 6)."""

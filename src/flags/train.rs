@@ -89,7 +89,8 @@ pub struct TrainArgs {
     pub polish_steps: Option<u32>,
     /// bp and lm: hold out this fraction of the training samples (the latest) and keep the
     /// weights of the epoch where their error was lowest (a time series: the held-out segment's
-    /// simulation error); 0 turns it off (default: 0.15 for lm with --lags, off otherwise).
+    /// simulation error); --model ss: keep the global best (checked every 50 iterations) that
+    /// simulates them best; 0 turns it off (default: 0.15 for lm with --lags, off otherwise).
     #[arg(long, value_name = "FRACTION")]
     pub validation_split: Option<f64>,
     /// bp and lm with early stopping: epochs without a lower held-out error before the run stops

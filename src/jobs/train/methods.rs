@@ -4,6 +4,7 @@
 use super::{Method, Optimised, Prepared, TrainJob};
 use std::path::PathBuf;
 
+use super::selection::Selection;
 use crate::backend::{
     Backend, HostObjective, Objective, ResidentSwarm, StateSpaceSimulation, SwarmJob, SwarmState,
 };
@@ -30,7 +31,11 @@ impl TrainJob {
         backend: &dyn Backend,
         layout: &MlpLayout,
         train: &Samples,
-        (simulation, state_space): (Option<&SimulationObjective>, Option<&StateSpaceSimulation>),
+        (simulation, state_space, selection): (
+            Option<&SimulationObjective>,
+            Option<&StateSpaceSimulation>,
+            Option<&Selection>,
+        ),
         observer: &mut dyn Observer,
     ) -> Result<Outcome<Optimised>, Error> {
         let params = self.pso.swarm_params(self.seed);
@@ -38,6 +43,9 @@ impl TrainJob {
         let (resume, history) = match &self.control.resume {
             Some(dir) => {
                 let c = Checkpoint::read(&dir.join(crate::optim::checkpoint::FILE), fingerprint)?;
+                if let Some(selection) = selection {
+                    selection.resume(dir)?;
+                }
                 (Some(c.state), c.history)
             }
             None => (None, Vec::new()),
@@ -57,7 +65,11 @@ impl TrainJob {
             .control
             .checkpoint_dir
             .clone()
-            .map(|dir| CheckpointFile { dir, fingerprint });
+            .map(|dir| CheckpointFile {
+                dir,
+                fingerprint,
+                selection,
+            });
         let polish = (self.method == Method::PsoLm).then_some(&self.polish);
         let user_stop = self
             .control
@@ -66,6 +78,9 @@ impl TrainJob {
         let (mut history, mut polish_evaluations) = (history, 0);
         loop {
             let it = swarm.iteration();
+            if let Some(s) = selection.filter(|_| it % Selection::EVERY == 0) {
+                s.check(it, swarm.state()?.gbest_position(dims));
+            }
             if let Some(p) = polish.filter(|p| it > 0 && it % p.every == 0) {
                 if !swarm.finished() {
                     polish_evaluations += self.polish_swarm(
@@ -77,9 +92,15 @@ impl TrainJob {
                     )?;
                 }
             }
-            // Up to the next polish or the time slice's end, whichever comes first.
+            // Up to the next polish, selection check or the time slice's end, whichever comes
+            // first.
             let next_polish = polish.map(|p| (it / p.every + 1) * p.every);
-            let until = next_polish.into_iter().chain(user_stop).min();
+            let next_check = selection.map(|_| (it / Selection::EVERY + 1) * Selection::EVERY);
+            let until = next_polish
+                .into_iter()
+                .chain(next_check)
+                .chain(user_stop)
+                .min();
             let schedule = Schedule {
                 checkpoint_every: self.control.checkpoint_every,
                 stop_after: until.map(|u| u.saturating_sub(it)),
@@ -113,14 +134,22 @@ impl TrainJob {
             }
         }
         let state = swarm.state()?;
+        // With model selection: the final global best is checked too, and the kept one wins.
+        let kept = selection.and_then(|s| {
+            s.check(state.iteration, state.gbest_position(dims));
+            s.kept()
+        });
         Ok(Outcome::Finished(Optimised {
-            weights: state.gbest_position(dims).to_vec(),
+            weights: match &kept {
+                Some(k) => k.position.clone(),
+                None => state.gbest_position(dims).to_vec(),
+            },
             convergence: history,
             evaluations: self.pso.particles as u64 * (state.iteration as u64 + 1)
                 + polish_evaluations,
             halt: None,
             notice,
-            kept_epoch: None,
+            kept_epoch: kept.map(|k| k.iteration),
         }))
     }
 
@@ -275,12 +304,14 @@ pub fn initial_best(
 }
 
 /// A training's checkpoint file in its folder.
-struct CheckpointFile {
+struct CheckpointFile<'s> {
     dir: PathBuf,
     fingerprint: u32,
+    /// A run with model selection saves its best so far beside the checkpoint.
+    selection: Option<&'s Selection>,
 }
 
-impl Checkpointer for CheckpointFile {
+impl Checkpointer for CheckpointFile<'_> {
     fn save(
         &mut self,
         mut states: Vec<SwarmState>,
@@ -294,6 +325,9 @@ impl Checkpointer for CheckpointFile {
             history: histories.first().cloned().unwrap_or_default(),
         }
         .write(&path)?;
+        if let Some(selection) = self.selection {
+            selection.save(&self.dir)?;
+        }
         Ok(path)
     }
 }

@@ -9,6 +9,7 @@ mod methods;
 mod narx_fit;
 mod prepare;
 mod result;
+mod selection;
 mod source;
 mod state_space_fit;
 
@@ -314,7 +315,7 @@ impl TrainJob {
                     backend,
                     layout,
                     &data.train,
-                    (simulation.as_ref(), None),
+                    (simulation.as_ref(), None, None),
                     observer,
                 )? {
                     // A warm-started swarm's positions are offsets from the model it started from.

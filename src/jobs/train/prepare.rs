@@ -147,7 +147,11 @@ impl TrainJob {
                 self.polish.validate(self.pso.particles)?;
             }
         }
-        if let Some(es) = &self.early_stopping {
+        if let Some(es) = self
+            .early_stopping
+            .as_ref()
+            .filter(|_| self.state_space.is_none())
+        {
             if !self.method.is_gradient() {
                 return Err(ConfigError::new(
                     "validation-split",

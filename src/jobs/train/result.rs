@@ -52,7 +52,8 @@ pub struct Summary {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub halt: Option<Halt>,
     /// With early stopping: the epoch whose weights are kept (the held-out samples' lowest E_T;
-    /// `final_e_t` is the fitted samples' E_T there).
+    /// `final_e_t` is the fitted samples' E_T there); a state-space swarm with
+    /// `--validation-split`: the iteration whose global best had the lowest held-out error.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub kept_epoch: Option<u32>,
     /// Where the swarm ran when not on the backend asked for (the simulation error has no GPU

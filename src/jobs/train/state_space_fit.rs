@@ -6,15 +6,17 @@ use std::time::Instant;
 
 use super::narx_fit::arx_of;
 use super::result::Fitted;
+use super::selection::Selection;
 use super::{Method, Optimised, Prepared, TrainJob, TrainResult};
 
 use crate::backend::{Backend, StateSpaceSimulation};
 use crate::error::{ConfigError, Error};
-use crate::identification::simulation::Fit;
+use crate::identification::simulation::{Fit, SimulationObjective};
 use crate::identification::state_space::realise;
 use crate::net::{self, MlpLayout, Numerics, OutputActivation};
 use crate::optim::driver::Observer;
 use crate::optim::outcome::Outcome;
+use crate::optim::EarlyStopping;
 use psonn_fallback::ss_sim::StateSpaceLayout;
 
 impl TrainJob {
@@ -58,6 +60,15 @@ impl TrainJob {
                 "a state-space model always starts from its ARX realisation",
             );
         }
+        if let Some(es) = &self.early_stopping {
+            if es.patience != EarlyStopping::NARX.patience {
+                return refuse(
+                    "patience",
+                    "a swarm runs every iteration: --validation-split alone selects its model",
+                );
+            }
+            es.validate()?;
+        }
         if self.output != OutputActivation::Linear {
             return refuse(
                 "output-activation",
@@ -89,15 +100,26 @@ impl TrainJob {
             Fit::OneStep => Some(1),
             Fit::Simulation { horizon } => horizon,
         };
-        // The NARX simulation of the same lags holds the normalised series and the windows.
-        let narx = self.simulation_of(prepared, &prepared.layout, horizon)?;
-        let narx = narx.problem();
-        let problem = StateSpaceSimulation {
-            layout,
-            u: narx.u.clone(),
-            y: narx.y.clone(),
-            windows: narx.windows.clone(),
-            origin,
+        // With model selection the latest training rows are held out of the fitted windows.
+        let held = self
+            .early_stopping
+            .as_ref()
+            .map_or(0, |es| es.split(&prepared.data.train).1.len);
+        // The NARX simulations of the same lags hold the normalised series and the windows.
+        let of = |narx: &SimulationObjective| {
+            let narx = narx.problem();
+            StateSpaceSimulation {
+                layout,
+                u: narx.u.clone(),
+                y: narx.y.clone(),
+                windows: narx.windows.clone(),
+                origin: origin.clone(),
+            }
+        };
+        let problem = of(&self.fitted_simulation(prepared, held, horizon)?);
+        let selection = match self.held_out_simulation(prepared, held)? {
+            Some(held_out) if held > 0 => Some(Selection::new(of(&held_out))),
+            _ => None,
         };
         let start = Instant::now();
         let data = &prepared.data;
@@ -105,7 +127,7 @@ impl TrainJob {
             backend,
             &prepared.layout,
             &data.train,
-            (None, Some(&problem)),
+            (None, Some(&problem), selection.as_ref()),
             observer,
         )? {
             Outcome::Finished(done) => done,
