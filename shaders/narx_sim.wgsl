@@ -14,7 +14,9 @@
 // Invariants: the twin's operations in the twin's order: regressors (inputs, then outputs: the
 // window's own simulated ones, the measured ones before its start), each layer's products
 // through opaque() from 0 then minus the threshold, the output held in [-1, 2] (NaN at the top)
-// and fed back, one f32 running sum of squared errors. Widths up to MAX_WIDTH, n_y x outputs up
+// and fed back, one f32 running sum of squared errors; with `linear`, per output Σ s·φ over the
+// regressors (kept in `regressors`) added to the network's output before the hold. Widths up to
+// MAX_WIDTH, n_y x outputs up
 // to MAX_HISTORY (checked by the host).
 
 const MAX_WIDTH: u32 = 64u;
@@ -37,7 +39,7 @@ struct SimParams {
     outputs: u32,
     windows: u32,
     len: u32,
-    pad0: u32,
+    linear: u32,
     pad1: u32,
     layers: array<vec4<u32>, 4>,
 }
@@ -54,6 +56,8 @@ var<private> act_a: array<f32, MAX_WIDTH>;
 var<private> act_b: array<f32, MAX_WIDTH>;
 // The window's simulated outputs of the last n_y steps: output k's step s at k * n_y + s % n_y.
 var<private> history: array<f32, MAX_HISTORY>;
+// The step's regressors, kept for the linear path (the layers overwrite act_a).
+var<private> regressors: array<f32, MAX_WIDTH>;
 
 fn opaque_zero() -> u32 {
     return params.zero;
@@ -100,6 +104,11 @@ fn narx_sim(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
                     r++;
                 }
             }
+            if params.linear != 0u {
+                for (var i = 0u; i < r; i++) {
+                    regressors[i] = act_a[i];
+                }
+            }
             // Layer l reads act_a when l is even and writes act_b, and the other way round.
             var off = 0u;
             for (var l = 0u; l < last; l++) {
@@ -131,12 +140,22 @@ fn narx_sim(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
                 }
                 off += n_next * (n_in + 1u);
             }
+            let n_reg = layer_size(0u);
             for (var k = 0u; k < params.outputs; k++) {
                 var d: f32;
                 if last % 2u == 0u {
                     d = act_a[k];
                 } else {
                     d = act_b[k];
+                }
+                if params.linear != 0u {
+                    // The linear path after the network's weights (off = their count here):
+                    // Σ s_ki φ_i from 0, then added to the network's output.
+                    var lin = 0.0;
+                    for (var i = 0u; i < n_reg; i++) {
+                        lin = lin + opaque(weight(base, off + k * n_reg + i) * regressors[i]);
+                    }
+                    d = d + lin;
                 }
                 let held = select(clamp(d, BAND_LO, BAND_HI), BAND_HI, d != d);
                 let e = held - y[k * params.len + t];

@@ -1118,6 +1118,7 @@ fn narx_case(
         ny,
         delay: 1,
         windows,
+        linear: false,
     };
     let dims = problem.layout.params();
     let positions = (0..particles * dims)
@@ -1161,6 +1162,37 @@ fn the_simulation_error_agrees_for_random_networks_lags_and_windows() {
                 "{layers:?} ±{scale}: {c:?}"
             );
             assert_fitness_agrees(&g, &c, &d, &format!("simulation {layers:?} ±{scale}"));
+        }
+    }
+}
+
+#[test]
+fn the_simulation_error_with_a_linear_path_agrees() {
+    let Some(g) = gpu() else { return };
+    let cpu = CpuBackend::new(2).unwrap();
+    let mut rng = StdRng::seed_from_u64(24);
+    let linear = OutputActivation::Linear;
+    let cases: [NarxCase; 3] = [
+        (&[4, 6, 1], linear, (1, 1, 2, 2), 10),
+        (&[6, 5, 4, 2], linear, (2, 2, 1, 2), 25),
+        (&[6, 10, 1], linear, (1, 1, 3, 3), 40),
+    ];
+    for (layers, output, lags, horizon) in cases {
+        for scale in [0.5, 5.0, 1e20] {
+            let (mut problem, _) =
+                narx_case(&mut rng, (layers, output), lags, (90, horizon), (1, scale));
+            problem.linear = true;
+            problem.origin = (0..problem.params())
+                .map(|_| rng.random_range(-0.1..0.1))
+                .collect();
+            let positions: Vec<f32> = (0..37 * problem.params())
+                .map(|_| rng.random_range(-scale..scale))
+                .collect();
+            let objective = Objective::simulation(&problem);
+            let c = cpu.evaluate(&objective, &positions).unwrap();
+            let d = g.evaluate(&objective, &positions).unwrap();
+            assert!(c.iter().all(|f| f.is_finite()), "{layers:?} ±{scale}");
+            assert_fitness_agrees(&g, &c, &d, &format!("linear path {layers:?} ±{scale}"));
         }
     }
 }

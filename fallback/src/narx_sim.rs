@@ -35,6 +35,10 @@ pub struct NarxSimulation {
     pub windows: Vec<[u32; 2]>,
     /// A particle's position is its offset from these weights (a warm start); zeros otherwise.
     pub origin: Vec<f32>,
+    /// A linear path beside the network (`--model narx-linear`): per output one coefficient a
+    /// regressor, after the network's weights, added to the network's linear output neuron
+    /// (ŷ = Σ s·φ + network(φ)).
+    pub linear: bool,
 }
 
 /// Particles simulated side by side: each lane is one particle, with one particle's arithmetic
@@ -46,6 +50,16 @@ impl NarxSimulation {
     /// Simulated steps per evaluation of one particle.
     pub fn steps(&self) -> usize {
         self.windows.iter().map(|w| w[1] as usize).sum()
+    }
+
+    /// Parameters of one particle: the network's, then the linear path's.
+    pub fn params(&self) -> usize {
+        let skip = if self.linear {
+            self.layout.inputs() * self.layout.outputs()
+        } else {
+            0
+        };
+        self.layout.params() + skip
     }
 
     /// ½ Σ squared simulation error of up to [`LANES`] particles (`weights[p][l]`: parameter p
@@ -132,8 +146,23 @@ impl NarxSimulation {
                         }
                     }
                 }
+                let skip = layout.params();
+                let n_in = layout.inputs();
                 for k in 0..n_out {
-                    let d = acts[last][k];
+                    let mut d = acts[last][k];
+                    if self.linear {
+                        // The linear path: Σ s_ki φ_i from 0, then added to the network's output.
+                        let row = &weights[skip + k * n_in..skip + (k + 1) * n_in];
+                        let mut lin = [0.0f32; LANES];
+                        for (si, a) in row.iter().zip(&acts[0]) {
+                            for q in 0..LANES {
+                                lin[q] += si[q] * a[q];
+                            }
+                        }
+                        for q in 0..LANES {
+                            d[q] += lin[q];
+                        }
+                    }
                     let mut held = [0.0f32; LANES];
                     for q in 0..LANES {
                         held[q] = if d[q].is_nan() {
@@ -154,7 +183,7 @@ impl NarxSimulation {
 
 impl Objective for NarxSimulation {
     fn dims(&self) -> usize {
-        self.layout.params()
+        self.params()
     }
 
     fn evaluate(&self, positions: &[f32], fitness: &mut [f32]) {
@@ -214,10 +243,12 @@ mod tests {
             u: vec![u],
             y: vec![y],
             windows: vec![[2, 40], [50, 38]],
-            origin: vec![0.0; dims],
+            origin: vec![0.0; dims + 4],
+            linear: true,
         };
-        // Weights large enough to saturate some sigmoids and push outputs into the band's clamp.
-        let weights: Vec<Lanes> = (0..dims)
+        // Weights large enough to saturate some sigmoids and push outputs into the band's clamp
+        // (the linear path's four coefficients last).
+        let weights: Vec<Lanes> = (0..sim.params())
             .map(|p| std::array::from_fn(|l| ((p * 16 + l) as f32 * 0.731).sin() * 3.0))
             .collect();
         let scalar = sim.error_lanes_on(Unit::Scalar, &weights);

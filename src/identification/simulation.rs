@@ -124,6 +124,7 @@ impl SimulationObjective {
                     .map(|w| [w.start as u32, w.len as u32])
                     .collect(),
                 origin: vec![0.0; layout.params()],
+                linear: false,
             },
         }
     }
@@ -134,6 +135,18 @@ impl SimulationObjective {
         Self {
             problem: NarxSimulation {
                 origin,
+                ..self.problem
+            },
+        }
+    }
+
+    /// The same objective with a linear path beside the network, the swarm's positions offsets
+    /// from `origin` (network weights, then per output a coefficient a regressor).
+    pub fn with_linear_path(self, origin: Vec<f32>) -> Self {
+        Self {
+            problem: NarxSimulation {
+                origin,
+                linear: true,
                 ..self.problem
             },
         }

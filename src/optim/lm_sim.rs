@@ -292,6 +292,7 @@ mod tests {
             y: vec![y],
             windows: vec![[3, 25], [30, 30]],
             origin: vec![0.0; layout.params()],
+            linear: false,
         };
         let w = (0..layout.params())
             .map(|i| 0.3 * ((i as f64 * 1.7).sin()))

@@ -311,7 +311,7 @@ mod tests {
                 NARX_SIM_WGSL,
                 "SimParams",
                 rust_layout!(SimParams; particles, first_particle, dims, weight_layers,
-                    out_sigmoid, gain, zero, nu, ny, delay, inputs, outputs, windows, len, pad0,
+                    out_sigmoid, gain, zero, nu, ny, delay, inputs, outputs, windows, len, linear,
                     pad1, layers),
             ),
             (

@@ -42,7 +42,14 @@ fn sim_loops(p: &NarxSimulation) -> u64 {
         .windows(2)
         .map(|w| w[1] * (w[0] + 2) + 1)
         .sum();
-    let per_step = inputs * (p.nu + 1) + outputs * (p.ny + 1) + layers + 2 * outputs + 4;
+    // The linear path: the regressors' copy and per output its sum.
+    let n_reg = p.layout.inputs();
+    let linear = if p.linear {
+        n_reg + 1 + outputs * (n_reg + 1)
+    } else {
+        0
+    };
+    let per_step = inputs * (p.nu + 1) + outputs * (p.ny + 1) + layers + 2 * outputs + 4 + linear;
     let loops = p.steps() as u64 * per_step as u64 + 2 * p.windows.len() as u64 + 4;
     loops + loops / 4
 }
@@ -146,7 +153,7 @@ pub struct SimParams {
     pub outputs: u32,
     pub windows: u32,
     pub len: u32,
-    pub pad0: u32,
+    pub linear: u32,
     pub pad1: u32,
     pub layers: [u32; crate::net::MAX_LAYERS],
 }
@@ -166,7 +173,7 @@ impl SimParams {
         Self {
             particles: particles as u32,
             first_particle: first as u32,
-            dims: p.layout.params() as u32,
+            dims: p.params() as u32,
             weight_layers: (p.layout.layers.len() - 1) as u32,
             out_sigmoid: (p.layout.output == psonn_fallback::OutputActivation::Sigmoid) as u32,
             gain: p.layout.gain,
@@ -178,7 +185,7 @@ impl SimParams {
             outputs: p.y.len() as u32,
             windows: p.windows.len() as u32,
             len: p.y.first().map_or(0, |s| s.len()) as u32,
-            pad0: 0,
+            linear: p.linear as u32,
             pad1: 0,
             layers,
         }
