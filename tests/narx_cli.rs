@@ -835,3 +835,84 @@ fn a_narx_column_the_data_lack_is_refused_by_name() {
     assert!(stderr.contains("no column 'theta2_cmd'"), "{stderr}");
     assert!(!stderr.contains("panicked"), "{stderr}");
 }
+
+#[test]
+fn a_linear_path_starts_at_the_arx_model_and_its_fit_is_predicted_as_reported() {
+    let dir = tempfile::tempdir().unwrap();
+    let (train, test) = (dir.path().join("train.csv"), dir.path().join("test.csv"));
+    std::fs::write(&train, common::series_csv(200)).unwrap();
+    std::fs::write(&test, common::series_csv(120)).unwrap();
+    let run = |extra: &[&str]| {
+        train_linear(dir.path())
+            .arg("--data")
+            .arg(&train)
+            .arg("--test-data")
+            .arg(&test)
+            .args(["--model", "narx-linear"])
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    // Every particle within 1e-7 of the start: the ARX model, in f32.
+    let o = run(&[
+        "--init-range=-0.0000001:0.0000001",
+        "--particles",
+        "4",
+        "--iterations",
+        "1",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let rms = |model: &str, part: &str| s["narx"][model][part][0]["rms"].as_f64().unwrap();
+    for part in ["one_step", "free_run"] {
+        let (net, arx) = (rms("network", part), rms("arx", part));
+        assert!((net - arx).abs() < 1e-5, "{part}: {net} against ARX {arx}");
+    }
+    assert_eq!(
+        s["params"],
+        2 * 3 + 3 + 3 + 1 + 2,
+        "the network and the path's 2 coefficients"
+    );
+    // A fit on the simulation error: lower than where it started, and `predict` replays it.
+    let o = run(&[
+        "--fit",
+        "simulation",
+        "--particles",
+        "20",
+        "--iterations",
+        "80",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let curve = common::convergence(&dir.path().join("run"));
+    assert!(curve.last() < curve.first(), "{curve:?}");
+    let model = dir.path().join("run/model.json");
+    let p = common::json_of(
+        psonn()
+            .args(["predict", "--json", "--model"])
+            .arg(&model)
+            .arg("--data")
+            .arg(&test)
+            .args(["--out", &dir.path().join("pred").display().to_string()]),
+    );
+    assert_eq!(p["free_run"], s["narx"]["network"]["free_run"]);
+    for (flags, message) in [
+        (
+            &["--method", "lm"][..],
+            "--method: a linear path beside the network is fitted by pso",
+        ),
+        (
+            &["--init-from-arx", "--fit", "simulation"][..],
+            "--init-from: a linear path always starts",
+        ),
+        (
+            &["--output-activation", "sigmoid"][..],
+            "--output-activation: a linear path adds",
+        ),
+    ] {
+        let o = run(flags);
+        assert_eq!(o.status.code(), Some(2), "{flags:?}");
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert!(e.contains(message), "{e}");
+    }
+}

@@ -98,8 +98,8 @@ class TrainFlags(TypedDict, total=False):
     bounds: Union[str, Tuple[float, float]]
     """Position bounds LO:HI (none by default)."""
     init_range: Union[str, Tuple[float, float]]
-    """Initial positions uniform in LO:HI (default -1:1; with --model ss, offsets from the ARX
-    realisation, -0.01:0.01)."""
+    """Initial positions uniform in LO:HI (default -1:1; with --model ss or narx-linear, offsets
+    from the ARX start, -0.01:0.01)."""
     topology: str
     """global (gbest), ring or von-neumann (lbest), random (3 informants, re-drawn when the
     global best stalls: SPSO 2011) or dms[:GROUP:REGROUP] (dynamic multi-swarm, default 3:5)."""
@@ -112,7 +112,9 @@ class TrainFlags(TypedDict, total=False):
     simulation error (the model fed its own past outputs), PSO and LM (default: one-step for
     --model net, simulation for --model ss)."""
     model: str
-    """The model: net (a feed-forward network of --layers; NARX with --lags) or ss (a neural
+    """The model: net (a feed-forward network of --layers; NARX with --lags), narx-linear (a NARX
+    network of --layers beside a linear path, ŷ = ARX part + network, started at the
+    least-squares ARX model with the network's output at zero, fitted by PSO) or ss (a neural
     state-space model of a time series: x(t+1) = A x + B u + f(x, u), y = C x + g(x), its initial
     state encoded from the past N inputs and outputs of --lags N,N, started from the realisation
     of the ARX model of those lags and fitted by PSO on the simulation error)."""

@@ -124,8 +124,8 @@ pub struct TrainArgs {
     /// Position bounds LO:HI (none by default).
     #[arg(long, value_name = "LO:HI")]
     pub bounds: Option<String>,
-    /// Initial positions uniform in LO:HI (default -1:1; with --model ss, offsets from the ARX
-    /// realisation, -0.01:0.01).
+    /// Initial positions uniform in LO:HI (default -1:1; with --model ss or narx-linear, offsets
+    /// from the ARX start, -0.01:0.01).
     #[arg(long, value_name = "LO:HI", allow_hyphen_values = true)]
     pub init_range: Option<String>,
     /// global (gbest), ring or von-neumann (lbest), random (3 informants, re-drawn when the
@@ -155,7 +155,9 @@ pub struct TrainArgs {
     /// the same regressors (one hidden layer, linear outputs); --init-range is the spread.
     #[arg(long)]
     pub init_from_arx: bool,
-    /// The model: net (a feed-forward network of --layers; NARX with --lags) or ss (a neural
+    /// The model: net (a feed-forward network of --layers; NARX with --lags), narx-linear (a
+    /// NARX network of --layers beside a linear path, ŷ = ARX part + network, started at the
+    /// least-squares ARX model with the network's output at zero, fitted by PSO) or ss (a neural
     /// state-space model of a time series: x(t+1) = A x + B u + f(x, u), y = C x + g(x), its
     /// initial state encoded from the past N inputs and outputs of --lags N,N, started from the
     /// realisation of the ARX model of those lags and fitted by PSO on the simulation error).
@@ -264,7 +266,7 @@ impl TrainArgs {
         outputs: usize,
     ) -> Result<Option<StateSpaceSpec>, Error> {
         match self.model.as_str() {
-            "net" => {
+            "net" | "narx-linear" => {
                 for (flag, given) in [
                     ("states", self.states.is_some()),
                     ("hidden", self.hidden.is_some()),
@@ -288,9 +290,11 @@ impl TrainArgs {
                     hidden: self.hidden.unwrap_or(StateSpaceSpec::DEFAULT_HIDDEN),
                 }))
             }
-            other => {
-                Err(ConfigError::new("model", format!("expected net or ss, got '{other}'")).into())
-            }
+            other => Err(ConfigError::new(
+                "model",
+                format!("expected net, narx-linear or ss, got '{other}'"),
+            )
+            .into()),
         }
     }
 
@@ -433,6 +437,7 @@ impl TrainArgs {
             record: self.record.clone(),
             fit,
             state_space,
+            linear_path: self.model == "narx-linear",
             init_from: self.init_from.clone(),
             init_from_arx: self.init_from_arx,
             control: RunControl {

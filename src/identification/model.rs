@@ -47,6 +47,10 @@ pub struct Model {
     /// and the outputs.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub state_space: Option<StateSpaceSpec>,
+    /// A NARX network with a linear path beside it (`--model narx-linear`): `weights` ends with
+    /// per output one coefficient a regressor.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub linear_path: bool,
 }
 
 /// The time-series side of a NARX model.
@@ -70,6 +74,7 @@ impl Model {
             .with_numerics(numerics);
         let params = match self.state_space_layout() {
             Some(ss) => ss?.params(),
+            None if self.linear_path => layout.params() + layout.inputs() * layout.outputs(),
             None => layout.params(),
         };
         if self.weights.len() != params {

@@ -193,7 +193,9 @@ pub trait Predictor {
     }
 }
 
-/// The trained network as a predictor.
+/// The trained network as a predictor; weights past the network's are a linear path beside it
+/// (per output one coefficient a regressor, added to the network's output in f32, as the
+/// simulation kernel adds them).
 pub struct NetPredictor<'a> {
     /// Its layout.
     pub layout: &'a MlpLayout,
@@ -203,13 +205,21 @@ pub struct NetPredictor<'a> {
 
 impl Predictor for NetPredictor<'_> {
     fn predict(&self, phi: &[f32]) -> Vec<f64> {
-        let y = vec![0.0; self.layout.outputs()];
-        let block =
-            psonn_fallback::SampleBlocks::new(self.layout.inputs(), self.layout.outputs(), phi, &y);
-        psonn_fallback::mlp_eval::predict(self.layout, self.weights, &block)
-            .iter()
-            .map(|&v| v as f64)
-            .collect()
+        let (n_in, n_out) = (self.layout.inputs(), self.layout.outputs());
+        let y = vec![0.0; n_out];
+        let block = psonn_fallback::SampleBlocks::new(n_in, n_out, phi, &y);
+        let (net, skip) = self.weights.split_at(self.layout.params());
+        let mut out = psonn_fallback::mlp_eval::predict(self.layout, net, &block);
+        if skip.len() == n_in * n_out {
+            for (k, o) in out.iter_mut().enumerate() {
+                let mut lin = 0.0f32;
+                for (s, p) in skip[k * n_in..(k + 1) * n_in].iter().zip(phi) {
+                    lin += s * p;
+                }
+                *o += lin;
+            }
+        }
+        out.iter().map(|&v| v as f64).collect()
     }
 }
 

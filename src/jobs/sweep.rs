@@ -430,6 +430,7 @@ impl SweepPlan {
             lags: self.lags.as_deref().map(Lags::parse).transpose()?,
             record: self.record.clone(),
             fit: crate::identification::simulation::Fit::parse(&self.fit, self.horizon)?,
+            linear_path: false,
             state_space: match self.model.as_str() {
                 "ss" => {
                     let n = self.lags.as_deref().map(Lags::parse).transpose()?;

@@ -52,7 +52,7 @@ impl TrainJob {
         };
         let (objective, dims) = match (state_space, simulation) {
             (Some(ss), _) => (Objective::state_space(ss), ss.layout.params()),
-            (None, Some(sim)) => (Objective::simulation(sim.problem()), layout.params()),
+            (None, Some(sim)) => (Objective::simulation(sim.problem()), sim.problem().params()),
             (None, None) => (Objective::network(layout, train), layout.params()),
         };
         let mut swarm = backend.start_swarm(SwarmJob {

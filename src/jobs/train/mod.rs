@@ -143,6 +143,10 @@ pub struct TrainJob {
     /// A neural state-space model of this structure in place of the network (`--model ss`):
     /// the lags are its encoder's, `layers` unused.
     pub state_space: Option<StateSpaceSpec>,
+    /// A linear path beside the NARX network (`--model narx-linear`): ŷ = Σ s·φ + network(φ),
+    /// started at the least-squares ARX model with the network's output at zero, fitted by PSO
+    /// through the simulation kernel (`--fit one-step`: windows of one step).
+    pub linear_path: bool,
     /// With a simulation fit: start the swarm around this model's weights (`model.json` of a
     /// run on the same columns and ranges), `pso.init_range` being the spread.
     pub init_from: Option<PathBuf>,
@@ -225,6 +229,7 @@ impl TrainJob {
             record: None,
             fit: Fit::OneStep,
             state_space: None,
+            linear_path: false,
             init_from: None,
             init_from_arx: false,
             control: RunControl::default(),
@@ -285,6 +290,9 @@ impl TrainJob {
         if let Some(ss) = &self.state_space {
             config["state_space"] = serde_json::json!(ss);
         }
+        if self.linear_path {
+            config["linear_path"] = serde_json::json!(true);
+        }
         if self.method == Method::PsoLm {
             config["polish"] = serde_json::json!(&self.polish);
             config["lm"] = serde_json::json!(&self.lm);
@@ -335,7 +343,7 @@ impl TrainJob {
         Ok(Outcome::Finished(Box::new(self.result(
             backend,
             &prepared,
-            (trained, result::Fitted::Network),
+            (trained, self.fitted()),
             wall,
         )?)))
     }
@@ -394,6 +402,15 @@ impl TrainJob {
                 job.result(backend, p, (trained, result::Fitted::Network), wall)
             })
             .collect()
+    }
+
+    /// What a network job's result describes: the network, or with a linear path beside it.
+    fn fitted(&self) -> result::Fitted<'static> {
+        if self.linear_path {
+            result::Fitted::LinearPath
+        } else {
+            result::Fitted::Network
+        }
     }
 
     /// Iterations per backend call: often enough for a live progress bar and the target check.

@@ -103,10 +103,13 @@ impl TrainJob {
         &self,
         prepared: &Prepared,
     ) -> Result<Option<SimulationObjective>, Error> {
+        let (data, layout) = (&prepared.data, &prepared.layout);
+        if self.linear_path {
+            return Ok(Some(self.linear_path_objective(prepared)?));
+        }
         let Fit::Simulation { horizon } = self.fit else {
             return Ok(None);
         };
-        let (data, layout) = (&prepared.data, &prepared.layout);
         let objective = self.simulation_of(prepared, layout, horizon)?;
         if self.init_from_arx {
             return Ok(Some(objective.around(arx_of(data)?.as_network(layout))));
@@ -141,6 +144,40 @@ impl TrainJob {
             .into());
         }
         Ok(Some(objective.around(model.weights)))
+    }
+
+    /// The objective of a NARX network beside a linear path (`--model narx-linear`): the
+    /// simulation error over the training windows (`--fit one-step`: windows of one step, the
+    /// one-step error), particles offsets from the ARX model's start: the linear path at ARX's
+    /// coefficients, the network's output neurons at zero but their thresholds at minus ARX's
+    /// constants (d = Σ w h − θ), its hidden layers uniform in ±1 from the seed. The first
+    /// particle at the origin is the ARX model.
+    fn linear_path_objective(&self, prepared: &Prepared) -> Result<SimulationObjective, Error> {
+        use rand::{Rng, SeedableRng};
+        let (data, layout) = (&prepared.data, &prepared.layout);
+        let horizon = match self.fit {
+            Fit::OneStep => Some(1),
+            Fit::Simulation { horizon } => horizon,
+        };
+        let arx = arx_of(data)?;
+        let (n_in, n_out) = (layout.inputs(), layout.outputs());
+        let mut origin = vec![0.0f32; layout.params() + n_in * n_out];
+        let last = layout.layers.len() - 2;
+        let output_layer = layout.layer_offset(last);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(self.seed ^ 0x4e41_5258_4c49_4e00);
+        for w in &mut origin[..output_layer] {
+            *w = rng.random_range(-1.0..1.0);
+        }
+        let fan_in = layout.layers[last];
+        for k in 0..n_out {
+            origin[output_layer + k * (fan_in + 1) + fan_in] = -arx.theta[(n_in, k)] as f32;
+            for i in 0..n_in {
+                origin[layout.params() + k * n_in + i] = arx.theta[(i, k)] as f32;
+            }
+        }
+        Ok(self
+            .simulation_of(prepared, layout, horizon)?
+            .with_linear_path(origin))
     }
 
     /// The output-error baseline: ARX's coefficients refined by PSO on the simulation error over

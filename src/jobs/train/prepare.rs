@@ -137,6 +137,12 @@ impl TrainJob {
             )
             .into());
         }
+        let dims = if self.linear_path {
+            self.validate_linear_path(&layout)?;
+            dims + layout.inputs() * layout.outputs()
+        } else {
+            dims
+        };
         self.pso.validate(dims)?;
         match self.method {
             Method::Pso => {}
@@ -239,6 +245,43 @@ impl TrainJob {
             return Err(ConfigError::new("stop-after", "needs a folder for its checkpoint").into());
         }
         Ok(layout)
+    }
+}
+
+impl TrainJob {
+    /// The checks of `--model narx-linear`.
+    fn validate_linear_path(&self, layout: &MlpLayout) -> Result<(), Error> {
+        let why = if self.lags.is_none() {
+            Some(("model", "a linear path is a NARX model's: give --lags"))
+        } else if self.method != Method::Pso {
+            Some((
+                "method",
+                "a linear path beside the network is fitted by pso (bp's and lm's Jacobians are the network's alone)",
+            ))
+        } else if layout.output != OutputActivation::Linear {
+            Some(("output-activation", "a linear path adds to a linear output"))
+        } else if self.numerics == Numerics::Fast {
+            Some((
+                "numerics",
+                "a linear path runs in the simulation kernel's exact arithmetic; use --numerics exact",
+            ))
+        } else if self.init_from.is_some() || self.init_from_arx {
+            Some((
+                "init-from",
+                "a linear path always starts from the ARX model",
+            ))
+        } else if self.test_source.is_none() && self.spec.split == Split::Interleaved {
+            Some((
+                "split",
+                "a linear path is fitted through the simulation kernel, on contiguous training rows: --split halves or column",
+            ))
+        } else {
+            None
+        };
+        match why {
+            Some((flag, message)) => Err(ConfigError::new(flag, message).into()),
+            None => Ok(()),
+        }
     }
 }
 

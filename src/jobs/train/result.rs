@@ -256,6 +256,8 @@ impl TrainResult {
 pub(super) enum Fitted<'a> {
     /// The network of `Prepared::layout`.
     Network,
+    /// That network beside a linear path (its coefficients after the network's weights).
+    LinearPath,
     /// A neural state-space model of this layout.
     StateSpace(&'a StateSpaceLayout),
 }
@@ -278,6 +280,15 @@ fn part_metrics(
             .chunks_exact(layout.inputs())
             .flat_map(|z| psonn_fallback::ss_sim::predict_from(ss, weights, z))
             .collect(),
+        Fitted::LinearPath => {
+            use crate::identification::narx::Predictor;
+            let net = NetPredictor { layout, weights };
+            samples
+                .x
+                .chunks_exact(layout.inputs())
+                .flat_map(|phi| net.predict(phi).into_iter().map(|v| v as f32))
+                .collect()
+        }
     };
     let m = Metrics::of(&pred, &samples.y, layout.outputs());
     PartMetrics {
@@ -346,7 +357,7 @@ impl TrainJob {
             outputs: data.outputs.clone(),
             layers: self.layers_of(data),
             params: match fitted {
-                Fitted::Network => layout.params(),
+                Fitted::Network | Fitted::LinearPath => weights.len(),
                 Fitted::StateSpace(ss) => ss.params(),
             },
             final_e_t,
@@ -381,6 +392,9 @@ impl TrainJob {
                 let (report, trace) = match fitted {
                     Fitted::Network => {
                         self.narx_report(backend, prepared, lags, (&net, "network"))?
+                    }
+                    Fitted::LinearPath => {
+                        self.narx_report(backend, prepared, lags, (&net, "ARX + network"))?
                     }
                     Fitted::StateSpace(ss) => {
                         let model = StateSpacePredictor {
@@ -430,6 +444,7 @@ impl TrainJob {
                 inputs: self.spec.inputs.clone(),
             }),
             state_space: self.state_space,
+            linear_path: self.linear_path,
         }
     }
 }
