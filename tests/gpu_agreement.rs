@@ -1197,18 +1197,10 @@ fn the_simulation_error_with_a_linear_path_agrees() {
     }
 }
 
-#[test]
-fn a_simulation_fit_runs_bit_identically_alone_and_in_a_batch_on_lavapipe() {
-    let Some(g) = bit_identical_gpu() else { return };
+/// A 30-particle swarm on `objective` runs to the same bits on the CPU and on `g`, alone for
+/// 40 iterations and in a batch with a 12-particle swarm of another seed.
+fn assert_alone_and_batched_agree(g: &GpuBackend, objective: &Objective<'_>) {
     let cpu = CpuBackend::new(2).unwrap();
-    let mut rng = StdRng::seed_from_u64(22);
-    let (problem, _) = narx_case(
-        &mut rng,
-        (&[4, 6, 1], OutputActivation::Linear),
-        (1, 1, 2, 2),
-        (80, 20),
-        (1, 1.0),
-    );
     let cfg = PsoConfig {
         particles: 30,
         iterations: 40,
@@ -1217,7 +1209,7 @@ fn a_simulation_fit_runs_bit_identically_alone_and_in_a_batch_on_lavapipe() {
     let alone = |backend: &dyn Backend| {
         let mut swarm = backend
             .start_swarm(SwarmJob {
-                objective: Objective::simulation(&problem),
+                objective: objective.clone(),
                 params: cfg.swarm_params(5),
                 resume: None,
             })
@@ -1225,11 +1217,11 @@ fn a_simulation_fit_runs_bit_identically_alone_and_in_a_batch_on_lavapipe() {
         let history = swarm.run(40).unwrap();
         assert!(
             swarm.notice().is_none(),
-            "the simulation runs where it was asked"
+            "the objective runs where it was asked"
         );
         (bits(&history), swarm.state().unwrap())
     };
-    assert_eq!(alone(&cpu), alone(&*g));
+    assert_eq!(alone(&cpu), alone(g));
     let params: Vec<_> = [(30, 5), (12, 6)]
         .iter()
         .map(|&(particles, seed)| {
@@ -1241,15 +1233,27 @@ fn a_simulation_fit_runs_bit_identically_alone_and_in_a_batch_on_lavapipe() {
         })
         .collect();
     let batch = |backend: &dyn Backend| {
-        let mut batch = backend
-            .start_batch(Objective::simulation(&problem), &params)
-            .unwrap();
+        let mut batch = backend.start_batch(objective.clone(), &params).unwrap();
         let stop = psonn::optim::stop::StopSignal::new();
         Driver::new(Schedule::every(u32::MAX, 256), &stop)
             .run_batch(&mut *batch, &mut |_| {})
             .unwrap()
     };
-    assert_eq!(batch(&cpu), batch(&*g));
+    assert_eq!(batch(&cpu), batch(g));
+}
+
+#[test]
+fn a_simulation_fit_runs_bit_identically_alone_and_in_a_batch_on_lavapipe() {
+    let Some(g) = bit_identical_gpu() else { return };
+    let mut rng = StdRng::seed_from_u64(22);
+    let (problem, _) = narx_case(
+        &mut rng,
+        (&[4, 6, 1], OutputActivation::Linear),
+        (1, 1, 2, 2),
+        (80, 20),
+        (1, 1.0),
+    );
+    assert_alone_and_batched_agree(&g, &Objective::simulation(&problem));
 }
 
 /// A neural state-space problem on random series of `len` steps, windows of `horizon` steps
@@ -1330,50 +1334,9 @@ fn the_state_space_error_agrees_for_random_models_and_windows() {
 #[test]
 fn a_state_space_fit_runs_bit_identically_alone_and_in_a_batch_on_lavapipe() {
     let Some(g) = bit_identical_gpu() else { return };
-    let cpu = CpuBackend::new(2).unwrap();
     let mut rng = StdRng::seed_from_u64(32);
     let (problem, _) = ss_case(&mut rng, ss_layout((2, 1, 1), 10, 3), (80, 20), (1, 1.0));
-    let cfg = PsoConfig {
-        particles: 30,
-        iterations: 40,
-        ..Default::default()
-    };
-    let alone = |backend: &dyn Backend| {
-        let mut swarm = backend
-            .start_swarm(SwarmJob {
-                objective: Objective::state_space(&problem),
-                params: cfg.swarm_params(5),
-                resume: None,
-            })
-            .unwrap();
-        let history = swarm.run(40).unwrap();
-        assert!(
-            swarm.notice().is_none(),
-            "the model runs where it was asked"
-        );
-        (bits(&history), swarm.state().unwrap())
-    };
-    assert_eq!(alone(&cpu), alone(&*g));
-    let params: Vec<_> = [(30, 5), (12, 6)]
-        .iter()
-        .map(|&(particles, seed)| {
-            PsoConfig {
-                particles,
-                ..cfg.clone()
-            }
-            .swarm_params(seed)
-        })
-        .collect();
-    let batch = |backend: &dyn Backend| {
-        let mut batch = backend
-            .start_batch(Objective::state_space(&problem), &params)
-            .unwrap();
-        let stop = psonn::optim::stop::StopSignal::new();
-        Driver::new(Schedule::every(u32::MAX, 256), &stop)
-            .run_batch(&mut *batch, &mut |_| {})
-            .unwrap()
-    };
-    assert_eq!(batch(&cpu), batch(&*g));
+    assert_alone_and_batched_agree(&g, &Objective::state_space(&problem));
 }
 
 #[test]

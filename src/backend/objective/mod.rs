@@ -11,6 +11,7 @@
 mod narx_sim;
 mod network;
 mod scara_pid;
+mod series;
 mod ss_sim;
 
 use std::sync::Arc;

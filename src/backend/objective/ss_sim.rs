@@ -4,6 +4,7 @@
 
 use bytemuck::{Pod, Zeroable};
 
+use super::series::SeriesOnDevice;
 use super::{HostObjective, KernelObjective};
 use crate::backend::gpu::{
     ChunkBindings, DeviceScorer, EvalPass, GpuBackend, Twin, MAX_PRIVATE_WIDTH,
@@ -77,27 +78,23 @@ impl KernelObjective for StateSpaceError<'_> {
             "this state-space simulation (every window, every step)",
             ss_loops(problem),
         )?;
-        let (u, y) = (problem.u.concat(), problem.y.concat());
-        gpu.fits("the input series", (u.len() * 4) as u64)?;
-        gpu.fits("the output series", (y.len() * 4) as u64)?;
-        gpu.fits("the windows", (problem.windows.len() * 8) as u64)?;
         Ok(Box::new(OnDevice {
             problem,
-            u: gpu.storage("ss-u", &u),
-            y: gpu.storage("ss-y", &y),
-            windows: gpu.storage("ss-windows", &problem.windows),
-            origin: gpu.storage("ss-origin", &problem.origin),
+            series: SeriesOnDevice::upload(
+                gpu,
+                "ss",
+                (&problem.u, &problem.y),
+                &problem.windows,
+                &problem.origin,
+            )?,
         }))
     }
 }
 
-/// The problem's series, windows and origin on the device.
+/// The problem and its series on the device.
 struct OnDevice<'o> {
     problem: &'o StateSpaceSimulation,
-    u: wgpu::Buffer,
-    y: wgpu::Buffer,
-    windows: wgpu::Buffer,
-    origin: wgpu::Buffer,
+    series: SeriesOnDevice,
 }
 
 impl DeviceScorer for OnDevice<'_> {
@@ -110,14 +107,11 @@ impl DeviceScorer for OnDevice<'_> {
             "ss-sim",
             pipeline,
             &[
-                (0, &params),
-                (1, c.positions),
-                (2, &self.u),
-                (3, &self.y),
-                (4, &self.windows),
-                (5, &self.origin),
-                (6, c.fitness),
-            ],
+                &[(0, &params), (1, c.positions)][..],
+                &self.series.bindings(),
+                &[(6, c.fitness)],
+            ]
+            .concat(),
             c.particles,
         ))
     }
