@@ -1366,6 +1366,33 @@ fn a_simulation_past_a_cpu_drivers_loop_cap_is_refused_not_miscomputed() {
 }
 
 #[test]
+fn a_state_space_window_near_a_cpu_drivers_loop_cap_agrees_and_one_past_it_is_refused() {
+    let Some(g) = gpu() else { return };
+    if !is_cpu_driver(&g) {
+        skips::not_here("the loop cap is a CPU driver's (llvmpipe/lavapipe)");
+        return;
+    }
+    let cpu = CpuBackend::new(2).unwrap();
+    let mut rng = StdRng::seed_from_u64(33);
+    // The cascaded tanks' model (3 states, f and g of 10): the estimate admits about 277 steps.
+    let layout = ss_layout((3, 1, 1), 10, 3);
+    let (near, positions) = ss_case(&mut rng, layout, (253, 250), (5, 0.3));
+    let objective = Objective::state_space(&near);
+    let c = cpu.evaluate(&objective, &positions).unwrap();
+    let d = g.evaluate(&objective, &positions).unwrap();
+    assert_fitness_agrees(&g, &c, &d, "a 250-step window");
+    let (past, positions) = ss_case(&mut rng, layout, (1024, 1021), (3, 0.3));
+    let e = g
+        .evaluate(&Objective::state_space(&past), &positions)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("ends shader loops") && e.contains("--backend cpu"),
+        "{e}"
+    );
+}
+
+#[test]
 fn a_competitive_swarm_past_a_cpu_drivers_loop_cap_is_refused_not_miscomputed() {
     let Some(g) = gpu() else { return };
     if !is_cpu_driver(&g) {
