@@ -217,6 +217,11 @@ class SweepFlags(TypedDict, total=False):
     """With --fit simulation: windows of H steps."""
     record: str
     """With --lags: the numeric column numbering the records of a CSV data set."""
+    model: str
+    """net (the template's network) or ss (a neural state-space model whose f and g have each
+    cell's hidden size; needs --lags N,N and --fit simulation; see `psonn train --help`)."""
+    states: int
+    """--model ss: states (default: outputs × N, the ARX realisation's)."""
     config: Union[str, "os.PathLike[str]"]
     """The grid from a TOML file instead of the flags above."""
     no_batch: bool
