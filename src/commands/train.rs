@@ -114,9 +114,17 @@ fn report(r: &TrainResult, out: &std::path::Path) {
         psonn::identification::simulation::Fit::OneStep => "E_T",
         psonn::identification::simulation::Fit::Simulation { .. } => "simulation error",
     };
+    let structure = match (&s.state_space, s.linear_path) {
+        (Some(ss), _) => format!(
+            "state-space model ({} states, f and g of {} neurons, {} parameters)",
+            ss.states, ss.hidden, s.params
+        ),
+        (None, true) => format!("{:?} beside a linear path", s.layers),
+        (None, false) => format!("{:?}", s.layers),
+    };
+    let name = if s.state_space.is_some() { "PSO" } else { name };
     say!(
-        "{name} {:?} on {}: {fitted} {:.6} after {} iterations in {:.3} s ({:.3e} forward passes/s, {})",
-        s.layers,
+        "{name} {structure} on {}: {fitted} {:.6} after {} iterations in {:.3} s ({:.3e} forward passes/s, {})",
         s.data_source,
         s.final_e_t,
         s.iterations,
@@ -127,7 +135,12 @@ fn report(r: &TrainResult, out: &std::path::Path) {
     // A dynamic model is judged by its free run: those lines first, the one-step figures and
     // the correction rates (computed on measured regressors) after.
     if let Some(n) = &s.narx {
-        let models = [("network", &n.network), ("ARX", &n.arx), ("OE", &n.oe)];
+        let trained = if s.state_space.is_some() {
+            "model"
+        } else {
+            "network"
+        };
+        let models = [(trained, &n.network), ("ARX", &n.arx), ("OE", &n.oe)];
         let f = |fits: &[psonn::identification::narx::Fit]| {
             fits.iter()
                 .map(|f| match f.diverged {

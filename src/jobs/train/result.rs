@@ -104,6 +104,10 @@ pub struct Summary {
     /// its one-step predictions from the encoded state, `narx.network` its fits).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub state_space: Option<StateSpaceSpec>,
+    /// True for a NARX network beside a linear path (`--model narx-linear`; `params` counts
+    /// the path's coefficients too).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub linear_path: bool,
 }
 
 /// The configuration as recorded in the summary.
@@ -370,6 +374,7 @@ impl TrainJob {
             test: (data.test.len > 0).then(|| part(&data.test)),
             narx: None,
             state_space: self.state_space,
+            linear_path: self.linear_path,
             config: ConfigRecord {
                 gain: self.gain,
                 output_activation: output_activation.clone(),
