@@ -179,7 +179,7 @@ fn state_space_settings_are_checked_and_named() {
         ),
         (
             &["--lags", "2,2", "--model", "arx"],
-            "--model: expected net or ss",
+            "--model: expected net, narx-linear or ss",
         ),
         (&["--lags", "2,2", "--init-from-arx"], "--init-from"),
     ];
