@@ -240,7 +240,10 @@ def test_an_exception_in_the_progress_callback_stops_the_run_and_resume_finishes
 def test_ctrl_c_raises_keyboard_interrupt_promptly_and_leaves_a_checkpoint(tmp_path):
     script = textwrap.dedent(
         f"""
-        import sys, psonn
+        import signal, sys, psonn
+        # Python's own handler, whatever SIGINT disposition this process inherited (a shell
+        # starts background jobs with SIGINT ignored, and Python then leaves it ignored).
+        signal.signal(signal.SIGINT, signal.default_int_handler)
         print("ready", flush=True)
         try:
             psonn.train(iterations=2_000_000, particles=400, backend="cpu", progress=lambda *a: None,
