@@ -248,6 +248,72 @@ mod tests {
     }
 
     #[test]
+    fn the_realisation_of_a_two_input_two_output_arx_model_simulates_as_it_does() {
+        // Two inputs, two coupled outputs, lags 2, 2: regressors u1(t−1), u1(t−2), u2(…),
+        // y1(t−1), y1(t−2), y2(…), as the NARX regressors are ordered.
+        let n = 260;
+        let u: Vec<Vec<f32>> = (0..2)
+            .map(|m| {
+                (0..n)
+                    .map(|t| 0.5 + 0.4 * ((t as f32 * (0.05 + 0.04 * m as f32)).sin()))
+                    .collect()
+            })
+            .collect();
+        let mut y = vec![vec![0.2f32; n], vec![0.4f32; n]];
+        for t in 2..n {
+            let (a, b) = (y[0][t - 1], y[1][t - 1]);
+            y[0][t] = 0.9 * a - 0.3 * y[0][t - 2] + 0.1 * b + 0.2 * u[0][t - 1] + 0.01;
+            y[1][t] =
+                0.2 * a + 0.6 * b - 0.1 * y[1][t - 2] + 0.15 * u[1][t - 2] + 0.05 * u[0][t - 1];
+            // A little noise so the fit is not the generating system.
+            y[0][t] += 0.002 * ((t as f32) * 2.3).sin();
+            y[1][t] += 0.002 * ((t as f32) * 1.1).cos();
+        }
+        let regressors = |series: &[Vec<f32>], t: usize| -> Vec<f32> {
+            let mut phi = Vec::new();
+            for s in &u {
+                phi.extend([s[t - 1], s[t - 2]]);
+            }
+            for s in series {
+                phi.extend([s[t - 1], s[t - 2]]);
+            }
+            phi
+        };
+        let (mut x, mut targets) = (Vec::new(), Vec::new());
+        for t in 2..n {
+            x.extend(regressors(&y, t));
+            targets.extend([y[0][t], y[1][t]]);
+        }
+        let arx = Arx::fit(&x, &targets, 8, 2).unwrap();
+        let lags = Lags {
+            inputs: 2,
+            outputs: 2,
+            delay: 1,
+        };
+        let spec = StateSpaceSpec {
+            states: 4,
+            hidden: 3,
+        };
+        let layout = spec.layout(&lags, (2, 2), 1.0).unwrap();
+        let w = realise(&arx, &layout, 3);
+        let model = StateSpacePredictor {
+            layout: &layout,
+            weights: &w,
+        };
+        let free = model.free_run(&u, &y, 2).unwrap();
+        let mut sim: Vec<Vec<f32>> = y.clone();
+        let mut worst = 0.0f64;
+        for t in 2..n {
+            let next = arx.predict(&regressors(&sim, t));
+            for k in 0..2 {
+                sim[k][t] = next[k] as f32;
+                worst = worst.max((free[t - 2][k] - next[k]).abs());
+            }
+        }
+        assert!(worst < 1e-4, "worst gap {worst}");
+    }
+
+    #[test]
     fn an_encoder_that_reads_unequal_lags_is_refused_naming_the_flag() {
         let spec = StateSpaceSpec {
             states: 3,
