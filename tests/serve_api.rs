@@ -1317,3 +1317,46 @@ fn over_long_strings_and_lists_are_refused_naming_the_limit() {
     assert_eq!(answer["error"], "range: 1001 items, over the limit of 1000");
     assert_eq!(server.get("/v1/jobs").as_array().map(Vec::len), Some(0));
 }
+
+#[test]
+fn a_state_space_model_trains_through_the_service_as_the_cli_trains_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(&dir.path().join("data"), &[]);
+    let request = serde_json::json!({
+        "kind": "train", "model": "ss", "lags": "1,1", "hidden": 3, "inputs": "u",
+        "outputs": "y", "iterations": 20, "particles": 10,
+        "data_csv": linear_record(200, 0.0, 0.0), "test_data_csv": linear_record(120, 2.0, 1.3),
+    });
+    let id = server.submit(&request.to_string());
+    let job = server.wait_end(id, 120);
+    assert_eq!(job["state"], "finished", "{job}");
+    let result = server.get(&format!("/v1/jobs/{id}/result"));
+    assert_eq!(result["summary"]["state_space"]["hidden"], 3);
+    let files = dir.path().join("cli");
+    std::fs::create_dir(&files).unwrap();
+    for name in ["data_csv", "test_data_csv"] {
+        std::fs::write(files.join(name), request[name].as_str().unwrap()).unwrap();
+    }
+    let path = |n: &str| files.join(n).display().to_string();
+    let cli = cli_weights(&[
+        "--model",
+        "ss",
+        "--lags",
+        "1,1",
+        "--hidden",
+        "3",
+        "--inputs",
+        "u",
+        "--outputs",
+        "y",
+        "--iterations",
+        "20",
+        "--particles",
+        "10",
+        "--data",
+        &path("data_csv"),
+        "--test-data",
+        &path("test_data_csv"),
+    ]);
+    assert_eq!(weights(&result), cli);
+}
