@@ -11,6 +11,7 @@ use crate::error::Error;
 use crate::identification::model::Model;
 use crate::identification::narx::{Lags, NetPredictor, Predictor};
 use crate::identification::simulation::Fit;
+use crate::identification::state_space::StateSpaceSpec;
 use crate::jobs::train::{Method, TrainJob};
 use crate::net::{self, MlpLayout, OutputActivation};
 use crate::optim::{PsoConfig, VelocityRule};
@@ -19,6 +20,7 @@ use crate::plants::hydraulic::recording::{record_with, tracking_error};
 use crate::studies::controller::{
     corrected, references, swarm_correction, CompensatorConfig, ControllerRun,
 };
+use psonn_fallback::ss_sim::{self, StateSpaceLayout};
 
 /// The dynamic model's lags (2 past references, 2 past outputs each: an 8-10-2 network).
 const LAGS: Lags = Lags {
@@ -38,15 +40,35 @@ pub struct DynamicComparison {
     pub l_rms_mm_with: f64,
 }
 
-/// Identifies `trajectory`'s recording as a NARX network on its simulation error: PSO with
+/// The model a correction is trained through.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DynamicModel {
+    /// A NARX network, 8-10-2.
+    Narx,
+    /// A neural state-space model: 4 states (two outputs × lags 2), f and g of 10 neurons,
+    /// started from the ARX realisation (`--model ss`).
+    StateSpace,
+}
+
+/// Identifies `trajectory`'s recording as `kind` on its simulation error: PSO with
 /// Clerc–Kennedy constriction, 200 particles, 1000 iterations, seed 1, the first half of the
 /// recording training and the second half testing.
-fn identify(trajectory: Builtin, run: &mut ControllerRun<'_>) -> Result<(Model, Vec<f64>), Error> {
+fn identify(
+    trajectory: Builtin,
+    kind: DynamicModel,
+    run: &mut ControllerRun<'_>,
+) -> Result<(Model, Vec<f64>), Error> {
     let mut job = TrainJob::paper(trajectory, Method::Pso, 1);
     job.spec.split = crate::data::Split::Halves;
     job.layers = vec![8, 10, 2];
     job.lags = Some(LAGS);
     job.fit = Fit::Simulation { horizon: None };
+    if kind == DynamicModel::StateSpace {
+        job.state_space = Some(StateSpaceSpec {
+            states: 4,
+            hidden: 10,
+        });
+    }
     let chi = crate::optim::pso::constriction_factor(2.05, 2.05);
     job.pso = PsoConfig {
         particles: 200,
@@ -54,6 +76,14 @@ fn identify(trajectory: Builtin, run: &mut ControllerRun<'_>) -> Result<(Model, 
         inertia: VelocityRule::Constriction { chi },
         c1: 2.05,
         c2: 2.05,
+        // A state-space model's swarm starts around its realisation (`--model ss`'s default).
+        init_range: match kind {
+            DynamicModel::Narx => PsoConfig::default().init_range,
+            DynamicModel::StateSpace => (
+                -StateSpaceSpec::DEFAULT_SPREAD,
+                StateSpaceSpec::DEFAULT_SPREAD,
+            ),
+        },
         ..PsoConfig::default()
     };
     job.control.stop = run.stop.clone();
@@ -71,11 +101,19 @@ fn identify(trajectory: Builtin, run: &mut ControllerRun<'_>) -> Result<(Model, 
 /// corrected references, from outputs at the first targets.
 struct DynamicCompensationObjective<'a> {
     delta: MlpLayout,
-    model: NetPredictor<'a>,
+    model: Simulated<'a>,
     /// References per sample (θ2, L2), normalised with the model's input ranges.
     references: Vec<[f32; 2]>,
     /// The outputs that follow them exactly, in the model's output ranges.
     targets: Vec<[f32; 2]>,
+}
+
+/// The identified model the correction is trained through.
+enum Simulated<'a> {
+    /// A NARX network, fed its own past outputs.
+    Narx(NetPredictor<'a>),
+    /// A state-space model, run through its own states.
+    StateSpace(StateSpaceLayout, &'a [f32]),
 }
 
 impl DynamicCompensationObjective<'_> {
@@ -83,6 +121,28 @@ impl DynamicCompensationObjective<'_> {
         let flat: Vec<f32> = self.references.iter().flatten().copied().collect();
         let c = corrected(&self.delta, weights, &flat);
         let start = LAGS.start();
+        let net = match &self.model {
+            Simulated::Narx(net) => net,
+            Simulated::StateSpace(layout, params) => {
+                // Its free run from the first targets, held as the simulation objective holds.
+                let u: Vec<Vec<f32>> = (0..2)
+                    .map(|k| c.iter().skip(k).step_by(2).copied().collect())
+                    .collect();
+                let y: Vec<Vec<f32>> = (0..2)
+                    .map(|k| self.targets.iter().map(|t| t[k]).collect())
+                    .collect();
+                let steps = (self.targets.len() - start) as u32;
+                let held = ss_sim::simulate(layout, params, (&u, &y), &[[start as u32, steps]]);
+                let mut total = 0.0f32;
+                for (step, target) in held.iter().zip(&self.targets[start..]) {
+                    for (simulated, target) in step.iter().zip(target) {
+                        let e = simulated - target;
+                        total += e * e;
+                    }
+                }
+                return 0.5 * total;
+            }
+        };
         let mut y: Vec<[f32; 2]> = self.targets[..start].to_vec();
         let mut total = 0.0f32;
         for t in start..self.targets.len() {
@@ -97,7 +157,7 @@ impl DynamicCompensationObjective<'_> {
                     phi.push(y[t - lag][output]);
                 }
             }
-            let out = self.model.predict(&phi);
+            let out = net.predict(&phi);
             // Held in the simulation objective's band before it is fed back.
             let held = |v: f64| {
                 let v = v as f32;
@@ -134,11 +194,19 @@ impl HostObjective for DynamicCompensationObjective<'_> {
 /// study's swarm settings) and runs it on the simulator.
 pub fn compare(
     trajectory: Builtin,
+    kind: DynamicModel,
     cfg: &CompensatorConfig,
     run: &mut ControllerRun<'_>,
 ) -> Result<DynamicComparison, Error> {
-    let (model, model_free_run_rms) = identify(trajectory, run)?;
+    let (model, model_free_run_rms) = identify(trajectory, kind, run)?;
     let layout = net::layout(&model.layers, model.gain, OutputActivation::Linear)?;
+    let state_space = match model.state_space_layout() {
+        Some(l) => Some(l.map_err(|reason| crate::error::ModelError::Invalid {
+            path: "the identified state-space model".into(),
+            reason,
+        })?),
+        None => None,
+    };
     // The regressors u@t-1, u@t-2 of each reference carry its range; outputs likewise.
     let (inp, out) = (&model.inputs, &model.outputs);
     let (theta_in, l_in) = (&inp[0].range, &inp[LAGS.inputs].range);
@@ -161,9 +229,12 @@ pub fn compare(
     cfg.pso.validate(delta.params())?;
     let objective = DynamicCompensationObjective {
         delta: delta.clone(),
-        model: NetPredictor {
-            layout: &layout,
-            weights: &model.weights,
+        model: match state_space {
+            Some(l) => Simulated::StateSpace(l, &model.weights),
+            None => Simulated::Narx(NetPredictor {
+                layout: &layout,
+                weights: &model.weights,
+            }),
         },
         references,
         targets,

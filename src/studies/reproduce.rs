@@ -24,7 +24,7 @@ use crate::report::plot::{self, Chart, Series};
 use crate::studies::controller::{
     self as controller, CompensatorConfig, ControllerRun, TrackingComparison,
 };
-use crate::studies::dynamic_controller::{self, DynamicComparison};
+use crate::studies::dynamic_controller::{self, DynamicComparison, DynamicModel};
 
 /// The paper's figures (Daş, Dülger & Kapucu 2011): E_T after 5000 iterations and the crossing.
 pub const PAPER_PSO_E_T: f64 = 0.010995;
@@ -187,6 +187,8 @@ pub struct ExperimentSummary {
     pub control: Option<TrackingComparison>,
     /// The same correction trained through a NARX model fitted on its simulation error.
     pub control_dynamic: Option<DynamicComparison>,
+    /// The same correction trained through a neural state-space model fitted likewise.
+    pub control_state_space: Option<DynamicComparison>,
 }
 
 /// The iteration from which `a` stays strictly below `b` to the end, if any; a curve shorter
@@ -355,6 +357,7 @@ pub fn summary(runs: &ExperimentRuns, variant: Option<&SwarmVariant>) -> Experim
             }),
         control: None,
         control_dynamic: None,
+        control_state_space: None,
     }
 }
 
@@ -689,15 +692,23 @@ then commanded c(t) instead of r(t). Tracking error of the noise-free response a
         r,
         "The same correction trained through a dynamic model instead: a NARX network (lags 2,2, 8-10-2) fitted by PSO on its \
 simulation error over the recording's first half (constriction, 200 particles, 1000 iterations), δ trained so that the model's \
-free run driven by c(t) follows r(t) over the whole trajectory:\n"
+free run driven by c(t) follows r(t) over the whole trajectory; and through a neural state-space model (4 states, f and g of 10, \
+started from the ARX realisation, the same swarm and fit):\n"
     );
-    let _ = writeln!(r, "| trajectory | model free-run RMS, 2nd half: θ2 [°] / L2 [cm] | θ2 with [°] | L2 with [mm] |");
-    let _ = writeln!(r, "|---|---|---|---|");
+    let _ = writeln!(r, "| trajectory | model | model free-run RMS, 2nd half: θ2 [°] / L2 [cm] | θ2 with [°] | L2 with [mm] |");
+    let _ = writeln!(r, "|---|---|---|---|---|");
     for s in summaries {
-        if let (Some(c), Some(d)) = (&s.control, &s.control_dynamic) {
+        let models = [
+            ("NARX network", &s.control_dynamic),
+            ("state space", &s.control_state_space),
+        ];
+        for (name, d) in models {
+            let (Some(c), Some(d)) = (&s.control, d) else {
+                continue;
+            };
             let _ = writeln!(
                 r,
-                "| {} | {} | {:.3} | {:.2} |",
+                "| {} | {name} | {} | {:.3} | {:.2} |",
                 c.trajectory,
                 d.model_free_run_rms
                     .iter()
@@ -758,6 +769,13 @@ pub fn reproduce(
         ));
         s.control_dynamic = Some(dynamic_controller::compare(
             r.experiment,
+            DynamicModel::Narx,
+            &CompensatorConfig::default(),
+            &mut run,
+        )?);
+        s.control_state_space = Some(dynamic_controller::compare(
+            r.experiment,
+            DynamicModel::StateSpace,
             &CompensatorConfig::default(),
             &mut run,
         )?);
