@@ -15,6 +15,16 @@ use crate::vector_unit::{self, Unit};
 /// The normalised band a simulated output is held in before it is fed back.
 pub const BAND: (f32, f32) = (-1.0, 2.0);
 
+/// A simulated output held in [`BAND`], a NaN at its top (every simulation objective's hold).
+#[inline(always)]
+pub fn hold_output(v: f32) -> f32 {
+    if v.is_nan() {
+        BAND.1
+    } else {
+        v.clamp(BAND.0, BAND.1)
+    }
+}
+
 /// A NARX network's simulation problem: the series, the lag structure and the windows.
 #[derive(Clone, Debug, PartialEq)]
 pub struct NarxSimulation {
@@ -165,11 +175,7 @@ impl NarxSimulation {
                     }
                     let mut held = [0.0f32; LANES];
                     for q in 0..LANES {
-                        held[q] = if d[q].is_nan() {
-                            BAND.1
-                        } else {
-                            d[q].clamp(BAND.0, BAND.1)
-                        };
+                        held[q] = hold_output(d[q]);
                         let e = held[q] - self.y[k][t];
                         total[q] += e * e;
                     }

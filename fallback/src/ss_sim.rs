@@ -16,13 +16,13 @@
 //! window never needs the simulated past of another.
 //!
 //! A state is held in ±[`STATE_BOUND`] (a NaN at the top) after each update and an output in
-//! [`BAND`] before it is scored, so a diverging particle keeps a large finite error. The error
+//! [`BAND`](crate::narx_sim::BAND) before it is scored, so a diverging particle keeps a large finite error. The error
 //! is ½ Σ (held − measured)², one f32 running sum over every window, step and output in that
 //! order (the shader has no f64).
 
 use crate::det_math::sigmoid;
 use crate::layout::{MlpLayout, Numerics, OutputActivation};
-use crate::narx_sim::BAND;
+use crate::narx_sim::hold_output;
 use crate::swarm::Objective;
 use crate::vector_unit::{self, Unit};
 
@@ -144,16 +144,6 @@ fn hold_state(v: f32) -> f32 {
         STATE_BOUND
     } else {
         v.clamp(-STATE_BOUND, STATE_BOUND)
-    }
-}
-
-/// An output held in [`BAND`], a NaN at the top.
-#[inline(always)]
-fn hold_output(v: f32) -> f32 {
-    if v.is_nan() {
-        BAND.1
-    } else {
-        v.clamp(BAND.0, BAND.1)
     }
 }
 

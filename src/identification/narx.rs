@@ -186,12 +186,16 @@ pub trait Predictor {
     fn predict(&self, phi: &[f32]) -> Vec<f64>;
 
     /// A model with states of its own simulates itself: its normalised outputs at every step
-    /// from `start` of the normalised series `u`, `y` (the measured outputs before `start`
-    /// only). `None`: the free run feeds [`Predictor::predict`] its own past outputs.
-    fn free_run(&self, _u: &[Vec<f32>], _y: &[Vec<f32>], _start: usize) -> Option<Vec<Vec<f64>>> {
+    /// from `start` of the normalised series `series()` gives (inputs, outputs; the measured
+    /// outputs before `start` only). `None`: the free run feeds [`Predictor::predict`] its own
+    /// past outputs (the series are then never normalised).
+    fn free_run(&self, _series: NormalisedSeries<'_>, _start: usize) -> Option<Vec<Vec<f64>>> {
         None
     }
 }
+
+/// The normalised input and output series of a record, computed when a model asks for them.
+pub type NormalisedSeries<'a> = &'a dyn Fn() -> (Vec<Vec<f32>>, Vec<Vec<f32>>);
 
 /// The trained network as a predictor; weights past the network's are a linear path beside it
 /// (per output one coefficient a regressor, added to the network's output in f32, as the
@@ -387,20 +391,20 @@ pub fn predictions(model: &dyn Predictor, s: &Series) -> (Vec<Vec<f64>>, Vec<Vec
             .map(|(&v, c)| c.range.denormalise(v))
             .collect()
     };
-    // A model with its own states: its free run, on the normalised series.
-    let own = {
-        let norm = |series: &[Vec<f64>], cols: &[&Column]| -> Vec<Vec<f32>> {
+    // A model with its own states: its free run, on the normalised series. The ranges are the
+    // regressor columns' (an input's first lag) and the outputs'.
+    let normalised = || {
+        let norm = |series: &[Vec<f64>], cols: Vec<&Column>| -> Vec<Vec<f32>> {
             series
                 .iter()
                 .zip(cols)
                 .map(|(v, c)| v.iter().map(|&x| c.range.normalise(x) as f32).collect())
                 .collect()
         };
-        // The regressor columns carry the ranges: an input's first lag, an output's first lag.
-        let u_cols: Vec<&Column> = (0..u.len()).map(|m| &inputs[m * lags.inputs]).collect();
-        let y_cols: Vec<&Column> = outputs.iter().collect();
-        model.free_run(&norm(&u, &u_cols), &norm(&y, &y_cols), start)
+        let u_cols = (0..u.len()).map(|m| &inputs[m * lags.inputs]).collect();
+        (norm(&u, u_cols), norm(&y, outputs.iter().collect()))
     };
+    let own = model.free_run(&normalised, start);
     let mut simulated = y.clone();
     let (mut one, mut free) = (Vec::new(), Vec::new());
     for t in start..s.table.rows() {

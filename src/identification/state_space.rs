@@ -21,7 +21,7 @@ use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 use crate::error::ConfigError;
-use crate::identification::narx::{Arx, Lags, Predictor};
+use crate::identification::narx::{Arx, Lags, NormalisedSeries, Predictor};
 use psonn_fallback::ss_sim::{self, StateSpaceLayout};
 
 /// The structure of a state-space model as `model.json` records it.
@@ -165,10 +165,11 @@ impl Predictor for StateSpacePredictor<'_> {
             .collect()
     }
 
-    fn free_run(&self, u: &[Vec<f32>], y: &[Vec<f32>], start: usize) -> Option<Vec<Vec<f64>>> {
+    fn free_run(&self, series: NormalisedSeries<'_>, start: usize) -> Option<Vec<Vec<f64>>> {
+        let (u, y) = series();
         let len = y.first().map_or(0, Vec::len);
         let window = [start as u32, len.saturating_sub(start) as u32];
-        let held = ss_sim::simulate(self.layout, self.weights, (u, y), &[window]);
+        let held = ss_sim::simulate(self.layout, self.weights, (&u, &y), &[window]);
         Some(
             held.into_iter()
                 .map(|row| row.into_iter().map(f64::from).collect())
@@ -230,9 +231,8 @@ mod tests {
             layout: &layout,
             weights: &w,
         };
-        let free = model
-            .free_run(std::slice::from_ref(&u), std::slice::from_ref(&noisy), 2)
-            .unwrap();
+        let series = || (vec![u.clone()], vec![noisy.clone()]);
+        let free = model.free_run(&series, 2).unwrap();
         // ARX's own free run from the same measured start, in f64.
         let mut sim: Vec<f64> = noisy.iter().map(|&v| v as f64).collect();
         let mut worst = 0.0f64;
@@ -300,7 +300,8 @@ mod tests {
             layout: &layout,
             weights: &w,
         };
-        let free = model.free_run(&u, &y, 2).unwrap();
+        let series = || (u.clone(), y.clone());
+        let free = model.free_run(&series, 2).unwrap();
         let mut sim: Vec<Vec<f32>> = y.clone();
         let mut worst = 0.0f64;
         for t in 2..n {
