@@ -55,24 +55,40 @@ pub fn madd<const FUSED: bool>(a: f32, b: f32, c: f32) -> f32 {
 /// through [`madd`], so the exact and the fused variant are one text.
 #[inline(always)]
 pub fn exp<const FUSED: bool>(x: f32) -> f32 {
-    let x = x.clamp(-EXP_LIMIT, EXP_LIMIT);
-    let k = madd::<FUSED>(x, LOG2_E, 0.5).floor();
-    // x − k·ln2_hi − k·ln2_lo, as (−k·ln2_hi + x) and so on: the same IEEE result unfused.
-    let r = madd::<FUSED>(k, -LN2_LO, madd::<FUSED>(k, -LN2_HI, x));
+    let mut v = [x];
+    exp_lanes::<FUSED, 1>(&mut v);
+    v[0]
+}
+
+/// [`exp`] of every lane in place, each step taken across all lanes before the next: the
+/// lanes' dependency chains (a Horner polynomial is one long chain) interleave, so a vector unit
+/// works on several at once instead of waiting on one chain's latency. Each lane's arithmetic,
+/// and so its bits, are the scalar recipe's (the shader's text is the one-lane case).
+#[inline(always)]
+pub fn exp_lanes<const FUSED: bool, const N: usize>(v: &mut [f32; N]) {
+    let mut k = [0.0f32; N];
+    let mut r = [0.0f32; N];
+    for q in 0..N {
+        let x = v[q].clamp(-EXP_LIMIT, EXP_LIMIT);
+        k[q] = madd::<FUSED>(x, LOG2_E, 0.5).floor();
+        // x − k·ln2_hi − k·ln2_lo, as (−k·ln2_hi + x) and so on: the same IEEE result unfused.
+        r[q] = madd::<FUSED>(k[q], -LN2_LO, madd::<FUSED>(k[q], -LN2_HI, x));
+    }
     let [p6, p5, p4, p3, p2] = EXP_TAYLOR;
-    let mut p = p6;
-    p = madd::<FUSED>(p, r, p5);
-    p = madd::<FUSED>(p, r, p4);
-    p = madd::<FUSED>(p, r, p3);
-    p = madd::<FUSED>(p, r, p2);
-    p = madd::<FUSED>(p, r, 1.0);
-    p = madd::<FUSED>(p, r, 1.0);
-    // 2^k built from the exponent bits, exact: k ∈ [-126, 126] after the clamp, so k + 127 + 2^23
-    // is an integer in [2^23, 2^24) whose low mantissa bits are k + 127 (no float → int
-    // conversion, which neither side can vectorise or round identically for free).
-    let biased = (k + EXPONENT_MAGIC).to_bits() - MAGIC_BITS;
-    let scale = f32::from_bits(biased << 23);
-    opaque(p * scale)
+    let mut p = [p6; N];
+    for c in [p5, p4, p3, p2, 1.0, 1.0] {
+        for q in 0..N {
+            p[q] = madd::<FUSED>(p[q], r[q], c);
+        }
+    }
+    for q in 0..N {
+        // 2^k built from the exponent bits, exact: k ∈ [-126, 126] after the clamp, so
+        // k + 127 + 2^23 is an integer in [2^23, 2^24) whose low mantissa bits are k + 127 (no
+        // float → int conversion, which neither side can vectorise or round identically for
+        // free).
+        let biased = (k[q] + EXPONENT_MAGIC).to_bits() - MAGIC_BITS;
+        v[q] = opaque(p[q] * f32::from_bits(biased << 23));
+    }
 }
 
 /// Magic constant for the reciprocal's first guess, refined by three Newton steps.
@@ -93,7 +109,22 @@ pub fn rcp(d: f32) -> f32 {
 /// so the division is always of a normal number by a normal number.
 #[inline(always)]
 pub fn sigmoid<const FUSED: bool>(gain: f32, v: f32) -> f32 {
-    1.0 / (1.0 + exp::<FUSED>(-opaque(gain * v)))
+    let mut v = [v];
+    sigmoid_lanes::<FUSED, 1>(gain, &mut v);
+    v[0]
+}
+
+/// [`sigmoid`] of every lane in place, a step across all lanes at a time as in [`exp_lanes`]:
+/// the bits of the scalar recipe, the throughput of independent chains.
+#[inline(always)]
+pub fn sigmoid_lanes<const FUSED: bool, const N: usize>(gain: f32, v: &mut [f32; N]) {
+    for x in v.iter_mut() {
+        *x = -opaque(gain * *x);
+    }
+    exp_lanes::<FUSED, N>(v);
+    for x in v.iter_mut() {
+        *x = 1.0 / (1.0 + *x);
+    }
 }
 
 #[cfg(test)]
@@ -123,6 +154,61 @@ mod tests {
         assert_eq!(madd::<false>(a, b, c), (a * b) + c);
         // The fused step keeps the product's low bits that the unfused one rounds away.
         assert_ne!(madd::<true>(a, b, c), madd::<false>(a, b, c));
+    }
+
+    #[test]
+    fn lanes_have_the_scalar_recipes_bits_in_both_numerics() {
+        let mut lanes = [0.0f32; 32];
+        for i in 0..20_000 {
+            for (q, x) in lanes.iter_mut().enumerate() {
+                *x = -120.0 + 240.0 * ((i * 32 + q) as f32) / 640_000.0;
+            }
+            let xs = lanes;
+            let (mut e, mut ef, mut s, mut sf) = (xs, xs, xs, xs);
+            exp_lanes::<false, 32>(&mut e);
+            exp_lanes::<true, 32>(&mut ef);
+            sigmoid_lanes::<false, 32>(0.7, &mut s);
+            sigmoid_lanes::<true, 32>(0.7, &mut sf);
+            for q in 0..32 {
+                let x = xs[q];
+                assert_eq!(
+                    e[q].to_bits(),
+                    exp_reference::<false>(x).to_bits(),
+                    "exp({x})"
+                );
+                assert_eq!(
+                    ef[q].to_bits(),
+                    exp_reference::<true>(x).to_bits(),
+                    "fused exp({x})"
+                );
+                assert_eq!(s[q].to_bits(), sigmoid_reference::<false>(0.7, x).to_bits());
+                assert_eq!(sf[q].to_bits(), sigmoid_reference::<true>(0.7, x).to_bits());
+            }
+        }
+    }
+
+    /// The recipe written one value at a time, as the shader has it.
+    fn exp_reference<const FUSED: bool>(x: f32) -> f32 {
+        let x = x.clamp(-EXP_LIMIT, EXP_LIMIT);
+        let k = madd::<FUSED>(x, LOG2_E, 0.5).floor();
+        let r = madd::<FUSED>(k, -LN2_LO, madd::<FUSED>(k, -LN2_HI, x));
+        let mut p = EXP_TAYLOR[0];
+        for c in [
+            EXP_TAYLOR[1],
+            EXP_TAYLOR[2],
+            EXP_TAYLOR[3],
+            EXP_TAYLOR[4],
+            1.0,
+            1.0,
+        ] {
+            p = madd::<FUSED>(p, r, c);
+        }
+        let biased = (k + EXPONENT_MAGIC).to_bits() - MAGIC_BITS;
+        opaque(p * f32::from_bits(biased << 23))
+    }
+
+    fn sigmoid_reference<const FUSED: bool>(gain: f32, v: f32) -> f32 {
+        1.0 / (1.0 + exp_reference::<FUSED>(-opaque(gain * v)))
     }
 
     #[test]

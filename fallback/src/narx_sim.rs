@@ -7,7 +7,7 @@
 //! diverging particle keeps a large finite error. The error is ½ Σ (held − measured)², one f32
 //! running sum over every window, step and output in that order (the shader has no f64).
 
-use crate::det_math::sigmoid;
+use crate::det_math::sigmoid_lanes;
 use crate::layout::{MlpLayout, OutputActivation};
 use crate::swarm::Objective;
 use crate::vector_unit::{self, Unit};
@@ -147,12 +147,10 @@ impl NarxSimulation {
                             }
                         }
                         for q in 0..LANES {
-                            net[q] -= row[n_in][q];
-                            o[q] = if sigmoid_layer {
-                                sigmoid::<false>(layout.gain, net[q])
-                            } else {
-                                net[q]
-                            };
+                            o[q] = net[q] - row[n_in][q];
+                        }
+                        if sigmoid_layer {
+                            sigmoid_lanes::<false, LANES>(layout.gain, o);
                         }
                     }
                 }

@@ -20,7 +20,7 @@
 //! is ½ Σ (held − measured)², one f32 running sum over every window, step and output in that
 //! order (the shader has no f64).
 
-use crate::det_math::sigmoid;
+use crate::det_math::sigmoid_lanes;
 use crate::layout::{MlpLayout, Numerics, OutputActivation};
 use crate::narx_sim::hold_output;
 use crate::swarm::Objective;
@@ -131,10 +131,11 @@ pub struct StateSpaceSimulation {
 }
 
 /// Particles simulated side by side: each lane is one particle, with one particle's arithmetic
-/// step for step, so a lane's result has its bits. Twice the NARX twin's 16: a step is two
-/// dependent sigmoid layers, and four independent AVX2 vectors a neuron keep the divider busy
-/// (measured 1.2× the 16-lane rate on an AVX2 machine; 64 lanes gain nothing more).
-pub const LANES: usize = 32;
+/// step for step, so a lane's result has its bits. Four times the NARX twin's 16: a step is
+/// two dependent sigmoid layers, and [`sigmoid_lanes`] over eight independent AVX2 vectors a
+/// neuron keeps the vector unit busy while one chain waits on its latency (measured 1.1–1.3×
+/// the 32-lane rate on an AVX2 machine, docs/performance.md).
+pub const LANES: usize = 64;
 type Lanes = [f32; LANES];
 
 /// A state held in ±[`STATE_BOUND`], a NaN at the top.
@@ -160,9 +161,9 @@ fn hidden_layer(gain: f32, w: &[Lanes], input: &[Lanes], out: &mut [Lanes]) {
             }
         }
         for q in 0..LANES {
-            net[q] -= row[n_in][q];
-            o[q] = sigmoid::<false>(gain, net[q]);
+            o[q] = net[q] - row[n_in][q];
         }
+        sigmoid_lanes::<false, LANES>(gain, o);
     }
 }
 
