@@ -195,3 +195,53 @@ fn pso_lm_on_the_simulation_error_polishes_with_lm_on_that_error() {
         e(&swarm)
     );
 }
+
+#[test]
+fn pso_lm_defaults_polish_a_static_error_often_and_a_simulation_error_sparingly() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = |name: &str, extra: &[&str]| {
+        let out = dir.path().join(name);
+        let o = psonn()
+            .args(["train", "--quiet", "--backend", "cpu", "--method", "pso-lm"])
+            .args(["--iterations", "20", "--seed", "2", "--out"])
+            .arg(&out)
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        summary(&out)["config"].clone()
+    };
+    let polish = |c: &serde_json::Value| {
+        let p = &c["polish"];
+        (
+            p["every"].clone(),
+            p["particles"].clone(),
+            p["steps"].clone(),
+        )
+    };
+    let paper = config("paper", &[]);
+    assert_eq!(polish(&paper), (250.into(), 5.into(), 250.into()));
+    assert_eq!(paper["lm"]["min_gradient"], 0.0);
+    let series = [
+        "--lags",
+        "1,1",
+        "--layers",
+        "2,3,1",
+        "--split",
+        "halves",
+        "--inputs",
+        "theta2_ref",
+        "--outputs",
+        "theta2",
+    ];
+    let simulation = config(
+        "simulation",
+        &[&series[..], &["--fit", "simulation"]].concat(),
+    );
+    assert_eq!(polish(&simulation), (1000.into(), 2.into(), 500.into()));
+    assert_eq!(simulation["lm"]["min_gradient"], 1e-7);
+    let one_step = config("one-step", &series);
+    assert_eq!(polish(&one_step), polish(&paper));
+    let given = config("given", &["--min-gradient", "1e-9"]);
+    assert_eq!(given["lm"]["min_gradient"], 1e-9);
+}

@@ -65,11 +65,11 @@ class TrainFlags(TypedDict, total=False):
     particles LM polishes every --polish-every iterations); bp and lm start from the initial
     swarm's best particle."""
     polish_every: int
-    """pso-lm: iterations between polishes, the run ending with one more (default 1000)."""
+    """pso-lm: iterations between polishes, the run ending with one more (default 250)."""
     polish_particles: int
-    """pso-lm: personal bests polished each time, the global best first (default 2)."""
+    """pso-lm: personal bests polished each time, the global best first (default 5)."""
     polish_steps: int
-    """pso-lm: LM epochs per polished particle, each polish from --mu (default 500)."""
+    """pso-lm: LM epochs per polished particle, each polish from --mu (default 250)."""
     validation_split: float
     """bp and lm: hold out this fraction of the training samples (the latest) and keep the
     weights of the epoch where their error was lowest (a time series: the held-out segment's
@@ -161,7 +161,8 @@ class TrainFlags(TypedDict, total=False):
     mu_max: float
     """LM ends when μ passes this without a lower E_T."""
     min_gradient: float
-    """LM ends when the gradient's norm ‖∇E_T‖ / N falls below this."""
+    """LM ends when the gradient's norm ‖∇E_T‖ / N falls below this (default 1e-7; pso-lm's
+    polishes 0: they end at μ's ceiling or after --polish-steps)."""
 
 class SweepFlags(TypedDict, total=False):
     """Every flag of ``psonn sweep`` as a keyword (``--init-range`` is ``init_range``)."""

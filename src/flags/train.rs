@@ -78,13 +78,16 @@ pub struct TrainArgs {
     /// swarm's best particle.
     #[arg(long, default_value = "pso")]
     pub method: String,
-    /// pso-lm: iterations between polishes, the run ending with one more (default 1000).
+    /// pso-lm: iterations between polishes, the run ending with one more (default 250; with
+    /// --fit simulation 1000).
     #[arg(long, value_name = "K")]
     pub polish_every: Option<u32>,
-    /// pso-lm: personal bests polished each time, the global best first (default 2).
+    /// pso-lm: personal bests polished each time, the global best first (default 5; with --fit
+    /// simulation 2).
     #[arg(long, value_name = "M")]
     pub polish_particles: Option<usize>,
-    /// pso-lm: LM epochs per polished particle, each polish from --mu (default 500).
+    /// pso-lm: LM epochs per polished particle, each polish from --mu (default 250; with
+    /// --fit simulation 500).
     #[arg(long, value_name = "STEPS")]
     pub polish_steps: Option<u32>,
     /// bp and lm: hold out this fraction of the training samples (the latest) and keep the
@@ -209,15 +212,16 @@ pub struct TrainArgs {
     /// LM ends when μ passes this without a lower E_T.
     #[arg(long, default_value_t = 1e10, allow_negative_numbers = true)]
     pub mu_max: f64,
-    /// LM ends when the gradient's norm ‖∇E_T‖ / N falls below this.
-    #[arg(long, default_value_t = 1e-7, allow_negative_numbers = true)]
-    pub min_gradient: f64,
+    /// LM ends when the gradient's norm ‖∇E_T‖ / N falls below this (default 1e-7; pso-lm's
+    /// polishes of a static error 0: they end at μ's ceiling or after --polish-steps).
+    #[arg(long, value_name = "G", allow_negative_numbers = true)]
+    pub min_gradient: Option<f64>,
 }
 
 impl TrainArgs {
     /// PSO–LM's polish settings: the flags over the defaults; refused for other methods.
     pub fn polish(&self) -> Result<PolishConfig, Error> {
-        let d = PolishConfig::default();
+        let d = PolishConfig::defaults(self.fits_simulation());
         let given = [
             ("polish-every", self.polish_every.is_some()),
             ("polish-particles", self.polish_particles.is_some()),
@@ -233,6 +237,12 @@ impl TrainArgs {
             particles: self.polish_particles.unwrap_or(d.particles),
             steps: self.polish_steps.unwrap_or(d.steps),
         })
+    }
+
+    /// Whether the run fits a simulation error (`--fit simulation`, a state-space model's
+    /// default).
+    fn fits_simulation(&self) -> bool {
+        self.fit.as_deref() == Some("simulation") || (self.fit.is_none() && self.model == "ss")
     }
 
     /// Early stopping: the flags, else the default for the method and data.
@@ -407,7 +417,11 @@ impl TrainArgs {
             epochs: self.iterations,
             mu: self.mu,
             mu_max: self.mu_max,
-            min_gradient: self.min_gradient,
+            min_gradient: self.min_gradient.unwrap_or(if self.method == "pso-lm" {
+                PolishConfig::default_min_gradient(self.fits_simulation())
+            } else {
+                LmConfig::default().min_gradient
+            }),
             target_error: self.target_error.map(f64::from),
         };
         let lags = self.lags.as_deref().map(Lags::parse).transpose()?;

@@ -22,7 +22,7 @@ use crate::jobs::train::{DataSource, Method, RunControl, TrainJob};
 use crate::net::OutputActivation;
 use crate::optim::pso::velocity_rule;
 use crate::optim::stop::StopSignal;
-use crate::optim::{BpConfig, LmConfig, PsoConfig, TopologyConfig};
+use crate::optim::{BpConfig, LmConfig, PolishConfig, PsoConfig, TopologyConfig};
 use crate::plants::hydraulic::datasets::{self, Builtin};
 use crate::report::output::{create_dir, json, write_atomic};
 
@@ -420,8 +420,15 @@ impl SweepPlan {
                 }
             },
             bp: BpConfig::with_epochs(self.iterations),
-            lm: LmConfig::with_epochs(self.iterations),
-            polish: crate::optim::PolishConfig::default(),
+            lm: LmConfig {
+                min_gradient: if self.method == "pso-lm" {
+                    PolishConfig::default_min_gradient(self.fit == "simulation")
+                } else {
+                    LmConfig::default().min_gradient
+                },
+                ..LmConfig::with_epochs(self.iterations)
+            },
+            polish: PolishConfig::defaults(self.fit == "simulation"),
             early_stopping: TrainJob::default_early_stopping(
                 Method::parse(&self.method)?,
                 self.lags.is_some(),

@@ -34,20 +34,49 @@ pub struct PolishConfig {
     pub steps: u32,
 }
 
-impl Default for PolishConfig {
-    /// Five polishes over the paper's 5,000 iterations (the last at the end), the two best
-    /// particles, 500 epochs each: 5,000 LM epochs at most, an LM-NN run's budget, spent from
-    /// the two best basins the swarm has found instead of from its initial best.
-    fn default() -> Self {
-        Self {
-            every: 1000,
-            particles: 2,
-            steps: 500,
+impl PolishConfig {
+    /// The defaults for a fit of a static error (the paper's E_T, a NARX one-step fit;
+    /// `simulation = false`) or of a simulation error.
+    ///
+    /// Static: twenty polishes over the paper's 5,000 iterations (the last at the end), the five
+    /// best particles, 250 epochs each (at most 25,000 LM epochs, five LM-NN runs' budget), no
+    /// gradient threshold. Frequent short polishes of several basins between which the swarm
+    /// moves on from the polished points: on the paper's data they end below LM-NN in 10 of 10
+    /// and 9 of 10 seeds, where one long polish of the swarm's final best, or two particles every
+    /// 1,000 iterations, land on either side of it (docs/baselines.md). Trainlm's 10⁻⁷ a sample
+    /// halts a polish on the floor of the valley the swarm's basins lie in while LM still
+    /// descends it (a polish halted there at E_T 1.5·10⁻⁴ goes on to 5·10⁻⁵ without the test).
+    ///
+    /// Simulation: five polishes' worth (one every 1,000 iterations and at the end) of the two
+    /// best particles, 500 epochs each, LM's own gradient threshold. More polishing fits the
+    /// estimation record's free run deeper and the test record's worse: the static defaults
+    /// on the cascaded tanks' NARX fit gave 0.65–1.32 V against 0.34–0.83 V (docs/baselines.md).
+    pub fn defaults(simulation: bool) -> Self {
+        if simulation {
+            Self {
+                every: 1000,
+                particles: 2,
+                steps: 500,
+            }
+        } else {
+            Self {
+                every: 250,
+                particles: 5,
+                steps: 250,
+            }
         }
     }
-}
 
-impl PolishConfig {
+    /// The polishes' gradient threshold (LM's `min_gradient`) unless one is given: none for a
+    /// static error, LM-NN's for a simulation error (see [`PolishConfig::defaults`]).
+    pub fn default_min_gradient(simulation: bool) -> f64 {
+        if simulation {
+            LmConfig::default().min_gradient
+        } else {
+            0.0
+        }
+    }
+
     /// Checks every value against a swarm of `swarm` particles.
     pub fn validate(&self, swarm: usize) -> Result<(), ConfigError> {
         if self.every == 0 {
@@ -195,7 +224,7 @@ mod tests {
 
     #[test]
     fn polish_settings_are_checked_against_the_swarm() {
-        let ok = PolishConfig::default();
+        let ok = PolishConfig::defaults(false);
         assert!(ok.validate(45).is_ok());
         for (bad, flag) in [
             (

@@ -93,7 +93,7 @@ pub fn best_swarm(iterations: u32) -> SwarmVariant {
         label: "PSO-NN, constriction, 450 particles".into(),
         about: "the best pure swarm measured on this protocol (docs/swarms.md)".into(),
         method: Method::Pso,
-        polish: PolishConfig::default(),
+        polish: PolishConfig::defaults(false),
         pso: PsoConfig {
             particles: 450,
             iterations,
@@ -107,11 +107,11 @@ pub fn best_swarm(iterations: u32) -> SwarmVariant {
     }
 }
 
-/// The hybrid on the paper's swarm: PSO–LM with its defaults (every 1000 iterations the global
-/// best and the next best personal best take 500 LM epochs, and the run ends with one more
+/// The hybrid on the paper's swarm: PSO–LM with its defaults for a static error (every 250
+/// iterations the five best personal bests take 250 LM epochs, and the run ends with one more
 /// polish; docs/baselines.md).
 pub fn hybrid_swarm(iterations: u32) -> SwarmVariant {
-    let polish = PolishConfig::default();
+    let polish = PolishConfig::defaults(false);
     SwarmVariant {
         label: format!(
             "PSO-LM-NN, 45 particles, {} polished every {} iterations by {} LM epochs",
@@ -313,6 +313,10 @@ pub fn run(
                 other.method = v.method;
                 other.pso = v.pso.clone();
                 other.polish = v.polish.clone();
+                if v.method == Method::PsoLm {
+                    // As `psonn train --method pso-lm`: the polishes' own gradient threshold.
+                    other.lm.min_gradient = PolishConfig::default_min_gradient(false);
+                }
                 variant.push(other.run(backend, &mut |_| {})?);
             }
             progress(&format!(

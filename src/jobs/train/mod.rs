@@ -222,7 +222,7 @@ impl TrainJob {
             pso: PsoConfig::default(),
             bp: BpConfig::default(),
             lm: LmConfig::default(),
-            polish: PolishConfig::default(),
+            polish: PolishConfig::defaults(false),
             early_stopping: None,
             seed,
             lags: None,
