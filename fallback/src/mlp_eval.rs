@@ -9,7 +9,7 @@
 //! Every function is generic over `FUSED` ([`Numerics`]): each a·b + c is a [`madd`], rounded
 //! twice for the exact numerics, once (FMA) for the fast ones; the text is the same.
 
-use crate::det_math::{madd, opaque, sigmoid};
+use crate::det_math::{madd, opaque, sigmoid, sigmoid_lanes};
 use crate::layout::{MlpLayout, Numerics, OutputActivation};
 use crate::reduce::{SegmentedSum, LANES};
 use crate::vector_unit::{self, Avx512, Portable, Spelling, Unit};
@@ -135,8 +135,9 @@ fn layer_block<const FUSED: bool>(w: &[f32], inp: &[Row], out: &mut [Row], gain:
         match gain {
             Some(g) => {
                 for t in 0..LANES {
-                    o[t] = sigmoid::<FUSED>(g, v[t] - theta);
+                    o[t] = v[t] - theta;
                 }
+                sigmoid_lanes::<FUSED, LANES>(g, o);
             }
             None => {
                 for t in 0..LANES {
@@ -247,8 +248,9 @@ fn output_sums<const OUTPUTS: usize, const FUSED: bool>(
         let theta = row[n_in];
         let mut f = [0.0f32; LANES];
         for t in 0..LANES {
-            f[t] = sigmoid::<FUSED>(gain, v[t] - theta);
+            f[t] = v[t] - theta;
         }
+        sigmoid_lanes::<FUSED, LANES>(gain, &mut f);
         // eq. (4)'s sum, one term more.
         for (k, o) in out.iter_mut().enumerate() {
             let w = output[k * (n_hidden + 1) + j];
