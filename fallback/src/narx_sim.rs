@@ -52,8 +52,10 @@ pub struct NarxSimulation {
 }
 
 /// Particles simulated side by side: each lane is one particle, with one particle's arithmetic
-/// step for step, so a lane's result has its bits.
-pub const LANES: usize = 16;
+/// step for step, so a lane's result has its bits. 32: four AVX2 vectors a neuron for
+/// [`sigmoid_lanes`] to interleave (measured 0.95–1.20× the rate of 16 lanes with the sigmoid a
+/// lane at a time, five pairs on an AVX2 machine, docs/performance.md).
+pub const LANES: usize = 32;
 type Lanes = [f32; LANES];
 
 impl NarxSimulation {
