@@ -219,9 +219,10 @@ pub struct TrainArgs {
 }
 
 impl TrainArgs {
-    /// PSO–LM's polish settings: the flags over the defaults; refused for other methods.
-    pub fn polish(&self) -> Result<PolishConfig, Error> {
-        let d = PolishConfig::defaults(self.fits_simulation());
+    /// PSO–LM's polish settings: the flags over the defaults for a fit of a static
+    /// (`simulation = false`) or a simulation error; refused for other methods.
+    pub fn polish(&self, simulation: bool) -> Result<PolishConfig, Error> {
+        let d = PolishConfig::defaults(simulation);
         let given = [
             ("polish-every", self.polish_every.is_some()),
             ("polish-particles", self.polish_particles.is_some()),
@@ -237,12 +238,6 @@ impl TrainArgs {
             particles: self.polish_particles.unwrap_or(d.particles),
             steps: self.polish_steps.unwrap_or(d.steps),
         })
-    }
-
-    /// Whether the run fits a simulation error (`--fit simulation`, a state-space model's
-    /// default).
-    fn fits_simulation(&self) -> bool {
-        self.fit.as_deref() == Some("simulation") || (self.fit.is_none() && self.model == "ss")
     }
 
     /// Early stopping: the flags, else the default for the method and data.
@@ -413,17 +408,6 @@ impl TrainArgs {
             step: BpStep::parse(&self.bp_step)?,
             target_error: self.target_error.map(f64::from),
         };
-        let lm = LmConfig {
-            epochs: self.iterations,
-            mu: self.mu,
-            mu_max: self.mu_max,
-            min_gradient: self.min_gradient.unwrap_or(if self.method == "pso-lm" {
-                PolishConfig::default_min_gradient(self.fits_simulation())
-            } else {
-                LmConfig::default().min_gradient
-            }),
-            target_error: self.target_error.map(f64::from),
-        };
         let lags = self.lags.as_deref().map(Lags::parse).transpose()?;
         let state_space = self.state_space(lags.as_ref(), spec.outputs.len())?;
         let fit_default = if state_space.is_some() {
@@ -432,6 +416,17 @@ impl TrainArgs {
             "one-step"
         };
         let fit = Fit::parse(self.fit.as_deref().unwrap_or(fit_default), self.horizon)?;
+        let simulation = matches!(fit, Fit::Simulation { .. });
+        let method = Method::parse(&self.method)?;
+        let lm = LmConfig {
+            epochs: self.iterations,
+            mu: self.mu,
+            mu_max: self.mu_max,
+            min_gradient: self
+                .min_gradient
+                .unwrap_or(TrainJob::default_min_gradient(method, simulation)),
+            target_error: self.target_error.map(f64::from),
+        };
         Ok(TrainJob {
             source,
             test_source: self.test_data.clone().map(DataSource::csv),
@@ -440,11 +435,11 @@ impl TrainArgs {
             gain: self.gain,
             output: net::parse_output_activation(&self.output_activation)?,
             numerics: net::parse_numerics(&self.numerics)?,
-            method: Method::parse(&self.method)?,
+            method,
             pso,
             bp,
             lm,
-            polish: self.polish()?,
+            polish: self.polish(simulation)?,
             early_stopping: self.early_stopping()?,
             seed: self.common.seed_or(1),
             lags,

@@ -205,6 +205,26 @@ mod tests {
         (x, t)
     }
 
+    /// The realisation of `arx` (lags 2, 2, delay 1) as a model of `(states, hidden)` over
+    /// `(inputs, outputs)` series, its hidden weights drawn from `seed`.
+    fn realised_lags_2_2(
+        arx: &Arx,
+        (states, hidden): (usize, usize),
+        io: (usize, usize),
+        seed: u64,
+    ) -> (StateSpaceLayout, Vec<f32>) {
+        let lags = Lags {
+            inputs: 2,
+            outputs: 2,
+            delay: 1,
+        };
+        let layout = StateSpaceSpec { states, hidden }
+            .layout(&lags, io, 1.0)
+            .unwrap();
+        let w = realise(arx, &layout, seed);
+        (layout, w)
+    }
+
     #[test]
     fn the_realised_arx_model_simulates_as_the_arx_model_does() {
         let (u, y) = series(300);
@@ -216,17 +236,7 @@ mod tests {
             .collect();
         let (x, t) = regressors(&u, &noisy);
         let arx = Arx::fit(&x, &t, 4, 1).unwrap();
-        let lags = Lags {
-            inputs: 2,
-            outputs: 2,
-            delay: 1,
-        };
-        let spec = StateSpaceSpec {
-            states: 3,
-            hidden: 4,
-        };
-        let layout = spec.layout(&lags, (1, 1), 1.0).unwrap();
-        let w = realise(&arx, &layout, 7);
+        let (layout, w) = realised_lags_2_2(&arx, (3, 4), (1, 1), 7);
         let model = StateSpacePredictor {
             layout: &layout,
             weights: &w,
@@ -285,17 +295,7 @@ mod tests {
             targets.extend([y[0][t], y[1][t]]);
         }
         let arx = Arx::fit(&x, &targets, 8, 2).unwrap();
-        let lags = Lags {
-            inputs: 2,
-            outputs: 2,
-            delay: 1,
-        };
-        let spec = StateSpaceSpec {
-            states: 4,
-            hidden: 3,
-        };
-        let layout = spec.layout(&lags, (2, 2), 1.0).unwrap();
-        let w = realise(&arx, &layout, 3);
+        let (layout, w) = realised_lags_2_2(&arx, (4, 3), (2, 2), 3);
         let model = StateSpacePredictor {
             layout: &layout,
             weights: &w,

@@ -391,6 +391,12 @@ impl SweepPlan {
                 )
             }
         };
+        let method = Method::parse(&self.method)?;
+        let fit = crate::identification::simulation::Fit::parse(&self.fit, self.horizon)?;
+        let simulation = matches!(
+            fit,
+            crate::identification::simulation::Fit::Simulation { .. }
+        );
         Ok(TrainJob {
             source,
             test_source: None,
@@ -399,7 +405,7 @@ impl SweepPlan {
             gain: 1.0,
             output: OutputActivation::Linear,
             numerics: crate::net::parse_numerics(&self.numerics)?,
-            method: Method::parse(&self.method)?,
+            method,
             pso: {
                 let (inertia, c1, c2) = velocity_rule(&self.velocity, None, None, None)?;
                 let spread = StateSpaceSpec::DEFAULT_SPREAD;
@@ -421,22 +427,15 @@ impl SweepPlan {
             },
             bp: BpConfig::with_epochs(self.iterations),
             lm: LmConfig {
-                min_gradient: if self.method == "pso-lm" {
-                    PolishConfig::default_min_gradient(self.fit == "simulation")
-                } else {
-                    LmConfig::default().min_gradient
-                },
+                min_gradient: TrainJob::default_min_gradient(method, simulation),
                 ..LmConfig::with_epochs(self.iterations)
             },
-            polish: PolishConfig::defaults(self.fit == "simulation"),
-            early_stopping: TrainJob::default_early_stopping(
-                Method::parse(&self.method)?,
-                self.lags.is_some(),
-            ),
+            polish: PolishConfig::defaults(simulation),
+            early_stopping: TrainJob::default_early_stopping(method, self.lags.is_some()),
             seed: cell.seed,
             lags: self.lags.as_deref().map(Lags::parse).transpose()?,
             record: self.record.clone(),
-            fit: crate::identification::simulation::Fit::parse(&self.fit, self.horizon)?,
+            fit,
             linear_path: false,
             state_space: match self.model.as_str() {
                 "ss" => {

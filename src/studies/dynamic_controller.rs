@@ -20,6 +20,7 @@ use crate::plants::hydraulic::recording::{record_with, tracking_error};
 use crate::studies::controller::{
     corrected, references, swarm_correction, CompensatorConfig, ControllerRun,
 };
+use psonn_fallback::narx_sim::hold_output;
 use psonn_fallback::ss_sim::{self, StateSpaceLayout};
 
 /// The dynamic model's lags (2 past references, 2 past outputs each: an 8-10-2 network).
@@ -102,8 +103,8 @@ fn identify(
 struct DynamicCompensationObjective<'a> {
     delta: MlpLayout,
     model: Simulated<'a>,
-    /// References per sample (θ2, L2), normalised with the model's input ranges.
-    references: Vec<[f32; 2]>,
+    /// References per sample (θ2, L2) in sample order, normalised with the model's input ranges.
+    references: Vec<f32>,
     /// The outputs that follow them exactly, in the model's output ranges.
     targets: Vec<[f32; 2]>,
 }
@@ -113,38 +114,43 @@ enum Simulated<'a> {
     /// A NARX network, fed its own past outputs.
     Narx(NetPredictor<'a>),
     /// A state-space model, run through its own states.
-    StateSpace(StateSpaceLayout, &'a [f32]),
+    StateSpace {
+        layout: StateSpaceLayout,
+        params: &'a [f32],
+        /// The targets as output series: the encoder reads the first of them.
+        measured: Vec<Vec<f32>>,
+    },
 }
 
 impl DynamicCompensationObjective<'_> {
     fn error(&self, weights: &[f32]) -> f32 {
-        let flat: Vec<f32> = self.references.iter().flatten().copied().collect();
-        let c = corrected(&self.delta, weights, &flat);
+        let c = corrected(&self.delta, weights, &self.references);
         let start = LAGS.start();
-        let net = match &self.model {
-            Simulated::Narx(net) => net,
-            Simulated::StateSpace(layout, params) => {
-                // Its free run from the first targets, held as the simulation objective holds.
+        match &self.model {
+            Simulated::Narx(net) => {
+                0.5 * squared_error(&self.narx_free_run(net, &c), &self.targets[start..])
+            }
+            Simulated::StateSpace {
+                layout,
+                params,
+                measured,
+            } => {
                 let u: Vec<Vec<f32>> = (0..2)
                     .map(|k| c.iter().skip(k).step_by(2).copied().collect())
                     .collect();
-                let y: Vec<Vec<f32>> = (0..2)
-                    .map(|k| self.targets.iter().map(|t| t[k]).collect())
-                    .collect();
                 let steps = (self.targets.len() - start) as u32;
-                let held = ss_sim::simulate(layout, params, (&u, &y), &[[start as u32, steps]]);
-                let mut total = 0.0f32;
-                for (step, target) in held.iter().zip(&self.targets[start..]) {
-                    for (simulated, target) in step.iter().zip(target) {
-                        let e = simulated - target;
-                        total += e * e;
-                    }
-                }
-                return 0.5 * total;
+                let held =
+                    ss_sim::simulate(layout, params, (&u, measured), &[[start as u32, steps]]);
+                0.5 * squared_error(&held, &self.targets[start..])
             }
-        };
+        }
+    }
+
+    /// The NARX network's free run driven by the corrected references `c` from the first
+    /// targets, each output held as the simulation objective holds it before it is fed back.
+    fn narx_free_run(&self, net: &NetPredictor<'_>, c: &[f32]) -> Vec<[f32; 2]> {
+        let start = LAGS.start();
         let mut y: Vec<[f32; 2]> = self.targets[..start].to_vec();
-        let mut total = 0.0f32;
         for t in start..self.targets.len() {
             let mut phi = Vec::with_capacity(8);
             for input in [0, 1] {
@@ -158,24 +164,22 @@ impl DynamicCompensationObjective<'_> {
                 }
             }
             let out = net.predict(&phi);
-            // Held in the simulation objective's band before it is fed back.
-            let held = |v: f64| {
-                let v = v as f32;
-                if v.is_nan() {
-                    2.0
-                } else {
-                    v.clamp(-1.0, 2.0)
-                }
-            };
-            let step = [held(out[0]), held(out[1])];
-            for (simulated, target) in step.iter().zip(&self.targets[t]) {
-                let e = simulated - target;
-                total += e * e;
-            }
-            y.push(step);
+            y.push([hold_output(out[0] as f32), hold_output(out[1] as f32)]);
         }
-        0.5 * total
+        y.split_off(start)
     }
+}
+
+/// Σ ‖simulated(t) − target(t)‖² in step and output order (one f32 running sum).
+fn squared_error(simulated: &[impl AsRef<[f32]>], targets: &[[f32; 2]]) -> f32 {
+    let mut total = 0.0f32;
+    for (step, target) in simulated.iter().zip(targets) {
+        for (simulated, target) in step.as_ref().iter().zip(target) {
+            let e = simulated - target;
+            total += e * e;
+        }
+    }
+    total
 }
 
 impl HostObjective for DynamicCompensationObjective<'_> {
@@ -230,13 +234,19 @@ pub fn compare(
     let objective = DynamicCompensationObjective {
         delta: delta.clone(),
         model: match state_space {
-            Some(l) => Simulated::StateSpace(l, &model.weights),
+            Some(layout) => Simulated::StateSpace {
+                layout,
+                params: &model.weights,
+                measured: (0..2)
+                    .map(|k| targets.iter().map(|t| t[k]).collect())
+                    .collect(),
+            },
             None => Simulated::Narx(NetPredictor {
                 layout: &layout,
                 weights: &model.weights,
             }),
         },
-        references,
+        references: references.into_iter().flatten().collect(),
         targets,
     };
     let weights = swarm_correction(&objective, "the controller on the dynamic model", cfg, run)?;

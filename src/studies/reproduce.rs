@@ -313,10 +313,8 @@ pub fn run(
                 other.method = v.method;
                 other.pso = v.pso.clone();
                 other.polish = v.polish.clone();
-                if v.method == Method::PsoLm {
-                    // As `psonn train --method pso-lm`: the polishes' own gradient threshold.
-                    other.lm.min_gradient = PolishConfig::default_min_gradient(false);
-                }
+                // As `psonn train --method M` sets it (a PSO–LM polish has its own).
+                other.lm.min_gradient = TrainJob::default_min_gradient(v.method, false);
                 variant.push(other.run(backend, &mut |_| {})?);
             }
             progress(&format!(

@@ -244,6 +244,16 @@ impl TrainJob {
         (method == Method::Lm && lags).then_some(EarlyStopping::NARX)
     }
 
+    /// LM's gradient threshold unless one is given: PSO–LM's polishes have their own
+    /// ([`PolishConfig::default_min_gradient`], by the error fitted), every other LM trainlm's.
+    pub fn default_min_gradient(method: Method, simulation: bool) -> f64 {
+        if method == Method::PsoLm {
+            PolishConfig::default_min_gradient(simulation)
+        } else {
+            LmConfig::default().min_gradient
+        }
+    }
+
     /// The iteration (epoch) limit of the job's method.
     pub fn iterations(&self) -> u32 {
         match self.method {
