@@ -158,6 +158,97 @@ fn a_state_space_fit_is_the_same_on_every_thread_count_and_resumes_to_the_same_b
 }
 
 #[test]
+fn lm_descends_a_state_space_model_from_its_realisation_and_predict_replays_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let (train, test) = (dir.path().join("train.csv"), dir.path().join("test.csv"));
+    std::fs::write(&train, series_csv(300)).unwrap();
+    std::fs::write(&test, series_csv(160)).unwrap();
+    let fit = |out: &str, extra: &[&str]| {
+        json_of(&mut train_ss(
+            dir.path(),
+            (&train, Some(&test)),
+            out,
+            &[&["--lags", "2,2", "--hidden", "4", "--method", "lm"], extra].concat(),
+        ))
+    };
+    let s = fit("lm", &["--iterations", "20", "--validation-split", "0"]);
+    let curve = common::convergence(&dir.path().join("lm"));
+    assert_eq!(curve.len(), 21, "twenty epochs from the realisation");
+    assert!(
+        curve.windows(2).all(|w| w[1] <= w[0]) && curve[20] < 0.5 * curve[0],
+        "every accepted step lowers the simulation error: {curve:?}"
+    );
+    assert!(
+        rms(&s, "network", "free_run") < rms(&s, "arx", "free_run"),
+        "the fitted model simulates the test record better than its ARX start"
+    );
+    let model = dir.path().join("lm/model.json");
+    let p = json_of(
+        psonn()
+            .args(["predict", "--json", "--model"])
+            .arg(&model)
+            .arg("--data")
+            .arg(&test)
+            .args(["--out", &dir.path().join("pred").display().to_string()]),
+    );
+    assert_eq!(
+        p["free_run"][0]["rms"].as_f64().unwrap(),
+        rms(&s, "network", "free_run")
+    );
+    // LM on a time series stops early on the latest training rows by default.
+    let stopped = fit("es", &["--iterations", "200", "--patience", "2"]);
+    assert!(stopped["kept_epoch"].is_u64(), "{stopped}");
+}
+
+#[test]
+fn pso_lm_polishes_a_state_space_swarm_below_the_swarm_alone() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("series.csv");
+    std::fs::write(&data, series_csv(300)).unwrap();
+    let fit = |out: &str, method: &[&str]| {
+        json_of(&mut train_ss(
+            dir.path(),
+            (&data, None),
+            out,
+            &[
+                &[
+                    "--lags",
+                    "2,2",
+                    "--split",
+                    "halves",
+                    "--hidden",
+                    "4",
+                    "--particles",
+                    "20",
+                    "--iterations",
+                    "40",
+                ],
+                method,
+            ]
+            .concat(),
+        ))
+    };
+    let pso = fit("pso", &["--method", "pso"]);
+    let hybrid = fit(
+        "hybrid",
+        &[
+            "--method",
+            "pso-lm",
+            "--polish-every",
+            "20",
+            "--polish-steps",
+            "10",
+        ],
+    );
+    let (e_pso, e_hybrid) = (
+        pso["final_e_t"].as_f64().unwrap(),
+        hybrid["final_e_t"].as_f64().unwrap(),
+    );
+    assert!(e_hybrid < 0.5 * e_pso, "{e_hybrid} against PSO's {e_pso}");
+    assert_eq!(hybrid["config"]["polish"]["every"], 20);
+}
+
+#[test]
 fn state_space_settings_are_checked_and_named() {
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("series.csv");
@@ -174,8 +265,8 @@ fn state_space_settings_are_checked_and_named() {
             "--hidden: must be at least 1",
         ),
         (
-            &["--lags", "2,2", "--method", "lm"],
-            "--method: a state-space model is fitted by pso",
+            &["--lags", "2,2", "--method", "bp"],
+            "--method: a state-space model is fitted by pso, lm or pso-lm",
         ),
         (
             &["--lags", "2,2", "--model", "arx"],

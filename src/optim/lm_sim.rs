@@ -1,7 +1,8 @@
 //! LM on the simulation error (`--method lm --fit simulation`): Levenberg–Marquardt on
-//! E = ½ Σ (ŷ − y)² of the free run over the same windows as the swarm's simulation objective
-//! ([`NarxSimulation`]), the approach of MATLAB's `nlarx` with `Focus = simulation`. The
-//! Jacobian of the simulated outputs is formed by forward sensitivities through the recurrence:
+//! E = ½ Σ (ŷ − y)² of the free run over the same windows as the swarm's simulation objective,
+//! the approach of MATLAB's `nlarx` with `Focus = simulation`. The Jacobian of the simulated
+//! outputs is formed by forward sensitivities through the recurrence (a NARX network's here, a
+//! state-space model's in [`super::lm_ss`]): for a NARX network
 //! dŷ(t)/dw = ∂N/∂w + Σ ∂N/∂ŷ(t−j) · dŷ(t−j)/dw over the fed-back outputs, zero where a
 //! window's regressor is a measured output, and zero through an output held at [`BAND`]'s edge
 //! (the clamp's derivative). All in f64; each epoch tries (JᵀJ + μI) δ = −Jᵀe with trainlm's
@@ -15,21 +16,135 @@ use super::lm::{damped_step, LmConfig};
 use crate::net::OutputActivation;
 use psonn_fallback::narx_sim::{NarxSimulation, BAND};
 
-/// The free run of one set of weights: the error and, when asked, each step's sensitivities.
-struct Run {
+/// A model's free run over its problem's windows, as LM needs it.
+pub trait Simulated {
+    /// Simulates `weights` (every parameter, f64); with `jacobian`, forms the normal equations
+    /// (and with `keep`, in tests, keeps every row).
+    fn run(&self, weights: &[f64], jacobian: bool, keep: bool) -> Run;
+
+    /// Simulated steps of one run (the gradient threshold is per step).
+    fn simulated_steps(&self) -> usize;
+}
+
+/// The free run of one set of weights: the error and, when asked, the normal equations.
+pub struct Run {
     /// ½ Σ e².
-    error: f64,
+    pub error: f64,
     /// JᵀJ and Jᵀe over every window step and output (with sensitivities only).
-    normal: Option<(DMatrix<f64>, DVector<f64>)>,
+    pub normal: Option<(DMatrix<f64>, DVector<f64>)>,
     /// Each (step, output)'s held output and Jacobian row, in order (the tests' check).
     #[cfg(test)]
-    rows: Vec<(f64, Vec<f64>)>,
+    pub rows: Vec<(f64, Vec<f64>)>,
 }
 
 /// σ(λz) and its derivative in z.
-fn sigmoid(gain: f64, z: f64) -> (f64, f64) {
+pub(super) fn sigmoid(gain: f64, z: f64) -> (f64, f64) {
     let s = 1.0 / (1.0 + (-gain * z).exp());
     (s, gain * s * (1.0 - s))
+}
+
+/// A simulated output held in [`BAND`] (a NaN at its top), and whether the hold cut its
+/// derivative.
+pub(super) fn held_output(d: f64) -> (f64, bool) {
+    let (lo, hi) = (BAND.0 as f64, BAND.1 as f64);
+    if d.is_nan() {
+        (hi, true)
+    } else {
+        (d.clamp(lo, hi), d < lo || d > hi)
+    }
+}
+
+/// The error and the normal equations of a run, summed row by row: Jᵀ J is formed from blocks
+/// of rows by one matrix product each (a record of 10⁵ steps forms it in a fraction of the time
+/// a rank-one update per row takes).
+pub(super) struct Normal {
+    error: f64,
+    jacobian: bool,
+    block: DMatrix<f64>,
+    residuals: Vec<f64>,
+    filled: usize,
+    jtj: DMatrix<f64>,
+    jte: DVector<f64>,
+    #[cfg(test)]
+    rows: Vec<(f64, Vec<f64>)>,
+    #[cfg(test)]
+    keep: bool,
+}
+
+impl Normal {
+    /// Rows buffered before a product.
+    const BLOCK: usize = 64;
+
+    /// An empty sum over `params` parameters; with `jacobian` false only the error is summed.
+    pub(super) fn new(params: usize, jacobian: bool, keep: bool) -> Self {
+        let p = if jacobian { params } else { 0 };
+        #[cfg(not(test))]
+        let _ = keep;
+        Self {
+            error: 0.0,
+            jacobian,
+            block: DMatrix::zeros(if jacobian { Self::BLOCK } else { 0 }, p),
+            residuals: vec![0.0; if jacobian { Self::BLOCK } else { 0 }],
+            filled: 0,
+            jtj: DMatrix::zeros(p, p),
+            jte: DVector::zeros(p),
+            #[cfg(test)]
+            rows: Vec::new(),
+            #[cfg(test)]
+            keep,
+        }
+    }
+
+    /// Adds the error e of one held output (½ e²) and, with a Jacobian, its row dŷ/dw.
+    pub(super) fn add(&mut self, held: f64, e: f64, row: &[f64]) {
+        self.error += 0.5 * e * e;
+        #[cfg(test)]
+        if self.keep {
+            self.rows.push((held, row.to_vec()));
+        }
+        #[cfg(not(test))]
+        let _ = held;
+        if !self.jacobian {
+            return;
+        }
+        self.block.row_mut(self.filled).copy_from_slice(row);
+        self.residuals[self.filled] = e;
+        self.filled += 1;
+        if self.filled == Self::BLOCK {
+            self.flush();
+        }
+    }
+
+    fn flush(&mut self) {
+        let rows = self.block.rows(0, self.filled);
+        let e = DVector::from_column_slice(&self.residuals[..self.filled]);
+        self.jtj += rows.transpose() * rows;
+        self.jte += rows.transpose() * e;
+        self.filled = 0;
+    }
+
+    /// The run's error and normal equations.
+    pub(super) fn finish(mut self) -> Run {
+        if self.filled > 0 {
+            self.flush();
+        }
+        Run {
+            error: self.error,
+            normal: self.jacobian.then_some((self.jtj, self.jte)),
+            #[cfg(test)]
+            rows: self.rows,
+        }
+    }
+}
+
+impl Simulated for NarxSimulation {
+    fn run(&self, weights: &[f64], jacobian: bool, keep: bool) -> Run {
+        simulate(self, weights, jacobian, keep)
+    }
+
+    fn simulated_steps(&self) -> usize {
+        self.steps()
+    }
 }
 
 /// Simulates `p` with `weights` over its windows; with `jacobian`, accumulates JᵀJ and Jᵀe (and
@@ -44,13 +159,7 @@ fn simulate(p: &NarxSimulation, weights: &[f64], jacobian: bool, keep: bool) -> 
     let mut acts: Vec<Vec<f64>> = layout.layers.iter().map(|&n| vec![0.0; n]).collect();
     let mut slopes: Vec<Vec<f64>> = layout.layers.iter().map(|&n| vec![0.0; n]).collect();
     let mut deltas: Vec<Vec<f64>> = layout.layers.iter().map(|&n| vec![0.0; n]).collect();
-    let mut jtj = DMatrix::<f64>::zeros(if jacobian { params } else { 0 }, params);
-    let mut jte = DVector::<f64>::zeros(if jacobian { params } else { 0 });
-    let mut error = 0.0;
-    #[cfg(test)]
-    let mut kept = Vec::new();
-    #[cfg(not(test))]
-    let _ = keep;
+    let mut normal = Normal::new(params, jacobian, keep);
     // Per output: the held simulated outputs of the window and their sensitivities.
     let mut sim: Vec<Vec<f64>> = vec![Vec::new(); n_out];
     let mut sens: Vec<Vec<Vec<f64>>> = vec![Vec::new(); n_out];
@@ -106,24 +215,14 @@ fn simulate(p: &NarxSimulation, weights: &[f64], jacobian: bool, keep: bool) -> 
                 }
             }
             for k in 0..n_out {
-                let d = acts[last][k];
-                let held = if d.is_nan() {
-                    BAND.1 as f64
-                } else {
-                    d.clamp(BAND.0 as f64, BAND.1 as f64)
-                };
+                let (held, clamped) = held_output(acts[last][k]);
                 let e = held - p.y[k][t] as f64;
-                error += 0.5 * e * e;
                 sim[k].push(held);
                 if !jacobian {
-                    #[cfg(test)]
-                    if keep {
-                        kept.push((held, Vec::new()));
-                    }
+                    normal.add(held, e, &[]);
                     continue;
                 }
                 // ∂out_k/∂w and ∂out_k/∂x by back-propagation from output k.
-                let clamped = d.is_nan() || d < BAND.0 as f64 || d > BAND.1 as f64;
                 let mut total = vec![0.0; params];
                 if !clamped {
                     deltas[last].iter_mut().for_each(|v| *v = 0.0);
@@ -161,32 +260,17 @@ fn simulate(p: &NarxSimulation, weights: &[f64], jacobian: bool, keep: bool) -> 
                         }
                     }
                 }
-                let row = DVector::from_column_slice(&total);
-                jtj.syger(1.0, &row, &row, 1.0);
-                jte.axpy(e, &row, 1.0);
-                #[cfg(test)]
-                if keep {
-                    kept.push((held, total.clone()));
-                }
+                normal.add(held, e, &total);
                 sens[k].push(total);
             }
         }
     }
-    Run {
-        error,
-        normal: jacobian.then(|| {
-            // syger filled the lower triangle; mirror it.
-            jtj.fill_upper_triangle_with_lower_triangle();
-            (jtj, jte)
-        }),
-        #[cfg(test)]
-        rows: kept,
-    }
+    normal.finish()
 }
 
-/// LM on a NARX network's simulation error.
-pub struct LmSimulation<'a> {
-    problem: &'a NarxSimulation,
+/// LM on a model's simulation error (a NARX network's, a state-space model's).
+pub struct LmSimulation<'a, P: Simulated> {
+    problem: &'a P,
     weights: Vec<f64>,
     cfg: LmConfig,
     mu: f64,
@@ -195,11 +279,11 @@ pub struct LmSimulation<'a> {
     evaluations: u64,
 }
 
-impl<'a> LmSimulation<'a> {
-    /// LM from `init` (network weights, particle order) on `problem`'s windows.
-    pub fn new(problem: &'a NarxSimulation, init: &[f32], cfg: &LmConfig) -> Self {
+impl<'a, P: Simulated> LmSimulation<'a, P> {
+    /// LM from `init` (every parameter, particle order) on `problem`'s windows.
+    pub fn new(problem: &'a P, init: &[f32], cfg: &LmConfig) -> Self {
         let weights: Vec<f64> = init.iter().map(|&w| w as f64).collect();
-        let error = simulate(problem, &weights, false, false).error;
+        let error = problem.run(&weights, false, false).error;
         Self {
             problem,
             weights,
@@ -212,7 +296,7 @@ impl<'a> LmSimulation<'a> {
     }
 }
 
-impl Descent for LmSimulation<'_> {
+impl<P: Simulated> Descent for LmSimulation<'_, P> {
     fn error(&self) -> f64 {
         self.error
     }
@@ -220,11 +304,11 @@ impl Descent for LmSimulation<'_> {
     fn epoch(&mut self) -> Epoch {
         self.epoch += 1;
         let epoch = self.epoch;
-        let Some((jtj, jte)) = simulate(self.problem, &self.weights, true, false).normal else {
+        let Some((jtj, jte)) = self.problem.run(&self.weights, true, false).normal else {
             return Epoch::halted(Halt::MuCeiling { epoch, mu: self.mu });
         };
         self.evaluations += 1;
-        let steps = self.problem.steps().max(1) as f64;
+        let steps = self.problem.simulated_steps().max(1) as f64;
         let norm = jte.norm() / steps;
         if norm < self.cfg.min_gradient {
             return Epoch::halted(Halt::SmallGradient { epoch, norm });
@@ -244,7 +328,7 @@ impl Descent for LmSimulation<'_> {
                     .zip(delta.iter())
                     .map(|(w, d)| w + d)
                     .collect();
-                let e = simulate(problem, &trial, false, false).error;
+                let e = problem.run(&trial, false, false).error;
                 accepted = Some(trial);
                 e
             },

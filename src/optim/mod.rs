@@ -9,6 +9,7 @@ pub mod driver;
 pub mod early_stop;
 pub mod lm;
 pub mod lm_sim;
+pub mod lm_ss;
 pub mod outcome;
 pub mod polish;
 pub mod pso;

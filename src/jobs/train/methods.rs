@@ -6,7 +6,8 @@ use std::path::PathBuf;
 
 use super::selection::Selection;
 use crate::backend::{
-    Backend, HostObjective, Objective, ResidentSwarm, StateSpaceSimulation, SwarmJob, SwarmState,
+    Backend, HostObjective, Objective, Replacement, ResidentSwarm, StateSpaceSimulation, SwarmJob,
+    SwarmState,
 };
 use crate::data::Samples;
 use crate::error::{ConfigError, Error};
@@ -71,6 +72,11 @@ impl TrainJob {
                 selection,
             });
         let polish = (self.method == Method::PsoLm).then_some(&self.polish);
+        let polished = match (state_space, simulation) {
+            (Some(ss), _) => Polished::StateSpace(ss),
+            (None, Some(sim)) => Polished::Narx(sim),
+            (None, None) => Polished::Network(layout, train),
+        };
         let user_stop = self
             .control
             .stop_after
@@ -83,13 +89,8 @@ impl TrainJob {
             }
             if let Some(p) = polish.filter(|p| it > 0 && it % p.every == 0) {
                 if !swarm.finished() {
-                    polish_evaluations += self.polish_swarm(
-                        backend,
-                        &objective,
-                        &mut *swarm,
-                        (layout, train, simulation),
-                        p,
-                    )?;
+                    polish_evaluations +=
+                        self.polish_swarm(backend, &objective, &mut *swarm, &polished, p)?;
                 }
             }
             // Up to the next polish, selection check or the time slice's end, whichever comes
@@ -122,13 +123,8 @@ impl TrainJob {
         if let Some(p) = polish {
             // The run ends with a polish of where the swarm ended; the convergence's last entry
             // is the global best after it.
-            polish_evaluations += self.polish_swarm(
-                backend,
-                &objective,
-                &mut *swarm,
-                (layout, train, simulation),
-                p,
-            )?;
+            polish_evaluations +=
+                self.polish_swarm(backend, &objective, &mut *swarm, &polished, p)?;
             if let Some(last) = history.last_mut() {
                 *last = swarm.gbest_fitness() as f64;
             }
@@ -163,28 +159,33 @@ impl TrainJob {
         backend: &dyn Backend,
         objective: &Objective<'_>,
         swarm: &mut dyn ResidentSwarm,
-        (layout, train, simulation): (&MlpLayout, &Samples, Option<&SimulationObjective>),
+        polished: &Polished<'_>,
         cfg: &PolishConfig,
     ) -> Result<u64, Error> {
         let state = swarm.state()?;
-        let (polished, evaluations) = match simulation {
-            None => polish::polish(layout, train, &state, cfg, &self.lm),
-            // A simulation fit's positions are offsets from its origin: LM descends the network's
-            // weights (origin + position) on the same simulation error, and hands back offsets.
-            Some(sim) => {
-                let (mut polished, evaluations) =
-                    polish::polish_with(&state, cfg, layout.params(), |position| {
-                        let start = sim.weights_of(position);
-                        Box::new(LmSimulation::new(sim.problem(), &start, &self.lm))
-                            as Box<dyn Descent>
-                    });
-                let origin = sim.weights_of(&vec![0.0; layout.params()]);
-                for r in &mut polished {
-                    for (x, o) in r.position.iter_mut().zip(&origin) {
-                        *x -= o;
-                    }
-                }
-                (polished, evaluations)
+        // A simulation fit's positions are offsets from its origin: LM descends the model's
+        // parameters (origin + position) on the same simulation error, and hands back offsets.
+        let (polished, evaluations) = match *polished {
+            Polished::Network(layout, train) => {
+                polish::polish(layout, train, &state, cfg, &self.lm)
+            }
+            Polished::Narx(sim) => {
+                let dims = sim.problem().params();
+                let lm_from = |position: &[f32]| {
+                    let start = sim.weights_of(position);
+                    Box::new(LmSimulation::new(sim.problem(), &start, &self.lm)) as Box<dyn Descent>
+                };
+                let origin = sim.weights_of(&vec![0.0; dims]);
+                offsets_from(&origin, polish::polish_with(&state, cfg, dims, lm_from))
+            }
+            Polished::StateSpace(ss) => {
+                let lm_from = |position: &[f32]| {
+                    let start: Vec<f32> =
+                        ss.origin.iter().zip(position).map(|(o, x)| o + x).collect();
+                    Box::new(LmSimulation::new(ss, &start, &self.lm)) as Box<dyn Descent>
+                };
+                let dims = ss.layout.params();
+                offsets_from(&ss.origin, polish::polish_with(&state, cfg, dims, lm_from))
             }
         };
         let positions: Vec<f32> = polished.iter().flat_map(|r| r.position.clone()).collect();
@@ -247,11 +248,37 @@ impl TrainJob {
                 self.bp.epochs,
             ),
         };
+        // On a time series the held-out segment is simulated; else its one-step E_T.
+        let simulated = match &parts {
+            Some((_, held_out)) => self.held_out_simulation(prepared, held_out.len)?,
+            None => None,
+        };
+        let criterion: Option<HeldOutError> = match (&parts, &simulated) {
+            (None, _) => None,
+            (Some(_), Some(sim)) => Some(Box::new(move |w: &[f32]| {
+                let mut e = [0.0f32];
+                sim.problem().evaluate(w, &mut e);
+                e[0] as f64
+            })),
+            (Some((_, held_out)), None) => Some(one_step_error(layout, held_out)),
+        };
+        self.descend(inner, epochs, criterion, observer)
+    }
+
+    /// Runs a gradient method through the run driver for up to `epochs` epochs; with a
+    /// held-out error, stops early on it (`--patience`) and keeps its best epoch's weights.
+    pub(super) fn descend<'a>(
+        &self,
+        inner: Box<dyn Descent + 'a>,
+        epochs: u32,
+        held_out: Option<HeldOutError<'a>>,
+        observer: &mut dyn Observer,
+    ) -> Result<Optimised, Error> {
         let driver = Driver::new(
             Schedule::every(epochs, Self::REPORT_EVERY),
             &self.control.stop,
         );
-        let (Some((_, held_out)), Some(es)) = (&parts, &self.early_stopping) else {
+        let (Some(criterion), Some(es)) = (held_out, &self.early_stopping) else {
             let mut descent = inner;
             let (convergence, halt) = driver.run_descent(&mut *descent, observer)?;
             return Ok(Optimised {
@@ -262,16 +289,6 @@ impl TrainJob {
                 notice: None,
                 kept_epoch: None,
             });
-        };
-        // On a time series the held-out segment is simulated; else its one-step E_T.
-        let simulated = self.held_out_simulation(prepared, held_out.len)?;
-        let criterion: HeldOutError = match &simulated {
-            Some(sim) => Box::new(move |w: &[f32]| {
-                let mut e = [0.0f32];
-                sim.problem().evaluate(w, &mut e);
-                e[0] as f64
-            }),
-            None => one_step_error(layout, held_out),
         };
         let mut watched = Watched::new(inner, criterion, es.patience);
         let (convergence, halt) = driver.run_descent(&mut watched, observer)?;
@@ -284,6 +301,27 @@ impl TrainJob {
             kept_epoch: Some(watched.kept().0),
         })
     }
+}
+
+/// What a PSO–LM polish descends: a network's static error, a NARX network's simulation error,
+/// a state-space model's simulation error.
+enum Polished<'a> {
+    Network(&'a MlpLayout, &'a Samples),
+    Narx(&'a SimulationObjective),
+    StateSpace(&'a StateSpaceSimulation),
+}
+
+/// Polished parameters as offsets from `origin`, the swarm's positions.
+fn offsets_from(
+    origin: &[f32],
+    (mut polished, evaluations): (Vec<Replacement>, u64),
+) -> (Vec<Replacement>, u64) {
+    for r in &mut polished {
+        for (x, o) in r.position.iter_mut().zip(origin) {
+            *x -= o;
+        }
+    }
+    (polished, evaluations)
 }
 
 /// The best particle of the initial swarm of a PSO run from `seed`: the paper's protocol starts

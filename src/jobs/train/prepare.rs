@@ -147,9 +147,9 @@ impl TrainJob {
         match self.method {
             Method::Pso => {}
             Method::Bp => self.bp.validate()?,
-            Method::Lm => self.lm.validate(layout.params())?,
+            Method::Lm => self.lm.validate(dims)?,
             Method::PsoLm => {
-                self.lm.validate(layout.params())?;
+                self.lm.validate(dims)?;
                 self.polish.validate(self.pso.particles)?;
             }
         }

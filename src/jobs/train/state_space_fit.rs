@@ -9,12 +9,15 @@ use super::result::Fitted;
 use super::selection::Selection;
 use super::{Method, Optimised, Prepared, TrainJob, TrainResult};
 
+use crate::backend::HostObjective;
 use crate::backend::{Backend, StateSpaceSimulation};
 use crate::error::{ConfigError, Error};
 use crate::identification::simulation::{Fit, SimulationObjective};
 use crate::identification::state_space::realise;
 use crate::net::{self, MlpLayout, Numerics, OutputActivation};
 use crate::optim::driver::Observer;
+use crate::optim::early_stop::HeldOutError;
+use crate::optim::lm_sim::LmSimulation;
 use crate::optim::outcome::Outcome;
 use crate::optim::EarlyStopping;
 use psonn_fallback::ss_sim::StateSpaceLayout;
@@ -42,10 +45,10 @@ impl TrainJob {
     pub(super) fn validate_state_space(&self) -> Result<(MlpLayout, usize), Error> {
         let layout = self.state_space_layout()?;
         let refuse = |flag: &'static str, why: &str| Err(ConfigError::new(flag, why).into());
-        if self.method != Method::Pso {
+        if self.method == Method::Bp {
             return refuse(
                 "method",
-                "a state-space model is fitted by pso (bp's and lm's Jacobians are a network's)",
+                "a state-space model is fitted by pso, lm or pso-lm (bp fits a network's one-step error)",
             );
         }
         if self.numerics == Numerics::Fast {
@@ -61,7 +64,7 @@ impl TrainJob {
             );
         }
         if let Some(es) = &self.early_stopping {
-            if es.patience != EarlyStopping::NARX.patience {
+            if self.method != Method::Lm && es.patience != EarlyStopping::NARX.patience {
                 return refuse(
                     "patience",
                     "a swarm runs every iteration: --validation-split alone selects its model",
@@ -117,34 +120,50 @@ impl TrainJob {
             }
         };
         let problem = of(&self.fitted_simulation(prepared, held, horizon)?);
-        let selection = match self.held_out_simulation(prepared, held)? {
-            Some(held_out) if held > 0 => Some(Selection::new(of(&held_out))),
+        let held_out = match self.held_out_simulation(prepared, held)? {
+            Some(held_out) if held > 0 => Some(of(&held_out)),
             _ => None,
         };
         let start = Instant::now();
-        let data = &prepared.data;
-        let done = match self.run_pso(
-            backend,
-            &prepared.layout,
-            &data.train,
-            (None, Some(&problem), selection.as_ref()),
-            observer,
-        )? {
-            Outcome::Finished(done) => done,
-            Outcome::Paused(pause) => return Ok(Outcome::Paused(pause)),
+        let weights = if self.method == Method::Lm {
+            // LM from the realisation (its parameters, not offsets); with a held-out segment,
+            // early stopping on its free run.
+            let criterion = held_out.map(|mut h| {
+                h.origin.fill(0.0);
+                Box::new(move |w: &[f32]| {
+                    let mut e = [0.0f32];
+                    h.evaluate(w, &mut e);
+                    e[0] as f64
+                }) as HeldOutError
+            });
+            let lm = LmSimulation::new(&problem, &problem.origin, &self.lm);
+            self.descend(Box::new(lm), self.lm.epochs, criterion, observer)?
+        } else {
+            let selection = held_out.map(Selection::new);
+            let data = &prepared.data;
+            let done = match self.run_pso(
+                backend,
+                &prepared.layout,
+                &data.train,
+                (None, Some(&problem), selection.as_ref()),
+                observer,
+            )? {
+                Outcome::Finished(done) => done,
+                Outcome::Paused(pause) => return Ok(Outcome::Paused(pause)),
+            };
+            let weights = problem
+                .origin
+                .iter()
+                .zip(&done.weights)
+                .map(|(o, x)| o + x)
+                .collect();
+            Optimised { weights, ..done }
         };
-        let weights = problem
-            .origin
-            .iter()
-            .zip(&done.weights)
-            .map(|(o, x)| o + x)
-            .collect();
         let wall = start.elapsed().as_secs_f64();
-        let trained = Optimised { weights, ..done };
         Ok(Outcome::Finished(Box::new(self.result(
             backend,
             prepared,
-            (trained, Fitted::StateSpace(&layout)),
+            (weights, Fitted::StateSpace(&layout)),
             wall,
         )?)))
     }
