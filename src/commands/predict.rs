@@ -6,7 +6,8 @@ use clap::Args;
 use serde::Serialize;
 
 use psonn::data::Table;
-use psonn::identification::model::Model;
+use psonn::identification::ensemble::{self, Member};
+use psonn::identification::narx::Evaluation;
 use psonn::report::output::{create_dir, json, write_atomic};
 use psonn::Error;
 
@@ -18,9 +19,10 @@ use crate::terminal::say;
 pub struct PredictArgs {
     #[command(flatten)]
     common: CommonArgs,
-    /// A `model.json` written by `psonn train`.
-    #[arg(long, value_name = "FILE")]
-    model: PathBuf,
+    /// A `model.json` written by `psonn train`; given more than once, the ensemble of those
+    /// models (the mean of their predictions; each member's fits in `summary.json`).
+    #[arg(long, value_name = "FILE", required = true)]
+    model: Vec<PathBuf>,
     /// CSV file holding the model's input columns.
     #[arg(long, value_name = "FILE")]
     data: PathBuf,
@@ -28,22 +30,66 @@ pub struct PredictArgs {
 
 #[derive(Serialize)]
 struct PredictSummary {
-    model: String,
+    model: ModelPaths,
     data: String,
     rows: usize,
     predictions: String,
 }
 
+/// The model file, or an ensemble's files.
+#[derive(Serialize)]
+#[serde(untagged)]
+enum ModelPaths {
+    One(String),
+    Ensemble(Vec<String>),
+}
+
+impl ModelPaths {
+    fn of(paths: &[PathBuf]) -> Self {
+        match paths {
+            [one] => Self::One(one.display().to_string()),
+            many => Self::Ensemble(many.iter().map(|p| p.display().to_string()).collect()),
+        }
+    }
+
+    fn text(&self) -> String {
+        match self {
+            Self::One(p) => p.clone(),
+            Self::Ensemble(ps) => format!("the ensemble of {}", ps.join(", ")),
+        }
+    }
+}
+
+/// A time-series prediction's fits: the model's (an ensemble's mean), and with an ensemble each
+/// member's on the same rows.
+#[derive(Serialize)]
+struct EnsembleFits<'a> {
+    #[serde(flatten)]
+    fits: &'a Evaluation,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    members: Option<&'a [Evaluation]>,
+}
+
 /// Runs `psonn predict`: writes `predictions.csv` (the inputs, then each output as
 /// `<name>_pred`, physical units).
 pub fn run(args: PredictArgs) -> Result<(), Error> {
-    let (model, layout) = Model::load(&args.model)?;
+    let members = args
+        .model
+        .iter()
+        .map(|p| Member::load(p.clone()))
+        .collect::<Result<Vec<_>, _>>()?;
+    ensemble::check(&members)?;
+    let (model, layout) = (&members[0].model, &members[0].layout);
     if model.narx.is_some() {
-        return run_narx(&args, &model, &layout);
+        return run_narx(&args, &members);
     }
     let inputs: Vec<String> = model.inputs.iter().map(|c| c.name.clone()).collect();
     let table = Table::read_csv(&args.data, &inputs, None)?;
-    let predicted = model.predict(&layout, &table);
+    let predicted = if members.len() == 1 {
+        model.predict(layout, &table)
+    } else {
+        ensemble::predict(&members, &table)
+    };
     let mut csv = inputs.join(",");
     for c in &model.outputs {
         csv.push_str(&format!(",{}_pred", c.name));
@@ -68,7 +114,7 @@ pub fn run(args: PredictArgs) -> Result<(), Error> {
     let file = out.join("predictions.csv");
     write_atomic(&file, csv.as_bytes())?;
     let summary = PredictSummary {
-        model: args.model.display().to_string(),
+        model: ModelPaths::of(&args.model),
         data: args.data.display().to_string(),
         rows: table.rows(),
         predictions: file.display().to_string(),
@@ -80,7 +126,7 @@ pub fn run(args: PredictArgs) -> Result<(), Error> {
         say!(
             "{} predictions from {} written to {}",
             table.rows(),
-            args.model.display(),
+            summary.model.text(),
             file.display()
         );
     }
@@ -89,28 +135,30 @@ pub fn run(args: PredictArgs) -> Result<(), Error> {
 
 /// A NARX model needs the recorded outputs as its past: writes, per time step from the first
 /// with every regressor, the one-step-ahead prediction `<y>_pred` and the free-run simulation
-/// `<y>_sim`, with the fits in `summary.json`.
-fn run_narx(
-    args: &PredictArgs,
-    model: &Model,
-    layout: &psonn::net::MlpLayout,
-) -> Result<(), Error> {
+/// `<y>_sim`, with the fits in `summary.json` (an ensemble's: the mean's, each member's beside).
+fn run_narx(args: &PredictArgs, members: &[Member]) -> Result<(), Error> {
+    let model = &members[0].model;
     let spec = model
         .series_spec()
         .unwrap_or_else(|| unreachable!("a NARX model"));
     let outputs = spec.outputs.clone();
     let table = Table::read_csv(&args.data, &spec.numeric_columns(), None)?;
-    let (runs, fits) = model
-        .simulate(layout, &table)?
-        .unwrap_or_else(|| unreachable!("a NARX model"));
-    let start = model.narx.as_ref().map_or(0, |n| n.lags.start());
+    let (runs, fits, of_members) = if members.len() == 1 {
+        let (runs, fits) = model
+            .simulate(&members[0].layout, &table)?
+            .unwrap_or_else(|| unreachable!("a NARX model"));
+        (runs, fits, None)
+    } else {
+        let s = ensemble::simulate(members, &table)?;
+        (s.runs, s.fits, Some(s.members))
+    };
     let (one, free) = (&runs.one, &runs.free);
     let mut csv = String::from("row");
     for y in &outputs {
         csv.push_str(&format!(",{y},{y}_pred,{y}_sim"));
     }
     csv.push('\n');
-    for (i, t) in (start..table.rows()).enumerate() {
+    for (i, &t) in runs.rows.iter().enumerate() {
         csv.push_str(&t.to_string());
         for (k, y) in outputs.iter().enumerate() {
             let actual = table.column(y).map_or(f64::NAN, |c| c[t]);
@@ -121,9 +169,13 @@ fn run_narx(
     let out = create_dir(&args.common.out_dir("runs/predict"))?;
     let file = out.join("predictions.csv");
     write_atomic(&file, csv.as_bytes())?;
-    write_atomic(&out.join("summary.json"), json(&fits)?.as_bytes())?;
+    let summary = EnsembleFits {
+        fits: &fits,
+        members: of_members.as_deref(),
+    };
+    write_atomic(&out.join("summary.json"), json(&summary)?.as_bytes())?;
     if args.common.json {
-        say!("{}", json(&fits)?);
+        say!("{}", json(&summary)?);
     } else if !args.common.quiet {
         for (label, f) in [("one-step", &fits.one_step), ("free-run", &fits.free_run)] {
             let text: Vec<String> = f
