@@ -353,7 +353,7 @@ impl<P: Simulated> Descent for LmSimulation<'_, P> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::net::{self, OutputActivation};
 
@@ -384,53 +384,61 @@ mod tests {
         (p, w)
     }
 
-    #[test]
-    fn the_sensitivity_jacobian_equals_finite_differences() {
-        for output in [OutputActivation::Linear, OutputActivation::Sigmoid] {
-            let (p, w) = problem(output);
-            let exact = simulate(&p, &w, true, true).rows;
-            let h = 1e-6;
-            for i in 0..w.len() {
-                let at = |d: f64| {
-                    let mut v = w.clone();
-                    v[i] += d;
-                    simulate(&p, &v, false, true).rows
-                };
-                let (up, down) = (at(h), at(-h));
-                for (s, ((row, (hu, _)), (hd, _))) in exact.iter().zip(&up).zip(&down).enumerate() {
-                    let numeric = (hu - hd) / (2.0 * h);
-                    let analytic = row.1[i];
-                    assert!(
-                        (numeric - analytic).abs() <= 1e-6 * analytic.abs().max(1.0),
-                        "{output:?}: step {s}, weight {i}: {analytic} against {numeric}"
-                    );
-                }
+    /// Checks every kept Jacobian row of a run of `w` (`rows(weights, jacobian)`) against
+    /// central differences of its held outputs, to 1e-6 relative.
+    pub(crate) fn assert_rows_match_finite_differences(
+        rows: impl Fn(&[f64], bool) -> Vec<(f64, Vec<f64>)>,
+        w: &[f64],
+        label: &str,
+    ) {
+        let exact = rows(w, true);
+        let h = 1e-6;
+        for i in 0..w.len() {
+            let at = |d: f64| {
+                let mut v = w.to_vec();
+                v[i] += d;
+                rows(&v, false)
+            };
+            let (up, down) = (at(h), at(-h));
+            for (s, ((row, (hu, _)), (hd, _))) in exact.iter().zip(&up).zip(&down).enumerate() {
+                let numeric = (hu - hd) / (2.0 * h);
+                let analytic = row.1[i];
+                assert!(
+                    (numeric - analytic).abs() <= 1e-6 * analytic.abs().max(1.0),
+                    "{label}step {s}, parameter {i}: {analytic} against {numeric}"
+                );
             }
         }
     }
 
     #[test]
-    fn its_error_is_the_twins_simulation_error() {
-        use psonn_fallback::Objective;
-        let (p, w) = problem(OutputActivation::Linear);
+    fn the_sensitivity_jacobian_equals_finite_differences() {
+        for output in [OutputActivation::Linear, OutputActivation::Sigmoid] {
+            let (p, w) = problem(output);
+            let rows = |v: &[f64], jacobian: bool| simulate(&p, v, jacobian, true).rows;
+            assert_rows_match_finite_differences(rows, &w, &format!("{output:?}: "));
+        }
+    }
+
+    /// Checks that the f64 error of `w` on `p` is its CPU twin's f32 error, to 1e-5 relative.
+    pub(crate) fn assert_error_is_the_twins<P: Simulated + psonn_fallback::Objective>(
+        p: &P,
+        w: &[f64],
+    ) {
         let f32s: Vec<f32> = w.iter().map(|&v| v as f32).collect();
         let mut twin = [0.0f32];
         p.evaluate(&f32s, &mut twin);
-        let ours = simulate(
-            &p,
-            &f32s.iter().map(|&v| v as f64).collect::<Vec<_>>(),
-            false,
-            false,
-        );
+        let rounded: Vec<f64> = f32s.iter().map(|&v| v as f64).collect();
+        let ours = p.run(&rounded, false, false);
         let rel = (ours.error - twin[0] as f64).abs() / ours.error;
         assert!(rel < 1e-5, "{} against {}", ours.error, twin[0]);
     }
 
-    #[test]
-    fn lm_lowers_the_simulation_error_and_refuses_worse_steps() {
-        let (p, w) = problem(OutputActivation::Linear);
+    /// Runs 30 LM epochs of `p` from `w` and checks that every accepted step lowers the error
+    /// and that the error ends below half its start.
+    pub(crate) fn assert_lm_lowers_the_error<P: Simulated>(p: &P, w: &[f64]) {
         let init: Vec<f32> = w.iter().map(|&v| v as f32).collect();
-        let mut lm = LmSimulation::new(&p, &init, &LmConfig::with_epochs(30));
+        let mut lm = LmSimulation::new(p, &init, &LmConfig::with_epochs(30));
         let mut history = vec![lm.error()];
         for _ in 0..30 {
             let e = lm.epoch();
@@ -441,5 +449,17 @@ mod tests {
         }
         assert!(history.windows(2).all(|w| w[1] < w[0]), "{history:?}");
         assert!(*history.last().unwrap() < 0.5 * history[0], "{history:?}");
+    }
+
+    #[test]
+    fn its_error_is_the_twins_simulation_error() {
+        let (p, w) = problem(OutputActivation::Linear);
+        assert_error_is_the_twins(&p, &w);
+    }
+
+    #[test]
+    fn lm_lowers_the_simulation_error_and_refuses_worse_steps() {
+        let (p, w) = problem(OutputActivation::Linear);
+        assert_lm_lowers_the_error(&p, &w);
     }
 }

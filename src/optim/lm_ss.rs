@@ -26,14 +26,22 @@ fn held_state(v: f64) -> (f64, bool) {
     }
 }
 
+/// Σ a_i b_i.
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(p, q)| p * q).sum()
+}
+
+/// A linear output neuron `Σ_j W_j h_j − θ`, its row (threshold last) from `row` in `w`.
+fn output_neuron(w: &[f64], row: usize, h: &[f64]) -> f64 {
+    dot(&w[row..row + h.len()], h) - w[row + h.len()]
+}
+
 /// One sigmoid layer's activations and slopes: `h_j = σ(λ (Σ_i W_ji v_i − θ_j))`, W's rows
 /// (threshold last) from `offset` in `w`.
 fn hidden(w: &[f64], offset: usize, gain: f64, v: &[f64], h: &mut [f64], slope: &mut [f64]) {
     let n = v.len();
     for (j, (hj, sj)) in h.iter_mut().zip(slope.iter_mut()).enumerate() {
-        let row = &w[offset + j * (n + 1)..offset + (j + 1) * (n + 1)];
-        let z: f64 = row[..n].iter().zip(v).map(|(a, b)| a * b).sum::<f64>() - row[n];
-        (*hj, *sj) = sigmoid(gain, z);
+        (*hj, *sj) = sigmoid(gain, output_neuron(w, offset + j * (n + 1), v));
     }
 }
 
@@ -107,12 +115,7 @@ impl Simulated for StateSpaceSimulation {
             // x(t0) = E [z; 1], held.
             for i in 0..nx {
                 let e_row = eo + i * (nz + 1);
-                let a = w[e_row..e_row + nz]
-                    .iter()
-                    .zip(&z)
-                    .map(|(e, zj)| e * zj)
-                    .sum::<f64>()
-                    + w[e_row + nz];
+                let a = dot(&w[e_row..e_row + nz], &z) + w[e_row + nz];
                 let cut;
                 (x[i], cut) = held_state(a);
                 if jacobian {
@@ -129,13 +132,7 @@ impl Simulated for StateSpaceSimulation {
                 for (k, measured) in self.y.iter().enumerate() {
                     let c = &w[co + k * nx..co + (k + 1) * nx];
                     let out_row = g_out + k * (nh + 1);
-                    let net = w[out_row..out_row + nh]
-                        .iter()
-                        .zip(&h)
-                        .map(|(a, b)| a * b)
-                        .sum::<f64>()
-                        - w[out_row + nh];
-                    let d = c.iter().zip(&x).map(|(a, b)| a * b).sum::<f64>() + net;
+                    let d = dot(c, &x) + output_neuron(w, out_row, &h);
                     let (held, cut) = held_output(d);
                     let e = held - measured[t] as f64;
                     if !jacobian {
@@ -167,15 +164,7 @@ impl Simulated for StateSpaceSimulation {
                     let a_row = &w[i * nx..(i + 1) * nx];
                     let b_row = &w[bo + i * nu..bo + (i + 1) * nu];
                     let out_row = f_out + i * (nh + 1);
-                    let net = w[out_row..out_row + nh]
-                        .iter()
-                        .zip(&h)
-                        .map(|(a, b)| a * b)
-                        .sum::<f64>()
-                        - w[out_row + nh];
-                    let a = a_row.iter().zip(&x).map(|(p, q)| p * q).sum::<f64>()
-                        + net
-                        + b_row.iter().zip(&v[nx..]).map(|(p, q)| p * q).sum::<f64>();
+                    let a = dot(a_row, &x) + output_neuron(w, out_row, &h) + dot(b_row, &v[nx..]);
                     let cut;
                     (x_next[i], cut) = held_state(a);
                     if !jacobian {
@@ -211,12 +200,11 @@ impl Simulated for StateSpaceSimulation {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::optim::descent::Descent;
-    use crate::optim::lm::LmConfig;
-    use crate::optim::lm_sim::LmSimulation;
+    use crate::optim::lm_sim::tests::{
+        assert_error_is_the_twins, assert_lm_lowers_the_error, assert_rows_match_finite_differences,
+    };
     use psonn_fallback::narx_sim::BAND;
     use psonn_fallback::ss_sim::StateSpaceLayout;
-    use psonn_fallback::Objective;
 
     /// A 2-state, 1-input, 1-output model on a deterministic series, two windows, and
     /// parameters small enough that no state or output reaches its hold.
@@ -250,24 +238,7 @@ mod tests {
 
     /// Checks every Jacobian row of `w`'s run against central differences.
     fn assert_jacobian_matches_finite_differences(p: &StateSpaceSimulation, w: &[f64]) {
-        let exact = p.run(w, true, true).rows;
-        let h = 1e-6;
-        for i in 0..w.len() {
-            let at = |d: f64| {
-                let mut v = w.to_vec();
-                v[i] += d;
-                p.run(&v, false, true).rows
-            };
-            let (up, down) = (at(h), at(-h));
-            for (s, ((row, (hu, _)), (hd, _))) in exact.iter().zip(&up).zip(&down).enumerate() {
-                let numeric = (hu - hd) / (2.0 * h);
-                let analytic = row.1[i];
-                assert!(
-                    (numeric - analytic).abs() <= 1e-6 * analytic.abs().max(1.0),
-                    "step {s}, parameter {i}: {analytic} against {numeric}"
-                );
-            }
-        }
+        assert_rows_match_finite_differences(|v, jacobian| p.run(v, jacobian, true).rows, w, "");
     }
 
     #[test]
@@ -326,32 +297,12 @@ mod tests {
     #[test]
     fn its_error_is_the_twins_simulation_error() {
         let (p, w) = problem();
-        let f32s: Vec<f32> = w.iter().map(|&v| v as f32).collect();
-        let mut twin = [0.0f32];
-        p.evaluate(&f32s, &mut twin);
-        let ours = p.run(
-            &f32s.iter().map(|&v| v as f64).collect::<Vec<_>>(),
-            false,
-            false,
-        );
-        let rel = (ours.error - twin[0] as f64).abs() / ours.error;
-        assert!(rel < 1e-5, "{} against {}", ours.error, twin[0]);
+        assert_error_is_the_twins(&p, &w);
     }
 
     #[test]
     fn lm_lowers_the_simulation_error_and_refuses_worse_steps() {
         let (p, w) = problem();
-        let init: Vec<f32> = w.iter().map(|&v| v as f32).collect();
-        let mut lm = LmSimulation::new(&p, &init, &LmConfig::with_epochs(30));
-        let mut history = vec![lm.error()];
-        for _ in 0..30 {
-            let e = lm.epoch();
-            history.extend(e.e_t);
-            if e.halt.is_some() {
-                break;
-            }
-        }
-        assert!(history.windows(2).all(|w| w[1] < w[0]), "{history:?}");
-        assert!(*history.last().unwrap() < 0.5 * history[0], "{history:?}");
+        assert_lm_lowers_the_error(&p, &w);
     }
 }
