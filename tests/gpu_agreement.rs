@@ -1438,3 +1438,53 @@ fn a_pso_lm_run_is_bit_identical_on_lavapipe() {
     assert_eq!(on_cpu.convergence, on_gpu.convergence);
     assert_eq!(on_cpu.model.weights, on_gpu.model.weights);
 }
+
+#[test]
+fn a_state_space_pso_lm_run_is_bit_identical_on_lavapipe() {
+    use clap::Parser;
+    #[derive(Parser)]
+    struct Flags {
+        #[command(flatten)]
+        train: psonn::flags::TrainArgs,
+    }
+    let Some(g) = bit_identical_gpu() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("series.csv");
+    std::fs::write(&data, common::series_csv(120)).unwrap();
+    // Windows of 30 steps, well inside lavapipe's loop cap; LM polishes the swarm twice.
+    let flags = Flags::parse_from([
+        "train",
+        "--data",
+        &data.display().to_string(),
+        "--inputs",
+        "u",
+        "--outputs",
+        "y",
+        "--split",
+        "halves",
+        "--lags",
+        "2,2",
+        "--model",
+        "ss",
+        "--hidden",
+        "4",
+        "--horizon",
+        "30",
+        "--method",
+        "pso-lm",
+        "--particles",
+        "20",
+        "--iterations",
+        "40",
+        "--polish-every",
+        "20",
+        "--polish-steps",
+        "5",
+    ]);
+    let job = flags.train.job().unwrap();
+    let cpu = CpuBackend::new(2).unwrap();
+    let on_cpu = job.run(&cpu, &mut |_| {}).unwrap();
+    let on_gpu = job.run(&*g, &mut |_| {}).unwrap();
+    assert_eq!(on_cpu.convergence, on_gpu.convergence);
+    assert_eq!(on_cpu.model.weights, on_gpu.model.weights);
+}
