@@ -1,6 +1,6 @@
 //! A neural state-space job (`--model ss`): its checks, its simulation objective over the
-//! training windows, started from the realisation of the job's ARX model, its PSO run and its
-//! result.
+//! training windows, started from the realisation of the job's ARX model, its PSO, LM or
+//! PSO–LM run and its result.
 
 use std::time::Instant;
 
@@ -87,9 +87,10 @@ impl TrainJob {
         Ok((stand_in, layout.params()))
     }
 
-    /// The PSO run of a state-space model and its result: the swarm's positions are offsets
-    /// from the ARX realisation, over windows of the job's horizon (`--fit one-step`: windows
-    /// of one step, the one-step prediction from each encoded state).
+    /// The run of a state-space model and its result, over windows of the job's horizon
+    /// (`--fit one-step`: windows of one step, the one-step prediction from each encoded
+    /// state): PSO (PSO–LM) with the swarm's positions offsets from the ARX realisation, or LM
+    /// from the realisation itself.
     pub(super) fn run_state_space(
         &self,
         backend: &dyn Backend,
@@ -125,7 +126,7 @@ impl TrainJob {
             _ => None,
         };
         let start = Instant::now();
-        let weights = if self.method == Method::Lm {
+        let trained = if self.method == Method::Lm {
             // LM from the realisation (its parameters, not offsets); with a held-out segment,
             // early stopping on its free run.
             let criterion = held_out.map(|mut h| {
@@ -163,7 +164,7 @@ impl TrainJob {
         Ok(Outcome::Finished(Box::new(self.result(
             backend,
             prepared,
-            (weights, Fitted::StateSpace(&layout)),
+            (trained, Fitted::StateSpace(&layout)),
             wall,
         )?)))
     }
