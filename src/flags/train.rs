@@ -92,8 +92,9 @@ pub struct TrainArgs {
     pub polish_steps: Option<u32>,
     /// bp and lm: hold out this fraction of the training samples (the latest) and keep the
     /// weights of the epoch where their error was lowest (a time series: the held-out segment's
-    /// simulation error); --model ss: keep the global best (checked every 50 iterations) that
-    /// simulates them best; 0 turns it off (default: 0.15 for lm with --lags, off otherwise).
+    /// simulation error); --model ss with pso: keep the global best (checked every 50
+    /// iterations) that simulates them best; 0 turns it off (default: 0.15 for lm with --lags,
+    /// off otherwise).
     #[arg(long, value_name = "FRACTION")]
     pub validation_split: Option<f64>,
     /// bp and lm with early stopping: epochs without a lower held-out error before the run stops
@@ -163,7 +164,8 @@ pub struct TrainArgs {
     /// least-squares ARX model with the network's output at zero, fitted by PSO) or ss (a neural
     /// state-space model of a time series: x(t+1) = A x + B u + f(x, u), y = C x + g(x), its
     /// initial state encoded from the past N inputs and outputs of --lags N,N, started from the
-    /// realisation of the ARX model of those lags and fitted by PSO on the simulation error).
+    /// realisation of the ARX model of those lags and fitted by PSO, LM or PSO–LM on the
+    /// simulation error).
     #[arg(long, default_value = "net")]
     pub model: String,
     /// --model ss: states (default: outputs × N, the ARX realisation's; more start at zero).
