@@ -29,6 +29,23 @@ fn rms(summary: &serde_json::Value, model: &str, part: &str) -> f64 {
     summary["narx"][model][part][0]["rms"].as_f64().unwrap()
 }
 
+/// The free-run RMS `psonn predict` gives `model` on the record `test`.
+fn predicted_free_run_rms(
+    dir: &std::path::Path,
+    model: &std::path::Path,
+    test: &std::path::Path,
+) -> f64 {
+    let p = json_of(
+        psonn()
+            .args(["predict", "--json", "--model"])
+            .arg(model)
+            .arg("--data")
+            .arg(test)
+            .args(["--out", &dir.join("pred").display().to_string()]),
+    );
+    p["free_run"][0]["rms"].as_f64().unwrap()
+}
+
 #[test]
 fn a_state_space_model_at_its_start_simulates_as_the_arx_model() {
     let dir = tempfile::tempdir().unwrap();
@@ -96,17 +113,8 @@ fn a_state_space_fit_lowers_its_simulation_error_and_predict_replays_its_free_ru
     let m: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&model).unwrap()).unwrap();
     assert_eq!(m["state_space"]["hidden"], 4);
-    let p = json_of(
-        psonn()
-            .args(["predict", "--json", "--model"])
-            .arg(&model)
-            .arg("--data")
-            .arg(&test)
-            .args(["--out", &dir.path().join("pred").display().to_string()]),
-    );
-    let replayed = p["free_run"][0]["rms"].as_f64().unwrap();
     assert_eq!(
-        replayed,
+        predicted_free_run_rms(dir.path(), &model, &test),
         rms(&s, "network", "free_run"),
         "predict simulates the test record as the report did"
     );
@@ -183,16 +191,8 @@ fn lm_descends_a_state_space_model_from_its_realisation_and_predict_replays_it()
         "the fitted model simulates the test record better than its ARX start"
     );
     let model = dir.path().join("lm/model.json");
-    let p = json_of(
-        psonn()
-            .args(["predict", "--json", "--model"])
-            .arg(&model)
-            .arg("--data")
-            .arg(&test)
-            .args(["--out", &dir.path().join("pred").display().to_string()]),
-    );
     assert_eq!(
-        p["free_run"][0]["rms"].as_f64().unwrap(),
+        predicted_free_run_rms(dir.path(), &model, &test),
         rms(&s, "network", "free_run")
     );
     // LM on a time series stops early on the latest training rows by default.
