@@ -93,6 +93,23 @@ fn an_ensembles_free_run_is_the_mean_of_its_members_free_runs() {
     assert_eq!(se["members"][0], sa);
     assert_eq!(se["members"][1], sb);
     assert!(sa.get("members").is_none(), "one model: no members");
+    let o = psonn()
+        .args(["predict", "--data"])
+        .arg(&data)
+        .arg("--model")
+        .arg(&a)
+        .arg("--model")
+        .arg(&b)
+        .arg("--out")
+        .arg(dir.path().join("text"))
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success());
+    assert!(
+        text.contains("the ensemble of 2 models") && text.contains("a/model.json: free-run y RMS"),
+        "{text}"
+    );
 }
 
 #[test]

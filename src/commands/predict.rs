@@ -177,6 +177,20 @@ fn run_narx(args: &PredictArgs, members: &[Member]) -> Result<(), Error> {
     if args.common.json {
         say!("{}", json(&summary)?);
     } else if !args.common.quiet {
+        if let Some(of) = summary.members {
+            say!(
+                "the ensemble of {} models (the mean of their predictions)",
+                of.len()
+            );
+            for (path, m) in args.model.iter().zip(of) {
+                let text: Vec<String> = m
+                    .free_run
+                    .iter()
+                    .map(|f| format!("{} RMS {:.4}", f.output, f.rms))
+                    .collect();
+                say!("  {}: free-run {}", path.display(), text.join("; "));
+            }
+        }
         for (label, f) in [("one-step", &fits.one_step), ("free-run", &fits.free_run)] {
             let text: Vec<String> = f
                 .iter()
