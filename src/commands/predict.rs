@@ -85,11 +85,8 @@ pub fn run(args: PredictArgs) -> Result<(), Error> {
     }
     let inputs: Vec<String> = model.inputs.iter().map(|c| c.name.clone()).collect();
     let table = Table::read_csv(&args.data, &inputs, None)?;
-    let predicted = if members.len() == 1 {
-        model.predict(layout, &table)
-    } else {
-        ensemble::predict(&members, &table)
-    };
+    // One model is the ensemble of one (its mean is itself, to the bit).
+    let predicted = ensemble::predict(&members, &table);
     let mut csv = inputs.join(",");
     for c in &model.outputs {
         csv.push_str(&format!(",{}_pred", c.name));
@@ -143,15 +140,13 @@ fn run_narx(args: &PredictArgs, members: &[Member]) -> Result<(), Error> {
         .unwrap_or_else(|| unreachable!("a NARX model"));
     let outputs = spec.outputs.clone();
     let table = Table::read_csv(&args.data, &spec.numeric_columns(), None)?;
-    let (runs, fits, of_members) = if members.len() == 1 {
-        let (runs, fits) = model
-            .simulate(&members[0].layout, &table)?
-            .unwrap_or_else(|| unreachable!("a NARX model"));
-        (runs, fits, None)
-    } else {
-        let s = ensemble::simulate(members, &table)?;
-        (s.runs, s.fits, Some(s.members))
-    };
+    let ensemble::Simulated {
+        runs,
+        fits,
+        members: of_members,
+    } = ensemble::simulate(members, &table)?;
+    // One model's summary has no members.
+    let of_members = (members.len() > 1).then_some(of_members);
     let (one, free) = (&runs.one, &runs.free);
     let mut csv = String::from("row");
     for y in &outputs {

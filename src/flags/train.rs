@@ -418,7 +418,7 @@ impl TrainArgs {
             "one-step"
         };
         let fit = Fit::parse(self.fit.as_deref().unwrap_or(fit_default), self.horizon)?;
-        let simulation = matches!(fit, Fit::Simulation { .. });
+        let simulation = fit.is_simulation();
         let method = Method::parse(&self.method)?;
         let lm = LmConfig {
             epochs: self.iterations,

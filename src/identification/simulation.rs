@@ -33,6 +33,11 @@ pub enum Fit {
 }
 
 impl Fit {
+    /// Whether the fit is of a simulation (free-run) error.
+    pub fn is_simulation(&self) -> bool {
+        matches!(self, Self::Simulation { .. })
+    }
+
     /// Parses `one-step` or `simulation`, with `horizon` for the latter.
     pub fn parse(text: &str, horizon: Option<usize>) -> Result<Self, ConfigError> {
         match (text, horizon) {

@@ -17,6 +17,7 @@ use crate::backend::Backend;
 use crate::data::{DatasetSpec, Split};
 use crate::error::{ConfigError, DataError, Error};
 use crate::identification::narx::Lags;
+use crate::identification::simulation::Fit;
 use crate::identification::state_space::StateSpaceSpec;
 use crate::jobs::train::{DataSource, Method, RunControl, TrainJob};
 use crate::net::OutputActivation;
@@ -290,7 +291,7 @@ impl SweepPlan {
         TopologyConfig::parse(&self.topology, 1)?;
         velocity_rule(&self.velocity, None, None, None)?;
         Split::parse(&self.split)?;
-        crate::identification::simulation::Fit::parse(&self.fit, self.horizon)?;
+        Fit::parse(&self.fit, self.horizon)?;
         match (self.model.as_str(), self.states) {
             ("net", Some(_)) => {
                 return Err(ConfigError::new("states", "is a setting of --model ss"))
@@ -392,11 +393,8 @@ impl SweepPlan {
             }
         };
         let method = Method::parse(&self.method)?;
-        let fit = crate::identification::simulation::Fit::parse(&self.fit, self.horizon)?;
-        let simulation = matches!(
-            fit,
-            crate::identification::simulation::Fit::Simulation { .. }
-        );
+        let fit = Fit::parse(&self.fit, self.horizon)?;
+        let simulation = fit.is_simulation();
         Ok(TrainJob {
             source,
             test_source: None,

@@ -48,15 +48,15 @@ fn hidden(w: &[f64], offset: usize, gain: f64, v: &[f64], h: &mut [f64], slope: 
 /// Adds to `out` (one quantity's derivative in every parameter) the derivative through a
 /// network's linear output neuron `Σ_j W2_j h_j − θ2` over its hidden layer: the output
 /// neuron's row (from `out_row`), the hidden layer's rows (from `hidden_offset`, inputs `v`),
-/// and returns ∂/∂v (to be carried through the inputs' own sensitivities).
+/// and adds ∂/∂v to `dv` (to be carried through the inputs' own sensitivities).
 fn through_net(
     w: &[f64],
     (hidden_offset, out_row): (usize, usize),
     (v, h, slope): (&[f64], &[f64], &[f64]),
     out: &mut [f64],
-) -> Vec<f64> {
+    dv: &mut [f64],
+) {
     let (n, nh) = (v.len(), h.len());
-    let mut dv = vec![0.0; n];
     for j in 0..nh {
         out[out_row + j] += h[j];
         let c = w[out_row + j] * slope[j];
@@ -68,7 +68,6 @@ fn through_net(
         out[row + n] -= c;
     }
     out[out_row + nh] -= 1.0;
-    dv
 }
 
 impl Simulated for StateSpaceSimulation {
@@ -96,6 +95,8 @@ impl Simulated for StateSpaceSimulation {
         let mut z = vec![0.0; nz];
         let mut v = vec![0.0; nx + nu];
         let mut row = vec![0.0; if jacobian { params } else { 0 }];
+        // ∂ŷ/∂x and ∂x(t+1)/∂[x; u] of the step.
+        let (mut dx, mut dv) = (vec![0.0; nx], vec![0.0; nx + nu]);
         for &[start, len] in &self.windows {
             let (start, len) = (start as usize, len as usize);
             // The encoder's inputs (the twin's order): past inputs, then past measured outputs.
@@ -142,10 +143,9 @@ impl Simulated for StateSpaceSimulation {
                     row.fill(0.0);
                     if !cut {
                         row[co + k * nx..co + (k + 1) * nx].copy_from_slice(&x);
-                        let mut dx = through_net(w, (go, out_row), (&x, &h, &slope), &mut row);
-                        for (d, ci) in dx.iter_mut().zip(c) {
-                            *d += ci;
-                        }
+                        // ∂ŷ/∂x = C + ∂g/∂x.
+                        dx.copy_from_slice(c);
+                        through_net(w, (go, out_row), (&x, &h, &slope), &mut row, &mut dx);
                         for (di, si) in dx.iter().zip(&s) {
                             if *di != 0.0 {
                                 row.iter_mut().zip(si).for_each(|(r, q)| *r += di * q);
@@ -177,9 +177,11 @@ impl Simulated for StateSpaceSimulation {
                     }
                     sn[i * nx..(i + 1) * nx].copy_from_slice(&x);
                     sn[bo + i * nu..bo + (i + 1) * nu].copy_from_slice(&v[nx..]);
-                    let dv = through_net(w, (fo, out_row), (&v, &h, &slope), sn);
-                    for (l_, sl) in s.iter().enumerate() {
-                        let jx = a_row[l_] + dv[l_];
+                    // ∂x(t+1)/∂x = A + ∂f/∂x (and ∂f/∂u, unused: u is measured).
+                    dv[..nx].copy_from_slice(a_row);
+                    dv[nx..].fill(0.0);
+                    through_net(w, (fo, out_row), (&v, &h, &slope), sn, &mut dv);
+                    for (&jx, sl) in dv.iter().zip(&s) {
                         if jx != 0.0 {
                             sn.iter_mut().zip(sl).for_each(|(r, q)| *r += jx * q);
                         }
