@@ -51,10 +51,18 @@ impl TrainJob {
             }
             None => (None, Vec::new()),
         };
-        let (objective, dims) = match (state_space, simulation) {
-            (Some(ss), _) => (Objective::state_space(ss), ss.layout.params()),
-            (None, Some(sim)) => (Objective::simulation(sim.problem()), sim.problem().params()),
-            (None, None) => (Objective::network(layout, train), layout.params()),
+        // What the swarm fits, and what a PSO–LM polish descends: the same objective.
+        let fit = match (state_space, simulation) {
+            (Some(ss), _) => SwarmFit::StateSpace(ss),
+            (None, Some(sim)) => SwarmFit::Narx(sim),
+            (None, None) => SwarmFit::Network(layout, train),
+        };
+        let (objective, dims) = match fit {
+            SwarmFit::StateSpace(ss) => (Objective::state_space(ss), ss.layout.params()),
+            SwarmFit::Narx(sim) => (Objective::simulation(sim.problem()), sim.problem().params()),
+            SwarmFit::Network(layout, train) => {
+                (Objective::network(layout, train), layout.params())
+            }
         };
         let mut swarm = backend.start_swarm(SwarmJob {
             objective: objective.clone(),
@@ -72,11 +80,6 @@ impl TrainJob {
                 selection,
             });
         let polish = (self.method == Method::PsoLm).then_some(&self.polish);
-        let polished = match (state_space, simulation) {
-            (Some(ss), _) => Polished::StateSpace(ss),
-            (None, Some(sim)) => Polished::Narx(sim),
-            (None, None) => Polished::Network(layout, train),
-        };
         let user_stop = self
             .control
             .stop_after
@@ -90,7 +93,7 @@ impl TrainJob {
             if let Some(p) = polish.filter(|p| it > 0 && it % p.every == 0) {
                 if !swarm.finished() {
                     polish_evaluations +=
-                        self.polish_swarm(backend, &objective, &mut *swarm, &polished, p)?;
+                        self.polish_swarm(backend, &objective, &mut *swarm, &fit, p)?;
                 }
             }
             // Up to the next polish, selection check or the time slice's end, whichever comes
@@ -123,8 +126,7 @@ impl TrainJob {
         if let Some(p) = polish {
             // The run ends with a polish of where the swarm ended; the convergence's last entry
             // is the global best after it.
-            polish_evaluations +=
-                self.polish_swarm(backend, &objective, &mut *swarm, &polished, p)?;
+            polish_evaluations += self.polish_swarm(backend, &objective, &mut *swarm, &fit, p)?;
             if let Some(last) = history.last_mut() {
                 *last = swarm.gbest_fitness() as f64;
             }
@@ -159,17 +161,17 @@ impl TrainJob {
         backend: &dyn Backend,
         objective: &Objective<'_>,
         swarm: &mut dyn ResidentSwarm,
-        polished: &Polished<'_>,
+        fit: &SwarmFit<'_>,
         cfg: &PolishConfig,
     ) -> Result<u64, Error> {
         let state = swarm.state()?;
         // A simulation fit's positions are offsets from its origin: LM descends the model's
         // parameters (origin + position) on the same simulation error, and hands back offsets.
-        let (polished, evaluations) = match *polished {
-            Polished::Network(layout, train) => {
+        let (polished, evaluations) = match *fit {
+            SwarmFit::Network(layout, train) => {
                 polish::polish(layout, train, &state, cfg, &self.lm)
             }
-            Polished::Narx(sim) => {
+            SwarmFit::Narx(sim) => {
                 let dims = sim.problem().params();
                 let lm_from = |position: &[f32]| {
                     let start = sim.weights_of(position);
@@ -178,7 +180,7 @@ impl TrainJob {
                 let origin = sim.weights_of(&vec![0.0; dims]);
                 offsets_from(&origin, polish::polish_with(&state, cfg, dims, lm_from))
             }
-            Polished::StateSpace(ss) => {
+            SwarmFit::StateSpace(ss) => {
                 let lm_from = |position: &[f32]| {
                     let start: Vec<f32> =
                         ss.origin.iter().zip(position).map(|(o, x)| o + x).collect();
@@ -303,9 +305,10 @@ impl TrainJob {
     }
 }
 
-/// What a PSO–LM polish descends: a network's static error, a NARX network's simulation error,
-/// a state-space model's simulation error.
-enum Polished<'a> {
+/// What a swarm fits and a PSO–LM polish descends: a network's static error, a NARX network's
+/// simulation error, a state-space model's simulation error.
+#[derive(Clone, Copy)]
+enum SwarmFit<'a> {
     Network(&'a MlpLayout, &'a Samples),
     Narx(&'a SimulationObjective),
     StateSpace(&'a StateSpaceSimulation),
