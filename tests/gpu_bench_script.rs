@@ -29,8 +29,17 @@ fn the_gpu_bench_script_returns_every_figure_written_as_it_goes() {
     let Some(_) = common::skips::gpu_adapter("scripts/gpu-bench.sh") else {
         return;
     };
+    // The script asks for Vulkan unless told otherwise; here it is told the graphics API of the
+    // adapter the test found (Mesa's GL on a machine without a Vulkan driver), so it runs on
+    // what this machine has.
+    let api = psonn::backend::gpu::adapters()[0]
+        .graphics_backend
+        .to_lowercase();
     let out = tempfile::tempdir().unwrap();
-    let o = gpu_bench(out.path(), &[("PSONN_BENCH_SOFTWARE_OK", "1")]);
+    let o = gpu_bench(
+        out.path(),
+        &[("PSONN_BENCH_SOFTWARE_OK", "1"), ("WGPU_BACKEND", &api)],
+    );
     let file = |name: &str| std::fs::read_to_string(out.path().join(name)).unwrap_or_default();
     assert!(
         o.status.success(),

@@ -5,7 +5,9 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-use crate::commands::{bench, describe, predict, reproduce, simulate, sweep, train, tune};
+use crate::commands::{
+    bench, describe, identify, predict, reproduce, simulate, sweep, train, tune,
+};
 use crate::terminal::note;
 
 /// psonn: particle-swarm training of feed-forward networks (PSO-NN) and its BP-NN baseline.
@@ -26,6 +28,9 @@ struct Cli {
 enum Command {
     /// Train a network by PSO (PSO-NN) or back-propagation (BP-NN); writes a run folder.
     Train(Box<train::TrainArgs>),
+    /// Identify a dynamic model of a record: candidates cross-validated on held-out blocks of
+    /// the estimation part, the best refitted and tested; writes model.json and a report.
+    Identify(Box<identify::IdentifyArgs>),
     /// Predict with a saved model; writes predictions in physical units.
     Predict(predict::PredictArgs),
     /// Reproduce the PSO-NN paper on the simulated robot: report, tables, Figures 7–9.
@@ -51,6 +56,7 @@ pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Train(args) => train::run(*args),
+        Command::Identify(args) => identify::run(*args),
         Command::Predict(args) => predict::run(args),
         Command::Bench(args) => bench::run(args),
         Command::Reproduce(args) => reproduce::run(args),

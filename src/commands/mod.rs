@@ -5,6 +5,7 @@
 
 pub mod bench;
 pub mod common;
+pub mod identify;
 pub mod predict;
 pub mod press;
 pub mod progress;

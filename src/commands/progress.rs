@@ -26,6 +26,16 @@ impl Bar {
         Self { bar, quiet }
     }
 
+    /// `done` of `total` steps, naming the one under way (an identification's candidate and
+    /// fold).
+    pub fn step(&self, done: u32, total: u32, what: &str) {
+        if let Some(b) = &self.bar {
+            b.set_length(total as u64);
+            b.set_position(done as u64);
+            b.set_message(what.to_string());
+        }
+    }
+
     /// Removes the bar.
     pub fn finish(&self) {
         if let Some(b) = &self.bar {

@@ -181,7 +181,8 @@ pub struct TrainArgs {
     pub lags: Option<String>,
     /// With --lags, for a file holding several experiments: the numeric column that numbers
     /// them. Lags, simulation windows and free runs stay inside a record, each record simulated
-    /// from its own first measured outputs.
+    /// from its own first measured outputs. With --test-data it numbers the records of --data
+    /// (the test file is one record).
     #[arg(long, value_name = "COLUMN")]
     pub record: Option<String>,
     /// Write the swarm state to DIR/checkpoint.bin every N iterations (PSO).
@@ -395,6 +396,26 @@ impl TrainArgs {
             },
             topology,
             target_error: self.target_error,
+        })
+    }
+
+    /// The flags in `words` (as typed after `psonn train`), refused as the command line
+    /// refuses them: a `psonn identify` candidate is a training described this way.
+    pub fn from_words(words: &[String]) -> Result<Self, ConfigError> {
+        #[derive(clap::Parser)]
+        #[command(no_binary_name = true, args_override_self = true)]
+        struct Words {
+            #[command(flatten)]
+            train: TrainArgs,
+        }
+        use clap::Parser;
+        Words::try_parse_from(words).map(|w| w.train).map_err(|e| {
+            let text = e.to_string();
+            let first = text.lines().next().unwrap_or("invalid flags").trim();
+            ConfigError::new(
+                "candidate",
+                first.strip_prefix("error: ").unwrap_or(first).to_string(),
+            )
         })
     }
 

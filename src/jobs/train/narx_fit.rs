@@ -21,6 +21,19 @@ const OE_SWARM: (usize, u32) = (50, 500);
 /// Its initial spread around ARX's coefficients (normalised scale).
 const OE_SPREAD: f32 = 0.05;
 
+/// A job's linear models alone ([`TrainJob::linear_baselines`]).
+#[derive(Clone, Debug)]
+pub struct LinearBaselines {
+    /// Their fits on the test part (`network` is ARX's).
+    pub report: NarxReport,
+    /// Their free runs on the test part (`network` is ARX's).
+    pub trace: FreeRunTrace,
+    /// ARX as a linear network (`model.json`, method `arx`).
+    pub arx: Model,
+    /// The output-error model (method `oe`).
+    pub oe: Model,
+}
+
 /// The ARX baseline: least squares on the training regressors.
 pub(super) fn arx_of(data: &Dataset) -> Result<Arx, Error> {
     Arx::fit(
@@ -38,8 +51,52 @@ impl TrainJob {
         backend: &dyn Backend,
         prepared: &Prepared,
         lags: &Lags,
-        (model, label): (&dyn Predictor, &'static str),
+        model: (&dyn Predictor, &'static str),
     ) -> Result<(NarxReport, FreeRunTrace), Error> {
+        let (report, trace, _) = self.report_with_baselines(backend, prepared, lags, model)?;
+        Ok((report, trace))
+    }
+
+    /// The ARX and output-error models of the job's lags alone, fitted on its training rows as
+    /// every NARX job fits them, with their fits and free runs on its test part (`network` in
+    /// the report and trace is ARX's): what `psonn identify` scores its linear candidates by.
+    pub fn linear_baselines(&self, backend: &dyn Backend) -> Result<LinearBaselines, Error> {
+        let Some(lags) = self.lags else {
+            return Err(ConfigError::new("lags", "the linear baselines need lags").into());
+        };
+        let prepared = self.prepare_series()?;
+        let arx = arx_of(&prepared.data)?;
+        let (report, trace, oe_weights) =
+            self.report_with_baselines(backend, &prepared, &lags, (&arx, "ARX"))?;
+        let data = &prepared.data;
+        let linear = TrainJob {
+            layers: vec![data.inputs.len(), data.outputs.len()],
+            output: OutputActivation::Linear,
+            gain: 1.0,
+            state_space: None,
+            linear_path: false,
+            ..self.clone()
+        };
+        let named = |method: &str, weights: Vec<f32>| Model {
+            method: method.to_string(),
+            ..linear.model(data, weights)
+        };
+        Ok(LinearBaselines {
+            report,
+            trace,
+            arx: named("arx", arx.as_weights()),
+            oe: named("oe", oe_weights),
+        })
+    }
+
+    /// [`TrainJob::narx_report`] and the output-error model's weights.
+    fn report_with_baselines(
+        &self,
+        backend: &dyn Backend,
+        prepared: &Prepared,
+        lags: &Lags,
+        (model, label): (&dyn Predictor, &'static str),
+    ) -> Result<(NarxReport, FreeRunTrace, Vec<f32>), Error> {
         let Prepared {
             data,
             table,
@@ -95,6 +152,7 @@ impl TrainJob {
                 oe: oe_runs.score(&data.outputs, &score),
             },
             trace,
+            oe_weights,
         ))
     }
 
@@ -254,8 +312,8 @@ impl TrainJob {
     }
 
     /// Which rows of the training record train: the rows of the lagged series each record's
-    /// time steps from `lags.start()` on; with a separate test record, the whole training
-    /// record. A record's first steps never train, so no window reaches across a record
+    /// time steps from `lags.start()` on; with a separate test record, every training record
+    /// whole. A record's first steps never train, so no window reaches across a record
     /// boundary.
     pub(super) fn training_rows(&self, prepared: &Prepared) -> Result<Vec<bool>, Error> {
         let Prepared {
@@ -268,7 +326,9 @@ impl TrainJob {
         let start = self.lags.map_or(0, |l| l.start());
         let mut train = vec![false; table.rows()];
         if test_table.is_some() {
-            train[start..].fill(true);
+            for r in records {
+                train[(r.start + start).min(r.end)..r.end].fill(true);
+            }
         } else {
             let lagged_train = crate::data::dataset::split_rows(series, prepared.split)?;
             let mut lagged = lagged_train.iter();

@@ -67,16 +67,35 @@ impl TrainJob {
                 test_table: None,
             });
         };
-        // Two records: each lagged on its own (no regressor reaches across), then stacked.
+        // The training records and the test record: each lagged on its own (no regressor
+        // reaches across), then stacked.
         let plain = DatasetSpec {
             split: crate::data::Split::Interleaved,
             ..self.spec.clone()
         };
-        let (table, test_table) = (self.source.load(&plain)?, test_source.load(&plain)?);
+        let (table, records) = match &self.record {
+            Some(column) => self.source.load_records(&plain, column)?,
+            None => {
+                let table = self.source.load(&plain)?;
+                let rows = table.rows();
+                (table, one_record(rows))
+            }
+        };
+        let test_table = test_source.load(&plain)?;
         let (train, test, spec) = match &self.lags {
             Some(l) => {
-                let (train, spec) = narx::lagged(&table, &plain, l)?;
-                (train, narx::lagged(&test_table, &plain, l)?.0, spec)
+                let mut parts = Vec::with_capacity(records.len());
+                let mut spec = plain.clone();
+                for r in &records {
+                    let (part, lagged_spec) = narx::lagged(&table.slice(r.clone()), &plain, l)?;
+                    parts.push(part);
+                    spec = lagged_spec;
+                }
+                (
+                    Table::concat(&parts),
+                    narx::lagged(&test_table, &plain, l)?.0,
+                    spec,
+                )
             }
             None => (table.clone(), test_table.clone(), plain),
         };
@@ -86,12 +105,11 @@ impl TrainJob {
         };
         let series = Table::stacked(&train, &test);
         let data = Dataset::build(&series, &spec)?;
-        let rows = table.rows();
         Ok(Prepared {
             data,
             layout,
             table,
-            records: one_record(rows),
+            records,
             split: Split::Column,
             series,
             test_table: Some(test_table),
@@ -198,8 +216,6 @@ impl TrainJob {
         if let Some(column) = &self.record {
             let why = if self.lags.is_none() {
                 Some("--record separates the experiments of a time series: it needs --lags")
-            } else if self.test_source.is_some() {
-                Some("--record is for one file holding every record; with --test-data give the test rows in that file (--split column) instead")
             } else if self.spec.numeric_columns().contains(column) {
                 Some("the record column cannot also be an input or output")
             } else {

@@ -1,0 +1,101 @@
+//! The flags of `psonn identify` and the job they describe (the CLI's; the service and Python
+//! parse an identification through the same [`IdentifyArgs`]).
+
+use std::path::PathBuf;
+
+use clap::Args;
+
+use crate::data::normalise::parse_named_range;
+use crate::jobs::identify::{candidates, folds, IdentifyJob};
+use crate::jobs::train::DataSource;
+use crate::{ConfigError, Error};
+
+use super::CommonArgs;
+
+/// Flags of `psonn identify`.
+#[derive(Args, Debug)]
+pub struct IdentifyArgs {
+    #[command(flatten)]
+    pub common: CommonArgs,
+    /// The record, a CSV file with a header, rows in time order: its first half estimates and
+    /// its second half tests, unless --test-data gives the test record.
+    #[arg(long, value_name = "FILE")]
+    pub data: PathBuf,
+    /// A separate test record with the same columns: all of --data then estimates.
+    #[arg(long, value_name = "FILE")]
+    pub test_data: Option<PathBuf>,
+    /// Input columns by name.
+    #[arg(long, value_delimiter = ',', value_name = "A,B", required = true)]
+    pub inputs: Vec<String>,
+    /// Output columns by name.
+    #[arg(long, value_delimiter = ',', value_name = "C,D", required = true)]
+    pub outputs: Vec<String>,
+    /// Fixed normalisation range of a column, eq. (8); repeatable. Unset columns use the
+    /// estimation part's min and max.
+    #[arg(long = "range", value_name = "NAME=MIN:MAX")]
+    pub ranges: Vec<String>,
+    /// Contiguous blocks the estimation part is cut into; each is held out once.
+    #[arg(long, default_value_t = folds::DEFAULT_FOLDS)]
+    pub folds: usize,
+    /// The default grid's size: each nonlinear candidate is fitted from this many seeds
+    /// (from --seed on), so the run takes about this many times as long.
+    #[arg(long, default_value_t = 1, value_name = "N")]
+    pub budget: u32,
+    /// Add a candidate: NAME=FLAGS, the flags of `psonn train` (with --lags); repeatable. Fitted
+    /// from --budget seeds like the default ones.
+    #[arg(long = "candidate", value_name = "NAME=FLAGS")]
+    pub candidates: Vec<String>,
+    /// default (ARX and OE of orders 1–5 and the default nonlinear fits) or linear (ARX and OE
+    /// only: with --candidate, only those besides the linear models).
+    #[arg(long, default_value = "default")]
+    pub grid: String,
+}
+
+impl IdentifyArgs {
+    /// The results folder (default `runs/identify`).
+    pub fn out_dir(&self) -> PathBuf {
+        self.common.out_dir("runs/identify")
+    }
+
+    /// The library job these flags describe.
+    pub fn job(&self) -> Result<IdentifyJob, Error> {
+        if self.budget == 0 || self.budget > 64 {
+            return Err(ConfigError::new(
+                "budget",
+                format!("expected 1 to 64, got {}", self.budget),
+            )
+            .into());
+        }
+        let seed = self.common.seed_or(1);
+        let mut job = IdentifyJob::new(
+            DataSource::csv(self.data.clone()),
+            self.test_data.clone().map(DataSource::csv),
+            (self.inputs.clone(), self.outputs.clone()),
+            self.budget,
+            seed,
+        );
+        job.folds = self.folds;
+        match self.grid.as_str() {
+            "default" => {}
+            "linear" => job.candidates = candidates::linear_grid(),
+            other => {
+                return Err(ConfigError::new(
+                    "grid",
+                    format!("expected default or linear, got '{other}'"),
+                )
+                .into())
+            }
+        }
+        let seeds: Vec<u64> = (0..self.budget as u64).map(|s| seed + s).collect();
+        for c in &self.candidates {
+            job.candidates
+                .extend(candidates::parse_candidate(c, &seeds)?);
+        }
+        for r in &self.ranges {
+            let (name, range) = parse_named_range(r)?;
+            job.ranges.insert(name, range);
+        }
+        job.cache = Some(self.out_dir().join("cv"));
+        Ok(job)
+    }
+}

@@ -1,0 +1,217 @@
+//! The models `psonn identify` tries: ARX and output-error models over a range of orders, and
+//! nonlinear fits described by `psonn train`'s own flags, each from several seeds.
+
+use serde::Serialize;
+
+use crate::error::ConfigError;
+
+/// A model structure and how it is fitted.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+#[serde(tag = "kind", rename_all = "kebab-case")]
+pub enum Candidate {
+    /// Least squares on the regressors of lags `order,order`.
+    Arx {
+        /// n_u = n_y.
+        order: usize,
+    },
+    /// ARX refined on the simulation error (the output-error baseline of `psonn train`).
+    Oe {
+        /// n_u = n_y.
+        order: usize,
+    },
+    /// A `psonn train` run with these flags (lags, model, method, swarm…); identify adds the
+    /// data, columns, ranges, records and seed.
+    Train {
+        /// Its name in the report.
+        name: String,
+        /// The flags.
+        flags: Vec<String>,
+        /// The seed it is fitted with.
+        seed: u64,
+    },
+}
+
+impl Candidate {
+    /// Its name in the report: `arx-3`, `oe-2`, or the train candidate's name with its seed.
+    pub fn name(&self) -> String {
+        match self {
+            Self::Arx { order } => format!("arx-{order}"),
+            Self::Oe { order } => format!("oe-{order}"),
+            Self::Train { name, seed, .. } => format!("{name}/s{seed}"),
+        }
+    }
+
+    /// True for ARX and OE.
+    pub fn is_linear(&self) -> bool {
+        !matches!(self, Self::Train { .. })
+    }
+
+    /// The flags of `psonn train` that fit it (linear models: their lags alone).
+    pub fn flags(&self) -> String {
+        match self {
+            Self::Arx { order } | Self::Oe { order } => format!("--lags {order},{order}"),
+            Self::Train { flags, .. } => flags.join(" "),
+        }
+    }
+}
+
+/// Flags a candidate may not set: identify sets them for every fit.
+const OWN_FLAGS: [&str; 13] = [
+    "--data",
+    "--test-data",
+    "--data-name",
+    "--inputs",
+    "--outputs",
+    "--range",
+    "--split",
+    "--record",
+    "--seed",
+    "--out",
+    "--backend",
+    "--threads",
+    "--resume",
+];
+
+/// Highest ARX/OE order of the default grid (n_u = n_y = 1 … this).
+pub const LINEAR_ORDERS: usize = 5;
+
+/// A user's candidate `NAME=FLAGS` (the flags of `psonn train`), checked for the flags identify
+/// sets itself; one per seed of `seeds`.
+pub fn parse_candidate(text: &str, seeds: &[u64]) -> Result<Vec<Candidate>, ConfigError> {
+    let Some((name, flags)) = text.split_once('=') else {
+        return Err(ConfigError::new(
+            "candidate",
+            format!("expected NAME=FLAGS such as 'ss5=--model ss --lags 2,2 --hidden 5 --method lm', got '{text}'"),
+        ));
+    };
+    let name = name.trim();
+    if name.is_empty() || name.contains(['/', ',', ' ']) {
+        return Err(ConfigError::new(
+            "candidate",
+            format!("'{name}': a name is one word without '/', ',' or spaces"),
+        ));
+    }
+    let flags: Vec<String> = flags.split_whitespace().map(str::to_string).collect();
+    if let Some(own) = flags
+        .iter()
+        .find(|f| OWN_FLAGS.iter().any(|o| f.split('=').next() == Some(*o)))
+    {
+        return Err(ConfigError::new(
+            "candidate",
+            format!("'{name}': {own} is set by identify for every fit"),
+        ));
+    }
+    if !flags.iter().any(|f| f.starts_with("--lags")) {
+        return Err(ConfigError::new(
+            "candidate",
+            format!("'{name}': a dynamic model needs --lags"),
+        ));
+    }
+    Ok(seeds
+        .iter()
+        .map(|&seed| Candidate::Train {
+            name: name.to_string(),
+            flags: flags.clone(),
+            seed,
+        })
+        .collect())
+}
+
+/// The nonlinear fits of the default grid for a record of `inputs` and `outputs` columns:
+/// (name, flags). Sizes follow the columns (a NARX network's first layer is its regressors).
+pub fn default_nonlinear(inputs: usize, outputs: usize) -> Vec<(String, String)> {
+    let regressors = |n: usize| n * (inputs + outputs);
+    vec![
+        (
+            "ss2-h5-lm".into(),
+            "--model ss --lags 2,2 --hidden 5 --method lm".into(),
+        ),
+        (
+            "ss3-h10-lm".into(),
+            "--model ss --lags 3,3 --hidden 10 --method lm".into(),
+        ),
+        (
+            "ss3-h10-pso".into(),
+            "--model ss --lags 3,3 --hidden 10 --velocity constriction --particles 100 --iterations 2000".into(),
+        ),
+        (
+            "narx3-h10-sim".into(),
+            format!(
+                "--lags 3,3 --layers {},10,{outputs} --fit simulation --velocity constriction --particles 100 --iterations 1000",
+                regressors(3)
+            ),
+        ),
+        (
+            "narxlin3-h5-sim".into(),
+            format!(
+                "--model narx-linear --lags 3,3 --layers {},5,{outputs} --fit simulation --velocity constriction --particles 100 --iterations 1000",
+                regressors(3)
+            ),
+        ),
+    ]
+}
+
+/// The default grid at `budget` (1: the default): ARX and OE of orders 1 …
+/// [`LINEAR_ORDERS`], and each default nonlinear fit from seeds `seed` … `seed + budget − 1`.
+pub fn default_grid(inputs: usize, outputs: usize, budget: u32, seed: u64) -> Vec<Candidate> {
+    let mut grid = linear_grid();
+    for (name, flags) in default_nonlinear(inputs, outputs) {
+        for s in 0..budget.max(1) as u64 {
+            grid.push(Candidate::Train {
+                name: name.clone(),
+                flags: flags.split_whitespace().map(str::to_string).collect(),
+                seed: seed + s,
+            });
+        }
+    }
+    grid
+}
+
+/// ARX and OE of orders 1 … [`LINEAR_ORDERS`].
+pub fn linear_grid() -> Vec<Candidate> {
+    (1..=LINEAR_ORDERS)
+        .flat_map(|order| [Candidate::Arx { order }, Candidate::Oe { order }])
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_candidate_may_not_set_what_identify_sets() {
+        let e = parse_candidate("x=--lags 2,2 --seed 3", &[1]).unwrap_err();
+        assert!(
+            e.reason.contains("--seed is set by identify"),
+            "{}",
+            e.reason
+        );
+        let e = parse_candidate("x=--layers 2,5,1", &[1]).unwrap_err();
+        assert!(e.reason.contains("needs --lags"), "{}", e.reason);
+        assert!(parse_candidate("no-equals", &[1]).is_err());
+    }
+
+    #[test]
+    fn a_candidate_is_fitted_once_per_seed() {
+        let c = parse_candidate("ss=--model ss --lags 2,2", &[4, 5]).unwrap();
+        assert_eq!(c.len(), 2);
+        assert_eq!(c[1].name(), "ss/s5");
+        assert_eq!(c[1].flags(), "--model ss --lags 2,2");
+    }
+
+    #[test]
+    fn the_default_grid_grows_with_the_budget_and_keeps_every_linear_order() {
+        let one = default_grid(1, 1, 1, 1);
+        let four = default_grid(1, 1, 4, 1);
+        assert_eq!(
+            one.iter().filter(|c| c.is_linear()).count(),
+            2 * LINEAR_ORDERS
+        );
+        assert_eq!(
+            four.len() - 2 * LINEAR_ORDERS,
+            4 * (one.len() - 2 * LINEAR_ORDERS)
+        );
+        // Every candidate of the smaller budget is in the larger one.
+        assert!(one.iter().all(|c| four.contains(c)));
+    }
+}

@@ -1,0 +1,635 @@
+//! The identify job: a record in, a validated model out. Every candidate (ARX and OE over
+//! orders, nonlinear fits from several seeds) is fitted on the estimation part's other blocks
+//! and scored by its free run on the held-out one ([`folds`], [`score`]); the best
+//! cross-validated candidate, never one that scores worse than the best linear model, is
+//! refitted on the whole estimation part, and only then simulated on the test part, which
+//! decides nothing.
+
+pub mod candidates;
+pub mod folds;
+mod report;
+pub mod score;
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Instant;
+
+use serde::Serialize;
+
+use crate::backend::Backend;
+use crate::data::{Column, DatasetSpec, Range, Split, Table};
+use crate::error::{ConfigError, DataError, Error};
+use crate::identification::model::Model;
+use crate::jobs::train::{DataSource, FreeRunTrace, TrainJob, TrainResult};
+use crate::optim::stop::StopSignal;
+
+pub use candidates::Candidate;
+pub use score::{Disqualified, FoldScore};
+
+/// Everything that defines an identification.
+#[derive(Clone, Debug)]
+pub struct IdentifyJob {
+    /// The record: the estimation part, or (without `test_source`) the whole record, whose
+    /// first half estimates and second half tests.
+    pub source: DataSource,
+    /// A separate test record (same columns).
+    pub test_source: Option<DataSource>,
+    /// Input columns.
+    pub inputs: Vec<String>,
+    /// Output columns.
+    pub outputs: Vec<String>,
+    /// Fixed normalisation ranges; other columns take the estimation part's min and max.
+    pub ranges: BTreeMap<String, Range>,
+    /// Blocks of the estimation part ([`folds::DEFAULT_FOLDS`]).
+    pub folds: usize,
+    /// The candidates, in report order.
+    pub candidates: Vec<Candidate>,
+    /// Where each fold's score is kept as it is made, so a stopped run resumes where it was.
+    pub cache: Option<PathBuf>,
+    /// Raised to stop between fits.
+    pub stop: StopSignal,
+}
+
+/// Hears an identification's progress.
+pub trait Watch {
+    /// `done` of `total` fits; `what` names the next (candidate and fold).
+    fn fit(&mut self, done: usize, total: usize, what: &str);
+}
+
+impl<F: FnMut(usize, usize, &str)> Watch for F {
+    fn fit(&mut self, done: usize, total: usize, what: &str) {
+        self(done, total, what)
+    }
+}
+
+/// A candidate's cross-validation.
+#[derive(Clone, Debug, Serialize)]
+pub struct CandidateReport {
+    /// Its name (`arx-3`, `ss3-h10-lm/s1`).
+    pub name: String,
+    /// Linear (ARX, OE) or not.
+    pub linear: bool,
+    /// The `psonn train` flags that fit it.
+    pub flags: String,
+    /// Each held-out block's score, or why it does not count.
+    pub folds: Vec<Result<FoldScore, Disqualified>>,
+    /// The geometric mean of the folds' scores; `None` when disqualified.
+    pub cv: Option<f64>,
+    /// Seconds its fits took.
+    pub seconds: f64,
+}
+
+impl CandidateReport {
+    /// The first fold's reason for disqualifying the candidate.
+    pub fn disqualified(&self) -> Option<(usize, &Disqualified)> {
+        self.folds
+            .iter()
+            .enumerate()
+            .find_map(|(k, f)| f.as_ref().err().map(|d| (k, d)))
+    }
+}
+
+/// A model's free run on the test part.
+#[derive(Clone, Debug, Serialize)]
+pub struct TestFit {
+    /// The candidate.
+    pub name: String,
+    /// RMS per output, physical units.
+    pub rms: Vec<f64>,
+    /// Fit per output, 100·(1 − ‖y − ŷ‖/‖y − ȳ‖).
+    pub fit_percent: Vec<f64>,
+    /// The run left the measured range or stopped being a number.
+    pub diverged: bool,
+}
+
+/// What an identification found.
+pub struct IdentifyResult {
+    /// Every candidate's cross-validation, in the job's order.
+    pub candidates: Vec<CandidateReport>,
+    /// Index of the chosen candidate.
+    pub chosen: usize,
+    /// Index of the best linear candidate.
+    pub best_linear: usize,
+    /// The chosen candidate refitted on the whole estimation part.
+    pub model: Model,
+    /// Its run (a nonlinear candidate's `psonn train` result).
+    pub run: Option<Box<TrainResult>>,
+    /// The chosen model and the best linear one on the test part.
+    pub test: [TestFit; 2],
+    /// Their free runs there (`network`: the chosen model's; `arx`: the best linear one's).
+    pub trace: FreeRunTrace,
+    /// Rows of the estimation and test parts, and the blocks.
+    pub parts: Parts,
+    /// Seconds in all.
+    pub seconds: f64,
+}
+
+/// The sizes of the parts.
+#[derive(Clone, Debug, Serialize)]
+pub struct Parts {
+    /// What the record is called.
+    pub source: String,
+    /// Estimation rows.
+    pub estimation: usize,
+    /// Test rows.
+    pub test: usize,
+    /// The held-out blocks (rows of the estimation part).
+    pub blocks: Vec<std::ops::Range<usize>>,
+}
+
+/// The estimation and test parts with the columns' ranges and the outputs' spread.
+struct Data {
+    estimation: Table,
+    test: Table,
+    spec: DatasetSpec,
+    outputs: Vec<Column>,
+    scale: Vec<f64>,
+}
+
+impl IdentifyJob {
+    /// The default job on a record: the default grid at `budget`, [`folds::DEFAULT_FOLDS`].
+    pub fn new(
+        source: DataSource,
+        test_source: Option<DataSource>,
+        (inputs, outputs): (Vec<String>, Vec<String>),
+        budget: u32,
+        seed: u64,
+    ) -> Self {
+        let candidates = candidates::default_grid(inputs.len(), outputs.len(), budget, seed);
+        Self {
+            source,
+            test_source,
+            inputs,
+            outputs,
+            ranges: BTreeMap::new(),
+            folds: folds::DEFAULT_FOLDS,
+            candidates,
+            cache: None,
+            stop: StopSignal::new(),
+        }
+    }
+
+    /// Checks the settings and every candidate's flags without loading data: the candidates'
+    /// train jobs (a linear candidate's is its lags' job).
+    pub fn validate(&self) -> Result<Vec<TrainJob>, Error> {
+        if self.inputs.is_empty() || self.outputs.is_empty() {
+            return Err(ConfigError::new("inputs", "identify needs --inputs and --outputs").into());
+        }
+        if self.folds < 2 || self.folds > 20 {
+            return Err(ConfigError::new(
+                "folds",
+                format!("expected 2 to 20 blocks, got {}", self.folds),
+            )
+            .into());
+        }
+        if !self.candidates.iter().any(Candidate::is_linear) {
+            return Err(ConfigError::new(
+                "candidate",
+                "the candidates need at least one linear model (the answer when nothing nonlinear beats it)",
+            )
+            .into());
+        }
+        self.candidates.iter().map(|c| self.template(c)).collect()
+    }
+
+    /// The train job of a candidate, on a placeholder source.
+    fn template(&self, c: &Candidate) -> Result<TrainJob, Error> {
+        let regressors = |order: usize| order * (self.inputs.len() + self.outputs.len());
+        let (flags, seed) = match c {
+            Candidate::Arx { order } | Candidate::Oe { order } => (
+                vec![
+                    "--lags".to_string(),
+                    format!("{order},{order}"),
+                    "--layers".to_string(),
+                    format!("{},{}", regressors(*order), self.outputs.len()),
+                ],
+                1,
+            ),
+            Candidate::Train { flags, seed, .. } => (flags.clone(), *seed),
+        };
+        let mut words = vec![
+            "--data".to_string(),
+            "estimation.csv".to_string(),
+            "--test-data".to_string(),
+            "held-out.csv".to_string(),
+            "--inputs".to_string(),
+            self.inputs.join(","),
+            "--outputs".to_string(),
+            self.outputs.join(","),
+            "--seed".to_string(),
+            seed.to_string(),
+        ];
+        words.extend(flags);
+        let args = crate::flags::TrainArgs::from_words(&words)
+            .map_err(|e| ConfigError::new("candidate", format!("'{}': {}", c.name(), e.reason)))?;
+        let job = args.job().map_err(|e| match e {
+            Error::Config(e) => ConfigError::new(
+                "candidate",
+                format!("'{}': --{}: {}", c.name(), e.field, e.reason),
+            )
+            .into(),
+            other => other,
+        })?;
+        if job.lags.is_none() {
+            return Err(ConfigError::new(
+                "candidate",
+                format!("'{}': a dynamic model needs --lags", c.name()),
+            )
+            .into());
+        }
+        job.validate().map_err(|e| match e {
+            Error::Config(e) => Error::from(ConfigError::new(
+                "candidate",
+                format!("'{}': --{}: {}", c.name(), e.field, e.reason),
+            )),
+            other => other,
+        })?;
+        Ok(job)
+    }
+
+    /// Loads the parts: estimation and test, ranges fixed from the estimation part.
+    fn data(&self) -> Result<Data, Error> {
+        let plain = DatasetSpec {
+            inputs: self.inputs.clone(),
+            outputs: self.outputs.clone(),
+            ranges: BTreeMap::new(),
+            split: Split::Interleaved,
+        };
+        let record = self.source.load(&plain)?;
+        let (estimation, test) = match &self.test_source {
+            Some(t) => (record, t.load(&plain)?),
+            None => {
+                let half = record.rows().div_ceil(2);
+                let (mut e, mut t) = (record.slice(0..half), record.slice(half..record.rows()));
+                e.source = format!("{} (first half)", record.source);
+                t.source = format!("{} (second half)", record.source);
+                (e, t)
+            }
+        };
+        let mut spec = plain;
+        for name in spec.numeric_columns() {
+            let range = match self.ranges.get(&name) {
+                Some(r) => *r,
+                None => {
+                    let v = estimation.column(&name).unwrap_or(&[]);
+                    let (lo, hi) = v
+                        .iter()
+                        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+                            (a.min(x), b.max(x))
+                        });
+                    if !(hi > lo) {
+                        return Err(DataError::Whole {
+                            path: estimation.source.clone(),
+                            message: format!(
+                                "column '{name}' is constant in the estimation part ({} rows): nothing to identify from it",
+                                estimation.rows()
+                            ),
+                        }
+                        .into());
+                    }
+                    Range { min: lo, max: hi }
+                }
+            };
+            spec.ranges.insert(name, range);
+        }
+        let outputs: Vec<Column> = self
+            .outputs
+            .iter()
+            .map(|n| Column {
+                name: n.clone(),
+                range: spec.ranges[n],
+            })
+            .collect();
+        let measured = rows_of(&estimation, &self.outputs);
+        let scale = score::spread(&measured, outputs.len());
+        Ok(Data {
+            estimation,
+            test,
+            spec,
+            outputs,
+            scale,
+        })
+    }
+
+    /// Runs every candidate on every fold, chooses, refits and tests.
+    pub fn run(
+        &self,
+        backend: &dyn Backend,
+        watch: &mut dyn Watch,
+    ) -> Result<IdentifyResult, Error> {
+        let start = Instant::now();
+        let templates = self.validate()?;
+        let data = self.data()?;
+        let longest = templates
+            .iter()
+            .filter_map(|j| j.lags.map(|l| l.start()))
+            .max()
+            .unwrap_or(0);
+        let folds = folds::folds(
+            &data.estimation,
+            self.folds,
+            longest + folds::MIN_BLOCK_ROWS,
+        )?;
+        if let Some(dir) = &self.cache {
+            crate::report::output::create_dir(dir)?;
+        }
+        let total = self.candidates.len() * folds.len();
+        let mut reports = Vec::with_capacity(self.candidates.len());
+        let mut done = 0;
+        for (c, template) in self.candidates.iter().zip(&templates) {
+            let t0 = Instant::now();
+            let mut scores = Vec::with_capacity(folds.len());
+            for (k, fold) in folds.iter().enumerate() {
+                if self.stop.is_raised() {
+                    return Err(Error::Stopped);
+                }
+                watch.fit(
+                    done,
+                    total,
+                    &format!("{} fold {}/{}", c.name(), k + 1, folds.len()),
+                );
+                let job = fitted_on(template, &data.spec, &fold.train, Some(&fold.held_out));
+                scores.push(self.fold_score(backend, c, &job, k, &data)?);
+                done += 1;
+            }
+            let cv = scores
+                .iter()
+                .map(|s| s.as_ref().ok().map(|f| f.score))
+                .collect::<Option<Vec<f64>>>()
+                .and_then(|s| score::cv_score(&s));
+            reports.push(CandidateReport {
+                name: c.name(),
+                linear: c.is_linear(),
+                flags: c.flags(),
+                folds: scores,
+                cv,
+                seconds: t0.elapsed().as_secs_f64(),
+            });
+        }
+        watch.fit(done, total, "refit");
+        let (chosen, best_linear) = choose(&reports)?;
+        // The test part is read only from here on.
+        let refit = |i: usize| {
+            fitted_on(
+                &templates[i],
+                &data.spec,
+                &data.estimation,
+                Some(&data.test),
+            )
+        };
+        let linear =
+            self.linear_fit(backend, &self.candidates[best_linear], &refit(best_linear))?;
+        let linear_run = trace_of(&self.candidates[best_linear], &linear.1);
+        let (model, run, chosen_run) = if chosen == best_linear {
+            (linear.0, None, linear_run.clone())
+        } else if self.candidates[chosen].is_linear() {
+            let fit = self.linear_fit(backend, &self.candidates[chosen], &refit(chosen))?;
+            let run = trace_of(&self.candidates[chosen], &fit.1);
+            (fit.0, None, run)
+        } else {
+            let result = refit(chosen).run(backend, &mut |_: crate::optim::Progress| {})?;
+            let trace = result.free_run.clone().ok_or_else(|| {
+                Error::Backend(crate::error::BackendError::Internal(
+                    "a dynamic model's run has no free run".into(),
+                ))
+            })?;
+            let run = trace.network.clone();
+            (result.model.clone(), Some(Box::new(result)), run)
+        };
+        let measured = linear.1.measured.clone();
+        let test_fit = |i: usize, simulated: &[Vec<f64>]| {
+            test_fit(&reports[i].name, &data, &measured, simulated)
+        };
+        let test = [
+            test_fit(chosen, &chosen_run),
+            test_fit(best_linear, &linear_run),
+        ];
+        let trace = FreeRunTrace {
+            network: chosen_run,
+            arx: linear_run,
+            oe: Vec::new(),
+            model: "chosen model",
+            ..linear.1
+        };
+        Ok(IdentifyResult {
+            candidates: reports,
+            chosen,
+            best_linear,
+            model,
+            run,
+            test,
+            trace,
+            parts: Parts {
+                source: data.estimation.source.clone(),
+                estimation: data.estimation.rows(),
+                test: data.test.rows(),
+                blocks: folds.iter().map(|f| f.block.clone()).collect(),
+            },
+            seconds: start.elapsed().as_secs_f64(),
+        })
+    }
+
+    /// A linear candidate's model and free run on `job`'s test part.
+    fn linear_fit(
+        &self,
+        backend: &dyn Backend,
+        c: &Candidate,
+        job: &TrainJob,
+    ) -> Result<(Model, FreeRunTrace), Error> {
+        let b = job.linear_baselines(backend)?;
+        let model = match c {
+            Candidate::Oe { .. } => b.oe,
+            _ => b.arx,
+        };
+        Ok((model, b.trace))
+    }
+
+    /// One candidate's score on one fold, from the cache when it holds it.
+    fn fold_score(
+        &self,
+        backend: &dyn Backend,
+        c: &Candidate,
+        job: &TrainJob,
+        k: usize,
+        data: &Data,
+    ) -> Result<Result<FoldScore, Disqualified>, Error> {
+        let key = format!("{:08x}", fingerprint(c, job, &data.spec));
+        let file = self.cache.as_ref().map(|dir| {
+            dir.join(format!(
+                "{}-fold{}.json",
+                crate::report::output::file_safe(&c.name()),
+                k + 1
+            ))
+        });
+        if let Some(cached) = file.as_ref().and_then(|f| read_cached(f, &key)) {
+            return Ok(cached);
+        }
+        let run = match c {
+            Candidate::Arx { .. } | Candidate::Oe { .. } => {
+                job.linear_baselines(backend).map(|b| trace_of(c, &b.trace))
+            }
+            Candidate::Train { .. } => job
+                .run(backend, &mut |_: crate::optim::Progress| {})
+                .map(|r| r.free_run.map(|t| t.network).unwrap_or_default()),
+        };
+        let scored = match run {
+            Ok(simulated) => {
+                let measured = rows_of(&job_test(job), &self.outputs)
+                    .split_off(job.lags.map_or(0, |l| l.start()));
+                score::judge(&data.outputs, &data.scale, &measured, &simulated)
+            }
+            Err(Error::Stopped) => return Err(Error::Stopped),
+            Err(e) => Err(Disqualified::Failed {
+                message: e.to_string(),
+            }),
+        };
+        if let Some(f) = &file {
+            let record = serde_json::json!({ "key": key, "score": &scored });
+            crate::report::output::write_atomic(f, record.to_string().as_bytes())?;
+        }
+        Ok(scored)
+    }
+}
+
+/// The free run of a linear candidate in a baselines trace (ARX's or OE's).
+fn trace_of(c: &Candidate, t: &FreeRunTrace) -> Vec<Vec<f64>> {
+    match c {
+        Candidate::Oe { .. } => t.oe.clone(),
+        _ => t.arx.clone(),
+    }
+}
+
+/// `template` fitted on `train` and tested on `test`, with the fixed ranges of `spec`.
+fn fitted_on(
+    template: &TrainJob,
+    spec: &DatasetSpec,
+    train: &Table,
+    test: Option<&Table>,
+) -> TrainJob {
+    let record = train
+        .column(folds::RECORD_COLUMN)
+        .is_some()
+        .then(|| folds::RECORD_COLUMN.to_string());
+    TrainJob {
+        source: DataSource::Memory(Arc::new(train.clone())),
+        test_source: test.map(|t| DataSource::Memory(Arc::new(t.clone()))),
+        spec: DatasetSpec {
+            split: Split::Interleaved,
+            ..spec.clone()
+        },
+        record,
+        ..template.clone()
+    }
+}
+
+/// The test table of a job built by [`fitted_on`].
+fn job_test(job: &TrainJob) -> Table {
+    match &job.test_source {
+        Some(DataSource::Memory(t)) => (**t).clone(),
+        _ => Table::concat(&[]),
+    }
+}
+
+/// The rows of `columns` in `table`.
+fn rows_of(table: &Table, columns: &[String]) -> Vec<Vec<f64>> {
+    let cols: Vec<&[f64]> = columns
+        .iter()
+        .map(|n| table.column(n).unwrap_or(&[]))
+        .collect();
+    (0..table.rows())
+        .map(|r| {
+            cols.iter()
+                .map(|c| c.get(r).copied().unwrap_or(f64::NAN))
+                .collect()
+        })
+        .collect()
+}
+
+/// The chosen candidate and the best linear one: the lowest CV score; a nonlinear candidate
+/// only when it scores below every linear one.
+fn choose(reports: &[CandidateReport]) -> Result<(usize, usize), Error> {
+    let best = |linear: bool| {
+        reports
+            .iter()
+            .enumerate()
+            .filter(|(_, r)| r.linear == linear)
+            .filter_map(|(i, r)| r.cv.map(|s| (i, s)))
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+    };
+    let Some((linear, linear_cv)) = best(true) else {
+        return Err(DataError::Whole {
+            path: "identify".into(),
+            message: "every linear candidate was disqualified on some block: the record does not fit even a linear model (see candidates.csv)".into(),
+        }
+        .into());
+    };
+    let chosen = match best(false) {
+        Some((i, s)) if s < linear_cv => i,
+        _ => linear,
+    };
+    Ok((chosen, linear))
+}
+
+/// The fit of `simulated` against the test part's `measured` outputs.
+fn test_fit(name: &str, data: &Data, measured: &[Vec<f64>], simulated: &[Vec<f64>]) -> TestFit {
+    let spread = score::spread(measured, data.outputs.len());
+    let judged = score::judge(&data.outputs, &spread, measured, simulated);
+    let steps = measured.len().max(1) as f64;
+    let rms: Vec<f64> = (0..data.outputs.len())
+        .map(|k| {
+            (measured
+                .iter()
+                .zip(simulated)
+                .map(|(m, s)| (m[k] - s[k]).powi(2))
+                .sum::<f64>()
+                / steps)
+                .sqrt()
+        })
+        .collect();
+    TestFit {
+        name: name.to_string(),
+        fit_percent: rms
+            .iter()
+            .zip(&spread)
+            .map(|(r, s)| 100.0 * (1.0 - r / s.max(f64::MIN_POSITIVE)))
+            .collect(),
+        rms,
+        diverged: judged.is_err(),
+    }
+}
+
+/// Identifies a candidate's fit on a fold: its flags, seed, lags and the fold's data bits.
+fn fingerprint(c: &Candidate, job: &TrainJob, spec: &DatasetSpec) -> u32 {
+    let mut h = crc32fast::Hasher::new();
+    h.update(
+        serde_json::json!({ "candidate": c, "spec": spec })
+            .to_string()
+            .as_bytes(),
+    );
+    for source in [Some(&job.source), job.test_source.as_ref()]
+        .into_iter()
+        .flatten()
+    {
+        if let DataSource::Memory(t) = source {
+            for (name, values) in &t.columns {
+                h.update(name.as_bytes());
+                for v in values {
+                    h.update(&v.to_le_bytes());
+                }
+            }
+        }
+    }
+    h.finalize()
+}
+
+/// A cached fold score whose key matches.
+fn read_cached(file: &std::path::Path, key: &str) -> Option<Result<FoldScore, Disqualified>> {
+    #[derive(serde::Deserialize)]
+    struct Cached {
+        key: String,
+        score: Result<FoldScore, Disqualified>,
+    }
+    let c: Cached = serde_json::from_str(&std::fs::read_to_string(file).ok()?).ok()?;
+    (c.key == key).then_some(c.score)
+}

@@ -1,0 +1,270 @@
+//! `psonn identify` through the real binary: the choice on held-out blocks of the estimation
+//! part, the test part that decides nothing, disqualification, determinism over threads and
+//! backends, resuming from the cached folds, and the input it refuses.
+
+mod common;
+
+use std::path::Path;
+
+use common::{json_of, linear_record, psonn, refused, series_csv};
+
+/// A cheap nonlinear candidate: a NARX net fitted on its simulation error by a small swarm.
+const SMALL_NARX: &str = "narx=--lags 2,2 --layers 4,4,1 --fit simulation --velocity constriction --particles 16 --iterations 60";
+
+/// `psonn identify` on the u, y columns of `data` into `out`, its summary on stdout; the
+/// linear grid and `extra`.
+fn identify(data: &Path, out: &Path, extra: &[&str]) -> assert_cmd::Command {
+    let mut cmd = psonn();
+    cmd.args([
+        "identify",
+        "--backend",
+        "cpu",
+        "--json",
+        "--inputs",
+        "u",
+        "--outputs",
+        "y",
+    ])
+    .arg("--data")
+    .arg(data)
+    .arg("--out")
+    .arg(out)
+    .args(["--grid", "linear"])
+    .args(extra);
+    cmd
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> std::path::PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// Every candidate's CV score, as written.
+fn cv_scores(summary: &serde_json::Value) -> Vec<(String, Option<f64>)> {
+    summary["candidates"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| (c["name"].as_str().unwrap().to_string(), c["cv"].as_f64()))
+        .collect()
+}
+
+#[test]
+fn a_linear_plant_is_answered_by_a_linear_model() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = write(dir.path(), "rec.csv", &linear_record(400, 0.0, 0.0));
+    let out = dir.path().join("id");
+    let s = json_of(&mut identify(&data, &out, &["--candidate", SMALL_NARX]));
+    assert_eq!(s["linear_chosen"], true, "{s}");
+    assert!(s["verdict"]
+        .as_str()
+        .unwrap()
+        .contains("a linear model is the answer"));
+    assert_eq!(s["parts"]["estimation"], 200);
+    assert_eq!(s["parts"]["blocks"].as_array().unwrap().len(), 4);
+    // The chosen model is a file `psonn predict` loads, and it simulates the test part as the
+    // summary says.
+    let p = json_of(
+        psonn()
+            .args(["predict", "--json", "--model"])
+            .arg(out.join("model.json"))
+            .arg("--data")
+            .arg(&data)
+            .arg("--out")
+            .arg(dir.path().join("pred")),
+    );
+    assert!(p["free_run"][0]["rms"].as_f64().unwrap() < 1e-3, "{p}");
+    for f in ["candidates.csv", "report.md", "free-run-y.svg", "cv.svg"] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+}
+
+#[test]
+fn poisoning_the_test_part_does_not_change_the_chosen_model() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = write(dir.path(), "est.csv", &series_csv(360));
+    let clean = write(dir.path(), "test.csv", &series_csv(200));
+    // The same test inputs with outputs no model could follow.
+    let poisoned: String = series_csv(200)
+        .lines()
+        .enumerate()
+        .map(|(i, l)| match (i, l.split_once(',')) {
+            (0, _) | (_, None) => format!("{l}\n"),
+            (_, Some((u, _))) => format!("{u},{}\n", if i % 7 < 3 { 40.0 } else { -25.0 }),
+        })
+        .collect();
+    let poisoned = write(dir.path(), "poisoned.csv", &poisoned);
+    let run = |test: &Path, name: &str| {
+        let out = dir.path().join(name);
+        let s = json_of(
+            identify(&data, &out, &["--candidate", SMALL_NARX])
+                .arg("--test-data")
+                .arg(test),
+        );
+        (s, std::fs::read(out.join("model.json")).unwrap())
+    };
+    let (a, model_a) = run(&clean, "clean");
+    let (b, model_b) = run(&poisoned, "poisoned");
+    assert_eq!(a["chosen"]["name"], b["chosen"]["name"]);
+    assert_eq!(cv_scores(&a), cv_scores(&b));
+    assert_eq!(model_a, model_b, "the chosen model's weights differ");
+    // The test figures do see the poison.
+    assert_ne!(a["test"][0]["rms"], b["test"][0]["rms"]);
+}
+
+#[test]
+fn a_candidate_whose_free_run_leaves_the_measured_range_is_disqualified_and_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = write(dir.path(), "rec.csv", &series_csv(400));
+    let out = dir.path().join("id");
+    // Two random particles of a wide network, one iteration: its free run is far outside.
+    let wild = "wild=--lags 1,1 --layers 2,10,1 --init-range=-30:30 --bounds=-30:30 --particles 2 --iterations 1";
+    let s = json_of(&mut identify(&data, &out, &["--candidate", wild]));
+    let c = s["candidates"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["name"] == "wild/s1")
+        .unwrap()
+        .clone();
+    assert!(c["cv"].is_null(), "{c}");
+    let reasons: Vec<&str> = c["folds"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|f| f["Err"]["reason"].as_str())
+        .collect();
+    assert!(
+        reasons
+            .iter()
+            .any(|r| *r == "left-range" || *r == "not-a-number"),
+        "{c}"
+    );
+    assert_ne!(s["chosen"]["name"], "wild/s1");
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        report.contains("| wild/s1 | disqualified (fold"),
+        "{report}"
+    );
+    let csv = std::fs::read_to_string(out.join("candidates.csv")).unwrap();
+    assert!(csv.contains("left the measured range") || csv.contains("not a number"));
+}
+
+#[test]
+fn the_same_seed_chooses_the_same_model_on_one_and_two_threads() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = write(dir.path(), "rec.csv", &series_csv(360));
+    let run = |threads: &str| {
+        let out = dir.path().join(format!("t{threads}"));
+        let s = json_of(&mut identify(
+            &data,
+            &out,
+            &[
+                "--candidate",
+                SMALL_NARX,
+                "--threads",
+                threads,
+                "--seed",
+                "7",
+            ],
+        ));
+        (s, std::fs::read(out.join("model.json")).unwrap())
+    };
+    let (one, model_one) = run("1");
+    let (two, model_two) = run("2");
+    assert_eq!(one["chosen"]["name"], two["chosen"]["name"]);
+    assert_eq!(cv_scores(&one), cv_scores(&two));
+    assert_eq!(model_one, model_two);
+}
+
+#[test]
+fn the_gpu_backend_chooses_what_the_cpu_backend_chooses() {
+    let Some(agreement) = common::skips::gpu_adapter("identify on the GPU backend") else {
+        return;
+    };
+    if !common::skips::bit_identical(agreement, "identify's choice, bit for bit") {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let data = write(dir.path(), "rec.csv", &series_csv(360));
+    let run = |backend: &str| {
+        let out = dir.path().join(backend);
+        let s = json_of(
+            identify(&data, &out, &["--candidate", SMALL_NARX]).args(["--backend", backend]),
+        );
+        (s, std::fs::read(out.join("model.json")).unwrap())
+    };
+    let (cpu, model_cpu) = run("cpu");
+    let (gpu, model_gpu) = run("gpu");
+    assert_eq!(cpu["chosen"]["name"], gpu["chosen"]["name"]);
+    assert_eq!(cv_scores(&cpu), cv_scores(&gpu));
+    assert_eq!(model_cpu, model_gpu);
+}
+
+#[test]
+fn a_second_run_into_the_same_folder_takes_each_fold_score_from_its_cache() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = write(dir.path(), "rec.csv", &linear_record(400, 0.0, 0.0));
+    let out = dir.path().join("id");
+    json_of(&mut identify(&data, &out, &[]));
+    // A cached score, altered: the second run reads it instead of fitting again.
+    let cached = out.join("cv").join("oe_2-fold3.json");
+    let mut record: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&cached).unwrap()).unwrap();
+    record["score"]["Ok"]["score"] = serde_json::json!(123.0);
+    std::fs::write(&cached, record.to_string()).unwrap();
+    let s = json_of(&mut identify(&data, &out, &[]));
+    let oe2 = s["candidates"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["name"] == "oe-2")
+        .unwrap()
+        .clone();
+    assert_eq!(oe2["folds"][2]["Ok"]["score"], 123.0, "{oe2}");
+    // A different record does not match the cache's key: every fold is fitted again.
+    let other = write(dir.path(), "other.csv", &linear_record(400, 1.0, 0.5));
+    let s = json_of(&mut identify(&other, &out, &[]));
+    let oe2 = &s["candidates"].as_array().unwrap()[3];
+    assert_eq!(oe2["name"], "oe-2");
+    assert_ne!(oe2["folds"][2]["Ok"]["score"], 123.0);
+}
+
+#[test]
+fn bad_settings_are_refused_before_any_fit_naming_the_flag() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = write(dir.path(), "rec.csv", &linear_record(400, 0.0, 0.0));
+    let out = dir.path().join("id");
+    refused(&mut identify(&data, &out, &["--folds", "1"]), "--folds");
+    refused(
+        &mut identify(&data, &out, &["--candidate", "x=--lags 1,1 --seed 3"]),
+        "--seed is set by identify",
+    );
+    refused(
+        &mut identify(&data, &out, &["--candidate", "x=--lags 1,1 --particles 0"]),
+        "'x/s1'",
+    );
+    refused(
+        &mut identify(&data, &out, &["--candidate", "x=--layers 2,3,1"]),
+        "needs --lags",
+    );
+    refused(&mut identify(&data, &out, &["--budget", "0"]), "--budget");
+    refused(&mut identify(&data, &out, &["--grid", "huge"]), "--grid");
+    assert!(!out.exists(), "a refused run wrote its folder");
+}
+
+#[test]
+fn a_record_too_short_for_the_blocks_or_missing_a_column_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let short = write(dir.path(), "short.csv", &linear_record(80, 0.0, 0.0));
+    let out = dir.path().join("id");
+    refused(
+        &mut identify(&short, &out, &[]),
+        "40 estimation rows make 4 blocks of 10 rows",
+    );
+    let data = write(dir.path(), "rec.csv", &linear_record(400, 0.0, 0.0));
+    let mut cmd = identify(&data, &out, &[]);
+    cmd.args(["--outputs", "nope"]);
+    refused(&mut cmd, "nope");
+}
