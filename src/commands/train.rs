@@ -122,9 +122,19 @@ fn report(r: &TrainResult, out: &std::path::Path) {
         (None, true) => format!("{:?} beside a linear path", s.layers),
         (None, false) => format!("{:?}", s.layers),
     };
-    let name = if s.state_space.is_some() { "PSO" } else { name };
+    // A state-space model is not a network: its method alone names the fit (LM, PSO, PSO-LM).
+    let name = match s.state_space {
+        Some(_) => s.method.name().to_uppercase(),
+        None => name.to_string(),
+    };
+    // LM and BP count epochs; a swarm counts iterations.
+    let steps = if s.method.is_gradient() {
+        "epochs"
+    } else {
+        "iterations"
+    };
     say!(
-        "{name} {structure} on {}: {fitted} {:.6} after {} iterations in {:.3} s ({:.3e} forward passes/s, {})",
+        "{name} {structure} on {}: {fitted} {:.6} after {} {steps} in {:.3} s ({:.3e} forward passes/s, {})",
         s.data_source,
         s.final_e_t,
         s.iterations,

@@ -221,11 +221,35 @@ impl Table {
             column,
             message,
         };
+        // The whole text first: a record's line is counted from its byte offset, because the
+        // csv reader's own line count falls behind on CRLF line endings.
+        let mut text = Vec::new();
+        let mut reader = reader;
+        reader
+            .read_to_end(&mut text)
+            .map_err(|e| whole(format!("read error: {e}")))?;
+        let newlines: Vec<u64> = text
+            .iter()
+            .enumerate()
+            .filter(|(_, b)| **b == b'\n')
+            .map(|(i, _)| i as u64)
+            .collect();
+        // The reader may place a record at the line ending before it: its line is that of
+        // its first character.
+        let line_at = |byte: u64| {
+            let skipped = text
+                .iter()
+                .skip(byte as usize)
+                .take_while(|b| matches!(b, b'\r' | b'\n'))
+                .count() as u64;
+            1 + newlines.partition_point(|&n| n < byte + skipped) as u64
+        };
+        let csv_error = |e: csv::Error| csv_error(source, e, &line_at);
         let mut rdr = csv::ReaderBuilder::new()
             .has_headers(true)
             .trim(csv::Trim::All)
-            .from_reader(reader);
-        let header = rdr.headers().map_err(|e| csv_error(source, e))?.clone();
+            .from_reader(text.as_slice());
+        let header = rdr.headers().map_err(csv_error)?.clone();
         if header.is_empty() || header.iter().all(str::is_empty) {
             return Err(whole(
                 "empty file: expected a header line naming the columns".into(),
@@ -252,8 +276,8 @@ impl Table {
         let mut labels = label_index.map(|_| Vec::new());
         let mut lines = Vec::new();
         for record in rdr.records() {
-            let record = record.map_err(|e| csv_error(source, e))?;
-            let line = record.position().map_or(0, |p| p.line());
+            let record = record.map_err(csv_error)?;
+            let line = record.position().map_or(0, |p| line_at(p.byte()));
             if record.iter().all(str::is_empty) {
                 continue;
             }
@@ -289,8 +313,8 @@ impl Table {
     }
 }
 
-fn csv_error(source: &str, e: csv::Error) -> DataError {
-    let line = e.position().map_or(0, |p| p.line());
+fn csv_error(source: &str, e: csv::Error, line_at: &dyn Fn(u64) -> u64) -> DataError {
+    let line = e.position().map_or(0, |p| line_at(p.byte()));
     let message = match e.kind() {
         csv::ErrorKind::UnequalLengths {
             expected_len, len, ..
@@ -323,6 +347,14 @@ mod tests {
         assert_eq!(t.column("a").unwrap(), &[2.0, 4.0]);
         assert_eq!(t.column("b").unwrap(), &[1.0, 3.0]);
         assert_eq!(t.lines, vec![2, 3]);
+    }
+
+    #[test]
+    fn a_crlf_file_names_the_same_lines_as_an_lf_file() {
+        let e = read("a,b\r\n1,2\r\n3,oops\r\n").unwrap_err().to_string();
+        assert!(e.starts_with("t.csv:3:2:"), "{e}");
+        let t = read("a,b\r\n1,2\r\n\r\n3,4\r\n").unwrap();
+        assert_eq!(t.lines, vec![2, 4]);
     }
 
     #[test]

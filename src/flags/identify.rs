@@ -37,8 +37,9 @@ pub struct IdentifyArgs {
     /// Contiguous blocks the estimation part is cut into; each is held out once.
     #[arg(long, default_value_t = folds::DEFAULT_FOLDS)]
     pub folds: usize,
-    /// The default grid's size: each nonlinear candidate is fitted from this many seeds
-    /// (from --seed on), so the run takes about this many times as long.
+    /// The default grid's size: each nonlinear swarm candidate is fitted from this many seeds
+    /// (from --seed on), each LM candidate from three times as many, so the run takes about
+    /// this many times as long.
     #[arg(long, default_value_t = 1, value_name = "N")]
     pub budget: u32,
     /// Add a candidate: NAME=FLAGS, the flags of `psonn train` (with --lags); repeatable. Fitted
@@ -96,6 +97,11 @@ impl IdentifyArgs {
             job.ranges.insert(name, range);
         }
         job.cache = Some(self.out_dir().join("cv"));
+        // As many fits at a time as --threads (0: every core).
+        job.workers = match self.common.threads {
+            0 => std::thread::available_parallelism().map_or(1, usize::from),
+            n => n,
+        };
         Ok(job)
     }
 }

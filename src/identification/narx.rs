@@ -64,7 +64,10 @@ impl Lags {
         if self.inputs > 100 || self.outputs > 100 || self.delay > 100 {
             return Err(ConfigError::new(
                 "lags",
-                format!("lags and delay must be at most 100, got {self:?}"),
+                format!(
+                    "lags and delay must be at most 100, got {} input lags, {} output lags, delay {}",
+                    self.inputs, self.outputs, self.delay
+                ),
             ));
         }
         Ok(())
@@ -312,8 +315,10 @@ pub struct Fit {
     pub rms: f64,
     /// Fit percentage.
     pub fit_percent: f64,
-    /// The prediction left the output's range by more than [`DIVERGED_SPANS`] of its span, or
-    /// stopped being a number: its RMS and fit say how far, not how good.
+    /// The prediction left the output's range by more than [`DIVERGED_SPANS`] of its span,
+    /// stopped being a number, or missed by more than the measured output's own spread (RMS
+    /// above its standard deviation, a negative fit: a run that sits at the band's clamp or
+    /// swings between its edges): its RMS and fit say how far, not how good.
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub diverged: bool,
 }
@@ -347,7 +352,8 @@ fn fits(outputs: &[Column], truth: &[Vec<f64>], predicted: &[Vec<f64>]) -> Vec<F
                 output: c.name.clone(),
                 rms: (e / y.len().max(1) as f64).sqrt(),
                 fit_percent: 100.0 * (1.0 - (e / spread.max(f64::MIN_POSITIVE)).sqrt()),
-                diverged: predicted.iter().any(|p| diverged(c, p[k])),
+                diverged: predicted.iter().any(|p| diverged(c, p[k]))
+                    || (spread > 0.0 && e > spread),
             }
         })
         .collect()
@@ -530,11 +536,26 @@ mod tests {
             },
         };
         let truth = vec![vec![0.5], vec![-0.5]];
-        assert!(!fits(std::slice::from_ref(&c), &truth, &[vec![0.4], vec![150.0]])[0].diverged);
+        assert!(!fits(std::slice::from_ref(&c), &truth, &[vec![0.4], vec![-0.3]])[0].diverged);
         for bad in [250.0, -1e77, f64::INFINITY, f64::NAN] {
             let f = &fits(std::slice::from_ref(&c), &truth, &[vec![0.4], vec![bad]])[0];
             assert!(f.diverged, "{bad}");
         }
+    }
+
+    #[test]
+    fn a_prediction_that_misses_by_more_than_the_outputs_spread_is_diverged() {
+        let c = Column {
+            name: "y".into(),
+            range: Range {
+                min: -1.0,
+                max: 1.0,
+            },
+        };
+        let truth = vec![vec![0.5], vec![-0.5]];
+        // Swinging between the band's edges, inside the range's 100 spans.
+        let f = &fits(std::slice::from_ref(&c), &truth, &[vec![-3.0], vec![3.0]])[0];
+        assert!(f.diverged && f.fit_percent < 0.0, "{f:?}");
     }
 
     /// Predictions and their fits on the scored rows.

@@ -117,49 +117,79 @@ pub fn parse_candidate(text: &str, seeds: &[u64]) -> Result<Vec<Candidate>, Conf
         .collect())
 }
 
-/// The nonlinear fits of the default grid for a record of `inputs` and `outputs` columns:
-/// (name, flags). Sizes follow the columns (a NARX network's first layer is its regressors).
-pub fn default_nonlinear(inputs: usize, outputs: usize) -> Vec<(String, String)> {
-    let regressors = |n: usize| n * (inputs + outputs);
+/// Seeds of each LM candidate per unit of budget: an LM fit takes seconds where a swarm takes a
+/// minute, and its result depends on the seed (f's and g's hidden weights) more than a swarm's.
+pub const LM_SEEDS: u32 = 3;
+
+/// One nonlinear fit of the default grid: its name, its `psonn train` flags, and whether it is
+/// an LM fit ([`LM_SEEDS`] seeds a unit of budget) or a swarm (one).
+pub struct DefaultFit {
+    /// The name.
+    pub name: &'static str,
+    /// The flags.
+    pub flags: String,
+    /// Fitted by LM.
+    pub lm: bool,
+}
+
+/// The nonlinear fits of the default grid for a record of `inputs` and `outputs` columns. The
+/// state-space model of three lags and ten neurons by LM with its held-out stop, with fixed
+/// epoch counts (which CV chooses among: the best count depends on the record) and by
+/// multiple shooting; the same model by the swarm; NARX networks on their simulation and
+/// one-step errors, and a network beside a linear path. Sizes follow the columns.
+pub fn default_nonlinear(inputs: usize, outputs: usize) -> Vec<DefaultFit> {
+    let narx = format!(
+        "--lags 3,3 --layers {},10,{outputs}",
+        3 * (inputs + outputs)
+    );
+    let ss = "--model ss --lags 3,3 --hidden 10";
+    let lm = |epochs: u32, extra: &str| {
+        format!("{ss} --method lm --validation-split 0 --iterations {epochs}{extra}")
+    };
+    let fit = |name, flags: String, lm| DefaultFit { name, flags, lm };
     vec![
-        (
-            "ss2-h5-lm".into(),
-            "--model ss --lags 2,2 --hidden 5 --method lm".into(),
+        fit("ss3-lm", format!("{ss} --method lm"), true),
+        fit("ss3-lm30", lm(30, ""), true),
+        fit("ss3-lm100", lm(100, ""), true),
+        fit("ss3-lm300", lm(300, ""), true),
+        fit("ss3-lm300-h200", lm(300, " --horizon 200"), true),
+        fit(
+            "ss3-pso",
+            format!("{ss} --velocity constriction --particles 100 --iterations 5000"),
+            false,
         ),
-        (
-            "ss3-h10-lm".into(),
-            "--model ss --lags 3,3 --hidden 10 --method lm".into(),
+        fit(
+            "narx3-sim",
+            format!("{narx} --fit simulation --velocity constriction --particles 100 --iterations 1000"),
+            false,
         ),
-        (
-            "ss3-h10-pso".into(),
-            "--model ss --lags 3,3 --hidden 10 --velocity constriction --particles 100 --iterations 2000".into(),
+        fit(
+            "narx3-onestep",
+            format!("{narx} --fit one-step --velocity constriction --particles 200 --iterations 2000"),
+            false,
         ),
-        (
-            "narx3-h10-sim".into(),
-            format!(
-                "--lags 3,3 --layers {},10,{outputs} --fit simulation --velocity constriction --particles 100 --iterations 1000",
-                regressors(3)
-            ),
-        ),
-        (
-            "narxlin3-h5-sim".into(),
+        fit(
+            "narxlin3-sim",
             format!(
                 "--model narx-linear --lags 3,3 --layers {},5,{outputs} --fit simulation --velocity constriction --particles 100 --iterations 1000",
-                regressors(3)
+                3 * (inputs + outputs)
             ),
+            false,
         ),
     ]
 }
 
 /// The default grid at `budget` (1: the default): ARX and OE of orders 1 …
-/// [`LINEAR_ORDERS`], and each default nonlinear fit from seeds `seed` … `seed + budget − 1`.
+/// [`LINEAR_ORDERS`], and each default nonlinear fit from `budget` seeds from `seed` on
+/// ([`LM_SEEDS`] times as many for an LM fit).
 pub fn default_grid(inputs: usize, outputs: usize, budget: u32, seed: u64) -> Vec<Candidate> {
     let mut grid = linear_grid();
-    for (name, flags) in default_nonlinear(inputs, outputs) {
-        for s in 0..budget.max(1) as u64 {
+    for fit in default_nonlinear(inputs, outputs) {
+        let seeds = budget.max(1) * if fit.lm { LM_SEEDS } else { 1 };
+        for s in 0..u64::from(seeds) {
             grid.push(Candidate::Train {
-                name: name.clone(),
-                flags: flags.split_whitespace().map(str::to_string).collect(),
+                name: fit.name.to_string(),
+                flags: fit.flags.split_whitespace().map(str::to_string).collect(),
                 seed: seed + s,
             });
         }

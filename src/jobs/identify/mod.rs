@@ -12,6 +12,7 @@ pub mod score;
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -49,11 +50,13 @@ pub struct IdentifyJob {
     pub cache: Option<PathBuf>,
     /// Raised to stop between fits.
     pub stop: StopSignal,
+    /// Fits run at a time (each on the backend's own threads too).
+    pub workers: usize,
 }
 
 /// Hears an identification's progress.
 pub trait Watch {
-    /// `done` of `total` fits; `what` names the next (candidate and fold).
+    /// `done` of `total` fits; `what` names the last one finished (candidate and fold).
     fn fit(&mut self, done: usize, total: usize, what: &str);
 }
 
@@ -167,6 +170,7 @@ impl IdentifyJob {
             candidates,
             cache: None,
             stop: StopSignal::new(),
+            workers: 1,
         }
     }
 
@@ -278,7 +282,7 @@ impl IdentifyJob {
                         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
                             (a.min(x), b.max(x))
                         });
-                    if !(hi > lo) {
+                    if hi.partial_cmp(&lo) != Some(std::cmp::Ordering::Greater) {
                         return Err(DataError::Whole {
                             path: estimation.source.clone(),
                             message: format!(
@@ -334,25 +338,14 @@ impl IdentifyJob {
         if let Some(dir) = &self.cache {
             crate::report::output::create_dir(dir)?;
         }
-        let total = self.candidates.len() * folds.len();
+        let scored = self.cross_validate(backend, &templates, &folds, &data, watch)?;
         let mut reports = Vec::with_capacity(self.candidates.len());
-        let mut done = 0;
-        for (c, template) in self.candidates.iter().zip(&templates) {
-            let t0 = Instant::now();
-            let mut scores = Vec::with_capacity(folds.len());
-            for (k, fold) in folds.iter().enumerate() {
-                if self.stop.is_raised() {
-                    return Err(Error::Stopped);
-                }
-                watch.fit(
-                    done,
-                    total,
-                    &format!("{} fold {}/{}", c.name(), k + 1, folds.len()),
-                );
-                let job = fitted_on(template, &data.spec, &fold.train, Some(&fold.held_out));
-                scores.push(self.fold_score(backend, c, &job, k, &data)?);
-                done += 1;
-            }
+        for ((c, scores), seconds) in self
+            .candidates
+            .iter()
+            .zip(scored.scores)
+            .zip(scored.seconds)
+        {
             let cv = scores
                 .iter()
                 .map(|s| s.as_ref().ok().map(|f| f.score))
@@ -364,9 +357,10 @@ impl IdentifyJob {
                 flags: c.flags(),
                 folds: scores,
                 cv,
-                seconds: t0.elapsed().as_secs_f64(),
+                seconds,
             });
         }
+        let (done, total) = (scored.fits, scored.fits);
         watch.fit(done, total, "refit");
         let (chosen, best_linear) = choose(&reports)?;
         // The test part is read only from here on.
@@ -430,6 +424,98 @@ impl IdentifyJob {
         })
     }
 
+    /// Every candidate on every fold, [`IdentifyJob::workers`] fits at a time. Each fit is
+    /// the same whatever runs beside it, so the scores do not depend on the number of workers.
+    fn cross_validate(
+        &self,
+        backend: &dyn Backend,
+        templates: &[TrainJob],
+        folds: &[folds::Fold],
+        data: &Data,
+        watch: &mut dyn Watch,
+    ) -> Result<Scored, Error> {
+        let work: Vec<(usize, usize)> = (0..self.candidates.len())
+            .flat_map(|c| (0..folds.len()).map(move |k| (c, k)))
+            .collect();
+        let total = work.len();
+        let next = AtomicUsize::new(0);
+        let abort = AtomicBool::new(false);
+        let mut results: Vec<Option<(FoldResult, f64)>> = vec![None; total];
+        let mut first_error = None;
+        watch.fit(
+            0,
+            total,
+            &format!("{} fold 1/{}", self.candidates[0].name(), folds.len()),
+        );
+        std::thread::scope(|scope| {
+            let (tx, rx) = std::sync::mpsc::channel::<(usize, Result<FoldResult, Error>, f64)>();
+            for _ in 0..self.workers.clamp(1, total.max(1)) {
+                let tx = tx.clone();
+                let (next, abort, work) = (&next, &abort, &work);
+                scope.spawn(move || loop {
+                    let i = next.fetch_add(1, Ordering::SeqCst);
+                    if i >= work.len() || abort.load(Ordering::SeqCst) || self.stop.is_raised() {
+                        break;
+                    }
+                    let (c, k) = work[i];
+                    let t0 = Instant::now();
+                    let fold = &folds[k];
+                    let job =
+                        fitted_on(&templates[c], &data.spec, &fold.train, Some(&fold.held_out));
+                    let r = self.fold_score(backend, &self.candidates[c], &job, k, data);
+                    if r.is_err() {
+                        abort.store(true, Ordering::SeqCst);
+                    }
+                    if tx.send((i, r, t0.elapsed().as_secs_f64())).is_err() {
+                        break;
+                    }
+                });
+            }
+            drop(tx);
+            let mut done = 0;
+            for (i, r, seconds) in rx {
+                done += 1;
+                let (c, k) = work[i];
+                watch.fit(
+                    done,
+                    total,
+                    &format!(
+                        "{} fold {}/{}",
+                        self.candidates[c].name(),
+                        k + 1,
+                        folds.len()
+                    ),
+                );
+                match r {
+                    Ok(score) => results[i] = Some((score, seconds)),
+                    Err(e) => {
+                        first_error.get_or_insert(e);
+                    }
+                }
+            }
+        });
+        if let Some(e) = first_error {
+            return Err(e);
+        }
+        if self.stop.is_raised() {
+            return Err(Error::Stopped);
+        }
+        let mut scores = vec![Vec::with_capacity(folds.len()); self.candidates.len()];
+        let mut seconds = vec![0.0; self.candidates.len()];
+        for ((c, _), r) in work.iter().zip(results) {
+            let Some((score, s)) = r else {
+                return Err(Error::Stopped);
+            };
+            scores[*c].push(score);
+            seconds[*c] += s;
+        }
+        Ok(Scored {
+            scores,
+            seconds,
+            fits: total,
+        })
+    }
+
     /// A linear candidate's model and free run on `job`'s test part.
     fn linear_fit(
         &self,
@@ -490,6 +576,16 @@ impl IdentifyJob {
         }
         Ok(scored)
     }
+}
+
+/// One fold's score, or why it does not count.
+type FoldResult = Result<FoldScore, Disqualified>;
+
+/// The cross-validation's scores: per candidate, per fold; the seconds of each candidate's fits.
+struct Scored {
+    scores: Vec<Vec<FoldResult>>,
+    seconds: Vec<f64>,
+    fits: usize,
 }
 
 /// The free run of a linear candidate in a baselines trace (ARX's or OE's).

@@ -338,6 +338,17 @@ impl TrainJob {
                 }
             }
         }
+        if !train.contains(&true) {
+            let longest = records.iter().map(|r| r.len()).max().unwrap_or(0);
+            return Err(crate::error::DataError::Whole {
+                path: table.source.clone(),
+                message: format!(
+                    "the lags need {} rows of a training record before the first one that trains; the training part's longest record has {longest}",
+                    start + 1
+                ),
+            }
+            .into());
+        }
         Ok(train)
     }
 

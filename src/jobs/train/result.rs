@@ -178,8 +178,8 @@ impl FreeRunTrace {
         for (k, name) in self.outputs.iter().enumerate() {
             // The axis spans the measured output and as much again each side; a model's free
             // run beyond that is drawn clipped to the border and says so, and says diverged
-            // where it also leaves the band the summary's `diverged` uses
-            // (`narx::DIVERGED_SPANS` spans of the measured output).
+            // where the summary's `diverged` does: outside `narx::DIVERGED_SPANS` spans of
+            // the measured output, or an RMS above the measured output's standard deviation.
             let measured = self.measured.iter().map(|r| r[k]).filter(|v| v.is_finite());
             let (lo, hi) = measured.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
                 (a.min(v), b.max(v))
@@ -192,9 +192,10 @@ impl FreeRunTrace {
                 let clip = lo.is_finite() && label != "measured";
                 let mut clipped = false;
                 let diverged = clip
-                    && rows
+                    && (rows
                         .iter()
-                        .any(|r| !r[k].is_finite() || r[k] < band_lo || r[k] > band_hi);
+                        .any(|r| !r[k].is_finite() || r[k] < band_lo || r[k] > band_hi)
+                        || misses_by_more_than_spread(&self.measured, rows, k));
                 let points = self
                     .steps
                     .iter()
@@ -454,6 +455,20 @@ impl TrainJob {
     }
 }
 
+/// True when `rows`' output `k` misses `measured`'s by an RMS above the measured output's
+/// standard deviation (as [`crate::identification::narx::Fit::diverged`]).
+fn misses_by_more_than_spread(measured: &[Vec<f64>], rows: &[Vec<f64>], k: usize) -> bool {
+    let n = measured.len().max(1) as f64;
+    let mean = measured.iter().map(|r| r[k]).sum::<f64>() / n;
+    let spread: f64 = measured.iter().map(|r| (r[k] - mean).powi(2)).sum();
+    let e: f64 = measured
+        .iter()
+        .zip(rows)
+        .map(|(m, r)| (m[k] - r[k]).powi(2))
+        .sum();
+    spread > 0.0 && e > spread
+}
+
 #[cfg(test)]
 mod tests {
     use super::FreeRunTrace;
@@ -489,7 +504,7 @@ mod tests {
     }
 
     #[test]
-    fn a_free_run_off_the_chart_but_near_the_data_is_clipped_not_diverged() {
+    fn a_free_run_that_swings_across_the_chart_is_named_diverged() {
         let dir = tempfile::tempdir().unwrap();
         let steps: Vec<usize> = (0..50).collect();
         let measured: Vec<Vec<f64>> = steps.iter().map(|&t| vec![(t as f64).sin()]).collect();
@@ -497,6 +512,35 @@ mod tests {
         let network: Vec<Vec<f64>> = steps
             .iter()
             .map(|&t| vec![if t % 2 == 0 { 10.0 } else { -10.0 }])
+            .collect();
+        let trace = FreeRunTrace {
+            outputs: vec!["y".into()],
+            steps,
+            network,
+            oe: measured.clone(),
+            model: "network",
+            arx: measured.clone(),
+            measured,
+        };
+        trace.write(dir.path()).unwrap();
+        let svg = std::fs::read_to_string(dir.path().join("free-run-y.svg")).unwrap();
+        assert!(
+            svg.contains("network, free run (diverged, clipped)"),
+            "{svg}"
+        );
+        assert!(!svg.contains("ARX, free run (diverged"), "{svg}");
+    }
+
+    #[test]
+    fn a_free_run_off_the_chart_for_a_moment_is_clipped_not_diverged() {
+        let dir = tempfile::tempdir().unwrap();
+        let steps: Vec<usize> = (0..50).collect();
+        let measured: Vec<Vec<f64>> = steps.iter().map(|&t| vec![(t as f64).sin()]).collect();
+        // One overshoot past the axis; close to the data everywhere else.
+        let network: Vec<Vec<f64>> = measured
+            .iter()
+            .enumerate()
+            .map(|(t, m)| vec![if t == 20 { 4.0 } else { m[0] + 0.05 }])
             .collect();
         let trace = FreeRunTrace {
             outputs: vec!["y".into()],
