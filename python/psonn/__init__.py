@@ -47,6 +47,7 @@ __all__ = [
     "Model",
     "Swarm",
     "sweep",
+    "identify",
     "bench",
     "backends",
     "__version__",
@@ -65,6 +66,7 @@ def _flags(command: str) -> Dict[str, bool]:
 _TRAIN = _flags("train")
 _SWEEP = _flags("sweep")
 _BENCH = _flags("bench")
+_IDENTIFY = _flags("identify")
 # The swarm's own settings among train's flags, and the backend's.
 _SWARM = {
     name: _TRAIN[name]
@@ -125,6 +127,10 @@ def _argv(function: str, known: Dict[str, bool], flags: Dict[str, Any]) -> List[
                 argv.extend(
                     f"--range={_text(v)}" for v in ([value] if isinstance(value, str) else value)
                 )
+            continue
+        if name == "candidate":
+            # Repeatable, and a candidate's flags hold commas of their own.
+            argv.extend(f"--candidate={v}" for v in ([value] if isinstance(value, str) else value))
             continue
         if isinstance(value, (list, tuple, np.ndarray)):
             separator = ":" if name in _INTERVALS else ","
@@ -594,6 +600,40 @@ def sweep(
         progress, bool(flags.get("quiet")), "psonn.sweep", lambda p: _psonn.sweep(argv, p)
     )
     return _table([_flat(c) for c in json.loads(cells)], as_frame)
+
+
+def identify(
+    *,
+    data: "os.PathLike[str] | str",
+    inputs: Sequence[str],
+    outputs: Sequence[str],
+    out: "os.PathLike[str] | str | None" = None,
+    progress: Any = None,
+    **flags: Any,
+) -> Dict[str, Any]:
+    """Identifies a dynamic model of the record ``data`` (a CSV file) as ``psonn identify``
+    does, with its flags as keywords (``test_data=``, ``budget=``, ``folds=``,
+    ``candidate=["ss5=--model ss --lags 2,2 --hidden 5 --method lm"]``, ``grid="linear"``, ...),
+    into ``out`` (a new temporary folder by default; the folds scored there are kept, so calling
+    again continues). Returns the summary (``summary.json``) with ``out`` added; the chosen model
+    is ``out/model.json`` (``psonn.load``). ``progress`` is called with (fits done, fits,
+    NaN)."""
+    if out is None:
+        out = tempfile.mkdtemp(prefix="psonn-identify-")
+    if "json" in flags:
+        raise TypeError("identify(): json= is the CLI's; the summary comes back")
+    keywords = dict(flags, data=os.fspath(data), inputs=inputs, outputs=outputs, out=out)
+    argv = _argv("identify", _IDENTIFY, keywords)
+    summary = json.loads(
+        _with_progress(
+            progress,
+            bool(flags.get("quiet")),
+            "psonn.identify",
+            lambda p: _psonn.identify(argv, p),
+        )
+    )
+    summary["out"] = os.fspath(out)
+    return summary
 
 
 def bench(*, progress: Any = None, as_frame: Optional[bool] = None, **flags: Any) -> Any:

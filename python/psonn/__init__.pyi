@@ -404,6 +404,17 @@ def sweep(
 ) -> Any:
     """Runs ``psonn sweep``; one row per cell (a DataFrame when pandas is installed)."""
 
+def identify(
+    *,
+    data: PathLike,
+    inputs: Sequence[str],
+    outputs: Sequence[str],
+    out: Optional[PathLike] = None,
+    progress: Union[None, bool, Progress] = None,
+    **flags: Any,
+) -> Dict[str, Any]:
+    """Runs ``psonn identify`` on the CSV record ``data``; its summary with ``out`` added."""
+
 def bench(
     *,
     progress: Union[None, bool, Progress] = None,

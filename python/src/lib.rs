@@ -6,6 +6,7 @@
 mod backends;
 mod bench;
 mod errors;
+mod identify;
 mod model;
 mod running;
 mod swarm;
@@ -22,6 +23,7 @@ fn _psonn(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(train::flags, m)?)?;
     m.add_function(wrap_pyfunction!(model::load, m)?)?;
     m.add_function(wrap_pyfunction!(sweep::sweep, m)?)?;
+    m.add_function(wrap_pyfunction!(identify::identify, m)?)?;
     m.add_function(wrap_pyfunction!(bench::bench, m)?)?;
     m.add_function(wrap_pyfunction!(backends::backends, m)?)?;
     m.add_class::<train::Run>()?;

@@ -24,7 +24,7 @@ struct TrainCommand {
     args: TrainArgs,
 }
 
-/// Every flag of `psonn train`, `sweep`, `bench` or of the swarm (`command`): its long name,
+/// Every flag of `psonn train`, `sweep`, `bench`, `identify` or of the swarm (`command`): its long name,
 /// whether it is a switch (takes no value), and its help line.
 #[pyfunction]
 pub fn flags(command: &str) -> PyResult<Vec<(String, bool, String)>> {
@@ -32,6 +32,7 @@ pub fn flags(command: &str) -> PyResult<Vec<(String, bool, String)>> {
         "train" | "swarm" => TrainCommand::command(),
         "sweep" => crate::sweep::command(),
         "bench" => crate::bench::command(),
+        "identify" => crate::identify::command(),
         other => {
             return Err(pyo3::exceptions::PyValueError::new_err(format!(
                 "no command '{other}'"

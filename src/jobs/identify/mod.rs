@@ -81,6 +81,10 @@ pub struct CandidateReport {
     pub cv: Option<f64>,
     /// Seconds its fits took.
     pub seconds: f64,
+    /// Why it may not be chosen although it has a CV score: another seed of the same fit was
+    /// disqualified.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ineligible: Option<String>,
 }
 
 impl CandidateReport {
@@ -358,8 +362,10 @@ impl IdentifyJob {
                 folds: scores,
                 cv,
                 seconds,
+                ineligible: None,
             });
         }
+        mark_fragile_fits(&self.candidates, &mut reports);
         let (done, total) = (scored.fits, scored.fits);
         watch.fit(done, total, "refit");
         let (chosen, best_linear) = choose(&reports)?;
@@ -642,6 +648,35 @@ fn rows_of(table: &Table, columns: &[String]) -> Vec<Vec<f64>> {
         .collect()
 }
 
+/// Marks every seed of a nonlinear fit ineligible when another seed of it was disqualified.
+/// The refit on the whole estimation part is one more draw of the same procedure: where some
+/// seeds' free runs leave the measured range on a held-out block, the refit may too, on data
+/// nobody checks it on.
+fn mark_fragile_fits(candidates: &[Candidate], reports: &mut [CandidateReport]) {
+    let group = |c: &Candidate| match c {
+        Candidate::Train { name, flags, .. } => Some((name.clone(), flags.clone())),
+        _ => None,
+    };
+    for i in 0..reports.len() {
+        let Some(mine) = group(&candidates[i]) else {
+            continue;
+        };
+        if reports[i].cv.is_none() {
+            continue;
+        }
+        let failed = candidates
+            .iter()
+            .zip(reports.iter())
+            .find(|(c, r)| r.cv.is_none() && group(c).as_ref() == Some(&mine))
+            .map(|(_, r)| r.name.clone());
+        if let Some(other) = failed {
+            reports[i].ineligible = Some(format!(
+                "not eligible: {other}, another seed of the same fit, was disqualified"
+            ));
+        }
+    }
+}
+
 /// The chosen candidate and the best linear one: the lowest CV score; a nonlinear candidate
 /// only when it scores below every linear one.
 fn choose(reports: &[CandidateReport]) -> Result<(usize, usize), Error> {
@@ -649,7 +684,7 @@ fn choose(reports: &[CandidateReport]) -> Result<(usize, usize), Error> {
         reports
             .iter()
             .enumerate()
-            .filter(|(_, r)| r.linear == linear)
+            .filter(|(_, r)| r.linear == linear && r.ineligible.is_none())
             .filter_map(|(i, r)| r.cv.map(|s| (i, s)))
             .min_by(|a, b| a.1.total_cmp(&b.1))
     };
@@ -728,4 +763,59 @@ fn read_cached(file: &std::path::Path, key: &str) -> Option<Result<FoldScore, Di
     }
     let c: Cached = serde_json::from_str(&std::fs::read_to_string(file).ok()?).ok()?;
     (c.key == key).then_some(c.score)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn report(c: &Candidate, cv: Option<f64>) -> CandidateReport {
+        CandidateReport {
+            name: c.name(),
+            linear: c.is_linear(),
+            flags: c.flags(),
+            folds: Vec::new(),
+            cv,
+            seconds: 0.0,
+            ineligible: None,
+        }
+    }
+
+    fn seed(name: &str, seed: u64) -> Candidate {
+        Candidate::Train {
+            name: name.into(),
+            flags: vec!["--lags".into(), "2,2".into()],
+            seed,
+        }
+    }
+
+    #[test]
+    fn a_fit_whose_other_seed_was_disqualified_is_not_chosen_however_low_its_score() {
+        let candidates = vec![
+            Candidate::Oe { order: 2 },
+            seed("ss", 1),
+            seed("ss", 2),
+            seed("narx", 1),
+        ];
+        let mut reports: Vec<CandidateReport> = candidates
+            .iter()
+            .zip([Some(0.9), Some(0.3), None, Some(0.6)])
+            .map(|(c, cv)| report(c, cv))
+            .collect();
+        mark_fragile_fits(&candidates, &mut reports);
+        assert!(reports[1].ineligible.as_deref().unwrap().contains("ss/s2"));
+        assert!(reports[3].ineligible.is_none());
+        assert_eq!(choose(&reports).unwrap(), (3, 0));
+    }
+
+    #[test]
+    fn a_nonlinear_fit_no_better_than_the_best_linear_one_is_not_chosen() {
+        let candidates = vec![Candidate::Arx { order: 1 }, seed("ss", 1)];
+        let reports: Vec<CandidateReport> = candidates
+            .iter()
+            .zip([Some(0.5), Some(0.5)])
+            .map(|(c, cv)| report(c, cv))
+            .collect();
+        assert_eq!(choose(&reports).unwrap(), (0, 0));
+    }
 }

@@ -125,7 +125,7 @@ impl IdentifyResult {
         for i in 1..=k {
             let _ = write!(s, ",fold{i}");
         }
-        s.push_str(",disqualified,seconds,flags\n");
+        s.push_str(",excluded,seconds,flags\n");
         for c in &self.candidates {
             let cv = c.cv.map(|v| v.to_string()).unwrap_or_default();
             let _ = write!(s, "{},{},{cv}", c.name, c.linear);
@@ -136,6 +136,7 @@ impl IdentifyResult {
             let why = c
                 .disqualified()
                 .map(|(k, d)| format!("fold {}: {d}", k + 1))
+                .or_else(|| c.ineligible.clone())
                 .unwrap_or_default();
             let _ = writeln!(
                 s,
@@ -199,7 +200,10 @@ impl IdentifyResult {
         });
         for c in order {
             let cv = match (c.cv, c.disqualified()) {
-                (Some(v), _) => format!("{v:.4}"),
+                (Some(v), _) => match &c.ineligible {
+                    Some(why) => format!("{v:.4} ({why})"),
+                    None => format!("{v:.4}"),
+                },
                 (None, Some((k, d))) => format!("disqualified (fold {}: {d})", k + 1),
                 (None, None) => "—".into(),
             };
