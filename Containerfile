@@ -14,6 +14,9 @@ RUN apt-get update \
     && apt-get install -y --no-install-recommends libvulkan1 ca-certificates \
     && rm -rf /var/lib/apt/lists/*
 COPY --from=build /src/target/release/psonn /usr/local/bin/psonn
+# The NVIDIA container toolkit mounts only the driver parts these capabilities name: `graphics`
+# brings the Vulkan ICD that wgpu needs (`compute` alone mounts CUDA, which psonn does not use).
+ENV NVIDIA_VISIBLE_DEVICES=all NVIDIA_DRIVER_CAPABILITIES=compute,utility,graphics
 RUN useradd --create-home --uid 10001 psonn
 USER psonn
 WORKDIR /home/psonn

@@ -50,6 +50,17 @@ fn cv_scores(summary: &serde_json::Value) -> Vec<(String, Option<f64>)> {
         .collect()
 }
 
+/// Two runs' summaries and `model.json` bytes: the same choice, the same CV scores, the same
+/// model.
+fn same_choice(
+    (a, model_a): (serde_json::Value, Vec<u8>),
+    (b, model_b): (serde_json::Value, Vec<u8>),
+) {
+    assert_eq!(a["chosen"]["name"], b["chosen"]["name"]);
+    assert_eq!(cv_scores(&a), cv_scores(&b));
+    assert_eq!(model_a, model_b, "the chosen model's weights differ");
+}
+
 #[test]
 fn a_linear_plant_is_answered_by_a_linear_model() {
     let dir = tempfile::tempdir().unwrap();
@@ -104,13 +115,10 @@ fn poisoning_the_test_part_does_not_change_the_chosen_model() {
         );
         (s, std::fs::read(out.join("model.json")).unwrap())
     };
-    let (a, model_a) = run(&clean, "clean");
-    let (b, model_b) = run(&poisoned, "poisoned");
-    assert_eq!(a["chosen"]["name"], b["chosen"]["name"]);
-    assert_eq!(cv_scores(&a), cv_scores(&b));
-    assert_eq!(model_a, model_b, "the chosen model's weights differ");
+    let (a, b) = (run(&clean, "clean"), run(&poisoned, "poisoned"));
     // The test figures do see the poison.
-    assert_ne!(a["test"][0]["rms"], b["test"][0]["rms"]);
+    assert_ne!(a.0["test"][0]["rms"], b.0["test"][0]["rms"]);
+    same_choice(a, b);
 }
 
 #[test]
@@ -171,11 +179,7 @@ fn the_same_seed_chooses_the_same_model_on_one_and_two_threads() {
         ));
         (s, std::fs::read(out.join("model.json")).unwrap())
     };
-    let (one, model_one) = run("1");
-    let (two, model_two) = run("2");
-    assert_eq!(one["chosen"]["name"], two["chosen"]["name"]);
-    assert_eq!(cv_scores(&one), cv_scores(&two));
-    assert_eq!(model_one, model_two);
+    same_choice(run("1"), run("2"));
 }
 
 #[test]
@@ -195,11 +199,7 @@ fn the_gpu_backend_chooses_what_the_cpu_backend_chooses() {
         );
         (s, std::fs::read(out.join("model.json")).unwrap())
     };
-    let (cpu, model_cpu) = run("cpu");
-    let (gpu, model_gpu) = run("gpu");
-    assert_eq!(cpu["chosen"]["name"], gpu["chosen"]["name"]);
-    assert_eq!(cv_scores(&cpu), cv_scores(&gpu));
-    assert_eq!(model_cpu, model_gpu);
+    same_choice(run("cpu"), run("gpu"));
 }
 
 #[test]

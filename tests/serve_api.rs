@@ -114,6 +114,62 @@ fn inline_csv_data_trains_a_model_in_physical_units() {
 }
 
 #[test]
+fn an_identify_job_takes_its_record_inline_and_ends_with_the_clis_choice() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), &[]);
+    let csv = common::linear_record(400, 0.0, 0.0);
+    let body = serde_json::json!({
+        "kind": "identify", "data_csv": csv, "inputs": "u", "outputs": "y", "grid": "linear",
+        "candidate": ["ss=--model ss --lags 2,2 --hidden 3 --method lm --iterations 5"],
+    });
+    let id = server.submit(&body.to_string());
+    assert_eq!(server.wait_end(id, 120)["state"], "finished");
+    let result = server.get(&format!("/v1/jobs/{id}/result"));
+    let summary = &result["summary"];
+    assert_eq!(summary["parts"]["source"], "data.csv (first half)");
+    let files = result["files"].as_array().unwrap();
+    assert!(files.iter().any(|f| f == "model.json"), "{files:?}");
+    // The CLI on the same record and flags chooses the same model.
+    let cli_dir = tempfile::tempdir().unwrap();
+    let data = cli_dir.path().join("data.csv");
+    std::fs::write(&data, &csv).unwrap();
+    let cli = common::json_of(
+        common::psonn()
+            .args([
+                "identify",
+                "--json",
+                "--backend",
+                "cpu",
+                "--inputs",
+                "u",
+                "--outputs",
+                "y",
+            ])
+            .args(["--grid", "linear", "--candidate"])
+            .arg("ss=--model ss --lags 2,2 --hidden 3 --method lm --iterations 5")
+            .arg("--data")
+            .arg(&data)
+            .arg("--out")
+            .arg(cli_dir.path().join("out")),
+    );
+    assert_eq!(summary["chosen"]["name"], cli["chosen"]["name"]);
+    assert_eq!(summary["chosen"]["cv"], cli["chosen"]["cv"]);
+    let (status, answer) = server.call(
+        "POST",
+        "/v1/jobs",
+        Some(r#"{"kind": "identify", "data_csv": "u,y\n1,2\n", "inputs": "u", "outputs": "y", "candidate": "x=--lags 1,1 --seed 4"}"#),
+    );
+    assert_eq!(status, 400, "{answer}");
+    assert!(
+        answer["error"]
+            .as_str()
+            .unwrap()
+            .contains("--seed is set by identify"),
+        "{answer}"
+    );
+}
+
+#[test]
 fn a_refused_request_names_its_data_without_the_servers_paths_and_takes_no_job_number() {
     let dir = tempfile::tempdir().unwrap();
     let server = Server::start(&dir.path().join("data"), &[]);

@@ -6,7 +6,58 @@ use psonn::Error;
 
 use super::common::ChosenBackend;
 use super::progress::Bar;
+use super::session::{Session, Workload};
 use crate::terminal::say;
+
+/// Checks the flags, every candidate and the data without fitting: the job's size (the
+/// largest fit's, and the work of every candidate on every block and its refit).
+pub fn check(args: &IdentifyArgs) -> Result<Workload, Error> {
+    let job = args.job()?;
+    let sizes = job.fit_sizes()?;
+    let fits = job.folds as u64 + 1;
+    let max =
+        |f: fn(&psonn::jobs::identify::FitSize) -> u64| sizes.iter().map(f).max().unwrap_or(0);
+    let work = sizes.iter().fold(0u64, |acc, s| {
+        [
+            s.params as u64,
+            s.samples as u64,
+            u64::from(s.iterations),
+            fits,
+        ]
+        .iter()
+        .fold(s.particles as u64, |w, &n| w.saturating_mul(n))
+        .saturating_add(acc)
+    });
+    Ok(Workload {
+        particles: max(|s| s.particles as u64),
+        params: max(|s| s.params as u64),
+        samples: max(|s| s.samples as u64),
+        iterations: max(|s| u64::from(s.iterations)),
+        columns: max(|s| s.columns as u64),
+        runs: (sizes.len() as u64).saturating_mul(fits),
+        work,
+    })
+}
+
+/// Identifies in `session`: its backend, its folder (results and the blocks' scores, so a job
+/// resumed after a restart keeps them), its stop; the summary.
+pub fn execute(args: &IdentifyArgs, session: &Session) -> Result<String, Error> {
+    let mut job = args.job()?;
+    job.cache = Some(session.out.join("cv"));
+    job.stop = session.stop.clone();
+    let reporter = session.reporter;
+    let result = job.run(
+        session.backend,
+        &mut |done: usize, total: usize, what: &str| {
+            reporter.progress(done as u32, total as u32, f64::NAN);
+            if done > 0 {
+                reporter.note(&format!("[{done}/{total}] {what}"));
+            }
+        },
+    )?;
+    result.write(&session.out)?;
+    psonn::report::output::json(&result.summary())
+}
 
 /// Runs `psonn identify`.
 pub fn run(args: IdentifyArgs) -> Result<(), Error> {
@@ -37,16 +88,8 @@ fn report(r: &IdentifyResult, out: &std::path::Path) {
         say!(
             "  test free-run {:18} RMS {}  fit {}{}",
             t.name,
-            t.rms
-                .iter()
-                .map(|v| format!("{v:.5}"))
-                .collect::<Vec<_>>()
-                .join(", "),
-            t.fit_percent
-                .iter()
-                .map(|v| format!("{v:.1} %"))
-                .collect::<Vec<_>>()
-                .join(", "),
+            t.rms_text(),
+            t.fit_text(),
             if t.diverged { " (diverged)" } else { "" }
         );
     }

@@ -24,6 +24,9 @@ pub struct IdentifyArgs {
     /// A separate test record with the same columns: all of --data then estimates.
     #[arg(long, value_name = "FILE")]
     pub test_data: Option<PathBuf>,
+    /// What summary.json and messages call the --data file (default: its path).
+    #[arg(long, value_name = "NAME")]
+    pub data_name: Option<String>,
     /// Input columns by name.
     #[arg(long, value_delimiter = ',', value_name = "A,B", required = true)]
     pub inputs: Vec<String>,
@@ -69,7 +72,13 @@ impl IdentifyArgs {
         }
         let seed = self.common.seed_or(1);
         let mut job = IdentifyJob::new(
-            DataSource::csv(self.data.clone()),
+            match &self.data_name {
+                Some(name) => DataSource::Csv {
+                    path: self.data.clone(),
+                    name: name.clone(),
+                },
+                None => DataSource::csv(self.data.clone()),
+            },
             self.test_data.clone().map(DataSource::csv),
             (self.inputs.clone(), self.outputs.clone()),
             self.budget,

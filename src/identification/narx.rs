@@ -526,8 +526,8 @@ pub struct NarxReport {
 mod tests {
     use super::*;
 
-    #[test]
-    fn a_prediction_far_outside_its_range_or_not_a_number_is_diverged() {
+    /// An output of range −1…1 and two measured values.
+    fn output_in_unit_band() -> (Column, Vec<Vec<f64>>) {
         let c = Column {
             name: "y".into(),
             range: Range {
@@ -535,7 +535,12 @@ mod tests {
                 max: 1.0,
             },
         };
-        let truth = vec![vec![0.5], vec![-0.5]];
+        (c, vec![vec![0.5], vec![-0.5]])
+    }
+
+    #[test]
+    fn a_prediction_far_outside_its_range_or_not_a_number_is_diverged() {
+        let (c, truth) = output_in_unit_band();
         assert!(!fits(std::slice::from_ref(&c), &truth, &[vec![0.4], vec![-0.3]])[0].diverged);
         for bad in [250.0, -1e77, f64::INFINITY, f64::NAN] {
             let f = &fits(std::slice::from_ref(&c), &truth, &[vec![0.4], vec![bad]])[0];
@@ -545,14 +550,7 @@ mod tests {
 
     #[test]
     fn a_prediction_that_misses_by_more_than_the_outputs_spread_is_diverged() {
-        let c = Column {
-            name: "y".into(),
-            range: Range {
-                min: -1.0,
-                max: 1.0,
-            },
-        };
-        let truth = vec![vec![0.5], vec![-0.5]];
+        let (c, truth) = output_in_unit_band();
         // Swinging between the band's edges, inside the range's 100 spans.
         let f = &fits(std::slice::from_ref(&c), &truth, &[vec![-3.0], vec![3.0]])[0];
         assert!(f.diverged && f.fit_percent < 0.0, "{f:?}");

@@ -70,3 +70,30 @@ pub fn file_safe(name: &str) -> String {
         .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
         .collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_number_written_reads_back_to_the_same_bits() {
+        // Values whose nearest-digit parse differs from the exact one by an ULP without
+        // serde_json's float_roundtrip (the first is a sweep cell's correction rate).
+        let mut values = vec![98.15115233262381, 0.1 + 0.2, 1.0 / 3.0, 5e-324, f64::MAX];
+        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
+        for _ in 0..10_000 {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            let v = f64::from_bits(state);
+            if v.is_finite() {
+                values.push(v);
+            }
+        }
+        let text = json(&values).unwrap();
+        let back: Vec<f64> = serde_json::from_str(&text).unwrap();
+        for (v, b) in values.iter().zip(&back) {
+            assert_eq!(v.to_bits(), b.to_bits(), "{v:e} read back as {b:e}");
+        }
+    }
+}

@@ -13,6 +13,7 @@ use std::path::Path;
 use clap::{CommandFactory, Parser, ValueHint};
 use serde_json::{Map, Value};
 
+use crate::commands::identify::{self, IdentifyArgs};
 use crate::commands::reproduce::{self, ReproduceArgs};
 use crate::commands::session::{Session, Workload};
 use crate::commands::sweep::{self, SweepArgs};
@@ -29,6 +30,8 @@ pub enum JobCommand {
     Train(Box<TrainArgs>),
     /// `psonn sweep`.
     Sweep(Box<SweepArgs>),
+    /// `psonn identify`.
+    Identify(Box<IdentifyArgs>),
     /// `psonn reproduce`.
     Reproduce(ReproduceArgs),
     /// `psonn tune scara|press`.
@@ -42,7 +45,7 @@ pub const MAX_FIELD_CHARS: usize = 4096;
 pub const MAX_LIST_ITEMS: usize = 1000;
 
 /// The job kinds, as `kind` in a request.
-pub const KINDS: [&str; 4] = ["train", "sweep", "reproduce", "tune"];
+pub const KINDS: [&str; 5] = ["train", "sweep", "identify", "reproduce", "tune"];
 
 /// Fields of every command that the service sets itself.
 const OWNED: [(&str, &str); 7] = [
@@ -78,6 +81,7 @@ fn owned_by_kind(kind: &str) -> &'static [(&'static str, &'static str)] {
                 "the service runs jobs to the end (cancel with DELETE)",
             ),
         ],
+        "identify" => &[("data_name", "the service names inline data data.csv")],
         "sweep" => &[
             (
                 "config",
@@ -488,6 +492,7 @@ impl JobCommand {
         match self {
             JobCommand::Train(a) => train::check(a).map(|(_, w)| w),
             JobCommand::Sweep(a) => sweep::check(a),
+            JobCommand::Identify(a) => identify::check(a),
             JobCommand::Reproduce(a) => reproduce::check(a),
             JobCommand::Tune(TuneCommand::Scara(a)) => tune::check_scara(a),
             JobCommand::Tune(TuneCommand::Press(a)) => tune::check_press(a),
@@ -506,6 +511,7 @@ impl JobCommand {
                 Outcome::Paused(_) => Ok(None),
             },
             JobCommand::Sweep(a) => json(&sweep::execute(a, session)?).map(Some),
+            JobCommand::Identify(a) => identify::execute(a, session).map(Some),
             JobCommand::Reproduce(a) => json(&reproduce::execute(a, session)?).map(Some),
             JobCommand::Tune(TuneCommand::Scara(a)) => {
                 json(&tune::execute_scara(a, session)?.summary).map(Some)

@@ -110,6 +110,24 @@ pub struct TestFit {
     pub diverged: bool,
 }
 
+impl TestFit {
+    /// The RMS of each output, as the report prints it.
+    pub fn rms_text(&self) -> String {
+        let v: Vec<String> = self.rms.iter().map(|v| format!("{v:.5}")).collect();
+        v.join(", ")
+    }
+
+    /// The fit of each output, as the report prints it.
+    pub fn fit_text(&self) -> String {
+        let v: Vec<String> = self
+            .fit_percent
+            .iter()
+            .map(|v| format!("{v:.1} %"))
+            .collect();
+        v.join(", ")
+    }
+}
+
 /// What an identification found.
 pub struct IdentifyResult {
     /// Every candidate's cross-validation, in the job's order.
@@ -130,6 +148,21 @@ pub struct IdentifyResult {
     pub parts: Parts,
     /// Seconds in all.
     pub seconds: f64,
+}
+
+/// The size of one fit.
+#[derive(Clone, Copy, Debug)]
+pub struct FitSize {
+    /// Particles of its swarm (the OE refinement's for a linear candidate).
+    pub particles: usize,
+    /// Parameters per particle.
+    pub params: usize,
+    /// Training rows.
+    pub samples: usize,
+    /// Iterations or epochs.
+    pub iterations: u32,
+    /// Inputs and outputs of its network.
+    pub columns: usize,
 }
 
 /// The sizes of the parts.
@@ -254,6 +287,32 @@ impl IdentifyJob {
             other => other,
         })?;
         Ok(job)
+    }
+
+    /// The size of every fit on the whole estimation part (the largest of a candidate's fits),
+    /// in the job's order, checked against the data: what the service admits a job by.
+    pub fn fit_sizes(&self) -> Result<Vec<FitSize>, Error> {
+        let templates = self.validate()?;
+        let data = self.data()?;
+        self.candidates
+            .iter()
+            .zip(&templates)
+            .map(|(c, template)| {
+                let job = fitted_on(template, &data.spec, &data.estimation, Some(&data.test));
+                let (prepared, layout) = job.prepare()?;
+                let (particles, iterations) = match c {
+                    Candidate::Arx { .. } | Candidate::Oe { .. } => crate::jobs::train::OE_SWARM,
+                    Candidate::Train { .. } => (job.pso.particles, job.iterations()),
+                };
+                Ok(FitSize {
+                    particles,
+                    params: layout.params(),
+                    samples: prepared.train.len,
+                    iterations,
+                    columns: layout.inputs() + layout.outputs(),
+                })
+            })
+            .collect()
     }
 
     /// Loads the parts: estimation and test, ranges fixed from the estimation part.
@@ -454,7 +513,7 @@ impl IdentifyJob {
             &format!("{} fold 1/{}", self.candidates[0].name(), folds.len()),
         );
         std::thread::scope(|scope| {
-            let (tx, rx) = std::sync::mpsc::channel::<(usize, Result<FoldResult, Error>, f64)>();
+            let (tx, rx) = std::sync::mpsc::channel::<(usize, Result<(FoldResult, f64), Error>)>();
             for _ in 0..self.workers.clamp(1, total.max(1)) {
                 let tx = tx.clone();
                 let (next, abort, work) = (&next, &abort, &work);
@@ -464,7 +523,6 @@ impl IdentifyJob {
                         break;
                     }
                     let (c, k) = work[i];
-                    let t0 = Instant::now();
                     let fold = &folds[k];
                     let job =
                         fitted_on(&templates[c], &data.spec, &fold.train, Some(&fold.held_out));
@@ -472,14 +530,14 @@ impl IdentifyJob {
                     if r.is_err() {
                         abort.store(true, Ordering::SeqCst);
                     }
-                    if tx.send((i, r, t0.elapsed().as_secs_f64())).is_err() {
+                    if tx.send((i, r)).is_err() {
                         break;
                     }
                 });
             }
             drop(tx);
             let mut done = 0;
-            for (i, r, seconds) in rx {
+            for (i, r) in rx {
                 done += 1;
                 let (c, k) = work[i];
                 watch.fit(
@@ -493,7 +551,7 @@ impl IdentifyJob {
                     ),
                 );
                 match r {
-                    Ok(score) => results[i] = Some((score, seconds)),
+                    Ok(scored) => results[i] = Some(scored),
                     Err(e) => {
                         first_error.get_or_insert(e);
                     }
@@ -545,7 +603,7 @@ impl IdentifyJob {
         job: &TrainJob,
         k: usize,
         data: &Data,
-    ) -> Result<Result<FoldScore, Disqualified>, Error> {
+    ) -> Result<(FoldResult, f64), Error> {
         let key = format!("{:08x}", fingerprint(c, job, &data.spec));
         let file = self.cache.as_ref().map(|dir| {
             dir.join(format!(
@@ -557,6 +615,7 @@ impl IdentifyJob {
         if let Some(cached) = file.as_ref().and_then(|f| read_cached(f, &key)) {
             return Ok(cached);
         }
+        let t0 = Instant::now();
         let run = match c {
             Candidate::Arx { .. } | Candidate::Oe { .. } => {
                 job.linear_baselines(backend).map(|b| trace_of(c, &b.trace))
@@ -577,10 +636,11 @@ impl IdentifyJob {
             }),
         };
         if let Some(f) = &file {
-            let record = serde_json::json!({ "key": key, "score": &scored });
+            let seconds = t0.elapsed().as_secs_f64();
+            let record = serde_json::json!({ "key": key, "score": &scored, "seconds": seconds });
             crate::report::output::write_atomic(f, record.to_string().as_bytes())?;
         }
-        Ok(scored)
+        Ok((scored, t0.elapsed().as_secs_f64()))
     }
 }
 
@@ -755,14 +815,16 @@ fn fingerprint(c: &Candidate, job: &TrainJob, spec: &DatasetSpec) -> u32 {
 }
 
 /// A cached fold score whose key matches.
-fn read_cached(file: &std::path::Path, key: &str) -> Option<Result<FoldScore, Disqualified>> {
+fn read_cached(file: &std::path::Path, key: &str) -> Option<(FoldResult, f64)> {
     #[derive(serde::Deserialize)]
     struct Cached {
         key: String,
-        score: Result<FoldScore, Disqualified>,
+        score: FoldResult,
+        #[serde(default)]
+        seconds: f64,
     }
     let c: Cached = serde_json::from_str(&std::fs::read_to_string(file).ok()?).ok()?;
-    (c.key == key).then_some(c.score)
+    (c.key == key).then_some((c.score, c.seconds))
 }
 
 #[cfg(test)]
@@ -810,7 +872,7 @@ mod tests {
 
     #[test]
     fn a_nonlinear_fit_no_better_than_the_best_linear_one_is_not_chosen() {
-        let candidates = vec![Candidate::Arx { order: 1 }, seed("ss", 1)];
+        let candidates = [Candidate::Arx { order: 1 }, seed("ss", 1)];
         let reports: Vec<CandidateReport> = candidates
             .iter()
             .zip([Some(0.5), Some(0.5)])

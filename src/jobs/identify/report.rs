@@ -177,16 +177,8 @@ impl IdentifyResult {
                 "| {}{} | {} | {} |",
                 t.name,
                 if t.diverged { " (diverged)" } else { "" },
-                t.rms
-                    .iter()
-                    .map(|v| format!("{v:.5}"))
-                    .collect::<Vec<_>>()
-                    .join(", "),
-                t.fit_percent
-                    .iter()
-                    .map(|v| format!("{v:.1} %"))
-                    .collect::<Vec<_>>()
-                    .join(", ")
+                t.rms_text(),
+                t.fit_text()
             );
         }
         let _ = writeln!(

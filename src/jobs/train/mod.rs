@@ -34,6 +34,7 @@ use crate::plants::hydraulic::datasets::{self, Builtin};
 pub use crate::optim::driver::Progress;
 pub use methods::initial_best;
 pub use narx_fit::LinearBaselines;
+pub(crate) use narx_fit::OE_SWARM;
 pub use result::{ConfigRecord, FreeRunTrace, OutputMetrics, PartMetrics, Summary, TrainResult};
 pub use source::DataSource;
 

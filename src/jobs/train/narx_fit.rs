@@ -16,7 +16,7 @@ use crate::optim::driver::{Driver, Schedule};
 use crate::optim::PsoConfig;
 
 /// Particles and iterations of the output-error baseline's swarm.
-const OE_SWARM: (usize, u32) = (50, 500);
+pub(crate) const OE_SWARM: (usize, u32) = (50, 500);
 
 /// Its initial spread around ARX's coefficients (normalised scale).
 const OE_SPREAD: f32 = 0.05;

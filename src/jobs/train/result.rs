@@ -503,27 +503,33 @@ mod tests {
         assert!(dir.path().join("free-run-y.png").is_file());
     }
 
-    #[test]
-    fn a_free_run_that_swings_across_the_chart_is_named_diverged() {
+    /// The free-run picture of `network(t, measured(t))` over 50 steps of a sine, ARX and OE
+    /// drawn as the measured output.
+    fn picture_of(network: impl Fn(usize, f64) -> f64) -> String {
         let dir = tempfile::tempdir().unwrap();
         let steps: Vec<usize> = (0..50).collect();
         let measured: Vec<Vec<f64>> = steps.iter().map(|&t| vec![(t as f64).sin()]).collect();
-        // An oscillation across five times the measured span: off the axis, not run away.
-        let network: Vec<Vec<f64>> = steps
-            .iter()
-            .map(|&t| vec![if t % 2 == 0 { 10.0 } else { -10.0 }])
-            .collect();
         let trace = FreeRunTrace {
             outputs: vec!["y".into()],
+            network: measured
+                .iter()
+                .enumerate()
+                .map(|(t, m)| vec![network(t, m[0])])
+                .collect(),
             steps,
-            network,
             oe: measured.clone(),
             model: "network",
             arx: measured.clone(),
             measured,
         };
         trace.write(dir.path()).unwrap();
-        let svg = std::fs::read_to_string(dir.path().join("free-run-y.svg")).unwrap();
+        std::fs::read_to_string(dir.path().join("free-run-y.svg")).unwrap()
+    }
+
+    #[test]
+    fn a_free_run_that_swings_across_the_chart_is_named_diverged() {
+        // An oscillation across five times the measured span: off the axis, not run away.
+        let svg = picture_of(|t, _| if t % 2 == 0 { 10.0 } else { -10.0 });
         assert!(
             svg.contains("network, free run (diverged, clipped)"),
             "{svg}"
@@ -533,26 +539,8 @@ mod tests {
 
     #[test]
     fn a_free_run_off_the_chart_for_a_moment_is_clipped_not_diverged() {
-        let dir = tempfile::tempdir().unwrap();
-        let steps: Vec<usize> = (0..50).collect();
-        let measured: Vec<Vec<f64>> = steps.iter().map(|&t| vec![(t as f64).sin()]).collect();
         // One overshoot past the axis; close to the data everywhere else.
-        let network: Vec<Vec<f64>> = measured
-            .iter()
-            .enumerate()
-            .map(|(t, m)| vec![if t == 20 { 4.0 } else { m[0] + 0.05 }])
-            .collect();
-        let trace = FreeRunTrace {
-            outputs: vec!["y".into()],
-            steps,
-            network,
-            oe: measured.clone(),
-            model: "network",
-            arx: measured.clone(),
-            measured,
-        };
-        trace.write(dir.path()).unwrap();
-        let svg = std::fs::read_to_string(dir.path().join("free-run-y.svg")).unwrap();
+        let svg = picture_of(|t, m| if t == 20 { 4.0 } else { m + 0.05 });
         assert!(svg.contains("network, free run (clipped)"), "{svg}");
         assert!(!svg.contains("diverged"), "{svg}");
     }

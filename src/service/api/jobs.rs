@@ -73,7 +73,7 @@ pub(super) fn job_page(query: &std::collections::HashMap<String, String>) -> Api
 #[utoipa::path(get, path = "/v1/jobs",
     params(
         ("state" = Option<String>, Query, description = "queued, running, finished, failed or cancelled"),
-        ("kind" = Option<String>, Query, description = "train, sweep, reproduce or tune"),
+        ("kind" = Option<String>, Query, description = "train, sweep, identify, reproduce or tune"),
         ("after" = Option<i64>, Query, description = "only ids above this one"),
         ("limit" = Option<usize>, Query, description = "at most this many, 1 to 1000 (default 100)"),
     ),
@@ -118,7 +118,7 @@ pub(super) fn purge_job(
 }
 
 #[utoipa::path(post, path = "/v1/jobs",
-    request_body(content = Object, description = "{\"kind\": train|sweep|reproduce|tune, …the command's flags}"),
+    request_body(content = Object, description = "{\"kind\": train|sweep|identify|reproduce|tune, …the command's flags}"),
     responses((status = 201, body = JobRecord), (status = 400, body = ErrorBody),
         (status = 403, body = ErrorBody), (status = 413, body = ErrorBody)))]
 pub(super) async fn submit(
