@@ -420,7 +420,7 @@ fn bad_flags_are_refused_naming_the_flag() {
     );
     refuses(
         &["--method", "lm", "--layers", "2,100,100,2"],
-        "--layers: LM takes networks of up to 4096 weights",
+        "--method: LM takes models of up to 4096 parameters",
     );
     refuses(
         &["--method", "bp", "--momentum", "1"],
@@ -781,4 +781,54 @@ fn every_forced_vector_unit_trains_to_the_same_bits_and_the_summary_says_which_r
             .env("PSONN_CPU_LEVEL", "sse9"),
         "PSONN_CPU_LEVEL: expected scalar, avx2 or avx512, got 'sse9'",
     );
+}
+
+#[test]
+fn a_csv_training_without_layers_sizes_the_network_from_its_columns_and_says_it_is_static() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("rec.csv");
+    std::fs::write(&data, common::linear_record(60, 0.0, 0.0)).unwrap();
+    let o = common::psonn()
+        .args(["train", "--backend", "cpu", "--json", "--iterations", "5"])
+        .args(["--inputs", "u", "--outputs", "y", "--data"])
+        .arg(&data)
+        .arg("--out")
+        .arg(dir.path().join("run"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(s["layers"], serde_json::json!([1, 20, 1]));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        stderr.contains("without --lags the rows are fitted as independent samples"),
+        "{stderr}"
+    );
+    // With lags the first layer is the regressors.
+    let s = common::json_of(
+        common::psonn()
+            .args([
+                "train",
+                "--backend",
+                "cpu",
+                "--json",
+                "--iterations",
+                "5",
+                "--lags",
+                "2,3",
+            ])
+            .args([
+                "--inputs",
+                "u",
+                "--outputs",
+                "y",
+                "--split",
+                "halves",
+                "--data",
+            ])
+            .arg(&data)
+            .arg("--out")
+            .arg(dir.path().join("narx")),
+    );
+    assert_eq!(s["layers"], serde_json::json!([5, 20, 1]));
 }

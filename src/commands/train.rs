@@ -9,7 +9,7 @@ use psonn::Error;
 use super::common::ChosenBackend;
 use super::progress::Bar;
 use super::session::{Session, Workload};
-use crate::terminal::say;
+use crate::terminal::{note, say};
 
 /// Checks the flags and the data without training: the job and its size.
 pub fn check(args: &TrainArgs) -> Result<(TrainJob, Workload), Error> {
@@ -75,6 +75,11 @@ pub fn run(args: TrainArgs) -> Result<(), Error> {
     // itself, before any optimisation.
     let job = args.job()?;
     job.validate()?;
+    if args.data.is_some() && job.lags.is_none() && !args.common.quiet {
+        note!(
+            "notice: without --lags the rows are fitted as independent samples (a static map); for a time series give --lags, or start with psonn identify"
+        );
+    }
     let backend = args.common.backend()?;
     let bar = Bar::new(job.iterations(), args.common.quiet);
     let out = args.out_dir();

@@ -60,9 +60,10 @@ pub struct TrainArgs {
     /// says train/test).
     #[arg(long, default_value = "interleaved")]
     pub split: String,
-    /// Layer sizes, inputs first.
-    #[arg(long, default_value = "2,20,2")]
-    pub layers: String,
+    /// Layer sizes, inputs first (default: the columns' inputs, 20, the outputs; with --lags the
+    /// regressors first; the built-in data's 2,20,2).
+    #[arg(long)]
+    pub layers: Option<String>,
     /// Sigmoid gain λ of eq. (3).
     #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     pub gain: f32,
@@ -450,11 +451,15 @@ impl TrainArgs {
                 .unwrap_or(TrainJob::default_min_gradient(method, simulation)),
             target_error: self.target_error.map(f64::from),
         };
+        let layers = match &self.layers {
+            Some(text) => net::parse_layers(text)?,
+            None => default_layers(&spec, lags.as_ref()),
+        };
         Ok(TrainJob {
             source,
             test_source: self.test_data.clone().map(DataSource::csv),
             spec,
-            layers: net::parse_layers(&self.layers)?,
+            layers,
             gain: self.gain,
             output: net::parse_output_activation(&self.output_activation)?,
             numerics: net::parse_numerics(&self.numerics)?,
@@ -482,4 +487,15 @@ impl TrainArgs {
             },
         })
     }
+}
+
+/// The layers a training gets without `--layers`: the inputs (with lags, the regressors), 20
+/// hidden neurons as in the paper, the outputs.
+fn default_layers(spec: &DatasetSpec, lags: Option<&Lags>) -> Vec<usize> {
+    let (inputs, outputs) = (spec.inputs.len(), spec.outputs.len());
+    let first = match lags {
+        Some(l) => l.inputs * inputs + l.outputs * outputs,
+        None => inputs,
+    };
+    vec![first, 20, outputs]
 }

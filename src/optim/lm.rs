@@ -68,8 +68,8 @@ impl LmConfig {
         check_epochs(self.epochs)?;
         if params > MAX_PARAMS {
             return Err(ConfigError::new(
-                "layers",
-                format!("LM takes networks of up to {MAX_PARAMS} weights (JᵀJ is weights² and factorised every step); this one has {params}: use --method bp or pso"),
+                "method",
+                format!("LM takes models of up to {MAX_PARAMS} parameters (JᵀJ is parameters² and factorised every step); this one has {params}: use --method pso (a network: also --method bp), or a smaller model"),
             ));
         }
         let positive = |v: f64| v.is_finite() && v > 0.0;

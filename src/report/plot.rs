@@ -85,10 +85,16 @@ where
     } else {
         0.05 * (y1 - y0).max(1e-12)
     };
+    // Headroom above the data for the legend (in the upper right corner), a line a series, so
+    // the legend covers no part of a curve.
+    let legend_rows = chart.series.len() as f64;
     let (y0, y1) = if log_y {
-        (y0 * 0.8, y1 * 1.25)
+        (y0 * 0.8, y1 * 1.25 * (y1 / y0).powf(0.08 * legend_rows))
     } else {
-        (y0 - pad, y1 + pad)
+        (
+            y0 - pad,
+            y1 + pad + 0.08 * legend_rows * (y1 - y0).max(1e-12),
+        )
     };
     let mut builder = ChartBuilder::on(&root);
     builder
@@ -124,6 +130,7 @@ where
                     .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style(i)));
             }
             ctx.configure_series_labels()
+                .position(SeriesLabelPosition::UpperRight)
                 .background_style(WHITE.mix(0.8))
                 .border_style(BLACK)
                 .label_font(("sans-serif", 16))

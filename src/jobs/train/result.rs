@@ -216,11 +216,12 @@ impl FreeRunTrace {
                     points,
                 }
             };
+            // The model drawn last, so no baseline hides it.
             let series = [
                 line("measured", &self.measured),
-                line(&format!("{}, free run", self.model), &self.network),
                 line("ARX, free run", &self.arx),
                 line("OE, free run", &self.oe),
+                line(&format!("{}, free run", self.model), &self.network),
             ];
             plot::write(
                 &dir.join(format!(
