@@ -1,8 +1,11 @@
 //! # psonn: particle-swarm training of feed-forward networks
 //!
 //! psonn trains a feed-forward network (for example the 2-20-2 net that identifies an
-//! electro-hydraulic robot in Daş, Dülger & Kapucu 2011) by particle swarm optimisation (PSO-NN)
-//! or by back-propagation (BP-NN) from the same initial weights.
+//! electro-hydraulic robot in Daş, Dülger & Kapucu 2011) by particle swarm optimisation (PSO-NN),
+//! by back-propagation (BP-NN) or Levenberg–Marquardt (LM-NN) from the same initial weights, and
+//! identifies dynamic models of measured records (NARX networks, neural state-space models, ARX
+//! and output-error baselines), choosing among them by blocked cross-validation
+//! ([`jobs::identify`]).
 //!
 //! A tour, one folder a concept:
 //! * [`net`]: the network layout and the order of its parameters in a particle (eqs. 3–4);
@@ -15,7 +18,7 @@
 //! * [`optim`]: PSO (eqs. 1–2) and BP configurations, the run driver every swarm goes through
 //!   ([`optim::Driver`]), checkpoints and the stop signal;
 //! * [`identification`]: the saved model, E_T (eqs. 5–6), MSE, CR, NARX models and ARX;
-//! * [`jobs`]: training, sweeps and the bench, shared by the CLI and the service;
+//! * [`jobs`]: training, identification, sweeps and the bench, shared by the CLI and the service;
 //! * [`studies`]: the papers' studies (the reproduction, the controller, SCARA and press tuning);
 //! * [`report`]: atomic output files and plots.
 //!

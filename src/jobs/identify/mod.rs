@@ -708,10 +708,16 @@ fn rows_of(table: &Table, columns: &[String]) -> Vec<Vec<f64>> {
         .collect()
 }
 
-/// Marks every seed of a nonlinear fit ineligible when another seed of it was disqualified.
-/// The refit on the whole estimation part is one more draw of the same procedure: where some
-/// seeds' free runs leave the measured range on a held-out block, the refit may too, on data
-/// nobody checks it on.
+/// Most of a nonlinear fit's seeds that may be disqualified for its other seeds to stay
+/// eligible, as a share: above it the fit is not chosen, however low a seed's score.
+pub const MAX_DISQUALIFIED_SHARE: f64 = 0.25;
+
+/// Marks every seed of a nonlinear fit ineligible when more than [`MAX_DISQUALIFIED_SHARE`] of
+/// its seeds were disqualified. The refit on the whole estimation part is one more draw of the
+/// same procedure: where its free runs leave the measured range on held-out blocks that often,
+/// the refit may too, on data nobody checks it on. A share, not a count, so that a larger
+/// budget (more seeds of every fit) does not exclude a fit for drawing more seeds: with three
+/// seeds one disqualified seed excludes the fit; with twelve, four do.
 fn mark_fragile_fits(candidates: &[Candidate], reports: &mut [CandidateReport]) {
     let group = |c: &Candidate| match c {
         Candidate::Train { name, flags, .. } => Some((name.clone(), flags.clone())),
@@ -724,14 +730,23 @@ fn mark_fragile_fits(candidates: &[Candidate], reports: &mut [CandidateReport]) 
         if reports[i].cv.is_none() {
             continue;
         }
-        let failed = candidates
+        let siblings: Vec<&CandidateReport> = candidates
             .iter()
             .zip(reports.iter())
-            .find(|(c, r)| r.cv.is_none() && group(c).as_ref() == Some(&mine))
-            .map(|(_, r)| r.name.clone());
-        if let Some(other) = failed {
+            .filter(|(c, _)| group(c).as_ref() == Some(&mine))
+            .map(|(_, r)| r)
+            .collect();
+        let failed: Vec<&str> = siblings
+            .iter()
+            .filter(|r| r.cv.is_none())
+            .map(|r| r.name.as_str())
+            .collect();
+        if failed.len() as f64 > MAX_DISQUALIFIED_SHARE * siblings.len() as f64 {
             reports[i].ineligible = Some(format!(
-                "not eligible: {other}, another seed of the same fit, was disqualified"
+                "not eligible: {} of {} seeds of the same fit were disqualified ({})",
+                failed.len(),
+                siblings.len(),
+                failed.join(", ")
             ));
         }
     }
@@ -865,9 +880,25 @@ mod tests {
             .map(|(c, cv)| report(c, cv))
             .collect();
         mark_fragile_fits(&candidates, &mut reports);
-        assert!(reports[1].ineligible.as_deref().unwrap().contains("ss/s2"));
+        let why = reports[1].ineligible.as_deref().unwrap();
+        assert!(
+            why.contains("1 of 2 seeds") && why.contains("ss/s2"),
+            "{why}"
+        );
         assert!(reports[3].ineligible.is_none());
         assert_eq!(choose(&reports).unwrap(), (3, 0));
+    }
+
+    #[test]
+    fn one_disqualified_seed_in_twelve_leaves_the_others_eligible() {
+        let candidates: Vec<Candidate> = (1..=12).map(|s| seed("ss", s)).collect();
+        let mut reports: Vec<CandidateReport> = candidates
+            .iter()
+            .enumerate()
+            .map(|(i, c)| report(c, (i != 4).then_some(0.3)))
+            .collect();
+        mark_fragile_fits(&candidates, &mut reports);
+        assert!(reports.iter().all(|r| r.ineligible.is_none()));
     }
 
     #[test]
