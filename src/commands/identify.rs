@@ -65,7 +65,7 @@ pub fn run(args: IdentifyArgs) -> Result<(), Error> {
     let job = args.job()?;
     job.validate()?;
     let backend = args.common.backend()?;
-    let bar = Bar::new(job.candidates.len() as u32, args.common.quiet);
+    let bar = Bar::new((job.candidates.len() * job.folds) as u32, args.common.quiet);
     let result = job.run(
         backend.as_ref(),
         &mut |done: usize, total: usize, what: &str| bar.step(done as u32, total as u32, what),

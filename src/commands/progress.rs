@@ -26,7 +26,7 @@ impl Bar {
         Self { bar, quiet }
     }
 
-    /// `done` of `total` steps, naming the one under way (an identification's candidate and
+    /// `done` of `total` steps, naming the last one finished (an identification's candidate and
     /// fold).
     pub fn step(&self, done: u32, total: u32, what: &str) {
         if let Some(b) = &self.bar {
