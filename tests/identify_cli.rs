@@ -86,7 +86,14 @@ fn a_linear_plant_is_answered_by_a_linear_model() {
             .arg(dir.path().join("pred")),
     );
     assert!(p["free_run"][0]["rms"].as_f64().unwrap() < 1e-3, "{p}");
-    for f in ["candidates.csv", "report.md", "free-run-y.svg", "cv.svg"] {
+    for f in [
+        "candidates.csv",
+        "report.md",
+        "free-run-y.svg",
+        "cv.svg",
+        "cv/narx_s1-fold4.json",
+        "cv/narx_s1-fold4.model.json",
+    ] {
         assert!(out.join(f).is_file(), "{f} missing");
     }
 }
@@ -267,4 +274,35 @@ fn a_record_too_short_for_the_blocks_or_missing_a_column_is_refused() {
     let mut cmd = identify(&data, &out, &[]);
     cmd.args(["--outputs", "nope"]);
     refused(&mut cmd, "nope");
+}
+
+#[test]
+fn the_reported_test_figure_is_what_psonn_predict_gives_the_chosen_model() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = write(dir.path(), "est.csv", &series_csv(400));
+    let test = write(dir.path(), "test.csv", &series_csv(240));
+    let out = dir.path().join("id");
+    // Lags 3,3: its free run starts a row later than a linear model's of order 2.
+    let narx3 = "narx3=--lags 3,3 --layers 6,6,1 --fit simulation --velocity constriction --particles 24 --iterations 200";
+    let s = json_of(
+        identify(&data, &out, &["--candidate", narx3])
+            .arg("--test-data")
+            .arg(&test),
+    );
+    assert_eq!(s["chosen"]["name"], "narx3/s1", "{}", s["verdict"]);
+    let p = json_of(
+        psonn()
+            .args(["predict", "--json", "--model"])
+            .arg(out.join("model.json"))
+            .arg("--data")
+            .arg(&test)
+            .arg("--out")
+            .arg(dir.path().join("pred")),
+    );
+    let reported = s["test"][0]["rms"][0].as_f64().unwrap();
+    let predicted = p["free_run"][0]["rms"].as_f64().unwrap();
+    assert!(
+        (reported - predicted).abs() <= 1e-9 * predicted.abs().max(1e-12),
+        "summary {reported} against predict {predicted}"
+    );
 }

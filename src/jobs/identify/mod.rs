@@ -440,37 +440,54 @@ impl IdentifyJob {
         let linear =
             self.linear_fit(backend, &self.candidates[best_linear], &refit(best_linear))?;
         let linear_run = trace_of(&self.candidates[best_linear], &linear.1);
-        let (model, run, chosen_run) = if chosen == best_linear {
-            (linear.0, None, linear_run.clone())
-        } else if self.candidates[chosen].is_linear() {
-            let fit = self.linear_fit(backend, &self.candidates[chosen], &refit(chosen))?;
-            let run = trace_of(&self.candidates[chosen], &fit.1);
-            (fit.0, None, run)
+        // Each model's free run is scored against the measured rows of its own trace: the
+        // lags of two models start their runs at different rows.
+        let linear_test = test_fit(
+            &reports[best_linear].name,
+            &data,
+            &linear.1.measured,
+            &linear_run,
+        );
+        let (model, run, trace, chosen_test) = if chosen == best_linear {
+            let trace = FreeRunTrace {
+                network: linear_run.clone(),
+                arx: linear_run,
+                oe: Vec::new(),
+                model: "chosen model",
+                ..linear.1
+            };
+            (linear.0, None, trace, linear_test.clone())
         } else {
             let result = refit(chosen).run(backend, &mut |_: crate::optim::Progress| {})?;
-            let trace = result.free_run.clone().ok_or_else(|| {
+            let own = result.free_run.clone().ok_or_else(|| {
                 Error::Backend(crate::error::BackendError::Internal(
                     "a dynamic model's run has no free run".into(),
                 ))
             })?;
-            let run = trace.network.clone();
-            (result.model.clone(), Some(Box::new(result)), run)
+            let chosen_test = test_fit(&reports[chosen].name, &data, &own.measured, &own.network);
+            // The picture: the steps both runs cover, the best linear run looked up by step.
+            let at: BTreeMap<usize, &Vec<f64>> =
+                linear.1.steps.iter().copied().zip(&linear_run).collect();
+            let rows: Vec<usize> = (0..own.steps.len())
+                .filter(|&i| at.contains_key(&own.steps[i]))
+                .collect();
+            let trace = FreeRunTrace {
+                steps: rows.iter().map(|&i| own.steps[i]).collect(),
+                measured: rows.iter().map(|&i| own.measured[i].clone()).collect(),
+                network: rows.iter().map(|&i| own.network[i].clone()).collect(),
+                arx: rows.iter().map(|&i| at[&own.steps[i]].clone()).collect(),
+                oe: Vec::new(),
+                model: "chosen model",
+                outputs: own.outputs.clone(),
+            };
+            (
+                result.model.clone(),
+                Some(Box::new(result)),
+                trace,
+                chosen_test,
+            )
         };
-        let measured = linear.1.measured.clone();
-        let test_fit = |i: usize, simulated: &[Vec<f64>]| {
-            test_fit(&reports[i].name, &data, &measured, simulated)
-        };
-        let test = [
-            test_fit(chosen, &chosen_run),
-            test_fit(best_linear, &linear_run),
-        ];
-        let trace = FreeRunTrace {
-            network: chosen_run,
-            arx: linear_run,
-            oe: Vec::new(),
-            model: "chosen model",
-            ..linear.1
-        };
+        let test = [chosen_test, linear_test];
         Ok(IdentifyResult {
             candidates: reports,
             chosen,
@@ -622,7 +639,16 @@ impl IdentifyJob {
             }
             Candidate::Train { .. } => job
                 .run(backend, &mut |_: crate::optim::Progress| {})
-                .map(|r| r.free_run.map(|t| t.network).unwrap_or_default()),
+                .and_then(|r| {
+                    // The fold's model beside its score, for a look at what each block's fit
+                    // became (`psonn predict --model` loads it; several make an ensemble).
+                    if let Some(f) = &file {
+                        let model = f.with_extension("model.json");
+                        let text = crate::report::output::json(&r.model)?;
+                        crate::report::output::write_atomic(&model, text.as_bytes())?;
+                    }
+                    Ok(r.free_run.map(|t| t.network).unwrap_or_default())
+                }),
         };
         let scored = match run {
             Ok(simulated) => {
