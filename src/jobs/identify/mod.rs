@@ -654,6 +654,17 @@ impl IdentifyJob {
             Ok(simulated) => {
                 let measured = rows_of(&job_test(job), &self.outputs)
                     .split_off(job.lags.map_or(0, |l| l.start()));
+                // Step k of the free run is row start + k of the block: a run of another length
+                // would be scored against the wrong rows.
+                if simulated.len() != measured.len() {
+                    return Err(crate::error::BackendError::Internal(format!(
+                        "{}: a free run of {} steps over a block of {} scored rows",
+                        c.name(),
+                        simulated.len(),
+                        measured.len()
+                    ))
+                    .into());
+                }
                 score::judge(&data.outputs, &data.scale, &measured, &simulated)
             }
             Err(Error::Stopped) => return Err(Error::Stopped),
