@@ -40,6 +40,20 @@ fn write(dir: &Path, name: &str, text: &str) -> std::path::PathBuf {
     p
 }
 
+/// The free-run RMS `psonn predict` gives `model` on the record `data` (its first output).
+fn predicted_free_run_rms(model: &Path, data: &Path, out: &Path) -> f64 {
+    let p = json_of(
+        psonn()
+            .args(["predict", "--json", "--model"])
+            .arg(model)
+            .arg("--data")
+            .arg(data)
+            .arg("--out")
+            .arg(out),
+    );
+    p["free_run"][0]["rms"].as_f64().unwrap()
+}
+
 /// Every candidate's CV score, as written.
 fn cv_scores(summary: &serde_json::Value) -> Vec<(String, Option<f64>)> {
     summary["candidates"]
@@ -76,16 +90,8 @@ fn a_linear_plant_is_answered_by_a_linear_model() {
     assert_eq!(s["parts"]["blocks"].as_array().unwrap().len(), 4);
     // The chosen model is a file `psonn predict` loads, and it simulates the test part as the
     // summary says.
-    let p = json_of(
-        psonn()
-            .args(["predict", "--json", "--model"])
-            .arg(out.join("model.json"))
-            .arg("--data")
-            .arg(&data)
-            .arg("--out")
-            .arg(dir.path().join("pred")),
-    );
-    assert!(p["free_run"][0]["rms"].as_f64().unwrap() < 1e-3, "{p}");
+    let rms = predicted_free_run_rms(&out.join("model.json"), &data, &dir.path().join("pred"));
+    assert!(rms < 1e-3, "{rms}");
     for f in [
         "candidates.csv",
         "report.md",
@@ -290,17 +296,9 @@ fn the_reported_test_figure_is_what_psonn_predict_gives_the_chosen_model() {
             .arg(&test),
     );
     assert_eq!(s["chosen"]["name"], "narx3/s1", "{}", s["verdict"]);
-    let p = json_of(
-        psonn()
-            .args(["predict", "--json", "--model"])
-            .arg(out.join("model.json"))
-            .arg("--data")
-            .arg(&test)
-            .arg("--out")
-            .arg(dir.path().join("pred")),
-    );
     let reported = s["test"][0]["rms"][0].as_f64().unwrap();
-    let predicted = p["free_run"][0]["rms"].as_f64().unwrap();
+    let predicted =
+        predicted_free_run_rms(&out.join("model.json"), &test, &dir.path().join("pred"));
     assert!(
         (reported - predicted).abs() <= 1e-9 * predicted.abs().max(1e-12),
         "summary {reported} against predict {predicted}"
