@@ -94,8 +94,17 @@ fn report(r: &IdentifyResult, out: &std::path::Path) {
         );
     }
     let disqualified = r.candidates.iter().filter(|c| c.cv.is_none()).count();
+    let ineligible = r
+        .candidates
+        .iter()
+        .filter(|c| c.ineligible.is_some())
+        .count();
+    let ineligible = match ineligible {
+        0 => String::new(),
+        n => format!(", {n} not eligible: too many of their seeds disqualified"),
+    };
     say!(
-        "{} candidates × {} blocks in {:.1} s ({disqualified} disqualified); model.json, report.md, candidates.csv in {}",
+        "{} candidates × {} blocks in {:.1} s ({disqualified} disqualified{ineligible}); model.json, report.md, candidates.csv in {}",
         r.candidates.len(),
         r.parts.blocks.len(),
         r.seconds,
