@@ -72,13 +72,7 @@ impl IdentifyArgs {
         }
         let seed = self.common.seed_or(1);
         let mut job = IdentifyJob::new(
-            match &self.data_name {
-                Some(name) => DataSource::Csv {
-                    path: self.data.clone(),
-                    name: name.clone(),
-                },
-                None => DataSource::csv(self.data.clone()),
-            },
+            DataSource::csv_named(self.data.clone(), self.data_name.as_deref()),
             self.test_data.clone().map(DataSource::csv),
             (self.inputs.clone(), self.outputs.clone()),
             self.budget,

@@ -343,13 +343,7 @@ impl TrainArgs {
                     ranges: Default::default(),
                     split: Split::Interleaved,
                 };
-                let source = match &self.data_name {
-                    Some(name) => DataSource::Csv {
-                        path: path.clone(),
-                        name: name.clone(),
-                    },
-                    None => DataSource::csv(path.clone()),
-                };
+                let source = DataSource::csv_named(path.clone(), self.data_name.as_deref());
                 (source, spec)
             }
         };

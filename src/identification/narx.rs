@@ -335,7 +335,8 @@ pub fn diverged(c: &Column, value: f64) -> bool {
     !value.is_finite() || value < lo - DIVERGED_SPANS * span || value > hi + DIVERGED_SPANS * span
 }
 
-fn fits(outputs: &[Column], truth: &[Vec<f64>], predicted: &[Vec<f64>]) -> Vec<Fit> {
+/// Each output's fit of `predicted` against `truth` (rows of outputs, physical units).
+pub(crate) fn fits(outputs: &[Column], truth: &[Vec<f64>], predicted: &[Vec<f64>]) -> Vec<Fit> {
     outputs
         .iter()
         .enumerate()

@@ -2,6 +2,7 @@
 //! each held out in turn while the blocks around it train as separate records.
 
 use std::ops::Range;
+use std::sync::Arc;
 
 use crate::data::Table;
 use crate::error::{DataError, Error};
@@ -37,9 +38,9 @@ pub fn blocks(rows: usize, k: usize) -> Vec<Range<usize>> {
 /// One fold: the rows that train (records of their own) and the held-out block.
 pub struct Fold {
     /// The estimation rows outside the held-out block, with [`RECORD_COLUMN`].
-    pub train: Table,
+    pub train: Arc<Table>,
     /// The held-out block, simulated from its own first samples.
-    pub held_out: Table,
+    pub held_out: Arc<Table>,
     /// Its rows in the estimation part.
     pub block: Range<usize>,
 }
@@ -82,8 +83,8 @@ pub fn folds(estimation: &Table, k: usize, min_rows: usize) -> Result<Vec<Fold>,
             let mut held_out = estimation.slice(block.clone());
             held_out.source = format!("{} rows {}..{}", estimation.source, block.start, block.end);
             Fold {
-                train,
-                held_out,
+                train: Arc::new(train),
+                held_out: Arc::new(held_out),
                 block,
             }
         })

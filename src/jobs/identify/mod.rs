@@ -106,7 +106,8 @@ pub struct TestFit {
     pub rms: Vec<f64>,
     /// Fit per output, 100·(1 − ‖y − ŷ‖/‖y − ȳ‖).
     pub fit_percent: Vec<f64>,
-    /// The run left the measured range or stopped being a number.
+    /// The run diverged as `psonn train` says it (far outside the range, not a number, or an
+    /// RMS above the measured output's standard deviation).
     pub diverged: bool,
 }
 
@@ -180,8 +181,8 @@ pub struct Parts {
 
 /// The estimation and test parts with the columns' ranges and the outputs' spread.
 struct Data {
-    estimation: Table,
-    test: Table,
+    estimation: Arc<Table>,
+    test: Arc<Table>,
     spec: DatasetSpec,
     outputs: Vec<Column>,
     scale: Vec<f64>,
@@ -298,7 +299,7 @@ impl IdentifyJob {
             .iter()
             .zip(&templates)
             .map(|(c, template)| {
-                let job = fitted_on(template, &data.spec, &data.estimation, Some(&data.test));
+                let job = fitted_on(template, &data.spec, &data.estimation, &data.test);
                 let (prepared, layout) = job.prepare()?;
                 let (particles, iterations) = match c {
                     Candidate::Arx { .. } | Candidate::Oe { .. } => crate::jobs::train::OE_SWARM,
@@ -371,8 +372,8 @@ impl IdentifyJob {
         let measured = rows_of(&estimation, &self.outputs);
         let scale = score::spread(&measured, outputs.len());
         Ok(Data {
-            estimation,
-            test,
+            estimation: Arc::new(estimation),
+            test: Arc::new(test),
             spec,
             outputs,
             scale,
@@ -425,18 +426,10 @@ impl IdentifyJob {
             });
         }
         mark_fragile_fits(&self.candidates, &mut reports);
-        let (done, total) = (scored.fits, scored.fits);
-        watch.fit(done, total, "refit");
+        watch.fit(scored.fits, scored.fits, "refit");
         let (chosen, best_linear) = choose(&reports)?;
         // The test part is read only from here on.
-        let refit = |i: usize| {
-            fitted_on(
-                &templates[i],
-                &data.spec,
-                &data.estimation,
-                Some(&data.test),
-            )
-        };
+        let refit = |i: usize| fitted_on(&templates[i], &data.spec, &data.estimation, &data.test);
         let linear =
             self.linear_fit(backend, &self.candidates[best_linear], &refit(best_linear))?;
         let linear_run = trace_of(&self.candidates[best_linear], &linear.1);
@@ -541,9 +534,14 @@ impl IdentifyJob {
                     }
                     let (c, k) = work[i];
                     let fold = &folds[k];
-                    let job =
-                        fitted_on(&templates[c], &data.spec, &fold.train, Some(&fold.held_out));
-                    let r = self.fold_score(backend, &self.candidates[c], &job, k, data);
+                    let job = fitted_on(&templates[c], &data.spec, &fold.train, &fold.held_out);
+                    let r = self.fold_score(
+                        backend,
+                        &self.candidates[c],
+                        &job,
+                        (k, &fold.held_out),
+                        data,
+                    );
                     if r.is_err() {
                         abort.store(true, Ordering::SeqCst);
                     }
@@ -612,13 +610,14 @@ impl IdentifyJob {
         Ok((model, b.trace))
     }
 
-    /// One candidate's score on one fold, from the cache when it holds it.
+    /// One candidate's score on fold `k` (its held-out block `held_out`), from the cache when it
+    /// holds it.
     fn fold_score(
         &self,
         backend: &dyn Backend,
         c: &Candidate,
         job: &TrainJob,
-        k: usize,
+        (k, held_out): (usize, &Table),
         data: &Data,
     ) -> Result<(FoldResult, f64), Error> {
         let key = format!("{:08x}", fingerprint(c, job, &data.spec));
@@ -652,8 +651,8 @@ impl IdentifyJob {
         };
         let scored = match run {
             Ok(simulated) => {
-                let measured = rows_of(&job_test(job), &self.outputs)
-                    .split_off(job.lags.map_or(0, |l| l.start()));
+                let measured =
+                    rows_of(held_out, &self.outputs).split_off(job.lags.map_or(0, |l| l.start()));
                 // Step k of the free run is row start + k of the block: a run of another length
                 // would be scored against the wrong rows.
                 if simulated.len() != measured.len() {
@@ -703,30 +702,22 @@ fn trace_of(c: &Candidate, t: &FreeRunTrace) -> Vec<Vec<f64>> {
 fn fitted_on(
     template: &TrainJob,
     spec: &DatasetSpec,
-    train: &Table,
-    test: Option<&Table>,
+    train: &Arc<Table>,
+    test: &Arc<Table>,
 ) -> TrainJob {
     let record = train
         .column(folds::RECORD_COLUMN)
         .is_some()
         .then(|| folds::RECORD_COLUMN.to_string());
     TrainJob {
-        source: DataSource::Memory(Arc::new(train.clone())),
-        test_source: test.map(|t| DataSource::Memory(Arc::new(t.clone()))),
+        source: DataSource::Memory(Arc::clone(train)),
+        test_source: Some(DataSource::Memory(Arc::clone(test))),
         spec: DatasetSpec {
             split: Split::Interleaved,
             ..spec.clone()
         },
         record,
         ..template.clone()
-    }
-}
-
-/// The test table of a job built by [`fitted_on`].
-fn job_test(job: &TrainJob) -> Table {
-    match &job.test_source {
-        Some(DataSource::Memory(t)) => (**t).clone(),
-        _ => Table::concat(&[]),
     }
 }
 
@@ -816,29 +807,13 @@ fn choose(reports: &[CandidateReport]) -> Result<(usize, usize), Error> {
 
 /// The fit of `simulated` against the test part's `measured` outputs.
 fn test_fit(name: &str, data: &Data, measured: &[Vec<f64>], simulated: &[Vec<f64>]) -> TestFit {
-    let spread = score::spread(measured, data.outputs.len());
-    let judged = score::judge(&data.outputs, &spread, measured, simulated);
-    let steps = measured.len().max(1) as f64;
-    let rms: Vec<f64> = (0..data.outputs.len())
-        .map(|k| {
-            (measured
-                .iter()
-                .zip(simulated)
-                .map(|(m, s)| (m[k] - s[k]).powi(2))
-                .sum::<f64>()
-                / steps)
-                .sqrt()
-        })
-        .collect();
+    // The fits and the divergence rule of every psonn free run.
+    let fits = crate::identification::narx::fits(&data.outputs, measured, simulated);
     TestFit {
         name: name.to_string(),
-        fit_percent: rms
-            .iter()
-            .zip(&spread)
-            .map(|(r, s)| 100.0 * (1.0 - r / s.max(f64::MIN_POSITIVE)))
-            .collect(),
-        rms,
-        diverged: judged.is_err(),
+        rms: fits.iter().map(|f| f.rms).collect(),
+        fit_percent: fits.iter().map(|f| f.fit_percent).collect(),
+        diverged: fits.iter().any(|f| f.diverged),
     }
 }
 

@@ -30,6 +30,17 @@ impl DataSource {
         Self::Csv { path, name }
     }
 
+    /// The CSV file at `path`, named `name` in summaries and messages (else by its path).
+    pub fn csv_named(path: PathBuf, name: Option<&str>) -> Self {
+        match name {
+            Some(name) => Self::Csv {
+                path,
+                name: name.to_string(),
+            },
+            None => Self::csv(path),
+        }
+    }
+
     /// As [`DataSource::load`] with the numeric record column `column`, and the records.
     pub fn load_records(
         &self,
