@@ -666,10 +666,14 @@ impl IdentifyJob {
                 }
                 score::judge(&data.outputs, &data.scale, &measured, &simulated)
             }
-            Err(Error::Stopped) => return Err(Error::Stopped),
-            Err(e) => Err(Disqualified::Failed {
-                message: e.to_string(),
-            }),
+            // What the candidate asked of this block (its settings, its data, its model) fails
+            // the candidate; a failing backend, file or stop ends the run and is not cached.
+            Err(e @ (Error::Config(_) | Error::Data(_) | Error::Model(_))) => {
+                Err(Disqualified::Failed {
+                    message: e.to_string(),
+                })
+            }
+            Err(e) => return Err(e),
         };
         if let Some(f) = &file {
             let seconds = t0.elapsed().as_secs_f64();
