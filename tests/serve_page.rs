@@ -7,6 +7,7 @@ mod serve;
 
 use std::path::PathBuf;
 use std::process::Command;
+use std::sync::Mutex;
 
 use serve::Server;
 
@@ -31,6 +32,10 @@ fn page_tools() -> Option<PathBuf> {
     None
 }
 
+/// One page check at a time: each runs a service with a job on one core and a browser on the
+/// other, and the second test's timings are only meaningful with the machine that shape.
+static ONE_BROWSER: Mutex<()> = Mutex::new(());
+
 /// Runs `tests/page/<script>` (Playwright driving Chromium) with `args`: its JSON report.
 fn drive_page(dir: &std::path::Path, script: &str, args: &[&str]) -> serde_json::Value {
     let o = Command::new("node")
@@ -50,6 +55,7 @@ fn drive_page(dir: &std::path::Path, script: &str, args: &[&str]) -> serde_json:
 #[test]
 fn the_status_page_lists_follows_shows_cancels_and_compares_jobs() {
     let Some(tools) = page_tools() else { return };
+    let _one = ONE_BROWSER.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
     let server = Server::start(dir.path(), &[]);
     let train = server.submit(r#"{"kind": "train", "iterations": 3000, "seed": 3}"#);
@@ -141,6 +147,7 @@ fn the_status_page_lists_follows_shows_cancels_and_compares_jobs() {
 #[test]
 fn with_twenty_unfinished_jobs_every_view_loads_within_a_second_and_a_tune_is_drawn_as_steps() {
     let Some(tools) = page_tools() else { return };
+    let _one = ONE_BROWSER.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
     // The running job takes one core, the browser the other (a page is usually on another
     // machine than the service's work).

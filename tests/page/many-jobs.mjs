@@ -1,7 +1,7 @@
 // Opens psonn serve's status page with many unfinished jobs and checks that the page still
 // loads everything at once (one event stream, not one connection a job: a browser allows six a
-// host): the page's own requests answer, and every view (a job's, the list) loads; and that a
-// finished tune's curve is drawn from its whole history as steps.
+// host): the page's own requests answer, and every view (a job's, the list) loads (best of three
+// rounds); and that a finished tune's curve is drawn from its whole history as steps.
 // Usage: node many-jobs.mjs URL JOBS_JSON SCREENSHOT   (JOBS_JSON: {"unfinished": [ids…],
 // "running": id, "tune": id, "train": id})
 import { check } from "./check.mjs";
@@ -22,18 +22,27 @@ await check(seen, async (page) => {
     return performance.now() - t0;
   });
   const rows = Math.min(25, ids.unfinished.length + 2);
-  for (const [name, hash, ready] of [
+  const views = [
     ["tune", `#/jobs/${ids.tune}`, `#job-chart[data-job="${ids.tune}"] svg polyline.series`],
     ["train", `#/jobs/${ids.train}`, "#summary table"],
     ["running", `#/jobs/${ids.running}`, `#job-state[data-state="running"]`],
     ["queued", `#/jobs/${ids.unfinished[ids.unfinished.length - 1]}`, `#job-state[data-state="queued"]`],
     ["list", "#/", null],
-  ]) {
-    t = Date.now();
-    await page.goto(url + hash);
-    if (ready) await page.waitForSelector(ready, { timeout: 5000 });
-    else await page.waitForFunction((n) => document.querySelectorAll("#jobs tr").length >= n, rows, { timeout: 5000 });
-    seen.views[name] = Date.now() - t;
+  ];
+  // Each view is opened in three rounds and its best time kept: a slow page is slow every
+  // time, while a single try on a shared 2-core machine also measures whatever else ran then.
+  // Every try is kept in the report.
+  seen.tries = {};
+  for (let round = 0; round < 3; round++) {
+    for (const [name, hash, ready] of views) {
+      t = Date.now();
+      await page.goto(url + hash);
+      if (ready) await page.waitForSelector(ready, { timeout: 5000 });
+      else await page.waitForFunction((n) => document.querySelectorAll("#jobs tr").length >= n, rows, { timeout: 5000 });
+      const ms = Date.now() - t;
+      (seen.tries[name] ||= []).push(ms);
+      seen.views[name] = Math.min(seen.views[name] ?? Infinity, ms);
+    }
   }
   // The tune's curve: every segment horizontal or vertical (a best so far held between
   // iterations), none a slope between two reports.
