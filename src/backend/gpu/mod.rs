@@ -82,8 +82,9 @@ impl GpuBackend {
     }
 
     /// Lowers the workgroups per grid dimension psonn plans with, so tests can force every
-    /// dispatch onto a 2-D grid.
-    #[cfg(feature = "testing")]
+    /// dispatch onto a 2-D grid. Part of the build every user has (not a feature), so the
+    /// tests and `cargo run` share one compiled library.
+    #[doc(hidden)]
     pub fn with_max_workgroups(mut self, per_dimension: u32) -> Self {
         self.max_workgroups = per_dimension.clamp(1, self.max_workgroups);
         self
@@ -100,7 +101,7 @@ impl GpuBackend {
     }
 
     /// Lowers the largest storage binding psonn plans with, so tests can force the chunked path.
-    #[cfg(feature = "testing")]
+    #[doc(hidden)]
     pub fn with_max_binding(mut self, bytes: u64) -> Self {
         self.max_binding = bytes.min(self.max_binding);
         self
@@ -108,7 +109,7 @@ impl GpuBackend {
 
     /// Destroys the device now: every later call on it, and every swarm on it, ends with an error
     /// that names the loss (the test of that path).
-    #[cfg(feature = "testing")]
+    #[doc(hidden)]
     pub fn destroy(&self) {
         self.ctx.device.destroy();
     }
