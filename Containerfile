@@ -17,7 +17,8 @@ COPY --from=build /src/target/release/psonn /usr/local/bin/psonn
 # The NVIDIA container toolkit mounts only the driver parts these capabilities name: `graphics`
 # brings the Vulkan ICD that wgpu needs (`compute` alone mounts CUDA, which psonn does not use).
 ENV NVIDIA_VISIBLE_DEVICES=all NVIDIA_DRIVER_CAPABILITIES=compute,utility,graphics
-RUN useradd --create-home --uid 10001 psonn
+# UID and GID 10001: the Kubernetes pods' securityContext (deploy/k8s) names the same ids.
+RUN groupadd --gid 10001 psonn && useradd --create-home --uid 10001 --gid 10001 psonn
 USER psonn
 WORKDIR /home/psonn
 ENTRYPOINT ["psonn"]

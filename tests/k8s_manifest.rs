@@ -213,9 +213,105 @@ fn the_configmaps_plan_is_a_valid_sweep() {
         .as_i64()
         .unwrap() as usize;
     assert!(
-        plan.cells().len() >= completions,
-        "every shard gets a cell: {} cells, {completions} shards",
+        plan.cells().len() >= completions && plan.cells().len() % completions == 0,
+        "every shard gets the same number of cells: {} cells, {completions} shards",
         plan.cells().len()
+    );
+}
+
+#[test]
+fn the_pods_run_as_the_images_user_and_own_the_claims_files() {
+    let image =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/Containerfile")).unwrap();
+    assert!(
+        image.contains("groupadd --gid 10001 psonn")
+            && image.contains("useradd --create-home --uid 10001 --gid 10001 psonn")
+    );
+    for (file, kind) in [("sweep-job.yaml", "Job"), ("merge-job.yaml", "Job")] {
+        let docs = manifest(file);
+        let context = &of_kind(&docs, kind)["spec"]["template"]["spec"]["securityContext"];
+        for (key, id) in [
+            ("runAsUser", 10001),
+            ("runAsGroup", 10001),
+            ("fsGroup", 10001),
+        ] {
+            assert_eq!(context[key].as_i64(), Some(id), "{file}: {key}");
+        }
+        assert_eq!(context["runAsNonRoot"].as_bool(), Some(true), "{file}");
+    }
+}
+
+/// Runs deploy/k8s/run.sh against a stand-in `kubectl` whose sweep Job reaches `end`
+/// (Complete or Failed) on its third look: the exit status and every kubectl call made.
+fn run_script_against_a_job_that_ends(end: &str) -> (Option<i32>, Vec<String>) {
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("calls");
+    let fake = dir.path().join("kubectl");
+    std::fs::write(
+        &fake,
+        format!(
+            r#"#!/bin/sh
+echo "$*" >> "{log}"
+case "$*" in
+  *" get job/psonn-sweep "*)
+    n=$(grep -c " get job/" "{log}")
+    if [ "$n" -ge 5 ]; then
+      case "$*" in *'type=="{end}"'*) printf True ;; esac
+    fi ;;
+esac
+"#,
+            log = log.display()
+        ),
+    )
+    .unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(&fake, std::fs::Permissions::from_mode(0o755)).unwrap();
+    let path = format!(
+        "{}:{}",
+        dir.path().display(),
+        std::env::var("PATH").unwrap_or_default()
+    );
+    let status = std::process::Command::new("bash")
+        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/deploy/k8s/run.sh"))
+        .arg("--namespace=lab")
+        .env("PATH", path)
+        .env("PSONN_POLL", "0")
+        .output()
+        .unwrap()
+        .status;
+    let calls = std::fs::read_to_string(&log)
+        .unwrap()
+        .lines()
+        .map(str::to_string)
+        .collect();
+    (status.code(), calls)
+}
+
+#[test]
+fn run_sh_starts_the_jobs_afresh_waits_for_the_sweep_and_then_merges() {
+    let (code, calls) = run_script_against_a_job_that_ends("Complete");
+    assert_eq!(code, Some(0), "{calls:#?}");
+    assert!(calls[0].starts_with("--namespace=lab delete job/psonn-merge job/psonn-sweep"));
+    assert!(calls[1].contains("apply -f") && calls[1].ends_with("sweep-job.yaml"));
+    let looks = calls
+        .iter()
+        .filter(|c| c.contains(" get job/psonn-sweep "))
+        .count();
+    assert!(looks >= 5, "polled until the condition held: {calls:#?}");
+    assert!(
+        calls[calls.len() - 2].ends_with("merge-job.yaml"),
+        "{calls:#?}"
+    );
+    assert!(calls[calls.len() - 1].contains("wait --for=condition=Complete"));
+}
+
+#[test]
+fn run_sh_fails_without_merging_when_the_sweep_fails() {
+    let (code, calls) = run_script_against_a_job_that_ends("Failed");
+    assert_eq!(code, Some(1), "{calls:#?}");
+    assert!(
+        !calls.iter().any(|c| c.contains("merge-job.yaml")),
+        "{calls:#?}"
     );
 }
 

@@ -317,6 +317,56 @@ fn gpu_batched_cells_equal_cells_run_alone() {
 }
 
 #[test]
+fn a_shard_folder_refuses_a_run_of_another_shard_and_a_merge_of_mixed_counts() {
+    let dir = tempfile::tempdir().unwrap();
+    let shard = |i: usize, n: usize| dir.path().join(format!("shard{i}-of-{n}"));
+    let run = |spec: &str, out: &Path| {
+        let mut cmd = psonn();
+        cmd.args(GRID)
+            .args(["--seeds", "1", "--shard", spec, "--out"])
+            .arg(out);
+        cmd
+    };
+    let o = run("1/4", &shard(1, 4)).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // The same shard again resumes; a hand re-run with another count or index is refused
+    // before it writes a cell.
+    assert!(run("1/4", &shard(1, 4)).output().unwrap().status.success());
+    let cells = || {
+        std::fs::read_dir(shard(1, 4).join("cells"))
+            .unwrap()
+            .count()
+    };
+    let before = cells();
+    refused(
+        &mut run("1/3", &shard(1, 4)),
+        "holds shard 1/4 of this sweep, this run is shard 1/3",
+    );
+    refused(
+        &mut run("2/4", &shard(1, 4)),
+        "holds shard 1/4 of this sweep, this run is shard 2/4",
+    );
+    refused(
+        psonn()
+            .args(GRID)
+            .args(["--seeds", "1", "--out"])
+            .arg(shard(1, 4)),
+        "this run is the whole sweep",
+    );
+    assert_eq!(cells(), before);
+    let o = run("0/3", &shard(0, 3)).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    refused(
+        psonn()
+            .args(["merge", "--out"])
+            .arg(dir.path().join("merged"))
+            .arg(shard(1, 4))
+            .arg(shard(0, 3)),
+        "shards of different shard counts",
+    );
+}
+
+#[test]
 fn a_half_written_shard_merges_its_finished_cells_and_the_missing_ones_are_named() {
     let dir = tempfile::tempdir().unwrap();
     let shards: Vec<_> = (0..2)

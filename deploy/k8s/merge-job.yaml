@@ -10,6 +10,7 @@ spec:
   template:
     spec:
       restartPolicy: Never
+      securityContext: { runAsNonRoot: true, runAsUser: 10001, runAsGroup: 10001, fsGroup: 10001 }
       containers:
         - name: psonn
           image: psonn:latest

@@ -11,6 +11,11 @@
 # requires): its index gets a new pod, up to backoffLimitPerIndex times, and that pod skips the
 # cells the failed one had finished. A shard that exits 2 (bad input: it would fail the same way
 # again) fails its index at once (podFailurePolicy).
+#
+# Kubernetes 1.29 or newer: per-index retries (backoffLimitPerIndex) and the exit-code rule with
+# FailIndex are beta and on by default from 1.29.
+#
+# The plan's 90 cells over 15 shards: 6 cells each (keep the cell count a multiple of the shards).
 apiVersion: v1
 kind: ConfigMap
 metadata:
@@ -25,7 +30,7 @@ data:
     layers_template = "2,H,2"
     numerics = "exact"
 ---
-# Sixteen pods on several nodes write into one folder: the claim must be ReadWriteMany (NFS,
+# Fifteen pods on several nodes write into one folder: the claim must be ReadWriteMany (NFS,
 # CephFS, a cloud file store); set storageClassName to such a class of your cluster.
 apiVersion: v1
 kind: PersistentVolumeClaim
@@ -43,11 +48,11 @@ kind: Job
 metadata:
   name: psonn-sweep
 spec:
-  completions: &shards 16
+  completions: &shards 15
   parallelism: *shards
   completionMode: Indexed
   backoffLimitPerIndex: 3
-  maxFailedIndexes: 16
+  maxFailedIndexes: 15
   podFailurePolicy:
     rules:
       - action: FailIndex
@@ -55,6 +60,9 @@ spec:
   template:
     spec:
       restartPolicy: Never
+      # The image's user (Containerfile: UID and GID 10001); fsGroup makes the claim's files
+      # writable by it on volumes whose driver applies ownership.
+      securityContext: { runAsNonRoot: true, runAsUser: 10001, runAsGroup: 10001, fsGroup: 10001 }
       containers:
         - name: psonn
           image: psonn:latest
@@ -66,7 +74,7 @@ spec:
               --shard "$JOB_COMPLETION_INDEX/$PSONN_SHARDS"
               --out "/results/shards/$JOB_COMPLETION_INDEX"
           env:
-            - { name: PSONN_SHARDS, value: "16" }
+            - { name: PSONN_SHARDS, value: "15" }
             # One worker thread per CPU the pod asks for, not per core of the node.
             - name: PSONN_THREADS
               valueFrom:

@@ -16,9 +16,9 @@ use serde::{Deserialize, Serialize};
 use crate::backend::Backend;
 use crate::data::{DatasetSpec, Split};
 use crate::error::{ConfigError, DataError, Error};
+use crate::identification::model_kind::{ModelKind, ModelName};
 use crate::identification::narx::Lags;
 use crate::identification::simulation::Fit;
-use crate::identification::state_space::StateSpaceSpec;
 use crate::jobs::train::{DataSource, Method, RunControl, TrainJob};
 use crate::net::OutputActivation;
 use crate::optim::pso::velocity_rule;
@@ -201,7 +201,7 @@ pub struct CellResult {
 }
 
 /// `i/n`: this machine runs cells with index ≡ i (mod n), 0-based.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Shard {
     /// This shard, 0-based.
     pub index: usize,
@@ -228,6 +228,17 @@ impl Shard {
         }
         Ok(Self { index, count })
     }
+}
+
+impl std::fmt::Display for Shard {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}/{}", self.index, self.count)
+    }
+}
+
+/// How a folder's claim reads: a shard, or the whole sweep (unsharded runs and merges).
+fn share(shard: Option<Shard>) -> String {
+    shard.map_or_else(|| "the whole sweep".to_string(), |s| format!("shard {s}"))
 }
 
 impl SweepPlan {
@@ -292,24 +303,22 @@ impl SweepPlan {
         velocity_rule(&self.velocity, None, None, None)?;
         Split::parse(&self.split)?;
         Fit::parse(&self.fit, self.horizon)?;
-        match (self.model.as_str(), self.states) {
-            ("net", Some(_)) => {
+        match (ModelName::parse(&self.model)?, self.states) {
+            (ModelName::NarxLinear, _) => return Err(ConfigError::new(
+                "model",
+                "a sweep's cells are networks (net) or state-space models (ss), got 'narx-linear'",
+            )),
+            (ModelName::Net, Some(_)) => {
                 return Err(ConfigError::new("states", "is a setting of --model ss"))
             }
-            ("net", None) => {}
-            ("ss", _) if self.fit != "simulation" => {
+            (ModelName::Net, None) => {}
+            (ModelName::StateSpace, _) if self.fit != "simulation" => {
                 return Err(ConfigError::new(
                     "fit",
                     "a state-space sweep fits the simulation error: give --fit simulation",
                 ))
             }
-            ("ss", _) => {}
-            (other, _) => {
-                return Err(ConfigError::new(
-                    "model",
-                    format!("expected net or ss, got '{other}'"),
-                ))
-            }
+            (ModelName::StateSpace, _) => {}
         }
         if let Some(lags) = &self.lags {
             Lags::parse(lags)?;
@@ -395,6 +404,16 @@ impl SweepPlan {
         let method = Method::parse(&self.method)?;
         let fit = Fit::parse(&self.fit, self.horizon)?;
         let simulation = fit.is_simulation();
+        let lags = self.lags.as_deref().map(Lags::parse).transpose()?;
+        // A state-space cell's f and g have the cell's hidden size; a network's is its template's H.
+        let model = match ModelName::parse(&self.model)? {
+            ModelName::StateSpace => ModelName::StateSpace.kind(
+                (self.states, Some(cell.hidden)),
+                lags.as_ref(),
+                self.outputs.len(),
+            )?,
+            ModelName::Net | ModelName::NarxLinear => ModelKind::Net,
+        };
         Ok(TrainJob {
             source,
             test_source: None,
@@ -406,7 +425,6 @@ impl SweepPlan {
             method,
             pso: {
                 let (inertia, c1, c2) = velocity_rule(&self.velocity, None, None, None)?;
-                let spread = StateSpaceSpec::DEFAULT_SPREAD;
                 PsoConfig {
                     particles: cell.particles,
                     iterations: self.iterations,
@@ -415,11 +433,7 @@ impl SweepPlan {
                     c1,
                     c2,
                     // As `psonn train`: a state-space model's swarm starts near its realisation.
-                    init_range: if self.model == "ss" {
-                        (-spread, spread)
-                    } else {
-                        PsoConfig::default().init_range
-                    },
+                    init_range: model.default_init_range(),
                     ..Default::default()
                 }
             },
@@ -431,22 +445,10 @@ impl SweepPlan {
             polish: PolishConfig::defaults(simulation),
             early_stopping: TrainJob::default_early_stopping(method, self.lags.is_some()),
             seed: cell.seed,
-            lags: self.lags.as_deref().map(Lags::parse).transpose()?,
+            lags,
             record: self.record.clone(),
             fit,
-            linear_path: false,
-            state_space: match self.model.as_str() {
-                "ss" => {
-                    let n = self.lags.as_deref().map(Lags::parse).transpose()?;
-                    Some(StateSpaceSpec {
-                        states: self
-                            .states
-                            .unwrap_or(self.outputs.len() * n.map_or(0, |l| l.inputs)),
-                        hidden: cell.hidden,
-                    })
-                }
-                _ => None,
-            },
+            model,
             init_from: None,
             init_from_arx: false,
             control: RunControl::default(),
@@ -458,15 +460,20 @@ impl SweepPlan {
 struct PlanFile {
     fingerprint: u32,
     plan: SweepPlan,
+    /// The shard this folder runs (absent: the whole sweep), so a re-run with another shard
+    /// count or index cannot mix its cells into it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    shard: Option<Shard>,
 }
 
-/// Checks (or records) that `dir` holds this sweep.
-pub fn claim(dir: &Path, plan: &SweepPlan) -> Result<(), Error> {
+/// Checks (or records) that `dir` holds this sweep, and `shard` of it.
+pub fn claim(dir: &Path, plan: &SweepPlan, shard: Option<Shard>) -> Result<(), Error> {
     create_dir(&dir.join("cells"))?;
     let path = dir.join("sweep.json");
     let mine = PlanFile {
         fingerprint: plan.fingerprint()?,
         plan: plan.clone(),
+        shard,
     };
     match std::fs::read_to_string(&path) {
         Ok(text) => {
@@ -474,8 +481,20 @@ pub fn claim(dir: &Path, plan: &SweepPlan) -> Result<(), Error> {
                 path: path.display().to_string(),
                 message: format!("not a psonn sweep plan: {e}"),
             })?;
-            if theirs != mine {
+            if theirs.fingerprint != mine.fingerprint || theirs.plan != mine.plan {
                 return Err(ConfigError::new("out", format!("{} holds another sweep (fingerprint {:08x}, this one {:08x}); use another --out", dir.display(), theirs.fingerprint, mine.fingerprint)).into());
+            }
+            if theirs.shard != mine.shard {
+                return Err(ConfigError::new(
+                    "shard",
+                    format!(
+                        "{} holds {} of this sweep, this run is {}; give the folder's own shard, or another --out",
+                        dir.display(),
+                        share(theirs.shard),
+                        share(mine.shard)
+                    ),
+                )
+                .into());
             }
             Ok(())
         }
@@ -523,7 +542,7 @@ pub fn run(
     report: &mut dyn FnMut(usize, usize, Option<&CellResult>),
 ) -> Result<usize, Error> {
     plan.validate()?;
-    claim(dir, plan)?;
+    claim(dir, plan, shard)?;
     let done = finished(dir)?;
     let mine: Vec<Cell> = plan
         .cells()
@@ -808,6 +827,20 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Merged, Error> {
     let plan = read_plan(first)?;
     for d in &dirs[1..] {
         let other = read_plan(d)?;
+        let counts = other.shard.zip(plan.shard).map(|(a, b)| (a.count, b.count));
+        if other.fingerprint == plan.fingerprint && counts.is_some_and(|(a, b)| a != b) {
+            return Err(ConfigError::new(
+                "merge",
+                format!(
+                    "{} holds {} and {} holds {}: shards of different shard counts",
+                    d.display(),
+                    share(other.shard),
+                    first.display(),
+                    share(plan.shard)
+                ),
+            )
+            .into());
+        }
         if other.fingerprint != plan.fingerprint || other.plan != plan.plan {
             return Err(ConfigError::new(
                 "merge",
@@ -822,7 +855,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Merged, Error> {
             .into());
         }
     }
-    claim(out, &plan.plan)?;
+    claim(out, &plan.plan, None)?;
     for d in dirs {
         for (id, r) in finished(d)? {
             write_atomic(
