@@ -11,11 +11,8 @@
 
 use crate::det_math::{madd, opaque, sigmoid, sigmoid_lanes};
 use crate::layout::{MlpLayout, Numerics, OutputActivation};
-use crate::reduce::{SegmentedSum, LANES};
+use crate::reduce::{Row, SegmentedSum, LANES};
 use crate::vector_unit::{self, Avx512, Portable, Spelling, Unit};
-
-/// One row of a block: a quantity for LANES consecutive samples.
-pub type Row = [f32; LANES];
 
 /// A dataset laid out for block evaluation: blocks of LANES samples, each block holding one row
 /// per input and one per target. Samples past the end are zero and masked out of every sum.

@@ -22,8 +22,7 @@ use std::arch::x86_64::{
 };
 
 use crate::det_math::{EXP_LIMIT, EXP_TAYLOR, LN2_HI, LN2_LO, LOG2_E};
-use crate::mlp_eval::Row;
-use crate::reduce::LANES;
+use crate::reduce::{Row, LANES};
 use crate::vector_unit::Avx512;
 
 /// Vectors of 16 samples in a block.

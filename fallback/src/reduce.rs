@@ -13,6 +13,10 @@
 /// Lanes of the canonical reduction; also the workgroup size of `shaders/mlp_eval.wgsl`.
 pub const LANES: usize = 64;
 
+/// One row of a block of samples: a quantity for [`LANES`] consecutive samples (the evaluation
+/// twins' unit, shared by the portable text and the vector-unit spellings).
+pub type Row = [f32; LANES];
+
 /// Blocks of LANES samples in one segment.
 pub const SEGMENT_BLOCKS: usize = 16;
 

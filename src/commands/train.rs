@@ -1,6 +1,7 @@
 //! `psonn train`.
 
 pub use psonn::flags::TrainArgs;
+use psonn::identification::model_kind::ModelKind;
 use psonn::jobs::train::{TrainJob, TrainResult};
 use psonn::optim::stop::StopSignal;
 use psonn::optim::{Observer, Outcome, Pause, Progress};
@@ -119,18 +120,19 @@ fn report(r: &TrainResult, out: &std::path::Path) {
         psonn::identification::simulation::Fit::OneStep => "E_T",
         psonn::identification::simulation::Fit::Simulation { .. } => "simulation error",
     };
-    let structure = match (&s.state_space, s.linear_path) {
-        (Some(ss), _) => format!(
+    let kind = s.model_kind();
+    let structure = match kind {
+        ModelKind::StateSpace(ss) => format!(
             "state-space model ({} states, f and g of {} neurons, {} parameters)",
             ss.states, ss.hidden, s.params
         ),
-        (None, true) => format!("{:?} beside a linear path", s.layers),
-        (None, false) => format!("{:?}", s.layers),
+        ModelKind::NarxLinear => format!("{:?} beside a linear path", s.layers),
+        ModelKind::Net => format!("{:?}", s.layers),
     };
     // A state-space model is not a network: its method alone names the fit (LM, PSO, PSO-LM).
-    let name = match s.state_space {
-        Some(_) => s.method.name().to_uppercase(),
-        None => name.to_string(),
+    let name = match kind {
+        ModelKind::StateSpace(_) => s.method.name().to_uppercase(),
+        ModelKind::Net | ModelKind::NarxLinear => name.to_string(),
     };
     // LM and BP count epochs; a swarm counts iterations.
     let steps = if s.method.is_gradient() {
@@ -150,10 +152,9 @@ fn report(r: &TrainResult, out: &std::path::Path) {
     // A dynamic model is judged by its free run: those lines first, the one-step figures and
     // the correction rates (computed on measured regressors) after.
     if let Some(n) = &s.narx {
-        let trained = if s.state_space.is_some() {
-            "model"
-        } else {
-            "network"
+        let trained = match kind {
+            ModelKind::StateSpace(_) => "model",
+            ModelKind::Net | ModelKind::NarxLinear => "network",
         };
         let models = [(trained, &n.network), ("ARX", &n.arx), ("OE", &n.oe)];
         let f = |fits: &[psonn::identification::narx::Fit]| {

@@ -5,6 +5,7 @@ use clap::Args;
 
 use crate::backend::cpu::CpuBackend;
 use crate::backend::{self, Backend, BackendChoice};
+use crate::identification::model_kind::ModelName;
 use crate::identification::narx::Lags;
 use crate::jobs::bench::{BenchPlan, Budget};
 use crate::{net, ConfigError, Error};
@@ -84,18 +85,19 @@ impl BenchArgs {
                 .into())
             }
         };
-        let state_space = match self.model.as_str() {
-            "net" if self.states.is_some() => {
-                return Err(ConfigError::new("states", "is a setting of --model ss").into())
-            }
-            "net" => None,
-            "ss" => Some(self.states.unwrap_or(2)),
-            other => {
-                return Err(
-                    ConfigError::new("model", format!("expected net or ss, got '{other}'")).into(),
+        let state_space =
+            match ModelName::parse(&self.model)? {
+                ModelName::Net if self.states.is_some() => {
+                    return Err(ConfigError::new("states", "is a setting of --model ss").into())
+                }
+                ModelName::Net => None,
+                ModelName::StateSpace => Some(self.states.unwrap_or(2)),
+                ModelName::NarxLinear => return Err(ConfigError::new(
+                    "model",
+                    "the bench times networks (net) and state-space models (ss), got 'narx-linear'",
                 )
-            }
-        };
+                .into()),
+            };
         if state_space.is_some() && self.layers.is_some() {
             return Err(ConfigError::new(
                 "layers",

@@ -12,9 +12,9 @@ use clap::Args;
 
 use crate::data::normalise::parse_named_range;
 use crate::data::{DatasetSpec, Split};
+use crate::identification::model_kind::{ModelKind, ModelName};
 use crate::identification::narx::Lags;
 use crate::identification::simulation::Fit;
-use crate::identification::state_space::StateSpaceSpec;
 use crate::jobs::train::{DataSource, Method, RunControl, TrainJob};
 use crate::optim::pso::{parse_interval, velocity_rule};
 use crate::optim::stop::StopSignal;
@@ -267,44 +267,10 @@ impl TrainArgs {
         }
     }
 
-    /// `--model ss`'s structure (`None` for a network): the states default to the ARX
-    /// realisation's, outputs × the lags' N.
-    pub fn state_space(
-        &self,
-        lags: Option<&Lags>,
-        outputs: usize,
-    ) -> Result<Option<StateSpaceSpec>, Error> {
-        match self.model.as_str() {
-            "net" | "narx-linear" => {
-                for (flag, given) in [
-                    ("states", self.states.is_some()),
-                    ("hidden", self.hidden.is_some()),
-                ] {
-                    if given {
-                        return Err(ConfigError::new(flag, "is a setting of --model ss").into());
-                    }
-                }
-                Ok(None)
-            }
-            "ss" => {
-                let Some(lags) = lags else {
-                    return Err(ConfigError::new(
-                        "model",
-                        "a state-space model is of a time series: give --lags N,N",
-                    )
-                    .into());
-                };
-                Ok(Some(StateSpaceSpec {
-                    states: self.states.unwrap_or(outputs * lags.inputs),
-                    hidden: self.hidden.unwrap_or(StateSpaceSpec::DEFAULT_HIDDEN),
-                }))
-            }
-            other => Err(ConfigError::new(
-                "model",
-                format!("expected net, narx-linear or ss, got '{other}'"),
-            )
-            .into()),
-        }
+    /// What `--model` (with `--states` and `--hidden`) fits, on `outputs` output columns
+    /// ([`ModelName::kind`]).
+    pub fn model_kind(&self, lags: Option<&Lags>, outputs: usize) -> Result<ModelKind, Error> {
+        Ok(ModelName::parse(&self.model)?.kind((self.states, self.hidden), lags, outputs)?)
     }
 
     /// The results folder: `--out`, else the resumed run's folder, else `runs/train`.
@@ -381,13 +347,9 @@ impl TrainArgs {
                 .as_deref()
                 .map(|b| parse_interval("bounds", b))
                 .transpose()?,
-            init_range: match (&self.init_range, self.model.as_str()) {
-                (Some(range), _) => parse_interval("init-range", range)?,
-                (None, "ss") => (
-                    -StateSpaceSpec::DEFAULT_SPREAD,
-                    StateSpaceSpec::DEFAULT_SPREAD,
-                ),
-                (None, _) => (-1.0, 1.0),
+            init_range: match &self.init_range {
+                Some(range) => parse_interval("init-range", range)?,
+                None => ModelName::parse(&self.model)?.default_init_range(),
             },
             topology,
             target_error: self.target_error,
@@ -427,13 +389,11 @@ impl TrainArgs {
             target_error: self.target_error.map(f64::from),
         };
         let lags = self.lags.as_deref().map(Lags::parse).transpose()?;
-        let state_space = self.state_space(lags.as_ref(), spec.outputs.len())?;
-        let fit_default = if state_space.is_some() {
-            "simulation"
-        } else {
-            "one-step"
-        };
-        let fit = Fit::parse(self.fit.as_deref().unwrap_or(fit_default), self.horizon)?;
+        let model = self.model_kind(lags.as_ref(), spec.outputs.len())?;
+        let fit = Fit::parse(
+            self.fit.as_deref().unwrap_or(model.default_fit()),
+            self.horizon,
+        )?;
         let simulation = fit.is_simulation();
         let method = Method::parse(&self.method)?;
         let lm = LmConfig {
@@ -467,8 +427,7 @@ impl TrainArgs {
             lags,
             record: self.record.clone(),
             fit,
-            state_space,
-            linear_path: self.model == "narx-linear",
+            model,
             init_from: self.init_from.clone(),
             init_from_arx: self.init_from_arx,
             control: RunControl {

@@ -4,6 +4,7 @@
 pub mod ensemble;
 pub mod metrics;
 pub mod model;
+pub mod model_kind;
 pub mod narx;
 pub mod simulation;
 pub mod state_space;

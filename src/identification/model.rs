@@ -6,7 +6,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::data::dataset::normalise_rows;
 use crate::data::{Column, DatasetSpec, Split, Table};
-use crate::error::{DataError, ModelError};
+use crate::error::{ConfigError, DataError, ModelError};
+use crate::identification::model_kind::ModelKind;
 use crate::identification::narx::{Evaluation, NetPredictor, RecordPredictions, Series};
 use crate::identification::state_space::{StateSpacePredictor, StateSpaceSpec};
 use crate::net::{self, MlpLayout};
@@ -63,59 +64,91 @@ pub struct NarxSpec {
     pub inputs: Vec<String>,
 }
 
+/// Why a model's contents do not make a model (its settings, its weights or its columns).
+#[derive(Debug, thiserror::Error)]
+pub enum ModelFault {
+    /// A setting (layers, activation, numerics, lags) is not one psonn knows.
+    #[error("{0}")]
+    Settings(#[from] ConfigError),
+    /// The weights do not fill the structure.
+    #[error("{weights} weights for a {params}-parameter {kind}")]
+    WeightCount {
+        /// Weights in the file.
+        weights: usize,
+        /// Parameters of the structure.
+        params: usize,
+        /// What the structure is ([`ModelKind::noun`]).
+        kind: &'static str,
+    },
+    /// The named columns do not match the layers.
+    #[error("{inputs} input and {outputs} output columns for layers {layers:?}")]
+    Columns {
+        /// Input columns.
+        inputs: usize,
+        /// Output columns.
+        outputs: usize,
+        /// The layers.
+        layers: Vec<usize>,
+    },
+    /// A weight is NaN or infinite.
+    #[error("weight {0} is not finite")]
+    NotFinite(f32),
+    /// A state-space model without the encoder's lags.
+    #[error("a state-space model needs its \"narx\" lags")]
+    NoLags,
+}
+
 impl Model {
     /// The network layout, validated.
-    pub fn layout(&self) -> Result<MlpLayout, String> {
-        let output =
-            net::parse_output_activation(&self.output_activation).map_err(|e| e.to_string())?;
-        let numerics = net::parse_numerics(&self.numerics).map_err(|e| e.to_string())?;
-        let layout = net::layout(&self.layers, self.gain, output)
-            .map_err(|e| e.to_string())?
-            .with_numerics(numerics);
-        let params = match self.state_space_layout() {
-            Some(ss) => ss?.params(),
-            None if self.linear_path => layout.params() + layout.inputs() * layout.outputs(),
-            None => layout.params(),
+    pub fn layout(&self) -> Result<MlpLayout, ModelFault> {
+        let output = net::parse_output_activation(&self.output_activation)?;
+        let numerics = net::parse_numerics(&self.numerics)?;
+        let layout = net::layout(&self.layers, self.gain, output)?.with_numerics(numerics);
+        let kind = self.kind();
+        let params = match (kind, self.state_space_layout()) {
+            (_, Some(ss)) => ss?.params(),
+            (ModelKind::NarxLinear, None) => layout.params() + layout.inputs() * layout.outputs(),
+            (_, None) => layout.params(),
         };
         if self.weights.len() != params {
-            return Err(format!(
-                "{} weights for a {params}-parameter {}",
-                self.weights.len(),
-                if self.state_space.is_some() {
-                    "state-space model"
-                } else {
-                    "network"
-                }
-            ));
+            return Err(ModelFault::WeightCount {
+                weights: self.weights.len(),
+                params,
+                kind: kind.noun(),
+            });
         }
         if self.inputs.len() != layout.inputs() || self.outputs.len() != layout.outputs() {
-            return Err(format!(
-                "{} input and {} output columns for layers {:?}",
-                self.inputs.len(),
-                self.outputs.len(),
-                self.layers
-            ));
+            return Err(ModelFault::Columns {
+                inputs: self.inputs.len(),
+                outputs: self.outputs.len(),
+                layers: self.layers.clone(),
+            });
         }
-        if let Some(w) = self.weights.iter().find(|w| !w.is_finite()) {
-            return Err(format!("weight {w} is not finite"));
+        if let Some(&w) = self.weights.iter().find(|w| !w.is_finite()) {
+            return Err(ModelFault::NotFinite(w));
         }
         Ok(layout)
+    }
+
+    /// What the file holds: a network, one beside a linear path, or a state-space model.
+    pub fn kind(&self) -> ModelKind {
+        ModelKind::from_record(self.state_space, self.linear_path)
     }
 
     /// A state-space model's layout (`None` for a network).
     pub fn state_space_layout(
         &self,
-    ) -> Option<Result<psonn_fallback::ss_sim::StateSpaceLayout, String>> {
+    ) -> Option<Result<psonn_fallback::ss_sim::StateSpaceLayout, ModelFault>> {
         let ss = self.state_space?;
         Some(match &self.narx {
-            None => Err("a state-space model needs its \"narx\" lags".to_string()),
+            None => Err(ModelFault::NoLags),
             Some(narx) => ss
                 .layout(
                     &narx.lags,
                     (narx.inputs.len(), self.outputs.len()),
                     self.gain,
                 )
-                .map_err(|e| e.to_string()),
+                .map_err(ModelFault::from),
         })
     }
 
@@ -133,7 +166,7 @@ impl Model {
                 model.format
             )));
         }
-        let layout = model.layout().map_err(invalid)?;
+        let layout = model.layout().map_err(|e| invalid(e.to_string()))?;
         Ok((model, layout))
     }
 
@@ -181,9 +214,9 @@ impl Model {
             weights: &self.weights,
         };
         let ss = match self.state_space_layout() {
-            Some(ss) => Some(ss.map_err(|message| DataError::Whole {
+            Some(ss) => Some(ss.map_err(|e| DataError::Whole {
                 path: table.source.clone(),
-                message,
+                message: e.to_string(),
             })?),
             None => None,
         };

@@ -19,6 +19,10 @@ fn register_font() {
     });
 }
 
+/// Why a canvas could not be drawn or encoded: plotters' error for that canvas (its type
+/// differs per backend) or the PNG encoder's.
+type DrawError = Box<dyn std::error::Error + Send + Sync>;
+
 /// A named series of (x, y) points.
 pub struct Series {
     /// Legend label.
@@ -56,11 +60,11 @@ fn drawable((x, y): (f64, f64), log_y: bool) -> bool {
 fn draw<DB: DrawingBackend>(
     root: DrawingArea<DB, plotters::coord::Shift>,
     chart: &Chart,
-) -> Result<(), String>
+) -> Result<(), DrawError>
 where
     DB::ErrorType: 'static,
 {
-    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    root.fill(&WHITE)?;
     let points = chart.series.iter().flat_map(|s| s.points.iter());
     let (mut x0, mut x1, mut y0, mut y1) = (
         f64::INFINITY,
@@ -116,16 +120,14 @@ where
                 .y_label_formatter(&|v| tick_label(*v))
                 .label_style(("sans-serif", 18))
                 .axis_desc_style(("sans-serif", 18))
-                .draw()
-                .map_err(|e| e.to_string())?;
+                .draw()?;
             for (i, s) in chart.series.iter().enumerate() {
                 let pts = s
                     .points
                     .iter()
                     .copied()
                     .filter(|&p| drawable(p, chart.log_y));
-                ctx.draw_series(LineSeries::new(pts, style(i)))
-                    .map_err(|e| e.to_string())?
+                ctx.draw_series(LineSeries::new(pts, style(i)))?
                     .label(s.name.clone())
                     .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style(i)));
             }
@@ -134,20 +136,16 @@ where
                 .background_style(WHITE.mix(0.8))
                 .border_style(BLACK)
                 .label_font(("sans-serif", 16))
-                .draw()
-                .map_err(|e| e.to_string())?;
+                .draw()?;
         }};
     }
     if log_y {
-        body!(builder
-            .build_cartesian_2d(x0..x1, (y0..y1).log_scale())
-            .map_err(|e| e.to_string())?);
+        body!(builder.build_cartesian_2d(x0..x1, (y0..y1).log_scale())?);
     } else {
-        body!(builder
-            .build_cartesian_2d(x0..x1, y0..y1)
-            .map_err(|e| e.to_string())?);
+        body!(builder.build_cartesian_2d(x0..x1, y0..y1)?);
     }
-    root.present().map_err(|e| e.to_string())
+    root.present()?;
+    Ok(())
 }
 
 /// A tick's label: integers without a decimal point, other values to four significant digits
@@ -179,9 +177,9 @@ macro_rules! write_svg_and_png {
     ($stem:expr, $draw:expr) => {{
         register_font();
         let stem: &Path = $stem;
-        let failed = |path: &Path, message: String| Error::Output {
+        let failed = |path: &Path, cause: DrawError| Error::Output {
             path: path.to_path_buf(),
-            source: std::io::Error::other(message),
+            source: std::io::Error::other(cause),
         };
         let svg = stem.with_extension("svg");
         let mut text = String::new();
@@ -218,11 +216,10 @@ pub fn svg(chart: &Chart) -> Result<String, Error> {
     Ok(text)
 }
 
-fn image_png(rgb: &[u8], w: u32, h: u32, out: &mut Vec<u8>) -> Result<(), String> {
+fn image_png(rgb: &[u8], w: u32, h: u32, out: &mut Vec<u8>) -> Result<(), DrawError> {
     use image::ImageEncoder;
-    image::codecs::png::PngEncoder::new(out)
-        .write_image(rgb, w, h, image::ColorType::Rgb8)
-        .map_err(|e| e.to_string())
+    image::codecs::png::PngEncoder::new(out).write_image(rgb, w, h, image::ColorType::Rgb8)?;
+    Ok(())
 }
 
 /// A heatmap of `values[row][column]` (None: no data), rows `y_labels`, columns `x_labels`, as
@@ -247,11 +244,11 @@ pub fn heatmap(
         xl: &[String],
         yl: &[String],
         v: &[Vec<Option<f64>>],
-    ) -> Result<(), String>
+    ) -> Result<(), DrawError>
     where
         DB::ErrorType: 'static,
     {
-        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        root.fill(&WHITE)?;
         let all: Vec<f64> = v
             .iter()
             .flatten()
@@ -270,8 +267,7 @@ pub fn heatmap(
             .margin(12)
             .x_label_area_size(40)
             .y_label_area_size(60)
-            .build_cartesian_2d((0..nx - 1).into_segmented(), (0..ny - 1).into_segmented())
-            .map_err(|e| e.to_string())?;
+            .build_cartesian_2d((0..nx - 1).into_segmented(), (0..ny - 1).into_segmented())?;
         let label = |names: &[String], v: &SegmentValue<usize>| match v {
             SegmentValue::CenterOf(i) => names.get(*i).cloned().unwrap_or_default(),
             _ => String::new(),
@@ -286,32 +282,28 @@ pub fn heatmap(
             .x_label_formatter(&|v| label(xl, v))
             .y_label_formatter(&|v| label(yl, v))
             .label_style(("sans-serif", 14))
-            .draw()
-            .map_err(|e| e.to_string())?;
+            .draw()?;
         for (r, row) in v.iter().enumerate() {
             for (c, cell) in row.iter().enumerate() {
                 let Some(x) = cell else { continue };
                 let f = if hi > lo { (x - lo) / (hi - lo) } else { 0.5 };
                 let shade = (230.0 - 180.0 * f) as u8;
-                chart
-                    .draw_series(std::iter::once(Rectangle::new(
-                        [
-                            (SegmentValue::Exact(c), SegmentValue::Exact(r)),
-                            (SegmentValue::Exact(c + 1), SegmentValue::Exact(r + 1)),
-                        ],
-                        RGBColor(shade, shade, 255).filled(),
-                    )))
-                    .map_err(|e| e.to_string())?;
-                chart
-                    .draw_series(std::iter::once(Text::new(
-                        format!("{x:.4}"),
-                        (SegmentValue::CenterOf(c), SegmentValue::CenterOf(r)),
-                        ("sans-serif", 14),
-                    )))
-                    .map_err(|e| e.to_string())?;
+                chart.draw_series(std::iter::once(Rectangle::new(
+                    [
+                        (SegmentValue::Exact(c), SegmentValue::Exact(r)),
+                        (SegmentValue::Exact(c + 1), SegmentValue::Exact(r + 1)),
+                    ],
+                    RGBColor(shade, shade, 255).filled(),
+                )))?;
+                chart.draw_series(std::iter::once(Text::new(
+                    format!("{x:.4}"),
+                    (SegmentValue::CenterOf(c), SegmentValue::CenterOf(r)),
+                    ("sans-serif", 14),
+                )))?;
             }
         }
-        root.present().map_err(|e| e.to_string())
+        root.present()?;
+        Ok(())
     }
     write_svg_and_png!(stem, |root| draw_map(
         root, title, x_label, y_label, x_labels, y_labels, values

@@ -21,6 +21,22 @@ use super::store::{JobProgress, JobRecord, JobState, Store};
 use crate::commands::session::{Reporter, Session};
 use crate::terminal::note;
 
+/// Why an ended job could not be removed.
+#[derive(Debug, thiserror::Error)]
+pub enum PurgeError {
+    /// Its rows could not be deleted.
+    #[error("database: {0}")]
+    Database(#[from] rusqlite::Error),
+    /// Its rows are gone but its folder is not.
+    #[error("{}: {source}", dir.display())]
+    Folder {
+        /// The job's folder.
+        dir: PathBuf,
+        /// Why it stayed.
+        source: std::io::Error,
+    },
+}
+
 /// Iterations between a train job's checkpoints unless the request says.
 pub const CHECKPOINT_EVERY: u32 = 100;
 
@@ -64,14 +80,14 @@ impl Shared {
     }
 
     /// Removes an ended job: its rows, then its folder. `Ok(false)`: it has not ended.
-    pub fn purge(&self, id: i64) -> Result<bool, String> {
-        if !self.store.purge(id).map_err(|e| format!("database: {e}"))? {
+    pub fn purge(&self, id: i64) -> Result<bool, PurgeError> {
+        if !self.store.purge(id)? {
             return Ok(false);
         }
         let dir = self.job_dir(id);
         match std::fs::remove_dir_all(&dir) {
-            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
-                Err(format!("{}: {e}", dir.display()))
+            Err(source) if source.kind() != std::io::ErrorKind::NotFound => {
+                Err(PurgeError::Folder { dir, source })
             }
             _ => Ok(true),
         }

@@ -9,6 +9,7 @@ use serde::Serialize;
 use crate::backend::HostObjective;
 use crate::error::Error;
 use crate::identification::model::Model;
+use crate::identification::model_kind::ModelKind;
 use crate::identification::narx::{Lags, NetPredictor, Predictor};
 use crate::identification::simulation::Fit;
 use crate::identification::state_space::StateSpaceSpec;
@@ -65,7 +66,7 @@ fn identify(
     job.lags = Some(LAGS);
     job.fit = Fit::Simulation { horizon: None };
     if kind == DynamicModel::StateSpace {
-        job.state_space = Some(StateSpaceSpec {
+        job.model = ModelKind::StateSpace(StateSpaceSpec {
             states: 4,
             hidden: 10,
         });
@@ -205,9 +206,9 @@ pub fn compare(
     let (model, model_free_run_rms) = identify(trajectory, kind, run)?;
     let layout = net::layout(&model.layers, model.gain, OutputActivation::Linear)?;
     let state_space = match model.state_space_layout() {
-        Some(l) => Some(l.map_err(|reason| crate::error::ModelError::Invalid {
+        Some(l) => Some(l.map_err(|e| crate::error::ModelError::Invalid {
             path: "the identified state-space model".into(),
-            reason,
+            reason: e.to_string(),
         })?),
         None => None,
     };

@@ -21,9 +21,9 @@ use serde::Serialize;
 use crate::backend::{Backend, Objective};
 use crate::data::{Dataset, DatasetSpec, Samples, Table};
 use crate::error::{ConfigError, Error};
+use crate::identification::model_kind::ModelKind;
 use crate::identification::narx::Lags;
 use crate::identification::simulation::Fit;
-use crate::identification::state_space::StateSpaceSpec;
 use crate::net::{self, MlpLayout, Numerics, OutputActivation};
 use crate::optim::driver::{Driver, Observer, Schedule};
 use crate::optim::outcome::Outcome;
@@ -142,13 +142,11 @@ pub struct TrainJob {
     pub record: Option<String>,
     /// One-step or simulation error (NARX PSO runs).
     pub fit: Fit,
-    /// A neural state-space model of this structure in place of the network (`--model ss`):
-    /// the lags are its encoder's, `layers` unused.
-    pub state_space: Option<StateSpaceSpec>,
-    /// A linear path beside the NARX network (`--model narx-linear`): ŷ = Σ s·φ + network(φ),
-    /// started at the least-squares ARX model with the network's output at zero, fitted by PSO
-    /// through the simulation kernel (`--fit one-step`: windows of one step).
-    pub linear_path: bool,
+    /// What is fitted (`--model`): the network of `layers`; that network beside a linear path
+    /// (started at the least-squares ARX model with the network's output at zero, fitted by PSO
+    /// through the simulation kernel, `--fit one-step` as windows of one step); or a neural
+    /// state-space model, whose encoder's lags are `lags` (`layers` unused).
+    pub model: ModelKind,
     /// With a simulation fit: start the swarm around this model's weights (`model.json` of a
     /// run on the same columns and ranges), `pso.init_range` being the spread.
     pub init_from: Option<PathBuf>,
@@ -230,8 +228,7 @@ impl TrainJob {
             lags: None,
             record: None,
             fit: Fit::OneStep,
-            state_space: None,
-            linear_path: false,
+            model: ModelKind::Net,
             init_from: None,
             init_from_arx: false,
             control: RunControl::default(),
@@ -299,10 +296,11 @@ impl TrainJob {
             "init_from": self.init_from.as_ref().map(|p| p.display().to_string()),
             "init_from_arx": self.init_from_arx,
         });
-        if let Some(ss) = &self.state_space {
+        // The model as model.json records it, so a checkpoint of one kind never resumes another.
+        if let Some(ss) = self.model.state_space() {
             config["state_space"] = serde_json::json!(ss);
         }
-        if self.linear_path {
+        if self.model.has_linear_path() {
             config["linear_path"] = serde_json::json!(true);
         }
         if self.method == Method::PsoLm {
@@ -323,7 +321,7 @@ impl TrainJob {
         observer: &mut dyn Observer,
     ) -> Result<Outcome<Box<TrainResult>>, Error> {
         let prepared = self.prepare_series()?;
-        if self.state_space.is_some() {
+        if let ModelKind::StateSpace(_) = self.model {
             return self.run_state_space(backend, &prepared, observer);
         }
         let simulation = self.simulation_objective(&prepared)?;
@@ -418,7 +416,7 @@ impl TrainJob {
 
     /// What a network job's result describes: the network, or with a linear path beside it.
     fn fitted(&self) -> result::Fitted<'static> {
-        if self.linear_path {
+        if self.model.has_linear_path() {
             result::Fitted::LinearPath
         } else {
             result::Fitted::Network

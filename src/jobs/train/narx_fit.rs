@@ -7,6 +7,7 @@ use crate::backend::{Backend, Objective, SwarmJob};
 use crate::data::{Column, Dataset};
 use crate::error::{ConfigError, Error};
 use crate::identification::model::Model;
+use crate::identification::model_kind::ModelKind;
 use crate::identification::narx::{
     self, Arx, Lags, NarxReport, NetPredictor, Predictor, RecordPredictions,
 };
@@ -73,8 +74,7 @@ impl TrainJob {
             layers: vec![data.inputs.len(), data.outputs.len()],
             output: OutputActivation::Linear,
             gain: 1.0,
-            state_space: None,
-            linear_path: false,
+            model: ModelKind::Net,
             ..self.clone()
         };
         let named = |method: &str, weights: Vec<f32>| Model {
@@ -162,7 +162,7 @@ impl TrainJob {
         prepared: &Prepared,
     ) -> Result<Option<SimulationObjective>, Error> {
         let (data, layout) = (&prepared.data, &prepared.layout);
-        if self.linear_path {
+        if self.model.has_linear_path() {
             return Ok(Some(self.linear_path_objective(prepared)?));
         }
         let Fit::Simulation { horizon } = self.fit else {

@@ -4,6 +4,7 @@ use super::{one_record, Method, Prepared, TrainJob};
 
 use crate::data::{Dataset, DatasetSpec, Split, Table};
 use crate::error::{ConfigError, Error};
+use crate::identification::model_kind::ModelKind;
 use crate::identification::narx::{self};
 use crate::identification::simulation::Fit;
 use crate::net::{self, MlpLayout, Numerics, OutputActivation};
@@ -124,9 +125,9 @@ impl TrainJob {
         }
         // A state-space model's checks; its stand-in network has the data's shape, so the
         // checks below that hold for every model pass it.
-        let (layout, dims) = match &self.state_space {
-            Some(_) => self.validate_state_space()?,
-            None => {
+        let (layout, dims) = match self.model {
+            ModelKind::StateSpace(_) => self.validate_state_space()?,
+            ModelKind::Net | ModelKind::NarxLinear => {
                 let layout =
                     net::layout(&self.layers, self.gain, self.output)?.with_numerics(self.numerics);
                 let dims = layout.params();
@@ -155,7 +156,7 @@ impl TrainJob {
             )
             .into());
         }
-        let dims = if self.linear_path {
+        let dims = if self.model.has_linear_path() {
             self.validate_linear_path(&layout)?;
             dims + layout.inputs() * layout.outputs()
         } else {
@@ -174,7 +175,7 @@ impl TrainJob {
         if let Some(es) = self
             .early_stopping
             .as_ref()
-            .filter(|_| self.state_space.is_none())
+            .filter(|_| self.model.state_space().is_none())
         {
             if !self.method.is_gradient() {
                 return Err(ConfigError::new(

@@ -10,6 +10,7 @@ use crate::data::{Column, Dataset, DatasetSpec, Samples};
 use crate::error::Error;
 use crate::identification::metrics::Metrics;
 use crate::identification::model::{Model, NarxSpec, MODEL_FORMAT};
+use crate::identification::model_kind::ModelKind;
 use crate::identification::narx::{NarxReport, NetPredictor};
 use crate::identification::simulation::Fit;
 use crate::identification::state_space::{StateSpacePredictor, StateSpaceSpec};
@@ -108,6 +109,13 @@ pub struct Summary {
     /// the path's coefficients too).
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub linear_path: bool,
+}
+
+impl Summary {
+    /// The kind of model the run fitted, from the fields the summary records.
+    pub fn model_kind(&self) -> ModelKind {
+        ModelKind::from_record(self.state_space, self.linear_path)
+    }
 }
 
 /// The configuration as recorded in the summary.
@@ -352,7 +360,7 @@ impl TrainJob {
             seed: self.seed,
             backend: backend.info().for_numerics(self.numerics),
             gpu_kernel: match self.method {
-                _ if self.state_space.is_some() => None,
+                _ if self.model.state_space().is_some() => None,
                 Method::Pso | Method::PsoLm => {
                     backend.eval_kernel(layout, self.pso.particles, data.train.len)
                 }
@@ -375,8 +383,8 @@ impl TrainJob {
             train: part(&data.train),
             test: (data.test.len > 0).then(|| part(&data.test)),
             narx: None,
-            state_space: self.state_space,
-            linear_path: self.linear_path,
+            state_space: self.model.state_space(),
+            linear_path: self.model.has_linear_path(),
             config: ConfigRecord {
                 gain: self.gain,
                 output_activation: output_activation.clone(),
@@ -397,18 +405,15 @@ impl TrainJob {
                     weights: &weights,
                 };
                 let (report, trace) = match fitted {
-                    Fitted::Network => {
-                        self.narx_report(backend, prepared, lags, (&net, "network"))?
-                    }
-                    Fitted::LinearPath => {
-                        self.narx_report(backend, prepared, lags, (&net, "ARX + network"))?
+                    Fitted::Network | Fitted::LinearPath => {
+                        self.narx_report(backend, prepared, lags, (&net, self.model.noun()))?
                     }
                     Fitted::StateSpace(ss) => {
                         let model = StateSpacePredictor {
                             layout: ss,
                             weights: &weights,
                         };
-                        self.narx_report(backend, prepared, lags, (&model, "state-space model"))?
+                        self.narx_report(backend, prepared, lags, (&model, self.model.noun()))?
                     }
                 };
                 (Some(report), Some(trace))
@@ -428,7 +433,7 @@ impl TrainJob {
     /// The layer sizes a result records: the network's, or for a state-space model its
     /// regressors, f's and g's hidden neurons and its outputs.
     fn layers_of(&self, data: &Dataset) -> Vec<usize> {
-        match &self.state_space {
+        match self.model.state_space() {
             Some(ss) => vec![data.inputs.len(), ss.hidden, data.outputs.len()],
             None => self.layers.clone(),
         }
@@ -450,8 +455,8 @@ impl TrainJob {
                 lags,
                 inputs: self.spec.inputs.clone(),
             }),
-            state_space: self.state_space,
-            linear_path: self.linear_path,
+            state_space: self.model.state_space(),
+            linear_path: self.model.has_linear_path(),
         }
     }
 }

@@ -25,7 +25,7 @@ use psonn_fallback::ss_sim::StateSpaceLayout;
 impl TrainJob {
     /// The state-space model's layout on the job's columns.
     fn state_space_layout(&self) -> Result<StateSpaceLayout, Error> {
-        let (Some(spec), Some(lags)) = (&self.state_space, &self.lags) else {
+        let (Some(spec), Some(lags)) = (self.model.state_space(), &self.lags) else {
             return Err(ConfigError::new(
                 "model",
                 "a state-space model is of a time series: give --lags N,N",

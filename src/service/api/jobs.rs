@@ -104,7 +104,7 @@ pub(super) fn purge_job(
 ) -> ApiResult<(StatusCode, Json<Value>)> {
     let purged = shared
         .purge(id)
-        .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e))?;
+        .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?;
     if !purged {
         return Err(ApiError::new(
             StatusCode::CONFLICT,
