@@ -213,7 +213,7 @@ fn the_configmaps_plan_is_a_valid_sweep() {
         .as_i64()
         .unwrap() as usize;
     assert!(
-        plan.cells().len() >= completions && plan.cells().len() % completions == 0,
+        plan.cells().len() >= completions && plan.cells().len().is_multiple_of(completions),
         "every shard gets the same number of cells: {} cells, {completions} shards",
         plan.cells().len()
     );
