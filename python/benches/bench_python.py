@@ -36,6 +36,9 @@ def paper_samples():
     import csv
 
     psonn_bin = Path(__file__).resolve().parents[2] / "target" / "release" / "psonn"
+    if not psonn_bin.exists():
+        # pip builds the Python package, not the command line that records the data set.
+        raise SystemExit(f"{psonn_bin} not found: build it first (cargo build --release)")
     with tempfile.TemporaryDirectory() as d:
         subprocess.run([str(psonn_bin), "simulate", "hydraulic", "--out", d, "--quiet"], check=True)
         with open(Path(d) / "arbitrary.csv") as f:
@@ -173,7 +176,7 @@ def main():
     results = {
         "psonn": psonn.__version__,
         "numpy": np.__version__,
-        "cpu": psonn.backends()[0]["name"],
+        "cpu": psonn.backends()["cpu"]["name"],
     }
     try:
         import pyswarms

@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 import tempfile
+import warnings
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
@@ -57,6 +59,23 @@ Progress = Callable[[int, int, float], Any]
 
 # Flags whose value is LO:HI (a pair from Python).
 _INTERVALS = {"bounds", "init-range", "inertia"}
+
+
+_PACKAGE_DIR = os.path.dirname(os.path.abspath(__file__))
+
+
+def _warn(line: str) -> None:
+    """A notice of psonn's (a run's, the automatic backend's) as a ``UserWarning`` at the
+    caller's line: the first frame outside this package, so Python's default filter shows it
+    once per line of the caller's code, not once per call."""
+    level, frame = 2, sys._getframe(1)
+    while frame is not None and os.path.dirname(os.path.abspath(frame.f_code.co_filename)) in (
+        _PACKAGE_DIR,
+        os.path.join(_PACKAGE_DIR, "compat"),
+    ):
+        level += 1
+        frame = frame.f_back
+    warnings.warn(line, UserWarning, stacklevel=level)
 
 
 def _flags(command: str) -> Dict[str, bool]:
@@ -309,8 +328,9 @@ class Run:
         return self._inner.predict(_matrix("x", x))
 
     def save(self, directory: "os.PathLike[str] | str") -> None:
-        """Writes the run folder ``psonn train --out DIR`` writes (model.json, summary.json,
-        convergence.csv, plots)."""
+        """Writes the run folder ``psonn train --out DIR`` writes: model.json, summary.json,
+        convergence.csv and, for a time series (``lags=``), the free-run pictures
+        ``free-run-<output>.svg``/``.png``."""
         self._inner.save(os.fspath(directory))
 
     def __repr__(self) -> str:
@@ -366,6 +386,13 @@ def train(
     if x is not None:
         if flags.get("data") is not None:
             raise TypeError("train(): give arrays x, y or a file data=, not both")
+        # A DataFrame's (or a Series') own names, unless inputs= and outputs= are given.
+        if inputs is None and hasattr(x, "columns"):
+            inputs = [str(c) for c in x.columns]
+        if outputs is None and hasattr(y, "columns"):
+            outputs = [str(c) for c in y.columns]
+        elif outputs is None and getattr(y, "name", None) is not None:
+            outputs = [str(y.name)]
         x = _matrix("x", x)
         y = _matrix("y", y, rows=x.shape[0])
         names_x = _names("inputs", inputs, "x", x.shape[1])

@@ -1,5 +1,5 @@
 //! psonn's errors as Python exceptions, raised once at the edge: bad settings and data are
-//! `ValueError`, a file that cannot be read `OSError`, a stopped run `KeyboardInterrupt`, a
+//! `ValueError`, a file that cannot be read or written `OSError`, a stopped run `KeyboardInterrupt`, a
 //! backend's failure `RuntimeError`.
 
 use pyo3::exceptions::{PyKeyboardInterrupt, PyOSError, PyRuntimeError, PyValueError};
@@ -11,7 +11,7 @@ use psonn::{BackendError, DataError, Error};
 pub fn to_py(e: Error) -> PyErr {
     let message = e.to_string();
     match e {
-        Error::Data(DataError::Io { .. }) => PyOSError::new_err(message),
+        Error::Data(DataError::Io { .. }) | Error::Output { .. } => PyOSError::new_err(message),
         Error::Stopped => PyKeyboardInterrupt::new_err(message),
         Error::Backend(BackendError::Unavailable(_)) => PyRuntimeError::new_err(message),
         e if e.is_bad_input() => PyValueError::new_err(message),

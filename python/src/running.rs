@@ -101,9 +101,10 @@ pub fn interruptible<R: Send>(
     })
 }
 
-/// `warnings.warn(line)`.
+/// `line` as a `UserWarning` at the caller's line of code (`psonn._warn`: the first frame
+/// outside the package).
 pub fn warn(py: Python<'_>, line: &str) -> PyResult<()> {
-    py.import("warnings")?
-        .call_method1("warn", (line.to_string(),))?;
+    py.import("psonn")?
+        .call_method1("_warn", (line.to_string(),))?;
     Ok(())
 }

@@ -2,6 +2,7 @@
 
 import csv
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -215,6 +216,52 @@ def test_a_missing_file_is_an_os_error(tmp_path):
         psonn.train(
             data=tmp_path / "nope.csv", inputs=["a"], outputs=["b"], layers=(1, 3, 1), backend="cpu"
         )
+
+
+def test_a_results_folder_that_cannot_be_written_is_an_os_error(tmp_path):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    run = psonn.train(iterations=2, backend="cpu", progress=False)
+    with pytest.raises(OSError, match="a-file"):
+        run.save(blocker / "run")
+
+
+def test_a_dataframe_s_column_names_name_the_model_s_columns():
+    pd = pytest.importorskip("pandas")
+    t = np.linspace(0.0, 1.0, 40)
+    x = pd.DataFrame({"theta": t, "reach": t**2})
+    y = pd.DataFrame({"force": 2 * t, "flow": t + 1})
+    run = psonn.train(x, y, layers=(2, 3, 2), iterations=2, backend="cpu", progress=False)
+    assert run.model.inputs == ["theta", "reach"]
+    assert run.model.outputs == ["force", "flow"]
+
+
+def test_a_notice_is_a_user_warning_at_the_caller_s_line_shown_once_per_line(tmp_path):
+    script = tmp_path / "caller.py"
+    script.write_text(
+        textwrap.dedent(
+            """\
+            import warnings
+            import psonn
+
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("default")
+                for _ in range(2):
+                    psonn.train(iterations=2, progress=False)
+            for w in caught:
+                print(w.category.__name__, w.filename, w.lineno, w.message)
+            """
+        )
+    )
+    line = 7
+    # No adapter at all (wgpu finds no DX12 adapter on Linux): the automatic backend's notice.
+    env = dict(os.environ, WGPU_BACKEND="dx12")
+    out = subprocess.run(
+        [sys.executable, str(script)], env=env, capture_output=True, text=True, check=True
+    )
+    notices = [l for l in out.stdout.splitlines() if "using the CPU backend" in l]
+    assert len(notices) == 1, out.stdout
+    assert notices[0].startswith(f"UserWarning {script} {line} "), out.stdout
 
 
 def test_an_exception_in_the_progress_callback_stops_the_run_and_resume_finishes_it_bit_for_bit(

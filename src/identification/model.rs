@@ -21,7 +21,8 @@ pub const MODEL_FORMAT: &str = "psonn-model/1";
 pub struct Model {
     /// Always [`MODEL_FORMAT`].
     pub format: String,
-    /// `pso` or `bp`.
+    /// The method that fitted it: `pso`, `bp`, `lm` or `pso-lm` (`arx`, `oe` for the linear
+    /// baselines psonn writes beside a NARX fit).
     pub method: String,
     /// Neurons per layer, inputs first.
     pub layers: Vec<usize>,

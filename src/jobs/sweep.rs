@@ -55,8 +55,8 @@ pub struct SweepPlan {
     /// `exact` or `fast` arithmetic for every cell.
     #[serde(default = "crate::net::default_numerics_name")]
     pub numerics: String,
-    /// `pso`, `bp` or `lm` for every cell (the gradient methods start from the best particle of
-    /// the cell's initial swarm). Left out of the plan file when `pso`, so a PSO sweep's
+    /// `pso`, `bp`, `lm` or `pso-lm` for every cell (the gradient methods start from the best
+    /// particle of the cell's initial swarm). Left out of the plan file when `pso`, so a PSO sweep's
     /// fingerprint does not depend on it.
     #[serde(default = "default_method", skip_serializing_if = "is_pso")]
     pub method: String,

@@ -1,6 +1,6 @@
 //! What a swarm minimises. Every objective a backend runs goes through [`Objective`]: the ones
 //! with a kernel ([`KernelObjective`]: a network's E_T, a SCARA joint's W(K), a NARX network's
-//! simulation error) run where the backend runs; the ones the host computes (the servo press,
+//! and a neural state-space model's simulation error) run where the backend runs; the ones the host computes (the servo press,
 //! the controller on the identified model) run on the CPU behind the same trait, with a notice
 //! on a GPU backend.
 //!

@@ -1,9 +1,12 @@
-//! The train job: data → network → PSO-NN, BP-NN or LM-NN → model, convergence and summary.
-//! The CLI and the service both run jobs through here, so they share one validation.
+//! The train job: data → model (a network, a NARX network with or without a linear path, a
+//! neural state-space model) → PSO, BP, LM or PSO–LM → model, convergence and summary. The
+//! CLI, Python and the service all run jobs through here, so they share one validation.
 //!
 //! One file a part: where the samples come from (`source`), loading and checking them
 //! (`prepare`), the optimisers' runs (`methods`), the NARX baselines and simulation objective
-//! (`narx_fit`), and the model, metrics and summary written at the end (`result`).
+//! (`narx_fit`), the state-space model's run (`state_space_fit`), the held-out selection of
+//! an epoch or iteration (`selection`), and the model, metrics and summary written at the end
+//! (`result`).
 
 mod methods;
 mod narx_fit;
@@ -119,7 +122,7 @@ pub struct TrainJob {
     pub output: OutputActivation,
     /// Arithmetic of the network evaluation.
     pub numerics: Numerics,
-    /// PSO-NN, BP-NN or LM-NN.
+    /// PSO, BP, LM or PSO–LM.
     pub method: Method,
     /// The swarm (for BP-NN and LM-NN: the initial swarm whose best particle is their starting
     /// point).
