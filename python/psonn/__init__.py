@@ -686,3 +686,22 @@ def backends() -> Dict[str, Any]:
     the CPU: ``bit-identical`` on Vulkan lavapipe, ``bounded`` elsewhere) and ``gpu`` (the
     adapter ``backend="gpu"`` takes, opened, or ``{"available": False, "reason": ...}``)."""
     return json.loads(_psonn.backends())
+
+
+def _document_keywords(function: Callable[..., Any], command: str, taken: Sequence[str]) -> None:
+    """Lists every flag of ``psonn COMMAND`` that ``function`` takes as a keyword in its
+    docstring, with the command line's own help, so ``help()`` shows what ``**flags`` holds."""
+    lines = [f"Keywords (the flags of ``psonn {command}``, dashes as underscores):", ""]
+    for name, switch, text in _psonn.flags(command):
+        if name in taken:
+            continue
+        value = "True" if switch else "…"
+        lines.append(f"    {name.replace('-', '_')}={value}: {text}")
+    function.__doc__ = (function.__doc__ or "").rstrip() + "\n\n" + "\n".join(lines) + "\n"
+
+
+# The CLI's flags that these functions set themselves (the arrays, the summary on stdout).
+_document_keywords(train, "train", ("json", "test-data", "inputs", "outputs"))
+_document_keywords(sweep, "sweep", ("json",))
+_document_keywords(identify, "identify", ("json",))
+_document_keywords(bench, "bench", ("json",))

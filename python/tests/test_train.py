@@ -314,3 +314,11 @@ def test_ctrl_c_raises_keyboard_interrupt_promptly_and_leaves_a_checkpoint(tmp_p
     assert child.returncode == 3, out
     assert "interrupted: training stopped at iteration" in out
     assert (tmp_path / "run" / "checkpoint.bin").exists()
+
+
+def test_help_lists_every_flag_of_the_command_as_a_keyword():
+    doc = psonn.train.__doc__
+    for keyword in ("particles=…", "init_range=…", "init_from_arx=True", "model=…", "seed=…"):
+        assert f"    {keyword}: " in doc, keyword
+    assert "json=" not in doc, "the summary is Run.summary, not a keyword"
+    assert "    grid=…: " in psonn.identify.__doc__
