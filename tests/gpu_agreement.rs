@@ -322,7 +322,7 @@ fn run_batch(
     net: &MlpLayout,
     data: &Samples,
     params: &[psonn::backend::SwarmParams],
-) -> Vec<(Vec<f32>, SwarmState)> {
+) -> Vec<(Vec<f64>, SwarmState)> {
     let mut batch = backend
         .start_batch(Objective::network(net, data), params)
         .unwrap();
@@ -330,9 +330,6 @@ fn run_batch(
     Driver::new(Schedule::every(u32::MAX, 256), &stop)
         .run_batch(&mut *batch, &mut |_| {})
         .unwrap()
-        .into_iter()
-        .map(|(h, s)| (h.iter().map(|&f| f as f32).collect(), s))
-        .collect()
 }
 
 /// Runs swarms of (particles, seed) as one batch on `g` and one by one on the CPU: each must
@@ -533,7 +530,7 @@ fn run(
     cfg: &PsoConfig,
     resume: Option<SwarmState>,
     chunks: &[u32],
-) -> (Vec<f32>, SwarmState) {
+) -> (Vec<f64>, SwarmState) {
     let mut swarm = backend
         .start_swarm(SwarmJob {
             objective: Objective::network(net, data),
@@ -548,8 +545,29 @@ fn run(
     (history, swarm.state().unwrap())
 }
 
-fn bits(h: &[f32]) -> Vec<u32> {
-    h.iter().map(|f| f.to_bits()).collect()
+/// A float's bits: f32 positions and fitness as the kernels compute them, f64 bests and
+/// histories as the swarm keeps them.
+trait Bits: Copy {
+    type Of: PartialEq + std::fmt::Debug;
+    fn of(self) -> Self::Of;
+}
+
+impl Bits for f32 {
+    type Of = u32;
+    fn of(self) -> u32 {
+        self.to_bits()
+    }
+}
+
+impl Bits for f64 {
+    type Of = u64;
+    fn of(self) -> u64 {
+        self.to_bits()
+    }
+}
+
+fn bits<T: Bits>(h: &[T]) -> Vec<T::Of> {
+    h.iter().map(|&f| f.of()).collect()
 }
 
 /// A swarm of `particles` for `iterations` under every topology and velocity rule, positions
@@ -681,12 +699,12 @@ fn replaced_run(
         psonn::backend::Replacement {
             index: 3,
             position: near,
-            fitness: fitness[0],
+            fitness: f64::from(fitness[0]),
         },
         psonn::backend::Replacement {
             index: 40,
             position: far,
-            fitness: fitness[1],
+            fitness: f64::from(fitness[1]),
         },
     ];
     swarm.replace(&replacements).unwrap();
@@ -795,7 +813,7 @@ fn target_error_stops_both_backends_at_the_same_iteration() {
     );
     let cfg = PsoConfig {
         iterations: 300,
-        target_error: Some(start[0] * 0.9),
+        target_error: Some((start[0] * 0.9) as f32),
         ..Default::default()
     };
     let (hc, sc) = run(&cpu, &net, &data, &cfg, None, &[300]);

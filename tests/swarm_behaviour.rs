@@ -37,6 +37,27 @@ impl HostObjective for Rosenbrock {
     }
 }
 
+/// The sphere around 0.3 lifted by 10⁹: in f32 every value near the minimum is 10⁹ itself.
+struct LiftedSphere(usize);
+
+impl HostObjective for LiftedSphere {
+    fn dims(&self) -> usize {
+        self.0
+    }
+    fn evaluate(&self, positions: &[f32], fitness: &mut [f32]) {
+        let mut exact = vec![0.0; fitness.len()];
+        self.evaluate_f64(positions, &mut exact);
+        for (f, e) in fitness.iter_mut().zip(exact) {
+            *f = e as f32;
+        }
+    }
+    fn evaluate_f64(&self, positions: &[f32], fitness: &mut [f64]) {
+        for (x, f) in positions.chunks_exact(self.0).zip(fitness) {
+            *f = 1e9 + x.iter().map(|&v| (f64::from(v) - 0.3).powi(2)).sum::<f64>();
+        }
+    }
+}
+
 fn pso(particles: usize, iterations: u32) -> PsoConfig {
     PsoConfig {
         particles,
@@ -79,6 +100,22 @@ fn pso_converges_on_rosenbrock() {
 }
 
 #[test]
+fn a_host_objective_s_f64_values_decide_the_bests_where_f32_would_tie() {
+    let cfg = pso(20, 300);
+    cfg.validate(2).unwrap();
+    let mut swarm = CpuSwarm::new(LiftedSphere(2), cfg.swarm_params(1), 2);
+    let history = swarm.run(cfg.iterations);
+    let s = swarm.state();
+    assert!(s.gbest_fitness - 1e9 < 1e-6, "{}", s.gbest_fitness - 1e9);
+    for &x in s.gbest_position(2) {
+        assert!((x - 0.3).abs() < 1e-3, "{x}");
+    }
+    // Every value above 10⁹ is distinct in f64 and the history falls through them.
+    assert!(history.windows(2).all(|w| w[1] <= w[0]));
+    assert!(history[0] > history[history.len() - 1]);
+}
+
+#[test]
 fn gbest_history_never_increases() {
     let mut swarm = CpuSwarm::new(Rosenbrock(6), pso(25, 400).swarm_params(11), 2);
     let history = swarm.run(400);
@@ -118,7 +155,7 @@ fn network_run(
     threads: usize,
     topology: TopologyConfig,
     numerics: Numerics,
-) -> (Vec<f32>, psonn::backend::SwarmState) {
+) -> (Vec<f64>, psonn::backend::SwarmState) {
     variant_run(threads, (topology, PsoConfig::default().inertia), numerics)
 }
 
@@ -126,7 +163,7 @@ fn variant_run(
     threads: usize,
     (topology, inertia): (TopologyConfig, VelocityRule),
     numerics: Numerics,
-) -> (Vec<f32>, psonn::backend::SwarmState) {
+) -> (Vec<f64>, psonn::backend::SwarmState) {
     let job = TrainJob {
         numerics,
         ..TrainJob::paper(Builtin::Arbitrary, Method::Pso, 42)
@@ -159,7 +196,7 @@ fn same_seed_gives_a_bit_identical_run_whatever_the_thread_count() {
             let (h2, s2) = network_run(2, topology, numerics);
             let (h5, s5) = network_run(5, topology, numerics);
             assert_eq!(h1.len(), 60);
-            let bits = |h: &[f32]| h.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+            let bits = |h: &[f64]| h.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
             let what = format!("{numerics:?} {topology:?}");
             assert_eq!(bits(&h1), bits(&h2), "{what}: 1 vs 2 threads");
             assert_eq!(bits(&h1), bits(&h5), "{what}: 1 vs 5 threads");
@@ -189,7 +226,7 @@ fn every_swarm_variant_gives_the_same_run_whatever_the_thread_count() {
     ] {
         let (h1, s1) = variant_run(1, variant, Numerics::Exact);
         let (h3, s3) = variant_run(3, variant, Numerics::Exact);
-        let bits = |h: &[f32]| h.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+        let bits = |h: &[f64]| h.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
         assert_eq!(bits(&h1), bits(&h3), "{variant:?}: 1 vs 3 threads");
         assert_eq!(s1, s3, "{variant:?}");
     }
@@ -255,7 +292,8 @@ fn backend_evaluation_agrees_with_the_swarm_fitness() {
     let fitness = backend
         .evaluate(&Objective::network(&layout, &data.train), &state.positions)
         .unwrap();
-    assert_eq!(fitness, state.pbest_fitness);
+    let widened: Vec<f64> = fitness.iter().map(|&f| f64::from(f)).collect();
+    assert_eq!(widened, state.pbest_fitness);
 }
 
 #[test]
@@ -317,7 +355,7 @@ fn variant(
     }
 }
 
-fn sphere_run(cfg: &PsoConfig, seed: u64) -> (Vec<f32>, psonn_fallback::SwarmState) {
+fn sphere_run(cfg: &PsoConfig, seed: u64) -> (Vec<f64>, psonn_fallback::SwarmState) {
     cfg.validate(10).unwrap();
     let mut swarm = CpuSwarm::new(Sphere(10), cfg.swarm_params(seed), 2);
     let history = swarm.run(cfg.iterations);
@@ -466,7 +504,7 @@ fn a_slow_worker_leaves_its_particles_to_the_others_and_the_run_keeps_its_bits()
     *shared.objective().slow.lock().unwrap() = None;
     shared.objective().calls.lock().unwrap().clear();
     let history = shared.run(30);
-    let bits = |h: &[f32]| h.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+    let bits = |h: &[f64]| h.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
     assert_eq!(bits(&history), bits(&expected));
     assert_eq!(shared.state(), alone.state());
     let calls = shared.objective().calls.lock().unwrap();
@@ -526,7 +564,7 @@ fn replacing_the_global_best_by_a_worse_point_hands_the_lead_on() {
     rest[leader] = 324.0;
     let (next, f) =
         rest.iter().enumerate().fold(
-            (0, f32::INFINITY),
+            (0, f64::INFINITY),
             |b, (i, &f)| if f < b.1 { (i, f) } else { b },
         );
     let after = swarm.state();

@@ -1,8 +1,14 @@
 //! The CPU-resident swarm: the state a backend keeps between iterations and the loop that drives
 //! the update and fitness kernels over it, in parallel and deterministically.
+//!
+//! Fitness is kept in f64: personal and global bests, the history and every comparison. A
+//! kernel objective's twin computes f32 (the shaders' arithmetic) and is widened exactly, so its
+//! comparisons, ties and bests are those of the GPU's f32 bests bit for bit; a host objective
+//! whose values need more (a Python objective's `1e9 + …`) gives f64 itself
+//! ([`Objective::evaluate_f64`]).
 
 use std::ops::Range;
-use std::sync::atomic::{AtomicU32, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{RwLock, RwLockReadGuard};
 
 use crate::claims::{ClaimRange, SwarmRows};
@@ -20,12 +26,38 @@ use crate::MlpLayout;
 pub trait Objective: Sync {
     /// Dimension of a particle.
     fn dims(&self) -> usize;
-    /// `fitness[i]` for the particle at `positions[i·dims .. (i+1)·dims]`.
+    /// `fitness[i]` for the particle at `positions[i·dims .. (i+1)·dims]`, in f32 (a kernel
+    /// twin's arithmetic; a host objective's values rounded).
     fn evaluate(&self, positions: &[f32], fitness: &mut [f32]);
+    /// The fitness the swarm keeps: by default [`Objective::evaluate`]'s, widened (exact). A
+    /// host objective whose values need more than f32 overrides it, and a wrapper forwards it.
+    fn evaluate_f64(&self, positions: &[f32], fitness: &mut [f64]) {
+        widened(self, positions, fitness);
+    }
     /// Particles per call that cost about as little each as in a larger call (the swarm hands
     /// out work in such grains).
     fn grain(&self) -> usize {
         1
+    }
+}
+
+/// Particles whose f32 fitness [`widened`] holds on the stack (more take one allocation).
+const WIDEN_ON_STACK: usize = 64;
+
+/// `objective`'s f32 fitness of `positions`, in one call as the swarm made it, widened into
+/// `fitness`.
+fn widened<O: Objective + ?Sized>(objective: &O, positions: &[f32], fitness: &mut [f64]) {
+    let mut stack = [0.0f32; WIDEN_ON_STACK];
+    let mut heap = Vec::new();
+    let narrow: &mut [f32] = if fitness.len() <= WIDEN_ON_STACK {
+        &mut stack[..fitness.len()]
+    } else {
+        heap.resize(fitness.len(), 0.0);
+        &mut heap
+    };
+    objective.evaluate(positions, narrow);
+    for (wide, &n) in fitness.iter_mut().zip(narrow.iter()) {
+        *wide = f64::from(n);
     }
 }
 
@@ -201,11 +233,11 @@ pub struct SwarmState {
     /// Personal best positions, particles × dims.
     pub pbest_positions: Vec<f32>,
     /// Personal best fitness per particle.
-    pub pbest_fitness: Vec<f32>,
+    pub pbest_fitness: Vec<f64>,
     /// Index of the particle holding the global best.
     pub gbest_index: u32,
     /// Global best fitness.
-    pub gbest_fitness: f32,
+    pub gbest_fitness: f64,
     /// The iteration whose informants [`Topology::Random`] uses: the last that did not improve
     /// the global best (0 at the start).
     pub links: u32,
@@ -220,12 +252,12 @@ pub struct Replacement {
     /// Its new position, `dims` values.
     pub position: Vec<f32>,
     /// The objective at `position`, as the caller evaluated it.
-    pub fitness: f32,
+    pub fitness: f64,
 }
 
 /// The global best over personal bests, as every iteration ends: the lowest fitness, ties to the
 /// lowest index, NaN never winning over a number.
-pub fn global_best(pbest_fitness: &[f32]) -> (usize, f32) {
+pub fn global_best(pbest_fitness: &[f64]) -> (usize, f64) {
     argmin(pbest_fitness.iter().copied().enumerate())
 }
 
@@ -256,7 +288,7 @@ impl SwarmState {
 /// (fitness, index) order of the argmin: NaN never wins over a number, then lower fitness, then
 /// lower index. A total order, so every reduction order finds the same minimum (the shader's
 /// `before` in `pso_bests.wgsl`).
-fn before(a: (f32, usize), b: (f32, usize)) -> bool {
+fn before(a: (f64, usize), b: (f64, usize)) -> bool {
     if a.0.is_nan() != b.0.is_nan() {
         return b.0.is_nan();
     }
@@ -267,8 +299,8 @@ fn before(a: (f32, usize), b: (f32, usize)) -> bool {
 }
 
 /// Lowest fitness, ties to the lowest index; NaN never wins over a number.
-fn argmin(values: impl Iterator<Item = (usize, f32)>) -> (usize, f32) {
-    let mut best = (usize::MAX, f32::NAN);
+fn argmin(values: impl Iterator<Item = (usize, f64)>) -> (usize, f64) {
+    let mut best = (usize::MAX, f64::NAN);
     for (i, f) in values {
         if best.0 == usize::MAX || before((f, i), (best.1, best.0)) {
             best = (i, f);
@@ -324,7 +356,7 @@ impl SpinBarrier {
 /// One worker's personal bests: a contiguous run of particles.
 struct BestChunk<'a> {
     positions: &'a mut [f32],
-    fitness: &'a mut [f32],
+    fitness: &'a mut [f64],
 }
 
 /// A swarm resident in host memory, run by `threads` workers that each own the personal bests of
@@ -354,7 +386,7 @@ impl<O: Objective> CpuSwarm<O> {
         std::thread::scope(|scope| {
             for (x, f) in positions.chunks(per * dims).zip(fitness.chunks_mut(per)) {
                 let objective = &objective;
-                scope.spawn(move || objective.evaluate(x, f));
+                scope.spawn(move || objective.evaluate_f64(x, f));
             }
         });
         let (g, gf) = argmin(fitness.iter().copied().enumerate());
@@ -420,7 +452,7 @@ impl<O: Objective> CpuSwarm<O> {
     /// ([`crate::claims`]); (B) each owner updates its personal bests; (C) every worker finds
     /// the same global best. Barriers separate the phases, so no particle sees another's move of
     /// the same iteration, as on the GPU.
-    pub fn run(&mut self, max_iterations: u32) -> Vec<f32> {
+    pub fn run(&mut self, max_iterations: u32) -> Vec<f64> {
         if self.finished() || max_iterations == 0 {
             return Vec::new();
         }
@@ -441,7 +473,7 @@ impl<O: Objective> CpuSwarm<O> {
             .collect();
         let own = |w: usize| w * per..((w + 1) * per).min(n);
         let ranges: Vec<ClaimRange> = (0..workers).map(|w| ClaimRange::new(own(w))).collect();
-        let fitness: Vec<AtomicU32> = (0..n).map(|_| AtomicU32::new(0)).collect();
+        let fitness: Vec<AtomicU64> = (0..n).map(|_| AtomicU64::new(0)).collect();
         let rows = SwarmRows::new(&mut s.positions, &mut s.velocities, dims);
         let barrier = SpinBarrier::new(workers);
         let cores = pinned_cores(workers);
@@ -497,8 +529,8 @@ impl<O: Objective> CpuSwarm<O> {
     }
 }
 
-fn finished(params: &SwarmParams, iteration: u32, gbest: f32) -> bool {
-    iteration >= params.iterations || params.target_fitness.is_some_and(|t| gbest <= t)
+fn finished(params: &SwarmParams, iteration: u32, gbest: f64) -> bool {
+    iteration >= params.iterations || params.target_fitness.is_some_and(|t| gbest <= f64::from(t))
 }
 
 /// One core per worker when the workers are several and exactly as many as the cores: a worker
@@ -528,8 +560,8 @@ struct Shared<'a> {
     chunks: &'a [RwLock<BestChunk<'a>>],
     /// Per worker, its particles not yet moved in this iteration.
     ranges: &'a [ClaimRange],
-    /// This iteration's E_T per particle (f32 bits).
-    fitness: &'a [AtomicU32],
+    /// This iteration's fitness per particle (f64 bits).
+    fitness: &'a [AtomicU64],
     /// Positions and velocities.
     rows: &'a SwarmRows<'a>,
     barrier: &'a SpinBarrier,
@@ -564,7 +596,7 @@ impl<O: Objective> Worker<'_, O> {
         &self,
         guards: &[RwLockReadGuard<'_, BestChunk<'_>>],
         i: usize,
-        (gbest, links, groups): ((usize, f32), u32, Option<&Permutation>),
+        (gbest, links, groups): ((usize, f64), u32, Option<&Permutation>),
     ) -> usize {
         let n = self.params.particles;
         let fit = |j: usize| guards[j / self.per].fitness[j % self.per];
@@ -588,7 +620,7 @@ impl<O: Objective> Worker<'_, O> {
         &self,
         start: u32,
         max_iterations: u32,
-        (mut gbest, mut links): ((usize, f32), u32),
+        (mut gbest, mut links): ((usize, f64), u32),
     ) -> RunResult {
         let (dims, per) = (self.dims, self.per);
         let Shared {
@@ -636,7 +668,7 @@ impl<O: Objective> Worker<'_, O> {
                         });
                     }
                     scores.resize(claimed.len(), 0.0);
-                    self.objective.evaluate(x, &mut scores);
+                    self.objective.evaluate_f64(x, &mut scores);
                     for (i, f) in claimed.zip(&scores) {
                         fitness[i].store(f.to_bits(), Ordering::Relaxed);
                     }
@@ -663,7 +695,7 @@ impl<O: Objective> Worker<'_, O> {
                 } = &mut *chunk;
                 let always = matches!(self.params.update, UpdateRule::Competitive { .. });
                 for (j, i) in self.own.clone().enumerate() {
-                    let f = f32::from_bits(fitness[i].load(Ordering::Relaxed));
+                    let f = f64::from_bits(fitness[i].load(Ordering::Relaxed));
                     if always || f < best[j] {
                         best[j] = f;
                         // SAFETY: the moves ended at the barrier; nobody writes rows now.
@@ -734,8 +766,8 @@ impl<O: Objective> Worker<'_, O> {
         for &j in &losers {
             moved.extend_from_slice(&x[j * dims..(j + 1) * dims]);
         }
-        let mut scores = vec![0.0f32; losers.len()];
-        self.objective.evaluate(&moved, &mut scores);
+        let mut scores = vec![0.0f64; losers.len()];
+        self.objective.evaluate_f64(&moved, &mut scores);
         for (&j, f) in losers.iter().zip(scores) {
             fitness[first + j].store(f.to_bits(), Ordering::Relaxed);
         }
@@ -743,7 +775,7 @@ impl<O: Objective> Worker<'_, O> {
 }
 
 /// A worker's iterations: the global best after each, the global best and the link epoch.
-type RunResult = (Vec<f32>, ((usize, f32), u32));
+type RunResult = (Vec<f64>, ((usize, f64), u32));
 
 /// Particle `i`'s opponent in a competitive iteration: the other index of its pair (positions
 /// 2m, 2m + 1 of the iteration's permutation), none for the odd one out.
@@ -803,6 +835,10 @@ impl<T: Objective + ?Sized> Objective for &T {
 
     fn evaluate(&self, positions: &[f32], fitness: &mut [f32]) {
         (**self).evaluate(positions, fitness)
+    }
+
+    fn evaluate_f64(&self, positions: &[f32], fitness: &mut [f64]) {
+        (**self).evaluate_f64(positions, fitness)
     }
 
     fn grain(&self) -> usize {

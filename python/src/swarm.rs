@@ -2,7 +2,9 @@
 //! its own thread, inside a backend, between calls; its objective hands each batch of positions
 //! to Python (`ask`) and waits for their fitness (`tell`). The engine runs one worker thread and
 //! asks for the whole batch in one call, so the objective sees every particle at once and the
-//! run is the same bits on any machine for the same fitness values.
+//! run is the same bits on any machine for the same fitness values. The objective's values,
+//! the personal and global bests and the history stay float64 (the engine's own precision);
+//! positions and velocities are float32, as the swarm's update computes them.
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -38,7 +40,7 @@ enum Command {
     /// Run one more iteration (its moves, then its evaluation).
     Step,
     /// The fitness of the positions last handed out.
-    Tell(Vec<f32>),
+    Tell(Vec<f64>),
     /// A copy of the whole state.
     State,
 }
@@ -52,8 +54,8 @@ enum Event {
     Moved {
         iteration: u32,
         finished: bool,
-        gbest: f32,
-        history: Vec<f32>,
+        gbest: f64,
+        history: Vec<f64>,
     },
     /// The state.
     State(Box<SwarmState>),
@@ -100,7 +102,16 @@ impl HostObjective for Remote {
         self.dims
     }
 
+    /// The rounded values, for a caller that wants f32 (the swarm asks for f64).
     fn evaluate(&self, positions: &[f32], fitness: &mut [f32]) {
+        let mut exact = vec![0.0; fitness.len()];
+        self.evaluate_f64(positions, &mut exact);
+        for (f, e) in fitness.iter_mut().zip(exact) {
+            *f = e as f32;
+        }
+    }
+
+    fn evaluate_f64(&self, positions: &[f32], fitness: &mut [f64]) {
         let answer = match self.closed.load(Ordering::Relaxed) {
             true => None,
             false => self
@@ -113,7 +124,7 @@ impl HostObjective for Remote {
             Some(Command::Tell(f)) if f.len() == fitness.len() => fitness.copy_from_slice(&f),
             _ => {
                 self.closed.store(true, Ordering::Relaxed);
-                fitness.fill(f32::INFINITY);
+                fitness.fill(f64::INFINITY);
             }
         }
     }
@@ -155,7 +166,7 @@ fn serve(common: CommonArgs, job: (SwarmParams, Option<SwarmState>), remote: Rem
     if let Some(n) = swarm.notice() {
         let _ = events.send(Event::Notice(n));
     }
-    let moved = |swarm: &dyn psonn::backend::ResidentSwarm, history: Vec<f32>| Event::Moved {
+    let moved = |swarm: &dyn psonn::backend::ResidentSwarm, history: Vec<f64>| Event::Moved {
         iteration: swarm.iteration(),
         finished: swarm.finished(),
         gbest: swarm.gbest_fitness(),
@@ -208,9 +219,9 @@ pub struct Swarm {
     pending: Option<Vec<f32>>,
     iteration: u32,
     finished: bool,
-    gbest: f32,
+    gbest: f64,
     /// The global best: index 0 after the initial evaluation, then after each iteration.
-    history: Vec<f32>,
+    history: Vec<f64>,
 }
 
 /// Identifies a swarm's settings and dimensions (a checkpoint must match them).
@@ -306,8 +317,7 @@ impl Swarm {
         let (state, history) = match &resume {
             Some(path) => {
                 let saved = Checkpoint::read(path, fingerprint).py()?;
-                let history = saved.history.iter().map(|&h| h as f32).collect();
-                (Some(saved.state), history)
+                (Some(saved.state), saved.history)
             }
             None => (None, Vec::new()),
         };
@@ -341,7 +351,7 @@ impl Swarm {
             pending: None,
             iteration: 0,
             finished: false,
-            gbest: f32::INFINITY,
+            gbest: f64::INFINITY,
             history,
         };
         // A new swarm's first event is its initial positions; a resumed one's, its state.
@@ -394,7 +404,7 @@ impl Swarm {
                 "fitness: NaN at row {i} (return inf for a point that cannot be scored)"
             )));
         }
-        self.send(Command::Tell(values.iter().map(|&v| v as f32).collect()))?;
+        self.send(Command::Tell(values.to_vec()))?;
         self.pending = None;
         match self.next(py)? {
             Event::Moved { .. } => Ok(()),
@@ -414,7 +424,7 @@ impl Swarm {
         let saved = Checkpoint {
             fingerprint: self.fingerprint,
             state,
-            history: self.history.iter().map(|&h| f64::from(h)).collect(),
+            history: self.history.clone(),
         };
         py.detach(|| saved.write(&path)).py()
     }
@@ -434,7 +444,7 @@ impl Swarm {
     /// The global best's fitness (+inf before the first tell).
     #[getter]
     fn best_fitness(&self) -> f64 {
-        f64::from(self.gbest)
+        self.gbest
     }
 
     /// The positions now (rows × dims).
@@ -458,16 +468,13 @@ impl Swarm {
         py: Python<'py>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let s = self.state(py)?;
-        Ok(PyArray1::from_vec(
-            py,
-            s.pbest_fitness.iter().map(|&v| f64::from(v)).collect(),
-        ))
+        Ok(PyArray1::from_vec(py, s.pbest_fitness.clone()))
     }
 
     /// The global best after the initial evaluation (index 0) and after each iteration.
     #[getter]
     fn history<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_vec(py, self.history.iter().map(|&v| f64::from(v)).collect())
+        PyArray1::from_vec(py, self.history.clone())
     }
 
     /// Iterations done.

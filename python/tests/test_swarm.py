@@ -19,6 +19,24 @@ def test_optimize_finds_the_sphere_s_minimum():
     assert np.all(np.diff(swarm.history) <= 0)
 
 
+def test_a_fitness_beyond_float32_s_precision_is_minimised_in_float64():
+    # 1e9 + small: in float32 every particle would score 1e9 and the swarm would not move on.
+    swarm = psonn.Swarm(dimensions=2, particles=20, iterations=300, seed=1)
+    best, position = swarm.optimize(lambda x: 1e9 + ((x - 0.3) ** 2).sum(1), progress=False)
+    assert best - 1e9 < 1e-6, best - 1e9
+    np.testing.assert_allclose(position, [0.3, 0.3], atol=1e-3)
+    assert swarm.history.dtype == np.float64 and swarm.history[-1] == best
+
+
+def test_told_values_are_kept_to_the_last_bit():
+    swarm = psonn.Swarm(2, 4, 5, seed=3)
+    told = np.array([1.0000000001, 1.0, 0.3333333333333333, 5.0])
+    swarm.ask()
+    swarm.tell(told)
+    assert swarm.personal_best_fitness.tobytes() == told.tobytes()
+    assert swarm.best_fitness == 0.3333333333333333
+
+
 def test_ask_gives_every_particle_and_the_same_rows_until_told():
     swarm = psonn.Swarm(3, 10, 5, bounds=(-1, 1))
     first = swarm.ask()

@@ -59,7 +59,7 @@ struct CpuResident<O: HostObjective> {
 }
 
 impl<O: HostObjective> ResidentSwarm for CpuResident<O> {
-    fn run(&mut self, max_iterations: u32) -> Result<Vec<f32>, BackendError> {
+    fn run(&mut self, max_iterations: u32) -> Result<Vec<f64>, BackendError> {
         Ok(self.swarm.run(max_iterations))
     }
 
@@ -71,7 +71,7 @@ impl<O: HostObjective> ResidentSwarm for CpuResident<O> {
         self.swarm.finished()
     }
 
-    fn gbest_fitness(&self) -> f32 {
+    fn gbest_fitness(&self) -> f64 {
         self.swarm.state().gbest_fitness
     }
 

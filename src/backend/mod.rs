@@ -82,13 +82,13 @@ pub struct SwarmJob<'a> {
 pub trait ResidentSwarm {
     /// Runs up to `max_iterations` more iterations, fewer when the iteration limit or the target
     /// error is reached; returns the global best fitness after each iteration run.
-    fn run(&mut self, max_iterations: u32) -> Result<Vec<f32>, BackendError>;
+    fn run(&mut self, max_iterations: u32) -> Result<Vec<f64>, BackendError>;
     /// Iterations done so far.
     fn iteration(&self) -> u32;
     /// True once the iteration limit or the target error is reached.
     fn finished(&self) -> bool;
     /// The initial global best (before any iteration) is `history[0]` of a run; this is now.
-    fn gbest_fitness(&self) -> f32;
+    fn gbest_fitness(&self) -> f64;
     /// The whole state, copied out of the backend.
     fn state(&mut self) -> Result<SwarmState, BackendError>;
     /// Puts particles somewhere new between calls, as [`SwarmState::replace`] does (position
@@ -108,9 +108,9 @@ pub trait ResidentSwarm {
 pub trait ResidentBatch {
     /// Runs up to `max_iterations` more iterations of every unfinished swarm; returns each
     /// swarm's global best after each iteration it ran.
-    fn run(&mut self, max_iterations: u32) -> Result<Vec<Vec<f32>>, BackendError>;
+    fn run(&mut self, max_iterations: u32) -> Result<Vec<Vec<f64>>, BackendError>;
     /// The swarms' global bests now (before any iteration: the initial ones).
-    fn gbest_fitness(&self) -> Vec<f32>;
+    fn gbest_fitness(&self) -> Vec<f64>;
     /// Iterations done by the swarm furthest along.
     fn iteration(&self) -> u32;
     /// True once every swarm has reached its iteration limit or target.
@@ -137,14 +137,14 @@ impl<'a> SwarmsInTurn<'a> {
 }
 
 impl ResidentBatch for SwarmsInTurn<'_> {
-    fn run(&mut self, max_iterations: u32) -> Result<Vec<Vec<f32>>, BackendError> {
+    fn run(&mut self, max_iterations: u32) -> Result<Vec<Vec<f64>>, BackendError> {
         self.swarms
             .iter_mut()
             .map(|s| s.run(max_iterations))
             .collect()
     }
 
-    fn gbest_fitness(&self) -> Vec<f32> {
+    fn gbest_fitness(&self) -> Vec<f64> {
         self.swarms.iter().map(|s| s.gbest_fitness()).collect()
     }
 

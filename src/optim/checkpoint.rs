@@ -3,10 +3,10 @@
 //! Counter-based random numbers make nothing else necessary: a resumed run draws what an
 //! uninterrupted one would, on either backend.
 //!
-//! Layout: `PSONNCK2` (the format's version), u32 header length, JSON header, then
-//! little-endian arrays (positions,
-//! velocities, personal-best positions: particles × dims f32; personal-best fitness: particles
-//! f32; history: f64), then the CRC-32 of everything before it.
+//! Layout: `PSONNCK3` (the format's version), u32 header length, JSON header (the global best's
+//! f64 bits among it), then little-endian arrays (positions, velocities, personal-best
+//! positions: particles × dims f32; personal-best fitness: particles f64, as the swarm keeps
+//! it; history: f64), then the CRC-32 of everything before it.
 
 use std::path::Path;
 
@@ -18,7 +18,7 @@ use crate::report::output::write_atomic;
 
 /// The format this psonn writes and reads; a checkpoint of another format is refused with its
 /// version (no older format is read: the run starts again).
-const MAGIC: &[u8; 8] = b"PSONNCK2";
+const MAGIC: &[u8; 8] = b"PSONNCK3";
 /// What every format's magic starts with.
 const MAGIC_STEM: &[u8; 7] = b"PSONNCK";
 
@@ -33,7 +33,7 @@ struct Header {
     dims: usize,
     iteration: u32,
     gbest_index: u32,
-    gbest_fitness_bits: u32,
+    gbest_fitness_bits: u64,
     /// The random topology's link epoch (0 for every other topology).
     links: u32,
     history: usize,
@@ -73,7 +73,7 @@ impl Checkpoint {
         };
         let header = crate::report::output::json(&header)?.into_bytes();
         let mut out = Vec::with_capacity(
-            16 + header.len() + 4 * (3 * s.positions.len() + particles) + 8 * self.history.len(),
+            16 + header.len() + 12 * s.positions.len() + 8 * (particles + self.history.len()),
         );
         out.extend_from_slice(MAGIC);
         out.extend_from_slice(&(header.len() as u32).to_le_bytes());
@@ -81,7 +81,9 @@ impl Checkpoint {
         f32s(&s.positions, &mut out);
         f32s(&s.velocities, &mut out);
         f32s(&s.pbest_positions, &mut out);
-        f32s(&s.pbest_fitness, &mut out);
+        for f in &s.pbest_fitness {
+            out.extend_from_slice(&f.to_le_bytes());
+        }
         for h in &self.history {
             out.extend_from_slice(&h.to_le_bytes());
         }
@@ -134,7 +136,7 @@ impl Checkpoint {
         let expected = n
             .checked_mul(d)
             .and_then(|nd| nd.checked_mul(12))
-            .and_then(|a| a.checked_add(4 * n))
+            .and_then(|a| a.checked_add(8 * n))
             .and_then(|a| a.checked_add(8 * h.history));
         if expected != Some(body.len() - header_end) {
             return Err(bad("array sizes do not match the header".into()));
@@ -151,11 +153,14 @@ impl Checkpoint {
         let positions = take(n * d);
         let velocities = take(n * d);
         let pbest_positions = take(n * d);
-        let pbest_fitness = take(n);
-        let history = body[at..]
-            .chunks_exact(8)
-            .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
-            .collect();
+        let f64s = |bytes: &[u8]| -> Vec<f64> {
+            bytes
+                .chunks_exact(8)
+                .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
+                .collect()
+        };
+        let pbest_fitness = f64s(&body[at..at + 8 * n]);
+        let history = f64s(&body[at + 8 * n..]);
         if h.gbest_index as usize >= n.max(1) {
             return Err(bad("global best index out of range".into()));
         }
@@ -168,7 +173,7 @@ impl Checkpoint {
                 pbest_positions,
                 pbest_fitness,
                 gbest_index: h.gbest_index,
-                gbest_fitness: f32::from_bits(h.gbest_fitness_bits),
+                gbest_fitness: f64::from_bits(h.gbest_fitness_bits),
                 links: h.links,
             },
             history,

@@ -88,11 +88,11 @@ impl Schedule {
 struct One<'s, 'a>(&'s mut (dyn ResidentSwarm + 'a));
 
 impl ResidentBatch for One<'_, '_> {
-    fn run(&mut self, max_iterations: u32) -> Result<Vec<Vec<f32>>, BackendError> {
+    fn run(&mut self, max_iterations: u32) -> Result<Vec<Vec<f64>>, BackendError> {
         Ok(vec![self.0.run(max_iterations)?])
     }
 
-    fn gbest_fitness(&self) -> Vec<f32> {
+    fn gbest_fitness(&self) -> Vec<f64> {
         vec![self.0.gbest_fitness()]
     }
 
@@ -233,11 +233,7 @@ impl<'s> Driver<'s> {
             observer.notice(&line);
         }
         if histories.is_empty() {
-            *histories = batch
-                .gbest_fitness()
-                .into_iter()
-                .map(|f| vec![f as f64])
-                .collect();
+            *histories = batch.gbest_fitness().into_iter().map(|f| vec![f]).collect();
         }
         let s = &self.schedule;
         // Where the run starts, before the first (possibly long) call: a watcher sees the total
@@ -279,7 +275,7 @@ impl<'s> Driver<'s> {
                 call = call.saturating_mul(2);
             }
             for (h, c) in histories.iter_mut().zip(chunks) {
-                h.extend(c.iter().map(|&f| f as f64));
+                h.extend(c);
             }
             if let (Some(e), Some(c)) = (every, checkpointer.as_deref_mut()) {
                 if batch.iteration().is_multiple_of(e) {
@@ -510,7 +506,7 @@ mod tests {
         }
         struct Elsewhere<'a>(Box<dyn ResidentSwarm + 'a>);
         impl ResidentSwarm for Elsewhere<'_> {
-            fn run(&mut self, k: u32) -> Result<Vec<f32>, crate::BackendError> {
+            fn run(&mut self, k: u32) -> Result<Vec<f64>, crate::BackendError> {
                 self.0.run(k)
             }
             fn iteration(&self) -> u32 {
@@ -519,7 +515,7 @@ mod tests {
             fn finished(&self) -> bool {
                 self.0.finished()
             }
-            fn gbest_fitness(&self) -> f32 {
+            fn gbest_fitness(&self) -> f64 {
                 self.0.gbest_fitness()
             }
             fn state(&mut self) -> Result<SwarmState, crate::BackendError> {

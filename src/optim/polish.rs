@@ -156,7 +156,7 @@ pub fn polish_with<'a>(
             Replacement {
                 index: i,
                 position: descent.weights(),
-                fitness: f32::NAN,
+                fitness: f64::NAN,
             }
         })
         .collect();
@@ -173,8 +173,11 @@ pub fn improvements(
     polished
         .into_iter()
         .zip(fitness)
-        .filter(|(r, &f)| f < state.pbest_fitness[r.index])
-        .map(|(r, &f)| Replacement { fitness: f, ..r })
+        .filter(|(r, &f)| f64::from(f) < state.pbest_fitness[r.index])
+        .map(|(r, &f)| Replacement {
+            fitness: f64::from(f),
+            ..r
+        })
         .collect()
 }
 
@@ -182,7 +185,7 @@ pub fn improvements(
 mod tests {
     use super::*;
 
-    fn state(fitness: &[f32]) -> SwarmState {
+    fn state(fitness: &[f64]) -> SwarmState {
         SwarmState {
             iteration: 0,
             positions: vec![0.0; fitness.len()],
@@ -197,29 +200,29 @@ mod tests {
 
     #[test]
     fn the_best_particles_come_in_the_swarms_order_ties_to_the_lower_index_nan_last() {
-        let s = state(&[0.5, f32::NAN, 0.1, 0.5, 0.2]);
+        let s = state(&[0.5, f64::NAN, 0.1, 0.5, 0.2]);
         assert_eq!(best_particles(&s, 4), [2, 4, 0, 3]);
         assert_eq!(best_particles(&s, 9), [2, 4, 0, 3, 1]);
     }
 
     #[test]
     fn only_a_polish_that_lowers_a_personal_best_is_kept() {
-        let s = state(&[0.5, 0.3]);
+        let s = state(&[0.5, f64::from(0.3f32)]);
         let polished = vec![
             Replacement {
                 index: 0,
                 position: vec![1.0],
-                fitness: f32::NAN,
+                fitness: f64::NAN,
             },
             Replacement {
                 index: 1,
                 position: vec![2.0],
-                fitness: f32::NAN,
+                fitness: f64::NAN,
             },
         ];
         let kept = improvements(&s, polished, &[0.4, 0.3]);
         assert_eq!(kept.len(), 1);
-        assert_eq!((kept[0].index, kept[0].fitness), (0, 0.4));
+        assert_eq!((kept[0].index, kept[0].fitness), (0, f64::from(0.4f32)));
     }
 
     #[test]

@@ -208,7 +208,7 @@ pub fn tune(
         out.push(JointTuning {
             joint: joint + 1,
             gains: best,
-            w_tuning: state.gbest_fitness as f64,
+            w_tuning: state.gbest_fitness,
             pso: measure(&y_pso),
             baseline: measure(&y_base),
             baseline_gains: HAND_TUNED[joint],

@@ -493,7 +493,7 @@ fn no_kernel_notice(objective: &Objective<'_>) -> String {
 }
 
 impl ResidentSwarm for OnTheHost<'_> {
-    fn run(&mut self, max_iterations: u32) -> Result<Vec<f32>, BackendError> {
+    fn run(&mut self, max_iterations: u32) -> Result<Vec<f64>, BackendError> {
         self.swarm.run(max_iterations)
     }
 
@@ -505,7 +505,7 @@ impl ResidentSwarm for OnTheHost<'_> {
         self.swarm.finished()
     }
 
-    fn gbest_fitness(&self) -> f32 {
+    fn gbest_fitness(&self) -> f64 {
         self.swarm.gbest_fitness()
     }
 

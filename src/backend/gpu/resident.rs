@@ -88,9 +88,9 @@ fn initial_state(p: &SwarmParams, dims: usize) -> SwarmState {
         velocities: vec![0.0; n * dims],
         pbest_positions: positions.clone(),
         positions,
-        pbest_fitness: vec![f32::INFINITY; n],
+        pbest_fitness: vec![f64::INFINITY; n],
         gbest_index: 0,
-        gbest_fitness: f32::INFINITY,
+        gbest_fitness: f64::INFINITY,
         links: 0,
     }
 }
@@ -123,9 +123,11 @@ impl Shared {
         states: &[SwarmState],
         host: &[Control],
     ) -> Self {
+        // The device keeps f32 bests: a kernel objective's fitness is f32, so its widened
+        // values narrow back exactly.
         let pbest: Vec<f32> = states
             .iter()
-            .flat_map(|s| s.pbest_fitness.iter().copied())
+            .flat_map(|s| s.pbest_fitness.iter().map(|&f| f as f32))
             .collect();
         let (total, swarms) = (plan.total, params.len());
         Self {
@@ -199,12 +201,13 @@ fn control_words(states: &[SwarmState], params: &[SwarmParams], resumed: &[bool]
         .zip(resumed)
         .map(|((s, p), &r)| {
             let done = s.iteration >= p.iterations
-                || p.target_fitness.is_some_and(|t| s.gbest_fitness <= t);
+                || p.target_fitness
+                    .is_some_and(|t| s.gbest_fitness <= f64::from(t));
             Control {
                 iteration: s.iteration,
                 done: (r && done) as u32,
                 gbest_index: s.gbest_index,
-                gbest_fitness: s.gbest_fitness,
+                gbest_fitness: s.gbest_fitness as f32,
                 links: s.links,
             }
         })
@@ -587,8 +590,11 @@ impl<'a> GpuBatch<'a> {
                 .write_buffer(&chunk.positions, row, bytes_of(&r.position));
             ctx.queue
                 .write_buffer(&chunk.pbest, row, bytes_of(&r.position));
-            ctx.queue
-                .write_buffer(&self.pbest_fitness, (at * 4) as u64, bytes_of(&[r.fitness]));
+            ctx.queue.write_buffer(
+                &self.pbest_fitness,
+                (at * 4) as u64,
+                bytes_of(&[r.fitness as f32]),
+            );
         }
         let encoder = ctx.device.create_command_encoder(&Default::default());
         let pbest = read_back(
@@ -597,11 +603,15 @@ impl<'a> GpuBatch<'a> {
             &[(&self.pbest_fitness, ((first + n) * 4) as u64)],
         )?;
         let pbest: Vec<f32> = bytemuck::pod_collect_to_vec(&pbest[0]);
-        let (g, gf) = global_best(&pbest[first..first + n]);
+        let pbest: Vec<f64> = pbest[first..first + n]
+            .iter()
+            .map(|&f| f64::from(f))
+            .collect();
+        let (g, gf) = global_best(&pbest);
         let c = &mut self.host[k];
-        (c.gbest_index, c.gbest_fitness) = (g as u32, gf);
+        (c.gbest_index, c.gbest_fitness) = (g as u32, gf as f32);
         let target = self.plan.params.target_fitness;
-        c.done = (c.done != 0 || target.is_some_and(|t| gf <= t)) as u32;
+        c.done = (c.done != 0 || target.is_some_and(|t| gf <= f64::from(t))) as u32;
         ctx.queue.write_buffer(
             &self.control,
             (k * CONTROL_BYTES) as u64,
@@ -629,8 +639,11 @@ impl<'a> GpuBatch<'a> {
 }
 
 impl ResidentBatch for GpuBatch<'_> {
-    fn gbest_fitness(&self) -> Vec<f32> {
-        self.host.iter().map(|c| c.gbest_fitness).collect()
+    fn gbest_fitness(&self) -> Vec<f64> {
+        self.host
+            .iter()
+            .map(|c| f64::from(c.gbest_fitness))
+            .collect()
     }
 
     fn iteration(&self) -> u32 {
@@ -641,7 +654,7 @@ impl ResidentBatch for GpuBatch<'_> {
         (0..self.plan.sizes.len()).all(|k| self.swarm_finished(k))
     }
 
-    fn run(&mut self, max_iterations: u32) -> Result<Vec<Vec<f32>>, BackendError> {
+    fn run(&mut self, max_iterations: u32) -> Result<Vec<Vec<f64>>, BackendError> {
         let starts: Vec<u32> = self.host.iter().map(|c| c.iteration).collect();
         let lowest = (0..self.plan.sizes.len())
             .filter(|&k| !self.swarm_finished(k))
@@ -702,7 +715,7 @@ impl ResidentBatch for GpuBatch<'_> {
             let base = s * HISTORY_SLOTS as usize;
             histories.push(
                 (starts[s] + 1..=c.iteration)
-                    .map(|i| history[base + (i % HISTORY_SLOTS) as usize])
+                    .map(|i| f64::from(history[base + (i % HISTORY_SLOTS) as usize]))
                     .collect(),
             );
         }
@@ -749,9 +762,9 @@ impl ResidentBatch for GpuBatch<'_> {
                     positions: pos[f * d..(f + n) * d].to_vec(),
                     velocities: vel[f * d..(f + n) * d].to_vec(),
                     pbest_positions: pb[f * d..(f + n) * d].to_vec(),
-                    pbest_fitness: pf[f..f + n].to_vec(),
+                    pbest_fitness: pf[f..f + n].iter().map(|&x| f64::from(x)).collect(),
                     gbest_index: control[k].gbest_index,
-                    gbest_fitness: control[k].gbest_fitness,
+                    gbest_fitness: f64::from(control[k].gbest_fitness),
                     links: control[k].links,
                 }
             })
@@ -779,7 +792,7 @@ impl<'a> GpuSwarm<'a> {
 }
 
 impl ResidentSwarm for GpuSwarm<'_> {
-    fn run(&mut self, max_iterations: u32) -> Result<Vec<f32>, BackendError> {
+    fn run(&mut self, max_iterations: u32) -> Result<Vec<f64>, BackendError> {
         Ok(self.batch.run(max_iterations)?.swap_remove(0))
     }
 
@@ -791,8 +804,8 @@ impl ResidentSwarm for GpuSwarm<'_> {
         self.batch.swarm_finished(0)
     }
 
-    fn gbest_fitness(&self) -> f32 {
-        self.batch.host[0].gbest_fitness
+    fn gbest_fitness(&self) -> f64 {
+        f64::from(self.batch.host[0].gbest_fitness)
     }
 
     fn state(&mut self) -> Result<SwarmState, BackendError> {

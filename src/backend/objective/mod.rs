@@ -133,6 +133,10 @@ impl HostObjective for TwinOf<'_> {
         self.0.twin().evaluate(positions, fitness)
     }
 
+    fn evaluate_f64(&self, positions: &[f32], fitness: &mut [f64]) {
+        self.0.twin().evaluate_f64(positions, fitness)
+    }
+
     fn grain(&self) -> usize {
         self.0.twin().grain()
     }

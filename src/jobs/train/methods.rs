@@ -128,7 +128,7 @@ impl TrainJob {
             // is the global best after it.
             polish_evaluations += self.polish_swarm(backend, &objective, &mut *swarm, &fit, p)?;
             if let Some(last) = history.last_mut() {
-                *last = swarm.gbest_fitness() as f64;
+                *last = swarm.gbest_fitness();
             }
         }
         let state = swarm.state()?;
