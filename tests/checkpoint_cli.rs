@@ -237,7 +237,7 @@ fn damaged_and_foreign_checkpoints_are_refused() {
     assert_eq!(o.status.code(), Some(2));
     assert!(
         String::from_utf8_lossy(&o.stderr)
-            .contains("a checkpoint of format 1 (this psonn reads format 2)"),
+            .contains("a checkpoint of format 1 (this psonn reads format 3)"),
         "{}",
         String::from_utf8_lossy(&o.stderr)
     );

@@ -53,7 +53,7 @@ fn installed() -> Option<PathBuf> {
             "--disable-pip-version-check",
         ])
         .arg(root.join("python"))
-        .args(["pytest", "pandas", "tqdm"])
+        .args(["pytest", "pandas", "tqdm", "matplotlib"])
         .env("CARGO_TARGET_DIR", root.join("target/python-build")));
     if !pip.as_ref().is_some_and(|o| o.status.success()) {
         unavailable(

@@ -54,15 +54,18 @@ pub trait Checkpointer {
 pub struct Schedule {
     /// The iteration limit, for progress.
     pub total: u32,
-    /// Iterations per backend call: how often progress is reported and the stop signal seen.
+    /// Iterations per backend call without `min_call_seconds` (a gradient method's epochs per
+    /// report): how often progress is reported and the stop signal seen.
     pub report_every: u32,
     /// With a checkpointer: save every this many iterations.
     pub checkpoint_every: Option<u32>,
     /// With a checkpointer: save and pause after this many more iterations (a time slice).
     pub stop_after: Option<u32>,
-    /// Lengthen a call (doubling it, from `report_every`) while calls take less than this
-    /// many seconds: a fast swarm then starts its workers a few times a run, not every
-    /// `report_every` iterations, and progress still comes about this often.
+    /// Calls timed instead: the first is one iteration, and each next one doubles while calls
+    /// take less than this many seconds. A fast swarm then starts its workers a few times a
+    /// run, progress still comes about this often, and a swarm whose one iteration takes
+    /// seconds (hundreds of thousands of particles) still sees a stop request after the
+    /// iteration it is in, not after a fixed count of them.
     pub min_call_seconds: Option<f64>,
 }
 
@@ -71,8 +74,8 @@ pub struct Schedule {
 pub const MIN_CALL_SECONDS: f64 = 0.05;
 
 impl Schedule {
-    /// Chunks of `report_every` (longer while a call takes under [`MIN_CALL_SECONDS`]) up to
-    /// `total`, no checkpoints.
+    /// Calls timed by [`MIN_CALL_SECONDS`] up to `total` (`report_every` for a gradient
+    /// method's epochs), no checkpoints.
     pub fn every(total: u32, report_every: u32) -> Self {
         Self {
             total,
@@ -242,7 +245,10 @@ impl<'s> Driver<'s> {
         let saving = checkpointer.is_some();
         let every = s.checkpoint_every.or(s.stop_after).filter(|_| saving);
         let stop_at = s.stop_after.map(|n| batch.iteration().saturating_add(n));
-        let mut call = s.report_every.max(1);
+        let mut call = match s.min_call_seconds {
+            Some(_) => 1,
+            None => s.report_every.max(1),
+        };
         while !batch.finished() {
             let it = batch.iteration();
             let requested = self.stop.is_raised();
@@ -441,7 +447,11 @@ mod tests {
                 stop.raise();
             }
         };
-        let (ended, _, state) = Driver::new(Schedule::every(30, 10), &stop)
+        let fixed = Schedule {
+            min_call_seconds: None,
+            ..Schedule::every(30, 10)
+        };
+        let (ended, _, state) = Driver::new(fixed, &stop)
             .run_swarm(
                 swarm(&cpu, 30),
                 Vec::new(),
@@ -455,7 +465,7 @@ mod tests {
     }
 
     #[test]
-    fn calls_shorter_than_the_minimum_double_and_the_history_stays_whole() {
+    fn timed_calls_start_at_one_iteration_and_double_while_short_and_the_history_stays_whole() {
         let cpu = CpuBackend::new(1).unwrap();
         let stop = StopSignal::new();
         let mut seen = Vec::new();
@@ -471,8 +481,67 @@ mod tests {
                 None,
             )
             .unwrap();
-        assert_eq!(seen, [0, 10, 30, 70, 100]);
+        assert_eq!(seen, [0, 1, 3, 7, 15, 31, 63, 100]);
         assert_eq!((history.len(), state.iteration), (101, 100));
+    }
+
+    #[test]
+    fn a_stop_is_seen_after_the_iteration_in_progress_when_iterations_are_slow() {
+        /// An objective of which one evaluation of the swarm takes longer than a timed call,
+        /// and which raises the stop during the first iteration (Ctrl-C then).
+        struct Slow {
+            calls: std::sync::atomic::AtomicUsize,
+            stop: StopSignal,
+        }
+        impl HostObjective for Slow {
+            fn dims(&self) -> usize {
+                1
+            }
+            fn evaluate(&self, positions: &[f32], fitness: &mut [f32]) {
+                if self
+                    .calls
+                    .fetch_add(1, std::sync::atomic::Ordering::Relaxed)
+                    == 1
+                {
+                    self.stop.raise();
+                }
+                std::thread::sleep(std::time::Duration::from_millis(60));
+                for (x, f) in positions.iter().zip(fitness) {
+                    *f = x * x;
+                }
+            }
+            fn grain(&self) -> usize {
+                4
+            }
+        }
+        let cpu = CpuBackend::new(1).unwrap();
+        let stop = StopSignal::new();
+        let slow = Slow {
+            calls: Default::default(),
+            stop: stop.clone(),
+        };
+        let cfg = PsoConfig {
+            particles: 4,
+            iterations: 1000,
+            ..Default::default()
+        };
+        let swarm = cpu
+            .start_swarm(SwarmJob {
+                objective: Objective::Host {
+                    name: "a slow objective",
+                    objective: &slow,
+                },
+                params: cfg.swarm_params(1),
+                resume: None,
+            })
+            .unwrap();
+        let mut saves = Saves::default();
+        // `every`'s 50 is a gradient method's report cadence; a swarm's calls are timed.
+        let (ended, _, state) = Driver::new(Schedule::every(1000, 50), &stop)
+            .run_swarm(swarm, Vec::new(), &mut |_| {}, Some(&mut saves))
+            .unwrap();
+        assert_eq!(ended, paused(1, Some("saved")));
+        assert_eq!(state.iteration, 1);
     }
 
     #[test]
