@@ -406,6 +406,63 @@ fn one_stream_follows_many_jobs_each_event_naming_its_job() {
 }
 
 #[test]
+fn every_route_refuses_a_query_parameter_it_does_not_take_or_one_given_twice() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), &[]);
+    let id = server.submit(r#"{"kind":"train","iterations":5,"particles":4}"#);
+    server.wait_end(id, 60);
+    for (path, says) in [
+        (
+            "/v1/health?verbose=1".to_string(),
+            "unknown query parameter 'verbose' (this route takes none)",
+        ),
+        (
+            format!("/v1/jobs/{id}/result?x=1"),
+            "unknown query parameter 'x'",
+        ),
+        (
+            format!("/v1/jobs/{id}/curves?since=3"),
+            "unknown query parameter 'since'",
+        ),
+        (
+            format!("/v1/jobs/{id}/events?jobs=1"),
+            "unknown query parameter 'jobs'",
+        ),
+        (
+            "/v1/events?jobs=1&limit=2".to_string(),
+            "(this route takes jobs)",
+        ),
+        (
+            "/v1/health?token=a&token=a".to_string(),
+            "'token' given more than once",
+        ),
+        ("/?page=2".to_string(), "unknown query parameter 'page'"),
+    ] {
+        let (status, body) = server.raw("GET", &path, &[&format!("Host: {}", server.host())], "");
+        assert_eq!(status, 400, "{path}: {body}");
+        assert!(body.contains(says), "{path}: {body}");
+    }
+    // What the routes take still passes.
+    let (status, _) = server.call("GET", "/v1/jobs?state=finished&limit=5", None);
+    assert_eq!(status, 200);
+}
+
+#[test]
+fn two_host_headers_and_an_absolute_form_target_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), &[]);
+    let host = format!("Host: {}", server.host());
+    let (status, body) = server.raw("GET", "/v1/jobs", &[&host, "Host: 127.0.0.1:1"], "");
+    assert_eq!(status, 400, "{body}");
+    assert!(body.contains("more than one Host header"), "{body}");
+    let (status, body) = server.raw("GET", "http://evil.example/v1/jobs", &[&host], "");
+    assert_eq!(status, 400, "{body}");
+    assert!(body.contains("absolute-form"), "{body}");
+    let (status, _) = server.raw("GET", "/v1/jobs", &[&host], "");
+    assert_eq!(status, 200);
+}
+
+#[test]
 fn a_query_parameter_given_twice_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     let server = Server::start(dir.path(), &[]);

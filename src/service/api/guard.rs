@@ -1,8 +1,8 @@
-//! What every request passes: the access log, the security headers, the token and the
-//! same-machine check.
+//! What every request passes: the access log, the security headers, the checks of the request's
+//! form, the token and the same-machine check.
 
 use axum::extract::{Query, Request, State};
-use axum::http::{header, HeaderMap, StatusCode};
+use axum::http::{header, HeaderMap, Method, StatusCode};
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
 
@@ -41,6 +41,69 @@ pub(super) async fn security_headers(mut response: Response) -> Response {
         header::HeaderValue::from_static("no-referrer"),
     );
     response
+}
+
+/// Requests HTTP forbids or this service does not serve, refused (400) before any route sees
+/// them: more than one `Host` header (RFC 9110 §7.2: which one names the server would be a
+/// guess, and the same-machine check reads it); an absolute-form target (`GET http://…`, a
+/// request to a proxy, which this is not); and a query parameter the route does not take, or
+/// one given twice (`token` on any route, once).
+pub(super) async fn well_formed(request: Request, next: Next) -> Response {
+    let refuse = |why: String| ApiError::new(StatusCode::BAD_REQUEST, why).into_response();
+    if request.headers().get_all(header::HOST).iter().count() > 1 {
+        return refuse("more than one Host header".into());
+    }
+    let uri = request.uri();
+    if uri.scheme().is_some() || uri.authority().is_some() {
+        return refuse(
+            "an absolute-form request target (GET http://host/…) is a request to a proxy; give the path alone".into(),
+        );
+    }
+    if let Err(why) = query_fits(request.method(), uri.path(), uri.query()) {
+        return refuse(why);
+    }
+    next.run(request).await
+}
+
+/// The query parameters a route takes besides `token`.
+fn route_parameters(method: &Method, path: &str) -> &'static [&'static str] {
+    let parts: Vec<&str> = path.trim_start_matches("/v1").split('/').collect();
+    match (method, parts.as_slice()) {
+        (&Method::GET, ["", "jobs"]) => &["state", "kind", "after", "limit"],
+        (&Method::DELETE, ["", "jobs", _]) => &["purge"],
+        (&Method::GET, ["", "events"]) => &["jobs"],
+        _ => &[],
+    }
+}
+
+/// Refuses a parameter the route does not take and one given twice.
+fn query_fits(method: &Method, path: &str, query: Option<&str>) -> Result<(), String> {
+    let Some(query) = query.filter(|q| !q.is_empty()) else {
+        return Ok(());
+    };
+    let takes = route_parameters(method, path);
+    let pairs: Vec<(String, String)> = serde_urlencoded::from_str(query)
+        .map_err(|_| "the query is not name=value pairs".to_string())?;
+    let mut seen = std::collections::HashSet::new();
+    for (name, _) in &pairs {
+        if name != "token" && !takes.contains(&name.as_str()) {
+            let taken = match takes {
+                [] => "this route takes none".to_string(),
+                _ => format!("this route takes {}", takes.join(", ")),
+            };
+            return Err(format!(
+                "unknown query parameter '{}' ({taken})",
+                excerpt(name, 40)
+            ));
+        }
+        if !seen.insert(name.as_str()) {
+            return Err(format!(
+                "query parameter '{}' given more than once",
+                excerpt(name, 40)
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Who may call the API. With a token: whoever presents it (`Authorization: Bearer …`, the

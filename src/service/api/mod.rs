@@ -12,7 +12,7 @@ mod streams;
 
 pub use error::ApiError;
 use error::{json_errors, ErrorBody};
-use guard::{access_log, authorise, security_headers};
+use guard::{access_log, authorise, security_headers, well_formed};
 use jobs::{cancel, job, list, submit};
 use metrics::metrics;
 use openapi::openapi;
@@ -94,6 +94,7 @@ pub fn router(api: Arc<Api>) -> Router {
         .route("/", get(status_page))
         .nest("/v1", v1)
         .fallback(|| async { ApiError::new(StatusCode::NOT_FOUND, "no such route") })
+        .layer(middleware::from_fn(well_formed))
         .layer(middleware::map_response(json_errors))
         .layer(middleware::map_response(security_headers))
         .layer(middleware::from_fn_with_state(api.clone(), access_log))
