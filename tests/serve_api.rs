@@ -286,6 +286,73 @@ fn no_file_a_client_names_is_read_by_the_service() {
 }
 
 #[test]
+fn a_missing_required_field_is_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), &[]);
+    let (status, answer) = server.call(
+        "POST",
+        "/v1/jobs",
+        Some(r#"{"kind": "train", "test_data_csv": "u,y\n1,2\n"}"#),
+    );
+    assert_eq!(status, 400, "{answer}");
+    assert_eq!(
+        answer["error"],
+        "the following required arguments were not provided: --data <FILE>"
+    );
+}
+
+#[test]
+fn a_start_model_that_cannot_start_the_job_is_refused_at_submission() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(&dir.path().join("data"), &[]);
+    let narx = serde_json::json!({
+        "kind": "train", "lags": "1,1", "layers": "2,3,1", "inputs": "u", "outputs": "y",
+        "iterations": 20, "particles": 10, "fit": "simulation", "split": "halves",
+        "data_csv": linear_record(200, 0.0, 0.0),
+    });
+    let mut one_step = narx.clone();
+    one_step["fit"] = "one-step".into();
+    let first = server.submit(&one_step.to_string());
+    assert_eq!(server.wait_end(first, 120)["state"], "finished");
+    let model = server.get(&format!("/v1/jobs/{first}/result"))["model"].clone();
+    let mut wider = model.clone();
+    wider["layers"] = serde_json::json!([2, 4, 1]);
+    let mut nan = model.clone();
+    nan["weights"][0] = serde_json::json!("NaN");
+    let mut more = model.clone();
+    more["weights"]
+        .as_array_mut()
+        .unwrap()
+        .extend((0..100_000).map(|_| serde_json::json!(0.5)));
+    let mut other_range = model.clone();
+    other_range["inputs"][0]["range"]["max"] = serde_json::json!(1e6);
+    for (start, says) in [
+        ("[]".to_string(), "not a psonn model"),
+        (model.to_string()[..40].to_string(), "not a psonn model"),
+        (more.to_string(), "weights for a"),
+        (nan.to_string(), "not a psonn model"),
+        (wider.to_string(), "weights for a"),
+        (other_range.to_string(), "its inputs"),
+    ] {
+        let mut warm = narx.clone();
+        warm["init_from_json"] = Value::String(start);
+        let (status, answer) = server.call("POST", "/v1/jobs", Some(&warm.to_string()));
+        assert_eq!(status, 400, "{says}: {answer}");
+        let error = answer["error"].as_str().unwrap();
+        assert!(error.contains(says), "{says}: {error}");
+        assert!(
+            !error.contains(&dir.path().display().to_string()),
+            "{error}"
+        );
+    }
+    assert_eq!(
+        server.get("/v1/jobs").as_array().unwrap().len(),
+        1,
+        "nothing more queued"
+    );
+}
+
+#[test]
 fn a_narx_simulation_fit_takes_its_test_record_and_start_model_inline() {
     let dir = tempfile::tempdir().unwrap();
     let server = Server::start(&dir.path().join("data"), &[]);

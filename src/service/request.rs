@@ -384,9 +384,24 @@ impl JobRequest {
         let mut argv = self.argv(Some(dir))?;
         argv.extend(extra.iter().cloned());
         JobCommand::try_parse_from(&argv).map_err(|e| {
+            // The message up to clap's usage lines: its first line and what it lists under it
+            // ("the following required arguments were not provided:" and the flags).
             let text = e.to_string();
-            let first = text.lines().next().unwrap_or("invalid request").trim();
-            Refusal::bad(first.strip_prefix("error: ").unwrap_or(first).to_string())
+            let said: Vec<&str> = text
+                .lines()
+                .map(str::trim)
+                .take_while(|l| !l.is_empty())
+                .collect();
+            let said = said.join(" ");
+            let said = said.strip_prefix("error: ").unwrap_or(&said);
+            Refusal::bad(
+                if said.is_empty() {
+                    "invalid request"
+                } else {
+                    said
+                }
+                .to_string(),
+            )
         })
     }
 

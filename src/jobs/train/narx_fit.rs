@@ -172,8 +172,18 @@ impl TrainJob {
         if self.init_from_arx {
             return Ok(Some(objective.around(arx_of(data)?.as_network(layout))));
         }
+        Ok(Some(match self.warm_start(data)? {
+            Some(weights) => objective.around(weights),
+            None => objective,
+        }))
+    }
+
+    /// The weights of `--init-from`'s model, checked against this job: the same layers, and the
+    /// same columns with the same ranges (`None` without `--init-from`). [`TrainJob::prepare`]
+    /// runs it too, so a start model that does not fit is refused before the job runs.
+    pub(super) fn warm_start(&self, data: &Dataset) -> Result<Option<Vec<f32>>, Error> {
         let Some(path) = &self.init_from else {
-            return Ok(Some(objective));
+            return Ok(None);
         };
         let (model, _) = Model::load(path)?;
         // Ranges read back from JSON may differ in the last digit: the same to 1e-12.
@@ -186,22 +196,43 @@ impl TrainJob {
                         && close(a.range.max, b.range.max)
                 })
         };
-        if model.layers != self.layers
-            || !same(&model.inputs, &data.inputs)
-            || !same(&model.outputs, &data.outputs)
-        {
+        let columns = |c: &[Column]| {
+            c.iter()
+                .map(|c| format!("{} [{}, {}]", c.name, c.range.min, c.range.max))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        let differs = if model.layers != self.layers {
+            Some(format!(
+                "layers {:?}, this job's {:?}",
+                model.layers, self.layers
+            ))
+        } else if !same(&model.inputs, &data.inputs) {
+            Some(format!(
+                "inputs {}, this job's {}",
+                columns(&model.inputs),
+                columns(&data.inputs)
+            ))
+        } else if !same(&model.outputs, &data.outputs) {
+            Some(format!(
+                "outputs {}, this job's {}",
+                columns(&model.outputs),
+                columns(&data.outputs)
+            ))
+        } else {
+            None
+        };
+        if let Some(differs) = differs {
             return Err(ConfigError::new(
                 "init-from",
                 format!(
-                    "{} is a model of other layers, columns or ranges than this job's (layers {:?} against {:?}); train the start model on the same data and ranges",
-                    path.display(),
-                    model.layers,
-                    self.layers
+                    "{} does not fit this job: its {differs}; train the start model on the same data and ranges",
+                    path.display()
                 ),
             )
             .into());
         }
-        Ok(Some(objective.around(model.weights)))
+        Ok(Some(model.weights))
     }
 
     /// The objective of a NARX network beside a linear path (`--model narx-linear`): the

@@ -13,6 +13,9 @@ impl TrainJob {
     /// Loads the data and checks every setting; returns the data set and the network.
     pub fn prepare(&self) -> Result<(Dataset, MlpLayout), Error> {
         let p = self.prepare_series()?;
+        // A warm start's model is read now, so one that does not fit this job (another data
+        // set's, other layers) is refused before the job runs, not when it starts.
+        self.warm_start(&p.data)?;
         Ok((p.data, p.layout))
     }
 
