@@ -509,6 +509,16 @@ fn every_route_refuses_a_query_parameter_it_does_not_take_or_one_given_twice() {
         assert_eq!(status, 400, "{path}: {body}");
         assert!(body.contains(says), "{path}: {body}");
     }
+    let (status, _) = server.raw(
+        "GET",
+        "/favicon.ico",
+        &[&format!("Host: {}", server.host())],
+        "",
+    );
+    assert_eq!(
+        status, 204,
+        "the page's icon: an empty answer, no 404 in the console"
+    );
     // What the routes take still passes.
     let (status, _) = server.call("GET", "/v1/jobs?state=finished&limit=5", None);
     assert_eq!(status, 200);
@@ -1267,6 +1277,14 @@ fn the_openapi_document_lists_every_route_and_real_replies_conform_to_it() {
         "/v1/openapi.json",
     ] {
         assert!(paths.contains_key(route), "{route} is not documented");
+    }
+    // A job's files are served with their own types, and the document says which.
+    let file_types = doc["paths"]["/v1/jobs/{id}/files/{name}"]["get"]["responses"]["200"]
+        ["content"]
+        .as_object()
+        .unwrap();
+    for kind in ["application/json", "text/csv", "image/svg+xml", "image/png"] {
+        assert!(file_types.contains_key(kind), "{kind}: {file_types:?}");
     }
     let schema = |path: &str, method: &str, status: &str| {
         doc["paths"][path][method]["responses"][status]["content"]["application/json"]["schema"]

@@ -92,6 +92,8 @@ pub fn router(api: Arc<Api>) -> Router {
         .layer(DefaultBodyLimit::max(body_limit));
     Router::new()
         .route("/", get(status_page))
+        // The page has no icon; a browser asks anyway, and gets an empty answer, not a 404.
+        .route("/favicon.ico", get(|| async { StatusCode::NO_CONTENT }))
         .nest("/v1", v1)
         .fallback(|| async { ApiError::new(StatusCode::NOT_FOUND, "no such route") })
         .layer(middleware::from_fn(well_formed))

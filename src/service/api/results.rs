@@ -79,7 +79,10 @@ pub(super) fn files_of(dir: &std::path::Path) -> Vec<String> {
 
 /// A file of the job's folder, by a name in its listing: nothing outside it is reachable.
 #[utoipa::path(get, path = "/v1/jobs/{id}/files/{name}", params(("id" = i64, Path), ("name" = String, Path)),
-    responses((status = 200, content_type = "application/octet-stream", body = Vec<u8>),
+    responses((status = 200, description = "the file, typed by its extension", content(
+            (serde_json::Value = "application/json"), (String = "text/csv"),
+            (String = "image/svg+xml"), (Vec<u8> = "image/png"),
+            (String = "text/markdown; charset=utf-8"), (Vec<u8> = "application/octet-stream"))),
         (status = 404, body = ErrorBody)))]
 pub(super) async fn file(
     State(api): ApiState,
