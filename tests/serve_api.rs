@@ -286,6 +286,21 @@ fn no_file_a_client_names_is_read_by_the_service() {
 }
 
 #[test]
+fn a_finished_sweep_s_curve_has_a_point_for_every_cell() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), &[]);
+    let id = server.submit(
+        r#"{"kind": "sweep", "particles": "10,20", "hidden": "3,4", "seeds": 1, "iterations": 30}"#,
+    );
+    assert_eq!(server.wait_end(id, 120)["state"], "finished");
+    let curves = server.get(&format!("/v1/jobs/{id}/curves"));
+    let points = curves["series"][0]["points"].as_array().unwrap();
+    assert_eq!(points.len(), 4, "{curves}");
+    let done: Vec<f64> = points.iter().map(|p| p[0].as_f64().unwrap()).collect();
+    assert_eq!(done, [1.0, 2.0, 3.0, 4.0], "{curves}");
+}
+
+#[test]
 fn a_missing_required_field_is_named() {
     let dir = tempfile::tempdir().unwrap();
     let server = Server::start(dir.path(), &[]);

@@ -257,6 +257,9 @@ fn execute(
         shared,
         id: job.id,
         last: Mutex::new(None),
+        // A sweep's steps are its cells: few, and each one a point of its curve, however
+        // close together a batch of them ends.
+        every_step: job.kind == "sweep",
     };
     let session = Session {
         backend,
@@ -277,6 +280,8 @@ struct JobReporter<'a> {
     id: i64,
     /// When the last report was passed on, and its step count.
     last: Mutex<Option<(Instant, u32)>>,
+    /// Pass on every step (a sweep's cells), not only one each 50 ms.
+    every_step: bool,
 }
 
 impl Reporter for JobReporter<'_> {
@@ -289,7 +294,7 @@ impl Reporter for JobReporter<'_> {
             // first of a run that starts again (a SCARA tune's next joint): curves need both.
             let due = last
                 .is_none_or(|(t, step)| t.elapsed() >= Duration::from_millis(50) || done < step);
-            if !(due || done >= total) {
+            if !(due || done >= total || self.every_step) {
                 return;
             }
             *last = Some((Instant::now(), done));
