@@ -97,6 +97,10 @@ fn the_status_page_lists_follows_shows_cancels_and_compares_jobs() {
         "{seen}"
     );
     assert_eq!(seen["compared"], 2, "{seen}");
+    assert!(
+        seen["narrowLogTicks"].as_array().unwrap().len() >= 2,
+        "a log axis within a decade has labels: {seen}"
+    );
     let legend = seen["compareLegend"].to_string();
     assert!(
         legend.contains(&format!("job {train}")) && legend.contains("bp"),

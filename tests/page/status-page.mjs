@@ -12,6 +12,9 @@ const seen = {};
 await check(seen, async (page) => {
   await page.goto(url);
   const loaded = Date.now();
+  // A log axis over less than a decade (a press tune's error, 1.34 to 1.47 padded) is labelled.
+  seen.narrowLogTicks = await page.evaluate(() =>
+    logTicks(1.34 / 1.25, 1.47 * 1.25).filter((t) => t.label).map((t) => t.label));
   const running = ids.running;
   await page.waitForSelector(`#job-${running}[data-state="running"]`, { timeout: 3000 });
   const before = await page.textContent(`#job-${running} .steps`);
