@@ -87,6 +87,11 @@ fn shards_merged_equal_the_full_sweep() {
     ] {
         assert!(merged.join(f).exists(), "{f}");
     }
+    let map = std::fs::read_to_string(merged.join("e_t-heatmap.svg")).unwrap();
+    assert!(
+        map.contains("\nlower\n") && map.contains("\nhigher\n"),
+        "the heatmap has its scale"
+    );
     // A shard of another sweep is refused.
     let other = dir.path().join("other");
     assert!(psonn()

@@ -298,9 +298,12 @@ fn write_joint_plots(
             points: reference,
         },
         Series {
+            // Four significant digits, as the summary's table gives them (Ki is often 0.1…).
             name: format!(
-                "PSO-PID ({:.1}, {:.1}, {:.2})",
-                r.gains[0], r.gains[1], r.gains[2]
+                "PSO-PID ({}, {}, {})",
+                plot::tick_label(r.gains[0]),
+                plot::tick_label(r.gains[1]),
+                plot::tick_label(r.gains[2])
             ),
             points: r.response.iter().map(|&(t, q, _)| (t, q)).collect(),
         },

@@ -223,7 +223,8 @@ fn image_png(rgb: &[u8], w: u32, h: u32, out: &mut Vec<u8>) -> Result<(), DrawEr
 }
 
 /// A heatmap of `values[row][column]` (None: no data), rows `y_labels`, columns `x_labels`, as
-/// `<stem>.svg` and `<stem>.png`; darker is larger, each cell labelled with its value.
+/// `<stem>.svg` and `<stem>.png`; darker is lower (as on the service's page: a lower E_T is the
+/// better), each cell labelled with its value, and the scale from lowest to highest beside it.
 ///
 /// One drawing in plotters' builder style, for both back ends in one closure: split, it would
 /// pass the chart's coordinate system and style between functions for no gain in clarity.
@@ -249,6 +250,8 @@ pub fn heatmap(
         DB::ErrorType: 'static,
     {
         root.fill(&WHITE)?;
+        let (width, height) = root.dim_in_pixel();
+        let (root, scale) = root.split_horizontally(width.saturating_sub(SCALE_WIDTH));
         let all: Vec<f64> = v
             .iter()
             .flatten()
@@ -287,13 +290,12 @@ pub fn heatmap(
             for (c, cell) in row.iter().enumerate() {
                 let Some(x) = cell else { continue };
                 let f = if hi > lo { (x - lo) / (hi - lo) } else { 0.5 };
-                let shade = (230.0 - 180.0 * f) as u8;
                 chart.draw_series(std::iter::once(Rectangle::new(
                     [
                         (SegmentValue::Exact(c), SegmentValue::Exact(r)),
                         (SegmentValue::Exact(c + 1), SegmentValue::Exact(r + 1)),
                     ],
-                    RGBColor(shade, shade, 255).filled(),
+                    shade(f).filled(),
                 )))?;
                 chart.draw_series(std::iter::once(Text::new(
                     format!("{x:.4}"),
@@ -302,8 +304,33 @@ pub fn heatmap(
                 )))?;
             }
         }
+        // The scale: lowest (darkest) at the top, highest at the bottom.
+        if all.is_empty() {
+            return Ok(root.present()?);
+        }
+        let (top, bottom) = (60i32, height as i32 - 60);
+        let steps = 24;
+        for k in 0..steps {
+            let y = |k: i32| top + (bottom - top) * k / steps;
+            scale.draw(&Rectangle::new(
+                [(10, y(k)), (30, y(k + 1))],
+                shade(f64::from(k) / f64::from(steps - 1)).filled(),
+            ))?;
+        }
+        let text = ("sans-serif", 13).into_font();
+        scale.draw(&Text::new(tick_label(lo), (34, top), text.clone()))?;
+        scale.draw(&Text::new(tick_label(hi), (34, bottom - 12), text.clone()))?;
+        scale.draw(&Text::new("lower", (4, top - 30), text.clone()))?;
+        scale.draw(&Text::new("higher", (4, bottom + 8), text))?;
         root.present()?;
         Ok(())
+    }
+    /// Width of the scale beside the map, in pixels.
+    const SCALE_WIDTH: u32 = 90;
+    /// The fill of a cell at `f` of the way from the lowest value (0: darkest) to the highest.
+    fn shade(f: f64) -> RGBColor {
+        let s = (50.0 + 180.0 * f.clamp(0.0, 1.0)) as u8;
+        RGBColor(s, s, 255)
     }
     write_svg_and_png!(stem, |root| draw_map(
         root, title, x_label, y_label, x_labels, y_labels, values
