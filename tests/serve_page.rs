@@ -217,3 +217,20 @@ fn with_twenty_unfinished_jobs_every_view_loads_within_a_second_and_a_tune_is_dr
         "script errors: {seen}"
     );
 }
+
+#[test]
+fn a_token_service_s_page_opened_without_its_token_says_so_at_once() {
+    let Some(tools) = page_tools() else { return };
+    let _one = ONE_BROWSER.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start_with_token(&dir.path().join("data"), "s3cret-token-for-the-page");
+    let seen = drive_page(&tools, "token-page.mjs", &[&format!("{}/", server.url)]);
+    let error = seen["error"].as_str().unwrap();
+    assert!(error.contains("/?token="), "{seen}");
+    assert!(!error.contains("s3cret"), "{seen}");
+    assert_eq!(
+        seen["errors"],
+        serde_json::json!([]),
+        "script errors: {seen}"
+    );
+}
