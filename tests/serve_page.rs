@@ -97,6 +97,13 @@ fn the_status_page_lists_follows_shows_cancels_and_compares_jobs() {
         "{seen}"
     );
     assert_eq!(seen["compared"], 2, "{seen}");
+    // Summary tables fit the 1400 px window (nothing cut off at its edge).
+    for (view, width) in seen["widest"].as_object().unwrap() {
+        assert!(
+            width.as_f64().unwrap() <= seen["window"].as_f64().unwrap(),
+            "the {view} summary is {width} px wide: {seen}"
+        );
+    }
     assert!(
         seen["narrowLogTicks"].as_array().unwrap().len() >= 2,
         "a log axis within a decade has labels: {seen}"

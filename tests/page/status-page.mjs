@@ -55,11 +55,17 @@ await check(seen, async (page) => {
   seen.gridCells = await page.$$eval("#job-grid svg rect.cell", (c) => c.length);
   await page.waitForSelector("#pictures img", { timeout: 5000 });
   seen.sweepPictures = await page.$$eval("#pictures img", (i) => i.map((x) => x.alt));
+  seen.widest = {};
+  await page.waitForSelector("#summary table", { timeout: 5000 });
+  seen.widest.sweep = await page.evaluate(() => document.querySelector("#summary").scrollWidth);
 
   // A SCARA tune of both joints: one curve each.
   await page.goto(url + `#/jobs/${ids.scara}`);
   await page.waitForSelector(`#job-chart[data-job="${ids.scara}"] svg polyline.series`, { timeout: 5000 });
   seen.scaraLegend = await page.$$eval("#job-chart .legend text", (t) => t.map((x) => x.textContent));
+  await page.waitForSelector("#summary table", { timeout: 5000 });
+  seen.widest.scara = await page.evaluate(() => document.querySelector("#summary").scrollWidth);
+  seen.window = await page.evaluate(() => document.documentElement.clientWidth);
 
   // Cancel the running job from its view.
   await page.goto(url + `#/jobs/${running}`);
