@@ -198,6 +198,7 @@ fn write_run(out: &std::path::Path, r: &PressResult) -> Result<(), Error> {
                 y_label: unit,
                 series: &lines,
                 log_y: false,
+                step: false,
             },
         )?;
     }

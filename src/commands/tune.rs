@@ -137,6 +137,7 @@ pub fn execute_press(args: &PressTuneArgs, session: &Session) -> Result<PressTun
                 points: curve,
             }],
             log_y: true,
+            step: true,
         },
     )?;
     write_curves_csv(
@@ -289,6 +290,7 @@ fn write_joint_plots(
                 points: curve,
             }],
             log_y: true,
+            step: true,
         },
     )?;
     let reference: Vec<(f64, f64)> = r.response.iter().map(|&(t, _, _)| (t, step)).collect();
@@ -325,6 +327,7 @@ fn write_joint_plots(
             y_label: "q [rad]",
             series: &series,
             log_y: false,
+            step: false,
         },
     )?;
     Ok(())

@@ -765,6 +765,7 @@ fn pictures(dir: &Path, groups: &[GroupSummary]) -> Result<(), Error> {
             y_label: "test CR [%]",
             series: &series,
             log_y: false,
+            step: false,
         },
     )?;
     let series: Vec<Series> = hidden
@@ -782,6 +783,7 @@ fn pictures(dir: &Path, groups: &[GroupSummary]) -> Result<(), Error> {
             y_label: "seconds",
             series: &series,
             log_y: true,
+            step: false,
         },
     )?;
     let mut particles: Vec<usize> = data.iter().map(|g| g.particles).collect();

@@ -43,6 +43,9 @@ pub struct Chart<'a> {
     pub series: &'a [Series],
     /// Logarithmic y axis.
     pub log_y: bool,
+    /// Each value held until the next point (a best so far, as the service's page draws it),
+    /// never a slope between two of them.
+    pub step: bool,
 }
 
 const COLOURS: [RGBColor; 4] = [
@@ -51,6 +54,18 @@ const COLOURS: [RGBColor; 4] = [
     RGBColor(31, 119, 180),
     RGBColor(44, 160, 44),
 ];
+
+/// `points` as steps: each value held until the next point's x, then the jump.
+fn steps(points: &[(f64, f64)]) -> Vec<(f64, f64)> {
+    let mut out = Vec::with_capacity(2 * points.len());
+    for (k, &(x, y)) in points.iter().enumerate() {
+        if k > 0 {
+            out.push((x, points[k - 1].1));
+        }
+        out.push((x, y));
+    }
+    out
+}
 
 /// A point the axes can hold: finite, and positive on a log axis.
 fn drawable((x, y): (f64, f64), log_y: bool) -> bool {
@@ -122,11 +137,13 @@ where
                 .axis_desc_style(("sans-serif", 18))
                 .draw()?;
             for (i, s) in chart.series.iter().enumerate() {
-                let pts = s
+                let pts: Vec<(f64, f64)> = s
                     .points
                     .iter()
                     .copied()
-                    .filter(|&p| drawable(p, chart.log_y));
+                    .filter(|&p| drawable(p, chart.log_y))
+                    .collect();
+                let pts = if chart.step { steps(&pts) } else { pts };
                 ctx.draw_series(LineSeries::new(pts, style(i)))?
                     .label(s.name.clone())
                     .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style(i)));
@@ -339,7 +356,16 @@ pub fn heatmap(
 
 #[cfg(test)]
 mod tests {
-    use super::tick_label;
+    use super::{steps, tick_label};
+
+    #[test]
+    fn a_best_so_far_is_held_until_the_next_point_then_jumps() {
+        assert_eq!(
+            steps(&[(0.0, 3.0), (1.0, 2.0), (3.0, 1.0)]),
+            [(0.0, 3.0), (1.0, 3.0), (1.0, 2.0), (3.0, 2.0), (3.0, 1.0)]
+        );
+        assert_eq!(steps(&[(2.0, 5.0)]), [(2.0, 5.0)]);
+    }
 
     #[test]
     fn tick_labels_are_short_and_integers_have_no_decimal_point() {

@@ -267,6 +267,7 @@ pub fn convergence_svg(job: &JobRecord, curves: &Curves) -> Option<String> {
         y_label: &curves.y_label,
         series: &series,
         log_y: curves.log_y,
+        step: curves.step,
     })
     .ok()
 }

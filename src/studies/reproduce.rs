@@ -432,6 +432,7 @@ pub fn write_figures(
                 y_label: unit,
                 series: &series,
                 log_y: false,
+                step: false,
             },
         )?;
     }
@@ -457,6 +458,7 @@ pub fn write_figures(
             y_label: "E_T",
             series: &series,
             log_y: true,
+            step: false,
         },
     )
 }

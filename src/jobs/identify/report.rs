@@ -255,6 +255,7 @@ impl IdentifyResult {
                     y_label: name,
                     series: &series,
                     log_y: false,
+                    step: false,
                 },
             )?;
         }
@@ -276,6 +277,7 @@ impl IdentifyResult {
                 y_label: "CV score",
                 series: &[scored(true), scored(false)],
                 log_y: true,
+                step: false,
             },
         )
     }

@@ -242,6 +242,7 @@ impl FreeRunTrace {
                     y_label: name,
                     series: &series,
                     log_y: false,
+                    step: false,
                 },
             )?;
         }
