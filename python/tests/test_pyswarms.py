@@ -17,6 +17,58 @@ def rastrigin(x):
     return 10.0 * d + (x**2.0 - 10.0 * np.cos(2.0 * np.pi * x)).sum(axis=1)
 
 
+# pyswarms 1.3's README, "Basic Usage", as written there but for its first import line.
+README_EXAMPLE = """
+import psonn.compat.pyswarms as ps
+from psonn.compat.pyswarms.utils.functions import single_obj as fx
+
+# Set-up hyperparameters
+options = {'c1': 0.5, 'c2': 0.3, 'w':0.9}
+
+# Call instance of PSO
+optimizer = ps.single.GlobalBestPSO(n_particles=10, dimensions=2, options=options)
+
+# Perform optimization
+best_cost, best_pos = optimizer.optimize(fx.sphere, iters=100)
+"""
+
+
+def test_pyswarms_readme_example_runs_with_its_imports_swapped():
+    scope = {}
+    exec(README_EXAMPLE, scope)
+    optimizer, best_cost = scope["optimizer"], scope["best_cost"]
+    assert best_cost < 1e-3 and best_cost == optimizer.swarm.best_cost
+    assert len(optimizer.cost_history) == len(optimizer.velocity_history) == 100
+    assert optimizer.velocity_history[0].shape == (10, 2)
+    s = optimizer.swarm
+    assert s.pbest_pos.shape == (10, 2) and s.current_cost.shape == (10,)
+    np.testing.assert_array_equal(s.pbest_cost, [float(c) for c in s.pbest_cost])
+    # Each particle's best position scores its best cost.
+    from psonn.compat.pyswarms.utils.functions import single_obj as fx
+
+    np.testing.assert_allclose(fx.sphere(s.pbest_pos), s.pbest_cost, rtol=1e-6, atol=1e-12)
+
+
+def test_the_benchmark_functions_have_pyswarms_minima():
+    from psonn.compat.pyswarms.utils.functions import single_obj as fx
+
+    for f, at, value in [
+        (fx.sphere, [0, 0], 0.0),
+        (fx.rastrigin, [0, 0], 0.0),
+        (fx.ackley, [0, 0], 0.0),
+        (fx.rosenbrock, [1, 1], 0.0),
+        (fx.beale, [3, 0.5], 0.0),
+        (fx.booth, [1, 3], 0.0),
+        (fx.easom, [np.pi, np.pi], -1.0),
+        (fx.goldstein, [0, -1], 3.0),
+        (fx.himmelblau, [3, 2], 0.0),
+        (fx.levi, [1, 1], 0.0),
+        (fx.matyas, [0, 0], 0.0),
+        (fx.threehump, [0, 0], 0.0),
+    ]:
+        assert f(np.array([at], dtype=float))[0] == pytest.approx(value, abs=1e-12), f.__name__
+
+
 def test_the_basic_optimization_example_global_best_sphere():
     # pyswarms docs, "Basic Optimization": GlobalBestPSO on the sphere.
     options = {"c1": 0.5, "c2": 0.3, "w": 0.9}

@@ -1,11 +1,17 @@
 """A drop-in for pyswarms' ``GlobalBestPSO`` and ``LocalBestPSO``: a pyswarms script runs on
 psonn's swarm by changing its import::
 
-    from psonn.compat.pyswarms import GlobalBestPSO   # was: from pyswarms.single import ...
+    import psonn.compat.pyswarms as ps                # was: import pyswarms as ps
+    from psonn.compat.pyswarms.utils.functions import single_obj as fx
+    ps.single.GlobalBestPSO(n_particles=10, dimensions=2, options=...)
+
+``single`` and ``utils.functions.single_obj`` are pyswarms' module paths;
+``from psonn.compat.pyswarms import GlobalBestPSO`` works too.
 
 The constructor and ``optimize(objective_func, iters, **kwargs)`` are pyswarms' (1.3), returning
-``(best_cost, best_pos)`` and filling ``cost_history``, ``pos_history``, ``mean_pbest_history``
-and ``mean_neighbor_history``. The algorithm is the same (eq. 1 with a constant inertia ``w``,
+``(best_cost, best_pos)`` and filling ``cost_history``, ``pos_history``, ``velocity_history``,
+``mean_pbest_history`` and ``mean_neighbor_history``, and ``swarm`` (``best_cost``, ``best_pos``,
+``position``, ``velocity``, ``pbest_cost``, ``pbest_pos``, ``current_cost``). The algorithm is the same (eq. 1 with a constant inertia ``w``,
 per-dimension bounds and the velocity clamp), the random numbers are psonn's, so a run's digits
 differ from pyswarms' while its behaviour does not. Where an option has no psonn equivalent the
 constructor raises ``ValueError`` naming it; see docs/python.md for the table.
@@ -19,7 +25,7 @@ from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from .. import Swarm
+from ... import Swarm
 
 __all__ = ["GlobalBestPSO", "LocalBestPSO", "ApproximationWarning"]
 
@@ -152,7 +158,13 @@ class _Base:
         self.pos_history: List[np.ndarray] = []
         self.velocity_history: List[np.ndarray] = []
         self.swarm = SimpleNamespace(
-            best_cost=np.inf, best_pos=None, position=None, velocity=None, pbest_cost=None
+            best_cost=np.inf,
+            best_pos=None,
+            position=None,
+            velocity=None,
+            pbest_cost=None,
+            pbest_pos=None,
+            current_cost=None,
         )
 
     def _outside(self, u: np.ndarray) -> np.ndarray:
@@ -198,17 +210,23 @@ class _Base:
         # Each particle's best cost, kept here from the costs told (the swarm asks for every
         # particle in order each iteration), so the histories cost no copy of the swarm.
         pbest = np.full(self.n_particles, np.inf)
+        pbest_pos = np.zeros((self.n_particles, self.dimensions))
+        cost = None
         try:
             for _ in range(iters):
                 u = swarm.ask()
                 x = self._outside(u)
                 cost = np.asarray(objective_func(x, **kwargs), dtype=np.float64).reshape(-1)
                 swarm.tell(cost)
-                pbest = np.minimum(pbest, cost.astype(np.float32))
+                # The engine's rule (a strictly lower cost replaces a personal best), in float64.
+                better = cost < pbest
+                pbest = np.where(better, cost, pbest)
+                pbest_pos[better] = x[better]
                 self.cost_history.append(swarm.best_fitness)
                 self.mean_pbest_history.append(float(pbest.sum()) / self.n_particles)
                 self.mean_neighbor_history.append(self._mean_neighbour_best(pbest))
                 self.pos_history.append(x)
+                self.velocity_history.append(swarm.velocities * self._width)
                 if bar is not None:
                     bar.set_postfix(best_cost=f"{swarm.best_fitness:.6g}", refresh=False)
                     bar.update(1)
@@ -222,6 +240,8 @@ class _Base:
             position=self._outside(swarm.positions),
             velocity=swarm.velocities * self._width,
             pbest_cost=swarm.personal_best_fitness,
+            pbest_pos=pbest_pos,
+            current_cost=cost,
         )
         swarm.close()
         return swarm.best_fitness, best_pos
@@ -263,3 +283,10 @@ class LocalBestPSO(_Base):
         """The mean of the best of each particle's ring, itself and its neighbours on both sides."""
         rolled = [np.roll(pbest, s) for s in range(-self._radius, self._radius + 1)]
         return float(np.min(rolled, axis=0).mean())
+
+
+# pyswarms' module paths (``ps.single.GlobalBestPSO``, ``ps.utils.functions.single_obj``), after
+# the classes they name.
+from . import single, utils  # noqa: E402
+
+__all__ += ["single", "utils"]
