@@ -301,6 +301,30 @@ fn a_finished_sweep_s_curve_has_a_point_for_every_cell() {
 }
 
 #[test]
+fn a_queued_job_shows_the_steps_it_will_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), &["--threads", "1"]);
+    let running = server.submit(r#"{"kind": "train", "particles": 2000, "iterations": 1000000}"#);
+    server.wait_for(running, 60, |j| j["state"] == "running");
+    let train = server.submit(r#"{"kind": "train", "iterations": 777}"#);
+    let sweep = server.submit(
+        r#"{"kind": "sweep", "particles": "10,20", "hidden": "3,4", "seeds": 1, "iterations": 30}"#,
+    );
+    let scara = server.submit(
+        r#"{"kind": "tune", "plant": "scara", "joint": "both", "iterations": 40, "particles": 8}"#,
+    );
+    for (id, total) in [(train, 777), (sweep, 4), (scara, 40)] {
+        let job = server.get(&format!("/v1/jobs/{id}"));
+        assert_eq!(job["state"], "queued", "{job}");
+        assert_eq!(job["progress"]["done"], 0, "{job}");
+        assert_eq!(job["progress"]["total"], total, "{job}");
+    }
+    for id in [scara, sweep, train, running] {
+        server.call("DELETE", &format!("/v1/jobs/{id}"), None);
+    }
+}
+
+#[test]
 fn a_missing_required_field_is_named() {
     let dir = tempfile::tempdir().unwrap();
     let server = Server::start(dir.path(), &[]);

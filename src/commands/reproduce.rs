@@ -102,6 +102,7 @@ pub fn check(args: &ReproduceArgs) -> Result<Workload, Error> {
             .total_work()
             .saturating_mul(runs)
             .saturating_mul(1 + variant),
+        steps: u64::from(reproduce::phases(&cfg)),
         ..one
     })
 }

@@ -58,6 +58,9 @@ pub struct Workload {
     /// The whole job's work, particles × parameters × samples × iterations summed over its
     /// runs (0: one run of [`Workload::size`] × iterations).
     pub work: u64,
+    /// The steps its progress will count (a training's iterations, a sweep's cells, a SCARA
+    /// tune's iterations per joint); 0 where the run finds them out itself.
+    pub steps: u64,
 }
 
 impl Workload {

@@ -21,7 +21,7 @@ use crate::terminal::{note, say};
 /// measured: one of 10^9 cells is refused by its numbers, not by exhausting memory).
 pub fn check(args: &SweepArgs) -> Result<Workload, Error> {
     let plan = args.plan()?;
-    args.shard.as_deref().map(Shard::parse).transpose()?;
+    let shard = args.shard.as_deref().map(Shard::parse).transpose()?;
     let cell = |dataset: &str, hidden: usize| psonn::jobs::sweep::Cell {
         dataset: dataset.to_string(),
         particles: plan.particles[0],
@@ -60,6 +60,12 @@ pub fn check(args: &SweepArgs) -> Result<Workload, Error> {
     workload.work = [particles_sum, params_sum, seeds, workload.iterations]
         .iter()
         .fold(samples_sum, |acc, &n| acc.saturating_mul(n));
+    // Its progress counts this shard's cells (cell i runs on shard i mod N).
+    let cells = plan.cells().len();
+    workload.steps = match shard {
+        Some(s) => (s.index..cells).step_by(s.count).count(),
+        None => cells,
+    } as u64;
     Ok(workload)
 }
 

@@ -23,6 +23,7 @@ pub fn check(args: &TrainArgs) -> Result<(TrainJob, Workload), Error> {
         samples: data.train.len as u64,
         iterations: iterations as u64,
         columns: (layout.inputs() + layout.outputs()) as u64,
+        steps: iterations as u64,
         ..Workload::default()
     };
     Ok((job, workload))

@@ -80,6 +80,7 @@ pub fn check_press(args: &PressTuneArgs) -> Result<Workload, Error> {
         samples: (cfg.motion.stroke_time() / PRESS_DT).ceil() as u64,
         iterations: cfg.pso.iterations as u64,
         columns: 0,
+        steps: cfg.pso.iterations as u64,
         ..Workload::default()
     })
 }
@@ -251,6 +252,8 @@ pub fn check_scara(args: &ScaraArgs) -> Result<Workload, Error> {
         params: 3,
         samples: (cfg.horizon / cfg.dt).ceil() as u64,
         iterations: cfg.pso.iterations as u64 * cfg.joints.len() as u64,
+        // Its progress counts each joint's iterations.
+        steps: cfg.pso.iterations as u64,
         columns: 0,
         ..Workload::default()
     })

@@ -9,7 +9,7 @@ use serde_json::{json, Value};
 
 use super::super::excerpt;
 use super::super::request::JobRequest;
-use super::super::store::{JobPage, JobRecord, JobState};
+use super::super::store::{JobPage, JobProgress, JobRecord, JobState};
 use super::super::worker::Shared;
 use super::*;
 
@@ -170,7 +170,7 @@ pub(super) fn queue(api: &Api, request: JobRequest) -> ApiResult<JobRecord> {
     }
     // Checked in a staging folder first, so a refused request takes no job number.
     let dir = api.shared.staging_dir();
-    let checked = (|| -> ApiResult<()> {
+    let checked = (|| -> ApiResult<u64> {
         std::fs::create_dir_all(&dir).map_err(|e| {
             ApiError::new(
                 StatusCode::INTERNAL_SERVER_ERROR,
@@ -191,12 +191,16 @@ pub(super) fn queue(api: &Api, request: JobRequest) -> ApiResult<JobRecord> {
             };
             ApiError::new(status, crate::commands::describe(&e))
         })?;
-        within_limits(&api.limits, &workload)
+        within_limits(&api.limits, &workload)?;
+        Ok(workload.steps)
     })();
-    if let Err(e) = checked {
-        let _ = std::fs::remove_dir_all(&dir);
-        return Err(e.without_path(&dir));
-    }
+    let steps = match checked {
+        Ok(steps) => steps,
+        Err(e) => {
+            let _ = std::fs::remove_dir_all(&dir);
+            return Err(e.without_path(&dir));
+        }
+    };
     let id = store
         .reserve(&request.kind, &request.stored())
         .map_err(ApiError::storage)?;
@@ -212,6 +216,15 @@ pub(super) fn queue(api: &Api, request: JobRequest) -> ApiResult<JobRecord> {
             StatusCode::INTERNAL_SERVER_ERROR,
             format!("{}: {e}", job_dir.display()),
         ));
+    }
+    // A queued job shows the steps it will count (0/5000), not 0/0.
+    if steps > 0 {
+        let progress = JobProgress {
+            done: 0,
+            total: u32::try_from(steps).unwrap_or(u32::MAX),
+            best: None,
+        };
+        store.progress(id, progress).map_err(ApiError::storage)?;
     }
     store.enqueue(id).map_err(ApiError::storage)?;
     api.shared
