@@ -36,6 +36,8 @@ pub fn check(args: &IdentifyArgs) -> Result<Workload, Error> {
         columns: max(|s| s.columns as u64),
         runs: (sizes.len() as u64).saturating_mul(fits),
         work,
+        // Its progress counts the candidates' block fits (the refit ends it).
+        steps: (sizes.len() as u64).saturating_mul(job.folds as u64),
     })
 }
 

@@ -60,12 +60,15 @@ pub fn check(args: &SweepArgs) -> Result<Workload, Error> {
     workload.work = [particles_sum, params_sum, seeds, workload.iterations]
         .iter()
         .fold(samples_sum, |acc, &n| acc.saturating_mul(n));
-    // Its progress counts this shard's cells (cell i runs on shard i mod N).
-    let cells = plan.cells().len();
+    // Its progress counts this shard's cells (cell i runs on shard i mod N), counted, not
+    // listed: a grid refused for its size never builds its cells.
+    let cells = workload.runs;
     workload.steps = match shard {
-        Some(s) => (s.index..cells).step_by(s.count).count(),
+        Some(s) => cells
+            .saturating_sub(s.index as u64)
+            .div_ceil(s.count as u64),
         None => cells,
-    } as u64;
+    };
     Ok(workload)
 }
 
