@@ -82,8 +82,7 @@ impl GpuBackend {
     }
 
     /// Lowers the workgroups per grid dimension psonn plans with, so tests can force every
-    /// dispatch onto a 2-D grid. Part of the build every user has (not a feature), so the
-    /// tests and `cargo run` share one compiled library.
+    /// dispatch onto a 2-D grid. Part of every build (not a feature of the tests').
     #[doc(hidden)]
     pub fn with_max_workgroups(mut self, per_dimension: u32) -> Self {
         self.max_workgroups = per_dimension.clamp(1, self.max_workgroups);
