@@ -440,6 +440,8 @@ class Swarm:
     ``v_max`` 0.5, initial positions in ``init_range`` (-1, 1), or in ``bounds`` when given).
     The same seed and fitness values give the same run, bit for bit. ``checkpoint(path)`` saves
     the whole state; ``Swarm(..., resume=path)`` with the same settings continues it exactly.
+    ``keep_velocities=True`` sends the velocities with every iteration's answer, so reading
+    ``velocities`` after each ``tell`` costs no extra call to the swarm's thread.
     The objective runs in Python, so the swarm's own arithmetic runs on the CPU
     (``backend="gpu"`` says so with a warning).
     """
@@ -457,6 +459,7 @@ class Swarm:
         seed: int = 1,
         backend: str = "cpu",
         resume: "os.PathLike[str] | str | None" = None,
+        keep_velocities: bool = False,
         **settings: Any,
     ):
         if (
@@ -480,7 +483,7 @@ class Swarm:
         argv = _argv("Swarm", _SWARM, flags) + [f"--particles={_text(particles)}"]
         self._iterations = int(iterations)
         self._inner = _psonn.Swarm(
-            int(dimensions), argv, None if resume is None else os.fspath(resume)
+            int(dimensions), argv, None if resume is None else os.fspath(resume), keep_velocities
         )
 
     def ask(self) -> np.ndarray:

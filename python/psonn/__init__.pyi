@@ -349,6 +349,7 @@ class Swarm:
         seed: int = 1,
         backend: str = "cpu",
         resume: Optional[PathLike] = None,
+        keep_velocities: bool = False,
         inertia: Union[None, float, str, Tuple[float, float]] = None,
         c1: Optional[float] = None,
         c2: Optional[float] = None,

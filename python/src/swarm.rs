@@ -56,6 +56,8 @@ enum Event {
         finished: bool,
         gbest: f64,
         history: Vec<f64>,
+        /// The velocities after it, when the swarm keeps them (`keep_velocities`).
+        velocities: Option<Vec<f32>>,
     },
     /// The state.
     State(Box<SwarmState>),
@@ -136,7 +138,12 @@ impl HostObjective for Remote {
 }
 
 /// The swarm's thread: starts (or resumes) the swarm, then serves commands until Python goes.
-fn serve(common: CommonArgs, job: (SwarmParams, Option<SwarmState>), remote: Remote) {
+fn serve(
+    common: CommonArgs,
+    job: (SwarmParams, Option<SwarmState>),
+    remote: Remote,
+    keep_velocities: bool,
+) {
     let events = remote.events.clone();
     let failed = |e: Error| {
         let _ = events.send(Event::Failed(e));
@@ -166,13 +173,21 @@ fn serve(common: CommonArgs, job: (SwarmParams, Option<SwarmState>), remote: Rem
     if let Some(n) = swarm.notice() {
         let _ = events.send(Event::Notice(n));
     }
-    let moved = |swarm: &dyn psonn::backend::ResidentSwarm, history: Vec<f64>| Event::Moved {
-        iteration: swarm.iteration(),
-        finished: swarm.finished(),
-        gbest: swarm.gbest_fitness(),
-        history,
+    // The velocities travel with the iteration's own answer, read on this thread: a caller
+    // that wants them every iteration (pyswarms' velocity_history) pays no round trip for them.
+    let moved = |swarm: &mut dyn psonn::backend::ResidentSwarm, history: Vec<f64>| {
+        let velocities = keep_velocities
+            .then(|| swarm.state().ok().map(|s| s.velocities))
+            .flatten();
+        Event::Moved {
+            iteration: swarm.iteration(),
+            finished: swarm.finished(),
+            gbest: swarm.gbest_fitness(),
+            history,
+            velocities,
+        }
     };
-    let _ = events.send(moved(swarm.as_ref(), Vec::new()));
+    let _ = events.send(moved(swarm.as_mut(), Vec::new()));
     loop {
         if remote.closed.load(Ordering::Relaxed) {
             return;
@@ -184,7 +199,7 @@ fn serve(common: CommonArgs, job: (SwarmParams, Option<SwarmState>), remote: Rem
         };
         let answer = match command {
             Some(Command::Step) => match swarm.run(1) {
-                Ok(history) => moved(swarm.as_ref(), history),
+                Ok(history) => moved(swarm.as_mut(), history),
                 Err(e) => Event::Failed(e.into()),
             },
             Some(Command::State) => match swarm.state() {
@@ -222,6 +237,8 @@ pub struct Swarm {
     gbest: f64,
     /// The global best: index 0 after the initial evaluation, then after each iteration.
     history: Vec<f64>,
+    /// With `keep_velocities`: the velocities after the last iteration that ended.
+    velocities: Option<Vec<f32>>,
 }
 
 /// Identifies a swarm's settings and dimensions (a checkpoint must match them).
@@ -257,17 +274,22 @@ impl Swarm {
                     finished,
                     gbest,
                     history,
+                    velocities,
                 } => {
                     if self.history.is_empty() {
                         self.history.push(gbest);
                     }
                     self.history.extend(history);
                     (self.iteration, self.finished, self.gbest) = (iteration, finished, gbest);
+                    if velocities.is_some() {
+                        self.velocities = velocities;
+                    }
                     return Ok(Event::Moved {
                         iteration,
                         finished,
                         gbest,
                         history: Vec::new(),
+                        velocities: None,
                     });
                 }
                 other => return Ok(other),
@@ -297,14 +319,16 @@ impl Swarm {
 #[pymethods]
 impl Swarm {
     /// A swarm of particles of `dims` dimensions with the swarm flags `argv` (as `psonn
-    /// train`'s), resumed from the checkpoint `resume` when given.
+    /// train`'s), resumed from the checkpoint `resume` when given; `keep_velocities`: every
+    /// iteration's answer carries the velocities after it.
     #[new]
-    #[pyo3(signature = (dims, argv, resume=None))]
+    #[pyo3(signature = (dims, argv, resume=None, keep_velocities=false))]
     fn new(
         py: Python<'_>,
         dims: usize,
         argv: Vec<String>,
         resume: Option<PathBuf>,
+        keep_velocities: bool,
     ) -> PyResult<Self> {
         let args = SwarmCommand::try_parse_from(argv).map_err(flag_error)?.args;
         if dims == 0 {
@@ -336,7 +360,7 @@ impl Swarm {
         let params = pso.swarm_params(seed);
         let worker = std::thread::Builder::new()
             .name("psonn-swarm".into())
-            .spawn(move || serve(common, (params, state), remote))
+            .spawn(move || serve(common, (params, state), remote, keep_velocities))
             .map_err(|e| {
                 PyRuntimeError::new_err(format!("cannot start the swarm's thread: {e}"))
             })?;
@@ -353,6 +377,7 @@ impl Swarm {
             finished: false,
             gbest: f64::INFINITY,
             history,
+            velocities: None,
         };
         // A new swarm's first event is its initial positions; a resumed one's, its state.
         match swarm.next(py)? {
@@ -457,6 +482,10 @@ impl Swarm {
     /// The velocities now (rows × dims).
     #[getter]
     fn velocities<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        // Kept from the last iteration's answer, and still the swarm's while nothing is out.
+        if let (Some(v), None) = (&self.velocities, &self.pending) {
+            return self.matrix(py, v);
+        }
         let s = self.state(py)?;
         self.matrix(py, &s.velocities)
     }

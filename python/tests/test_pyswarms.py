@@ -42,7 +42,7 @@ def test_pyswarms_readme_example_runs_with_its_imports_swapped():
     assert optimizer.velocity_history[0].shape == (10, 2)
     s = optimizer.swarm
     assert s.pbest_pos.shape == (10, 2) and s.current_cost.shape == (10,)
-    np.testing.assert_array_equal(s.pbest_cost, [float(c) for c in s.pbest_cost])
+    assert s.pbest_cost.dtype == np.float64
     # Each particle's best position scores its best cost.
     from psonn.compat.pyswarms.utils.functions import single_obj as fx
 

@@ -37,6 +37,16 @@ def test_told_values_are_kept_to_the_last_bit():
     assert swarm.best_fitness == 0.3333333333333333
 
 
+def test_kept_velocities_are_the_swarm_s_own():
+    kept = psonn.Swarm(3, 8, 20, seed=4, keep_velocities=True)
+    plain = psonn.Swarm(3, 8, 20, seed=4)
+    for _ in range(5):
+        for s in (kept, plain):
+            s.tell(sphere(s.ask()))
+        assert kept.velocities.tobytes() == plain.velocities.tobytes()
+    assert np.any(kept.velocities != 0)
+
+
 def test_ask_gives_every_particle_and_the_same_rows_until_told():
     swarm = psonn.Swarm(3, 10, 5, bounds=(-1, 1))
     first = swarm.ask()

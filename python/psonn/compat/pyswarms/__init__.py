@@ -196,6 +196,7 @@ class _Base:
             self.n_particles,
             max(iters - 1, 1),
             seed=seed,
+            keep_velocities=True,  # velocity_history, without a state copy each iteration
             **self._settings,
             **self._topology(),
         )
