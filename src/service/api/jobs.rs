@@ -62,8 +62,8 @@ pub(super) fn job_page(query: &std::collections::HashMap<String, String>) -> Api
                     })?;
             }
             // A token in the address is the authorisation's business (refused here with a token
-            // configured, ignored without one), not a filter; other names are refused by
-            // `unique_query`.
+            // configured, ignored without one), not a filter; other names are refused before
+            // routing (`guard::well_formed`).
             _ => {}
         }
     }
@@ -80,9 +80,10 @@ pub(super) fn job_page(query: &std::collections::HashMap<String, String>) -> Api
     responses((status = 200, body = [JobRecord]), (status = 400, body = ErrorBody)))]
 pub(super) async fn list(
     State(api): ApiState,
-    Query(query): Query<Vec<(String, String)>>,
+    // Unknown and repeated parameters were refused before routing (`guard::well_formed`).
+    Query(query): Query<std::collections::HashMap<String, String>>,
 ) -> ApiResult<Json<Vec<JobRecord>>> {
-    let page = job_page(&unique_query(query, &["state", "kind", "after", "limit"])?)?;
+    let page = job_page(&query)?;
     let shared = api.shared.clone();
     blocking(move || shared.store.list(&page).map_err(ApiError::storage))
         .await
@@ -285,9 +286,8 @@ pub(super) fn within_limits(
 pub(super) async fn cancel(
     State(api): ApiState,
     Path(id): Path<i64>,
-    Query(query): Query<Vec<(String, String)>>,
+    Query(query): Query<std::collections::HashMap<String, String>>,
 ) -> ApiResult<(StatusCode, Json<Value>)> {
-    let query = unique_query(query, &["purge"])?;
     let purge = match query.get("purge").map(String::as_str) {
         None | Some("false") => false,
         Some("true") => true,

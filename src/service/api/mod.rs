@@ -152,32 +152,6 @@ fn one_of(name: &str, value: &str, allowed: &[&str]) -> ApiResult<String> {
     ))
 }
 
-/// A query's parameters by name: each of `known` (or `token`, the authorisation's business) at
-/// most once. A repeated parameter is refused rather than one of its values kept.
-fn unique_query(
-    pairs: Vec<(String, String)>,
-    known: &[&str],
-) -> ApiResult<std::collections::HashMap<String, String>> {
-    let bad = |m: String| ApiError::new(StatusCode::BAD_REQUEST, m);
-    let mut query = std::collections::HashMap::new();
-    for (name, value) in pairs {
-        if name != "token" && !known.contains(&name.as_str()) {
-            return Err(bad(format!(
-                "unknown query parameter '{}' ({})",
-                excerpt(&name, 40),
-                known.join(", ")
-            )));
-        }
-        if query.contains_key(&name) {
-            return Err(bad(format!(
-                "query parameter '{name}' given more than once"
-            )));
-        }
-        query.insert(name, value);
-    }
-    Ok(query)
-}
-
 fn find(shared: &Shared, id: i64) -> ApiResult<JobRecord> {
     shared
         .store

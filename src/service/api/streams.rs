@@ -16,7 +16,7 @@ use tokio::sync::broadcast::Receiver;
 
 use super::super::events::JobEvent;
 use super::super::store::JobState;
-use super::{blocking, excerpt, find, unique_query, ApiError, ApiResult, ApiState, ErrorBody};
+use super::{blocking, excerpt, find, ApiError, ApiResult, ApiState, ErrorBody};
 
 /// Most jobs one `/v1/events?jobs=` stream names.
 const MAX_STREAM_JOBS: usize = 1000;
@@ -150,9 +150,8 @@ fn job_ids(text: &str) -> ApiResult<BTreeSet<i64>> {
         (status = 400, body = ErrorBody), (status = 404, body = ErrorBody)))]
 pub(super) async fn jobs_events(
     State(api): ApiState,
-    Query(query): Query<Vec<(String, String)>>,
+    Query(query): Query<std::collections::HashMap<String, String>>,
 ) -> ApiResult<Sse<impl Stream<Item = Result<Event, Infallible>>>> {
-    let query = unique_query(query, &["jobs"])?;
     let receiver = api.shared.hub.subscribe();
     let Some(text) = query.get("jobs") else {
         let all = live(receiver, Following::All, true);
