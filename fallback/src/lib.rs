@@ -11,21 +11,28 @@
 //!
 //! [`vector_unit`] detects the processor's vector unit once (or takes a lower one from
 //! `PSONN_CPU_LEVEL`) and hands out the proofs the vector paths need. On a processor with
-//! AVX-512 two hot paths run as intrinsics that spell the same operations in the same order
-//! (with exact substitutions each module lists): `one_hidden_avx512` for [`mlp_eval`]'s
-//! one-hidden-layer nets and `philox_avx512` for the update's random numbers.
+//! AVX2 or AVX-512, hot paths run as intrinsics that spell the same operations in the same order
+//! (with exact substitutions each module lists): `one_hidden_avx2` and `one_hidden_avx512` for
+//! [`mlp_eval`]'s one-hidden-layer nets and `philox_avx2` and `philox_avx512` for the update's
+//! random numbers, and `det_math_avx2` for the simulation twins' sigmoids.
 //! [`claims`] shares an iteration's moves among the swarm's workers.
 
 pub mod claims;
 pub mod det_math;
+#[cfg(target_arch = "x86_64")]
+mod det_math_avx2;
 pub mod inertia;
 pub mod layout;
 pub mod mlp_eval;
 pub mod narx_sim;
 #[cfg(target_arch = "x86_64")]
+mod one_hidden_avx2;
+#[cfg(target_arch = "x86_64")]
 mod one_hidden_avx512;
 pub mod permutation;
 pub mod philox;
+#[cfg(target_arch = "x86_64")]
+mod philox_avx2;
 #[cfg(target_arch = "x86_64")]
 mod philox_avx512;
 pub mod pso_update;

@@ -12,7 +12,7 @@
 use crate::det_math::{madd, opaque, sigmoid, sigmoid_lanes};
 use crate::layout::{MlpLayout, Numerics, OutputActivation};
 use crate::reduce::{Row, SegmentedSum, LANES};
-use crate::vector_unit::{self, Avx512, Portable, Spelling, Unit};
+use crate::vector_unit::{self, Avx2, Avx512, Portable, Spelling, Unit};
 
 /// A dataset laid out for block evaluation: blocks of LANES samples, each block holding one row
 /// per input and one per target. Samples past the end are zero and masked out of every sum.
@@ -265,11 +265,12 @@ fn output_sums<const OUTPUTS: usize, const FUSED: bool>(
 }
 
 /// E_T of a net with one hidden layer (the paper's 2-20-2) and at most [`FUSED_MAX_OUTPUTS`]
-/// outputs, block by block through [`output_sums`] or, under an AVX-512 spelling, its intrinsics
-/// ([`crate::one_hidden_avx512`]). Same operations in the same order as the layer-by-layer path
-/// and the shader, hence the same bits; only the loop nest differs. The portable text measured
-/// 1.4× the layer-by-layer path on 2-20-2 (one thread, AVX-512); the intrinsics, which apply
-/// exp's 2^k in one instruction, are faster again (docs/performance.md).
+/// outputs, block by block through [`output_sums`] or, under an AVX-512 or AVX2 spelling, its
+/// intrinsics ([`crate::one_hidden_avx512`], [`crate::one_hidden_avx2`]). Same operations in the
+/// same order as the layer-by-layer path and the shader, hence the same bits; only the loop nest
+/// differs. The portable text measured 1.4× the layer-by-layer path on 2-20-2 (one thread,
+/// AVX-512); the intrinsics, which keep a block's steps in registers, are faster again
+/// (docs/performance.md).
 #[inline(always)]
 fn particle_fitness_one_hidden<const OUTPUTS: usize, const FUSED: bool, S: Spelling>(
     spelling: S,
@@ -283,9 +284,17 @@ fn particle_fitness_one_hidden<const OUTPUTS: usize, const FUSED: bool, S: Spell
     for b in 0..data.blocks() {
         let inputs = data.block_inputs(b);
         let mut out = [[0.0f32; LANES]; OUTPUTS];
-        match spelling.avx512() {
+        match (spelling.avx512(), spelling.avx2()) {
             #[cfg(target_arch = "x86_64")]
-            Some(proof) => crate::one_hidden_avx512::output_sums::<OUTPUTS, FUSED>(
+            (Some(proof), _) => crate::one_hidden_avx512::output_sums::<OUTPUTS, FUSED>(
+                proof,
+                weights,
+                layout.gain,
+                inputs,
+                &mut out,
+            ),
+            #[cfg(target_arch = "x86_64")]
+            (None, Some(proof)) => crate::one_hidden_avx2::output_sums::<OUTPUTS, FUSED>(
                 proof,
                 weights,
                 layout.gain,
@@ -396,12 +405,13 @@ fn fitness_chunk_avx512(
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 fn fitness_chunk_avx2(
+    proof: Avx2,
     layout: &MlpLayout,
     positions: &[f32],
     data: &SampleBlocks,
     fitness: &mut [f32],
 ) {
-    fitness_chunk_impl(Portable, layout, positions, data, fitness)
+    fitness_chunk_impl(proof, layout, positions, data, fitness)
 }
 
 /// Fitness of each particle in `positions` (particles × dims, row-major) into `fitness`, on
@@ -434,7 +444,7 @@ pub fn fitness_chunk_on(
         },
         // SAFETY: as above.
         #[cfg(target_arch = "x86_64")]
-        Unit::Avx2(_) => unsafe { fitness_chunk_avx2(layout, positions, data, fitness) },
+        Unit::Avx2(proof) => unsafe { fitness_chunk_avx2(proof, layout, positions, data, fitness) },
         _ => fitness_chunk_impl(Portable, layout, positions, data, fitness),
     }
 }

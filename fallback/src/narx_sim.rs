@@ -10,7 +10,7 @@
 use crate::det_math::sigmoid_lanes;
 use crate::layout::{MlpLayout, OutputActivation};
 use crate::swarm::Objective;
-use crate::vector_unit::{self, Unit};
+use crate::vector_unit::{self, Avx2, Portable, Spelling, Unit};
 
 /// The normalised band a simulated output is held in before it is fed back.
 pub const BAND: (f32, f32) = (-1.0, 2.0);
@@ -84,25 +84,27 @@ impl NarxSimulation {
             Unit::Avx512(_) => unsafe { self.error_lanes_avx512(weights) },
             // SAFETY: as above.
             #[cfg(target_arch = "x86_64")]
-            Unit::Avx2(_) => unsafe { self.error_lanes_avx2(weights) },
-            _ => self.error_lanes_impl(weights),
+            Unit::Avx2(proof) => unsafe { self.error_lanes_avx2(proof, weights) },
+            _ => self.error_lanes_impl(Portable, weights),
         }
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx2")]
     fn error_lanes_avx512(&self, weights: &[Lanes]) -> Lanes {
-        self.error_lanes_impl(weights)
+        self.error_lanes_impl(Portable, weights)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    fn error_lanes_avx2(&self, weights: &[Lanes]) -> Lanes {
-        self.error_lanes_impl(weights)
+    fn error_lanes_avx2(&self, proof: Avx2, weights: &[Lanes]) -> Lanes {
+        self.error_lanes_impl(proof, weights)
     }
 
+    /// Under an AVX2 spelling the sigmoids run in its intrinsics ([`crate::det_math_avx2`]),
+    /// the same bits.
     #[inline(always)]
-    fn error_lanes_impl(&self, weights: &[Lanes]) -> Lanes {
+    fn error_lanes_impl<S: Spelling>(&self, spelling: S, weights: &[Lanes]) -> Lanes {
         let layout = &self.layout;
         let n_out = self.y.len();
         let last = layout.layers.len() - 1;
@@ -152,7 +154,13 @@ impl NarxSimulation {
                             o[q] = net[q] - row[n_in][q];
                         }
                         if sigmoid_layer {
-                            sigmoid_lanes::<false, LANES>(layout.gain, o);
+                            match spelling.avx2() {
+                                #[cfg(target_arch = "x86_64")]
+                                Some(proof) => {
+                                    crate::det_math_avx2::sigmoid_lanes(proof, layout.gain, o)
+                                }
+                                _ => sigmoid_lanes::<false, LANES>(layout.gain, o),
+                            }
                         }
                     }
                 }

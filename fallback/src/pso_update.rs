@@ -2,7 +2,7 @@
 
 use crate::det_math::{self, opaque};
 use crate::philox::{self, Stream};
-use crate::vector_unit::{self, Avx512, Portable, Spelling, Unit};
+use crate::vector_unit::{self, Avx2, Avx512, Portable, Spelling, Unit};
 
 /// Per-iteration constants of the update, as the shader's uniform block holds them.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -94,8 +94,9 @@ pub struct ParticleRows<'a> {
     pub social: &'a [f32],
 }
 
-/// The Philox words of pairs `first .. first + P` of particle `p` (under an AVX-512 spelling by
-/// the intrinsics of [`crate::philox_avx512`], 16 counters at a time, the same words).
+/// The Philox words of pairs `first .. first + P` of particle `p` (under an AVX-512 or AVX2
+/// spelling by the intrinsics of [`crate::philox_avx512`] or [`crate::philox_avx2`], 16 or 8
+/// counters at a time, the same words).
 #[inline(always)]
 fn update_words<const P: usize, S: Spelling>(
     spelling: S,
@@ -113,6 +114,24 @@ fn update_words<const P: usize, S: Spelling>(
             p.key,
         );
         return words.map(|lanes| std::array::from_fn(|t| lanes[t]));
+    }
+    #[cfg(target_arch = "x86_64")]
+    if let Some(proof) = spelling.avx2().filter(|_| P % 8 == 0) {
+        let mut words = [[0; P]; 4];
+        for half in (0..P).step_by(8) {
+            let eight = crate::philox_avx2::philox4x32_10_x8(
+                proof,
+                (first + half) as u32,
+                p.particle,
+                p.iteration,
+                Stream::Update as u32,
+                p.key,
+            );
+            for (w, e) in words.iter_mut().zip(eight) {
+                w[half..half + 8].copy_from_slice(&e);
+            }
+        }
+        return words;
     }
     let pairs: [u32; P] = std::array::from_fn(|t| (first + t) as u32);
     philox::philox4x32_10_lanes(
@@ -264,8 +283,8 @@ fn update_particle_avx512(proof: Avx512, rows: ParticleRows<'_>) {
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-fn update_particle_avx2(rows: ParticleRows<'_>) {
-    update_particle_impl(Portable, rows)
+fn update_particle_avx2(proof: Avx2, rows: ParticleRows<'_>) {
+    update_particle_impl(proof, rows)
 }
 
 /// Moves one particle on the process's vector unit ([`vector_unit::active`]).
@@ -281,7 +300,7 @@ pub fn update_particle_on(unit: Unit, rows: ParticleRows<'_>) {
         Unit::Avx512(proof) => unsafe { update_particle_avx512(proof, rows) },
         // SAFETY: as above.
         #[cfg(target_arch = "x86_64")]
-        Unit::Avx2(_) => unsafe { update_particle_avx2(rows) },
+        Unit::Avx2(proof) => unsafe { update_particle_avx2(proof, rows) },
         _ => update_particle_impl(Portable, rows),
     }
 }

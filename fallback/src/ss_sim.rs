@@ -24,7 +24,7 @@ use crate::det_math::sigmoid_lanes;
 use crate::layout::{MlpLayout, Numerics, OutputActivation};
 use crate::narx_sim::hold_output;
 use crate::swarm::Objective;
-use crate::vector_unit::{self, Unit};
+use crate::vector_unit::{self, Avx2, Portable, Spelling, Unit};
 
 /// The bound a simulated state is held in (normalised scale: a state of a model of [0, 1]
 /// data lives near that range, so the bound is only reached by a diverging model).
@@ -148,9 +148,16 @@ fn hold_state(v: f32) -> f32 {
     }
 }
 
-/// One sigmoid layer of lanes: `out[j] = σ(λ (Σ_i w[j][i] · input[i] − θ_j))`.
+/// One sigmoid layer of lanes: `out[j] = σ(λ (Σ_i w[j][i] · input[i] − θ_j))`; under an AVX2
+/// spelling the sigmoids run in its intrinsics ([`crate::det_math_avx2`]), the same bits.
 #[inline(always)]
-fn hidden_layer(gain: f32, w: &[Lanes], input: &[Lanes], out: &mut [Lanes]) {
+fn hidden_layer<S: Spelling>(
+    spelling: S,
+    gain: f32,
+    w: &[Lanes],
+    input: &[Lanes],
+    out: &mut [Lanes],
+) {
     let n_in = input.len();
     for (j, o) in out.iter_mut().enumerate() {
         let row = &w[j * (n_in + 1)..(j + 1) * (n_in + 1)];
@@ -163,7 +170,11 @@ fn hidden_layer(gain: f32, w: &[Lanes], input: &[Lanes], out: &mut [Lanes]) {
         for q in 0..LANES {
             o[q] = net[q] - row[n_in][q];
         }
-        sigmoid_lanes::<false, LANES>(gain, o);
+        match spelling.avx2() {
+            #[cfg(target_arch = "x86_64")]
+            Some(proof) => crate::det_math_avx2::sigmoid_lanes(proof, gain, o),
+            _ => sigmoid_lanes::<false, LANES>(gain, o),
+        }
     }
 }
 
@@ -236,7 +247,8 @@ fn encode(e: &[Lanes], z: &[Lanes], x: &mut [Lanes]) {
 
 /// ŷ = C x + g(x), each output held, passed to `emit(k, held)`.
 #[inline(always)]
-fn outputs(
+fn outputs<S: Spelling>(
+    spelling: S,
     layout: &StateSpaceLayout,
     parts: &Parts<'_>,
     x: &[Lanes],
@@ -245,7 +257,7 @@ fn outputs(
 ) {
     let (nx, nh) = (layout.states, layout.hidden);
     let g_out = nh * (nx + 1);
-    hidden_layer(layout.gain, &parts.g[..g_out], x, h);
+    hidden_layer(spelling, layout.gain, &parts.g[..g_out], x, h);
     for k in 0..layout.outputs {
         let w = &parts.g[g_out + k * (nh + 1)..g_out + (k + 1) * (nh + 1)];
         let mut d = linear_plus_net(&parts.c[k * nx..(k + 1) * nx], x, w, h);
@@ -260,7 +272,8 @@ fn outputs(
 /// `windows` of the series `u`, `y`; `emit(t, k, held)` receives every held output in the
 /// error's order.
 #[inline(always)]
-fn run_lanes(
+fn run_lanes<S: Spelling>(
+    spelling: S,
     layout: &StateSpaceLayout,
     (u, y): (&[Vec<f32>], &[Vec<f32>]),
     windows: &[[u32; 2]],
@@ -293,13 +306,15 @@ fn run_lanes(
         }
         encode(parts.e, &z, &mut x);
         for t in start..start + len {
-            outputs(layout, &parts, &x, &mut h, |k, held| emit(t, k, held));
+            outputs(spelling, layout, &parts, &x, &mut h, |k, held| {
+                emit(t, k, held)
+            });
             // x(t+1) = A x + B u(t) + f(x, u(t)).
             v[..nx].copy_from_slice(&x);
             for (m, series) in u.iter().enumerate() {
                 v[nx + m] = [series[t]; LANES];
             }
-            hidden_layer(layout.gain, &parts.f[..f_out], &v, &mut h);
+            hidden_layer(spelling, layout.gain, &parts.f[..f_out], &v, &mut h);
             for (i, ni) in next.iter_mut().enumerate() {
                 let w = &parts.f[f_out + i * (nh + 1)..f_out + (i + 1) * (nh + 1)];
                 let mut acc = linear_plus_net(&parts.a[i * nx..(i + 1) * nx], &x, w, &h);
@@ -333,27 +348,28 @@ impl StateSpaceSimulation {
             Unit::Avx512(_) => unsafe { self.error_lanes_avx512(weights) },
             // SAFETY: as above.
             #[cfg(target_arch = "x86_64")]
-            Unit::Avx2(_) => unsafe { self.error_lanes_avx2(weights) },
-            _ => self.error_lanes_impl(weights),
+            Unit::Avx2(proof) => unsafe { self.error_lanes_avx2(proof, weights) },
+            _ => self.error_lanes_impl(Portable, weights),
         }
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx2")]
     fn error_lanes_avx512(&self, weights: &[Lanes]) -> Lanes {
-        self.error_lanes_impl(weights)
+        self.error_lanes_impl(Portable, weights)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    fn error_lanes_avx2(&self, weights: &[Lanes]) -> Lanes {
-        self.error_lanes_impl(weights)
+    fn error_lanes_avx2(&self, proof: Avx2, weights: &[Lanes]) -> Lanes {
+        self.error_lanes_impl(proof, weights)
     }
 
     #[inline(always)]
-    fn error_lanes_impl(&self, weights: &[Lanes]) -> Lanes {
+    fn error_lanes_impl<S: Spelling>(&self, spelling: S, weights: &[Lanes]) -> Lanes {
         let mut total = [0.0f32; LANES];
         run_lanes(
+            spelling,
             &self.layout,
             (&self.u, &self.y),
             &self.windows,
@@ -413,7 +429,7 @@ pub fn simulate(
 ) -> Vec<Vec<f32>> {
     let lanes: Vec<Lanes> = weights.iter().map(|&w| [w; LANES]).collect();
     let mut out: Vec<Vec<f32>> = Vec::new();
-    run_lanes(layout, (u, y), windows, &lanes, |_, k, held| {
+    run_lanes(Portable, layout, (u, y), windows, &lanes, |_, k, held| {
         if k == 0 {
             out.push(Vec::with_capacity(layout.outputs));
         }
@@ -434,7 +450,9 @@ pub fn predict_from(layout: &StateSpaceLayout, weights: &[f32], z: &[f32]) -> Ve
     let mut h = vec![[0.0f32; LANES]; layout.hidden];
     encode(parts.e, &z, &mut x);
     let mut out = vec![0.0; layout.outputs];
-    outputs(layout, &parts, &x, &mut h, |k, held| out[k] = held[0]);
+    outputs(Portable, layout, &parts, &x, &mut h, |k, held| {
+        out[k] = held[0]
+    });
     out
 }
 

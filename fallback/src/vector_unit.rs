@@ -81,11 +81,15 @@ impl Unit {
     }
 }
 
-/// How a hot path spells its inner loop: the portable text, or the AVX-512 intrinsics under a
-/// proof. Resolved at compile time (each path is its own instance), so the branch costs nothing.
+/// How a hot path spells its inner loop: the portable text, or the AVX2 or AVX-512 intrinsics
+/// under a proof. Resolved at compile time (each path is its own instance), so the branch costs
+/// nothing.
 pub trait Spelling: Copy {
-    /// The proof of AVX-512, when this spelling uses the intrinsics.
+    /// The proof of AVX-512, when this spelling uses its intrinsics.
     fn avx512(self) -> Option<Avx512>;
+    /// The proof of AVX2, when this spelling uses its intrinsics (AVX-512's spelling does not:
+    /// it has its own).
+    fn avx2(self) -> Option<Avx2>;
 }
 
 /// The portable text.
@@ -97,12 +101,31 @@ impl Spelling for Portable {
     fn avx512(self) -> Option<Avx512> {
         None
     }
+    #[inline(always)]
+    fn avx2(self) -> Option<Avx2> {
+        None
+    }
+}
+
+impl Spelling for Avx2 {
+    #[inline(always)]
+    fn avx512(self) -> Option<Avx512> {
+        None
+    }
+    #[inline(always)]
+    fn avx2(self) -> Option<Avx2> {
+        Some(self)
+    }
 }
 
 impl Spelling for Avx512 {
     #[inline(always)]
     fn avx512(self) -> Option<Avx512> {
         Some(self)
+    }
+    #[inline(always)]
+    fn avx2(self) -> Option<Avx2> {
+        None
     }
 }
 
