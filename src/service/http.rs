@@ -1,17 +1,27 @@
 //! The HTTP server loop: the API's router on hyper, with what a service open to slow or hostile
 //! clients needs and `axum::serve` does not expose: a deadline for a request's headers (a
 //! client that opens a connection and sends half a request is dropped), a cap on the
-//! connections served at once that slow clients cannot fill (at the cap, a new connection
-//! takes the place of the oldest one that has not yet sent a request), and a graceful shutdown
+//! connections served at once that idle clients cannot fill (at the cap, a new connection
+//! takes the place of the one that has been idle longest: no request in flight, the oldest
+//! last activity), each request's peer address for the API's budgets, and a graceful shutdown
 //! that lets answers in flight finish.
+//!
+//! A connection is busy from a request's start until its answer's body has ended (an event
+//! stream's whole life), so the connections that cannot be dropped are the requests in flight;
+//! the API bounds the long ones (event streams, uploads) with budgets of their own
+//! (`api::budget`), and the rest of the cap is always free for short requests.
 
 use std::collections::BTreeMap;
+use std::convert::Infallible;
 use std::future::Future;
-use std::pin::pin;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::net::IpAddr;
+use std::pin::{pin, Pin};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
-use std::time::Duration;
+use std::task::{Context, Poll};
+use std::time::{Duration, Instant};
 
+use axum::body::Body;
 use axum::Router;
 use hyper::body::Incoming;
 use hyper::service::Service;
@@ -22,19 +32,98 @@ use hyper_util::service::TowerToHyperService;
 use tokio::net::TcpListener;
 use tokio::sync::{oneshot, Notify};
 
-/// Most connections served at once; past it the oldest that has sent no request yet is dropped
-/// for the new one, and when every one has, new ones wait in the listen backlog.
+/// Most connections served at once; past it the one idle longest is dropped for the new one,
+/// and when every one is busy, new ones wait in the listen backlog.
 pub const MAX_CONNECTIONS: usize = 512;
 /// How long a failed accept (out of file descriptors) waits before the next.
 const ACCEPT_BACKOFF: Duration = Duration::from_millis(50);
 
-/// A connection being served: whether it has sent a request, and how to drop it.
+/// The address a request came from (a request extension every handler can read).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Peer(pub IpAddr);
+
+/// A connection's activity: its requests in flight, answers included, and when it last started
+/// or ended one (milliseconds since the server started).
+struct Activity {
+    in_flight: AtomicUsize,
+    last: AtomicU64,
+    epoch: Instant,
+}
+
+impl Activity {
+    fn new(epoch: Instant) -> Self {
+        let activity = Self {
+            in_flight: AtomicUsize::new(0),
+            last: AtomicU64::new(0),
+            epoch,
+        };
+        activity.touch();
+        activity
+    }
+
+    fn touch(&self) {
+        let ms = self.epoch.elapsed().as_millis() as u64;
+        self.last.store(ms, Ordering::Relaxed);
+    }
+
+    /// None while a request is in flight, else when it was last active.
+    fn idle_since(&self) -> Option<u64> {
+        (self.in_flight.load(Ordering::Acquire) == 0).then(|| self.last.load(Ordering::Relaxed))
+    }
+}
+
+/// One request in flight on its connection, until dropped (its answer's body ended, or the
+/// request was abandoned).
+struct InFlight(Arc<Activity>);
+
+impl InFlight {
+    fn begin(activity: &Arc<Activity>) -> Self {
+        activity.touch();
+        activity.in_flight.fetch_add(1, Ordering::AcqRel);
+        Self(activity.clone())
+    }
+}
+
+impl Drop for InFlight {
+    fn drop(&mut self) {
+        self.0.touch();
+        self.0.in_flight.fetch_sub(1, Ordering::AcqRel);
+    }
+}
+
+/// An answer's body that keeps its request in flight until it ends.
+struct Tracked {
+    inner: Body,
+    _in_flight: InFlight,
+}
+
+impl http_body::Body for Tracked {
+    type Data = <Body as http_body::Body>::Data;
+    type Error = <Body as http_body::Body>::Error;
+
+    fn poll_frame(
+        self: Pin<&mut Self>,
+        cx: &mut Context<'_>,
+    ) -> Poll<Option<Result<http_body::Frame<Self::Data>, Self::Error>>> {
+        Pin::new(&mut self.get_mut().inner).poll_frame(cx)
+    }
+
+    fn is_end_stream(&self) -> bool {
+        self.inner.is_end_stream()
+    }
+
+    fn size_hint(&self) -> http_body::SizeHint {
+        self.inner.size_hint()
+    }
+}
+
+/// A connection being served: its activity, and how to drop it.
 struct Open {
-    asked: Arc<AtomicBool>,
+    activity: Arc<Activity>,
     drop: oneshot::Sender<()>,
 }
 
-/// The connections being served, oldest first.
+/// The connections being served, by id.
 #[derive(Default)]
 struct Connections {
     open: Mutex<BTreeMap<u64, Open>>,
@@ -47,20 +136,22 @@ impl Connections {
         self.open.lock().unwrap_or_else(|e| e.into_inner())
     }
 
-    /// Whether `id` may be served now: under the cap, or once the oldest connection that has
-    /// sent no request was dropped for it.
+    /// Whether `id` may be served now: under the cap, or once the connection idle longest (no
+    /// request in flight, the oldest last activity; never `id` itself) was dropped for it.
     fn admit(&self, id: u64) -> bool {
         let mut open = self.lock();
         if open.len() <= MAX_CONNECTIONS {
             return true;
         }
-        let idle = open
+        let idlest = open
             .iter()
-            .find(|(k, c)| **k != id && !c.asked.load(Ordering::Relaxed))
-            .map(|(k, _)| *k);
-        match idle.and_then(|k| open.remove(&k)) {
-            Some(oldest) => {
-                let _ = oldest.drop.send(());
+            .filter(|(k, _)| **k != id)
+            .filter_map(|(k, c)| c.activity.idle_since().map(|since| (since, *k)))
+            .min()
+            .map(|(_, k)| k);
+        match idlest.and_then(|k| open.remove(&k)) {
+            Some(dropped) => {
+                let _ = dropped.drop.send(());
                 true
             }
             None => false,
@@ -73,21 +164,35 @@ impl Connections {
     }
 }
 
-/// The router as a hyper service that marks its connection as having sent a request.
+/// The router as a hyper service that follows its connection's requests and tells each
+/// request its peer.
 #[derive(Clone)]
-struct Marked {
+struct Followed {
     inner: TowerToHyperService<Router>,
-    asked: Arc<AtomicBool>,
+    activity: Arc<Activity>,
+    peer: Peer,
 }
 
-impl Service<hyper::Request<Incoming>> for Marked {
-    type Response = <TowerToHyperService<Router> as Service<hyper::Request<Incoming>>>::Response;
-    type Error = <TowerToHyperService<Router> as Service<hyper::Request<Incoming>>>::Error;
-    type Future = <TowerToHyperService<Router> as Service<hyper::Request<Incoming>>>::Future;
+type Answer = hyper::Response<Body>;
 
-    fn call(&self, request: hyper::Request<Incoming>) -> Self::Future {
-        self.asked.store(true, Ordering::Relaxed);
-        self.inner.call(request)
+impl Service<hyper::Request<Incoming>> for Followed {
+    type Response = Answer;
+    type Error = Infallible;
+    type Future = Pin<Box<dyn Future<Output = Result<Answer, Infallible>> + Send>>;
+
+    fn call(&self, mut request: hyper::Request<Incoming>) -> Self::Future {
+        request.extensions_mut().insert(self.peer);
+        let in_flight = InFlight::begin(&self.activity);
+        let answer = self.inner.call(request);
+        Box::pin(async move {
+            let answer = answer.await?;
+            Ok(answer.map(|inner| {
+                Body::new(Tracked {
+                    inner,
+                    _in_flight: in_flight,
+                })
+            }))
+        })
     }
 }
 
@@ -102,6 +207,7 @@ pub async fn serve(
 ) {
     let graceful = GracefulShutdown::new();
     let connections = Arc::new(Connections::default());
+    let epoch = Instant::now();
     let mut shutdown = pin!(shutdown);
     let mut builder = Builder::new(TokioExecutor::new());
     builder
@@ -110,9 +216,9 @@ pub async fn serve(
         .header_read_timeout(header_timeout);
     let mut next_id = 0u64;
     loop {
-        let stream = tokio::select! {
+        let (stream, peer) = tokio::select! {
             accepted = listener.accept() => match accepted {
-                Ok((stream, _)) => stream,
+                Ok(accepted) => accepted,
                 Err(_) => {
                     tokio::time::sleep(ACCEPT_BACKOFF).await;
                     continue;
@@ -122,17 +228,17 @@ pub async fn serve(
         };
         let id = next_id;
         next_id += 1;
-        let asked = Arc::new(AtomicBool::new(false));
+        let activity = Arc::new(Activity::new(epoch));
         let (drop_tx, drop_rx) = oneshot::channel();
         connections.lock().insert(
             id,
             Open {
-                asked: asked.clone(),
+                activity: activity.clone(),
                 drop: drop_tx,
             },
         );
-        // At the cap with every connection busy: wait for one to close (the new one waits
-        // unserved, as it would in the backlog).
+        // At the cap with every connection busy: wait for one to close or go idle (the new one
+        // waits unserved, as it would in the backlog).
         while !connections.admit(id) {
             let closed = connections.closed.notified();
             tokio::select! {
@@ -145,9 +251,10 @@ pub async fn serve(
                 }
             }
         }
-        let service = Marked {
+        let service = Followed {
             inner: TowerToHyperService::new(app.clone()),
-            asked,
+            activity,
+            peer: Peer(peer.ip()),
         };
         let connection = builder
             .serve_connection(TokioIo::new(stream), service)
@@ -155,7 +262,8 @@ pub async fn serve(
         let connection = graceful.watch(connection);
         let connections = connections.clone();
         tokio::spawn(async move {
-            // Dropped for a newer connection: it never sent a request, so nothing is cut off.
+            // Dropped for a newer connection: it had no request in flight, so nothing is cut
+            // off but the wait for its next one.
             tokio::select! {
                 _ = connection => {}
                 _ = drop_rx => {}

@@ -31,7 +31,7 @@ use psonn::{ConfigError, Error};
 
 use crate::commands::common::CommonArgs;
 use crate::terminal::{note, say};
-use api::{Api, Limits};
+use api::{Api, Limits, UploadBudget};
 use store::Store;
 use worker::Shared;
 
@@ -81,6 +81,10 @@ pub struct ServeArgs {
     /// Seconds a client may take to send a request's body (408 past it).
     #[arg(long, default_value_t = 30.0, value_name = "SECONDS")]
     body_timeout: f64,
+    /// The slowest a request body may arrive after its first second, bytes per second (408
+    /// when it falls behind; 0: only --body-timeout bounds it).
+    #[arg(long, default_value_t = 16_384, value_name = "BYTES_PER_S")]
+    min_body_rate: u64,
 }
 
 impl ServeArgs {
@@ -289,6 +293,11 @@ pub fn run(args: ServeArgs) -> Result<(), Error> {
         token,
         quiet: args.common.quiet,
         body_timeout: std::time::Duration::from_secs_f64(args.body_timeout),
+        min_body_rate: args.min_body_rate,
+        streams: Default::default(),
+        // One body of the largest size read and checked at a time, smaller ones beside it: a
+        // check holds its data several times over (docs/service.md, "Floods").
+        uploads: UploadBudget::new(args.max_body + args.max_body / 4),
     });
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)

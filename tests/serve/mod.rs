@@ -112,6 +112,11 @@ impl Server {
         (status, body)
     }
 
+    /// The server's process id.
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
     /// The server's `host:port`.
     pub fn host(&self) -> String {
         self.url.trim_start_matches("http://").to_string()

@@ -14,6 +14,9 @@ use crate::terminal::note;
 pub struct ApiError {
     status: StatusCode,
     message: String,
+    /// Seconds after which the client may try again (`Retry-After`), for a refusal that is
+    /// about the service's load rather than the request.
+    retry_after: Option<u32>,
 }
 
 /// Longest error message in characters: a message that quotes a client's input (a field name,
@@ -34,6 +37,15 @@ impl ApiError {
         Self {
             status,
             message: excerpt(&message.into(), MAX_ERROR_CHARS),
+            retry_after: None,
+        }
+    }
+
+    /// The refusal with `Retry-After: seconds`.
+    pub(super) fn retry_after(self, seconds: u32) -> Self {
+        Self {
+            retry_after: Some(seconds),
+            ..self
         }
     }
 
@@ -59,7 +71,13 @@ impl From<Refusal> for ApiError {
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
         let body = json!({"error": self.message, "code": self.status.as_u16()});
-        (self.status, Json(body)).into_response()
+        let mut reply = (self.status, Json(body)).into_response();
+        if let Some(seconds) = self.retry_after {
+            reply
+                .headers_mut()
+                .insert(header::RETRY_AFTER, header::HeaderValue::from(seconds));
+        }
+        reply
     }
 }
 

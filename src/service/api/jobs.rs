@@ -1,9 +1,9 @@
 //! The job routes: list, look up, submit (within the limits) and cancel.
 
-use axum::body::Bytes;
-use axum::extract::rejection::BytesRejection;
-use axum::extract::{FromRequest, Path, Query, Request, State};
-use axum::http::StatusCode;
+use std::time::Duration;
+
+use axum::extract::{Path, Query, Request, State};
+use axum::http::{header, StatusCode};
 use axum::Json;
 use serde_json::{json, Value};
 
@@ -126,34 +126,94 @@ pub(super) async fn submit(
     State(api): ApiState,
     request: Request,
 ) -> ApiResult<(StatusCode, Json<JobRecord>)> {
-    // A client that announces a body and sends it slowly is cut off, not waited for.
-    let read = tokio::time::timeout(api.body_timeout, Bytes::from_request(request, &())).await;
-    let body: Result<Bytes, BytesRejection> = read.map_err(|_| {
-        ApiError::new(
-            StatusCode::REQUEST_TIMEOUT,
-            format!(
-                "the request body did not arrive within {} s (psonn serve --body-timeout)",
-                api.body_timeout.as_secs_f64()
-            ),
-        )
-    })?;
-    let body = body.map_err(|r| {
-        let status = r.status();
-        let message = if status == StatusCode::PAYLOAD_TOO_LARGE {
-            format!(
-                "request body over the service's limit of {} bytes (psonn serve --max-body)",
-                api.limits.body_bytes
-            )
-        } else {
-            r.body_text()
-        };
-        ApiError::new(status, message)
-    })?;
+    let announced = request
+        .headers()
+        .get(header::CONTENT_LENGTH)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.parse::<usize>().ok());
+    let limit = api.limits.body_bytes;
+    if announced.is_some_and(|n| n > limit) {
+        return Err(over_the_body_limit(limit));
+    }
+    // Held until the request is checked: the body and what its check makes of it.
+    let _upload = api
+        .uploads
+        .take(announced.unwrap_or(limit), api.body_timeout)
+        .await?;
+    let body = receive_body(&api, request.into_body(), limit).await?;
     let request = JobRequest::parse(&body)?;
     let api2 = api.clone();
     let record = blocking(move || queue(&api2, request)).await?;
     api.shared.ring();
     Ok((StatusCode::CREATED, Json(record)))
+}
+
+fn over_the_body_limit(limit: usize) -> ApiError {
+    ApiError::new(
+        StatusCode::PAYLOAD_TOO_LARGE,
+        format!("request body over the service's limit of {limit} bytes (psonn serve --max-body)"),
+    )
+}
+
+/// A request's body, at most `limit` bytes. A client that sends it slowly is cut off, not
+/// waited for: the whole body within `--body-timeout`, and after its first second at least
+/// `--min-body-rate` bytes a second on average, so a trickle holds its connection for about a
+/// second, not the whole timeout.
+async fn receive_body(api: &Api, body: axum::body::Body, limit: usize) -> ApiResult<Vec<u8>> {
+    use futures_util::StreamExt;
+    const GRACE: Duration = Duration::from_secs(1);
+    let start = tokio::time::Instant::now();
+    let timeout = start + api.body_timeout;
+    let rate = api.min_body_rate;
+    let mut chunks = body.into_data_stream();
+    let mut received = Vec::new();
+    loop {
+        // The moment the bytes so far fall behind the rate, or the whole timeout.
+        let behind = if rate == 0 {
+            timeout
+        } else {
+            let seconds = received.len() as f64 / rate as f64;
+            start + GRACE + Duration::from_secs_f64(seconds.min(1e6))
+        };
+        let deadline = behind.min(timeout);
+        let next = match tokio::time::timeout_at(deadline, chunks.next()).await {
+            Ok(next) => next,
+            Err(_) if deadline == timeout => {
+                return Err(ApiError::new(
+                    StatusCode::REQUEST_TIMEOUT,
+                    format!(
+                        "the request body did not arrive within {} s (psonn serve --body-timeout)",
+                        api.body_timeout.as_secs_f64()
+                    ),
+                ))
+            }
+            Err(_) => {
+                return Err(ApiError::new(
+                    StatusCode::REQUEST_TIMEOUT,
+                    format!(
+                        "the request body arrived slower than {rate} bytes/s ({} bytes in {:.1} s; psonn serve --min-body-rate)",
+                        received.len(),
+                        start.elapsed().as_secs_f64()
+                    ),
+                ))
+            }
+        };
+        match next {
+            None => return Ok(received),
+            Some(Ok(chunk)) => {
+                if received.len() + chunk.len() > limit {
+                    return Err(over_the_body_limit(limit));
+                }
+                received.extend_from_slice(&chunk);
+            }
+            Some(Err(e)) => {
+                return Err(ApiError::new(
+                    StatusCode::BAD_REQUEST,
+                    format!("the request body could not be read: {e}"),
+                ))
+            }
+        }
+    }
 }
 
 /// Checks a request as the CLI would (its data loaded, every value validated), against the

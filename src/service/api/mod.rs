@@ -1,7 +1,8 @@
-//! The HTTP API: the router and what its handlers share. One file a part: errors (`error`), what
-//! every request passes (`guard`), the job routes (`jobs`), results and files (`results`),
+//! The HTTP API: the router and what its handlers share. One file a part: the budgets of long
+//! requests (`budget`), errors (`error`), what every request passes (`guard`), the job routes (`jobs`), results and files (`results`),
 //! event streams (`streams`), metrics (`metrics`) and the OpenAPI document (`openapi`).
 
+mod budget;
 mod error;
 mod guard;
 mod jobs;
@@ -10,6 +11,7 @@ mod openapi;
 mod results;
 mod streams;
 
+pub use budget::{StreamBudget, UploadBudget};
 pub use error::ApiError;
 use error::{json_errors, ErrorBody};
 use guard::{access_log, authorise, security_headers, well_formed};
@@ -68,6 +70,12 @@ pub struct Api {
     pub quiet: bool,
     /// How long a request body may take to arrive.
     pub body_timeout: std::time::Duration,
+    /// The slowest a request body may arrive after its first second, bytes/s (0: no bound).
+    pub min_body_rate: u64,
+    /// Open event streams.
+    pub streams: Arc<StreamBudget>,
+    /// Request bodies in progress.
+    pub uploads: UploadBudget,
 }
 
 type ApiState = State<Arc<Api>>;

@@ -47,7 +47,8 @@ pub struct ApiDoc;
 /// What every route may answer beside its own replies, added to each operation so that no
 /// handler's list can forget one: 401 where a token is configured (every route but health),
 /// 403 for a foreign `Host` or `Origin` without one, 400 for an `{id}` that is not a number,
-/// 408 for a submission's body arriving too slowly; and the bearer scheme.
+/// 408 for a submission's body arriving too slowly and 503 when too many bodies are in
+/// progress; and the bearer scheme.
 pub(super) struct CommonAnswers;
 
 impl utoipa::Modify for CommonAnswers {
@@ -97,7 +98,11 @@ impl utoipa::Modify for CommonAnswers {
                 if post {
                     add(
                         "408",
-                        "the request body did not arrive in time (--body-timeout)",
+                        "the request body did not arrive in time (--body-timeout) or fell behind --min-body-rate",
+                    );
+                    add(
+                        "503",
+                        "too many request bodies are being received or checked; Retry-After says when to submit again",
                     );
                 }
                 if path != "/v1/health" {

@@ -5,7 +5,7 @@
 use std::collections::BTreeSet;
 use std::convert::Infallible;
 
-use axum::extract::{Path, Query, State};
+use axum::extract::{Extension, Path, Query, State};
 use axum::http::StatusCode;
 use axum::response::sse::{Event, KeepAlive, Sse};
 use futures_util::stream::{self, Stream};
@@ -15,7 +15,9 @@ use tokio::sync::broadcast::error::RecvError;
 use tokio::sync::broadcast::Receiver;
 
 use super::super::events::JobEvent;
+use super::super::http::Peer;
 use super::super::store::JobState;
+use super::budget::StreamPermit;
 use super::{blocking, excerpt, find, ApiError, ApiResult, ApiState, ErrorBody};
 
 /// Most jobs one `/v1/events?jobs=` stream names.
@@ -35,6 +37,24 @@ fn sse(name: &str, data: &Value) -> Event {
         .event(name)
         .json_data(data)
         .unwrap_or_default()
+}
+
+/// A place in the stream budget for the request's peer (a request that did not come through
+/// the server loop, as in a test of the router alone, counts as one unnamed peer).
+fn stream_permit(api: &super::Api, peer: Option<Extension<Peer>>) -> ApiResult<StreamPermit> {
+    let peer = peer.map_or(std::net::Ipv4Addr::UNSPECIFIED.into(), |p| p.0 .0);
+    api.streams.take(peer)
+}
+
+/// `events` holding `permit` until the stream ends (or its client goes).
+fn holding<S: Stream<Item = Result<Event, Infallible>>>(
+    events: S,
+    permit: StreamPermit,
+) -> impl Stream<Item = Result<Event, Infallible>> {
+    events.map(move |event| {
+        let _held = &permit;
+        event
+    })
 }
 
 /// Which jobs a stream follows: the named ones until each has ended, or all of them (new
@@ -95,11 +115,14 @@ fn live(
 /// `state` events until it ends.
 #[utoipa::path(get, path = "/v1/jobs/{id}/events", params(("id" = i64, Path)),
     responses((status = 200, content_type = "text/event-stream", body = String),
+        (status = 429, description = "too many event streams open (64 in all, 8 from one address)", body = ErrorBody),
         (status = 404, body = ErrorBody)))]
 pub(super) async fn job_events(
     State(api): ApiState,
+    peer: Option<Extension<Peer>>,
     Path(id): Path<i64>,
 ) -> ApiResult<Sse<impl Stream<Item = Result<Event, Infallible>>>> {
+    let permit = stream_permit(&api, peer)?;
     // Subscribe before reading the state, so nothing between the two is missed.
     let receiver = api.shared.hub.subscribe();
     let shared = api.shared.clone();
@@ -115,7 +138,7 @@ pub(super) async fn job_events(
     };
     let all =
         stream::once(async move { Ok(first) }).chain(live(receiver, Following::Jobs(open), false));
-    Ok(Sse::new(all).keep_alive(KeepAlive::default()))
+    Ok(Sse::new(holding(all, permit)).keep_alive(KeepAlive::default()))
 }
 
 /// The ids of `?jobs=1,2,3`.
@@ -147,16 +170,20 @@ fn job_ids(text: &str) -> ApiResult<BTreeSet<i64>> {
 #[utoipa::path(get, path = "/v1/events",
     params(("jobs" = Option<String>, Query, description = "job ids separated by commas (default: every job, new ones included)")),
     responses((status = 200, content_type = "text/event-stream", body = String),
+        (status = 429, description = "too many event streams open (64 in all, 8 from one address)", body = ErrorBody),
         (status = 400, body = ErrorBody), (status = 404, body = ErrorBody)))]
 pub(super) async fn jobs_events(
     State(api): ApiState,
+    peer: Option<Extension<Peer>>,
     Query(query): Query<std::collections::HashMap<String, String>>,
 ) -> ApiResult<Sse<impl Stream<Item = Result<Event, Infallible>>>> {
     let receiver = api.shared.hub.subscribe();
     let Some(text) = query.get("jobs") else {
+        let permit = stream_permit(&api, peer)?;
         let all = live(receiver, Following::All, true);
-        return Ok(Sse::new(all.boxed()).keep_alive(KeepAlive::default()));
+        return Ok(Sse::new(holding(all, permit).boxed()).keep_alive(KeepAlive::default()));
     };
+    let permit = stream_permit(&api, peer)?;
     let ids = job_ids(text)?;
     let shared = api.shared.clone();
     let named = ids.clone();
@@ -177,5 +204,5 @@ pub(super) async fn jobs_events(
         .map(|j| j.id)
         .collect();
     let all = stream::iter(firsts).chain(live(receiver, Following::Jobs(open), true));
-    Ok(Sse::new(all.boxed()).keep_alive(KeepAlive::default()))
+    Ok(Sse::new(holding(all, permit).boxed()).keep_alive(KeepAlive::default()))
 }
