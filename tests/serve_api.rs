@@ -114,6 +114,86 @@ fn inline_csv_data_trains_a_model_in_physical_units() {
 }
 
 #[test]
+fn a_predict_job_runs_a_stored_model_or_an_ensemble_on_inline_data_as_the_cli_does() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), &[]);
+    let mut csv = String::from("u,y\n");
+    for i in 0..40 {
+        let u = i as f64 / 4.0;
+        csv.push_str(&format!("{u},{}\n", 3.0 + 2.0 * u));
+    }
+    let models: Vec<String> = (1..=2)
+        .map(|seed| {
+            let body = serde_json::json!({
+                "kind": "train", "data_csv": csv, "inputs": "u", "outputs": "y",
+                "layers": "1,4,1", "iterations": 50, "seed": seed,
+            });
+            let id = server.submit(&body.to_string());
+            assert_eq!(server.wait_end(id, 60)["state"], "finished");
+            server.get(&format!("/v1/jobs/{id}/result"))["model"].to_string()
+        })
+        .collect();
+    let data = "u\n0.5\n1.25\n7\n";
+    let cli_dir = tempfile::tempdir().unwrap();
+    let mut cli_args: Vec<std::path::PathBuf> = Vec::new();
+    for (k, m) in models.iter().enumerate() {
+        let path = cli_dir.path().join(format!("m{k}.json"));
+        std::fs::write(&path, m).unwrap();
+        cli_args.push(path);
+    }
+    std::fs::write(cli_dir.path().join("u.csv"), data).unwrap();
+    for (field, members) in [
+        (serde_json::json!(models[0]), &cli_args[..1]),
+        (serde_json::json!(models), &cli_args[..]),
+    ] {
+        let body = serde_json::json!({"kind": "predict", "model_json": field, "data_csv": data});
+        let id = server.submit(&body.to_string());
+        assert_eq!(server.wait_end(id, 60)["state"], "finished");
+        let job = server.get(&format!("/v1/jobs/{id}"));
+        assert!(
+            job["request"]["model_json"]
+                .to_string()
+                .contains("<inline, input-model"),
+            "{job}"
+        );
+        let (status, served) = server.raw(
+            "GET",
+            &format!("/v1/jobs/{id}/files/predictions.csv"),
+            &[&format!("Host: {}", server.host())],
+            "",
+        );
+        assert_eq!(status, 200, "{served}");
+        let out = cli_dir.path().join(format!("out{}", members.len()));
+        let mut cli = common::psonn();
+        cli.args(["predict", "--quiet", "--data"])
+            .arg(cli_dir.path().join("u.csv"))
+            .arg("--out")
+            .arg(&out);
+        for m in members {
+            cli.arg("--model").arg(m);
+        }
+        cli.assert().success();
+        let want = std::fs::read_to_string(out.join("predictions.csv")).unwrap();
+        assert_eq!(served, want, "{} member(s)", members.len());
+    }
+    // A model that is not one, or data without its columns, is refused at submission.
+    for (body, says) in [
+        (
+            serde_json::json!({"kind": "predict", "model_json": "[]", "data_csv": data}),
+            "input-model.json",
+        ),
+        (
+            serde_json::json!({"kind": "predict", "model_json": models[0], "data_csv": "x\n1\n"}),
+            "u",
+        ),
+    ] {
+        let (status, answer) = server.call("POST", "/v1/jobs", Some(&body.to_string()));
+        assert_eq!(status, 400, "{answer}");
+        assert!(answer["error"].as_str().unwrap().contains(says), "{answer}");
+    }
+}
+
+#[test]
 fn an_identify_job_takes_its_record_inline_and_ends_with_the_clis_choice() {
     let dir = tempfile::tempdir().unwrap();
     let server = Server::start(dir.path(), &[]);

@@ -12,6 +12,7 @@ use psonn::report::output::{create_dir, json, write_atomic};
 use psonn::Error;
 
 use super::common::CommonArgs;
+use super::session::Workload;
 use crate::terminal::say;
 
 /// Flags of `psonn predict`.
@@ -70,20 +71,70 @@ struct EnsembleFits<'a> {
     members: Option<&'a [Evaluation]>,
 }
 
-/// Runs `psonn predict`: writes `predictions.csv` (the inputs, then each output as
-/// `<name>_pred`, physical units).
-pub fn run(args: PredictArgs) -> Result<(), Error> {
+/// The models of `args`, loaded and checked to make one ensemble.
+fn members(args: &PredictArgs) -> Result<Vec<Member>, Error> {
     let members = args
         .model
         .iter()
         .map(|p| Member::load(p.clone()))
         .collect::<Result<Vec<_>, _>>()?;
     ensemble::check(&members)?;
+    Ok(members)
+}
+
+/// The data's columns a prediction reads: a static model's inputs, a NARX model's series.
+fn columns(member: &Member) -> Vec<String> {
+    match member.model.series_spec() {
+        Some(spec) => spec.numeric_columns(),
+        None => member.model.inputs.iter().map(|c| c.name.clone()).collect(),
+    }
+}
+
+/// What the service checks before queueing a prediction: the models load and agree, the data
+/// has their columns; its size (the models' parameters over the data's rows).
+pub fn check(args: &PredictArgs) -> Result<Workload, Error> {
+    let members = members(args)?;
+    let columns = columns(&members[0]);
+    let table = Table::read_csv(&args.data, &columns, None)?;
+    Ok(Workload {
+        particles: members.len() as u64,
+        params: members[0].layout.params() as u64,
+        samples: table.rows() as u64,
+        iterations: 1,
+        columns: columns.len() as u64,
+        runs: 1,
+        work: 0,
+        steps: 1,
+    })
+}
+
+/// Runs a prediction for the service: its summary, as `--json` prints it.
+pub fn execute(args: &PredictArgs) -> Result<String, Error> {
+    predict(args).map(|(summary, _)| summary)
+}
+
+/// Runs `psonn predict`: writes `predictions.csv` (the inputs, then each output as
+/// `<name>_pred`, physical units).
+pub fn run(args: PredictArgs) -> Result<(), Error> {
+    let (summary, lines) = predict(&args)?;
+    if args.common.json {
+        say!("{summary}");
+    } else if !args.common.quiet {
+        for line in lines {
+            say!("{line}");
+        }
+    }
+    Ok(())
+}
+
+/// The prediction's files written; its summary and what the CLI says of it.
+fn predict(args: &PredictArgs) -> Result<(String, Vec<String>), Error> {
+    let members = members(args)?;
     let (model, layout) = (&members[0].model, &members[0].layout);
     if model.narx.is_some() {
-        return run_narx(&args, &members);
+        return predict_narx(args, &members);
     }
-    let inputs: Vec<String> = model.inputs.iter().map(|c| c.name.clone()).collect();
+    let inputs = columns(&members[0]);
     let table = Table::read_csv(&args.data, &inputs, None)?;
     // One model is the ensemble of one (its mean is itself, to the bit).
     let predicted = ensemble::predict(&members, &table);
@@ -116,24 +167,21 @@ pub fn run(args: PredictArgs) -> Result<(), Error> {
         rows: table.rows(),
         predictions: file.display().to_string(),
     };
-    write_atomic(&out.join("summary.json"), json(&summary)?.as_bytes())?;
-    if args.common.json {
-        say!("{}", json(&summary)?);
-    } else if !args.common.quiet {
-        say!(
-            "{} predictions from {} written to {}",
-            table.rows(),
-            summary.model.text(),
-            file.display()
-        );
-    }
-    Ok(())
+    let text = json(&summary)?;
+    write_atomic(&out.join("summary.json"), text.as_bytes())?;
+    let line = format!(
+        "{} predictions from {} written to {}",
+        table.rows(),
+        summary.model.text(),
+        file.display()
+    );
+    Ok((text, vec![line]))
 }
 
 /// A NARX model needs the recorded outputs as its past: writes, per time step from the first
 /// with every regressor, the one-step-ahead prediction `<y>_pred` and the free-run simulation
 /// `<y>_sim`, with the fits in `summary.json` (an ensemble's: the mean's, each member's beside).
-fn run_narx(args: &PredictArgs, members: &[Member]) -> Result<(), Error> {
+fn predict_narx(args: &PredictArgs, members: &[Member]) -> Result<(String, Vec<String>), Error> {
     let model = &members[0].model;
     let spec = model
         .series_spec()
@@ -168,32 +216,34 @@ fn run_narx(args: &PredictArgs, members: &[Member]) -> Result<(), Error> {
         fits: &fits,
         members: of_members.as_deref(),
     };
-    write_atomic(&out.join("summary.json"), json(&summary)?.as_bytes())?;
-    if args.common.json {
-        say!("{}", json(&summary)?);
-    } else if !args.common.quiet {
-        if let Some(of) = summary.members {
-            say!(
-                "the ensemble of {} models (the mean of their predictions)",
-                of.len()
-            );
-            for (path, m) in args.model.iter().zip(of) {
-                let text: Vec<String> = m
-                    .free_run
-                    .iter()
-                    .map(|f| format!("{} RMS {:.4}", f.output, f.rms))
-                    .collect();
-                say!("  {}: free-run {}", path.display(), text.join("; "));
-            }
-        }
-        for (label, f) in [("one-step", &fits.one_step), ("free-run", &fits.free_run)] {
-            let text: Vec<String> = f
+    let text = json(&summary)?;
+    write_atomic(&out.join("summary.json"), text.as_bytes())?;
+    let mut lines = Vec::new();
+    if let Some(of) = summary.members {
+        lines.push(format!(
+            "the ensemble of {} models (the mean of their predictions)",
+            of.len()
+        ));
+        for (path, m) in args.model.iter().zip(of) {
+            let fits: Vec<String> = m
+                .free_run
                 .iter()
-                .map(|f| format!("{} RMS {:.4} fit {:.1} %", f.output, f.rms, f.fit_percent))
+                .map(|f| format!("{} RMS {:.4}", f.output, f.rms))
                 .collect();
-            say!("{label}: {}", text.join("; "));
+            lines.push(format!(
+                "  {}: free-run {}",
+                path.display(),
+                fits.join("; ")
+            ));
         }
-        say!("predictions written to {}", file.display());
     }
-    Ok(())
+    for (label, f) in [("one-step", &fits.one_step), ("free-run", &fits.free_run)] {
+        let fits: Vec<String> = f
+            .iter()
+            .map(|f| format!("{} RMS {:.4} fit {:.1} %", f.output, f.rms, f.fit_percent))
+            .collect();
+        lines.push(format!("{label}: {}", fits.join("; ")));
+    }
+    lines.push(format!("predictions written to {}", file.display()));
+    Ok((text, lines))
 }

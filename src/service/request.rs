@@ -14,6 +14,7 @@ use clap::{CommandFactory, Parser, ValueHint};
 use serde_json::{Map, Value};
 
 use crate::commands::identify::{self, IdentifyArgs};
+use crate::commands::predict::{self, PredictArgs};
 use crate::commands::reproduce::{self, ReproduceArgs};
 use crate::commands::session::{Session, Workload};
 use crate::commands::sweep::{self, SweepArgs};
@@ -32,6 +33,8 @@ pub enum JobCommand {
     Sweep(Box<SweepArgs>),
     /// `psonn identify`.
     Identify(Box<IdentifyArgs>),
+    /// `psonn predict`.
+    Predict(PredictArgs),
     /// `psonn reproduce`.
     Reproduce(ReproduceArgs),
     /// `psonn tune scara|press`.
@@ -45,7 +48,7 @@ pub const MAX_FIELD_CHARS: usize = 4096;
 pub const MAX_LIST_ITEMS: usize = 1000;
 
 /// The job kinds, as `kind` in a request.
-pub const KINDS: [&str; 5] = ["train", "sweep", "identify", "reproduce", "tune"];
+pub const KINDS: [&str; 6] = ["train", "sweep", "identify", "predict", "reproduce", "tune"];
 
 /// Fields of every command that the service sets itself.
 const OWNED: [(&str, &str); 7] = [
@@ -103,33 +106,71 @@ pub struct InlineFile {
     pub field: &'static str,
     /// The flag it fills (`data`).
     pub flag: &'static str,
-    /// Its name in the job's folder (`data.csv`).
+    /// Its name in the job's folder (`data.csv`); a list's k-th file is `stem-k.ext`.
     pub file: &'static str,
+    /// Whether the flag repeats, so the field may carry a list of files.
+    pub many: bool,
 }
 
 /// Every path flag that takes inline content, by its field.
-pub const INLINE_FILES: [InlineFile; 4] = [
+pub const INLINE_FILES: [InlineFile; 5] = [
     InlineFile {
         field: "data_csv",
         flag: "data",
         file: "data.csv",
+        many: false,
     },
     InlineFile {
         field: "test_data_csv",
         flag: "test-data",
         file: "test-data.csv",
+        many: false,
     },
     InlineFile {
         field: "init_from_json",
         flag: "init-from",
         file: "init-from.json",
+        many: false,
     },
     InlineFile {
         field: "profile_csv",
         flag: "profile",
         file: "profile.csv",
+        many: false,
+    },
+    InlineFile {
+        field: "model_json",
+        flag: "model",
+        file: "input-model.json",
+        many: true,
     },
 ];
+
+/// One file a request brings inline: which kind, its place in a list, and its text (None once
+/// stored in the job's folder).
+#[derive(Debug)]
+pub struct Inline {
+    /// The field and flag it fills.
+    pub file: InlineFile,
+    /// Its place (from 1) in a field that carries a list.
+    pub index: Option<usize>,
+    /// Its text, until stored.
+    pub text: Option<String>,
+}
+
+impl Inline {
+    /// Its name in the job's folder.
+    pub fn name(&self) -> String {
+        match (self.index, self.file.file.rsplit_once('.')) {
+            (Some(k), Some((stem, ext))) => format!("{stem}-{k}.{ext}"),
+            _ => self.file.file.to_string(),
+        }
+    }
+
+    fn marker(&self) -> Value {
+        Value::String(format!("<inline, {}>", self.name()))
+    }
+}
 
 /// The values of a path flag that name something built in, not a file (`--profile ram`,
 /// `--dataset circle`): the only values the service passes to a path flag.
@@ -179,8 +220,8 @@ pub struct JobRequest {
     pub kind: String,
     /// The fields, as stored (without the inline files).
     pub fields: Map<String, Value>,
-    /// The inline files it brings, with their text (None once stored in the job's folder).
-    pub inline: Vec<(InlineFile, Option<String>)>,
+    /// The inline files it brings.
+    pub inline: Vec<Inline>,
 }
 
 impl JobRequest {
@@ -216,29 +257,57 @@ impl JobRequest {
         };
         let flags = Flags::of(&request.command_path()?);
         for file in INLINE_FILES {
-            match request.fields.remove(file.field) {
+            let takes = flags.paths.iter().any(|p| p == file.flag);
+            let value = request.fields.remove(file.field);
+            if takes && !matches!(value, None | Some(Value::Null)) && request.has_field(file.flag) {
+                return Err(Refusal::bad(format!(
+                    "{}: given with {}; send one of them",
+                    file.field,
+                    file.flag.replace('-', "_")
+                )));
+            }
+            match value {
                 None | Some(Value::Null) => {}
-                Some(Value::String(text)) if flags.paths.iter().any(|p| p == file.flag) => {
-                    if request.has_field(file.flag) {
+                Some(Value::String(text)) if takes => request.inline.push(Inline {
+                    file,
+                    index: None,
+                    text: Some(text),
+                }),
+                Some(Value::Array(items)) if takes && file.many => {
+                    if items.is_empty() || items.len() > MAX_LIST_ITEMS {
                         return Err(Refusal::bad(format!(
-                            "{}: given with {}; send one of them",
+                            "{}: expected 1 to {MAX_LIST_ITEMS} files' texts, got {}",
                             file.field,
-                            file.flag.replace('-', "_")
+                            items.len()
                         )));
                     }
-                    request.inline.push((file, Some(text)));
+                    for (k, item) in items.into_iter().enumerate() {
+                        let Value::String(text) = item else {
+                            return Err(Refusal::bad(format!(
+                                "{}[{k}]: expected the file's text as a string",
+                                file.field
+                            )));
+                        };
+                        request.inline.push(Inline {
+                            file,
+                            index: Some(k + 1),
+                            text: Some(text),
+                        });
+                    }
                 }
-                Some(Value::String(_)) => {
+                Some(Value::String(_) | Value::Array(_)) if !takes => {
                     return Err(Refusal::bad(format!(
                         "{}: a {} job has no --{}",
                         file.field, request.kind, file.flag
                     )))
                 }
                 Some(_) => {
-                    return Err(Refusal::bad(format!(
-                        "{}: expected the file's text as a string",
-                        file.field
-                    )))
+                    let what = if file.many {
+                        "the file's text as a string, or a list of files' texts"
+                    } else {
+                        "the file's text as a string"
+                    };
+                    return Err(Refusal::bad(format!("{}: expected {what}", file.field)));
                 }
             }
         }
@@ -249,11 +318,21 @@ impl JobRequest {
     /// The request as stored: the fields, and which files it brought.
     pub fn stored(&self) -> Value {
         let mut fields = self.fields.clone();
-        for (file, _) in &self.inline {
-            fields.insert(
-                file.field.into(),
-                Value::String(format!("<inline, {}>", file.file)),
-            );
+        for inline in &self.inline {
+            let field = inline.file.field.to_string();
+            match inline.index {
+                None => {
+                    fields.insert(field, inline.marker());
+                }
+                Some(_) => {
+                    let list = fields
+                        .entry(field)
+                        .or_insert_with(|| Value::Array(Vec::new()));
+                    if let Value::Array(items) = list {
+                        items.push(inline.marker());
+                    }
+                }
+            }
         }
         Value::Object(fields)
     }
@@ -264,11 +343,22 @@ impl JobRequest {
             return Err(Refusal::bad("stored request is not an object"));
         };
         let mut fields = fields.clone();
-        let inline = INLINE_FILES
-            .into_iter()
-            .filter(|file| fields.remove(file.field).is_some())
-            .map(|file| (file, None))
-            .collect();
+        let mut inline = Vec::new();
+        for file in INLINE_FILES {
+            match fields.remove(file.field) {
+                None => {}
+                Some(Value::Array(items)) => inline.extend((1..=items.len()).map(|k| Inline {
+                    file,
+                    index: Some(k),
+                    text: None,
+                })),
+                Some(_) => inline.push(Inline {
+                    file,
+                    index: None,
+                    text: None,
+                }),
+            }
+        }
         let kind = fields
             .get("kind")
             .and_then(Value::as_str)
@@ -364,11 +454,12 @@ impl JobRequest {
                 }
             }
         }
-        for (file, _) in &self.inline {
-            let path = dir.map_or_else(|| file.file.into(), |d| d.join(file.file));
-            argv.push(format!("--{}={}", file.flag, path.display()));
-            if file.flag == "data" {
-                argv.push(format!("--data-name={}", file.file));
+        for inline in &self.inline {
+            let name = inline.name();
+            let path = dir.map_or_else(|| name.clone().into(), |d| d.join(&name));
+            argv.push(format!("--{}={}", inline.file.flag, path.display()));
+            if inline.file.flag == "data" && self.kind != "predict" {
+                argv.push(format!("--data-name={name}"));
             }
         }
         argv.push(format!(
@@ -508,6 +599,7 @@ impl JobCommand {
             JobCommand::Train(a) => train::check(a).map(|(_, w)| w),
             JobCommand::Sweep(a) => sweep::check(a),
             JobCommand::Identify(a) => identify::check(a),
+            JobCommand::Predict(a) => predict::check(a),
             JobCommand::Reproduce(a) => reproduce::check(a),
             JobCommand::Tune(TuneCommand::Scara(a)) => tune::check_scara(a),
             JobCommand::Tune(TuneCommand::Press(a)) => tune::check_press(a),
@@ -527,6 +619,7 @@ impl JobCommand {
             },
             JobCommand::Sweep(a) => json(&sweep::execute(a, session)?).map(Some),
             JobCommand::Identify(a) => identify::execute(a, session).map(Some),
+            JobCommand::Predict(a) => predict::execute(a).map(Some),
             JobCommand::Reproduce(a) => json(&reproduce::execute(a, session)?).map(Some),
             JobCommand::Tune(TuneCommand::Scara(a)) => {
                 json(&tune::execute_scara(a, session)?.summary).map(Some)
@@ -544,9 +637,11 @@ mod tests {
     use serde_json::json;
 
     /// Every command a request can name.
-    const COMMANDS: [&[&str]; 5] = [
+    const COMMANDS: [&[&str]; 7] = [
         &["train"],
         &["sweep"],
+        &["identify"],
+        &["predict"],
         &["reproduce"],
         &["tune", "scara"],
         &["tune", "press"],

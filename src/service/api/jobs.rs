@@ -238,9 +238,9 @@ pub(super) fn queue(api: &Api, request: JobRequest) -> ApiResult<JobRecord> {
                 format!("{}: {e}", dir.display()),
             )
         })?;
-        for (file, text) in &request.inline {
-            let text = text.as_deref().unwrap_or_default();
-            psonn::report::output::write_atomic(&dir.join(file.file), text.as_bytes())
+        for inline in &request.inline {
+            let text = inline.text.as_deref().unwrap_or_default();
+            psonn::report::output::write_atomic(&dir.join(inline.name()), text.as_bytes())
                 .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))?;
         }
         let command = request.command(&dir, &[])?;
