@@ -288,7 +288,16 @@ fn a_simulation_fit_is_refused_where_it_has_no_meaning() {
         "--fit: --fit simulation is for PSO and LM",
     );
     common::refused(
-        &mut base(&["--lags", "2,2", "--layers", "4,4,1", "--fit", "simulation"]),
+        &mut base(&[
+            "--lags",
+            "2,2",
+            "--layers",
+            "4,4,1",
+            "--fit",
+            "simulation",
+            "--split",
+            "interleaved",
+        ]),
         "--fit: --fit simulation needs contiguous training rows",
     );
     common::refused(

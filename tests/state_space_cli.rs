@@ -75,6 +75,44 @@ fn a_state_space_model_at_its_start_simulates_as_the_arx_model() {
 }
 
 #[test]
+fn a_state_space_swarm_without_settings_gets_the_documented_ones_and_flags_override_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let train = dir.path().join("train.csv");
+    std::fs::write(&train, linear_record(200, 0.0, 0.0)).unwrap();
+    let pso = |args: &[&str], out: &str| {
+        let s = json_of(&mut train_ss(dir.path(), (&train, None), out, args));
+        s["config"]["pso"].clone()
+    };
+    // docs/simulation.md's settings: 200 particles, 20,000 iterations, constriction.
+    let d = pso(&["--lags", "2,2", "--iterations", "2"], "defaults");
+    assert_eq!(d["particles"], 200, "{d}");
+    assert_eq!(d["inertia"]["kind"], "constriction", "{d}");
+    let d = pso(
+        &[
+            "--lags",
+            "2,2",
+            "--iterations",
+            "2",
+            "--particles",
+            "7",
+            "--velocity",
+            "inertia",
+        ],
+        "given",
+    );
+    assert_eq!(d["particles"], 7, "{d}");
+    assert_eq!(d["inertia"]["kind"], "linear", "{d}");
+    // LM starts from the paper's initial swarm, as before.
+    let s = json_of(&mut train_ss(
+        dir.path(),
+        (&train, None),
+        "lm",
+        &["--lags", "2,2", "--method", "lm", "--iterations", "2"],
+    ));
+    assert_eq!(s["config"]["pso"]["particles"], 45, "{}", s["config"]);
+}
+
+#[test]
 fn a_state_space_fit_lowers_its_simulation_error_and_predict_replays_its_free_run() {
     let dir = tempfile::tempdir().unwrap();
     let (train, test) = (dir.path().join("train.csv"), dir.path().join("test.csv"));

@@ -57,9 +57,10 @@ pub struct TrainArgs {
     #[arg(long = "range", value_name = "NAME=MIN:MAX")]
     pub ranges: Vec<String>,
     /// interleaved (even rows train), halves (first half trains) or column (a `split` column
-    /// says train/test).
-    #[arg(long, default_value = "interleaved")]
-    pub split: String,
+    /// says train/test). Default interleaved, and halves for a simulation fit (its training
+    /// rows must be contiguous: the record's first half trains).
+    #[arg(long)]
+    pub split: Option<String>,
     /// Layer sizes, inputs first (default: the columns' inputs, 20, the outputs; with --lags the
     /// regressors first; the built-in data's 2,20,2).
     #[arg(long)]
@@ -102,21 +103,24 @@ pub struct TrainArgs {
     /// (default 6).
     #[arg(long, value_name = "EPOCHS")]
     pub patience: Option<u32>,
-    /// Swarm size (for bp and lm: the initial swarm they start from).
-    #[arg(long, default_value_t = 45)]
-    pub particles: usize,
-    /// PSO iterations, BP or LM epochs.
-    #[arg(long, default_value_t = 5000)]
-    pub iterations: u32,
+    /// Swarm size (for bp and lm: the initial swarm they start from); default 45, the paper's,
+    /// and 200 for --model ss fitted by the swarm (docs/simulation.md's settings).
+    #[arg(long)]
+    pub particles: Option<usize>,
+    /// PSO iterations, BP or LM epochs; default 5000, and 20000 for --model ss fitted by the
+    /// swarm.
+    #[arg(long)]
+    pub iterations: Option<u32>,
     /// Inertia weight: W (constant) or START:END (linearly decreasing); default 0.9:0.4.
     #[arg(long)]
     pub inertia: Option<String>,
     /// Velocity rule: inertia (eq. 1 with --inertia), constriction (Clerc & Kennedy's χ from
     /// c1 + c2 > 4, in place of the inertia weight) or competitive[:PHI] (Cheng & Jin's
     /// competitive swarm: random pairs, losers learn from winners and, with PHI (default 0.1),
-    /// from the mean position).
-    #[arg(long, default_value = "inertia")]
-    pub velocity: String,
+    /// from the mean position). Default inertia; constriction for --model ss fitted by the
+    /// swarm.
+    #[arg(long)]
+    pub velocity: Option<String>,
     /// Cognitive acceleration c1 (default 2; 2.05 with --velocity constriction).
     #[arg(long, allow_negative_numbers = true)]
     pub c1: Option<f32>,
@@ -222,7 +226,39 @@ pub struct TrainArgs {
     pub min_gradient: Option<f64>,
 }
 
+/// The swarm's size, iterations and velocity rule where the flags leave them: the paper's (45,
+/// 5,000, inertia), and for a neural state-space model fitted by the swarm alone what
+/// docs/simulation.md found (200, 20,000, constriction): the paper's settings are for a static
+/// 2-20-2 net and leave a state-space fit short of the ARX model it starts from.
+struct SwarmDefaults {
+    particles: usize,
+    iterations: u32,
+    velocity: &'static str,
+}
+
 impl TrainArgs {
+    fn swarm_defaults(&self) -> SwarmDefaults {
+        let state_space = ModelName::parse(&self.model).is_ok_and(|m| m == ModelName::StateSpace);
+        if state_space && self.method == "pso" {
+            SwarmDefaults {
+                particles: 200,
+                iterations: 20_000,
+                velocity: "constriction",
+            }
+        } else {
+            SwarmDefaults {
+                particles: 45,
+                iterations: 5000,
+                velocity: "inertia",
+            }
+        }
+    }
+
+    /// `--iterations`, or the default (the swarm's iterations, BP's and LM's epochs).
+    fn iterations(&self) -> u32 {
+        self.iterations.unwrap_or(self.swarm_defaults().iterations)
+    }
+
     /// PSO–LM's polish settings: the flags over the defaults for a fit of a static
     /// (`simulation = false`) or a simulation error; refused for other methods.
     pub fn polish(&self, simulation: bool) -> Result<PolishConfig, Error> {
@@ -313,7 +349,13 @@ impl TrainArgs {
                 (source, spec)
             }
         };
-        spec.split = Split::parse(&self.split)?;
+        let model = ModelName::parse(&self.model)?;
+        let simulation = self.fit.as_deref().unwrap_or(model.default_fit()) == "simulation";
+        spec.split = match &self.split {
+            Some(split) => Split::parse(split)?,
+            None if simulation => Split::Halves,
+            None => Split::Interleaved,
+        };
         for r in &self.ranges {
             let (name, range) = parse_named_range(r)?;
             spec.ranges.insert(name, range);
@@ -333,11 +375,12 @@ impl TrainArgs {
     /// The swarm's settings.
     pub fn pso(&self) -> Result<PsoConfig, Error> {
         let topology = TopologyConfig::parse(&self.topology, self.ring_radius)?;
-        let (inertia, c1, c2) =
-            velocity_rule(&self.velocity, self.inertia.as_deref(), self.c1, self.c2)?;
+        let defaults = self.swarm_defaults();
+        let velocity = self.velocity.as_deref().unwrap_or(defaults.velocity);
+        let (inertia, c1, c2) = velocity_rule(velocity, self.inertia.as_deref(), self.c1, self.c2)?;
         Ok(PsoConfig {
-            particles: self.particles,
-            iterations: self.iterations,
+            particles: self.particles.unwrap_or(defaults.particles),
+            iterations: self.iterations(),
             inertia,
             c1,
             c2,
@@ -381,7 +424,7 @@ impl TrainArgs {
         let (source, spec) = self.data_spec()?;
         let pso = self.pso()?;
         let bp = BpConfig {
-            epochs: self.iterations,
+            epochs: self.iterations(),
             learning_rate: self.learning_rate,
             momentum: self.momentum,
             mode: BpMode::parse(&self.bp_mode)?,
@@ -397,7 +440,7 @@ impl TrainArgs {
         let simulation = fit.is_simulation();
         let method = Method::parse(&self.method)?;
         let lm = LmConfig {
-            epochs: self.iterations,
+            epochs: self.iterations(),
             mu: self.mu,
             mu_max: self.mu_max,
             min_gradient: self
