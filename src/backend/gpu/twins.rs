@@ -35,7 +35,7 @@ pub const TWINS: [Twin; 6] = [
     },
     Twin {
         shader: "order.wgsl",
-        twin: "fallback/src/swarm.rs (before)",
+        twin: "fallback/src/swarm/state.rs (before)",
         role: "the total order of (fitness, index) every argmin uses",
     },
     Twin {
@@ -45,7 +45,7 @@ pub const TWINS: [Twin; 6] = [
     },
     Twin {
         shader: "pso_bests.wgsl",
-        twin: "fallback/src/swarm.rs (Worker::run, Worker::social_best, Worker::compete)",
+        twin: "fallback/src/swarm/mod.rs (Worker::run, Worker::social_best, Worker::compete)",
         role: "personal, social and global bests; a competitive swarm's mean",
     },
 ];
