@@ -112,4 +112,18 @@ fn report(r: &IdentifyResult, out: &std::path::Path) {
         r.seconds,
         out.display()
     );
+    if let Some(first) = r.left_out.first() {
+        let names: Vec<&str> = r.left_out.iter().map(|l| l.name.as_str()).collect();
+        let budget = r
+            .left_out
+            .iter()
+            .map(|l| l.budget)
+            .min()
+            .unwrap_or(first.budget);
+        say!(
+            "left out of this record: {} (one fit over {:.1e} particle·steps; --budget {budget} includes the first of them)",
+            names.join(", "),
+            first.cap as f64
+        );
+    }
 }

@@ -28,8 +28,20 @@ pub enum Candidate {
         flags: Vec<String>,
         /// The seed it is fitted with.
         seed: u64,
+        /// A swarm fit of the default grid: left out of a record on which one fit would
+        /// simulate more than the budget's [`SWARM_WORK_PER_BUDGET`] (a user's candidate never
+        /// is).
+        #[serde(skip)]
+        bounded: bool,
     },
 }
+
+/// Particle·steps (particles × iterations × training rows) one default swarm fit may take per
+/// unit of `--budget`: about 20 s of the CPU kernel on 2 cores. Every default swarm fit of a
+/// record of up to about 4,000 estimation rows is inside it (the cascaded tanks' ss3-pso takes
+/// 3.9 × 10^8 a fit), so only long records (Silverbox's 91,000 rows: 3.4 × 10^10 for ss3-pso)
+/// lose them, where they would take hours on 2 cores and their LM siblings take seconds.
+pub const SWARM_WORK_PER_BUDGET: u64 = 2_000_000_000;
 
 impl Candidate {
     /// Its name in the report: `arx-3`, `oe-2`, or the train candidate's name with its seed.
@@ -113,6 +125,7 @@ pub fn parse_candidate(text: &str, seeds: &[u64]) -> Result<Vec<Candidate>, Conf
             name: name.to_string(),
             flags: flags.clone(),
             seed,
+            bounded: false,
         })
         .collect())
 }
@@ -191,6 +204,7 @@ pub fn default_grid(inputs: usize, outputs: usize, budget: u32, seed: u64) -> Ve
                 name: fit.name.to_string(),
                 flags: fit.flags.split_whitespace().map(str::to_string).collect(),
                 seed: seed + s,
+                bounded: !fit.lm,
             });
         }
     }

@@ -52,6 +52,22 @@ pub struct IdentifyJob {
     pub stop: StopSignal,
     /// Fits run at a time (each on the backend's own threads too).
     pub workers: usize,
+    /// The particle·steps one bounded (default-grid swarm) fit may take; past it the
+    /// candidate is left out, and the report says so. None: no bound.
+    pub swarm_work_cap: Option<u64>,
+}
+
+/// A default swarm fit left out of a long record, and why.
+#[derive(Clone, Debug, Serialize)]
+pub struct LeftOut {
+    /// The candidate.
+    pub name: String,
+    /// Particle·steps one of its fits would take (particles × iterations × training rows).
+    pub work: u64,
+    /// The budget's bound.
+    pub cap: u64,
+    /// The smallest `--budget` that includes it.
+    pub budget: u64,
 }
 
 /// Hears an identification's progress.
@@ -149,6 +165,8 @@ pub struct IdentifyResult {
     pub parts: Parts,
     /// Seconds in all.
     pub seconds: f64,
+    /// Default swarm fits left out of this record (their work over the budget's bound).
+    pub left_out: Vec<LeftOut>,
 }
 
 /// The size of one fit.
@@ -209,7 +227,44 @@ impl IdentifyJob {
             cache: None,
             stop: StopSignal::new(),
             workers: 1,
+            swarm_work_cap: Some(candidates::SWARM_WORK_PER_BUDGET * u64::from(budget.max(1))),
         }
+    }
+
+    /// The bounded candidates whose one fit would take more than the cap on this record, left
+    /// out; the rest of the job as it is.
+    fn within_cap(&self, cap: u64) -> Result<(IdentifyJob, Vec<LeftOut>), Error> {
+        let rows = {
+            let data = self.data()?;
+            // A fold's fit trains on every block but one: at most this many rows.
+            data.estimation.rows() - data.estimation.rows() / self.folds.max(1)
+        };
+        let templates = self.validate()?;
+        let mut kept = Vec::new();
+        let mut left_out = Vec::new();
+        for (c, t) in self.candidates.iter().zip(&templates) {
+            let swarm = matches!(t.method, crate::jobs::train::Method::Pso);
+            if let (Candidate::Train { bounded: true, .. }, true) = (c, swarm) {
+                let work = t.pso.particles as u64 * u64::from(t.pso.iterations) * rows as u64;
+                if work > cap {
+                    let per = candidates::SWARM_WORK_PER_BUDGET;
+                    left_out.push(LeftOut {
+                        name: c.name(),
+                        work,
+                        cap,
+                        budget: work.div_ceil(per),
+                    });
+                    continue;
+                }
+            }
+            kept.push(c.clone());
+        }
+        let job = IdentifyJob {
+            candidates: kept,
+            swarm_work_cap: None,
+            ..self.clone()
+        };
+        Ok((job, left_out))
     }
 
     /// Checks the settings and every candidate's flags without loading data: the candidates'
@@ -291,8 +346,12 @@ impl IdentifyJob {
     }
 
     /// The size of every fit on the whole estimation part (the largest of a candidate's fits),
-    /// in the job's order, checked against the data: what the service admits a job by.
+    /// in the job's order (without the candidates the swarm bound leaves out), checked against
+    /// the data: what the service admits a job by.
     pub fn fit_sizes(&self) -> Result<Vec<FitSize>, Error> {
+        if let Some(cap) = self.swarm_work_cap {
+            return self.within_cap(cap)?.0.fit_sizes();
+        }
         let templates = self.validate()?;
         let data = self.data()?;
         self.candidates
@@ -386,6 +445,12 @@ impl IdentifyJob {
         backend: &dyn Backend,
         watch: &mut dyn Watch,
     ) -> Result<IdentifyResult, Error> {
+        if let Some(cap) = self.swarm_work_cap {
+            let (job, left_out) = self.within_cap(cap)?;
+            let mut result = job.run(backend, watch)?;
+            result.left_out = left_out;
+            return Ok(result);
+        }
         let start = Instant::now();
         let templates = self.validate()?;
         let data = self.data()?;
@@ -496,6 +561,7 @@ impl IdentifyJob {
                 blocks: folds.iter().map(|f| f.block.clone()).collect(),
             },
             seconds: start.elapsed().as_secs_f64(),
+            left_out: Vec::new(),
         })
     }
 
@@ -879,6 +945,7 @@ mod tests {
             name: name.into(),
             flags: vec!["--lags".into(), "2,2".into()],
             seed,
+            bounded: false,
         }
     }
 
@@ -926,5 +993,49 @@ mod tests {
             .map(|(c, cv)| report(c, cv))
             .collect();
         assert_eq!(choose(&reports).unwrap(), (0, 0));
+    }
+
+    /// A record of `rows` samples of a first-order system driven by a square wave, as a file.
+    fn record(rows: usize) -> (tempfile::TempDir, DataSource) {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("rec.csv");
+        let mut csv = String::from("u,y\n");
+        let mut y = 0.0;
+        for t in 0..rows {
+            let u = if (t / 37) % 2 == 0 { 1.0 } else { -1.0 };
+            y = 0.9 * y + 0.1 * u;
+            csv.push_str(&format!("{u},{y}\n"));
+        }
+        std::fs::write(&path, csv).unwrap();
+        (dir, DataSource::csv(path))
+    }
+
+    #[test]
+    fn a_long_record_leaves_out_the_default_swarm_fits_and_keeps_lm_linear_and_a_users_own() {
+        let (_dir, source) = record(400);
+        let cols = (vec!["u".to_string()], vec!["y".to_string()]);
+        let mut job = IdentifyJob::new(source, None, cols, 1, 1);
+        let swarm = "--model ss --lags 2,2 --particles 10 --iterations 10";
+        job.candidates
+            .extend(candidates::parse_candidate(&format!("mine={swarm}"), &[1]).unwrap());
+        // The record's 200 estimation rows against the real bound: every fit stays.
+        let cap = job.swarm_work_cap.unwrap();
+        assert!(job.within_cap(cap).unwrap().1.is_empty());
+        // A bound of one particle·step: every default swarm fit goes, nothing else.
+        let (kept, left) = job.within_cap(1).unwrap();
+        let left: Vec<&str> = left.iter().map(|l| l.name.as_str()).collect();
+        assert_eq!(
+            left,
+            [
+                "ss3-pso/s1",
+                "narx3-sim/s1",
+                "narx3-onestep/s1",
+                "narxlin3-sim/s1"
+            ]
+        );
+        assert_eq!(kept.candidates.len(), job.candidates.len() - 4);
+        assert!(kept.candidates.iter().any(|c| c.name() == "mine/s1"));
+        assert!(kept.candidates.iter().any(|c| c.name() == "ss3-lm300/s3"));
+        assert_eq!(kept.swarm_work_cap, None);
     }
 }

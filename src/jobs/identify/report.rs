@@ -33,6 +33,9 @@ pub struct IdentifySummary<'a> {
     pub test: &'a [TestFit],
     /// Every candidate.
     pub candidates: &'a [CandidateReport],
+    /// Default swarm fits left out of this record (one fit over the budget's bound).
+    #[serde(skip_serializing_if = "<[_]>::is_empty")]
+    pub left_out: &'a [super::LeftOut],
     /// Seconds in all.
     pub seconds: f64,
 }
@@ -96,6 +99,7 @@ impl IdentifyResult {
             verdict: self.verdict(),
             test: self.test_fits(),
             candidates: &self.candidates,
+            left_out: &self.left_out,
             seconds: self.seconds,
         }
     }
@@ -145,6 +149,20 @@ impl IdentifyResult {
                 c.seconds,
                 c.flags
             );
+        }
+        if !self.left_out.is_empty() {
+            let _ = writeln!(
+                s,
+                "\n## Left out of this record\n\nDefault swarm fits whose one fit would simulate more than the budget's {:.1e} particle·steps (particles × iterations × training rows):\n\n| candidate | particle·steps a fit | included from |\n|---|---|---|",
+                self.left_out[0].cap as f64
+            );
+            for l in &self.left_out {
+                let _ = writeln!(
+                    s,
+                    "| {} | {:.1e} | `--budget {}` |",
+                    l.name, l.work as f64, l.budget
+                );
+            }
         }
         s
     }
@@ -217,6 +235,20 @@ impl IdentifyResult {
                 c.seconds,
                 c.flags
             );
+        }
+        if !self.left_out.is_empty() {
+            let _ = writeln!(
+                s,
+                "\n## Left out of this record\n\nDefault swarm fits whose one fit would simulate more than the budget's {:.1e} particle·steps (particles × iterations × training rows):\n\n| candidate | particle·steps a fit | included from |\n|---|---|---|",
+                self.left_out[0].cap as f64
+            );
+            for l in &self.left_out {
+                let _ = writeln!(
+                    s,
+                    "| {} | {:.1e} | `--budget {}` |",
+                    l.name, l.work as f64, l.budget
+                );
+            }
         }
         s
     }
