@@ -96,7 +96,7 @@ pub fn sigmoid_lanes<const N: usize>(proof: Avx2, gain: f32, v: &mut [f32; N]) {
 #[inline]
 fn sigmoid_lanes_detected<const N: usize>(gain: f32, v: &mut [f32; N]) {
     const WIDTH: usize = 8;
-    assert!(N % (SIGMOID_GROUP * WIDTH) == 0);
+    assert!(N.is_multiple_of(SIGMOID_GROUP * WIDTH));
     // −(λ·x) as (−λ)·x: round-to-nearest is symmetric in sign.
     let minus_gain = _mm256_set1_ps(-gain);
     let one = _mm256_set1_ps(1.0);

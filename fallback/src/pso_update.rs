@@ -116,7 +116,7 @@ fn update_words<const P: usize, S: Spelling>(
         return words.map(|lanes| std::array::from_fn(|t| lanes[t]));
     }
     #[cfg(target_arch = "x86_64")]
-    if let Some(proof) = spelling.avx2().filter(|_| P % 8 == 0) {
+    if let Some(proof) = spelling.avx2().filter(|_| P.is_multiple_of(8)) {
         let mut words = [[0; P]; 4];
         for half in (0..P).step_by(8) {
             let eight = crate::philox_avx2::philox4x32_10_x8(
