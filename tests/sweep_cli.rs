@@ -571,11 +571,13 @@ fn a_state_space_sweep_gives_each_cell_the_model_train_gives() {
         .find(|c| c["cell"]["particles"] == 20 && c["cell"]["hidden"] == 6)
         .unwrap()
         .clone();
-    // The cell of 20 particles, f and g of 6 neurons is `psonn train --model ss --hidden 6`.
+    // The cell of 20 particles, f and g of 6 neurons is `psonn train --model ss --hidden 6`
+    // with the sweep's velocity rule (inertia unless the sweep names another; train's own
+    // default for a state-space swarm is constriction).
     let trained = common::json_of(
         psonn()
             .args(["train", "--backend", "cpu", "--json", "--particles", "20"])
-            .args(["--iterations", "60", "--hidden", "6"])
+            .args(["--iterations", "60", "--hidden", "6", "--velocity", "inertia"])
             .args(ss)
             .arg("--data")
             .arg(&data)
