@@ -245,6 +245,51 @@ fn a_second_run_into_the_same_folder_takes_each_fold_score_from_its_cache() {
 }
 
 #[test]
+fn shards_on_one_folder_score_every_block_fit_once_and_the_run_after_them_chooses_as_one_run_does()
+{
+    let dir = tempfile::tempdir().unwrap();
+    let data = write(dir.path(), "rec.csv", &series_csv(360));
+    let flags = ["--candidate", SMALL_NARX, "--seed", "3"];
+    let whole = dir.path().join("whole");
+    let alone = json_of(&mut identify(&data, &whole, &flags));
+    assert_eq!(alone["from_cache"], 0);
+    let shared = dir.path().join("shared");
+    let shares: Vec<serde_json::Value> = ["0/3", "1/3", "2/3"]
+        .iter()
+        .map(|s| json_of(identify(&data, &shared, &flags).args(["--shard", s])))
+        .collect();
+    let total = alone["block_fits"].as_u64().unwrap();
+    assert_eq!(
+        shares
+            .iter()
+            .map(|s| s["block_fits"].as_u64().unwrap())
+            .sum::<u64>(),
+        total,
+        "the shards divide the block fits: {shares:?}"
+    );
+    assert!(shares
+        .iter()
+        .all(|s| s["from_cache"] == 0 && s["total_block_fits"] == total));
+    assert!(
+        !shared.join("model.json").exists(),
+        "a shard chooses nothing"
+    );
+    let after = json_of(&mut identify(&data, &shared, &flags));
+    assert_eq!(
+        after["from_cache"], total,
+        "every score came from the shards"
+    );
+    same_choice(
+        (alone, std::fs::read(whole.join("model.json")).unwrap()),
+        (after, std::fs::read(shared.join("model.json")).unwrap()),
+    );
+    refused(
+        &mut identify(&data, &shared, &["--shard", "3/3"]),
+        "--shard: expected I/N with 0 ≤ I < N",
+    );
+}
+
+#[test]
 fn bad_settings_are_refused_before_any_fit_naming_the_flag() {
     let dir = tempfile::tempdir().unwrap();
     let data = write(dir.path(), "rec.csv", &linear_record(400, 0.0, 0.0));

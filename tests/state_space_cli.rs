@@ -291,7 +291,7 @@ fn state_space_settings_are_checked_and_named() {
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("series.csv");
     std::fs::write(&data, series_csv(120)).unwrap();
-    let cases: [(&[&str], &str); 7] = [
+    let cases: [(&[&str], &str); 9] = [
         (&[], "--model: a state-space model is of a time series"),
         (&["--lags", "3,2"], "--lags: a state-space model's encoder"),
         (
@@ -311,6 +311,14 @@ fn state_space_settings_are_checked_and_named() {
             "--model: expected net, narx-linear or ss",
         ),
         (&["--lags", "2,2", "--init-from-arx"], "--init-from"),
+        (
+            &["--lags", "2,2", "--weight-decay", "0.1"],
+            "--weight-decay: weight decay is for --method lm on a simulation error",
+        ),
+        (
+            &["--lags", "2,2", "--method", "lm", "--weight-decay", "-1"],
+            "--weight-decay: must be a finite number ≥ 0, got -1",
+        ),
     ];
     for (flags, message) in cases {
         refused(

@@ -577,7 +577,14 @@ fn a_state_space_sweep_gives_each_cell_the_model_train_gives() {
     let trained = common::json_of(
         psonn()
             .args(["train", "--backend", "cpu", "--json", "--particles", "20"])
-            .args(["--iterations", "60", "--hidden", "6", "--velocity", "inertia"])
+            .args([
+                "--iterations",
+                "60",
+                "--hidden",
+                "6",
+                "--velocity",
+                "inertia",
+            ])
             .args(ss)
             .arg("--data")
             .arg(&data)

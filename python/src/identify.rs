@@ -52,16 +52,18 @@ pub fn identify(
     job.stop = psonn::optim::stop::StopSignal::new();
     let stop = job.stop.clone();
     let (ran, interrupted) = interruptible(py, &stop, progress.as_ref(), |observer| {
-        let result = job.run(
-            backend.as_ref(),
-            &mut |done: usize, total: usize, _: &str| {
-                observer.progress(Progress {
-                    iteration: done as u32,
-                    total: total as u32,
-                    best: f64::NAN,
-                })
-            },
-        )?;
+        let mut watch = |done: usize, total: usize, _: &str| {
+            observer.progress(Progress {
+                iteration: done as u32,
+                total: total as u32,
+                best: f64::NAN,
+            })
+        };
+        // A shard scores its share into the folder and chooses nothing.
+        if job.shard.is_some() {
+            return psonn::report::output::json(&job.run_share(backend.as_ref(), &mut watch)?);
+        }
+        let result = job.run(backend.as_ref(), &mut watch)?;
         result.write(&out)?;
         psonn::report::output::json(&result.summary())
     })?;

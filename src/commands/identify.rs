@@ -68,6 +68,28 @@ pub fn run(args: IdentifyArgs) -> Result<(), Error> {
     job.validate()?;
     let backend = args.common.backend()?;
     let bar = Bar::new((job.candidates.len() * job.folds) as u32, args.common.quiet);
+    if job.shard.is_some() {
+        let done = job.run_share(
+            backend.as_ref(),
+            &mut |done: usize, total: usize, what: &str| bar.step(done as u32, total as u32, what),
+        );
+        bar.finish();
+        let done = done?;
+        if args.common.json {
+            say!("{}", psonn::report::output::json(&done)?);
+        } else if !args.common.quiet {
+            say!(
+                "shard {}: {} of the {} block fits ({} from cv/) in {:.1} s, scored into {}; once every shard has ended, the same command without --shard chooses, refits and tests",
+                done.shard,
+                done.block_fits,
+                done.total_block_fits,
+                done.from_cache,
+                done.seconds,
+                args.out_dir().join("cv").display()
+            );
+        }
+        return Ok(());
+    }
     let result = job.run(
         backend.as_ref(),
         &mut |done: usize, total: usize, what: &str| bar.step(done as u32, total as u32, what),
@@ -105,8 +127,12 @@ fn report(r: &IdentifyResult, out: &std::path::Path) {
         0 => String::new(),
         n => format!(", {n} not eligible: too many of their seeds disqualified"),
     };
+    let cached = match r.from_cache {
+        0 => String::new(),
+        n => format!(", {n} block fits from cv/"),
+    };
     say!(
-        "{} candidates × {} blocks in {:.1} s ({disqualified} disqualified{ineligible}); model.json, report.md, candidates.csv in {}",
+        "{} candidates × {} blocks in {:.1} s ({disqualified} disqualified{ineligible}{cached}); model.json, report.md, candidates.csv in {}",
         r.candidates.len(),
         r.parts.blocks.len(),
         r.seconds,

@@ -7,6 +7,7 @@ use clap::Args;
 
 use crate::data::normalise::parse_named_range;
 use crate::jobs::identify::{candidates, folds, IdentifyJob};
+use crate::jobs::sweep::Shard;
 use crate::jobs::train::DataSource;
 use crate::{ConfigError, Error};
 
@@ -53,6 +54,11 @@ pub struct IdentifyArgs {
     /// only: with --candidate, only those besides the linear models).
     #[arg(long, default_value = "default")]
     pub grid: String,
+    /// Score only shard I of N of the block fits into --out's cv/ and choose nothing (a
+    /// cluster's job array, every shard on one shared folder); the same command without
+    /// --shard then takes every score from there and chooses, refits and tests.
+    #[arg(long, value_name = "I/N")]
+    pub shard: Option<String>,
 }
 
 impl IdentifyArgs {
@@ -99,6 +105,7 @@ impl IdentifyArgs {
             let (name, range) = parse_named_range(r)?;
             job.ranges.insert(name, range);
         }
+        job.shard = self.shard.as_deref().map(Shard::parse).transpose()?;
         job.cache = Some(self.out_dir().join("cv"));
         // As many fits at a time as --threads (0: every core).
         job.workers = match self.common.threads {

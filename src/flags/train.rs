@@ -224,6 +224,16 @@ pub struct TrainArgs {
     /// polishes of a static error 0: they end at μ's ceiling or after --polish-steps).
     #[arg(long, value_name = "G", allow_negative_numbers = true)]
     pub min_gradient: Option<f64>,
+    /// LM on a simulation error: weight decay α of the model's nonlinear part toward its start
+    /// (a state-space model's f and g, a NARX network's weights), ½ α N ‖w − w₀‖² added to the
+    /// error of N simulated steps.
+    #[arg(
+        long,
+        value_name = "ALPHA",
+        default_value_t = 0.0,
+        allow_negative_numbers = true
+    )]
+    pub weight_decay: f64,
 }
 
 /// The swarm's size, iterations and velocity rule where the flags leave them: the paper's (45,
@@ -447,6 +457,7 @@ impl TrainArgs {
                 .min_gradient
                 .unwrap_or(TrainJob::default_min_gradient(method, simulation)),
             target_error: self.target_error.map(f64::from),
+            weight_decay: self.weight_decay,
         };
         let layers = match &self.layers {
             Some(text) => net::parse_layers(text)?,

@@ -37,6 +37,16 @@ pub struct LmConfig {
     pub min_gradient: f64,
     /// Stop once E_T is at or below this.
     pub target_error: Option<f64>,
+    /// Weight decay α of LM on a simulation error: ½ α N ‖w − w₀‖² over the model's nonlinear
+    /// part (N simulated steps, w₀ the start) is added to the error, so α weighs a parameter's
+    /// squared move against the mean squared simulation error a step. 0: none.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub weight_decay: f64,
+}
+
+/// Whether a weight decay is off (so a run without one writes the fields it always wrote).
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 impl Default for LmConfig {
@@ -47,6 +57,7 @@ impl Default for LmConfig {
             mu_max: 1e10,
             min_gradient: 1e-7,
             target_error: None,
+            weight_decay: 0.0,
         }
     }
 }
@@ -92,6 +103,12 @@ impl LmConfig {
             return Err(ConfigError::new(
                 "min-gradient",
                 format!("must be a finite number ≥ 0, got {}", self.min_gradient),
+            ));
+        }
+        if !(self.weight_decay.is_finite() && self.weight_decay >= 0.0) {
+            return Err(ConfigError::new(
+                "weight-decay",
+                format!("must be a finite number ≥ 0, got {}", self.weight_decay),
             ));
         }
         check_target(self.target_error)

@@ -9,6 +9,8 @@
 //! schedule, and a step whose simulation error is not lower (a diverging one included: the
 //! clamp keeps it finite) is refused and μ raised.
 
+use std::ops::Range;
+
 use nalgebra::{DMatrix, DVector};
 
 use super::descent::{Descent, Epoch, Halt};
@@ -24,6 +26,9 @@ pub trait Simulated {
 
     /// Simulated steps of one run (the gradient threshold is per step).
     fn simulated_steps(&self) -> usize;
+
+    /// The parameters a weight decay pulls toward their start (the model's nonlinear part).
+    fn nonlinear(&self) -> Range<usize>;
 }
 
 /// The free run of one set of weights: the error and, when asked, the normal equations.
@@ -144,6 +149,11 @@ impl Simulated for NarxSimulation {
 
     fn simulated_steps(&self) -> usize {
         self.steps()
+    }
+
+    /// The network's weights (a linear path beside it is not decayed).
+    fn nonlinear(&self) -> Range<usize> {
+        0..self.layout.params()
     }
 }
 
@@ -268,10 +278,20 @@ fn simulate(p: &NarxSimulation, weights: &[f64], jacobian: bool, keep: bool) -> 
     normal.finish()
 }
 
+/// The weight decay's term ½ α N ‖w − w₀‖² over `part` (`decay` = α N).
+fn penalty(decay: f64, part: Range<usize>, w: &[f64], start: &[f64]) -> f64 {
+    if decay == 0.0 {
+        return 0.0;
+    }
+    0.5 * decay * part.map(|i| (w[i] - start[i]).powi(2)).sum::<f64>()
+}
+
 /// LM on a model's simulation error (a NARX network's, a state-space model's).
 pub struct LmSimulation<'a, P: Simulated> {
     problem: &'a P,
     weights: Vec<f64>,
+    /// The start w₀ a weight decay pulls the nonlinear part toward.
+    start: Vec<f64>,
     cfg: LmConfig,
     mu: f64,
     error: f64,
@@ -286,6 +306,7 @@ impl<'a, P: Simulated> LmSimulation<'a, P> {
         let error = problem.run(&weights, false, false).error;
         Self {
             problem,
+            start: weights.clone(),
             weights,
             cfg: cfg.clone(),
             mu: cfg.mu,
@@ -304,16 +325,25 @@ impl<P: Simulated> Descent for LmSimulation<'_, P> {
     fn epoch(&mut self) -> Epoch {
         self.epoch += 1;
         let epoch = self.epoch;
-        let Some((jtj, jte)) = self.problem.run(&self.weights, true, false).normal else {
+        let Some((mut jtj, mut jte)) = self.problem.run(&self.weights, true, false).normal else {
             return Epoch::halted(Halt::MuCeiling { epoch, mu: self.mu });
         };
         self.evaluations += 1;
         let steps = self.problem.simulated_steps().max(1) as f64;
+        // The decay's term ½ α N ‖w − w₀‖² adds α N to JᵀJ's diagonal and α N (w − w₀) to
+        // the gradient Jᵀe over the nonlinear part.
+        let decay = self.cfg.weight_decay * steps;
+        if decay > 0.0 {
+            for i in self.problem.nonlinear() {
+                jtj[(i, i)] += decay;
+                jte[i] += decay * (self.weights[i] - self.start[i]);
+            }
+        }
         let norm = jte.norm() / steps;
         if norm < self.cfg.min_gradient {
             return Epoch::halted(Halt::SmallGradient { epoch, norm });
         }
-        let (problem, weights) = (self.problem, &self.weights);
+        let (problem, weights, start) = (self.problem, &self.weights, &self.start);
         let mut accepted = None;
         // A step that diverges (or does not lower the error) is refused.
         let error = damped_step(
@@ -328,7 +358,8 @@ impl<P: Simulated> Descent for LmSimulation<'_, P> {
                     .zip(delta.iter())
                     .map(|(w, d)| w + d)
                     .collect();
-                let e = problem.run(&trial, false, false).error;
+                let e = problem.run(&trial, false, false).error
+                    + penalty(decay, problem.nonlinear(), &trial, start);
                 accepted = Some(trial);
                 e
             },
@@ -449,6 +480,45 @@ pub(crate) mod tests {
         }
         assert!(history.windows(2).all(|w| w[1] < w[0]), "{history:?}");
         assert!(*history.last().unwrap() < 0.5 * history[0], "{history:?}");
+    }
+
+    /// The nonlinear part's distance from its start after 30 LM epochs at weight decay `alpha`,
+    /// and the run's errors (each the simulation error plus the decay's term).
+    fn decayed_run(p: &NarxSimulation, w: &[f64], alpha: f64) -> (f64, Vec<f64>) {
+        let init: Vec<f32> = w.iter().map(|&v| v as f32).collect();
+        let cfg = LmConfig {
+            weight_decay: alpha,
+            ..LmConfig::with_epochs(30)
+        };
+        let mut lm = LmSimulation::new(p, &init, &cfg);
+        let mut history = vec![lm.error()];
+        for _ in 0..30 {
+            let e = lm.epoch();
+            history.extend(e.e_t);
+            if e.halt.is_some() {
+                break;
+            }
+        }
+        let moved = lm
+            .weights()
+            .iter()
+            .zip(&init)
+            .take(p.nonlinear().end)
+            .map(|(a, b)| ((a - b) as f64).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        (moved, history)
+    }
+
+    #[test]
+    fn a_weight_decay_keeps_the_nonlinear_part_nearer_its_start() {
+        let (p, w) = problem(OutputActivation::Linear);
+        let (free, _) = decayed_run(&p, &w, 0.0);
+        let (held, history) = decayed_run(&p, &w, 0.1);
+        assert!(held < 0.5 * free, "moved {held} with decay, {free} without");
+        // Every accepted step lowers the error with the decay's term in it.
+        assert!(history.windows(2).all(|w| w[1] < w[0]), "{history:?}");
+        assert!(*history.last().unwrap() < history[0], "{history:?}");
     }
 
     #[test]

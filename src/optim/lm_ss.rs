@@ -12,6 +12,8 @@
 //! zero through a state held at ±[`STATE_BOUND`] or an output held at the band's edge (the
 //! clamp's derivative), so a diverging trial is a large finite error that LM refuses.
 
+use std::ops::Range;
+
 use super::lm_sim::{held_output, sigmoid, Normal, Run, Simulated};
 use psonn_fallback::ss_sim::{StateSpaceSimulation, STATE_BOUND};
 
@@ -197,6 +199,11 @@ impl Simulated for StateSpaceSimulation {
     fn simulated_steps(&self) -> usize {
         self.steps()
     }
+
+    /// f's and g's weights: the linear realisation (A, B, C, the encoder) is not decayed.
+    fn nonlinear(&self) -> Range<usize> {
+        self.layout.f_offset()..self.layout.params()
+    }
 }
 
 #[cfg(test)]
@@ -248,6 +255,39 @@ mod tests {
         let (p, w) = problem();
         assert_eq!(p.run(&w, true, true).rows.len(), 65);
         assert_jacobian_matches_finite_differences(&p, &w);
+    }
+
+    #[test]
+    fn a_weight_decay_holds_f_and_g_but_not_the_linear_realisation() {
+        use crate::optim::descent::Descent;
+        use crate::optim::lm::LmConfig;
+        use crate::optim::lm_sim::LmSimulation;
+        let (p, w) = problem();
+        let init: Vec<f32> = w.iter().map(|&v| v as f32).collect();
+        let cfg = LmConfig {
+            weight_decay: 1e6,
+            ..LmConfig::with_epochs(20)
+        };
+        let mut lm = LmSimulation::new(&p, &init, &cfg);
+        for _ in 0..20 {
+            if lm.epoch().halt.is_some() {
+                break;
+            }
+        }
+        let end = lm.weights();
+        let moved =
+            |r: std::ops::Range<usize>| r.map(|i| (end[i] - init[i]).abs()).fold(0.0f32, f32::max);
+        let f = p.layout.f_offset();
+        assert!(
+            moved(f..p.layout.params()) < 1e-4,
+            "f and g moved {}",
+            moved(f..p.layout.params())
+        );
+        assert!(
+            moved(0..f) > 1e-3,
+            "A, B, C and the encoder moved {}",
+            moved(0..f)
+        );
     }
 
     #[test]

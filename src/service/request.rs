@@ -84,7 +84,10 @@ fn owned_by_kind(kind: &str) -> &'static [(&'static str, &'static str)] {
                 "the service runs jobs to the end (cancel with DELETE)",
             ),
         ],
-        "identify" => &[("data_name", "the service names inline data data.csv")],
+        "identify" => &[
+            ("data_name", "the service names inline data data.csv"),
+            ("shard", "the service runs whole identifications"),
+        ],
         "sweep" => &[
             (
                 "config",

@@ -22,6 +22,7 @@ use crate::backend::Backend;
 use crate::data::{Column, DatasetSpec, Range, Split, Table};
 use crate::error::{ConfigError, DataError, Error};
 use crate::identification::model::Model;
+use crate::jobs::sweep::Shard;
 use crate::jobs::train::{DataSource, FreeRunTrace, TrainJob, TrainResult};
 use crate::optim::stop::StopSignal;
 
@@ -55,6 +56,26 @@ pub struct IdentifyJob {
     /// The particle·steps one bounded (default-grid swarm) fit may take; past it the
     /// candidate is left out, and the report says so. None: no bound.
     pub swarm_work_cap: Option<u64>,
+    /// The share of the block fits this process scores into the cache ([`IdentifyJob::
+    /// run_share`]); None: all of them, then the choice ([`IdentifyJob::run`]).
+    pub shard: Option<Shard>,
+}
+
+/// What one shard of an identification did: its block fits, scored into the cache.
+#[derive(Clone, Debug, Serialize)]
+pub struct ShareDone {
+    /// psonn's version.
+    pub psonn_version: &'static str,
+    /// The shard, `I/N`.
+    pub shard: String,
+    /// Block fits of this shard.
+    pub block_fits: usize,
+    /// Of them, taken from the cache.
+    pub from_cache: usize,
+    /// Block fits of the whole identification (every shard's).
+    pub total_block_fits: usize,
+    /// Seconds in all.
+    pub seconds: f64,
 }
 
 /// A default swarm fit left out of a long record, and why.
@@ -167,6 +188,10 @@ pub struct IdentifyResult {
     pub seconds: f64,
     /// Default swarm fits left out of this record (their work over the budget's bound).
     pub left_out: Vec<LeftOut>,
+    /// Block fits (candidates × blocks).
+    pub block_fits: usize,
+    /// Of them, taken from the cache (an earlier run's or a shard's).
+    pub from_cache: usize,
 }
 
 /// The size of one fit.
@@ -228,6 +253,7 @@ impl IdentifyJob {
             stop: StopSignal::new(),
             workers: 1,
             swarm_work_cap: Some(candidates::SWARM_WORK_PER_BUDGET * u64::from(budget.max(1))),
+            shard: None,
         }
     }
 
@@ -445,6 +471,13 @@ impl IdentifyJob {
         backend: &dyn Backend,
         watch: &mut dyn Watch,
     ) -> Result<IdentifyResult, Error> {
+        if let Some(shard) = self.shard {
+            return Err(ConfigError::new(
+                "shard",
+                format!("shard {shard} scores its share of the block fits (run_share); the choice is made by a run without a shard"),
+            )
+            .into());
+        }
         if let Some(cap) = self.swarm_work_cap {
             let (job, left_out) = self.within_cap(cap)?;
             let mut result = job.run(backend, watch)?;
@@ -452,22 +485,10 @@ impl IdentifyJob {
             return Ok(result);
         }
         let start = Instant::now();
-        let templates = self.validate()?;
-        let data = self.data()?;
-        let longest = templates
-            .iter()
-            .filter_map(|j| j.lags.map(|l| l.start()))
-            .max()
-            .unwrap_or(0);
-        let folds = folds::folds(
-            &data.estimation,
-            self.folds,
-            longest + folds::MIN_BLOCK_ROWS,
-        )?;
-        if let Some(dir) = &self.cache {
-            crate::report::output::create_dir(dir)?;
-        }
-        let scored = self.cross_validate(backend, &templates, &folds, &data, watch)?;
+        let (templates, data, folds) = self.prepare()?;
+        let scored = self.cross_validate(backend, (&templates, &folds, &data), watch, None)?;
+        let from_cache = scored.from_cache;
+        let scored = scored.gathered(self.candidates.len(), folds.len())?;
         let mut reports = Vec::with_capacity(self.candidates.len());
         for ((c, scores), seconds) in self
             .candidates
@@ -562,42 +583,117 @@ impl IdentifyJob {
             },
             seconds: start.elapsed().as_secs_f64(),
             left_out: Vec::new(),
+            block_fits: scored.fits,
+            from_cache,
         })
     }
 
-    /// Every candidate on every fold, [`IdentifyJob::workers`] fits at a time. Each fit is
-    /// the same whatever runs beside it, so the scores do not depend on the number of workers.
+    /// Scores this job's shard of the block fits (every fit i of the candidates × blocks, in
+    /// report order, with i ≡ I mod N) into the cache, and chooses nothing: shards on several
+    /// machines share one folder, and a run without a shard then finds every score there and
+    /// only chooses, refits and tests.
+    pub fn run_share(
+        &self,
+        backend: &dyn Backend,
+        watch: &mut dyn Watch,
+    ) -> Result<ShareDone, Error> {
+        let shard = self.shard.unwrap_or(Shard { index: 0, count: 1 });
+        if self.cache.is_none() {
+            return Err(ConfigError::new(
+                "shard",
+                "a shard's scores are kept in the results folder's cv/: give it a folder",
+            )
+            .into());
+        }
+        if let Some(cap) = self.swarm_work_cap {
+            // The same candidates as the run that chooses, so the shards divide its fits.
+            let (job, _) = self.within_cap(cap)?;
+            return Self {
+                shard: Some(shard),
+                ..job
+            }
+            .run_share(backend, watch);
+        }
+        let start = Instant::now();
+        let (templates, data, folds) = self.prepare()?;
+        let shared =
+            self.cross_validate(backend, (&templates, &folds, &data), watch, Some(shard))?;
+        Ok(ShareDone {
+            psonn_version: env!("CARGO_PKG_VERSION"),
+            shard: shard.to_string(),
+            block_fits: shared.results.iter().filter(|r| r.is_some()).count(),
+            from_cache: shared.from_cache,
+            total_block_fits: shared.work.len(),
+            seconds: start.elapsed().as_secs_f64(),
+        })
+    }
+
+    /// The candidates' templates, the parts and the blocks; the cache's folder made.
+    fn prepare(&self) -> Result<(Vec<TrainJob>, Data, Vec<folds::Fold>), Error> {
+        let templates = self.validate()?;
+        let data = self.data()?;
+        let longest = templates
+            .iter()
+            .filter_map(|j| j.lags.map(|l| l.start()))
+            .max()
+            .unwrap_or(0);
+        let folds = folds::folds(
+            &data.estimation,
+            self.folds,
+            longest + folds::MIN_BLOCK_ROWS,
+        )?;
+        if let Some(dir) = &self.cache {
+            crate::report::output::create_dir(dir)?;
+        }
+        Ok((templates, data, folds))
+    }
+
+    /// Every candidate on every fold (with `share`, the fits of that shard), [`IdentifyJob::
+    /// workers`] fits at a time. Each fit is the same whatever runs beside it, so the scores do
+    /// not depend on the number of workers.
     fn cross_validate(
         &self,
         backend: &dyn Backend,
-        templates: &[TrainJob],
-        folds: &[folds::Fold],
-        data: &Data,
+        (templates, folds, data): (&[TrainJob], &[folds::Fold], &Data),
         watch: &mut dyn Watch,
-    ) -> Result<Scored, Error> {
+        share: Option<Shard>,
+    ) -> Result<Shared, Error> {
         let work: Vec<(usize, usize)> = (0..self.candidates.len())
             .flat_map(|c| (0..folds.len()).map(move |k| (c, k)))
             .collect();
-        let total = work.len();
+        let mine: Vec<usize> = (0..work.len())
+            .filter(|i| share.is_none_or(|s| i % s.count == s.index))
+            .collect();
+        let total = mine.len();
         let next = AtomicUsize::new(0);
         let abort = AtomicBool::new(false);
-        let mut results: Vec<Option<(FoldResult, f64)>> = vec![None; total];
+        let mut results: Vec<Option<(FoldResult, f64)>> = vec![None; work.len()];
+        let mut from_cache = 0;
         let mut first_error = None;
-        watch.fit(
-            0,
-            total,
-            &format!("{} fold 1/{}", self.candidates[0].name(), folds.len()),
-        );
+        if let Some(&i) = mine.first() {
+            let (c, k) = work[i];
+            watch.fit(
+                0,
+                total,
+                &format!(
+                    "{} fold {}/{}",
+                    self.candidates[c].name(),
+                    k + 1,
+                    folds.len()
+                ),
+            );
+        }
         std::thread::scope(|scope| {
-            let (tx, rx) = std::sync::mpsc::channel::<(usize, Result<(FoldResult, f64), Error>)>();
+            let (tx, rx) = std::sync::mpsc::channel::<(usize, Result<Fitted, Error>)>();
             for _ in 0..self.workers.clamp(1, total.max(1)) {
                 let tx = tx.clone();
-                let (next, abort, work) = (&next, &abort, &work);
+                let (next, abort, work, mine) = (&next, &abort, &work, &mine);
                 scope.spawn(move || loop {
-                    let i = next.fetch_add(1, Ordering::SeqCst);
-                    if i >= work.len() || abort.load(Ordering::SeqCst) || self.stop.is_raised() {
+                    let n = next.fetch_add(1, Ordering::SeqCst);
+                    if n >= mine.len() || abort.load(Ordering::SeqCst) || self.stop.is_raised() {
                         break;
                     }
+                    let i = mine[n];
                     let (c, k) = work[i];
                     let fold = &folds[k];
                     let job = fitted_on(&templates[c], &data.spec, &fold.train, &fold.held_out);
@@ -632,7 +728,10 @@ impl IdentifyJob {
                     ),
                 );
                 match r {
-                    Ok(scored) => results[i] = Some(scored),
+                    Ok(fitted) => {
+                        from_cache += usize::from(fitted.cached);
+                        results[i] = Some((fitted.score, fitted.seconds));
+                    }
                     Err(e) => {
                         first_error.get_or_insert(e);
                     }
@@ -645,19 +744,10 @@ impl IdentifyJob {
         if self.stop.is_raised() {
             return Err(Error::Stopped);
         }
-        let mut scores = vec![Vec::with_capacity(folds.len()); self.candidates.len()];
-        let mut seconds = vec![0.0; self.candidates.len()];
-        for ((c, _), r) in work.iter().zip(results) {
-            let Some((score, s)) = r else {
-                return Err(Error::Stopped);
-            };
-            scores[*c].push(score);
-            seconds[*c] += s;
-        }
-        Ok(Scored {
-            scores,
-            seconds,
-            fits: total,
+        Ok(Shared {
+            work,
+            results,
+            from_cache,
         })
     }
 
@@ -685,7 +775,7 @@ impl IdentifyJob {
         job: &TrainJob,
         (k, held_out): (usize, &Table),
         data: &Data,
-    ) -> Result<(FoldResult, f64), Error> {
+    ) -> Result<Fitted, Error> {
         let key = format!("{:08x}", fingerprint(c, job, &data.spec));
         let file = self.cache.as_ref().map(|dir| {
             dir.join(format!(
@@ -694,8 +784,12 @@ impl IdentifyJob {
                 k + 1
             ))
         });
-        if let Some(cached) = file.as_ref().and_then(|f| read_cached(f, &key)) {
-            return Ok(cached);
+        if let Some((score, seconds)) = file.as_ref().and_then(|f| read_cached(f, &key)) {
+            return Ok(Fitted {
+                score,
+                seconds,
+                cached: true,
+            });
         }
         let t0 = Instant::now();
         let run = match c {
@@ -746,12 +840,52 @@ impl IdentifyJob {
             let record = serde_json::json!({ "key": key, "score": &scored, "seconds": seconds });
             crate::report::output::write_atomic(f, record.to_string().as_bytes())?;
         }
-        Ok((scored, t0.elapsed().as_secs_f64()))
+        Ok(Fitted {
+            score: scored,
+            seconds: t0.elapsed().as_secs_f64(),
+            cached: false,
+        })
     }
 }
 
 /// One fold's score, or why it does not count.
 type FoldResult = Result<FoldScore, Disqualified>;
+
+/// One block fit's score, its seconds, and whether the cache held it.
+struct Fitted {
+    score: FoldResult,
+    seconds: f64,
+    cached: bool,
+}
+
+/// The block fits, candidate by candidate and block by block, and the scores of those that
+/// ran (every one without a shard).
+struct Shared {
+    work: Vec<(usize, usize)>,
+    results: Vec<Option<(FoldResult, f64)>>,
+    from_cache: usize,
+}
+
+impl Shared {
+    /// The scores per candidate, per block; every block fit must have run.
+    fn gathered(self, candidates: usize, folds: usize) -> Result<Scored, Error> {
+        let mut scores = vec![Vec::with_capacity(folds); candidates];
+        let mut seconds = vec![0.0; candidates];
+        let fits = self.work.len();
+        for ((c, _), r) in self.work.iter().zip(self.results) {
+            let Some((score, s)) = r else {
+                return Err(Error::Stopped);
+            };
+            scores[*c].push(score);
+            seconds[*c] += s;
+        }
+        Ok(Scored {
+            scores,
+            seconds,
+            fits,
+        })
+    }
+}
 
 /// The cross-validation's scores: per candidate, per fold; the seconds of each candidate's fits.
 struct Scored {

@@ -36,6 +36,10 @@ pub struct IdentifySummary<'a> {
     /// Default swarm fits left out of this record (one fit over the budget's bound).
     #[serde(skip_serializing_if = "<[_]>::is_empty")]
     pub left_out: &'a [super::LeftOut],
+    /// Block fits (candidates × blocks).
+    pub block_fits: usize,
+    /// Of them, taken from `cv/` (an earlier run's or a shard's).
+    pub from_cache: usize,
     /// Seconds in all.
     pub seconds: f64,
 }
@@ -100,6 +104,8 @@ impl IdentifyResult {
             test: self.test_fits(),
             candidates: &self.candidates,
             left_out: &self.left_out,
+            block_fits: self.block_fits,
+            from_cache: self.from_cache,
             seconds: self.seconds,
         }
     }

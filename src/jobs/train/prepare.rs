@@ -175,6 +175,13 @@ impl TrainJob {
                 self.polish.validate(self.pso.particles)?;
             }
         }
+        if self.lm.weight_decay > 0.0 && !(self.method == Method::Lm && self.fit.is_simulation()) {
+            return Err(ConfigError::new(
+                "weight-decay",
+                "weight decay is for --method lm on a simulation error (--model ss, or --fit simulation)",
+            )
+            .into());
+        }
         if let Some(es) = self
             .early_stopping
             .as_ref()
