@@ -290,6 +290,78 @@ fn shards_on_one_folder_score_every_block_fit_once_and_the_run_after_them_choose
 }
 
 #[test]
+fn a_chosen_seed_mean_is_handed_over_as_its_seeds_and_predict_gives_its_test_figure() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = series_csv(360);
+    let data = write(dir.path(), "rec.csv", &text);
+    // The record's second half, the test part identify cuts from it.
+    let lines: Vec<&str> = text.lines().collect();
+    let test = write(
+        dir.path(),
+        "test.csv",
+        &format!("{}\n{}\n", lines[0], lines[181..].join("\n")),
+    );
+    let out = dir.path().join("id");
+    let ss = "ss=--model ss --lags 2,2 --hidden 4 --method lm --validation-split 0 --iterations 20";
+    let s = json_of(&mut identify(
+        &data,
+        &out,
+        &[
+            "--candidate",
+            ss,
+            "--budget",
+            "3",
+            "--ensemble",
+            "--seed",
+            "7",
+        ],
+    ));
+    let rows = s["candidates"].as_array().unwrap();
+    let row = |name: &str| rows.iter().find(|c| c["name"] == name).unwrap();
+    let mean = row("ss/mean");
+    assert!(
+        mean["flags"]
+            .as_str()
+            .unwrap()
+            .ends_with("(the mean of ss/s7, ss/s8, ss/s9)"),
+        "{mean}"
+    );
+    // On every block the mean's run is no further from the measured one than its seeds' are
+    // on average (the RMS of a mean is at most the mean of the RMSs).
+    for k in 0..4 {
+        let fold = |c: &serde_json::Value| c["folds"][k]["Ok"]["score"].as_f64().unwrap();
+        let seeds = ["ss/s7", "ss/s8", "ss/s9"].map(|n| fold(row(n)));
+        assert!(
+            fold(mean) <= seeds.iter().sum::<f64>() / 3.0 + 1e-12,
+            "block {k}"
+        );
+    }
+    assert_eq!(s["chosen"]["name"], "ss/mean", "{}", s["verdict"]);
+    let members = s["ensemble"].as_array().unwrap();
+    assert_eq!(members.len(), 3);
+    let mut predict = psonn();
+    predict.args(["predict", "--json"]);
+    for m in members {
+        predict.arg("--model").arg(out.join(m.as_str().unwrap()));
+    }
+    let p = json_of(
+        predict
+            .arg("--data")
+            .arg(&test)
+            .arg("--out")
+            .arg(dir.path().join("pred")),
+    );
+    let (reported, predicted) = (
+        s["test"][0]["rms"][0].as_f64().unwrap(),
+        p["free_run"][0]["rms"].as_f64().unwrap(),
+    );
+    assert!(
+        (reported - predicted).abs() <= 1e-9 * predicted.abs(),
+        "summary {reported} against predict {predicted}"
+    );
+}
+
+#[test]
 fn bad_settings_are_refused_before_any_fit_naming_the_flag() {
     let dir = tempfile::tempdir().unwrap();
     let data = write(dir.path(), "rec.csv", &linear_record(400, 0.0, 0.0));

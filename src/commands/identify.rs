@@ -108,6 +108,9 @@ pub fn run(args: IdentifyArgs) -> Result<(), Error> {
 
 fn report(r: &IdentifyResult, out: &std::path::Path) {
     say!("{}", r.verdict());
+    if let Some(hint) = r.ensemble_hint() {
+        say!("  {hint}");
+    }
     for t in r.test_fits() {
         say!(
             "  test free-run {:18} RMS {}  fit {}{}",

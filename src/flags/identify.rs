@@ -59,6 +59,11 @@ pub struct IdentifyArgs {
     /// --shard then takes every score from there and chooses, refits and tests.
     #[arg(long, value_name = "I/N")]
     pub shard: Option<String>,
+    /// Leave out the seed means: by default the mean of each nonlinear fit's seeds (their
+    /// free runs averaged) is scored on the held-out blocks as one more candidate, and when one
+    /// is chosen its seeds are refitted and written to --out's ensemble/.
+    #[arg(long)]
+    pub no_ensemble: bool,
 }
 
 impl IdentifyArgs {
@@ -106,6 +111,7 @@ impl IdentifyArgs {
             job.ranges.insert(name, range);
         }
         job.shard = self.shard.as_deref().map(Shard::parse).transpose()?;
+        job.ensembles = !self.no_ensemble;
         job.cache = Some(self.out_dir().join("cv"));
         // As many fits at a time as --threads (0: every core).
         job.workers = match self.common.threads {

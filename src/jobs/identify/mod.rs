@@ -9,6 +9,7 @@ pub mod candidates;
 pub mod folds;
 mod report;
 pub mod score;
+mod seed_mean;
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -28,6 +29,7 @@ use crate::optim::stop::StopSignal;
 
 pub use candidates::Candidate;
 pub use score::{Disqualified, FoldScore};
+use seed_mean::FreeRun;
 
 /// Everything that defines an identification.
 #[derive(Clone, Debug)]
@@ -59,6 +61,8 @@ pub struct IdentifyJob {
     /// The share of the block fits this process scores into the cache ([`IdentifyJob::
     /// run_share`]); None: all of them, then the choice ([`IdentifyJob::run`]).
     pub shard: Option<Shard>,
+    /// Whether the mean of each nonlinear fit's seeds is a candidate too ([`seed_mean`]).
+    pub ensembles: bool,
 }
 
 /// What one shard of an identification did: its block fits, scored into the cache.
@@ -188,6 +192,8 @@ pub struct IdentifyResult {
     pub seconds: f64,
     /// Default swarm fits left out of this record (their work over the budget's bound).
     pub left_out: Vec<LeftOut>,
+    /// A chosen seed mean's seeds, each refitted: name and model (empty otherwise).
+    pub ensemble: Vec<(String, Model)>,
     /// Block fits (candidates × blocks).
     pub block_fits: usize,
     /// Of them, taken from the cache (an earlier run's or a shard's).
@@ -254,6 +260,7 @@ impl IdentifyJob {
             workers: 1,
             swarm_work_cap: Some(candidates::SWARM_WORK_PER_BUDGET * u64::from(budget.max(1))),
             shard: None,
+            ensembles: true,
         }
     }
 
@@ -512,6 +519,29 @@ impl IdentifyJob {
             });
         }
         mark_fragile_fits(&self.candidates, &mut reports);
+        // Each report's seeds: itself, or a seed mean's (appended after every candidate).
+        let mut members_of: Vec<Vec<usize>> = (0..reports.len()).map(|i| vec![i]).collect();
+        if self.ensembles {
+            let measured: Vec<Vec<FreeRun>> = templates
+                .iter()
+                .map(|t| {
+                    let start = t.lags.map_or(0, |l| l.start());
+                    folds
+                        .iter()
+                        .map(|f| rows_of(&f.held_out, &self.outputs).split_off(start))
+                        .collect()
+                })
+                .collect();
+            for mean in seed_mean::seed_means(
+                &self.candidates,
+                &reports,
+                (&scored.runs, &measured),
+                (&data.outputs, &data.scale),
+            ) {
+                reports.push(mean.report);
+                members_of.push(mean.members);
+            }
+        }
         watch.fit(scored.fits, scored.fits, "refit");
         let (chosen, best_linear) = choose(&reports)?;
         // The test part is read only from here on.
@@ -527,6 +557,7 @@ impl IdentifyJob {
             &linear.1.measured,
             &linear_run,
         );
+        let mut ensemble = Vec::new();
         let (model, run, trace, chosen_test) = if chosen == best_linear {
             let trace = FreeRunTrace {
                 network: linear_run.clone(),
@@ -537,13 +568,46 @@ impl IdentifyJob {
             };
             (linear.0, None, trace, linear_test.clone())
         } else {
-            let result = refit(chosen).run(backend, &mut |_: crate::optim::Progress| {})?;
-            let own = result.free_run.clone().ok_or_else(|| {
-                Error::Backend(crate::error::BackendError::Internal(
-                    "a dynamic model's run has no free run".into(),
-                ))
-            })?;
+            // The chosen fit refitted, or each seed of a chosen seed mean; the runs averaged.
+            let members = &members_of[chosen];
+            let mut results = Vec::with_capacity(members.len());
+            for &i in members {
+                results.push(refit(i).run(backend, &mut |_: crate::optim::Progress| {})?);
+            }
+            let internal =
+                |what: &str| Error::Backend(crate::error::BackendError::Internal(what.to_string()));
+            let runs = results
+                .iter()
+                .map(|r| {
+                    r.free_run
+                        .clone()
+                        .ok_or_else(|| internal("a dynamic model's run has no free run"))
+                })
+                .collect::<Result<Vec<_>, Error>>()?;
+            if runs.iter().any(|r| r.steps != runs[0].steps) {
+                return Err(internal("the seeds of one fit ran over different steps"));
+            }
+            let network = seed_mean::mean_run(&runs.iter().map(|r| &r.network).collect::<Vec<_>>());
+            let own = FreeRunTrace {
+                network,
+                ..runs[0].clone()
+            };
             let chosen_test = test_fit(&reports[chosen].name, &data, &own.measured, &own.network);
+            if members.len() > 1 {
+                ensemble = members
+                    .iter()
+                    .zip(&results)
+                    .map(|(&i, r)| (reports[i].name.clone(), r.model.clone()))
+                    .collect();
+            }
+            // model.json and run/: the seed with the lowest CV score.
+            let best = (0..members.len())
+                .min_by(|&a, &b| {
+                    let cv = |k: usize| reports[members[k]].cv.unwrap_or(f64::INFINITY);
+                    cv(a).total_cmp(&cv(b))
+                })
+                .unwrap_or(0);
+            let result = results.swap_remove(best);
             // The picture: the steps both runs cover, the best linear run looked up by step.
             let at: BTreeMap<usize, &Vec<f64>> =
                 linear.1.steps.iter().copied().zip(&linear_run).collect();
@@ -583,6 +647,7 @@ impl IdentifyJob {
             },
             seconds: start.elapsed().as_secs_f64(),
             left_out: Vec::new(),
+            ensemble,
             block_fits: scored.fits,
             from_cache,
         })
@@ -667,7 +732,7 @@ impl IdentifyJob {
         let total = mine.len();
         let next = AtomicUsize::new(0);
         let abort = AtomicBool::new(false);
-        let mut results: Vec<Option<(FoldResult, f64)>> = vec![None; work.len()];
+        let mut results: Vec<Option<BlockFit>> = vec![None; work.len()];
         let mut from_cache = 0;
         let mut first_error = None;
         if let Some(&i) = mine.first() {
@@ -730,7 +795,7 @@ impl IdentifyJob {
                 match r {
                     Ok(fitted) => {
                         from_cache += usize::from(fitted.cached);
-                        results[i] = Some((fitted.score, fitted.seconds));
+                        results[i] = Some((fitted.score, fitted.seconds, fitted.run));
                     }
                     Err(e) => {
                         first_error.get_or_insert(e);
@@ -784,12 +849,17 @@ impl IdentifyJob {
                 k + 1
             ))
         });
-        if let Some((score, seconds)) = file.as_ref().and_then(|f| read_cached(f, &key)) {
-            return Ok(Fitted {
-                score,
-                seconds,
-                cached: true,
-            });
+        let nonlinear = matches!(c, Candidate::Train { .. });
+        if let Some((score, seconds, run)) = file.as_ref().and_then(|f| read_cached(f, &key)) {
+            // A seed mean needs the run: a scored fit cached without one is fitted again.
+            if !(self.ensembles && nonlinear && score.is_ok() && run.is_none()) {
+                return Ok(Fitted {
+                    score,
+                    seconds,
+                    cached: true,
+                    run,
+                });
+            }
         }
         let t0 = Instant::now();
         let run = match c {
@@ -809,6 +879,7 @@ impl IdentifyJob {
                     Ok(r.free_run.map(|t| t.network).unwrap_or_default())
                 }),
         };
+        let mut kept = None;
         let scored = match run {
             Ok(simulated) => {
                 let measured =
@@ -824,7 +895,11 @@ impl IdentifyJob {
                     ))
                     .into());
                 }
-                score::judge(&data.outputs, &data.scale, &measured, &simulated)
+                let judged = score::judge(&data.outputs, &data.scale, &measured, &simulated);
+                if nonlinear && judged.is_ok() {
+                    kept = Some(simulated);
+                }
+                judged
             }
             // What the candidate asked of this block (its settings, its data, its model) fails
             // the candidate; a failing backend, file or stop ends the run and is not cached.
@@ -837,13 +912,19 @@ impl IdentifyJob {
         };
         if let Some(f) = &file {
             let seconds = t0.elapsed().as_secs_f64();
-            let record = serde_json::json!({ "key": key, "score": &scored, "seconds": seconds });
+            let record = serde_json::json!({
+                "key": key,
+                "score": &scored,
+                "seconds": seconds,
+                "run": &kept,
+            });
             crate::report::output::write_atomic(f, record.to_string().as_bytes())?;
         }
         Ok(Fitted {
             score: scored,
             seconds: t0.elapsed().as_secs_f64(),
             cached: false,
+            run: kept,
         })
     }
 }
@@ -851,18 +932,23 @@ impl IdentifyJob {
 /// One fold's score, or why it does not count.
 type FoldResult = Result<FoldScore, Disqualified>;
 
-/// One block fit's score, its seconds, and whether the cache held it.
+/// One block fit's score, its seconds, whether the cache held it, and a nonlinear fit's free
+/// run on the block (for its seed mean).
 struct Fitted {
     score: FoldResult,
     seconds: f64,
     cached: bool,
+    run: Option<FreeRun>,
 }
+
+/// One block fit as the scores are gathered: its score, seconds and free run.
+type BlockFit = (FoldResult, f64, Option<FreeRun>);
 
 /// The block fits, candidate by candidate and block by block, and the scores of those that
 /// ran (every one without a shard).
 struct Shared {
     work: Vec<(usize, usize)>,
-    results: Vec<Option<(FoldResult, f64)>>,
+    results: Vec<Option<BlockFit>>,
     from_cache: usize,
 }
 
@@ -870,17 +956,20 @@ impl Shared {
     /// The scores per candidate, per block; every block fit must have run.
     fn gathered(self, candidates: usize, folds: usize) -> Result<Scored, Error> {
         let mut scores = vec![Vec::with_capacity(folds); candidates];
+        let mut runs = vec![Vec::with_capacity(folds); candidates];
         let mut seconds = vec![0.0; candidates];
         let fits = self.work.len();
         for ((c, _), r) in self.work.iter().zip(self.results) {
-            let Some((score, s)) = r else {
+            let Some((score, s, run)) = r else {
                 return Err(Error::Stopped);
             };
             scores[*c].push(score);
+            runs[*c].push(run);
             seconds[*c] += s;
         }
         Ok(Scored {
             scores,
+            runs,
             seconds,
             fits,
         })
@@ -890,6 +979,7 @@ impl Shared {
 /// The cross-validation's scores: per candidate, per fold; the seconds of each candidate's fits.
 struct Scored {
     scores: Vec<Vec<FoldResult>>,
+    runs: Vec<Vec<Option<FreeRun>>>,
     seconds: Vec<f64>,
     fits: usize,
 }
@@ -1046,16 +1136,18 @@ fn fingerprint(c: &Candidate, job: &TrainJob, spec: &DatasetSpec) -> u32 {
 }
 
 /// A cached fold score whose key matches.
-fn read_cached(file: &std::path::Path, key: &str) -> Option<(FoldResult, f64)> {
+fn read_cached(file: &std::path::Path, key: &str) -> Option<BlockFit> {
     #[derive(serde::Deserialize)]
     struct Cached {
         key: String,
         score: FoldResult,
         #[serde(default)]
         seconds: f64,
+        #[serde(default)]
+        run: Option<FreeRun>,
     }
     let c: Cached = serde_json::from_str(&std::fs::read_to_string(file).ok()?).ok()?;
-    (c.key == key).then_some((c.score, c.seconds))
+    (c.key == key).then_some((c.score, c.seconds, c.run))
 }
 
 #[cfg(test)]

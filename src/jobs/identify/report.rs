@@ -36,6 +36,9 @@ pub struct IdentifySummary<'a> {
     /// Default swarm fits left out of this record (one fit over the budget's bound).
     #[serde(skip_serializing_if = "<[_]>::is_empty")]
     pub left_out: &'a [super::LeftOut],
+    /// A chosen seed mean's members, as `ensemble/` holds them (`psonn predict --model` each).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub ensemble: Vec<String>,
     /// Block fits (candidates × blocks).
     pub block_fits: usize,
     /// Of them, taken from `cv/` (an earlier run's or a shard's).
@@ -48,6 +51,30 @@ impl IdentifyResult {
     /// The chosen candidate.
     pub fn chosen(&self) -> &CandidateReport {
         &self.candidates[self.chosen]
+    }
+
+    /// A chosen seed mean's member files, relative to the results folder.
+    pub fn ensemble_files(&self) -> Vec<String> {
+        self.ensemble
+            .iter()
+            .map(|(name, _)| {
+                format!(
+                    "ensemble/{}.model.json",
+                    crate::report::output::file_safe(name)
+                )
+            })
+            .collect()
+    }
+
+    /// How to run a chosen seed mean: `psonn predict` with every member.
+    pub fn ensemble_hint(&self) -> Option<String> {
+        (!self.ensemble.is_empty()).then(|| {
+            format!(
+                "the mean of {} seeds' free runs: psonn predict --model {} (model.json is the seed with the lowest CV score)",
+                self.ensemble.len(),
+                self.ensemble_files().join(" --model ")
+            )
+        })
     }
 
     /// The one-line verdict: which model, how it compares with the best linear one.
@@ -104,6 +131,7 @@ impl IdentifyResult {
             test: self.test_fits(),
             candidates: &self.candidates,
             left_out: &self.left_out,
+            ensemble: self.ensemble_files(),
             block_fits: self.block_fits,
             from_cache: self.from_cache,
             seconds: self.seconds,
@@ -115,6 +143,12 @@ impl IdentifyResult {
     pub fn write(&self, dir: &Path) -> Result<(), Error> {
         create_dir(dir)?;
         write_atomic(&dir.join("model.json"), json(&self.model)?.as_bytes())?;
+        if !self.ensemble.is_empty() {
+            create_dir(&dir.join("ensemble"))?;
+        }
+        for ((_, model), file) in self.ensemble.iter().zip(self.ensemble_files()) {
+            write_atomic(&dir.join(file), json(model)?.as_bytes())?;
+        }
         if let Some(run) = &self.run {
             run.write(&dir.join("run"))?;
         }
@@ -191,6 +225,9 @@ impl IdentifyResult {
             p.test
         );
         let _ = writeln!(s, "**{}.**\n", self.verdict());
+        if let Some(hint) = self.ensemble_hint() {
+            let _ = writeln!(s, "The chosen model is {hint}.\n");
+        }
         let _ = writeln!(
             s,
             "| on the test part | free-run RMS | fit |\n|---|---|---|"

@@ -1,0 +1,154 @@
+//! The mean of one fit's seeds (`--ensemble`): the free runs of a nonlinear fit's seeds on each
+//! held-out block, averaged step by step and judged like any candidate's run. Every seed of a
+//! fold was fitted on the same blocks, so the mean's score on the held-out block is as honest
+//! as a single seed's; where the seeds err differently (the data do not pin the model down),
+//! the mean cancels part of it.
+
+use super::score::{self, FoldScore};
+use super::{Candidate, CandidateReport, FoldResult};
+use crate::data::Column;
+
+/// One block's free run: a row per step, a column per output (physical units).
+pub type FreeRun = Vec<Vec<f64>>;
+
+/// A seed mean: the candidates it averages and its report row.
+pub struct SeedMean {
+    /// The seeds (indices into the candidates).
+    pub members: Vec<usize>,
+    /// Its row: `<fit>/mean`, its folds' scores and CV score.
+    pub report: CandidateReport,
+}
+
+/// The step-by-step mean of `runs` (all of one length).
+pub fn mean_run(runs: &[&FreeRun]) -> FreeRun {
+    let n = runs.len() as f64;
+    (0..runs[0].len())
+        .map(|t| {
+            (0..runs[0][t].len())
+                .map(|k| runs.iter().map(|r| r[t][k]).sum::<f64>() / n)
+                .collect()
+        })
+        .collect()
+}
+
+/// The seed mean of every nonlinear fit (the same name and flags) with at least two seeds that
+/// were scored on every block and left a free run for each: `runs[c][k]` is candidate c's run
+/// on block k, `measured[c][k]` the rows it is scored against. A fit none of whose seeds may
+/// be chosen ([`CandidateReport::ineligible`]) gives a mean that may not be either.
+pub fn seed_means(
+    candidates: &[Candidate],
+    reports: &[CandidateReport],
+    (runs, measured): (&[Vec<Option<FreeRun>>], &[Vec<FreeRun>]),
+    (outputs, scale): (&[Column], &[f64]),
+) -> Vec<SeedMean> {
+    let mut groups: Vec<((String, String), Vec<usize>)> = Vec::new();
+    for (i, c) in candidates.iter().enumerate() {
+        let Candidate::Train { name, .. } = c else {
+            continue;
+        };
+        let complete = reports[i].cv.is_some() && runs[i].iter().all(Option::is_some);
+        if !complete {
+            continue;
+        }
+        let key = (name.clone(), c.flags());
+        match groups.iter_mut().find(|(k, _)| *k == key) {
+            Some((_, members)) => members.push(i),
+            None => groups.push((key, vec![i])),
+        }
+    }
+    groups
+        .into_iter()
+        .filter(|(_, members)| members.len() >= 2)
+        .map(|((name, flags), members)| {
+            let blocks = runs[members[0]].len();
+            let folds: Vec<FoldResult> = (0..blocks)
+                .map(|k| {
+                    let seeds: Vec<&FreeRun> = members
+                        .iter()
+                        .filter_map(|&i| runs[i][k].as_ref())
+                        .collect();
+                    score::judge(outputs, scale, &measured[members[0]][k], &mean_run(&seeds))
+                })
+                .collect();
+            let cv = folds
+                .iter()
+                .map(|f| f.as_ref().ok().map(|f: &FoldScore| f.score))
+                .collect::<Option<Vec<f64>>>()
+                .and_then(|s| score::cv_score(&s));
+            let seeds: Vec<String> = members.iter().map(|&i| reports[i].name.clone()).collect();
+            SeedMean {
+                report: CandidateReport {
+                    name: format!("{name}/mean"),
+                    linear: false,
+                    flags: format!("{flags} (the mean of {})", seeds.join(", ")),
+                    folds,
+                    cv,
+                    seconds: members.iter().map(|&i| reports[i].seconds).sum(),
+                    ineligible: members.iter().find_map(|&i| reports[i].ineligible.clone()),
+                },
+                members,
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::data::Range;
+
+    fn seed(seed: u64) -> Candidate {
+        Candidate::Train {
+            name: "fit".into(),
+            flags: vec!["--lags".into(), "1,1".into()],
+            seed,
+            bounded: false,
+        }
+    }
+
+    fn report(name: &str, cv: Option<f64>) -> CandidateReport {
+        CandidateReport {
+            name: name.into(),
+            linear: false,
+            flags: "--lags 1,1".into(),
+            folds: Vec::new(),
+            cv,
+            seconds: 1.0,
+            ineligible: None,
+        }
+    }
+
+    #[test]
+    fn two_seeds_that_err_on_opposite_sides_average_to_a_lower_score_than_either() {
+        let candidates = [seed(1), seed(2), seed(3)];
+        let reports = [
+            report("fit/s1", Some(0.2)),
+            report("fit/s2", Some(0.2)),
+            report("fit/s3", None),
+        ];
+        let measured = vec![vec![1.0]; 4];
+        let above: FreeRun = vec![vec![1.2]; 4];
+        let below: FreeRun = vec![vec![0.8]; 4];
+        let runs = vec![
+            vec![Some(above.clone()), Some(above)],
+            vec![Some(below.clone()), Some(below)],
+            vec![None, None],
+        ];
+        let measured = vec![vec![measured.clone(), measured]; 3];
+        let y = [Column {
+            name: "y".into(),
+            range: Range { min: 0.0, max: 2.0 },
+        }];
+        let means = seed_means(&candidates, &reports, (&runs, &measured), (&y, &[1.0]));
+        assert_eq!(means.len(), 1);
+        // The disqualified third seed is not a member.
+        assert_eq!(means[0].members, vec![0, 1]);
+        assert_eq!(means[0].report.name, "fit/mean");
+        let cv = means[0].report.cv.unwrap();
+        assert!(cv < 1e-9, "the errors cancel: {cv}");
+        assert_eq!(
+            mean_run(&[&vec![vec![1.0, 3.0]], &vec![vec![2.0, 5.0]]]),
+            vec![vec![1.5, 4.0]]
+        );
+    }
+}
