@@ -306,15 +306,7 @@ fn a_chosen_seed_mean_is_handed_over_as_its_seeds_and_predict_gives_its_test_fig
     let s = json_of(&mut identify(
         &data,
         &out,
-        &[
-            "--candidate",
-            ss,
-            "--budget",
-            "3",
-            "--ensemble",
-            "--seed",
-            "7",
-        ],
+        &["--candidate", ss, "--budget", "3", "--seed", "7"],
     ));
     let rows = s["candidates"].as_array().unwrap();
     let row = |name: &str| rows.iter().find(|c| c["name"] == name).unwrap();
@@ -359,6 +351,28 @@ fn a_chosen_seed_mean_is_handed_over_as_its_seeds_and_predict_gives_its_test_fig
         (reported - predicted).abs() <= 1e-9 * predicted.abs(),
         "summary {reported} against predict {predicted}"
     );
+    // Without the means the best single seed is chosen, and nothing is in ensemble/.
+    let single = dir.path().join("single");
+    let s = json_of(&mut identify(
+        &data,
+        &single,
+        &[
+            "--candidate",
+            ss,
+            "--budget",
+            "3",
+            "--seed",
+            "7",
+            "--no-ensemble",
+        ],
+    ));
+    assert_eq!(s["chosen"]["name"], "ss/s7", "{}", s["verdict"]);
+    assert!(s["candidates"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|c| !c["name"].as_str().unwrap().ends_with("/mean")));
+    assert!(!single.join("ensemble").exists());
 }
 
 #[test]

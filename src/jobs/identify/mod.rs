@@ -570,9 +570,35 @@ impl IdentifyJob {
         } else {
             // The chosen fit refitted, or each seed of a chosen seed mean; the runs averaged.
             let members = &members_of[chosen];
+            // The seeds' refits side by side, as many at a time as the block fits ran (each
+            // is the same whatever runs beside it).
             let mut results = Vec::with_capacity(members.len());
-            for &i in members {
-                results.push(refit(i).run(backend, &mut |_: crate::optim::Progress| {})?);
+            for batch in members.chunks(self.workers.max(1)) {
+                let ran: Vec<Result<TrainResult, Error>> = std::thread::scope(|scope| {
+                    let refit = &refit;
+                    let handles: Vec<_> = batch
+                        .iter()
+                        .map(|&i| {
+                            scope.spawn(move || {
+                                refit(i).run(backend, &mut |_: crate::optim::Progress| {})
+                            })
+                        })
+                        .collect();
+                    handles
+                        .into_iter()
+                        .map(|h| {
+                            h.join().unwrap_or_else(|_| {
+                                Err(crate::error::BackendError::Internal(
+                                    "a refit's thread panicked".into(),
+                                )
+                                .into())
+                            })
+                        })
+                        .collect()
+                });
+                for r in ran {
+                    results.push(r?);
+                }
             }
             let internal =
                 |what: &str| Error::Backend(crate::error::BackendError::Internal(what.to_string()));
