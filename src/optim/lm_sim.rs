@@ -465,19 +465,25 @@ pub(crate) mod tests {
         assert!(rel < 1e-5, "{} against {}", ours.error, twin[0]);
     }
 
-    /// Runs 30 LM epochs of `p` from `w` and checks that every accepted step lowers the error
-    /// and that the error ends below half its start.
-    pub(crate) fn assert_lm_lowers_the_error<P: Simulated>(p: &P, w: &[f64]) {
-        let init: Vec<f32> = w.iter().map(|&v| v as f32).collect();
-        let mut lm = LmSimulation::new(p, &init, &LmConfig::with_epochs(30));
+    /// The error before and after each of up to `epochs` epochs of `lm` (until it halts).
+    fn errors_of(lm: &mut impl Descent, epochs: u32) -> Vec<f64> {
         let mut history = vec![lm.error()];
-        for _ in 0..30 {
+        for _ in 0..epochs {
             let e = lm.epoch();
             history.extend(e.e_t);
             if e.halt.is_some() {
                 break;
             }
         }
+        history
+    }
+
+    /// Runs 30 LM epochs of `p` from `w` and checks that every accepted step lowers the error
+    /// and that the error ends below half its start.
+    pub(crate) fn assert_lm_lowers_the_error<P: Simulated>(p: &P, w: &[f64]) {
+        let init: Vec<f32> = w.iter().map(|&v| v as f32).collect();
+        let mut lm = LmSimulation::new(p, &init, &LmConfig::with_epochs(30));
+        let history = errors_of(&mut lm, 30);
         assert!(history.windows(2).all(|w| w[1] < w[0]), "{history:?}");
         assert!(*history.last().unwrap() < 0.5 * history[0], "{history:?}");
     }
@@ -491,14 +497,7 @@ pub(crate) mod tests {
             ..LmConfig::with_epochs(30)
         };
         let mut lm = LmSimulation::new(p, &init, &cfg);
-        let mut history = vec![lm.error()];
-        for _ in 0..30 {
-            let e = lm.epoch();
-            history.extend(e.e_t);
-            if e.halt.is_some() {
-                break;
-            }
-        }
+        let history = errors_of(&mut lm, 30);
         let moved = lm
             .weights()
             .iter()

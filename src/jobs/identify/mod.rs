@@ -61,7 +61,8 @@ pub struct IdentifyJob {
     /// The share of the block fits this process scores into the cache ([`IdentifyJob::
     /// run_share`]); None: all of them, then the choice ([`IdentifyJob::run`]).
     pub shard: Option<Shard>,
-    /// Whether the mean of each nonlinear fit's seeds is a candidate too ([`seed_mean`]).
+    /// Whether the mean of each nonlinear fit's seeds (their free runs on each held-out block,
+    /// averaged) is a candidate too.
     pub ensembles: bool,
 }
 
@@ -761,18 +762,18 @@ impl IdentifyJob {
         let mut results: Vec<Option<BlockFit>> = vec![None; work.len()];
         let mut from_cache = 0;
         let mut first_error = None;
-        if let Some(&i) = mine.first() {
+        // What the progress line names: the candidate and its block.
+        let label = |i: usize| {
             let (c, k) = work[i];
-            watch.fit(
-                0,
-                total,
-                &format!(
-                    "{} fold {}/{}",
-                    self.candidates[c].name(),
-                    k + 1,
-                    folds.len()
-                ),
-            );
+            format!(
+                "{} fold {}/{}",
+                self.candidates[c].name(),
+                k + 1,
+                folds.len()
+            )
+        };
+        if let Some(&i) = mine.first() {
+            watch.fit(0, total, &label(i));
         }
         std::thread::scope(|scope| {
             let (tx, rx) = std::sync::mpsc::channel::<(usize, Result<Fitted, Error>)>();
@@ -807,17 +808,7 @@ impl IdentifyJob {
             let mut done = 0;
             for (i, r) in rx {
                 done += 1;
-                let (c, k) = work[i];
-                watch.fit(
-                    done,
-                    total,
-                    &format!(
-                        "{} fold {}/{}",
-                        self.candidates[c].name(),
-                        k + 1,
-                        folds.len()
-                    ),
-                );
+                watch.fit(done, total, &label(i));
                 match r {
                     Ok(fitted) => {
                         from_cache += usize::from(fitted.cached);
