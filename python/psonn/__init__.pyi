@@ -161,6 +161,7 @@ class TrainFlags(TypedDict, total=False):
     mu_max: float
     """LM ends when μ passes this without a lower E_T."""
     min_gradient: float
+    weight_decay: float
     """LM ends when the gradient's norm ‖∇E_T‖ / N falls below this (default 1e-7; pso-lm's
     polishes 0: they end at μ's ceiling or after --polish-steps)."""
 
