@@ -161,9 +161,11 @@ class TrainFlags(TypedDict, total=False):
     mu_max: float
     """LM ends when μ passes this without a lower E_T."""
     min_gradient: float
-    weight_decay: float
     """LM ends when the gradient's norm ‖∇E_T‖ / N falls below this (default 1e-7; pso-lm's
     polishes 0: they end at μ's ceiling or after --polish-steps)."""
+    weight_decay: float
+    """LM on a simulation error: weight decay α of the model's nonlinear part toward its start,
+    ½ α N ‖w − w₀‖² added to the error of N simulated steps."""
 
 class SweepFlags(TypedDict, total=False):
     """Every flag of ``psonn sweep`` as a keyword (``--init-range`` is ``init_range``)."""
