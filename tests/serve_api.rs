@@ -88,15 +88,21 @@ fn every_job_kind_runs_through_the_service() {
     }
 }
 
-#[test]
-fn inline_csv_data_trains_a_model_in_physical_units() {
-    let dir = tempfile::tempdir().unwrap();
-    let server = Server::start(dir.path(), &[]);
+/// Forty samples of the line y = 3 + 2u, as CSV.
+fn line_csv() -> String {
     let mut csv = String::from("u,y\n");
     for i in 0..40 {
         let u = i as f64 / 4.0;
         csv.push_str(&format!("{u},{}\n", 3.0 + 2.0 * u));
     }
+    csv
+}
+
+#[test]
+fn inline_csv_data_trains_a_model_in_physical_units() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), &[]);
+    let csv = line_csv();
     let body = serde_json::json!({
         "kind": "train", "data_csv": csv, "inputs": "u", "outputs": "y",
         "layers": "1,4,1", "iterations": 100,
@@ -117,11 +123,7 @@ fn inline_csv_data_trains_a_model_in_physical_units() {
 fn a_predict_job_runs_a_stored_model_or_an_ensemble_on_inline_data_as_the_cli_does() {
     let dir = tempfile::tempdir().unwrap();
     let server = Server::start(dir.path(), &[]);
-    let mut csv = String::from("u,y\n");
-    for i in 0..40 {
-        let u = i as f64 / 4.0;
-        csv.push_str(&format!("{u},{}\n", 3.0 + 2.0 * u));
-    }
+    let csv = line_csv();
     let models: Vec<String> = (1..=2)
         .map(|seed| {
             let body = serde_json::json!({

@@ -523,14 +523,20 @@ impl IdentifyJob {
         // Each report's seeds: itself, or a seed mean's (appended after every candidate).
         let mut members_of: Vec<Vec<usize>> = (0..reports.len()).map(|i| vec![i]).collect();
         if self.ensembles {
+            // The measured rows a nonlinear candidate's runs are scored against (the linear
+            // ones have no seeds to average).
             let measured: Vec<Vec<FreeRun>> = templates
                 .iter()
-                .map(|t| {
-                    let start = t.lags.map_or(0, |l| l.start());
-                    folds
-                        .iter()
-                        .map(|f| rows_of(&f.held_out, &self.outputs).split_off(start))
-                        .collect()
+                .zip(&self.candidates)
+                .map(|(t, c)| match c {
+                    Candidate::Train { .. } => {
+                        let start = t.lags.map_or(0, |l| l.start());
+                        folds
+                            .iter()
+                            .map(|f| rows_of(&f.held_out, &self.outputs).split_off(start))
+                            .collect()
+                    }
+                    _ => Vec::new(),
                 })
                 .collect();
             for mean in seed_mean::seed_means(

@@ -190,20 +190,6 @@ impl IdentifyResult {
                 c.flags
             );
         }
-        if !self.left_out.is_empty() {
-            let _ = writeln!(
-                s,
-                "\n## Left out of this record\n\nDefault swarm fits whose one fit would simulate more than the budget's {:.1e} particle·steps (particles × iterations × training rows):\n\n| candidate | particle·steps a fit | included from |\n|---|---|---|",
-                self.left_out[0].cap as f64
-            );
-            for l in &self.left_out {
-                let _ = writeln!(
-                    s,
-                    "| {} | {:.1e} | `--budget {}` |",
-                    l.name, l.work as f64, l.budget
-                );
-            }
-        }
         s
     }
 
@@ -279,21 +265,27 @@ impl IdentifyResult {
                 c.flags
             );
         }
-        if !self.left_out.is_empty() {
+        self.left_out_md(&mut s);
+        s
+    }
+
+    /// The report's section on the default swarm fits left out of this record, if any.
+    fn left_out_md(&self, s: &mut String) {
+        let Some(first) = self.left_out.first() else {
+            return;
+        };
+        let _ = writeln!(
+            s,
+            "\n## Left out of this record\n\nDefault swarm fits whose one fit would simulate more than the budget's {:.1e} particle·steps (particles × iterations × training rows):\n\n| candidate | particle·steps a fit | included from |\n|---|---|---|",
+            first.cap as f64
+        );
+        for l in &self.left_out {
             let _ = writeln!(
                 s,
-                "\n## Left out of this record\n\nDefault swarm fits whose one fit would simulate more than the budget's {:.1e} particle·steps (particles × iterations × training rows):\n\n| candidate | particle·steps a fit | included from |\n|---|---|---|",
-                self.left_out[0].cap as f64
+                "| {} | {:.1e} | `--budget {}` |",
+                l.name, l.work as f64, l.budget
             );
-            for l in &self.left_out {
-                let _ = writeln!(
-                    s,
-                    "| {} | {:.1e} | `--budget {}` |",
-                    l.name, l.work as f64, l.budget
-                );
-            }
         }
-        s
     }
 
     /// `free-run-<output>.svg/.png` (test part: measured, chosen, best linear) and `cv.svg/.png`
