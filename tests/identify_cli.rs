@@ -295,12 +295,7 @@ fn a_chosen_seed_mean_is_handed_over_as_its_seeds_and_predict_gives_its_test_fig
     let text = series_csv(360);
     let data = write(dir.path(), "rec.csv", &text);
     // The record's second half, the test part identify cuts from it.
-    let lines: Vec<&str> = text.lines().collect();
-    let test = write(
-        dir.path(),
-        "test.csv",
-        &format!("{}\n{}\n", lines[0], lines[181..].join("\n")),
-    );
+    let test = rows_from(dir.path(), "test.csv", &text, 181, 361);
     let out = dir.path().join("id");
     let ss = "ss=--model ss --lags 2,2 --hidden 4 --method lm --validation-split 0 --iterations 20";
     let s = json_of(&mut identify(
@@ -373,6 +368,103 @@ fn a_chosen_seed_mean_is_handed_over_as_its_seeds_and_predict_gives_its_test_fig
         .iter()
         .all(|c| !c["name"].as_str().unwrap().ends_with("/mean")));
     assert!(!single.join("ensemble").exists());
+}
+
+/// Lines `from..to` of a CSV text (line 0 is its header), under the header, as a file.
+fn rows_from(dir: &Path, name: &str, text: &str, from: usize, to: usize) -> std::path::PathBuf {
+    let lines: Vec<&str> = text.lines().collect();
+    write(
+        dir,
+        name,
+        &format!("{}\n{}\n", lines[0], lines[from..to].join("\n")),
+    )
+}
+
+#[test]
+fn a_selected_ensemble_is_handed_over_once_per_draw_and_predict_gives_its_test_figure() {
+    // On this nonlinear series no linear model fits well, and the mean of two OE orders
+    // simulates the held-out blocks better than either (each block scored by the members drawn
+    // on the others).
+    let dir = tempfile::tempdir().unwrap();
+    let text = series_csv(720);
+    let data = write(dir.path(), "rec.csv", &text);
+    let test = rows_from(dir.path(), "test.csv", &text, 361, 721);
+    let out = dir.path().join("id");
+    let s = json_of(&mut identify(&data, &out, &["--seed", "1"]));
+    assert_eq!(s["chosen"]["name"], "ensemble/selected", "{}", s["verdict"]);
+    // A mean of linear models is linear; the best single linear candidate is reported beside.
+    assert_eq!(s["linear_chosen"], true);
+    assert!(s["best_linear"]["name"]
+        .as_str()
+        .unwrap()
+        .starts_with("oe-"));
+    let chosen_cv = s["chosen"]["cv"].as_f64().unwrap();
+    assert!(chosen_cv < s["best_linear"]["cv"].as_f64().unwrap());
+    let members = s["ensemble"].as_array().unwrap();
+    assert!(members.len() >= 2, "{members:?}");
+    let mut predict = psonn();
+    predict.args(["predict", "--json"]);
+    for m in members {
+        let file = out.join(m.as_str().unwrap());
+        assert!(file.is_file(), "{m} missing");
+        predict.arg("--model").arg(file);
+    }
+    let p = json_of(
+        predict
+            .arg("--data")
+            .arg(&test)
+            .arg("--out")
+            .arg(dir.path().join("pred")),
+    );
+    let (reported, predicted) = (
+        s["test"][0]["rms"][0].as_f64().unwrap(),
+        p["free_run"][0]["rms"].as_f64().unwrap(),
+    );
+    assert!(
+        (reported - predicted).abs() <= 1e-9 * predicted.abs(),
+        "summary {reported} against predict {predicted}"
+    );
+}
+
+#[test]
+fn a_refit_whose_free_run_leaves_the_measured_range_on_the_estimation_part_is_not_handed_over() {
+    // Here OE-5 scores on every block, but refitted on the whole estimation part it runs
+    // away there; it and the mean it is drawn into become ineligible, and the choice is made
+    // again from the estimation part alone.
+    let dir = tempfile::tempdir().unwrap();
+    let text = series_csv(360);
+    let data = write(dir.path(), "rec.csv", &text);
+    let estimation = rows_from(dir.path(), "est.csv", &text, 1, 181);
+    let out = dir.path().join("id");
+    let s = json_of(&mut identify(&data, &out, &["--seed", "1"]));
+    let refused: Vec<&serde_json::Value> = s["candidates"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|c| {
+            c["ineligible"]
+                .as_str()
+                .is_some_and(|w| w.contains("refitted on the whole estimation part"))
+        })
+        .collect();
+    assert!(
+        !refused.is_empty(),
+        "no refit was refused: {}",
+        s["verdict"]
+    );
+    for c in &refused {
+        assert_ne!(s["chosen"]["name"], c["name"]);
+    }
+    let p = json_of(
+        psonn()
+            .args(["predict", "--json", "--model"])
+            .arg(out.join("model.json"))
+            .arg("--data")
+            .arg(&estimation)
+            .arg("--out")
+            .arg(dir.path().join("pred")),
+    );
+    assert!(p["free_run"][0].get("diverged").is_none(), "{p}");
 }
 
 #[test]

@@ -59,9 +59,10 @@ pub struct IdentifyArgs {
     /// --shard then takes every score from there and chooses, refits and tests.
     #[arg(long, value_name = "I/N")]
     pub shard: Option<String>,
-    /// Leave out the seed means: by default the mean of each nonlinear fit's seeds (their
-    /// free runs averaged) is scored on the held-out blocks as one more candidate, and when one
-    /// is chosen its seeds are refitted and written to --out's ensemble/.
+    /// Leave out the means: by default the mean of each nonlinear fit's seeds (their free runs
+    /// averaged) and an ensemble selected across all candidates (members drawn while they lower
+    /// the blocks' score) are scored on the held-out blocks as more candidates, and when one is
+    /// chosen its members are refitted and written to --out's ensemble/.
     #[arg(long)]
     pub no_ensemble: bool,
 }

@@ -6,6 +6,7 @@
 //! decides nothing.
 
 pub mod candidates;
+mod ensemble_selection;
 pub mod folds;
 mod report;
 pub mod score;
@@ -61,8 +62,9 @@ pub struct IdentifyJob {
     /// The share of the block fits this process scores into the cache ([`IdentifyJob::
     /// run_share`]); None: all of them, then the choice ([`IdentifyJob::run`]).
     pub shard: Option<Shard>,
-    /// Whether the mean of each nonlinear fit's seeds (their free runs on each held-out block,
-    /// averaged) is a candidate too.
+    /// Whether the means are candidates too: of each nonlinear fit's seeds (their free runs on
+    /// each held-out block, averaged), and the ensemble selected across every candidate
+    /// ([`ensemble_selection`]).
     pub ensembles: bool,
 }
 
@@ -123,8 +125,9 @@ pub struct CandidateReport {
     pub cv: Option<f64>,
     /// Seconds its fits took.
     pub seconds: f64,
-    /// Why it may not be chosen although it has a CV score: another seed of the same fit was
-    /// disqualified.
+    /// Why it may not be chosen although it has a CV score: too many other seeds of the same
+    /// fit were disqualified, or its refit on the whole estimation part (or a member's) left the
+    /// measured range there.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub ineligible: Option<String>,
 }
@@ -193,7 +196,8 @@ pub struct IdentifyResult {
     pub seconds: f64,
     /// Default swarm fits left out of this record (their work over the budget's bound).
     pub left_out: Vec<LeftOut>,
-    /// A chosen seed mean's seeds, each refitted: name and model (empty otherwise).
+    /// A chosen mean's members, each refitted: name and model, once per draw (empty
+    /// otherwise).
     pub ensemble: Vec<(String, Model)>,
     /// Block fits (candidates × blocks).
     pub block_fits: usize,
@@ -548,13 +552,66 @@ impl IdentifyJob {
                 reports.push(mean.report);
                 members_of.push(mean.members);
             }
+            let blocks: Vec<Vec<Vec<f64>>> = folds
+                .iter()
+                .map(|f| rows_of(&f.held_out, &self.outputs))
+                .collect();
+            let library = ensemble_selection::Library {
+                runs: &scored.runs,
+                blocks: &blocks,
+                outputs: &data.outputs,
+                scale: &data.scale,
+            };
+            if let Some(selected) =
+                ensemble_selection::select_ensemble(&reports, self.candidates.len(), &library)
+            {
+                reports.push(selected.report);
+                members_of.push(selected.members);
+            }
         }
         watch.fit(scored.fits, scored.fits, "refit");
-        let (chosen, best_linear) = choose(&reports)?;
-        // The test part is read only from here on.
+        // Each refit runs over the test part too, but what is chosen reads only the
+        // estimation part: a refit whose free run over it leaves the measured range (the
+        // blocks' rule) makes its candidate, and any mean it is a member of, ineligible, and the
+        // choice is made again.
         let refit = |i: usize| fitted_on(&templates[i], &data.spec, &data.estimation, &data.test);
-        let linear =
-            self.linear_fit(backend, &self.candidates[best_linear], &refit(best_linear))?;
+        let (chosen, best_linear, linear, refit_members) = loop {
+            let (chosen, best_linear) = choose(&reports, self.candidates.len())?;
+            let linear =
+                self.linear_fit(backend, &self.candidates[best_linear], &refit(best_linear))?;
+            if let Some(why) = refit_fault(&linear.0, &data) {
+                reports[best_linear].ineligible = Some(refit_note(&why));
+                continue;
+            }
+            if chosen == best_linear {
+                break (chosen, best_linear, linear, None);
+            }
+            let mut distinct = members_of[chosen].clone();
+            distinct.sort_unstable();
+            distinct.dedup();
+            let refits = self.refit_members(backend, &distinct, &refit)?;
+            let faults: Vec<(usize, Disqualified)> = distinct
+                .iter()
+                .zip(&refits)
+                .filter_map(|(&i, r)| refit_fault(&r.model, &data).map(|w| (i, w)))
+                .collect();
+            if faults.is_empty() {
+                break (chosen, best_linear, linear, Some((distinct, refits)));
+            }
+            for (i, why) in &faults {
+                reports[*i].ineligible = Some(refit_note(why));
+            }
+            if reports[chosen].ineligible.is_none() {
+                let names: Vec<&str> = faults
+                    .iter()
+                    .map(|(i, _)| reports[*i].name.as_str())
+                    .collect();
+                reports[chosen].ineligible = Some(format!(
+                    "not eligible: the refit of its member {} left the measured range on the whole estimation part",
+                    names.join(", ")
+                ));
+            }
+        };
         let linear_run = trace_of(&self.candidates[best_linear], &linear.1);
         // Each model's free run is scored against the measured rows of its own trace: the
         // lags of two models start their runs at different rows.
@@ -575,72 +632,56 @@ impl IdentifyJob {
             };
             (linear.0, None, trace, linear_test.clone())
         } else {
-            // The chosen fit refitted, or each seed of a chosen seed mean; the runs averaged.
+            // The chosen fit refitted, or each member of a chosen mean (a fit's seeds, a
+            // selected ensemble's candidates); the runs averaged, a member once per draw.
             let members = &members_of[chosen];
-            // The seeds' refits side by side, as many at a time as the block fits ran (each
-            // is the same whatever runs beside it).
-            let mut results = Vec::with_capacity(members.len());
-            for batch in members.chunks(self.workers.max(1)) {
-                let ran: Vec<Result<TrainResult, Error>> = std::thread::scope(|scope| {
-                    let refit = &refit;
-                    let handles: Vec<_> = batch
-                        .iter()
-                        .map(|&i| {
-                            scope.spawn(move || {
-                                refit(i).run(backend, &mut |_: crate::optim::Progress| {})
-                            })
-                        })
-                        .collect();
-                    handles
-                        .into_iter()
-                        .map(|h| {
-                            h.join().unwrap_or_else(|_| {
-                                Err(crate::error::BackendError::Internal(
-                                    "a refit's thread panicked".into(),
-                                )
-                                .into())
-                            })
-                        })
-                        .collect()
-                });
-                for r in ran {
-                    results.push(r?);
-                }
-            }
+            let Some((distinct, refits)) = refit_members else {
+                unreachable!("a chosen mean or nonlinear fit is refitted above")
+            };
+            let of = |i: usize| &refits[distinct.binary_search(&i).unwrap_or(0)];
             let internal =
                 |what: &str| Error::Backend(crate::error::BackendError::Internal(what.to_string()));
-            let runs = results
-                .iter()
-                .map(|r| {
-                    r.free_run
-                        .clone()
-                        .ok_or_else(|| internal("a dynamic model's run has no free run"))
-                })
-                .collect::<Result<Vec<_>, Error>>()?;
-            if runs.iter().any(|r| r.steps != runs[0].steps) {
-                return Err(internal("the seeds of one fit ran over different steps"));
+            // Every run ends at the test part's last row; a member of longer lags starts later.
+            let steps = refits.iter().map(|r| r.steps.len()).min().unwrap_or(0);
+            let tail = |v: &[Vec<f64>]| v[v.len() - steps..].to_vec();
+            let first = &refits[0];
+            if refits.iter().any(|r| {
+                r.steps[r.steps.len() - steps..] != first.steps[first.steps.len() - steps..]
+            }) {
+                return Err(internal("the members' test runs end on different steps"));
             }
-            let network = seed_mean::mean_run(&runs.iter().map(|r| &r.network).collect::<Vec<_>>());
+            let tails: Vec<FreeRun> = refits.iter().map(|r| tail(&r.run)).collect();
+            let drawn: Vec<&FreeRun> = members
+                .iter()
+                .map(|&i| &tails[distinct.binary_search(&i).unwrap_or(0)])
+                .collect();
             let own = FreeRunTrace {
-                network,
-                ..runs[0].clone()
+                steps: first.steps[first.steps.len() - steps..].to_vec(),
+                measured: tail(&first.measured),
+                network: seed_mean::mean_run(&drawn),
+                arx: Vec::new(),
+                oe: Vec::new(),
+                model: "chosen model",
+                outputs: first.outputs.clone(),
             };
             let chosen_test = test_fit(&reports[chosen].name, &data, &own.measured, &own.network);
             if members.len() > 1 {
                 ensemble = members
                     .iter()
-                    .zip(&results)
-                    .map(|(&i, r)| (reports[i].name.clone(), r.model.clone()))
+                    .map(|&i| (reports[i].name.clone(), of(i).model.clone()))
                     .collect();
             }
-            // model.json and run/: the seed with the lowest CV score.
-            let best = (0..members.len())
-                .min_by(|&a, &b| {
-                    let cv = |k: usize| reports[members[k]].cv.unwrap_or(f64::INFINITY);
-                    cv(a).total_cmp(&cv(b))
-                })
-                .unwrap_or(0);
-            let result = results.swap_remove(best);
+            // model.json and run/: the member drawn most often, of those the one with the
+            // lowest CV score (a seed mean's: its best seed).
+            let weight = |i: usize| members.iter().filter(|&&m| m == i).count();
+            let cv = |i: usize| reports[i].cv.unwrap_or(f64::INFINITY);
+            let best = distinct
+                .iter()
+                .copied()
+                .min_by(|&a, &b| weight(b).cmp(&weight(a)).then(cv(a).total_cmp(&cv(b))))
+                .unwrap_or(chosen);
+            let mut refits = refits;
+            let best = refits.swap_remove(distinct.binary_search(&best).unwrap_or(0));
             // The picture: the steps both runs cover, the best linear run looked up by step.
             let at: BTreeMap<usize, &Vec<f64>> =
                 linear.1.steps.iter().copied().zip(&linear_run).collect();
@@ -656,12 +697,7 @@ impl IdentifyJob {
                 model: "chosen model",
                 outputs: own.outputs.clone(),
             };
-            (
-                result.model.clone(),
-                Some(Box::new(result)),
-                trace,
-                chosen_test,
-            )
+            (best.model, best.result.map(Box::new), trace, chosen_test)
         };
         let test = [chosen_test, linear_test];
         Ok(IdentifyResult {
@@ -839,6 +875,71 @@ impl IdentifyJob {
         })
     }
 
+    /// Each of `members` refitted on the whole estimation part (`refit(i)`, its job) and run
+    /// over the test part: the linear ones by their baselines, the others side by side, as many
+    /// at a time as the block fits ran (each is the same whatever runs beside it).
+    fn refit_members(
+        &self,
+        backend: &dyn Backend,
+        members: &[usize],
+        refit: &(dyn Fn(usize) -> TrainJob + Sync),
+    ) -> Result<Vec<Refitted>, Error> {
+        let internal =
+            |what: &str| Error::Backend(crate::error::BackendError::Internal(what.to_string()));
+        let mut done: Vec<Option<Refitted>> = (0..members.len()).map(|_| None).collect();
+        for (slot, &i) in members.iter().enumerate() {
+            let c = &self.candidates[i];
+            if c.is_linear() {
+                let (model, trace) = self.linear_fit(backend, c, &refit(i))?;
+                done[slot] = Some(Refitted {
+                    model,
+                    run: trace_of(c, &trace),
+                    steps: trace.steps,
+                    measured: trace.measured,
+                    outputs: trace.outputs,
+                    result: None,
+                });
+            }
+        }
+        let nonlinear: Vec<usize> = (0..members.len()).filter(|&s| done[s].is_none()).collect();
+        for batch in nonlinear.chunks(self.workers.max(1)) {
+            let ran: Vec<Result<TrainResult, Error>> = std::thread::scope(|scope| {
+                let handles: Vec<_> = batch
+                    .iter()
+                    .map(|&slot| {
+                        let job = refit(members[slot]);
+                        scope.spawn(move || job.run(backend, &mut |_: crate::optim::Progress| {}))
+                    })
+                    .collect();
+                handles
+                    .into_iter()
+                    .map(|h| {
+                        h.join()
+                            .unwrap_or_else(|_| Err(internal("a refit's thread panicked")))
+                    })
+                    .collect()
+            });
+            for (&slot, r) in batch.iter().zip(ran) {
+                let r = r?;
+                let trace = r
+                    .free_run
+                    .clone()
+                    .ok_or_else(|| internal("a dynamic model's run has no free run"))?;
+                done[slot] = Some(Refitted {
+                    model: r.model.clone(),
+                    run: trace.network,
+                    steps: trace.steps,
+                    measured: trace.measured,
+                    outputs: trace.outputs,
+                    result: Some(r),
+                });
+            }
+        }
+        done.into_iter()
+            .map(|r| r.ok_or_else(|| internal("a member was not refitted")))
+            .collect()
+    }
+
     /// A linear candidate's model and free run on `job`'s test part.
     fn linear_fit(
         &self,
@@ -872,10 +973,9 @@ impl IdentifyJob {
                 k + 1
             ))
         });
-        let nonlinear = matches!(c, Candidate::Train { .. });
         if let Some((score, seconds, run)) = file.as_ref().and_then(|f| read_cached(f, &key)) {
-            // A seed mean needs the run: a scored fit cached without one is fitted again.
-            if !(self.ensembles && nonlinear && score.is_ok() && run.is_none()) {
+            // The means need the run: a scored fit cached without one is fitted again.
+            if !(self.ensembles && score.is_ok() && run.is_none()) {
                 return Ok(Fitted {
                     score,
                     seconds,
@@ -919,7 +1019,7 @@ impl IdentifyJob {
                     .into());
                 }
                 let judged = score::judge(&data.outputs, &data.scale, &measured, &simulated);
-                if nonlinear && judged.is_ok() {
+                if judged.is_ok() {
                     kept = Some(simulated);
                 }
                 judged
@@ -952,11 +1052,22 @@ impl IdentifyJob {
     }
 }
 
+/// A member of the chosen model refitted on the whole estimation part: its model, its free run
+/// over the test part (steps, measured and simulated rows), and a nonlinear fit's whole result.
+struct Refitted {
+    model: Model,
+    run: Vec<Vec<f64>>,
+    steps: Vec<usize>,
+    measured: Vec<Vec<f64>>,
+    outputs: Vec<String>,
+    result: Option<TrainResult>,
+}
+
 /// One fold's score, or why it does not count.
 type FoldResult = Result<FoldScore, Disqualified>;
 
-/// One block fit's score, its seconds, whether the cache held it, and a nonlinear fit's free
-/// run on the block (for its seed mean).
+/// One block fit's score, its seconds, whether the cache held it, and its free run on the block
+/// (for the means).
 struct Fitted {
     score: FoldResult,
     seconds: f64,
@@ -1097,29 +1208,53 @@ fn mark_fragile_fits(candidates: &[Candidate], reports: &mut [CandidateReport]) 
     }
 }
 
-/// The chosen candidate and the best linear one: the lowest CV score; a nonlinear candidate
-/// only when it scores below every linear one.
-fn choose(reports: &[CandidateReport]) -> Result<(usize, usize), Error> {
-    let best = |linear: bool| {
-        reports
+/// The chosen candidate and the best linear one of the first `base` (the candidates, without
+/// the means after them): the lowest CV score; a nonlinear candidate only when it scores below
+/// every linear one (a mean of linear models, which is one, included).
+fn choose(reports: &[CandidateReport], base: usize) -> Result<(usize, usize), Error> {
+    let best = |linear: bool, among: &[CandidateReport]| {
+        among
             .iter()
             .enumerate()
             .filter(|(_, r)| r.linear == linear && r.ineligible.is_none())
             .filter_map(|(i, r)| r.cv.map(|s| (i, s)))
             .min_by(|a, b| a.1.total_cmp(&b.1))
     };
-    let Some((linear, linear_cv)) = best(true) else {
+    let Some((linear, _)) = best(true, &reports[..base.min(reports.len())]) else {
         return Err(DataError::Whole {
             path: "identify".into(),
-            message: "every linear candidate was disqualified on some block: the record does not fit even a linear model (see candidates.csv)".into(),
+            message: "every linear candidate was disqualified on some block or by its refit: the record does not fit even a linear model (see candidates.csv)".into(),
         }
         .into());
     };
-    let chosen = match best(false) {
+    let (lowest_linear, linear_cv) = best(true, reports).unwrap_or((linear, f64::INFINITY));
+    let chosen = match best(false, reports) {
         Some((i, s)) if s < linear_cv => i,
-        _ => linear,
+        _ => lowest_linear,
     };
     Ok((chosen, linear))
+}
+
+/// Why a refitted model may not be handed over: its free run over the whole estimation part
+/// (from its first measured samples) judged as a held-out block's is; None when it passes.
+fn refit_fault(model: &Model, data: &Data) -> Option<Disqualified> {
+    let failed = |message: String| Some(Disqualified::Failed { message });
+    let layout = match model.layout() {
+        Ok(l) => l,
+        Err(e) => return failed(e.to_string()),
+    };
+    match model.simulate(&layout, &data.estimation) {
+        Ok(Some((runs, _))) => {
+            score::judge(&data.outputs, &data.scale, &runs.truth, &runs.free).err()
+        }
+        Ok(None) => None,
+        Err(e) => failed(e.to_string()),
+    }
+}
+
+/// The report's note on a candidate whose refit failed [`refit_fault`].
+fn refit_note(why: &Disqualified) -> String {
+    format!("not eligible: refitted on the whole estimation part, its free run there failed the blocks' rule: {why}")
 }
 
 /// The fit of `simulated` against the test part's `measured` outputs.
@@ -1218,7 +1353,7 @@ mod tests {
             "{why}"
         );
         assert!(reports[3].ineligible.is_none());
-        assert_eq!(choose(&reports).unwrap(), (3, 0));
+        assert_eq!(choose(&reports, reports.len()).unwrap(), (3, 0));
     }
 
     #[test]
@@ -1241,7 +1376,21 @@ mod tests {
             .zip([Some(0.5), Some(0.5)])
             .map(|(c, cv)| report(c, cv))
             .collect();
-        assert_eq!(choose(&reports).unwrap(), (0, 0));
+        assert_eq!(choose(&reports, reports.len()).unwrap(), (0, 0));
+    }
+
+    #[test]
+    fn a_mean_of_linear_models_may_be_chosen_but_the_best_linear_candidate_stays_a_candidate() {
+        let candidates = [Candidate::Arx { order: 1 }, Candidate::Oe { order: 2 }];
+        let mut reports: Vec<CandidateReport> = candidates
+            .iter()
+            .zip([Some(0.5), Some(0.4)])
+            .map(|(c, cv)| report(c, cv))
+            .collect();
+        let mut mean = report(&candidates[0], Some(0.3));
+        mean.name = ensemble_selection::NAME.into();
+        reports.push(mean);
+        assert_eq!(choose(&reports, 2).unwrap(), (2, 1));
     }
 
     /// A record of `rows` samples of a first-order system driven by a square wave, as a file.

@@ -36,7 +36,8 @@ pub struct IdentifySummary<'a> {
     /// Default swarm fits left out of this record (one fit over the budget's bound).
     #[serde(skip_serializing_if = "<[_]>::is_empty")]
     pub left_out: &'a [super::LeftOut],
-    /// A chosen seed mean's members, as `ensemble/` holds them (`psonn predict --model` each).
+    /// A chosen mean's members, as `ensemble/` holds them: `psonn predict --model` each, a
+    /// member drawn twice by the ensemble selection named twice.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub ensemble: Vec<String>,
     /// Block fits (candidates × blocks).
@@ -53,7 +54,7 @@ impl IdentifyResult {
         &self.candidates[self.chosen]
     }
 
-    /// A chosen seed mean's member files, relative to the results folder.
+    /// A chosen mean's member files, relative to the results folder, once per draw.
     pub fn ensemble_files(&self) -> Vec<String> {
         self.ensemble
             .iter()
@@ -66,11 +67,11 @@ impl IdentifyResult {
             .collect()
     }
 
-    /// How to run a chosen seed mean: `psonn predict` with every member.
+    /// How to run a chosen mean: `psonn predict` with every member, once per draw.
     pub fn ensemble_hint(&self) -> Option<String> {
         (!self.ensemble.is_empty()).then(|| {
             format!(
-                "the mean of {} seeds' free runs: psonn predict --model {} (model.json is the seed with the lowest CV score)",
+                "the mean of {} free runs: psonn predict --model {} (model.json is the member drawn most often, of those the one with the lowest CV score)",
                 self.ensemble.len(),
                 self.ensemble_files().join(" --model ")
             )
@@ -146,8 +147,11 @@ impl IdentifyResult {
         if !self.ensemble.is_empty() {
             create_dir(&dir.join("ensemble"))?;
         }
+        let mut written = std::collections::BTreeSet::new();
         for ((_, model), file) in self.ensemble.iter().zip(self.ensemble_files()) {
-            write_atomic(&dir.join(file), json(model)?.as_bytes())?;
+            if written.insert(file.clone()) {
+                write_atomic(&dir.join(file), json(model)?.as_bytes())?;
+            }
         }
         if let Some(run) = &self.run {
             run.write(&dir.join("run"))?;
