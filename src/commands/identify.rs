@@ -121,14 +121,20 @@ fn report(r: &IdentifyResult, out: &std::path::Path) {
         );
     }
     let disqualified = r.candidates.iter().filter(|c| c.cv.is_none()).count();
-    let ineligible = r
+    let notes: Vec<&str> = r
         .candidates
         .iter()
-        .filter(|c| c.ineligible.is_some())
+        .filter_map(|c| c.ineligible.as_deref())
+        .collect();
+    let refits = notes
+        .iter()
+        .filter(|w| w.starts_with(psonn::jobs::identify::REFIT_REFUSED))
         .count();
-    let ineligible = match ineligible {
-        0 => String::new(),
-        n => format!(", {n} not eligible: too many of their seeds disqualified"),
+    let ineligible = match (notes.len() - refits, refits) {
+        (0, 0) => String::new(),
+        (n, 0) => format!(", {n} not eligible: too many of their seeds disqualified"),
+        (0, m) => format!(", {m} not eligible: their refits left the measured range"),
+        (n, m) => format!(", {} not eligible: {n} with too many of their seeds disqualified, {m} whose refits left the measured range", n + m),
     };
     let cached = match r.from_cache {
         0 => String::new(),

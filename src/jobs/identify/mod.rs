@@ -64,7 +64,7 @@ pub struct IdentifyJob {
     pub shard: Option<Shard>,
     /// Whether the means are candidates too: of each nonlinear fit's seeds (their free runs on
     /// each held-out block, averaged), and the ensemble selected across every candidate
-    /// ([`ensemble_selection`]).
+    /// (docs/identify.md, "The selected ensemble").
     pub ensembles: bool,
 }
 
@@ -607,7 +607,7 @@ impl IdentifyJob {
                     .map(|(i, _)| reports[*i].name.as_str())
                     .collect();
                 reports[chosen].ineligible = Some(format!(
-                    "not eligible: the refit of its member {} left the measured range on the whole estimation part",
+                    "{REFIT_REFUSED}, the free run there of its member {} failed the blocks' rule",
                     names.join(", ")
                 ));
             }
@@ -1252,9 +1252,13 @@ fn refit_fault(model: &Model, data: &Data) -> Option<Disqualified> {
     }
 }
 
+/// How the note on a candidate begins whose refit (or a member's) left the measured range on
+/// the whole estimation part.
+pub const REFIT_REFUSED: &str = "not eligible: refitted on the whole estimation part";
+
 /// The report's note on a candidate whose refit failed [`refit_fault`].
 fn refit_note(why: &Disqualified) -> String {
-    format!("not eligible: refitted on the whole estimation part, its free run there failed the blocks' rule: {why}")
+    format!("{REFIT_REFUSED}, its free run there failed the blocks' rule: {why}")
 }
 
 /// The fit of `simulated` against the test part's `measured` outputs.
