@@ -180,32 +180,56 @@ mod tests {
         }
     }
 
-    fn y() -> [Column; 1] {
-        [Column {
-            name: "y".into(),
-            range: Range { min: 0.0, max: 2.0 },
-        }]
+    /// Held-out blocks and the candidates' runs on them, with one output y in [0, `max`].
+    struct Fixture {
+        runs: Vec<Vec<Option<FreeRun>>>,
+        blocks: Vec<Vec<Vec<f64>>>,
+        outputs: [Column; 1],
+    }
+
+    impl Fixture {
+        /// Blocks of `rows` measured 1s; candidate c's run a constant `values[c][k]` on block k.
+        fn constant(values: &[&[f64]], rows: usize) -> Self {
+            let runs = values
+                .iter()
+                .map(|v| v.iter().map(|&x| Some(vec![vec![x]; rows])).collect())
+                .collect();
+            Self::new(runs, vec![vec![vec![1.0]; rows]; values[0].len()], 2.0)
+        }
+
+        fn new(runs: Vec<Vec<Option<FreeRun>>>, blocks: Vec<Vec<Vec<f64>>>, max: f64) -> Self {
+            let outputs = [Column {
+                name: "y".into(),
+                range: Range { min: 0.0, max },
+            }];
+            Self {
+                runs,
+                blocks,
+                outputs,
+            }
+        }
+
+        fn library(&self) -> Library<'_> {
+            Library {
+                runs: &self.runs,
+                blocks: &self.blocks,
+                outputs: &self.outputs,
+                scale: &[1.0],
+            }
+        }
     }
 
     #[test]
     fn a_linear_and_a_nonlinear_fit_that_err_on_opposite_sides_are_drawn_together() {
         // Three blocks of a constant 1: the linear model reads 1.2, the nonlinear one 0.8, a
         // third candidate 1.5 everywhere.
-        let blocks = vec![vec![vec![1.0]; 5]; 3];
-        let run = |v: f64| Some(vec![vec![v]; 5]);
-        let runs = vec![vec![run(1.2); 3], vec![run(0.8); 3], vec![run(1.5); 3]];
+        let f = Fixture::constant(&[&[1.2; 3], &[0.8; 3], &[1.5; 3]], 5);
         let reports = [
             report("oe-2", true, Some(0.2)),
             report("ss/s1", false, Some(0.2)),
             report("narx/s1", false, Some(0.5)),
         ];
-        let outputs = y();
-        let library = Library {
-            runs: &runs,
-            blocks: &blocks,
-            outputs: &outputs,
-            scale: &[1.0],
-        };
+        let library = f.library();
         let e = select_ensemble(&reports, 3, &library).unwrap();
         assert_eq!(e.members, vec![0, 1]);
         assert!(!e.report.linear);
@@ -220,17 +244,9 @@ mod tests {
     #[test]
     fn a_member_drawn_twice_weighs_twice() {
         // Measured 1; runs 1.3 and 0.4: two of the first and one of the second average to 1.
-        let blocks = vec![vec![vec![1.0]; 4]; 2];
-        let run = |v: f64| Some(vec![vec![v]; 4]);
-        let runs = vec![vec![run(1.3); 2], vec![run(0.4); 2]];
+        let f = Fixture::constant(&[&[1.3; 2], &[0.4; 2]], 4);
         let reports = [report("a", true, Some(0.3)), report("b", true, Some(0.6))];
-        let outputs = y();
-        let library = Library {
-            runs: &runs,
-            blocks: &blocks,
-            outputs: &outputs,
-            scale: &[1.0],
-        };
+        let library = f.library();
         let e = select_ensemble(&reports, 2, &library).unwrap();
         assert_eq!(e.members, vec![0, 1, 0]);
         assert!(e.report.linear);
@@ -241,37 +257,23 @@ mod tests {
         // a is right on block 0 and far off on block 1, b the other way round: drawn on block
         // 0 alone the selection is a, on block 1 alone b (a nested score of block 1 then
         // reads a's error there).
-        let blocks = vec![vec![vec![1.0]; 4]; 2];
-        let run = |v: f64| Some(vec![vec![v]; 4]);
-        let runs = vec![vec![run(1.0), run(1.5)], vec![run(1.5), run(1.0)]];
-        let outputs = y();
-        let library = Library {
-            runs: &runs,
-            blocks: &blocks,
-            outputs: &outputs,
-            scale: &[1.0],
-        };
+        let f = Fixture::constant(&[&[1.0, 1.5], &[1.5, 1.0]], 4);
+        let library = f.library();
         assert_eq!(library.select(&[0, 1], &[0]), vec![0]);
         assert_eq!(library.select(&[0, 1], &[1]), vec![1]);
     }
 
     #[test]
     fn runs_of_different_lags_are_scored_over_the_rows_both_cover() {
-        let blocks = vec![vec![vec![5.0], vec![1.0], vec![1.0], vec![1.0]]; 2];
-        let runs = vec![
-            vec![Some(vec![vec![1.2]; 3]); 2],
-            vec![Some(vec![vec![0.8]; 2]); 2],
-        ];
-        let outputs = [Column {
-            name: "y".into(),
-            range: Range { min: 0.0, max: 6.0 },
-        }];
-        let library = Library {
-            runs: &runs,
-            blocks: &blocks,
-            outputs: &outputs,
-            scale: &[1.0],
-        };
+        let f = Fixture::new(
+            vec![
+                vec![Some(vec![vec![1.2]; 3]); 2],
+                vec![Some(vec![vec![0.8]; 2]); 2],
+            ],
+            vec![vec![vec![5.0], vec![1.0], vec![1.0], vec![1.0]]; 2],
+            6.0,
+        );
+        let library = f.library();
         let s = library.judge(&[0, 1], 0).unwrap();
         assert!(
             s.score < 1e-9,
@@ -281,22 +283,14 @@ mod tests {
 
     #[test]
     fn an_ineligible_or_disqualified_candidate_is_never_drawn() {
-        let blocks = vec![vec![vec![1.0]; 3]; 2];
-        let run = |v: f64| Some(vec![vec![v]; 3]);
-        let runs = vec![vec![run(1.2); 2], vec![run(0.8); 2], vec![run(0.9); 2]];
+        let f = Fixture::constant(&[&[1.2; 2], &[0.8; 2], &[0.9; 2]], 3);
         let mut reports = [
             report("a", true, Some(0.2)),
             report("b", false, None),
             report("c", false, Some(0.1)),
         ];
         reports[2].ineligible = Some("not eligible".into());
-        let outputs = y();
-        let library = Library {
-            runs: &runs,
-            blocks: &blocks,
-            outputs: &outputs,
-            scale: &[1.0],
-        };
+        let library = f.library();
         assert!(select_ensemble(&reports, 3, &library).is_none());
     }
 }
