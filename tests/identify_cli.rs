@@ -54,6 +54,32 @@ fn predicted_free_run_rms(model: &Path, data: &Path, out: &Path) -> f64 {
     p["free_run"][0]["rms"].as_f64().unwrap()
 }
 
+/// `psonn predict` with the files of `summary`'s `ensemble` (each as often as listed) on the
+/// test record `test` gives the free-run RMS the summary reports for the chosen model.
+fn predict_gives_the_test_figure(
+    summary: &serde_json::Value,
+    out: &Path,
+    test: &Path,
+    pred: &Path,
+) {
+    let mut predict = psonn();
+    predict.args(["predict", "--json"]);
+    for m in summary["ensemble"].as_array().unwrap() {
+        let file = out.join(m.as_str().unwrap());
+        assert!(file.is_file(), "{m} missing");
+        predict.arg("--model").arg(file);
+    }
+    let p = json_of(predict.arg("--data").arg(test).arg("--out").arg(pred));
+    let (reported, predicted) = (
+        summary["test"][0]["rms"][0].as_f64().unwrap(),
+        p["free_run"][0]["rms"].as_f64().unwrap(),
+    );
+    assert!(
+        (reported - predicted).abs() <= 1e-9 * predicted.abs(),
+        "summary {reported} against predict {predicted}"
+    );
+}
+
 /// Every candidate's CV score, as written.
 fn cv_scores(summary: &serde_json::Value) -> Vec<(String, Option<f64>)> {
     summary["candidates"]
@@ -326,26 +352,7 @@ fn a_chosen_seed_mean_is_handed_over_as_its_seeds_and_predict_gives_its_test_fig
     assert_eq!(s["chosen"]["name"], "ss/mean", "{}", s["verdict"]);
     let members = s["ensemble"].as_array().unwrap();
     assert_eq!(members.len(), 3);
-    let mut predict = psonn();
-    predict.args(["predict", "--json"]);
-    for m in members {
-        predict.arg("--model").arg(out.join(m.as_str().unwrap()));
-    }
-    let p = json_of(
-        predict
-            .arg("--data")
-            .arg(&test)
-            .arg("--out")
-            .arg(dir.path().join("pred")),
-    );
-    let (reported, predicted) = (
-        s["test"][0]["rms"][0].as_f64().unwrap(),
-        p["free_run"][0]["rms"].as_f64().unwrap(),
-    );
-    assert!(
-        (reported - predicted).abs() <= 1e-9 * predicted.abs(),
-        "summary {reported} against predict {predicted}"
-    );
+    predict_gives_the_test_figure(&s, &out, &test, &dir.path().join("pred"));
     // Without the means the best single seed is chosen, and nothing is in ensemble/.
     let single = dir.path().join("single");
     let s = json_of(&mut identify(
@@ -402,28 +409,7 @@ fn a_selected_ensemble_is_handed_over_once_per_draw_and_predict_gives_its_test_f
     assert!(chosen_cv < s["best_linear"]["cv"].as_f64().unwrap());
     let members = s["ensemble"].as_array().unwrap();
     assert!(members.len() >= 2, "{members:?}");
-    let mut predict = psonn();
-    predict.args(["predict", "--json"]);
-    for m in members {
-        let file = out.join(m.as_str().unwrap());
-        assert!(file.is_file(), "{m} missing");
-        predict.arg("--model").arg(file);
-    }
-    let p = json_of(
-        predict
-            .arg("--data")
-            .arg(&test)
-            .arg("--out")
-            .arg(dir.path().join("pred")),
-    );
-    let (reported, predicted) = (
-        s["test"][0]["rms"][0].as_f64().unwrap(),
-        p["free_run"][0]["rms"].as_f64().unwrap(),
-    );
-    assert!(
-        (reported - predicted).abs() <= 1e-9 * predicted.abs(),
-        "summary {reported} against predict {predicted}"
-    );
+    predict_gives_the_test_figure(&s, &out, &test, &dir.path().join("pred"));
 }
 
 #[test]
