@@ -168,7 +168,10 @@ class _Base:
         )
 
     def _outside(self, u: np.ndarray) -> np.ndarray:
-        return self._lo + self._width * u
+        """``u`` (a fresh array of the swarm's) in the bounds' units, in place."""
+        u *= self._width
+        u += self._lo
+        return u
 
     def optimize(
         self,
@@ -213,21 +216,33 @@ class _Base:
         pbest = np.full(self.n_particles, np.inf)
         pbest_pos = np.zeros((self.n_particles, self.dimensions))
         cost = None
+        # The loop's names, looked up once: at a hundred particles the swarm's own work is a few
+        # microseconds an iteration, and the bookkeeping is the rest.
+        ask, tell, outside = swarm.ask, swarm.tell, self._outside
+        costs, mean_pbest = self.cost_history.append, self.mean_pbest_history.append
+        mean_neighbour, neighbour_best = (
+            self.mean_neighbor_history.append,
+            self._mean_neighbour_best,
+        )
+        positions, velocities = self.pos_history.append, self.velocity_history.append
+        width, n = self._width, self.n_particles
         try:
             for _ in range(iters):
-                u = swarm.ask()
-                x = self._outside(u)
+                x = outside(ask())
                 cost = np.asarray(objective_func(x, **kwargs), dtype=np.float64).reshape(-1)
-                swarm.tell(cost)
-                # The engine's rule (a strictly lower cost replaces a personal best), in float64.
+                tell(cost)
+                # The engine's rule (a strictly lower cost replaces a personal best), in float64
+                # (tell refuses NaN, so the minimum is that rule).
                 better = cost < pbest
-                pbest = np.where(better, cost, pbest)
-                pbest_pos[better] = x[better]
-                self.cost_history.append(swarm.best_fitness)
-                self.mean_pbest_history.append(float(pbest.sum()) / self.n_particles)
-                self.mean_neighbor_history.append(self._mean_neighbour_best(pbest))
-                self.pos_history.append(x)
-                self.velocity_history.append(swarm.velocities * self._width)
+                np.minimum(cost, pbest, out=pbest)
+                np.copyto(pbest_pos, x, where=better[:, None])
+                costs(swarm.best_fitness)
+                mean_pbest(float(pbest.sum()) / n)
+                mean_neighbour(neighbour_best(pbest))
+                positions(x)
+                v = swarm.velocities
+                v *= width
+                velocities(v)
                 if bar is not None:
                     bar.set_postfix(best_cost=f"{swarm.best_fitness:.6g}", refresh=False)
                     bar.update(1)
