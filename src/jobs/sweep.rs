@@ -14,17 +14,16 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use crate::backend::Backend;
-use crate::data::{DatasetSpec, Split};
+use crate::data::Split;
 use crate::error::{ConfigError, DataError, Error};
-use crate::identification::model_kind::{ModelKind, ModelName};
+use crate::flags::TrainArgs;
+use crate::identification::model_kind::ModelName;
 use crate::identification::narx::Lags;
 use crate::identification::simulation::Fit;
-use crate::jobs::train::{DataSource, Method, RunControl, TrainJob};
-use crate::net::OutputActivation;
+use crate::jobs::train::{Method, TrainJob};
 use crate::optim::pso::velocity_rule;
 use crate::optim::stop::StopSignal;
-use crate::optim::{BpConfig, LmConfig, PolishConfig, PsoConfig, TopologyConfig};
-use crate::plants::hydraulic::datasets::{self, Builtin};
+use crate::optim::TopologyConfig;
 use crate::report::output::{create_dir, json, write_atomic};
 
 /// The grid, as a TOML file or flags give it.
@@ -367,91 +366,71 @@ impl SweepPlan {
         Ok(crc32fast::hash(json(self)?.as_bytes()))
     }
 
-    /// The train job of one cell.
-    pub fn job(&self, cell: &Cell) -> Result<TrainJob, Error> {
-        let layers =
-            crate::net::parse_layers(&self.layers_template.replace('H', &cell.hidden.to_string()))
-                .map_err(|_| {
-                    ConfigError::new(
-                        "layers-template",
-                        format!("'{}' is not a layer list with H", self.layers_template),
-                    )
-                })?;
-        let (source, spec) = match cell.dataset.as_str() {
-            "arbitrary" | "circle" => (
-                DataSource::Builtin(Builtin::parse(&cell.dataset)?),
-                datasets::spec(),
-            ),
+    /// `psonn train`'s flags for one cell: the plan's settings, the cell's data set, swarm
+    /// size, hidden size and seed.
+    pub fn train_words(&self, cell: &Cell) -> Vec<String> {
+        let mut w: Vec<String> = Vec::new();
+        let mut flag = |name: &str, value: String| {
+            w.push(format!("--{name}"));
+            w.push(value);
+        };
+        match cell.dataset.as_str() {
+            "arbitrary" | "circle" => flag("dataset", cell.dataset.clone()),
             path => {
-                if self.inputs.is_empty() || self.outputs.is_empty() {
-                    return Err(ConfigError::new(
-                        "inputs",
-                        format!("the CSV data set {path} needs inputs and outputs"),
-                    )
-                    .into());
-                }
-                (
-                    DataSource::csv(PathBuf::from(path)),
-                    DatasetSpec {
-                        inputs: self.inputs.clone(),
-                        outputs: self.outputs.clone(),
-                        ranges: Default::default(),
-                        split: Split::parse(&self.split)?,
-                    },
-                )
+                flag("data", path.to_string());
+                flag("inputs", self.inputs.join(","));
+                flag("outputs", self.outputs.join(","));
+                flag("split", self.split.clone());
             }
-        };
-        let method = Method::parse(&self.method)?;
-        let fit = Fit::parse(&self.fit, self.horizon)?;
-        let simulation = fit.is_simulation();
-        let lags = self.lags.as_deref().map(Lags::parse).transpose()?;
-        // A state-space cell's f and g have the cell's hidden size; a network's is its template's H.
-        let model = match ModelName::parse(&self.model)? {
-            ModelName::StateSpace => ModelName::StateSpace.kind(
-                (self.states, Some(cell.hidden)),
-                lags.as_ref(),
-                self.outputs.len(),
-            )?,
-            ModelName::Net | ModelName::NarxLinear => ModelKind::Net,
-        };
-        Ok(TrainJob {
-            source,
-            test_source: None,
-            spec,
-            layers,
-            gain: 1.0,
-            output: OutputActivation::Linear,
-            numerics: crate::net::parse_numerics(&self.numerics)?,
-            method,
-            pso: {
-                let (inertia, c1, c2) = velocity_rule(&self.velocity, None, None, None)?;
-                PsoConfig {
-                    particles: cell.particles,
-                    iterations: self.iterations,
-                    topology: TopologyConfig::parse(&self.topology, 1)?,
-                    inertia,
-                    c1,
-                    c2,
-                    // As `psonn train`: a state-space model's swarm starts near its realisation.
-                    init_range: model.default_init_range(),
-                    ..Default::default()
-                }
-            },
-            bp: BpConfig::with_epochs(self.iterations),
-            lm: LmConfig {
-                min_gradient: TrainJob::default_min_gradient(method, simulation),
-                ..LmConfig::with_epochs(self.iterations)
-            },
-            polish: PolishConfig::defaults(simulation),
-            early_stopping: TrainJob::default_early_stopping(method, self.lags.is_some()),
-            seed: cell.seed,
-            lags,
-            record: self.record.clone(),
-            fit,
-            model,
-            init_from: None,
-            init_from_arx: false,
-            control: RunControl::default(),
+        }
+        flag(
+            "layers",
+            self.layers_template.replace('H', &cell.hidden.to_string()),
+        );
+        flag("numerics", self.numerics.clone());
+        flag("method", self.method.clone());
+        flag("particles", cell.particles.to_string());
+        flag("iterations", self.iterations.to_string());
+        flag("topology", self.topology.clone());
+        flag("velocity", self.velocity.clone());
+        flag("fit", self.fit.clone());
+        if let Some(h) = self.horizon {
+            flag("horizon", h.to_string());
+        }
+        if let Some(l) = &self.lags {
+            flag("lags", l.clone());
+        }
+        if let Some(r) = &self.record {
+            flag("record", r.clone());
+        }
+        if self.model == "ss" {
+            flag("model", "ss".into());
+            flag("hidden", cell.hidden.to_string());
+            if let Some(n) = self.states {
+                flag("states", n.to_string());
+            }
+        }
+        flag("seed", cell.seed.to_string());
+        w
+    }
+
+    /// The train job of one cell: `psonn train` with [`SweepPlan::train_words`], so a cell is
+    /// exactly the run those flags make.
+    pub fn job(&self, cell: &Cell) -> Result<TrainJob, Error> {
+        let words = self.train_words(cell);
+        let args = TrainArgs::from_words(&words)
+            .map_err(|e| ConfigError::new("sweep", format!("cell {}: {}", cell.id(), e.reason)))?;
+        args.job().map_err(|e| match e {
+            // The cell's layers are the template's, with its hidden size for H.
+            Error::Config(e) if e.field == "layers" => ConfigError::new(
+                "layers-template",
+                format!(
+                    "'{}' with H = {}: {}",
+                    self.layers_template, cell.hidden, e.reason
+                ),
+            )
+            .into(),
+            other => other,
         })
     }
 }
