@@ -622,82 +622,84 @@ impl IdentifyJob {
             &linear_run,
         );
         let mut ensemble = Vec::new();
-        let (model, run, trace, chosen_test) = if chosen == best_linear {
-            let trace = FreeRunTrace {
-                network: linear_run.clone(),
-                arx: linear_run,
-                oe: Vec::new(),
-                model: "chosen model",
-                ..linear.1
-            };
-            (linear.0, None, trace, linear_test.clone())
-        } else {
-            // The chosen fit refitted, or each member of a chosen mean (a fit's seeds, a
-            // selected ensemble's candidates); the runs averaged, a member once per draw.
-            let members = &members_of[chosen];
-            let Some((distinct, refits)) = refit_members else {
-                unreachable!("a chosen mean or nonlinear fit is refitted above")
-            };
-            let of = |i: usize| &refits[distinct.binary_search(&i).unwrap_or(0)];
-            let internal =
-                |what: &str| Error::Backend(crate::error::BackendError::Internal(what.to_string()));
-            // Every run ends at the test part's last row; a member of longer lags starts later.
-            let steps = refits.iter().map(|r| r.steps.len()).min().unwrap_or(0);
-            let tail = |v: &[Vec<f64>]| v[v.len() - steps..].to_vec();
-            let first = &refits[0];
-            if refits.iter().any(|r| {
-                r.steps[r.steps.len() - steps..] != first.steps[first.steps.len() - steps..]
-            }) {
-                return Err(internal("the members' test runs end on different steps"));
+        let (model, run, trace, chosen_test) = match refit_members {
+            None => {
+                let trace = FreeRunTrace {
+                    network: linear_run.clone(),
+                    arx: linear_run,
+                    oe: Vec::new(),
+                    model: "chosen model",
+                    ..linear.1
+                };
+                (linear.0, None, trace, linear_test.clone())
             }
-            let tails: Vec<FreeRun> = refits.iter().map(|r| tail(&r.run)).collect();
-            let drawn: Vec<&FreeRun> = members
-                .iter()
-                .map(|&i| &tails[distinct.binary_search(&i).unwrap_or(0)])
-                .collect();
-            let own = FreeRunTrace {
-                steps: first.steps[first.steps.len() - steps..].to_vec(),
-                measured: tail(&first.measured),
-                network: seed_mean::mean_run(&drawn),
-                arx: Vec::new(),
-                oe: Vec::new(),
-                model: "chosen model",
-                outputs: first.outputs.clone(),
-            };
-            let chosen_test = test_fit(&reports[chosen].name, &data, &own.measured, &own.network);
-            if members.len() > 1 {
-                ensemble = members
+            Some((distinct, refits)) => {
+                // The chosen fit refitted, or each member of a chosen mean (a fit's seeds, a
+                // selected ensemble's candidates); the runs averaged, a member once per draw.
+                let members = &members_of[chosen];
+                let of = |i: usize| &refits[distinct.binary_search(&i).unwrap_or(0)];
+                let internal = |what: &str| {
+                    Error::Backend(crate::error::BackendError::Internal(what.to_string()))
+                };
+                // Every run ends at the test part's last row; a member of longer lags starts later.
+                let steps = refits.iter().map(|r| r.steps.len()).min().unwrap_or(0);
+                let tail = |v: &[Vec<f64>]| v[v.len() - steps..].to_vec();
+                let first = &refits[0];
+                if refits.iter().any(|r| {
+                    r.steps[r.steps.len() - steps..] != first.steps[first.steps.len() - steps..]
+                }) {
+                    return Err(internal("the members' test runs end on different steps"));
+                }
+                let tails: Vec<FreeRun> = refits.iter().map(|r| tail(&r.run)).collect();
+                let drawn: Vec<&FreeRun> = members
                     .iter()
-                    .map(|&i| (reports[i].name.clone(), of(i).model.clone()))
+                    .map(|&i| &tails[distinct.binary_search(&i).unwrap_or(0)])
                     .collect();
+                let own = FreeRunTrace {
+                    steps: first.steps[first.steps.len() - steps..].to_vec(),
+                    measured: tail(&first.measured),
+                    network: seed_mean::mean_run(&drawn),
+                    arx: Vec::new(),
+                    oe: Vec::new(),
+                    model: "chosen model",
+                    outputs: first.outputs.clone(),
+                };
+                let chosen_test =
+                    test_fit(&reports[chosen].name, &data, &own.measured, &own.network);
+                if members.len() > 1 {
+                    ensemble = members
+                        .iter()
+                        .map(|&i| (reports[i].name.clone(), of(i).model.clone()))
+                        .collect();
+                }
+                // model.json and run/: the member drawn most often, of those the one with the
+                // lowest CV score (a seed mean's: its best seed).
+                let weight = |i: usize| members.iter().filter(|&&m| m == i).count();
+                let cv = |i: usize| reports[i].cv.unwrap_or(f64::INFINITY);
+                let best = distinct
+                    .iter()
+                    .copied()
+                    .min_by(|&a, &b| weight(b).cmp(&weight(a)).then(cv(a).total_cmp(&cv(b))))
+                    .unwrap_or(chosen);
+                let mut refits = refits;
+                let best = refits.swap_remove(distinct.binary_search(&best).unwrap_or(0));
+                // The picture: the steps both runs cover, the best linear run looked up by step.
+                let at: BTreeMap<usize, &Vec<f64>> =
+                    linear.1.steps.iter().copied().zip(&linear_run).collect();
+                let rows: Vec<usize> = (0..own.steps.len())
+                    .filter(|&i| at.contains_key(&own.steps[i]))
+                    .collect();
+                let trace = FreeRunTrace {
+                    steps: rows.iter().map(|&i| own.steps[i]).collect(),
+                    measured: rows.iter().map(|&i| own.measured[i].clone()).collect(),
+                    network: rows.iter().map(|&i| own.network[i].clone()).collect(),
+                    arx: rows.iter().map(|&i| at[&own.steps[i]].clone()).collect(),
+                    oe: Vec::new(),
+                    model: "chosen model",
+                    outputs: own.outputs.clone(),
+                };
+                (best.model, best.result.map(Box::new), trace, chosen_test)
             }
-            // model.json and run/: the member drawn most often, of those the one with the
-            // lowest CV score (a seed mean's: its best seed).
-            let weight = |i: usize| members.iter().filter(|&&m| m == i).count();
-            let cv = |i: usize| reports[i].cv.unwrap_or(f64::INFINITY);
-            let best = distinct
-                .iter()
-                .copied()
-                .min_by(|&a, &b| weight(b).cmp(&weight(a)).then(cv(a).total_cmp(&cv(b))))
-                .unwrap_or(chosen);
-            let mut refits = refits;
-            let best = refits.swap_remove(distinct.binary_search(&best).unwrap_or(0));
-            // The picture: the steps both runs cover, the best linear run looked up by step.
-            let at: BTreeMap<usize, &Vec<f64>> =
-                linear.1.steps.iter().copied().zip(&linear_run).collect();
-            let rows: Vec<usize> = (0..own.steps.len())
-                .filter(|&i| at.contains_key(&own.steps[i]))
-                .collect();
-            let trace = FreeRunTrace {
-                steps: rows.iter().map(|&i| own.steps[i]).collect(),
-                measured: rows.iter().map(|&i| own.measured[i].clone()).collect(),
-                network: rows.iter().map(|&i| own.network[i].clone()).collect(),
-                arx: rows.iter().map(|&i| at[&own.steps[i]].clone()).collect(),
-                oe: Vec::new(),
-                model: "chosen model",
-                outputs: own.outputs.clone(),
-            };
-            (best.model, best.result.map(Box::new), trace, chosen_test)
         };
         let test = [chosen_test, linear_test];
         Ok(IdentifyResult {
