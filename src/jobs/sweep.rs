@@ -403,7 +403,7 @@ impl SweepPlan {
         if let Some(r) = &self.record {
             flag("record", r.clone());
         }
-        if self.model == "ss" {
+        if matches!(ModelName::parse(&self.model), Ok(ModelName::StateSpace)) {
             flag("model", "ss".into());
             flag("hidden", cell.hidden.to_string());
             if let Some(n) = self.states {

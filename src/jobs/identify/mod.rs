@@ -527,31 +527,7 @@ impl IdentifyJob {
         // Each report's seeds: itself, or a seed mean's (appended after every candidate).
         let mut members_of: Vec<Vec<usize>> = (0..reports.len()).map(|i| vec![i]).collect();
         if self.ensembles {
-            // The measured rows a nonlinear candidate's runs are scored against (the linear
-            // ones have no seeds to average).
-            let measured: Vec<Vec<FreeRun>> = templates
-                .iter()
-                .zip(&self.candidates)
-                .map(|(t, c)| match c {
-                    Candidate::Train { .. } => {
-                        let start = t.lags.map_or(0, |l| l.start());
-                        folds
-                            .iter()
-                            .map(|f| rows_of(&f.held_out, &self.outputs).split_off(start))
-                            .collect()
-                    }
-                    _ => Vec::new(),
-                })
-                .collect();
-            for mean in seed_mean::seed_means(
-                &self.candidates,
-                &reports,
-                (&scored.runs, &measured),
-                (&data.outputs, &data.scale),
-            ) {
-                reports.push(mean.report);
-                members_of.push(mean.members);
-            }
+            // Every held-out block's measured rows: a run covers the last rows of its block.
             let blocks: Vec<Vec<Vec<f64>>> = folds
                 .iter()
                 .map(|f| rows_of(&f.held_out, &self.outputs))
@@ -562,6 +538,10 @@ impl IdentifyJob {
                 outputs: &data.outputs,
                 scale: &data.scale,
             };
+            for mean in seed_mean::seed_means(&self.candidates, &reports, &library) {
+                reports.push(mean.report);
+                members_of.push(mean.members);
+            }
             if let Some(selected) =
                 ensemble_selection::select_ensemble(&reports, self.candidates.len(), &library)
             {
@@ -575,28 +555,50 @@ impl IdentifyJob {
         // blocks' rule) makes its candidate, and any mean it is a member of, ineligible, and the
         // choice is made again.
         let refit = |i: usize| fitted_on(&templates[i], &data.spec, &data.estimation, &data.test);
-        let (chosen, best_linear, linear, refit_members) = loop {
+        let internal =
+            |what: &str| Error::Backend(crate::error::BackendError::Internal(what.to_string()));
+        // Every refit made, by candidate: a choice made again refits only what is new to it.
+        let mut linear_fits: BTreeMap<usize, (Model, FreeRunTrace)> = BTreeMap::new();
+        let mut member_fits: BTreeMap<usize, Refitted> = BTreeMap::new();
+        let (chosen, best_linear, refit_members) = loop {
             let (chosen, best_linear) = choose(&reports, self.candidates.len())?;
-            let linear =
-                self.linear_fit(backend, &self.candidates[best_linear], &refit(best_linear))?;
-            if let Some(why) = refit_fault(&linear.0, &data) {
+            if let std::collections::btree_map::Entry::Vacant(slot) = linear_fits.entry(best_linear)
+            {
+                let c = &self.candidates[best_linear];
+                slot.insert(self.linear_fit(backend, c, &refit(best_linear))?);
+            }
+            if let Some(why) = linear_fits
+                .get(&best_linear)
+                .and_then(|(model, _)| refit_fault(model, &data))
+            {
                 reports[best_linear].ineligible = Some(refit_note(&why));
                 continue;
             }
             if chosen == best_linear {
-                break (chosen, best_linear, linear, None);
+                break (chosen, best_linear, None);
             }
             let mut distinct = members_of[chosen].clone();
             distinct.sort_unstable();
             distinct.dedup();
-            let refits = self.refit_members(backend, &distinct, &refit)?;
+            let new: Vec<usize> = distinct
+                .iter()
+                .copied()
+                .filter(|i| !member_fits.contains_key(i))
+                .collect();
+            member_fits.extend(
+                new.iter()
+                    .copied()
+                    .zip(self.refit_members(backend, &new, &refit)?),
+            );
             let faults: Vec<(usize, Disqualified)> = distinct
                 .iter()
-                .zip(&refits)
-                .filter_map(|(&i, r)| refit_fault(&r.model, &data).map(|w| (i, w)))
+                .filter_map(|&i| {
+                    let r = member_fits.get(&i)?;
+                    refit_fault(&r.model, &data).map(|w| (i, w))
+                })
                 .collect();
             if faults.is_empty() {
-                break (chosen, best_linear, linear, Some((distinct, refits)));
+                break (chosen, best_linear, Some(distinct));
             }
             for (i, why) in &faults {
                 reports[*i].ineligible = Some(refit_note(why));
@@ -612,6 +614,9 @@ impl IdentifyJob {
                 ));
             }
         };
+        let linear = linear_fits
+            .remove(&best_linear)
+            .ok_or_else(|| internal("the best linear candidate was not refitted"))?;
         let linear_run = trace_of(&self.candidates[best_linear], &linear.1);
         // Each model's free run is scored against the measured rows of its own trace: the
         // lags of two models start their runs at different rows.
@@ -633,14 +638,19 @@ impl IdentifyJob {
                 };
                 (linear.0, None, trace, linear_test.clone())
             }
-            Some((distinct, refits)) => {
+            Some(distinct) => {
+                let refits = distinct
+                    .iter()
+                    .map(|i| {
+                        member_fits
+                            .remove(i)
+                            .ok_or_else(|| internal("a member was not refitted"))
+                    })
+                    .collect::<Result<Vec<Refitted>, Error>>()?;
                 // The chosen fit refitted, or each member of a chosen mean (a fit's seeds, a
                 // selected ensemble's candidates); the runs averaged, a member once per draw.
                 let members = &members_of[chosen];
                 let of = |i: usize| &refits[distinct.binary_search(&i).unwrap_or(0)];
-                let internal = |what: &str| {
-                    Error::Backend(crate::error::BackendError::Internal(what.to_string()))
-                };
                 // Every run ends at the test part's last row; a member of longer lags starts later.
                 let steps = refits.iter().map(|r| r.steps.len()).min().unwrap_or(0);
                 let tail = |v: &[Vec<f64>]| v[v.len() - steps..].to_vec();

@@ -4,9 +4,9 @@
 //! as a single seed's; where the seeds err differently (the data do not pin the model down),
 //! the mean cancels part of it.
 
+use super::ensemble_selection::Library;
 use super::score::{self, FoldScore};
 use super::{Candidate, CandidateReport, FoldResult};
-use crate::data::Column;
 
 /// One block's free run: a row per step, a column per output (physical units).
 pub type FreeRun = Vec<Vec<f64>>;
@@ -32,15 +32,15 @@ pub fn mean_run(runs: &[&FreeRun]) -> FreeRun {
 }
 
 /// The seed mean of every nonlinear fit (the same name and flags) with at least two seeds that
-/// were scored on every block and left a free run for each: `runs[c][k]` is candidate c's run
-/// on block k, `measured[c][k]` the rows it is scored against. A fit none of whose seeds may
-/// be chosen ([`CandidateReport::ineligible`]) gives a mean that may not be either.
+/// were scored on every block and left a free run for each in `library` (its runs judged as the
+/// ensemble selection judges a mean). A fit none of whose seeds may be chosen
+/// ([`CandidateReport::ineligible`]) gives a mean that may not be either.
 pub fn seed_means(
     candidates: &[Candidate],
     reports: &[CandidateReport],
-    (runs, measured): (&[Vec<Option<FreeRun>>], &[Vec<FreeRun>]),
-    (outputs, scale): (&[Column], &[f64]),
+    library: &Library<'_>,
 ) -> Vec<SeedMean> {
+    let runs = library.runs;
     let mut groups: Vec<((String, String), Vec<usize>)> = Vec::new();
     for (i, c) in candidates.iter().enumerate() {
         let Candidate::Train { name, .. } = c else {
@@ -60,15 +60,8 @@ pub fn seed_means(
         .into_iter()
         .filter(|(_, members)| members.len() >= 2)
         .map(|((name, flags), members)| {
-            let blocks = runs[members[0]].len();
-            let folds: Vec<FoldResult> = (0..blocks)
-                .map(|k| {
-                    let seeds: Vec<&FreeRun> = members
-                        .iter()
-                        .filter_map(|&i| runs[i][k].as_ref())
-                        .collect();
-                    score::judge(outputs, scale, &measured[members[0]][k], &mean_run(&seeds))
-                })
+            let folds: Vec<FoldResult> = (0..library.blocks.len())
+                .map(|k| library.judge(&members, k))
                 .collect();
             let cv = folds
                 .iter()
@@ -95,7 +88,7 @@ pub fn seed_means(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::data::Range;
+    use crate::data::{Column, Range};
 
     fn seed(seed: u64) -> Candidate {
         Candidate::Train {
@@ -134,12 +127,18 @@ mod tests {
             vec![Some(below.clone()), Some(below)],
             vec![None, None],
         ];
-        let measured = vec![vec![measured.clone(), measured]; 3];
+        let blocks = vec![measured.clone(), measured];
         let y = [Column {
             name: "y".into(),
             range: Range { min: 0.0, max: 2.0 },
         }];
-        let means = seed_means(&candidates, &reports, (&runs, &measured), (&y, &[1.0]));
+        let library = Library {
+            runs: &runs,
+            blocks: &blocks,
+            outputs: &y,
+            scale: &[1.0],
+        };
+        let means = seed_means(&candidates, &reports, &library);
         assert_eq!(means.len(), 1);
         // The disqualified third seed is not a member.
         assert_eq!(means[0].members, vec![0, 1]);
