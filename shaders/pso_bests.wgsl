@@ -1,9 +1,11 @@
 // pso_bests.wgsl: personal bests, the global best by a deterministic reduction (which also
 // lowers the personal bests' E_T, advances the iteration counter and renews a random topology's
-// links), local social bests (ring, von Neumann, random informants, dynamic sub-swarms) and a
+// links), local social bests (ring, von Neumann, random informants, dynamic sub-swarms, the k
+// nearest particles) and a
 // competitive swarm's position sums. CPU twin: the phases (B) and (C) of fallback/src/swarm.rs
-// (Worker::run, Worker::social_best, Worker::compete's sum) and its argmin.
-// Prepended: philox.wgsl, permutation.wgsl, order.wgsl.
+// (Worker::run, Worker::social_best, Worker::compete's sum) and its argmin; the nearest
+// particles' twin is fallback/src/swarm/topology.rs (nearness, nearest_neighbours).
+// Prepended: det_math.wgsl, philox.wgsl, permutation.wgsl, order.wgsl.
 //
 // Bindings (group 0):
 //   0 uniform  BestsParams
@@ -53,19 +55,29 @@ struct BestsParams {
     blocked: u32,
     // Entries of block_table.
     blocks: u32,
-    // 0 global, 1 ring (radius), 2 von Neumann, 3 random informants, 4 dynamic multi-swarm.
+    // 0 global, 1 ring (radius), 2 von Neumann, 3 random informants, 4 dynamic multi-swarm,
+    // 5 the nearest particles (neighbours, manhattan).
     topology: u32,
     // Dynamic multi-swarm: particles per sub-swarm, iterations between regroupings.
     group: u32,
     regroup: u32,
     // 1: the competitive rule, whose personal bests are the positions.
     competitive: u32,
+    // The nearest neighbourhood's particles, itself included, and its distance (1: Manhattan,
+    // 0: Euclidean).
+    neighbours: u32,
+    manhattan: u32,
+    // Always 0: opaque()'s operand.
+    zero: u32,
+    pad: u32,
 }
 
 const TOPOLOGY_RING: u32 = 1u;
 const TOPOLOGY_VON_NEUMANN: u32 = 2u;
 const TOPOLOGY_RANDOM: u32 = 3u;
 const TOPOLOGY_DMS: u32 = 4u;
+const TOPOLOGY_NEAREST: u32 = 5u;
+const MAX_NEAREST: u32 = 32u;
 
 struct Swarms {
     info: array<vec4<u32>, MAX_SWARMS>,
@@ -94,6 +106,10 @@ struct Control {
 @group(0) @binding(11) var<storage, read> block_table: array<vec4<u32>>;
 @group(0) @binding(12) var<storage, read_write> block_best: array<vec2<u32>>;
 @group(0) @binding(13) var<storage, read> swarm_blocks: array<vec2<u32>>;
+
+fn opaque_zero() -> u32 {
+    return params.zero;
+}
 
 var<workgroup> best_f: array<f32, REDUCE_LANES>;
 var<workgroup> best_i: array<u32, REDUCE_LANES>;
@@ -281,6 +297,8 @@ fn local_social(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_work
         for (var k = 0u; k < 3u; k++) {
             best = better(candidates[k], best, first);
         }
+    } else if params.topology == TOPOLOGY_NEAREST {
+        best = nearest_best(i, first, n);
     } else if params.topology == TOPOLOGY_DMS {
         let it = control[s].iteration;
         if it * 10u >= params.total_iterations * 9u {
@@ -303,6 +321,65 @@ fn local_social(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_work
         }
     }
     social[g] = first + best;
+}
+
+// The distance's ranking value between rows a and b of the chunk: the sum over dimensions, in
+// order, of |a_d - b_d| (Manhattan) or (a_d - b_d)^2 (Euclidean; the square ranks as the
+// distance), each product kept apart from the sum by opaque() (the twin's nearness).
+fn nearness(a: u32, b: u32) -> f32 {
+    var sum = 0.0;
+    for (var d = 0u; d < params.dims; d++) {
+        let t = positions[a * params.dims + d] - positions[b * params.dims + d];
+        if params.manhattan != 0u {
+            sum = sum + abs(t);
+        } else {
+            sum = sum + opaque(t * t);
+        }
+    }
+    return sum;
+}
+
+// (na, ia) nearer than (nb, ib): NaN last, then the smaller nearness, then the lower index.
+fn nearer(na: f32, ia: u32, nb: f32, ib: u32) -> bool {
+    return before(na, ia, nb, ib);
+}
+
+// The best personal best among particle i and the neighbours - 1 particles nearest to it (their
+// current positions; one chunk, so rows are the batch's from first). The sorted list of the
+// nearest is kept by the twin's insertions (nearest_neighbours).
+fn nearest_best(i: u32, first: u32, n: u32) -> u32 {
+    var near_d: array<f32, MAX_NEAREST>;
+    var near_j: array<u32, MAX_NEAREST>;
+    let listed = params.neighbours - 1u;
+    if listed == 0u {
+        return i;
+    }
+    let row = first - params.first_particle;
+    var kept = 0u;
+    for (var j = 0u; j < n; j++) {
+        if j == i {
+            continue;
+        }
+        let d = nearness(row + i, row + j);
+        if kept < listed {
+            kept++;
+        } else if !nearer(d, j, near_d[kept - 1u], near_j[kept - 1u]) {
+            continue;
+        }
+        var at = kept - 1u;
+        while at > 0u && nearer(d, j, near_d[at - 1u], near_j[at - 1u]) {
+            near_d[at] = near_d[at - 1u];
+            near_j[at] = near_j[at - 1u];
+            at--;
+        }
+        near_d[at] = d;
+        near_j[at] = j;
+    }
+    var best = i;
+    for (var q = 0u; q < kept; q++) {
+        best = better(near_j[q], best, first);
+    }
+    return best;
 }
 
 // j if its personal best comes before best's (indices in the swarm from first), else best.

@@ -590,6 +590,8 @@ fn every_rule(particles: usize, iterations: u32) -> Vec<PsoConfig> {
             group: 3,
             regroup: 5,
         },
+        TopologyConfig::Nearest { k: 3, p: 2 },
+        TopologyConfig::Nearest { k: 5, p: 1 },
     ];
     let mut all: Vec<PsoConfig> = topologies
         .into_iter()
@@ -993,6 +995,8 @@ fn a_batch_of_swarms_moves_as_each_would_alone() {
             },
             paper,
         ),
+        (TopologyConfig::Nearest { k: 3, p: 2 }, paper),
+        (TopologyConfig::Nearest { k: 4, p: 1 }, paper),
         (
             TopologyConfig::Global,
             VelocityRule::Competitive { phi: 0.2 },

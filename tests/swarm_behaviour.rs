@@ -219,6 +219,7 @@ fn every_swarm_variant_gives_the_same_run_whatever_the_thread_count() {
             },
             paper,
         ),
+        (TopologyConfig::Nearest { k: 4, p: 2 }, paper),
         (
             TopologyConfig::Global,
             VelocityRule::Competitive { phi: 0.1 },
@@ -306,6 +307,69 @@ fn von_neumann_topology_never_increases_and_converges_on_the_sphere() {
     let history = CpuSwarm::new(Sphere(10), cfg.swarm_params(5), 2).run(800);
     assert!(history.windows(2).all(|w| w[1] <= w[0]));
     assert!(*history.last().unwrap() < 1e-4, "{:?}", history.last());
+}
+
+#[test]
+fn nearest_topology_never_increases_and_converges_on_the_sphere() {
+    for p in [1, 2] {
+        let cfg = PsoConfig {
+            topology: TopologyConfig::Nearest { k: 3, p },
+            init_range: (-5.0, 5.0),
+            ..pso(40, 800)
+        };
+        let history = CpuSwarm::new(Sphere(10), cfg.swarm_params(5), 2).run(800);
+        assert!(history.windows(2).all(|w| w[1] <= w[0]));
+        assert!(
+            *history.last().unwrap() < 1e-4,
+            "p = {p}: {:?}",
+            history.last()
+        );
+    }
+}
+
+#[test]
+fn nearest_neighbours_are_the_closest_particles_by_the_chosen_norm() {
+    use psonn_fallback::swarm::{nearest_neighbours, Norm};
+    // Particle 0 at the origin; 1 is nearer than 2 by Manhattan distance (3 vs 4), farther by
+    // Euclidean (3 vs √8); 3 ties with 1 on both and loses to the lower index.
+    let x = [0.0, 0.0, 3.0, 0.0, 2.0, 2.0, 0.0, 3.0, 9.0, 9.0];
+    let mut out = [0u32; 3];
+    nearest_neighbours(&x, 2, 0, Norm::Manhattan, &mut out);
+    assert_eq!(out, [1, 3, 2]);
+    nearest_neighbours(&x, 2, 0, Norm::Euclidean, &mut out);
+    assert_eq!(out, [2, 1, 3]);
+    let mut two = [0u32; 2];
+    nearest_neighbours(&x, 2, 4, Norm::Euclidean, &mut two);
+    assert_eq!(
+        two,
+        [2, 1],
+        "from the far particle: the nearest of the others, itself left out"
+    );
+}
+
+#[test]
+fn a_nearest_neighbourhood_larger_than_the_swarm_or_an_unknown_norm_is_refused() {
+    let refused = |topology: &str| {
+        let cfg = PsoConfig {
+            topology: TopologyConfig::parse(topology, 1).unwrap(),
+            ..pso(10, 10)
+        };
+        cfg.validate(2).unwrap_err().to_string()
+    };
+    assert!(
+        refused("nearest:11").contains("1 to 10 particles"),
+        "{}",
+        refused("nearest:11")
+    );
+    assert!(refused("nearest:3:3").contains("p = 1 (Manhattan) or 2 (Euclidean), got 3"));
+    assert!(refused("nearest:0").contains("got 0"));
+    assert!(TopologyConfig::parse("nearest:x", 1).is_err());
+    assert!(TopologyConfig::parse("nearest:3:2:1", 1).is_err());
+    assert!(TopologyConfig::parse("nearestx", 1).is_err());
+    assert_eq!(
+        TopologyConfig::parse("nearest", 1).unwrap(),
+        TopologyConfig::Nearest { k: 3, p: 2 }
+    );
 }
 
 #[test]

@@ -456,7 +456,7 @@ fn a_sweep_runs_a_swarm_variant_in_every_cell_and_its_plan_says_which() {
     assert_ne!(numbers(&out), numbers(&paper));
     refused(
         psonn().args(GRID).args(["--topology", "star"]),
-        "--topology: expected global, ring, von-neumann, random or dms[:GROUP:REGROUP] (such as dms:3:5), got 'star'",
+        "--topology: expected global, ring, von-neumann, random, dms[:GROUP:REGROUP] (such as dms:3:5) or nearest[:K[:P]] (such as nearest:3:2), got 'star'",
     );
 }
 

@@ -46,6 +46,6 @@ pub use inertia::Inertia;
 pub use layout::{MlpLayout, Numerics, OutputActivation};
 pub use mlp_eval::SampleBlocks;
 pub use swarm::{
-    CpuSwarm, MlpObjective, Objective, PidObjective, Replacement, SwarmParams, SwarmState,
-    Topology, UpdateRule,
+    CpuSwarm, MlpObjective, Norm, Objective, PidObjective, Replacement, SwarmParams, SwarmState,
+    Topology, UpdateRule, MAX_NEAREST,
 };

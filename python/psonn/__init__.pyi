@@ -102,7 +102,9 @@ class TrainFlags(TypedDict, total=False):
     from the ARX start, -0.01:0.01)."""
     topology: str
     """global (gbest), ring or von-neumann (lbest), random (3 informants, re-drawn when the
-    global best stalls: SPSO 2011) or dms[:GROUP:REGROUP] (dynamic multi-swarm, default 3:5)."""
+    global best stalls: SPSO 2011), dms[:GROUP:REGROUP] (dynamic multi-swarm, default 3:5) or
+    nearest[:K[:P]] (the K nearest particles by the P-norm distance, itself included,
+    default 3:2: pyswarms' LocalBestPSO)."""
     ring_radius: int
     """Neighbours on each side for --topology ring."""
     target_error: float
@@ -204,8 +206,8 @@ class SweepFlags(TypedDict, total=False):
     """pso, bp, lm or pso-lm in every cell (bp and lm start from the best particle of the cell's
     initial swarm; pso-lm polishes with the train command's defaults)."""
     topology: str
-    """The swarm's topology in every cell: global, ring (radius 1), von-neumann, random or
-    dms[:GROUP:REGROUP]."""
+    """The swarm's topology in every cell: global, ring (radius 1), von-neumann, random,
+    dms[:GROUP:REGROUP] or nearest[:K[:P]]."""
     velocity: str
     """The velocity rule in every cell: inertia (0.9 → 0.4, c1 = c2 = 2), constriction (χ with c1
     = c2 = 2.05) or competitive[:PHI]."""

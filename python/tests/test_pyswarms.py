@@ -1,5 +1,7 @@
 """psonn.compat.pyswarms: pyswarms' own documented examples run by changing the import."""
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -82,11 +84,58 @@ def test_the_basic_optimization_example_global_best_sphere():
 
 def test_the_basic_optimization_example_local_best_sphere():
     options = {"c1": 0.5, "c2": 0.3, "w": 0.9, "k": 2, "p": 2}
-    with pytest.warns(ApproximationWarning, match="ring over particle indices"):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the k nearest by distance: no approximation to report
         optimizer = LocalBestPSO(n_particles=10, dimensions=2, options=options)
     cost, pos = optimizer.optimize(sphere, iters=1000)
     assert cost < 1e-6
     assert len(optimizer.mean_neighbor_history) == 1000
+    # pyswarms' mean_neighbor_cost is its scalar best cost: the lowest personal best.
+    assert optimizer.mean_neighbor_history == optimizer.cost_history
+
+
+@pytest.mark.parametrize("p", [1, 2])
+def test_a_local_best_whose_neighbourhood_is_the_whole_swarm_moves_as_the_global_best(p):
+    options = {"c1": 1.5, "c2": 1.5, "w": 0.7}
+    runs = []
+    for optimizer in (
+        GlobalBestPSO(12, 3, options, bounds=(-np.ones(3), np.ones(3))),
+        LocalBestPSO(12, 3, {**options, "k": 12, "p": p}, bounds=(-np.ones(3), np.ones(3))),
+    ):
+        np.random.seed(11)
+        cost, pos = optimizer.optimize(rastrigin, iters=60, verbose=False)
+        runs.append((cost, pos, np.array(optimizer.pos_history)))
+    (g_cost, g_pos, g_hist), (l_cost, l_pos, l_hist) = runs
+    assert g_cost == l_cost
+    np.testing.assert_array_equal(g_pos, l_pos)
+    np.testing.assert_array_equal(g_hist, l_hist)
+
+
+def test_a_local_best_with_small_neighbourhoods_moves_unlike_the_global_best():
+    options = {"c1": 1.5, "c2": 1.5, "w": 0.7}
+    hists = []
+    for optimizer in (
+        GlobalBestPSO(12, 3, options, bounds=(-np.ones(3), np.ones(3))),
+        LocalBestPSO(12, 3, {**options, "k": 3, "p": 2}, bounds=(-np.ones(3), np.ones(3))),
+    ):
+        np.random.seed(11)
+        optimizer.optimize(rastrigin, iters=60, verbose=False)
+        hists.append(np.array(optimizer.pos_history))
+    assert not np.array_equal(hists[0], hists[1])
+
+
+def test_a_local_best_in_bounds_of_different_widths_says_where_it_measures_distance():
+    bounds = (np.array([0.0, -10.0]), np.array([1.0, 10.0]))
+    with pytest.warns(ApproximationWarning, match="unit box"):
+        LocalBestPSO(10, 2, {"c1": 0.5, "c2": 0.3, "w": 0.9, "k": 3, "p": 2}, bounds=bounds)
+
+
+def test_a_static_local_best_or_an_oversized_neighbourhood_is_refused():
+    options = {"c1": 0.5, "c2": 0.3, "w": 0.9, "k": 3, "p": 2}
+    with pytest.raises(ValueError, match="static=True has no psonn equivalent"):
+        LocalBestPSO(10, 2, options, static=True)
+    with pytest.raises(ValueError, match=r"options\['k'\]: expected 1 to 10"):
+        LocalBestPSO(10, 2, {**options, "k": 11})
 
 
 def test_the_rastrigin_example_with_bounds():

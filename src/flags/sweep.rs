@@ -47,8 +47,8 @@ pub struct SweepArgs {
     /// initial swarm; pso-lm polishes with the train command's defaults).
     #[arg(long, default_value = "pso")]
     pub method: String,
-    /// The swarm's topology in every cell: global, ring (radius 1), von-neumann, random or
-    /// dms[:GROUP:REGROUP].
+    /// The swarm's topology in every cell: global, ring (radius 1), von-neumann, random,
+    /// dms[:GROUP:REGROUP] or nearest[:K[:P]].
     #[arg(long, default_value = "global")]
     pub topology: String,
     /// The velocity rule in every cell: inertia (0.9 → 0.4, c1 = c2 = 2), constriction

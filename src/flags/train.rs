@@ -138,7 +138,9 @@ pub struct TrainArgs {
     #[arg(long, value_name = "LO:HI", allow_hyphen_values = true)]
     pub init_range: Option<String>,
     /// global (gbest), ring or von-neumann (lbest), random (3 informants, re-drawn when the
-    /// global best stalls: SPSO 2011) or dms[:GROUP:REGROUP] (dynamic multi-swarm, default 3:5).
+    /// global best stalls: SPSO 2011), dms[:GROUP:REGROUP] (dynamic multi-swarm, default 3:5) or
+    /// nearest[:K[:P]] (the K nearest particles by the P-norm distance, itself included,
+    /// default 3:2: pyswarms' LocalBestPSO).
     #[arg(long, default_value = "global")]
     pub topology: String,
     /// Neighbours on each side for --topology ring.

@@ -60,7 +60,7 @@ pub struct SweepPlan {
     #[serde(default = "default_method", skip_serializing_if = "is_pso")]
     pub method: String,
     /// The swarm's topology in every cell: `global`, `ring` (radius 1), `von-neumann`,
-    /// `random` or `dms[:GROUP:REGROUP]`.
+    /// `random`, `dms[:GROUP:REGROUP]` or `nearest[:K[:P]]`.
     /// Left out of the plan file when global.
     #[serde(default = "default_topology", skip_serializing_if = "is_global")]
     pub topology: String,

@@ -4,7 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::ConfigError;
-use psonn_fallback::{Inertia, SwarmParams, Topology, UpdateRule};
+use psonn_fallback::{Inertia, Norm, SwarmParams, Topology, UpdateRule, MAX_NEAREST};
 
 /// Most particles in one swarm.
 pub const MAX_PARTICLES: usize = 100_000_000;
@@ -105,18 +105,48 @@ pub enum TopologyConfig {
         /// Iterations between regroupings.
         regroup: u32,
     },
+    /// lbest over the `k` particles nearest by the Minkowski `p`-distance of their current
+    /// positions, itself included (pyswarms' `LocalBestPSO`), found again every iteration.
+    Nearest {
+        /// Particles in a neighbourhood, itself included.
+        k: u32,
+        /// 1 (Manhattan) or 2 (Euclidean).
+        p: u32,
+    },
 }
 
+/// Particles in a neighbourhood and the norm of `--topology nearest` without values.
+pub const DEFAULT_NEAREST: (u32, u32) = (3, 2);
+/// Most particles of a swarm under `--topology nearest`: every particle measures its distance to
+/// every other one each iteration (n² × dims a step).
+pub const MAX_NEAREST_PARTICLES: usize = 10_000;
+
 impl TopologyConfig {
-    /// Parses `global`, `ring` (with `ring_radius` neighbours a side), `von-neumann`, `random`
-    /// or `dms[:GROUP:REGROUP]` (default 3:5).
+    /// Parses `global`, `ring` (with `ring_radius` neighbours a side), `von-neumann`, `random`,
+    /// `dms[:GROUP:REGROUP]` (default 3:5) or `nearest[:K[:P]]` (default 3:2).
     pub fn parse(text: &str, ring_radius: u32) -> Result<Self, ConfigError> {
         let bad = || {
             ConfigError::new(
                 "topology",
-                format!("expected global, ring, von-neumann, random or dms[:GROUP:REGROUP] (such as dms:3:5), got '{text}'"),
+                format!("expected global, ring, von-neumann, random, dms[:GROUP:REGROUP] (such as dms:3:5) or nearest[:K[:P]] (such as nearest:3:2), got '{text}'"),
             )
         };
+        if let Some(rest) = text.strip_prefix("nearest") {
+            let mut parts = rest.split(':').skip(1);
+            let mut next = |default: u32| match parts.next() {
+                None => Ok(default),
+                Some(v) => v.trim().parse::<u32>().map_err(|_| bad()),
+            };
+            if !(rest.is_empty() || rest.starts_with(':')) {
+                return Err(bad());
+            }
+            let k = next(DEFAULT_NEAREST.0)?;
+            let p = next(DEFAULT_NEAREST.1)?;
+            if parts.next().is_some() {
+                return Err(bad());
+            }
+            return Ok(Self::Nearest { k, p });
+        }
         match text {
             "global" => Ok(Self::Global),
             "ring" => Ok(Self::Ring {
@@ -359,6 +389,27 @@ impl PsoConfig {
                 ));
             }
         }
+        if let TopologyConfig::Nearest { k, p } = self.topology {
+            let most = (MAX_NEAREST as usize).min(self.particles);
+            if k == 0 || k as usize > most {
+                return Err(ConfigError::new(
+                    "topology",
+                    format!("a nearest neighbourhood holds 1 to {most} particles (itself included; at most {MAX_NEAREST}, at most the swarm), got {k}"),
+                ));
+            }
+            if p != 1 && p != 2 {
+                return Err(ConfigError::new(
+                    "topology",
+                    format!("the nearest neighbours' distance is p = 1 (Manhattan) or 2 (Euclidean), got {p}"),
+                ));
+            }
+            if self.particles > MAX_NEAREST_PARTICLES {
+                return Err(ConfigError::new(
+                    "topology",
+                    format!("nearest neighbours are measured between every pair of particles each iteration; at most {MAX_NEAREST_PARTICLES} particles, got {}", self.particles),
+                ));
+            }
+        }
         if let TopologyConfig::Dms { group, regroup } = self.topology {
             if group < 2 || group as usize > self.particles {
                 return Err(ConfigError::new(
@@ -433,6 +484,14 @@ impl PsoConfig {
                 TopologyConfig::Dms { group, regroup } => {
                     Topology::DynamicMultiSwarm { group, regroup }
                 }
+                TopologyConfig::Nearest { k, p } => Topology::Nearest {
+                    k,
+                    norm: if p == 1 {
+                        Norm::Manhattan
+                    } else {
+                        Norm::Euclidean
+                    },
+                },
             },
             update: match self.inertia {
                 VelocityRule::Competitive { phi } => UpdateRule::Competitive { phi },

@@ -21,8 +21,8 @@ use state::{argmin, before};
 pub use state::{global_best, Replacement, SwarmParams, SwarmState};
 
 pub use topology::{
-    opponent, random_informants, regrouping, sub_swarm, von_neumann_neighbours, von_neumann_width,
-    Topology, UpdateRule, INFORMANTS,
+    nearest_neighbours, nearness, opponent, random_informants, regrouping, sub_swarm,
+    von_neumann_neighbours, von_neumann_width, Norm, Topology, UpdateRule, INFORMANTS, MAX_NEAREST,
 };
 
 use std::ops::Range;
@@ -36,10 +36,12 @@ use crate::pso_update::{
     initial_position, mean_position, update_particle, Competition, ParticleRows, UpdateCoefficients,
 };
 
-/// One worker's personal bests: a contiguous run of particles.
+/// One worker's personal bests: a contiguous run of particles, with each one's nearest
+/// particles under [`Topology::Nearest`] (empty otherwise).
 struct BestChunk<'a> {
     positions: &'a mut [f32],
     fitness: &'a mut [f64],
+    nearest: &'a mut [u32],
 }
 
 /// A swarm resident in host memory, run by `threads` workers that each own the personal bests of
@@ -148,11 +150,26 @@ impl<O: Objective> CpuSwarm<O> {
         let start = s.iteration;
         let gbest0 = (s.gbest_index as usize, s.gbest_fitness);
         let links0 = s.links;
+        // Each particle's nearest particles, found from the positions each iteration evaluated.
+        let listed = params.topology.nearest_listed();
+        let mut nearest = vec![0u32; n * listed];
+        let mut nearest_chunks: Vec<&mut [u32]> = if listed == 0 {
+            (0..workers).map(|_| &mut [][..]).collect()
+        } else {
+            nearest.chunks_mut(per * listed).collect()
+        };
         let chunks: Vec<RwLock<BestChunk>> = s
             .pbest_positions
             .chunks_mut(per * dims)
             .zip(s.pbest_fitness.chunks_mut(per))
-            .map(|(positions, fitness)| RwLock::new(BestChunk { positions, fitness }))
+            .zip(nearest_chunks.drain(..))
+            .map(|((positions, fitness), nearest)| {
+                RwLock::new(BestChunk {
+                    positions,
+                    fitness,
+                    nearest,
+                })
+            })
             .collect();
         let own = |w: usize| w * per..((w + 1) * per).min(n);
         let ranges: Vec<ClaimRange> = (0..workers).map(|w| ClaimRange::new(own(w))).collect();
@@ -185,6 +202,7 @@ impl<O: Objective> CpuSwarm<O> {
                         own: own(w),
                         per,
                         dims,
+                        listed,
                     };
                     worker.run(start, max_iterations, (gbest0, links0))
                 }
@@ -261,6 +279,8 @@ struct Worker<'a, O> {
     own: Range<usize>,
     per: usize,
     dims: usize,
+    /// Entries of a particle's list of nearest particles ([`Topology::nearest_listed`]).
+    listed: usize,
 }
 
 impl<O: Objective> Worker<'_, O> {
@@ -296,6 +316,31 @@ impl<O: Objective> Worker<'_, O> {
                 Some(p) => best_of(&mut sub_swarm(p, i, n, group)),
                 None => gbest.0,
             },
+            Topology::Nearest { .. } => {
+                let m = self.listed;
+                let list = &guards[i / self.per].nearest[(i % self.per) * m..][..m];
+                best_of(&mut std::iter::once(i).chain(list.iter().map(|&j| j as usize)))
+            }
+        }
+    }
+
+    /// Lists the nearest particles of each of mine ([`nearest_neighbours`]) in `chunk`, from
+    /// the positions as they are: called where no worker moves a particle.
+    fn list_nearest(&self, chunk: &mut BestChunk<'_>) {
+        let Topology::Nearest { norm, .. } = self.params.topology else {
+            return;
+        };
+        // SAFETY: called between a barrier and the next moves; nobody writes rows now.
+        let x = unsafe { self.shared.rows.positions(0..self.params.particles) };
+        let m = self.listed;
+        for (j, i) in self.own.clone().enumerate() {
+            nearest_neighbours(
+                x,
+                self.dims,
+                i,
+                norm,
+                &mut chunk.nearest[j * m..(j + 1) * m],
+            );
         }
     }
 
@@ -318,6 +363,16 @@ impl<O: Objective> Worker<'_, O> {
         let mut scores = Vec::with_capacity(grain);
         let mut history = Vec::new();
         let mut iteration = start;
+        if self.listed > 0 {
+            // The first moves' neighbourhoods: from the positions the state holds (the ones
+            // last evaluated), every list written before anyone moves.
+            let mut chunk = self.shared.chunks[self.index]
+                .write()
+                .unwrap_or_else(|p| p.into_inner());
+            self.list_nearest(&mut chunk);
+            drop(chunk);
+            barrier.wait();
+        }
         while (history.len() as u32) < max_iterations && !finished(self.params, iteration, gbest.1)
         {
             iteration += 1;
@@ -375,6 +430,7 @@ impl<O: Objective> Worker<'_, O> {
                 let BestChunk {
                     positions,
                     fitness: best,
+                    ..
                 } = &mut *chunk;
                 let always = matches!(self.params.update, UpdateRule::Competitive { .. });
                 for (j, i) in self.own.clone().enumerate() {
@@ -386,6 +442,8 @@ impl<O: Objective> Worker<'_, O> {
                         positions[j * dims..(j + 1) * dims].copy_from_slice(x);
                     }
                 }
+                // The next moves' neighbourhoods, from the positions just evaluated.
+                self.list_nearest(&mut chunk);
                 ranges[self.index].reset(self.own.clone());
             }
             barrier.wait();

@@ -31,6 +31,101 @@ pub enum Topology {
         /// Iterations between regroupings.
         regroup: u32,
     },
+    /// Particle i follows the best of its `k` nearest particles, itself included, by the
+    /// distance between their current positions (pyswarms' `LocalBestPSO`), found again after
+    /// every iteration from the positions just evaluated.
+    Nearest {
+        /// Particles in each neighbourhood, itself included (1 ≤ k ≤ [`MAX_NEAREST`]).
+        k: u32,
+        /// The distance.
+        norm: Norm,
+    },
+}
+
+/// The Minkowski distance of [`Topology::Nearest`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Norm {
+    /// p = 1: the sum of the coordinates' absolute differences.
+    Manhattan,
+    /// p = 2: the Euclidean distance.
+    Euclidean,
+}
+
+/// Most particles in one nearest neighbourhood (the shader keeps them in fixed arrays).
+pub const MAX_NEAREST: u32 = 32;
+
+/// What orders particles by their distance from `a`: Σ |a_d − b_d| (Manhattan) or Σ (a_d − b_d)²
+/// (Euclidean: the square ranks as the distance does, without a root), summed in dimension
+/// order with every term rounded on its own (the shader's `nearness`, whose products go through
+/// `opaque` so that no driver fuses them into the sum).
+pub fn nearness(a: &[f32], b: &[f32], norm: Norm) -> f32 {
+    let mut sum = 0.0f32;
+    for (&x, &y) in a.iter().zip(b) {
+        let t = x - y;
+        sum += match norm {
+            Norm::Manhattan => t.abs(),
+            Norm::Euclidean => t * t,
+        };
+    }
+    sum
+}
+
+/// (na, ia) nearer than (nb, ib): NaN never nearer than a number, then the smaller nearness, then
+/// the lower index (the order of bests, on nearness).
+fn nearer(a: (f32, u32), b: (f32, u32)) -> bool {
+    if a.0.is_nan() != b.0.is_nan() {
+        return b.0.is_nan();
+    }
+    if !a.0.is_nan() && a.0 != b.0 {
+        return a.0 < b.0;
+    }
+    a.1 < b.1
+}
+
+/// The `k − 1` particles nearest to particle `i` of `positions` (`dims` a row), nearest first
+/// ([`nearness`], ties to the lower index), written to `out` (`k − 1` entries). With itself they
+/// are its [`Topology::Nearest`] neighbourhood; the shader's `nearest_neighbours` keeps the same
+/// sorted list by the same insertions.
+pub fn nearest_neighbours(positions: &[f32], dims: usize, i: usize, norm: Norm, out: &mut [u32]) {
+    if out.is_empty() {
+        return;
+    }
+    let n = positions.len() / dims.max(1);
+    let x = &positions[i * dims..(i + 1) * dims];
+    let mut near = vec![(f32::NAN, u32::MAX); out.len()];
+    let mut kept = 0;
+    for j in (0..n).filter(|&j| j != i) {
+        let d = (
+            nearness(x, &positions[j * dims..(j + 1) * dims], norm),
+            j as u32,
+        );
+        if kept < near.len() {
+            kept += 1;
+        } else if !nearer(d, near[kept - 1]) {
+            continue;
+        }
+        // Insertion into the sorted list (the last entry, if the list was full, falls off).
+        let mut at = kept - 1;
+        while at > 0 && nearer(d, near[at - 1]) {
+            near[at] = near[at - 1];
+            at -= 1;
+        }
+        near[at] = d;
+    }
+    for (o, &(_, j)) in out.iter_mut().zip(&near) {
+        *o = j;
+    }
+}
+
+impl Topology {
+    /// Entries of each particle's list of nearest particles ([`nearest_neighbours`]): `k − 1`
+    /// under [`Topology::Nearest`], none otherwise.
+    pub fn nearest_listed(&self) -> usize {
+        match *self {
+            Self::Nearest { k, .. } => k.saturating_sub(1) as usize,
+            _ => 0,
+        }
+    }
 }
 
 /// Informants a particle draws under [`Topology::Random`] (SPSO 2011's K).

@@ -70,8 +70,9 @@ pub const PSO_UPDATE_WGSL: &str = concat!(
     include_str!("../../../shaders/order.wgsl"),
     include_str!("../../../shaders/pso_update.wgsl")
 );
-/// `shaders/pso_bests.wgsl` with its random numbers, permutations and order prepended.
+/// `shaders/pso_bests.wgsl` with its math, random numbers, permutations and order prepended.
 pub const PSO_BESTS_WGSL: &str = concat!(
+    include_str!("../../../shaders/det_math.wgsl"),
     include_str!("../../../shaders/philox.wgsl"),
     include_str!("../../../shaders/permutation.wgsl"),
     include_str!("../../../shaders/order.wgsl"),

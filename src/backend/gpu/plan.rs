@@ -3,7 +3,7 @@
 //! global-best reduction, the uniforms' contents and the dispatch grids. Pure arithmetic on the
 //! swarms' settings and the device's limits, so it is tested without a device.
 
-use psonn_fallback::{SwarmParams, Topology, UpdateRule};
+use psonn_fallback::{Norm, SwarmParams, Topology, UpdateRule};
 
 use super::buffers::grid;
 use super::uniforms::{BestsParams, SwarmsUniform, UpdateParams, MAX_SWARMS};
@@ -29,6 +29,8 @@ pub const TOPOLOGY_VON_NEUMANN: u32 = 2;
 pub const TOPOLOGY_RANDOM: u32 = 3;
 /// A dynamic multi-swarm.
 pub const TOPOLOGY_DMS: u32 = 4;
+/// The k nearest particles.
+pub const TOPOLOGY_NEAREST: u32 = 5;
 
 /// What the plan needs to know of the device.
 #[derive(Clone, Debug, PartialEq)]
@@ -217,6 +219,11 @@ impl BatchPlan {
             Topology::VonNeumann => (TOPOLOGY_VON_NEUMANN, 0, 0, 0),
             Topology::Random => (TOPOLOGY_RANDOM, 0, 0, 0),
             Topology::DynamicMultiSwarm { group, regroup } => (TOPOLOGY_DMS, 0, group, regroup),
+            Topology::Nearest { .. } => (TOPOLOGY_NEAREST, 0, 0, 0),
+        };
+        let (neighbours, norm) = match p.topology {
+            Topology::Nearest { k, norm } => (k, matches!(norm, Norm::Manhattan) as u32),
+            _ => (0, 0),
         };
         BestsParams {
             particles: particles as u32,
@@ -235,6 +242,10 @@ impl BatchPlan {
             group,
             regroup,
             competitive: matches!(p.update, UpdateRule::Competitive { .. }) as u32,
+            neighbours,
+            manhattan: norm,
+            zero: 0,
+            pad: 0,
         }
     }
 

@@ -343,8 +343,9 @@ impl Chunk {
 }
 
 impl Groups {
-    /// Binds the batch-wide kernels: the reductions and the ring's social bests.
-    fn bind(backend: &GpuBackend, plan: &BatchPlan, shared: &Shared) -> Self {
+    /// Binds the batch-wide kernels: the reductions and the local social bests (whose swarms
+    /// are one chunk, `first_chunk`, whose positions the nearest neighbourhoods measure).
+    fn bind(backend: &GpuBackend, plan: &BatchPlan, shared: &Shared, first_chunk: &Chunk) -> Self {
         let (ctx, k) = (&backend.ctx, &backend.kernels);
         let blocks_group = |params: &wgpu::Buffer| {
             bind(
@@ -394,6 +395,7 @@ impl Groups {
                 &k.local_social,
                 &[
                     (0, &shared.batch_bests),
+                    (1, &first_chunk.positions),
                     (4, &shared.pbest_fitness),
                     (5, &shared.control),
                     (7, &shared.social),
@@ -440,7 +442,7 @@ impl<'a> GpuBatch<'a> {
             .into_iter()
             .map(|chunk| Chunk::bind(backend, &plan, scorer.as_ref(), &shared, &rows, chunk))
             .collect::<Result<Vec<_>, _>>()?;
-        let groups = Groups::bind(backend, &plan, &shared);
+        let groups = Groups::bind(backend, &plan, &shared, &chunks[0]);
         let mut batch = Self {
             backend,
             particles_grid: plan.grid_of(plan.total),

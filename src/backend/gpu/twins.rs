@@ -239,6 +239,18 @@ mod tests {
                 "TOPOLOGY_DMS",
                 Value::U32(plan::TOPOLOGY_DMS),
             ),
+            (
+                "pso_bests",
+                PSO_BESTS_WGSL,
+                "TOPOLOGY_NEAREST",
+                Value::U32(plan::TOPOLOGY_NEAREST),
+            ),
+            (
+                "pso_bests",
+                PSO_BESTS_WGSL,
+                "MAX_NEAREST",
+                Value::U32(psonn_fallback::MAX_NEAREST),
+            ),
         ]);
         all
     }
@@ -297,7 +309,8 @@ mod tests {
                 "BestsParams",
                 rust_layout!(BestsParams; particles, dims, total_iterations, history_slots,
                     radius, has_target, target_fitness, swarms, first_particle, advance, blocked,
-                    blocks, topology, group, regroup, competitive),
+                    blocks, topology, group, regroup, competitive, neighbours, manhattan, zero,
+                    pad),
             ),
             ("pso_bests", PSO_BESTS_WGSL, "Control", control()),
             (

@@ -60,6 +60,10 @@ pub struct BestsParams {
     pub group: u32,
     pub regroup: u32,
     pub competitive: u32,
+    pub neighbours: u32,
+    pub manhattan: u32,
+    pub zero: u32,
+    pub pad: u32,
 }
 
 /// Most swarms in one batch (the `Swarms` uniform's array length in the shaders).

@@ -12,7 +12,8 @@ The constructor and ``optimize(objective_func, iters, **kwargs)`` are pyswarms' 
 ``(best_cost, best_pos)`` and filling ``cost_history``, ``pos_history``, ``velocity_history``,
 ``mean_pbest_history`` and ``mean_neighbor_history``, and ``swarm`` (``best_cost``, ``best_pos``,
 ``position``, ``velocity``, ``pbest_cost``, ``pbest_pos``, ``current_cost``). The algorithm is the same (eq. 1 with a constant inertia ``w``,
-per-dimension bounds and the velocity clamp), the random numbers are psonn's, so a run's digits
+per-dimension bounds, the velocity clamp, and ``LocalBestPSO``'s k nearest particles by
+distance), the random numbers are psonn's, so a run's digits
 differ from pyswarms' while its behaviour does not. Where an option has no psonn equivalent the
 constructor raises ``ValueError`` naming it; see docs/python.md for the table.
 """
@@ -28,6 +29,10 @@ import numpy as np
 from ... import Swarm
 
 __all__ = ["GlobalBestPSO", "LocalBestPSO", "ApproximationWarning"]
+
+
+# Most particles in one nearest neighbourhood of psonn's swarm (its shader's fixed arrays).
+MAX_NEAREST = 32
 
 
 class ApproximationWarning(UserWarning):
@@ -146,10 +151,6 @@ class _Base:
     def _topology(self) -> Dict[str, Any]:
         return {"topology": "global"}
 
-    def _mean_neighbour_best(self, pbest: np.ndarray) -> float:
-        """The mean of each particle's informants' best: the swarm's best under gbest."""
-        return float(pbest.min())
-
     def reset(self) -> None:
         """Forgets the histories (as pyswarms' reset)."""
         self.cost_history: List[float] = []
@@ -220,10 +221,7 @@ class _Base:
         # microseconds an iteration, and the bookkeeping is the rest.
         ask, tell, outside = swarm.ask, swarm.tell, self._outside
         costs, mean_pbest = self.cost_history.append, self.mean_pbest_history.append
-        mean_neighbour, neighbour_best = (
-            self.mean_neighbor_history.append,
-            self._mean_neighbour_best,
-        )
+        mean_neighbour = self.mean_neighbor_history.append
         positions, velocities = self.pos_history.append, self.velocity_history.append
         width, n = self._width, self.n_particles
         try:
@@ -238,7 +236,9 @@ class _Base:
                 np.copyto(pbest_pos, x, where=better[:, None])
                 costs(swarm.best_fitness)
                 mean_pbest(float(pbest.sum()) / n)
-                mean_neighbour(neighbour_best(pbest))
+                # pyswarms' mean_neighbor_cost is the mean of its scalar best_cost: the
+                # lowest personal best, under either topology.
+                mean_neighbour(float(pbest.min()))
                 positions(x)
                 v = swarm.velocities
                 v *= width
@@ -268,37 +268,50 @@ class GlobalBestPSO(_Base):
 
 
 class LocalBestPSO(_Base):
-    """pyswarms' ``LocalBestPSO`` with ``options={'c1', 'c2', 'w', 'k', 'p'}``. pyswarms picks
-    each particle's ``k`` nearest particles by ``p``-norm distance every iteration; psonn's local
-    best is the ring over particle indices (Kennedy & Eberhart's lbest), ``k // 2`` on each side
-    (at least one), so ``p`` is not used: an ``ApproximationWarning`` says so."""
+    """pyswarms' ``LocalBestPSO`` with ``options={'c1', 'c2', 'w', 'k', 'p'}``: each particle
+    follows the best personal best among the ``k`` particles nearest to it (itself included) by
+    the ``p``-norm distance of their current positions, found again every iteration (psonn's
+    ``topology="nearest:K:P"``, on either backend). Ties in distance go to the lower index where
+    pyswarms' k-d tree picks either. With ``bounds`` whose widths differ across dimensions the
+    distances are measured in the unit box the swarm flies in (each coordinate divided by its
+    bound's width): an ``ApproximationWarning`` says so."""
 
     _needed = ("c1", "c2", "w", "k", "p")
 
     def __init__(
-        self, n_particles: int, dimensions: int, options: Dict[str, float], *args: Any, **kw: Any
+        self,
+        n_particles: int,
+        dimensions: int,
+        options: Dict[str, float],
+        *args: Any,
+        static: bool = False,
+        **kw: Any,
     ):
         super().__init__(n_particles, dimensions, options, *args, **kw)
         k, p = int(options["k"]), options["p"]
-        if not 1 <= k < n_particles:
-            raise ValueError(f"options['k']: expected 1 to n_particles - 1, got {k}")
+        if not 1 <= k <= min(n_particles, MAX_NEAREST):
+            raise ValueError(
+                f"options['k']: expected 1 to {min(n_particles, MAX_NEAREST)} "
+                f"(n_particles, at most {MAX_NEAREST}), got {k}"
+            )
         if p not in (1, 2):
             raise ValueError(f"options['p']: expected 1 (L1) or 2 (L2), got {p!r}")
-        self._radius = max(1, k // 2)
-        warnings.warn(
-            f"LocalBestPSO: psonn's local best is a ring over particle indices with {self._radius} "
-            f"neighbour(s) on each side, not the k={k} nearest by p={p} distance",
-            ApproximationWarning,
-            stacklevel=2,
-        )
+        if static:
+            raise _refuse(
+                "static", static, "psonn finds the nearest particles again every iteration"
+            )
+        self._nearest = f"nearest:{k}:{int(p)}"
+        if not np.all(self._width == self._width[0]):
+            warnings.warn(
+                "LocalBestPSO: the bounds' widths differ across dimensions, so the nearest "
+                "particles are found in the unit box the swarm flies in (each coordinate divided "
+                "by its bound's width), not in the bounds' units",
+                ApproximationWarning,
+                stacklevel=2,
+            )
 
     def _topology(self) -> Dict[str, Any]:
-        return {"topology": "ring", "ring_radius": self._radius}
-
-    def _mean_neighbour_best(self, pbest: np.ndarray) -> float:
-        """The mean of the best of each particle's ring, itself and its neighbours on both sides."""
-        rolled = [np.roll(pbest, s) for s in range(-self._radius, self._radius + 1)]
-        return float(np.min(rolled, axis=0).mean())
+        return {"topology": self._nearest}
 
 
 # pyswarms' module paths (``ps.single.GlobalBestPSO``, ``ps.utils.functions.single_obj``), after
