@@ -432,6 +432,14 @@ fn bad_flags_are_refused_naming_the_flag() {
     );
     refuses(&["--target-error", "-1"], "--target-error");
     refuses(
+        &["--init-velocity", "0.5:-0.5"],
+        "--init-velocity: needs finite LO ≤ HI, got 0.5:-0.5",
+    );
+    refuses(
+        &["--topology", "nearest:3:3"],
+        "--topology: the nearest neighbours' distance is p = 1 (Manhattan) or 2 (Euclidean), got 3",
+    );
+    refuses(
         &["--data", "x.csv"],
         "--data: a CSV file needs --inputs and --outputs",
     );

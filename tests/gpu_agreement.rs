@@ -607,6 +607,10 @@ fn every_rule(particles: usize, iterations: u32) -> Vec<PsoConfig> {
         ..base.clone()
     });
     all.push(PsoConfig {
+        init_velocity: (-0.2, 0.3),
+        ..base.clone()
+    });
+    all.push(PsoConfig {
         inertia: VelocityRule::Competitive { phi: 0.1 },
         ..base
     });

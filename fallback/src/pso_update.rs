@@ -266,12 +266,28 @@ impl Competition<'_> {
     }
 }
 
-/// Initial position of one particle: uniform in [lo, hi) per dimension.
+/// Initial position of one particle: uniform in [lo, hi) per dimension (word 2·(d mod 2) of
+/// the initial draw of pair d/2).
 #[inline(always)]
 pub fn initial_position(key: [u32; 2], particle: u32, lo: f32, hi: f32, x: &mut [f32]) {
     for (d, xd) in x.iter_mut().enumerate() {
         let r = philox::draw(key, Stream::Init, 0, particle, (d / 2) as u32);
         *xd = lo + opaque((hi - lo) * philox::unit_f32(r[2 * (d % 2)]));
+    }
+}
+
+/// Initial velocity of one particle: uniform in [lo, hi) per dimension, from the other words
+/// of the draws that placed it (2·(d mod 2) + 1), so its positions stay what they were; at rest
+/// for (0, 0).
+#[inline(always)]
+pub fn initial_velocity(key: [u32; 2], particle: u32, (lo, hi): (f32, f32), v: &mut [f32]) {
+    if (lo, hi) == (0.0, 0.0) {
+        v.fill(0.0);
+        return;
+    }
+    for (d, vd) in v.iter_mut().enumerate() {
+        let r = philox::draw(key, Stream::Init, 0, particle, (d / 2) as u32);
+        *vd = lo + opaque((hi - lo) * philox::unit_f32(r[2 * (d % 2) + 1]));
     }
 }
 
@@ -318,6 +334,24 @@ mod tests {
             x_min: f32::NEG_INFINITY,
             x_max: f32::INFINITY,
         }
+    }
+
+    #[test]
+    fn initial_velocities_are_uniform_in_their_range_and_leave_the_positions_as_they_were() {
+        let key = philox::key(7);
+        let (mut x, mut at_rest, mut v) = ([0.0f32; 5], [1.0f32; 5], [0.0f32; 5]);
+        initial_position(key, 3, -1.0, 1.0, &mut x);
+        initial_velocity(key, 3, (0.0, 0.0), &mut at_rest);
+        assert_eq!(at_rest, [0.0; 5]);
+        initial_velocity(key, 3, (-0.25, 0.5), &mut v);
+        assert!(v.iter().all(|&vd| (-0.25..0.5).contains(&vd)), "{v:?}");
+        // The other words of the same draws: not the positions' numbers, and the positions
+        // drawn again are unchanged.
+        let mut again = [0.0f32; 5];
+        initial_position(key, 3, -1.0, 1.0, &mut again);
+        assert_eq!(x, again);
+        let scaled: Vec<f32> = x.iter().map(|&xd| -0.25 + 0.375 * (xd + 1.0)).collect();
+        assert!(v.iter().zip(&scaled).all(|(a, b)| (a - b).abs() > 1e-6));
     }
 
     #[test]

@@ -58,7 +58,7 @@ __all__ = [
 Progress = Callable[[int, int, float], Any]
 
 # Flags whose value is LO:HI (a pair from Python).
-_INTERVALS = {"bounds", "init-range", "inertia"}
+_INTERVALS = {"bounds", "init-range", "init-velocity", "inertia"}
 
 
 _PACKAGE_DIR = os.path.dirname(os.path.abspath(__file__))
@@ -98,6 +98,7 @@ _SWARM = {
         "v-max",
         "bounds",
         "init-range",
+        "init-velocity",
         "topology",
         "ring-radius",
         "target-error",
@@ -437,7 +438,8 @@ class Swarm:
     takes their fitness (minimised; ``inf`` for a point that cannot be scored), and
     :meth:`optimize` does both for ``f(positions) -> fitness``. The settings are ``psonn
     train``'s swarm flags with their defaults (inertia 0.9 → 0.4 over ``iterations``, c1 = c2 = 2,
-    ``v_max`` 0.5, initial positions in ``init_range`` (-1, 1), or in ``bounds`` when given).
+    ``v_max`` 0.5, initial positions in ``init_range`` (-1, 1), or in ``bounds`` when given, and
+    the swarm at rest unless ``init_velocity=(lo, hi)`` draws each velocity uniform in it).
     The same seed and fitness values give the same run, bit for bit. ``checkpoint(path)`` saves
     the whole state; ``Swarm(..., resume=path)`` with the same settings continues it exactly.
     ``keep_velocities=True`` sends the velocities with every iteration's answer, so reading
@@ -454,6 +456,7 @@ class Swarm:
         *,
         bounds: Optional[Tuple[float, float]] = None,
         init_range: Optional[Tuple[float, float]] = None,
+        init_velocity: Optional[Tuple[float, float]] = None,
         topology: Optional[str] = None,
         velocity: Optional[str] = None,
         seed: int = 1,
@@ -475,6 +478,7 @@ class Swarm:
             iterations=iterations,
             bounds=bounds,
             init_range=init_range,
+            init_velocity=init_velocity,
             topology=topology,
             velocity=velocity,
             seed=seed,

@@ -100,6 +100,8 @@ class TrainFlags(TypedDict, total=False):
     init_range: Union[str, Tuple[float, float]]
     """Initial positions uniform in LO:HI (default -1:1; with --model ss or narx-linear, offsets
     from the ARX start, -0.01:0.01)."""
+    init_velocity: Union[str, Tuple[float, float]]
+    """Initial velocities uniform in LO:HI per dimension (default 0:0, the paper's: at rest)."""
     topology: str
     """global (gbest), ring or von-neumann (lbest), random (3 informants, re-drawn when the
     global best stalls: SPSO 2011), dms[:GROUP:REGROUP] (dynamic multi-swarm, default 3:5) or
@@ -349,6 +351,7 @@ class Swarm:
         *,
         bounds: Optional[Tuple[float, float]] = None,
         init_range: Optional[Tuple[float, float]] = None,
+        init_velocity: Optional[Tuple[float, float]] = None,
         topology: Optional[str] = None,
         velocity: Optional[str] = None,
         seed: int = 1,

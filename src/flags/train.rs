@@ -137,6 +137,9 @@ pub struct TrainArgs {
     /// from the ARX start, -0.01:0.01).
     #[arg(long, value_name = "LO:HI", allow_hyphen_values = true)]
     pub init_range: Option<String>,
+    /// Initial velocities uniform in LO:HI per dimension (default 0:0, the paper's: at rest).
+    #[arg(long, value_name = "LO:HI", allow_hyphen_values = true)]
+    pub init_velocity: Option<String>,
     /// global (gbest), ring or von-neumann (lbest), random (3 informants, re-drawn when the
     /// global best stalls: SPSO 2011), dms[:GROUP:REGROUP] (dynamic multi-swarm, default 3:5) or
     /// nearest[:K[:P]] (the K nearest particles by the P-norm distance, itself included,
@@ -405,6 +408,10 @@ impl TrainArgs {
             init_range: match &self.init_range {
                 Some(range) => parse_interval("init-range", range)?,
                 None => ModelName::parse(&self.model)?.default_init_range(),
+            },
+            init_velocity: match &self.init_velocity {
+                Some(range) => parse_interval("init-velocity", range)?,
+                None => (0.0, 0.0),
             },
             topology,
             target_error: self.target_error,

@@ -253,6 +253,10 @@ pub struct PsoConfig {
     pub bounds: Option<(f32, f32)>,
     /// Initial positions uniform in [lo, hi).
     pub init_range: (f32, f32),
+    /// Initial velocities uniform in [lo, hi); (0, 0), the paper's: at rest. Left out of
+    /// settings files when at rest, so they read as they always did.
+    #[serde(default, skip_serializing_if = "at_rest")]
+    pub init_velocity: (f32, f32),
     /// gbest, ring or von Neumann lbest.
     pub topology: TopologyConfig,
     /// Stop once the global best E_T is at or below this.
@@ -273,10 +277,16 @@ impl Default for PsoConfig {
             v_max: 0.5,
             bounds: None,
             init_range: (-1.0, 1.0),
+            init_velocity: (0.0, 0.0),
             topology: TopologyConfig::Global,
             target_error: None,
         }
     }
+}
+
+/// True for initial velocities of (0, 0): the swarm starts at rest.
+fn at_rest(v: &(f32, f32)) -> bool {
+    *v == (0.0, 0.0)
 }
 
 fn in_range(field: &str, v: f32, lo: f32, hi: f32, what: &str) -> Result<(), ConfigError> {
@@ -381,6 +391,13 @@ impl PsoConfig {
             interval("bounds", b)?;
         }
         interval("init-range", self.init_range)?;
+        let (v_lo, v_hi) = self.init_velocity;
+        if !(v_lo.is_finite() && v_hi.is_finite() && v_lo <= v_hi) {
+            return Err(ConfigError::new(
+                "init-velocity",
+                format!("needs finite LO ≤ HI, got {v_lo}:{v_hi}"),
+            ));
+        }
         if let TopologyConfig::Ring { radius } = self.topology {
             if radius == 0 || (radius as usize) * 2 >= self.particles.max(2) {
                 return Err(ConfigError::new(
@@ -476,6 +493,7 @@ impl PsoConfig {
             x_max,
             init_min: self.init_range.0,
             init_max: self.init_range.1,
+            init_velocity: self.init_velocity,
             topology: match self.topology {
                 TopologyConfig::Global => Topology::Global,
                 TopologyConfig::Ring { radius } => Topology::Ring { radius },

@@ -33,7 +33,8 @@ use crate::claims::{ClaimRange, SwarmRows};
 use crate::permutation::{Permutation, Purpose};
 use crate::philox;
 use crate::pso_update::{
-    initial_position, mean_position, update_particle, Competition, ParticleRows, UpdateCoefficients,
+    initial_position, initial_velocity, mean_position, update_particle, Competition, ParticleRows,
+    UpdateCoefficients,
 };
 
 /// One worker's personal bests: a contiguous run of particles, with each one's nearest
@@ -62,8 +63,14 @@ impl<O: Objective> CpuSwarm<O> {
         let n = params.particles;
         let key = philox::key(params.seed);
         let mut positions = vec![0.0; n * dims];
-        for (i, x) in positions.chunks_exact_mut(dims).enumerate() {
+        let mut velocities = vec![0.0; n * dims];
+        for (i, (x, v)) in positions
+            .chunks_exact_mut(dims)
+            .zip(velocities.chunks_exact_mut(dims))
+            .enumerate()
+        {
             initial_position(key, i as u32, params.init_min, params.init_max, x);
+            initial_velocity(key, i as u32, params.init_velocity, v);
         }
         let mut fitness = vec![0.0; n];
         let threads = worker_count(threads, n);
@@ -77,7 +84,7 @@ impl<O: Objective> CpuSwarm<O> {
         let (g, gf) = argmin(fitness.iter().copied().enumerate());
         let state = SwarmState {
             iteration: 0,
-            velocities: vec![0.0; n * dims],
+            velocities,
             pbest_positions: positions.clone(),
             positions,
             pbest_fitness: fitness,

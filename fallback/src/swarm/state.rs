@@ -31,6 +31,9 @@ pub struct SwarmParams {
     pub init_min: f32,
     /// Upper end of the initial range.
     pub init_max: f32,
+    /// Initial velocities are uniform in [lo, hi) per dimension; (0, 0): the swarm starts at
+    /// rest.
+    pub init_velocity: (f32, f32),
     /// Who a particle follows socially.
     pub topology: Topology,
     /// How the particles move.

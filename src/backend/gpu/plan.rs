@@ -313,6 +313,7 @@ mod tests {
             x_min: f32::NEG_INFINITY,
             x_max: f32::INFINITY,
             init_min: -1.0,
+            init_velocity: (0.0, 0.0),
             init_max: 1.0,
             topology,
             update: UpdateRule::Pso,

@@ -12,7 +12,7 @@
 //! swarm's global-best row is gathered into a small buffer after every reduction, since the
 //! update of one chunk may need a row that lies in another.
 
-use psonn_fallback::pso_update::initial_position;
+use psonn_fallback::pso_update::{initial_position, initial_velocity};
 use psonn_fallback::swarm::global_best;
 use psonn_fallback::{philox, Replacement, SwarmParams, SwarmState, Topology, UpdateRule};
 
@@ -80,12 +80,18 @@ fn initial_state(p: &SwarmParams, dims: usize) -> SwarmState {
     let key = philox::key(p.seed);
     let n = p.particles;
     let mut positions = vec![0.0; n * dims];
-    for (i, x) in positions.chunks_exact_mut(dims).enumerate() {
+    let mut velocities = vec![0.0; n * dims];
+    for (i, (x, v)) in positions
+        .chunks_exact_mut(dims)
+        .zip(velocities.chunks_exact_mut(dims))
+        .enumerate()
+    {
         initial_position(key, i as u32, p.init_min, p.init_max, x);
+        initial_velocity(key, i as u32, p.init_velocity, v);
     }
     SwarmState {
         iteration: 0,
-        velocities: vec![0.0; n * dims],
+        velocities,
         pbest_positions: positions.clone(),
         positions,
         pbest_fitness: vec![f64::INFINITY; n],

@@ -138,9 +138,22 @@ class _Base:
                     "velocity_clamp", velocity_clamp, "psonn clamps every velocity to [-v, v]"
                 )
             v_max = _uniform("velocity_clamp (relative to the bounds' widths)", v_hi / scale)
+        # pyswarms starts each velocity uniform in the clamp's range, or in [0, 1) without one,
+        # in the bounds' units: in the unit box, that range over each bound's width.
+        v_lo, v_hi = (0.0, 1.0) if velocity_clamp is None else (v_min, v_hi)
+        widest = float(np.max(scale))
+        if not np.all(scale == widest):
+            warnings.warn(
+                f"{type(self).__name__}: the bounds' widths differ across dimensions, so every "
+                f"initial velocity is drawn in [{v_lo}, {v_hi}) over the widest bound's width "
+                f"({widest}), not over each dimension's own",
+                ApproximationWarning,
+                stacklevel=2 if type(self).__init__ is _Base.__init__ else 3,
+            )
         self._settings = dict(
             bounds=box,
             init_range=init,
+            init_velocity=(v_lo / widest, v_hi / widest),
             v_max=v_max,
             inertia=float(options["w"]),
             c1=float(options["c1"]),
