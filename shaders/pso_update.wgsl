@@ -46,8 +46,18 @@ struct UpdateParams {
     // 1: the competitive rule with pull phi towards the mean.
     competitive: u32,
     phi: f32,
-    pad: u32,
+    // What the bounds do to a particle that would pass them: 0 absorb (it stops, its velocity
+    // component lost), 1 clamp (it stops, the velocity kept), 2 periodic (it comes back in from
+    // the other side); inv_width = 1 / (x_max - x_min), rounded once on the host.
+    walls: u32,
+    inv_width: f32,
+    pad0: u32,
+    pad1: u32,
+    pad2: u32,
 }
+
+const WALLS_CLAMP: u32 = 1u;
+const WALLS_PERIODIC: u32 = 2u;
 
 struct Control {
     iteration: u32,
@@ -77,26 +87,41 @@ fn opaque_zero() -> u32 {
     return params.zero;
 }
 
-// eq. (1) clamped to +-v_max, eq. (2) clamped to the bounds; a wall absorbs the velocity.
+// eq. (2)'s bounds: where a particle whose free move ends at x_free with velocity v ends up,
+// and its velocity then (the twin's hold).
+fn hold(x_free: f32, v: f32) -> vec2<f32> {
+    let x_held = clamp(x_free, params.x_min, params.x_max);
+    if params.walls == WALLS_CLAMP {
+        return vec2<f32>(x_held, v);
+    }
+    if params.walls == WALLS_PERIODIC {
+        if x_held == x_free {
+            return vec2<f32>(x_free, v);
+        }
+        let width = params.x_max - params.x_min;
+        let turns = floor(opaque((x_free - params.x_min) * params.inv_width));
+        // Rounding can leave the result a step outside: held in the box.
+        return vec2<f32>(clamp(x_free - opaque(turns * width), params.x_min, params.x_max), v);
+    }
+    return vec2<f32>(x_held, select(0.0, v, x_held == x_free));
+}
+
+// eq. (1) clamped to +-v_max, eq. (2) held in the bounds by the walls.
 fn update_dimension(w: f32, x: f32, v: f32, p: f32, g: f32, r1: f32, r2: f32) -> vec2<f32> {
     let cognitive = opaque(opaque(params.c1 * r1) * (p - x));
     let social_pull = opaque(opaque(params.c2 * r2) * (g - x));
     let v_new = clamp((opaque(w * v) + cognitive) + social_pull, -params.v_max, params.v_max);
-    let x_free = x + v_new;
-    let x_new = clamp(x_free, params.x_min, params.x_max);
-    return vec2<f32>(x_new, select(0.0, v_new, x_new == x_free));
+    return hold(x + v_new, v_new);
 }
 
 // Cheng & Jin's eqs. (6)-(7) for one dimension of a loser: v <- r1 v + r2 (x_w - x) +
-// phi r3 (mean - x), clamped; x <- x + v with the walls of update_dimension.
+// phi r3 (mean - x), clamped; x <- x + v held by the walls of update_dimension.
 fn compete_dimension(x: f32, v: f32, winner: f32, mean: f32, r1: f32, r2: f32, r3: f32) -> vec2<f32> {
     let inertia_part = opaque(r1 * v);
     let learned = opaque(r2 * (winner - x));
     let social_pull = opaque(opaque(params.phi * r3) * (mean - x));
     let v_new = clamp((inertia_part + learned) + social_pull, -params.v_max, params.v_max);
-    let x_free = x + v_new;
-    let x_new = clamp(x_free, params.x_min, params.x_max);
-    return vec2<f32>(x_new, select(0.0, v_new, x_new == x_free));
+    return hold(x + v_new, v_new);
 }
 
 // A competitive iteration's update of (particle, pair): the loser of the particle's pair learns

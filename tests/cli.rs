@@ -432,6 +432,14 @@ fn bad_flags_are_refused_naming_the_flag() {
     );
     refuses(&["--target-error", "-1"], "--target-error");
     refuses(
+        &["--walls", "periodic"],
+        "--walls: walls are the bounds' (without --bounds a particle meets none)",
+    );
+    refuses(
+        &["--walls", "bounce", "--bounds=-1:1"],
+        "--walls: expected absorb, clamp or periodic, got 'bounce'",
+    );
+    refuses(
         &["--init-velocity", "0.5:-0.5"],
         "--init-velocity: needs finite LO ≤ HI, got 0.5:-0.5",
     );

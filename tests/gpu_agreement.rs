@@ -19,7 +19,7 @@ use psonn::backend::gpu::{EvalShape, GpuBackend};
 use psonn::backend::{Agreement, Backend, Objective, SwarmJob, SwarmState};
 use psonn::data::Samples;
 use psonn::net::{self, MlpLayout, Numerics, OutputActivation};
-use psonn::optim::{Driver, PsoConfig, Schedule, TopologyConfig, VelocityRule};
+use psonn::optim::{Driver, PsoConfig, Schedule, TopologyConfig, VelocityRule, WallsConfig};
 use psonn::BackendError;
 
 use common::skips;
@@ -609,6 +609,19 @@ fn every_rule(particles: usize, iterations: u32) -> Vec<PsoConfig> {
     all.push(PsoConfig {
         init_velocity: (-0.2, 0.3),
         ..base.clone()
+    });
+    // Fast particles started anywhere in the box: many moves meet a wall.
+    let walled = |walls| PsoConfig {
+        walls,
+        v_max: 4.0,
+        init_range: (-3.0, 3.0),
+        ..base.clone()
+    };
+    all.push(walled(WallsConfig::Clamp));
+    all.push(walled(WallsConfig::Periodic));
+    all.push(PsoConfig {
+        inertia: VelocityRule::Competitive { phi: 0.1 },
+        ..walled(WallsConfig::Periodic)
     });
     all.push(PsoConfig {
         inertia: VelocityRule::Competitive { phi: 0.1 },

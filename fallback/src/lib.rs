@@ -45,6 +45,7 @@ pub mod vector_unit;
 pub use inertia::Inertia;
 pub use layout::{MlpLayout, Numerics, OutputActivation};
 pub use mlp_eval::SampleBlocks;
+pub use pso_update::Walls;
 pub use swarm::{
     CpuSwarm, MlpObjective, Norm, Objective, PidObjective, Replacement, SwarmParams, SwarmState,
     Topology, UpdateRule, MAX_NEAREST,

@@ -19,13 +19,63 @@ pub struct UpdateCoefficients {
     pub x_min: f32,
     /// Upper position bound (+∞ for none).
     pub x_max: f32,
+    /// What the bounds do to a particle that would pass them.
+    pub walls: Walls,
+    /// 1 / (x_max − x_min), rounded once ([`Walls::inverse_width`]): periodic walls' turns.
+    pub inv_width: f32,
+}
+
+/// What a bound does to a particle whose move would take it past the bound.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Walls {
+    /// It stops at the bound and loses that component of its velocity (absorbing walls).
+    Absorb,
+    /// It stops at the bound and keeps its velocity (pyswarms' `bh_strategy="nearest"`).
+    Clamp,
+    /// It comes back in from the other side, x − ⌊(x − lo) / (hi − lo)⌋ · (hi − lo), keeping
+    /// its velocity (pyswarms' `bh_strategy="periodic"`).
+    Periodic,
+}
+
+impl Walls {
+    /// 1 / (hi − lo) in f32, computed once on the host for both backends (the shaders'
+    /// division is not correctly rounded); 0 for unbounded positions.
+    pub fn inverse_width(lo: f32, hi: f32) -> f32 {
+        let width = f64::from(hi) - f64::from(lo);
+        if width.is_finite() && width > 0.0 {
+            (1.0 / width) as f32
+        } else {
+            0.0
+        }
+    }
+}
+
+/// eq. (2)'s bounds: where a particle whose free move ends at `x_free` with velocity `v` ends
+/// up, and its velocity then (the shader's `hold`).
+#[inline(always)]
+pub fn hold(k: &UpdateCoefficients, x_free: f32, v: f32) -> (f32, f32) {
+    let x_held = x_free.clamp(k.x_min, k.x_max);
+    match k.walls {
+        Walls::Absorb => (x_held, if x_held == x_free { v } else { 0.0 }),
+        Walls::Clamp => (x_held, v),
+        Walls::Periodic => {
+            if x_held == x_free {
+                return (x_free, v);
+            }
+            let width = k.x_max - k.x_min;
+            let turns = opaque((x_free - k.x_min) * k.inv_width).floor();
+            // Rounding can leave the result a step outside: held in the box.
+            let x = (x_free - opaque(turns * width)).clamp(k.x_min, k.x_max);
+            (x, v)
+        }
+    }
 }
 
 /// One dimension of one particle.
 ///
 /// eq. (1): v ← w·v + c1·r1·(pbest − x) + c2·r2·(social − x), clamped to ±v_max;
-/// eq. (2): x ← x + v, clamped to the bounds; a component stopped by a bound loses its velocity
-/// (absorbing walls).
+/// eq. (2): x ← x + v, held in the bounds by the walls ([`hold`]; by default a component stopped
+/// by a bound loses its velocity: absorbing walls).
 #[inline(always)]
 pub fn update_dimension(
     k: &UpdateCoefficients,
@@ -39,10 +89,7 @@ pub fn update_dimension(
     let cognitive = opaque(opaque(k.c1 * r1) * (pbest - x));
     let social = opaque(opaque(k.c2 * r2) * (social - x));
     let v_new = ((opaque(k.inertia * v) + cognitive) + social).clamp(-k.v_max, k.v_max);
-    let x_free = x + v_new;
-    let x_new = x_free.clamp(k.x_min, k.x_max);
-    let v_new = if x_new == x_free { v_new } else { 0.0 };
-    (x_new, v_new)
+    hold(k, x + v_new, v_new)
 }
 
 /// Dimension pairs per Philox batch: one vector of counters. A particle's last block takes half
@@ -189,8 +236,8 @@ fn update_particle_impl<S: Spelling>(spelling: S, mut rows: ParticleRows<'_>) {
 }
 
 /// A competitive swarm's loser update (Cheng & Jin 2015, eqs. (6)–(7)):
-/// v ← r1·v + r2·(x_w − x) + φ·r3·(x̄ − x), clamped to ±v_max; x ← x + v, clamped to the bounds
-/// with absorbing walls as in [`update_dimension`].
+/// v ← r1·v + r2·(x_w − x) + φ·r3·(x̄ − x), clamped to ±v_max; x ← x + v, held in the bounds
+/// by the walls as in [`update_dimension`].
 pub struct Competition<'a> {
     /// v_max and the bounds (the inertia and accelerations are not used).
     pub k: &'a UpdateCoefficients,
@@ -223,10 +270,7 @@ impl Competition<'_> {
         let learned = opaque(r2 * (winner - x));
         let social = opaque(opaque(self.phi * r3) * (mean - x));
         let v_new = ((inertia + learned) + social).clamp(-self.k.v_max, self.k.v_max);
-        let x_free = x + v_new;
-        let x_new = x_free.clamp(self.k.x_min, self.k.x_max);
-        let v_new = if x_new == x_free { v_new } else { 0.0 };
-        (x_new, v_new)
+        hold(self.k, x + v_new, v_new)
     }
 
     /// The loser `particle` (index in its swarm) at `iteration` learns from `winner`'s position
@@ -333,6 +377,8 @@ mod tests {
             v_max: 1.0,
             x_min: f32::NEG_INFINITY,
             x_max: f32::INFINITY,
+            walls: Walls::Absorb,
+            inv_width: 0.0,
         }
     }
 
@@ -368,6 +414,38 @@ mod tests {
         };
         let (x, v) = update_dimension(&k, 0.0, 0.0, 100.0, 100.0, 1.0, 1.0);
         assert_eq!((x, v), (0.25, 0.0));
+    }
+
+    fn walls(walls: Walls) -> UpdateCoefficients {
+        UpdateCoefficients {
+            x_min: -1.0,
+            x_max: 3.0,
+            walls,
+            inv_width: Walls::inverse_width(-1.0, 3.0),
+            ..coefficients()
+        }
+    }
+
+    #[test]
+    fn a_clamping_wall_stops_the_particle_and_keeps_its_velocity() {
+        assert_eq!(hold(&walls(Walls::Clamp), 3.5, 0.75), (3.0, 0.75));
+        assert_eq!(hold(&walls(Walls::Clamp), -2.0, -1.5), (-1.0, -1.5));
+        assert_eq!(hold(&walls(Walls::Absorb), 3.5, 0.75), (3.0, 0.0));
+    }
+
+    #[test]
+    fn a_periodic_wall_brings_the_particle_back_from_the_other_side() {
+        let k = walls(Walls::Periodic);
+        // Width 4: 3.5 is 0.5 past the top, so 0.5 above the bottom; -2 is 1 below the bottom,
+        // so 1 below the top; 9.25 went round twice.
+        assert_eq!(hold(&k, 3.5, 0.75), (-0.5, 0.75));
+        assert_eq!(hold(&k, -2.0, -1.5), (2.0, -1.5));
+        assert_eq!(hold(&k, 9.25, 6.0), (1.25, 6.0));
+        assert_eq!(hold(&k, 3.0, 0.5), (3.0, 0.5), "on the bound is inside");
+        for x in [-7.3f32, -1.000001, 3.000001, 5.9, 1e6] {
+            let (held, _) = hold(&k, x, 0.0);
+            assert!((-1.0..=3.0).contains(&held), "{x} → {held}");
+        }
     }
 
     #[test]

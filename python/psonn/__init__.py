@@ -97,6 +97,7 @@ _SWARM = {
         "c2",
         "v-max",
         "bounds",
+        "walls",
         "init-range",
         "init-velocity",
         "topology",
@@ -439,7 +440,8 @@ class Swarm:
     :meth:`optimize` does both for ``f(positions) -> fitness``. The settings are ``psonn
     train``'s swarm flags with their defaults (inertia 0.9 → 0.4 over ``iterations``, c1 = c2 = 2,
     ``v_max`` 0.5, initial positions in ``init_range`` (-1, 1), or in ``bounds`` when given, and
-    the swarm at rest unless ``init_velocity=(lo, hi)`` draws each velocity uniform in it).
+    the swarm at rest unless ``init_velocity=(lo, hi)`` draws each velocity uniform in it;
+    ``walls`` "absorb", "clamp" or "periodic" says what ``bounds`` do to a particle passing them).
     The same seed and fitness values give the same run, bit for bit. ``checkpoint(path)`` saves
     the whole state; ``Swarm(..., resume=path)`` with the same settings continues it exactly.
     ``keep_velocities=True`` sends the velocities with every iteration's answer, so reading
@@ -457,6 +459,7 @@ class Swarm:
         bounds: Optional[Tuple[float, float]] = None,
         init_range: Optional[Tuple[float, float]] = None,
         init_velocity: Optional[Tuple[float, float]] = None,
+        walls: Optional[str] = None,
         topology: Optional[str] = None,
         velocity: Optional[str] = None,
         seed: int = 1,
@@ -479,6 +482,7 @@ class Swarm:
             bounds=bounds,
             init_range=init_range,
             init_velocity=init_velocity,
+            walls=walls,
             topology=topology,
             velocity=velocity,
             seed=seed,

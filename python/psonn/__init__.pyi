@@ -100,6 +100,10 @@ class TrainFlags(TypedDict, total=False):
     init_range: Union[str, Tuple[float, float]]
     """Initial positions uniform in LO:HI (default -1:1; with --model ss or narx-linear, offsets
     from the ARX start, -0.01:0.01)."""
+    walls: str
+    """With --bounds, what a bound does to a particle that would pass it: absorb (it stops
+    there and loses that velocity component), clamp (it stops there and keeps its velocity:
+    pyswarms' bh_strategy nearest) or periodic (it comes back in from the other side)."""
     init_velocity: Union[str, Tuple[float, float]]
     """Initial velocities uniform in LO:HI per dimension (default 0:0, the paper's: at rest)."""
     topology: str
@@ -352,6 +356,7 @@ class Swarm:
         bounds: Optional[Tuple[float, float]] = None,
         init_range: Optional[Tuple[float, float]] = None,
         init_velocity: Optional[Tuple[float, float]] = None,
+        walls: Optional[str] = None,
         topology: Optional[str] = None,
         velocity: Optional[str] = None,
         seed: int = 1,

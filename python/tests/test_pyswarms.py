@@ -152,6 +152,39 @@ def test_the_rastrigin_example_with_bounds():
     assert all(np.all(np.abs(p) <= 5.12 + 1e-9) for p in optimizer.pos_history)
 
 
+def wrapped_moves(bh_strategy):
+    # Rastrigin in [-1, 1]^3 with fast particles: many moves pass a bound. Every position is
+    # the previous one plus the velocity pyswarms would report, brought back into the box.
+    bounds = (-np.ones(3), np.ones(3))
+    optimizer = GlobalBestPSO(
+        16, 3, {"c1": 2.0, "c2": 2.0, "w": 0.9}, bounds=bounds, bh_strategy=bh_strategy
+    )
+    np.random.seed(5)
+    optimizer.optimize(rastrigin, iters=30, verbose=False)
+    x = np.array(optimizer.pos_history)
+    v = np.array(optimizer.velocity_history)
+    return x[:-1] + v[1:], x[1:]
+
+
+def test_the_periodic_boundary_brings_a_particle_back_from_the_other_side():
+    free, placed = wrapped_moves("periodic")
+    outside = np.abs(free) > 1.0
+    assert outside.sum() > 20, "the case must exercise the walls"
+    assert np.all(np.abs(placed) <= 1.0)
+    # pyswarms' periodic rule: lb + mod(x - ub, width) above, ub - mod(lb - x, width) below.
+    expected = np.where(
+        free > 1.0, -1.0 + np.mod(free - 1.0, 2.0), np.where(free < -1.0, 1.0 - np.mod(-1.0 - free, 2.0), free)
+    )
+    np.testing.assert_allclose(placed, expected, atol=1e-5)
+
+
+def test_the_nearest_boundary_puts_a_particle_on_the_bound_and_keeps_its_velocity():
+    free, placed = wrapped_moves("nearest")
+    outside = np.abs(free) > 1.0
+    assert outside.sum() > 20, "the case must exercise the walls"
+    np.testing.assert_allclose(placed, np.clip(free, -1.0, 1.0), atol=1e-6)
+
+
 def test_per_dimension_bounds_are_kept():
     bounds = (np.array([0.0, -10.0]), np.array([1.0, 10.0]))
     optimizer = GlobalBestPSO(12, 2, {"c1": 1.5, "c2": 1.5, "w": 0.7}, bounds=bounds)
@@ -182,7 +215,7 @@ def test_np_random_seed_makes_a_script_repeatable():
 @pytest.mark.parametrize(
     "kwargs, option",
     [
-        (dict(bh_strategy="periodic"), "bh_strategy"),
+        (dict(bh_strategy="reflective"), "bh_strategy"),
         (dict(vh_strategy="zero"), "vh_strategy"),
         (dict(ftol=1e-8), "ftol"),
         (dict(init_pos=np.zeros((10, 2))), "init_pos"),

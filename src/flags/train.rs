@@ -16,7 +16,7 @@ use crate::identification::model_kind::{ModelKind, ModelName};
 use crate::identification::narx::Lags;
 use crate::identification::simulation::Fit;
 use crate::jobs::train::{DataSource, Method, RunControl, TrainJob};
-use crate::optim::pso::{parse_interval, velocity_rule};
+use crate::optim::pso::{parse_interval, velocity_rule, WallsConfig};
 use crate::optim::stop::StopSignal;
 use crate::optim::{
     BpConfig, BpMode, BpStep, EarlyStopping, LmConfig, PolishConfig, PsoConfig, TopologyConfig,
@@ -133,6 +133,11 @@ pub struct TrainArgs {
     /// Position bounds LO:HI (none by default).
     #[arg(long, value_name = "LO:HI")]
     pub bounds: Option<String>,
+    /// With --bounds, what a bound does to a particle that would pass it: absorb (it stops
+    /// there and loses that velocity component), clamp (it stops there and keeps its velocity:
+    /// pyswarms' bh_strategy nearest) or periodic (it comes back in from the other side).
+    #[arg(long, default_value = "absorb")]
+    pub walls: String,
     /// Initial positions uniform in LO:HI (default -1:1; with --model ss or narx-linear, offsets
     /// from the ARX start, -0.01:0.01).
     #[arg(long, value_name = "LO:HI", allow_hyphen_values = true)]
@@ -405,6 +410,7 @@ impl TrainArgs {
                 .as_deref()
                 .map(|b| parse_interval("bounds", b))
                 .transpose()?,
+            walls: WallsConfig::parse(&self.walls)?,
             init_range: match &self.init_range {
                 Some(range) => parse_interval("init-range", range)?,
                 None => ModelName::parse(&self.model)?.default_init_range(),

@@ -22,4 +22,4 @@ pub use early_stop::EarlyStopping;
 pub use lm::LmConfig;
 pub use outcome::{Outcome, Pause};
 pub use polish::PolishConfig;
-pub use pso::{PsoConfig, TopologyConfig, VelocityRule};
+pub use pso::{PsoConfig, TopologyConfig, VelocityRule, WallsConfig};

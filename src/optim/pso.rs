@@ -4,7 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::ConfigError;
-use psonn_fallback::{Inertia, Norm, SwarmParams, Topology, UpdateRule, MAX_NEAREST};
+use psonn_fallback::{Inertia, Norm, SwarmParams, Topology, UpdateRule, Walls, MAX_NEAREST};
 
 /// Most particles in one swarm.
 pub const MAX_PARTICLES: usize = 100_000_000;
@@ -113,6 +113,41 @@ pub enum TopologyConfig {
         /// 1 (Manhattan) or 2 (Euclidean).
         p: u32,
     },
+}
+
+/// What the bounds do to a particle whose move would take it past them (`--walls`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum WallsConfig {
+    /// It stops at the bound and loses that component of its velocity (psonn's default).
+    #[default]
+    Absorb,
+    /// It stops at the bound and keeps its velocity (pyswarms' `bh_strategy="nearest"`).
+    Clamp,
+    /// It comes back in from the other side, keeping its velocity (pyswarms' default,
+    /// `bh_strategy="periodic"`).
+    Periodic,
+}
+
+impl WallsConfig {
+    /// Parses `absorb`, `clamp` or `periodic`.
+    pub fn parse(text: &str) -> Result<Self, ConfigError> {
+        match text {
+            "absorb" => Ok(Self::Absorb),
+            "clamp" => Ok(Self::Clamp),
+            "periodic" => Ok(Self::Periodic),
+            _ => Err(ConfigError::new(
+                "walls",
+                format!("expected absorb, clamp or periodic, got '{text}'"),
+            )),
+        }
+    }
+}
+
+/// True for absorbing walls, the default (left out of settings files, which then read as they
+/// always did).
+fn absorbing(w: &WallsConfig) -> bool {
+    *w == WallsConfig::Absorb
 }
 
 /// Particles in a neighbourhood and the norm of `--topology nearest` without values.
@@ -251,6 +286,9 @@ pub struct PsoConfig {
     pub v_max: f32,
     /// Optional position bounds [lo, hi].
     pub bounds: Option<(f32, f32)>,
+    /// What the bounds do to a particle that would pass them.
+    #[serde(default, skip_serializing_if = "absorbing")]
+    pub walls: WallsConfig,
     /// Initial positions uniform in [lo, hi).
     pub init_range: (f32, f32),
     /// Initial velocities uniform in [lo, hi); (0, 0), the paper's: at rest. Left out of
@@ -276,6 +314,7 @@ impl Default for PsoConfig {
             c2: 2.0,
             v_max: 0.5,
             bounds: None,
+            walls: WallsConfig::Absorb,
             init_range: (-1.0, 1.0),
             init_velocity: (0.0, 0.0),
             topology: TopologyConfig::Global,
@@ -389,6 +428,11 @@ impl PsoConfig {
         }
         if let Some(b) = self.bounds {
             interval("bounds", b)?;
+        } else if self.walls != WallsConfig::Absorb {
+            return Err(ConfigError::new(
+                "walls",
+                "walls are the bounds' (without --bounds a particle meets none); give --bounds LO:HI",
+            ));
         }
         interval("init-range", self.init_range)?;
         let (v_lo, v_hi) = self.init_velocity;
@@ -491,6 +535,11 @@ impl PsoConfig {
             v_max: self.v_max,
             x_min,
             x_max,
+            walls: match self.walls {
+                WallsConfig::Absorb => Walls::Absorb,
+                WallsConfig::Clamp => Walls::Clamp,
+                WallsConfig::Periodic => Walls::Periodic,
+            },
             init_min: self.init_range.0,
             init_max: self.init_range.1,
             init_velocity: self.init_velocity,

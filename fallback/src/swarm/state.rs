@@ -2,7 +2,7 @@
 //! then lowest index) every comparison uses.
 
 use crate::inertia::Inertia;
-use crate::pso_update::UpdateCoefficients;
+use crate::pso_update::{UpdateCoefficients, Walls};
 
 use super::{Topology, UpdateRule};
 
@@ -27,6 +27,8 @@ pub struct SwarmParams {
     pub x_min: f32,
     /// Upper position bound.
     pub x_max: f32,
+    /// What the bounds do to a particle that would pass them.
+    pub walls: Walls,
     /// Initial positions are uniform in [init_min, init_max).
     pub init_min: f32,
     /// Upper end of the initial range.
@@ -52,6 +54,8 @@ impl SwarmParams {
             v_max: self.v_max,
             x_min: self.x_min,
             x_max: self.x_max,
+            walls: self.walls,
+            inv_width: Walls::inverse_width(self.x_min, self.x_max),
         }
     }
 }

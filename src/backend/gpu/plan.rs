@@ -3,7 +3,7 @@
 //! global-best reduction, the uniforms' contents and the dispatch grids. Pure arithmetic on the
 //! swarms' settings and the device's limits, so it is tested without a device.
 
-use psonn_fallback::{Norm, SwarmParams, Topology, UpdateRule};
+use psonn_fallback::{Norm, SwarmParams, Topology, UpdateRule, Walls};
 
 use super::buffers::grid;
 use super::uniforms::{BestsParams, SwarmsUniform, UpdateParams, MAX_SWARMS};
@@ -31,6 +31,13 @@ pub const TOPOLOGY_RANDOM: u32 = 3;
 pub const TOPOLOGY_DMS: u32 = 4;
 /// The k nearest particles.
 pub const TOPOLOGY_NEAREST: u32 = 5;
+
+/// The walls' codes of `pso_update.wgsl` (`WALLS_*`): absorbing.
+pub const WALLS_ABSORB: u32 = 0;
+/// Clamping (the velocity kept).
+pub const WALLS_CLAMP: u32 = 1;
+/// Periodic.
+pub const WALLS_PERIODIC: u32 = 2;
 
 /// What the plan needs to know of the device.
 #[derive(Clone, Debug, PartialEq)]
@@ -271,7 +278,15 @@ impl BatchPlan {
                 UpdateRule::Competitive { phi } => phi,
                 UpdateRule::Pso => 0.0,
             },
-            pad: 0,
+            walls: match p.walls {
+                Walls::Absorb => WALLS_ABSORB,
+                Walls::Clamp => WALLS_CLAMP,
+                Walls::Periodic => WALLS_PERIODIC,
+            },
+            inv_width: Walls::inverse_width(p.x_min, p.x_max),
+            pad0: 0,
+            pad1: 0,
+            pad2: 0,
         }
     }
 
@@ -312,6 +327,7 @@ mod tests {
             v_max: 0.5,
             x_min: f32::NEG_INFINITY,
             x_max: f32::INFINITY,
+            walls: Walls::Absorb,
             init_min: -1.0,
             init_velocity: (0.0, 0.0),
             init_max: 1.0,

@@ -240,6 +240,18 @@ mod tests {
                 Value::U32(plan::TOPOLOGY_DMS),
             ),
             (
+                "pso_update",
+                PSO_UPDATE_WGSL,
+                "WALLS_CLAMP",
+                Value::U32(plan::WALLS_CLAMP),
+            ),
+            (
+                "pso_update",
+                PSO_UPDATE_WGSL,
+                "WALLS_PERIODIC",
+                Value::U32(plan::WALLS_PERIODIC),
+            ),
+            (
                 "pso_bests",
                 PSO_BESTS_WGSL,
                 "TOPOLOGY_NEAREST",
@@ -294,7 +306,7 @@ mod tests {
                 "UpdateParams",
                 rust_layout!(UpdateParams; particles, dims, pairs, global_topology,
                     first_particle, gathered, zero, inertia_slots, c1, c2, v_max, x_min, x_max,
-                    competitive, phi, pad),
+                    competitive, phi, walls, inv_width, pad0, pad1, pad2),
             ),
             ("pso_update", PSO_UPDATE_WGSL, "Control", control()),
             (

@@ -37,7 +37,11 @@ pub struct UpdateParams {
     pub x_max: f32,
     pub competitive: u32,
     pub phi: f32,
-    pub pad: u32,
+    pub walls: u32,
+    pub inv_width: f32,
+    pub pad0: u32,
+    pub pad1: u32,
+    pub pad2: u32,
 }
 
 /// `BestsParams` of `pso_bests.wgsl`.

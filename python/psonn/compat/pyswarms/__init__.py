@@ -59,7 +59,7 @@ class _Base:
         options: Dict[str, float],
         bounds: Optional[Tuple[Sequence[float], Sequence[float]]] = None,
         oh_strategy: Optional[Dict[str, str]] = None,
-        bh_strategy: str = "nearest",
+        bh_strategy: str = "periodic",
         velocity_clamp: Optional[Tuple[float, float]] = None,
         vh_strategy: str = "unmodified",
         center: Any = 1.00,
@@ -81,11 +81,15 @@ class _Base:
             raise _refuse(
                 "oh_strategy", oh_strategy, "psonn keeps c1, c2 and w constant over a run"
             )
-        if bh_strategy != "nearest":
+        # pyswarms' boundary handlers psonn's walls carry out (the velocity kept, as pyswarms'
+        # vh_strategy='unmodified' keeps it).
+        walls = {"periodic": "periodic", "nearest": "clamp"}
+        if bh_strategy not in walls:
             raise _refuse(
                 "bh_strategy",
                 bh_strategy,
-                "psonn puts a particle that leaves the bounds on the nearest bound (bh_strategy='nearest')",
+                "psonn's walls put a particle that leaves the bounds back in from the other side "
+                "(bh_strategy='periodic') or on the nearest bound (bh_strategy='nearest')",
             )
         if vh_strategy != "unmodified":
             raise _refuse(
@@ -152,6 +156,7 @@ class _Base:
             )
         self._settings = dict(
             bounds=box,
+            walls=None if box is None else walls[bh_strategy],
             init_range=init,
             init_velocity=(v_lo / widest, v_hi / widest),
             v_max=v_max,
