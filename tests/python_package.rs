@@ -1,7 +1,7 @@
 //! The Python package (`python/`) and its pytest suite, as one test of `cargo test`: the package
 //! is installed from the repository into a virtual environment under `target/` (maturin, numpy,
-//! pytest, pandas and tqdm from the package index) and `python/tests` runs against this build's
-//! `psonn` binary (the suite compares the package's bits with the CLI's). Without Python 3 or
+//! pytest, pandas, tqdm, matplotlib and pyswarms from the package index) and `python/tests` runs
+//! against this build's `psonn` binary (the suite compares the package's bits with the CLI's). Without Python 3 or
 //! the package index the test is skipped with a notice; `PSONN_REQUIRE_PYTHON=1` (as in CI)
 //! makes that a failure. `PSONN_PYTHON` names an interpreter where psonn is already installed.
 
@@ -53,7 +53,8 @@ fn installed() -> Option<PathBuf> {
             "--disable-pip-version-check",
         ])
         .arg(root.join("python"))
-        .args(["pytest", "pandas", "tqdm", "matplotlib"])
+        // pyswarms: its plotters are run on the drop-in's histories.
+        .args(["pytest", "pandas", "tqdm", "matplotlib", "pyswarms==1.3.0"])
         .env("CARGO_TARGET_DIR", root.join("target/python-build")));
     if !pip.as_ref().is_some_and(|o| o.status.success()) {
         unavailable(

@@ -54,11 +54,27 @@ impl Walls {
 /// up, and its velocity then (the shader's `hold`).
 #[inline(always)]
 pub fn hold(k: &UpdateCoefficients, x_free: f32, v: f32) -> (f32, f32) {
-    let x_held = x_free.clamp(k.x_min, k.x_max);
     match k.walls {
-        Walls::Absorb => (x_held, if x_held == x_free { v } else { 0.0 }),
-        Walls::Clamp => (x_held, v),
-        Walls::Periodic => {
+        Walls::Absorb => hold_as::<ABSORB>(k, x_free, v),
+        Walls::Clamp => hold_as::<CLAMP>(k, x_free, v),
+        Walls::Periodic => hold_as::<PERIODIC>(k, x_free, v),
+    }
+}
+
+/// [`Walls`] as a constant of the code: a particle's update is compiled once per kind of wall,
+/// each a plain vector loop (a choice inside the loop keeps the compiler from vectorising it).
+const ABSORB: u8 = 0;
+const CLAMP: u8 = 1;
+const PERIODIC: u8 = 2;
+
+/// [`hold`] for the walls `W`.
+#[inline(always)]
+fn hold_as<const W: u8>(k: &UpdateCoefficients, x_free: f32, v: f32) -> (f32, f32) {
+    let x_held = x_free.clamp(k.x_min, k.x_max);
+    match W {
+        ABSORB => (x_held, if x_held == x_free { v } else { 0.0 }),
+        CLAMP => (x_held, v),
+        _ => {
             if x_held == x_free {
                 return (x_free, v);
             }
@@ -86,10 +102,25 @@ pub fn update_dimension(
     r1: f32,
     r2: f32,
 ) -> (f32, f32) {
+    let (x_free, v_new) = free_move(k, x, v, pbest, social, r1, r2);
+    hold(k, x_free, v_new)
+}
+
+/// eq. (1) and eq. (2) before the bounds: the free move's end and the new velocity.
+#[inline(always)]
+fn free_move(
+    k: &UpdateCoefficients,
+    x: f32,
+    v: f32,
+    pbest: f32,
+    social: f32,
+    r1: f32,
+    r2: f32,
+) -> (f32, f32) {
     let cognitive = opaque(opaque(k.c1 * r1) * (pbest - x));
     let social = opaque(opaque(k.c2 * r2) * (social - x));
     let v_new = ((opaque(k.inertia * v) + cognitive) + social).clamp(-k.v_max, k.v_max);
-    hold(k, x + v_new, v_new)
+    (x + v_new, v_new)
 }
 
 /// Dimension pairs per Philox batch: one vector of counters. A particle's last block takes half
@@ -193,7 +224,7 @@ fn update_words<const P: usize, S: Spelling>(
 /// Pairs `first .. first + P` (dimensions `2·first ..`, `D` = 2P of them): one Philox batch of
 /// P counters, then the update of eqs. (1)–(2) over the block.
 #[inline(always)]
-fn update_block<const P: usize, const D: usize, S: Spelling>(
+fn update_block<const P: usize, const D: usize, S: Spelling, const W: u8>(
     spelling: S,
     p: &mut ParticleRows<'_>,
     first: usize,
@@ -212,7 +243,9 @@ fn update_block<const P: usize, const D: usize, S: Spelling>(
     let (mut xs, mut vs) = (load::<D>(p.x, base, n), load::<D>(p.v, base, n));
     let (ps, ss) = (load::<D>(p.pbest, base, n), load::<D>(p.social, base, n));
     for t in 0..D {
-        (xs[t], vs[t]) = update_dimension(p.k, xs[t], vs[t], ps[t], ss[t], r1[t], r2[t]);
+        // update_dimension under the walls W.
+        let (x_free, v_new) = free_move(p.k, xs[t], vs[t], ps[t], ss[t], r1[t], r2[t]);
+        (xs[t], vs[t]) = hold_as::<W>(p.k, x_free, v_new);
     }
     store(&xs, p.x, base, n);
     store(&vs, p.v, base, n);
@@ -221,15 +254,25 @@ fn update_block<const P: usize, const D: usize, S: Spelling>(
 /// The update of one particle. r1, r2 of dimension d come from the Philox draw of pair d/2
 /// (see [`philox::Stream`]), whatever the block sizes.
 #[inline(always)]
-fn update_particle_impl<S: Spelling>(spelling: S, mut rows: ParticleRows<'_>) {
+fn update_particle_impl<S: Spelling>(spelling: S, rows: ParticleRows<'_>) {
+    match rows.k.walls {
+        Walls::Absorb => update_blocks::<S, ABSORB>(spelling, rows),
+        Walls::Clamp => update_blocks::<S, CLAMP>(spelling, rows),
+        Walls::Periodic => update_blocks::<S, PERIODIC>(spelling, rows),
+    }
+}
+
+/// [`update_particle_impl`] under the walls `W`.
+#[inline(always)]
+fn update_blocks<S: Spelling, const W: u8>(spelling: S, mut rows: ParticleRows<'_>) {
     let total = rows.x.len().div_ceil(2);
     let mut first = 0;
     while first < total {
         if total - first > PAIRS / 2 {
-            update_block::<PAIRS, { 2 * PAIRS }, S>(spelling, &mut rows, first);
+            update_block::<PAIRS, { 2 * PAIRS }, S, W>(spelling, &mut rows, first);
             first += PAIRS;
         } else {
-            update_block::<{ PAIRS / 2 }, PAIRS, S>(spelling, &mut rows, first);
+            update_block::<{ PAIRS / 2 }, PAIRS, S, W>(spelling, &mut rows, first);
             first += PAIRS / 2;
         }
     }
@@ -449,14 +492,24 @@ mod tests {
     }
 
     #[test]
-    fn every_vector_unit_moves_a_particle_to_the_same_bits() {
-        let k = UpdateCoefficients {
-            inertia: 0.7,
-            v_max: 0.5,
-            x_min: -1.0,
-            x_max: 1.0,
-            ..coefficients()
-        };
+    fn every_vector_unit_moves_a_particle_to_the_same_bits_under_every_wall() {
+        for walls in [Walls::Absorb, Walls::Clamp, Walls::Periodic] {
+            let k = UpdateCoefficients {
+                inertia: 0.7,
+                v_max: 0.5,
+                x_min: -1.0,
+                x_max: 1.0,
+                walls,
+                inv_width: Walls::inverse_width(-1.0, 1.0),
+                ..coefficients()
+            };
+            moves_to_the_same_bits(&k);
+        }
+    }
+
+    /// Every vector unit moves particles of several sizes under `k` to the portable text's bits.
+    fn moves_to_the_same_bits(k: &UpdateCoefficients) {
+        let k = *k;
         for dims in [1, 7, 32, 33, 102, 250] {
             let row =
                 |s: f32| -> Vec<f32> { (0..dims).map(|d| ((d as f32 + s) * 0.37).sin()).collect() };

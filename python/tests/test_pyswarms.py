@@ -152,6 +152,35 @@ def test_the_rastrigin_example_with_bounds():
     assert all(np.all(np.abs(p) <= 5.12 + 1e-9) for p in optimizer.pos_history)
 
 
+def test_a_second_optimize_continues_the_same_swarm():
+    options = {"c1": 0.5, "c2": 0.3, "w": 0.9}
+    whole, split = GlobalBestPSO(10, 2, options), GlobalBestPSO(10, 2, options)
+    np.random.seed(4)
+    cost, pos = whole.optimize(sphere, 60, verbose=False)
+    np.random.seed(4)
+    split.optimize(sphere, 25, verbose=False)
+    cost2, pos2 = split.optimize(sphere, 35, verbose=False)
+    # 25 evaluations and 35 more are the 60 of one call: the same moves, costs and best.
+    assert cost2 == cost
+    np.testing.assert_array_equal(pos2, pos)
+    assert split.cost_history == whole.cost_history and len(split.cost_history) == 60
+    np.testing.assert_array_equal(np.array(split.pos_history), np.array(whole.pos_history))
+
+
+def test_reset_starts_a_new_swarm():
+    options = {"c1": 0.5, "c2": 0.3, "w": 0.9}
+    fresh, reused = GlobalBestPSO(10, 2, options), GlobalBestPSO(10, 2, options)
+    reused.optimize(sphere, 20, verbose=False)
+    reused.reset()
+    assert reused.cost_history == [] and reused.swarm.best_pos is None
+    runs = []
+    for optimizer in (fresh, reused):
+        np.random.seed(9)
+        runs.append(optimizer.optimize(sphere, 15, verbose=False))
+    assert runs[0][0] == runs[1][0]
+    np.testing.assert_array_equal(runs[0][1], runs[1][1])
+
+
 def wrapped_moves(bh_strategy):
     # Rastrigin in [-1, 1]^3 with fast particles: many moves pass a bound. Every position is
     # the previous one plus the velocity pyswarms would report, brought back into the box.

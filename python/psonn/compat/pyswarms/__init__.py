@@ -33,6 +33,8 @@ __all__ = ["GlobalBestPSO", "LocalBestPSO", "ApproximationWarning"]
 
 # Most particles in one nearest neighbourhood of psonn's swarm (its shader's fixed arrays).
 MAX_NEAREST = 32
+# Most iterations of one psonn run (psonn.optim.pso.MAX_ITERATIONS).
+_MAX_ITERATIONS = 100_000_000
 
 
 class ApproximationWarning(UserWarning):
@@ -170,7 +172,16 @@ class _Base:
         return {"topology": "global"}
 
     def reset(self) -> None:
-        """Forgets the histories (as pyswarms' reset)."""
+        """Forgets the swarm and the histories (as pyswarms' reset): the next ``optimize``
+        starts a new swarm."""
+        running = getattr(self, "_running", None)
+        if running is not None:
+            running.close()
+        # The swarm, alive between optimize() calls so that each continues it, with each
+        # particle's best cost and position kept here in float64.
+        self._running: Optional[Swarm] = None
+        self._pbest = np.full(self.n_particles, np.inf)
+        self._pbest_pos = np.zeros((self.n_particles, self.dimensions))
         self.cost_history: List[float] = []
         self.mean_pbest_history: List[float] = []
         self.mean_neighbor_history: List[float] = []
@@ -201,7 +212,8 @@ class _Base:
         **kwargs: Any,
     ) -> Tuple[float, np.ndarray]:
         """Evaluates ``objective_func(positions, **kwargs)`` (an (n_particles,) cost for an
-        (n_particles, dimensions) array) ``iters`` times; returns ``(best_cost, best_pos)``."""
+        (n_particles, dimensions) array) ``iters`` times; returns ``(best_cost, best_pos)``.
+        A second call continues the same swarm, as pyswarms' does (``reset()`` starts anew)."""
         if n_processes is not None:
             raise _refuse(
                 "n_processes",
@@ -211,17 +223,21 @@ class _Base:
         iters = int(iters)
         if iters < 1:
             raise ValueError(f"iters: expected at least 1, got {iters}")
-        # pyswarms evaluates iters times; psonn's initial evaluation is the first of them.
-        seed = int(np.random.randint(0, 2**31 - 1))
-        swarm = Swarm(
-            self.dimensions,
-            self.n_particles,
-            max(iters - 1, 1),
-            seed=seed,
-            keep_velocities=True,  # velocity_history, without a state copy each iteration
-            **self._settings,
-            **self._topology(),
-        )
+        if self._running is None:
+            # psonn's initial evaluation is the first of pyswarms' iters; the swarm is started
+            # for psonn's most iterations (its inertia is constant, so the limit changes no
+            # move) and each call runs as many evaluations as it asks for.
+            seed = int(np.random.randint(0, 2**31 - 1))
+            self._running = Swarm(
+                self.dimensions,
+                self.n_particles,
+                _MAX_ITERATIONS,
+                seed=seed,
+                keep_velocities=True,  # velocity_history, without a state copy each iteration
+                **self._settings,
+                **self._topology(),
+            )
+        swarm = self._running
         bar = None
         if verbose:
             try:
@@ -232,8 +248,7 @@ class _Base:
                 bar = None
         # Each particle's best cost, kept here from the costs told (the swarm asks for every
         # particle in order each iteration), so the histories cost no copy of the swarm.
-        pbest = np.full(self.n_particles, np.inf)
-        pbest_pos = np.zeros((self.n_particles, self.dimensions))
+        pbest, pbest_pos = self._pbest, self._pbest_pos
         cost = None
         # The loop's names, looked up once: at a hundred particles the swarm's own work is a few
         # microseconds an iteration, and the bookkeeping is the rest.
@@ -274,10 +289,9 @@ class _Base:
             position=self._outside(swarm.positions),
             velocity=swarm.velocities * self._width,
             pbest_cost=swarm.personal_best_fitness,
-            pbest_pos=pbest_pos,
+            pbest_pos=pbest_pos.copy(),
             current_cost=cost,
         )
-        swarm.close()
         return swarm.best_fitness, best_pos
 
 
