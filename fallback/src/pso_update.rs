@@ -61,10 +61,13 @@ pub fn hold(k: &UpdateCoefficients, x_free: f32, v: f32) -> (f32, f32) {
     }
 }
 
-/// [`Walls`] as a constant of the code: a particle's update is compiled once per kind of wall,
-/// each a plain vector loop (a choice inside the loop keeps the compiler from vectorising it).
+/// [`Walls::Absorb`] as a constant of the code: a particle's update is compiled once per kind of
+/// wall, each a plain vector loop (a choice inside the loop keeps the compiler from vectorising
+/// it).
 const ABSORB: u8 = 0;
+/// [`Walls::Clamp`] as a constant of the code.
 const CLAMP: u8 = 1;
+/// [`Walls::Periodic`] as a constant of the code.
 const PERIODIC: u8 = 2;
 
 /// [`hold`] for the walls `W`.
@@ -87,28 +90,14 @@ fn hold_as<const W: u8>(k: &UpdateCoefficients, x_free: f32, v: f32) -> (f32, f3
     }
 }
 
-/// One dimension of one particle.
+/// One dimension of one particle under the walls `W` (one of [`ABSORB`], [`CLAMP`],
+/// [`PERIODIC`]: a particle's update is compiled once per kind of wall).
 ///
 /// eq. (1): v ← w·v + c1·r1·(pbest − x) + c2·r2·(social − x), clamped to ±v_max;
 /// eq. (2): x ← x + v, held in the bounds by the walls ([`hold`]; by default a component stopped
 /// by a bound loses its velocity: absorbing walls).
 #[inline(always)]
-pub fn update_dimension(
-    k: &UpdateCoefficients,
-    x: f32,
-    v: f32,
-    pbest: f32,
-    social: f32,
-    r1: f32,
-    r2: f32,
-) -> (f32, f32) {
-    let (x_free, v_new) = free_move(k, x, v, pbest, social, r1, r2);
-    hold(k, x_free, v_new)
-}
-
-/// eq. (1) and eq. (2) before the bounds: the free move's end and the new velocity.
-#[inline(always)]
-fn free_move(
+fn update_dimension<const W: u8>(
     k: &UpdateCoefficients,
     x: f32,
     v: f32,
@@ -120,7 +109,7 @@ fn free_move(
     let cognitive = opaque(opaque(k.c1 * r1) * (pbest - x));
     let social = opaque(opaque(k.c2 * r2) * (social - x));
     let v_new = ((opaque(k.inertia * v) + cognitive) + social).clamp(-k.v_max, k.v_max);
-    (x + v_new, v_new)
+    hold_as::<W>(k, x + v_new, v_new)
 }
 
 /// Dimension pairs per Philox batch: one vector of counters. A particle's last block takes half
@@ -243,9 +232,7 @@ fn update_block<const P: usize, const D: usize, S: Spelling, const W: u8>(
     let (mut xs, mut vs) = (load::<D>(p.x, base, n), load::<D>(p.v, base, n));
     let (ps, ss) = (load::<D>(p.pbest, base, n), load::<D>(p.social, base, n));
     for t in 0..D {
-        // update_dimension under the walls W.
-        let (x_free, v_new) = free_move(p.k, xs[t], vs[t], ps[t], ss[t], r1[t], r2[t]);
-        (xs[t], vs[t]) = hold_as::<W>(p.k, x_free, v_new);
+        (xs[t], vs[t]) = update_dimension::<W>(p.k, xs[t], vs[t], ps[t], ss[t], r1[t], r2[t]);
     }
     store(&xs, p.x, base, n);
     store(&vs, p.v, base, n);
@@ -280,7 +267,7 @@ fn update_blocks<S: Spelling, const W: u8>(spelling: S, mut rows: ParticleRows<'
 
 /// A competitive swarm's loser update (Cheng & Jin 2015, eqs. (6)–(7)):
 /// v ← r1·v + r2·(x_w − x) + φ·r3·(x̄ − x), clamped to ±v_max; x ← x + v, held in the bounds
-/// by the walls as in [`update_dimension`].
+/// by the walls as in eq. (2)'s update ([`hold`]).
 pub struct Competition<'a> {
     /// v_max and the bounds (the inertia and accelerations are not used).
     pub k: &'a UpdateCoefficients,
@@ -445,7 +432,7 @@ mod tests {
 
     #[test]
     fn velocity_is_clamped_to_v_max() {
-        let (x, v) = update_dimension(&coefficients(), 0.0, 0.0, 100.0, 100.0, 1.0, 1.0);
+        let (x, v) = update_dimension::<ABSORB>(&coefficients(), 0.0, 0.0, 100.0, 100.0, 1.0, 1.0);
         assert_eq!((x, v), (1.0, 1.0));
     }
 
@@ -455,7 +442,7 @@ mod tests {
             x_max: 0.25,
             ..coefficients()
         };
-        let (x, v) = update_dimension(&k, 0.0, 0.0, 100.0, 100.0, 1.0, 1.0);
+        let (x, v) = update_dimension::<ABSORB>(&k, 0.0, 0.0, 100.0, 100.0, 1.0, 1.0);
         assert_eq!((x, v), (0.25, 0.0));
     }
 
@@ -551,7 +538,7 @@ mod tests {
 
     #[test]
     fn a_particle_at_both_bests_keeps_only_its_inertia() {
-        let (x, v) = update_dimension(&coefficients(), 0.5, 0.2, 0.5, 0.5, 0.9, 0.1);
+        let (x, v) = update_dimension::<ABSORB>(&coefficients(), 0.5, 0.2, 0.5, 0.5, 0.9, 0.1);
         assert_eq!((x, v), (0.6, 0.1));
     }
 }
