@@ -1,6 +1,9 @@
 """pyswarms' own plotters (pyswarms installed beside psonn) on the drop-in's histories: the steps of
 pyswarms' "Visualization" tutorial with only the optimizer's import changed."""
 
+import os
+import tempfile
+
 import matplotlib
 
 matplotlib.use("Agg")
@@ -9,10 +12,17 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-plotters = pytest.importorskip(
-    "pyswarms.utils.plotters", reason="pyswarms is not installed (pip install pyswarms)"
-)
-formatters = pytest.importorskip("pyswarms.utils.plotters.formatters")
+# pyswarms' reporter opens report.log in the working folder when it is imported: a folder of its
+# own, so the checkout stays as it was.
+_here = os.getcwd()
+os.chdir(tempfile.mkdtemp(prefix="pyswarms-report-"))
+try:
+    plotters = pytest.importorskip(
+        "pyswarms.utils.plotters", reason="pyswarms is not installed (pip install pyswarms)"
+    )
+    formatters = pytest.importorskip("pyswarms.utils.plotters.formatters")
+finally:
+    os.chdir(_here)
 
 import psonn.compat.pyswarms as ps  # noqa: E402
 from psonn.compat.pyswarms.utils.functions import single_obj as fx  # noqa: E402
