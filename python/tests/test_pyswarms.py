@@ -152,6 +152,26 @@ def test_the_rastrigin_example_with_bounds():
     assert all(np.all(np.abs(p) <= 5.12 + 1e-9) for p in optimizer.pos_history)
 
 
+def test_a_tolerance_stops_the_call_where_pyswarms_rule_does():
+    optimizer = GlobalBestPSO(10, 2, {"c1": 0.5, "c2": 0.3, "w": 0.9}, ftol=1e-4, ftol_iter=5)
+    np.random.seed(6)
+    optimizer.optimize(sphere, iters=1000, verbose=False)
+    costs = [np.inf] + optimizer.cost_history
+    small = [
+        abs(costs[i + 1] - costs[i]) < 1e-4 * (1 + abs(costs[i])) for i in range(len(costs) - 1)
+    ]
+    last = len(small) - 1
+    assert last < 999, "the tolerance must end the call early here"
+    # It stops at the first iteration i >= ftol_iter whose last five changes were all small.
+    assert all(small[last - 4 : last + 1])
+    assert not any(i >= 5 and all(small[i - 4 : i + 1]) for i in range(last))
+
+
+def test_a_negative_tolerance_window_is_refused():
+    with pytest.raises(ValueError, match="ftol_iter: expected a whole number"):
+        GlobalBestPSO(10, 2, {"c1": 0.5, "c2": 0.3, "w": 0.9}, ftol=1e-4, ftol_iter=-1)
+
+
 def test_a_second_optimize_continues_the_same_swarm():
     options = {"c1": 0.5, "c2": 0.3, "w": 0.9}
     whole, split = GlobalBestPSO(10, 2, options), GlobalBestPSO(10, 2, options)
@@ -246,7 +266,6 @@ def test_np_random_seed_makes_a_script_repeatable():
     [
         (dict(bh_strategy="reflective"), "bh_strategy"),
         (dict(vh_strategy="zero"), "vh_strategy"),
-        (dict(ftol=1e-8), "ftol"),
         (dict(init_pos=np.zeros((10, 2))), "init_pos"),
         (dict(oh_strategy={"w": "exp_decay"}), "oh_strategy"),
         (dict(velocity_clamp=(-0.1, 0.5)), "velocity_clamp"),

@@ -21,6 +21,7 @@ constructor raises ``ValueError`` naming it; see docs/python.md for the table.
 from __future__ import annotations
 
 import warnings
+from collections import deque
 from types import SimpleNamespace
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
@@ -99,12 +100,11 @@ class _Base:
                 vh_strategy,
                 "psonn clamps velocities and does nothing more (vh_strategy='unmodified')",
             )
-        if np.isfinite(ftol):
-            raise _refuse(
-                "ftol",
-                ftol,
-                "psonn stops at a target fitness, not at a relative change; use psonn.Swarm(target_error=...)",
-            )
+        if isinstance(ftol_iter, bool) or int(ftol_iter) != ftol_iter or ftol_iter < 0:
+            raise ValueError(f"ftol_iter: expected a whole number ≥ 0, got {ftol_iter!r}")
+        # pyswarms' relative tolerance: a call stops once the best cost has changed by less than
+        # ftol * (1 + |best|) in each of the last ftol_iter iterations.
+        self.ftol, self.ftol_iter = float(ftol), int(ftol_iter)
         if init_pos is not None:
             raise _refuse(
                 "init_pos",
@@ -257,8 +257,10 @@ class _Base:
         mean_neighbour = self.mean_neighbor_history.append
         positions, velocities = self.pos_history.append, self.velocity_history.append
         width, n = self._width, self.n_particles
+        ftol, ftol_history = self.ftol, deque(maxlen=self.ftol_iter)
         try:
-            for _ in range(iters):
+            for i in range(iters):
+                best_yet = swarm.best_fitness
                 x = outside(ask())
                 cost = np.asarray(objective_func(x, **kwargs), dtype=np.float64).reshape(-1)
                 tell(cost)
@@ -279,6 +281,12 @@ class _Base:
                 if bar is not None:
                     bar.set_postfix(best_cost=f"{swarm.best_fitness:.6g}", refresh=False)
                     bar.update(1)
+                if ftol > -np.inf:
+                    # pyswarms' rule, step for step (an infinite best compares as no change).
+                    change = abs(swarm.best_fitness - best_yet)
+                    ftol_history.append(bool(change < ftol * (1 + abs(best_yet))))
+                    if i >= self.ftol_iter and all(ftol_history):
+                        break
         finally:
             if bar is not None:
                 bar.close()
