@@ -167,6 +167,65 @@ def test_a_tolerance_stops_the_call_where_pyswarms_rule_does():
     assert not any(i >= 5 and all(small[i - 4 : i + 1]) for i in range(last))
 
 
+def knapsack(x, value, weight, capacity):
+    # pyswarms' Tolerance tutorial's objective: minus the value of the items whose coordinate
+    # rounds to 1, less 100 per unit of weight past the capacity.
+    take = np.round(x)
+    used = take @ np.asarray(weight, dtype=np.float64)
+    return -(take @ np.asarray(value, dtype=np.float64) + 100.0 * np.minimum(0.0, capacity - used))
+
+
+KNAPSACK = dict(value=[7, 7, 1, 5, 9, 8, 7, 5, 8, 6], weight=[10, 4, 4, 3, 7, 3, 2, 3, 2, 8], capacity=50)
+
+
+def tolerance_tutorial(n_processes):
+    # The steps of pyswarms' Tolerance tutorial: 2 particles on a 10-item knapsack in [0, 1]^10,
+    # periodic bounds, velocity clamp, vh_strategy 'invert', ftol 1e-3, then ftol_iter 20.
+    optimizer = GlobalBestPSO(
+        n_particles=2,
+        dimensions=10,
+        options={"c1": 2, "c2": 2, "w": 0.7},
+        bounds=(np.zeros(10), np.ones(10)),
+        bh_strategy="periodic",
+        ftol=1e-3,
+        velocity_clamp=(-0.5, 0.5),
+        vh_strategy="invert",
+    )
+    np.random.seed(0)
+    first = optimizer.optimize(
+        knapsack, iters=1000, n_processes=n_processes, verbose=False, **KNAPSACK
+    )
+    stopped_at = len(optimizer.cost_history)
+    optimizer.ftol_iter = 20
+    second = optimizer.optimize(
+        knapsack, iters=1000, n_processes=n_processes, verbose=False, **KNAPSACK
+    )
+    return first, second, stopped_at, optimizer
+
+
+def test_the_tolerance_tutorial_runs_with_its_processes_and_stops_early():
+    (cost1, pos1), (cost2, pos2), stopped_at, optimizer = tolerance_tutorial(n_processes=2)
+    assert stopped_at < 1000, "ftol 1e-3 with ftol_iter 1 stops at the first unchanged best"
+    more = len(optimizer.cost_history) - stopped_at
+    assert 21 <= more < 1000, f"ftol_iter 20 runs at least 21 more iterations, ran {more}"
+    assert cost2 <= cost1 < 0 and pos2.shape == (10,)
+    # The same run evaluated in this process: n_processes splits the rows and changes nothing.
+    (c1, p1), (c2, p2), at, _ = tolerance_tutorial(n_processes=None)
+    assert (c1, c2, at) == (cost1, cost2, stopped_at)
+    np.testing.assert_array_equal(p2, pos2)
+
+
+def test_velocity_handlers_that_act_outside_the_bounds_move_as_unmodified():
+    runs = []
+    for vh in ("unmodified", "invert", "zero"):
+        optimizer = GlobalBestPSO(
+            10, 2, {"c1": 0.5, "c2": 0.3, "w": 0.9}, bounds=(-np.ones(2), np.ones(2)), vh_strategy=vh
+        )
+        np.random.seed(1)
+        runs.append(optimizer.optimize(rastrigin, 50, verbose=False))
+    assert runs[0][0] == runs[1][0] == runs[2][0]
+
+
 def test_a_negative_tolerance_window_is_refused():
     with pytest.raises(ValueError, match="ftol_iter: expected a whole number"):
         GlobalBestPSO(10, 2, {"c1": 0.5, "c2": 0.3, "w": 0.9}, ftol=1e-4, ftol_iter=-1)
@@ -265,7 +324,7 @@ def test_np_random_seed_makes_a_script_repeatable():
     "kwargs, option",
     [
         (dict(bh_strategy="reflective"), "bh_strategy"),
-        (dict(vh_strategy="zero"), "vh_strategy"),
+        (dict(vh_strategy="adjust"), "vh_strategy"),
         (dict(init_pos=np.zeros((10, 2))), "init_pos"),
         (dict(oh_strategy={"w": "exp_decay"}), "oh_strategy"),
         (dict(velocity_clamp=(-0.1, 0.5)), "velocity_clamp"),
@@ -279,10 +338,10 @@ def test_an_option_psonn_does_not_have_is_refused_by_name(kwargs, option):
         GlobalBestPSO(**args)
 
 
-def test_n_processes_is_refused_by_name():
+def test_a_process_count_that_is_not_a_positive_integer_is_refused_by_name():
     optimizer = GlobalBestPSO(10, 2, {"c1": 0.5, "c2": 0.3, "w": 0.9})
-    with pytest.raises(ValueError, match="n_processes"):
-        optimizer.optimize(sphere, 10, n_processes=4)
+    with pytest.raises(ValueError, match="n_processes: expected a positive integer, got 0"):
+        optimizer.optimize(sphere, 10, n_processes=0)
 
 
 def test_missing_options_are_a_key_error_as_in_pyswarms():

@@ -20,6 +20,8 @@ constructor raises ``ValueError`` naming it; see docs/python.md for the table.
 
 from __future__ import annotations
 
+import functools
+import multiprocessing
 import warnings
 from collections import deque
 from types import SimpleNamespace
@@ -94,11 +96,15 @@ class _Base:
                 "psonn's walls put a particle that leaves the bounds back in from the other side "
                 "(bh_strategy='periodic') or on the nearest bound (bh_strategy='nearest')",
             )
-        if vh_strategy != "unmodified":
+        # pyswarms' 'invert' and 'zero' change the velocity of a particle whose current position
+        # is outside the bounds; its boundary handlers leave none outside (and with no bounds
+        # there is no outside), so both move every particle as 'unmodified' does.
+        if vh_strategy not in ("unmodified", "invert", "zero"):
             raise _refuse(
                 "vh_strategy",
                 vh_strategy,
-                "psonn clamps velocities and does nothing more (vh_strategy='unmodified')",
+                "psonn clamps velocities and does nothing more (vh_strategy='unmodified'; "
+                "'invert' and 'zero', which act on positions outside the bounds, are the same here)",
             )
         if isinstance(ftol_iter, bool) or int(ftol_iter) != ftol_iter or ftol_iter < 0:
             raise ValueError(f"ftol_iter: expected a whole number ≥ 0, got {ftol_iter!r}")
@@ -214,12 +220,10 @@ class _Base:
         """Evaluates ``objective_func(positions, **kwargs)`` (an (n_particles,) cost for an
         (n_particles, dimensions) array) ``iters`` times; returns ``(best_cost, best_pos)``.
         A second call continues the same swarm, as pyswarms' does (``reset()`` starts anew)."""
-        if n_processes is not None:
-            raise _refuse(
-                "n_processes",
-                n_processes,
-                "psonn hands the whole swarm to the objective in one call; vectorise it instead",
-            )
+        if n_processes is not None and (
+            isinstance(n_processes, bool) or int(n_processes) != n_processes or n_processes < 1
+        ):
+            raise ValueError(f"n_processes: expected a positive integer, got {n_processes!r}")
         iters = int(iters)
         if iters < 1:
             raise ValueError(f"iters: expected at least 1, got {iters}")
@@ -258,11 +262,19 @@ class _Base:
         positions, velocities = self.pos_history.append, self.velocity_history.append
         width, n = self._width, self.n_particles
         ftol, ftol_history = self.ftol, deque(maxlen=self.ftol_iter)
+        # pyswarms' n_processes: the swarm's rows split among a pool of processes, the costs put
+        # back together in order (the objective must be picklable, as there).
+        pool = None if n_processes is None else multiprocessing.Pool(int(n_processes))
+        evaluate = functools.partial(objective_func, **kwargs)
         try:
             for i in range(iters):
                 best_yet = swarm.best_fitness
                 x = outside(ask())
-                cost = np.asarray(objective_func(x, **kwargs), dtype=np.float64).reshape(-1)
+                if pool is None:
+                    cost = np.asarray(evaluate(x), dtype=np.float64).reshape(-1)
+                else:
+                    parts = pool.map(evaluate, np.array_split(x, int(n_processes)))
+                    cost = np.concatenate([np.asarray(c, dtype=np.float64).reshape(-1) for c in parts])
                 tell(cost)
                 # The engine's rule (a strictly lower cost replaces a personal best), in float64
                 # (tell refuses NaN, so the minimum is that rule).
@@ -290,6 +302,8 @@ class _Base:
         finally:
             if bar is not None:
                 bar.close()
+            if pool is not None:
+                pool.close()
         best_pos = self._outside(swarm.best_position)
         self.swarm = SimpleNamespace(
             best_cost=swarm.best_fitness,
