@@ -266,9 +266,10 @@ class _Base:
         # back together in order (the objective must be picklable, as there).
         pool = None if n_processes is None else multiprocessing.Pool(int(n_processes))
         evaluate = functools.partial(objective_func, **kwargs)
+        best = swarm.best_fitness
         try:
             for i in range(iters):
-                best_yet = swarm.best_fitness
+                best_yet = best
                 x = outside(ask())
                 if pool is None:
                     cost = np.asarray(evaluate(x), dtype=np.float64).reshape(-1)
@@ -281,21 +282,22 @@ class _Base:
                 better = cost < pbest
                 np.minimum(cost, pbest, out=pbest)
                 np.copyto(pbest_pos, x, where=better[:, None])
-                costs(swarm.best_fitness)
+                best = swarm.best_fitness
+                costs(best)
                 mean_pbest(float(pbest.sum()) / n)
                 # pyswarms' mean_neighbor_cost is the mean of its scalar best_cost: the
                 # lowest personal best, under either topology.
-                mean_neighbour(float(pbest.min()))
+                mean_neighbour(best)
                 positions(x)
                 v = swarm.velocities
                 v *= width
                 velocities(v)
                 if bar is not None:
-                    bar.set_postfix(best_cost=f"{swarm.best_fitness:.6g}", refresh=False)
+                    bar.set_postfix(best_cost=f"{best:.6g}", refresh=False)
                     bar.update(1)
                 if ftol > -np.inf:
                     # pyswarms' rule, step for step (an infinite best compares as no change).
-                    change = abs(swarm.best_fitness - best_yet)
+                    change = abs(best - best_yet)
                     ftol_history.append(bool(change < ftol * (1 + abs(best_yet))))
                     if i >= self.ftol_iter and all(ftol_history):
                         break
