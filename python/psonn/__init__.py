@@ -537,6 +537,12 @@ class Swarm:
         _with_progress(progress, False, "psonn.Swarm", run)
         return self.best_fitness, self.best_position
 
+    def set_coefficients(self, w: float, c1: float, c2: float) -> None:
+        """From the next move on, the inertia weight ``w`` (constant until set again) and the
+        accelerations ``c1``, ``c2``: a schedule of your own, set between ``tell`` and ``ask``
+        (``velocity="inertia"`` only). A checkpoint keeps the state, not these values."""
+        self._inner.set_coefficients(float(w), float(c1), float(c2))
+
     def checkpoint(self, path: "os.PathLike[str] | str") -> None:
         """Saves the whole swarm (psonn's checkpoint format)."""
         self._inner.checkpoint(os.fspath(path))

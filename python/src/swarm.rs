@@ -20,8 +20,9 @@ use pyo3::prelude::*;
 use psonn::backend::{HostObjective, Objective, SwarmJob, SwarmParams, SwarmState};
 use psonn::flags::{CommonArgs, TrainArgs};
 use psonn::optim::checkpoint::Checkpoint;
-use psonn::optim::PsoConfig;
+use psonn::optim::{PsoConfig, VelocityRule};
 use psonn::Error;
+use psonn_fallback::Inertia;
 
 use crate::errors::{flag_error, to_py, IntoPy};
 use crate::running::warn;
@@ -43,6 +44,8 @@ enum Command {
     Tell(Vec<f64>),
     /// A copy of the whole state.
     State,
+    /// The inertia weight and accelerations of the moves from the next one on.
+    Coefficients { inertia: f32, c1: f32, c2: f32 },
 }
 
 /// What the swarm's thread answers.
@@ -61,6 +64,8 @@ enum Event {
     },
     /// The state.
     State(Box<SwarmState>),
+    /// The coefficients are set.
+    CoefficientsSet,
     /// A line for `warnings.warn`.
     Notice(String),
     /// The swarm could not start or go on.
@@ -157,14 +162,14 @@ fn serve(
         }
         Err(e) => return failed(e),
     };
-    let (params, resume) = job;
-    let objective = Objective::Host {
+    let (mut params, resume) = job;
+    let objective = || Objective::Host {
         name: "the Python objective",
         objective: &remote,
     };
     let mut swarm = match backend.start_swarm(SwarmJob {
-        objective,
-        params,
+        objective: objective(),
+        params: params.clone(),
         resume,
     }) {
         Ok(s) => s,
@@ -206,6 +211,25 @@ fn serve(
                 Ok(state) => Event::State(Box::new(state)),
                 Err(e) => Event::Failed(e.into()),
             },
+            // The swarm goes on from its state under the new coefficients: the state is all
+            // a run needs (its random numbers are counter-based).
+            Some(Command::Coefficients { inertia, c1, c2 }) => {
+                (params.inertia, params.c1, params.c2) = (Inertia::Constant(inertia), c1, c2);
+                let restarted = swarm.state().and_then(|state| {
+                    backend.start_swarm(SwarmJob {
+                        objective: objective(),
+                        params: params.clone(),
+                        resume: Some(state),
+                    })
+                });
+                match restarted {
+                    Ok(s) => {
+                        swarm = s;
+                        Event::CoefficientsSet
+                    }
+                    Err(e) => Event::Failed(e.into()),
+                }
+            }
             // The caller tracks what is out; a fitness no batch asked for is a broken protocol.
             Some(Command::Tell(_)) => Event::Failed(
                 psonn::BackendError::Internal("a fitness told with no positions out".into()).into(),
@@ -239,6 +263,8 @@ pub struct Swarm {
     history: Vec<f64>,
     /// With `keep_velocities`: the velocities after the last iteration that ended.
     velocities: Option<Vec<f32>>,
+    /// The velocity rule takes an inertia weight (so `set_coefficients` applies).
+    inertia_rule: bool,
 }
 
 /// Identifies a swarm's settings and dimensions (a checkpoint must match them).
@@ -378,6 +404,10 @@ impl Swarm {
             gbest: f64::INFINITY,
             history,
             velocities: None,
+            inertia_rule: matches!(
+                pso.inertia,
+                VelocityRule::Constant { .. } | VelocityRule::Linear { .. }
+            ),
         };
         // A new swarm's first event is its initial positions; a resumed one's, its state.
         match swarm.next(py)? {
@@ -438,6 +468,34 @@ impl Swarm {
                 self.pending = Some(positions);
                 Ok(())
             }
+            _ => Err(PyRuntimeError::new_err("the swarm answered out of turn")),
+        }
+    }
+
+    /// From the next move on, a constant inertia weight `inertia` and accelerations `c1`, `c2`
+    /// (a schedule of the caller's, one call an iteration: pyswarms' options handler). Only
+    /// between a tell and the next ask, and only under `--velocity inertia`.
+    fn set_coefficients(&mut self, py: Python<'_>, inertia: f32, c1: f32, c2: f32) -> PyResult<()> {
+        if self.pending.is_some() {
+            return Err(PyRuntimeError::new_err(
+                "positions are out for evaluation: tell() their fitness first",
+            ));
+        }
+        if !self.inertia_rule {
+            return Err(PyValueError::new_err(
+                "set_coefficients: the swarm's velocity rule is not velocity='inertia'",
+            ));
+        }
+        for (name, v) in [("inertia", inertia), ("c1", c1), ("c2", c2)] {
+            if !v.is_finite() {
+                return Err(PyValueError::new_err(format!(
+                    "{name}: expected a finite number, got {v}"
+                )));
+            }
+        }
+        self.send(Command::Coefficients { inertia, c1, c2 })?;
+        match self.next(py)? {
+            Event::CoefficientsSet => Ok(()),
             _ => Err(PyRuntimeError::new_err("the swarm answered out of turn")),
         }
     }

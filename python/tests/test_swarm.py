@@ -65,6 +65,29 @@ def test_the_same_seed_gives_the_same_run():
     assert runs[0].best_position.tobytes() == runs[1].best_position.tobytes()
 
 
+def test_coefficients_set_after_the_start_move_the_swarm_as_if_it_had_been_built_with_them():
+    built = psonn.Swarm(3, 12, 30, seed=4, bounds=(-2, 2), inertia="0.5", c1=1.25, c2=0.75)
+    changed = psonn.Swarm(3, 12, 30, seed=4, bounds=(-2, 2), inertia="0.9", c1=2, c2=2)
+    for swarm in (built, changed):
+        swarm.tell(sphere(swarm.ask()))
+    changed.set_coefficients(0.5, 1.25, 0.75)
+    for swarm in (built, changed):
+        swarm.optimize(sphere, progress=False)
+    assert changed.history.tobytes() == built.history.tobytes()
+    assert changed.positions.tobytes() == built.positions.tobytes()
+
+
+def test_coefficients_are_set_only_between_a_tell_and_the_next_ask():
+    swarm = psonn.Swarm(2, 8, 10, seed=1)
+    swarm.ask()
+    with pytest.raises(RuntimeError, match="tell\\(\\) their fitness first"):
+        swarm.set_coefficients(0.5, 1.0, 1.0)
+    constricted = psonn.Swarm(2, 8, 10, seed=1, velocity="constriction")
+    constricted.tell(sphere(constricted.ask()))
+    with pytest.raises(ValueError, match="velocity='inertia'"):
+        constricted.set_coefficients(0.5, 1.0, 1.0)
+
+
 def test_a_checkpoint_resumes_bit_for_bit(tmp_path):
     whole = psonn.Swarm(3, 16, 80, seed=5, bounds=(-2, 2), topology="ring")
     whole.optimize(sphere, progress=False)

@@ -21,6 +21,7 @@ constructor raises ``ValueError`` naming it; see docs/python.md for the table.
 from __future__ import annotations
 
 import functools
+import math
 import multiprocessing
 import warnings
 from collections import deque
@@ -36,6 +37,26 @@ __all__ = ["GlobalBestPSO", "LocalBestPSO", "ApproximationWarning"]
 
 # Most particles in one nearest neighbourhood of psonn's swarm (its shader's fixed arrays).
 MAX_NEAREST = 32
+def _end(start: Dict[str, float], option: str) -> float:
+    """pyswarms' default end of a varied option: w 0.4, c1 0.8·c1, c2 c2."""
+    return {"w": 0.4, "c1": 0.8 * start["c1"], "c2": 1.0 * start["c2"]}[option]
+
+
+# pyswarms' options handler's strategies (pyswarms.backend.handlers.OptionsHandler, with the
+# defaults its optimizers leave: d1 = 0.2, d2 = 7, n = 1.2): an option's value after iteration i
+# of a call of itermax iterations.
+_VARIED: Dict[str, Callable[[Dict[str, float], str, int, int], float]] = {
+    "exp_decay": lambda start, o, i, itermax: (
+        (start[o] - _end(start, o) - 0.2) * math.exp(1 / (1 + 7 * i / itermax))
+    ),
+    "lin_variation": lambda start, o, i, itermax: (
+        _end(start, o) + (start[o] - _end(start, o)) * (itermax - i) / itermax
+    ),
+    "nonlin_mod": lambda start, o, i, itermax: (
+        _end(start, o) + (start[o] - _end(start, o)) * ((itermax - i) ** 1.2 / itermax**1.2)
+    ),
+}
+
 # Most iterations of one psonn run (psonn.optim.pso.MAX_ITERATIONS).
 _MAX_ITERATIONS = 100_000_000
 
@@ -82,10 +103,22 @@ class _Base:
             raise _refuse(
                 "options", unknown, f"{type(self).__name__} takes {', '.join(self._needed)}"
             )
-        if oh_strategy:
-            raise _refuse(
-                "oh_strategy", oh_strategy, "psonn keeps c1, c2 and w constant over a run"
-            )
+        self._oh = dict(oh_strategy or {})
+        for option, strategy in self._oh.items():
+            if option not in ("w", "c1", "c2"):
+                raise ValueError(f"oh_strategy: options are 'w', 'c1' and 'c2', got {option!r}")
+            if strategy == "random":
+                raise _refuse(
+                    "oh_strategy",
+                    {option: strategy},
+                    "pyswarms' 'random' needs end_opts, which its optimizers never pass (it raises "
+                    "KeyError there)",
+                )
+            if strategy not in _VARIED:
+                raise ValueError(
+                    f"oh_strategy[{option!r}]: expected one of {', '.join(sorted(_VARIED))}, "
+                    f"got {strategy!r}"
+                )
         # pyswarms' boundary handlers psonn's walls carry out (the velocity kept, as pyswarms'
         # vh_strategy='unmodified' keeps it).
         walls = {"periodic": "periodic", "nearest": "clamp"}
@@ -301,6 +334,15 @@ class _Base:
                     ftol_history.append(bool(change < ftol * (1 + abs(best_yet))))
                     if i >= self.ftol_iter and all(ftol_history):
                         break
+                if self._oh:
+                    # pyswarms' options handler: the next move's options from iteration i of
+                    # this call's iters.
+                    start = self.options
+                    w, c1, c2 = (
+                        _VARIED[self._oh[o]](start, o, i, iters) if o in self._oh else start[o]
+                        for o in ("w", "c1", "c2")
+                    )
+                    swarm.set_coefficients(w, c1, c2)
         finally:
             if bar is not None:
                 bar.close()
