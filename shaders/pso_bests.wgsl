@@ -339,14 +339,10 @@ fn nearness(a: u32, b: u32) -> f32 {
     return sum;
 }
 
-// (na, ia) nearer than (nb, ib): NaN last, then the smaller nearness, then the lower index.
-fn nearer(na: f32, ia: u32, nb: f32, ib: u32) -> bool {
-    return before(na, ia, nb, ib);
-}
-
 // The best personal best among particle i and the neighbours - 1 particles nearest to it (their
 // current positions; one chunk, so rows are the batch's from first). The sorted list of the
-// nearest is kept by the twin's insertions (nearest_neighbours).
+// nearest, in the order of bests on nearness (before), is kept by the twin's insertions
+// (nearest_neighbours).
 fn nearest_best(i: u32, first: u32, n: u32) -> u32 {
     var near_d: array<f32, MAX_NEAREST>;
     var near_j: array<u32, MAX_NEAREST>;
@@ -363,11 +359,11 @@ fn nearest_best(i: u32, first: u32, n: u32) -> u32 {
         let d = nearness(row + i, row + j);
         if kept < listed {
             kept++;
-        } else if !nearer(d, j, near_d[kept - 1u], near_j[kept - 1u]) {
+        } else if !before(d, j, near_d[kept - 1u], near_j[kept - 1u]) {
             continue;
         }
         var at = kept - 1u;
-        while at > 0u && nearer(d, j, near_d[at - 1u], near_j[at - 1u]) {
+        while at > 0u && before(d, j, near_d[at - 1u], near_j[at - 1u]) {
             near_d[at] = near_d[at - 1u];
             near_j[at] = near_j[at - 1u];
             at--;

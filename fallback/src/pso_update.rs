@@ -344,24 +344,24 @@ impl Competition<'_> {
 /// the initial draw of pair d/2).
 #[inline(always)]
 pub fn initial_position(key: [u32; 2], particle: u32, lo: f32, hi: f32, x: &mut [f32]) {
-    for (d, xd) in x.iter_mut().enumerate() {
-        let r = philox::draw(key, Stream::Init, 0, particle, (d / 2) as u32);
-        *xd = lo + opaque((hi - lo) * philox::unit_f32(r[2 * (d % 2)]));
-    }
+    initial_row(key, particle, (lo, hi), 0, x);
 }
 
 /// Initial velocity of one particle: uniform in [lo, hi) per dimension, from the other words
 /// of the draws that placed it (2·(d mod 2) + 1), so its positions stay what they were; at rest
-/// for (0, 0).
+/// (+0 exactly) for (0, 0).
 #[inline(always)]
-pub fn initial_velocity(key: [u32; 2], particle: u32, (lo, hi): (f32, f32), v: &mut [f32]) {
-    if (lo, hi) == (0.0, 0.0) {
-        v.fill(0.0);
-        return;
-    }
-    for (d, vd) in v.iter_mut().enumerate() {
-        let r = philox::draw(key, Stream::Init, 0, particle, (d / 2) as u32);
-        *vd = lo + opaque((hi - lo) * philox::unit_f32(r[2 * (d % 2) + 1]));
+pub fn initial_velocity(key: [u32; 2], particle: u32, range: (f32, f32), v: &mut [f32]) {
+    initial_row(key, particle, range, 1, v);
+}
+
+/// `row` uniform in [lo, hi) per dimension from word 2·(d mod 2) + `word` of the initial draw
+/// of pair d/2.
+#[inline(always)]
+fn initial_row(key: [u32; 2], particle: u32, (lo, hi): (f32, f32), word: usize, row: &mut [f32]) {
+    for (d, r) in row.iter_mut().enumerate() {
+        let words = philox::draw(key, Stream::Init, 0, particle, (d / 2) as u32);
+        *r = lo + opaque((hi - lo) * philox::unit_f32(words[2 * (d % 2) + word]));
     }
 }
 

@@ -38,14 +38,21 @@ struct SwarmCommand {
 
 /// What Python asks of the swarm's thread.
 enum Command {
-    /// Run one more iteration (its moves, then its evaluation).
-    Step,
+    /// Run one more iteration (its moves, then its evaluation), its moves and those after
+    /// under new coefficients where given.
+    Step(Option<Coefficients>),
     /// The fitness of the positions last handed out.
     Tell(Vec<f64>),
     /// A copy of the whole state.
     State,
-    /// The inertia weight and accelerations of the moves from the next one on.
-    Coefficients { inertia: f32, c1: f32, c2: f32 },
+}
+
+/// A constant inertia weight and the accelerations c1, c2 (`Swarm.set_coefficients`).
+#[derive(Clone, Copy)]
+struct Coefficients {
+    inertia: f32,
+    c1: f32,
+    c2: f32,
 }
 
 /// What the swarm's thread answers.
@@ -64,8 +71,6 @@ enum Event {
     },
     /// The state.
     State(Box<SwarmState>),
-    /// The coefficients are set.
-    CoefficientsSet,
     /// A line for `warnings.warn`.
     Notice(String),
     /// The swarm could not start or go on.
@@ -203,33 +208,36 @@ fn serve(
             Err(_) => return,
         };
         let answer = match command {
-            Some(Command::Step) => match swarm.run(1) {
-                Ok(history) => moved(swarm.as_mut(), history),
-                Err(e) => Event::Failed(e.into()),
-            },
+            Some(Command::Step(coefficients)) => {
+                // New coefficients: the swarm goes on from its state under them (the state is
+                // all a run needs, its random numbers being counter-based), in the same round
+                // trip as the step they apply to.
+                let restarted = match coefficients {
+                    None => Ok(()),
+                    Some(Coefficients { inertia, c1, c2 }) => {
+                        (params.inertia, params.c1, params.c2) =
+                            (Inertia::Constant(inertia), c1, c2);
+                        swarm
+                            .state()
+                            .and_then(|state| {
+                                backend.start_swarm(SwarmJob {
+                                    objective: objective(),
+                                    params: params.clone(),
+                                    resume: Some(state),
+                                })
+                            })
+                            .map(|s| swarm = s)
+                    }
+                };
+                match restarted.and_then(|()| swarm.run(1)) {
+                    Ok(history) => moved(swarm.as_mut(), history),
+                    Err(e) => Event::Failed(e.into()),
+                }
+            }
             Some(Command::State) => match swarm.state() {
                 Ok(state) => Event::State(Box::new(state)),
                 Err(e) => Event::Failed(e.into()),
             },
-            // The swarm goes on from its state under the new coefficients: the state is all
-            // a run needs (its random numbers are counter-based).
-            Some(Command::Coefficients { inertia, c1, c2 }) => {
-                (params.inertia, params.c1, params.c2) = (Inertia::Constant(inertia), c1, c2);
-                let restarted = swarm.state().and_then(|state| {
-                    backend.start_swarm(SwarmJob {
-                        objective: objective(),
-                        params: params.clone(),
-                        resume: Some(state),
-                    })
-                });
-                match restarted {
-                    Ok(s) => {
-                        swarm = s;
-                        Event::CoefficientsSet
-                    }
-                    Err(e) => Event::Failed(e.into()),
-                }
-            }
             // The caller tracks what is out; a fitness no batch asked for is a broken protocol.
             Some(Command::Tell(_)) => Event::Failed(
                 psonn::BackendError::Internal("a fitness told with no positions out".into()).into(),
@@ -265,6 +273,8 @@ pub struct Swarm {
     velocities: Option<Vec<f32>>,
     /// The velocity rule takes an inertia weight (so `set_coefficients` applies).
     inertia_rule: bool,
+    /// Coefficients set for the next step, sent with it.
+    coefficients: Option<Coefficients>,
 }
 
 /// Identifies a swarm's settings and dimensions (a checkpoint must match them).
@@ -408,6 +418,7 @@ impl Swarm {
                 pso.inertia,
                 VelocityRule::Constant { .. } | VelocityRule::Linear { .. }
             ),
+            coefficients: None,
         };
         // A new swarm's first event is its initial positions; a resumed one's, its state.
         match swarm.next(py)? {
@@ -428,7 +439,8 @@ impl Swarm {
                     self.iterations
                 )));
             }
-            self.send(Command::Step)?;
+            let coefficients = self.coefficients.take();
+            self.send(Command::Step(coefficients))?;
             match self.next(py)? {
                 Event::Ask(positions) => self.pending = Some(positions),
                 _ => return Err(PyRuntimeError::new_err("the swarm answered out of turn")),
@@ -475,7 +487,7 @@ impl Swarm {
     /// From the next move on, a constant inertia weight `inertia` and accelerations `c1`, `c2`
     /// (a schedule of the caller's, one call an iteration: pyswarms' options handler). Only
     /// between a tell and the next ask, and only under `--velocity inertia`.
-    fn set_coefficients(&mut self, py: Python<'_>, inertia: f32, c1: f32, c2: f32) -> PyResult<()> {
+    fn set_coefficients(&mut self, inertia: f32, c1: f32, c2: f32) -> PyResult<()> {
         if self.pending.is_some() {
             return Err(PyRuntimeError::new_err(
                 "positions are out for evaluation: tell() their fitness first",
@@ -493,11 +505,8 @@ impl Swarm {
                 )));
             }
         }
-        self.send(Command::Coefficients { inertia, c1, c2 })?;
-        match self.next(py)? {
-            Event::CoefficientsSet => Ok(()),
-            _ => Err(PyRuntimeError::new_err("the swarm answered out of turn")),
-        }
+        self.coefficients = Some(Coefficients { inertia, c1, c2 });
+        Ok(())
     }
 
     /// Writes the swarm's whole state to `path` (psonn's checkpoint format); `Swarm(...,

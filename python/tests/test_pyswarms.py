@@ -226,21 +226,23 @@ def test_velocity_handlers_that_act_outside_the_bounds_move_as_unmodified():
     assert runs[0][0] == runs[1][0] == runs[2][0]
 
 
-def test_a_linearly_varied_inertia_scales_each_velocity_by_pyswarms_schedule():
+def test_a_linearly_varied_inertia_scales_each_velocity_by_pyswarms_schedule_restarted_each_call():
     # One particle whose every evaluation is its best so far: it is at both its bests, so a
     # move is v <- w v, and each velocity over the one before is the inertia pyswarms'
-    # lin_variation gives after iteration i of 40, from 0.9 towards 0.4.
+    # lin_variation gives after iteration i of a call's iters, from 0.9 towards 0.4; a second
+    # call starts its schedule again.
     optimizer = GlobalBestPSO(1, 3, {"c1": 0.5, "c2": 0.3, "w": 0.9}, oh_strategy={"w": "lin_variation"})
     calls = iter(range(0, -1000, -1))
     np.random.seed(2)
-    optimizer.optimize(lambda x: np.full(len(x), float(next(calls))), iters=40, verbose=False)
+    for iters in (40, 20):
+        optimizer.optimize(lambda x: np.full(len(x), float(next(calls))), iters=iters, verbose=False)
     v = np.array(optimizer.velocity_history)
-    for i in range(39):
-        w = 0.4 + (0.9 - 0.4) * (40 - i) / 40
-        np.testing.assert_allclose(v[i + 1], w * v[i], rtol=1e-6)
+    schedule = [0.4 + 0.5 * (40 - i) / 40 for i in range(40)] + [0.4 + 0.5 * (20 - i) / 20 for i in range(19)]
+    for t, w in enumerate(schedule):
+        np.testing.assert_allclose(v[t + 1], w * v[t], rtol=1e-6)
 
 
-def test_the_options_handler_tutorial_runs_and_its_schedule_restarts_each_call():
+def test_the_options_handler_tutorial_runs():
     options = {"c1": 0.5, "c2": 0.3, "w": 0.9}
     optimizer = GlobalBestPSO(
         n_particles=50, dimensions=2, options=options, oh_strategy={"w": "exp_decay", "c1": "lin_variation"}
@@ -248,8 +250,6 @@ def test_the_options_handler_tutorial_runs_and_its_schedule_restarts_each_call()
     np.random.seed(3)
     cost, pos = optimizer.optimize(sphere, iters=100, verbose=False)
     assert cost < 1e-6 and len(optimizer.cost_history) == 100
-    cost2, _ = optimizer.optimize(sphere, iters=100, verbose=False)
-    assert cost2 <= cost
 
 
 def test_an_unknown_or_random_option_strategy_is_refused():

@@ -2,6 +2,8 @@
 //! informants, pairs and sub-swarms they draw (each from its index and the run's key alone).
 
 use crate::permutation::{Permutation, Purpose};
+
+use super::state::before;
 use crate::philox::{self, Stream};
 
 use super::SwarmParams;
@@ -70,29 +72,25 @@ pub fn nearness(a: &[f32], b: &[f32], norm: Norm) -> f32 {
     sum
 }
 
-/// (na, ia) nearer than (nb, ib): NaN never nearer than a number, then the smaller nearness, then
-/// the lower index (the order of bests, on nearness).
-fn nearer(a: (f32, u32), b: (f32, u32)) -> bool {
-    if a.0.is_nan() != b.0.is_nan() {
-        return b.0.is_nan();
-    }
-    if !a.0.is_nan() && a.0 != b.0 {
-        return a.0 < b.0;
-    }
-    a.1 < b.1
-}
-
 /// The `k − 1` particles nearest to particle `i` of `positions` (`dims` a row), nearest first
-/// ([`nearness`], ties to the lower index), written to `out` (`k − 1` entries). With itself they
-/// are its [`Topology::Nearest`] neighbourhood; the shader's `nearest_neighbours` keeps the same
-/// sorted list by the same insertions.
+/// ([`nearness`] in the order of bests: NaN last, ties to the lower index), written to `out`
+/// (`k − 1` ≤ [`MAX_NEAREST`] entries). With itself they are its [`Topology::Nearest`]
+/// neighbourhood; the shader's `nearest_best` keeps the same sorted list by the same insertions.
 pub fn nearest_neighbours(positions: &[f32], dims: usize, i: usize, norm: Norm, out: &mut [u32]) {
     if out.is_empty() {
         return;
     }
     let n = positions.len() / dims.max(1);
     let x = &positions[i * dims..(i + 1) * dims];
-    let mut near = vec![(f32::NAN, u32::MAX); out.len()];
+    // (nearness, index), widened exactly to the order of bests' f64.
+    let nearer = |a: (f32, u32), b: (f32, u32)| {
+        before(
+            (f64::from(a.0), a.1 as usize),
+            (f64::from(b.0), b.1 as usize),
+        )
+    };
+    let mut near = [(f32::NAN, u32::MAX); MAX_NEAREST as usize];
+    let near = &mut near[..out.len()];
     let mut kept = 0;
     for j in (0..n).filter(|&j| j != i) {
         let d = (
@@ -112,7 +110,7 @@ pub fn nearest_neighbours(positions: &[f32], dims: usize, i: usize, norm: Norm, 
         }
         near[at] = d;
     }
-    for (o, &(_, j)) in out.iter_mut().zip(&near) {
+    for (o, &(_, j)) in out.iter_mut().zip(near.iter()) {
         *o = j;
     }
 }

@@ -220,17 +220,20 @@ impl BatchPlan {
     ) -> BestsParams {
         let p = &self.params;
         // The shader's topology code (pso_bests.wgsl's TOPOLOGY_*) with its parameters.
-        let (topology, radius, group, regroup) = match p.topology {
-            Topology::Global => (TOPOLOGY_GLOBAL, 0, 0, 0),
-            Topology::Ring { radius } => (TOPOLOGY_RING, radius, 0, 0),
-            Topology::VonNeumann => (TOPOLOGY_VON_NEUMANN, 0, 0, 0),
-            Topology::Random => (TOPOLOGY_RANDOM, 0, 0, 0),
-            Topology::DynamicMultiSwarm { group, regroup } => (TOPOLOGY_DMS, 0, group, regroup),
-            Topology::Nearest { .. } => (TOPOLOGY_NEAREST, 0, 0, 0),
-        };
-        let (neighbours, norm) = match p.topology {
-            Topology::Nearest { k, norm } => (k, matches!(norm, Norm::Manhattan) as u32),
-            _ => (0, 0),
+        let (topology, radius, (group, regroup), (neighbours, manhattan)) = match p.topology {
+            Topology::Global => (TOPOLOGY_GLOBAL, 0, (0, 0), (0, 0)),
+            Topology::Ring { radius } => (TOPOLOGY_RING, radius, (0, 0), (0, 0)),
+            Topology::VonNeumann => (TOPOLOGY_VON_NEUMANN, 0, (0, 0), (0, 0)),
+            Topology::Random => (TOPOLOGY_RANDOM, 0, (0, 0), (0, 0)),
+            Topology::DynamicMultiSwarm { group, regroup } => {
+                (TOPOLOGY_DMS, 0, (group, regroup), (0, 0))
+            }
+            Topology::Nearest { k, norm } => (
+                TOPOLOGY_NEAREST,
+                0,
+                (0, 0),
+                (k, matches!(norm, Norm::Manhattan) as u32),
+            ),
         };
         BestsParams {
             particles: particles as u32,
@@ -250,7 +253,7 @@ impl BatchPlan {
             regroup,
             competitive: matches!(p.update, UpdateRule::Competitive { .. }) as u32,
             neighbours,
-            manhattan: norm,
+            manhattan,
             zero: 0,
             pad: 0,
         }

@@ -11,10 +11,11 @@ psonn's swarm by changing its import::
 The constructor and ``optimize(objective_func, iters, **kwargs)`` are pyswarms' (1.3), returning
 ``(best_cost, best_pos)`` and filling ``cost_history``, ``pos_history``, ``velocity_history``,
 ``mean_pbest_history`` and ``mean_neighbor_history``, and ``swarm`` (``best_cost``, ``best_pos``,
-``position``, ``velocity``, ``pbest_cost``, ``pbest_pos``, ``current_cost``). The algorithm is the same (eq. 1 with a constant inertia ``w``,
-per-dimension bounds, the velocity clamp, and ``LocalBestPSO``'s k nearest particles by
-distance), the random numbers are psonn's, so a run's digits
-differ from pyswarms' while its behaviour does not. Where an option has no psonn equivalent the
+``position``, ``velocity``, ``pbest_cost``, ``pbest_pos``, ``current_cost``). The algorithm is
+the same (eq. 1 with ``w``, ``c1`` and ``c2`` constant or varied by ``oh_strategy``,
+per-dimension bounds and their boundary handler, the velocity clamp, and ``LocalBestPSO``'s k
+nearest particles by distance); the random numbers are psonn's, so a run's digits differ from
+pyswarms' while its behaviour does not. Where an option has no psonn equivalent the
 constructor raises ``ValueError`` naming it; see docs/python.md for the table.
 """
 
@@ -37,6 +38,8 @@ __all__ = ["GlobalBestPSO", "LocalBestPSO", "ApproximationWarning"]
 
 # Most particles in one nearest neighbourhood of psonn's swarm (its shader's fixed arrays).
 MAX_NEAREST = 32
+
+
 def _end(start: Dict[str, float], option: str) -> float:
     """pyswarms' default end of a varied option: w 0.4, c1 0.8·c1, c2 c2."""
     return {"w": 0.4, "c1": 0.8 * start["c1"], "c2": 1.0 * start["c2"]}[option]
@@ -167,27 +170,26 @@ class _Base:
             self._lo, self._width = lo, hi - lo
             box: Optional[Tuple[float, float]] = (0.0, 1.0)
             init = (0.0, 1.0)
-            scale = self._width
         else:
             self._lo, self._width = np.zeros(self.dimensions), np.ones(self.dimensions)
             box = None
             c = _uniform("center", np.atleast_1d(np.asarray(center, dtype=np.float64)))
             init = (0.0, c) if c > 0 else (c, 0.0)
-            scale = np.ones(self.dimensions)
+        # pyswarms starts each velocity uniform in the clamp's range, or in [0, 1) without one.
+        v_lo, v_hi = (0.0, 1.0) if velocity_clamp is None else (float(v) for v in velocity_clamp)
         if velocity_clamp is None:
             v_max = 1e6
         else:
-            v_min, v_hi = (float(v) for v in velocity_clamp)
-            if v_min != -v_hi or v_hi <= 0:
+            if v_lo != -v_hi or v_hi <= 0:
                 raise _refuse(
                     "velocity_clamp", velocity_clamp, "psonn clamps every velocity to [-v, v]"
                 )
-            v_max = _uniform("velocity_clamp (relative to the bounds' widths)", v_hi / scale)
-        # pyswarms starts each velocity uniform in the clamp's range, or in [0, 1) without one,
-        # in the bounds' units: in the unit box, that range over each bound's width.
-        v_lo, v_hi = (0.0, 1.0) if velocity_clamp is None else (v_min, v_hi)
-        widest = float(np.max(scale))
-        if not np.all(scale == widest):
+            v_max = _uniform(
+                "velocity_clamp (relative to the bounds' widths)", v_hi / self._width
+            )
+        # In the unit box the initial range is over each bound's width.
+        widest = float(np.max(self._width))
+        if not np.all(self._width == widest):
             warnings.warn(
                 f"{type(self).__name__}: the bounds' widths differ across dimensions, so every "
                 f"initial velocity is drawn in [{v_lo}, {v_hi}) over the widest bound's width "
