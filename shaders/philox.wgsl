@@ -12,6 +12,7 @@ const STREAM_UPDATE: u32 = 1u;
 const STREAM_PERMUTE: u32 = 2u;
 const STREAM_INFORMANTS: u32 = 3u;
 const STREAM_COMPETE: u32 = 4u;
+const STREAM_EXEMPLAR: u32 = 5u;
 
 // 32x32 -> 64-bit product as (hi, lo), built from 16-bit halves (WGSL has no u64).
 fn mul_hi_lo(a: u32, b: u32) -> vec2<u32> {

@@ -1,10 +1,11 @@
 // pso_bests.wgsl: personal bests, the global best by a deterministic reduction (which also
 // lowers the personal bests' E_T, advances the iteration counter and renews a random topology's
 // links), local social bests (ring, von Neumann, random informants, dynamic sub-swarms, the k
-// nearest particles) and a
-// competitive swarm's position sums. CPU twin: the phases (B) and (C) of fallback/src/swarm.rs
-// (Worker::run, Worker::social_best, Worker::compete's sum) and its argmin; the nearest
-// particles' twin is fallback/src/swarm/topology.rs (nearness, nearest_neighbours).
+// nearest particles), a competitive swarm's position sums and comprehensive learners'
+// exemplars. CPU twin: the phases (B) and (C) of fallback/src/swarm/mod.rs (Worker::run,
+// Worker::social_best, Worker::compete's sum) and its argmin; the nearest particles' twin is
+// fallback/src/swarm/topology.rs (nearness, nearest_neighbours), the exemplars'
+// fallback/src/swarm/exemplars.rs (learning_probability, refresh).
 // Prepended: det_math.wgsl, philox.wgsl, permutation.wgsl, order.wgsl.
 //
 // Bindings (group 0):
@@ -23,11 +24,15 @@
 //  11 storage  block_table: per block (swarm, first index in the swarm, particles, 0) (read)
 //  12 storage  block_best: per block its best (E_T bits, index in the swarm) (read_write)
 //  13 storage  swarm_blocks: per swarm (first block, blocks) (read)
+//  14 storage  stalls: comprehensive learning's iterations without a better personal best per
+//              particle (read_write); its exemplars are `social`, particles x dims indices in
+//              the swarm
 // Shapes: gbest_reduce one workgroup per swarm, after gbest_blocks, one workgroup per block of
 // BLOCK particles, when a swarm has more than BLOCK;
 // pbest_update one invocation per (particle of a chunk, dimension), local_social one per particle;
 // gbest_gather one per (swarm, dimension) for each chunk; swarm_sum one per (swarm, dimension)
-// (one chunk only). Indices in Control are local to the
+// (one chunk only); exemplar_refresh one per particle, before each iteration's update (one
+// chunk only). Indices in Control are local to the
 // swarm; positions and pbest are indexed within the chunk (particles first_particle ..
 // first_particle + particles), the other arrays batch-wide.
 // Invariants: the global best is the minimum of (fitness, index) in a total order (NaN last,
@@ -69,7 +74,8 @@ struct BestsParams {
     manhattan: u32,
     // Always 0: opaque()'s operand.
     zero: u32,
-    pad: u32,
+    // Comprehensive learning's refreshing gap m; 0 under every other rule.
+    refresh_gap: u32,
 }
 
 const TOPOLOGY_RING: u32 = 1u;
@@ -106,6 +112,7 @@ struct Control {
 @group(0) @binding(11) var<storage, read> block_table: array<vec4<u32>>;
 @group(0) @binding(12) var<storage, read_write> block_best: array<vec2<u32>>;
 @group(0) @binding(13) var<storage, read> swarm_blocks: array<vec2<u32>>;
+@group(0) @binding(14) var<storage, read_write> stalls: array<u32>;
 
 fn opaque_zero() -> u32 {
     return params.zero;
@@ -130,8 +137,12 @@ fn pbest_update(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_work
     if control[swarm_of[i]].done != 0u {
         return;
     }
-    if params.competitive != 0u || fitness[i] < pbest_fitness[i] {
+    let improved = fitness[i] < pbest_fitness[i];
+    if params.competitive != 0u || improved {
         pbest[index] = positions[index];
+    }
+    if params.refresh_gap != 0u && index % params.dims == 0u {
+        stalls[i] = select(stalls[i] + 1u, 0u, improved);
     }
 }
 
@@ -414,4 +425,68 @@ fn von_neumann_width(n: u32) -> u32 {
         c++;
     }
     return max(c, 1u);
+}
+
+// Liang's learning probability of particle i of n: 0.05 + 0.45 (e^(10 i / (n - 1)) - 1) /
+// (e^10 - 1) (the twin's learning_probability).
+fn learning_probability(i: u32, n: u32) -> f32 {
+    if n < 2u {
+        return 0.05;
+    }
+    let t = opaque(10.0 * opaque(f32(i) * det_rcp(f32(n - 1u))));
+    let grown = det_exp(t) - 1.0;
+    let scale = det_rcp(det_exp(10.0) - 1.0);
+    return 0.05 + opaque(0.45 * opaque(grown * scale));
+}
+
+// The better personal best of two particles other than i drawn from the words a and b (indices
+// in the swarm from first; the twin's tournament).
+fn tournament(i: u32, n: u32, a: u32, b: u32, first: u32) -> u32 {
+    var j1 = a % (n - 1u);
+    j1 = j1 + select(0u, 1u, j1 >= i);
+    var j2 = b % (n - 1u);
+    j2 = j2 + select(0u, 1u, j2 >= i);
+    if before(pbest_fitness[first + j1], j1, pbest_fitness[first + j2], j2) {
+        return j1;
+    }
+    return j2;
+}
+
+// Comprehensive learning before an iteration's update, one invocation per particle (a batch
+// index; one chunk): a particle whose personal best has not improved for the refreshing gap
+// draws new exemplars for the iteration (the twin's refresh: per dimension d, draw (d, i,
+// iteration), word 0 against the learning probability, words 1 and 2 the tournament; with no
+// dimension learning, draw (dims, i, iteration) picks one).
+@compute @workgroup_size(64)
+fn exemplar_refresh(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let g = gid.x + gid.y * nwg.x * 64u;
+    if g >= params.particles {
+        return;
+    }
+    let s = swarm_of[g];
+    let c = control[s];
+    if c.done != 0u || stalls[g] < params.refresh_gap {
+        return;
+    }
+    stalls[g] = 0u;
+    let info = swarms.info[s];
+    let first = info.x;
+    let n = info.y;
+    let i = g - first;
+    let iteration = c.iteration + 1u;
+    let pc = learning_probability(i, n);
+    var learns = false;
+    for (var d = 0u; d < params.dims; d++) {
+        let r = philox4x32_10(vec4<u32>(d, i, iteration, STREAM_EXEMPLAR), info.zw);
+        var e = i;
+        if n > 1u && unit_f32(r.x) < pc {
+            e = tournament(i, n, r.y, r.z, first);
+            learns = true;
+        }
+        social[g * params.dims + d] = e;
+    }
+    if !learns && n > 1u && params.dims > 0u {
+        let r = philox4x32_10(vec4<u32>(params.dims, i, iteration, STREAM_EXEMPLAR), info.zw);
+        social[g * params.dims + r.x % params.dims] = tournament(i, n, r.y, r.z, first);
+    }
 }

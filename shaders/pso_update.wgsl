@@ -7,7 +7,9 @@
 //   1 storage  positions: this chunk's particles x dims (read_write)
 //   2 storage  velocities: this chunk's particles x dims (read_write)
 //   3 storage  pbest: this chunk's personal best positions, particles x dims (read)
-//   4 storage  social: index of each particle's social best (ring topology) (read)
+//   4 storage  social: index of each particle's social best (a local topology) (read); under
+//              comprehensive learning each particle's exemplar per dimension, particles x dims
+//              indices in the swarm
 //   5 storage  control: one Control per swarm (iterations done so far: this update belongs to
 //              the next; done: skipped) (read)
 //   6 storage  inertia: w of iteration i at [i % INERTIA_SLOTS] (read)
@@ -51,7 +53,9 @@ struct UpdateParams {
     // the other side); inv_width = 1 / (x_max - x_min), rounded once on the host.
     walls: u32,
     inv_width: f32,
-    pad0: u32,
+    // 1: comprehensive learning, each dimension pulled towards its exemplar's personal best
+    // (c2 is 0: the one pull is c1's).
+    learning: u32,
     pad1: u32,
     pad2: u32,
 }
@@ -193,7 +197,13 @@ fn pso_update(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgr
         if d < params.dims {
             let at = local * params.dims + d;
             var social_best: f32;
-            if params.gathered != 0u {
+            var own_best = pbest[at];
+            if params.learning != 0u {
+                // The exemplar's personal best is both pulls' target (c2 = 0: one pull).
+                let e = info.x + social[particle * params.dims + d];
+                own_best = pbest[(e - params.first_particle) * params.dims + d];
+                social_best = own_best;
+            } else if params.gathered != 0u {
                 social_best = gbest_rows[swarm * params.dims + d];
             } else {
                 social_best = pbest[(g - params.first_particle) * params.dims + d];
@@ -202,7 +212,7 @@ fn pso_update(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgr
                 w,
                 positions[at],
                 velocities[at],
-                pbest[at],
+                own_best,
                 social_best,
                 unit_f32(words[2u * half]),
                 unit_f32(words[2u * half + 1u]),

@@ -21,6 +21,34 @@ impl HostObjective for Sphere {
     }
 }
 
+/// Rastrigin's function, 10 + Σ (x² − 10 cos 2πx) a dimension: a grid of local minima
+/// around the global one at 0.
+struct Rastrigin(usize);
+
+impl HostObjective for Rastrigin {
+    fn dims(&self) -> usize {
+        self.0
+    }
+    fn evaluate(&self, positions: &[f32], fitness: &mut [f32]) {
+        let mut exact = vec![0.0; fitness.len()];
+        self.evaluate_f64(positions, &mut exact);
+        for (f, e) in fitness.iter_mut().zip(exact) {
+            *f = e as f32;
+        }
+    }
+    fn evaluate_f64(&self, positions: &[f32], fitness: &mut [f64]) {
+        for (x, f) in positions.chunks_exact(self.0).zip(fitness) {
+            *f = x
+                .iter()
+                .map(|&v| {
+                    let v = f64::from(v);
+                    10.0 + v * v - 10.0 * (2.0 * std::f64::consts::PI * v).cos()
+                })
+                .sum();
+        }
+    }
+}
+
 struct Rosenbrock(usize);
 
 impl HostObjective for Rosenbrock {
@@ -223,6 +251,14 @@ fn every_swarm_variant_gives_the_same_run_whatever_the_thread_count() {
         (
             TopologyConfig::Global,
             VelocityRule::Competitive { phi: 0.1 },
+        ),
+        (
+            TopologyConfig::Global,
+            VelocityRule::Comprehensive {
+                start: 0.9,
+                end: 0.4,
+                gap: 2,
+            },
         ),
     ] {
         let (h1, s1) = variant_run(1, variant, Numerics::Exact);
@@ -634,4 +670,46 @@ fn replacing_the_global_best_by_a_worse_point_hands_the_lead_on() {
     let after = swarm.state();
     assert_eq!((after.gbest_index as usize, after.gbest_fitness), (next, f));
     assert_ne!(next, leader);
+}
+
+/// Liang et al.'s setting on 10-D Rastrigin: 10 particles in [−5.12, 5.12]¹⁰, v_max 20 % of the
+/// range; gbest PSO with the same swarm, inertia and evaluations beside it.
+fn rastrigin_run(inertia: VelocityRule, (c1, c2): (f32, f32), seed: u64) -> f64 {
+    let cfg = PsoConfig {
+        particles: 10,
+        iterations: 3000,
+        inertia,
+        c1,
+        c2,
+        v_max: 0.2 * 10.24,
+        bounds: Some((-5.12, 5.12)),
+        init_range: (-5.12, 5.12),
+        ..Default::default()
+    };
+    cfg.validate(10).unwrap();
+    let mut swarm = CpuSwarm::new(Rastrigin(10), cfg.swarm_params(seed), 2);
+    *swarm.run(cfg.iterations).last().unwrap()
+}
+
+#[test]
+fn comprehensive_learning_escapes_rastrigin_s_local_minima_where_gbest_stalls() {
+    let clpso = VelocityRule::Comprehensive {
+        start: 0.9,
+        end: 0.4,
+        gap: 7,
+    };
+    let gbest = PsoConfig::default().inertia;
+    let seeds = 1..=8u64;
+    let cl: Vec<f64> = seeds
+        .clone()
+        .map(|s| rastrigin_run(clpso, (1.494_45, 0.0), s))
+        .collect();
+    let gb: Vec<f64> = seeds.map(|s| rastrigin_run(gbest, (2.0, 2.0), s)).collect();
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    eprintln!("10-D Rastrigin after 3,000 iterations of 10 particles: CLPSO {cl:?}, gbest {gb:?}");
+    assert!(mean(&cl) < 0.25 * mean(&gb), "CLPSO {cl:?} vs gbest {gb:?}");
+    assert!(
+        cl.iter().filter(|&&f| f < 1e-6).count() >= 6,
+        "CLPSO finds the global minimum in most runs: {cl:?}"
+    );
 }

@@ -92,6 +92,9 @@ pub enum Stream {
     Informants = 3,
     /// r3 of a competitive swarm's loser (its pull towards the swarm's mean): words d mod 2.
     Compete = 4,
+    /// A comprehensive-learning particle's exemplars: counter (dimension, particle, iteration),
+    /// word 0 the learning draw, words 1 and 2 the tournament's two particles.
+    Exemplar = 5,
 }
 
 /// The Philox key for a 64-bit seed.

@@ -6,7 +6,10 @@
 //! Layout: `PSONNCK3` (the format's version), u32 header length, JSON header (the global best's
 //! f64 bits among it), then little-endian arrays (positions, velocities, personal-best
 //! positions: particles × dims f32; personal-best fitness: particles f64, as the swarm keeps
-//! it; history: f64), then the CRC-32 of everything before it.
+//! it; a comprehensive-learning swarm's stall counts, particles u32, and exemplars, particles ×
+//! dims u32; history: f64), then the CRC-32 of everything before it. The header's `learners`
+//! (the particles with exemplars: 0, and then left out, or all of them) says whether the
+//! learners' arrays are there.
 
 use std::path::Path;
 
@@ -36,7 +39,14 @@ struct Header {
     gbest_fitness_bits: u64,
     /// The random topology's link epoch (0 for every other topology).
     links: u32,
+    /// Particles whose stall counts and exemplars follow (comprehensive learning: all).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    learners: usize,
     history: usize,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 /// A saved run.
@@ -69,6 +79,7 @@ impl Checkpoint {
             gbest_index: s.gbest_index,
             gbest_fitness_bits: s.gbest_fitness.to_bits(),
             links: s.links,
+            learners: s.stalls.len(),
             history: self.history.len(),
         };
         let header = crate::report::output::json(&header)?.into_bytes();
@@ -83,6 +94,9 @@ impl Checkpoint {
         f32s(&s.pbest_positions, &mut out);
         for f in &s.pbest_fitness {
             out.extend_from_slice(&f.to_le_bytes());
+        }
+        for w in s.stalls.iter().chain(&s.exemplars) {
+            out.extend_from_slice(&w.to_le_bytes());
         }
         for h in &self.history {
             out.extend_from_slice(&h.to_le_bytes());
@@ -133,10 +147,18 @@ impl Checkpoint {
             )));
         }
         let (n, d) = (h.particles, h.dims);
+        if h.learners != 0 && h.learners != n {
+            return Err(bad(format!(
+                "{} learners in a swarm of {n} particles",
+                h.learners
+            )));
+        }
+        let learner_words = h.learners.checked_mul(d + 1);
         let expected = n
             .checked_mul(d)
             .and_then(|nd| nd.checked_mul(12))
             .and_then(|a| a.checked_add(8 * n))
+            .and_then(|a| a.checked_add(4 * learner_words?))
             .and_then(|a| a.checked_add(8 * h.history));
         if expected != Some(body.len() - header_end) {
             return Err(bad("array sizes do not match the header".into()));
@@ -160,7 +182,16 @@ impl Checkpoint {
                 .collect()
         };
         let pbest_fitness = f64s(&body[at..at + 8 * n]);
-        let history = f64s(&body[at + 8 * n..]);
+        let at = at + 8 * n;
+        let words: Vec<u32> = body[at..at + 4 * h.learners * (d + 1)]
+            .chunks_exact(4)
+            .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect();
+        let (stalls, exemplars) = words.split_at(h.learners);
+        if exemplars.iter().any(|&e| e as usize >= n) {
+            return Err(bad("an exemplar index out of range".into()));
+        }
+        let history = f64s(&body[at + 4 * words.len()..]);
         if h.gbest_index as usize >= n.max(1) {
             return Err(bad("global best index out of range".into()));
         }
@@ -175,6 +206,8 @@ impl Checkpoint {
                 gbest_index: h.gbest_index,
                 gbest_fitness: f64::from_bits(h.gbest_fitness_bits),
                 links: h.links,
+                exemplars: exemplars.to_vec(),
+                stalls: stalls.to_vec(),
             },
             history,
         })
@@ -197,9 +230,25 @@ mod tests {
                 gbest_index: 1,
                 gbest_fitness: 0.25,
                 links: 3,
+                exemplars: Vec::new(),
+                stalls: Vec::new(),
             },
             history: vec![1.0, 0.5, 0.25],
         }
+    }
+
+    #[test]
+    fn a_comprehensive_learners_checkpoint_keeps_its_exemplars_and_stall_counts() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join(FILE);
+        let mut learning = sample();
+        learning.state.exemplars = vec![1, 0, 1, 1];
+        learning.state.stalls = vec![3, 0];
+        learning.write(&p).unwrap();
+        assert_eq!(Checkpoint::read(&p, 0xabcd).unwrap(), learning);
+        // Without learners the header has no `learners` key: the file is format 3's as it was.
+        sample().write(&p).unwrap();
+        assert!(!String::from_utf8_lossy(&std::fs::read(&p).unwrap()).contains("learners"));
     }
 
     #[test]

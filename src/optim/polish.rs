@@ -195,6 +195,8 @@ mod tests {
             gbest_index: 0,
             gbest_fitness: 0.0,
             links: 0,
+            exemplars: Vec::new(),
+            stalls: Vec::new(),
         }
     }
 

@@ -45,10 +45,24 @@ pub enum VelocityRule {
         /// φ, the pull towards the swarm's mean position.
         phi: f32,
     },
+    /// Comprehensive learning (CLPSO, Liang, Qin, Suganthan & Baskar 2006): each dimension
+    /// pulled towards the personal best of its own exemplar particle, v_d ← w v_d + c1 r_d
+    /// (pbest_{f(d), d} − x_d) (c2 unused), w linear from `start` to `end`; a particle draws new
+    /// exemplars after `gap` iterations without a better personal best.
+    Comprehensive {
+        /// w at the first iteration.
+        start: f32,
+        /// w at the last iteration.
+        end: f32,
+        /// The refreshing gap m.
+        gap: u32,
+    },
 }
 
 /// φ of `--velocity competitive` without a value.
 pub const DEFAULT_CSO_PHI: f32 = 0.1;
+/// The refreshing gap of `--velocity comprehensive` without a value (Liang et al.'s m).
+pub use psonn_fallback::swarm::{CLPSO_ACCELERATION, DEFAULT_REFRESH_GAP};
 /// Particles per sub-swarm and iterations between regroupings of `--topology dms` without
 /// values (Liang & Suganthan 2005).
 pub const DEFAULT_DMS: (u32, u32) = (3, 5);
@@ -231,6 +245,7 @@ pub fn velocity_rule(
             let chi = constriction_factor(c1, c2);
             Ok((VelocityRule::Constriction { chi }, c1, c2))
         }
+        other if other.starts_with("comprehensive") => comprehensive_rule(other, inertia, c1, c2),
         other => {
             let phi = match other.strip_prefix("competitive") {
                 Some("") => DEFAULT_CSO_PHI,
@@ -246,7 +261,7 @@ pub fn velocity_rule(
                 None => {
                     return Err(ConfigError::new(
                         "velocity",
-                        format!("expected inertia, constriction or competitive[:PHI], got '{other}'"),
+                        format!("expected inertia, constriction, competitive[:PHI] or comprehensive[:GAP], got '{other}'"),
                     ))
                 }
             };
@@ -265,6 +280,44 @@ pub fn velocity_rule(
             Ok((VelocityRule::Competitive { phi }, 2.0, 2.0))
         }
     }
+}
+
+/// `comprehensive[:GAP]`: Liang et al.'s CLPSO with its inertia (default 0.9:0.4) and c
+/// (`--c1`, default 1.49445); c2 has no part in it.
+fn comprehensive_rule(
+    rule: &str,
+    inertia: Option<&str>,
+    c1: Option<f32>,
+    c2: Option<f32>,
+) -> Result<(VelocityRule, f32, f32), ConfigError> {
+    let gap = match &rule["comprehensive".len()..] {
+        "" => DEFAULT_REFRESH_GAP,
+        tail => tail
+            .strip_prefix(':')
+            .and_then(|g| g.trim().parse::<u32>().ok())
+            .ok_or_else(|| {
+                ConfigError::new(
+                    "velocity",
+                    format!("expected comprehensive or comprehensive:GAP such as comprehensive:7, got '{rule}'"),
+                )
+            })?,
+    };
+    if c2.is_some() {
+        return Err(ConfigError::new(
+            "c2",
+            "comprehensive learning has one pull, towards each dimension's exemplar (its c is --c1); leave --c2 out",
+        ));
+    }
+    let (start, end) = match VelocityRule::parse(inertia.unwrap_or("0.9:0.4"))? {
+        VelocityRule::Linear { start, end } => (start, end),
+        VelocityRule::Constant { w } => (w, w),
+        _ => unreachable!("VelocityRule::parse gives a constant or a linear weight"),
+    };
+    Ok((
+        VelocityRule::Comprehensive { start, end, gap },
+        c1.unwrap_or(CLPSO_ACCELERATION),
+        0.0,
+    ))
 }
 
 /// A PSO run. Defaults are the paper's: 45 particles, 5000 iterations, c1 = c2 = 2, initial
@@ -394,6 +447,34 @@ impl PsoConfig {
                 }
                 in_range("velocity", chi, 0.0, 1.0, "the constriction factor χ")?;
             }
+            VelocityRule::Comprehensive { start, end, gap } => {
+                in_range("inertia", start, 0.0, 1.2, "the start weight")?;
+                in_range("inertia", end, 0.0, 1.2, "the end weight")?;
+                if gap == 0 || gap > MAX_ITERATIONS {
+                    return Err(ConfigError::new(
+                        "velocity",
+                        format!("the refreshing gap is 1 to {MAX_ITERATIONS} iterations, got {gap}"),
+                    ));
+                }
+                if self.topology != TopologyConfig::Global {
+                    return Err(ConfigError::new(
+                        "topology",
+                        "comprehensive learning draws each dimension's exemplar from the whole swarm; it takes no topology (leave --topology global)",
+                    ));
+                }
+                if self.particles < 2 {
+                    return Err(ConfigError::new(
+                        "particles",
+                        "comprehensive learning learns from other particles: it needs at least 2",
+                    ));
+                }
+                if self.c2 != 0.0 {
+                    return Err(ConfigError::new(
+                        "c2",
+                        format!("comprehensive learning has one pull (c1); c2 must be 0, got {}", self.c2),
+                    ));
+                }
+            }
             VelocityRule::Competitive { phi } => {
                 in_range("velocity", phi, 0.0, 1.0, "φ of the competitive rule")?;
                 if self.topology != TopologyConfig::Global {
@@ -496,7 +577,13 @@ impl PsoConfig {
                 ));
             }
         }
-        let bytes = self.particles as u64 * dims as u64 * 4 * 3 + self.particles as u64 * 8;
+        // Comprehensive learners also keep an exemplar per dimension and a stall count.
+        let learner_words = match self.inertia {
+            VelocityRule::Comprehensive { .. } => 1 + dims as u64,
+            _ => 0,
+        };
+        let bytes = self.particles as u64 * dims as u64 * 4 * 3
+            + self.particles as u64 * (8 + 4 * learner_words);
         if bytes > MAX_SWARM_BYTES {
             return Err(ConfigError::new(
                 "particles",
@@ -529,6 +616,7 @@ impl PsoConfig {
                 VelocityRule::Linear { start, end } => Inertia::Linear { start, end },
                 VelocityRule::Constriction { chi } => Inertia::Constant(chi),
                 VelocityRule::Competitive { .. } => Inertia::Constant(0.0),
+                VelocityRule::Comprehensive { start, end, .. } => Inertia::Linear { start, end },
             },
             c1: self.c1 * self.constriction(),
             c2: self.c2 * self.constriction(),
@@ -562,6 +650,9 @@ impl PsoConfig {
             },
             update: match self.inertia {
                 VelocityRule::Competitive { phi } => UpdateRule::Competitive { phi },
+                VelocityRule::Comprehensive { gap, .. } => {
+                    UpdateRule::ComprehensiveLearning { gap }
+                }
                 _ => UpdateRule::Pso,
             },
             target_fitness: self.target_error,

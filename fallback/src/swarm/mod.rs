@@ -11,14 +11,17 @@
 //! a particle learns from (`topology`), the workers' barrier (`barrier`); the engine here.
 
 mod barrier;
+mod exemplars;
 mod objective;
 mod state;
 mod topology;
 
 use barrier::SpinBarrier;
 pub use objective::{MlpObjective, Objective, PidObjective};
+use exemplars::Learners;
+pub use exemplars::{learning_probability, refresh, CLPSO_ACCELERATION, DEFAULT_REFRESH_GAP};
 use state::{argmin, before};
-pub use state::{global_best, Replacement, SwarmParams, SwarmState};
+pub use state::{global_best, initial_learners, Replacement, SwarmParams, SwarmState};
 
 pub use topology::{
     nearest_neighbours, nearness, opponent, random_informants, regrouping, sub_swarm,
@@ -82,6 +85,7 @@ impl<O: Objective> CpuSwarm<O> {
             }
         });
         let (g, gf) = argmin(fitness.iter().copied().enumerate());
+        let (exemplars, stalls) = initial_learners(&params, dims);
         let state = SwarmState {
             iteration: 0,
             velocities,
@@ -91,6 +95,8 @@ impl<O: Objective> CpuSwarm<O> {
             gbest_index: g as u32,
             gbest_fitness: gf,
             links: 0,
+            exemplars,
+            stalls,
         };
         Self {
             params,
@@ -182,6 +188,10 @@ impl<O: Objective> CpuSwarm<O> {
         let ranges: Vec<ClaimRange> = (0..workers).map(|w| ClaimRange::new(own(w))).collect();
         let fitness: Vec<AtomicU64> = (0..n).map(|_| AtomicU64::new(0)).collect();
         let rows = SwarmRows::new(&mut s.positions, &mut s.velocities, dims);
+        let learners = params
+            .update
+            .refresh_gap()
+            .map(|_| Learners::new(&mut s.exemplars, &mut s.stalls, dims));
         let barrier = SpinBarrier::new(workers);
         let cores = pinned_cores(workers);
         let mut results: Vec<RunResult> = Vec::new();
@@ -192,6 +202,7 @@ impl<O: Objective> CpuSwarm<O> {
                     ranges: &ranges,
                     fitness: &fitness,
                     rows: &rows,
+                    learners: learners.as_ref(),
                     barrier: &barrier,
                 };
                 let core = cores.as_ref().map(|c| c[w]);
@@ -272,6 +283,8 @@ struct Shared<'a> {
     fitness: &'a [AtomicU64],
     /// Positions and velocities.
     rows: &'a SwarmRows<'a>,
+    /// Comprehensive learning's exemplars and stall counts.
+    learners: Option<&'a Learners<'a>>,
     barrier: &'a SpinBarrier,
 }
 
@@ -331,6 +344,31 @@ impl<O: Objective> Worker<'_, O> {
         }
     }
 
+    /// Comprehensive learning before particle `i`'s move at `iteration`: new exemplars when
+    /// its personal best has not improved for the refreshing gap ([`exemplars::refresh`], on
+    /// the personal bests' fitness as the last iteration left them).
+    fn learn(
+        &self,
+        i: usize,
+        iteration: u32,
+        (exemplars, stall): (&mut [u32], &mut u32),
+        fitness: &dyn Fn(usize) -> f64,
+    ) {
+        let Some(gap) = self.params.update.refresh_gap() else {
+            return;
+        };
+        if *stall >= gap {
+            *stall = 0;
+            exemplars::refresh(
+                self.key,
+                (i, self.params.particles),
+                iteration,
+                fitness,
+                exemplars,
+            );
+        }
+    }
+
     /// Lists the nearest particles of each of mine ([`nearest_neighbours`]) in `chunk`, from
     /// the positions as they are: called where no worker moves a particle.
     fn list_nearest(&self, chunk: &mut BestChunk<'_>) {
@@ -362,6 +400,7 @@ impl<O: Objective> Worker<'_, O> {
             fitness,
             ranges,
             rows,
+            learners,
             barrier,
             ..
         } = self.shared;
@@ -392,6 +431,8 @@ impl<O: Objective> Worker<'_, O> {
                 let groups = regrouping(key, self.params, iteration - 1);
                 let social = (gbest, links, groups.as_ref());
                 let row = |j: usize| &guards[j / per].positions[(j % per) * dims..][..dims];
+                let fit = |j: usize| guards[j / per].fitness[j % per];
+                let mut exemplar_row = vec![0.0f32; if learners.is_some() { dims } else { 0 }];
                 let mut step = |claimed: Range<usize>| {
                     // SAFETY: `claimed` came from a claim of this iteration, so no other worker
                     // touches these rows before the barrier.
@@ -400,7 +441,20 @@ impl<O: Objective> Worker<'_, O> {
                         .clone()
                         .zip(x.chunks_exact_mut(dims).zip(v.chunks_exact_mut(dims)))
                     {
-                        let g = self.social_best(&guards, i, social);
+                        let (pbest, social) = match learners {
+                            Some(learners) => {
+                                // SAFETY: particle i is claimed, as its rows are.
+                                let (exemplars, stall) = unsafe { learners.of(i) };
+                                self.learn(i, iteration, (exemplars, stall), &fit);
+                                for (d, (e, &j)) in
+                                    exemplar_row.iter_mut().zip(exemplars.iter()).enumerate()
+                                {
+                                    *e = row(j as usize)[d];
+                                }
+                                (&exemplar_row[..], &exemplar_row[..])
+                            }
+                            None => (row(i), row(self.social_best(&guards, i, social))),
+                        };
                         update_particle(ParticleRows {
                             k: &k,
                             key,
@@ -408,8 +462,8 @@ impl<O: Objective> Worker<'_, O> {
                             particle: i as u32,
                             x: xi,
                             v: vi,
-                            pbest: row(i),
-                            social: row(g),
+                            pbest,
+                            social,
                         });
                     }
                     scores.resize(claimed.len(), 0.0);
@@ -442,6 +496,11 @@ impl<O: Objective> Worker<'_, O> {
                 let always = matches!(self.params.update, UpdateRule::Competitive { .. });
                 for (j, i) in self.own.clone().enumerate() {
                     let f = f64::from_bits(fitness[i].load(Ordering::Relaxed));
+                    if let Some(learners) = learners {
+                        // SAFETY: between barriers a particle's entries are its owner's.
+                        let (_, stall) = unsafe { learners.of(i) };
+                        *stall = if f < best[j] { 0 } else { *stall + 1 };
+                    }
                     if always || f < best[j] {
                         best[j] = f;
                         // SAFETY: the moves ended at the barrier; nobody writes rows now.

@@ -45,12 +45,22 @@ pub struct SwarmParams {
 }
 
 impl SwarmParams {
+    /// c2 as the update applies it: 0 under comprehensive learning, whose one pull is the
+    /// exemplar's (c1).
+    pub fn social_acceleration(&self) -> f32 {
+        if self.update.refresh_gap().is_some() {
+            0.0
+        } else {
+            self.c2
+        }
+    }
+
     /// The update's constants at `iteration` (1-based).
     pub fn coefficients(&self, iteration: u32) -> UpdateCoefficients {
         UpdateCoefficients {
             inertia: self.inertia.at(iteration, self.iterations),
             c1: self.c1,
-            c2: self.c2,
+            c2: self.social_acceleration(),
             v_max: self.v_max,
             x_min: self.x_min,
             x_max: self.x_max,
@@ -81,6 +91,12 @@ pub struct SwarmState {
     /// The iteration whose informants [`Topology::Random`] uses: the last that did not improve
     /// the global best (0 at the start).
     pub links: u32,
+    /// Comprehensive learning: each particle's exemplar per dimension, particles × dims indices
+    /// in the swarm (empty under every other rule).
+    pub exemplars: Vec<u32>,
+    /// Comprehensive learning: iterations since each particle's personal best last improved
+    /// (empty under every other rule).
+    pub stalls: Vec<u32>,
 }
 
 /// A particle put somewhere new between iterations (a hybrid's polish): `position` becomes its
@@ -101,12 +117,25 @@ pub fn global_best(pbest_fitness: &[f64]) -> (usize, f64) {
     argmin(pbest_fitness.iter().copied().enumerate())
 }
 
+/// The learners' part of a new swarm's state: under comprehensive learning an exemplar table of
+/// `particles × dims` and every particle stalled for the whole gap, so that each draws its
+/// exemplars before its first move; empty under every other rule.
+pub fn initial_learners(params: &SwarmParams, dims: usize) -> (Vec<u32>, Vec<u32>) {
+    match params.update.refresh_gap() {
+        Some(gap) => (
+            vec![0; params.particles * dims],
+            vec![gap; params.particles],
+        ),
+        None => (Vec::new(), Vec::new()),
+    }
+}
+
 impl SwarmState {
     /// Applies `replacements` (checked by the caller: indices in the swarm, `dims` values each):
     /// each particle's position and personal best become the new position, its velocity stays
     /// (the swarm's momentum is kept; the next move starts from the new place), and the global
-    /// best is chosen again over every personal best. The link epoch stays: a replacement is
-    /// not an iteration.
+    /// best is chosen again over every personal best. The link epoch, a comprehensive learner's
+    /// exemplars and stall count stay: a replacement is not an iteration.
     pub fn replace(&mut self, dims: usize, replacements: &[Replacement]) {
         for r in replacements {
             let row = r.index * dims..(r.index + 1) * dims;

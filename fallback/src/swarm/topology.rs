@@ -142,6 +142,24 @@ pub enum UpdateRule {
         /// φ, the pull towards the mean position.
         phi: f32,
     },
+    /// Comprehensive learning (CLPSO, Liang et al. 2006): each dimension of a particle learns
+    /// from the personal best of its exemplar for that dimension (one pull, c1; c2 unused),
+    /// the exemplars drawn again after `gap` iterations without a better personal best
+    /// ([`super::exemplars`]).
+    ComprehensiveLearning {
+        /// The refreshing gap m.
+        gap: u32,
+    },
+}
+
+impl UpdateRule {
+    /// The refreshing gap of comprehensive learning, `None` under every other rule.
+    pub fn refresh_gap(&self) -> Option<u32> {
+        match *self {
+            Self::ComprehensiveLearning { gap } => Some(gap),
+            _ => None,
+        }
+    }
 }
 
 /// ⌊√n⌋, at least 1: the von Neumann grid's width (exact in integers, so the shader's twin

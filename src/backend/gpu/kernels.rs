@@ -134,6 +134,8 @@ pub struct Kernels {
     pub local_social: wgpu::ComputePipeline,
     /// A competitive swarm's sums of positions.
     pub swarm_sum: wgpu::ComputePipeline,
+    /// Comprehensive learners' new exemplars, before each iteration's update.
+    pub exemplar_refresh: wgpu::ComputePipeline,
     /// Each swarm's global-best row, out of the chunk that holds it.
     pub gbest_gather: wgpu::ComputePipeline,
 }
@@ -169,6 +171,7 @@ impl Kernels {
             gbest_blocks: pipeline("gbest-blocks", &bests, "gbest_blocks"),
             local_social: pipeline("local-social", &bests, "local_social"),
             swarm_sum: pipeline("swarm-sum", &bests, "swarm_sum"),
+            exemplar_refresh: pipeline("exemplar-refresh", &bests, "exemplar_refresh"),
             gbest_gather: pipeline("gbest-gather", &bests, "gbest_gather"),
         };
         if let Some(e) = pollster::block_on(scope.pop()) {

@@ -143,11 +143,11 @@ impl BatchPlan {
         // A chunk's largest array per particle: its position row, or the evaluation's scratch.
         let per_chunk = ((limits.max_binding / row_bytes.max(scratch_bytes)) as usize).max(1);
         let local = !matches!(first.topology, Topology::Global)
-            || matches!(first.update, UpdateRule::Competitive { .. });
+            || !matches!(first.update, UpdateRule::Pso);
         if total > per_chunk && local {
             return Err(BackendError::TooLarge {
                 what: format!(
-                    "the swarms' positions with a local topology or the competitive rule, whose neighbours or opponents are read across the whole swarm (one GPU storage binding on {}; global-best PSO is cut into chunks)",
+                    "the swarms' positions with a local topology, the competitive rule or comprehensive learning, whose neighbours, opponents or exemplars are read across the whole swarm (one GPU storage binding on {}; global-best PSO is cut into chunks)",
                     limits.adapter
                 ),
                 needed: total as u64 * row_bytes,
@@ -255,7 +255,7 @@ impl BatchPlan {
             neighbours,
             manhattan,
             zero: 0,
-            pad: 0,
+            refresh_gap: p.update.refresh_gap().unwrap_or(0),
         }
     }
 
@@ -272,14 +272,14 @@ impl BatchPlan {
             zero: 0,
             inertia_slots: HISTORY_SLOTS,
             c1: p.c1,
-            c2: p.c2,
+            c2: p.social_acceleration(),
             v_max: p.v_max,
             x_min: p.x_min,
             x_max: p.x_max,
             competitive: matches!(p.update, UpdateRule::Competitive { .. }) as u32,
             phi: match p.update {
                 UpdateRule::Competitive { phi } => phi,
-                UpdateRule::Pso => 0.0,
+                UpdateRule::Pso | UpdateRule::ComprehensiveLearning { .. } => 0.0,
             },
             walls: match p.walls {
                 Walls::Absorb => WALLS_ABSORB,
@@ -287,7 +287,7 @@ impl BatchPlan {
                 Walls::Periodic => WALLS_PERIODIC,
             },
             inv_width: Walls::inverse_width(p.x_min, p.x_max),
-            pad0: 0,
+            learning: p.update.refresh_gap().is_some() as u32,
             pad1: 0,
             pad2: 0,
         }

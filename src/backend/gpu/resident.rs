@@ -13,7 +13,7 @@
 //! update of one chunk may need a row that lies in another.
 
 use psonn_fallback::pso_update::{initial_position, initial_velocity};
-use psonn_fallback::swarm::global_best;
+use psonn_fallback::swarm::{global_best, initial_learners};
 use psonn_fallback::{philox, Replacement, SwarmParams, SwarmState, Topology, UpdateRule};
 
 use super::buffers::{bind, read_back, storage, uniform};
@@ -54,6 +54,8 @@ struct Groups {
     gbest: wgpu::BindGroup,
     /// The local social bests.
     local: wgpu::BindGroup,
+    /// Comprehensive learners' exemplar refresh (only under that rule).
+    refresh: Option<wgpu::BindGroup>,
 }
 
 /// Swarms on the device, run together.
@@ -66,6 +68,8 @@ pub struct GpuBatch<'a> {
     control: wgpu::Buffer,
     history: wgpu::Buffer,
     inertia: wgpu::Buffer,
+    /// Comprehensive learning's exemplar table and stall counts (only under that rule).
+    learners: Option<(wgpu::Buffer, wgpu::Buffer)>,
     groups: Groups,
     /// One invocation per particle of the batch.
     particles_grid: (u32, u32),
@@ -89,6 +93,7 @@ fn initial_state(p: &SwarmParams, dims: usize) -> SwarmState {
         initial_position(key, i as u32, p.init_min, p.init_max, x);
         initial_velocity(key, i as u32, p.init_velocity, v);
     }
+    let (exemplars, stalls) = initial_learners(p, dims);
     SwarmState {
         iteration: 0,
         velocities,
@@ -98,6 +103,8 @@ fn initial_state(p: &SwarmParams, dims: usize) -> SwarmState {
         gbest_index: 0,
         gbest_fitness: f64::INFINITY,
         links: 0,
+        exemplars,
+        stalls,
     }
 }
 
@@ -106,6 +113,8 @@ struct Shared {
     pbest_fitness: wgpu::Buffer,
     fitness: wgpu::Buffer,
     social: wgpu::Buffer,
+    /// Comprehensive learners' stall counts (a placeholder word under every other rule).
+    stalls: wgpu::Buffer,
     control: wgpu::Buffer,
     swarm_of: wgpu::Buffer,
     swarms: wgpu::Buffer,
@@ -136,10 +145,21 @@ impl Shared {
             .flat_map(|s| s.pbest_fitness.iter().map(|&f| f as f32))
             .collect();
         let (total, swarms) = (plan.total, params.len());
+        // Under comprehensive learning `social` holds the exemplar table, particles × dims.
+        let learning = plan.params.update.refresh_gap().is_some();
+        let (social, stalls) = if learning {
+            let cat = |f: &dyn Fn(&SwarmState) -> &Vec<u32>| -> Vec<u32> {
+                states.iter().flat_map(|s| f(s).iter().copied()).collect()
+            };
+            (cat(&|s| &s.exemplars), cat(&|s| &s.stalls))
+        } else {
+            (vec![0u32; total], vec![0u32])
+        };
         Self {
             pbest_fitness: storage(ctx, "pbest-fitness", bytes_of(&pbest)),
             fitness: storage(ctx, "fitness", &vec![0u8; total * 4]),
-            social: storage(ctx, "social", &vec![0u8; total * 4]),
+            social: storage(ctx, "social", bytemuck::cast_slice(&social)),
+            stalls: storage(ctx, "stalls", bytemuck::cast_slice(&stalls)),
             control: storage(ctx, "control", bytemuck::cast_slice(host)),
             swarm_of: storage(ctx, "swarm-of", bytemuck::cast_slice(&plan.swarm_of)),
             swarms: uniform(
@@ -303,6 +323,7 @@ impl Chunk {
                 (4, &shared.pbest_fitness),
                 (5, &shared.control),
                 (8, &shared.swarm_of),
+                (14, &shared.stalls),
             ],
         );
         let gather = plan.gathered.then(|| {
@@ -409,6 +430,22 @@ impl Groups {
                     (9, &shared.swarms),
                 ],
             ),
+            refresh: plan.params.update.refresh_gap().map(|_| {
+                bind(
+                    ctx,
+                    "exemplar-refresh",
+                    &k.exemplar_refresh,
+                    &[
+                        (0, &shared.batch_bests),
+                        (4, &shared.pbest_fitness),
+                        (5, &shared.control),
+                        (7, &shared.social),
+                        (8, &shared.swarm_of),
+                        (9, &shared.swarms),
+                        (14, &shared.stalls),
+                    ],
+                )
+            }),
         }
     }
 }
@@ -438,6 +475,13 @@ impl<'a> GpuBatch<'a> {
                 largest as u64 + 2,
             )?;
         }
+        if plan.params.update.refresh_gap().is_some() {
+            // exemplar_refresh draws one Philox block (ten rounds) per dimension in one loop.
+            backend.loop_budget(
+                "comprehensive learning's exemplar refresh",
+                plan.dims as u64 * 12 + 12,
+            )?;
+        }
         let scorer = objective.upload(backend, plan.total.min(plan.per_chunk))?;
         let (states, resumed) = starting_states(params, resume, plan.dims);
         let host = control_words(&states, params, &resumed);
@@ -449,6 +493,7 @@ impl<'a> GpuBatch<'a> {
             .map(|chunk| Chunk::bind(backend, &plan, scorer.as_ref(), &shared, &rows, chunk))
             .collect::<Result<Vec<_>, _>>()?;
         let groups = Groups::bind(backend, &plan, &shared, &chunks[0]);
+        let plan_learning = plan.params.update.refresh_gap().is_some();
         let mut batch = Self {
             backend,
             particles_grid: plan.grid_of(plan.total),
@@ -460,6 +505,7 @@ impl<'a> GpuBatch<'a> {
             control: shared.control,
             history: shared.history,
             inertia: shared.inertia,
+            learners: plan_learning.then(|| (shared.social.clone(), shared.stalls.clone())),
             groups,
             host,
         };
@@ -555,6 +601,12 @@ impl<'a> GpuBatch<'a> {
     /// done is skipped.
     fn encode_iteration(&self, pass: &mut wgpu::ComputePass<'_>) {
         let k = &self.backend.kernels;
+        if let Some(refresh) = &self.groups.refresh {
+            pass.set_pipeline(&k.exemplar_refresh);
+            pass.set_bind_group(0, refresh, &[]);
+            let (x, y) = self.particles_grid;
+            pass.dispatch_workgroups(x, y, 1);
+        }
         pass.set_pipeline(&k.pso_update);
         for c in &self.chunks {
             pass.set_bind_group(0, &c.update, &[]);
@@ -741,6 +793,13 @@ impl ResidentBatch for GpuBatch<'_> {
                 (self.plan.sizes.len() * CONTROL_BYTES) as u64,
             ),
         ];
+        if let Some((exemplars, stalls)) = &self.learners {
+            copies.extend([
+                (exemplars, (total * self.plan.dims * 4) as u64),
+                (stalls, (total * 4) as u64),
+            ]);
+        }
+        let heads = copies.len();
         for c in &self.chunks {
             let bytes = (c.len * self.plan.dims * 4) as u64;
             copies.extend([
@@ -752,11 +811,16 @@ impl ResidentBatch for GpuBatch<'_> {
         let encoder = ctx.device.create_command_encoder(&Default::default());
         let out = read_back(ctx, encoder, &copies)?;
         let floats = |b: &[u8]| -> Vec<f32> { bytemuck::pod_collect_to_vec(b) };
+        let words = |b: &[u8]| -> Vec<u32> { bytemuck::pod_collect_to_vec(b) };
         let pf = floats(&out[0]);
         let control: Vec<Control> = bytemuck::pod_collect_to_vec(&out[1]);
+        let (exemplars, stalls) = match self.learners {
+            Some(_) => (words(&out[2]), words(&out[3])),
+            None => (Vec::new(), Vec::new()),
+        };
         // The chunks laid end to end again: whole-batch positions, velocities, personal bests.
         let (mut pos, mut vel, mut pb) = (Vec::new(), Vec::new(), Vec::new());
-        for arrays in out[2..].chunks_exact(3) {
+        for arrays in out[heads..].chunks_exact(3) {
             pos.extend(floats(&arrays[0]));
             vel.extend(floats(&arrays[1]));
             pb.extend(floats(&arrays[2]));
@@ -774,6 +838,8 @@ impl ResidentBatch for GpuBatch<'_> {
                     gbest_index: control[k].gbest_index,
                     gbest_fitness: f64::from(control[k].gbest_fitness),
                     links: control[k].links,
+                    exemplars: exemplars.get(f * d..(f + n) * d).unwrap_or(&[]).to_vec(),
+                    stalls: stalls.get(f..f + n).unwrap_or(&[]).to_vec(),
                 }
             })
             .collect())

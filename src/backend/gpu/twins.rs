@@ -46,7 +46,7 @@ pub const TWINS: [Twin; 6] = [
     Twin {
         shader: "pso_bests.wgsl",
         twin: "fallback/src/swarm/mod.rs (Worker::run, Worker::social_best, Worker::compete)",
-        role: "personal, social and global bests; a competitive swarm's mean",
+        role: "personal, social and global bests; a competitive swarm's mean; comprehensive learners' exemplars",
     },
 ];
 
@@ -150,6 +150,7 @@ mod tests {
             ("scara_pid", SCARA_PID_WGSL),
             ("ss_sim", SS_SIM_WGSL),
             ("pso_update", PSO_UPDATE_WGSL),
+            ("pso_bests", PSO_BESTS_WGSL),
         ] {
             for (name, value) in det_math {
                 all.push((module, source, name, value));
@@ -168,6 +169,7 @@ mod tests {
                 Value::U32(philox::Stream::Informants as u32),
             ),
             ("STREAM_COMPETE", Value::U32(philox::Stream::Compete as u32)),
+            ("STREAM_EXEMPLAR", Value::U32(philox::Stream::Exemplar as u32)),
             ("PURPOSE_REGROUP", Value::U32(Purpose::Regroup as u32)),
             ("PURPOSE_COMPETE", Value::U32(Purpose::Compete as u32)),
             ("MAX_SWARMS", u(uniforms::MAX_SWARMS)),
@@ -306,7 +308,7 @@ mod tests {
                 "UpdateParams",
                 rust_layout!(UpdateParams; particles, dims, pairs, global_topology,
                     first_particle, gathered, zero, inertia_slots, c1, c2, v_max, x_min, x_max,
-                    competitive, phi, walls, inv_width, pad0, pad1, pad2),
+                    competitive, phi, walls, inv_width, learning, pad1, pad2),
             ),
             ("pso_update", PSO_UPDATE_WGSL, "Control", control()),
             (
@@ -322,7 +324,7 @@ mod tests {
                 rust_layout!(BestsParams; particles, dims, total_iterations, history_slots,
                     radius, has_target, target_fitness, swarms, first_particle, advance, blocked,
                     blocks, topology, group, regroup, competitive, neighbours, manhattan, zero,
-                    pad),
+                    refresh_gap),
             ),
             ("pso_bests", PSO_BESTS_WGSL, "Control", control()),
             (

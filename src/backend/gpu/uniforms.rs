@@ -39,7 +39,7 @@ pub struct UpdateParams {
     pub phi: f32,
     pub walls: u32,
     pub inv_width: f32,
-    pub pad0: u32,
+    pub learning: u32,
     pub pad1: u32,
     pub pad2: u32,
 }
@@ -67,7 +67,7 @@ pub struct BestsParams {
     pub neighbours: u32,
     pub manhattan: u32,
     pub zero: u32,
-    pub pad: u32,
+    pub refresh_gap: u32,
 }
 
 /// Most swarms in one batch (the `Swarms` uniform's array length in the shaders).

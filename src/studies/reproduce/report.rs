@@ -52,6 +52,9 @@ methods from the best particle of the same initial swarm. Seeds 1…{}; mean ± 
             VelocityRule::Linear { start, end } => format!("{start} → {end}"),
             VelocityRule::Constriction { chi } => format!("constriction χ = {chi}"),
             VelocityRule::Competitive { phi } => format!("competitive φ = {phi}"),
+            VelocityRule::Comprehensive { start, end, gap } => {
+                format!("comprehensive learning, {start} → {end}, gap {gap}")
+            }
         },
         cfg.pso.v_max,
         cfg.bp.epochs,
