@@ -477,7 +477,7 @@ fn a_particle_too_large_for_a_binding_is_refused_before_any_work() {
 }
 
 #[test]
-fn a_local_or_competitive_swarm_past_one_binding_is_refused_before_any_work() {
+fn a_local_competitive_or_comprehensive_swarm_past_one_binding_is_refused_before_any_work() {
     let Some(g) = gpu() else { return };
     drop(g);
     let cfg = PsoConfig {
@@ -493,6 +493,17 @@ fn a_local_or_competitive_swarm_past_one_binding_is_refused_before_any_work() {
     };
     let (what, _, _) = expect_too_large(&tiny_bindings(7), &competitive);
     assert!(what.contains("competitive rule"), "{what}");
+    let comprehensive = PsoConfig {
+        inertia: VelocityRule::Comprehensive {
+            start: 0.9,
+            end: 0.4,
+            gap: 7,
+        },
+        c2: 0.0,
+        ..Default::default()
+    };
+    let (what, _, _) = expect_too_large(&tiny_bindings(7), &comprehensive);
+    assert!(what.contains("comprehensive learning"), "{what}");
 }
 
 #[test]
@@ -625,7 +636,25 @@ fn every_rule(particles: usize, iterations: u32) -> Vec<PsoConfig> {
     });
     all.push(PsoConfig {
         inertia: VelocityRule::Competitive { phi: 0.1 },
-        ..base
+        ..base.clone()
+    });
+    let comprehensive = |gap| VelocityRule::Comprehensive {
+        start: 0.9,
+        end: 0.4,
+        gap,
+    };
+    all.push(PsoConfig {
+        inertia: comprehensive(7),
+        c1: 1.494_45,
+        c2: 0.0,
+        ..base.clone()
+    });
+    // Exemplars drawn again every other iteration, particles meeting periodic walls.
+    all.push(PsoConfig {
+        inertia: comprehensive(2),
+        c1: 1.494_45,
+        c2: 0.0,
+        ..walled(WallsConfig::Periodic)
     });
     all
 }
@@ -679,6 +708,12 @@ fn one_iteration_agrees_kernel_by_kernel_under_every_rule() {
             (c.gbest_index, c.gbest_fitness.to_bits(), c.links),
             (d.gbest_index, d.gbest_fitness.to_bits(), d.links),
             "{rule}: the global-best reduction differs"
+        );
+        // exemplar_refresh and the stall counts against exemplars.rs and phase (B).
+        assert_eq!(
+            (&c.exemplars, &c.stalls),
+            (&d.exemplars, &d.stalls),
+            "{rule}: the exemplars or stall counts differ"
         );
         assert_eq!((c.iteration, d.iteration), (11, 11), "{rule}");
     }
@@ -856,12 +891,26 @@ fn a_cpu_state_resumes_on_the_gpu_bit_identically() {
             TopologyConfig::Global,
             VelocityRule::Competitive { phi: 0.1 },
         ),
+        // Exemplars and stall counts are part of the state.
+        (
+            TopologyConfig::Global,
+            VelocityRule::Comprehensive {
+                start: 0.9,
+                end: 0.4,
+                gap: 3,
+            },
+        ),
     ] {
         let cfg = PsoConfig {
             particles: 30,
             iterations: 40,
             topology,
             inertia,
+            c2: if matches!(inertia, VelocityRule::Comprehensive { .. }) {
+                0.0
+            } else {
+                2.0
+            },
             ..Default::default()
         };
         let (whole, end) = run(&cpu, &net, &data, &cfg, None, &[40]);
@@ -1017,6 +1066,14 @@ fn a_batch_of_swarms_moves_as_each_would_alone() {
         (
             TopologyConfig::Global,
             VelocityRule::Competitive { phi: 0.2 },
+        ),
+        (
+            TopologyConfig::Global,
+            VelocityRule::Comprehensive {
+                start: 0.9,
+                end: 0.4,
+                gap: 3,
+            },
         ),
     ] {
         let swarms = [(7, 1), (30, 2), (13, 3), (30, 4)];
