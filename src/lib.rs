@@ -27,7 +27,7 @@
 //! use psonn::plants::hydraulic::datasets::Builtin;
 //! use psonn::jobs::train::{Method, TrainJob};
 //! # fn main() -> Result<(), psonn::Error> {
-//! let mut job = TrainJob::paper(Builtin::Arbitrary, Method::Pso, 7);
+//! let mut job = TrainJob::paper(Builtin::Arbitrary, Method::PSO, 7);
 //! job.pso.iterations = 20;
 //! let backend = CpuBackend::new(1)?;
 //! let result = job.run(&backend, &mut |_| {})?;

@@ -383,7 +383,7 @@ fn bad_flags_are_refused_naming_the_flag() {
     refuses(&["--gain", "-1"], "--gain");
     refuses(
         &["--method", "ga"],
-        "--method: expected pso, bp, lm or pso-lm",
+        "--method: expected one of pso, bp, lm, pso-lm, clpso",
     );
     refuses(
         &["--backend", "tpu"],

@@ -1524,7 +1524,7 @@ fn a_pso_lm_run_is_bit_identical_on_lavapipe() {
     use psonn::jobs::train::{Method, TrainJob};
     use psonn::plants::hydraulic::datasets::Builtin;
     let Some(g) = bit_identical_gpu() else { return };
-    let mut job = TrainJob::paper(Builtin::Circle, Method::PsoLm, 3);
+    let mut job = TrainJob::paper(Builtin::Circle, Method::PSO_LM, 3);
     job.pso.iterations = 200;
     job.polish.every = 100;
     job.polish.steps = 10;

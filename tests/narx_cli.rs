@@ -908,7 +908,7 @@ fn a_linear_path_starts_at_the_arx_model_and_its_fit_is_predicted_as_reported() 
     for (flags, message) in [
         (
             &["--method", "lm"][..],
-            "--method: a linear path beside the network is fitted by pso",
+            "--method: a linear path beside the network is fitted by a swarm",
         ),
         (
             &["--init-from-arx", "--fit", "simulation"][..],

@@ -304,7 +304,7 @@ fn state_space_settings_are_checked_and_named() {
         ),
         (
             &["--lags", "2,2", "--method", "bp"],
-            "--method: a state-space model is fitted by pso, lm or pso-lm",
+            "--method: a state-space model is fitted by a swarm (pso, pso-lm, clpso) or lm",
         ),
         (
             &["--lags", "2,2", "--model", "arx"],

@@ -194,7 +194,7 @@ fn variant_run(
 ) -> (Vec<f64>, psonn::backend::SwarmState) {
     let job = TrainJob {
         numerics,
-        ..TrainJob::paper(Builtin::Arbitrary, Method::Pso, 42)
+        ..TrainJob::paper(Builtin::Arbitrary, Method::PSO, 42)
     };
     let (data, layout) = job.prepare().unwrap();
     let backend = CpuBackend::new(threads).unwrap();
@@ -291,7 +291,7 @@ fn fast_numerics_train_the_paper_network_as_well_as_exact_ones() {
 
 #[test]
 fn a_resumed_swarm_ends_where_an_uninterrupted_one_does() {
-    let job = TrainJob::paper(Builtin::Arbitrary, Method::Pso, 9);
+    let job = TrainJob::paper(Builtin::Arbitrary, Method::PSO, 9);
     let (data, layout) = job.prepare().unwrap();
     let backend = CpuBackend::new(2).unwrap();
     let params = pso(20, 80).swarm_params(9);
@@ -315,7 +315,7 @@ fn a_resumed_swarm_ends_where_an_uninterrupted_one_does() {
 
 #[test]
 fn backend_evaluation_agrees_with_the_swarm_fitness() {
-    let job = TrainJob::paper(Builtin::Arbitrary, Method::Pso, 3);
+    let job = TrainJob::paper(Builtin::Arbitrary, Method::PSO, 3);
     let (data, layout) = job.prepare().unwrap();
     let backend = CpuBackend::new(2).unwrap();
     let mut swarm = backend
@@ -616,7 +616,7 @@ fn a_slow_worker_leaves_its_particles_to_the_others_and_the_run_keeps_its_bits()
 #[test]
 fn a_run_paused_at_stop_after_ends_as_a_stop_not_as_bad_input() {
     let dir = tempfile::tempdir().unwrap();
-    let mut job = TrainJob::paper(Builtin::Arbitrary, Method::Pso, 5);
+    let mut job = TrainJob::paper(Builtin::Arbitrary, Method::PSO, 5);
     job.pso = pso(10, 50);
     job.control.checkpoint_dir = Some(dir.path().to_path_buf());
     job.control.stop_after = Some(20);

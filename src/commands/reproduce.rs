@@ -2,7 +2,6 @@
 
 use clap::Args;
 
-use psonn::jobs::train::Method;
 use psonn::optim::stop::StopSignal;
 use psonn::optim::{BpConfig, LmConfig, PsoConfig};
 use psonn::report::output::json;
@@ -68,7 +67,7 @@ impl ReproduceArgs {
         cfg.lm.validate(PAPER_PARAMS)?;
         if let Some(v) = &cfg.variant {
             v.pso.validate(PAPER_PARAMS)?;
-            if v.method == Method::PsoLm {
+            if v.method.polishes() {
                 v.polish.validate(v.pso.particles)?;
             }
         }

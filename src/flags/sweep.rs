@@ -43,7 +43,7 @@ pub struct SweepArgs {
     /// PSO iterations (BP/LM epochs) per run.
     #[arg(long, default_value_t = 1000)]
     pub iterations: u32,
-    /// pso, bp, lm or pso-lm in every cell (bp and lm start from the best particle of the cell's
+    /// pso, bp, lm, pso-lm or clpso in every cell (bp and lm start from the best particle of the cell's
     /// initial swarm; pso-lm polishes with the train command's defaults).
     #[arg(long, default_value = "pso")]
     pub method: String,

@@ -75,9 +75,10 @@ pub struct TrainArgs {
     /// fast (fused multiply-adds: faster, within a stated bound of exact, still deterministic).
     #[arg(long, default_value = "exact")]
     pub numerics: String,
-    /// pso (PSO-NN), bp (BP-NN), lm (Levenberg–Marquardt, LM-NN) or pso-lm (PSO whose best
-    /// particles LM polishes every --polish-every iterations); bp and lm start from the initial
-    /// swarm's best particle.
+    /// pso (PSO-NN), bp (BP-NN), lm (Levenberg–Marquardt, LM-NN), pso-lm (PSO whose best
+    /// particles LM polishes every --polish-every iterations) or clpso (comprehensive learning
+    /// PSO, Liang et al. 2006: --velocity comprehensive[:GAP]); bp and lm start from the
+    /// initial swarm's best particle.
     #[arg(long, default_value = "pso")]
     pub method: String,
     /// pso-lm: iterations between polishes, the run ending with one more (default 250; with
@@ -259,7 +260,15 @@ struct SwarmDefaults {
 impl TrainArgs {
     fn swarm_defaults(&self) -> SwarmDefaults {
         let state_space = ModelName::parse(&self.model).is_ok_and(|m| m == ModelName::StateSpace);
-        if state_space && self.method == "pso" {
+        // A method with a velocity rule of its own flies it (clpso: comprehensive learning).
+        let own = Method::parse(&self.method).ok().and_then(|m| m.velocity());
+        if let Some(velocity) = own {
+            SwarmDefaults {
+                particles: 45,
+                iterations: 5000,
+                velocity,
+            }
+        } else if state_space && self.method == Method::PSO.name() {
             SwarmDefaults {
                 particles: 200,
                 iterations: 20_000,
@@ -289,7 +298,7 @@ impl TrainArgs {
             ("polish-steps", self.polish_steps.is_some()),
         ];
         if let Some((flag, _)) = given.iter().find(|(_, set)| *set) {
-            if self.method != "pso-lm" {
+            if !Method::parse(&self.method).is_ok_and(|m| m.polishes()) {
                 return Err(ConfigError::new(*flag, "is a setting of --method pso-lm").into());
             }
         }

@@ -54,7 +54,7 @@ pub struct SweepPlan {
     /// `exact` or `fast` arithmetic for every cell.
     #[serde(default = "crate::net::default_numerics_name")]
     pub numerics: String,
-    /// `pso`, `bp`, `lm` or `pso-lm` for every cell (the gradient methods start from the best
+    /// `pso`, `bp`, `lm`, `pso-lm` or `clpso` for every cell (the gradient methods start from the best
     /// particle of the cell's initial swarm). Left out of the plan file when `pso`, so a PSO sweep's
     /// fingerprint does not depend on it.
     #[serde(default = "default_method", skip_serializing_if = "is_pso")]
@@ -337,7 +337,7 @@ impl SweepPlan {
 
     /// True when the cells can share a GPU batch: network E_T of static samples.
     pub fn batchable(&self) -> bool {
-        is_pso(&self.method) && self.lags.is_none()
+        Method::parse(&self.method).is_ok_and(|m| m.is_plain_swarm()) && self.lags.is_none()
     }
 
     /// Every cell, sorted.

@@ -20,6 +20,7 @@ use crate::commands::session::{Session, Workload};
 use crate::commands::sweep::{self, SweepArgs};
 use crate::commands::train::{self, TrainArgs};
 use crate::commands::tune::{self, TuneCommand};
+use psonn::jobs::train::Method;
 use psonn::optim::Outcome;
 use psonn::Error;
 
@@ -499,14 +500,19 @@ impl JobRequest {
         })
     }
 
-    /// A train job of the swarm (the default method): the kind that checkpoints and resumes.
+    /// A train job of a swarm alone (pso, the default, or clpso): the kind that checkpoints
+    /// and resumes.
     /// The gradient methods train one network on the host in seconds and start over instead.
     pub fn is_swarm_training(&self) -> bool {
         self.kind == "train"
             && self
                 .fields
                 .get("method")
-                .is_none_or(|m| m.as_str() == Some("pso"))
+                .is_none_or(|m| {
+                    m.as_str()
+                        .and_then(|m| Method::parse(m).ok())
+                        .is_some_and(Method::is_plain_swarm)
+                })
     }
 
     /// Whether the user chose the checkpoint interval.

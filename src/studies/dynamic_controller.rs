@@ -60,7 +60,7 @@ fn identify(
     kind: DynamicModel,
     run: &mut ControllerRun<'_>,
 ) -> Result<(Model, Vec<f64>), Error> {
-    let mut job = TrainJob::paper(trajectory, Method::Pso, 1);
+    let mut job = TrainJob::paper(trajectory, Method::PSO, 1);
     job.spec.split = crate::data::Split::Halves;
     job.layers = vec![8, 10, 2];
     job.lags = Some(LAGS);

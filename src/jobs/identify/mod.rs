@@ -281,7 +281,7 @@ impl IdentifyJob {
         let mut kept = Vec::new();
         let mut left_out = Vec::new();
         for (c, t) in self.candidates.iter().zip(&templates) {
-            let swarm = matches!(t.method, crate::jobs::train::Method::Pso);
+            let swarm = t.method.is_plain_swarm();
             if let (Candidate::Train { bounded: true, .. }, true) = (c, swarm) {
                 let work = t.pso.particles as u64 * u64::from(t.pso.iterations) * rows as u64;
                 if work > cap {

@@ -1,7 +1,7 @@
 //! The optimisers' runs: PSO-NN (and PSO–LM, its polished variant) through the run driver
 //! (checkpoints, resume, pauses), BP-NN and LM-NN from the initial swarm's best particle.
 
-use super::{Method, Optimised, Prepared, TrainJob};
+use super::{Gradient, Optimised, Prepared, TrainJob};
 use std::path::PathBuf;
 
 use super::selection::Selection;
@@ -79,7 +79,7 @@ impl TrainJob {
                 fingerprint,
                 selection,
             });
-        let polish = (self.method == Method::PsoLm).then_some(&self.polish);
+        let polish = self.method.polishes().then_some(&self.polish);
         let user_stop = self
             .control
             .stop_after
@@ -221,7 +221,7 @@ impl TrainJob {
         // LM on the simulation error fits the training windows that are not held out, from the
         // warm start's model when there is one.
         let simulation = match self.fit {
-            Fit::Simulation { horizon } if self.method == Method::Lm => {
+            Fit::Simulation { horizon } if self.method.gradient() == Some(Gradient::Lm) => {
                 Some(self.fitted_simulation(
                     prepared,
                     parts.as_ref().map_or(0, |(_, held)| held.len),
@@ -236,12 +236,12 @@ impl TrainJob {
             }
             _ => initial_best(backend, layout, fitted, &self.pso, self.seed)?,
         };
-        let (inner, epochs): (Box<dyn Descent>, u32) = match (self.method, &simulation) {
-            (Method::Lm, Some(sim)) => (
+        let (inner, epochs): (Box<dyn Descent>, u32) = match (self.method.gradient(), &simulation) {
+            (Some(Gradient::Lm), Some(sim)) => (
                 Box::new(LmSimulation::new(sim.problem(), &init, &self.lm)),
                 self.lm.epochs,
             ),
-            (Method::Lm, None) => (
+            (Some(Gradient::Lm), None) => (
                 Box::new(Lm::new(layout, fitted, &init, &self.lm)),
                 self.lm.epochs,
             ),

@@ -8,6 +8,7 @@
 //! an epoch or iteration (`selection`), and the model, metrics and summary written at the end
 //! (`result`).
 
+mod method;
 mod methods;
 mod narx_fit;
 mod prepare;
@@ -19,7 +20,6 @@ mod state_space_fit;
 use std::path::PathBuf;
 use std::time::Instant;
 
-use serde::Serialize;
 
 use crate::backend::{Backend, Objective};
 use crate::data::{Dataset, DatasetSpec, Samples, Table};
@@ -35,74 +35,12 @@ use crate::optim::{BpConfig, EarlyStopping, Halt, LmConfig, PolishConfig, PsoCon
 use crate::plants::hydraulic::datasets::{self, Builtin};
 
 pub use crate::optim::driver::Progress;
+pub use method::{Gradient, Method, MethodSpec, Solver};
 pub use methods::initial_best;
 pub use narx_fit::LinearBaselines;
 pub(crate) use narx_fit::OE_SWARM;
 pub use result::{ConfigRecord, FreeRunTrace, OutputMetrics, PartMetrics, Summary, TrainResult};
 pub use source::DataSource;
-
-/// The training method.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Method {
-    /// Particle swarm optimisation of the weights (PSO-NN).
-    Pso,
-    /// Back-propagation (BP-NN) from the initial swarm's best particle.
-    Bp,
-    /// Levenberg–Marquardt (LM-NN) from the initial swarm's best particle.
-    Lm,
-    /// PSO whose best particles are polished by LM every so often (PSO–LM, memetic).
-    #[serde(rename = "pso-lm")]
-    PsoLm,
-}
-
-impl Method {
-    /// Every method.
-    pub const ALL: [Method; 4] = [Self::Pso, Self::Bp, Self::Lm, Self::PsoLm];
-
-    /// Parses `pso`, `bp`, `lm` or `pso-lm`.
-    pub fn parse(text: &str) -> Result<Self, ConfigError> {
-        Self::ALL
-            .into_iter()
-            .find(|m| m.name() == text)
-            .ok_or_else(|| {
-                ConfigError::new(
-                    "method",
-                    format!("expected pso, bp, lm or pso-lm, got '{text}'"),
-                )
-            })
-    }
-
-    /// `pso`, `bp`, `lm` or `pso-lm`.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Pso => "pso",
-            Self::Bp => "bp",
-            Self::Lm => "lm",
-            Self::PsoLm => "pso-lm",
-        }
-    }
-
-    /// The paper's label: PSO-NN, BP-NN, LM-NN; PSO-LM-NN for the hybrid.
-    pub fn label(self) -> &'static str {
-        match self {
-            Self::Pso => "PSO-NN",
-            Self::Bp => "BP-NN",
-            Self::Lm => "LM-NN",
-            Self::PsoLm => "PSO-LM-NN",
-        }
-    }
-
-    /// True for the gradient baselines, which start from the initial swarm's best particle.
-    pub fn is_gradient(self) -> bool {
-        matches!(self, Self::Bp | Self::Lm)
-    }
-
-    /// True for the methods that run a swarm to the end (checkpoints, resume, time slices).
-    pub fn is_swarm(self) -> bool {
-        !self.is_gradient()
-    }
-}
 
 /// Everything that defines a training run.
 #[derive(Clone, Debug, PartialEq)]
@@ -243,13 +181,13 @@ impl TrainJob {
     /// protocol trains on every training sample; BP's small noisy epochs need a patience of
     /// their own, `--patience`, when asked for).
     pub fn default_early_stopping(method: Method, lags: bool) -> Option<EarlyStopping> {
-        (method == Method::Lm && lags).then_some(EarlyStopping::NARX)
+        (method.gradient() == Some(Gradient::Lm) && lags).then_some(EarlyStopping::NARX)
     }
 
     /// LM's gradient threshold unless one is given: PSO–LM's polishes have their own
     /// ([`PolishConfig::default_min_gradient`], by the error fitted), every other LM trainlm's.
     pub fn default_min_gradient(method: Method, simulation: bool) -> f64 {
-        if method == Method::PsoLm {
+        if method.polishes() {
             PolishConfig::default_min_gradient(simulation)
         } else {
             LmConfig::default().min_gradient
@@ -258,10 +196,10 @@ impl TrainJob {
 
     /// The iteration (epoch) limit of the job's method.
     pub fn iterations(&self) -> u32 {
-        match self.method {
-            Method::Pso | Method::PsoLm => self.pso.iterations,
-            Method::Bp => self.bp.epochs,
-            Method::Lm => self.lm.epochs,
+        match self.method.gradient() {
+            None => self.pso.iterations,
+            Some(Gradient::Bp) => self.bp.epochs,
+            Some(Gradient::Lm) => self.lm.epochs,
         }
     }
 
@@ -306,7 +244,7 @@ impl TrainJob {
         if self.model.has_linear_path() {
             config["linear_path"] = serde_json::json!(true);
         }
-        if self.method == Method::PsoLm {
+        if self.method.polishes() {
             config["polish"] = serde_json::json!(&self.polish);
             config["lm"] = serde_json::json!(&self.lm);
         }
@@ -330,8 +268,8 @@ impl TrainJob {
         let simulation = self.simulation_objective(&prepared)?;
         let (data, layout) = (&prepared.data, &prepared.layout);
         let start = Instant::now();
-        let trained = match self.method {
-            Method::Pso | Method::PsoLm => {
+        let trained = match self.method.gradient() {
+            None => {
                 match self.run_pso(
                     backend,
                     layout,
@@ -350,7 +288,7 @@ impl TrainJob {
                     Outcome::Paused(pause) => return Ok(Outcome::Paused(pause)),
                 }
             }
-            Method::Bp | Method::Lm => self.run_descent(backend, &prepared, observer)?,
+            Some(_) => self.run_descent(backend, &prepared, observer)?,
         };
         let wall = start.elapsed().as_secs_f64();
         Ok(Outcome::Finished(Box::new(self.result(
@@ -374,10 +312,10 @@ impl TrainJob {
             a.pso.particles = first.pso.particles;
             a == *first
         };
-        if first.method != Method::Pso || !jobs.iter().all(same) {
+        if !first.method.is_plain_swarm() || !jobs.iter().all(same) {
             return Err(ConfigError::new(
                 "sweep",
-                "a batch needs PSO jobs that differ only in seed and swarm size",
+                "a batch needs swarm jobs (pso or clpso) that differ only in seed and swarm size",
             )
             .into());
         }

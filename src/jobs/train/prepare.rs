@@ -1,6 +1,6 @@
 //! Loading a job's data and checking every setting before any work.
 
-use super::{one_record, Method, Prepared, TrainJob};
+use super::{one_record, Gradient, Prepared, Solver, TrainJob};
 
 use crate::data::{Dataset, DatasetSpec, Split, Table};
 use crate::error::{ConfigError, Error};
@@ -166,16 +166,18 @@ impl TrainJob {
             dims
         };
         self.pso.validate(dims)?;
-        match self.method {
-            Method::Pso => {}
-            Method::Bp => self.bp.validate()?,
-            Method::Lm => self.lm.validate(dims)?,
-            Method::PsoLm => {
-                self.lm.validate(dims)?;
-                self.polish.validate(self.pso.particles)?;
+        match self.method.solver() {
+            Solver::Swarm { polished } => {
+                self.method.check_rule(&self.pso.inertia)?;
+                if polished {
+                    self.lm.validate(dims)?;
+                    self.polish.validate(self.pso.particles)?;
+                }
             }
+            Solver::Descent(Gradient::Bp) => self.bp.validate()?,
+            Solver::Descent(Gradient::Lm) => self.lm.validate(dims)?,
         }
-        if self.lm.weight_decay > 0.0 && !(self.method == Method::Lm && self.fit.is_simulation()) {
+        if self.lm.weight_decay > 0.0 && !(self.method.gradient() == Some(Gradient::Lm) && self.fit.is_simulation()) {
             return Err(ConfigError::new(
                 "weight-decay",
                 "weight decay is for --method lm on a simulation error (--model ss, or --fit simulation)",
@@ -209,7 +211,7 @@ impl TrainJob {
         if self.fit != Fit::OneStep {
             let why = if self.lags.is_none() {
                 Some("--fit simulation needs --lags (a time series)")
-            } else if self.method == Method::Bp {
+            } else if self.method.gradient() == Some(Gradient::Bp) {
                 Some("--fit simulation is for PSO and LM: BP fits the one-step error")
             } else if self.numerics == Numerics::Fast {
                 Some("--numerics fast is not implemented for --fit simulation (its kernels compute exact arithmetic on both backends); use --numerics exact")
@@ -280,10 +282,10 @@ impl TrainJob {
     fn validate_linear_path(&self, layout: &MlpLayout) -> Result<(), Error> {
         let why = if self.lags.is_none() {
             Some(("model", "a linear path is a NARX model's: give --lags"))
-        } else if self.method != Method::Pso {
+        } else if !self.method.is_plain_swarm() {
             Some((
                 "method",
-                "a linear path beside the network is fitted by pso (bp's and lm's Jacobians are the network's alone)",
+                "a linear path beside the network is fitted by a swarm, pso or clpso (bp's and lm's Jacobians are the network's alone)",
             ))
         } else if layout.output != OutputActivation::Linear {
             Some(("output-activation", "a linear path adds to a linear output"))

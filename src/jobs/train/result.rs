@@ -1,6 +1,6 @@
 //! What a finished job writes: the model, the metrics of each part and the summary.
 
-use super::{Method, Optimised, Prepared, TrainJob};
+use super::{Gradient, Method, Optimised, Prepared, TrainJob};
 use std::path::Path;
 
 use serde::Serialize;
@@ -360,12 +360,10 @@ impl TrainJob {
             notice,
             seed: self.seed,
             backend: backend.info().for_numerics(self.numerics),
-            gpu_kernel: match self.method {
-                _ if self.model.state_space().is_some() => None,
-                Method::Pso | Method::PsoLm => {
-                    backend.eval_kernel(layout, self.pso.particles, data.train.len)
-                }
-                Method::Bp | Method::Lm => None,
+            gpu_kernel: if self.model.state_space().is_none() && self.method.is_swarm() {
+                backend.eval_kernel(layout, self.pso.particles, data.train.len)
+            } else {
+                None
             },
             data_source: data.source.clone(),
             inputs: data.inputs.clone(),
@@ -392,9 +390,10 @@ impl TrainJob {
                 numerics: self.numerics.name().to_string(),
                 dataset: self.spec.clone(),
                 pso: self.pso.clone(),
-                bp: (self.method == Method::Bp).then(|| self.bp.clone()),
-                lm: matches!(self.method, Method::Lm | Method::PsoLm).then(|| self.lm.clone()),
-                polish: (self.method == Method::PsoLm).then(|| self.polish.clone()),
+                bp: (self.method.gradient() == Some(Gradient::Bp)).then(|| self.bp.clone()),
+                lm: (self.method.gradient() == Some(Gradient::Lm) || self.method.polishes())
+                    .then(|| self.lm.clone()),
+                polish: self.method.polishes().then(|| self.polish.clone()),
                 early_stopping: self.early_stopping.clone(),
                 fit: self.fit,
             },

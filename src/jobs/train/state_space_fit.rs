@@ -7,7 +7,7 @@ use std::time::Instant;
 use super::narx_fit::arx_of;
 use super::result::Fitted;
 use super::selection::Selection;
-use super::{Method, Optimised, Prepared, TrainJob, TrainResult};
+use super::{Gradient, Optimised, Prepared, TrainJob, TrainResult};
 
 use crate::backend::HostObjective;
 use crate::backend::{Backend, StateSpaceSimulation};
@@ -45,10 +45,10 @@ impl TrainJob {
     pub(super) fn validate_state_space(&self) -> Result<(MlpLayout, usize), Error> {
         let layout = self.state_space_layout()?;
         let refuse = |flag: &'static str, why: &str| Err(ConfigError::new(flag, why).into());
-        if self.method == Method::Bp {
+        if self.method.gradient() == Some(Gradient::Bp) {
             return refuse(
                 "method",
-                "a state-space model is fitted by pso, lm or pso-lm (bp fits a network's one-step error)",
+                "a state-space model is fitted by a swarm (pso, pso-lm, clpso) or lm (bp fits a network's one-step error)",
             );
         }
         if self.numerics == Numerics::Fast {
@@ -64,7 +64,7 @@ impl TrainJob {
             );
         }
         if let Some(es) = &self.early_stopping {
-            if self.method != Method::Lm && es.patience != EarlyStopping::NARX.patience {
+            if self.method.gradient() != Some(Gradient::Lm) && es.patience != EarlyStopping::NARX.patience {
                 return refuse(
                     "patience",
                     "a swarm runs every iteration: --validation-split alone selects its model",
@@ -126,7 +126,7 @@ impl TrainJob {
             _ => None,
         };
         let start = Instant::now();
-        let trained = if self.method == Method::Lm {
+        let trained = if self.method.gradient() == Some(Gradient::Lm) {
             // LM from the realisation (its parameters, not offsets); with a held-out segment,
             // early stopping on its free run.
             let criterion = held_out.map(|mut h| {

@@ -91,7 +91,7 @@ pub fn best_swarm(iterations: u32) -> SwarmVariant {
     SwarmVariant {
         label: "PSO-NN, constriction, 450 particles".into(),
         about: "the best pure swarm measured on this protocol (docs/swarms.md)".into(),
-        method: Method::Pso,
+        method: Method::PSO,
         polish: PolishConfig::defaults(false),
         pso: PsoConfig {
             particles: 450,
@@ -119,7 +119,7 @@ pub fn hybrid_swarm(iterations: u32) -> SwarmVariant {
         about: "the paper's swarm whose best particles Levenberg–Marquardt polishes (PSO–LM, \
                 a memetic hybrid; docs/baselines.md)"
             .into(),
-        method: Method::PsoLm,
+        method: Method::PSO_LM,
         pso: PsoConfig {
             iterations,
             ..Default::default()
@@ -289,7 +289,7 @@ pub fn run(
     cfg.validate()?;
     let mut all = Vec::new();
     for experiment in [Builtin::Arbitrary, Builtin::Circle] {
-        let mut job = TrainJob::paper(experiment, Method::Pso, 1);
+        let mut job = TrainJob::paper(experiment, Method::PSO, 1);
         job.pso = cfg.pso.clone();
         job.bp = cfg.bp.clone();
         job.lm = cfg.lm.clone();
@@ -300,9 +300,9 @@ pub fn run(
         for seed in 1..=cfg.seeds as u64 {
             job.seed = seed;
             for (method, runs) in [
-                (Method::Pso, &mut pso),
-                (Method::Bp, &mut bp),
-                (Method::Lm, &mut lm),
+                (Method::PSO, &mut pso),
+                (Method::BP, &mut bp),
+                (Method::LM, &mut lm),
             ] {
                 job.method = method;
                 runs.push(job.run(backend, &mut |_| {})?);
