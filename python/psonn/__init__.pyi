@@ -61,9 +61,10 @@ class TrainFlags(TypedDict, total=False):
     """Arithmetic of the evaluation: exact (bit-identical CPU and lavapipe; the reference) or
     fast (fused multiply-adds: faster, within a stated bound of exact, still deterministic)."""
     method: str
-    """pso (PSO-NN), bp (BP-NN), lm (Levenberg–Marquardt, LM-NN) or pso-lm (PSO whose best
-    particles LM polishes every --polish-every iterations); bp and lm start from the initial
-    swarm's best particle."""
+    """pso (PSO-NN), bp (BP-NN), lm (Levenberg–Marquardt, LM-NN), pso-lm (PSO whose best
+    particles LM polishes every --polish-every iterations) or clpso (comprehensive learning
+    PSO, Liang et al. 2006: --velocity comprehensive[:GAP]); bp and lm start from the
+    initial swarm's best particle."""
     polish_every: int
     """pso-lm: iterations between polishes, the run ending with one more (default 250)."""
     polish_particles: int
@@ -86,11 +87,14 @@ class TrainFlags(TypedDict, total=False):
     """Inertia weight: W (constant) or START:END (linearly decreasing); default 0.9:0.4."""
     velocity: str
     """Velocity rule: inertia (eq. 1 with --inertia), constriction (Clerc & Kennedy's χ from c1 +
-    c2 > 4, in place of the inertia weight) or competitive[:PHI] (Cheng & Jin's competitive
+    c2 > 4, in place of the inertia weight), competitive[:PHI] (Cheng & Jin's competitive
     swarm: random pairs, losers learn from winners and, with PHI (default 0.1), from the mean
-    position)."""
+    position) or comprehensive[:GAP] (Liang et al.'s CLPSO: each dimension learns from its own
+    exemplar's personal best, exemplars drawn again after GAP, default 7, iterations without a
+    better personal best; c2 does not apply)."""
     c1: float
-    """Cognitive acceleration c1 (default 2; 2.05 with --velocity constriction)."""
+    """Cognitive acceleration c1 (default 2; 2.05 with --velocity constriction; 1.49445 with
+    --velocity comprehensive)."""
     c2: float
     """Social acceleration c2 (default 2; 2.05 with --velocity constriction)."""
     v_max: float
@@ -209,14 +213,14 @@ class SweepFlags(TypedDict, total=False):
     iterations: int
     """PSO iterations (BP/LM epochs) per run."""
     method: str
-    """pso, bp, lm or pso-lm in every cell (bp and lm start from the best particle of the cell's
+    """pso, bp, lm, pso-lm or clpso in every cell (bp and lm start from the best particle of the cell's
     initial swarm; pso-lm polishes with the train command's defaults)."""
     topology: str
     """The swarm's topology in every cell: global, ring (radius 1), von-neumann, random,
     dms[:GROUP:REGROUP] or nearest[:K[:P]]."""
     velocity: str
     """The velocity rule in every cell: inertia (0.9 → 0.4, c1 = c2 = 2), constriction (χ with c1
-    = c2 = 2.05) or competitive[:PHI]."""
+    = c2 = 2.05), competitive[:PHI] or comprehensive[:GAP]."""
     numerics: str
     """exact or fast arithmetic (see `psonn train --help`)."""
     lags: Union[str, Sequence[int]]

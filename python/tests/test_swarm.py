@@ -179,3 +179,24 @@ def test_bad_settings_are_refused_by_name(kwargs, error, text):
     args.update(kwargs)
     with pytest.raises(error, match=text):
         psonn.Swarm(**args)
+
+
+def rastrigin(x):
+    return (10.0 + x**2 - 10.0 * np.cos(2.0 * np.pi * x)).sum(axis=1)
+
+
+def test_comprehensive_learning_finds_rastrigin_s_minimum_more_often_than_gbest():
+    def final(velocity, seed, **k):
+        swarm = psonn.Swarm(10, 10, 3000, bounds=(-5.12, 5.12), seed=seed, velocity=velocity, **k)
+        best, _ = swarm.optimize(rastrigin, progress=False)
+        assert np.all(np.diff(swarm.history) <= 0)
+        return best
+
+    clpso = [final("comprehensive", s) for s in range(1, 6)]
+    gbest = [final("inertia", s) for s in range(1, 6)]
+    assert np.mean(clpso) < 0.5 * np.mean(gbest), (clpso, gbest)
+
+
+def test_comprehensive_learning_refuses_a_social_acceleration():
+    with pytest.raises(ValueError, match="c2"):
+        psonn.Swarm(3, 10, 5, velocity="comprehensive", c2=1.0)

@@ -52,7 +52,7 @@ pub struct SweepArgs {
     #[arg(long, default_value = "global")]
     pub topology: String,
     /// The velocity rule in every cell: inertia (0.9 → 0.4, c1 = c2 = 2), constriction
-    /// (χ with c1 = c2 = 2.05) or competitive[:PHI].
+    /// (χ with c1 = c2 = 2.05), competitive[:PHI] or comprehensive[:GAP].
     #[arg(long, default_value = "inertia")]
     pub velocity: String,
     /// exact or fast arithmetic (see `psonn train --help`).

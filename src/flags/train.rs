@@ -118,11 +118,15 @@ pub struct TrainArgs {
     /// Velocity rule: inertia (eq. 1 with --inertia), constriction (Clerc & Kennedy's χ from
     /// c1 + c2 > 4, in place of the inertia weight) or competitive[:PHI] (Cheng & Jin's
     /// competitive swarm: random pairs, losers learn from winners and, with PHI (default 0.1),
-    /// from the mean position). Default inertia; constriction for --model ss fitted by the
-    /// swarm.
+    /// from the mean position) or comprehensive[:GAP] (Liang et al.'s CLPSO: each dimension
+    /// learns from its own exemplar's personal best, exemplars drawn again after GAP, default 7,
+    /// iterations without a better personal best; --inertia and --c1 (default 1.49445) apply,
+    /// --c2 does not). Default inertia; constriction for --model ss fitted by the swarm;
+    /// comprehensive for --method clpso.
     #[arg(long)]
     pub velocity: Option<String>,
-    /// Cognitive acceleration c1 (default 2; 2.05 with --velocity constriction).
+    /// Cognitive acceleration c1 (default 2; 2.05 with --velocity constriction; 1.49445, the
+    /// exemplar's pull, with --velocity comprehensive).
     #[arg(long, allow_negative_numbers = true)]
     pub c1: Option<f32>,
     /// Social acceleration c2 (default 2; 2.05 with --velocity constriction).

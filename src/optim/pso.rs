@@ -453,7 +453,9 @@ impl PsoConfig {
                 if gap == 0 || gap > MAX_ITERATIONS {
                     return Err(ConfigError::new(
                         "velocity",
-                        format!("the refreshing gap is 1 to {MAX_ITERATIONS} iterations, got {gap}"),
+                        format!(
+                            "the refreshing gap is 1 to {MAX_ITERATIONS} iterations, got {gap}"
+                        ),
                     ));
                 }
                 if self.topology != TopologyConfig::Global {
@@ -471,7 +473,10 @@ impl PsoConfig {
                 if self.c2 != 0.0 {
                     return Err(ConfigError::new(
                         "c2",
-                        format!("comprehensive learning has one pull (c1); c2 must be 0, got {}", self.c2),
+                        format!(
+                            "comprehensive learning has one pull (c1); c2 must be 0, got {}",
+                            self.c2
+                        ),
                     ));
                 }
             }

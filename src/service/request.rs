@@ -505,14 +505,11 @@ impl JobRequest {
     /// The gradient methods train one network on the host in seconds and start over instead.
     pub fn is_swarm_training(&self) -> bool {
         self.kind == "train"
-            && self
-                .fields
-                .get("method")
-                .is_none_or(|m| {
-                    m.as_str()
-                        .and_then(|m| Method::parse(m).ok())
-                        .is_some_and(Method::is_plain_swarm)
-                })
+            && self.fields.get("method").is_none_or(|m| {
+                m.as_str()
+                    .and_then(|m| Method::parse(m).ok())
+                    .is_some_and(Method::is_plain_swarm)
+            })
     }
 
     /// Whether the user chose the checkpoint interval.

@@ -45,7 +45,10 @@ fn tournament(i: u32, n: u32, (a, b): (u32, u32), fitness: &dyn Fn(usize) -> f64
         j + (j >= i) as u32
     };
     let (j1, j2) = (other(a), other(b));
-    if before((fitness(j1 as usize), j1 as usize), (fitness(j2 as usize), j2 as usize)) {
+    if before(
+        (fitness(j1 as usize), j1 as usize),
+        (fitness(j2 as usize), j2 as usize),
+    ) {
         j1
     } else {
         j2
@@ -117,7 +120,10 @@ impl<'a> Learners<'a> {
     /// # Safety
     /// No other reference to particle `i`'s entries may live meanwhile: the caller has claimed
     /// it, or owns it between barriers.
-    #[expect(clippy::mut_from_ref, reason = "disjoint entries handed out under claims")]
+    #[expect(
+        clippy::mut_from_ref,
+        reason = "disjoint entries handed out under claims"
+    )]
     pub(super) unsafe fn of(&self, i: usize) -> (&mut [u32], &mut u32) {
         assert!(i < self.particles, "particle out of range");
         // SAFETY: in bounds (checked above); exclusive by the caller's contract.
@@ -154,7 +160,7 @@ mod tests {
             for b in 0..9 {
                 let w = tournament(3, 4, (a, b), &fitness);
                 assert_ne!(w, 3, "never itself");
-                let (j1, j2) = (a % 3, b % 3);
+                let (j1, j2) = ((a % 3) as usize, (b % 3) as usize);
                 assert_eq!(w as usize, if fitness(j1) <= fitness(j2) { j1 } else { j2 });
             }
         }
@@ -168,7 +174,10 @@ mod tests {
             let mut row = [u32::MAX; 6];
             refresh(key, (i, 30), 4, &fitness, &mut row);
             assert!(row.iter().all(|&e| e < 30));
-            assert!(row.iter().any(|&e| e as usize != i), "particle {i}: {row:?}");
+            assert!(
+                row.iter().any(|&e| e as usize != i),
+                "particle {i}: {row:?}"
+            );
         }
     }
 

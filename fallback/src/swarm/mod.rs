@@ -17,9 +17,9 @@ mod state;
 mod topology;
 
 use barrier::SpinBarrier;
-pub use objective::{MlpObjective, Objective, PidObjective};
 use exemplars::Learners;
 pub use exemplars::{learning_probability, refresh, CLPSO_ACCELERATION, DEFAULT_REFRESH_GAP};
+pub use objective::{MlpObjective, Objective, PidObjective};
 use state::{argmin, before};
 pub use state::{global_best, initial_learners, Replacement, SwarmParams, SwarmState};
 

@@ -142,8 +142,8 @@ impl BatchPlan {
         limits.fits("one particle's position", row_bytes)?;
         // A chunk's largest array per particle: its position row, or the evaluation's scratch.
         let per_chunk = ((limits.max_binding / row_bytes.max(scratch_bytes)) as usize).max(1);
-        let local = !matches!(first.topology, Topology::Global)
-            || !matches!(first.update, UpdateRule::Pso);
+        let local =
+            !matches!(first.topology, Topology::Global) || !matches!(first.update, UpdateRule::Pso);
         if total > per_chunk && local {
             return Err(BackendError::TooLarge {
                 what: format!(

@@ -169,7 +169,10 @@ mod tests {
                 Value::U32(philox::Stream::Informants as u32),
             ),
             ("STREAM_COMPETE", Value::U32(philox::Stream::Compete as u32)),
-            ("STREAM_EXEMPLAR", Value::U32(philox::Stream::Exemplar as u32)),
+            (
+                "STREAM_EXEMPLAR",
+                Value::U32(philox::Stream::Exemplar as u32),
+            ),
             ("PURPOSE_REGROUP", Value::U32(Purpose::Regroup as u32)),
             ("PURPOSE_COMPETE", Value::U32(Purpose::Compete as u32)),
             ("MAX_SWARMS", u(uniforms::MAX_SWARMS)),

@@ -20,7 +20,6 @@ mod state_space_fit;
 use std::path::PathBuf;
 use std::time::Instant;
 
-
 use crate::backend::{Backend, Objective};
 use crate::data::{Dataset, DatasetSpec, Samples, Table};
 use crate::error::{ConfigError, Error};

@@ -177,7 +177,9 @@ impl TrainJob {
             Solver::Descent(Gradient::Bp) => self.bp.validate()?,
             Solver::Descent(Gradient::Lm) => self.lm.validate(dims)?,
         }
-        if self.lm.weight_decay > 0.0 && !(self.method.gradient() == Some(Gradient::Lm) && self.fit.is_simulation()) {
+        if self.lm.weight_decay > 0.0
+            && !(self.method.gradient() == Some(Gradient::Lm) && self.fit.is_simulation())
+        {
             return Err(ConfigError::new(
                 "weight-decay",
                 "weight decay is for --method lm on a simulation error (--model ss, or --fit simulation)",

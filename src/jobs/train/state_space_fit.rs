@@ -64,7 +64,9 @@ impl TrainJob {
             );
         }
         if let Some(es) = &self.early_stopping {
-            if self.method.gradient() != Some(Gradient::Lm) && es.patience != EarlyStopping::NARX.patience {
+            if self.method.gradient() != Some(Gradient::Lm)
+                && es.patience != EarlyStopping::NARX.patience
+            {
                 return refuse(
                     "patience",
                     "a swarm runs every iteration: --validation-split alone selects its model",
