@@ -145,7 +145,7 @@ pub enum UpdateRule {
     /// Comprehensive learning (CLPSO, Liang et al. 2006): each dimension of a particle learns
     /// from the personal best of its exemplar for that dimension (one pull, c1; c2 unused),
     /// the exemplars drawn again after `gap` iterations without a better personal best
-    /// ([`super::exemplars`]).
+    /// ([`super::refresh`]).
     ComprehensiveLearning {
         /// The refreshing gap m.
         gap: u32,
