@@ -30,11 +30,7 @@ impl HostObjective for Rastrigin {
         self.0
     }
     fn evaluate(&self, positions: &[f32], fitness: &mut [f32]) {
-        let mut exact = vec![0.0; fitness.len()];
-        self.evaluate_f64(positions, &mut exact);
-        for (f, e) in fitness.iter_mut().zip(exact) {
-            *f = e as f32;
-        }
+        narrowed(self, positions, fitness)
     }
     fn evaluate_f64(&self, positions: &[f32], fitness: &mut [f64]) {
         for (x, f) in positions.chunks_exact(self.0).zip(fitness) {
@@ -65,6 +61,15 @@ impl HostObjective for Rosenbrock {
     }
 }
 
+/// An objective's f32 values from its f64 ones, rounded once.
+fn narrowed(objective: &dyn HostObjective, positions: &[f32], fitness: &mut [f32]) {
+    let mut exact = vec![0.0; fitness.len()];
+    objective.evaluate_f64(positions, &mut exact);
+    for (f, e) in fitness.iter_mut().zip(exact) {
+        *f = e as f32;
+    }
+}
+
 /// The sphere around 0.3 lifted by 10⁹: in f32 every value near the minimum is 10⁹ itself.
 struct LiftedSphere(usize);
 
@@ -73,11 +78,7 @@ impl HostObjective for LiftedSphere {
         self.0
     }
     fn evaluate(&self, positions: &[f32], fitness: &mut [f32]) {
-        let mut exact = vec![0.0; fitness.len()];
-        self.evaluate_f64(positions, &mut exact);
-        for (f, e) in fitness.iter_mut().zip(exact) {
-            *f = e as f32;
-        }
+        narrowed(self, positions, fitness)
     }
     fn evaluate_f64(&self, positions: &[f32], fitness: &mut [f64]) {
         for (x, f) in positions.chunks_exact(self.0).zip(fitness) {
