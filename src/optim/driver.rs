@@ -1,6 +1,7 @@
-//! The run driver: every swarm in psonn runs through [`Driver::run`], whatever its objective or
-//! backend (a training, a sweep's batch of cells, both tunes, the controller, a service job),
-//! and every gradient baseline (BP-NN, LM-NN) through [`Driver::run_descent`].
+//! The run driver, the executor of the solver seam ([`crate::optim::solver`]): every optimiser
+//! in psonn runs through [`Driver::run`], whatever its objective or backend (a training's swarm
+//! with its polish and model selection, a sweep's batch of cells, both tunes, the controller, a
+//! service job, BP-NN and LM-NN).
 //! The driver owns the iteration loop, the stop signal, the checkpoint cadence, progress and
 //! the history; the caller configures it with a [`Schedule`] and gets back each swarm's
 //! global-best history and how the run ended.
@@ -10,9 +11,9 @@ use std::time::Instant;
 use std::path::PathBuf;
 
 use crate::backend::{ResidentBatch, ResidentSwarm, SwarmState};
-use crate::error::{BackendError, Error};
-use crate::optim::descent::{Descent, Halt};
+use crate::error::Error;
 use crate::optim::outcome::{Outcome, Pause};
+use crate::optim::solver::{Batch, Solver, Swarm, Termination};
 use crate::optim::stop::StopSignal;
 
 /// Where a run stands, for a progress bar or an event stream.
@@ -87,49 +88,16 @@ impl Schedule {
     }
 }
 
-/// One borrowed swarm seen as a batch of one, so the caller keeps it between runs.
-struct One<'s, 'a>(&'s mut (dyn ResidentSwarm + 'a));
-
-impl ResidentBatch for One<'_, '_> {
-    fn run(&mut self, max_iterations: u32) -> Result<Vec<Vec<f64>>, BackendError> {
-        Ok(vec![self.0.run(max_iterations)?])
-    }
-
-    fn gbest_fitness(&self) -> Vec<f64> {
-        vec![self.0.gbest_fitness()]
-    }
-
-    fn iteration(&self) -> u32 {
-        self.0.iteration()
-    }
-
-    fn finished(&self) -> bool {
-        self.0.finished()
-    }
-
-    fn states(&mut self) -> Result<Vec<SwarmState>, BackendError> {
-        Ok(vec![self.0.state()?])
-    }
-
-    fn notice(&self) -> Option<String> {
-        self.0.notice()
-    }
-}
-
-/// Where `batch` stands: its iteration and the first swarm's best so far.
-fn progress(batch: &dyn ResidentBatch, histories: &[Vec<f64>], total: u32) -> Progress {
+/// Where `solver` stands: its iteration and its (first run's) best so far.
+fn progress(solver: &dyn Solver, total: u32) -> Progress {
     Progress {
-        iteration: batch.iteration(),
+        iteration: solver.iteration(),
         total,
-        best: histories
-            .first()
-            .and_then(|h| h.last())
-            .copied()
-            .unwrap_or(f64::NAN),
+        best: solver.best().first().copied().unwrap_or(f64::NAN),
     }
 }
 
-/// Drives resident swarms to the end of their schedule.
+/// The executor: drives a [`Solver`] to the end of its schedule.
 pub struct Driver<'s> {
     schedule: Schedule,
     stop: &'s StopSignal,
@@ -141,37 +109,23 @@ impl<'s> Driver<'s> {
         Self { schedule, stop }
     }
 
-    /// Runs one swarm; `history` continues a resumed one (empty: starts from the swarm's
-    /// initial global best).
+    /// Runs one swarm to the end (or a pause): how it ended, its history (index 0: the
+    /// initial global best) and final state.
     pub fn run_swarm<'a>(
         &self,
         mut swarm: Box<dyn ResidentSwarm + 'a>,
-        mut history: Vec<f64>,
         observer: &mut dyn Observer,
         checkpointer: Option<&mut dyn Checkpointer>,
-    ) -> Result<(Outcome<()>, Vec<f64>, SwarmState), Error> {
-        let outcome = self.run_one(&mut *swarm, &mut history, observer, checkpointer)?;
+    ) -> Result<(Outcome<Termination>, Vec<f64>, SwarmState), Error> {
+        let mut histories = Vec::new();
+        let outcome = self.run(
+            &mut Swarm(&mut *swarm),
+            &mut histories,
+            observer,
+            checkpointer,
+        )?;
         let state = swarm.state()?;
-        Ok((outcome, history, state))
-    }
-
-    /// Runs a swarm the caller keeps, extending `history` (empty: it starts with the swarm's
-    /// global best now). A schedule's `stop_after` pauses it for the caller to work on the
-    /// swarm (replace particles) and run it again, checkpointer or not.
-    pub fn run_one(
-        &self,
-        swarm: &mut dyn ResidentSwarm,
-        history: &mut Vec<f64>,
-        observer: &mut dyn Observer,
-        checkpointer: Option<&mut dyn Checkpointer>,
-    ) -> Result<Outcome<()>, Error> {
-        let mut histories = vec![std::mem::take(history)];
-        if histories[0].is_empty() {
-            histories.clear();
-        }
-        let outcome = self.run(&mut One(swarm), &mut histories, observer, checkpointer);
-        *history = histories.pop().unwrap_or_default();
-        outcome
+        Ok((outcome, histories.pop().unwrap_or_default(), state))
     }
 
     /// Runs a batch of swarms to the end: each one's history (index 0: the initial global best)
@@ -182,79 +136,47 @@ impl<'s> Driver<'s> {
         observer: &mut dyn Observer,
     ) -> Result<Vec<(Vec<f64>, SwarmState)>, Error> {
         let mut histories = Vec::new();
-        self.run(batch, &mut histories, observer, None)?;
+        self.run(&mut Batch(batch), &mut histories, observer, None)?;
         Ok(histories.into_iter().zip(batch.states()?).collect())
     }
 
-    /// Runs a gradient method for up to the schedule's total epochs: its E_T history (index 0:
-    /// before the first epoch) and why it stopped early, if it did. A raised stop ends it with
-    /// [`Error::Stopped`] (a gradient run has no checkpoint: it is short, and a rerun repeats it).
-    pub fn run_descent(
-        &self,
-        descent: &mut dyn Descent,
-        observer: &mut dyn Observer,
-    ) -> Result<(Vec<f64>, Option<Halt>), Error> {
-        let total = self.schedule.total;
-        let mut history = vec![descent.error()];
-        let report = |history: &[f64], observer: &mut dyn Observer| {
-            observer.progress(Progress {
-                iteration: history.len() as u32 - 1,
-                total,
-                best: history.iter().copied().fold(f64::INFINITY, f64::min),
-            })
-        };
-        report(&history, observer);
-        let mut epoch = 0;
-        while epoch < total {
-            self.stop.check()?;
-            let chunk = self.schedule.report_every.max(1).min(total - epoch);
-            for _ in 0..chunk {
-                epoch += 1;
-                let e = descent.epoch();
-                history.extend(e.e_t);
-                if let Some(halt) = e.halt {
-                    report(&history, observer);
-                    return Ok((history, Some(halt)));
-                }
-            }
-            report(&history, observer);
-        }
-        Ok((history, None))
-    }
-
-    /// The loop. A raised stop saves and pauses where there is a checkpointer, else ends the
-    /// run with [`Error::Stopped`]; `stop_after` pauses (saving first where there is a
-    /// checkpointer); `checkpoint_every` applies with a checkpointer only.
+    /// The loop, for every solver: `histories` continues resumed runs (empty: each starts
+    /// with the solver's best now). A raised stop saves and pauses where there is a
+    /// checkpointer, else ends the run with [`Error::Stopped`]; `stop_after` pauses (saving
+    /// first where there is a checkpointer), and the caller may work on the solver's runs
+    /// (replace particles) and call again; `checkpoint_every` applies with a checkpointer only.
+    /// A solver that ends gets its [`Solver::end`] and the run is finished with its
+    /// [`Termination`].
     pub fn run(
         &self,
-        batch: &mut dyn ResidentBatch,
+        solver: &mut dyn Solver,
         histories: &mut Vec<Vec<f64>>,
         observer: &mut dyn Observer,
         mut checkpointer: Option<&mut dyn Checkpointer>,
-    ) -> Result<Outcome<()>, Error> {
-        if let Some(line) = batch.notice() {
+    ) -> Result<Outcome<Termination>, Error> {
+        if let Some(line) = solver.notice() {
             observer.notice(&line);
         }
         if histories.is_empty() {
-            *histories = batch.gbest_fitness().into_iter().map(|f| vec![f]).collect();
+            *histories = solver.best().into_iter().map(|f| vec![f]).collect();
         }
         let s = &self.schedule;
         // Where the run starts, before the first (possibly long) call: a watcher sees the total
         // at once.
-        observer.progress(progress(batch, histories, s.total));
+        observer.progress(progress(solver, s.total));
         let saving = checkpointer.is_some();
         let every = s.checkpoint_every.or(s.stop_after).filter(|_| saving);
-        let stop_at = s.stop_after.map(|n| batch.iteration().saturating_add(n));
+        let stop_at = s.stop_after.map(|n| solver.iteration().saturating_add(n));
         let mut call = match s.min_call_seconds {
             Some(_) => 1,
             None => s.report_every.max(1),
         };
-        while !batch.finished() {
-            let it = batch.iteration();
+        while solver.terminated().is_none() {
+            let it = solver.iteration();
             let requested = self.stop.is_raised();
             if requested || stop_at.is_some_and(|at| it >= at) {
                 let checkpoint = match checkpointer.as_deref_mut() {
-                    Some(c) => Some(c.save(batch.states()?, histories)?),
+                    Some(c) => Some(c.save(solver.states()?, histories)?),
                     None if requested => return Err(Error::Stopped),
                     None => None,
                 };
@@ -271,8 +193,8 @@ impl<'s> Driver<'s> {
                 step = step.min(at - it);
             }
             let began = Instant::now();
-            let chunks = batch.run(step)?;
-            if chunks.iter().all(|c| c.is_empty()) {
+            let chunks = solver.next_iters(step)?;
+            if solver.iteration() == it && chunks.iter().all(|c| c.is_empty()) {
                 break;
             }
             if s.min_call_seconds
@@ -284,13 +206,16 @@ impl<'s> Driver<'s> {
                 h.extend(c);
             }
             if let (Some(e), Some(c)) = (every, checkpointer.as_deref_mut()) {
-                if batch.iteration().is_multiple_of(e) {
-                    c.save(batch.states()?, histories)?;
+                if solver.iteration().is_multiple_of(e) {
+                    c.save(solver.states()?, histories)?;
                 }
             }
-            observer.progress(progress(batch, histories, s.total));
+            observer.progress(progress(solver, s.total));
         }
-        Ok(Outcome::Finished(()))
+        solver.end(histories)?;
+        Ok(Outcome::Finished(
+            solver.terminated().unwrap_or(Termination::Completed),
+        ))
     }
 }
 
@@ -349,7 +274,7 @@ mod tests {
         }
     }
 
-    fn paused(iteration: u32, checkpoint: Option<&str>) -> Outcome<()> {
+    fn paused(iteration: u32, checkpoint: Option<&str>) -> Outcome<Termination> {
         Outcome::Paused(Pause {
             iteration,
             checkpoint: checkpoint.map(PathBuf::from),
@@ -366,20 +291,21 @@ mod tests {
         };
         let driver = Driver::new(schedule, &stop);
         let mut kept = swarm(&cpu, 40);
-        let mut history = Vec::new();
+        let mut histories = Vec::new();
         let mut outcomes = Vec::new();
         for _ in 0..4 {
             outcomes.push(
                 driver
-                    .run_one(&mut *kept, &mut history, &mut |_| {}, None)
+                    .run(&mut Swarm(&mut *kept), &mut histories, &mut |_| {}, None)
                     .unwrap(),
             );
         }
+        let history = histories.pop().unwrap();
         let paused_at: Vec<_> = [12, 24, 36].map(|i| paused(i, None)).into();
         assert_eq!(outcomes[..3], paused_at[..]);
-        assert_eq!(outcomes[3], Outcome::Finished(()));
+        assert_eq!(outcomes[3], Outcome::Finished(Termination::Completed));
         let whole = Driver::new(Schedule::every(40, 5), &stop)
-            .run_swarm(swarm(&cpu, 40), Vec::new(), &mut |_| {}, None)
+            .run_swarm(swarm(&cpu, 40), &mut |_| {}, None)
             .unwrap();
         assert_eq!(history, whole.1);
         assert_eq!(kept.state().unwrap(), whole.2);
@@ -397,12 +323,11 @@ mod tests {
         let (ended, history, state) = Driver::new(cadence, &stop)
             .run_swarm(
                 swarm(&cpu, 25),
-                Vec::new(),
                 &mut |p: Progress| seen.push(p.iteration),
                 None,
             )
             .unwrap();
-        assert_eq!(ended, Outcome::Finished(()));
+        assert_eq!(ended, Outcome::Finished(Termination::Completed));
         assert_eq!(seen, [0, 10, 20, 25]);
         assert_eq!(history.len(), 26, "the initial best and one per iteration");
         assert_eq!(state.iteration, 25);
@@ -415,7 +340,7 @@ mod tests {
         let stop = StopSignal::new();
         let run = |every| {
             Driver::new(Schedule::every(40, every), &stop)
-                .run_swarm(swarm(&cpu, 40), Vec::new(), &mut |_| {}, None)
+                .run_swarm(swarm(&cpu, 40), &mut |_| {}, None)
                 .unwrap()
         };
         let (a, b) = (run(7), run(40));
@@ -430,7 +355,6 @@ mod tests {
         stop.raise();
         let r = Driver::new(Schedule::every(30, 10), &stop).run_swarm(
             swarm(&cpu, 30),
-            Vec::new(),
             &mut |_| {},
             None,
         );
@@ -452,12 +376,7 @@ mod tests {
             ..Schedule::every(30, 10)
         };
         let (ended, _, state) = Driver::new(fixed, &stop)
-            .run_swarm(
-                swarm(&cpu, 30),
-                Vec::new(),
-                stop_after_first,
-                Some(&mut saves),
-            )
+            .run_swarm(swarm(&cpu, 30), stop_after_first, Some(&mut saves))
             .unwrap();
         assert_eq!(ended, paused(10, Some("saved")));
         assert_eq!(state.iteration, 10);
@@ -476,7 +395,6 @@ mod tests {
         let (_, history, state) = Driver::new(schedule, &stop)
             .run_swarm(
                 swarm(&cpu, 100),
-                Vec::new(),
                 &mut |p: Progress| seen.push(p.iteration),
                 None,
             )
@@ -538,7 +456,7 @@ mod tests {
         let mut saves = Saves::default();
         // `every`'s 50 is a gradient method's report cadence; a swarm's calls are timed.
         let (ended, _, state) = Driver::new(Schedule::every(1000, 50), &stop)
-            .run_swarm(swarm, Vec::new(), &mut |_| {}, Some(&mut saves))
+            .run_swarm(swarm, &mut |_| {}, Some(&mut saves))
             .unwrap();
         assert_eq!(ended, paused(1, Some("saved")));
         assert_eq!(state.iteration, 1);
@@ -557,7 +475,7 @@ mod tests {
             min_call_seconds: None,
         };
         let (ended, history, _) = Driver::new(schedule, &stop)
-            .run_swarm(swarm(&cpu, 100), Vec::new(), &mut |_| {}, Some(&mut saves))
+            .run_swarm(swarm(&cpu, 100), &mut |_| {}, Some(&mut saves))
             .unwrap();
         assert_eq!(ended, paused(20, Some("saved")));
         assert_eq!(history.len(), 21);
@@ -604,12 +522,7 @@ mod tests {
         let stop = StopSignal::new();
         let mut notes = Notes(Vec::new());
         Driver::new(Schedule::every(5, 5), &stop)
-            .run_swarm(
-                Box::new(Elsewhere(swarm(&cpu, 5))),
-                Vec::new(),
-                &mut notes,
-                None,
-            )
+            .run_swarm(Box::new(Elsewhere(swarm(&cpu, 5))), &mut notes, None)
             .unwrap();
         assert_eq!(notes.0, ["notice: on the host"]);
     }

@@ -1,5 +1,6 @@
 //! The optimisers: particle swarm (eqs. 1–2) and the gradient baselines, back-propagation
-//! (generalised delta rule) and Levenberg–Marquardt, all run by one driver.
+//! (generalised delta rule) and Levenberg–Marquardt, all solvers of one seam
+//! (`solver`) run by one executor (`driver`).
 
 pub mod backprop;
 pub mod bp;
@@ -13,6 +14,7 @@ pub mod lm_ss;
 pub mod outcome;
 pub mod polish;
 pub mod pso;
+pub mod solver;
 pub mod stop;
 
 pub use bp::{BpConfig, BpMode, BpStep};
@@ -23,3 +25,4 @@ pub use lm::LmConfig;
 pub use outcome::{Outcome, Pause};
 pub use polish::PolishConfig;
 pub use pso::{PsoConfig, TopologyConfig, VelocityRule, WallsConfig};
+pub use solver::{Solver, Termination};

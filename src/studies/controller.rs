@@ -165,7 +165,7 @@ pub fn swarm_correction(
         resume: None,
     })?;
     let driver = Driver::new(Schedule::every(cfg.pso.iterations, 50), run.stop);
-    let (_, _, state) = driver.run_swarm(swarm, Vec::new(), run.observer, None)?;
+    let (_, _, state) = driver.run_swarm(swarm, run.observer, None)?;
     Ok(state.gbest_position(objective.dims()).to_vec())
 }
 

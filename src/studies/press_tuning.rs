@@ -141,7 +141,7 @@ pub fn tune(
         resume: None,
     })?;
     let driver = Driver::new(Schedule::every(cfg.pso.iterations, 10), &cfg.stop);
-    let (_, history, state) = driver.run_swarm(swarm, Vec::new(), observer, None)?;
+    let (_, history, state) = driver.run_swarm(swarm, observer, None)?;
     let tuned = gains_of(hand, state.gbest_position(3));
     Ok(PressTuning {
         hand_tuned: hand,

@@ -179,7 +179,7 @@ pub fn tune(
         })?;
         let driver = Driver::new(Schedule::every(cfg.pso.iterations, 50), &cfg.stop);
         let observer = &mut |p: Progress| progress(joint + 1, p.iteration, p.best);
-        let (_, history, state) = driver.run_swarm(swarm, Vec::new(), observer, None)?;
+        let (_, history, state) = driver.run_swarm(swarm, observer, None)?;
         let k = gains(&problem, state.gbest_position(3));
         let best: Gains = k.map(|v| v as f64);
         let mut both = HAND_TUNED;

@@ -5,6 +5,7 @@ use super::{Gradient, Optimised, Prepared, TrainJob};
 use std::path::PathBuf;
 
 use super::selection::Selection;
+use super::swarm_run::SwarmRun;
 use crate::backend::{
     Backend, HostObjective, Objective, Replacement, ResidentSwarm, StateSpaceSimulation, SwarmJob,
     SwarmState,
@@ -22,7 +23,8 @@ use crate::optim::lm::Lm;
 use crate::optim::lm_sim::LmSimulation;
 use crate::optim::outcome::Outcome;
 use crate::optim::polish::{self, PolishConfig};
-use crate::optim::{Descent, PsoConfig};
+use crate::optim::solver::DescentRun;
+use crate::optim::{Descent, Halt, PsoConfig};
 
 impl TrainJob {
     /// The PSO-NN run (PSO–LM's: polished every `polish.every` iterations), or where it paused
@@ -80,63 +82,38 @@ impl TrainJob {
                 selection,
             });
         let polish = self.method.polishes().then_some(&self.polish);
-        let user_stop = self
-            .control
-            .stop_after
-            .map(|n| swarm.iteration().saturating_add(n));
-        let (mut history, mut polish_evaluations) = (history, 0);
-        loop {
-            let it = swarm.iteration();
-            if let Some(s) = selection.filter(|_| it % Selection::EVERY == 0) {
-                s.check(it, swarm.state()?.gbest_position(dims));
-            }
-            if let Some(p) = polish.filter(|p| it > 0 && it % p.every == 0) {
-                if !swarm.finished() {
-                    polish_evaluations +=
-                        self.polish_swarm(backend, &objective, &mut *swarm, &fit, p)?;
-                }
-            }
-            // Up to the next polish, selection check or the time slice's end, whichever comes
-            // first.
-            let next_polish = polish.map(|p| (it / p.every + 1) * p.every);
-            let next_check = selection.map(|_| (it / Selection::EVERY + 1) * Selection::EVERY);
-            let until = next_polish
-                .into_iter()
-                .chain(next_check)
-                .chain(user_stop)
-                .min();
-            let schedule = Schedule {
-                checkpoint_every: self.control.checkpoint_every,
-                stop_after: until.map(|u| u.saturating_sub(it)),
-                ..Schedule::every(self.pso.iterations, Self::REPORT_EVERY)
-            };
-            let checkpointer = saver.as_mut().map(|s| s as &mut dyn Checkpointer);
-            let driver = Driver::new(schedule, &self.control.stop);
-            match driver.run_one(&mut *swarm, &mut history, observer, checkpointer)? {
-                Outcome::Finished(()) => break,
-                Outcome::Paused(pause)
-                    if Some(pause.iteration) == user_stop || self.control.stop.is_raised() =>
-                {
-                    return Ok(Outcome::Paused(pause));
-                }
-                // A polish boundary: polish at the top of the loop and go on.
-                Outcome::Paused(_) => {}
-            }
+        let schedule = Schedule {
+            checkpoint_every: self.control.checkpoint_every,
+            stop_after: self.control.stop_after,
+            ..Schedule::every(self.pso.iterations, Self::REPORT_EVERY)
+        };
+        let mut run = SwarmRun::new(
+            self,
+            backend,
+            &objective,
+            fit,
+            &mut *swarm,
+            dims,
+            polish,
+            selection,
+        );
+        let mut histories = vec![history];
+        if histories[0].is_empty() {
+            histories.clear();
         }
-        if let Some(p) = polish {
-            // The run ends with a polish of where the swarm ended; the convergence's last entry
-            // is the global best after it.
-            polish_evaluations += self.polish_swarm(backend, &objective, &mut *swarm, &fit, p)?;
-            if let Some(last) = history.last_mut() {
-                *last = swarm.gbest_fitness();
-            }
+        let checkpointer = saver.as_mut().map(|s| s as &mut dyn Checkpointer);
+        let driver = Driver::new(schedule, &self.control.stop);
+        if let Outcome::Paused(pause) =
+            driver.run(&mut run, &mut histories, observer, checkpointer)?
+        {
+            return Ok(Outcome::Paused(pause));
         }
+        let polish_evaluations = run.polish_evaluations;
+        let history = histories.pop().unwrap_or_default();
         let state = swarm.state()?;
-        // With model selection: the final global best is checked too, and the kept one wins.
-        let kept = selection.and_then(|s| {
-            s.check(state.iteration, state.gbest_position(dims));
-            s.kept()
-        });
+        // With model selection the final global best was checked too ([`SwarmRun`]'s end), and
+        // the kept one wins.
+        let kept = selection.and_then(|s| s.kept());
         Ok(Outcome::Finished(Optimised {
             weights: match &kept {
                 Some(k) => k.position.clone(),
@@ -156,7 +133,7 @@ impl TrainJob {
     /// replacement's fitness is what the swarm itself would compute), the better ones handed
     /// back. What crosses to a device: the swarm's state out, the polished rows in. Returns the
     /// evaluations spent.
-    fn polish_swarm(
+    pub(super) fn polish_swarm(
         &self,
         backend: &dyn Backend,
         objective: &Objective<'_>,
@@ -282,7 +259,7 @@ impl TrainJob {
         );
         let (Some(criterion), Some(es)) = (held_out, &self.early_stopping) else {
             let mut descent = inner;
-            let (convergence, halt) = driver.run_descent(&mut *descent, observer)?;
+            let (convergence, halt) = descend_with(&driver, &mut *descent, epochs, observer)?;
             return Ok(Optimised {
                 weights: descent.weights(),
                 convergence,
@@ -293,7 +270,7 @@ impl TrainJob {
             });
         };
         let mut watched = Watched::new(inner, criterion, es.patience);
-        let (convergence, halt) = driver.run_descent(&mut watched, observer)?;
+        let (convergence, halt) = descend_with(&driver, &mut watched, epochs, observer)?;
         Ok(Optimised {
             weights: watched.weights(),
             convergence,
@@ -305,10 +282,34 @@ impl TrainJob {
     }
 }
 
+/// A gradient method through the executor: its E_T history (index 0: before the first epoch)
+/// and why it stopped early, if it did.
+fn descend_with(
+    driver: &Driver<'_>,
+    descent: &mut dyn Descent,
+    epochs: u32,
+    observer: &mut dyn Observer,
+) -> Result<(Vec<f64>, Option<Halt>), Error> {
+    let mut histories = Vec::new();
+    let ended = driver.run(
+        &mut DescentRun::new(descent, epochs),
+        &mut histories,
+        observer,
+        None,
+    )?;
+    match ended {
+        Outcome::Finished(termination) => {
+            Ok((histories.pop().unwrap_or_default(), termination.halt()))
+        }
+        // A gradient run takes no time slice and keeps no checkpoint: a pause is a stop.
+        Outcome::Paused(_) => Err(Error::Stopped),
+    }
+}
+
 /// What a swarm fits and a PSO–LM polish descends: a network's static error, a NARX network's
 /// simulation error, a state-space model's simulation error.
 #[derive(Clone, Copy)]
-enum SwarmFit<'a> {
+pub(super) enum SwarmFit<'a> {
     Network(&'a MlpLayout, &'a Samples),
     Narx(&'a SimulationObjective),
     StateSpace(&'a StateSpaceSimulation),

@@ -16,6 +16,7 @@ mod result;
 mod selection;
 mod source;
 mod state_space_fit;
+mod swarm_run;
 
 use std::path::PathBuf;
 use std::time::Instant;

@@ -314,8 +314,7 @@ impl TrainJob {
             Schedule::every(cfg.iterations, Self::REPORT_EVERY),
             &self.control.stop,
         );
-        let (ended, _, state) =
-            driver.run_swarm(swarm, Vec::new(), &mut |_: super::Progress| {}, None)?;
+        let (ended, _, state) = driver.run_swarm(swarm, &mut |_: super::Progress| {}, None)?;
         if !ended.is_finished() {
             return Err(Error::Stopped);
         }
