@@ -12,7 +12,7 @@
 use crate::det_math::{madd, opaque, sigmoid, sigmoid_lanes};
 use crate::layout::{MlpLayout, Numerics, OutputActivation};
 use crate::reduce::{Row, SegmentedSum, LANES};
-use crate::vector_unit::{self, Avx2, Avx512, Portable, Spelling, Unit};
+use crate::vector_unit::{self, Spelling, Unit};
 
 /// A dataset laid out for block evaluation: blocks of LANES samples, each block holding one row
 /// per input and one per target. Samples past the end are zero and masked out of every sum.
@@ -390,30 +390,6 @@ thread_local! {
     static SCRATCH: std::cell::RefCell<Scratch> = std::cell::RefCell::default();
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512vl,avx512dq,avx2,fma")]
-fn fitness_chunk_avx512(
-    proof: Avx512,
-    layout: &MlpLayout,
-    positions: &[f32],
-    data: &SampleBlocks,
-    fitness: &mut [f32],
-) {
-    fitness_chunk_impl(proof, layout, positions, data, fitness)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-fn fitness_chunk_avx2(
-    proof: Avx2,
-    layout: &MlpLayout,
-    positions: &[f32],
-    data: &SampleBlocks,
-    fitness: &mut [f32],
-) {
-    fitness_chunk_impl(proof, layout, positions, data, fitness)
-}
-
 /// Fitness of each particle in `positions` (particles × dims, row-major) into `fitness`, on
 /// the process's vector unit ([`vector_unit::active`]).
 pub fn fitness_chunk(
@@ -436,17 +412,14 @@ pub fn fitness_chunk_on(
     fitness: &mut [f32],
 ) {
     assert_eq!(positions.len(), fitness.len() * layout.params());
-    match unit {
-        // SAFETY: a unit's proof exists only where the processor has its features.
-        #[cfg(target_arch = "x86_64")]
-        Unit::Avx512(proof) => unsafe {
-            fitness_chunk_avx512(proof, layout, positions, data, fitness)
-        },
-        // SAFETY: as above.
-        #[cfg(target_arch = "x86_64")]
-        Unit::Avx2(proof) => unsafe { fitness_chunk_avx2(proof, layout, positions, data, fitness) },
-        _ => fitness_chunk_impl(Portable, layout, positions, data, fitness),
-    }
+    vector_unit::on_unit!(unit, spelling => (
+        layout: &MlpLayout = layout,
+        positions: &[f32] = positions,
+        data: &SampleBlocks = data,
+        fitness: &mut [f32] = fitness,
+    ) -> () {
+        fitness_chunk_impl(spelling, layout, positions, data, fitness)
+    })
 }
 
 /// Network outputs for every sample (samples × outputs, row-major), computed with the same
@@ -473,6 +446,7 @@ pub fn predict(layout: &MlpLayout, params: &[f32], data: &SampleBlocks) -> Vec<f
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::vector_unit::Portable;
 
     fn net(layers: &[usize], output: OutputActivation) -> MlpLayout {
         MlpLayout {

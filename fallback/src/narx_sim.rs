@@ -10,7 +10,7 @@
 use crate::det_math::sigmoid_lanes;
 use crate::layout::{MlpLayout, OutputActivation};
 use crate::swarm::Objective;
-use crate::vector_unit::{self, Avx2, Portable, Spelling, Unit};
+use crate::vector_unit::{self, Spelling, Unit};
 
 /// The normalised band a simulated output is held in before it is fed back.
 pub const BAND: (f32, f32) = (-1.0, 2.0);
@@ -78,27 +78,9 @@ impl NarxSimulation {
     /// of lane l), on `unit`; every unit computes the same numbers (Rust never fuses a multiply
     /// and an add).
     fn error_lanes_on(&self, unit: Unit, weights: &[Lanes]) -> Lanes {
-        match unit {
-            // SAFETY: a unit's proof exists only where the processor has its features.
-            #[cfg(target_arch = "x86_64")]
-            Unit::Avx512(_) => unsafe { self.error_lanes_avx512(weights) },
-            // SAFETY: as above.
-            #[cfg(target_arch = "x86_64")]
-            Unit::Avx2(proof) => unsafe { self.error_lanes_avx2(proof, weights) },
-            _ => self.error_lanes_impl(Portable, weights),
-        }
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx2")]
-    fn error_lanes_avx512(&self, weights: &[Lanes]) -> Lanes {
-        self.error_lanes_impl(Portable, weights)
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    fn error_lanes_avx2(&self, proof: Avx2, weights: &[Lanes]) -> Lanes {
-        self.error_lanes_impl(proof, weights)
+        vector_unit::on_unit!(unit, spelling => (sim: &NarxSimulation = self, weights: &[Lanes] = weights) -> Lanes {
+            sim.error_lanes_impl(spelling, weights)
+        })
     }
 
     /// Under an AVX2 spelling the sigmoids run in its intrinsics ([`crate::det_math_avx2`]),

@@ -2,7 +2,7 @@
 
 use crate::det_math::{self, opaque};
 use crate::philox::{self, Stream};
-use crate::vector_unit::{self, Avx2, Avx512, Portable, Spelling, Unit};
+use crate::vector_unit::{self, Spelling, Unit};
 
 /// Per-iteration constants of the update, as the shader's uniform block holds them.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -365,18 +365,6 @@ fn initial_row(key: [u32; 2], particle: u32, (lo, hi): (f32, f32), word: usize, 
     }
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512vl,avx512dq,avx2,fma")]
-fn update_particle_avx512(proof: Avx512, rows: ParticleRows<'_>) {
-    update_particle_impl(proof, rows)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-fn update_particle_avx2(proof: Avx2, rows: ParticleRows<'_>) {
-    update_particle_impl(proof, rows)
-}
-
 /// Moves one particle on the process's vector unit ([`vector_unit::active`]).
 pub fn update_particle(rows: ParticleRows<'_>) {
     update_particle_on(vector_unit::active(), rows)
@@ -384,20 +372,15 @@ pub fn update_particle(rows: ParticleRows<'_>) {
 
 /// [`update_particle`] on `unit`; every unit computes the same numbers.
 pub fn update_particle_on(unit: Unit, rows: ParticleRows<'_>) {
-    match unit {
-        // SAFETY: a unit's proof exists only where the processor has its features.
-        #[cfg(target_arch = "x86_64")]
-        Unit::Avx512(proof) => unsafe { update_particle_avx512(proof, rows) },
-        // SAFETY: as above.
-        #[cfg(target_arch = "x86_64")]
-        Unit::Avx2(proof) => unsafe { update_particle_avx2(proof, rows) },
-        _ => update_particle_impl(Portable, rows),
-    }
+    vector_unit::on_unit!(unit, spelling => (rows: ParticleRows<'_> = rows) -> () {
+        update_particle_impl(spelling, rows)
+    })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::vector_unit::Portable;
 
     fn coefficients() -> UpdateCoefficients {
         UpdateCoefficients {

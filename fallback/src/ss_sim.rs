@@ -24,7 +24,7 @@ use crate::det_math::sigmoid_lanes;
 use crate::layout::{MlpLayout, Numerics, OutputActivation};
 use crate::narx_sim::hold_output;
 use crate::swarm::Objective;
-use crate::vector_unit::{self, Avx2, Portable, Spelling, Unit};
+use crate::vector_unit::{self, Portable, Spelling, Unit};
 
 /// The bound a simulated state is held in (normalised scale: a state of a model of [0, 1]
 /// data lives near that range, so the bound is only reached by a diverging model).
@@ -342,27 +342,9 @@ impl StateSpaceSimulation {
     /// ½ Σ squared simulation error of up to [`LANES`] particles on `unit`; every unit
     /// computes the same numbers (Rust never fuses a multiply and an add).
     fn error_lanes_on(&self, unit: Unit, weights: &[Lanes]) -> Lanes {
-        match unit {
-            // SAFETY: a unit's proof exists only where the processor has its features.
-            #[cfg(target_arch = "x86_64")]
-            Unit::Avx512(_) => unsafe { self.error_lanes_avx512(weights) },
-            // SAFETY: as above.
-            #[cfg(target_arch = "x86_64")]
-            Unit::Avx2(proof) => unsafe { self.error_lanes_avx2(proof, weights) },
-            _ => self.error_lanes_impl(Portable, weights),
-        }
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx2")]
-    fn error_lanes_avx512(&self, weights: &[Lanes]) -> Lanes {
-        self.error_lanes_impl(Portable, weights)
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    fn error_lanes_avx2(&self, proof: Avx2, weights: &[Lanes]) -> Lanes {
-        self.error_lanes_impl(proof, weights)
+        vector_unit::on_unit!(unit, spelling => (sim: &StateSpaceSimulation = self, weights: &[Lanes] = weights) -> Lanes {
+            sim.error_lanes_impl(spelling, weights)
+        })
     }
 
     #[inline(always)]

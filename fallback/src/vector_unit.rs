@@ -129,6 +129,36 @@ impl Spelling for Avx512 {
     }
 }
 
+/// Runs a hot path written once over its [`Spelling`] on a unit: `on_unit!(unit, spelling =>
+/// (name: Type = value, …) -> Output { body })` compiles `body` once per unit, each instance a
+/// function with that unit's target features (listed once, here) whose parameters are the
+/// named values, so references keep their no-alias facts inside the hot loops; the body and
+/// what it calls are `#[inline(always)]`, so the features reach all of it. Every unit computes
+/// the same numbers (Rust never contracts `a*b + c`, and `mul_add` is one correctly rounded FMA
+/// everywhere).
+macro_rules! on_unit {
+    ($unit:expr, $spelling:ident => ($($arg:ident: $ty:ty = $value:expr),* $(,)?) -> $out:ty $body:block) => {{
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx2,fma")]
+        fn on_avx512($spelling: $crate::vector_unit::Avx512 $(, $arg: $ty)*) -> $out $body
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2,fma")]
+        fn on_avx2($spelling: $crate::vector_unit::Avx2 $(, $arg: $ty)*) -> $out $body
+        #[inline(always)]
+        fn on_portable($spelling: $crate::vector_unit::Portable $(, $arg: $ty)*) -> $out $body
+        match $unit {
+            // SAFETY: a unit's proof exists only where the processor has its features.
+            #[cfg(target_arch = "x86_64")]
+            $crate::vector_unit::Unit::Avx512(proof) => unsafe { on_avx512(proof $(, $value)*) },
+            // SAFETY: as above.
+            #[cfg(target_arch = "x86_64")]
+            $crate::vector_unit::Unit::Avx2(proof) => unsafe { on_avx2(proof $(, $value)*) },
+            _ => on_portable($crate::vector_unit::Portable $(, $value)*),
+        }
+    }};
+}
+pub(crate) use on_unit;
+
 /// Every unit this processor has, lowest first (the scalar text always).
 pub fn available() -> Vec<Unit> {
     let mut units = vec![Unit::Scalar];
