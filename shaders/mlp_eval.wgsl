@@ -1,5 +1,6 @@
 // mlp_eval.wgsl: E_T of every particle's network over the whole dataset (eqs. 3-6).
-// CPU twin: fallback/src/mlp_eval.rs (reduction: fallback/src/reduce.rs). Prepended: det_math.wgsl.
+// CPU twin: fallback/src/mlp_eval.rs (reduction: fallback/src/reduce.rs). Prepended: det_math.wgsl,
+// swarm.wgsl (Control).
 //
 // Bindings (group 0):
 //   0 uniform  EvalParams
@@ -49,14 +50,6 @@ struct EvalParams {
     gain: f32,
     zero: u32,
     layers: array<vec4<u32>, 4>,
-}
-
-struct Control {
-    iteration: u32,
-    done: u32,
-    gbest_index: u32,
-    gbest_fitness: f32,
-    links: u32,
 }
 
 @group(0) @binding(0) var<uniform> params: EvalParams;

@@ -1,6 +1,6 @@
 // narx_sim.wgsl: the simulation (free-run) error of a NARX network over windows of a record, for
 // every particle. CPU twin: fallback/src/narx_sim.rs (NarxSimulation::error_lanes; each of its
-// lanes is one invocation here). Prepended: det_math.wgsl.
+// lanes is one invocation here). Prepended: det_math.wgsl, series.wgsl (bindings 1-6).
 //
 // Bindings (group 0):
 //   0 uniform  SimParams
@@ -21,8 +21,6 @@
 
 const MAX_WIDTH: u32 = 64u;
 const MAX_HISTORY: u32 = 64u;
-const BAND_LO: f32 = -1.0;
-const BAND_HI: f32 = 2.0;
 
 struct SimParams {
     particles: u32,
@@ -45,12 +43,6 @@ struct SimParams {
 }
 
 @group(0) @binding(0) var<uniform> params: SimParams;
-@group(0) @binding(1) var<storage, read> positions: array<f32>;
-@group(0) @binding(2) var<storage, read> u: array<f32>;
-@group(0) @binding(3) var<storage, read> y: array<f32>;
-@group(0) @binding(4) var<storage, read> windows: array<vec2<u32>>;
-@group(0) @binding(5) var<storage, read> origin: array<f32>;
-@group(0) @binding(6) var<storage, read_write> fitness: array<f32>;
 
 var<private> act_a: array<f32, MAX_WIDTH>;
 var<private> act_b: array<f32, MAX_WIDTH>;
@@ -65,11 +57,6 @@ fn opaque_zero() -> u32 {
 
 fn layer_size(i: u32) -> u32 {
     return params.layers[i / 4u][i % 4u];
-}
-
-// One weight of the particle at base (its row in positions): origin + offset, as the twin.
-fn weight(base: u32, p: u32) -> f32 {
-    return origin[p] + positions[base + p];
 }
 
 @compute @workgroup_size(64)

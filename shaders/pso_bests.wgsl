@@ -6,7 +6,8 @@
 // Worker::social_best, Worker::compete's sum) and its argmin; the nearest particles' twin is
 // fallback/src/swarm/topology.rs (nearness, nearest_neighbours), the exemplars'
 // fallback/src/swarm/exemplars.rs (learning_probability, refresh).
-// Prepended: det_math.wgsl, philox.wgsl, permutation.wgsl, order.wgsl.
+// Prepended: det_math.wgsl, philox.wgsl, permutation.wgsl, order.wgsl, swarm.wgsl (Control,
+// Swarms).
 //
 // Bindings (group 0):
 //   0 uniform  BestsParams
@@ -40,8 +41,6 @@
 
 const REDUCE_LANES: u32 = 256u;
 const NO_PARTICLE: u32 = 0xFFFFFFFFu;
-const MAX_SWARMS: u32 = 256u;
-
 struct BestsParams {
     particles: u32,
     dims: u32,
@@ -84,19 +83,6 @@ const TOPOLOGY_RANDOM: u32 = 3u;
 const TOPOLOGY_DMS: u32 = 4u;
 const TOPOLOGY_NEAREST: u32 = 5u;
 const MAX_NEAREST: u32 = 32u;
-
-struct Swarms {
-    info: array<vec4<u32>, MAX_SWARMS>,
-}
-
-// links: the random topology's link epoch, the last iteration that did not improve the global best.
-struct Control {
-    iteration: u32,
-    done: u32,
-    gbest_index: u32,
-    gbest_fitness: f32,
-    links: u32,
-}
 
 @group(0) @binding(0) var<uniform> params: BestsParams;
 @group(0) @binding(1) var<storage, read> positions: array<f32>;

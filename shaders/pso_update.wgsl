@@ -1,6 +1,6 @@
 // pso_update.wgsl: eqs. (1)-(2), velocity and position of every particle.
 // CPU twin: fallback/src/pso_update.rs. Prepended: det_math.wgsl, philox.wgsl, permutation.wgsl,
-// order.wgsl.
+// order.wgsl, swarm.wgsl (Control, Swarms).
 //
 // Bindings (group 0):
 //   0 uniform  UpdateParams
@@ -28,8 +28,6 @@
 // so a swarm in a batch moves exactly as it would alone. Under the competitive rule (Cheng & Jin
 // 2015) only the loser of each pair of the iteration's permutation moves, with r3 from word
 // d mod 2 of the draw (pair d/2, particle, iteration, STREAM_COMPETE).
-
-const MAX_SWARMS: u32 = 256u;
 
 struct UpdateParams {
     particles: u32,
@@ -63,23 +61,11 @@ struct UpdateParams {
 const WALLS_CLAMP: u32 = 1u;
 const WALLS_PERIODIC: u32 = 2u;
 
-struct Control {
-    iteration: u32,
-    done: u32,
-    gbest_index: u32,
-    gbest_fitness: f32,
-    links: u32,
-}
-
 @group(0) @binding(0) var<uniform> params: UpdateParams;
 @group(0) @binding(1) var<storage, read_write> positions: array<f32>;
 @group(0) @binding(2) var<storage, read_write> velocities: array<f32>;
 @group(0) @binding(3) var<storage, read> pbest: array<f32>;
 @group(0) @binding(4) var<storage, read> social: array<u32>;
-struct Swarms {
-    info: array<vec4<u32>, MAX_SWARMS>,
-}
-
 @group(0) @binding(5) var<storage, read> control: array<Control>;
 @group(0) @binding(6) var<storage, read> inertia: array<f32>;
 @group(0) @binding(7) var<storage, read> swarm_of: array<u32>;

@@ -1,6 +1,6 @@
 // ss_sim.wgsl: the simulation (free-run) error of a neural state-space model over windows of a
 // record, for every particle. CPU twin: fallback/src/ss_sim.rs (run_lanes; each of its lanes is
-// one invocation here). Prepended: det_math.wgsl.
+// one invocation here). Prepended: det_math.wgsl, series.wgsl (bindings 1-6).
 //
 // The model: x(t0) = E [z; 1] from the window's past inputs and measured outputs, then per step
 // y(t) = C x + g(x) and x(t+1) = A x + B u(t) + f(x, u(t)), f and g one sigmoid layer each with
@@ -22,8 +22,6 @@
 // squared errors. States + inputs, hidden and outputs up to MAX_WIDTH (checked by the host).
 
 const MAX_WIDTH: u32 = 64u;
-const BAND_LO: f32 = -1.0;
-const BAND_HI: f32 = 2.0;
 const STATE_BOUND: f32 = 100.0;
 
 struct SsParams {
@@ -46,12 +44,6 @@ struct SsParams {
 }
 
 @group(0) @binding(0) var<uniform> params: SsParams;
-@group(0) @binding(1) var<storage, read> positions: array<f32>;
-@group(0) @binding(2) var<storage, read> u: array<f32>;
-@group(0) @binding(3) var<storage, read> y: array<f32>;
-@group(0) @binding(4) var<storage, read> windows: array<vec2<u32>>;
-@group(0) @binding(5) var<storage, read> origin: array<f32>;
-@group(0) @binding(6) var<storage, read_write> fitness: array<f32>;
 
 var<private> x: array<f32, MAX_WIDTH>;
 var<private> next: array<f32, MAX_WIDTH>;
@@ -61,11 +53,6 @@ var<private> h: array<f32, MAX_WIDTH>;
 
 fn opaque_zero() -> u32 {
     return params.zero;
-}
-
-// One parameter of the particle at base (its row in positions): origin + offset, as the twin.
-fn weight(base: u32, p: u32) -> f32 {
-    return origin[p] + positions[base + p];
 }
 
 fn hold_state(s: f32) -> f32 {

@@ -7,10 +7,11 @@ use std::sync::Mutex;
 use crate::error::BackendError;
 use crate::net::Numerics;
 
-/// `shaders/mlp_eval.wgsl` with its math prepended, its wide kernel's workgroup arrays at their
+/// `shaders/mlp_eval.wgsl` with its math and the swarms' control words prepended, its wide kernel's workgroup arrays at their
 /// smallest.
 pub const MLP_EVAL_WGSL: &str = concat!(
     include_str!("../../../shaders/det_math.wgsl"),
+    include_str!("../../../shaders/swarm.wgsl"),
     include_str!("../../../shaders/mlp_eval.wgsl")
 );
 
@@ -62,20 +63,24 @@ pub fn mlp_eval_wgsl(sizes: WideSizes) -> String {
         )
 }
 
-/// `shaders/pso_update.wgsl` with its math, random numbers, permutations and order prepended.
+/// `shaders/pso_update.wgsl` with its math, random numbers, permutations, order and the swarms'
+/// control words and table prepended.
 pub const PSO_UPDATE_WGSL: &str = concat!(
     include_str!("../../../shaders/det_math.wgsl"),
     include_str!("../../../shaders/philox.wgsl"),
     include_str!("../../../shaders/permutation.wgsl"),
     include_str!("../../../shaders/order.wgsl"),
+    include_str!("../../../shaders/swarm.wgsl"),
     include_str!("../../../shaders/pso_update.wgsl")
 );
-/// `shaders/pso_bests.wgsl` with its math, random numbers, permutations and order prepended.
+/// `shaders/pso_bests.wgsl` with its math, random numbers, permutations, order and the swarms'
+/// control words and table prepended.
 pub const PSO_BESTS_WGSL: &str = concat!(
     include_str!("../../../shaders/det_math.wgsl"),
     include_str!("../../../shaders/philox.wgsl"),
     include_str!("../../../shaders/permutation.wgsl"),
     include_str!("../../../shaders/order.wgsl"),
+    include_str!("../../../shaders/swarm.wgsl"),
     include_str!("../../../shaders/pso_bests.wgsl")
 );
 
@@ -284,15 +289,22 @@ mod tests {
     }
 
     #[test]
-    fn every_shader_declares_the_same_control_word() {
-        let update = control_struct(include_str!("../../../shaders/pso_update.wgsl"));
-        for other in [
+    fn the_control_word_is_declared_once_in_the_shared_file_and_composed_into_every_kernel() {
+        let own = [
+            include_str!("../../../shaders/pso_update.wgsl"),
             include_str!("../../../shaders/pso_bests.wgsl"),
             include_str!("../../../shaders/mlp_eval.wgsl"),
+        ];
+        assert!(own.iter().all(|s| !s.contains("struct Control {")));
+        for composed in [
+            super::PSO_UPDATE_WGSL,
+            super::PSO_BESTS_WGSL,
+            super::MLP_EVAL_WGSL,
         ] {
-            assert_eq!(control_struct(other), update);
+            assert_eq!(composed.matches("struct Control {").count(), 1);
         }
-        let fields = update
+        let shared = control_struct(include_str!("../../../shaders/swarm.wgsl"));
+        let fields = shared
             .lines()
             .filter(|l| l.trim_end().ends_with(','))
             .count();

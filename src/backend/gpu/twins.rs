@@ -17,7 +17,7 @@ pub struct Twin {
 
 /// The shaders every objective shares (the math, the random numbers, the update and the bests),
 /// with their twins.
-pub const TWINS: [Twin; 6] = [
+pub const TWINS: [Twin; 8] = [
     Twin {
         shader: "det_math.wgsl",
         twin: "fallback/src/det_math.rs",
@@ -32,6 +32,16 @@ pub const TWINS: [Twin; 6] = [
         shader: "permutation.wgsl",
         twin: "fallback/src/permutation.rs",
         role: "keyed permutations: a dynamic multi-swarm's regrouping, a competitive swarm's pairs",
+    },
+    Twin {
+        shader: "swarm.wgsl",
+        twin: "src/backend/gpu/uniforms.rs (Control, SwarmsUniform)",
+        role: "the swarms' control words and table, shared by the per-particle kernels",
+    },
+    Twin {
+        shader: "series.wgsl",
+        twin: "src/backend/objective/series.rs",
+        role: "the simulation kernels' series, windows, origin and fitness bindings",
     },
     Twin {
         shader: "order.wgsl",

@@ -18,9 +18,10 @@ pub const TWIN: Twin = Twin {
     role: "each particle's NARX simulation error over its windows",
 };
 
-/// `shaders/narx_sim.wgsl` with its math prepended.
+/// `shaders/narx_sim.wgsl` with its math and the series bindings it shares prepended.
 pub const NARX_SIM_WGSL: &str = concat!(
     include_str!("../../../shaders/det_math.wgsl"),
+    include_str!("../../../shaders/series.wgsl"),
     include_str!("../../../shaders/narx_sim.wgsl")
 );
 

@@ -1,6 +1,7 @@
 //! What both simulation kernels read besides the positions: a record's normalised input and
 //! output series, the windows and the origin positions are offsets from (bindings 2–5 of
-//! `narx_sim.wgsl` and `ss_sim.wgsl`), uploaded once for every chunk and iteration.
+//! `series.wgsl`, which `narx_sim.wgsl` and `ss_sim.wgsl` share), uploaded once for every chunk
+//! and iteration.
 
 use crate::backend::gpu::GpuBackend;
 use crate::error::BackendError;

@@ -19,9 +19,10 @@ pub const TWIN: Twin = Twin {
     role: "each particle's neural state-space simulation error over its windows",
 };
 
-/// `shaders/ss_sim.wgsl` with its math prepended.
+/// `shaders/ss_sim.wgsl` with its math and the series bindings it shares prepended.
 pub const SS_SIM_WGSL: &str = concat!(
     include_str!("../../../shaders/det_math.wgsl"),
+    include_str!("../../../shaders/series.wgsl"),
     include_str!("../../../shaders/ss_sim.wgsl")
 );
 
