@@ -4,11 +4,9 @@
 
 use bytemuck::{Pod, Zeroable};
 
-use super::series::SeriesOnDevice;
+use super::series::{SeriesKernel, SeriesScorer};
 use super::{HostObjective, KernelObjective, NarxSimulation};
-use crate::backend::gpu::{
-    ChunkBindings, DeviceScorer, EvalPass, GpuBackend, Twin, MAX_PRIVATE_WIDTH,
-};
+use crate::backend::gpu::{DeviceScorer, GpuBackend, Twin, MAX_PRIVATE_WIDTH};
 use crate::error::BackendError;
 
 /// The shader and its twin.
@@ -91,42 +89,23 @@ impl KernelObjective for SimulationError<'_> {
             "this simulation (every window, every step)",
             sim_loops(problem),
         )?;
-        Ok(Box::new(OnDevice {
+        Ok(Box::new(SeriesScorer::upload(
+            gpu,
             problem,
-            series: SeriesOnDevice::upload(
-                gpu,
-                "sim",
-                (&problem.u, &problem.y),
-                &problem.windows,
-                &problem.origin,
-            )?,
-        }))
+            (&problem.u, &problem.y),
+            &problem.windows,
+            &problem.origin,
+        )?))
     }
 }
 
-/// The problem and its series on the device.
-struct OnDevice<'o> {
-    problem: &'o NarxSimulation,
-    series: SeriesOnDevice,
-}
-
-impl DeviceScorer for OnDevice<'_> {
-    fn pass(&self, gpu: &GpuBackend, c: &ChunkBindings<'_>) -> Result<EvalPass, BackendError> {
-        let params = SimParams::of(self.problem, c.particles, c.first);
-        let params = gpu.uniform("sim-params", bytemuck::bytes_of(&params));
-        let pipeline = gpu.pipeline("narx-sim", NARX_SIM_WGSL, "narx_sim")?;
-        Ok(EvalPass::per_particle(
-            gpu,
-            "narx-sim",
-            pipeline,
-            &[
-                &[(0, &params), (1, c.positions)][..],
-                &self.series.bindings(),
-                &[(6, c.fitness)],
-            ]
-            .concat(),
-            c.particles,
-        ))
+impl SeriesKernel for NarxSimulation {
+    type Params = SimParams;
+    const LABEL: &'static str = "narx-sim";
+    const SOURCE: &'static str = NARX_SIM_WGSL;
+    const ENTRY: &'static str = "narx_sim";
+    fn params(&self, particles: usize, first: usize) -> SimParams {
+        SimParams::of(self, particles, first)
     }
 }
 

@@ -3,11 +3,70 @@
 //! `series.wgsl`, which `narx_sim.wgsl` and `ss_sim.wgsl` share), uploaded once for every chunk
 //! and iteration.
 
-use crate::backend::gpu::GpuBackend;
+use crate::backend::gpu::{ChunkBindings, DeviceScorer, EvalPass, GpuBackend};
 use crate::error::BackendError;
 
+/// A simulation kernel over the series bindings (`series.wgsl`): its shader and its uniform,
+/// all the device scorer below needs of it.
+pub(super) trait SeriesKernel {
+    /// The uniform (binding 0).
+    type Params: bytemuck::Pod;
+    /// Buffer, pipeline and pass labels.
+    const LABEL: &'static str;
+    /// The composed shader.
+    const SOURCE: &'static str;
+    /// Its entry point.
+    const ENTRY: &'static str;
+    /// The uniform for the `particles` particles of a chunk from batch index `first`.
+    fn params(&self, particles: usize, first: usize) -> Self::Params;
+}
+
+/// The device scorer of every simulation kernel: its problem and its series on the device; each
+/// chunk's pass binds the uniform, the chunk's positions, the series and the fitness.
+pub(super) struct SeriesScorer<'o, K> {
+    problem: &'o K,
+    series: SeriesOnDevice,
+}
+
+impl<'o, K: SeriesKernel> SeriesScorer<'o, K> {
+    /// Uploads the series, windows and origin of `problem` (bindings 2–5), once for every chunk
+    /// and iteration.
+    pub(super) fn upload(
+        gpu: &GpuBackend,
+        problem: &'o K,
+        series: (&[Vec<f32>], &[Vec<f32>]),
+        windows: &[[u32; 2]],
+        origin: &[f32],
+    ) -> Result<Self, BackendError> {
+        Ok(Self {
+            problem,
+            series: SeriesOnDevice::upload(gpu, K::LABEL, series, windows, origin)?,
+        })
+    }
+}
+
+impl<K: SeriesKernel> DeviceScorer for SeriesScorer<'_, K> {
+    fn pass(&self, gpu: &GpuBackend, c: &ChunkBindings<'_>) -> Result<EvalPass, BackendError> {
+        let params = self.problem.params(c.particles, c.first);
+        let params = gpu.uniform(&format!("{}-params", K::LABEL), bytemuck::bytes_of(&params));
+        let pipeline = gpu.pipeline(K::LABEL, K::SOURCE, K::ENTRY)?;
+        Ok(EvalPass::per_particle(
+            gpu,
+            K::LABEL,
+            pipeline,
+            &[
+                &[(0, &params), (1, c.positions)][..],
+                &self.series.bindings(),
+                &[(6, c.fitness)],
+            ]
+            .concat(),
+            c.particles,
+        ))
+    }
+}
+
 /// The series, windows and origin on the device.
-pub(super) struct SeriesOnDevice {
+struct SeriesOnDevice {
     u: wgpu::Buffer,
     y: wgpu::Buffer,
     windows: wgpu::Buffer,
@@ -17,7 +76,7 @@ pub(super) struct SeriesOnDevice {
 impl SeriesOnDevice {
     /// Checks each part against the device's binding limit and uploads it (`label` names the
     /// buffers).
-    pub(super) fn upload(
+    fn upload(
         gpu: &GpuBackend,
         label: &str,
         (u, y): (&[Vec<f32>], &[Vec<f32>]),
@@ -37,7 +96,7 @@ impl SeriesOnDevice {
     }
 
     /// Bindings 2–5.
-    pub(super) fn bindings(&self) -> [(u32, &wgpu::Buffer); 4] {
+    fn bindings(&self) -> [(u32, &wgpu::Buffer); 4] {
         [
             (2, &self.u),
             (3, &self.y),

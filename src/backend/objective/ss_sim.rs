@@ -4,11 +4,9 @@
 
 use bytemuck::{Pod, Zeroable};
 
-use super::series::SeriesOnDevice;
+use super::series::{SeriesKernel, SeriesScorer};
 use super::{HostObjective, KernelObjective};
-use crate::backend::gpu::{
-    ChunkBindings, DeviceScorer, EvalPass, GpuBackend, Twin, MAX_PRIVATE_WIDTH,
-};
+use crate::backend::gpu::{DeviceScorer, GpuBackend, Twin, MAX_PRIVATE_WIDTH};
 use crate::error::BackendError;
 use psonn_fallback::ss_sim::StateSpaceSimulation;
 
@@ -79,42 +77,23 @@ impl KernelObjective for StateSpaceError<'_> {
             "this state-space simulation (every window, every step)",
             ss_loops(problem),
         )?;
-        Ok(Box::new(OnDevice {
+        Ok(Box::new(SeriesScorer::upload(
+            gpu,
             problem,
-            series: SeriesOnDevice::upload(
-                gpu,
-                "ss",
-                (&problem.u, &problem.y),
-                &problem.windows,
-                &problem.origin,
-            )?,
-        }))
+            (&problem.u, &problem.y),
+            &problem.windows,
+            &problem.origin,
+        )?))
     }
 }
 
-/// The problem and its series on the device.
-struct OnDevice<'o> {
-    problem: &'o StateSpaceSimulation,
-    series: SeriesOnDevice,
-}
-
-impl DeviceScorer for OnDevice<'_> {
-    fn pass(&self, gpu: &GpuBackend, c: &ChunkBindings<'_>) -> Result<EvalPass, BackendError> {
-        let params = SsParams::of(self.problem, c.particles, c.first);
-        let params = gpu.uniform("ss-params", bytemuck::bytes_of(&params));
-        let pipeline = gpu.pipeline("ss-sim", SS_SIM_WGSL, "ss_sim")?;
-        Ok(EvalPass::per_particle(
-            gpu,
-            "ss-sim",
-            pipeline,
-            &[
-                &[(0, &params), (1, c.positions)][..],
-                &self.series.bindings(),
-                &[(6, c.fitness)],
-            ]
-            .concat(),
-            c.particles,
-        ))
+impl SeriesKernel for StateSpaceSimulation {
+    type Params = SsParams;
+    const LABEL: &'static str = "ss-sim";
+    const SOURCE: &'static str = SS_SIM_WGSL;
+    const ENTRY: &'static str = "ss_sim";
+    fn params(&self, particles: usize, first: usize) -> SsParams {
+        SsParams::of(self, particles, first)
     }
 }
 
