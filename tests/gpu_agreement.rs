@@ -1584,3 +1584,23 @@ fn a_state_space_pso_lm_run_is_bit_identical_on_lavapipe() {
     assert_eq!(on_cpu.convergence, on_gpu.convergence);
     assert_eq!(on_cpu.model.weights, on_gpu.model.weights);
 }
+
+#[test]
+fn every_registered_kernel_agrees_with_its_twin_on_its_samples() {
+    let Some(g) = bit_identical_gpu() else { return };
+    let cpu = CpuBackend::new(2).unwrap();
+    for entry in psonn::backend::KERNELS {
+        let samples = (entry.samples)(2026);
+        assert!(!samples.is_empty(), "{}: no samples", entry.twin.shader);
+        for sample in samples {
+            let objective = sample.problem.objective();
+            let what = format!("{} ({})", entry.twin.shader, sample.what);
+            let c = cpu.evaluate(&objective, &sample.positions).unwrap();
+            let d = g
+                .evaluate(&objective, &sample.positions)
+                .unwrap_or_else(|e| panic!("{what}: {e}"));
+            assert_eq!(c.len(), sample.positions.len() / objective.dims(), "{what}");
+            assert_eq!(bits(&c), bits(&d), "{what}: the kernel and its twin differ");
+        }
+    }
+}

@@ -14,8 +14,9 @@ use serde::Serialize;
 use crate::error::{BackendError, ConfigError};
 use crate::net::MlpLayout;
 pub use objective::{
-    HostObjective, KernelObjective, NarxSimulation, Objective, PidProblem, StateSpaceSimulation,
-    TwinOf, KERNEL_TWINS, NARX_SIM_WGSL, SCARA_PID_WGSL, SS_SIM_WGSL,
+    HostObjective, KernelEntry, KernelObjective, KernelSample, NarxSimulation, Objective,
+    PidProblem, SampleProblem, StateSpaceSimulation, TwinOf, KERNELS, NARX_SIM_WGSL,
+    SCARA_PID_WGSL, SS_SIM_WGSL,
 };
 pub use psonn_fallback::{Replacement, SwarmParams, SwarmState};
 

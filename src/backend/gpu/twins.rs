@@ -1,5 +1,5 @@
 //! Every shader in `shaders/` and its CPU twin, in one table: the infrastructure's here, the
-//! kernel objectives' from their modules ([`crate::backend::KERNEL_TWINS`]). The tests below
+//! kernel objectives' from their registry entries ([`crate::backend::KERNELS`]). The tests below
 //! check the tables against the folder and, with naga and no adapter, each composed module's constants and uniform
 //! structs against the Rust side, so drift between a shader and its twin fails on any machine.
 
@@ -74,7 +74,7 @@ mod tests {
     use super::super::uniforms;
     use super::TWINS;
     use crate::backend::objective::{PidParams, SimParams, SsParams, SIM_MAX_HISTORY};
-    use crate::backend::{KERNEL_TWINS, NARX_SIM_WGSL, SCARA_PID_WGSL, SS_SIM_WGSL};
+    use crate::backend::{KERNELS, NARX_SIM_WGSL, SCARA_PID_WGSL, SS_SIM_WGSL};
     use psonn_fallback::{det_math, narx_sim, permutation::Purpose, philox, reduce, scara_pid};
 
     /// A constant's value, as the shader and the Rust side both spell it.
@@ -382,7 +382,8 @@ mod tests {
             .filter(|n| n.ends_with(".wgsl"))
             .collect();
         on_disk.sort();
-        let every = TWINS.iter().chain(&KERNEL_TWINS);
+        let kernels: Vec<_> = KERNELS.iter().map(|k| k.twin).collect();
+        let every = TWINS.iter().chain(&kernels);
         let mut listed: Vec<String> = every.clone().map(|t| t.shader.to_string()).collect();
         listed.sort();
         assert_eq!(listed, on_disk, "the tables and shaders/ differ");

@@ -6,17 +6,19 @@
 //!
 //! A new kernel objective is its CPU twin (in `fallback/`), its shader (in `shaders/`), one
 //! module here implementing [`KernelObjective`] (the twin, the device upload and each chunk's
-//! pass), and its line in [`KERNEL_TWINS`] and below.
+//! pass) and declaring its [`KernelEntry`] (shader, twin, sample problems), its line in
+//! [`KERNELS`] and a constructor below; the twins' table and the agreement suite then cover it.
 
 mod narx_sim;
 mod network;
+mod registry;
 mod scara_pid;
 mod series;
 mod ss_sim;
 
 use std::sync::Arc;
 
-use crate::backend::gpu::{DeviceScorer, GpuBackend, Twin};
+use crate::backend::gpu::{DeviceScorer, GpuBackend};
 use crate::data::Samples;
 use crate::error::BackendError;
 use crate::net::MlpLayout;
@@ -40,9 +42,7 @@ pub(crate) use scara_pid::PidParams;
 #[cfg(test)]
 pub(crate) use ss_sim::SsParams;
 
-/// The kernel objectives' shaders and their twins (the infrastructure's are in
-/// `backend::gpu::twins`).
-pub const KERNEL_TWINS: [Twin; 4] = [network::TWIN, narx_sim::TWIN, scara_pid::TWIN, ss_sim::TWIN];
+pub use registry::{KernelEntry, KernelSample, SampleProblem, KERNELS};
 
 /// An objective with a GPU kernel: its CPU twin, which the CPU backend runs and the shader
 /// mirrors, and its device half. Implemented once per objective module.

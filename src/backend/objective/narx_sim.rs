@@ -4,17 +4,80 @@
 
 use bytemuck::{Pod, Zeroable};
 
+use super::registry::{sample_rng, series, uniform, windows};
 use super::series::{SeriesKernel, SeriesScorer};
-use super::{HostObjective, KernelObjective, NarxSimulation};
+use super::{
+    HostObjective, KernelEntry, KernelObjective, KernelSample, NarxSimulation, Objective,
+    SampleProblem,
+};
 use crate::backend::gpu::{DeviceScorer, GpuBackend, Twin, MAX_PRIVATE_WIDTH};
 use crate::error::BackendError;
 
-/// The shader and its twin.
-pub const TWIN: Twin = Twin {
-    shader: "narx_sim.wgsl",
-    twin: "fallback/src/narx_sim.rs",
-    role: "each particle's NARX simulation error over its windows",
+/// The kernel's registry entry: shader, twin and sample problems.
+pub const KERNEL: KernelEntry = KernelEntry {
+    twin: Twin {
+        shader: "narx_sim.wgsl",
+        twin: "fallback/src/narx_sim.rs",
+        role: "each particle's NARX simulation error over its windows",
+    },
+    samples,
 };
+
+/// NARX networks of one and two series each way, short and long windows, with and without a
+/// linear path, weights from tame to diverging (outputs held in the band, NaN included).
+fn samples(seed: u64) -> Vec<KernelSample> {
+    use crate::net::OutputActivation::Linear;
+    let mut rng = sample_rng(seed);
+    let cases: [SampleCase; 4] = [
+        (&[6, 10, 1], (1, 1, 3, 3), 10, false, 0.5),
+        (&[6, 10, 1], (1, 1, 3, 3), 40, true, 3.0),
+        (&[8, 5, 2], (2, 2, 2, 2), 15, false, 1e20),
+        (&[2, 3, 1], (1, 1, 1, 1), 7, true, 1.0),
+    ];
+    cases
+        .into_iter()
+        .map(|(layers, (inputs, outputs, nu, ny), horizon, linear, scale)| {
+            let layout = crate::net::layout(layers, 1.0, Linear).expect("a valid sample layout");
+            let len = 80;
+            let dims = layout.params() + if linear { layout.inputs() * layout.outputs() } else { 0 };
+            let problem = NarxSimulation {
+                origin: uniform(&mut rng, dims, 0.1),
+                u: series(&mut rng, inputs, len),
+                y: series(&mut rng, outputs, len),
+                layout,
+                nu,
+                ny,
+                delay: 1,
+                windows: windows(nu.max(ny), len, horizon),
+                linear,
+            };
+            let positions = uniform(&mut rng, 23 * problem.params(), scale);
+            KernelSample {
+                what: format!("{layers:?}, lags {nu},{ny}, windows of {horizon}, linear {linear}, weights ±{scale}"),
+                problem: Box::new(NarxSample(problem)),
+                positions,
+            }
+        })
+        .collect()
+}
+
+/// (layers, (input series, output series, n_u, n_y), window steps, linear path, weight scale).
+type SampleCase = (
+    &'static [usize],
+    (usize, usize, usize, usize),
+    usize,
+    bool,
+    f32,
+);
+
+/// A NARX simulation problem, owned.
+struct NarxSample(NarxSimulation);
+
+impl SampleProblem for NarxSample {
+    fn objective(&self) -> Objective<'_> {
+        Objective::simulation(&self.0)
+    }
+}
 
 /// `shaders/narx_sim.wgsl` with its math and the series bindings it shares prepended.
 pub const NARX_SIM_WGSL: &str = concat!(

@@ -6,7 +6,8 @@ use std::sync::OnceLock;
 use psonn_fallback::reduce::SEGMENT;
 use psonn_fallback::MlpObjective;
 
-use super::{HostObjective, KernelObjective};
+use super::registry::{sample_rng, uniform};
+use super::{HostObjective, KernelEntry, KernelObjective, KernelSample, Objective, SampleProblem};
 use crate::backend::cpu::blocks;
 use crate::backend::gpu::{
     ChunkBindings, DeviceScorer, EvalBuffers, EvalPass, EvalShape, GpuBackend, Twin,
@@ -15,12 +16,60 @@ use crate::data::Samples;
 use crate::error::BackendError;
 use crate::net::MlpLayout;
 
-/// The shader and its twin.
-pub const TWIN: Twin = Twin {
-    shader: "mlp_eval.wgsl",
-    twin: "fallback/src/mlp_eval.rs (with fallback/src/reduce.rs)",
-    role: "each particle's E_T over the data, every kernel shape",
+/// The kernel's registry entry: shader, twin and sample problems.
+pub const KERNEL: KernelEntry = KernelEntry {
+    twin: Twin {
+        shader: "mlp_eval.wgsl",
+        twin: "fallback/src/mlp_eval.rs (with fallback/src/reduce.rs)",
+        role: "each particle's E_T over the data, every kernel shape",
+    },
+    samples,
 };
+
+/// Networks whose sizes reach every kernel shape (the paper's 2-20-2; a layer past the private
+/// arrays, which takes the wide kernel; many samples, which split), with sigmoid and linear
+/// outputs and weights from small to saturating.
+fn samples(seed: u64) -> Vec<KernelSample> {
+    use crate::net::OutputActivation::{Linear, Sigmoid};
+    let mut rng = sample_rng(seed);
+    let cases: [(&[usize], crate::net::OutputActivation, usize, usize, f32); 5] = [
+        (&[2, 20, 2], Linear, 60, 45, 1.0),
+        (&[2, 20, 2], Sigmoid, 60, 45, 30.0),
+        (&[3, 7, 5, 2], Linear, 33, 17, 2.0),
+        (&[2, 80, 1], Linear, 25, 9, 1.0),
+        (&[1, 4, 1], Linear, 3000, 5, 1.0),
+    ];
+    cases
+        .into_iter()
+        .map(|(layers, output, len, particles, scale)| {
+            let layout = crate::net::layout(layers, 1.0, output).expect("a valid sample layout");
+            let (n_in, n_out) = (layout.inputs(), layout.outputs());
+            let x = uniform(&mut rng, len * n_in, 1.0);
+            let y = uniform(&mut rng, len * n_out, 1.0);
+            let positions = uniform(&mut rng, particles * layout.params(), scale);
+            KernelSample {
+                what: format!("{layers:?} {output:?}, {len} samples, weights ±{scale}"),
+                problem: Box::new(NetworkSample {
+                    layout,
+                    samples: Samples { x, y, len },
+                }),
+                positions,
+            }
+        })
+        .collect()
+}
+
+/// A network and its samples, owned.
+struct NetworkSample {
+    layout: MlpLayout,
+    samples: Samples,
+}
+
+impl SampleProblem for NetworkSample {
+    fn objective(&self) -> Objective<'_> {
+        Objective::network(&self.layout, &self.samples)
+    }
+}
 
 /// E_T of a network on a data set.
 pub struct NetworkError<'a> {

@@ -4,16 +4,56 @@
 use bytemuck::{Pod, Zeroable};
 use psonn_fallback::PidObjective;
 
-use super::{HostObjective, KernelObjective, PidProblem};
+use super::{
+    HostObjective, KernelEntry, KernelObjective, KernelSample, Objective, PidProblem, SampleProblem,
+};
 use crate::backend::gpu::{ChunkBindings, DeviceScorer, EvalPass, GpuBackend, Twin};
 use crate::error::BackendError;
 
-/// The shader and its twin.
-pub const TWIN: Twin = Twin {
-    shader: "scara_pid.wgsl",
-    twin: "fallback/src/scara_pid.rs",
-    role: "each particle's SCARA PID criterion W(K)",
+/// The kernel's registry entry: shader, twin and sample problems.
+pub const KERNEL: KernelEntry = KernelEntry {
+    twin: Twin {
+        shader: "scara_pid.wgsl",
+        twin: "fallback/src/scara_pid.rs",
+        role: "each particle's SCARA PID criterion W(K)",
+    },
+    samples,
 };
+
+/// Both joints' step responses, plain and with a derivative filter and anti-windup, with gains
+/// anywhere in the box and at its corners (zero gains never move: the degenerate W).
+fn samples(seed: u64) -> Vec<KernelSample> {
+    use crate::plants::scara::{PidOptions, ScaraParams};
+    use rand::Rng;
+    let mut rng = super::registry::sample_rng(seed);
+    let filtered = PidOptions {
+        derivative_filter: Some(100.0),
+        anti_windup: true,
+    };
+    [(0, PidOptions::default()), (1, filtered)]
+        .into_iter()
+        .map(|(joint, options)| {
+            let problem =
+                ScaraParams::default().pid_problem(joint, 1.0, 0.3, 1e-4, 1e-3, 0.7, options);
+            let mut positions: Vec<f32> = (0..21 * 3).map(|_| rng.random::<f32>()).collect();
+            positions.extend_from_slice(&[0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 0.3, 0.0, 1.0]);
+            KernelSample {
+                what: format!("joint {joint}, {options:?}"),
+                problem: Box::new(PidSample(problem)),
+                positions,
+            }
+        })
+        .collect()
+}
+
+/// A PID problem, owned.
+struct PidSample(PidProblem);
+
+impl SampleProblem for PidSample {
+    fn objective(&self) -> Objective<'_> {
+        Objective::scara_pid(&self.0)
+    }
+}
 
 /// `shaders/scara_pid.wgsl` with its math prepended.
 pub const SCARA_PID_WGSL: &str = concat!(

@@ -4,18 +4,71 @@
 
 use bytemuck::{Pod, Zeroable};
 
+use super::registry::{sample_rng, series, uniform, windows};
 use super::series::{SeriesKernel, SeriesScorer};
-use super::{HostObjective, KernelObjective};
+use super::{HostObjective, KernelEntry, KernelObjective, KernelSample, Objective, SampleProblem};
 use crate::backend::gpu::{DeviceScorer, GpuBackend, Twin, MAX_PRIVATE_WIDTH};
 use crate::error::BackendError;
 use psonn_fallback::ss_sim::StateSpaceSimulation;
 
-/// The shader and its twin.
-pub const TWIN: Twin = Twin {
-    shader: "ss_sim.wgsl",
-    twin: "fallback/src/ss_sim.rs",
-    role: "each particle's neural state-space simulation error over its windows",
+/// The kernel's registry entry: shader, twin and sample problems.
+pub const KERNEL: KernelEntry = KernelEntry {
+    twin: Twin {
+        shader: "ss_sim.wgsl",
+        twin: "fallback/src/ss_sim.rs",
+        role: "each particle's neural state-space simulation error over its windows",
+    },
+    samples,
 };
+
+/// Models of one to four states, one and two series each way, encoders of one to three lags,
+/// parameters from tame to diverging (states and outputs held, NaN included).
+fn samples(seed: u64) -> Vec<KernelSample> {
+    use psonn_fallback::ss_sim::StateSpaceLayout;
+    let mut rng = sample_rng(seed);
+    let cases = [
+        ((2, 1, 1), 10, 2, 10, 0.3),
+        ((3, 1, 1), 6, 3, 40, 5.0),
+        ((4, 2, 2), 5, 1, 25, 1e20),
+        ((1, 1, 1), 1, 1, 7, 0.3),
+    ];
+    cases
+        .into_iter()
+        .map(|((states, inputs, outputs), hidden, lags, horizon, scale)| {
+            let layout = StateSpaceLayout {
+                states,
+                inputs,
+                outputs,
+                hidden,
+                lags,
+                gain: 1.0,
+            };
+            let len = 90;
+            let problem = StateSpaceSimulation {
+                origin: uniform(&mut rng, layout.params(), 0.3),
+                u: series(&mut rng, inputs, len),
+                y: series(&mut rng, outputs, len),
+                layout,
+                windows: windows(lags, len, horizon),
+            };
+            let positions = uniform(&mut rng, 23 * layout.params(), scale);
+            KernelSample {
+                what: format!("{states} states, {inputs} in, {outputs} out, {hidden} hidden, lags {lags}, windows of {horizon}, parameters ±{scale}"),
+                problem: Box::new(StateSpaceSample(problem)),
+                positions,
+            }
+        })
+        .collect()
+}
+
+/// A state-space simulation problem, owned.
+struct StateSpaceSample(StateSpaceSimulation);
+
+impl SampleProblem for StateSpaceSample {
+    fn objective(&self) -> Objective<'_> {
+        Objective::state_space(&self.0)
+    }
+}
 
 /// `shaders/ss_sim.wgsl` with its math and the series bindings it shares prepended.
 pub const SS_SIM_WGSL: &str = concat!(
