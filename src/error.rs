@@ -3,13 +3,17 @@
 
 use std::path::PathBuf;
 
+pub use crate::vocabulary::Vocabulary;
+
 /// A configuration value outside what psonn accepts (a flag, a config field, a request field).
+/// Displayed in the command line's words; [`Error::message`] words it for another edge.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("invalid {field}: {reason}")]
+#[error("invalid {field}: {}", Vocabulary::Flags.words(reason))]
 pub struct ConfigError {
     /// The flag or field, spelled as on the command line without dashes (`particles`).
     pub field: String,
-    /// Why it is refused, with the value and the accepted range.
+    /// Why it is refused, with the value and the accepted range; other settings it names are
+    /// marked ([`crate::vocabulary`]).
     pub reason: String,
 }
 
@@ -159,6 +163,19 @@ pub enum Error {
 }
 
 impl Error {
+    /// The one-line message in `vocabulary`'s words: a configuration error names its setting
+    /// first (`--c2: …` on the command line, `c2: …` in Python, `"c2": …` to the service).
+    pub fn message(&self, vocabulary: Vocabulary) -> String {
+        match self {
+            Error::Config(c) => format!(
+                "{}: {}",
+                vocabulary.name(&c.field, None),
+                vocabulary.words(&c.reason)
+            ),
+            other => vocabulary.words(&other.to_string()),
+        }
+    }
+
     /// True when the error is the user's input (exit code 2), false for internal failures (1).
     pub fn is_bad_input(&self) -> bool {
         match self {

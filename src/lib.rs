@@ -46,5 +46,6 @@ pub mod optim;
 pub mod plants;
 pub mod report;
 pub mod studies;
+pub mod vocabulary;
 
 pub use error::{BackendError, CheckpointError, ConfigError, DataError, Error, ModelError};

@@ -773,7 +773,7 @@ fn bad_requests_are_refused_with_the_cli_message_and_status() {
         (
             r#"{"kind": "train", "particles": 0}"#,
             400,
-            "--particles: must be 1 to",
+            "\"particles\": must be 1 to",
         ),
         (r#"{"kind": "train", "layers": "2,20,3"}"#, 400, "layers"),
         (
@@ -832,7 +832,7 @@ fn bad_requests_are_refused_with_the_cli_message_and_status() {
 }
 
 #[test]
-fn the_cli_and_the_service_refuse_a_bad_value_with_the_same_message() {
+fn the_cli_and_the_service_refuse_a_bad_value_with_one_reason_each_in_its_own_words() {
     let dir = tempfile::tempdir().unwrap();
     let server = Server::start(dir.path(), &[]);
     let o = psonn().args(["train", "--c1", "9"]).output().unwrap();
@@ -840,7 +840,20 @@ fn the_cli_and_the_service_refuse_a_bad_value_with_the_same_message() {
     let (status, answer) = server.call("POST", "/v1/jobs", Some(r#"{"kind": "train", "c1": 9}"#));
     assert_eq!(status, 400);
     let message = answer["error"].as_str().unwrap();
-    assert_eq!(cli.trim(), format!("psonn: {message}"));
+    // The setting as each edge's user wrote it: a flag, a JSON field.
+    let reason = message.strip_prefix("\"c1\": ").expect(message);
+    assert_eq!(cli.trim(), format!("psonn: --c1: {reason}"));
+    let (_, answer) = server.call(
+        "POST",
+        "/v1/jobs",
+        Some(r#"{"kind": "train", "velocity": "comprehensive", "c2": 1}"#),
+    );
+    let message = answer["error"].as_str().unwrap();
+    assert!(
+        message.starts_with("\"c2\": ") && message.contains("leave \"c2\" out"),
+        "{message}"
+    );
+    assert!(!message.contains("--"), "{message}");
 }
 
 #[test]

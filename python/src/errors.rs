@@ -5,11 +5,12 @@
 use pyo3::exceptions::{PyKeyboardInterrupt, PyOSError, PyRuntimeError, PyValueError};
 use pyo3::PyErr;
 
+use psonn::error::Vocabulary;
 use psonn::{BackendError, DataError, Error};
 
-/// The exception for `e`, with psonn's message.
+/// The exception for `e`, with psonn's message in Python's words (settings as keywords).
 pub fn to_py(e: Error) -> PyErr {
-    let message = e.to_string();
+    let message = e.message(Vocabulary::Python);
     match e {
         Error::Data(DataError::Io { .. }) | Error::Output { .. } => PyOSError::new_err(message),
         Error::Stopped => PyKeyboardInterrupt::new_err(message),

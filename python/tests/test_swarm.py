@@ -197,6 +197,7 @@ def test_comprehensive_learning_finds_rastrigin_s_minimum_more_often_than_gbest(
     assert np.mean(clpso) < 0.5 * np.mean(gbest), (clpso, gbest)
 
 
-def test_comprehensive_learning_refuses_a_social_acceleration():
-    with pytest.raises(ValueError, match="c2"):
+def test_comprehensive_learning_refuses_a_social_acceleration_in_python_s_words():
+    with pytest.raises(ValueError, match="leave c2 out") as refused:
         psonn.Swarm(3, 10, 5, velocity="comprehensive", c2=1.0)
+    assert "--" not in str(refused.value)

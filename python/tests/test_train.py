@@ -163,7 +163,7 @@ def test_a_state_space_model_trains_from_arrays_and_simulates_as_its_report():
     sim = run.model.simulate(u, y)
     assert sim["free_run"].shape == (298, 1)
     assert np.all(np.isfinite(sim["free_run"]))
-    with pytest.raises(ValueError, match="--model ss"):
+    with pytest.raises(ValueError, match='model="ss"'):
         psonn.train(u, y, hidden=4, lags=(2, 2), layers=(4, 5, 1), progress=False)
 
 

@@ -16,12 +16,17 @@ pub mod sweep;
 pub mod train;
 pub mod tune;
 
+use psonn::error::Vocabulary;
 use psonn::Error;
 
-/// The one-line message for an error; configuration errors name the flag.
+/// The one-line message for an error in the command line's words; configuration errors name
+/// the flag.
 pub fn describe(e: &Error) -> String {
-    match e {
-        Error::Config(c) => format!("--{}: {}", c.field, c.reason),
-        other => other.to_string(),
-    }
+    e.message(Vocabulary::Flags)
+}
+
+/// The one-line message for an error in the service's words: settings as its JSON request
+/// fields.
+pub fn describe_to_service(e: &Error) -> String {
+    e.message(Vocabulary::Json)
 }

@@ -88,7 +88,7 @@ impl BenchArgs {
         let state_space =
             match ModelName::parse(&self.model)? {
                 ModelName::Net if self.states.is_some() => {
-                    return Err(ConfigError::new("states", "is a setting of --model ss").into())
+                    return Err(ConfigError::new("states", "is a setting of ⟨model=ss⟩").into())
                 }
                 ModelName::Net => None,
                 ModelName::StateSpace => Some(self.states.unwrap_or(2)),
@@ -101,7 +101,7 @@ impl BenchArgs {
         if state_space.is_some() && self.layers.is_some() {
             return Err(ConfigError::new(
                 "layers",
-                "a state-space model's f and g are sized by --hidden",
+                "a state-space model's f and g are sized by ⟨hidden⟩",
             )
             .into());
         }

@@ -303,7 +303,7 @@ impl TrainArgs {
         ];
         if let Some((flag, _)) = given.iter().find(|(_, set)| *set) {
             if !Method::parse(&self.method).is_ok_and(|m| m.polishes()) {
-                return Err(ConfigError::new(*flag, "is a setting of --method pso-lm").into());
+                return Err(ConfigError::new(*flag, "is a setting of ⟨method=pso-lm⟩").into());
             }
         }
         Ok(PolishConfig {
@@ -329,7 +329,7 @@ impl TrainArgs {
             (Some(es), Some(patience)) => Ok(Some(EarlyStopping { patience, ..es })),
             (None, Some(_)) => Err(ConfigError::new(
                 "patience",
-                "needs early stopping (--validation-split, on by default for lm with --lags)",
+                "needs early stopping (⟨validation-split⟩, on by default for lm with ⟨lags⟩)",
             )
             .into()),
             (chosen, None) => Ok(chosen),
@@ -368,7 +368,7 @@ impl TrainArgs {
                 if self.inputs.is_empty() || self.outputs.is_empty() {
                     return Err(ConfigError::new(
                         "data",
-                        "a CSV file needs --inputs and --outputs naming its columns",
+                        "a CSV file needs ⟨inputs⟩ and ⟨outputs⟩ naming its columns",
                     )
                     .into());
                 }

@@ -85,7 +85,7 @@ impl ModelName {
             Self::Net | Self::NarxLinear => {
                 for (flag, given) in [("states", states.is_some()), ("hidden", hidden.is_some())] {
                     if given {
-                        return Err(ConfigError::new(flag, "is a setting of --model ss"));
+                        return Err(ConfigError::new(flag, "is a setting of ⟨model=ss⟩"));
                     }
                 }
                 Ok(if self == Self::Net {
@@ -98,7 +98,7 @@ impl ModelName {
                 let Some(lags) = lags else {
                     return Err(ConfigError::new(
                         "model",
-                        "a state-space model is of a time series: give --lags N,N",
+                        "a state-space model is of a time series: give ⟨lags=N,N⟩",
                     ));
                 };
                 Ok(ModelKind::StateSpace(StateSpaceSpec {
@@ -213,7 +213,7 @@ mod tests {
         let e = ModelName::StateSpace
             .kind((None, None), None, 1)
             .unwrap_err();
-        assert!(e.reason.contains("give --lags N,N"), "{}", e.reason);
+        assert!(e.to_string().contains("give --lags N,N"), "{e}");
     }
 
     #[test]

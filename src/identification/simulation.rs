@@ -44,7 +44,7 @@ impl Fit {
             ("one-step", None) => Ok(Self::OneStep),
             ("one-step", Some(_)) => Err(ConfigError::new(
                 "horizon",
-                "a horizon is for --fit simulation",
+                "a horizon is for ⟨fit=simulation⟩",
             )),
             ("simulation", Some(0)) => Err(ConfigError::new("horizon", "must be at least 1 step")),
             ("simulation", h) => Ok(Self::Simulation { horizon: h }),

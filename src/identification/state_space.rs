@@ -55,7 +55,7 @@ impl StateSpaceSpec {
             return Err(ConfigError::new(
                 "lags",
                 format!(
-                    "a state-space model's encoder reads n past inputs and outputs: give --lags N,N (delay 1), got {},{},{}",
+                    "a state-space model's encoder reads n past inputs and outputs: give ⟨lags=N,N⟩ (delay 1), got {},{},{}",
                     lags.inputs, lags.outputs, lags.delay
                 ),
             ));

@@ -80,7 +80,7 @@ impl BenchPlan {
             {
                 return Err(ConfigError::new(
                     "layers",
-                    format!("--fit simulation benches one input and one output: with --lags {},{} the network is {n_in},…,1, got {bad:?}", lags.inputs, lags.outputs),
+                    format!("⟨fit=simulation⟩ benches one input and one output: with ⟨lags={},{}⟩ the network is {n_in},…,1, got {bad:?}", lags.inputs, lags.outputs),
                 ));
             }
         }
@@ -88,13 +88,13 @@ impl BenchPlan {
             let Some(lags) = self.simulation else {
                 return Err(ConfigError::new(
                     "model",
-                    "a state-space model is benched on the simulation fit: --fit simulation",
+                    "a state-space model is benched on the simulation fit: ⟨fit=simulation⟩",
                 ));
             };
             if states == 0 || lags.inputs != lags.outputs {
                 return Err(ConfigError::new(
                     "states",
-                    format!("a state-space bench needs at least one state and --lags N,N, got {states} states and --lags {},{}", lags.inputs, lags.outputs),
+                    format!("a state-space bench needs at least one state and ⟨lags=N,N⟩, got {states} states and ⟨lags={},{}⟩", lags.inputs, lags.outputs),
                 ));
             }
             if let Some(bad) = self.networks.iter().find(|l| l.len() != 3) {

@@ -308,13 +308,13 @@ impl SweepPlan {
                 "a sweep's cells are networks (net) or state-space models (ss), got 'narx-linear'",
             )),
             (ModelName::Net, Some(_)) => {
-                return Err(ConfigError::new("states", "is a setting of --model ss"))
+                return Err(ConfigError::new("states", "is a setting of ⟨model=ss⟩"))
             }
             (ModelName::Net, None) => {}
             (ModelName::StateSpace, _) if self.fit != "simulation" => {
                 return Err(ConfigError::new(
                     "fit",
-                    "a state-space sweep fits the simulation error: give --fit simulation",
+                    "a state-space sweep fits the simulation error: give ⟨fit=simulation⟩",
                 ))
             }
             (ModelName::StateSpace, _) => {}
@@ -461,13 +461,13 @@ pub fn claim(dir: &Path, plan: &SweepPlan, shard: Option<Shard>) -> Result<(), E
                 message: format!("not a psonn sweep plan: {e}"),
             })?;
             if theirs.fingerprint != mine.fingerprint || theirs.plan != mine.plan {
-                return Err(ConfigError::new("out", format!("{} holds another sweep (fingerprint {:08x}, this one {:08x}); use another --out", dir.display(), theirs.fingerprint, mine.fingerprint)).into());
+                return Err(ConfigError::new("out", format!("{} holds another sweep (fingerprint {:08x}, this one {:08x}); use another ⟨out⟩", dir.display(), theirs.fingerprint, mine.fingerprint)).into());
             }
             if theirs.shard != mine.shard {
                 return Err(ConfigError::new(
                     "shard",
                     format!(
-                        "{} holds {} of this sweep, this run is {}; give the folder's own shard, or another --out",
+                        "{} holds {} of this sweep, this run is {}; give the folder's own shard, or another ⟨out⟩",
                         dir.display(),
                         share(theirs.shard),
                         share(mine.shard)

@@ -80,7 +80,7 @@ impl LmConfig {
         if params > MAX_PARAMS {
             return Err(ConfigError::new(
                 "method",
-                format!("LM takes models of up to {MAX_PARAMS} parameters (JᵀJ is parameters² and factorised every step); this one has {params}: use --method pso (a network: also --method bp), or a smaller model"),
+                format!("LM takes models of up to {MAX_PARAMS} parameters (JᵀJ is parameters² and factorised every step); this one has {params}: use ⟨method=pso⟩ (a network: also ⟨method=bp⟩), or a smaller model"),
             ));
         }
         let positive = |v: f64| v.is_finite() && v > 0.0;
@@ -94,7 +94,7 @@ impl LmConfig {
             return Err(ConfigError::new(
                 "mu-max",
                 format!(
-                    "must be finite and at least --mu ({}), got {}",
+                    "must be finite and at least ⟨mu⟩ ({}), got {}",
                     self.mu, self.mu_max
                 ),
             ));

@@ -238,7 +238,7 @@ pub fn velocity_rule(
             if inertia.is_some() {
                 return Err(ConfigError::new(
                     "inertia",
-                    "--velocity constriction replaces the inertia weight with χ; leave --inertia out",
+                    "⟨velocity=constriction⟩ replaces the inertia weight with χ; leave ⟨inertia⟩ out",
                 ));
             }
             let (c1, c2) = (c1.unwrap_or(2.05), c2.unwrap_or(2.05));
@@ -273,7 +273,7 @@ pub fn velocity_rule(
                 if given {
                     return Err(ConfigError::new(
                         flag,
-                        "--velocity competitive moves losers by random weights and φ; leave --inertia, --c1 and --c2 out",
+                        "⟨velocity=competitive⟩ moves losers by random weights and φ; leave ⟨inertia⟩, ⟨c1⟩ and ⟨c2⟩ out",
                     ));
                 }
             }
@@ -305,7 +305,7 @@ fn comprehensive_rule(
     if c2.is_some() {
         return Err(ConfigError::new(
             "c2",
-            "comprehensive learning has one pull, towards each dimension's exemplar (its c is --c1); leave --c2 out",
+            "comprehensive learning has one pull, towards each dimension's exemplar (its c is ⟨c1⟩); leave ⟨c2⟩ out",
         ));
     }
     let (start, end) = match VelocityRule::parse(inertia.unwrap_or("0.9:0.4"))? {
@@ -461,7 +461,7 @@ impl PsoConfig {
                 if self.topology != TopologyConfig::Global {
                     return Err(ConfigError::new(
                         "topology",
-                        "comprehensive learning draws each dimension's exemplar from the whole swarm; it takes no topology (leave --topology global)",
+                        "comprehensive learning draws each dimension's exemplar from the whole swarm; it takes no topology (leave ⟨topology=global⟩)",
                     ));
                 }
                 if self.particles < 2 {
@@ -485,7 +485,7 @@ impl PsoConfig {
                 if self.topology != TopologyConfig::Global {
                     return Err(ConfigError::new(
                         "topology",
-                        "the competitive rule pairs particles at random across the whole swarm; it takes no topology (leave --topology global)",
+                        "the competitive rule pairs particles at random across the whole swarm; it takes no topology (leave ⟨topology=global⟩)",
                     ));
                 }
                 if self.particles < 2 {
@@ -517,7 +517,7 @@ impl PsoConfig {
         } else if self.walls != WallsConfig::Absorb {
             return Err(ConfigError::new(
                 "walls",
-                "walls are the bounds' (without --bounds a particle meets none); give --bounds LO:HI",
+                "walls are the bounds' (without ⟨bounds⟩ a particle meets none); give ⟨bounds=LO:HI⟩",
             ));
         }
         interval("init-range", self.init_range)?;

@@ -211,7 +211,7 @@ fn end_job(shared: &Shared, id: i64, outcome: Result<Option<String>, Error>) {
             return;
         }
         Err(e) => {
-            let message = crate::commands::describe(&e);
+            let message = crate::commands::describe_to_service(&e);
             let message = super::without_path(&message, &shared.job_dir(id));
             (JobState::Failed, None, Some(message))
         }

@@ -231,7 +231,8 @@ mod tests {
             e.reason
         );
         let e = parse_candidate("x=--layers 2,5,1", &[1]).unwrap_err();
-        assert!(e.reason.contains("needs --lags"), "{}", e.reason);
+        let words = crate::vocabulary::Vocabulary::Flags.words(&e.reason);
+        assert!(words.contains("needs --lags"), "{words}");
         assert!(parse_candidate("no-equals", &[1]).is_err());
     }
 

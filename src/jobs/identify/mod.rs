@@ -27,6 +27,7 @@ use crate::identification::model::Model;
 use crate::jobs::sweep::Shard;
 use crate::jobs::train::{DataSource, FreeRunTrace, TrainJob, TrainResult};
 use crate::optim::stop::StopSignal;
+use crate::vocabulary::setting;
 
 pub use candidates::Candidate;
 pub use score::{Disqualified, FoldScore};
@@ -309,7 +310,7 @@ impl IdentifyJob {
     /// train jobs (a linear candidate's is its lags' job).
     pub fn validate(&self) -> Result<Vec<TrainJob>, Error> {
         if self.inputs.is_empty() || self.outputs.is_empty() {
-            return Err(ConfigError::new("inputs", "identify needs --inputs and --outputs").into());
+            return Err(ConfigError::new("inputs", "identify needs ⟨inputs⟩ and ⟨outputs⟩").into());
         }
         if self.folds < 2 || self.folds > 20 {
             return Err(ConfigError::new(
@@ -361,7 +362,7 @@ impl IdentifyJob {
         let job = args.job().map_err(|e| match e {
             Error::Config(e) => ConfigError::new(
                 "candidate",
-                format!("'{}': --{}: {}", c.name(), e.field, e.reason),
+                format!("'{}': {}: {}", c.name(), setting(&e.field, None), e.reason),
             )
             .into(),
             other => other,
@@ -369,14 +370,14 @@ impl IdentifyJob {
         if job.lags.is_none() {
             return Err(ConfigError::new(
                 "candidate",
-                format!("'{}': a dynamic model needs --lags", c.name()),
+                format!("'{}': a dynamic model needs ⟨lags⟩", c.name()),
             )
             .into());
         }
         job.validate().map_err(|e| match e {
             Error::Config(e) => Error::from(ConfigError::new(
                 "candidate",
-                format!("'{}': --{}: {}", c.name(), e.field, e.reason),
+                format!("'{}': {}: {}", c.name(), setting(&e.field, None), e.reason),
             )),
             other => other,
         })?;

@@ -330,7 +330,7 @@ impl TrainJob {
         horizon: Option<usize>,
     ) -> Result<SimulationObjective, Error> {
         let Some(lags) = self.lags else {
-            return Err(ConfigError::new("fit", "a simulation needs --lags").into());
+            return Err(ConfigError::new("fit", "a simulation needs ⟨lags⟩").into());
         };
         let train = self.training_rows(prepared)?;
         self.simulation_over(
@@ -417,7 +417,7 @@ impl TrainJob {
         horizon: Option<usize>,
     ) -> Result<SimulationObjective, Error> {
         let Some(lags) = self.lags else {
-            return Err(ConfigError::new("fit", "a simulation needs --lags").into());
+            return Err(ConfigError::new("fit", "a simulation needs ⟨lags⟩").into());
         };
         let mut train = self.training_rows(prepared)?;
         let mut left = held;

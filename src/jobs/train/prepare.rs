@@ -182,7 +182,7 @@ impl TrainJob {
         {
             return Err(ConfigError::new(
                 "weight-decay",
-                "weight decay is for --method lm on a simulation error (--model ss, or --fit simulation)",
+                "weight decay is for ⟨method=lm⟩ on a simulation error (⟨model=ss⟩, or ⟨fit=simulation⟩)",
             )
             .into());
         }
@@ -194,7 +194,7 @@ impl TrainJob {
             if !self.method.is_gradient() {
                 return Err(ConfigError::new(
                     "validation-split",
-                    "early stopping is for --method bp or lm",
+                    "early stopping is for ⟨method=bp⟩ or lm",
                 )
                 .into());
             }
@@ -206,21 +206,21 @@ impl TrainJob {
         {
             return Err(ConfigError::new(
                 "checkpoint-every",
-                "checkpoints, --resume and --stop-after are for PSO runs",
+                "checkpoints, ⟨resume⟩ and ⟨stop-after⟩ are for PSO runs",
             )
             .into());
         }
         if self.fit != Fit::OneStep {
             let why = if self.lags.is_none() {
-                Some("--fit simulation needs --lags (a time series)")
+                Some("⟨fit=simulation⟩ needs ⟨lags⟩ (a time series)")
             } else if self.method.gradient() == Some(Gradient::Bp) {
-                Some("--fit simulation is for PSO and LM: BP fits the one-step error")
+                Some("⟨fit=simulation⟩ is for PSO and LM: BP fits the one-step error")
             } else if self.numerics == Numerics::Fast {
-                Some("--numerics fast is not implemented for --fit simulation (its kernels compute exact arithmetic on both backends); use --numerics exact")
+                Some("⟨numerics=fast⟩ is not implemented for ⟨fit=simulation⟩ (its kernels compute exact arithmetic on both backends); use ⟨numerics=exact⟩")
             } else if self.test_source.is_none()
                 && self.spec.split == crate::data::Split::Interleaved
             {
-                Some("--fit simulation needs contiguous training rows: --split halves or column")
+                Some("⟨fit=simulation⟩ needs contiguous training rows: ⟨split=halves⟩ or column")
             } else {
                 None
             };
@@ -230,7 +230,7 @@ impl TrainJob {
         }
         if let Some(column) = &self.record {
             let why = if self.lags.is_none() {
-                Some("--record separates the experiments of a time series: it needs --lags")
+                Some("⟨record⟩ separates the experiments of a time series: it needs ⟨lags⟩")
             } else if self.spec.numeric_columns().contains(column) {
                 Some("the record column cannot also be an input or output")
             } else {
@@ -242,14 +242,14 @@ impl TrainJob {
         }
         if self.init_from.is_some() && self.fit == Fit::OneStep {
             return Err(
-                ConfigError::new("init-from", "a warm start is for --fit simulation").into(),
+                ConfigError::new("init-from", "a warm start is for ⟨fit=simulation⟩").into(),
             );
         }
         if self.init_from_arx {
             let why = if self.fit == Fit::OneStep {
-                Some("a warm start is for --fit simulation".to_string())
+                Some("a warm start is for ⟨fit=simulation⟩".to_string())
             } else if self.init_from.is_some() {
-                Some("give --init-from or --init-from-arx, not both".to_string())
+                Some("give ⟨init-from⟩ or ⟨init-from-arx⟩, not both".to_string())
             } else if self.layers.len() != 3
                 || self.layers[1] < self.layers[2]
                 || self.output != OutputActivation::Linear
@@ -268,7 +268,7 @@ impl TrainJob {
         if c.checkpoint_every == Some(0) || c.stop_after == Some(0) {
             return Err(ConfigError::new(
                 "checkpoint-every",
-                "--checkpoint-every and --stop-after need a positive number of iterations",
+                "⟨checkpoint-every⟩ and ⟨stop-after⟩ need a positive number of iterations",
             )
             .into());
         }
@@ -283,7 +283,7 @@ impl TrainJob {
     /// The checks of `--model narx-linear`.
     fn validate_linear_path(&self, layout: &MlpLayout) -> Result<(), Error> {
         let why = if self.lags.is_none() {
-            Some(("model", "a linear path is a NARX model's: give --lags"))
+            Some(("model", "a linear path is a NARX model's: give ⟨lags⟩"))
         } else if !self.method.is_plain_swarm() {
             Some((
                 "method",
@@ -294,7 +294,7 @@ impl TrainJob {
         } else if self.numerics == Numerics::Fast {
             Some((
                 "numerics",
-                "a linear path runs in the simulation kernel's exact arithmetic; use --numerics exact",
+                "a linear path runs in the simulation kernel's exact arithmetic; use ⟨numerics=exact⟩",
             ))
         } else if self.init_from.is_some() || self.init_from_arx {
             Some((
@@ -304,7 +304,7 @@ impl TrainJob {
         } else if self.test_source.is_none() && self.spec.split == Split::Interleaved {
             Some((
                 "split",
-                "a linear path is fitted through the simulation kernel, on contiguous training rows: --split halves or column",
+                "a linear path is fitted through the simulation kernel, on contiguous training rows: ⟨split=halves⟩ or column",
             ))
         } else {
             None

@@ -50,7 +50,7 @@ impl DataSource {
         if matches!(self, DataSource::Builtin(_)) {
             return Err(ConfigError::new(
                 "record",
-                "the built-in data sets are one record each; --record is for CSV files",
+                "the built-in data sets are one record each; ⟨record⟩ is for CSV files",
             )
             .into());
         }

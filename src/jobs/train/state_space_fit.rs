@@ -28,7 +28,7 @@ impl TrainJob {
         let (Some(spec), Some(lags)) = (self.model.state_space(), &self.lags) else {
             return Err(ConfigError::new(
                 "model",
-                "a state-space model is of a time series: give --lags N,N",
+                "a state-space model is of a time series: give ⟨lags=N,N⟩",
             )
             .into());
         };
@@ -54,7 +54,7 @@ impl TrainJob {
         if self.numerics == Numerics::Fast {
             return refuse(
                 "numerics",
-                "a state-space model is simulated in exact arithmetic on both backends; use --numerics exact",
+                "a state-space model is simulated in exact arithmetic on both backends; use ⟨numerics=exact⟩",
             );
         }
         if self.init_from.is_some() || self.init_from_arx {
@@ -69,7 +69,7 @@ impl TrainJob {
             {
                 return refuse(
                     "patience",
-                    "a swarm runs every iteration: --validation-split alone selects its model",
+                    "a swarm runs every iteration: ⟨validation-split⟩ alone selects its model",
                 );
             }
             es.validate()?;

@@ -250,7 +250,7 @@ pub(super) fn queue(api: &Api, request: JobRequest) -> ApiResult<JobRecord> {
             } else {
                 StatusCode::INTERNAL_SERVER_ERROR
             };
-            ApiError::new(status, crate::commands::describe(&e))
+            ApiError::new(status, crate::commands::describe_to_service(&e))
         })?;
         within_limits(&api.limits, &workload)?;
         Ok(workload.steps)

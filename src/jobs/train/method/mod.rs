@@ -175,7 +175,7 @@ impl Method {
             Some(own) if !(own.holds)(rule) => Err(ConfigError::new(
                 "velocity",
                 format!(
-                    "--method {} flies --velocity {} (its settings, or leave --velocity out)",
+                    "⟨method={}⟩ flies ⟨velocity={}⟩ (its settings, or leave ⟨velocity⟩ out)",
                     self.0.name, own.velocity
                 ),
             )),
