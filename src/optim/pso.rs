@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::ConfigError;
+use psonn_fallback::swarm::{CLPSO_ACCELERATION, DEFAULT_REFRESH_GAP};
 use psonn_fallback::{Inertia, Norm, SwarmParams, Topology, UpdateRule, Walls, MAX_NEAREST};
 
 /// Most particles in one swarm.
@@ -61,8 +62,6 @@ pub enum VelocityRule {
 
 /// φ of `--velocity competitive` without a value.
 pub const DEFAULT_CSO_PHI: f32 = 0.1;
-/// The refreshing gap of `--velocity comprehensive` without a value (Liang et al.'s m).
-pub use psonn_fallback::swarm::{CLPSO_ACCELERATION, DEFAULT_REFRESH_GAP};
 /// Particles per sub-swarm and iterations between regroupings of `--topology dms` without
 /// values (Liang & Suganthan 2005).
 pub const DEFAULT_DMS: (u32, u32) = (3, 5);

@@ -5,7 +5,7 @@
 use bytemuck::{Pod, Zeroable};
 
 use super::registry::{sample_rng, series, uniform, windows};
-use super::series::{SeriesKernel, SeriesScorer};
+use super::series::{Series, SeriesKernel, SeriesScorer};
 use super::{
     HostObjective, KernelEntry, KernelObjective, KernelSample, NarxSimulation, Objective,
     SampleProblem,
@@ -152,13 +152,7 @@ impl KernelObjective for SimulationError<'_> {
             "this simulation (every window, every step)",
             sim_loops(problem),
         )?;
-        Ok(Box::new(SeriesScorer::upload(
-            gpu,
-            problem,
-            (&problem.u, &problem.y),
-            &problem.windows,
-            &problem.origin,
-        )?))
+        Ok(Box::new(SeriesScorer::upload(gpu, problem)?))
     }
 }
 
@@ -169,6 +163,9 @@ impl SeriesKernel for NarxSimulation {
     const ENTRY: &'static str = "narx_sim";
     fn params(&self, particles: usize, first: usize) -> SimParams {
         SimParams::of(self, particles, first)
+    }
+    fn series(&self) -> Series<'_> {
+        ((&self.u, &self.y), &self.windows, &self.origin)
     }
 }
 

@@ -19,7 +19,13 @@ pub(super) trait SeriesKernel {
     const ENTRY: &'static str;
     /// The uniform for the `particles` particles of a chunk from batch index `first`.
     fn params(&self, particles: usize, first: usize) -> Self::Params;
+    /// The record's normalised input and output series, the windows simulated and the origin
+    /// positions are offsets from (bindings 2–5).
+    fn series(&self) -> Series<'_>;
 }
+
+/// What a simulation kernel reads besides the positions: (u, y), windows, origin.
+pub(super) type Series<'a> = ((&'a [Vec<f32>], &'a [Vec<f32>]), &'a [[u32; 2]], &'a [f32]);
 
 /// The device scorer of every simulation kernel: its problem and its series on the device; each
 /// chunk's pass binds the uniform, the chunk's positions, the series and the fitness.
@@ -31,13 +37,8 @@ pub(super) struct SeriesScorer<'o, K> {
 impl<'o, K: SeriesKernel> SeriesScorer<'o, K> {
     /// Uploads the series, windows and origin of `problem` (bindings 2–5), once for every chunk
     /// and iteration.
-    pub(super) fn upload(
-        gpu: &GpuBackend,
-        problem: &'o K,
-        series: (&[Vec<f32>], &[Vec<f32>]),
-        windows: &[[u32; 2]],
-        origin: &[f32],
-    ) -> Result<Self, BackendError> {
+    pub(super) fn upload(gpu: &GpuBackend, problem: &'o K) -> Result<Self, BackendError> {
+        let (series, windows, origin) = problem.series();
         Ok(Self {
             problem,
             series: SeriesOnDevice::upload(gpu, K::LABEL, series, windows, origin)?,

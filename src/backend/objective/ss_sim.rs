@@ -5,7 +5,7 @@
 use bytemuck::{Pod, Zeroable};
 
 use super::registry::{sample_rng, series, uniform, windows};
-use super::series::{SeriesKernel, SeriesScorer};
+use super::series::{Series, SeriesKernel, SeriesScorer};
 use super::{HostObjective, KernelEntry, KernelObjective, KernelSample, Objective, SampleProblem};
 use crate::backend::gpu::{DeviceScorer, GpuBackend, Twin, MAX_PRIVATE_WIDTH};
 use crate::error::BackendError;
@@ -130,13 +130,7 @@ impl KernelObjective for StateSpaceError<'_> {
             "this state-space simulation (every window, every step)",
             ss_loops(problem),
         )?;
-        Ok(Box::new(SeriesScorer::upload(
-            gpu,
-            problem,
-            (&problem.u, &problem.y),
-            &problem.windows,
-            &problem.origin,
-        )?))
+        Ok(Box::new(SeriesScorer::upload(gpu, problem)?))
     }
 }
 
@@ -147,6 +141,9 @@ impl SeriesKernel for StateSpaceSimulation {
     const ENTRY: &'static str = "ss_sim";
     fn params(&self, particles: usize, first: usize) -> SsParams {
         SsParams::of(self, particles, first)
+    }
+    fn series(&self) -> Series<'_> {
+        ((&self.u, &self.y), &self.windows, &self.origin)
     }
 }
 

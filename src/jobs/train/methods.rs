@@ -81,22 +81,12 @@ impl TrainJob {
                 fingerprint,
                 selection,
             });
-        let polish = self.method.polishes().then_some(&self.polish);
         let schedule = Schedule {
             checkpoint_every: self.control.checkpoint_every,
             stop_after: self.control.stop_after,
             ..Schedule::every(self.pso.iterations, Self::REPORT_EVERY)
         };
-        let mut run = SwarmRun::new(
-            self,
-            backend,
-            &objective,
-            fit,
-            &mut *swarm,
-            dims,
-            polish,
-            selection,
-        );
+        let mut run = SwarmRun::new(self, backend, (&objective, fit), &mut *swarm, selection);
         let mut histories = vec![history];
         if histories[0].is_empty() {
             histories.clear();

@@ -12,17 +12,13 @@ use crate::optim::{Solver, Termination};
 
 /// The swarm of a training run and what it does besides moving.
 pub(super) struct SwarmRun<'r, 'a> {
-    pub job: &'r TrainJob,
-    pub backend: &'r dyn Backend,
-    pub objective: &'r Objective<'r>,
-    pub fit: SwarmFit<'r>,
-    pub swarm: &'r mut (dyn ResidentSwarm + 'a),
-    /// Parameters of one particle.
-    pub dims: usize,
-    /// PSO–LM: when and how much the swarm is polished.
-    pub polish: Option<&'r PolishConfig>,
+    job: &'r TrainJob,
+    backend: &'r dyn Backend,
+    objective: &'r Objective<'r>,
+    fit: SwarmFit<'r>,
+    swarm: &'r mut (dyn ResidentSwarm + 'a),
     /// Model selection on held-out data.
-    pub selection: Option<&'r Selection>,
+    selection: Option<&'r Selection>,
     /// Evaluations the polishes spent.
     pub polish_evaluations: u64,
     /// The iteration last checked by the selection, and last polished: a run resumed or paused
@@ -32,19 +28,13 @@ pub(super) struct SwarmRun<'r, 'a> {
 }
 
 impl<'r, 'a> SwarmRun<'r, 'a> {
-    /// The run of `swarm` for `job` (its polish and selection given).
-    #[expect(
-        clippy::too_many_arguments,
-        reason = "the parts of one training's swarm"
-    )]
+    /// The run of `swarm` for `job` on `objective` (what `fit` describes), with its model
+    /// selection where given; PSO–LM's polish is the job's.
     pub fn new(
         job: &'r TrainJob,
         backend: &'r dyn Backend,
-        objective: &'r Objective<'r>,
-        fit: SwarmFit<'r>,
+        (objective, fit): (&'r Objective<'r>, SwarmFit<'r>),
         swarm: &'r mut (dyn ResidentSwarm + 'a),
-        dims: usize,
-        polish: Option<&'r PolishConfig>,
         selection: Option<&'r Selection>,
     ) -> Self {
         Self {
@@ -53,13 +43,17 @@ impl<'r, 'a> SwarmRun<'r, 'a> {
             objective,
             fit,
             swarm,
-            dims,
-            polish,
             selection,
             polish_evaluations: 0,
             checked: None,
             polished: None,
         }
+    }
+
+    /// PSO–LM's polish settings; `None` for a swarm alone.
+    fn polish(&self) -> Option<&'r PolishConfig> {
+        let job = self.job;
+        job.method.polishes().then_some(&job.polish)
     }
 
     fn polish_now(&mut self, cfg: &PolishConfig) -> Result<(), Error> {
@@ -85,11 +79,14 @@ impl Solver for SwarmRun<'_, '_> {
             .selection
             .filter(|_| it.is_multiple_of(Selection::EVERY) && self.checked != Some(it))
         {
-            s.check(it, self.swarm.state()?.gbest_position(self.dims));
+            s.check(
+                it,
+                self.swarm.state()?.gbest_position(self.objective.dims()),
+            );
             self.checked = Some(it);
         }
         if let Some(p) = self
-            .polish
+            .polish()
             .filter(|p| it > 0 && it.is_multiple_of(p.every) && self.polished != Some(it))
         {
             if !self.swarm.finished() {
@@ -98,7 +95,7 @@ impl Solver for SwarmRun<'_, '_> {
             self.polished = Some(it);
         }
         // Up to the next polish or selection check, whichever comes first.
-        let to_polish = self.polish.map(|p| (it / p.every + 1) * p.every - it);
+        let to_polish = self.polish().map(|p| (it / p.every + 1) * p.every - it);
         let to_check = self
             .selection
             .map(|_| (it / Selection::EVERY + 1) * Selection::EVERY - it);
@@ -125,7 +122,7 @@ impl Solver for SwarmRun<'_, '_> {
     /// The run ends with a polish of where the swarm ended (the convergence's last entry is the
     /// global best after it), then the selection's check of the final global best.
     fn end(&mut self, histories: &mut [Vec<f64>]) -> Result<(), Error> {
-        if let Some(p) = self.polish {
+        if let Some(p) = self.polish() {
             self.polish_now(p)?;
             if let Some(last) = histories.first_mut().and_then(|h| h.last_mut()) {
                 *last = self.swarm.gbest_fitness();
@@ -133,7 +130,7 @@ impl Solver for SwarmRun<'_, '_> {
         }
         if let Some(s) = self.selection {
             let state = self.swarm.state()?;
-            s.check(state.iteration, state.gbest_position(self.dims));
+            s.check(state.iteration, state.gbest_position(self.objective.dims()));
         }
         Ok(())
     }

@@ -5,7 +5,6 @@ use super::{Gradient, MethodSpec, Solver};
 pub(super) const SPEC: MethodSpec = MethodSpec {
     name: "bp",
     label: "BP-NN",
-    about: "back-propagation from the initial swarm's best particle (the paper's BP-NN)",
     solver: Solver::Descent(Gradient::Bp),
     rule: None,
 };

@@ -11,7 +11,6 @@ use crate::optim::VelocityRule;
 pub(super) const SPEC: MethodSpec = MethodSpec {
     name: "clpso",
     label: "CLPSO-NN",
-    about: "comprehensive learning PSO (Liang et al. 2006): per-dimension exemplars",
     solver: Solver::Swarm { polished: false },
     rule: Some(SwarmRule {
         velocity: "comprehensive",

@@ -6,7 +6,6 @@ use super::{Gradient, MethodSpec, Solver};
 pub(super) const SPEC: MethodSpec = MethodSpec {
     name: "lm",
     label: "LM-NN",
-    about: "Levenberg–Marquardt from the initial swarm's best particle",
     solver: Solver::Descent(Gradient::Lm),
     rule: None,
 };

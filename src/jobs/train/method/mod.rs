@@ -15,7 +15,7 @@ use serde::{Serialize, Serializer};
 use crate::error::ConfigError;
 use crate::optim::VelocityRule;
 
-/// Every method, in the order `--method`'s help lists them.
+/// Every method, in the order `--method`'s parse error lists them.
 const REGISTRY: [&MethodSpec; 5] = [
     &pso::SPEC,
     &bp::SPEC,
@@ -63,8 +63,6 @@ pub struct MethodSpec {
     pub name: &'static str,
     /// The label of reports and plots (the paper's PSO-NN, BP-NN, …).
     pub label: &'static str,
-    /// One line for `--method`'s help.
-    pub about: &'static str,
     /// What it runs.
     pub solver: Solver,
     /// A swarm method's own velocity rule (`None`: any of psonn's).
@@ -123,11 +121,6 @@ impl Method {
     /// The paper's label (PSO-NN, BP-NN, LM-NN, PSO-LM-NN, …).
     pub fn label(self) -> &'static str {
         self.0.label
-    }
-
-    /// One line for `--method`'s help.
-    pub fn about(self) -> &'static str {
-        self.0.about
     }
 
     /// What it runs.

@@ -5,7 +5,6 @@ use super::{MethodSpec, Solver};
 pub(super) const SPEC: MethodSpec = MethodSpec {
     name: "pso",
     label: "PSO-NN",
-    about: "particle swarm optimisation of the weights (the paper's PSO-NN)",
     solver: Solver::Swarm { polished: false },
     rule: None,
 };

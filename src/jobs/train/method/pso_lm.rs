@@ -6,7 +6,6 @@ use super::{MethodSpec, Solver};
 pub(super) const SPEC: MethodSpec = MethodSpec {
     name: "pso-lm",
     label: "PSO-LM-NN",
-    about: "PSO whose best particles LM polishes every --polish-every iterations",
     solver: Solver::Swarm { polished: true },
     rule: None,
 };
