@@ -1604,3 +1604,35 @@ fn every_registered_kernel_agrees_with_its_twin_on_its_samples() {
         }
     }
 }
+
+#[test]
+fn new_coefficients_between_calls_move_the_gpu_swarm_as_the_cpu_one() {
+    let Some(g) = bit_identical_gpu() else { return };
+    let cpu = CpuBackend::new(2).unwrap();
+    let net = layout(&[2, 20, 2], 1.0, OutputActivation::Linear);
+    let (data, _) = random_case(&mut StdRng::seed_from_u64(23), &[2, 20, 2], 60, 0, 1.0);
+    let cfg = PsoConfig {
+        particles: 30,
+        iterations: 40,
+        ..Default::default()
+    };
+    let retuned = |backend: &dyn Backend| {
+        let mut swarm = backend
+            .start_swarm(SwarmJob {
+                objective: Objective::network(&net, &data),
+                params: cfg.swarm_params(8),
+                resume: None,
+            })
+            .unwrap();
+        let mut history = swarm.run(10).unwrap();
+        swarm.set_coefficients(0.6, 1.5, 2.5).unwrap();
+        history.extend(swarm.run(10).unwrap());
+        swarm.set_coefficients(0.3, 2.0, 1.0).unwrap();
+        history.extend(swarm.run(20).unwrap());
+        (history, swarm.state().unwrap())
+    };
+    let (hc, sc) = retuned(&cpu);
+    let (hg, sg) = retuned(&*g);
+    assert_eq!(bits(&hc), bits(&hg));
+    assert_eq!(sc, sg);
+}

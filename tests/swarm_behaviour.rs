@@ -714,3 +714,40 @@ fn comprehensive_learning_escapes_rastrigin_s_local_minima_where_gbest_stalls() 
         "CLPSO finds the global minimum in most runs: {cl:?}"
     );
 }
+
+#[test]
+fn a_swarm_with_new_coefficients_moves_as_one_resumed_with_them() {
+    let cfg = PsoConfig {
+        bounds: Some((-5.0, 5.0)),
+        init_range: (-5.0, 5.0),
+        ..pso(20, 60)
+    };
+    let backend = CpuBackend::new(2).unwrap();
+    let start = |params, resume| {
+        backend
+            .start_swarm(SwarmJob {
+                objective: Objective::Host {
+                    name: "the sphere",
+                    objective: &Sphere(6),
+                },
+                params,
+                resume,
+            })
+            .unwrap()
+    };
+    let mut retuned = start(cfg.swarm_params(4), None);
+    retuned.run(15).unwrap();
+    let mid = retuned.state().unwrap();
+    retuned.set_coefficients(0.5, 1.25, 1.75).unwrap();
+    let after = retuned.run(20).unwrap();
+    let mut params = cfg.swarm_params(4);
+    (params.inertia, params.c1, params.c2) = (psonn_fallback::Inertia::Constant(0.5), 1.25, 1.75);
+    let mut resumed = start(params, Some(mid.clone()));
+    let bits = |h: &[f64]| h.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(&after), bits(&resumed.run(20).unwrap()));
+    assert_eq!(retuned.state().unwrap(), resumed.state().unwrap());
+    // The old coefficients would have moved it elsewhere.
+    let mut unchanged = start(cfg.swarm_params(4), Some(mid));
+    unchanged.run(20).unwrap();
+    assert_ne!(unchanged.state().unwrap(), retuned.state().unwrap());
+}

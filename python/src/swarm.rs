@@ -22,7 +22,6 @@ use psonn::flags::{CommonArgs, TrainArgs};
 use psonn::optim::checkpoint::Checkpoint;
 use psonn::optim::{PsoConfig, VelocityRule};
 use psonn::Error;
-use psonn_fallback::Inertia;
 
 use crate::errors::{flag_error, to_py, IntoPy};
 use crate::running::warn;
@@ -167,14 +166,14 @@ fn serve(
         }
         Err(e) => return failed(e),
     };
-    let (mut params, resume) = job;
-    let objective = || Objective::Host {
+    let (params, resume) = job;
+    let objective = Objective::Host {
         name: "the Python objective",
         objective: &remote,
     };
     let mut swarm = match backend.start_swarm(SwarmJob {
-        objective: objective(),
-        params: params.clone(),
+        objective,
+        params,
         resume,
     }) {
         Ok(s) => s,
@@ -209,27 +208,15 @@ fn serve(
         };
         let answer = match command {
             Some(Command::Step(coefficients)) => {
-                // New coefficients: the swarm goes on from its state under them (the state is
-                // all a run needs, its random numbers being counter-based), in the same round
-                // trip as the step they apply to.
-                let restarted = match coefficients {
+                // New coefficients reach the resident swarm in the same round trip as the step
+                // they apply to.
+                let set = match coefficients {
                     None => Ok(()),
                     Some(Coefficients { inertia, c1, c2 }) => {
-                        (params.inertia, params.c1, params.c2) =
-                            (Inertia::Constant(inertia), c1, c2);
-                        swarm
-                            .state()
-                            .and_then(|state| {
-                                backend.start_swarm(SwarmJob {
-                                    objective: objective(),
-                                    params: params.clone(),
-                                    resume: Some(state),
-                                })
-                            })
-                            .map(|s| swarm = s)
+                        swarm.set_coefficients(inertia, c1, c2)
                     }
                 };
-                match restarted.and_then(|()| swarm.run(1)) {
+                match set.and_then(|()| swarm.run(1)) {
                     Ok(history) => moved(swarm.as_mut(), history),
                     Err(e) => Event::Failed(e.into()),
                 }

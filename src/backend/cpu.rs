@@ -86,6 +86,11 @@ impl<O: HostObjective> ResidentSwarm for CpuResident<O> {
         self.swarm.replace(replacements);
         Ok(())
     }
+
+    fn set_coefficients(&mut self, inertia: f32, c1: f32, c2: f32) -> Result<(), BackendError> {
+        self.swarm.set_coefficients(inertia, c1, c2);
+        Ok(())
+    }
 }
 
 impl CpuBackend {

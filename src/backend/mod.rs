@@ -97,6 +97,10 @@ pub trait ResidentSwarm {
     /// restarting the swarm; what crosses to a device is the replaced rows, the swarm's personal
     /// best fitness and its control word.
     fn replace(&mut self, replacements: &[Replacement]) -> Result<(), BackendError>;
+    /// From the next move on, a constant inertia weight `inertia` and accelerations `c1`, `c2`
+    /// (a caller's schedule, set between calls), without restarting the swarm: the moves are
+    /// those of a swarm resumed from this state with these coefficients.
+    fn set_coefficients(&mut self, inertia: f32, c1: f32, c2: f32) -> Result<(), BackendError>;
     /// A line for the user about where this swarm runs, when it is not where they asked
     /// (an objective without a GPU kernel on a GPU backend).
     fn notice(&self) -> Option<String> {

@@ -514,6 +514,14 @@ mod tests {
             ) -> Result<(), crate::BackendError> {
                 self.0.replace(replacements)
             }
+            fn set_coefficients(
+                &mut self,
+                inertia: f32,
+                c1: f32,
+                c2: f32,
+            ) -> Result<(), crate::BackendError> {
+                self.0.set_coefficients(inertia, c1, c2)
+            }
             fn notice(&self) -> Option<String> {
                 Some("notice: on the host".into())
             }

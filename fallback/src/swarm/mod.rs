@@ -33,6 +33,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{RwLock, RwLockReadGuard};
 
 use crate::claims::{ClaimRange, SwarmRows};
+use crate::inertia::Inertia;
 use crate::permutation::{Permutation, Purpose};
 use crate::philox;
 use crate::pso_update::{
@@ -135,6 +136,13 @@ impl<O: Objective> CpuSwarm<O> {
     /// Puts particles somewhere new between calls ([`SwarmState::replace`]).
     pub fn replace(&mut self, replacements: &[Replacement]) {
         self.state.replace(self.objective.dims(), replacements);
+    }
+
+    /// From the next move on, the constant inertia weight `inertia` and accelerations `c1`,
+    /// `c2` (the swarm's state stays).
+    pub fn set_coefficients(&mut self, inertia: f32, c1: f32, c2: f32) {
+        self.params.inertia = Inertia::Constant(inertia);
+        (self.params.c1, self.params.c2) = (c1, c2);
     }
 
     /// True when the iteration limit or the target fitness is reached.

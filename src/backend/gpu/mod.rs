@@ -516,6 +516,10 @@ impl ResidentSwarm for OnTheHost<'_> {
         self.swarm.replace(replacements)
     }
 
+    fn set_coefficients(&mut self, inertia: f32, c1: f32, c2: f32) -> Result<(), BackendError> {
+        self.swarm.set_coefficients(inertia, c1, c2)
+    }
+
     fn notice(&self) -> Option<String> {
         Some(self.notice.clone())
     }

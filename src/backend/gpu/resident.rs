@@ -32,6 +32,8 @@ struct Chunk {
     velocities: wgpu::Buffer,
     pbest: wgpu::Buffer,
     eval: EvalPass,
+    /// The update's uniform (its coefficients can change between calls).
+    update_params: wgpu::Buffer,
     update: wgpu::BindGroup,
     bests: wgpu::BindGroup,
     /// Copies the global-best rows out of this chunk (only when the batch has several chunks).
@@ -355,6 +357,7 @@ impl Chunk {
         });
         Ok(Chunk {
             len,
+            update_params,
             sum,
             positions,
             velocities,
@@ -686,6 +689,22 @@ impl<'a> GpuBatch<'a> {
         Ok(())
     }
 
+    /// From the next move on, a constant inertia weight and accelerations c1, c2 for every
+    /// swarm: the plan's settings, whose inertia the next call writes, and each chunk's update
+    /// uniform rewritten.
+    fn set_coefficients(&mut self, inertia: f32, c1: f32, c2: f32) {
+        let p = &mut self.plan.params;
+        p.inertia = psonn_fallback::Inertia::Constant(inertia);
+        (p.c1, p.c2) = (c1, c2);
+        for (c, (start, len)) in self.chunks.iter().zip(self.plan.chunks()) {
+            let params = self.plan.update_params(start, len);
+            self.backend
+                .ctx
+                .queue
+                .write_buffer(&c.update_params, 0, bytemuck::bytes_of(&params));
+        }
+    }
+
     fn swarm_finished(&self, k: usize) -> bool {
         let c = &self.host[k];
         c.done != 0
@@ -888,5 +907,10 @@ impl ResidentSwarm for GpuSwarm<'_> {
 
     fn replace(&mut self, replacements: &[Replacement]) -> Result<(), BackendError> {
         self.batch.replace(0, replacements)
+    }
+
+    fn set_coefficients(&mut self, inertia: f32, c1: f32, c2: f32) -> Result<(), BackendError> {
+        self.batch.set_coefficients(inertia, c1, c2);
+        Ok(())
     }
 }
