@@ -27,7 +27,8 @@ impl ConfigError {
     }
 }
 
-/// Bad input data: files, columns, cells, ranges.
+/// Bad input data: files, columns, cells, ranges. Displayed in the command line's words; a
+/// message names the settings it suggests marked ([`crate::vocabulary`]).
 #[derive(Debug, thiserror::Error)]
 pub enum DataError {
     /// The file could not be opened or read.
@@ -39,7 +40,7 @@ pub enum DataError {
         source: std::io::Error,
     },
     /// Something wrong at a place in a file: `line` is 1-based and counts the header.
-    #[error("{path}:{line}{}: {message}", column.map(|c| format!(":{c}")).unwrap_or_default())]
+    #[error("{}", self.render(Vocabulary::Flags))]
     At {
         /// The file (or `<built-in: …>`).
         path: String,
@@ -51,13 +52,32 @@ pub enum DataError {
         message: String,
     },
     /// Something wrong with the data as a whole.
-    #[error("{path}: {message}")]
+    #[error("{}", self.render(Vocabulary::Flags))]
     Whole {
         /// The file (or `<built-in: …>`).
         path: String,
         /// What is wrong.
         message: String,
     },
+}
+
+impl DataError {
+    /// The message in `vocabulary`'s words.
+    pub fn render(&self, vocabulary: Vocabulary) -> String {
+        match self {
+            Self::Io { path, source } => format!("{}: {source}", path.display()),
+            Self::At {
+                path,
+                line,
+                column,
+                message,
+            } => {
+                let column = column.map(|c| format!(":{c}")).unwrap_or_default();
+                format!("{path}:{line}{column}: {}", vocabulary.words(message))
+            }
+            Self::Whole { path, message } => format!("{path}: {}", vocabulary.words(message)),
+        }
+    }
 }
 
 /// A saved model that cannot be used.
@@ -92,10 +112,11 @@ pub struct CheckpointError {
 }
 
 /// A backend failure: no adapter, a shader or device error, a job too large for the device.
+/// Displayed in the command line's words; a message names the settings it suggests marked.
 #[derive(Debug, thiserror::Error)]
 pub enum BackendError {
     /// The requested backend is not available here.
-    #[error("backend unavailable: {0}")]
+    #[error("backend unavailable: {}", Vocabulary::Flags.words(.0))]
     Unavailable(String),
     /// The job does not fit the backend's memory.
     #[error("the job needs {needed} bytes of {what} but {available} are available")]
@@ -172,7 +193,11 @@ impl Error {
                 vocabulary.name(&c.field, None),
                 vocabulary.words(&c.reason)
             ),
-            other => vocabulary.words(&other.to_string()),
+            Error::Data(d) => d.render(vocabulary),
+            Error::Backend(BackendError::Unavailable(why)) => {
+                format!("backend unavailable: {}", vocabulary.words(why))
+            }
+            other => other.to_string(),
         }
     }
 
@@ -186,5 +211,46 @@ impl Error {
             | Error::Serialise { .. }
             | Error::Stopped => false,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::vocabulary::setting;
+
+    #[test]
+    fn a_data_error_names_the_setting_it_suggests_in_each_edges_words() {
+        let e = Error::Data(DataError::Whole {
+            path: "rec.csv".into(),
+            message: format!(
+                "give its range with {}",
+                setting("range", Some("a=MIN:MAX"))
+            ),
+        });
+        assert_eq!(
+            e.to_string(),
+            "rec.csv: give its range with --range a=MIN:MAX"
+        );
+        assert_eq!(
+            e.message(Vocabulary::Python),
+            "rec.csv: give its range with range=[\"a=MIN:MAX\"]"
+        );
+    }
+
+    #[test]
+    fn an_unavailable_backend_names_the_setting_it_suggests_in_each_edges_words() {
+        let e = Error::Backend(BackendError::Unavailable(format!(
+            "too wide; use {}",
+            setting("backend", Some("cpu"))
+        )));
+        assert_eq!(
+            e.to_string(),
+            "backend unavailable: too wide; use --backend cpu"
+        );
+        assert_eq!(
+            e.message(Vocabulary::Json),
+            "backend unavailable: too wide; use \"backend\": \"cpu\""
+        );
     }
 }

@@ -30,9 +30,13 @@ impl Vocabulary {
     /// The setting `name` (spelled as on the command line without dashes), with `value`.
     pub fn name(self, name: &str, value: Option<&str>) -> String {
         let keyword = || name.replace('-', "_");
+        // A repeatable `NAME=VALUE` setting (`--range x0=MIN:MAX`) is a list of such strings in
+        // Python and in a request.
         let quoted = |v: &str| {
             if v.parse::<f64>().is_ok() {
                 v.to_string()
+            } else if v.contains('=') {
+                format!("[\"{v}\"]")
             } else {
                 format!("\"{v}\"")
             }
@@ -89,6 +93,14 @@ mod tests {
             Vocabulary::Json.words(text),
             "leave \"c2\" out, or give \"velocity\": \"comprehensive:7\" and \"v_max\": 0.5"
         );
+    }
+
+    #[test]
+    fn a_repeatable_name_value_setting_is_a_list_outside_the_command_line() {
+        let text = setting("range", Some("x0=MIN:MAX"));
+        assert_eq!(Vocabulary::Flags.words(&text), "--range x0=MIN:MAX");
+        assert_eq!(Vocabulary::Python.words(&text), "range=[\"x0=MIN:MAX\"]");
+        assert_eq!(Vocabulary::Json.words(&text), "\"range\": [\"x0=MIN:MAX\"]");
     }
 
     #[test]

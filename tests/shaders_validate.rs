@@ -1,10 +1,8 @@
-//! Every shader, as the GPU backend composes it, parses and validates with naga: no adapter
-//! needed, so this runs everywhere.
+//! Every shader module, as the GPU backend composes it (the registry's: the swarm's own and every
+//! kernel objective's), parses and validates with naga: no adapter needed, so this runs
+//! everywhere.
 
-use psonn::backend::gpu::{
-    mlp_eval_wgsl, wide_regions, MLP_EVAL_WGSL, PSO_BESTS_WGSL, PSO_UPDATE_WGSL,
-};
-use psonn::backend::{NARX_SIM_WGSL, SCARA_PID_WGSL};
+use psonn::backend::gpu::{mlp_eval_wgsl, twins, wide_regions};
 
 fn validate(name: &str, source: &str) {
     let module = naga::front::wgsl::parse_str(source)
@@ -18,8 +16,16 @@ fn validate(name: &str, source: &str) {
 }
 
 #[test]
-fn mlp_eval_shader_validates() {
-    validate("mlp_eval (det_math + mlp_eval)", MLP_EVAL_WGSL);
+fn every_registered_module_validates() {
+    let modules = twins::modules();
+    assert_eq!(
+        modules.len(),
+        6,
+        "the swarm's two and every kernel objective's"
+    );
+    for m in modules {
+        validate(m.name, m.source);
+    }
 }
 
 #[test]
@@ -33,27 +39,4 @@ fn mlp_eval_shader_validates_with_wide_activation_arrays() {
         "sizes not substituted"
     );
     validate("mlp_eval, wide arrays (64, 4096) x 4 samples", &source);
-}
-
-#[test]
-fn pso_update_shader_validates() {
-    validate(
-        "pso_update (det_math + philox + pso_update)",
-        PSO_UPDATE_WGSL,
-    );
-}
-
-#[test]
-fn pso_bests_shader_validates() {
-    validate("pso_bests", PSO_BESTS_WGSL);
-}
-
-#[test]
-fn narx_sim_shader_validates() {
-    validate("narx_sim (det_math + narx_sim)", NARX_SIM_WGSL);
-}
-
-#[test]
-fn scara_pid_shader_validates() {
-    validate("scara_pid (det_math + scara_pid)", SCARA_PID_WGSL);
 }

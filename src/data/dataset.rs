@@ -80,7 +80,7 @@ impl DatasetSpec {
             if all[..i].contains(name) {
                 return Err(ConfigError::new(
                     "inputs",
-                    format!("column '{name}' is named twice in --inputs/--outputs"),
+                    format!("column '{name}' is named twice in ⟨inputs⟩/⟨outputs⟩"),
                 ));
             }
         }
@@ -165,7 +165,7 @@ impl Dataset {
                         (lo.min(v), hi.max(v))
                     });
                     Range::new(lo, hi).map_err(|_| {
-                        whole(format!("column '{name}' is constant ({lo}) in the training rows: give its range with --range {name}=MIN:MAX"))
+                        whole(format!("column '{name}' is constant ({lo}) in the training rows: give its range with ⟨range={name}=MIN:MAX⟩"))
                     })?
                 }
             };
@@ -233,7 +233,7 @@ pub fn split_rows(table: &Table, split: Split) -> Result<Vec<bool>, DataError> {
         Split::Column => {
             let labels = table.labels.as_ref().ok_or_else(|| DataError::Whole {
                 path: table.source.clone(),
-                message: format!("--split column needs a column named '{SPLIT_COLUMN}'"),
+                message: format!("⟨split=column⟩ needs a column named '{SPLIT_COLUMN}'"),
             })?;
             labels
                 .iter()

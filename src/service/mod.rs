@@ -168,7 +168,7 @@ impl ServeArgs {
             if self.workers > 1 {
                 return Err(ConfigError::new(
                     "workers",
-                    "a GPU runs one job at a time; --workers above 1 needs --backend cpu",
+                    "a GPU runs one job at a time; ⟨workers⟩ above 1 needs ⟨backend=cpu⟩",
                 )
                 .into());
             }

@@ -4,6 +4,11 @@
 use std::collections::HashMap;
 use std::sync::Mutex;
 
+use psonn_fallback::reduce;
+
+use super::plan;
+use super::twins::{layout_of, Constant, Contract, ShaderModule};
+use super::uniforms::{BestsParams, EvalParams, UpdateParams};
 use crate::error::BackendError;
 use crate::net::Numerics;
 
@@ -14,6 +19,77 @@ pub const MLP_EVAL_WGSL: &str = concat!(
     include_str!("../../../shaders/swarm.wgsl"),
     include_str!("../../../shaders/mlp_eval.wgsl")
 );
+
+/// What `mlp_eval.wgsl` shares with its twin: the lanes and segments of the reduction, the
+/// private arrays' width, and its uniforms.
+pub fn mlp_eval_contract() -> Contract {
+    Contract::det_math()
+        .constants([
+            ("LANES", Constant::count(reduce::LANES)),
+            ("SEGMENT", Constant::count(reduce::SEGMENT)),
+            ("MAX_WIDTH", Constant::count(MAX_PRIVATE_WIDTH)),
+        ])
+        .layout(
+            "EvalParams",
+            layout_of!(EvalParams; particles, first_particle, dims, samples, weight_layers,
+                out_sigmoid, gain, zero, layers),
+        )
+        .control()
+}
+
+/// The swarm's own modules: the update (eqs. (1)–(2)) and the bests.
+pub const SWARM_MODULES: [ShaderModule; 2] = [
+    ShaderModule {
+        name: "pso_update",
+        source: PSO_UPDATE_WGSL,
+        contract: pso_update_contract,
+    },
+    ShaderModule {
+        name: "pso_bests",
+        source: PSO_BESTS_WGSL,
+        contract: pso_bests_contract,
+    },
+];
+
+/// What `pso_update.wgsl` shares with `fallback/src/pso_update.rs` and the plan.
+fn pso_update_contract() -> Contract {
+    Contract::swarm()
+        .constants([
+            ("WALLS_CLAMP", Constant::U32(plan::WALLS_CLAMP)),
+            ("WALLS_PERIODIC", Constant::U32(plan::WALLS_PERIODIC)),
+        ])
+        .layout(
+            "UpdateParams",
+            layout_of!(UpdateParams; particles, dims, pairs, global_topology,
+                first_particle, gathered, zero, inertia_slots, c1, c2, v_max, x_min, x_max,
+                competitive, phi, walls, inv_width, learning, pad1, pad2),
+        )
+}
+
+/// What `pso_bests.wgsl` shares with the CPU swarm's bests and the plan.
+fn pso_bests_contract() -> Contract {
+    Contract::swarm()
+        .constants([
+            ("REDUCE_LANES", Constant::count(plan::GBEST_LANES)),
+            ("NO_PARTICLE", Constant::U32(u32::MAX)),
+            ("TOPOLOGY_RING", Constant::U32(plan::TOPOLOGY_RING)),
+            (
+                "TOPOLOGY_VON_NEUMANN",
+                Constant::U32(plan::TOPOLOGY_VON_NEUMANN),
+            ),
+            ("TOPOLOGY_RANDOM", Constant::U32(plan::TOPOLOGY_RANDOM)),
+            ("TOPOLOGY_DMS", Constant::U32(plan::TOPOLOGY_DMS)),
+            ("TOPOLOGY_NEAREST", Constant::U32(plan::TOPOLOGY_NEAREST)),
+            ("MAX_NEAREST", Constant::U32(psonn_fallback::MAX_NEAREST)),
+        ])
+        .layout(
+            "BestsParams",
+            layout_of!(BestsParams; particles, dims, total_iterations, history_slots,
+                radius, has_target, target_fitness, swarms, first_particle, advance, blocked,
+                blocks, topology, group, regroup, competitive, neighbours, manhattan, zero,
+                refresh_gap),
+        )
+}
 
 /// The widest layer the per-invocation kernels (`workgroup`, `thread`, `split`) take: their
 /// activations are private arrays of this size (`MAX_WIDTH` in the shader). Wider nets take the

@@ -21,11 +21,12 @@ mod uniforms;
 pub use context::{adapters, AdapterSummary, GpuContext};
 pub use eval_pass::{ChunkBindings, DeviceScorer, EvalBuffers, EvalPass};
 pub use kernels::{
-    mlp_eval_wgsl, wide_regions, WideSizes, MAX_PRIVATE_WIDTH, MLP_EVAL_WGSL, PSO_BESTS_WGSL,
-    PSO_UPDATE_WGSL,
+    mlp_eval_contract, mlp_eval_wgsl, wide_regions, WideSizes, MAX_PRIVATE_WIDTH, MLP_EVAL_WGSL,
+    PSO_BESTS_WGSL, PSO_UPDATE_WGSL, SWARM_MODULES,
 };
 pub use shape::{EvalShape, SPLIT_SHAPE_MAX_PARTICLES, THREAD_SHAPE_MIN_PARTICLES};
-pub use twins::Twin;
+pub(crate) use twins::layout_of;
+pub use twins::{Constant, Contract, ShaderModule, Twin};
 
 use super::cpu::CpuBackend;
 use super::{
@@ -133,7 +134,7 @@ impl GpuBackend {
     pub fn check_layout(&self, layout: &MlpLayout) -> Result<(), BackendError> {
         if layout.layers.len() > MAX_GPU_LAYERS {
             return Err(BackendError::Unavailable(format!(
-                "the GPU kernels take up to {MAX_GPU_LAYERS} layers, got {:?}; use --backend cpu",
+                "the GPU kernels take up to {MAX_GPU_LAYERS} layers, got {:?}; use ⟨backend=cpu⟩",
                 layout.layers
             )));
         }
@@ -168,7 +169,7 @@ impl GpuBackend {
     pub fn loop_budget(&self, what: &str, iterations: u64) -> Result<(), BackendError> {
         if !context::is_hardware(self.ctx.adapter.device_type) && iterations > CPU_DRIVER_LOOP_CAP {
             return Err(BackendError::Unavailable(format!(
-                "{what} needs about {iterations} loop iterations per shader invocation, but {} ends shader loops after {CPU_DRIVER_LOOP_CAP}; use --backend cpu",
+                "{what} needs about {iterations} loop iterations per shader invocation, but {} ends shader loops after {CPU_DRIVER_LOOP_CAP}; use ⟨backend=cpu⟩",
                 self.ctx.adapter.name
             )));
         }

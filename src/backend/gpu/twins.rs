@@ -1,7 +1,13 @@
 //! Every shader in `shaders/` and its CPU twin, in one table: the infrastructure's here, the
-//! kernel objectives' from their registry entries ([`crate::backend::KERNELS`]). The tests below
-//! check the tables against the folder and, with naga and no adapter, each composed module's constants and uniform
-//! structs against the Rust side, so drift between a shader and its twin fails on any machine.
+//! kernel objectives' from their registry entries ([`crate::backend::KERNELS`]). Each composed
+//! module (the swarm's two, [`super::SWARM_MODULES`], and every kernel objective's) states its
+//! [`Contract`]: the constants and uniform layouts it shares with the Rust side. The tests below
+//! check the tables against the folder and, with naga and no adapter, every module against its
+//! contract, so drift between a shader and its twin fails on any machine.
+
+use psonn_fallback::{det_math, philox};
+
+use super::uniforms::{self, Control, SwarmsUniform};
 
 /// A shader and the CPU code that mirrors its arithmetic.
 #[derive(Clone, Copy, Debug)]
@@ -60,37 +66,151 @@ pub const TWINS: [Twin; 8] = [
     },
 ];
 
+/// A composed shader module (a shader with the files it includes), as compiled.
+#[derive(Clone, Copy, Debug)]
+pub struct ShaderModule {
+    /// Its name in messages.
+    pub name: &'static str,
+    /// The composed WGSL source.
+    pub source: &'static str,
+    /// What it shares with the Rust side.
+    pub contract: fn() -> Contract,
+}
+
+/// A named constant's value, as the shader and the Rust side both spell it (an `f32` by its
+/// bits).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Constant {
+    /// A `u32`.
+    U32(u32),
+    /// An `f32`'s bits.
+    F32(u32),
+}
+
+impl Constant {
+    /// An `f32` constant.
+    pub fn f32(x: f32) -> Self {
+        Self::F32(x.to_bits())
+    }
+
+    /// A `u32` constant of a size or count.
+    pub fn count(x: usize) -> Self {
+        Self::U32(x as u32)
+    }
+}
+
+/// A uniform struct's size and its fields' (name, offset) in declaration order.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Layout {
+    /// Bytes.
+    pub size: usize,
+    /// (field, byte offset).
+    pub fields: Vec<(String, usize)>,
+}
+
+/// The [`Layout`] of a Rust struct, fields listed in declaration order.
+macro_rules! layout_of {
+    ($ty:ty; $($field:ident),+ $(,)?) => {
+        $crate::backend::gpu::twins::Layout {
+            size: ::std::mem::size_of::<$ty>(),
+            fields: vec![$((stringify!($field).to_string(), ::std::mem::offset_of!($ty, $field))),+],
+        }
+    };
+}
+pub(crate) use layout_of;
+
+/// What a composed module shares with its twin and must spell the same: named constants and
+/// the layouts of its uniform structs (the Rust struct uploaded into each).
+#[derive(Clone, Debug, Default)]
+pub struct Contract {
+    /// (name, value) of `const`s.
+    pub constants: Vec<(&'static str, Constant)>,
+    /// (struct name, the Rust struct's layout).
+    pub layouts: Vec<(&'static str, Layout)>,
+}
+
+impl Contract {
+    /// `det_math.wgsl`'s constants, which every module composes.
+    pub fn det_math() -> Self {
+        Self::default().constants([
+            ("LOG2_E", Constant::f32(det_math::LOG2_E)),
+            ("LN2_HI", Constant::f32(det_math::LN2_HI)),
+            ("LN2_LO", Constant::f32(det_math::LN2_LO)),
+            ("EXP_LIMIT", Constant::f32(det_math::EXP_LIMIT)),
+            ("EXPONENT_MAGIC", Constant::f32(det_math::EXPONENT_MAGIC)),
+            ("MAGIC_BITS", Constant::U32(det_math::MAGIC_BITS)),
+            ("RCP_MAGIC", Constant::U32(det_math::RCP_MAGIC)),
+            ("P6", Constant::f32(det_math::EXP_TAYLOR[0])),
+            ("P5", Constant::f32(det_math::EXP_TAYLOR[1])),
+            ("P4", Constant::f32(det_math::EXP_TAYLOR[2])),
+            ("P3", Constant::f32(det_math::EXP_TAYLOR[3])),
+            ("P2", Constant::f32(det_math::EXP_TAYLOR[4])),
+        ])
+    }
+
+    /// `philox.wgsl`'s and `permutation.wgsl`'s constants and `swarm.wgsl`'s control word and
+    /// swarms' table, which the swarm's own modules compose beside the math.
+    pub fn swarm() -> Self {
+        use philox::Stream;
+        use psonn_fallback::permutation::Purpose;
+        Self::det_math()
+            .constants([
+                ("PHILOX_M0", Constant::U32(philox::M0)),
+                ("PHILOX_M1", Constant::U32(philox::M1)),
+                ("PHILOX_W0", Constant::U32(philox::W0)),
+                ("PHILOX_W1", Constant::U32(philox::W1)),
+                ("STREAM_INIT", Constant::U32(Stream::Init as u32)),
+                ("STREAM_UPDATE", Constant::U32(Stream::Update as u32)),
+                ("STREAM_PERMUTE", Constant::U32(Stream::Permute as u32)),
+                (
+                    "STREAM_INFORMANTS",
+                    Constant::U32(Stream::Informants as u32),
+                ),
+                ("STREAM_COMPETE", Constant::U32(Stream::Compete as u32)),
+                ("STREAM_EXEMPLAR", Constant::U32(Stream::Exemplar as u32)),
+                ("PURPOSE_REGROUP", Constant::U32(Purpose::Regroup as u32)),
+                ("PURPOSE_COMPETE", Constant::U32(Purpose::Compete as u32)),
+                ("MAX_SWARMS", Constant::count(uniforms::MAX_SWARMS)),
+            ])
+            .control()
+            .layout("Swarms", layout_of!(SwarmsUniform; info))
+    }
+
+    /// With `swarm.wgsl`'s control word.
+    pub fn control(self) -> Self {
+        self.layout(
+            "Control",
+            layout_of!(Control; iteration, done, gbest_index, gbest_fitness, links),
+        )
+    }
+
+    /// With these constants.
+    pub fn constants<const N: usize>(mut self, more: [(&'static str, Constant); N]) -> Self {
+        self.constants.extend(more);
+        self
+    }
+
+    /// With the uniform struct `name` laid out as `layout`.
+    pub fn layout(mut self, name: &'static str, layout: Layout) -> Self {
+        self.layouts.push((name, layout));
+        self
+    }
+}
+
+/// Every composed module: the swarm's own and each kernel objective's.
+pub fn modules() -> Vec<ShaderModule> {
+    let kernels = crate::backend::KERNELS.iter().map(|k| k.module);
+    super::SWARM_MODULES.into_iter().chain(kernels).collect()
+}
+
 #[cfg(test)]
 mod tests {
     use std::collections::BTreeMap;
-    use std::mem::{offset_of, size_of};
 
     use naga::{Expression, Literal, TypeInner};
 
-    use super::super::kernels::{
-        MAX_PRIVATE_WIDTH, MLP_EVAL_WGSL, PSO_BESTS_WGSL, PSO_UPDATE_WGSL,
-    };
-    use super::super::plan;
-    use super::super::uniforms;
-    use super::TWINS;
-    use crate::backend::objective::{PidParams, SimParams, SsParams, SIM_MAX_HISTORY};
-    use crate::backend::{KERNELS, NARX_SIM_WGSL, SCARA_PID_WGSL, SS_SIM_WGSL};
-    use psonn_fallback::{det_math, narx_sim, permutation::Purpose, philox, reduce, scara_pid};
-
-    /// A constant's value, as the shader and the Rust side both spell it.
-    #[derive(Clone, Copy, Debug, PartialEq)]
-    enum Value {
-        U32(u32),
-        F32(u32),
-    }
-
-    fn f(x: f32) -> Value {
-        Value::F32(x.to_bits())
-    }
-
-    fn u(x: usize) -> Value {
-        Value::U32(x as u32)
-    }
+    use super::{modules, Constant, Layout, ShaderModule, TWINS};
+    use crate::backend::KERNELS;
 
     fn module(source: &str) -> naga::Module {
         naga::front::wgsl::parse_str(source)
@@ -98,13 +218,13 @@ mod tests {
     }
 
     /// The module's named constants that fold to a literal.
-    fn constants(m: &naga::Module) -> BTreeMap<String, Value> {
+    fn constants(m: &naga::Module) -> BTreeMap<String, Constant> {
         m.constants
             .iter()
             .filter_map(|(_, c)| {
                 let value = match m.global_expressions[c.init] {
-                    Expression::Literal(Literal::U32(v)) => Value::U32(v),
-                    Expression::Literal(Literal::F32(v)) => Value::F32(v.to_bits()),
+                    Expression::Literal(Literal::U32(v)) => Constant::U32(v),
+                    Expression::Literal(Literal::F32(v)) => Constant::F32(v.to_bits()),
                     _ => return None,
                 };
                 Some((c.name.clone()?, value))
@@ -127,250 +247,30 @@ mod tests {
             .iter()
             .map(|mb| (mb.name.clone().unwrap_or_default(), mb.offset as usize))
             .collect();
-        (*span as usize, fields)
-    }
-
-    /// The size and (field, offset) of a Rust struct, in declaration order.
-    macro_rules! rust_layout {
-        ($ty:ty; $($field:ident),+ $(,)?) => {
-            (size_of::<$ty>(), vec![$((stringify!($field).to_string(), offset_of!($ty, $field))),+])
-        };
-    }
-
-    /// The constants each shader module must hold, with the Rust side's values.
-    fn expected_constants() -> Vec<(&'static str, &'static str, &'static str, Value)> {
-        let mut all = Vec::new();
-        let det_math = [
-            ("LOG2_E", f(det_math::LOG2_E)),
-            ("LN2_HI", f(det_math::LN2_HI)),
-            ("LN2_LO", f(det_math::LN2_LO)),
-            ("EXP_LIMIT", f(det_math::EXP_LIMIT)),
-            ("EXPONENT_MAGIC", f(det_math::EXPONENT_MAGIC)),
-            ("MAGIC_BITS", Value::U32(det_math::MAGIC_BITS)),
-            ("RCP_MAGIC", Value::U32(det_math::RCP_MAGIC)),
-            ("P6", f(det_math::EXP_TAYLOR[0])),
-            ("P5", f(det_math::EXP_TAYLOR[1])),
-            ("P4", f(det_math::EXP_TAYLOR[2])),
-            ("P3", f(det_math::EXP_TAYLOR[3])),
-            ("P2", f(det_math::EXP_TAYLOR[4])),
-        ];
-        for (module, source) in [
-            ("mlp_eval", MLP_EVAL_WGSL),
-            ("narx_sim", NARX_SIM_WGSL),
-            ("scara_pid", SCARA_PID_WGSL),
-            ("ss_sim", SS_SIM_WGSL),
-            ("pso_update", PSO_UPDATE_WGSL),
-            ("pso_bests", PSO_BESTS_WGSL),
-        ] {
-            for (name, value) in det_math {
-                all.push((module, source, name, value));
-            }
+        Layout {
+            size: *span as usize,
+            fields,
         }
-        let philox = [
-            ("PHILOX_M0", Value::U32(philox::M0)),
-            ("PHILOX_M1", Value::U32(philox::M1)),
-            ("PHILOX_W0", Value::U32(philox::W0)),
-            ("PHILOX_W1", Value::U32(philox::W1)),
-            ("STREAM_INIT", Value::U32(philox::Stream::Init as u32)),
-            ("STREAM_UPDATE", Value::U32(philox::Stream::Update as u32)),
-            ("STREAM_PERMUTE", Value::U32(philox::Stream::Permute as u32)),
-            (
-                "STREAM_INFORMANTS",
-                Value::U32(philox::Stream::Informants as u32),
-            ),
-            ("STREAM_COMPETE", Value::U32(philox::Stream::Compete as u32)),
-            (
-                "STREAM_EXEMPLAR",
-                Value::U32(philox::Stream::Exemplar as u32),
-            ),
-            ("PURPOSE_REGROUP", Value::U32(Purpose::Regroup as u32)),
-            ("PURPOSE_COMPETE", Value::U32(Purpose::Compete as u32)),
-            ("MAX_SWARMS", u(uniforms::MAX_SWARMS)),
-        ];
-        for (module, source) in [
-            ("pso_update", PSO_UPDATE_WGSL),
-            ("pso_bests", PSO_BESTS_WGSL),
-        ] {
-            for (name, value) in philox {
-                all.push((module, source, name, value));
-            }
-        }
-        all.extend([
-            ("mlp_eval", MLP_EVAL_WGSL, "LANES", u(reduce::LANES)),
-            ("mlp_eval", MLP_EVAL_WGSL, "SEGMENT", u(reduce::SEGMENT)),
-            ("mlp_eval", MLP_EVAL_WGSL, "MAX_WIDTH", u(MAX_PRIVATE_WIDTH)),
-            ("narx_sim", NARX_SIM_WGSL, "MAX_WIDTH", u(MAX_PRIVATE_WIDTH)),
-            ("narx_sim", NARX_SIM_WGSL, "MAX_HISTORY", u(SIM_MAX_HISTORY)),
-            ("narx_sim", NARX_SIM_WGSL, "BAND_LO", f(narx_sim::BAND.0)),
-            ("narx_sim", NARX_SIM_WGSL, "BAND_HI", f(narx_sim::BAND.1)),
-            ("ss_sim", SS_SIM_WGSL, "MAX_WIDTH", u(MAX_PRIVATE_WIDTH)),
-            ("ss_sim", SS_SIM_WGSL, "BAND_LO", f(narx_sim::BAND.0)),
-            ("ss_sim", SS_SIM_WGSL, "BAND_HI", f(narx_sim::BAND.1)),
-            (
-                "ss_sim",
-                SS_SIM_WGSL,
-                "STATE_BOUND",
-                f(psonn_fallback::ss_sim::STATE_BOUND),
-            ),
-            (
-                "scara_pid",
-                SCARA_PID_WGSL,
-                "W_DEGENERATE",
-                f(scara_pid::W_DEGENERATE),
-            ),
-            (
-                "pso_bests",
-                PSO_BESTS_WGSL,
-                "REDUCE_LANES",
-                u(plan::GBEST_LANES),
-            ),
-            (
-                "pso_bests",
-                PSO_BESTS_WGSL,
-                "NO_PARTICLE",
-                Value::U32(u32::MAX),
-            ),
-            (
-                "pso_bests",
-                PSO_BESTS_WGSL,
-                "TOPOLOGY_RING",
-                Value::U32(plan::TOPOLOGY_RING),
-            ),
-            (
-                "pso_bests",
-                PSO_BESTS_WGSL,
-                "TOPOLOGY_VON_NEUMANN",
-                Value::U32(plan::TOPOLOGY_VON_NEUMANN),
-            ),
-            (
-                "pso_bests",
-                PSO_BESTS_WGSL,
-                "TOPOLOGY_RANDOM",
-                Value::U32(plan::TOPOLOGY_RANDOM),
-            ),
-            (
-                "pso_bests",
-                PSO_BESTS_WGSL,
-                "TOPOLOGY_DMS",
-                Value::U32(plan::TOPOLOGY_DMS),
-            ),
-            (
-                "pso_update",
-                PSO_UPDATE_WGSL,
-                "WALLS_CLAMP",
-                Value::U32(plan::WALLS_CLAMP),
-            ),
-            (
-                "pso_update",
-                PSO_UPDATE_WGSL,
-                "WALLS_PERIODIC",
-                Value::U32(plan::WALLS_PERIODIC),
-            ),
-            (
-                "pso_bests",
-                PSO_BESTS_WGSL,
-                "TOPOLOGY_NEAREST",
-                Value::U32(plan::TOPOLOGY_NEAREST),
-            ),
-            (
-                "pso_bests",
-                PSO_BESTS_WGSL,
-                "MAX_NEAREST",
-                Value::U32(psonn_fallback::MAX_NEAREST),
-            ),
-        ]);
-        all
     }
 
-    /// The mismatches between the shaders' constants and `expected`.
-    fn constant_drift(
-        expected: &[(&str, &str, &str, Value)],
-        parse: &dyn Fn(&str) -> naga::Module,
-    ) -> Vec<String> {
-        let mut drift = Vec::new();
-        for (module, source, name, want) in expected {
-            match constants(&parse(source)).get(*name) {
-                Some(got) if got == want => {}
-                got => drift.push(format!(
-                    "{module}: {name} is {got:?}, the Rust side {want:?}"
+    /// The mismatches between `module`'s constants, parsed by `parse`, and its contract.
+    fn constant_drift(module: &ShaderModule, parse: &dyn Fn(&str) -> naga::Module) -> Vec<String> {
+        let found = constants(&parse(module.source));
+        (module.contract)()
+            .constants
+            .into_iter()
+            .filter_map(|(name, want)| match found.get(name) {
+                Some(got) if *got == want => None,
+                got => Some(format!(
+                    "{}: {name} is {got:?}, the Rust side {want:?}",
+                    module.name
                 )),
-            }
-        }
-        drift
+            })
+            .collect()
     }
 
-    /// A struct's size and its fields' (name, offset) in order.
-    type Layout = (usize, Vec<(String, usize)>);
-
-    /// Every uniform and control struct: (module, source, struct, the Rust layout).
-    fn expected_layouts() -> Vec<(&'static str, &'static str, &'static str, Layout)> {
-        use uniforms::*;
-        let control = || rust_layout!(Control; iteration, done, gbest_index, gbest_fitness, links);
-        vec![
-            (
-                "mlp_eval",
-                MLP_EVAL_WGSL,
-                "EvalParams",
-                rust_layout!(EvalParams; particles, first_particle, dims, samples, weight_layers,
-                    out_sigmoid, gain, zero, layers),
-            ),
-            ("mlp_eval", MLP_EVAL_WGSL, "Control", control()),
-            (
-                "pso_update",
-                PSO_UPDATE_WGSL,
-                "UpdateParams",
-                rust_layout!(UpdateParams; particles, dims, pairs, global_topology,
-                    first_particle, gathered, zero, inertia_slots, c1, c2, v_max, x_min, x_max,
-                    competitive, phi, walls, inv_width, learning, pad1, pad2),
-            ),
-            ("pso_update", PSO_UPDATE_WGSL, "Control", control()),
-            (
-                "pso_update",
-                PSO_UPDATE_WGSL,
-                "Swarms",
-                rust_layout!(SwarmsUniform; info),
-            ),
-            (
-                "pso_bests",
-                PSO_BESTS_WGSL,
-                "BestsParams",
-                rust_layout!(BestsParams; particles, dims, total_iterations, history_slots,
-                    radius, has_target, target_fitness, swarms, first_particle, advance, blocked,
-                    blocks, topology, group, regroup, competitive, neighbours, manhattan, zero,
-                    refresh_gap),
-            ),
-            ("pso_bests", PSO_BESTS_WGSL, "Control", control()),
-            (
-                "pso_bests",
-                PSO_BESTS_WGSL,
-                "Swarms",
-                rust_layout!(SwarmsUniform; info),
-            ),
-            (
-                "narx_sim",
-                NARX_SIM_WGSL,
-                "SimParams",
-                rust_layout!(SimParams; particles, first_particle, dims, weight_layers,
-                    out_sigmoid, gain, zero, nu, ny, delay, inputs, outputs, windows, len, linear,
-                    pad1, layers),
-            ),
-            (
-                "ss_sim",
-                SS_SIM_WGSL,
-                "SsParams",
-                rust_layout!(SsParams; particles, first_particle, dims, states, inputs, outputs,
-                    hidden, lags, gain, zero, windows, len, pad0, pad1, pad2, pad3),
-            ),
-            (
-                "scara_pid",
-                SCARA_PID_WGSL,
-                "PidParams",
-                rust_layout!(PidParams; particles, control_every, periods, zero, inv_inertia,
-                    torque_constant, damping, back_emf, resistance, inv_inductance, v_max, step,
-                    dt, dtc, inv_dtc, w_overshoot, w_time, filter_alpha, anti_windup,
-                    first_particle, gain_min, gain_span),
-            ),
-        ]
+    fn module_named(name: &str) -> ShaderModule {
+        modules().into_iter().find(|m| m.name == name).unwrap()
     }
 
     #[test]
@@ -396,19 +296,50 @@ mod tests {
     }
 
     #[test]
+    fn every_module_states_a_contract_and_every_kernel_module_is_registered() {
+        let names: Vec<_> = modules().iter().map(|m| m.name).collect();
+        assert_eq!(
+            names,
+            [
+                "pso_update",
+                "pso_bests",
+                "mlp_eval",
+                "narx_sim",
+                "scara_pid",
+                "ss_sim"
+            ]
+        );
+        for k in KERNELS {
+            assert_eq!(format!("{}.wgsl", k.module.name), k.twin.shader);
+        }
+        for m in modules() {
+            let contract = (m.contract)();
+            assert!(contract.constants.len() >= 12, "{}: no math", m.name);
+            assert!(!contract.layouts.is_empty(), "{}: no uniform", m.name);
+        }
+    }
+
+    #[test]
     fn every_shader_constant_equals_its_rust_twin() {
-        let drift = constant_drift(&expected_constants(), &module);
+        let drift: Vec<_> = modules()
+            .iter()
+            .flat_map(|m| constant_drift(m, &module))
+            .collect();
         assert!(drift.is_empty(), "{drift:#?}");
     }
 
     #[test]
     fn every_uniform_struct_has_the_rust_structs_size_and_field_offsets() {
-        for (module_name, source, name, rust) in expected_layouts() {
-            let wgsl = layout(&module(source), name);
-            assert_eq!(
-                wgsl, rust,
-                "{module_name}: {name} (size, [(field, offset)])"
-            );
+        for m in modules() {
+            let parsed = module(m.source);
+            for (name, rust) in (m.contract)().layouts {
+                assert_eq!(
+                    layout(&parsed, name),
+                    rust,
+                    "{}: {name} (size, [(field, offset)])",
+                    m.name
+                );
+            }
         }
     }
 
@@ -417,14 +348,16 @@ mod tests {
         let drifted = |source: &str| {
             module(&source.replace("const LANES: u32 = 64u;", "const LANES: u32 = 32u;"))
         };
-        let drift = constant_drift(&expected_constants(), &drifted);
+        let mlp = module_named("mlp_eval");
+        let drift = constant_drift(&mlp, &drifted);
         assert_eq!(drift.len(), 1, "{drift:#?}");
         assert!(drift[0].contains("LANES"), "{drift:?}");
-        let moved = MLP_EVAL_WGSL.replace(
+        let moved = mlp.source.replace(
             "    gain: f32,\n    zero: u32,",
             "    zero: u32,\n    gain: f32,",
         );
-        let (_, _, _, rust) = &expected_layouts()[0];
-        assert_ne!(&layout(&module(&moved), "EvalParams"), rust);
+        let (name, rust) = &(mlp.contract)().layouts[0];
+        assert_eq!(*name, "EvalParams");
+        assert_ne!(&layout(&module(&moved), name), rust);
     }
 }

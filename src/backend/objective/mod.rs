@@ -35,13 +35,6 @@ pub use psonn_fallback::Objective as HostObjective;
 pub use scara_pid::SCARA_PID_WGSL;
 pub use ss_sim::SS_SIM_WGSL;
 
-#[cfg(test)]
-pub(crate) use narx_sim::{SimParams, SIM_MAX_HISTORY};
-#[cfg(test)]
-pub(crate) use scara_pid::PidParams;
-#[cfg(test)]
-pub(crate) use ss_sim::SsParams;
-
 pub use registry::{KernelEntry, KernelSample, SampleProblem, KERNELS};
 
 /// An objective with a GPU kernel: its CPU twin, which the CPU backend runs and the shader

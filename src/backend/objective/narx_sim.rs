@@ -10,18 +10,44 @@ use super::{
     HostObjective, KernelEntry, KernelObjective, KernelSample, NarxSimulation, Objective,
     SampleProblem,
 };
-use crate::backend::gpu::{DeviceScorer, GpuBackend, Twin, MAX_PRIVATE_WIDTH};
+use crate::backend::gpu::{
+    layout_of, Constant, Contract, DeviceScorer, GpuBackend, ShaderModule, Twin, MAX_PRIVATE_WIDTH,
+};
 use crate::error::BackendError;
 
-/// The kernel's registry entry: shader, twin and sample problems.
+/// The kernel's registry entry: shader, twin, module and sample problems.
 pub const KERNEL: KernelEntry = KernelEntry {
     twin: Twin {
         shader: "narx_sim.wgsl",
         twin: "fallback/src/narx_sim.rs",
         role: "each particle's NARX simulation error over its windows",
     },
+    module: ShaderModule {
+        name: "narx_sim",
+        source: NARX_SIM_WGSL,
+        contract,
+    },
     samples,
 };
+
+/// What `narx_sim.wgsl` shares with its twin: the private arrays' sizes, the output band, and
+/// its uniform.
+fn contract() -> Contract {
+    let (lo, hi) = psonn_fallback::narx_sim::BAND;
+    Contract::det_math()
+        .constants([
+            ("MAX_WIDTH", Constant::count(MAX_PRIVATE_WIDTH)),
+            ("MAX_HISTORY", Constant::count(SIM_MAX_HISTORY)),
+            ("BAND_LO", Constant::f32(lo)),
+            ("BAND_HI", Constant::f32(hi)),
+        ])
+        .layout(
+            "SimParams",
+            layout_of!(SimParams; particles, first_particle, dims, weight_layers,
+                out_sigmoid, gain, zero, nu, ny, delay, inputs, outputs, windows, len, linear,
+                pad1, layers),
+        )
+}
 
 /// NARX networks of one and two series each way, short and long windows, with and without a
 /// linear path, weights from tame to diverging (outputs held in the band, NaN included).
@@ -144,7 +170,7 @@ impl KernelObjective for SimulationError<'_> {
         let history = problem.ny * problem.y.len();
         if widest > MAX_PRIVATE_WIDTH || history > SIM_MAX_HISTORY {
             return Err(BackendError::Unavailable(format!(
-                "the simulation kernel takes layers of up to {MAX_PRIVATE_WIDTH} and up to {SIM_MAX_HISTORY} fed-back outputs (n_y × outputs), got {:?} and {history}; use --backend cpu",
+                "the simulation kernel takes layers of up to {MAX_PRIVATE_WIDTH} and up to {SIM_MAX_HISTORY} fed-back outputs (n_y × outputs), got {:?} and {history}; use ⟨backend=cpu⟩",
                 problem.layout.layers
             )));
         }

@@ -10,18 +10,24 @@ use super::registry::{sample_rng, uniform};
 use super::{HostObjective, KernelEntry, KernelObjective, KernelSample, Objective, SampleProblem};
 use crate::backend::cpu::blocks;
 use crate::backend::gpu::{
-    ChunkBindings, DeviceScorer, EvalBuffers, EvalPass, EvalShape, GpuBackend, Twin,
+    mlp_eval_contract, ChunkBindings, DeviceScorer, EvalBuffers, EvalPass, EvalShape, GpuBackend,
+    ShaderModule, Twin, MLP_EVAL_WGSL,
 };
 use crate::data::Samples;
 use crate::error::BackendError;
 use crate::net::MlpLayout;
 
-/// The kernel's registry entry: shader, twin and sample problems.
+/// The kernel's registry entry: shader, twin, module and sample problems.
 pub const KERNEL: KernelEntry = KernelEntry {
     twin: Twin {
         shader: "mlp_eval.wgsl",
         twin: "fallback/src/mlp_eval.rs (with fallback/src/reduce.rs)",
         role: "each particle's E_T over the data, every kernel shape",
+    },
+    module: ShaderModule {
+        name: "mlp_eval",
+        source: MLP_EVAL_WGSL,
+        contract: mlp_eval_contract,
     },
     samples,
 };

@@ -1,5 +1,5 @@
 //! The kernel objectives as a registry: one [`KernelEntry`] per kernel (its shader and twin, and
-//! sample problems of it), declared in the kernel's own module and listed once in [`KERNELS`].
+//! composed module and its contract with the Rust side, and sample problems of it), declared in the kernel's own module and listed once in [`KERNELS`].
 //! The twins' table (`backend::gpu::twins`) reads the shaders from here, and the agreement
 //! suite (`tests/gpu_agreement.rs`) evaluates every entry's samples on both backends, so a new
 //! kernel is checked against its twin by being registered.
@@ -8,7 +8,7 @@ use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
 use super::{narx_sim, network, scara_pid, ss_sim, Objective};
-use crate::backend::gpu::Twin;
+use crate::backend::gpu::{ShaderModule, Twin};
 
 /// Every kernel objective.
 pub const KERNELS: [KernelEntry; 4] = [
@@ -23,6 +23,8 @@ pub const KERNELS: [KernelEntry; 4] = [
 pub struct KernelEntry {
     /// Its shader and CPU twin.
     pub twin: Twin,
+    /// Its composed module and what that shares with the Rust side (constants, uniforms).
+    pub module: ShaderModule,
     /// Problems of this objective with positions to score, drawn from a seed: tame ones and
     /// the kernel's edges (its module knows them: widths, diverging weights, extreme gains).
     pub samples: fn(seed: u64) -> Vec<KernelSample>,

@@ -7,18 +7,43 @@ use psonn_fallback::PidObjective;
 use super::{
     HostObjective, KernelEntry, KernelObjective, KernelSample, Objective, PidProblem, SampleProblem,
 };
-use crate::backend::gpu::{ChunkBindings, DeviceScorer, EvalPass, GpuBackend, Twin};
+use crate::backend::gpu::{
+    layout_of, ChunkBindings, Constant, Contract, DeviceScorer, EvalPass, GpuBackend, ShaderModule,
+    Twin,
+};
 use crate::error::BackendError;
 
-/// The kernel's registry entry: shader, twin and sample problems.
+/// The kernel's registry entry: shader, twin, module and sample problems.
 pub const KERNEL: KernelEntry = KernelEntry {
     twin: Twin {
         shader: "scara_pid.wgsl",
         twin: "fallback/src/scara_pid.rs",
         role: "each particle's SCARA PID criterion W(K)",
     },
+    module: ShaderModule {
+        name: "scara_pid",
+        source: SCARA_PID_WGSL,
+        contract,
+    },
     samples,
 };
+
+/// What `scara_pid.wgsl` shares with its twin: the degenerate criterion's value and its
+/// uniform.
+fn contract() -> Contract {
+    Contract::det_math()
+        .constants([(
+            "W_DEGENERATE",
+            Constant::f32(psonn_fallback::scara_pid::W_DEGENERATE),
+        )])
+        .layout(
+            "PidParams",
+            layout_of!(PidParams; particles, control_every, periods, zero, inv_inertia,
+                torque_constant, damping, back_emf, resistance, inv_inductance, v_max, step,
+                dt, dtc, inv_dtc, w_overshoot, w_time, filter_alpha, anti_windup,
+                first_particle, gain_min, gain_span),
+        )
+}
 
 /// Both joints' step responses, plain and with a derivative filter and anti-windup, with gains
 /// anywhere in the box and at its corners (zero gains never move: the degenerate W).

@@ -7,19 +7,47 @@ use bytemuck::{Pod, Zeroable};
 use super::registry::{sample_rng, series, uniform, windows};
 use super::series::{Series, SeriesKernel, SeriesScorer};
 use super::{HostObjective, KernelEntry, KernelObjective, KernelSample, Objective, SampleProblem};
-use crate::backend::gpu::{DeviceScorer, GpuBackend, Twin, MAX_PRIVATE_WIDTH};
+use crate::backend::gpu::{
+    layout_of, Constant, Contract, DeviceScorer, GpuBackend, ShaderModule, Twin, MAX_PRIVATE_WIDTH,
+};
 use crate::error::BackendError;
 use psonn_fallback::ss_sim::StateSpaceSimulation;
 
-/// The kernel's registry entry: shader, twin and sample problems.
+/// The kernel's registry entry: shader, twin, module and sample problems.
 pub const KERNEL: KernelEntry = KernelEntry {
     twin: Twin {
         shader: "ss_sim.wgsl",
         twin: "fallback/src/ss_sim.rs",
         role: "each particle's neural state-space simulation error over its windows",
     },
+    module: ShaderModule {
+        name: "ss_sim",
+        source: SS_SIM_WGSL,
+        contract,
+    },
     samples,
 };
+
+/// What `ss_sim.wgsl` shares with its twin: the private arrays' width, the output band, the
+/// state's bound, and its uniform.
+fn contract() -> Contract {
+    let (lo, hi) = psonn_fallback::narx_sim::BAND;
+    Contract::det_math()
+        .constants([
+            ("MAX_WIDTH", Constant::count(MAX_PRIVATE_WIDTH)),
+            ("BAND_LO", Constant::f32(lo)),
+            ("BAND_HI", Constant::f32(hi)),
+            (
+                "STATE_BOUND",
+                Constant::f32(psonn_fallback::ss_sim::STATE_BOUND),
+            ),
+        ])
+        .layout(
+            "SsParams",
+            layout_of!(SsParams; particles, first_particle, dims, states, inputs, outputs,
+                hidden, lags, gain, zero, windows, len, pad0, pad1, pad2, pad3),
+        )
+}
 
 /// Models of one to four states, one and two series each way, encoders of one to three lags,
 /// parameters from tame to diverging (states and outputs held, NaN included).
@@ -123,7 +151,7 @@ impl KernelObjective for StateSpaceError<'_> {
         let widest = problem.layout.max_width();
         if widest > MAX_PRIVATE_WIDTH {
             return Err(BackendError::Unavailable(format!(
-                "the state-space kernel takes states + inputs, hidden neurons and outputs of up to {MAX_PRIVATE_WIDTH}, got {widest}; use --backend cpu"
+                "the state-space kernel takes states + inputs, hidden neurons and outputs of up to {MAX_PRIVATE_WIDTH}, got {widest}; use ⟨backend=cpu⟩"
             )));
         }
         gpu.loop_budget(
