@@ -416,6 +416,6 @@ class LocalBestPSO(_Base):
 
 # pyswarms' module paths (``ps.single.GlobalBestPSO``, ``ps.utils.functions.single_obj``), after
 # the classes they name.
-from . import single, utils  # noqa: E402
+from . import backend, single, utils  # noqa: E402
 
-__all__ += ["single", "utils"]
+__all__ += ["backend", "single", "utils"]
