@@ -1,6 +1,6 @@
 //! The Python package (`python/`) and its pytest suite, as one test of `cargo test`: the package
 //! is installed from the repository into a virtual environment under `target/` (maturin, numpy,
-//! pytest, pandas, tqdm, matplotlib and pyswarms from the package index) and `python/tests` runs
+//! pytest, pandas, tqdm, matplotlib, pyswarms and scikit-learn from the package index) and `python/tests` runs
 //! against this build's `psonn` binary (the suite compares the package's bits with the CLI's). Without Python 3 or
 //! the package index the test is skipped with a notice; `PSONN_REQUIRE_PYTHON=1` (as in CI)
 //! makes that a failure. `PSONN_PYTHON` names an interpreter where psonn is already installed.
@@ -53,8 +53,16 @@ fn installed() -> Option<PathBuf> {
             "--disable-pip-version-check",
         ])
         .arg(root.join("python"))
-        // pyswarms: its plotters are run on the drop-in's histories.
-        .args(["pytest", "pandas", "tqdm", "matplotlib", "pyswarms==1.3.0"])
+        // pyswarms: its plotters are run on the drop-in's histories, its backend beside the
+        // drop-in's; scikit-learn: the iris set of pyswarms' neural-network example.
+        .args([
+            "pytest",
+            "pandas",
+            "tqdm",
+            "matplotlib",
+            "pyswarms==1.3.0",
+            "scikit-learn",
+        ])
         .env("CARGO_TARGET_DIR", root.join("target/python-build")));
     if !pip.as_ref().is_some_and(|o| o.status.success()) {
         unavailable(

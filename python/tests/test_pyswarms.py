@@ -380,3 +380,88 @@ def test_a_process_count_that_is_not_a_positive_integer_is_refused_by_name():
 def test_missing_options_are_a_key_error_as_in_pyswarms():
     with pytest.raises(KeyError, match="w"):
         GlobalBestPSO(10, 2, {"c1": 0.5, "c2": 0.3})
+
+
+# pyswarms' example "Training a Neural Network" (iris, 4-20-3, softmax loss), its code as written
+# there but for the optimizer's import (and verbose=False).
+NEURAL_NETWORK_EXAMPLE = """
+# Import modules
+import numpy as np
+from sklearn.datasets import load_iris
+
+# Import PySwarms
+import psonn.compat.pyswarms as ps
+
+# Load the iris dataset
+data = load_iris()
+
+# Store the features as X and the labels as y
+X = data.data
+y = data.target
+
+# Forward propagation
+def logits_function(p):
+    # Neural network architecture
+    n_inputs = 4
+    n_hidden = 20
+    n_classes = 3
+
+    # Roll-back the weights and biases
+    W1 = p[0:80].reshape((n_inputs,n_hidden))
+    b1 = p[80:100].reshape((n_hidden,))
+    W2 = p[100:160].reshape((n_hidden,n_classes))
+    b2 = p[160:163].reshape((n_classes,))
+
+    # Perform forward propagation
+    z1 = X.dot(W1) + b1  # Pre-activation in Layer 1
+    a1 = np.tanh(z1)     # Activation in Layer 1
+    logits = a1.dot(W2) + b2 # Pre-activation in Layer 2
+    return logits          # Logits for Layer 2
+
+# Forward propagation
+def forward_prop(params):
+    logits = logits_function(params)
+
+    # Compute for the softmax of the logits
+    exp_scores = np.exp(logits)
+    probs = exp_scores / np.sum(exp_scores, axis=1, keepdims=True)
+
+    # Compute for the negative log likelihood
+    num_samples = 150
+    corect_logprobs = -np.log(probs[range(num_samples), y])
+    loss = np.sum(corect_logprobs) / num_samples
+
+    return loss
+
+def f(x):
+    n_particles = x.shape[0]
+    j = [forward_prop(x[i]) for i in range(n_particles)]
+    return np.array(j)
+
+# Initialize swarm
+options = {'c1': 0.5, 'c2': 0.3, 'w':0.9}
+
+# Call instance of PSO
+dimensions = (4 * 20) + (20 * 3) + 20 + 3
+optimizer = ps.single.GlobalBestPSO(n_particles=100, dimensions=dimensions, options=options)
+
+# Perform optimization
+cost, pos = optimizer.optimize(f, iters=1000, verbose=False)
+
+def predict(pos):
+    logits = logits_function(pos)
+    y_pred = np.argmax(logits, axis=1)
+    return y_pred
+
+accuracy = (predict(pos) == y).mean()
+"""
+
+
+def test_the_neural_network_example_classifies_iris_as_pyswarms_documents():
+    pytest.importorskip("sklearn", reason="scikit-learn is not installed (the iris set)")
+    np.random.seed(1)
+    scope = {}
+    exec(NEURAL_NETWORK_EXAMPLE, scope)
+    # Measured on this set: pyswarms 1.0 and 0.987 (seeds 1, 2), the drop-in 0.993 and 0.987.
+    assert scope["accuracy"] >= 0.97, scope["accuracy"]
+    assert scope["cost"] < 0.1 and scope["cost"] == scope["optimizer"].swarm.best_cost
