@@ -14,7 +14,14 @@
 //   4 storage  windows: (first simulated step, steps) (read)
 //   5 storage  origin: the parameters a position is an offset from (read)
 //   6 storage  fitness: per particle of the batch, this chunk's from first_particle (read_write)
-// Shape: one invocation per particle, 64 per workgroup, 2-D grid.
+//   7 storage  resume: per particle of the chunk, the running sum and the state where a segment
+//              ended (read_write)
+// Shape: one invocation per particle, 64 per workgroup, 2-D grid; one dispatch per segment.
+// Segments: the windows' steps, counted across windows in order, in the host's ranges
+// [step_from, step_to) (one range, all steps, but on a CPU driver whose loop cap a whole run
+// would pass). A segment starting inside a window takes the state and the running sum from
+// resume; one ending before the last step leaves them there; the last writes the fitness. Every
+// step's arithmetic is the same wherever the cuts fall, so the bits are a whole run's.
 // Invariants: the twin's operations in the twin's order: every product through opaque() added
 // to a sum from 0; a layer's threshold subtracted after its products; C x's sum, then g's
 // output neuron added; A x's sum plus f's output neuron, then B u's products; a state held in
@@ -37,13 +44,14 @@ struct SsParams {
     zero: u32,
     windows: u32,
     len: u32,
+    step_from: u32,
+    step_to: u32,
+    steps_total: u32,
     pad0: u32,
-    pad1: u32,
-    pad2: u32,
-    pad3: u32,
 }
 
 @group(0) @binding(0) var<uniform> params: SsParams;
+@group(0) @binding(7) var<storage, read_write> resume: array<f32>;
 
 var<private> x: array<f32, MAX_WIDTH>;
 var<private> next: array<f32, MAX_WIDTH>;
@@ -92,6 +100,48 @@ fn linear_plus_net(base: u32, m_row: u32, w_row: u32) -> f32 {
     return acc + net;
 }
 
+// One step at record index t: y(t)'s squared errors added to total, then x(t+1).
+fn ss_step(base: u32, t: u32, total: ptr<function, f32>) {
+    let nx = params.states;
+    let nu = params.inputs;
+    let ny = params.outputs;
+    let nh = params.hidden;
+    let nz = params.lags * (nu + ny);
+    let b_off = nx * nx;
+    let c_off = b_off + nx * nu;
+    let e_off = c_off + ny * nx;
+    let f_off = e_off + nx * (nz + 1u);
+    let f_out = f_off + nh * (nx + nu + 1u);
+    let g_off = f_out + nx * (nh + 1u);
+    let g_out = g_off + nh * (nx + 1u);
+    // y(t) = C x + g(x).
+    hidden_layer(base, g_off, nx, true);
+    for (var k = 0u; k < ny; k++) {
+        let d = linear_plus_net(base, c_off + k * nx, g_out + k * (nh + 1u));
+        let held = select(clamp(d, BAND_LO, BAND_HI), BAND_HI, d != d);
+        let e = held - y[k * params.len + t];
+        *total = *total + opaque(e * e);
+    }
+    // x(t+1) = A x + B u(t) + f(x, u(t)).
+    for (var i = 0u; i < nx; i++) {
+        v[i] = x[i];
+    }
+    for (var m = 0u; m < nu; m++) {
+        v[nx + m] = u[m * params.len + t];
+    }
+    hidden_layer(base, f_off, nx + nu, false);
+    for (var i = 0u; i < nx; i++) {
+        var acc = linear_plus_net(base, i * nx, f_out + i * (nh + 1u));
+        for (var m = 0u; m < nu; m++) {
+            acc = acc + opaque(weight(base, b_off + i * nu + m) * v[nx + m]);
+        }
+        next[i] = hold_state(acc);
+    }
+    for (var i = 0u; i < nx; i++) {
+        x[i] = next[i];
+    }
+}
+
 @compute @workgroup_size(64)
 fn ss_sim(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let local = gid.x + gid.y * nwg.x * 64u;
@@ -111,10 +161,37 @@ fn ss_sim(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
     let f_out = f_off + nh * (nx + nu + 1u);
     let g_off = f_out + nx * (nh + 1u);
     let g_out = g_off + nh * (nx + 1u);
+    let kept = local * (nx + 1u);
     var total = 0.0;
+    if params.step_from > 0u {
+        total = resume[kept];
+        for (var i = 0u; i < nx; i++) {
+            x[i] = resume[kept + 1u + i];
+        }
+    }
+    // The steps of the windows before this one.
+    var before = 0u;
     for (var w = 0u; w < params.windows; w++) {
         let start = windows[w].x;
         let steps = windows[w].y;
+        if before >= params.step_to {
+            break;
+        }
+        if before + steps <= params.step_from {
+            before += steps;
+            continue;
+        }
+        // The first step of this window in this segment, and the end.
+        let first = max(params.step_from, before) - before;
+        let last = min(params.step_to - before, steps);
+        before += steps;
+        if first > 0u {
+            // Inside the window: the state is where the last segment left it.
+            for (var s = first; s < last; s++) {
+                ss_step(base, start + s, &total);
+            }
+            continue;
+        }
         // The encoder: x(t0) = E [z; 1], z the past inputs, then the past measured outputs.
         for (var i = 0u; i < nx; i++) {
             let row = e_off + i * (nz + 1u);
@@ -135,35 +212,16 @@ fn ss_sim(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
             acc = acc + weight(base, row + nz);
             x[i] = hold_state(acc);
         }
-        for (var s = 0u; s < steps; s++) {
-            let t = start + s;
-            // y(t) = C x + g(x).
-            hidden_layer(base, g_off, nx, true);
-            for (var k = 0u; k < ny; k++) {
-                let d = linear_plus_net(base, c_off + k * nx, g_out + k * (nh + 1u));
-                let held = select(clamp(d, BAND_LO, BAND_HI), BAND_HI, d != d);
-                let e = held - y[k * params.len + t];
-                total = total + opaque(e * e);
-            }
-            // x(t+1) = A x + B u(t) + f(x, u(t)).
-            for (var i = 0u; i < nx; i++) {
-                v[i] = x[i];
-            }
-            for (var m = 0u; m < nu; m++) {
-                v[nx + m] = u[m * params.len + t];
-            }
-            hidden_layer(base, f_off, nx + nu, false);
-            for (var i = 0u; i < nx; i++) {
-                var acc = linear_plus_net(base, i * nx, f_out + i * (nh + 1u));
-                for (var m = 0u; m < nu; m++) {
-                    acc = acc + opaque(weight(base, b_off + i * nu + m) * v[nx + m]);
-                }
-                next[i] = hold_state(acc);
-            }
-            for (var i = 0u; i < nx; i++) {
-                x[i] = next[i];
-            }
+        for (var s = 0u; s < last; s++) {
+            ss_step(base, start + s, &total);
         }
+    }
+    if params.step_to < params.steps_total {
+        resume[kept] = total;
+        for (var i = 0u; i < nx; i++) {
+            resume[kept + 1u + i] = x[i];
+        }
+        return;
     }
     fitness[params.first_particle + local] = opaque(0.5 * total);
 }

@@ -1462,7 +1462,7 @@ fn a_simulation_past_a_cpu_drivers_loop_cap_is_refused_not_miscomputed() {
 }
 
 #[test]
-fn a_state_space_window_near_a_cpu_drivers_loop_cap_agrees_and_one_past_it_is_refused() {
+fn a_state_space_run_past_a_cpu_drivers_loop_cap_runs_in_segments_and_agrees() {
     let Some(g) = gpu() else { return };
     if !is_cpu_driver(&g) {
         skips::not_here("the loop cap is a CPU driver's (llvmpipe/lavapipe)");
@@ -1470,22 +1470,62 @@ fn a_state_space_window_near_a_cpu_drivers_loop_cap_agrees_and_one_past_it_is_re
     }
     let cpu = CpuBackend::new(2).unwrap();
     let mut rng = StdRng::seed_from_u64(33);
-    // The cascaded tanks' model (3 states, f and g of 10): the estimate admits about 277 steps.
+    // The cascaded tanks' model (3 states, f and g of 10): about 277 steps fit one invocation,
+    // so the 250-step window runs in one dispatch and the 1,021-step one in four.
     let layout = ss_layout((3, 1, 1), 10, 3);
-    let (near, positions) = ss_case(&mut rng, layout, (253, 250), (5, 0.3));
-    let objective = Objective::state_space(&near);
-    let c = cpu.evaluate(&objective, &positions).unwrap();
-    let d = g.evaluate(&objective, &positions).unwrap();
-    assert_fitness_agrees(&g, &c, &d, "a 250-step window");
-    let (past, positions) = ss_case(&mut rng, layout, (1024, 1021), (3, 0.3));
-    let e = g
-        .evaluate(&Objective::state_space(&past), &positions)
+    for (shape, what) in [
+        ((253, 250), "a 250-step window"),
+        ((1024, 1021), "a 1,021-step window"),
+        ((1024, 200), "1,021 steps in windows of 200"),
+    ] {
+        let (problem, positions) = ss_case(&mut rng, layout, shape, (5, 0.3));
+        let objective = Objective::state_space(&problem);
+        let c = cpu.evaluate(&objective, &positions).unwrap();
+        let d = g.evaluate(&objective, &positions).unwrap();
+        assert_fitness_agrees(&g, &c, &d, what);
+    }
+}
+
+#[test]
+fn a_state_space_run_cut_into_segments_anywhere_agrees_with_the_twin() {
+    let Some(g) = gpu() else { return };
+    let cpu = CpuBackend::new(2).unwrap();
+    let mut rng = StdRng::seed_from_u64(34);
+    // 297 steps in windows of 40 (the last 17), diverging weights included (scale 3: states
+    // held at the bound, outputs at the band's edge).
+    let layout = ss_layout((2, 1, 1), 10, 3);
+    for scale in [0.3, 3.0] {
+        let (problem, positions) = ss_case(&mut rng, layout, (300, 40), (9, scale));
+        let objective = Objective::state_space(&problem);
+        let c = cpu.evaluate(&objective, &positions).unwrap();
+        // Segments of 9 steps, of 40 (cut at every window's start) and of 161.
+        for cap in [2_000, 7_700, 30_000] {
+            let segmented = GpuBackend::new(None, false).unwrap().with_loop_cap(cap);
+            let d = segmented.evaluate(&objective, &positions).unwrap();
+            assert_fitness_agrees(&g, &c, &d, &format!("loop cap {cap}, scale {scale}"));
+        }
+    }
+    // Not one step inside the cap beside the windows' encoders: refused, not miscomputed.
+    let (problem, positions) = ss_case(&mut rng, layout, (300, 40), (2, 0.3));
+    let tiny = GpuBackend::new(None, false).unwrap().with_loop_cap(300);
+    let e = tiny
+        .evaluate(&Objective::state_space(&problem), &positions)
         .unwrap_err()
         .to_string();
     assert!(
-        e.contains("ends shader loops") && e.contains("--backend cpu"),
+        e.contains("ends shader loops after 300") && e.contains("--backend cpu"),
         "{e}"
     );
+}
+
+#[test]
+fn a_state_space_fit_in_segments_runs_bit_identically_alone_and_in_a_batch_on_lavapipe() {
+    let Some(g) = bit_identical_gpu() else { return };
+    drop(g);
+    let segmented = GpuBackend::new(None, false).unwrap().with_loop_cap(4_000);
+    let mut rng = StdRng::seed_from_u64(35);
+    let (problem, _) = ss_case(&mut rng, ss_layout((2, 1, 1), 10, 3), (120, 50), (1, 1.0));
+    assert_alone_and_batched_agree(&segmented, &Objective::state_space(&problem));
 }
 
 #[test]

@@ -185,6 +185,14 @@ impl EvalPass {
         }
     }
 
+    /// The passes' dispatches one after the other, as one evaluation (each dispatch sees what
+    /// the one before it wrote).
+    pub fn in_turn(passes: Vec<EvalPass>) -> Self {
+        Self {
+            steps: passes.into_iter().flat_map(|p| p.steps).collect(),
+        }
+    }
+
     /// Encodes the evaluation into `pass`.
     pub fn encode(&self, pass: &mut wgpu::ComputePass<'_>) {
         for s in &self.steps {

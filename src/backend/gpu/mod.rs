@@ -60,6 +60,9 @@ pub struct GpuBackend {
     host: std::sync::OnceLock<CpuBackend>,
     /// …on this many threads (0: every core; a service worker's share, `--threads`).
     host_threads: usize,
+    /// The loop iterations one invocation may run: a CPU driver's cap (lowered for tests), none
+    /// on hardware.
+    loop_cap: Option<u64>,
 }
 
 impl GpuBackend {
@@ -68,6 +71,8 @@ impl GpuBackend {
         let ctx = GpuContext::open(filter, hardware_only)?;
         let kernels = Kernels::build(&ctx.device)?;
         let limits = ctx.device.limits();
+        let loop_cap =
+            (!context::is_hardware(ctx.adapter.device_type)).then_some(CPU_DRIVER_LOOP_CAP);
         let max_binding = limits
             .max_storage_buffer_binding_size
             .min(limits.max_buffer_size);
@@ -79,6 +84,7 @@ impl GpuBackend {
             max_workgroups: limits.max_compute_workgroups_per_dimension,
             host: std::sync::OnceLock::new(),
             host_threads: 0,
+            loop_cap,
         })
     }
 
@@ -98,6 +104,14 @@ impl GpuBackend {
     /// Fixes the evaluation's kernel shape (`None`: chosen by size), for benches and tests.
     pub fn set_eval_shape(&mut self, shape: Option<EvalShape>) {
         self.shape = shape;
+    }
+
+    /// Lowers the loop iterations one invocation may run (on any adapter), so tests can force
+    /// the kernels that split their work under a CPU driver's cap to split it.
+    #[doc(hidden)]
+    pub fn with_loop_cap(mut self, loops: u64) -> Self {
+        self.loop_cap = Some(self.loop_cap.map_or(loops, |cap| cap.min(loops)));
+        self
     }
 
     /// Lowers the largest storage binding psonn plans with, so tests can force the chunked path.
@@ -165,15 +179,22 @@ impl GpuBackend {
     /// iterations in one invocation and carry on with wrong numbers, reporting nothing (measured:
     /// a SCARA step response of 72,000 loop iterations came back as garbage, one of 36,000 was
     /// bit-identical to the CPU). On such an adapter a job whose invocation would loop more is
-    /// refused; hardware GPUs have no such cap.
+    /// refused (or split by the kernel, where it can: [`Self::loop_cap`]); hardware GPUs have
+    /// no such cap.
     pub fn loop_budget(&self, what: &str, iterations: u64) -> Result<(), BackendError> {
-        if !context::is_hardware(self.ctx.adapter.device_type) && iterations > CPU_DRIVER_LOOP_CAP {
-            return Err(BackendError::Unavailable(format!(
-                "{what} needs about {iterations} loop iterations per shader invocation, but {} ends shader loops after {CPU_DRIVER_LOOP_CAP}; use ⟨backend=cpu⟩",
+        match self.loop_cap {
+            Some(cap) if iterations > cap => Err(BackendError::Unavailable(format!(
+                "{what} needs about {iterations} loop iterations per shader invocation, but {} ends shader loops after {cap}; use ⟨backend=cpu⟩",
                 self.ctx.adapter.name
-            )));
+            ))),
+            _ => Ok(()),
         }
-        Ok(())
+    }
+
+    /// The loop iterations one shader invocation may run on this adapter: a CPU driver's cap
+    /// ([`CPU_DRIVER_LOOP_CAP`]), none on a hardware GPU.
+    pub fn loop_cap(&self) -> Option<u64> {
+        self.loop_cap
     }
 
     /// What one sample's forward pass and squared error in `mlp_eval.wgsl` counts against a CPU

@@ -45,7 +45,7 @@ fn contract() -> Contract {
         .layout(
             "SsParams",
             layout_of!(SsParams; particles, first_particle, dims, states, inputs, outputs,
-                hidden, lags, gain, zero, windows, len, pad0, pad1, pad2, pad3),
+                hidden, lags, gain, zero, windows, len, step_from, step_to, steps_total, pad0),
         )
 }
 
@@ -108,10 +108,12 @@ pub const SS_SIM_WGSL: &str = concat!(
 /// The simulation error of a state-space problem.
 pub struct StateSpaceError<'a>(pub &'a StateSpaceSimulation);
 
-/// What one invocation of `ss_sim.wgsl` counts against a CPU driver's loop cap: per window the
-/// encoder's loops, per step g's and f's layers, the outputs and the state update, a loop entry
-/// counted as an iteration, with a quarter more as margin (an estimate, as the NARX kernel's).
-fn ss_loops(p: &StateSpaceSimulation) -> u64 {
+/// What one invocation of `ss_sim.wgsl` counts against a CPU driver's loop cap, as (per step,
+/// per segment): per step g's and f's layers, the outputs and the state update; per segment
+/// every window's encoder (an upper bound: only the windows starting in it run theirs), the
+/// window loop and the resumed state. A loop entry counts as an iteration (an estimate, as the
+/// NARX kernel's, with a quarter more as margin where it is compared with a cap).
+fn ss_loops(p: &StateSpaceSimulation) -> (u64, u64) {
     let l = &p.layout;
     let (nx, nu, ny, nh) = (l.states, l.inputs, l.outputs, l.hidden);
     let encoder = nx * (l.encoder_inputs() + nu + ny + 2);
@@ -122,8 +124,33 @@ fn ss_loops(p: &StateSpaceSimulation) -> u64 {
         + nh * (nx + nu + 2)
         + nx * (nx + nh + nu + 3)
         + 6;
-    let loops = p.steps() as u64 * per_step as u64 + (p.windows.len() * (encoder + 2)) as u64 + 4;
-    loops + loops / 4
+    let per_segment = p.windows.len() * (encoder + 3) + 2 * nx + 6;
+    (per_step as u64, per_segment as u64)
+}
+
+/// The step ranges (counted across the windows in order) one invocation of `ss_sim.wgsl` runs
+/// in turn: every step at once, or, under a loop cap the whole run would pass (a CPU driver's),
+/// as many steps a segment as keep one invocation's loops, with the margin, inside it. `None`
+/// when not even one step fits.
+fn ss_segments(p: &StateSpaceSimulation, cap: Option<u64>) -> Option<Vec<[u32; 2]>> {
+    let total = p.steps() as u64;
+    let (per_step, per_segment) = ss_loops(p);
+    let with_margin = |loops: u64| loops + loops / 4;
+    let Some(cap) = cap.filter(|&cap| with_margin(total * per_step + per_segment) > cap) else {
+        return Some(vec![[0, total as u32]]);
+    };
+    // The most steps s with (s · per_step + per_segment) · 5/4 ≤ cap.
+    let room = (cap * 4 / 5).checked_sub(per_segment)?;
+    let steps = room / per_step;
+    if steps == 0 {
+        return None;
+    }
+    Some(
+        (0..total)
+            .step_by(steps as usize)
+            .map(|from| [from as u32, (from + steps).min(total) as u32])
+            .collect(),
+    )
 }
 
 impl KernelObjective for StateSpaceError<'_> {
@@ -145,7 +172,7 @@ impl KernelObjective for StateSpaceError<'_> {
     fn upload<'o>(
         &'o self,
         gpu: &GpuBackend,
-        _particles_per_chunk: usize,
+        particles_per_chunk: usize,
     ) -> Result<Box<dyn DeviceScorer + 'o>, BackendError> {
         let problem = self.0;
         let widest = problem.layout.max_width();
@@ -154,11 +181,24 @@ impl KernelObjective for StateSpaceError<'_> {
                 "the state-space kernel takes states + inputs, hidden neurons and outputs of up to {MAX_PRIVATE_WIDTH}, got {widest}; use ⟨backend=cpu⟩"
             )));
         }
-        gpu.loop_budget(
-            "this state-space simulation (every window, every step)",
-            ss_loops(problem),
-        )?;
-        Ok(Box::new(SeriesScorer::upload(gpu, problem)?))
+        let Some(segments) = ss_segments(problem, gpu.loop_cap()) else {
+            let (per_step, per_segment) = ss_loops(problem);
+            return Err(gpu
+                .loop_budget(
+                    "one step of this state-space simulation (beside every window's encoder)",
+                    per_step + per_segment,
+                )
+                .err()
+                .unwrap_or_else(|| {
+                    BackendError::Internal("a state-space segment of no steps".into())
+                }));
+        };
+        Ok(Box::new(SeriesScorer::upload_in_segments(
+            gpu,
+            problem,
+            segments,
+            particles_per_chunk,
+        )?))
     }
 }
 
@@ -172,6 +212,17 @@ impl SeriesKernel for StateSpaceSimulation {
     }
     fn series(&self) -> Series<'_> {
         ((&self.u, &self.y), &self.windows, &self.origin)
+    }
+    /// The running sum of squared errors and the state.
+    fn resume_floats(&self) -> usize {
+        self.layout.states + 1
+    }
+    fn segment(&self, params: SsParams, [from, to]: [u32; 2]) -> SsParams {
+        SsParams {
+            step_from: from,
+            step_to: to,
+            ..params
+        }
     }
 }
 
@@ -191,10 +242,13 @@ pub struct SsParams {
     pub zero: u32,
     pub windows: u32,
     pub len: u32,
+    /// The first step of the segment run (counted across the windows in order)…
+    pub step_from: u32,
+    /// …and the step after its last.
+    pub step_to: u32,
+    /// Every window's steps.
+    pub steps_total: u32,
     pub pad0: u32,
-    pub pad1: u32,
-    pub pad2: u32,
-    pub pad3: u32,
 }
 
 impl SsParams {
@@ -215,10 +269,10 @@ impl SsParams {
             zero: 0,
             windows: p.windows.len() as u32,
             len: p.y.first().map_or(0, |s| s.len()) as u32,
+            step_from: 0,
+            step_to: p.steps() as u32,
+            steps_total: p.steps() as u32,
             pad0: 0,
-            pad1: 0,
-            pad2: 0,
-            pad3: 0,
         }
     }
 }
