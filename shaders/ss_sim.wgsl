@@ -100,24 +100,45 @@ fn linear_plus_net(base: u32, m_row: u32, w_row: u32) -> f32 {
     return acc + net;
 }
 
+// Where each part of a particle's parameters starts (A at 0, then B, C, E, f's hidden layer and
+// output neurons, g's), and the encoder's inputs per state.
+struct Offsets {
+    nz: u32,
+    b: u32,
+    c: u32,
+    e: u32,
+    f: u32,
+    f_out: u32,
+    g: u32,
+    g_out: u32,
+}
+
+fn offsets() -> Offsets {
+    let nx = params.states;
+    let nu = params.inputs;
+    let ny = params.outputs;
+    let nh = params.hidden;
+    let nz = params.lags * (nu + ny);
+    let b = nx * nx;
+    let c = b + nx * nu;
+    let e = c + ny * nx;
+    let f = e + nx * (nz + 1u);
+    let f_out = f + nh * (nx + nu + 1u);
+    let g = f_out + nx * (nh + 1u);
+    return Offsets(nz, b, c, e, f, f_out, g, g + nh * (nx + 1u));
+}
+
 // One step at record index t: y(t)'s squared errors added to total, then x(t+1).
 fn ss_step(base: u32, t: u32, total: ptr<function, f32>) {
     let nx = params.states;
     let nu = params.inputs;
     let ny = params.outputs;
     let nh = params.hidden;
-    let nz = params.lags * (nu + ny);
-    let b_off = nx * nx;
-    let c_off = b_off + nx * nu;
-    let e_off = c_off + ny * nx;
-    let f_off = e_off + nx * (nz + 1u);
-    let f_out = f_off + nh * (nx + nu + 1u);
-    let g_off = f_out + nx * (nh + 1u);
-    let g_out = g_off + nh * (nx + 1u);
+    let o = offsets();
     // y(t) = C x + g(x).
-    hidden_layer(base, g_off, nx, true);
+    hidden_layer(base, o.g, nx, true);
     for (var k = 0u; k < ny; k++) {
-        let d = linear_plus_net(base, c_off + k * nx, g_out + k * (nh + 1u));
+        let d = linear_plus_net(base, o.c + k * nx, o.g_out + k * (nh + 1u));
         let held = select(clamp(d, BAND_LO, BAND_HI), BAND_HI, d != d);
         let e = held - y[k * params.len + t];
         *total = *total + opaque(e * e);
@@ -129,11 +150,11 @@ fn ss_step(base: u32, t: u32, total: ptr<function, f32>) {
     for (var m = 0u; m < nu; m++) {
         v[nx + m] = u[m * params.len + t];
     }
-    hidden_layer(base, f_off, nx + nu, false);
+    hidden_layer(base, o.f, nx + nu, false);
     for (var i = 0u; i < nx; i++) {
-        var acc = linear_plus_net(base, i * nx, f_out + i * (nh + 1u));
+        var acc = linear_plus_net(base, i * nx, o.f_out + i * (nh + 1u));
         for (var m = 0u; m < nu; m++) {
-            acc = acc + opaque(weight(base, b_off + i * nu + m) * v[nx + m]);
+            acc = acc + opaque(weight(base, o.b + i * nu + m) * v[nx + m]);
         }
         next[i] = hold_state(acc);
     }
@@ -152,15 +173,7 @@ fn ss_sim(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
     let nx = params.states;
     let nu = params.inputs;
     let ny = params.outputs;
-    let nh = params.hidden;
-    let nz = params.lags * (nu + ny);
-    let b_off = nx * nx;
-    let c_off = b_off + nx * nu;
-    let e_off = c_off + ny * nx;
-    let f_off = e_off + nx * (nz + 1u);
-    let f_out = f_off + nh * (nx + nu + 1u);
-    let g_off = f_out + nx * (nh + 1u);
-    let g_out = g_off + nh * (nx + 1u);
+    let o = offsets();
     let kept = local * (nx + 1u);
     var total = 0.0;
     if params.step_from > 0u {
@@ -194,7 +207,7 @@ fn ss_sim(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
         }
         // The encoder: x(t0) = E [z; 1], z the past inputs, then the past measured outputs.
         for (var i = 0u; i < nx; i++) {
-            let row = e_off + i * (nz + 1u);
+            let row = o.e + i * (o.nz + 1u);
             var acc = 0.0;
             var r = 0u;
             for (var m = 0u; m < nu; m++) {
@@ -209,7 +222,7 @@ fn ss_sim(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
                     r++;
                 }
             }
-            acc = acc + weight(base, row + nz);
+            acc = acc + weight(base, row + o.nz);
             x[i] = hold_state(acc);
         }
         for (var s = 0u; s < last; s++) {
