@@ -242,6 +242,29 @@ fn the_gpu_backend_chooses_what_the_cpu_backend_chooses() {
 }
 
 #[test]
+fn the_gpu_backend_chooses_what_the_cpu_backend_chooses_with_state_space_fits_past_a_cpu_drivers_loop_cap(
+) {
+    let Some(agreement) = common::skips::gpu_adapter("identify on the GPU backend") else {
+        return;
+    };
+    if !common::skips::bit_identical(agreement, "identify's choice, bit for bit") {
+        return;
+    }
+    // 800 estimation rows: each block fit simulates about 600 steps of the 3-state model, which a
+    // CPU driver's loop cap cuts into three segments (about 277 steps each).
+    let dir = tempfile::tempdir().unwrap();
+    let data = write(dir.path(), "rec.csv", &series_csv(1600));
+    let swarm = "ss=--model ss --lags 3,3 --hidden 10 --velocity constriction --particles 8 --iterations 20";
+    let run = |backend: &str| {
+        let out = dir.path().join(backend);
+        let s =
+            json_of(identify(&data, &out, &["--candidate", swarm]).args(["--backend", backend]));
+        (s, std::fs::read(out.join("model.json")).unwrap())
+    };
+    same_choice(run("cpu"), run("gpu"));
+}
+
+#[test]
 fn a_second_run_into_the_same_folder_takes_each_fold_score_from_its_cache() {
     let dir = tempfile::tempdir().unwrap();
     let data = write(dir.path(), "rec.csv", &linear_record(400, 0.0, 0.0));
