@@ -10,7 +10,14 @@
 //   4 storage  windows: (first simulated step, steps) (read)
 //   5 storage  origin: the weights a position is an offset from (read)
 //   6 storage  fitness: per particle of the batch, this chunk's from first_particle (read_write)
-// Shape: one invocation per particle, 64 per workgroup, 2-D grid.
+//   7 storage  resume: per particle of the chunk, the running sum and the fed-back outputs where
+//              a segment ended (read_write)
+// Shape: one invocation per particle, 64 per workgroup, 2-D grid; one dispatch per segment.
+// Segments: the windows' steps, counted across windows in order, in the host's ranges
+// [step_from, step_to) (one range, all steps, but on a CPU driver whose loop cap a whole run
+// would pass); a segment starting inside a window takes the running sum and the history from
+// resume, one ending before the last step leaves them there, the last writes the fitness: a
+// whole run's bits wherever the cuts fall.
 // Invariants: the twin's operations in the twin's order: regressors (inputs, then outputs: the
 // window's own simulated ones, the measured ones before its start), each layer's products
 // through opaque() from 0 then minus the threshold, the output held in [-1, 2] (NaN at the top)
@@ -38,11 +45,16 @@ struct SimParams {
     windows: u32,
     len: u32,
     linear: u32,
+    step_from: u32,
+    step_to: u32,
+    steps_total: u32,
     pad1: u32,
+    pad2: u32,
     layers: array<vec4<u32>, 4>,
 }
 
 @group(0) @binding(0) var<uniform> params: SimParams;
+@group(0) @binding(7) var<storage, read_write> resume: array<f32>;
 
 var<private> act_a: array<f32, MAX_WIDTH>;
 var<private> act_b: array<f32, MAX_WIDTH>;
@@ -59,6 +71,91 @@ fn layer_size(i: u32) -> u32 {
     return params.layers[i / 4u][i % 4u];
 }
 
+// Step s of the window starting at start: the regressors, the layers, the outputs held, their
+// squared errors added to total and fed back.
+fn narx_step(base: u32, start: u32, s: u32, total: ptr<function, f32>) {
+    let last = params.weight_layers;
+    let t = start + s;
+    var r = 0u;
+    for (var i = 0u; i < params.inputs; i++) {
+        for (var j = 0u; j < params.nu; j++) {
+            act_a[r] = u[i * params.len + t - params.delay - j];
+            r++;
+        }
+    }
+    for (var k = 0u; k < params.outputs; k++) {
+        for (var lag = 1u; lag <= params.ny; lag++) {
+            let back = t - lag;
+            if back >= start {
+                act_a[r] = history[k * params.ny + (back - start) % params.ny];
+            } else {
+                act_a[r] = y[k * params.len + back];
+            }
+            r++;
+        }
+    }
+    if params.linear != 0u {
+        for (var i = 0u; i < r; i++) {
+            regressors[i] = act_a[i];
+        }
+    }
+    // Layer l reads act_a when l is even and writes act_b, and the other way round.
+    var off = 0u;
+    for (var l = 0u; l < last; l++) {
+        let n_in = layer_size(l);
+        let n_next = layer_size(l + 1u);
+        let sigmoid_layer = l + 1u < last || params.out_sigmoid != 0u;
+        for (var j = 0u; j < n_next; j++) {
+            let row = off + j * (n_in + 1u);
+            var net = 0.0;
+            for (var i = 0u; i < n_in; i++) {
+                var a: f32;
+                if l % 2u == 0u {
+                    a = act_a[i];
+                } else {
+                    a = act_b[i];
+                }
+                net = net + opaque(weight(base, row + i) * a);
+            }
+            net = net - weight(base, row + n_in);
+            var o = net;
+            if sigmoid_layer {
+                o = det_sigmoid(params.gain, net);
+            }
+            if l % 2u == 0u {
+                act_b[j] = o;
+            } else {
+                act_a[j] = o;
+            }
+        }
+        off += n_next * (n_in + 1u);
+    }
+    let n_reg = layer_size(0u);
+    for (var k = 0u; k < params.outputs; k++) {
+        var d: f32;
+        if last % 2u == 0u {
+            d = act_a[k];
+        } else {
+            d = act_b[k];
+        }
+        if params.linear != 0u {
+            // The linear path after the network's weights (off = their count here):
+            // Σ s_ki φ_i from 0, then added to the network's output.
+            var lin = 0.0;
+            for (var i = 0u; i < n_reg; i++) {
+                lin = lin + opaque(weight(base, off + k * n_reg + i) * regressors[i]);
+            }
+            d = d + lin;
+        }
+        let held = select(clamp(d, BAND_LO, BAND_HI), BAND_HI, d != d);
+        let e = held - y[k * params.len + t];
+        *total = *total + opaque(e * e);
+        if params.ny > 0u {
+            history[k * params.ny + s % params.ny] = held;
+        }
+    }
+}
+
 @compute @workgroup_size(64)
 fn narx_sim(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let local = gid.x + gid.y * nwg.x * 64u;
@@ -66,92 +163,42 @@ fn narx_sim(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
         return;
     }
     let base = local * params.dims;
-    let last = params.weight_layers;
+    let fed = params.ny * params.outputs;
+    let kept = local * (fed + 1u);
     var total = 0.0;
+    if params.step_from > 0u {
+        total = resume[kept];
+        for (var i = 0u; i < fed; i++) {
+            history[i] = resume[kept + 1u + i];
+        }
+    }
+    // The steps of the windows before this one.
+    var before = 0u;
     for (var w = 0u; w < params.windows; w++) {
         let start = windows[w].x;
         let steps = windows[w].y;
-        for (var s = 0u; s < steps; s++) {
-            let t = start + s;
-            var r = 0u;
-            for (var i = 0u; i < params.inputs; i++) {
-                for (var j = 0u; j < params.nu; j++) {
-                    act_a[r] = u[i * params.len + t - params.delay - j];
-                    r++;
-                }
-            }
-            for (var k = 0u; k < params.outputs; k++) {
-                for (var lag = 1u; lag <= params.ny; lag++) {
-                    let back = t - lag;
-                    if back >= start {
-                        act_a[r] = history[k * params.ny + (back - start) % params.ny];
-                    } else {
-                        act_a[r] = y[k * params.len + back];
-                    }
-                    r++;
-                }
-            }
-            if params.linear != 0u {
-                for (var i = 0u; i < r; i++) {
-                    regressors[i] = act_a[i];
-                }
-            }
-            // Layer l reads act_a when l is even and writes act_b, and the other way round.
-            var off = 0u;
-            for (var l = 0u; l < last; l++) {
-                let n_in = layer_size(l);
-                let n_next = layer_size(l + 1u);
-                let sigmoid_layer = l + 1u < last || params.out_sigmoid != 0u;
-                for (var j = 0u; j < n_next; j++) {
-                    let row = off + j * (n_in + 1u);
-                    var net = 0.0;
-                    for (var i = 0u; i < n_in; i++) {
-                        var a: f32;
-                        if l % 2u == 0u {
-                            a = act_a[i];
-                        } else {
-                            a = act_b[i];
-                        }
-                        net = net + opaque(weight(base, row + i) * a);
-                    }
-                    net = net - weight(base, row + n_in);
-                    var o = net;
-                    if sigmoid_layer {
-                        o = det_sigmoid(params.gain, net);
-                    }
-                    if l % 2u == 0u {
-                        act_b[j] = o;
-                    } else {
-                        act_a[j] = o;
-                    }
-                }
-                off += n_next * (n_in + 1u);
-            }
-            let n_reg = layer_size(0u);
-            for (var k = 0u; k < params.outputs; k++) {
-                var d: f32;
-                if last % 2u == 0u {
-                    d = act_a[k];
-                } else {
-                    d = act_b[k];
-                }
-                if params.linear != 0u {
-                    // The linear path after the network's weights (off = their count here):
-                    // Σ s_ki φ_i from 0, then added to the network's output.
-                    var lin = 0.0;
-                    for (var i = 0u; i < n_reg; i++) {
-                        lin = lin + opaque(weight(base, off + k * n_reg + i) * regressors[i]);
-                    }
-                    d = d + lin;
-                }
-                let held = select(clamp(d, BAND_LO, BAND_HI), BAND_HI, d != d);
-                let e = held - y[k * params.len + t];
-                total = total + opaque(e * e);
-                if params.ny > 0u {
-                    history[k * params.ny + s % params.ny] = held;
-                }
-            }
+        if before >= params.step_to {
+            break;
         }
+        if before + steps <= params.step_from {
+            before += steps;
+            continue;
+        }
+        // This window's steps in this segment: from the first (inside the window when it
+        // began in an earlier segment, its history then the one resumed) to the end.
+        let first = max(params.step_from, before) - before;
+        let end = min(params.step_to - before, steps);
+        before += steps;
+        for (var s = first; s < end; s++) {
+            narx_step(base, start, s, &total);
+        }
+    }
+    if params.step_to < params.steps_total {
+        resume[kept] = total;
+        for (var i = 0u; i < fed; i++) {
+            resume[kept + 1u + i] = history[i];
+        }
+        return;
     }
     fitness[params.first_particle + local] = opaque(0.5 * total);
 }

@@ -1436,29 +1436,95 @@ fn a_state_space_fit_runs_bit_identically_alone_and_in_a_batch_on_lavapipe() {
 }
 
 #[test]
-fn a_simulation_past_a_cpu_drivers_loop_cap_is_refused_not_miscomputed() {
+fn a_simulation_past_a_cpu_drivers_loop_cap_runs_in_segments_and_agrees() {
     let Some(g) = gpu() else { return };
     if !is_cpu_driver(&g) {
         skips::not_here("the loop cap is a CPU driver's (llvmpipe/lavapipe)");
         return;
     }
+    let cpu = CpuBackend::new(2).unwrap();
     let mut rng = StdRng::seed_from_u64(23);
-    // The cascaded tanks' shape: 6-10-1 over one 1,021-step window.
+    // The cascaded tanks' shape: 6-10-1 over one 1,021-step window (about 480 steps fit one
+    // invocation), and in windows of 200.
+    for horizon in [1021, 200] {
+        let (problem, positions) = narx_case(
+            &mut rng,
+            (&[6, 10, 1], OutputActivation::Linear),
+            (1, 1, 3, 3),
+            (1024, horizon),
+            (3, 1.0),
+        );
+        let objective = Objective::simulation(&problem);
+        let c = cpu.evaluate(&objective, &positions).unwrap();
+        let d = g.evaluate(&objective, &positions).unwrap();
+        assert_fitness_agrees(&g, &c, &d, &format!("windows of {horizon}"));
+    }
+}
+
+#[test]
+fn a_simulation_cut_into_segments_anywhere_agrees_with_the_twin() {
+    let Some(g) = gpu() else { return };
+    let cpu = CpuBackend::new(2).unwrap();
+    let mut rng = StdRng::seed_from_u64(36);
+    // Two outputs fed back (n_y = 3), windows of 40 (the last 18), with and without the linear
+    // path, tame and diverging weights (outputs held at the band's edge).
+    for (linear, scale) in [(false, 0.5), (true, 0.5), (false, 4.0)] {
+        let (mut problem, positions) = narx_case(
+            &mut rng,
+            (&[8, 6, 2], OutputActivation::Linear),
+            (2, 2, 1, 3),
+            (301, 40),
+            (9, scale),
+        );
+        problem.linear = linear;
+        let dims = problem.layout.params() + if linear { 2 * 8 } else { 0 };
+        let positions: Vec<f32> = positions
+            .iter()
+            .copied()
+            .chain((0..9 * dims - positions.len()).map(|i| (i as f32 * 0.37).sin() * 0.2))
+            .collect();
+        problem.origin.resize(dims, 0.05);
+        let objective = Objective::simulation(&problem);
+        let c = cpu.evaluate(&objective, &positions).unwrap();
+        for cap in [1_000, 3_000, 20_000] {
+            let segmented = GpuBackend::new(None, false).unwrap().with_loop_cap(cap);
+            let d = segmented.evaluate(&objective, &positions).unwrap();
+            let what = format!("loop cap {cap}, linear {linear}, scale {scale}");
+            assert_fitness_agrees(&g, &c, &d, &what);
+        }
+    }
     let (problem, positions) = narx_case(
         &mut rng,
-        (&[6, 10, 1], OutputActivation::Linear),
-        (1, 1, 3, 3),
-        (1024, 1024),
-        (3, 1.0),
+        (&[8, 6, 2], OutputActivation::Linear),
+        (2, 2, 1, 3),
+        (301, 40),
+        (2, 0.5),
     );
-    let e = g
+    let tiny = GpuBackend::new(None, false).unwrap().with_loop_cap(150);
+    let e = tiny
         .evaluate(&Objective::simulation(&problem), &positions)
         .unwrap_err()
         .to_string();
     assert!(
-        e.contains("ends shader loops") && e.contains("--backend cpu"),
+        e.contains("ends shader loops after 150") && e.contains("--backend cpu"),
         "{e}"
     );
+}
+
+#[test]
+fn a_simulation_fit_in_segments_runs_bit_identically_alone_and_in_a_batch_on_lavapipe() {
+    let Some(g) = bit_identical_gpu() else { return };
+    drop(g);
+    let segmented = GpuBackend::new(None, false).unwrap().with_loop_cap(1_500);
+    let mut rng = StdRng::seed_from_u64(37);
+    let (problem, _) = narx_case(
+        &mut rng,
+        (&[4, 6, 1], OutputActivation::Linear),
+        (1, 1, 2, 2),
+        (120, 50),
+        (1, 1.0),
+    );
+    assert_alone_and_batched_agree(&segmented, &Objective::simulation(&problem));
 }
 
 #[test]

@@ -183,12 +183,18 @@ impl GpuBackend {
     /// no such cap.
     pub fn loop_budget(&self, what: &str, iterations: u64) -> Result<(), BackendError> {
         match self.loop_cap {
-            Some(cap) if iterations > cap => Err(BackendError::Unavailable(format!(
-                "{what} needs about {iterations} loop iterations per shader invocation, but {} ends shader loops after {cap}; use ⟨backend=cpu⟩",
-                self.ctx.adapter.name
-            ))),
+            Some(cap) if iterations > cap => Err(self.past_loop_cap(what, iterations, cap)),
             _ => Ok(()),
         }
+    }
+
+    /// The refusal of `what`, which needs about `iterations` loop iterations an invocation, on
+    /// this adapter, whose cap is `cap`.
+    pub fn past_loop_cap(&self, what: &str, iterations: u64, cap: u64) -> BackendError {
+        BackendError::Unavailable(format!(
+            "{what} needs about {iterations} loop iterations per shader invocation, but {} ends shader loops after {cap}; use ⟨backend=cpu⟩",
+            self.ctx.adapter.name
+        ))
     }
 
     /// The loop iterations one shader invocation may run on this adapter: a CPU driver's cap

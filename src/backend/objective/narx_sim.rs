@@ -5,7 +5,7 @@
 use bytemuck::{Pod, Zeroable};
 
 use super::registry::{sample_rng, series, uniform, windows};
-use super::series::{Series, SeriesKernel, SeriesScorer};
+use super::series::{self, Series, SeriesKernel};
 use super::{
     HostObjective, KernelEntry, KernelObjective, KernelSample, NarxSimulation, Objective,
     SampleProblem,
@@ -45,7 +45,7 @@ fn contract() -> Contract {
             "SimParams",
             layout_of!(SimParams; particles, first_particle, dims, weight_layers,
                 out_sigmoid, gain, zero, nu, ny, delay, inputs, outputs, windows, len, linear,
-                pad1, layers),
+                step_from, step_to, steps_total, pad1, pad2, layers),
         )
 }
 
@@ -119,11 +119,12 @@ pub const SIM_MAX_HISTORY: usize = 64;
 /// The simulation error of a problem's network.
 pub struct SimulationError<'a>(pub &'a NarxSimulation);
 
-/// What one invocation of `narx_sim.wgsl` counts against a CPU driver's loop cap: per step its
-/// regressor loops, each layer's neurons and products and the outputs, a loop entry counted as
-/// an iteration (as the network kernel's count is fitted), with a quarter more as margin; an
-/// estimate, not fitted to llvmpipe's limit.
-fn sim_loops(p: &NarxSimulation) -> u64 {
+/// What one invocation of `narx_sim.wgsl` counts against a CPU driver's loop cap, as (per step,
+/// per segment): per step its regressor loops, each layer's neurons and products and the
+/// outputs; per segment the windows' loop and the resumed history. A loop entry counts as an
+/// iteration (as the network kernel's count is fitted); an estimate, not fitted to llvmpipe's
+/// limit ([`series::segments`] adds a quarter as margin).
+fn sim_loops(p: &NarxSimulation) -> (u64, u64) {
     let (inputs, outputs) = (p.u.len(), p.y.len());
     let layers: usize = p
         .layout
@@ -139,8 +140,8 @@ fn sim_loops(p: &NarxSimulation) -> u64 {
         0
     };
     let per_step = inputs * (p.nu + 1) + outputs * (p.ny + 1) + layers + 2 * outputs + 4 + linear;
-    let loops = p.steps() as u64 * per_step as u64 + 2 * p.windows.len() as u64 + 4;
-    loops + loops / 4
+    let per_segment = 3 * p.windows.len() + 2 * p.ny * outputs + 8;
+    (per_step as u64, per_segment as u64)
 }
 
 impl KernelObjective for SimulationError<'_> {
@@ -162,7 +163,7 @@ impl KernelObjective for SimulationError<'_> {
     fn upload<'o>(
         &'o self,
         gpu: &GpuBackend,
-        _particles_per_chunk: usize,
+        particles_per_chunk: usize,
     ) -> Result<Box<dyn DeviceScorer + 'o>, BackendError> {
         let problem = self.0;
         gpu.check_layout(&problem.layout)?;
@@ -174,11 +175,16 @@ impl KernelObjective for SimulationError<'_> {
                 problem.layout.layers
             )));
         }
-        gpu.loop_budget(
-            "this simulation (every window, every step)",
-            sim_loops(problem),
-        )?;
-        Ok(Box::new(SeriesScorer::upload(gpu, problem)?))
+        Ok(Box::new(series::scorer(
+            gpu,
+            problem,
+            (
+                "one step of this simulation",
+                problem.steps(),
+                sim_loops(problem),
+            ),
+            particles_per_chunk,
+        )?))
     }
 }
 
@@ -192,6 +198,17 @@ impl SeriesKernel for NarxSimulation {
     }
     fn series(&self) -> Series<'_> {
         ((&self.u, &self.y), &self.windows, &self.origin)
+    }
+    /// The running sum of squared errors and the fed-back outputs.
+    fn resume_floats(&self) -> usize {
+        self.ny * self.y.len() + 1
+    }
+    fn segment(&self, params: SimParams, [from, to]: [u32; 2]) -> SimParams {
+        SimParams {
+            step_from: from,
+            step_to: to,
+            ..params
+        }
     }
 }
 
@@ -214,7 +231,14 @@ pub struct SimParams {
     pub windows: u32,
     pub len: u32,
     pub linear: u32,
+    /// The first step of the segment run (counted across the windows in order)…
+    pub step_from: u32,
+    /// …and the step after its last.
+    pub step_to: u32,
+    /// Every window's steps.
+    pub steps_total: u32,
     pub pad1: u32,
+    pub pad2: u32,
     pub layers: [u32; crate::net::MAX_LAYERS],
 }
 
@@ -246,7 +270,11 @@ impl SimParams {
             windows: p.windows.len() as u32,
             len: p.y.first().map_or(0, |s| s.len()) as u32,
             linear: p.linear as u32,
+            step_from: 0,
+            step_to: p.steps() as u32,
+            steps_total: p.steps() as u32,
             pad1: 0,
+            pad2: 0,
             layers,
         }
     }

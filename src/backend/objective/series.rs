@@ -22,16 +22,56 @@ pub(super) trait SeriesKernel {
     /// The record's normalised input and output series, the windows simulated and the origin
     /// positions are offsets from (bindings 2–5).
     fn series(&self) -> Series<'_>;
-    /// Floats a particle carries from one segment of the steps to the next (binding 7; 0: the
-    /// kernel runs every step in one dispatch and has no such binding).
-    fn resume_floats(&self) -> usize {
-        0
-    }
+    /// Floats a particle carries from one segment of the steps to the next (binding 7).
+    fn resume_floats(&self) -> usize;
     /// `params` for the steps `range` (counted across the windows in order) of a run cut into
     /// segments.
-    fn segment(&self, params: Self::Params, _range: [u32; 2]) -> Self::Params {
-        params
+    fn segment(&self, params: Self::Params, range: [u32; 2]) -> Self::Params;
+}
+
+/// The step ranges (counted across the windows in order) one invocation of a simulation kernel
+/// runs in turn: every step at once, or, under a loop cap the whole run would pass (a CPU
+/// driver's), as many steps a segment as keep one invocation's loops, with a quarter more as
+/// margin, inside it. A segment loops `per_step` a step and `per_segment` besides (the windows'
+/// loop, encoders, the resumed state). `None` when not even one step fits.
+pub(super) fn segments(
+    steps: usize,
+    (per_step, per_segment): (u64, u64),
+    cap: Option<u64>,
+) -> Option<Vec<[u32; 2]>> {
+    let total = steps as u64;
+    let with_margin = |loops: u64| loops + loops / 4;
+    let Some(cap) = cap.filter(|&cap| with_margin(total * per_step + per_segment) > cap) else {
+        return Some(vec![[0, total as u32]]);
+    };
+    // The most steps s with (s · per_step + per_segment) · 5/4 ≤ cap.
+    let per = (cap * 4 / 5).checked_sub(per_segment)? / per_step.max(1);
+    if per == 0 {
+        return None;
     }
+    Some(
+        (0..total)
+            .step_by(per as usize)
+            .map(|from| [from as u32, (from + per).min(total) as u32])
+            .collect(),
+    )
+}
+
+/// The device scorer of a simulation kernel, its steps in [`segments`] under `gpu`'s loop cap;
+/// refused, naming `what`, when not one step fits.
+pub(super) fn scorer<'o, K: SeriesKernel>(
+    gpu: &GpuBackend,
+    problem: &'o K,
+    (what, steps, loops): (&str, usize, (u64, u64)),
+    particles_per_chunk: usize,
+) -> Result<SeriesScorer<'o, K>, BackendError> {
+    let cap = gpu.loop_cap();
+    let Some(segments) = segments(steps, loops, cap) else {
+        let one_step = loops.0 + loops.1;
+        let needed = one_step + one_step / 4;
+        return Err(gpu.past_loop_cap(what, needed, cap.unwrap_or_default()));
+    };
+    SeriesScorer::upload_in_segments(gpu, problem, segments, particles_per_chunk)
 }
 
 /// What a simulation kernel reads besides the positions: (u, y), windows, origin.
@@ -45,36 +85,25 @@ pub(super) struct SeriesScorer<'o, K> {
     series: SeriesOnDevice,
     /// The step ranges a chunk is run in, in order (one: every step).
     segments: Vec<[u32; 2]>,
-    /// What each particle of a chunk carries between segments (binding 7), for a kernel that
-    /// has it.
-    resume: Option<wgpu::Buffer>,
+    /// What each particle of a chunk carries between segments (binding 7).
+    resume: wgpu::Buffer,
 }
 
 impl<'o, K: SeriesKernel> SeriesScorer<'o, K> {
     /// Uploads the series, windows and origin of `problem` (bindings 2–5), once for every chunk
-    /// and iteration; every step in one dispatch.
-    pub(super) fn upload(gpu: &GpuBackend, problem: &'o K) -> Result<Self, BackendError> {
-        Self::upload_in_segments(gpu, problem, vec![[0, u32::MAX]], 0)
-    }
-
-    /// As [`Self::upload`], each chunk of up to `particles_per_chunk` particles run in the step
+    /// and iteration, each chunk of up to `particles_per_chunk` particles run in the step
     /// ranges `segments`, one dispatch each, what a particle carries between them kept on the
     /// device.
-    pub(super) fn upload_in_segments(
+    fn upload_in_segments(
         gpu: &GpuBackend,
         problem: &'o K,
         segments: Vec<[u32; 2]>,
         particles_per_chunk: usize,
     ) -> Result<Self, BackendError> {
         let (series, windows, origin) = problem.series();
-        let resume = match problem.resume_floats() {
-            0 => None,
-            floats => {
-                let bytes = (particles_per_chunk.max(1) * floats * 4) as u64;
-                gpu.fits("what a simulation carries between its segments", bytes)?;
-                Some(gpu.scratch(&format!("{}-resume", K::LABEL), bytes))
-            }
-        };
+        let bytes = (particles_per_chunk.max(1) * problem.resume_floats() * 4) as u64;
+        gpu.fits("what a simulation carries between its segments", bytes)?;
+        let resume = gpu.scratch(&format!("{}-resume", K::LABEL), bytes);
         Ok(Self {
             problem,
             series: SeriesOnDevice::upload(gpu, K::LABEL, series, windows, origin)?,
@@ -93,15 +122,12 @@ impl<K: SeriesKernel> DeviceScorer for SeriesScorer<'_, K> {
                 .problem
                 .segment(self.problem.params(c.particles, c.first), range);
             let params = gpu.uniform(&format!("{}-params", K::LABEL), bytemuck::bytes_of(&params));
-            let mut buffers = [
+            let buffers = [
                 &[(0, &params), (1, c.positions)][..],
                 &self.series.bindings(),
-                &[(6, c.fitness)],
+                &[(6, c.fitness), (7, &self.resume)],
             ]
             .concat();
-            if let Some(resume) = &self.resume {
-                buffers.push((7, resume));
-            }
             passes.push(EvalPass::per_particle(
                 gpu,
                 K::LABEL,

@@ -5,7 +5,7 @@
 use bytemuck::{Pod, Zeroable};
 
 use super::registry::{sample_rng, series, uniform, windows};
-use super::series::{Series, SeriesKernel, SeriesScorer};
+use super::series::{self, Series, SeriesKernel};
 use super::{HostObjective, KernelEntry, KernelObjective, KernelSample, Objective, SampleProblem};
 use crate::backend::gpu::{
     layout_of, Constant, Contract, DeviceScorer, GpuBackend, ShaderModule, Twin, MAX_PRIVATE_WIDTH,
@@ -112,7 +112,7 @@ pub struct StateSpaceError<'a>(pub &'a StateSpaceSimulation);
 /// per segment): per step g's and f's layers, the outputs and the state update; per segment
 /// every window's encoder (an upper bound: only the windows starting in it run theirs), the
 /// window loop and the resumed state. A loop entry counts as an iteration (an estimate, as the
-/// NARX kernel's, with a quarter more as margin where it is compared with a cap).
+/// NARX kernel's; [`series::segments`] adds the margin).
 fn ss_loops(p: &StateSpaceSimulation) -> (u64, u64) {
     let l = &p.layout;
     let (nx, nu, ny, nh) = (l.states, l.inputs, l.outputs, l.hidden);
@@ -126,31 +126,6 @@ fn ss_loops(p: &StateSpaceSimulation) -> (u64, u64) {
         + 6;
     let per_segment = p.windows.len() * (encoder + 3) + 2 * nx + 6;
     (per_step as u64, per_segment as u64)
-}
-
-/// The step ranges (counted across the windows in order) one invocation of `ss_sim.wgsl` runs
-/// in turn: every step at once, or, under a loop cap the whole run would pass (a CPU driver's),
-/// as many steps a segment as keep one invocation's loops, with the margin, inside it. `None`
-/// when not even one step fits.
-fn ss_segments(p: &StateSpaceSimulation, cap: Option<u64>) -> Option<Vec<[u32; 2]>> {
-    let total = p.steps() as u64;
-    let (per_step, per_segment) = ss_loops(p);
-    let with_margin = |loops: u64| loops + loops / 4;
-    let Some(cap) = cap.filter(|&cap| with_margin(total * per_step + per_segment) > cap) else {
-        return Some(vec![[0, total as u32]]);
-    };
-    // The most steps s with (s · per_step + per_segment) · 5/4 ≤ cap.
-    let room = (cap * 4 / 5).checked_sub(per_segment)?;
-    let steps = room / per_step;
-    if steps == 0 {
-        return None;
-    }
-    Some(
-        (0..total)
-            .step_by(steps as usize)
-            .map(|from| [from as u32, (from + steps).min(total) as u32])
-            .collect(),
-    )
 }
 
 impl KernelObjective for StateSpaceError<'_> {
@@ -181,22 +156,11 @@ impl KernelObjective for StateSpaceError<'_> {
                 "the state-space kernel takes states + inputs, hidden neurons and outputs of up to {MAX_PRIVATE_WIDTH}, got {widest}; use ⟨backend=cpu⟩"
             )));
         }
-        let Some(segments) = ss_segments(problem, gpu.loop_cap()) else {
-            let (per_step, per_segment) = ss_loops(problem);
-            return Err(gpu
-                .loop_budget(
-                    "one step of this state-space simulation (beside every window's encoder)",
-                    per_step + per_segment,
-                )
-                .err()
-                .unwrap_or_else(|| {
-                    BackendError::Internal("a state-space segment of no steps".into())
-                }));
-        };
-        Ok(Box::new(SeriesScorer::upload_in_segments(
+        let what = "one step of this state-space simulation (beside every window's encoder)";
+        Ok(Box::new(series::scorer(
             gpu,
             problem,
-            segments,
+            (what, problem.steps(), ss_loops(problem)),
             particles_per_chunk,
         )?))
     }
