@@ -1,7 +1,8 @@
 //! What both simulation kernels read besides the positions: a record's normalised input and
 //! output series, the windows and the origin positions are offsets from (bindings 2–5 of
 //! `series.wgsl`, which `narx_sim.wgsl` and `ss_sim.wgsl` share), uploaded once for every chunk
-//! and iteration.
+//! and iteration; and the segments a long run is cut into under a CPU driver's loop cap, with
+//! the buffer (binding 7 of each kernel) a particle's sum and state wait in between them.
 
 use crate::backend::gpu::{ChunkBindings, DeviceScorer, EvalPass, GpuBackend};
 use crate::error::BackendError;
@@ -178,5 +179,38 @@ impl SeriesOnDevice {
             (4, &self.windows),
             (5, &self.origin),
         ]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::segments;
+
+    #[test]
+    fn a_run_inside_the_cap_or_without_one_is_one_segment() {
+        assert_eq!(segments(1000, (50, 100), None), Some(vec![[0, 1000]]));
+        // (1000 · 50 + 100) · 5/4 = 62,625 ≤ 65,535.
+        assert_eq!(
+            segments(1000, (50, 100), Some(65_535)),
+            Some(vec![[0, 1000]])
+        );
+    }
+
+    #[test]
+    fn a_run_past_the_cap_is_cut_into_contiguous_segments_that_each_fit() {
+        let cap = 20_000;
+        let cut = segments(1000, (50, 100), Some(cap)).unwrap();
+        // (s · 50 + 100) · 5/4 ≤ 20,000: s ≤ 318.
+        assert_eq!(cut, vec![[0, 318], [318, 636], [636, 954], [954, 1000]]);
+        for [from, to] in cut {
+            let loops = u64::from(to - from) * 50 + 100;
+            assert!(loops + loops / 4 <= cap);
+        }
+    }
+
+    #[test]
+    fn a_cap_that_not_one_step_fits_under_is_no_plan() {
+        assert_eq!(segments(1000, (50, 100), Some(180)), None);
+        assert_eq!(segments(1000, (50, 100), Some(100)), None);
     }
 }
