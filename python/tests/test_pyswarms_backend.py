@@ -2,9 +2,6 @@
 but for its import lines, and each operator and handler against pyswarms' own (pyswarms
 installed beside psonn) on the same random numbers."""
 
-import os
-import tempfile
-
 import numpy as np
 import pytest
 
@@ -60,16 +57,17 @@ print('The best position found by our swarm is: {}'.format(my_swarm.best_pos))
 """
 
 
+@pytest.fixture(autouse=True)
+def elsewhere(tmp_path, monkeypatch):
+    # pyswarms' reporter, made on import and by every topology it builds, opens report.log in the
+    # working folder: a folder of each test's own, so the checkout stays as it was.
+    monkeypatch.chdir(tmp_path)
+
+
 def pyswarms_backend():
-    # pyswarms' reporter opens report.log in the working folder when it is imported.
-    here = os.getcwd()
-    os.chdir(tempfile.mkdtemp(prefix="pyswarms-report-"))
-    try:
-        return pytest.importorskip(
-            "pyswarms.backend", reason="pyswarms is not installed (pip install pyswarms)"
-        )
-    finally:
-        os.chdir(here)
+    return pytest.importorskip(
+        "pyswarms.backend", reason="pyswarms is not installed (pip install pyswarms)"
+    )
 
 
 def test_the_custom_loop_tutorial_runs_as_written_and_moves_toward_the_sphere_minimum(capsys):
