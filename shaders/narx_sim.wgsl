@@ -176,20 +176,11 @@ fn narx_sim(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
     var before = 0u;
     for (var w = 0u; w < params.windows; w++) {
         let start = windows[w].x;
-        let steps = windows[w].y;
-        if before >= params.step_to {
-            break;
-        }
-        if before + steps <= params.step_from {
-            before += steps;
-            continue;
-        }
         // This window's steps in this segment: from the first (inside the window when it
         // began in an earlier segment, its history then the one resumed) to the end.
-        let first = max(params.step_from, before) - before;
-        let end = min(params.step_to - before, steps);
-        before += steps;
-        for (var s = first; s < end; s++) {
+        let run = segment_steps(before, windows[w].y, params.step_from, params.step_to);
+        before += windows[w].y;
+        for (var s = run.x; s < run.y; s++) {
             narx_step(base, start, s, &total);
         }
     }

@@ -14,6 +14,12 @@ const BAND_HI: f32 = 2.0;
 @group(0) @binding(5) var<storage, read> origin: array<f32>;
 @group(0) @binding(6) var<storage, read_write> fitness: array<f32>;
 
+// The steps [x, y) of a window of `steps` steps, with `before` steps of earlier windows ahead of
+// it, that the segment [first, end) of a run cut into segments simulates (x >= y: none of them).
+fn segment_steps(before: u32, steps: u32, first: u32, end: u32) -> vec2<u32> {
+    return vec2<u32>(max(first, before) - before, min(max(end, before) - before, steps));
+}
+
 // One parameter of the particle at base (its row in positions): origin + offset, as the twin.
 fn weight(base: u32, p: u32) -> f32 {
     return origin[p] + positions[base + p];

@@ -163,6 +163,34 @@ fn ss_step(base: u32, t: u32, total: ptr<function, f32>) {
     }
 }
 
+// The encoder of the window starting at start: x(t0) = E [z; 1], z the past inputs, then the
+// past measured outputs.
+fn encode(base: u32, start: u32) {
+    let nx = params.states;
+    let nu = params.inputs;
+    let ny = params.outputs;
+    let o = offsets();
+    for (var i = 0u; i < nx; i++) {
+        let row = o.e + i * (o.nz + 1u);
+        var acc = 0.0;
+        var r = 0u;
+        for (var m = 0u; m < nu; m++) {
+            for (var j = 0u; j < params.lags; j++) {
+                acc = acc + opaque(weight(base, row + r) * u[m * params.len + start - 1u - j]);
+                r++;
+            }
+        }
+        for (var k = 0u; k < ny; k++) {
+            for (var lag = 1u; lag <= params.lags; lag++) {
+                acc = acc + opaque(weight(base, row + r) * y[k * params.len + start - lag]);
+                r++;
+            }
+        }
+        acc = acc + weight(base, row + o.nz);
+        x[i] = hold_state(acc);
+    }
+}
+
 @compute @workgroup_size(64)
 fn ss_sim(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let local = gid.x + gid.y * nwg.x * 64u;
@@ -171,9 +199,6 @@ fn ss_sim(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
     }
     let base = local * params.dims;
     let nx = params.states;
-    let nu = params.inputs;
-    let ny = params.outputs;
-    let o = offsets();
     let kept = local * (nx + 1u);
     var total = 0.0;
     if params.step_from > 0u {
@@ -186,46 +211,16 @@ fn ss_sim(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
     var before = 0u;
     for (var w = 0u; w < params.windows; w++) {
         let start = windows[w].x;
-        let steps = windows[w].y;
-        if before >= params.step_to {
-            break;
-        }
-        if before + steps <= params.step_from {
-            before += steps;
+        let run = segment_steps(before, windows[w].y, params.step_from, params.step_to);
+        before += windows[w].y;
+        if run.x >= run.y {
             continue;
         }
-        // The first step of this window in this segment, and the end.
-        let first = max(params.step_from, before) - before;
-        let last = min(params.step_to - before, steps);
-        before += steps;
-        if first > 0u {
-            // Inside the window: the state is where the last segment left it.
-            for (var s = first; s < last; s++) {
-                ss_step(base, start + s, &total);
-            }
-            continue;
+        // A window begun in an earlier segment goes on from the state that segment left.
+        if run.x == 0u {
+            encode(base, start);
         }
-        // The encoder: x(t0) = E [z; 1], z the past inputs, then the past measured outputs.
-        for (var i = 0u; i < nx; i++) {
-            let row = o.e + i * (o.nz + 1u);
-            var acc = 0.0;
-            var r = 0u;
-            for (var m = 0u; m < nu; m++) {
-                for (var j = 0u; j < params.lags; j++) {
-                    acc = acc + opaque(weight(base, row + r) * u[m * params.len + start - 1u - j]);
-                    r++;
-                }
-            }
-            for (var k = 0u; k < ny; k++) {
-                for (var lag = 1u; lag <= params.lags; lag++) {
-                    acc = acc + opaque(weight(base, row + r) * y[k * params.len + start - lag]);
-                    r++;
-                }
-            }
-            acc = acc + weight(base, row + o.nz);
-            x[i] = hold_state(acc);
-        }
-        for (var s = 0u; s < last; s++) {
+        for (var s = run.x; s < run.y; s++) {
             ss_step(base, start + s, &total);
         }
     }

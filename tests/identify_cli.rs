@@ -221,8 +221,10 @@ fn the_same_seed_chooses_the_same_model_on_one_and_two_threads() {
     same_choice(run("1"), run("2"));
 }
 
-#[test]
-fn the_gpu_backend_chooses_what_the_cpu_backend_chooses() {
+/// identify with `candidate` beside the linear grid on `series_csv(rows)`, on the CPU and the GPU
+/// backend: the same choice, CV scores and model, where the GPU is bit-identical (skipped,
+/// saying so, elsewhere).
+fn gpu_chooses_what_the_cpu_chooses(rows: usize, candidate: &str) {
     let Some(agreement) = common::skips::gpu_adapter("identify on the GPU backend") else {
         return;
     };
@@ -230,11 +232,11 @@ fn the_gpu_backend_chooses_what_the_cpu_backend_chooses() {
         return;
     }
     let dir = tempfile::tempdir().unwrap();
-    let data = write(dir.path(), "rec.csv", &series_csv(360));
+    let data = write(dir.path(), "rec.csv", &series_csv(rows));
     let run = |backend: &str| {
         let out = dir.path().join(backend);
         let s = json_of(
-            identify(&data, &out, &["--candidate", SMALL_NARX]).args(["--backend", backend]),
+            identify(&data, &out, &["--candidate", candidate]).args(["--backend", backend]),
         );
         (s, std::fs::read(out.join("model.json")).unwrap())
     };
@@ -242,26 +244,19 @@ fn the_gpu_backend_chooses_what_the_cpu_backend_chooses() {
 }
 
 #[test]
+fn the_gpu_backend_chooses_what_the_cpu_backend_chooses() {
+    gpu_chooses_what_the_cpu_chooses(360, SMALL_NARX);
+}
+
+#[test]
 fn the_gpu_backend_chooses_what_the_cpu_backend_chooses_with_state_space_fits_past_a_cpu_drivers_loop_cap(
 ) {
-    let Some(agreement) = common::skips::gpu_adapter("identify on the GPU backend") else {
-        return;
-    };
-    if !common::skips::bit_identical(agreement, "identify's choice, bit for bit") {
-        return;
-    }
     // 800 estimation rows: each block fit simulates about 600 steps of the 3-state model, which a
     // CPU driver's loop cap cuts into three segments (about 277 steps each).
-    let dir = tempfile::tempdir().unwrap();
-    let data = write(dir.path(), "rec.csv", &series_csv(1600));
-    let swarm = "ss=--model ss --lags 3,3 --hidden 10 --velocity constriction --particles 8 --iterations 20";
-    let run = |backend: &str| {
-        let out = dir.path().join(backend);
-        let s =
-            json_of(identify(&data, &out, &["--candidate", swarm]).args(["--backend", backend]));
-        (s, std::fs::read(out.join("model.json")).unwrap())
-    };
-    same_choice(run("cpu"), run("gpu"));
+    gpu_chooses_what_the_cpu_chooses(
+        1600,
+        "ss=--model ss --lags 3,3 --hidden 10 --velocity constriction --particles 8 --iterations 20",
+    );
 }
 
 #[test]

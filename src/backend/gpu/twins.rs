@@ -47,7 +47,7 @@ pub const TWINS: [Twin; 8] = [
     Twin {
         shader: "series.wgsl",
         twin: "src/backend/objective/series.rs",
-        role: "the simulation kernels' series, windows, origin and fitness bindings",
+        role: "the simulation kernels' series, windows, origin and fitness bindings, and a segment's steps of a window",
     },
     Twin {
         shader: "order.wgsl",
