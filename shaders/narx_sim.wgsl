@@ -1,23 +1,27 @@
 // narx_sim.wgsl: the simulation (free-run) error of a NARX network over windows of a record, for
 // every particle. CPU twin: fallback/src/narx_sim.rs (NarxSimulation::error_lanes; each of its
-// lanes is one invocation here). Prepended: det_math.wgsl, series.wgsl (bindings 1-6).
+// lanes is one invocation here). Prepended: det_math.wgsl, series.wgsl (bindings 1-6, 8-9).
 //
 // Bindings (group 0):
 //   0 uniform  SimParams
 //   1 storage  positions: this chunk's particles x dims, offsets from origin (read)
-//   2 storage  u: the normalised input series, series after series, len steps each (read)
+//   2 storage  u: the normalised input series, problem after problem, each problem's series
+//              after series, len steps each (read)
 //   3 storage  y: the normalised measured output series, likewise (read)
-//   4 storage  windows: (first simulated step, steps) (read)
-//   5 storage  origin: the weights a position is an offset from (read)
+//   4 storage  windows: (first simulated step, steps), problem after problem (read)
+//   5 storage  origin: the weights a position is an offset from, problem after problem (read)
 //   6 storage  fitness: per particle of the batch, this chunk's from first_particle (read_write)
 //   7 storage  resume: per particle of the chunk, the running sum and the fed-back outputs where
 //              a segment ended (read_write)
+//   8 storage  problems: each swarm's problem (read)
+//   9 storage  swarm_of: the swarm of each particle of the batch (read)
 // Shape: one invocation per particle, 64 per workgroup, 2-D grid; one dispatch per segment.
 // Segments: the windows' steps, counted across windows in order, in the host's ranges
 // [step_from, step_to) (one range, all steps, but on a CPU driver whose loop cap a whole run
 // would pass); a segment starting inside a window takes the running sum and the history from
-// resume, one ending before the last step leaves them there, the last writes the fitness: a
-// whole run's bits wherever the cuts fall.
+// resume, one ending before the problem's last step leaves them there, the one holding its last
+// step writes the fitness (later ones, a longer problem's, leave the particle alone): a whole
+// run's bits wherever the cuts fall.
 // Invariants: the twin's operations in the twin's order: regressors (inputs, then outputs: the
 // window's own simulated ones, the measured ones before its start), each layer's products
 // through opaque() from 0 then minus the threshold, the output held in [-1, 2] (NaN at the top)
@@ -42,14 +46,14 @@ struct SimParams {
     delay: u32,
     inputs: u32,
     outputs: u32,
-    windows: u32,
-    len: u32,
     linear: u32,
     step_from: u32,
     step_to: u32,
-    steps_total: u32,
+    pad0: u32,
     pad1: u32,
     pad2: u32,
+    pad3: u32,
+    pad4: u32,
     layers: array<vec4<u32>, 4>,
 }
 
@@ -79,7 +83,7 @@ fn narx_step(base: u32, start: u32, s: u32, total: ptr<function, f32>) {
     var r = 0u;
     for (var i = 0u; i < params.inputs; i++) {
         for (var j = 0u; j < params.nu; j++) {
-            act_a[r] = u[i * params.len + t - params.delay - j];
+            act_a[r] = u[problem.u_at + i * problem.len + t - params.delay - j];
             r++;
         }
     }
@@ -89,7 +93,7 @@ fn narx_step(base: u32, start: u32, s: u32, total: ptr<function, f32>) {
             if back >= start {
                 act_a[r] = history[k * params.ny + (back - start) % params.ny];
             } else {
-                act_a[r] = y[k * params.len + back];
+                act_a[r] = y[problem.y_at + k * problem.len + back];
             }
             r++;
         }
@@ -148,7 +152,7 @@ fn narx_step(base: u32, start: u32, s: u32, total: ptr<function, f32>) {
             d = d + lin;
         }
         let held = select(clamp(d, BAND_LO, BAND_HI), BAND_HI, d != d);
-        let e = held - y[k * params.len + t];
+        let e = held - y[problem.y_at + k * problem.len + t];
         *total = *total + opaque(e * e);
         if params.ny > 0u {
             history[k * params.ny + s % params.ny] = held;
@@ -162,6 +166,11 @@ fn narx_sim(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
     if local >= params.particles {
         return;
     }
+    problem = problem_of(params.first_particle + local);
+    // A problem shorter than the batch's longest ended in an earlier segment.
+    if params.step_from > 0u && params.step_from >= problem.steps {
+        return;
+    }
     let base = local * params.dims;
     let fed = params.ny * params.outputs;
     let kept = local * (fed + 1u);
@@ -172,19 +181,15 @@ fn narx_sim(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
             history[i] = resume[kept + 1u + i];
         }
     }
-    // The steps of the windows before this one.
+    // The segment's steps of the problem in one loop (see series.wgsl); a window begun in an
+    // earlier segment goes on with the history that segment left.
+    var w = problem.window;
     var before = 0u;
-    for (var w = 0u; w < params.windows; w++) {
-        let start = windows[w].x;
-        // This window's steps in this segment: from the first (inside the window when it
-        // began in an earlier segment, its history then the one resumed) to the end.
-        let run = segment_steps(before, windows[w].y, params.step_from, params.step_to);
-        before += windows[w].y;
-        for (var s = run.x; s < run.y; s++) {
-            narx_step(base, start, s, &total);
-        }
+    for (var s = params.step_from; s < min(params.step_to, problem.steps); s++) {
+        let k = window_step(&w, &before, s);
+        narx_step(base, windows[w].x, k, &total);
     }
-    if params.step_to < params.steps_total {
+    if params.step_to < problem.steps {
         resume[kept] = total;
         for (var i = 0u; i < fed; i++) {
             resume[kept + 1u + i] = history[i];

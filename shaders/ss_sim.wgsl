@@ -1,6 +1,6 @@
 // ss_sim.wgsl: the simulation (free-run) error of a neural state-space model over windows of a
 // record, for every particle. CPU twin: fallback/src/ss_sim.rs (run_lanes; each of its lanes is
-// one invocation here). Prepended: det_math.wgsl, series.wgsl (bindings 1-6).
+// one invocation here). Prepended: det_math.wgsl, series.wgsl (bindings 1-6, 8-9).
 //
 // The model: x(t0) = E [z; 1] from the window's past inputs and measured outputs, then per step
 // y(t) = C x + g(x) and x(t+1) = A x + B u(t) + f(x, u(t)), f and g one sigmoid layer each with
@@ -9,18 +9,22 @@
 // Bindings (group 0):
 //   0 uniform  SsParams
 //   1 storage  positions: this chunk's particles x dims, offsets from origin (read)
-//   2 storage  u: the normalised input series, series after series, len steps each (read)
+//   2 storage  u: the normalised input series, problem after problem, each problem's series
+//              after series, len steps each (read)
 //   3 storage  y: the normalised measured output series, likewise (read)
-//   4 storage  windows: (first simulated step, steps) (read)
-//   5 storage  origin: the parameters a position is an offset from (read)
+//   4 storage  windows: (first simulated step, steps), problem after problem (read)
+//   5 storage  origin: the parameters a position is an offset from, problem after problem (read)
 //   6 storage  fitness: per particle of the batch, this chunk's from first_particle (read_write)
 //   7 storage  resume: per particle of the chunk, the running sum and the state where a segment
 //              ended (read_write)
+//   8 storage  problems: each swarm's problem (read)
+//   9 storage  swarm_of: the swarm of each particle of the batch (read)
 // Shape: one invocation per particle, 64 per workgroup, 2-D grid; one dispatch per segment.
 // Segments: the windows' steps, counted across windows in order, in the host's ranges
 // [step_from, step_to) (one range, all steps, but on a CPU driver whose loop cap a whole run
 // would pass). A segment starting inside a window takes the state and the running sum from
-// resume; one ending before the last step leaves them there; the last writes the fitness. Every
+// resume; one ending before the problem's last step leaves them there; the one holding its last
+// step writes the fitness, and later ones (a longer problem's) leave the particle alone. Every
 // step's arithmetic is the same wherever the cuts fall, so the bits are a whole run's.
 // Invariants: the twin's operations in the twin's order: every product through opaque() added
 // to a sum from 0; a layer's threshold subtracted after its products; C x's sum, then g's
@@ -42,12 +46,12 @@ struct SsParams {
     lags: u32,
     gain: f32,
     zero: u32,
-    windows: u32,
-    len: u32,
     step_from: u32,
     step_to: u32,
-    steps_total: u32,
     pad0: u32,
+    pad1: u32,
+    pad2: u32,
+    pad3: u32,
 }
 
 @group(0) @binding(0) var<uniform> params: SsParams;
@@ -140,7 +144,7 @@ fn ss_step(base: u32, t: u32, total: ptr<function, f32>) {
     for (var k = 0u; k < ny; k++) {
         let d = linear_plus_net(base, o.c + k * nx, o.g_out + k * (nh + 1u));
         let held = select(clamp(d, BAND_LO, BAND_HI), BAND_HI, d != d);
-        let e = held - y[k * params.len + t];
+        let e = held - y[problem.y_at + k * problem.len + t];
         *total = *total + opaque(e * e);
     }
     // x(t+1) = A x + B u(t) + f(x, u(t)).
@@ -148,7 +152,7 @@ fn ss_step(base: u32, t: u32, total: ptr<function, f32>) {
         v[i] = x[i];
     }
     for (var m = 0u; m < nu; m++) {
-        v[nx + m] = u[m * params.len + t];
+        v[nx + m] = u[problem.u_at + m * problem.len + t];
     }
     hidden_layer(base, o.f, nx + nu, false);
     for (var i = 0u; i < nx; i++) {
@@ -176,13 +180,13 @@ fn encode(base: u32, start: u32) {
         var r = 0u;
         for (var m = 0u; m < nu; m++) {
             for (var j = 0u; j < params.lags; j++) {
-                acc = acc + opaque(weight(base, row + r) * u[m * params.len + start - 1u - j]);
+                acc = acc + opaque(weight(base, row + r) * u[problem.u_at + m * problem.len + start - 1u - j]);
                 r++;
             }
         }
         for (var k = 0u; k < ny; k++) {
             for (var lag = 1u; lag <= params.lags; lag++) {
-                acc = acc + opaque(weight(base, row + r) * y[k * params.len + start - lag]);
+                acc = acc + opaque(weight(base, row + r) * y[problem.y_at + k * problem.len + start - lag]);
                 r++;
             }
         }
@@ -197,6 +201,11 @@ fn ss_sim(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
     if local >= params.particles {
         return;
     }
+    problem = problem_of(params.first_particle + local);
+    // A problem shorter than the batch's longest ended in an earlier segment.
+    if params.step_from > 0u && params.step_from >= problem.steps {
+        return;
+    }
     let base = local * params.dims;
     let nx = params.states;
     let kept = local * (nx + 1u);
@@ -207,24 +216,19 @@ fn ss_sim(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
             x[i] = resume[kept + 1u + i];
         }
     }
-    // The steps of the windows before this one.
+    // The segment's steps of the problem in one loop (see series.wgsl), each window's first
+    // step encoded first; a window begun in an earlier segment goes on from the state that
+    // segment left.
+    var w = problem.window;
     var before = 0u;
-    for (var w = 0u; w < params.windows; w++) {
-        let start = windows[w].x;
-        let run = segment_steps(before, windows[w].y, params.step_from, params.step_to);
-        before += windows[w].y;
-        if run.x >= run.y {
-            continue;
+    for (var s = params.step_from; s < min(params.step_to, problem.steps); s++) {
+        let k = window_step(&w, &before, s);
+        if k == 0u {
+            encode(base, windows[w].x);
         }
-        // A window begun in an earlier segment goes on from the state that segment left.
-        if run.x == 0u {
-            encode(base, start);
-        }
-        for (var s = run.x; s < run.y; s++) {
-            ss_step(base, start + s, &total);
-        }
+        ss_step(base, windows[w].x + k, &total);
     }
-    if params.step_to < params.steps_total {
+    if params.step_to < problem.steps {
         resume[kept] = total;
         for (var i = 0u; i < nx; i++) {
             resume[kept + 1u + i] = x[i];

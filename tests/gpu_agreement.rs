@@ -16,7 +16,7 @@ use rand::{rngs::StdRng, Rng, SeedableRng};
 
 use psonn::backend::cpu::CpuBackend;
 use psonn::backend::gpu::{EvalShape, GpuBackend};
-use psonn::backend::{Agreement, Backend, Objective, SwarmJob, SwarmState};
+use psonn::backend::{Agreement, Backend, Objective, SeriesBatch, SwarmJob, SwarmState};
 use psonn::data::Samples;
 use psonn::net::{self, MlpLayout, Numerics, OutputActivation};
 use psonn::optim::{Driver, PsoConfig, Schedule, TopologyConfig, VelocityRule, WallsConfig};
@@ -1536,8 +1536,8 @@ fn a_state_space_run_past_a_cpu_drivers_loop_cap_runs_in_segments_and_agrees() {
     }
     let cpu = CpuBackend::new(2).unwrap();
     let mut rng = StdRng::seed_from_u64(33);
-    // The cascaded tanks' model (3 states, f and g of 10): about 277 steps fit one invocation,
-    // so the 250-step window runs in one dispatch and the 1,021-step one in four.
+    // The cascaded tanks' model (3 states, f and g of 10): about 237 steps fit one invocation,
+    // so the 250-step window runs in one dispatch and the 1,021-step one in five.
     let layout = ss_layout((3, 1, 1), 10, 3);
     for (shape, what) in [
         ((253, 250), "a 250-step window"),
@@ -1564,22 +1564,23 @@ fn a_state_space_run_cut_into_segments_anywhere_agrees_with_the_twin() {
         let (problem, positions) = ss_case(&mut rng, layout, (300, 40), (9, scale));
         let objective = Objective::state_space(&problem);
         let c = cpu.evaluate(&objective, &positions).unwrap();
-        // Segments of 9 steps, of 40 (cut at every window's start) and of 161.
-        for cap in [2_000, 7_700, 30_000] {
+        // Segments of 9 steps, of 40 (cut at every window's start) and of 161: (s · 169 + 18)
+        // loops a segment of s steps (`ss_loops`), with a quarter more as margin.
+        for cap in [2_000, 8_480, 34_040] {
             let segmented = GpuBackend::new(None, false).unwrap().with_loop_cap(cap);
             let d = segmented.evaluate(&objective, &positions).unwrap();
             assert_fitness_agrees(&g, &c, &d, &format!("loop cap {cap}, scale {scale}"));
         }
     }
-    // Not one step inside the cap beside the windows' encoders: refused, not miscomputed.
+    // Not one step inside the cap: refused, not miscomputed.
     let (problem, positions) = ss_case(&mut rng, layout, (300, 40), (2, 0.3));
-    let tiny = GpuBackend::new(None, false).unwrap().with_loop_cap(300);
+    let tiny = GpuBackend::new(None, false).unwrap().with_loop_cap(200);
     let e = tiny
         .evaluate(&Objective::state_space(&problem), &positions)
         .unwrap_err()
         .to_string();
     assert!(
-        e.contains("ends shader loops after 300") && e.contains("--backend cpu"),
+        e.contains("ends shader loops after 200") && e.contains("--backend cpu"),
         "{e}"
     );
 }
@@ -1741,4 +1742,81 @@ fn new_coefficients_between_calls_move_the_gpu_swarm_as_the_cpu_one() {
     let (hg, sg) = retuned(&*g);
     assert_eq!(bits(&hc), bits(&hg));
     assert_eq!(sc, sg);
+}
+
+/// Swarms of (particles, seed), each on its own problem of `batch`, run as one series batch on
+/// `g` and on the CPU (each swarm alone on its own problem there): the same histories and
+/// states, bit for bit.
+fn assert_series_batch_moves_as_each_alone(
+    g: &GpuBackend,
+    batch: &SeriesBatch<'_>,
+    swarms: &[(usize, u64)],
+    what: &str,
+) {
+    let cpu = CpuBackend::new(2).unwrap();
+    let params: Vec<_> = swarms
+        .iter()
+        .map(|&(particles, seed)| {
+            PsoConfig {
+                particles,
+                iterations: 30,
+                ..Default::default()
+            }
+            .swarm_params(seed)
+        })
+        .collect();
+    let run = |backend: &dyn Backend| {
+        let mut swarms = backend.start_series_batch(batch, &params).unwrap();
+        let stop = psonn::optim::stop::StopSignal::new();
+        Driver::new(Schedule::every(u32::MAX, 256), &stop)
+            .run_batch(&mut *swarms, &mut |_| {})
+            .unwrap()
+    };
+    let (on_gpu, on_cpu) = (run(g), run(&cpu));
+    for (k, (d, c)) in on_gpu.iter().zip(&on_cpu).enumerate() {
+        assert_eq!(bits(&d.0), bits(&c.0), "{what}: swarm {k}'s history");
+        assert_eq!(d.1, c.1, "{what}: swarm {k}'s state");
+    }
+}
+
+#[test]
+fn state_space_swarms_each_on_its_own_problem_move_in_one_batch_as_each_would_alone() {
+    let Some(g) = bit_identical_gpu() else { return };
+    let mut rng = StdRng::seed_from_u64(41);
+    let layout = ss_layout((3, 1, 1), 10, 3);
+    // Problems of other lengths, windows and origins (a record's folds and seeds).
+    let problems: Vec<_> = [(90, 20), (64, 64), (120, 7), (800, 800), (790, 400)]
+        .into_iter()
+        .map(|shape| ss_case(&mut rng, layout, shape, (0, 1.0)).0)
+        .collect();
+    let batch = SeriesBatch::StateSpace(problems.iter().collect());
+    let swarms = [(20, 3), (7, 4), (33, 5), (20, 6), (20, 7)];
+    assert_series_batch_moves_as_each_alone(&g, &batch, &swarms, "whole runs");
+    // Under a loop cap the steps run in segments; the shorter problems end before the last.
+    let segmented = GpuBackend::new(None, false).unwrap().with_loop_cap(20_000);
+    assert_series_batch_moves_as_each_alone(&segmented, &batch, &swarms, "in segments");
+}
+
+#[test]
+fn narx_swarms_each_on_its_own_problem_move_in_one_batch_as_each_would_alone() {
+    let Some(g) = bit_identical_gpu() else { return };
+    let mut rng = StdRng::seed_from_u64(42);
+    let problems: Vec<_> = [(80, 20), (50, 50), (110, 9)]
+        .into_iter()
+        .map(|shape| {
+            narx_case(
+                &mut rng,
+                (&[4, 6, 1], OutputActivation::Linear),
+                (1, 1, 2, 2),
+                shape,
+                (0, 1.0),
+            )
+            .0
+        })
+        .collect();
+    let batch = SeriesBatch::Narx(problems.iter().collect());
+    let swarms = [(20, 3), (7, 4), (33, 5)];
+    assert_series_batch_moves_as_each_alone(&g, &batch, &swarms, "whole runs");
+    let segmented = GpuBackend::new(None, false).unwrap().with_loop_cap(3_000);
+    assert_series_batch_moves_as_each_alone(&segmented, &batch, &swarms, "in segments");
 }

@@ -252,7 +252,7 @@ fn the_gpu_backend_chooses_what_the_cpu_backend_chooses() {
 fn the_gpu_backend_chooses_what_the_cpu_backend_chooses_with_state_space_fits_past_a_cpu_drivers_loop_cap(
 ) {
     // 800 estimation rows: each block fit simulates about 600 steps of the 3-state model, which a
-    // CPU driver's loop cap cuts into three segments (about 277 steps each).
+    // CPU driver's loop cap cuts into three segments (up to 237 steps each).
     gpu_chooses_what_the_cpu_chooses(
         1600,
         "ss=--model ss --lags 3,3 --hidden 10 --velocity constriction --particles 8 --iterations 20",

@@ -15,7 +15,7 @@ use crate::error::{BackendError, ConfigError};
 use crate::net::MlpLayout;
 pub use objective::{
     HostObjective, KernelEntry, KernelObjective, KernelSample, NarxSimulation, Objective,
-    PidProblem, SampleProblem, StateSpaceSimulation, TwinOf, KERNELS, NARX_SIM_WGSL,
+    PidProblem, SampleProblem, SeriesBatch, StateSpaceSimulation, TwinOf, KERNELS, NARX_SIM_WGSL,
     SCARA_PID_WGSL, SS_SIM_WGSL,
 };
 pub use psonn_fallback::{Replacement, SwarmParams, SwarmState};
@@ -189,6 +189,18 @@ pub fn swarms_in_turn<'a, B: Backend + ?Sized>(
     Ok(Box::new(SwarmsInTurn::new(swarms)))
 }
 
+/// Refuses a series batch whose problems are not one per swarm.
+pub fn check_batch(batch: &SeriesBatch<'_>, params: &[SwarmParams]) -> Result<(), BackendError> {
+    if batch.len() != params.len() || batch.is_empty() {
+        return Err(BackendError::Internal(format!(
+            "a series batch of {} problems for {} swarms",
+            batch.len(),
+            params.len()
+        )));
+    }
+    Ok(())
+}
+
 /// Refuses `positions` that are not a whole number of `objective`'s particles.
 fn check_positions(objective: &Objective<'_>, positions: &[f32]) -> Result<(), BackendError> {
     let dims = objective.dims();
@@ -244,6 +256,34 @@ pub trait Backend: Sync {
         params: &[SwarmParams],
     ) -> Result<Box<dyn ResidentBatch + 'a>, BackendError> {
         swarms_in_turn(self, objective, params)
+    }
+    /// Starts swarms that each fit their own problem of `batch` (swarm i on problem i, with
+    /// `params[i]`), to run together, each bit-identical to running it alone. The default holds
+    /// them one by one; the GPU backend runs them in the same dispatches.
+    fn start_series_batch<'a>(
+        &'a self,
+        batch: &SeriesBatch<'a>,
+        params: &[SwarmParams],
+    ) -> Result<Box<dyn ResidentBatch + 'a>, BackendError> {
+        check_batch(batch, params)?;
+        let swarms = params
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                self.start_swarm(SwarmJob {
+                    objective: batch.objective(i),
+                    params: p.clone(),
+                    resume: None,
+                })
+            })
+            .collect::<Result<_, _>>()?;
+        Ok(Box::new(SwarmsInTurn::new(swarms)))
+    }
+    /// Whether [`Backend::start_batch`] and [`Backend::start_series_batch`] run swarms in the
+    /// same dispatches (a GPU), so that a caller gains by batching what it would otherwise run
+    /// side by side on threads.
+    fn batches_in_dispatches(&self) -> bool {
+        false
     }
     /// Most swarms one batch takes (the rest go in further batches).
     fn max_batch(&self) -> usize {

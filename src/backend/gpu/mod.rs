@@ -31,7 +31,7 @@ pub use twins::{Constant, Contract, ShaderModule, Twin};
 use super::cpu::CpuBackend;
 use super::{
     swarms_in_turn, Agreement, Backend, BackendInfo, KernelObjective, Objective, ResidentBatch,
-    ResidentSwarm, SwarmJob, SwarmParams, SwarmState,
+    ResidentSwarm, SeriesBatch, SwarmJob, SwarmParams, SwarmState,
 };
 use crate::error::BackendError;
 use crate::net::{MlpLayout, OutputActivation};
@@ -492,6 +492,25 @@ impl Backend for GpuBackend {
             // Each swarm on the host, one by one, as `start_swarm` makes them.
             Objective::Host { .. } => swarms_in_turn(self, objective, params),
         }
+    }
+
+    /// Batches of up to 256 swarms, each on its own problem, share every dispatch.
+    fn start_series_batch<'a>(
+        &'a self,
+        batch: &SeriesBatch<'a>,
+        params: &[SwarmParams],
+    ) -> Result<Box<dyn ResidentBatch + 'a>, BackendError> {
+        super::check_batch(batch, params)?;
+        Ok(Box::new(resident::GpuBatch::new(
+            self,
+            batch.joined().as_ref(),
+            params,
+            vec![None; params.len()],
+        )?))
+    }
+
+    fn batches_in_dispatches(&self) -> bool {
+        true
     }
 
     fn max_batch(&self) -> usize {

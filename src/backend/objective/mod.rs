@@ -84,12 +84,12 @@ impl<'a> Objective<'a> {
 
     /// The simulation (free-run) error of a NARX network over windows of a record.
     pub fn simulation(problem: &'a NarxSimulation) -> Self {
-        Self::Kernel(Arc::new(narx_sim::SimulationError(problem)))
+        Self::Kernel(Arc::new(narx_sim::SimulationError(vec![problem])))
     }
 
     /// The simulation (free-run) error of a neural state-space model over windows of a record.
     pub fn state_space(problem: &'a StateSpaceSimulation) -> Self {
-        Self::Kernel(Arc::new(ss_sim::StateSpaceError(problem)))
+        Self::Kernel(Arc::new(ss_sim::StateSpaceError(vec![problem])))
     }
 
     /// What it is, for notices.
@@ -111,6 +111,49 @@ impl<'a> Objective<'a> {
     /// The parameters of one particle.
     pub fn dims(&self) -> usize {
         self.on_host().dims()
+    }
+}
+
+/// Swarms that each fit their own problem of one simulation kernel and model shape: a record's
+/// folds (each trains on other rows) and seeds (each from its own warm start). Swarm i
+/// minimises the simulation error of problem i; each runs as it would alone.
+#[derive(Clone)]
+pub enum SeriesBatch<'a> {
+    /// Neural state-space problems.
+    StateSpace(Vec<&'a StateSpaceSimulation>),
+    /// NARX network problems.
+    Narx(Vec<&'a NarxSimulation>),
+}
+
+impl<'a> SeriesBatch<'a> {
+    /// Its swarms (one per problem).
+    pub fn len(&self) -> usize {
+        match self {
+            Self::StateSpace(p) => p.len(),
+            Self::Narx(p) => p.len(),
+        }
+    }
+
+    /// True without a problem.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Swarm `i`'s own objective.
+    pub fn objective(&self, i: usize) -> Objective<'a> {
+        match self {
+            Self::StateSpace(p) => Objective::state_space(p[i]),
+            Self::Narx(p) => Objective::simulation(p[i]),
+        }
+    }
+
+    /// One kernel objective over every problem, swarm i on problem i: what a GPU batch
+    /// dispatches (its uniform is the first problem's; the upload refuses another shape).
+    pub fn joined(&self) -> Arc<dyn KernelObjective + 'a> {
+        match self {
+            Self::StateSpace(p) => Arc::new(ss_sim::StateSpaceError(p.clone())),
+            Self::Narx(p) => Arc::new(narx_sim::SimulationError(p.clone())),
+        }
     }
 }
 

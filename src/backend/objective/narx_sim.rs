@@ -5,7 +5,7 @@
 use bytemuck::{Pod, Zeroable};
 
 use super::registry::{sample_rng, series, uniform, windows};
-use super::series::{self, Series, SeriesKernel};
+use super::series::{self, Series, SeriesKernel, SeriesProblem};
 use super::{
     HostObjective, KernelEntry, KernelObjective, KernelSample, NarxSimulation, Objective,
     SampleProblem,
@@ -44,8 +44,12 @@ fn contract() -> Contract {
         .layout(
             "SimParams",
             layout_of!(SimParams; particles, first_particle, dims, weight_layers,
-                out_sigmoid, gain, zero, nu, ny, delay, inputs, outputs, windows, len, linear,
-                step_from, step_to, steps_total, pad1, pad2, layers),
+                out_sigmoid, gain, zero, nu, ny, delay, inputs, outputs, linear,
+                step_from, step_to, pad0, pad1, pad2, pad3, pad4, layers),
+        )
+        .layout(
+            "Problem",
+            layout_of!(SeriesProblem; u_at, y_at, len, window, windows, origin, steps, pad0),
         )
 }
 
@@ -116,12 +120,14 @@ pub const NARX_SIM_WGSL: &str = concat!(
 /// [`MAX_PRIVATE_WIDTH`]).
 pub const SIM_MAX_HISTORY: usize = 64;
 
-/// The simulation error of a problem's network.
-pub struct SimulationError<'a>(pub &'a NarxSimulation);
+/// The simulation error of NARX problems of one shape: one for every swarm, or one per swarm of
+/// a batch (swarm i on problem i).
+pub struct SimulationError<'a>(pub Vec<&'a NarxSimulation>);
 
 /// What one invocation of `narx_sim.wgsl` counts against a CPU driver's loop cap, as (per step,
-/// per segment): per step its regressor loops, each layer's neurons and products and the
-/// outputs; per segment the windows' loop and the resumed history. A loop entry counts as an
+/// per segment): per step its regressor loops, each layer's neurons and products, the outputs
+/// and the move to the next window; per segment the walk past the windows before the segment
+/// and the resumed history. A loop entry counts as an
 /// iteration (as the network kernel's count is fitted); an estimate, not fitted to llvmpipe's
 /// limit ([`series::segments`] adds a quarter as margin).
 fn sim_loops(p: &NarxSimulation) -> (u64, u64) {
@@ -139,8 +145,8 @@ fn sim_loops(p: &NarxSimulation) -> (u64, u64) {
     } else {
         0
     };
-    let per_step = inputs * (p.nu + 1) + outputs * (p.ny + 1) + layers + 2 * outputs + 4 + linear;
-    let per_segment = 3 * p.windows.len() + 2 * p.ny * outputs + 8;
+    let per_step = inputs * (p.nu + 1) + outputs * (p.ny + 1) + layers + 2 * outputs + 6 + linear;
+    let per_segment = p.windows.len() + 2 * p.ny * outputs + 8;
     (per_step as u64, per_segment as u64)
 }
 
@@ -149,8 +155,9 @@ impl KernelObjective for SimulationError<'_> {
         "the simulation error"
     }
 
+    /// The first problem's: a swarm of its own runs on it (a batch's swarms each on theirs).
     fn twin(&self) -> &dyn HostObjective {
-        self.0
+        self.0[0]
     }
 
     /// The recurrence lives in each invocation's registers.
@@ -158,14 +165,14 @@ impl KernelObjective for SimulationError<'_> {
         0
     }
 
-    /// Checks that the problem fits the kernel and the device, then uploads its series,
-    /// windows and origin (bindings 2–5), once for every chunk and iteration.
+    /// Checks that the problems fit the kernel and the device, then uploads their series,
+    /// windows and origins (bindings 2–5, 8), once for every chunk and iteration.
     fn upload<'o>(
         &'o self,
         gpu: &GpuBackend,
         particles_per_chunk: usize,
     ) -> Result<Box<dyn DeviceScorer + 'o>, BackendError> {
-        let problem = self.0;
+        let problem = self.0[0];
         gpu.check_layout(&problem.layout)?;
         let widest = problem.layout.max_width();
         let history = problem.ny * problem.y.len();
@@ -177,12 +184,8 @@ impl KernelObjective for SimulationError<'_> {
         }
         Ok(Box::new(series::scorer(
             gpu,
-            problem,
-            (
-                "one step of this simulation",
-                problem.steps(),
-                sim_loops(problem),
-            ),
+            &self.0,
+            ("one step of this simulation", sim_loops),
             particles_per_chunk,
         )?))
     }
@@ -198,6 +201,9 @@ impl SeriesKernel for NarxSimulation {
     }
     fn series(&self) -> Series<'_> {
         ((&self.u, &self.y), &self.windows, &self.origin)
+    }
+    fn steps(&self) -> usize {
+        NarxSimulation::steps(self)
     }
     /// The running sum of squared errors and the fed-back outputs.
     fn resume_floats(&self) -> usize {
@@ -228,23 +234,22 @@ pub struct SimParams {
     pub delay: u32,
     pub inputs: u32,
     pub outputs: u32,
-    pub windows: u32,
-    pub len: u32,
     pub linear: u32,
     /// The first step of the segment run (counted across the windows in order)…
     pub step_from: u32,
     /// …and the step after its last.
     pub step_to: u32,
-    /// Every window's steps.
-    pub steps_total: u32,
+    pub pad0: u32,
     pub pad1: u32,
     pub pad2: u32,
+    pub pad3: u32,
+    pub pad4: u32,
     pub layers: [u32; crate::net::MAX_LAYERS],
 }
 
 impl SimParams {
-    /// The uniform of `problem` for the `particles` particles of a chunk starting at batch
-    /// index `first`.
+    /// The uniform of `problem`'s shape for the `particles` particles of a chunk starting at
+    /// batch index `first` (no step range: [`SeriesKernel::segment`] sets it).
     pub fn of(
         p: &psonn_fallback::narx_sim::NarxSimulation,
         particles: usize,
@@ -267,14 +272,14 @@ impl SimParams {
             delay: p.delay as u32,
             inputs: p.u.len() as u32,
             outputs: p.y.len() as u32,
-            windows: p.windows.len() as u32,
-            len: p.y.first().map_or(0, |s| s.len()) as u32,
             linear: p.linear as u32,
             step_from: 0,
-            step_to: p.steps() as u32,
-            steps_total: p.steps() as u32,
+            step_to: 0,
+            pad0: 0,
             pad1: 0,
             pad2: 0,
+            pad3: 0,
+            pad4: 0,
             layers,
         }
     }

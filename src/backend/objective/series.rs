@@ -1,8 +1,12 @@
-//! What both simulation kernels read besides the positions: a record's normalised input and
-//! output series, the windows and the origin positions are offsets from (bindings 2–5 of
-//! `series.wgsl`, which `narx_sim.wgsl` and `ss_sim.wgsl` share), uploaded once for every chunk
-//! and iteration; and the segments a long run is cut into under a CPU driver's loop cap, with
-//! the buffer (binding 7 of each kernel) a particle's sum and state wait in between them.
+//! What both simulation kernels read besides the positions: the normalised input and output
+//! series, the windows and the origins positions are offsets from (bindings 2–5 of
+//! `series.wgsl`, which `narx_sim.wgsl` and `ss_sim.wgsl` share) of one problem or of one per
+//! swarm (a record's folds, seeds with their own warm starts: the table of binding 8 says where
+//! each swarm's sits), uploaded once for every chunk and iteration; and the segments a long run
+//! is cut into under a CPU driver's loop cap, with the buffer (binding 7 of each kernel) a
+//! particle's sum and state wait in between them.
+
+use bytemuck::{Pod, Zeroable};
 
 use crate::backend::gpu::{ChunkBindings, DeviceScorer, EvalPass, GpuBackend};
 use crate::error::BackendError;
@@ -18,11 +22,14 @@ pub(super) trait SeriesKernel {
     const SOURCE: &'static str;
     /// Its entry point.
     const ENTRY: &'static str;
-    /// The uniform for the `particles` particles of a chunk from batch index `first`.
+    /// The uniform for the `particles` particles of a chunk from batch index `first`: the
+    /// model's shape, the same for every problem one dispatch holds ([`same_shape`]).
     fn params(&self, particles: usize, first: usize) -> Self::Params;
     /// The record's normalised input and output series, the windows simulated and the origin
     /// positions are offsets from (bindings 2–5).
     fn series(&self) -> Series<'_>;
+    /// Every window's steps.
+    fn steps(&self) -> usize;
     /// Floats a particle carries from one segment of the steps to the next (binding 7).
     fn resume_floats(&self) -> usize;
     /// `params` for the steps `range` (counted across the windows in order) of a run cut into
@@ -58,31 +65,57 @@ pub(super) fn segments(
     )
 }
 
-/// The device scorer of a simulation kernel, its steps in [`segments`] under `gpu`'s loop cap;
-/// refused, naming `what`, when not one step fits.
+/// A problem's (per step, per segment) loop count against a CPU driver's cap.
+pub(super) type Loops<K> = fn(&K) -> (u64, u64);
+
+/// Whether one dispatch may hold both problems: their uniforms (the model's shape) are the same.
+pub(super) fn same_shape<K: SeriesKernel>(a: &K, b: &K) -> bool {
+    bytemuck::bytes_of(&a.params(0, 0)) == bytemuck::bytes_of(&b.params(0, 0))
+}
+
+/// The device scorer of a simulation kernel over `problems` (one for every swarm, or one per
+/// swarm of the batch, all of one shape), its steps (the longest problem's) in [`segments`]
+/// under `gpu`'s loop cap; refused, naming `what`, when not one step fits. `loops` gives a
+/// problem's (per step, per segment) count.
 pub(super) fn scorer<'o, K: SeriesKernel>(
     gpu: &GpuBackend,
-    problem: &'o K,
-    (what, steps, loops): (&str, usize, (u64, u64)),
+    problems: &[&'o K],
+    (what, loops): (&str, Loops<K>),
     particles_per_chunk: usize,
 ) -> Result<SeriesScorer<'o, K>, BackendError> {
+    let Some(&first) = problems.first() else {
+        return Err(BackendError::Internal(
+            "a simulation kernel without a problem".into(),
+        ));
+    };
+    if let Some(i) = problems.iter().position(|p| !same_shape(first, *p)) {
+        return Err(BackendError::Internal(format!(
+            "problem {i} of a batch has another model shape than the first"
+        )));
+    }
+    let steps = problems.iter().map(|p| p.steps()).max().unwrap_or(0);
+    let loops = problems.iter().fold((0, 0), |(s, g), p| {
+        let (ps, pg) = loops(p);
+        (s.max(ps), g.max(pg))
+    });
     let cap = gpu.loop_cap();
     let Some(segments) = segments(steps, loops, cap) else {
         let one_step = loops.0 + loops.1;
         let needed = one_step + one_step / 4;
         return Err(gpu.past_loop_cap(what, needed, cap.unwrap_or_default()));
     };
-    SeriesScorer::upload_in_segments(gpu, problem, segments, particles_per_chunk)
+    SeriesScorer::upload_in_segments(gpu, problems, segments, particles_per_chunk)
 }
 
 /// What a simulation kernel reads besides the positions: (u, y), windows, origin.
 pub(super) type Series<'a> = ((&'a [Vec<f32>], &'a [Vec<f32>]), &'a [[u32; 2]], &'a [f32]);
 
-/// The device scorer of every simulation kernel: its problem and its series on the device; each
-/// chunk's pass binds the uniform, the chunk's positions, the series and the fitness, one
-/// dispatch per segment of the steps.
+/// The device scorer of every simulation kernel: its problems and their series on the device;
+/// each chunk's pass binds the uniform, the chunk's positions, the series, the fitness and the
+/// problem table, one dispatch per segment of the steps.
 pub(super) struct SeriesScorer<'o, K> {
-    problem: &'o K,
+    /// The problems (the first's shape is every one's).
+    problems: Vec<&'o K>,
     series: SeriesOnDevice,
     /// The step ranges a chunk is run in, in order (one: every step).
     segments: Vec<[u32; 2]>,
@@ -91,23 +124,24 @@ pub(super) struct SeriesScorer<'o, K> {
 }
 
 impl<'o, K: SeriesKernel> SeriesScorer<'o, K> {
-    /// Uploads the series, windows and origin of `problem` (bindings 2–5), once for every chunk
-    /// and iteration, each chunk of up to `particles_per_chunk` particles run in the step
-    /// ranges `segments`, one dispatch each, what a particle carries between them kept on the
-    /// device.
+    /// Uploads the series, windows and origins of `problems` (bindings 2–5) and their table
+    /// (binding 8), once for every chunk and iteration, each chunk of up to
+    /// `particles_per_chunk` particles run in the step ranges `segments`, one dispatch each,
+    /// what a particle carries between them kept on the device.
     fn upload_in_segments(
         gpu: &GpuBackend,
-        problem: &'o K,
+        problems: &[&'o K],
         segments: Vec<[u32; 2]>,
         particles_per_chunk: usize,
     ) -> Result<Self, BackendError> {
-        let (series, windows, origin) = problem.series();
-        let bytes = (particles_per_chunk.max(1) * problem.resume_floats() * 4) as u64;
+        let bytes = (particles_per_chunk.max(1) * problems[0].resume_floats() * 4) as u64;
         gpu.fits("what a simulation carries between its segments", bytes)?;
         let resume = gpu.scratch(&format!("{}-resume", K::LABEL), bytes);
+        let series: Vec<(Series<'_>, usize)> =
+            problems.iter().map(|p| (p.series(), p.steps())).collect();
         Ok(Self {
-            problem,
-            series: SeriesOnDevice::upload(gpu, K::LABEL, series, windows, origin)?,
+            problems: problems.to_vec(),
+            series: SeriesOnDevice::upload(gpu, K::LABEL, &series)?,
             segments,
             resume,
         })
@@ -117,16 +151,15 @@ impl<'o, K: SeriesKernel> SeriesScorer<'o, K> {
 impl<K: SeriesKernel> DeviceScorer for SeriesScorer<'_, K> {
     fn pass(&self, gpu: &GpuBackend, c: &ChunkBindings<'_>) -> Result<EvalPass, BackendError> {
         let pipeline = gpu.pipeline(K::LABEL, K::SOURCE, K::ENTRY)?;
+        let shape = self.problems[0];
         let mut passes = Vec::with_capacity(self.segments.len());
         for &range in &self.segments {
-            let params = self
-                .problem
-                .segment(self.problem.params(c.particles, c.first), range);
+            let params = shape.segment(shape.params(c.particles, c.first), range);
             let params = gpu.uniform(&format!("{}-params", K::LABEL), bytemuck::bytes_of(&params));
             let buffers = [
                 &[(0, &params), (1, c.positions)][..],
                 &self.series.bindings(),
-                &[(6, c.fitness), (7, &self.resume)],
+                &[(6, c.fitness), (7, &self.resume), (9, c.swarm_of)],
             ]
             .concat();
             passes.push(EvalPass::per_particle(
@@ -141,43 +174,86 @@ impl<K: SeriesKernel> DeviceScorer for SeriesScorer<'_, K> {
     }
 }
 
-/// The series, windows and origin on the device.
+/// Where one problem's series, windows and origin sit in bindings 2–5 (`Problem` of
+/// `series.wgsl`, binding 8).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct SeriesProblem {
+    /// Its first input series' step 0 in u…
+    pub u_at: u32,
+    /// …and its first output series' in y.
+    pub y_at: u32,
+    /// Steps of each of its series.
+    pub len: u32,
+    /// Its first window…
+    pub window: u32,
+    /// …and its windows.
+    pub windows: u32,
+    /// Its origin's first parameter.
+    pub origin: u32,
+    /// Every one of its windows' steps.
+    pub steps: u32,
+    pub pad0: u32,
+}
+
+/// The problems' series, windows and origins on the device, one after another, and the table
+/// of where each problem's sit.
 struct SeriesOnDevice {
     u: wgpu::Buffer,
     y: wgpu::Buffer,
     windows: wgpu::Buffer,
     origin: wgpu::Buffer,
+    problems: wgpu::Buffer,
 }
 
 impl SeriesOnDevice {
     /// Checks each part against the device's binding limit and uploads it (`label` names the
-    /// buffers).
+    /// buffers): every problem's ((u, y), windows, origin) with its steps, in order.
     fn upload(
         gpu: &GpuBackend,
         label: &str,
-        (u, y): (&[Vec<f32>], &[Vec<f32>]),
-        windows: &[[u32; 2]],
-        origin: &[f32],
+        problems: &[(Series<'_>, usize)],
     ) -> Result<Self, BackendError> {
-        let (u, y) = (u.concat(), y.concat());
+        let (mut u, mut y): (Vec<f32>, Vec<f32>) = (Vec::new(), Vec::new());
+        let (mut windows, mut origin): (Vec<[u32; 2]>, Vec<f32>) = (Vec::new(), Vec::new());
+        let mut table = Vec::with_capacity(problems.len());
+        for &(((us, ys), ws, o), steps) in problems {
+            table.push(SeriesProblem {
+                u_at: u.len() as u32,
+                y_at: y.len() as u32,
+                len: ys.first().or(us.first()).map_or(0, |s| s.len()) as u32,
+                window: windows.len() as u32,
+                windows: ws.len() as u32,
+                origin: origin.len() as u32,
+                steps: steps as u32,
+                pad0: 0,
+            });
+            u.extend(us.iter().flatten().copied());
+            y.extend(ys.iter().flatten().copied());
+            windows.extend_from_slice(ws);
+            origin.extend_from_slice(o);
+        }
         gpu.fits("the input series", (u.len() * 4) as u64)?;
         gpu.fits("the output series", (y.len() * 4) as u64)?;
         gpu.fits("the windows", (windows.len() * 8) as u64)?;
+        gpu.fits("the origins", (origin.len() * 4) as u64)?;
         Ok(Self {
             u: gpu.storage(&format!("{label}-u"), &u),
             y: gpu.storage(&format!("{label}-y"), &y),
-            windows: gpu.storage(&format!("{label}-windows"), windows),
-            origin: gpu.storage(&format!("{label}-origin"), origin),
+            windows: gpu.storage(&format!("{label}-windows"), &windows),
+            origin: gpu.storage(&format!("{label}-origin"), &origin),
+            problems: gpu.storage(&format!("{label}-problems"), &table),
         })
     }
 
-    /// Bindings 2–5.
-    fn bindings(&self) -> [(u32, &wgpu::Buffer); 4] {
+    /// Bindings 2–5 and 8.
+    fn bindings(&self) -> [(u32, &wgpu::Buffer); 5] {
         [
             (2, &self.u),
             (3, &self.y),
             (4, &self.windows),
             (5, &self.origin),
+            (8, &self.problems),
         ]
     }
 }

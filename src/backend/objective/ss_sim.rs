@@ -5,7 +5,7 @@
 use bytemuck::{Pod, Zeroable};
 
 use super::registry::{sample_rng, series, uniform, windows};
-use super::series::{self, Series, SeriesKernel};
+use super::series::{self, Series, SeriesKernel, SeriesProblem};
 use super::{HostObjective, KernelEntry, KernelObjective, KernelSample, Objective, SampleProblem};
 use crate::backend::gpu::{
     layout_of, Constant, Contract, DeviceScorer, GpuBackend, ShaderModule, Twin, MAX_PRIVATE_WIDTH,
@@ -45,7 +45,11 @@ fn contract() -> Contract {
         .layout(
             "SsParams",
             layout_of!(SsParams; particles, first_particle, dims, states, inputs, outputs,
-                hidden, lags, gain, zero, windows, len, step_from, step_to, steps_total, pad0),
+                hidden, lags, gain, zero, step_from, step_to, pad0, pad1, pad2, pad3),
+        )
+        .layout(
+            "Problem",
+            layout_of!(SeriesProblem; u_at, y_at, len, window, windows, origin, steps, pad0),
         )
 }
 
@@ -105,14 +109,16 @@ pub const SS_SIM_WGSL: &str = concat!(
     include_str!("../../../shaders/ss_sim.wgsl")
 );
 
-/// The simulation error of a state-space problem.
-pub struct StateSpaceError<'a>(pub &'a StateSpaceSimulation);
+/// The simulation error of state-space problems of one shape: one for every swarm, or one per
+/// swarm of a batch (swarm i on problem i).
+pub struct StateSpaceError<'a>(pub Vec<&'a StateSpaceSimulation>);
 
 /// What one invocation of `ss_sim.wgsl` counts against a CPU driver's loop cap, as (per step,
-/// per segment): per step g's and f's layers, the outputs and the state update; per segment
-/// every window's encoder (an upper bound: only the windows starting in it run theirs), the
-/// window loop and the resumed state. A loop entry counts as an iteration (an estimate, as the
-/// NARX kernel's; [`series::segments`] adds the margin).
+/// per segment): per step g's and f's layers, the outputs, the state update, the move to the
+/// next window and its encoder (an upper bound: a window's first step runs it, and in a batch
+/// the particles of other problems run side by side with it); per segment the walk past the
+/// windows before the segment and the resumed state. A loop entry counts as an iteration (an
+/// estimate, as the NARX kernel's; [`series::segments`] adds the margin).
 fn ss_loops(p: &StateSpaceSimulation) -> (u64, u64) {
     let l = &p.layout;
     let (nx, nu, ny, nh) = (l.states, l.inputs, l.outputs, l.hidden);
@@ -123,8 +129,9 @@ fn ss_loops(p: &StateSpaceSimulation) -> (u64, u64) {
         + nu
         + nh * (nx + nu + 2)
         + nx * (nx + nh + nu + 3)
-        + 6;
-    let per_segment = p.windows.len() * (encoder + 3) + 2 * nx + 6;
+        + encoder
+        + 8;
+    let per_segment = p.windows.len() + 2 * nx + 6;
     (per_step as u64, per_segment as u64)
 }
 
@@ -133,8 +140,9 @@ impl KernelObjective for StateSpaceError<'_> {
         "the state-space simulation error"
     }
 
+    /// The first problem's: a swarm of its own runs on it (a batch's swarms each on theirs).
     fn twin(&self) -> &dyn HostObjective {
-        self.0
+        self.0[0]
     }
 
     /// The recurrence lives in each invocation's registers.
@@ -142,14 +150,14 @@ impl KernelObjective for StateSpaceError<'_> {
         0
     }
 
-    /// Checks that the problem fits the kernel and the device, then uploads its series,
-    /// windows and origin (bindings 2–5), once for every chunk and iteration.
+    /// Checks that the problems fit the kernel and the device, then uploads their series,
+    /// windows and origins (bindings 2–5, 8), once for every chunk and iteration.
     fn upload<'o>(
         &'o self,
         gpu: &GpuBackend,
         particles_per_chunk: usize,
     ) -> Result<Box<dyn DeviceScorer + 'o>, BackendError> {
-        let problem = self.0;
+        let problem = self.0[0];
         let widest = problem.layout.max_width();
         if widest > MAX_PRIVATE_WIDTH {
             return Err(BackendError::Unavailable(format!(
@@ -159,8 +167,8 @@ impl KernelObjective for StateSpaceError<'_> {
         let what = "one step of this state-space simulation (beside every window's encoder)";
         Ok(Box::new(series::scorer(
             gpu,
-            problem,
-            (what, problem.steps(), ss_loops(problem)),
+            &self.0,
+            (what, ss_loops),
             particles_per_chunk,
         )?))
     }
@@ -176,6 +184,9 @@ impl SeriesKernel for StateSpaceSimulation {
     }
     fn series(&self) -> Series<'_> {
         ((&self.u, &self.y), &self.windows, &self.origin)
+    }
+    fn steps(&self) -> usize {
+        StateSpaceSimulation::steps(self)
     }
     /// The running sum of squared errors and the state.
     fn resume_floats(&self) -> usize {
@@ -204,20 +215,19 @@ pub struct SsParams {
     pub lags: u32,
     pub gain: f32,
     pub zero: u32,
-    pub windows: u32,
-    pub len: u32,
     /// The first step of the segment run (counted across the windows in order)…
     pub step_from: u32,
     /// …and the step after its last.
     pub step_to: u32,
-    /// Every window's steps.
-    pub steps_total: u32,
     pub pad0: u32,
+    pub pad1: u32,
+    pub pad2: u32,
+    pub pad3: u32,
 }
 
 impl SsParams {
-    /// The uniform of `problem` for the `particles` particles of a chunk starting at batch
-    /// index `first`.
+    /// The uniform of `problem`'s shape for the `particles` particles of a chunk starting at
+    /// batch index `first` (no step range: [`SeriesKernel::segment`] sets it).
     pub fn of(p: &StateSpaceSimulation, particles: usize, first: usize) -> Self {
         let l = &p.layout;
         Self {
@@ -231,12 +241,12 @@ impl SsParams {
             lags: l.lags as u32,
             gain: l.gain,
             zero: 0,
-            windows: p.windows.len() as u32,
-            len: p.y.first().map_or(0, |s| s.len()) as u32,
             step_from: 0,
-            step_to: p.steps() as u32,
-            steps_total: p.steps() as u32,
+            step_to: 0,
             pad0: 0,
+            pad1: 0,
+            pad2: 0,
+            pad3: 0,
         }
     }
 }

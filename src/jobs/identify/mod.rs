@@ -830,6 +830,23 @@ impl IdentifyJob {
         if let Some(&i) = mine.first() {
             watch.fit(0, total, &label(i));
         }
+        let mut done = 0;
+        if backend.batches_in_dispatches() {
+            let batched = self.batched_block_fits(
+                backend,
+                (templates, folds, data),
+                (&work, &mine),
+                &mut |i| {
+                    done += 1;
+                    watch.fit(done, total, &label(i));
+                },
+            )?;
+            for (i, fitted) in batched {
+                results[i] = Some((fitted.score, fitted.seconds, fitted.run));
+            }
+        }
+        // The workers take what no batch fitted.
+        let mine: Vec<usize> = mine.into_iter().filter(|&i| results[i].is_none()).collect();
         std::thread::scope(|scope| {
             let (tx, rx) = std::sync::mpsc::channel::<(usize, Result<Fitted, Error>)>();
             for _ in 0..self.workers.clamp(1, total.max(1)) {
@@ -860,7 +877,6 @@ impl IdentifyJob {
                 });
             }
             drop(tx);
-            let mut done = 0;
             for (i, r) in rx {
                 done += 1;
                 watch.fit(done, total, &label(i));
@@ -968,6 +984,39 @@ impl IdentifyJob {
         Ok((model, b.trace))
     }
 
+    /// Where a candidate's fit on fold `k` is cached (none without a cache folder), and the
+    /// key its record must hold.
+    fn cache_of(
+        &self,
+        c: &Candidate,
+        job: &TrainJob,
+        k: usize,
+        data: &Data,
+    ) -> (Option<std::path::PathBuf>, String) {
+        let key = format!("{:08x}", fingerprint(c, job, &data.spec));
+        let file = self.cache.as_ref().map(|dir| {
+            dir.join(format!(
+                "{}-fold{}.json",
+                crate::report::output::file_safe(&c.name()),
+                k + 1
+            ))
+        });
+        (file, key)
+    }
+
+    /// The cached fit of a candidate on a fold, where the cache holds it (with its run when
+    /// the means need one).
+    fn cached(&self, (file, key): &(Option<std::path::PathBuf>, String)) -> Option<Fitted> {
+        let (score, seconds, run) = file.as_ref().and_then(|f| read_cached(f, key))?;
+        // The means need the run: a scored fit cached without one is fitted again.
+        (!(self.ensembles && score.is_ok() && run.is_none())).then_some(Fitted {
+            score,
+            seconds,
+            cached: true,
+            run,
+        })
+    }
+
     /// One candidate's score on fold `k` (its held-out block `held_out`), from the cache when it
     /// holds it.
     fn fold_score(
@@ -978,24 +1027,9 @@ impl IdentifyJob {
         (k, held_out): (usize, &Table),
         data: &Data,
     ) -> Result<Fitted, Error> {
-        let key = format!("{:08x}", fingerprint(c, job, &data.spec));
-        let file = self.cache.as_ref().map(|dir| {
-            dir.join(format!(
-                "{}-fold{}.json",
-                crate::report::output::file_safe(&c.name()),
-                k + 1
-            ))
-        });
-        if let Some((score, seconds, run)) = file.as_ref().and_then(|f| read_cached(f, &key)) {
-            // The means need the run: a scored fit cached without one is fitted again.
-            if !(self.ensembles && score.is_ok() && run.is_none()) {
-                return Ok(Fitted {
-                    score,
-                    seconds,
-                    cached: true,
-                    run,
-                });
-            }
+        let cache = self.cache_of(c, job, k, data);
+        if let Some(fitted) = self.cached(&cache) {
+            return Ok(fitted);
         }
         let t0 = Instant::now();
         let run = match c {
@@ -1004,17 +1038,30 @@ impl IdentifyJob {
             }
             Candidate::Train { .. } => job
                 .run(backend, &mut |_: crate::optim::Progress| {})
-                .and_then(|r| {
-                    // The fold's model beside its score, for a look at what each block's fit
-                    // became (`psonn predict --model` loads it; several make an ensemble).
-                    if let Some(f) = &file {
-                        let model = f.with_extension("model.json");
-                        let text = crate::report::output::json(&r.model)?;
-                        crate::report::output::write_atomic(&model, text.as_bytes())?;
-                    }
-                    Ok(r.free_run.map(|t| t.network).unwrap_or_default())
-                }),
+                .and_then(|r| kept_run(&cache.0, r)),
         };
+        self.judged(
+            c,
+            job,
+            held_out,
+            data,
+            (run, t0.elapsed().as_secs_f64()),
+            &cache,
+        )
+    }
+
+    /// A block fit's free run judged on its held-out block, and written to the cache: the
+    /// score, or why the candidate is disqualified there; a failing backend, file or stop ends
+    /// the run instead.
+    fn judged(
+        &self,
+        c: &Candidate,
+        job: &TrainJob,
+        held_out: &Table,
+        data: &Data,
+        (run, seconds): (Result<FreeRun, Error>, f64),
+        (file, key): &(Option<std::path::PathBuf>, String),
+    ) -> Result<Fitted, Error> {
         let mut kept = None;
         let scored = match run {
             Ok(simulated) => {
@@ -1046,8 +1093,7 @@ impl IdentifyJob {
             }
             Err(e) => return Err(e),
         };
-        if let Some(f) = &file {
-            let seconds = t0.elapsed().as_secs_f64();
+        if let Some(f) = file {
             let record = serde_json::json!({
                 "key": key,
                 "score": &scored,
@@ -1058,11 +1104,88 @@ impl IdentifyJob {
         }
         Ok(Fitted {
             score: scored,
-            seconds: t0.elapsed().as_secs_f64(),
+            seconds,
             cached: false,
             run: kept,
         })
     }
+
+    /// On a backend that runs swarms in shared dispatches, the block fits of `mine` (indices
+    /// into `work`) that are not cached and are swarms on a simulation error, every fold and
+    /// seed of one fit (the same name and flags) in one batch
+    /// ([`TrainJob::run_series_batch`]). Returns what each batch fitted, by index into `work`;
+    /// a batch that fails is left to the fits one by one, which fail or not as they would.
+    fn batched_block_fits(
+        &self,
+        backend: &dyn Backend,
+        (templates, folds, data): (&[TrainJob], &[folds::Fold], &Data),
+        (work, mine): (&[(usize, usize)], &[usize]),
+        watch: &mut dyn FnMut(usize),
+    ) -> Result<Vec<(usize, Fitted)>, Error> {
+        let mut groups: Vec<(String, Vec<(usize, TrainJob)>)> = Vec::new();
+        for &i in mine {
+            let (c, k) = work[i];
+            let Candidate::Train { name, flags, .. } = &self.candidates[c] else {
+                continue;
+            };
+            let fold = &folds[k];
+            let job = fitted_on(&templates[c], &data.spec, &fold.train, &fold.held_out);
+            if !job.series_batchable()
+                || self
+                    .cached(&self.cache_of(&self.candidates[c], &job, k, data))
+                    .is_some()
+            {
+                continue;
+            }
+            let key = format!("{name} {}", flags.join(" "));
+            match groups.iter_mut().find(|(g, _)| *g == key) {
+                Some((_, members)) => members.push((i, job)),
+                None => groups.push((key, vec![(i, job)])),
+            }
+        }
+        let mut done = Vec::new();
+        for (_, members) in groups.into_iter().filter(|(_, m)| m.len() > 1) {
+            if self.stop.is_raised() {
+                return Err(Error::Stopped);
+            }
+            let jobs: Vec<TrainJob> = members.iter().map(|(_, j)| j.clone()).collect();
+            let t0 = Instant::now();
+            let Ok(results) = TrainJob::run_series_batch(&jobs, backend) else {
+                continue;
+            };
+            // A batch's fits share its time.
+            let seconds = t0.elapsed().as_secs_f64() / members.len() as f64;
+            for ((i, job), r) in members.iter().zip(results) {
+                let (c, k) = work[*i];
+                let candidate = &self.candidates[c];
+                let cache = self.cache_of(candidate, job, k, data);
+                let run = kept_run(&cache.0, r);
+                let fitted = self.judged(
+                    candidate,
+                    job,
+                    &folds[k].held_out,
+                    data,
+                    (run, seconds),
+                    &cache,
+                )?;
+                done.push((*i, fitted));
+                watch(*i);
+            }
+        }
+        Ok(done)
+    }
+}
+
+/// A nonlinear block fit's free run on its held-out block, its model written beside the cache
+/// record for a look at what each block's fit became (`psonn predict --model` loads it;
+/// several make an ensemble).
+fn kept_run(file: &Option<std::path::PathBuf>, r: TrainResult) -> Result<FreeRun, Error> {
+    if let Some(f) = file {
+        let model = f.with_extension("model.json");
+        let text = crate::report::output::json(&r.model)?;
+        crate::report::output::write_atomic(&model, text.as_bytes())?;
+    }
+    Ok(r.free_run.map(|t| t.network).unwrap_or_default())
 }
 
 /// A member of the chosen model refitted on the whole estimation part: its model, its free run

@@ -14,6 +14,7 @@ mod narx_fit;
 mod prepare;
 mod result;
 mod selection;
+mod series_batch;
 mod source;
 mod state_space_fit;
 mod swarm_run;

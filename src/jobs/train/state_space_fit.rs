@@ -89,16 +89,21 @@ impl TrainJob {
         Ok((stand_in, layout.params()))
     }
 
-    /// The run of a state-space model and its result, over windows of the job's horizon
-    /// (`--fit one-step`: windows of one step, the one-step prediction from each encoded
-    /// state): PSO (PSO–LM) with the swarm's positions offsets from the ARX realisation, or LM
-    /// from the realisation itself.
-    pub(super) fn run_state_space(
+    /// The state-space problem of the job's training windows, started from the realisation of
+    /// its ARX model (the origin), over windows of the job's horizon (`--fit one-step`: windows
+    /// of one step, the one-step prediction from each encoded state), with model selection's
+    /// held-out segment (the latest training rows) where the job selects.
+    pub(super) fn state_space_problem(
         &self,
-        backend: &dyn Backend,
         prepared: &Prepared,
-        observer: &mut dyn Observer,
-    ) -> Result<Outcome<Box<TrainResult>>, Error> {
+    ) -> Result<
+        (
+            StateSpaceLayout,
+            StateSpaceSimulation,
+            Option<StateSpaceSimulation>,
+        ),
+        Error,
+    > {
         let layout = self.state_space_layout()?;
         let arx = arx_of(&prepared.data)?;
         let origin = realise(&arx, &layout, self.seed);
@@ -127,6 +132,19 @@ impl TrainJob {
             Some(held_out) if held > 0 => Some(of(&held_out)),
             _ => None,
         };
+        Ok((layout, problem, held_out))
+    }
+
+    /// The run of a state-space model and its result ([`TrainJob::state_space_problem`]): PSO
+    /// (PSO–LM) with the swarm's positions offsets from the ARX realisation, or LM from the
+    /// realisation itself.
+    pub(super) fn run_state_space(
+        &self,
+        backend: &dyn Backend,
+        prepared: &Prepared,
+        observer: &mut dyn Observer,
+    ) -> Result<Outcome<Box<TrainResult>>, Error> {
+        let (layout, problem, held_out) = self.state_space_problem(prepared)?;
         let start = Instant::now();
         let trained = if self.method.gradient() == Some(Gradient::Lm) {
             // LM from the realisation (its parameters, not offsets); with a held-out segment,
