@@ -221,31 +221,51 @@ fn the_same_seed_chooses_the_same_model_on_one_and_two_threads() {
     same_choice(run("1"), run("2"));
 }
 
-/// identify with `candidate` beside the linear grid on `series_csv(rows)`, on the CPU and the GPU
-/// backend: the same choice, CV scores and model, where the GPU is bit-identical (skipped,
-/// saying so, elsewhere).
-fn gpu_chooses_what_the_cpu_chooses(rows: usize, candidate: &str) {
-    let Some(agreement) = common::skips::gpu_adapter("identify on the GPU backend") else {
-        return;
-    };
+/// identify with `candidate` (and `extra` flags) beside the linear grid on `series_csv(rows)`, on
+/// the CPU and the GPU backend: the same choice, CV scores and model, where the GPU is
+/// bit-identical (skipped, saying so, elsewhere). Returns the CPU's summary where it ran.
+fn gpu_chooses_what_the_cpu_chooses(
+    rows: usize,
+    candidate: &str,
+    extra: &[&str],
+) -> Option<serde_json::Value> {
+    let agreement = common::skips::gpu_adapter("identify on the GPU backend")?;
     if !common::skips::bit_identical(agreement, "identify's choice, bit for bit") {
-        return;
+        return None;
     }
     let dir = tempfile::tempdir().unwrap();
     let data = write(dir.path(), "rec.csv", &series_csv(rows));
     let run = |backend: &str| {
         let out = dir.path().join(backend);
         let s = json_of(
-            identify(&data, &out, &["--candidate", candidate]).args(["--backend", backend]),
+            identify(&data, &out, &[&["--candidate", candidate], extra].concat())
+                .args(["--backend", backend]),
         );
         (s, std::fs::read(out.join("model.json")).unwrap())
     };
-    same_choice(run("cpu"), run("gpu"));
+    let cpu = run("cpu");
+    let summary = cpu.0.clone();
+    same_choice(cpu, run("gpu"));
+    Some(summary)
 }
 
 #[test]
 fn the_gpu_backend_chooses_what_the_cpu_backend_chooses() {
-    gpu_chooses_what_the_cpu_chooses(360, SMALL_NARX);
+    gpu_chooses_what_the_cpu_chooses(360, SMALL_NARX, &[]);
+}
+
+#[test]
+fn the_gpu_backend_batches_a_fits_folds_and_seeds_and_a_chosen_means_refits_as_the_cpu_runs_them() {
+    // Two seeds of a NARX network with a linear path: its eight block fits run as one batch on
+    // the GPU, and the mean of its two seeds is chosen, so their refits run as one batch too.
+    let chosen = gpu_chooses_what_the_cpu_chooses(
+        360,
+        "nl=--model narx-linear --lags 2,2 --layers 4,3,1 --fit simulation --velocity constriction --particles 16 --iterations 100",
+        &["--budget", "2"],
+    );
+    if let Some(s) = chosen {
+        assert_eq!(s["chosen"]["name"], "nl/mean", "{}", s["chosen"]);
+    }
 }
 
 #[test]
@@ -256,6 +276,7 @@ fn the_gpu_backend_chooses_what_the_cpu_backend_chooses_with_state_space_fits_pa
     gpu_chooses_what_the_cpu_chooses(
         1600,
         "ss=--model ss --lags 3,3 --hidden 10 --velocity constriction --particles 8 --iterations 20",
+        &[],
     );
 }
 

@@ -905,8 +905,9 @@ impl IdentifyJob {
     }
 
     /// Each of `members` refitted on the whole estimation part (`refit(i)`, its job) and run
-    /// over the test part: the linear ones by their baselines, the others side by side, as many
-    /// at a time as the block fits ran (each is the same whatever runs beside it).
+    /// over the test part: the linear ones by their baselines, a fit's swarm seeds as one batch
+    /// on a backend that batches in dispatches, the others side by side, as many at a time as
+    /// the block fits ran (each is the same whatever runs beside it).
     fn refit_members(
         &self,
         backend: &dyn Backend,
@@ -930,6 +931,43 @@ impl IdentifyJob {
                 });
             }
         }
+        let refitted = |r: TrainResult| -> Result<Refitted, Error> {
+            let trace = r
+                .free_run
+                .clone()
+                .ok_or_else(|| internal("a dynamic model's run has no free run"))?;
+            Ok(Refitted {
+                model: r.model.clone(),
+                run: trace.network,
+                steps: trace.steps,
+                measured: trace.measured,
+                outputs: trace.outputs,
+                result: Some(r),
+            })
+        };
+        // On a backend that batches in dispatches, a mean's swarm seeds are refitted as one
+        // batch (each as it would be alone); a batch that fails leaves them to the fits below.
+        if backend.batches_in_dispatches() {
+            let swarms: Vec<usize> = (0..members.len())
+                .filter(|&s| done[s].is_none() && refit(members[s]).series_batchable())
+                .collect();
+            let mut fits: Vec<(String, Vec<usize>)> = Vec::new();
+            for s in swarms {
+                let key = self.candidates[members[s]].flags();
+                match fits.iter_mut().find(|(k, _)| *k == key) {
+                    Some((_, slots)) => slots.push(s),
+                    None => fits.push((key, vec![s])),
+                }
+            }
+            for (_, slots) in fits.into_iter().filter(|(_, s)| s.len() > 1) {
+                let jobs: Vec<TrainJob> = slots.iter().map(|&s| refit(members[s])).collect();
+                if let Ok(results) = TrainJob::run_series_batch(&jobs, backend) {
+                    for (&slot, r) in slots.iter().zip(results) {
+                        done[slot] = Some(refitted(r)?);
+                    }
+                }
+            }
+        }
         let nonlinear: Vec<usize> = (0..members.len()).filter(|&s| done[s].is_none()).collect();
         for batch in nonlinear.chunks(self.workers.max(1)) {
             let ran: Vec<Result<TrainResult, Error>> = std::thread::scope(|scope| {
@@ -949,19 +987,7 @@ impl IdentifyJob {
                     .collect()
             });
             for (&slot, r) in batch.iter().zip(ran) {
-                let r = r?;
-                let trace = r
-                    .free_run
-                    .clone()
-                    .ok_or_else(|| internal("a dynamic model's run has no free run"))?;
-                done[slot] = Some(Refitted {
-                    model: r.model.clone(),
-                    run: trace.network,
-                    steps: trace.steps,
-                    measured: trace.measured,
-                    outputs: trace.outputs,
-                    result: Some(r),
-                });
+                done[slot] = Some(refitted(r?)?);
             }
         }
         done.into_iter()
