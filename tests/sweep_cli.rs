@@ -601,3 +601,59 @@ fn a_state_space_sweep_gives_each_cell_the_model_train_gives() {
         "--fit: a state-space sweep fits the simulation error",
     );
 }
+
+#[test]
+fn gpu_batched_time_series_cells_equal_cells_run_alone() {
+    let Some(agreement) = common::skips::gpu_adapter("batched GPU sweep of time-series cells")
+    else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("series.csv");
+    std::fs::write(&data, series_csv(120)).unwrap();
+    // State-space cells (each seed from its own warm start) and NARX simulation cells: the
+    // swarms of one hidden size each fit their own problem in one batch.
+    for (name, model) in [
+        ("ss", &["--model", "ss"][..]),
+        ("narx", &["--layers-template", "4,H,1"][..]),
+    ] {
+        let run = |out: &Path, batch: bool| {
+            let mut cmd = psonn();
+            cmd.args(["sweep", "--quiet", "--backend", "gpu"])
+                .args(["--particles", "5,12", "--hidden", "3", "--seeds", "2"])
+                .args(["--iterations", "30", "--dataset"])
+                .arg(&data)
+                .args(["--inputs", "u", "--outputs", "y", "--lags", "2,2"])
+                .args(["--split", "halves", "--fit", "simulation"])
+                .args(model)
+                .arg("--out")
+                .arg(out);
+            if !batch {
+                cmd.arg("--no-batch");
+            }
+            let o = cmd.output().unwrap();
+            assert!(
+                o.status.success(),
+                "{name}: {}",
+                String::from_utf8_lossy(&o.stderr)
+            );
+        };
+        let (batched, alone) = (
+            dir.path().join(format!("{name}-b")),
+            dir.path().join(format!("{name}-a")),
+        );
+        run(&batched, true);
+        run(&alone, false);
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(batched.join("results.json")).unwrap())
+                .unwrap();
+        assert_eq!(
+            v["cells"][0]["batch"], 4,
+            "{name}: the four cells share the dispatches"
+        );
+        if common::skips::bit_identical(agreement, "batched time-series cells against cells alone")
+        {
+            assert_eq!(numbers(&batched), numbers(&alone), "{name}");
+        }
+    }
+}

@@ -335,9 +335,13 @@ impl SweepPlan {
         Ok(())
     }
 
-    /// True when the cells can share a GPU batch: network E_T of static samples.
+    /// True when the cells can share a GPU batch: swarms on a network's E_T of static samples
+    /// ([`TrainJob::run_batch`]), or on a simulation error, each cell on its own problem (a
+    /// state-space model's warm start depends on the seed; [`TrainJob::run_series_batch`]).
     pub fn batchable(&self) -> bool {
-        Method::parse(&self.method).is_ok_and(|m| m.is_plain_swarm()) && self.lags.is_none()
+        let series = self.lags.is_some() && (self.model == "ss" || self.fit == "simulation");
+        Method::parse(&self.method).is_ok_and(|m| m.is_plain_swarm())
+            && (self.lags.is_none() || series)
     }
 
     /// Every cell, sorted.
@@ -509,8 +513,9 @@ pub fn finished(dir: &Path) -> Result<BTreeMap<String, CellResult>, Error> {
 /// A raised `stop` ends the sweep between cells (and inside a cell run alone); the finished
 /// cells stay in `dir`, so running again continues.
 /// With `batch` on a GPU backend, the cells of one network and data set (all seeds and swarm
-/// sizes) run together in the same dispatches ([`TrainJob::run_batch`]); the CPU backend runs
-/// cells one by one (its workers already fill every core).
+/// sizes) run together in the same dispatches ([`TrainJob::run_batch`]; a time series' swarms
+/// on a simulation error each on its own problem, [`TrainJob::run_series_batch`]); the CPU
+/// backend runs cells one by one (its workers already fill every core).
 pub fn run(
     plan: &SweepPlan,
     shard: Option<Shard>,
@@ -562,10 +567,10 @@ pub fn run(
             })
             .collect::<Result<_, Error>>()?;
         let start = Instant::now();
-        let results = if jobs.len() > 1 {
-            TrainJob::run_batch(&jobs, backend)?
-        } else {
-            vec![jobs[0].run(backend, &mut |_| {})?]
+        let results = match &jobs[..] {
+            [job] => vec![job.run(backend, &mut |_| {})?],
+            [first, ..] if first.series_batchable() => TrainJob::run_series_batch(&jobs, backend)?,
+            _ => TrainJob::run_batch(&jobs, backend)?,
         };
         let wall = start.elapsed().as_secs_f64() / group.len() as f64;
         for (cell, r) in group.iter().zip(results) {
