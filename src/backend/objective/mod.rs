@@ -139,6 +139,15 @@ impl<'a> SeriesBatch<'a> {
         self.len() == 0
     }
 
+    /// The problems of swarms `range`, as a batch of their own (a backend's batch is at most
+    /// [`crate::backend::Backend::max_batch`] swarms).
+    pub fn part(&self, range: std::ops::Range<usize>) -> Self {
+        match self {
+            Self::StateSpace(p) => Self::StateSpace(p[range].to_vec()),
+            Self::Narx(p) => Self::Narx(p[range].to_vec()),
+        }
+    }
+
     /// Swarm `i`'s own objective.
     pub fn objective(&self, i: usize) -> Objective<'a> {
         match self {

@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use super::result::Fitted;
 use super::{Optimised, Prepared, TrainJob, TrainResult};
-use crate::backend::{Backend, SeriesBatch, StateSpaceSimulation};
+use crate::backend::{Backend, NarxSimulation, SeriesBatch, StateSpaceSimulation};
 use crate::error::{ConfigError, Error};
 use crate::identification::model_kind::ModelKind;
 use crate::identification::simulation::{Fit, SimulationObjective};
@@ -62,33 +62,24 @@ impl TrainJob {
             .zip(&prepared)
             .map(|(j, p)| j.series_problem(p))
             .collect::<Result<_, _>>()?;
-        let batch = match &problems[..] {
-            [Problem::StateSpace(..), ..] => SeriesBatch::StateSpace(
-                problems
-                    .iter()
-                    .filter_map(|p| match p {
-                        Problem::StateSpace(_, ss) => Some(ss),
-                        Problem::Narx(_) => None,
-                    })
-                    .collect(),
-            ),
-            _ => SeriesBatch::Narx(
-                problems
-                    .iter()
-                    .filter_map(|p| match p {
-                        Problem::Narx(sim) => Some(sim.problem()),
-                        Problem::StateSpace(..) => None,
-                    })
-                    .collect(),
-            ),
-        };
-        if batch.len() != jobs.len() {
-            return Err(ConfigError::new(
+        let batch = match problems.first() {
+            Some(Problem::StateSpace(..)) => problems
+                .iter()
+                .map(Problem::state_space)
+                .collect::<Option<Vec<_>>>()
+                .map(SeriesBatch::StateSpace),
+            _ => problems
+                .iter()
+                .map(Problem::narx)
+                .collect::<Option<Vec<_>>>()
+                .map(SeriesBatch::Narx),
+        }
+        .ok_or_else(|| {
+            ConfigError::new(
                 "model",
                 "a series batch takes jobs of one model kind (state space or NARX)",
             )
-            .into());
-        }
+        })?;
         for (j, p) in jobs.iter().zip(&problems) {
             j.pso.validate(p.dims())?;
         }
@@ -103,11 +94,8 @@ impl TrainJob {
         let most = backend.max_batch().max(1);
         for from in (0..jobs.len()).step_by(most) {
             let to = (from + most).min(jobs.len());
-            let part = match &batch {
-                SeriesBatch::StateSpace(p) => SeriesBatch::StateSpace(p[from..to].to_vec()),
-                SeriesBatch::Narx(p) => SeriesBatch::Narx(p[from..to].to_vec()),
-            };
-            let mut swarms = backend.start_series_batch(&part, &params[from..to])?;
+            let mut swarms =
+                backend.start_series_batch(&batch.part(from..to), &params[from..to])?;
             runs.extend(driver.run_batch(&mut *swarms, &mut |_| {})?);
         }
         let wall = start.elapsed().as_secs_f64();
@@ -156,6 +144,111 @@ impl Problem {
         match self {
             Self::StateSpace(layout, _) => layout.params(),
             Self::Narx(sim) => sim.problem().params(),
+        }
+    }
+
+    fn state_space(&self) -> Option<&StateSpaceSimulation> {
+        match self {
+            Self::StateSpace(_, ss) => Some(ss),
+            Self::Narx(_) => None,
+        }
+    }
+
+    fn narx(&self) -> Option<&NarxSimulation> {
+        match self {
+            Self::Narx(sim) => Some(sim.problem()),
+            Self::StateSpace(..) => None,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::backend::cpu::CpuBackend;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Flags {
+        #[command(flatten)]
+        train: crate::flags::TrainArgs,
+    }
+
+    /// A job of `psonn train` with `flags` on a nonlinear first-order series in `dir`.
+    fn job(dir: &std::path::Path, flags: &[&str]) -> TrainJob {
+        let data = dir.join("series.csv");
+        let mut csv = String::from("u,y\n");
+        let mut y = 0.0f64;
+        for t in 0..160 {
+            let u = (t as f64 * 0.37).sin() + 0.5 * (t as f64 * 0.11).cos();
+            csv.push_str(&format!("{u},{y}\n"));
+            y = 0.5 * y + 0.3 * u * u;
+        }
+        std::fs::write(&data, csv).unwrap();
+        let path = data.display().to_string();
+        let common = ["train", "--data", &path, "--inputs", "u", "--outputs", "y"];
+        let rest = ["--split", "halves", "--lags", "2,2", "--iterations", "25"];
+        let args: Vec<&str> = [&common[..], &rest, flags].concat();
+        Flags::parse_from(args).train.job().unwrap()
+    }
+
+    #[test]
+    fn a_series_batch_gives_every_job_its_own_runs_result() {
+        let dir = tempfile::tempdir().unwrap();
+        let cpu = CpuBackend::new(2).unwrap();
+        let ss = |seed: &str, particles: &str| {
+            job(
+                dir.path(),
+                &[
+                    "--model",
+                    "ss",
+                    "--hidden",
+                    "3",
+                    "--seed",
+                    seed,
+                    "--particles",
+                    particles,
+                ],
+            )
+        };
+        let narx = |seed: &str| {
+            job(
+                dir.path(),
+                &[
+                    "--layers",
+                    "4,3,1",
+                    "--fit",
+                    "simulation",
+                    "--seed",
+                    seed,
+                    "--particles",
+                    "9",
+                ],
+            )
+        };
+        for jobs in [
+            vec![ss("1", "8"), ss("2", "13")],
+            vec![narx("1"), narx("2")],
+        ] {
+            assert!(jobs.iter().all(TrainJob::series_batchable));
+            let batched = TrainJob::run_series_batch(&jobs, &cpu).unwrap();
+            for (j, b) in jobs.iter().zip(batched) {
+                let alone = j.run(&cpu, &mut |_| {}).unwrap();
+                assert_eq!(alone.model.weights, b.model.weights);
+                assert_eq!(alone.convergence, b.convergence);
+            }
+        }
+    }
+
+    #[test]
+    fn a_series_batch_refuses_a_gradient_fit_and_a_one_step_fit() {
+        let dir = tempfile::tempdir().unwrap();
+        let cpu = CpuBackend::new(1).unwrap();
+        let lm = job(dir.path(), &["--model", "ss", "--method", "lm"]);
+        let one_step = job(dir.path(), &["--layers", "4,3,1", "--fit", "one-step"]);
+        for j in [lm, one_step] {
+            assert!(!j.series_batchable());
+            assert!(TrainJob::run_series_batch(&[j.clone(), j], &cpu).is_err());
         }
     }
 }
