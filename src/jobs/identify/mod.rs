@@ -842,6 +842,7 @@ impl IdentifyJob {
                 },
             )?;
             for (i, fitted) in batched {
+                from_cache += usize::from(fitted.cached);
                 results[i] = Some((fitted.score, fitted.seconds, fitted.run));
             }
         }
@@ -948,19 +949,23 @@ impl IdentifyJob {
         // On a backend that batches in dispatches, a mean's swarm seeds are refitted as one
         // batch (each as it would be alone); a batch that fails leaves them to the fits below.
         if backend.batches_in_dispatches() {
-            let swarms: Vec<usize> = (0..members.len())
-                .filter(|&s| done[s].is_none() && refit(members[s]).series_batchable())
-                .collect();
-            let mut fits: Vec<(String, Vec<usize>)> = Vec::new();
-            for s in swarms {
+            // Each fit's (its flags') slots and refit jobs.
+            let mut fits: Vec<(String, Vec<usize>, Vec<TrainJob>)> = Vec::new();
+            for s in (0..members.len()).filter(|&s| done[s].is_none()) {
+                let job = refit(members[s]);
+                if !job.series_batchable() {
+                    continue;
+                }
                 let key = self.candidates[members[s]].flags();
-                match fits.iter_mut().find(|(k, _)| *k == key) {
-                    Some((_, slots)) => slots.push(s),
-                    None => fits.push((key, vec![s])),
+                match fits.iter_mut().find(|(k, _, _)| *k == key) {
+                    Some((_, slots, jobs)) => {
+                        slots.push(s);
+                        jobs.push(job);
+                    }
+                    None => fits.push((key, vec![s], vec![job])),
                 }
             }
-            for (_, slots) in fits.into_iter().filter(|(_, s)| s.len() > 1) {
-                let jobs: Vec<TrainJob> = slots.iter().map(|&s| refit(members[s])).collect();
+            for (_, slots, jobs) in fits.into_iter().filter(|(_, s, _)| s.len() > 1) {
                 if let Ok(results) = TrainJob::run_series_batch(&jobs, backend) {
                     for (&slot, r) in slots.iter().zip(results) {
                         done[slot] = Some(refitted(r)?);
@@ -1012,13 +1017,7 @@ impl IdentifyJob {
 
     /// Where a candidate's fit on fold `k` is cached (none without a cache folder), and the
     /// key its record must hold.
-    fn cache_of(
-        &self,
-        c: &Candidate,
-        job: &TrainJob,
-        k: usize,
-        data: &Data,
-    ) -> (Option<std::path::PathBuf>, String) {
+    fn cache_of(&self, c: &Candidate, job: &TrainJob, k: usize, data: &Data) -> Cache {
         let key = format!("{:08x}", fingerprint(c, job, &data.spec));
         let file = self.cache.as_ref().map(|dir| {
             dir.join(format!(
@@ -1032,7 +1031,7 @@ impl IdentifyJob {
 
     /// The cached fit of a candidate on a fold, where the cache holds it (with its run when
     /// the means need one).
-    fn cached(&self, (file, key): &(Option<std::path::PathBuf>, String)) -> Option<Fitted> {
+    fn cached(&self, (file, key): &Cache) -> Option<Fitted> {
         let (score, seconds, run) = file.as_ref().and_then(|f| read_cached(f, key))?;
         // The means need the run: a scored fit cached without one is fitted again.
         (!(self.ensembles && score.is_ok() && run.is_none())).then_some(Fitted {
@@ -1086,7 +1085,7 @@ impl IdentifyJob {
         held_out: &Table,
         data: &Data,
         (run, seconds): (Result<FreeRun, Error>, f64),
-        (file, key): &(Option<std::path::PathBuf>, String),
+        (file, key): &Cache,
     ) -> Result<Fitted, Error> {
         let mut kept = None;
         let scored = match run {
@@ -1137,9 +1136,9 @@ impl IdentifyJob {
     }
 
     /// On a backend that runs swarms in shared dispatches, the block fits of `mine` (indices
-    /// into `work`) that are not cached and are swarms on a simulation error, every fold and
-    /// seed of one fit (the same name and flags) in one batch
-    /// ([`TrainJob::run_series_batch`]). Returns what each batch fitted, by index into `work`;
+    /// into `work`) that are swarms on a simulation error: those the cache holds from there,
+    /// the others every fold and seed of one fit (the same flags) in one batch
+    /// ([`TrainJob::run_series_batch`]). Returns what it fitted or read, by index into `work`;
     /// a batch that fails is left to the fits one by one, which fail or not as they would.
     fn batched_block_fits(
         &self,
@@ -1148,59 +1147,70 @@ impl IdentifyJob {
         (work, mine): (&[(usize, usize)], &[usize]),
         watch: &mut dyn FnMut(usize),
     ) -> Result<Vec<(usize, Fitted)>, Error> {
-        let mut groups: Vec<(String, Vec<(usize, TrainJob)>)> = Vec::new();
+        let mut done = Vec::new();
+        // One fit's block fits: their indices into `work`, their jobs and their cache places.
+        type Group = (Vec<usize>, Vec<TrainJob>, Vec<Cache>);
+        let mut groups: Vec<(&[String], Group)> = Vec::new();
         for &i in mine {
             let (c, k) = work[i];
-            let Candidate::Train { name, flags, .. } = &self.candidates[c] else {
+            let Candidate::Train { flags, .. } = &self.candidates[c] else {
                 continue;
             };
             let fold = &folds[k];
             let job = fitted_on(&templates[c], &data.spec, &fold.train, &fold.held_out);
-            if !job.series_batchable()
-                || self
-                    .cached(&self.cache_of(&self.candidates[c], &job, k, data))
-                    .is_some()
-            {
+            if !job.series_batchable() {
                 continue;
             }
-            let key = format!("{name} {}", flags.join(" "));
-            match groups.iter_mut().find(|(g, _)| *g == key) {
-                Some((_, members)) => members.push((i, job)),
-                None => groups.push((key, vec![(i, job)])),
+            let cache = self.cache_of(&self.candidates[c], &job, k, data);
+            if let Some(fitted) = self.cached(&cache) {
+                done.push((i, fitted));
+                watch(i);
+                continue;
             }
+            // A fit is its flags (its seeds differ in the seed alone).
+            let at = match groups.iter().position(|(f, _)| *f == flags.as_slice()) {
+                Some(at) => at,
+                None => {
+                    groups.push((flags, Default::default()));
+                    groups.len() - 1
+                }
+            };
+            let (indices, jobs, caches) = &mut groups[at].1;
+            indices.push(i);
+            jobs.push(job);
+            caches.push(cache);
         }
-        let mut done = Vec::new();
-        for (_, members) in groups.into_iter().filter(|(_, m)| m.len() > 1) {
+        for (_, (indices, jobs, caches)) in groups.into_iter().filter(|(_, g)| g.0.len() > 1) {
             if self.stop.is_raised() {
                 return Err(Error::Stopped);
             }
-            let jobs: Vec<TrainJob> = members.iter().map(|(_, j)| j.clone()).collect();
             let t0 = Instant::now();
             let Ok(results) = TrainJob::run_series_batch(&jobs, backend) else {
                 continue;
             };
             // A batch's fits share its time.
-            let seconds = t0.elapsed().as_secs_f64() / members.len() as f64;
-            for ((i, job), r) in members.iter().zip(results) {
-                let (c, k) = work[*i];
-                let candidate = &self.candidates[c];
-                let cache = self.cache_of(candidate, job, k, data);
+            let seconds = t0.elapsed().as_secs_f64() / jobs.len() as f64;
+            for (((&i, job), cache), r) in indices.iter().zip(&jobs).zip(&caches).zip(results) {
+                let (c, k) = work[i];
                 let run = kept_run(&cache.0, r);
                 let fitted = self.judged(
-                    candidate,
+                    &self.candidates[c],
                     job,
                     &folds[k].held_out,
                     data,
                     (run, seconds),
-                    &cache,
+                    cache,
                 )?;
-                done.push((*i, fitted));
-                watch(*i);
+                done.push((i, fitted));
+                watch(i);
             }
         }
         Ok(done)
     }
 }
+
+/// Where a block fit is cached (none without a cache folder), and the key its record holds.
+type Cache = (Option<std::path::PathBuf>, String);
 
 /// A nonlinear block fit's free run on its held-out block, its model written beside the cache
 /// record for a look at what each block's fit became (`psonn predict --model` loads it;
