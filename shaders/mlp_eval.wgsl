@@ -14,8 +14,12 @@
 //              reads)
 //   8 storage  positions_t: the chunk's positions particle-interleaved, dims x particles
 //              (transpose_positions writes; mlp_eval_threads reads them through binding 1)
+//   9 storage  sample_sets: where each swarm's samples sit in xs and ys (one SampleSet per
+//              swarm of the batch: a record's folds each train on their own rows; a table of
+//              one serves every swarm)
 // A chunk is particles first_particle .. first_particle + particles of the batch: positions are
-// indexed within the chunk, fitness and swarm_of by the batch-wide index.
+// indexed within the chunk, fitness and swarm_of by the batch-wide index. A particle's samples
+// are its swarm's set, counted from the set's first: the sums below are those of the set alone.
 // Shapes (the host picks one by size; all give the same bits):
 //   mlp_eval          one workgroup of LANES invocations per particle, looping over the segments
 //   mlp_eval_threads  one invocation per particle, the lanes in a private array, after
@@ -44,6 +48,7 @@ struct EvalParams {
     particles: u32,
     first_particle: u32,
     dims: u32,
+    // The most samples of any set (mlp_eval_split's segments a particle).
     samples: u32,
     weight_layers: u32,
     out_sigmoid: u32,
@@ -61,6 +66,13 @@ struct EvalParams {
 @group(0) @binding(6) var<storage, read> swarm_of: array<u32>;
 @group(0) @binding(7) var<storage, read_write> segment_sums: array<f32>;
 @group(0) @binding(8) var<storage, read_write> positions_t: array<f32>;
+@group(0) @binding(9) var<storage, read> sample_sets: array<SampleSet>;
+
+// A swarm's samples: xs and ys rows first .. first + count.
+struct SampleSet {
+    first: u32,
+    count: u32,
+}
 
 var<workgroup> partial: array<f32, LANES>;
 var<workgroup> wg_done: u32;
@@ -78,7 +90,8 @@ fn layer_size(i: u32) -> u32 {
     return params.layers[i / 4u][i % 4u];
 }
 
-// Squared error of sample s, summed over the outputs in order (eqs. 3-6), for the particle
+// Squared error of the sample in row s of xs and ys, summed over the outputs in order
+// (eqs. 3-6), for the particle
 // whose parameter k is positions[base + k * stride] (row-major: its row's start and 1;
 // particle-interleaved: its index and the particle count).
 fn sample_error(base: u32, stride: u32, s: u32) -> f32 {
@@ -122,8 +135,15 @@ fn sample_error(base: u32, stride: u32, s: u32) -> f32 {
     return e2;
 }
 
-fn segments() -> u32 {
-    return (params.samples + SEGMENT - 1u) / SEGMENT;
+// The segments of `samples` samples.
+fn segments(samples: u32) -> u32 {
+    return (samples + SEGMENT - 1u) / SEGMENT;
+}
+
+// The samples of the chunk's particle `local` (its swarm's set).
+fn sample_set(local: u32) -> SampleSet {
+    let swarm = swarm_of[params.first_particle + local];
+    return sample_sets[min(swarm, arrayLength(&sample_sets) - 1u)];
 }
 
 // True when the particle's swarm is done, or the index is past the last particle.
@@ -134,12 +154,13 @@ fn skipped(local: u32) -> bool {
     return control[swarm_of[params.first_particle + local]].done != 0u;
 }
 
-// Lane `lane`'s sum over segment `seg`: samples seg*SEGMENT + lane, + LANES, ... in order.
-fn lane_sum(base: u32, seg: u32, lane: u32) -> f32 {
-    let end = min(params.samples, (seg + 1u) * SEGMENT);
+// Lane `lane`'s sum over segment `seg` of the set `own`: its samples seg*SEGMENT + lane,
+// + LANES, ... in order.
+fn lane_sum(base: u32, own: SampleSet, seg: u32, lane: u32) -> f32 {
+    let end = min(own.count, (seg + 1u) * SEGMENT);
     var acc = 0.0;
     for (var s = seg * SEGMENT + lane; s < end; s += LANES) {
-        acc = acc + sample_error(base, 1u, s);
+        acc = acc + sample_error(base, 1u, own.first + s);
     }
     return acc;
 }
@@ -189,9 +210,10 @@ fn mlp_eval(
         return;
     }
     let base = local * params.dims;
+    let own = sample_set(local);
     var total = 0.0;
-    for (var seg = 0u; seg < segments(); seg++) {
-        total = add_segment(lane, lane_sum(base, seg, lane), total);
+    for (var seg = 0u; seg < segments(own.count); seg++) {
+        total = add_segment(lane, lane_sum(base, own, seg, lane), total);
     }
     if lane == 0u {
         fitness[params.first_particle + local] = opaque(0.5 * total);
@@ -211,13 +233,15 @@ fn mlp_eval_threads(
     if skipped(local) {
         return;
     }
+    let own = sample_set(local);
     var total = 0.0;
     var lanes: array<f32, LANES>;
-    for (var seg = 0u; seg < segments(); seg++) {
+    for (var seg = 0u; seg < segments(own.count); seg++) {
         lanes = array<f32, LANES>();
-        let end = min(params.samples, (seg + 1u) * SEGMENT);
+        let end = min(own.count, (seg + 1u) * SEGMENT);
         for (var s = seg * SEGMENT; s < end; s++) {
-            lanes[s % LANES] = lanes[s % LANES] + sample_error(local, params.particles, s);
+            let row = own.first + s;
+            lanes[s % LANES] = lanes[s % LANES] + sample_error(local, params.particles, row);
         }
         for (var stride = LANES / 2u; stride > 0u; stride = stride / 2u) {
             for (var t = 0u; t < stride; t++) {
@@ -229,7 +253,9 @@ fn mlp_eval_threads(
     fitness[params.first_particle + local] = opaque(0.5 * total);
 }
 
-// Workgroup per (particle, segment): one segment's lanes and tree, as mlp_eval does it.
+// Workgroup per (particle, segment): one segment's lanes and tree, as mlp_eval does it. Every
+// particle has the segments of the largest set; those past its own set's sum nothing and are
+// not combined.
 @compute @workgroup_size(64)
 fn mlp_eval_split(
     @builtin(workgroup_id) wid: vec3<u32>,
@@ -237,13 +263,13 @@ fn mlp_eval_split(
     @builtin(local_invocation_index) lane: u32,
 ) {
     let index = wid.x + wid.y * nwg.x;
-    let local = index / segments();
-    let seg = index % segments();
+    let local = index / segments(params.samples);
+    let seg = index % segments(params.samples);
     if workgroup_skipped(local, lane) {
         return;
     }
     let base = local * params.dims;
-    partial[lane] = lane_sum(base, seg, lane);
+    partial[lane] = lane_sum(base, sample_set(local), seg, lane);
     workgroup_tree(lane);
     if lane == 0u {
         segment_sums[index] = partial[0];
@@ -260,9 +286,9 @@ fn mlp_eval_combine(
     if skipped(local) {
         return;
     }
-    let n = segments();
+    let n = segments(params.samples);
     var total = 0.0;
-    for (var seg = 0u; seg < n; seg++) {
+    for (var seg = 0u; seg < segments(sample_set(local).count); seg++) {
         total = total + segment_sums[local * n + seg];
     }
     fitness[params.first_particle + local] = opaque(0.5 * total);
@@ -303,16 +329,17 @@ fn mlp_eval_wide(
     let n_in0 = layer_size(0u);
     let last = params.weight_layers;
     let n_out_last = layer_size(last);
+    let own = sample_set(local);
     var total = 0.0;
-    for (var seg = 0u; seg < segments(); seg++) {
+    for (var seg = 0u; seg < segments(own.count); seg++) {
         var acc = 0.0;
-        let end = min(params.samples, (seg + 1u) * SEGMENT);
+        let end = min(own.count, (seg + 1u) * SEGMENT);
         for (var s0 = seg * SEGMENT; s0 < end; s0 += WIDE_SAMPLES) {
             let count = min(WIDE_SAMPLES, end - s0);
             for (var k = lane; k < count * n_in0; k += LANES) {
                 let q = k / n_in0;
                 let i = k % n_in0;
-                act_even[q * WIDE_EVEN + i] = xs[(s0 + q) * n_in0 + i];
+                act_even[q * WIDE_EVEN + i] = xs[(own.first + s0 + q) * n_in0 + i];
             }
             workgroupBarrier();
             var offset = base;
@@ -350,11 +377,12 @@ fn mlp_eval_wide(
             let odd_out = last % 2u == 1u;
             for (var q = 0u; q < count; q++) {
                 let s = s0 + q;
+                let row = own.first + s;
                 if lane == s % LANES {
-                    let e0 = wide_load(odd_out, q, 0u) - ys[s * n_out_last];
+                    let e0 = wide_load(odd_out, q, 0u) - ys[row * n_out_last];
                     var e2 = opaque(e0 * e0);
                     for (var k = 1u; k < n_out_last; k++) {
-                        let e = wide_load(odd_out, q, k) - ys[s * n_out_last + k];
+                        let e = wide_load(odd_out, q, k) - ys[row * n_out_last + k];
                         e2 = madd(e, e, e2);
                     }
                     acc = acc + e2;

@@ -1820,3 +1820,27 @@ fn narx_swarms_each_on_its_own_problem_move_in_one_batch_as_each_would_alone() {
     let segmented = GpuBackend::new(None, false).unwrap().with_loop_cap(3_000);
     assert_series_batch_moves_as_each_alone(&segmented, &batch, &swarms, "in segments");
 }
+
+#[test]
+fn network_swarms_each_on_its_own_samples_move_in_one_batch_as_each_would_alone() {
+    let Some(mut g) = bit_identical_gpu() else {
+        return;
+    };
+    let mut rng = StdRng::seed_from_u64(43);
+    // Sets of other sizes (a record's folds), past one segment of the split shape, and a layer
+    // past the private arrays (the wide kernel).
+    let cases: [(&[usize], [usize; 3]); 2] =
+        [(&[2, 5, 1], [1100, 300, 1030]), (&[2, 80, 1], [25, 60, 40])];
+    for (layers, sizes) in cases {
+        let net = layout(layers, 1.0, OutputActivation::Linear);
+        let sets: Vec<Samples> = sizes
+            .iter()
+            .map(|&n| random_case(&mut rng, layers, n, 1, 1.0).0)
+            .collect();
+        let batch = SeriesBatch::Network(&net, sets.iter().collect());
+        in_every_shape(&mut g, |g, shape| {
+            let what = format!("{shape:?}: {layers:?} on {sizes:?} samples");
+            assert_series_batch_moves_as_each_alone(g, &batch, &[(20, 3), (7, 4), (33, 5)], &what);
+        });
+    }
+}

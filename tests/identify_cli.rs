@@ -269,6 +269,18 @@ fn the_gpu_backend_batches_a_fits_folds_and_seeds_and_a_chosen_means_refits_as_t
 }
 
 #[test]
+fn the_gpu_backend_batches_a_one_step_fits_folds_and_seeds_each_on_its_own_rows_as_the_cpu_runs_them(
+) {
+    // Two seeds of a NARX network on the one-step error: its eight block fits, each on its own
+    // fold's lagged samples, run as one batch on the GPU.
+    gpu_chooses_what_the_cpu_chooses(
+        360,
+        "os=--lags 2,2 --layers 4,4,1 --fit one-step --velocity constriction --particles 16 --iterations 60",
+        &["--budget", "2"],
+    );
+}
+
+#[test]
 fn the_gpu_backend_chooses_what_the_cpu_backend_chooses_with_state_space_fits_past_a_cpu_drivers_loop_cap(
 ) {
     // 800 estimation rows: each block fit simulates about 600 steps of the 3-state model, which a

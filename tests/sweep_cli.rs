@@ -612,10 +612,18 @@ fn gpu_batched_time_series_cells_equal_cells_run_alone() {
     let data = dir.path().join("series.csv");
     std::fs::write(&data, series_csv(120)).unwrap();
     // State-space cells (each seed from its own warm start) and NARX simulation cells: the
-    // swarms of one hidden size each fit their own problem in one batch.
+    // swarms of one hidden size each fit their own problem in one batch; NARX one-step cells
+    // share their lagged samples.
     for (name, model) in [
-        ("ss", &["--model", "ss"][..]),
-        ("narx", &["--layers-template", "4,H,1"][..]),
+        ("ss", &["--model", "ss", "--fit", "simulation"][..]),
+        (
+            "narx",
+            &["--layers-template", "4,H,1", "--fit", "simulation"][..],
+        ),
+        (
+            "narx-one-step",
+            &["--layers-template", "4,H,1", "--fit", "one-step"][..],
+        ),
     ] {
         let run = |out: &Path, batch: bool| {
             let mut cmd = psonn();
@@ -624,7 +632,7 @@ fn gpu_batched_time_series_cells_equal_cells_run_alone() {
                 .args(["--iterations", "30", "--dataset"])
                 .arg(&data)
                 .args(["--inputs", "u", "--outputs", "y", "--lags", "2,2"])
-                .args(["--split", "halves", "--fit", "simulation"])
+                .args(["--split", "halves"])
                 .args(model)
                 .arg("--out")
                 .arg(out);

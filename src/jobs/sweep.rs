@@ -335,13 +335,12 @@ impl SweepPlan {
         Ok(())
     }
 
-    /// True when the cells can share a GPU batch: swarms on a network's E_T of static samples
-    /// ([`TrainJob::run_batch`]), or on a simulation error, each cell on its own problem (a
-    /// state-space model's warm start depends on the seed; [`TrainJob::run_series_batch`]).
+    /// True when the cells can share a GPU batch: swarms on a network's E_T of static samples or
+    /// of a time series' lagged samples ([`TrainJob::run_batch`]), or on a simulation error,
+    /// each cell on its own problem (a state-space model's warm start depends on the seed;
+    /// [`TrainJob::run_series_batch`]).
     pub fn batchable(&self) -> bool {
-        let series = self.lags.is_some() && (self.model == "ss" || self.fit == "simulation");
         Method::parse(&self.method).is_ok_and(|m| m.is_plain_swarm())
-            && (self.lags.is_none() || series)
     }
 
     /// Every cell, sorted.
@@ -569,7 +568,10 @@ pub fn run(
         let start = Instant::now();
         let results = match &jobs[..] {
             [job] => vec![job.run(backend, &mut |_| {})?],
-            [first, ..] if first.series_batchable() => TrainJob::run_series_batch(&jobs, backend)?,
+            // One-step cells share their samples; a simulation's problem is each cell's own.
+            [first, ..] if first.series_batchable() && !first.one_step_network() => {
+                TrainJob::run_series_batch(&jobs, backend)?
+            }
             _ => TrainJob::run_batch(&jobs, backend)?,
         };
         let wall = start.elapsed().as_secs_f64() / group.len() as f64;

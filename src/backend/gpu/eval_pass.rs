@@ -34,7 +34,7 @@ pub struct ChunkBindings<'b> {
     pub swarm_of: &'b wgpu::Buffer,
 }
 
-/// The buffers an evaluation reads and writes (bindings 0–6 of `mlp_eval.wgsl`).
+/// The buffers an evaluation reads and writes (bindings 0–6 and 9 of `mlp_eval.wgsl`).
 pub struct EvalBuffers<'b> {
     /// `EvalParams`.
     pub params: &'b wgpu::Buffer,
@@ -50,6 +50,9 @@ pub struct EvalBuffers<'b> {
     pub control: &'b wgpu::Buffer,
     /// The swarm of each particle.
     pub swarm_of: &'b wgpu::Buffer,
+    /// Where each swarm's samples sit in `xs` and `ys` (one `SampleSet` for every swarm, or
+    /// one per swarm).
+    pub sample_sets: &'b wgpu::Buffer,
 }
 
 struct Step {
@@ -64,8 +67,8 @@ pub struct EvalPass {
 }
 
 impl EvalPass {
-    /// A network's E_T: the evaluation of `particles` particles of `layout` on `samples`
-    /// samples in `shape`.
+    /// A network's E_T: the evaluation of `particles` particles of `layout` on up to `samples`
+    /// samples a particle (its swarm's set; the largest set's count sizes a split) in `shape`.
     ///
     /// One function, one match arm per kernel shape (its scratch buffers and its one or two
     /// dispatches), so the four shapes' dispatches read side by side.
@@ -97,12 +100,18 @@ impl EvalPass {
             (3, b.ys),
             (5, b.control),
             (6, b.swarm_of),
+            (9, b.sample_sets),
         ];
         let step =
             |entry, extra: &[(u32, &wgpu::Buffer)], groups: u32| -> Result<Step, BackendError> {
                 let pipeline = pipeline(entry)?;
                 let mut entries = match entry {
-                    EvalEntry::Combine => vec![(0, b.params), (5, b.control), (6, b.swarm_of)],
+                    EvalEntry::Combine => vec![
+                        (0, b.params),
+                        (5, b.control),
+                        (6, b.swarm_of),
+                        (9, b.sample_sets),
+                    ],
                     EvalEntry::Transpose => vec![(0, b.params), (1, b.positions)],
                     // Its positions binding is the interleaved copy, given in `extra`.
                     EvalEntry::Threads => network

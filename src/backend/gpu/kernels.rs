@@ -8,7 +8,7 @@ use psonn_fallback::reduce;
 
 use super::plan;
 use super::twins::{layout_of, Constant, Contract, ShaderModule};
-use super::uniforms::{BestsParams, EvalParams, UpdateParams};
+use super::uniforms::{BestsParams, EvalParams, SampleSet, UpdateParams};
 use crate::error::BackendError;
 use crate::net::Numerics;
 
@@ -34,6 +34,7 @@ pub fn mlp_eval_contract() -> Contract {
             layout_of!(EvalParams; particles, first_particle, dims, samples, weight_layers,
                 out_sigmoid, gain, zero, layers),
         )
+        .layout("SampleSet", layout_of!(SampleSet; first, count))
         .control()
 }
 

@@ -27,6 +27,7 @@ pub use kernels::{
 pub use shape::{EvalShape, SPLIT_SHAPE_MAX_PARTICLES, THREAD_SHAPE_MIN_PARTICLES};
 pub(crate) use twins::layout_of;
 pub use twins::{Constant, Contract, ShaderModule, Twin};
+pub use uniforms::SampleSet;
 
 use super::cpu::CpuBackend;
 use super::{

@@ -18,6 +18,17 @@ pub struct EvalParams {
     pub layers: [u32; crate::net::MAX_LAYERS],
 }
 
+/// `SampleSet` of `mlp_eval.wgsl` (binding 9): where one swarm's samples sit in the inputs and
+/// targets.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct SampleSet {
+    /// Its first sample's row.
+    pub first: u32,
+    /// Its samples.
+    pub count: u32,
+}
+
 /// `UpdateParams` of `pso_update.wgsl`.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Pod, Zeroable)]

@@ -73,7 +73,7 @@ pub enum Objective<'a> {
 impl<'a> Objective<'a> {
     /// A network's E_T on `train` (eqs. 5–6).
     pub fn network(layout: &'a MlpLayout, train: &'a Samples) -> Self {
-        Self::Kernel(Arc::new(network::NetworkError::new(layout, train)))
+        Self::Kernel(Arc::new(network::NetworkError::new(layout, vec![train])))
     }
 
     /// Gaing's W(K) of a SCARA joint's closed-loop step response: 3 gains a particle, each in
@@ -114,15 +114,18 @@ impl<'a> Objective<'a> {
     }
 }
 
-/// Swarms that each fit their own problem of one simulation kernel and model shape: a record's
-/// folds (each trains on other rows) and seeds (each from its own warm start). Swarm i
-/// minimises the simulation error of problem i; each runs as it would alone.
+/// Swarms that each fit their own problem of one kernel and model shape: a record's folds (each
+/// trains on other rows) and seeds (each from its own warm start). Swarm i minimises the error
+/// of problem i; each runs as it would alone.
 #[derive(Clone)]
 pub enum SeriesBatch<'a> {
-    /// Neural state-space problems.
+    /// Neural state-space problems (the simulation error).
     StateSpace(Vec<&'a StateSpaceSimulation>),
-    /// NARX network problems.
+    /// NARX network problems (the simulation error).
     Narx(Vec<&'a NarxSimulation>),
+    /// One network's E_T on each swarm's own samples (a NARX network's one-step error on a
+    /// fold's regressors).
+    Network(&'a MlpLayout, Vec<&'a Samples>),
 }
 
 impl<'a> SeriesBatch<'a> {
@@ -131,6 +134,7 @@ impl<'a> SeriesBatch<'a> {
         match self {
             Self::StateSpace(p) => p.len(),
             Self::Narx(p) => p.len(),
+            Self::Network(_, sets) => sets.len(),
         }
     }
 
@@ -145,6 +149,7 @@ impl<'a> SeriesBatch<'a> {
         match self {
             Self::StateSpace(p) => Self::StateSpace(p[range].to_vec()),
             Self::Narx(p) => Self::Narx(p[range].to_vec()),
+            Self::Network(layout, sets) => Self::Network(layout, sets[range].to_vec()),
         }
     }
 
@@ -153,15 +158,20 @@ impl<'a> SeriesBatch<'a> {
         match self {
             Self::StateSpace(p) => Objective::state_space(p[i]),
             Self::Narx(p) => Objective::simulation(p[i]),
+            Self::Network(layout, sets) => Objective::network(layout, sets[i]),
         }
     }
 
     /// One kernel objective over every problem, swarm i on problem i: what a GPU batch
-    /// dispatches (its uniform is the first problem's; the upload refuses another shape).
+    /// dispatches (its uniform is the first problem's; a simulation's upload refuses another
+    /// shape).
     pub fn joined(&self) -> Arc<dyn KernelObjective + 'a> {
         match self {
             Self::StateSpace(p) => Arc::new(ss_sim::StateSpaceError(p.clone())),
             Self::Narx(p) => Arc::new(narx_sim::SimulationError(p.clone())),
+            Self::Network(layout, sets) => {
+                Arc::new(network::NetworkError::new(layout, sets.clone()))
+            }
         }
     }
 }

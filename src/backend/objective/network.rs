@@ -11,7 +11,7 @@ use super::{HostObjective, KernelEntry, KernelObjective, KernelSample, Objective
 use crate::backend::cpu::blocks;
 use crate::backend::gpu::{
     mlp_eval_contract, ChunkBindings, DeviceScorer, EvalBuffers, EvalPass, EvalShape, GpuBackend,
-    ShaderModule, Twin, MLP_EVAL_WGSL,
+    SampleSet, ShaderModule, Twin, MLP_EVAL_WGSL,
 };
 use crate::data::Samples;
 use crate::error::BackendError;
@@ -77,22 +77,28 @@ impl SampleProblem for NetworkSample {
     }
 }
 
-/// E_T of a network on a data set.
+/// E_T of a network on a data set, or on one data set per swarm of a batch (swarm i on set i: a
+/// record's folds, each training on its own rows).
 pub struct NetworkError<'a> {
     layout: &'a MlpLayout,
-    train: &'a Samples,
-    /// The data in the CPU evaluator's block layout, made when the CPU first needs it.
+    train: Vec<&'a Samples>,
+    /// The first set in the CPU evaluator's block layout, made when the CPU first needs it.
     twin: OnceLock<MlpObjective>,
 }
 
 impl<'a> NetworkError<'a> {
-    /// The E_T of `layout` on `train`.
-    pub fn new(layout: &'a MlpLayout, train: &'a Samples) -> Self {
+    /// The E_T of `layout` on `train` for every swarm, or on `train[i]` for swarm i (a batch).
+    pub fn new(layout: &'a MlpLayout, train: Vec<&'a Samples>) -> Self {
         Self {
             layout,
             train,
             twin: OnceLock::new(),
         }
+    }
+
+    /// The most samples of any set.
+    fn most_samples(&self) -> usize {
+        self.train.iter().map(|t| t.len).max().unwrap_or(0)
     }
 }
 
@@ -101,33 +107,49 @@ impl KernelObjective for NetworkError<'_> {
         "a network's E_T"
     }
 
+    /// The first set's: a swarm of its own runs on it (a batch's swarms each on theirs).
     fn twin(&self) -> &dyn HostObjective {
         self.twin.get_or_init(|| MlpObjective {
             layout: self.layout.clone(),
-            data: blocks(self.layout, self.train),
+            data: blocks(self.layout, self.train[0]),
         })
     }
 
-    /// A split evaluation's segment sums.
+    /// A split evaluation's segment sums (the largest set's).
     fn scratch_per_particle(&self) -> u64 {
-        self.train.len.div_ceil(SEGMENT) as u64 * 4
+        self.most_samples().div_ceil(SEGMENT) as u64 * 4
     }
 
+    /// Checks the network against the kernel, then uploads the sets one after another and the
+    /// table of where each sits (binding 9), once for every chunk and iteration.
     fn upload<'o>(
         &'o self,
         gpu: &GpuBackend,
         particles_per_chunk: usize,
     ) -> Result<Box<dyn DeviceScorer + 'o>, BackendError> {
-        let (layout, data) = (self.layout, self.train);
+        let layout = self.layout;
         gpu.check_layout(layout)?;
-        gpu.fits("the training inputs", (data.x.len() * 4) as u64)?;
-        gpu.fits("the training targets", (data.y.len() * 4) as u64)?;
+        let (mut x, mut y, mut rows) = (Vec::new(), Vec::new(), 0);
+        let mut sets = Vec::with_capacity(self.train.len());
+        for data in &self.train {
+            sets.push(SampleSet {
+                first: rows as u32,
+                count: data.len as u32,
+            });
+            rows += data.len;
+            x.extend_from_slice(&data.x);
+            y.extend_from_slice(&data.y);
+        }
+        gpu.fits("the training inputs", (x.len() * 4) as u64)?;
+        gpu.fits("the training targets", (y.len() * 4) as u64)?;
+        let samples = self.most_samples();
         Ok(Box::new(OnDevice {
             layout,
-            samples: data.len,
-            shape: gpu.eval_shape(layout, particles_per_chunk, data.len)?,
-            xs: gpu.storage("xs", &data.x),
-            ys: gpu.storage("ys", &data.y),
+            samples,
+            shape: gpu.eval_shape(layout, particles_per_chunk, samples)?,
+            xs: gpu.storage("xs", &x),
+            ys: gpu.storage("ys", &y),
+            sets: gpu.storage("sample-sets", &sets),
         }))
     }
 }
@@ -135,10 +157,13 @@ impl KernelObjective for NetworkError<'_> {
 /// The network, its data on the device and the evaluation's kernel shape.
 struct OnDevice<'o> {
     layout: &'o MlpLayout,
+    /// The most samples of any set.
     samples: usize,
     shape: EvalShape,
     xs: wgpu::Buffer,
     ys: wgpu::Buffer,
+    /// Where each set sits in `xs` and `ys`.
+    sets: wgpu::Buffer,
 }
 
 impl DeviceScorer for OnDevice<'_> {
@@ -164,6 +189,7 @@ impl DeviceScorer for OnDevice<'_> {
                 fitness: c.fitness,
                 control: c.control,
                 swarm_of: c.swarm_of,
+                sample_sets: &self.sets,
             },
         )
     }

@@ -1,6 +1,7 @@
-//! Swarm jobs of one simulation model run as one batch: a record's folds (each trains on other
-//! rows), seeds (each from its own warm start) and swarm sizes, every swarm on its own problem
-//! ([`Backend::start_series_batch`]: on a GPU in the same dispatches). Each result equals the
+//! Swarm jobs of one model of a time series run as one batch: a record's folds (each trains on
+//! other rows), seeds (each from its own warm start) and swarm sizes, every swarm on its own
+//! problem (a simulation error, or a NARX network's one-step error on its own regressors;
+//! [`Backend::start_series_batch`]: on a GPU in the same dispatches). Each result equals the
 //! job's own run.
 
 use std::time::Instant;
@@ -11,6 +12,7 @@ use crate::backend::{Backend, NarxSimulation, SeriesBatch, StateSpaceSimulation}
 use crate::error::{ConfigError, Error};
 use crate::identification::model_kind::ModelKind;
 use crate::identification::simulation::{Fit, SimulationObjective};
+use crate::net::MlpLayout;
 use crate::optim::driver::{Driver, Schedule};
 use psonn_fallback::ss_sim::StateSpaceLayout;
 
@@ -18,12 +20,14 @@ use psonn_fallback::ss_sim::StateSpaceLayout;
 enum Problem {
     StateSpace(StateSpaceLayout, StateSpaceSimulation),
     Narx(SimulationObjective),
+    /// The network's E_T on the job's own training samples (its prepared data).
+    Network(MlpLayout),
 }
 
 impl TrainJob {
-    /// Whether the job is a swarm on a simulation error that [`TrainJob::run_series_batch`]
-    /// runs as its own run would: a plain swarm (no polish, no model selection, no checkpoint
-    /// or resume) fitting a state-space model or a NARX network's free run.
+    /// Whether the job is a swarm on a time series that [`TrainJob::run_series_batch`] runs as
+    /// its own run would: a plain swarm (no polish, no model selection, no checkpoint or
+    /// resume) fitting a state-space model, a NARX network's free run or its one-step error.
     pub fn series_batchable(&self) -> bool {
         let c = &self.control;
         let controlled = c.checkpoint_dir.is_some()
@@ -32,13 +36,24 @@ impl TrainJob {
             || c.checkpoint_every.is_some();
         let series = matches!(self.model, ModelKind::StateSpace(_))
             || self.model.has_linear_path()
-            || matches!(self.fit, Fit::Simulation { .. });
+            || matches!(self.fit, Fit::Simulation { .. })
+            || self.one_step_network();
         self.method.is_plain_swarm() && self.early_stopping.is_none() && !controlled && series
+    }
+
+    /// Whether the job fits a NARX network to a time series' one-step error: a network's E_T on
+    /// the lagged samples, which jobs on the same data may share ([`TrainJob::run_batch`]).
+    pub fn one_step_network(&self) -> bool {
+        self.lags.is_some()
+            && self.fit == Fit::OneStep
+            && !matches!(self.model, ModelKind::StateSpace(_))
+            && !self.model.has_linear_path()
     }
 
     /// Runs [`TrainJob::series_batchable`] jobs of one model (the same flags on data of the
     /// same columns) as batches, each swarm on its own problem: on the GPU in shared
-    /// dispatches. Each result equals the job's own run; the wall time is the batch's.
+    /// dispatches. Each result equals the job's own run; the wall time is the batch's. Jobs of
+    /// one kind of problem (state space, simulation, one-step) and one network make a batch.
     pub fn run_series_batch(
         jobs: &[TrainJob],
         backend: &dyn Backend,
@@ -49,7 +64,7 @@ impl TrainJob {
         if !jobs.iter().all(TrainJob::series_batchable) {
             return Err(ConfigError::new(
                 "method",
-                "a series batch takes plain swarms on a simulation error without selection or checkpoints",
+                "a series batch takes plain swarms on a time series without selection or checkpoints",
             )
             .into());
         }
@@ -68,6 +83,14 @@ impl TrainJob {
                 .map(Problem::state_space)
                 .collect::<Option<Vec<_>>>()
                 .map(SeriesBatch::StateSpace),
+            Some(Problem::Network(layout)) => problems
+                .iter()
+                .zip(&prepared)
+                .map(|(p, prepared)| {
+                    matches!(p, Problem::Network(l) if l == layout).then_some(&prepared.data.train)
+                })
+                .collect::<Option<Vec<_>>>()
+                .map(|sets| SeriesBatch::Network(layout, sets)),
             _ => problems
                 .iter()
                 .map(Problem::narx)
@@ -77,7 +100,7 @@ impl TrainJob {
         .ok_or_else(|| {
             ConfigError::new(
                 "model",
-                "a series batch takes jobs of one model kind (state space or NARX)",
+                "a series batch takes jobs of one model kind and fit (state space, simulation or one-step) and one network",
             )
         })?;
         for (j, p) in jobs.iter().zip(&problems) {
@@ -112,6 +135,7 @@ impl TrainJob {
                         Fitted::StateSpace(layout),
                     ),
                     Problem::Narx(sim) => (sim.weights_of(position), job.fitted()),
+                    Problem::Network(_) => (position.to_vec(), job.fitted()),
                 };
                 let trained = Optimised {
                     weights,
@@ -132,9 +156,10 @@ impl TrainJob {
             let (layout, problem, _) = self.state_space_problem(prepared)?;
             return Ok(Problem::StateSpace(layout, problem));
         }
-        self.simulation_objective(prepared)?
-            .map(Problem::Narx)
-            .ok_or_else(|| ConfigError::new("fit", "a series batch takes simulation fits").into())
+        Ok(match self.simulation_objective(prepared)? {
+            Some(sim) => Problem::Narx(sim),
+            None => Problem::Network(prepared.layout.clone()),
+        })
     }
 }
 
@@ -144,20 +169,21 @@ impl Problem {
         match self {
             Self::StateSpace(layout, _) => layout.params(),
             Self::Narx(sim) => sim.problem().params(),
+            Self::Network(layout) => layout.params(),
         }
     }
 
     fn state_space(&self) -> Option<&StateSpaceSimulation> {
         match self {
             Self::StateSpace(_, ss) => Some(ss),
-            Self::Narx(_) => None,
+            Self::Narx(_) | Self::Network(_) => None,
         }
     }
 
     fn narx(&self) -> Option<&NarxSimulation> {
         match self {
             Self::Narx(sim) => Some(sim.problem()),
-            Self::StateSpace(..) => None,
+            Self::StateSpace(..) | Self::Network(_) => None,
         }
     }
 }
@@ -174,12 +200,18 @@ mod tests {
         train: crate::flags::TrainArgs,
     }
 
-    /// A job of `psonn train` with `flags` on a nonlinear first-order series in `dir`.
+    /// A job of `psonn train` with `flags` on a nonlinear first-order series of 160 rows in
+    /// `dir`.
     fn job(dir: &std::path::Path, flags: &[&str]) -> TrainJob {
-        let data = dir.join("series.csv");
+        job_on(dir, 160, flags)
+    }
+
+    /// The same on the series' first `rows` rows.
+    fn job_on(dir: &std::path::Path, rows: usize, flags: &[&str]) -> TrainJob {
+        let data = dir.join(format!("series-{rows}.csv"));
         let mut csv = String::from("u,y\n");
         let mut y = 0.0f64;
-        for t in 0..160 {
+        for t in 0..rows {
             let u = (t as f64 * 0.37).sin() + 0.5 * (t as f64 * 0.11).cos();
             csv.push_str(&format!("{u},{y}\n"));
             y = 0.5 * y + 0.3 * u * u;
@@ -226,9 +258,18 @@ mod tests {
                 ],
             )
         };
+        // One-step fits on records of their own (a record's folds train on different rows).
+        let one_step = |rows: usize, seed: &str| {
+            job_on(
+                dir.path(),
+                rows,
+                &["--layers", "4,3,1", "--seed", seed, "--particles", "7"],
+            )
+        };
         for jobs in [
             vec![ss("1", "8"), ss("2", "13")],
             vec![narx("1"), narx("2")],
+            vec![one_step(160, "1"), one_step(90, "2"), one_step(131, "3")],
         ] {
             assert!(jobs.iter().all(TrainJob::series_batchable));
             let batched = TrainJob::run_series_batch(&jobs, &cpu).unwrap();
@@ -241,14 +282,24 @@ mod tests {
     }
 
     #[test]
-    fn a_series_batch_refuses_a_gradient_fit_and_a_one_step_fit() {
+    fn a_series_batch_refuses_gradient_fits() {
         let dir = tempfile::tempdir().unwrap();
         let cpu = CpuBackend::new(1).unwrap();
-        let lm = job(dir.path(), &["--model", "ss", "--method", "lm"]);
-        let one_step = job(dir.path(), &["--layers", "4,3,1", "--fit", "one-step"]);
-        for j in [lm, one_step] {
+        let ss = job(dir.path(), &["--model", "ss", "--method", "lm"]);
+        let narx = job(dir.path(), &["--layers", "4,3,1", "--method", "lm"]);
+        for j in [ss, narx] {
             assert!(!j.series_batchable());
             assert!(TrainJob::run_series_batch(&[j.clone(), j], &cpu).is_err());
         }
+    }
+
+    #[test]
+    fn a_series_batch_refuses_one_step_fits_of_different_networks() {
+        let dir = tempfile::tempdir().unwrap();
+        let cpu = CpuBackend::new(1).unwrap();
+        let small = job(dir.path(), &["--layers", "4,3,1"]);
+        let wide = job(dir.path(), &["--layers", "4,5,1"]);
+        assert!(small.series_batchable() && wide.series_batchable());
+        assert!(TrainJob::run_series_batch(&[small, wide], &cpu).is_err());
     }
 }
