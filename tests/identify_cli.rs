@@ -101,6 +101,67 @@ fn same_choice(
     assert_eq!(model_a, model_b, "the chosen model's weights differ");
 }
 
+/// The linear plant of [`linear_record`] seen through a sensor that reads at most `limit`.
+fn saturating_record(n: usize, phase: f64, limit: f64) -> String {
+    let mut s = String::from("u,y\n");
+    for line in linear_record(n, 0.0, phase).lines().skip(1) {
+        let (u, y) = line.split_once(',').unwrap();
+        let y: f64 = y.parse().unwrap();
+        s.push_str(&format!("{u},{}\n", y.min(limit)));
+    }
+    s
+}
+
+#[test]
+fn an_output_that_saturates_in_the_estimation_part_is_held_at_its_limit_in_every_run_and_in_model_json(
+) {
+    let dir = tempfile::tempdir().unwrap();
+    let est = write(dir.path(), "est.csv", &saturating_record(400, 0.0, 0.35));
+    let test = write(dir.path(), "test.csv", &saturating_record(400, 1.3, 0.35));
+    let run = |name: &str, extra: &[&str]| {
+        let out = dir.path().join(name);
+        let flags = [&["--test-data", test.to_str().unwrap()][..], extra].concat();
+        let s = json_of(&mut identify(&est, &out, &flags));
+        let model: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("model.json")).unwrap())
+                .unwrap();
+        (out, s, model)
+    };
+    let (out, held, model) = run("held", &[]);
+    let limit = serde_json::json!([{ "output": "y", "max": 0.35 }]);
+    assert_eq!(held["output_limits"], limit, "{}", held["output_limits"]);
+    assert_eq!(model["output_limits"], limit);
+    // predict holds the chosen model's run as identify did: the same test figure.
+    let rms = predicted_free_run_rms(&out.join("model.json"), &test, &dir.path().join("p"));
+    let reported = held["test"][0]["rms"][0].as_f64().unwrap();
+    assert!(
+        (rms - reported).abs() <= 1e-12 * rms,
+        "{rms} against {reported}"
+    );
+    let rows = std::fs::read_to_string(dir.path().join("p").join("predictions.csv")).unwrap();
+    let sims: Vec<f64> = rows
+        .lines()
+        .skip(1)
+        .map(|l| l.rsplit(',').next().unwrap().parse().unwrap())
+        .collect();
+    assert!(sims.iter().all(|&v| v <= 0.35), "a run past the limit");
+    assert!(sims.contains(&0.35), "the run never reaches the limit");
+    let (_, unheld, model) = run("unheld", &["--no-saturation"]);
+    assert!(unheld.get("output_limits").is_none(), "{unheld}");
+    assert!(model.get("output_limits").is_none());
+    assert!(unheld["test"][0]["rms"][0].as_f64().unwrap() > reported);
+    // The blocks were scored on held runs: a run held toward a limit the measured output
+    // never passes only comes closer to it.
+    let (held_cv, unheld_cv) = (cv_scores(&held), cv_scores(&unheld));
+    let pairs: Vec<(f64, f64)> = held_cv
+        .iter()
+        .zip(&unheld_cv)
+        .filter_map(|((n, a), (m, b))| (n == m).then_some((*a)?).zip(*b))
+        .collect();
+    assert!(pairs.iter().all(|(a, b)| a <= b), "{pairs:?}");
+    assert!(pairs.iter().any(|(a, b)| a < b), "{pairs:?}");
+}
+
 #[test]
 fn a_linear_plant_is_answered_by_a_linear_model() {
     let dir = tempfile::tempdir().unwrap();

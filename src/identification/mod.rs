@@ -6,5 +6,6 @@ pub mod metrics;
 pub mod model;
 pub mod model_kind;
 pub mod narx;
+pub mod saturation;
 pub mod simulation;
 pub mod state_space;

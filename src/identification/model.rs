@@ -9,6 +9,7 @@ use crate::data::{Column, DatasetSpec, Split, Table};
 use crate::error::{ConfigError, DataError, ModelError};
 use crate::identification::model_kind::ModelKind;
 use crate::identification::narx::{Evaluation, NetPredictor, RecordPredictions, Series};
+use crate::identification::saturation::{self, OutputLimit};
 use crate::identification::state_space::{StateSpacePredictor, StateSpaceSpec};
 use crate::net::{self, MlpLayout};
 
@@ -53,6 +54,10 @@ pub struct Model {
     /// per output one coefficient a regressor.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub linear_path: bool,
+    /// Where outputs saturate (psonn identify's, from the estimation part): a simulated or
+    /// predicted output is held there.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub output_limits: Vec<OutputLimit>,
 }
 
 /// The time-series side of a NARX model.
@@ -188,7 +193,8 @@ impl Model {
 
     /// A NARX model over a whole record `table` (its series inputs and measured outputs, rows in
     /// time order): the one-step-ahead predictions and the free run from the first step with
-    /// every regressor, and their fits. `None` for a static model.
+    /// every regressor, held inside [`Model::output_limits`], and their fits. `None` for a
+    /// static model.
     pub fn simulate(
         &self,
         layout: &MlpLayout,
@@ -236,7 +242,12 @@ impl Model {
             inputs: &self.inputs,
             outputs: &self.outputs,
         };
-        let runs = RecordPredictions::of_whole(model, &series);
+        let mut runs = RecordPredictions::of_whole(model, &series);
+        if !self.output_limits.is_empty() {
+            let names: Vec<String> = self.outputs.iter().map(|c| c.name.clone()).collect();
+            saturation::hold(&self.output_limits, &names, &mut runs.one);
+            saturation::hold(&self.output_limits, &names, &mut runs.free);
+        }
         let fits = runs.score(&self.outputs, &vec![true; table.rows() - start]);
         Ok(Some((runs, fits)))
     }

@@ -24,6 +24,7 @@ use crate::backend::Backend;
 use crate::data::{Column, DatasetSpec, Range, Split, Table};
 use crate::error::{ConfigError, DataError, Error};
 use crate::identification::model::Model;
+use crate::identification::saturation::{self, OutputLimit};
 use crate::jobs::sweep::Shard;
 use crate::jobs::train::{DataSource, FreeRunTrace, TrainJob, TrainResult};
 use crate::optim::stop::StopSignal;
@@ -67,6 +68,9 @@ pub struct IdentifyJob {
     /// each held-out block, averaged), and the ensemble selected across every candidate
     /// (docs/identify.md, "The selected ensemble").
     pub ensembles: bool,
+    /// Whether outputs that saturate in the estimation part are held at their limits in every
+    /// simulated run ([`crate::identification::saturation`]).
+    pub saturation: bool,
 }
 
 /// What one shard of an identification did: its block fits, scored into the cache.
@@ -204,6 +208,8 @@ pub struct IdentifyResult {
     pub block_fits: usize,
     /// Of them, taken from the cache (an earlier run's or a shard's).
     pub from_cache: usize,
+    /// Where the outputs saturate in the estimation part: every simulated run was held there.
+    pub output_limits: Vec<OutputLimit>,
 }
 
 /// The size of one fit.
@@ -234,13 +240,32 @@ pub struct Parts {
     pub blocks: Vec<std::ops::Range<usize>>,
 }
 
-/// The estimation and test parts with the columns' ranges and the outputs' spread.
+/// The estimation and test parts with the columns' ranges, the outputs' spread and where they
+/// saturate.
 struct Data {
     estimation: Arc<Table>,
     test: Arc<Table>,
     spec: DatasetSpec,
     outputs: Vec<Column>,
     scale: Vec<f64>,
+    limits: Vec<OutputLimit>,
+}
+
+impl Data {
+    /// `model` with the outputs' limits, so that its runs are held as identify's are.
+    fn limited(&self, model: Model) -> Model {
+        Model {
+            output_limits: self.limits.clone(),
+            ..model
+        }
+    }
+
+    /// `run` (rows × outputs) held at the outputs' limits.
+    fn held(&self, mut run: FreeRun) -> FreeRun {
+        let names: Vec<String> = self.outputs.iter().map(|c| c.name.clone()).collect();
+        saturation::hold(&self.limits, &names, &mut run);
+        run
+    }
 }
 
 impl IdentifyJob {
@@ -267,6 +292,7 @@ impl IdentifyJob {
             swarm_work_cap: Some(candidates::SWARM_WORK_PER_BUDGET * u64::from(budget.max(1))),
             shard: None,
             ensembles: true,
+            saturation: true,
         }
     }
 
@@ -469,12 +495,18 @@ impl IdentifyJob {
             .collect();
         let measured = rows_of(&estimation, &self.outputs);
         let scale = score::spread(&measured, outputs.len());
+        let limits = if self.saturation {
+            saturation::detect(&self.outputs, &estimation)
+        } else {
+            Vec::new()
+        };
         Ok(Data {
             estimation: Arc::new(estimation),
             test: Arc::new(test),
             spec,
             outputs,
             scale,
+            limits,
         })
     }
 
@@ -589,7 +621,7 @@ impl IdentifyJob {
             member_fits.extend(
                 new.iter()
                     .copied()
-                    .zip(self.refit_members(backend, &new, &refit)?),
+                    .zip(self.refit_members(backend, &new, &refit, &data)?),
             );
             let faults: Vec<(usize, Disqualified)> = distinct
                 .iter()
@@ -618,7 +650,7 @@ impl IdentifyJob {
         let linear = linear_fits
             .remove(&best_linear)
             .ok_or_else(|| internal("the best linear candidate was not refitted"))?;
-        let linear_run = trace_of(&self.candidates[best_linear], &linear.1);
+        let linear_run = data.held(trace_of(&self.candidates[best_linear], &linear.1));
         // Each model's free run is scored against the measured rows of its own trace: the
         // lags of two models start their runs at different rows.
         let linear_test = test_fit(
@@ -637,7 +669,7 @@ impl IdentifyJob {
                     model: "chosen model",
                     ..linear.1
                 };
-                (linear.0, None, trace, linear_test.clone())
+                (data.limited(linear.0), None, trace, linear_test.clone())
             }
             Some(distinct) => {
                 let refits = distinct
@@ -732,6 +764,7 @@ impl IdentifyJob {
             ensemble,
             block_fits: scored.fits,
             from_cache,
+            output_limits: data.limits.clone(),
         })
     }
 
@@ -914,6 +947,7 @@ impl IdentifyJob {
         backend: &dyn Backend,
         members: &[usize],
         refit: &(dyn Fn(usize) -> TrainJob + Sync),
+        data: &Data,
     ) -> Result<Vec<Refitted>, Error> {
         let internal =
             |what: &str| Error::Backend(crate::error::BackendError::Internal(what.to_string()));
@@ -923,8 +957,8 @@ impl IdentifyJob {
             if c.is_linear() {
                 let (model, trace) = self.linear_fit(backend, c, &refit(i))?;
                 done[slot] = Some(Refitted {
-                    model,
-                    run: trace_of(c, &trace),
+                    model: data.limited(model),
+                    run: data.held(trace_of(c, &trace)),
                     steps: trace.steps,
                     measured: trace.measured,
                     outputs: trace.outputs,
@@ -938,8 +972,8 @@ impl IdentifyJob {
                 .clone()
                 .ok_or_else(|| internal("a dynamic model's run has no free run"))?;
             Ok(Refitted {
-                model: r.model.clone(),
-                run: trace.network,
+                model: data.limited(r.model.clone()),
+                run: data.held(trace.network),
                 steps: trace.steps,
                 measured: trace.measured,
                 outputs: trace.outputs,
@@ -1018,7 +1052,7 @@ impl IdentifyJob {
     /// Where a candidate's fit on fold `k` is cached (none without a cache folder), and the
     /// key its record must hold.
     fn cache_of(&self, c: &Candidate, job: &TrainJob, k: usize, data: &Data) -> Cache {
-        let key = format!("{:08x}", fingerprint(c, job, &data.spec));
+        let key = format!("{:08x}", fingerprint(c, job, data));
         let file = self.cache.as_ref().map(|dir| {
             dir.join(format!(
                 "{}-fold{}.json",
@@ -1063,7 +1097,7 @@ impl IdentifyJob {
             }
             Candidate::Train { .. } => job
                 .run(backend, &mut |_: crate::optim::Progress| {})
-                .and_then(|r| kept_run(&cache.0, r)),
+                .and_then(|r| kept_run(&cache.0, r, data)),
         };
         self.judged(
             c,
@@ -1090,6 +1124,7 @@ impl IdentifyJob {
         let mut kept = None;
         let scored = match run {
             Ok(simulated) => {
+                let simulated = data.held(simulated);
                 let measured =
                     rows_of(held_out, &self.outputs).split_off(job.lags.map_or(0, |l| l.start()));
                 // Step k of the free run is row start + k of the block: a run of another length
@@ -1192,7 +1227,7 @@ impl IdentifyJob {
             let seconds = t0.elapsed().as_secs_f64() / jobs.len() as f64;
             for (((&i, job), cache), r) in indices.iter().zip(&jobs).zip(&caches).zip(results) {
                 let (c, k) = work[i];
-                let run = kept_run(&cache.0, r);
+                let run = kept_run(&cache.0, r, data);
                 let fitted = self.judged(
                     &self.candidates[c],
                     job,
@@ -1212,13 +1247,17 @@ impl IdentifyJob {
 /// Where a block fit is cached (none without a cache folder), and the key its record holds.
 type Cache = (Option<std::path::PathBuf>, String);
 
-/// A nonlinear block fit's free run on its held-out block, its model written beside the cache
-/// record for a look at what each block's fit became (`psonn predict --model` loads it;
-/// several make an ensemble).
-fn kept_run(file: &Option<std::path::PathBuf>, r: TrainResult) -> Result<FreeRun, Error> {
+/// A nonlinear block fit's free run on its held-out block, its model (with the outputs' limits)
+/// written beside the cache record for a look at what each block's fit became (`psonn predict
+/// --model` loads it; several make an ensemble).
+fn kept_run(
+    file: &Option<std::path::PathBuf>,
+    r: TrainResult,
+    data: &Data,
+) -> Result<FreeRun, Error> {
     if let Some(f) = file {
         let model = f.with_extension("model.json");
-        let text = crate::report::output::json(&r.model)?;
+        let text = crate::report::output::json(&data.limited(r.model.clone()))?;
         crate::report::output::write_atomic(&model, text.as_bytes())?;
     }
     Ok(r.free_run.map(|t| t.network).unwrap_or_default())
@@ -1417,7 +1456,8 @@ fn refit_fault(model: &Model, data: &Data) -> Option<Disqualified> {
     };
     match model.simulate(&layout, &data.estimation) {
         Ok(Some((runs, _))) => {
-            score::judge(&data.outputs, &data.scale, &runs.truth, &runs.free).err()
+            let free = data.held(runs.free);
+            score::judge(&data.outputs, &data.scale, &runs.truth, &free).err()
         }
         Ok(None) => None,
         Err(e) => failed(e.to_string()),
@@ -1446,13 +1486,14 @@ fn test_fit(name: &str, data: &Data, measured: &[Vec<f64>], simulated: &[Vec<f64
 }
 
 /// Identifies a candidate's fit on a fold: its flags, seed, lags and the fold's data bits.
-fn fingerprint(c: &Candidate, job: &TrainJob, spec: &DatasetSpec) -> u32 {
+fn fingerprint(c: &Candidate, job: &TrainJob, data: &Data) -> u32 {
     let mut h = crc32fast::Hasher::new();
-    h.update(
-        serde_json::json!({ "candidate": c, "spec": spec })
-            .to_string()
-            .as_bytes(),
-    );
+    let mut key = serde_json::json!({ "candidate": c, "spec": &data.spec });
+    // A run held at output limits scores otherwise (none: the key of a record without them).
+    if !data.limits.is_empty() {
+        key["output_limits"] = serde_json::json!(&data.limits);
+    }
+    h.update(key.to_string().as_bytes());
     for source in [Some(&job.source), job.test_source.as_ref()]
         .into_iter()
         .flatten()

@@ -44,6 +44,10 @@ pub struct IdentifySummary<'a> {
     pub block_fits: usize,
     /// Of them, taken from `cv/` (an earlier run's or a shard's).
     pub from_cache: usize,
+    /// Where the outputs saturate in the estimation part: every simulated run (the blocks', the
+    /// refits', the test part's) was held there, and `model.json` holds its runs there too.
+    #[serde(skip_serializing_if = "<[_]>::is_empty")]
+    pub output_limits: &'a [crate::identification::saturation::OutputLimit],
     /// Seconds in all.
     pub seconds: f64,
 }
@@ -135,8 +139,20 @@ impl IdentifyResult {
             ensemble: self.ensemble_files(),
             block_fits: self.block_fits,
             from_cache: self.from_cache,
+            output_limits: &self.output_limits,
             seconds: self.seconds,
         }
+    }
+
+    /// The outputs' limits as one line (`y ≤ 10`), if any.
+    pub fn limits_text(&self) -> Option<String> {
+        (!self.output_limits.is_empty()).then(|| {
+            self.output_limits
+                .iter()
+                .map(|l| l.describe())
+                .collect::<Vec<_>>()
+                .join(", ")
+        })
     }
 
     /// Writes the results into `dir` (the chosen nonlinear fit's own run folder in `dir/run`),
@@ -215,6 +231,13 @@ impl IdentifyResult {
             p.test
         );
         let _ = writeln!(s, "**{}.**\n", self.verdict());
+        if let Some(limits) = self.limits_text() {
+            let _ = writeln!(
+                s,
+                "The estimation part's outputs saturate ({limits}: at least {:.0} % of its rows sit exactly there), so every simulated run, the blocks', the refits' and the test part's, was held at that limit, and `model.json` holds its runs there too (`--no-saturation` leaves them unheld).\n",
+                100.0 * crate::identification::saturation::SATURATED_SHARE
+            );
+        }
         if let Some(hint) = self.ensemble_hint() {
             let _ = writeln!(s, "The chosen model is {hint}.\n");
         }

@@ -457,6 +457,7 @@ impl TrainJob {
             }),
             state_space: self.model.state_space(),
             linear_path: self.model.has_linear_path(),
+            output_limits: Vec::new(),
         }
     }
 }
