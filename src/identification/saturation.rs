@@ -32,10 +32,14 @@ pub struct OutputLimit {
 }
 
 impl OutputLimit {
-    /// `value` held inside the limit (a NaN stays a NaN).
+    /// `value` held inside the limit. A NaN stays a NaN (`f64::min` would turn it into the
+    /// limit and hide a run that stopped being a number).
     pub fn hold(&self, value: f64) -> f64 {
-        let v = self.max.map_or(value, |hi| value.min(hi));
-        self.min.map_or(v, |lo| v.max(lo))
+        match (self.min, self.max) {
+            (_, Some(hi)) if value > hi => hi,
+            (Some(lo), _) if value < lo => lo,
+            _ => value,
+        }
     }
 
     /// The limit as a report line names it: `y ≤ 10`.
@@ -69,6 +73,35 @@ pub fn detect(outputs: &[String], table: &Table) -> Vec<OutputLimit> {
                 max: held(hi),
             };
             (limit.min.is_some() || limit.max.is_some()).then_some(limit)
+        })
+        .collect()
+}
+
+/// `run` (rows × `outputs`, physical units) as the range rule reads it beside the measured
+/// rows: held where the measured output itself sits at a limit the run passes (the plant went
+/// past it there too, unseen), as simulated everywhere else, so a run that leaves the range
+/// where the measured output does not is still caught.
+pub fn excused(
+    limits: &[OutputLimit],
+    outputs: &[String],
+    measured: &[Vec<f64>],
+    run: &[Vec<f64>],
+) -> Vec<Vec<f64>> {
+    let of: Vec<Option<&OutputLimit>> = outputs
+        .iter()
+        .map(|o| limits.iter().find(|l| l.output == *o))
+        .collect();
+    run.iter()
+        .zip(measured)
+        .map(|(row, m)| {
+            row.iter()
+                .zip(m)
+                .zip(&of)
+                .map(|((&v, &at), limit)| match limit {
+                    Some(l) if l.max == Some(at) || l.min == Some(at) => l.hold(v),
+                    _ => v,
+                })
+                .collect()
         })
         .collect()
 }
@@ -123,6 +156,19 @@ mod tests {
             run[3][0].is_nan(),
             "a NaN stays one, so the blocks' rule still sees it"
         );
+    }
+
+    #[test]
+    fn the_range_rule_excuses_a_run_past_a_limit_only_where_the_measured_output_sits_there() {
+        let limits = [OutputLimit {
+            output: "y".into(),
+            min: None,
+            max: Some(10.0),
+        }];
+        let measured = [vec![10.0], vec![9.0], vec![10.0]];
+        let run = [vec![14.0], vec![14.0], vec![8.0]];
+        let seen = excused(&limits, &["y".into()], &measured, &run);
+        assert_eq!(seen, [vec![10.0], vec![14.0], vec![8.0]]);
     }
 
     #[test]

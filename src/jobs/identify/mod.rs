@@ -260,11 +260,30 @@ impl Data {
         }
     }
 
+    /// The output columns' names.
+    fn output_names(&self) -> Vec<String> {
+        self.outputs.iter().map(|c| c.name.clone()).collect()
+    }
+
     /// `run` (rows × outputs) held at the outputs' limits.
     fn held(&self, mut run: FreeRun) -> FreeRun {
-        let names: Vec<String> = self.outputs.iter().map(|c| c.name.clone()).collect();
-        saturation::hold(&self.limits, &names, &mut run);
+        saturation::hold(&self.limits, &self.output_names(), &mut run);
         run
+    }
+
+    /// A free run (as simulated) judged against `measured` by the blocks' rule and scored held
+    /// at the outputs' limits: it may pass a limit only where the measured output sits at it.
+    /// Returns the judgement and the held run.
+    fn judge(
+        &self,
+        measured: &[Vec<f64>],
+        run: FreeRun,
+    ) -> (Result<score::FoldScore, Disqualified>, FreeRun) {
+        let seen = saturation::excused(&self.limits, &self.output_names(), measured, &run);
+        let held = self.held(run);
+        let judged = score::judge(&self.outputs, &self.scale, measured, &seen)
+            .and_then(|_| score::judge(&self.outputs, &self.scale, measured, &held));
+        (judged, held)
     }
 }
 
@@ -1124,7 +1143,6 @@ impl IdentifyJob {
         let mut kept = None;
         let scored = match run {
             Ok(simulated) => {
-                let simulated = data.held(simulated);
                 let measured =
                     rows_of(held_out, &self.outputs).split_off(job.lags.map_or(0, |l| l.start()));
                 // Step k of the free run is row start + k of the block: a run of another length
@@ -1138,9 +1156,9 @@ impl IdentifyJob {
                     ))
                     .into());
                 }
-                let judged = score::judge(&data.outputs, &data.scale, &measured, &simulated);
+                let (judged, held) = data.judge(&measured, simulated);
                 if judged.is_ok() {
-                    kept = Some(simulated);
+                    kept = Some(held);
                 }
                 judged
             }
@@ -1454,11 +1472,13 @@ fn refit_fault(model: &Model, data: &Data) -> Option<Disqualified> {
         Ok(l) => l,
         Err(e) => return failed(e.to_string()),
     };
-    match model.simulate(&layout, &data.estimation) {
-        Ok(Some((runs, _))) => {
-            let free = data.held(runs.free);
-            score::judge(&data.outputs, &data.scale, &runs.truth, &free).err()
-        }
+    // Judged as simulated: the limits are the judge's to apply.
+    let unheld = Model {
+        output_limits: Vec::new(),
+        ..model.clone()
+    };
+    match unheld.simulate(&layout, &data.estimation) {
+        Ok(Some((runs, _))) => data.judge(&runs.truth, runs.free).0.err(),
         Ok(None) => None,
         Err(e) => failed(e.to_string()),
     }
