@@ -113,7 +113,7 @@ fn saturating_record(n: usize, phase: f64, limit: f64) -> String {
 }
 
 #[test]
-fn an_output_that_saturates_in_the_estimation_part_is_held_at_its_limit_in_every_run_and_in_model_json(
+fn with_saturation_an_output_that_saturates_in_the_estimation_part_is_held_at_its_limit_in_every_run_and_in_model_json(
 ) {
     let dir = tempfile::tempdir().unwrap();
     let est = write(dir.path(), "est.csv", &saturating_record(400, 0.0, 0.35));
@@ -127,7 +127,7 @@ fn an_output_that_saturates_in_the_estimation_part_is_held_at_its_limit_in_every
                 .unwrap();
         (out, s, model)
     };
-    let (out, held, model) = run("held", &[]);
+    let (out, held, model) = run("held", &["--saturation"]);
     let limit = serde_json::json!([{ "output": "y", "max": 0.35 }]);
     assert_eq!(held["output_limits"], limit, "{}", held["output_limits"]);
     assert_eq!(model["output_limits"], limit);
@@ -146,8 +146,11 @@ fn an_output_that_saturates_in_the_estimation_part_is_held_at_its_limit_in_every
         .collect();
     assert!(sims.iter().all(|&v| v <= 0.35), "a run past the limit");
     assert!(sims.contains(&0.35), "the run never reaches the limit");
-    let (_, unheld, model) = run("unheld", &["--no-saturation"]);
-    assert!(unheld.get("output_limits").is_none(), "{unheld}");
+    let (_, unheld, model) = run("unheld", &[]);
+    assert!(
+        unheld.get("output_limits").is_none(),
+        "without --saturation: {unheld}"
+    );
     assert!(model.get("output_limits").is_none());
     assert!(unheld["test"][0]["rms"][0].as_f64().unwrap() > reported);
     // The blocks were scored on held runs: a run held toward a limit the measured output

@@ -148,7 +148,7 @@ fn report(r: &IdentifyResult, out: &std::path::Path) {
         out.display()
     );
     if let Some(limits) = r.limits_text() {
-        say!("the outputs saturate in the estimation part: every simulated run held at {limits} (--no-saturation: unheld)");
+        say!("the outputs saturate in the estimation part: every simulated run held at {limits}");
     }
     if let Some(first) = r.left_out.first() {
         let names: Vec<&str> = r.left_out.iter().map(|l| l.name.as_str()).collect();

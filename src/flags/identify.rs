@@ -65,11 +65,11 @@ pub struct IdentifyArgs {
     /// chosen its members are refitted and written to --out's ensemble/.
     #[arg(long)]
     pub no_ensemble: bool,
-    /// Leave simulated outputs unheld: by default an output that sits exactly at its largest or
-    /// smallest value in at least 1 % of the estimation rows (a sensor's range, an overflow)
-    /// is held at that limit in every candidate's free run and in model.json's.
+    /// Hold saturated outputs: an output that sits exactly at its largest or smallest value in
+    /// at least 1 % of the estimation rows (a sensor's range, an overflow) is held at that
+    /// limit in every candidate's free run and in model.json's.
     #[arg(long)]
-    pub no_saturation: bool,
+    pub saturation: bool,
 }
 
 impl IdentifyArgs {
@@ -118,7 +118,7 @@ impl IdentifyArgs {
         }
         job.shard = self.shard.as_deref().map(Shard::parse).transpose()?;
         job.ensembles = !self.no_ensemble;
-        job.saturation = !self.no_saturation;
+        job.saturation = self.saturation;
         job.cache = Some(self.out_dir().join("cv"));
         // As many fits at a time as --threads (0: every core).
         job.workers = match self.common.threads {

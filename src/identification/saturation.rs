@@ -1,9 +1,10 @@
 //! Output saturation: a measured output that sits exactly at its largest (or smallest) value for
 //! many rows is held there by its sensor or its plant (a level at an overflow, a sensor at the end
 //! of its range). A model of such a record simulates past the limit where the measured output
-//! cannot go; psonn identify finds the limits in the estimation part and holds every candidate's
-//! simulated output there, a static stage after the model (a NARX model's fed-back outputs are
-//! its own, unheld), and `model.json` records them so `psonn predict` holds its runs the same way.
+//! cannot go; `psonn identify --saturation` finds the limits in the estimation part and holds
+//! every candidate's simulated output there, a static stage after the model (a NARX model's
+//! fed-back outputs are its own, unheld), and `model.json` records them so `psonn predict` holds
+//! its runs the same way.
 
 use serde::{Deserialize, Serialize};
 

@@ -69,7 +69,8 @@ pub struct IdentifyJob {
     /// (docs/identify.md, "The selected ensemble").
     pub ensembles: bool,
     /// Whether outputs that saturate in the estimation part are held at their limits in every
-    /// simulated run ([`crate::identification::saturation`]).
+    /// simulated run ([`crate::identification::saturation`]; off by default: docs/identify.md,
+    /// "Saturated outputs").
     pub saturation: bool,
 }
 
@@ -311,7 +312,7 @@ impl IdentifyJob {
             swarm_work_cap: Some(candidates::SWARM_WORK_PER_BUDGET * u64::from(budget.max(1))),
             shard: None,
             ensembles: true,
-            saturation: true,
+            saturation: false,
         }
     }
 

@@ -234,7 +234,7 @@ impl IdentifyResult {
         if let Some(limits) = self.limits_text() {
             let _ = writeln!(
                 s,
-                "The estimation part's outputs saturate ({limits}: at least {:.0} % of its rows sit exactly there), so every simulated run, the blocks', the refits' and the test part's, was held at that limit, and `model.json` holds its runs there too (`--no-saturation` leaves them unheld).\n",
+                "The estimation part's outputs saturate ({limits}: at least {:.0} % of its rows sit exactly there), and `--saturation` held every simulated run, the blocks', the refits' and the test part's, at that limit; `model.json` holds its runs there too.\n",
                 100.0 * crate::identification::saturation::SATURATED_SHARE
             );
         }
