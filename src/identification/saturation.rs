@@ -99,7 +99,9 @@ pub fn excused(
                 .zip(m)
                 .zip(&of)
                 .map(|((&v, &at), limit)| match limit {
-                    Some(l) if l.max == Some(at) || l.min == Some(at) => l.hold(v),
+                    // Only the side the measured output sits at.
+                    Some(l) if l.max == Some(at) && v > at => at,
+                    Some(l) if l.min == Some(at) && v < at => at,
                     _ => v,
                 })
                 .collect()
@@ -170,6 +172,13 @@ mod tests {
         let run = [vec![14.0], vec![14.0], vec![8.0]];
         let seen = excused(&limits, &["y".into()], &measured, &run);
         assert_eq!(seen, [vec![10.0], vec![14.0], vec![8.0]]);
+        // With a limit at each end, a run past the other end from the measured one is seen.
+        let both = [OutputLimit {
+            min: Some(0.0),
+            ..limits[0].clone()
+        }];
+        let seen = excused(&both, &["y".into()], &[vec![10.0]], &[vec![-5.0]]);
+        assert_eq!(seen, [vec![-5.0]]);
     }
 
     #[test]
