@@ -243,11 +243,8 @@ impl Model {
             outputs: &self.outputs,
         };
         let mut runs = RecordPredictions::of_whole(model, &series);
-        if !self.output_limits.is_empty() {
-            let names: Vec<String> = self.outputs.iter().map(|c| c.name.clone()).collect();
-            saturation::hold(&self.output_limits, &names, &mut runs.one);
-            saturation::hold(&self.output_limits, &names, &mut runs.free);
-        }
+        saturation::hold(&self.output_limits, &self.outputs, &mut runs.one);
+        saturation::hold(&self.output_limits, &self.outputs, &mut runs.free);
         let fits = runs.score(&self.outputs, &vec![true; table.rows() - start]);
         Ok(Some((runs, fits)))
     }

@@ -9,6 +9,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::data::table::Table;
+use crate::data::Column;
 
 /// Rows that must sit exactly at an output's extreme, as a share of the estimation rows, for the
 /// extreme to be a limit: a signal that only touches its maximum now and then (a peak, a
@@ -78,20 +79,25 @@ pub fn detect(outputs: &[String], table: &Table) -> Vec<OutputLimit> {
         .collect()
 }
 
+/// Each of `outputs`' limit, if it has one.
+fn per_output<'l>(limits: &'l [OutputLimit], outputs: &[Column]) -> Vec<Option<&'l OutputLimit>> {
+    outputs
+        .iter()
+        .map(|o| limits.iter().find(|l| l.output == o.name))
+        .collect()
+}
+
 /// `run` (rows × `outputs`, physical units) as the range rule reads it beside the measured
 /// rows: held where the measured output itself sits at a limit the run passes (the plant went
 /// past it there too, unseen), as simulated everywhere else, so a run that leaves the range
 /// where the measured output does not is still caught.
 pub fn excused(
     limits: &[OutputLimit],
-    outputs: &[String],
+    outputs: &[Column],
     measured: &[Vec<f64>],
     run: &[Vec<f64>],
 ) -> Vec<Vec<f64>> {
-    let of: Vec<Option<&OutputLimit>> = outputs
-        .iter()
-        .map(|o| limits.iter().find(|l| l.output == *o))
-        .collect();
+    let of = per_output(limits, outputs);
     run.iter()
         .zip(measured)
         .map(|(row, m)| {
@@ -110,14 +116,12 @@ pub fn excused(
 }
 
 /// Holds every row of `run` (rows × `outputs`, physical units) inside `limits`.
-pub fn hold(limits: &[OutputLimit], outputs: &[String], run: &mut [Vec<f64>]) {
-    for limit in limits {
-        let Some(k) = outputs.iter().position(|o| *o == limit.output) else {
-            continue;
-        };
-        for row in run.iter_mut() {
-            if let Some(v) = row.get_mut(k) {
-                *v = limit.hold(*v);
+pub fn hold(limits: &[OutputLimit], outputs: &[Column], run: &mut [Vec<f64>]) {
+    let of = per_output(limits, outputs);
+    for row in run.iter_mut() {
+        for (v, limit) in row.iter_mut().zip(&of) {
+            if let Some(l) = limit {
+                *v = l.hold(*v);
             }
         }
     }
@@ -126,6 +130,14 @@ pub fn hold(limits: &[OutputLimit], outputs: &[String], run: &mut [Vec<f64>]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The output column y (its range is not read here).
+    fn output_y() -> [Column; 1] {
+        [Column {
+            name: "y".into(),
+            range: crate::data::Range { min: 0.0, max: 1.0 },
+        }]
+    }
 
     fn table(y: Vec<f64>) -> Table {
         let rows = y.len();
@@ -153,7 +165,7 @@ mod tests {
             }]
         );
         let mut run = vec![vec![12.5], vec![9.0], vec![-20.0], vec![f64::NAN]];
-        hold(&limits, &["y".into()], &mut run);
+        hold(&limits, &output_y(), &mut run);
         assert_eq!(run[..3], [vec![10.0], vec![9.0], vec![-20.0]]);
         assert!(
             run[3][0].is_nan(),
@@ -170,14 +182,14 @@ mod tests {
         }];
         let measured = [vec![10.0], vec![9.0], vec![10.0]];
         let run = [vec![14.0], vec![14.0], vec![8.0]];
-        let seen = excused(&limits, &["y".into()], &measured, &run);
+        let seen = excused(&limits, &output_y(), &measured, &run);
         assert_eq!(seen, [vec![10.0], vec![14.0], vec![8.0]]);
         // With a limit at each end, a run past the other end from the measured one is seen.
         let both = [OutputLimit {
             min: Some(0.0),
             ..limits[0].clone()
         }];
-        let seen = excused(&both, &["y".into()], &[vec![10.0]], &[vec![-5.0]]);
+        let seen = excused(&both, &output_y(), &[vec![10.0]], &[vec![-5.0]]);
         assert_eq!(seen, [vec![-5.0]]);
     }
 

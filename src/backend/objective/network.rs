@@ -1,6 +1,7 @@
 //! A network's E_T on normalised samples (eqs. 5–6): `mlp_eval.wgsl` in one of its kernel
 //! shapes, and its twin `fallback/src/mlp_eval.rs`.
 
+use std::borrow::Cow;
 use std::sync::OnceLock;
 
 use psonn_fallback::reduce::SEGMENT;
@@ -129,17 +130,27 @@ impl KernelObjective for NetworkError<'_> {
     ) -> Result<Box<dyn DeviceScorer + 'o>, BackendError> {
         let layout = self.layout;
         gpu.check_layout(layout)?;
-        let (mut x, mut y, mut rows) = (Vec::new(), Vec::new(), 0);
-        let mut sets = Vec::with_capacity(self.train.len());
-        for data in &self.train {
-            sets.push(SampleSet {
-                first: rows as u32,
-                count: data.len as u32,
-            });
-            rows += data.len;
-            x.extend_from_slice(&data.x);
-            y.extend_from_slice(&data.y);
-        }
+        let mut rows = 0;
+        let sets: Vec<SampleSet> = self
+            .train
+            .iter()
+            .map(|data| {
+                let set = SampleSet {
+                    first: rows as u32,
+                    count: data.len as u32,
+                };
+                rows += data.len;
+                set
+            })
+            .collect();
+        // One set (every swarm's) is uploaded as it is; a batch's sets one after another.
+        let joined = |part: fn(&Samples) -> &[f32]| -> Cow<'_, [f32]> {
+            match &self.train[..] {
+                [one] => Cow::Borrowed(part(one)),
+                many => Cow::Owned(many.iter().flat_map(|d| part(d).iter().copied()).collect()),
+            }
+        };
+        let (x, y) = (joined(|d| &d.x), joined(|d| &d.y));
         gpu.fits("the training inputs", (x.len() * 4) as u64)?;
         gpu.fits("the training targets", (y.len() * 4) as u64)?;
         let samples = self.most_samples();

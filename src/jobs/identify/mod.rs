@@ -261,14 +261,9 @@ impl Data {
         }
     }
 
-    /// The output columns' names.
-    fn output_names(&self) -> Vec<String> {
-        self.outputs.iter().map(|c| c.name.clone()).collect()
-    }
-
     /// `run` (rows × outputs) held at the outputs' limits.
     fn held(&self, mut run: FreeRun) -> FreeRun {
-        saturation::hold(&self.limits, &self.output_names(), &mut run);
+        saturation::hold(&self.limits, &self.outputs, &mut run);
         run
     }
 
@@ -280,7 +275,7 @@ impl Data {
         measured: &[Vec<f64>],
         run: FreeRun,
     ) -> (Result<score::FoldScore, Disqualified>, FreeRun) {
-        let seen = saturation::excused(&self.limits, &self.output_names(), measured, &run);
+        let seen = saturation::excused(&self.limits, &self.outputs, measured, &run);
         let held = self.held(run);
         let judged = score::judge(&self.outputs, &self.scale, measured, &seen)
             .and_then(|_| score::judge(&self.outputs, &self.scale, measured, &held));
@@ -732,7 +727,7 @@ impl IdentifyJob {
                 if members.len() > 1 {
                     ensemble = members
                         .iter()
-                        .map(|&i| (reports[i].name.clone(), of(i).model.clone()))
+                        .map(|&i| (reports[i].name.clone(), data.limited(of(i).model.clone())))
                         .collect();
                 }
                 // model.json and run/: the member drawn most often, of those the one with the
@@ -761,7 +756,12 @@ impl IdentifyJob {
                     model: "chosen model",
                     outputs: own.outputs.clone(),
                 };
-                (best.model, best.result.map(Box::new), trace, chosen_test)
+                (
+                    data.limited(best.model),
+                    best.result.map(Box::new),
+                    trace,
+                    chosen_test,
+                )
             }
         };
         let test = [chosen_test, linear_test];
@@ -977,7 +977,7 @@ impl IdentifyJob {
             if c.is_linear() {
                 let (model, trace) = self.linear_fit(backend, c, &refit(i))?;
                 done[slot] = Some(Refitted {
-                    model: data.limited(model),
+                    model,
                     run: data.held(trace_of(c, &trace)),
                     steps: trace.steps,
                     measured: trace.measured,
@@ -992,7 +992,7 @@ impl IdentifyJob {
                 .clone()
                 .ok_or_else(|| internal("a dynamic model's run has no free run"))?;
             Ok(Refitted {
-                model: data.limited(r.model.clone()),
+                model: r.model.clone(),
                 run: data.held(trace.network),
                 steps: trace.steps,
                 measured: trace.measured,
@@ -1274,16 +1274,18 @@ fn kept_run(
     r: TrainResult,
     data: &Data,
 ) -> Result<FreeRun, Error> {
+    let run = r.free_run.map(|t| t.network).unwrap_or_default();
     if let Some(f) = file {
         let model = f.with_extension("model.json");
-        let text = crate::report::output::json(&data.limited(r.model.clone()))?;
+        let text = crate::report::output::json(&data.limited(r.model))?;
         crate::report::output::write_atomic(&model, text.as_bytes())?;
     }
-    Ok(r.free_run.map(|t| t.network).unwrap_or_default())
+    Ok(run)
 }
 
-/// A member of the chosen model refitted on the whole estimation part: its model, its free run
-/// over the test part (steps, measured and simulated rows), and a nonlinear fit's whole result.
+/// A member of the chosen model refitted on the whole estimation part: its model as fitted (the
+/// outputs' limits are added where it is handed over), its free run over the test part (steps,
+/// measured rows and the run held at the limits), and a nonlinear fit's whole result.
 struct Refitted {
     model: Model,
     run: Vec<Vec<f64>>,
@@ -1465,20 +1467,16 @@ fn choose(reports: &[CandidateReport], base: usize) -> Result<(usize, usize), Er
     Ok((chosen, linear))
 }
 
-/// Why a refitted model may not be handed over: its free run over the whole estimation part
-/// (from its first measured samples) judged as a held-out block's is; None when it passes.
+/// Why a refitted model (as fitted, without the outputs' limits) may not be handed over: its free
+/// run over the whole estimation part (from its first measured samples) judged as a held-out
+/// block's is; None when it passes.
 fn refit_fault(model: &Model, data: &Data) -> Option<Disqualified> {
     let failed = |message: String| Some(Disqualified::Failed { message });
     let layout = match model.layout() {
         Ok(l) => l,
         Err(e) => return failed(e.to_string()),
     };
-    // Judged as simulated: the limits are the judge's to apply.
-    let unheld = Model {
-        output_limits: Vec::new(),
-        ..model.clone()
-    };
-    match unheld.simulate(&layout, &data.estimation) {
+    match model.simulate(&layout, &data.estimation) {
         Ok(Some((runs, _))) => data.judge(&runs.truth, runs.free).0.err(),
         Ok(None) => None,
         Err(e) => failed(e.to_string()),
