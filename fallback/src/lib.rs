@@ -14,7 +14,8 @@
 //! AVX2 or AVX-512, hot paths run as intrinsics that spell the same operations in the same order
 //! (with exact substitutions each module lists): `one_hidden_avx2` and `one_hidden_avx512` for
 //! [`mlp_eval`]'s one-hidden-layer nets and `philox_avx2` and `philox_avx512` for the update's
-//! random numbers, and `det_math_avx2` for the simulation twins' sigmoids.
+//! random numbers, and `lane_layers_avx2` (on `det_math_avx2`'s exp) for the simulation twins'
+//! layers.
 //! [`claims`] shares an iteration's moves among the swarm's workers.
 
 pub mod claims;
@@ -22,6 +23,8 @@ pub mod det_math;
 #[cfg(target_arch = "x86_64")]
 mod det_math_avx2;
 pub mod inertia;
+#[cfg(target_arch = "x86_64")]
+mod lane_layers_avx2;
 pub mod layout;
 pub mod mlp_eval;
 pub mod narx_sim;

@@ -8,6 +8,8 @@
 //! running sum over every window, step and output in that order (the shader has no f64).
 
 use crate::det_math::sigmoid_lanes;
+#[cfg(target_arch = "x86_64")]
+use crate::lane_layers_avx2;
 use crate::layout::{MlpLayout, OutputActivation};
 use crate::swarm::Objective;
 use crate::vector_unit::{self, Spelling, Unit};
@@ -52,9 +54,9 @@ pub struct NarxSimulation {
 }
 
 /// Particles simulated side by side: each lane is one particle, with one particle's arithmetic
-/// step for step, so a lane's result has its bits. 32: four AVX2 vectors a neuron for
-/// [`sigmoid_lanes`] to interleave (measured 0.95–1.20× the rate of 16 lanes with the sigmoid a
-/// lane at a time, five pairs on an AVX2 machine, docs/performance.md).
+/// step for step, so a lane's result has its bits. 32: under AVX2 two neurons' four vectors
+/// each are the eight chains in flight of one group (`lane_layers_avx2`), and a lane
+/// group of 32 wastes fewer lanes on a small swarm than one of 64.
 pub const LANES: usize = 32;
 type Lanes = [f32; LANES];
 
@@ -83,7 +85,7 @@ impl NarxSimulation {
         })
     }
 
-    /// Under an AVX2 spelling the sigmoids run in its intrinsics ([`crate::det_math_avx2`]),
+    /// Under an AVX2 spelling the layers run in its intrinsics ([`crate::lane_layers_avx2`]),
     /// the same bits.
     #[inline(always)]
     fn error_lanes_impl<S: Spelling>(&self, spelling: S, weights: &[Lanes]) -> Lanes {
@@ -124,10 +126,24 @@ impl NarxSimulation {
                     let off = layout.layer_offset(l);
                     let sigmoid_layer = l + 1 < last || layout.output == OutputActivation::Sigmoid;
                     let (before, after) = acts.split_at_mut(l + 1);
-                    for (j, o) in after[0].iter_mut().enumerate().take(n_next) {
-                        let row = &weights[off + j * (n_in + 1)..off + (j + 1) * (n_in + 1)];
+                    let (w, inputs, out) =
+                        (&weights[off..], &before[l][..n_in], &mut after[0][..n_next]);
+                    match spelling.avx2() {
+                        #[cfg(target_arch = "x86_64")]
+                        Some(proof) => {
+                            if sigmoid_layer {
+                                lane_layers_avx2::sigmoid_layer(proof, layout.gain, w, inputs, out);
+                            } else {
+                                lane_layers_avx2::linear_layer(proof, w, inputs, out);
+                            }
+                            continue;
+                        }
+                        _ => {}
+                    }
+                    for (j, o) in out.iter_mut().enumerate() {
+                        let row = &w[j * (n_in + 1)..(j + 1) * (n_in + 1)];
                         let mut net = [0.0f32; LANES];
-                        for (wi, a) in row[..n_in].iter().zip(&before[l]) {
+                        for (wi, a) in row[..n_in].iter().zip(inputs) {
                             for q in 0..LANES {
                                 net[q] += wi[q] * a[q];
                             }
@@ -136,13 +152,7 @@ impl NarxSimulation {
                             o[q] = net[q] - row[n_in][q];
                         }
                         if sigmoid_layer {
-                            match spelling.avx2() {
-                                #[cfg(target_arch = "x86_64")]
-                                Some(proof) => {
-                                    crate::det_math_avx2::sigmoid_lanes(proof, layout.gain, o)
-                                }
-                                _ => sigmoid_lanes::<false, LANES>(layout.gain, o),
-                            }
+                            sigmoid_lanes::<false, LANES>(layout.gain, o);
                         }
                     }
                 }

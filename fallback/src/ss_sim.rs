@@ -131,10 +131,9 @@ pub struct StateSpaceSimulation {
 }
 
 /// Particles simulated side by side: each lane is one particle, with one particle's arithmetic
-/// step for step, so a lane's result has its bits. Four times the NARX twin's 16: a step is
-/// two dependent sigmoid layers, and [`sigmoid_lanes`] over eight independent AVX2 vectors a
-/// neuron keeps the vector unit busy while one chain waits on its latency (measured 1.1–1.3×
-/// the 32-lane rate on an AVX2 machine, docs/performance.md).
+/// step for step, so a lane's result has its bits. 64: under AVX2 a neuron's eight vectors are
+/// the eight chains in flight of one group (`lane_layers_avx2`), which keep the vector unit
+/// busy while each chain waits on its latency.
 pub const LANES: usize = 64;
 type Lanes = [f32; LANES];
 
@@ -149,7 +148,7 @@ fn hold_state(v: f32) -> f32 {
 }
 
 /// One sigmoid layer of lanes: `out[j] = σ(λ (Σ_i w[j][i] · input[i] − θ_j))`; under an AVX2
-/// spelling the sigmoids run in its intrinsics ([`crate::det_math_avx2`]), the same bits.
+/// spelling in its intrinsics ([`crate::lane_layers_avx2`]), the same bits.
 #[inline(always)]
 fn hidden_layer<S: Spelling>(
     spelling: S,
@@ -158,6 +157,11 @@ fn hidden_layer<S: Spelling>(
     input: &[Lanes],
     out: &mut [Lanes],
 ) {
+    match spelling.avx2() {
+        #[cfg(target_arch = "x86_64")]
+        Some(proof) => return crate::lane_layers_avx2::sigmoid_layer(proof, gain, w, input, out),
+        _ => {}
+    }
     let n_in = input.len();
     for (j, o) in out.iter_mut().enumerate() {
         let row = &w[j * (n_in + 1)..(j + 1) * (n_in + 1)];
@@ -170,18 +174,25 @@ fn hidden_layer<S: Spelling>(
         for q in 0..LANES {
             o[q] = net[q] - row[n_in][q];
         }
-        match spelling.avx2() {
-            #[cfg(target_arch = "x86_64")]
-            Some(proof) => crate::det_math_avx2::sigmoid_lanes(proof, gain, o),
-            _ => sigmoid_lanes::<false, LANES>(gain, o),
-        }
+        sigmoid_lanes::<false, LANES>(gain, o);
     }
 }
 
 /// One output of a linear part plus a network's linear output neuron:
-/// `Σ_i m[i] · x[i] + (Σ_j w[j] · h[j] − θ)`.
+/// `Σ_i m[i] · x[i] + (Σ_j w[j] · h[j] − θ)`; under an AVX2 spelling in its intrinsics.
 #[inline(always)]
-fn linear_plus_net(m: &[Lanes], x: &[Lanes], w: &[Lanes], h: &[Lanes]) -> Lanes {
+fn linear_plus_net<S: Spelling>(
+    spelling: S,
+    m: &[Lanes],
+    x: &[Lanes],
+    w: &[Lanes],
+    h: &[Lanes],
+) -> Lanes {
+    match spelling.avx2() {
+        #[cfg(target_arch = "x86_64")]
+        Some(proof) => return crate::lane_layers_avx2::linear_plus_net(proof, (m, x), (w, h)),
+        _ => {}
+    }
     let mut acc = [0.0f32; LANES];
     for (mi, xi) in m.iter().zip(x) {
         for q in 0..LANES {
@@ -260,7 +271,7 @@ fn outputs<S: Spelling>(
     hidden_layer(spelling, layout.gain, &parts.g[..g_out], x, h);
     for k in 0..layout.outputs {
         let w = &parts.g[g_out + k * (nh + 1)..g_out + (k + 1) * (nh + 1)];
-        let mut d = linear_plus_net(&parts.c[k * nx..(k + 1) * nx], x, w, h);
+        let mut d = linear_plus_net(spelling, &parts.c[k * nx..(k + 1) * nx], x, w, h);
         for v in &mut d {
             *v = hold_output(*v);
         }
@@ -317,7 +328,7 @@ fn run_lanes<S: Spelling>(
             hidden_layer(spelling, layout.gain, &parts.f[..f_out], &v, &mut h);
             for (i, ni) in next.iter_mut().enumerate() {
                 let w = &parts.f[f_out + i * (nh + 1)..f_out + (i + 1) * (nh + 1)];
-                let mut acc = linear_plus_net(&parts.a[i * nx..(i + 1) * nx], &x, w, &h);
+                let mut acc = linear_plus_net(spelling, &parts.a[i * nx..(i + 1) * nx], &x, w, &h);
                 let row = &parts.b[i * nu..(i + 1) * nu];
                 for (bm, um) in row.iter().zip(&v[nx..]) {
                     for q in 0..LANES {
