@@ -269,7 +269,7 @@ impl Data {
 
     /// A free run (as simulated) judged against `measured` by the blocks' rule and scored held
     /// at the outputs' limits: it may pass a limit only where the measured output sits at it.
-    /// Returns the judgement and the held run.
+    /// Returns the judgement and the held run (both runs checked, the held one scored).
     fn judge(
         &self,
         measured: &[Vec<f64>],
@@ -277,8 +277,9 @@ impl Data {
     ) -> (Result<score::FoldScore, Disqualified>, FreeRun) {
         let seen = saturation::excused(&self.limits, &self.outputs, measured, &run);
         let held = self.held(run);
-        let judged = score::judge(&self.outputs, &self.scale, measured, &seen)
-            .and_then(|_| score::judge(&self.outputs, &self.scale, measured, &held));
+        let judged = score::check(&self.outputs, &seen)
+            .and_then(|()| score::check(&self.outputs, &held))
+            .map(|()| score::fold_score(&self.outputs, &self.scale, measured, &held));
         (judged, held)
     }
 }

@@ -76,6 +76,13 @@ pub fn judge(
     measured: &[Vec<f64>],
     simulated: &[Vec<f64>],
 ) -> Result<FoldScore, Disqualified> {
+    check(outputs, simulated)?;
+    Ok(fold_score(outputs, scale, measured, simulated))
+}
+
+/// The disqualifications of [`judge`]: a step that is not a number or leaves an output's
+/// measured range by more than the margin.
+pub fn check(outputs: &[Column], simulated: &[Vec<f64>]) -> Result<(), Disqualified> {
     for (step, row) in simulated.iter().enumerate() {
         for (&v, c) in row.iter().zip(outputs) {
             if !v.is_finite() {
@@ -95,6 +102,16 @@ pub fn judge(
             }
         }
     }
+    Ok(())
+}
+
+/// The score of [`judge`]: RMS per output against `measured`, and their mean over `scale`.
+pub fn fold_score(
+    outputs: &[Column],
+    scale: &[f64],
+    measured: &[Vec<f64>],
+    simulated: &[Vec<f64>],
+) -> FoldScore {
     let steps = measured.len().max(1) as f64;
     let rms: Vec<f64> = (0..outputs.len())
         .map(|k| {
@@ -112,7 +129,7 @@ pub fn judge(
         .map(|(r, s)| r / s.max(f64::MIN_POSITIVE))
         .sum::<f64>()
         / rms.len().max(1) as f64;
-    Ok(FoldScore { rms, score })
+    FoldScore { rms, score }
 }
 
 /// The cross-validation score of a candidate's folds: the geometric mean of their scores.
