@@ -217,6 +217,54 @@ fn train_and_predict_on_a_csv_file() {
 }
 
 #[test]
+fn a_prediction_on_inputs_outside_the_fitted_ranges_names_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = write(dir.path(), "d.csv", &csv_data(40));
+    let run = dir.path().join("run");
+    psonn()
+        .args(["train", "--backend", "cpu", "--quiet", "--layers", "2,5,1"])
+        .args(["--iterations", "20", "--data", &data, "--inputs", "a,b"])
+        .args(["--outputs", "y", "--out"])
+        .arg(&run)
+        .assert()
+        .success();
+    let model = run.join("model.json").display().to_string();
+    let predict = |data: &str, name: &str| {
+        let output = psonn()
+            .args(["predict", "--model", &model, "--data", data, "--out"])
+            .arg(dir.path().join(name))
+            .output()
+            .unwrap();
+        assert!(output.status.success());
+        let summary: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.path().join(name).join("summary.json")).unwrap(),
+        )
+        .unwrap();
+        (String::from_utf8_lossy(&output.stdout).to_string(), summary)
+    };
+    // The even rows trained: a and b within 0 … 0.95.
+    let inside = write(dir.path(), "inside.csv", "a,b,y\n0.1,0.2,0.3\n0.95,0,0.5\n");
+    let (said, summary) = predict(&inside, "inside");
+    assert_eq!(summary["outside_range"], serde_json::json!([]));
+    assert!(!said.contains("extrapolates"), "{said}");
+    // Twice the rows: a and b reach 79/80, past the fitted 0.95, in three rows each.
+    let wider = write(dir.path(), "wider.csv", &csv_data(80));
+    let (said, summary) = predict(&wider, "wider");
+    let outside = summary["outside_range"].as_array().unwrap();
+    let columns: Vec<&str> = outside
+        .iter()
+        .map(|o| o["column"].as_str().unwrap())
+        .collect();
+    assert_eq!(columns, ["a", "b"]);
+    assert!(outside.iter().all(|o| o["rows"] == 3 && o["of"] == 80));
+    assert_eq!(outside[0]["fitted"]["max"], 0.95);
+    assert!(
+        said.contains("the data leave the range the model was fitted on (it extrapolates there): a in 3 of 80 rows (0 … 0.9875 against 0 … 0.95)"),
+        "{said}"
+    );
+}
+
+#[test]
 fn fast_numerics_are_recorded_and_the_model_predicts_with_them() {
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("run");

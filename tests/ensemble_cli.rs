@@ -90,8 +90,14 @@ fn an_ensembles_free_run_is_the_mean_of_its_members_free_runs() {
     }
     let rms = se["free_run"][0]["rms"].as_f64().unwrap();
     assert!((rms - (squares / n).sqrt()).abs() < 1e-9 * rms);
-    assert_eq!(se["members"][0], sa);
-    assert_eq!(se["members"][1], sb);
+    // Each member's fits are its own summary's (which also names the rows outside its ranges).
+    let fits = |s: &serde_json::Value| {
+        let mut s = s.clone();
+        s.as_object_mut().unwrap().remove("outside_range");
+        s
+    };
+    assert_eq!(se["members"][0], fits(&sa));
+    assert_eq!(se["members"][1], fits(&sb));
     assert!(sa.get("members").is_none(), "one model: no members");
     let o = psonn()
         .args(["predict", "--data"])

@@ -225,6 +225,55 @@ fn poisoning_the_test_part_does_not_change_the_chosen_model() {
 }
 
 #[test]
+fn a_test_part_outside_the_estimation_range_is_named_and_predict_names_it_too() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = write(dir.path(), "est.csv", &series_csv(360));
+    // The same series with its inputs doubled: u passes the estimation part's range.
+    let wide: String = series_csv(200)
+        .lines()
+        .enumerate()
+        .map(|(i, l)| match (i, l.split_once(',')) {
+            (0, _) | (_, None) => format!("{l}\n"),
+            (_, Some((u, y))) => format!("{},{y}\n", 2.0 * u.parse::<f64>().unwrap()),
+        })
+        .collect();
+    let wide = write(dir.path(), "wide.csv", &wide);
+    let out = dir.path().join("id");
+    let s = json_of(identify(&data, &out, &[]).arg("--test-data").arg(&wide));
+    let outside = s["parts"]["test_outside_range"].as_array().unwrap();
+    assert_eq!(outside.len(), 1, "{outside:?}");
+    assert_eq!(outside[0]["column"], "u");
+    let rows = outside[0]["rows"].as_u64().unwrap();
+    assert!(rows > 0 && rows < 200, "{rows}");
+    assert_eq!(outside[0]["of"], 200);
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        report.contains(&format!(
+            "The test part leaves the estimation part's range (by more than 1 % of its span): u in {rows} of 200 rows"
+        )),
+        "{report}"
+    );
+    // The chosen model names the same rows on the same record, read from its regressors' ranges.
+    let p = json_of(
+        psonn()
+            .args(["predict", "--json", "--model"])
+            .arg(out.join("model.json"))
+            .arg("--data")
+            .arg(&wide)
+            .arg("--out")
+            .arg(dir.path().join("pred")),
+    );
+    assert_eq!(p["outside_range"], s["parts"]["test_outside_range"]);
+    // The estimation part as its own test part is inside every range.
+    let inside = json_of(
+        identify(&data, &dir.path().join("inside"), &[])
+            .arg("--test-data")
+            .arg(&data),
+    );
+    assert_eq!(inside["parts"]["test_outside_range"], serde_json::json!([]));
+}
+
+#[test]
 fn a_candidate_whose_free_run_leaves_the_measured_range_is_disqualified_and_named() {
     let dir = tempfile::tempdir().unwrap();
     let data = write(dir.path(), "rec.csv", &series_csv(400));

@@ -120,6 +120,9 @@ fn report(r: &IdentifyResult, out: &std::path::Path) {
             if t.diverged { " (diverged)" } else { "" }
         );
     }
+    if let Some(outside) = r.outside_text() {
+        say!("  the test part leaves the estimation part's range (the models extrapolate there): {outside}");
+    }
     let disqualified = r.candidates.iter().filter(|c| c.cv.is_none()).count();
     let notes: Vec<&str> = r
         .candidates
@@ -133,8 +136,8 @@ fn report(r: &IdentifyResult, out: &std::path::Path) {
     let ineligible = match (notes.len() - refits, refits) {
         (0, 0) => String::new(),
         (n, 0) => format!(", {n} not eligible: too many of their seeds disqualified"),
-        (0, m) => format!(", {m} not eligible: their refits left the measured range"),
-        (n, m) => format!(", {} not eligible: {n} with too many of their seeds disqualified, {m} whose refits left the measured range", n + m),
+        (0, m) => format!(", {m} not eligible: their refits failed the checks on the estimation part"),
+        (n, m) => format!(", {} not eligible: {n} with too many of their seeds disqualified, {m} whose refits failed the checks on the estimation part", n + m),
     };
     let cached = match r.from_cache {
         0 => String::new(),

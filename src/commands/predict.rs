@@ -5,7 +5,8 @@ use std::path::PathBuf;
 use clap::Args;
 use serde::Serialize;
 
-use psonn::data::Table;
+use psonn::data::coverage::{self, OutsideRange};
+use psonn::data::{Range, Table};
 use psonn::identification::ensemble::{self, Member};
 use psonn::identification::narx::Evaluation;
 use psonn::report::output::{create_dir, json, write_atomic};
@@ -35,6 +36,7 @@ struct PredictSummary {
     data: String,
     rows: usize,
     predictions: String,
+    outside_range: Vec<OutsideRange>,
 }
 
 /// The model file, or an ensemble's files.
@@ -69,6 +71,7 @@ struct EnsembleFits<'a> {
     fits: &'a Evaluation,
     #[serde(skip_serializing_if = "Option::is_none")]
     members: Option<&'a [Evaluation]>,
+    outside_range: &'a [OutsideRange],
 }
 
 /// The models of `args`, loaded and checked to make one ensemble.
@@ -88,6 +91,31 @@ fn columns(member: &Member) -> Vec<String> {
         Some(spec) => spec.numeric_columns(),
         None => member.model.inputs.iter().map(|c| c.name.clone()).collect(),
     }
+}
+
+/// The data's columns with values outside the range every member was fitted on: the models
+/// extrapolate there.
+fn outside_range(members: &[Member], table: &Table) -> Vec<OutsideRange> {
+    let mut fitted = members[0].model.fitted_ranges();
+    for m in &members[1..] {
+        for (column, r) in m.model.fitted_ranges() {
+            fitted
+                .entry(column)
+                .and_modify(|f: &mut Range| {
+                    f.min = f.min.max(r.min);
+                    f.max = f.max.min(r.max);
+                })
+                .or_insert(r);
+        }
+    }
+    coverage::outside_ranges(table, &fitted)
+}
+
+/// The line the CLI says of `outside`, if anything is outside.
+fn outside_line(outside: &[OutsideRange]) -> Option<String> {
+    coverage::sentence(outside).map(|s| {
+        format!("the data leave the range the model was fitted on (it extrapolates there): {s}")
+    })
 }
 
 /// What the service checks before queueing a prediction: the models load and agree, the data
@@ -166,6 +194,7 @@ fn predict(args: &PredictArgs) -> Result<(String, Vec<String>), Error> {
         data: args.data.display().to_string(),
         rows: table.rows(),
         predictions: file.display().to_string(),
+        outside_range: outside_range(&members, &table),
     };
     let text = json(&summary)?;
     write_atomic(&out.join("summary.json"), text.as_bytes())?;
@@ -175,7 +204,13 @@ fn predict(args: &PredictArgs) -> Result<(String, Vec<String>), Error> {
         summary.model.text(),
         file.display()
     );
-    Ok((text, vec![line]))
+    Ok((
+        text,
+        outside_line(&summary.outside_range)
+            .into_iter()
+            .chain([line])
+            .collect(),
+    ))
 }
 
 /// A NARX model needs the recorded outputs as its past: writes, per time step from the first
@@ -212,9 +247,11 @@ fn predict_narx(args: &PredictArgs, members: &[Member]) -> Result<(String, Vec<S
     let out = create_dir(&args.common.out_dir("runs/predict"))?;
     let file = out.join("predictions.csv");
     write_atomic(&file, csv.as_bytes())?;
+    let outside = outside_range(members, &table);
     let summary = EnsembleFits {
         fits: &fits,
         members: of_members.as_deref(),
+        outside_range: &outside,
     };
     let text = json(&summary)?;
     write_atomic(&out.join("summary.json"), text.as_bytes())?;
@@ -244,6 +281,7 @@ fn predict_narx(args: &PredictArgs, members: &[Member]) -> Result<(String, Vec<S
             .collect();
         lines.push(format!("{label}: {}", fits.join("; ")));
     }
+    lines.extend(outside_line(&outside));
     lines.push(format!("predictions written to {}", file.display()));
     Ok((text, lines))
 }

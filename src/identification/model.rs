@@ -1,11 +1,12 @@
 //! A trained network with its normalisation: what `model.json` holds and `predict` uses.
 
+use std::collections::BTreeMap;
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
 use crate::data::dataset::normalise_rows;
-use crate::data::{Column, DatasetSpec, Split, Table};
+use crate::data::{Column, DatasetSpec, Range, Split, Table};
 use crate::error::{ConfigError, DataError, ModelError};
 use crate::identification::model_kind::ModelKind;
 use crate::identification::narx::{Evaluation, NetPredictor, RecordPredictions, Series};
@@ -247,6 +248,33 @@ impl Model {
         saturation::hold(&self.output_limits, &self.outputs, &mut runs.free);
         let fits = runs.score(&self.outputs, &vec![true; table.rows() - start]);
         Ok(Some((runs, fits)))
+    }
+
+    /// The range each of the record's columns was fitted on (its normalisation range): a
+    /// static model's inputs and outputs; a NARX model's series, each input's range read from
+    /// its regressors (every lag of a column shares the column's range).
+    pub fn fitted_ranges(&self) -> BTreeMap<String, Range> {
+        let mut ranges: BTreeMap<String, Range> = self
+            .outputs
+            .iter()
+            .map(|c| (c.name.clone(), c.range))
+            .collect();
+        let base: BTreeMap<String, String> = match &self.narx {
+            Some(narx) => {
+                let outputs: Vec<String> = self.outputs.iter().map(|c| c.name.clone()).collect();
+                narx.lags
+                    .regressors(&narx.inputs, &outputs)
+                    .into_iter()
+                    .map(|(regressor, column, _)| (regressor, column))
+                    .collect()
+            }
+            None => BTreeMap::new(),
+        };
+        for c in &self.inputs {
+            let column = base.get(&c.name).unwrap_or(&c.name);
+            ranges.entry(column.clone()).or_insert(c.range);
+        }
+        ranges
     }
 
     /// A NARX model's recorded series: its input columns and its outputs (`None` for a static

@@ -21,6 +21,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::backend::Backend;
+use crate::data::coverage::{self, OutsideRange};
 use crate::data::{Column, DatasetSpec, Range, Split, Table};
 use crate::error::{ConfigError, DataError, Error};
 use crate::identification::model::Model;
@@ -239,6 +240,9 @@ pub struct Parts {
     pub test: usize,
     /// The held-out blocks (rows of the estimation part).
     pub blocks: Vec<std::ops::Range<usize>>,
+    /// The test part's columns with values outside the estimation part's ranges (the
+    /// normalisation ranges): every model extrapolates there, which no held-out block tested.
+    pub test_outside_range: Vec<OutsideRange>,
 }
 
 /// The estimation and test parts with the columns' ranges, the outputs' spread and where they
@@ -601,8 +605,9 @@ impl IdentifyJob {
         watch.fit(scored.fits, scored.fits, "refit");
         // Each refit runs over the test part too, but what is chosen reads only the
         // estimation part: a refit whose free run over it leaves the measured range (the
-        // blocks' rule) makes its candidate, and any mean it is a member of, ineligible, and the
-        // choice is made again.
+        // blocks' rule), or a nonlinear one that, started from the later blocks' first samples,
+        // does not beat the best linear candidate's CV score there, makes its candidate, and
+        // any mean it is a member of, ineligible, and the choice is made again.
         let refit = |i: usize| fitted_on(&templates[i], &data.spec, &data.estimation, &data.test);
         let internal =
             |what: &str| Error::Backend(crate::error::BackendError::Internal(what.to_string()));
@@ -620,7 +625,7 @@ impl IdentifyJob {
                 .get(&best_linear)
                 .and_then(|(model, _)| refit_fault(model, &data))
             {
-                reports[best_linear].ineligible = Some(refit_note(&why));
+                reports[best_linear].ineligible = Some(why);
                 continue;
             }
             if chosen == best_linear {
@@ -639,7 +644,7 @@ impl IdentifyJob {
                     .copied()
                     .zip(self.refit_members(backend, &new, &refit, &data)?),
             );
-            let faults: Vec<(usize, Disqualified)> = distinct
+            let faults: Vec<(usize, String)> = distinct
                 .iter()
                 .filter_map(|&i| {
                     let r = member_fits.get(&i)?;
@@ -647,10 +652,26 @@ impl IdentifyJob {
                 })
                 .collect();
             if faults.is_empty() {
-                break (chosen, best_linear, Some(distinct));
+                let restart = match (reports[chosen].linear, reports[best_linear].cv) {
+                    (false, Some(bar)) => {
+                        let models: Vec<&Model> = members_of[chosen]
+                            .iter()
+                            .filter_map(|i| member_fits.get(i).map(|r| &r.model))
+                            .collect();
+                        restart_fault(&models, &data, &folds, bar)
+                    }
+                    _ => None,
+                };
+                match restart {
+                    None => break (chosen, best_linear, Some(distinct)),
+                    Some(why) => {
+                        reports[chosen].ineligible = Some(why);
+                        continue;
+                    }
+                }
             }
             for (i, why) in &faults {
-                reports[*i].ineligible = Some(refit_note(why));
+                reports[*i].ineligible = Some(why.clone());
             }
             if reports[chosen].ineligible.is_none() {
                 let names: Vec<&str> = faults
@@ -658,7 +679,7 @@ impl IdentifyJob {
                     .map(|(i, _)| reports[*i].name.as_str())
                     .collect();
                 reports[chosen].ineligible = Some(format!(
-                    "{REFIT_REFUSED}, the free run there of its member {} failed the blocks' rule",
+                    "{REFIT_REFUSED}, its member {} failed the refit's checks there",
                     names.join(", ")
                 ));
             }
@@ -779,6 +800,7 @@ impl IdentifyJob {
                 estimation: data.estimation.rows(),
                 test: data.test.rows(),
                 blocks: folds.iter().map(|f| f.block.clone()).collect(),
+                test_outside_range: coverage::outside_ranges(&data.test, &data.spec.ranges),
             },
             seconds: start.elapsed().as_secs_f64(),
             left_out: Vec::new(),
@@ -1470,25 +1492,95 @@ fn choose(reports: &[CandidateReport], base: usize) -> Result<(usize, usize), Er
 
 /// Why a refitted model (as fitted, without the outputs' limits) may not be handed over: its free
 /// run over the whole estimation part (from its first measured samples) judged as a held-out
-/// block's is; None when it passes.
-fn refit_fault(model: &Model, data: &Data) -> Option<Disqualified> {
-    let failed = |message: String| Some(Disqualified::Failed { message });
+/// block's is (the report's note); None when it passes.
+fn refit_fault(model: &Model, data: &Data) -> Option<String> {
+    let failed = |message: String| Some(refit_note(&Disqualified::Failed { message }));
     let layout = match model.layout() {
         Ok(l) => l,
         Err(e) => return failed(e.to_string()),
     };
     match model.simulate(&layout, &data.estimation) {
-        Ok(Some((runs, _))) => data.judge(&runs.truth, runs.free).0.err(),
+        Ok(Some((runs, _))) => data
+            .judge(&runs.truth, runs.free)
+            .0
+            .err()
+            .map(|why| refit_note(&why)),
         Ok(None) => None,
         Err(e) => failed(e.to_string()),
     }
 }
 
-/// How the note on a candidate begins whose refit (or a member's) left the measured range on
-/// the whole estimation part.
+/// Why a nonlinear refit may not be handed over although its run from the estimation part's
+/// first samples passes: started from the first samples of each later block, as a held-out block
+/// is, its free runs (a mean's: the mean of its members' runs, a member once per draw) do not
+/// score below `linear_cv`, the best linear candidate's CV score. Those rows were part of its
+/// fit, which flatters it, so a refit that does not beat the linear model there cannot be
+/// expected to beat it from a new start (the test part's); its block fits did, and the refit is
+/// one more draw. A state-space model fitted on one long free run has seen one start of its
+/// encoder, and a draw whose encoder misreads other starts shows here (the report's note; None
+/// when it passes).
+fn restart_fault(
+    models: &[&Model],
+    data: &Data,
+    folds: &[folds::Fold],
+    linear_cv: f64,
+) -> Option<String> {
+    let mut scores = Vec::new();
+    for f in folds.iter().filter(|f| f.block.start > 0) {
+        let mut runs = Vec::with_capacity(models.len());
+        for model in models {
+            let run = model
+                .layout()
+                .map_err(|e| e.to_string())
+                .and_then(|layout| {
+                    model
+                        .simulate(&layout, &f.held_out)
+                        .map_err(|e| e.to_string())
+                });
+            match run {
+                Ok(Some((r, _))) => runs.push((r.truth, r.free)),
+                Ok(None) => return None,
+                Err(message) => {
+                    return Some(format!(
+                        "{REFIT_REFUSED}, its free run from the first samples of rows {}..{} failed: {message}",
+                        f.block.start, f.block.end
+                    ))
+                }
+            }
+        }
+        // Every run ends at the block's last row; a member of longer lags starts later.
+        let steps = runs.iter().map(|(_, run)| run.len()).min()?;
+        let tail = |rows: &[Vec<f64>]| rows[rows.len() - steps..].to_vec();
+        let measured = runs
+            .iter()
+            .find(|(truth, _)| truth.len() >= steps)
+            .map(|(truth, _)| tail(truth))?;
+        let tails: Vec<FreeRun> = runs.iter().map(|(_, run)| tail(run)).collect();
+        let mean = seed_mean::mean_run(&tails.iter().collect::<Vec<_>>());
+        match data.judge(&measured, mean).0 {
+            Ok(s) => scores.push(s.score),
+            Err(why) => {
+                return Some(format!(
+                    "{REFIT_REFUSED}, its free run from the first samples of rows {}..{} failed the blocks' rule: {why}",
+                    f.block.start, f.block.end
+                ))
+            }
+        }
+    }
+    let restart = score::cv_score(&scores)?;
+    (restart >= linear_cv).then(|| {
+        format!(
+            "{REFIT_REFUSED}, its free runs from the first samples of the later blocks score {restart:.4} there (rows it was fitted on), not below the best linear candidate's CV score {linear_cv:.4}"
+        )
+    })
+}
+
+/// How the note on a candidate begins whose refit (or a member's) failed the checks on the
+/// whole estimation part.
 pub const REFIT_REFUSED: &str = "not eligible: refitted on the whole estimation part";
 
-/// The report's note on a candidate whose refit failed [`refit_fault`].
+/// The report's note on a candidate whose refit's run over the estimation part failed the
+/// blocks' rule.
 fn refit_note(why: &Disqualified) -> String {
     format!("{REFIT_REFUSED}, its free run there failed the blocks' rule: {why}")
 }
@@ -1643,6 +1735,37 @@ mod tests {
         }
         std::fs::write(&path, csv).unwrap();
         (dir, DataSource::csv(path))
+    }
+
+    #[test]
+    fn a_refit_is_refused_when_its_runs_from_the_later_blocks_do_not_beat_the_linear_cv_score() {
+        let (_dir, source) = record(400);
+        let cols = (vec!["u".to_string()], vec!["y".to_string()]);
+        let job = IdentifyJob::new(source, None, cols, 1, 1);
+        let (templates, data, folds) = job.prepare().unwrap();
+        assert_eq!(job.candidates[0].name(), "arx-1");
+        let backend = crate::backend::cpu::CpuBackend::new(1).unwrap();
+        let refit = fitted_on(&templates[0], &data.spec, &data.estimation, &data.test);
+        let (arx, _) = job
+            .linear_fit(&backend, &job.candidates[0], &refit)
+            .unwrap();
+        // ARX-1 has this first-order plant's structure: from each later block's start its free
+        // run scores 0.08 (RMS over the output's spread), below a bar of 0.5, not below 0.05.
+        assert_eq!(restart_fault(&[&arx], &data, &folds, 0.5), None);
+        assert_eq!(restart_fault(&[&arx, &arx], &data, &folds, 0.5), None);
+        let why = restart_fault(&[&arx], &data, &folds, 0.05).unwrap();
+        assert!(why.starts_with(REFIT_REFUSED), "{why}");
+        assert!(
+            why.contains("score 0.0800 there (rows it was fitted on), not below the best linear candidate's CV score 0.0500"),
+            "{why}"
+        );
+        // A member whose output is stuck at its range's floor drags the mean's runs off.
+        let stuck = Model {
+            weights: vec![-50.0; arx.weights.len()],
+            ..arx.clone()
+        };
+        assert!(restart_fault(&[&stuck], &data, &folds, 0.5).is_some());
+        assert!(restart_fault(&[&arx, &stuck], &data, &folds, 0.5).is_some());
     }
 
     #[test]

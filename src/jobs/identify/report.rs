@@ -155,6 +155,11 @@ impl IdentifyResult {
         })
     }
 
+    /// Where the test part leaves the estimation part's ranges, as one line, if it does.
+    pub fn outside_text(&self) -> Option<String> {
+        crate::data::coverage::sentence(&self.parts.test_outside_range)
+    }
+
     /// Writes the results into `dir` (the chosen nonlinear fit's own run folder in `dir/run`),
     /// `summary.json` last.
     pub fn write(&self, dir: &Path) -> Result<(), Error> {
@@ -253,6 +258,13 @@ impl IdentifyResult {
                 if t.diverged { " (diverged)" } else { "" },
                 t.rms_text(),
                 t.fit_text()
+            );
+        }
+        if let Some(outside) = self.outside_text() {
+            let _ = writeln!(
+                s,
+                "\nThe test part leaves the estimation part's range (by more than {:.0} % of its span): {outside}. Every model extrapolates there, which no held-out block tested, so the test figures say as much of how the models extrapolate as of how well they fit.",
+                100.0 * crate::data::coverage::MARGIN_SHARE
             );
         }
         let _ = writeln!(
