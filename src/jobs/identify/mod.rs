@@ -605,9 +605,10 @@ impl IdentifyJob {
         watch.fit(scored.fits, scored.fits, "refit");
         // Each refit runs over the test part too, but what is chosen reads only the
         // estimation part: a refit whose free run over it leaves the measured range (the
-        // blocks' rule), or a nonlinear one that, started from the later blocks' first samples,
-        // does not beat the best linear candidate's CV score there, makes its candidate, and
-        // any mean it is a member of, ineligible, and the choice is made again.
+        // blocks' rule) makes its candidate, and any mean it is a member of, ineligible; a
+        // nonlinear choice whose refit (a mean's: its members' runs averaged), started from the
+        // later blocks' first samples, does not beat the best linear candidate's CV score there
+        // is ineligible itself; and the choice is made again.
         let refit = |i: usize| fitted_on(&templates[i], &data.spec, &data.estimation, &data.test);
         let internal =
             |what: &str| Error::Backend(crate::error::BackendError::Internal(what.to_string()));
