@@ -1750,8 +1750,9 @@ mod tests {
         let (arx, _) = job
             .linear_fit(&backend, &job.candidates[0], &refit)
             .unwrap();
-        // ARX-1 has this first-order plant's structure: from each later block's start its free
-        // run scores 0.08 (RMS over the output's spread), below a bar of 0.5, not below 0.05.
+        // ARX-1 (its input lag starts at delay 1; this plant's y answers u at the same step):
+        // from each later block's start its free run scores 0.08 (RMS over the output's
+        // spread), below a bar of 0.5, not below 0.05.
         assert_eq!(restart_fault(&[&arx], &data, &folds, 0.5), None);
         assert_eq!(restart_fault(&[&arx, &arx], &data, &folds, 0.5), None);
         let why = restart_fault(&[&arx], &data, &folds, 0.05).unwrap();
