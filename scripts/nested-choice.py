@@ -51,7 +51,8 @@ def fit_of(name):
 def pool(rows, rule, inner):
     means = {r["name"][: -len("/mean")] for r in rows if r["name"].endswith("/mean")}
     eligible = [r for r in rows if r["eligible"]]
-    best_linear = min(inner(r) for r in eligible if r["linear"])
+    if rule == "typical":
+        best_linear = min(inner(r) for r in eligible if r["linear"])
     out = []
     for r in eligible:
         fit = fit_of(r["name"])

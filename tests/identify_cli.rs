@@ -40,9 +40,9 @@ fn write(dir: &Path, name: &str, text: &str) -> std::path::PathBuf {
     p
 }
 
-/// The free-run RMS `psonn predict` gives `model` on the record `data` (its first output).
-fn predicted_free_run_rms(model: &Path, data: &Path, out: &Path) -> f64 {
-    let p = json_of(
+/// The summary `psonn predict` prints for `model` on the record `data`, its files in `out`.
+fn predicted(model: &Path, data: &Path, out: &Path) -> serde_json::Value {
+    json_of(
         psonn()
             .args(["predict", "--json", "--model"])
             .arg(model)
@@ -50,8 +50,14 @@ fn predicted_free_run_rms(model: &Path, data: &Path, out: &Path) -> f64 {
             .arg(data)
             .arg("--out")
             .arg(out),
-    );
-    p["free_run"][0]["rms"].as_f64().unwrap()
+    )
+}
+
+/// The free-run RMS `psonn predict` gives `model` on the record `data` (its first output).
+fn predicted_free_run_rms(model: &Path, data: &Path, out: &Path) -> f64 {
+    predicted(model, data, out)["free_run"][0]["rms"]
+        .as_f64()
+        .unwrap()
 }
 
 /// `psonn predict` with the files of `summary`'s `ensemble` (each as often as listed) on the
@@ -254,15 +260,7 @@ fn a_test_part_outside_the_estimation_range_is_named_and_predict_names_it_too() 
         "{report}"
     );
     // The chosen model names the same rows on the same record, read from its regressors' ranges.
-    let p = json_of(
-        psonn()
-            .args(["predict", "--json", "--model"])
-            .arg(out.join("model.json"))
-            .arg("--data")
-            .arg(&wide)
-            .arg("--out")
-            .arg(dir.path().join("pred")),
-    );
+    let p = predicted(&out.join("model.json"), &wide, &dir.path().join("pred"));
     assert_eq!(p["outside_range"], s["parts"]["test_outside_range"]);
     // The estimation part as its own test part is inside every range.
     let inside = json_of(
@@ -605,14 +603,10 @@ fn a_refit_whose_free_run_leaves_the_measured_range_on_the_estimation_part_is_no
     for c in &refused {
         assert_ne!(s["chosen"]["name"], c["name"]);
     }
-    let p = json_of(
-        psonn()
-            .args(["predict", "--json", "--model"])
-            .arg(out.join("model.json"))
-            .arg("--data")
-            .arg(&estimation)
-            .arg("--out")
-            .arg(dir.path().join("pred")),
+    let p = predicted(
+        &out.join("model.json"),
+        &estimation,
+        &dir.path().join("pred"),
     );
     assert!(p["free_run"][0].get("diverged").is_none(), "{p}");
 }

@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 use serde::Serialize;
 
 use super::{Range, Table};
-use crate::report::plot::tick_label as short;
+use crate::report::plot::tick_label;
 
 /// How far outside its fitted range, as a share of the range's span, a value must lie to count:
 /// a last digit past the range is not extrapolation.
@@ -39,10 +39,10 @@ impl OutsideRange {
             self.column,
             self.rows,
             self.of,
-            short(self.min),
-            short(self.max),
-            short(self.fitted.min),
-            short(self.fitted.max)
+            tick_label(self.min),
+            tick_label(self.max),
+            tick_label(self.fitted.min),
+            tick_label(self.fitted.max)
         )
     }
 }

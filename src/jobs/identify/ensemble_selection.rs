@@ -49,16 +49,10 @@ impl Library<'_> {
             .iter()
             .filter_map(|&c| self.runs[c][k].as_ref())
             .collect();
-        let steps = runs.iter().map(|r| r.len()).min().unwrap_or(0);
-        let tails: Vec<FreeRun> = runs.iter().map(|r| r[r.len() - steps..].to_vec()).collect();
+        let mean = mean_run(&runs);
         let block = &self.blocks[k];
-        let measured = &block[block.len().saturating_sub(steps)..];
-        score::judge(
-            self.outputs,
-            self.scale,
-            measured,
-            &mean_run(&tails.iter().collect::<Vec<_>>()),
-        )
+        let measured = &block[block.len().saturating_sub(mean.len())..];
+        score::judge(self.outputs, self.scale, measured, &mean)
     }
 
     /// The CV score of `members`' mean over `blocks`; None when a block disqualifies it.

@@ -731,11 +731,7 @@ impl IdentifyJob {
                 }) {
                     return Err(internal("the members' test runs end on different steps"));
                 }
-                let tails: Vec<FreeRun> = refits.iter().map(|r| tail(&r.run)).collect();
-                let drawn: Vec<&FreeRun> = members
-                    .iter()
-                    .map(|&i| &tails[distinct.binary_search(&i).unwrap_or(0)])
-                    .collect();
+                let drawn: Vec<&FreeRun> = members.iter().map(|&i| &of(i).run).collect();
                 let own = FreeRunTrace {
                     steps: first.steps[first.steps.len() - steps..].to_vec(),
                     measured: tail(&first.measured),
@@ -1526,46 +1522,37 @@ fn restart_fault(
     folds: &[folds::Fold],
     linear_cv: f64,
 ) -> Option<String> {
+    let refused = |f: &folds::Fold, why: String| {
+        Some(format!(
+            "{REFIT_REFUSED}, its free run from the first samples of rows {}..{} failed{why}",
+            f.block.start, f.block.end
+        ))
+    };
+    let layouts = models
+        .iter()
+        .map(|m| m.layout())
+        .collect::<Result<Vec<_>, _>>();
+    let layouts = match layouts {
+        Ok(l) => l,
+        Err(e) => return Some(format!("{REFIT_REFUSED}, its model failed: {e}")),
+    };
     let mut scores = Vec::new();
     for f in folds.iter().filter(|f| f.block.start > 0) {
         let mut runs = Vec::with_capacity(models.len());
-        for model in models {
-            let run = model
-                .layout()
-                .map_err(|e| e.to_string())
-                .and_then(|layout| {
-                    model
-                        .simulate(&layout, &f.held_out)
-                        .map_err(|e| e.to_string())
-                });
-            match run {
-                Ok(Some((r, _))) => runs.push((r.truth, r.free)),
+        for (model, layout) in models.iter().zip(&layouts) {
+            match model.simulate(layout, &f.held_out) {
+                Ok(Some((r, _))) => runs.push(r),
                 Ok(None) => return None,
-                Err(message) => {
-                    return Some(format!(
-                        "{REFIT_REFUSED}, its free run from the first samples of rows {}..{} failed: {message}",
-                        f.block.start, f.block.end
-                    ))
-                }
+                Err(e) => return refused(f, format!(": {e}")),
             }
         }
-        // Every run ends at the block's last row; a member of longer lags starts later.
-        let steps = runs.iter().map(|(_, run)| run.len()).min()?;
-        let tail = |rows: &[Vec<f64>]| rows[rows.len() - steps..].to_vec();
-        let measured = runs
-            .iter()
-            .find(|(truth, _)| truth.len() >= steps)
-            .map(|(truth, _)| tail(truth))?;
-        let tails: Vec<FreeRun> = runs.iter().map(|(_, run)| tail(run)).collect();
-        let mean = seed_mean::mean_run(&tails.iter().collect::<Vec<_>>());
-        match data.judge(&measured, mean).0 {
+        let mean = seed_mean::mean_run(&runs.iter().map(|r| &r.free).collect::<Vec<_>>());
+        // Every run ends at the block's last row, the truth with it.
+        let truth = &runs.first()?.truth;
+        let measured = &truth[truth.len() - mean.len()..];
+        match data.judge(measured, mean).0 {
             Ok(s) => scores.push(s.score),
-            Err(why) => {
-                return Some(format!(
-                    "{REFIT_REFUSED}, its free run from the first samples of rows {}..{} failed the blocks' rule: {why}",
-                    f.block.start, f.block.end
-                ))
-            }
+            Err(why) => return refused(f, format!(" the blocks' rule: {why}")),
         }
     }
     let restart = score::cv_score(&scores)?;

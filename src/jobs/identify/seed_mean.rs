@@ -19,13 +19,16 @@ pub struct SeedMean {
     pub report: CandidateReport,
 }
 
-/// The step-by-step mean of `runs` (all of one length).
+/// The step-by-step mean of `runs` that end on the same row, over the rows every one covers (a
+/// run of longer lags starts later); a run given twice weighs twice.
 pub fn mean_run(runs: &[&FreeRun]) -> FreeRun {
+    let steps = runs.iter().map(|r| r.len()).min().unwrap_or(0);
+    let tails: Vec<&[Vec<f64>]> = runs.iter().map(|r| &r[r.len() - steps..]).collect();
     let n = runs.len() as f64;
-    (0..runs[0].len())
+    (0..steps)
         .map(|t| {
-            (0..runs[0][t].len())
-                .map(|k| runs.iter().map(|r| r[t][k]).sum::<f64>() / n)
+            (0..tails[0][t].len())
+                .map(|k| tails.iter().map(|r| r[t][k]).sum::<f64>() / n)
                 .collect()
         })
         .collect()
