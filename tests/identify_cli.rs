@@ -200,20 +200,27 @@ fn a_linear_plant_is_answered_by_a_linear_model() {
     }
 }
 
+/// `series_csv(n)` with each data row's u and y (as written) replaced by `row(line, u, y)`.
+fn rewritten(n: usize, row: impl Fn(usize, &str, &str) -> String) -> String {
+    series_csv(n)
+        .lines()
+        .enumerate()
+        .map(|(i, l)| match (i, l.split_once(',')) {
+            (0, _) | (_, None) => format!("{l}\n"),
+            (_, Some((u, y))) => format!("{}\n", row(i, u, y)),
+        })
+        .collect()
+}
+
 #[test]
 fn poisoning_the_test_part_does_not_change_the_chosen_model() {
     let dir = tempfile::tempdir().unwrap();
     let data = write(dir.path(), "est.csv", &series_csv(360));
     let clean = write(dir.path(), "test.csv", &series_csv(200));
     // The same test inputs with outputs no model could follow.
-    let poisoned: String = series_csv(200)
-        .lines()
-        .enumerate()
-        .map(|(i, l)| match (i, l.split_once(',')) {
-            (0, _) | (_, None) => format!("{l}\n"),
-            (_, Some((u, _))) => format!("{u},{}\n", if i % 7 < 3 { 40.0 } else { -25.0 }),
-        })
-        .collect();
+    let poisoned = rewritten(200, |i, u, _| {
+        format!("{u},{}", if i % 7 < 3 { 40.0 } else { -25.0 })
+    });
     let poisoned = write(dir.path(), "poisoned.csv", &poisoned);
     let run = |test: &Path, name: &str| {
         let out = dir.path().join(name);
@@ -235,14 +242,9 @@ fn a_test_part_outside_the_estimation_range_is_named_and_predict_names_it_too() 
     let dir = tempfile::tempdir().unwrap();
     let data = write(dir.path(), "est.csv", &series_csv(360));
     // The same series with its inputs doubled: u passes the estimation part's range.
-    let wide: String = series_csv(200)
-        .lines()
-        .enumerate()
-        .map(|(i, l)| match (i, l.split_once(',')) {
-            (0, _) | (_, None) => format!("{l}\n"),
-            (_, Some((u, y))) => format!("{},{y}\n", 2.0 * u.parse::<f64>().unwrap()),
-        })
-        .collect();
+    let wide = rewritten(200, |_, u, y| {
+        format!("{},{y}", 2.0 * u.parse::<f64>().unwrap())
+    });
     let wide = write(dir.path(), "wide.csv", &wide);
     let out = dir.path().join("id");
     let s = json_of(identify(&data, &out, &[]).arg("--test-data").arg(&wide));
