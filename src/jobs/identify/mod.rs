@@ -12,7 +12,7 @@ mod report;
 pub mod score;
 mod seed_mean;
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Arc;
@@ -579,19 +579,22 @@ impl IdentifyJob {
         mark_fragile_fits(&self.candidates, &mut reports);
         // Each report's seeds: itself, or a seed mean's (appended after every candidate).
         let mut members_of: Vec<Vec<usize>> = (0..reports.len()).map(|i| vec![i]).collect();
+        // The reports that are seed means (of one fit's seeds).
+        let mut seed_means = BTreeSet::new();
+        // Every held-out block's measured rows: a run covers the last rows of its block.
+        let blocks: Vec<Vec<Vec<f64>>> = folds
+            .iter()
+            .map(|f| rows_of(&f.held_out, &self.outputs))
+            .collect();
+        let library = ensemble_selection::Library {
+            runs: &scored.runs,
+            blocks: &blocks,
+            outputs: &data.outputs,
+            scale: &data.scale,
+        };
         if self.ensembles {
-            // Every held-out block's measured rows: a run covers the last rows of its block.
-            let blocks: Vec<Vec<Vec<f64>>> = folds
-                .iter()
-                .map(|f| rows_of(&f.held_out, &self.outputs))
-                .collect();
-            let library = ensemble_selection::Library {
-                runs: &scored.runs,
-                blocks: &blocks,
-                outputs: &data.outputs,
-                scale: &data.scale,
-            };
             for mean in seed_mean::seed_means(&self.candidates, &reports, &library) {
+                seed_means.insert(reports.len());
                 reports.push(mean.report);
                 members_of.push(mean.members);
             }
@@ -683,6 +686,25 @@ impl IdentifyJob {
                     "{REFIT_REFUSED}, its member {} failed the refit's checks there",
                     names.join(", ")
                 ));
+            }
+            // A seed mean whose member's refit failed is one fit's seeds less that one: the
+            // mean of the seeds whose refits passed (all refitted already) is scored on the
+            // blocks as the first was and competes in its place, so that a larger budget (more
+            // seeds, more chances of one bad refit) does not lose the fit's mean for one draw.
+            // A seed mean whose member's refit failed is made again of the seeds whose refits
+            // passed (all refitted already), scored on the blocks as the first was, and
+            // competes in its place: with more seeds (a larger budget) one bad refit is more
+            // likely, and it should cost the fit that seed, not its mean.
+            if seed_means.contains(&chosen) {
+                let failed: Vec<usize> = faults.iter().map(|(i, _)| *i).collect();
+                let members = &members_of[chosen];
+                if let Some(mean) =
+                    seed_mean::without(&self.candidates, &reports, &library, members, &failed)
+                {
+                    seed_means.insert(reports.len());
+                    reports.push(mean.report);
+                    members_of.push(mean.members);
+                }
             }
         };
         let linear = linear_fits

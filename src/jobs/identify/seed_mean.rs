@@ -63,29 +63,69 @@ pub fn seed_means(
         .into_iter()
         .filter(|(_, members)| members.len() >= 2)
         .map(|((name, flags), members)| {
-            let folds: Vec<FoldResult> = (0..library.blocks.len())
-                .map(|k| library.judge(&members, k))
-                .collect();
-            let cv = folds
-                .iter()
-                .map(|f| f.as_ref().ok().map(|f: &FoldScore| f.score))
-                .collect::<Option<Vec<f64>>>()
-                .and_then(|s| score::cv_score(&s));
-            let seeds: Vec<String> = members.iter().map(|&i| reports[i].name.clone()).collect();
-            SeedMean {
-                report: CandidateReport {
-                    name: format!("{name}/mean"),
-                    linear: false,
-                    flags: format!("{flags} (the mean of {})", seeds.join(", ")),
-                    folds,
-                    cv,
-                    seconds: members.iter().map(|&i| reports[i].seconds).sum(),
-                    ineligible: members.iter().find_map(|&i| reports[i].ineligible.clone()),
-                },
-                members,
-            }
+            let report = mean_report(format!("{name}/mean"), &flags, &members, reports, library);
+            SeedMean { report, members }
         })
         .collect()
+}
+
+/// The mean of a seed mean's `members` (seeds of one fit) but those in `failed` (whose refits
+/// failed the checks on the whole estimation part), named `<fit>/mean-of-<n>`: scored on the
+/// blocks as the first mean was, and None when fewer than two seeds are left.
+pub fn without(
+    candidates: &[Candidate],
+    reports: &[CandidateReport],
+    library: &Library<'_>,
+    members: &[usize],
+    failed: &[usize],
+) -> Option<SeedMean> {
+    let kept: Vec<usize> = members
+        .iter()
+        .copied()
+        .filter(|i| !failed.contains(i))
+        .collect();
+    let c @ Candidate::Train { name, .. } = &candidates[*kept.first()?] else {
+        return None;
+    };
+    (kept.len() >= 2).then(|| SeedMean {
+        report: mean_report(
+            format!("{name}/mean-of-{}", kept.len()),
+            &c.flags(),
+            &kept,
+            reports,
+            library,
+        ),
+        members: kept,
+    })
+}
+
+/// The report row `name` of the mean of `members`, seeds of one fit of `flags`: each block's
+/// mean run judged as any candidate's run, and not eligible when a member is not.
+pub fn mean_report(
+    name: String,
+    flags: &str,
+    members: &[usize],
+    reports: &[CandidateReport],
+    library: &Library<'_>,
+) -> CandidateReport {
+    let folds: Vec<FoldResult> = (0..library.blocks.len())
+        .map(|k| library.judge(members, k))
+        .collect();
+    let cv = folds
+        .iter()
+        .map(|f| f.as_ref().ok().map(|f: &FoldScore| f.score))
+        .collect::<Option<Vec<f64>>>()
+        .and_then(|s| score::cv_score(&s));
+    let seeds: Vec<String> = members.iter().map(|&i| reports[i].name.clone()).collect();
+    CandidateReport {
+        name,
+        linear: false,
+        flags: format!("{flags} (the mean of {})", seeds.join(", ")),
+        folds,
+        cv,
+        seconds: members.iter().map(|&i| reports[i].seconds).sum(),
+        ineligible: members.iter().find_map(|&i| reports[i].ineligible.clone()),
+    }
 }
 
 #[cfg(test)]
@@ -152,5 +192,37 @@ mod tests {
             mean_run(&[&vec![vec![1.0, 3.0]], &vec![vec![2.0, 5.0]]]),
             vec![vec![1.5, 4.0]]
         );
+    }
+
+    #[test]
+    fn a_mean_made_again_without_a_failed_refit_is_scored_on_the_other_seeds_runs() {
+        let candidates = [seed(1), seed(2), seed(3)];
+        let reports = [
+            report("fit/s1", Some(0.2)),
+            report("fit/s2", Some(0.2)),
+            report("fit/s3", Some(0.1)),
+        ];
+        let measured = vec![vec![1.0]; 4];
+        let run = |v: f64| -> Vec<Option<FreeRun>> { vec![Some(vec![vec![v]; 4]); 2] };
+        let runs = vec![run(1.2), run(0.8), run(1.1)];
+        let blocks = vec![measured.clone(), measured];
+        let y = [Column {
+            name: "y".into(),
+            range: Range { min: 0.0, max: 2.0 },
+        }];
+        let library = Library {
+            runs: &runs,
+            blocks: &blocks,
+            outputs: &y,
+            scale: &[1.0],
+        };
+        let mean = without(&candidates, &reports, &library, &[0, 1, 2], &[2]).unwrap();
+        assert_eq!(mean.members, vec![0, 1]);
+        assert_eq!(mean.report.name, "fit/mean-of-2");
+        assert!(mean.report.flags.ends_with("(the mean of fit/s1, fit/s2)"));
+        // Seeds 1 and 2 cancel; with the third their mean would be 1.0333.
+        let cv = mean.report.cv.unwrap();
+        assert!(cv < 1e-9, "{cv}");
+        assert!(without(&candidates, &reports, &library, &[0, 1, 2], &[0, 2]).is_none());
     }
 }
