@@ -374,7 +374,8 @@ fn the_gpu_backend_batches_a_fits_folds_and_seeds_and_a_chosen_means_refits_as_t
     let chosen = gpu_chooses_what_the_cpu_chooses(
         360,
         "nl=--model narx-linear --lags 2,2 --layers 4,3,1 --fit simulation --velocity constriction --particles 16 --iterations 100",
-        &["--budget", "2"],
+        // Orders past 5 simulate this series' blocks better than the mean (ARX-6, CV 0.229).
+        &["--budget", "2", "--max-order", "5"],
     );
     if let Some(s) = chosen {
         assert_eq!(s["chosen"]["name"], "nl/mean", "{}", s["chosen"]);
@@ -561,7 +562,12 @@ fn a_selected_ensemble_is_handed_over_once_per_draw_and_predict_gives_its_test_f
     let data = write(dir.path(), "rec.csv", &text);
     let test = rows_from(dir.path(), "test.csv", &text, 361, 721);
     let out = dir.path().join("id");
-    let s = json_of(&mut identify(&data, &out, &["--seed", "1"]));
+    // Orders 1–5: with more, ARX-6 alone scores below their mean (0.341).
+    let s = json_of(&mut identify(
+        &data,
+        &out,
+        &["--seed", "1", "--max-order", "5"],
+    ));
     assert_eq!(s["chosen"]["name"], "ensemble/selected", "{}", s["verdict"]);
     // A mean of linear models is linear; the best single linear candidate is reported beside.
     assert_eq!(s["linear_chosen"], true);
@@ -586,7 +592,12 @@ fn a_refit_whose_free_run_leaves_the_measured_range_on_the_estimation_part_is_no
     let data = write(dir.path(), "rec.csv", &text);
     let estimation = rows_from(dir.path(), "est.csv", &text, 1, 181);
     let out = dir.path().join("id");
-    let s = json_of(&mut identify(&data, &out, &["--seed", "1"]));
+    // Orders 1–5, of which OE-5 is the one whose refit runs away (ARX-6 would be chosen first).
+    let s = json_of(&mut identify(
+        &data,
+        &out,
+        &["--seed", "1", "--max-order", "5"],
+    ));
     let refused: Vec<&serde_json::Value> = s["candidates"]
         .as_array()
         .unwrap()
@@ -633,6 +644,10 @@ fn bad_settings_are_refused_before_any_fit_naming_the_flag() {
     );
     refused(&mut identify(&data, &out, &["--budget", "0"]), "--budget");
     refused(&mut identify(&data, &out, &["--grid", "huge"]), "--grid");
+    refused(
+        &mut identify(&data, &out, &["--max-order", "0"]),
+        "--max-order",
+    );
     assert!(!out.exists(), "a refused run wrote its folder");
 }
 

@@ -153,18 +153,7 @@ fn report(r: &IdentifyResult, out: &std::path::Path) {
     if let Some(limits) = r.limits_text() {
         say!("the outputs saturate in the estimation part: every simulated run held at {limits}");
     }
-    if let Some(first) = r.left_out.first() {
-        let names: Vec<&str> = r.left_out.iter().map(|l| l.name.as_str()).collect();
-        let budget = r
-            .left_out
-            .iter()
-            .map(|l| l.budget)
-            .min()
-            .unwrap_or(first.budget);
-        say!(
-            "left out of this record: {} (one fit over {:.1e} particle·steps; --budget {budget} includes the first of them)",
-            names.join(", "),
-            first.cap as f64
-        );
+    for l in &r.left_out {
+        say!("left out of this record: {} ({})", l.name, l.why.sentence());
     }
 }

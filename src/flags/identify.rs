@@ -50,10 +50,14 @@ pub struct IdentifyArgs {
     /// from --budget seeds like the default ones.
     #[arg(long = "candidate", value_name = "NAME=FLAGS")]
     pub candidates: Vec<String>,
-    /// default (ARX and OE of orders 1–5 and the default nonlinear fits) or linear (ARX and OE
-    /// only: with --candidate, only those besides the linear models).
+    /// default (ARX and OE of orders 1 to --max-order and the default nonlinear fits) or linear
+    /// (ARX and OE only: with --candidate, only those besides the linear models).
     #[arg(long, default_value = "default")]
     pub grid: String,
+    /// The highest ARX and OE order of the grid (n_u = n_y = 1 … N); on a short record the
+    /// orders whose lags leave a held-out block fewer than 30 rows to score are left out.
+    #[arg(long, default_value_t = candidates::LINEAR_ORDERS, value_name = "N")]
+    pub max_order: usize,
     /// Score only shard I of N of the block fits into --out's cv/ and choose nothing (a
     /// cluster's job array, every shard on one shared folder); the same command without
     /// --shard then takes every score from there and chooses, refits and tests.
@@ -71,6 +75,10 @@ pub struct IdentifyArgs {
     #[arg(long)]
     pub saturation: bool,
 }
+
+/// The highest `--max-order` taken: ARX and OE orders past it need blocks longer than most
+/// records give, and their least squares grows with the square of the regressors.
+const MAX_ORDER: usize = 50;
 
 impl IdentifyArgs {
     /// The results folder (default `runs/identify`).
@@ -96,9 +104,20 @@ impl IdentifyArgs {
             seed,
         );
         job.folds = self.folds;
+        if !(1..=MAX_ORDER).contains(&self.max_order) {
+            return Err(ConfigError::new(
+                "max-order",
+                format!("expected 1 to {MAX_ORDER}, got {}", self.max_order),
+            )
+            .into());
+        }
+        job.candidates.retain(|c| !c.is_linear());
         match self.grid.as_str() {
-            "default" => {}
-            "linear" => job.candidates = candidates::linear_grid(),
+            "default" => {
+                let linear = candidates::linear_grid(self.max_order);
+                job.candidates.splice(0..0, linear);
+            }
+            "linear" => job.candidates = candidates::linear_grid(self.max_order),
             other => {
                 return Err(ConfigError::new(
                     "grid",

@@ -84,8 +84,10 @@ const OWN_FLAGS: [&str; 13] = [
     "--resume",
 ];
 
-/// Highest ARX/OE order of the default grid (n_u = n_y = 1 … this).
-pub const LINEAR_ORDERS: usize = 5;
+/// Highest ARX/OE order of the default grid (n_u = n_y = 1 … this): the range an order search
+/// conventionally spans, from which the blocks choose; a short record's blocks leave out the
+/// orders too long for them.
+pub const LINEAR_ORDERS: usize = 10;
 
 /// A user's candidate `NAME=FLAGS` (the flags of `psonn train`), checked for the flags identify
 /// sets itself; one per seed of `seeds`.
@@ -196,7 +198,7 @@ pub fn default_nonlinear(inputs: usize, outputs: usize) -> Vec<DefaultFit> {
 /// [`LINEAR_ORDERS`], and each default nonlinear fit from `budget` seeds from `seed` on
 /// ([`LM_SEEDS`] times as many for an LM fit).
 pub fn default_grid(inputs: usize, outputs: usize, budget: u32, seed: u64) -> Vec<Candidate> {
-    let mut grid = linear_grid();
+    let mut grid = linear_grid(LINEAR_ORDERS);
     for fit in default_nonlinear(inputs, outputs) {
         let seeds = budget.max(1) * if fit.lm { LM_SEEDS } else { 1 };
         for s in 0..u64::from(seeds) {
@@ -211,9 +213,9 @@ pub fn default_grid(inputs: usize, outputs: usize, budget: u32, seed: u64) -> Ve
     grid
 }
 
-/// ARX and OE of orders 1 … [`LINEAR_ORDERS`].
-pub fn linear_grid() -> Vec<Candidate> {
-    (1..=LINEAR_ORDERS)
+/// ARX and OE of orders 1 … `orders`.
+pub fn linear_grid(orders: usize) -> Vec<Candidate> {
+    (1..=orders)
         .flat_map(|order| [Candidate::Arx { order }, Candidate::Oe { order }])
         .collect()
 }

@@ -92,17 +92,52 @@ pub struct ShareDone {
     pub seconds: f64,
 }
 
-/// A default swarm fit left out of a long record, and why.
+/// A default candidate left out of a record, and why.
 #[derive(Clone, Debug, Serialize)]
 pub struct LeftOut {
     /// The candidate.
     pub name: String,
-    /// Particle·steps one of its fits would take (particles × iterations × training rows).
-    pub work: u64,
-    /// The budget's bound.
-    pub cap: u64,
-    /// The smallest `--budget` that includes it.
-    pub budget: u64,
+    /// Why.
+    #[serde(flatten)]
+    pub why: LeftOutWhy,
+}
+
+/// Why a default candidate was left out of a record.
+#[derive(Clone, Debug, Serialize)]
+#[serde(tag = "reason", rename_all = "kebab-case")]
+pub enum LeftOutWhy {
+    /// A swarm fit: one fit would take more than the budget's bound.
+    Work {
+        /// Particle·steps one of its fits would take (particles × iterations × training rows).
+        work: u64,
+        /// The budget's bound.
+        cap: u64,
+        /// The smallest `--budget` that includes it.
+        budget: u64,
+    },
+    /// A linear order whose lags leave a held-out block fewer than
+    /// [`folds::MIN_BLOCK_ROWS`] rows to score.
+    Lags {
+        /// The block rows its lags need.
+        needs: usize,
+        /// The rows of the shortest block.
+        blocks: usize,
+    },
+}
+
+impl LeftOutWhy {
+    /// Why, as the report and the CLI say it.
+    pub fn sentence(&self) -> String {
+        match self {
+            Self::Work { work, cap, budget } => format!(
+                "one fit would simulate {:.1e} particle·steps (particles × iterations × training rows), over the budget's {:.1e}; `--budget {budget}` includes it",
+                *work as f64, *cap as f64
+            ),
+            Self::Lags { needs, blocks } => format!(
+                "its lags leave too few rows to score: it needs blocks of {needs} rows, the blocks hold {blocks}"
+            ),
+        }
+    }
 }
 
 /// Hears an identification's progress.
@@ -316,28 +351,53 @@ impl IdentifyJob {
         }
     }
 
-    /// The bounded candidates whose one fit would take more than the cap on this record, left
-    /// out; the rest of the job as it is.
-    fn within_cap(&self, cap: u64) -> Result<(IdentifyJob, Vec<LeftOut>), Error> {
-        let rows = {
+    /// The default candidates this record cannot take, left out; the rest of the job as it is:
+    /// the bounded swarm fits whose one fit would take more than `cap`, and the linear orders
+    /// whose lags leave a held-out block fewer than [`folds::MIN_BLOCK_ROWS`] rows (the grid's
+    /// highest orders on a short record; a user's candidate is never left out, and a record too
+    /// short for the lowest order is refused when the blocks are cut).
+    fn within_bounds(&self, cap: u64) -> Result<(IdentifyJob, Vec<LeftOut>), Error> {
+        let (rows, block) = {
             let data = self.data()?;
+            let rows = data.estimation.rows();
             // A fold's fit trains on every block but one: at most this many rows.
-            data.estimation.rows() - data.estimation.rows() / self.folds.max(1)
+            (rows - rows / self.folds.max(1), rows / self.folds.max(1))
         };
         let templates = self.validate()?;
+        let shortest_linear = self
+            .candidates
+            .iter()
+            .zip(&templates)
+            .filter(|(c, _)| c.is_linear())
+            .filter_map(|(_, t)| t.lags.map(|l| l.start()))
+            .min()
+            .unwrap_or(0);
         let mut kept = Vec::new();
         let mut left_out = Vec::new();
         for (c, t) in self.candidates.iter().zip(&templates) {
+            let needs = t.lags.map_or(0, |l| l.start()) + folds::MIN_BLOCK_ROWS;
+            let lowest = t.lags.map(|l| l.start()) == Some(shortest_linear);
+            if c.is_linear() && needs > block && !lowest {
+                let why = LeftOutWhy::Lags {
+                    needs,
+                    blocks: block,
+                };
+                left_out.push(LeftOut {
+                    name: c.name(),
+                    why,
+                });
+                continue;
+            }
             let swarm = t.method.is_plain_swarm();
             if let (Candidate::Train { bounded: true, .. }, true) = (c, swarm) {
                 let work = t.pso.particles as u64 * u64::from(t.pso.iterations) * rows as u64;
                 if work > cap {
                     let per = candidates::SWARM_WORK_PER_BUDGET;
+                    let budget = work.div_ceil(per);
+                    let why = LeftOutWhy::Work { work, cap, budget };
                     left_out.push(LeftOut {
                         name: c.name(),
-                        work,
-                        cap,
-                        budget: work.div_ceil(per),
+                        why,
                     });
                     continue;
                 }
@@ -435,7 +495,7 @@ impl IdentifyJob {
     /// the data: what the service admits a job by.
     pub fn fit_sizes(&self) -> Result<Vec<FitSize>, Error> {
         if let Some(cap) = self.swarm_work_cap {
-            return self.within_cap(cap)?.0.fit_sizes();
+            return self.within_bounds(cap)?.0.fit_sizes();
         }
         let templates = self.validate()?;
         let data = self.data()?;
@@ -544,7 +604,7 @@ impl IdentifyJob {
             .into());
         }
         if let Some(cap) = self.swarm_work_cap {
-            let (job, left_out) = self.within_cap(cap)?;
+            let (job, left_out) = self.within_bounds(cap)?;
             let mut result = job.run(backend, watch)?;
             result.left_out = left_out;
             return Ok(result);
@@ -849,7 +909,7 @@ impl IdentifyJob {
         }
         if let Some(cap) = self.swarm_work_cap {
             // The same candidates as the run that chooses, so the shards divide its fits.
-            let (job, _) = self.within_cap(cap)?;
+            let (job, _) = self.within_bounds(cap)?;
             return Self {
                 shard: Some(shard),
                 ..job
@@ -1780,6 +1840,33 @@ mod tests {
     }
 
     #[test]
+    fn a_short_record_leaves_out_the_linear_orders_too_long_for_its_blocks_and_names_them() {
+        // 290 rows: 145 estimate, four blocks of 36 rows; order n needs n + 30.
+        let (_dir, source) = record(290);
+        let cols = (vec!["u".to_string()], vec!["y".to_string()]);
+        let job = IdentifyJob::new(source, None, cols, 1, 1);
+        let (kept, left) = job.within_bounds(u64::MAX).unwrap();
+        let names: Vec<&str> = left.iter().map(|l| l.name.as_str()).collect();
+        let expected: Vec<String> = (7..=candidates::LINEAR_ORDERS)
+            .flat_map(|n| [format!("arx-{n}"), format!("oe-{n}")])
+            .collect();
+        assert_eq!(names, expected);
+        assert!(matches!(
+            left[0].why,
+            LeftOutWhy::Lags {
+                needs: 37,
+                blocks: 36
+            }
+        ));
+        assert!(left[0]
+            .why
+            .sentence()
+            .contains("blocks of 37 rows, the blocks hold 36"));
+        assert!(kept.candidates.iter().any(|c| c.name() == "oe-6"));
+        assert_eq!(kept.candidates.len(), job.candidates.len() - expected.len());
+    }
+
+    #[test]
     fn a_long_record_leaves_out_the_default_swarm_fits_and_keeps_lm_linear_and_a_users_own() {
         let (_dir, source) = record(400);
         let cols = (vec!["u".to_string()], vec!["y".to_string()]);
@@ -1789,9 +1876,9 @@ mod tests {
             .extend(candidates::parse_candidate(&format!("mine={swarm}"), &[1]).unwrap());
         // The record's 200 estimation rows against the real bound: every fit stays.
         let cap = job.swarm_work_cap.unwrap();
-        assert!(job.within_cap(cap).unwrap().1.is_empty());
+        assert!(job.within_bounds(cap).unwrap().1.is_empty());
         // A bound of one particle·step: every default swarm fit goes, nothing else.
-        let (kept, left) = job.within_cap(1).unwrap();
+        let (kept, left) = job.within_bounds(1).unwrap();
         let left: Vec<&str> = left.iter().map(|l| l.name.as_str()).collect();
         assert_eq!(
             left,

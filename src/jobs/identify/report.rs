@@ -33,7 +33,8 @@ pub struct IdentifySummary<'a> {
     pub test: &'a [TestFit],
     /// Every candidate.
     pub candidates: &'a [CandidateReport],
-    /// Default swarm fits left out of this record (one fit over the budget's bound).
+    /// Default candidates left out of this record (a swarm fit over the budget's bound, a
+    /// linear order too long for the blocks).
     #[serde(skip_serializing_if = "<[_]>::is_empty")]
     pub left_out: &'a [super::LeftOut],
     /// A chosen mean's members, as `ensemble/` holds them: `psonn predict --model` each, a
@@ -308,22 +309,17 @@ impl IdentifyResult {
         s
     }
 
-    /// The report's section on the default swarm fits left out of this record, if any.
+    /// The report's section on the default candidates left out of this record, if any.
     fn left_out_md(&self, s: &mut String) {
-        let Some(first) = self.left_out.first() else {
+        if self.left_out.is_empty() {
             return;
-        };
+        }
         let _ = writeln!(
             s,
-            "\n## Left out of this record\n\nDefault swarm fits whose one fit would simulate more than the budget's {:.1e} particle·steps (particles × iterations × training rows):\n\n| candidate | particle·steps a fit | included from |\n|---|---|---|",
-            first.cap as f64
+            "\n## Left out of this record\n\n| candidate | why |\n|---|---|"
         );
         for l in &self.left_out {
-            let _ = writeln!(
-                s,
-                "| {} | {:.1e} | `--budget {}` |",
-                l.name, l.work as f64, l.budget
-            );
+            let _ = writeln!(s, "| {} | {} |", l.name, l.why.sentence());
         }
     }
 
