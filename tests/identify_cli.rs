@@ -652,6 +652,52 @@ fn bad_settings_are_refused_before_any_fit_naming_the_flag() {
 }
 
 #[test]
+fn the_linear_orders_too_long_for_a_short_records_blocks_are_left_out_and_named() {
+    // 290 rows: 145 estimate, four blocks of 36 rows; order n needs n + 30 rows a block.
+    let dir = tempfile::tempdir().unwrap();
+    let data = write(dir.path(), "rec.csv", &linear_record(290, 0.0, 0.0));
+    let out = dir.path().join("id");
+    let s = json_of(&mut identify(&data, &out, &["--max-order", "8"]));
+    let left: Vec<(&str, &str, u64)> = s["left_out"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|l| {
+            let name = l["name"].as_str().unwrap();
+            (
+                name,
+                l["reason"].as_str().unwrap(),
+                l["needs"].as_u64().unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(
+        left,
+        [
+            ("arx-7", "lags", 37),
+            ("oe-7", "lags", 37),
+            ("arx-8", "lags", 38),
+            ("oe-8", "lags", 38)
+        ]
+    );
+    let names: Vec<&str> = s["candidates"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["name"].as_str().unwrap())
+        .collect();
+    assert!(
+        names.contains(&"oe-6") && !names.contains(&"arx-7"),
+        "{names:?}"
+    );
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        report.contains("| arx-7 | its lags leave too few rows to score: it needs blocks of 37 rows, the blocks hold 36 |"),
+        "{report}"
+    );
+}
+
+#[test]
 fn a_record_too_short_for_the_blocks_or_missing_a_column_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     let short = write(dir.path(), "short.csv", &linear_record(80, 0.0, 0.0));
