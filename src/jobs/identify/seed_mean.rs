@@ -154,6 +154,23 @@ mod tests {
         }
     }
 
+    /// Scores `runs` (a candidate's runs on each of two blocks measured at 1.0) on a library of
+    /// one output in 0..2.
+    fn on_two_blocks<T>(runs: &[Vec<Option<FreeRun>>], score: impl FnOnce(&Library<'_>) -> T) -> T {
+        let measured = vec![vec![1.0]; 4];
+        let blocks = vec![measured.clone(), measured];
+        let y = [Column {
+            name: "y".into(),
+            range: Range { min: 0.0, max: 2.0 },
+        }];
+        score(&Library {
+            runs,
+            blocks: &blocks,
+            outputs: &y,
+            scale: &[1.0],
+        })
+    }
+
     #[test]
     fn two_seeds_that_err_on_opposite_sides_average_to_a_lower_score_than_either() {
         let candidates = [seed(1), seed(2), seed(3)];
@@ -162,7 +179,6 @@ mod tests {
             report("fit/s2", Some(0.2)),
             report("fit/s3", None),
         ];
-        let measured = vec![vec![1.0]; 4];
         let above: FreeRun = vec![vec![1.2]; 4];
         let below: FreeRun = vec![vec![0.8]; 4];
         let runs = vec![
@@ -170,18 +186,7 @@ mod tests {
             vec![Some(below.clone()), Some(below)],
             vec![None, None],
         ];
-        let blocks = vec![measured.clone(), measured];
-        let y = [Column {
-            name: "y".into(),
-            range: Range { min: 0.0, max: 2.0 },
-        }];
-        let library = Library {
-            runs: &runs,
-            blocks: &blocks,
-            outputs: &y,
-            scale: &[1.0],
-        };
-        let means = seed_means(&candidates, &reports, &library);
+        let means = on_two_blocks(&runs, |l| seed_means(&candidates, &reports, l));
         assert_eq!(means.len(), 1);
         // The disqualified third seed is not a member.
         assert_eq!(means[0].members, vec![0, 1]);
@@ -202,27 +207,20 @@ mod tests {
             report("fit/s2", Some(0.2)),
             report("fit/s3", Some(0.1)),
         ];
-        let measured = vec![vec![1.0]; 4];
         let run = |v: f64| -> Vec<Option<FreeRun>> { vec![Some(vec![vec![v]; 4]); 2] };
         let runs = vec![run(1.2), run(0.8), run(1.1)];
-        let blocks = vec![measured.clone(), measured];
-        let y = [Column {
-            name: "y".into(),
-            range: Range { min: 0.0, max: 2.0 },
-        }];
-        let library = Library {
-            runs: &runs,
-            blocks: &blocks,
-            outputs: &y,
-            scale: &[1.0],
+        let mean_without = |failed: &[usize]| {
+            on_two_blocks(&runs, |l| {
+                without(&candidates, &reports, l, &[0, 1, 2], failed)
+            })
         };
-        let mean = without(&candidates, &reports, &library, &[0, 1, 2], &[2]).unwrap();
+        let mean = mean_without(&[2]).unwrap();
         assert_eq!(mean.members, vec![0, 1]);
         assert_eq!(mean.report.name, "fit/mean-of-2");
         assert!(mean.report.flags.ends_with("(the mean of fit/s1, fit/s2)"));
         // Seeds 1 and 2 cancel; with the third their mean would be 1.0333.
         let cv = mean.report.cv.unwrap();
         assert!(cv < 1e-9, "{cv}");
-        assert!(without(&candidates, &reports, &library, &[0, 1, 2], &[0, 2]).is_none());
+        assert!(mean_without(&[0, 2]).is_none());
     }
 }
