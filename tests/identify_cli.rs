@@ -695,6 +695,28 @@ fn the_linear_orders_too_long_for_a_short_records_blocks_are_left_out_and_named(
         report.contains("| arx-7 | its lags leave too few rows to score: it needs blocks of 37 rows, the blocks hold 36 |"),
         "{report}"
     );
+    // Without --json the CLI names them on one line (the run again, from its cache).
+    let printed = psonn()
+        .args([
+            "identify",
+            "--backend",
+            "cpu",
+            "--inputs",
+            "u",
+            "--outputs",
+            "y",
+        ])
+        .args(["--grid", "linear", "--max-order", "8", "--data"])
+        .arg(&data)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&printed.stdout);
+    assert!(
+        stdout.contains("left out of this record: arx-7, oe-7, arx-8, oe-8 (their lags leave too few rows to score in blocks of 36 rows)"),
+        "{stdout}"
+    );
 }
 
 #[test]

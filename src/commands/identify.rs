@@ -1,7 +1,7 @@
 //! `psonn identify`.
 
 pub use psonn::flags::IdentifyArgs;
-use psonn::jobs::identify::IdentifyResult;
+use psonn::jobs::identify::{IdentifyResult, LeftOut, LeftOutWhy};
 use psonn::Error;
 
 use super::common::ChosenBackend;
@@ -153,7 +153,37 @@ fn report(r: &IdentifyResult, out: &std::path::Path) {
     if let Some(limits) = r.limits_text() {
         say!("the outputs saturate in the estimation part: every simulated run held at {limits}");
     }
-    for l in &r.left_out {
-        say!("left out of this record: {} ({})", l.name, l.why.sentence());
+    // One line for the swarm fits over the budget's bound, one for the orders too long for the
+    // blocks (report.md gives each its own row).
+    let (work, lags): (Vec<&LeftOut>, Vec<&LeftOut>) = r
+        .left_out
+        .iter()
+        .partition(|l| matches!(l.why, LeftOutWhy::Work { .. }));
+    let names = |of: &[&LeftOut]| {
+        of.iter()
+            .map(|l| l.name.as_str())
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    if let Some(LeftOutWhy::Work { cap, .. }) = work.first().map(|l| &l.why) {
+        let budget = work
+            .iter()
+            .filter_map(|l| match l.why {
+                LeftOutWhy::Work { budget, .. } => Some(budget),
+                LeftOutWhy::Lags { .. } => None,
+            })
+            .min()
+            .unwrap_or(1);
+        say!(
+            "left out of this record: {} (one fit over {:.1e} particle·steps; --budget {budget} includes the first of them)",
+            names(&work),
+            *cap as f64
+        );
+    }
+    if let Some(LeftOutWhy::Lags { blocks, .. }) = lags.first().map(|l| &l.why) {
+        say!(
+            "left out of this record: {} (their lags leave too few rows to score in blocks of {blocks} rows)",
+            names(&lags)
+        );
     }
 }
