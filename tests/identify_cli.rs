@@ -14,12 +14,18 @@ const SMALL_NARX: &str = "narx=--lags 2,2 --layers 4,4,1 --fit simulation --velo
 /// `psonn identify` on the u, y columns of `data` into `out`, its summary on stdout; the
 /// linear grid and `extra`.
 fn identify(data: &Path, out: &Path, extra: &[&str]) -> assert_cmd::Command {
+    let mut cmd = identify_printing(data, out, extra);
+    cmd.arg("--json");
+    cmd
+}
+
+/// `identify` without `--json`: its lines on stdout.
+fn identify_printing(data: &Path, out: &Path, extra: &[&str]) -> assert_cmd::Command {
     let mut cmd = psonn();
     cmd.args([
         "identify",
         "--backend",
         "cpu",
-        "--json",
         "--inputs",
         "u",
         "--outputs",
@@ -696,20 +702,7 @@ fn the_linear_orders_too_long_for_a_short_records_blocks_are_left_out_and_named(
         "{report}"
     );
     // Without --json the CLI names them on one line (the run again, from its cache).
-    let printed = psonn()
-        .args([
-            "identify",
-            "--backend",
-            "cpu",
-            "--inputs",
-            "u",
-            "--outputs",
-            "y",
-        ])
-        .args(["--grid", "linear", "--max-order", "8", "--data"])
-        .arg(&data)
-        .arg("--out")
-        .arg(&out)
+    let printed = identify_printing(&data, &out, &["--max-order", "8"])
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&printed.stdout);

@@ -111,9 +111,10 @@ impl IdentifyArgs {
             )
             .into());
         }
-        job.candidates.retain(|c| !c.is_linear());
         match self.grid.as_str() {
+            // The default grid with its linear orders up to --max-order, first as before.
             "default" => {
+                job.candidates.retain(|c| !c.is_linear());
                 let linear = candidates::linear_grid(self.max_order);
                 job.candidates.splice(0..0, linear);
             }

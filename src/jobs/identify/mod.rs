@@ -364,20 +364,20 @@ impl IdentifyJob {
             (rows - rows / self.folds.max(1), rows / self.folds.max(1))
         };
         let templates = self.validate()?;
-        let shortest_linear = self
+        let start = |t: &TrainJob| t.lags.map_or(0, |l| l.start());
+        // The lowest order stays, so that a record too short for it is refused with the sizes.
+        let lowest = self
             .candidates
             .iter()
             .zip(&templates)
             .filter(|(c, _)| c.is_linear())
-            .filter_map(|(_, t)| t.lags.map(|l| l.start()))
-            .min()
-            .unwrap_or(0);
+            .map(|(_, t)| start(t))
+            .min();
         let mut kept = Vec::new();
         let mut left_out = Vec::new();
         for (c, t) in self.candidates.iter().zip(&templates) {
-            let needs = t.lags.map_or(0, |l| l.start()) + folds::MIN_BLOCK_ROWS;
-            let lowest = t.lags.map(|l| l.start()) == Some(shortest_linear);
-            if c.is_linear() && needs > block && !lowest {
+            let needs = start(t) + folds::MIN_BLOCK_ROWS;
+            if c.is_linear() && needs > block && Some(start(t)) != lowest {
                 let why = LeftOutWhy::Lags {
                     needs,
                     blocks: block,
@@ -747,10 +747,6 @@ impl IdentifyJob {
                     names.join(", ")
                 ));
             }
-            // A seed mean whose member's refit failed is one fit's seeds less that one: the
-            // mean of the seeds whose refits passed (all refitted already) is scored on the
-            // blocks as the first was and competes in its place, so that a larger budget (more
-            // seeds, more chances of one bad refit) does not lose the fit's mean for one draw.
             // A seed mean whose member's refit failed is made again of the seeds whose refits
             // passed (all refitted already), scored on the blocks as the first was, and
             // competes in its place: with more seeds (a larger budget) one bad refit is more

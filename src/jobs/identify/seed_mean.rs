@@ -101,7 +101,7 @@ pub fn without(
 
 /// The report row `name` of the mean of `members`, seeds of one fit of `flags`: each block's
 /// mean run judged as any candidate's run, and not eligible when a member is not.
-pub fn mean_report(
+fn mean_report(
     name: String,
     flags: &str,
     members: &[usize],
