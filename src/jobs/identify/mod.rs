@@ -169,7 +169,7 @@ pub struct CandidateReport {
     pub seconds: f64,
     /// Why it may not be chosen although it has a CV score: too many other seeds of the same
     /// fit were disqualified, or its refit on the whole estimation part (or a member's) left the
-    /// measured range there.
+    /// measured range there, failed from the later blocks' starts or kept its start (epoch 0).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub ineligible: Option<String>,
 }
@@ -712,7 +712,9 @@ impl IdentifyJob {
                 .iter()
                 .filter_map(|&i| {
                     let r = member_fits.get(&i)?;
-                    refit_fault(&r.model, &data).map(|w| (i, w))
+                    refit_fault(&r.model, &data)
+                        .or_else(|| r.result.as_ref().and_then(kept_start))
+                        .map(|w| (i, w))
                 })
                 .collect();
             if faults.is_empty() {
@@ -1585,6 +1587,18 @@ fn refit_fault(model: &Model, data: &Data) -> Option<String> {
     }
 }
 
+/// Why a gradient refit may not be handed over: its early stopping kept epoch 0, the weights it
+/// started from (a state-space model's: the ARX realisation of its lags, which simulates as
+/// that linear candidate does), so the model handed over would not be the fit the blocks scored
+/// but its start, whose own CV score is another candidate's (the report's note; None otherwise).
+fn kept_start(r: &TrainResult) -> Option<String> {
+    (r.summary.method.is_gradient() && r.summary.kept_epoch == Some(0)).then(|| {
+        format!(
+            "{REFIT_REFUSED}, its early stopping kept epoch 0: the model would be the weights it started from, not a fit of them"
+        )
+    })
+}
+
 /// Why a nonlinear refit may not be handed over although its run from the estimation part's
 /// first samples passes: started from the first samples of each later block, as a held-out block
 /// is, its free runs (a mean's: the mean of its members' runs, a member once per draw) do not
@@ -1833,6 +1847,36 @@ mod tests {
         };
         assert!(restart_fault(&[&stuck], &data, &folds, 0.5).is_some());
         assert!(restart_fault(&[&arx, &stuck], &data, &folds, 0.5).is_some());
+    }
+
+    #[test]
+    fn a_gradient_refit_whose_early_stopping_kept_epoch_0_is_refused_as_its_own_start() {
+        let (_dir, source) = record(400);
+        let cols = (vec!["u".to_string()], vec!["y".to_string()]);
+        let job = IdentifyJob::new(source, None, cols, 1, 1);
+        let (templates, data, _) = job.prepare().unwrap();
+        let i = job
+            .candidates
+            .iter()
+            .position(|c| c.name() == "ss3-lm/s1")
+            .unwrap();
+        let backend = crate::backend::cpu::CpuBackend::new(1).unwrap();
+        let refit = fitted_on(&templates[i], &data.spec, &data.estimation, &data.test);
+        let mut r = refit
+            .run(&backend, &mut |_: crate::optim::Progress| {})
+            .unwrap();
+        r.summary.kept_epoch = Some(0);
+        let why = kept_start(&r).unwrap();
+        assert!(why.starts_with(REFIT_REFUSED), "{why}");
+        assert!(why.contains("kept epoch 0"), "{why}");
+        // A later epoch is a fit; a swarm's iteration 0 is the best of its initial particles.
+        r.summary.kept_epoch = Some(4);
+        assert_eq!(kept_start(&r), None);
+        r.summary.kept_epoch = None;
+        assert_eq!(kept_start(&r), None);
+        r.summary.kept_epoch = Some(0);
+        r.summary.method = crate::jobs::train::Method::PSO_LM;
+        assert_eq!(kept_start(&r), None);
     }
 
     #[test]

@@ -53,6 +53,20 @@ pub struct IdentifySummary<'a> {
     pub seconds: f64,
 }
 
+/// Why no nonlinear candidate was chosen over a linear one whose CV score is `bar`: none scored
+/// below it, or those that did were not eligible (their notes in the candidates table).
+fn nonlinear_below(candidates: &[CandidateReport], bar: f64) -> String {
+    let below = candidates
+        .iter()
+        .filter(|r| !r.linear && r.cv.is_some_and(|s| s < bar))
+        .count();
+    match below {
+        0 => "no nonlinear candidate scored below it on the held-out blocks".to_string(),
+        1 => "the one nonlinear candidate that scored below it on the held-out blocks was not eligible".to_string(),
+        n => format!("the {n} nonlinear candidates that scored below it on the held-out blocks were not eligible"),
+    }
+}
+
 impl IdentifyResult {
     /// The chosen candidate.
     pub fn chosen(&self) -> &CandidateReport {
@@ -87,10 +101,11 @@ impl IdentifyResult {
     pub fn verdict(&self) -> String {
         let (c, l) = (self.chosen(), &self.candidates[self.best_linear]);
         if c.linear {
+            let bar = c.cv.unwrap_or(f64::NAN);
             format!(
-                "a linear model is the answer: {} (CV {:.4}); no nonlinear candidate scored below it on the held-out blocks",
+                "a linear model is the answer: {} (CV {bar:.4}); {}",
                 c.name,
-                c.cv.unwrap_or(f64::NAN)
+                nonlinear_below(&self.candidates, bar)
             )
         } else {
             format!(
@@ -382,5 +397,38 @@ impl IdentifyResult {
                 step: false,
             },
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn report(name: &str, linear: bool, cv: f64) -> CandidateReport {
+        CandidateReport {
+            name: name.into(),
+            linear,
+            flags: String::new(),
+            folds: Vec::new(),
+            cv: Some(cv),
+            seconds: 0.0,
+            ineligible: (!linear).then(|| "not eligible".to_string()),
+        }
+    }
+
+    #[test]
+    fn a_linear_answer_says_whether_nonlinear_candidates_scored_below_it_and_were_not_eligible() {
+        let mut c = vec![report("arx-2", true, 0.3), report("ss/s1", false, 0.4)];
+        assert_eq!(
+            nonlinear_below(&c, 0.3),
+            "no nonlinear candidate scored below it on the held-out blocks"
+        );
+        c.push(report("ss/s2", false, 0.2));
+        assert!(nonlinear_below(&c, 0.3).starts_with("the one nonlinear candidate"));
+        c.push(report("ss/s3", false, 0.25));
+        assert_eq!(
+            nonlinear_below(&c, 0.3),
+            "the 2 nonlinear candidates that scored below it on the held-out blocks were not eligible"
+        );
     }
 }
