@@ -631,6 +631,58 @@ fn a_refit_whose_free_run_leaves_the_measured_range_on_the_estimation_part_is_no
 }
 
 #[test]
+fn a_state_space_refit_that_kept_its_arx_start_is_not_handed_over_and_the_linear_model_answers() {
+    // On the cascaded tanks this LM fit's seed (early stopping on the latest 15 % of the rows it
+    // fits) moved off its ARX-3 start on three blocks and scored below every ARX and OE model
+    // of orders 1-3; refitted on the whole estimation part it keeps epoch 0, the ARX-3
+    // realisation, which is not the fit the blocks scored.
+    let dir = tempfile::tempdir().unwrap();
+    let records = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/sysid");
+    let validation = records.join("cascaded_tanks_validation.csv");
+    let out = dir.path().join("id");
+    let s = json_of(&mut identify(
+        &records.join("cascaded_tanks_estimation.csv"),
+        &out,
+        &[
+            "--test-data",
+            validation.to_str().unwrap(),
+            "--seed",
+            "29",
+            "--max-order",
+            "3",
+            "--no-ensemble",
+            "--candidate",
+            "ss3=--model ss --lags 3,3 --hidden 10 --method lm",
+        ],
+    ));
+    let ss = s["candidates"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["name"] == "ss3/s29")
+        .unwrap();
+    assert!(
+        ss["cv"].as_f64().unwrap() < s["best_linear"]["cv"].as_f64().unwrap(),
+        "{s}"
+    );
+    assert!(
+        ss["ineligible"]
+            .as_str()
+            .is_some_and(|w| w.contains("its early stopping kept epoch 0")),
+        "{ss}"
+    );
+    assert_eq!(s["linear_chosen"], true, "{}", s["verdict"]);
+    assert!(
+        s["verdict"]
+            .as_str()
+            .unwrap()
+            .ends_with("the one nonlinear candidate that scored below it on the held-out blocks was not eligible"),
+        "{}",
+        s["verdict"]
+    );
+}
+
+#[test]
 fn bad_settings_are_refused_before_any_fit_naming_the_flag() {
     let dir = tempfile::tempdir().unwrap();
     let data = write(dir.path(), "rec.csv", &linear_record(400, 0.0, 0.0));
