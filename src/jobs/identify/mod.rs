@@ -1817,11 +1817,16 @@ mod tests {
         (dir, DataSource::csv(path))
     }
 
+    /// The default job (budget 1, seed 1) on the u and y of [`record`]`(rows)`.
+    fn default_job(rows: usize) -> (tempfile::TempDir, IdentifyJob) {
+        let (dir, source) = record(rows);
+        let cols = (vec!["u".to_string()], vec!["y".to_string()]);
+        (dir, IdentifyJob::new(source, None, cols, 1, 1))
+    }
+
     #[test]
     fn a_refit_is_refused_when_its_runs_from_the_later_blocks_do_not_beat_the_linear_cv_score() {
-        let (_dir, source) = record(400);
-        let cols = (vec!["u".to_string()], vec!["y".to_string()]);
-        let job = IdentifyJob::new(source, None, cols, 1, 1);
+        let (_dir, job) = default_job(400);
         let (templates, data, folds) = job.prepare().unwrap();
         assert_eq!(job.candidates[0].name(), "arx-1");
         let backend = crate::backend::cpu::CpuBackend::new(1).unwrap();
@@ -1851,9 +1856,7 @@ mod tests {
 
     #[test]
     fn a_gradient_refit_whose_early_stopping_kept_epoch_0_is_refused_as_its_own_start() {
-        let (_dir, source) = record(400);
-        let cols = (vec!["u".to_string()], vec!["y".to_string()]);
-        let job = IdentifyJob::new(source, None, cols, 1, 1);
+        let (_dir, job) = default_job(400);
         let (templates, data, _) = job.prepare().unwrap();
         let i = job
             .candidates
@@ -1882,9 +1885,7 @@ mod tests {
     #[test]
     fn a_short_record_leaves_out_the_linear_orders_too_long_for_its_blocks_and_names_them() {
         // 290 rows: 145 estimate, four blocks of 36 rows; order n needs n + 30.
-        let (_dir, source) = record(290);
-        let cols = (vec!["u".to_string()], vec!["y".to_string()]);
-        let job = IdentifyJob::new(source, None, cols, 1, 1);
+        let (_dir, job) = default_job(290);
         let (kept, left) = job.within_bounds(u64::MAX).unwrap();
         let names: Vec<&str> = left.iter().map(|l| l.name.as_str()).collect();
         let expected: Vec<String> = (7..=candidates::LINEAR_ORDERS)
@@ -1908,9 +1909,7 @@ mod tests {
 
     #[test]
     fn a_long_record_leaves_out_the_default_swarm_fits_and_keeps_lm_linear_and_a_users_own() {
-        let (_dir, source) = record(400);
-        let cols = (vec!["u".to_string()], vec!["y".to_string()]);
-        let mut job = IdentifyJob::new(source, None, cols, 1, 1);
+        let (_dir, mut job) = default_job(400);
         let swarm = "--model ss --lags 2,2 --particles 10 --iterations 10";
         job.candidates
             .extend(candidates::parse_candidate(&format!("mine={swarm}"), &[1]).unwrap());
