@@ -1530,15 +1530,25 @@ fn mark_fragile_fits(candidates: &[Candidate], reports: &mut [CandidateReport]) 
             .map(|r| r.name.as_str())
             .collect();
         if failed.len() as f64 > MAX_DISQUALIFIED_SHARE * siblings.len() as f64 {
+            // Every seed of the fit carries this note: the first few names, each seed's own
+            // reason being in its own row.
+            let named = failed.len().min(NAMED_SEEDS);
+            let more = match failed.len() - named {
+                0 => String::new(),
+                n => format!(" and {n} more"),
+            };
             reports[i].ineligible = Some(format!(
-                "not eligible: {} of {} seeds of the same fit were disqualified ({})",
+                "not eligible: {} of {} seeds of the same fit were disqualified ({}{more})",
                 failed.len(),
                 siblings.len(),
-                failed.join(", ")
+                failed[..named].join(", ")
             ));
         }
     }
 }
+
+/// How many of a fit's disqualified seeds the note on its other seeds names.
+const NAMED_SEEDS: usize = 4;
 
 /// The chosen candidate and the best linear one of the first `base` (the candidates, without
 /// the means after them): the lowest CV score; a nonlinear candidate only when it scores below
@@ -1775,6 +1785,21 @@ mod tests {
             .collect();
         mark_fragile_fits(&candidates, &mut reports);
         assert!(reports.iter().all(|r| r.ineligible.is_none()));
+    }
+
+    #[test]
+    fn the_note_on_a_fragile_fits_seeds_names_the_first_four_disqualified_and_counts_the_rest() {
+        let candidates: Vec<Candidate> = (1..=12).map(|s| seed("ss", s)).collect();
+        let mut reports: Vec<CandidateReport> = candidates
+            .iter()
+            .enumerate()
+            .map(|(i, c)| report(c, (i % 2 == 0).then_some(0.3)))
+            .collect();
+        mark_fragile_fits(&candidates, &mut reports);
+        assert_eq!(
+            reports[0].ineligible.as_deref(),
+            Some("not eligible: 6 of 12 seeds of the same fit were disqualified (ss/s2, ss/s4, ss/s6, ss/s8 and 2 more)")
+        );
     }
 
     #[test]
