@@ -1775,27 +1775,28 @@ mod tests {
         assert_eq!(choose(&reports, reports.len()).unwrap(), (3, 0));
     }
 
-    #[test]
-    fn one_disqualified_seed_in_twelve_leaves_the_others_eligible() {
+    /// Twelve seeds of one fit, those `scored` (by index) with a CV score and the others
+    /// disqualified, marked by [`mark_fragile_fits`].
+    fn twelve_seeds(scored: impl Fn(usize) -> bool) -> Vec<CandidateReport> {
         let candidates: Vec<Candidate> = (1..=12).map(|s| seed("ss", s)).collect();
         let mut reports: Vec<CandidateReport> = candidates
             .iter()
             .enumerate()
-            .map(|(i, c)| report(c, (i != 4).then_some(0.3)))
+            .map(|(i, c)| report(c, scored(i).then_some(0.3)))
             .collect();
         mark_fragile_fits(&candidates, &mut reports);
+        reports
+    }
+
+    #[test]
+    fn one_disqualified_seed_in_twelve_leaves_the_others_eligible() {
+        let reports = twelve_seeds(|i| i != 4);
         assert!(reports.iter().all(|r| r.ineligible.is_none()));
     }
 
     #[test]
     fn the_note_on_a_fragile_fits_seeds_names_the_first_four_disqualified_and_counts_the_rest() {
-        let candidates: Vec<Candidate> = (1..=12).map(|s| seed("ss", s)).collect();
-        let mut reports: Vec<CandidateReport> = candidates
-            .iter()
-            .enumerate()
-            .map(|(i, c)| report(c, (i % 2 == 0).then_some(0.3)))
-            .collect();
-        mark_fragile_fits(&candidates, &mut reports);
+        let reports = twelve_seeds(|i| i % 2 == 0);
         assert_eq!(
             reports[0].ineligible.as_deref(),
             Some("not eligible: 6 of 12 seeds of the same fit were disqualified (ss/s2, ss/s4, ss/s6, ss/s8 and 2 more)")
