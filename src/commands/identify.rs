@@ -153,37 +153,83 @@ fn report(r: &IdentifyResult, out: &std::path::Path) {
     if let Some(limits) = r.limits_text() {
         say!("the outputs saturate in the estimation part: every simulated run held at {limits}");
     }
-    // One line for the swarm fits over the budget's bound, one for the orders too long for the
-    // blocks (report.md gives each its own row).
-    let (work, lags): (Vec<&LeftOut>, Vec<&LeftOut>) = r
-        .left_out
-        .iter()
-        .partition(|l| matches!(l.why, LeftOutWhy::Work { .. }));
-    let names = |of: &[&LeftOut]| {
-        of.iter()
-            .map(|l| l.name.as_str())
-            .collect::<Vec<_>>()
-            .join(", ")
-    };
-    if let Some(LeftOutWhy::Work { cap, .. }) = work.first().map(|l| &l.why) {
-        let budget = work
-            .iter()
-            .filter_map(|l| match l.why {
-                LeftOutWhy::Work { budget, .. } => Some(budget),
-                LeftOutWhy::Lags { .. } => None,
-            })
-            .min()
-            .unwrap_or(1);
-        say!(
-            "left out of this record: {} (one fit over {:.1e} particle·steps; --budget {budget} includes the first of them)",
-            names(&work),
-            *cap as f64
-        );
+    for line in left_out_lines(&r.left_out) {
+        say!("{line}");
     }
-    if let Some(LeftOutWhy::Lags { blocks, .. }) = lags.first().map(|l| &l.why) {
-        say!(
+}
+
+/// The CLI's lines on the default candidates left out of a record: one naming the swarm fits
+/// over the budget's bound, one the orders too long for the blocks (report.md gives each its own
+/// row).
+fn left_out_lines(left_out: &[LeftOut]) -> Vec<String> {
+    let (mut work, mut lags) = (Vec::new(), Vec::new());
+    let (mut cap, mut budget, mut blocks) = (0, u64::MAX, 0);
+    for l in left_out {
+        match l.why {
+            LeftOutWhy::Work {
+                cap: c, budget: b, ..
+            } => {
+                work.push(l.name.as_str());
+                (cap, budget) = (c, budget.min(b));
+            }
+            LeftOutWhy::Lags { blocks: b, .. } => {
+                lags.push(l.name.as_str());
+                blocks = b;
+            }
+        }
+    }
+    let mut lines = Vec::new();
+    if !work.is_empty() {
+        lines.push(format!(
+            "left out of this record: {} (one fit over {:.1e} particle·steps; --budget {budget} includes the first of them)",
+            work.join(", "),
+            cap as f64
+        ));
+    }
+    if !lags.is_empty() {
+        lines.push(format!(
             "left out of this record: {} (their lags leave too few rows to score in blocks of {blocks} rows)",
-            names(&lags)
+            lags.join(", ")
+        ));
+    }
+    lines
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_left_out_candidates_are_named_on_one_line_a_kind_with_the_smallest_budget_that_takes_one(
+    ) {
+        let work = |name: &str, budget: u64| LeftOut {
+            name: name.into(),
+            why: LeftOutWhy::Work {
+                work: budget * 2_000_000_000,
+                cap: 2_000_000_000,
+                budget,
+            },
+        };
+        let lags = |name: &str| LeftOut {
+            name: name.into(),
+            why: LeftOutWhy::Lags {
+                needs: 37,
+                blocks: 36,
+            },
+        };
+        assert!(left_out_lines(&[]).is_empty());
+        let left = [
+            work("ss3-pso/s1", 18),
+            lags("arx-7"),
+            work("narx3-sim/s1", 4),
+            lags("oe-7"),
+        ];
+        assert_eq!(
+            left_out_lines(&left),
+            [
+                "left out of this record: ss3-pso/s1, narx3-sim/s1 (one fit over 2.0e9 particle·steps; --budget 4 includes the first of them)",
+                "left out of this record: arx-7, oe-7 (their lags leave too few rows to score in blocks of 36 rows)",
+            ]
         );
     }
 }

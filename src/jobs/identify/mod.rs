@@ -236,7 +236,8 @@ pub struct IdentifyResult {
     pub parts: Parts,
     /// Seconds in all.
     pub seconds: f64,
-    /// Default swarm fits left out of this record (their work over the budget's bound).
+    /// Default candidates left out of this record (a swarm fit over the budget's bound, a linear
+    /// order too long for the blocks).
     pub left_out: Vec<LeftOut>,
     /// A chosen mean's members, each refitted: name and model, once per draw (empty
     /// otherwise).
