@@ -112,11 +112,15 @@ impl IdentifyArgs {
             .into());
         }
         match self.grid.as_str() {
-            // The default grid with its linear orders up to --max-order, first as before.
+            // The default grid with its linear orders up to --max-order.
             "default" => {
-                job.candidates.retain(|c| !c.is_linear());
-                let linear = candidates::linear_grid(self.max_order);
-                job.candidates.splice(0..0, linear);
+                job.candidates = candidates::linear_grid(self.max_order);
+                job.candidates.extend(candidates::nonlinear_grid(
+                    self.inputs.len(),
+                    self.outputs.len(),
+                    self.budget,
+                    seed,
+                ));
             }
             "linear" => job.candidates = candidates::linear_grid(self.max_order),
             other => {

@@ -195,10 +195,17 @@ pub fn default_nonlinear(inputs: usize, outputs: usize) -> Vec<DefaultFit> {
 }
 
 /// The default grid at `budget` (1: the default): ARX and OE of orders 1 …
-/// [`LINEAR_ORDERS`], and each default nonlinear fit from `budget` seeds from `seed` on
-/// ([`LM_SEEDS`] times as many for an LM fit).
+/// [`LINEAR_ORDERS`], then [`nonlinear_grid`].
 pub fn default_grid(inputs: usize, outputs: usize, budget: u32, seed: u64) -> Vec<Candidate> {
     let mut grid = linear_grid(LINEAR_ORDERS);
+    grid.extend(nonlinear_grid(inputs, outputs, budget, seed));
+    grid
+}
+
+/// Each default nonlinear fit from `budget` seeds from `seed` on ([`LM_SEEDS`] times as many
+/// for an LM fit).
+pub fn nonlinear_grid(inputs: usize, outputs: usize, budget: u32, seed: u64) -> Vec<Candidate> {
+    let mut grid = Vec::new();
     for fit in default_nonlinear(inputs, outputs) {
         let seeds = budget.max(1) * if fit.lm { LM_SEEDS } else { 1 };
         for s in 0..u64::from(seeds) {
