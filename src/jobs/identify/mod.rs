@@ -356,14 +356,11 @@ impl IdentifyJob {
     /// the bounded swarm fits whose one fit would take more than `cap`, and the linear orders
     /// whose lags leave a held-out block fewer than [`folds::MIN_BLOCK_ROWS`] rows (the grid's
     /// highest orders on a short record; a user's candidate is never left out, and a record too
-    /// short for the lowest order is refused when the blocks are cut).
-    fn within_bounds(&self, cap: u64) -> Result<(IdentifyJob, Vec<LeftOut>), Error> {
-        let (rows, block) = {
-            let data = self.data()?;
-            let rows = data.estimation.rows();
-            // A fold's fit trains on every block but one: at most this many rows.
-            (rows - rows / self.folds.max(1), rows / self.folds.max(1))
-        };
+    /// short for the lowest order is refused when the blocks are cut). `rows`: the estimation
+    /// part's.
+    fn within_bounds(&self, cap: u64, rows: usize) -> Result<(IdentifyJob, Vec<LeftOut>), Error> {
+        // A fold's fit trains on every block but one: at most this many rows.
+        let (rows, block) = (rows - rows / self.folds.max(1), rows / self.folds.max(1));
         let templates = self.validate()?;
         let start = |t: &TrainJob| t.lags.map_or(0, |l| l.start());
         // The lowest order stays, so that a record too short for it is refused with the sizes.
@@ -411,6 +408,17 @@ impl IdentifyJob {
             ..self.clone()
         };
         Ok((job, left_out))
+    }
+
+    /// The parts, loaded once, and the job within its swarm bound where it has one
+    /// ([`IdentifyJob::within_bounds`]) with what that left out.
+    fn loaded(&self) -> Result<(IdentifyJob, Data, Vec<LeftOut>), Error> {
+        let data = self.data()?;
+        let (job, left_out) = match self.swarm_work_cap {
+            Some(cap) => self.within_bounds(cap, data.estimation.rows())?,
+            None => (self.clone(), Vec::new()),
+        };
+        Ok((job, data, left_out))
     }
 
     /// Checks the settings and every candidate's flags without loading data: the candidates'
@@ -495,12 +503,9 @@ impl IdentifyJob {
     /// in the job's order (without the candidates the swarm bound leaves out), checked against
     /// the data: what the service admits a job by.
     pub fn fit_sizes(&self) -> Result<Vec<FitSize>, Error> {
-        if let Some(cap) = self.swarm_work_cap {
-            return self.within_bounds(cap)?.0.fit_sizes();
-        }
-        let templates = self.validate()?;
-        let data = self.data()?;
-        self.candidates
+        let (job, data, _) = self.loaded()?;
+        let templates = job.validate()?;
+        job.candidates
             .iter()
             .zip(&templates)
             .map(|(c, template)| {
@@ -604,14 +609,21 @@ impl IdentifyJob {
             )
             .into());
         }
-        if let Some(cap) = self.swarm_work_cap {
-            let (job, left_out) = self.within_bounds(cap)?;
-            let mut result = job.run(backend, watch)?;
-            result.left_out = left_out;
-            return Ok(result);
-        }
+        let (job, data, left_out) = self.loaded()?;
+        let mut result = job.run_on(data, backend, watch)?;
+        result.left_out = left_out;
+        Ok(result)
+    }
+
+    /// [`IdentifyJob::run`] on the loaded parts, every candidate of this job.
+    fn run_on(
+        &self,
+        data: Data,
+        backend: &dyn Backend,
+        watch: &mut dyn Watch,
+    ) -> Result<IdentifyResult, Error> {
         let start = Instant::now();
-        let (templates, data, folds) = self.prepare()?;
+        let (templates, data, folds) = self.prepare(data)?;
         let scored = self.cross_validate(backend, (&templates, &folds, &data), watch, None)?;
         let from_cache = scored.from_cache;
         let scored = scored.gathered(self.candidates.len(), folds.len())?;
@@ -906,19 +918,12 @@ impl IdentifyJob {
             )
             .into());
         }
-        if let Some(cap) = self.swarm_work_cap {
-            // The same candidates as the run that chooses, so the shards divide its fits.
-            let (job, _) = self.within_bounds(cap)?;
-            return Self {
-                shard: Some(shard),
-                ..job
-            }
-            .run_share(backend, watch);
-        }
+        // The same candidates as the run that chooses, so the shards divide its fits.
+        let (job, data, _) = self.loaded()?;
         let start = Instant::now();
-        let (templates, data, folds) = self.prepare()?;
+        let (templates, data, folds) = job.prepare(data)?;
         let shared =
-            self.cross_validate(backend, (&templates, &folds, &data), watch, Some(shard))?;
+            job.cross_validate(backend, (&templates, &folds, &data), watch, Some(shard))?;
         Ok(ShareDone {
             psonn_version: env!("CARGO_PKG_VERSION"),
             shard: shard.to_string(),
@@ -929,10 +934,9 @@ impl IdentifyJob {
         })
     }
 
-    /// The candidates' templates, the parts and the blocks; the cache's folder made.
-    fn prepare(&self) -> Result<(Vec<TrainJob>, Data, Vec<folds::Fold>), Error> {
+    /// The candidates' templates, the blocks of the loaded parts; the cache's folder made.
+    fn prepare(&self, data: Data) -> Result<(Vec<TrainJob>, Data, Vec<folds::Fold>), Error> {
         let templates = self.validate()?;
-        let data = self.data()?;
         let longest = templates
             .iter()
             .filter_map(|j| j.lags.map(|l| l.start()))
@@ -1854,7 +1858,7 @@ mod tests {
     #[test]
     fn a_refit_is_refused_when_its_runs_from_the_later_blocks_do_not_beat_the_linear_cv_score() {
         let (_dir, job) = default_job(400);
-        let (templates, data, folds) = job.prepare().unwrap();
+        let (templates, data, folds) = job.prepare(job.data().unwrap()).unwrap();
         assert_eq!(job.candidates[0].name(), "arx-1");
         let backend = crate::backend::cpu::CpuBackend::new(1).unwrap();
         let refit = fitted_on(&templates[0], &data.spec, &data.estimation, &data.test);
@@ -1884,7 +1888,7 @@ mod tests {
     #[test]
     fn a_gradient_refit_whose_early_stopping_kept_epoch_0_is_refused_as_its_own_start() {
         let (_dir, job) = default_job(400);
-        let (templates, data, _) = job.prepare().unwrap();
+        let (templates, data, _) = job.prepare(job.data().unwrap()).unwrap();
         let i = job
             .candidates
             .iter()
@@ -1913,7 +1917,7 @@ mod tests {
     fn a_short_record_leaves_out_the_linear_orders_too_long_for_its_blocks_and_names_them() {
         // 290 rows: 145 estimate, four blocks of 36 rows; order n needs n + 30.
         let (_dir, job) = default_job(290);
-        let (kept, left) = job.within_bounds(u64::MAX).unwrap();
+        let (kept, left) = job.within_bounds(u64::MAX, 145).unwrap();
         let names: Vec<&str> = left.iter().map(|l| l.name.as_str()).collect();
         let expected: Vec<String> = (7..=candidates::LINEAR_ORDERS)
             .flat_map(|n| [format!("arx-{n}"), format!("oe-{n}")])
@@ -1942,9 +1946,9 @@ mod tests {
             .extend(candidates::parse_candidate(&format!("mine={swarm}"), &[1]).unwrap());
         // The record's 200 estimation rows against the real bound: every fit stays.
         let cap = job.swarm_work_cap.unwrap();
-        assert!(job.within_bounds(cap).unwrap().1.is_empty());
+        assert!(job.within_bounds(cap, 200).unwrap().1.is_empty());
         // A bound of one particle·step: every default swarm fit goes, nothing else.
-        let (kept, left) = job.within_bounds(1).unwrap();
+        let (kept, left) = job.within_bounds(1, 200).unwrap();
         let left: Vec<&str> = left.iter().map(|l| l.name.as_str()).collect();
         assert_eq!(
             left,
