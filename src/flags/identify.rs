@@ -114,13 +114,9 @@ impl IdentifyArgs {
         match self.grid.as_str() {
             // The default grid with its linear orders up to --max-order.
             "default" => {
-                job.candidates = candidates::linear_grid(self.max_order);
-                job.candidates.extend(candidates::nonlinear_grid(
-                    self.inputs.len(),
-                    self.outputs.len(),
-                    self.budget,
-                    seed,
-                ));
+                let columns = (self.inputs.len(), self.outputs.len());
+                job.candidates =
+                    candidates::default_grid(columns, self.budget, seed, self.max_order);
             }
             "linear" => job.candidates = candidates::linear_grid(self.max_order),
             other => {

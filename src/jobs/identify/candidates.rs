@@ -194,17 +194,22 @@ pub fn default_nonlinear(inputs: usize, outputs: usize) -> Vec<DefaultFit> {
     ]
 }
 
-/// The default grid at `budget` (1: the default): ARX and OE of orders 1 …
-/// [`LINEAR_ORDERS`], then [`nonlinear_grid`].
-pub fn default_grid(inputs: usize, outputs: usize, budget: u32, seed: u64) -> Vec<Candidate> {
-    let mut grid = linear_grid(LINEAR_ORDERS);
+/// The default grid at `budget` (1: the default): ARX and OE of orders 1 … `orders`
+/// ([`LINEAR_ORDERS`] by default), then [`nonlinear_grid`].
+pub fn default_grid(
+    (inputs, outputs): (usize, usize),
+    budget: u32,
+    seed: u64,
+    orders: usize,
+) -> Vec<Candidate> {
+    let mut grid = linear_grid(orders);
     grid.extend(nonlinear_grid(inputs, outputs, budget, seed));
     grid
 }
 
 /// Each default nonlinear fit from `budget` seeds from `seed` on ([`LM_SEEDS`] times as many
 /// for an LM fit).
-pub fn nonlinear_grid(inputs: usize, outputs: usize, budget: u32, seed: u64) -> Vec<Candidate> {
+fn nonlinear_grid(inputs: usize, outputs: usize, budget: u32, seed: u64) -> Vec<Candidate> {
     let mut grid = Vec::new();
     for fit in default_nonlinear(inputs, outputs) {
         let seeds = budget.max(1) * if fit.lm { LM_SEEDS } else { 1 };
@@ -255,8 +260,8 @@ mod tests {
 
     #[test]
     fn the_default_grid_grows_with_the_budget_and_keeps_every_linear_order() {
-        let one = default_grid(1, 1, 1, 1);
-        let four = default_grid(1, 1, 4, 1);
+        let one = default_grid((1, 1), 1, 1, LINEAR_ORDERS);
+        let four = default_grid((1, 1), 4, 1, LINEAR_ORDERS);
         assert_eq!(
             one.iter().filter(|c| c.is_linear()).count(),
             2 * LINEAR_ORDERS

@@ -281,6 +281,14 @@ pub struct Parts {
     pub test_outside_range: Vec<OutsideRange>,
 }
 
+/// A job within its swarm bound: its candidates, their train jobs in the same order, and the
+/// default candidates the bound left out.
+struct Loaded {
+    job: IdentifyJob,
+    templates: Vec<TrainJob>,
+    left_out: Vec<LeftOut>,
+}
+
 /// The estimation and test parts with the columns' ranges, the outputs' spread and where they
 /// saturate.
 struct Data {
@@ -333,7 +341,8 @@ impl IdentifyJob {
         budget: u32,
         seed: u64,
     ) -> Self {
-        let candidates = candidates::default_grid(inputs.len(), outputs.len(), budget, seed);
+        let columns = (inputs.len(), outputs.len());
+        let candidates = candidates::default_grid(columns, budget, seed, candidates::LINEAR_ORDERS);
         Self {
             source,
             test_source,
@@ -358,10 +367,11 @@ impl IdentifyJob {
     /// highest orders on a short record; a user's candidate is never left out, and a record too
     /// short for the lowest order is refused when the blocks are cut). `rows`: the estimation
     /// part's.
-    fn within_bounds(&self, cap: u64, rows: usize) -> Result<(IdentifyJob, Vec<LeftOut>), Error> {
+    /// `templates`: the candidates' train jobs ([`IdentifyJob::validate`]); the kept ones are
+    /// returned with the job.
+    fn within_bounds(&self, templates: Vec<TrainJob>, cap: u64, rows: usize) -> Loaded {
         // A fold's fit trains on every block but one: at most this many rows.
         let (rows, block) = (rows - rows / self.folds.max(1), rows / self.folds.max(1));
-        let templates = self.validate()?;
         let start = |t: &TrainJob| t.lags.map_or(0, |l| l.start());
         // The lowest order stays, so that a record too short for it is refused with the sizes.
         let lowest = self
@@ -372,10 +382,11 @@ impl IdentifyJob {
             .map(|(_, t)| start(t))
             .min();
         let mut kept = Vec::new();
+        let mut kept_templates = Vec::new();
         let mut left_out = Vec::new();
-        for (c, t) in self.candidates.iter().zip(&templates) {
-            let needs = start(t) + folds::MIN_BLOCK_ROWS;
-            if c.is_linear() && needs > block && Some(start(t)) != lowest {
+        for (c, t) in self.candidates.iter().zip(templates) {
+            let needs = start(&t) + folds::MIN_BLOCK_ROWS;
+            if c.is_linear() && needs > block && Some(start(&t)) != lowest {
                 let why = LeftOutWhy::Lags {
                     needs,
                     blocks: block,
@@ -401,24 +412,34 @@ impl IdentifyJob {
                 }
             }
             kept.push(c.clone());
+            kept_templates.push(t);
         }
         let job = IdentifyJob {
             candidates: kept,
             swarm_work_cap: None,
             ..self.clone()
         };
-        Ok((job, left_out))
+        Loaded {
+            job,
+            templates: kept_templates,
+            left_out,
+        }
     }
 
-    /// The parts, loaded once, and the job within its swarm bound where it has one
-    /// ([`IdentifyJob::within_bounds`]) with what that left out.
-    fn loaded(&self) -> Result<(IdentifyJob, Data, Vec<LeftOut>), Error> {
+    /// The candidates' flags checked, the parts loaded once, and the job within its swarm bound
+    /// where it has one ([`IdentifyJob::within_bounds`]) with what that left out.
+    fn loaded(&self) -> Result<(Loaded, Data), Error> {
+        let templates = self.validate()?;
         let data = self.data()?;
-        let (job, left_out) = match self.swarm_work_cap {
-            Some(cap) => self.within_bounds(cap, data.estimation.rows())?,
-            None => (self.clone(), Vec::new()),
+        let loaded = match self.swarm_work_cap {
+            Some(cap) => self.within_bounds(templates, cap, data.estimation.rows()),
+            None => Loaded {
+                job: self.clone(),
+                templates,
+                left_out: Vec::new(),
+            },
         };
-        Ok((job, data, left_out))
+        Ok((loaded, data))
     }
 
     /// Checks the settings and every candidate's flags without loading data: the candidates'
@@ -503,8 +524,7 @@ impl IdentifyJob {
     /// in the job's order (without the candidates the swarm bound leaves out), checked against
     /// the data: what the service admits a job by.
     pub fn fit_sizes(&self) -> Result<Vec<FitSize>, Error> {
-        let (job, data, _) = self.loaded()?;
-        let templates = job.validate()?;
+        let (Loaded { job, templates, .. }, data) = self.loaded()?;
         job.candidates
             .iter()
             .zip(&templates)
@@ -609,21 +629,23 @@ impl IdentifyJob {
             )
             .into());
         }
-        let (job, data, left_out) = self.loaded()?;
-        let mut result = job.run_on(data, backend, watch)?;
-        result.left_out = left_out;
+        let (loaded, data) = self.loaded()?;
+        let mut result = loaded.job.run_on(loaded.templates, data, backend, watch)?;
+        result.left_out = loaded.left_out;
         Ok(result)
     }
 
-    /// [`IdentifyJob::run`] on the loaded parts, every candidate of this job.
+    /// [`IdentifyJob::run`] on the loaded parts, every candidate of this job (`templates`: their
+    /// train jobs).
     fn run_on(
         &self,
+        templates: Vec<TrainJob>,
         data: Data,
         backend: &dyn Backend,
         watch: &mut dyn Watch,
     ) -> Result<IdentifyResult, Error> {
         let start = Instant::now();
-        let (templates, data, folds) = self.prepare(data)?;
+        let folds = self.prepare(&templates, &data)?;
         let scored = self.cross_validate(backend, (&templates, &folds, &data), watch, None)?;
         let from_cache = scored.from_cache;
         let scored = scored.gathered(self.candidates.len(), folds.len())?;
@@ -919,9 +941,9 @@ impl IdentifyJob {
             .into());
         }
         // The same candidates as the run that chooses, so the shards divide its fits.
-        let (job, data, _) = self.loaded()?;
+        let (Loaded { job, templates, .. }, data) = self.loaded()?;
         let start = Instant::now();
-        let (templates, data, folds) = job.prepare(data)?;
+        let folds = job.prepare(&templates, &data)?;
         let shared =
             job.cross_validate(backend, (&templates, &folds, &data), watch, Some(shard))?;
         Ok(ShareDone {
@@ -934,9 +956,9 @@ impl IdentifyJob {
         })
     }
 
-    /// The candidates' templates, the blocks of the loaded parts; the cache's folder made.
-    fn prepare(&self, data: Data) -> Result<(Vec<TrainJob>, Data, Vec<folds::Fold>), Error> {
-        let templates = self.validate()?;
+    /// The blocks of the loaded parts, long enough for the candidates' lags (`templates`: their
+    /// train jobs); the cache's folder made.
+    fn prepare(&self, templates: &[TrainJob], data: &Data) -> Result<Vec<folds::Fold>, Error> {
         let longest = templates
             .iter()
             .filter_map(|j| j.lags.map(|l| l.start()))
@@ -950,7 +972,7 @@ impl IdentifyJob {
         if let Some(dir) = &self.cache {
             crate::report::output::create_dir(dir)?;
         }
-        Ok((templates, data, folds))
+        Ok(folds)
     }
 
     /// Every candidate on every fold (with `share`, the fits of that shard), [`IdentifyJob::
@@ -1855,10 +1877,20 @@ mod tests {
         (dir, IdentifyJob::new(source, None, cols, 1, 1))
     }
 
+    /// `job` with a swarm bound of `cap` particle·steps a fit.
+    fn bounded(job: &IdentifyJob, cap: u64) -> IdentifyJob {
+        IdentifyJob {
+            swarm_work_cap: Some(cap),
+            ..job.clone()
+        }
+    }
+
     #[test]
     fn a_refit_is_refused_when_its_runs_from_the_later_blocks_do_not_beat_the_linear_cv_score() {
         let (_dir, job) = default_job(400);
-        let (templates, data, folds) = job.prepare(job.data().unwrap()).unwrap();
+        let templates = job.validate().unwrap();
+        let data = job.data().unwrap();
+        let folds = job.prepare(&templates, &data).unwrap();
         assert_eq!(job.candidates[0].name(), "arx-1");
         let backend = crate::backend::cpu::CpuBackend::new(1).unwrap();
         let refit = fitted_on(&templates[0], &data.spec, &data.estimation, &data.test);
@@ -1888,7 +1920,8 @@ mod tests {
     #[test]
     fn a_gradient_refit_whose_early_stopping_kept_epoch_0_is_refused_as_its_own_start() {
         let (_dir, job) = default_job(400);
-        let (templates, data, _) = job.prepare(job.data().unwrap()).unwrap();
+        let templates = job.validate().unwrap();
+        let data = job.data().unwrap();
         let i = job
             .candidates
             .iter()
@@ -1917,7 +1950,14 @@ mod tests {
     fn a_short_record_leaves_out_the_linear_orders_too_long_for_its_blocks_and_names_them() {
         // 290 rows: 145 estimate, four blocks of 36 rows; order n needs n + 30.
         let (_dir, job) = default_job(290);
-        let (kept, left) = job.within_bounds(u64::MAX, 145).unwrap();
+        let (
+            Loaded {
+                job: kept,
+                templates,
+                left_out: left,
+            },
+            _,
+        ) = bounded(&job, u64::MAX).loaded().unwrap();
         let names: Vec<&str> = left.iter().map(|l| l.name.as_str()).collect();
         let expected: Vec<String> = (7..=candidates::LINEAR_ORDERS)
             .flat_map(|n| [format!("arx-{n}"), format!("oe-{n}")])
@@ -1936,6 +1976,7 @@ mod tests {
             .contains("blocks of 37 rows, the blocks hold 36"));
         assert!(kept.candidates.iter().any(|c| c.name() == "oe-6"));
         assert_eq!(kept.candidates.len(), job.candidates.len() - expected.len());
+        assert_eq!(templates.len(), kept.candidates.len());
     }
 
     #[test]
@@ -1945,10 +1986,18 @@ mod tests {
         job.candidates
             .extend(candidates::parse_candidate(&format!("mine={swarm}"), &[1]).unwrap());
         // The record's 200 estimation rows against the real bound: every fit stays.
-        let cap = job.swarm_work_cap.unwrap();
-        assert!(job.within_bounds(cap, 200).unwrap().1.is_empty());
+        let (real, _) = job.loaded().unwrap();
+        assert!(real.left_out.is_empty());
+        assert_eq!(real.job.candidates, job.candidates);
         // A bound of one particle·step: every default swarm fit goes, nothing else.
-        let (kept, left) = job.within_bounds(1, 200).unwrap();
+        let (
+            Loaded {
+                job: kept,
+                templates,
+                left_out: left,
+            },
+            _,
+        ) = bounded(&job, 1).loaded().unwrap();
         let left: Vec<&str> = left.iter().map(|l| l.name.as_str()).collect();
         assert_eq!(
             left,
@@ -1963,5 +2012,8 @@ mod tests {
         assert!(kept.candidates.iter().any(|c| c.name() == "mine/s1"));
         assert!(kept.candidates.iter().any(|c| c.name() == "ss3-lm300/s3"));
         assert_eq!(kept.swarm_work_cap, None);
+        // The kept candidates' train jobs, in their order: the user's swarm is the last.
+        assert_eq!(templates.len(), kept.candidates.len());
+        assert_eq!(templates.last().unwrap().pso.particles, 10);
     }
 }
