@@ -195,7 +195,8 @@ pub fn default_nonlinear(inputs: usize, outputs: usize) -> Vec<DefaultFit> {
 }
 
 /// The default grid at `budget` (1: the default): ARX and OE of orders 1 … `orders`
-/// ([`LINEAR_ORDERS`] by default), then [`nonlinear_grid`].
+/// ([`LINEAR_ORDERS`] by default), then each of [`default_nonlinear`]'s fits from `budget`
+/// seeds from `seed` on ([`LM_SEEDS`] times as many for an LM fit).
 pub fn default_grid(
     (inputs, outputs): (usize, usize),
     budget: u32,

@@ -1,0 +1,173 @@
+//! The checks a refit on the whole estimation part must pass before it is handed over: its free
+//! run there judged as a held-out block's, its early stopping past its start, and its runs from
+//! the later blocks' starts below the best linear candidate's CV score.
+
+use super::{folds, score, seed_mean, Data, Disqualified};
+use crate::identification::model::Model;
+use crate::jobs::train::TrainResult;
+
+/// Why a refitted model (as fitted, without the outputs' limits) may not be handed over: its free
+/// run over the whole estimation part (from its first measured samples) judged as a held-out
+/// block's is (the report's note); None when it passes.
+pub(super) fn refit_fault(model: &Model, data: &Data) -> Option<String> {
+    let failed = |message: String| Some(refit_note(&Disqualified::Failed { message }));
+    let layout = match model.layout() {
+        Ok(l) => l,
+        Err(e) => return failed(e.to_string()),
+    };
+    match model.simulate(&layout, &data.estimation) {
+        Ok(Some((runs, _))) => data
+            .judge(&runs.truth, runs.free)
+            .0
+            .err()
+            .map(|why| refit_note(&why)),
+        Ok(None) => None,
+        Err(e) => failed(e.to_string()),
+    }
+}
+
+/// Why a gradient refit may not be handed over: its early stopping kept epoch 0, the weights it
+/// started from (a state-space model's: the ARX realisation of its lags, which simulates as
+/// that linear candidate does), so the model handed over would not be the fit the blocks scored
+/// but its start, whose own CV score is another candidate's (the report's note; None otherwise).
+pub(super) fn kept_start(r: &TrainResult) -> Option<String> {
+    (r.summary.method.is_gradient() && r.summary.kept_epoch == Some(0)).then(|| {
+        format!(
+            "{REFIT_REFUSED}, its early stopping kept epoch 0: the model would be the weights it started from, not a fit of them"
+        )
+    })
+}
+
+/// Why a nonlinear refit may not be handed over although its run from the estimation part's
+/// first samples passes: started from the first samples of each later block, as a held-out block
+/// is, its free runs (a mean's: the mean of its members' runs, a member once per draw) do not
+/// score below `linear_cv`, the best linear candidate's CV score. Those rows were part of its
+/// fit, which flatters it, so a refit that does not beat the linear model there cannot be
+/// expected to beat it from a new start (the test part's); its block fits did, and the refit is
+/// one more draw. A state-space model fitted on one long free run has seen one start of its
+/// encoder, and a draw whose encoder misreads other starts shows here (the report's note; None
+/// when it passes).
+pub(super) fn restart_fault(
+    models: &[&Model],
+    data: &Data,
+    folds: &[folds::Fold],
+    linear_cv: f64,
+) -> Option<String> {
+    let refused = |f: &folds::Fold, why: String| {
+        Some(format!(
+            "{REFIT_REFUSED}, its free run from the first samples of rows {}..{} failed{why}",
+            f.block.start, f.block.end
+        ))
+    };
+    let layouts = models
+        .iter()
+        .map(|m| m.layout())
+        .collect::<Result<Vec<_>, _>>();
+    let layouts = match layouts {
+        Ok(l) => l,
+        Err(e) => return Some(format!("{REFIT_REFUSED}, its model failed: {e}")),
+    };
+    let mut scores = Vec::new();
+    for f in folds.iter().filter(|f| f.block.start > 0) {
+        let mut runs = Vec::with_capacity(models.len());
+        for (model, layout) in models.iter().zip(&layouts) {
+            match model.simulate(layout, &f.held_out) {
+                Ok(Some((r, _))) => runs.push(r),
+                Ok(None) => return None,
+                Err(e) => return refused(f, format!(": {e}")),
+            }
+        }
+        let mean = seed_mean::mean_run(&runs.iter().map(|r| &r.free).collect::<Vec<_>>());
+        // Every run ends at the block's last row, the truth with it.
+        let truth = &runs.first()?.truth;
+        let measured = &truth[truth.len() - mean.len()..];
+        match data.judge(measured, mean).0 {
+            Ok(s) => scores.push(s.score),
+            Err(why) => return refused(f, format!(" the blocks' rule: {why}")),
+        }
+    }
+    let restart = score::cv_score(&scores)?;
+    (restart >= linear_cv).then(|| {
+        format!(
+            "{REFIT_REFUSED}, its free runs from the first samples of the later blocks score {restart:.4} there (rows it was fitted on), not below the best linear candidate's CV score {linear_cv:.4}"
+        )
+    })
+}
+
+/// How the note on a candidate begins whose refit (or a member's) failed the checks on the
+/// whole estimation part.
+pub const REFIT_REFUSED: &str = "not eligible: refitted on the whole estimation part";
+
+/// The report's note on a candidate whose refit's run over the estimation part failed the
+/// blocks' rule.
+fn refit_note(why: &Disqualified) -> String {
+    format!("{REFIT_REFUSED}, its free run there failed the blocks' rule: {why}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::jobs::identify::fitted_on;
+    use crate::jobs::identify::fixtures::default_job;
+
+    #[test]
+    fn a_refit_is_refused_when_its_runs_from_the_later_blocks_do_not_beat_the_linear_cv_score() {
+        let (_dir, job) = default_job(400);
+        let templates = job.validate().unwrap();
+        let data = job.data().unwrap();
+        let folds = job.prepare(&templates, &data).unwrap();
+        assert_eq!(job.candidates[0].name(), "arx-1");
+        let backend = crate::backend::cpu::CpuBackend::new(1).unwrap();
+        let refit = fitted_on(&templates[0], &data.spec, &data.estimation, &data.test);
+        let (arx, _) = job
+            .linear_fit(&backend, &job.candidates[0], &refit)
+            .unwrap();
+        // ARX-1 (its input lag starts at delay 1; this plant's y answers u at the same step):
+        // from each later block's start its free run scores 0.08 (RMS over the output's
+        // spread), below a bar of 0.5, not below 0.05.
+        assert_eq!(restart_fault(&[&arx], &data, &folds, 0.5), None);
+        assert_eq!(restart_fault(&[&arx, &arx], &data, &folds, 0.5), None);
+        let why = restart_fault(&[&arx], &data, &folds, 0.05).unwrap();
+        assert!(why.starts_with(REFIT_REFUSED), "{why}");
+        assert!(
+            why.contains("score 0.0800 there (rows it was fitted on), not below the best linear candidate's CV score 0.0500"),
+            "{why}"
+        );
+        // A member whose output is stuck at its range's floor drags the mean's runs off.
+        let stuck = Model {
+            weights: vec![-50.0; arx.weights.len()],
+            ..arx.clone()
+        };
+        assert!(restart_fault(&[&stuck], &data, &folds, 0.5).is_some());
+        assert!(restart_fault(&[&arx, &stuck], &data, &folds, 0.5).is_some());
+    }
+
+    #[test]
+    fn a_gradient_refit_whose_early_stopping_kept_epoch_0_is_refused_as_its_own_start() {
+        let (_dir, job) = default_job(400);
+        let templates = job.validate().unwrap();
+        let data = job.data().unwrap();
+        let i = job
+            .candidates
+            .iter()
+            .position(|c| c.name() == "ss3-lm/s1")
+            .unwrap();
+        let backend = crate::backend::cpu::CpuBackend::new(1).unwrap();
+        let refit = fitted_on(&templates[i], &data.spec, &data.estimation, &data.test);
+        let mut r = refit
+            .run(&backend, &mut |_: crate::optim::Progress| {})
+            .unwrap();
+        r.summary.kept_epoch = Some(0);
+        let why = kept_start(&r).unwrap();
+        assert!(why.starts_with(REFIT_REFUSED), "{why}");
+        assert!(why.contains("kept epoch 0"), "{why}");
+        // A later epoch is a fit; a swarm's iteration 0 is the best of its initial particles.
+        r.summary.kept_epoch = Some(4);
+        assert_eq!(kept_start(&r), None);
+        r.summary.kept_epoch = None;
+        assert_eq!(kept_start(&r), None);
+        r.summary.kept_epoch = Some(0);
+        r.summary.method = crate::jobs::train::Method::PSO_LM;
+        assert_eq!(kept_start(&r), None);
+    }
+}
