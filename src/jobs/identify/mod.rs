@@ -14,6 +14,7 @@ mod ensemble_selection;
 #[cfg(test)]
 mod fixtures;
 pub mod folds;
+mod hand_over;
 mod parts;
 mod refit_checks;
 mod report;
@@ -48,7 +49,6 @@ pub use result::{
     CandidateReport, FitSize, IdentifyResult, LeftOut, LeftOutWhy, Parts, ShareDone, TestFit, Watch,
 };
 pub use score::{Disqualified, FoldScore};
-use seed_mean::FreeRun;
 
 /// Everything that defines an identification.
 #[derive(Clone, Debug)]
@@ -442,67 +442,15 @@ impl IdentifyJob {
                     .collect::<Result<Vec<Refitted>, Error>>()?;
                 // The chosen fit refitted, or each member of a chosen mean (a fit's seeds, a
                 // selected ensemble's candidates); the runs averaged, a member once per draw.
-                let members = &members_of[chosen];
-                let of = |i: usize| &refits[distinct.binary_search(&i).unwrap_or(0)];
-                // Every run ends at the test part's last row; a member of longer lags starts later.
-                let steps = refits.iter().map(|r| r.steps.len()).min().unwrap_or(0);
-                let tail = |v: &[Vec<f64>]| v[v.len() - steps..].to_vec();
-                let first = &refits[0];
-                if refits.iter().any(|r| {
-                    r.steps[r.steps.len() - steps..] != first.steps[first.steps.len() - steps..]
-                }) {
-                    return Err(internal("the members' test runs end on different steps"));
-                }
-                let drawn: Vec<&FreeRun> = members.iter().map(|&i| &of(i).run).collect();
-                let own = FreeRunTrace {
-                    steps: first.steps[first.steps.len() - steps..].to_vec(),
-                    measured: tail(&first.measured),
-                    network: seed_mean::mean_run(&drawn),
-                    arx: Vec::new(),
-                    oe: Vec::new(),
-                    model: "chosen model",
-                    outputs: first.outputs.clone(),
-                };
-                let chosen_test =
-                    test_fit(&reports[chosen].name, &data, &own.measured, &own.network);
-                if members.len() > 1 {
-                    ensemble = members
-                        .iter()
-                        .map(|&i| (reports[i].name.clone(), data.limited(of(i).model.clone())))
-                        .collect();
-                }
-                // model.json and run/: the member drawn most often, of those the one with the
-                // lowest CV score (a seed mean's: its best seed).
-                let weight = |i: usize| members.iter().filter(|&&m| m == i).count();
-                let cv = |i: usize| reports[i].cv.unwrap_or(f64::INFINITY);
-                let best = distinct
-                    .iter()
-                    .copied()
-                    .min_by(|&a, &b| weight(b).cmp(&weight(a)).then(cv(a).total_cmp(&cv(b))))
-                    .unwrap_or(chosen);
-                let mut refits = refits;
-                let best = refits.swap_remove(distinct.binary_search(&best).unwrap_or(0));
-                // The picture: the steps both runs cover, the best linear run looked up by step.
-                let at: BTreeMap<usize, &Vec<f64>> =
-                    linear.1.steps.iter().copied().zip(&linear_run).collect();
-                let rows: Vec<usize> = (0..own.steps.len())
-                    .filter(|&i| at.contains_key(&own.steps[i]))
-                    .collect();
-                let trace = FreeRunTrace {
-                    steps: rows.iter().map(|&i| own.steps[i]).collect(),
-                    measured: rows.iter().map(|&i| own.measured[i].clone()).collect(),
-                    network: rows.iter().map(|&i| own.network[i].clone()).collect(),
-                    arx: rows.iter().map(|&i| at[&own.steps[i]].clone()).collect(),
-                    oe: Vec::new(),
-                    model: "chosen model",
-                    outputs: own.outputs.clone(),
-                };
-                (
-                    data.limited(best.model),
-                    best.result.map(Box::new),
-                    trace,
-                    chosen_test,
-                )
+                let handed = hand_over::hand_over(
+                    (chosen, &reports),
+                    (&distinct, &members_of[chosen]),
+                    refits,
+                    &data,
+                    (&linear.1, &linear_run),
+                )?;
+                ensemble = handed.ensemble;
+                (handed.model, handed.run, handed.trace, handed.test)
             }
         };
         let test = [chosen_test, linear_test];
