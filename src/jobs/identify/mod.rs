@@ -16,13 +16,15 @@ mod fixtures;
 pub mod folds;
 mod hand_over;
 mod parts;
+mod pool;
 mod refit_checks;
 mod report;
 mod result;
 pub mod score;
 mod seed_mean;
+mod settle;
 
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
@@ -41,10 +43,9 @@ use block_fits::FoldResult;
 use bounds::Loaded;
 pub use candidates::Candidate;
 pub use choice::MAX_DISQUALIFIED_SHARE;
-use choice::{choose, mark_fragile_fits};
 use parts::{rows_of, test_fit, Data};
+use pool::Pool;
 pub use refit_checks::REFIT_REFUSED;
-use refit_checks::{kept_start, refit_fault, restart_fault};
 pub use result::{
     CandidateReport, FitSize, IdentifyResult, LeftOut, LeftOutWhy, Parts, ShareDone, TestFit, Watch,
 };
@@ -256,33 +257,6 @@ impl IdentifyJob {
         let scored = self.cross_validate(backend, (&templates, &folds, &data), watch, None)?;
         let from_cache = scored.from_cache;
         let scored = scored.gathered(self.candidates.len(), folds.len())?;
-        let mut reports = Vec::with_capacity(self.candidates.len());
-        for ((c, scores), seconds) in self
-            .candidates
-            .iter()
-            .zip(scored.scores)
-            .zip(scored.seconds)
-        {
-            let cv = scores
-                .iter()
-                .map(|s| s.as_ref().ok().map(|f| f.score))
-                .collect::<Option<Vec<f64>>>()
-                .and_then(|s| score::cv_score(&s));
-            reports.push(CandidateReport {
-                name: c.name(),
-                linear: c.is_linear(),
-                flags: c.flags(),
-                folds: scores,
-                cv,
-                seconds,
-                ineligible: None,
-            });
-        }
-        mark_fragile_fits(&self.candidates, &mut reports);
-        // Each report's seeds: itself, or a seed mean's (appended after every candidate).
-        let mut members_of: Vec<Vec<usize>> = (0..reports.len()).map(|i| vec![i]).collect();
-        // The reports that are seed means (of one fit's seeds).
-        let mut seed_means = BTreeSet::new();
         // Every held-out block's measured rows: a run covers the last rows of its block.
         let blocks: Vec<Vec<Vec<f64>>> = folds
             .iter()
@@ -294,122 +268,16 @@ impl IdentifyJob {
             outputs: &data.outputs,
             scale: &data.scale,
         };
-        if self.ensembles {
-            for mean in seed_mean::seed_means(&self.candidates, &reports, &library) {
-                seed_means.insert(reports.len());
-                reports.push(mean.report);
-                members_of.push(mean.members);
-            }
-            if let Some(selected) =
-                ensemble_selection::select_ensemble(&reports, self.candidates.len(), &library)
-            {
-                reports.push(selected.report);
-                members_of.push(selected.members);
-            }
-        }
+        let mut pool = Pool::new(
+            &self.candidates,
+            (scored.scores, scored.seconds),
+            &library,
+            self.ensembles,
+        );
         watch.fit(scored.fits, scored.fits, "refit");
-        // Each refit runs over the test part too, but what is chosen reads only the
-        // estimation part: a refit whose free run over it leaves the measured range (the
-        // blocks' rule) makes its candidate, and any mean it is a member of, ineligible; a
-        // nonlinear choice whose refit (a mean's: its members' runs averaged), started from the
-        // later blocks' first samples, does not beat the best linear candidate's CV score there
-        // is ineligible itself; and the choice is made again.
-        let refit = |i: usize| fitted_on(&templates[i], &data.spec, &data.estimation, &data.test);
-        let internal =
-            |what: &str| Error::Backend(crate::error::BackendError::Internal(what.to_string()));
-        // Every refit made, by candidate: a choice made again refits only what is new to it.
-        let mut linear_fits: BTreeMap<usize, (Model, FreeRunTrace)> = BTreeMap::new();
-        let mut member_fits: BTreeMap<usize, Refitted> = BTreeMap::new();
-        let (chosen, best_linear, refit_members) = loop {
-            let (chosen, best_linear) = choose(&reports, self.candidates.len())?;
-            if let std::collections::btree_map::Entry::Vacant(slot) = linear_fits.entry(best_linear)
-            {
-                let c = &self.candidates[best_linear];
-                slot.insert(self.linear_fit(backend, c, &refit(best_linear))?);
-            }
-            if let Some(why) = linear_fits
-                .get(&best_linear)
-                .and_then(|(model, _)| refit_fault(model, &data))
-            {
-                reports[best_linear].ineligible = Some(why);
-                continue;
-            }
-            if chosen == best_linear {
-                break (chosen, best_linear, None);
-            }
-            let mut distinct = members_of[chosen].clone();
-            distinct.sort_unstable();
-            distinct.dedup();
-            let new: Vec<usize> = distinct
-                .iter()
-                .copied()
-                .filter(|i| !member_fits.contains_key(i))
-                .collect();
-            member_fits.extend(
-                new.iter()
-                    .copied()
-                    .zip(self.refit_members(backend, &new, &refit, &data)?),
-            );
-            let faults: Vec<(usize, String)> = distinct
-                .iter()
-                .filter_map(|&i| {
-                    let r = member_fits.get(&i)?;
-                    refit_fault(&r.model, &data)
-                        .or_else(|| r.result.as_ref().and_then(kept_start))
-                        .map(|w| (i, w))
-                })
-                .collect();
-            if faults.is_empty() {
-                let restart = match (reports[chosen].linear, reports[best_linear].cv) {
-                    (false, Some(bar)) => {
-                        let models: Vec<&Model> = members_of[chosen]
-                            .iter()
-                            .filter_map(|i| member_fits.get(i).map(|r| &r.model))
-                            .collect();
-                        restart_fault(&models, &data, &folds, bar)
-                    }
-                    _ => None,
-                };
-                match restart {
-                    None => break (chosen, best_linear, Some(distinct)),
-                    Some(why) => {
-                        reports[chosen].ineligible = Some(why);
-                        continue;
-                    }
-                }
-            }
-            for (i, why) in &faults {
-                reports[*i].ineligible = Some(why.clone());
-            }
-            if reports[chosen].ineligible.is_none() {
-                let names: Vec<&str> = faults
-                    .iter()
-                    .map(|(i, _)| reports[*i].name.as_str())
-                    .collect();
-                reports[chosen].ineligible = Some(format!(
-                    "{REFIT_REFUSED}, its member {} failed the refit's checks there",
-                    names.join(", ")
-                ));
-            }
-            // A seed mean whose member's refit failed is made again of the seeds whose refits
-            // passed (all refitted already), scored on the blocks as the first was, and
-            // competes in its place: with more seeds (a larger budget) one bad refit is more
-            // likely, and it should cost the fit that seed, not its mean.
-            if seed_means.contains(&chosen) {
-                let failed: Vec<usize> = faults.iter().map(|(i, _)| *i).collect();
-                let members = &members_of[chosen];
-                if let Some(mean) =
-                    seed_mean::without(&self.candidates, &reports, &library, members, &failed)
-                {
-                    seed_means.insert(reports.len());
-                    reports.push(mean.report);
-                    members_of.push(mean.members);
-                }
-            }
-        };
-        let linear = linear_fits
-            .remove(&best_linear)
-            .ok_or_else(|| internal("the best linear candidate was not refitted"))?;
+        let settled = self.settle(backend, &mut pool, &library, (&templates, &folds, &data))?;
+        let (chosen, best_linear, linear) = (settled.chosen, settled.best_linear, settled.linear);
+        let reports = pool.reports;
         let linear_run = data.held(trace_of(&self.candidates[best_linear], &linear.1));
         // Each model's free run is scored against the measured rows of its own trace: the
         // lags of two models start their runs at different rows.
@@ -420,7 +288,7 @@ impl IdentifyJob {
             &linear_run,
         );
         let mut ensemble = Vec::new();
-        let (model, run, trace, chosen_test) = match refit_members {
+        let (model, run, trace, chosen_test) = match settled.members {
             None => {
                 let trace = FreeRunTrace {
                     network: linear_run.clone(),
@@ -431,20 +299,12 @@ impl IdentifyJob {
                 };
                 (data.limited(linear.0), None, trace, linear_test.clone())
             }
-            Some(distinct) => {
-                let refits = distinct
-                    .iter()
-                    .map(|i| {
-                        member_fits
-                            .remove(i)
-                            .ok_or_else(|| internal("a member was not refitted"))
-                    })
-                    .collect::<Result<Vec<Refitted>, Error>>()?;
+            Some((distinct, refits)) => {
                 // The chosen fit refitted, or each member of a chosen mean (a fit's seeds, a
                 // selected ensemble's candidates); the runs averaged, a member once per draw.
                 let handed = hand_over::hand_over(
                     (chosen, &reports),
-                    (&distinct, &members_of[chosen]),
+                    (&distinct, &pool.members_of[chosen]),
                     refits,
                     &data,
                     (&linear.1, &linear_run),
