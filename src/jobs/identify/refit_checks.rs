@@ -1,9 +1,11 @@
 //! The checks a refit on the whole estimation part must pass before it is handed over: its free
-//! run there judged as a held-out block's, its early stopping past its start, and its runs from
-//! the later blocks' starts below the best linear candidate's CV score.
+//! run there judged as a held-out block's, its early stopping past its start, a nonlinear
+//! refit's free run there within the output's own spread, and its runs from the later blocks'
+//! starts below the best linear candidate's CV score.
 
 use super::{folds, score, seed_mean, Data, Disqualified};
 use crate::identification::model::Model;
+use crate::identification::narx;
 use crate::jobs::train::TrainResult;
 
 /// Why a refitted model (as fitted, without the outputs' limits) may not be handed over: its free
@@ -34,6 +36,40 @@ pub(super) fn kept_start(r: &TrainResult) -> Option<String> {
     (r.summary.method.is_gradient() && r.summary.kept_epoch == Some(0)).then(|| {
         format!(
             "{REFIT_REFUSED}, its early stopping kept epoch 0: the model would be the weights it started from, not a fit of them"
+        )
+    })
+}
+
+/// Why a nonlinear refit (a chosen mean's member too) may not be handed over although its run
+/// over the whole estimation part stays in the measured range: that free run, from its first
+/// samples, misses the measured output by more than the output's own spread there (a negative
+/// fit, which every psonn report calls diverged). Those are rows it was fitted on, and the
+/// held-out blocks, a quarter of them each, test shorter runs: a model that drifts off over the
+/// whole part (a one-step fit of a plant that is unstable in open loop) drifts off the test
+/// part too, and averaged with others it drags their mean off (the report's note; None when it
+/// passes).
+pub(super) fn drift_fault(model: &Model, data: &Data) -> Option<String> {
+    let failed = |e: String| Some(format!("{REFIT_REFUSED}, its model failed: {e}"));
+    let layout = match model.layout() {
+        Ok(l) => l,
+        Err(e) => return failed(e.to_string()),
+    };
+    let runs = match model.simulate(&layout, &data.estimation) {
+        Ok(Some((runs, _))) => runs,
+        Ok(None) => return None,
+        Err(e) => return failed(e.to_string()),
+    };
+    // The run ends at the part's last row, the truth with it.
+    let measured = &runs.truth[runs.truth.len() - runs.free.len()..];
+    let drifted: Vec<String> = narx::fits(&data.outputs, measured, &runs.free)
+        .iter()
+        .filter(|f| f.diverged)
+        .map(|f| format!("{} fit {:.1} %", f.output, f.fit_percent))
+        .collect();
+    (!drifted.is_empty()).then(|| {
+        format!(
+            "{REFIT_REFUSED}, its free run there (rows it was fitted on) misses by more than the output's spread ({}): diverged",
+            drifted.join(", ")
         )
     })
 }
@@ -140,6 +176,34 @@ mod tests {
         };
         assert!(restart_fault(&[&stuck], &data, &folds, 0.5).is_some());
         assert!(restart_fault(&[&arx, &stuck], &data, &folds, 0.5).is_some());
+    }
+
+    #[test]
+    fn a_nonlinear_refit_is_refused_when_its_free_run_over_the_estimation_part_misses_by_more_than_its_spread(
+    ) {
+        let (_dir, job) = default_job(400);
+        let templates = job.validate().unwrap();
+        let data = job.data().unwrap();
+        let backend = crate::backend::cpu::CpuBackend::new(1).unwrap();
+        let refit = fitted_on(&templates[0], &data.spec, &data.estimation, &data.test);
+        let (arx, _) = job
+            .linear_fit(&backend, &job.candidates[0], &refit)
+            .unwrap();
+        assert_eq!(drift_fault(&arx, &data), None);
+        // Stuck at its range's floor (every weight zero: the normalised output 0): inside the
+        // measured range, farther from the output than its mean is.
+        let stuck = Model {
+            weights: vec![0.0; arx.weights.len()],
+            ..arx.clone()
+        };
+        assert_eq!(refit_fault(&stuck, &data), None);
+        let why = drift_fault(&stuck, &data).unwrap();
+        assert!(why.starts_with(REFIT_REFUSED), "{why}");
+        assert!(
+            why.contains("misses by more than the output's spread (y fit -"),
+            "{why}"
+        );
+        assert!(why.ends_with("): diverged"), "{why}");
     }
 
     #[test]

@@ -1,9 +1,10 @@
 //! The choice made good. Each refit runs over the test part too, but what is chosen reads only
 //! the estimation part: a refit whose free run over it leaves the measured range (the blocks'
-//! rule) makes its candidate, and any mean it is a member of, ineligible; a nonlinear choice
-//! whose refit (a mean's: its members' runs averaged), started from the later blocks' first
-//! samples, does not beat the best linear candidate's CV score there is ineligible itself; and
-//! the choice is made again ([`refit_checks`](super::refit_checks)).
+//! rule), or a nonlinear refit whose run there misses by more than the output's spread, makes
+//! its candidate, and any mean it is a member of, ineligible; a nonlinear choice whose refit (a
+//! mean's: its members' runs averaged), started from the later blocks' first samples, does not
+//! beat the best linear candidate's CV score there is ineligible itself; and the choice is made
+//! again ([`refit_checks`](super::refit_checks)).
 
 use std::collections::btree_map::Entry;
 use std::collections::BTreeMap;
@@ -13,7 +14,7 @@ use super::ensemble_selection::Library;
 use super::folds::Fold;
 use super::parts::Data;
 use super::pool::Pool;
-use super::refit_checks::{kept_start, refit_fault, restart_fault, REFIT_REFUSED};
+use super::refit_checks::{drift_fault, kept_start, refit_fault, restart_fault, REFIT_REFUSED};
 use super::{fitted_on, seed_mean, IdentifyJob, Refitted};
 use crate::backend::Backend;
 use crate::error::{BackendError, Error};
@@ -82,8 +83,11 @@ impl IdentifyJob {
                 .iter()
                 .filter_map(|&i| {
                     let r = member_fits.get(&i)?;
+                    // A linear member is not judged by the drift rule: a linear model is the
+                    // answer when nothing nonlinear passes.
                     refit_fault(&r.model, data)
                         .or_else(|| r.result.as_ref().and_then(kept_start))
+                        .or_else(|| r.result.as_ref().and_then(|_| drift_fault(&r.model, data)))
                         .map(|w| (i, w))
                 })
                 .collect();
