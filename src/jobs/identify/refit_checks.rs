@@ -5,34 +5,41 @@
 
 use super::{folds, score, seed_mean, Data, Disqualified};
 use crate::identification::model::Model;
-use crate::identification::narx;
+use crate::identification::narx::Fit;
 use crate::jobs::train::TrainResult;
 
 /// Why a refitted model (as fitted, without the outputs' limits) may not be handed over: its free
 /// run over the whole estimation part (from its first measured samples) judged as a held-out
-/// block's is (the report's note); None when it passes.
-pub(super) fn refit_fault(model: &Model, data: &Data) -> Option<String> {
+/// block's is; and for a nonlinear refit (`result`, its fit's result; None for a linear one),
+/// its early stopping kept its start ([`kept_start`]) or that run drifts off ([`drift_note`])
+/// (the report's note; None when it passes). One simulation serves every check.
+pub(super) fn refit_fault(
+    model: &Model,
+    data: &Data,
+    result: Option<&TrainResult>,
+) -> Option<String> {
     let failed = |message: String| Some(refit_note(&Disqualified::Failed { message }));
     let layout = match model.layout() {
         Ok(l) => l,
         Err(e) => return failed(e.to_string()),
     };
-    match model.simulate(&layout, &data.estimation) {
-        Ok(Some((runs, _))) => data
-            .judge(&runs.truth, runs.free)
-            .0
-            .err()
-            .map(|why| refit_note(&why)),
-        Ok(None) => None,
-        Err(e) => failed(e.to_string()),
+    let (runs, fits) = match model.simulate(&layout, &data.estimation) {
+        Ok(Some(simulated)) => simulated,
+        Ok(None) => return result.and_then(kept_start),
+        Err(e) => return failed(e.to_string()),
+    };
+    if let Err(why) = data.judge(&runs.truth, runs.free).0 {
+        return Some(refit_note(&why));
     }
+    let result = result?;
+    kept_start(result).or_else(|| drift_note(&fits.free_run))
 }
 
 /// Why a gradient refit may not be handed over: its early stopping kept epoch 0, the weights it
 /// started from (a state-space model's: the ARX realisation of its lags, which simulates as
 /// that linear candidate does), so the model handed over would not be the fit the blocks scored
 /// but its start, whose own CV score is another candidate's (the report's note; None otherwise).
-pub(super) fn kept_start(r: &TrainResult) -> Option<String> {
+fn kept_start(r: &TrainResult) -> Option<String> {
     (r.summary.method.is_gradient() && r.summary.kept_epoch == Some(0)).then(|| {
         format!(
             "{REFIT_REFUSED}, its early stopping kept epoch 0: the model would be the weights it started from, not a fit of them"
@@ -41,27 +48,15 @@ pub(super) fn kept_start(r: &TrainResult) -> Option<String> {
 }
 
 /// Why a nonlinear refit (a chosen mean's member too) may not be handed over although its run
-/// over the whole estimation part stays in the measured range: that free run, from its first
-/// samples, misses the measured output by more than the output's own spread there (a negative
-/// fit, which every psonn report calls diverged). Those are rows it was fitted on, and the
-/// held-out blocks, a quarter of them each, test shorter runs: a model that drifts off over the
-/// whole part (a one-step fit of a plant that is unstable in open loop) drifts off the test
-/// part too, and averaged with others it drags their mean off (the report's note; None when it
-/// passes).
-pub(super) fn drift_fault(model: &Model, data: &Data) -> Option<String> {
-    let failed = |e: String| Some(format!("{REFIT_REFUSED}, its model failed: {e}"));
-    let layout = match model.layout() {
-        Ok(l) => l,
-        Err(e) => return failed(e.to_string()),
-    };
-    let runs = match model.simulate(&layout, &data.estimation) {
-        Ok(Some((runs, _))) => runs,
-        Ok(None) => return None,
-        Err(e) => return failed(e.to_string()),
-    };
-    // The run ends at the part's last row, the truth with it.
-    let measured = &runs.truth[runs.truth.len() - runs.free.len()..];
-    let drifted: Vec<String> = narx::fits(&data.outputs, measured, &runs.free)
+/// over the whole estimation part stays in the measured range: that free run's `fits` (from its
+/// first samples) say it misses the measured output by more than the output's own spread there
+/// (a negative fit, which every psonn report calls diverged). Those are rows it was fitted on,
+/// and the held-out blocks, a quarter of them each, test shorter runs: a model that drifts off
+/// over the whole part (a one-step fit of a plant that is unstable in open loop) drifts off the
+/// test part too, and averaged with others it drags their mean off (the report's note; None
+/// when it passes).
+fn drift_note(fits: &[Fit]) -> Option<String> {
+    let drifted: Vec<String> = fits
         .iter()
         .filter(|f| f.diverged)
         .map(|f| format!("{} fit {:.1} %", f.output, f.fit_percent))
@@ -189,15 +184,27 @@ mod tests {
         let (arx, _) = job
             .linear_fit(&backend, &job.candidates[0], &refit)
             .unwrap();
-        assert_eq!(drift_fault(&arx, &data), None);
+        // A nonlinear fit's result (its early stopping past epoch 0) marks a refit nonlinear.
+        let i = job
+            .candidates
+            .iter()
+            .position(|c| c.name() == "ss3-lm/s1")
+            .unwrap();
+        let nonlinear = fitted_on(&templates[i], &data.spec, &data.estimation, &data.test);
+        let mut r = nonlinear
+            .run(&backend, &mut |_: crate::optim::Progress| {})
+            .unwrap();
+        r.summary.kept_epoch = None;
+        assert_eq!(refit_fault(&arx, &data, Some(&r)), None);
         // Stuck at its range's floor (every weight zero: the normalised output 0): inside the
-        // measured range, farther from the output than its mean is.
+        // measured range, farther from the output than its mean is. A linear refit is not
+        // judged by the drift rule.
         let stuck = Model {
             weights: vec![0.0; arx.weights.len()],
             ..arx.clone()
         };
-        assert_eq!(refit_fault(&stuck, &data), None);
-        let why = drift_fault(&stuck, &data).unwrap();
+        assert_eq!(refit_fault(&stuck, &data, None), None);
+        let why = refit_fault(&stuck, &data, Some(&r)).unwrap();
         assert!(why.starts_with(REFIT_REFUSED), "{why}");
         assert!(
             why.contains("misses by more than the output's spread (y fit -"),

@@ -14,7 +14,7 @@ use super::ensemble_selection::Library;
 use super::folds::Fold;
 use super::parts::Data;
 use super::pool::Pool;
-use super::refit_checks::{drift_fault, kept_start, refit_fault, restart_fault, REFIT_REFUSED};
+use super::refit_checks::{refit_fault, restart_fault, REFIT_REFUSED};
 use super::{fitted_on, seed_mean, IdentifyJob, Refitted};
 use crate::backend::Backend;
 use crate::error::{BackendError, Error};
@@ -58,7 +58,7 @@ impl IdentifyJob {
             }
             if let Some(why) = linear_fits
                 .get(&best_linear)
-                .and_then(|(model, _)| refit_fault(model, data))
+                .and_then(|(model, _)| refit_fault(model, data, None))
             {
                 pool.reports[best_linear].ineligible = Some(why);
                 continue;
@@ -83,12 +83,9 @@ impl IdentifyJob {
                 .iter()
                 .filter_map(|&i| {
                     let r = member_fits.get(&i)?;
-                    // A linear member is not judged by the drift rule: a linear model is the
-                    // answer when nothing nonlinear passes.
-                    refit_fault(&r.model, data)
-                        .or_else(|| r.result.as_ref().and_then(kept_start))
-                        .or_else(|| r.result.as_ref().and_then(|_| drift_fault(&r.model, data)))
-                        .map(|w| (i, w))
+                    // A linear member (no fit result) is not judged by the drift rule: a
+                    // linear model is the answer when nothing nonlinear passes.
+                    refit_fault(&r.model, data, r.result.as_ref()).map(|w| (i, w))
                 })
                 .collect();
             if faults.is_empty() {
